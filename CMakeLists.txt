@@ -1,0 +1,85 @@
+cmake_minimum_required(VERSION 3.25)
+project(skelarap VERSION 0.1.0 LANGUAGES CXX)
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(SKELARAP_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(SKELARAP_BUILD_BENCH "Build the benchmark executable" ON)
+option(SKELARAP_BUILD_APPS "Build the command-line program" ON)
+option(SKELARAP_WITH_CHOLMOD "Use SuiteSparse CHOLMOD for the sparse Cholesky (else Eigen SimplicialLDLT)" ON)
+option(SKELARAP_WERROR "Treat warnings as errors" OFF)
+option(SKELARAP_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
+
+include(GNUInstallDirs)
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(embree 3 REQUIRED)
+find_package(OpenMP REQUIRED COMPONENTS CXX)
+if(SKELARAP_WITH_CHOLMOD)
+  find_package(CHOLMOD)
+endif()
+
+if(SKELARAP_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+# --- core library ---------------------------------------------------------------
+file(GLOB SKELARAP_SOURCES CONFIGURE_DEPENDS src/*.cpp src/detail/*.cpp)
+add_library(skelarap ${SKELARAP_SOURCES})
+add_library(skelarap::skelarap ALIAS skelarap)
+target_include_directories(skelarap
+  PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>
+  PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_link_libraries(skelarap
+  PUBLIC Eigen3::Eigen
+  PRIVATE nlohmann_json::nlohmann_json embree OpenMP::OpenMP_CXX)
+target_compile_options(skelarap PRIVATE -Wall -Wextra $<$<BOOL:${SKELARAP_WERROR}>:-Werror>)
+if(CHOLMOD_FOUND)
+  target_compile_definitions(skelarap PRIVATE SKELARAP_HAVE_CHOLMOD=1)
+  target_include_directories(skelarap PRIVATE ${CHOLMOD_INCLUDE_DIRS})
+  target_link_libraries(skelarap PRIVATE ${CHOLMOD_LIBRARIES})
+  message(STATUS "skelarap: sparse Cholesky = CHOLMOD (${CHOLMOD_LIBRARIES})")
+else()
+  message(STATUS "skelarap: sparse Cholesky = Eigen SimplicialLDLT (CHOLMOD not found or disabled)")
+endif()
+set_target_properties(skelarap PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
+# --- front ends, tests, bench ---------------------------------------------------
+if(SKELARAP_BUILD_APPS)
+  find_package(CLI11 REQUIRED)
+  add_subdirectory(apps/cli)
+endif()
+if(SKELARAP_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(SKELARAP_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()
+
+# --- install + package config ---------------------------------------------------
+include(CMakePackageConfigHelpers)
+install(TARGETS skelarap EXPORT skelarapTargets
+  ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(DIRECTORY include/skelarap DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(EXPORT skelarapTargets NAMESPACE skelarap:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/skelarap)
+configure_package_config_file(cmake/skelarapConfig.cmake.in
+  ${CMAKE_CURRENT_BINARY_DIR}/skelarapConfig.cmake
+  INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/skelarap)
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/skelarapConfigVersion.cmake
+  COMPATIBILITY SameMinorVersion)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/skelarapConfig.cmake
+  ${CMAKE_CURRENT_BINARY_DIR}/skelarapConfigVersion.cmake
+  DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/skelarap)

@@ -1,0 +1,298 @@
+// skelarap command-line program: a thin front end over the core library.
+// Parses arguments, loads inputs, calls skelarap::deform, prints or writes results.
+
+#include <skelarap/deform.h>
+#include <skelarap/errors.h>
+#include <skelarap/io.h>
+#include <skelarap/shapes.h>
+
+#include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
+
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <unistd.h>
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using namespace skelarap;
+
+namespace {
+
+// Fails early (before any work) when an output file could not be created.
+void check_output_folder(const std::string& path, const char* what) {
+  if (path.empty()) return;
+  const fs::path parent = fs::absolute(fs::path(path)).parent_path();
+  if (!fs::is_directory(parent))
+    throw IoError(std::string(what) + " " + path + ": the folder " + parent.string() + " does not exist");
+  if (access(parent.c_str(), W_OK) != 0)
+    throw IoError(std::string(what) + " " + path + ": the folder " + parent.string() + " is not writable");
+}
+
+struct MethodArguments {
+  std::string method = "arap";
+  std::string weights = "cotangent";
+  std::string global_step = "classical";
+  std::string coupling = "two-way";
+  double constraint_weight = 0;
+  double skeleton_weight = 1;
+  int iterations = 10;
+  double tolerance = 0;
+  std::string skeleton_path;
+  double spacing = 0;
+  int rays = 16;
+
+  void add_to(CLI::App* app) {
+    app->add_option("-m,--method", method, "lse | arap | skeleton-arap")->capture_default_str();
+    app->add_option("-n,--iterations", iterations, "local-global iterations (ARAP methods)")->capture_default_str();
+    app->add_option("--tolerance", tolerance, "stop when the relative energy change is below this (0: run all iterations)")->capture_default_str();
+    app->add_option("-s,--skeleton", skeleton_path, "skeleton JSON (skeleton-arap)");
+    app->add_option("--weights", weights, "cotangent | uniform")->capture_default_str();
+    app->add_option("--global-step", global_step, "classical (energy-consistent, default) | least-squares (the paper's form)")->capture_default_str();
+    app->add_option("--constraint-weight", constraint_weight, "0: hard constraints; W > 0: soft constraints of weight W")->capture_default_str();
+    app->add_option("--coupling", coupling, "skeleton coupling: two-way (default) | one-way (the paper's text)")->capture_default_str();
+    app->add_option("--skeleton-weight", skeleton_weight, "lambda, the factor on skeleton edge weights")->capture_default_str();
+    app->add_option("--spacing", spacing, "skeleton point spacing (0: mean surface edge length)")->capture_default_str();
+    app->add_option("--rays", rays, "rays per skeleton point")->capture_default_str();
+  }
+  DeformOptions options() const {
+    DeformOptions o;
+    o.method = parse_method(method);
+    o.weighting = parse_weighting(weights);
+    o.global_step = parse_global_step(global_step);
+    o.coupling = parse_coupling(coupling);
+    o.constraint_weight = constraint_weight;
+    o.skeleton_weight = skeleton_weight;
+    return o;
+  }
+  SkeletonOptions skeleton_options() const {
+    SkeletonOptions s;
+    s.spacing = spacing;
+    s.rays = rays;
+    return s;
+  }
+};
+
+json report_json(const Mesh& mesh, const DeformOptions& o, const DeformResult& r) {
+  json j = {{"method", to_string(o.method)},
+            {"vertices", mesh.vertex_count()},
+            {"faces", mesh.face_count()},
+            {"iterations", r.solve.iterations},
+            {"converged", r.solve.converged},
+            {"setup_seconds", r.setup_seconds},
+            {"seconds_per_iteration", r.solve.seconds_per_iteration},
+            {"solve_seconds", r.solve.seconds},
+            {"volume_rest", r.errors.volume_rest},
+            {"volume", r.errors.volume},
+            {"volume_error", r.errors.volume_error},
+            {"edge_error", r.errors.edge_error},
+            {"handle_error", r.errors.handle_error},
+            {"energy", r.solve.energy},
+            {"weights", o.weighting == Weighting::Cotangent ? "cotangent" : "uniform"},
+            {"global_step", to_string(o.global_step)},
+            {"constraint_weight", o.constraint_weight},
+            {"solver", Deformer::solver_backend()}};
+  if (o.method == Method::SkeletonArap) {
+    j["coupling"] = to_string(o.coupling);
+    j["skeleton_weight"] = o.skeleton_weight;
+    j["skeleton_points"] = r.skeleton.points.rows();
+    j["skeleton_edges"] = r.skeleton.edges.size();
+    j["skeleton_points_dropped"] = r.skeleton.dropped_points;
+    j["skeleton_edge_error"] = r.skeleton_edge_error;
+  }
+  return j;
+}
+
+std::vector<Edge> skeleton_segments(const SkeletonEdges& s, int first_vertex) {
+  std::vector<Edge> segments;
+  for (const SkeletonEdge& e : s.edges) segments.push_back({first_vertex + e.point, e.vertex});
+  return segments;
+}
+
+// Skeleton points and their edges as one line set: the mesh vertices, then the points.
+void write_skeleton_edges(const fs::path& path, const Eigen::MatrixX3d& V, const SkeletonEdges& s,
+                          const Eigen::MatrixX3d& points) {
+  Eigen::MatrixX3d all(V.rows() + points.rows(), 3);
+  all << V, points;
+  write_line_set(path, all, skeleton_segments(s, static_cast<int>(V.rows())));
+}
+
+void print_warnings(const std::vector<std::string>& warnings) {
+  for (const auto& w : warnings) std::cerr << "warning: " << w << "\n";
+}
+
+int run_deform(const std::string& mesh_path, const std::string& constraints_path, const MethodArguments& args,
+               const std::string& out_path, const std::string& report_path, const std::string& skeleton_out) {
+  check_output_folder(out_path, "output mesh");
+  check_output_folder(report_path, "report");
+  check_output_folder(skeleton_out, "skeleton edges output");
+  const MeshFile file = read_mesh(mesh_path);
+  print_warnings(file.warnings);
+  const ResolvedConstraints constraints = resolve_constraints(read_constraints(constraints_path), file.mesh.V, constraints_path);
+  const DeformOptions options = args.options();
+  Skeleton skeleton;
+  if (options.method == Method::SkeletonArap) {
+    if (args.skeleton_path.empty()) throw InvalidInput("the skeleton-arap method needs a skeleton: -s SKELETON.json");
+    skeleton = read_skeleton(args.skeleton_path);
+  }
+  SolveOptions so;
+  so.iterations = args.iterations;
+  so.tolerance = args.tolerance;
+  const bool show_progress = isatty(fileno(stderr)) && so.iterations >= 20;
+  if (show_progress)
+    so.progress = [&](int it, double energy) { std::fprintf(stderr, "\riteration %d/%d  energy %.6g   ", it + 1, so.iterations, energy); };
+  const DeformResult result = deform(file.mesh, constraints, options, so, options.method == Method::SkeletonArap ? &skeleton : nullptr,
+                                     args.skeleton_options());
+  if (show_progress) std::fprintf(stderr, "\n");
+  print_warnings(result.skeleton.warnings);
+  const json report = report_json(file.mesh, options, result);
+  if (!out_path.empty()) write_mesh(out_path, file, result.U);
+  if (!skeleton_out.empty()) write_skeleton_edges(skeleton_out, result.U, result.skeleton, result.skeleton_positions);
+  if (!report_path.empty()) write_text_file_atomically(report_path, report.dump(2) + "\n");
+  std::cout << report.dump(2) << "\n";
+  return 0;
+}
+
+int run_info(const std::string& mesh_path, bool as_json) {
+  const MeshFile file = read_mesh(mesh_path);
+  const MeshDiagnostics d = diagnose_mesh(file.mesh);
+  json j = {{"file", mesh_path},
+            {"vertices", d.vertices},
+            {"faces", d.faces},
+            {"polygons", file.polygons.size()},
+            {"edges", d.edges},
+            {"bbox_min", {d.bbox_min.x(), d.bbox_min.y(), d.bbox_min.z()}},
+            {"bbox_max", {d.bbox_max.x(), d.bbox_max.y(), d.bbox_max.z()}},
+            {"components", d.components},
+            {"boundary_loops", d.boundary_loops},
+            {"boundary_edges", d.boundary_edges},
+            {"non_manifold_edges", d.non_manifold_edges},
+            {"non_manifold_vertices", d.non_manifold_vertices},
+            {"degenerate_faces", d.degenerate_faces},
+            {"duplicate_faces", d.duplicate_faces},
+            {"unreferenced_vertices", d.unreferenced_vertices},
+            {"closed", d.closed},
+            {"manifold", d.manifold},
+            {"problems", d.problems},
+            {"warnings", file.warnings}};
+  if (d.closed) j["volume"] = d.volume;
+  if (as_json) {
+    std::cout << j.dump(2) << "\n";
+    return 0;
+  }
+  std::printf("file:        %s\n", mesh_path.c_str());
+  std::printf("vertices:    %d\nfaces:       %d triangles (%zu polygons in the file)\nedges:       %d\n", d.vertices, d.faces,
+              file.polygons.size(), d.edges);
+  std::printf("bbox:        [%g, %g, %g] .. [%g, %g, %g]\n", d.bbox_min.x(), d.bbox_min.y(), d.bbox_min.z(), d.bbox_max.x(),
+              d.bbox_max.y(), d.bbox_max.z());
+  std::printf("components:  %d\nboundary:    %d loops (%d edges)\n", d.components, d.boundary_loops, d.boundary_edges);
+  std::printf("closed:      %s\nmanifold:    %s\n", d.closed ? "yes" : "no", d.manifold ? "yes" : "no");
+  if (d.closed)
+    std::printf("volume:      %.10g\n", d.volume);
+  else
+    std::printf("volume:      (open mesh: no enclosed volume)\n");
+  for (const auto& w : file.warnings) std::printf("warning:     %s\n", w.c_str());
+  if (d.problems.empty()) std::printf("problems:    none\n");
+  for (const auto& p : d.problems) std::printf("problem:     %s\n", p.c_str());
+  return 0;
+}
+
+int run_skeleton_edges(const std::string& mesh_path, const std::string& skeleton_path, const MethodArguments& args,
+                       const std::string& out_path) {
+  check_output_folder(out_path, "output");
+  const MeshFile file = read_mesh(mesh_path);
+  const SkeletonEdges s = correlate_skeleton(file.mesh, read_skeleton(skeleton_path), args.skeleton_options());
+  print_warnings(s.warnings);
+  write_skeleton_edges(out_path, file.mesh.V, s, s.points);
+  std::printf("%ld skeleton points, %zu skeleton edges, %d points dropped -> %s\n", static_cast<long>(s.points.rows()),
+              s.edges.size(), s.dropped_points, out_path.c_str());
+  return 0;
+}
+
+// The built-in demo: a procedural capsule bent like the benchmark protocol's capsule,
+// with every method; writes the meshes, the skeleton edges and one report.
+int run_demo(const std::string& out_dir) {
+  fs::create_directories(out_dir);
+  const Mesh mesh = make_capsule(1.0, 8.0, 32, 64);
+  const Skeleton skeleton = capsule_skeleton(8.0);
+  const ConstraintSet constraints = parse_constraints(R"({ "groups": [
+      { "name": "base", "select": { "box": { "min": [-2, -2, -2], "max": [2, 2, 0] } } },
+      { "name": "top",  "select": { "box": { "min": [-2, -2, 8], "max": [2, 2, 10] } }, "translate": [5, 0, -3] } ] })",
+                                                      "built-in demo constraints");
+  const ResolvedConstraints resolved = resolve_constraints(constraints, mesh.V);
+  write_mesh(fs::path(out_dir) / "rest.obj", mesh);
+  write_text_file_atomically(fs::path(out_dir) / "constraints.json", constraints_to_json(constraints));
+  json reports = json::array();
+  std::printf("%-14s %10s %12s %12s %10s %12s\n", "method", "iterations", "volume_err", "edge_err", "handle_err", "ms/iter");
+  for (Method m : {Method::Lse, Method::Arap, Method::SkeletonArap}) {
+    DeformOptions o;
+    o.method = m;
+    SolveOptions so;
+    so.iterations = 100;
+    const DeformResult r = deform(mesh, resolved, o, so, &skeleton);
+    const std::string name = to_string(m);
+    write_mesh(fs::path(out_dir) / (name + ".obj"), mesh.V.rows() ? Mesh{r.U, mesh.F} : mesh);
+    if (m == Method::SkeletonArap)
+      write_skeleton_edges(fs::path(out_dir) / "skeleton-edges.obj", r.U, r.skeleton, r.skeleton_positions);
+    reports.push_back(report_json(mesh, o, r));
+    std::printf("%-14s %10d %12.4f %12.4f %10.2g %12.3f\n", name.c_str(), r.solve.iterations, r.errors.volume_error,
+                r.errors.edge_error, r.errors.handle_error, 1e3 * r.solve.seconds_per_iteration);
+  }
+  write_text_file_atomically(fs::path(out_dir) / "report.json", json{{"shape", "capsule"}, {"runs", reports}}.dump(2) + "\n");
+  std::printf("wrote %s/{rest,lse,arap,skeleton-arap,skeleton-edges}.obj, constraints.json and report.json\n", out_dir.c_str());
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"skelarap: volume-preserving shape deformation of triangle meshes (LSE, ARAP, skeleton-ARAP)"};
+  app.require_subcommand(1);
+  app.set_version_flag("--version", "skelarap 0.1.0");
+
+  MethodArguments args;
+  std::string mesh_path, constraints_path, out_path, report_path, skeleton_out, demo_dir = "skelarap-demo";
+  bool info_json = false;
+
+  CLI::App* deform_cmd = app.add_subcommand("deform", "deform a mesh under anchors and handles");
+  deform_cmd->add_option("mesh", mesh_path, "input mesh (OBJ, OFF, PLY, STL)")->required();
+  deform_cmd->add_option("-c,--constraints", constraints_path, "constraints JSON")->required();
+  deform_cmd->add_option("-o,--output", out_path, "output mesh (format from the extension)");
+  deform_cmd->add_option("--report", report_path, "write the report JSON here");
+  deform_cmd->add_option("--skeleton-edges", skeleton_out, "write the skeleton points and edges as an OBJ line set");
+  args.add_to(deform_cmd);
+
+  CLI::App* info_cmd = app.add_subcommand("info", "print counts, topology, volume and problems of a mesh");
+  info_cmd->add_option("mesh", mesh_path, "input mesh")->required();
+  info_cmd->add_flag("--json", info_json, "print JSON");
+
+  CLI::App* skel_cmd = app.add_subcommand("skeleton-edges", "write the skeleton points and skeleton edges as a line set");
+  skel_cmd->add_option("mesh", mesh_path, "input mesh")->required();
+  skel_cmd->add_option("-o,--output", out_path, "output OBJ line set")->required();
+  skel_cmd->add_option("-s,--skeleton", args.skeleton_path, "skeleton JSON")->required();
+  skel_cmd->add_option("--spacing", args.spacing, "skeleton point spacing (0: mean edge length)");
+  skel_cmd->add_option("--rays", args.rays, "rays per skeleton point");
+
+  CLI::App* demo_cmd = app.add_subcommand("demo", "bend a built-in capsule with every method and write the results");
+  demo_cmd->add_option("out_dir", demo_dir, "output folder")->capture_default_str();
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+  try {
+    if (*deform_cmd) return run_deform(mesh_path, constraints_path, args, out_path, report_path, skeleton_out);
+    if (*info_cmd) return run_info(mesh_path, info_json);
+    if (*skel_cmd) return run_skeleton_edges(mesh_path, args.skeleton_path, args, out_path);
+    if (*demo_cmd) return run_demo(demo_dir);
+  } catch (const skelarap::Error& e) {
+    std::cerr << "error: " << e.what() << "\n";
+    return 1;
+  } catch (const std::exception& e) {
+    std::cerr << "error: " << e.what() << "\n";
+    return 1;
+  }
+  return 0;
+}

@@ -1,0 +1,16 @@
+# Finds SuiteSparse CHOLMOD (Debian's libsuitesparse-dev ships no CMake config).
+# Sets CHOLMOD_FOUND, CHOLMOD_INCLUDE_DIRS, CHOLMOD_LIBRARIES (absolute paths).
+find_path(CHOLMOD_INCLUDE_DIR cholmod.h PATH_SUFFIXES suitesparse)
+find_library(CHOLMOD_LIBRARY cholmod)
+find_library(SUITESPARSECONFIG_LIBRARY suitesparseconfig)
+find_library(METIS_LIBRARY metis)
+include(FindPackageHandleStandardArgs)
+find_package_handle_standard_args(CHOLMOD REQUIRED_VARS CHOLMOD_LIBRARY CHOLMOD_INCLUDE_DIR SUITESPARSECONFIG_LIBRARY)
+if(CHOLMOD_FOUND)
+  set(CHOLMOD_INCLUDE_DIRS ${CHOLMOD_INCLUDE_DIR})
+  set(CHOLMOD_LIBRARIES ${CHOLMOD_LIBRARY} ${SUITESPARSECONFIG_LIBRARY})
+  if(METIS_LIBRARY)
+    list(APPEND CHOLMOD_LIBRARIES ${METIS_LIBRARY})
+  endif()
+endif()
+mark_as_advanced(CHOLMOD_INCLUDE_DIR CHOLMOD_LIBRARY SUITESPARSECONFIG_LIBRARY METIS_LIBRARY)

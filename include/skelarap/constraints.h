@@ -1,0 +1,89 @@
+#pragma once
+/// \file constraints.h
+/// Constraint files: groups of vertices that are held (anchors) or moved (handles).
+///
+/// ```
+/// { "groups": [
+///   { "name": "base", "select": { "box": { "min": [-2,-2,-2], "max": [2,2,0] } } },
+///   { "name": "top",  "select": { "box": { "min": [-2,-2,8], "max": [2,2,10] } }, "translate": [5,0,-3] },
+///   { "name": "arm",  "select": { "vertices": [12, 13, 40] },
+///     "rotate": { "axis": [0,0,1], "degrees": 90, "center": [0,0,0] } },
+///   { "name": "tip",  "select": { "sphere": { "center": [0,0,9], "radius": 0.5 } }, "translate": [0,1,0] }
+/// ] }
+/// ```
+/// A selection may combine several selectors (box, sphere, vertices); their union is
+/// taken. Boxes and spheres are inclusive. A motion applies rotate (about its center,
+/// default the origin) and then translate: x' = R (x − c) + c + t. A group with no
+/// motion is an anchor.
+
+#include <skelarap/mesh.h>
+
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace skelarap {
+
+struct BoxSelector {
+  Eigen::Vector3d min, max;
+};
+struct SphereSelector {
+  Eigen::Vector3d center;
+  double radius = 0;
+};
+
+/// Which vertices a group takes: the union of all selectors given.
+struct Selection {
+  std::vector<BoxSelector> boxes;
+  std::vector<SphereSelector> spheres;
+  std::vector<int> vertices;
+};
+
+struct Rotation {
+  Eigen::Vector3d axis = Eigen::Vector3d::UnitZ();
+  double degrees = 0;
+  Eigen::Vector3d center = Eigen::Vector3d::Zero();
+};
+
+/// Rotate (optional) then translate.
+struct Motion {
+  std::optional<Rotation> rotate;
+  Eigen::Vector3d translate = Eigen::Vector3d::Zero();
+  /// Applies the motion to a point.
+  Eigen::Vector3d apply(const Eigen::Vector3d& x) const;
+};
+
+struct ConstraintGroup {
+  std::string name;
+  Selection select;
+  std::optional<Motion> motion;  ///< none: an anchor
+};
+
+struct ConstraintSet {
+  std::vector<ConstraintGroup> groups;
+};
+
+/// Parses the JSON text. Throws InvalidInput naming `what` and the group at fault.
+ConstraintSet parse_constraints(const std::string& json_text, const std::string& what = "constraints");
+/// Reads a constraints file (IoError if unreadable, InvalidInput if malformed).
+ConstraintSet read_constraints(const std::filesystem::path& path);
+/// Serializes back to the same JSON format (parse_constraints(to_json(c)) == c).
+std::string constraints_to_json(const ConstraintSet& constraints);
+
+/// Constrained vertices and their targets, sorted by vertex index.
+struct ResolvedConstraints {
+  std::vector<int> vertices;    ///< sorted, unique
+  Eigen::MatrixX3d targets;     ///< #vertices x 3
+  std::vector<int> group;       ///< group index per constrained vertex
+  std::vector<int> group_sizes; ///< vertices selected per group
+};
+
+/// Selects the vertices of every group on the rest positions `V` and computes their
+/// targets. Throws InvalidInput naming `what` and the group or vertex when a group
+/// selects no vertex, a vertex index is out of range, or a vertex is in two groups
+/// with different targets.
+ResolvedConstraints resolve_constraints(const ConstraintSet& constraints, const Eigen::MatrixX3d& V,
+                                        const std::string& what = "constraints");
+
+}  // namespace skelarap

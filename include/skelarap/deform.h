@@ -1,0 +1,35 @@
+#pragma once
+/// \file deform.h
+/// One-shot deformation: correlation (skeleton methods), set-up, solve and the error
+/// figures, in one call. The CLI, the demo and the bench use it; interactive callers
+/// keep a Deformer and call solve() per frame instead.
+
+#include <skelarap/constraints.h>
+#include <skelarap/deformer.h>
+#include <skelarap/metrics.h>
+#include <skelarap/skeleton.h>
+
+namespace skelarap {
+
+struct DeformResult {
+  Eigen::MatrixX3d U;                  ///< #V x 3 deformed positions
+  SolveReport solve;
+  DeformationErrors errors;
+  double setup_seconds = 0;            ///< correlation + weights + factorization
+  // Skeleton methods only:
+  SkeletonEdges skeleton;              ///< the correlation used
+  Eigen::MatrixX3d skeleton_positions; ///< #S x 3 deformed skeleton points
+  double skeleton_edge_error = 0;      ///< RMS relative length change of skeleton edges
+};
+
+/// Deforms `mesh` under `constraints`. `skeleton` is required for
+/// Method::SkeletonArap. Throws what the steps throw (InvalidInput, SolverError).
+DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, const DeformOptions& options,
+                    const SolveOptions& solve_options = {}, const Skeleton* skeleton = nullptr,
+                    const SkeletonOptions& skeleton_options = {});
+
+/// RMS over skeleton edges of the relative change of their length.
+double skeleton_edge_length_error(const SkeletonEdges& skeleton, const Eigen::MatrixX3d& rest_vertices,
+                                  const Eigen::MatrixX3d& vertices, const Eigen::MatrixX3d& skeleton_positions);
+
+}  // namespace skelarap

@@ -1,0 +1,127 @@
+#pragma once
+/// \file deformer.h
+/// The deformation engine: LSE, ARAP and skeleton-based ARAP on one set of unknowns.
+///
+/// Unknowns are the surface vertices followed by the skeleton points (if any). Every
+/// method works on one weighted edge graph over them (surface edges with cotangent or
+/// uniform weights, plus skeleton edges weighted λ·W). For node i with neighbours j:
+///
+///   energy    E = Σ_i Σ_j w_ij ‖(x_i − x_j) − R_i (p_i − p_j)‖²        (Sorkine & Alexa 2007)
+///   local     R_i = argmin over rotations, from the SVD of S_i = Σ_j w_ij e_ij e'_ijᵀ
+///   rhs       b_i = Σ_j w_ij/2 (R_i + R_j)(p_i − p_j)
+///   classical L x = b, constrained rows fixed (hard) or penalized (soft)
+///   least-sq. min ‖L x − b‖² + w²‖x_c − c‖²  (the paper's eq. (5) with rotated δ)
+///   LSE       the least-squares form with R = I, i.e. b = δ = L p   (paper eq. (1)-(2))
+///
+/// | paper                | code                                         |
+/// |----------------------|----------------------------------------------|
+/// | V, V'                | rest positions, `U` of solve()               |
+/// | V_s, V'_s            | SkeletonEdges::points, skeleton_positions()  |
+/// | L, L_s, δ, δ_s       | rows of the edge graph Laplacian, b with R=I |
+/// | w_ij, W_ij           | surface edge weights, λ · skeleton edge weights |
+///
+/// Skeleton coupling. The paper appends the skeleton rows L_s [V'; V'_s] = δ_s and
+/// keeps the surface rows unchanged ("one-way"). Each skeleton point then has one row
+/// and is the only unknown that row adds, so the rows are met exactly by V'_s and the
+/// surface is plain ARAP (the tests show it). "Two-way" (the default) makes skeleton
+/// edges true edges of the energy for both ends: a surface vertex's row and rotation
+/// include its skeleton edges, and that is what keeps cross sections.
+
+#include <skelarap/laplacian.h>
+#include <skelarap/mesh.h>
+#include <skelarap/skeleton.h>
+
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+namespace skelarap {
+
+enum class Method { Lse, Arap, SkeletonArap };
+enum class GlobalStep { Classical, LeastSquares };
+enum class Coupling { OneWay, TwoWay };
+
+std::string to_string(Method m);
+std::string to_string(GlobalStep g);
+std::string to_string(Coupling c);
+/// Parse "lse", "arap", "skeleton-arap" etc. Throws InvalidInput listing the choices.
+Method parse_method(const std::string& s);
+GlobalStep parse_global_step(const std::string& s);
+Coupling parse_coupling(const std::string& s);
+Weighting parse_weighting(const std::string& s);
+
+struct DeformOptions {
+  Method method = Method::Arap;
+  Weighting weighting = Weighting::Cotangent;
+  GlobalStep global_step = GlobalStep::Classical;
+  /// 0: hard constraints (constrained vertices land exactly on their targets).
+  /// w > 0: soft constraints with weight w, as in the paper's eq. (1).
+  double constraint_weight = 0;
+  Coupling coupling = Coupling::TwoWay;
+  /// λ, the factor on every skeleton edge weight.
+  double skeleton_weight = 1;
+};
+
+struct SolveOptions {
+  /// Local-global iterations (ignored by LSE).
+  int iterations = 10;
+  /// Stop early when the relative energy decrease falls below this (0: never).
+  double tolerance = 0;
+  /// Start from the given U (and the last skeleton positions) instead of the LSE solution.
+  bool warm_start = false;
+  /// Evaluate the energy of the final positions (one extra local step).
+  bool final_energy = true;
+  /// Called after every iteration with (iteration, energy before it); may be empty.
+  std::function<void(int, double)> progress;
+};
+
+struct SolveReport {
+  int iterations = 0;            ///< local-global iterations done
+  std::vector<double> energy;    ///< energy of the iterate before each iteration, then the final one
+  bool converged = false;        ///< stopped on the tolerance
+  double handle_error = 0;       ///< max distance of a constrained vertex from its target
+  double seconds = 0;            ///< wall time of solve()
+  double seconds_per_iteration = 0;
+};
+
+/// Precompute (constructor: weights, adjacency, skeleton edges), set constraints
+/// (factorization), then solve per frame (back-substitutions and local steps only).
+class Deformer {
+ public:
+  /// `skeleton` is required for Method::SkeletonArap and ignored otherwise.
+  /// Throws InvalidInput for an invalid mesh or options.
+  Deformer(const Mesh& rest, const DeformOptions& options = {}, const SkeletonEdges* skeleton = nullptr);
+  ~Deformer();
+  Deformer(Deformer&&) noexcept;
+  Deformer& operator=(Deformer&&) noexcept;
+
+  /// Sets the constrained vertices (sorted or not, unique) and factors the system.
+  /// Throws InvalidInput when an index is out of range or a connected component of
+  /// the mesh (with its skeleton edges) has no constrained vertex, naming it.
+  void set_constraints(const std::vector<int>& vertices);
+
+  /// Deforms: `targets` (#constrained x 3, in the order given to set_constraints)
+  /// and `U` (#V x 3): the start when warm_start, the result on return.
+  SolveReport solve(const Eigen::MatrixX3d& targets, Eigen::MatrixX3d& U, const SolveOptions& options = {});
+
+  /// Skeleton point positions after the last solve (#S x 3; empty without skeleton).
+  const Eigen::MatrixX3d& skeleton_positions() const;
+  /// ARAP energy of surface positions U (with the current skeleton positions),
+  /// minimized over the rotations.
+  double energy(const Eigen::MatrixX3d& U);
+
+  const DeformOptions& options() const;
+  int vertex_count() const;
+  int skeleton_point_count() const;
+  /// Seconds spent in set_constraints (ordering + factorization).
+  double factorization_seconds() const;
+  /// Name of the sparse solver backend.
+  static std::string solver_backend();
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace skelarap

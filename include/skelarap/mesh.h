@@ -1,0 +1,74 @@
+#pragma once
+/// \file mesh.h
+/// The triangle mesh type of the core and the topology and geometry queries the
+/// solvers and `skelarap info` need. Matrices follow libigl: V is #V x 3, F is #F x 3.
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>  // cross products, used with every mesh
+#include <array>
+#include <string>
+#include <vector>
+
+namespace skelarap {
+
+/// A triangle mesh: positions and triangles (indices into V, counter-clockwise seen from outside).
+struct Mesh {
+  Eigen::MatrixX3d V;  ///< #V x 3 vertex positions
+  Eigen::MatrixX3i F;  ///< #F x 3 triangle corner indices
+
+  int vertex_count() const { return static_cast<int>(V.rows()); }
+  int face_count() const { return static_cast<int>(F.rows()); }
+};
+
+/// An undirected edge (a < b).
+using Edge = std::array<int, 2>;
+
+/// Unique undirected edges of the triangles, sorted lexicographically.
+std::vector<Edge> unique_edges(const Eigen::MatrixX3i& F);
+
+/// Connected components of the graph of triangle edges. Unreferenced vertices
+/// form components of their own.
+struct Components {
+  std::vector<int> of_vertex;  ///< #V component id per vertex, 0..count-1
+  int count = 0;
+};
+Components connected_components(int vertex_count, const Eigen::MatrixX3i& F);
+/// Connected components of an explicit edge list over `node_count` nodes.
+Components connected_components(int node_count, const std::vector<Edge>& edges);
+
+/// Signed volume enclosed by the triangles (divergence theorem); positive for
+/// outward-facing triangles of a closed surface.
+double signed_volume(const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F);
+
+/// Gradient of signed_volume with respect to every vertex position (#V x 3).
+Eigen::MatrixX3d signed_volume_gradient(const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F);
+
+/// Diagonal of the axis-aligned bounding box (0 for an empty mesh).
+double bounding_box_diagonal(const Eigen::MatrixX3d& V);
+
+/// Topology and quality report of a mesh, as printed by `skelarap info`.
+struct MeshDiagnostics {
+  int vertices = 0, faces = 0, edges = 0;
+  Eigen::Vector3d bbox_min = Eigen::Vector3d::Zero(), bbox_max = Eigen::Vector3d::Zero();
+  int components = 0;
+  int boundary_edges = 0;
+  int boundary_loops = 0;
+  int non_manifold_edges = 0;      ///< edges with more than two incident triangles
+  int non_manifold_vertices = 0;   ///< vertices whose one-ring is not a single fan
+  int degenerate_faces = 0;        ///< zero-area triangles (relative to the bbox diagonal)
+  int duplicate_faces = 0;         ///< triangles with the same three corners as an earlier one
+  int unreferenced_vertices = 0;
+  int inconsistently_oriented_edges = 0;  ///< interior edges traversed twice in the same direction
+  bool closed = false;             ///< no boundary and no non-manifold edges
+  bool manifold = false;           ///< no non-manifold edges or vertices
+  double volume = 0;               ///< signed enclosed volume, meaningful only when closed
+  std::vector<std::string> problems;  ///< one line per problem, naming the elements
+};
+MeshDiagnostics diagnose_mesh(const Mesh& mesh);
+
+/// Checks that every coordinate is finite, every index in range, every face has
+/// three distinct corners. Throws InvalidInput naming the element at fault.
+/// `what` names the source (a file name) in the message.
+void validate_mesh(const Mesh& mesh, const std::string& what = "mesh");
+
+}  // namespace skelarap

@@ -1,0 +1,29 @@
+#pragma once
+/// \file metrics.h
+/// Error measures of a deformation, as reported by `deform --report` and the bench.
+
+#include <skelarap/mesh.h>
+
+#include <vector>
+
+namespace skelarap {
+
+/// |V' − V| / |V| with V the signed enclosed volume (0 when the rest volume is 0).
+double volume_error(double rest_volume, double volume);
+
+/// sqrt(mean over edges of ((l' − l) / l)²). Zero-length rest edges are skipped.
+double edge_length_error(const Eigen::MatrixX3d& rest, const Eigen::MatrixX3d& deformed, const std::vector<Edge>& edges);
+
+/// Max distance of a constrained vertex from its target.
+double max_target_error(const Eigen::MatrixX3d& deformed, const std::vector<int>& vertices, const Eigen::MatrixX3d& targets);
+
+/// The usual figures of one deformation of a mesh.
+struct DeformationErrors {
+  double volume_rest = 0, volume = 0, volume_error = 0;
+  double edge_error = 0;
+  double handle_error = 0;
+};
+DeformationErrors measure_deformation(const Mesh& rest, const Eigen::MatrixX3d& deformed,
+                                      const std::vector<int>& constrained, const Eigen::MatrixX3d& targets);
+
+}  // namespace skelarap

@@ -1,0 +1,37 @@
+#pragma once
+/// \file shapes.h
+/// Procedural closed meshes (outward orientation) used by the demo, the tests and
+/// the benchmark when no file is given.
+
+#include <skelarap/mesh.h>
+#include <skelarap/skeleton.h>
+
+namespace skelarap {
+
+/// Capsule along +z: a cylinder of `radius` from z = 0 to z = `length`, capped by
+/// hemispheres (z from -radius to length + radius). `segments` around, `rings`
+/// along the cylinder; the caps get segments/4 rings each.
+Mesh make_capsule(double radius = 1.0, double length = 8.0, int segments = 32, int rings = 64);
+
+/// Its skeleton: the axis segment from (0,0,0) to (0,0,length).
+Skeleton capsule_skeleton(double length = 8.0);
+
+/// UV sphere of `radius` centered at the origin.
+Mesh make_sphere(double radius = 1.0, int segments = 32, int rings = 16);
+
+/// Icosahedron subdivided `levels` times and projected on the sphere.
+Mesh make_icosphere(double radius = 1.0, int levels = 2);
+
+/// Axis-aligned box [min, max] with each face split into n x n quads (two triangles each).
+Mesh make_box(const Eigen::Vector3d& min, const Eigen::Vector3d& max, int n = 4);
+
+/// A flat open grid in the xy-plane, [0,1]^2, n x n quads.
+Mesh make_grid(int n = 10);
+
+/// A cactus-like branched shape: the smooth union of a trunk and two arm capsules,
+/// meshed as one closed manifold surface. `resolution` is the number of grid cells
+/// across the trunk's diameter. Its branched skeleton is cactus_skeleton().
+Mesh make_cactus(int resolution = 12);
+Skeleton cactus_skeleton();
+
+}  // namespace skelarap

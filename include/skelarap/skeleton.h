@@ -1,0 +1,128 @@
+#pragma once
+/// \file skeleton.h
+/// Skeletons (graphs of joints and bones), skeleton points sampled along bones, and
+/// their correlation with the surface: rays perpendicular to the bone from each
+/// skeleton point hit the surface; the nearest vertex to each hit is joined to the
+/// point by a skeleton edge, weighted by the cotangent rule in the cross-section fan.
+///
+/// This is the initialization step of "Skeleton and volume constraints" in
+/// skeleton-volume-arap (paper -> code: skeleton points = SkeletonEdges::points,
+/// skeleton edges = SkeletonEdges::edges, W_ij = SkeletonEdge::weight).
+
+#include <skelarap/mesh.h>
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace skelarap {
+
+/// A skeleton: joints and bones between them (a chain or a tree with branches).
+struct Skeleton {
+  Eigen::MatrixX3d joints;          ///< #J x 3
+  std::vector<Edge> bones;          ///< pairs of joint indices (not necessarily a < b)
+};
+
+/// Parses `{ "joints": [[x,y,z],...], "bones": [[i,j],...] }`. Throws InvalidInput
+/// naming `what` (the file) and the joint or bone at fault (bad JSON, index out of
+/// range, zero-length bone, non-finite coordinates, no bones).
+Skeleton parse_skeleton(const std::string& json_text, const std::string& what = "skeleton");
+/// Reads and parses a skeleton file. \throw IoError naming the path when it cannot
+/// be read; InvalidInput (naming the path) as parse_skeleton.
+Skeleton read_skeleton(const std::filesystem::path& path);
+
+/// Checks a skeleton built in code the way parse_skeleton checks a file: finite
+/// joints, at least one bone, bone indices in range, no bone joining a joint to
+/// itself, no zero-length bone (relative to the joints' extent), no duplicate bone
+/// ([i,j] and [j,i] are the same bone). \throw InvalidInput naming `what` and the
+/// joint or bone at fault.
+void validate_skeleton(const Skeleton& skeleton, const std::string& what = "skeleton");
+
+/// Options of the skeleton correlation.
+struct SkeletonOptions {
+  /// Spacing of skeleton points along a bone; <= 0 means the default,
+  /// the mean surface edge length.
+  double spacing = 0;
+  /// Rays per skeleton point, evenly spaced in the plane perpendicular to the bone (>= 3).
+  int rays = 16;
+  /// Fan cotangent weights are clamped to [min_weight, max_weight] (scale-free: cotangents).
+  /// The lower bound keeps every skeleton edge a (weak) spring, so the ARAP energy
+  /// stays a sum of non-negative terms; the upper bound stops one nearly degenerate
+  /// fan triangle from dominating the system.
+  double min_weight = 1e-3;
+  double max_weight = 10.0;
+  /// A point is dropped when more than this fraction of its raw fan weights lie
+  /// outside [min_weight, max_weight]: clamping a few weights is a local repair, but
+  /// a fan that is mostly out of range does not describe a cross section.
+  double max_clamped_fraction = 0.5;
+};
+
+/// One skeleton edge: a skeleton point joined to a surface vertex.
+struct SkeletonEdge {
+  int point = 0;        ///< index into SkeletonEdges::points
+  int vertex = 0;       ///< surface vertex index
+  double weight = 0;    ///< ½(cot α + cot β) in the cross-section fan, clamped
+  double raw_weight = 0;  ///< the same before clamping
+};
+
+/// Why skeleton points were dropped (see correlate_skeleton for the rules).
+struct SkeletonDrops {
+  int outside = 0;          ///< a ray missed, or entered the surface from outside
+  int near_joint = 0;       ///< the cross section reaches into another bone's territory
+  int few_vertices = 0;     ///< fewer than 3 distinct fan vertices
+  int not_star_shaped = 0;  ///< fan vertices not in angular order around the bone
+  int over_clamped = 0;     ///< more than max_clamped_fraction of the weights clamped
+  int total() const { return outside + near_joint + few_vertices + not_star_shaped + over_clamped; }
+};
+
+/// The result of the correlation: the extra unknowns and extra edges of skeleton-ARAP.
+struct SkeletonEdges {
+  Eigen::MatrixX3d points;          ///< #S x 3 rest positions of the kept skeleton points
+  std::vector<int> point_bone;      ///< #S bone index of each point
+  std::vector<SkeletonEdge> edges;  ///< grouped by point, in fan (angular) order per point
+  /// #S + 1 offsets: the edges of point s are edges[edge_begin[s] .. edge_begin[s+1]).
+  std::vector<int> edge_begin;
+  int dropped_points = 0;           ///< points dropped (== dropped_by_reason.total())
+  SkeletonDrops dropped_by_reason;
+  int clamped_weights = 0;          ///< kept edges whose raw weight was clamped
+  double spacing = 0;               ///< the spacing used along the bones
+  std::vector<std::string> warnings;
+};
+
+/// Samples skeleton points and correlates them with the surface.
+///
+/// Rules (all scale-free):
+/// - Spacing h = options.spacing, or the mean surface edge length. A bone of length
+///   L gets n = max(1, round(L / h)) candidate points at t = (k + ½) / n, k = 0..n-1:
+///   mid-intervals, so no point sits on a joint and free bone ends keep a margin h/2.
+/// - Rays: options.rays directions cos θ_k u + sin θ_k w, θ_k = 2πk/K, where (u, w)
+///   is a fixed orthonormal frame of the bone (u from the coordinate axis least
+///   aligned with the bone, w = d × u), so the fans run counter-clockwise about d.
+/// - Outside: a point is dropped if any ray misses, or (on a closed surface) its
+///   first hit enters the surface from outside instead of leaving it.
+/// - Joints: where bones share a joint J, each bone owns the half-space on its side
+///   of the bisector plane between it and every other bone at J (normal d_o − d_b,
+///   the directions leaving J). A point is dropped when a ray hit lies beyond such a
+///   plane: its cross section would fan into the other bone's cross sections. For a
+///   round cross section of radius r this drops the points within r·cot(γ/2) of the
+///   joint, γ the angle between the bones; a straight continuation (γ = π) drops none.
+/// - Fan: the corner of the hit triangle nearest to each hit, in ray order, without
+///   repeats (consecutive, wrap-around, or any vertex already in the fan). Fewer than
+///   3 distinct vertices: dropped.
+/// - Star shape: the fan vertices projected on the cross-section plane must turn
+///   strictly counter-clockwise about the point, by less than π per step and once in
+///   total (the triangles of the fan do not fold over); else dropped.
+/// - Weights: W_sj = ½(cot α + cot β), α at j_prev in (s, j_prev, j), β at j_next in
+///   (s, j, j_next); cot = dot / |cross| with |cross| floored. Clamped to
+///   [min_weight, max_weight]; a point with more than max_clamped_fraction of its
+///   weights clamped is dropped.
+/// One summary warning is added per kind of drop, per bone without any kept point,
+/// and per joint that lies outside a closed surface (ray parity).
+///
+/// \throw InvalidInput for an invalid mesh, skeleton or options, and when no
+/// skeleton point can be kept (e.g. the skeleton lies outside the mesh), naming the
+/// bones. \throw Error when Embree fails.
+SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton,
+                                 const SkeletonOptions& options = {});
+
+}  // namespace skelarap

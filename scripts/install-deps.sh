@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# Installs the Debian packages skelarap builds and tests with. Used by the README and by .ci/run.
+set -euo pipefail
+packages=(
+  build-essential cmake pkg-config
+  libeigen3-dev            # dense and sparse linear algebra
+  libsuitesparse-dev       # CHOLMOD sparse Cholesky
+  libmetis-dev             # fill-reducing ordering for CHOLMOD
+  libembree-dev            # ray casting for the skeleton correlation
+  nlohmann-json3-dev       # constraints, skeletons, reports
+  libcli11-dev             # command-line parsing
+  libgtest-dev             # tests
+  libbenchmark-dev         # not required; kept for micro-benchmarks
+)
+SUDO=""
+if [ "$(id -u)" != 0 ]; then SUDO=sudo; fi
+missing=()
+for p in "${packages[@]}"; do
+  dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  export DEBIAN_FRONTEND=noninteractive
+  $SUDO apt-get update -qq
+  $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
+fi
+echo "dependencies: ok"

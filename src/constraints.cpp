@@ -1,0 +1,186 @@
+#include <skelarap/constraints.h>
+#include <skelarap/errors.h>
+
+#include "detail/json_util.h"
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <map>
+#include <sstream>
+
+namespace skelarap {
+
+using nlohmann::json;
+using detail::JsonReader;
+
+Eigen::Vector3d Motion::apply(const Eigen::Vector3d& x) const {
+  Eigen::Vector3d y = x;
+  if (rotate) {
+    const double radians = rotate->degrees * M_PI / 180.0;
+    const Eigen::AngleAxisd R(radians, rotate->axis.normalized());
+    y = R * (x - rotate->center) + rotate->center;
+  }
+  return y + translate;
+}
+
+namespace {
+
+Selection parse_selection(const JsonReader& r) {
+  Selection s;
+  bool any = false;
+  for (const auto& [key, value] : r.value().items()) {
+    const JsonReader sub = r.at(key);
+    if (key == "box") {
+      s.boxes.push_back({sub.vec3("min"), sub.vec3("max")});
+      for (int k = 0; k < 3; ++k)
+        if (s.boxes.back().min[k] > s.boxes.back().max[k])
+          sub.fail("box min exceeds max on axis " + std::string(1, "xyz"[k]));
+    } else if (key == "sphere") {
+      SphereSelector sp{sub.vec3("center"), sub.number("radius")};
+      if (!(sp.radius >= 0)) sub.fail("sphere radius must be >= 0");
+      s.spheres.push_back(sp);
+    } else if (key == "vertices") {
+      if (!value.is_array()) sub.fail("must be an array of vertex indices");
+      for (size_t k = 0; k < value.size(); ++k) {
+        const auto& v = value[k];
+        if (!v.is_number_integer()) sub.fail("element " + std::to_string(k) + " is not an integer vertex index");
+        const auto index = v.get<long long>();
+        if (index < 0 || index > std::numeric_limits<int>::max())
+          sub.fail("vertex index " + std::to_string(index) + " out of range");
+        s.vertices.push_back(static_cast<int>(index));
+      }
+    } else {
+      sub.fail("unknown selector (expected box, sphere or vertices)");
+    }
+    any = true;
+  }
+  if (!any) r.fail("selects nothing (give box, sphere or vertices)");
+  return s;
+}
+
+}  // namespace
+
+ConstraintSet parse_constraints(const std::string& json_text, const std::string& what) {
+  const json root = detail::parse_json(json_text, what);
+  const JsonReader r(root, what);
+  if (!root.is_object() || !root.contains("groups")) r.fail("expected an object with a \"groups\" array");
+  const JsonReader groups = r.at("groups");
+  if (!groups.value().is_array()) groups.fail("must be an array");
+  ConstraintSet set;
+  for (size_t g = 0; g < groups.value().size(); ++g) {
+    const JsonReader gr = groups.at(g);
+    if (!gr.value().is_object()) gr.fail("must be an object");
+    ConstraintGroup group;
+    group.name = gr.value().contains("name") ? gr.string("name") : "group " + std::to_string(g);
+    const JsonReader named = gr.renamed("group \"" + group.name + "\"");
+    for (const auto& [key, value] : gr.value().items())
+      if (key != "name" && key != "select" && key != "translate" && key != "rotate")
+        named.fail("unknown key \"" + key + "\" (expected name, select, translate, rotate)");
+    if (!gr.value().contains("select")) named.fail("has no \"select\"");
+    group.select = parse_selection(named.at("select"));
+    if (gr.value().contains("translate") || gr.value().contains("rotate")) {
+      Motion m;
+      if (gr.value().contains("translate")) m.translate = named.vec3("translate");
+      if (gr.value().contains("rotate")) {
+        const JsonReader rot = named.at("rotate");
+        Rotation rotation;
+        rotation.axis = rot.vec3("axis");
+        rotation.degrees = rot.number("degrees");
+        if (rot.value().contains("center")) rotation.center = rot.vec3("center");
+        if (rotation.axis.norm() == 0) rot.fail("axis must not be zero");
+        m.rotate = rotation;
+      }
+      group.motion = m;
+    }
+    set.groups.push_back(std::move(group));
+  }
+  if (set.groups.empty()) r.fail("has no groups");
+  return set;
+}
+
+ConstraintSet read_constraints(const std::filesystem::path& path) {
+  return parse_constraints(detail::read_text_file(path), path.string());
+}
+
+std::string constraints_to_json(const ConstraintSet& constraints) {
+  auto vec = [](const Eigen::Vector3d& v) { return json::array({v.x(), v.y(), v.z()}); };
+  json groups = json::array();
+  for (const auto& g : constraints.groups) {
+    json select = json::object();
+    // A single selector of each kind round-trips directly; several boxes or spheres
+    // are written as vertex lists by the caller (the editor resolves them first).
+    if (!g.select.boxes.empty()) select["box"] = {{"min", vec(g.select.boxes[0].min)}, {"max", vec(g.select.boxes[0].max)}};
+    if (!g.select.spheres.empty())
+      select["sphere"] = {{"center", vec(g.select.spheres[0].center)}, {"radius", g.select.spheres[0].radius}};
+    if (!g.select.vertices.empty()) select["vertices"] = g.select.vertices;
+    json group = {{"name", g.name}, {"select", select}};
+    if (g.motion) {
+      if (g.motion->rotate)
+        group["rotate"] = {{"axis", vec(g.motion->rotate->axis)},
+                           {"degrees", g.motion->rotate->degrees},
+                           {"center", vec(g.motion->rotate->center)}};
+      group["translate"] = vec(g.motion->translate);
+    }
+    groups.push_back(group);
+  }
+  return json{{"groups", groups}}.dump(2) + "\n";
+}
+
+ResolvedConstraints resolve_constraints(const ConstraintSet& constraints, const Eigen::MatrixX3d& V,
+                                        const std::string& what) {
+  const int n = static_cast<int>(V.rows());
+  // Per vertex: the group that claimed it first and its target.
+  std::map<int, std::pair<int, Eigen::Vector3d>> claimed;
+  ResolvedConstraints out;
+  // Tolerance for "same target" when two groups select a vertex: relative to the mesh size.
+  const double tolerance = 1e-12 * std::max(1.0, bounding_box_diagonal(V));
+  for (size_t g = 0; g < constraints.groups.size(); ++g) {
+    const ConstraintGroup& group = constraints.groups[g];
+    std::vector<int> selected;
+    for (int v : group.select.vertices) {
+      if (v >= n) {
+        std::ostringstream s;
+        s << what << ": group \"" << group.name << "\" selects vertex " << v << ", but the mesh has " << n
+          << " vertices";
+        throw InvalidInput(s.str());
+      }
+      selected.push_back(v);
+    }
+    for (int v = 0; v < n; ++v) {
+      const Eigen::Vector3d p = V.row(v);
+      bool in = false;
+      for (const auto& b : group.select.boxes)
+        in = in || ((p.array() >= b.min.array()).all() && (p.array() <= b.max.array()).all());
+      for (const auto& sp : group.select.spheres) in = in || (p - sp.center).norm() <= sp.radius;
+      if (in) selected.push_back(v);
+    }
+    std::sort(selected.begin(), selected.end());
+    selected.erase(std::unique(selected.begin(), selected.end()), selected.end());
+    if (selected.empty())
+      throw InvalidInput(what + ": group \"" + group.name + "\" selects no vertex");
+    out.group_sizes.push_back(static_cast<int>(selected.size()));
+    for (int v : selected) {
+      const Eigen::Vector3d rest = V.row(v);
+      const Eigen::Vector3d target = group.motion ? group.motion->apply(rest) : rest;
+      auto [it, inserted] = claimed.try_emplace(v, static_cast<int>(g), target);
+      if (!inserted && (it->second.second - target).norm() > tolerance) {
+        std::ostringstream s;
+        s << what << ": vertex " << v << " is in group \"" << constraints.groups[it->second.first].name
+          << "\" and in group \"" << group.name << "\" with different targets";
+        throw InvalidInput(s.str());
+      }
+    }
+  }
+  out.targets.resize(static_cast<Eigen::Index>(claimed.size()), 3);
+  Eigen::Index k = 0;
+  for (const auto& [v, gt] : claimed) {
+    out.vertices.push_back(v);
+    out.group.push_back(gt.first);
+    out.targets.row(k++) = gt.second.transpose();
+  }
+  return out;
+}
+
+}  // namespace skelarap

@@ -1,0 +1,46 @@
+#include <skelarap/deform.h>
+#include <skelarap/errors.h>
+
+#include <chrono>
+#include <cmath>
+
+namespace skelarap {
+
+double skeleton_edge_length_error(const SkeletonEdges& skeleton, const Eigen::MatrixX3d& rest_vertices,
+                                  const Eigen::MatrixX3d& vertices, const Eigen::MatrixX3d& skeleton_positions) {
+  double sum = 0;
+  long count = 0;
+  for (const SkeletonEdge& e : skeleton.edges) {
+    const double l = (skeleton.points.row(e.point) - rest_vertices.row(e.vertex)).norm();
+    if (l <= 0) continue;
+    const double ld = (skeleton_positions.row(e.point) - vertices.row(e.vertex)).norm();
+    sum += (ld - l) * (ld - l) / (l * l);
+    ++count;
+  }
+  return count ? std::sqrt(sum / count) : 0;
+}
+
+DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, const DeformOptions& options,
+                    const SolveOptions& solve_options, const Skeleton* skeleton, const SkeletonOptions& skeleton_options) {
+  using Clock = std::chrono::steady_clock;
+  const auto start = Clock::now();
+  DeformResult result;
+  const bool with_skeleton = options.method == Method::SkeletonArap;
+  if (with_skeleton) {
+    if (!skeleton) throw InvalidInput("the skeleton-arap method needs a skeleton (-s SKELETON.json)");
+    result.skeleton = correlate_skeleton(mesh, *skeleton, skeleton_options);
+  }
+  Deformer deformer(mesh, options, with_skeleton ? &result.skeleton : nullptr);
+  deformer.set_constraints(constraints.vertices);
+  result.setup_seconds = std::chrono::duration<double>(Clock::now() - start).count();
+  result.solve = deformer.solve(constraints.targets, result.U, solve_options);
+  result.errors = measure_deformation(mesh, result.U, constraints.vertices, constraints.targets);
+  if (with_skeleton) {
+    result.skeleton_positions = deformer.skeleton_positions();
+    result.skeleton_edge_error =
+        skeleton_edge_length_error(result.skeleton, mesh.V, result.U, result.skeleton_positions);
+  }
+  return result;
+}
+
+}  // namespace skelarap

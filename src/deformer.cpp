@@ -1,0 +1,486 @@
+#include <skelarap/deformer.h>
+#include <skelarap/errors.h>
+
+#include "detail/rotation.h"
+#include "detail/sparse_cholesky.h"
+
+#include <Eigen/SparseCore>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <sstream>
+
+namespace skelarap {
+
+namespace {
+using Clock = std::chrono::steady_clock;
+double seconds_since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+template <class T>
+T parse_choice(const std::string& s, std::initializer_list<std::pair<const char*, T>> choices, const char* what) {
+  std::string list;
+  for (const auto& [name, value] : choices) {
+    if (s == name) return value;
+    list += std::string(list.empty() ? "" : ", ") + name;
+  }
+  throw InvalidInput(std::string("unknown ") + what + " \"" + s + "\" (expected one of: " + list + ")");
+}
+}  // namespace
+
+std::string to_string(Method m) {
+  switch (m) {
+    case Method::Lse: return "lse";
+    case Method::Arap: return "arap";
+    case Method::SkeletonArap: return "skeleton-arap";
+  }
+  return "?";
+}
+std::string to_string(GlobalStep g) { return g == GlobalStep::Classical ? "classical" : "least-squares"; }
+std::string to_string(Coupling c) { return c == Coupling::OneWay ? "one-way" : "two-way"; }
+Method parse_method(const std::string& s) {
+  return parse_choice<Method>(s, {{"lse", Method::Lse}, {"arap", Method::Arap}, {"skeleton-arap", Method::SkeletonArap}}, "method");
+}
+GlobalStep parse_global_step(const std::string& s) {
+  return parse_choice<GlobalStep>(s, {{"classical", GlobalStep::Classical}, {"least-squares", GlobalStep::LeastSquares}}, "global step");
+}
+Coupling parse_coupling(const std::string& s) {
+  return parse_choice<Coupling>(s, {{"one-way", Coupling::OneWay}, {"two-way", Coupling::TwoWay}}, "coupling");
+}
+Weighting parse_weighting(const std::string& s) {
+  return parse_choice<Weighting>(s, {{"cotangent", Weighting::Cotangent}, {"uniform", Weighting::Uniform}}, "weighting");
+}
+
+struct Deformer::Impl {
+  DeformOptions options;
+  int n = 0;  // surface vertices
+  int S = 0;  // skeleton points
+  int N = 0;  // all nodes: surface vertices, then skeleton points
+  int P = 0;  // primary nodes [0, P) go through the factorization; [P, N) are solved
+              // row by row afterwards (one-way skeleton points)
+  Eigen::MatrixX3d rest;  // N x 3
+
+  // Per-node adjacency (CSR): the edges that enter node i's rotation fit and row.
+  std::vector<int> offset;        // N + 1
+  std::vector<int> neighbour;     // nnz
+  std::vector<double> weight;     // nnz
+  Eigen::Matrix3Xd rest_edge;     // 3 x nnz, p_i − p_j
+  std::vector<double> degree;     // N, Σ_j w_ij
+  std::vector<Edge> primary_edges;  // for the component check
+
+  Eigen::SparseMatrix<double> M;  // P x P Laplacian of the primary rows
+
+  // Constraint set.
+  std::vector<int> constrained;         // as given
+  std::vector<int> free_nodes;          // primary nodes solved for
+  std::vector<int> slot;                // N: index in free_nodes, or -1
+  std::vector<int> isolated;            // primary nodes without edges: they keep their position
+  Eigen::SparseMatrix<double> M_FC;     // classical, hard: |F| x |C|
+  Eigen::SparseMatrix<double> B_Ft;     // least squares: |F| x P  (M restricted to free columns, transposed)
+  Eigen::SparseMatrix<double> M_PC;     // least squares, hard: P x |C|
+  detail::SparseCholesky classical, least_squares;
+  bool have_classical = false, have_least_squares = false;
+  double factor_seconds = 0;
+
+  // State and buffers (allocated in set_constraints, reused by every iteration).
+  Eigen::MatrixX3d X;                  // N x 3 current positions
+  bool have_state = false;
+  Eigen::MatrixX3d skeleton_result;    // S x 3 skeleton positions after the last solve
+  std::vector<Eigen::Matrix3d> R;      // N rotations
+  std::vector<double> node_energy;     // N
+  Eigen::MatrixX3d b;                  // N x 3 right-hand side per node
+  Eigen::MatrixX3d rhs_F, x_F, rhs_P;  // reduced system buffers
+  Eigen::MatrixX3d fixed_F, fixed_P;   // constant per solve: constrained columns times targets
+  Eigen::MatrixX3d soft_F;             // w² c on the free rows of constrained vertices
+
+  bool uses_skeleton() const { return S > 0; }
+  double soft_weight2() const { return options.constraint_weight * options.constraint_weight; }
+  bool hard() const { return options.constraint_weight <= 0; }
+
+  void build_graph(const Mesh& mesh, const SkeletonEdges* skeleton);
+  void check_components() const;
+  void factor();
+  void local_step(double* energy_out);
+  void assemble_rhs();
+  void global_step(bool least_squares);
+  void solve_dependent();
+  void fit_skeleton_points_to_surface();
+  void set_identity_rotations() { std::fill(R.begin(), R.end(), Eigen::Matrix3d::Identity()); }
+  double compute_energy();
+};
+
+void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton) {
+  const bool with_skeleton = options.method == Method::SkeletonArap;
+  n = mesh.vertex_count();
+  S = with_skeleton ? static_cast<int>(skeleton->points.rows()) : 0;
+  N = n + S;
+  const bool two_way = options.coupling == Coupling::TwoWay;
+  P = (with_skeleton && !two_way) ? n : N;
+  rest.resize(N, 3);
+  rest.topRows(n) = mesh.V;
+  if (S) rest.bottomRows(S) = skeleton->points;
+
+  struct Directed {
+    int i, j;
+    double w;
+  };
+  std::vector<Directed> directed;
+  for (const WeightedEdge& e : edge_weights(mesh, options.weighting)) {
+    directed.push_back({e.a, e.b, e.weight});
+    directed.push_back({e.b, e.a, e.weight});
+  }
+  if (with_skeleton) {
+    for (const SkeletonEdge& e : skeleton->edges) {
+      if (e.point < 0 || e.point >= S || e.vertex < 0 || e.vertex >= n || !(e.weight > 0) || !std::isfinite(e.weight))
+        throw InvalidInput("skeleton edge (point " + std::to_string(e.point) + ", vertex " + std::to_string(e.vertex) +
+                           ") is out of range or has a non-positive weight");
+      const int s = n + e.point;
+      const double w = options.skeleton_weight * e.weight;
+      directed.push_back({s, e.vertex, w});
+      if (two_way) directed.push_back({e.vertex, s, w});
+    }
+  }
+  std::sort(directed.begin(), directed.end(), [](const Directed& x, const Directed& y) { return x.i != y.i ? x.i < y.i : x.j < y.j; });
+  offset.assign(N + 1, 0);
+  for (const auto& d : directed) ++offset[d.i + 1];
+  for (int i = 0; i < N; ++i) offset[i + 1] += offset[i];
+  const size_t nnz = directed.size();
+  neighbour.resize(nnz);
+  weight.resize(nnz);
+  rest_edge.resize(3, static_cast<Eigen::Index>(nnz));
+  degree.assign(N, 0);
+  std::vector<Eigen::Triplet<double>> t;
+  for (size_t k = 0; k < nnz; ++k) {
+    const auto& d = directed[k];
+    neighbour[k] = d.j;
+    weight[k] = d.w;
+    rest_edge.col(static_cast<Eigen::Index>(k)) = (rest.row(d.i) - rest.row(d.j)).transpose();
+    degree[d.i] += d.w;
+    if (d.i < P) {
+      t.emplace_back(d.i, d.j, -d.w);
+      t.emplace_back(d.i, d.i, d.w);
+      if (d.i < d.j) primary_edges.push_back({d.i, d.j});
+    }
+  }
+  M.resize(P, P);
+  M.setFromTriplets(t.begin(), t.end());
+  R.assign(N, Eigen::Matrix3d::Identity());
+  node_energy.assign(N, 0);
+  b.setZero(N, 3);
+  X = rest;
+  skeleton_result = rest.bottomRows(S);
+}
+
+void Deformer::Impl::check_components() const {
+  const Components comp = connected_components(P, primary_edges);
+  std::vector<char> has_constraint(comp.count, 0);
+  for (int v : constrained) has_constraint[comp.of_vertex[v]] = 1;
+  std::vector<int> size(comp.count, 0), example(comp.count, -1);
+  for (int i = 0; i < P; ++i) {
+    ++size[comp.of_vertex[i]];
+    if (example[comp.of_vertex[i]] < 0) example[comp.of_vertex[i]] = i;
+  }
+  for (int c = 0; c < comp.count; ++c) {
+    if (has_constraint[c] || offset[example[c] + 1] == offset[example[c]]) continue;  // isolated nodes are kept as they are
+    std::ostringstream s;
+    s << "connected component " << c << " of the mesh (" << size[c] << " vertices, including vertex " << example[c]
+      << ") has no constrained vertex, so its position is undetermined; add an anchor or handle on it";
+    throw InvalidInput(s.str());
+  }
+}
+
+void Deformer::Impl::factor() {
+  const auto start = Clock::now();
+  const double w2 = soft_weight2();
+  // Index the free nodes: primary nodes with edges, minus the hard-constrained ones.
+  slot.assign(N, -1);
+  std::vector<int> con_slot(N, -1);
+  for (size_t k = 0; k < constrained.size(); ++k) con_slot[constrained[k]] = static_cast<int>(k);
+  free_nodes.clear();
+  isolated.clear();
+  for (int i = 0; i < P; ++i) {
+    if (offset[i + 1] == offset[i]) {
+      isolated.push_back(i);
+      continue;
+    }
+    if (hard() && con_slot[i] >= 0) continue;
+    slot[i] = static_cast<int>(free_nodes.size());
+    free_nodes.push_back(i);
+  }
+  const int nf = static_cast<int>(free_nodes.size());
+  const int nc = static_cast<int>(constrained.size());
+  // Split the columns of M into free (F) and constrained (C) parts.
+  std::vector<Eigen::Triplet<double>> tFF, tFC, tPF, tPC;
+  for (int col = 0; col < P; ++col)
+    for (Eigen::SparseMatrix<double>::InnerIterator it(M, col); it; ++it) {
+      const int row = static_cast<int>(it.row());
+      if (slot[col] >= 0) {
+        tPF.emplace_back(slot[col], row, it.value());  // transposed: |F| x P
+        if (slot[row] >= 0) tFF.emplace_back(slot[row], slot[col], it.value());
+      } else if (hard() && con_slot[col] >= 0) {
+        tPC.emplace_back(row, con_slot[col], it.value());
+        if (slot[row] >= 0) tFC.emplace_back(slot[row], con_slot[col], it.value());
+      }
+    }
+  M_FC.resize(nf, hard() ? nc : 0);
+  M_FC.setFromTriplets(tFC.begin(), tFC.end());
+  B_Ft.resize(nf, P);
+  B_Ft.setFromTriplets(tPF.begin(), tPF.end());
+  M_PC.resize(P, hard() ? nc : 0);
+  M_PC.setFromTriplets(tPC.begin(), tPC.end());
+
+  // Soft constraints add w² to the diagonal of the constrained rows.
+  Eigen::SparseMatrix<double> soft(nf, nf);
+  if (!hard()) {
+    std::vector<Eigen::Triplet<double>> ts;
+    for (int v : constrained)
+      if (slot[v] >= 0) ts.emplace_back(slot[v], slot[v], w2);
+    soft.setFromTriplets(ts.begin(), ts.end());
+  }
+  const bool is_lse = options.method == Method::Lse;
+  const bool need_classical = !is_lse && options.global_step == GlobalStep::Classical;
+  have_classical = have_least_squares = false;
+  if (nf > 0) {
+    if (need_classical) {
+      Eigen::SparseMatrix<double> A_FF(nf, nf);
+      A_FF.setFromTriplets(tFF.begin(), tFF.end());
+      A_FF += soft;
+      classical.factor(A_FF);
+      have_classical = true;
+    }
+    // The least-squares matrix serves the LSE method, the LSE initial guess of ARAP
+    // and the paper's least-squares global step.
+    Eigen::SparseMatrix<double> A_ls = Eigen::SparseMatrix<double>(B_Ft * B_Ft.transpose()) + soft;
+    least_squares.factor(A_ls);
+    have_least_squares = true;
+  }
+  rhs_F.setZero(nf, 3);
+  x_F.setZero(nf, 3);
+  rhs_P.setZero(P, 3);
+  fixed_F.setZero(nf, 3);
+  fixed_P.setZero(P, 3);
+  soft_F.setZero(nf, 3);
+  factor_seconds = seconds_since(start);
+}
+
+void Deformer::Impl::local_step(double* energy_out) {
+  // Rotation per node from its edge covariance, and the energy of the current X with
+  // those rotations (= min over rotations of E(X)).
+#pragma omp parallel for schedule(static)
+  for (int i = 0; i < N; ++i) {
+    Eigen::Matrix3d Si = Eigen::Matrix3d::Zero();
+    const Eigen::Vector3d xi = X.row(i);
+    for (int k = offset[i]; k < offset[i + 1]; ++k) {
+      const Eigen::Vector3d deformed = xi - X.row(neighbour[k]).transpose();
+      Si.noalias() += weight[k] * rest_edge.col(k) * deformed.transpose();
+    }
+    R[i] = offset[i + 1] > offset[i] ? detail::closest_rotation(Si) : Eigen::Matrix3d::Identity();
+    if (energy_out) {
+      double e = 0;
+      for (int k = offset[i]; k < offset[i + 1]; ++k) {
+        const Eigen::Vector3d deformed = xi - X.row(neighbour[k]).transpose();
+        e += weight[k] * (deformed - R[i] * rest_edge.col(k)).squaredNorm();
+      }
+      node_energy[i] = e;
+    }
+  }
+  if (energy_out) {
+    double sum = 0;
+    for (double e : node_energy) sum += e;
+    *energy_out = sum;
+  }
+}
+
+void Deformer::Impl::assemble_rhs() {
+#pragma omp parallel for schedule(static)
+  for (int i = 0; i < N; ++i) {
+    Eigen::Vector3d bi = Eigen::Vector3d::Zero();
+    for (int k = offset[i]; k < offset[i + 1]; ++k)
+      bi.noalias() += (0.5 * weight[k]) * ((R[i] + R[neighbour[k]]) * rest_edge.col(k));
+    b.row(i) = bi.transpose();
+  }
+}
+
+void Deformer::Impl::global_step(bool least_squares_form) {
+  const int nf = static_cast<int>(free_nodes.size());
+  if (nf > 0) {
+    if (least_squares_form) {
+      rhs_P.noalias() = b.topRows(P) - fixed_P;
+      rhs_F.noalias() = B_Ft * rhs_P;
+      rhs_F += soft_F;
+      least_squares.solve(rhs_F, x_F);
+    } else {
+      for (int k = 0; k < nf; ++k) rhs_F.row(k) = b.row(free_nodes[k]);
+      rhs_F -= fixed_F;
+      rhs_F += soft_F;
+      classical.solve(rhs_F, x_F);
+    }
+    for (int k = 0; k < nf; ++k) X.row(free_nodes[k]) = x_F.row(k);
+  }
+  solve_dependent();
+}
+
+void Deformer::Impl::solve_dependent() {
+  // One-way skeleton points: each row Σ_j w (x_s − x_j) = b_s has x_s as its only
+  // unknown once the surface is known.
+  for (int s = P; s < N; ++s) {
+    if (degree[s] <= 0) continue;
+    Eigen::Vector3d sum = b.row(s).transpose();
+    for (int k = offset[s]; k < offset[s + 1]; ++k) sum += weight[k] * X.row(neighbour[k]).transpose();
+    X.row(s) = (sum / degree[s]).transpose();
+  }
+}
+
+void Deformer::Impl::fit_skeleton_points_to_surface() {
+  // Rigid fit of each skeleton point's fan: x_s = c' + R (p_s − c).
+  for (int s = n; s < N; ++s) {
+    double wsum = 0;
+    Eigen::Vector3d c = Eigen::Vector3d::Zero(), cd = Eigen::Vector3d::Zero();
+    for (int k = offset[s]; k < offset[s + 1]; ++k) {
+      wsum += weight[k];
+      c += weight[k] * rest.row(neighbour[k]).transpose();
+      cd += weight[k] * X.row(neighbour[k]).transpose();
+    }
+    if (wsum <= 0) continue;
+    c /= wsum;
+    cd /= wsum;
+    Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+    for (int k = offset[s]; k < offset[s + 1]; ++k)
+      cov += weight[k] * (rest.row(neighbour[k]).transpose() - c) * (X.row(neighbour[k]).transpose() - cd).transpose();
+    X.row(s) = (cd + detail::closest_rotation(cov) * (rest.row(s).transpose() - c)).transpose();
+  }
+}
+
+double Deformer::Impl::compute_energy() {
+  double e = 0;
+  local_step(&e);
+  return e;
+}
+
+Deformer::Deformer(const Mesh& rest, const DeformOptions& options, const SkeletonEdges* skeleton)
+    : impl_(std::make_unique<Impl>()) {
+  validate_mesh(rest, "rest mesh");
+  if (options.method == Method::SkeletonArap && (!skeleton || skeleton->points.rows() == 0))
+    throw InvalidInput("the skeleton-arap method needs a skeleton with at least one skeleton point");
+  if (!(options.constraint_weight >= 0) || !std::isfinite(options.constraint_weight))
+    throw InvalidInput("the constraint weight must be a finite number >= 0 (0 means hard constraints)");
+  if (!(options.skeleton_weight > 0) || !std::isfinite(options.skeleton_weight))
+    throw InvalidInput("the skeleton weight must be a finite number > 0");
+  impl_->options = options;
+  impl_->build_graph(rest, skeleton);
+}
+
+Deformer::~Deformer() = default;
+Deformer::Deformer(Deformer&&) noexcept = default;
+Deformer& Deformer::operator=(Deformer&&) noexcept = default;
+
+void Deformer::set_constraints(const std::vector<int>& vertices) {
+  Impl& d = *impl_;
+  std::vector<int> sorted = vertices;
+  std::sort(sorted.begin(), sorted.end());
+  for (size_t k = 0; k < sorted.size(); ++k) {
+    if (sorted[k] < 0 || sorted[k] >= d.n)
+      throw InvalidInput("constrained vertex " + std::to_string(sorted[k]) + " is out of range [0, " + std::to_string(d.n) + ")");
+    if (k > 0 && sorted[k] == sorted[k - 1])
+      throw InvalidInput("vertex " + std::to_string(sorted[k]) + " is constrained twice");
+  }
+  if (vertices.empty()) throw InvalidInput("no constrained vertex: give at least one anchor or handle");
+  d.constrained = vertices;
+  d.check_components();
+  d.factor();
+  d.have_state = false;
+}
+
+SolveReport Deformer::solve(const Eigen::MatrixX3d& targets, Eigen::MatrixX3d& U, const SolveOptions& so) {
+  Impl& d = *impl_;
+  const auto start = Clock::now();
+  if (d.constrained.empty()) throw InvalidInput("solve() called before set_constraints()");
+  if (targets.rows() != static_cast<Eigen::Index>(d.constrained.size()))
+    throw InvalidInput("expected " + std::to_string(d.constrained.size()) + " target positions, got " + std::to_string(targets.rows()));
+  if (!targets.allFinite()) throw InvalidInput("a target position is not finite");
+  if (so.warm_start && (U.rows() != d.n || !U.allFinite()))
+    throw InvalidInput("the warm start must have one finite position per vertex");
+
+  // Terms that are constant during this solve: the constrained columns times the targets.
+  const double w2 = d.soft_weight2();
+  if (d.hard()) {
+    d.fixed_F.noalias() = d.M_FC * targets;
+    d.fixed_P.noalias() = d.M_PC * targets;
+  } else {
+    d.soft_F.setZero();
+    for (size_t k = 0; k < d.constrained.size(); ++k)
+      if (d.slot[d.constrained[k]] >= 0) d.soft_F.row(d.slot[d.constrained[k]]) = w2 * targets.row(static_cast<Eigen::Index>(k));
+  }
+  // Hard-constrained vertices, and constrained vertices without edges, sit on their targets.
+  auto place_constraints = [&] {
+    for (size_t k = 0; k < d.constrained.size(); ++k)
+      if (d.slot[d.constrained[k]] < 0) d.X.row(d.constrained[k]) = targets.row(static_cast<Eigen::Index>(k));
+  };
+
+  SolveReport report;
+  const bool is_lse = d.options.method == Method::Lse;
+  if (so.warm_start && !is_lse) {
+    d.X.topRows(d.n) = U;
+    place_constraints();
+    if (!d.have_state) d.fit_skeleton_points_to_surface();
+  } else {
+    // LSE: the least-squares system with R = I (b = δ = L p).
+    d.X = d.rest;
+    place_constraints();
+    d.set_identity_rotations();
+    d.assemble_rhs();
+    d.global_step(true);
+  }
+
+  const auto iterations_start = Clock::now();
+  const bool least_squares_form = d.options.global_step == GlobalStep::LeastSquares;
+  const int iterations = is_lse ? 0 : std::max(0, so.iterations);
+  for (int it = 0; it < iterations; ++it) {
+    double e = 0;
+    d.local_step(&e);
+    report.energy.push_back(e);
+    if (so.progress) so.progress(it, e);
+    if (so.tolerance > 0 && it > 0) {
+      const double previous = report.energy[it - 1];
+      if (previous <= 0 || std::abs(previous - e) <= so.tolerance * previous) {
+        report.converged = true;
+        break;
+      }
+    }
+    d.assemble_rhs();
+    d.global_step(least_squares_form);
+    ++report.iterations;
+  }
+  const double iteration_seconds = seconds_since(iterations_start);
+  if (!is_lse && so.final_energy && !report.converged) report.energy.push_back(d.compute_energy());
+
+  if (!d.X.allFinite()) throw SolverError("the solve produced non-finite positions");
+  U = d.X.topRows(d.n);
+  d.have_state = true;
+  for (size_t k = 0; k < d.constrained.size(); ++k)
+    report.handle_error = std::max(report.handle_error, (U.row(d.constrained[k]) - targets.row(static_cast<Eigen::Index>(k))).norm());
+  report.seconds = seconds_since(start);
+  report.seconds_per_iteration = report.iterations > 0 ? iteration_seconds / report.iterations : 0;
+  d.skeleton_result = d.X.bottomRows(d.S);
+  return report;
+}
+
+const Eigen::MatrixX3d& Deformer::skeleton_positions() const { return impl_->skeleton_result; }
+
+double Deformer::energy(const Eigen::MatrixX3d& U) {
+  Impl& d = *impl_;
+  const Eigen::MatrixX3d saved = d.X;
+  const std::vector<Eigen::Matrix3d> saved_R = d.R;
+  d.X.topRows(d.n) = U;
+  const double e = d.compute_energy();
+  d.X = saved;
+  d.R = saved_R;
+  return e;
+}
+
+const DeformOptions& Deformer::options() const { return impl_->options; }
+int Deformer::vertex_count() const { return impl_->n; }
+int Deformer::skeleton_point_count() const { return impl_->S; }
+double Deformer::factorization_seconds() const { return impl_->factor_seconds; }
+std::string Deformer::solver_backend() { return detail::SparseCholesky::backend(); }
+
+}  // namespace skelarap

@@ -1,0 +1,252 @@
+#include "detail/io_common.h"
+
+#include <skelarap/errors.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <charconv>
+#include <cmath>
+#include <fstream>
+#include <system_error>
+
+namespace skelarap::detail {
+
+std::string read_file_contents(const std::filesystem::path& path) {
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec))
+    throw IoError("cannot read " + path.string() + ": it is a folder");
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw IoError("cannot open " + path.string() + ": " + std::generic_category().message(errno));
+  std::string data;
+  in.seekg(0, std::ios::end);
+  const std::streamoff size = in.tellg();
+  if (size > 0) {
+    data.resize(static_cast<std::size_t>(size));
+    in.seekg(0, std::ios::beg);
+    in.read(data.data(), size);
+  }
+  if (!in) throw IoError("cannot read " + path.string());
+  return data;
+}
+
+std::string quoted(std::string_view token) {
+  constexpr std::size_t max_shown = 40;
+  std::string out = "'";
+  for (std::size_t i = 0; i < token.size() && i < max_shown; ++i) {
+    const unsigned char c = static_cast<unsigned char>(token[i]);
+    out += (c >= 0x20 && c < 0x7f) ? static_cast<char>(c) : '?';
+  }
+  if (token.size() > max_shown) out += "...";
+  return out + "'";
+}
+
+namespace {
+// from_chars takes no leading '+'; strip one, but not before another sign ("+-1").
+bool strip_plus(std::string_view& token) {
+  if (!token.empty() && token.front() == '+') {
+    token.remove_prefix(1);
+    if (!token.empty() && (token.front() == '+' || token.front() == '-')) return false;
+  }
+  return !token.empty();
+}
+
+template <class T>
+std::optional<T> parse_whole(std::string_view token) {
+  if (!strip_plus(token)) return std::nullopt;
+  T value{};
+  const auto [end, ec] = std::from_chars(token.data(), token.data() + token.size(), value);
+  if (ec != std::errc() || end != token.data() + token.size()) return std::nullopt;
+  return value;
+}
+}  // namespace
+
+std::optional<double> parse_double(std::string_view token) { return parse_whole<double>(token); }
+std::optional<long long> parse_integer(std::string_view token) { return parse_whole<long long>(token); }
+
+void append_number(std::string& out, double value) {
+  char buffer[32];
+  const auto result = std::to_chars(buffer, buffer + sizeof buffer, value);
+  out.append(buffer, result.ptr);
+}
+
+void append_number(std::string& out, long long value) {
+  char buffer[24];
+  const auto result = std::to_chars(buffer, buffer + sizeof buffer, value);
+  out.append(buffer, result.ptr);
+}
+
+// --- positions and messages ---------------------------------------------------------------
+
+void InputPosition::fail(const std::string& message) const { throw InvalidInput(where() + ": " + message); }
+
+void InputPosition::warn(MeshFile& file, const std::string& message) const {
+  file.warnings.push_back(where() + ": " + message);
+}
+
+TextReader::TextReader(std::string_view text, const std::filesystem::path& path, char comment)
+    : text_(text), path_(path.string()), comment_(comment) {}
+
+bool TextReader::next_line() {
+  if (next_ >= text_.size()) {
+    rest_ = {};
+    return false;
+  }
+  const std::size_t newline = text_.find('\n', next_);
+  const std::size_t end = newline == std::string_view::npos ? text_.size() : newline;
+  std::string_view line = text_.substr(next_, end - next_);
+  next_ = newline == std::string_view::npos ? text_.size() : newline + 1;
+  ++line_number_;
+  if (comment_ != '\0') {
+    const std::size_t comment = line.find(comment_);
+    if (comment != std::string_view::npos) line = line.substr(0, comment);
+  }
+  if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
+  rest_ = line;
+  return true;
+}
+
+bool TextReader::next_nonblank_line() {
+  while (next_line())
+    if (line_has_token()) return true;
+  return false;
+}
+
+namespace {
+bool is_blank(char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\v' || c == '\f'; }
+}  // namespace
+
+bool TextReader::line_has_token() {
+  std::size_t i = 0;
+  while (i < rest_.size() && is_blank(rest_[i])) ++i;
+  rest_.remove_prefix(i);
+  return !rest_.empty();
+}
+
+std::string_view TextReader::token() {
+  if (!line_has_token()) return {};
+  std::size_t end = 0;
+  while (end < rest_.size() && !is_blank(rest_[end])) ++end;
+  const std::string_view token = rest_.substr(0, end);
+  rest_.remove_prefix(end);
+  return token;
+}
+
+std::string_view TextReader::token_across_lines() {
+  while (!line_has_token())
+    if (!next_line()) return {};
+  return token();
+}
+
+double TextReader::read_double(std::string_view what) {
+  const std::string_view t = token();
+  if (t.empty()) fail("missing " + std::string(what));
+  const std::optional<double> value = parse_double(t);
+  if (!value) fail("malformed number " + quoted(t) + " for " + std::string(what));
+  return *value;
+}
+
+double TextReader::read_finite_double(std::string_view what) {
+  const double value = read_double(what);
+  if (!std::isfinite(value)) fail("non-finite " + std::string(what));
+  return value;
+}
+
+long long TextReader::read_integer(std::string_view what) {
+  const std::string_view t = token();
+  if (t.empty()) fail("missing " + std::string(what));
+  const std::optional<long long> value = parse_integer(t);
+  if (!value) fail("malformed integer " + quoted(t) + " for " + std::string(what));
+  return *value;
+}
+
+std::string TextReader::where() const { return path_ + ":" + std::to_string(line_number_); }
+
+BinaryReader::BinaryReader(std::string_view data, std::size_t offset, const std::filesystem::path& path,
+                           bool big_endian)
+    : data_(data), path_(path.string()), offset_(std::min(offset, data.size())),
+      swap_(big_endian != (std::endian::native == std::endian::big)) {}
+
+void BinaryReader::require(std::size_t bytes) const {
+  if (bytes > remaining())
+    fail("unexpected end of file (truncated): " + std::to_string(bytes) + " more bytes needed, " +
+         std::to_string(remaining()) + " left");
+}
+
+std::string BinaryReader::where() const {
+  std::string s = path_ + ": byte " + std::to_string(offset_);
+  if (element_ != nullptr) s += " (" + std::string(element_) + " " + std::to_string(element_index_) + ")";
+  return s;
+}
+
+// --- polygons -------------------------------------------------------------------------
+
+namespace {
+// Removes entry i of each non-null per-corner list.
+void erase_corner(std::size_t i, std::vector<int>& corners, std::vector<int>* texcoords,
+                  std::vector<int>* normals) {
+  corners.erase(corners.begin() + static_cast<std::ptrdiff_t>(i));
+  if (texcoords != nullptr) texcoords->erase(texcoords->begin() + static_cast<std::ptrdiff_t>(i));
+  if (normals != nullptr) normals->erase(normals->begin() + static_cast<std::ptrdiff_t>(i));
+}
+}  // namespace
+
+void add_polygon(MeshFile& file, std::vector<int>& corners, std::vector<int>* texcoords,
+                 std::vector<int>* normals, const InputPosition& where) {
+  if (corners.size() < 3)
+    where.fail("face has " + std::to_string(corners.size()) + " vertices, at least 3 are needed");
+  const std::size_t original_size = corners.size();
+  for (std::size_t i = 0; i < corners.size() && corners.size() > 1;) {
+    const std::size_t next = (i + 1) % corners.size();
+    if (corners[i] == corners[next])
+      erase_corner(next == 0 ? i : next, corners, texcoords, normals);  // keep the first corner
+    else
+      ++i;
+  }
+  if (corners.size() < 3) where.fail("face has fewer than 3 distinct vertices");
+  if (corners.size() > 3) {  // a triangle is simple once consecutive repeats are gone
+    std::vector<int> sorted = corners;
+    std::sort(sorted.begin(), sorted.end());
+    if (std::adjacent_find(sorted.begin(), sorted.end()) != sorted.end())
+      where.fail("face uses a vertex twice (not a simple polygon)");
+  }
+  if (corners.size() != original_size)
+    where.warn(file, "face repeats consecutive vertices; collapsed from " + std::to_string(original_size) +
+                         " to " + std::to_string(corners.size()) + " corners");
+  file.polygons.push_back(corners);
+  if (texcoords != nullptr) file.polygon_texcoords.push_back(*texcoords);
+  if (normals != nullptr) file.polygon_normals.push_back(*normals);
+}
+
+MeshFile finish_mesh(MeshFile file, const std::vector<double>& xyz, const std::filesystem::path& path) {
+  const std::size_t vertex_count = xyz.size() / 3;
+  if (vertex_count == 0) throw InvalidInput(path.string() + ": the mesh has no vertices");
+  if (file.polygons.empty()) throw InvalidInput(path.string() + ": the mesh has no faces");
+  file.mesh.V.resize(static_cast<Eigen::Index>(vertex_count), 3);
+  for (std::size_t v = 0; v < vertex_count; ++v)
+    for (int k = 0; k < 3; ++k) file.mesh.V(static_cast<Eigen::Index>(v), k) = xyz[3 * v + k];
+
+  std::size_t triangle_count = 0;
+  for (const auto& polygon : file.polygons) triangle_count += polygon.size() - 2;
+  file.mesh.F.resize(static_cast<Eigen::Index>(triangle_count), 3);
+  file.triangle_polygon.resize(triangle_count);
+  Eigen::Index t = 0;
+  for (std::size_t p = 0; p < file.polygons.size(); ++p) {
+    const auto& polygon = file.polygons[p];
+    for (std::size_t k = 1; k + 1 < polygon.size(); ++k, ++t) {  // fan from the first corner
+      file.mesh.F.row(t) << polygon[0], polygon[k], polygon[k + 1];
+      file.triangle_polygon[static_cast<std::size_t>(t)] = static_cast<int>(p);
+    }
+  }
+  file.source = path;
+  validate_mesh(file.mesh, path.string());
+  return file;
+}
+
+Polygons triangles_as_polygons(const Eigen::MatrixX3i& F) {
+  Polygons faces(static_cast<std::size_t>(F.rows()));
+  for (Eigen::Index f = 0; f < F.rows(); ++f)
+    faces[static_cast<std::size_t>(f)] = {F(f, 0), F(f, 1), F(f, 2)};
+  return faces;
+}
+
+}  // namespace skelarap::detail

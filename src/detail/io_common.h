@@ -1,0 +1,185 @@
+#pragma once
+/// \file io_common.h
+/// Building blocks shared by the mesh readers and writers (src/io*.cpp): the file
+/// is read into memory once, then parsed by a line/token reader or a bounds-checked
+/// binary reader. Both report errors as InvalidInput prefixed with their position,
+/// "<file>:<line>: ..." or "<file>: byte <offset> (<element> <index>): ...", so
+/// every reader names the file and the place at fault the same way.
+
+#include <skelarap/io.h>
+
+#include <algorithm>
+#include <bit>
+#include <cstddef>
+#include <cstdint>
+#include <cstring>
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <type_traits>
+#include <vector>
+
+namespace skelarap::detail {
+
+/// The whole file. Throws IoError naming the path when it is missing or unreadable.
+std::string read_file_contents(const std::filesystem::path& path);
+
+/// `token` for an error message: in quotes, shortened, non-printable bytes as '?'
+/// (the input may be arbitrary bytes).
+std::string quoted(std::string_view token);
+
+/// A whole token as a number (std::from_chars; a leading '+' is accepted). nullopt when
+/// the token is not a number or is out of range. "nan"/"inf" parse: callers check finiteness.
+std::optional<double> parse_double(std::string_view token);
+std::optional<long long> parse_integer(std::string_view token);
+
+/// Appends the shortest decimal text that reads back to exactly `value`.
+void append_number(std::string& out, double value);
+void append_number(std::string& out, long long value);
+inline void append_number(std::string& out, int value) { append_number(out, static_cast<long long>(value)); }
+
+/// Something that can say where in the input the parser is, to prefix messages.
+class InputPosition {
+ public:
+  virtual ~InputPosition() = default;
+  /// "<file>:<line>" or "<file>: byte <offset> (<element> <index>)".
+  virtual std::string where() const = 0;
+  [[noreturn]] void fail(const std::string& message) const;
+  /// Adds "<where>: message" to `file.warnings`.
+  void warn(MeshFile& file, const std::string& message) const;
+};
+
+/// Reads text line by line, and tokens (separated by blanks) within a line. Lines end
+/// at '\n'; a trailing '\r' is dropped, and so is everything from `comment` on.
+class TextReader : public InputPosition {
+ public:
+  TextReader(std::string_view text, const std::filesystem::path& path, char comment = '\0');
+
+  /// Moves to the next line. False at the end of the text.
+  bool next_line();
+  /// Moves to the next line that has a token. False at the end of the text.
+  bool next_nonblank_line();
+  /// Next token of the current line; empty at the end of the line.
+  std::string_view token();
+  /// Next token, moving on to the following lines as needed; empty at the end of the text.
+  std::string_view token_across_lines();
+  /// Whether the current line has another token (does not consume it).
+  bool line_has_token();
+  /// The unread rest of the current line.
+  std::string_view rest_of_line() const { return rest_; }
+
+  /// Next token of the line as a number; fails naming `what` when missing or malformed.
+  double read_double(std::string_view what);
+  /// Same, but a finite number (coordinates).
+  double read_finite_double(std::string_view what);
+  long long read_integer(std::string_view what);
+
+  std::size_t line_number() const { return line_number_; }
+  /// Byte offset where the next line starts (where binary data follows a text header).
+  std::size_t next_line_offset() const { return next_; }
+  bool at_end() const { return next_ >= text_.size(); }
+  std::size_t size() const { return text_.size(); }
+
+  std::string where() const override;
+
+ private:
+  std::string_view text_;
+  std::string path_;
+  char comment_;
+  std::size_t next_ = 0;  // start of the next line
+  std::size_t line_number_ = 0;
+  std::string_view rest_;  // unread part of the current line
+};
+
+/// Reads fixed-size values from binary data, failing (not reading past the end) with
+/// the byte offset and the current element when the data is truncated.
+class BinaryReader : public InputPosition {
+ public:
+  BinaryReader(std::string_view data, std::size_t offset, const std::filesystem::path& path,
+               bool big_endian);
+
+  std::size_t offset() const { return offset_; }
+  std::size_t remaining() const { return data_.size() - offset_; }
+
+  /// Names the element being read in messages, e.g. ("face", 12).
+  void set_element(const char* name, std::size_t index) {
+    element_ = name;
+    element_index_ = index;
+  }
+
+  template <class T>
+  T read() {
+    static_assert(std::is_arithmetic_v<T>);
+    require(sizeof(T));
+    unsigned char bytes[sizeof(T)];
+    std::memcpy(bytes, data_.data() + offset_, sizeof(T));
+    if (swap_)
+      for (std::size_t i = 0; i < sizeof(T) / 2; ++i) std::swap(bytes[i], bytes[sizeof(T) - 1 - i]);
+    offset_ += sizeof(T);
+    T value;
+    std::memcpy(&value, bytes, sizeof(T));
+    return value;
+  }
+  void skip(std::size_t bytes) {
+    require(bytes);
+    offset_ += bytes;
+  }
+  /// Fails unless `bytes` more bytes are available.
+  void require(std::size_t bytes) const;
+
+  std::string where() const override;
+
+ private:
+  std::string_view data_;
+  std::string path_;
+  std::size_t offset_;
+  bool swap_;
+  const char* element_ = nullptr;
+  std::size_t element_index_ = 0;
+};
+
+/// Reserve for a count read from a header, capped by what the file could hold so that a
+/// corrupt header cannot trigger a huge allocation; the parse then fails normally.
+template <class T>
+void reserve_capped(std::vector<T>& v, std::size_t declared, std::size_t max_possible) {
+  v.reserve(std::min(declared, max_possible));
+}
+
+/// The repeated-vertex rule of all indexed formats (OBJ, OFF, PLY): repeated
+/// consecutive corners (cyclically, e.g. `f 1 2 2 3`) are collapsed with a warning;
+/// the face is an error if fewer than 3 distinct corners remain or a vertex still
+/// occurs twice (e.g. `f 1 2 1 3`, not a simple polygon). Collapsing the per-corner
+/// attribute lists (`texcoords`, `normals`, may be null) follows the corners.
+/// Valid faces are appended to `file.polygons` (and the attribute lists, when given, to
+/// `file.polygon_texcoords` / `polygon_normals`); `where` names the face in messages.
+void add_polygon(MeshFile& file, std::vector<int>& corners, std::vector<int>* texcoords,
+                 std::vector<int>* normals, const InputPosition& where);
+
+/// Completes a parsed file: stores the positions (x y z per vertex), fails for an empty
+/// mesh, fan-triangulates the polygons (filling mesh.F and triangle_polygon), and runs
+/// validate_mesh as a last safety net.
+MeshFile finish_mesh(MeshFile file, const std::vector<double>& xyz, const std::filesystem::path& path);
+
+using Polygons = std::vector<std::vector<int>>;
+
+/// Each triangle as a polygon (to write a MeshFile or Mesh that has no polygon list).
+Polygons triangles_as_polygons(const Eigen::MatrixX3i& F);
+
+// --- the formats (src/io_obj.cpp, io_off.cpp, io_ply.cpp, io_stl.cpp) --------------------
+// Readers parse the whole file contents; writers return the file contents, which the
+// caller writes atomically. Writers get checked input (indices in range, V finite).
+
+MeshFile read_obj(std::string_view data, const std::filesystem::path& path);
+MeshFile read_off(std::string_view data, const std::filesystem::path& path);
+MeshFile read_ply(std::string_view data, const std::filesystem::path& path);
+MeshFile read_stl(std::string_view data, const std::filesystem::path& path);
+
+/// OBJ keeps `file`'s texture coordinates, normals and verbatim lines; the faces are
+/// `polygons`.
+std::string format_obj(const MeshFile& file, const Polygons& polygons, const Eigen::MatrixX3d& V);
+std::string format_off(const Polygons& polygons, const Eigen::MatrixX3d& V);
+std::string format_ply(const Polygons& polygons, const Eigen::MatrixX3d& V);
+std::string format_stl(const Polygons& polygons, const Eigen::MatrixX3d& V);
+
+}  // namespace skelarap::detail

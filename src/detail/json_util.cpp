@@ -1,0 +1,71 @@
+#include "detail/json_util.h"
+
+#include <cmath>
+#include <fstream>
+#include <sstream>
+
+namespace skelarap::detail {
+
+std::string read_text_file(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw IoError(path.string() + ": cannot open file for reading");
+  std::ostringstream s;
+  s << in.rdbuf();
+  if (in.bad()) throw IoError(path.string() + ": read error");
+  return s.str();
+}
+
+nlohmann::json parse_json(const std::string& text, const std::string& what) {
+  try {
+    return nlohmann::json::parse(text);
+  } catch (const nlohmann::json::parse_error& e) {
+    throw InvalidInput(what + ": not valid JSON: " + e.what());
+  }
+}
+
+JsonReader JsonReader::at(const std::string& key) const {
+  if (!value_->is_object()) fail("expected an object");
+  auto it = value_->find(key);
+  const std::string child = path_.empty() ? key : path_ + "." + key;
+  if (it == value_->end()) JsonReader(*value_, what_, path_).fail("missing \"" + key + "\"");
+  return JsonReader(*it, what_, child);
+}
+
+JsonReader JsonReader::at(size_t index) const {
+  if (!value_->is_array() || index >= value_->size()) fail("expected an array of at least " + std::to_string(index + 1) + " elements");
+  return JsonReader((*value_)[index], what_, path_ + "[" + std::to_string(index) + "]");
+}
+
+double JsonReader::number(const std::string& key) const {
+  const JsonReader v = at(key);
+  if (!v.value().is_number()) v.fail("expected a number");
+  const double x = v.value().get<double>();
+  if (!std::isfinite(x)) v.fail("expected a finite number");
+  return x;
+}
+
+std::string JsonReader::string(const std::string& key) const {
+  const JsonReader v = at(key);
+  if (!v.value().is_string()) v.fail("expected a string");
+  return v.value().get<std::string>();
+}
+
+Eigen::Vector3d JsonReader::vec3(const std::string& key) const { return at(key).as_vec3(); }
+
+Eigen::Vector3d JsonReader::as_vec3() const {
+  if (!value_->is_array() || value_->size() != 3) fail("expected [x, y, z]");
+  Eigen::Vector3d v;
+  for (int k = 0; k < 3; ++k) {
+    const auto& e = (*value_)[k];
+    if (!e.is_number()) fail("expected [x, y, z] of numbers");
+    v[k] = e.get<double>();
+    if (!std::isfinite(v[k])) fail("expected finite numbers");
+  }
+  return v;
+}
+
+void JsonReader::fail(const std::string& message) const {
+  throw InvalidInput(what_ + ": " + (path_.empty() ? "" : path_ + ": ") + message);
+}
+
+}  // namespace skelarap::detail

@@ -1,0 +1,46 @@
+#pragma once
+// Small helpers for reading JSON input files with error messages that name the file
+// and the path to the offending value (e.g. `c.json: groups[1].select.box.min: ...`).
+
+#include <skelarap/errors.h>
+
+#include <Eigen/Core>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <string>
+
+namespace skelarap::detail {
+
+/// Reads a whole file. Throws IoError naming the path.
+std::string read_text_file(const std::filesystem::path& path);
+
+/// Parses JSON; a syntax error becomes InvalidInput naming `what` and the byte offset.
+nlohmann::json parse_json(const std::string& text, const std::string& what);
+
+/// A JSON value with the file name and the path that leads to it, for messages.
+class JsonReader {
+ public:
+  JsonReader(const nlohmann::json& value, std::string what, std::string path = "")
+      : value_(&value), what_(std::move(what)), path_(std::move(path)) {}
+
+  const nlohmann::json& value() const { return *value_; }
+  /// The member `key` (InvalidInput if missing or this is not an object).
+  JsonReader at(const std::string& key) const;
+  /// The element `index` of an array.
+  JsonReader at(size_t index) const;
+  /// Same value, with `label` in place of the path in messages.
+  JsonReader renamed(const std::string& label) const { return JsonReader(*value_, what_, label); }
+
+  double number(const std::string& key) const;          ///< a finite number member
+  std::string string(const std::string& key) const;     ///< a string member
+  Eigen::Vector3d vec3(const std::string& key) const;   ///< a member [x, y, z] of finite numbers
+  Eigen::Vector3d as_vec3() const;                      ///< this value as [x, y, z]
+
+  [[noreturn]] void fail(const std::string& message) const;
+
+ private:
+  const nlohmann::json* value_;
+  std::string what_, path_;
+};
+
+}  // namespace skelarap::detail

@@ -1,0 +1,48 @@
+#pragma once
+/// \file ray_caster.h
+/// First-hit ray queries against a triangle mesh, backed by one Embree scene.
+
+#include <skelarap/mesh.h>
+
+#include <Eigen/Core>
+
+// Opaque Embree handles, so that users of this header need not include rtcore.h.
+struct RTCDeviceTy;
+struct RTCSceneTy;
+
+namespace skelarap::detail {
+
+/// The first intersection of a ray with the surface.
+struct RayHit {
+  bool hit = false;
+  int face = -1;                                  ///< hit triangle (row of F)
+  double distance = 0;                            ///< along the (unit) ray direction
+  Eigen::Vector3d point = Eigen::Vector3d::Zero(); ///< origin + distance * direction
+};
+
+/// An Embree scene over one mesh. Building it is the expensive part; queries are
+/// const and thread safe (Embree allows concurrent rtcIntersect1 on a committed scene).
+/// Embree works in single precision: hits are accurate to ~1e-7 of the mesh size.
+class RayCaster {
+ public:
+  /// Builds the scene (high build quality, robust mode so that rays through shared
+  /// edges and vertices cannot slip between triangles). Throws Error when Embree fails.
+  explicit RayCaster(const Mesh& mesh);
+  ~RayCaster();
+  RayCaster(const RayCaster&) = delete;
+  RayCaster& operator=(const RayCaster&) = delete;
+
+  /// First hit at distance > `near` along the ray origin + s * direction (direction unit).
+  RayHit first_hit(const Eigen::Vector3d& origin, const Eigen::Vector3d& direction,
+                   double near = 0) const;
+
+  /// Number of surface crossings along the whole ray (for inside/outside parity tests).
+  int crossings(const Eigen::Vector3d& origin, const Eigen::Vector3d& direction) const;
+
+ private:
+  RTCDeviceTy* device_ = nullptr;
+  RTCSceneTy* scene_ = nullptr;
+  double step_ = 0;  ///< distance skipped past a hit when counting crossings
+};
+
+}  // namespace skelarap::detail

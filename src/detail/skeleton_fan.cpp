@@ -1,0 +1,67 @@
+#include "detail/skeleton_fan.h"
+
+#include <Eigen/Geometry>
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+
+namespace skelarap::detail {
+namespace {
+
+// Cotangent of the angle between a and b. The cross product is floored relative to
+// |a||b| so that a degenerate (flat) triangle gives a large finite value, which the
+// caller's clamp then bounds, instead of an infinity or a NaN.
+double cotangent(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+  const double floor = 1e-12 * a.norm() * b.norm();
+  return a.dot(b) / std::max(a.cross(b).norm(), std::max(floor, 1e-300));
+}
+
+}  // namespace
+
+std::vector<int> distinct_fan(const std::vector<int>& ray_vertices) {
+  std::vector<int> fan;
+  for (int v : ray_vertices)
+    if (std::find(fan.begin(), fan.end(), v) == fan.end()) fan.push_back(v);
+  return fan;
+}
+
+bool fan_is_star_shaped(const Eigen::Vector3d& center, const Eigen::Vector3d& axis,
+                        const std::vector<Eigen::Vector3d>& fan) {
+  const size_t m = fan.size();
+  if (m < 3) return false;
+  std::vector<Eigen::Vector3d> radial(m);
+  for (size_t i = 0; i < m; ++i) {
+    const Eigen::Vector3d r = fan[i] - center;
+    radial[i] = r - r.dot(axis) * axis;
+    if (radial[i].norm() <= 1e-12 * r.norm()) return false;  // on the axis: no angle
+  }
+  double total = 0;
+  for (size_t i = 0; i < m; ++i) {
+    const Eigen::Vector3d& a = radial[i];
+    const Eigen::Vector3d& b = radial[(i + 1) % m];
+    // Signed turn from a to b about the axis, in (-π, π].
+    const double turn = std::atan2(a.cross(b).dot(axis), a.dot(b));
+    if (!(turn > 0 && turn < std::numbers::pi)) return false;
+    total += turn;
+  }
+  // Every turn is in (0, π), so the total is a positive multiple of 2π; one turn only.
+  return std::abs(total - 2 * std::numbers::pi) < 1e-6;
+}
+
+std::vector<double> fan_cotangent_weights(const Eigen::Vector3d& center,
+                                          const std::vector<Eigen::Vector3d>& fan) {
+  const size_t m = fan.size();
+  std::vector<double> w(m);
+  for (size_t i = 0; i < m; ++i) {
+    const Eigen::Vector3d& j = fan[i];
+    const Eigen::Vector3d& prev = fan[(i + m - 1) % m];
+    const Eigen::Vector3d& next = fan[(i + 1) % m];
+    const double cot_alpha = cotangent(center - prev, j - prev);
+    const double cot_beta = cotangent(center - next, j - next);
+    w[i] = 0.5 * (cot_alpha + cot_beta);
+  }
+  return w;
+}
+
+}  // namespace skelarap::detail

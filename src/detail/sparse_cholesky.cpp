@@ -1,0 +1,126 @@
+#include "detail/sparse_cholesky.h"
+
+#include <skelarap/errors.h>
+
+#include <cstring>
+
+#ifdef SKELARAP_HAVE_CHOLMOD
+#include <cholmod.h>
+#else
+#include <Eigen/SparseCholesky>
+#endif
+
+namespace skelarap::detail {
+
+#ifdef SKELARAP_HAVE_CHOLMOD
+
+struct SparseCholesky::Impl {
+  cholmod_common common{};
+  cholmod_factor* factor = nullptr;
+  // Workspaces of cholmod_solve2, kept across solves so that solving allocates nothing.
+  cholmod_dense* X = nullptr;
+  cholmod_dense* Y = nullptr;
+  cholmod_dense* E = nullptr;
+  long n = 0;
+
+  Impl() {
+    cholmod_start(&common);
+    common.supernodal = CHOLMOD_SIMPLICIAL;
+    common.final_ll = 1;
+    common.nmethods = 1;
+    common.method[0].ordering = CHOLMOD_METIS;
+    common.postorder = 1;
+    common.print = 0;
+    common.error_handler = nullptr;
+  }
+  ~Impl() {
+    release();
+    cholmod_finish(&common);
+  }
+  void release() {
+    if (factor) cholmod_free_factor(&factor, &common);
+    if (X) cholmod_free_dense(&X, &common);
+    if (Y) cholmod_free_dense(&Y, &common);
+    if (E) cholmod_free_dense(&E, &common);
+  }
+};
+
+SparseCholesky::SparseCholesky() : impl_(std::make_unique<Impl>()) {}
+SparseCholesky::~SparseCholesky() = default;
+
+std::string SparseCholesky::backend() { return "cholmod-simplicial-metis"; }
+
+void SparseCholesky::factor(const Eigen::SparseMatrix<double>& A_in) {
+  impl_->release();
+  Eigen::SparseMatrix<double> A = A_in;  // compressed column storage with int indices
+  A.makeCompressed();
+  cholmod_sparse view{};
+  view.nrow = view.ncol = static_cast<size_t>(A.rows());
+  view.nzmax = static_cast<size_t>(A.nonZeros());
+  view.p = A.outerIndexPtr();
+  view.i = A.innerIndexPtr();
+  view.x = A.valuePtr();
+  view.stype = -1;  // symmetric, lower triangle used
+  view.itype = CHOLMOD_INT;
+  view.xtype = CHOLMOD_REAL;
+  view.dtype = CHOLMOD_DOUBLE;
+  view.sorted = 1;
+  view.packed = 1;
+  cholmod_common& c = impl_->common;
+  impl_->factor = cholmod_analyze(&view, &c);
+  if (!impl_->factor) throw SolverError("sparse Cholesky: symbolic analysis failed (CHOLMOD status " + std::to_string(c.status) + ")");
+  if (!cholmod_factorize(&view, impl_->factor, &c) || c.status == CHOLMOD_NOT_POSDEF)
+    throw SolverError("sparse Cholesky: the system matrix is not positive definite (column " +
+                      std::to_string(impl_->factor->minor) + "); is every part of the mesh constrained?");
+  impl_->n = A.rows();
+}
+
+void SparseCholesky::solve(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X) {
+  cholmod_dense b{};
+  b.nrow = static_cast<size_t>(impl_->n);
+  b.ncol = 3;
+  b.nzmax = b.nrow * 3;
+  b.d = b.nrow;
+  b.x = const_cast<double*>(B.data());
+  b.xtype = CHOLMOD_REAL;
+  b.dtype = CHOLMOD_DOUBLE;
+  if (!cholmod_solve2(CHOLMOD_A, impl_->factor, &b, nullptr, &impl_->X, nullptr, &impl_->Y, &impl_->E, &impl_->common))
+    throw SolverError("sparse Cholesky: solve failed");
+  if (X.rows() != impl_->n) X.resize(impl_->n, 3);
+  std::memcpy(X.data(), impl_->X->x, sizeof(double) * impl_->n * 3);
+}
+
+long SparseCholesky::factor_nonzeros() const {
+  if (!impl_->factor) return 0;
+  const cholmod_factor* L = impl_->factor;
+  if (L->is_super) return static_cast<long>(L->xsize);
+  long nnz = 0;
+  const int* colcount = static_cast<const int*>(L->nz);
+  for (size_t j = 0; j < L->n; ++j) nnz += colcount[j];
+  return nnz;
+}
+
+#else
+
+struct SparseCholesky::Impl {
+  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt;
+};
+
+SparseCholesky::SparseCholesky() : impl_(std::make_unique<Impl>()) {}
+SparseCholesky::~SparseCholesky() = default;
+
+std::string SparseCholesky::backend() { return "eigen-simplicial-ldlt-amd"; }
+
+void SparseCholesky::factor(const Eigen::SparseMatrix<double>& A) {
+  impl_->ldlt.compute(A);
+  if (impl_->ldlt.info() != Eigen::Success || (impl_->ldlt.vectorD().array() <= 0).any())
+    throw SolverError("sparse Cholesky: the system matrix is not positive definite; is every part of the mesh constrained?");
+}
+
+void SparseCholesky::solve(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X) { X = impl_->ldlt.solve(B); }
+
+long SparseCholesky::factor_nonzeros() const { return impl_->ldlt.matrixL().nestedExpression().nonZeros(); }
+
+#endif
+
+}  // namespace skelarap::detail

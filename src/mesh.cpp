@@ -1,0 +1,118 @@
+#include <skelarap/errors.h>
+#include <skelarap/mesh.h>
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <numeric>
+#include <sstream>
+
+namespace skelarap {
+
+std::vector<Edge> unique_edges(const Eigen::MatrixX3i& F) {
+  std::vector<Edge> edges;
+  edges.reserve(static_cast<size_t>(F.rows()) * 3);
+  for (Eigen::Index f = 0; f < F.rows(); ++f)
+    for (int k = 0; k < 3; ++k) {
+      int a = F(f, k), b = F(f, (k + 1) % 3);
+      if (a == b) continue;
+      edges.push_back({std::min(a, b), std::max(a, b)});
+    }
+  std::sort(edges.begin(), edges.end());
+  edges.erase(std::unique(edges.begin(), edges.end()), edges.end());
+  return edges;
+}
+
+namespace {
+struct UnionFind {
+  std::vector<int> parent;
+  explicit UnionFind(int n) : parent(n) { std::iota(parent.begin(), parent.end(), 0); }
+  int find(int x) {
+    while (parent[x] != x) x = parent[x] = parent[parent[x]];
+    return x;
+  }
+  void unite(int a, int b) { parent[find(a)] = find(b); }
+};
+
+Components label_components(UnionFind& uf, int n) {
+  Components c;
+  c.of_vertex.assign(n, -1);
+  std::vector<int> label(n, -1);
+  for (int v = 0; v < n; ++v) {
+    int r = uf.find(v);
+    if (label[r] < 0) label[r] = c.count++;
+    c.of_vertex[v] = label[r];
+  }
+  return c;
+}
+}  // namespace
+
+Components connected_components(int vertex_count, const Eigen::MatrixX3i& F) {
+  UnionFind uf(vertex_count);
+  for (Eigen::Index f = 0; f < F.rows(); ++f) {
+    uf.unite(F(f, 0), F(f, 1));
+    uf.unite(F(f, 1), F(f, 2));
+  }
+  return label_components(uf, vertex_count);
+}
+
+Components connected_components(int node_count, const std::vector<Edge>& edges) {
+  UnionFind uf(node_count);
+  for (const Edge& e : edges) uf.unite(e[0], e[1]);
+  return label_components(uf, node_count);
+}
+
+double signed_volume(const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F) {
+  double sum = 0;
+  for (Eigen::Index f = 0; f < F.rows(); ++f) {
+    const Eigen::Vector3d a = V.row(F(f, 0)), b = V.row(F(f, 1)), c = V.row(F(f, 2));
+    sum += a.dot(b.cross(c));
+  }
+  return sum / 6.0;
+}
+
+Eigen::MatrixX3d signed_volume_gradient(const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F) {
+  Eigen::MatrixX3d G = Eigen::MatrixX3d::Zero(V.rows(), 3);
+  for (Eigen::Index f = 0; f < F.rows(); ++f) {
+    const Eigen::Vector3d a = V.row(F(f, 0)), b = V.row(F(f, 1)), c = V.row(F(f, 2));
+    G.row(F(f, 0)) += b.cross(c) / 6.0;
+    G.row(F(f, 1)) += c.cross(a) / 6.0;
+    G.row(F(f, 2)) += a.cross(b) / 6.0;
+  }
+  return G;
+}
+
+double bounding_box_diagonal(const Eigen::MatrixX3d& V) {
+  if (V.rows() == 0) return 0;
+  return (V.colwise().maxCoeff() - V.colwise().minCoeff()).norm();
+}
+
+void validate_mesh(const Mesh& mesh, const std::string& what) {
+  if (mesh.V.rows() == 0) throw InvalidInput(what + ": the mesh has no vertices");
+  if (mesh.F.rows() == 0) throw InvalidInput(what + ": the mesh has no faces");
+  for (Eigen::Index v = 0; v < mesh.V.rows(); ++v)
+    if (!mesh.V.row(v).allFinite()) {
+      std::ostringstream s;
+      s << what << ": vertex " << v << " has a non-finite coordinate (" << mesh.V(v, 0) << ", "
+        << mesh.V(v, 1) << ", " << mesh.V(v, 2) << ")";
+      throw InvalidInput(s.str());
+    }
+  const int n = mesh.vertex_count();
+  for (Eigen::Index f = 0; f < mesh.F.rows(); ++f) {
+    for (int k = 0; k < 3; ++k)
+      if (mesh.F(f, k) < 0 || mesh.F(f, k) >= n) {
+        std::ostringstream s;
+        s << what << ": face " << f << " has vertex index " << mesh.F(f, k) << " out of range [0, "
+          << n << ")";
+        throw InvalidInput(s.str());
+      }
+    if (mesh.F(f, 0) == mesh.F(f, 1) || mesh.F(f, 1) == mesh.F(f, 2) || mesh.F(f, 0) == mesh.F(f, 2)) {
+      std::ostringstream s;
+      s << what << ": face " << f << " repeats a vertex (" << mesh.F(f, 0) << ", " << mesh.F(f, 1)
+        << ", " << mesh.F(f, 2) << ")";
+      throw InvalidInput(s.str());
+    }
+  }
+}
+
+}  // namespace skelarap

@@ -1,0 +1,552 @@
+#include <skelarap/errors.h>
+#include <skelarap/skeleton.h>
+
+#include "detail/json_util.h"
+#include "detail/ray_caster.h"
+#include "detail/skeleton_fan.h"
+
+#include <Eigen/Geometry>
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <array>
+#include <climits>
+#include <cmath>
+#include <cstdint>
+#include <map>
+#include <numbers>
+#include <optional>
+#include <sstream>
+
+namespace skelarap {
+namespace {
+
+using nlohmann::json;
+
+[[noreturn]] void fail(const std::string& what, const std::string& message) {
+  throw InvalidInput(what + ": " + message);
+}
+
+std::string bone_name(size_t b, const Edge& bone) {
+  return "bone " + std::to_string(b) + " [" + std::to_string(bone[0]) + ", " +
+         std::to_string(bone[1]) + "]";
+}
+
+std::string out_of_range(size_t b, const std::string& index, Eigen::Index joint_count) {
+  return "bone " + std::to_string(b) + ": joint index " + index + " out of range (" +
+         std::to_string(joint_count) + " joints)";
+}
+
+// A JSON value as quoted in a message, cut short.
+std::string excerpt(const json& value) {
+  std::string s = value.dump();
+  return s.size() <= 60 ? s : s.substr(0, 57) + "...";
+}
+
+const json& array_member(const json& doc, const char* key, const std::string& what) {
+  const auto it = doc.find(key);
+  if (it == doc.end()) fail(what, std::string("missing \"") + key + "\"");
+  if (!it->is_array())
+    fail(what, std::string("\"") + key + "\" must be an array, got " + it->type_name());
+  return *it;
+}
+
+// A bone's joint index, or nothing when the JSON integer does not fit in an int.
+std::optional<int> as_index(const json& v) {
+  if (v.is_number_unsigned()) {
+    const auto u = v.get<std::uint64_t>();
+    if (u > static_cast<std::uint64_t>(INT_MAX)) return std::nullopt;
+    return static_cast<int>(u);
+  }
+  const auto s = v.get<std::int64_t>();
+  if (s < INT_MIN || s > INT_MAX) return std::nullopt;
+  return static_cast<int>(s);
+}
+
+// The bones at each joint, with their unit directions leaving the joint.
+struct Leaving {
+  size_t bone;
+  Eigen::Vector3d direction;
+};
+std::map<int, std::vector<Leaving>> bones_at_joints(const Skeleton& skeleton) {
+  std::map<int, std::vector<Leaving>> at;
+  for (size_t b = 0; b < skeleton.bones.size(); ++b) {
+    const Edge& e = skeleton.bones[b];
+    const Eigen::Vector3d d = (skeleton.joints.row(e[1]) - skeleton.joints.row(e[0])).normalized();
+    at[e[0]].push_back({b, d});
+    at[e[1]].push_back({b, -d});
+  }
+  return at;
+}
+
+}  // namespace
+
+Skeleton parse_skeleton(const std::string& json_text, const std::string& what) {
+  json doc;
+  try {
+    doc = detail::parse_json(json_text, what);
+  } catch (const json::exception& e) {
+    // A number too large for a double (1e999) is not a syntax error to nlohmann but
+    // an out_of_range, which parse_json lets through. It can only be a coordinate here.
+    fail(what, std::string("not valid JSON (a coordinate is not a finite number?): ") + e.what());
+  }
+  if (!doc.is_object())
+    fail(what, std::string("expected an object {\"joints\": [[x,y,z],...], \"bones\": [[i,j],...]}, got ") +
+                   doc.type_name());
+  const json& joints = array_member(doc, "joints", what);
+  const json& bones = array_member(doc, "bones", what);
+
+  Skeleton skeleton;
+  skeleton.joints.resize(static_cast<Eigen::Index>(joints.size()), 3);
+  for (size_t i = 0; i < joints.size(); ++i) {
+    const json& j = joints[i];
+    const bool ok = j.is_array() && j.size() == 3 &&
+                    std::all_of(j.begin(), j.end(), [](const json& x) { return x.is_number(); });
+    if (!ok) fail(what, "joint " + std::to_string(i) + " must be [x, y, z] (3 numbers), got " + excerpt(j));
+    for (int k = 0; k < 3; ++k) skeleton.joints(static_cast<Eigen::Index>(i), k) = j[k].get<double>();
+  }
+  for (size_t b = 0; b < bones.size(); ++b) {
+    const json& e = bones[b];
+    const bool ok = e.is_array() && e.size() == 2 && e[0].is_number_integer() && e[1].is_number_integer();
+    if (!ok) fail(what, "bone " + std::to_string(b) + " must be [i, j] (2 integer joint indices), got " + excerpt(e));
+    Edge bone{};
+    for (int k = 0; k < 2; ++k) {
+      const auto index = as_index(e[k]);
+      if (!index) fail(what, out_of_range(b, e[k].dump(), skeleton.joints.rows()));
+      bone[k] = *index;
+    }
+    skeleton.bones.push_back(bone);
+  }
+  validate_skeleton(skeleton, what);
+  return skeleton;
+}
+
+Skeleton read_skeleton(const std::filesystem::path& path) {
+  // Opening a directory "succeeds" and reads as empty; say what is wrong instead.
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec)) throw IoError(path.string() + ": is a directory, not a skeleton file");
+  return parse_skeleton(detail::read_text_file(path), path.string());
+}
+
+void validate_skeleton(const Skeleton& skeleton, const std::string& what) {
+  const Eigen::MatrixX3d& J = skeleton.joints;
+  for (Eigen::Index i = 0; i < J.rows(); ++i)
+    if (!J.row(i).allFinite()) {
+      std::ostringstream s;
+      s << "joint " << i << " has a non-finite coordinate (" << J(i, 0) << ", " << J(i, 1) << ", " << J(i, 2) << ")";
+      fail(what, s.str());
+    }
+  if (skeleton.bones.empty()) fail(what, "no bones (a skeleton needs at least one bone)");
+  // Zero length is relative to the skeleton's extent, so the check is scale-free.
+  const double extent = bounding_box_diagonal(J);
+  std::map<Edge, size_t> seen;
+  for (size_t b = 0; b < skeleton.bones.size(); ++b) {
+    const Edge& bone = skeleton.bones[b];
+    for (int k = 0; k < 2; ++k)
+      if (bone[k] < 0 || bone[k] >= J.rows()) fail(what, out_of_range(b, std::to_string(bone[k]), J.rows()));
+    if (bone[0] == bone[1])
+      fail(what, bone_name(b, bone) + " joins joint " + std::to_string(bone[0]) + " to itself");
+    if ((J.row(bone[0]) - J.row(bone[1])).norm() <= 1e-12 * extent)
+      fail(what, bone_name(b, bone) + " has zero length (joints " + std::to_string(bone[0]) + " and " +
+                     std::to_string(bone[1]) + " coincide)");
+    const auto [it, inserted] = seen.emplace(Edge{std::min(bone[0], bone[1]), std::max(bone[0], bone[1])}, b);
+    if (!inserted) fail(what, bone_name(b, bone) + " duplicates bone " + std::to_string(it->second));
+  }
+  // Two bones leaving a joint in the same direction overlap: their cross sections coincide.
+  for (const auto& [joint, at] : bones_at_joints(skeleton))
+    for (size_t i = 0; i < at.size(); ++i)
+      for (size_t k = 0; k < i; ++k)
+        if (at[i].direction.cross(at[k].direction).norm() < 1e-9 && at[i].direction.dot(at[k].direction) > 0)
+          fail(what, bone_name(at[i].bone, skeleton.bones[at[i].bone]) + " overlaps bone " +
+                         std::to_string(at[k].bone) + " (both leave joint " + std::to_string(joint) +
+                         " in the same direction)");
+}
+
+// --- correlation ------------------------------------------------------------------
+
+namespace {
+
+// The surface as the rays see it.
+class Surface {
+ public:
+  explicit Surface(const Mesh& mesh) : mesh_(mesh), caster_(mesh), closed_(is_closed(mesh.F)) {
+    // Inside/outside tests need the outward side; accept inward-oriented meshes too.
+    orientation_ = closed_ && signed_volume(mesh.V, mesh.F) < 0 ? -1.0 : 1.0;
+  }
+
+  const detail::RayCaster& caster() const { return caster_; }
+  bool closed() const { return closed_; }
+
+  /// A ray from inside a closed surface first leaves it; entering means it started outside.
+  bool enters(int face, const Eigen::Vector3d& direction) const {
+    if (!closed_) return false;
+    const Eigen::Vector3d a = mesh_.V.row(mesh_.F(face, 0)), b = mesh_.V.row(mesh_.F(face, 1)),
+                          c = mesh_.V.row(mesh_.F(face, 2));
+    return orientation_ * direction.dot((b - a).cross(c - a)) < 0;
+  }
+
+  int nearest_corner(int face, const Eigen::Vector3d& point) const {
+    int best = mesh_.F(face, 0);
+    for (int k = 1; k < 3; ++k) {
+      const int v = mesh_.F(face, k);
+      if ((mesh_.V.row(v).transpose() - point).squaredNorm() <
+          (mesh_.V.row(best).transpose() - point).squaredNorm())
+        best = v;
+    }
+    return best;
+  }
+
+  /// Ray parity along three skew directions, majority vote (a ray through an edge
+  /// or tangent to the surface can miscount; two such rays at once are unlikely).
+  bool contains(const Eigen::Vector3d& p) const {
+    static const std::array<Eigen::Vector3d, 3> directions = {
+        Eigen::Vector3d(0.5773, 0.6123, 0.5402).normalized(),
+        Eigen::Vector3d(-0.7071, 0.3162, -0.6325).normalized(),
+        Eigen::Vector3d(0.2673, -0.8018, 0.5345).normalized()};
+    int odd = 0;
+    for (const auto& d : directions) odd += caster_.crossings(p, d) % 2;
+    return odd >= 2;
+  }
+
+  const Mesh& mesh() const { return mesh_; }
+
+ private:
+  // Every undirected edge shared by exactly two triangles.
+  static bool is_closed(const Eigen::MatrixX3i& F) {
+    std::vector<Edge> halves;
+    halves.reserve(static_cast<size_t>(F.rows()) * 3);
+    for (Eigen::Index f = 0; f < F.rows(); ++f)
+      for (int k = 0; k < 3; ++k)
+        halves.push_back({std::min(F(f, k), F(f, (k + 1) % 3)), std::max(F(f, k), F(f, (k + 1) % 3))});
+    std::sort(halves.begin(), halves.end());
+    for (size_t i = 0; i < halves.size(); i += 2)
+      if (i + 1 >= halves.size() || halves[i] != halves[i + 1] ||
+          (i + 2 < halves.size() && halves[i + 2] == halves[i]))
+        return false;
+    return !halves.empty();
+  }
+
+  const Mesh& mesh_;
+  detail::RayCaster caster_;
+  bool closed_ = false;
+  double orientation_ = 1.0;
+};
+
+// Where bone i meets bone o at a shared joint J, leaving it along unit e_i and e_o at
+// angle γ. Coordinates of a point relative to J: s along e_i, b towards o (in the
+// plane of the two bones, perpendicular to e_i).
+struct JointBoundary {
+  Eigen::Vector3d joint, along, toward;
+  double cos_gamma = 0, sin_gamma = 0;
+  size_t other = 0;
+  // The corner (s, b) through which the separating plane passes (see set_corner).
+  double corner_s = 0, corner_b = 1;
+};
+
+struct Bone {
+  Eigen::Vector3d a, b;     // end joints
+  Eigen::Vector3d d, u, w;  // unit direction and the cross-section frame (w = d x u)
+  double length = 0;
+  double radius = 0;        // typical cross-section radius, measured by the rays
+  std::vector<JointBoundary> boundaries;
+};
+
+std::vector<Bone> bone_geometry(const Skeleton& skeleton) {
+  std::vector<Bone> bones;
+  for (const Edge& e : skeleton.bones) {
+    Bone bone;
+    bone.a = skeleton.joints.row(e[0]);
+    bone.b = skeleton.joints.row(e[1]);
+    bone.length = (bone.b - bone.a).norm();
+    bone.d = (bone.b - bone.a) / bone.length;
+    // The coordinate axis least aligned with the bone gives a well-conditioned,
+    // reproducible u (no dependence on the mesh or on the other bones).
+    Eigen::Index axis = 0;
+    bone.d.cwiseAbs().minCoeff(&axis);
+    const Eigen::Vector3d e_axis = Eigen::Vector3d::Unit(axis);
+    bone.u = (e_axis - e_axis.dot(bone.d) * bone.d).normalized();
+    bone.w = bone.d.cross(bone.u);
+    bones.push_back(bone);
+  }
+  for (const auto& [joint, at] : bones_at_joints(skeleton))
+    for (const Leaving& i : at)
+      for (const Leaving& o : at) {
+        const double cos_gamma = i.direction.dot(o.direction);
+        const Eigen::Vector3d across = o.direction - cos_gamma * i.direction;
+        // A straight continuation needs no boundary: its cross sections are parallel.
+        if (i.bone == o.bone || across.norm() < 1e-9) continue;
+        bones[i.bone].boundaries.push_back(
+            {skeleton.joints.row(joint).transpose(), i.direction, across.normalized(), cos_gamma, across.norm(), o.bone});
+      }
+  return bones;
+}
+
+// Model both bones as tubes, of radii r_i and r_o, from J. Their walls facing each
+// other meet in a crease at s_C = (r_o + r_i cos γ) / sin γ along e_i (b = r_i), or at
+// t_C = (r_i + r_o cos γ) / sin γ along e_o. The plane through J and that crease keeps
+// each bone's cross sections clear of the other's. When the crease would lie behind J
+// on bone o (t_C < 0), the plane passes through the rim of o's first cross section,
+// (s, b) = (r_o sin γ, -r_o cos γ); behind J on bone i (s_C < 0), it is i's own
+// cross section at J, which no point of i reaches. For r_i = r_o it is the bisector
+// plane: points within r cot(γ/2) of J are dropped.
+void set_corner(JointBoundary& jb, double r_i, double r_o) {
+  const double s_crease = (r_o + r_i * jb.cos_gamma) / jb.sin_gamma;
+  const double t_crease = (r_i + r_o * jb.cos_gamma) / jb.sin_gamma;
+  if (s_crease < 0) {
+    jb.corner_s = 0, jb.corner_b = r_i;
+  } else if (t_crease < 0) {
+    jb.corner_s = r_o * jb.sin_gamma, jb.corner_b = -r_o * jb.cos_gamma;
+  } else {
+    jb.corner_s = s_crease, jb.corner_b = r_i;
+  }
+}
+
+// True when a ray hit of bone i lies beyond one of its separating planes.
+bool reaches_into_other_bone(const Bone& bone, const Eigen::Vector3d& hit) {
+  return std::any_of(bone.boundaries.begin(), bone.boundaries.end(), [&](const JointBoundary& jb) {
+    const Eigen::Vector3d r = hit - jb.joint;
+    const double s = r.dot(jb.along), b = r.dot(jb.toward);
+    return b > 0 && s * jb.corner_b < b * jb.corner_s;  // (s, b) turned past the corner
+  });
+}
+
+double mean_edge_length(const Mesh& mesh) {
+  const std::vector<Edge> edges = unique_edges(mesh.F);
+  if (edges.empty()) throw InvalidInput("skeleton correlation: the mesh has no edges");
+  double sum = 0;
+  for (const Edge& e : edges) sum += (mesh.V.row(e[0]) - mesh.V.row(e[1])).norm();
+  return sum / static_cast<double>(edges.size());
+}
+
+void check_options(const SkeletonOptions& o) {
+  const std::string what = "skeleton options";
+  if (!std::isfinite(o.spacing)) fail(what, "spacing must be finite");
+  if (o.rays < 3 || o.rays > 4096) fail(what, "rays must be in [3, 4096], got " + std::to_string(o.rays));
+  if (!std::isfinite(o.min_weight) || !std::isfinite(o.max_weight) || o.min_weight > o.max_weight)
+    fail(what, "need finite min_weight <= max_weight");
+  if (!(o.max_clamped_fraction >= 0 && o.max_clamped_fraction <= 1))
+    fail(what, "max_clamped_fraction must be in [0, 1]");
+}
+
+enum class Verdict { kept, outside, near_joint, few_vertices, not_star_shaped, over_clamped };
+
+struct Candidate {
+  int bone = 0;
+  Eigen::Vector3d position;
+};
+
+struct Fan {
+  Verdict verdict = Verdict::kept;
+  std::vector<int> vertices;       // in angular order
+  std::vector<double> raw_weights;
+};
+
+std::vector<Candidate> sample_points(const std::vector<Bone>& bones, double spacing) {
+  constexpr double max_points = 1e7;  // beyond this the spacing is surely a mistake
+  double total = 0;
+  for (const Bone& b : bones) total += std::max(1.0, std::round(b.length / spacing));
+  if (total > max_points)
+    fail("skeleton options", "spacing " + std::to_string(spacing) + " gives " + std::to_string(total) +
+                                 " skeleton points (more than 1e7)");
+  std::vector<Candidate> points;
+  for (size_t i = 0; i < bones.size(); ++i) {
+    const int n = static_cast<int>(std::max(1.0, std::round(bones[i].length / spacing)));
+    for (int k = 0; k < n; ++k) {
+      const double t = (k + 0.5) / n;  // mid-intervals: never on a joint
+      points.push_back({static_cast<int>(i), (1 - t) * bones[i].a + t * bones[i].b});
+    }
+  }
+  return points;
+}
+
+bool clamped(double w, const SkeletonOptions& o) { return w < o.min_weight || w > o.max_weight; }
+
+// The first hits of the rays of one point, or `outside`.
+struct Rays {
+  bool outside = false;
+  std::vector<detail::RayHit> hits;  // in ray (angular) order
+};
+
+Rays cast_rays(const Surface& surface, const Bone& bone, const Eigen::Vector3d& p, int count) {
+  Rays rays;
+  rays.hits.resize(static_cast<size_t>(count));
+  for (int k = 0; k < count; ++k) {
+    const double theta = 2 * std::numbers::pi * k / count;
+    const Eigen::Vector3d dir = std::cos(theta) * bone.u + std::sin(theta) * bone.w;
+    rays.hits[k] = surface.caster().first_hit(p, dir);
+    if (!rays.hits[k].hit || surface.enters(rays.hits[k].face, dir)) return {true, {}};
+  }
+  return rays;
+}
+
+double median(std::vector<double> x) {
+  std::nth_element(x.begin(), x.begin() + static_cast<std::ptrdiff_t>(x.size() / 2), x.end());
+  return x[x.size() / 2];
+}
+
+// Each bone's radius: the median over its inside points of their median ray length
+// (medians, so that the long rays near branches do not count). A bone without an
+// inside point borrows the mean radius of the others (it keeps no point anyway).
+void measure_radii(std::vector<Bone>& bones, const std::vector<Candidate>& candidates, const std::vector<Rays>& rays) {
+  std::vector<std::vector<double>> per_bone(bones.size());
+  for (size_t i = 0; i < candidates.size(); ++i) {
+    if (rays[i].outside) continue;
+    std::vector<double> lengths;
+    for (const detail::RayHit& h : rays[i].hits) lengths.push_back(h.distance);
+    per_bone[candidates[i].bone].push_back(median(lengths));
+  }
+  double sum = 0;
+  int measured = 0;
+  for (size_t b = 0; b < bones.size(); ++b)
+    if (!per_bone[b].empty()) bones[b].radius = median(per_bone[b]), sum += bones[b].radius, ++measured;
+  for (size_t b = 0; b < bones.size(); ++b)
+    if (per_bone[b].empty()) bones[b].radius = measured ? sum / measured : 1.0;
+  for (Bone& bone : bones)
+    for (JointBoundary& jb : bone.boundaries) set_corner(jb, bone.radius, bones[jb.other].radius);
+}
+
+Fan make_fan(const Surface& surface, const Bone& bone, const Eigen::Vector3d& p, const Rays& rays,
+             const SkeletonOptions& options) {
+  if (rays.outside) return {Verdict::outside, {}, {}};
+  std::vector<int> ray_vertices;
+  for (const detail::RayHit& h : rays.hits) {
+    if (reaches_into_other_bone(bone, h.point)) return {Verdict::near_joint, {}, {}};
+    ray_vertices.push_back(surface.nearest_corner(h.face, h.point));
+  }
+  Fan fan;
+  fan.vertices = detail::distinct_fan(ray_vertices);
+  if (fan.vertices.size() < 3) return {Verdict::few_vertices, {}, {}};
+
+  std::vector<Eigen::Vector3d> positions;
+  for (int v : fan.vertices) positions.push_back(surface.mesh().V.row(v).transpose());
+  if (!detail::fan_is_star_shaped(p, bone.d, positions)) return {Verdict::not_star_shaped, {}, {}};
+
+  fan.raw_weights = detail::fan_cotangent_weights(p, positions);
+  const auto n_clamped = std::count_if(fan.raw_weights.begin(), fan.raw_weights.end(),
+                                       [&](double w) { return clamped(w, options); });
+  if (static_cast<double>(n_clamped) > options.max_clamped_fraction * static_cast<double>(positions.size()))
+    return {Verdict::over_clamped, {}, {}};
+  return fan;
+}
+
+const char* reason(Verdict v) {
+  switch (v) {
+    case Verdict::outside: return "outside the surface (a ray missed, or entered the surface from outside)";
+    case Verdict::near_joint: return "near a shared joint (the cross section reaches into another bone's)";
+    case Verdict::few_vertices: return "fewer than 3 distinct fan vertices";
+    case Verdict::not_star_shaped: return "irregular fan (not star-shaped around the bone)";
+    case Verdict::over_clamped: return "irregular fan (too many cotangent weights out of the clamp range)";
+    case Verdict::kept: break;
+  }
+  return "kept";
+}
+
+int& drop_counter(SkeletonDrops& d, Verdict v) {
+  switch (v) {
+    case Verdict::outside: return d.outside;
+    case Verdict::near_joint: return d.near_joint;
+    case Verdict::few_vertices: return d.few_vertices;
+    case Verdict::not_star_shaped: return d.not_star_shaped;
+    default: return d.over_clamped;
+  }
+}
+
+std::string list(const std::vector<std::string>& items) {
+  std::string s;
+  for (size_t i = 0; i < items.size() && i < 10; ++i) s += (i ? ", " : "") + items[i];
+  if (items.size() > 10) s += ", ... (" + std::to_string(items.size()) + " in all)";
+  return s;
+}
+
+}  // namespace
+
+SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, const SkeletonOptions& options) {
+  validate_mesh(mesh, "mesh");
+  validate_skeleton(skeleton, "skeleton");
+  check_options(options);
+
+  SkeletonEdges out;
+  out.spacing = options.spacing > 0 ? options.spacing : mean_edge_length(mesh);
+  const Surface surface(mesh);
+  std::vector<Bone> bones = bone_geometry(skeleton);
+  const std::vector<Candidate> candidates = sample_points(bones, out.spacing);
+
+  // Two passes: the joint rule needs every bone's radius, measured by the rays.
+  // Points are independent and the caster is thread safe; results land in fixed
+  // slots, so the output does not depend on the thread count.
+  const auto count = static_cast<long long>(candidates.size());
+  std::vector<Rays> rays(candidates.size());
+#pragma omp parallel for schedule(dynamic, 16)
+  for (long long i = 0; i < count; ++i)
+    rays[i] = cast_rays(surface, bones[candidates[i].bone], candidates[i].position, options.rays);
+  measure_radii(bones, candidates, rays);
+  std::vector<Fan> fans(candidates.size());
+#pragma omp parallel for schedule(dynamic, 16)
+  for (long long i = 0; i < count; ++i)
+    fans[i] = make_fan(surface, bones[candidates[i].bone], candidates[i].position, rays[i], options);
+
+  // Assemble the kept points; count the others per reason and bone.
+  std::vector<Eigen::Vector3d> kept;
+  std::vector<int> kept_per_bone(bones.size(), 0);
+  std::map<Verdict, std::vector<std::string>> dropped_bones;  // reason -> bones with such drops
+  out.edge_begin.push_back(0);
+  for (size_t i = 0; i < fans.size(); ++i) {
+    const int b = candidates[i].bone;
+    const Fan& fan = fans[i];
+    if (fan.verdict != Verdict::kept) {
+      ++drop_counter(out.dropped_by_reason, fan.verdict);
+      auto& names = dropped_bones[fan.verdict];
+      if (names.empty() || names.back() != std::to_string(b)) names.push_back(std::to_string(b));
+      continue;
+    }
+    const int s = static_cast<int>(kept.size());
+    kept.push_back(candidates[i].position);
+    out.point_bone.push_back(b);
+    ++kept_per_bone[b];
+    for (size_t k = 0; k < fan.vertices.size(); ++k) {
+      const double raw = fan.raw_weights[k];
+      out.clamped_weights += clamped(raw, options);
+      out.edges.push_back({s, fan.vertices[k], std::clamp(raw, options.min_weight, options.max_weight), raw});
+    }
+    out.edge_begin.push_back(static_cast<int>(out.edges.size()));
+  }
+  out.points.resize(static_cast<Eigen::Index>(kept.size()), 3);
+  for (size_t s = 0; s < kept.size(); ++s) out.points.row(static_cast<Eigen::Index>(s)) = kept[s].transpose();
+  out.dropped_points = out.dropped_by_reason.total();
+
+  const std::string total = std::to_string(candidates.size());
+  for (const auto& [verdict, names] : dropped_bones)
+    out.warnings.push_back("skeleton: " + std::to_string(drop_counter(out.dropped_by_reason, verdict)) + " of " +
+                           total + " skeleton points dropped " + reason(verdict) + ", on bones " + list(names));
+
+  std::vector<std::string> joints_outside;
+  if (surface.closed()) {
+    std::vector<bool> used(static_cast<size_t>(skeleton.joints.rows()), false);
+    for (const Edge& e : skeleton.bones) used[e[0]] = used[e[1]] = true;
+    for (Eigen::Index j = 0; j < skeleton.joints.rows(); ++j)
+      if (used[j] && !surface.contains(skeleton.joints.row(j).transpose())) {
+        std::ostringstream s;
+        s << "joint " << j << " (" << skeleton.joints(j, 0) << ", " << skeleton.joints(j, 1) << ", "
+          << skeleton.joints(j, 2) << ")";
+        joints_outside.push_back(s.str());
+        out.warnings.push_back("skeleton: " + s.str() + " lies outside the surface");
+      }
+  }
+
+  std::vector<std::string> empty_bones;
+  for (size_t b = 0; b < bones.size(); ++b)
+    if (kept_per_bone[b] == 0) empty_bones.push_back(bone_name(b, skeleton.bones[b]));
+  if (kept.empty()) {
+    std::string why;
+    for (const auto& [verdict, names] : dropped_bones)
+      why += std::string(why.empty() ? "" : "; ") + std::to_string(drop_counter(out.dropped_by_reason, verdict)) +
+             " " + reason(verdict);
+    throw InvalidInput("skeleton (" + list(empty_bones) + ") lies outside the mesh or does not fit it: no skeleton " +
+                       "point could be kept (" + why + ")" +
+                       (joints_outside.empty() ? "" : "; outside the surface: " + list(joints_outside)));
+  }
+  for (const std::string& name : empty_bones) out.warnings.push_back("skeleton: " + name + ": no skeleton point kept");
+  return out;
+}
+
+}  // namespace skelarap

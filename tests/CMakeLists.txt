@@ -1,0 +1,14 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+file(GLOB SKELARAP_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
+add_executable(skelarap_tests ${SKELARAP_TEST_SOURCES})
+target_link_libraries(skelarap_tests PRIVATE skelarap::skelarap GTest::gmock GTest::gtest GTest::gtest_main nlohmann_json::nlohmann_json)
+target_include_directories(skelarap_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/src)
+# Real meshes live in ../shared beside the checkout (never copied into the repository).
+get_filename_component(SKELARAP_SHARED_DIR ${PROJECT_SOURCE_DIR}/../shared ABSOLUTE)
+target_compile_definitions(skelarap_tests PRIVATE
+  SKELARAP_SHARED_DIR="${SKELARAP_SHARED_DIR}"
+  SKELARAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  SKELARAP_CLI_PATH="$<$<TARGET_EXISTS:skelarap_cli>:$<TARGET_FILE:skelarap_cli>>")
+# Passive OpenMP waiting: ctest runs test processes in parallel on few cores.
+gtest_discover_tests(skelarap_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 ENVIRONMENT "OMP_WAIT_POLICY=PASSIVE")

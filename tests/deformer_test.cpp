@@ -1,0 +1,256 @@
+#include "test_util.h"
+
+#include <skelarap/deform.h>
+#include <skelarap/deformer.h>
+#include <skelarap/errors.h>
+#include <skelarap/metrics.h>
+
+#include <cmath>
+#include <random>
+
+using namespace skelarap;
+using ::testing::HasSubstr;
+
+namespace {
+
+struct NamedMesh {
+  std::string name;
+  Mesh mesh;
+};
+
+std::vector<NamedMesh> test_meshes() {
+  return {{"capsule", make_capsule(1, 8, 16, 24)},
+          {"icosphere", make_icosphere(1, 2)},
+          {"box", make_box({0, 0, 0}, {2, 1, 1}, 4)}};
+}
+
+// A few anchors and a few handles on opposite ends of the mesh's longest axis.
+std::vector<int> end_vertices(const Mesh& m) {
+  Eigen::Index axis;
+  (m.V.colwise().maxCoeff() - m.V.colwise().minCoeff()).maxCoeff(&axis);
+  const double lo = m.V.col(axis).minCoeff(), hi = m.V.col(axis).maxCoeff();
+  std::vector<int> v;
+  for (int i = 0; i < m.vertex_count(); ++i)
+    if (m.V(i, axis) <= lo + 0.15 * (hi - lo) || m.V(i, axis) >= hi - 0.15 * (hi - lo)) v.push_back(i);
+  return v;
+}
+
+Eigen::MatrixX3d rows(const Eigen::MatrixX3d& V, const std::vector<int>& idx) {
+  Eigen::MatrixX3d out(idx.size(), 3);
+  for (size_t k = 0; k < idx.size(); ++k) out.row(static_cast<Eigen::Index>(k)) = V.row(idx[k]);
+  return out;
+}
+
+DeformOptions with_method(Method m) {
+  DeformOptions o;
+  o.method = m;
+  return o;
+}
+
+}  // namespace
+
+TEST(Deformer, UnmovedHandlesGiveTheRestMesh) {
+  for (const auto& [name, m] : test_meshes())
+    for (Method method : {Method::Lse, Method::Arap})
+      for (GlobalStep step : {GlobalStep::Classical, GlobalStep::LeastSquares}) {
+        DeformOptions o = with_method(method);
+        o.global_step = step;
+        Deformer d(m, o);
+        const auto c = end_vertices(m);
+        d.set_constraints(c);
+        Eigen::MatrixX3d U;
+        d.solve(rows(m.V, c), U);
+        EXPECT_LT(test::max_distance(U, m.V), 1e-9 * bounding_box_diagonal(m.V)) << name << " " << to_string(method);
+      }
+}
+
+TEST(Deformer, RigidMotionOfAllConstraintsMovesTheWholeMeshRigidly) {
+  for (const auto& [name, m] : test_meshes()) {
+    const Eigen::Matrix3d Q = test::random_rotation(7);
+    const Eigen::RowVector3d t(0.3, -1.2, 2.0);
+    const Eigen::MatrixX3d expected = (m.V * Q.transpose()).rowwise() + t;
+    const auto c = end_vertices(m);
+    Deformer d(m, with_method(Method::Arap));
+    d.set_constraints(c);
+    Eigen::MatrixX3d U;
+    SolveOptions so;
+    so.iterations = 2000;
+    so.tolerance = 1e-14;
+    const SolveReport r = d.solve(rows(expected, c), U, so);
+    EXPECT_LT(test::max_distance(U, expected), 1e-6 * bounding_box_diagonal(m.V)) << name << " after " << r.iterations;
+    EXPECT_LT(r.energy.back(), 1e-10) << name;
+  }
+}
+
+TEST(Deformer, LseTranslatesUnderATranslationButDoesNotRotate) {
+  for (const auto& [name, m] : test_meshes()) {
+    const auto c = end_vertices(m);
+    Deformer d(m, with_method(Method::Lse));
+    d.set_constraints(c);
+    Eigen::MatrixX3d U;
+    const Eigen::RowVector3d t(1.5, -2, 0.25);
+    d.solve(rows(m.V, c).rowwise() + t, U);
+    EXPECT_LT(test::max_distance(U, m.V.rowwise() + t), 1e-9 * bounding_box_diagonal(m.V)) << name;
+    // The limit of linear Laplacian editing: its differential coordinates do not
+    // rotate, so a rigid rotation of the constraints does not rotate the mesh.
+    const Eigen::Matrix3d Q = Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitY()).toRotationMatrix();
+    const Eigen::MatrixX3d rotated = m.V * Q.transpose();
+    d.solve(rows(rotated, c), U);
+    EXPECT_GT(test::max_distance(U, rotated), 1e-3 * bounding_box_diagonal(m.V)) << name;
+  }
+}
+
+TEST(Deformer, ClassicalEnergyNeverIncreases) {
+  for (const auto& [name, m] : test_meshes()) {
+    const auto c = end_vertices(m);
+    Deformer d(m, with_method(Method::Arap));
+    d.set_constraints(c);
+    // Move one end: a bend-like drag.
+    Eigen::MatrixX3d targets = rows(m.V, c);
+    const double diag = bounding_box_diagonal(m.V);
+    for (size_t k = 0; k < c.size(); ++k)
+      if (m.V.row(c[k]).sum() > m.V.colwise().mean().sum()) targets.row(static_cast<Eigen::Index>(k)) += Eigen::RowVector3d(0.3, 0.2, -0.2) * diag;
+    Eigen::MatrixX3d U;
+    SolveOptions so;
+    so.iterations = 60;
+    const SolveReport r = d.solve(targets, U, so);
+    ASSERT_EQ(r.energy.size(), 61u);
+    for (size_t k = 1; k < r.energy.size(); ++k)
+      EXPECT_LE(r.energy[k], r.energy[k - 1] * (1 + 1e-12) + 1e-15) << name << " iteration " << k;
+    EXPECT_LT(r.energy.back(), r.energy.front()) << name;
+  }
+}
+
+TEST(Deformer, ScalingTheProblemScalesTheResult) {
+  const Mesh m = make_capsule(1, 8, 16, 24);
+  const auto c = test::capsule_bend(m);
+  for (double s : {1e-3, 1e3}) {
+    Mesh scaled{m.V * s, m.F};
+    Deformer a(m, with_method(Method::Arap)), b(scaled, with_method(Method::Arap));
+    a.set_constraints(c.vertices);
+    b.set_constraints(c.vertices);
+    Eigen::MatrixX3d Ua, Ub;
+    a.solve(c.targets, Ua);
+    b.solve(c.targets * s, Ub);
+    EXPECT_LT(test::max_distance(Ua * s, Ub), 1e-8 * bounding_box_diagonal(scaled.V)) << s;
+  }
+}
+
+TEST(Deformer, WarmStartContinuesTheIteration) {
+  const Mesh m = make_capsule(1, 8, 16, 24);
+  const auto c = test::capsule_bend(m);
+  Deformer d(m, with_method(Method::Arap));
+  d.set_constraints(c.vertices);
+  Eigen::MatrixX3d U20, U10;
+  SolveOptions so;
+  so.iterations = 20;
+  d.solve(c.targets, U20, so);
+  so.iterations = 10;
+  d.solve(c.targets, U10, so);
+  so.warm_start = true;
+  d.solve(c.targets, U10, so);
+  EXPECT_LT(test::max_distance(U10, U20), 1e-10);
+}
+
+TEST(Deformer, PrecomputeThenSolveMatchesOneShot) {
+  const Mesh m = make_capsule(1, 8, 16, 24);
+  const auto c = test::capsule_bend(m);
+  SolveOptions so;
+  so.iterations = 7;
+  const DeformResult one_shot = deform(m, c, with_method(Method::Arap), so);
+  Deformer d(m, with_method(Method::Arap));
+  d.set_constraints(c.vertices);
+  Eigen::MatrixX3d U;
+  d.solve(c.targets, U, so);
+  EXPECT_EQ(test::max_distance(U, one_shot.U), 0.0);
+  EXPECT_EQ(one_shot.solve.iterations, 7);
+}
+
+TEST(Deformer, SoftConstraintsApproachTheTargetsAsTheWeightGrows) {
+  const Mesh m = make_capsule(1, 8, 16, 24);
+  const auto c = test::capsule_bend(m);
+  double previous = 1e300;
+  for (double w : {0.1, 1.0, 10.0, 100.0}) {
+    DeformOptions o = with_method(Method::Arap);
+    o.global_step = GlobalStep::LeastSquares;
+    o.constraint_weight = w;
+    const DeformResult r = deform(m, c, o);
+    EXPECT_GT(r.errors.handle_error, 0.0);
+    EXPECT_LT(r.errors.handle_error, previous);
+    previous = r.errors.handle_error;
+  }
+  EXPECT_LT(previous, 0.05);
+}
+
+TEST(Deformer, ComponentWithoutConstraintIsAnErrorNamingIt) {
+  Mesh a = make_box({0, 0, 0}, {1, 1, 1}, 2), b = make_icosphere(0.5, 1);
+  Mesh both;
+  both.V.resize(a.V.rows() + b.V.rows(), 3);
+  both.V << a.V, (b.V.rowwise() + Eigen::RowVector3d(5, 0, 0));
+  both.F.resize(a.F.rows() + b.F.rows(), 3);
+  both.F << a.F, (b.F.array() + static_cast<int>(a.V.rows())).matrix();
+  Deformer d(both, with_method(Method::Arap));
+  try {
+    d.set_constraints({0, 1, 2});
+    FAIL() << "expected InvalidInput";
+  } catch (const InvalidInput& e) {
+    EXPECT_THAT(e.what(), HasSubstr("component 1"));
+    EXPECT_THAT(e.what(), HasSubstr("including vertex " + std::to_string(a.V.rows())));
+  }
+  // Constraining both components works; unreferenced vertices are left where they are.
+  Mesh with_loose = both;
+  with_loose.V.conservativeResize(both.V.rows() + 1, 3);
+  with_loose.V.row(both.V.rows()) << 9, 9, 9;
+  Deformer e(with_loose, with_method(Method::Arap));
+  e.set_constraints({0, static_cast<int>(a.V.rows())});
+  Eigen::MatrixX3d U;
+  Eigen::MatrixX3d targets(2, 3);
+  targets << 0, 0, 1, 5, 0, 1.5;
+  e.solve(targets, U);
+  EXPECT_TRUE(U.allFinite());
+  EXPECT_EQ(U.row(both.V.rows()), Eigen::RowVector3d(9, 9, 9));
+}
+
+TEST(Deformer, BadConstraintIndicesAreRefused) {
+  const Mesh m = make_icosphere(1, 1);
+  Deformer d(m);
+  EXPECT_THROW(d.set_constraints({}), InvalidInput);
+  EXPECT_THROW(d.set_constraints({0, 1000}), InvalidInput);
+  EXPECT_THROW(d.set_constraints({3, 3}), InvalidInput);
+  d.set_constraints({0});
+  Eigen::MatrixX3d U, wrong(2, 3);
+  EXPECT_THROW(d.solve(wrong, U), InvalidInput);
+  Eigen::MatrixX3d nan_target(1, 3);
+  nan_target << std::nan(""), 0, 0;
+  EXPECT_THROW(d.solve(nan_target, U), InvalidInput);
+}
+
+TEST(Deformer, DegenerateTrianglesStayFinite) {
+  // A capsule with a few vertices collapsed onto their neighbours: zero-area triangles.
+  Mesh m = make_capsule(1, 8, 16, 24);
+  for (int v : {40, 80, 120}) m.V.row(v) = m.V.row(v + 1);
+  const auto c = test::capsule_bend(m);
+  for (Method method : {Method::Lse, Method::Arap}) {
+    const DeformResult r = deform(m, c, with_method(method));
+    EXPECT_TRUE(r.U.allFinite());
+    EXPECT_LT(r.errors.handle_error, 1e-9);
+  }
+}
+
+TEST(Deformer, CapsuleBendOfTheProtocolBends) {
+  SKELARAP_SHARED_MESH(m, "bench/meshes/capsule_1794.off");
+  const auto c = resolve_constraints(read_constraints(test::shared_dir() / "bench/capsule_bend.constraints.json"), m.V);
+  for (Method method : {Method::Lse, Method::Arap}) {
+    SolveOptions so;
+    so.iterations = 30;
+    const DeformResult r = deform(m, c, with_method(method), so);
+    EXPECT_TRUE(r.U.allFinite());
+    EXPECT_LT(r.errors.handle_error, 1e-9);
+    EXPECT_TRUE(std::isfinite(r.errors.volume_error));
+    EXPECT_TRUE(std::isfinite(r.errors.edge_error));
+    EXPECT_LT(r.errors.volume_error, 0.5);
+    // The top moved by (5, 0, -3): its highest point is near z = 6 now.
+    EXPECT_GT(r.U.col(0).maxCoeff(), 4.5);
+    if (method == Method::Arap) EXPECT_LT(r.errors.edge_error, 0.15);
+  }
+}

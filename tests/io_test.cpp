@@ -1,0 +1,734 @@
+// Mesh readers and writers: round trips, format variants, shared real meshes, error
+// messages for bad input, and the atomic-write guarantees.
+
+#include <gtest/gtest.h>
+#include <skelarap/errors.h>
+#include <skelarap/io.h>
+#include <skelarap/mesh.h>
+#include <skelarap/shapes.h>
+
+#include <bit>
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <fstream>
+#include <limits>
+#include <random>
+#include <sstream>
+
+namespace fs = std::filesystem;
+using namespace skelarap;
+
+namespace {
+
+const fs::path shared_meshes = fs::path(SKELARAP_SHARED_DIR) / "meshes";
+
+std::string read_bytes(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+/// Every test gets its own folder, removed afterwards.
+class IoTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
+    dir_ = fs::temp_directory_path() /
+           ("skelarap_io_" + std::string(info->name()) + "_" + std::to_string(std::random_device{}()));
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+
+  fs::path write_file(const std::string& name, const std::string& contents) const {
+    const fs::path path = dir_ / name;
+    std::ofstream(path, std::ios::binary) << contents;
+    return path;
+  }
+  /// Names in the test folder (to check that no temporary file was left behind).
+  std::vector<std::string> folder_entries() const {
+    std::vector<std::string> names;
+    for (const auto& entry : fs::directory_iterator(dir_)) names.push_back(entry.path().filename().string());
+    std::sort(names.begin(), names.end());
+    return names;
+  }
+
+  fs::path dir_;
+};
+
+/// The message of the InvalidInput that read_mesh(path) throws ("" and a failure if none).
+std::string invalid_input_message(const fs::path& path) {
+  try {
+    read_mesh(path);
+  } catch (const InvalidInput& e) {
+    return e.what();
+  } catch (const std::exception& e) {
+    ADD_FAILURE() << path << ": expected InvalidInput, got " << e.what();
+    return "";
+  }
+  ADD_FAILURE() << path << ": expected InvalidInput, nothing thrown";
+  return "";
+}
+
+void expect_contains(const std::string& text, const std::string& piece) {
+  EXPECT_NE(text.find(piece), std::string::npos) << "'" << piece << "' not found in: " << text;
+}
+
+bool same_values(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b) {
+  return a.rows() == b.rows() && a.cols() == b.cols() && (a.array() == b.array()).all();
+}
+
+/// Little- or big-endian binary data, or ASCII values separated by blanks, for PLY files.
+class PlyBody {
+ public:
+  enum class Encoding { Ascii, LittleEndian, BigEndian };
+  explicit PlyBody(Encoding encoding) : encoding_(encoding) {}
+
+  template <class T>
+  PlyBody& operator()(T value) {
+    if (encoding_ == Encoding::Ascii) {
+      std::ostringstream s;
+      s.precision(17);
+      s << +value << ' ';
+      data_ += s.str();
+      return *this;
+    }
+    char bytes[sizeof(T)];
+    std::memcpy(bytes, &value, sizeof(T));
+    if ((encoding_ == Encoding::BigEndian) != (std::endian::native == std::endian::big))
+      std::reverse(bytes, bytes + sizeof(T));
+    data_.append(bytes, sizeof(T));
+    return *this;
+  }
+  PlyBody& end_element() {
+    if (encoding_ == Encoding::Ascii) data_ += '\n';
+    return *this;
+  }
+  const char* format_name() const {
+    return encoding_ == Encoding::Ascii          ? "ascii"
+           : encoding_ == Encoding::LittleEndian ? "binary_little_endian"
+                                                 : "binary_big_endian";
+  }
+  const std::string& data() const { return data_; }
+
+ private:
+  Encoding encoding_;
+  std::string data_;
+};
+
+/// A square pyramid (quad base, four triangles) with many extra vertex and face
+/// properties of every type, a list in the vertex element, and two extra elements.
+std::string pyramid_ply(PlyBody::Encoding encoding) {
+  PlyBody body(encoding);
+  const float positions[5][3] = {{0, 0, 0}, {1, 0, 0}, {1, 1, 0}, {0, 1, 0}, {0.5f, 0.5f, 0.75f}};
+  for (int v = 0; v < 5; ++v) {
+    body(positions[v][0])(positions[v][1])(positions[v][2]);
+    body(std::uint8_t(200))(std::uint8_t(100))(std::int8_t(-5))(std::int16_t(-300))(std::uint16_t(60000));
+    body(std::int32_t(-70000))(std::uint32_t(4000000000u))(0.25 * v);
+    body(std::uint8_t(2))(0.5f)(0.25f);  // texcoord list
+    body.end_element();
+  }
+  body(std::int32_t(0))(std::int32_t(1)).end_element();  // two edges
+  body(std::int32_t(1))(std::int32_t(2)).end_element();
+  const std::vector<std::vector<int>> faces = {{0, 3, 2, 1}, {0, 1, 4}, {1, 2, 4}, {2, 3, 4}, {3, 0, 4}};
+  for (const auto& face : faces) {
+    body(std::uint8_t(7));  // flags, before the index list
+    body(static_cast<std::uint8_t>(face.size()));
+    for (int i : face) body(std::int32_t(i));
+    body(std::uint16_t(1))(1.5f);  // a list after the index list
+    body.end_element();
+  }
+  body(std::int32_t(3))(std::uint8_t('a'))(std::uint8_t('b'))(std::uint8_t('c')).end_element();  // material
+  return std::string("ply\nformat ") + body.format_name() +
+         " 1.0\ncomment made by io_test\nobj_info extra elements and properties\n"
+         "element vertex 5\nproperty float x\nproperty float32 y\nproperty float z\n"
+         "property uchar red\nproperty uint8 green\nproperty char alpha\nproperty short s\n"
+         "property ushort us\nproperty int i\nproperty uint ui\nproperty double quality\n"
+         "property list uchar float texcoord\n"
+         "element edge 2\nproperty int vertex1\nproperty int32 vertex2\n"
+         "element face 5\nproperty uchar flags\nproperty list uchar int vertex_indices\n"
+         "property list ushort float32 face_uv\n"
+         "element material 1\nproperty list int uint8 name\n"
+         "end_header\n" +
+         body.data();
+}
+
+/// ASCII STL text of the triangles of `mesh` (the corners of each facet spelled out).
+std::string ascii_stl(const Mesh& mesh) {
+  std::ostringstream s;
+  s.precision(17);
+  s << "solid cube\n";
+  for (int f = 0; f < mesh.face_count(); ++f) {
+    s << "  facet normal 0 0 0\n    outer loop\n";
+    for (int k = 0; k < 3; ++k)
+      s << "      vertex " << mesh.V(mesh.F(f, k), 0) << ' ' << mesh.V(mesh.F(f, k), 1) << ' '
+        << mesh.V(mesh.F(f, k), 2) << '\n';
+    s << "    endloop\n  endfacet\n";
+  }
+  s << "endsolid cube\n";
+  return s.str();
+}
+
+bool has_warning_containing(const MeshFile& file, const std::string& piece) {
+  return std::any_of(file.warnings.begin(), file.warnings.end(),
+                     [&](const std::string& w) { return w.find(piece) != std::string::npos; });
+}
+
+}  // namespace
+
+// --- formats and round trips -------------------------------------------------------------
+
+TEST_F(IoTest, FormatFollowsTheExtensionCaseInsensitively) {
+  EXPECT_EQ(mesh_format_from_path("a/b.OBJ"), MeshFormat::Obj);
+  EXPECT_EQ(mesh_format_from_path("b.Off"), MeshFormat::Off);
+  EXPECT_EQ(mesh_format_from_path("b.pLy"), MeshFormat::Ply);
+  EXPECT_EQ(mesh_format_from_path("b.stl"), MeshFormat::Stl);
+  EXPECT_THROW(mesh_format_from_path("b.xyz"), InvalidInput);
+  EXPECT_THROW(mesh_format_from_path("obj"), InvalidInput);
+}
+
+TEST_F(IoTest, RoundTripOfEveryFormat) {
+  const Mesh sphere = make_icosphere(1.3, 2);  // irrational coordinates test the precision
+  for (const char* name : {"sphere.obj", "sphere.off", "sphere.ply", "sphere.stl", "SPHERE.PLY"}) {
+    SCOPED_TRACE(name);
+    const fs::path path = dir_ / name;
+    write_mesh(path, sphere);
+    const MeshFile back = read_mesh(path);
+    EXPECT_EQ(back.source, path);
+    ASSERT_EQ(back.mesh.face_count(), sphere.face_count());
+    ASSERT_EQ(back.mesh.vertex_count(), sphere.vertex_count());
+    if (mesh_format_from_path(path) == MeshFormat::Stl) {
+      // float32 corners, welded in order of first use: compare the triangles' corners.
+      for (int f = 0; f < sphere.face_count(); ++f)
+        for (int k = 0; k < 3; ++k)
+          EXPECT_LT((back.mesh.V.row(back.mesh.F(f, k)) - sphere.V.row(sphere.F(f, k))).norm(), 1e-6);
+      EXPECT_TRUE(has_warning_containing(back, "welded"));
+    } else {
+      EXPECT_TRUE(same_values(back.mesh.V, sphere.V));
+      EXPECT_EQ(back.mesh.F, sphere.F);
+      EXPECT_TRUE(back.warnings.empty());
+    }
+  }
+}
+
+TEST_F(IoTest, WriteMeshFileReplacesPositionsAndKeepsPolygons) {
+  const MeshFile cylinder = read_mesh(shared_meshes / "cylinder.obj");
+  const Eigen::MatrixX3d moved = cylinder.mesh.V * 2.5 + Eigen::MatrixX3d::Constant(cylinder.mesh.V.rows(), 3, 0.1);
+  for (const char* name : {"moved.obj", "moved.off", "moved.ply"}) {
+    SCOPED_TRACE(name);
+    write_mesh(dir_ / name, cylinder, moved);
+    const MeshFile back = read_mesh(dir_ / name);
+    EXPECT_TRUE(same_values(back.mesh.V, moved));
+    EXPECT_EQ(back.polygons, cylinder.polygons);
+    EXPECT_EQ(back.mesh.F, cylinder.mesh.F);
+    EXPECT_EQ(back.triangle_polygon, cylinder.triangle_polygon);
+  }
+  EXPECT_THROW(write_mesh(dir_ / "short.obj", cylinder, moved.topRows(10)), InvalidInput);
+}
+
+TEST_F(IoTest, ObjCarriesTextureCoordinatesNormalsGroupsAndMaterials) {
+  const fs::path path = write_file("attributes.obj",
+                                   "# a quad and a triangle\n"
+                                   "mtllib quad.mtl\n"
+                                   "o thing\n"
+                                   "v 0 0 0 1\n"            // w is ignored
+                                   "v 1 0 0 0.5 0.5 0.5\n"  // so are colours
+                                   "v 1 1 0\n"
+                                   "v 0 1 0\n"
+                                   "v 2 2 2\n"
+                                   "vt 0 0\nvt 1 0\nvt 1 1 0.5\nvt 0.25\n"
+                                   "vn 0 0 1\nvn 0 0 -1\n"
+                                   "g front\nusemtl red\ns 1\n"
+                                   "f 1/1/1 2/2/1 3/3/1 4/4/1\n"
+                                   "l 1 2\n"
+                                   "g back\n"
+                                   "f -5//-1 -2//2 -1//2   # relative indices\n"
+                                   "f 2 3 5\n"
+                                   "f 3/3 4/4 5/1\n");
+  const MeshFile file = read_mesh(path);
+  EXPECT_EQ(file.mesh.vertex_count(), 5);
+  EXPECT_EQ(file.polygons, (std::vector<std::vector<int>>{{0, 1, 2, 3}, {0, 3, 4}, {1, 2, 4}, {2, 3, 4}}));
+  EXPECT_EQ(file.mesh.face_count(), 5);
+  EXPECT_EQ(file.triangle_polygon, (std::vector<int>{0, 0, 1, 2, 3}));
+  ASSERT_EQ(file.texcoords.size(), 4u);
+  EXPECT_EQ(file.texcoord_dims, (std::vector<int>{2, 2, 3, 1}));
+  EXPECT_EQ(file.texcoords[2], Eigen::Vector3d(1, 1, 0.5));
+  ASSERT_EQ(file.normals.size(), 2u);
+  EXPECT_EQ(file.normals[1], Eigen::Vector3d(0, 0, -1));
+  EXPECT_EQ(file.polygon_texcoords,
+            (std::vector<std::vector<int>>{{0, 1, 2, 3}, {-1, -1, -1}, {-1, -1, -1}, {2, 3, 0}}));
+  EXPECT_EQ(file.polygon_normals, (std::vector<std::vector<int>>{{0, 0, 0, 0}, {1, 1, 1}, {-1, -1, -1}, {-1, -1, -1}}));
+  ASSERT_EQ(file.obj_statements.size(), 7u);
+  EXPECT_EQ(file.obj_statements[0].text, "mtllib quad.mtl");
+  EXPECT_EQ(file.obj_statements[5].text, "g back");
+  EXPECT_EQ(file.obj_statements[5].before_polygon, 1);
+  EXPECT_TRUE(has_warning_containing(file, "skipped 1 line"));  // the `l` line
+
+  // Written back with new positions: everything else is the same.
+  const Eigen::MatrixX3d moved = file.mesh.V.array() + 0.125;
+  write_mesh(dir_ / "moved.obj", file, moved);
+  const MeshFile back = read_mesh(dir_ / "moved.obj");
+  EXPECT_TRUE(same_values(back.mesh.V, moved));
+  EXPECT_EQ(back.polygons, file.polygons);
+  EXPECT_EQ(back.texcoords, file.texcoords);
+  EXPECT_EQ(back.texcoord_dims, file.texcoord_dims);
+  EXPECT_EQ(back.normals, file.normals);
+  EXPECT_EQ(back.polygon_texcoords, file.polygon_texcoords);
+  EXPECT_EQ(back.polygon_normals, file.polygon_normals);
+  ASSERT_EQ(back.obj_statements.size(), file.obj_statements.size());
+  for (std::size_t i = 0; i < file.obj_statements.size(); ++i) {
+    EXPECT_EQ(back.obj_statements[i].text, file.obj_statements[i].text);
+    EXPECT_EQ(back.obj_statements[i].before_polygon, file.obj_statements[i].before_polygon);
+  }
+  // Attributes go to OBJ only; other formats get the plain polygons.
+  write_mesh(dir_ / "moved.off", file, moved);
+  EXPECT_EQ(read_mesh(dir_ / "moved.off").polygons, file.polygons);
+}
+
+TEST_F(IoTest, ObjPolygonsOfTheSharedCylinderAreFanTriangulated) {
+  const MeshFile cylinder = read_mesh(shared_meshes / "cylinder.obj");
+  EXPECT_EQ(cylinder.mesh.vertex_count(), 220);
+  ASSERT_EQ(cylinder.polygons.size(), 202u);
+  int quads = 0, twenty_gons = 0;
+  for (const auto& polygon : cylinder.polygons) {
+    quads += polygon.size() == 4;
+    twenty_gons += polygon.size() == 20;
+  }
+  EXPECT_EQ(quads, 200);
+  EXPECT_EQ(twenty_gons, 2);
+  EXPECT_EQ(cylinder.mesh.face_count(), 200 * 2 + 2 * 18);
+  ASSERT_EQ(cylinder.triangle_polygon.size(), 436u);
+  for (int t = 0; t < cylinder.mesh.face_count(); ++t) {  // each triangle fans its polygon
+    const auto& polygon = cylinder.polygons[cylinder.triangle_polygon[t]];
+    EXPECT_EQ(cylinder.mesh.F(t, 0), polygon[0]);
+  }
+  EXPECT_EQ(cylinder.texcoords.size(), 271u);
+  EXPECT_EQ(cylinder.normals.size(), 260u);
+  EXPECT_EQ(cylinder.polygon_texcoords.size(), 202u);
+  const MeshDiagnostics d = diagnose_mesh(cylinder.mesh);
+  EXPECT_TRUE(d.closed);
+  EXPECT_TRUE(d.manifold);
+  EXPECT_EQ(d.inconsistently_oriented_edges, 0);
+
+  const MeshFile horse = read_mesh(shared_meshes / "horse_quad.obj");
+  EXPECT_EQ(horse.mesh.vertex_count(), 2400);
+  EXPECT_EQ(horse.polygons.size(), 2398u);
+  EXPECT_EQ(horse.mesh.face_count(), 4796);
+  EXPECT_TRUE(std::all_of(horse.polygons.begin(), horse.polygons.end(), [](const auto& p) { return p.size() == 4; }));
+}
+
+TEST_F(IoTest, OffReadsTheColouredCactus) {
+  const MeshFile cactus = read_mesh(shared_meshes / "cactus.off");
+  EXPECT_EQ(cactus.mesh.vertex_count(), 620);
+  EXPECT_EQ(cactus.mesh.face_count(), 1236);
+  EXPECT_EQ(cactus.mesh.V(0, 0), 0.0687881);  // the colour values are not taken as coordinates
+  EXPECT_EQ(cactus.mesh.V(0, 2), -0.0243483);
+  EXPECT_TRUE(diagnose_mesh(cactus.mesh).closed);
+}
+
+TEST_F(IoTest, OffVariantsCommentsAndLayout) {
+  const std::string tetra_faces = "3 0 2 1\n3 0 1 3 255 0 0\n3 1 2 3 0.5 0.5 0.5 1\n3 0 3 2\n";
+  const std::vector<std::pair<std::string, std::string>> variants = {
+      {"plain.off", "OFF\r\n4 4 6\r\n0 0 0\r\n1 0 0\r\n0 1 0\r\n0 0 1\r\n" + tetra_faces},
+      {"counts_on_header_line.off", "OFF 4 4 6\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n" + tetra_faces},
+      {"comments.off", "# a tetrahedron\n\nOFF # header\n\n# counts next\n4 4 0\n0 0 0 # first\n1 0 0\n\n"
+                       "0 1 0\n0 0 1\n# faces\n" + tetra_faces + "\n\n"},
+      {"normals.off", "NOFF\n4 4 0\n0 0 0 0 0 1\n1 0 0 0 0 1\n0 1 0 0 0 1\n0 0 1 0 0 1\n" + tetra_faces},
+      {"colours.off", "COFF\n4 4 0\n0 0 0 1 0 0 1\n1 0 0 1 0 0 1\n0 1 0 1 0 0 1\n0 0 1 1 0 0 1\n" + tetra_faces},
+      {"both.off", "CNOFF\n4 4 0\n0 0 0 0 0 1 9 9 9 9\n1 0 0 0 0 1 9 9 9 9\n0 1 0 0 0 1 9 9 9 9\n"
+                   "0 0 1 0 0 1 9 9 9 9\n" + tetra_faces},
+  };
+  for (const auto& [name, contents] : variants) {
+    SCOPED_TRACE(name);
+    const MeshFile file = read_mesh(write_file(name, contents));
+    ASSERT_EQ(file.mesh.vertex_count(), 4);
+    EXPECT_EQ(file.mesh.V.row(3), Eigen::RowVector3d(0, 0, 1));
+    EXPECT_EQ(file.polygons, (std::vector<std::vector<int>>{{0, 2, 1}, {0, 1, 3}, {1, 2, 3}, {0, 3, 2}}));
+    EXPECT_TRUE(diagnose_mesh(file.mesh).closed);
+  }
+}
+
+TEST_F(IoTest, PlyWithExtraPropertiesElementsAndMixedPolygons) {
+  using Encoding = PlyBody::Encoding;
+  for (Encoding encoding : {Encoding::Ascii, Encoding::LittleEndian, Encoding::BigEndian}) {
+    SCOPED_TRACE(static_cast<int>(encoding));
+    const MeshFile file = read_mesh(write_file("pyramid.ply", pyramid_ply(encoding)));
+    ASSERT_EQ(file.mesh.vertex_count(), 5);
+    EXPECT_EQ(file.mesh.V.row(4), Eigen::RowVector3d(0.5, 0.5, 0.75));
+    EXPECT_EQ(file.mesh.V.row(2), Eigen::RowVector3d(1, 1, 0));
+    EXPECT_EQ(file.polygons, (std::vector<std::vector<int>>{{0, 3, 2, 1}, {0, 1, 4}, {1, 2, 4}, {2, 3, 4}, {3, 0, 4}}));
+    EXPECT_EQ(file.triangle_polygon, (std::vector<int>{0, 0, 1, 2, 3, 4}));
+    const MeshDiagnostics d = diagnose_mesh(file.mesh);
+    EXPECT_TRUE(d.closed);
+    EXPECT_GT(d.volume, 0);
+  }
+}
+
+TEST_F(IoTest, PlyWrittenAsBinaryLittleEndianDoubles) {
+  const MeshFile pyramid = read_mesh(write_file("pyramid.ply", pyramid_ply(PlyBody::Encoding::BigEndian)));
+  const Eigen::MatrixX3d moved = pyramid.mesh.V / 3.0;
+  write_mesh(dir_ / "out.ply", pyramid, moved);
+  const std::string bytes = read_bytes(dir_ / "out.ply");
+  expect_contains(bytes, "format binary_little_endian 1.0\n");
+  expect_contains(bytes, "property double x\n");
+  expect_contains(bytes, "property list uchar int vertex_indices\n");
+  const MeshFile back = read_mesh(dir_ / "out.ply");
+  EXPECT_TRUE(same_values(back.mesh.V, moved));
+  EXPECT_EQ(back.polygons, pyramid.polygons);
+}
+
+TEST_F(IoTest, PlyIndexListTypesAndVertexIndexName) {
+  PlyBody body(PlyBody::Encoding::LittleEndian);
+  for (double x : {0.0, 1.0, 0.0}) body(x)(x * 2)(std::int16_t(3));
+  body(std::uint16_t(3))(std::uint32_t(0))(std::uint32_t(1))(std::uint32_t(2));
+  const MeshFile file = read_mesh(write_file(
+      "types.ply", "ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float64 x\nproperty double y\n"
+                   "property int16 z\nelement face 1\nproperty list uint16 uint32 vertex_index\nend_header\n" +
+                       body.data()));
+  EXPECT_EQ(file.mesh.V.row(1), Eigen::RowVector3d(1, 2, 3));
+  EXPECT_EQ(file.polygons, (std::vector<std::vector<int>>{{0, 1, 2}}));
+}
+
+TEST_F(IoTest, StlBinaryAndAsciiSoupsWeldToTheCube) {
+  const Mesh cube = make_box(Eigen::Vector3d(-1, -1, -1), Eigen::Vector3d(1, 2, 3), 1);
+  ASSERT_EQ(cube.face_count(), 12);
+  write_mesh(dir_ / "cube.stl", cube);
+  EXPECT_EQ(fs::file_size(dir_ / "cube.stl"), 84u + 50u * 12u);
+  const fs::path ascii = write_file("cube_ascii.STL", ascii_stl(cube));
+  for (const fs::path& path : {dir_ / "cube.stl", ascii}) {
+    SCOPED_TRACE(path.string());
+    const MeshFile file = read_mesh(path);
+    EXPECT_EQ(file.mesh.vertex_count(), 8);
+    EXPECT_EQ(file.mesh.face_count(), 12);
+    EXPECT_TRUE(has_warning_containing(file, "welded 36 triangle corners into 8 vertices (28 duplicates merged)"));
+    const MeshDiagnostics d = diagnose_mesh(file.mesh);
+    EXPECT_TRUE(d.closed);
+    EXPECT_TRUE(d.manifold);
+    EXPECT_NEAR(d.volume, 2 * 3 * 4, 1e-9);
+  }
+}
+
+TEST_F(IoTest, StlBinaryWhoseHeaderStartsWithSolid) {
+  std::string data = read_bytes([&] {
+    write_mesh(dir_ / "cube.stl", make_box(Eigen::Vector3d::Zero(), Eigen::Vector3d::Ones(), 1));
+    return dir_ / "cube.stl";
+  }());
+  data.replace(0, 10, "solid cube");
+  EXPECT_EQ(read_mesh(write_file("solid.stl", data)).mesh.vertex_count(), 8);
+}
+
+TEST_F(IoTest, StlSliversWithCoincidentCornersAreDropped) {
+  Mesh cube = make_box(Eigen::Vector3d::Zero(), Eigen::Vector3d::Ones(), 1);
+  cube.F.conservativeResize(13, 3);
+  cube.F.row(12) << 0, 0, 1;  // corners 0 and 1 weld together
+  const MeshFile file = read_mesh(write_file("sliver.stl", ascii_stl(cube)));
+  EXPECT_EQ(file.mesh.face_count(), 12);
+  EXPECT_TRUE(has_warning_containing(file, "dropped 1 triangle"));
+}
+
+TEST_F(IoTest, RepeatedConsecutiveVerticesAreCollapsedWithAWarning) {
+  const MeshFile file = read_mesh(write_file("repeat.obj", "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 2 3 4 1\n"));
+  EXPECT_EQ(file.polygons, (std::vector<std::vector<int>>{{0, 1, 2, 3}}));
+  EXPECT_TRUE(has_warning_containing(file, "repeat.obj:5: face repeats consecutive vertices"));
+}
+
+// --- the shared meshes and speed ------------------------------------------------------------
+
+TEST_F(IoTest, SharedMeshesHaveTheDocumentedCounts) {
+  struct Expected {
+    const char* name;
+    int vertices, faces;  // faces as in the file (polygons)
+  };
+  for (const Expected& e : {Expected{"cactus.off", 620, 1236}, Expected{"cactus_5k.obj", 5261, 10518},
+                            Expected{"horse_quad.obj", 2400, 2398}, Expected{"horse_tri.off", 2400, 4796},
+                            Expected{"horse_6k.obj", 6013, 12022}, Expected{"decimated-knight.off", 502, 1000},
+                            Expected{"armadillo.obj", 43243, 86482}, Expected{"cylinder.obj", 220, 202},
+                            Expected{"xcylinder.obj", 42, 80}}) {
+    SCOPED_TRACE(e.name);
+    const MeshFile file = read_mesh(shared_meshes / e.name);
+    EXPECT_EQ(file.mesh.vertex_count(), e.vertices);
+    EXPECT_EQ(static_cast<int>(file.polygons.size()), e.faces);
+    EXPECT_TRUE(file.warnings.empty()) << file.warnings.front();
+    const MeshDiagnostics d = diagnose_mesh(file.mesh);
+    EXPECT_TRUE(d.closed);
+    EXPECT_TRUE(d.manifold);
+    EXPECT_EQ(d.components, 1);
+    EXPECT_EQ(d.inconsistently_oriented_edges, 0);
+    EXPECT_EQ(d.vertices - d.edges + d.faces, 2);  // Euler characteristic of a sphere
+  }
+}
+
+TEST_F(IoTest, LargeMeshesReadQuickly) {
+  for (const fs::path& path :
+       {shared_meshes / "armadillo.obj", fs::path(SKELARAP_SHARED_DIR) / "bench" / "meshes" / "capsule_70802.off"}) {
+    if (!fs::exists(path)) GTEST_SKIP() << path << " is missing";
+    const auto start = std::chrono::steady_clock::now();
+    const MeshFile file = read_mesh(path);
+    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    EXPECT_GT(file.mesh.vertex_count(), 40000);
+    EXPECT_LT(seconds, 1.0) << path;
+  }
+}
+
+// --- bad input --------------------------------------------------------------------------
+
+TEST_F(IoTest, BadInputNamesTheFileAndThePlace) {
+  struct Case {
+    std::string name, contents;
+    std::vector<std::string> expected;  // pieces of the message, besides the file name
+  };
+  const std::string triangle_v = "v 0 0 0\nv 1 0 0\nv 0 1 0\n";
+  const std::string ply_header = "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+                                 "property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n";
+  const std::string ply_vertices = "0 0 0\n1 0 0\n0 1 0\n";
+  const std::vector<Case> cases = {
+      // OBJ
+      {"malformed.obj", "v 0 0 0\nv 1 0 x\n", {":2:", "malformed number 'x'"}},
+      {"plus_minus.obj", "v 0 0 +-1\n", {":1:", "malformed number"}},
+      {"missing_coordinate.obj", "v 0 0\n", {":1:", "missing vertex z coordinate"}},
+      {"nan.obj", triangle_v + "v nan 0 0\nf 1 2 3\n", {":4:", "non-finite"}},
+      {"inf.obj", "v 0 0 0\nv 1 -inf 0\n", {":2:", "non-finite"}},
+      {"huge.obj", "v 0 0 1e999\n", {":1:", "malformed number '1e999'"}},
+      {"index_out_of_range.obj", triangle_v + "f 1 2 4\n", {":4:", "vertex index 4 out of range"}},
+      {"index_zero.obj", triangle_v + "f 1 0 2\n", {":4:", "index 0"}},
+      {"bad_index.obj", triangle_v + "f 1 2 3x\n", {":4:", "malformed vertex index '3x'"}},
+      {"relative_before_first.obj", triangle_v + "f -1 -2 -4\n", {":4:", "relative vertex index -4"}},
+      {"two_vertices.obj", triangle_v + "\n\nf 1 2\n", {":6:", "face has 2 vertices"}},
+      {"repeated.obj", triangle_v + "f 1 1 2\n", {":4:", "fewer than 3 distinct vertices"}},
+      {"not_simple.obj", triangle_v + "v 1 1 0\nf 1 2 1 3\n", {":5:", "not a simple polygon"}},
+      {"bad_corner.obj", triangle_v + "f 1/1/1/1 2 3\n", {":4:", "malformed face corner"}},
+      {"bad_texcoord.obj", triangle_v + "vt 0 0\nf 1/1 2/2 3/1\n", {":5:", "texture coordinate index 2 out of range"}},
+      {"bad_normal.obj", triangle_v + "f 1//1 2//1 3//1\n", {":4:", "normal index 1 out of range"}},
+      {"empty.obj", "# nothing\n", {"no vertices"}},
+      {"no_faces.obj", triangle_v, {"no faces"}},
+      // OFF
+      {"bad_header.off", "OFFX\n3 1 0\n", {":1:", "expected an OFF header"}},
+      {"empty.off", "\n# only a comment\n", {"empty file"}},
+      {"missing_counts.off", "OFF\n", {":1:", "missing the vertex and face counts"}},
+      {"negative_count.off", "OFF\n-3 1 0\n", {":2:", "vertex count -3 out of range"}},
+      {"malformed.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 abc 0\n3 0 1 2\n", {":5:", "malformed number 'abc'"}},
+      {"nan.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 nan 0\n3 0 1 2\n", {":5:", "non-finite"}},
+      {"few_vertices.off", "OFF\n4 1 0\n0 0 0\n1 0 0\n0 1 0\n", {":5:", "after 3 of the 4 vertices"}},
+      {"few_faces.off", "OFF\n3 2 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n", {":6:", "after 1 of the 2 faces"}},
+      {"extra_content.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n3 0 2 1\n", {":7:", "unexpected content"}},
+      {"index_out_of_range.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 3\n", {":6:", "index 3 out of range"}},
+      {"short_face.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n2 0 1\n", {":6:", "face has 2 vertices"}},
+      {"long_face.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n4 0 1 2\n", {":6:", "missing face vertex index"}},
+      {"huge_face.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n99999999999 0 1 2\n", {":6:", "missing"}},
+      {"huge_counts.off", "OFF\n2000000000 2000000000 0\n0 0 0\n", {":4:", "vertices declared"}},
+      {"repeated.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 1\n", {":6:", "fewer than 3 distinct"}},
+      {"no_faces.off", "OFF\n3 0 0\n0 0 0\n1 0 0\n0 1 0\n", {"no faces"}},
+      // PLY (ASCII: lines, binary: byte offsets and elements)
+      {"not_ply.ply", "plx\n", {":1:", "not a PLY file"}},
+      {"unknown_type.ply", "ply\nformat ascii 1.0\nelement vertex 3\nproperty flot x\n", {":4:", "unknown property type 'flot'"}},
+      {"unknown_list_type.ply", "ply\nformat ascii 1.0\nelement face 1\nproperty list uchar integer vertex_indices\n",
+       {":4:", "unknown property type 'integer'"}},
+      {"unknown_format.ply", "ply\nformat binary_middle_endian 1.0\n", {":2:", "unknown PLY format"}},
+      {"no_end_header.ply", "ply\nformat ascii 1.0\nelement vertex 3\n", {"no end_header"}},
+      {"no_z.ply", "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nelement face 1\n"
+                   "property list uchar int vertex_indices\nend_header\n", {":9:", "no property z"}},
+      {"no_faces.ply", "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+                       "property float z\nend_header\n0 0 0\n1 0 0\n0 1 0\n", {"no face element"}},
+      {"float_indices.ply", "ply\nformat ascii 1.0\nelement face 1\nproperty list uchar float vertex_indices\n"
+                            "end_header\n", {"integer count and index types"}},
+      {"malformed.ply", ply_header + "0 0 0\n1 zero 0\n", {":11:", "malformed number 'zero'"}},
+      {"nan.ply", ply_header + "0 0 0\n1 nan 0\n", {":11:", "non-finite"}},
+      {"missing_data.ply", ply_header + ply_vertices, {":12:", "fewer elements than the header declares"}},
+      {"extra_data.ply", ply_header + ply_vertices + "3 0 1 2\n3 0 2 1\n", {":14:", "unexpected data"}},
+      {"index_out_of_range.ply", ply_header + ply_vertices + "3 0 1 7\n", {":13:", "index 7 out of range"}},
+      {"fractional_index.ply", ply_header + ply_vertices + "3 0 1 1.5\n", {":13:", "not an integer"}},
+      {"short_face.ply", ply_header + ply_vertices + "2 0 1\n", {":13:", "face has 2 vertices"}},
+      // STL
+      {"tiny.stl", "xyz", {"not an STL file"}},
+      {"truncated.stl", std::string(80, ' ') + std::string("\x02\0\0\0", 4) + std::string(60, '\0'),
+       {"byte 80", "declares 2 triangles", "truncated"}},
+      {"malformed.stl", "solid s\nfacet normal 0 0 1\nouter loop\nvertex 0 0 zero\n", {":4:", "malformed number 'zero'"}},
+      {"nan.stl", "solid s\nfacet normal 0 0 1\nouter loop\nvertex 0 0 nan\n", {":4:", "non-finite vertex coordinate"}},
+      {"keyword.stl", "solid s\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nendloop\n",
+       {":6:", "expected 'vertex', got 'endloop'"}},
+      {"ends_early.stl", "solid s\nfacet normal 0 0 1\n", {":2:", "unexpected end of file, expected 'outer'"}},
+      {"empty.stl", "solid s\nendsolid s\n", {"no vertices"}},
+  };
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.name);
+    const fs::path path = write_file(c.name, c.contents);
+    const std::string message = invalid_input_message(path);
+    expect_contains(message, path.string());
+    for (const std::string& piece : c.expected) expect_contains(message, piece);
+  }
+}
+
+TEST_F(IoTest, BadBinaryInputNamesTheByteOffsetAndElement) {
+  const std::string header = "ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\n"
+                             "property float y\nproperty float z\nelement face 1\n"
+                             "property list uchar int vertex_indices\nend_header\n";
+  auto vertices = [](float bad) {
+    PlyBody body(PlyBody::Encoding::LittleEndian);
+    body(0.f)(0.f)(0.f)(1.f)(bad)(0.f)(0.f)(1.f)(0.f);
+    return body.data();
+  };
+  auto face = [](int last) {
+    PlyBody body(PlyBody::Encoding::LittleEndian);
+    body(std::uint8_t(3))(0)(1)(last);
+    return body.data();
+  };
+  const std::string valid = header + vertices(0) + face(2);
+  ASSERT_EQ(read_mesh(write_file("valid.ply", valid)).mesh.face_count(), 1);
+
+  const std::size_t data_start = header.size();
+  struct Case {
+    std::string name, contents;
+    std::vector<std::string> expected;
+  };
+  const std::vector<Case> cases = {
+      {"truncated_vertex.ply", valid.substr(0, data_start + 20),
+       {"byte " + std::to_string(data_start + 20), "(vertex 1)", "truncated"}},
+      {"truncated_face.ply", valid.substr(0, valid.size() - 1), {"(face 0)", "truncated"}},
+      {"nan_vertex.ply", header + vertices(std::numeric_limits<float>::quiet_NaN()) + face(2),
+       {"(vertex 1)", "non-finite"}},
+      {"index_out_of_range.ply", header + vertices(0) + face(3), {"(face 0)", "index 3 out of range"}},
+      {"negative_index.ply", header + vertices(0) + face(-1), {"(face 0)", "index -1 out of range"}},
+      {"trailing_bytes.ply", valid + "xx", {"byte " + std::to_string(valid.size()), "2 bytes of unexpected data"}},
+      {"huge_count.ply", "ply\nformat binary_little_endian 1.0\nelement vertex 2000000000\nproperty double x\n"
+                         "property double y\nproperty double z\nelement face 2000000000\n"
+                         "property list uchar int vertex_indices\nend_header\nabc",
+       {"(vertex 0)", "truncated"}},
+      {"huge_list.ply", "ply\nformat binary_little_endian 1.0\nelement vertex 0\nproperty double x\n"
+                        "property double y\nproperty double z\nelement junk 1\nproperty list uint uint dummy\n"
+                        "element face 0\nproperty list uchar int vertex_indices\nend_header\n\xff\xff\xff\xff",
+       {"(junk 0)", "truncated"}},
+  };
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.name);
+    const fs::path path = write_file(c.name, c.contents);
+    const std::string message = invalid_input_message(path);
+    expect_contains(message, path.string());
+    for (const std::string& piece : c.expected) expect_contains(message, piece);
+  }
+
+  // Binary STL: non-finite coordinates name the triangle.
+  write_mesh(dir_ / "cube.stl", make_box(Eigen::Vector3d::Zero(), Eigen::Vector3d::Ones(), 1));
+  std::string stl = read_bytes(dir_ / "cube.stl");
+  const float inf = std::numeric_limits<float>::infinity();
+  std::memcpy(stl.data() + 84 + 50 * 2 + 12, &inf, sizeof inf);  // triangle 2, first corner x
+  const std::string message = invalid_input_message(write_file("inf.stl", stl));
+  expect_contains(message, "(triangle 2)");
+  expect_contains(message, "non-finite");
+}
+
+TEST_F(IoTest, MissingOrUnreadableFileIsAnIoError) {
+  const fs::path missing = dir_ / "missing.obj";
+  try {
+    read_mesh(missing);
+    FAIL() << "no exception";
+  } catch (const IoError& e) {
+    expect_contains(e.what(), missing.string());
+  }
+  fs::create_directory(dir_ / "folder.off");
+  EXPECT_THROW(read_mesh(dir_ / "folder.off"), IoError);
+  EXPECT_THROW(read_mesh(dir_ / "file.unknown"), InvalidInput);
+}
+
+TEST_F(IoTest, NoCrashOnTruncatedOrCorruptedFiles) {
+  // A small fuzz: every prefix and random byte changes of a valid file of each kind must
+  // either read or throw InvalidInput.
+  const Mesh cube = make_box(Eigen::Vector3d::Zero(), Eigen::Vector3d::Ones(), 1);
+  std::vector<fs::path> samples;
+  for (const char* name : {"s.obj", "s.off", "s.ply", "s.stl"}) {
+    write_mesh(dir_ / name, cube);
+    samples.push_back(dir_ / name);
+  }
+  samples.push_back(write_file("ascii.ply", pyramid_ply(PlyBody::Encoding::Ascii)));
+  samples.push_back(write_file("big.ply", pyramid_ply(PlyBody::Encoding::BigEndian)));
+  samples.push_back(write_file("ascii.stl", ascii_stl(cube)));
+  samples.push_back(write_file("attributes.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvn 0 0 1\nf 1/1/1 2/1/1 3//1\n"));
+  std::mt19937 random(12345);
+  for (const fs::path& sample : samples) {
+    SCOPED_TRACE(sample.string());
+    const std::string data = read_bytes(sample);
+    std::vector<std::string> variants;
+    for (std::size_t n = 0; n < data.size(); n += 1 + data.size() / 300) variants.push_back(data.substr(0, n));
+    const char replacements[] = {'\0', '\n', ' ', '-', '9', '/', '\xff', 'e', '.'};
+    for (int i = 0; i < 300; ++i) {
+      std::string changed = data;
+      changed[random() % changed.size()] = replacements[random() % sizeof replacements];
+      variants.push_back(changed);
+    }
+    const fs::path path = dir_ / ("fuzz" + sample.extension().string());
+    for (const std::string& variant : variants) {
+      std::ofstream(path, std::ios::binary | std::ios::trunc) << variant;
+      try {
+        const MeshFile file = read_mesh(path);
+        validate_mesh(file.mesh, "fuzzed");
+      } catch (const InvalidInput&) {
+      }
+    }
+  }
+}
+
+// --- writing safely -------------------------------------------------------------------------
+
+TEST_F(IoTest, WritingIntoAMissingFolderIsAnIoErrorAndWritesNothing) {
+  const fs::path path = dir_ / "no" / "such" / "folder" / "out.obj";
+  for (const char* name : {"out.obj", "out.off", "out.ply", "out.stl"}) {
+    const fs::path target = path.parent_path() / name;
+    try {
+      write_mesh(target, make_icosphere(1, 0));
+      FAIL() << "no exception";
+    } catch (const IoError& e) {
+      expect_contains(e.what(), target.string());
+    }
+  }
+  EXPECT_FALSE(fs::exists(dir_ / "no"));
+  EXPECT_THROW(write_text_file_atomically(dir_ / "no" / "a.txt", "x"), IoError);
+  EXPECT_THROW(write_line_set(dir_ / "no" / "a.obj", Eigen::MatrixX3d::Zero(2, 3), {{0, 1}}), IoError);
+  EXPECT_TRUE(folder_entries().empty());
+}
+
+TEST_F(IoTest, AFailedWriteLeavesTheExistingFileUntouched) {
+  const Mesh sphere = make_icosphere(1, 1);
+  for (const char* name : {"keep.obj", "keep.off", "keep.ply", "keep.stl"}) {
+    SCOPED_TRACE(name);
+    const fs::path path = dir_ / name;
+    write_mesh(path, sphere);
+    const std::string before = read_bytes(path);
+    const MeshFile file = read_mesh(path);
+
+    Eigen::MatrixX3d bad = file.mesh.V;
+    bad(7, 1) = std::numeric_limits<double>::quiet_NaN();
+    try {
+      write_mesh(path, file, bad);
+      FAIL() << "no exception";
+    } catch (const InvalidInput& e) {
+      expect_contains(e.what(), path.string());
+      expect_contains(e.what(), "vertex 7");
+    }
+    Mesh bad_faces = sphere;
+    bad_faces.F(3, 2) = 1000;
+    EXPECT_THROW(write_mesh(path, bad_faces), InvalidInput);
+    EXPECT_EQ(read_bytes(path), before);
+  }
+  // A folder in the way of the rename: IoError, and the temporary file is removed.
+  fs::create_directory(dir_ / "taken.obj");
+  fs::create_directory(dir_ / "taken.obj" / "inside");
+  EXPECT_THROW(write_mesh(dir_ / "taken.obj", sphere), IoError);
+  EXPECT_EQ(folder_entries(), (std::vector<std::string>{"keep.obj", "keep.off", "keep.ply", "keep.stl", "taken.obj"}));
+}
+
+TEST_F(IoTest, AtomicTextFilesAndLineSets) {
+  const fs::path text = dir_ / "notes.txt";
+  write_text_file_atomically(text, "first");
+  write_text_file_atomically(text, std::string("second\0binary", 13));
+  EXPECT_EQ(read_bytes(text), std::string("second\0binary", 13));
+
+  Eigen::MatrixX3d points(3, 3);
+  points << 0, 0, 0, 0.1, 0, 0, 0, 0, 1.0 / 3.0;
+  write_line_set(dir_ / "skeleton.obj", points, {{0, 1}, {1, 2}});
+  const std::string lines = read_bytes(dir_ / "skeleton.obj");
+  expect_contains(lines, "\nv 0 0 0\nv 0.1 0 0\nv 0 0 0.3333333333333333\nl 1 2\nl 2 3\n");
+  EXPECT_THROW(write_line_set(dir_ / "bad.obj", points, {{0, 3}}), InvalidInput);
+  points(1, 1) = std::numeric_limits<double>::infinity();
+  EXPECT_THROW(write_line_set(dir_ / "bad.obj", points, {{0, 1}}), InvalidInput);
+  EXPECT_EQ(folder_entries(), (std::vector<std::string>{"notes.txt", "skeleton.obj"}));
+}

@@ -1,0 +1,221 @@
+// diagnose_mesh on closed, open, multi-component and defective meshes.
+
+#include <gtest/gtest.h>
+#include <skelarap/mesh.h>
+#include <skelarap/shapes.h>
+
+#include <cmath>
+#include <numbers>
+
+using namespace skelarap;
+
+namespace {
+
+/// Appends `b` to `a` (b's indices shifted).
+Mesh concatenate(const Mesh& a, const Mesh& b) {
+  Mesh m;
+  m.V.resize(a.V.rows() + b.V.rows(), 3);
+  m.V << a.V, b.V;
+  m.F.resize(a.F.rows() + b.F.rows(), 3);
+  m.F << a.F, (b.F.array() + a.vertex_count()).matrix();
+  return m;
+}
+
+Mesh with_face(Mesh m, int a, int b, int c) {
+  m.F.conservativeResize(m.F.rows() + 1, 3);
+  m.F.row(m.F.rows() - 1) << a, b, c;
+  return m;
+}
+
+/// A tetrahedron with outward faces, translated by `offset`.
+Mesh tetrahedron(const Eigen::RowVector3d& offset = Eigen::RowVector3d::Zero()) {
+  Mesh m;
+  m.V.resize(4, 3);
+  m.V << 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1;
+  m.V.rowwise() += offset;
+  m.F.resize(4, 3);
+  m.F << 0, 2, 1, 0, 1, 3, 1, 2, 3, 0, 3, 2;
+  return m;
+}
+
+bool has_problem(const MeshDiagnostics& d, const std::string& piece) {
+  return std::any_of(d.problems.begin(), d.problems.end(),
+                     [&](const std::string& p) { return p.find(piece) != std::string::npos; });
+}
+
+std::string all_problems(const MeshDiagnostics& d) {
+  std::string s;
+  for (const std::string& p : d.problems) s += p + "\n";
+  return s;
+}
+
+}  // namespace
+
+TEST(MeshDiagnostics, ClosedSphere) {
+  const Mesh sphere = make_icosphere(2.0, 3);
+  const MeshDiagnostics d = diagnose_mesh(sphere);
+  EXPECT_EQ(d.vertices, sphere.vertex_count());
+  EXPECT_EQ(d.faces, sphere.face_count());
+  EXPECT_EQ(d.edges, 3 * d.faces / 2);
+  EXPECT_EQ(d.vertices - d.edges + d.faces, 2);
+  EXPECT_NEAR(d.bbox_min.minCoeff(), -2.0, 1e-9);
+  EXPECT_NEAR(d.bbox_max.maxCoeff(), 2.0, 1e-9);
+  EXPECT_EQ(d.components, 1);
+  EXPECT_EQ(d.boundary_edges, 0);
+  EXPECT_EQ(d.boundary_loops, 0);
+  EXPECT_EQ(d.non_manifold_edges, 0);
+  EXPECT_EQ(d.non_manifold_vertices, 0);
+  EXPECT_EQ(d.degenerate_faces, 0);
+  EXPECT_EQ(d.duplicate_faces, 0);
+  EXPECT_EQ(d.unreferenced_vertices, 0);
+  EXPECT_EQ(d.inconsistently_oriented_edges, 0);
+  EXPECT_TRUE(d.closed);
+  EXPECT_TRUE(d.manifold);
+  EXPECT_NEAR(d.volume, 4.0 / 3.0 * std::numbers::pi * 8.0, 0.05 * 4.0 / 3.0 * std::numbers::pi * 8.0);
+  EXPECT_TRUE(d.problems.empty()) << all_problems(d);
+}
+
+TEST(MeshDiagnostics, BoxIsClosedWithTheExactVolume) {
+  const MeshDiagnostics d = diagnose_mesh(make_box(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(1, 2, 3), 3));
+  EXPECT_TRUE(d.closed);
+  EXPECT_NEAR(d.volume, 6.0, 1e-12);
+  EXPECT_TRUE(d.problems.empty()) << all_problems(d);
+}
+
+TEST(MeshDiagnostics, OpenGridHasOneBoundaryLoop) {
+  const MeshDiagnostics d = diagnose_mesh(make_grid(5));
+  EXPECT_EQ(d.boundary_edges, 4 * 5);
+  EXPECT_EQ(d.boundary_loops, 1);
+  EXPECT_FALSE(d.closed);
+  EXPECT_TRUE(d.manifold);
+  EXPECT_EQ(d.components, 1);
+  EXPECT_TRUE(d.problems.empty()) << all_problems(d);  // a boundary is not a defect
+}
+
+TEST(MeshDiagnostics, TwoGridsHaveTwoLoopsAndTwoComponents) {
+  Mesh second = make_grid(3);
+  second.V.col(2).array() += 1.0;
+  const MeshDiagnostics d = diagnose_mesh(concatenate(make_grid(3), second));
+  EXPECT_EQ(d.boundary_loops, 2);
+  EXPECT_EQ(d.components, 2);
+}
+
+TEST(MeshDiagnostics, TwoComponents) {
+  const MeshDiagnostics d =
+      diagnose_mesh(concatenate(make_icosphere(1, 1), make_box(Eigen::Vector3d(3, 3, 3), Eigen::Vector3d(4, 4, 4), 2)));
+  EXPECT_EQ(d.components, 2);
+  EXPECT_TRUE(d.closed);
+  EXPECT_TRUE(d.manifold);
+  EXPECT_TRUE(d.problems.empty()) << all_problems(d);
+}
+
+TEST(MeshDiagnostics, NonManifoldEdge) {
+  Mesh fin;  // three triangles sharing the edge (0, 1)
+  fin.V.resize(5, 3);
+  fin.V << 0, 0, 0, 1, 0, 0, 0.5, 1, 0, 0.5, -1, 0, 0.5, 0, 1;
+  fin.F.resize(3, 3);
+  fin.F << 0, 1, 2, 1, 0, 3, 0, 1, 4;
+  const MeshDiagnostics d = diagnose_mesh(fin);
+  EXPECT_EQ(d.non_manifold_edges, 1);
+  EXPECT_FALSE(d.manifold);
+  EXPECT_FALSE(d.closed);
+  EXPECT_EQ(d.boundary_edges, 6);
+  EXPECT_TRUE(has_problem(d, "edge (0, 1) has 3 faces: 0, 1, 2")) << all_problems(d);
+}
+
+TEST(MeshDiagnostics, NonManifoldVertexWhereTwoSolidsTouch) {
+  Mesh touching = tetrahedron();
+  const Mesh other = tetrahedron(Eigen::RowVector3d(-1, -1, -1));
+  touching = concatenate(touching, other);
+  touching.F = touching.F.unaryExpr([](int i) { return i == 4 ? 0 : i; });  // share vertex 0 instead of 4
+  touching.V.row(4) = Eigen::RowVector3d(5, 5, 5);                          // now unreferenced
+  const MeshDiagnostics d = diagnose_mesh(touching);
+  EXPECT_EQ(d.non_manifold_vertices, 1);
+  EXPECT_EQ(d.non_manifold_edges, 0);
+  EXPECT_TRUE(d.closed);
+  EXPECT_FALSE(d.manifold);
+  EXPECT_EQ(d.unreferenced_vertices, 1);
+  EXPECT_TRUE(has_problem(d, "vertex 0 is non-manifold: its faces form 2 separate fans")) << all_problems(d);
+  EXPECT_TRUE(has_problem(d, "vertex 4 is not used by any face")) << all_problems(d);
+}
+
+TEST(MeshDiagnostics, DuplicateFace) {
+  const Mesh sphere = make_icosphere(1, 1);
+  const MeshDiagnostics d = diagnose_mesh(with_face(sphere, sphere.F(5, 1), sphere.F(5, 2), sphere.F(5, 0)));
+  EXPECT_EQ(d.duplicate_faces, 1);
+  EXPECT_EQ(d.non_manifold_edges, 3);  // the copy adds a third face to each edge
+  EXPECT_TRUE(has_problem(d, "face " + std::to_string(sphere.face_count()) + " duplicates face 5")) << all_problems(d);
+}
+
+TEST(MeshDiagnostics, ZeroAreaFace) {
+  Mesh m = make_grid(2);
+  const int v = m.vertex_count();
+  m.V.conservativeResize(v + 1, 3);
+  m.V.row(v) = 0.5 * (m.V.row(0) + m.V.row(1));  // on the segment between vertices 0 and 1
+  m = with_face(m, 0, 1, v);
+  const MeshDiagnostics d = diagnose_mesh(m);
+  EXPECT_EQ(d.degenerate_faces, 1);
+  EXPECT_TRUE(has_problem(d, "face " + std::to_string(m.face_count() - 1) + " has zero area")) << all_problems(d);
+
+  Mesh repeated = with_face(make_grid(2), 0, 0, 1);  // a repeated index is zero area too
+  EXPECT_EQ(diagnose_mesh(repeated).degenerate_faces, 1);
+}
+
+TEST(MeshDiagnostics, UnreferencedVertex) {
+  Mesh m = make_icosphere(1, 1);
+  m.V.conservativeResize(m.V.rows() + 1, 3);
+  m.V.row(m.V.rows() - 1) << 9, 9, 9;
+  const MeshDiagnostics d = diagnose_mesh(m);
+  EXPECT_EQ(d.unreferenced_vertices, 1);
+  EXPECT_EQ(d.components, 2);  // an isolated vertex is a component of its own
+  EXPECT_TRUE(d.closed);
+  EXPECT_TRUE(has_problem(d, "vertex " + std::to_string(m.vertex_count() - 1) + " is not used by any face"));
+}
+
+TEST(MeshDiagnostics, FlippedFace) {
+  Mesh m = make_icosphere(1, 1);
+  m.F.row(3) = m.F.row(3).reverse().eval();
+  const MeshDiagnostics d = diagnose_mesh(m);
+  EXPECT_EQ(d.inconsistently_oriented_edges, 3);
+  EXPECT_TRUE(d.closed);
+  EXPECT_TRUE(d.manifold);
+  EXPECT_TRUE(has_problem(d, "traversed in the same direction by faces")) << all_problems(d);
+  EXPECT_EQ(d.problems.size(), 3u) << all_problems(d);
+}
+
+TEST(MeshDiagnostics, InwardOrientation) {
+  Mesh m = make_icosphere(1, 1);
+  m.F.col(1).swap(m.F.col(2));
+  const MeshDiagnostics d = diagnose_mesh(m);
+  EXPECT_EQ(d.inconsistently_oriented_edges, 0);
+  EXPECT_LT(d.volume, 0);
+  EXPECT_TRUE(has_problem(d, "oriented inward")) << all_problems(d);
+}
+
+TEST(MeshDiagnostics, ListingsAreCapped) {
+  Mesh grid = make_grid(6);  // 72 triangles, each duplicated
+  Mesh doubled = grid;
+  doubled.F.resize(2 * grid.F.rows(), 3);
+  doubled.F << grid.F, grid.F;
+  const MeshDiagnostics d = diagnose_mesh(doubled);
+  EXPECT_EQ(d.duplicate_faces, 72);
+  int duplicate_lines = 0;
+  for (const std::string& p : d.problems) duplicate_lines += p.find("duplicates face") != std::string::npos;
+  EXPECT_EQ(duplicate_lines, 10);
+  EXPECT_TRUE(has_problem(d, "... and 62 more duplicate faces")) << all_problems(d);
+}
+
+TEST(MeshDiagnostics, OutOfRangeIndicesAndEmptyMeshesDoNotCrash) {
+  Mesh m = tetrahedron();
+  m = with_face(m, 0, 1, 17);
+  m = with_face(m, -1, 1, 2);
+  const MeshDiagnostics d = diagnose_mesh(m);
+  EXPECT_TRUE(has_problem(d, "face 4 has a vertex index out of range (0, 1, 17)")) << all_problems(d);
+  EXPECT_TRUE(has_problem(d, "face 5 has a vertex index out of range")) << all_problems(d);
+  EXPECT_TRUE(d.closed);  // judged on the valid faces
+
+  const MeshDiagnostics empty = diagnose_mesh(Mesh{});
+  EXPECT_EQ(empty.vertices, 0);
+  EXPECT_FALSE(empty.closed);
+  EXPECT_TRUE(empty.problems.empty());
+}

@@ -1,0 +1,492 @@
+#include <gtest/gtest.h>
+#include <skelarap/errors.h>
+#include <skelarap/io.h>
+#include <skelarap/shapes.h>
+#include <skelarap/skeleton.h>
+
+#include "detail/skeleton_fan.h"
+
+#include <Eigen/Geometry>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <map>
+#include <numbers>
+
+using namespace skelarap;
+
+namespace {
+
+// --- helpers --------------------------------------------------------------------
+
+// The message of the InvalidInput thrown by parse_skeleton (fails the test if none).
+std::string parse_error(const std::string& text) {
+  try {
+    parse_skeleton(text, "bad.json");
+  } catch (const InvalidInput& e) {
+    return e.what();
+  }
+  ADD_FAILURE() << "no InvalidInput for: " << text;
+  return {};
+}
+
+double mean_edge_length(const Mesh& m) {
+  double sum = 0;
+  const auto edges = unique_edges(m.F);
+  for (const Edge& e : edges) sum += (m.V.row(e[0]) - m.V.row(e[1])).norm();
+  return sum / static_cast<double>(edges.size());
+}
+
+// Closed surface of a union of cubes of side h (outward faces, welded vertices);
+// `inside(i, j, k)` says whether cell [i, i+1] x [j, j+1] x [k, k+1] (times h) is solid.
+Mesh voxel_mesh(std::array<int, 3> lo, std::array<int, 3> hi, double h,
+                const std::function<bool(int, int, int)>& inside) {
+  std::map<std::array<int, 3>, int> index;
+  std::vector<Eigen::Vector3d> V;
+  std::vector<Eigen::Vector3i> F;
+  auto vertex = [&](std::array<int, 3> g) {
+    auto [it, added] = index.emplace(g, static_cast<int>(V.size()));
+    if (added) V.emplace_back(h * g[0], h * g[1], h * g[2]);
+    return it->second;
+  };
+  auto solid = [&](std::array<int, 3> c) {
+    for (int a = 0; a < 3; ++a)
+      if (c[a] < lo[a] || c[a] >= hi[a]) return false;
+    return inside(c[0], c[1], c[2]);
+  };
+  for (int i = lo[0]; i < hi[0]; ++i)
+    for (int j = lo[1]; j < hi[1]; ++j)
+      for (int k = lo[2]; k < hi[2]; ++k) {
+        const std::array<int, 3> c{i, j, k};
+        if (!solid(c)) continue;
+        for (int axis = 0; axis < 3; ++axis)
+          for (int side = 0; side < 2; ++side) {
+            std::array<int, 3> n = c;
+            n[axis] += side ? 1 : -1;
+            if (solid(n)) continue;
+            const int u = (axis + 1) % 3, w = (axis + 2) % 3;  // u x w = +axis
+            auto at = [&](int du, int dw) {
+              std::array<int, 3> g = c;
+              g[axis] += side;
+              g[u] += du;
+              g[w] += dw;
+              return vertex(g);
+            };
+            const int p00 = at(0, 0), p10 = at(1, 0), p11 = at(1, 1), p01 = at(0, 1);
+            if (side) {
+              F.emplace_back(p00, p10, p11), F.emplace_back(p00, p11, p01);
+            } else {
+              F.emplace_back(p00, p11, p10), F.emplace_back(p00, p01, p11);
+            }
+          }
+      }
+  Mesh m;
+  m.V.resize(static_cast<Eigen::Index>(V.size()), 3);
+  for (size_t v = 0; v < V.size(); ++v) m.V.row(static_cast<Eigen::Index>(v)) = V[v].transpose();
+  m.F.resize(static_cast<Eigen::Index>(F.size()), 3);
+  for (size_t f = 0; f < F.size(); ++f) m.F.row(static_cast<Eigen::Index>(f)) = F[f].transpose();
+  return m;
+}
+
+// A T: trunk [-1,1]^2 x [0,10] and an arm [1,5] x [-1,1] x [5,7], cells of 0.25.
+Mesh make_t_shape() {
+  return voxel_mesh({-4, -4, 0}, {20, 4, 40}, 0.25, [](int i, int, int k) {
+    return i < 4 || (k >= 20 && k < 28);
+  });
+}
+
+// Its skeleton: trunk 0-1-2 along the z axis, arm 1-3 along +x; joint 1 is shared by 3 bones.
+Skeleton t_skeleton() {
+  Skeleton s;
+  s.joints.resize(4, 3);
+  s.joints << 0, 0, 0.5,  //
+      0, 0, 6,            //
+      0, 0, 9.5,          //
+      4.5, 0, 6;
+  s.bones = {{0, 1}, {1, 2}, {1, 3}};
+  return s;
+}
+
+bool mentions(const std::vector<std::string>& warnings, const std::string& text) {
+  return std::any_of(warnings.begin(), warnings.end(),
+                     [&](const std::string& w) { return w.find(text) != std::string::npos; });
+}
+
+// Properties every correlation result must have, whatever the mesh.
+void expect_consistent(const SkeletonEdges& r, const Mesh& m, const SkeletonOptions& o = {}) {
+  const auto S = static_cast<size_t>(r.points.rows());
+  ASSERT_EQ(r.point_bone.size(), S);
+  ASSERT_EQ(r.edge_begin.size(), S + 1);
+  EXPECT_EQ(r.edge_begin.back(), static_cast<int>(r.edges.size()));
+  EXPECT_EQ(r.dropped_points, r.dropped_by_reason.total());
+  for (size_t s = 0; s < S; ++s) {
+    EXPECT_GE(r.edge_begin[s + 1] - r.edge_begin[s], 3) << "point " << s;
+    for (int e = r.edge_begin[s]; e < r.edge_begin[s + 1]; ++e) {
+      const SkeletonEdge& edge = r.edges[e];
+      EXPECT_EQ(edge.point, static_cast<int>(s));
+      EXPECT_GE(edge.vertex, 0);
+      EXPECT_LT(edge.vertex, m.vertex_count());
+      EXPECT_GE(edge.weight, o.min_weight);
+      EXPECT_LE(edge.weight, o.max_weight);
+      EXPECT_EQ(edge.weight, std::clamp(edge.raw_weight, o.min_weight, o.max_weight));
+    }
+  }
+}
+
+constexpr double kPi = std::numbers::pi;
+
+}  // namespace
+
+// --- parsing --------------------------------------------------------------------
+
+TEST(SkeletonParse, ReadsJointsAndBones) {
+  const Skeleton s = parse_skeleton(R"({"joints": [[0,0,0],[0,0,8],[1,0,4.5]], "bones": [[0,1],[2,1]]})");
+  ASSERT_EQ(s.joints.rows(), 3);
+  EXPECT_DOUBLE_EQ(s.joints(2, 0), 1.0);
+  EXPECT_DOUBLE_EQ(s.joints(2, 2), 4.5);
+  ASSERT_EQ(s.bones.size(), 2u);
+  EXPECT_EQ(s.bones[1], (Edge{2, 1}));  // kept as written
+}
+
+TEST(SkeletonParse, ErrorsNameTheFileAndTheElement) {
+  struct Case {
+    const char* text;
+    std::vector<std::string> expected;  // substrings of the message
+  };
+  const std::vector<Case> cases = {
+      {R"({"joints": [[0,0,0]], "bones": [[0,1]] )", {"bad.json", "not valid JSON", "column"}},
+      {"", {"bad.json", "not valid JSON"}},
+      {R"([1, 2])", {"bad.json", "expected an object"}},
+      {R"({"bones": [[0,1]]})", {"bad.json", "missing \"joints\""}},
+      {R"({"joints": [[0,0,0],[0,0,1]]})", {"missing \"bones\""}},
+      {R"({"joints": {"a": 1}, "bones": [[0,1]]})", {"\"joints\" must be an array"}},
+      {R"({"joints": [[0,0,0],[0,0,1]], "bones": 3})", {"\"bones\" must be an array"}},
+      {R"({"joints": [[0,0,0],[0,1]], "bones": [[0,1]]})", {"joint 1", "3 numbers"}},
+      {R"({"joints": [[0,0,0],[0,"a",1]], "bones": [[0,1]]})", {"joint 1", "3 numbers"}},
+      {R"({"joints": [[0,0,0],[1e999,0,1]], "bones": [[0,1]]})", {"bad.json", "not a finite number", "1e999"}},
+      {R"({"joints": [[0,0,0],[0,0,1]], "bones": [[0,1],[0]]})", {"bone 1", "2 integer joint indices"}},
+      {R"({"joints": [[0,0,0],[0,0,1]], "bones": [[0,1.5]]})", {"bone 0", "integer"}},
+      {R"({"joints": [[0,0,0],[0,0,1]], "bones": [[0,1],[1,2]]})", {"bone 1", "joint index 2 out of range", "2 joints"}},
+      {R"({"joints": [[0,0,0],[0,0,1]], "bones": [[-1,1]]})", {"bone 0", "joint index -1 out of range"}},
+      {R"({"joints": [[0,0,0],[0,0,1]], "bones": [[0,99999999999]]})", {"bone 0", "99999999999 out of range"}},
+      {R"({"joints": [[0,0,0],[0,0,1]], "bones": [[0,1],[1,1]]})", {"bone 1 [1, 1]", "joins joint 1 to itself"}},
+      {R"({"joints": [[0,0,0],[0,0,1],[0,0,1]], "bones": [[0,1],[1,2]]})", {"bone 1 [1, 2]", "zero length"}},
+      {R"({"joints": [[0,0,0],[0,0,1]], "bones": [[0,1],[1,0]]})", {"bone 1 [1, 0]", "duplicates bone 0"}},
+      {R"({"joints": [[0,0,0],[0,0,1]], "bones": []})", {"bad.json", "no bones"}},
+  };
+  for (const Case& c : cases) {
+    const std::string message = parse_error(c.text);
+    for (const std::string& part : c.expected)
+      EXPECT_NE(message.find(part), std::string::npos) << "input: " << c.text << "\nmessage: " << message
+                                                       << "\nexpected: " << part;
+  }
+}
+
+TEST(SkeletonParse, ReadErrorsAreIoErrorsNamingThePath) {
+  const std::filesystem::path missing = std::filesystem::temp_directory_path() / "skelarap_no_such.skeleton.json";
+  try {
+    read_skeleton(missing);
+    FAIL() << "no IoError";
+  } catch (const IoError& e) {
+    EXPECT_NE(std::string(e.what()).find(missing.string()), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(read_skeleton(std::filesystem::temp_directory_path()), IoError);
+}
+
+TEST(SkeletonParse, ReadsAFileAndNamesItInErrors) {
+  const auto dir = std::filesystem::temp_directory_path();
+  const auto good = dir / "skelarap_test_good.skeleton.json", bad = dir / "skelarap_test_bad.skeleton.json";
+  std::ofstream(good) << R"({"joints": [[0,0,0],[0,0,8]], "bones": [[0,1]]})";
+  std::ofstream(bad) << R"({"joints": [[0,0,0],[0,0,8]], "bones": [[0,2]]})";
+  EXPECT_EQ(read_skeleton(good).bones.size(), 1u);
+  try {
+    read_skeleton(bad);
+    FAIL() << "no InvalidInput";
+  } catch (const InvalidInput& e) {
+    EXPECT_NE(std::string(e.what()).find(bad.string()), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("bone 0"), std::string::npos) << e.what();
+  }
+  std::filesystem::remove(good);
+  std::filesystem::remove(bad);
+}
+
+TEST(SkeletonParse, ValidateChecksSkeletonsBuiltInCode) {
+  Skeleton s = capsule_skeleton(8);
+  EXPECT_NO_THROW(validate_skeleton(s));
+  s.bones.push_back({1, 5});
+  EXPECT_THROW(validate_skeleton(s), InvalidInput);
+  s = capsule_skeleton(8);
+  s.joints(1, 2) = std::nan("");
+  try {
+    validate_skeleton(s, "code");
+    FAIL() << "no InvalidInput";
+  } catch (const InvalidInput& e) {
+    EXPECT_NE(std::string(e.what()).find("code: joint 1 has a non-finite coordinate"), std::string::npos) << e.what();
+  }
+}
+
+// --- fan geometry -----------------------------------------------------------------
+
+TEST(SkeletonFan, RegularPolygonWeightIsTanPiOverN) {
+  // Both angles opposite a spoke are (π − 2π/n)/2, so W = cot(π/2 − π/n) = tan(π/n).
+  for (int n : {3, 4, 5, 6, 16, 64}) {
+    const Eigen::Vector3d center(0.3, -0.2, 1.7);  // anywhere, any radius
+    std::vector<Eigen::Vector3d> fan;
+    for (int k = 0; k < n; ++k)
+      fan.push_back(center + 2.5 * Eigen::Vector3d(std::cos(2 * kPi * k / n), std::sin(2 * kPi * k / n), 0));
+    const std::vector<double> w = detail::fan_cotangent_weights(center, fan);
+    ASSERT_EQ(w.size(), static_cast<size_t>(n));
+    for (double wi : w) EXPECT_NEAR(wi, std::tan(kPi / n), 1e-12) << "n = " << n;
+    EXPECT_TRUE(detail::fan_is_star_shaped(center, Eigen::Vector3d::UnitZ(), fan));
+  }
+}
+
+TEST(SkeletonFan, DegenerateTriangleGivesAFiniteWeight) {
+  // fan[1] lies on the segment center-fan[0] direction: a flat triangle.
+  const std::vector<Eigen::Vector3d> fan = {{1, 0, 0}, {2, 0, 0}, {0, 1, 0}, {-1, -1, 0}};
+  for (double w : detail::fan_cotangent_weights(Eigen::Vector3d::Zero(), fan)) EXPECT_TRUE(std::isfinite(w));
+}
+
+TEST(SkeletonFan, StarShapeNeedsOneCounterClockwiseTurn) {
+  const Eigen::Vector3d c = Eigen::Vector3d::Zero(), z = Eigen::Vector3d::UnitZ();
+  auto at = [](double degrees, double height = 0) {
+    return Eigen::Vector3d(std::cos(degrees * kPi / 180), std::sin(degrees * kPi / 180), height);
+  };
+  // Heights off the plane do not matter (projected on the cross section).
+  EXPECT_TRUE(detail::fan_is_star_shaped(c, z, {at(0, 0.1), at(100, -0.1), at(200), at(300)}));
+  EXPECT_FALSE(detail::fan_is_star_shaped(c, z, {at(0), at(200), at(100), at(300)}));   // out of order
+  EXPECT_FALSE(detail::fan_is_star_shaped(c, z, {at(0), at(300), at(200), at(100)}));   // clockwise
+  EXPECT_FALSE(detail::fan_is_star_shaped(c, z, {at(0), at(30), at(60)}));              // one side only
+  EXPECT_FALSE(detail::fan_is_star_shaped(c, z, {at(0), at(190), at(270)}));            // a step > π
+  EXPECT_FALSE(detail::fan_is_star_shaped(c, z, {at(0), at(120), Eigen::Vector3d(0, 0, 1)}));  // on the axis
+  EXPECT_FALSE(detail::fan_is_star_shaped(c, z, {at(0), at(120)}));                     // too few
+}
+
+TEST(SkeletonFan, DistinctFanKeepsFirstOccurrences) {
+  EXPECT_EQ(detail::distinct_fan({4, 4, 7, 9, 9, 4}), (std::vector<int>{4, 7, 9}));  // consecutive + wrap-around
+  EXPECT_EQ(detail::distinct_fan({1, 2, 1, 3}), (std::vector<int>{1, 2, 3}));        // any earlier one
+  EXPECT_EQ(detail::distinct_fan({5, 5, 5}), (std::vector<int>{5}));
+}
+
+// --- correlation ------------------------------------------------------------------
+
+TEST(SkeletonCorrelate, CapsuleFansAreCrossSections) {
+  const Mesh m = make_capsule(1, 8, 32, 64);
+  const SkeletonEdges r = correlate_skeleton(m, capsule_skeleton(8));
+  expect_consistent(r, m);
+  EXPECT_EQ(r.dropped_points, 0);
+  EXPECT_TRUE(r.warnings.empty()) << r.warnings.front();
+  ASSERT_GT(r.points.rows(), 0);
+  const double ring_spacing = 8.0 / 64;
+  for (Eigen::Index s = 0; s < r.points.rows(); ++s) {
+    const Eigen::Vector3d p = r.points.row(s);
+    EXPECT_NEAR(p.head<2>().norm(), 0, 1e-12);
+    EXPECT_GT(p.z(), 0);
+    EXPECT_LT(p.z(), 8);
+    // 16 rays, 32 segments: the rays hit at vertex angles, so all 16 vertices are distinct.
+    EXPECT_EQ(r.edge_begin[s + 1] - r.edge_begin[s], 16);
+    for (int e = r.edge_begin[s]; e < r.edge_begin[s + 1]; ++e) {
+      const Eigen::Vector3d v = m.V.row(r.edges[e].vertex);
+      EXPECT_NEAR(v.head<2>().norm(), 1.0, 1e-9);              // on the cylinder
+      EXPECT_LE(std::abs(v.z() - p.z()), ring_spacing / 2 + 1e-6);  // the nearest ring
+      // Nearly planar regular 16-gon: W close to tan(π/16), well inside the clamp range.
+      EXPECT_NEAR(r.edges[e].raw_weight, std::tan(kPi / 16), 0.02);
+    }
+  }
+}
+
+TEST(SkeletonCorrelate, DefaultSpacingIsTheMeanEdgeLength) {
+  const Mesh m = make_capsule(1, 8, 32, 64);
+  const double h = mean_edge_length(m);
+  const SkeletonEdges r = correlate_skeleton(m, capsule_skeleton(8));
+  EXPECT_DOUBLE_EQ(r.spacing, h);
+  const int n = static_cast<int>(std::round(8 / h));
+  ASSERT_EQ(r.points.rows(), n);
+  for (int k = 0; k < n; ++k) EXPECT_NEAR(r.points(k, 2), 8.0 * (k + 0.5) / n, 1e-12);  // mid-intervals
+
+  SkeletonOptions o;
+  o.spacing = 1.0;
+  EXPECT_EQ(correlate_skeleton(m, capsule_skeleton(8), o).points.rows(), 8);
+  o.spacing = 100;  // longer than the bone: still one point, at its middle
+  const SkeletonEdges one = correlate_skeleton(m, capsule_skeleton(8), o);
+  ASSERT_EQ(one.points.rows(), 1);
+  EXPECT_NEAR(one.points(0, 2), 4.0, 1e-12);
+}
+
+TEST(SkeletonCorrelate, RaysFollowTheOption) {
+  const Mesh m = make_capsule(1, 8, 32, 64);
+  SkeletonOptions o;
+  o.rays = 8;
+  const SkeletonEdges r = correlate_skeleton(m, capsule_skeleton(8), o);
+  expect_consistent(r, m, o);
+  for (size_t s = 0; s + 1 < r.edge_begin.size(); ++s) EXPECT_EQ(r.edge_begin[s + 1] - r.edge_begin[s], 8);
+  // More rays than segments: repeats are removed, the fan has at most 32 vertices.
+  o.rays = 100;
+  const SkeletonEdges dense = correlate_skeleton(m, capsule_skeleton(8), o);
+  expect_consistent(dense, m, o);
+  for (size_t s = 0; s + 1 < dense.edge_begin.size(); ++s) {
+    const int count = dense.edge_begin[s + 1] - dense.edge_begin[s];
+    EXPECT_GE(count, 3);
+    EXPECT_LE(count, 64);  // two rings of 32
+  }
+}
+
+TEST(SkeletonCorrelate, SkeletonOutsideTheMeshThrows) {
+  const Mesh m = make_capsule(1, 8, 32, 64);
+  Skeleton s = capsule_skeleton(8);
+  s.joints.col(0).array() += 5;  // beside the capsule
+  try {
+    correlate_skeleton(m, s);
+    FAIL() << "no InvalidInput";
+  } catch (const InvalidInput& e) {
+    const std::string message = e.what();
+    EXPECT_NE(message.find("lies outside the mesh"), std::string::npos) << message;
+    EXPECT_NE(message.find("bone 0 [0, 1]"), std::string::npos) << message;
+    EXPECT_NE(message.find("joint 0"), std::string::npos) << message;
+  }
+}
+
+TEST(SkeletonCorrelate, PartlyOutsideSkeletonWarnsAndKeepsTheInsidePoints) {
+  const Mesh m = make_capsule(1, 8, 32, 64);
+  Skeleton s = capsule_skeleton(8);
+  s.joints.row(1) << 0, 0, 12;  // the top joint is 3 beyond the cap
+  SkeletonOptions o;
+  o.spacing = 0.25;
+  const SkeletonEdges r = correlate_skeleton(m, s, o);
+  expect_consistent(r, m, o);
+  EXPECT_GT(r.dropped_by_reason.outside, 0);
+  EXPECT_TRUE(mentions(r.warnings, "joint 1")) << "warnings: " << r.warnings.size();
+  EXPECT_TRUE(mentions(r.warnings, "outside the surface"));
+  EXPECT_FALSE(mentions(r.warnings, "joint 0"));
+  for (Eigen::Index k = 0; k < r.points.rows(); ++k) EXPECT_LT(r.points(k, 2), 9.0);
+}
+
+TEST(SkeletonCorrelate, BranchedSkeletonKeepsJointsClear) {
+  const Mesh m = make_t_shape();
+  const Skeleton s = t_skeleton();
+  const SkeletonEdges r = correlate_skeleton(m, s);
+  expect_consistent(r, m);
+  const Eigen::Vector3d shared = s.joints.row(1);
+  std::vector<int> per_bone(3, 0);
+  for (Eigen::Index k = 0; k < r.points.rows(); ++k) {
+    ++per_bone[r.point_bone[k]];
+    // The trunk and the arm are 2 wide and meet at 90°: each bone's cross sections
+    // (half-width 1, up to √2 across the corners) stay out of the others' territory
+    // only from distance 1 · cot(45°) = 1 on.
+    EXPECT_GE((r.points.row(k).transpose() - shared).norm(), 1.0 - 1e-9) << "point " << k;
+  }
+  for (int b = 0; b < 3; ++b) EXPECT_GT(per_bone[b], 0) << "bone " << b;
+  EXPECT_GT(r.dropped_by_reason.near_joint, 0);
+  EXPECT_TRUE(mentions(r.warnings, "near a shared joint"));
+  // The fan vertices of an arm point lie on the arm's walls, in its cross-section plane.
+  for (size_t k = 0; k < r.point_bone.size(); ++k) {
+    if (r.point_bone[k] != 2) continue;
+    for (int e = r.edge_begin[k]; e < r.edge_begin[k + 1]; ++e)
+      EXPECT_NEAR(m.V(r.edges[e].vertex, 0), r.points(static_cast<Eigen::Index>(k), 0), 0.25 / 2 + 1e-6);
+  }
+}
+
+TEST(SkeletonCorrelate, StraightChainDropsNothingAtItsJoint) {
+  // Two collinear bones: the bisector plane is the cross section at the joint itself.
+  const Mesh m = make_capsule(1, 8, 32, 64);
+  Skeleton s;
+  s.joints.resize(3, 3);
+  s.joints << 0, 0, 0, 0, 0, 4, 0, 0, 8;
+  s.bones = {{0, 1}, {1, 2}};
+  const SkeletonEdges r = correlate_skeleton(m, s);
+  expect_consistent(r, m);
+  EXPECT_EQ(r.dropped_points, 0);
+}
+
+TEST(SkeletonCorrelate, ClampingRules) {
+  const Mesh m = make_capsule(1, 8, 32, 64);
+  SkeletonOptions o;
+  o.spacing = 1;
+  o.min_weight = 0.5;  // every raw weight (≈ tan(π/16) ≈ 0.2) is below: all clamped
+  o.max_weight = 2;
+  EXPECT_THROW(correlate_skeleton(m, capsule_skeleton(8), o), InvalidInput);  // every point over-clamped
+  o.max_clamped_fraction = 1;  // accept fully clamped fans
+  const SkeletonEdges r = correlate_skeleton(m, capsule_skeleton(8), o);
+  expect_consistent(r, m, o);
+  EXPECT_EQ(r.clamped_weights, static_cast<int>(r.edges.size()));
+  for (const SkeletonEdge& e : r.edges) EXPECT_EQ(e.weight, 0.5);
+}
+
+TEST(SkeletonCorrelate, OverClampedPointsAreCountedAndReported) {
+  const Mesh m = make_capsule(1, 8, 32, 64);
+  SkeletonOptions o;
+  o.min_weight = 0.5;
+  try {
+    correlate_skeleton(m, capsule_skeleton(8), o);
+    FAIL() << "no InvalidInput";
+  } catch (const InvalidInput& e) {
+    EXPECT_NE(std::string(e.what()).find("cotangent weights out of the clamp range"), std::string::npos) << e.what();
+  }
+}
+
+TEST(SkeletonCorrelate, RejectsBadInput) {
+  const Mesh m = make_capsule(1, 8, 16, 16);
+  SkeletonOptions o;
+  o.rays = 2;
+  EXPECT_THROW(correlate_skeleton(m, capsule_skeleton(8), o), InvalidInput);
+  o = {};
+  o.min_weight = 3, o.max_weight = 1;
+  EXPECT_THROW(correlate_skeleton(m, capsule_skeleton(8), o), InvalidInput);
+  o = {};
+  o.spacing = 1e-9;  // 8e9 points
+  EXPECT_THROW(correlate_skeleton(m, capsule_skeleton(8), o), InvalidInput);
+  Skeleton bad = capsule_skeleton(8);
+  bad.bones.push_back({0, 7});
+  EXPECT_THROW(correlate_skeleton(m, bad), InvalidInput);
+}
+
+TEST(SkeletonCorrelate, InwardOrientedMeshWorksToo) {
+  Mesh m = make_capsule(1, 8, 32, 64);
+  m.F.col(1).swap(m.F.col(2));
+  const SkeletonEdges r = correlate_skeleton(m, capsule_skeleton(8));
+  EXPECT_EQ(r.dropped_points, 0);
+  EXPECT_GT(r.points.rows(), 0);
+}
+
+TEST(SkeletonCorrelate, BoxWithSkeletonAlongItsAxis) {
+  // Square cross sections: fans of the 16 rays still turn once, weights stay in range.
+  const Mesh m = make_box({-1, -1, -0.5}, {1, 1, 8.5}, 8);
+  const SkeletonEdges r = correlate_skeleton(m, capsule_skeleton(8) /* (0,0,0)-(0,0,8) */);
+  expect_consistent(r, m);
+  EXPECT_GT(r.points.rows(), 0);
+}
+
+// --- real meshes (read_mesh is needed; skipped when it is unavailable) -----------------
+
+TEST(SkeletonRealMesh, BenchCapsule4034) {
+  const std::filesystem::path dir = SKELARAP_SHARED_DIR "/bench";
+  const auto mesh_path = dir / "meshes/capsule_4034.off", skeleton_path = dir / "capsule.skeleton.json";
+  if (!std::filesystem::exists(mesh_path) || !std::filesystem::exists(skeleton_path))
+    GTEST_SKIP() << "no " << mesh_path;
+  Mesh m;
+  try {
+    m = read_mesh(mesh_path).mesh;
+  } catch (const std::exception& e) {
+    GTEST_SKIP() << "read_mesh unavailable: " << e.what();
+  }
+  const Skeleton s = read_skeleton(skeleton_path);
+  const auto start = std::chrono::steady_clock::now();
+  const SkeletonEdges r = correlate_skeleton(m, s);
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  expect_consistent(r, m);
+  double lo = INFINITY, hi = -INFINITY;
+  for (const SkeletonEdge& e : r.edges) lo = std::min(lo, e.raw_weight), hi = std::max(hi, e.raw_weight);
+  std::printf("capsule_4034: %d vertices, spacing %.4f, %d points, %zu edges, %d dropped, %d clamped, "
+              "raw weights [%.4f, %.4f], correlation %.2f ms\n",
+              m.vertex_count(), r.spacing, static_cast<int>(r.points.rows()), r.edges.size(), r.dropped_points,
+              r.clamped_weights, lo, hi, 1e3 * seconds);
+  EXPECT_EQ(r.dropped_points, 0);
+  for (Eigen::Index k = 0; k < r.points.rows(); ++k) {
+    EXPECT_GT(r.points(k, 2), 0);
+    EXPECT_LT(r.points(k, 2), 8);
+  }
+}
