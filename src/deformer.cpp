@@ -6,6 +6,7 @@
 
 #include <Eigen/SparseCore>
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <sstream>
@@ -45,6 +46,10 @@ GlobalStep parse_global_step(const std::string& s) {
 }
 Coupling parse_coupling(const std::string& s) {
   return parse_choice<Coupling>(s, {{"one-way", Coupling::OneWay}, {"two-way", Coupling::TwoWay}}, "coupling");
+}
+std::string to_string(VolumeConstraint v) { return v == VolumeConstraint::Off ? "off" : "global"; }
+VolumeConstraint parse_volume_constraint(const std::string& s) {
+  return parse_choice<VolumeConstraint>(s, {{"off", VolumeConstraint::Off}, {"global", VolumeConstraint::Global}}, "volume constraint");
 }
 Weighting parse_weighting(const std::string& s) {
   return parse_choice<Weighting>(s, {{"cotangent", Weighting::Cotangent}, {"uniform", Weighting::Uniform}}, "weighting");
@@ -92,6 +97,14 @@ struct Deformer::Impl {
   Eigen::MatrixX3d fixed_F, fixed_P;   // constant per solve: constrained columns times targets
   Eigen::MatrixX3d soft_F;             // w² c on the free rows of constrained vertices
 
+  // Volume constraint.
+  Eigen::MatrixX3i F;                  // surface triangles
+  double target_volume = 0;
+  Eigen::MatrixX3d gradient_F, direction_F;  // ∇vol on the free rows, D = A⁻¹ ∇vol
+  Eigen::MatrixX3d direction_all;      // N x 3, D scattered to all nodes
+  bool have_direction = false;
+  int iteration = 0;                   // of the current solve, for the refresh rule
+
   bool uses_skeleton() const { return S > 0; }
   double soft_weight2() const { return options.constraint_weight * options.constraint_weight; }
   bool hard() const { return options.constraint_weight <= 0; }
@@ -102,6 +115,7 @@ struct Deformer::Impl {
   void local_step(double* energy_out);
   void assemble_rhs();
   void global_step(bool least_squares);
+  void hold_volume(bool least_squares);
   void solve_dependent();
   void fit_skeleton_points_to_surface();
   void set_identity_rotations() { std::fill(R.begin(), R.end(), Eigen::Matrix3d::Identity()); }
@@ -168,6 +182,7 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
   b.setZero(N, 3);
   X = rest;
   skeleton_result = rest.bottomRows(S);
+  F = mesh.F;
 }
 
 void Deformer::Impl::check_components() const {
@@ -259,6 +274,10 @@ void Deformer::Impl::factor() {
   fixed_F.setZero(nf, 3);
   fixed_P.setZero(P, 3);
   soft_F.setZero(nf, 3);
+  gradient_F.setZero(nf, 3);
+  direction_F.setZero(nf, 3);
+  direction_all.setZero(N, 3);
+  have_direction = false;
   factor_seconds = seconds_since(start);
 }
 
@@ -315,8 +334,68 @@ void Deformer::Impl::global_step(bool least_squares_form) {
       classical.solve(rhs_F, x_F);
     }
     for (int k = 0; k < nf; ++k) X.row(free_nodes[k]) = x_F.row(k);
+    if (options.volume == VolumeConstraint::Global) hold_volume(least_squares_form);
   }
   solve_dependent();
+}
+
+namespace {
+// Coefficients c0..c3 of 6·vol(X + μ D) as a cubic in μ: each triangle's triple
+// product (a + μα)·((b + μβ) × (c + μγ)) expanded.
+std::array<double, 4> volume_cubic(const Eigen::MatrixX3d& X, const Eigen::MatrixX3d& D, const Eigen::MatrixX3i& F) {
+  double c0 = 0, c1 = 0, c2 = 0, c3 = 0;
+#pragma omp parallel for reduction(+ : c0, c1, c2, c3) schedule(static)
+  for (Eigen::Index f = 0; f < F.rows(); ++f) {
+    const Eigen::Vector3d a = X.row(F(f, 0)), b = X.row(F(f, 1)), c = X.row(F(f, 2));
+    const Eigen::Vector3d al = D.row(F(f, 0)), be = D.row(F(f, 1)), ga = D.row(F(f, 2));
+    const Eigen::Vector3d bc = b.cross(c), betac = be.cross(c), bgamma = b.cross(ga), betagamma = be.cross(ga);
+    c0 += a.dot(bc);
+    c1 += al.dot(bc) + a.dot(betac) + a.dot(bgamma);
+    c2 += al.dot(betac) + al.dot(bgamma) + a.dot(betagamma);
+    c3 += al.dot(betagamma);
+  }
+  return {c0 / 6, c1 / 6, c2 / 6, c3 / 6};
+}
+
+// The root of c0 + c1 μ + c2 μ² + c3 μ³ = target nearest μ = 0, by Newton from 0
+// with step halving (the cubic is monotone near 0 whenever c1 ≠ 0).
+double nearest_root(const std::array<double, 4>& c, double target) {
+  auto value = [&](double m) { return ((c[3] * m + c[2]) * m + c[1]) * m + c[0] - target; };
+  auto slope = [&](double m) { return (3 * c[3] * m + 2 * c[2]) * m + c[1]; };
+  double mu = 0;
+  for (int it = 0; it < 60; ++it) {
+    const double f = value(mu), d = slope(mu);
+    if (f == 0 || d == 0) break;
+    double step = f / d;
+    // Halve the step until |f| decreases, so Newton cannot jump to a far root.
+    for (int h = 0; h < 30 && std::abs(value(mu - step)) > std::abs(f); ++h) step *= 0.5;
+    mu -= step;
+    if (std::abs(step) <= 1e-16 * (1 + std::abs(mu))) break;
+  }
+  return mu;
+}
+}  // namespace
+
+void Deformer::Impl::hold_volume(bool least_squares_form) {
+  const int nf = static_cast<int>(free_nodes.size());
+  const bool refresh = !have_direction || iteration < 3 || options.volume_refresh <= 1 ||
+                       iteration % options.volume_refresh == 0;
+  if (refresh) {
+    // D = A⁻¹ ∇vol(x₀): the step of the KKT system with the volume gradient at the
+    // unconstrained solution. Skeleton points have no volume gradient.
+    const Eigen::MatrixX3d G = signed_volume_gradient(X.topRows(n), F);
+    gradient_F.setZero();
+    for (int k = 0; k < nf; ++k)
+      if (free_nodes[k] < n) gradient_F.row(k) = G.row(free_nodes[k]);
+    (least_squares_form ? least_squares : classical).solve(gradient_F, direction_F);
+    have_direction = true;
+  }
+  // Scatter D to all nodes (zero on constrained ones) and solve the cubic for μ.
+  Eigen::MatrixX3d& D = direction_all;
+  D.setZero();
+  for (int k = 0; k < nf; ++k) D.row(free_nodes[k]) = direction_F.row(k);
+  const double mu = nearest_root(volume_cubic(X, D, F), target_volume);
+  for (int k = 0; k < nf; ++k) X.row(free_nodes[k]) += mu * direction_F.row(k);
 }
 
 void Deformer::Impl::solve_dependent() {
@@ -365,8 +444,17 @@ Deformer::Deformer(const Mesh& rest, const DeformOptions& options, const Skeleto
     throw InvalidInput("the constraint weight must be a finite number >= 0 (0 means hard constraints)");
   if (!(options.skeleton_weight > 0) || !std::isfinite(options.skeleton_weight))
     throw InvalidInput("the skeleton weight must be a finite number > 0");
+  if (options.volume != VolumeConstraint::Off) {
+    if (options.method == Method::Lse) throw InvalidInput("the volume constraint applies to arap and skeleton-arap, not to lse");
+    if (!(options.volume_scale > 0) || !std::isfinite(options.volume_scale))
+      throw InvalidInput("the volume scale must be a finite number > 0");
+    require_closed(rest, "the volume constraint");
+  }
   impl_->options = options;
   impl_->build_graph(rest, skeleton);
+  impl_->target_volume = options.volume_scale * signed_volume(rest.V, rest.F);
+  if (options.volume != VolumeConstraint::Off && !(std::abs(impl_->target_volume) > 0))
+    throw MeshError("the volume constraint needs a non-zero enclosed volume; this mesh encloses none");
 }
 
 Deformer::~Deformer() = default;
@@ -424,6 +512,8 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& targets, Eigen::MatrixX3d& U
     if (!d.have_state) d.fit_skeleton_points_to_surface();
   } else {
     // LSE: the least-squares system with R = I (b = δ = L p).
+    d.iteration = 0;
+    d.have_direction = false;
     d.X = d.rest;
     place_constraints();
     d.set_identity_rotations();
@@ -435,6 +525,7 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& targets, Eigen::MatrixX3d& U
   const bool least_squares_form = d.options.global_step == GlobalStep::LeastSquares;
   const int iterations = is_lse ? 0 : std::max(0, so.iterations);
   for (int it = 0; it < iterations; ++it) {
+    d.iteration = it;
     double e = 0;
     d.local_step(&e);
     report.energy.push_back(e);

@@ -87,6 +87,33 @@ double bounding_box_diagonal(const Eigen::MatrixX3d& V) {
   return (V.colwise().maxCoeff() - V.colwise().minCoeff()).norm();
 }
 
+void require_closed(const Mesh& mesh, const std::string& purpose) {
+  std::vector<Edge> half;
+  half.reserve(static_cast<size_t>(mesh.F.rows()) * 3);
+  for (Eigen::Index f = 0; f < mesh.F.rows(); ++f)
+    for (int k = 0; k < 3; ++k) {
+      const int a = mesh.F(f, k), b = mesh.F(f, (k + 1) % 3);
+      half.push_back({std::min(a, b), std::max(a, b)});
+    }
+  std::sort(half.begin(), half.end());
+  int boundary = 0, non_manifold = 0;
+  Edge example{-1, -1};
+  for (size_t i = 0; i < half.size();) {
+    size_t j = i;
+    while (j < half.size() && half[j] == half[i]) ++j;
+    if (j - i != 2) {
+      (j - i == 1 ? boundary : non_manifold)++;
+      if (example[0] < 0) example = half[i];
+    }
+    i = j;
+  }
+  if (boundary == 0 && non_manifold == 0) return;
+  std::ostringstream s;
+  s << purpose << " needs a closed mesh, but this one has " << boundary << " boundary edges and " << non_manifold
+    << " non-manifold edges (e.g. edge (" << example[0] << ", " << example[1] << ")): an open surface encloses no volume";
+  throw MeshError(s.str());
+}
+
 void validate_mesh(const Mesh& mesh, const std::string& what) {
   if (mesh.V.rows() == 0) throw InvalidInput(what + ": the mesh has no vertices");
   if (mesh.F.rows() == 0) throw InvalidInput(what + ": the mesh has no faces");

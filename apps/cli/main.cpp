@@ -7,6 +7,9 @@
 #include <skelarap/shapes.h>
 
 #include <CLI/CLI.hpp>
+#ifdef SKELARAP_HAVE_VIEWER
+#include "view_commands.h"  // apps/viewer: `view` and `render`
+#endif
 #include <nlohmann/json.hpp>
 
 #include <cstdio>
@@ -42,6 +45,9 @@ struct MethodArguments {
   std::string skeleton_path;
   double spacing = 0;
   int rays = 16;
+  std::string volume = "off";
+  double volume_scale = 1;
+  int volume_refresh = 1;
 
   void add_to(CLI::App* app) {
     app->add_option("-m,--method", method, "lse | arap | skeleton-arap")->capture_default_str();
@@ -55,6 +61,9 @@ struct MethodArguments {
     app->add_option("--skeleton-weight", skeleton_weight, "lambda, the factor on skeleton edge weights")->capture_default_str();
     app->add_option("--spacing", spacing, "skeleton point spacing (0: mean surface edge length)")->capture_default_str();
     app->add_option("--rays", rays, "rays per skeleton point")->capture_default_str();
+    app->add_option("--volume", volume, "volume constraint: off | global (closed meshes)")->capture_default_str();
+    app->add_option("--volume-scale", volume_scale, "target volume = S x rest volume")->capture_default_str();
+    app->add_option("--volume-refresh", volume_refresh, "recompute the volume direction every N iterations")->capture_default_str();
   }
   DeformOptions options() const {
     DeformOptions o;
@@ -64,6 +73,9 @@ struct MethodArguments {
     o.coupling = parse_coupling(coupling);
     o.constraint_weight = constraint_weight;
     o.skeleton_weight = skeleton_weight;
+    o.volume = parse_volume_constraint(volume);
+    o.volume_scale = volume_scale;
+    o.volume_refresh = volume_refresh;
     return o;
   }
   SkeletonOptions skeleton_options() const {
@@ -92,6 +104,7 @@ json report_json(const Mesh& mesh, const DeformOptions& o, const DeformResult& r
             {"weights", o.weighting == Weighting::Cotangent ? "cotangent" : "uniform"},
             {"global_step", to_string(o.global_step)},
             {"constraint_weight", o.constraint_weight},
+            {"volume_constraint", to_string(o.volume)},
             {"solver", Deformer::solver_backend()}};
   if (o.method == Method::SkeletonArap) {
     j["coupling"] = to_string(o.coupling);
@@ -277,16 +290,19 @@ int main(int argc, char** argv) {
   CLI::App* demo_cmd = app.add_subcommand("demo", "bend a built-in capsule with every method and write the results");
   demo_cmd->add_option("out_dir", demo_dir, "output folder")->capture_default_str();
 
+#ifdef SKELARAP_HAVE_VIEWER
+  add_view_commands(app);
+#endif
+
+  // Subcommands registered with callbacks (view, render) run inside parse().
   try {
     app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    return app.exit(e);
-  }
-  try {
     if (*deform_cmd) return run_deform(mesh_path, constraints_path, args, out_path, report_path, skeleton_out);
     if (*info_cmd) return run_info(mesh_path, info_json);
     if (*skel_cmd) return run_skeleton_edges(mesh_path, args.skeleton_path, args, out_path);
     if (*demo_cmd) return run_demo(demo_dir);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
   } catch (const skelarap::Error& e) {
     std::cerr << "error: " << e.what() << "\n";
     return 1;

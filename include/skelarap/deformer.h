@@ -41,14 +41,22 @@ namespace skelarap {
 enum class Method { Lse, Arap, SkeletonArap };
 enum class GlobalStep { Classical, LeastSquares };
 enum class Coupling { OneWay, TwoWay };
+/// Volume constraint of the global step (beyond the paper). Global: the enclosed
+/// volume is held at volume_scale × the rest volume after every global step, through
+/// one Lagrange multiplier: x = x₀ + μ D with x₀ the unconstrained solution,
+/// D = A⁻¹ ∇vol (one more solve through the same factorization) and μ the root
+/// nearest 0 of the cubic vol(x₀ + μ D) = target (Newton, O(faces), no extra solve).
+enum class VolumeConstraint { Off, Global };
 
 std::string to_string(Method m);
 std::string to_string(GlobalStep g);
 std::string to_string(Coupling c);
+std::string to_string(VolumeConstraint v);
 /// Parse "lse", "arap", "skeleton-arap" etc. Throws InvalidInput listing the choices.
 Method parse_method(const std::string& s);
 GlobalStep parse_global_step(const std::string& s);
 Coupling parse_coupling(const std::string& s);
+VolumeConstraint parse_volume_constraint(const std::string& s);
 Weighting parse_weighting(const std::string& s);
 
 struct DeformOptions {
@@ -61,6 +69,13 @@ struct DeformOptions {
   Coupling coupling = Coupling::TwoWay;
   /// λ, the factor on every skeleton edge weight.
   double skeleton_weight = 1;
+  /// Volume constraint (needs a closed mesh; MeshError otherwise).
+  VolumeConstraint volume = VolumeConstraint::Off;
+  /// Target volume = volume_scale × rest volume.
+  double volume_scale = 1;
+  /// Recompute the direction D = A⁻¹∇vol every this many iterations (1: always).
+  /// The first iterations always refresh it: they move the most.
+  int volume_refresh = 1;
 };
 
 struct SolveOptions {

@@ -66,6 +66,11 @@ struct MeshDiagnostics {
 };
 MeshDiagnostics diagnose_mesh(const Mesh& mesh);
 
+/// Throws MeshError unless every edge has exactly two incident triangles (a closed
+/// surface that encloses a volume). The message names `purpose`, the number of
+/// boundary and non-manifold edges and one of them.
+void require_closed(const Mesh& mesh, const std::string& purpose);
+
 /// Checks that every coordinate is finite, every index in range, every face has
 /// three distinct corners. Throws InvalidInput naming the element at fault.
 /// `what` names the source (a file name) in the message.

@@ -4,9 +4,11 @@
 
 #include <algorithm>
 #include <array>
+#include <bit>
 #include <cmath>
 #include <cstdint>
 #include <iterator>
+#include <limits>
 #include <numbers>
 #include <queue>
 #include <tuple>
@@ -55,14 +57,14 @@ double CapsuleUnion::operator()(const Eigen::Vector3d& p, Eigen::Vector3d* gradi
 }
 
 Eigen::Vector3d CapsuleUnion::bounds_min() const {
-  Eigen::Vector3d lo = Eigen::Vector3d::Constant(INFINITY);
+  Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
   for (const Capsule& c : capsules_)
     lo = lo.cwiseMin(c.a.cwiseMin(c.b) - Eigen::Vector3d::Constant(c.radius + blend_ / 4));
   return lo;
 }
 
 Eigen::Vector3d CapsuleUnion::bounds_max() const {
-  Eigen::Vector3d hi = Eigen::Vector3d::Constant(-INFINITY);
+  Eigen::Vector3d hi = Eigen::Vector3d::Constant(-std::numeric_limits<double>::infinity());
   for (const Capsule& c : capsules_)
     hi = hi.cwiseMax(c.a.cwiseMax(c.b) + Eigen::Vector3d::Constant(c.radius + blend_ / 4));
   return hi;
@@ -166,8 +168,9 @@ WorkMesh marching_tetrahedra(const ImplicitFunction& f, const Eigen::Vector3d& b
   };
 
   // Grid values, pushed at least `snap` away from zero (keeping their sign). Every
-  // crossing then sits at least snap / |f_a - f_b| >= 0.05 / sqrt(3) of an edge away
-  // from both grid vertices: no coincident or nearly coincident surface vertices. As the
+  // crossing then sits at least snap / |f_a - f_b| of an edge away from both grid
+  // vertices, i.e. >= 0.05 / sqrt(3) for a 1-Lipschitz field (distances and their smooth
+  // minimum): no coincident or nearly coincident surface vertices. As the
   // crossings are still exact for the (modified) piecewise-linear field, each piece stays
   // a planar polygon with the right orientation; the projection later removes the offset.
   const double snap = 0.05 * cell;
@@ -220,12 +223,12 @@ WorkMesh marching_tetrahedra(const ImplicitFunction& f, const Eigen::Vector3d& b
             v[c] = corner[tet[c]];
             if (value[static_cast<size_t>(v[c])] < 0) mask |= 1 << c;
           }
-          const int inside = __builtin_popcount(static_cast<unsigned>(mask));
+          const int inside = std::popcount(static_cast<unsigned>(mask));
           if (inside == 0 || inside == 4) continue;
           if (inside == 1 || inside == 3) {
             // The odd corner out: the inside one, or the outside one.
             const int lone_mask = inside == 1 ? mask : (~mask & 0xF);
-            const auto& p = kLoneCorner[__builtin_ctz(static_cast<unsigned>(lone_mask))];
+            const auto& p = kLoneCorner[std::countr_zero(static_cast<unsigned>(lone_mask))];
             const int a = crossing(v[p[0]], v[p[1]]), b = crossing(v[p[0]], v[p[2]]),
                       c = crossing(v[p[0]], v[p[3]]);
             // The triangle faces away from the lone corner: outward iff that corner is inside.
