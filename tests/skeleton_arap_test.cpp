@@ -1,0 +1,120 @@
+#include "test_util.h"
+
+#include <skelarap/deform.h>
+#include <skelarap/errors.h>
+
+using namespace skelarap;
+using ::testing::HasSubstr;
+
+namespace {
+DeformOptions skeleton_options(Coupling c = Coupling::TwoWay) {
+  DeformOptions o;
+  o.method = Method::SkeletonArap;
+  o.coupling = c;
+  return o;
+}
+SolveOptions iterations(int n) {
+  SolveOptions so;
+  so.iterations = n;
+  return so;
+}
+}  // namespace
+
+TEST(SkeletonArap, OneWayCouplingLeavesTheSurfaceAsPlainArap) {
+  // The paper's literal form: skeleton rows appended, surface rows unchanged. Every
+  // skeleton point is the only new unknown of its row, so the surface cannot feel it.
+  SKELARAP_SHARED_MESH(m, "bench/meshes/capsule_1794.off");
+  const auto c = test::capsule_bend(m);
+  const Skeleton s = capsule_skeleton(8);
+  const DeformResult plain = deform(m, c, DeformOptions{}, iterations(30));
+  const DeformResult one_way = deform(m, c, skeleton_options(Coupling::OneWay), iterations(30), &s);
+  const DeformResult two_way = deform(m, c, skeleton_options(Coupling::TwoWay), iterations(30), &s);
+  ASSERT_GT(one_way.skeleton.points.rows(), 10);
+  EXPECT_LT(test::max_distance(one_way.U, plain.U), 1e-9);
+  EXPECT_GT(test::max_distance(two_way.U, plain.U), 1e-2);
+  // The one-way skeleton points still follow the surface (inside the bent capsule).
+  EXPECT_TRUE(one_way.skeleton_positions.allFinite());
+  EXPECT_LT(one_way.skeleton_edge_error, 0.5);
+}
+
+TEST(SkeletonArap, TwoWayKeepsMoreVolumeThanPlainArapOnTheBend) {
+  SKELARAP_SHARED_MESH(m, "bench/meshes/capsule_1794.off");
+  const auto c = test::capsule_bend(m);
+  const Skeleton s = capsule_skeleton(8);
+  const DeformResult plain = deform(m, c, DeformOptions{}, iterations(100));
+  const DeformResult skel = deform(m, c, skeleton_options(), iterations(100), &s);
+  EXPECT_LT(skel.errors.volume_error, 0.6 * plain.errors.volume_error)
+      << "skeleton " << skel.errors.volume_error << " plain " << plain.errors.volume_error;
+  EXPECT_LT(skel.errors.handle_error, 1e-9);
+  EXPECT_TRUE(skel.U.allFinite());
+}
+
+TEST(SkeletonArap, TwoWayKeepsMoreVolumeOnTheProceduralCapsule) {
+  const Mesh m = make_capsule(1, 8, 24, 48);
+  const auto c = test::capsule_bend(m);
+  const Skeleton s = capsule_skeleton(8);
+  const DeformResult plain = deform(m, c, DeformOptions{}, iterations(100));
+  const DeformResult skel = deform(m, c, skeleton_options(), iterations(100), &s);
+  EXPECT_LT(skel.errors.volume_error, plain.errors.volume_error);
+}
+
+TEST(SkeletonArap, UnmovedHandlesGiveTheRestMesh) {
+  const Mesh m = make_capsule(1, 8, 16, 24);
+  const Skeleton s = capsule_skeleton(8);
+  auto c = test::capsule_bend(m);
+  for (size_t k = 0; k < c.vertices.size(); ++k) c.targets.row(static_cast<Eigen::Index>(k)) = m.V.row(c.vertices[k]);
+  for (Coupling coupling : {Coupling::OneWay, Coupling::TwoWay}) {
+    const DeformResult r = deform(m, c, skeleton_options(coupling), iterations(10), &s);
+    EXPECT_LT(test::max_distance(r.U, m.V), 1e-9 * bounding_box_diagonal(m.V));
+    EXPECT_LT(test::max_distance(r.skeleton_positions, r.skeleton.points), 1e-9 * bounding_box_diagonal(m.V));
+  }
+}
+
+TEST(SkeletonArap, RigidMotionOfAllHandlesGivesARigidResult) {
+  const Mesh m = make_capsule(1, 8, 16, 24);
+  const Skeleton s = capsule_skeleton(8);
+  const Eigen::Matrix3d Q = test::random_rotation(11);
+  const Eigen::RowVector3d t(-2, 0.5, 1);
+  const Eigen::MatrixX3d expected = (m.V * Q.transpose()).rowwise() + t;
+  ResolvedConstraints c = test::capsule_bend(m);
+  for (size_t k = 0; k < c.vertices.size(); ++k) c.targets.row(static_cast<Eigen::Index>(k)) = expected.row(c.vertices[k]);
+  SolveOptions so = iterations(3000);
+  so.tolerance = 1e-15;
+  const DeformResult r = deform(m, c, skeleton_options(), so, &s);
+  EXPECT_LT(test::max_distance(r.U, expected), 1e-6 * bounding_box_diagonal(m.V)) << r.solve.iterations << " iterations";
+  const Eigen::MatrixX3d expected_points = (r.skeleton.points * Q.transpose()).rowwise() + t;
+  EXPECT_LT(test::max_distance(r.skeleton_positions, expected_points), 1e-6 * bounding_box_diagonal(m.V));
+}
+
+TEST(SkeletonArap, EnergyNeverIncreasesWithTwoWayCoupling) {
+  const Mesh m = make_capsule(1, 8, 16, 24);
+  const Skeleton s = capsule_skeleton(8);
+  const DeformResult r = deform(m, test::capsule_bend(m), skeleton_options(), iterations(50), &s);
+  for (size_t k = 1; k < r.solve.energy.size(); ++k)
+    EXPECT_LE(r.solve.energy[k], r.solve.energy[k - 1] * (1 + 1e-12)) << "iteration " << k;
+}
+
+TEST(SkeletonArap, SkeletonOutsideTheMeshIsAClearError) {
+  const Mesh m = make_capsule(1, 8, 16, 24);
+  Skeleton outside;
+  outside.joints.resize(2, 3);
+  outside.joints << 5, 5, 0, 5, 5, 8;
+  outside.bones = {{0, 1}};
+  try {
+    deform(m, test::capsule_bend(m), skeleton_options(), iterations(3), &outside);
+    FAIL() << "expected InvalidInput";
+  } catch (const InvalidInput& e) {
+    EXPECT_THAT(e.what(), HasSubstr("outside"));
+  }
+  EXPECT_THROW(deform(m, test::capsule_bend(m), skeleton_options(), iterations(3), nullptr), InvalidInput);
+}
+
+TEST(SkeletonArap, VolumeConstraintHoldsWithTheSkeleton) {
+  const Mesh m = make_capsule(1, 8, 16, 24);
+  const Skeleton s = capsule_skeleton(8);
+  DeformOptions o = skeleton_options();
+  o.volume = VolumeConstraint::Global;
+  const DeformResult r = deform(m, test::capsule_bend(m), o, iterations(10), &s);
+  EXPECT_LT(r.errors.volume_error, 1e-10);
+  EXPECT_LT(r.errors.handle_error, 1e-9);
+}
