@@ -106,7 +106,11 @@ int create_temporary_beside(const fs::path& path, fs::path& temporary) {
   for (int attempt = 0; attempt < 100; ++attempt) {
     char suffix[17];
     std::snprintf(suffix, sizeof suffix, "%016llx", static_cast<unsigned long long>(random()));
-    temporary = folder / ("." + path.filename().string() + ".tmp-" + suffix);
+    std::string name = ".";  // hidden, and named after the target for whoever finds a leftover
+    name += path.filename().string();
+    name += ".tmp-";
+    name += suffix;
+    temporary = folder / name;
     const int fd = ::open(temporary.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
     if (fd >= 0) return fd;
     if (errno != EEXIST) fail_write(path, std::strerror(errno));

@@ -6,6 +6,7 @@
 
 #include <skelarap/errors.h>
 
+#include <algorithm>
 #include <climits>
 #include <cmath>
 
@@ -53,12 +54,20 @@ Corner parse_corner(std::string_view token, std::size_t vertices, std::size_t te
   return corner;
 }
 
-bool is_kept_statement(std::string_view keyword) {
-  return keyword == "o" || keyword == "g" || keyword == "s" || keyword == "usemtl" || keyword == "mtllib";
+/// The per-corner list to keep for this face, or null while no face of the file has used
+/// the attribute (the common case of plain `f 1 2 3` files keeps no lists). When a first
+/// face uses it, the earlier polygons get lists of -1.
+std::vector<int>* start_attribute_list(std::vector<std::vector<int>>& per_polygon, std::vector<int>& corners,
+                                       const std::vector<std::vector<int>>& polygons) {
+  if (per_polygon.empty()) {
+    if (std::all_of(corners.begin(), corners.end(), [](int i) { return i < 0; })) return nullptr;
+    for (const auto& polygon : polygons) per_polygon.emplace_back(polygon.size(), -1);
+  }
+  return &corners;
 }
 
-[[noreturn]] void fail_at_line(const std::filesystem::path& path, int line, const std::string& message) {
-  throw InvalidInput(path.string() + ":" + std::to_string(line) + ": " + message);
+bool is_kept_statement(std::string_view keyword) {
+  return keyword == "o" || keyword == "g" || keyword == "s" || keyword == "usemtl" || keyword == "mtllib";
 }
 
 /// Fails naming the face's line if a corner index is not below `count`.
@@ -80,7 +89,6 @@ MeshFile read_obj(std::string_view data, const std::filesystem::path& path) {
   std::vector<double> xyz;
   std::vector<int> polygon_lines;  // for the deferred index range checks
   std::vector<int> vertices, texcoords, normals;
-  bool any_texcoord = false, any_normal = false;
   std::size_t skipped_lines = 0;
   std::string first_skipped;
 
@@ -111,18 +119,20 @@ MeshFile read_obj(std::string_view data, const std::filesystem::path& path) {
         vertices.push_back(c.vertex);
         texcoords.push_back(c.texcoord);
         normals.push_back(c.normal);
-        any_texcoord |= c.texcoord >= 0;
-        any_normal |= c.normal >= 0;
       }
-      add_polygon(file, vertices, &texcoords, &normals, in);
+      add_polygon(file, vertices, start_attribute_list(file.polygon_texcoords, texcoords, file.polygons),
+                  start_attribute_list(file.polygon_normals, normals, file.polygons), in);
       polygon_lines.push_back(static_cast<int>(in.line_number()));
     } else if (is_kept_statement(keyword)) {
       std::string text(keyword);
-      if (in.line_has_token()) text += " " + std::string(in.rest_of_line());
+      if (in.line_has_token()) {
+        text += ' ';
+        text += in.rest_of_line();
+      }
       while (!text.empty() && (text.back() == ' ' || text.back() == '\t')) text.pop_back();
       file.obj_statements.push_back({static_cast<int>(file.polygons.size()), std::move(text)});
     } else {  // l, p, curves, ...: not part of the surface
-      if (skipped_lines++ == 0) first_skipped = in.where() + ": '" + std::string(keyword) + "'";
+      if (skipped_lines++ == 0) first_skipped = in.where() + ": " + quoted(keyword);
     }
   }
 
@@ -130,8 +140,6 @@ MeshFile read_obj(std::string_view data, const std::filesystem::path& path) {
   check_index_range(file.polygons, vertex_count, "vertex", polygon_lines, path);
   check_index_range(file.polygon_texcoords, file.texcoords.size(), "texture coordinate", polygon_lines, path);
   check_index_range(file.polygon_normals, file.normals.size(), "normal", polygon_lines, path);
-  if (!any_texcoord) file.polygon_texcoords.clear();
-  if (!any_normal) file.polygon_normals.clear();
   if (skipped_lines > 0)
     file.warnings.push_back(path.string() + ": skipped " + std::to_string(skipped_lines) +
                             " line(s) that are not vertices or faces (first at " + first_skipped + ")");

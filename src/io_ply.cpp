@@ -60,6 +60,7 @@ struct PlyElement {
   std::string name;
   std::uint64_t count = 0;
   std::vector<PlyProperty> properties;
+  std::size_t header_line = 0;  // for messages about the element
 };
 
 enum class PlyEncoding { Ascii, BinaryLittleEndian, BinaryBigEndian };
@@ -90,46 +91,46 @@ PlyType read_type(TextReader& in, std::string_view t) {
 
 constexpr const char* axis_names[3] = {"x", "y", "z"};
 
-/// Finds the vertex and face elements and the properties used; fails naming the header line.
-void locate_mesh_properties(PlyHeader& h, const TextReader& in) {
+/// Finds the vertex and face elements and the properties used; fails naming the header
+/// line of the element at fault (or `in`'s line, end_header, for a missing element).
+void locate_mesh_properties(PlyHeader& h, const TextReader& in, const std::filesystem::path& path) {
   for (std::size_t e = 0; e < h.elements.size(); ++e) {
     const PlyElement& element = h.elements[e];
+    auto fail = [&](const std::string& message) { fail_at_line(path, element.header_line, message); };
     if (element.name == "vertex") {
-      if (h.vertex_element >= 0) in.fail("two vertex elements");
+      if (h.vertex_element >= 0) fail("a second vertex element");
       h.vertex_element = static_cast<int>(e);
       for (std::size_t p = 0; p < element.properties.size(); ++p)
         for (int axis = 0; axis < 3; ++axis)
           if (element.properties[p].name == axis_names[axis]) {
-            if (element.properties[p].is_list) in.fail("vertex property " + element.properties[p].name + " is a list");
+            if (element.properties[p].is_list) fail("vertex property " + element.properties[p].name + " is a list");
             h.xyz_property[axis] = static_cast<int>(p);
           }
+      for (int axis = 0; axis < 3; ++axis)
+        if (h.xyz_property[axis] < 0) fail(std::string("the vertex element has no property ") + axis_names[axis]);
+      if (element.count > INT_MAX) fail("vertex count " + std::to_string(element.count) + " out of range");
+      h.vertex_count = static_cast<int>(element.count);
     } else if (element.name == "face") {
-      if (h.face_element >= 0) in.fail("two face elements");
+      if (h.face_element >= 0) fail("a second face element");
       h.face_element = static_cast<int>(e);
       for (std::size_t p = 0; p < element.properties.size(); ++p) {
         const PlyProperty& property = element.properties[p];
         if (property.name != "vertex_indices" && property.name != "vertex_index") continue;
-        if (!property.is_list) in.fail("face property " + property.name + " is not a list");
+        if (!property.is_list) fail("face property " + property.name + " is not a list");
         if (!is_integer_type(property.count_type) || !is_integer_type(property.type))
-          in.fail("face property " + property.name + " must have integer count and index types");
+          fail("face property " + property.name + " must have integer count and index types");
         h.indices_property = static_cast<int>(p);
       }
+      if (h.indices_property < 0) fail("the face element has no vertex_indices list");
+      if (element.count > INT_MAX) fail("face count " + std::to_string(element.count) + " out of range");
+      h.face_count = static_cast<int>(element.count);
     }
   }
   if (h.vertex_element < 0) in.fail("no vertex element in the header");
-  for (int axis = 0; axis < 3; ++axis)
-    if (h.xyz_property[axis] < 0) in.fail(std::string("the vertex element has no property ") + axis_names[axis]);
   if (h.face_element < 0) in.fail("no face element in the header (the mesh has no faces)");
-  if (h.indices_property < 0) in.fail("the face element has no vertex_indices list");
-  const std::uint64_t vertices = h.elements[static_cast<std::size_t>(h.vertex_element)].count;
-  const std::uint64_t faces = h.elements[static_cast<std::size_t>(h.face_element)].count;
-  if (vertices > INT_MAX) in.fail("vertex count " + std::to_string(vertices) + " out of range");
-  if (faces > INT_MAX) in.fail("face count " + std::to_string(faces) + " out of range");
-  h.vertex_count = static_cast<int>(vertices);
-  h.face_count = static_cast<int>(faces);
 }
 
-PlyHeader read_header(TextReader& in) {
+PlyHeader read_header(TextReader& in, const std::filesystem::path& path) {
   PlyHeader h;
   if (!in.next_line() || in.token() != "ply" || in.line_has_token()) in.fail("not a PLY file (expected 'ply')");
   bool has_format = false;
@@ -150,6 +151,7 @@ PlyHeader read_header(TextReader& in) {
       element.name = in.token();
       if (element.name.empty()) in.fail("element without a name");
       element.count = read_element_count(in);
+      element.header_line = in.line_number();
       h.elements.push_back(std::move(element));
     } else if (keyword == "property") {
       if (h.elements.empty()) in.fail("property before the first element");
@@ -158,6 +160,7 @@ PlyHeader read_header(TextReader& in) {
       if (type == "list") {
         property.is_list = true;
         property.count_type = read_type(in, in.token());
+        if (!is_integer_type(property.count_type)) in.fail("the count type of a list must be an integer type");
         type = in.token();
       }
       property.type = read_type(in, type);
@@ -169,7 +172,7 @@ PlyHeader read_header(TextReader& in) {
     }
   }
   if (!has_format) in.fail("the header has no format line");
-  locate_mesh_properties(h, in);
+  locate_mesh_properties(h, in, path);
   h.data_offset = in.next_line_offset();
   return h;
 }
@@ -223,7 +226,8 @@ class BinaryValues {
     }
     return 0;
   }
-  long long integer(PlyType type, const char*) { return static_cast<long long>(value(type)); }  // integer types only
+  /// A list count or an index (the header allows only integer types for them).
+  long long integer(PlyType type, const char*) { return static_cast<long long>(value(type)); }
   void skip(PlyType type, std::uint64_t count) {
     if (count > in_.remaining() / type_size(type))
       in_.fail("unexpected end of file (truncated): a list of " + std::to_string(count) + " items does not fit");
@@ -295,19 +299,11 @@ void read_elements(const PlyHeader& h, Values& values, MeshFile& file, std::vect
   values.expect_end();
 }
 
-template <class T>
-void append_little_endian(std::string& out, T value) {
-  char bytes[sizeof(T)];
-  std::memcpy(bytes, &value, sizeof(T));
-  if constexpr (std::endian::native == std::endian::big) std::reverse(bytes, bytes + sizeof(T));
-  out.append(bytes, sizeof(T));
-}
-
 }  // namespace
 
 MeshFile read_ply(std::string_view data, const std::filesystem::path& path) {
   TextReader in(data, path);
-  const PlyHeader header = read_header(in);
+  const PlyHeader header = read_header(in, path);
   MeshFile file;
   std::vector<double> xyz;
   // Each vertex and face takes at least 3 bytes of data, so the file size bounds the reserve.

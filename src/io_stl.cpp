@@ -177,14 +177,6 @@ MeshFile read_binary_stl(std::string_view data, const std::filesystem::path& pat
   return welder.finish(std::move(file), path);
 }
 
-template <class T>
-void append_little_endian(std::string& out, T value) {
-  char bytes[sizeof(T)];
-  std::memcpy(bytes, &value, sizeof(T));
-  if constexpr (std::endian::native == std::endian::big) std::reverse(bytes, bytes + sizeof(T));
-  out.append(bytes, sizeof(T));
-}
-
 }  // namespace
 
 MeshFile read_stl(std::string_view data, const std::filesystem::path& path) {

@@ -55,9 +55,11 @@ class ProblemListing {
 
 std::string edge_name(int a, int b) { return "edge (" + std::to_string(a) + ", " + std::to_string(b) + ")"; }
 
+/// A directed edge of a face, sorted by its undirected key.
 struct HalfEdge {
-  int from, to, face;
-  Edge key() const { return {std::min(from, to), std::max(from, to)}; }
+  Edge key;  // (min, max) of the ends
+  int from, face;
+  bool operator<(const HalfEdge& o) const { return key != o.key ? key < o.key : face < o.face; }
 };
 
 /// Per vertex, the faces using it (compressed rows).
@@ -144,14 +146,13 @@ MeshDiagnostics diagnose_mesh(const Mesh& mesh) {
   half_edges.reserve(faces.size() * 3);
   for (int f : faces)
     for (int k = 0; k < 3; ++k)
-      if (F(f, k) != F(f, (k + 1) % 3)) half_edges.push_back({F(f, k), F(f, (k + 1) % 3), f});
-  std::sort(half_edges.begin(), half_edges.end(), [](const HalfEdge& a, const HalfEdge& b) {
-    return a.key() != b.key() ? a.key() < b.key() : a.face < b.face;
-  });
+      if (const int a = F(f, k), b = F(f, (k + 1) % 3); a != b)
+        half_edges.push_back({{std::min(a, b), std::max(a, b)}, a, f});
+  std::sort(half_edges.begin(), half_edges.end());
   std::vector<Edge> boundary;
   for (std::size_t begin = 0, end; begin < half_edges.size(); begin = end) {
-    const Edge key = half_edges[begin].key();
-    for (end = begin + 1; end < half_edges.size() && half_edges[end].key() == key;) ++end;
+    const Edge key = half_edges[begin].key;
+    for (end = begin + 1; end < half_edges.size() && half_edges[end].key == key;) ++end;
     const std::size_t count = end - begin;
     ++d.edges;
     if (count == 1) {

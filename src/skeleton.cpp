@@ -166,10 +166,40 @@ void validate_skeleton(const Skeleton& skeleton, const std::string& what) {
 
 namespace {
 
+// The mean edge length (the default spacing) and whether the surface is closed (every
+// edge shared by exactly two triangles, so that inside and outside make sense), from
+// one sort of the half-edges.
+struct EdgeStats {
+  double mean_length = 0;
+  bool closed = false;
+};
+EdgeStats edge_stats(const Mesh& mesh) {
+  const Eigen::MatrixX3i& F = mesh.F;
+  std::vector<Edge> halves;
+  halves.reserve(static_cast<size_t>(F.rows()) * 3);
+  for (Eigen::Index f = 0; f < F.rows(); ++f)
+    for (int k = 0; k < 3; ++k)
+      halves.push_back({std::min(F(f, k), F(f, (k + 1) % 3)), std::max(F(f, k), F(f, (k + 1) % 3))});
+  std::sort(halves.begin(), halves.end());
+  EdgeStats stats;
+  stats.closed = true;
+  double sum = 0;
+  size_t edges = 0;
+  for (size_t i = 0, j = 0; i < halves.size(); i = j) {
+    while (j < halves.size() && halves[j] == halves[i]) ++j;
+    stats.closed = stats.closed && j - i == 2;
+    sum += (mesh.V.row(halves[i][0]) - mesh.V.row(halves[i][1])).norm();
+    ++edges;
+  }
+  if (edges == 0) throw InvalidInput("skeleton correlation: the mesh has no edges");
+  stats.mean_length = sum / static_cast<double>(edges);
+  return stats;
+}
+
 // The surface as the rays see it.
 class Surface {
  public:
-  explicit Surface(const Mesh& mesh) : mesh_(mesh), caster_(mesh), closed_(is_closed(mesh.F)) {
+  Surface(const Mesh& mesh, bool closed) : mesh_(mesh), caster_(mesh), closed_(closed) {
     // Inside/outside tests need the outward side; accept inward-oriented meshes too.
     orientation_ = closed_ && signed_volume(mesh.V, mesh.F) < 0 ? -1.0 : 1.0;
   }
@@ -211,21 +241,6 @@ class Surface {
   const Mesh& mesh() const { return mesh_; }
 
  private:
-  // Every undirected edge shared by exactly two triangles.
-  static bool is_closed(const Eigen::MatrixX3i& F) {
-    std::vector<Edge> halves;
-    halves.reserve(static_cast<size_t>(F.rows()) * 3);
-    for (Eigen::Index f = 0; f < F.rows(); ++f)
-      for (int k = 0; k < 3; ++k)
-        halves.push_back({std::min(F(f, k), F(f, (k + 1) % 3)), std::max(F(f, k), F(f, (k + 1) % 3))});
-    std::sort(halves.begin(), halves.end());
-    for (size_t i = 0; i < halves.size(); i += 2)
-      if (i + 1 >= halves.size() || halves[i] != halves[i + 1] ||
-          (i + 2 < halves.size() && halves[i + 2] == halves[i]))
-        return false;
-    return !halves.empty();
-  }
-
   const Mesh& mesh_;
   detail::RayCaster caster_;
   bool closed_ = false;
@@ -308,14 +323,6 @@ bool reaches_into_other_bone(const Bone& bone, const Eigen::Vector3d& hit) {
     const double s = r.dot(jb.along), b = r.dot(jb.toward);
     return b > 0 && s * jb.corner_b < b * jb.corner_s;  // (s, b) turned past the corner
   });
-}
-
-double mean_edge_length(const Mesh& mesh) {
-  const std::vector<Edge> edges = unique_edges(mesh.F);
-  if (edges.empty()) throw InvalidInput("skeleton correlation: the mesh has no edges");
-  double sum = 0;
-  for (const Edge& e : edges) sum += (mesh.V.row(e[0]) - mesh.V.row(e[1])).norm();
-  return sum / static_cast<double>(edges.size());
 }
 
 void check_options(const SkeletonOptions& o) {
@@ -447,15 +454,47 @@ int& drop_counter(SkeletonDrops& d, Verdict v) {
     case Verdict::near_joint: return d.near_joint;
     case Verdict::few_vertices: return d.few_vertices;
     case Verdict::not_star_shaped: return d.not_star_shaped;
-    default: return d.over_clamped;
+    case Verdict::over_clamped:
+    case Verdict::kept:  // never counted
+      break;
   }
+  return d.over_clamped;
 }
 
-std::string list(const std::vector<std::string>& items) {
+// Items joined by `separator`, the first 10 only.
+std::string list(const std::vector<std::string>& items, const std::string& separator = ", ") {
   std::string s;
-  for (size_t i = 0; i < items.size() && i < 10; ++i) s += (i ? ", " : "") + items[i];
+  for (size_t i = 0; i < items.size() && i < 10; ++i) s += (i ? separator : "") + items[i];
   if (items.size() > 10) s += ", ... (" + std::to_string(items.size()) + " in all)";
   return s;
+}
+
+void append_point(SkeletonEdges& out, const Candidate& c, const Fan& fan, const SkeletonOptions& options) {
+  const auto s = static_cast<Eigen::Index>(out.point_bone.size());  // out.points is sized already
+  out.points.row(s) = c.position.transpose();
+  out.point_bone.push_back(c.bone);
+  for (size_t k = 0; k < fan.vertices.size(); ++k) {
+    const double raw = fan.raw_weights[k];
+    out.clamped_weights += clamped(raw, options);
+    out.edges.push_back({static_cast<int>(s), fan.vertices[k], std::clamp(raw, options.min_weight, options.max_weight), raw});
+  }
+  out.edge_begin.push_back(static_cast<int>(out.edges.size()));
+}
+
+// Joints of a closed surface's skeleton that lie outside it (ray parity), for messages.
+std::vector<std::string> joints_outside(const Surface& surface, const Skeleton& skeleton) {
+  std::vector<std::string> names;
+  if (!surface.closed()) return names;
+  std::vector<bool> used(static_cast<size_t>(skeleton.joints.rows()), false);
+  for (const Edge& e : skeleton.bones) used[e[0]] = used[e[1]] = true;
+  for (Eigen::Index j = 0; j < skeleton.joints.rows(); ++j)
+    if (used[j] && !surface.contains(skeleton.joints.row(j).transpose())) {
+      std::ostringstream name;
+      name << "joint " << j << " (" << skeleton.joints(j, 0) << ", " << skeleton.joints(j, 1) << ", "
+           << skeleton.joints(j, 2) << ")";
+      names.push_back(name.str());
+    }
+  return names;
 }
 
 }  // namespace
@@ -466,8 +505,9 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
   check_options(options);
 
   SkeletonEdges out;
-  out.spacing = options.spacing > 0 ? options.spacing : mean_edge_length(mesh);
-  const Surface surface(mesh);
+  const EdgeStats stats = edge_stats(mesh);
+  out.spacing = options.spacing > 0 ? options.spacing : stats.mean_length;
+  const Surface surface(mesh, stats.closed);
   std::vector<Bone> bones = bone_geometry(skeleton);
   const std::vector<Candidate> candidates = sample_points(bones, out.spacing);
 
@@ -475,77 +515,56 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
   // Points are independent and the caster is thread safe; results land in fixed
   // slots, so the output does not depend on the thread count.
   const auto count = static_cast<long long>(candidates.size());
+  // Rays cost ~0.1-0.2 µs each; below ~2^15 of them, waking threads costs more than it saves.
+  const bool parallel = count * options.rays >= (1 << 15);
   std::vector<Rays> rays(candidates.size());
-#pragma omp parallel for schedule(dynamic, 16)
+#pragma omp parallel for schedule(dynamic, 16) if (parallel)
   for (long long i = 0; i < count; ++i)
     rays[i] = cast_rays(surface, bones[candidates[i].bone], candidates[i].position, options.rays);
   measure_radii(bones, candidates, rays);
   std::vector<Fan> fans(candidates.size());
-#pragma omp parallel for schedule(dynamic, 16)
+#pragma omp parallel for schedule(dynamic, 16) if (parallel)
   for (long long i = 0; i < count; ++i)
     fans[i] = make_fan(surface, bones[candidates[i].bone], candidates[i].position, rays[i], options);
 
-  // Assemble the kept points; count the others per reason and bone.
-  std::vector<Eigen::Vector3d> kept;
+  // Assemble the kept points; count the others per reason, noting their bones.
   std::vector<int> kept_per_bone(bones.size(), 0);
-  std::map<Verdict, std::vector<std::string>> dropped_bones;  // reason -> bones with such drops
+  std::map<Verdict, std::vector<size_t>> dropped_on;  // reason -> bones, ascending
+  out.points.resize(std::count_if(fans.begin(), fans.end(), [](const Fan& f) { return f.verdict == Verdict::kept; }), 3);
   out.edge_begin.push_back(0);
   for (size_t i = 0; i < fans.size(); ++i) {
-    const int b = candidates[i].bone;
-    const Fan& fan = fans[i];
-    if (fan.verdict != Verdict::kept) {
-      ++drop_counter(out.dropped_by_reason, fan.verdict);
-      auto& names = dropped_bones[fan.verdict];
-      if (names.empty() || names.back() != std::to_string(b)) names.push_back(std::to_string(b));
-      continue;
+    const auto b = static_cast<size_t>(candidates[i].bone);
+    if (fans[i].verdict == Verdict::kept) {
+      append_point(out, candidates[i], fans[i], options);
+      ++kept_per_bone[b];
+    } else {
+      ++drop_counter(out.dropped_by_reason, fans[i].verdict);
+      auto& on = dropped_on[fans[i].verdict];
+      if (on.empty() || on.back() != b) on.push_back(b);
     }
-    const int s = static_cast<int>(kept.size());
-    kept.push_back(candidates[i].position);
-    out.point_bone.push_back(b);
-    ++kept_per_bone[b];
-    for (size_t k = 0; k < fan.vertices.size(); ++k) {
-      const double raw = fan.raw_weights[k];
-      out.clamped_weights += clamped(raw, options);
-      out.edges.push_back({s, fan.vertices[k], std::clamp(raw, options.min_weight, options.max_weight), raw});
-    }
-    out.edge_begin.push_back(static_cast<int>(out.edges.size()));
   }
-  out.points.resize(static_cast<Eigen::Index>(kept.size()), 3);
-  for (size_t s = 0; s < kept.size(); ++s) out.points.row(static_cast<Eigen::Index>(s)) = kept[s].transpose();
   out.dropped_points = out.dropped_by_reason.total();
+  for (const Bone& bone : bones) out.bone_radius.push_back(bone.radius);
 
-  const std::string total = std::to_string(candidates.size());
-  for (const auto& [verdict, names] : dropped_bones)
-    out.warnings.push_back("skeleton: " + std::to_string(drop_counter(out.dropped_by_reason, verdict)) + " of " +
-                           total + " skeleton points dropped " + reason(verdict) + ", on bones " + list(names));
-
-  std::vector<std::string> joints_outside;
-  if (surface.closed()) {
-    std::vector<bool> used(static_cast<size_t>(skeleton.joints.rows()), false);
-    for (const Edge& e : skeleton.bones) used[e[0]] = used[e[1]] = true;
-    for (Eigen::Index j = 0; j < skeleton.joints.rows(); ++j)
-      if (used[j] && !surface.contains(skeleton.joints.row(j).transpose())) {
-        std::ostringstream s;
-        s << "joint " << j << " (" << skeleton.joints(j, 0) << ", " << skeleton.joints(j, 1) << ", "
-          << skeleton.joints(j, 2) << ")";
-        joints_outside.push_back(s.str());
-        out.warnings.push_back("skeleton: " + s.str() + " lies outside the surface");
-      }
+  std::vector<std::string> drops, empty_bones;
+  for (const auto& [verdict, on] : dropped_on) {
+    std::vector<std::string> names;
+    for (size_t b : on) names.push_back(std::to_string(b));
+    drops.push_back(std::to_string(drop_counter(out.dropped_by_reason, verdict)) + " " + reason(verdict) +
+                    ", on bones " + list(names));
   }
-
-  std::vector<std::string> empty_bones;
   for (size_t b = 0; b < bones.size(); ++b)
     if (kept_per_bone[b] == 0) empty_bones.push_back(bone_name(b, skeleton.bones[b]));
-  if (kept.empty()) {
-    std::string why;
-    for (const auto& [verdict, names] : dropped_bones)
-      why += std::string(why.empty() ? "" : "; ") + std::to_string(drop_counter(out.dropped_by_reason, verdict)) +
-             " " + reason(verdict);
-    throw InvalidInput("skeleton (" + list(empty_bones) + ") lies outside the mesh or does not fit it: no skeleton " +
-                       "point could be kept (" + why + ")" +
-                       (joints_outside.empty() ? "" : "; outside the surface: " + list(joints_outside)));
-  }
-  for (const std::string& name : empty_bones) out.warnings.push_back("skeleton: " + name + ": no skeleton point kept");
+  const std::vector<std::string> outside = joints_outside(surface, skeleton);
+
+  if (out.points.rows() == 0)
+    throw InvalidInput("skeleton (" + list(empty_bones) + ") lies outside the mesh or does not fit it: no " +
+                       "skeleton point could be kept of " + std::to_string(candidates.size()) + " (" +
+                       list(drops, "; ") + ")" + (outside.empty() ? "" : "; outside the surface: " + list(outside)));
+  for (const std::string& d : drops)
+    out.warnings.push_back("skeleton: of " + std::to_string(candidates.size()) + " skeleton points, dropped " + d);
+  for (const std::string& j : outside) out.warnings.push_back("skeleton: " + j + " lies outside the surface");
+  for (const std::string& b : empty_bones) out.warnings.push_back("skeleton: " + b + ": no skeleton point kept");
   return out;
 }
 

@@ -259,7 +259,7 @@ TEST_F(IoTest, ObjCarriesTextureCoordinatesNormalsGroupsAndMaterials) {
   EXPECT_EQ(file.polygon_texcoords,
             (std::vector<std::vector<int>>{{0, 1, 2, 3}, {-1, -1, -1}, {-1, -1, -1}, {2, 3, 0}}));
   EXPECT_EQ(file.polygon_normals, (std::vector<std::vector<int>>{{0, 0, 0, 0}, {1, 1, 1}, {-1, -1, -1}, {-1, -1, -1}}));
-  ASSERT_EQ(file.obj_statements.size(), 7u);
+  ASSERT_EQ(file.obj_statements.size(), 6u);
   EXPECT_EQ(file.obj_statements[0].text, "mtllib quad.mtl");
   EXPECT_EQ(file.obj_statements[5].text, "g back");
   EXPECT_EQ(file.obj_statements[5].before_polygon, 1);
@@ -410,11 +410,9 @@ TEST_F(IoTest, StlBinaryAndAsciiSoupsWeldToTheCube) {
 }
 
 TEST_F(IoTest, StlBinaryWhoseHeaderStartsWithSolid) {
-  std::string data = read_bytes([&] {
-    write_mesh(dir_ / "cube.stl", make_box(Eigen::Vector3d::Zero(), Eigen::Vector3d::Ones(), 1));
-    return dir_ / "cube.stl";
-  }());
-  data.replace(0, 10, "solid cube");
+  write_mesh(dir_ / "cube.stl", make_box(Eigen::Vector3d::Zero(), Eigen::Vector3d::Ones(), 1));
+  std::string data = read_bytes(dir_ / "cube.stl");
+  data.replace(0, 10, "solid cube");  // as some exporters write binary files
   EXPECT_EQ(read_mesh(write_file("solid.stl", data)).mesh.vertex_count(), 8);
 }
 
@@ -516,7 +514,7 @@ TEST_F(IoTest, BadInputNamesTheFileAndThePlace) {
       {"short_face.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n2 0 1\n", {":6:", "face has 2 vertices"}},
       {"long_face.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n4 0 1 2\n", {":6:", "missing face vertex index"}},
       {"huge_face.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n99999999999 0 1 2\n", {":6:", "missing"}},
-      {"huge_counts.off", "OFF\n2000000000 2000000000 0\n0 0 0\n", {":4:", "vertices declared"}},
+      {"huge_counts.off", "OFF\n2000000000 2000000000 0\n0 0 0\n", {":3:", "after 1 of the 2000000000 vertices declared"}},
       {"repeated.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 1\n", {":6:", "fewer than 3 distinct"}},
       {"no_faces.off", "OFF\n3 0 0\n0 0 0\n1 0 0\n0 1 0\n", {"no faces"}},
       // PLY (ASCII: lines, binary: byte offsets and elements)
@@ -527,11 +525,11 @@ TEST_F(IoTest, BadInputNamesTheFileAndThePlace) {
       {"unknown_format.ply", "ply\nformat binary_middle_endian 1.0\n", {":2:", "unknown PLY format"}},
       {"no_end_header.ply", "ply\nformat ascii 1.0\nelement vertex 3\n", {"no end_header"}},
       {"no_z.ply", "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nelement face 1\n"
-                   "property list uchar int vertex_indices\nend_header\n", {":9:", "no property z"}},
+                   "property list uchar int vertex_indices\nend_header\n", {":3:", "no property z"}},
       {"no_faces.ply", "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
                        "property float z\nend_header\n0 0 0\n1 0 0\n0 1 0\n", {"no face element"}},
       {"float_indices.ply", "ply\nformat ascii 1.0\nelement face 1\nproperty list uchar float vertex_indices\n"
-                            "end_header\n", {"integer count and index types"}},
+                            "end_header\n", {":3:", "integer count and index types"}},
       {"malformed.ply", ply_header + "0 0 0\n1 zero 0\n", {":11:", "malformed number 'zero'"}},
       {"nan.ply", ply_header + "0 0 0\n1 nan 0\n", {":11:", "non-finite"}},
       {"missing_data.ply", ply_header + ply_vertices, {":12:", "fewer elements than the header declares"}},
@@ -657,7 +655,8 @@ TEST_F(IoTest, NoCrashOnTruncatedOrCorruptedFiles) {
     }
     const fs::path path = dir_ / ("fuzz" + sample.extension().string());
     for (const std::string& variant : variants) {
-      std::ofstream(path, std::ios::binary | std::ios::trunc) << variant;
+      fs::remove(path);  // (rewriting a file in place is slow: the file system flushes it)
+      std::ofstream(path, std::ios::binary) << variant;
       try {
         const MeshFile file = read_mesh(path);
         validate_mesh(file.mesh, "fuzzed");

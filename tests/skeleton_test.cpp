@@ -92,10 +92,11 @@ Mesh voxel_mesh(std::array<int, 3> lo, std::array<int, 3> hi, double h,
   return m;
 }
 
-// A T: trunk [-1,1]^2 x [0,10] and an arm [1,5] x [-1,1] x [5,7], cells of 0.25.
-Mesh make_t_shape() {
-  return voxel_mesh({-4, -4, 0}, {20, 4, 40}, 0.25, [](int i, int, int k) {
-    return i < 4 || (k >= 20 && k < 28);
+// A T of square tubes, cells of 0.25: trunk [-1,1]^2 x [0,10], and an arm along +x
+// from the trunk to x = 5, centred on y = 0 and z = 6, of half-width arm_cells / 4.
+Mesh make_t_shape(int arm_cells = 4) {
+  return voxel_mesh({-4, -4, 0}, {20, 4, 40}, 0.25, [=](int i, int j, int k) {
+    return i < 4 || (j >= -arm_cells && j < arm_cells && k >= 24 - arm_cells && k < 24 + arm_cells);
   });
 }
 
@@ -177,6 +178,7 @@ TEST(SkeletonParse, ErrorsNameTheFileAndTheElement) {
       {R"({"joints": [[0,0,0],[0,0,1],[0,0,1]], "bones": [[0,1],[1,2]]})", {"bone 1 [1, 2]", "zero length"}},
       {R"({"joints": [[0,0,0],[0,0,1]], "bones": [[0,1],[1,0]]})", {"bone 1 [1, 0]", "duplicates bone 0"}},
       {R"({"joints": [[0,0,0],[0,0,1]], "bones": []})", {"bad.json", "no bones"}},
+      {R"({"joints": [[0,0,0],[0,0,1],[0,0,2]], "bones": [[0,1],[0,2]]})", {"bone 1 [0, 2]", "overlaps bone 0", "joint 0"}},
   };
   for (const Case& c : cases) {
     const std::string message = parse_error(c.text);
@@ -279,7 +281,9 @@ TEST(SkeletonCorrelate, CapsuleFansAreCrossSections) {
   const SkeletonEdges r = correlate_skeleton(m, capsule_skeleton(8));
   expect_consistent(r, m);
   EXPECT_EQ(r.dropped_points, 0);
-  EXPECT_TRUE(r.warnings.empty()) << r.warnings.front();
+  EXPECT_TRUE(r.warnings.empty()) << ::testing::PrintToString(r.warnings);
+  ASSERT_EQ(r.bone_radius.size(), 1u);
+  EXPECT_NEAR(r.bone_radius[0], 1.0, 1e-3);
   ASSERT_GT(r.points.rows(), 0);
   const double ring_spacing = 8.0 / 64;
   for (Eigen::Index s = 0; s < r.points.rows(); ++s) {
@@ -390,6 +394,46 @@ TEST(SkeletonCorrelate, BranchedSkeletonKeepsJointsClear) {
   }
 }
 
+TEST(SkeletonCorrelate, ThinBranchDropsOnlyWhatItsRadiusCovers) {
+  // Arm of half-width 0.5 on the trunk of half-width 1. The trunk's cross sections
+  // clear the arm's from the arm's wall on (0.5 from the joint), not from the
+  // trunk's radius as the bisector would have it; the arm's start at the trunk wall.
+  const Mesh m = make_t_shape(2);
+  const Skeleton s = t_skeleton();
+  SkeletonOptions o;
+  o.spacing = 0.1;
+  const SkeletonEdges r = correlate_skeleton(m, s, o);
+  expect_consistent(r, m, o);
+  const Eigen::Vector3d shared = s.joints.row(1);
+  double nearest_trunk = INFINITY, nearest_arm = INFINITY;
+  for (Eigen::Index k = 0; k < r.points.rows(); ++k) {
+    const double d = (r.points.row(k).transpose() - shared).norm();
+    double& nearest = r.point_bone[k] == 2 ? nearest_arm : nearest_trunk;
+    nearest = std::min(nearest, d);
+  }
+  EXPECT_GE(nearest_trunk, 0.5 - 1e-9);
+  EXPECT_LT(nearest_trunk, 0.5 + o.spacing);
+  EXPECT_GE(nearest_arm, 1.0 - 1e-9);
+  EXPECT_LT(nearest_arm, 1.0 + o.spacing);
+  ASSERT_EQ(r.bone_radius.size(), 3u);
+  EXPECT_NEAR(r.bone_radius[2] / r.bone_radius[0], 0.5, 0.05);
+}
+
+TEST(SkeletonCorrelate, DenseSpacingRunsInParallelWithTheSameRules) {
+  // 4000 points x 16 rays: past the threshold where the points are spread over threads.
+  const Mesh m = make_capsule(1, 8, 32, 64);
+  SkeletonOptions o;
+  o.spacing = 0.002;
+  const SkeletonEdges r = correlate_skeleton(m, capsule_skeleton(8), o);
+  expect_consistent(r, m, o);
+  ASSERT_EQ(r.points.rows(), 4000);
+  EXPECT_EQ(r.dropped_points, 0);
+  for (Eigen::Index k = 0; k < r.points.rows(); ++k) {
+    EXPECT_NEAR(r.points(k, 2), 8.0 * (k + 0.5) / 4000, 1e-12);  // in order, whatever the threads
+    EXPECT_EQ(r.edge_begin[k + 1] - r.edge_begin[k], 16);
+  }
+}
+
 TEST(SkeletonCorrelate, StraightChainDropsNothingAtItsJoint) {
   // Two collinear bones: the bisector plane is the cross section at the joint itself.
   const Mesh m = make_capsule(1, 8, 32, 64);
@@ -489,4 +533,30 @@ TEST(SkeletonRealMesh, BenchCapsule4034) {
     EXPECT_GT(r.points(k, 2), 0);
     EXPECT_LT(r.points(k, 2), 8);
   }
+}
+
+TEST(SkeletonRealMesh, CactusTrunkOnly) {
+  // A trunk-only skeleton on the paper's cactus: the fans at the arm junctions are
+  // irregular (rays run into the arms), which the clamp has to absorb.
+  const std::filesystem::path path = SKELARAP_SHARED_DIR "/meshes/cactus.off";
+  if (!std::filesystem::exists(path)) GTEST_SKIP() << "no " << path;
+  Mesh m;
+  try {
+    m = read_mesh(path).mesh;
+  } catch (const std::exception& e) {
+    GTEST_SKIP() << "read_mesh unavailable: " << e.what();
+  }
+  Skeleton trunk;  // the trunk axis (+y), measured from vertex slices
+  trunk.joints.resize(2, 3);
+  trunk.joints << -0.02, -0.70, -0.01, -0.02, 0.49, -0.005;
+  trunk.bones = {{0, 1}};
+  const SkeletonEdges r = correlate_skeleton(m, trunk);
+  expect_consistent(r, m);
+  EXPECT_GT(r.points.rows(), 20);
+  EXPECT_GT(r.clamped_weights, 0);
+  double lo = INFINITY, hi = -INFINITY;
+  for (const SkeletonEdge& e : r.edges) lo = std::min(lo, e.raw_weight), hi = std::max(hi, e.raw_weight);
+  std::printf("cactus.off trunk: %d points, %zu edges, %d dropped, %d clamped, raw weights [%.3f, %.3f], radius %.4f\n",
+              static_cast<int>(r.points.rows()), r.edges.size(), r.dropped_points, r.clamped_weights, lo, hi,
+              r.bone_radius[0]);
 }

@@ -86,6 +86,9 @@ struct SkeletonEdges {
   SkeletonDrops dropped_by_reason;
   int clamped_weights = 0;          ///< kept edges whose raw weight was clamped
   double spacing = 0;               ///< the spacing used along the bones
+  /// #bones: each bone's typical cross-section radius, the median over its inside
+  /// points of their median ray length (used by the joint rule).
+  std::vector<double> bone_radius;
   std::vector<std::string> warnings;
 };
 
@@ -99,13 +102,20 @@ struct SkeletonEdges {
 ///   is a fixed orthonormal frame of the bone (u from the coordinate axis least
 ///   aligned with the bone, w = d × u), so the fans run counter-clockwise about d.
 /// - Outside: a point is dropped if any ray misses, or (on a closed surface) its
-///   first hit enters the surface from outside instead of leaving it.
-/// - Joints: where bones share a joint J, each bone owns the half-space on its side
-///   of the bisector plane between it and every other bone at J (normal d_o − d_b,
-///   the directions leaving J). A point is dropped when a ray hit lies beyond such a
-///   plane: its cross section would fan into the other bone's cross sections. For a
-///   round cross section of radius r this drops the points within r·cot(γ/2) of the
-///   joint, γ the angle between the bones; a straight continuation (γ = π) drops none.
+///   first hit enters the surface from outside instead of leaving it (the outward
+///   side is taken from the sign of the enclosed volume, so inward-oriented meshes
+///   work; the winding must be consistent). Rays are not limited to the bone's
+///   length: near a free end they may hit the end cap, which is fine.
+/// - Joints: where bones i and o share a joint J (leaving it at angle γ), a plane
+///   through J separates their cross sections, and a point of i is dropped when one
+///   of its ray hits lies beyond it: its cross section would fan into o's. Modelling
+///   both bones as tubes of their measured radii r_i, r_o (bone_radius), the plane
+///   passes through the crease where the facing tube walls meet, at distance
+///   s_C = (r_o + r_i cos γ) / sin γ from J along i; if that crease falls behind J
+///   on o, through the rim of o's first cross section. With equal radii r it is the
+///   bisector plane: points within r·cot(γ/2) of J are dropped (r at a right angle,
+///   none for a straight continuation, γ = π). A thin arm on a thick trunk drops the
+///   trunk points only within about the arm's radius of the joint.
 /// - Fan: the corner of the hit triangle nearest to each hit, in ray order, without
 ///   repeats (consecutive, wrap-around, or any vertex already in the fan). Fewer than
 ///   3 distinct vertices: dropped.
@@ -116,8 +126,11 @@ struct SkeletonEdges {
 ///   (s, j, j_next); cot = dot / |cross| with |cross| floored. Clamped to
 ///   [min_weight, max_weight]; a point with more than max_clamped_fraction of its
 ///   weights clamped is dropped.
+/// The checks run in this order; a dropped point counts under the first it fails.
 /// One summary warning is added per kind of drop, per bone without any kept point,
 /// and per joint that lies outside a closed surface (ray parity).
+/// Large jobs (>= 2^15 rays) run in parallel (OpenMP); the result does not depend on
+/// the number of threads.
 ///
 /// \throw InvalidInput for an invalid mesh, skeleton or options, and when no
 /// skeleton point can be kept (e.g. the skeleton lies outside the mesh), naming the

@@ -77,6 +77,10 @@ void append_number(std::string& out, long long value) {
 
 // --- positions and messages ---------------------------------------------------------------
 
+void fail_at_line(const std::filesystem::path& path, std::size_t line, const std::string& message) {
+  throw InvalidInput(path.string() + ":" + std::to_string(line) + ": " + message);
+}
+
 void InputPosition::fail(const std::string& message) const { throw InvalidInput(where() + ": " + message); }
 
 void InputPosition::warn(MeshFile& file, const std::string& message) const {

@@ -39,6 +39,19 @@ void append_number(std::string& out, double value);
 void append_number(std::string& out, long long value);
 inline void append_number(std::string& out, int value) { append_number(out, static_cast<long long>(value)); }
 
+/// Throws InvalidInput "<file>:<line>: message" (for checks made after the line was read).
+[[noreturn]] void fail_at_line(const std::filesystem::path& path, std::size_t line, const std::string& message);
+
+/// Appends `value` in little-endian byte order (binary PLY and STL).
+template <class T>
+void append_little_endian(std::string& out, T value) {
+  static_assert(std::is_arithmetic_v<T>);
+  char bytes[sizeof(T)];
+  std::memcpy(bytes, &value, sizeof(T));
+  if constexpr (std::endian::native == std::endian::big) std::reverse(bytes, bytes + sizeof(T));
+  out.append(bytes, sizeof(T));
+}
+
 /// Something that can say where in the input the parser is, to prefix messages.
 class InputPosition {
  public:

@@ -4,6 +4,7 @@
 
 #include <embree3/rtcore.h>
 
+#include <cmath>
 #include <limits>
 #include <string>
 
@@ -21,8 +22,9 @@ void check_device(RTCDevice device, const char* step) {
 RayCaster::RayCaster(const Mesh& mesh) {
   device_ = rtcNewDevice(nullptr);
   if (!device_) check_device(nullptr, "create a device");
+  RTCGeometry geometry = nullptr;
   try {
-    RTCGeometry geometry = rtcNewGeometry(device_, RTC_GEOMETRY_TYPE_TRIANGLE);
+    geometry = rtcNewGeometry(device_, RTC_GEOMETRY_TYPE_TRIANGLE);
     // Embree owns these buffers (and pads them as its SIMD loads require).
     auto* vertices = static_cast<float*>(rtcSetNewGeometryBuffer(
         geometry, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, 3 * sizeof(float), mesh.V.rows()));
@@ -38,17 +40,20 @@ RayCaster::RayCaster(const Mesh& mesh) {
     scene_ = rtcNewScene(device_);
     rtcSetSceneFlags(scene_, RTC_SCENE_FLAG_ROBUST);
     rtcSetSceneBuildQuality(scene_, RTC_BUILD_QUALITY_HIGH);
-    rtcAttachGeometry(scene_, geometry);  // geometry id 0
+    rtcAttachGeometry(scene_, geometry);  // geometry id 0; the scene holds it now
     rtcReleaseGeometry(geometry);
+    geometry = nullptr;
     rtcCommitScene(scene_);
     check_device(device_, "build the ray-casting scene");
   } catch (...) {
+    if (geometry) rtcReleaseGeometry(geometry);
     if (scene_) rtcReleaseScene(scene_);
     rtcReleaseDevice(device_);
     throw;
   }
   // Large enough to step over float round-off at a hit, small against any feature.
   step_ = 1e-5 * bounding_box_diagonal(mesh.V);
+  face_count_ = mesh.face_count();
 }
 
 RayCaster::~RayCaster() {
@@ -87,10 +92,12 @@ int RayCaster::crossings(const Eigen::Vector3d& origin, const Eigen::Vector3d& d
   int count = 0;
   double near = 0;
   // Step past each hit; the step also skips the twin hit on a neighbouring triangle
-  // when the ray passes through a shared edge.
-  for (RayHit h = first_hit(origin, direction, near); h.hit; h = first_hit(origin, direction, near)) {
+  // when the ray passes through a shared edge. Stepping at least one float ulp, and
+  // at most once per triangle, guarantees the loop ends far from the origin too.
+  for (RayHit h = first_hit(origin, direction, near); h.hit && count < face_count_;
+       h = first_hit(origin, direction, near)) {
     ++count;
-    near = h.distance + step_;
+    near = std::nextafter(static_cast<float>(h.distance + step_), std::numeric_limits<float>::infinity());
   }
   return count;
 }

@@ -25,8 +25,9 @@ struct RayHit {
 /// Embree works in single precision: hits are accurate to ~1e-7 of the mesh size.
 class RayCaster {
  public:
-  /// Builds the scene (high build quality, robust mode so that rays through shared
-  /// edges and vertices cannot slip between triangles). Throws Error when Embree fails.
+  /// Builds the scene (high build quality: on a 70k-vertex capsule it builds as fast
+  /// as medium; robust mode, so that rays through shared edges and vertices cannot
+  /// slip between triangles). Throws Error when Embree fails.
   explicit RayCaster(const Mesh& mesh);
   ~RayCaster();
   RayCaster(const RayCaster&) = delete;
@@ -42,7 +43,8 @@ class RayCaster {
  private:
   RTCDeviceTy* device_ = nullptr;
   RTCSceneTy* scene_ = nullptr;
-  double step_ = 0;  ///< distance skipped past a hit when counting crossings
+  double step_ = 0;     ///< distance skipped past a hit when counting crossings
+  int face_count_ = 0;
 };
 
 }  // namespace skelarap::detail

@@ -1,0 +1,75 @@
+// The `view` and `render` subcommands (apps/viewer), registered on the CLI by main.
+
+#include "view_commands.h"
+
+#include "render_command.h"
+#include "viewer_app.h"
+
+#include <CLI/CLI.hpp>
+
+#include <cstdio>
+#include <iostream>
+#include <memory>
+
+namespace {
+
+// Runs a subcommand body from its CLI11 callback (inside app.parse). Errors become
+// `error: ...` and exit status 1, like the other subcommands, whatever main catches
+// around parse.
+template <class F>
+void run_reporting_errors(F&& body) {
+  try {
+    body();
+  } catch (const CLI::Error&) {
+    throw;
+  } catch (const std::exception& e) {
+    std::cerr << "error: " << e.what() << "\n";
+    throw CLI::RuntimeError(1);
+  }
+}
+
+}  // namespace
+
+void add_view_commands(CLI::App& app) {
+  using skelarap::viewer::RenderRequest;
+  using skelarap::viewer::ViewRequest;
+  // Shared with the callbacks, which run after add_view_commands has returned.
+  auto render = std::make_shared<RenderRequest>();
+  auto view = std::make_shared<ViewRequest>();
+
+  CLI::App* r = app.add_subcommand("render", "render a mesh (rest, or deformed with -c) to a PNG, offscreen");
+  r->add_option("mesh", render->mesh, "input mesh (OBJ, OFF, PLY, STL)")->required();
+  r->add_option("-c,--constraints", render->constraints, "constraints JSON: render the deformed mesh");
+  r->add_option("-s,--skeleton", render->skeleton, "skeleton JSON (skeleton-arap, --skeleton-edges)");
+  r->add_option("-m,--method", render->method, "lse | arap | skeleton-arap")->capture_default_str();
+  r->add_option("-n,--iterations", render->iterations, "local-global iterations")->capture_default_str();
+  r->add_option("--coupling", render->coupling, "skeleton coupling: two-way | one-way")->capture_default_str();
+  r->add_option("--skeleton-weight", render->skeleton_weight, "lambda, the factor on skeleton edge weights")->capture_default_str();
+  r->add_option("--volume", render->volume, "volume constraint: off | global")->capture_default_str();
+  r->add_option("-o,--output", render->output, "output PNG")->required();
+  r->add_option("--size", render->size, "image size WxH")->capture_default_str();
+  r->add_option("--view", render->view, "front | back | left | right | side | top | bottom | iso")->capture_default_str();
+  r->add_option("--up", render->up, "world up axis: x | y | z")->capture_default_str();
+  r->add_option("--frame", render->frame, "box the camera frames: rest | deformed | union")->capture_default_str();
+  r->add_flag("--skeleton-edges", render->skeleton_edges, "draw the skeleton edges through a translucent mesh");
+  r->add_flag("--flat", render->flat, "flat shading");
+  r->add_flag("--wireframe", render->wireframe, "overlay the triangle edges");
+  r->callback([render] {
+    run_reporting_errors([&] {
+      const auto s = skelarap::viewer::run_render(*render);
+      std::printf("wrote %s (%dx%d, %.1f%% covered; %s)\n", render->output.c_str(), s.width, s.height, 100 * s.covered,
+                  s.context.c_str());
+    });
+  });
+
+  CLI::App* v = app.add_subcommand("view", "interactive viewer: select handles, drag them, watch the deformation live");
+  v->add_option("mesh", view->mesh, "input mesh (OBJ, OFF, PLY, STL)")->required();
+  v->add_option("-c,--constraints", view->constraints, "constraints JSON to start from");
+  v->add_option("-s,--skeleton", view->skeleton, "skeleton JSON (skeleton-arap)");
+  v->add_option("-m,--method", view->method, "lse | arap | skeleton-arap")->capture_default_str();
+  v->add_option("--script", view->script, "run these commands, one per line (see apps/viewer/script.h)");
+  v->add_option("--size", view->size, "window size WxH")->capture_default_str();
+  v->add_option("--view", view->view, "initial view: front | back | left | right | top | bottom | iso")->capture_default_str();
+  v->add_option("--up", view->up, "world up axis: x | y | z")->capture_default_str();
+  v->callback([view] { run_reporting_errors([&] { skelarap::viewer::run_view(*view); }); });
+}

@@ -1,0 +1,74 @@
+#include "image.h"
+
+#include <skelarap/errors.h>
+
+#include <algorithm>
+#include <cstdlib>
+#include <system_error>
+#include <unistd.h>
+
+#define STB_IMAGE_WRITE_STATIC
+#define STB_IMAGE_WRITE_IMPLEMENTATION
+#if defined(__GNUC__)
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmissing-field-initializers"
+#endif
+#include <stb/stb_image_write.h>
+#if defined(__GNUC__)
+#pragma GCC diagnostic pop
+#endif
+
+namespace fs = std::filesystem;
+
+namespace skelarap::viewer {
+
+double Image::covered_fraction(const std::uint8_t background[3]) const {
+  if (width <= 0 || height <= 0) return 0;
+  size_t covered = 0;
+  for (size_t i = 0; i + 3 < rgba.size(); i += 4) {
+    int d = 0;
+    for (int c = 0; c < 3; ++c) d = std::max(d, std::abs(int(rgba[i + c]) - int(background[c])));
+    if (d > 3) ++covered;
+  }
+  return double(covered) / (double(width) * height);
+}
+
+void write_png(const fs::path& path, const Image& image) {
+  const fs::path parent = fs::absolute(path).parent_path();
+  if (!fs::is_directory(parent))
+    throw IoError("image " + path.string() + ": the folder " + parent.string() + " does not exist");
+  // Temporary name in the same folder, so the rename is atomic.
+  const fs::path tmp = parent / ("." + path.filename().string() + ".tmp" + std::to_string(::getpid()));
+  if (!stbi_write_png(tmp.c_str(), image.width, image.height, 4, image.rgba.data(), image.width * 4)) {
+    std::error_code ignored;
+    fs::remove(tmp, ignored);
+    throw IoError("image " + path.string() + ": cannot write " + tmp.string());
+  }
+  std::error_code ec;
+  fs::rename(tmp, path, ec);
+  if (ec) {
+    fs::remove(tmp, ec);
+    throw IoError("image " + path.string() + ": cannot rename the temporary file: " + ec.message());
+  }
+}
+
+Image hstack(const std::vector<Image>& images, const std::uint8_t background[3]) {
+  Image out;
+  for (const Image& im : images) {
+    out.width += im.width;
+    out.height = std::max(out.height, im.height);
+  }
+  out.rgba.resize(size_t(out.width) * out.height * 4);
+  for (size_t i = 0; i < out.rgba.size(); i += 4) {
+    out.rgba[i] = background[0], out.rgba[i + 1] = background[1], out.rgba[i + 2] = background[2], out.rgba[i + 3] = 255;
+  }
+  int x0 = 0;
+  for (const Image& im : images) {
+    for (int y = 0; y < im.height; ++y)
+      std::copy_n(&im.rgba[size_t(y) * im.width * 4], size_t(im.width) * 4, &out.rgba[(size_t(y) * out.width + x0) * 4]);
+    x0 += im.width;
+  }
+  return out;
+}
+
+}  // namespace skelarap::viewer

@@ -1,0 +1,169 @@
+#include "live_deformer.h"
+
+#include <skelarap/errors.h>
+#include <skelarap/metrics.h>
+
+#include <memory>
+
+namespace skelarap::viewer {
+
+namespace {
+// Relative energy decrease below which a warm-started solve counts as settled,
+// and a cap so a slowly creeping solve does not spin the CPU forever.
+constexpr double kTolerance = 1e-7;
+constexpr int kMaxIterationsPerRequest = 2000;
+}  // namespace
+
+LiveDeformer::LiveDeformer(const Mesh& rest, std::optional<SkeletonEdges> skeleton)
+    : rest_(rest), skeleton_(std::move(skeleton)) {
+  frame_.U = rest_.V;
+  worker_ = std::thread([this] { run(); });
+}
+
+LiveDeformer::~LiveDeformer() {
+  {
+    std::lock_guard lock(mutex_);
+    stop_ = true;
+  }
+  wake_.notify_all();
+  worker_.join();  // waits for at most the iterations of one step
+}
+
+void LiveDeformer::post_locked() {
+  ++request_generation_;
+  wake_.notify_all();
+}
+
+void LiveDeformer::set_options(const DeformOptions& options) {
+  std::lock_guard lock(mutex_);
+  options_ = options;
+  options_changed_ = true;
+  post_locked();
+}
+
+void LiveDeformer::set_constraints(const std::vector<int>& vertices, const Eigen::MatrixX3d& targets) {
+  std::lock_guard lock(mutex_);
+  vertices_ = vertices;
+  targets_ = targets;
+  constraints_changed_ = true;
+  post_locked();
+}
+
+void LiveDeformer::set_targets(const Eigen::MatrixX3d& targets) {
+  std::lock_guard lock(mutex_);
+  targets_ = targets;
+  post_locked();
+}
+
+void LiveDeformer::set_iterations_per_step(int iterations) {
+  std::lock_guard lock(mutex_);
+  iterations_per_step_ = std::max(1, iterations);
+}
+
+bool LiveDeformer::latest(LiveFrame& out, std::uint64_t have) const {
+  std::lock_guard lock(mutex_);
+  if (frame_.generation == have && have != 0) return false;
+  out = frame_;
+  return true;
+}
+
+std::uint64_t LiveDeformer::request_generation() const {
+  std::lock_guard lock(mutex_);
+  return request_generation_;
+}
+
+bool LiveDeformer::idle() const {
+  std::lock_guard lock(mutex_);
+  return frame_.generation == request_generation_ && settled_;
+}
+
+void LiveDeformer::run() {
+  std::unique_ptr<Deformer> deformer;
+  Eigen::MatrixX3d U = rest_.V;
+  bool have_solution = false;        // U is a solution worth warm-starting from
+  std::uint64_t answered = 0;
+  int iterations_since_request = 0;
+  std::string error;
+
+  for (;;) {
+    DeformOptions options;
+    std::vector<int> vertices;
+    Eigen::MatrixX3d targets;
+    bool options_changed = false, constraints_changed = false;
+    int step = 1;
+    std::uint64_t generation = 0;
+    {
+      std::unique_lock lock(mutex_);
+      // Sleep while the newest request is answered and settled.
+      wake_.wait(lock, [&] { return stop_ || request_generation_ != answered || !settled_; });
+      if (stop_) return;
+      generation = request_generation_;
+      if (generation != answered) iterations_since_request = 0, error.clear();
+      options = options_;
+      options_changed = options_changed_;
+      constraints_changed = constraints_changed_ || options_changed_;
+      options_changed_ = constraints_changed_ = false;
+      vertices = vertices_;
+      targets = targets_;
+      step = iterations_per_step_;
+    }
+
+    bool settled = false;
+    SolveReport report;
+    double factorization_ms = 0;
+    try {
+      if (options_changed || !deformer) {
+        deformer.reset();
+        const SkeletonEdges* skeleton = options.method == Method::SkeletonArap && skeleton_ ? &*skeleton_ : nullptr;
+        if (options.method == Method::SkeletonArap && !skeleton)
+          throw InvalidInput("skeleton-ARAP needs a skeleton: start the viewer with -s SKELETON.json");
+        deformer = std::make_unique<Deformer>(rest_, options, skeleton);
+      }
+      if (vertices.empty()) throw InvalidInput("nothing is constrained yet: select anchors and a handle group");
+      if (constraints_changed) deformer->set_constraints(vertices);
+      factorization_ms = 1e3 * deformer->factorization_seconds();
+      SolveOptions solve;
+      solve.iterations = step;
+      solve.tolerance = kTolerance;
+      solve.final_energy = false;
+      // A fresh Deformer starts from its LSE solution; afterwards warm starts keep
+      // the motion continuous (and converge in a few iterations per frame).
+      solve.warm_start = have_solution && !options_changed;
+      report = deformer->solve(targets, U, solve);
+      have_solution = true;
+      iterations_since_request += report.iterations;
+      settled = options.method == Method::Lse || report.converged || report.iterations == 0 ||
+                iterations_since_request >= kMaxIterationsPerRequest;
+    } catch (const std::exception& e) {
+      error = e.what();
+      if (options_changed || !deformer) deformer.reset();
+      settled = true;  // nothing more to do until the next request
+    }
+
+    // Figures for the panel, outside the lock.
+    LiveFrame frame;
+    frame.U = U;
+    if (deformer && options.method == Method::SkeletonArap) frame.skeleton_points = deformer->skeleton_positions();
+    frame.generation = generation;
+    frame.iterations = iterations_since_request;
+    frame.ms_per_iteration = 1e3 * report.seconds_per_iteration;
+    frame.factorization_ms = factorization_ms;
+    frame.converged = settled && error.empty();
+    frame.error = error;
+    if (error.empty()) {
+      const DeformationErrors e = measure_deformation(rest_, U, vertices, targets);
+      frame.volume_change = e.volume_rest != 0 ? (e.volume - e.volume_rest) / e.volume_rest : 0;
+      frame.edge_error = e.edge_error;
+    }
+    {
+      std::lock_guard lock(mutex_);
+      answered = generation;
+      // A newer request arrived meanwhile: keep iterating toward it.
+      settled_ = settled && request_generation_ == generation;
+      frame_ = std::move(frame);
+      if (request_generation_ != generation) settled_ = false;
+    }
+  }
+}
+
+}  // namespace skelarap::viewer

@@ -1,0 +1,83 @@
+#pragma once
+/// \file live_deformer.h
+/// Runs the core Deformer in a worker thread so the viewer never blocks: the UI
+/// posts the latest wish (options, constrained vertices, targets) and picks up the
+/// latest finished frame. The worker warm-starts a few iterations at a time until
+/// the energy settles, then sleeps until the next request.
+
+#include <skelarap/deformer.h>
+#include <skelarap/mesh.h>
+#include <skelarap/skeleton.h>
+
+#include <condition_variable>
+#include <cstdint>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <thread>
+#include <vector>
+
+namespace skelarap::viewer {
+
+/// One finished result of the worker.
+struct LiveFrame {
+  Eigen::MatrixX3d U;                 ///< surface positions
+  Eigen::MatrixX3d skeleton_points;   ///< deformed skeleton points (skeleton-ARAP), else empty
+  std::uint64_t generation = 0;       ///< the request it answers
+  int iterations = 0;                 ///< iterations since the last request
+  double ms_per_iteration = 0;
+  double factorization_ms = 0;
+  double volume_change = 0;           ///< (V' − V) / V
+  double edge_error = 0;              ///< RMS relative edge length change
+  bool converged = false;
+  std::string error;                  ///< what the core threw for this request (empty: fine)
+};
+
+class LiveDeformer {
+ public:
+  /// `skeleton` (may be empty) is used by the skeleton-ARAP method.
+  LiveDeformer(const Mesh& rest, std::optional<SkeletonEdges> skeleton);
+  ~LiveDeformer();
+  LiveDeformer(const LiveDeformer&) = delete;
+  LiveDeformer& operator=(const LiveDeformer&) = delete;
+
+  // Requests: never block on a solve, each one supersedes the previous of its kind.
+  void set_options(const DeformOptions& options);
+  /// A new constrained set (refactorization in the worker) and its targets (#vertices x 3).
+  void set_constraints(const std::vector<int>& vertices, const Eigen::MatrixX3d& targets);
+  /// New targets for the same vertices (back-substitutions only).
+  void set_targets(const Eigen::MatrixX3d& targets);
+  void set_iterations_per_step(int iterations);
+
+  /// Copies the newest frame when it is newer than `have` (a generation); true if so.
+  bool latest(LiveFrame& out, std::uint64_t have) const;
+  /// Generation of the newest request.
+  std::uint64_t request_generation() const;
+  /// True when the newest request has been answered and no more iterations will run.
+  bool idle() const;
+
+ private:
+  void run();
+  void post_locked();  // bumps the generation and wakes the worker
+
+  const Mesh rest_;
+  const std::optional<SkeletonEdges> skeleton_;
+
+  mutable std::mutex mutex_;
+  std::condition_variable wake_;
+  bool stop_ = false;
+  // Pending request (guarded by mutex_).
+  DeformOptions options_;
+  std::vector<int> vertices_;
+  Eigen::MatrixX3d targets_;
+  int iterations_per_step_ = 2;
+  bool options_changed_ = true, constraints_changed_ = true;
+  std::uint64_t request_generation_ = 0;
+  // Worker state shared with the UI (guarded by mutex_).
+  LiveFrame frame_;
+  bool settled_ = true;  // the answered request needs no more iterations
+
+  std::thread worker_;
+};
+
+}  // namespace skelarap::viewer

@@ -1,0 +1,35 @@
+#pragma once
+/// \file render_command.h
+/// `skelarap render`: an offscreen picture of a mesh at rest or deformed through the
+/// core (skelarap::deform), optionally with its skeleton edges.
+
+#include <string>
+
+namespace skelarap::viewer {
+
+struct RenderRequest {
+  std::string mesh, constraints, skeleton, output;
+  std::string method = "arap";
+  int iterations = 10;
+  std::string coupling = "two-way";
+  double skeleton_weight = 1;
+  std::string volume = "off";
+  std::string size = "800x600";
+  std::string view = "front";
+  std::string up = "z";
+  std::string frame = "deformed";   ///< box to frame: rest, deformed, or their union
+  bool skeleton_edges = false;    ///< draw skeleton edges (the mesh becomes translucent)
+  bool flat = false, wireframe = false;
+};
+
+struct RenderSummary {
+  int width = 0, height = 0;
+  double covered = 0;             ///< share of non-background pixels
+  std::string context;            ///< how the GL context was made
+};
+
+/// Loads, deforms (when constraints are given), renders and writes the PNG
+/// atomically. Throws skelarap::Error (GlUnavailable when no GL context exists).
+RenderSummary run_render(const RenderRequest& request);
+
+}  // namespace skelarap::viewer

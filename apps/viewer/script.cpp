@@ -1,0 +1,152 @@
+#include "script.h"
+
+#include <skelarap/errors.h>
+
+#include <fstream>
+#include <sstream>
+
+namespace skelarap::viewer {
+
+namespace {
+
+float to_float(const std::string& s) {
+  size_t used = 0;
+  float v = 0;
+  try {
+    v = std::stof(s, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (used != s.size()) throw InvalidInput("'" + s + "' is not a number");
+  return v;
+}
+
+int to_int(const std::string& s) {
+  size_t used = 0;
+  int v = 0;
+  try {
+    v = std::stoi(s, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (used != s.size()) throw InvalidInput("'" + s + "' is not an integer");
+  return v;
+}
+
+void expect_args(const ScriptCommand& c, size_t count) {
+  if (c.args.size() != count)
+    throw InvalidInput(c.name + " takes " + std::to_string(count) + " argument" + (count == 1 ? "" : "s") + ", got " +
+                       std::to_string(c.args.size()));
+}
+
+}  // namespace
+
+std::vector<ScriptCommand> read_script(const std::filesystem::path& path) {
+  std::ifstream in(path);
+  if (!in) throw IoError("script " + path.string() + ": cannot be read");
+  std::vector<ScriptCommand> commands;
+  std::string text;
+  for (int line = 1; std::getline(in, text); ++line) {
+    std::istringstream words(text);
+    ScriptCommand c;
+    c.line = line;
+    if (!(words >> c.name) || c.name[0] == '#') continue;
+    for (std::string w; words >> w;) c.args.push_back(w);
+    commands.push_back(std::move(c));
+  }
+  return commands;
+}
+
+ScriptRunner::ScriptRunner(std::vector<ScriptCommand> commands, std::string source)
+    : commands_(std::move(commands)), source_(std::move(source)) {}
+
+void ScriptRunner::step(ScriptControl& control) {
+  while (next_ < commands_.size()) {
+    const ScriptCommand& c = commands_[next_];
+    if (frames_to_wait_ > 0) {
+      --frames_to_wait_;
+      return;
+    }
+    if (waiting_converged_) {
+      if (!control.deformation_idle()) {
+        if (std::chrono::steady_clock::now() > wait_deadline_)
+          throw InvalidInput("script " + source_ + " line " + std::to_string(c.line) +
+                             ": wait-converged timed out (the deformation is still running)");
+        return;
+      }
+      waiting_converged_ = false;
+      ++next_;
+      continue;
+    }
+    try {
+      execute(c, control);
+    } catch (const std::exception& e) {
+      throw InvalidInput("script " + source_ + " line " + std::to_string(c.line) + " (" + c.name + "): " + e.what());
+    }
+    if (waiting_converged_) return;  // checked from the next frame on
+    ++next_;
+    if (frames_to_wait_ > 0 || c.name == "screenshot") return;  // a screenshot is taken at the end of this frame
+  }
+}
+
+void ScriptRunner::execute(const ScriptCommand& c, ScriptControl& control) {
+  const auto& a = c.args;
+  if (c.name == "new-group" || c.name == "new-anchor-group") {
+    expect_args(c, 1);
+    control.new_group(a[0], c.name == "new-anchor-group");
+  } else if (c.name == "select-box" || c.name == "deselect-box") {
+    expect_args(c, 5);
+    control.select_box(a[0], to_float(a[1]), to_float(a[2]), to_float(a[3]), to_float(a[4]), c.name == "select-box");
+  } else if (c.name == "brush" || c.name == "unbrush") {
+    expect_args(c, 4);
+    control.brush(a[0], to_float(a[1]), to_float(a[2]), to_float(a[3]), c.name == "brush");
+  } else if (c.name == "select-vertices") {
+    if (a.size() < 2) throw InvalidInput("select-vertices takes a group and vertex indices");
+    std::vector<int> vertices;
+    for (size_t i = 1; i < a.size(); ++i) vertices.push_back(to_int(a[i]));
+    control.select_vertices(a[0], vertices);
+  } else if (c.name == "drag") {
+    expect_args(c, 3);
+    control.drag(a[0], to_float(a[1]), to_float(a[2]));
+  } else if (c.name == "rotate") {
+    expect_args(c, 2);
+    control.rotate(a[0], to_float(a[1]));
+  } else if (c.name == "method" || c.name == "coupling" || c.name == "skeleton-weight" || c.name == "volume" ||
+             c.name == "iterations") {
+    expect_args(c, 1);
+    control.set_setting(c.name, a[0]);
+  } else if (c.name == "view") {
+    expect_args(c, 1);
+    control.set_view(a[0]);
+  } else if (c.name == "frame") {
+    expect_args(c, 0);
+    control.frame_all();
+  } else if (c.name == "wait-frames") {
+    expect_args(c, 1);
+    frames_to_wait_ = std::max(0, to_int(a[0]));
+  } else if (c.name == "wait-converged") {
+    if (a.size() > 1) throw InvalidInput("wait-converged takes at most a timeout in seconds");
+    const float seconds = a.empty() ? 120.0f : to_float(a[0]);
+    waiting_converged_ = true;
+    wait_deadline_ = std::chrono::steady_clock::now() + std::chrono::milliseconds(long(seconds * 1000));
+  } else if (c.name == "screenshot") {
+    expect_args(c, 1);
+    control.screenshot(a[0]);
+  } else if (c.name == "save-constraints") {
+    expect_args(c, 1);
+    control.save_constraints(a[0]);
+  } else if (c.name == "load-constraints") {
+    expect_args(c, 1);
+    control.load_constraints(a[0]);
+  } else if (c.name == "save-mesh") {
+    expect_args(c, 1);
+    control.save_mesh(a[0]);
+  } else if (c.name == "quit") {
+    expect_args(c, 0);
+    control.quit();
+  } else {
+    throw InvalidInput("unknown command '" + c.name + "'");
+  }
+}
+
+}  // namespace skelarap::viewer

@@ -1,0 +1,85 @@
+#pragma once
+/// \file script.h
+/// `skelarap view --script FILE`: commands, one per line, that drive the real
+/// window as a user would (tests under Xvfb, demos). Blank lines and lines
+/// starting with '#' are skipped. Pixels are window coordinates from the top-left.
+///
+///   new-group NAME                 a new (empty) handle group, made current
+///   new-anchor-group NAME          a new (empty) anchor group
+///   select-box GROUP x0 y0 x1 y1   add the vertices drawn inside the box (through the mesh)
+///   deselect-box GROUP x0 y0 x1 y1 remove them
+///   brush GROUP x y r              add the vertices within r pixels of (x, y)
+///   unbrush GROUP x y r            remove them
+///   select-vertices GROUP i j ...  add vertices by index
+///   drag GROUP dx dy               move a handle group in the view plane, in pixels
+///   rotate GROUP degrees           rotate a handle group about the view axis through its centroid
+///   method lse|arap|skeleton-arap  coupling two-way|one-way   skeleton-weight L
+///   volume off|global              iterations N (per step)
+///   view front|side|top|...        frame
+///   wait-frames N                  wait-converged [SECONDS]   (default 120 s, then an error)
+///   screenshot PATH                the 3D view without the panel, PNG
+///   save-constraints PATH          load-constraints PATH      save-mesh PATH
+///   quit
+/// The anchor set made at start-up is the group "anchors".
+
+#include <chrono>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace skelarap::viewer {
+
+struct ScriptCommand {
+  int line = 0;
+  std::string name;
+  std::vector<std::string> args;
+};
+
+/// What a script can do to the viewer. The viewer implements it; every call may
+/// throw skelarap::Error, which stops the script with the line number.
+class ScriptControl {
+ public:
+  virtual ~ScriptControl() = default;
+  virtual void new_group(const std::string& name, bool anchor) = 0;
+  virtual void select_box(const std::string& group, float x0, float y0, float x1, float y1, bool add) = 0;
+  virtual void brush(const std::string& group, float x, float y, float radius, bool add) = 0;
+  virtual void select_vertices(const std::string& group, const std::vector<int>& vertices) = 0;
+  virtual void drag(const std::string& group, float dx, float dy) = 0;
+  virtual void rotate(const std::string& group, float degrees) = 0;
+  /// Method settings by name: method, coupling, skeleton-weight, volume, iterations.
+  virtual void set_setting(const std::string& key, const std::string& value) = 0;
+  virtual void set_view(const std::string& name) = 0;
+  virtual void frame_all() = 0;
+  virtual void screenshot(const std::filesystem::path& path) = 0;
+  virtual void save_constraints(const std::filesystem::path& path) = 0;
+  virtual void load_constraints(const std::filesystem::path& path) = 0;
+  virtual void save_mesh(const std::filesystem::path& path) = 0;
+  /// True when the shown deformation answers every request and has settled.
+  virtual bool deformation_idle() = 0;
+  virtual void quit() = 0;
+};
+
+/// Parses a script file. Throws IoError / InvalidInput naming the file and line.
+std::vector<ScriptCommand> read_script(const std::filesystem::path& path);
+
+/// Runs the commands over the frames of the viewer: call step() once per frame;
+/// it runs commands until one has to wait for later frames.
+class ScriptRunner {
+ public:
+  ScriptRunner(std::vector<ScriptCommand> commands, std::string source);
+  /// Throws skelarap::InvalidInput "script FILE line N: ..." when a command fails.
+  void step(ScriptControl& control);
+  bool done() const { return next_ >= commands_.size(); }
+
+ private:
+  void execute(const ScriptCommand& c, ScriptControl& control);
+
+  std::vector<ScriptCommand> commands_;
+  std::string source_;
+  size_t next_ = 0;
+  int frames_to_wait_ = 0;
+  bool waiting_converged_ = false;
+  std::chrono::steady_clock::time_point wait_deadline_;
+};
+
+}  // namespace skelarap::viewer

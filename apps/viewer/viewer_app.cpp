@@ -1,0 +1,731 @@
+#include "viewer_app.h"
+
+#include "gl_util.h"
+#include "image.h"
+#include "live_deformer.h"
+#include "offscreen.h"
+#include "renderer.h"
+#include "script.h"
+
+#include <skelarap/constraints.h>
+#include <skelarap/errors.h>
+#include <skelarap/io.h>
+
+#include <GLFW/glfw3.h>
+#include <backends/imgui_impl_glfw.h>
+#include <backends/imgui_impl_opengl3.h>
+#include <imgui.h>
+#include <imgui_stdlib.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <memory>
+#include <numbers>
+#include <optional>
+
+namespace fs = std::filesystem;
+
+namespace skelarap::viewer {
+
+namespace {
+
+using Eigen::Vector3d;
+using Eigen::Vector3f;
+
+const Vector3f kAnchorColor(0.85f, 0.22f, 0.20f);
+const Vector3f kHandleColors[] = {{0.96f, 0.74f, 0.10f}, {0.22f, 0.68f, 0.32f}, {0.18f, 0.62f, 0.88f},
+                                  {0.72f, 0.32f, 0.80f}, {0.96f, 0.48f, 0.16f}, {0.10f, 0.75f, 0.70f}};
+constexpr float kPi = 3.14159265f;
+
+/// An anchor group (held in place) or a handle group, moved by x' = R (x − c) + c + t
+/// (the constraint files' rotate-then-translate, with c the rotation centre).
+struct Group {
+  std::string name;
+  bool anchor = false;
+  std::vector<int> vertices;  // sorted
+  Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
+  Vector3d t = Vector3d::Zero();
+  Vector3d center = Vector3d::Zero();
+  Vector3f color = kAnchorColor;
+
+  Vector3d apply(const Vector3d& x) const { return anchor ? x : Vector3d(R * (x - center) + center + t); }
+  bool moved() const { return !anchor && (!R.isIdentity(1e-12) || t.norm() > 0); }
+};
+
+enum class Tool { Camera, Brush, Box, Move, Rotate };
+
+std::string glfw_last_error;
+void glfw_error(int, const char* description) { glfw_last_error = description; }
+
+const char* kMethods[] = {"lse", "arap", "skeleton-arap"};
+const char* kViews[] = {"front", "back", "left", "right", "top", "bottom", "iso"};
+
+}  // namespace
+
+class Viewer final : public ScriptControl {
+ public:
+  explicit Viewer(const ViewRequest& request);
+  ~Viewer() override;
+  void run();
+
+  // ScriptControl (also used by the panel and the mouse).
+  void new_group(const std::string& name, bool anchor) override;
+  void select_box(const std::string& group, float x0, float y0, float x1, float y1, bool add) override;
+  void brush(const std::string& group, float x, float y, float radius, bool add) override;
+  void select_vertices(const std::string& group, const std::vector<int>& vertices) override;
+  void drag(const std::string& group, float dx, float dy) override;
+  void rotate(const std::string& group, float degrees) override;
+  void set_setting(const std::string& key, const std::string& value) override;
+  void set_view(const std::string& name) override;
+  void frame_all() override;
+  void screenshot(const fs::path& path) override { pending_screenshot_ = path; }
+  void save_constraints(const fs::path& path) override;
+  void load_constraints(const fs::path& path) override;
+  void save_mesh(const fs::path& path) override;
+  bool deformation_idle() override;
+  void quit() override { quit_ = true; }
+
+ private:
+  int group_index(const std::string& name) const;
+  /// Adds (or removes) vertices to group g; a vertex belongs to one group at most.
+  void assign(int g, const std::vector<int>& vertices, bool add);
+  std::vector<int> vertices_in_window(float x0, float y0, float x1, float y1, bool circle) const;
+  Vector3d moved_centroid(const Group& g) const;
+  void push_constraints();
+  void push_targets();
+  void collect_constraints(std::vector<int>& vertices, Eigen::MatrixX3d& targets) const;
+  void push_options();
+  void update_colors();
+  void update_overlay();
+  void handle_mouse();
+  void draw_panel();
+  template <class F>
+  void guarded(F&& action);
+  void report(const std::string& text, bool error) {
+    message_ = text;
+    message_is_error_ = error;
+  }
+
+  ViewRequest request_;
+  MeshFile file_;
+  std::optional<SkeletonEdges> skeleton_;
+  GLFWwindow* window_ = nullptr;
+  bool imgui_ready_ = false;
+  std::unique_ptr<Renderer> renderer_;
+  std::unique_ptr<LiveDeformer> live_;
+  std::unique_ptr<ScriptRunner> script_;
+
+  Camera camera_;
+  DrawStyle style_;
+  std::vector<Group> groups_;
+  std::vector<int> owner_;  // #V: group of each vertex, -1 when free
+  int current_ = 0;
+  DeformOptions options_;
+  int iterations_per_step_ = 2;
+  LiveFrame frame_;
+  int win_w_ = 1, win_h_ = 1, fb_w_ = 1, fb_h_ = 1;
+
+  Tool tool_ = Tool::Camera;
+  float brush_radius_ = 25;
+  bool brush_remove_ = false;
+  bool box_dragging_ = false;
+  ImVec2 box_start_;
+  bool show_constraints_ = true, show_skeleton_points_ = true, show_skeleton_edges_ = false, translucent_ = false;
+  bool colors_dirty_ = true, overlay_dirty_ = true;
+  std::string mesh_out_ = "deformed.obj", constraints_path_ = "constraints.json", screenshot_out_ = "screenshot.png";
+  std::string new_group_name_ = "handle";
+  std::string message_;
+  bool message_is_error_ = false;
+  std::optional<fs::path> pending_screenshot_;
+  bool quit_ = false;
+};
+
+Viewer::Viewer(const ViewRequest& request) : request_(request) {
+  int width = 0, height = 0;
+  parse_size(request.size, width, height);
+  camera_.up = parse_axis(request.up);
+  camera_.set_view(request.view);
+  options_.method = parse_method(request.method);
+
+  // Inputs first: a bad file fails before a window opens.
+  file_ = read_mesh(request.mesh);
+  const Mesh& mesh = file_.mesh;
+  owner_.assign(mesh.vertex_count(), -1);
+  frame_.U = mesh.V;
+  if (!request.skeleton.empty()) skeleton_ = correlate_skeleton(mesh, read_skeleton(request.skeleton));
+  if (options_.method == Method::SkeletonArap && !skeleton_)
+    throw InvalidInput("the skeleton-arap method needs a skeleton: -s SKELETON.json");
+  std::vector<ScriptCommand> commands;
+  if (!request.script.empty()) commands = read_script(request.script);
+
+  glfwSetErrorCallback(glfw_error);
+  const char* display = std::getenv("DISPLAY");
+  if (!display || !*display)
+    throw GlUnavailable("skelarap view needs a display ($DISPLAY is not set): run it under xvfb-run, or use skelarap render");
+  if (!glfwInit()) throw GlUnavailable("GLFW cannot start: " + glfw_last_error);
+  glfwWindowHint(GLFW_CONTEXT_VERSION_MAJOR, 3);
+  glfwWindowHint(GLFW_CONTEXT_VERSION_MINOR, 3);
+  glfwWindowHint(GLFW_OPENGL_PROFILE, GLFW_OPENGL_CORE_PROFILE);
+  glfwWindowHint(GLFW_OPENGL_FORWARD_COMPAT, GLFW_TRUE);
+  glfwWindowHint(GLFW_SAMPLES, 4);
+  const std::string title = "skelarap view - " + fs::path(request.mesh).filename().string();
+  window_ = glfwCreateWindow(width, height, title.c_str(), nullptr, nullptr);
+  if (!window_) {
+    glfwTerminate();
+    throw GlUnavailable("no OpenGL 3.3 core window on display " + std::string(display) + ": " + glfw_last_error);
+  }
+  glfwMakeContextCurrent(window_);
+  glfwSwapInterval(commands.empty() ? 1 : 0);  // scripts run as fast as they can
+
+  renderer_ = std::make_unique<Renderer>();
+  renderer_->set_triangles(mesh.F);
+  renderer_->set_positions(mesh.V);
+
+  IMGUI_CHECKVERSION();
+  ImGui::CreateContext();
+  ImGui::GetIO().IniFilename = nullptr;  // no imgui.ini in the working folder
+  ImGui::StyleColorsDark();
+  ImGui_ImplGlfw_InitForOpenGL(window_, true);
+  ImGui_ImplOpenGL3_Init("#version 330 core");
+  imgui_ready_ = true;
+
+  live_ = std::make_unique<LiveDeformer>(mesh, skeleton_);
+  live_->set_iterations_per_step(iterations_per_step_);
+  push_options();
+  if (!request.constraints.empty()) {
+    load_constraints(request.constraints);
+  } else {
+    new_group("anchors", true);
+    new_group("handle", false);
+    current_ = 0;
+  }
+  glfwGetWindowSize(window_, &win_w_, &win_h_);
+  glfwGetFramebufferSize(window_, &fb_w_, &fb_h_);
+  frame_all();
+  if (!request.script.empty()) script_ = std::make_unique<ScriptRunner>(std::move(commands), request.script);
+}
+
+Viewer::~Viewer() {
+  live_.reset();  // joins the worker
+  if (imgui_ready_) {
+    ImGui_ImplOpenGL3_Shutdown();
+    ImGui_ImplGlfw_Shutdown();
+    ImGui::DestroyContext();
+  }
+  renderer_.reset();  // needs the context
+  if (window_) {
+    glfwDestroyWindow(window_);
+    glfwTerminate();
+  }
+}
+
+template <class F>
+void Viewer::guarded(F&& action) {
+  try {
+    action();
+  } catch (const std::exception& e) {
+    report(e.what(), true);
+  }
+}
+
+// --- groups and constraints -----------------------------------------------------
+
+int Viewer::group_index(const std::string& name) const {
+  for (size_t g = 0; g < groups_.size(); ++g)
+    if (groups_[g].name == name) return int(g);
+  std::string names;
+  for (const Group& g : groups_) names += (names.empty() ? "" : ", ") + g.name;
+  throw InvalidInput("no group '" + name + "' (groups: " + (names.empty() ? "none" : names) + ")");
+}
+
+void Viewer::new_group(const std::string& name, bool anchor) {
+  if (name.empty()) throw InvalidInput("a group needs a name");
+  for (const Group& g : groups_)
+    if (g.name == name) throw InvalidInput("there is already a group '" + name + "'");
+  Group g;
+  g.name = name;
+  g.anchor = anchor;
+  int handles = 0;
+  for (const Group& other : groups_) handles += other.anchor ? 0 : 1;
+  g.color = anchor ? kAnchorColor : kHandleColors[handles % std::size(kHandleColors)];
+  groups_.push_back(g);
+  current_ = int(groups_.size()) - 1;
+}
+
+void Viewer::assign(int g, const std::vector<int>& vertices, bool add) {
+  bool changed = false;
+  for (int v : vertices) {
+    if (v < 0 || v >= int(owner_.size()))
+      throw InvalidInput("vertex " + std::to_string(v) + " is out of range (the mesh has " +
+                         std::to_string(owner_.size()) + " vertices)");
+    const int to = add ? g : (owner_[v] == g ? -1 : owner_[v]);
+    if (owner_[v] != to) owner_[v] = to, changed = true;
+  }
+  if (!changed) return;
+  for (Group& group : groups_) group.vertices.clear();
+  for (int v = 0; v < int(owner_.size()); ++v)
+    if (owner_[v] >= 0) groups_[owner_[v]].vertices.push_back(v);
+  // An unrotated group rotates about its own centroid; a rotated one keeps its
+  // centre so that its motion stays what it was.
+  for (Group& group : groups_) {
+    if (!group.R.isIdentity(1e-12) || group.vertices.empty()) continue;
+    group.center.setZero();
+    for (int v : group.vertices) group.center += file_.mesh.V.row(v).transpose();
+    group.center /= double(group.vertices.size());
+  }
+  colors_dirty_ = true;
+  push_constraints();
+}
+
+void Viewer::collect_constraints(std::vector<int>& vertices, Eigen::MatrixX3d& targets) const {
+  vertices.clear();
+  for (int v = 0; v < int(owner_.size()); ++v)
+    if (owner_[v] >= 0) vertices.push_back(v);
+  targets.resize(Eigen::Index(vertices.size()), 3);
+  for (size_t k = 0; k < vertices.size(); ++k)
+    targets.row(Eigen::Index(k)) = groups_[owner_[vertices[k]]].apply(file_.mesh.V.row(vertices[k]).transpose()).transpose();
+}
+
+void Viewer::push_constraints() {
+  std::vector<int> vertices;
+  Eigen::MatrixX3d targets;
+  collect_constraints(vertices, targets);
+  live_->set_constraints(vertices, targets);
+}
+
+void Viewer::push_targets() {
+  std::vector<int> vertices;
+  Eigen::MatrixX3d targets;
+  collect_constraints(vertices, targets);
+  live_->set_targets(targets);
+}
+
+void Viewer::push_options() {
+  live_->set_options(options_);
+  overlay_dirty_ = true;
+}
+
+std::vector<int> Viewer::vertices_in_window(float x0, float y0, float x1, float y1, bool circle) const {
+  // Window pixels -> framebuffer pixels (they differ on high-DPI screens).
+  const float sx = float(fb_w_) / float(win_w_), sy = float(fb_h_) / float(win_h_);
+  const float cx = x0 * sx, cy = y0 * sy, r = x1 * sx;
+  const float lo_x = std::min(x0, x1) * sx, hi_x = std::max(x0, x1) * sx;
+  const float lo_y = std::min(y0, y1) * sy, hi_y = std::max(y0, y1) * sy;
+  std::vector<int> inside;
+  for (int v = 0; v < int(frame_.U.rows()); ++v) {
+    const Vector3f p = camera_.project(frame_.U.row(v).transpose().cast<float>(), fb_w_, fb_h_);
+    if (p.z() < -1 || p.z() > 1) continue;  // outside the clip volume
+    const bool hit = circle ? (p.x() - cx) * (p.x() - cx) + (p.y() - cy) * (p.y() - cy) <= r * r
+                            : p.x() >= lo_x && p.x() <= hi_x && p.y() >= lo_y && p.y() <= hi_y;
+    if (hit) inside.push_back(v);
+  }
+  return inside;
+}
+
+void Viewer::select_box(const std::string& group, float x0, float y0, float x1, float y1, bool add) {
+  const int g = group_index(group);
+  assign(g, vertices_in_window(x0, y0, x1, y1, false), add);
+}
+
+void Viewer::brush(const std::string& group, float x, float y, float radius, bool add) {
+  const int g = group_index(group);
+  assign(g, vertices_in_window(x, y, radius, 0, true), add);
+}
+
+void Viewer::select_vertices(const std::string& group, const std::vector<int>& vertices) {
+  assign(group_index(group), vertices, true);
+}
+
+Vector3d Viewer::moved_centroid(const Group& g) const {
+  Vector3d c = Vector3d::Zero();
+  for (int v : g.vertices) c += g.apply(file_.mesh.V.row(v).transpose());
+  return g.vertices.empty() ? c : Vector3d(c / double(g.vertices.size()));
+}
+
+void Viewer::drag(const std::string& group, float dx, float dy) {
+  Group& g = groups_[group_index(group)];
+  if (g.anchor) throw InvalidInput("'" + g.name + "' is an anchor group: anchors stay in place");
+  if (g.vertices.empty()) throw InvalidInput("'" + g.name + "' has no vertices yet");
+  const Vector3d m = moved_centroid(g);
+  const float pixel = camera_.pixel_size_at(m.cast<float>(), fb_h_) * float(fb_h_) / float(win_h_);
+  g.t += (pixel * (dx * camera_.right() - dy * camera_.screen_up())).cast<double>();
+  push_targets();
+}
+
+void Viewer::rotate(const std::string& group, float degrees) {
+  Group& g = groups_[group_index(group)];
+  if (g.anchor) throw InvalidInput("'" + g.name + "' is an anchor group: anchors stay in place");
+  if (g.vertices.empty()) throw InvalidInput("'" + g.name + "' has no vertices yet");
+  // Rotate the moved group about its moved centroid m: R <- Rd R, t <- Rd (c + t − m) + m − c.
+  const Vector3d m = moved_centroid(g);
+  const Eigen::Matrix3d Rd = Eigen::AngleAxisd(degrees * kPi / 180, camera_.back().cast<double>()).toRotationMatrix();
+  g.R = Rd * g.R;
+  g.t = Rd * (g.center + g.t - m) + m - g.center;
+  push_targets();
+}
+
+void Viewer::set_setting(const std::string& key, const std::string& value) {
+  if (key == "iterations") {
+    const int n = std::stoi(value);
+    if (n < 1 || n > 1000) throw InvalidInput("iterations per step must be 1..1000");
+    iterations_per_step_ = n;
+    live_->set_iterations_per_step(n);
+    return;
+  }
+  DeformOptions o = options_;
+  if (key == "method") o.method = parse_method(value);
+  else if (key == "coupling") o.coupling = parse_coupling(value);
+  else if (key == "skeleton-weight") o.skeleton_weight = std::stod(value);
+  else if (key == "volume") o.volume = parse_volume_constraint(value);
+  else throw InvalidInput("unknown setting '" + key + "'");
+  if (o.method == Method::SkeletonArap && !skeleton_)
+    throw InvalidInput("the skeleton-arap method needs a skeleton: start the viewer with -s SKELETON.json");
+  options_ = o;
+  push_options();
+}
+
+void Viewer::set_view(const std::string& name) {
+  camera_.set_view(name);
+  frame_all();
+}
+
+void Viewer::frame_all() {
+  Vector3f lo, hi;
+  bounds(frame_.U.rows() ? frame_.U : file_.mesh.V, lo, hi);
+  camera_.frame(lo, hi, float(fb_w_) / float(std::max(fb_h_, 1)));
+}
+
+void Viewer::save_constraints(const fs::path& path) {
+  ConstraintSet set;
+  for (const Group& g : groups_) {
+    if (g.vertices.empty()) continue;  // a group must select something
+    ConstraintGroup out;
+    out.name = g.name;
+    out.select.vertices = g.vertices;
+    if (!g.anchor) {
+      Motion motion;
+      motion.translate = g.t;
+      const Eigen::AngleAxisd aa(g.R);
+      if (std::abs(aa.angle()) > 1e-12) motion.rotate = Rotation{aa.axis(), aa.angle() * 180 / std::numbers::pi, g.center};
+      out.motion = motion;
+    }
+    set.groups.push_back(out);
+  }
+  if (set.groups.empty()) throw InvalidInput("nothing to save: no group has vertices");
+  write_text_file_atomically(path, constraints_to_json(set));
+  report("saved constraints to " + path.string(), false);
+}
+
+void Viewer::load_constraints(const fs::path& path) {
+  const ConstraintSet set = read_constraints(path);
+  const ResolvedConstraints resolved = resolve_constraints(set, file_.mesh.V, path.string());
+  std::vector<Group> groups;
+  std::vector<int> owner(owner_.size(), -1);
+  int handles = 0;
+  for (size_t k = 0; k < set.groups.size(); ++k) {
+    const ConstraintGroup& in = set.groups[k];
+    Group g;
+    g.name = in.name.empty() ? "group " + std::to_string(k) : in.name;
+    g.anchor = !in.motion;
+    g.color = g.anchor ? kAnchorColor : kHandleColors[handles++ % std::size(kHandleColors)];
+    groups.push_back(g);
+  }
+  for (size_t i = 0; i < resolved.vertices.size(); ++i) {
+    owner[resolved.vertices[i]] = resolved.group[i];
+    groups[resolved.group[i]].vertices.push_back(resolved.vertices[i]);
+  }
+  for (size_t k = 0; k < groups.size(); ++k) {
+    Group& g = groups[k];
+    for (int v : g.vertices) g.center += file_.mesh.V.row(v).transpose();
+    if (!g.vertices.empty()) g.center /= double(g.vertices.size());
+    if (const auto& motion = set.groups[k].motion) {
+      g.t = motion->translate;
+      if (motion->rotate) {
+        g.R = Eigen::AngleAxisd(motion->rotate->degrees * std::numbers::pi / 180, motion->rotate->axis.normalized()).toRotationMatrix();
+        g.center = motion->rotate->center;
+      }
+    }
+  }
+  groups_ = std::move(groups);
+  owner_ = std::move(owner);
+  current_ = 0;
+  for (size_t k = 0; k < groups_.size(); ++k)
+    if (!groups_[k].anchor) {
+      current_ = int(k);
+      break;
+    }
+  colors_dirty_ = true;
+  push_constraints();
+  report("loaded constraints from " + path.string(), false);
+}
+
+void Viewer::save_mesh(const fs::path& path) {
+  write_mesh(path, file_, frame_.U);
+  report("saved the mesh to " + path.string(), false);
+}
+
+bool Viewer::deformation_idle() {
+  return live_->idle() && frame_.generation == live_->request_generation();
+}
+
+// --- drawing ----------------------------------------------------------------------
+
+void Viewer::update_colors() {
+  std::vector<Vector3f> colors;
+  if (show_constraints_) {
+    colors.assign(owner_.size(), style_.mesh_color);
+    for (size_t v = 0; v < owner_.size(); ++v)
+      if (owner_[v] >= 0) colors[v] = groups_[owner_[v]].color;
+  }
+  renderer_->set_vertex_colors(colors);
+  colors_dirty_ = false;
+}
+
+void Viewer::update_overlay() {
+  Overlay overlay;
+  if (skeleton_) {
+    const bool deformed = frame_.skeleton_points.rows() == skeleton_->points.rows() && frame_.skeleton_points.rows() > 0;
+    // Only skeleton-ARAP moves the skeleton points: with another method, show them
+    // only while the mesh is at rest (elsewhere they would be stale).
+    const bool at_rest = std::none_of(groups_.begin(), groups_.end(), [](const Group& g) { return g.moved(); });
+    if (deformed || at_rest) overlay.add_skeleton(*skeleton_, frame_.U, deformed ? frame_.skeleton_points : skeleton_->points);
+    if (!show_skeleton_edges_) overlay.line_endpoints.clear(), overlay.line_colors.clear();
+    if (!show_skeleton_points_) overlay.points.clear(), overlay.point_colors.clear();
+  }
+  overlay.upload(*renderer_);
+  overlay_dirty_ = false;
+}
+
+void Viewer::handle_mouse() {
+  ImGuiIO& io = ImGui::GetIO();
+  if (!io.WantCaptureKeyboard && ImGui::IsKeyPressed(GLFW_KEY_F)) frame_all();
+  const bool dragging_tool = box_dragging_;
+  if (io.WantCaptureMouse && !dragging_tool) return;
+  const ImVec2 mouse = io.MousePos, delta = io.MouseDelta;
+  if (io.MouseWheel != 0) camera_.distance *= std::pow(0.88f, io.MouseWheel);
+
+  const bool pan = ImGui::IsMouseDown(2) || (ImGui::IsMouseDown(0) && io.KeyShift);
+  const bool orbit = ImGui::IsMouseDown(1) || (ImGui::IsMouseDown(0) && !io.KeyShift && (tool_ == Tool::Camera || io.KeyAlt));
+  if (pan && (delta.x != 0 || delta.y != 0)) {
+    const float pixel = camera_.pixel_size_at(camera_.target, fb_h_) * float(fb_h_) / float(win_h_);
+    camera_.target -= pixel * (delta.x * camera_.right() - delta.y * camera_.screen_up());
+    return;
+  }
+  if (orbit) {
+    camera_.yaw -= 0.008f * delta.x;
+    camera_.pitch = std::clamp(camera_.pitch + 0.008f * delta.y, -1.55f, 1.55f);
+    return;
+  }
+  if (current_ < 0 || current_ >= int(groups_.size())) return;
+  const std::string& group = groups_[current_].name;
+  const bool remove = brush_remove_ || io.KeyCtrl;
+  switch (tool_) {
+    case Tool::Camera:
+      break;
+    case Tool::Brush:
+      if (ImGui::IsMouseDown(0)) brush(group, mouse.x, mouse.y, brush_radius_, !remove);
+      break;
+    case Tool::Box:
+      if (ImGui::IsMouseClicked(0)) box_dragging_ = true, box_start_ = mouse;
+      if (box_dragging_ && ImGui::IsMouseReleased(0)) {
+        box_dragging_ = false;
+        select_box(group, box_start_.x, box_start_.y, mouse.x, mouse.y, !remove);
+      }
+      break;
+    case Tool::Move:
+    case Tool::Rotate:
+      if (ImGui::IsMouseClicked(0)) {
+        // Grab the handle group nearest to the cursor (within 20 pixels), if any.
+        float best = 20 * 20;
+        for (int v = 0; v < int(owner_.size()); ++v) {
+          if (owner_[v] < 0 || groups_[owner_[v]].anchor) continue;
+          const Vector3f p = camera_.project(frame_.U.row(v).transpose().cast<float>(), fb_w_, fb_h_);
+          const float x = p.x() * win_w_ / fb_w_ - mouse.x, y = p.y() * win_h_ / fb_h_ - mouse.y;
+          if (x * x + y * y < best) best = x * x + y * y, current_ = owner_[v];
+        }
+      }
+      if (ImGui::IsMouseDown(0) && (delta.x != 0 || delta.y != 0) && !groups_[current_].anchor &&
+          !groups_[current_].vertices.empty()) {
+        if (tool_ == Tool::Move) drag(groups_[current_].name, delta.x, delta.y);
+        else rotate(groups_[current_].name, -0.5f * delta.x);
+      }
+      break;
+  }
+}
+
+void Viewer::draw_panel() {
+  ImGui::SetNextWindowPos(ImVec2(8, 8), ImGuiCond_FirstUseEver);
+  ImGui::SetNextWindowSize(ImVec2(330, float(win_h_) - 16), ImGuiCond_FirstUseEver);
+  ImGui::Begin("skelarap");
+  ImGui::TextUnformatted(fs::path(request_.mesh).filename().string().c_str());
+  ImGui::Text("%d vertices, %d triangles", file_.mesh.vertex_count(), file_.mesh.face_count());
+  if (!message_.empty())
+    ImGui::TextColored(message_is_error_ ? ImVec4(1, 0.4f, 0.35f, 1) : ImVec4(0.5f, 0.9f, 0.5f, 1), "%s", message_.c_str());
+  if (!frame_.error.empty()) ImGui::TextColored(ImVec4(1, 0.7f, 0.3f, 1), "%s", frame_.error.c_str());
+
+  if (ImGui::CollapsingHeader("Deformation", ImGuiTreeNodeFlags_DefaultOpen)) {
+    int method = int(options_.method);
+    if (ImGui::Combo("method", &method, kMethods, skeleton_ ? 3 : 2)) guarded([&] { set_setting("method", kMethods[method]); });
+    if (options_.method == Method::SkeletonArap) {
+      int coupling = options_.coupling == Coupling::TwoWay ? 0 : 1;
+      const char* couplings[] = {"two-way", "one-way"};
+      if (ImGui::Combo("coupling", &coupling, couplings, 2)) guarded([&] { set_setting("coupling", couplings[coupling]); });
+      float lambda = float(options_.skeleton_weight);
+      if (ImGui::SliderFloat("lambda", &lambda, 0.01f, 100.0f, "%.3g", ImGuiSliderFlags_Logarithmic))
+        guarded([&] { set_setting("skeleton-weight", std::to_string(lambda)); });
+    }
+    bool volume = options_.volume == VolumeConstraint::Global;
+    if (ImGui::Checkbox("hold the volume", &volume)) guarded([&] { set_setting("volume", volume ? "global" : "off"); });
+    int iterations = iterations_per_step_;
+    if (ImGui::SliderInt("iterations/step", &iterations, 1, 20)) guarded([&] { set_setting("iterations", std::to_string(iterations)); });
+    ImGui::Text("volume change  %+.3f %%", 100 * frame_.volume_change);
+    ImGui::Text("edge error     %.4f", frame_.edge_error);
+    ImGui::Text("ms/iteration   %.2f   (factor %.0f ms)", frame_.ms_per_iteration, frame_.factorization_ms);
+    ImGui::Text("iterations     %d  %s", frame_.iterations, deformation_idle() ? "(settled)" : "(running)");
+    ImGui::Text("FPS            %.0f", ImGui::GetIO().Framerate);
+  }
+
+  if (ImGui::CollapsingHeader("Tools", ImGuiTreeNodeFlags_DefaultOpen)) {
+    int tool = int(tool_);
+    ImGui::RadioButton("camera", &tool, int(Tool::Camera));
+    ImGui::SameLine();
+    ImGui::RadioButton("brush", &tool, int(Tool::Brush));
+    ImGui::SameLine();
+    ImGui::RadioButton("box", &tool, int(Tool::Box));
+    ImGui::RadioButton("move", &tool, int(Tool::Move));
+    ImGui::SameLine();
+    ImGui::RadioButton("rotate", &tool, int(Tool::Rotate));
+    tool_ = Tool(tool);
+    ImGui::SliderFloat("brush radius", &brush_radius_, 3, 150, "%.0f px");
+    ImGui::Checkbox("remove from group (or hold Ctrl)", &brush_remove_);
+    ImGui::TextDisabled("left drag: tool (orbit in camera mode)\nright drag: orbit, middle/shift drag: pan\nwheel: zoom, F: frame all");
+  }
+
+  if (ImGui::CollapsingHeader("Groups", ImGuiTreeNodeFlags_DefaultOpen)) {
+    for (size_t g = 0; g < groups_.size(); ++g) {
+      const Group& group = groups_[g];
+      ImGui::PushID(int(g));
+      ImGui::ColorButton("##c", ImVec4(group.color.x(), group.color.y(), group.color.z(), 1), ImGuiColorEditFlags_NoTooltip,
+                         ImVec2(14, 14));
+      ImGui::SameLine();
+      char label[160];
+      std::snprintf(label, sizeof label, "%s  (%zu, %s%s)", group.name.c_str(), group.vertices.size(),
+                    group.anchor ? "anchor" : "handle", group.moved() ? ", moved" : "");
+      if (ImGui::Selectable(label, int(g) == current_)) current_ = int(g);
+      ImGui::PopID();
+    }
+    ImGui::InputText("name", &new_group_name_);
+    if (ImGui::Button("new handle")) guarded([&] { new_group(new_group_name_, false); });
+    ImGui::SameLine();
+    if (ImGui::Button("new anchor")) guarded([&] { new_group(new_group_name_, true); });
+    if (current_ >= 0 && current_ < int(groups_.size())) {
+      if (ImGui::Button("clear")) guarded([&] { assign(current_, groups_[current_].vertices, false); });
+      ImGui::SameLine();
+      if (ImGui::Button("reset motion")) {
+        groups_[current_].R.setIdentity();
+        groups_[current_].t.setZero();
+        push_targets();
+      }
+      ImGui::SameLine();
+      if (ImGui::Button("delete")) {
+        guarded([&] {
+          assign(current_, groups_[current_].vertices, false);
+          groups_.erase(groups_.begin() + current_);
+          for (int& o : owner_) o = o > current_ ? o - 1 : o;
+          current_ = std::max(0, current_ - 1);
+          push_constraints();
+        });
+      }
+    }
+  }
+
+  if (ImGui::CollapsingHeader("Display", ImGuiTreeNodeFlags_DefaultOpen)) {
+    ImGui::Checkbox("flat", &style_.flat);
+    ImGui::SameLine();
+    ImGui::Checkbox("wireframe", &style_.wireframe);
+    ImGui::SameLine();
+    ImGui::Checkbox("translucent", &translucent_);
+    if (ImGui::Checkbox("constraint colours", &show_constraints_)) colors_dirty_ = true;
+    if (skeleton_) {
+      if (ImGui::Checkbox("skeleton points", &show_skeleton_points_)) overlay_dirty_ = true;
+      ImGui::SameLine();
+      if (ImGui::Checkbox("skeleton edges", &show_skeleton_edges_)) overlay_dirty_ = true;
+    }
+    static int view = 0;
+    if (ImGui::Combo("view", &view, kViews, int(std::size(kViews)))) guarded([&] { set_view(kViews[view]); });
+    if (ImGui::Button("frame all (F)")) frame_all();
+  }
+
+  if (ImGui::CollapsingHeader("Files", ImGuiTreeNodeFlags_DefaultOpen)) {
+    ImGui::InputText("##mesh", &mesh_out_);
+    ImGui::SameLine();
+    if (ImGui::Button("save mesh")) guarded([&] { save_mesh(mesh_out_); });
+    ImGui::InputText("##constraints", &constraints_path_);
+    ImGui::SameLine();
+    if (ImGui::Button("save")) guarded([&] { save_constraints(constraints_path_); });
+    ImGui::SameLine();
+    if (ImGui::Button("load")) guarded([&] { load_constraints(constraints_path_); });
+    ImGui::InputText("##screenshot", &screenshot_out_);
+    ImGui::SameLine();
+    if (ImGui::Button("screenshot")) screenshot(screenshot_out_);
+  }
+  ImGui::End();
+
+  // Selection feedback, drawn over the scene (not part of screenshots).
+  ImDrawList* draw = ImGui::GetForegroundDrawList();
+  const ImVec2 mouse = ImGui::GetIO().MousePos;
+  if (tool_ == Tool::Brush && !ImGui::GetIO().WantCaptureMouse) draw->AddCircle(mouse, brush_radius_, IM_COL32(255, 220, 60, 200), 48, 1.5f);
+  if (box_dragging_) draw->AddRect(box_start_, mouse, IM_COL32(255, 220, 60, 220), 0, 0, 1.5f);
+}
+
+void Viewer::run() {
+  while (!glfwWindowShouldClose(window_) && !quit_) {
+    glfwPollEvents();
+    glfwGetWindowSize(window_, &win_w_, &win_h_);
+    glfwGetFramebufferSize(window_, &fb_w_, &fb_h_);
+    if (fb_w_ <= 0 || fb_h_ <= 0 || win_w_ <= 0 || win_h_ <= 0) {  // minimized
+      glfwWaitEventsTimeout(0.1);
+      continue;
+    }
+    LiveFrame newest;
+    if (live_->latest(newest, frame_.generation)) {
+      frame_ = std::move(newest);
+      renderer_->set_positions(frame_.U);
+      overlay_dirty_ = true;
+    }
+    ImGui_ImplOpenGL3_NewFrame();
+    ImGui_ImplGlfw_NewFrame();
+    ImGui::NewFrame();
+    if (script_ && !script_->done()) script_->step(*this);  // errors end the viewer with the line
+    guarded([&] { handle_mouse(); });
+    draw_panel();
+
+    if (colors_dirty_) update_colors();
+    if (overlay_dirty_) update_overlay();
+    style_.mesh_alpha = translucent_ ? 0.35f : 1.0f;
+    glBindFramebuffer(GL_FRAMEBUFFER, 0);
+    renderer_->draw(camera_, fb_w_, fb_h_, style_);
+    if (pending_screenshot_) {
+      const fs::path path = *pending_screenshot_;
+      pending_screenshot_.reset();
+      glReadBuffer(GL_BACK);
+      guarded([&] {
+        write_png(path, read_pixels(fb_w_, fb_h_));
+        report("saved a screenshot to " + path.string(), false);
+      });
+      if (script_ && message_is_error_) throw IoError(message_);
+    }
+    ImGui::Render();
+    ImGui_ImplOpenGL3_RenderDrawData(ImGui::GetDrawData());
+    glfwSwapBuffers(window_);
+  }
+}
+
+void run_view(const ViewRequest& request) {
+  Viewer viewer(request);
+  viewer.run();
+}
+
+}  // namespace skelarap::viewer

@@ -1,0 +1,22 @@
+#pragma once
+/// \file viewer_app.h
+/// `skelarap view`: the interactive window (GLFW, OpenGL 3.3 core, Dear ImGui).
+
+#include <string>
+
+namespace skelarap::viewer {
+
+struct ViewRequest {
+  std::string mesh, constraints, skeleton;
+  std::string method = "arap";
+  std::string script;             ///< commands to run, one per line (tests, demos)
+  std::string size = "1280x800";
+  std::string view = "front";
+  std::string up = "z";
+};
+
+/// Opens the window and runs until it is closed (or the script quits). Throws
+/// skelarap::Error for bad inputs, a missing display or a failing script line.
+void run_view(const ViewRequest& request);
+
+}  // namespace skelarap::viewer

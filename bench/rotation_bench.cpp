@@ -1,0 +1,133 @@
+// Microbenchmark of the ARAP local step's closest rotation: JacobiSVD
+// (detail::closest_rotation_svd) against Horn's quaternion method
+// (detail::closest_rotation), single threaded, on sets of covariances S. Prints one
+// JSON line per set: nanoseconds per call of each method (median of several runs,
+// the two methods alternating within the same process), their ratio, the fast path's
+// fallback rate and mean Halley iterations, and the largest difference of the two
+// results.
+//
+// Usage: rotation_bench [covariances per set (default 20000)] [runs (default 15)]
+
+#include "detail/rotation.h"
+
+#include <nlohmann/json.hpp>
+
+#include <Eigen/Geometry>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdlib>
+#include <iostream>
+#include <random>
+#include <string>
+#include <vector>
+
+using nlohmann::json;
+using skelarap::detail::closest_rotation;
+using skelarap::detail::closest_rotation_svd;
+using Clock = std::chrono::steady_clock;
+using Covariances = std::vector<Eigen::Matrix3d>;
+
+namespace {
+
+Eigen::Matrix3d random_rotation(std::mt19937& rng, double angle_scale) {
+  std::normal_distribution<double> g;
+  const Eigen::Vector3d axis = Eigen::Vector3d(g(rng), g(rng), g(rng)).normalized();
+  return Eigen::AngleAxisd(angle_scale * g(rng), axis).toRotationMatrix();
+}
+
+// S = Σ w e e'ᵀ of a vertex with 6 neighbours roughly evenly spaced in its tangent
+// plane (a little out of plane), cotangent-like positive weights, deformed by a light
+// rotation and stretch plus noise: what the local step sees mid-solve. `planar`
+// keeps the rest one-ring exactly flat (rank-2 S, e.g. a grid vertex).
+Covariances one_rings(int count, unsigned seed, bool planar) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> g;
+  std::uniform_real_distribution<double> weight(0.2, 1.5);
+  Covariances out;
+  out.reserve(count);
+  for (int i = 0; i < count; ++i) {
+    const Eigen::Matrix3d frame = random_rotation(rng, 3.0);  // orientation of the tangent plane
+    const Eigen::Matrix3d stretch = Eigen::Matrix3d::Identity() + 0.05 * Eigen::Matrix3d::NullaryExpr([&] { return g(rng); });
+    const Eigen::Matrix3d A = random_rotation(rng, 0.3) * stretch;
+    Eigen::Matrix3d S = Eigen::Matrix3d::Zero();
+    for (int k = 0; k < 6; ++k) {
+      const double angle = k * M_PI / 3 + 0.15 * g(rng);
+      const double length = 1 + 0.2 * g(rng);
+      const Eigen::Vector3d e = frame * Eigen::Vector3d(length * std::cos(angle), length * std::sin(angle),
+                                                        planar ? 0.0 : 0.1 * g(rng));
+      const Eigen::Vector3d deformed = A * e + 0.01 * Eigen::Vector3d(g(rng), g(rng), g(rng));
+      S += weight(rng) * e * deformed.transpose();
+    }
+    out.push_back(S);
+  }
+  return out;
+}
+
+// Gaussian random 3x3 matrices: no structure, half of them with det < 0.
+Covariances gaussian(int count, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> g;
+  Covariances out(count);
+  for (Eigen::Matrix3d& S : out) S = Eigen::Matrix3d::NullaryExpr([&] { return g(rng); });
+  return out;
+}
+
+// Nanoseconds per call of one pass of f over the set; `sink` defeats dead-code removal.
+template <class F>
+double time_pass(const Covariances& set, F f, double& sink) {
+  const auto start = Clock::now();
+  double acc = 0;
+  for (const Eigen::Matrix3d& S : set) acc += f(S).trace();
+  const double ns = std::chrono::duration<double, std::nano>(Clock::now() - start).count();
+  sink += acc;
+  return ns / static_cast<double>(set.size());
+}
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  const size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+json bench(const std::string& name, const Covariances& set, int runs) {
+  double sink = 0;
+  std::vector<double> svd_ns, fast_ns;
+  time_pass(set, closest_rotation_svd, sink);  // warm-up
+  time_pass(set, [](const Eigen::Matrix3d& S) { return closest_rotation(S); }, sink);
+  for (int r = 0; r < runs; ++r) {
+    svd_ns.push_back(time_pass(set, closest_rotation_svd, sink));
+    fast_ns.push_back(time_pass(set, [](const Eigen::Matrix3d& S) { return closest_rotation(S); }, sink));
+  }
+  skelarap::detail::RotationStats stats;
+  double max_difference = 0;
+  for (const Eigen::Matrix3d& S : set)
+    max_difference = std::max(max_difference, (closest_rotation(S, stats) - closest_rotation_svd(S)).cwiseAbs().maxCoeff());
+  const double svd = median(svd_ns), fast = median(fast_ns);
+  return {{"bench", "closest_rotation"},
+          {"set", name},
+          {"calls", set.size()},
+          {"runs", runs},
+          {"svd_ns_per_call", svd},
+          {"fast_ns_per_call", fast},
+          {"speedup", svd / fast},
+          {"fallback_rate", static_cast<double>(stats.fallbacks) / static_cast<double>(stats.calls)},
+          {"mean_halley_iterations", static_cast<double>(stats.root_iterations) / static_cast<double>(stats.calls)},
+          {"max_abs_difference", max_difference},
+          {"checksum", sink}};
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const int count = argc > 1 ? std::atoi(argv[1]) : 20000;
+  const int runs = argc > 2 ? std::atoi(argv[2]) : 15;
+  if (count <= 0 || runs <= 0) {
+    std::cerr << "usage: rotation_bench [covariances per set > 0] [runs > 0]\n";
+    return 2;
+  }
+  std::cout << bench("one_ring", one_rings(count, 1, false), runs).dump() << '\n';
+  std::cout << bench("one_ring_planar", one_rings(count, 2, true), runs).dump() << '\n';
+  std::cout << bench("gaussian", gaussian(count, 3), runs).dump() << '\n';
+}

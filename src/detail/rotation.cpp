@@ -1,0 +1,161 @@
+// Closest rotation to a 3x3 covariance: Horn's quaternion method with a JacobiSVD
+// fallback. See rotation.h.
+//
+// The math (Horn 1987, "Closed-form solution of absolute orientation using unit
+// quaternions", JOSA A 4(4):629-642, sections 4-5). For a unit quaternion q,
+//   tr(R(q) S) = Σ e'ᵀ R(q) e = qᵀ N q
+// with N the symmetric, traceless 4x4 matrix built below from the entries of S
+// (Horn's M is our S: rows index the rest edge, columns the deformed edge). So the
+// optimal rotation is the eigenvector of N of its largest eigenvalue λ₁, and
+// tr(R S) = λ₁. With the singular values σ₁ ≥ σ₂ ≥ σ₃ of S and s = sign det S,
+//   eig(N) = { σ₁+σ₂+sσ₃,  σ₁−σ₂−sσ₃,  −σ₁+σ₂−sσ₃,  −σ₁−σ₂+sσ₃ },
+// so λ₁ = σ₁+σ₂+sσ₃ is the SVD method's optimum, reflection case included, and the
+// gap to the next eigenvalue is 2(σ₂+sσ₃): zero exactly when the optimal rotation is
+// not unique (rank ≤ 1, or det S < 0 with σ₂ = σ₃).
+//
+// The characteristic polynomial is p(λ) = det(λI − N) = λ⁴ + c₂λ² + c₁λ + c₀ with
+//   c₂ = −2‖S‖²_F,  c₁ = −8 det S,  c₀ = det N = 2‖SᵀS‖²_F − ‖S‖⁴_F
+// (c₀ from the eigenvalues above). Since Σλᵢ = 0 and Σλᵢ² = 4‖S‖²_F, λ₁ ≤ √3 ‖S‖_F.
+// From that bound, Halley's iteration (cubically convergent Newton on p/√p') decreases
+// monotonically to λ₁ and never overshoots it: with dᵢ = λ − λᵢ > 0 and uᵢ = 1/dᵢ,
+// A = Σuᵢ = p'/p and B = Σuᵢ² = A² − p''/p, its step is 2A/(A² + B) ≤ d₁ because
+// A² + B − 2A u₁ = (A − u₁)² + Σᵢ>₁ uᵢ² ≥ 0. (Newton's method, also monotone from
+// above, takes 6-7 steps on typical one-rings where Halley's takes 4, for about the same
+// cost per step: one division.)
+//
+// The eigenvector: adj(N − λI) = Σₖ Πⱼ≠ₖ(λⱼ − λ) vₖvₖᵀ, which for λ ≈ λ₁ is, up to a
+// factor, v₁v₁ᵀ plus terms of relative size |λ − λ₁| / gap. Its column of largest
+// diagonal entry is one step of inverse iteration; multiplying it once more by the
+// adjugate is a second step and squares the relative error left by λ.
+
+#include "detail/rotation.h"
+
+#include <Eigen/LU>  // determinant
+#include <Eigen/SVD>
+
+#include <cmath>
+#include <limits>
+
+namespace skelarap::detail {
+
+namespace {
+
+// With S scaled to ‖S‖_F = 1, the slope p'(λ₁) = Πⱼ>₁(λ₁ − λⱼ) measures how well
+// separated λ₁ is; below this the eigenvector would be ill conditioned (the answer is
+// nearly not unique) and the SVD fallback takes over. Such covariances (nearly
+// rank 1, or det < 0 with σ₂ ≈ σ₃) are rare in a mesh's one-rings.
+constexpr double kMinSlope = 1e-6;
+// Halley's iteration stops at a step this small (λ₁ ≤ √3 with ‖S‖_F = 1): converging
+// cubically, the error left is ~ step³ / gap². Two steps of inverse iteration make the
+// eigenvector insensitive to what is left.
+constexpr double kStepTolerance = 1e-10;
+constexpr int kMaxIterations = 40;
+
+Eigen::Matrix3d horn(const Eigen::Matrix3d& S_in, RotationStats* stats) {
+  if (stats) ++stats->calls;
+  const double m = S_in.cwiseAbs().maxCoeff();
+  if (!std::isfinite(m)) return closest_rotation_svd(S_in);  // NaN/Inf: whatever the SVD makes of it
+  if (m <= std::numeric_limits<double>::min()) return Eigen::Matrix3d::Identity();  // S = 0: no preference
+
+  // Scale to ‖S‖_F = 1 (first by the largest entry, so that squaring cannot overflow
+  // or underflow): the answer is scale invariant, and all tolerances become absolute.
+  const Eigen::Matrix3d S0 = S_in * (1 / m);
+  const Eigen::Matrix3d S = S0 * (1 / S0.norm());
+
+  // Characteristic polynomial of N (see the top of the file).
+  const double f2 = S.squaredNorm();
+  const double c2 = -2 * f2;
+  const double c1 = -8 * S.determinant();
+  const double c0 = 2 * (S.transpose() * S).squaredNorm() - f2 * f2;
+
+  // Halley's iteration from the upper bound √3 ‖S‖_F, monotonically down to λ₁.
+  double lambda = std::sqrt(3 * f2), slope = 0;
+  int iterations = 0;
+  bool converged = false;
+  while (iterations < kMaxIterations) {
+    ++iterations;
+    const double l2 = lambda * lambda;
+    const double p = (l2 + c2) * l2 + c1 * lambda + c0;
+    slope = (4 * l2 + 2 * c2) * lambda + c1;
+    const double curvature = 12 * l2 + 2 * c2;
+    const double denominator = slope * slope - 0.5 * p * curvature;
+    if (!(slope > 0 && denominator > 0)) break;  // only at a multiple root: degenerate
+    const double step = p * slope / denominator;
+    if (!(step > 0)) {  // at the root up to rounding
+      converged = true;
+      break;
+    }
+    lambda -= step;
+    if (step <= kStepTolerance) {  // cubic convergence: what is left is far below rounding
+      converged = true;
+      break;
+    }
+  }
+  if (stats) stats->root_iterations += iterations;
+  if (!converged || slope < kMinSlope) {
+    if (stats) ++stats->fallbacks;
+    return closest_rotation_svd(S_in);
+  }
+
+  // A = N − λ₁I, Horn's N from S (x, y, z index rest and deformed axes).
+  const double xx = S(0, 0), xy = S(0, 1), xz = S(0, 2);
+  const double yx = S(1, 0), yy = S(1, 1), yz = S(1, 2);
+  const double zx = S(2, 0), zy = S(2, 1), zz = S(2, 2);
+  const double a00 = xx + yy + zz - lambda, a01 = yz - zy, a02 = zx - xz, a03 = xy - yx;
+  const double a11 = xx - yy - zz - lambda, a12 = xy + yx, a13 = zx + xz;
+  const double a22 = -xx + yy - zz - lambda, a23 = yz + zy;
+  const double a33 = -xx - yy + zz - lambda;
+
+  // adj(A) (symmetric) by Laplace expansion along the 2x2 minors of rows 0-1 (s*) and
+  // rows 2-3 (c*).
+  const double s0 = a00 * a11 - a01 * a01, s1 = a00 * a12 - a01 * a02, s2 = a00 * a13 - a01 * a03;
+  const double s3 = a01 * a12 - a11 * a02, s4 = a01 * a13 - a11 * a03, s5 = a02 * a13 - a12 * a03;
+  const double k0 = a02 * a13 - a03 * a12, k1 = a02 * a23 - a03 * a22, k2 = a02 * a33 - a03 * a23;
+  const double k3 = a12 * a23 - a13 * a22, k4 = a12 * a33 - a13 * a23, k5 = a22 * a33 - a23 * a23;
+  Eigen::Matrix4d adj;
+  adj(0, 0) = a11 * k5 - a12 * k4 + a13 * k3;
+  adj(1, 1) = a00 * k5 - a02 * k2 + a03 * k1;
+  adj(2, 2) = a03 * s4 - a13 * s2 + a33 * s0;
+  adj(3, 3) = a02 * s3 - a12 * s1 + a22 * s0;
+  adj(0, 1) = adj(1, 0) = -a01 * k5 + a02 * k4 - a03 * k3;
+  adj(0, 2) = adj(2, 0) = a13 * s5 - a23 * s4 + a33 * s3;
+  adj(0, 3) = adj(3, 0) = -a12 * s5 + a22 * s4 - a23 * s3;
+  adj(1, 2) = adj(2, 1) = -a03 * s5 + a23 * s2 - a33 * s1;
+  adj(1, 3) = adj(3, 1) = a02 * s5 - a22 * s2 + a23 * s1;
+  adj(2, 3) = adj(3, 2) = -a02 * s4 + a12 * s2 - a23 * s0;
+
+  // Two steps of inverse iteration: the column of largest |diagonal| (≥ p'(λ₁)/4 in
+  // exact arithmetic, since Σₖ v₁ₖ² = 1), then once more through the adjugate.
+  Eigen::Index k;
+  adj.diagonal().cwiseAbs().maxCoeff(&k);
+  const Eigen::Vector4d q = adj * adj.col(k);
+
+  // Rotation of the quaternion q = (w, x, y, z), unnormalized: R = I + 2/|q|² (…).
+  const double w = q[0], x = q[1], y = q[2], z = q[3];
+  const double s = 2 / q.squaredNorm();
+  Eigen::Matrix3d R;
+  R << 1 - s * (y * y + z * z), s * (x * y - w * z), s * (x * z + w * y),  //
+      s * (x * y + w * z), 1 - s * (x * x + z * z), s * (y * z - w * x),   //
+      s * (x * z - w * y), s * (y * z + w * x), 1 - s * (x * x + y * y);
+  return R;
+}
+
+}  // namespace
+
+Eigen::Matrix3d closest_rotation(const Eigen::Matrix3d& S) { return horn(S, nullptr); }
+
+Eigen::Matrix3d closest_rotation(const Eigen::Matrix3d& S, RotationStats& stats) { return horn(S, &stats); }
+
+Eigen::Matrix3d closest_rotation_svd(const Eigen::Matrix3d& S) {
+  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(S, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Eigen::Matrix3d U = svd.matrixU();
+  const Eigen::Matrix3d& V = svd.matrixV();
+  Eigen::Matrix3d R = V * U.transpose();
+  if (R.determinant() < 0) {
+    U.col(2) = -U.col(2);  // singular values are sorted: column 2 is the smallest
+    R = V * U.transpose();
+  }
+  return R;
+}
+
+}  // namespace skelarap::detail

@@ -1,0 +1,361 @@
+// Tests of `skelarap render` and `skelarap view` (apps/viewer), through the CLI
+// binary: the viewer is optional, so the test target does not link it. The render
+// tests skip when the viewer is not built or no OpenGL context can be made; the
+// view tests also need Xvfb.
+
+#include "test_util.h"
+
+#include <array>
+#include <cstdio>
+#include <cstdlib>
+#include <sys/wait.h>
+
+#if __has_include(<stb/stb_image.h>)
+#define SKELARAP_TEST_HAVE_STB 1
+#define STB_IMAGE_STATIC
+#define STB_IMAGE_IMPLEMENTATION
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wunused-function"
+#pragma GCC diagnostic ignored "-Wmissing-field-initializers"
+#pragma GCC diagnostic ignored "-Wsign-compare"
+#include <stb/stb_image.h>
+#pragma GCC diagnostic pop
+#endif
+
+namespace fs = std::filesystem;
+
+namespace {
+
+struct CliRun {
+  int status = -1;
+  std::string output;  // stdout and stderr
+};
+
+std::string quote(const std::string& s) {
+  std::string q = "'";
+  for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return q + "'";
+}
+
+CliRun run(const std::string& command) {
+  CliRun r;
+  FILE* p = popen((command + " 2>&1").c_str(), "r");
+  if (!p) return r;
+  std::array<char, 4096> buffer;
+  size_t n;
+  while ((n = fread(buffer.data(), 1, buffer.size(), p)) > 0) r.output.append(buffer.data(), n);
+  const int status = pclose(p);
+  r.status = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return r;
+}
+
+CliRun cli(const std::string& args) { return run(quote(SKELARAP_CLI_PATH) + " " + args); }
+
+// Skips unless the CLI has the render subcommand.
+#define REQUIRE_VIEWER_CLI()                                                                 \
+  do {                                                                                       \
+    if (std::string(SKELARAP_CLI_PATH).empty()) GTEST_SKIP() << "the CLI is not built";      \
+    if (cli("render --help").status != 0) GTEST_SKIP() << "the CLI is built without viewer"; \
+  } while (0)
+
+// Skips when the failure is the lack of an OpenGL context, else fails with the output.
+#define EXPECT_RENDERED(run_result)                                                                            \
+  do {                                                                                                         \
+    const CliRun& rr_ = (run_result);                                                                          \
+    if (rr_.status != 0 && rr_.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << rr_.output;      \
+    ASSERT_EQ(rr_.status, 0) << rr_.output;                                                                    \
+  } while (0)
+
+struct Png {
+  int width = 0, height = 0;
+  std::vector<unsigned char> rgb;
+  bool ok() const { return width > 0; }
+  // Share of pixels that are not the white background.
+  double covered() const {
+    size_t n = 0;
+    for (size_t i = 0; i + 2 < rgb.size(); i += 3)
+      if (rgb[i] < 250 || rgb[i + 1] < 250 || rgb[i + 2] < 250) ++n;
+    return double(n) / (double(width) * height);
+  }
+};
+
+Png read_png(const fs::path& path) {
+  Png png;
+#ifdef SKELARAP_TEST_HAVE_STB
+  int channels = 0;
+  unsigned char* data = stbi_load(path.c_str(), &png.width, &png.height, &channels, 3);
+  if (!data) return Png{};
+  png.rgb.assign(data, data + size_t(png.width) * png.height * 3);
+  stbi_image_free(data);
+#else
+  (void)path;
+#endif
+  return png;
+}
+
+// Share of pixels that differ clearly between two images of the same size.
+double differing_share(const Png& a, const Png& b) {
+  if (a.width != b.width || a.height != b.height) return 1;
+  size_t n = 0;
+  for (size_t i = 0; i + 2 < a.rgb.size(); i += 3)
+    if (std::abs(int(a.rgb[i]) - b.rgb[i]) + std::abs(int(a.rgb[i + 1]) - b.rgb[i + 1]) +
+            std::abs(int(a.rgb[i + 2]) - b.rgb[i + 2]) > 30)
+      ++n;
+  return double(n) / (double(a.width) * a.height);
+}
+
+struct CapsuleFiles {
+  fs::path mesh, constraints, skeleton;
+};
+
+#define REQUIRE_CAPSULE(files)                                                                         \
+  const fs::path bench_ = ::skelarap::test::shared_dir() / "bench";                                    \
+  const CapsuleFiles files{bench_ / "meshes/capsule_1794.off", bench_ / "capsule_bend.constraints.json", \
+                           bench_ / "capsule.skeleton.json"};                                          \
+  for (const fs::path& p_ : {files.mesh, files.constraints, files.skeleton})                          \
+    if (!fs::exists(p_)) GTEST_SKIP() << "missing " << p_
+
+#define REQUIRE_PNG_READER() \
+  if (!read_png_available()) GTEST_SKIP() << "no stb_image.h to read PNG files"
+
+bool read_png_available() {
+#ifdef SKELARAP_TEST_HAVE_STB
+  return true;
+#else
+  return false;
+#endif
+}
+
+}  // namespace
+
+TEST(Render, RestCapsuleHasTheSizeAndASaneCoverage) {
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_PNG_READER();
+  skelarap::test::TempDir tmp;
+  const fs::path out = tmp / "rest.png";
+  EXPECT_RENDERED(cli("render " + quote(files.mesh) + " -o " + quote(out) + " --size 320x240"));
+  const Png png = read_png(out);
+  ASSERT_TRUE(png.ok());
+  EXPECT_EQ(png.width, 320);
+  EXPECT_EQ(png.height, 240);
+  EXPECT_GT(png.covered(), 0.05);
+  EXPECT_LT(png.covered(), 0.80);
+  // Written through a temporary file that is renamed: nothing else is left behind.
+  EXPECT_EQ(std::distance(fs::directory_iterator(tmp.path), fs::directory_iterator()), 1);
+}
+
+TEST(Render, LseAndSkeletonArapBendsDiffer) {
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_PNG_READER();
+  skelarap::test::TempDir tmp;
+  const std::string common = "render " + quote(files.mesh) + " -c " + quote(files.constraints) + " -s " +
+                             quote(files.skeleton) + " -n 20 --size 400x300 --frame union";
+  EXPECT_RENDERED(cli(common + " -m lse -o " + quote(tmp / "lse.png")));
+  EXPECT_RENDERED(cli(common + " -m skeleton-arap -o " + quote(tmp / "skel.png")));
+  EXPECT_RENDERED(cli("render " + quote(files.mesh) + " --size 400x300 -o " + quote(tmp / "rest.png")));
+  const Png lse = read_png(tmp / "lse.png"), skel = read_png(tmp / "skel.png"), rest = read_png(tmp / "rest.png");
+  ASSERT_TRUE(lse.ok() && skel.ok() && rest.ok());
+  for (const Png* p : {&lse, &skel}) {
+    EXPECT_GT(p->covered(), 0.05);
+    EXPECT_LT(p->covered(), 0.80);
+  }
+  // LSE thins the bent tube; skeleton-ARAP keeps its cross sections.
+  EXPECT_GT(differing_share(lse, skel), 0.005);
+  EXPECT_GT(skel.covered(), lse.covered());
+  EXPECT_GT(differing_share(rest, skel), 0.02);
+}
+
+TEST(Render, SkeletonEdgesAreDrawn) {
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_PNG_READER();
+  skelarap::test::TempDir tmp;
+  const std::string common = "render " + quote(files.mesh) + " -c " + quote(files.constraints) + " -s " +
+                             quote(files.skeleton) + " -m skeleton-arap -n 10 --size 400x300";
+  EXPECT_RENDERED(cli(common + " -o " + quote(tmp / "plain.png")));
+  EXPECT_RENDERED(cli(common + " --skeleton-edges -o " + quote(tmp / "edges.png")));
+  const Png plain = read_png(tmp / "plain.png"), edges = read_png(tmp / "edges.png");
+  ASSERT_TRUE(plain.ok() && edges.ok());
+  EXPECT_GT(edges.covered(), 0.05);
+  EXPECT_GT(differing_share(plain, edges), 0.01);
+  // Orange-red lines: pixels clearly redder than the blue-grey mesh.
+  size_t red = 0;
+  for (size_t i = 0; i + 2 < edges.rgb.size(); i += 3)
+    if (edges.rgb[i] > edges.rgb[i + 2] + 40) ++red;
+  EXPECT_GT(red, 200u);
+}
+
+TEST(Render, ReportsBadInputsAsErrors) {
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  skelarap::test::TempDir tmp;
+  CliRun r = cli("render " + quote(tmp / "missing.off") + " -o " + quote(tmp / "x.png"));
+  EXPECT_EQ(r.status, 1) << r.output;
+  EXPECT_THAT(r.output, ::testing::HasSubstr("error: "));
+  r = cli("render " + quote(files.mesh) + " --size 12x9000 -o " + quote(tmp / "x.png"));
+  EXPECT_EQ(r.status, 1) << r.output;
+  EXPECT_THAT(r.output, ::testing::HasSubstr("bad image size"));
+  r = cli("render " + quote(files.mesh) + " -o " + quote(tmp / "no/such/folder/x.png"));
+  EXPECT_EQ(r.status, 1) << r.output;
+  EXPECT_THAT(r.output, ::testing::HasSubstr("does not exist"));
+  r = cli("render " + quote(files.mesh) + " -c " + quote(files.constraints) + " -m skeleton-arap -o " + quote(tmp / "x.png"));
+  EXPECT_EQ(r.status, 1) << r.output;
+  EXPECT_THAT(r.output, ::testing::HasSubstr("needs a skeleton"));
+  r = cli("render " + quote(files.mesh) + " --view sideways -o " + quote(tmp / "x.png"));
+  EXPECT_EQ(r.status, 1) << r.output;
+  EXPECT_THAT(r.output, ::testing::HasSubstr("unknown view"));
+  EXPECT_FALSE(fs::exists(tmp / "x.png"));
+}
+
+// --- skelarap view, driven by --script in a real window under Xvfb ------------------
+
+namespace {
+
+// A command prefix that gives the viewer a display: xvfb-run (a private server per
+// run), else the current $DISPLAY. Empty when neither exists.
+std::string display_prefix() {
+  if (run("command -v xvfb-run").status == 0) return "xvfb-run -a -s '-screen 0 1280x1024x24' ";
+  const char* d = std::getenv("DISPLAY");
+  if (d && *d) return " ";
+  return "";
+}
+
+CliRun view_script(const std::string& args, const std::string& script, const fs::path& dir) {
+  const fs::path script_path = dir / "script.txt";
+  std::FILE* f = std::fopen(script_path.c_str(), "w");
+  std::fputs(script.c_str(), f);
+  std::fclose(f);
+  return run(display_prefix() + quote(SKELARAP_CLI_PATH) + " view " + args + " --size 640x480 --script " + quote(script_path));
+}
+
+#define REQUIRE_DISPLAY()                                                             \
+  if (display_prefix().empty()) GTEST_SKIP() << "neither xvfb-run nor a $DISPLAY";
+
+// Skips when the window cannot get a GL context, else expects success.
+#define EXPECT_VIEWED(run_result)                                                                        \
+  do {                                                                                                   \
+    const CliRun& vr_ = (run_result);                                                                    \
+    if (vr_.status != 0 && vr_.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << vr_.output; \
+    ASSERT_EQ(vr_.status, 0) << vr_.output;                                                              \
+  } while (0)
+
+// Holds the bottom cap, drags the top cap right and down (640x480 window, front
+// view: the capsule stands along z and fills the height).
+std::string bend_script(const fs::path& dir, const std::string& method) {
+  const std::string d = dir.string() + "/";
+  return "# bend the capsule\n"
+         "method " + method + "\n"
+         "screenshot " + d + "rest.png\n"
+         "select-box anchors 0 430 640 480\n"
+         "new-group top\n"
+         "select-box top 0 0 640 50\n"
+         "drag top 160 90\n"
+         "wait-converged\n"
+         "screenshot " + d + "bent.png\n"
+         "save-constraints " + d + "saved.json\n"
+         "save-mesh " + d + "viewer.obj\n"
+         "quit\n";
+}
+
+}  // namespace
+
+TEST(Viewer, ScriptedDragBendsTheCapsuleAndSavesWhatDeformReproduces) {
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_PNG_READER();
+  REQUIRE_DISPLAY();
+  skelarap::test::TempDir tmp;
+  EXPECT_VIEWED(view_script(quote(files.mesh) + " -s " + quote(files.skeleton), bend_script(tmp.path, "arap"), tmp.path));
+  const Png rest = read_png(tmp / "rest.png"), bent = read_png(tmp / "bent.png");
+  ASSERT_TRUE(rest.ok() && bent.ok());
+  EXPECT_EQ(rest.width, 640);
+  EXPECT_EQ(rest.height, 480);
+  EXPECT_EQ(bent.width, 640);
+  EXPECT_EQ(bent.height, 480);
+  for (const Png* p : {&rest, &bent}) {
+    EXPECT_GT(p->covered(), 0.05);
+    EXPECT_LT(p->covered(), 0.80);
+  }
+  EXPECT_GT(differing_share(rest, bent), 0.02);
+
+  // The saved constraints hold both caps (anchors, a moved handle) ...
+  const skelarap::ConstraintSet saved = skelarap::read_constraints(tmp / "saved.json");
+  ASSERT_EQ(saved.groups.size(), 2u);
+  EXPECT_FALSE(saved.groups[0].motion.has_value());
+  ASSERT_TRUE(saved.groups[1].motion.has_value());
+  EXPECT_GT(saved.groups[1].motion->translate.norm(), 1.0);
+  EXPECT_GT(saved.groups[0].select.vertices.size(), 20u);
+  EXPECT_GT(saved.groups[1].select.vertices.size(), 20u);
+  // ... and `skelarap deform` reproduces the viewer's converged mesh from them.
+  const CliRun deformed = cli("deform " + quote(files.mesh) + " -c " + quote(tmp / "saved.json") +
+                              " -m arap -n 300 -o " + quote(tmp / "cli.obj"));
+  ASSERT_EQ(deformed.status, 0) << deformed.output;
+  const skelarap::Mesh a = skelarap::read_mesh(tmp / "viewer.obj").mesh, b = skelarap::read_mesh(tmp / "cli.obj").mesh;
+  ASSERT_EQ(a.V.rows(), b.V.rows());
+  const skelarap::Mesh rest_mesh = skelarap::read_mesh(files.mesh).mesh;
+  EXPECT_GT(skelarap::test::max_distance(a.V, rest_mesh.V), 1.0);  // it did bend
+  EXPECT_LT(skelarap::test::max_distance(a.V, b.V), 1e-2 * skelarap::bounding_box_diagonal(rest_mesh.V));
+}
+
+TEST(Viewer, LseScriptMatchesDeformExactly) {
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_DISPLAY();
+  skelarap::test::TempDir tmp;
+  EXPECT_VIEWED(view_script(quote(files.mesh), bend_script(tmp.path, "lse"), tmp.path));
+  const CliRun deformed = cli("deform " + quote(files.mesh) + " -c " + quote(tmp / "saved.json") + " -m lse -o " +
+                              quote(tmp / "cli.obj"));
+  ASSERT_EQ(deformed.status, 0) << deformed.output;
+  const skelarap::Mesh a = skelarap::read_mesh(tmp / "viewer.obj").mesh, b = skelarap::read_mesh(tmp / "cli.obj").mesh;
+  ASSERT_EQ(a.V.rows(), b.V.rows());
+  EXPECT_LT(skelarap::test::max_distance(a.V, b.V), 1e-6);
+}
+
+TEST(Viewer, SkeletonArapRotationAndLoadedConstraints) {
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_PNG_READER();
+  REQUIRE_DISPLAY();
+  skelarap::test::TempDir tmp;
+  const std::string d = tmp.path.string() + "/";
+  // Starts from the bench constraints, then twists the moved cap in the view plane.
+  const std::string script = "wait-converged\n"
+                             "screenshot " + d + "loaded.png\n"
+                             "rotate top 60\n"
+                             "wait-converged\n"
+                             "screenshot " + d + "rotated.png\n"
+                             "save-constraints " + d + "saved.json\n"
+                             "quit\n";
+  EXPECT_VIEWED(view_script(quote(files.mesh) + " -c " + quote(files.constraints) + " -s " + quote(files.skeleton) +
+                                " -m skeleton-arap",
+                            script, tmp.path));
+  const Png loaded = read_png(tmp / "loaded.png"), rotated = read_png(tmp / "rotated.png");
+  ASSERT_TRUE(loaded.ok() && rotated.ok());
+  EXPECT_GT(loaded.covered(), 0.05);
+  EXPECT_GT(differing_share(loaded, rotated), 0.01);
+  const skelarap::ConstraintSet saved = skelarap::read_constraints(tmp / "saved.json");
+  ASSERT_EQ(saved.groups.size(), 2u);
+  EXPECT_EQ(saved.groups[1].name, "top");
+  ASSERT_TRUE(saved.groups[1].motion && saved.groups[1].motion->rotate);
+  EXPECT_NEAR(std::abs(saved.groups[1].motion->rotate->degrees), 60, 1e-6);
+}
+
+TEST(Viewer, ScriptErrorsNameTheLine) {
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_DISPLAY();
+  skelarap::test::TempDir tmp;
+  CliRun r = view_script(quote(files.mesh), "wait-frames 1\nfly-away 3\n", tmp.path);
+  if (r.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << r.output;
+  EXPECT_EQ(r.status, 1) << r.output;
+  EXPECT_THAT(r.output, ::testing::HasSubstr("line 2"));
+  EXPECT_THAT(r.output, ::testing::HasSubstr("unknown command"));
+  r = view_script(quote(files.mesh), "drag anchors 10 10\n", tmp.path);
+  EXPECT_EQ(r.status, 1) << r.output;
+  EXPECT_THAT(r.output, ::testing::HasSubstr("anchor"));
+  r = view_script(quote(files.mesh), "select-box nosuch 0 0 10 10\n", tmp.path);
+  EXPECT_EQ(r.status, 1) << r.output;
+  EXPECT_THAT(r.output, ::testing::HasSubstr("no group 'nosuch'"));
+}
