@@ -11,6 +11,7 @@ option(SKELARAP_BUILD_APPS "Build the command-line program" ON)
 option(SKELARAP_WITH_CHOLMOD "Use SuiteSparse CHOLMOD for the sparse Cholesky (else Eigen SimplicialLDLT)" ON)
 option(SKELARAP_WERROR "Treat warnings as errors" OFF)
 option(SKELARAP_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(SKELARAP_BUILD_FUZZERS "Build the libFuzzer targets in fuzz/ (clang only; see fuzz/run_all.sh)" OFF)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -85,6 +86,9 @@ if(SKELARAP_BUILD_TESTS)
 endif()
 if(SKELARAP_BUILD_BENCH)
   add_subdirectory(bench)
+endif()
+if(SKELARAP_BUILD_FUZZERS)
+  add_subdirectory(fuzz)
 endif()
 
 # --- install + package config ---------------------------------------------------

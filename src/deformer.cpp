@@ -152,6 +152,16 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
       directed.push_back({s, e.vertex, w});
       if (two_way) directed.push_back({e.vertex, s, w});
     }
+    if (two_way && options.axis_weight > 0 && S > 1) {
+      double fan_total = 0;
+      for (const SkeletonEdge& e : skeleton->edges) fan_total += options.skeleton_weight * e.weight;
+      const double w = options.axis_weight * fan_total / S;
+      for (int p = 0; p + 1 < S; ++p)
+        if (skeleton->point_bone[p] == skeleton->point_bone[p + 1]) {
+          directed.push_back({n + p, n + p + 1, w});
+          directed.push_back({n + p + 1, n + p, w});
+        }
+    }
   }
   std::sort(directed.begin(), directed.end(), [](const Directed& x, const Directed& y) { return x.i != y.i ? x.i < y.i : x.j < y.j; });
   offset.assign(N + 1, 0);

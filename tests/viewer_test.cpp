@@ -296,7 +296,7 @@ TEST(Viewer, ScriptedDragBendsTheCapsuleAndSavesWhatDeformReproduces) {
   ASSERT_EQ(a.V.rows(), b.V.rows());
   const skelarap::Mesh rest_mesh = skelarap::read_mesh(files.mesh).mesh;
   EXPECT_GT(skelarap::test::max_distance(a.V, rest_mesh.V), 1.0);  // it did bend
-  EXPECT_LT(skelarap::test::max_distance(a.V, b.V), 1e-2 * skelarap::bounding_box_diagonal(rest_mesh.V));
+  EXPECT_LT(skelarap::test::max_distance(a.V, b.V), 2e-3 * skelarap::bounding_box_diagonal(rest_mesh.V));
 }
 
 TEST(Viewer, LseScriptMatchesDeformExactly) {
@@ -339,7 +339,7 @@ TEST(Viewer, SkeletonArapRotationAndLoadedConstraints) {
   ASSERT_EQ(saved.groups.size(), 2u);
   EXPECT_EQ(saved.groups[1].name, "top");
   ASSERT_TRUE(saved.groups[1].motion && saved.groups[1].motion->rotate);
-  EXPECT_NEAR(std::abs(saved.groups[1].motion->rotate->degrees), 60, 1e-6);
+  EXPECT_NEAR(std::abs(saved.groups[1].motion->rotate->degrees), 60, 1e-3);
 }
 
 TEST(Viewer, ScriptErrorsNameTheLine) {

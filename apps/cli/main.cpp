@@ -40,6 +40,7 @@ struct MethodArguments {
   std::string coupling = "two-way";
   double constraint_weight = 0;
   double skeleton_weight = 1;
+  double axis_weight = 0;
   int iterations = 10;
   double tolerance = 0;
   std::string skeleton_path;
@@ -59,6 +60,7 @@ struct MethodArguments {
     app->add_option("--constraint-weight", constraint_weight, "0: hard constraints; W > 0: soft constraints of weight W")->capture_default_str();
     app->add_option("--coupling", coupling, "skeleton coupling: two-way (default) | one-way (the paper's text)")->capture_default_str();
     app->add_option("--skeleton-weight", skeleton_weight, "lambda, the factor on skeleton edge weights")->capture_default_str();
+    app->add_option("--axis-weight", axis_weight, "weight of edges between consecutive skeleton points (two-way; 0: none)")->capture_default_str();
     app->add_option("--spacing", spacing, "skeleton point spacing (0: mean surface edge length)")->capture_default_str();
     app->add_option("--rays", rays, "rays per skeleton point")->capture_default_str();
     app->add_option("--volume", volume, "volume constraint: off | global (closed meshes)")->capture_default_str();
@@ -73,6 +75,7 @@ struct MethodArguments {
     o.coupling = parse_coupling(coupling);
     o.constraint_weight = constraint_weight;
     o.skeleton_weight = skeleton_weight;
+    o.axis_weight = axis_weight;
     o.volume = parse_volume_constraint(volume);
     o.volume_scale = volume_scale;
     o.volume_refresh = volume_refresh;

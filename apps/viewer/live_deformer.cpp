@@ -62,7 +62,7 @@ void LiveDeformer::set_iterations_per_step(int iterations) {
 
 bool LiveDeformer::latest(LiveFrame& out, std::uint64_t have) const {
   std::lock_guard lock(mutex_);
-  if (frame_.generation == have && have != 0) return false;
+  if (frame_.sequence == have) return false;
   out = frame_;
   return true;
 }
@@ -72,9 +72,9 @@ std::uint64_t LiveDeformer::request_generation() const {
   return request_generation_;
 }
 
-bool LiveDeformer::idle() const {
+bool LiveDeformer::idle(std::uint64_t shown) const {
   std::lock_guard lock(mutex_);
-  return frame_.generation == request_generation_ && settled_;
+  return frame_.generation == request_generation_ && settled_ && frame_.sequence == shown;
 }
 
 void LiveDeformer::run() {
@@ -160,6 +160,7 @@ void LiveDeformer::run() {
       answered = generation;
       // A newer request arrived meanwhile: keep iterating toward it.
       settled_ = settled && request_generation_ == generation;
+      frame.sequence = frame_.sequence + 1;
       frame_ = std::move(frame);
       if (request_generation_ != generation) settled_ = false;
     }

@@ -24,6 +24,7 @@ struct LiveFrame {
   Eigen::MatrixX3d U;                 ///< surface positions
   Eigen::MatrixX3d skeleton_points;   ///< deformed skeleton points (skeleton-ARAP), else empty
   std::uint64_t generation = 0;       ///< the request it answers
+  std::uint64_t sequence = 0;         ///< counts the frames published (several per request)
   int iterations = 0;                 ///< iterations since the last request
   double ms_per_iteration = 0;
   double factorization_ms = 0;
@@ -49,12 +50,13 @@ class LiveDeformer {
   void set_targets(const Eigen::MatrixX3d& targets);
   void set_iterations_per_step(int iterations);
 
-  /// Copies the newest frame when it is newer than `have` (a generation); true if so.
+  /// Copies the newest frame when it is newer than the one of sequence `have`; true if so.
   bool latest(LiveFrame& out, std::uint64_t have) const;
   /// Generation of the newest request.
   std::uint64_t request_generation() const;
-  /// True when the newest request has been answered and no more iterations will run.
-  bool idle() const;
+  /// True when the newest request has been answered, no more iterations will run,
+  /// and the frame of sequence `shown` is the last one published.
+  bool idle(std::uint64_t shown) const;
 
  private:
   void run();

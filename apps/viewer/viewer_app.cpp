@@ -467,7 +467,7 @@ void Viewer::save_mesh(const fs::path& path) {
 }
 
 bool Viewer::deformation_idle() {
-  return live_->idle() && frame_.generation == live_->request_generation();
+  return live_->idle(frame_.sequence);
 }
 
 // --- drawing ----------------------------------------------------------------------
@@ -690,7 +690,7 @@ void Viewer::run() {
       continue;
     }
     LiveFrame newest;
-    if (live_->latest(newest, frame_.generation)) {
+    if (live_->latest(newest, frame_.sequence)) {
       frame_ = std::move(newest);
       renderer_->set_positions(frame_.U);
       overlay_dirty_ = true;

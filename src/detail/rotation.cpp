@@ -41,13 +41,15 @@ namespace skelarap::detail {
 namespace {
 
 // With S scaled to ‖S‖_F = 1, the slope p'(λ₁) = Πⱼ>₁(λ₁ − λⱼ) measures how well
-// separated λ₁ is; below this the eigenvector would be ill conditioned (the answer is
-// nearly not unique) and the SVD fallback takes over. Such covariances (nearly
-// rank 1, or det < 0 with σ₂ ≈ σ₃) are rare in a mesh's one-rings.
-constexpr double kMinSlope = 1e-6;
+// separated λ₁ is. Rounding in the coefficients moves λ₁ by ~ ε / p'(λ₁), and the
+// eigenvector by ~ (that / gap)² after two inverse iterations; below this slope (a
+// relative gap 2(σ₂ + sσ₃)/‖S‖ below ~1e-5) the answer is nearly not unique and the
+// SVD fallback takes over. Such covariances (nearly rank 1, or det < 0 with σ₂ ≈ σ₃)
+// are rare in a mesh's one-rings.
+constexpr double kMinSlope = 1e-4;
 // Halley's iteration stops at a step this small (λ₁ ≤ √3 with ‖S‖_F = 1): converging
-// cubically, the error left is ~ step³ / gap². Two steps of inverse iteration make the
-// eigenvector insensitive to what is left.
+// cubically, the error left is ~ step³ / gap², and the two inverse iterations make
+// the eigenvector insensitive to it.
 constexpr double kStepTolerance = 1e-10;
 constexpr int kMaxIterations = 40;
 
@@ -69,17 +71,19 @@ Eigen::Matrix3d horn(const Eigen::Matrix3d& S_in, RotationStats* stats) {
   const double c0 = 2 * (S.transpose() * S).squaredNorm() - f2 * f2;
 
   // Halley's iteration from the upper bound √3 ‖S‖_F, monotonically down to λ₁.
-  double lambda = std::sqrt(3 * f2), slope = 0;
+  double lambda = std::sqrt(3 * f2);
   int iterations = 0;
   bool converged = false;
   while (iterations < kMaxIterations) {
     ++iterations;
     const double l2 = lambda * lambda;
     const double p = (l2 + c2) * l2 + c1 * lambda + c0;
-    slope = (4 * l2 + 2 * c2) * lambda + c1;
+    const double slope = (4 * l2 + 2 * c2) * lambda + c1;
     const double curvature = 12 * l2 + 2 * c2;
     const double denominator = slope * slope - 0.5 * p * curvature;
-    if (!(slope > 0 && denominator > 0)) break;  // only at a multiple root: degenerate
+    // p' only decreases on the way down to λ₁ (p'' > 0 there), so a slope already
+    // below the limit means a degenerate S: give up early.
+    if (!(slope >= kMinSlope && denominator > 0)) break;
     const double step = p * slope / denominator;
     if (!(step > 0)) {  // at the root up to rounding
       converged = true;
@@ -92,7 +96,7 @@ Eigen::Matrix3d horn(const Eigen::Matrix3d& S_in, RotationStats* stats) {
     }
   }
   if (stats) stats->root_iterations += iterations;
-  if (!converged || slope < kMinSlope) {
+  if (!converged) {
     if (stats) ++stats->fallbacks;
     return closest_rotation_svd(S_in);
   }
@@ -107,7 +111,7 @@ Eigen::Matrix3d horn(const Eigen::Matrix3d& S_in, RotationStats* stats) {
   const double a33 = -xx - yy + zz - lambda;
 
   // adj(A) (symmetric) by Laplace expansion along the 2x2 minors of rows 0-1 (s*) and
-  // rows 2-3 (c*).
+  // rows 2-3 (k*).
   const double s0 = a00 * a11 - a01 * a01, s1 = a00 * a12 - a01 * a02, s2 = a00 * a13 - a01 * a03;
   const double s3 = a01 * a12 - a11 * a02, s4 = a01 * a13 - a11 * a03, s5 = a02 * a13 - a12 * a03;
   const double k0 = a02 * a13 - a03 * a12, k1 = a02 * a23 - a03 * a22, k2 = a02 * a33 - a03 * a23;
