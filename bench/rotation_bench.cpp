@@ -2,9 +2,9 @@
 // (detail::closest_rotation_svd) against Horn's quaternion method
 // (detail::closest_rotation), single threaded, on sets of covariances S. Prints one
 // JSON line per set: nanoseconds per call of each method (median of several runs,
-// the two methods alternating within the same process), their ratio, the fast path's
-// fallback rate and mean Halley iterations, and the largest difference of the two
-// results.
+// the two methods alternating within the same process; *_ns_per_call in thread CPU
+// time, *_wall_ns_per_call in wall time), their ratios, the fast path's fallback rate
+// and mean Halley iterations, and the largest difference of the two results.
 //
 // Usage: rotation_bench [covariances per set (default 20000)] [runs (default 15)]
 
@@ -21,6 +21,7 @@
 #include <iostream>
 #include <random>
 #include <string>
+#include <time.h>
 #include <vector>
 
 using nlohmann::json;
@@ -74,15 +75,30 @@ Covariances gaussian(int count, unsigned seed) {
   return out;
 }
 
-// Nanoseconds per call of one pass of f over the set; `sink` defeats dead-code removal.
+// Nanoseconds per call of one pass of f over the set, in wall time and in this
+// thread's CPU time (which leaves out the time spent descheduled, and so is steadier
+// on a busy machine); `sink` defeats dead-code removal.
+struct Timing {
+  double wall_ns, cpu_ns;
+};
+
+double thread_cpu_ns() {
+  timespec t{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return 1e9 * static_cast<double>(t.tv_sec) + static_cast<double>(t.tv_nsec);
+}
+
 template <class F>
-double time_pass(const Covariances& set, F f, double& sink) {
+Timing time_pass(const Covariances& set, F f, double& sink) {
+  const double cpu_start = thread_cpu_ns();
   const auto start = Clock::now();
   double acc = 0;
   for (const Eigen::Matrix3d& S : set) acc += f(S).trace();
-  const double ns = std::chrono::duration<double, std::nano>(Clock::now() - start).count();
+  const double wall = std::chrono::duration<double, std::nano>(Clock::now() - start).count();
+  const double cpu = thread_cpu_ns() - cpu_start;
   sink += acc;
-  return ns / static_cast<double>(set.size());
+  const double n = static_cast<double>(set.size());
+  return {wall / n, cpu / n};
 }
 
 double median(std::vector<double> v) {
@@ -92,28 +108,34 @@ double median(std::vector<double> v) {
 }
 
 json bench(const std::string& name, const Covariances& set, int runs) {
+  const auto svd = [](const Eigen::Matrix3d& S) { return closest_rotation_svd(S); };
+  const auto fast = [](const Eigen::Matrix3d& S) { return closest_rotation(S); };
   double sink = 0;
-  std::vector<double> svd_ns, fast_ns;
-  time_pass(set, closest_rotation_svd, sink);  // warm-up
-  time_pass(set, [](const Eigen::Matrix3d& S) { return closest_rotation(S); }, sink);
-  for (int r = 0; r < runs; ++r) {
-    svd_ns.push_back(time_pass(set, closest_rotation_svd, sink));
-    fast_ns.push_back(time_pass(set, [](const Eigen::Matrix3d& S) { return closest_rotation(S); }, sink));
+  time_pass(set, svd, sink);  // warm-up
+  time_pass(set, fast, sink);
+  std::vector<double> svd_wall, svd_cpu, fast_wall, fast_cpu;
+  for (int r = 0; r < runs; ++r) {  // alternating, so that both see the same machine load
+    const Timing a = time_pass(set, svd, sink), b = time_pass(set, fast, sink);
+    svd_wall.push_back(a.wall_ns), svd_cpu.push_back(a.cpu_ns);
+    fast_wall.push_back(b.wall_ns), fast_cpu.push_back(b.cpu_ns);
   }
   skelarap::detail::RotationStats stats;
   double max_difference = 0;
   for (const Eigen::Matrix3d& S : set)
     max_difference = std::max(max_difference, (closest_rotation(S, stats) - closest_rotation_svd(S)).cwiseAbs().maxCoeff());
-  const double svd = median(svd_ns), fast = median(fast_ns);
+  const double calls = static_cast<double>(stats.calls);
   return {{"bench", "closest_rotation"},
           {"set", name},
           {"calls", set.size()},
           {"runs", runs},
-          {"svd_ns_per_call", svd},
-          {"fast_ns_per_call", fast},
-          {"speedup", svd / fast},
-          {"fallback_rate", static_cast<double>(stats.fallbacks) / static_cast<double>(stats.calls)},
-          {"mean_halley_iterations", static_cast<double>(stats.root_iterations) / static_cast<double>(stats.calls)},
+          {"svd_ns_per_call", median(svd_cpu)},
+          {"fast_ns_per_call", median(fast_cpu)},
+          {"speedup", median(svd_cpu) / median(fast_cpu)},
+          {"svd_wall_ns_per_call", median(svd_wall)},
+          {"fast_wall_ns_per_call", median(fast_wall)},
+          {"wall_speedup", median(svd_wall) / median(fast_wall)},
+          {"fallback_rate", static_cast<double>(stats.fallbacks) / calls},
+          {"mean_halley_iterations", static_cast<double>(stats.root_iterations) / calls},
           {"max_abs_difference", max_difference},
           {"checksum", sink}};
 }

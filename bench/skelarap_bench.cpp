@@ -2,17 +2,42 @@
 // every method, in one run. Prints one JSON line per (method, mesh) with the set-up
 // time, the time per iteration and the errors after 3, 10 and 100 iterations, plus
 // the ratio of each method's time per iteration to plain ARAP's on the same mesh.
+//
+// With --experiments FILE.json it runs the paper's experiments instead (Table 1 of
+// skeleton-volume-arap: volume and edge errors, time per iteration and the skeleton's
+// time overhead against plain ARAP in the same run), one JSON line per (model, variant).
+// The file lists the models and optionally the variants:
+//
+//   { "variants": [ { "name": "skeleton-arap", "method": "skeleton-arap", "coupling": "two-way",
+//                     "skeleton_weight": 1, "axis_weight": 0, "volume": "off",
+//                     "spacing_factor": 1, "rays": 16 }, ... ],          (optional: default set)
+//     "models": [ { "name": "cactus", "mesh": "meshes/cactus.off",       (shared dir or absolute)
+//                   "constraints": "cactus.constraints.json",            (relative to FILE.json)
+//                   "skeleton": "cactus.skeleton.json",
+//                   "iterations": [3, 10, 100], "table_iterations": 100,
+//                   "variants": [...] (optional, replaces the file's) }, ... ] }
+//
+// spacing_factor scales the mean surface edge length (the correlation's default
+// spacing); "spacing" gives an absolute spacing instead. The time per iteration of a
+// variant is the median of its single-iteration wall times (the progress callback
+// stamps every iteration), so one preempted iteration on a shared machine does not
+// move it; the mean is reported too.
 
 #include <skelarap/deform.h>
+#include <skelarap/errors.h>
 #include <skelarap/io.h>
 
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
+#include <fstream>
 #include <filesystem>
 #include <iostream>
 #include <map>
+#include <optional>
 #include <regex>
 #include <sys/resource.h>
 
@@ -73,6 +98,190 @@ json run(const Mesh& mesh, const ResolvedConstraints& c, const Skeleton& skeleto
   return line;
 }
 
+
+// ---- --experiments -------------------------------------------------------------
+
+struct ExperimentVariant {
+  std::string name;
+  DeformOptions options;
+  SkeletonOptions skeleton;
+  double spacing_factor = 0;  ///< > 0: spacing = factor x mean edge length
+};
+
+double mean_edge_length(const Mesh& mesh) {
+  const std::vector<Edge> edges = unique_edges(mesh.F);
+  double sum = 0;
+  for (const Edge& e : edges) sum += (mesh.V.row(e[0]) - mesh.V.row(e[1])).norm();
+  return edges.empty() ? 0 : sum / static_cast<double>(edges.size());
+}
+
+ExperimentVariant parse_variant(const json& j) {
+  static const std::vector<std::string> keys = {"name", "method", "coupling", "skeleton_weight", "axis_weight",
+                                                "volume", "volume_scale", "spacing", "spacing_factor", "rays"};
+  for (const auto& [k, value] : j.items())
+    if (std::find(keys.begin(), keys.end(), k) == keys.end()) throw InvalidInput("experiments: unknown variant key \"" + k + "\"");
+  ExperimentVariant v;
+  v.options.method = parse_method(j.at("method").get<std::string>());
+  v.name = j.value("name", to_string(v.options.method));
+  if (j.contains("coupling")) v.options.coupling = parse_coupling(j["coupling"].get<std::string>());
+  v.options.skeleton_weight = j.value("skeleton_weight", v.options.skeleton_weight);
+  v.options.axis_weight = j.value("axis_weight", v.options.axis_weight);
+  if (j.contains("volume")) v.options.volume = parse_volume_constraint(j["volume"].get<std::string>());
+  v.options.volume_scale = j.value("volume_scale", v.options.volume_scale);
+  v.skeleton.spacing = j.value("spacing", 0.0);
+  v.spacing_factor = j.value("spacing_factor", 0.0);
+  v.skeleton.rays = j.value("rays", v.skeleton.rays);
+  return v;
+}
+
+/// The default variants: the paper's three methods, the paper's literal one-way
+/// coupling, and the additions beyond the paper (exact volume, axis edges).
+json default_variants() {
+  return json::parse(R"([
+    {"name": "lse", "method": "lse"},
+    {"name": "arap", "method": "arap"},
+    {"name": "arap+volume", "method": "arap", "volume": "global"},
+    {"name": "skeleton-arap-one-way", "method": "skeleton-arap", "coupling": "one-way"},
+    {"name": "skeleton-arap", "method": "skeleton-arap", "coupling": "two-way"},
+    {"name": "skeleton-arap+axis", "method": "skeleton-arap", "coupling": "two-way", "axis_weight": 1},
+    {"name": "skeleton-arap+volume", "method": "skeleton-arap", "coupling": "two-way", "volume": "global"}
+  ])");
+}
+
+double median(std::vector<double> v) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  const size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+json run_experiment(const Mesh& mesh, const ResolvedConstraints& c, const Skeleton* skeleton,
+                    const ExperimentVariant& v, const std::vector<int>& checkpoints, double edge_length) {
+  const bool with_skeleton = v.options.method == Method::SkeletonArap;
+  if (with_skeleton && !skeleton) throw InvalidInput("variant " + v.name + " needs a skeleton");
+  SkeletonOptions so_skel = v.skeleton;
+  if (v.spacing_factor > 0) so_skel.spacing = v.spacing_factor * edge_length;
+  const auto start = Clock::now();
+  SkeletonEdges skeleton_edges;
+  if (with_skeleton) skeleton_edges = correlate_skeleton(mesh, *skeleton, so_skel);
+  Deformer d(mesh, v.options, with_skeleton ? &skeleton_edges : nullptr);
+  d.set_constraints(c.vertices);
+  const double setup = std::chrono::duration<double>(Clock::now() - start).count();
+
+  json line = {{"variant", v.name},
+               {"method", to_string(v.options.method)},
+               {"vertices", mesh.vertex_count()},
+               {"faces", mesh.face_count()},
+               {"setup_seconds", setup},
+               {"factorization_seconds", d.factorization_seconds()}};
+  if (v.options.method != Method::Lse) line["volume"] = to_string(v.options.volume);
+  if (with_skeleton) {
+    line["coupling"] = to_string(v.options.coupling);
+    line["skeleton_weight"] = v.options.skeleton_weight;
+    line["axis_weight"] = v.options.axis_weight;
+    line["spacing"] = skeleton_edges.spacing;
+    line["spacing_vs_mean_edge"] = edge_length > 0 ? skeleton_edges.spacing / edge_length : 0.0;
+    line["rays"] = so_skel.rays;
+    line["skeleton_points"] = skeleton_edges.points.rows();
+    line["skeleton_edges"] = skeleton_edges.edges.size();
+    line["skeleton_points_dropped"] = skeleton_edges.dropped_points;
+    if (!skeleton_edges.warnings.empty()) line["skeleton_warnings"] = skeleton_edges.warnings;
+  }
+  Eigen::MatrixX3d U;
+  std::vector<double> per_iteration;  // single-iteration wall times
+  Clock::time_point last{};
+  bool have_last = false;
+  SolveOptions so;
+  so.final_energy = false;
+  so.progress = [&](int, double) {
+    const auto now = Clock::now();
+    if (have_last) per_iteration.push_back(std::chrono::duration<double>(now - last).count());
+    last = now;
+    have_last = true;
+  };
+  int done = 0;
+  double iteration_seconds = 0;
+  json after = json::object();
+  for (int checkpoint : checkpoints) {
+    if (v.options.method == Method::Lse && done > 0) break;
+    so.iterations = checkpoint - done;
+    so.warm_start = done > 0;
+    have_last = false;  // a stamp interval spans one whole iteration only inside a solve
+    const SolveReport r = d.solve(c.targets, U, so);
+    iteration_seconds += r.seconds_per_iteration * r.iterations;
+    done = checkpoint;
+    const DeformationErrors e = measure_deformation(mesh, U, c.vertices, c.targets);
+    json at = {{"volume_error", e.volume_error}, {"signed_volume_change", (e.volume - e.volume_rest) / e.volume_rest},
+               {"edge_error", e.edge_error}, {"handle_error", e.handle_error}};
+    if (with_skeleton) at["skeleton_edge_error"] = skeleton_edge_length_error(skeleton_edges, mesh.V, U, d.skeleton_positions());
+    after[v.options.method == Method::Lse ? "0" : std::to_string(checkpoint)] = at;
+  }
+  const bool lse = v.options.method == Method::Lse;
+  line["mean_seconds_per_iteration"] = lse || done == 0 ? 0.0 : iteration_seconds / done;
+  line["seconds_per_iteration"] = lse ? 0.0 : median(per_iteration);
+  line["after"] = after;
+  return line;
+}
+
+int run_experiments(const fs::path& file, const fs::path& shared, const std::vector<std::string>& only_models,
+                    const std::vector<std::string>& only_variants) {
+  std::ifstream in(file);
+  if (!in) throw IoError("cannot read " + file.string());
+  json spec;
+  try {
+    spec = json::parse(in);
+  } catch (const json::exception& e) {
+    throw InvalidInput(file.string() + ": " + e.what());
+  }
+  const fs::path base = file.parent_path();
+  auto resolve = [](const fs::path& root, const std::string& p) { return fs::path(p).is_absolute() ? fs::path(p) : root / p; };
+  const json file_variants = spec.contains("variants") ? spec["variants"] : default_variants();
+  for (const json& model : spec.at("models")) {
+    const std::string name = model.at("name");
+    if (!only_models.empty() && std::find(only_models.begin(), only_models.end(), name) == only_models.end()) continue;
+    const fs::path mesh_path = resolve(shared, model.at("mesh"));
+    const fs::path constraints_path = resolve(base, model.at("constraints"));
+    const Mesh mesh = read_mesh(mesh_path).mesh;
+    const ResolvedConstraints c = resolve_constraints(read_constraints(constraints_path), mesh.V, constraints_path.string());
+    std::optional<Skeleton> skeleton;
+    std::string skeleton_file;
+    if (model.contains("skeleton")) {
+      skeleton_file = model["skeleton"];
+      skeleton = read_skeleton(resolve(base, skeleton_file));
+    }
+    std::vector<int> checkpoints = model.value("iterations", std::vector<int>{3, 10, 100});
+    const int table_iterations = model.value("table_iterations", checkpoints.back());
+    if (std::find(checkpoints.begin(), checkpoints.end(), table_iterations) == checkpoints.end())
+      checkpoints.push_back(table_iterations);
+    std::sort(checkpoints.begin(), checkpoints.end());
+    checkpoints.erase(std::unique(checkpoints.begin(), checkpoints.end()), checkpoints.end());
+    const double edge_length = mean_edge_length(mesh);
+    const json& variants = model.contains("variants") ? model["variants"] : file_variants;
+    double arap_time = 0;
+    for (const json& vj : variants) {
+      const ExperimentVariant v = parse_variant(vj);
+      if (!only_variants.empty() && std::find(only_variants.begin(), only_variants.end(), v.name) == only_variants.end())
+        continue;
+      if (v.options.method == Method::SkeletonArap && !skeleton) continue;
+      json line = run_experiment(mesh, c, skeleton ? &*skeleton : nullptr, v, checkpoints, edge_length);
+      json head = {{"experiment", name}, {"mesh", model.at("mesh")}, {"constraints", model.at("constraints")},
+                   {"table_iterations", table_iterations}, {"mean_edge_length", edge_length}};
+      head.update(line);
+      line = std::move(head);
+      if (v.options.method == Method::SkeletonArap) line["skeleton"] = skeleton_file;
+      if (v.name == "arap") arap_time = line["seconds_per_iteration"];
+      if (arap_time > 0 && v.options.method != Method::Lse && v.name != "arap") {
+        const double ratio = line["seconds_per_iteration"].get<double>() / arap_time;
+        line["time_per_iteration_vs_arap"] = ratio;
+        line["overhead_vs_arap_percent"] = 100 * (ratio - 1);
+      }
+      line["peak_rss_mb"] = peak_rss_mb();
+      std::cout << line.dump() << std::endl;
+    }
+  }
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -83,7 +292,20 @@ int main(int argc, char** argv) {
   app.add_option("--shared", shared, "the shared folder with bench/")->capture_default_str();
   app.add_option("--max-vertices", max_vertices, "skip capsules larger than this");
   app.add_option("--methods", only, "variants to run (lse arap skeleton-arap skeleton-arap-one-way)");
+  std::string experiments;
+  std::vector<std::string> only_models;
+  app.add_option("--experiments", experiments,
+                 "run the paper's experiments listed in this JSON file (e.g. data/experiments.json) instead of the protocol");
+  app.add_option("--models", only_models, "with --experiments: the models to run (default all)");
   CLI11_PARSE(app, argc, argv);
+  if (!experiments.empty()) {
+    try {
+      return run_experiments(experiments, shared, only_models, only);
+    } catch (const std::exception& e) {
+      std::cerr << "error: " << e.what() << std::endl;
+      return 1;
+    }
+  }
 
   const fs::path bench = fs::path(shared) / "bench";
   const auto constraints = read_constraints(bench / "capsule_bend.constraints.json");

@@ -11,25 +11,41 @@
 
 #include "detail/io_common.h"
 
+#include <skelarap/constraints.h>
 #include <skelarap/deform.h>
 #include <skelarap/errors.h>
 #include <skelarap/io.h>
 #include <skelarap/mesh.h>
+#include <skelarap/shapes.h>
+#include <skelarap/skeleton.h>
 
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
+#include <stdexcept>
+#include <string>
 #include <string_view>
 #include <vector>
 
 namespace skelarap::fuzz {
 
+#ifdef SKELARAP_FUZZ_CHECKS_THROW
+/// Replaying inputs in the test suite: a violated invariant throws this (not a
+/// skelarap::Error, so no harness `catch` swallows it) and the test reports it.
+struct InvariantViolated : std::logic_error {
+  using std::logic_error::logic_error;
+};
+[[noreturn]] inline void invariant_failed(const char* condition, const char* file, int line) {
+  throw InvariantViolated(std::string(file) + ":" + std::to_string(line) + ": fuzz invariant violated: " + condition);
+}
+#else
 [[noreturn]] inline void invariant_failed(const char* condition, const char* file, int line) {
   std::fprintf(stderr, "%s:%d: fuzz invariant violated: %s\n", file, line, condition);
   std::abort();
 }
+#endif
 #define FUZZ_CHECK(condition) \
   ((condition) ? static_cast<void>(0) : ::skelarap::fuzz::invariant_failed(#condition, __FILE__, __LINE__))
 
@@ -98,6 +114,19 @@ inline bool same_faces(const MeshFile& a, const MeshFile& b) {
          (a.mesh.V.array() == b.mesh.V.array()).all();
 }
 
+/// Per-corner attribute lists mean the same: an empty list is "all -1" (a file whose
+/// only attribute references were collapsed away keeps lists of -1).
+inline bool same_corner_attributes(const std::vector<std::vector<int>>& a, const std::vector<std::vector<int>>& b,
+                                   const std::vector<std::vector<int>>& polygons) {
+  auto at = [](const std::vector<std::vector<int>>& lists, std::size_t p, std::size_t k) {
+    return lists.empty() ? -1 : lists[p][k];
+  };
+  for (std::size_t p = 0; p < polygons.size(); ++p)
+    for (std::size_t k = 0; k < polygons[p].size(); ++k)
+      if (at(a, p, k) != at(b, p, k)) return false;
+  return true;
+}
+
 /// The writers' output reads back to the same mesh (OBJ: with its attributes).
 inline void check_round_trips(const MeshFile& file) {
   const std::filesystem::path path = "roundtrip";
@@ -106,7 +135,8 @@ inline void check_round_trips(const MeshFile& file) {
     const MeshFile back = detail::read_obj(detail::format_obj(file, file.polygons, V), path);
     FUZZ_CHECK(same_faces(file, back));
     FUZZ_CHECK(back.texcoords.size() == file.texcoords.size() && back.normals.size() == file.normals.size());
-    FUZZ_CHECK(back.polygon_texcoords == file.polygon_texcoords && back.polygon_normals == file.polygon_normals);
+    FUZZ_CHECK(same_corner_attributes(file.polygon_texcoords, back.polygon_texcoords, file.polygons));
+    FUZZ_CHECK(same_corner_attributes(file.polygon_normals, back.polygon_normals, file.polygons));
     for (std::size_t t = 0; t < file.texcoords.size(); ++t)
       for (int k = 0; k < file.texcoord_dims[t]; ++k) FUZZ_CHECK(back.texcoords[t][k] == file.texcoords[t][k]);
     for (std::size_t n = 0; n < file.normals.size(); ++n) FUZZ_CHECK(back.normals[n] == file.normals[n]);
@@ -202,6 +232,184 @@ inline int run_mesh_reader(Reader read, const char* path, const std::uint8_t* da
   check_round_trips(file);
   check_deformations(file.mesh);
   return 0;
+}
+
+// --- the constraints JSON (fuzz_constraints): parse_constraints, the JSON round trip,
+// resolve_constraints on a small capsule, then lse and arap under the result.
+
+// z from -1 to 5; the seeds select its base (z <= 0) and top (z >= 4).
+inline const Mesh& constraints_capsule() {
+  static const Mesh m = make_capsule(1.0, 4.0, 8, 4);
+  return m;
+}
+
+inline void check_resolved(const ConstraintSet& set, const ResolvedConstraints& rc, const Mesh& m) {
+  FUZZ_CHECK(!rc.vertices.empty());
+  FUZZ_CHECK(rc.targets.rows() == static_cast<Eigen::Index>(rc.vertices.size()));
+  FUZZ_CHECK(rc.group.size() == rc.vertices.size());
+  FUZZ_CHECK(rc.group_sizes.size() == set.groups.size());
+  for (std::size_t k = 0; k < rc.vertices.size(); ++k) {
+    FUZZ_CHECK(rc.vertices[k] >= 0 && rc.vertices[k] < m.vertex_count());
+    if (k > 0) FUZZ_CHECK(rc.vertices[k - 1] < rc.vertices[k]);
+    FUZZ_CHECK(rc.group[k] >= 0 && static_cast<std::size_t>(rc.group[k]) < set.groups.size());
+  }
+  for (int size : rc.group_sizes) FUZZ_CHECK(size > 0);
+  // A resolved target is a point one can move a vertex to.
+  FUZZ_CHECK(rc.targets.allFinite());
+  // A rotation is a rigid motion: the distance to its center is kept (relative to the
+  // numbers involved, which may be large).
+  for (std::size_t k = 0; k < rc.vertices.size(); ++k) {
+    const ConstraintGroup& g = set.groups[static_cast<std::size_t>(rc.group[k])];
+    if (!g.motion || !g.motion->rotate) continue;
+    const Eigen::Vector3d c = g.motion->rotate->center;
+    const Eigen::Vector3d p = m.V.row(rc.vertices[k]).transpose();
+    const Eigen::Vector3d q = rc.targets.row(static_cast<Eigen::Index>(k)).transpose() - g.motion->translate;
+    const double scale = 1 + c.norm() + p.norm() + g.motion->translate.norm();
+    if (!std::isfinite(scale) || scale > 1e100) continue;
+    FUZZ_CHECK(std::abs((q - c).norm() - (p - c).norm()) <= 1e-9 * scale);
+  }
+}
+
+inline int run_constraints(const std::uint8_t* data, std::size_t size) {
+  const std::string text(reinterpret_cast<const char*>(data), size);
+  ConstraintSet set;
+  try {
+    set = parse_constraints(text, "fuzz.json");
+  } catch (const Error&) {
+    return 0;
+  }
+  FUZZ_CHECK(!set.groups.empty());
+  // The JSON form reads back (a single box and sphere per group round-trip exactly).
+  try {
+    const ConstraintSet back = parse_constraints(constraints_to_json(set), "round trip");
+    FUZZ_CHECK(back.groups.size() == set.groups.size());
+  } catch (const Error&) {
+    FUZZ_CHECK(false && "constraints_to_json wrote JSON that parse_constraints refuses");
+  }
+
+  const Mesh& m = constraints_capsule();
+  ResolvedConstraints rc;
+  try {
+    rc = resolve_constraints(set, m.V, "fuzz.json");
+  } catch (const Error&) {
+    return 0;
+  }
+  check_resolved(set, rc, m);
+
+  const double scale = bounding_box_diagonal(m.V) + rc.targets.cwiseAbs().maxCoeff();
+  for (const Method method : {Method::Lse, Method::Arap}) {
+    DeformOptions o;
+    o.method = method;
+    SolveOptions so;
+    so.iterations = 2;
+    try {
+      const DeformResult r = deform(m, rc, o, so);
+      FUZZ_CHECK(r.U.allFinite());
+      FUZZ_CHECK(r.solve.handle_error <= 1e-9 * scale);
+    } catch (const Error&) {
+      // e.g. a component without a constraint, or targets so far that the solve overflows
+    }
+  }
+  return 0;
+}
+
+// --- the skeleton JSON (fuzz_skeleton): parse_skeleton, correlate_skeleton on a small
+// capsule, then skeleton-arap under the capsule bend.
+
+// z from -1 to 5, axis (0,0,0)-(0,0,4) (the seeds' skeleton).
+inline const Mesh& skeleton_capsule() {
+  static const Mesh m = make_capsule(1.0, 4.0, 12, 8);
+  return m;
+}
+
+inline const ResolvedConstraints& skeleton_capsule_bend() {
+  static const ResolvedConstraints rc = resolve_constraints(parse_constraints(R"({"groups":[
+      {"name":"base","select":{"box":{"min":[-2,-2,-2],"max":[2,2,0]}}},
+      {"name":"top","select":{"box":{"min":[-2,-2,4],"max":[2,2,6]}},"translate":[2,0,-1]}]})"),
+                                                            skeleton_capsule().V);
+  return rc;
+}
+
+inline double mean_edge_length(const Mesh& m) {
+  double sum = 0;
+  const std::vector<Edge> edges = unique_edges(m.F);
+  for (const Edge& e : edges) sum += (m.V.row(e[0]) - m.V.row(e[1])).norm();
+  return sum / static_cast<double>(edges.size());
+}
+
+inline void check_skeleton_edges(const SkeletonEdges& s, const Skeleton& skeleton, const Mesh& m,
+                          const SkeletonOptions& options) {
+  const Eigen::Index points = s.points.rows();
+  FUZZ_CHECK(points > 0 && s.points.allFinite());
+  FUZZ_CHECK(s.point_bone.size() == static_cast<std::size_t>(points));
+  FUZZ_CHECK(s.edge_begin.size() == static_cast<std::size_t>(points) + 1);
+  FUZZ_CHECK(s.edge_begin.front() == 0 && s.edge_begin.back() == static_cast<int>(s.edges.size()));
+  for (Eigen::Index p = 0; p < points; ++p) {
+    FUZZ_CHECK(s.edge_begin[p] <= s.edge_begin[p + 1]);
+    FUZZ_CHECK(s.point_bone[p] >= 0 && static_cast<std::size_t>(s.point_bone[p]) < skeleton.bones.size());
+  }
+  for (const SkeletonEdge& e : s.edges) {
+    FUZZ_CHECK(e.point >= 0 && e.point < points && e.vertex >= 0 && e.vertex < m.vertex_count());
+    FUZZ_CHECK(e.weight >= options.min_weight && e.weight <= options.max_weight);
+  }
+  FUZZ_CHECK(s.dropped_points == s.dropped_by_reason.total());
+  FUZZ_CHECK(s.bone_radius.size() == skeleton.bones.size());
+}
+
+inline int run_skeleton(const std::uint8_t* data, std::size_t size) {
+  const std::string text(reinterpret_cast<const char*>(data), size);
+  Skeleton skeleton;
+  try {
+    skeleton = parse_skeleton(text, "fuzz.skeleton.json");
+  } catch (const Error&) {
+    return 0;
+  }
+  FUZZ_CHECK(!skeleton.bones.empty() && skeleton.joints.allFinite());
+
+  // The correlation samples length / spacing points per bone (bounded by the library at
+  // 1e7); keep the executions fast by correlating only skeletons of a sensible size.
+  const Mesh& m = skeleton_capsule();
+  const SkeletonOptions options;
+  static const double spacing = mean_edge_length(m);
+  double points = 0;
+  for (const Edge& b : skeleton.bones)
+    points += std::max(1.0, std::round((skeleton.joints.row(b[0]) - skeleton.joints.row(b[1])).norm() / spacing));
+  if (!(points <= 2000)) return 0;
+
+  SkeletonEdges edges;
+  try {
+    edges = correlate_skeleton(m, skeleton, options);
+  } catch (const Error&) {
+    return 0;
+  }
+  check_skeleton_edges(edges, skeleton, m, options);
+
+  DeformOptions o;
+  o.method = Method::SkeletonArap;
+  SolveOptions so;
+  so.iterations = 2;
+  try {
+    Deformer deformer(m, o, &edges);
+    deformer.set_constraints(skeleton_capsule_bend().vertices);
+    Eigen::MatrixX3d U;
+    const SolveReport r = deformer.solve(skeleton_capsule_bend().targets, U, so);
+    FUZZ_CHECK(U.allFinite() && deformer.skeleton_positions().allFinite());
+    FUZZ_CHECK(r.handle_error <= 1e-9 * bounding_box_diagonal(m.V));
+  } catch (const Error&) {
+  }
+  return 0;
+}
+
+/// Runs one input through the harness of `target` (obj, off, ply, stl, constraints,
+/// skeleton), as the fuzz target of that name does. Returns false for an unknown target.
+inline bool run_target(std::string_view target, const std::uint8_t* data, std::size_t size) {
+  if (target == "obj") return run_mesh_reader(detail::read_obj, "fuzz.obj", data, size), true;
+  if (target == "off") return run_mesh_reader(detail::read_off, "fuzz.off", data, size), true;
+  if (target == "ply") return run_mesh_reader(detail::read_ply, "fuzz.ply", data, size), true;
+  if (target == "stl") return run_mesh_reader(detail::read_stl, "fuzz.stl", data, size), true;
+  if (target == "constraints") return run_constraints(data, size), true;
+  if (target == "skeleton") return run_skeleton(data, size), true;
+  return false;
 }
 
 }  // namespace skelarap::fuzz

@@ -11,6 +11,9 @@ packages=(
   libcli11-dev             # command-line parsing
   libgtest-dev             # tests
   libbenchmark-dev         # not required; kept for micro-benchmarks
+  libglfw3-dev libimgui-dev libstb-dev  # viewer (skelarap view / render): window, UI, PNG
+  libopengl-dev libegl1-mesa-dev libgl1-mesa-dri  # OpenGL 3.3 + EGL (offscreen on Mesa llvmpipe)
+  xvfb xauth               # viewer tests: a virtual display (xvfb-run)
 )
 SUDO=""
 if [ "$(id -u)" != 0 ]; then SUDO=sudo; fi

@@ -393,7 +393,8 @@ void Deformer::Impl::hold_volume(bool least_squares_form) {
   if (refresh) {
     // D = A⁻¹ ∇vol(x₀): the step of the KKT system with the volume gradient at the
     // unconstrained solution. Skeleton points have no volume gradient.
-    const Eigen::MatrixX3d G = signed_volume_gradient(X.topRows(n), F);
+    Eigen::MatrixX3d& G = direction_all;  // scratch, overwritten with D below
+    signed_volume_gradient(X, F, G.topRows(n));
     gradient_F.setZero();
     for (int k = 0; k < nf; ++k)
       if (free_nodes[k] < n) gradient_F.row(k) = G.row(free_nodes[k]);
@@ -515,6 +516,7 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& targets, Eigen::MatrixX3d& U
   };
 
   SolveReport report;
+  report.energy.reserve(static_cast<size_t>(std::max(0, so.iterations)) + 1);  // nothing grows inside the loop
   const bool is_lse = d.options.method == Method::Lse;
   if (so.warm_start && !is_lse) {
     d.X.topRows(d.n) = U;

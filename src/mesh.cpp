@@ -72,14 +72,19 @@ double signed_volume(const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F) {
 }
 
 Eigen::MatrixX3d signed_volume_gradient(const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F) {
-  Eigen::MatrixX3d G = Eigen::MatrixX3d::Zero(V.rows(), 3);
+  Eigen::MatrixX3d G(V.rows(), 3);
+  signed_volume_gradient(V, F, G);
+  return G;
+}
+
+void signed_volume_gradient(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eigen::MatrixX3i& F, Eigen::Ref<Eigen::MatrixX3d> G) {
+  G.setZero();
   for (Eigen::Index f = 0; f < F.rows(); ++f) {
     const Eigen::Vector3d a = V.row(F(f, 0)), b = V.row(F(f, 1)), c = V.row(F(f, 2));
     G.row(F(f, 0)) += b.cross(c) / 6.0;
     G.row(F(f, 1)) += c.cross(a) / 6.0;
     G.row(F(f, 2)) += a.cross(b) / 6.0;
   }
-  return G;
 }
 
 double bounding_box_diagonal(const Eigen::MatrixX3d& V) {

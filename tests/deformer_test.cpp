@@ -254,3 +254,31 @@ TEST(Deformer, CapsuleBendOfTheProtocolBends) {
     if (method == Method::Arap) EXPECT_LT(r.errors.edge_error, 0.15);
   }
 }
+
+TEST(Deformer, PropertiesHoldOnRealMeshes) {
+  // The paper's models with their experiment constraints (data/). (The rigid-motion
+  // property is checked on procedural meshes: with constraints only at the far ends
+  // of these models, the LSE start needs thousands of iterations to turn.)
+  for (const char* name : {"cactus", "horse"}) {
+    const auto mesh_path = test::shared_dir() / (std::string("meshes/") + (name == std::string("cactus") ? "cactus.off" : "horse_tri.off"));
+    if (!std::filesystem::exists(mesh_path)) GTEST_SKIP() << "missing " << mesh_path;
+    const Mesh m = read_mesh(mesh_path).mesh;
+    const auto c = resolve_constraints(
+        read_constraints(std::filesystem::path(SKELARAP_SOURCE_DIR) / "data" / (std::string(name) + ".constraints.json")), m.V);
+    const double diag = bounding_box_diagonal(m.V);
+    Eigen::MatrixX3d U;
+    {  // unmoved handles give the rest mesh
+      Deformer d(m, with_method(Method::Arap));
+      d.set_constraints(c.vertices);
+      d.solve(rows(m.V, c.vertices), U);
+      EXPECT_LT(test::max_distance(U, m.V), 1e-9 * diag) << name;
+    }
+    {  // LSE translates under a translation
+      Deformer d(m, with_method(Method::Lse));
+      d.set_constraints(c.vertices);
+      const Eigen::RowVector3d t(0.1, 0.2, -0.3);
+      d.solve(rows(m.V, c.vertices).rowwise() + t * diag, U);
+      EXPECT_LT(test::max_distance(U, m.V.rowwise() + t * diag), 1e-9 * diag) << name;
+    }
+  }
+}

@@ -54,6 +54,8 @@ void add_view_commands(CLI::App& app) {
   r->add_flag("--skeleton-edges", render->skeleton_edges, "draw the skeleton edges through a translucent mesh");
   r->add_flag("--flat", render->flat, "flat shading");
   r->add_flag("--wireframe", render->wireframe, "overlay the triangle edges");
+  r->add_option("--panels", render->panels,
+                "figure strip, one camera: comma-separated rest,lse,arap,skeleton-arap,skeleton-edges");
   r->callback([render] {
     run_reporting_errors([&] {
       const auto s = skelarap::viewer::run_render(*render);

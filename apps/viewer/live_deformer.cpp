@@ -81,6 +81,7 @@ void LiveDeformer::run() {
   std::unique_ptr<Deformer> deformer;
   Eigen::MatrixX3d U = rest_.V;
   bool have_solution = false;        // U is a solution worth warm-starting from
+  bool need_constraints = true;     // set_constraints has not succeeded for the current set
   std::uint64_t answered = 0;
   int iterations_since_request = 0;
   std::string error;
@@ -114,13 +115,18 @@ void LiveDeformer::run() {
     try {
       if (options_changed || !deformer) {
         deformer.reset();
+        need_constraints = true;
         const SkeletonEdges* skeleton = options.method == Method::SkeletonArap && skeleton_ ? &*skeleton_ : nullptr;
         if (options.method == Method::SkeletonArap && !skeleton)
           throw InvalidInput("skeleton-ARAP needs a skeleton: start the viewer with -s SKELETON.json");
         deformer = std::make_unique<Deformer>(rest_, options, skeleton);
       }
+      if (constraints_changed) need_constraints = true;
       if (vertices.empty()) throw InvalidInput("nothing is constrained yet: select anchors and a handle group");
-      if (constraints_changed) deformer->set_constraints(vertices);
+      if (need_constraints) {
+        deformer->set_constraints(vertices);  // throws e.g. when a component has no constrained vertex
+        need_constraints = false;
+      }
       factorization_ms = 1e3 * deformer->factorization_seconds();
       SolveOptions solve;
       solve.iterations = step;

@@ -8,10 +8,68 @@
 #include <skelarap/io.h>
 
 #include <filesystem>
+#include <sstream>
 
 namespace fs = std::filesystem;
 
 namespace skelarap::viewer {
+
+namespace {
+
+/// One picture: surface positions, overlay lines/points, and whether the mesh is a veil.
+struct Panel {
+  Eigen::MatrixX3d U;
+  Overlay overlay;
+  bool translucent = false;
+};
+
+std::vector<std::string> split_list(const std::string& s) {
+  std::vector<std::string> items;
+  std::stringstream in(s);
+  for (std::string item; std::getline(in, item, ',');)
+    if (!item.empty()) items.push_back(item);
+  return items;
+}
+
+/// The inputs, read once and shared by the panels.
+struct Inputs {
+  MeshFile file;
+  std::optional<ResolvedConstraints> constraints;
+  std::optional<Skeleton> skeleton;
+};
+
+Panel make_panel(const Inputs& in, const RenderRequest& r, Method method, bool deformed, bool skeleton_edges) {
+  const Mesh& mesh = in.file.mesh;
+  Panel panel;
+  panel.U = mesh.V;
+  panel.translucent = skeleton_edges;
+  if (skeleton_edges && !in.skeleton) throw InvalidInput("skeleton edges need a skeleton: -s SKELETON.json");
+  if (!deformed) {
+    if (skeleton_edges) {
+      const SkeletonEdges edges = correlate_skeleton(mesh, *in.skeleton);
+      panel.overlay.add_skeleton(edges, panel.U, edges.points);
+    }
+    return panel;
+  }
+  if (method == Method::SkeletonArap && !in.skeleton)
+    throw InvalidInput("the skeleton-arap method needs a skeleton: -s SKELETON.json");
+  if (skeleton_edges && method != Method::SkeletonArap)
+    throw InvalidInput("--skeleton-edges of a deformed mesh needs -m skeleton-arap (only it moves the skeleton points)");
+  DeformOptions options;
+  options.method = method;
+  options.coupling = parse_coupling(r.coupling);
+  options.skeleton_weight = r.skeleton_weight;
+  options.volume = parse_volume_constraint(r.volume);
+  SolveOptions solve;
+  solve.iterations = r.iterations;
+  const DeformResult result = deform(mesh, *in.constraints, options, solve,
+                                     method == Method::SkeletonArap ? &*in.skeleton : nullptr);
+  panel.U = result.U;
+  if (skeleton_edges) panel.overlay.add_skeleton(result.skeleton, panel.U, result.skeleton_positions);
+  return panel;
+}
+
+}  // namespace
 
 RenderSummary run_render(const RenderRequest& r) {
   int width = 0, height = 0;
@@ -24,65 +82,66 @@ RenderSummary run_render(const RenderRequest& r) {
   if (r.output.empty()) throw InvalidInput("no output image: -o OUT.png");
   const fs::path out_dir = fs::absolute(fs::path(r.output)).parent_path();
   if (!fs::is_directory(out_dir)) throw IoError("image " + r.output + ": the folder " + out_dir.string() + " does not exist");
+  const Method method = parse_method(r.method);
 
   // Everything the core computes comes first: a bad input fails before any GL work.
-  const MeshFile file = read_mesh(r.mesh);
-  const Mesh& mesh = file.mesh;
-  Eigen::MatrixX3d U = mesh.V;
-  Overlay overlay;
-  const Method method = parse_method(r.method);
-  if (method == Method::SkeletonArap && r.skeleton.empty() && !r.constraints.empty())
-    throw InvalidInput("the skeleton-arap method needs a skeleton: -s SKELETON.json");
-  if (r.skeleton_edges && r.skeleton.empty()) throw InvalidInput("--skeleton-edges needs a skeleton: -s SKELETON.json");
-  Skeleton skeleton;
-  if (!r.skeleton.empty()) skeleton = read_skeleton(r.skeleton);
-  if (!r.constraints.empty()) {
-    const ResolvedConstraints constraints = resolve_constraints(read_constraints(r.constraints), mesh.V, r.constraints);
-    DeformOptions options;
-    options.method = method;
-    options.coupling = parse_coupling(r.coupling);
-    options.skeleton_weight = r.skeleton_weight;
-    options.volume = parse_volume_constraint(r.volume);
-    SolveOptions solve;
-    solve.iterations = r.iterations;
-    const DeformResult result =
-        deform(mesh, constraints, options, solve, method == Method::SkeletonArap ? &skeleton : nullptr);
-    U = result.U;
-    if (r.skeleton_edges) {
-      if (method != Method::SkeletonArap)
-        throw InvalidInput("--skeleton-edges of a deformed mesh needs -m skeleton-arap (only it moves the skeleton points)");
-      overlay.add_skeleton(result.skeleton, U, result.skeleton_positions);
+  Inputs in;
+  in.file = read_mesh(r.mesh);
+  if (!r.skeleton.empty()) in.skeleton = read_skeleton(r.skeleton);
+  if (!r.constraints.empty())
+    in.constraints = resolve_constraints(read_constraints(r.constraints), in.file.mesh.V, r.constraints);
+  const bool deformed = in.constraints.has_value();
+
+  std::vector<Panel> panels;
+  if (r.panels.empty()) {
+    panels.push_back(make_panel(in, r, method, deformed, r.skeleton_edges));
+  } else {
+    for (const std::string& kind : split_list(r.panels)) {
+      if (kind == "rest") {
+        panels.push_back(make_panel(in, r, method, false, false));
+      } else if (kind == "skeleton-edges") {
+        panels.push_back(make_panel(in, r, Method::SkeletonArap, deformed, true));
+      } else {
+        if (!deformed) throw InvalidInput("panel '" + kind + "' needs constraints: -c CONSTRAINTS.json");
+        panels.push_back(make_panel(in, r, parse_method(kind), true, false));
+      }
     }
-  } else if (r.skeleton_edges) {
-    const SkeletonEdges edges = correlate_skeleton(mesh, skeleton);
-    overlay.add_skeleton(edges, U, edges.points);
+    if (panels.empty()) throw InvalidInput("--panels lists no panel");
   }
 
-  Eigen::Vector3f lo, hi, lo2, hi2;
-  bounds(r.frame == "rest" ? mesh.V : U, lo, hi);
-  if (r.frame == "union") {
-    bounds(mesh.V, lo2, hi2);
-    lo = lo.cwiseMin(lo2), hi = hi.cwiseMax(hi2);
+  // One camera for every panel, so that a strip compares like with like.
+  Eigen::Vector3f lo, hi, plo, phi;
+  bounds(in.file.mesh.V, lo, hi);
+  const bool include_rest = r.frame != "deformed" || !deformed;
+  bool first = !include_rest;
+  for (const Panel& p : panels) {
+    if (r.frame == "rest") break;
+    bounds(p.U, plo, phi);
+    lo = first ? plo : Eigen::Vector3f(lo.cwiseMin(plo)), hi = first ? phi : Eigen::Vector3f(hi.cwiseMax(phi));
+    first = false;
   }
   camera.frame(lo, hi, float(width) / float(height));
 
   OffscreenContext context;
   Framebuffer framebuffer(width, height);
   Renderer renderer;
-  renderer.set_triangles(mesh.F);
-  renderer.set_positions(U);
-  overlay.upload(renderer);
-  DrawStyle style;
-  style.flat = r.flat;
-  style.wireframe = r.wireframe;
-  if (r.skeleton_edges) style.mesh_alpha = 0.3f, style.point_size = 4;
-  framebuffer.bind();
-  renderer.draw(camera, width, height, style);
-  const Image image = framebuffer.read();
+  renderer.set_triangles(in.file.mesh.F);
+  std::vector<Image> images;
+  for (const Panel& p : panels) {
+    renderer.set_positions(p.U);
+    p.overlay.upload(renderer);
+    DrawStyle style;
+    style.flat = r.flat;
+    style.wireframe = r.wireframe;
+    if (p.translucent) style.mesh_alpha = 0.3f, style.point_size = 4;
+    framebuffer.bind();
+    renderer.draw(camera, width, height, style);
+    images.push_back(framebuffer.read());
+  }
+  const std::uint8_t background[3] = {255, 255, 255};
+  const Image image = images.size() == 1 ? images.front() : hstack(images, background);
   write_png(r.output, image);
-
-  const std::uint8_t bg[3] = {255, 255, 255};
-  return {width, height, image.covered_fraction(bg), context.description()};
+  return {image.width, image.height, image.covered_fraction(background), context.description()};
 }
 
 }  // namespace skelarap::viewer

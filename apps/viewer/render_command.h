@@ -20,6 +20,9 @@ struct RenderRequest {
   std::string frame = "deformed";   ///< box to frame: rest, deformed, or their union
   bool skeleton_edges = false;    ///< draw skeleton edges (the mesh becomes translucent)
   bool flat = false, wireframe = false;
+  /// Figure strip: comma-separated panels side by side, one camera for all (rest, lse,
+  /// arap, skeleton-arap, skeleton-edges). Empty: one panel from method/skeleton_edges.
+  std::string panels;
 };
 
 struct RenderSummary {
@@ -29,7 +32,7 @@ struct RenderSummary {
 };
 
 /// Loads, deforms (when constraints are given), renders and writes the PNG
-/// atomically. Throws skelarap::Error (GlUnavailable when no GL context exists).
+/// atomically (a strip of size.width x panels wide with `panels`). Throws skelarap::Error (GlUnavailable when no GL context exists).
 RenderSummary run_render(const RenderRequest& request);
 
 }  // namespace skelarap::viewer

@@ -85,7 +85,7 @@ void ScriptRunner::step(ScriptControl& control) {
     }
     if (waiting_converged_) return;  // checked from the next frame on
     ++next_;
-    if (frames_to_wait_ > 0 || c.name == "screenshot") return;  // a screenshot is taken at the end of this frame
+    if (frames_to_wait_ > 0 || c.name.rfind("screenshot", 0) == 0) return;  // a screenshot is taken at the end of this frame
   }
 }
 
@@ -129,9 +129,9 @@ void ScriptRunner::execute(const ScriptCommand& c, ScriptControl& control) {
     const float seconds = a.empty() ? 120.0f : to_float(a[0]);
     waiting_converged_ = true;
     wait_deadline_ = std::chrono::steady_clock::now() + std::chrono::milliseconds(long(seconds * 1000));
-  } else if (c.name == "screenshot") {
+  } else if (c.name == "screenshot" || c.name == "screenshot-window") {
     expect_args(c, 1);
-    control.screenshot(a[0]);
+    control.screenshot(a[0], c.name == "screenshot-window");
   } else if (c.name == "save-constraints") {
     expect_args(c, 1);
     control.save_constraints(a[0]);

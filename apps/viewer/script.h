@@ -18,6 +18,7 @@
 ///   view front|side|top|...        frame
 ///   wait-frames N                  wait-converged [SECONDS]   (default 120 s, then an error)
 ///   screenshot PATH                the 3D view without the panel, PNG
+///   screenshot-window PATH         the whole window, panel included
 ///   save-constraints PATH          load-constraints PATH      save-mesh PATH
 ///   quit
 /// The anchor set made at start-up is the group "anchors".
@@ -50,7 +51,8 @@ class ScriptControl {
   virtual void set_setting(const std::string& key, const std::string& value) = 0;
   virtual void set_view(const std::string& name) = 0;
   virtual void frame_all() = 0;
-  virtual void screenshot(const std::filesystem::path& path) = 0;
+  /// PNG of the 3D view, or of the whole window with the panel (with_panel).
+  virtual void screenshot(const std::filesystem::path& path, bool with_panel = false) = 0;
   virtual void save_constraints(const std::filesystem::path& path) = 0;
   virtual void load_constraints(const std::filesystem::path& path) = 0;
   virtual void save_mesh(const std::filesystem::path& path) = 0;

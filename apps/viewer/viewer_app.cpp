@@ -80,7 +80,9 @@ class Viewer final : public ScriptControl {
   void set_setting(const std::string& key, const std::string& value) override;
   void set_view(const std::string& name) override;
   void frame_all() override;
-  void screenshot(const fs::path& path) override { pending_screenshot_ = path; }
+  void screenshot(const fs::path& path, bool with_panel) override {
+    (with_panel ? pending_window_screenshot_ : pending_screenshot_) = path;
+  }
   void save_constraints(const fs::path& path) override;
   void load_constraints(const fs::path& path) override;
   void save_mesh(const fs::path& path) override;
@@ -89,6 +91,7 @@ class Viewer final : public ScriptControl {
 
  private:
   int group_index(const std::string& name) const;
+  std::string unused_name(const std::string& base) const;  // base, or "base 2", "base 3", ...
   /// Adds (or removes) vertices to group g; a vertex belongs to one group at most.
   void assign(int g, const std::vector<int>& vertices, bool add);
   std::vector<int> vertices_in_window(float x0, float y0, float x1, float y1, bool circle) const;
@@ -101,6 +104,7 @@ class Viewer final : public ScriptControl {
   void update_overlay();
   void handle_mouse();
   void draw_panel();
+  void take_screenshot(std::optional<fs::path>& pending);
   template <class F>
   void guarded(F&& action);
   void report(const std::string& text, bool error) {
@@ -138,7 +142,7 @@ class Viewer final : public ScriptControl {
   std::string new_group_name_ = "handle";
   std::string message_;
   bool message_is_error_ = false;
-  std::optional<fs::path> pending_screenshot_;
+  std::optional<fs::path> pending_screenshot_, pending_window_screenshot_;  // taken after drawing
   bool quit_ = false;
 };
 
@@ -231,6 +235,15 @@ void Viewer::guarded(F&& action) {
 }
 
 // --- groups and constraints -----------------------------------------------------
+
+std::string Viewer::unused_name(const std::string& base) const {
+  auto taken = [&](const std::string& n) {
+    return std::any_of(groups_.begin(), groups_.end(), [&](const Group& g) { return g.name == n; });
+  };
+  if (!taken(base)) return base;
+  for (int k = 2;; ++k)
+    if (!taken(base + " " + std::to_string(k))) return base + " " + std::to_string(k);
+}
 
 int Viewer::group_index(const std::string& name) const {
   for (size_t g = 0; g < groups_.size(); ++g)
@@ -617,9 +630,9 @@ void Viewer::draw_panel() {
       ImGui::PopID();
     }
     ImGui::InputText("name", &new_group_name_);
-    if (ImGui::Button("new handle")) guarded([&] { new_group(new_group_name_, false); });
+    if (ImGui::Button("new handle")) guarded([&] { new_group(unused_name(new_group_name_), false); });
     ImGui::SameLine();
-    if (ImGui::Button("new anchor")) guarded([&] { new_group(new_group_name_, true); });
+    if (ImGui::Button("new anchor")) guarded([&] { new_group(unused_name(new_group_name_), true); });
     if (current_ >= 0 && current_ < int(groups_.size())) {
       if (ImGui::Button("clear")) guarded([&] { assign(current_, groups_[current_].vertices, false); });
       ImGui::SameLine();
@@ -669,7 +682,7 @@ void Viewer::draw_panel() {
     if (ImGui::Button("load")) guarded([&] { load_constraints(constraints_path_); });
     ImGui::InputText("##screenshot", &screenshot_out_);
     ImGui::SameLine();
-    if (ImGui::Button("screenshot")) screenshot(screenshot_out_);
+    if (ImGui::Button("screenshot")) screenshot(screenshot_out_, false);
   }
   ImGui::End();
 
@@ -678,6 +691,18 @@ void Viewer::draw_panel() {
   const ImVec2 mouse = ImGui::GetIO().MousePos;
   if (tool_ == Tool::Brush && !ImGui::GetIO().WantCaptureMouse) draw->AddCircle(mouse, brush_radius_, IM_COL32(255, 220, 60, 200), 48, 1.5f);
   if (box_dragging_) draw->AddRect(box_start_, mouse, IM_COL32(255, 220, 60, 220), 0, 0, 1.5f);
+}
+
+void Viewer::take_screenshot(std::optional<fs::path>& pending) {
+  if (!pending) return;
+  const fs::path path = *pending;
+  pending.reset();
+  glReadBuffer(GL_BACK);
+  guarded([&] {
+    write_png(path, read_pixels(fb_w_, fb_h_));
+    report("saved a screenshot to " + path.string(), false);
+  });
+  if (script_ && message_is_error_) throw IoError(message_);  // a script must not go on silently
 }
 
 void Viewer::run() {
@@ -707,18 +732,10 @@ void Viewer::run() {
     style_.mesh_alpha = translucent_ ? 0.35f : 1.0f;
     glBindFramebuffer(GL_FRAMEBUFFER, 0);
     renderer_->draw(camera_, fb_w_, fb_h_, style_);
-    if (pending_screenshot_) {
-      const fs::path path = *pending_screenshot_;
-      pending_screenshot_.reset();
-      glReadBuffer(GL_BACK);
-      guarded([&] {
-        write_png(path, read_pixels(fb_w_, fb_h_));
-        report("saved a screenshot to " + path.string(), false);
-      });
-      if (script_ && message_is_error_) throw IoError(message_);
-    }
+    take_screenshot(pending_screenshot_);
     ImGui::Render();
     ImGui_ImplOpenGL3_RenderDrawData(ImGui::GetDrawData());
+    take_screenshot(pending_window_screenshot_);
     glfwSwapBuffers(window_);
   }
 }

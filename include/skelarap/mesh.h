@@ -42,6 +42,8 @@ double signed_volume(const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F);
 
 /// Gradient of signed_volume with respect to every vertex position (#V x 3).
 Eigen::MatrixX3d signed_volume_gradient(const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F);
+/// The same into `G`, which must already be #V x 3 (no allocation).
+void signed_volume_gradient(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eigen::MatrixX3i& F, Eigen::Ref<Eigen::MatrixX3d> G);
 
 /// Diagonal of the axis-aligned bounding box (0 for an empty mesh).
 double bounding_box_diagonal(const Eigen::MatrixX3d& V);

@@ -18,7 +18,7 @@ std::string read_text_file(const std::filesystem::path& path) {
 nlohmann::json parse_json(const std::string& text, const std::string& what) {
   try {
     return nlohmann::json::parse(text);
-  } catch (const nlohmann::json::parse_error& e) {
+  } catch (const nlohmann::json::exception& e) {  // syntax errors, and numbers out of range (1e999)
     throw InvalidInput(what + ": not valid JSON: " + e.what());
   }
 }

@@ -15,13 +15,20 @@
 //
 // The characteristic polynomial is p(λ) = det(λI − N) = λ⁴ + c₂λ² + c₁λ + c₀ with
 //   c₂ = −2‖S‖²_F,  c₁ = −8 det S,  c₀ = det N = 2‖SᵀS‖²_F − ‖S‖⁴_F
-// (c₀ from the eigenvalues above). Since Σλᵢ = 0 and Σλᵢ² = 4‖S‖²_F, λ₁ ≤ √3 ‖S‖_F.
-// From that bound, Halley's iteration (cubically convergent Newton on p/√p') decreases
-// monotonically to λ₁ and never overshoots it: with dᵢ = λ − λᵢ > 0 and uᵢ = 1/dᵢ,
-// A = Σuᵢ = p'/p and B = Σuᵢ² = A² − p''/p, its step is 2A/(A² + B) ≤ d₁ because
-// A² + B − 2A u₁ = (A − u₁)² + Σᵢ>₁ uᵢ² ≥ 0. (Newton's method, also monotone from
-// above, takes 6-7 steps on typical one-rings where Halley's takes 4, for about the same
-// cost per step: one division.)
+// (c₀ from the eigenvalues above).
+//
+// A start above λ₁: Σλᵢ = 0 and Σλᵢ² = 4‖S‖²_F give λ₁ ≤ √3 ‖S‖_F. Sharper, with
+// σ₃' = sσ₃, λ₁ = σ₁+σ₂+σ₃' satisfies λ₁² = ‖S‖²_F + 2t, t = σ₁σ₂ + (σ₁+σ₂)σ₃', and
+// t² = e₂ + 2 det(S) λ₁ with e₂ = Σᵢ<ⱼ σᵢ²σⱼ² = (‖S‖⁴_F − ‖SᵀS‖²_F)/2, so
+//   λ₁ ≤ √(‖S‖²_F + 2 √(e₂ + 2 max(det S, 0) √3 ‖S‖_F)),
+// exact when det S = 0 (a flat one-ring) and close for nearly flat ones.
+//
+// From there, Halley's iteration (cubically convergent: Newton's method on p/√p')
+// decreases monotonically to λ₁ and never overshoots it: with dᵢ = λ − λᵢ > 0 and
+// uᵢ = 1/dᵢ, A = Σuᵢ = p'/p and B = Σuᵢ² = A² − p''/p, its step is 2A/(A² + B) ≤ d₁
+// because A² + B − 2A u₁ = (A − u₁)² + Σᵢ>₁ uᵢ² ≥ 0. (It takes 1-3 steps on typical
+// one-rings; Newton's method, also monotone from above, about twice as many for the
+// same cost per step: one division.)
 //
 // The eigenvector: adj(N − λI) = Σₖ Πⱼ≠ₖ(λⱼ − λ) vₖvₖᵀ, which for λ ≈ λ₁ is, up to a
 // factor, v₁v₁ᵀ plus terms of relative size |λ − λ₁| / gap. Its column of largest
@@ -33,6 +40,7 @@
 #include <Eigen/LU>  // determinant
 #include <Eigen/SVD>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -64,14 +72,17 @@ Eigen::Matrix3d horn(const Eigen::Matrix3d& S_in, RotationStats* stats) {
   const Eigen::Matrix3d S0 = S_in * (1 / m);
   const Eigen::Matrix3d S = S0 * (1 / S0.norm());
 
-  // Characteristic polynomial of N (see the top of the file).
-  const double f2 = S.squaredNorm();
-  const double c2 = -2 * f2;
-  const double c1 = -8 * S.determinant();
-  const double c0 = 2 * (S.transpose() * S).squaredNorm() - f2 * f2;
+  // Characteristic polynomial of N and the upper bound of λ₁ (see the top of the file).
+  const double f2 = S.squaredNorm();                   // Σσᵢ², 1 up to rounding
+  const double g4 = (S.transpose() * S).squaredNorm();  // Σσᵢ⁴
+  const double det = S.determinant();
+  const double c2 = -2 * f2, c1 = -8 * det, c0 = 2 * g4 - f2 * f2;
+  const double e2 = 0.5 * (f2 * f2 - g4);
+  const double sqrt3 = 1.7320508075688772;  // λ₁ ≤ √3 ‖S‖_F = √3
+  double lambda = std::sqrt(f2 + 2 * std::sqrt(std::max(0.0, e2 + 2 * sqrt3 * std::max(det, 0.0))));
 
-  // Halley's iteration from the upper bound √3 ‖S‖_F, monotonically down to λ₁.
-  double lambda = std::sqrt(3 * f2);
+  // Halley's iteration, monotonically down to λ₁ (a start a rounding error below λ₁
+  // stops at once: p < 0 there).
   int iterations = 0;
   bool converged = false;
   while (iterations < kMaxIterations) {
@@ -114,7 +125,7 @@ Eigen::Matrix3d horn(const Eigen::Matrix3d& S_in, RotationStats* stats) {
   // rows 2-3 (k*).
   const double s0 = a00 * a11 - a01 * a01, s1 = a00 * a12 - a01 * a02, s2 = a00 * a13 - a01 * a03;
   const double s3 = a01 * a12 - a11 * a02, s4 = a01 * a13 - a11 * a03, s5 = a02 * a13 - a12 * a03;
-  const double k0 = a02 * a13 - a03 * a12, k1 = a02 * a23 - a03 * a22, k2 = a02 * a33 - a03 * a23;
+  const double k1 = a02 * a23 - a03 * a22, k2 = a02 * a33 - a03 * a23;
   const double k3 = a12 * a23 - a13 * a22, k4 = a12 * a33 - a13 * a23, k5 = a22 * a33 - a23 * a23;
   Eigen::Matrix4d adj;
   adj(0, 0) = a11 * k5 - a12 * k4 + a13 * k3;

@@ -1,0 +1,69 @@
+// Checks the promise of Deformer::solve: after its first call, an iteration allocates
+// nothing. Counts calls of the global operator new while a flag is set.
+#include "test_util.h"
+
+#include <skelarap/deform.h>
+
+#include <atomic>
+#include <cstdlib>
+#include <new>
+
+namespace {
+std::atomic<bool> counting{false};
+std::atomic<long> allocations{0};
+}  // namespace
+
+void* operator new(std::size_t size) {
+  if (counting.load(std::memory_order_relaxed)) allocations.fetch_add(1, std::memory_order_relaxed);
+  if (void* p = std::malloc(size ? size : 1)) return p;
+  throw std::bad_alloc();
+}
+void* operator new[](std::size_t size) { return operator new(size); }
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete[](void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
+
+using namespace skelarap;
+
+namespace {
+// Allocations of a warm-started solve of `iterations`, after a first solve.
+long allocations_of_warm_solve(const DeformOptions& o, int iterations, const SkeletonEdges* skeleton = nullptr) {
+  const Mesh m = make_capsule(1, 8, 16, 24);
+  const auto c = test::capsule_bend(m);
+  Deformer d(m, o, skeleton);
+  d.set_constraints(c.vertices);
+  Eigen::MatrixX3d U;
+  SolveOptions so;
+  so.iterations = 2;
+  so.final_energy = false;
+  d.solve(c.targets, U, so);
+  so.warm_start = true;
+  so.iterations = iterations;
+  allocations = 0;
+  counting = true;
+  d.solve(c.targets, U, so);
+  counting = false;
+  return allocations;
+}
+}  // namespace
+
+TEST(Allocation, IterationsAllocateNothing) {
+  // solve() itself may allocate a fixed amount (the report's energy list, reserved
+  // up front); the iterations must not: 1 and 20 iterations allocate the same.
+  for (GlobalStep step : {GlobalStep::Classical, GlobalStep::LeastSquares}) {
+    DeformOptions o;
+    o.global_step = step;
+    EXPECT_EQ(allocations_of_warm_solve(o, 1), allocations_of_warm_solve(o, 1));
+    const long one = allocations_of_warm_solve(o, 1), twenty = allocations_of_warm_solve(o, 20);
+    EXPECT_EQ(twenty, one) << to_string(step);
+  }
+  DeformOptions v;
+  v.volume = VolumeConstraint::Global;
+  EXPECT_EQ(allocations_of_warm_solve(v, 20), allocations_of_warm_solve(v, 1));
+  const Mesh m = make_capsule(1, 8, 16, 24);
+  const SkeletonEdges s = correlate_skeleton(m, capsule_skeleton(8));
+  DeformOptions k;
+  k.method = Method::SkeletonArap;
+  EXPECT_EQ(allocations_of_warm_solve(k, 20, &s), allocations_of_warm_solve(k, 1, &s));
+}
