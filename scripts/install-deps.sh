@@ -7,6 +7,7 @@ packages=(
   libsuitesparse-dev       # CHOLMOD sparse Cholesky
   libmetis-dev             # fill-reducing ordering for CHOLMOD
   libembree-dev            # ray casting for the skeleton correlation
+  libtbb-dev               # parallel loops of the local step
   nlohmann-json3-dev       # constraints, skeletons, reports
   libcli11-dev             # command-line parsing
   libgtest-dev             # tests

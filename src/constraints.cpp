@@ -18,8 +18,10 @@ using detail::JsonReader;
 Eigen::Vector3d Motion::apply(const Eigen::Vector3d& x) const {
   Eigen::Vector3d y = x;
   if (rotate) {
-    const double radians = rotate->degrees * M_PI / 180.0;
-    const Eigen::AngleAxisd R(radians, rotate->axis.normalized());
+    // fmod: whole turns do nothing, and a huge angle cannot overflow to inf; the stable
+    // normalization keeps a huge axis (1e200: its squared norm overflows) a unit axis.
+    const double radians = std::fmod(rotate->degrees, 360.0) * M_PI / 180.0;
+    const Eigen::AngleAxisd R(radians, rotate->axis.stableNormalized());
     y = R * (x - rotate->center) + rotate->center;
   }
   return y + translate;
@@ -164,6 +166,12 @@ ResolvedConstraints resolve_constraints(const ConstraintSet& constraints, const 
     for (int v : selected) {
       const Eigen::Vector3d rest = V.row(v);
       const Eigen::Vector3d target = group.motion ? group.motion->apply(rest) : rest;
+      if (!target.allFinite()) {
+        std::ostringstream s;
+        s << what << ": group \"" << group.name << "\" moves vertex " << v << " to a non-finite position ("
+          << target.x() << ", " << target.y() << ", " << target.z() << "): the motion is too large";
+        throw InvalidInput(s.str());
+      }
       auto [it, inserted] = claimed.try_emplace(v, static_cast<int>(g), target);
       if (!inserted && (it->second.second - target).norm() > tolerance) {
         std::ostringstream s;

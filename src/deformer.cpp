@@ -1,6 +1,7 @@
 #include <skelarap/deformer.h>
 #include <skelarap/errors.h>
 
+#include "detail/parallel.h"
 #include "detail/rotation.h"
 #include "detail/sparse_cholesky.h"
 
@@ -15,6 +16,7 @@ namespace skelarap {
 
 namespace {
 using Clock = std::chrono::steady_clock;
+
 double seconds_since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
 template <class T>
@@ -294,8 +296,7 @@ void Deformer::Impl::factor() {
 void Deformer::Impl::local_step(double* energy_out) {
   // Rotation per node from its edge covariance, and the energy of the current X with
   // those rotations (= min over rotations of E(X)).
-#pragma omp parallel for schedule(static)
-  for (int i = 0; i < N; ++i) {
+  detail::parallel_for_each(N, [&](int i) {
     Eigen::Matrix3d Si = Eigen::Matrix3d::Zero();
     const Eigen::Vector3d xi = X.row(i);
     for (int k = offset[i]; k < offset[i + 1]; ++k) {
@@ -311,7 +312,7 @@ void Deformer::Impl::local_step(double* energy_out) {
       }
       node_energy[i] = e;
     }
-  }
+  });
   if (energy_out) {
     double sum = 0;
     for (double e : node_energy) sum += e;
@@ -320,13 +321,12 @@ void Deformer::Impl::local_step(double* energy_out) {
 }
 
 void Deformer::Impl::assemble_rhs() {
-#pragma omp parallel for schedule(static)
-  for (int i = 0; i < N; ++i) {
+  detail::parallel_for_each(N, [&](int i) {
     Eigen::Vector3d bi = Eigen::Vector3d::Zero();
     for (int k = offset[i]; k < offset[i + 1]; ++k)
       bi.noalias() += (0.5 * weight[k]) * ((R[i] + R[neighbour[k]]) * rest_edge.col(k));
     b.row(i) = bi.transpose();
-  }
+  });
 }
 
 void Deformer::Impl::global_step(bool least_squares_form) {
@@ -354,7 +354,6 @@ namespace {
 // product (a + μα)·((b + μβ) × (c + μγ)) expanded.
 std::array<double, 4> volume_cubic(const Eigen::MatrixX3d& X, const Eigen::MatrixX3d& D, const Eigen::MatrixX3i& F) {
   double c0 = 0, c1 = 0, c2 = 0, c3 = 0;
-#pragma omp parallel for reduction(+ : c0, c1, c2, c3) schedule(static)
   for (Eigen::Index f = 0; f < F.rows(); ++f) {
     const Eigen::Vector3d a = X.row(F(f, 0)), b = X.row(F(f, 1)), c = X.row(F(f, 2));
     const Eigen::Vector3d al = D.row(F(f, 0)), be = D.row(F(f, 1)), ga = D.row(F(f, 2));

@@ -93,26 +93,37 @@ double bounding_box_diagonal(const Eigen::MatrixX3d& V) {
 }
 
 void require_closed(const Mesh& mesh, const std::string& purpose) {
-  std::vector<Edge> half;
+  // Undirected key of each directed edge, and whether it runs from the smaller index.
+  std::vector<std::pair<Edge, bool>> half;
   half.reserve(static_cast<size_t>(mesh.F.rows()) * 3);
   for (Eigen::Index f = 0; f < mesh.F.rows(); ++f)
     for (int k = 0; k < 3; ++k) {
       const int a = mesh.F(f, k), b = mesh.F(f, (k + 1) % 3);
-      half.push_back({std::min(a, b), std::max(a, b)});
+      half.push_back({{std::min(a, b), std::max(a, b)}, a < b});
     }
   std::sort(half.begin(), half.end());
-  int boundary = 0, non_manifold = 0;
-  Edge example{-1, -1};
+  int boundary = 0, non_manifold = 0, same_direction = 0;
+  Edge example{-1, -1}, same_example{-1, -1};
   for (size_t i = 0; i < half.size();) {
     size_t j = i;
-    while (j < half.size() && half[j] == half[i]) ++j;
+    while (j < half.size() && half[j].first == half[i].first) ++j;
     if (j - i != 2) {
       (j - i == 1 ? boundary : non_manifold)++;
-      if (example[0] < 0) example = half[i];
+      if (example[0] < 0) example = half[i].first;
+    } else if (half[i].second == half[i + 1].second) {  // both faces traverse it the same way
+      ++same_direction;
+      if (same_example[0] < 0) same_example = half[i].first;
     }
     i = j;
   }
-  if (boundary == 0 && non_manifold == 0) return;
+  if (boundary == 0 && non_manifold == 0) {
+    if (same_direction == 0) return;
+    std::ostringstream s;
+    s << purpose << " needs a consistently oriented closed mesh, but " << same_direction
+      << " edges are traversed in the same direction by both their faces (e.g. edge (" << same_example[0] << ", "
+      << same_example[1] << ")): the enclosed volume is not defined; reorient the faces";
+    throw MeshError(s.str());
+  }
   std::ostringstream s;
   s << purpose << " needs a closed mesh, but this one has " << boundary << " boundary edges and " << non_manifold
     << " non-manifold edges (e.g. edge (" << example[0] << ", " << example[1] << ")): an open surface encloses no volume";

@@ -27,6 +27,8 @@ namespace {
 void check_output_folder(const std::string& path, const char* what) {
   if (path.empty()) return;
   const fs::path parent = fs::absolute(fs::path(path)).parent_path();
+  if (fs::exists(parent) && !fs::is_directory(parent))
+    throw IoError(std::string(what) + " " + path + ": " + parent.string() + " is not a folder");
   if (!fs::is_directory(parent))
     throw IoError(std::string(what) + " " + path + ": the folder " + parent.string() + " does not exist");
   if (access(parent.c_str(), W_OK) != 0)
@@ -226,37 +228,52 @@ int run_skeleton_edges(const std::string& mesh_path, const std::string& skeleton
   return 0;
 }
 
-// The built-in demo: a procedural capsule bent like the benchmark protocol's capsule,
-// with every method; writes the meshes, the skeleton edges and one report.
+// The built-in demo: two procedural shapes, each with its own skeleton, bent with
+// every method; writes the meshes, the skeleton edges and one report per shape.
+struct DemoScene {
+  std::string name;
+  Mesh mesh;
+  Skeleton skeleton;
+  std::string constraints;
+};
+
 int run_demo(const std::string& out_dir) {
-  fs::create_directories(out_dir);
-  const Mesh mesh = make_capsule(1.0, 8.0, 32, 64);
-  const Skeleton skeleton = capsule_skeleton(8.0);
-  const ConstraintSet constraints = parse_constraints(R"({ "groups": [
-      { "name": "base", "select": { "box": { "min": [-2, -2, -2], "max": [2, 2, 0] } } },
-      { "name": "top",  "select": { "box": { "min": [-2, -2, 8], "max": [2, 2, 10] } }, "translate": [5, 0, -3] } ] })",
-                                                      "built-in demo constraints");
-  const ResolvedConstraints resolved = resolve_constraints(constraints, mesh.V);
-  write_mesh(fs::path(out_dir) / "rest.obj", mesh);
-  write_text_file_atomically(fs::path(out_dir) / "constraints.json", constraints_to_json(constraints));
-  json reports = json::array();
-  std::printf("%-14s %10s %12s %12s %10s %12s\n", "method", "iterations", "volume_err", "edge_err", "handle_err", "ms/iter");
-  for (Method m : {Method::Lse, Method::Arap, Method::SkeletonArap}) {
-    DeformOptions o;
-    o.method = m;
-    SolveOptions so;
-    so.iterations = 100;
-    const DeformResult r = deform(mesh, resolved, o, so, &skeleton);
-    const std::string name = to_string(m);
-    write_mesh(fs::path(out_dir) / (name + ".obj"), mesh.V.rows() ? Mesh{r.U, mesh.F} : mesh);
-    if (m == Method::SkeletonArap)
-      write_skeleton_edges(fs::path(out_dir) / "skeleton-edges.obj", r.U, r.skeleton, r.skeleton_positions);
-    reports.push_back(report_json(mesh, o, r));
-    std::printf("%-14s %10d %12.4f %12.4f %10.2g %12.3f\n", name.c_str(), r.solve.iterations, r.errors.volume_error,
-                r.errors.edge_error, r.errors.handle_error, 1e3 * r.solve.seconds_per_iteration);
+  // The capsule bend of the benchmark protocol, and a branched cactus whose trunk top
+  // is bent the same way (the arms are free).
+  const std::vector<DemoScene> scenes = {
+      {"capsule", make_capsule(1.0, 8.0, 32, 64), capsule_skeleton(8.0), R"({ "groups": [
+        { "name": "base", "select": { "box": { "min": [-2, -2, -2], "max": [2, 2, 0] } } },
+        { "name": "top",  "select": { "box": { "min": [-2, -2, 8], "max": [2, 2, 10] } }, "translate": [5, 0, -3] } ] })"},
+      {"cactus", make_cactus(), cactus_skeleton(), R"({ "groups": [
+        { "name": "base", "select": { "box": { "min": [-2, -2, -2], "max": [2, 2, 0] } } },
+        { "name": "top",  "select": { "box": { "min": [-1.2, -1.2, 8], "max": [1.2, 1.2, 10] } }, "translate": [5, 0, -3] } ] })"}};
+  for (const DemoScene& scene : scenes) {
+    const fs::path dir = fs::path(out_dir) / scene.name;
+    fs::create_directories(dir);
+    const ConstraintSet constraints = parse_constraints(scene.constraints, "built-in " + scene.name + " constraints");
+    const ResolvedConstraints resolved = resolve_constraints(constraints, scene.mesh.V);
+    write_mesh(dir / "rest.obj", scene.mesh);
+    write_text_file_atomically(dir / "constraints.json", constraints_to_json(constraints));
+    json reports = json::array();
+    std::printf("%s (%d vertices), 100 iterations:\n", scene.name.c_str(), scene.mesh.vertex_count());
+    std::printf("  %-14s %12s %12s %10s %12s\n", "method", "volume_err", "edge_err", "handle_err", "ms/iter");
+    for (Method m : {Method::Lse, Method::Arap, Method::SkeletonArap}) {
+      DeformOptions o;
+      o.method = m;
+      SolveOptions so;
+      so.iterations = 100;
+      const DeformResult r = deform(scene.mesh, resolved, o, so, &scene.skeleton);
+      const std::string name = to_string(m);
+      write_mesh(dir / (name + ".obj"), Mesh{r.U, scene.mesh.F});
+      if (m == Method::SkeletonArap) write_skeleton_edges(dir / "skeleton-edges.obj", r.U, r.skeleton, r.skeleton_positions);
+      reports.push_back(report_json(scene.mesh, o, r));
+      std::printf("  %-14s %12.4f %12.4f %10.2g %12.3f\n", name.c_str(), r.errors.volume_error, r.errors.edge_error,
+                  r.errors.handle_error, 1e3 * r.solve.seconds_per_iteration);
+    }
+    write_text_file_atomically(dir / "report.json", json{{"shape", scene.name}, {"runs", reports}}.dump(2) + "\n");
   }
-  write_text_file_atomically(fs::path(out_dir) / "report.json", json{{"shape", "capsule"}, {"runs", reports}}.dump(2) + "\n");
-  std::printf("wrote %s/{rest,lse,arap,skeleton-arap,skeleton-edges}.obj, constraints.json and report.json\n", out_dir.c_str());
+  std::printf("wrote %s/{capsule,cactus}/: rest, lse, arap, skeleton-arap and skeleton-edges .obj, constraints.json, report.json\n",
+              out_dir.c_str());
   return 0;
 }
 
@@ -290,7 +307,7 @@ int main(int argc, char** argv) {
   skel_cmd->add_option("--spacing", args.spacing, "skeleton point spacing (0: mean edge length)");
   skel_cmd->add_option("--rays", args.rays, "rays per skeleton point");
 
-  CLI::App* demo_cmd = app.add_subcommand("demo", "bend a built-in capsule with every method and write the results");
+  CLI::App* demo_cmd = app.add_subcommand("demo", "bend a built-in capsule and a branched cactus with every method and write the results");
   demo_cmd->add_option("out_dir", demo_dir, "output folder")->capture_default_str();
 
 #ifdef SKELARAP_HAVE_VIEWER

@@ -68,9 +68,10 @@ struct MeshDiagnostics {
 };
 MeshDiagnostics diagnose_mesh(const Mesh& mesh);
 
-/// Throws MeshError unless every edge has exactly two incident triangles (a closed
-/// surface that encloses a volume). The message names `purpose`, the number of
-/// boundary and non-manifold edges and one of them.
+/// Throws MeshError unless every edge has exactly two incident triangles that traverse
+/// it in opposite directions (a closed, consistently oriented surface that encloses a
+/// volume). The message names `purpose`, the number of boundary and non-manifold (or
+/// inconsistently oriented) edges and one of them.
 void require_closed(const Mesh& mesh, const std::string& purpose);
 
 /// Checks that every coordinate is finite, every index in range, every face has

@@ -1,0 +1,25 @@
+#pragma once
+// Parallel loops over nodes, on oneTBB. TBB rather than OpenMP here: OpenMP's
+// spin-waiting barrier made an ARAP iteration 10x slower whenever the machine was busy
+// (a descheduled thread stalls every region), while TBB's work stealing lets the
+// running threads take over the rest of the range.
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+namespace skelarap::detail {
+
+/// Runs body(i) for i in [0, n): serially below `serial_below`, where starting the
+/// workers costs more than it saves, else in parallel chunks of about `grain`.
+template <class Body>
+void parallel_for_each(int n, const Body& body, int serial_below = 4096, int grain = 256) {
+  if (n < serial_below) {
+    for (int i = 0; i < n; ++i) body(i);
+    return;
+  }
+  tbb::parallel_for(tbb::blocked_range<int>(0, n, grain), [&](const tbb::blocked_range<int>& r) {
+    for (int i = r.begin(); i != r.end(); ++i) body(i);
+  });
+}
+
+}  // namespace skelarap::detail
