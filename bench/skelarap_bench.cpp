@@ -11,17 +11,22 @@
 //   { "variants": [ { "name": "skeleton-arap", "method": "skeleton-arap", "coupling": "two-way",
 //                     "skeleton_weight": 1, "axis_weight": 0, "volume": "off",
 //                     "spacing_factor": 1, "rays": 16 }, ... ],          (optional: default set)
-//     "models": [ { "name": "cactus", "mesh": "meshes/cactus.off",       (shared dir or absolute)
-//                   "constraints": "cactus.constraints.json",            (relative to FILE.json)
+//     "models": [ { "name": "cactus", "mesh": "meshes/cactus.off",
+//                   "constraints": "cactus.constraints.json",
 //                   "skeleton": "cactus.skeleton.json",
 //                   "iterations": [3, 10, 100], "table_iterations": 100,
 //                   "variants": [...] (optional, replaces the file's) }, ... ] }
 //
+// Relative paths are looked up beside FILE.json first, then in the shared dir (--shared).
 // spacing_factor scales the mean surface edge length (the correlation's default
-// spacing); "spacing" gives an absolute spacing instead. The time per iteration of a
-// variant is the median of its single-iteration wall times (the progress callback
-// stamps every iteration), so one preempted iteration on a shared machine does not
-// move it; the mean is reported too.
+// spacing); "spacing" gives an absolute spacing instead. The errors are measured first
+// (iterations from the LSE start up to each checkpoint); then --timing-rounds rounds of
+// --timing-iterations warm-started iterations per variant, interleaved over the variants
+// of the model, are timed. Every iteration is timed on its own (the progress callback
+// stamps each one); seconds_per_iteration is the fastest of all, the cost of an
+// iteration without interference, which is what the ratio to ARAP
+// (time_per_iteration_vs_arap, overhead_vs_arap_percent) compares on a shared machine.
+// The median and the mean (errors phase only) are reported too.
 
 #include <skelarap/deform.h>
 #include <skelarap/errors.h>
@@ -37,6 +42,7 @@
 #include <filesystem>
 #include <iostream>
 #include <map>
+#include <memory>
 #include <optional>
 #include <regex>
 #include <sys/resource.h>
@@ -143,7 +149,7 @@ json default_variants() {
     {"name": "arap+volume", "method": "arap", "volume": "global"},
     {"name": "skeleton-arap-one-way", "method": "skeleton-arap", "coupling": "one-way"},
     {"name": "skeleton-arap", "method": "skeleton-arap", "coupling": "two-way"},
-    {"name": "skeleton-arap+axis", "method": "skeleton-arap", "coupling": "two-way", "axis_weight": 1},
+    {"name": "skeleton-arap+axis10", "method": "skeleton-arap", "coupling": "two-way", "axis_weight": 10},
     {"name": "skeleton-arap+volume", "method": "skeleton-arap", "coupling": "two-way", "volume": "global"}
   ])");
 }
@@ -155,16 +161,49 @@ double median(std::vector<double> v) {
   return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
 }
 
-json run_experiment(const Mesh& mesh, const ResolvedConstraints& c, const Skeleton* skeleton,
-                    const ExperimentVariant& v, const std::vector<int>& checkpoints, double edge_length) {
+/// One variant of one model: the errors phase runs at once; the timing rounds later,
+/// interleaved with the other variants of the model.
+struct ExperimentRun {
+  json line;
+  std::unique_ptr<SkeletonEdges> skeleton_edges;
+  std::unique_ptr<Deformer> deformer;
+  Eigen::MatrixX3d U;
+  std::vector<double> per_iteration;  // single-iteration wall times
+  bool lse = false;
+
+  /// Runs `iterations` warm-started iterations (or from the LSE start when `warm` is
+  /// false) and records the wall time of each.
+  SolveReport iterate(const ResolvedConstraints& c, int iterations, bool warm) {
+    Clock::time_point last{};
+    bool have_last = false;  // a stamp interval spans one whole iteration only inside a solve
+    SolveOptions so;
+    so.final_energy = false;
+    so.iterations = iterations;
+    so.warm_start = warm;
+    so.progress = [&](int, double) {
+      const auto now = Clock::now();
+      if (have_last) per_iteration.push_back(std::chrono::duration<double>(now - last).count());
+      last = now;
+      have_last = true;
+    };
+    return deformer->solve(c.targets, U, so);
+  }
+};
+
+ExperimentRun run_experiment(const Mesh& mesh, const ResolvedConstraints& c, const Skeleton* skeleton,
+                             const ExperimentVariant& v, const std::vector<int>& checkpoints, double edge_length) {
+  ExperimentRun run;
   const bool with_skeleton = v.options.method == Method::SkeletonArap;
+  run.lse = v.options.method == Method::Lse;
   if (with_skeleton && !skeleton) throw InvalidInput("variant " + v.name + " needs a skeleton");
   SkeletonOptions so_skel = v.skeleton;
   if (v.spacing_factor > 0) so_skel.spacing = v.spacing_factor * edge_length;
   const auto start = Clock::now();
-  SkeletonEdges skeleton_edges;
-  if (with_skeleton) skeleton_edges = correlate_skeleton(mesh, *skeleton, so_skel);
-  Deformer d(mesh, v.options, with_skeleton ? &skeleton_edges : nullptr);
+  run.skeleton_edges = std::make_unique<SkeletonEdges>();
+  const SkeletonEdges& skeleton_edges = *run.skeleton_edges;
+  if (with_skeleton) *run.skeleton_edges = correlate_skeleton(mesh, *skeleton, so_skel);
+  run.deformer = std::make_unique<Deformer>(mesh, v.options, with_skeleton ? run.skeleton_edges.get() : nullptr);
+  Deformer& d = *run.deformer;
   d.set_constraints(c.vertices);
   const double setup = std::chrono::duration<double>(Clock::now() - start).count();
 
@@ -174,7 +213,7 @@ json run_experiment(const Mesh& mesh, const ResolvedConstraints& c, const Skelet
                {"faces", mesh.face_count()},
                {"setup_seconds", setup},
                {"factorization_seconds", d.factorization_seconds()}};
-  if (v.options.method != Method::Lse) line["volume"] = to_string(v.options.volume);
+  if (!run.lse) line["volume"] = to_string(v.options.volume);
   if (with_skeleton) {
     line["coupling"] = to_string(v.options.coupling);
     line["skeleton_weight"] = v.options.skeleton_weight;
@@ -187,44 +226,36 @@ json run_experiment(const Mesh& mesh, const ResolvedConstraints& c, const Skelet
     line["skeleton_points_dropped"] = skeleton_edges.dropped_points;
     if (!skeleton_edges.warnings.empty()) line["skeleton_warnings"] = skeleton_edges.warnings;
   }
-  Eigen::MatrixX3d U;
-  std::vector<double> per_iteration;  // single-iteration wall times
-  Clock::time_point last{};
-  bool have_last = false;
-  SolveOptions so;
-  so.final_energy = false;
-  so.progress = [&](int, double) {
-    const auto now = Clock::now();
-    if (have_last) per_iteration.push_back(std::chrono::duration<double>(now - last).count());
-    last = now;
-    have_last = true;
-  };
   int done = 0;
   double iteration_seconds = 0;
   json after = json::object();
   for (int checkpoint : checkpoints) {
-    if (v.options.method == Method::Lse && done > 0) break;
-    so.iterations = checkpoint - done;
-    so.warm_start = done > 0;
-    have_last = false;  // a stamp interval spans one whole iteration only inside a solve
-    const SolveReport r = d.solve(c.targets, U, so);
+    if (run.lse && done > 0) break;
+    const SolveReport r = run.iterate(c, checkpoint - done, done > 0);
     iteration_seconds += r.seconds_per_iteration * r.iterations;
     done = checkpoint;
-    const DeformationErrors e = measure_deformation(mesh, U, c.vertices, c.targets);
+    const DeformationErrors e = measure_deformation(mesh, run.U, c.vertices, c.targets);
     json at = {{"volume_error", e.volume_error}, {"signed_volume_change", (e.volume - e.volume_rest) / e.volume_rest},
                {"edge_error", e.edge_error}, {"handle_error", e.handle_error}};
-    if (with_skeleton) at["skeleton_edge_error"] = skeleton_edge_length_error(skeleton_edges, mesh.V, U, d.skeleton_positions());
-    after[v.options.method == Method::Lse ? "0" : std::to_string(checkpoint)] = at;
+    if (with_skeleton) at["skeleton_edge_error"] = skeleton_edge_length_error(skeleton_edges, mesh.V, run.U, d.skeleton_positions());
+    after[run.lse ? "0" : std::to_string(checkpoint)] = at;
   }
-  const bool lse = v.options.method == Method::Lse;
-  line["mean_seconds_per_iteration"] = lse || done == 0 ? 0.0 : iteration_seconds / done;
-  line["seconds_per_iteration"] = lse ? 0.0 : median(per_iteration);
+  line["mean_seconds_per_iteration"] = run.lse || done == 0 ? 0.0 : iteration_seconds / done;
   line["after"] = after;
-  return line;
+  run.line = std::move(line);
+  return run;
+}
+
+/// Adds the timing figures from all the iterations timed (errors phase + rounds).
+void finish_timing(ExperimentRun& run) {
+  const std::vector<double>& t = run.per_iteration;
+  run.line["median_seconds_per_iteration"] = run.lse ? 0.0 : median(t);
+  run.line["seconds_per_iteration"] = run.lse || t.empty() ? 0.0 : *std::min_element(t.begin(), t.end());
+  run.line["timed_iterations"] = run.lse ? 0 : t.size();
 }
 
 int run_experiments(const fs::path& file, const fs::path& shared, const std::vector<std::string>& only_models,
-                    const std::vector<std::string>& only_variants) {
+                    const std::vector<std::string>& only_variants, int timing_rounds, int timing_iterations) {
   std::ifstream in(file);
   if (!in) throw IoError("cannot read " + file.string());
   json spec;
@@ -234,20 +265,25 @@ int run_experiments(const fs::path& file, const fs::path& shared, const std::vec
     throw InvalidInput(file.string() + ": " + e.what());
   }
   const fs::path base = file.parent_path();
-  auto resolve = [](const fs::path& root, const std::string& p) { return fs::path(p).is_absolute() ? fs::path(p) : root / p; };
+  // A relative path is looked up first beside the experiments file, then in the shared dir.
+  auto resolve = [&](const std::string& p) {
+    if (fs::path(p).is_absolute()) return fs::path(p);
+    if (fs::exists(base / p)) return base / p;
+    return shared / p;
+  };
   const json file_variants = spec.contains("variants") ? spec["variants"] : default_variants();
   for (const json& model : spec.at("models")) {
     const std::string name = model.at("name");
     if (!only_models.empty() && std::find(only_models.begin(), only_models.end(), name) == only_models.end()) continue;
-    const fs::path mesh_path = resolve(shared, model.at("mesh"));
-    const fs::path constraints_path = resolve(base, model.at("constraints"));
+    const fs::path mesh_path = resolve(model.at("mesh"));
+    const fs::path constraints_path = resolve(model.at("constraints"));
     const Mesh mesh = read_mesh(mesh_path).mesh;
     const ResolvedConstraints c = resolve_constraints(read_constraints(constraints_path), mesh.V, constraints_path.string());
     std::optional<Skeleton> skeleton;
     std::string skeleton_file;
     if (model.contains("skeleton")) {
       skeleton_file = model["skeleton"];
-      skeleton = read_skeleton(resolve(base, skeleton_file));
+      skeleton = read_skeleton(resolve(skeleton_file));
     }
     std::vector<int> checkpoints = model.value("iterations", std::vector<int>{3, 10, 100});
     const int table_iterations = model.value("table_iterations", checkpoints.back());
@@ -257,24 +293,38 @@ int run_experiments(const fs::path& file, const fs::path& shared, const std::vec
     checkpoints.erase(std::unique(checkpoints.begin(), checkpoints.end()), checkpoints.end());
     const double edge_length = mean_edge_length(mesh);
     const json& variants = model.contains("variants") ? model["variants"] : file_variants;
-    double arap_time = 0;
+    std::vector<ExperimentRun> runs;
     for (const json& vj : variants) {
       const ExperimentVariant v = parse_variant(vj);
       if (!only_variants.empty() && std::find(only_variants.begin(), only_variants.end(), v.name) == only_variants.end())
         continue;
       if (v.options.method == Method::SkeletonArap && !skeleton) continue;
-      json line = run_experiment(mesh, c, skeleton ? &*skeleton : nullptr, v, checkpoints, edge_length);
+      runs.push_back(run_experiment(mesh, c, skeleton ? &*skeleton : nullptr, v, checkpoints, edge_length));
+      json& line = runs.back().line;
       json head = {{"experiment", name}, {"mesh", model.at("mesh")}, {"constraints", model.at("constraints")},
                    {"table_iterations", table_iterations}, {"mean_edge_length", edge_length}};
       head.update(line);
       line = std::move(head);
       if (v.options.method == Method::SkeletonArap) line["skeleton"] = skeleton_file;
-      if (v.name == "arap") arap_time = line["seconds_per_iteration"];
-      if (arap_time > 0 && v.options.method != Method::Lse && v.name != "arap") {
+    }
+    // Timing rounds, interleaved over the variants so that a change of the machine's
+    // load hits them all alike.
+    for (int round = 0; round < timing_rounds; ++round)
+      for (ExperimentRun& run : runs)
+        if (!run.lse) run.iterate(c, timing_iterations, true);
+    double arap_time = 0;
+    for (ExperimentRun& run : runs) {
+      finish_timing(run);
+      if (run.line["variant"] == "arap") arap_time = run.line["seconds_per_iteration"];
+    }
+    for (ExperimentRun& run : runs) {
+      json& line = run.line;
+      if (arap_time > 0 && !run.lse && line["variant"] != "arap") {
         const double ratio = line["seconds_per_iteration"].get<double>() / arap_time;
         line["time_per_iteration_vs_arap"] = ratio;
         line["overhead_vs_arap_percent"] = 100 * (ratio - 1);
       }
+      line["timing_rounds"] = timing_rounds;
       line["peak_rss_mb"] = peak_rss_mb();
       std::cout << line.dump() << std::endl;
     }
@@ -291,16 +341,22 @@ int main(int argc, char** argv) {
   std::vector<std::string> only;
   app.add_option("--shared", shared, "the shared folder with bench/")->capture_default_str();
   app.add_option("--max-vertices", max_vertices, "skip capsules larger than this");
-  app.add_option("--methods", only, "variants to run (lse arap skeleton-arap skeleton-arap-one-way)");
+  app.add_option("--methods", only, "variants to run (lse arap skeleton-arap skeleton-arap-one-way; with --experiments: the variant names)");
   std::string experiments;
   std::vector<std::string> only_models;
   app.add_option("--experiments", experiments,
                  "run the paper's experiments listed in this JSON file (e.g. data/experiments.json) instead of the protocol");
   app.add_option("--models", only_models, "with --experiments: the models to run (default all)");
+  int timing_rounds = 10, timing_iterations = 20;
+  app.add_option("--timing-rounds", timing_rounds,
+                 "with --experiments: extra timing rounds after the errors, interleaved over the variants")
+      ->capture_default_str();
+  app.add_option("--timing-iterations", timing_iterations, "with --experiments: iterations per variant and timing round")
+      ->capture_default_str();
   CLI11_PARSE(app, argc, argv);
   if (!experiments.empty()) {
     try {
-      return run_experiments(experiments, shared, only_models, only);
+      return run_experiments(experiments, shared, only_models, only, timing_rounds, timing_iterations);
     } catch (const std::exception& e) {
       std::cerr << "error: " << e.what() << std::endl;
       return 1;

@@ -1,13 +1,19 @@
 #pragma once
-// Shared by the fuzz targets. The contract being fuzzed: for any input, the library
-// either succeeds with a consistent result or throws a skelarap::Error. Anything else
-// is a finding: a sanitizer report, a crash, an escaping exception of another type
-// (libFuzzer reports it as a deadly signal), or a violated invariant (FUZZ_CHECK aborts).
+// The harnesses of the fuzz targets (fuzz_<target>.cpp are one-line wrappers), also
+// replayed by the test suite on tests/regression_inputs/ (tests/robustness_test.cpp,
+// with SKELARAP_FUZZ_CHECKS_THROW defined).
 //
-// Every successfully read mesh then goes through what the commands do with it: the
-// `info` diagnostics, a write + read round trip in memory, and (small meshes only, to
-// keep the executions fast) lse, arap and, for closed meshes, arap with the volume
-// constraint, each checked for finite results and handles on their targets.
+// The contract being fuzzed: for any input, the library either succeeds with a
+// consistent result or throws a skelarap::Error. Anything else is a finding: a sanitizer
+// report, a crash, an escaping exception of another type (libFuzzer reports it as a
+// deadly signal), or a violated invariant (FUZZ_CHECK aborts).
+//
+// Every mesh that reads then goes through what the commands do with it: the `info`
+// diagnostics, a write + read round trip in memory (every format), and (small meshes
+// only, to keep the executions fast) lse, arap and arap with the volume constraint,
+// each checked for finite results, handles on their targets, and the volume refused
+// (MeshError) on open meshes. Skeletons are correlated with a small capsule and used by
+// skeleton-arap; constraints are resolved on a small capsule and used by lse and arap.
 
 #include "detail/io_common.h"
 
@@ -98,14 +104,15 @@ inline void check_diagnostics(const Mesh& m) {
   FUZZ_CHECK(d.closed == (d.boundary_edges == 0 && d.non_manifold_edges == 0));
   FUZZ_CHECK(d.unreferenced_vertices < d.vertices);
   FUZZ_CHECK(std::isfinite(d.volume) || !m.V.allFinite() || m.V.cwiseAbs().maxCoeff() > 1e100);
-  // require_closed agrees with the diagnostics.
+  // require_closed (the volume constraint's check) agrees with the diagnostics: closed
+  // and consistently oriented.
   bool closed = true;
   try {
     require_closed(m, "fuzz");
   } catch (const MeshError&) {
     closed = false;
   }
-  FUZZ_CHECK(closed == d.closed);
+  FUZZ_CHECK(closed == (d.closed && d.inconsistently_oriented_edges == 0));
 }
 
 /// Same polygons and positions (the writers keep the vertex order and the faces).
@@ -211,8 +218,8 @@ inline void check_deformations(const Mesh& m) {
     } catch (const Error&) {
       // InvalidInput / SolverError: a clean refusal (e.g. a zero enclosed volume).
     }
-    // Only the volume constraint refuses a mesh (MeshError), and it always refuses an open
-    // or non-manifold one (a closed one only when it encloses no volume).
+    // Only the volume constraint refuses a mesh (MeshError), and it always refuses an open,
+    // non-manifold or inconsistently oriented one (a closed one only when it encloses no volume).
     if (refused_as_open) FUZZ_CHECK(run.volume == VolumeConstraint::Global);
     if (run.volume == VolumeConstraint::Global && !closed) FUZZ_CHECK(refused_as_open);
   }
@@ -338,7 +345,7 @@ inline double mean_edge_length(const Mesh& m) {
 }
 
 inline void check_skeleton_edges(const SkeletonEdges& s, const Skeleton& skeleton, const Mesh& m,
-                          const SkeletonOptions& options) {
+                                 const SkeletonOptions& options) {
   const Eigen::Index points = s.points.rows();
   FUZZ_CHECK(points > 0 && s.points.allFinite());
   FUZZ_CHECK(s.point_bone.size() == static_cast<std::size_t>(points));
@@ -403,13 +410,22 @@ inline int run_skeleton(const std::uint8_t* data, std::size_t size) {
 /// Runs one input through the harness of `target` (obj, off, ply, stl, constraints,
 /// skeleton), as the fuzz target of that name does. Returns false for an unknown target.
 inline bool run_target(std::string_view target, const std::uint8_t* data, std::size_t size) {
-  if (target == "obj") return run_mesh_reader(detail::read_obj, "fuzz.obj", data, size), true;
-  if (target == "off") return run_mesh_reader(detail::read_off, "fuzz.off", data, size), true;
-  if (target == "ply") return run_mesh_reader(detail::read_ply, "fuzz.ply", data, size), true;
-  if (target == "stl") return run_mesh_reader(detail::read_stl, "fuzz.stl", data, size), true;
-  if (target == "constraints") return run_constraints(data, size), true;
-  if (target == "skeleton") return run_skeleton(data, size), true;
-  return false;
+  if (target == "obj") {
+    run_mesh_reader(detail::read_obj, "fuzz.obj", data, size);
+  } else if (target == "off") {
+    run_mesh_reader(detail::read_off, "fuzz.off", data, size);
+  } else if (target == "ply") {
+    run_mesh_reader(detail::read_ply, "fuzz.ply", data, size);
+  } else if (target == "stl") {
+    run_mesh_reader(detail::read_stl, "fuzz.stl", data, size);
+  } else if (target == "constraints") {
+    run_constraints(data, size);
+  } else if (target == "skeleton") {
+    run_skeleton(data, size);
+  } else {
+    return false;
+  }
+  return true;
 }
 
 }  // namespace skelarap::fuzz

@@ -82,14 +82,7 @@ std::map<int, std::vector<Leaving>> bones_at_joints(const Skeleton& skeleton) {
 }  // namespace
 
 Skeleton parse_skeleton(const std::string& json_text, const std::string& what) {
-  json doc;
-  try {
-    doc = detail::parse_json(json_text, what);
-  } catch (const json::exception& e) {
-    // A number too large for a double (1e999) is not a syntax error to nlohmann but
-    // an out_of_range, which parse_json lets through. It can only be a coordinate here.
-    fail(what, std::string("not valid JSON (a coordinate is not a finite number?): ") + e.what());
-  }
+  const json doc = detail::parse_json(json_text, what);
   if (!doc.is_object())
     fail(what, std::string("expected an object {\"joints\": [[x,y,z],...], \"bones\": [[i,j],...]}, got ") +
                    doc.type_name());

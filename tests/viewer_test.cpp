@@ -227,7 +227,12 @@ CliRun view_script(const std::string& args, const std::string& script, const fs:
   std::FILE* f = std::fopen(script_path.c_str(), "w");
   std::fputs(script.c_str(), f);
   std::fclose(f);
-  return run(display_prefix() + quote(SKELARAP_CLI_PATH) + " view " + args + " --size 640x480 --script " + quote(script_path));
+  const std::string command =
+      display_prefix() + quote(SKELARAP_CLI_PATH) + " view " + args + " --size 640x480 --script " + quote(script_path);
+  // Parallel test processes can race for the same display number in xvfb-run -a.
+  CliRun r = run(command);
+  for (int retry = 0; retry < 3 && r.output.find("Xvfb failed to start") != std::string::npos; ++retry) r = run(command);
+  return r;
 }
 
 #define REQUIRE_DISPLAY()                                                             \
@@ -358,4 +363,45 @@ TEST(Viewer, ScriptErrorsNameTheLine) {
   r = view_script(quote(files.mesh), "select-box nosuch 0 0 10 10\n", tmp.path);
   EXPECT_EQ(r.status, 1) << r.output;
   EXPECT_THAT(r.output, ::testing::HasSubstr("no group 'nosuch'"));
+}
+
+TEST(Render, FigureStripHasOnePanelPerEntry) {
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_PNG_READER();
+  skelarap::test::TempDir tmp;
+  EXPECT_RENDERED(cli("render " + quote(files.mesh) + " -c " + quote(files.constraints) + " -s " + quote(files.skeleton) +
+                      " -n 5 --size 160x240 --frame union --panels rest,lse,arap,skeleton-arap,skeleton-edges -o " +
+                      quote(tmp / "strip.png")));
+  const Png strip = read_png(tmp / "strip.png");
+  ASSERT_TRUE(strip.ok());
+  EXPECT_EQ(strip.width, 5 * 160);
+  EXPECT_EQ(strip.height, 240);
+  EXPECT_GT(strip.covered(), 0.05);
+  EXPECT_LT(strip.covered(), 0.80);
+  const CliRun bad = cli("render " + quote(files.mesh) + " --panels rest,lse -o " + quote(tmp / "bad.png"));
+  EXPECT_EQ(bad.status, 1) << bad.output;
+  EXPECT_THAT(bad.output, ::testing::HasSubstr("needs constraints"));
+}
+
+TEST(Viewer, BrushAddsAndRemovesVertices) {
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_DISPLAY();
+  skelarap::test::TempDir tmp;
+  const std::string d = tmp.path.string() + "/";
+  const std::string script = "brush anchors 320 460 40\n"
+                             "select-vertices handle 1790 1791\n"
+                             "save-constraints " + d + "a.json\n"
+                             "unbrush anchors 320 460 40\n"
+                             "save-constraints " + d + "b.json\n"
+                             "quit\n";
+  EXPECT_VIEWED(view_script(quote(files.mesh), script, tmp.path));
+  const skelarap::ConstraintSet a = skelarap::read_constraints(tmp / "a.json"), b = skelarap::read_constraints(tmp / "b.json");
+  ASSERT_EQ(a.groups.size(), 2u);
+  EXPECT_EQ(a.groups[0].name, "anchors");
+  EXPECT_GT(a.groups[0].select.vertices.size(), 10u);
+  ASSERT_EQ(b.groups.size(), 1u);  // the emptied anchor group is not written
+  EXPECT_EQ(b.groups[0].name, "handle");
+  EXPECT_EQ(b.groups[0].select.vertices, (std::vector<int>{1790, 1791}));
 }

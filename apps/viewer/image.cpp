@@ -38,7 +38,12 @@ void write_png(const fs::path& path, const Image& image) {
   if (!fs::is_directory(parent))
     throw IoError("image " + path.string() + ": the folder " + parent.string() + " does not exist");
   // Temporary name in the same folder, so the rename is atomic.
-  const fs::path tmp = parent / ("." + path.filename().string() + ".tmp" + std::to_string(::getpid()));
+  // (Appended piecewise: `"." + string` trips a false -Wrestrict in GCC 12.)
+  std::string name = ".";
+  name += path.filename().string();
+  name += ".tmp";
+  name += std::to_string(::getpid());
+  const fs::path tmp = parent / name;
   if (!stbi_write_png(tmp.c_str(), image.width, image.height, 4, image.rgba.data(), image.width * 4)) {
     std::error_code ignored;
     fs::remove(tmp, ignored);

@@ -4,6 +4,7 @@
 #include <skelarap/metrics.h>
 
 #include <memory>
+#include <omp.h>
 
 namespace skelarap::viewer {
 
@@ -12,10 +13,13 @@ namespace {
 // and a cap so a slowly creeping solve does not spin the CPU forever.
 constexpr double kTolerance = 1e-7;
 constexpr int kMaxIterationsPerRequest = 2000;
+// Largest vertex motion in one step, relative to the bounding box diagonal, below
+// which the solve counts as settled.
+constexpr double kStill = 1e-10;
 }  // namespace
 
 LiveDeformer::LiveDeformer(const Mesh& rest, std::optional<SkeletonEdges> skeleton)
-    : rest_(rest), skeleton_(std::move(skeleton)) {
+    : rest_(rest), skeleton_(std::move(skeleton)), diagonal_(bounding_box_diagonal(rest.V)) {
   frame_.U = rest_.V;
   worker_ = std::thread([this] { run(); });
 }
@@ -78,6 +82,10 @@ bool LiveDeformer::idle(std::uint64_t shown) const {
 }
 
 void LiveDeformer::run() {
+  // The core's OpenMP loops spin at their barriers; sharing the cores with the UI
+  // thread and the GL rasterizer, that costs more than it gains. Half the cores
+  // for the solver (this thread's setting only).
+  omp_set_num_threads(std::max(1, int(std::thread::hardware_concurrency()) / 2));
   std::unique_ptr<Deformer> deformer;
   Eigen::MatrixX3d U = rest_.V;
   bool have_solution = false;        // U is a solution worth warm-starting from
@@ -135,10 +143,14 @@ void LiveDeformer::run() {
       // A fresh Deformer starts from its LSE solution; afterwards warm starts keep
       // the motion continuous (and converge in a few iterations per frame).
       solve.warm_start = have_solution && !options_changed;
+      const Eigen::MatrixX3d before = U;
       report = deformer->solve(targets, U, solve);
+      const bool still = have_solution && (U - before).rowwise().norm().maxCoeff() <= kStill * diagonal_;
       have_solution = true;
       iterations_since_request += report.iterations;
-      settled = options.method == Method::Lse || report.converged || report.iterations == 0 ||
+      // The energy test alone never fires near zero energy (e.g. only anchors), so
+      // positions that no longer move count as settled too.
+      settled = options.method == Method::Lse || report.converged || report.iterations == 0 || still ||
                 iterations_since_request >= kMaxIterationsPerRequest;
     } catch (const std::exception& e) {
       error = e.what();

@@ -64,6 +64,7 @@ class LiveDeformer {
 
   const Mesh rest_;
   const std::optional<SkeletonEdges> skeleton_;
+  const double diagonal_;  // of the rest bounding box: the scale of "no longer moving"
 
   mutable std::mutex mutex_;
   std::condition_variable wake_;

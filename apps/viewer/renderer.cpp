@@ -194,6 +194,21 @@ Vector3f Camera::project(const Vector3f& p, int width, int height) const {
   return Vector3f((ndc.x() + 1) / 2 * width, (1 - ndc.y()) / 2 * height, ndc.z());
 }
 
+std::vector<Vector3f> Camera::project(const Eigen::MatrixX3d& points, int width, int height) const {
+  const Eigen::Matrix4f m = projection(float(width) / float(height)) * view();
+  std::vector<Vector3f> pixels(points.rows());
+  for (Eigen::Index i = 0; i < points.rows(); ++i) {
+    const Eigen::Vector4f clip = m * points.row(i).transpose().cast<float>().homogeneous();
+    if (clip.w() <= 0) {
+      pixels[i] = Vector3f(0, 0, 2);
+      continue;
+    }
+    const Vector3f ndc = clip.head<3>() / clip.w();
+    pixels[i] = Vector3f((ndc.x() + 1) / 2 * width, (1 - ndc.y()) / 2 * height, ndc.z());
+  }
+  return pixels;
+}
+
 float Camera::pixel_size_at(const Vector3f& p, int height) const {
   const float depth = std::max((eye() - p).dot(back()), 1e-6f);
   return 2 * depth * std::tan(fov_y / 2) / float(height);

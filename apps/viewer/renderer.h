@@ -40,6 +40,8 @@ struct Camera {
   /// Window pixel (x right, y down, from the top-left corner) of a world point;
   /// z is the NDC depth (behind the eye: z > 1).
   Eigen::Vector3f project(const Eigen::Vector3f& p, int width, int height) const;
+  /// The same for many points: the matrices are built once.
+  std::vector<Eigen::Vector3f> project(const Eigen::MatrixX3d& points, int width, int height) const;
   /// World length of one pixel at the depth of `p`.
   float pixel_size_at(const Eigen::Vector3f& p, int height) const;
 };

@@ -327,8 +327,9 @@ std::vector<int> Viewer::vertices_in_window(float x0, float y0, float x1, float 
   const float lo_x = std::min(x0, x1) * sx, hi_x = std::max(x0, x1) * sx;
   const float lo_y = std::min(y0, y1) * sy, hi_y = std::max(y0, y1) * sy;
   std::vector<int> inside;
-  for (int v = 0; v < int(frame_.U.rows()); ++v) {
-    const Vector3f p = camera_.project(frame_.U.row(v).transpose().cast<float>(), fb_w_, fb_h_);
+  const std::vector<Vector3f> pixels = camera_.project(frame_.U, fb_w_, fb_h_);
+  for (int v = 0; v < int(pixels.size()); ++v) {
+    const Vector3f& p = pixels[v];
     if (p.z() < -1 || p.z() > 1) continue;  // outside the clip volume
     const bool hit = circle ? (p.x() - cx) * (p.x() - cx) + (p.y() - cy) * (p.y() - cy) <= r * r
                             : p.x() >= lo_x && p.x() <= hi_x && p.y() >= lo_y && p.y() <= hi_y;
@@ -552,9 +553,10 @@ void Viewer::handle_mouse() {
       if (ImGui::IsMouseClicked(0)) {
         // Grab the handle group nearest to the cursor (within 20 pixels), if any.
         float best = 20 * 20;
-        for (int v = 0; v < int(owner_.size()); ++v) {
+        const std::vector<Vector3f> pixels = camera_.project(frame_.U, fb_w_, fb_h_);
+        for (int v = 0; v < int(owner_.size()) && v < int(pixels.size()); ++v) {
           if (owner_[v] < 0 || groups_[owner_[v]].anchor) continue;
-          const Vector3f p = camera_.project(frame_.U.row(v).transpose().cast<float>(), fb_w_, fb_h_);
+          const Vector3f& p = pixels[v];
           const float x = p.x() * win_w_ / fb_w_ - mouse.x, y = p.y() * win_h_ / fb_h_ - mouse.y;
           if (x * x + y * y < best) best = x * x + y * y, current_ = owner_[v];
         }
@@ -574,9 +576,13 @@ void Viewer::draw_panel() {
   ImGui::Begin("skelarap");
   ImGui::TextUnformatted(fs::path(request_.mesh).filename().string().c_str());
   ImGui::Text("%d vertices, %d triangles", file_.mesh.vertex_count(), file_.mesh.face_count());
-  if (!message_.empty())
-    ImGui::TextColored(message_is_error_ ? ImVec4(1, 0.4f, 0.35f, 1) : ImVec4(0.5f, 0.9f, 0.5f, 1), "%s", message_.c_str());
+  // Two status lines that are always there, so the widgets below never jump.
   if (!frame_.error.empty()) ImGui::TextColored(ImVec4(1, 0.7f, 0.3f, 1), "%s", frame_.error.c_str());
+  else ImGui::TextUnformatted(deformation_idle() ? "deformation settled" : "deforming...");
+  if (ImGui::IsItemHovered() && !frame_.error.empty()) ImGui::SetTooltip("%s", frame_.error.c_str());
+  ImGui::TextColored(message_is_error_ ? ImVec4(1, 0.4f, 0.35f, 1) : ImVec4(0.5f, 0.9f, 0.5f, 1), "%s",
+                     message_.empty() ? " " : message_.c_str());
+  if (ImGui::IsItemHovered() && !message_.empty()) ImGui::SetTooltip("%s", message_.c_str());
 
   if (ImGui::CollapsingHeader("Deformation", ImGuiTreeNodeFlags_DefaultOpen)) {
     int method = int(options_.method);
@@ -648,6 +654,7 @@ void Viewer::draw_panel() {
           groups_.erase(groups_.begin() + current_);
           for (int& o : owner_) o = o > current_ ? o - 1 : o;
           current_ = std::max(0, current_ - 1);
+          colors_dirty_ = true;
           push_constraints();
         });
       }
@@ -664,7 +671,10 @@ void Viewer::draw_panel() {
     if (skeleton_) {
       if (ImGui::Checkbox("skeleton points", &show_skeleton_points_)) overlay_dirty_ = true;
       ImGui::SameLine();
-      if (ImGui::Checkbox("skeleton edges", &show_skeleton_edges_)) overlay_dirty_ = true;
+      if (ImGui::Checkbox("skeleton edges", &show_skeleton_edges_)) {
+        overlay_dirty_ = true;
+        translucent_ = show_skeleton_edges_;  // they run inside the surface
+      }
     }
     static int view = 0;
     if (ImGui::Combo("view", &view, kViews, int(std::size(kViews)))) guarded([&] { set_view(kViews[view]); });
@@ -707,7 +717,10 @@ void Viewer::take_screenshot(std::optional<fs::path>& pending) {
 
 void Viewer::run() {
   while (!glfwWindowShouldClose(window_) && !quit_) {
-    glfwPollEvents();
+    // Pace the loop: input wakes it at once; otherwise ~60 frames/s while the worker
+    // deforms and a few when idle, so drawing does not starve the solver of CPU.
+    const bool busy = !deformation_idle();
+    glfwWaitEventsTimeout(script_ && !script_->done() ? (busy ? 1.0 / 60 : 0.001) : (busy ? 1.0 / 60 : 0.25));
     glfwGetWindowSize(window_, &win_w_, &win_h_);
     glfwGetFramebufferSize(window_, &fb_w_, &fb_h_);
     if (fb_w_ <= 0 || fb_h_ <= 0 || win_w_ <= 0 || win_h_ <= 0) {  // minimized

@@ -18,7 +18,9 @@ std::string read_text_file(const std::filesystem::path& path) {
 nlohmann::json parse_json(const std::string& text, const std::string& what) {
   try {
     return nlohmann::json::parse(text);
-  } catch (const nlohmann::json::exception& e) {  // syntax errors, and numbers out of range (1e999)
+  } catch (const nlohmann::json::out_of_range& e) {  // 1e999: valid syntax, no double holds it
+    throw InvalidInput(what + ": a number is not a finite number: " + e.what());
+  } catch (const nlohmann::json::exception& e) {
     throw InvalidInput(what + ": not valid JSON: " + e.what());
   }
 }

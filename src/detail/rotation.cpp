@@ -2,7 +2,7 @@
 // fallback. See rotation.h.
 //
 // The math (Horn 1987, "Closed-form solution of absolute orientation using unit
-// quaternions", JOSA A 4(4):629-642, sections 4-5). For a unit quaternion q,
+// quaternions", JOSA A 4(4):629-642). For a unit quaternion q,
 //   tr(R(q) S) = Σ e'ᵀ R(q) e = qᵀ N q
 // with N the symmetric, traceless 4x4 matrix built below from the entries of S
 // (Horn's M is our S: rows index the rest edge, columns the deformed edge). So the
@@ -26,7 +26,7 @@
 // From there, Halley's iteration (cubically convergent: Newton's method on p/√p')
 // decreases monotonically to λ₁ and never overshoots it: with dᵢ = λ − λᵢ > 0 and
 // uᵢ = 1/dᵢ, A = Σuᵢ = p'/p and B = Σuᵢ² = A² − p''/p, its step is 2A/(A² + B) ≤ d₁
-// because A² + B − 2A u₁ = (A − u₁)² + Σᵢ>₁ uᵢ² ≥ 0. (It takes 1-3 steps on typical
+// because A² + B − 2A u₁ = (A − u₁)² + Σᵢ>₁ uᵢ² ≥ 0. (It takes 1-2 steps on typical
 // one-rings; Newton's method, also monotone from above, about twice as many for the
 // same cost per step: one division.)
 //
@@ -51,26 +51,32 @@ namespace {
 // With S scaled to ‖S‖_F = 1, the slope p'(λ₁) = Πⱼ>₁(λ₁ − λⱼ) measures how well
 // separated λ₁ is. Rounding in the coefficients moves λ₁ by ~ ε / p'(λ₁), and the
 // eigenvector by ~ (that / gap)² after two inverse iterations; below this slope (a
-// relative gap 2(σ₂ + sσ₃)/‖S‖ below ~1e-5) the answer is nearly not unique and the
-// SVD fallback takes over. Such covariances (nearly rank 1, or det < 0 with σ₂ ≈ σ₃)
+// relative gap 2(σ₂ + sσ₃)/‖S‖ below 1e-5 to 1e-4) the answer is nearly not unique
+// and the SVD fallback takes over. Such covariances (nearly rank 1, or det < 0 with σ₂ ≈ σ₃)
 // are rare in a mesh's one-rings.
 constexpr double kMinSlope = 1e-4;
-// Halley's iteration stops at a step this small (λ₁ ≤ √3 with ‖S‖_F = 1): converging
-// cubically, the error left is ~ step³ / gap², and the two inverse iterations make
-// the eigenvector insensitive to it.
-constexpr double kStepTolerance = 1e-10;
+// Halley's iteration stops once a step is below kStepTolerance · p'(λ). Near λ₁ it
+// converges cubically, e ← ~e³/gap², and p'(λ₁) ≤ 12 gap (with ‖S‖_F = 1), so the
+// error left is below (12 · 1e-4)³ gap ≈ 2e-9 gap: the two inverse iterations turn
+// that into ~1e-17 in the eigenvector. A step this small also means the iteration is
+// past its slow start, where steps are not small against the gap.
+constexpr double kStepTolerance = 1e-4;
 constexpr int kMaxIterations = 40;
 
 Eigen::Matrix3d horn(const Eigen::Matrix3d& S_in, RotationStats* stats) {
   if (stats) ++stats->calls;
-  const double m = S_in.cwiseAbs().maxCoeff();
-  if (!std::isfinite(m)) return closest_rotation_svd(S_in);  // NaN/Inf: whatever the SVD makes of it
-  if (m <= std::numeric_limits<double>::min()) return Eigen::Matrix3d::Identity();  // S = 0: no preference
-
-  // Scale to ‖S‖_F = 1 (first by the largest entry, so that squaring cannot overflow
-  // or underflow): the answer is scale invariant, and all tolerances become absolute.
-  const Eigen::Matrix3d S0 = S_in * (1 / m);
-  const Eigen::Matrix3d S = S0 * (1 / S0.norm());
+  // Scale to ‖S‖_F = 1: the answer is scale invariant, and all tolerances become
+  // absolute. When squaring could overflow or underflow (or S is zero or not finite),
+  // first scale by the largest entry.
+  double scale = 1, norm2 = S_in.squaredNorm();
+  if (!(norm2 >= 1e-280 && norm2 <= 1e280)) {
+    const double m = S_in.cwiseAbs().maxCoeff();
+    if (!std::isfinite(m)) return closest_rotation_svd(S_in);  // NaN/Inf: whatever the SVD makes of it
+    if (m <= std::numeric_limits<double>::min()) return Eigen::Matrix3d::Identity();  // S = 0: no preference
+    scale = 1 / m;
+    norm2 = (scale * S_in).squaredNorm();
+  }
+  const Eigen::Matrix3d S = (scale / std::sqrt(norm2)) * S_in;
 
   // Characteristic polynomial of N and the upper bound of λ₁ (see the top of the file).
   const double f2 = S.squaredNorm();                   // Σσᵢ², 1 up to rounding
@@ -101,7 +107,7 @@ Eigen::Matrix3d horn(const Eigen::Matrix3d& S_in, RotationStats* stats) {
       break;
     }
     lambda -= step;
-    if (step <= kStepTolerance) {  // cubic convergence: what is left is far below rounding
+    if (step <= kStepTolerance * slope) {  // cubic convergence: what is left is negligible
       converged = true;
       break;
     }
@@ -145,7 +151,8 @@ Eigen::Matrix3d horn(const Eigen::Matrix3d& S_in, RotationStats* stats) {
   adj.diagonal().cwiseAbs().maxCoeff(&k);
   const Eigen::Vector4d q = adj * adj.col(k);
 
-  // Rotation of the quaternion q = (w, x, y, z), unnormalized: R = I + 2/|q|² (…).
+  // Rotation of the unnormalized quaternion q = (w, v), v = (x, y, z), q and −q alike:
+  // R = I + (2/|q|²) (w [v]ₓ + [v]ₓ²), which maps r to q r q* / |q|².
   const double w = q[0], x = q[1], y = q[2], z = q[3];
   const double s = 2 / q.squaredNorm();
   Eigen::Matrix3d R;

@@ -1,0 +1,531 @@
+#!/usr/bin/env python3
+"""Writes docs/results.md from the JSON lines of bench/skelarap_bench.
+
+    make_results.py --protocol P.jsonl --experiments E.jsonl [--sweep S.jsonl]
+                    [--experiments-spec data/experiments.json] [--machine M.json]
+                    [--commands C.txt] -o docs/results.md
+
+Python 3 standard library only. Every figure in the output comes from the input
+files; the notes compare the numbers as they are, so they stay true when the
+numbers change.
+"""
+
+import argparse
+import json
+import os
+import sys
+
+SKELETON = "skeleton-arap"  # the two-way method, the library default
+SPEC = {}  # model name -> its entry of data/experiments.json
+
+
+def read_lines(path):
+    rows = []
+    if not path:
+        return rows
+    with open(path) as f:
+        for n, line in enumerate(f, 1):
+            line = line.strip()
+            if not line:
+                continue
+            try:
+                rows.append(json.loads(line))
+            except json.JSONDecodeError as e:
+                sys.exit("make_results.py: %s:%d: not a JSON line (%s)" % (path, n, e))
+    return rows
+
+
+def pct(x, digits=2):
+    return "—" if x is None else ("%.*f%%" % (digits, 100 * x))
+
+
+def ms(seconds, digits=3):
+    return "—" if not seconds else ("%.*f" % (digits, 1e3 * seconds))
+
+
+def after(row, it):
+    return row.get("after", {}).get(str(it))
+
+
+def err(row, it, key):
+    a = after(row, it)
+    if a is None:
+        a = after(row, 0)  # LSE: no iterations
+    return None if a is None else a.get(key)
+
+
+def group_by(rows, key):
+    out = {}
+    for r in rows:
+        out.setdefault(r[key], []).append(r)
+    return out
+
+
+def find(rows, variant):
+    for r in rows:
+        if r.get("variant", r.get("method")) == variant:
+            return r
+    return None
+
+
+def ratio_text(a, b):
+    if a is None or b is None:
+        return "n/a"
+    if b == 0:
+        return "n/a (ARAP keeps the volume exactly)"
+    return "%.2f×" % (a / b)
+
+
+def md_table(header, rows, align=None):
+    align = align or ["---"] + ["---:"] * (len(header) - 1)
+    out = ["| " + " | ".join(header) + " |", "|" + "|".join(align) + "|"]
+    out += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
+    return "\n".join(out)
+
+
+def experiment_section(name, rows, spec):
+    """A Table-1-like table: one row per method at the model's table iteration count,
+    then the volume error over the iterations."""
+    lines = []
+    first = rows[0]
+    table_it = first.get("table_iterations", 100)
+    note = spec.get(name, {}).get("note", "")
+    skel = next((r.get("skeleton") for r in rows if r.get("skeleton")), None)
+    lines.append("### %s" % name)
+    lines.append("")
+    desc = "%s, %s vertices, %s faces; constraints `%s`" % (
+        first["mesh"], format(first["vertices"], ","), format(first["faces"], ","), first["constraints"])
+    if skel:
+        desc += "; skeleton `%s`" % skel
+    lines.append(desc + ".")
+    if note:
+        note = note[0].upper() + note[1:]
+        lines.append(note if note.endswith(".") else note + ".")
+    sk = find(rows, SKELETON)
+    if sk:
+        lines.append("Skeleton correlation: %d points kept, %d dropped, %d skeleton edges, spacing %.4g (%.2g× the mean edge length), %d rays." % (
+            sk["skeleton_points"], sk["skeleton_points_dropped"], sk["skeleton_edges"], sk["spacing"],
+            sk.get("spacing_vs_mean_edge", 0), sk["rays"]))
+    lines.append("")
+    header = ["method", "volume error", "edge error", "skeleton edge error", "handle error",
+              "setup (ms)", "ms / iteration", "time vs ARAP"]
+    body = []
+    for r in rows:
+        it = 0 if r["method"] == "lse" else table_it
+        ratio = r.get("time_per_iteration_vs_arap")
+        vs = "1 (reference)" if r["variant"] == "arap" else ("%+.0f%%" % (100 * (ratio - 1)) if ratio else "—")
+        sk_err = err(r, it, "skeleton_edge_error")
+        body.append([
+            "`%s`" % r["variant"],
+            pct(err(r, it, "volume_error")),
+            pct(err(r, it, "edge_error")),
+            pct(sk_err) if sk_err is not None else "—",
+            "%.1e" % err(r, it, "handle_error"),
+            "%.1f" % (1e3 * r["setup_seconds"]),
+            ms(r.get("seconds_per_iteration")) if r["method"] != "lse" else "—",
+            vs if r["method"] != "lse" else "—",
+        ])
+    lines.append("After %d iteration%s (LSE: the linear solve, no iterations):" % (table_it, "" if table_it == 1 else "s"))
+    lines.append("")
+    lines.append(md_table(header, body))
+    lines.append("")
+    its = sorted({int(k) for r in rows for k in r.get("after", {}) if k != "0"})
+    header = ["method"] + ["volume @%d" % i for i in its] + ["edge @%d" % i for i in its]
+    body = []
+    for r in rows:
+        if r["method"] == "lse":
+            continue
+        body.append(["`%s`" % r["variant"]] + [pct(err(r, i, "volume_error")) for i in its] +
+                    [pct(err(r, i, "edge_error")) for i in its])
+    lines.append("Over the iterations:")
+    lines.append("")
+    lines.append(md_table(header, body))
+    lines.append("")
+    lines += experiment_notes(rows, table_it, its)
+    lines.append("")
+    return lines
+
+
+def experiment_notes(rows, table_it, its):
+    """Plain statements derived from the numbers."""
+    out = []
+    arap, sk, one = find(rows, "arap"), find(rows, SKELETON), find(rows, "skeleton-arap-one-way")
+    lse = find(rows, "lse")
+    if arap and sk:
+        parts = []
+        for i in its:
+            a, s = err(arap, i, "volume_error"), err(sk, i, "volume_error")
+            if a is None or s is None:
+                continue
+            parts.append("%d: %s vs %s (%s)" % (i, pct(s), pct(a), ratio_text(s, a)))
+        out.append("- Two-way skeleton-ARAP vs plain ARAP, volume error after " + "; ".join(parts) + ".")
+        worse = [i for i in its if err(sk, i, "volume_error") is not None and
+                 err(sk, i, "volume_error") >= err(arap, i, "volume_error")]
+        if worse:
+            out.append("- **Skeleton-ARAP does not beat plain ARAP on volume after %s iteration%s.**" % (
+                ", ".join(str(i) for i in worse), "" if len(worse) == 1 else "s"))
+        last = its[-1]
+        ea, es = err(arap, last, "edge_error"), err(sk, last, "edge_error")
+        if ea and es:
+            out.append("- Edge error after %d: %s with the skeleton vs %s for ARAP (the skeleton trades surface edge length for cross sections)." % (
+                last, pct(es), pct(ea)))
+    if arap and one:
+        same = all(abs((err(one, i, "volume_error") or 0) - (err(arap, i, "volume_error") or 0)) < 1e-9 for i in its)
+        if same:
+            out.append("- The paper's literal one-way coupling reproduces plain ARAP's surface to the digit (the skeleton rows are met by the skeleton points alone).")
+        else:
+            out.append("- The one-way coupling differs from plain ARAP here (unexpected: see the README's coupling section).")
+    vol = find(rows, "skeleton-arap+volume")
+    avol = find(rows, "arap+volume")
+    if avol and arap:
+        last = its[-1]
+        out.append("- `--volume global` holds the volume to round-off (%s) at an edge error of %s vs %s without it." % (
+            pct(err(avol, last, "volume_error"), 4), pct(err(avol, last, "edge_error")), pct(err(arap, last, "edge_error"))))
+    if lse:
+        out.append("- LSE (the paper's linear baseline) loses %s of the volume." % pct(err(lse, 0, "volume_error")))
+    if sk and sk.get("time_per_iteration_vs_arap"):
+        out.append("- Time per iteration: skeleton-ARAP %s ms vs ARAP %s ms, %+.0f%% (paper: about +3%%)." % (
+            ms(sk["seconds_per_iteration"]), ms(arap["seconds_per_iteration"]), 100 * (sk["time_per_iteration_vs_arap"] - 1)))
+    return out
+
+
+def protocol_section(rows):
+    lines = []
+    by_mesh = group_by(rows, "mesh")
+    order = sorted(by_mesh, key=lambda m: by_mesh[m][0]["vertices"])
+    lines.append("Summary (after 100 iterations; LSE: the linear solve):")
+    lines.append("")
+    methods = []
+    for m in order:
+        for r in by_mesh[m]:
+            if r["method"] not in methods:
+                methods.append(r["method"])
+    header = ["mesh", "vertices"] + ["%s volume" % m for m in methods] + ["ARAP ms/it", "skeleton ms/it (vs ARAP)"]
+    body = []
+    for m in order:
+        rs = by_mesh[m]
+        cells = [m, format(rs[0]["vertices"], ",")]
+        for meth in methods:
+            r = find(rs, meth)
+            it = 0 if meth == "lse" else 100
+            cells.append(pct(err(r, it, "volume_error")) if r else "—")
+        a, s = find(rs, "arap"), find(rs, SKELETON)
+        cells.append(ms(a["seconds_per_iteration"]) if a else "—")
+        cells.append("%s (%.2f×)" % (ms(s["seconds_per_iteration"]), s["time_per_iteration_vs_arap"])
+                     if s and s.get("time_per_iteration_vs_arap") else "—")
+        body.append(cells)
+    lines.append(md_table(header, body))
+    lines.append("")
+    for m in order:
+        rs = by_mesh[m]
+        lines.append("#### %s (%s vertices)" % (m, format(rs[0]["vertices"], ",")))
+        lines.append("")
+        header = ["method", "setup (ms)", "ms / iteration", "vs ARAP"]
+        for i in (3, 10, 100):
+            header += ["volume @%d" % i, "edge @%d" % i]
+        header += ["handle @100"]
+        body = []
+        for r in rs:
+            lse = r["method"] == "lse"
+            cells = ["`%s`" % r["method"], "%.1f" % (1e3 * r["setup_seconds"]),
+                     "—" if lse else ms(r["seconds_per_iteration"]),
+                     "%.2f×" % r["time_per_iteration_vs_arap"] if r.get("time_per_iteration_vs_arap") else ("1" if r["method"] == "arap" else "—")]
+            for i in (3, 10, 100):
+                it = 0 if lse else i
+                cells += [pct(err(r, it, "volume_error")), pct(err(r, it, "edge_error"))]
+            cells.append("%.1e" % err(r, 0 if lse else 100, "handle_error"))
+            body.append(cells)
+        lines.append(md_table(header, body))
+        lines.append("")
+    return lines
+
+
+def sweep_section(rows):
+    lines = []
+    by_model = group_by(rows, "experiment")
+    for name, rs in by_model.items():
+        lines.append("#### %s" % name)
+        lines.append("")
+        arap = find(rs, "arap")
+        header = ["variant", "λ", "axis", "spacing (× mean edge)", "rays", "points", "volume @3", "volume @10",
+                  "volume @100", "@100 vs ARAP", "@10 < ARAP", "edge @100"]
+        body = []
+        for r in rs:
+            sk = r["method"] == "skeleton-arap"
+            v100 = err(r, 100, "volume_error")
+            a100 = err(arap, 100, "volume_error") if arap else None
+            a10 = err(arap, 10, "volume_error") if arap else None
+            body.append([
+                "`%s`" % r["variant"],
+                "%g" % r["skeleton_weight"] if sk else "—",
+                "%g" % r["axis_weight"] if sk else "—",
+                "%.2g" % r["spacing_vs_mean_edge"] if sk else "—",
+                "%d" % r["rays"] if sk else "—",
+                "%d" % r["skeleton_points"] if sk else "—",
+                pct(err(r, 3, "volume_error")), pct(err(r, 10, "volume_error")), pct(v100),
+                ratio_text(v100, a100) if r["variant"] != "arap" else "1",
+                ("yes" if err(r, 10, "volume_error") < a10 else "no") if (a10 is not None and r["variant"] != "arap") else "—",
+                pct(err(r, 100, "edge_error")),
+            ])
+        lines.append(md_table(header, body))
+        lines.append("")
+        if arap:
+            target = [r["variant"] for r in rs if r["method"] == "skeleton-arap" and
+                      err(r, 100, "volume_error") <= 0.6 * err(arap, 100, "volume_error") and
+                      err(r, 10, "volume_error") < err(arap, 10, "volume_error")]
+            lines.append("Meets the target (≤ 0.6× ARAP's volume error at 100 iterations and below ARAP at 10): %s." % (
+                ", ".join("`%s`" % t for t in target) if target else "**none of the variants**"))
+            lines.append("")
+    return lines
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--protocol", required=True)
+    ap.add_argument("--experiments", required=True)
+    ap.add_argument("--sweep")
+    ap.add_argument("--experiments-spec", help="data/experiments.json (for the notes of each model)")
+    ap.add_argument("--machine", help="JSON object: nproc, cpu, date, threads, compiler, commit, load")
+    ap.add_argument("--commands", help="text file with the commands that were run")
+    ap.add_argument("-o", "--output", required=True)
+    args = ap.parse_args()
+
+    protocol = read_lines(args.protocol)
+    experiments = read_lines(args.experiments)
+    sweep = read_lines(args.sweep) if args.sweep else []
+    if not protocol or not experiments:
+        sys.exit("make_results.py: no protocol or experiment lines (did the bench run?)")
+    spec = {}
+    if args.experiments_spec:
+        with open(args.experiments_spec) as f:
+            spec = {m["name"]: m for m in json.load(f).get("models", [])}
+    SPEC.update(spec)
+    machine = {}
+    if args.machine:
+        with open(args.machine) as f:
+            machine = json.load(f)
+    commands = open(args.commands).read().strip() if args.commands else ""
+
+    L = []
+    L.append("# Results: LSE, ARAP and skeleton-ARAP on the paper's experiments")
+    L.append("")
+    L.append("Generated by `scripts/make_results.sh` (do not edit by hand: rerun it). "
+             "It reproduces Table 1 of the skeleton paper (`../shared/paper/skeleton-volume-arap.txt`: relative "
+             "volume and edge-length errors, time per iteration) on the cactus, the horse, the 5k cactus and the "
+             "protocol's capsule bend, and runs the protocol of `../shared/bench/PROTOCOL.md`.")
+    L.append("")
+    L.append("## Machine and run")
+    L.append("")
+    for key, label in [("date", "date (UTC)"), ("cpu", "CPU"), ("nproc", "nproc"), ("threads", "threads"),
+                       ("load", "load average before the run"), ("compiler", "compiler"), ("build_type", "build"),
+                       ("solver", "sparse solver"), ("commit", "source")]:
+        if key in machine:
+            L.append("- %s: %s" % (label, machine[key]))
+    if "solver" not in machine and protocol and protocol[0].get("solver"):
+        L.append("- sparse solver: %s" % protocol[0]["solver"])
+    L.append("")
+    L.append("Errors: volume error |V′−V|/V (enclosed volume), edge error sqrt(mean(((l′−l)/l)²)) over surface "
+             "edges, skeleton edge error the same over skeleton edges, handle error the largest distance of a "
+             "constrained vertex from its target (hard constraints: round-off).")
+    L.append("Times: in the experiment tables, *ms / iteration* is the fastest single iteration (each one is "
+             "timed on its own: the 100 of the error measurement, then timing rounds of warm-started iterations "
+             "interleaved over the variants of the model), the cost without interference from other jobs on a "
+             "shared machine; *time vs ARAP* compares it with plain ARAP on the same model in the same run. "
+             "Repeated runs on a busy shared machine still move these ratios by several percentage points. The "
+             "protocol tables use the protocol bench's own figure, the mean over the 100 iterations, which is "
+             "more exposed to other jobs. Setup = skeleton correlation + weights + factorization.")
+    L.append("")
+    L.append("## What the numbers show")
+    L.append("")
+    L += overall_notes(experiments, protocol, sweep)
+    L.append("")
+    L.append("## Table 1, per model")
+    L.append("")
+    L.append("Methods: `lse` linear Laplacian editing; `arap` Sorkine & Alexa; `skeleton-arap-one-way` the paper's "
+             "system (5) taken literally; `skeleton-arap` the library default (two-way coupling, λ = 1, no axis "
+             "edges, spacing = mean edge length, 16 rays); `+axis10` adds axis edges of weight 10; `+volume` adds "
+             "the exact volume constraint (`--volume global`, beyond the paper).")
+    L.append("")
+    L += summary_section(experiments)
+    for name, rows in group_by(experiments, "experiment").items():
+        L += experiment_section(name, rows, spec)
+    L.append("## Protocol (capsule bend, `../shared/bench/PROTOCOL.md`)")
+    L.append("")
+    L += protocol_section(protocol)
+    if sweep:
+        L.append("## Parameter sweep of two-way skeleton-ARAP")
+        L.append("")
+        L.append("One factor at a time around the defaults (λ = 1, axis weight 0, spacing 1× the mean edge length, "
+                 "16 rays), with plain ARAP for comparison (`data/sweep.json`).")
+        L.append("")
+        L += sweep_section(sweep)
+    if commands:
+        L.append("## Commands")
+        L.append("")
+        L.append("```sh")
+        L.append(commands)
+        L.append("```")
+        L.append("")
+    text = "\n".join(L).rstrip() + "\n"
+    tmp = args.output + ".tmp"
+    os.makedirs(os.path.dirname(os.path.abspath(args.output)), exist_ok=True)
+    with open(tmp, "w") as f:
+        f.write(text)
+    os.replace(tmp, args.output)
+    print("wrote %s (%d lines)" % (args.output, text.count("\n")))
+
+
+def summary_section(experiments):
+    """One line per model: the three methods of the paper's Table 1."""
+    L = ["Summary, the paper's three methods, after each model's `table_iterations` (data/experiments.json; the "
+         "paper uses 100 for the cactus and 3 for the horse and its real-time claim at 5k vertices). *Bend*: the "
+         "angle of the length-keeping bend that the handle translation corresponds to.", ""]
+    header = ["model", "bend", "iterations", "LSE volume / edge", "ARAP volume / edge", "skeleton-ARAP volume / edge",
+              "skeleton / ARAP volume", "skeleton time vs ARAP"]
+    body = []
+    for name, rows in group_by(experiments, "experiment").items():
+        it = rows[0].get("table_iterations", 100)
+        lse, arap, sk = find(rows, "lse"), find(rows, "arap"), find(rows, SKELETON)
+        def ve(r, i):
+            return "%s / %s" % (pct(err(r, i, "volume_error")), pct(err(r, i, "edge_error"))) if r else "—"
+        bend = SPEC.get(name, {}).get("bend_degrees")
+        body.append([name, "%g°" % bend if bend else "—", it, ve(lse, 0), ve(arap, it), ve(sk, it),
+                     ratio_text(err(sk, it, "volume_error"), err(arap, it, "volume_error")) if sk and arap else "—",
+                     "%+.0f%%" % (100 * (sk["time_per_iteration_vs_arap"] - 1)) if sk and sk.get("time_per_iteration_vs_arap") else "—"])
+    L.append(md_table(header, body))
+    L.append("")
+    return L
+
+
+def edge_share(rows):
+    """Skeleton edges per surface edge (closed triangle mesh: 3F/2 edges)."""
+    sk = find(rows, SKELETON)
+    if not sk or not sk.get("skeleton_edges"):
+        return 0
+    return sk["skeleton_edges"] / (1.5 * sk["faces"])
+
+
+def overall_notes(experiments, protocol, sweep):
+    L = []
+    models = group_by(experiments, "experiment")
+    wins, losses = [], []
+    for name, rows in models.items():
+        it = rows[0].get("table_iterations", 100)
+        arap, sk = find(rows, "arap"), find(rows, SKELETON)
+        if not (arap and sk):
+            continue
+        a, s = err(arap, it, "volume_error"), err(sk, it, "volume_error")
+        (wins if s < a else losses).append((name, it, s, a))
+    if wins:
+        L.append("- Two-way skeleton-ARAP loses less volume than plain ARAP after the model's table iterations on: " +
+                 "; ".join("%s (%d it.: %s vs %s, %s)" % (n, i, pct(s), pct(a), ratio_text(s, a)) for n, i, s, a in wins) + ".")
+    if losses:
+        L.append("- **It does not beat plain ARAP** on: " +
+                 "; ".join("%s (%d it.: %s vs %s)" % (n, i, pct(s), pct(a)) for n, i, s, a in losses) + ".")
+    big, small = [], []
+    for name, rows in models.items():
+        arap, sk = find(rows, "arap"), find(rows, SKELETON)
+        if arap and sk and err(arap, 100, "volume_error") and err(sk, 100, "volume_error") is not None:
+            r = err(sk, 100, "volume_error") / err(arap, 100, "volume_error")
+            (big if r <= 0.6 else small).append("%s %.2f×" % (name, r))
+    if big:
+        L.append("- A large gain (≤ 0.6× ARAP's volume error after 100 iterations): " + ", ".join(big) + ".")
+    if small:
+        L.append("- A small gain or none (> 0.6× after 100 iterations): " + ", ".join(small) + ".")
+    fans = []
+    for name, rows in models.items():
+        sk = find(rows, SKELETON)
+        if sk and sk.get("skeleton_points") and err(sk, 100, "skeleton_edge_error") is not None:
+            fans.append("%s %.1f vertices per fan, skeleton edge error %s" % (
+                name, sk["skeleton_edges"] / sk["skeleton_points"], pct(err(sk, 100, "skeleton_edge_error"))))
+    if fans:
+        L.append("- Cross sections after 100 iterations: " + "; ".join(fans) + ". Where the skeleton edges keep "
+                 "their lengths and the volume still goes (the 620-vertex cactus), the loss must sit outside the "
+                 "cross sections or between them: a likely reason (not verified) is the coarse mesh (few, long "
+                 "edges between neighbouring fans), the branch region, where the joint rule drops points, the "
+                 "elbows and the caps.")
+    pairs = [("cactus", "cactus_5k"), ("cactus-bend90", "cactus_5k-bend90")]
+    res = []
+    for coarse, fine in pairs:
+        if coarse in models and fine in models:
+            rc = [find(models[coarse], m) for m in ("arap", SKELETON)]
+            rf = [find(models[fine], m) for m in ("arap", SKELETON)]
+            if all(rc) and all(rf):
+                res.append("%s %s vs %s %s" % (
+                    coarse, ratio_text(err(rc[1], 100, "volume_error"), err(rc[0], 100, "volume_error")),
+                    fine, ratio_text(err(rf[1], 100, "volume_error"), err(rf[0], 100, "volume_error"))))
+    if res:
+        L.append("- Mesh resolution, the same bend on the 620- and the 5,261-vertex cactus (skeleton / ARAP volume "
+                 "error after 100 iterations): " + "; ".join(res) + ".")
+    by_mesh = group_by(protocol, "mesh")
+    res = []
+    for m in sorted(by_mesh, key=lambda m: by_mesh[m][0]["vertices"]):
+        a, sk = find(by_mesh[m], "arap"), find(by_mesh[m], SKELETON)
+        if a and sk and err(a, 100, "volume_error"):
+            res.append("%s vertices %s" % (format(a["vertices"], ","), ratio_text(err(sk, 100, "volume_error"), err(a, 100, "volume_error"))))
+    if res:
+        L.append("- Resolution on the protocol's capsules (skeleton / ARAP volume error after 100 iterations): " +
+                 ", ".join(res) + ".")
+    early = []
+    for name, rows in models.items():
+        arap, sk = find(rows, "arap"), find(rows, SKELETON)
+        if arap and sk and err(sk, 3, "volume_error") is not None and err(sk, 3, "volume_error") > err(arap, 3, "volume_error"):
+            early.append("%s (%s vs %s)" % (name, pct(err(sk, 3, "volume_error")), pct(err(arap, 3, "volume_error"))))
+    if early:
+        L.append("- After only 3 iterations the two-way skeleton is often *worse* than ARAP: " + ", ".join(early) +
+                 ". Both start from the same LSE solution, whose cross sections are shrunken; with skeleton edges "
+                 "the stiffer system probably moves away from it more slowly (not verified). This matters for the paper's horse figure "
+                 "and the real-time claim, which use 3 iterations.")
+    ovh = [(n, find(r, SKELETON)["time_per_iteration_vs_arap"]) for n, r in models.items()
+           if find(r, SKELETON) and find(r, SKELETON).get("time_per_iteration_vs_arap")]
+    if ovh:
+        L.append("- Time per iteration of skeleton-ARAP vs ARAP (fastest iteration, same run): " +
+                 ", ".join("%s %+.0f%%" % (n, 100 * (x - 1)) for n, x in ovh) +
+                 ". The paper reports about +3%. The extra work is the skeleton edges in the local step and the "
+                 "right-hand side, and the extra fill of the factor; skeleton edges per surface edge: " +
+                 ", ".join("%s %.0f%%" % (n, 100 * edge_share(r)) for n, r in models.items() if edge_share(r)) + ".")
+    same, differ = [], []
+    for name, rows in models.items():
+        arap, one = find(rows, "arap"), find(rows, "skeleton-arap-one-way")
+        if not (arap and one):
+            continue
+        its = [k for k in arap.get("after", {})]
+        d = max(abs(err(one, int(k), "volume_error") - err(arap, int(k), "volume_error")) for k in its)
+        (same if d < 1e-9 else differ).append(name)
+    if same:
+        L.append("- The one-way coupling (the paper's equation (5) as written) gives plain ARAP's figures to the "
+                 "digit on %s: the skeleton rows are met by the skeleton points alone, the surface does not see "
+                 "them. The gains above are the two-way coupling's." % ("every model" if not differ else ", ".join(same)))
+    if differ:
+        L.append("- The one-way coupling differs from plain ARAP on: %s (unexpected)." % ", ".join(differ))
+    worst_vol, edge_cost = 0.0, []
+    for name, rows in models.items():
+        arap, av = find(rows, "arap"), find(rows, "arap+volume")
+        if not (arap and av):
+            continue
+        for k in av.get("after", {}):
+            worst_vol = max(worst_vol, err(av, int(k), "volume_error"))
+        edge_cost.append("%s %s vs %s" % (name, pct(err(av, 100, "edge_error")), pct(err(arap, 100, "edge_error"))))
+    if edge_cost:
+        L.append("- `--volume global` (beyond the paper) holds the volume on every model (largest volume error "
+                 "%.1e) at an edge error after 100 iterations of %s (with vs without)." % (worst_vol, "; ".join(edge_cost)))
+    if sweep:
+        met, missed = [], []
+        for name, rows in group_by(sweep, "experiment").items():
+            arap = find(rows, "arap")
+            if not arap:
+                continue
+            ok = [r["variant"] for r in rows if r["method"] == "skeleton-arap" and
+                  err(r, 100, "volume_error") <= 0.6 * err(arap, 100, "volume_error") and
+                  err(r, 10, "volume_error") < err(arap, 10, "volume_error")]
+            (met if ok else missed).append("%s (%s)" % (name, ", ".join(ok)) if ok else name)
+        if met:
+            L.append("- Sweep, the issue's target (≤ 0.6× ARAP's volume error at 100 iterations, below ARAP at 10) "
+                     "is met on: " + "; ".join(met) + ".")
+        if missed:
+            L.append("- **Sweep: no single-factor change meets the target on: " + ", ".join(missed) + ".**")
+    return L
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1030 @@
+// Robustness (issue 7): quirky meshes built in code, seeded random drags on real shapes,
+// the output safety of the CLI, and the inputs kept from fuzzing (tests/regression_inputs/,
+// replayed through the fuzz harnesses of fuzz/fuzz_common.h).
+//
+// The rule everywhere: every command either works correctly (finite results, handles on
+// their targets, tolerances relative to the bounding-box diagonal) or refuses with a
+// skelarap::Error whose message names the problem and the element.
+
+#include "test_util.h"
+
+#define SKELARAP_FUZZ_CHECKS_THROW 1
+#include "../fuzz/fuzz_common.h"
+
+#include <skelarap/deform.h>
+#include <skelarap/errors.h>
+#include <skelarap/io.h>
+#include <skelarap/skeleton.h>
+
+#include <array>
+#include <bit>
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <map>
+#include <numbers>
+#include <random>
+#include <sstream>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+namespace fs = std::filesystem;
+using namespace skelarap;
+using ::testing::HasSubstr;
+
+namespace {
+
+// --- building quirky meshes -------------------------------------------------------------
+
+/// `b` appended to `a` (b's indices shifted).
+Mesh concat(const Mesh& a, const Mesh& b) {
+  Mesh m;
+  m.V.resize(a.V.rows() + b.V.rows(), 3);
+  m.V << a.V, b.V;
+  m.F.resize(a.F.rows() + b.F.rows(), 3);
+  m.F << a.F, (b.F.array() + static_cast<int>(a.V.rows())).matrix();
+  return m;
+}
+
+Mesh translated(Mesh m, const Eigen::RowVector3d& t) {
+  m.V.rowwise() += t;
+  return m;
+}
+
+Mesh scaled(Mesh m, double s) {
+  m.V *= s;
+  return m;
+}
+
+Mesh with_faces(const Mesh& m, const std::vector<Eigen::Vector3i>& faces) {
+  Mesh out;
+  out.V = m.V;
+  out.F.resize(static_cast<Eigen::Index>(faces.size()), 3);
+  for (size_t f = 0; f < faces.size(); ++f) out.F.row(static_cast<Eigen::Index>(f)) = faces[f].transpose();
+  return out;
+}
+
+std::vector<Eigen::Vector3i> faces_of(const Mesh& m) {
+  std::vector<Eigen::Vector3i> faces;
+  for (Eigen::Index f = 0; f < m.F.rows(); ++f) faces.push_back(m.F.row(f).transpose());
+  return faces;
+}
+
+Mesh reversed(Mesh m) {
+  m.F.col(1).swap(m.F.col(2));
+  return m;
+}
+
+Mesh with_extra_vertices(const Mesh& m, const Eigen::MatrixX3d& extra) {
+  Mesh out = m;
+  out.V.resize(m.V.rows() + extra.rows(), 3);
+  out.V << m.V, extra;
+  return out;
+}
+
+/// The capsule of the tests: radius 1, z from -1 to 9, 16 x 24 (418 vertices).
+Mesh capsule() { return make_capsule(1, 8, 16, 24); }
+
+/// Writes `m` in the temp folder as `name` and reads it back with read_mesh, as the
+/// commands would, checking that nothing was lost on the way.
+Mesh through_file(const Mesh& m, const test::TempDir& dir, const std::string& name) {
+  const fs::path path = dir / name;
+  write_mesh(path, m);
+  const MeshFile file = read_mesh(path);
+  EXPECT_EQ(file.mesh.V.rows(), m.V.rows()) << name;
+  EXPECT_EQ(file.mesh.F, m.F) << name;
+  EXPECT_EQ(test::max_distance(file.mesh.V, m.V), 0.0) << name;
+  return file.mesh;
+}
+
+/// A constraints file as the CLI reads it: `groups` are JSON group objects.
+ResolvedConstraints constraints_on(const Mesh& m, const std::string& groups) {
+  return resolve_constraints(parse_constraints(R"({"groups":[)" + groups + "]}"), m.V);
+}
+
+/// The capsule bend scaled by `s` (the protocol's boxes and translation).
+ResolvedConstraints capsule_bend_scaled(const Mesh& m, double s) {
+  auto num = [](double x) {
+    std::ostringstream o;
+    o.precision(17);
+    o << x;
+    return o.str();
+  };
+  const std::string base = "{\"name\":\"base\",\"select\":{\"box\":{\"min\":[" + num(-2 * s) + "," + num(-2 * s) + "," +
+                           num(-2 * s) + "],\"max\":[" + num(2 * s) + "," + num(2 * s) + ",0]}}}";
+  const std::string top = "{\"name\":\"top\",\"select\":{\"box\":{\"min\":[" + num(-2 * s) + "," + num(-2 * s) + "," +
+                          num(8 * s) + "],\"max\":[" + num(2 * s) + "," + num(2 * s) + "," + num(10 * s) +
+                          "]}},\"translate\":[" + num(5 * s) + ",0," + num(-3 * s) + "]}";
+  return constraints_on(m, base + "," + top);
+}
+
+// --- running every command on a mesh ----------------------------------------------------
+
+/// The outcome of one deformation: a result, or the skelarap::Error it was refused with.
+struct Attempt {
+  bool ok = false;
+  std::string error;  ///< the message when refused
+  std::string kind;   ///< MeshError, InvalidInput, SolverError, IoError or Error
+  DeformResult result;
+};
+
+struct Job {
+  Method method = Method::Arap;
+  VolumeConstraint volume = VolumeConstraint::Off;
+  std::string name() const {
+    return to_string(method) + (volume == VolumeConstraint::Global ? " --volume global" : "");
+  }
+};
+const std::vector<Job> all_runs = {{Method::Lse, VolumeConstraint::Off},
+                                   {Method::Arap, VolumeConstraint::Off},
+                                   {Method::SkeletonArap, VolumeConstraint::Off},
+                                   {Method::Arap, VolumeConstraint::Global}};
+
+Attempt attempt(const Mesh& m, const ResolvedConstraints& c, const Job& run, const Skeleton* skeleton = nullptr,
+                int iterations = 5) {
+  DeformOptions o;
+  o.method = run.method;
+  o.volume = run.volume;
+  SolveOptions so;
+  so.iterations = iterations;
+  Attempt a;
+  try {
+    a.result = deform(m, c, o, so, skeleton);
+    a.ok = true;
+  } catch (const MeshError& e) {
+    a.error = e.what(), a.kind = "MeshError";
+  } catch (const InvalidInput& e) {
+    a.error = e.what(), a.kind = "InvalidInput";
+  } catch (const SolverError& e) {
+    a.error = e.what(), a.kind = "SolverError";
+  } catch (const Error& e) {
+    a.error = e.what(), a.kind = "Error";
+  }
+  return a;
+}
+
+/// A deformation that worked: finite, handles on their targets (relative to the bbox
+/// diagonal), unreferenced vertices unconstrained stay where they are, and the volume
+/// held when asked.
+void expect_good(const Mesh& m, const ResolvedConstraints& c, const Job& run, const Attempt& a,
+                 const std::string& label) {
+  ASSERT_TRUE(a.ok) << label << " " << run.name() << ": refused (" << a.kind << "): " << a.error;
+  const DeformResult& r = a.result;
+  const double diagonal = bounding_box_diagonal(m.V);
+  ASSERT_EQ(r.U.rows(), m.V.rows());
+  EXPECT_TRUE(r.U.allFinite()) << label << " " << run.name();
+  EXPECT_LE(r.solve.handle_error, 1e-9 * diagonal) << label << " " << run.name();
+  EXPECT_LE(max_target_error(r.U, c.vertices, c.targets), 1e-9 * diagonal) << label << " " << run.name();
+  // Nothing flies away: every vertex stays within a few diagonals of where it was.
+  EXPECT_LE((r.U - m.V).rowwise().norm().maxCoeff(), 5 * diagonal) << label << " " << run.name();
+  std::vector<char> used(static_cast<size_t>(m.vertex_count()), 0), constrained(used.size(), 0);
+  for (Eigen::Index f = 0; f < m.F.rows(); ++f)
+    for (int k = 0; k < 3; ++k) used[m.F(f, k)] = 1;
+  for (int v : c.vertices) constrained[v] = 1;
+  for (int v = 0; v < m.vertex_count(); ++v)
+    if (!used[v] && !constrained[v])
+      EXPECT_EQ(r.U.row(v), m.V.row(v)) << label << " " << run.name() << ": unreferenced vertex " << v << " moved";
+  if (run.volume == VolumeConstraint::Global)
+    EXPECT_NEAR(r.errors.volume / r.errors.volume_rest, 1.0, 1e-8) << label << " " << run.name();
+  if (run.method == Method::SkeletonArap) EXPECT_TRUE(r.skeleton_positions.allFinite()) << label;
+}
+
+/// A refusal of the given kind whose message has every piece.
+void expect_refused(const Attempt& a, const std::string& kind, const std::vector<std::string>& pieces,
+                    const std::string& label) {
+  ASSERT_FALSE(a.ok) << label << ": expected a " << kind << ", it worked";
+  EXPECT_EQ(a.kind, kind) << label << ": " << a.error;
+  for (const std::string& p : pieces) EXPECT_THAT(a.error, HasSubstr(p)) << label;
+}
+
+/// True when the diagnostics list a problem line with every piece.
+bool has_problem(const MeshDiagnostics& d, const std::vector<std::string>& pieces) {
+  for (const std::string& line : d.problems) {
+    bool all = true;
+    for (const std::string& p : pieces) all = all && line.find(p) != std::string::npos;
+    if (all) return true;
+  }
+  return false;
+}
+
+std::string problems_of(const MeshDiagnostics& d) {
+  std::string s;
+  for (const std::string& p : d.problems) s += "\n  " + p;
+  return s;
+}
+
+}  // namespace
+
+// === quirky meshes ========================================================================
+
+TEST(RobustMesh, OpenSurfaceWithHoles) {
+  const test::TempDir dir;
+  // Three holes in the capsule's side: every face around three vertices removed.
+  Mesh closed = capsule();
+  const std::array<int, 3> centres = {1 + 16 * 8 + 3, 1 + 16 * 14 + 9, 1 + 16 * 20 + 12};
+  std::vector<Eigen::Vector3i> kept;
+  for (const Eigen::Vector3i& f : faces_of(closed))
+    if (std::none_of(centres.begin(), centres.end(), [&](int c) { return (f.array() == c).any(); })) kept.push_back(f);
+  const Mesh m = through_file(with_faces(closed, kept), dir, "holes.obj");
+
+  const MeshDiagnostics d = diagnose_mesh(m);
+  EXPECT_FALSE(d.closed);
+  EXPECT_EQ(d.boundary_loops, 3);
+  EXPECT_EQ(d.boundary_edges, 3 * 6);
+  EXPECT_EQ(d.unreferenced_vertices, 3);  // the hole centres
+  EXPECT_TRUE(has_problem(d, {"vertex " + std::to_string(centres[0]), "not used by any face"})) << problems_of(d);
+
+  const ResolvedConstraints c = test::capsule_bend(m);
+  const Skeleton skeleton = capsule_skeleton(8);
+  for (const Job& run : all_runs) {
+    const Attempt a = attempt(m, c, run, &skeleton);
+    if (run.volume == VolumeConstraint::Global)
+      expect_refused(a, "MeshError", {"the volume constraint needs a closed mesh", "18 boundary edges", "e.g. edge ("},
+                     "holes");
+    else
+      expect_good(m, c, run, a, "holes");
+  }
+}
+
+TEST(RobustMesh, NonManifoldEdge) {
+  const test::TempDir dir;
+  // A fin: a third triangle on one edge of the capsule, to a new vertex outside.
+  Mesh closed = capsule();
+  const int a = closed.F(100, 0), b = closed.F(100, 1);
+  Eigen::MatrixX3d extra(1, 3);
+  extra.row(0) = 0.5 * (closed.V.row(a) + closed.V.row(b)) * 1.5;
+  Mesh m = with_extra_vertices(closed, extra);
+  std::vector<Eigen::Vector3i> faces = faces_of(closed);
+  faces.emplace_back(a, b, static_cast<int>(closed.V.rows()));
+  m = through_file(with_faces(m, faces), dir, "fin.off");
+
+  const MeshDiagnostics d = diagnose_mesh(m);
+  EXPECT_EQ(d.non_manifold_edges, 1);
+  EXPECT_FALSE(d.closed);
+  EXPECT_FALSE(d.manifold);
+  EXPECT_TRUE(has_problem(d, {"edge (" + std::to_string(std::min(a, b)) + ", " + std::to_string(std::max(a, b)) + ")",
+                              "has 3 faces"}))
+      << problems_of(d);
+
+  const ResolvedConstraints c = test::capsule_bend(m);
+  const Skeleton skeleton = capsule_skeleton(8);
+  for (const Job& run : all_runs) {
+    const Attempt at = attempt(m, c, run, &skeleton);
+    if (run.volume == VolumeConstraint::Global)
+      expect_refused(at, "MeshError", {"needs a closed mesh", "1 non-manifold edges", "e.g. edge ("}, "fin");
+    else
+      expect_good(m, c, run, at, "fin");
+  }
+}
+
+TEST(RobustMesh, NonManifoldVertexWhereTwoSpheresTouch) {
+  const test::TempDir dir;
+  // Two UV spheres, the upper one's south pole welded onto the lower one's north pole:
+  // closed (every edge has two faces) but pinched at one vertex.
+  const Mesh a = make_sphere(1, 16, 8);
+  Eigen::Index north = 0, south = 0;
+  a.V.col(2).maxCoeff(&north);
+  a.V.col(2).minCoeff(&south);
+  Mesh m = concat(a, translated(a, Eigen::RowVector3d(0, 0, 2)));
+  const int welded = static_cast<int>(a.V.rows() + south);
+  for (Eigen::Index f = a.F.rows(); f < m.F.rows(); ++f)
+    for (int k = 0; k < 3; ++k)
+      if (m.F(f, k) == welded) m.F(f, k) = static_cast<int>(north);
+  m = through_file(m, dir, "pinched.ply");  // the welded-away pole stays, unreferenced
+
+  const MeshDiagnostics d = diagnose_mesh(m);
+  EXPECT_TRUE(d.closed);
+  EXPECT_FALSE(d.manifold);
+  EXPECT_EQ(d.non_manifold_vertices, 1);
+  EXPECT_EQ(d.components, 2);  // the pinched pair, and the unreferenced pole
+  EXPECT_TRUE(has_problem(d, {"vertex " + std::to_string(north) + " is non-manifold", "2 separate fans"}))
+      << problems_of(d);
+
+  // Hold the lower sphere's bottom, push the upper sphere's top sideways.
+  const ResolvedConstraints c = constraints_on(m, R"({"name":"bottom","select":{"box":{"min":[-2,-2,-2],"max":[2,2,-0.7]}}},
+      {"name":"top","select":{"box":{"min":[-2,-2,2.7],"max":[2,2,4]}},"translate":[0.8,0,0]})");
+  Skeleton skeleton;  // through both centres and the pinch
+  skeleton.joints.resize(3, 3);
+  skeleton.joints << 0, 0, 0, 0, 0, 1, 0, 0, 2;
+  skeleton.bones = {{0, 1}, {1, 2}};
+  for (const Job& run : all_runs) {
+    const Attempt at = attempt(m, c, run, &skeleton);
+    if (run.method == Method::SkeletonArap && !at.ok)
+      expect_refused(at, "InvalidInput", {"skeleton", "bone"}, "pinched");  // may not fit: then named
+    else
+      expect_good(m, c, run, at, "pinched");
+  }
+}
+
+TEST(RobustMesh, SeveralComponentsSomeWithoutAConstraint) {
+  const test::TempDir dir;
+  const Mesh cap = capsule();
+  const Mesh m = through_file(concat(cap, translated(make_icosphere(1, 2), Eigen::RowVector3d(6, 0, 4))), dir,
+                              "two_parts.off");
+  EXPECT_EQ(diagnose_mesh(m).components, 2);
+  const Skeleton skeleton = capsule_skeleton(8);
+
+  // The bend constrains only the capsule: the sphere's position is undetermined.
+  const ResolvedConstraints bend = test::capsule_bend(m);
+  for (const Job& run : all_runs)
+    expect_refused(attempt(m, bend, run, &skeleton), "InvalidInput",
+                   {"connected component 1", "including vertex " + std::to_string(cap.V.rows()),
+                    "has no constrained vertex"},
+                   "sphere without constraint, " + run.name());
+
+  // With an anchor on the sphere every method works, and the sphere stays put.
+  const ResolvedConstraints both = constraints_on(m, R"({"name":"base","select":{"box":{"min":[-2,-2,-2],"max":[2,2,0]}}},
+      {"name":"top","select":{"box":{"min":[-2,-2,8],"max":[2,2,10]}},"translate":[5,0,-3]},
+      {"name":"sphere top","select":{"box":{"min":[5,-1,4.7],"max":[7,1,5.1]}},"translate":[0,0,0.5]})");
+  for (const Job& run : all_runs) {
+    const Attempt a = attempt(m, both, run, &skeleton);
+    expect_good(m, both, run, a, "two parts");
+    if (a.ok && run.volume == VolumeConstraint::Off) {
+      // The sphere is a part of its own: all its constraints move by (0, 0, 0.5), so it
+      // moves rigidly by that, whatever happens to the capsule (the volume constraint,
+      // one multiplier for the whole mesh, would couple the parts).
+      const Eigen::MatrixX3d sphere = a.result.U.bottomRows(m.V.rows() - cap.V.rows());
+      const Eigen::MatrixX3d rest = m.V.bottomRows(m.V.rows() - cap.V.rows());
+      EXPECT_LE((sphere.rowwise() - Eigen::RowVector3d(0, 0, 0.5) - rest).rowwise().norm().maxCoeff(),
+                1e-9 * bounding_box_diagonal(m.V))
+          << run.name();
+    }
+  }
+}
+
+TEST(RobustMesh, DuplicateFacesAndVertices) {
+  const test::TempDir dir;
+  const Mesh closed = capsule();
+  // Five faces repeated (non-manifold edges), three vertices repeated at the same
+  // positions (unreferenced copies), and one face moved onto a copy of its corner (a
+  // crack between two coincident vertices).
+  std::vector<Eigen::Vector3i> faces = faces_of(closed);
+  for (int f = 200; f < 205; ++f) faces.push_back(faces[f]);
+  Eigen::MatrixX3d copies(4, 3);
+  copies << closed.V.row(10), closed.V.row(11), closed.V.row(12), closed.V.row(closed.F(300, 0));
+  const int crack = static_cast<int>(closed.V.rows()) + 3;
+  faces[300][0] = crack;
+  const Mesh m = through_file(with_faces(with_extra_vertices(closed, copies), faces), dir, "duplicates.obj");
+
+  const MeshDiagnostics d = diagnose_mesh(m);
+  EXPECT_EQ(d.duplicate_faces, 5);
+  EXPECT_TRUE(has_problem(d, {"face " + std::to_string(closed.F.rows()), "duplicates face 200"})) << problems_of(d);
+  EXPECT_EQ(d.unreferenced_vertices, 3);
+  EXPECT_GT(d.non_manifold_edges, 0);
+  EXPECT_EQ(d.boundary_loops, 1);  // the crack
+  EXPECT_FALSE(d.closed);
+
+  const ResolvedConstraints c = test::capsule_bend(m);
+  const Skeleton skeleton = capsule_skeleton(8);
+  for (const Job& run : all_runs) {
+    const Attempt a = attempt(m, c, run, &skeleton);
+    if (run.volume == VolumeConstraint::Global)
+      expect_refused(a, "MeshError", {"needs a closed mesh", "boundary edges", "non-manifold edges"}, "duplicates");
+    else
+      expect_good(m, c, run, a, "duplicates");
+  }
+
+  // Duplicate vertices alone (unreferenced copies) keep the surface closed: the volume works.
+  const Mesh copied = with_extra_vertices(closed, copies);
+  const ResolvedConstraints cc = test::capsule_bend(copied);
+  for (const Job& run : all_runs) expect_good(copied, cc, run, attempt(copied, cc, run, &skeleton), "copied vertices");
+}
+
+TEST(RobustMesh, ZeroAreaAndNeedleTriangles) {
+  const test::TempDir dir;
+  Mesh m = capsule();
+  // A zero-length edge: vertex 150 moved onto its ring neighbour 151 (two zero-area faces).
+  m.V.row(150) = m.V.row(151);
+  // A needle: vertex 180 moved to within 1e-9 of the diagonal of its neighbour 181.
+  const double diagonal = bounding_box_diagonal(m.V);
+  m.V.row(180) = m.V.row(181) + Eigen::RowVector3d(0, 0, 1e-9 * diagonal);
+  // A flat (collinear) triangle: a corner moved onto the midpoint of the opposite side.
+  const Eigen::Vector3i flat = m.F.row(260);
+  m.V.row(flat[0]) = 0.5 * (m.V.row(flat[1]) + m.V.row(flat[2]));
+  m = through_file(m, dir, "degenerate.ply");
+
+  const MeshDiagnostics d = diagnose_mesh(m);
+  EXPECT_TRUE(d.closed);
+  EXPECT_GE(d.degenerate_faces, 3);
+  EXPECT_TRUE(has_problem(d, {"face 260 has zero area"})) << problems_of(d);
+
+  const ResolvedConstraints c = test::capsule_bend(m);
+  const Skeleton skeleton = capsule_skeleton(8);
+  for (const Job& run : all_runs) expect_good(m, c, run, attempt(m, c, run, &skeleton), "degenerate");
+
+  // An open grid with a collapsed row (a line of zero-area triangles) and a needle row.
+  Mesh grid = make_grid(12);
+  for (Eigen::Index v = 0; v < grid.V.rows(); ++v) {
+    if (std::abs(grid.V(v, 1) - 6.0 / 12) < 1e-9) grid.V(v, 1) = 5.0 / 12;             // row 6 onto row 5
+    if (std::abs(grid.V(v, 1) - 9.0 / 12) < 1e-9) grid.V(v, 1) = 8.0 / 12 + 1e-10;   // row 9 onto row 8
+  }
+  grid = through_file(grid, dir, "flat_grid.obj");
+  EXPECT_GT(diagnose_mesh(grid).degenerate_faces, 0);
+  const ResolvedConstraints gc = constraints_on(grid, R"({"name":"left","select":{"box":{"min":[-1,-1,-1],"max":[0.01,2,1]}}},
+      {"name":"right","select":{"box":{"min":[0.99,-1,-1],"max":[2,2,1]}},"translate":[0,0,0.4]})");
+  for (const Job& run : {all_runs[0], all_runs[1]}) expect_good(grid, gc, run, attempt(grid, gc, run), "flat grid");
+}
+
+TEST(RobustMesh, UnreferencedVertices) {
+  const test::TempDir dir;
+  // Five loose vertices: two inside the constraint boxes (constrained, without edges:
+  // they go to their targets), three elsewhere (they stay where they are).
+  Eigen::MatrixX3d loose(5, 3);
+  loose << 0, 0, -0.5, 0.2, 0.1, 9.5, 3, 3, 3, -4, 0, 5, 0, 0, 4;
+  const Mesh m = through_file(with_extra_vertices(capsule(), loose), dir, "loose.off");
+  const MeshDiagnostics d = diagnose_mesh(m);
+  EXPECT_EQ(d.unreferenced_vertices, 5);
+  EXPECT_TRUE(d.closed);
+  EXPECT_TRUE(has_problem(d, {"vertex " + std::to_string(m.V.rows() - 1), "not used by any face"})) << problems_of(d);
+
+  const ResolvedConstraints c = test::capsule_bend(m);
+  const Skeleton skeleton = capsule_skeleton(8);
+  for (const Job& run : all_runs) expect_good(m, c, run, attempt(m, c, run, &skeleton), "loose");  // checks both kinds
+}
+
+TEST(RobustMesh, InvertedOrientation) {
+  const test::TempDir dir;
+  const Mesh outward = capsule();
+  const Mesh m = through_file(reversed(outward), dir, "inverted.off");
+  const MeshDiagnostics d = diagnose_mesh(m);
+  EXPECT_LT(d.volume, 0);
+  EXPECT_TRUE(has_problem(d, {"oriented inward", "signed volume"})) << problems_of(d);
+
+  const ResolvedConstraints c = test::capsule_bend(m);
+  const Skeleton skeleton = capsule_skeleton(8);
+  for (const Job& run : all_runs) {
+    const Attempt a = attempt(m, c, run, &skeleton);
+    expect_good(m, c, run, a, "inverted");
+    // The weights and rotations do not depend on the orientation: same result as outward.
+    const Attempt b = attempt(outward, c, run, &skeleton);
+    ASSERT_TRUE(b.ok) << b.error;
+    if (a.ok) EXPECT_LE(test::max_distance(a.result.U, b.result.U), 1e-8 * bounding_box_diagonal(m.V)) << run.name();
+  }
+}
+
+TEST(RobustMesh, InconsistentOrientation) {
+  const test::TempDir dir;
+  // The upper half of the capsule's faces reversed: closed, but no consistent outside.
+  Mesh m = capsule();
+  for (Eigen::Index f = 0; f < m.F.rows(); ++f)
+    if (m.V(m.F(f, 0), 2) + m.V(m.F(f, 1), 2) + m.V(m.F(f, 2), 2) > 3 * 4.0) std::swap(m.F(f, 1), m.F(f, 2));
+  m = through_file(m, dir, "inconsistent.obj");
+  const MeshDiagnostics d = diagnose_mesh(m);
+  EXPECT_TRUE(d.closed);
+  EXPECT_GT(d.inconsistently_oriented_edges, 0);
+  EXPECT_TRUE(has_problem(d, {"is traversed in the same direction", "inconsistent orientation"})) << problems_of(d);
+
+  const ResolvedConstraints c = test::capsule_bend(m);
+  const Skeleton skeleton = capsule_skeleton(8);
+  for (const Job& run : all_runs) {
+    const Attempt a = attempt(m, c, run, &skeleton);
+    if (run.volume == VolumeConstraint::Global)
+      // The signed volume of such a surface means nothing: refused, naming an edge.
+      expect_refused(a, "MeshError", {"consistently oriented", "e.g. edge ("}, "inconsistent");
+    else if (run.method == Method::SkeletonArap && !a.ok)
+      expect_refused(a, "InvalidInput", {"skeleton", "bone 0"}, "inconsistent");
+    else
+      expect_good(m, c, run, a, "inconsistent");
+  }
+}
+
+TEST(RobustMesh, HugeAndTinyScalesGiveTheSameShape) {
+  const test::TempDir dir;
+  const Mesh unit = capsule();
+  const double diagonal = bounding_box_diagonal(unit.V);
+  const Skeleton unit_skeleton = capsule_skeleton(8);
+  std::map<std::string, Eigen::MatrixX3d> reference;
+  for (const Job& run : all_runs) {
+    const ResolvedConstraints c = capsule_bend_scaled(unit, 1);
+    const Attempt a = attempt(unit, c, run, &unit_skeleton);
+    expect_good(unit, c, run, a, "unit");
+    if (a.ok) reference[run.name()] = a.result.U;
+  }
+  for (const double s : {1e8, 1e-8}) {
+    const std::string label = "scale " + std::to_string(s);
+    const Mesh m = through_file(scaled(unit, s), dir, "scaled.off");
+    const MeshDiagnostics d = diagnose_mesh(m);
+    EXPECT_TRUE(d.problems.empty()) << label << problems_of(d);
+    EXPECT_EQ(d.degenerate_faces, 0) << label;
+    EXPECT_NEAR(d.volume / (signed_volume(unit.V, unit.F) * s * s * s), 1.0, 1e-12) << label;
+    Skeleton skeleton = unit_skeleton;
+    skeleton.joints *= s;
+    const ResolvedConstraints c = capsule_bend_scaled(m, s);
+    ASSERT_EQ(c.vertices, capsule_bend_scaled(unit, 1).vertices) << label;
+    for (const Job& run : all_runs) {
+      const Attempt a = attempt(m, c, run, &skeleton);
+      expect_good(m, c, run, a, label);
+      if (a.ok && reference.count(run.name()))
+        EXPECT_LE(test::max_distance(a.result.U / s, reference[run.name()]), 1e-6 * diagonal) << label << " " << run.name();
+    }
+  }
+}
+
+namespace {
+
+/// A torus (major radius 3, minor 1) of n x m vertices, as polygons of mixed sizes:
+/// mostly quads, every 7th split into two triangles, and pairs of quads merged into
+/// hexagons along every 5th ring. Outward oriented.
+std::vector<std::vector<int>> torus_polygons(int n, int m, Eigen::MatrixX3d& V) {
+  V.resize(n * m, 3);
+  auto id = [&](int i, int j) { return ((i % n + n) % n) * m + ((j % m + m) % m); };
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < m; ++j) {
+      const double u = 2 * std::numbers::pi * i / n, v = 2 * std::numbers::pi * j / m;
+      V.row(id(i, j)) << (3 + std::cos(v)) * std::cos(u), (3 + std::cos(v)) * std::sin(u), std::sin(v);
+    }
+  std::vector<std::vector<int>> polygons;
+  for (int j = 0; j < m; ++j)
+    for (int i = 0; i < n; ++i) {
+      if (j % 5 == 0 && i % 2 == 0) {  // a hexagon over quads (i, j) and (i + 1, j)
+        polygons.push_back({id(i, j), id(i + 1, j), id(i + 2, j), id(i + 2, j + 1), id(i + 1, j + 1), id(i, j + 1)});
+        ++i;
+      } else if ((i + j) % 7 == 0) {
+        polygons.push_back({id(i, j), id(i + 1, j), id(i + 1, j + 1)});
+        polygons.push_back({id(i, j), id(i + 1, j + 1), id(i, j + 1)});
+      } else {
+        polygons.push_back({id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1)});
+      }
+    }
+  return polygons;
+}
+
+template <class T>
+void put(std::string& out, T value) {
+  char bytes[sizeof(T)];
+  std::memcpy(bytes, &value, sizeof(T));
+  out.append(bytes, sizeof(T));  // little endian (x86, and the test checks below)
+}
+
+}  // namespace
+
+TEST(RobustPly, LargeBinaryWithExtraPropertiesAndMixedPolygons) {
+  static_assert(std::endian::native == std::endian::little);
+  const test::TempDir dir;
+  Eigen::MatrixX3d V;
+  std::vector<std::vector<int>> polygons = torus_polygons(256, 200, V);  // 51,200 vertices
+  {  // orient outward
+    Mesh fan;
+    fan.V = V;
+    std::vector<Eigen::Vector3i> tris;
+    for (const auto& p : polygons)
+      for (size_t k = 1; k + 1 < p.size(); ++k) tris.emplace_back(p[0], p[k], p[k + 1]);
+    fan = with_faces(fan, tris);
+    if (signed_volume(fan.V, fan.F) < 0)
+      for (auto& p : polygons) std::reverse(p.begin(), p.end());
+  }
+  std::map<size_t, int> sizes;
+  for (const auto& p : polygons) ++sizes[p.size()];
+  ASSERT_EQ(sizes.size(), 3u);  // triangles, quads, hexagons
+
+  // Vertices: float x y z, float normals, uchar colours and alpha, a double quality;
+  // an extra element between vertices and faces; faces: the list, then a flags byte.
+  std::string ply = "ply\nformat binary_little_endian 1.0\ncomment robustness test\nelement vertex " +
+                    std::to_string(V.rows()) +
+                    "\nproperty float x\nproperty float y\nproperty float z\nproperty float nx\nproperty float ny\n"
+                    "property float nz\nproperty uchar red\nproperty uchar green\nproperty uchar blue\n"
+                    "property uchar alpha\nproperty double quality\nelement material 2\nproperty uchar kind\n"
+                    "property list uchar float values\nelement face " +
+                    std::to_string(polygons.size()) +
+                    "\nproperty list uchar int vertex_indices\nproperty uchar flags\nend_header\n";
+  Eigen::MatrixX3d Vf(V.rows(), 3);
+  for (Eigen::Index v = 0; v < V.rows(); ++v) {
+    for (int k = 0; k < 3; ++k) {
+      put(ply, static_cast<float>(V(v, k)));
+      Vf(v, k) = static_cast<float>(V(v, k));
+    }
+    const Eigen::Vector3f normal = V.row(v).cast<float>().normalized();
+    for (int k = 0; k < 3; ++k) put(ply, normal[k]);
+    for (int k = 0; k < 4; ++k) put(ply, static_cast<std::uint8_t>((v * 37 + k * 91) % 256));
+    put(ply, static_cast<double>(v) / V.rows());
+  }
+  for (int e = 0; e < 2; ++e) {
+    put(ply, static_cast<std::uint8_t>(e));
+    put(ply, static_cast<std::uint8_t>(2));
+    put(ply, 0.5f);
+    put(ply, 1.5f);
+  }
+  for (const auto& p : polygons) {
+    put(ply, static_cast<std::uint8_t>(p.size()));
+    for (int i : p) put(ply, static_cast<std::int32_t>(i));
+    put(ply, static_cast<std::uint8_t>(p.size() == 6));
+  }
+  const fs::path path = dir / "torus.ply";
+  std::ofstream(path, std::ios::binary) << ply;
+
+  const MeshFile file = read_mesh(path);
+  EXPECT_TRUE(file.warnings.empty());
+  ASSERT_EQ(file.mesh.V.rows(), 51200);
+  EXPECT_EQ(file.mesh.V, Vf);
+  EXPECT_EQ(file.polygons, polygons);
+  size_t triangles = 0;
+  for (const auto& p : polygons) triangles += p.size() - 2;
+  EXPECT_EQ(static_cast<size_t>(file.mesh.F.rows()), triangles);
+
+  const MeshDiagnostics d = diagnose_mesh(file.mesh);
+  EXPECT_TRUE(d.closed && d.manifold) << problems_of(d);
+  EXPECT_TRUE(d.problems.empty()) << problems_of(d);
+  EXPECT_EQ(d.components, 1);
+  EXPECT_NEAR(d.volume / (2 * std::numbers::pi * std::numbers::pi * 3), 1.0, 1e-3);  // 2π² R r²
+
+  // Hold the ring at u = 0, lift the one opposite (u = π).
+  const ResolvedConstraints c = constraints_on(file.mesh, R"({"name":"held","select":{"box":{"min":[1.9,-0.2,-2],"max":[4.1,0.2,2]}}},
+      {"name":"lifted","select":{"box":{"min":[-4.1,-0.2,-2],"max":[-1.9,0.2,2]}},"translate":[0,0,1.5]})");
+  for (const Job& run : {all_runs[0], all_runs[1], all_runs[3]})
+    expect_good(file.mesh, c, run, attempt(file.mesh, c, run, nullptr, 3), "torus");
+
+  // Written back, the polygons stay polygons and the positions are kept exactly.
+  write_mesh(dir / "torus_out.ply", file, file.mesh.V);
+  const MeshFile back = read_mesh(dir / "torus_out.ply");
+  EXPECT_EQ(back.polygons, polygons);
+  EXPECT_EQ(back.mesh.V, file.mesh.V);
+}
+
+// === stress: seeded random drags ==========================================================
+
+namespace {
+
+#if defined(__SANITIZE_ADDRESS__)
+constexpr bool sanitized = true;
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+constexpr bool sanitized = true;
+#else
+constexpr bool sanitized = false;
+#endif
+#else
+constexpr bool sanitized = false;
+#endif
+/// Drags per method and shape: 1000, or 100 in a sanitizer build (ten times slower).
+constexpr int drags_per_method = sanitized ? 100 : 1000;
+
+struct StressShape {
+  std::string name;
+  Mesh mesh;
+  ResolvedConstraints constraints;
+  Skeleton skeleton;
+};
+
+/// Rotation by `angle` about a random axis.
+Eigen::Matrix3d random_turn(std::mt19937& rng, double max_angle) {
+  std::normal_distribution<double> g;
+  std::uniform_real_distribution<double> u(-1, 1);
+  const Eigen::Vector3d axis = Eigen::Vector3d(g(rng), g(rng), g(rng)).normalized();
+  return Eigen::AngleAxisd(max_angle * u(rng), axis).toRotationMatrix();
+}
+
+/// Drags the handles (the constrained vertices whose target is not their rest position)
+/// along a seeded random walk of translations and rotations, with a jump every 100
+/// drags; a warm-started Deformer, 3 iterations per drag, for every method.
+void random_drags(const StressShape& s, unsigned seed) {
+  const Mesh& m = s.mesh;
+  const ResolvedConstraints& c = s.constraints;
+  const double diagonal = bounding_box_diagonal(m.V);
+  std::vector<Eigen::Index> handles;
+  Eigen::RowVector3d centre = Eigen::RowVector3d::Zero();
+  for (Eigen::Index k = 0; k < c.targets.rows(); ++k)
+    if ((c.targets.row(k) - m.V.row(c.vertices[k])).norm() > 0) {
+      handles.push_back(k);
+      centre += c.targets.row(k);
+    }
+  ASSERT_FALSE(handles.empty()) << s.name;
+  centre /= static_cast<double>(handles.size());
+
+  for (const Method method : {Method::Lse, Method::Arap, Method::SkeletonArap}) {
+    const std::string label = s.name + " " + to_string(method);
+    const auto start = std::chrono::steady_clock::now();
+    DeformOptions o;
+    o.method = method;
+    SkeletonEdges edges;
+    if (method == Method::SkeletonArap) edges = correlate_skeleton(m, s.skeleton);
+    Deformer d(m, o, method == Method::SkeletonArap ? &edges : nullptr);
+    d.set_constraints(c.vertices);
+    Eigen::MatrixX3d U;
+    SolveOptions first;
+    first.iterations = 3;
+    d.solve(c.targets, U, first);
+    SolveOptions frame;
+    frame.iterations = 3;
+    frame.warm_start = true;
+    frame.final_energy = false;
+
+    std::mt19937 rng(seed + static_cast<unsigned>(method));
+    std::uniform_real_distribution<double> uni(-1, 1);
+    Eigen::RowVector3d offset = Eigen::RowVector3d::Zero();
+    Eigen::Matrix3d turn = Eigen::Matrix3d::Identity();
+    Eigen::MatrixX3d targets = c.targets;
+    int failures = 0;
+    double worst_handle = 0, worst_move = 0;
+    for (int drag = 0; drag < drags_per_method; ++drag) {
+      const Eigen::RowVector3d step(uni(rng), uni(rng), uni(rng));
+      if (drag % 100 == 99) {  // a jump: a far target, a large turn
+        offset = 0.4 * diagonal * step;
+        turn = random_turn(rng, 1.0);
+      } else {
+        offset += 0.02 * diagonal * step;
+        turn = turn * random_turn(rng, 0.05);
+      }
+      if (offset.norm() > 0.5 * diagonal) offset *= 0.5 * diagonal / offset.norm();
+      for (Eigen::Index k : handles)
+        targets.row(k) = centre + (c.targets.row(k) - centre) * turn.transpose() + offset;
+      try {
+        const SolveReport r = d.solve(targets, U, frame);
+        const double move = (U - m.V).rowwise().norm().maxCoeff();
+        worst_handle = std::max(worst_handle, r.handle_error);
+        worst_move = std::max(worst_move, move);
+        const bool ok = U.allFinite() && d.skeleton_positions().allFinite() && r.handle_error <= 1e-9 * diagonal &&
+                        move <= 5 * diagonal;
+        if (!ok && failures++ < 3)
+          ADD_FAILURE() << label << ", drag " << drag << ": finite " << U.allFinite() << ", handle error "
+                        << r.handle_error << ", largest move " << move << " (diagonal " << diagonal << ")";
+      } catch (const Error& e) {
+        if (failures++ < 3) ADD_FAILURE() << label << ", drag " << drag << ": " << e.what();
+      }
+    }
+    EXPECT_EQ(failures, 0) << label;
+    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    std::printf("[ stress   ] %-22s %d drags x 3 iterations: %.2f s, worst handle error %.2g, largest move %.2g "
+                "diagonals\n",
+                label.c_str(), drags_per_method, seconds, worst_handle, worst_move / diagonal);
+  }
+}
+
+fs::path source_data(const std::string& name) { return fs::path(SKELARAP_SOURCE_DIR) / "data" / name; }
+
+}  // namespace
+
+TEST(RobustStress, RandomDragsOnTheCapsule) {
+  const fs::path bench = test::shared_dir() / "bench";
+  StressShape s;
+  if (fs::exists(bench / "meshes" / "capsule_1794.off")) {
+    s.name = "capsule_1794";
+    s.mesh = read_mesh(bench / "meshes" / "capsule_1794.off").mesh;
+    s.constraints = resolve_constraints(read_constraints(bench / "capsule_bend.constraints.json"), s.mesh.V);
+    s.skeleton = read_skeleton(bench / "capsule.skeleton.json");
+  } else {
+    s.name = "make_capsule";
+    s.mesh = make_capsule(1, 8, 32, 56);
+    s.constraints = test::capsule_bend(s.mesh);
+    s.skeleton = capsule_skeleton(8);
+  }
+  random_drags(s, 7001);
+}
+
+TEST(RobustStress, RandomDragsOnTheCactus) {
+  SKELARAP_SHARED_MESH(mesh, "meshes/cactus.off");
+  StressShape s{"cactus", mesh, resolve_constraints(read_constraints(source_data("cactus.constraints.json")), mesh.V),
+                read_skeleton(source_data("cactus_trunk.skeleton.json"))};
+  random_drags(s, 7002);
+}
+
+TEST(RobustStress, RandomDragsOnTheHorse) {
+  SKELARAP_SHARED_MESH(mesh, "meshes/horse_tri.off");
+  StressShape s{"horse", mesh, resolve_constraints(read_constraints(source_data("horse.constraints.json")), mesh.V),
+                read_skeleton(source_data("horse.skeleton.json"))};
+  random_drags(s, 7003);
+}
+
+// === output safety of the CLI ============================================================
+
+namespace {
+
+struct CliRun {
+  int status = -1;
+  std::string output;  // stdout and stderr
+};
+
+std::string quote(const std::string& s) {
+  std::string q = "'";
+  for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return q + "'";
+}
+
+std::string quote(const fs::path& p) { return quote(p.string()); }
+
+CliRun cli(const std::string& args) {
+  CliRun r;
+  FILE* p = popen((quote(std::string(SKELARAP_CLI_PATH)) + " " + args + " 2>&1").c_str(), "r");
+  if (!p) return r;
+  std::array<char, 4096> buffer;
+  size_t n;
+  while ((n = fread(buffer.data(), 1, buffer.size(), p)) > 0) r.output.append(buffer.data(), n);
+  const int status = pclose(p);
+  r.status = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return r;
+}
+
+#define REQUIRE_CLI() \
+  if (std::string(SKELARAP_CLI_PATH).empty()) GTEST_SKIP() << "the CLI is not built"
+
+std::string read_bytes(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+void write_bytes(const fs::path& path, const std::string& bytes) { std::ofstream(path, std::ios::binary) << bytes; }
+
+/// Names in a folder, sorted (to see that nothing, not even a temporary, was added).
+std::vector<std::string> entries(const fs::path& dir) {
+  std::vector<std::string> names;
+  for (const auto& e : fs::directory_iterator(dir)) names.push_back(e.path().filename().string());
+  std::sort(names.begin(), names.end());
+  return names;
+}
+
+/// A small capsule, its bend, its skeleton, in a fresh folder.
+struct CliInputs {
+  test::TempDir dir;
+  fs::path mesh = dir / "capsule.off", bend = dir / "bend.json", skeleton = dir / "capsule.skeleton.json";
+  CliInputs() {
+    write_mesh(mesh, make_capsule(1, 8, 8, 8));
+    write_bytes(bend, R"({"groups":[{"name":"base","select":{"box":{"min":[-2,-2,-2],"max":[2,2,0]}}},
+        {"name":"top","select":{"box":{"min":[-2,-2,8],"max":[2,2,10]}},"translate":[5,0,-3]}]})");
+    write_bytes(skeleton, R"({"joints":[[0,0,0],[0,0,8]],"bones":[[0,1]]})");
+  }
+  std::string deform(const std::string& extra) const {
+    return "deform " + quote(mesh) + " -c " + quote(bend) + " " + extra;
+  }
+};
+
+}  // namespace
+
+TEST(RobustCli, OutputInAMissingFolderIsRefusedBeforeAnyWork) {
+  REQUIRE_CLI();
+  const CliInputs in;
+  const fs::path missing = in.dir / "missing";
+  const std::string skeleton = "-m skeleton-arap -s " + quote(in.skeleton) + " ";
+  for (const std::string& args :
+       {in.deform("-o " + quote(missing / "out.obj")), in.deform("--report " + quote(missing / "report.json")),
+        in.deform(skeleton + "--skeleton-edges " + quote(missing / "edges.obj")),
+        "skeleton-edges " + quote(in.mesh) + " -s " + quote(in.skeleton) + " -o " + quote(missing / "edges.obj")}) {
+    const CliRun r = cli(args);
+    EXPECT_EQ(r.status, 1) << args << "\n" << r.output;
+    EXPECT_THAT(r.output, HasSubstr("error: "));
+    EXPECT_THAT(r.output, HasSubstr(missing.string() + " does not exist")) << args;
+    EXPECT_FALSE(fs::exists(missing));
+  }
+  // Before any work: with a missing input mesh too, the output folder is what is reported.
+  const CliRun r = cli("deform " + quote(in.dir / "no-such-mesh.off") + " -c " + quote(in.bend) + " -o " +
+                       quote(missing / "out.obj"));
+  EXPECT_EQ(r.status, 1);
+  EXPECT_THAT(r.output, HasSubstr("does not exist"));
+  EXPECT_THAT(r.output, ::testing::Not(HasSubstr("no-such-mesh")));
+}
+
+TEST(RobustCli, OutputWhoseParentIsAFileIsRefused) {
+  REQUIRE_CLI();
+  // The way to an unwritable output folder that stops root too (chmod does not).
+  const CliInputs in;
+  const fs::path file = in.dir / "notes.txt";
+  write_bytes(file, "not a folder\n");
+  const std::vector<std::string> before = entries(in.dir.path);
+  for (const std::string& args : {in.deform("-o " + quote(file / "out.obj")),
+                                  in.deform("--report " + quote(file / "report.json")),
+                                  "skeleton-edges " + quote(in.mesh) + " -s " + quote(in.skeleton) + " -o " +
+                                      quote(file / "edges.obj")}) {
+    const CliRun r = cli(args);
+    EXPECT_EQ(r.status, 1) << args << "\n" << r.output;
+    EXPECT_THAT(r.output, HasSubstr("error: "));
+    EXPECT_THAT(r.output, HasSubstr(file.string() + " is not a folder")) << args;
+  }
+  EXPECT_EQ(read_bytes(file), "not a folder\n");
+  EXPECT_EQ(entries(in.dir.path), before);
+}
+
+TEST(RobustCli, OutputFolderWithoutWritePermission) {
+  REQUIRE_CLI();
+  const CliInputs in;
+  const fs::path locked = in.dir / "locked";
+  fs::create_directories(locked);
+  fs::permissions(locked, fs::perms::owner_read | fs::perms::owner_exec | fs::perms::group_read |
+                              fs::perms::group_exec | fs::perms::others_read | fs::perms::others_exec);
+  if (access(locked.c_str(), W_OK) == 0) {  // root (or CAP_DAC_OVERRIDE): permissions do not stop it
+    fs::permissions(locked, fs::perms::owner_all);
+    GTEST_SKIP() << "running as root: a read-only folder is writable for this process; "
+                    "RobustCli.OutputWhoseParentIsAFileIsRefused covers an unwritable output folder";
+  }
+  const CliRun r = cli(in.deform("-o " + quote(locked / "out.obj")));
+  fs::permissions(locked, fs::perms::owner_all);
+  EXPECT_EQ(r.status, 1) << r.output;
+  EXPECT_THAT(r.output, HasSubstr(locked.string() + " is not writable"));
+  EXPECT_TRUE(entries(locked).empty());
+}
+
+TEST(RobustCli, FailedWriteLeavesNoTemporaryFile) {
+  REQUIRE_CLI();
+  // out.obj is a folder: the run succeeds, the rename onto it fails after the write.
+  const CliInputs in;
+  fs::create_directories(in.dir / "out.obj");
+  const std::vector<std::string> before = entries(in.dir.path);
+  const CliRun r = cli(in.deform("-n 2 -o " + quote(in.dir / "out.obj")));
+  EXPECT_EQ(r.status, 1) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("error: cannot write " + (in.dir / "out.obj").string()));
+  EXPECT_TRUE(fs::is_directory(in.dir / "out.obj"));
+  EXPECT_TRUE(entries(in.dir / "out.obj").empty());
+  EXPECT_EQ(entries(in.dir.path), before);  // no .out.obj.tmp-* left behind
+}
+
+TEST(RobustCli, ExistingOutputsAreUntouchedWhenTheRunFails) {
+  REQUIRE_CLI();
+  const CliInputs in;
+  const fs::path out = in.dir / "out.obj", report = in.dir / "report.json", edges = in.dir / "edges.obj";
+  write_bytes(out, "precious mesh\n");
+  write_bytes(report, "precious report\n");
+  write_bytes(edges, "precious edges\n");
+  // Inputs that fail at each stage: constraints, resolution, components, volume, mesh, skeleton.
+  write_bytes(in.dir / "typo.json", R"({"groups":[{"name":"top","select":{"vertices":[1]},"tranlsate":[1,0,0]}]})");
+  write_bytes(in.dir / "empty_group.json",
+              R"({"groups":[{"name":"nowhere","select":{"box":{"min":[50,50,50],"max":[60,60,60]}}}]})");
+  write_mesh(in.dir / "two_parts.off",
+             concat(make_capsule(1, 8, 8, 8), translated(make_icosphere(1, 1), Eigen::RowVector3d(6, 0, 4))));
+  {
+    Mesh open = make_capsule(1, 8, 8, 8);
+    open.F.conservativeResize(open.F.rows() - 1, 3);
+    write_mesh(in.dir / "open.off", open);
+  }
+  write_bytes(in.dir / "garbage.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n");
+  write_bytes(in.dir / "far.skeleton.json", R"({"joints":[[50,0,0],[50,0,8]],"bones":[[0,1]]})");
+  const std::string outputs = "-o " + quote(out) + " --report " + quote(report);
+  const std::string skeleton_outputs = outputs + " --skeleton-edges " + quote(edges);
+  auto deform = [&](const std::string& mesh, const std::string& constraints, const std::string& extra) {
+    return "deform " + quote(in.dir / mesh) + " -c " + quote(in.dir / constraints) + " " + extra;
+  };
+  const std::vector<std::string> before = entries(in.dir.path);
+  const std::vector<std::pair<std::string, std::string>> runs = {
+      {deform("capsule.off", "typo.json", outputs), "unknown key \"tranlsate\""},
+      {deform("capsule.off", "empty_group.json", outputs), "group \"nowhere\" selects no vertex"},
+      {deform("two_parts.off", "bend.json", outputs), "has no constrained vertex"},
+      {deform("open.off", "bend.json", outputs + " --volume global"), "needs a closed mesh"},
+      {deform("garbage.off", "bend.json", outputs), "garbage.off:"},
+      {deform("capsule.off", "bend.json", skeleton_outputs + " -m skeleton-arap -s " + quote(in.dir / "far.skeleton.json")),
+       "lies outside the mesh"},
+      {deform("capsule.off", "bend.json", outputs + " -m nonsense"), "unknown method \"nonsense\""},
+  };
+  for (const auto& [args, message] : runs) {
+    const CliRun r = cli(args);
+    EXPECT_EQ(r.status, 1) << args << "\n" << r.output;
+    EXPECT_THAT(r.output, HasSubstr("error: ")) << args;
+    EXPECT_THAT(r.output, HasSubstr(message)) << args;
+    EXPECT_EQ(read_bytes(out), "precious mesh\n") << args;
+    EXPECT_EQ(read_bytes(report), "precious report\n") << args;
+    EXPECT_EQ(read_bytes(edges), "precious edges\n") << args;
+    EXPECT_EQ(entries(in.dir.path), before) << args;
+  }
+
+  // A run that works replaces all three, and leaves nothing else behind.
+  const CliRun r = cli(deform("capsule.off", "bend.json", skeleton_outputs + " -n 3 -m skeleton-arap -s " +
+                                                             quote(in.skeleton)));
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_EQ(read_mesh(out).mesh.V.rows(), make_capsule(1, 8, 8, 8).V.rows());
+  EXPECT_THAT(read_bytes(report), HasSubstr("\"handle_error\""));
+  EXPECT_THAT(read_bytes(edges), HasSubstr("l "));
+  EXPECT_EQ(entries(in.dir.path), before);
+}
+
+// === inputs kept from fuzzing ============================================================
+
+namespace {
+const fs::path regression_inputs = fs::path(SKELARAP_SOURCE_DIR) / "tests" / "regression_inputs";
+}
+
+// Every file of tests/regression_inputs/, named <target>-<what>.<ext>, goes through the
+// fuzz harness of <target> (the same checks as the fuzzer, failures reported here), and
+// through the public reader by its file name.
+TEST(RobustRegression, KeptFuzzInputsAreRefusedCleanlyOrWork) {
+  ASSERT_TRUE(fs::is_directory(regression_inputs)) << regression_inputs;
+  int count = 0;
+  for (const auto& entry : fs::directory_iterator(regression_inputs)) {
+    const std::string name = entry.path().filename().string();
+    if (!entry.is_regular_file() || name == "README.md") continue;
+    ++count;
+    const std::string target = name.substr(0, name.find('-'));
+    const std::string bytes = read_bytes(entry.path());
+    try {
+      EXPECT_TRUE(fuzz::run_target(target, reinterpret_cast<const std::uint8_t*>(bytes.data()), bytes.size()))
+          << name << ": unknown target " << target << " (name the file <target>-<what>.<ext>)";
+    } catch (const fuzz::InvariantViolated& e) {
+      ADD_FAILURE() << name << ": " << e.what();
+    } catch (const std::exception& e) {
+      ADD_FAILURE() << name << ": an exception that is not a skelarap::Error escaped: " << e.what();
+    }
+    try {  // the public entry points, by file name
+      if (target == "constraints")
+        resolve_constraints(read_constraints(entry.path()), make_capsule(1, 4, 8, 4).V, name);
+      else if (target == "skeleton")
+        correlate_skeleton(make_capsule(1, 4, 12, 8), read_skeleton(entry.path()));
+      else
+        diagnose_mesh(read_mesh(entry.path()).mesh);
+    } catch (const Error&) {
+      // refused with a message: fine
+    } catch (const std::exception& e) {
+      ADD_FAILURE() << name << ": an exception that is not a skelarap::Error escaped: " << e.what();
+    }
+  }
+  EXPECT_GT(count, 0);
+}
