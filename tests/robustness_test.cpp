@@ -644,6 +644,40 @@ TEST(RobustPly, LargeBinaryWithExtraPropertiesAndMixedPolygons) {
   EXPECT_EQ(back.mesh.V, file.mesh.V);
 }
 
+// === constraints at the limits of double ===================================================
+
+TEST(RobustConstraints, HugeAxesAndAnglesStillRotate) {
+  Eigen::MatrixX3d V(2, 3);
+  V << 0, 1, 0, 0, 0, 0;
+  // An axis whose squared norm overflows, and one that underflows to a refusal.
+  const ResolvedConstraints r = resolve_constraints(parse_constraints(R"({"groups":[
+      {"name":"spin","select":{"vertices":[0]},"rotate":{"axis":[1e200,0,0],"degrees":90}}]})"), V);
+  EXPECT_LE((r.targets.row(0) - Eigen::RowVector3d(0, 0, 1)).norm(), 1e-15);
+  // Angles far beyond a turn: whole turns do nothing, nothing overflows.
+  for (const char* degrees : {"450", "-270", "1e20", "1e308", "-1.7e308"}) {
+    const ResolvedConstraints t = resolve_constraints(
+        parse_constraints(std::string(R"({"groups":[{"name":"spin","select":{"vertices":[0]},"rotate":{"axis":[1,0,0],"degrees":)") +
+                          degrees + "}}]}"),
+        V);
+    EXPECT_TRUE(t.targets.allFinite()) << degrees;
+    EXPECT_NEAR(t.targets.row(0).norm(), 1.0, 1e-12) << degrees;  // a rotation about the origin
+  }
+  EXPECT_LE((resolve_constraints(parse_constraints(R"({"groups":[{"name":"spin","select":{"vertices":[0]},
+      "rotate":{"axis":[1,0,0],"degrees":450}}]})"), V).targets.row(0) - Eigen::RowVector3d(0, 0, 1)).norm(), 1e-12);
+}
+
+TEST(RobustConstraints, NonFiniteTargetsAreRefusedNamingTheGroupAndVertex) {
+  Eigen::MatrixX3d V(2, 3);
+  V << 1.5e308, 0, 0, 0, 0, 0;
+  try {
+    resolve_constraints(parse_constraints(R"({"groups":[{"name":"held","select":{"vertices":[1]}},
+        {"name":"far","select":{"vertices":[0]},"translate":[1e308,0,0]}]})"), V, "c.json");
+    ADD_FAILURE() << "a target at infinity was accepted";
+  } catch (const InvalidInput& e) {
+    EXPECT_THAT(e.what(), HasSubstr("c.json: group \"far\" moves vertex 0 to a non-finite position"));
+  }
+}
+
 // === stress: seeded random drags ==========================================================
 
 namespace {
