@@ -338,8 +338,10 @@ int main(int argc, char** argv) {
   CLI::App app{"skelarap benchmark (capsule bend of ../shared/bench/PROTOCOL.md); prints JSON lines"};
   std::string shared = SKELARAP_SHARED_DIR;
   int max_vertices = 1 << 30;
+  int volume_refresh = 10;
   std::vector<std::string> only;
   app.add_option("--shared", shared, "the shared folder with bench/")->capture_default_str();
+  app.add_option("--volume-refresh", volume_refresh, "volume variants: recompute the direction every N iterations")->capture_default_str();
   app.add_option("--max-vertices", max_vertices, "skip capsules larger than this");
   app.add_option("--methods", only, "variants to run (lse arap skeleton-arap skeleton-arap-one-way; with --experiments: the variant names)");
   std::string experiments;
@@ -373,29 +375,44 @@ int main(int argc, char** argv) {
     if (std::regex_match(name, m, std::regex(R"(capsule_(\d+)\.off)"))) capsules[std::stoi(m[1])] = entry.path();
   }
   std::vector<Variant> variants;
-  auto add = [&](const std::string& name, Method method, Coupling coupling = Coupling::TwoWay) {
+  auto add = [&](const std::string& name, Method method, Coupling coupling = Coupling::TwoWay,
+                 VolumeConstraint volume = VolumeConstraint::Off) {
     if (!only.empty() && std::find(only.begin(), only.end(), name) == only.end()) return;
     DeformOptions o;
     o.method = method;
     o.coupling = coupling;
+    o.volume = volume;
+    o.volume_refresh = volume_refresh;
     variants.push_back({name, o});
   };
   add("lse", Method::Lse);
   add("arap", Method::Arap);
   add("skeleton-arap", Method::SkeletonArap);
   add("skeleton-arap-one-way", Method::SkeletonArap, Coupling::OneWay);
+  add("arap-volume", Method::Arap, Coupling::TwoWay, VolumeConstraint::Global);
+  add("skeleton-arap-volume", Method::SkeletonArap, Coupling::TwoWay, VolumeConstraint::Global);
 
   for (const auto& [count, path] : capsules) {
     if (count > max_vertices) continue;
     const Mesh mesh = read_mesh(path).mesh;
     const ResolvedConstraints c = resolve_constraints(constraints, mesh.V, path.string());
     double arap_time = 0;
+    std::map<std::string, json> done;  // lines by variant, for the ratios of the volume variants
     for (const Variant& v : variants) {
       json line = run(mesh, c, skeleton, v, {3, 10, 100});
       line["mesh"] = path.filename().string();
       if (v.name == "arap") arap_time = line["seconds_per_iteration"];
       if (arap_time > 0 && v.options.method == Method::SkeletonArap)
         line["time_per_iteration_vs_arap"] = line["seconds_per_iteration"].get<double>() / arap_time;
+      // The volume constraint against the same method without it, in the same run.
+      const std::string base = v.name.ends_with("-volume") ? v.name.substr(0, v.name.size() - 7) : "";
+      if (!base.empty() && done.count(base)) {
+        const json& b = done[base];
+        line["time_per_iteration_vs_base"] = line["seconds_per_iteration"].get<double>() / b["seconds_per_iteration"].get<double>();
+        for (const auto& [at, errors] : line["after"].items())
+          line["after"][at]["edge_error_vs_base"] = errors["edge_error"].get<double>() / b["after"][at]["edge_error"].get<double>();
+      }
+      done[v.name] = line;
       line["peak_rss_mb"] = peak_rss_mb();
       std::cout << line.dump() << std::endl;
     }

@@ -50,7 +50,7 @@ struct MethodArguments {
   int rays = 16;
   std::string volume = "off";
   double volume_scale = 1;
-  int volume_refresh = 1;
+  int volume_refresh = 10;
 
   void add_to(CLI::App* app) {
     app->add_option("-m,--method", method, "lse | arap | skeleton-arap")->capture_default_str();
