@@ -96,7 +96,10 @@ json run(const Mesh& mesh, const ResolvedConstraints& c, const Skeleton& skeleto
     done = checkpoint;
     const DeformationErrors e = measure_deformation(mesh, U, c.vertices, c.targets);
     json at = {{"volume_error", e.volume_error}, {"edge_error", e.edge_error}, {"handle_error", e.handle_error}};
-    if (with_skeleton) at["skeleton_edge_error"] = skeleton_edge_length_error(skeleton_edges, mesh.V, U, d.skeleton_positions());
+    if (with_skeleton) {
+      at["skeleton_edge_error"] = skeleton_edge_length_error(skeleton_edges, mesh.V, U, d.skeleton_positions());
+      at["cross_section_area_error"] = cross_section_area_error(skeleton_edges, mesh.V, U, d.skeleton_positions());
+    }
     after[v.options.method == Method::Lse ? "0" : std::to_string(checkpoint)] = at;
   }
   line["seconds_per_iteration"] = v.options.method == Method::Lse ? 0.0 : iteration_seconds / done;

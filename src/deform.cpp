@@ -20,6 +20,40 @@ double skeleton_edge_length_error(const SkeletonEdges& skeleton, const Eigen::Ma
   return count ? std::sqrt(sum / count) : 0;
 }
 
+Eigen::VectorXd cross_section_areas(const SkeletonEdges& skeleton, const Eigen::MatrixX3d& vertices,
+                                    const Eigen::MatrixX3d& skeleton_positions) {
+  const Eigen::Index S = skeleton.points.rows();
+  Eigen::VectorXd area = Eigen::VectorXd::Zero(S);
+  // Edges are grouped by point in fan order; edge_begin (when given) delimits the groups.
+  size_t k = 0;
+  for (Eigen::Index s = 0; s < S; ++s) {
+    const size_t begin = k;
+    while (k < skeleton.edges.size() && skeleton.edges[k].point == s) ++k;
+    const size_t count = k - begin;
+    const Eigen::Vector3d centre = skeleton_positions.row(s);
+    for (size_t j = 0; j < count; ++j) {
+      const Eigen::Vector3d a = vertices.row(skeleton.edges[begin + j].vertex).transpose() - centre;
+      const Eigen::Vector3d b = vertices.row(skeleton.edges[begin + (j + 1) % count].vertex).transpose() - centre;
+      area[s] += 0.5 * a.cross(b).norm();
+    }
+  }
+  return area;
+}
+
+double cross_section_area_error(const SkeletonEdges& skeleton, const Eigen::MatrixX3d& rest_vertices,
+                                const Eigen::MatrixX3d& vertices, const Eigen::MatrixX3d& skeleton_positions) {
+  const Eigen::VectorXd rest = cross_section_areas(skeleton, rest_vertices, skeleton.points);
+  const Eigen::VectorXd now = cross_section_areas(skeleton, vertices, skeleton_positions);
+  double sum = 0;
+  long count = 0;
+  for (Eigen::Index s = 0; s < rest.size(); ++s) {
+    if (rest[s] <= 0) continue;
+    sum += (now[s] - rest[s]) * (now[s] - rest[s]) / (rest[s] * rest[s]);
+    ++count;
+  }
+  return count ? std::sqrt(sum / count) : 0;
+}
+
 DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, const DeformOptions& options,
                     const SolveOptions& solve_options, const Skeleton* skeleton, const SkeletonOptions& skeleton_options) {
   using Clock = std::chrono::steady_clock;
@@ -39,6 +73,8 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
     result.skeleton_positions = deformer.skeleton_positions();
     result.skeleton_edge_error =
         skeleton_edge_length_error(result.skeleton, mesh.V, result.U, result.skeleton_positions);
+    result.cross_section_area_error =
+        cross_section_area_error(result.skeleton, mesh.V, result.U, result.skeleton_positions);
   }
   return result;
 }

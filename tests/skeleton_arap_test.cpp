@@ -118,3 +118,22 @@ TEST(SkeletonArap, VolumeConstraintHoldsWithTheSkeleton) {
   EXPECT_LT(r.errors.volume_error, 1e-10);
   EXPECT_LT(r.errors.handle_error, 1e-9);
 }
+
+TEST(SkeletonArap, CrossSectionAreasOfTheCapsule) {
+  // The fans of a capsule of radius 1 are regular 16-gons of area 8 sin(2π/16) ≈ 3.06;
+  // a uniform scale by 2 quadruples them, and a rigid motion keeps them.
+  const Mesh m = make_capsule(1, 8, 32, 48);
+  const SkeletonEdges s = correlate_skeleton(m, capsule_skeleton(8));
+  const Eigen::VectorXd rest = cross_section_areas(s, m.V, s.points);
+  ASSERT_GT(rest.size(), 10);
+  for (Eigen::Index k = 0; k < rest.size(); ++k) EXPECT_NEAR(rest[k], 8 * std::sin(2 * M_PI / 16), 0.1) << k;
+  EXPECT_NEAR(cross_section_area_error(s, m.V, m.V * 2, s.points * 2), 3.0, 1e-9);
+  const Eigen::Matrix3d Q = test::random_rotation(2);
+  EXPECT_LT(cross_section_area_error(s, m.V, m.V * Q.transpose(), s.points * Q.transpose()), 1e-12);
+  // The bend with skeleton-ARAP reports a finite, moderate change of the cross sections.
+  const Skeleton sk = capsule_skeleton(8);
+  const DeformResult r = deform(m, test::capsule_bend(m), skeleton_options(), iterations(30), &sk);
+  std::printf("cross-section area error after 30 iterations: %.4f\n", r.cross_section_area_error);
+  EXPECT_GT(r.cross_section_area_error, 0.0);
+  EXPECT_LT(r.cross_section_area_error, 0.3);
+}

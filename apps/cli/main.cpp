@@ -118,6 +118,7 @@ json report_json(const Mesh& mesh, const DeformOptions& o, const DeformResult& r
     j["skeleton_edges"] = r.skeleton.edges.size();
     j["skeleton_points_dropped"] = r.skeleton.dropped_points;
     j["skeleton_edge_error"] = r.skeleton_edge_error;
+    j["cross_section_area_error"] = r.cross_section_area_error;
   }
   return j;
 }

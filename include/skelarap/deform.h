@@ -20,6 +20,7 @@ struct DeformResult {
   SkeletonEdges skeleton;              ///< the correlation used
   Eigen::MatrixX3d skeleton_positions; ///< #S x 3 deformed skeleton points
   double skeleton_edge_error = 0;      ///< RMS relative length change of skeleton edges
+  double cross_section_area_error = 0; ///< RMS relative change of the fan areas
 };
 
 /// Deforms `mesh` under `constraints`. `skeleton` is required for
@@ -27,6 +28,15 @@ struct DeformResult {
 DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, const DeformOptions& options,
                     const SolveOptions& solve_options = {}, const Skeleton* skeleton = nullptr,
                     const SkeletonOptions& skeleton_options = {});
+
+/// Area of the cross-section fan of every skeleton point: Σ ½|(v_j − s) × (v_{j+1} − s)|
+/// over consecutive fan vertices (cyclic), with s the point's position.
+Eigen::VectorXd cross_section_areas(const SkeletonEdges& skeleton, const Eigen::MatrixX3d& vertices,
+                                    const Eigen::MatrixX3d& skeleton_positions);
+
+/// RMS over skeleton points of the relative change of their fan area.
+double cross_section_area_error(const SkeletonEdges& skeleton, const Eigen::MatrixX3d& rest_vertices,
+                                const Eigen::MatrixX3d& vertices, const Eigen::MatrixX3d& skeleton_positions);
 
 /// RMS over skeleton edges of the relative change of their length.
 double skeleton_edge_length_error(const SkeletonEdges& skeleton, const Eigen::MatrixX3d& rest_vertices,
