@@ -359,6 +359,18 @@ def main():
                  "16 rays), with plain ARAP for comparison (`data/sweep.json`).")
         L.append("")
         L += sweep_section(sweep)
+    # Figures made by scripts/make_figures.sh (rest | LSE | ARAP | skeleton-ARAP | skeleton edges).
+    figures_dir = os.path.join(os.path.dirname(os.path.abspath(args.output)), "figures")
+    figures = sorted(f for f in os.listdir(figures_dir) if f.endswith(".png")) if os.path.isdir(figures_dir) else []
+    if figures:
+        L.append("## Figures")
+        L.append("")
+        L.append("Made by `scripts/make_figures.sh` with `skelarap render --panels`: rest | LSE | ARAP | "
+                 "skeleton-ARAP | skeleton edges, one camera for all panels.")
+        L.append("")
+        for f in figures:
+            L.append("![%s](figures/%s)" % (os.path.splitext(f)[0], f))
+            L.append("")
     if commands:
         L.append("## Commands")
         L.append("")

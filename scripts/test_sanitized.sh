@@ -22,9 +22,8 @@ trap 'rm -rf "$probe_dir"' EXIT
 printf '#include <cstdlib>\nvoid* volatile p;\nint main() { p = std::malloc(64); p = nullptr; return 0; }\n' >"$probe_dir/leak.cpp"
 leaks=0
 if ${CXX:-c++} -fsanitize=address -g "$probe_dir/leak.cpp" -o "$probe_dir/leak" 2>/dev/null; then
-  if ASAN_OPTIONS=detect_leaks=1 "$probe_dir/leak" 2>&1 | grep -q "LeakSanitizer: detected memory leaks"; then
-    leaks=1
-  fi
+  probe=$(ASAN_OPTIONS=detect_leaks=1 "$probe_dir/leak" 2>&1 || true)  # exits 1 when the leak is found
+  [[ $probe == *"LeakSanitizer: detected memory leaks"* ]] && leaks=1
 fi
 [[ $leaks == 1 ]] || echo "note: LeakSanitizer does not work here; running with detect_leaks=0"
 
