@@ -55,6 +55,11 @@ else()
   message(STATUS "skelarap: sparse Cholesky = Eigen SimplicialLDLT (CHOLMOD not found or disabled)")
 endif()
 set_target_properties(skelarap PROPERTIES POSITION_INDEPENDENT_CODE ON)
+if(SKELARAP_SANITIZE)
+  # Programs linked against a sanitized library need the runtimes too (e.g. the
+  # find_package consumer built by the install test).
+  target_link_options(skelarap INTERFACE -fsanitize=address,undefined)
+endif()
 
 # --- viewer (`skelarap render` / `skelarap view`): optional, needs OpenGL + EGL, GLFW, Dear ImGui, stb
 option(SKELARAP_BUILD_VIEWER "Build the offscreen renderer and the interactive viewer (needs GL, GLFW, ImGui, stb)" ON)

@@ -116,7 +116,9 @@ std::string constraints_to_json(const ConstraintSet& constraints) {
     if (!g.select.boxes.empty()) select["box"] = {{"min", vec(g.select.boxes[0].min)}, {"max", vec(g.select.boxes[0].max)}};
     if (!g.select.spheres.empty())
       select["sphere"] = {{"center", vec(g.select.spheres[0].center)}, {"radius", g.select.spheres[0].radius}};
-    if (!g.select.vertices.empty()) select["vertices"] = g.select.vertices;
+    // An empty selection is written as an empty vertex list (not as `{}`, which
+    // parse_constraints refuses), so that every set reads back.
+    if (!g.select.vertices.empty() || select.empty()) select["vertices"] = g.select.vertices;
     json group = {{"name", g.name}, {"select", select}};
     if (g.motion) {
       if (g.motion->rotate)

@@ -826,30 +826,9 @@ TEST(RobustStress, RandomDragsOnTheHorse) {
 
 namespace {
 
-struct CliRun {
-  int status = -1;
-  std::string output;  // stdout and stderr
-};
-
-std::string quote(const std::string& s) {
-  std::string q = "'";
-  for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
-  return q + "'";
-}
-
-std::string quote(const fs::path& p) { return quote(p.string()); }
-
-CliRun cli(const std::string& args) {
-  CliRun r;
-  FILE* p = popen((quote(std::string(SKELARAP_CLI_PATH)) + " " + args + " 2>&1").c_str(), "r");
-  if (!p) return r;
-  std::array<char, 4096> buffer;
-  size_t n;
-  while ((n = fread(buffer.data(), 1, buffer.size(), p)) > 0) r.output.append(buffer.data(), n);
-  const int status = pclose(p);
-  r.status = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
+using test::CliRun;
+using test::cli;
+using test::quote;
 
 #define REQUIRE_CLI() \
   if (std::string(SKELARAP_CLI_PATH).empty()) GTEST_SKIP() << "the CLI is not built"

@@ -9,6 +9,9 @@
 #include <skelarap/shapes.h>
 
 #include <Eigen/Geometry>
+#include <array>
+#include <cstdio>
+#include <sys/wait.h>
 #include <filesystem>
 #include <random>
 #include <string>
@@ -53,6 +56,36 @@ inline Eigen::Matrix3d random_rotation(unsigned seed) {
   Eigen::Quaterniond q(g(rng), g(rng), g(rng), g(rng));
   return q.normalized().toRotationMatrix();
 }
+
+/// Output and exit status of a shell command.
+struct CliRun {
+  int status = -1;
+  std::string output;  // stdout and stderr
+};
+
+/// The string quoted for the shell.
+inline std::string quote(const std::string& s) {
+  std::string q = "'";
+  for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return q + "'";
+}
+inline std::string quote(const std::filesystem::path& p) { return quote(p.string()); }
+
+/// Runs a shell command, capturing stdout and stderr.
+inline CliRun run_command(const std::string& command) {
+  CliRun r;
+  FILE* p = popen((command + " 2>&1").c_str(), "r");
+  if (!p) return r;
+  std::array<char, 4096> buffer;
+  size_t n;
+  while ((n = fread(buffer.data(), 1, buffer.size(), p)) > 0) r.output.append(buffer.data(), n);
+  const int status = pclose(p);
+  r.status = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return r;
+}
+
+/// Runs the skelarap CLI built with the tests (SKELARAP_CLI_PATH) with `args`.
+inline CliRun cli(const std::string& args) { return run_command(quote(std::string(SKELARAP_CLI_PATH)) + " " + args); }
 
 /// Max row distance of two position matrices.
 inline double max_distance(const Eigen::MatrixX3d& A, const Eigen::MatrixX3d& B) {

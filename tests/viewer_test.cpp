@@ -26,36 +26,17 @@ namespace fs = std::filesystem;
 
 namespace {
 
-struct CliRun {
-  int status = -1;
-  std::string output;  // stdout and stderr
-};
-
-std::string quote(const std::string& s) {
-  std::string q = "'";
-  for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
-  return q + "'";
-}
-
-CliRun run(const std::string& command) {
-  CliRun r;
-  FILE* p = popen((command + " 2>&1").c_str(), "r");
-  if (!p) return r;
-  std::array<char, 4096> buffer;
-  size_t n;
-  while ((n = fread(buffer.data(), 1, buffer.size(), p)) > 0) r.output.append(buffer.data(), n);
-  const int status = pclose(p);
-  r.status = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
-
-CliRun cli(const std::string& args) { return run(quote(SKELARAP_CLI_PATH) + " " + args); }
+using skelarap::test::CliRun;
+using skelarap::test::cli;
+using skelarap::test::quote;
+CliRun run(const std::string& command) { return skelarap::test::run_command(command); }
 
 // Skips unless the CLI has the render subcommand.
 #define REQUIRE_VIEWER_CLI()                                                                 \
   do {                                                                                       \
     if (std::string(SKELARAP_CLI_PATH).empty()) GTEST_SKIP() << "the CLI is not built";      \
-    if (cli("render --help").status != 0) GTEST_SKIP() << "the CLI is built without viewer"; \
+    if (cli("--help").output.find("render") == std::string::npos)                          \
+      GTEST_SKIP() << "the CLI is built without the viewer";                                 \
   } while (0)
 
 // Skips when the failure is the lack of an OpenGL context, else fails with the output.
@@ -228,7 +209,7 @@ CliRun view_script(const std::string& args, const std::string& script, const fs:
   std::fputs(script.c_str(), f);
   std::fclose(f);
   const std::string command =
-      display_prefix() + quote(SKELARAP_CLI_PATH) + " view " + args + " --size 640x480 --script " + quote(script_path);
+      display_prefix() + quote(std::string(SKELARAP_CLI_PATH)) + " view " + args + " --size 640x480 --script " + quote(script_path);
   // Parallel test processes can race for the same display number in xvfb-run -a.
   CliRun r = run(command);
   for (int retry = 0; retry < 3 && r.output.find("Xvfb failed to start") != std::string::npos; ++retry) r = run(command);
