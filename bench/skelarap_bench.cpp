@@ -37,6 +37,9 @@
 
 #include <algorithm>
 #include <chrono>
+#include <fstream>
+#include <random>
+#include <unistd.h>
 #include <cmath>
 #include <fstream>
 #include <filesystem>
@@ -53,6 +56,67 @@ using namespace skelarap;
 using Clock = std::chrono::steady_clock;
 
 namespace {
+
+// Resident memory now (not the peak), from /proc/self/statm.
+double current_rss_mb() {
+  std::ifstream statm("/proc/self/statm");
+  long pages_total = 0, pages_resident = 0;
+  statm >> pages_total >> pages_resident;
+  return pages_resident * (sysconf(_SC_PAGESIZE) / 1024.0) / 1024.0;
+}
+
+double peak_rss_mb();
+
+// A long interactive session: the handle follows a seeded random path, 3 warm-started
+// skeleton-ARAP iterations per frame (with the volume constraint), as the editor does.
+// Memory must not grow between the start and the end.
+int run_soak(const std::string& shared, int frames) {
+  const Mesh mesh = read_mesh(fs::path(shared) / "meshes" / "cactus.off").mesh;
+  const fs::path data = fs::path(SKELARAP_SOURCE_DIR) / "data";
+  const ConstraintSet set = read_constraints(data / "cactus.constraints.json");
+  const ResolvedConstraints c = resolve_constraints(set, mesh.V);
+  const SkeletonEdges skeleton = correlate_skeleton(mesh, read_skeleton(data / "cactus_trunk.skeleton.json"));
+  DeformOptions o;
+  o.method = Method::SkeletonArap;
+  o.volume = VolumeConstraint::Global;
+  Deformer d(mesh, o, &skeleton);
+  d.set_constraints(c.vertices);
+  Eigen::MatrixX3d U, targets = c.targets;
+  SolveOptions so;
+  so.iterations = 3;
+  so.final_energy = false;
+  std::mt19937 rng(7);
+  std::normal_distribution<double> step(0.0, 0.002);
+  Eigen::RowVector3d offset = Eigen::RowVector3d::Zero();
+  double rss_start = 0, peak_start = 0, worst_handle = 0;
+  const auto start = Clock::now();
+  for (int frame = 0; frame < frames; ++frame) {
+    offset += Eigen::RowVector3d(step(rng), step(rng), step(rng));
+    for (size_t k = 0; k < c.vertices.size(); ++k)
+      if (set.groups[c.group[k]].motion)  // the handles wander; the anchors stay
+        targets.row(static_cast<Eigen::Index>(k)) = c.targets.row(static_cast<Eigen::Index>(k)) + offset;
+    const SolveReport r = d.solve(targets, U, so);
+    so.warm_start = true;
+    worst_handle = std::max(worst_handle, r.handle_error);
+    if (!U.allFinite()) {
+      std::cerr << "error: non-finite result at frame " << frame << std::endl;
+      return 1;
+    }
+    if (frame == 99) {  // after the warm-up frames: buffers allocated, caches filled
+      rss_start = current_rss_mb();
+      peak_start = peak_rss_mb();
+    }
+  }
+  const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
+  json line = {{"soak_frames", frames}, {"mesh", "cactus.off"}, {"method", "skeleton-arap+volume"},
+               {"iterations_per_frame", so.iterations}, {"seconds_per_frame", seconds / frames},
+               {"rss_mb_at_frame_100", rss_start}, {"rss_mb_at_end", current_rss_mb()},
+               {"peak_rss_mb_at_frame_100", peak_start}, {"peak_rss_mb_at_end", peak_rss_mb()},
+               {"max_handle_error", worst_handle},
+               {"volume_error_at_end", volume_error(signed_volume(mesh.V, mesh.F), signed_volume(U, mesh.F))}};
+  std::cout << line.dump() << std::endl;
+  return 0;
+}
 
 double peak_rss_mb() {
   rusage u{};
@@ -358,7 +422,12 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--timing-iterations", timing_iterations, "with --experiments: iterations per variant and timing round")
       ->capture_default_str();
+  int soak_frames = 0;
+  app.add_option("--soak", soak_frames,
+                 "instead of the protocol: an interactive session of this many warm-started frames on the cactus "
+                 "(data/cactus.*), reporting memory at its start and end");
   CLI11_PARSE(app, argc, argv);
+  if (soak_frames > 0) return run_soak(shared, soak_frames);
   if (!experiments.empty()) {
     try {
       return run_experiments(experiments, shared, only_models, only, timing_rounds, timing_iterations);
