@@ -80,7 +80,6 @@ struct Deformer::Impl {
   std::vector<int> constrained;         // as given
   std::vector<int> free_nodes;          // primary nodes solved for
   std::vector<int> slot;                // N: index in free_nodes, or -1
-  std::vector<int> isolated;            // primary nodes without edges: they keep their position
   Eigen::SparseMatrix<double> M_FC;     // classical, hard: |F| x |C|
   Eigen::SparseMatrix<double> B_Ft;     // least squares: |F| x P  (M restricted to free columns, transposed)
   Eigen::SparseMatrix<double> M_PC;     // least squares, hard: P x |C|
@@ -223,12 +222,8 @@ void Deformer::Impl::factor() {
   std::vector<int> con_slot(N, -1);
   for (size_t k = 0; k < constrained.size(); ++k) con_slot[constrained[k]] = static_cast<int>(k);
   free_nodes.clear();
-  isolated.clear();
   for (int i = 0; i < P; ++i) {
-    if (offset[i + 1] == offset[i]) {
-      isolated.push_back(i);
-      continue;
-    }
+    if (offset[i + 1] == offset[i]) continue;  // no edges: the node keeps its position
     if (hard() && con_slot[i] >= 0) continue;
     slot[i] = static_cast<int>(free_nodes.size());
     free_nodes.push_back(i);
