@@ -118,6 +118,68 @@ int run_soak(const std::string& shared, int frames) {
   return 0;
 }
 
+// Random drags under the volume constraint: each drag translates the handles by a seeded
+// random vector of up to half the bounding-box diagonal, then runs 10 warm-started
+// iterations. Reports how many results were finite and the worst volume and handle errors.
+int run_drags(const std::string& shared, int drags) {
+  const fs::path data = fs::path(SKELARAP_SOURCE_DIR) / "data";
+  struct Model {
+    std::string name;
+    fs::path mesh, constraints, skeleton;
+  };
+  const std::vector<Model> models = {
+      {"capsule_4034", fs::path(shared) / "bench/meshes/capsule_4034.off", fs::path(shared) / "bench/capsule_bend.constraints.json",
+       fs::path(shared) / "bench/capsule.skeleton.json"},
+      {"cactus", fs::path(shared) / "meshes/cactus.off", data / "cactus.constraints.json", data / "cactus_trunk.skeleton.json"}};
+  for (const Model& model : models) {
+    const Mesh mesh = read_mesh(model.mesh).mesh;
+    const ConstraintSet set = read_constraints(model.constraints);
+    const ResolvedConstraints c = resolve_constraints(set, mesh.V);
+    const SkeletonEdges skeleton = correlate_skeleton(mesh, read_skeleton(model.skeleton));
+    const double rest_volume = signed_volume(mesh.V, mesh.F), diagonal = bounding_box_diagonal(mesh.V);
+    for (Method method : {Method::Arap, Method::SkeletonArap}) {
+      DeformOptions o;
+      o.method = method;
+      o.volume = VolumeConstraint::Global;
+      Deformer d(mesh, o, &skeleton);
+      d.set_constraints(c.vertices);
+      Eigen::MatrixX3d U, targets = c.targets;
+      SolveOptions so;
+      so.iterations = 10;
+      so.final_energy = false;
+      std::mt19937 rng(1234);
+      std::normal_distribution<double> gauss;
+      std::uniform_real_distribution<double> uniform(0, 1);
+      int finite = 0;
+      double worst_volume = 0, worst_handle = 0;
+      const auto start = Clock::now();
+      for (int drag = 0; drag < drags; ++drag) {
+        Eigen::RowVector3d t(gauss(rng), gauss(rng), gauss(rng));
+        t *= 0.5 * diagonal * uniform(rng) / std::max(1e-300, t.norm());
+        for (size_t k = 0; k < c.vertices.size(); ++k)
+          if (set.groups[c.group[k]].motion) targets.row(static_cast<Eigen::Index>(k)) = mesh.V.row(c.vertices[k]) + t;
+        try {
+          const SolveReport r = d.solve(targets, U, so);
+          so.warm_start = true;
+          if (!U.allFinite()) continue;
+          ++finite;
+          worst_handle = std::max(worst_handle, r.handle_error / diagonal);
+          worst_volume = std::max(worst_volume, volume_error(rest_volume, signed_volume(U, mesh.F)));
+        } catch (const Error& e) {
+          std::cerr << model.name << " drag " << drag << ": " << e.what() << std::endl;
+          so.warm_start = false;
+        }
+      }
+      const json line = {{"drags", drags}, {"mesh", model.name}, {"method", to_string(method) + "+volume"},
+                         {"iterations_per_drag", so.iterations}, {"finite", finite},
+                         {"max_volume_error", worst_volume}, {"max_handle_error_over_diagonal", worst_handle},
+                         {"seconds", std::chrono::duration<double>(Clock::now() - start).count()}};
+      std::cout << line.dump() << std::endl;
+    }
+  }
+  return 0;
+}
+
 double peak_rss_mb() {
   rusage u{};
   getrusage(RUSAGE_SELF, &u);
@@ -426,8 +488,12 @@ int main(int argc, char** argv) {
   app.add_option("--soak", soak_frames,
                  "instead of the protocol: an interactive session of this many warm-started frames on the cactus "
                  "(data/cactus.*), reporting memory at its start and end");
+  int drags = 0;
+  app.add_option("--drags", drags,
+                 "instead of the protocol: this many random drags with the volume constraint on the capsule and the cactus");
   CLI11_PARSE(app, argc, argv);
   if (soak_frames > 0) return run_soak(shared, soak_frames);
+  if (drags > 0) return run_drags(shared, drags);
   if (!experiments.empty()) {
     try {
       return run_experiments(experiments, shared, only_models, only, timing_rounds, timing_iterations);
