@@ -13,7 +13,11 @@ target_compile_definitions(skelarap_tests PRIVATE
 # Passive OpenMP waiting: ctest runs test processes in parallel on few cores.
 gtest_discover_tests(skelarap_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 ENVIRONMENT "OMP_WAIT_POLICY=PASSIVE")
 
-# The installed package works for another project (find_package + link + run).
-add_test(NAME install_and_find_package
-  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/check_install.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
-set_tests_properties(install_and_find_package PROPERTIES TIMEOUT 600)
+# The installed package works for another project (find_package + link + run). Not in
+# the sanitized build: a consumer compiled without the sanitizers does not match a
+# sanitized library (Eigen's allocator differs), and the release build checks this.
+if(NOT SKELARAP_SANITIZE)
+  add_test(NAME install_and_find_package
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/check_install.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
+  set_tests_properties(install_and_find_package PROPERTIES TIMEOUT 600)
+endif()
