@@ -67,6 +67,23 @@ double current_rss_mb() {
 
 double peak_rss_mb();
 
+// A deformer with the volume constraint, its constraints set (the interactive modes).
+Deformer volume_deformer(const Mesh& mesh, Method method, const SkeletonEdges& skeleton, const ResolvedConstraints& c) {
+  DeformOptions o;
+  o.method = method;
+  o.volume = VolumeConstraint::Global;
+  Deformer d(mesh, o, &skeleton);
+  d.set_constraints(c.vertices);
+  return d;
+}
+
+// The targets with every moved group's vertices at their rest position + offset.
+void drag_handles(const ConstraintSet& set, const ResolvedConstraints& c, const Eigen::MatrixX3d& rest,
+                  const Eigen::RowVector3d& offset, Eigen::MatrixX3d& targets) {
+  for (size_t k = 0; k < c.vertices.size(); ++k)
+    if (set.groups[c.group[k]].motion) targets.row(static_cast<Eigen::Index>(k)) = rest.row(static_cast<Eigen::Index>(k)) + offset;
+}
+
 // A long interactive session: the handle follows a seeded random path, 3 warm-started
 // skeleton-ARAP iterations per frame (with the volume constraint), as the editor does.
 // Memory must not grow between the start and the end.
@@ -76,11 +93,7 @@ int run_soak(const std::string& shared, int frames) {
   const ConstraintSet set = read_constraints(data / "cactus.constraints.json");
   const ResolvedConstraints c = resolve_constraints(set, mesh.V);
   const SkeletonEdges skeleton = correlate_skeleton(mesh, read_skeleton(data / "cactus_trunk.skeleton.json"));
-  DeformOptions o;
-  o.method = Method::SkeletonArap;
-  o.volume = VolumeConstraint::Global;
-  Deformer d(mesh, o, &skeleton);
-  d.set_constraints(c.vertices);
+  Deformer d = volume_deformer(mesh, Method::SkeletonArap, skeleton, c);
   Eigen::MatrixX3d U, targets = c.targets;
   SolveOptions so;
   so.iterations = 3;
@@ -92,9 +105,7 @@ int run_soak(const std::string& shared, int frames) {
   const auto start = Clock::now();
   for (int frame = 0; frame < frames; ++frame) {
     offset += Eigen::RowVector3d(step(rng), step(rng), step(rng));
-    for (size_t k = 0; k < c.vertices.size(); ++k)
-      if (set.groups[c.group[k]].motion)  // the handles wander; the anchors stay
-        targets.row(static_cast<Eigen::Index>(k)) = c.targets.row(static_cast<Eigen::Index>(k)) + offset;
+    drag_handles(set, c, c.targets, offset, targets);  // the handles wander; the anchors stay
     const SolveReport r = d.solve(targets, U, so);
     so.warm_start = true;
     worst_handle = std::max(worst_handle, r.handle_error);
@@ -137,12 +148,10 @@ int run_drags(const std::string& shared, int drags) {
     const ResolvedConstraints c = resolve_constraints(set, mesh.V);
     const SkeletonEdges skeleton = correlate_skeleton(mesh, read_skeleton(model.skeleton));
     const double rest_volume = signed_volume(mesh.V, mesh.F), diagonal = bounding_box_diagonal(mesh.V);
+    Eigen::MatrixX3d rest_positions(c.vertices.size(), 3);  // of the constrained vertices
+    for (size_t k = 0; k < c.vertices.size(); ++k) rest_positions.row(static_cast<Eigen::Index>(k)) = mesh.V.row(c.vertices[k]);
     for (Method method : {Method::Arap, Method::SkeletonArap}) {
-      DeformOptions o;
-      o.method = method;
-      o.volume = VolumeConstraint::Global;
-      Deformer d(mesh, o, &skeleton);
-      d.set_constraints(c.vertices);
+      Deformer d = volume_deformer(mesh, method, skeleton, c);
       Eigen::MatrixX3d U, targets = c.targets;
       SolveOptions so;
       so.iterations = 10;
@@ -156,8 +165,7 @@ int run_drags(const std::string& shared, int drags) {
       for (int drag = 0; drag < drags; ++drag) {
         Eigen::RowVector3d t(gauss(rng), gauss(rng), gauss(rng));
         t *= 0.5 * diagonal * uniform(rng) / std::max(1e-300, t.norm());
-        for (size_t k = 0; k < c.vertices.size(); ++k)
-          if (set.groups[c.group[k]].motion) targets.row(static_cast<Eigen::Index>(k)) = mesh.V.row(c.vertices[k]) + t;
+        drag_handles(set, c, rest_positions, t, targets);
         try {
           const SolveReport r = d.solve(targets, U, so);
           so.warm_start = true;
