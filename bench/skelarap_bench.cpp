@@ -197,10 +197,16 @@ double peak_rss_mb() {
 struct Variant {
   std::string name;
   DeformOptions options;
+  bool two_bone = false;  // use the skeleton split at z = 3 (the per-bone volume variant)
 };
 
+/// The protocol capsule's axis split at z = 3 into two bones: the issue's asymmetric
+/// split for the per-bone volume constraint. Every line reports the volume change of
+/// its two regions, so the global constraint's shift of volume between them shows.
+const char* const two_bone_capsule_skeleton = R"({"joints":[[0,0,0],[0,0,3],[0,0,8]],"bones":[[0,1],[1,2]]})";
+
 json run(const Mesh& mesh, const ResolvedConstraints& c, const Skeleton& skeleton, const Variant& v,
-         const std::vector<int>& checkpoints) {
+         const std::vector<int>& checkpoints, const VolumeRegions* split = nullptr) {
   const auto start = Clock::now();
   SkeletonEdges skeleton_edges;
   const bool with_skeleton = v.options.method == Method::SkeletonArap;
@@ -233,6 +239,10 @@ json run(const Mesh& mesh, const ResolvedConstraints& c, const Skeleton& skeleto
     if (with_skeleton) {
       at["skeleton_edge_error"] = skeleton_edge_length_error(skeleton_edges, mesh.V, U, d.skeleton_positions());
       at["cross_section_area_error"] = cross_section_area_error(skeleton_edges, mesh.V, U, d.skeleton_positions());
+    }
+    if (split) {
+      const Eigen::VectorXd region_errors = region_volume_errors(*split, mesh.V, U, mesh.F, v.options.volume_scale);
+      at["region_volume_errors"] = std::vector<double>(region_errors.data(), region_errors.data() + region_errors.size());
     }
     after[v.options.method == Method::Lse ? "0" : std::to_string(checkpoint)] = at;
   }
@@ -522,14 +532,14 @@ int main(int argc, char** argv) {
   }
   std::vector<Variant> variants;
   auto add = [&](const std::string& name, Method method, Coupling coupling = Coupling::TwoWay,
-                 VolumeConstraint volume = VolumeConstraint::Off) {
+                 VolumeConstraint volume = VolumeConstraint::Off, bool two_bone = false) {
     if (!only.empty() && std::find(only.begin(), only.end(), name) == only.end()) return;
     DeformOptions o;
     o.method = method;
     o.coupling = coupling;
     o.volume = volume;
     o.volume_refresh = volume_refresh;
-    variants.push_back({name, o});
+    variants.push_back({name, o, two_bone});
   };
   add("lse", Method::Lse);
   add("arap", Method::Arap);
@@ -537,6 +547,9 @@ int main(int argc, char** argv) {
   add("skeleton-arap-one-way", Method::SkeletonArap, Coupling::OneWay);
   add("arap-volume", Method::Arap, Coupling::TwoWay, VolumeConstraint::Global);
   add("skeleton-arap-volume", Method::SkeletonArap, Coupling::TwoWay, VolumeConstraint::Global);
+  add("skeleton-arap-two-bone", Method::SkeletonArap, Coupling::TwoWay, VolumeConstraint::Off, true);
+  add("skeleton-arap-two-bone-per-bone", Method::SkeletonArap, Coupling::TwoWay, VolumeConstraint::PerBone, true);
+  const Skeleton two_bone = parse_skeleton(two_bone_capsule_skeleton, "two-bone capsule skeleton");
 
   for (const auto& [count, path] : capsules) {
     if (count > max_vertices) continue;
@@ -544,14 +557,17 @@ int main(int argc, char** argv) {
     const ResolvedConstraints c = resolve_constraints(constraints, mesh.V, path.string());
     double arap_time = 0;
     std::map<std::string, json> done;  // lines by variant, for the ratios of the volume variants
+    const VolumeRegions split = bone_volume_regions(mesh, correlate_skeleton(mesh, two_bone));
     for (const Variant& v : variants) {
-      json line = run(mesh, c, skeleton, v, {3, 10, 100});
+      json line = run(mesh, c, v.two_bone ? two_bone : skeleton, v, {3, 10, 100}, &split);
       line["mesh"] = path.filename().string();
       if (v.name == "arap") arap_time = line["seconds_per_iteration"];
       if (arap_time > 0 && v.options.method == Method::SkeletonArap)
         line["time_per_iteration_vs_arap"] = line["seconds_per_iteration"].get<double>() / arap_time;
       // The volume constraint against the same method without it, in the same run.
-      const std::string base = v.name.ends_with("-volume") ? v.name.substr(0, v.name.size() - 7) : "";
+      std::string base;
+      for (const std::string suffix : {"-volume", "-per-bone"})
+        if (v.name.ends_with(suffix)) base = v.name.substr(0, v.name.size() - suffix.size());
       if (!base.empty() && done.count(base)) {
         const json& b = done[base];
         line["time_per_iteration_vs_base"] = line["seconds_per_iteration"].get<double>() / b["seconds_per_iteration"].get<double>();

@@ -76,6 +76,11 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
     result.cross_section_area_error =
         cross_section_area_error(result.skeleton, mesh.V, result.U, result.skeleton_positions);
   }
+  if (options.volume == VolumeConstraint::PerBone) {
+    result.volume_regions = deformer.volume_regions();
+    result.region_volume_errors =
+        region_volume_errors(result.volume_regions, mesh.V, result.U, mesh.F, options.volume_scale);
+  }
   return result;
 }
 

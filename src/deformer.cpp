@@ -1,10 +1,12 @@
 #include <skelarap/deformer.h>
 #include <skelarap/errors.h>
+#include <skelarap/volume_regions.h>
 
 #include "detail/parallel.h"
 #include "detail/rotation.h"
 #include "detail/sparse_cholesky.h"
 
+#include <Eigen/QR>
 #include <Eigen/SparseCore>
 #include <algorithm>
 #include <array>
@@ -49,9 +51,18 @@ GlobalStep parse_global_step(const std::string& s) {
 Coupling parse_coupling(const std::string& s) {
   return parse_choice<Coupling>(s, {{"one-way", Coupling::OneWay}, {"two-way", Coupling::TwoWay}}, "coupling");
 }
-std::string to_string(VolumeConstraint v) { return v == VolumeConstraint::Off ? "off" : "global"; }
+std::string to_string(VolumeConstraint v) {
+  switch (v) {
+    case VolumeConstraint::Off: return "off";
+    case VolumeConstraint::Global: return "global";
+    case VolumeConstraint::PerBone: return "per-bone";
+  }
+  return "?";
+}
 VolumeConstraint parse_volume_constraint(const std::string& s) {
-  return parse_choice<VolumeConstraint>(s, {{"off", VolumeConstraint::Off}, {"global", VolumeConstraint::Global}}, "volume constraint");
+  return parse_choice<VolumeConstraint>(
+      s, {{"off", VolumeConstraint::Off}, {"global", VolumeConstraint::Global}, {"per-bone", VolumeConstraint::PerBone}},
+      "volume constraint");
 }
 Weighting parse_weighting(const std::string& s) {
   return parse_choice<Weighting>(s, {{"cotangent", Weighting::Cotangent}, {"uniform", Weighting::Uniform}}, "weighting");
@@ -106,6 +117,18 @@ struct Deformer::Impl {
   bool have_direction = false;
   int iteration = 0;                   // of the current solve, for the refresh rule
 
+  // Per-bone volume constraint: one multiplier per region, Newton on the small dense
+  // system vol_r(x₀ + Σ_k μ_k D_k) = target_r with D_k = A⁻¹ ∇vol_k.
+  VolumeRegions regions;
+  Eigen::VectorXd region_target;
+  std::vector<Eigen::MatrixX3d> region_direction;  // per region, N x 3 (zero off the free nodes)
+  Eigen::MatrixX3d loop_direction;                 // (#loops · #regions) x 3: mean of D_k over loop l, row l·B + k
+  Eigen::MatrixX3d trial;                          // N x 3: x₀ + Σ μ_k D_k
+  Eigen::VectorXd mu, mu_trial, residual, residual_trial, delta;
+  Eigen::MatrixXd jacobian;
+  Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd> jacobian_solver;
+  std::vector<Eigen::Vector3d> loop_centroid;
+
   bool uses_skeleton() const { return S > 0; }
   double soft_weight2() const { return options.constraint_weight * options.constraint_weight; }
   bool hard() const { return options.constraint_weight <= 0; }
@@ -117,6 +140,23 @@ struct Deformer::Impl {
   void assemble_rhs();
   void global_step(bool least_squares);
   void hold_volume(bool least_squares);
+  void hold_region_volumes(bool least_squares);
+  bool refresh_volume_direction() const {
+    return !have_direction || iteration < 3 || options.volume_refresh <= 1 || iteration % options.volume_refresh == 0;
+  }
+  void set_up_regions(const Mesh& mesh, const SkeletonEdges& skeleton) {
+    regions = bone_volume_regions(mesh, skeleton);
+    const int B = regions.count;
+    region_target = options.volume_scale * region_volumes(regions, mesh.V, mesh.F);
+    region_direction.assign(B, Eigen::MatrixX3d::Zero(N, 3));
+    loop_direction.setZero(static_cast<Eigen::Index>(regions.loop_count()) * B, 3);
+    loop_centroid.assign(regions.loop_count(), Eigen::Vector3d::Zero());
+    trial.setZero(N, 3);
+    for (Eigen::VectorXd* v : {&mu, &mu_trial, &residual, &residual_trial, &delta}) v->setZero(B);
+    jacobian.setZero(B, B);
+    jacobian_solver = Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd>(B, B);
+  }
+  void region_residual(const Eigen::MatrixX3d& Y, Eigen::VectorXd& res, Eigen::MatrixXd* J);
   void solve_dependent();
   void fit_skeleton_points_to_surface();
   void set_identity_rotations() { std::fill(R.begin(), R.end(), Eigen::Matrix3d::Identity()); }
@@ -340,6 +380,7 @@ void Deformer::Impl::global_step(bool least_squares_form) {
     }
     for (int k = 0; k < nf; ++k) X.row(free_nodes[k]) = x_F.row(k);
     if (options.volume == VolumeConstraint::Global) hold_volume(least_squares_form);
+    if (options.volume == VolumeConstraint::PerBone) hold_region_volumes(least_squares_form);
   }
   solve_dependent();
 }
@@ -382,9 +423,7 @@ double nearest_root(const std::array<double, 4>& c, double target) {
 
 void Deformer::Impl::hold_volume(bool least_squares_form) {
   const int nf = static_cast<int>(free_nodes.size());
-  const bool refresh = !have_direction || iteration < 3 || options.volume_refresh <= 1 ||
-                       iteration % options.volume_refresh == 0;
-  if (refresh) {
+  if (refresh_volume_direction()) {
     // D = A⁻¹ ∇vol(x₀): the step of the KKT system with the volume gradient at the
     // unconstrained solution. Skeleton points have no volume gradient.
     Eigen::MatrixX3d& G = direction_all;  // scratch, overwritten with D below
@@ -401,6 +440,107 @@ void Deformer::Impl::hold_volume(bool least_squares_form) {
   for (int k = 0; k < nf; ++k) D.row(free_nodes[k]) = direction_F.row(k);
   const double mu = nearest_root(volume_cubic(X, D, F), target_volume);
   for (int k = 0; k < nf; ++k) X.row(free_nodes[k]) += mu * direction_F.row(k);
+}
+
+// Residual vol_r(Y) − target_r of every region and, if J is given, the Jacobian
+// J(r, k) = ∇vol_r(Y) · D_k, in one pass over the faces and the closing fans.
+void Deformer::Impl::region_residual(const Eigen::MatrixX3d& Y, Eigen::VectorXd& res, Eigen::MatrixXd* J) {
+  const int B = regions.count;
+  res.setZero();
+  if (J) J->setZero();
+  auto add = [&](int r, const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c, auto&& direction_dot) {
+    const Eigen::Vector3d ga = b.cross(c), gb = c.cross(a), gc = a.cross(b);
+    res[r] += a.dot(ga) / 6;
+    if (J)
+      for (int k = 0; k < B; ++k) (*J)(r, k) += direction_dot(k, ga, gb, gc) / 6;
+  };
+  for (Eigen::Index f = 0; f < F.rows(); ++f) {
+    const int ia = F(f, 0), ib = F(f, 1), ic = F(f, 2);
+    add(regions.face_region[f], Y.row(ia), Y.row(ib), Y.row(ic),
+        [&](int k, const Eigen::Vector3d& ga, const Eigen::Vector3d& gb, const Eigen::Vector3d& gc) {
+          const Eigen::MatrixX3d& D = region_direction[k];
+          return D.row(ia).dot(ga) + D.row(ib).dot(gb) + D.row(ic).dot(gc);
+        });
+  }
+  for (int l = 0; l < regions.loop_count(); ++l) {
+    Eigen::Vector3d c = Eigen::Vector3d::Zero();
+    for (int k = regions.loop_begin[l]; k < regions.loop_begin[l + 1]; ++k) c += Y.row(regions.loop_vertex[k]).transpose();
+    loop_centroid[l] = c / (regions.loop_begin[l + 1] - regions.loop_begin[l]);
+  }
+  for (const auto& e : regions.fan_edges)  // the triangle (v, u, centroid)
+    add(e.region, Y.row(e.v), Y.row(e.u), loop_centroid[e.loop],
+        [&](int k, const Eigen::Vector3d& gv, const Eigen::Vector3d& gu, const Eigen::Vector3d& gc) {
+          const Eigen::MatrixX3d& D = region_direction[k];
+          return D.row(e.v).dot(gv) + D.row(e.u).dot(gu) + loop_direction.row(e.loop * B + k).dot(gc);
+        });
+  res -= region_target;
+}
+
+void Deformer::Impl::hold_region_volumes(bool least_squares_form) {
+  const int nf = static_cast<int>(free_nodes.size());
+  const int B = regions.count;
+  if (refresh_volume_direction()) {
+    // D_k = A⁻¹ ∇vol_k at the unconstrained solution, one solve per region.
+    for (int k = 0; k < B; ++k) region_direction[k].setZero();
+    for (Eigen::Index f = 0; f < F.rows(); ++f) {
+      Eigen::MatrixX3d& G = region_direction[regions.face_region[f]];
+      const Eigen::Vector3d a = X.row(F(f, 0)), b = X.row(F(f, 1)), c = X.row(F(f, 2));
+      G.row(F(f, 0)) += b.cross(c).transpose() / 6;
+      G.row(F(f, 1)) += c.cross(a).transpose() / 6;
+      G.row(F(f, 2)) += a.cross(b).transpose() / 6;
+    }
+    region_residual(X, residual, nullptr);  // fills loop_centroid
+    for (const auto& e : regions.fan_edges) {
+      Eigen::MatrixX3d& G = region_direction[e.region];
+      const Eigen::Vector3d v = X.row(e.v), u = X.row(e.u), c = loop_centroid[e.loop];
+      G.row(e.v) += u.cross(c).transpose() / 6;
+      G.row(e.u) += c.cross(v).transpose() / 6;
+      const Eigen::RowVector3d gc = v.cross(u).transpose() / 6;
+      const int begin = regions.loop_begin[e.loop], end = regions.loop_begin[e.loop + 1];
+      for (int k = begin; k < end; ++k) G.row(regions.loop_vertex[k]) += gc / (end - begin);
+    }
+    for (int k = 0; k < B; ++k) {
+      for (int s = 0; s < nf; ++s) gradient_F.row(s) = region_direction[k].row(free_nodes[s]);
+      (least_squares_form ? least_squares : classical).solve(gradient_F, direction_F);
+      region_direction[k].setZero();
+      for (int s = 0; s < nf; ++s) region_direction[k].row(free_nodes[s]) = direction_F.row(s);
+      for (int l = 0; l < regions.loop_count(); ++l) {
+        Eigen::RowVector3d mean = Eigen::RowVector3d::Zero();
+        const int begin = regions.loop_begin[l], end = regions.loop_begin[l + 1];
+        for (int j = begin; j < end; ++j) mean += region_direction[k].row(regions.loop_vertex[j]);
+        loop_direction.row(l * B + k) = mean / (end - begin);
+      }
+    }
+    have_direction = true;
+  }
+  // Newton on μ with step halving; the Jacobian's pseudo-inverse copes with a region
+  // whose volume the constraints fix (all its vertices constrained: D_k = 0).
+  mu.setZero();
+  trial = X;
+  region_residual(trial, residual, &jacobian);
+  const double scale = region_target.cwiseAbs().maxCoeff();
+  for (int it = 0; it < 30 && residual.cwiseAbs().maxCoeff() > 1e-15 * scale; ++it) {
+    jacobian_solver.compute(jacobian);
+    delta.noalias() = jacobian_solver.solve(residual);
+    double step = 1;
+    bool improved = false;
+    for (int h = 0; h < 30; ++h, step *= 0.5) {
+      mu_trial = mu - step * delta;
+      trial = X;
+      for (int k = 0; k < B; ++k) trial.noalias() += mu_trial[k] * region_direction[k];
+      region_residual(trial, residual_trial, nullptr);
+      if (residual_trial.norm() < residual.norm()) {
+        improved = true;
+        break;
+      }
+    }
+    if (!improved) break;
+    mu = mu_trial;
+    region_residual(trial, residual, &jacobian);
+  }
+  trial = X;
+  for (int k = 0; k < B; ++k) trial.noalias() += mu[k] * region_direction[k];
+  X = trial;
 }
 
 void Deformer::Impl::solve_dependent() {
@@ -454,10 +594,13 @@ Deformer::Deformer(const Mesh& rest, const DeformOptions& options, const Skeleto
     if (!(options.volume_scale > 0) || !std::isfinite(options.volume_scale))
       throw InvalidInput("the volume scale must be a finite number > 0");
     require_closed(rest, "the volume constraint");
+    if (options.volume == VolumeConstraint::PerBone && options.method != Method::SkeletonArap)
+      throw InvalidInput("the per-bone volume constraint needs the skeleton-arap method (its regions come from the skeleton)");
   }
   impl_->options = options;
   impl_->build_graph(rest, skeleton);
   impl_->target_volume = options.volume_scale * signed_volume(rest.V, rest.F);
+  if (options.volume == VolumeConstraint::PerBone) impl_->set_up_regions(rest, *skeleton);
   if (options.volume != VolumeConstraint::Off && !(std::abs(impl_->target_volume) > 0))
     throw MeshError("the volume constraint needs a non-zero enclosed volume; this mesh encloses none");
 }
@@ -574,6 +717,7 @@ double Deformer::energy(const Eigen::MatrixX3d& U) {
   return e;
 }
 
+const VolumeRegions& Deformer::volume_regions() const { return impl_->regions; }
 const DeformOptions& Deformer::options() const { return impl_->options; }
 int Deformer::vertex_count() const { return impl_->n; }
 int Deformer::skeleton_point_count() const { return impl_->S; }

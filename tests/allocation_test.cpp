@@ -66,4 +66,8 @@ TEST(Allocation, IterationsAllocateNothing) {
   DeformOptions k;
   k.method = Method::SkeletonArap;
   EXPECT_EQ(allocations_of_warm_solve(k, 20, &s), allocations_of_warm_solve(k, 1, &s));
+  // Per-bone volume: two regions, a cut loop, Newton on the multipliers.
+  const SkeletonEdges two = correlate_skeleton(m, parse_skeleton(R"({"joints":[[0,0,0],[0,0,3],[0,0,8]],"bones":[[0,1],[1,2]]})"));
+  k.volume = VolumeConstraint::PerBone;
+  EXPECT_EQ(allocations_of_warm_solve(k, 20, &two), allocations_of_warm_solve(k, 1, &two));
 }

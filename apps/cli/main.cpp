@@ -65,7 +65,7 @@ struct MethodArguments {
     app->add_option("--axis-weight", axis_weight, "weight of edges between consecutive skeleton points (two-way; 0: none)")->capture_default_str();
     app->add_option("--spacing", spacing, "skeleton point spacing (0: mean surface edge length)")->capture_default_str();
     app->add_option("--rays", rays, "rays per skeleton point")->capture_default_str();
-    app->add_option("--volume", volume, "volume constraint: off | global (closed meshes)")->capture_default_str();
+    app->add_option("--volume", volume, "volume constraint: off | global | per-bone (skeleton-arap; closed meshes)")->capture_default_str();
     app->add_option("--volume-scale", volume_scale, "target volume = S x rest volume")->capture_default_str();
     app->add_option("--volume-refresh", volume_refresh, "recompute the volume direction every N iterations")->capture_default_str();
   }
@@ -119,6 +119,12 @@ json report_json(const Mesh& mesh, const DeformOptions& o, const DeformResult& r
     j["skeleton_points_dropped"] = r.skeleton.dropped_points;
     j["skeleton_edge_error"] = r.skeleton_edge_error;
     j["cross_section_area_error"] = r.cross_section_area_error;
+  }
+  if (o.volume == VolumeConstraint::PerBone) {
+    json regions = json::array();
+    for (int k = 0; k < r.volume_regions.count; ++k)
+      regions.push_back({{"bone", r.volume_regions.region_bone[k]}, {"volume_error", r.region_volume_errors[k]}});
+    j["volume_regions"] = regions;
   }
   return j;
 }

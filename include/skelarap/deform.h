@@ -21,6 +21,9 @@ struct DeformResult {
   Eigen::MatrixX3d skeleton_positions; ///< #S x 3 deformed skeleton points
   double skeleton_edge_error = 0;      ///< RMS relative length change of skeleton edges
   double cross_section_area_error = 0; ///< RMS relative change of the fan areas
+  // Per-bone volume constraint only:
+  VolumeRegions volume_regions;        ///< the regions held
+  Eigen::VectorXd region_volume_errors;  ///< #regions, relative volume change of each
 };
 
 /// Deforms `mesh` under `constraints`. `skeleton` is required for

@@ -30,6 +30,7 @@
 #include <skelarap/laplacian.h>
 #include <skelarap/mesh.h>
 #include <skelarap/skeleton.h>
+#include <skelarap/volume_regions.h>
 
 #include <functional>
 #include <memory>
@@ -46,7 +47,14 @@ enum class Coupling { OneWay, TwoWay };
 /// one Lagrange multiplier: x = x₀ + μ D with x₀ the unconstrained solution,
 /// D = A⁻¹ ∇vol (one more solve through the same factorization) and μ the root
 /// nearest 0 of the cubic vol(x₀ + μ D) = target (Newton, O(faces), no extra solve).
-enum class VolumeConstraint { Off, Global };
+///
+/// PerBone (skeleton-arap only): the volume of every bone's region (see
+/// volume_regions.h) is held at volume_scale × its rest volume, with one multiplier
+/// per region: x = x₀ + Σ_k μ_k D_k, D_k = A⁻¹ ∇vol_k (one solve per region when
+/// the directions are refreshed), μ by Newton on the #regions x #regions system
+/// vol_r(x) = target_r (O(faces · #regions) per step, no extra solve). The regions
+/// add up to the whole, so the enclosed volume is held too.
+enum class VolumeConstraint { Off, Global, PerBone };
 
 std::string to_string(Method m);
 std::string to_string(GlobalStep g);
@@ -77,7 +85,8 @@ struct DeformOptions {
   VolumeConstraint volume = VolumeConstraint::Off;
   /// Target volume = volume_scale × rest volume.
   double volume_scale = 1;
-  /// Recompute the direction D = A⁻¹∇vol every this many iterations (1: always).
+  /// Recompute the direction D = A⁻¹∇vol (per-bone: every D_k) every this many
+  /// iterations (1: always).
   /// The first 3 iterations always refresh it: they move the most. The volume is met
   /// exactly either way (μ is solved every iteration); on the capsule bend refreshing
   /// every 10th iteration gave the same errors as every iteration to 3 digits, at
@@ -133,6 +142,8 @@ class Deformer {
   /// minimized over the rotations.
   double energy(const Eigen::MatrixX3d& U);
 
+  /// The regions of the per-bone volume constraint (empty, count 0, without it).
+  const VolumeRegions& volume_regions() const;
   const DeformOptions& options() const;
   int vertex_count() const;
   int skeleton_point_count() const;

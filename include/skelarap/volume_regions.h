@@ -1,0 +1,50 @@
+#pragma once
+/// \file volume_regions.h
+/// The regions of the per-bone volume constraint (`--volume per-bone`).
+///
+/// Each face belongs to the bone of the skeleton point nearest to its centroid (the
+/// "vertices whose nearest skeleton point lies on that bone" rule, applied to face
+/// centroids so that every face lies in exactly one region). A region's surface is
+/// open where it meets another region; every such cut loop (a connected set of edges
+/// between the same two regions) is closed by a fan of triangles to the centroid of
+/// the loop's vertices, oriented so that the two regions' fans cancel. The region
+/// volumes therefore add up to the enclosed volume of the whole mesh, and a bent limb
+/// cannot take volume from the body without changing both regions' volumes.
+
+#include <skelarap/mesh.h>
+#include <skelarap/skeleton.h>
+
+#include <vector>
+
+namespace skelarap {
+
+struct VolumeRegions {
+  int count = 0;                  ///< regions: bones that own at least one face
+  std::vector<int> region_bone;   ///< #regions, the bone of each region
+  std::vector<int> face_region;   ///< #F, the region of each face
+  /// Cut loops, as vertex lists: loop l has vertices loop_vertex[loop_begin[l] .. loop_begin[l+1]).
+  std::vector<int> loop_begin;
+  std::vector<int> loop_vertex;
+  /// One closing triangle (v, u, centroid of loop) of `region` per cut edge u→v of
+  /// that region's faces; each cut edge appears once for each of its two regions.
+  struct FanEdge {
+    int region, u, v, loop;
+  };
+  std::vector<FanEdge> fan_edges;
+  int loop_count() const { return loop_begin.empty() ? 0 : static_cast<int>(loop_begin.size()) - 1; }
+};
+
+/// Regions of the bones of `skeleton` (a correlation of `mesh`) on the closed mesh.
+/// \throw InvalidInput when the skeleton has no point, MeshError when the mesh is not
+/// closed (a region volume needs an enclosed volume).
+VolumeRegions bone_volume_regions(const Mesh& mesh, const SkeletonEdges& skeleton);
+
+/// Signed volume of every region with vertex positions V (#regions).
+Eigen::VectorXd region_volumes(const VolumeRegions& regions, const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F);
+
+/// Relative volume change of every region between rest and deformed positions,
+/// |vol_r(V) − scale · vol_r(rest)| / |scale · vol_r(rest)|.
+Eigen::VectorXd region_volume_errors(const VolumeRegions& regions, const Eigen::MatrixX3d& rest,
+                                     const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F, double scale = 1);
+
+}  // namespace skelarap

@@ -1,0 +1,120 @@
+#include <skelarap/errors.h>
+#include <skelarap/volume_regions.h>
+
+#include <algorithm>
+#include <limits>
+#include <map>
+
+namespace skelarap {
+
+namespace {
+// Index of the skeleton point nearest to p (brute force: a few hundred points).
+int nearest_point(const Eigen::MatrixX3d& points, const Eigen::Vector3d& p) {
+  int best = 0;
+  double best_d2 = std::numeric_limits<double>::infinity();
+  for (Eigen::Index s = 0; s < points.rows(); ++s) {
+    const double d2 = (points.row(s).transpose() - p).squaredNorm();
+    if (d2 < best_d2) best_d2 = d2, best = static_cast<int>(s);
+  }
+  return best;
+}
+
+double triple(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c) { return a.dot(b.cross(c)); }
+}  // namespace
+
+VolumeRegions bone_volume_regions(const Mesh& mesh, const SkeletonEdges& skeleton) {
+  if (skeleton.points.rows() == 0) throw InvalidInput("the per-bone volume constraint needs a skeleton with at least one point");
+  require_closed(mesh, "the per-bone volume constraint");
+  VolumeRegions r;
+  const Eigen::Index nf = mesh.F.rows();
+
+  // Faces to bones, bones to regions (in bone order).
+  std::vector<int> face_bone(static_cast<size_t>(nf));
+  int bones = 0;
+  for (Eigen::Index f = 0; f < nf; ++f) {
+    const Eigen::Vector3d centroid = (mesh.V.row(mesh.F(f, 0)) + mesh.V.row(mesh.F(f, 1)) + mesh.V.row(mesh.F(f, 2))).transpose() / 3;
+    face_bone[f] = skeleton.point_bone[nearest_point(skeleton.points, centroid)];
+    bones = std::max(bones, face_bone[f] + 1);
+  }
+  std::vector<int> bone_region(bones, -1);
+  for (int b : face_bone) bone_region[b] = 0;
+  for (int b = 0; b < bones; ++b)
+    if (bone_region[b] == 0) {
+      bone_region[b] = r.count++;
+      r.region_bone.push_back(b);
+    }
+  r.face_region.resize(static_cast<size_t>(nf));
+  for (Eigen::Index f = 0; f < nf; ++f) r.face_region[f] = bone_region[face_bone[f]];
+
+  // Cut edges: edges whose two faces (closed mesh: exactly two, opposite directions)
+  // lie in different regions. half[k] = (min, max, face, from-vertex).
+  struct HalfEdge {
+    int lo, hi, face, from, to;
+  };
+  std::vector<HalfEdge> half;
+  half.reserve(static_cast<size_t>(nf) * 3);
+  for (Eigen::Index f = 0; f < nf; ++f)
+    for (int k = 0; k < 3; ++k) {
+      const int a = mesh.F(f, k), b = mesh.F(f, (k + 1) % 3);
+      half.push_back({std::min(a, b), std::max(a, b), static_cast<int>(f), a, b});
+    }
+  std::sort(half.begin(), half.end(), [](const HalfEdge& x, const HalfEdge& y) { return x.lo != y.lo ? x.lo < y.lo : x.hi < y.hi; });
+  // Cut edges per region pair (lower region first), as (u→v in the lower region's face).
+  std::map<std::pair<int, int>, std::vector<Edge>> cuts;
+  for (size_t k = 0; k + 1 < half.size(); k += 2) {
+    const HalfEdge &x = half[k], &y = half[k + 1];
+    const int rx = r.face_region[x.face], ry = r.face_region[y.face];
+    if (rx == ry) continue;
+    const HalfEdge& lower = rx < ry ? x : y;
+    cuts[{std::min(rx, ry), std::max(rx, ry)}].push_back({lower.from, lower.to});
+  }
+
+  // Loops: connected components of each pair's cut edges.
+  r.loop_begin.push_back(0);
+  const int n = mesh.vertex_count();
+  for (const auto& [pair, edges] : cuts) {
+    const Components comp = connected_components(n, edges);
+    std::map<int, int> loop_of_component;
+    for (const Edge& e : edges) {
+      const int c = comp.of_vertex[e[0]];
+      if (!loop_of_component.count(c)) loop_of_component[c] = static_cast<int>(loop_of_component.size());
+    }
+    const int first_loop = r.loop_count();
+    std::vector<std::vector<int>> loops(loop_of_component.size());
+    std::vector<char> seen(static_cast<size_t>(n), 0);
+    for (const Edge& e : edges) {
+      const int l = loop_of_component[comp.of_vertex[e[0]]];
+      for (int v : e)
+        if (!seen[v]) seen[v] = 1, loops[l].push_back(v);
+      // Edge u→v lies in a face of pair.first; the other region sees v→u.
+      r.fan_edges.push_back({pair.first, e[0], e[1], first_loop + l});
+      r.fan_edges.push_back({pair.second, e[1], e[0], first_loop + l});
+    }
+    for (const auto& loop : loops) {
+      r.loop_vertex.insert(r.loop_vertex.end(), loop.begin(), loop.end());
+      r.loop_begin.push_back(static_cast<int>(r.loop_vertex.size()));
+    }
+  }
+  return r;
+}
+
+Eigen::VectorXd region_volumes(const VolumeRegions& regions, const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F) {
+  Eigen::VectorXd vol = Eigen::VectorXd::Zero(regions.count);
+  for (Eigen::Index f = 0; f < F.rows(); ++f)
+    vol[regions.face_region[f]] += triple(V.row(F(f, 0)), V.row(F(f, 1)), V.row(F(f, 2)));
+  std::vector<Eigen::Vector3d> centroid(static_cast<size_t>(regions.loop_count()), Eigen::Vector3d::Zero());
+  for (int l = 0; l < regions.loop_count(); ++l) {
+    for (int k = regions.loop_begin[l]; k < regions.loop_begin[l + 1]; ++k) centroid[l] += V.row(regions.loop_vertex[k]).transpose();
+    centroid[l] /= regions.loop_begin[l + 1] - regions.loop_begin[l];
+  }
+  for (const auto& e : regions.fan_edges) vol[e.region] += triple(V.row(e.v), V.row(e.u), centroid[e.loop]);
+  return vol / 6;
+}
+
+Eigen::VectorXd region_volume_errors(const VolumeRegions& regions, const Eigen::MatrixX3d& rest, const Eigen::MatrixX3d& V,
+                                     const Eigen::MatrixX3i& F, double scale) {
+  const Eigen::VectorXd target = scale * region_volumes(regions, rest, F);
+  return (region_volumes(regions, V, F) - target).cwiseAbs().cwiseQuotient(target.cwiseAbs());
+}
+
+}  // namespace skelarap
