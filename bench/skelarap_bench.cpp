@@ -270,7 +270,8 @@ double mean_edge_length(const Mesh& mesh) {
 
 ExperimentVariant parse_variant(const json& j) {
   static const std::vector<std::string> keys = {"name", "method", "coupling", "skeleton_weight", "axis_weight",
-                                                "volume", "volume_scale", "spacing", "spacing_factor", "rays"};
+                                                "volume", "volume_scale", "spacing", "spacing_factor", "rays",
+                                                "initial_guess"};
   for (const auto& [k, value] : j.items())
     if (std::find(keys.begin(), keys.end(), k) == keys.end()) throw InvalidInput("experiments: unknown variant key \"" + k + "\"");
   ExperimentVariant v;
@@ -281,6 +282,7 @@ ExperimentVariant parse_variant(const json& j) {
   v.options.axis_weight = j.value("axis_weight", v.options.axis_weight);
   if (j.contains("volume")) v.options.volume = parse_volume_constraint(j["volume"].get<std::string>());
   v.options.volume_scale = j.value("volume_scale", v.options.volume_scale);
+  if (j.contains("initial_guess")) v.options.initial_guess = parse_initial_guess(j["initial_guess"].get<std::string>());
   v.skeleton.spacing = j.value("spacing", 0.0);
   v.spacing_factor = j.value("spacing_factor", 0.0);
   v.skeleton.rays = j.value("rays", v.skeleton.rays);
@@ -297,7 +299,8 @@ json default_variants() {
     {"name": "skeleton-arap-one-way", "method": "skeleton-arap", "coupling": "one-way"},
     {"name": "skeleton-arap", "method": "skeleton-arap", "coupling": "two-way"},
     {"name": "skeleton-arap+axis10", "method": "skeleton-arap", "coupling": "two-way", "axis_weight": 10},
-    {"name": "skeleton-arap+volume", "method": "skeleton-arap", "coupling": "two-way", "volume": "global"}
+    {"name": "skeleton-arap+volume", "method": "skeleton-arap", "coupling": "two-way", "volume": "global"},
+    {"name": "skeleton-arap+per-bone", "method": "skeleton-arap", "coupling": "two-way", "volume": "per-bone"}
   ])");
 }
 
@@ -385,6 +388,9 @@ ExperimentRun run_experiment(const Mesh& mesh, const ResolvedConstraints& c, con
     json at = {{"volume_error", e.volume_error}, {"signed_volume_change", (e.volume - e.volume_rest) / e.volume_rest},
                {"edge_error", e.edge_error}, {"handle_error", e.handle_error}};
     if (with_skeleton) at["skeleton_edge_error"] = skeleton_edge_length_error(skeleton_edges, mesh.V, run.U, d.skeleton_positions());
+    if (v.options.volume == VolumeConstraint::PerBone)
+      at["region_volume_error_max"] =
+          region_volume_errors(d.volume_regions(), mesh.V, run.U, mesh.F, v.options.volume_scale).maxCoeff();
     after[run.lse ? "0" : std::to_string(checkpoint)] = at;
   }
   line["mean_seconds_per_iteration"] = run.lse || done == 0 ? 0.0 : iteration_seconds / done;

@@ -181,6 +181,13 @@ def experiment_notes(rows, table_it, its):
         last = its[-1]
         out.append("- `--volume global` holds the volume to round-off (%s) at an edge error of %s vs %s without it." % (
             pct(err(avol, last, "volume_error"), 4), pct(err(avol, last, "edge_error")), pct(err(arap, last, "edge_error"))))
+    pb = find(rows, "skeleton-arap+per-bone")
+    if pb and sk:
+        parts = ["%s after %d" % (pct(err(pb, i, "region_volume_error_max"), 4), i) for i in its
+                 if err(pb, i, "region_volume_error_max") is not None]
+        out.append("- `--volume per-bone` holds every bone region's volume (largest region error %s) at an edge error of %s vs %s "
+                   "for two-way skeleton-ARAP without it." % ("; ".join(parts), pct(err(pb, its[-1], "edge_error")),
+                                                              pct(err(sk, its[-1], "edge_error"))))
     if lse:
         out.append("- LSE (the paper's linear baseline) loses %s of the volume." % pct(err(lse, 0, "volume_error")))
     if sk and sk.get("time_per_iteration_vs_arap"):

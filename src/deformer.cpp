@@ -40,6 +40,10 @@ std::string to_string(Method m) {
   }
   return "?";
 }
+std::string to_string(InitialGuess g) { return g == InitialGuess::Laplace ? "laplace" : "lse"; }
+InitialGuess parse_initial_guess(const std::string& s) {
+  return parse_choice<InitialGuess>(s, {{"laplace", InitialGuess::Laplace}, {"lse", InitialGuess::Lse}}, "initial guess");
+}
 std::string to_string(GlobalStep g) { return g == GlobalStep::Classical ? "classical" : "least-squares"; }
 std::string to_string(Coupling c) { return c == Coupling::OneWay ? "one-way" : "two-way"; }
 Method parse_method(const std::string& s) {
@@ -310,10 +314,12 @@ void Deformer::Impl::factor() {
       have_classical = true;
     }
     // The least-squares matrix serves the LSE method, the LSE initial guess of ARAP
-    // and the paper's least-squares global step.
-    Eigen::SparseMatrix<double> A_ls = Eigen::SparseMatrix<double>(B_Ft * B_Ft.transpose()) + soft;
-    least_squares.factor(A_ls);
-    have_least_squares = true;
+    // and the paper's least-squares global step; nothing else pays for it.
+    if (is_lse || options.global_step == GlobalStep::LeastSquares || options.initial_guess == InitialGuess::Lse) {
+      Eigen::SparseMatrix<double> A_ls = Eigen::SparseMatrix<double>(B_Ft * B_Ft.transpose()) + soft;
+      least_squares.factor(A_ls);
+      have_least_squares = true;
+    }
   }
   rhs_F.setZero(nf, 3);
   x_F.setZero(nf, 3);
@@ -660,14 +666,15 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& targets, Eigen::MatrixX3d& U
     place_constraints();
     if (!d.have_state) d.fit_skeleton_points_to_surface();
   } else {
-    // LSE: the least-squares system with R = I (b = δ = L p).
+    // R = I (b = δ = L p): LSE itself, or the initial guess of the ARAP methods.
     d.iteration = 0;
     d.have_direction = false;
     d.X = d.rest;
     place_constraints();
     d.set_identity_rotations();
     d.assemble_rhs();
-    d.global_step(true);
+    d.global_step(is_lse || d.options.initial_guess == InitialGuess::Lse ||
+                  d.options.global_step == GlobalStep::LeastSquares);
   }
 
   const auto iterations_start = Clock::now();

@@ -282,3 +282,39 @@ TEST(Deformer, PropertiesHoldOnRealMeshes) {
     }
   }
 }
+
+TEST(InitialGuess, LaplaceStartSolvesTheFreeRowsOfLxEqualsLp) {
+  // Zero iterations return the start: with the default start, the free rows of
+  // L x = L p hold exactly (naive Laplacian editing under the constraints).
+  const Mesh m = make_capsule(1, 8, 16, 24);
+  const auto c = test::capsule_bend(m);
+  SolveOptions so;
+  so.iterations = 0;
+  const DeformResult r = deform(m, c, DeformOptions{}, so);
+  const Eigen::SparseMatrix<double> L = graph_laplacian(m.vertex_count(), edge_weights(m, Weighting::Cotangent));
+  const Eigen::MatrixX3d residual = L * r.U - L * m.V;
+  std::vector<char> constrained(m.vertex_count(), 0);
+  for (int v : c.vertices) constrained[v] = 1;
+  double worst = 0;
+  for (int i = 0; i < m.vertex_count(); ++i)
+    if (!constrained[i]) worst = std::max(worst, residual.row(i).norm());
+  EXPECT_LT(worst, 1e-9);
+  EXPECT_GT(test::max_distance(r.U, m.V), 1.0);  // it did move the handles' side
+}
+
+TEST(InitialGuess, LseStartIsTheLseSolution) {
+  const Mesh m = make_capsule(1, 8, 16, 24);
+  const auto c = test::capsule_bend(m);
+  SolveOptions so;
+  so.iterations = 0;
+  DeformOptions lse_start;
+  lse_start.initial_guess = InitialGuess::Lse;
+  DeformOptions lse;
+  lse.method = Method::Lse;
+  const DeformResult a = deform(m, c, lse_start, so), b = deform(m, c, lse, so);
+  EXPECT_LT(test::max_distance(a.U, b.U), 1e-9);
+  const DeformResult laplace = deform(m, c, DeformOptions{}, so);
+  EXPECT_GT(test::max_distance(a.U, laplace.U), 1e-3);  // the two starts differ
+  EXPECT_EQ(parse_initial_guess("lse"), InitialGuess::Lse);
+  EXPECT_THROW(parse_initial_guess("rest"), InvalidInput);
+}

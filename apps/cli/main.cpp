@@ -51,6 +51,7 @@ struct MethodArguments {
   std::string volume = "off";
   double volume_scale = 1;
   int volume_refresh = 10;
+  std::string initial_guess = "laplace";
 
   void add_to(CLI::App* app) {
     app->add_option("-m,--method", method, "lse | arap | skeleton-arap")->capture_default_str();
@@ -68,6 +69,9 @@ struct MethodArguments {
     app->add_option("--volume", volume, "volume constraint: off | global | per-bone (skeleton-arap; closed meshes)")->capture_default_str();
     app->add_option("--volume-scale", volume_scale, "target volume = S x rest volume")->capture_default_str();
     app->add_option("--volume-refresh", volume_refresh, "recompute the volume direction every N iterations")->capture_default_str();
+    app->add_option("--initial-guess", initial_guess,
+                    "start of the ARAP methods: laplace (L x = L p, no extra factorization) | lse (least squares, the paper's)")
+        ->capture_default_str();
   }
   DeformOptions options() const {
     DeformOptions o;
@@ -81,6 +85,7 @@ struct MethodArguments {
     o.volume = parse_volume_constraint(volume);
     o.volume_scale = volume_scale;
     o.volume_refresh = volume_refresh;
+    o.initial_guess = parse_initial_guess(initial_guess);
     return o;
   }
   SkeletonOptions skeleton_options() const {
@@ -110,6 +115,7 @@ json report_json(const Mesh& mesh, const DeformOptions& o, const DeformResult& r
             {"global_step", to_string(o.global_step)},
             {"constraint_weight", o.constraint_weight},
             {"volume_constraint", to_string(o.volume)},
+            {"initial_guess", to_string(o.initial_guess)},
             {"solver", Deformer::solver_backend()}};
   if (o.method == Method::SkeletonArap) {
     j["coupling"] = to_string(o.coupling);

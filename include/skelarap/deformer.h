@@ -56,7 +56,18 @@ enum class Coupling { OneWay, TwoWay };
 /// add up to the whole, so the enclosed volume is held too.
 enum class VolumeConstraint { Off, Global, PerBone };
 
+/// Where solve() starts without a warm start.
+/// Laplace (default): the method's own global step with all rotations = I. With the
+///   classical step that is L x = L p under the constraints (naive Laplacian editing),
+///   one more back-substitution through the factorization ARAP needs anyway.
+/// Lse: the least-squares LSE solution (the paper's eq. (1)-(2)), which costs a second
+///   factorization, of the bi-Laplacian LᵀL: at 70k vertices 4x the fill and most of
+///   the set-up time.
+enum class InitialGuess { Laplace, Lse };
+
 std::string to_string(Method m);
+std::string to_string(InitialGuess g);
+InitialGuess parse_initial_guess(const std::string& s);
 std::string to_string(GlobalStep g);
 std::string to_string(Coupling c);
 std::string to_string(VolumeConstraint v);
@@ -92,6 +103,8 @@ struct DeformOptions {
   /// every 10th iteration gave the same errors as every iteration to 3 digits, at
   /// 1.12-1.24x plain ARAP's time per iteration instead of 1.31-1.44x.
   int volume_refresh = 10;
+  /// The start of a solve without warm start (ARAP methods; LSE is its own start).
+  InitialGuess initial_guess = InitialGuess::Laplace;
 };
 
 struct SolveOptions {
@@ -99,7 +112,7 @@ struct SolveOptions {
   int iterations = 10;
   /// Stop early when the relative energy decrease falls below this (0: never).
   double tolerance = 0;
-  /// Start from the given U (and the last skeleton positions) instead of the LSE solution.
+  /// Start from the given U (and the last skeleton positions) instead of the initial guess.
   bool warm_start = false;
   /// Evaluate the energy of the final positions (one extra local step).
   bool final_energy = true;
