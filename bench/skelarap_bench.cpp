@@ -259,6 +259,7 @@ struct ExperimentVariant {
   DeformOptions options;
   SkeletonOptions skeleton;
   double spacing_factor = 0;  ///< > 0: spacing = factor x mean edge length
+  int anderson = 0;           ///< Anderson window of the solves (0: plain local-global)
 };
 
 double mean_edge_length(const Mesh& mesh) {
@@ -271,7 +272,7 @@ double mean_edge_length(const Mesh& mesh) {
 ExperimentVariant parse_variant(const json& j) {
   static const std::vector<std::string> keys = {"name", "method", "coupling", "skeleton_weight", "axis_weight",
                                                 "volume", "volume_scale", "spacing", "spacing_factor", "rays",
-                                                "initial_guess"};
+                                                "initial_guess", "anderson"};
   for (const auto& [k, value] : j.items())
     if (std::find(keys.begin(), keys.end(), k) == keys.end()) throw InvalidInput("experiments: unknown variant key \"" + k + "\"");
   ExperimentVariant v;
@@ -286,6 +287,7 @@ ExperimentVariant parse_variant(const json& j) {
   v.skeleton.spacing = j.value("spacing", 0.0);
   v.spacing_factor = j.value("spacing_factor", 0.0);
   v.skeleton.rays = j.value("rays", v.skeleton.rays);
+  v.anderson = j.value("anderson", 0);
   return v;
 }
 
@@ -300,7 +302,9 @@ json default_variants() {
     {"name": "skeleton-arap", "method": "skeleton-arap", "coupling": "two-way"},
     {"name": "skeleton-arap+axis10", "method": "skeleton-arap", "coupling": "two-way", "axis_weight": 10},
     {"name": "skeleton-arap+volume", "method": "skeleton-arap", "coupling": "two-way", "volume": "global"},
-    {"name": "skeleton-arap+per-bone", "method": "skeleton-arap", "coupling": "two-way", "volume": "per-bone"}
+    {"name": "skeleton-arap+per-bone", "method": "skeleton-arap", "coupling": "two-way", "volume": "per-bone"},
+    {"name": "arap+anderson5", "method": "arap", "anderson": 5},
+    {"name": "skeleton-arap+anderson5", "method": "skeleton-arap", "coupling": "two-way", "anderson": 5}
   ])");
 }
 
@@ -320,6 +324,7 @@ struct ExperimentRun {
   Eigen::MatrixX3d U;
   std::vector<double> per_iteration;  // single-iteration wall times
   bool lse = false;
+  int anderson = 0;
 
   /// Runs `iterations` warm-started iterations (or from the LSE start when `warm` is
   /// false) and records the wall time of each.
@@ -330,6 +335,7 @@ struct ExperimentRun {
     so.final_energy = false;
     so.iterations = iterations;
     so.warm_start = warm;
+    so.anderson_window = anderson;
     so.progress = [&](int, double) {
       const auto now = Clock::now();
       if (have_last) per_iteration.push_back(std::chrono::duration<double>(now - last).count());
@@ -345,6 +351,7 @@ ExperimentRun run_experiment(const Mesh& mesh, const ResolvedConstraints& c, con
   ExperimentRun run;
   const bool with_skeleton = v.options.method == Method::SkeletonArap;
   run.lse = v.options.method == Method::Lse;
+  run.anderson = v.anderson;
   if (with_skeleton && !skeleton) throw InvalidInput("variant " + v.name + " needs a skeleton");
   SkeletonOptions so_skel = v.skeleton;
   if (v.spacing_factor > 0) so_skel.spacing = v.spacing_factor * edge_length;
@@ -363,7 +370,10 @@ ExperimentRun run_experiment(const Mesh& mesh, const ResolvedConstraints& c, con
                {"faces", mesh.face_count()},
                {"setup_seconds", setup},
                {"factorization_seconds", d.factorization_seconds()}};
-  if (!run.lse) line["volume"] = to_string(v.options.volume);
+  if (!run.lse) {
+    line["volume"] = to_string(v.options.volume);
+    line["anderson"] = v.anderson;
+  }
   if (with_skeleton) {
     line["coupling"] = to_string(v.options.coupling);
     line["skeleton_weight"] = v.options.skeleton_weight;
@@ -407,37 +417,48 @@ void finish_timing(ExperimentRun& run) {
   run.line["timed_iterations"] = run.lse ? 0 : t.size();
 }
 
-int run_experiments(const fs::path& file, const fs::path& shared, const std::vector<std::string>& only_models,
-                    const std::vector<std::string>& only_variants, int timing_rounds, int timing_iterations) {
+json read_spec(const fs::path& file) {
   std::ifstream in(file);
   if (!in) throw IoError("cannot read " + file.string());
-  json spec;
   try {
-    spec = json::parse(in);
+    return json::parse(in);
   } catch (const json::exception& e) {
     throw InvalidInput(file.string() + ": " + e.what());
   }
+}
+
+/// Calls visit(model, mesh, constraints, skeleton or null, skeleton file) for every
+/// model of the experiments file (or those named in only_models). A relative path is
+/// looked up first beside the experiments file, then in the shared dir.
+template <class Visit>
+void for_each_model(const fs::path& file, const json& spec, const fs::path& shared, const std::vector<std::string>& only_models,
+                    const Visit& visit) {
   const fs::path base = file.parent_path();
-  // A relative path is looked up first beside the experiments file, then in the shared dir.
   auto resolve = [&](const std::string& p) {
     if (fs::path(p).is_absolute()) return fs::path(p);
     if (fs::exists(base / p)) return base / p;
     return shared / p;
   };
-  const json file_variants = spec.contains("variants") ? spec["variants"] : default_variants();
   for (const json& model : spec.at("models")) {
     const std::string name = model.at("name");
     if (!only_models.empty() && std::find(only_models.begin(), only_models.end(), name) == only_models.end()) continue;
-    const fs::path mesh_path = resolve(model.at("mesh"));
     const fs::path constraints_path = resolve(model.at("constraints"));
-    const Mesh mesh = read_mesh(mesh_path).mesh;
+    const Mesh mesh = read_mesh(resolve(model.at("mesh"))).mesh;
     const ResolvedConstraints c = resolve_constraints(read_constraints(constraints_path), mesh.V, constraints_path.string());
     std::optional<Skeleton> skeleton;
-    std::string skeleton_file;
-    if (model.contains("skeleton")) {
-      skeleton_file = model["skeleton"];
-      skeleton = read_skeleton(resolve(skeleton_file));
-    }
+    const std::string skeleton_file = model.value("skeleton", "");
+    if (!skeleton_file.empty()) skeleton = read_skeleton(resolve(skeleton_file));
+    visit(model, mesh, c, skeleton ? &*skeleton : nullptr, skeleton_file);
+  }
+}
+
+int run_experiments(const fs::path& file, const fs::path& shared, const std::vector<std::string>& only_models,
+                    const std::vector<std::string>& only_variants, int timing_rounds, int timing_iterations) {
+  const json spec = read_spec(file);
+  const json file_variants = spec.contains("variants") ? spec["variants"] : default_variants();
+  for_each_model(file, spec, shared, only_models, [&](const json& model, const Mesh& mesh, const ResolvedConstraints& c,
+                                                      const Skeleton* skeleton, const std::string& skeleton_file) {
+    const std::string name = model.at("name");
     std::vector<int> checkpoints = model.value("iterations", std::vector<int>{3, 10, 100});
     const int table_iterations = model.value("table_iterations", checkpoints.back());
     if (std::find(checkpoints.begin(), checkpoints.end(), table_iterations) == checkpoints.end())
@@ -452,7 +473,7 @@ int run_experiments(const fs::path& file, const fs::path& shared, const std::vec
       if (!only_variants.empty() && std::find(only_variants.begin(), only_variants.end(), v.name) == only_variants.end())
         continue;
       if (v.options.method == Method::SkeletonArap && !skeleton) continue;
-      runs.push_back(run_experiment(mesh, c, skeleton ? &*skeleton : nullptr, v, checkpoints, edge_length));
+      runs.push_back(run_experiment(mesh, c, skeleton, v, checkpoints, edge_length));
       json& line = runs.back().line;
       json head = {{"experiment", name}, {"mesh", model.at("mesh")}, {"constraints", model.at("constraints")},
                    {"table_iterations", table_iterations}, {"mean_edge_length", edge_length}};
@@ -481,7 +502,76 @@ int run_experiments(const fs::path& file, const fs::path& shared, const std::vec
       line["peak_rss_mb"] = peak_rss_mb();
       std::cout << line.dump() << std::endl;
     }
-  }
+  });
+  return 0;
+}
+
+// ---- --convergence ---------------------------------------------------------------
+
+/// Iterations (and wall time) the plain and the Anderson-accelerated local-global
+/// schemes need to come within `relative` of the converged energy E*, the lower of the
+/// two final energies after up to `cap` iterations each (ARAP is not convex: the two
+/// may end in different minima, so both finals are reported).
+int run_convergence(const fs::path& file, const fs::path& shared, const std::vector<std::string>& only_models,
+                    const std::vector<std::string>& only_variants, int window, int cap, double relative) {
+  const json spec = read_spec(file);
+  const json variants = json::parse(R"([{"name": "arap", "method": "arap"},
+                                        {"name": "skeleton-arap", "method": "skeleton-arap"}])");
+  for_each_model(file, spec, shared, only_models, [&](const json& model, const Mesh& mesh, const ResolvedConstraints& c,
+                                                      const Skeleton* skeleton, const std::string&) {
+    for (const json& vj : variants) {
+      const ExperimentVariant v = parse_variant(vj);
+      if (!only_variants.empty() && std::find(only_variants.begin(), only_variants.end(), v.name) == only_variants.end())
+        continue;
+      if (v.options.method == Method::SkeletonArap && !skeleton) continue;
+      SkeletonEdges edges;
+      if (v.options.method == Method::SkeletonArap) edges = correlate_skeleton(mesh, *skeleton);
+      Deformer d(mesh, v.options, v.options.method == Method::SkeletonArap ? &edges : nullptr);
+      d.set_constraints(c.vertices);
+      struct Trace {
+        std::vector<double> energy, seconds;  // before each iteration, since the start
+        int rejected = 0;
+      };
+      auto trace = [&](int anderson) {
+        Trace t;
+        SolveOptions so;
+        so.iterations = cap;
+        so.tolerance = 1e-15;
+        so.anderson_window = anderson;
+        const auto start = Clock::now();
+        so.progress = [&](int, double e) {
+          t.energy.push_back(e);
+          t.seconds.push_back(std::chrono::duration<double>(Clock::now() - start).count());
+        };
+        Eigen::MatrixX3d U;
+        t.rejected = d.solve(c.targets, U, so).rejected_steps;
+        return t;
+      };
+      const Trace plain = trace(0), accelerated = trace(window);
+      const double best = std::min(*std::min_element(plain.energy.begin(), plain.energy.end()),
+                                   *std::min_element(accelerated.energy.begin(), accelerated.energy.end()));
+      auto reached = [&](const Trace& t) -> json {
+        for (size_t k = 0; k < t.energy.size(); ++k)
+          if (t.energy[k] <= best * (1 + relative)) return {{"iterations", k}, {"seconds", t.seconds[k]}};
+        return {{"iterations", nullptr}, {"seconds", nullptr}};
+      };
+      json line = {{"experiment", model.at("name")},  {"variant", v.name},
+                   {"vertices", mesh.vertex_count()}, {"anderson_window", window},
+                   {"relative", relative},            {"cap", cap},
+                   {"converged_energy", best},        {"plain", reached(plain)},
+                   {"anderson", reached(accelerated)}};
+      line["plain"]["final_energy"] = plain.energy.back();
+      line["plain"]["iterations_run"] = plain.energy.size();
+      line["anderson"]["final_energy"] = accelerated.energy.back();
+      line["anderson"]["iterations_run"] = accelerated.energy.size();
+      line["anderson"]["rejected_steps"] = accelerated.rejected;
+      if (!line["plain"]["iterations"].is_null() && !line["anderson"]["iterations"].is_null()) {
+        line["iteration_ratio"] = line["anderson"]["iterations"].get<double>() / std::max(1.0, line["plain"]["iterations"].get<double>());
+        line["time_ratio"] = line["anderson"]["seconds"].get<double>() / std::max(1e-12, line["plain"]["seconds"].get<double>());
+      }
+      std::cout << line.dump() << std::endl;
+    }
+  });
   return 0;
 }
 
@@ -515,11 +605,17 @@ int main(int argc, char** argv) {
   int drags = 0;
   app.add_option("--drags", drags,
                  "instead of the protocol: this many random drags with the volume constraint on the capsule and the cactus");
+  int convergence_cap = 0, anderson_window = 5;
+  app.add_option("--convergence", convergence_cap,
+                 "with --experiments: iterations to reach 1e-6 of the converged energy, plain vs Anderson, up to this many each");
+  app.add_option("--anderson", anderson_window, "with --convergence: the Anderson window")->capture_default_str();
   CLI11_PARSE(app, argc, argv);
   if (soak_frames > 0) return run_soak(shared, soak_frames);
   if (drags > 0) return run_drags(shared, drags);
   if (!experiments.empty()) {
     try {
+      if (convergence_cap > 0)
+        return run_convergence(experiments, shared, only_models, only, anderson_window, convergence_cap, 1e-6);
       return run_experiments(experiments, shared, only_models, only, timing_rounds, timing_iterations);
     } catch (const std::exception& e) {
       std::cerr << "error: " << e.what() << std::endl;

@@ -6,12 +6,14 @@
 #include "detail/rotation.h"
 #include "detail/sparse_cholesky.h"
 
+#include <Eigen/Cholesky>
 #include <Eigen/QR>
 #include <Eigen/SparseCore>
 #include <algorithm>
 #include <array>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <sstream>
 
 namespace skelarap {
@@ -119,6 +121,7 @@ struct Deformer::Impl {
   Eigen::MatrixX3d gradient_F, direction_F;  // ∇vol on the free rows, D = A⁻¹ ∇vol
   Eigen::MatrixX3d direction_all;      // N x 3, D scattered to all nodes
   bool have_direction = false;
+  bool reuse_volume_direction = false;  // re-projecting an accelerated iterate: keep D
   int iteration = 0;                   // of the current solve, for the refresh rule
 
   // Per-bone volume constraint: one multiplier per region, Newton on the small dense
@@ -145,7 +148,14 @@ struct Deformer::Impl {
   void global_step(bool least_squares);
   void hold_volume(bool least_squares);
   void hold_region_volumes(bool least_squares);
+  void hold_volume_constraint(bool least_squares) {
+    if (options.volume == VolumeConstraint::Global) hold_volume(least_squares);
+    if (options.volume == VolumeConstraint::PerBone) hold_region_volumes(least_squares);
+  }
+  struct Anderson;
+  std::unique_ptr<Anderson> anderson;
   bool refresh_volume_direction() const {
+    if (reuse_volume_direction && have_direction) return false;
     return !have_direction || iteration < 3 || options.volume_refresh <= 1 || iteration % options.volume_refresh == 0;
   }
   void set_up_regions(const Mesh& mesh, const SkeletonEdges& skeleton) {
@@ -385,8 +395,7 @@ void Deformer::Impl::global_step(bool least_squares_form) {
       classical.solve(rhs_F, x_F);
     }
     for (int k = 0; k < nf; ++k) X.row(free_nodes[k]) = x_F.row(k);
-    if (options.volume == VolumeConstraint::Global) hold_volume(least_squares_form);
-    if (options.volume == VolumeConstraint::PerBone) hold_region_volumes(least_squares_form);
+    hold_volume_constraint(least_squares_form);
   }
   solve_dependent();
 }
@@ -632,6 +641,64 @@ void Deformer::set_constraints(const std::vector<int>& vertices) {
   d.have_state = false;
 }
 
+// Anderson acceleration of the local-global fixed point x ↦ G(x) (one local and one
+// global step), on all node positions: the next iterate is the combination of the last
+// `window` G-values whose residuals f = G(x) − x combine to the least-squares smallest
+// f (type II, Walker & Ni 2011; Peng et al. 2018 for geometry). The history lives in
+// ring buffers of differences ΔF, ΔG with their Gram matrix updated one column at a
+// time; sizes are fixed per solve, so iterations allocate nothing.
+struct Deformer::Impl::Anderson {
+  static constexpr int max_window = 8;
+  using Small = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, max_window, max_window>;
+  using SmallVector = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, max_window, 1>;
+  int window = 0, columns = 0, next = 0;  // history size, filled columns, ring position
+  std::vector<Eigen::MatrixX3d> dF, dG;
+  Eigen::MatrixX3d f_last, g_last, x_before;
+  bool have_last = false;
+  Small gram;
+  SmallVector rhs, gamma;
+  Eigen::LDLT<Small> ldlt;
+
+  void prepare(int window_, Eigen::Index rows) {
+    window = std::min(window_, max_window);
+    if (static_cast<int>(dF.size()) != window || f_last.rows() != rows) {
+      dF.assign(window, Eigen::MatrixX3d::Zero(rows, 3));
+      dG.assign(window, Eigen::MatrixX3d::Zero(rows, 3));
+      f_last.setZero(rows, 3);
+      g_last.setZero(rows, 3);
+      x_before.setZero(rows, 3);
+    }
+    gram.setZero(window, window);
+    reset();
+  }
+  void reset() { columns = next = 0, have_last = false; }
+  static double dot(const Eigen::MatrixX3d& a, const Eigen::MatrixX3d& b) { return a.cwiseProduct(b).sum(); }
+
+  // Records g = G(x) for x = x_before and overwrites `x` with the accelerated iterate.
+  void step(Eigen::MatrixX3d& x) {
+    const Eigen::MatrixX3d& g = x;  // x holds G(x_before) on entry
+    if (have_last) {
+      const int c = next;
+      dF[c] = (g - x_before) - f_last;
+      dG[c] = g - g_last;
+      next = (next + 1) % window;
+      columns = std::min(columns + 1, window);
+      for (int k = 0; k < columns; ++k) gram(c, k) = gram(k, c) = dot(dF[c], dF[k]);
+    }
+    f_last = g - x_before;
+    g_last = g;
+    have_last = true;
+    if (columns == 0) return;  // the plain step
+    rhs.resize(columns);
+    for (int k = 0; k < columns; ++k) rhs[k] = dot(dF[k], f_last);
+    // A tiny Tikhonov term keeps nearly dependent differences harmless.
+    const double scale = gram.topLeftCorner(columns, columns).diagonal().maxCoeff();
+    ldlt.compute(gram.topLeftCorner(columns, columns) + Small::Identity(columns, columns) * (1e-10 * scale + 1e-300));
+    gamma = ldlt.solve(rhs);
+    for (int k = 0; k < columns; ++k) x.noalias() -= gamma[k] * dG[k];
+  }
+};
+
 SolveReport Deformer::solve(const Eigen::MatrixX3d& targets, Eigen::MatrixX3d& U, const SolveOptions& so) {
   Impl& d = *impl_;
   const auto start = Clock::now();
@@ -680,10 +747,29 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& targets, Eigen::MatrixX3d& U
   const auto iterations_start = Clock::now();
   const bool least_squares_form = d.options.global_step == GlobalStep::LeastSquares;
   const int iterations = is_lse ? 0 : std::max(0, so.iterations);
+  const bool accelerate = so.anderson_window > 0 && iterations > 0;
+  if (accelerate) {
+    if (!d.anderson) d.anderson = std::make_unique<Impl::Anderson>();
+    d.anderson->prepare(so.anderson_window, d.N);
+  }
+  // The safeguard: an accelerated iterate whose energy is above the last accepted one
+  // is replaced by the plain step G(x) it came from (whose energy cannot be higher,
+  // the local-global scheme being monotone), and the history starts over.
+  auto accept_or_fall_back = [&](double& e, double accepted) {
+    // (A rise within round-off of a converged energy does not count.)
+    if (!accelerate || d.anderson->columns == 0 || e <= accepted * (1 + 1e-12)) return;
+    d.X = d.anderson->g_last;
+    d.local_step(&e);
+    d.anderson->reset();
+    ++report.rejected_steps;
+  };
+  double accepted = std::numeric_limits<double>::infinity();
   for (int it = 0; it < iterations; ++it) {
     d.iteration = it;
     double e = 0;
     d.local_step(&e);
+    accept_or_fall_back(e, accepted);
+    accepted = e;
     report.energy.push_back(e);
     if (so.progress) so.progress(it, e);
     if (so.tolerance > 0 && it > 0) {
@@ -693,12 +779,30 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& targets, Eigen::MatrixX3d& U
         break;
       }
     }
+    if (accelerate) d.anderson->x_before = d.X;
     d.assemble_rhs();
     d.global_step(least_squares_form);
+    if (accelerate) {
+      d.anderson->step(d.X);
+      if (d.anderson->columns > 0 && d.options.volume != VolumeConstraint::Off) {
+        // The combination of volume-holding iterates does not hold the volume
+        // exactly: project it back along the current direction(s).
+        d.reuse_volume_direction = true;
+        d.hold_volume_constraint(least_squares_form);
+        d.reuse_volume_direction = false;
+      }
+    }
     ++report.iterations;
   }
+  if (accelerate && !report.converged && report.iterations > 0) {
+    // The last iterate is unchecked: check it (its energy is the final energy).
+    double e = 0;
+    d.local_step(&e);
+    accept_or_fall_back(e, accepted);
+    if (so.final_energy) report.energy.push_back(e);
+  }
   const double iteration_seconds = seconds_since(iterations_start);
-  if (!is_lse && so.final_energy && !report.converged) report.energy.push_back(d.compute_energy());
+  if (!is_lse && so.final_energy && !report.converged && !accelerate) report.energy.push_back(d.compute_energy());
 
   if (!d.X.allFinite()) throw SolverError("the solve produced non-finite positions");
   U = d.X.topRows(d.n);

@@ -45,6 +45,7 @@ struct MethodArguments {
   double axis_weight = 0;
   int iterations = 10;
   double tolerance = 0;
+  int anderson = 0;
   std::string skeleton_path;
   double spacing = 0;
   int rays = 16;
@@ -57,6 +58,9 @@ struct MethodArguments {
     app->add_option("-m,--method", method, "lse | arap | skeleton-arap")->capture_default_str();
     app->add_option("-n,--iterations", iterations, "local-global iterations (ARAP methods)")->capture_default_str();
     app->add_option("--tolerance", tolerance, "stop when the relative energy change is below this (0: run all iterations)")->capture_default_str();
+    app->add_option("--anderson", anderson, "Anderson acceleration with this window (0: off; about 5; at most 8)")
+        ->capture_default_str()
+        ->check(CLI::Range(0, 8));
     app->add_option("-s,--skeleton", skeleton_path, "skeleton JSON (skeleton-arap)");
     app->add_option("--weights", weights, "cotangent | uniform")->capture_default_str();
     app->add_option("--global-step", global_step, "classical (energy-consistent, default) | least-squares (the paper's form)")->capture_default_str();
@@ -101,6 +105,7 @@ json report_json(const Mesh& mesh, const DeformOptions& o, const DeformResult& r
             {"vertices", mesh.vertex_count()},
             {"faces", mesh.face_count()},
             {"iterations", r.solve.iterations},
+            {"rejected_steps", r.solve.rejected_steps},
             {"converged", r.solve.converged},
             {"setup_seconds", r.setup_seconds},
             {"seconds_per_iteration", r.solve.seconds_per_iteration},
@@ -170,6 +175,7 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
   SolveOptions so;
   so.iterations = args.iterations;
   so.tolerance = args.tolerance;
+  so.anderson_window = args.anderson;
   const bool show_progress = isatty(fileno(stderr)) && so.iterations >= 20;
   if (show_progress)
     so.progress = [&](int it, double energy) { std::fprintf(stderr, "\riteration %d/%d  energy %.6g   ", it + 1, so.iterations, energy); };
@@ -177,7 +183,8 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
                                      args.skeleton_options());
   if (show_progress) std::fprintf(stderr, "\n");
   print_warnings(result.skeleton.warnings);
-  const json report = report_json(file.mesh, options, result);
+  json report = report_json(file.mesh, options, result);
+  report["anderson_window"] = so.anderson_window;
   if (!out_path.empty()) write_mesh(out_path, file, result.U);
   if (!skeleton_out.empty()) write_skeleton_edges(skeleton_out, result.U, result.skeleton, result.skeleton_positions);
   if (!report_path.empty()) write_text_file_atomically(report_path, report.dump(2) + "\n");

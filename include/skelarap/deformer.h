@@ -116,6 +116,11 @@ struct SolveOptions {
   bool warm_start = false;
   /// Evaluate the energy of the final positions (one extra local step).
   bool final_energy = true;
+  /// Anderson acceleration of the local-global iteration with this many past steps
+  /// (0: off; at most 8; about 5 is a good window). Safeguarded: an accelerated step
+  /// that raises the energy is replaced by the plain step (one extra local step,
+  /// counted in SolveReport::rejected_steps) and the history is cleared.
+  int anderson_window = 0;
   /// Called after every iteration with (iteration, energy before it); may be empty.
   std::function<void(int, double)> progress;
 };
@@ -127,6 +132,7 @@ struct SolveReport {
   double handle_error = 0;       ///< max distance of a constrained vertex from its target
   double seconds = 0;            ///< wall time of solve()
   double seconds_per_iteration = 0;
+  int rejected_steps = 0;        ///< Anderson steps replaced by the plain step
 };
 
 /// Precompute (constructor: weights, adjacency, skeleton edges), set constraints
