@@ -6,3 +6,25 @@ target_compile_definitions(skelarap_bench PRIVATE SKELARAP_SHARED_DIR="${SKELARA
 add_executable(rotation_bench rotation_bench.cpp)
 target_link_libraries(rotation_bench PRIVATE skelarap::skelarap nlohmann_json::nlohmann_json)
 target_include_directories(rotation_bench PRIVATE ${PROJECT_SOURCE_DIR}/src)
+
+# skelarap ARAP against CGAL's Surface_mesh_deformation (ORIGINAL_ARAP) in one process
+# run (bench/cgal_bench.cpp). Optional: CGAL's headers take minutes to compile, so the
+# target is built only on request:
+#   apt-get install libcgal-dev        (scripts/install-deps.sh lists it)
+#   cmake -S . -B build -DSKELARAP_BUILD_CGAL_BENCH=ON && cmake --build build --target cgal_bench
+# Without the option the target is still defined when CGAL is found, but EXCLUDE_FROM_ALL:
+# `cmake --build build --target cgal_bench` builds it, `cmake --build build` does not.
+option(SKELARAP_BUILD_CGAL_BENCH "Build bench/cgal_bench (needs CGAL, libcgal-dev) in the default build" OFF)
+find_package(CGAL QUIET)
+if(CGAL_FOUND)
+  add_executable(cgal_bench cgal_bench.cpp)
+  if(NOT SKELARAP_BUILD_CGAL_BENCH)
+    set_target_properties(cgal_bench PROPERTIES EXCLUDE_FROM_ALL ON)
+  endif()
+  target_link_libraries(cgal_bench PRIVATE skelarap::skelarap CGAL::CGAL Eigen3::Eigen nlohmann_json::nlohmann_json CLI11::CLI11)
+  # CGAL's default sparse solver and closest-rotation traits are the Eigen ones.
+  target_compile_definitions(cgal_bench PRIVATE CGAL_EIGEN3_ENABLED SKELARAP_SHARED_DIR="${SKELARAP_SHARED_DIR}")
+  message(STATUS "skelarap: cgal_bench = available (CGAL ${CGAL_VERSION}; in the default build: ${SKELARAP_BUILD_CGAL_BENCH})")
+elseif(SKELARAP_BUILD_CGAL_BENCH)
+  message(WARNING "skelarap: SKELARAP_BUILD_CGAL_BENCH is ON but CGAL was not found (apt-get install libcgal-dev); cgal_bench skipped")
+endif()

@@ -15,6 +15,8 @@ packages=(
   libglfw3-dev libimgui-dev libstb-dev  # viewer (skelarap view / render): window, UI, PNG
   libopengl-dev libegl1-mesa-dev libgl1-mesa-dri  # OpenGL 3.3 + EGL (offscreen on Mesa llvmpipe)
   xvfb xauth               # viewer tests: a virtual display (xvfb-run)
+  libcgal-dev              # optional, for the CGAL comparison bench (bench/cgal_bench, scripts/make_speed_report.sh)
+  python3-matplotlib       # optional, for the plot of scripts/make_speed_report.sh (docs/figures/speed.png)
 )
 SUDO=""
 if [ "$(id -u)" != 0 ]; then SUDO=sudo; fi
