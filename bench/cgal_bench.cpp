@@ -12,8 +12,8 @@
 //   2. errors after 3, 10 and 100 iterations of each (cumulative, from the rest mesh),
 //      with skelarap's metrics (metrics.h): volume, edge and handle errors.
 //   3. --timing-rounds rounds, alternating the two, of --timing-iterations warm-started
-//      iterations each (skelarap: solve(warm_start); CGAL: deform(k, 0), tolerance 0 so
-//      that no energy is evaluated). Time per iteration = round time / k; the median
+//      iterations each, or more on small meshes (--min-round-seconds) (skelarap:
+//      solve(warm_start); CGAL: deform(k, 0), tolerance 0 so that no energy is evaluated). Time per iteration = round time / k; the median
 //      over the rounds is seconds_per_iteration, the minimum is reported too.
 //
 // Output, JSON lines: one per (method, mesh) in the schema of skelarap_bench ("method":
@@ -53,6 +53,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -198,6 +199,7 @@ int main(int argc, char** argv) {
   std::string shared = SKELARAP_SHARED_DIR;
   int max_vertices = 1 << 30, min_vertices = 0;
   int setup_rounds = 3, timing_rounds = 7, timing_iterations = 10;
+  double min_round_seconds = 0.05;
   std::string anchors_name = "outside-roi";
   std::vector<int> checkpoints = {3, 10, 100};
   app.add_option("--shared", shared, "the shared folder with bench/")->capture_default_str();
@@ -206,7 +208,11 @@ int main(int argc, char** argv) {
   app.add_option("--setup-rounds", setup_rounds, "setups per method, alternating (median reported)")->capture_default_str();
   app.add_option("--timing-rounds", timing_rounds, "timing rounds per method, alternating (median reported)")
       ->capture_default_str();
-  app.add_option("--timing-iterations", timing_iterations, "warm-started iterations per timing round")->capture_default_str();
+  app.add_option("--timing-iterations", timing_iterations, "warm-started iterations per timing round (at least)")
+      ->capture_default_str();
+  app.add_option("--min-round-seconds", min_round_seconds,
+                 "more iterations per round on small meshes, so that skelarap's round lasts about this long")
+      ->capture_default_str();
   app.add_option("--cgal-anchors", anchors_name,
                  "how CGAL holds the anchors: outside-roi (not in the region of interest) or control "
                  "(control vertices at their rest position)")
@@ -278,15 +284,20 @@ int main(int argc, char** argv) {
         done = checkpoint;
       }
 
-      // 3. timing rounds, alternating.
+      // 3. timing rounds, alternating; the same iteration count for both, raised on small
+      // meshes so that a round is long against the timer and the scheduler.
+      const double our_estimate = minimum(our_error_phase);
+      int round_iterations = timing_iterations;
+      if (our_estimate > 0 && min_round_seconds > 0)
+        round_iterations = std::max(timing_iterations, static_cast<int>(std::min(1e5, std::ceil(min_round_seconds / our_estimate))));
       std::vector<double> our_times, cgal_times;
       for (int round = 0; round < timing_rounds; ++round) {
         auto start = Clock::now();
-        ours.iterate(c, timing_iterations);
-        our_times.push_back(seconds_since(start) / timing_iterations);
+        ours.iterate(c, round_iterations);
+        our_times.push_back(seconds_since(start) / round_iterations);
         start = Clock::now();
-        cgal.iterate(timing_iterations);
-        cgal_times.push_back(seconds_since(start) / timing_iterations);
+        cgal.iterate(round_iterations);
+        cgal_times.push_back(seconds_since(start) / round_iterations);
       }
       const double peak = peak_rss_mb();
       const double our_t = median(our_times), cgal_t = median(cgal_times);
@@ -297,7 +308,7 @@ int main(int argc, char** argv) {
         return json{{"method", method}, {"mesh", mesh_name}, {"vertices", mesh.vertex_count()},
                     {"faces", mesh.face_count()}, {"setup_seconds", setup}, {"solver", solver},
                     {"seconds_per_iteration", t}, {"min_seconds_per_iteration", minimum(times)},
-                    {"timing_rounds", timing_rounds}, {"timing_iterations", timing_iterations},
+                    {"timing_rounds", timing_rounds}, {"timing_iterations", round_iterations},
                     {"after", after}, {"rss_growth_mb", rss}, {"peak_rss_mb", peak}, {"run", "cgal_bench"}};
       };
       json our_line = method_line("arap", skelarap::Deformer::solver_backend(), our_setup, our_t, our_times, our_after, our_rss);
@@ -325,7 +336,7 @@ int main(int argc, char** argv) {
                       {"peak_rss_mb", peak},
                       {"cgal_anchors", anchors_name},
                       {"timing_rounds", timing_rounds},
-                      {"timing_iterations", timing_iterations},
+                      {"timing_iterations", round_iterations},
                       {"setup_rounds", setup_rounds}};
       std::cout << compare.dump() << std::endl;
     }
