@@ -357,7 +357,7 @@ def main():
         worst = max(abs(err(compare[n]["cgal_after"], it, key) - err(check[n]["cgal_after"], it, key))
                     for n in common for it in compare[n]["cgal_after"] for key in ("volume_error", "edge_error"))
         line += (" The other mapping (`--cgal-anchors %s`: %s) gives errors within %.1e of these on %s vertices, "
-                 "CGAL ms / iteration %s." % (other, how[other], worst, ", ".join(thousands(n) for n in common),
+                 "CGAL ms / iteration there (a separate, shorter run) %s." % (other, how[other], worst, ", ".join(thousands(n) for n in common),
                                               ", ".join("%s vs %s" % (ms(check[n]["cgal_seconds_per_iteration"]),
                                                                       ms(compare[n]["cgal_seconds_per_iteration"]))
                                                         for n in common)))

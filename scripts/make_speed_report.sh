@@ -86,7 +86,10 @@ compiler="$(grep -m1 '^CMAKE_CXX_COMPILER:' "$build/CMakeCache.txt" | cut -d= -f
 compiler="$("${compiler:-c++}" --version | head -1)"
 cgal_version="$(dpkg-query -W -f='${Version}' libcgal-dev 2>/dev/null || echo unknown)"
 commit="$(git rev-parse --short HEAD 2>/dev/null || echo unknown)"
-if [ -n "$(git status --porcelain 2>/dev/null)" ]; then commit="$commit with uncommitted changes"; fi
+# Changes to the sources only: not the untracked files, not this script's own outputs.
+if [ -n "$(git status --porcelain --untracked-files=no -- . ':!docs/speed.md' ':!docs/figures/speed.png' 2>/dev/null)" ]; then
+  commit="$commit with uncommitted changes"
+fi
 python3 - "$out/machine.json" <<EOF
 import json, sys
 json.dump({"date": "$(date -u '+%Y-%m-%d %H:%M')", "cpu": "$cpu", "nproc": "$cores", "threads": "$threads",
