@@ -14,6 +14,7 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <numeric>
 #include <sstream>
 
 namespace skelarap {
@@ -642,7 +643,7 @@ void Deformer::set_constraints(const std::vector<int>& vertices) {
 }
 
 // Anderson acceleration of the local-global fixed point x ↦ G(x) (one local and one
-// global step), on all node positions: the next iterate is the combination of the last
+// global step), on the primary nodes' positions: the next iterate is the combination of the last
 // `window` G-values whose residuals f = G(x) − x combine to the least-squares smallest
 // f (type II, Walker & Ni 2011; Peng et al. 2018 for geometry). The history lives in
 // ring buffers of differences ΔF, ΔG with their Gram matrix updated one column at a
@@ -675,8 +676,9 @@ struct Deformer::Impl::Anderson {
   static double dot(const Eigen::MatrixX3d& a, const Eigen::MatrixX3d& b) { return a.cwiseProduct(b).sum(); }
 
   // Records g = G(x) for x = x_before and overwrites `x` with the accelerated iterate.
-  void step(Eigen::MatrixX3d& x) {
-    const Eigen::MatrixX3d& g = x;  // x holds G(x_before) on entry
+  template <class Rows>
+  void step(Rows&& x) {
+    const auto& g = x;  // x holds G(x_before) on entry
     if (have_last) {
       const int c = next;
       dF[c] = (g - x_before) - f_last;
@@ -750,15 +752,19 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& targets, Eigen::MatrixX3d& U
   const bool accelerate = so.anderson_window > 0 && iterations > 0;
   if (accelerate) {
     if (!d.anderson) d.anderson = std::make_unique<Impl::Anderson>();
-    d.anderson->prepare(so.anderson_window, d.N);
+    d.anderson->prepare(so.anderson_window, d.P);
   }
   // The safeguard: an accelerated iterate whose energy is above the last accepted one
   // is replaced by the plain step G(x) it came from (whose energy cannot be higher,
   // the local-global scheme being monotone), and the history starts over.
+  // The energy compared is that of the primary nodes' terms: with one-way coupling the
+  // skeleton points' terms follow the surface and must not steer it.
+  auto primary_energy = [&] { return std::accumulate(d.node_energy.begin(), d.node_energy.begin() + d.P, 0.0); };
   auto accept_or_fall_back = [&](double& e, double accepted) {
     // (A rise within round-off of a converged energy does not count.)
-    if (!accelerate || d.anderson->columns == 0 || e <= accepted * (1 + 1e-12)) return;
-    d.X = d.anderson->g_last;
+    if (!accelerate || d.anderson->columns == 0 || primary_energy() <= accepted * (1 + 1e-12)) return;
+    d.X.topRows(d.P) = d.anderson->g_last;
+    d.solve_dependent();
     d.local_step(&e);
     d.anderson->reset();
     ++report.rejected_steps;
@@ -769,7 +775,7 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& targets, Eigen::MatrixX3d& U
     double e = 0;
     d.local_step(&e);
     accept_or_fall_back(e, accepted);
-    accepted = e;
+    accepted = primary_energy();
     report.energy.push_back(e);
     if (so.progress) so.progress(it, e);
     if (so.tolerance > 0 && it > 0) {
@@ -779,17 +785,22 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& targets, Eigen::MatrixX3d& U
         break;
       }
     }
-    if (accelerate) d.anderson->x_before = d.X;
+    if (accelerate) d.anderson->x_before = d.X.topRows(d.P);
     d.assemble_rhs();
     d.global_step(least_squares_form);
     if (accelerate) {
-      d.anderson->step(d.X);
-      if (d.anderson->columns > 0 && d.options.volume != VolumeConstraint::Off) {
-        // The combination of volume-holding iterates does not hold the volume
-        // exactly: project it back along the current direction(s).
-        d.reuse_volume_direction = true;
-        d.hold_volume_constraint(least_squares_form);
-        d.reuse_volume_direction = false;
+      // On the primary nodes only: one-way skeleton points follow the surface (so the
+      // one-way surface stays plain ARAP's, accelerated or not).
+      d.anderson->step(d.X.topRows(d.P));
+      if (d.anderson->columns > 0) {
+        if (d.options.volume != VolumeConstraint::Off) {
+          // The combination of volume-holding iterates does not hold the volume
+          // exactly: project it back along the current direction(s).
+          d.reuse_volume_direction = true;
+          d.hold_volume_constraint(least_squares_form);
+          d.reuse_volume_direction = false;
+        }
+        d.solve_dependent();
       }
     }
     ++report.iterations;

@@ -28,7 +28,8 @@ using namespace skelarap;
 
 namespace {
 // Allocations of a warm-started solve of `iterations`, after a first solve.
-long allocations_of_warm_solve(const DeformOptions& o, int iterations, const SkeletonEdges* skeleton = nullptr) {
+long allocations_of_warm_solve(const DeformOptions& o, int iterations, const SkeletonEdges* skeleton = nullptr,
+                               int anderson = 0) {
   const Mesh m = make_capsule(1, 8, 16, 24);
   const auto c = test::capsule_bend(m);
   Deformer d(m, o, skeleton);
@@ -37,6 +38,7 @@ long allocations_of_warm_solve(const DeformOptions& o, int iterations, const Ske
   SolveOptions so;
   so.iterations = 2;
   so.final_energy = false;
+  so.anderson_window = anderson;
   d.solve(c.targets, U, so);
   so.warm_start = true;
   so.iterations = iterations;
@@ -70,4 +72,7 @@ TEST(Allocation, IterationsAllocateNothing) {
   const SkeletonEdges two = correlate_skeleton(m, parse_skeleton(R"({"joints":[[0,0,0],[0,0,3],[0,0,8]],"bones":[[0,1],[1,2]]})"));
   k.volume = VolumeConstraint::PerBone;
   EXPECT_EQ(allocations_of_warm_solve(k, 20, &two), allocations_of_warm_solve(k, 1, &two));
+  // Anderson acceleration: the history is sized once per solve.
+  EXPECT_EQ(allocations_of_warm_solve(DeformOptions{}, 20, nullptr, 5), allocations_of_warm_solve(DeformOptions{}, 1, nullptr, 5));
+  EXPECT_EQ(allocations_of_warm_solve(v, 20, nullptr, 5), allocations_of_warm_solve(v, 1, nullptr, 5));
 }

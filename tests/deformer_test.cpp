@@ -143,6 +143,7 @@ TEST(Deformer, WarmStartContinuesTheIteration) {
   d.set_constraints(c.vertices);
   Eigen::MatrixX3d U20, U10;
   SolveOptions so;
+  so.anderson_window = 0;  // the plain scheme: Anderson's history starts over with every solve
   so.iterations = 20;
   d.solve(c.targets, U20, so);
   so.iterations = 10;

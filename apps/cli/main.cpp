@@ -45,7 +45,7 @@ struct MethodArguments {
   double axis_weight = 0;
   int iterations = 10;
   double tolerance = 0;
-  int anderson = 0;
+  int anderson = 5;
   std::string skeleton_path;
   double spacing = 0;
   int rays = 16;
@@ -58,7 +58,7 @@ struct MethodArguments {
     app->add_option("-m,--method", method, "lse | arap | skeleton-arap")->capture_default_str();
     app->add_option("-n,--iterations", iterations, "local-global iterations (ARAP methods)")->capture_default_str();
     app->add_option("--tolerance", tolerance, "stop when the relative energy change is below this (0: run all iterations)")->capture_default_str();
-    app->add_option("--anderson", anderson, "Anderson acceleration with this window (0: off; about 5; at most 8)")
+    app->add_option("--anderson", anderson, "Anderson acceleration with this window (0: the plain local-global scheme; at most 8)")
         ->capture_default_str()
         ->check(CLI::Range(0, 8));
     app->add_option("-s,--skeleton", skeleton_path, "skeleton JSON (skeleton-arap)");

@@ -113,14 +113,19 @@ struct SolveOptions {
   /// Stop early when the relative energy decrease falls below this (0: never).
   double tolerance = 0;
   /// Start from the given U (and the last skeleton positions) instead of the initial guess.
+  /// (Anderson's history does not carry over: n + m warm-started iterations equal
+  /// n + m plain ones only with anderson_window = 0.)
   bool warm_start = false;
   /// Evaluate the energy of the final positions (one extra local step).
   bool final_energy = true;
   /// Anderson acceleration of the local-global iteration with this many past steps
-  /// (0: off; at most 8; about 5 is a good window). Safeguarded: an accelerated step
-  /// that raises the energy is replaced by the plain step (one extra local step,
-  /// counted in SolveReport::rejected_steps) and the history is cleared.
-  int anderson_window = 0;
+  /// (0: the plain scheme of Sorkine & Alexa; at most 8). Safeguarded: an accelerated
+  /// step that raises the energy is replaced by the plain step (one extra local step,
+  /// counted in SolveReport::rejected_steps) and the history is cleared. On by default:
+  /// on the capsule bend, the cactus and the horse it reaches 1e-6 of the converged
+  /// energy in 0.05-0.33x the iterations, and skeleton-ARAP after 10 iterations keeps
+  /// 7.3% of volume loss instead of 12% (capsule; docs/results.md).
+  int anderson_window = 5;
   /// Called after every iteration with (iteration, energy before it); may be empty.
   std::function<void(int, double)> progress;
 };

@@ -1,0 +1,99 @@
+// Anderson acceleration of the local-global iteration (SolveOptions::anderson_window).
+#include "test_util.h"
+
+#include <skelarap/deform.h>
+
+#include <algorithm>
+
+using namespace skelarap;
+
+namespace {
+// Energies before each iteration (and the final one) of a solve from the initial guess.
+std::vector<double> energies(Deformer& d, const ResolvedConstraints& c, int iterations, int window,
+                             SolveReport* report = nullptr) {
+  SolveOptions so;
+  so.iterations = iterations;
+  so.anderson_window = window;
+  Eigen::MatrixX3d U;
+  const SolveReport r = d.solve(c.targets, U, so);
+  if (report) *report = r;
+  return r.energy;
+}
+
+// First iteration whose energy is within `relative` of `best` (or -1).
+int iterations_to_reach(const std::vector<double>& e, double best, double relative) {
+  for (size_t k = 0; k < e.size(); ++k)
+    if (e[k] <= best * (1 + relative)) return static_cast<int>(k);
+  return -1;
+}
+}  // namespace
+
+TEST(Anderson, ReachesTheConvergedEnergyInAtMostHalfTheIterations) {
+  const Mesh m = make_capsule(1, 8, 16, 32);
+  const auto c = test::capsule_bend(m);
+  const SkeletonEdges s = correlate_skeleton(m, capsule_skeleton(8));
+  for (Method method : {Method::Arap, Method::SkeletonArap}) {
+    DeformOptions o;
+    o.method = method;
+    Deformer d(m, o, method == Method::SkeletonArap ? &s : nullptr);
+    d.set_constraints(c.vertices);
+    const std::vector<double> plain = energies(d, c, 4000, 0), accelerated = energies(d, c, 4000, 5);
+    const double best = std::min(*std::min_element(plain.begin(), plain.end()), *std::min_element(accelerated.begin(), accelerated.end()));
+    const int n_plain = iterations_to_reach(plain, best, 1e-6), n_fast = iterations_to_reach(accelerated, best, 1e-6);
+    ASSERT_GT(n_plain, 0) << to_string(method);
+    ASSERT_GT(n_fast, 0) << to_string(method);
+    EXPECT_LE(2 * n_fast, n_plain) << to_string(method) << ": " << n_fast << " vs " << n_plain;
+  }
+}
+
+TEST(Anderson, AcceptedEnergiesNeverRise) {
+  // The safeguard: every iterate kept has an energy no higher than the one before.
+  const Mesh m = make_capsule(1, 8, 16, 32);
+  const auto c = test::capsule_bend(m);
+  Deformer d(m);
+  d.set_constraints(c.vertices);
+  SolveReport r;
+  const std::vector<double> e = energies(d, c, 300, 5, &r);
+  for (size_t k = 1; k < e.size(); ++k) EXPECT_LE(e[k], e[k - 1] * (1 + 1e-12)) << "iteration " << k;
+  EXPECT_GT(r.rejected_steps, 0);  // this bend does trigger the safeguard
+}
+
+TEST(Anderson, KeepsTheVolumeConstraintAfterEveryIteration) {
+  const Mesh m = make_capsule(1, 8, 16, 24);
+  const auto c = test::capsule_bend(m);
+  DeformOptions o;
+  o.volume = VolumeConstraint::Global;
+  Deformer d(m, o);
+  d.set_constraints(c.vertices);
+  const double rest = signed_volume(m.V, m.F);
+  Eigen::MatrixX3d U;
+  SolveOptions so;
+  so.iterations = 1;
+  so.anderson_window = 5;
+  for (int it = 0; it < 20; ++it) {
+    d.solve(c.targets, U, so);
+    so.warm_start = true;
+    so.iterations = 3;  // several iterations per solve, so that acceleration happens
+    EXPECT_NEAR(signed_volume(U, m.F) / rest, 1.0, 1e-10) << "solve " << it;
+  }
+}
+
+TEST(Anderson, RigidMotionStaysRigid) {
+  const Mesh m = make_capsule(1, 8, 16, 24);
+  const Eigen::Matrix3d Q = test::random_rotation(11);
+  const Eigen::MatrixX3d expected = (m.V * Q.transpose()).rowwise() + Eigen::RowVector3d(0.5, -1, 2);
+  std::vector<int> c;
+  for (int i = 0; i < m.vertex_count(); ++i)
+    if (m.V(i, 2) < 0.5 || m.V(i, 2) > 7.5) c.push_back(i);
+  Eigen::MatrixX3d targets(c.size(), 3);
+  for (size_t k = 0; k < c.size(); ++k) targets.row(static_cast<Eigen::Index>(k)) = expected.row(c[k]);
+  Deformer d(m);
+  d.set_constraints(c);
+  Eigen::MatrixX3d U;
+  SolveOptions so;
+  so.iterations = 2000;
+  so.tolerance = 1e-14;
+  so.anderson_window = 5;
+  d.solve(targets, U, so);
+  EXPECT_LT(test::max_distance(U, expected), 1e-6 * bounding_box_diagonal(m.V));
+}
