@@ -259,7 +259,7 @@ struct ExperimentVariant {
   DeformOptions options;
   SkeletonOptions skeleton;
   double spacing_factor = 0;  ///< > 0: spacing = factor x mean edge length
-  int anderson = 0;           ///< Anderson window of the solves (0: plain local-global)
+  int anderson = SolveOptions{}.anderson_window;  ///< Anderson window of the solves (0: plain local-global)
 };
 
 double mean_edge_length(const Mesh& mesh) {
@@ -287,7 +287,7 @@ ExperimentVariant parse_variant(const json& j) {
   v.skeleton.spacing = j.value("spacing", 0.0);
   v.spacing_factor = j.value("spacing_factor", 0.0);
   v.skeleton.rays = j.value("rays", v.skeleton.rays);
-  v.anderson = j.value("anderson", 0);
+  v.anderson = j.value("anderson", SolveOptions{}.anderson_window);
   return v;
 }
 
@@ -303,8 +303,8 @@ json default_variants() {
     {"name": "skeleton-arap+axis10", "method": "skeleton-arap", "coupling": "two-way", "axis_weight": 10},
     {"name": "skeleton-arap+volume", "method": "skeleton-arap", "coupling": "two-way", "volume": "global"},
     {"name": "skeleton-arap+per-bone", "method": "skeleton-arap", "coupling": "two-way", "volume": "per-bone"},
-    {"name": "arap+anderson5", "method": "arap", "anderson": 5},
-    {"name": "skeleton-arap+anderson5", "method": "skeleton-arap", "coupling": "two-way", "anderson": 5}
+    {"name": "arap-plain", "method": "arap", "anderson": 0},
+    {"name": "skeleton-arap-plain", "method": "skeleton-arap", "coupling": "two-way", "anderson": 0}
   ])");
 }
 
