@@ -220,6 +220,7 @@ json run(const Mesh& mesh, const ResolvedConstraints& c, const Skeleton& skeleto
   so.final_energy = false;
   int done = 0;
   double iteration_seconds = 0;
+  double phase_seconds[4] = {0, 0, 0, 0};  // local, rhs, global, solve
   json after = json::object();
   for (int checkpoint : checkpoints) {
     if (v.options.method == Method::Lse && done > 0) break;
@@ -227,6 +228,10 @@ json run(const Mesh& mesh, const ResolvedConstraints& c, const Skeleton& skeleto
     so.warm_start = done > 0;
     const SolveReport r = d.solve(c.targets, U, so);
     iteration_seconds += r.seconds_per_iteration * r.iterations;
+    phase_seconds[0] += r.local_seconds_per_iteration * r.iterations;
+    phase_seconds[1] += r.rhs_seconds_per_iteration * r.iterations;
+    phase_seconds[2] += r.global_seconds_per_iteration * r.iterations;
+    phase_seconds[3] += r.solve_seconds_per_iteration * r.iterations;
     done = checkpoint;
     const DeformationErrors e = measure_deformation(mesh, U, c.vertices, c.targets);
     json at = {{"volume_error", e.volume_error}, {"edge_error", e.edge_error}, {"handle_error", e.handle_error}};
@@ -237,6 +242,9 @@ json run(const Mesh& mesh, const ResolvedConstraints& c, const Skeleton& skeleto
     after[v.options.method == Method::Lse ? "0" : std::to_string(checkpoint)] = at;
   }
   line["seconds_per_iteration"] = v.options.method == Method::Lse ? 0.0 : iteration_seconds / done;
+  if (v.options.method != Method::Lse && done > 0)
+    line["phase_seconds_per_iteration"] = {{"local", phase_seconds[0] / done}, {"rhs", phase_seconds[1] / done},
+                                           {"global", phase_seconds[2] / done}, {"solve", phase_seconds[3] / done}};
   line["after"] = after;
   return line;
 }

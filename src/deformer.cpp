@@ -106,6 +106,11 @@ struct Deformer::Impl {
   bool have_direction = false;
   int iteration = 0;                   // of the current solve, for the refresh rule
 
+  // Seconds spent per phase since solve() reset them, for SolveReport.
+  struct PhaseSeconds {
+    double local = 0, rhs = 0, global = 0, solve = 0;
+  } phase;
+
   bool uses_skeleton() const { return S > 0; }
   double soft_weight2() const { return options.constraint_weight * options.constraint_weight; }
   bool hard() const { return options.constraint_weight <= 0; }
@@ -289,6 +294,7 @@ void Deformer::Impl::factor() {
 }
 
 void Deformer::Impl::local_step(double* energy_out) {
+  const auto start = Clock::now();
   // Rotation per node from its edge covariance, and the energy of the current X with
   // those rotations (= min over rotations of E(X)).
   detail::parallel_for_each(N, [&](int i) {
@@ -313,35 +319,44 @@ void Deformer::Impl::local_step(double* energy_out) {
     for (double e : node_energy) sum += e;
     *energy_out = sum;
   }
+  phase.local += seconds_since(start);
 }
 
 void Deformer::Impl::assemble_rhs() {
+  const auto start = Clock::now();
   detail::parallel_for_each(N, [&](int i) {
     Eigen::Vector3d bi = Eigen::Vector3d::Zero();
     for (int k = offset[i]; k < offset[i + 1]; ++k)
       bi.noalias() += (0.5 * weight[k]) * ((R[i] + R[neighbour[k]]) * rest_edge.col(k));
     b.row(i) = bi.transpose();
   });
+  phase.rhs += seconds_since(start);
 }
 
 void Deformer::Impl::global_step(bool least_squares_form) {
+  const auto start = Clock::now();
   const int nf = static_cast<int>(free_nodes.size());
   if (nf > 0) {
     if (least_squares_form) {
       rhs_P.noalias() = b.topRows(P) - fixed_P;
       rhs_F.noalias() = B_Ft * rhs_P;
       rhs_F += soft_F;
+      const auto solve_start = Clock::now();
       least_squares.solve(rhs_F, x_F);
+      phase.solve += seconds_since(solve_start);
     } else {
       for (int k = 0; k < nf; ++k) rhs_F.row(k) = b.row(free_nodes[k]);
       rhs_F -= fixed_F;
       rhs_F += soft_F;
+      const auto solve_start = Clock::now();
       classical.solve(rhs_F, x_F);
+      phase.solve += seconds_since(solve_start);
     }
     for (int k = 0; k < nf; ++k) X.row(free_nodes[k]) = x_F.row(k);
     if (options.volume == VolumeConstraint::Global) hold_volume(least_squares_form);
   }
   solve_dependent();
+  phase.global += seconds_since(start);
 }
 
 namespace {
@@ -528,6 +543,7 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& targets, Eigen::MatrixX3d& U
   }
 
   const auto iterations_start = Clock::now();
+  d.phase = {};
   const bool least_squares_form = d.options.global_step == GlobalStep::LeastSquares;
   const int iterations = is_lse ? 0 : std::max(0, so.iterations);
   for (int it = 0; it < iterations; ++it) {
@@ -548,6 +564,13 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& targets, Eigen::MatrixX3d& U
     ++report.iterations;
   }
   const double iteration_seconds = seconds_since(iterations_start);
+  if (report.iterations > 0) {
+    const double per = 1.0 / report.iterations;
+    report.local_seconds_per_iteration = d.phase.local * per;
+    report.rhs_seconds_per_iteration = d.phase.rhs * per;
+    report.global_seconds_per_iteration = d.phase.global * per;
+    report.solve_seconds_per_iteration = d.phase.solve * per;
+  }
   if (!is_lse && so.final_energy && !report.converged) report.energy.push_back(d.compute_energy());
 
   if (!d.X.allFinite()) throw SolverError("the solve produced non-finite positions");

@@ -105,6 +105,12 @@ struct SolveReport {
   double handle_error = 0;       ///< max distance of a constrained vertex from its target
   double seconds = 0;            ///< wall time of solve()
   double seconds_per_iteration = 0;
+  /// Phases of seconds_per_iteration: local step (rotations + energy), right-hand
+  /// side, global step (of which the sparse triangular solves: solve_seconds...).
+  double local_seconds_per_iteration = 0;
+  double rhs_seconds_per_iteration = 0;
+  double global_seconds_per_iteration = 0;
+  double solve_seconds_per_iteration = 0;
 };
 
 /// Precompute (constructor: weights, adjacency, skeleton edges), set constraints

@@ -1,5 +1,7 @@
 #include "detail/sparse_cholesky.h"
 
+#include "detail/fused_solve.h"
+
 #include <skelarap/errors.h>
 
 #include <cstring>
@@ -22,6 +24,7 @@ struct SparseCholesky::Impl {
   cholmod_dense* Y = nullptr;
   cholmod_dense* E = nullptr;
   long n = 0;
+  FusedCholeskySolve fused;  // solve(): our copy of L, see fused_solve.h
 
   Impl() {
     cholmod_start(&common);
@@ -73,9 +76,19 @@ void SparseCholesky::factor(const Eigen::SparseMatrix<double>& A_in) {
     throw SolverError("sparse Cholesky: the system matrix is not positive definite (column " +
                       std::to_string(impl_->factor->minor) + "); is every part of the mesh constrained?");
   impl_->n = A.rows();
+  // final_ll = 1 makes the simplicial factor LL' (not LDL'); check rather than trust.
+  const cholmod_factor* L = impl_->factor;
+  if (L->is_super || !L->is_ll || L->itype != CHOLMOD_INT || L->xtype != CHOLMOD_REAL)
+    throw SolverError("sparse Cholesky: expected a simplicial LL' factor from CHOLMOD");
+  impl_->fused.set(static_cast<int>(L->n), static_cast<const int*>(L->p), static_cast<const int*>(L->nz),
+                   static_cast<const int*>(L->i), static_cast<const double*>(L->x), static_cast<const int*>(L->Perm));
 }
 
-void SparseCholesky::solve(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X) {
+void SparseCholesky::solve(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X) { impl_->fused.solve(B, X); }
+
+int SparseCholesky::parallel_parts() const { return impl_->fused.parts(); }
+
+void SparseCholesky::solve_reference(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X) {
   cholmod_dense b{};
   b.nrow = static_cast<size_t>(impl_->n);
   b.ncol = 3;
@@ -118,6 +131,8 @@ void SparseCholesky::factor(const Eigen::SparseMatrix<double>& A) {
 }
 
 void SparseCholesky::solve(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X) { X = impl_->ldlt.solve(B); }
+void SparseCholesky::solve_reference(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X) { solve(B, X); }
+int SparseCholesky::parallel_parts() const { return 1; }
 
 long SparseCholesky::factor_nonzeros() const { return impl_->ldlt.matrixL().nestedExpression().nonZeros(); }
 

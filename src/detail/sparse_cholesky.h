@@ -4,6 +4,12 @@
 // Backend: CHOLMOD simplicial LL' with a METIS ordering when built with CHOLMOD
 // (fastest on this kind of system for 3 columns, see the README), else Eigen's
 // SimplicialLDLT with AMD. solve() allocates nothing after its first call.
+//
+// With CHOLMOD, solve() does not call cholmod_solve2: factor() copies CHOLMOD's
+// simplicial L (of P A Pᵀ = L Lᵀ) into plain CSC arrays, and solve() runs one fused
+// forward + backward substitution over the 3 columns interleaved, the permutation
+// applied in the same pass, on 2 threads along the elimination tree (see
+// sparse_cholesky.cpp). cholmod_solve2 is kept as solve_reference().
 
 #include <Eigen/Core>
 #include <Eigen/SparseCore>
@@ -24,6 +30,10 @@ class SparseCholesky {
   void factor(const Eigen::SparseMatrix<double>& A);
   /// X = A⁻¹ B for B n x 3. X may not alias B.
   void solve(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X);
+  /// The backend's own solve (cholmod_solve2, or Eigen's), for tests and benchmarks.
+  void solve_reference(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X);
+  /// Independent parts solve() runs in parallel (1: serial), after factor().
+  int parallel_parts() const;
   /// Name of the backend, for reports.
   static std::string backend();
   /// Nonzeros of the factor (after factor()).

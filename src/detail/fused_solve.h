@@ -1,0 +1,60 @@
+#pragma once
+// X = A⁻¹ B for 3 right-hand-side columns from a sparse Cholesky factor P A Pᵀ = L Lᵀ:
+// one forward and one backward substitution over the 3 columns at once (interleaved,
+// so each entry of L is loaded once per pass, not once per column), with the
+// permutation applied while gathering B and scattering X.
+//
+// Why hand-written: cholmod_solve2 with 3 columns permutes into a workspace, solves
+// column-major one column after the other through L, and runs on one thread; this
+// does the same arithmetic in one pass per triangle and splits it over 2 threads.
+//
+// Parallel split (when L has at least `min_parallel_nonzeros` entries): the
+// elimination tree of a nested-dissection (METIS) ordering has the top separator as
+// a chain of columns at its root and below it independent subtrees. A postordered
+// tree stores every subtree as a contiguous range of columns, so the columns split
+// into [0, mid) | [mid, top) | [top, n): two parts whose forward solves touch
+// disjoint rows except for the separator rows [top, n), which each part accumulates
+// into its own buffer; the separator is then solved serially. The backward solve
+// runs the other way: separator first, then both parts. Without a usable split
+// (no branching, unbalanced, not postordered) the solve is serial.
+
+#include <Eigen/Core>
+
+#include <vector>
+
+namespace skelarap::detail {
+
+class FusedCholeskySolve {
+ public:
+  /// L is n x n lower triangular in compressed columns: column j has count[j]
+  /// entries from start[j] in rows/values (any order; the diagonal must be present
+  /// and positive). perm[k] is the row of A that is row k of P A Pᵀ (nullptr: identity).
+  void set(int n, const int* start, const int* count, const int* rows, const double* values, const int* perm);
+  /// X = A⁻¹ B (B n x 3; X is resized if needed, may not alias B).
+  void solve(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X);
+  /// 2 when solve() splits the work over two threads, else 1.
+  int parts() const { return mid_ > 0 ? 2 : 1; }
+  int size() const { return n_; }
+  long nonzeros() const { return static_cast<long>(rows_.size()) + n_; }
+  /// Below this many entries of L the solve stays serial (forking costs more). Takes
+  /// effect at the next set().
+  long min_parallel_nonzeros = 30000;
+
+ private:
+  // Column j: off-diagonal entries [ptr_[j], ptr_[j + 1]), sorted by row; those of
+  // rows >= top_ start at sep_[j].
+  int n_ = 0;
+  std::vector<int> ptr_, sep_, rows_, perm_;
+  std::vector<double> values_, inv_diag_;
+  int mid_ = 0, top_ = 0;  // mid_ = 0: serial
+  // One row of the permuted solution: 3 columns and a pad, one 32-byte vector.
+  struct alignas(32) Row {
+    double v[4] = {0, 0, 0, 0};
+  };
+  std::vector<Row> z_;          // n rows
+  std::vector<Row> buffer_[2];  // n - top rows: each part's separator updates
+
+  void plan_split();
+};
+
+}  // namespace skelarap::detail

@@ -1,0 +1,195 @@
+// The fused 3-column triangular solve (detail/fused_solve.h) against a dense solve and
+// the backend's own solve (cholmod_solve2), on SPD Laplacian-like systems: tiny ones,
+// ones whose elimination tree splits (two subtrees + separator, a forest) and ones
+// where it does not (a path).
+#include "detail/fused_solve.h"
+#include "detail/sparse_cholesky.h"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Cholesky>
+#include <Eigen/SparseCholesky>
+
+#include <numeric>
+#include <random>
+
+using skelarap::detail::FusedCholeskySolve;
+using skelarap::detail::SparseCholesky;
+
+namespace {
+
+using Edges = std::vector<std::pair<int, int>>;
+
+// Weighted graph Laplacian + a positive shift on a few rows (the constrained ones):
+// symmetric positive definite, like the deformer's systems.
+Eigen::SparseMatrix<double> laplacian(int n, const Edges& edges, std::mt19937& rng) {
+  std::uniform_real_distribution<double> w(0.1, 2.0);
+  std::vector<Eigen::Triplet<double>> t;
+  for (auto [a, b] : edges) {
+    const double x = w(rng);
+    t.emplace_back(a, b, -x), t.emplace_back(b, a, -x), t.emplace_back(a, a, x), t.emplace_back(b, b, x);
+  }
+  for (int i = 0; i < n; ++i) t.emplace_back(i, i, i % 7 == 0 ? 1.0 : 1e-3);
+  Eigen::SparseMatrix<double> A(n, n);
+  A.setFromTriplets(t.begin(), t.end());
+  return A;
+}
+
+Edges grid(int nx, int ny) {
+  Edges e;
+  for (int y = 0; y < ny; ++y)
+    for (int x = 0; x < nx; ++x) {
+      const int i = y * nx + x;
+      if (x + 1 < nx) e.emplace_back(i, i + 1);
+      if (y + 1 < ny) e.emplace_back(i, i + nx);
+      if (x + 1 < nx && y + 1 < ny) e.emplace_back(i, i + nx + 1);  // triangles
+    }
+  return e;
+}
+
+Eigen::MatrixX3d random_rhs(int n, std::mt19937& rng) {
+  std::normal_distribution<double> g;
+  return Eigen::MatrixX3d::NullaryExpr(n, 3, [&] { return g(rng); });
+}
+
+double relative_error(const Eigen::MatrixX3d& x, const Eigen::MatrixX3d& reference) {
+  return (x - reference).norm() / std::max(reference.norm(), 1e-300);
+}
+
+// Factor A' = A(perm, perm) (natural ordering, so the elimination tree is the one of
+// the labels given) and hand L and perm to the fused solve.
+void set_from_eigen(FusedCholeskySolve& f, const Eigen::SparseMatrix<double>& A, const std::vector<int>& perm) {
+  const int n = static_cast<int>(A.rows());
+  std::vector<int> inverse(n);
+  for (int k = 0; k < n; ++k) inverse[perm[k]] = k;
+  std::vector<Eigen::Triplet<double>> t;
+  for (int c = 0; c < n; ++c)
+    for (Eigen::SparseMatrix<double>::InnerIterator it(A, c); it; ++it)
+      t.emplace_back(inverse[it.row()], inverse[c], it.value());
+  Eigen::SparseMatrix<double> Ap(n, n);
+  Ap.setFromTriplets(t.begin(), t.end());
+  Eigen::SimplicialLLT<Eigen::SparseMatrix<double>, Eigen::Lower, Eigen::NaturalOrdering<int>> llt(Ap);
+  ASSERT_EQ(llt.info(), Eigen::Success);
+  Eigen::SparseMatrix<double> L = llt.matrixL();
+  L.makeCompressed();
+  std::vector<int> count(n);
+  for (int j = 0; j < n; ++j) count[j] = L.outerIndexPtr()[j + 1] - L.outerIndexPtr()[j];
+  f.set(n, L.outerIndexPtr(), count.data(), L.innerIndexPtr(), L.valuePtr(), perm.data());
+}
+
+void expect_solves(FusedCholeskySolve& f, const Eigen::SparseMatrix<double>& A, std::mt19937& rng, const char* what) {
+  const Eigen::MatrixX3d B = random_rhs(static_cast<int>(A.rows()), rng);
+  const Eigen::MatrixX3d reference = Eigen::MatrixXd(A).llt().solve(B);
+  Eigen::MatrixX3d X;
+  for (int repeat = 0; repeat < 2; ++repeat) {  // the buffers are reset between solves
+    f.solve(B, X);
+    EXPECT_LT(relative_error(X, reference), 1e-12) << what << " solve " << repeat;
+  }
+}
+
+std::vector<int> shuffled(int n, std::mt19937& rng) {
+  std::vector<int> p(n);
+  std::iota(p.begin(), p.end(), 0);
+  std::shuffle(p.begin(), p.end(), rng);
+  return p;
+}
+
+}  // namespace
+
+TEST(FusedSolve, TinySystems) {
+  std::mt19937 rng(1);
+  for (int n : {1, 2, 3}) {
+    Edges e;
+    for (int i = 0; i + 1 < n; ++i) e.emplace_back(i, i + 1);
+    const auto A = laplacian(n, e, rng);
+    FusedCholeskySolve f;
+    f.min_parallel_nonzeros = 0;
+    set_from_eigen(f, A, shuffled(n, rng));
+    EXPECT_EQ(f.parts(), 1) << n;
+    expect_solves(f, A, rng, "tiny");
+  }
+}
+
+TEST(FusedSolve, SplitsAtTheSeparator) {
+  // Two paths of 40 nodes each joined through a 3-node separator, labelled so that
+  // the natural ordering is postordered with the separator last: the tree branches
+  // below the separator chain into two subtrees.
+  std::mt19937 rng(2);
+  const int k = 40, n = 2 * k + 3;
+  Edges e;
+  for (int i = 0; i + 1 < k; ++i) e.emplace_back(i, i + 1), e.emplace_back(k + i, k + i + 1);
+  for (int s = 2 * k; s < n; ++s) e.emplace_back(k - 1, s), e.emplace_back(2 * k - 1, s), e.emplace_back(k / 2, s);
+  e.emplace_back(2 * k, 2 * k + 1);
+  const auto A_struct = laplacian(n, e, rng);
+  // Relabel: A(perm[a], perm[b]) = A_struct(a, b), so that the fused solve also
+  // applies a non-trivial permutation.
+  const std::vector<int> perm = shuffled(n, rng);
+  std::vector<Eigen::Triplet<double>> t;
+  for (int c = 0; c < n; ++c)
+    for (Eigen::SparseMatrix<double>::InnerIterator it(A_struct, c); it; ++it) t.emplace_back(perm[it.row()], perm[c], it.value());
+  Eigen::SparseMatrix<double> A(n, n);
+  A.setFromTriplets(t.begin(), t.end());
+  FusedCholeskySolve f;
+  f.min_parallel_nonzeros = 0;
+  set_from_eigen(f, A, perm);
+  EXPECT_EQ(f.parts(), 2);
+  expect_solves(f, A, rng, "separator");
+  // The same serially.
+  f.min_parallel_nonzeros = 1L << 40;
+  set_from_eigen(f, A, perm);
+  EXPECT_EQ(f.parts(), 1);
+  expect_solves(f, A, rng, "separator, serial");
+}
+
+TEST(FusedSolve, ForestAndPath) {
+  std::mt19937 rng(3);
+  // Two disconnected paths: a forest, split at a virtual root (no separator).
+  {
+    const int k = 30;
+    Edges e;
+    for (int i = 0; i + 1 < k; ++i) e.emplace_back(i, i + 1), e.emplace_back(k + i, k + i + 1);
+    const auto A = laplacian(2 * k, e, rng);
+    std::vector<int> identity(2 * k);
+    std::iota(identity.begin(), identity.end(), 0);
+    FusedCholeskySolve f;
+    f.min_parallel_nonzeros = 0;
+    set_from_eigen(f, A, identity);
+    EXPECT_EQ(f.parts(), 2);
+    expect_solves(f, A, rng, "forest");
+  }
+  // One path in natural order: the tree is a chain, nothing to split.
+  {
+    const int n = 50;
+    Edges e;
+    for (int i = 0; i + 1 < n; ++i) e.emplace_back(i, i + 1);
+    const auto A = laplacian(n, e, rng);
+    std::vector<int> identity(n);
+    std::iota(identity.begin(), identity.end(), 0);
+    FusedCholeskySolve f;
+    f.min_parallel_nonzeros = 0;
+    set_from_eigen(f, A, identity);
+    EXPECT_EQ(f.parts(), 1);
+    expect_solves(f, A, rng, "path");
+  }
+}
+
+TEST(FusedSolve, MatchesBackendOnGrids) {
+  // Through SparseCholesky (CHOLMOD with METIS when available): small grids solved
+  // serially, a large one split over two threads.
+  std::mt19937 rng(4);
+  for (auto [nx, ny] : {std::pair{1, 1}, {2, 1}, {5, 4}, {20, 20}, {120, 90}}) {
+    const int n = nx * ny;
+    const auto A = laplacian(n, grid(nx, ny), rng);
+    SparseCholesky c;
+    c.factor(A);
+    const Eigen::MatrixX3d B = random_rhs(n, rng);
+    Eigen::MatrixX3d X, R;
+    c.solve(B, X);
+    c.solve_reference(B, R);
+    EXPECT_LT(relative_error(X, R), 1e-12) << nx << "x" << ny;
+    if (n <= 400) EXPECT_LT(relative_error(X, Eigen::MatrixXd(A).llt().solve(B)), 1e-12) << nx << "x" << ny;
+    if (SparseCholesky::backend().starts_with("cholmod") && n > 10000) EXPECT_EQ(c.parallel_parts(), 2);
+    const Eigen::MatrixX3d residual = A * X - B;
+    EXPECT_LT(residual.norm() / B.norm(), 1e-10) << nx << "x" << ny;
+  }
+}
