@@ -4,7 +4,10 @@
 // JSON line per set: nanoseconds per call of each method (median of several runs,
 // the two methods alternating within the same process; *_ns_per_call in thread CPU
 // time, *_wall_ns_per_call in wall time), their ratios, the fast path's fallback rate
-// and mean Halley iterations, and the largest difference of the two results.
+// and mean Halley iterations, and the largest difference of the two results; then the
+// batched detail::closest_rotations with each SIMD kernel this CPU runs
+// (batch_<kernel>_ns_per_call, its speedup over the scalar fast path and its largest
+// difference from JacobiSVD's result).
 //
 // Usage: rotation_bench [covariances per set (default 20000)] [runs (default 15)]
 
@@ -124,7 +127,30 @@ json bench(const std::string& name, const Covariances& set, int runs) {
   for (const Eigen::Matrix3d& S : set)
     max_difference = std::max(max_difference, (closest_rotation(S, stats) - closest_rotation_svd(S)).cwiseAbs().maxCoeff());
   const double calls = static_cast<double>(stats.calls);
-  return {{"bench", "closest_rotation"},
+  // The batched version, per kernel: one pass over the set into `out`.
+  json batch = json::object();
+  std::vector<Eigen::Matrix3d> out(set.size());
+  using skelarap::detail::RotationKernel;
+  for (RotationKernel k : {RotationKernel::Scalar, RotationKernel::Avx2, RotationKernel::Avx512}) {
+    if (!skelarap::detail::rotation_kernel_supported(k)) continue;
+    auto pass = [&] {
+      const double cpu_start = thread_cpu_ns();
+      skelarap::detail::closest_rotations(set.data(), out.data(), static_cast<int>(set.size()), k);
+      const double cpu = thread_cpu_ns() - cpu_start;
+      for (const Eigen::Matrix3d& R : out) sink += R(0, 0);
+      return cpu / static_cast<double>(set.size());
+    };
+    pass();  // warm-up
+    std::vector<double> cpu;
+    for (int r = 0; r < runs; ++r) cpu.push_back(pass());
+    double difference = 0;
+    for (size_t i = 0; i < set.size(); ++i) difference = std::max(difference, (out[i] - closest_rotation_svd(set[i])).cwiseAbs().maxCoeff());
+    const std::string name = std::string("batch_") + skelarap::detail::to_string(k);
+    batch[name + "_ns_per_call"] = median(cpu);
+    batch[name + "_speedup_vs_fast"] = median(fast_cpu) / median(cpu);
+    batch[name + "_max_abs_difference"] = difference;
+  }
+  json line = {{"bench", "closest_rotation"},
           {"set", name},
           {"calls", set.size()},
           {"runs", runs},
@@ -136,8 +162,10 @@ json bench(const std::string& name, const Covariances& set, int runs) {
           {"wall_speedup", median(svd_wall) / median(fast_wall)},
           {"fallback_rate", static_cast<double>(stats.fallbacks) / calls},
           {"mean_halley_iterations", static_cast<double>(stats.root_iterations) / calls},
-          {"max_abs_difference", max_difference},
-          {"checksum", sink}};
+          {"max_abs_difference", max_difference}};
+  line.update(batch);
+  line["checksum"] = sink;
+  return line;
 }
 
 }  // namespace

@@ -20,6 +20,7 @@
 using skelarap::detail::closest_rotation;
 using skelarap::detail::closest_rotation_svd;
 using skelarap::detail::RotationStats;
+using skelarap::detail::to_string;
 
 namespace {
 
@@ -226,4 +227,62 @@ TEST(Rotation, ScaleInvariant) {
     for (const double scale : {1e-150, 1e-8, 3.0, 1e8, 1e150})
       EXPECT_LE((closest_rotation(scale * S) - R).cwiseAbs().maxCoeff(), 1e-12) << scale;
   }
+}
+
+// The batched closest_rotations, every kernel this CPU runs, against closest_rotation
+// one by one: all kinds of random covariances (rank 1, rank 2, reflections, tiny and
+// huge scales), zero, denormal and non-finite ones, counts that leave a short batch.
+TEST(Rotation, BatchMatchesScalar) {
+  using skelarap::detail::closest_rotations;
+  using skelarap::detail::RotationKernel;
+  std::mt19937 rng(23);
+  std::vector<Eigen::Matrix3d> S;
+  const int kinds = static_cast<int>(Kind::Count);
+  for (int c = 0; c < 20000; ++c) S.push_back(random_covariance(rng, static_cast<Kind>(c % kinds)));
+  // Special cases spread over lanes: zero, denormal, a rank-1 and a rank-2 one, a point
+  // reflection, ± identity, huge and tiny scales, NaN.
+  const double denormal = std::numeric_limits<double>::denorm_min();
+  const std::vector<Eigen::Matrix3d> special = {
+      Eigen::Matrix3d::Zero(), Eigen::Matrix3d::Constant(denormal), Eigen::Vector3d(1, 0, 0) * Eigen::RowVector3d(0.3, 0.2, 0.1),
+      Eigen::Vector3d(2, 1, 0).asDiagonal().toDenseMatrix(), -Eigen::Vector3d(2, 1, 0).asDiagonal().toDenseMatrix(),
+      Eigen::Matrix3d::Identity(), -Eigen::Matrix3d::Identity(), 1e200 * random_covariance(rng, Kind::General),
+      1e-200 * random_covariance(rng, Kind::General), Eigen::Matrix3d::Constant(std::nan(""))};
+  for (size_t k = 0; k < special.size(); ++k) S.insert(S.begin() + static_cast<long>(7 * k + k % 3), special[k]);
+  std::vector<Eigen::Matrix3d> scalar(S.size());
+  for (size_t i = 0; i < S.size(); ++i) scalar[i] = closest_rotation(S[i]);
+  for (RotationKernel kernel : {RotationKernel::Scalar, RotationKernel::Avx2, RotationKernel::Avx512}) {
+    if (!skelarap::detail::rotation_kernel_supported(kernel)) {
+      std::printf("[ rotation ] kernel %s not supported here, skipped\n", to_string(kernel));
+      continue;
+    }
+    for (int count : {static_cast<int>(S.size()), 1, 3, 5, 13}) {
+      std::vector<Eigen::Matrix3d> R(count);
+      closest_rotations(S.data(), R.data(), count, kernel);
+      double worst = 0;
+      for (int i = 0; i < count; ++i) {
+        if (!S[i].allFinite()) {
+          EXPECT_EQ(R[i].allFinite(), scalar[i].allFinite()) << i;
+          continue;
+        }
+        expect_proper_rotation(R[i], 1e-12);
+        const double objective = std::abs((R[i] * S[i]).trace() - (scalar[i] * S[i]).trace()) / std::max(S[i].norm(), 1e-300);
+        ASSERT_LE(objective, 1e-12) << to_string(kernel) << " " << i << "\nS =\n" << S[i];
+        const Eigen::Vector3d sigma = Eigen::JacobiSVD<Eigen::Matrix3d>(S[i]).singularValues();
+        const double gap = sigma[1] + (S[i].determinant() < 0 ? -sigma[2] : sigma[2]);
+        if (gap >= 1e-3 * sigma[0]) {
+          const double d = (R[i] - scalar[i]).cwiseAbs().maxCoeff();
+          worst = std::max(worst, d);
+          ASSERT_LE(d, 1e-12) << to_string(kernel) << " " << i << "\nS =\n" << S[i];
+          ASSERT_LE((R[i] - closest_rotation_svd(S[i])).cwiseAbs().maxCoeff(), 1e-9) << to_string(kernel) << " " << i;
+        }
+      }
+      if (count == static_cast<int>(S.size()))
+        std::printf("[ rotation ] kernel %s: worst |R_batch - R_scalar| %.2e on well-conditioned S\n", to_string(kernel), worst);
+    }
+    // In place (R = S).
+    std::vector<Eigen::Matrix3d> inplace(S.begin(), S.begin() + 100);
+    closest_rotations(inplace.data(), inplace.data(), 100, kernel);
+    for (int i = 0; i < 100; ++i) EXPECT_LE((inplace[i] - scalar[i]).cwiseAbs().maxCoeff(), 1e-9) << i;
+  }
+  EXPECT_TRUE(skelarap::detail::rotation_kernel_supported(skelarap::detail::rotation_kernel()));
 }

@@ -42,7 +42,14 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
+#include <cstring>
 #include <limits>
+
+#if defined(__x86_64__) && defined(__GNUC__)
+#include <immintrin.h>
+#define SKELARAP_X86_KERNELS 1
+#endif
 
 namespace skelarap::detail {
 
@@ -178,6 +185,103 @@ Eigen::Matrix3d closest_rotation_svd(const Eigen::Matrix3d& S) {
     R = V * U.transpose();
   }
   return R;
+}
+
+// ---- Batched: the same method in SIMD lanes -------------------------------------
+//
+// Why hand-written: at 70k vertices the local step is ~70k closest rotations per
+// iteration, and the scalar horn() (~100 ns) is latency bound: a chain of dependent
+// multiplies, divisions and square roots with little instruction-level parallelism.
+// Running 4 or 8 covariances side by side in vector registers fills that latency.
+// The kernel is compiled for AVX2+FMA and for AVX-512F with `#pragma GCC target` (the
+// rest of the library stays at the baseline ISA) and chosen at run time with
+// __builtin_cpu_supports, so one binary runs on any x86-64.
+
+#ifdef SKELARAP_X86_KERNELS
+#pragma GCC push_options
+#pragma GCC target("avx2,fma")
+namespace avx2 {
+#define LANES 4
+typedef double vd __attribute__((vector_size(32)));
+typedef long long vm __attribute__((vector_size(32)));
+static inline vd vsqrt(vd v) { return (vd)_mm256_sqrt_pd((__m256d)v); }
+#include "detail/rotation_batch.inc"
+#undef LANES
+}  // namespace avx2
+#pragma GCC pop_options
+
+#pragma GCC push_options
+#pragma GCC target("avx512f")
+namespace avx512 {
+#define LANES 8
+typedef double vd __attribute__((vector_size(64)));
+typedef long long vm __attribute__((vector_size(64)));
+// (maskz: the unmasked _mm512_sqrt_pd trips GCC 12's -Wuninitialized in its header.)
+static inline vd vsqrt(vd v) { return (vd)_mm512_maskz_sqrt_pd((__mmask8)0xFF, (__m512d)v); }
+#include "detail/rotation_batch.inc"
+#undef LANES
+}  // namespace avx512
+#pragma GCC pop_options
+#endif
+
+const char* to_string(RotationKernel k) {
+  switch (k) {
+    case RotationKernel::Scalar: return "scalar";
+    case RotationKernel::Avx2: return "avx2";
+    case RotationKernel::Avx512: return "avx512";
+  }
+  return "?";
+}
+
+bool rotation_kernel_supported(RotationKernel k) {
+  switch (k) {
+    case RotationKernel::Scalar: return true;
+#ifdef SKELARAP_X86_KERNELS
+    case RotationKernel::Avx2: return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+    case RotationKernel::Avx512: return __builtin_cpu_supports("avx512f");
+#endif
+    default: return false;
+  }
+}
+
+RotationKernel rotation_kernel() {
+  static const RotationKernel chosen = [] {
+    const char* env = std::getenv("SKELARAP_ROTATION_KERNEL");
+    const bool any = !env || !*env;
+    for (RotationKernel k : {RotationKernel::Avx512, RotationKernel::Avx2})
+      if ((any || std::strcmp(env, to_string(k)) == 0) && rotation_kernel_supported(k)) return k;
+    return RotationKernel::Scalar;
+  }();
+  return chosen;
+}
+
+void closest_rotations(const Eigen::Matrix3d* S, Eigen::Matrix3d* R, int count) { closest_rotations(S, R, count, rotation_kernel()); }
+
+void closest_rotations(const Eigen::Matrix3d* S, Eigen::Matrix3d* R, int count, RotationKernel kernel) {
+  int lanes = 1;
+  unsigned (*lanes_fn)(const double* const*, double* const*) = nullptr;
+#ifdef SKELARAP_X86_KERNELS
+  if (kernel == RotationKernel::Avx512) lanes = 8, lanes_fn = avx512::rotation_lanes;
+  if (kernel == RotationKernel::Avx2) lanes = 4, lanes_fn = avx2::rotation_lanes;
+#endif
+  if (!lanes_fn) {
+    for (int i = 0; i < count; ++i) R[i] = closest_rotation(S[i]);
+    return;
+  }
+  double dummy[9];
+  const double* in[8];
+  double* out[8];
+  for (int i = 0; i < count; i += lanes) {
+    // A short last batch repeats its first covariance in the spare lanes, into `dummy`.
+    for (int l = 0; l < lanes; ++l) {
+      const bool real = i + l < count;
+      in[l] = S[real ? i + l : i].data();
+      out[l] = real ? R[i + l].data() : dummy;
+    }
+    unsigned scalar = lanes_fn(in, out);
+    for (int l = 0; scalar; ++l, scalar >>= 1)
+      if ((scalar & 1) && i + l < count) R[i + l] = closest_rotation(S[i + l]);
+  }
 }
 
 }  // namespace skelarap::detail

@@ -24,6 +24,23 @@ Eigen::Matrix3d closest_rotation(const Eigen::Matrix3d& S);
 /// U of the smallest singular value negated when det(V Uᵀ) < 0.
 Eigen::Matrix3d closest_rotation_svd(const Eigen::Matrix3d& S);
 
+/// The batched closest_rotations' instruction sets: Scalar (closest_rotation per
+/// matrix), Avx2 (4 lanes, AVX2 + FMA), Avx512 (8 lanes, AVX-512F).
+enum class RotationKernel { Scalar, Avx2, Avx512 };
+const char* to_string(RotationKernel k);
+/// Whether this CPU (and this build) can run kernel k.
+bool rotation_kernel_supported(RotationKernel k);
+/// The kernel closest_rotations uses: the widest supported one; the environment
+/// variable SKELARAP_ROTATION_KERNEL=scalar|avx2|avx512 narrows the choice.
+RotationKernel rotation_kernel();
+
+/// R[i] = closest_rotation(S[i]) for i < count, several covariances at a time in SIMD
+/// lanes (Horn's method lane by lane, same accuracy; lanes that need the scalar
+/// path's special cases or SVD fallback are redone with closest_rotation). R may be S.
+void closest_rotations(const Eigen::Matrix3d* S, Eigen::Matrix3d* R, int count);
+/// The same with a given kernel (must be supported; Scalar always is).
+void closest_rotations(const Eigen::Matrix3d* S, Eigen::Matrix3d* R, int count, RotationKernel kernel);
+
 /// Counters of closest_rotation's paths, for tests and benchmarks.
 struct RotationStats {
   long calls = 0;
