@@ -15,46 +15,87 @@
 
 namespace skelarap::detail {
 
-void FusedCholeskySolve::set(int n, const int* start, const int* count, const int* rows, const double* values, const int* perm) {
+void FusedCholeskySolve::set(int n, const int* start, const int* count, const int* rows_in, const double* values_in, const int* perm) {
   n_ = n;
-  ptr_.assign(static_cast<size_t>(n) + 1, 0);
   inv_diag_.assign(n, 0);
   perm_.resize(n);
   if (perm) std::copy(perm, perm + n, perm_.begin());
   else std::iota(perm_.begin(), perm_.end(), 0);
-  for (int j = 0; j < n; ++j) ptr_[j + 1] = ptr_[j] + count[j] - 1;
-  rows_.resize(ptr_[n]);
-  values_.resize(ptr_[n]);
+  // Columns first: off-diagonal entries sorted by row.
+  std::vector<int> ptr(static_cast<size_t>(n) + 1, 0);
+  for (int j = 0; j < n; ++j) ptr[j + 1] = ptr[j] + count[j] - 1;
+  std::vector<int> rows(ptr[n]);
+  std::vector<double> values(ptr[n]);
   std::vector<std::pair<int, double>> column;
   for (int j = 0; j < n; ++j) {
     column.clear();
     bool have_diagonal = false;
     for (int k = start[j]; k < start[j] + count[j]; ++k) {
-      if (rows[k] == j) {
+      if (rows_in[k] == j) {
         have_diagonal = true;
-        inv_diag_[j] = 1 / values[k];
+        inv_diag_[j] = 1 / values_in[k];
       } else {
-        if (rows[k] < j || rows[k] >= n) throw SolverError("fused solve: the factor is not lower triangular");
-        column.emplace_back(rows[k], values[k]);
+        if (rows_in[k] < j || rows_in[k] >= n) throw SolverError("fused solve: the factor is not lower triangular");
+        column.emplace_back(rows_in[k], values_in[k]);
       }
     }
     if (!have_diagonal || !(inv_diag_[j] > 0) || !std::isfinite(inv_diag_[j]) || static_cast<int>(column.size()) != count[j] - 1)
       throw SolverError("fused solve: column " + std::to_string(j) + " of the factor has no positive diagonal");
     std::sort(column.begin(), column.end());
     for (size_t k = 0; k < column.size(); ++k) {
-      rows_[ptr_[j] + k] = column[k].first;
-      values_[ptr_[j] + k] = column[k].second;
+      rows[ptr[j] + k] = column[k].first;
+      values[ptr[j] + k] = column[k].second;
     }
   }
-  plan_split();
-  sep_.resize(n);
-  for (int j = 0; j < n; ++j)
-    sep_[j] = static_cast<int>(std::lower_bound(rows_.begin() + ptr_[j], rows_.begin() + ptr_[j + 1], top_) - rows_.begin());
+  nonzeros_ = ptr[n] + n;
+  plan_split(ptr, rows);
+
+  // Supernodes: column j joins j - 1's run when pattern(j - 1) = {j} ∪ pattern(j), and
+  // runs never cross the part boundaries mid_ and top_.
+  first_.clear();
+  for (int j = 0; j < n; ++j) {
+    const int len = ptr[j] - (j > 0 ? ptr[j - 1] : 0);  // off-diagonals of column j - 1
+    const bool joins = j > 0 && j != mid_ && j != top_ && len == ptr[j + 1] - ptr[j] + 1 && rows[ptr[j - 1]] == j &&
+                       std::equal(rows.begin() + ptr[j - 1] + 1, rows.begin() + ptr[j], rows.begin() + ptr[j]);
+    if (!joins) first_.push_back(j);
+  }
+  first_.push_back(n);
+  const int ns = supernodes();
+  row_ptr_.assign(static_cast<size_t>(ns) + 1, 0);
+  value_ptr_.assign(static_cast<size_t>(ns) + 1, 0);
+  sep_.resize(ns);
+  rows_.clear();
+  max_width_ = 0;
+  for (int s = 0; s < ns; ++s) {
+    const int c0 = first_[s], w = first_[s + 1] - c0, last = first_[s + 1] - 1;
+    const int m = ptr[last + 1] - ptr[last];  // the rows below the run: the last column's
+    rows_.insert(rows_.end(), rows.begin() + ptr[last], rows.begin() + ptr[last + 1]);
+    row_ptr_[s + 1] = row_ptr_[s] + m;
+    value_ptr_[s + 1] = value_ptr_[s] + static_cast<long>(w) * (w - 1) / 2 + static_cast<long>(m) * w;
+    max_width_ = std::max(max_width_, w);
+    if (c0 == mid_) sn_mid_ = s;
+    if (c0 == top_) sn_top_ = s;
+  }
+  if (top_ == n) sn_top_ = ns;
+  for (int s = 0; s < ns; ++s)
+    sep_[s] = static_cast<int>(std::lower_bound(rows_.begin() + row_ptr_[s], rows_.begin() + row_ptr_[s + 1], top_) - rows_.begin());
+  values_.assign(value_ptr_[ns], 0);
+  for (int s = 0; s < ns; ++s) {
+    const int c0 = first_[s], w = first_[s + 1] - c0, m = row_ptr_[s + 1] - row_ptr_[s];
+    double* triangle = values_.data() + value_ptr_[s];
+    double* below = triangle + static_cast<long>(w) * (w - 1) / 2;
+    for (int k = 0; k < w; ++k) {
+      const int j = c0 + k, inside = w - 1 - k;  // column j: rows j+1..last inside, then the m rows below
+      for (int t = 0; t < inside; ++t) *triangle++ = values[ptr[j] + t];
+      for (int t = 0; t < m; ++t) below[static_cast<long>(t) * w + k] = values[ptr[j] + inside + t];
+    }
+  }
   z_.assign(n, Row{});
   for (auto& b : buffer_) b.assign(mid_ > 0 ? n - top_ : 0, Row{});
+  for (auto& b : scratch_) b.assign(max_width_, Row{});
 }
 
-void FusedCholeskySolve::plan_split() {
+void FusedCholeskySolve::plan_split(const std::vector<int>& ptr, const std::vector<int>& rows) {
   const int n = n_;
   mid_ = 0;
   top_ = 0;  // serial: all columns are "separator", solved by forward_top
@@ -65,8 +106,8 @@ void FusedCholeskySolve::plan_split() {
   std::vector<int> parent(n, -1), lo(n), size(n, 1);
   std::iota(lo.begin(), lo.end(), 0);
   for (int j = 0; j < n; ++j)
-    if (ptr_[j + 1] > ptr_[j]) {
-      const int p = rows_[ptr_[j]];
+    if (ptr[j + 1] > ptr[j]) {
+      const int p = rows[ptr[j]];
       parent[j] = p;
       lo[p] = std::min(lo[p], lo[j]);
       size[p] += size[j];
@@ -75,7 +116,7 @@ void FusedCholeskySolve::plan_split() {
     if (j - lo[j] + 1 != size[j]) return;  // not postordered: no contiguous subtrees
   // Work prefix: entries of L per column, a proxy for the flops of both passes.
   std::vector<long> work(static_cast<size_t>(n) + 1, 0);
-  for (int j = 0; j < n; ++j) work[j + 1] = work[j] + (ptr_[j + 1] - ptr_[j]) + 1;
+  for (int j = 0; j < n; ++j) work[j + 1] = work[j] + (ptr[j + 1] - ptr[j]) + 1;
   // Branch node: go down the chain of single children from the root. Several roots
   // (a forest) branch at a virtual root above them: no serial separator.
   int branch_end = n;  // the children of the branch node are the subtrees covering [0, branch_end)
@@ -108,10 +149,11 @@ void FusedCholeskySolve::plan_split() {
 }
 
 namespace {
-// What the kernels read of the factor.
+// What the kernels read of the factor (see the members in fused_solve.h).
 struct FactorView {
   int n, top;
-  const int *ptr, *sep, *rows, *perm;
+  const int *first, *row_ptr, *sep, *rows, *perm;
+  const long* value_ptr;
   const double *values, *inv_diag;
 };
 
@@ -151,29 +193,32 @@ void FusedCholeskySolve::solve(const Eigen::MatrixX3d& Bm, Eigen::MatrixX3d& Xm)
   if (Xm.rows() != n_) Xm.resize(n_, 3);
   const double* B = Bm.data();
   double* X = Xm.data();
-  const FactorView f{n_, top_, ptr_.data(), sep_.data(), rows_.data(), perm_.data(), values_.data(), inv_diag_.data()};
-  auto run = [&](auto* z, auto* buffer0, auto* buffer1, auto forward_part, auto forward_top, auto backward) {
+  const FactorView f{n_, top_, first_.data(), row_ptr_.data(), sep_.data(), rows_.data(), perm_.data(),
+                     value_ptr_.data(), values_.data(), inv_diag_.data()};
+  const int ns = supernodes(), a = sn_mid_, t = sn_top_;
+  auto run = [&](auto* z, auto* buffer0, auto* buffer1, auto* scratch0, auto* scratch1, auto forward_part, auto forward_top,
+                 auto backward) {
     if (mid_ > 0) {
-      tbb::parallel_invoke([&] { forward_part(f, B, 0, mid_, z, buffer0); }, [&] { forward_part(f, B, mid_, top_, z, buffer1); });
-      forward_top(f, B, z, buffer0, buffer1);
-      backward(f, X, top_, n_, z);
-      tbb::parallel_invoke([&] { backward(f, X, 0, mid_, z); }, [&] { backward(f, X, mid_, top_, z); });
+      tbb::parallel_invoke([&] { forward_part(f, B, 0, a, z, buffer0); }, [&] { forward_part(f, B, a, t, z, buffer1); });
+      forward_top(f, B, t, ns, z, buffer0, buffer1);
+      backward(f, X, t, ns, z, scratch0);
+      tbb::parallel_invoke([&] { backward(f, X, 0, a, z, scratch0); }, [&] { backward(f, X, a, t, z, scratch1); });
     } else {
-      forward_top(f, B, z, nullptr, nullptr);  // top_ = 0: the whole factor
-      backward(f, X, 0, n_, z);
+      forward_top(f, B, 0, ns, z, nullptr, nullptr);  // top_ = 0: the whole factor
+      backward(f, X, 0, ns, z, scratch0);
     }
   };
 #ifdef SKELARAP_FUSED_AVX2
   if (use_avx2()) {
     using V = avx2::v4d;
     run(reinterpret_cast<V*>(z_.data()), reinterpret_cast<V*>(buffer_[0].data()), reinterpret_cast<V*>(buffer_[1].data()),
-        avx2::forward_part, avx2::forward_top, avx2::backward);
+        reinterpret_cast<V*>(scratch_[0].data()), reinterpret_cast<V*>(scratch_[1].data()), avx2::forward_part, avx2::forward_top, avx2::backward);
     return;
   }
 #endif
   using V = base::v4d;
   run(reinterpret_cast<V*>(z_.data()), reinterpret_cast<V*>(buffer_[0].data()), reinterpret_cast<V*>(buffer_[1].data()),
-      base::forward_part, base::forward_top, base::backward);
+      reinterpret_cast<V*>(scratch_[0].data()), reinterpret_cast<V*>(scratch_[1].data()), base::forward_part, base::forward_top, base::backward);
 }
 
 }  // namespace skelarap::detail

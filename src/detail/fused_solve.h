@@ -4,9 +4,12 @@
 // so each entry of L is loaded once per pass, not once per column), with the
 // permutation applied while gathering B and scattering X.
 //
-// Why hand-written: cholmod_solve2 with 3 columns permutes into a workspace, solves
-// column-major one column after the other through L, and runs on one thread; this
-// does the same arithmetic in one pass per triangle and splits it over 2 threads.
+// Why hand-written: cholmod_solve2 with 3 columns permutes into a workspace, goes
+// through the simplicial L column by column on one thread. Here L is regrouped into
+// supernodes (runs of columns j, j+1, ... whose patterns below the run are the same,
+// found from the simplicial pattern): a row below a run is then read and written once
+// per run instead of once per column (the solution rows are the traffic that misses
+// the caches at 70k vertices), and only one row index is stored per row per run.
 //
 // Parallel split (when L has at least `min_parallel_nonzeros` entries): the
 // elimination tree of a nested-dissection (METIS) ordering has the top separator as
@@ -35,26 +38,35 @@ class FusedCholeskySolve {
   /// 2 when solve() splits the work over two threads, else 1.
   int parts() const { return mid_ > 0 ? 2 : 1; }
   int size() const { return n_; }
-  long nonzeros() const { return static_cast<long>(rows_.size()) + n_; }
+  long nonzeros() const { return nonzeros_; }
+  /// Supernodes (runs of columns solved together), after set().
+  int supernodes() const { return static_cast<int>(first_.size()) - 1; }
   /// Below this many entries of L the solve stays serial (forking costs more). Takes
   /// effect at the next set().
   long min_parallel_nonzeros = 30000;
 
  private:
-  // Column j: off-diagonal entries [ptr_[j], ptr_[j + 1]), sorted by row; those of
-  // rows >= top_ start at sep_[j].
   int n_ = 0;
-  std::vector<int> ptr_, sep_, rows_, perm_;
+  long nonzeros_ = 0;
+  // Supernode s: columns [first_[s], first_[s + 1]) (width w), the rows below them
+  // rows_[row_ptr_[s] .. row_ptr_[s + 1]) (sorted; those >= top_ from sep_[s]), and
+  // values from value_ptr_[s]: the strictly lower triangle inside the run (column by
+  // column) then the block below it, row by row (w values per row).
+  std::vector<int> first_, row_ptr_, sep_, rows_, perm_;
+  std::vector<long> value_ptr_;
   std::vector<double> values_, inv_diag_;
-  int mid_ = 0, top_ = 0;  // mid_ = 0: serial
+  int mid_ = 0, top_ = 0;             // columns; mid_ = 0: serial
+  int sn_mid_ = 0, sn_top_ = 0;       // the same as supernode indices
+  int max_width_ = 0;
   // One row of the permuted solution: 3 columns and a pad, one 32-byte vector.
   struct alignas(32) Row {
     double v[4] = {0, 0, 0, 0};
   };
   std::vector<Row> z_;          // n rows
   std::vector<Row> buffer_[2];  // n - top rows: each part's separator updates
+  std::vector<Row> scratch_[2];  // max width rows: each part's backward accumulators
 
-  void plan_split();
+  void plan_split(const std::vector<int>& ptr, const std::vector<int>& rows);
 };
 
 }  // namespace skelarap::detail

@@ -5,61 +5,129 @@
 // is one vector load, multiply-subtract and store. Raw pointers only: no Eigen or std
 // function is instantiated inside the target region.
 
-// Forward substitution over columns [lo, hi): updates of rows >= top go to `buffer`
-// (this part's own), the others stay inside [lo, hi) (the subtree's rows).
-static void forward_part(const FactorView& f, const double* B, int lo, int hi, v4d* z, v4d* buffer) {
-  const int n = f.n, top = f.top;
-  for (int j = lo; j < hi; ++j) {
+static inline void gather(const FactorView& f, const double* B, int c_lo, int c_hi, v4d* z) {
+  const int n = f.n;
+  for (int j = c_lo; j < c_hi; ++j) {
     const int r = f.perm[j];
     z[j] = v4d{B[r], B[r + n], B[r + 2 * n], 0};
   }
-  for (int j = lo; j < hi; ++j) {
-    const v4d zj = z[j] * f.inv_diag[j];
-    z[j] = zj;
-    const int s = f.sep[j], e = f.ptr[j + 1];
-    for (int k = f.ptr[j]; k < s; ++k) z[f.rows[k]] = FNMADD(f.values[k], zj, z[f.rows[k]]);
-    for (int k = s; k < e; ++k) buffer[f.rows[k] - top] -= f.values[k] * zj;  // (negated updates)
-  }
 }
 
-// The separator columns [top, n): gather, add both parts' (negated) updates and reset
-// the buffers for the next solve, then substitute. With top = 0 and no buffers this
-// is the whole serial forward solve.
-static void forward_top(const FactorView& f, const double* B, v4d* z, v4d* buffer0, v4d* buffer1) {
-  const int n = f.n, top = f.top;
-  for (int j = top; j < n; ++j) {
-    const int r = f.perm[j];
-    v4d v = {B[r], B[r + n], B[r + 2 * n], 0};
-    if (buffer0) {
-      v += buffer0[j - top] + buffer1[j - top];
-      buffer0[j - top] = buffer1[j - top] = v4d{0, 0, 0, 0};
+// Forward substitution of supernode s: the triangle inside the run, then the rows
+// below it, each updated once by the whole run: rows < top in z, rows >= top
+// (another part's separator) as negated sums into `buffer`.
+static inline void forward_supernode(const FactorView& f, int s, v4d* z, v4d* buffer) {
+  const int c0 = f.first[s], w = f.first[s + 1] - c0;
+  const double* v = f.values + f.value_ptr[s];
+  v4d* zc = z + c0;
+  for (int k = 0; k < w; ++k) {
+    const v4d zk = zc[k] * f.inv_diag[c0 + k];
+    zc[k] = zk;
+    for (int k2 = k + 1; k2 < w; ++k2) zc[k2] = FNMADD(*v++, zk, zc[k2]);
+  }
+  const int* rows = f.rows;
+  const int r0 = f.row_ptr[s], r1 = f.row_ptr[s + 1];
+  const int sep = buffer ? f.sep[s] : r1;  // no buffer: the separator itself, all rows in z
+  if (w == 1) {  // the common narrow case, without the inner loop
+    const v4d z0 = zc[0];
+    for (int t = r0; t < sep; ++t) z[rows[t]] = FNMADD(*v++, z0, z[rows[t]]);
+    for (int t = sep; t < r1; ++t) buffer[rows[t] - f.top] = FNMADD(*v++, z0, buffer[rows[t] - f.top]);
+    return;
+  }
+  for (int t = r0; t < r1; ++t) {
+    v4d a0 = {0, 0, 0, 0}, a1 = {0, 0, 0, 0};
+    int k = 0;
+    for (; k + 1 < w; k += 2) {
+      a0 = FNMADD(-v[k], zc[k], a0);
+      a1 = FNMADD(-v[k + 1], zc[k + 1], a1);
     }
-    z[j] = v;
-  }
-  for (int j = top; j < n; ++j) {
-    const v4d zj = z[j] * f.inv_diag[j];
-    z[j] = zj;
-    for (int k = f.ptr[j]; k < f.ptr[j + 1]; ++k) z[f.rows[k]] = FNMADD(f.values[k], zj, z[f.rows[k]]);
+    if (k < w) a0 = FNMADD(-v[k], zc[k], a0);
+    v += w;
+    v4d& target = t < sep ? z[rows[t]] : buffer[rows[t] - f.top];
+    target -= a0 + a1;
   }
 }
 
-// Backward substitution over columns [lo, hi), last first: every row read is in
-// [lo, hi) or an ancestor, already final. Two accumulators halve the dependency chain
-// of the dot product. Scatters X = Pᵀ w as it goes.
-static void backward(const FactorView& f, double* X, int lo, int hi, v4d* z) {
+// The supernodes [s_lo, s_hi) of one part.
+static void forward_part(const FactorView& f, const double* B, int s_lo, int s_hi, v4d* z, v4d* buffer) {
+  gather(f, B, f.first[s_lo], f.first[s_hi], z);
+  for (int s = s_lo; s < s_hi; ++s) forward_supernode(f, s, z, buffer);
+}
+
+// The separator supernodes [s_lo, s_hi): gather, add both parts' (negated) updates
+// and reset the buffers for the next solve, then substitute. With s_lo = 0 and no
+// buffers this is the whole serial forward solve.
+static void forward_top(const FactorView& f, const double* B, int s_lo, int s_hi, v4d* z, v4d* buffer0, v4d* buffer1) {
+  const int c_lo = f.first[s_lo], c_hi = f.first[s_hi];
+  gather(f, B, c_lo, c_hi, z);
+  if (buffer0)
+    for (int j = c_lo; j < c_hi; ++j) {
+      z[j] += buffer0[j - f.top] + buffer1[j - f.top];
+      buffer0[j - f.top] = buffer1[j - f.top] = v4d{0, 0, 0, 0};
+    }
+  for (int s = s_lo; s < s_hi; ++s) forward_supernode(f, s, z, nullptr);  // all rows >= top: no buffer needed
+}
+
+// Backward substitution over supernodes [s_lo, s_hi), last first: every row read is
+// in the part or an ancestor, already final. Each row below a run is read once for
+// the whole run (into `acc`, one accumulator per column of the run), then the
+// triangle is solved upwards. Scatters X = Pᵀ w as it goes.
+static void backward(const FactorView& f, double* X, int s_lo, int s_hi, v4d* z, v4d* acc) {
   const int n = f.n;
-  for (int j = hi - 1; j >= lo; --j) {
-    v4d s0 = z[j], s1 = {0, 0, 0, 0};
-    int k = f.ptr[j];
-    const int e = f.ptr[j + 1];
-    for (; k + 1 < e; k += 2) {
-      s0 = FNMADD(f.values[k], z[f.rows[k]], s0);
-      s1 = FNMADD(f.values[k + 1], z[f.rows[k + 1]], s1);
+  const int* rows = f.rows;
+  for (int s = s_hi - 1; s >= s_lo; --s) {
+    const int c0 = f.first[s], w = f.first[s + 1] - c0;
+    const double* triangle = f.values + f.value_ptr[s];
+    const double* v = triangle + static_cast<long>(w) * (w - 1) / 2;
+    const int r0 = f.row_ptr[s], r1 = f.row_ptr[s + 1];
+    v4d* zc = z + c0;
+    if (w == 1) {
+      v4d s0 = zc[0], s1 = {0, 0, 0, 0};
+      int t = r0;
+      for (; t + 1 < r1; t += 2, v += 2) {
+        s0 = FNMADD(v[0], z[rows[t]], s0);
+        s1 = FNMADD(v[1], z[rows[t + 1]], s1);
+      }
+      if (t < r1) s0 = FNMADD(v[0], z[rows[t]], s0);
+      acc[0] = s0 + s1;
+    } else {
+      // Four columns at a time in registers (accumulators kept in memory would chain
+      // every row through a store and a reload), then the rest one by one with two
+      // accumulators over alternate rows. The rows below are re-read per group of
+      // columns, from L1.
+      const int m = r1 - r0;
+      int k = 0;
+      for (; k + 4 <= w; k += 4) {
+        v4d a0 = zc[k], a1 = zc[k + 1], a2 = zc[k + 2], a3 = zc[k + 3];
+        const double* vk = v + k;
+        for (int t = 0; t < m; ++t, vk += w) {
+          const v4d zr = z[rows[r0 + t]];
+          a0 = FNMADD(vk[0], zr, a0), a1 = FNMADD(vk[1], zr, a1);
+          a2 = FNMADD(vk[2], zr, a2), a3 = FNMADD(vk[3], zr, a3);
+        }
+        acc[k] = a0, acc[k + 1] = a1, acc[k + 2] = a2, acc[k + 3] = a3;
+      }
+      for (; k < w; ++k) {
+        v4d a0 = zc[k], a1 = {0, 0, 0, 0};
+        const double* vk = v + k;
+        int t = 0;
+        for (; t + 1 < m; t += 2, vk += 2 * w) {
+          a0 = FNMADD(vk[0], z[rows[r0 + t]], a0);
+          a1 = FNMADD(vk[w], z[rows[r0 + t + 1]], a1);
+        }
+        if (t < m) a0 = FNMADD(vk[0], z[rows[r0 + t]], a0);
+        acc[k] = a0 + a1;
+      }
     }
-    if (k < e) s0 = FNMADD(f.values[k], z[f.rows[k]], s0);
-    const v4d w = (s0 + s1) * f.inv_diag[j];
-    z[j] = w;
-    const int r = f.perm[j];
-    X[r] = w[0], X[r + n] = w[1], X[r + 2 * n] = w[2];
+    // Triangle, upwards: column k's entries (rows k+1..w-1) start at offset(k).
+    for (int k = w - 1; k >= 0; --k) {
+      const double* col = triangle + static_cast<long>(k) * (w - 1) - static_cast<long>(k) * (k - 1) / 2;
+      v4d a = acc[k];
+      for (int k2 = k + 1; k2 < w; ++k2) a = FNMADD(col[k2 - k - 1], zc[k2], a);
+      const v4d x = a * f.inv_diag[c0 + k];
+      zc[k] = x;
+      const int r = f.perm[c0 + k];
+      X[r] = x[0], X[r + n] = x[1], X[r + 2 * n] = x[2];
+    }
   }
 }
