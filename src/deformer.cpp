@@ -17,6 +17,10 @@ namespace skelarap {
 namespace {
 using Clock = std::chrono::steady_clock;
 
+// Node count from which the local step and the right-hand side run in parallel (TBB).
+// Measured on the capsules (2 cores): forking pays from about 1-2k nodes.
+constexpr int kParallelNodes = 1024;
+
 double seconds_since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
 template <class T>
@@ -296,24 +300,43 @@ void Deformer::Impl::factor() {
 void Deformer::Impl::local_step(double* energy_out) {
   const auto start = Clock::now();
   // Rotation per node from its edge covariance, and the energy of the current X with
-  // those rotations (= min over rotations of E(X)).
-  detail::parallel_for_each(N, [&](int i) {
-    Eigen::Matrix3d Si = Eigen::Matrix3d::Zero();
-    const Eigen::Vector3d xi = X.row(i);
-    for (int k = offset[i]; k < offset[i + 1]; ++k) {
-      const Eigen::Vector3d deformed = xi - X.row(neighbour[k]).transpose();
-      Si.noalias() += weight[k] * rest_edge.col(k) * deformed.transpose();
-    }
-    R[i] = offset[i + 1] > offset[i] ? detail::closest_rotation(Si) : Eigen::Matrix3d::Identity();
-    if (energy_out) {
-      double e = 0;
-      for (int k = offset[i]; k < offset[i + 1]; ++k) {
-        const Eigen::Vector3d deformed = xi - X.row(neighbour[k]).transpose();
-        e += weight[k] * (deformed - R[i] * rest_edge.col(k)).squaredNorm();
+  // those rotations (= min over rotations of E(X)). Nodes go in blocks: the block's
+  // covariances first, then all its rotations in one batched call (SIMD lanes over
+  // nodes, detail::closest_rotations), then its energies while the edges are in cache.
+  constexpr int kBlock = 64;
+  detail::parallel_for_blocks(N, [&](int lo, int hi) {
+    Eigen::Matrix3d S[kBlock];
+    for (int i0 = lo; i0 < hi; i0 += kBlock) {
+      const int count = std::min(kBlock, hi - i0);
+      for (int b = 0; b < count; ++b) {
+        const int i = i0 + b;
+        const double xi0 = X(i, 0), xi1 = X(i, 1), xi2 = X(i, 2);
+        double s[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};  // column-major S = Σ w e dᵀ
+        for (int k = offset[i]; k < offset[i + 1]; ++k) {
+          const int j = neighbour[k];
+          const double w = weight[k];
+          const double d0 = w * (xi0 - X(j, 0)), d1 = w * (xi1 - X(j, 1)), d2 = w * (xi2 - X(j, 2));
+          const double* e = rest_edge.col(k).data();
+          s[0] += e[0] * d0, s[1] += e[1] * d0, s[2] += e[2] * d0;
+          s[3] += e[0] * d1, s[4] += e[1] * d1, s[5] += e[2] * d1;
+          s[6] += e[0] * d2, s[7] += e[1] * d2, s[8] += e[2] * d2;
+        }
+        S[b] = Eigen::Map<const Eigen::Matrix3d>(s);  // zero for a node without edges: the identity
       }
-      node_energy[i] = e;
+      detail::closest_rotations(S, &R[i0], count);
+      if (!energy_out) continue;
+      for (int i = i0; i < i0 + count; ++i) {
+        const Eigen::Matrix3d& Ri = R[i];
+        const Eigen::Vector3d xi = X.row(i);
+        double e = 0;
+        for (int k = offset[i]; k < offset[i + 1]; ++k) {
+          const Eigen::Vector3d deformed = xi - X.row(neighbour[k]).transpose();
+          e += weight[k] * (deformed - Ri * rest_edge.col(k)).squaredNorm();
+        }
+        node_energy[i] = e;
+      }
     }
-  });
+  }, kParallelNodes, 256);
   if (energy_out) {
     double sum = 0;
     for (double e : node_energy) sum += e;
@@ -324,12 +347,18 @@ void Deformer::Impl::local_step(double* energy_out) {
 
 void Deformer::Impl::assemble_rhs() {
   const auto start = Clock::now();
-  detail::parallel_for_each(N, [&](int i) {
-    Eigen::Vector3d bi = Eigen::Vector3d::Zero();
-    for (int k = offset[i]; k < offset[i + 1]; ++k)
-      bi.noalias() += (0.5 * weight[k]) * ((R[i] + R[neighbour[k]]) * rest_edge.col(k));
-    b.row(i) = bi.transpose();
-  });
+  // b_i = Σ_j w/2 (R_i + R_j) e_ij = ½ R_i (Σ_j w e_ij) + ½ Σ_j w R_j e_ij.
+  detail::parallel_for_blocks(N, [&](int lo, int hi) {
+    for (int i = lo; i < hi; ++i) {
+      Eigen::Vector3d own = Eigen::Vector3d::Zero(), other = Eigen::Vector3d::Zero();
+      for (int k = offset[i]; k < offset[i + 1]; ++k) {
+        const Eigen::Vector3d we = weight[k] * rest_edge.col(k);
+        own += we;
+        other.noalias() += R[neighbour[k]] * we;
+      }
+      b.row(i) = (0.5 * (R[i] * own + other)).transpose();
+    }
+  }, kParallelNodes, 512);
   phase.rhs += seconds_since(start);
 }
 

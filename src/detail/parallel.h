@@ -22,4 +22,16 @@ void parallel_for_each(int n, const Body& body, int serial_below = 4096, int gra
   });
 }
 
+/// Runs body(lo, hi) over a partition of [0, n) into ranges of about `grain` or more:
+/// serially as body(0, n) below `serial_below`. For loops that work on blocks of nodes
+/// at once (the batched rotations).
+template <class Body>
+void parallel_for_blocks(int n, const Body& body, int serial_below, int grain) {
+  if (n < serial_below) {
+    if (n > 0) body(0, n);
+    return;
+  }
+  tbb::parallel_for(tbb::blocked_range<int>(0, n, grain), [&](const tbb::blocked_range<int>& r) { body(r.begin(), r.end()); });
+}
+
 }  // namespace skelarap::detail
