@@ -28,8 +28,8 @@ using namespace skelarap;
 
 namespace {
 // Allocations of a warm-started solve of `iterations`, after a first solve.
-long allocations_of_warm_solve(const DeformOptions& o, int iterations, const SkeletonEdges* skeleton = nullptr) {
-  const Mesh m = make_capsule(1, 8, 16, 24);
+long allocations_of_warm_solve(const DeformOptions& o, int iterations, const SkeletonEdges* skeleton = nullptr,
+                                const Mesh& m = make_capsule(1, 8, 16, 24)) {
   const auto c = test::capsule_bend(m);
   Deformer d(m, o, skeleton);
   d.set_constraints(c.vertices);
@@ -66,4 +66,13 @@ TEST(Allocation, IterationsAllocateNothing) {
   DeformOptions k;
   k.method = Method::SkeletonArap;
   EXPECT_EQ(allocations_of_warm_solve(k, 20, &s), allocations_of_warm_solve(k, 1, &s));
+}
+
+TEST(Allocation, ParallelIterationsAllocateNothing) {
+  // A capsule large enough for the parallel paths: the TBB local step and right-hand
+  // side (from 1,024 nodes) and the fused solve split over two threads.
+  const Mesh m = make_capsule(1, 8, 48, 96);
+  ASSERT_GT(m.vertex_count(), 4000);
+  const DeformOptions o;
+  EXPECT_EQ(allocations_of_warm_solve(o, 20, nullptr, m), allocations_of_warm_solve(o, 1, nullptr, m));
 }
