@@ -22,6 +22,10 @@ namespace skelarap {
 namespace {
 using Clock = std::chrono::steady_clock;
 
+// Node count from which the local step and the right-hand side run in parallel (TBB).
+// Measured on the capsules (2 cores): forking pays from about 1-2k nodes.
+constexpr int kParallelNodes = 1024;
+
 double seconds_since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
 template <class T>
@@ -136,6 +140,10 @@ struct Deformer::Impl {
   Eigen::MatrixXd jacobian;
   Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd> jacobian_solver;
   std::vector<Eigen::Vector3d> loop_centroid;
+  // Seconds spent per phase since solve() reset them, for SolveReport.
+  struct PhaseSeconds {
+    double local = 0, rhs = 0, global = 0, solve = 0;
+  } phase;
 
   bool uses_skeleton() const { return S > 0; }
   double soft_weight2() const { return options.constraint_weight * options.constraint_weight; }
@@ -346,59 +354,94 @@ void Deformer::Impl::factor() {
 }
 
 void Deformer::Impl::local_step(double* energy_out) {
+  const auto start = Clock::now();
   // Rotation per node from its edge covariance, and the energy of the current X with
-  // those rotations (= min over rotations of E(X)).
-  detail::parallel_for_each(N, [&](int i) {
-    Eigen::Matrix3d Si = Eigen::Matrix3d::Zero();
-    const Eigen::Vector3d xi = X.row(i);
-    for (int k = offset[i]; k < offset[i + 1]; ++k) {
-      const Eigen::Vector3d deformed = xi - X.row(neighbour[k]).transpose();
-      Si.noalias() += weight[k] * rest_edge.col(k) * deformed.transpose();
-    }
-    R[i] = offset[i + 1] > offset[i] ? detail::closest_rotation(Si) : Eigen::Matrix3d::Identity();
-    if (energy_out) {
-      double e = 0;
-      for (int k = offset[i]; k < offset[i + 1]; ++k) {
-        const Eigen::Vector3d deformed = xi - X.row(neighbour[k]).transpose();
-        e += weight[k] * (deformed - R[i] * rest_edge.col(k)).squaredNorm();
+  // those rotations (= min over rotations of E(X)). Nodes go in blocks: the block's
+  // covariances first, then all its rotations in one batched call (SIMD lanes over
+  // nodes, detail::closest_rotations), then its energies while the edges are in cache.
+  constexpr int kBlock = 64;
+  detail::parallel_for_blocks(N, [&](int lo, int hi) {
+    Eigen::Matrix3d S[kBlock];
+    for (int i0 = lo; i0 < hi; i0 += kBlock) {
+      const int count = std::min(kBlock, hi - i0);
+      for (int b = 0; b < count; ++b) {
+        const int i = i0 + b;
+        const double xi0 = X(i, 0), xi1 = X(i, 1), xi2 = X(i, 2);
+        double s[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};  // column-major S = Σ w e dᵀ
+        for (int k = offset[i]; k < offset[i + 1]; ++k) {
+          const int j = neighbour[k];
+          const double w = weight[k];
+          const double d0 = w * (xi0 - X(j, 0)), d1 = w * (xi1 - X(j, 1)), d2 = w * (xi2 - X(j, 2));
+          const double* e = rest_edge.col(k).data();
+          s[0] += e[0] * d0, s[1] += e[1] * d0, s[2] += e[2] * d0;
+          s[3] += e[0] * d1, s[4] += e[1] * d1, s[5] += e[2] * d1;
+          s[6] += e[0] * d2, s[7] += e[1] * d2, s[8] += e[2] * d2;
+        }
+        S[b] = Eigen::Map<const Eigen::Matrix3d>(s);  // zero for a node without edges: the identity
       }
-      node_energy[i] = e;
+      detail::closest_rotations(S, &R[i0], count);
+      if (!energy_out) continue;
+      for (int i = i0; i < i0 + count; ++i) {
+        const Eigen::Matrix3d& Ri = R[i];
+        const Eigen::Vector3d xi = X.row(i);
+        double e = 0;
+        for (int k = offset[i]; k < offset[i + 1]; ++k) {
+          const Eigen::Vector3d deformed = xi - X.row(neighbour[k]).transpose();
+          e += weight[k] * (deformed - Ri * rest_edge.col(k)).squaredNorm();
+        }
+        node_energy[i] = e;
+      }
     }
-  });
+  }, kParallelNodes, 256);
   if (energy_out) {
     double sum = 0;
     for (double e : node_energy) sum += e;
     *energy_out = sum;
   }
+  phase.local += seconds_since(start);
 }
 
 void Deformer::Impl::assemble_rhs() {
-  detail::parallel_for_each(N, [&](int i) {
-    Eigen::Vector3d bi = Eigen::Vector3d::Zero();
-    for (int k = offset[i]; k < offset[i + 1]; ++k)
-      bi.noalias() += (0.5 * weight[k]) * ((R[i] + R[neighbour[k]]) * rest_edge.col(k));
-    b.row(i) = bi.transpose();
-  });
+  const auto start = Clock::now();
+  // b_i = Σ_j w/2 (R_i + R_j) e_ij = ½ R_i (Σ_j w e_ij) + ½ Σ_j w R_j e_ij.
+  detail::parallel_for_blocks(N, [&](int lo, int hi) {
+    for (int i = lo; i < hi; ++i) {
+      Eigen::Vector3d own = Eigen::Vector3d::Zero(), other = Eigen::Vector3d::Zero();
+      for (int k = offset[i]; k < offset[i + 1]; ++k) {
+        const Eigen::Vector3d we = weight[k] * rest_edge.col(k);
+        own += we;
+        other.noalias() += R[neighbour[k]] * we;
+      }
+      b.row(i) = (0.5 * (R[i] * own + other)).transpose();
+    }
+  }, kParallelNodes, 512);
+  phase.rhs += seconds_since(start);
 }
 
 void Deformer::Impl::global_step(bool least_squares_form) {
+  const auto start = Clock::now();
   const int nf = static_cast<int>(free_nodes.size());
   if (nf > 0) {
     if (least_squares_form) {
       rhs_P.noalias() = b.topRows(P) - fixed_P;
       rhs_F.noalias() = B_Ft * rhs_P;
       rhs_F += soft_F;
+      const auto solve_start = Clock::now();
       least_squares.solve(rhs_F, x_F);
+      phase.solve += seconds_since(solve_start);
     } else {
       for (int k = 0; k < nf; ++k) rhs_F.row(k) = b.row(free_nodes[k]);
       rhs_F -= fixed_F;
       rhs_F += soft_F;
+      const auto solve_start = Clock::now();
       classical.solve(rhs_F, x_F);
+      phase.solve += seconds_since(solve_start);
     }
     for (int k = 0; k < nf; ++k) X.row(free_nodes[k]) = x_F.row(k);
     hold_volume_constraint(least_squares_form);
   }
   solve_dependent();
+  phase.global += seconds_since(start);
 }
 
 namespace {
@@ -747,6 +790,7 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& targets, Eigen::MatrixX3d& U
   }
 
   const auto iterations_start = Clock::now();
+  d.phase = {};
   const bool least_squares_form = d.options.global_step == GlobalStep::LeastSquares;
   const int iterations = is_lse ? 0 : std::max(0, so.iterations);
   const bool accelerate = so.anderson_window > 0 && iterations > 0;
@@ -813,6 +857,13 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& targets, Eigen::MatrixX3d& U
     if (so.final_energy) report.energy.push_back(e);
   }
   const double iteration_seconds = seconds_since(iterations_start);
+  if (report.iterations > 0) {
+    const double per = 1.0 / report.iterations;
+    report.local_seconds_per_iteration = d.phase.local * per;
+    report.rhs_seconds_per_iteration = d.phase.rhs * per;
+    report.global_seconds_per_iteration = d.phase.global * per;
+    report.solve_seconds_per_iteration = d.phase.solve * per;
+  }
   if (!is_lse && so.final_energy && !report.converged && !accelerate) report.energy.push_back(d.compute_energy());
 
   if (!d.X.allFinite()) throw SolverError("the solve produced non-finite positions");

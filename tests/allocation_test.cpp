@@ -29,8 +29,7 @@ using namespace skelarap;
 namespace {
 // Allocations of a warm-started solve of `iterations`, after a first solve.
 long allocations_of_warm_solve(const DeformOptions& o, int iterations, const SkeletonEdges* skeleton = nullptr,
-                               int anderson = 0) {
-  const Mesh m = make_capsule(1, 8, 16, 24);
+                               int anderson = SolveOptions{}.anderson_window, const Mesh& m = make_capsule(1, 8, 16, 24)) {
   const auto c = test::capsule_bend(m);
   Deformer d(m, o, skeleton);
   d.set_constraints(c.vertices);
@@ -72,7 +71,17 @@ TEST(Allocation, IterationsAllocateNothing) {
   const SkeletonEdges two = correlate_skeleton(m, parse_skeleton(R"({"joints":[[0,0,0],[0,0,3],[0,0,8]],"bones":[[0,1],[1,2]]})"));
   k.volume = VolumeConstraint::PerBone;
   EXPECT_EQ(allocations_of_warm_solve(k, 20, &two), allocations_of_warm_solve(k, 1, &two));
-  // Anderson acceleration: the history is sized once per solve.
-  EXPECT_EQ(allocations_of_warm_solve(DeformOptions{}, 20, nullptr, 5), allocations_of_warm_solve(DeformOptions{}, 1, nullptr, 5));
-  EXPECT_EQ(allocations_of_warm_solve(v, 20, nullptr, 5), allocations_of_warm_solve(v, 1, nullptr, 5));
+  // The plain scheme (the cases above run with the default Anderson acceleration,
+  // whose history is sized once per solve).
+  EXPECT_EQ(allocations_of_warm_solve(DeformOptions{}, 20, nullptr, 0), allocations_of_warm_solve(DeformOptions{}, 1, nullptr, 0));
+  EXPECT_EQ(allocations_of_warm_solve(v, 20, nullptr, 0), allocations_of_warm_solve(v, 1, nullptr, 0));
+}
+
+TEST(Allocation, ParallelIterationsAllocateNothing) {
+  // A capsule large enough for the parallel paths: the TBB local step and right-hand
+  // side (from 1,024 nodes) and the fused solve split over two threads.
+  const Mesh m = make_capsule(1, 8, 48, 96);
+  ASSERT_GT(m.vertex_count(), 4000);
+  const DeformOptions o;
+  EXPECT_EQ(allocations_of_warm_solve(o, 20, nullptr, 5, m), allocations_of_warm_solve(o, 1, nullptr, 5, m));
 }
