@@ -693,6 +693,7 @@ void Deformer::set_constraints(const std::vector<int>& vertices) {
 // time; sizes are fixed per solve, so iterations allocate nothing.
 struct Deformer::Impl::Anderson {
   static constexpr int max_window = 8;
+  static constexpr int block = 4096;  // rows per block of the fused passes
   using Small = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, max_window, max_window>;
   using SmallVector = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, max_window, 1>;
   int window = 0, columns = 0, next = 0;  // history size, filled columns, ring position
@@ -702,6 +703,9 @@ struct Deformer::Impl::Anderson {
   Small gram;
   SmallVector rhs, gamma;
   Eigen::LDLT<Small> ldlt;
+  // Per block partial dot products (new column with every column, and every column
+  // with f), summed in block order so that the result does not depend on threads.
+  std::vector<std::array<double, 2 * max_window>> partial;
 
   void prepare(int window_, Eigen::Index rows) {
     window = std::min(window_, max_window);
@@ -711,36 +715,86 @@ struct Deformer::Impl::Anderson {
       f_last.setZero(rows, 3);
       g_last.setZero(rows, 3);
       x_before.setZero(rows, 3);
+      partial.resize(static_cast<size_t>((rows + block - 1) / block));
     }
     gram.setZero(window, window);
     reset();
   }
   void reset() { columns = next = 0, have_last = false; }
-  static double dot(const Eigen::MatrixX3d& a, const Eigen::MatrixX3d& b) { return a.cwiseProduct(b).sum(); }
 
-  // Records g = G(x) for x = x_before and overwrites `x` with the accelerated iterate.
+  // Records g = G(x) for x = x_before and overwrites `x` with the accelerated
+  // iterate, in two fused passes over the history (instead of one per vector
+  // operation), in parallel over blocks of rows.
   template <class Rows>
   void step(Rows&& x) {
-    const auto& g = x;  // x holds G(x_before) on entry
-    if (have_last) {
-      const int c = next;
-      dF[c] = (g - x_before) - f_last;
-      dG[c] = g - g_last;
+    const Eigen::Index rows = x.rows();
+    const int nblocks = static_cast<int>(partial.size());
+    const bool add_column = have_last;
+    const int c = next;
+    if (add_column) {
       next = (next + 1) % window;
       columns = std::min(columns + 1, window);
-      for (int k = 0; k < columns; ++k) gram(c, k) = gram(k, c) = dot(dF[c], dF[k]);
     }
-    f_last = g - x_before;
-    g_last = g;
+    const int cols = columns;
+    // Pass 1: the new differences, f and g; the dot products of the new column.
+    detail::parallel_for_blocks(nblocks, [&](int b0, int b1) {
+      for (int b = b0; b < b1; ++b) {
+        std::array<double, 2 * max_window> sums{};
+        const Eigen::Index i0 = Eigen::Index(b) * block, i1 = std::min<Eigen::Index>(rows, i0 + block);
+        for (int d = 0; d < 3; ++d) {
+          double* xd = x.col(d).data();
+          const double* xb = x_before.col(d).data();
+          double *fl = f_last.col(d).data(), *gl = g_last.col(d).data();
+          std::array<const double*, max_window> dfk{};
+          for (int k = 0; k < cols; ++k) dfk[k] = dF[k].col(d).data();
+          double *dfc = dF[c].col(d).data(), *dgc = dG[c].col(d).data();
+          for (Eigen::Index i = i0; i < i1; ++i) {
+            const double g = xd[i], f = g - xb[i];
+            if (add_column) {
+              const double df = f - fl[i];
+              dfc[i] = df;
+              dgc[i] = g - gl[i];
+              for (int k = 0; k < cols; ++k) sums[k] += df * dfk[k][i];
+            }
+            fl[i] = f;
+            gl[i] = g;
+            for (int k = 0; k < cols; ++k) sums[max_window + k] += dfk[k][i] * f;
+          }
+        }
+        partial[b] = sums;
+      }
+    }, 2, 1);
     have_last = true;
-    if (columns == 0) return;  // the plain step
-    rhs.resize(columns);
-    for (int k = 0; k < columns; ++k) rhs[k] = dot(dF[k], f_last);
+    if (cols == 0) return;  // the plain step
+    rhs.setZero(cols);
+    if (add_column) gram.row(c).head(cols).setZero();
+    for (int b = 0; b < nblocks; ++b)
+      for (int k = 0; k < cols; ++k) {
+        if (add_column) gram(c, k) += partial[b][k];
+        rhs[k] += partial[b][max_window + k];
+      }
+    for (int k = 0; k < cols; ++k) gram(k, c) = gram(c, k);
     // A tiny Tikhonov term keeps nearly dependent differences harmless.
-    const double scale = gram.topLeftCorner(columns, columns).diagonal().maxCoeff();
-    ldlt.compute(gram.topLeftCorner(columns, columns) + Small::Identity(columns, columns) * (1e-10 * scale + 1e-300));
+    const double scale = gram.topLeftCorner(cols, cols).diagonal().maxCoeff();
+    ldlt.compute(gram.topLeftCorner(cols, cols) + Small::Identity(cols, cols) * (1e-10 * scale + 1e-300));
     gamma = ldlt.solve(rhs);
-    for (int k = 0; k < columns; ++k) x.noalias() -= gamma[k] * dG[k];
+    // Pass 2: x = g − ΔG γ.
+    detail::parallel_for_blocks(nblocks, [&](int b0, int b1) {
+      for (int b = b0; b < b1; ++b) {
+        const Eigen::Index i0 = Eigen::Index(b) * block, i1 = std::min<Eigen::Index>(rows, i0 + block);
+        for (int d = 0; d < 3; ++d) {
+          double* xd = x.col(d).data();
+          const double* gl = g_last.col(d).data();
+          std::array<const double*, max_window> dgk{};
+          for (int k = 0; k < cols; ++k) dgk[k] = dG[k].col(d).data();
+          for (Eigen::Index i = i0; i < i1; ++i) {
+            double v = gl[i];
+            for (int k = 0; k < cols; ++k) v -= gamma[k] * dgk[k][i];
+            xd[i] = v;
+          }
+        }
+      }
+    }, 2, 1);
   }
 };
 
