@@ -286,11 +286,35 @@ def sweep_section(rows):
     return lines
 
 
+def convergence_section(rows):
+    """Plain vs Anderson-accelerated local-global iterations to 1e-6 of the converged energy."""
+    L = ["Iterations (and wall time) to come within %g (relative) of the converged energy E*, the lower of the "
+         "two schemes' final energies after up to %d iterations each (`skelarap_bench --experiments "
+         "data/experiments.json --convergence %d`). Targets of issue 5: Anderson at most half the plain "
+         "scheme's iterations, and at most a third for plain ARAP on the capsules." % (
+             rows[0]["relative"], rows[0]["cap"], rows[0]["cap"]), ""]
+    header = ["model", "method", "vertices", "plain: iterations / s", "Anderson: iterations / s", "rejected steps",
+              "iterations ratio", "time ratio", "final energies (plain / Anderson)"]
+    body = []
+    for r in rows:
+        p, a = r["plain"], r["anderson"]
+        def it(x):
+            return "%s / %s" % (x["iterations"], "%.3f" % x["seconds"]) if x["iterations"] is not None else "not reached"
+        body.append([r["experiment"], "`%s`" % r["variant"], format(r["vertices"], ","), it(p), it(a), a["rejected_steps"],
+                     "%.3f" % r["iteration_ratio"] if "iteration_ratio" in r else "—",
+                     "%.3f" % r["time_ratio"] if "time_ratio" in r else "—",
+                     "%.6g / %.6g" % (p["final_energy"], a["final_energy"])])
+    L.append(md_table(header, body))
+    L.append("")
+    return L
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--protocol", required=True)
     ap.add_argument("--experiments", required=True)
     ap.add_argument("--sweep")
+    ap.add_argument("--convergence", help="skelarap_bench --convergence lines")
     ap.add_argument("--experiments-spec", help="data/experiments.json (for the notes of each model)")
     ap.add_argument("--machine", help="JSON object: nproc, cpu, date, threads, compiler, commit, load")
     ap.add_argument("--commands", help="text file with the commands that were run")
@@ -300,6 +324,7 @@ def main():
     protocol = read_lines(args.protocol)
     experiments = read_lines(args.experiments)
     sweep = read_lines(args.sweep) if args.sweep else []
+    convergence = read_lines(args.convergence) if args.convergence else []
     if not protocol or not experiments:
         sys.exit("make_results.py: no protocol or experiment lines (did the bench run?)")
     spec = {}
@@ -351,7 +376,10 @@ def main():
     L.append("Methods: `lse` linear Laplacian editing; `arap` Sorkine & Alexa; `skeleton-arap-one-way` the paper's "
              "system (5) taken literally; `skeleton-arap` the library default (two-way coupling, λ = 1, no axis "
              "edges, spacing = mean edge length, 16 rays); `+axis10` adds axis edges of weight 10; `+volume` adds "
-             "the exact volume constraint (`--volume global`, beyond the paper).")
+             "the exact volume constraint (`--volume global`, beyond the paper); `+per-bone` holds the volume of "
+             "every bone's region (`--volume per-bone`). All ARAP variants run the default Anderson-accelerated "
+             "iteration (window 5) from the default initial guess (L x = L p, rotations = I), except the `-plain` "
+             "ones, which run the plain local-global scheme of Sorkine & Alexa.")
     L.append("")
     L += summary_section(experiments)
     for name, rows in group_by(experiments, "experiment").items():
@@ -359,6 +387,10 @@ def main():
     L.append("## Protocol (capsule bend, `../shared/bench/PROTOCOL.md`)")
     L.append("")
     L += protocol_section(protocol)
+    if convergence:
+        L.append("## Convergence: plain vs Anderson-accelerated iterations")
+        L.append("")
+        L += convergence_section(convergence)
     if sweep:
         L.append("## Parameter sweep of two-way skeleton-ARAP")
         L.append("")
@@ -492,8 +524,9 @@ def overall_notes(experiments, protocol, sweep):
             early.append("%s (%s vs %s)" % (name, pct(err(sk, 3, "volume_error")), pct(err(arap, 3, "volume_error"))))
     if early:
         L.append("- After only 3 iterations the two-way skeleton is often *worse* than ARAP: " + ", ".join(early) +
-                 ". Both start from the same LSE solution, whose cross sections are shrunken; with skeleton edges "
-                 "the stiffer system probably moves away from it more slowly (not verified). This matters for the paper's horse figure "
+                 ". Both start from the same initial guess (L x = L p with all rotations = I, whose cross sections "
+                 "are sheared and shrunken); with skeleton edges the stiffer system probably moves away from it more "
+                 "slowly (not verified). This matters for the paper's horse figure "
                  "and the real-time claim, which use 3 iterations.")
     ovh = [(n, find(r, SKELETON)["time_per_iteration_vs_arap"]) for n, r in models.items()
            if find(r, SKELETON) and find(r, SKELETON).get("time_per_iteration_vs_arap")]

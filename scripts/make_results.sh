@@ -45,6 +45,9 @@ echo "protocol ..." >&2
 $protocol_cmd > "$out/protocol.jsonl"
 echo "experiments ..." >&2
 $experiments_cmd > "$out/experiments.jsonl"
+convergence_cmd="$bench --shared $shared --experiments data/experiments.json --convergence 3000 --models capsule_4034 cactus horse cactus_5k"
+echo "convergence ..." >&2
+$convergence_cmd > "$out/convergence.jsonl"
 sweep_arg=()
 if [ "${SKIP_SWEEP:-0}" != 1 ]; then
   echo "sweep ..." >&2
@@ -56,8 +59,9 @@ fi
   echo "cmake -S . -B $build -DCMAKE_BUILD_TYPE=Release && cmake --build $build -j$jobs --target skelarap_bench"
   echo "$protocol_cmd > $out/protocol.jsonl" | sed "s#$shared#../shared#g"
   echo "$experiments_cmd > $out/experiments.jsonl" | sed "s#$shared#../shared#g"
+  echo "$convergence_cmd > $out/convergence.jsonl" | sed "s#$shared#../shared#g"
   [ "${SKIP_SWEEP:-0}" != 1 ] && echo "$sweep_cmd > $out/sweep.jsonl" | sed "s#$shared#../shared#g"
-  echo "python3 scripts/make_results.py --protocol $out/protocol.jsonl --experiments $out/experiments.jsonl --sweep $out/sweep.jsonl --experiments-spec data/experiments.json -o docs/results.md"
+  echo "python3 scripts/make_results.py --protocol $out/protocol.jsonl --experiments $out/experiments.jsonl --convergence $out/convergence.jsonl --sweep $out/sweep.jsonl --experiments-spec data/experiments.json -o docs/results.md"
 } > "$out/commands.txt"
 
 cpu="$(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2- | sed 's/^ *//')"
@@ -74,5 +78,5 @@ json.dump({"date": "$(date -u '+%Y-%m-%d %H:%M')", "cpu": "$cpu", "nproc": "$cor
 EOF
 
 python3 scripts/make_results.py --protocol "$out/protocol.jsonl" --experiments "$out/experiments.jsonl" \
-  "${sweep_arg[@]}" --experiments-spec data/experiments.json --machine "$out/machine.json" \
+  --convergence "$out/convergence.jsonl" "${sweep_arg[@]}" --experiments-spec data/experiments.json --machine "$out/machine.json" \
   --commands "$out/commands.txt" -o docs/results.md
