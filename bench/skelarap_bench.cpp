@@ -67,11 +67,18 @@ double current_rss_mb() {
 
 double peak_rss_mb();
 
+/// The protocol capsule's axis split at z = 3 into two bones: the issue's asymmetric
+/// split for the per-bone volume constraint. Every protocol line reports the volume
+/// change of its two regions, so the global constraint's shift of volume between them
+/// shows.
+const char* const two_bone_capsule_skeleton = R"({"joints":[[0,0,0],[0,0,3],[0,0,8]],"bones":[[0,1],[1,2]]})";
+
 // A deformer with the volume constraint, its constraints set (the interactive modes).
-Deformer volume_deformer(const Mesh& mesh, Method method, const SkeletonEdges& skeleton, const ResolvedConstraints& c) {
+Deformer volume_deformer(const Mesh& mesh, Method method, const SkeletonEdges& skeleton, const ResolvedConstraints& c,
+                         VolumeConstraint volume = VolumeConstraint::Global) {
   DeformOptions o;
   o.method = method;
-  o.volume = VolumeConstraint::Global;
+  o.volume = volume;
   Deformer d(mesh, o, &skeleton);
   d.set_constraints(c.vertices);
   return d;
@@ -137,21 +144,32 @@ int run_drags(const std::string& shared, int drags) {
   struct Model {
     std::string name;
     fs::path mesh, constraints, skeleton;
+    Skeleton bones;  // for the per-bone constraint: a skeleton with several bones
   };
   const std::vector<Model> models = {
       {"capsule_4034", fs::path(shared) / "bench/meshes/capsule_4034.off", fs::path(shared) / "bench/capsule_bend.constraints.json",
-       fs::path(shared) / "bench/capsule.skeleton.json"},
-      {"cactus", fs::path(shared) / "meshes/cactus.off", data / "cactus.constraints.json", data / "cactus_trunk.skeleton.json"}};
+       fs::path(shared) / "bench/capsule.skeleton.json", parse_skeleton(two_bone_capsule_skeleton)},
+      {"cactus", fs::path(shared) / "meshes/cactus.off", data / "cactus.constraints.json", data / "cactus_trunk.skeleton.json",
+       read_skeleton(data / "cactus.skeleton.json")}};
   for (const Model& model : models) {
     const Mesh mesh = read_mesh(model.mesh).mesh;
     const ConstraintSet set = read_constraints(model.constraints);
     const ResolvedConstraints c = resolve_constraints(set, mesh.V);
     const SkeletonEdges skeleton = correlate_skeleton(mesh, read_skeleton(model.skeleton));
+    const SkeletonEdges bones = correlate_skeleton(mesh, model.bones);
     const double rest_volume = signed_volume(mesh.V, mesh.F), diagonal = bounding_box_diagonal(mesh.V);
     Eigen::MatrixX3d rest_positions(c.vertices.size(), 3);  // of the constrained vertices
     for (size_t k = 0; k < c.vertices.size(); ++k) rest_positions.row(static_cast<Eigen::Index>(k)) = mesh.V.row(c.vertices[k]);
-    for (Method method : {Method::Arap, Method::SkeletonArap}) {
-      Deformer d = volume_deformer(mesh, method, skeleton, c);
+    struct Case {
+      Method method;
+      VolumeConstraint volume;
+    };
+    for (const Case& run : {Case{Method::Arap, VolumeConstraint::Global}, Case{Method::SkeletonArap, VolumeConstraint::Global},
+                            Case{Method::SkeletonArap, VolumeConstraint::PerBone}}) {
+      const Method method = run.method;
+      const bool per_bone = run.volume == VolumeConstraint::PerBone;
+      Deformer d = volume_deformer(mesh, method, per_bone ? bones : skeleton, c, run.volume);
+      double worst_region = 0;
       Eigen::MatrixX3d U, targets = c.targets;
       SolveOptions so;
       so.iterations = 10;
@@ -173,15 +191,20 @@ int run_drags(const std::string& shared, int drags) {
           ++finite;
           worst_handle = std::max(worst_handle, r.handle_error / diagonal);
           worst_volume = std::max(worst_volume, volume_error(rest_volume, signed_volume(U, mesh.F)));
+          if (per_bone) worst_region = std::max(worst_region, region_volume_errors(d.volume_regions(), mesh.V, U, mesh.F).maxCoeff());
         } catch (const Error& e) {
           std::cerr << model.name << " drag " << drag << ": " << e.what() << std::endl;
           so.warm_start = false;
         }
       }
-      const json line = {{"drags", drags}, {"mesh", model.name}, {"method", to_string(method) + "+volume"},
+      json line = {{"drags", drags}, {"mesh", model.name}, {"method", to_string(method) + (per_bone ? "+per-bone" : "+volume")},
                          {"iterations_per_drag", so.iterations}, {"finite", finite},
                          {"max_volume_error", worst_volume}, {"max_handle_error_over_diagonal", worst_handle},
                          {"seconds", std::chrono::duration<double>(Clock::now() - start).count()}};
+      if (per_bone) {
+        line["regions"] = d.volume_regions().count;
+        line["max_region_volume_error"] = worst_region;
+      }
       std::cout << line.dump() << std::endl;
     }
   }
@@ -200,10 +223,6 @@ struct Variant {
   bool two_bone = false;  // use the skeleton split at z = 3 (the per-bone volume variant)
 };
 
-/// The protocol capsule's axis split at z = 3 into two bones: the issue's asymmetric
-/// split for the per-bone volume constraint. Every line reports the volume change of
-/// its two regions, so the global constraint's shift of volume between them shows.
-const char* const two_bone_capsule_skeleton = R"({"joints":[[0,0,0],[0,0,3],[0,0,8]],"bones":[[0,1],[1,2]]})";
 
 json run(const Mesh& mesh, const ResolvedConstraints& c, const Skeleton& skeleton, const Variant& v,
          const std::vector<int>& checkpoints, const VolumeRegions* split = nullptr) {

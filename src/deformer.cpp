@@ -21,6 +21,7 @@ namespace skelarap {
 
 namespace {
 using Clock = std::chrono::steady_clock;
+constexpr int face_block = 2048;  // faces per block of the parallel sums over faces
 
 // Node count from which the local step and the right-hand side run in parallel (TBB).
 // Measured on the capsules (2 cores): forking pays from about 1-2k nodes.
@@ -125,6 +126,7 @@ struct Deformer::Impl {
   double target_volume = 0;
   Eigen::MatrixX3d gradient_F, direction_F;  // ∇vol on the free rows, D = A⁻¹ ∇vol
   Eigen::MatrixX3d direction_all;      // N x 3, D scattered to all nodes
+  std::vector<std::array<double, 4>> cubic_partial;  // per block of faces, for the parallel sums
   bool have_direction = false;
   bool reuse_volume_direction = false;  // re-projecting an accelerated iterate: keep D
   int iteration = 0;                   // of the current solve, for the refresh rule
@@ -137,9 +139,10 @@ struct Deformer::Impl {
   Eigen::MatrixX3d loop_direction;                 // (#loops · #regions) x 3: mean of D_k over loop l, row l·B + k
   Eigen::MatrixX3d trial;                          // N x 3: x₀ + Σ μ_k D_k
   Eigen::VectorXd mu, mu_trial, residual, residual_trial, delta;
-  Eigen::MatrixXd jacobian;
+  Eigen::MatrixXd jacobian, jacobian_trial;
   Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd> jacobian_solver;
   std::vector<Eigen::Vector3d> loop_centroid;
+  std::vector<double> region_partial;  // per block of faces: region volumes and Jacobian rows
   // Seconds spent per phase since solve() reset them, for SolveReport.
   struct PhaseSeconds {
     double local = 0, rhs = 0, global = 0, solve = 0;
@@ -177,6 +180,8 @@ struct Deformer::Impl {
     trial.setZero(N, 3);
     for (Eigen::VectorXd* v : {&mu, &mu_trial, &residual, &residual_trial, &delta}) v->setZero(B);
     jacobian.setZero(B, B);
+    jacobian_trial.setZero(B, B);
+    region_partial.assign(static_cast<size_t>(F.rows() / face_block + 2) * (B + B * B), 0.0);
     jacobian_solver = Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd>(B, B);
   }
   void region_residual(const Eigen::MatrixX3d& Y, Eigen::VectorXd& res, Eigen::MatrixXd* J);
@@ -257,6 +262,7 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
   X = rest;
   skeleton_result = rest.bottomRows(S);
   F = mesh.F;
+  cubic_partial.resize(static_cast<size_t>(F.rows() / face_block + 1));
 }
 
 void Deformer::Impl::check_components() const {
@@ -447,18 +453,22 @@ void Deformer::Impl::global_step(bool least_squares_form) {
 namespace {
 // Coefficients c0..c3 of 6·vol(X + μ D) as a cubic in μ: each triangle's triple
 // product (a + μα)·((b + μβ) × (c + μγ)) expanded.
-std::array<double, 4> volume_cubic(const Eigen::MatrixX3d& X, const Eigen::MatrixX3d& D, const Eigen::MatrixX3i& F) {
-  double c0 = 0, c1 = 0, c2 = 0, c3 = 0;
-  for (Eigen::Index f = 0; f < F.rows(); ++f) {
-    const Eigen::Vector3d a = X.row(F(f, 0)), b = X.row(F(f, 1)), c = X.row(F(f, 2));
-    const Eigen::Vector3d al = D.row(F(f, 0)), be = D.row(F(f, 1)), ga = D.row(F(f, 2));
-    const Eigen::Vector3d bc = b.cross(c), betac = be.cross(c), bgamma = b.cross(ga), betagamma = be.cross(ga);
-    c0 += a.dot(bc);
-    c1 += al.dot(bc) + a.dot(betac) + a.dot(bgamma);
-    c2 += al.dot(betac) + al.dot(bgamma) + a.dot(betagamma);
-    c3 += al.dot(betagamma);
-  }
-  return {c0 / 6, c1 / 6, c2 / 6, c3 / 6};
+std::array<double, 4> volume_cubic(const Eigen::MatrixX3d& X, const Eigen::MatrixX3d& D, const Eigen::MatrixX3i& F,
+                                   std::vector<std::array<double, 4>>& partial) {
+  const std::array<double, 4> c = detail::parallel_block_sum<4>(static_cast<int>(F.rows()), face_block, partial, [&](int lo, int hi) {
+    double c0 = 0, c1 = 0, c2 = 0, c3 = 0;
+    for (int f = lo; f < hi; ++f) {
+      const Eigen::Vector3d a = X.row(F(f, 0)), b = X.row(F(f, 1)), c = X.row(F(f, 2));
+      const Eigen::Vector3d al = D.row(F(f, 0)), be = D.row(F(f, 1)), ga = D.row(F(f, 2));
+      const Eigen::Vector3d bc = b.cross(c), betac = be.cross(c), bgamma = b.cross(ga), betagamma = be.cross(ga);
+      c0 += a.dot(bc);
+      c1 += al.dot(bc) + a.dot(betac) + a.dot(bgamma);
+      c2 += al.dot(betac) + al.dot(bgamma) + a.dot(betagamma);
+      c3 += al.dot(betagamma);
+    }
+    return std::array<double, 4>{c0, c1, c2, c3};
+  });
+  return {c[0] / 6, c[1] / 6, c[2] / 6, c[3] / 6};
 }
 
 // The root of c0 + c1 μ + c2 μ² + c3 μ³ = target nearest μ = 0, by Newton from 0
@@ -492,46 +502,66 @@ void Deformer::Impl::hold_volume(bool least_squares_form) {
       if (free_nodes[k] < n) gradient_F.row(k) = G.row(free_nodes[k]);
     (least_squares_form ? least_squares : classical).solve(gradient_F, direction_F);
     have_direction = true;
+    // Scatter D to all nodes (zero on constrained ones).
+    G.setZero();
+    for (int k = 0; k < nf; ++k) G.row(free_nodes[k]) = direction_F.row(k);
   }
-  // Scatter D to all nodes (zero on constrained ones) and solve the cubic for μ.
-  Eigen::MatrixX3d& D = direction_all;
-  D.setZero();
-  for (int k = 0; k < nf; ++k) D.row(free_nodes[k]) = direction_F.row(k);
-  const double mu = nearest_root(volume_cubic(X, D, F), target_volume);
+  // μ from the cubic.
+  const double mu = nearest_root(volume_cubic(X, direction_all, F, cubic_partial), target_volume);
   for (int k = 0; k < nf; ++k) X.row(free_nodes[k]) += mu * direction_F.row(k);
 }
 
 // Residual vol_r(Y) − target_r of every region and, if J is given, the Jacobian
 // J(r, k) = ∇vol_r(Y) · D_k, in one pass over the faces and the closing fans.
 void Deformer::Impl::region_residual(const Eigen::MatrixX3d& Y, Eigen::VectorXd& res, Eigen::MatrixXd* J) {
-  const int B = regions.count;
-  res.setZero();
-  if (J) J->setZero();
-  auto add = [&](int r, const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c, auto&& direction_dot) {
+  const int B = regions.count, stride = B + B * B;  // per block: B volumes, then J row-major
+  // Adds triangle (a, b, c) of region r to the sums at `out`.
+  auto add = [&](double* out, int r, const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c,
+                 auto&& direction_dot) {
     const Eigen::Vector3d ga = b.cross(c), gb = c.cross(a), gc = a.cross(b);
-    res[r] += a.dot(ga) / 6;
+    out[r] += a.dot(ga) / 6;
     if (J)
-      for (int k = 0; k < B; ++k) (*J)(r, k) += direction_dot(k, ga, gb, gc) / 6;
+      for (int k = 0; k < B; ++k) out[B + r * B + k] += direction_dot(k, ga, gb, gc) / 6;
   };
-  for (Eigen::Index f = 0; f < F.rows(); ++f) {
-    const int ia = F(f, 0), ib = F(f, 1), ic = F(f, 2);
-    add(regions.face_region[f], Y.row(ia), Y.row(ib), Y.row(ic),
-        [&](int k, const Eigen::Vector3d& ga, const Eigen::Vector3d& gb, const Eigen::Vector3d& gc) {
-          const Eigen::MatrixX3d& D = region_direction[k];
-          return D.row(ia).dot(ga) + D.row(ib).dot(gb) + D.row(ic).dot(gc);
-        });
-  }
+  // The faces, in parallel blocks summed in block order (thread-independent result).
+  const int nfaces = static_cast<int>(F.rows()), blocks = (nfaces + face_block - 1) / face_block;
+  detail::parallel_for_blocks(blocks, [&](int b0, int b1) {
+    for (int blk = b0; blk < b1; ++blk) {
+      double* out = region_partial.data() + static_cast<size_t>(blk) * stride;
+      std::fill(out, out + stride, 0.0);
+      for (int f = blk * face_block; f < std::min(nfaces, (blk + 1) * face_block); ++f) {
+        const int ia = F(f, 0), ib = F(f, 1), ic = F(f, 2);
+        add(out, regions.face_region[f], Y.row(ia), Y.row(ib), Y.row(ic),
+            [&](int k, const Eigen::Vector3d& ga, const Eigen::Vector3d& gb, const Eigen::Vector3d& gc) {
+              const Eigen::MatrixX3d& D = region_direction[k];
+              return D.row(ia).dot(ga) + D.row(ib).dot(gb) + D.row(ic).dot(gc);
+            });
+      }
+    }
+  }, 2, 1);
+  // The closing fans (few), serially into one more block.
+  double* fans = region_partial.data() + static_cast<size_t>(blocks) * stride;
+  std::fill(fans, fans + stride, 0.0);
   for (int l = 0; l < regions.loop_count(); ++l) {
     Eigen::Vector3d c = Eigen::Vector3d::Zero();
     for (int k = regions.loop_begin[l]; k < regions.loop_begin[l + 1]; ++k) c += Y.row(regions.loop_vertex[k]).transpose();
     loop_centroid[l] = c / (regions.loop_begin[l + 1] - regions.loop_begin[l]);
   }
   for (const auto& e : regions.fan_edges)  // the triangle (v, u, centroid)
-    add(e.region, Y.row(e.v), Y.row(e.u), loop_centroid[e.loop],
+    add(fans, e.region, Y.row(e.v), Y.row(e.u), loop_centroid[e.loop],
         [&](int k, const Eigen::Vector3d& gv, const Eigen::Vector3d& gu, const Eigen::Vector3d& gc) {
           const Eigen::MatrixX3d& D = region_direction[k];
           return D.row(e.v).dot(gv) + D.row(e.u).dot(gu) + loop_direction.row(e.loop * B + k).dot(gc);
         });
+  res.setZero();
+  if (J) J->setZero();
+  for (int blk = 0; blk <= blocks; ++blk) {
+    const double* in = region_partial.data() + static_cast<size_t>(blk) * stride;
+    for (int r = 0; r < B; ++r) res[r] += in[r];
+    if (J)
+      for (int r = 0; r < B; ++r)
+        for (int k = 0; k < B; ++k) (*J)(r, k) += in[B + r * B + k];
+  }
   res -= region_target;
 }
 
@@ -573,33 +603,43 @@ void Deformer::Impl::hold_region_volumes(bool least_squares_form) {
     have_direction = true;
   }
   // Newton on μ with step halving; the Jacobian's pseudo-inverse copes with a region
-  // whose volume the constraints fix (all its vertices constrained: D_k = 0).
-  mu.setZero();
-  trial = X;
-  region_residual(trial, residual, &jacobian);
-  const double scale = region_target.cwiseAbs().maxCoeff();
-  for (int it = 0; it < 30 && residual.cwiseAbs().maxCoeff() > 1e-15 * scale; ++it) {
+  // whose volume the constraints fix (all its vertices constrained: D_k = 0). It starts
+  // from the previous global step's μ, and every trial point is evaluated with its
+  // Jacobian, so an accepted step is ready for the next one (one pass over the faces
+  // per step; the chord method, which keeps the first Jacobian, converged linearly and
+  // took more passes: 1.5 against 1.2 ms per iteration on the two-bone capsule bend).
+  auto evaluate = [&](const Eigen::VectorXd& m, Eigen::VectorXd& res, Eigen::MatrixXd& J) {
+    trial = X;
+    for (int k = 0; k < B; ++k) trial.noalias() += m[k] * region_direction[k];
+    region_residual(trial, res, &J);
+  };
+  if (!mu.allFinite()) mu.setZero();
+  evaluate(mu, residual, jacobian);
+  bool trial_is_mu = true;
+  // Stop at round-off of a sum over the faces (a few 1e-15 relative).
+  const double tolerance = 1e-13 * region_target.cwiseAbs().maxCoeff();
+  for (int it = 0; it < 30 && residual.cwiseAbs().maxCoeff() > tolerance; ++it) {
     jacobian_solver.compute(jacobian);
     delta.noalias() = jacobian_solver.solve(residual);
     double step = 1;
     bool improved = false;
-    for (int h = 0; h < 30; ++h, step *= 0.5) {
+    for (int h = 0; h < 10 && !improved; ++h, step *= 0.5) {
       mu_trial = mu - step * delta;
-      trial = X;
-      for (int k = 0; k < B; ++k) trial.noalias() += mu_trial[k] * region_direction[k];
-      region_residual(trial, residual_trial, nullptr);
-      if (residual_trial.norm() < residual.norm()) {
-        improved = true;
-        break;
-      }
+      evaluate(mu_trial, residual_trial, jacobian_trial);
+      trial_is_mu = false;
+      improved = residual_trial.norm() < residual.norm();
     }
     if (!improved) break;
-    mu = mu_trial;
-    region_residual(trial, residual, &jacobian);
+    mu.swap(mu_trial);
+    residual.swap(residual_trial);
+    jacobian.swap(jacobian_trial);
+    trial_is_mu = true;
   }
-  trial = X;
-  for (int k = 0; k < B; ++k) trial.noalias() += mu[k] * region_direction[k];
-  X = trial;
+  if (!trial_is_mu) {
+    trial = X;
+    for (int k = 0; k < B; ++k) trial.noalias() += mu[k] * region_direction[k];
+  }
+  X.swap(trial);
 }
 
 void Deformer::Impl::solve_dependent() {
@@ -835,6 +875,7 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& targets, Eigen::MatrixX3d& U
     // R = I (b = δ = L p): LSE itself, or the initial guess of the ARAP methods.
     d.iteration = 0;
     d.have_direction = false;
+    d.mu.setZero();  // a solve from the initial guess does not depend on earlier ones
     d.X = d.rest;
     place_constraints();
     d.set_identity_rotations();

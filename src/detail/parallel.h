@@ -7,6 +7,10 @@
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
+#include <algorithm>
+#include <array>
+#include <vector>
+
 namespace skelarap::detail {
 
 /// Runs body(i) for i in [0, n): serially below `serial_below`, where starting the
@@ -32,6 +36,29 @@ void parallel_for_blocks(int n, const Body& body, int serial_below, int grain) {
     return;
   }
   tbb::parallel_for(tbb::blocked_range<int>(0, n, grain), [&](const tbb::blocked_range<int>& r) { body(r.begin(), r.end()); });
+}
+
+}  // namespace skelarap::detail
+
+namespace skelarap::detail {
+
+/// Σ over [0, n) of body(lo, hi) (an array of K sums over items lo..hi-1), computed in
+/// parallel over blocks of `block` items and added in block order, so the result is the
+/// same for any number of threads. `partial` is scratch of ≥ ceil(n / block) entries
+/// (sized by the caller once, so that nothing is allocated here).
+template <size_t K, class Body>
+std::array<double, K> parallel_block_sum(int n, int block, std::vector<std::array<double, K>>& partial, const Body& body) {
+  const int blocks = (n + block - 1) / block;
+  parallel_for_blocks(
+      blocks,
+      [&](int b0, int b1) {
+        for (int b = b0; b < b1; ++b) partial[b] = body(b * block, std::min(n, (b + 1) * block));
+      },
+      2, 1);
+  std::array<double, K> total{};
+  for (int b = 0; b < blocks; ++b)
+    for (size_t k = 0; k < K; ++k) total[k] += partial[b][k];
+  return total;
 }
 
 }  // namespace skelarap::detail
