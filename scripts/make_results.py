@@ -14,25 +14,10 @@ import argparse
 import json
 import os
 import sys
+from bench_lines import read_lines  # scripts/bench_lines.py
 
 SKELETON = "skeleton-arap"  # the two-way method, the library default
 SPEC = {}  # model name -> its entry of data/experiments.json
-
-
-def read_lines(path):
-    rows = []
-    if not path:
-        return rows
-    with open(path) as f:
-        for n, line in enumerate(f, 1):
-            line = line.strip()
-            if not line:
-                continue
-            try:
-                rows.append(json.loads(line))
-            except json.JSONDecodeError as e:
-                sys.exit("make_results.py: %s:%d: not a JSON line (%s)" % (path, n, e))
-    return rows
 
 
 def pct(x, digits=2):

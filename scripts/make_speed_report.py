@@ -18,6 +18,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+from bench_lines import read_lines  # scripts/bench_lines.py
 
 # The targets of issue 5 ("speed to the limit").
 TARGETS = {
@@ -27,22 +28,6 @@ TARGETS = {
     "peak_rss_mb": 300.0,
 }
 LARGEST = 70802
-
-
-def read_lines(path):
-    rows = []
-    if not path:
-        return rows
-    with open(path) as f:
-        for n, line in enumerate(f, 1):
-            line = line.strip()
-            if not line:
-                continue
-            try:
-                rows.append(json.loads(line))
-            except json.JSONDecodeError as e:
-                sys.exit("make_speed_report.py: %s:%d: not a JSON line (%s)" % (path, n, e))
-    return rows
 
 
 def ms(seconds, digits=3):

@@ -4,6 +4,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 #include <skelarap/constraints.h>
+#include <skelarap/deformer.h>
 #include <skelarap/io.h>
 #include <skelarap/mesh.h>
 #include <skelarap/shapes.h>
@@ -55,6 +56,33 @@ inline Eigen::Matrix3d random_rotation(unsigned seed) {
   std::normal_distribution<double> g;
   Eigen::Quaterniond q(g(rng), g(rng), g(rng), g(rng));
   return q.normalized().toRotationMatrix();
+}
+
+/// Both ends of the capsule along z (z < 0.5 and z > 7.5) moved by one rigid motion:
+/// the constrained vertices, their targets, and the rigidly moved mesh that every
+/// method must then return.
+struct RigidMotionCase {
+  std::vector<int> vertices;
+  Eigen::MatrixX3d targets, expected;
+};
+inline RigidMotionCase rigid_motion_of_capsule_ends(const Mesh& m, unsigned seed, const Eigen::RowVector3d& translation) {
+  RigidMotionCase c;
+  c.expected = (m.V * random_rotation(seed).transpose()).rowwise() + translation;
+  for (int i = 0; i < m.vertex_count(); ++i)
+    if (m.V(i, 2) < 0.5 || m.V(i, 2) > 7.5) c.vertices.push_back(i);
+  c.targets.resize(static_cast<Eigen::Index>(c.vertices.size()), 3);
+  for (size_t k = 0; k < c.vertices.size(); ++k) c.targets.row(static_cast<Eigen::Index>(k)) = c.expected.row(c.vertices[k]);
+  return c;
+}
+/// The deformer's result for the case after iterating to convergence.
+inline Eigen::MatrixX3d solve_to_convergence(Deformer& d, const RigidMotionCase& c) {
+  d.set_constraints(c.vertices);
+  Eigen::MatrixX3d U;
+  SolveOptions so;
+  so.iterations = 2000;
+  so.tolerance = 1e-14;
+  d.solve(c.targets, U, so);
+  return U;
 }
 
 /// Output and exit status of a shell command.

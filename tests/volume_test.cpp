@@ -71,21 +71,9 @@ TEST(Volume, KeepsMoreVolumeThanPlainArapOnTheBend) {
 
 TEST(Volume, RigidMotionStaysRigid) {
   const Mesh m = make_capsule(1, 8, 16, 24);
-  const Eigen::Matrix3d Q = test::random_rotation(3);
-  const Eigen::MatrixX3d expected = (m.V * Q.transpose()).rowwise() + Eigen::RowVector3d(1, 2, 3);
-  std::vector<int> c;
-  for (int i = 0; i < m.vertex_count(); ++i)
-    if (m.V(i, 2) < 0.5 || m.V(i, 2) > 7.5) c.push_back(i);
-  Eigen::MatrixX3d targets(c.size(), 3);
-  for (size_t k = 0; k < c.size(); ++k) targets.row(static_cast<Eigen::Index>(k)) = expected.row(c[k]);
+  const auto c = test::rigid_motion_of_capsule_ends(m, 3, Eigen::RowVector3d(1, 2, 3));
   Deformer d(m, volume_options(Method::Arap));
-  d.set_constraints(c);
-  Eigen::MatrixX3d U;
-  SolveOptions so;
-  so.iterations = 2000;
-  so.tolerance = 1e-14;
-  d.solve(targets, U, so);
-  EXPECT_LT(test::max_distance(U, expected), 1e-6 * bounding_box_diagonal(m.V));
+  EXPECT_LT(test::max_distance(test::solve_to_convergence(d, c), c.expected), 1e-6 * bounding_box_diagonal(m.V));
 }
 
 TEST(Volume, OpenMeshIsRefusedWithAClearMessage) {
