@@ -27,9 +27,10 @@
 // anchors control vertices with their rest position as target (the same energy; a
 // larger system). The handles are control vertices translated by the protocol's motion.
 //
-// Iteration counts. skelarap starts from the LSE solution (R = I) and then runs n
-// local + global iterations. CGAL starts from identity rotations and runs n times
-// global + local, so its first global step is that LSE solve: after n CGAL iterations
+// Iteration counts. skelarap starts from its initial guess (the classical solve with
+// R = I) and then runs n plain local + global iterations. CGAL starts from identity
+// rotations and runs n times global + local, so its first global step is that same
+// solve: after n CGAL iterations
 // the surface has had n - 1 rotation updates, one fewer than skelarap's after n. The
 // time per iteration is one local + one global step in both.
 //
@@ -181,6 +182,7 @@ struct SkelarapRun {
     so.iterations = iterations;
     so.warm_start = started;
     so.final_energy = false;
+    so.anderson_window = 0;  // CGAL runs the plain local-global scheme: compare like with like
     deformer->solve(c.targets, U, so);
     started = true;
   }

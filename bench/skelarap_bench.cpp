@@ -221,6 +221,7 @@ struct Variant {
   std::string name;
   DeformOptions options;
   bool two_bone = false;  // use the skeleton split at z = 3 (the per-bone volume variant)
+  int anderson = SolveOptions{}.anderson_window;
 };
 
 
@@ -243,6 +244,8 @@ json run(const Mesh& mesh, const ResolvedConstraints& c, const Skeleton& skeleto
   Eigen::MatrixX3d U;
   SolveOptions so;
   so.final_energy = false;
+  so.anderson_window = v.anderson;
+  line["anderson"] = v.anderson;
   int done = 0;
   double iteration_seconds = 0;
   double phase_seconds[4] = {0, 0, 0, 0};  // local, rhs, global, solve
@@ -613,7 +616,7 @@ int main(int argc, char** argv) {
   app.add_option("--shared", shared, "the shared folder with bench/")->capture_default_str();
   app.add_option("--volume-refresh", volume_refresh, "volume variants: recompute the direction every N iterations")->capture_default_str();
   app.add_option("--max-vertices", max_vertices, "skip capsules larger than this");
-  app.add_option("--methods", only, "variants to run (lse arap skeleton-arap skeleton-arap-one-way; with --experiments: the variant names)");
+  app.add_option("--methods", only, "variants to run (lse arap arap-plain skeleton-arap skeleton-arap-one-way arap-volume skeleton-arap-volume skeleton-arap-two-bone skeleton-arap-two-bone-per-bone; with --experiments: the variant names)");
   std::string experiments;
   std::vector<std::string> only_models;
   app.add_option("--experiments", experiments,
@@ -661,17 +664,19 @@ int main(int argc, char** argv) {
   }
   std::vector<Variant> variants;
   auto add = [&](const std::string& name, Method method, Coupling coupling = Coupling::TwoWay,
-                 VolumeConstraint volume = VolumeConstraint::Off, bool two_bone = false) {
+                 VolumeConstraint volume = VolumeConstraint::Off, bool two_bone = false,
+                 int anderson = SolveOptions{}.anderson_window) {
     if (!only.empty() && std::find(only.begin(), only.end(), name) == only.end()) return;
     DeformOptions o;
     o.method = method;
     o.coupling = coupling;
     o.volume = volume;
     o.volume_refresh = volume_refresh;
-    variants.push_back({name, o, two_bone});
+    variants.push_back({name, o, two_bone, anderson});
   };
   add("lse", Method::Lse);
   add("arap", Method::Arap);
+  add("arap-plain", Method::Arap, Coupling::TwoWay, VolumeConstraint::Off, false, 0);  // no Anderson acceleration
   add("skeleton-arap", Method::SkeletonArap);
   add("skeleton-arap-one-way", Method::SkeletonArap, Coupling::OneWay);
   add("arap-volume", Method::Arap, Coupling::TwoWay, VolumeConstraint::Global);

@@ -119,7 +119,7 @@ def plot_gnuplot(path, series, targets):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--skelarap", required=True, help="skelarap_bench --methods arap skeleton-arap arap-volume")
+    ap.add_argument("--skelarap", required=True, help="skelarap_bench --methods arap arap-plain skeleton-arap arap-volume")
     ap.add_argument("--cgal", required=True, help="cgal_bench")
     ap.add_argument("--convergence", help="cgal_bench with long --checkpoints on one capsule")
     ap.add_argument("--anchors-check", help="cgal_bench --cgal-anchors control (the other mapping), to compare")
@@ -234,10 +234,12 @@ def main():
     # --- skelarap_bench's methods ---
     L.append("## skelarap's methods (skelarap_bench, a separate run)")
     L.append("")
-    L.append("The protocol bench's own figures: *ms / it.* is the mean over its 100 iterations from the LSE start "
-             "(more exposed to other jobs than the medians above), setup once, peak memory of the process so far.")
+    L.append("The protocol bench's own figures: *ms / it.* is the mean over its 100 iterations from the initial "
+             "guess (more exposed to other jobs than the medians above), setup once, peak memory of the process so "
+             "far. `arap` runs the default Anderson-accelerated iteration (rejected steps cost an extra local step "
+             "each), `arap-plain` the plain local-global scheme (what the CGAL comparison above runs).")
     L.append("")
-    methods = [m for m in ("arap", "skeleton-arap", "arap-volume") if m in by_method]
+    methods = [m for m in ("arap", "arap-plain", "skeleton-arap", "arap-volume") if m in by_method]
     head = "| vertices | " + " | ".join("%s ms / it. | %s setup (s)" % (m, m) for m in methods) + " | peak (MB) |"
     L.append(head)
     L.append("|---:|" + "---:|---:|" * len(methods) + "---:|")
@@ -265,11 +267,10 @@ def main():
                 err(sa, it, "handle_error") or 0, err(ca, it, "handle_error") or 0))
     L.append("")
     L.append("Both minimize the same energy (cotangent weights (cot α + cot β)/2, hard constraints, the rotated "
-             "right-hand side of Sorkine & Alexa) but start differently: skelarap starts from its LSE solution, "
-             "the least-squares system with R = I (min ‖L x − δ‖², as in the skeleton paper), and then iterates "
-             "local + global; CGAL starts from identity rotations and iterates global + local, so its first "
-             "global step is the *classical* solve L x = δ. The paths to the common minimum therefore differ, and "
-             "after the same number of iterations the errors differ most in volume.")
+             "right-hand side of Sorkine & Alexa) and start the same way: skelarap's default initial guess is the "
+             "classical solve L x = δ with R = I, which is CGAL's first global step; then both run the plain "
+             "local-global iteration (skelarap with `anderson_window = 0` here). skelarap counts that start "
+             "apart from its n iterations, so after n iterations it has had one rotation update more than CGAL.")
     conv = [r for r in read_lines(a.convergence) if r.get("compare") == "arap/cgal-arap"]
     if conv:
         c = conv[0]

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Speed report of skelarap against CGAL: builds skelarap_bench and cgal_bench (Release),
 # runs the protocol of ../shared/bench/PROTOCOL.md with
-#   skelarap_bench --methods arap skeleton-arap arap-volume
+#   skelarap_bench --methods arap arap-plain skeleton-arap arap-volume
 #   cgal_bench                          (skelarap ARAP and CGAL ARAP, one run, alternating)
 #   cgal_bench on capsule_4034 up to 3000 iterations (do both converge to the same shape?)
 #   cgal_bench --cgal-anchors control up to 4034 vertices (the other way to fix anchors)
@@ -52,7 +52,7 @@ cmake --build "$build" -j"$jobs" --target skelarap_bench cgal_bench
 
 max=${MAX_VERTICES:+ --max-vertices $MAX_VERTICES}
 prefix="${pin[*]:+${pin[*]} }"
-skelarap_cmd="${prefix}$build/bench/skelarap_bench --shared $shared --methods arap skeleton-arap arap-volume$max"
+skelarap_cmd="${prefix}$build/bench/skelarap_bench --shared $shared --methods arap arap-plain skeleton-arap arap-volume$max"
 cgal_cmd="${prefix}$build/bench/cgal_bench --shared $shared --timing-rounds ${TIMING_ROUNDS:-7}$max"
 anchors_cmd="${prefix}$build/bench/cgal_bench --shared $shared --max-vertices 4034 --cgal-anchors control --timing-rounds 1"
 convergence_cmd="${prefix}$build/bench/cgal_bench --shared $shared --min-vertices 4034 --max-vertices 4034 --checkpoints 100 300 1000 3000 --timing-rounds 1"
