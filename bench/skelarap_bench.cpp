@@ -635,7 +635,7 @@ int main(int argc, char** argv) {
   int drags = 0;
   app.add_option("--drags", drags,
                  "instead of the protocol: this many random drags with the volume constraint on the capsule and the cactus");
-  int convergence_cap = 0, anderson_window = 5;
+  int convergence_cap = 0, anderson_window = SolveOptions{}.anderson_window;
   app.add_option("--convergence", convergence_cap,
                  "with --experiments: iterations to reach 1e-6 of the converged energy, plain vs Anderson, up to this many each");
   app.add_option("--anderson", anderson_window, "with --convergence: the Anderson window")->capture_default_str();

@@ -45,7 +45,7 @@ struct MethodArguments {
   double axis_weight = 0;
   int iterations = 10;
   double tolerance = 0;
-  int anderson = 5;
+  int anderson = 4;
   std::string skeleton_path;
   double spacing = 0;
   int rays = 16;

@@ -125,7 +125,7 @@ struct SolveOptions {
   /// on the capsule bend, the cactus and the horse it reaches 1e-6 of the converged
   /// energy in 0.05-0.33x the iterations, and skeleton-ARAP after 10 iterations keeps
   /// 7.3% of volume loss instead of 12% (capsule; docs/results.md).
-  int anderson_window = 5;
+  int anderson_window = 4;
   /// Called after every iteration with (iteration, energy before it); may be empty.
   std::function<void(int, double)> progress;
 };
