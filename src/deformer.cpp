@@ -96,8 +96,6 @@ struct Deformer::Impl {
   std::vector<double> degree;     // N, Σ_j w_ij
   std::vector<Edge> primary_edges;  // for the component check
 
-  Eigen::SparseMatrix<double> M;  // P x P Laplacian of the primary rows
-
   // Constraint set.
   std::vector<int> constrained;         // as given
   std::vector<int> free_nodes;          // primary nodes solved for
@@ -201,8 +199,10 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
     int i, j;
     double w;
   };
+  const auto ew = edge_weights(mesh, options.weighting);
   std::vector<Directed> directed;
-  for (const WeightedEdge& e : edge_weights(mesh, options.weighting)) {
+  directed.reserve(2 * ew.size() + (with_skeleton ? 2 * skeleton->edges.size() + 2 * S : 0));
+  for (const WeightedEdge& e : ew) {
     directed.push_back({e.a, e.b, e.weight});
     directed.push_back({e.b, e.a, e.weight});
   }
@@ -227,30 +227,51 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
         }
     }
   }
-  std::sort(directed.begin(), directed.end(), [](const Directed& x, const Directed& y) { return x.i != y.i ? x.i < y.i : x.j < y.j; });
+  // CSR by a counting sort on the row (stable), then each (small) row by neighbour.
   offset.assign(N + 1, 0);
   for (const auto& d : directed) ++offset[d.i + 1];
   for (int i = 0; i < N; ++i) offset[i + 1] += offset[i];
   const size_t nnz = directed.size();
   neighbour.resize(nnz);
   weight.resize(nnz);
-  rest_edge.resize(3, static_cast<Eigen::Index>(nnz));
-  degree.assign(N, 0);
-  std::vector<Eigen::Triplet<double>> t;
-  for (size_t k = 0; k < nnz; ++k) {
-    const auto& d = directed[k];
-    neighbour[k] = d.j;
-    weight[k] = d.w;
-    rest_edge.col(static_cast<Eigen::Index>(k)) = (rest.row(d.i) - rest.row(d.j)).transpose();
-    degree[d.i] += d.w;
-    if (d.i < P) {
-      t.emplace_back(d.i, d.j, -d.w);
-      t.emplace_back(d.i, d.i, d.w);
-      if (d.i < d.j) primary_edges.push_back({d.i, d.j});
+  {
+    std::vector<int> fill(offset.begin(), offset.end() - 1);
+    for (const auto& d : directed) {
+      const int k = fill[d.i]++;
+      neighbour[k] = d.j;
+      weight[k] = d.w;
     }
   }
-  M.resize(P, P);
-  M.setFromTriplets(t.begin(), t.end());
+  std::vector<Directed>().swap(directed);
+  rest_edge.resize(3, static_cast<Eigen::Index>(nnz));
+  degree.assign(N, 0);
+  detail::parallel_for_blocks(N, [&](int lo, int hi) {
+    for (int i = lo; i < hi; ++i) {
+      int* nb = neighbour.data() + offset[i];
+      double* w = weight.data() + offset[i];
+      const int m = offset[i + 1] - offset[i];
+      if (m > 32) {
+        std::vector<std::pair<int, double>> row(m);
+        for (int c = 0; c < m; ++c) row[c] = {nb[c], w[c]};
+        std::stable_sort(row.begin(), row.end(), [](const auto& x, const auto& y) { return x.first < y.first; });
+        for (int c = 0; c < m; ++c) nb[c] = row[c].first, w[c] = row[c].second;
+      } else {
+        for (int c = 1; c < m; ++c)  // insertion sort, stable: rows are short and mostly sorted
+          for (int d = c; d > 0 && nb[d - 1] > nb[d]; --d) std::swap(nb[d - 1], nb[d]), std::swap(w[d - 1], w[d]);
+      }
+      double sum = 0;
+      for (int k = offset[i]; k < offset[i + 1]; ++k) {
+        rest_edge.col(k) = (rest.row(i) - rest.row(neighbour[k])).transpose();
+        sum += weight[k];
+      }
+      degree[i] = sum;
+    }
+  }, kParallelNodes, 1024);
+  primary_edges.clear();
+  primary_edges.reserve(offset[P] / 2);
+  for (int i = 0; i < P; ++i)
+    for (int k = offset[i]; k < offset[i + 1]; ++k)
+      if (i < neighbour[k]) primary_edges.push_back({i, neighbour[k]});
   R.assign(N, Eigen::Matrix3d::Identity());
   node_energy.assign(N, 0);
   b.setZero(N, 3);
@@ -293,52 +314,108 @@ void Deformer::Impl::factor() {
   }
   const int nf = static_cast<int>(free_nodes.size());
   const int nc = static_cast<int>(constrained.size());
-  // Split the columns of M into free (F) and constrained (C) parts.
-  std::vector<Eigen::Triplet<double>> tFF, tFC, tPF, tPC;
-  for (int col = 0; col < P; ++col)
-    for (Eigen::SparseMatrix<double>::InnerIterator it(M, col); it; ++it) {
-      const int row = static_cast<int>(it.row());
-      if (slot[col] >= 0) {
-        tPF.emplace_back(slot[col], row, it.value());  // transposed: |F| x P
-        if (slot[row] >= 0) tFF.emplace_back(slot[row], slot[col], it.value());
-      } else if (hard() && con_slot[col] >= 0) {
-        tPC.emplace_back(row, con_slot[col], it.value());
-        if (slot[row] >= 0) tFC.emplace_back(slot[row], con_slot[col], it.value());
-      }
-    }
-  M_FC.resize(nf, hard() ? nc : 0);
-  M_FC.setFromTriplets(tFC.begin(), tFC.end());
-  B_Ft.resize(nf, P);
-  B_Ft.setFromTriplets(tPF.begin(), tPF.end());
-  M_PC.resize(P, hard() ? nc : 0);
-  M_PC.setFromTriplets(tPC.begin(), tPC.end());
-
-  // Soft constraints add w² to the diagonal of the constrained rows.
-  Eigen::SparseMatrix<double> soft(nf, nf);
-  if (!hard()) {
-    std::vector<Eigen::Triplet<double>> ts;
-    for (int v : constrained)
-      if (slot[v] >= 0) ts.emplace_back(slot[v], slot[v], w2);
-    soft.setFromTriplets(ts.begin(), ts.end());
-  }
   const bool is_lse = options.method == Method::Lse;
   const bool need_classical = !is_lse && options.global_step == GlobalStep::Classical;
+  const bool need_least_squares =
+      is_lse || options.global_step == GlobalStep::LeastSquares || options.initial_guess == InitialGuess::Lse;
+  // The Laplacian M of the primary rows is symmetric (every edge between primary
+  // nodes is in both nodes' rows), so node i's CSR row is also its column, and the
+  // matrices are filled column by column straight from the adjacency: no triplets.
+  // Rows within a column come sorted (neighbours are sorted and slot[] is increasing);
+  // repeated neighbours are added into one entry.
+  //
+  // M_FC (hard constraints): column k = constrained[k], rows = its free neighbours.
+  M_FC.resize(nf, hard() ? nc : 0);
+  M_FC.setZero();
+  if (hard() && nc > 0) {
+    std::vector<int> cp(static_cast<size_t>(nc) + 1, 0), ri;
+    std::vector<double> vx;
+    for (int k = 0; k < nc; ++k) {
+      const int v = constrained[k];
+      if (v < P)
+        for (int e = offset[v]; e < offset[v + 1]; ++e) {
+          const int j = neighbour[e];
+          if (j >= P || slot[j] < 0) continue;
+          if (static_cast<int>(ri.size()) > cp[k] && ri.back() == slot[j]) {
+            vx.back() -= weight[e];
+          } else {
+            ri.push_back(slot[j]);
+            vx.push_back(-weight[e]);
+          }
+        }
+      cp[k + 1] = static_cast<int>(ri.size());
+    }
+    M_FC = Eigen::Map<const Eigen::SparseMatrix<double>>(nf, nc, static_cast<Eigen::Index>(ri.size()), cp.data(), ri.data(), vx.data());
+  }
   have_classical = have_least_squares = false;
-  if (nf > 0) {
-    if (need_classical) {
-      Eigen::SparseMatrix<double> A_FF(nf, nf);
-      A_FF.setFromTriplets(tFF.begin(), tFF.end());
-      A_FF += soft;
-      classical.factor(A_FF);
-      have_classical = true;
+  B_Ft.resize(nf, P);
+  B_Ft.setZero();
+  M_PC.resize(P, hard() ? nc : 0);
+  M_PC.setZero();
+  if (nf > 0 && need_classical) {
+    // A_FF, lower triangle only (CHOLMOD reads no more): column c = free node i, the
+    // diagonal (degree, plus w² for a soft-constrained node) then its free neighbours
+    // after it.
+    std::vector<char> soft_node;
+    if (!hard()) {
+      soft_node.assign(N, 0);
+      for (int v : constrained) soft_node[v] = 1;
     }
-    // The least-squares matrix serves the LSE method, the LSE initial guess of ARAP
-    // and the paper's least-squares global step; nothing else pays for it.
-    if (is_lse || options.global_step == GlobalStep::LeastSquares || options.initial_guess == InitialGuess::Lse) {
-      Eigen::SparseMatrix<double> A_ls = Eigen::SparseMatrix<double>(B_Ft * B_Ft.transpose()) + soft;
-      least_squares.factor(A_ls);
-      have_least_squares = true;
+    std::vector<int> cp(static_cast<size_t>(nf) + 1, 0), ri;
+    std::vector<double> vx;
+    ri.reserve(static_cast<size_t>(offset[P] / 2 + nf));
+    vx.reserve(ri.capacity());
+    for (int c = 0; c < nf; ++c) {
+      const int i = free_nodes[c];
+      ri.push_back(c);
+      vx.push_back(degree[i] + (!hard() && soft_node[i] ? w2 : 0.0));
+      for (int e = offset[i]; e < offset[i + 1]; ++e) {
+        const int j = neighbour[e];
+        if (j <= i || j >= P || slot[j] < 0) continue;
+        if (ri.back() == slot[j]) {
+          vx.back() -= weight[e];
+        } else {
+          ri.push_back(slot[j]);
+          vx.push_back(-weight[e]);
+        }
+      }
+      cp[c + 1] = static_cast<int>(ri.size());
     }
+    classical.factor_lower(nf, cp.data(), ri.data(), vx.data());
+    have_classical = true;
+  }
+  // The least-squares matrix serves the LSE method, the LSE initial guess of ARAP
+  // and the paper's least-squares global step; nothing else pays for it (nor for
+  // B_Ft and M_PC, which only its right-hand side uses).
+  if (nf > 0 && need_least_squares) {
+    std::vector<Eigen::Triplet<double>> tM;
+    tM.reserve(static_cast<size_t>(offset[P]) + P);
+    for (int i = 0; i < P; ++i) {
+      if (offset[i + 1] > offset[i]) tM.emplace_back(i, i, degree[i]);
+      for (int e = offset[i]; e < offset[i + 1]; ++e) tM.emplace_back(i, neighbour[e], -weight[e]);
+    }
+    Eigen::SparseMatrix<double> M(P, P);
+    M.setFromTriplets(tM.begin(), tM.end());
+    std::vector<Eigen::Triplet<double>> tPF, tPC;
+    for (int col = 0; col < P; ++col)
+      for (Eigen::SparseMatrix<double>::InnerIterator it(M, col); it; ++it) {
+        const int row = static_cast<int>(it.row());
+        if (slot[col] >= 0) tPF.emplace_back(slot[col], row, it.value());  // transposed: |F| x P
+        else if (hard() && con_slot[col] >= 0) tPC.emplace_back(row, con_slot[col], it.value());
+      }
+    B_Ft.setFromTriplets(tPF.begin(), tPF.end());
+    M_PC.setFromTriplets(tPC.begin(), tPC.end());
+    // Soft constraints add w² to the diagonal of the constrained rows.
+    Eigen::SparseMatrix<double> soft(nf, nf);
+    if (!hard()) {
+      std::vector<Eigen::Triplet<double>> ts;
+      for (int v : constrained)
+        if (slot[v] >= 0) ts.emplace_back(slot[v], slot[v], w2);
+      soft.setFromTriplets(ts.begin(), ts.end());
+    }
+    Eigen::SparseMatrix<double> A_ls = Eigen::SparseMatrix<double>(B_Ft * B_Ft.transpose()) + soft;
+    least_squares.factor(A_ls);
+    have_least_squares = true;
   }
   rhs_F.setZero(nf, 3);
   x_F.setZero(nf, 3);

@@ -1,5 +1,7 @@
 #include <skelarap/laplacian.h>
 
+#include "detail/parallel.h"
+
 #include <algorithm>
 #include <cmath>
 
@@ -14,32 +16,62 @@ double cotangent(const Eigen::Vector3d& apex, const Eigen::Vector3d& p, const Ei
 }
 
 std::vector<WeightedEdge> edge_weights(const Mesh& mesh, Weighting weighting, int* clamped) {
-  // Accumulate per directed corner pair, then merge into unique edges.
-  std::vector<WeightedEdge> half;
-  half.reserve(static_cast<size_t>(mesh.F.rows()) * 3);
-  for (Eigen::Index f = 0; f < mesh.F.rows(); ++f)
-    for (int k = 0; k < 3; ++k) {
-      const int i = mesh.F(f, k), j = mesh.F(f, (k + 1) % 3), o = mesh.F(f, (k + 2) % 3);
-      const double w = weighting == Weighting::Uniform
-                           ? 0.0
-                           : 0.5 * cotangent(mesh.V.row(o), mesh.V.row(i), mesh.V.row(j));
-      half.push_back({std::min(i, j), std::max(i, j), w});
-    }
-  std::sort(half.begin(), half.end(),
-            [](const WeightedEdge& x, const WeightedEdge& y) { return x.a != y.a ? x.a < y.a : x.b < y.b; });
+  // One half weight per face corner (the cotangent of the angle opposite edge k of
+  // face f), computed in parallel; then the corners are bucketed by the smaller end of
+  // their edge (a counting sort, no comparison sort of all corners) and each small
+  // bucket is sorted by the other end and merged into unique edges, sorted by (a, b).
+  const int faces = static_cast<int>(mesh.F.rows());
+  const int n = static_cast<int>(mesh.V.rows());
+  const size_t corners = static_cast<size_t>(faces) * 3;
+  std::vector<double> half(weighting == Weighting::Uniform ? 0 : corners);
+  if (weighting != Weighting::Uniform)
+    detail::parallel_for_blocks(faces, [&](int lo, int hi) {
+      for (int f = lo; f < hi; ++f)
+        for (int k = 0; k < 3; ++k) {
+          const int i = mesh.F(f, k), j = mesh.F(f, (k + 1) % 3), o = mesh.F(f, (k + 2) % 3);
+          half[static_cast<size_t>(f) * 3 + k] = 0.5 * cotangent(mesh.V.row(o), mesh.V.row(i), mesh.V.row(j));
+        }
+    }, 4096, 2048);
+  std::vector<int> start(static_cast<size_t>(n) + 1, 0);
+  for (int f = 0; f < faces; ++f)
+    for (int k = 0; k < 3; ++k) ++start[std::min(mesh.F(f, k), mesh.F(f, (k + 1) % 3)) + 1];
+  for (int v = 0; v < n; ++v) start[v + 1] += start[v];
+  struct Corner {
+    int b;
+    double w;
+  };
+  std::vector<Corner> bucket(corners);
+  {
+    std::vector<int> fill(start.begin(), start.end() - 1);
+    for (int f = 0; f < faces; ++f)
+      for (int k = 0; k < 3; ++k) {
+        const int i = mesh.F(f, k), j = mesh.F(f, (k + 1) % 3);
+        bucket[fill[std::min(i, j)]++] = {std::max(i, j), half.empty() ? 0.0 : half[static_cast<size_t>(f) * 3 + k]};
+      }
+  }
   std::vector<WeightedEdge> edges;
+  edges.reserve(corners / 2 + 16);
   int clamp_count = 0;
-  for (size_t k = 0; k < half.size();) {
-    WeightedEdge e = half[k];
-    double sum = 0;
-    while (k < half.size() && half[k].a == e.a && half[k].b == e.b) sum += half[k++].weight;
-    if (weighting == Weighting::Uniform) {
-      e.weight = 1.0;
-    } else {
-      e.weight = std::clamp(sum, kMinCotangentWeight, kMaxCotangentWeight);
-      if (e.weight != sum) ++clamp_count;
+  for (int a = 0; a < n; ++a) {
+    Corner* first = bucket.data() + start[a];
+    Corner* last = bucket.data() + start[a + 1];
+    // Stable, so that repeated corners of one edge add up in face order.
+    if (last - first > 32)
+      std::stable_sort(first, last, [](const Corner& x, const Corner& y) { return x.b < y.b; });
+    else
+      for (Corner* c = first + 1; c < last; ++c)
+        for (Corner* d = c; d > first && d[-1].b > d->b; --d) std::swap(d[-1], *d);
+    for (Corner* c = first; c < last;) {
+      const int b = c->b;
+      double sum = 0;
+      for (; c < last && c->b == b; ++c) sum += c->w;
+      WeightedEdge e{a, b, 1.0};
+      if (weighting != Weighting::Uniform) {
+        e.weight = std::clamp(sum, kMinCotangentWeight, kMaxCotangentWeight);
+        if (e.weight != sum) ++clamp_count;
+      }
+      edges.push_back(e);
     }
-    edges.push_back(e);
   }
   if (clamped) *clamped = clamp_count;
   return edges;

@@ -28,6 +28,19 @@ void FusedCholeskySolve::set(int n, const int* start, const int* count, const in
   std::vector<double> values(ptr[n]);
   std::vector<std::pair<int, double>> column;
   for (int j = 0; j < n; ++j) {
+    const int c0 = start[j], m = count[j];
+    // CHOLMOD's simplicial columns come as the diagonal, then rows ascending: copy
+    // them as they are; anything else is checked and sorted.
+    bool plain = m >= 1 && rows_in[c0] == j;
+    for (int k = c0 + 1; plain && k < c0 + m; ++k) plain = rows_in[k] > rows_in[k - 1] && rows_in[k] < n;
+    if (plain) {
+      inv_diag_[j] = 1 / values_in[c0];
+      if (!(inv_diag_[j] > 0) || !std::isfinite(inv_diag_[j]))
+        throw SolverError("fused solve: column " + std::to_string(j) + " of the factor has no positive diagonal");
+      std::copy(rows_in + c0 + 1, rows_in + c0 + m, rows.begin() + ptr[j]);
+      std::copy(values_in + c0 + 1, values_in + c0 + m, values.begin() + ptr[j]);
+      continue;
+    }
     column.clear();
     bool have_diagonal = false;
     for (int k = start[j]; k < start[j] + count[j]; ++k) {

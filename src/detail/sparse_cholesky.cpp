@@ -54,15 +54,23 @@ SparseCholesky::~SparseCholesky() = default;
 std::string SparseCholesky::backend() { return "cholmod-simplicial-metis"; }
 
 void SparseCholesky::factor(const Eigen::SparseMatrix<double>& A_in) {
+  if (A_in.isCompressed()) {
+    factor_lower(static_cast<int>(A_in.rows()), A_in.outerIndexPtr(), A_in.innerIndexPtr(), A_in.valuePtr());
+  } else {
+    Eigen::SparseMatrix<double> A = A_in;
+    A.makeCompressed();
+    factor_lower(static_cast<int>(A.rows()), A.outerIndexPtr(), A.innerIndexPtr(), A.valuePtr());
+  }
+}
+
+void SparseCholesky::factor_lower(int n, const int* start, const int* rows, const double* values) {
   impl_->release();
-  Eigen::SparseMatrix<double> A = A_in;  // compressed column storage with int indices
-  A.makeCompressed();
   cholmod_sparse view{};
-  view.nrow = view.ncol = static_cast<size_t>(A.rows());
-  view.nzmax = static_cast<size_t>(A.nonZeros());
-  view.p = A.outerIndexPtr();
-  view.i = A.innerIndexPtr();
-  view.x = A.valuePtr();
+  view.nrow = view.ncol = static_cast<size_t>(n);
+  view.nzmax = static_cast<size_t>(start[n]);
+  view.p = const_cast<int*>(start);
+  view.i = const_cast<int*>(rows);
+  view.x = const_cast<double*>(values);
   view.stype = -1;  // symmetric, lower triangle used
   view.itype = CHOLMOD_INT;
   view.xtype = CHOLMOD_REAL;
@@ -75,7 +83,7 @@ void SparseCholesky::factor(const Eigen::SparseMatrix<double>& A_in) {
   if (!cholmod_factorize(&view, impl_->factor, &c) || c.status == CHOLMOD_NOT_POSDEF)
     throw SolverError("sparse Cholesky: the system matrix is not positive definite (column " +
                       std::to_string(impl_->factor->minor) + "); is every part of the mesh constrained?");
-  impl_->n = A.rows();
+  impl_->n = n;
   // final_ll = 1 makes the simplicial factor LL' (not LDL'); check rather than trust.
   const cholmod_factor* L = impl_->factor;
   if (L->is_super || !L->is_ll || L->itype != CHOLMOD_INT || L->xtype != CHOLMOD_REAL)
@@ -123,6 +131,12 @@ SparseCholesky::SparseCholesky() : impl_(std::make_unique<Impl>()) {}
 SparseCholesky::~SparseCholesky() = default;
 
 std::string SparseCholesky::backend() { return "eigen-simplicial-ldlt-amd"; }
+
+void SparseCholesky::factor_lower(int n, const int* start, const int* rows, const double* values) {
+  const Eigen::Map<const Eigen::SparseMatrix<double>> lower(n, n, start[n], start, rows, values);
+  Eigen::SparseMatrix<double> A = lower.selfadjointView<Eigen::Lower>();
+  factor(A);
+}
 
 void SparseCholesky::factor(const Eigen::SparseMatrix<double>& A) {
   impl_->ldlt.compute(A);

@@ -28,6 +28,9 @@ class SparseCholesky {
   /// Analyzes and factors A (n x n, symmetric; only the lower triangle is read by
   /// CHOLMOD). Throws SolverError when A is not positive definite.
   void factor(const Eigen::SparseMatrix<double>& A);
+  /// The same from raw compressed columns of the lower triangle (column j: rows
+  /// rows[start[j] .. start[j + 1]), sorted, the diagonal included); nothing is copied.
+  void factor_lower(int n, const int* start, const int* rows, const double* values);
   /// X = A⁻¹ B for B n x 3. X may not alias B.
   void solve(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X);
   /// The backend's own solve (cholmod_solve2, or Eigen's), for tests and benchmarks.
