@@ -8,6 +8,10 @@
 
 #ifdef SKELARAP_HAVE_CHOLMOD
 #include <cholmod.h>
+#ifdef SKELARAP_HAVE_METIS
+#include <metis.h>
+#endif
+#include <vector>
 #else
 #include <Eigen/SparseCholesky>
 #endif
@@ -15,6 +19,86 @@
 namespace skelarap::detail {
 
 #ifdef SKELARAP_HAVE_CHOLMOD
+
+#ifdef SKELARAP_HAVE_METIS
+namespace {
+// Fill-reducing ordering with a guaranteed two-way top split (n >= kSplitNodes):
+// METIS's vertex separator of the whole graph, then METIS's nested dissection of each
+// side; the order is side 0, side 1, separator. The elimination tree then branches
+// right below the separator into the two sides, which is what the fused solve runs
+// on two threads (see fused_solve.h). Left to METIS_NodeND alone, the top of the tree
+// of skeleton-ARAP's graph (skeleton points joined to rings of surface vertices)
+// came out serial. Below kSplitNodes: METIS_NodeND of the whole graph.
+// Returns false (use CHOLMOD's own ordering) when METIS fails.
+constexpr int kSplitNodes = 2000;
+
+bool nodend(std::vector<idx_t>& xadj, std::vector<idx_t>& adjncy, std::vector<idx_t>& perm) {
+  idx_t nv = static_cast<idx_t>(xadj.size()) - 1;
+  perm.resize(nv);
+  if (nv == 0) return true;
+  if (nv == 1) return perm[0] = 0, true;
+  std::vector<idx_t> iperm(nv);
+  idx_t options[METIS_NOPTIONS];
+  METIS_SetDefaultOptions(options);
+  return METIS_NodeND(&nv, xadj.data(), adjncy.data(), nullptr, options, perm.data(), iperm.data()) == METIS_OK;
+}
+
+bool split_ordering(int n, const int* start, const int* rows, std::vector<int>& order) {
+  // Adjacency of the whole symmetric pattern from the lower triangle, no diagonal.
+  std::vector<idx_t> xadj(static_cast<size_t>(n) + 1, 0);
+  for (int j = 0; j < n; ++j)
+    for (int k = start[j]; k < start[j + 1]; ++k)
+      if (rows[k] > j) ++xadj[j + 1], ++xadj[rows[k] + 1];
+  for (int j = 0; j < n; ++j) xadj[j + 1] += xadj[j];
+  std::vector<idx_t> adjncy(xadj[n]);
+  {
+    std::vector<idx_t> fill(xadj.begin(), xadj.end() - 1);
+    for (int j = 0; j < n; ++j)
+      for (int k = start[j]; k < start[j + 1]; ++k)
+        if (rows[k] > j) adjncy[fill[j]++] = rows[k], adjncy[fill[rows[k]]++] = j;
+  }
+  order.resize(n);
+  std::vector<idx_t> perm;
+  if (n < kSplitNodes) {
+    if (!nodend(xadj, adjncy, perm)) return false;
+    std::copy(perm.begin(), perm.end(), order.begin());
+    return true;
+  }
+  std::vector<idx_t> part(n);
+  idx_t nv = n, separator = 0;
+  idx_t options[METIS_NOPTIONS];
+  METIS_SetDefaultOptions(options);
+  if (METIS_ComputeVertexSeparator(&nv, xadj.data(), adjncy.data(), nullptr, options, &separator, part.data()) != METIS_OK)
+    return false;
+  std::vector<int> local(n);
+  int count[3] = {0, 0, 0};
+  for (int v = 0; v < n; ++v) local[v] = count[part[v]]++;
+  if (count[0] == 0 || count[1] == 0) {
+    if (!nodend(xadj, adjncy, perm)) return false;
+    std::copy(perm.begin(), perm.end(), order.begin());
+    return true;
+  }
+  int at = 0;
+  for (int side = 0; side < 2; ++side) {
+    std::vector<idx_t> sx(1, 0), sa;
+    std::vector<int> global;
+    global.reserve(count[side]);
+    for (int v = 0; v < n; ++v) {
+      if (part[v] != side) continue;
+      global.push_back(v);
+      for (idx_t k = xadj[v]; k < xadj[v + 1]; ++k)
+        if (part[adjncy[k]] == side) sa.push_back(local[adjncy[k]]);
+      sx.push_back(static_cast<idx_t>(sa.size()));
+    }
+    if (!nodend(sx, sa, perm)) return false;
+    for (idx_t p : perm) order[at++] = global[p];
+  }
+  for (int v = 0; v < n; ++v)
+    if (part[v] == 2) order[at++] = v;
+  return true;
+}
+}  // namespace
+#endif
 
 struct SparseCholesky::Impl {
   cholmod_common common{};
@@ -78,7 +162,20 @@ void SparseCholesky::factor_lower(int n, const int* start, const int* rows, cons
   view.sorted = 1;
   view.packed = 1;
   cholmod_common& c = impl_->common;
+#ifdef SKELARAP_HAVE_METIS
+  std::vector<int> order;
+  if (split_ordering(n, start, rows, order)) {
+    c.nmethods = 1;
+    c.method[0].ordering = CHOLMOD_GIVEN;
+    impl_->factor = cholmod_analyze_p(&view, order.data(), nullptr, 0, &c);
+  } else {
+    c.nmethods = 1;
+    c.method[0].ordering = CHOLMOD_METIS;
+    impl_->factor = cholmod_analyze(&view, &c);
+  }
+#else
   impl_->factor = cholmod_analyze(&view, &c);
+#endif
   if (!impl_->factor) throw SolverError("sparse Cholesky: symbolic analysis failed (CHOLMOD status " + std::to_string(c.status) + ")");
   if (!cholmod_factorize(&view, impl_->factor, &c) || c.status == CHOLMOD_NOT_POSDEF)
     throw SolverError("sparse Cholesky: the system matrix is not positive definite (column " +

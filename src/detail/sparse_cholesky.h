@@ -4,6 +4,9 @@
 // Backend: CHOLMOD simplicial LL' with a METIS ordering when built with CHOLMOD
 // (fastest on this kind of system for 3 columns, see the README), else Eigen's
 // SimplicialLDLT with AMD. solve() allocates nothing after its first call.
+// With METIS at hand the ordering is ours (sparse_cholesky.cpp): METIS's top vertex
+// separator, then METIS nested dissection of each side, so that the elimination tree
+// always has the two-way split the fused solve runs on two threads.
 //
 // With CHOLMOD, solve() does not call cholmod_solve2: factor() copies CHOLMOD's
 // simplicial L (of P A Pᵀ = L Lᵀ) into plain CSC arrays, and solve() runs one fused
