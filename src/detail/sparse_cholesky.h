@@ -4,6 +4,9 @@
 // Backend: CHOLMOD simplicial LL' with a METIS ordering when built with CHOLMOD
 // (fastest on this kind of system for 3 columns, see the README), else Eigen's
 // SimplicialLDLT with AMD. solve() allocates nothing after its first call.
+// With METIS at hand the ordering is ours (sparse_cholesky.cpp): METIS's top vertex
+// separator, then METIS nested dissection of each side, so that the elimination tree
+// always has the two-way split the fused solve runs on two threads.
 //
 // With CHOLMOD, solve() does not call cholmod_solve2: factor() copies CHOLMOD's
 // simplicial L (of P A Pᵀ = L Lᵀ) into plain CSC arrays, and solve() runs one fused
@@ -28,6 +31,9 @@ class SparseCholesky {
   /// Analyzes and factors A (n x n, symmetric; only the lower triangle is read by
   /// CHOLMOD). Throws SolverError when A is not positive definite.
   void factor(const Eigen::SparseMatrix<double>& A);
+  /// The same from raw compressed columns of the lower triangle (column j: rows
+  /// rows[start[j] .. start[j + 1]), sorted, the diagonal included); nothing is copied.
+  void factor_lower(int n, const int* start, const int* rows, const double* values);
   /// X = A⁻¹ B for B n x 3. X may not alias B.
   void solve(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X);
   /// The backend's own solve (cholmod_solve2, or Eigen's), for tests and benchmarks.
