@@ -225,13 +225,25 @@ struct Variant {
 };
 
 
-json run(const Mesh& mesh, const ResolvedConstraints& c, const Skeleton& skeleton, const Variant& v,
-         const std::vector<int>& checkpoints, const VolumeRegions* split = nullptr) {
+/// One protocol variant on one capsule: its deformer and state stay alive for the
+/// timing rounds after the error checkpoints.
+struct ProtocolRun {
+  json line;
+  std::unique_ptr<SkeletonEdges> skeleton_edges = std::make_unique<SkeletonEdges>();
+  std::unique_ptr<Deformer> deformer;
+  Eigen::MatrixX3d U;
+  std::vector<double> round_seconds;  // seconds per iteration of each timing round
+};
+
+ProtocolRun run(const Mesh& mesh, const ResolvedConstraints& c, const Skeleton& skeleton, const Variant& v,
+                const std::vector<int>& checkpoints, const VolumeRegions* split = nullptr) {
+  ProtocolRun result;
   const auto start = Clock::now();
-  SkeletonEdges skeleton_edges;
+  SkeletonEdges& skeleton_edges = *result.skeleton_edges;
   const bool with_skeleton = v.options.method == Method::SkeletonArap;
   if (with_skeleton) skeleton_edges = correlate_skeleton(mesh, skeleton);
-  Deformer d(mesh, v.options, with_skeleton ? &skeleton_edges : nullptr);
+  result.deformer = std::make_unique<Deformer>(mesh, v.options, with_skeleton ? &skeleton_edges : nullptr);
+  Deformer& d = *result.deformer;
   d.set_constraints(c.vertices);
   const double setup = std::chrono::duration<double>(Clock::now() - start).count();
 
@@ -278,7 +290,9 @@ json run(const Mesh& mesh, const ResolvedConstraints& c, const Skeleton& skeleto
     line["phase_seconds_per_iteration"] = {{"local", phase_seconds[0] / done}, {"rhs", phase_seconds[1] / done},
                                            {"global", phase_seconds[2] / done}, {"solve", phase_seconds[3] / done}};
   line["after"] = after;
-  return line;
+  result.line = std::move(line);
+  result.U = std::move(U);
+  return result;
 }
 
 
@@ -624,7 +638,7 @@ int main(int argc, char** argv) {
   app.add_option("--models", only_models, "with --experiments: the models to run (default all)");
   int timing_rounds = 10, timing_iterations = 20;
   app.add_option("--timing-rounds", timing_rounds,
-                 "with --experiments: extra timing rounds after the errors, interleaved over the variants")
+                 "extra timing rounds after the errors, interleaved over the variants (protocol: warm-started solves of 10 iterations, the median round is seconds_per_iteration)")
       ->capture_default_str();
   app.add_option("--timing-iterations", timing_iterations, "with --experiments: iterations per variant and timing round")
       ->capture_default_str();
@@ -692,9 +706,29 @@ int main(int argc, char** argv) {
     double arap_time = 0;
     std::map<std::string, json> done;  // lines by variant, for the ratios of the volume variants
     const VolumeRegions split = bone_volume_regions(mesh, correlate_skeleton(mesh, two_bone));
-    for (const Variant& v : variants) {
-      json line = run(mesh, c, v.two_bone ? two_bone : skeleton, v, {3, 10, 100}, &split);
+    std::vector<ProtocolRun> runs;
+    for (const Variant& v : variants) runs.push_back(run(mesh, c, v.two_bone ? two_bone : skeleton, v, {3, 10, 100}, &split));
+    // Timing rounds, interleaved over the variants so that the machine's load hits them
+    // alike: warm-started solves of 10 iterations; the median round is the figure.
+    for (int round = 0; round < timing_rounds; ++round)
+      for (size_t k = 0; k < runs.size(); ++k) {
+        if (variants[k].options.method == Method::Lse) continue;
+        SolveOptions so;
+        so.iterations = 10;
+        so.warm_start = true;
+        so.final_energy = false;
+        so.anderson_window = variants[k].anderson;
+        runs[k].round_seconds.push_back(runs[k].deformer->solve(c.targets, runs[k].U, so).seconds_per_iteration);
+      }
+    for (size_t k = 0; k < runs.size(); ++k) {
+      const Variant& v = variants[k];
+      json& line = runs[k].line;
       line["mesh"] = path.filename().string();
+      if (!runs[k].round_seconds.empty()) {
+        line["mean_seconds_per_iteration_of_the_100"] = line["seconds_per_iteration"];
+        line["seconds_per_iteration"] = median(runs[k].round_seconds);
+        line["timing_rounds"] = runs[k].round_seconds.size();
+      }
       if (v.name == "arap") arap_time = line["seconds_per_iteration"];
       if (arap_time > 0 && v.options.method == Method::SkeletonArap)
         line["time_per_iteration_vs_arap"] = line["seconds_per_iteration"].get<double>() / arap_time;

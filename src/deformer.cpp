@@ -127,6 +127,8 @@ struct Deformer::Impl {
   std::vector<std::array<double, 4>> cubic_partial;  // per block of faces, for the parallel sums
   bool have_direction = false;
   bool reuse_volume_direction = false;  // re-projecting an accelerated iterate: keep D
+  bool cold_start = true;              // the current solve started from the initial guess
+  int steps_since_refresh = 0;         // global steps since the direction was computed
   int iteration = 0;                   // of the current solve, for the refresh rule
 
   // Per-bone volume constraint: one multiplier per region, Newton on the small dense
@@ -164,9 +166,18 @@ struct Deformer::Impl {
   }
   struct Anderson;
   std::unique_ptr<Anderson> anderson;
+  // Whether this global step recomputes the volume direction(s): always the first
+  // time and in the first 3 iterations from the initial guess (they move the most),
+  // then every volume_refresh-th global step, counted across warm-started solves so
+  // that an editor's 3-iteration frames do not pay for a refresh at every frame.
   bool refresh_volume_direction() const {
     if (reuse_volume_direction && have_direction) return false;
-    return !have_direction || iteration < 3 || options.volume_refresh <= 1 || iteration % options.volume_refresh == 0;
+    return !have_direction || (cold_start && iteration < 3) || options.volume_refresh <= 1 ||
+           steps_since_refresh >= options.volume_refresh;
+  }
+  void count_volume_step(bool refreshed) {
+    if (reuse_volume_direction) return;
+    steps_since_refresh = refreshed ? 1 : steps_since_refresh + 1;
   }
   void set_up_regions(const Mesh& mesh, const SkeletonEdges& skeleton) {
     regions = bone_volume_regions(mesh, skeleton);
@@ -569,7 +580,9 @@ double nearest_root(const std::array<double, 4>& c, double target) {
 
 void Deformer::Impl::hold_volume(bool least_squares_form) {
   const int nf = static_cast<int>(free_nodes.size());
-  if (refresh_volume_direction()) {
+  const bool refresh = refresh_volume_direction();
+  count_volume_step(refresh);
+  if (refresh) {
     // D = A⁻¹ ∇vol(x₀): the step of the KKT system with the volume gradient at the
     // unconstrained solution. Skeleton points have no volume gradient.
     Eigen::MatrixX3d& G = direction_all;  // scratch, overwritten with D below
@@ -645,7 +658,9 @@ void Deformer::Impl::region_residual(const Eigen::MatrixX3d& Y, Eigen::VectorXd&
 void Deformer::Impl::hold_region_volumes(bool least_squares_form) {
   const int nf = static_cast<int>(free_nodes.size());
   const int B = regions.count;
-  if (refresh_volume_direction()) {
+  const bool refresh = refresh_volume_direction();
+  count_volume_step(refresh);
+  if (refresh) {
     // D_k = A⁻¹ ∇vol_k at the unconstrained solution, one solve per region.
     for (int k = 0; k < B; ++k) region_direction[k].setZero();
     for (Eigen::Index f = 0; f < F.rows(); ++f) {
@@ -948,10 +963,12 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& targets, Eigen::MatrixX3d& U
     d.X.topRows(d.n) = U;
     place_constraints();
     if (!d.have_state) d.fit_skeleton_points_to_surface();
+    d.cold_start = false;
   } else {
     // R = I (b = δ = L p): LSE itself, or the initial guess of the ARAP methods.
     d.iteration = 0;
     d.have_direction = false;
+    d.cold_start = true;
     d.mu.setZero();  // a solve from the initial guess does not depend on earlier ones
     d.X = d.rest;
     place_constraints();

@@ -97,11 +97,11 @@ struct DeformOptions {
   /// Target volume = volume_scale × rest volume.
   double volume_scale = 1;
   /// Recompute the direction D = A⁻¹∇vol (per-bone: every D_k) every this many
-  /// iterations (1: always).
-  /// The first 3 iterations always refresh it: they move the most. The volume is met
-  /// exactly either way (μ is solved every iteration); on the capsule bend refreshing
-  /// every 10th iteration gave the same errors as every iteration to 3 digits, at
-  /// 1.12-1.24x plain ARAP's time per iteration instead of 1.31-1.44x.
+  /// global steps (1: always), counted across warm-started solves. The first 3
+  /// iterations from the initial guess always refresh it: they move the most. The
+  /// volume is met exactly either way (μ is solved every iteration); on the capsule
+  /// bend refreshing every 10th iteration gave the same errors as every iteration to 3
+  /// digits.
   int volume_refresh = 10;
   /// The start of a solve without warm start (ARAP methods; LSE is its own start).
   InitialGuess initial_guess = InitialGuess::Laplace;
