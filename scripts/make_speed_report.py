@@ -121,6 +121,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--skelarap", required=True, help="skelarap_bench --methods arap arap-plain skeleton-arap arap-volume")
     ap.add_argument("--cgal", required=True, help="cgal_bench")
+    ap.add_argument("--memory", help="skelarap_bench --methods arap: the peak memory of a process running ARAP alone")
     ap.add_argument("--convergence", help="cgal_bench with long --checkpoints on one capsule")
     ap.add_argument("--anchors-check", help="cgal_bench --cgal-anchors control (the other mapping), to compare")
     ap.add_argument("--machine")
@@ -147,7 +148,10 @@ def main():
     def own_field(method, n, key):
         return by_method.get(method, {}).get(n, {}).get(key)
 
-    peak_own = [r.get("peak_rss_mb") for m in by_method.values() for r in m.values() if r.get("peak_rss_mb") is not None]
+    # The memory target is for a process running ARAP: the bench's main run keeps every
+    # variant's deformer alive for its interleaved timing rounds, so it is measured apart.
+    memory_rows = read_lines(a.memory) if a.memory else [r for m in by_method.values() for r in m.values()]
+    peak_own = [r.get("peak_rss_mb") for r in memory_rows if r.get("peak_rss_mb") is not None]
     peak_own_max = max(peak_own) if peak_own else None
 
     L = []
@@ -204,7 +208,7 @@ def main():
             v = compare[n]["speedup"]
             checks.append(("≥ %g× faster per iteration than CGAL at %s vertices" % (t, thousands(n)), "%.2f×" % v, v >= t))
     if peak_own_max is not None:
-        checks.append(("peak memory ≤ %g MB (skelarap_bench, whole protocol run)" % TARGETS["peak_rss_mb"],
+        checks.append(("peak memory ≤ %g MB (a process running ARAP on every capsule: `skelarap_bench --methods arap`)" % TARGETS["peak_rss_mb"],
                        "%.0f MB" % peak_own_max, peak_own_max <= TARGETS["peak_rss_mb"]))
     for label, value, ok in checks:
         L.append("| %s | %s | %s |" % (label, value, verdict(ok)))

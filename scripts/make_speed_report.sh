@@ -55,11 +55,14 @@ prefix="${pin[*]:+${pin[*]} }"
 skelarap_cmd="${prefix}$build/bench/skelarap_bench --shared $shared --methods arap arap-plain skeleton-arap arap-volume$max"
 cgal_cmd="${prefix}$build/bench/cgal_bench --shared $shared --timing-rounds ${TIMING_ROUNDS:-7}$max"
 anchors_cmd="${prefix}$build/bench/cgal_bench --shared $shared --max-vertices 4034 --cgal-anchors control --timing-rounds 1"
+memory_cmd="${prefix}$build/bench/skelarap_bench --shared $shared --methods arap --timing-rounds 0$max"
 convergence_cmd="${prefix}$build/bench/cgal_bench --shared $shared --min-vertices 4034 --max-vertices 4034 --checkpoints 100 300 1000 3000 --timing-rounds 1"
 
 load="$(cut -d' ' -f1-3 /proc/loadavg)"
 echo "skelarap_bench ..." >&2
 $skelarap_cmd > "$out/skelarap.jsonl"
+echo "skelarap_bench, ARAP alone (peak memory) ..." >&2
+$memory_cmd > "$out/memory.jsonl"
 echo "cgal_bench ..." >&2
 $cgal_cmd > "$out/cgal.jsonl"
 convergence_arg=()
@@ -75,10 +78,11 @@ load_after="$(cut -d' ' -f1-3 /proc/loadavg)"
 {
   echo "cmake -S . -B $build -DCMAKE_BUILD_TYPE=Release && cmake --build $build -j$jobs --target skelarap_bench cgal_bench"
   echo "$skelarap_cmd > $out/skelarap.jsonl"
+  echo "$memory_cmd > $out/memory.jsonl"
   echo "$cgal_cmd > $out/cgal.jsonl"
   [ "${SKIP_CONVERGENCE:-0}" != 1 ] && echo "$convergence_cmd > $out/convergence.jsonl"
   echo "$anchors_cmd > $out/anchors_control.jsonl"
-  echo "python3 scripts/make_speed_report.py --skelarap $out/skelarap.jsonl --cgal $out/cgal.jsonl --convergence $out/convergence.jsonl --anchors-check $out/anchors_control.jsonl -o docs/speed.md --figure docs/figures/speed.png"
+  echo "python3 scripts/make_speed_report.py --skelarap $out/skelarap.jsonl --memory $out/memory.jsonl --cgal $out/cgal.jsonl --convergence $out/convergence.jsonl --anchors-check $out/anchors_control.jsonl -o docs/speed.md --figure docs/figures/speed.png"
 } | sed "s#$shared#../shared#g" > "$out/commands.txt"
 
 cpu="$(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2- | sed 's/^ *//')"
@@ -107,7 +111,7 @@ if [ -z "$python" ]; then
     if command -v "$p" > /dev/null && "$p" -c "import matplotlib" 2> /dev/null; then python="$p"; break; fi
   done
 fi
-"$python" scripts/make_speed_report.py --skelarap "$out/skelarap.jsonl" --cgal "$out/cgal.jsonl" \
+"$python" scripts/make_speed_report.py --skelarap "$out/skelarap.jsonl" --memory "$out/memory.jsonl" --cgal "$out/cgal.jsonl" \
   "${convergence_arg[@]}" --anchors-check "$out/anchors_control.jsonl" --machine "$out/machine.json" --commands "$out/commands.txt" \
   -o docs/speed.md --figure docs/figures/speed.png
 echo "wrote docs/speed.md$( [ -f docs/figures/speed.png ] && echo ' and docs/figures/speed.png')" >&2
