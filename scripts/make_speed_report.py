@@ -238,9 +238,9 @@ def main():
     # --- skelarap_bench's methods ---
     L.append("## skelarap's methods (skelarap_bench, a separate run)")
     L.append("")
-    L.append("The protocol bench's own figures: *ms / it.* is the mean over its 100 iterations from the initial "
-             "guess (more exposed to other jobs than the medians above), setup once, peak memory of the process so "
-             "far. `arap` runs the default Anderson-accelerated iteration (rejected steps cost an extra local step "
+    L.append("The protocol bench's own figures: *ms / it.* is the median of its timing rounds (warm-started solves "
+             "of 10 iterations, interleaved over the variants), setup once, peak memory of the process so far (it "
+             "keeps every variant's deformer alive for the rounds). `arap` runs the default Anderson-accelerated iteration (rejected steps cost an extra local step "
              "each), `arap-plain` the plain local-global scheme (what the CGAL comparison above runs).")
     L.append("")
     methods = [m for m in ("arap", "arap-plain", "skeleton-arap", "arap-volume") if m in by_method]
@@ -368,7 +368,7 @@ def main():
         for m, color in extra.items():
             pts = sorted((n, 1e3 * r["seconds_per_iteration"]) for n, r in by_method.get(m, {}).items() if r.get("seconds_per_iteration"))
             if pts:
-                series.append({"label": "skelarap %s (skelarap_bench, mean)" % m, "points": pts, "style": ".--",
+                series.append({"label": "skelarap %s (skelarap_bench, median round)" % m, "points": pts, "style": ".--",
                                "color": color, "width": 1.0, "alpha": 0.8})
         targets = [{"label": "target (ms / iteration)", "x": n, "y": t, "marker": "*", "color": "tab:red"}
                    for n, t in TARGETS["ms_per_iteration"].items()]
