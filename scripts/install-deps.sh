@@ -1,5 +1,7 @@
 #!/usr/bin/env bash
 # Installs the Debian packages skelarap builds and tests with. Used by the README and by .ci/run.
+#   bash scripts/install-deps.sh          the build, the tests, the viewer
+#   bash scripts/install-deps.sh --bench  also CGAL and matplotlib, for scripts/make_speed_report.sh
 set -euo pipefail
 packages=(
   build-essential cmake pkg-config
@@ -15,9 +17,13 @@ packages=(
   libglfw3-dev libimgui-dev libstb-dev  # viewer (skelarap view / render): window, UI, PNG
   libopengl-dev libegl1-mesa-dev libgl1-mesa-dri  # OpenGL 3.3 + EGL (offscreen on Mesa llvmpipe)
   xvfb xauth               # viewer tests: a virtual display (xvfb-run)
-  libcgal-dev              # optional, for the CGAL comparison bench (bench/cgal_bench, scripts/make_speed_report.sh)
-  python3-matplotlib       # optional, for the plot of scripts/make_speed_report.sh (docs/figures/speed.png)
 )
+if [ "${1:-}" = --bench ]; then
+  packages+=(
+    libcgal-dev            # the CGAL comparison bench (bench/cgal_bench, scripts/make_speed_report.sh)
+    python3-matplotlib     # the plot of scripts/make_speed_report.sh (docs/figures/speed.png)
+  )
+fi
 SUDO=""
 if [ "$(id -u)" != 0 ]; then SUDO=sudo; fi
 missing=()

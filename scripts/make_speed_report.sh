@@ -12,7 +12,7 @@
 #   bash scripts/make_speed_report.sh
 #
 # Needs libcgal-dev (cgal_bench) and python3-matplotlib (the plot; gnuplot is used when
-# matplotlib is missing); scripts/install-deps.sh installs both.
+# matplotlib is missing); `scripts/install-deps.sh --bench` installs both.
 #
 # Environment:
 #   BUILD_DIR        build folder (default: build)
@@ -44,7 +44,7 @@ fi
 
 cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=Release > "$out/cmake.log"
 if ! grep -q "cgal_bench = available" "$out/cmake.log"; then
-  echo "make_speed_report.sh: CGAL not found by CMake (apt-get install libcgal-dev, or scripts/install-deps.sh)" >&2
+  echo "make_speed_report.sh: CGAL not found by CMake (apt-get install libcgal-dev, or scripts/install-deps.sh --bench)" >&2
   exit 1
 fi
 # cgal_bench is EXCLUDE_FROM_ALL: naming the target builds it.
