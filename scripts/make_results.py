@@ -275,7 +275,7 @@ def convergence_section(rows):
     """Plain vs Anderson-accelerated local-global iterations to 1e-6 of the converged energy."""
     L = ["Iterations (and wall time) to come within %g (relative) of the converged energy E*, the lower of the "
          "two schemes' final energies after up to %d iterations each (`skelarap_bench --experiments "
-         "data/experiments.json --convergence %d`). Targets of issue 5: Anderson at most half the plain "
+         "data/convergence.json --convergence %d`). Targets of issue 5: Anderson at most half the plain "
          "scheme's iterations, and at most a third for plain ARAP on the capsules." % (
              rows[0]["relative"], rows[0]["cap"], rows[0]["cap"]), ""]
     header = ["model", "method", "vertices", "plain: iterations / s", "Anderson: iterations / s", "rejected steps",

@@ -45,7 +45,7 @@ echo "protocol ..." >&2
 $protocol_cmd > "$out/protocol.jsonl"
 echo "experiments ..." >&2
 $experiments_cmd > "$out/experiments.jsonl"
-convergence_cmd="$bench --shared $shared --experiments data/experiments.json --convergence 3000 --models capsule_4034 cactus horse cactus_5k"
+convergence_cmd="$bench --shared $shared --experiments data/convergence.json --convergence 3000"
 echo "convergence ..." >&2
 $convergence_cmd > "$out/convergence.jsonl"
 sweep_arg=()
