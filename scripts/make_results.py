@@ -284,10 +284,16 @@ def convergence_section(rows):
     for r in rows:
         p, a = r["plain"], r["anderson"]
         def it(x):
-            return "%s / %s" % (x["iterations"], "%.3f" % x["seconds"]) if x["iterations"] is not None else "not reached"
+            return "%s / %s" % (x["iterations"], "%.3f" % x["seconds"]) if x["iterations"] is not None else \
+                "not within %d" % r["cap"]
+        if "iteration_ratio" in r:
+            ratios = ["%.3f" % r["iteration_ratio"], "%.3f" % r["time_ratio"]]
+        elif p["iterations"] is None and a["iterations"] is not None:  # an upper bound
+            ratios = ["< %.3f" % (a["iterations"] / r["cap"]), "—"]
+        else:
+            ratios = ["—", "—"]
         body.append([r["experiment"], "`%s`" % r["variant"], format(r["vertices"], ","), it(p), it(a), a["rejected_steps"],
-                     "%.3f" % r["iteration_ratio"] if "iteration_ratio" in r else "—",
-                     "%.3f" % r["time_ratio"] if "time_ratio" in r else "—",
+                     ratios[0], ratios[1],
                      "%.6g / %.6g" % (p["final_energy"], a["final_energy"])])
     L.append(md_table(header, body))
     L.append("")
