@@ -369,7 +369,7 @@ def main():
              "edges, spacing = mean edge length, 16 rays); `+axis10` adds axis edges of weight 10; `+volume` adds "
              "the exact volume constraint (`--volume global`, beyond the paper); `+per-bone` holds the volume of "
              "every bone's region (`--volume per-bone`). All ARAP variants run the default Anderson-accelerated "
-             "iteration (window 5) from the default initial guess (L x = L p, rotations = I), except the `-plain` "
+             "iteration (window 4) from the default initial guess (L x = L p, rotations = I), except the `-plain` "
              "ones, which run the plain local-global scheme of Sorkine & Alexa.")
     L.append("")
     L += summary_section(experiments)

@@ -122,9 +122,10 @@ struct SolveOptions {
   /// (0: the plain scheme of Sorkine & Alexa; at most 8). Safeguarded: an accelerated
   /// step that raises the energy is replaced by the plain step (one extra local step,
   /// counted in SolveReport::rejected_steps) and the history is cleared. On by default:
-  /// on the capsule bend, the cactus and the horse it reaches 1e-6 of the converged
-  /// energy in 0.05-0.33x the iterations, and skeleton-ARAP after 10 iterations keeps
-  /// 7.3% of volume loss instead of 12% (capsule; docs/results.md).
+  /// on the 4,034-vertex capsule bend, the cactus and the horse it reaches 1e-6 of the
+  /// converged energy in 0.07-0.17x the iterations (0.65x on the 16k capsule's
+  /// skeleton-ARAP), and skeleton-ARAP after 10 iterations loses 7.6% of the capsule's
+  /// volume instead of 12% (docs/results.md).
   int anderson_window = 4;
   /// Called after every iteration with (iteration, energy before it); may be empty.
   std::function<void(int, double)> progress;
