@@ -184,8 +184,7 @@ def main():
              "control vertices + targets + `preprocess()` (Laplacian, factorization); converting the mesh to a "
              "`CGAL::Surface_mesh` is not counted). The errors are measured with skelarap's own metrics "
              "(`include/skelarap/metrics.h`) on both results. *Peak memory* is the peak resident set of "
-             "`skelarap_bench` over the whole protocol run (skelarap alone, every method and capsule up to the "
-             "largest); *+RSS* is the resident memory that one method's setup and first solve added inside "
+             "a `skelarap_bench --methods arap` run (ARAP alone, every capsule up to the largest); *+RSS* is the resident memory that one method's setup and first solve added inside "
              "`cgal_bench`." % (rounds if rounds else "several"))
     L.append("")
 
