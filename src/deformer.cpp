@@ -543,16 +543,29 @@ namespace {
 // product (a + μα)·((b + μβ) × (c + μγ)) expanded.
 std::array<double, 4> volume_cubic(const Eigen::MatrixX3d& X, const Eigen::MatrixX3d& D, const Eigen::MatrixX3i& F,
                                    std::vector<std::array<double, 4>>& partial) {
+  // Plain loads from the columns and the triple products written out: this pass runs
+  // once or twice per iteration and was a fifth of the volume-constrained iteration.
+  const double *x0 = X.col(0).data(), *x1 = X.col(1).data(), *x2 = X.col(2).data();
+  const double *d0 = D.col(0).data(), *d1 = D.col(1).data(), *d2 = D.col(2).data();
+  const int *f0 = F.col(0).data(), *f1 = F.col(1).data(), *f2 = F.col(2).data();
+  auto cross = [](const double* u, const double* v, double* w) {
+    w[0] = u[1] * v[2] - u[2] * v[1];
+    w[1] = u[2] * v[0] - u[0] * v[2];
+    w[2] = u[0] * v[1] - u[1] * v[0];
+  };
+  auto dot = [](const double* u, const double* v) { return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]; };
   const std::array<double, 4> c = detail::parallel_block_sum<4>(static_cast<int>(F.rows()), face_block, partial, [&](int lo, int hi) {
     double c0 = 0, c1 = 0, c2 = 0, c3 = 0;
     for (int f = lo; f < hi; ++f) {
-      const Eigen::Vector3d a = X.row(F(f, 0)), b = X.row(F(f, 1)), c = X.row(F(f, 2));
-      const Eigen::Vector3d al = D.row(F(f, 0)), be = D.row(F(f, 1)), ga = D.row(F(f, 2));
-      const Eigen::Vector3d bc = b.cross(c), betac = be.cross(c), bgamma = b.cross(ga), betagamma = be.cross(ga);
-      c0 += a.dot(bc);
-      c1 += al.dot(bc) + a.dot(betac) + a.dot(bgamma);
-      c2 += al.dot(betac) + al.dot(bgamma) + a.dot(betagamma);
-      c3 += al.dot(betagamma);
+      const int i = f0[f], j = f1[f], k = f2[f];
+      const double a[3] = {x0[i], x1[i], x2[i]}, b[3] = {x0[j], x1[j], x2[j]}, cc[3] = {x0[k], x1[k], x2[k]};
+      const double al[3] = {d0[i], d1[i], d2[i]}, be[3] = {d0[j], d1[j], d2[j]}, ga[3] = {d0[k], d1[k], d2[k]};
+      double bc[3], betac[3], bgamma[3], betagamma[3];
+      cross(b, cc, bc), cross(be, cc, betac), cross(b, ga, bgamma), cross(be, ga, betagamma);
+      c0 += dot(a, bc);
+      c1 += dot(al, bc) + dot(a, betac) + dot(a, bgamma);
+      c2 += dot(al, betac) + dot(al, bgamma) + dot(a, betagamma);
+      c3 += dot(al, betagamma);
     }
     return std::array<double, 4>{c0, c1, c2, c3};
   });
