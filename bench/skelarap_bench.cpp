@@ -246,9 +246,15 @@ ProtocolRun run(const Mesh& mesh, const ResolvedConstraints& c, const Skeleton& 
   Deformer& d = *result.deformer;
   d.set_constraints(c.vertices);
   const double setup = std::chrono::duration<double>(Clock::now() - start).count();
+  // A new constraint set on the same deformer (the editor's case): the fill-reducing
+  // order of the first is reused, so only the symbolic and numeric factorization run.
+  const auto again = Clock::now();
+  d.set_constraints(c.vertices);
+  const double constraint_change = std::chrono::duration<double>(Clock::now() - again).count();
 
   json line = {{"method", v.name}, {"vertices", mesh.vertex_count()}, {"faces", mesh.face_count()},
-               {"setup_seconds", setup}, {"solver", Deformer::solver_backend()}};
+               {"setup_seconds", setup}, {"constraint_change_seconds", constraint_change},
+               {"solver", Deformer::solver_backend()}};
   if (with_skeleton) {
     line["skeleton_points"] = skeleton_edges.points.rows();
     line["skeleton_edges"] = skeleton_edges.edges.size();

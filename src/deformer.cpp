@@ -155,6 +155,22 @@ struct Deformer::Impl {
   void build_graph(const Mesh& mesh, const SkeletonEdges* skeleton);
   void check_components() const;
   void factor();
+  std::vector<int> node_order;   // fill-reducing order of the primary nodes (empty: none)
+  bool have_node_order = false;
+  std::vector<int> primary_node_order() const {
+    // The pattern of the primary rows' matrix, lower triangle with the diagonal.
+    std::vector<int> start(static_cast<size_t>(P) + 1, 0), rows;
+    rows.reserve(static_cast<size_t>(offset[P] / 2 + P));
+    for (int i = 0; i < P; ++i) {
+      rows.push_back(i);
+      for (int e = offset[i]; e < offset[i + 1]; ++e) {
+        const int j = neighbour[e];
+        if (j > i && j < P && rows.back() != j) rows.push_back(j);
+      }
+      start[i + 1] = static_cast<int>(rows.size());
+    }
+    return detail::SparseCholesky::fill_reducing_order(P, start.data(), rows.data());
+  }
   void local_step(double* energy_out);
   void assemble_rhs();
   void global_step(bool least_squares);
@@ -398,7 +414,20 @@ void Deformer::Impl::factor() {
       }
       cp[c + 1] = static_cast<int>(ri.size());
     }
-    classical.factor_lower(nf, cp.data(), ri.data(), vx.data());
+    // The fill-reducing order: computed once for all primary nodes, then restricted
+    // to each constraint set's free nodes, so that changing the handles (as the editor
+    // does) skips the ordering, the largest part of a factorization at 70k vertices.
+    if (!have_node_order) {
+      node_order = primary_node_order();
+      have_node_order = true;
+    }
+    std::vector<int> free_order;
+    if (!node_order.empty()) {
+      free_order.reserve(static_cast<size_t>(nf));
+      for (int v : node_order)
+        if (slot[v] >= 0) free_order.push_back(slot[v]);
+    }
+    classical.factor_lower(nf, cp.data(), ri.data(), vx.data(), free_order.size() == static_cast<size_t>(nf) ? free_order.data() : nullptr);
     have_classical = true;
   }
   // The least-squares matrix serves the LSE method, the LSE initial guess of ARAP

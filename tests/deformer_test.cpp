@@ -319,3 +319,33 @@ TEST(InitialGuess, LseStartIsTheLseSolution) {
   EXPECT_EQ(parse_initial_guess("lse"), InitialGuess::Lse);
   EXPECT_THROW(parse_initial_guess("rest"), InvalidInput);
 }
+
+TEST(Deformer, ChangingTheConstraintsMatchesAFreshDeformer) {
+  // The second constraint set reuses the fill-reducing order of the first (restricted
+  // to its free nodes); the result must be that of a deformer set up for it alone.
+  const Mesh m = make_capsule(1, 8, 32, 64);
+  const auto bend = test::capsule_bend(m);
+  std::vector<int> fewer;  // only the lower half of the anchors, and every handle
+  Eigen::MatrixX3d targets(0, 3);
+  for (size_t k = 0; k < bend.vertices.size(); ++k) {
+    const int v = bend.vertices[k];
+    if (m.V(v, 2) > 4 || m.V(v, 2) < -0.5) {
+      fewer.push_back(v);
+      targets.conservativeResize(targets.rows() + 1, 3);
+      targets.row(targets.rows() - 1) = bend.targets.row(static_cast<Eigen::Index>(k));
+    }
+  }
+  SolveOptions so;
+  so.iterations = 20;
+  Deformer reused(m);
+  reused.set_constraints(bend.vertices);
+  Eigen::MatrixX3d U;
+  reused.solve(bend.targets, U, so);
+  reused.set_constraints(fewer);
+  reused.solve(targets, U, so);
+  Deformer fresh(m);
+  fresh.set_constraints(fewer);
+  Eigen::MatrixX3d V;
+  fresh.solve(targets, V, so);
+  EXPECT_LT(test::max_distance(U, V), 1e-8 * bounding_box_diagonal(m.V));
+}

@@ -147,7 +147,17 @@ void SparseCholesky::factor(const Eigen::SparseMatrix<double>& A_in) {
   }
 }
 
-void SparseCholesky::factor_lower(int n, const int* start, const int* rows, const double* values) {
+std::vector<int> SparseCholesky::fill_reducing_order(int n, const int* start, const int* rows) {
+  std::vector<int> order;
+#ifdef SKELARAP_HAVE_METIS
+  if (!split_ordering(n, start, rows, order)) order.clear();
+#else
+  (void)n, (void)start, (void)rows;
+#endif
+  return order;
+}
+
+void SparseCholesky::factor_lower(int n, const int* start, const int* rows, const double* values, const int* given) {
   impl_->release();
   cholmod_sparse view{};
   view.nrow = view.ncol = static_cast<size_t>(n);
@@ -162,20 +172,16 @@ void SparseCholesky::factor_lower(int n, const int* start, const int* rows, cons
   view.sorted = 1;
   view.packed = 1;
   cholmod_common& c = impl_->common;
-#ifdef SKELARAP_HAVE_METIS
   std::vector<int> order;
-  if (split_ordering(n, start, rows, order)) {
-    c.nmethods = 1;
+  if (!given) order = fill_reducing_order(n, start, rows);
+  c.nmethods = 1;
+  if (given || !order.empty()) {
     c.method[0].ordering = CHOLMOD_GIVEN;
-    impl_->factor = cholmod_analyze_p(&view, order.data(), nullptr, 0, &c);
+    impl_->factor = cholmod_analyze_p(&view, const_cast<int*>(given ? given : order.data()), nullptr, 0, &c);
   } else {
-    c.nmethods = 1;
     c.method[0].ordering = CHOLMOD_METIS;
     impl_->factor = cholmod_analyze(&view, &c);
   }
-#else
-  impl_->factor = cholmod_analyze(&view, &c);
-#endif
   if (!impl_->factor) throw SolverError("sparse Cholesky: symbolic analysis failed (CHOLMOD status " + std::to_string(c.status) + ")");
   if (!cholmod_factorize(&view, impl_->factor, &c) || c.status == CHOLMOD_NOT_POSDEF)
     throw SolverError("sparse Cholesky: the system matrix is not positive definite (column " +
@@ -229,7 +235,9 @@ SparseCholesky::~SparseCholesky() = default;
 
 std::string SparseCholesky::backend() { return "eigen-simplicial-ldlt-amd"; }
 
-void SparseCholesky::factor_lower(int n, const int* start, const int* rows, const double* values) {
+std::vector<int> SparseCholesky::fill_reducing_order(int, const int*, const int*) { return {}; }
+
+void SparseCholesky::factor_lower(int n, const int* start, const int* rows, const double* values, const int*) {
   const Eigen::Map<const Eigen::SparseMatrix<double>> lower(n, n, start[n], start, rows, values);
   Eigen::SparseMatrix<double> A = lower.selfadjointView<Eigen::Lower>();
   factor(A);

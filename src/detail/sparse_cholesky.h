@@ -18,6 +18,7 @@
 #include <Eigen/SparseCore>
 #include <memory>
 #include <string>
+#include <vector>
 
 namespace skelarap::detail {
 
@@ -33,7 +34,15 @@ class SparseCholesky {
   void factor(const Eigen::SparseMatrix<double>& A);
   /// The same from raw compressed columns of the lower triangle (column j: rows
   /// rows[start[j] .. start[j + 1]), sorted, the diagonal included); nothing is copied.
-  void factor_lower(int n, const int* start, const int* rows, const double* values);
+  /// `order` (optional, n entries): the fill-reducing order to use, e.g. an order of a
+  /// larger graph restricted to this matrix's rows (fill_reducing_order); without it
+  /// the order is computed here.
+  void factor_lower(int n, const int* start, const int* rows, const double* values, const int* order = nullptr);
+  /// The order factor_lower computes for a matrix with this pattern (lower triangle
+  /// as above), e.g. once for a mesh's whole graph so that later constraint sets,
+  /// whose free rows are a subset, skip the ordering (the most expensive part of a
+  /// factorization at 70k vertices). Empty when the backend orders on its own.
+  static std::vector<int> fill_reducing_order(int n, const int* start, const int* rows);
   /// X = A⁻¹ B for B n x 3. X may not alias B.
   void solve(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X);
   /// The backend's own solve (cholmod_solve2, or Eigen's), for tests and benchmarks.
