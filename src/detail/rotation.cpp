@@ -269,18 +269,22 @@ void closest_rotations(const Eigen::Matrix3d* S, Eigen::Matrix3d* R, int count, 
     return;
   }
   double dummy[9];
+  // The batch's covariances are copied first: with R = S the kernel overwrites them,
+  // and the lanes it hands back to the scalar path still need them.
+  Eigen::Matrix3d batch[8];
   const double* in[8];
   double* out[8];
   for (int i = 0; i < count; i += lanes) {
     // A short last batch repeats its first covariance in the spare lanes, into `dummy`.
     for (int l = 0; l < lanes; ++l) {
       const bool real = i + l < count;
-      in[l] = S[real ? i + l : i].data();
+      batch[l] = S[real ? i + l : i];
+      in[l] = batch[l].data();
       out[l] = real ? R[i + l].data() : dummy;
     }
     unsigned scalar = lanes_fn(in, out);
     for (int l = 0; scalar; ++l, scalar >>= 1)
-      if ((scalar & 1) && i + l < count) R[i + l] = closest_rotation(S[i + l]);
+      if ((scalar & 1) && i + l < count) R[i + l] = closest_rotation(batch[l]);
   }
 }
 
