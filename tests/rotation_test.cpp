@@ -282,7 +282,13 @@ TEST(Rotation, BatchMatchesScalar) {
     // In place (R = S).
     std::vector<Eigen::Matrix3d> inplace(S.begin(), S.begin() + 100);
     closest_rotations(inplace.data(), inplace.data(), 100, kernel);
-    for (int i = 0; i < 100; ++i) EXPECT_LE((inplace[i] - scalar[i]).cwiseAbs().maxCoeff(), 1e-9) << i;
+    for (int i = 0; i < 100; ++i) {
+      if (!scalar[i].allFinite()) {  // a non-finite covariance: NaN out, in place too
+        EXPECT_FALSE(inplace[i].allFinite()) << i;
+        continue;
+      }
+      EXPECT_LE((inplace[i] - scalar[i]).cwiseAbs().maxCoeff(), 1e-9) << i;
+    }
   }
   EXPECT_TRUE(skelarap::detail::rotation_kernel_supported(skelarap::detail::rotation_kernel()));
 }

@@ -78,7 +78,9 @@ Eigen::Matrix3d horn(const Eigen::Matrix3d& S_in, RotationStats* stats) {
   double scale = 1, norm2 = S_in.squaredNorm();
   if (!(norm2 >= 1e-280 && norm2 <= 1e280)) {
     const double m = S_in.cwiseAbs().maxCoeff();
-    if (!std::isfinite(m)) return closest_rotation_svd(S_in);  // NaN/Inf: whatever the SVD makes of it
+    // NaN/Inf: no rotation fits; NaN out (the SVD's answer here depended on how the
+    // compiler had inlined it), so that the caller's finiteness check catches it.
+    if (!std::isfinite(m)) return Eigen::Matrix3d::Constant(std::numeric_limits<double>::quiet_NaN());
     if (m <= std::numeric_limits<double>::min()) return Eigen::Matrix3d::Identity();  // S = 0: no preference
     scale = 1 / m;
     norm2 = (scale * S_in).squaredNorm();
