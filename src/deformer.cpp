@@ -141,14 +141,13 @@ struct Deformer::Impl {
   Eigen::VectorXd mu, mu_trial, residual, residual_trial, delta;
   Eigen::MatrixXd jacobian, jacobian_trial;
   Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd> jacobian_solver;
-  std::vector<Eigen::Vector3d> loop_centroid;
+  std::vector<Eigen::Vector3d> loop_apex;          // per loop: the centroid of its vertices now
   std::vector<double> region_partial;  // per block of faces: region volumes and Jacobian rows
   // Seconds spent per phase since solve() reset them, for SolveReport.
   struct PhaseSeconds {
     double local = 0, rhs = 0, global = 0, solve = 0;
   } phase;
 
-  bool uses_skeleton() const { return S > 0; }
   double soft_weight2() const { return options.constraint_weight * options.constraint_weight; }
   bool hard() const { return options.constraint_weight <= 0; }
 
@@ -201,7 +200,7 @@ struct Deformer::Impl {
     region_target = options.volume_scale * region_volumes(regions, mesh.V, mesh.F);
     region_direction.assign(B, Eigen::MatrixX3d::Zero(N, 3));
     loop_direction.setZero(static_cast<Eigen::Index>(regions.loop_count()) * B, 3);
-    loop_centroid.assign(regions.loop_count(), Eigen::Vector3d::Zero());
+    loop_apex.assign(regions.loop_count(), Eigen::Vector3d::Zero());
     trial.setZero(N, 3);
     for (Eigen::VectorXd* v : {&mu, &mu_trial, &residual, &residual_trial, &delta}) v->setZero(B);
     jacobian.setZero(B, B);
@@ -674,13 +673,9 @@ void Deformer::Impl::region_residual(const Eigen::MatrixX3d& Y, Eigen::VectorXd&
   // The closing fans (few), serially into one more block.
   double* fans = region_partial.data() + static_cast<size_t>(blocks) * stride;
   std::fill(fans, fans + stride, 0.0);
-  for (int l = 0; l < regions.loop_count(); ++l) {
-    Eigen::Vector3d c = Eigen::Vector3d::Zero();
-    for (int k = regions.loop_begin[l]; k < regions.loop_begin[l + 1]; ++k) c += Y.row(regions.loop_vertex[k]).transpose();
-    loop_centroid[l] = c / (regions.loop_begin[l + 1] - regions.loop_begin[l]);
-  }
+  for (int l = 0; l < regions.loop_count(); ++l) loop_apex[l] = loop_mean(regions, Y, l);
   for (const auto& e : regions.fan_edges)  // the triangle (v, u, centroid)
-    add(fans, e.region, Y.row(e.v), Y.row(e.u), loop_centroid[e.loop],
+    add(fans, e.region, Y.row(e.v), Y.row(e.u), loop_apex[e.loop],
         [&](int k, const Eigen::Vector3d& gv, const Eigen::Vector3d& gu, const Eigen::Vector3d& gc) {
           const Eigen::MatrixX3d& D = region_direction[k];
           return D.row(e.v).dot(gv) + D.row(e.u).dot(gu) + loop_direction.row(e.loop * B + k).dot(gc);
@@ -712,10 +707,10 @@ void Deformer::Impl::hold_region_volumes(bool least_squares_form) {
       G.row(F(f, 1)) += c.cross(a).transpose() / 6;
       G.row(F(f, 2)) += a.cross(b).transpose() / 6;
     }
-    region_residual(X, residual, nullptr);  // fills loop_centroid
+    for (int l = 0; l < regions.loop_count(); ++l) loop_apex[l] = loop_mean(regions, X, l);
     for (const auto& e : regions.fan_edges) {
       Eigen::MatrixX3d& G = region_direction[e.region];
-      const Eigen::Vector3d v = X.row(e.v), u = X.row(e.u), c = loop_centroid[e.loop];
+      const Eigen::Vector3d v = X.row(e.v), u = X.row(e.u), c = loop_apex[e.loop];
       G.row(e.v) += u.cross(c).transpose() / 6;
       G.row(e.u) += c.cross(v).transpose() / 6;
       const Eigen::RowVector3d gc = v.cross(u).transpose() / 6;
@@ -727,12 +722,8 @@ void Deformer::Impl::hold_region_volumes(bool least_squares_form) {
       (least_squares_form ? least_squares : classical).solve(gradient_F, direction_F);
       region_direction[k].setZero();
       for (int s = 0; s < nf; ++s) region_direction[k].row(free_nodes[s]) = direction_F.row(s);
-      for (int l = 0; l < regions.loop_count(); ++l) {
-        Eigen::RowVector3d mean = Eigen::RowVector3d::Zero();
-        const int begin = regions.loop_begin[l], end = regions.loop_begin[l + 1];
-        for (int j = begin; j < end; ++j) mean += region_direction[k].row(regions.loop_vertex[j]);
-        loop_direction.row(l * B + k) = mean / (end - begin);
-      }
+      for (int l = 0; l < regions.loop_count(); ++l)
+        loop_direction.row(l * B + k) = loop_mean(regions, region_direction[k], l).transpose();
     }
     have_direction = true;
   }
@@ -1080,8 +1071,9 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& targets, Eigen::MatrixX3d& U
     }
     ++report.iterations;
   }
-  if (accelerate && !report.converged && report.iterations > 0) {
-    // The last iterate is unchecked: check it (its energy is the final energy).
+  if (accelerate && !report.converged && report.iterations > 0 && (d.anderson->columns > 0 || so.final_energy)) {
+    // The last iterate is unchecked: check it (its energy is the final energy). A plain
+    // last step (no history) needs no check, only the final energy if asked for.
     double e = 0;
     d.local_step(&e);
     accept_or_fall_back(e, accepted);

@@ -98,16 +98,18 @@ VolumeRegions bone_volume_regions(const Mesh& mesh, const SkeletonEdges& skeleto
   return r;
 }
 
+Eigen::Vector3d loop_mean(const VolumeRegions& regions, const Eigen::MatrixX3d& M, int loop) {
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  const int begin = regions.loop_begin[loop], end = regions.loop_begin[loop + 1];
+  for (int k = begin; k < end; ++k) sum += M.row(regions.loop_vertex[k]).transpose();
+  return sum / (end - begin);
+}
+
 Eigen::VectorXd region_volumes(const VolumeRegions& regions, const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F) {
   Eigen::VectorXd vol = Eigen::VectorXd::Zero(regions.count);
   for (Eigen::Index f = 0; f < F.rows(); ++f)
     vol[regions.face_region[f]] += triple(V.row(F(f, 0)), V.row(F(f, 1)), V.row(F(f, 2)));
-  std::vector<Eigen::Vector3d> centroid(static_cast<size_t>(regions.loop_count()), Eigen::Vector3d::Zero());
-  for (int l = 0; l < regions.loop_count(); ++l) {
-    for (int k = regions.loop_begin[l]; k < regions.loop_begin[l + 1]; ++k) centroid[l] += V.row(regions.loop_vertex[k]).transpose();
-    centroid[l] /= regions.loop_begin[l + 1] - regions.loop_begin[l];
-  }
-  for (const auto& e : regions.fan_edges) vol[e.region] += triple(V.row(e.v), V.row(e.u), centroid[e.loop]);
+  for (const auto& e : regions.fan_edges) vol[e.region] += triple(V.row(e.v), V.row(e.u), loop_mean(regions, V, e.loop));
   return vol / 6;
 }
 

@@ -39,6 +39,10 @@ struct VolumeRegions {
 /// closed (a region volume needs an enclosed volume).
 VolumeRegions bone_volume_regions(const Mesh& mesh, const SkeletonEdges& skeleton);
 
+/// Mean of the rows of M (positions, or any per-vertex vectors) over cut loop l's
+/// vertices: with positions, the apex of the loop's closing fans.
+Eigen::Vector3d loop_mean(const VolumeRegions& regions, const Eigen::MatrixX3d& M, int loop);
+
 /// Signed volume of every region with vertex positions V (#regions).
 Eigen::VectorXd region_volumes(const VolumeRegions& regions, const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F);
 
