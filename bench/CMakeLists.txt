@@ -6,6 +6,11 @@ target_compile_definitions(skelarap_bench PRIVATE SKELARAP_SHARED_DIR="${SKELARA
 add_executable(rotation_bench rotation_bench.cpp)
 target_link_libraries(rotation_bench PRIVATE skelarap::skelarap nlohmann_json::nlohmann_json)
 target_include_directories(rotation_bench PRIVATE ${PROJECT_SOURCE_DIR}/src)
+# Microbenchmark of the global step's parts: ordering, factorization, fused 3-column solve.
+add_executable(solver_bench solver_bench.cpp)
+target_link_libraries(solver_bench PRIVATE skelarap::skelarap nlohmann_json::nlohmann_json CLI11::CLI11)
+target_include_directories(solver_bench PRIVATE ${PROJECT_SOURCE_DIR}/src)
+target_compile_definitions(solver_bench PRIVATE SKELARAP_SHARED_DIR="${SKELARAP_SHARED_DIR}")
 
 # skelarap ARAP against CGAL's Surface_mesh_deformation (ORIGINAL_ARAP) in one process
 # run (bench/cgal_bench.cpp). Optional: CGAL's headers take minutes to compile, so the

@@ -1,0 +1,129 @@
+// Microbenchmark of the global step's parts on the protocol capsules: the
+// fill-reducing ordering, CHOLMOD's symbolic analysis + numeric factorization (with
+// the order given), the copy into the fused solve, and the 3-column solve (fused on
+// 2 threads against cholmod_solve2, alternating in the same process). The matrix is
+// the ARAP system of the capsule bend: the cotangent Laplacian restricted to the free
+// vertices (anchors z <= 0 and handles z >= 8 removed).
+//
+// Usage: solver_bench [--shared DIR] [--max-vertices N] [--rounds R]
+// Prints one JSON line per capsule.
+
+#include "detail/sparse_cholesky.h"
+
+#include <skelarap/io.h>
+#include <skelarap/laplacian.h>
+
+#include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <chrono>
+#include <iostream>
+#include <random>
+#include <string>
+#include <vector>
+
+using nlohmann::json;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v.empty() ? 0 : v[v.size() / 2];
+}
+
+// Lower triangle (with the diagonal) of L_FF in compressed columns.
+struct LowerCsc {
+  int n = 0;
+  std::vector<int> start, rows;
+  std::vector<double> values;
+};
+
+LowerCsc free_system(const skelarap::Mesh& mesh) {
+  const int N = mesh.vertex_count();
+  std::vector<int> slot(N, -1);
+  LowerCsc a;
+  for (int v = 0; v < N; ++v) {
+    const double z = mesh.V(v, 2);
+    if (z > 0 && z < 8) slot[v] = a.n++;
+  }
+  const auto edges = skelarap::edge_weights(mesh, skelarap::Weighting::Cotangent);
+  std::vector<std::vector<std::pair<int, double>>> column(a.n);
+  std::vector<double> diagonal(a.n, 0);
+  for (const auto& e : edges) {
+    const int sa = slot[e.a], sb = slot[e.b];
+    if (sa >= 0) diagonal[sa] += e.weight;
+    if (sb >= 0) diagonal[sb] += e.weight;
+    if (sa >= 0 && sb >= 0) column[std::min(sa, sb)].emplace_back(std::max(sa, sb), -e.weight);
+  }
+  a.start.assign(static_cast<size_t>(a.n) + 1, 0);
+  for (int c = 0; c < a.n; ++c) {
+    std::sort(column[c].begin(), column[c].end());
+    a.rows.push_back(c);
+    a.values.push_back(diagonal[c]);
+    for (const auto& [r, w] : column[c]) a.rows.push_back(r), a.values.push_back(w);
+    a.start[c + 1] = static_cast<int>(a.rows.size());
+  }
+  return a;
+}
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"skelarap solver parts benchmark (ordering, factorization, 3-column solve); prints JSON lines"};
+  std::string shared = SKELARAP_SHARED_DIR;
+  int max_vertices = 1 << 30, rounds = 15;
+  app.add_option("--shared", shared, "the shared folder with bench/")->capture_default_str();
+  app.add_option("--max-vertices", max_vertices, "skip capsules larger than this");
+  app.add_option("--rounds", rounds, "timing rounds (medians are reported)")->capture_default_str();
+  CLI11_PARSE(app, argc, argv);
+
+  for (int n : {434, 1794, 4034, 16226, 70802}) {
+    if (n > max_vertices) continue;
+    const std::string name = "capsule_" + std::to_string(n) + ".off";
+    const skelarap::Mesh mesh = skelarap::read_mesh(shared + "/bench/meshes/" + name).mesh;
+    const LowerCsc a = free_system(mesh);
+    std::vector<double> t_order, t_factor, t_fused, t_reference;
+    long nnz = 0;
+    int parts = 0;
+    skelarap::detail::SparseCholesky cholesky;
+    std::vector<int> order;
+    for (int r = 0; r < std::max(3, rounds / 5); ++r) {
+      auto t0 = Clock::now();
+      order = skelarap::detail::SparseCholesky::fill_reducing_order(a.n, a.start.data(), a.rows.data());
+      t_order.push_back(seconds_since(t0));
+      t0 = Clock::now();
+      cholesky.factor_lower(a.n, a.start.data(), a.rows.data(), a.values.data(), order.empty() ? nullptr : order.data());
+      t_factor.push_back(seconds_since(t0));
+    }
+    nnz = cholesky.factor_nonzeros();
+    parts = cholesky.parallel_parts();
+    std::mt19937 rng(7);
+    std::uniform_real_distribution<double> u(-1, 1);
+    Eigen::MatrixX3d B(a.n, 3), X(a.n, 3), Xr(a.n, 3);
+    for (int i = 0; i < a.n; ++i)
+      for (int c = 0; c < 3; ++c) B(i, c) = u(rng);
+    const int reps = std::max(1, 200000 / std::max(1, a.n));
+    for (int r = 0; r < rounds; ++r) {
+      auto t0 = Clock::now();
+      for (int k = 0; k < reps; ++k) cholesky.solve(B, X);
+      t_fused.push_back(seconds_since(t0) / reps);
+      t0 = Clock::now();
+      for (int k = 0; k < reps; ++k) cholesky.solve_reference(B, Xr);
+      t_reference.push_back(seconds_since(t0) / reps);
+    }
+    json line;
+    line["mesh"] = name;
+    line["unknowns"] = a.n;
+    line["factor_nonzeros"] = nnz;
+    line["parallel_parts"] = parts;
+    line["ordering_seconds"] = median(t_order);
+    line["factorization_seconds"] = median(t_factor);  // analyze (order given) + factorize + copy
+    line["fused_solve_seconds"] = median(t_fused);
+    line["cholmod_solve_seconds"] = median(t_reference);
+    line["cholmod_over_fused"] = median(t_reference) / median(t_fused);
+    line["solution_difference"] = (X - Xr).cwiseAbs().maxCoeff();
+    std::cout << line.dump() << std::endl;
+  }
+}
