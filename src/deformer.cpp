@@ -93,7 +93,9 @@ struct Deformer::Impl {
   std::vector<int> offset;        // N + 1
   std::vector<int> neighbour;     // nnz
   std::vector<double> weight;     // nnz
-  Eigen::Matrix3Xd rest_edge;     // 3 x nnz, p_i − p_j
+  Eigen::Matrix3Xd weighted_rest_edge;  // 3 x nnz, w_ij (p_i − p_j)
+  Eigen::Matrix3Xd weighted_rest_sum;   // 3 x N, Σ_j w_ij (p_i − p_j): constant in b_i
+  std::vector<double> rest_stretch;     // N, Σ_j w_ij |p_i − p_j|²: constant in the energy
   std::vector<double> degree;     // N, Σ_j w_ij
   std::vector<Edge> primary_edges;  // for the component check
 
@@ -274,7 +276,9 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
     }
   }
   std::vector<Directed>().swap(directed);
-  rest_edge.resize(3, static_cast<Eigen::Index>(nnz));
+  weighted_rest_edge.resize(3, static_cast<Eigen::Index>(nnz));
+  weighted_rest_sum.resize(3, N);
+  rest_stretch.assign(N, 0);
   degree.assign(N, 0);
   detail::parallel_for_blocks(N, [&](int lo, int hi) {
     for (int i = lo; i < hi; ++i) {
@@ -290,12 +294,18 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
         for (int c = 1; c < m; ++c)  // insertion sort, stable: rows are short and mostly sorted
           for (int d = c; d > 0 && nb[d - 1] > nb[d]; --d) std::swap(nb[d - 1], nb[d]), std::swap(w[d - 1], w[d]);
       }
-      double sum = 0;
+      double sum = 0, stretch = 0;
+      Eigen::Vector3d edge_sum = Eigen::Vector3d::Zero();
       for (int k = offset[i]; k < offset[i + 1]; ++k) {
-        rest_edge.col(k) = (rest.row(i) - rest.row(neighbour[k])).transpose();
+        const Eigen::Vector3d e = (rest.row(i) - rest.row(neighbour[k])).transpose();
+        weighted_rest_edge.col(k) = weight[k] * e;
+        edge_sum += weight[k] * e;
+        stretch += weight[k] * e.squaredNorm();
         sum += weight[k];
       }
       degree[i] = sum;
+      weighted_rest_sum.col(i) = edge_sum;
+      rest_stretch[i] = stretch;
     }
   }, kParallelNodes, 1024);
   primary_edges.clear();
@@ -477,41 +487,47 @@ void Deformer::Impl::factor() {
 
 void Deformer::Impl::local_step(double* energy_out) {
   const auto start = Clock::now();
-  // Rotation per node from its edge covariance, and the energy of the current X with
-  // those rotations (= min over rotations of E(X)). Nodes go in blocks: the block's
+  // Rotation per node from its edge covariance S_i = Σ_j w_ij e_ij u_ijᵀ (e the rest
+  // edge, u = x_i − x_j the current one), and the energy of the current X with those
+  // rotations (= min over rotations of E(X)). Nodes go in blocks: the block's
   // covariances first, then all its rotations in one batched call (SIMD lanes over
-  // nodes, detail::closest_rotations), then its energies while the edges are in cache.
+  // nodes, detail::closest_rotations).
+  // The energy comes out of the same pass over the edges, without a second one:
+  // Σ_j w |u − R e|² = Σ_j w |u|² − 2 tr(R S) + Σ_j w |e|², the last term a constant
+  // of the rest mesh. (Its round-off is ~1e-16 of the rest term, far below what the
+  // energy is used for: the safeguard's 1e-12 slack and convergence tests.)
   constexpr int kBlock = 64;
   detail::parallel_for_blocks(N, [&](int lo, int hi) {
     Eigen::Matrix3d S[kBlock];
+    double stretch[kBlock];
+    const double* x0 = X.col(0).data();
+    const double* x1 = X.col(1).data();
+    const double* x2 = X.col(2).data();
     for (int i0 = lo; i0 < hi; i0 += kBlock) {
       const int count = std::min(kBlock, hi - i0);
       for (int b = 0; b < count; ++b) {
         const int i = i0 + b;
-        const double xi0 = X(i, 0), xi1 = X(i, 1), xi2 = X(i, 2);
-        double s[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};  // column-major S = Σ w e dᵀ
+        const double xi0 = x0[i], xi1 = x1[i], xi2 = x2[i];
+        double s[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};  // column-major S = Σ (w e) uᵀ
+        double u2 = 0;                               // Σ w |u|²
         for (int k = offset[i]; k < offset[i + 1]; ++k) {
           const int j = neighbour[k];
-          const double w = weight[k];
-          const double d0 = w * (xi0 - X(j, 0)), d1 = w * (xi1 - X(j, 1)), d2 = w * (xi2 - X(j, 2));
-          const double* e = rest_edge.col(k).data();
-          s[0] += e[0] * d0, s[1] += e[1] * d0, s[2] += e[2] * d0;
-          s[3] += e[0] * d1, s[4] += e[1] * d1, s[5] += e[2] * d1;
-          s[6] += e[0] * d2, s[7] += e[1] * d2, s[8] += e[2] * d2;
+          const double u0 = xi0 - x0[j], u1 = xi1 - x1[j], u2k = xi2 - x2[j];
+          const double* we = weighted_rest_edge.col(k).data();
+          s[0] += we[0] * u0, s[1] += we[1] * u0, s[2] += we[2] * u0;
+          s[3] += we[0] * u1, s[4] += we[1] * u1, s[5] += we[2] * u1;
+          s[6] += we[0] * u2k, s[7] += we[1] * u2k, s[8] += we[2] * u2k;
+          u2 += weight[k] * (u0 * u0 + u1 * u1 + u2k * u2k);
         }
         S[b] = Eigen::Map<const Eigen::Matrix3d>(s);  // zero for a node without edges: the identity
+        stretch[b] = u2;
       }
       detail::closest_rotations(S, &R[i0], count);
       if (!energy_out) continue;
-      for (int i = i0; i < i0 + count; ++i) {
-        const Eigen::Matrix3d& Ri = R[i];
-        const Eigen::Vector3d xi = X.row(i);
-        double e = 0;
-        for (int k = offset[i]; k < offset[i + 1]; ++k) {
-          const Eigen::Vector3d deformed = xi - X.row(neighbour[k]).transpose();
-          e += weight[k] * (deformed - Ri * rest_edge.col(k)).squaredNorm();
-        }
-        node_energy[i] = e;
+      for (int b = 0; b < count; ++b) {
+        const int i = i0 + b;
+        const double trace_RS = (R[i].transpose().cwiseProduct(S[b])).sum();  // tr(R S) = Σ R_ab S_ba
+        node_energy[i] = std::max(0.0, stretch[b] - 2 * trace_RS + rest_stretch[i]);
       }
     }
   }, kParallelNodes, 256);
@@ -525,16 +541,13 @@ void Deformer::Impl::local_step(double* energy_out) {
 
 void Deformer::Impl::assemble_rhs() {
   const auto start = Clock::now();
-  // b_i = Σ_j w/2 (R_i + R_j) e_ij = ½ R_i (Σ_j w e_ij) + ½ Σ_j w R_j e_ij.
+  // b_i = Σ_j w/2 (R_i + R_j) e_ij = ½ R_i (Σ_j w e_ij) + ½ Σ_j R_j (w e_ij), the first
+  // sum a constant of the rest mesh.
   detail::parallel_for_blocks(N, [&](int lo, int hi) {
     for (int i = lo; i < hi; ++i) {
-      Eigen::Vector3d own = Eigen::Vector3d::Zero(), other = Eigen::Vector3d::Zero();
-      for (int k = offset[i]; k < offset[i + 1]; ++k) {
-        const Eigen::Vector3d we = weight[k] * rest_edge.col(k);
-        own += we;
-        other.noalias() += R[neighbour[k]] * we;
-      }
-      b.row(i) = (0.5 * (R[i] * own + other)).transpose();
+      Eigen::Vector3d other = Eigen::Vector3d::Zero();
+      for (int k = offset[i]; k < offset[i + 1]; ++k) other.noalias() += R[neighbour[k]] * weighted_rest_edge.col(k);
+      b.row(i) = (0.5 * (R[i] * weighted_rest_sum.col(i) + other)).transpose();
     }
   }, kParallelNodes, 512);
   phase.rhs += seconds_since(start);
