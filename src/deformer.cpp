@@ -437,6 +437,7 @@ void Deformer::Impl::factor() {
         if (slot[v] >= 0) free_order.push_back(slot[v]);
     }
     classical.factor_lower(nf, cp.data(), ri.data(), vx.data(), free_order.size() == static_cast<size_t>(nf) ? free_order.data() : nullptr);
+    classical.map_rows(free_nodes);
     have_classical = true;
   }
   // The least-squares matrix serves the LSE method, the LSE initial guess of ARAP
@@ -564,15 +565,13 @@ void Deformer::Impl::global_step(bool least_squares_form) {
       const auto solve_start = Clock::now();
       least_squares.solve(rhs_F, x_F);
       phase.solve += seconds_since(solve_start);
+      for (int k = 0; k < nf; ++k) X.row(free_nodes[k]) = x_F.row(k);
     } else {
-      for (int k = 0; k < nf; ++k) rhs_F.row(k) = b.row(free_nodes[k]);
-      rhs_F -= fixed_F;
-      rhs_F += soft_F;
+      // X(free) = A⁻¹ (b(free) − fixed + soft), gathered and scattered by the solve.
       const auto solve_start = Clock::now();
-      classical.solve(rhs_F, x_F);
+      classical.solve_mapped(b, X);
       phase.solve += seconds_since(solve_start);
     }
-    for (int k = 0; k < nf; ++k) X.row(free_nodes[k]) = x_F.row(k);
     hold_volume_constraint(least_squares_form);
   }
   solve_dependent();
@@ -652,7 +651,7 @@ void Deformer::Impl::hold_volume(bool least_squares_form) {
   }
   // μ from the cubic.
   const double mu = nearest_root(volume_cubic(X, direction_all, F, cubic_partial), target_volume);
-  for (int k = 0; k < nf; ++k) X.row(free_nodes[k]) += mu * direction_F.row(k);
+  X.noalias() += mu * direction_all;  // zero off the free nodes
 }
 
 // Residual vol_r(Y) − target_r of every region and, if J is given, the Jacobian
@@ -995,6 +994,10 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& targets, Eigen::MatrixX3d& U
     d.soft_F.setZero();
     for (size_t k = 0; k < d.constrained.size(); ++k)
       if (d.slot[d.constrained[k]] >= 0) d.soft_F.row(d.slot[d.constrained[k]]) = w2 * targets.row(static_cast<Eigen::Index>(k));
+  }
+  if (d.have_classical) {  // the classical solve adds them to b(free) as it gathers it
+    d.rhs_F.noalias() = d.soft_F - d.fixed_F;
+    d.classical.set_constant(d.rhs_F);
   }
   // Hard-constrained vertices, and constrained vertices without edges, sit on their targets.
   auto place_constraints = [&] {

@@ -193,3 +193,38 @@ TEST(FusedSolve, MatchesBackendOnGrids) {
     EXPECT_LT(residual.norm() / B.norm(), 1e-10) << nx << "x" << ny;
   }
 }
+
+TEST(FusedSolve, MappedSolveGathersAddsAndScatters) {
+  // solve_mapped reads rows `map` of a larger B, adds the constant, solves, and writes
+  // rows `map` of a larger X, leaving its other rows alone: the same as gathering,
+  // solving and scattering by hand, serial (20x20) and split (120x90).
+  std::mt19937 rng(5);
+  for (auto [nx, ny] : {std::pair{20, 20}, {120, 90}}) {
+    const int n = nx * ny, m = n + 37;
+    const auto A = laplacian(n, grid(nx, ny), rng);
+    std::vector<int> map = shuffled(m, rng);
+    map.resize(n);  // n distinct rows of the m-row matrices
+    SparseCholesky c;
+    c.factor(A);
+    c.map_rows(map);
+    const Eigen::MatrixX3d big_B = random_rhs(m, rng), C = random_rhs(n, rng);
+    c.set_constant(C);
+    Eigen::MatrixX3d gathered(n, 3), expected;
+    for (int i = 0; i < n; ++i) gathered.row(i) = big_B.row(map[i]) + C.row(i);
+    c.solve(gathered, expected);
+    Eigen::MatrixX3d big_X = Eigen::MatrixX3d::Constant(m, 3, 42.0);
+    for (int repeat = 0; repeat < 2; ++repeat) {
+      c.solve_mapped(big_B, big_X);
+      double worst = 0;
+      for (int i = 0; i < n; ++i) worst = std::max(worst, (big_X.row(map[i]) - expected.row(i)).norm());
+      EXPECT_LT(worst, 1e-12 * expected.norm()) << nx << "x" << ny << " solve " << repeat;
+    }
+    std::vector<char> mapped(m, 0);
+    for (int r : map) mapped[r] = 1;
+    for (int r = 0; r < m; ++r)
+      if (!mapped[r]) EXPECT_EQ(big_X.row(r), Eigen::RowVector3d::Constant(42.0)) << "row " << r << " not mapped but written";
+    // A new factorization drops the map: solving mapped again without one is refused.
+    c.factor(A);
+    EXPECT_THROW(c.solve_mapped(big_B, big_X), std::exception);
+  }
+}

@@ -17,6 +17,8 @@ namespace skelarap::detail {
 
 void FusedCholeskySolve::set(int n, const int* start, const int* count, const int* rows_in, const double* values_in, const int* perm) {
   n_ = n;
+  mapped_.clear();  // solve_mapped's map and constant were in the old permutation
+  constant_.clear();
   inv_diag_.assign(n, 0);
   perm_.resize(n);
   if (perm) std::copy(perm, perm + n, perm_.begin());
@@ -165,9 +167,14 @@ namespace {
 // What the kernels read of the factor (see the members in fused_solve.h).
 struct FactorView {
   int n, top;
-  const int *first, *row_ptr, *sep, *rows, *perm;
+  const int *first, *row_ptr, *sep, *rows;
   const long* value_ptr;
   const double *values, *inv_diag;
+  // Permuted row k of the solve reads row source[k] of B (leading dimension ldb), plus
+  // constant[k] (4 doubles per row, may be null), and writes row target[k] of X.
+  const int *source, *target;
+  long ldb, ldx;
+  const double* constant;
 };
 
 namespace base {
@@ -204,10 +211,38 @@ bool use_avx2() {
 void FusedCholeskySolve::solve(const Eigen::MatrixX3d& Bm, Eigen::MatrixX3d& Xm) {
   if (Bm.rows() != n_) throw SolverError("fused solve: right-hand side of the wrong size");
   if (Xm.rows() != n_) Xm.resize(n_, 3);
-  const double* B = Bm.data();
-  double* X = Xm.data();
-  const FactorView f{n_, top_, first_.data(), row_ptr_.data(), sep_.data(), rows_.data(), perm_.data(),
-                     value_ptr_.data(), values_.data(), inv_diag_.data()};
+  run(Bm.data(), n_, perm_.data(), nullptr, Xm.data(), n_);
+}
+
+void FusedCholeskySolve::map_rows(const int* rows) {
+  mapped_.resize(n_);
+  max_mapped_row_ = -1;
+  for (int k = 0; k < n_; ++k) {
+    mapped_[k] = rows[perm_[k]];
+    max_mapped_row_ = std::max(max_mapped_row_, mapped_[k]);
+  }
+}
+
+void FusedCholeskySolve::set_constant(const Eigen::MatrixX3d& C) {
+  if (C.rows() != n_) throw SolverError("fused solve: constant of the wrong size");
+  constant_.resize(n_);
+  for (int k = 0; k < n_; ++k) {
+    const int r = perm_[k];
+    constant_[k] = Row{{C(r, 0), C(r, 1), C(r, 2), 0}};
+  }
+}
+
+void FusedCholeskySolve::solve_mapped(const Eigen::MatrixX3d& Bm, Eigen::MatrixX3d& Xm) {
+  if (static_cast<int>(mapped_.size()) != n_) throw SolverError("fused solve: solve_mapped before map_rows");
+  if (Bm.rows() <= max_mapped_row_ || Xm.rows() <= max_mapped_row_ || Xm.cols() != 3)
+    throw SolverError("fused solve: mapped rows outside the right-hand side or the solution");
+  run(Bm.data(), Bm.rows(), mapped_.data(), constant_.size() == static_cast<size_t>(n_) ? constant_.data()->v : nullptr,
+      Xm.data(), Xm.rows());
+}
+
+void FusedCholeskySolve::run(const double* B, long ldb, const int* rows, const double* constant, double* X, long ldx) {
+  const FactorView f{n_, top_, first_.data(), row_ptr_.data(), sep_.data(), rows_.data(), value_ptr_.data(),
+                     values_.data(), inv_diag_.data(), rows, rows, ldb, ldx, constant};
   const int ns = supernodes(), a = sn_mid_, t = sn_top_;
   auto run = [&](auto* z, auto* buffer0, auto* buffer1, auto* scratch0, auto* scratch1, auto forward_part, auto forward_top,
                  auto backward) {

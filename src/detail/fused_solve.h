@@ -35,6 +35,16 @@ class FusedCholeskySolve {
   void set(int n, const int* start, const int* count, const int* rows, const double* values, const int* perm);
   /// X = A⁻¹ B (B n x 3; X is resized if needed, may not alias B).
   void solve(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X);
+  /// For solve_mapped, after set(): unknown i (row i of A) is row rows[i] of the
+  /// larger matrices B and X that solve_mapped reads and writes. A new set() drops it.
+  void map_rows(const int* rows);
+  /// For solve_mapped: a constant C (n x 3, in A's row order) added to the gathered
+  /// right-hand side. Kept until the next call or set().
+  void set_constant(const Eigen::MatrixX3d& C);
+  /// X(rows, :) = A⁻¹ (B(rows, :) + C) with rows and C as set above: the gather from B
+  /// and the scatter into X happen inside the substitutions (no reduced copies); the
+  /// other rows of X are not touched. X may not alias B.
+  void solve_mapped(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X);
   /// 2 when solve() splits the work over two threads, else 1.
   int parts() const { return mid_ > 0 ? 2 : 1; }
   int size() const { return n_; }
@@ -67,6 +77,11 @@ class FusedCholeskySolve {
   std::vector<Row> scratch_[2];  // max width rows: each part's backward accumulators
 
   void plan_split(const std::vector<int>& ptr, const std::vector<int>& rows);
+  // solve_mapped's permuted row map and constant (see map_rows, set_constant).
+  std::vector<int> mapped_;
+  int max_mapped_row_ = -1;
+  std::vector<Row> constant_;
+  void run(const double* B, long ldb, const int* rows, const double* constant, double* X, long ldx);
 };
 
 }  // namespace skelarap::detail

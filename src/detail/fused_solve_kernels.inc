@@ -6,10 +6,12 @@
 // function is instantiated inside the target region.
 
 static inline void gather(const FactorView& f, const double* B, int c_lo, int c_hi, v4d* z) {
-  const int n = f.n;
+  const long ld = f.ldb;
+  const v4d* constant = reinterpret_cast<const v4d*>(f.constant);
   for (int j = c_lo; j < c_hi; ++j) {
-    const int r = f.perm[j];
-    z[j] = v4d{B[r], B[r + n], B[r + 2 * n], 0};
+    const long r = f.source[j];
+    z[j] = v4d{B[r], B[r + ld], B[r + 2 * ld], 0};
+    if (constant) z[j] += constant[j];
   }
 }
 
@@ -71,9 +73,9 @@ static void forward_top(const FactorView& f, const double* B, int s_lo, int s_hi
 // Backward substitution over supernodes [s_lo, s_hi), last first: every row read is
 // in the part or an ancestor, already final. Each row below a run is read once for
 // the whole run (into `acc`, one accumulator per column of the run), then the
-// triangle is solved upwards. Scatters X = Pᵀ w as it goes.
+// triangle is solved upwards. Scatters X = Pᵀ w (into rows f.target) as it goes.
 static void backward(const FactorView& f, double* X, int s_lo, int s_hi, v4d* z, v4d* acc) {
-  const int n = f.n;
+  const long ld = f.ldx;
   const int* rows = f.rows;
   for (int s = s_hi - 1; s >= s_lo; --s) {
     const int c0 = f.first[s], w = f.first[s + 1] - c0;
@@ -126,8 +128,8 @@ static void backward(const FactorView& f, double* X, int s_lo, int s_hi, v4d* z,
       for (int k2 = k + 1; k2 < w; ++k2) a = FNMADD(col[k2 - k - 1], zc[k2], a);
       const v4d x = a * f.inv_diag[c0 + k];
       zc[k] = x;
-      const int r = f.perm[c0 + k];
-      X[r] = x[0], X[r + n] = x[1], X[r + 2 * n] = x[2];
+      const long r = f.target[c0 + k];
+      X[r] = x[0], X[r + ld] = x[1], X[r + 2 * ld] = x[2];
     }
   }
 }

@@ -196,6 +196,12 @@ void SparseCholesky::factor_lower(int n, const int* start, const int* rows, cons
 }
 
 void SparseCholesky::solve(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X) { impl_->fused.solve(B, X); }
+void SparseCholesky::map_rows(const std::vector<int>& rows) {
+  if (static_cast<long>(rows.size()) != impl_->n) throw SolverError("sparse Cholesky: row map of the wrong size");
+  impl_->fused.map_rows(rows.data());
+}
+void SparseCholesky::set_constant(const Eigen::MatrixX3d& C) { impl_->fused.set_constant(C); }
+void SparseCholesky::solve_mapped(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X) { impl_->fused.solve_mapped(B, X); }
 
 int SparseCholesky::parallel_parts() const { return impl_->fused.parts(); }
 
@@ -228,6 +234,8 @@ long SparseCholesky::factor_nonzeros() const {
 
 struct SparseCholesky::Impl {
   Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt;
+  std::vector<int> rows;          // solve_mapped's row map
+  Eigen::MatrixX3d constant, b, x;
 };
 
 SparseCholesky::SparseCholesky() : impl_(std::make_unique<Impl>()) {}
@@ -244,12 +252,25 @@ void SparseCholesky::factor_lower(int n, const int* start, const int* rows, cons
 }
 
 void SparseCholesky::factor(const Eigen::SparseMatrix<double>& A) {
+  impl_->rows.clear();  // as with CHOLMOD: a new factor drops solve_mapped's map
+  impl_->constant.resize(0, 3);
   impl_->ldlt.compute(A);
   if (impl_->ldlt.info() != Eigen::Success || (impl_->ldlt.vectorD().array() <= 0).any())
     throw SolverError("sparse Cholesky: the system matrix is not positive definite; is every part of the mesh constrained?");
 }
 
 void SparseCholesky::solve(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X) { X = impl_->ldlt.solve(B); }
+void SparseCholesky::map_rows(const std::vector<int>& rows) { impl_->rows = rows; }
+void SparseCholesky::set_constant(const Eigen::MatrixX3d& C) { impl_->constant = C; }
+void SparseCholesky::solve_mapped(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X) {
+  const int n = static_cast<int>(impl_->rows.size());
+  if (n == 0 || n != impl_->ldlt.rows()) throw SolverError("sparse Cholesky: solve_mapped before map_rows");
+  impl_->b.resize(n, 3);
+  for (int i = 0; i < n; ++i) impl_->b.row(i) = B.row(impl_->rows[i]);
+  if (impl_->constant.rows() == n) impl_->b += impl_->constant;
+  impl_->x = impl_->ldlt.solve(impl_->b);
+  for (int i = 0; i < n; ++i) X.row(impl_->rows[i]) = impl_->x.row(i);
+}
 void SparseCholesky::solve_reference(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X) { solve(B, X); }
 int SparseCholesky::parallel_parts() const { return 1; }
 

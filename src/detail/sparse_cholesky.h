@@ -45,6 +45,13 @@ class SparseCholesky {
   static std::vector<int> fill_reducing_order(int n, const int* start, const int* rows);
   /// X = A⁻¹ B for B n x 3. X may not alias B.
   void solve(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X);
+  /// For solve_mapped, after factor(): unknown i is row rows[i] of the larger B and X.
+  void map_rows(const std::vector<int>& rows);
+  /// For solve_mapped: C (n x 3) is added to the gathered right-hand side.
+  void set_constant(const Eigen::MatrixX3d& C);
+  /// X(rows, :) = A⁻¹ (B(rows, :) + C), the gather and scatter done inside the solve;
+  /// other rows of X are untouched. Allocates nothing. X may not alias B.
+  void solve_mapped(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X);
   /// The backend's own solve (cholmod_solve2, or Eigen's), for tests and benchmarks.
   void solve_reference(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X);
   /// Independent parts solve() runs in parallel (1: serial), after factor().
