@@ -126,6 +126,8 @@ struct Deformer::Impl {
   double target_volume = 0;
   Eigen::MatrixX3d gradient_F, direction_F;  // ∇vol on the free rows, D = A⁻¹ ∇vol
   Eigen::MatrixX3d direction_all;      // N x 3, D scattered to all nodes
+  Eigen::MatrixX3d direction_gradient; // n x 3, ∇vol(D) (as if D were positions), for the cubic
+  double direction_volume = 0;         // vol(D), the cubic's leading coefficient
   std::vector<std::array<double, 4>> cubic_partial;  // per block of faces, for the parallel sums
   bool have_direction = false;
   bool reuse_volume_direction = false;  // re-projecting an accelerated iterate: keep D
@@ -482,6 +484,7 @@ void Deformer::Impl::factor() {
   gradient_F.setZero(nf, 3);
   direction_F.setZero(nf, 3);
   direction_all.setZero(N, 3);
+  direction_gradient.setZero(n, 3);
   have_direction = false;
   factor_seconds = seconds_since(start);
 }
@@ -579,9 +582,13 @@ void Deformer::Impl::global_step(bool least_squares_form) {
 }
 
 namespace {
-// Coefficients c0..c3 of 6·vol(X + μ D) as a cubic in μ: each triangle's triple
-// product (a + μα)·((b + μβ) × (c + μγ)) expanded.
+// Coefficients c0..c3 of vol(X + μ D) as a cubic in μ. Per triangle (a, b, c) with
+// directions (α, β, γ), 6·vol is Σ a·(b × c); expanded, the μ² term is Σ_i X_i·∇(6 vol)(D)_i
+// and the μ³ term 6·vol(D), both fixed by D (`direction_gradient` = ∇vol(D) per
+// vertex, `direction_volume` = vol(D), computed when D is): one pass over the faces
+// for c0 and c1 (3 cross products per face), and a per-vertex dot for c2.
 std::array<double, 4> volume_cubic(const Eigen::MatrixX3d& X, const Eigen::MatrixX3d& D, const Eigen::MatrixX3i& F,
+                                   const Eigen::MatrixX3d& direction_gradient, double direction_volume,
                                    std::vector<std::array<double, 4>>& partial) {
   // Plain loads from the columns and the triple products written out: this pass runs
   // once or twice per iteration and was a fifth of the volume-constrained iteration.
@@ -595,21 +602,21 @@ std::array<double, 4> volume_cubic(const Eigen::MatrixX3d& X, const Eigen::Matri
   };
   auto dot = [](const double* u, const double* v) { return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]; };
   const std::array<double, 4> c = detail::parallel_block_sum<4>(static_cast<int>(F.rows()), face_block, partial, [&](int lo, int hi) {
-    double c0 = 0, c1 = 0, c2 = 0, c3 = 0;
+    double c0 = 0, c1 = 0;
     for (int f = lo; f < hi; ++f) {
       const int i = f0[f], j = f1[f], k = f2[f];
       const double a[3] = {x0[i], x1[i], x2[i]}, b[3] = {x0[j], x1[j], x2[j]}, cc[3] = {x0[k], x1[k], x2[k]};
       const double al[3] = {d0[i], d1[i], d2[i]}, be[3] = {d0[j], d1[j], d2[j]}, ga[3] = {d0[k], d1[k], d2[k]};
-      double bc[3], betac[3], bgamma[3], betagamma[3];
-      cross(b, cc, bc), cross(be, cc, betac), cross(b, ga, bgamma), cross(be, ga, betagamma);
+      double bc[3], ca[3], ab[3];
+      cross(b, cc, bc), cross(cc, a, ca), cross(a, b, ab);
       c0 += dot(a, bc);
-      c1 += dot(al, bc) + dot(a, betac) + dot(a, bgamma);
-      c2 += dot(al, betac) + dot(al, bgamma) + dot(a, betagamma);
-      c3 += dot(al, betagamma);
+      c1 += dot(al, bc) + dot(be, ca) + dot(ga, ab);
     }
-    return std::array<double, 4>{c0, c1, c2, c3};
+    return std::array<double, 4>{c0, c1, 0, 0};
   });
-  return {c[0] / 6, c[1] / 6, c[2] / 6, c[3] / 6};
+  const Eigen::Index n = direction_gradient.rows();
+  const double c2 = X.topRows(n).cwiseProduct(direction_gradient).sum();
+  return {c[0] / 6, c[1] / 6, c2, direction_volume};
 }
 
 // The root of c0 + c1 μ + c2 μ² + c3 μ³ = target nearest μ = 0, by Newton from 0
@@ -648,9 +655,12 @@ void Deformer::Impl::hold_volume(bool least_squares_form) {
     // Scatter D to all nodes (zero on constrained ones).
     G.setZero();
     for (int k = 0; k < nf; ++k) G.row(free_nodes[k]) = direction_F.row(k);
+    // The cubic's D-only terms: ∇vol(D), and vol(D) = ⅓ Σ D·∇vol(D) (vol is cubic).
+    signed_volume_gradient(G.topRows(n), F, direction_gradient);
+    direction_volume = G.topRows(n).cwiseProduct(direction_gradient).sum() / 3;
   }
   // μ from the cubic.
-  const double mu = nearest_root(volume_cubic(X, direction_all, F, cubic_partial), target_volume);
+  const double mu = nearest_root(volume_cubic(X, direction_all, F, direction_gradient, direction_volume, cubic_partial), target_volume);
   X.noalias() += mu * direction_all;  // zero off the free nodes
 }
 
