@@ -5,7 +5,7 @@
 // the ARAP system of the capsule bend: the cotangent Laplacian restricted to the free
 // vertices (anchors z <= 0 and handles z >= 8 removed).
 //
-// Usage: solver_bench [--shared DIR] [--max-vertices N] [--rounds R]
+// Usage: solver_bench [--shared DIR] [--max-vertices N] [--rounds R] [--setup-rounds S]
 // Prints one JSON line per capsule.
 
 #include "detail/sparse_cholesky.h"
@@ -73,29 +73,33 @@ LowerCsc free_system(const skelarap::Mesh& mesh) {
 int main(int argc, char** argv) {
   CLI::App app{"skelarap solver parts benchmark (ordering, factorization, 3-column solve); prints JSON lines"};
   std::string shared = SKELARAP_SHARED_DIR;
-  int max_vertices = 1 << 30, rounds = 15;
+  int max_vertices = 1 << 30, rounds = 15, setup_rounds = 0;
   app.add_option("--shared", shared, "the shared folder with bench/")->capture_default_str();
   app.add_option("--max-vertices", max_vertices, "skip capsules larger than this");
   app.add_option("--rounds", rounds, "timing rounds (medians are reported)")->capture_default_str();
+  app.add_option("--setup-rounds", setup_rounds, "rounds of ordering + factorization (default: max(3, rounds / 5))");
   CLI11_PARSE(app, argc, argv);
+  if (setup_rounds <= 0) setup_rounds = std::max(3, rounds / 5);
 
   for (int n : {434, 1794, 4034, 16226, 70802}) {
     if (n > max_vertices) continue;
     const std::string name = "capsule_" + std::to_string(n) + ".off";
     const skelarap::Mesh mesh = skelarap::read_mesh(shared + "/bench/meshes/" + name).mesh;
     const LowerCsc a = free_system(mesh);
-    std::vector<double> t_order, t_factor, t_fused, t_reference;
+    std::vector<double> t_order, t_factor, t_fused, t_reference, t_analyze, t_factorize, t_copy;
     long nnz = 0;
     int parts = 0;
     skelarap::detail::SparseCholesky cholesky;
     std::vector<int> order;
-    for (int r = 0; r < std::max(3, rounds / 5); ++r) {
+    for (int r = 0; r < setup_rounds; ++r) {
       auto t0 = Clock::now();
       order = skelarap::detail::SparseCholesky::fill_reducing_order(a.n, a.start.data(), a.rows.data());
       t_order.push_back(seconds_since(t0));
       t0 = Clock::now();
       cholesky.factor_lower(a.n, a.start.data(), a.rows.data(), a.values.data(), order.empty() ? nullptr : order.data());
       t_factor.push_back(seconds_since(t0));
+      const auto& parts_time = cholesky.last_timings();
+      t_analyze.push_back(parts_time.analyze), t_factorize.push_back(parts_time.factorize), t_copy.push_back(parts_time.copy);
     }
     nnz = cholesky.factor_nonzeros();
     parts = cholesky.parallel_parts();
@@ -120,6 +124,9 @@ int main(int argc, char** argv) {
     line["parallel_parts"] = parts;
     line["ordering_seconds"] = median(t_order);
     line["factorization_seconds"] = median(t_factor);  // analyze (order given) + factorize + copy
+    line["analyze_seconds"] = median(t_analyze);
+    line["cholmod_factorize_seconds"] = median(t_factorize);
+    line["fused_set_seconds"] = median(t_copy);  // the copy into the fused solve
     line["fused_solve_seconds"] = median(t_fused);
     line["cholmod_solve_seconds"] = median(t_reference);
     line["cholmod_over_fused"] = median(t_reference) / median(t_fused);

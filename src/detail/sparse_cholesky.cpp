@@ -4,6 +4,7 @@
 
 #include <skelarap/errors.h>
 
+#include <chrono>
 #include <cstring>
 
 #ifdef SKELARAP_HAVE_CHOLMOD
@@ -172,8 +173,14 @@ void SparseCholesky::factor_lower(int n, const int* start, const int* rows, cons
   view.sorted = 1;
   view.packed = 1;
   cholmod_common& c = impl_->common;
+  using Clock = std::chrono::steady_clock;
+  const auto since = [](Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); };
+  timings_ = {};
+  auto t0 = Clock::now();
   std::vector<int> order;
   if (!given) order = fill_reducing_order(n, start, rows);
+  timings_.ordering = since(t0);
+  t0 = Clock::now();
   c.nmethods = 1;
   if (given || !order.empty()) {
     c.method[0].ordering = CHOLMOD_GIVEN;
@@ -183,9 +190,13 @@ void SparseCholesky::factor_lower(int n, const int* start, const int* rows, cons
     impl_->factor = cholmod_analyze(&view, &c);
   }
   if (!impl_->factor) throw SolverError("sparse Cholesky: symbolic analysis failed (CHOLMOD status " + std::to_string(c.status) + ")");
+  timings_.analyze = since(t0);
+  t0 = Clock::now();
   if (!cholmod_factorize(&view, impl_->factor, &c) || c.status == CHOLMOD_NOT_POSDEF)
     throw SolverError("sparse Cholesky: the system matrix is not positive definite (column " +
                       std::to_string(impl_->factor->minor) + "); is every part of the mesh constrained?");
+  timings_.factorize = since(t0);
+  t0 = Clock::now();
   impl_->n = n;
   // final_ll = 1 makes the simplicial factor LL' (not LDL'); check rather than trust.
   const cholmod_factor* L = impl_->factor;
@@ -193,6 +204,7 @@ void SparseCholesky::factor_lower(int n, const int* start, const int* rows, cons
     throw SolverError("sparse Cholesky: expected a simplicial LL' factor from CHOLMOD");
   impl_->fused.set(static_cast<int>(L->n), static_cast<const int*>(L->p), static_cast<const int*>(L->nz),
                    static_cast<const int*>(L->i), static_cast<const double*>(L->x), static_cast<const int*>(L->Perm));
+  timings_.copy = since(t0);
 }
 
 void SparseCholesky::solve(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X) { impl_->fused.solve(B, X); }

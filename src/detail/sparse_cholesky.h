@@ -53,10 +53,16 @@ class SparseCholesky {
   static std::string backend();
   /// Nonzeros of the factor (after factor()).
   long factor_nonzeros() const;
+  /// Wall-clock seconds of the last factor()'s parts, for benchmarks.
+  struct Timings {
+    double ordering = 0, analyze = 0, factorize = 0, copy = 0;
+  };
+  const Timings& last_timings() const { return timings_; }
 
  private:
   struct Impl;
   std::unique_ptr<Impl> impl_;
+  Timings timings_;
 };
 
 }  // namespace skelarap::detail
