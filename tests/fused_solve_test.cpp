@@ -4,6 +4,10 @@
 // where it does not (a path).
 #include "detail/fused_solve.h"
 #include "detail/sparse_cholesky.h"
+#include "test_util.h"
+
+#include <skelarap/errors.h>
+#include <skelarap/laplacian.h>
 
 #include <gtest/gtest.h>
 
@@ -75,6 +79,38 @@ void set_from_eigen(FusedCholeskySolve& f, const Eigen::SparseMatrix<double>& A,
   std::vector<int> count(n);
   for (int j = 0; j < n; ++j) count[j] = L.outerIndexPtr()[j + 1] - L.outerIndexPtr()[j];
   f.set(n, L.outerIndexPtr(), count.data(), L.innerIndexPtr(), L.valuePtr(), perm.data());
+}
+
+// The same factor with each column's entries in a shuffled order (set() sorts them).
+void set_from_eigen_shuffled(FusedCholeskySolve& f, const Eigen::SparseMatrix<double>& A, const std::vector<int>& perm,
+                             std::mt19937& rng) {
+  const int n = static_cast<int>(A.rows());
+  std::vector<int> inverse(n);
+  for (int k = 0; k < n; ++k) inverse[perm[k]] = k;
+  std::vector<Eigen::Triplet<double>> t;
+  for (int c = 0; c < n; ++c)
+    for (Eigen::SparseMatrix<double>::InnerIterator it(A, c); it; ++it)
+      t.emplace_back(inverse[it.row()], inverse[c], it.value());
+  Eigen::SparseMatrix<double> Ap(n, n);
+  Ap.setFromTriplets(t.begin(), t.end());
+  Eigen::SimplicialLLT<Eigen::SparseMatrix<double>, Eigen::Lower, Eigen::NaturalOrdering<int>> llt(Ap);
+  ASSERT_EQ(llt.info(), Eigen::Success);
+  Eigen::SparseMatrix<double> L = llt.matrixL();
+  L.makeCompressed();
+  std::vector<int> start(L.outerIndexPtr(), L.outerIndexPtr() + n + 1), count(n), rows(L.innerIndexPtr(), L.innerIndexPtr() + L.nonZeros());
+  std::vector<double> values(L.valuePtr(), L.valuePtr() + L.nonZeros());
+  for (int j = 0; j < n; ++j) {
+    count[j] = start[j + 1] - start[j];
+    std::vector<int> order(count[j]);
+    std::iota(order.begin(), order.end(), start[j]);
+    std::shuffle(order.begin(), order.end(), rng);
+    std::vector<int> r;
+    std::vector<double> v;
+    for (int k : order) r.push_back(rows[k]), v.push_back(values[k]);
+    std::copy(r.begin(), r.end(), rows.begin() + start[j]);
+    std::copy(v.begin(), v.end(), values.begin() + start[j]);
+  }
+  f.set(n, start.data(), count.data(), rows.data(), values.data(), perm.data());
 }
 
 void expect_solves(FusedCholeskySolve& f, const Eigen::SparseMatrix<double>& A, std::mt19937& rng, const char* what) {
@@ -193,3 +229,97 @@ TEST(FusedSolve, MatchesBackendOnGrids) {
     EXPECT_LT(residual.norm() / B.norm(), 1e-10) << nx << "x" << ny;
   }
 }
+
+TEST(FusedSolve, UnsortedColumnsGiveTheSameSolve) {
+  // set() reads sorted columns (diagonal first) in place and sorts any others first:
+  // both must give the same factor, hence bit-identical solutions.
+  std::mt19937 rng(5);
+  const int nx = 30, ny = 25, n = nx * ny;
+  const auto A = laplacian(n, grid(nx, ny), rng);
+  const std::vector<int> perm = shuffled(n, rng);
+  FusedCholeskySolve sorted, unsorted;
+  sorted.min_parallel_nonzeros = unsorted.min_parallel_nonzeros = 0;
+  set_from_eigen(sorted, A, perm);
+  set_from_eigen_shuffled(unsorted, A, perm, rng);
+  EXPECT_EQ(sorted.supernodes(), unsorted.supernodes());
+  EXPECT_EQ(sorted.nonzeros(), unsorted.nonzeros());
+  const Eigen::MatrixX3d B = random_rhs(n, rng);
+  Eigen::MatrixX3d X, Y;
+  sorted.solve(B, X);
+  unsorted.solve(B, Y);
+  EXPECT_EQ((X - Y).cwiseAbs().maxCoeff(), 0);
+  expect_solves(unsorted, A, rng, "unsorted columns");
+}
+
+TEST(FusedSolve, RejectsBadFactors) {
+  const int start[] = {0, 2, 3}, count[] = {2, 1};
+  const double values[] = {1, 0.5, 1};
+  FusedCholeskySolve f;
+  const int duplicate[] = {0, 0, 1};  // column 0 has its diagonal twice
+  EXPECT_THROW(f.set(2, start, count, duplicate, values, nullptr), skelarap::SolverError);
+  const int upper[] = {0, 1, 0};  // column 1: a row above the diagonal, no diagonal
+  EXPECT_THROW(f.set(2, start, count, upper, values, nullptr), skelarap::SolverError);
+  const double negative[] = {-1, 0.5, 1};
+  const int fine[] = {0, 1, 1};
+  EXPECT_THROW(f.set(2, start, count, fine, negative, nullptr), skelarap::SolverError);
+  f.set(2, start, count, fine, values, nullptr);
+  EXPECT_EQ(f.nonzeros(), 3);
+}
+
+namespace {
+// The protocol's capsule system, as bench/solver_bench builds it: the cotangent
+// Laplacian restricted to the free vertices (0 < z < 8), lower triangle in columns.
+struct FreeSystem {
+  int n = 0;
+  std::vector<int> start, rows;
+  std::vector<double> values;
+};
+
+FreeSystem capsule_free_system(const skelarap::Mesh& mesh) {
+  const int N = mesh.vertex_count();
+  std::vector<int> slot(N, -1);
+  FreeSystem a;
+  for (int v = 0; v < N; ++v)
+    if (mesh.V(v, 2) > 0 && mesh.V(v, 2) < 8) slot[v] = a.n++;
+  std::vector<std::vector<std::pair<int, double>>> column(a.n);
+  std::vector<double> diagonal(a.n, 0);
+  for (const auto& e : skelarap::edge_weights(mesh, skelarap::Weighting::Cotangent)) {
+    const int sa = slot[e.a], sb = slot[e.b];
+    if (sa >= 0) diagonal[sa] += e.weight;
+    if (sb >= 0) diagonal[sb] += e.weight;
+    if (sa >= 0 && sb >= 0) column[std::min(sa, sb)].emplace_back(std::max(sa, sb), -e.weight);
+  }
+  a.start.assign(static_cast<size_t>(a.n) + 1, 0);
+  for (int c = 0; c < a.n; ++c) {
+    std::sort(column[c].begin(), column[c].end());
+    a.rows.push_back(c), a.values.push_back(diagonal[c]);
+    for (const auto& [r, w] : column[c]) a.rows.push_back(r), a.values.push_back(w);
+    a.start[c + 1] = static_cast<int>(a.rows.size());
+  }
+  return a;
+}
+}  // namespace
+
+class FusedSolveCapsule : public ::testing::TestWithParam<int> {};
+
+TEST_P(FusedSolveCapsule, MatchesBackend) {
+  SKELARAP_SHARED_MESH(mesh, std::filesystem::path("bench/meshes/capsule_" + std::to_string(GetParam()) + ".off"));
+  const FreeSystem a = capsule_free_system(mesh);
+  const std::vector<int> order = SparseCholesky::fill_reducing_order(a.n, a.start.data(), a.rows.data());
+  SparseCholesky c;
+  c.factor_lower(a.n, a.start.data(), a.rows.data(), a.values.data(), order.empty() ? nullptr : order.data());
+  std::mt19937 rng(6);
+  const Eigen::MatrixX3d B = random_rhs(a.n, rng);
+  Eigen::MatrixX3d X, R;
+  c.solve(B, X);
+  c.solve_reference(B, R);
+  EXPECT_LT(relative_error(X, R), 1e-12);
+  if (SparseCholesky::backend().starts_with("cholmod")) EXPECT_EQ(c.parallel_parts(), 2);
+  // Factored again in the same object (the deformer's constraint change): the same.
+  c.factor_lower(a.n, a.start.data(), a.rows.data(), a.values.data(), order.empty() ? nullptr : order.data());
+  Eigen::MatrixX3d X2;
+  c.solve(B, X2);
+  EXPECT_EQ((X - X2).cwiseAbs().maxCoeff(), 0);
+}
+
+INSTANTIATE_TEST_SUITE_P(Protocol, FusedSolveCapsule, ::testing::Values(16226, 70802));

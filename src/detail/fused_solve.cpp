@@ -16,91 +16,106 @@
 namespace skelarap::detail {
 
 void FusedCholeskySolve::set(int n, const int* start, const int* count, const int* rows_in, const double* values_in, const int* perm) {
+  // The columns are read in place when they come as CHOLMOD's simplicial columns do
+  // (the diagonal, then rows ascending): no copy of the whole factor (fresh pages are
+  // slow on VMs). Anything else is checked and sorted into that form first.
+  bool plain = true;
+  for (int j = 0; j < n && plain; ++j) {
+    const int c0 = start[j], m = count[j];
+    plain = m >= 1 && rows_in[c0] == j && rows_in[c0 + m - 1] < n;
+    for (int k = c0 + 1; plain && k < c0 + m; ++k) plain = rows_in[k] > rows_in[k - 1];
+  }
+  if (!plain) {
+    std::vector<int> s_start(static_cast<size_t>(n) + 1, 0), s_count(n), s_rows;
+    std::vector<double> s_values;
+    std::vector<std::pair<int, double>> column;
+    for (int j = 0; j < n; ++j) {
+      column.clear();
+      double diagonal = 0;
+      bool have_diagonal = false;
+      for (int k = start[j]; k < start[j] + count[j]; ++k) {
+        if (rows_in[k] == j) {
+          have_diagonal = true;
+          diagonal = values_in[k];
+        } else {
+          if (rows_in[k] < j || rows_in[k] >= n) throw SolverError("fused solve: the factor is not lower triangular");
+          column.emplace_back(rows_in[k], values_in[k]);
+        }
+      }
+      if (!have_diagonal || static_cast<int>(column.size()) != count[j] - 1)
+        throw SolverError("fused solve: column " + std::to_string(j) + " of the factor has no positive diagonal");
+      std::sort(column.begin(), column.end());
+      for (size_t k = 1; k < column.size(); ++k)
+        if (column[k].first == column[k - 1].first) throw SolverError("fused solve: the factor has duplicate entries");
+      s_rows.push_back(j), s_values.push_back(diagonal);
+      for (const auto& [r, v] : column) s_rows.push_back(r), s_values.push_back(v);
+      s_start[j + 1] = static_cast<int>(s_rows.size());
+      s_count[j] = count[j];
+    }
+    set(n, s_start.data(), s_count.data(), s_rows.data(), s_values.data(), perm);
+    return;
+  }
   n_ = n;
-  inv_diag_.assign(n, 0);
+  inv_diag_.resize(n);
+  long nonzeros = 0;
+  for (int j = 0; j < n; ++j) {
+    inv_diag_[j] = 1 / values_in[start[j]];
+    if (!(inv_diag_[j] > 0) || !std::isfinite(inv_diag_[j]))
+      throw SolverError("fused solve: column " + std::to_string(j) + " of the factor has no positive diagonal");
+    nonzeros += count[j];
+  }
   perm_.resize(n);
   if (perm) std::copy(perm, perm + n, perm_.begin());
   else std::iota(perm_.begin(), perm_.end(), 0);
-  // Columns first: off-diagonal entries sorted by row.
-  std::vector<int> ptr(static_cast<size_t>(n) + 1, 0);
-  for (int j = 0; j < n; ++j) ptr[j + 1] = ptr[j] + count[j] - 1;
-  std::vector<int> rows(ptr[n]);
-  std::vector<double> values(ptr[n]);
-  std::vector<std::pair<int, double>> column;
-  for (int j = 0; j < n; ++j) {
-    const int c0 = start[j], m = count[j];
-    // CHOLMOD's simplicial columns come as the diagonal, then rows ascending: copy
-    // them as they are; anything else is checked and sorted.
-    bool plain = m >= 1 && rows_in[c0] == j;
-    for (int k = c0 + 1; plain && k < c0 + m; ++k) plain = rows_in[k] > rows_in[k - 1] && rows_in[k] < n;
-    if (plain) {
-      inv_diag_[j] = 1 / values_in[c0];
-      if (!(inv_diag_[j] > 0) || !std::isfinite(inv_diag_[j]))
-        throw SolverError("fused solve: column " + std::to_string(j) + " of the factor has no positive diagonal");
-      std::copy(rows_in + c0 + 1, rows_in + c0 + m, rows.begin() + ptr[j]);
-      std::copy(values_in + c0 + 1, values_in + c0 + m, values.begin() + ptr[j]);
-      continue;
-    }
-    column.clear();
-    bool have_diagonal = false;
-    for (int k = start[j]; k < start[j] + count[j]; ++k) {
-      if (rows_in[k] == j) {
-        have_diagonal = true;
-        inv_diag_[j] = 1 / values_in[k];
-      } else {
-        if (rows_in[k] < j || rows_in[k] >= n) throw SolverError("fused solve: the factor is not lower triangular");
-        column.emplace_back(rows_in[k], values_in[k]);
-      }
-    }
-    if (!have_diagonal || !(inv_diag_[j] > 0) || !std::isfinite(inv_diag_[j]) || static_cast<int>(column.size()) != count[j] - 1)
-      throw SolverError("fused solve: column " + std::to_string(j) + " of the factor has no positive diagonal");
-    std::sort(column.begin(), column.end());
-    for (size_t k = 0; k < column.size(); ++k) {
-      rows[ptr[j] + k] = column[k].first;
-      values[ptr[j] + k] = column[k].second;
-    }
-  }
-  nonzeros_ = ptr[n] + n;
-  plan_split(ptr, rows);
+  nonzeros_ = nonzeros;
+  plan_split(start, count, rows_in);
 
+  // Column j's off-diagonal rows and values: below(j), len(j).
+  const auto below = [&](int j) { return rows_in + start[j] + 1; };
+  const auto len = [&](int j) { return count[j] - 1; };
   // Supernodes: column j joins j - 1's run when pattern(j - 1) = {j} ∪ pattern(j), and
   // runs never cross the part boundaries mid_ and top_.
   first_.clear();
   for (int j = 0; j < n; ++j) {
-    const int len = ptr[j] - (j > 0 ? ptr[j - 1] : 0);  // off-diagonals of column j - 1
-    const bool joins = j > 0 && j != mid_ && j != top_ && len == ptr[j + 1] - ptr[j] + 1 && rows[ptr[j - 1]] == j &&
-                       std::equal(rows.begin() + ptr[j - 1] + 1, rows.begin() + ptr[j], rows.begin() + ptr[j]);
+    const bool joins = j > 0 && j != mid_ && j != top_ && len(j - 1) == len(j) + 1 && below(j - 1)[0] == j &&
+                       std::equal(below(j - 1) + 1, below(j - 1) + len(j - 1), below(j));
     if (!joins) first_.push_back(j);
   }
   first_.push_back(n);
   const int ns = supernodes();
-  row_ptr_.assign(static_cast<size_t>(ns) + 1, 0);
-  value_ptr_.assign(static_cast<size_t>(ns) + 1, 0);
+  row_ptr_.resize(static_cast<size_t>(ns) + 1);
+  value_ptr_.resize(static_cast<size_t>(ns) + 1);
+  row_ptr_[0] = 0, value_ptr_[0] = 0;
   sep_.resize(ns);
-  rows_.clear();
   max_width_ = 0;
   for (int s = 0; s < ns; ++s) {
-    const int c0 = first_[s], w = first_[s + 1] - c0, last = first_[s + 1] - 1;
-    const int m = ptr[last + 1] - ptr[last];  // the rows below the run: the last column's
-    rows_.insert(rows_.end(), rows.begin() + ptr[last], rows.begin() + ptr[last + 1]);
+    const int w = first_[s + 1] - first_[s], m = len(first_[s + 1] - 1);  // the rows below the run: the last column's
     row_ptr_[s + 1] = row_ptr_[s] + m;
     value_ptr_[s + 1] = value_ptr_[s] + static_cast<long>(w) * (w - 1) / 2 + static_cast<long>(m) * w;
     max_width_ = std::max(max_width_, w);
-    if (c0 == mid_) sn_mid_ = s;
-    if (c0 == top_) sn_top_ = s;
+    if (first_[s] == mid_) sn_mid_ = s;
+    if (first_[s] == top_) sn_top_ = s;
   }
   if (top_ == n) sn_top_ = ns;
-  for (int s = 0; s < ns; ++s)
-    sep_[s] = static_cast<int>(std::lower_bound(rows_.begin() + row_ptr_[s], rows_.begin() + row_ptr_[s + 1], top_) - rows_.begin());
-  values_.assign(value_ptr_[ns], 0);
+  // Every entry of rows_ and values_ is written below: resize, no clearing pass.
+  rows_.resize(row_ptr_[ns]);
+  values_.resize(value_ptr_[ns]);
   for (int s = 0; s < ns; ++s) {
     const int c0 = first_[s], w = first_[s + 1] - c0, m = row_ptr_[s + 1] - row_ptr_[s];
+    const int* r = below(first_[s + 1] - 1);
+    std::copy(r, r + m, rows_.begin() + row_ptr_[s]);
+    sep_[s] = row_ptr_[s] + static_cast<int>(std::lower_bound(r, r + m, top_) - r);
     double* triangle = values_.data() + value_ptr_[s];
-    double* below = triangle + static_cast<long>(w) * (w - 1) / 2;
+    if (w == 1) {
+      std::copy(values_in + start[c0] + 1, values_in + start[c0] + 1 + m, triangle);
+      continue;
+    }
+    double* block = triangle + static_cast<long>(w) * (w - 1) / 2;
     for (int k = 0; k < w; ++k) {
-      const int j = c0 + k, inside = w - 1 - k;  // column j: rows j+1..last inside, then the m rows below
-      for (int t = 0; t < inside; ++t) *triangle++ = values[ptr[j] + t];
-      for (int t = 0; t < m; ++t) below[static_cast<long>(t) * w + k] = values[ptr[j] + inside + t];
+      const int inside = w - 1 - k;  // column c0 + k: rows inside the run, then the m rows below
+      const double* v = values_in + start[c0 + k] + 1;
+      triangle = std::copy(v, v + inside, triangle);
+      for (int t = 0; t < m; ++t) block[static_cast<long>(t) * w + k] = v[inside + t];
     }
   }
   z_.assign(n, Row{});
@@ -108,7 +123,7 @@ void FusedCholeskySolve::set(int n, const int* start, const int* count, const in
   for (auto& b : scratch_) b.assign(max_width_, Row{});
 }
 
-void FusedCholeskySolve::plan_split(const std::vector<int>& ptr, const std::vector<int>& rows) {
+void FusedCholeskySolve::plan_split(const int* start, const int* count, const int* rows) {
   const int n = n_;
   mid_ = 0;
   top_ = 0;  // serial: all columns are "separator", solved by forward_top
@@ -119,8 +134,8 @@ void FusedCholeskySolve::plan_split(const std::vector<int>& ptr, const std::vect
   std::vector<int> parent(n, -1), lo(n), size(n, 1);
   std::iota(lo.begin(), lo.end(), 0);
   for (int j = 0; j < n; ++j)
-    if (ptr[j + 1] > ptr[j]) {
-      const int p = rows[ptr[j]];
+    if (count[j] > 1) {
+      const int p = rows[start[j] + 1];
       parent[j] = p;
       lo[p] = std::min(lo[p], lo[j]);
       size[p] += size[j];
@@ -129,7 +144,7 @@ void FusedCholeskySolve::plan_split(const std::vector<int>& ptr, const std::vect
     if (j - lo[j] + 1 != size[j]) return;  // not postordered: no contiguous subtrees
   // Work prefix: entries of L per column, a proxy for the flops of both passes.
   std::vector<long> work(static_cast<size_t>(n) + 1, 0);
-  for (int j = 0; j < n; ++j) work[j + 1] = work[j] + (ptr[j + 1] - ptr[j]) + 1;
+  for (int j = 0; j < n; ++j) work[j + 1] = work[j] + count[j];
   // Branch node: go down the chain of single children from the root. Several roots
   // (a forest) branch at a virtual root above them: no serial separator.
   int branch_end = n;  // the children of the branch node are the subtrees covering [0, branch_end)

@@ -66,7 +66,8 @@ class FusedCholeskySolve {
   std::vector<Row> buffer_[2];  // n - top rows: each part's separator updates
   std::vector<Row> scratch_[2];  // max width rows: each part's backward accumulators
 
-  void plan_split(const std::vector<int>& ptr, const std::vector<int>& rows);
+  // Sets mid_, top_ from the elimination tree of the columns (as set() reads them).
+  void plan_split(const int* start, const int* count, const int* rows);
 };
 
 }  // namespace skelarap::detail
