@@ -33,6 +33,13 @@ namespace {
 // Returns false (use CHOLMOD's own ordering) when METIS fails.
 constexpr int kSplitNodes = 2000;
 
+// METIS's options for both calls: one refinement pass per level instead of 10. On the
+// capsules this takes ~15% off the ordering for +0.3-0.5% factor nonzeros.
+void metis_options(idx_t* options) {
+  METIS_SetDefaultOptions(options);
+  options[METIS_OPTION_NITER] = 1;
+}
+
 bool nodend(std::vector<idx_t>& xadj, std::vector<idx_t>& adjncy, std::vector<idx_t>& perm) {
   idx_t nv = static_cast<idx_t>(xadj.size()) - 1;
   perm.resize(nv);
@@ -40,7 +47,7 @@ bool nodend(std::vector<idx_t>& xadj, std::vector<idx_t>& adjncy, std::vector<id
   if (nv == 1) return perm[0] = 0, true;
   std::vector<idx_t> iperm(nv);
   idx_t options[METIS_NOPTIONS];
-  METIS_SetDefaultOptions(options);
+  metis_options(options);
   return METIS_NodeND(&nv, xadj.data(), adjncy.data(), nullptr, options, perm.data(), iperm.data()) == METIS_OK;
 }
 
@@ -68,7 +75,7 @@ bool split_ordering(int n, const int* start, const int* rows, std::vector<int>& 
   std::vector<idx_t> part(n);
   idx_t nv = n, separator = 0;
   idx_t options[METIS_NOPTIONS];
-  METIS_SetDefaultOptions(options);
+  metis_options(options);
   if (METIS_ComputeVertexSeparator(&nv, xadj.data(), adjncy.data(), nullptr, options, &separator, part.data()) != METIS_OK)
     return false;
   std::vector<int> local(n);
