@@ -122,6 +122,7 @@ int main(int argc, char** argv) {
     line["unknowns"] = a.n;
     line["factor_nonzeros"] = nnz;
     line["parallel_parts"] = parts;
+    line["factor_parts"] = cholesky.factor_parts();
     line["ordering_seconds"] = median(t_order);
     line["factorization_seconds"] = median(t_factor);  // analyze (order given) + factorize + copy
     line["analyze_seconds"] = median(t_analyze);

@@ -314,12 +314,50 @@ TEST_P(FusedSolveCapsule, MatchesBackend) {
   c.solve(B, X);
   c.solve_reference(B, R);
   EXPECT_LT(relative_error(X, R), 1e-12);
-  if (SparseCholesky::backend().starts_with("cholmod")) EXPECT_EQ(c.parallel_parts(), 2);
+  if (SparseCholesky::backend().starts_with("cholmod")) {
+    EXPECT_EQ(c.parallel_parts(), 2);
+    EXPECT_EQ(c.factor_parts(), 2);
+  }
   // Factored again in the same object (the deformer's constraint change): the same.
   c.factor_lower(a.n, a.start.data(), a.rows.data(), a.values.data(), order.empty() ? nullptr : order.data());
   Eigen::MatrixX3d X2;
   c.solve(B, X2);
   EXPECT_EQ((X - X2).cwiseAbs().maxCoeff(), 0);
+  // The numeric factorization on one thread (cholmod_factorize) gives the same factor,
+  // bit for bit, as the two-thread one.
+  SparseCholesky serial;
+  serial.min_parallel_factor_nonzeros = 1L << 40;
+  serial.factor_lower(a.n, a.start.data(), a.rows.data(), a.values.data(), order.empty() ? nullptr : order.data());
+  EXPECT_EQ(serial.factor_parts(), 1);
+  EXPECT_EQ(serial.factor_nonzeros(), c.factor_nonzeros());
+  Eigen::MatrixX3d Xs, Rs;
+  serial.solve(B, Xs);
+  serial.solve_reference(B, Rs);
+  EXPECT_EQ((X - Xs).cwiseAbs().maxCoeff(), 0);
+  EXPECT_EQ((R - Rs).cwiseAbs().maxCoeff(), 0);
+}
+
+TEST(FusedSolve, ParallelFactorizationRejectsIndefinite) {
+  // A grid large enough for the two-thread factorization, with negative diagonal
+  // entries scattered over it (so in both subtrees): not positive definite.
+  std::mt19937 rng(7);
+  const int nx = 120, ny = 90, n = nx * ny;
+  Eigen::SparseMatrix<double> A = laplacian(n, grid(nx, ny), rng);
+  for (int i = 0; i < n; i += 97) A.coeffRef(i, i) = -1;
+  A.makeCompressed();
+  SparseCholesky c;
+  c.min_parallel_factor_nonzeros = 0;
+  EXPECT_THROW(c.factor(A), skelarap::SolverError);
+  // And a positive definite one factors fine in the same object afterwards.
+  const auto good = laplacian(n, grid(nx, ny), rng);
+  c.factor(good);
+  if (SparseCholesky::backend().starts_with("cholmod")) EXPECT_EQ(c.factor_parts(), 2);
+  const Eigen::MatrixX3d B = random_rhs(n, rng);
+  Eigen::MatrixX3d X, R;
+  c.solve(B, X);
+  c.solve_reference(B, R);
+  EXPECT_LT(relative_error(X, R), 1e-12);
+  EXPECT_LT((good * X - B).norm() / B.norm(), 1e-10);
 }
 
 INSTANTIATE_TEST_SUITE_P(Protocol, FusedSolveCapsule, ::testing::Values(16226, 70802));

@@ -4,11 +4,14 @@
 
 #include <skelarap/errors.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstring>
+#include <numeric>
 
 #ifdef SKELARAP_HAVE_CHOLMOD
 #include <cholmod.h>
+#include <tbb/parallel_invoke.h>
 #ifdef SKELARAP_HAVE_METIS
 #include <metis.h>
 #endif
@@ -108,8 +111,53 @@ bool split_ordering(int n, const int* start, const int* rows, std::vector<int>& 
 }  // namespace
 #endif
 
+namespace {
+// A two-way split of CHOLMOD's up-looking (row by row) factorization: row k reads and
+// writes only the columns of its descendants in the elimination tree, so with a
+// postordered tree rows [0, mid) and [mid, top) are independent when no row of
+// [mid, top) has a descendant below mid, i.e. they are the subtrees of the children
+// of one node; rows [top, n) (the top separator) come after both. The same choice as
+// the fused solve's plan_split (fused_solve.cpp), balanced on the sum of squared
+// column counts (the flops). Returns false when there is no useful split.
+bool factor_split(int n, const int* parent, const int* colcount, int& mid, int& top) {
+  std::vector<int> lo(n), size(n, 1);
+  std::iota(lo.begin(), lo.end(), 0);
+  for (int j = 0; j < n; ++j) {
+    const int p = parent[j];
+    if (p < 0) continue;
+    if (p <= j || p >= n) return false;
+    lo[p] = std::min(lo[p], lo[j]);
+    size[p] += size[j];
+  }
+  for (int j = 0; j < n; ++j)
+    if (j - lo[j] + 1 != size[j]) return false;  // not postordered
+  std::vector<double> work(static_cast<size_t>(n) + 1, 0);
+  for (int j = 0; j < n; ++j) work[j + 1] = work[j] + static_cast<double>(colcount[j]) * colcount[j];
+  int branch_end = n;  // a forest branches at a virtual root: no serial rows
+  if (parent[n - 1] < 0 && lo[n - 1] == 0) {
+    int b = n - 1;
+    while (b > 0 && lo[b - 1] == lo[b]) --b;  // down the chain of single children
+    if (lo[b] == b) return false;              // a path
+    branch_end = b;
+  }
+  double best = -1;
+  mid = 0;
+  for (int c = branch_end - 1; c >= 0; c = lo[c] - 1) {
+    const int m = lo[c];
+    if (m == 0) continue;
+    const double smaller = std::min(work[m], work[branch_end] - work[m]);
+    if (smaller > best) best = smaller, mid = m;
+  }
+  top = branch_end;
+  return mid > 0 && 5 * best >= work[n];
+}
+}  // namespace
+
 struct SparseCholesky::Impl {
   cholmod_common common{};
+  cholmod_common common2{};  // the second thread's workspace in factorize()
+  bool have_common2 = false;
+  int factor_parts = 1;  // threads of the last factorize()
   cholmod_factor* factor = nullptr;
   // Workspaces of cholmod_solve2, kept across solves so that solving allocates nothing.
   cholmod_dense* X = nullptr;
@@ -131,7 +179,14 @@ struct SparseCholesky::Impl {
   ~Impl() {
     release();
     cholmod_finish(&common);
+    if (have_common2) cholmod_finish(&common2);
   }
+  // cholmod_factorize(A, factor) for our case (simplicial LL', A lower, L->Perm from
+  // the analysis) with rows [0, mid) and [mid, top) on two threads (see factor_split):
+  // the steps of cholmod_factorize_p, with its one cholmod_rowfac(S, 0, n) call split
+  // into three. Each row is computed as in the serial call, so L is bit-identical.
+  // False: not positive definite (factor->minor is set).
+  bool factorize(cholmod_sparse* A, long min_parallel_nonzeros);
   void release() {
     if (factor) cholmod_free_factor(&factor, &common);
     if (X) cholmod_free_dense(&X, &common);
@@ -139,6 +194,77 @@ struct SparseCholesky::Impl {
     if (E) cholmod_free_dense(&E, &common);
   }
 };
+
+bool SparseCholesky::Impl::factorize(cholmod_sparse* A, long min_parallel_nonzeros) {
+  cholmod_common& c = common;
+  cholmod_factor* L = factor;
+  const int n = static_cast<int>(L->n);
+  const int* colcount = static_cast<const int*>(L->ColCount);
+  factor_parts = 1;
+  long nonzeros = 0;
+  for (int j = 0; j < n; ++j) nonzeros += colcount[j];
+  if (nonzeros < min_parallel_nonzeros || L->is_super || L->xtype != CHOLMOD_PATTERN) {
+    if (!cholmod_factorize(A, L, &c)) return false;
+    return c.status != CHOLMOD_NOT_POSDEF;
+  }
+  // S = triu(A(p, p)), as cholmod_factorize_p builds it for a lower A.
+  cholmod_sparse* S = cholmod_ptranspose(A, 2, static_cast<int*>(L->Perm), nullptr, 0, &c);
+  if (!S) throw SolverError("sparse Cholesky: out of memory (CHOLMOD status " + std::to_string(c.status) + ")");
+  std::vector<int> parent(n);
+  int mid = 0, top = 0;
+  const bool split = cholmod_etree(S, parent.data(), &c) && factor_split(n, parent.data(), colcount, mid, top);
+  double beta[2] = {0, 0};
+  bool ok = true;
+  if (!split) {
+    cholmod_free_sparse(&S, &c);
+    if (!cholmod_factorize(A, L, &c)) return false;
+    return c.status != CHOLMOD_NOT_POSDEF;
+  }
+  // The numeric (identity) factor cholmod_rowfac would make from the symbolic one,
+  // made here once before the threads share it.
+  const int grow2 = c.grow2;
+  L->is_ll = c.final_ll ? 1 : 0;
+  if (c.final_pack) c.grow2 = 0;
+  ok = cholmod_change_factor(CHOLMOD_REAL, L->is_ll, 0, 0, 1, L, &c);
+  c.grow2 = grow2;
+  if (!ok) {
+    cholmod_free_sparse(&S, &c);
+    throw SolverError("sparse Cholesky: out of memory (CHOLMOD status " + std::to_string(c.status) + ")");
+  }
+  // The threads write disjoint columns in place; a column that had to grow would make
+  // CHOLMOD move L's arrays under the other thread. The analysis's counts are exact,
+  // so this cannot happen; check it rather than trust it.
+  const int* Lp = static_cast<const int*>(L->p);
+  const int* Lnext = static_cast<const int*>(L->next);
+  for (int j = 0; j < n; ++j)
+    if (Lp[Lnext[j]] - Lp[j] < colcount[j]) ok = false;
+  if (!ok) {
+    cholmod_free_sparse(&S, &c);
+    throw SolverError("sparse Cholesky: CHOLMOD's factor has less room than its column counts");
+  }
+  if (!have_common2) {
+    cholmod_start(&common2);
+    common2.print = 0;
+    common2.error_handler = nullptr;
+    have_common2 = true;
+  }
+  // The second thread gets its own copy of the factor's header (same arrays): each
+  // call writes L->minor when a pivot fails.
+  cholmod_factor L2 = *L;
+  factor_parts = 2;
+  bool ok0 = true, ok1 = true;
+  tbb::parallel_invoke([&] { ok0 = cholmod_rowfac(S, nullptr, beta, 0, mid, L, &c); },
+                       [&] { ok1 = cholmod_rowfac(S, nullptr, beta, mid, top, &L2, &common2); });
+  L->minor = std::min(L->minor, L2.minor);
+  if (ok0 && ok1 && L->minor == L->n) ok = cholmod_rowfac(S, nullptr, beta, top, n, L, &c);
+  else ok = false;
+  cholmod_free_sparse(&S, &c);
+  if (!ok || L->minor < L->n) return false;
+  // cholmod_factorize_p's final conversion.
+  if (!c.final_asis && !cholmod_change_factor(L->xtype, L->is_ll, 0, c.final_pack, c.final_monotonic, L, &c))
+    throw SolverError("sparse Cholesky: out of memory (CHOLMOD status " + std::to_string(c.status) + ")");
+  return true;
+}
 
 SparseCholesky::SparseCholesky() : impl_(std::make_unique<Impl>()) {}
 SparseCholesky::~SparseCholesky() = default;
@@ -199,7 +325,7 @@ void SparseCholesky::factor_lower(int n, const int* start, const int* rows, cons
   if (!impl_->factor) throw SolverError("sparse Cholesky: symbolic analysis failed (CHOLMOD status " + std::to_string(c.status) + ")");
   timings_.analyze = since(t0);
   t0 = Clock::now();
-  if (!cholmod_factorize(&view, impl_->factor, &c) || c.status == CHOLMOD_NOT_POSDEF)
+  if (!impl_->factorize(&view, min_parallel_factor_nonzeros))
     throw SolverError("sparse Cholesky: the system matrix is not positive definite (column " +
                       std::to_string(impl_->factor->minor) + "); is every part of the mesh constrained?");
   timings_.factorize = since(t0);
@@ -217,6 +343,7 @@ void SparseCholesky::factor_lower(int n, const int* start, const int* rows, cons
 void SparseCholesky::solve(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X) { impl_->fused.solve(B, X); }
 
 int SparseCholesky::parallel_parts() const { return impl_->fused.parts(); }
+int SparseCholesky::factor_parts() const { return impl_->factor_parts; }
 
 void SparseCholesky::solve_reference(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X) {
   cholmod_dense b{};
@@ -271,6 +398,7 @@ void SparseCholesky::factor(const Eigen::SparseMatrix<double>& A) {
 void SparseCholesky::solve(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X) { X = impl_->ldlt.solve(B); }
 void SparseCholesky::solve_reference(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X) { solve(B, X); }
 int SparseCholesky::parallel_parts() const { return 1; }
+int SparseCholesky::factor_parts() const { return 1; }
 
 long SparseCholesky::factor_nonzeros() const { return impl_->ldlt.matrixL().nestedExpression().nonZeros(); }
 

@@ -49,6 +49,8 @@ class SparseCholesky {
   void solve_reference(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X);
   /// Independent parts solve() runs in parallel (1: serial), after factor().
   int parallel_parts() const;
+  /// Threads the last numeric factorization ran on (1 or 2), after factor().
+  int factor_parts() const;
   /// Name of the backend, for reports.
   static std::string backend();
   /// Nonzeros of the factor (after factor()).
@@ -58,6 +60,10 @@ class SparseCholesky {
     double ordering = 0, analyze = 0, factorize = 0, copy = 0;
   };
   const Timings& last_timings() const { return timings_; }
+  /// Below this many factor entries the numeric factorization runs on one thread
+  /// (with CHOLMOD); above, the two subtrees below the top separator are factored on
+  /// two threads (the same factor, bit for bit). Takes effect at the next factor().
+  long min_parallel_factor_nonzeros = 200000;
 
  private:
   struct Impl;
