@@ -128,6 +128,10 @@ int main(int argc, char** argv) {
     line["analyze_seconds"] = median(t_analyze);
     line["cholmod_factorize_seconds"] = median(t_factorize);
     line["fused_set_seconds"] = median(t_copy);  // the copy into the fused solve
+    // The first round alone: fresh memory (page faults), as a deformer's first set-up.
+    line["first_factorization_seconds"] = t_factor.front();
+    line["first_cholmod_factorize_seconds"] = t_factorize.front();
+    line["first_fused_set_seconds"] = t_copy.front();
     line["fused_solve_seconds"] = median(t_fused);
     line["cholmod_solve_seconds"] = median(t_reference);
     line["cholmod_over_fused"] = median(t_reference) / median(t_fused);

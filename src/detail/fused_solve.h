@@ -23,9 +23,25 @@
 
 #include <Eigen/Core>
 
+#include <cstddef>
 #include <vector>
 
 namespace skelarap::detail {
+
+// std::allocator, except that blocks of 4 MiB and more are 2 MiB-aligned and marked
+// for transparent huge pages (madvise): on VMs a fresh 4 KiB page fault costs ~10 µs,
+// ~60 ms for the factor's copy at 70k vertices on its first set(). Same layout.
+template <class T>
+struct LargePageAllocator {
+  using value_type = T;
+  LargePageAllocator() = default;
+  template <class U>
+  LargePageAllocator(const LargePageAllocator<U>&) {}
+  T* allocate(std::size_t n);
+  void deallocate(T* p, std::size_t n);
+  template <class U>
+  bool operator==(const LargePageAllocator<U>&) const { return true; }
+};
 
 class FusedCholeskySolve {
  public:
@@ -52,9 +68,11 @@ class FusedCholeskySolve {
   // rows_[row_ptr_[s] .. row_ptr_[s + 1]) (sorted; those >= top_ from sep_[s]), and
   // values from value_ptr_[s]: the strictly lower triangle inside the run (column by
   // column) then the block below it, row by row (w values per row).
-  std::vector<int> first_, row_ptr_, sep_, rows_, perm_;
+  std::vector<int> first_, row_ptr_, sep_, perm_;
+  std::vector<int, LargePageAllocator<int>> rows_;
   std::vector<long> value_ptr_;
-  std::vector<double> values_, inv_diag_;
+  std::vector<double, LargePageAllocator<double>> values_;
+  std::vector<double> inv_diag_;
   int mid_ = 0, top_ = 0;             // columns; mid_ = 0: serial
   int sn_mid_ = 0, sn_top_ = 0;       // the same as supernode indices
   int max_width_ = 0;
