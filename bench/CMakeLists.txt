@@ -33,3 +33,7 @@ if(CGAL_FOUND)
 elseif(SKELARAP_BUILD_CGAL_BENCH)
   message(WARNING "skelarap: SKELARAP_BUILD_CGAL_BENCH is ON but CGAL was not found (apt-get install libcgal-dev); cgal_bench skipped")
 endif()
+
+# Where a deformation loses volume, per skeleton point's slice (docs/results.md, cactus study).
+add_executable(volume_slices volume_slices.cpp)
+target_link_libraries(volume_slices PRIVATE skelarap::skelarap nlohmann_json::nlohmann_json CLI11::CLI11)

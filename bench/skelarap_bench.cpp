@@ -396,8 +396,22 @@ struct ExperimentRun {
   }
 };
 
+/// The bone regions of a model's skeleton (volume_regions.h, from the correlation with
+/// the default options), the same for every variant, so that the volume change of
+/// ARAP and of each skeleton variant can be split by region: where the volume goes.
+/// None when the model has no skeleton or the mesh is not closed.
+std::optional<VolumeRegions> model_regions(const Mesh& mesh, const Skeleton* skeleton) {
+  if (!skeleton) return std::nullopt;
+  try {
+    return bone_volume_regions(mesh, correlate_skeleton(mesh, *skeleton));
+  } catch (const MeshError&) {
+    return std::nullopt;
+  }
+}
+
 ExperimentRun run_experiment(const Mesh& mesh, const ResolvedConstraints& c, const Skeleton* skeleton,
-                             const ExperimentVariant& v, const std::vector<int>& checkpoints, double edge_length) {
+                             const ExperimentVariant& v, const std::vector<int>& checkpoints, double edge_length,
+                             const VolumeRegions* regions = nullptr) {
   ExperimentRun run;
   const bool with_skeleton = v.options.method == Method::SkeletonArap;
   run.lse = v.options.method == Method::Lse;
@@ -448,6 +462,14 @@ ExperimentRun run_experiment(const Mesh& mesh, const ResolvedConstraints& c, con
     json at = {{"volume_error", e.volume_error}, {"signed_volume_change", (e.volume - e.volume_rest) / e.volume_rest},
                {"edge_error", e.edge_error}, {"handle_error", e.handle_error}};
     if (with_skeleton) at["skeleton_edge_error"] = skeleton_edge_length_error(skeleton_edges, mesh.V, run.U, d.skeleton_positions());
+    if (regions) {
+      // Per bone region: the signed change as a fraction of the whole rest volume (they
+      // add up to signed_volume_change), and relative to the region's own rest volume.
+      const Eigen::VectorXd rest = region_volumes(*regions, mesh.V, mesh.F), now = region_volumes(*regions, run.U, mesh.F);
+      const Eigen::VectorXd share = (now - rest) / rest.sum(), own = (now - rest).cwiseQuotient(rest);
+      at["region_volume_change"] = std::vector<double>(share.data(), share.data() + share.size());
+      at["region_volume_change_own"] = std::vector<double>(own.data(), own.data() + own.size());
+    }
     if (v.options.volume == VolumeConstraint::PerBone)
       at["region_volume_error_max"] =
           region_volume_errors(d.volume_regions(), mesh.V, run.U, mesh.F, v.options.volume_scale).maxCoeff();
@@ -493,7 +515,13 @@ void for_each_model(const fs::path& file, const json& spec, const fs::path& shar
     const std::string name = model.at("name");
     if (!only_models.empty() && std::find(only_models.begin(), only_models.end(), name) == only_models.end()) continue;
     const fs::path constraints_path = resolve(model.at("constraints"));
-    const Mesh mesh = read_mesh(resolve(model.at("mesh"))).mesh;
+    Mesh mesh = read_mesh(resolve(model.at("mesh"))).mesh;
+    // "subdivide": n refines the mesh n times by midpoint subdivision (1 -> 4 planar
+    // triangles: the same surface and volume; the constraint boxes select the new
+    // vertices inside them too, and the skeleton is the same).
+    const int subdivisions = model.value("subdivide", 0);
+    if (subdivisions < 0 || subdivisions > 4) throw InvalidInput("experiments: model " + name + ": subdivide must be in [0, 4]");
+    for (int k = 0; k < subdivisions; ++k) mesh = subdivide_midpoint(mesh);
     const ResolvedConstraints c = resolve_constraints(read_constraints(constraints_path), mesh.V, constraints_path.string());
     std::optional<Skeleton> skeleton;
     const std::string skeleton_file = model.value("skeleton", "");
@@ -517,16 +545,28 @@ int run_experiments(const fs::path& file, const fs::path& shared, const std::vec
     checkpoints.erase(std::unique(checkpoints.begin(), checkpoints.end()), checkpoints.end());
     const double edge_length = mean_edge_length(mesh);
     const json& variants = model.contains("variants") ? model["variants"] : file_variants;
+    const std::optional<VolumeRegions> regions = model_regions(mesh, skeleton);
+    json region_head;
+    if (regions) {
+      const Eigen::VectorXd rest = region_volumes(*regions, mesh.V, mesh.F) / signed_volume(mesh.V, mesh.F);
+      std::vector<int> faces(static_cast<size_t>(regions->count), 0);
+      for (int r : regions->face_region) ++faces[r];
+      region_head = {{"bones", regions->region_bone},
+                     {"faces", faces},
+                     {"rest_volume_fraction", std::vector<double>(rest.data(), rest.data() + rest.size())}};
+    }
     std::vector<ExperimentRun> runs;
     for (const json& vj : variants) {
       const ExperimentVariant v = parse_variant(vj);
       if (!only_variants.empty() && std::find(only_variants.begin(), only_variants.end(), v.name) == only_variants.end())
         continue;
       if (v.options.method == Method::SkeletonArap && !skeleton) continue;
-      runs.push_back(run_experiment(mesh, c, skeleton, v, checkpoints, edge_length));
+      runs.push_back(run_experiment(mesh, c, skeleton, v, checkpoints, edge_length, regions ? &*regions : nullptr));
       json& line = runs.back().line;
       json head = {{"experiment", name}, {"mesh", model.at("mesh")}, {"constraints", model.at("constraints")},
                    {"table_iterations", table_iterations}, {"mean_edge_length", edge_length}};
+      if (model.contains("subdivide")) head["subdivide"] = model["subdivide"];
+      if (regions) head["volume_regions"] = region_head;
       head.update(line);
       line = std::move(head);
       if (v.options.method == Method::SkeletonArap) line["skeleton"] = skeleton_file;

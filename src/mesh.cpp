@@ -87,6 +87,31 @@ void signed_volume_gradient(const Eigen::Ref<const Eigen::MatrixX3d>& V, const E
   }
 }
 
+Mesh subdivide_midpoint(const Mesh& mesh) {
+  const std::vector<Edge> edges = unique_edges(mesh.F);
+  const int n = mesh.vertex_count();
+  Mesh out;
+  out.V.resize(n + static_cast<Eigen::Index>(edges.size()), 3);
+  out.V.topRows(n) = mesh.V;
+  for (size_t e = 0; e < edges.size(); ++e)
+    out.V.row(n + static_cast<Eigen::Index>(e)) = 0.5 * (mesh.V.row(edges[e][0]) + mesh.V.row(edges[e][1]));
+  // The midpoint vertex of edge (a, b): its index in the sorted edge list, after the old vertices.
+  auto mid = [&](int a, int b) {
+    const Edge key{std::min(a, b), std::max(a, b)};
+    return n + static_cast<int>(std::lower_bound(edges.begin(), edges.end(), key) - edges.begin());
+  };
+  out.F.resize(4 * mesh.F.rows(), 3);
+  for (Eigen::Index f = 0; f < mesh.F.rows(); ++f) {
+    const int a = mesh.F(f, 0), b = mesh.F(f, 1), c = mesh.F(f, 2);
+    const int ab = mid(a, b), bc = mid(b, c), ca = mid(c, a);
+    out.F.row(4 * f + 0) << a, ab, ca;
+    out.F.row(4 * f + 1) << ab, b, bc;
+    out.F.row(4 * f + 2) << ca, bc, c;
+    out.F.row(4 * f + 3) << ab, bc, ca;
+  }
+  return out;
+}
+
 double bounding_box_diagonal(const Eigen::MatrixX3d& V) {
   if (V.rows() == 0) return 0;
   return (V.colwise().maxCoeff() - V.colwise().minCoeff()).norm();

@@ -45,6 +45,15 @@ Eigen::MatrixX3d signed_volume_gradient(const Eigen::MatrixX3d& V, const Eigen::
 /// The same into `G`, which must already be #V x 3 (no allocation).
 void signed_volume_gradient(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eigen::MatrixX3i& F, Eigen::Ref<Eigen::MatrixX3d> G);
 
+/// One step of midpoint subdivision: every edge gets a vertex at its midpoint and
+/// every triangle (a, b, c) becomes the four (a, ab, ca), (ab, b, bc), (ca, bc, c),
+/// (ab, bc, ca), with the orientation of the original. The new triangles lie in the
+/// old ones (planar, no smoothing), so the surface, its enclosed volume and its
+/// closedness are unchanged; the edges are half as long. The original vertices keep
+/// their indices; the edge midpoints follow in unique_edges(F) order.
+/// #V + #E vertices, 4 #F faces.
+Mesh subdivide_midpoint(const Mesh& mesh);
+
 /// Diagonal of the axis-aligned bounding box (0 for an empty mesh).
 double bounding_box_diagonal(const Eigen::MatrixX3d& V);
 
