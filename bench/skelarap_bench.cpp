@@ -399,11 +399,13 @@ struct ExperimentRun {
 /// The bone regions of a model's skeleton (volume_regions.h, from the correlation with
 /// the default options), the same for every variant, so that the volume change of
 /// ARAP and of each skeleton variant can be split by region: where the volume goes.
-/// None when the model has no skeleton or the mesh is not closed.
+/// None when the model has no skeleton, the mesh is not closed, or only one region.
 std::optional<VolumeRegions> model_regions(const Mesh& mesh, const Skeleton* skeleton) {
-  if (!skeleton) return std::nullopt;
+  if (!skeleton || skeleton->bones.size() < 2) return std::nullopt;
   try {
-    return bone_volume_regions(mesh, correlate_skeleton(mesh, *skeleton));
+    VolumeRegions regions = bone_volume_regions(mesh, correlate_skeleton(mesh, *skeleton));
+    if (regions.count < 2) return std::nullopt;
+    return regions;
   } catch (const MeshError&) {
     return std::nullopt;
   }
