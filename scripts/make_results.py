@@ -306,6 +306,7 @@ def main():
     ap.add_argument("--experiments", required=True)
     ap.add_argument("--sweep")
     ap.add_argument("--convergence", help="skelarap_bench --convergence lines")
+    ap.add_argument("--resolution", help="skelarap_bench --experiments data/cactus_resolution.json lines")
     ap.add_argument("--experiments-spec", help="data/experiments.json (for the notes of each model)")
     ap.add_argument("--machine", help="JSON object: nproc, cpu, date, threads, compiler, commit, load")
     ap.add_argument("--commands", help="text file with the commands that were run")
@@ -316,6 +317,7 @@ def main():
     experiments = read_lines(args.experiments)
     sweep = read_lines(args.sweep) if args.sweep else []
     convergence = read_lines(args.convergence) if args.convergence else []
+    resolution = read_lines(args.resolution) if args.resolution else []
     if not protocol or not experiments:
         sys.exit("make_results.py: no protocol or experiment lines (did the bench run?)")
     spec = {}
@@ -378,6 +380,10 @@ def main():
     L.append("## Protocol (capsule bend, `../shared/bench/PROTOCOL.md`)")
     L.append("")
     L += protocol_section(protocol)
+    if resolution:
+        L.append("## Mesh resolution (the cactus, subdivided)")
+        L.append("")
+        L += resolution_section(resolution)
     if convergence:
         L.append("## Convergence: plain vs Anderson-accelerated iterations")
         L.append("")
@@ -415,6 +421,29 @@ def main():
         f.write(text)
     os.replace(tmp, args.output)
     print("wrote %s (%d lines)" % (args.output, text.count("\n")))
+
+
+def resolution_section(rows):
+    """The cactus refined by midpoint subdivision (data/cactus_resolution.json): volume errors of ARAP
+    and skeleton-ARAP, and their ratio, per model and checkpoint."""
+    lines = ["The 620-vertex cactus refined by planar midpoint subdivision (each triangle split in 4: the same "
+             "surface, volume, constraint boxes and skeleton; `data/cactus_resolution.json`), against the "
+             "5,261-vertex cactus. Volume error of ARAP / skeleton-ARAP (two-way, defaults), and skeleton / ARAP.",
+             ""]
+    table = []
+    for name, rs in group_by(rows, "experiment").items():
+        a, sk = find(rs, "arap"), find(rs, SKELETON)
+        if not a or not sk:
+            continue
+        cells = [name, format(a["vertices"], ",")]
+        for it in (3, 10, 100):
+            va, vs = err(a, it, "volume_error"), err(sk, it, "volume_error")
+            cells.append("%s / %s (%s)" % (pct(va), pct(vs), ("%.2f×" % (vs / va)) if va else "–"))
+        table.append(cells)
+    lines.append(md_table(["model", "vertices", "3 it.", "10 it.", "100 it."], table,
+                          ["---", "---:", "---", "---", "---"]))
+    lines.append("")
+    return lines
 
 
 def summary_section(experiments):
@@ -482,10 +511,13 @@ def overall_notes(experiments, protocol, sweep):
                 name, sk["skeleton_edges"] / sk["skeleton_points"], pct(err(sk, 100, "skeleton_edge_error"))))
     if fans:
         L.append("- Cross sections after 100 iterations: " + "; ".join(fans) + ". Where the skeleton edges keep "
-                 "their lengths and the volume still goes (the 620-vertex cactus), the loss must sit outside the "
-                 "cross sections or between them: a likely reason (not verified) is the coarse mesh (few, long "
-                 "edges between neighbouring fans), the branch region, where the joint rule drops points, the "
-                 "elbows and the caps.")
+                 "their lengths and the volume still goes (the 620-vertex cactus), the loss sits between the cross "
+                 "sections: [cactus_study.md](cactus_study.md) (per-slice volumes, `bench/volume_slices`) finds "
+                 "it in the trunk, not in the arms or caps, with the trunk's centre line about 3% shorter in both "
+                 "methods: the handle is translated without rotation, which forces an S-shaped trunk shorter than "
+                 "at rest, and a length-keeping energy cannot let the cross sections grow to make up for it (rigid "
+                 "fans, λ = 1000, lose about as much; with the top also rotated by the bend's angle the loss "
+                 "mostly goes).")
     pairs = [("cactus", "cactus_5k"), ("cactus-bend90", "cactus_5k-bend90")]
     res = []
     for coarse, fine in pairs:
@@ -498,7 +530,9 @@ def overall_notes(experiments, protocol, sweep):
                     fine, ratio_text(err(rf[1], 100, "volume_error"), err(rf[0], 100, "volume_error"))))
     if res:
         L.append("- Mesh resolution, the same bend on the 620- and the 5,261-vertex cactus (skeleton / ARAP volume "
-                 "error after 100 iterations): " + "; ".join(res) + ".")
+                 "error after 100 iterations): " + "; ".join(res) + ". See *Mesh resolution* below: on the "
+                 "midpoint-subdivided cactus the ratio falls because plain ARAP loses more on finer meshes (it "
+                 "pinches the lower trunk), not because skeleton-ARAP gains.")
     by_mesh = group_by(protocol, "mesh")
     res = []
     for m in sorted(by_mesh, key=lambda m: by_mesh[m][0]["vertices"]):
