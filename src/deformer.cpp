@@ -158,8 +158,9 @@ struct Deformer::Impl {
   void build_graph(const Mesh& mesh, const SkeletonEdges* skeleton);
   void check_components() const;
   void factor();
-  std::vector<int> node_order;   // fill-reducing order of the primary nodes (empty: none)
+  std::vector<int> node_order;   // fill-reducing order of (some of) the primary nodes (empty: none)
   bool have_node_order = false;
+  bool node_order_is_complete = false;  // node_order has every primary node
   std::vector<int> primary_node_order() const {
     // The pattern of the primary rows' matrix, lower triangle with the diagonal.
     std::vector<int> start(static_cast<size_t>(P) + 1, 0), rows;
@@ -425,18 +426,31 @@ void Deformer::Impl::factor() {
       }
       cp[c + 1] = static_cast<int>(ri.size());
     }
-    // The fill-reducing order: computed once for all primary nodes, then restricted
-    // to each constraint set's free nodes, so that changing the handles (as the editor
-    // does) skips the ordering, the largest part of a factorization at 70k vertices.
-    if (!have_node_order) {
-      node_order = primary_node_order();
-      have_node_order = true;
-    }
+    // The fill-reducing order, the largest part of a factorization at 70k vertices:
+    // the first constraint set orders its own free nodes (a smaller graph than all
+    // nodes); a later set whose free nodes are all in that order restricts it (as the
+    // editor does when it adds handles), and the first set that frees a node outside it
+    // orders all primary nodes once, restricted from then on.
     std::vector<int> free_order;
-    if (!node_order.empty()) {
-      free_order.reserve(static_cast<size_t>(nf));
-      for (int v : node_order)
-        if (slot[v] >= 0) free_order.push_back(slot[v]);
+    if (!have_node_order) {
+      free_order = detail::SparseCholesky::fill_reducing_order(nf, cp.data(), ri.data());
+      node_order.clear();
+      for (int c : free_order) node_order.push_back(free_nodes[c]);
+      have_node_order = true;
+      node_order_is_complete = nf == P;
+    } else {
+      auto restrict_order = [&] {
+        free_order.clear();
+        free_order.reserve(static_cast<size_t>(nf));
+        for (int v : node_order)
+          if (slot[v] >= 0) free_order.push_back(slot[v]);
+        return free_order.size() == static_cast<size_t>(nf);
+      };
+      if (!node_order.empty() && !restrict_order() && !node_order_is_complete) {
+        node_order = primary_node_order();
+        node_order_is_complete = true;
+        if (!node_order.empty()) restrict_order();
+      }
     }
     classical.factor_lower(nf, cp.data(), ri.data(), vx.data(), free_order.size() == static_cast<size_t>(nf) ? free_order.data() : nullptr);
     classical.map_rows(free_nodes);

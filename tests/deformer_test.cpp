@@ -348,4 +348,19 @@ TEST(Deformer, ChangingTheConstraintsMatchesAFreshDeformer) {
   Eigen::MatrixX3d V;
   fresh.solve(targets, V, so);
   EXPECT_LT(test::max_distance(U, V), 1e-8 * bounding_box_diagonal(m.V));
+  // The other way: the first set orders only its free nodes; a second set with fewer
+  // free nodes restricts that order, one that frees more orders every node.
+  Deformer subset(m);
+  subset.set_constraints(fewer);
+  subset.solve(targets, U, so);
+  subset.set_constraints(bend.vertices);  // its free nodes are among the first set's
+  subset.solve(bend.targets, U, so);
+  Deformer fresh_bend(m);
+  fresh_bend.set_constraints(bend.vertices);
+  fresh_bend.solve(bend.targets, V, so);
+  EXPECT_LT(test::max_distance(U, V), 1e-8 * bounding_box_diagonal(m.V));
+  subset.set_constraints(fewer);
+  subset.solve(targets, U, so);
+  fresh.solve(targets, V, so);
+  EXPECT_LT(test::max_distance(U, V), 1e-8 * bounding_box_diagonal(m.V));
 }
