@@ -2,6 +2,7 @@
 #include <skelarap/errors.h>
 #include <skelarap/volume_regions.h>
 
+#include "detail/large_pages.h"
 #include "detail/parallel.h"
 #include "detail/rotation.h"
 #include "detail/sparse_cholesky.h"
@@ -237,7 +238,10 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
   };
   const auto ew = edge_weights(mesh, options.weighting);
   std::vector<Directed> directed;
+  // The large set-up buffers go on huge pages before their first write (page faults,
+  // see detail/large_pages.h).
   directed.reserve(2 * ew.size() + (with_skeleton ? 2 * skeleton->edges.size() + 2 * S : 0));
+  detail::advise_huge_pages(directed.data(), directed.capacity() * sizeof(Directed));
   for (const WeightedEdge& e : ew) {
     directed.push_back({e.a, e.b, e.weight});
     directed.push_back({e.b, e.a, e.weight});
@@ -280,6 +284,7 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
   }
   std::vector<Directed>().swap(directed);
   weighted_rest_edge.resize(3, static_cast<Eigen::Index>(nnz));
+  detail::advise_huge_pages(weighted_rest_edge.data(), sizeof(double) * weighted_rest_edge.size());
   weighted_rest_sum.resize(3, N);
   rest_stretch.assign(N, 0);
   degree.assign(N, 0);
@@ -316,6 +321,9 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
   for (int i = 0; i < P; ++i)
     for (int k = offset[i]; k < offset[i + 1]; ++k)
       if (i < neighbour[k]) primary_edges.push_back({i, neighbour[k]});
+  R.clear();
+  R.reserve(N);
+  detail::advise_huge_pages(R.data(), sizeof(Eigen::Matrix3d) * R.capacity());
   R.assign(N, Eigen::Matrix3d::Identity());
   node_energy.assign(N, 0);
   b.setZero(N, 3);

@@ -8,8 +8,6 @@
 #include <immintrin.h>
 #endif
 
-#include <sys/mman.h>
-
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
@@ -18,32 +16,6 @@
 #include <string>
 
 namespace skelarap::detail {
-
-namespace {
-constexpr std::size_t kLargeBlock = std::size_t{4} << 20, kHugePage = std::size_t{2} << 20;
-}
-
-template <class T>
-T* LargePageAllocator<T>::allocate(std::size_t n) {
-  const std::size_t bytes = n * sizeof(T);
-  if (bytes < kLargeBlock) return std::allocator<T>{}.allocate(n);
-  const std::size_t rounded = (bytes + kHugePage - 1) / kHugePage * kHugePage;
-  void* p = std::aligned_alloc(kHugePage, rounded);
-  if (!p) throw std::bad_alloc();
-#ifdef MADV_HUGEPAGE
-  madvise(p, rounded, MADV_HUGEPAGE);  // a hint: without THP the pages are normal ones
-#endif
-  return static_cast<T*>(p);
-}
-
-template <class T>
-void LargePageAllocator<T>::deallocate(T* p, std::size_t n) {
-  if (n * sizeof(T) < kLargeBlock) std::allocator<T>{}.deallocate(p, n);
-  else std::free(p);
-}
-
-template struct LargePageAllocator<int>;
-template struct LargePageAllocator<double>;
 
 void FusedCholeskySolve::set(int n, const int* start, const int* count, const int* rows_in, const double* values_in, const int* perm) {
   // The columns are read in place when they come as CHOLMOD's simplicial columns do

@@ -23,25 +23,12 @@
 
 #include <Eigen/Core>
 
+#include "detail/large_pages.h"
+
 #include <cstddef>
 #include <vector>
 
 namespace skelarap::detail {
-
-// std::allocator, except that blocks of 4 MiB and more are 2 MiB-aligned and marked
-// for transparent huge pages (madvise): on VMs a fresh 4 KiB page fault costs ~10 µs,
-// ~60 ms for the factor's copy at 70k vertices on its first set(). Same layout.
-template <class T>
-struct LargePageAllocator {
-  using value_type = T;
-  LargePageAllocator() = default;
-  template <class U>
-  LargePageAllocator(const LargePageAllocator<U>&) {}
-  T* allocate(std::size_t n);
-  void deallocate(T* p, std::size_t n);
-  template <class U>
-  bool operator==(const LargePageAllocator<U>&) const { return true; }
-};
 
 class FusedCholeskySolve {
  public:

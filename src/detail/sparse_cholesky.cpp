@@ -1,6 +1,7 @@
 #include "detail/sparse_cholesky.h"
 
 #include "detail/fused_solve.h"
+#include "detail/large_pages.h"
 
 #include <skelarap/errors.h>
 
@@ -167,6 +168,7 @@ struct SparseCholesky::Impl {
   FusedCholeskySolve fused;  // solve(): our copy of L, see fused_solve.h
 
   Impl() {
+    use_huge_pages_in_cholmod();  // the factor's ~25 MB at 70k vertices: page faults, see large_pages.h
     cholmod_start(&common);
     common.supernodal = CHOLMOD_SIMPLICIAL;
     common.final_ll = 1;

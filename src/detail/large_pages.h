@@ -1,0 +1,40 @@
+#pragma once
+// Large buffers on transparent huge pages. On VMs a first touch of a fresh 4 KiB page
+// costs ~10 µs: at 70k vertices the set-up's fresh buffers (adjacency, CHOLMOD's
+// factor, the fused solve's copy) took more time in page faults than in arithmetic.
+// Marking a large block for huge pages (madvise(MADV_HUGEPAGE), a hint: without THP
+// or off Linux nothing changes) makes it 512x fewer faults. The layout of the data
+// is the same either way.
+
+#include <cstddef>
+#include <memory>
+
+namespace skelarap::detail {
+
+/// Blocks below this are left alone.
+inline constexpr std::size_t kLargeBlock = std::size_t{4} << 20;
+
+/// Marks the 2 MiB-aligned part of [p, p + bytes) for huge pages when bytes ≥
+/// kLargeBlock; call it before the block is first written.
+void advise_huge_pages(void* p, std::size_t bytes);
+
+/// Sets SuiteSparse's allocation hooks (CHOLMOD's factor and workspaces) to malloc,
+/// calloc and realloc followed by advise_huge_pages (free stays free); once per
+/// process, on the first call. Process-wide, but the same allocator underneath.
+void use_huge_pages_in_cholmod();
+
+/// std::allocator, except that blocks of kLargeBlock and more are 2 MiB-aligned and
+/// marked for huge pages.
+template <class T>
+struct LargePageAllocator {
+  using value_type = T;
+  LargePageAllocator() = default;
+  template <class U>
+  LargePageAllocator(const LargePageAllocator<U>&) {}
+  T* allocate(std::size_t n);
+  void deallocate(T* p, std::size_t n);
+  template <class U>
+  bool operator==(const LargePageAllocator<U>&) const { return true; }
+};
+
+}  // namespace skelarap::detail
