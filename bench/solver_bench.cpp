@@ -9,6 +9,7 @@
 // Prints one JSON line per capsule.
 
 #include "detail/sparse_cholesky.h"
+#include "protocol_system.h"
 
 #include <skelarap/io.h>
 #include <skelarap/laplacian.h>
@@ -34,40 +35,6 @@ double median(std::vector<double> v) {
   return v.empty() ? 0 : v[v.size() / 2];
 }
 
-// Lower triangle (with the diagonal) of L_FF in compressed columns.
-struct LowerCsc {
-  int n = 0;
-  std::vector<int> start, rows;
-  std::vector<double> values;
-};
-
-LowerCsc free_system(const skelarap::Mesh& mesh) {
-  const int N = mesh.vertex_count();
-  std::vector<int> slot(N, -1);
-  LowerCsc a;
-  for (int v = 0; v < N; ++v) {
-    const double z = mesh.V(v, 2);
-    if (z > 0 && z < 8) slot[v] = a.n++;
-  }
-  const auto edges = skelarap::edge_weights(mesh, skelarap::Weighting::Cotangent);
-  std::vector<std::vector<std::pair<int, double>>> column(a.n);
-  std::vector<double> diagonal(a.n, 0);
-  for (const auto& e : edges) {
-    const int sa = slot[e.a], sb = slot[e.b];
-    if (sa >= 0) diagonal[sa] += e.weight;
-    if (sb >= 0) diagonal[sb] += e.weight;
-    if (sa >= 0 && sb >= 0) column[std::min(sa, sb)].emplace_back(std::max(sa, sb), -e.weight);
-  }
-  a.start.assign(static_cast<size_t>(a.n) + 1, 0);
-  for (int c = 0; c < a.n; ++c) {
-    std::sort(column[c].begin(), column[c].end());
-    a.rows.push_back(c);
-    a.values.push_back(diagonal[c]);
-    for (const auto& [r, w] : column[c]) a.rows.push_back(r), a.values.push_back(w);
-    a.start[c + 1] = static_cast<int>(a.rows.size());
-  }
-  return a;
-}
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -85,7 +52,7 @@ int main(int argc, char** argv) {
     if (n > max_vertices) continue;
     const std::string name = "capsule_" + std::to_string(n) + ".off";
     const skelarap::Mesh mesh = skelarap::read_mesh(shared + "/bench/meshes/" + name).mesh;
-    const LowerCsc a = free_system(mesh);
+    const skelarap::bench::LowerCsc a = skelarap::bench::capsule_free_system(mesh);
     std::vector<double> t_order, t_factor, t_fused, t_reference, t_analyze, t_factorize, t_copy;
     long nnz = 0;
     int parts = 0;

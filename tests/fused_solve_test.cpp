@@ -4,6 +4,7 @@
 // where it does not (a path).
 #include "detail/fused_solve.h"
 #include "detail/sparse_cholesky.h"
+#include "protocol_system.h"  // bench/
 #include "test_util.h"
 
 #include <skelarap/errors.h>
@@ -60,9 +61,9 @@ double relative_error(const Eigen::MatrixX3d& x, const Eigen::MatrixX3d& referen
   return (x - reference).norm() / std::max(reference.norm(), 1e-300);
 }
 
-// Factor A' = A(perm, perm) (natural ordering, so the elimination tree is the one of
-// the labels given) and hand L and perm to the fused solve.
-void set_from_eigen(FusedCholeskySolve& f, const Eigen::SparseMatrix<double>& A, const std::vector<int>& perm) {
+// L of A' = A(perm, perm) (natural ordering, so the elimination tree is the one of
+// the labels given).
+Eigen::SparseMatrix<double> permuted_factor(const Eigen::SparseMatrix<double>& A, const std::vector<int>& perm) {
   const int n = static_cast<int>(A.rows());
   std::vector<int> inverse(n);
   for (int k = 0; k < n; ++k) inverse[perm[k]] = k;
@@ -73,9 +74,16 @@ void set_from_eigen(FusedCholeskySolve& f, const Eigen::SparseMatrix<double>& A,
   Eigen::SparseMatrix<double> Ap(n, n);
   Ap.setFromTriplets(t.begin(), t.end());
   Eigen::SimplicialLLT<Eigen::SparseMatrix<double>, Eigen::Lower, Eigen::NaturalOrdering<int>> llt(Ap);
-  ASSERT_EQ(llt.info(), Eigen::Success);
+  EXPECT_EQ(llt.info(), Eigen::Success);
   Eigen::SparseMatrix<double> L = llt.matrixL();
   L.makeCompressed();
+  return L;
+}
+
+// Hand the factor of A(perm, perm) and perm to the fused solve.
+void set_from_eigen(FusedCholeskySolve& f, const Eigen::SparseMatrix<double>& A, const std::vector<int>& perm) {
+  const int n = static_cast<int>(A.rows());
+  const Eigen::SparseMatrix<double> L = permuted_factor(A, perm);
   std::vector<int> count(n);
   for (int j = 0; j < n; ++j) count[j] = L.outerIndexPtr()[j + 1] - L.outerIndexPtr()[j];
   f.set(n, L.outerIndexPtr(), count.data(), L.innerIndexPtr(), L.valuePtr(), perm.data());
@@ -84,20 +92,9 @@ void set_from_eigen(FusedCholeskySolve& f, const Eigen::SparseMatrix<double>& A,
 // The same factor with each column's entries in a shuffled order (set() sorts them).
 void set_from_eigen_shuffled(FusedCholeskySolve& f, const Eigen::SparseMatrix<double>& A, const std::vector<int>& perm,
                              std::mt19937& rng) {
-  const int n = static_cast<int>(A.rows());
-  std::vector<int> inverse(n);
-  for (int k = 0; k < n; ++k) inverse[perm[k]] = k;
-  std::vector<Eigen::Triplet<double>> t;
-  for (int c = 0; c < n; ++c)
-    for (Eigen::SparseMatrix<double>::InnerIterator it(A, c); it; ++it)
-      t.emplace_back(inverse[it.row()], inverse[c], it.value());
-  Eigen::SparseMatrix<double> Ap(n, n);
-  Ap.setFromTriplets(t.begin(), t.end());
-  Eigen::SimplicialLLT<Eigen::SparseMatrix<double>, Eigen::Lower, Eigen::NaturalOrdering<int>> llt(Ap);
-  ASSERT_EQ(llt.info(), Eigen::Success);
-  Eigen::SparseMatrix<double> L = llt.matrixL();
-  L.makeCompressed();
-  std::vector<int> start(L.outerIndexPtr(), L.outerIndexPtr() + n + 1), count(n), rows(L.innerIndexPtr(), L.innerIndexPtr() + L.nonZeros());
+  const Eigen::SparseMatrix<double> L = permuted_factor(A, perm);
+  const int n = static_cast<int>(L.outerSize());
+  std::vector<int> start(L.outerIndexPtr(), L.outerIndexPtr() + n + 1), count(start.size() - 1), rows(L.innerIndexPtr(), L.innerIndexPtr() + L.nonZeros());
   std::vector<double> values(L.valuePtr(), L.valuePtr() + L.nonZeros());
   for (int j = 0; j < n; ++j) {
     count[j] = start[j + 1] - start[j];
@@ -301,39 +298,8 @@ TEST(FusedSolve, RejectsBadFactors) {
   EXPECT_EQ(f.nonzeros(), 3);
 }
 
-namespace {
-// The protocol's capsule system, as bench/solver_bench builds it: the cotangent
-// Laplacian restricted to the free vertices (0 < z < 8), lower triangle in columns.
-struct FreeSystem {
-  int n = 0;
-  std::vector<int> start, rows;
-  std::vector<double> values;
-};
-
-FreeSystem capsule_free_system(const skelarap::Mesh& mesh) {
-  const int N = mesh.vertex_count();
-  std::vector<int> slot(N, -1);
-  FreeSystem a;
-  for (int v = 0; v < N; ++v)
-    if (mesh.V(v, 2) > 0 && mesh.V(v, 2) < 8) slot[v] = a.n++;
-  std::vector<std::vector<std::pair<int, double>>> column(a.n);
-  std::vector<double> diagonal(a.n, 0);
-  for (const auto& e : skelarap::edge_weights(mesh, skelarap::Weighting::Cotangent)) {
-    const int sa = slot[e.a], sb = slot[e.b];
-    if (sa >= 0) diagonal[sa] += e.weight;
-    if (sb >= 0) diagonal[sb] += e.weight;
-    if (sa >= 0 && sb >= 0) column[std::min(sa, sb)].emplace_back(std::max(sa, sb), -e.weight);
-  }
-  a.start.assign(static_cast<size_t>(a.n) + 1, 0);
-  for (int c = 0; c < a.n; ++c) {
-    std::sort(column[c].begin(), column[c].end());
-    a.rows.push_back(c), a.values.push_back(diagonal[c]);
-    for (const auto& [r, w] : column[c]) a.rows.push_back(r), a.values.push_back(w);
-    a.start[c + 1] = static_cast<int>(a.rows.size());
-  }
-  return a;
-}
-}  // namespace
+using skelarap::bench::capsule_free_system;
+using FreeSystem = skelarap::bench::LowerCsc;
 
 class FusedSolveCapsule : public ::testing::TestWithParam<int> {};
 
