@@ -678,7 +678,7 @@ int main(int argc, char** argv) {
   app.add_option("--shared", shared, "the shared folder with bench/")->capture_default_str();
   app.add_option("--volume-refresh", volume_refresh, "volume variants: recompute the direction every N iterations")->capture_default_str();
   app.add_option("--max-vertices", max_vertices, "skip capsules larger than this");
-  app.add_option("--methods", only, "variants to run (lse arap arap-plain skeleton-arap skeleton-arap-one-way arap-volume skeleton-arap-volume skeleton-arap-two-bone skeleton-arap-two-bone-per-bone; with --experiments: the variant names)");
+  app.add_option("--methods", only, "variants to run (lse arap arap-plain skeleton-arap skeleton-arap-one-way arap-volume arap-plain-volume skeleton-arap-volume skeleton-arap-two-bone skeleton-arap-two-bone-per-bone; with --experiments: the variant names)");
   std::string experiments;
   std::vector<std::string> only_models;
   app.add_option("--experiments", experiments,
@@ -742,6 +742,8 @@ int main(int argc, char** argv) {
   add("skeleton-arap", Method::SkeletonArap);
   add("skeleton-arap-one-way", Method::SkeletonArap, Coupling::OneWay);
   add("arap-volume", Method::Arap, Coupling::TwoWay, VolumeConstraint::Global);
+  // The volume option's own cost per iteration, without Anderson's extra rejections.
+  add("arap-plain-volume", Method::Arap, Coupling::TwoWay, VolumeConstraint::Global, false, 0);
   add("skeleton-arap-volume", Method::SkeletonArap, Coupling::TwoWay, VolumeConstraint::Global);
   add("skeleton-arap-two-bone", Method::SkeletonArap, Coupling::TwoWay, VolumeConstraint::Off, true);
   add("skeleton-arap-two-bone-per-bone", Method::SkeletonArap, Coupling::TwoWay, VolumeConstraint::PerBone, true);
