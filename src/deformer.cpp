@@ -180,6 +180,11 @@ struct Deformer::Impl {
   void assemble_rhs();
   void global_step(bool least_squares);
   void hold_volume(bool least_squares);
+  // Per vertex, the faces' other two corners (j, k) in the face's order, so that
+  // ∇vol_i = Σ (y_j × y_k) / 6 (CSR by vertex, built with the graph).
+  std::vector<int> corner_offset;
+  std::vector<std::array<int, 2>> corner_pairs;
+  void volume_gradient(const Eigen::MatrixX3d& Y, Eigen::MatrixX3d& G) const;
   void hold_region_volumes(bool least_squares);
   void hold_volume_constraint(bool least_squares) {
     if (options.volume == VolumeConstraint::Global) hold_volume(least_squares);
@@ -331,6 +336,16 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
   skeleton_result = rest.bottomRows(S);
   F = mesh.F;
   cubic_partial.resize(static_cast<size_t>(F.rows() / face_block + 1));
+  corner_offset.assign(static_cast<size_t>(n) + 1, 0);
+  for (Eigen::Index f = 0; f < F.rows(); ++f)
+    for (int c = 0; c < 3; ++c) ++corner_offset[F(f, c) + 1];
+  for (int i = 0; i < n; ++i) corner_offset[i + 1] += corner_offset[i];
+  corner_pairs.resize(static_cast<size_t>(corner_offset[n]));
+  {
+    std::vector<int> fill(corner_offset.begin(), corner_offset.end() - 1);
+    for (Eigen::Index f = 0; f < F.rows(); ++f)
+      for (int c = 0; c < 3; ++c) corner_pairs[fill[F(f, c)]++] = {F(f, (c + 1) % 3), F(f, (c + 2) % 3)};
+  }
 }
 
 void Deformer::Impl::check_components() const {
@@ -660,6 +675,25 @@ double nearest_root(const std::array<double, 4>& c, double target) {
 }
 }  // namespace
 
+void Deformer::Impl::volume_gradient(const Eigen::MatrixX3d& Y, Eigen::MatrixX3d& G) const {
+  // ∇vol at vertex i = Σ over its faces of (y_j × y_k) / 6, (i, j, k) in the face's
+  // order: gathered per vertex (corner_pairs), so in parallel and without races.
+  const double *y0 = Y.col(0).data(), *y1 = Y.col(1).data(), *y2 = Y.col(2).data();
+  double *g0 = G.col(0).data(), *g1 = G.col(1).data(), *g2 = G.col(2).data();
+  detail::parallel_for_blocks(n, [&](int lo, int hi) {
+    for (int i = lo; i < hi; ++i) {
+      double a = 0, b = 0, c = 0;
+      for (int q = corner_offset[i]; q < corner_offset[i + 1]; ++q) {
+        const int j = corner_pairs[q][0], k = corner_pairs[q][1];
+        a += y1[j] * y2[k] - y2[j] * y1[k];
+        b += y2[j] * y0[k] - y0[j] * y2[k];
+        c += y0[j] * y1[k] - y1[j] * y0[k];
+      }
+      g0[i] = a / 6, g1[i] = b / 6, g2[i] = c / 6;
+    }
+  }, kParallelNodes, 1024);
+}
+
 void Deformer::Impl::hold_volume(bool least_squares_form) {
   const int nf = static_cast<int>(free_nodes.size());
   const bool refresh = refresh_volume_direction();
@@ -668,7 +702,7 @@ void Deformer::Impl::hold_volume(bool least_squares_form) {
     // D = A⁻¹ ∇vol(x₀): the step of the KKT system with the volume gradient at the
     // unconstrained solution. Skeleton points have no volume gradient.
     Eigen::MatrixX3d& G = direction_all;  // scratch, overwritten with D below
-    signed_volume_gradient(X, F, G.topRows(n));
+    volume_gradient(X, G);  // rows [0, n); the skeleton rows are zeroed below
     gradient_F.setZero();
     for (int k = 0; k < nf; ++k)
       if (free_nodes[k] < n) gradient_F.row(k) = G.row(free_nodes[k]);
@@ -678,12 +712,17 @@ void Deformer::Impl::hold_volume(bool least_squares_form) {
     G.setZero();
     for (int k = 0; k < nf; ++k) G.row(free_nodes[k]) = direction_F.row(k);
     // The cubic's D-only terms: ∇vol(D), and vol(D) = ⅓ Σ D·∇vol(D) (vol is cubic).
-    signed_volume_gradient(G.topRows(n), F, direction_gradient);
+    volume_gradient(G, direction_gradient);
     direction_volume = G.topRows(n).cwiseProduct(direction_gradient).sum() / 3;
   }
   // μ from the cubic.
   const double mu = nearest_root(volume_cubic(X, direction_all, F, direction_gradient, direction_volume, cubic_partial), target_volume);
-  X.noalias() += mu * direction_all;  // zero off the free nodes
+  // X += μ D (zero off the free nodes), in parallel.
+  double *x0 = X.col(0).data(), *x1 = X.col(1).data(), *x2 = X.col(2).data();
+  const double *d0 = direction_all.col(0).data(), *d1 = direction_all.col(1).data(), *d2 = direction_all.col(2).data();
+  detail::parallel_for_blocks(N, [&](int lo, int hi) {
+    for (int i = lo; i < hi; ++i) x0[i] += mu * d0[i], x1[i] += mu * d1[i], x2[i] += mu * d2[i];
+  }, 8 * kParallelNodes, 4096);
 }
 
 // Residual vol_r(Y) − target_r of every region and, if J is given, the Jacobian
