@@ -2,6 +2,7 @@
 #include <skelarap/errors.h>
 
 #include <chrono>
+#include <sstream>
 #include <cmath>
 
 namespace skelarap {
@@ -80,6 +81,20 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
     result.volume_regions = deformer.volume_regions();
     result.region_volume_errors =
         region_volume_errors(result.volume_regions, mesh.V, result.U, mesh.F, options.volume_scale);
+    // Near a branch, faces can go to a far bone and the cut loops become irregular:
+    // a region's closed "volume" can then be zero or negative at rest. It is still held
+    // exactly, but it no longer measures a part of the shape.
+    const Eigen::VectorXd rest = region_volumes(result.volume_regions, mesh.V, mesh.F);
+    const double total = rest.sum();
+    for (Eigen::Index r = 0; r < rest.size(); ++r)
+      if (!(rest[r] > 0)) {
+        std::ostringstream w;
+        w << "per-bone volume: region " << r << " (bone " << result.volume_regions.region_bone[static_cast<size_t>(r)]
+          << ") encloses " << 100 * rest[r] / total
+          << "% of the volume at rest (irregular cut loops near a joint); it is held as computed, but it does not "
+             "measure a part of the shape";
+        result.warnings.push_back(w.str());
+      }
   }
   return result;
 }

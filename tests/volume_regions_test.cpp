@@ -136,3 +136,26 @@ TEST(VolumeRegions, CliReportsTheErrorOfEachRegion) {
   for (const auto& region : report["volume_regions"]) EXPECT_LT(region["volume_error"].get<double>(), 1e-10);
   EXPECT_EQ(report["volume_constraint"], "per-bone");
 }
+
+TEST(VolumeRegions, RegionWithoutPositiveRestVolumeIsWarnedAbout) {
+  // On the 5k cactus, the branched skeleton's region at the right arm's base closes to
+  // a negative volume at rest (irregular cut loops near the joint): the result says so.
+  SKELARAP_SHARED_MESH(mesh, "meshes/cactus_5k.obj");
+  const std::filesystem::path data = std::filesystem::path(SKELARAP_SOURCE_DIR) / "data";
+  const Skeleton skeleton = read_skeleton(data / "cactus_5k.skeleton.json");
+  const ResolvedConstraints c = resolve_constraints(read_constraints(data / "cactus_5k.constraints.json"), mesh.V);
+  SolveOptions so;
+  so.iterations = 1;
+  const DeformResult r = deform(mesh, c, skeleton_volume_options(VolumeConstraint::PerBone), so, &skeleton);
+  const Eigen::VectorXd rest = region_volumes(r.volume_regions, mesh.V, mesh.F);
+  int non_positive = 0;
+  for (Eigen::Index k = 0; k < rest.size(); ++k) non_positive += !(rest[k] > 0);
+  ASSERT_GT(non_positive, 0) << "the case this test is about is gone";
+  ASSERT_EQ(static_cast<int>(r.warnings.size()), non_positive);
+  EXPECT_THAT(r.warnings[0], HasSubstr("per-bone volume: region"));
+  EXPECT_THAT(r.warnings[0], HasSubstr("of the volume at rest"));
+  // The capsule's two regions are both positive: no warning.
+  const Mesh m = make_capsule(1, 8, 24, 48);
+  const Skeleton two = two_bone_capsule_skeleton();
+  EXPECT_TRUE(deform(m, test::capsule_bend(m), skeleton_volume_options(VolumeConstraint::PerBone), so, &two).warnings.empty());
+}

@@ -136,6 +136,7 @@ json report_json(const Mesh& mesh, const DeformOptions& o, const DeformResult& r
     for (int k = 0; k < r.volume_regions.count; ++k)
       regions.push_back({{"bone", r.volume_regions.region_bone[k]}, {"volume_error", r.region_volume_errors[k]}});
     j["volume_regions"] = regions;
+    if (!r.warnings.empty()) j["warnings"] = r.warnings;
   }
   return j;
 }
@@ -183,6 +184,7 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
                                      args.skeleton_options());
   if (show_progress) std::fprintf(stderr, "\n");
   print_warnings(result.skeleton.warnings);
+  print_warnings(result.warnings);
   json report = report_json(file.mesh, options, result);
   report["anderson_window"] = so.anderson_window;
   if (!out_path.empty()) write_mesh(out_path, file, result.U);

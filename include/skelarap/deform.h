@@ -24,6 +24,9 @@ struct DeformResult {
   // Per-bone volume constraint only:
   VolumeRegions volume_regions;        ///< the regions held
   Eigen::VectorXd region_volume_errors;  ///< #regions, relative volume change of each
+  /// Non-fatal notes on the result (e.g. a per-bone region whose rest volume is not
+  /// positive), for the caller to show.
+  std::vector<std::string> warnings;
 };
 
 /// Deforms `mesh` under `constraints`. `skeleton` is required for
