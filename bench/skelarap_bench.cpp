@@ -400,12 +400,17 @@ struct ExperimentRun {
 /// the default options), the same for every variant, so that the volume change of
 /// ARAP and of each skeleton variant can be split by region: where the volume goes.
 /// None when the model has no skeleton, the mesh is not closed, or only one region.
-std::optional<VolumeRegions> model_regions(const Mesh& mesh, const Skeleton* skeleton) {
+struct ModelRegions {
+  VolumeRegions regions;
+  Eigen::VectorXd rest;  // each region's rest volume
+};
+std::optional<ModelRegions> model_regions(const Mesh& mesh, const Skeleton* skeleton) {
   if (!skeleton || skeleton->bones.size() < 2) return std::nullopt;
   try {
     VolumeRegions regions = bone_volume_regions(mesh, correlate_skeleton(mesh, *skeleton));
     if (regions.count < 2) return std::nullopt;
-    return regions;
+    Eigen::VectorXd rest = region_volumes(regions, mesh.V, mesh.F);
+    return ModelRegions{std::move(regions), std::move(rest)};
   } catch (const MeshError&) {
     return std::nullopt;
   }
@@ -413,7 +418,7 @@ std::optional<VolumeRegions> model_regions(const Mesh& mesh, const Skeleton* ske
 
 ExperimentRun run_experiment(const Mesh& mesh, const ResolvedConstraints& c, const Skeleton* skeleton,
                              const ExperimentVariant& v, const std::vector<int>& checkpoints, double edge_length,
-                             const VolumeRegions* regions = nullptr) {
+                             const ModelRegions* regions = nullptr) {
   ExperimentRun run;
   const bool with_skeleton = v.options.method == Method::SkeletonArap;
   run.lse = v.options.method == Method::Lse;
@@ -467,7 +472,8 @@ ExperimentRun run_experiment(const Mesh& mesh, const ResolvedConstraints& c, con
     if (regions) {
       // Per bone region: the signed change as a fraction of the whole rest volume (they
       // add up to signed_volume_change), and relative to the region's own rest volume.
-      const Eigen::VectorXd rest = region_volumes(*regions, mesh.V, mesh.F), now = region_volumes(*regions, run.U, mesh.F);
+      const Eigen::VectorXd& rest = regions->rest;
+      const Eigen::VectorXd now = region_volumes(regions->regions, run.U, mesh.F);
       const Eigen::VectorXd share = (now - rest) / rest.sum(), own = (now - rest).cwiseQuotient(rest);
       at["region_volume_change"] = std::vector<double>(share.data(), share.data() + share.size());
       at["region_volume_change_own"] = std::vector<double>(own.data(), own.data() + own.size());
@@ -547,13 +553,13 @@ int run_experiments(const fs::path& file, const fs::path& shared, const std::vec
     checkpoints.erase(std::unique(checkpoints.begin(), checkpoints.end()), checkpoints.end());
     const double edge_length = mean_edge_length(mesh);
     const json& variants = model.contains("variants") ? model["variants"] : file_variants;
-    const std::optional<VolumeRegions> regions = model_regions(mesh, skeleton);
+    const std::optional<ModelRegions> regions = model_regions(mesh, skeleton);
     json region_head;
     if (regions) {
-      const Eigen::VectorXd rest = region_volumes(*regions, mesh.V, mesh.F) / signed_volume(mesh.V, mesh.F);
-      std::vector<int> faces(static_cast<size_t>(regions->count), 0);
-      for (int r : regions->face_region) ++faces[r];
-      region_head = {{"bones", regions->region_bone},
+      const Eigen::VectorXd rest = regions->rest / signed_volume(mesh.V, mesh.F);
+      std::vector<int> faces(static_cast<size_t>(regions->regions.count), 0);
+      for (int r : regions->regions.face_region) ++faces[r];
+      region_head = {{"bones", regions->regions.region_bone},
                      {"faces", faces},
                      {"rest_volume_fraction", std::vector<double>(rest.data(), rest.data() + rest.size())}};
     }

@@ -105,7 +105,7 @@ int main(int argc, char** argv) {
     }
     std::cout << line.dump() << "\n";
   }
-  const std::vector<double> rest_length = bone_lengths(centroids(mesh.V));
+  const std::vector<double> rest_length = bone_lengths(rest_centroids);
   for (const auto& [name, r] : {std::pair<std::string, const DeformResult*>{"arap", &ra}, {"skeleton-arap", &rs}}) {
     const std::vector<double> length = bone_lengths(centroids(r->U));
     std::vector<double> change;

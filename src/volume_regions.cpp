@@ -109,7 +109,9 @@ Eigen::VectorXd region_volumes(const VolumeRegions& regions, const Eigen::Matrix
   Eigen::VectorXd vol = Eigen::VectorXd::Zero(regions.count);
   for (Eigen::Index f = 0; f < F.rows(); ++f)
     vol[regions.face_region[f]] += triple(V.row(F(f, 0)), V.row(F(f, 1)), V.row(F(f, 2)));
-  for (const auto& e : regions.fan_edges) vol[e.region] += triple(V.row(e.v), V.row(e.u), loop_mean(regions, V, e.loop));
+  std::vector<Eigen::Vector3d> apex(static_cast<size_t>(regions.loop_count()));  // once per loop, not per fan edge
+  for (int l = 0; l < regions.loop_count(); ++l) apex[l] = loop_mean(regions, V, l);
+  for (const auto& e : regions.fan_edges) vol[e.region] += triple(V.row(e.v), V.row(e.u), apex[e.loop]);
   return vol / 6;
 }
 

@@ -1,5 +1,7 @@
 #include "detail/fused_solve.h"
 
+#include "detail/etree_split.h"
+
 #include <skelarap/errors.h>
 
 #include <tbb/parallel_invoke.h>
@@ -132,52 +134,15 @@ void FusedCholeskySolve::plan_split(const int* start, const int* count, const in
   mid_ = 0;
   top_ = 0;  // serial: all columns are "separator", solved by forward_top
   if (nonzeros() < min_parallel_nonzeros || n < 4) return;
-  // Elimination tree: the parent of j is the first off-diagonal row of column j.
-  // lo[j] = smallest column of j's subtree; postordered iff every subtree is the
-  // range [lo[j], j] (size j - lo[j] + 1).
-  std::vector<int> parent(n, -1), lo(n), size(n, 1);
-  std::iota(lo.begin(), lo.end(), 0);
-  for (int j = 0; j < n; ++j)
-    if (count[j] > 1) {
-      const int p = rows[start[j] + 1];
-      parent[j] = p;
-      lo[p] = std::min(lo[p], lo[j]);
-      size[p] += size[j];
-    }
-  for (int j = 0; j < n; ++j)
-    if (j - lo[j] + 1 != size[j]) return;  // not postordered: no contiguous subtrees
-  // Work prefix: entries of L per column, a proxy for the flops of both passes.
-  std::vector<long> work(static_cast<size_t>(n) + 1, 0);
-  for (int j = 0; j < n; ++j) work[j + 1] = work[j] + count[j];
-  // Branch node: go down the chain of single children from the root. Several roots
-  // (a forest) branch at a virtual root above them: no serial separator.
-  int branch_end = n;  // the children of the branch node are the subtrees covering [0, branch_end)
-  if (parent[n - 1] == -1 && lo[n - 1] == 0) {
-    int b = n - 1;
-    // b has a single child iff that child (b - 1) spans all of b's descendants.
-    while (b > 0 && lo[b - 1] == lo[b]) --b;
-    if (lo[b] == b) return;  // down to a leaf: a path, nothing independent
-    branch_end = b;      // columns [b, n) are the chain (the top separator)
+  // Elimination tree: the parent of j is the first off-diagonal row of column j. Work:
+  // entries of L per column, a proxy for the flops of both passes.
+  std::vector<int> parent(n, -1);
+  std::vector<double> work(n);
+  for (int j = 0; j < n; ++j) {
+    if (count[j] > 1) parent[j] = rows[start[j] + 1];
+    work[j] = count[j];
   }
-  // Children of the branch, from the last: c = branch_end - 1, its subtree [lo[c], c],
-  // then the next one ends at lo[c] - 1. Choose the child boundary that best balances
-  // the two parts.
-  std::vector<int> boundaries;  // child starts, descending
-  for (int c = branch_end - 1; c >= 0; c = lo[c] - 1) boundaries.push_back(lo[c]);
-  if (boundaries.size() < 2) return;
-  const long total = work[n];
-  long best = -1;
-  int best_mid = 0;
-  for (int m : boundaries) {
-    if (m == 0) continue;
-    const long left = work[m], right = work[branch_end] - work[m];
-    const long smaller = std::min(left, right);
-    if (smaller > best) best = smaller, best_mid = m;
-  }
-  // Worth it only if each part has a fair share (and the serial separator is small).
-  if (best_mid == 0 || 5 * best < total) return;
-  mid_ = best_mid;
-  top_ = branch_end;
+  split_elimination_tree(n, parent.data(), work.data(), mid_, top_);  // no split: both 0, serial
 }
 
 namespace {

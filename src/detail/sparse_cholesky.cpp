@@ -1,5 +1,6 @@
 #include "detail/sparse_cholesky.h"
 
+#include "detail/etree_split.h"
 #include "detail/fused_solve.h"
 #include "detail/large_pages.h"
 
@@ -8,7 +9,6 @@
 #include <algorithm>
 #include <chrono>
 #include <cstring>
-#include <numeric>
 
 #ifdef SKELARAP_HAVE_CHOLMOD
 #include <cholmod.h>
@@ -112,48 +112,6 @@ bool split_ordering(int n, const int* start, const int* rows, std::vector<int>& 
 }  // namespace
 #endif
 
-namespace {
-// A two-way split of CHOLMOD's up-looking (row by row) factorization: row k reads and
-// writes only the columns of its descendants in the elimination tree, so with a
-// postordered tree rows [0, mid) and [mid, top) are independent when no row of
-// [mid, top) has a descendant below mid, i.e. they are the subtrees of the children
-// of one node; rows [top, n) (the top separator) come after both. The same choice as
-// the fused solve's plan_split (fused_solve.cpp), balanced on the sum of squared
-// column counts (the flops). Returns false when there is no useful split.
-bool factor_split(int n, const int* parent, const int* colcount, int& mid, int& top) {
-  std::vector<int> lo(n), size(n, 1);
-  std::iota(lo.begin(), lo.end(), 0);
-  for (int j = 0; j < n; ++j) {
-    const int p = parent[j];
-    if (p < 0) continue;
-    if (p <= j || p >= n) return false;
-    lo[p] = std::min(lo[p], lo[j]);
-    size[p] += size[j];
-  }
-  for (int j = 0; j < n; ++j)
-    if (j - lo[j] + 1 != size[j]) return false;  // not postordered
-  std::vector<double> work(static_cast<size_t>(n) + 1, 0);
-  for (int j = 0; j < n; ++j) work[j + 1] = work[j] + static_cast<double>(colcount[j]) * colcount[j];
-  int branch_end = n;  // a forest branches at a virtual root: no serial rows
-  if (parent[n - 1] < 0 && lo[n - 1] == 0) {
-    int b = n - 1;
-    while (b > 0 && lo[b - 1] == lo[b]) --b;  // down the chain of single children
-    if (lo[b] == b) return false;              // a path
-    branch_end = b;
-  }
-  double best = -1;
-  mid = 0;
-  for (int c = branch_end - 1; c >= 0; c = lo[c] - 1) {
-    const int m = lo[c];
-    if (m == 0) continue;
-    const double smaller = std::min(work[m], work[branch_end] - work[m]);
-    if (smaller > best) best = smaller, mid = m;
-  }
-  top = branch_end;
-  return mid > 0 && 5 * best >= work[n];
-}
-}  // namespace
-
 struct SparseCholesky::Impl {
   cholmod_common common{};
   cholmod_common common2{};  // the second thread's workspace in factorize()
@@ -184,7 +142,7 @@ struct SparseCholesky::Impl {
     if (have_common2) cholmod_finish(&common2);
   }
   // cholmod_factorize(A, factor) for our case (simplicial LL', A lower, L->Perm from
-  // the analysis) with rows [0, mid) and [mid, top) on two threads (see factor_split):
+  // the analysis) with rows [0, mid) and [mid, top) on two threads (see split_elimination_tree):
   // the steps of cholmod_factorize_p, with its one cholmod_rowfac(S, 0, n) call split
   // into three. Each row is computed as in the serial call, so L is bit-identical.
   // False: not positive definite (factor->minor is set).
@@ -205,23 +163,24 @@ bool SparseCholesky::Impl::factorize(cholmod_sparse* A, long min_parallel_nonzer
   factor_parts = 1;
   long nonzeros = 0;
   for (int j = 0; j < n; ++j) nonzeros += colcount[j];
-  if (nonzeros < min_parallel_nonzeros || L->is_super || L->xtype != CHOLMOD_PATTERN) {
-    if (!cholmod_factorize(A, L, &c)) return false;
-    return c.status != CHOLMOD_NOT_POSDEF;
-  }
+  const auto serial = [&] { return cholmod_factorize(A, L, &c) && c.status != CHOLMOD_NOT_POSDEF; };
+  if (nonzeros < min_parallel_nonzeros || L->is_super || L->xtype != CHOLMOD_PATTERN) return serial();
   // S = triu(A(p, p)), as cholmod_factorize_p builds it for a lower A.
   cholmod_sparse* S = cholmod_ptranspose(A, 2, static_cast<int*>(L->Perm), nullptr, 0, &c);
   if (!S) throw SolverError("sparse Cholesky: out of memory (CHOLMOD status " + std::to_string(c.status) + ")");
+  // Row k of the up-looking factorization reads and writes only the columns of its
+  // descendants in the elimination tree: the two subtrees under the top separator are
+  // independent (split_elimination_tree), balanced on the squared column counts (flops).
   std::vector<int> parent(n);
+  std::vector<double> work(n);
+  for (int j = 0; j < n; ++j) work[j] = static_cast<double>(colcount[j]) * colcount[j];
   int mid = 0, top = 0;
-  const bool split = cholmod_etree(S, parent.data(), &c) && factor_split(n, parent.data(), colcount, mid, top);
+  if (!cholmod_etree(S, parent.data(), &c) || !split_elimination_tree(n, parent.data(), work.data(), mid, top)) {
+    cholmod_free_sparse(&S, &c);
+    return serial();
+  }
   double beta[2] = {0, 0};
   bool ok = true;
-  if (!split) {
-    cholmod_free_sparse(&S, &c);
-    if (!cholmod_factorize(A, L, &c)) return false;
-    return c.status != CHOLMOD_NOT_POSDEF;
-  }
   // The numeric (identity) factor cholmod_rowfac would make from the symbolic one,
   // made here once before the threads share it.
   const int grow2 = c.grow2;

@@ -1,0 +1,52 @@
+#include "detail/etree_split.h"
+
+#include <algorithm>
+#include <numeric>
+#include <vector>
+
+namespace skelarap::detail {
+
+bool split_elimination_tree(int n, const int* parent, const double* work, int& mid, int& top) {
+  mid = top = 0;
+  if (n < 2) return false;
+  // lo[j] = smallest column of j's subtree; postordered iff every subtree is the range
+  // [lo[j], j] (size j − lo[j] + 1).
+  std::vector<int> lo(n), size(n, 1);
+  std::iota(lo.begin(), lo.end(), 0);
+  for (int j = 0; j < n; ++j) {
+    const int p = parent[j];
+    if (p < 0) continue;
+    if (p <= j || p >= n) return false;
+    lo[p] = std::min(lo[p], lo[j]);
+    size[p] += size[j];
+  }
+  for (int j = 0; j < n; ++j)
+    if (j - lo[j] + 1 != size[j]) return false;  // not postordered: no contiguous subtrees
+  std::vector<double> prefix(static_cast<size_t>(n) + 1, 0);
+  for (int j = 0; j < n; ++j) prefix[j + 1] = prefix[j] + work[j];
+  // The branch node: down the chain of single children from the root (b has a single
+  // child iff that child, b − 1, spans all of b's descendants).
+  int branch_end = n;  // the branch's children are the subtrees covering [0, branch_end)
+  if (parent[n - 1] < 0 && lo[n - 1] == 0) {
+    int b = n - 1;
+    while (b > 0 && lo[b - 1] == lo[b]) --b;
+    if (lo[b] == b) return false;  // down to a leaf: a path, nothing independent
+    branch_end = b;
+  }
+  // The children from the last: c = branch_end − 1 has the subtree [lo[c], c], the
+  // next one ends at lo[c] − 1; each child start is a candidate boundary.
+  double best = -1;
+  int best_mid = 0;
+  for (int c = branch_end - 1; c >= 0; c = lo[c] - 1) {
+    const int m = lo[c];
+    if (m == 0) continue;
+    const double smaller = std::min(prefix[m], prefix[branch_end] - prefix[m]);
+    if (smaller > best) best = smaller, best_mid = m;
+  }
+  if (best_mid == 0 || 5 * best < prefix[n]) return false;
+  mid = best_mid;
+  top = branch_end;
+  return true;
+}
+
+}  // namespace skelarap::detail
