@@ -233,6 +233,7 @@ struct ProtocolRun {
   std::unique_ptr<Deformer> deformer;
   Eigen::MatrixX3d U;
   std::vector<double> round_seconds;  // seconds per iteration of each timing round
+  int round_rejected_steps = 0;       // Anderson steps rejected in the timing rounds (each costs a local step)
 };
 
 ProtocolRun run(const Mesh& mesh, const ResolvedConstraints& c, const Skeleton& skeleton, const Variant& v,
@@ -254,7 +255,7 @@ ProtocolRun run(const Mesh& mesh, const ResolvedConstraints& c, const Skeleton& 
 
   json line = {{"method", v.name}, {"vertices", mesh.vertex_count()}, {"faces", mesh.face_count()},
                {"setup_seconds", setup}, {"constraint_change_seconds", constraint_change},
-               {"solver", Deformer::solver_backend()}};
+               {"factor_nonzeros", d.factor_nonzeros()}, {"solver", Deformer::solver_backend()}};
   if (with_skeleton) {
     line["skeleton_points"] = skeleton_edges.points.rows();
     line["skeleton_edges"] = skeleton_edges.edges.size();
@@ -614,7 +615,9 @@ int run_convergence(const fs::path& file, const fs::path& shared, const std::vec
                     const std::vector<std::string>& only_variants, int window, int cap, double relative) {
   const json spec = read_spec(file);
   const json variants = json::parse(R"([{"name": "arap", "method": "arap"},
-                                        {"name": "skeleton-arap", "method": "skeleton-arap"}])");
+                                        {"name": "skeleton-arap", "method": "skeleton-arap"},
+                                        {"name": "arap+volume", "method": "arap", "volume": "global"},
+                                        {"name": "skeleton-arap+volume", "method": "skeleton-arap", "volume": "global"}])");
   for_each_model(file, spec, shared, only_models, [&](const json& model, const Mesh& mesh, const ResolvedConstraints& c,
                                                       const Skeleton* skeleton, const std::string&) {
     for (const json& vj : variants) {
@@ -774,7 +777,9 @@ int main(int argc, char** argv) {
         so.warm_start = true;
         so.final_energy = false;
         so.anderson_window = variants[k].anderson;
-        runs[k].round_seconds.push_back(runs[k].deformer->solve(c.targets, runs[k].U, so).seconds_per_iteration);
+        const SolveReport r = runs[k].deformer->solve(c.targets, runs[k].U, so);
+        runs[k].round_seconds.push_back(r.seconds_per_iteration);
+        runs[k].round_rejected_steps += r.rejected_steps;
       }
     for (size_t k = 0; k < runs.size(); ++k) {
       const Variant& v = variants[k];
@@ -784,6 +789,7 @@ int main(int argc, char** argv) {
         line["mean_seconds_per_iteration_of_the_100"] = line["seconds_per_iteration"];
         line["seconds_per_iteration"] = median(runs[k].round_seconds);
         line["timing_rounds"] = runs[k].round_seconds.size();
+        line["timing_rejected_steps"] = runs[k].round_rejected_steps;
       }
       if (v.name == "arap") arap_time = line["seconds_per_iteration"];
       if (arap_time > 0 && v.options.method == Method::SkeletonArap)

@@ -941,10 +941,19 @@ void Deformer::set_constraints(const std::vector<int>& vertices) {
 // time; sizes are fixed per solve, so iterations allocate nothing.
 struct Deformer::Impl::Anderson {
   static constexpr int max_window = 8;
-  static constexpr int block = 4096;  // rows per block of the fused passes
+  static constexpr int block = 1024;  // rows per block of the fused passes
   using Small = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, max_window, max_window>;
   using SmallVector = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, max_window, 1>;
   int window = 0, columns = 0, next = 0;  // history size, filled columns, ring position
+  bool combined = false;  // the last step() replaced x by a combination (not the plain step)
+  // Rejections with no accepted step between them hold the next `hold` steps plain
+  // (still recorded in the history): 0 after the first, then 1, then kMaxHold. Where
+  // the accelerated steps keep failing (with the volume constraint, every other step
+  // was rejected late in the capsule bend) each failure costs a local step; an
+  // isolated rejection changes nothing. Longer holds (4, 16) cut the rejections
+  // further but slowed plain ARAP's convergence on the 4k capsule 2x.
+  static constexpr int kMaxHold = 2;
+  int hold = 0, backoff = 0;
   std::vector<Eigen::MatrixX3d> dF, dG;
   Eigen::MatrixX3d f_last, g_last, x_before;
   bool have_last = false;
@@ -967,8 +976,15 @@ struct Deformer::Impl::Anderson {
     }
     gram.setZero(window, window);
     reset();
+    hold = backoff = 0;
   }
-  void reset() { columns = next = 0, have_last = false; }
+  void reset() { columns = next = 0, have_last = false, combined = false; }
+  void rejected() {
+    reset();
+    hold = backoff;
+    backoff = std::min(backoff > 0 ? 2 * backoff : 1, kMaxHold);
+  }
+  void accepted() { backoff = 0; }
 
   // Records g = G(x) for x = x_before and overwrites `x` with the accelerated
   // iterate, in two fused passes over the history (instead of one per vector
@@ -984,35 +1000,40 @@ struct Deformer::Impl::Anderson {
       columns = std::min(columns + 1, window);
     }
     const int cols = columns;
-    // Pass 1: the new differences, f and g; the dot products of the new column.
+    // Pass 1: the new differences, f and g; the dot products of the new column. Per
+    // block of rows (in L1), first the elementwise part, then each dot product as its
+    // own vectorized loop (one loop accumulating all of them was latency-bound).
+    using Segment = Eigen::Map<const Eigen::VectorXd>;
     detail::parallel_for_blocks(nblocks, [&](int b0, int b1) {
       for (int b = b0; b < b1; ++b) {
         std::array<double, 2 * max_window> sums{};
-        const Eigen::Index i0 = Eigen::Index(b) * block, i1 = std::min<Eigen::Index>(rows, i0 + block);
+        const Eigen::Index i0 = Eigen::Index(b) * block, i1 = std::min<Eigen::Index>(rows, i0 + block), len = i1 - i0;
         for (int d = 0; d < 3; ++d) {
-          double* xd = x.col(d).data();
+          const double* xd = x.col(d).data();
           const double* xb = x_before.col(d).data();
           double *fl = f_last.col(d).data(), *gl = g_last.col(d).data();
-          std::array<const double*, max_window> dfk{};
-          for (int k = 0; k < cols; ++k) dfk[k] = dF[k].col(d).data();
           double *dfc = dF[c].col(d).data(), *dgc = dG[c].col(d).data();
           for (Eigen::Index i = i0; i < i1; ++i) {
             const double g = xd[i], f = g - xb[i];
             if (add_column) {
-              const double df = f - fl[i];
-              dfc[i] = df;
+              dfc[i] = f - fl[i];
               dgc[i] = g - gl[i];
-              for (int k = 0; k < cols; ++k) sums[k] += df * dfk[k][i];
             }
             fl[i] = f;
             gl[i] = g;
-            for (int k = 0; k < cols; ++k) sums[max_window + k] += dfk[k][i] * f;
+          }
+          const Segment f(fl + i0, len), df(dfc + i0, len);
+          for (int k = 0; k < cols; ++k) {
+            const Segment dfk(dF[k].col(d).data() + i0, len);
+            if (add_column) sums[k] += df.dot(dfk);
+            sums[max_window + k] += dfk.dot(f);
           }
         }
         partial[b] = sums;
       }
     }, 2, 1);
     have_last = true;
+    combined = false;
     if (cols == 0) return;  // the plain step
     rhs.setZero(cols);
     if (add_column) gram.row(c).head(cols).setZero();
@@ -1022,27 +1043,23 @@ struct Deformer::Impl::Anderson {
         rhs[k] += partial[b][max_window + k];
       }
     for (int k = 0; k < cols; ++k) gram(k, c) = gram(c, k);
+    if (hold > 0) return --hold, void();  // held back after a rejection: the plain step
     // A tiny Tikhonov term keeps nearly dependent differences harmless.
     const double scale = gram.topLeftCorner(cols, cols).diagonal().maxCoeff();
     ldlt.compute(gram.topLeftCorner(cols, cols) + Small::Identity(cols, cols) * (1e-10 * scale + 1e-300));
     gamma = ldlt.solve(rhs);
-    // Pass 2: x = g − ΔG γ.
+    // Pass 2: x = g − ΔG γ, per block of rows, one vectorized update per column.
     detail::parallel_for_blocks(nblocks, [&](int b0, int b1) {
       for (int b = b0; b < b1; ++b) {
-        const Eigen::Index i0 = Eigen::Index(b) * block, i1 = std::min<Eigen::Index>(rows, i0 + block);
+        const Eigen::Index i0 = Eigen::Index(b) * block, i1 = std::min<Eigen::Index>(rows, i0 + block), len = i1 - i0;
         for (int d = 0; d < 3; ++d) {
-          double* xd = x.col(d).data();
-          const double* gl = g_last.col(d).data();
-          std::array<const double*, max_window> dgk{};
-          for (int k = 0; k < cols; ++k) dgk[k] = dG[k].col(d).data();
-          for (Eigen::Index i = i0; i < i1; ++i) {
-            double v = gl[i];
-            for (int k = 0; k < cols; ++k) v -= gamma[k] * dgk[k][i];
-            xd[i] = v;
-          }
+          Eigen::Map<Eigen::VectorXd> xd(x.col(d).data() + i0, len);
+          xd = Segment(g_last.col(d).data() + i0, len);
+          for (int k = 0; k < cols; ++k) xd -= gamma[k] * Segment(dG[k].col(d).data() + i0, len);
         }
       }
     }, 2, 1);
+    combined = true;
   }
 };
 
@@ -1115,11 +1132,12 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& targets, Eigen::MatrixX3d& U
   auto primary_energy = [&] { return std::accumulate(d.node_energy.begin(), d.node_energy.begin() + d.P, 0.0); };
   auto accept_or_fall_back = [&](double& e, double accepted) {
     // (A rise within round-off of a converged energy does not count.)
-    if (!accelerate || d.anderson->columns == 0 || primary_energy() <= accepted * (1 + 1e-12)) return;
+    if (!accelerate || !d.anderson->combined) return;
+    if (primary_energy() <= accepted * (1 + 1e-12)) return d.anderson->accepted();
     d.X.topRows(d.P) = d.anderson->g_last;
     d.solve_dependent();
     d.local_step(&e);
-    d.anderson->reset();
+    d.anderson->rejected();
     ++report.rejected_steps;
   };
   double accepted = std::numeric_limits<double>::infinity();
@@ -1145,7 +1163,7 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& targets, Eigen::MatrixX3d& U
       // On the primary nodes only: one-way skeleton points follow the surface (so the
       // one-way surface stays plain ARAP's, accelerated or not).
       d.anderson->step(d.X.topRows(d.P));
-      if (d.anderson->columns > 0) {
+      if (d.anderson->combined) {
         if (d.options.volume != VolumeConstraint::Off) {
           // The combination of volume-holding iterates does not hold the volume
           // exactly: project it back along the current direction(s).
@@ -1158,7 +1176,7 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& targets, Eigen::MatrixX3d& U
     }
     ++report.iterations;
   }
-  if (accelerate && !report.converged && report.iterations > 0 && (d.anderson->columns > 0 || so.final_energy)) {
+  if (accelerate && !report.converged && report.iterations > 0 && (d.anderson->combined || so.final_energy)) {
     // The last iterate is unchecked: check it (its energy is the final energy). A plain
     // last step (no history) needs no check, only the final energy if asked for.
     double e = 0;
@@ -1205,6 +1223,10 @@ const DeformOptions& Deformer::options() const { return impl_->options; }
 int Deformer::vertex_count() const { return impl_->n; }
 int Deformer::skeleton_point_count() const { return impl_->S; }
 double Deformer::factorization_seconds() const { return impl_->factor_seconds; }
+long Deformer::factor_nonzeros() const {
+  if (impl_->have_classical) return impl_->classical.factor_nonzeros();
+  return impl_->have_least_squares ? impl_->least_squares.factor_nonzeros() : 0;
+}
 std::string Deformer::solver_backend() { return detail::SparseCholesky::backend(); }
 
 }  // namespace skelarap

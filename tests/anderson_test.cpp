@@ -84,3 +84,20 @@ TEST(Anderson, RigidMotionStaysRigid) {
   Deformer d(m);  // the default solve options: Anderson acceleration on
   EXPECT_LT(test::max_distance(test::solve_to_convergence(d, c), c.expected), 1e-6 * bounding_box_diagonal(m.V));
 }
+
+TEST(Anderson, RejectionsInARowHoldTheAccelerationBack) {
+  // With the volume constraint the accelerated steps of the capsule bend keep failing
+  // late in the solve; without the hold every other step was rejected there (each
+  // rejection costs a local step).
+  SKELARAP_SHARED_MESH(m, "bench/meshes/capsule_4034.off");
+  const auto c = test::capsule_bend(m);
+  DeformOptions o;
+  o.volume = VolumeConstraint::Global;
+  Deformer d(m, o);
+  d.set_constraints(c.vertices);
+  SolveReport r;
+  const std::vector<double> e = energies(d, c, 1000, 4, &r);
+  // 417 of 1000 without the hold, 229 with it.
+  EXPECT_LE(10 * r.rejected_steps, 3 * r.iterations) << r.rejected_steps << " rejected of " << r.iterations;
+  EXPECT_LT(e.back(), e[10]);
+}

@@ -121,7 +121,9 @@ struct SolveOptions {
   /// Anderson acceleration of the local-global iteration with this many past steps
   /// (0: the plain scheme of Sorkine & Alexa; at most 8). Safeguarded: an accelerated
   /// step that raises the energy is replaced by the plain step (one extra local step,
-  /// counted in SolveReport::rejected_steps) and the history is cleared. On by default:
+  /// counted in SolveReport::rejected_steps) and the history is cleared; after
+  /// rejections in a row the next 1, then 2 steps stay plain (the volume-constrained
+  /// capsule bend had every other step rejected late in a solve). On by default:
   /// on the 4,034-vertex capsule bend, the cactus and the horse it reaches 1e-6 of the
   /// converged energy in 0.07-0.17x the iterations (0.65x on the 16k capsule's
   /// skeleton-ARAP), and skeleton-ARAP after 10 iterations loses 7.6% of the capsule's
@@ -180,6 +182,8 @@ class Deformer {
   int skeleton_point_count() const;
   /// Seconds spent in set_constraints (ordering + factorization).
   double factorization_seconds() const;
+  /// Entries of the Cholesky factor of the global step (0 before set_constraints).
+  long factor_nonzeros() const;
   /// Name of the sparse solver backend.
   static std::string solver_backend();
 
