@@ -1048,13 +1048,12 @@ struct Deformer::Impl::Anderson {
     const double scale = gram.topLeftCorner(cols, cols).diagonal().maxCoeff();
     ldlt.compute(gram.topLeftCorner(cols, cols) + Small::Identity(cols, cols) * (1e-10 * scale + 1e-300));
     gamma = ldlt.solve(rhs);
-    // Pass 2: x = g − ΔG γ, per block of rows, one vectorized update per column.
+    // Pass 2: x = g − ΔG γ (x holds g), per block of rows, one vectorized update per column.
     detail::parallel_for_blocks(nblocks, [&](int b0, int b1) {
       for (int b = b0; b < b1; ++b) {
         const Eigen::Index i0 = Eigen::Index(b) * block, i1 = std::min<Eigen::Index>(rows, i0 + block), len = i1 - i0;
         for (int d = 0; d < 3; ++d) {
           Eigen::Map<Eigen::VectorXd> xd(x.col(d).data() + i0, len);
-          xd = Segment(g_last.col(d).data() + i0, len);
           for (int k = 0; k < cols; ++k) xd -= gamma[k] * Segment(dG[k].col(d).data() + i0, len);
         }
       }

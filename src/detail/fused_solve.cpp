@@ -152,9 +152,9 @@ struct FactorView {
   const int *first, *row_ptr, *sep, *rows;
   const long* value_ptr;
   const double *values, *inv_diag;
-  // Permuted row k of the solve reads row source[k] of B (leading dimension ldb), plus
-  // constant[k] (4 doubles per row, may be null), and writes row target[k] of X.
-  const int *source, *target;
+  // Permuted row k of the solve reads row row_map[k] of B (leading dimension ldb), plus
+  // constant[k] (4 doubles per row, may be null), and writes row row_map[k] of X.
+  const int* row_map;
   long ldb, ldx;
   const double* constant;
 };
@@ -224,7 +224,7 @@ void FusedCholeskySolve::solve_mapped(const Eigen::MatrixX3d& Bm, Eigen::MatrixX
 
 void FusedCholeskySolve::run(const double* B, long ldb, const int* rows, const double* constant, double* X, long ldx) {
   const FactorView f{n_, top_, first_.data(), row_ptr_.data(), sep_.data(), rows_.data(), value_ptr_.data(),
-                     values_.data(), inv_diag_.data(), rows, rows, ldb, ldx, constant};
+                     values_.data(), inv_diag_.data(), rows, ldb, ldx, constant};
   const int ns = supernodes(), a = sn_mid_, t = sn_top_;
   auto run = [&](auto* z, auto* buffer0, auto* buffer1, auto* scratch0, auto* scratch1, auto forward_part, auto forward_top,
                  auto backward) {

@@ -9,7 +9,7 @@ static inline void gather(const FactorView& f, const double* B, int c_lo, int c_
   const long ld = f.ldb;
   const v4d* constant = reinterpret_cast<const v4d*>(f.constant);
   for (int j = c_lo; j < c_hi; ++j) {
-    const long r = f.source[j];
+    const long r = f.row_map[j];
     z[j] = v4d{B[r], B[r + ld], B[r + 2 * ld], 0};
     if (constant) z[j] += constant[j];
   }
@@ -73,7 +73,7 @@ static void forward_top(const FactorView& f, const double* B, int s_lo, int s_hi
 // Backward substitution over supernodes [s_lo, s_hi), last first: every row read is
 // in the part or an ancestor, already final. Each row below a run is read once for
 // the whole run (into `acc`, one accumulator per column of the run), then the
-// triangle is solved upwards. Scatters X = Pᵀ w (into rows f.target) as it goes.
+// triangle is solved upwards. Scatters X = Pᵀ w (into rows f.row_map) as it goes.
 static void backward(const FactorView& f, double* X, int s_lo, int s_hi, v4d* z, v4d* acc) {
   const long ld = f.ldx;
   const int* rows = f.rows;
@@ -128,7 +128,7 @@ static void backward(const FactorView& f, double* X, int s_lo, int s_hi, v4d* z,
       for (int k2 = k + 1; k2 < w; ++k2) a = FNMADD(col[k2 - k - 1], zc[k2], a);
       const v4d x = a * f.inv_diag[c0 + k];
       zc[k] = x;
-      const long r = f.target[c0 + k];
+      const long r = f.row_map[c0 + k];
       X[r] = x[0], X[r + ld] = x[1], X[r + 2 * ld] = x[2];
     }
   }
