@@ -3,6 +3,7 @@
 #include <skelarap/volume_regions.h>
 
 #include "detail/large_pages.h"
+#include "detail/volume_terms.h"
 #include "detail/parallel.h"
 #include "detail/rotation.h"
 #include "detail/sparse_cholesky.h"
@@ -129,7 +130,8 @@ struct Deformer::Impl {
   Eigen::MatrixX3d direction_all;      // N x 3, D scattered to all nodes
   Eigen::MatrixX3d direction_gradient; // n x 3, ∇vol(D) (as if D were positions), for the cubic
   double direction_volume = 0;         // vol(D), the cubic's leading coefficient
-  std::vector<std::array<double, 4>> cubic_partial;  // per block of faces, for the parallel sums
+  std::vector<detail::Row4> position_rows, direction_rows;  // X and D packed for the cubic's face pass
+  std::vector<std::array<double, 2>> cubic_partial;  // per block of faces, for the parallel sums
   bool have_direction = false;
   bool reuse_volume_direction = false;  // re-projecting an accelerated iterate: keep D
   bool cold_start = true;              // the current solve started from the initial guess
@@ -336,6 +338,8 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
   skeleton_result = rest.bottomRows(S);
   F = mesh.F;
   cubic_partial.resize(static_cast<size_t>(F.rows() / face_block + 1));
+  position_rows.resize(n);
+  direction_rows.resize(n);
   corner_offset.assign(static_cast<size_t>(n) + 1, 0);
   for (Eigen::Index f = 0; f < F.rows(); ++f)
     for (int c = 0; c < 3; ++c) ++corner_offset[F(f, c) + 1];
@@ -623,33 +627,15 @@ namespace {
 // directions (α, β, γ), 6·vol is Σ a·(b × c); expanded, the μ² term is Σ_i X_i·∇(6 vol)(D)_i
 // and the μ³ term 6·vol(D), both fixed by D (`direction_gradient` = ∇vol(D) per
 // vertex, `direction_volume` = vol(D), computed when D is): one pass over the faces
-// for c0 and c1 (3 cross products per face), and a per-vertex dot for c2.
-std::array<double, 4> volume_cubic(const Eigen::MatrixX3d& X, const Eigen::MatrixX3d& D, const Eigen::MatrixX3i& F,
+// for c0 and c1 (detail/volume_terms.h, on X and D packed as rows), and a per-vertex
+// dot for c2.
+std::array<double, 4> volume_cubic(const Eigen::MatrixX3d& X, const std::vector<detail::Row4>& x_rows,
+                                   const std::vector<detail::Row4>& d_rows, const Eigen::MatrixX3i& F,
                                    const Eigen::MatrixX3d& direction_gradient, double direction_volume,
-                                   std::vector<std::array<double, 4>>& partial) {
-  // Plain loads from the columns and the triple products written out: this pass runs
-  // once or twice per iteration and was a fifth of the volume-constrained iteration.
-  const double *x0 = X.col(0).data(), *x1 = X.col(1).data(), *x2 = X.col(2).data();
-  const double *d0 = D.col(0).data(), *d1 = D.col(1).data(), *d2 = D.col(2).data();
+                                   std::vector<std::array<double, 2>>& partial) {
   const int *f0 = F.col(0).data(), *f1 = F.col(1).data(), *f2 = F.col(2).data();
-  auto cross = [](const double* u, const double* v, double* w) {
-    w[0] = u[1] * v[2] - u[2] * v[1];
-    w[1] = u[2] * v[0] - u[0] * v[2];
-    w[2] = u[0] * v[1] - u[1] * v[0];
-  };
-  auto dot = [](const double* u, const double* v) { return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]; };
-  const std::array<double, 4> c = detail::parallel_block_sum<4>(static_cast<int>(F.rows()), face_block, partial, [&](int lo, int hi) {
-    double c0 = 0, c1 = 0;
-    for (int f = lo; f < hi; ++f) {
-      const int i = f0[f], j = f1[f], k = f2[f];
-      const double a[3] = {x0[i], x1[i], x2[i]}, b[3] = {x0[j], x1[j], x2[j]}, cc[3] = {x0[k], x1[k], x2[k]};
-      const double al[3] = {d0[i], d1[i], d2[i]}, be[3] = {d0[j], d1[j], d2[j]}, ga[3] = {d0[k], d1[k], d2[k]};
-      double bc[3], ca[3], ab[3];
-      cross(b, cc, bc), cross(cc, a, ca), cross(a, b, ab);
-      c0 += dot(a, bc);
-      c1 += dot(al, bc) + dot(be, ca) + dot(ga, ab);
-    }
-    return std::array<double, 4>{c0, c1, 0, 0};
+  const std::array<double, 2> c = detail::parallel_block_sum<2>(static_cast<int>(F.rows()), face_block, partial, [&](int lo, int hi) {
+    return detail::face_volume_terms(f0, f1, f2, lo, hi, x_rows.data(), d_rows.data());
   });
   const Eigen::Index n = direction_gradient.rows();
   const double c2 = X.topRows(n).cwiseProduct(direction_gradient).sum();
@@ -714,14 +700,17 @@ void Deformer::Impl::hold_volume(bool least_squares_form) {
     // The cubic's D-only terms: ∇vol(D), and vol(D) = ⅓ Σ D·∇vol(D) (vol is cubic).
     volume_gradient(G, direction_gradient);
     direction_volume = G.topRows(n).cwiseProduct(direction_gradient).sum() / 3;
+    detail::pack_rows(G, 0, n, true, direction_rows.data());
   }
   // μ from the cubic.
-  const double mu = nearest_root(volume_cubic(X, direction_all, F, direction_gradient, direction_volume, cubic_partial), target_volume);
-  // X += μ D (zero off the free nodes), in parallel.
-  double *x0 = X.col(0).data(), *x1 = X.col(1).data(), *x2 = X.col(2).data();
-  const double *d0 = direction_all.col(0).data(), *d1 = direction_all.col(1).data(), *d2 = direction_all.col(2).data();
-  detail::parallel_for_blocks(N, [&](int lo, int hi) {
-    for (int i = lo; i < hi; ++i) x0[i] += mu * d0[i], x1[i] += mu * d1[i], x2[i] += mu * d2[i];
+  detail::parallel_for_blocks(n, [&](int lo, int hi) { detail::pack_rows(X, lo, hi, false, position_rows.data()); },
+                              8 * kParallelNodes, 4096);
+  const double mu = nearest_root(volume_cubic(X, position_rows, direction_rows, F, direction_gradient, direction_volume, cubic_partial),
+                                 target_volume);
+  // X += μ D (zero off the free nodes), in parallel; per column as Eigen segments, so
+  // that it vectorizes (the element loop over three columns did not: possible aliasing).
+  detail::parallel_for_blocks(N, [&, mu](int lo, int hi) {
+    for (int c = 0; c < 3; ++c) X.col(c).segment(lo, hi - lo) += mu * direction_all.col(c).segment(lo, hi - lo);
   }, 8 * kParallelNodes, 4096);
 }
 

@@ -1,9 +1,11 @@
+#include "detail/volume_terms.h"
 #include "test_util.h"
 
 #include <skelarap/deform.h>
 #include <skelarap/errors.h>
 
 #include <random>
+#include <utility>
 
 using namespace skelarap;
 using ::testing::HasSubstr;
@@ -110,4 +112,45 @@ TEST(Volume, RandomDragsStayFiniteAndAtTheTarget) {
     ASSERT_TRUE(U.allFinite()) << "drag " << drag;
     EXPECT_NEAR(signed_volume(U, m.F) / rest, 1.0, 1e-10) << "drag " << drag;
   }
+}
+
+// The cubic's face sums (detail/volume_terms.h, vectorized) against the triple
+// products written out, on a random mesh with random directions, at every block
+// boundary the kernel can see (odd and even face counts, an empty range).
+TEST(Volume, FaceTermsMatchTheTripleProducts) {
+  const Mesh m = make_capsule(1, 8, 13, 17);
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> u(-2, 2);
+  Eigen::MatrixX3d X = m.V, D(m.vertex_count(), 3);
+  for (Eigen::Index i = 0; i < X.rows(); ++i)
+    for (int c = 0; c < 3; ++c) X(i, c) += 0.1 * u(rng), D(i, c) = u(rng);
+  std::vector<detail::Row4> x(X.rows()), d(X.rows());
+  detail::pack_rows(X, 0, static_cast<int>(X.rows()), false, x.data());
+  detail::pack_rows(D, 0, static_cast<int>(X.rows()), true, d.data());
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_EQ(x[5].v[i], X(5, i));
+    EXPECT_EQ(d[5].v[i], D(5, (i + 2) % 3));  // (z, x, y)
+  }
+  EXPECT_EQ(x[5].v[3], 0.0);
+  const int *f0 = m.F.col(0).data(), *f1 = m.F.col(1).data(), *f2 = m.F.col(2).data();
+  const int faces = static_cast<int>(m.F.rows());
+  for (auto [lo, hi] : {std::pair{0, faces}, std::pair{1, faces}, std::pair{7, 8}, std::pair{4, 4}}) {
+    double volume = 0, slope = 0;
+    for (int f = lo; f < hi; ++f) {
+      const Eigen::Vector3d a = X.row(f0[f]), b = X.row(f1[f]), c = X.row(f2[f]);
+      const Eigen::Vector3d al = D.row(f0[f]), be = D.row(f1[f]), ga = D.row(f2[f]);
+      volume += a.dot(b.cross(c));
+      slope += al.dot(b.cross(c)) + be.dot(c.cross(a)) + ga.dot(a.cross(b));
+    }
+    const auto terms = detail::face_volume_terms(f0, f1, f2, lo, hi, x.data(), d.data());
+    const double scale = 1 + std::abs(volume) + std::abs(slope);
+    EXPECT_NEAR(terms[0], volume, 1e-12 * scale) << lo << ".." << hi;
+    EXPECT_NEAR(terms[1], slope, 1e-12 * scale) << lo << ".." << hi;
+  }
+  // The terms are 6 vol and the derivative of 6 vol along D.
+  const double h = 1e-6;
+  const auto terms = detail::face_volume_terms(f0, f1, f2, 0, faces, x.data(), d.data());
+  EXPECT_NEAR(terms[0], 6 * signed_volume(X, m.F), 1e-10 * std::abs(terms[0]));
+  const Eigen::MatrixX3d Xp = X + h * D, Xm = X - h * D;
+  EXPECT_NEAR(terms[1], 6 * (signed_volume(Xp, m.F) - signed_volume(Xm, m.F)) / (2 * h), 1e-5 * (1 + std::abs(terms[1])));
 }

@@ -1,0 +1,32 @@
+#pragma once
+// The two per-face sums of the volume constraint's cubic (deformer.cpp, hold_volume):
+// for triangles (a, b, c) of positions X with directions (α, β, γ) from D,
+//   6·vol(X)      = Σ a·(b × c)
+//   6·∇vol(X)·D   = Σ α·(b × c) + β·(c × a) + γ·(a × b).
+// Hand-vectorized (why: the scalar loop was bound by its 27 multiplies per face and
+// took a sixth of a volume-constrained iteration at 434 vertices): positions and
+// directions are packed as 4-double rows, each cross product is two multiplies and a
+// lane rotation, AVX2+FMA when the CPU has it (chosen at run time).
+
+#include <Eigen/Core>
+
+#include <array>
+
+namespace skelarap::detail {
+
+/// One packed row: 3 coordinates and a zero pad lane (one 32-byte vector).
+struct alignas(32) Row4 {
+  double v[4];
+};
+
+/// rows[i] = (X(i,0), X(i,1), X(i,2), 0) for i in [lo, hi); `rotated` stores
+/// (X(i,2), X(i,0), X(i,1), 0) instead, the layout face_volume_terms wants for D.
+void pack_rows(const Eigen::MatrixX3d& X, int lo, int hi, bool rotated, Row4* rows);
+
+/// {Σ a·(b × c), Σ α·(b × c) + β·(c × a) + γ·(a × b)} over faces [lo, hi) (corners
+/// f0[f], f1[f], f2[f]), with x packed by pack_rows(X, …, false) and d by
+/// pack_rows(D, …, true).
+std::array<double, 2> face_volume_terms(const int* f0, const int* f1, const int* f2, int lo, int hi,
+                                        const Row4* x, const Row4* d);
+
+}  // namespace skelarap::detail
