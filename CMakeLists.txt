@@ -35,6 +35,11 @@ if(SKELARAP_SANITIZE)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
+option(SKELARAP_WITH_CGAL "Build the skeleton extraction (skelarap extract-skeleton, -s auto) with CGAL" ON)
+if(SKELARAP_WITH_CGAL)
+  find_package(CGAL QUIET)
+endif()
+
 # --- core library ---------------------------------------------------------------
 file(GLOB SKELARAP_SOURCES CONFIGURE_DEPENDS src/*.cpp src/detail/*.cpp)
 add_library(skelarap ${SKELARAP_SOURCES})
@@ -56,6 +61,28 @@ if(CHOLMOD_FOUND)
   message(STATUS "skelarap: sparse Cholesky = CHOLMOD (${CHOLMOD_LIBRARIES})")
 else()
   message(STATUS "skelarap: sparse Cholesky = Eigen SimplicialLDLT (CHOLMOD not found or disabled)")
+endif()
+# Skeleton extraction (mean curvature flow, CGAL): optional. Only
+# src/detail/curve_skeleton.cpp includes CGAL, and only that file gets CGAL's compile
+# flags (-frounding-math must stay out of the solver's files); it is not a separate
+# target so that it compiles in parallel with the rest. CGAL is header-only here, but
+# its exact predicates need GMP and MPFR at link time (also for programs that link the
+# installed static library: plain names in the export).
+if(CGAL_FOUND)
+  get_target_property(cgal_options CGAL::CGAL INTERFACE_COMPILE_OPTIONS)
+  get_target_property(cgal_definitions CGAL::CGAL INTERFACE_COMPILE_DEFINITIONS)
+  set(curve_skeleton_definitions SKELARAP_HAVE_CGAL=1)
+  if(cgal_definitions)
+    list(APPEND curve_skeleton_definitions ${cgal_definitions})
+  endif()
+  set_source_files_properties(src/detail/curve_skeleton.cpp PROPERTIES COMPILE_DEFINITIONS "${curve_skeleton_definitions}")
+  if(cgal_options)
+    set_source_files_properties(src/detail/curve_skeleton.cpp PROPERTIES COMPILE_OPTIONS "${cgal_options}")
+  endif()
+  target_link_libraries(skelarap PRIVATE gmpxx mpfr gmp)
+  message(STATUS "skelarap: skeleton extraction = CGAL ${CGAL_VERSION} mean curvature flow")
+else()
+  message(STATUS "skelarap: skeleton extraction off (CGAL not found or disabled)")
 endif()
 set_target_properties(skelarap PROPERTIES POSITION_INDEPENDENT_CODE ON)
 if(SKELARAP_SANITIZE)

@@ -13,7 +13,7 @@
 //                     "spacing_factor": 1, "rays": 16 }, ... ],          (optional: default set)
 //     "models": [ { "name": "cactus", "mesh": "meshes/cactus.off",
 //                   "constraints": "cactus.constraints.json",
-//                   "skeleton": "cactus.skeleton.json",
+//                   "skeleton": "cactus.skeleton.json" (or "auto": extracted from the mesh),
 //                   "iterations": [3, 10, 100], "table_iterations": 100,
 //                   "variants": [...] (optional, replaces the file's) }, ... ] }
 //
@@ -31,6 +31,7 @@
 #include <skelarap/deform.h>
 #include <skelarap/errors.h>
 #include <skelarap/io.h>
+#include <skelarap/skeleton_extraction.h>
 
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
@@ -534,7 +535,9 @@ void for_each_model(const fs::path& file, const json& spec, const fs::path& shar
     const ResolvedConstraints c = resolve_constraints(read_constraints(constraints_path), mesh.V, constraints_path.string());
     std::optional<Skeleton> skeleton;
     const std::string skeleton_file = model.value("skeleton", "");
-    if (!skeleton_file.empty()) skeleton = read_skeleton(resolve(skeleton_file));
+    // "auto": the skeleton extracted from the (subdivided) mesh, as `-s auto` does.
+    if (skeleton_file == "auto") skeleton = extract_skeleton(mesh);
+    else if (!skeleton_file.empty()) skeleton = read_skeleton(resolve(skeleton_file));
     visit(model, mesh, c, skeleton ? &*skeleton : nullptr, skeleton_file);
   }
 }

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Installs the Debian packages skelarap builds and tests with. Used by the README and by .ci/run.
 #   bash scripts/install-deps.sh          the build, the tests, the viewer
-#   bash scripts/install-deps.sh --bench  also CGAL and matplotlib, for scripts/make_speed_report.sh
+#   bash scripts/install-deps.sh --bench  also matplotlib, for scripts/make_speed_report.sh
 set -euo pipefail
 packages=(
   build-essential cmake pkg-config
@@ -9,6 +9,7 @@ packages=(
   libsuitesparse-dev       # CHOLMOD sparse Cholesky
   libmetis-dev             # fill-reducing ordering for CHOLMOD
   libembree-dev            # ray casting for the skeleton correlation
+  libcgal-dev              # skeleton extraction (mean curvature flow); also bench/cgal_bench
   libtbb-dev               # parallel loops of the local step
   nlohmann-json3-dev       # constraints, skeletons, reports
   libcli11-dev             # command-line parsing
@@ -20,7 +21,6 @@ packages=(
 )
 if [ "${1:-}" = --bench ]; then
   packages+=(
-    libcgal-dev            # the CGAL comparison bench (bench/cgal_bench, scripts/make_speed_report.sh)
     python3-matplotlib     # the plot of scripts/make_speed_report.sh (docs/figures/speed.png)
   )
 fi

@@ -11,8 +11,9 @@
 #
 #   bash scripts/make_speed_report.sh
 #
-# Needs libcgal-dev (cgal_bench) and python3-matplotlib (the plot; gnuplot is used when
-# matplotlib is missing); `scripts/install-deps.sh --bench` installs both.
+# Needs libcgal-dev (cgal_bench; `scripts/install-deps.sh` installs it) and
+# python3-matplotlib (the plot; gnuplot is used when matplotlib is missing;
+# `scripts/install-deps.sh --bench` installs it).
 #
 # Environment:
 #   BUILD_DIR        build folder (default: build)

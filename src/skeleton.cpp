@@ -219,17 +219,7 @@ class Surface {
     return best;
   }
 
-  /// Ray parity along three skew directions, majority vote (a ray through an edge
-  /// or tangent to the surface can miscount; two such rays at once are unlikely).
-  bool contains(const Eigen::Vector3d& p) const {
-    static const std::array<Eigen::Vector3d, 3> directions = {
-        Eigen::Vector3d(0.5773, 0.6123, 0.5402).normalized(),
-        Eigen::Vector3d(-0.7071, 0.3162, -0.6325).normalized(),
-        Eigen::Vector3d(0.2673, -0.8018, 0.5345).normalized()};
-    int odd = 0;
-    for (const auto& d : directions) odd += caster_.crossings(p, d) % 2;
-    return odd >= 2;
-  }
+  bool contains(const Eigen::Vector3d& p) const { return caster_.contains(p); }
 
   const Mesh& mesh() const { return mesh_; }
 

@@ -15,6 +15,7 @@
 #include <skelarap/errors.h>
 #include <skelarap/io.h>
 #include <skelarap/skeleton.h>
+#include <skelarap/skeleton_extraction.h>
 
 #include <array>
 #include <bit>
@@ -908,6 +909,29 @@ TEST(RobustCli, OutputWhoseParentIsAFileIsRefused) {
   }
   EXPECT_EQ(read_bytes(file), "not a folder\n");
   EXPECT_EQ(entries(in.dir.path), before);
+}
+
+TEST(RobustCli, ExtractSkeletonWritesASkeletonThatDeformReads) {
+  REQUIRE_CLI();
+  if (!skeleton_extraction_available()) GTEST_SKIP() << "built without CGAL";
+  const CliInputs in;
+  const fs::path out = in.dir / "extracted.json";
+  CliRun r = cli("extract-skeleton " + quote(in.mesh) + " -o " + quote(out));
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("2 ends, 0 branch joints"));
+  EXPECT_GE(read_skeleton(out).bones.size(), 1u);
+  r = cli(in.deform("-m skeleton-arap -n 3 -s " + quote(out)));
+  EXPECT_EQ(r.status, 0) << r.output;
+  r = cli(in.deform("-m skeleton-arap -n 3 -s auto"));
+  EXPECT_EQ(r.status, 0) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("\"skeleton_points\""));
+  // An open mesh: refused, naming why, and no output file.
+  const fs::path open = in.dir / "grid.obj", refused = in.dir / "refused.json";
+  write_mesh(open, make_grid(5));
+  r = cli("extract-skeleton " + quote(open) + " -o " + quote(refused));
+  EXPECT_EQ(r.status, 1);
+  EXPECT_THAT(r.output, HasSubstr("error: skeleton extraction needs a closed, manifold triangle mesh"));
+  EXPECT_FALSE(fs::exists(refused));
 }
 
 TEST(RobustCli, OutputFolderWithoutWritePermission) {

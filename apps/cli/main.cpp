@@ -5,6 +5,7 @@
 #include <skelarap/errors.h>
 #include <skelarap/io.h>
 #include <skelarap/shapes.h>
+#include <skelarap/skeleton_extraction.h>
 
 #include <CLI/CLI.hpp>
 #ifdef SKELARAP_HAVE_VIEWER
@@ -12,6 +13,7 @@
 #endif
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
@@ -61,7 +63,7 @@ struct MethodArguments {
     app->add_option("--anderson", anderson, "Anderson acceleration with this window (0: the plain local-global scheme; at most 8)")
         ->capture_default_str()
         ->check(CLI::Range(0, 8));
-    app->add_option("-s,--skeleton", skeleton_path, "skeleton JSON (skeleton-arap)");
+    app->add_option("-s,--skeleton", skeleton_path, "skeleton JSON (skeleton-arap), or auto: extract one from the mesh");
     app->add_option("--weights", weights, "cotangent | uniform")->capture_default_str();
     app->add_option("--global-step", global_step, "classical (energy-consistent, default) | least-squares (the paper's form)")->capture_default_str();
     app->add_option("--constraint-weight", constraint_weight, "0: hard constraints; W > 0: soft constraints of weight W")->capture_default_str();
@@ -170,8 +172,9 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
   const DeformOptions options = args.options();
   Skeleton skeleton;
   if (options.method == Method::SkeletonArap) {
-    if (args.skeleton_path.empty()) throw InvalidInput("the skeleton-arap method needs a skeleton: -s SKELETON.json");
-    skeleton = read_skeleton(args.skeleton_path);
+    if (args.skeleton_path.empty())
+      throw InvalidInput("the skeleton-arap method needs a skeleton: -s SKELETON.json, or -s auto to extract one from the mesh");
+    skeleton = load_or_extract_skeleton(args.skeleton_path, file.mesh);
   }
   SolveOptions so;
   so.iterations = args.iterations;
@@ -242,11 +245,31 @@ int run_skeleton_edges(const std::string& mesh_path, const std::string& skeleton
                        const std::string& out_path) {
   check_output_folder(out_path, "output");
   const MeshFile file = read_mesh(mesh_path);
-  const SkeletonEdges s = correlate_skeleton(file.mesh, read_skeleton(skeleton_path), args.skeleton_options());
+  const SkeletonEdges s = correlate_skeleton(file.mesh, load_or_extract_skeleton(skeleton_path, file.mesh), args.skeleton_options());
   print_warnings(s.warnings);
   write_skeleton_edges(out_path, file.mesh.V, s, s.points);
   std::printf("%ld skeleton points, %zu skeleton edges, %d points dropped -> %s\n", static_cast<long>(s.points.rows()),
               s.edges.size(), s.dropped_points, out_path.c_str());
+  return 0;
+}
+
+int run_extract_skeleton(const std::string& mesh_path, const SkeletonExtractionOptions& options, const std::string& out_path,
+                         const std::string& curve_out) {
+  check_output_folder(out_path, "output skeleton");
+  check_output_folder(curve_out, "curve skeleton output");
+  const MeshFile file = read_mesh(mesh_path);
+  print_warnings(file.warnings);
+  const CurveSkeleton curve = curve_skeleton(file.mesh);
+  const Skeleton skeleton = simplify_curve_skeleton(curve, options);
+  std::vector<int> degree(skeleton.joints.rows(), 0);
+  for (const Edge& b : skeleton.bones) ++degree[b[0]], ++degree[b[1]];
+  const long ends = std::count(degree.begin(), degree.end(), 1);
+  const long branches = std::count_if(degree.begin(), degree.end(), [](int d) { return d >= 3; });
+  if (!curve_out.empty()) write_line_set(curve_out, curve.points, curve.edges);
+  write_text_file_atomically(out_path, skeleton_json(skeleton));
+  std::printf("curve skeleton: %ld points, %zu edges -> %ld joints, %zu bones (%ld ends, %ld branch joints) -> %s\n",
+              static_cast<long>(curve.points.rows()), curve.edges.size(), static_cast<long>(skeleton.joints.rows()),
+              skeleton.bones.size(), ends, branches, out_path.c_str());
   return 0;
 }
 
@@ -278,24 +301,33 @@ int run_demo(const std::string& out_dir) {
     write_text_file_atomically(dir / "constraints.json", constraints_to_json(constraints));
     json reports = json::array();
     std::printf("%s (%d vertices), 100 iterations:\n", scene.name.c_str(), scene.mesh.vertex_count());
-    std::printf("  %-14s %12s %12s %10s %12s\n", "method", "volume_err", "edge_err", "handle_err", "ms/iter");
-    for (Method m : {Method::Lse, Method::Arap, Method::SkeletonArap}) {
+    std::printf("  %-22s %12s %12s %10s %12s\n", "method", "volume_err", "edge_err", "handle_err", "ms/iter");
+    // The three methods on the shape's own skeleton, then skeleton-ARAP on a skeleton
+    // extracted from the mesh (when built with CGAL), as `-s auto` does.
+    const bool extract = skeleton_extraction_available();
+    const Skeleton extracted = extract ? extract_skeleton(scene.mesh) : Skeleton{};
+    if (extract) write_text_file_atomically(dir / "extracted.skeleton.json", skeleton_json(extracted));
+    for (int run = 0; run < (extract ? 4 : 3); ++run) {
+      const Method m = run == 0 ? Method::Lse : run == 1 ? Method::Arap : Method::SkeletonArap;
       DeformOptions o;
       o.method = m;
       SolveOptions so;
       so.iterations = 100;
-      const DeformResult r = deform(scene.mesh, resolved, o, so, &scene.skeleton);
-      const std::string name = to_string(m);
+      const DeformResult r = deform(scene.mesh, resolved, o, so, run == 3 ? &extracted : &scene.skeleton);
+      const std::string name = run == 3 ? "skeleton-arap-extracted" : to_string(m);
       write_mesh(dir / (name + ".obj"), Mesh{r.U, scene.mesh.F});
-      if (m == Method::SkeletonArap) write_skeleton_edges(dir / "skeleton-edges.obj", r.U, r.skeleton, r.skeleton_positions);
-      reports.push_back(report_json(scene.mesh, o, r));
-      std::printf("  %-14s %12.4f %12.4f %10.2g %12.3f\n", name.c_str(), r.errors.volume_error, r.errors.edge_error,
-                  r.errors.handle_error, 1e3 * r.solve.seconds_per_iteration);
+      if (run == 2) write_skeleton_edges(dir / "skeleton-edges.obj", r.U, r.skeleton, r.skeleton_positions);
+      json report = report_json(scene.mesh, o, r);
+      if (run == 3) report["skeleton"] = "extracted";
+      reports.push_back(report);
+      std::printf("  %-22s %12.4f %12.4f %10.2g %12.3f\n", (run == 3 ? "skeleton-arap -s auto" : name.c_str()),
+                  r.errors.volume_error, r.errors.edge_error, r.errors.handle_error, 1e3 * r.solve.seconds_per_iteration);
     }
     write_text_file_atomically(dir / "report.json", json{{"shape", scene.name}, {"runs", reports}}.dump(2) + "\n");
   }
-  std::printf("wrote %s/{capsule,cactus}/: rest, lse, arap, skeleton-arap and skeleton-edges .obj, constraints.json, report.json\n",
-              out_dir.c_str());
+  std::printf("wrote %s/{capsule,cactus}/: rest, lse, arap, skeleton-arap%s and skeleton-edges .obj, constraints.json, %sreport.json\n",
+              out_dir.c_str(), skeleton_extraction_available() ? ", skeleton-arap-extracted" : "",
+              skeleton_extraction_available() ? "extracted.skeleton.json, " : "");
   return 0;
 }
 
@@ -325,9 +357,18 @@ int main(int argc, char** argv) {
   CLI::App* skel_cmd = app.add_subcommand("skeleton-edges", "write the skeleton points and skeleton edges as a line set");
   skel_cmd->add_option("mesh", mesh_path, "input mesh")->required();
   skel_cmd->add_option("-o,--output", out_path, "output OBJ line set")->required();
-  skel_cmd->add_option("-s,--skeleton", args.skeleton_path, "skeleton JSON")->required();
+  skel_cmd->add_option("-s,--skeleton", args.skeleton_path, "skeleton JSON, or auto: extract one from the mesh")->required();
   skel_cmd->add_option("--spacing", args.spacing, "skeleton point spacing (0: mean edge length)");
   skel_cmd->add_option("--rays", args.rays, "rays per skeleton point");
+
+  SkeletonExtractionOptions extraction;
+  std::string curve_out;
+  CLI::App* extract_cmd = app.add_subcommand("extract-skeleton", "extract a skeleton from a closed mesh (mean curvature flow, CGAL) and write it as skeleton JSON");
+  extract_cmd->add_option("mesh", mesh_path, "input mesh (closed, manifold)")->required();
+  extract_cmd->add_option("-o,--output", out_path, "output skeleton JSON")->required();
+  extract_cmd->add_option("--simplify", extraction.simplify, "bone tolerance: a joint where the curve leaves the bone by more than this x the local radius")->capture_default_str();
+  extract_cmd->add_option("--prune", extraction.prune, "drop end branches shorter than this x the radius at their branch joint")->capture_default_str();
+  extract_cmd->add_option("--curve", curve_out, "also write the unsimplified curve skeleton as an OBJ line set");
 
   CLI::App* demo_cmd = app.add_subcommand("demo", "bend a built-in capsule and a branched cactus with every method and write the results");
   demo_cmd->add_option("out_dir", demo_dir, "output folder")->capture_default_str();
@@ -342,6 +383,7 @@ int main(int argc, char** argv) {
     if (*deform_cmd) return run_deform(mesh_path, constraints_path, args, out_path, report_path, skeleton_out);
     if (*info_cmd) return run_info(mesh_path, info_json);
     if (*skel_cmd) return run_skeleton_edges(mesh_path, args.skeleton_path, args, out_path);
+    if (*extract_cmd) return run_extract_skeleton(mesh_path, extraction, out_path, curve_out);
     if (*demo_cmd) return run_demo(demo_dir);
   } catch (const CLI::ParseError& e) {
     return app.exit(e);

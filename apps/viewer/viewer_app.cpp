@@ -10,6 +10,7 @@
 #include <skelarap/constraints.h>
 #include <skelarap/errors.h>
 #include <skelarap/io.h>
+#include <skelarap/skeleton_extraction.h>
 
 #include <GLFW/glfw3.h>
 #include <backends/imgui_impl_glfw.h>
@@ -158,9 +159,9 @@ Viewer::Viewer(const ViewRequest& request) : request_(request) {
   const Mesh& mesh = file_.mesh;
   owner_.assign(mesh.vertex_count(), -1);
   frame_.U = mesh.V;
-  if (!request.skeleton.empty()) skeleton_ = correlate_skeleton(mesh, read_skeleton(request.skeleton));
+  if (!request.skeleton.empty()) skeleton_ = correlate_skeleton(mesh, load_or_extract_skeleton(request.skeleton, mesh));
   if (options_.method == Method::SkeletonArap && !skeleton_)
-    throw InvalidInput("the skeleton-arap method needs a skeleton: -s SKELETON.json");
+    throw InvalidInput("the skeleton-arap method needs a skeleton: -s SKELETON.json, or -s auto to extract one from the mesh");
   std::vector<ScriptCommand> commands;
   if (!request.script.empty()) commands = read_script(request.script);
 

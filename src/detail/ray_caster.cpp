@@ -4,6 +4,7 @@
 
 #include <embree3/rtcore.h>
 
+#include <array>
 #include <cmath>
 #include <limits>
 #include <string>
@@ -86,6 +87,15 @@ RayHit RayCaster::first_hit(const Eigen::Vector3d& origin, const Eigen::Vector3d
   hit.distance = q.ray.tfar;
   hit.point = origin + hit.distance * direction;
   return hit;
+}
+
+bool RayCaster::contains(const Eigen::Vector3d& p) const {
+  static const std::array<Eigen::Vector3d, 3> directions = {Eigen::Vector3d(0.5773, 0.6123, 0.5402).normalized(),
+                                                            Eigen::Vector3d(-0.7071, 0.3162, -0.6325).normalized(),
+                                                            Eigen::Vector3d(0.2673, -0.8018, 0.5345).normalized()};
+  int odd = 0;
+  for (const auto& d : directions) odd += crossings(p, d) % 2;
+  return odd >= 2;
 }
 
 int RayCaster::crossings(const Eigen::Vector3d& origin, const Eigen::Vector3d& direction) const {

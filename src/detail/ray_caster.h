@@ -40,6 +40,11 @@ class RayCaster {
   /// Number of surface crossings along the whole ray (for inside/outside parity tests).
   int crossings(const Eigen::Vector3d& origin, const Eigen::Vector3d& direction) const;
 
+  /// Whether p is inside the (closed) surface: ray parity along three skew
+  /// directions, majority vote (a ray through an edge or tangent to the surface can
+  /// miscount; two such rays at once are unlikely).
+  bool contains(const Eigen::Vector3d& p) const;
+
  private:
   RTCDeviceTy* device_ = nullptr;
   RTCSceneTy* scene_ = nullptr;

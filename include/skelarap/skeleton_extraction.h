@@ -1,0 +1,72 @@
+#pragma once
+/// \file skeleton_extraction.h
+/// Skeletons extracted from the mesh, for users without a hand-made skeleton:
+/// CGAL's mean curvature flow skeletonization (Tagliasacchi et al. 2012) gives a
+/// curve skeleton (a dense graph of medially centered points), which is then reduced
+/// to a few bones that skeleton-ARAP can sample: the chains between branch and end
+/// nodes are simplified (Douglas–Peucker, tolerance relative to the local radius) and
+/// short terminal spurs (bumps, not limbs) are pruned.
+///
+/// Why CGAL: it is the well-kept implementation of a standard curve-skeleton method
+/// for closed triangle meshes, in Debian (libcgal-dev). The extraction is built when
+/// CGAL is found; skeleton_extraction_available() says whether it was.
+
+#include <skelarap/mesh.h>
+#include <skelarap/skeleton.h>
+
+#include <string>
+#include <vector>
+
+namespace skelarap {
+
+/// A curve skeleton before simplification: points, the edges between them, and a
+/// local radius per point (the mean distance to the surface vertices it stands for;
+/// > 0, used to scale the simplification).
+struct CurveSkeleton {
+  Eigen::MatrixX3d points;     ///< #P x 3
+  std::vector<Edge> edges;
+  std::vector<double> radius;  ///< #P
+  /// #P x 3: the centroid of the surface vertices each point stands for (the point
+  /// itself where it stands for none).
+  Eigen::MatrixX3d centroid;
+};
+
+struct SkeletonExtractionOptions {
+  /// Douglas–Peucker tolerance of each chain between branch and end nodes, as a
+  /// multiple of the chain's median radius: a joint is kept where the curve leaves
+  /// the straight bone by more than this. Smaller: more, shorter bones.
+  double simplify = 0.5;
+  /// A terminal branch (from an end node to a branch node) shorter than this multiple
+  /// of the branch node's radius is removed: it is a bump of the surface, not a limb.
+  double prune = 1.0;
+};
+
+/// Reduces a curve skeleton to joints and bones (see the file comment): nodes of
+/// degree 1 (ends) and ≥ 3 (branches) are always joints, chains between them keep the
+/// Douglas–Peucker points, closed loops are cut at two points. The result passes
+/// validate_skeleton. \throw InvalidInput for an empty, malformed or edgeless curve.
+Skeleton simplify_curve_skeleton(const CurveSkeleton& curve, const SkeletonExtractionOptions& options = {});
+
+/// Whether extract_skeleton is available (skelarap built with CGAL).
+bool skeleton_extraction_available();
+
+/// The curve skeleton of a closed triangle mesh by mean curvature flow (CGAL's
+/// defaults), unsimplified, except that a point outside the surface is moved to its
+/// centroid when that is inside (near the concave junction of a thin arm the flow's
+/// curve can cut the corner through the outside; see the README for the figures).
+/// \throw MeshError naming the problem when the mesh is not closed and manifold;
+/// Error when built without CGAL.
+CurveSkeleton curve_skeleton(const Mesh& mesh);
+
+/// curve_skeleton then simplify_curve_skeleton.
+Skeleton extract_skeleton(const Mesh& mesh, const SkeletonExtractionOptions& options = {});
+
+/// "auto": extract_skeleton(mesh); anything else: read_skeleton(spec) (a file named
+/// auto can be given as ./auto).
+Skeleton load_or_extract_skeleton(const std::string& spec, const Mesh& mesh,
+                                  const SkeletonExtractionOptions& options = {});
+
+/// The skeleton as JSON text in the format parse_skeleton reads.
+std::string skeleton_json(const Skeleton& skeleton);
+
+}  // namespace skelarap

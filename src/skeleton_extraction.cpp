@@ -1,0 +1,268 @@
+#include <skelarap/errors.h>
+#include <skelarap/skeleton_extraction.h>
+
+#include "detail/curve_skeleton.h"
+#include "detail/ray_caster.h"
+
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <set>
+#include <sstream>
+
+namespace skelarap {
+
+namespace {
+
+// The curve skeleton as an undirected graph with removable nodes.
+struct Graph {
+  std::vector<std::set<int>> next;
+  std::vector<char> alive;
+  int degree(int v) const { return static_cast<int>(next[v].size()); }
+  bool is_joint(int v) const { return degree(v) != 2; }
+};
+
+// The nodes from `from` along `first` up to the next joint node (or back to `from`
+// around a loop), both ends included.
+std::vector<int> walk_chain(const Graph& g, int from, int first) {
+  std::vector<int> chain{from, first};
+  int previous = from, at = first;
+  while (!g.is_joint(at) && at != from) {
+    const int step = *g.next[at].begin() == previous ? *g.next[at].rbegin() : *g.next[at].begin();
+    previous = at, at = step;
+    chain.push_back(at);
+  }
+  return chain;
+}
+
+double chain_length(const Eigen::MatrixX3d& P, const std::vector<int>& chain) {
+  double length = 0;
+  for (size_t k = 1; k < chain.size(); ++k) length += (P.row(chain[k]) - P.row(chain[k - 1])).norm();
+  return length;
+}
+
+// Removes terminal chains (end node .. branch node) shorter than prune × the branch
+// node's radius, repeatedly, shortest first, while a branch node remains (a single
+// chain is never pruned away).
+void prune_spurs(Graph& g, const CurveSkeleton& c, double prune) {
+  if (prune <= 0) return;
+  for (;;) {
+    double best = -1;
+    std::vector<int> best_chain;
+    for (int v = 0; v < static_cast<int>(g.next.size()); ++v) {
+      if (!g.alive[v] || g.degree(v) != 1) continue;
+      const std::vector<int> chain = walk_chain(g, v, *g.next[v].begin());
+      const int branch = chain.back();
+      if (g.degree(branch) < 3) continue;
+      const double length = chain_length(c.points, chain);
+      if (length < prune * c.radius[branch] && (best < 0 || length < best)) best = length, best_chain = chain;
+    }
+    if (best < 0) return;
+    for (size_t k = 0; k + 1 < best_chain.size(); ++k) {
+      const int v = best_chain[k];
+      for (int w : g.next[v]) g.next[w].erase(v);
+      g.next[v].clear();
+      g.alive[v] = 0;
+    }
+  }
+}
+
+// Douglas–Peucker on chain[lo..hi]: marks the points kept in `keep`.
+void douglas_peucker(const Eigen::MatrixX3d& P, const std::vector<int>& chain, size_t lo, size_t hi, double tolerance,
+                     std::vector<char>& keep) {
+  if (hi <= lo + 1) return;
+  const Eigen::Vector3d a = P.row(chain[lo]), b = P.row(chain[hi]);
+  const Eigen::Vector3d d = b - a;
+  const double dd = d.squaredNorm();
+  double worst = -1;
+  size_t at = lo;
+  for (size_t k = lo + 1; k < hi; ++k) {
+    const Eigen::Vector3d p = P.row(chain[k]);
+    const double t = dd > 0 ? std::clamp((p - a).dot(d) / dd, 0.0, 1.0) : 0.0;
+    const double distance = (p - (a + t * d)).norm();
+    if (distance > worst) worst = distance, at = k;
+  }
+  if (worst <= tolerance) return;
+  keep[at] = 1;
+  douglas_peucker(P, chain, lo, at, tolerance, keep);
+  douglas_peucker(P, chain, at, hi, tolerance, keep);
+}
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v.empty() ? 0 : v[v.size() / 2];
+}
+
+// Points of the curve outside the surface, moved inside: to the centroid of the
+// surface vertices the point stands for when that is inside, else to the middle of
+// the inward chord through the nearest surface vertex (along its normal), the centre
+// of the local cross section. A point for which neither is inside stays.
+void move_points_inside(CurveSkeleton& c, const Mesh& mesh) {
+  const detail::RayCaster surface(mesh);
+  Eigen::MatrixX3d outward;  // vertex normals, when first needed
+  const double extent = (mesh.V.colwise().maxCoeff() - mesh.V.colwise().minCoeff()).norm();
+  for (Eigen::Index i = 0; i < c.points.rows(); ++i) {
+    if (surface.contains(c.points.row(i).transpose())) continue;
+    if (surface.contains(c.centroid.row(i).transpose())) {
+      c.points.row(i) = c.centroid.row(i);
+      continue;
+    }
+    if (outward.rows() == 0) {
+      outward = signed_volume_gradient(mesh.V, mesh.F);
+      if (signed_volume(mesh.V, mesh.F) < 0) outward = -outward;
+    }
+    Eigen::Index nearest = 0;
+    (mesh.V.rowwise() - c.points.row(i)).rowwise().squaredNorm().minCoeff(&nearest);
+    const Eigen::Vector3d n = outward.row(nearest).normalized().transpose();
+    if (!n.allFinite()) continue;
+    const Eigen::Vector3d origin = mesh.V.row(nearest).transpose() - 1e-6 * extent * n;
+    const detail::RayHit hit = surface.first_hit(origin, -n);
+    const Eigen::Vector3d middle = origin - 0.5 * hit.distance * n;
+    if (hit.hit && surface.contains(middle)) c.points.row(i) = middle.transpose();
+  }
+}
+
+// A few rounds of umbrella smoothing of the chain nodes (degree 2), each move kept
+// only if the point stays inside: the points moved inside above make the curve
+// jagged, and a jagged chain gives many short bones. Ends and branch nodes stay.
+void smooth_chains(CurveSkeleton& c, const Mesh& mesh, int rounds = 3) {
+  const int n = static_cast<int>(c.points.rows());
+  std::vector<std::vector<int>> next(n);
+  for (const Edge& e : c.edges)
+    if (e[0] != e[1]) next[e[0]].push_back(e[1]), next[e[1]].push_back(e[0]);
+  const detail::RayCaster surface(mesh);
+  for (int round = 0; round < rounds; ++round) {
+    const Eigen::MatrixX3d before = c.points;
+    for (int i = 0; i < n; ++i) {
+      if (next[i].size() != 2) continue;
+      const Eigen::Vector3d p = (before.row(i) + 0.5 * (before.row(next[i][0]) + before.row(next[i][1]))).transpose() / 2;
+      if (surface.contains(p)) c.points.row(i) = p.transpose();
+    }
+  }
+}
+
+}  // namespace
+
+Skeleton simplify_curve_skeleton(const CurveSkeleton& c, const SkeletonExtractionOptions& options) {
+  const int n = static_cast<int>(c.points.rows());
+  if (n < 2 || c.edges.empty()) throw InvalidInput("curve skeleton: needs at least 2 points and 1 edge");
+  if (static_cast<int>(c.radius.size()) != n) throw InvalidInput("curve skeleton: one radius per point expected");
+  if (!c.points.allFinite()) throw InvalidInput("curve skeleton: a point is not finite");
+  if (!(options.simplify >= 0) || !(options.prune >= 0)) throw InvalidInput("skeleton extraction: simplify and prune must be >= 0");
+  Graph g{std::vector<std::set<int>>(n), std::vector<char>(n, 0)};
+  for (const Edge& e : c.edges) {
+    if (e[0] < 0 || e[0] >= n || e[1] < 0 || e[1] >= n)
+      throw InvalidInput("curve skeleton: edge [" + std::to_string(e[0]) + ", " + std::to_string(e[1]) + "] out of range");
+    if (e[0] == e[1]) continue;
+    g.next[e[0]].insert(e[1]), g.next[e[1]].insert(e[0]);
+    g.alive[e[0]] = g.alive[e[1]] = 1;
+  }
+  prune_spurs(g, c, options.prune);
+  const double extent = (c.points.colwise().maxCoeff() - c.points.colwise().minCoeff()).norm();
+
+  // Chains between joint nodes; loops without any joint node are cut at their first
+  // node (and their farthest point, below, so that a loop is at least 2 bones).
+  Skeleton s;
+  std::map<int, int> joint_of;  // curve node -> joint index
+  std::vector<Eigen::Vector3d> joints;
+  auto joint = [&](int v) {
+    const auto [it, fresh] = joint_of.emplace(v, static_cast<int>(joints.size()));
+    if (fresh) joints.push_back(c.points.row(v).transpose());
+    return it->second;
+  };
+  std::set<std::pair<int, int>> walked;  // directed first steps of the chains done
+  auto add_chain = [&](const std::vector<int>& chain) {
+    std::vector<double> radii;
+    for (int v : chain) radii.push_back(c.radius[v]);
+    std::vector<char> keep(chain.size(), 0);
+    keep.front() = keep.back() = 1;
+    size_t split = chain.size() - 1;
+    if (chain.front() == chain.back()) {  // a loop: also keep its farthest point
+      double far = -1;
+      for (size_t k = 1; k + 1 < chain.size(); ++k) {
+        const double d = (c.points.row(chain[k]) - c.points.row(chain[0])).norm();
+        if (d > far) far = d, split = k;
+      }
+      keep[split] = 1;
+    }
+    const double tolerance = options.simplify * median(radii);
+    douglas_peucker(c.points, chain, 0, split, tolerance, keep);
+    douglas_peucker(c.points, chain, split, chain.size() - 1, tolerance, keep);
+    int previous = -1;
+    std::vector<int> emitted;
+    for (size_t k = 0; k < chain.size(); ++k) {
+      if (!keep[k]) continue;
+      // A kept interior point on top of one already in the chain adds no joint: the
+      // flow can merge points, and points moved inside along the same chord coincide
+      // (keeping them would fold the chain back on itself).
+      const auto coincides = [&](int j) { return (c.points.row(chain[k]).transpose() - joints[j]).norm() <= 1e-9 * extent; };
+      if (k > 0 && k + 1 < chain.size() && std::any_of(emitted.begin(), emitted.end(), coincides)) continue;
+      const int j = joint(chain[k]);
+      emitted.push_back(j);
+      if (previous >= 0 && previous != j) s.bones.push_back({previous, j});
+      previous = j;
+    }
+  };
+  for (int pass = 0; pass < 2; ++pass)
+    for (int v = 0; v < n; ++v) {
+      if (!g.alive[v] || g.next[v].empty() || (pass == 0 && !g.is_joint(v))) continue;
+      for (int w : g.next[v]) {
+        if (walked.count({v, w})) continue;
+        const std::vector<int> chain = walk_chain(g, v, w);
+        walked.insert({v, w});
+        walked.insert({chain.back(), chain[chain.size() - 2]});
+        for (size_t k = 1; k + 1 < chain.size(); ++k)  // the interior steps, both ways
+          walked.insert({chain[k], chain[k + 1]}), walked.insert({chain[k], chain[k - 1]});
+        add_chain(chain);
+      }
+    }
+  // Drop repeated bones (two chains between the same pair of joints kept straight).
+  std::set<std::pair<int, int>> seen;
+  std::vector<Edge> bones;
+  for (const Edge& b : s.bones)
+    if (seen.insert({std::min(b[0], b[1]), std::max(b[0], b[1])}).second) bones.push_back(b);
+  s.bones = bones;
+  s.joints.resize(static_cast<Eigen::Index>(joints.size()), 3);
+  for (size_t j = 0; j < joints.size(); ++j) s.joints.row(static_cast<Eigen::Index>(j)) = joints[j].transpose();
+  validate_skeleton(s, "extracted skeleton");
+  return s;
+}
+
+bool skeleton_extraction_available() { return detail::have_curve_skeleton(); }
+
+CurveSkeleton curve_skeleton(const Mesh& mesh) {
+  const MeshDiagnostics d = diagnose_mesh(mesh);
+  if (!d.closed || !d.manifold) {
+    std::ostringstream why;
+    why << "skeleton extraction needs a closed, manifold triangle mesh; this one has " << d.boundary_loops
+        << " boundary loops, " << d.non_manifold_edges << " non-manifold edges and " << d.non_manifold_vertices
+        << " non-manifold vertices (give a skeleton with -s SKELETON.json instead)";
+    throw MeshError(why.str());
+  }
+  CurveSkeleton curve = detail::mean_curvature_flow_skeleton(mesh);
+  move_points_inside(curve, mesh);
+  smooth_chains(curve, mesh);
+  return curve;
+}
+
+Skeleton extract_skeleton(const Mesh& mesh, const SkeletonExtractionOptions& options) {
+  return simplify_curve_skeleton(curve_skeleton(mesh), options);
+}
+
+Skeleton load_or_extract_skeleton(const std::string& spec, const Mesh& mesh, const SkeletonExtractionOptions& options) {
+  return spec == "auto" ? extract_skeleton(mesh, options) : read_skeleton(spec);
+}
+
+std::string skeleton_json(const Skeleton& skeleton) {
+  nlohmann::json j;
+  j["joints"] = nlohmann::json::array();
+  for (Eigen::Index i = 0; i < skeleton.joints.rows(); ++i)
+    j["joints"].push_back({skeleton.joints(i, 0), skeleton.joints(i, 1), skeleton.joints(i, 2)});
+  j["bones"] = nlohmann::json::array();
+  for (const Edge& b : skeleton.bones) j["bones"].push_back({b[0], b[1]});
+  return j.dump() + "\n";
+}
+
+}  // namespace skelarap

@@ -1,0 +1,185 @@
+// Skeleton extraction (skeleton_extraction.h): the simplification of a curve skeleton
+// on hand-made graphs, then CGAL's mean curvature flow on procedural shapes (skipped
+// when skelarap is built without CGAL), and skeleton-ARAP on an extracted skeleton.
+#include "test_util.h"
+
+#include <skelarap/deform.h>
+#include <skelarap/errors.h>
+#include <skelarap/skeleton_extraction.h>
+
+#include <numbers>
+
+using namespace skelarap;
+using ::testing::HasSubstr;
+
+namespace {
+
+// A polyline of `count` points from a to b (inclusive) appended to the curve, joined
+// to `from` (if >= 0) at its start; returns the index of its last point.
+int add_polyline(CurveSkeleton& c, const Eigen::Vector3d& a, const Eigen::Vector3d& b, int count, int from = -1,
+                 double radius = 0.2) {
+  int previous = from;
+  for (int k = 0; k < count; ++k) {
+    const Eigen::Vector3d p = a + (b - a) * (count == 1 ? 0.0 : double(k) / (count - 1));
+    const int i = static_cast<int>(c.points.rows());
+    c.points.conservativeResize(i + 1, 3);
+    c.points.row(i) = p.transpose();
+    c.radius.push_back(radius);
+    if (previous >= 0) c.edges.push_back({previous, i});
+    previous = i;
+  }
+  c.centroid = c.points;
+  return previous;
+}
+
+std::vector<int> degrees(const Skeleton& s) {
+  std::vector<int> d(s.joints.rows(), 0);
+  for (const Edge& b : s.bones) ++d[b[0]], ++d[b[1]];
+  return d;
+}
+
+int count(const std::vector<int>& d, int value, bool at_least = false) {
+  return static_cast<int>(std::count_if(d.begin(), d.end(), [&](int x) { return at_least ? x >= value : x == value; }));
+}
+
+}  // namespace
+
+TEST(SkeletonSimplification, StraightChainBecomesOneBone) {
+  CurveSkeleton c;
+  add_polyline(c, {0, 0, 0}, {0, 0, 5}, 40);
+  const Skeleton s = simplify_curve_skeleton(c);
+  ASSERT_EQ(s.bones.size(), 1u);
+  EXPECT_NEAR((s.joints.row(s.bones[0][0]) - s.joints.row(s.bones[0][1])).norm(), 5.0, 1e-12);
+}
+
+TEST(SkeletonSimplification, BentChainKeepsItsCorner) {
+  CurveSkeleton c;
+  const int corner = add_polyline(c, {0, 0, 0}, {0, 0, 3}, 20);
+  add_polyline(c, {0.15, 0, 3}, {3, 0, 3}, 20, corner);
+  const Skeleton s = simplify_curve_skeleton(c);
+  ASSERT_EQ(s.bones.size(), 2u);
+  bool has_corner = false;
+  for (Eigen::Index j = 0; j < s.joints.rows(); ++j) has_corner |= (s.joints.row(j) - Eigen::RowVector3d(0, 0, 3)).norm() < 1e-12;
+  EXPECT_TRUE(has_corner);
+  // A tolerance larger than the corner's offset (1.5 of the chord's length, radius 0.2)
+  // gives one straight bone.
+  SkeletonExtractionOptions loose;
+  loose.simplify = 20;
+  EXPECT_EQ(simplify_curve_skeleton(c, loose).bones.size(), 1u);
+}
+
+TEST(SkeletonSimplification, BranchesStayAndShortSpursArePruned) {
+  // A trunk along z with an arm at z = 2 and a spur of 0.1 (half the radius) at z = 4.
+  CurveSkeleton c;
+  const int branch = add_polyline(c, {0, 0, 0}, {0, 0, 2}, 21);
+  const int mid = add_polyline(c, {0, 0, 2.1}, {0, 0, 4}, 20, branch);
+  add_polyline(c, {0, 0, 4.1}, {0, 0, 6}, 20, mid);
+  add_polyline(c, {0.1, 0, 2}, {2, 0, 2}, 20, branch);  // the arm
+  add_polyline(c, {0.05, 0, 4}, {0.1, 0, 4}, 2, mid);    // the spur
+  const Skeleton s = simplify_curve_skeleton(c);
+  std::vector<int> d = degrees(s);
+  EXPECT_EQ(count(d, 1), 3);                   // trunk ends and the arm's
+  EXPECT_EQ(count(d, 3, true), 1);             // the arm's branch joint; the spur is gone
+  SkeletonExtractionOptions keep;
+  keep.prune = 0;
+  d = degrees(simplify_curve_skeleton(c, keep));
+  EXPECT_EQ(count(d, 1), 4);
+  EXPECT_EQ(count(d, 3, true), 2);
+}
+
+TEST(SkeletonSimplification, LoopIsCutIntoBones) {
+  CurveSkeleton c;
+  const int n = 36;
+  for (int k = 0; k < n; ++k) {
+    const double a = 2 * std::numbers::pi * k / n;
+    c.points.conservativeResize(k + 1, 3);
+    c.points.row(k) << std::cos(a), std::sin(a), 0;
+    c.radius.push_back(0.1);
+    c.edges.push_back({k, (k + 1) % n});
+  }
+  c.centroid = c.points;
+  const Skeleton s = simplify_curve_skeleton(c);
+  EXPECT_GE(s.bones.size(), 4u);  // a circle of radius 1 with a tolerance of 0.05
+  for (int d : degrees(s)) EXPECT_EQ(d, 2);
+}
+
+TEST(SkeletonSimplification, BadCurvesAreRefused) {
+  CurveSkeleton c;
+  add_polyline(c, {0, 0, 0}, {0, 0, 1}, 3);
+  c.edges.push_back({1, 7});
+  try {
+    simplify_curve_skeleton(c);
+    FAIL() << "no error";
+  } catch (const InvalidInput& e) {
+    EXPECT_THAT(e.what(), HasSubstr("edge [1, 7] out of range"));
+  }
+  CurveSkeleton single;
+  add_polyline(single, {0, 0, 0}, {0, 0, 0}, 1);
+  EXPECT_THROW(simplify_curve_skeleton(single), InvalidInput);
+}
+
+TEST(SkeletonSimplification, JsonRoundTrip) {
+  CurveSkeleton c;
+  const int corner = add_polyline(c, {0, 0, 0}, {0, 0, 3}, 10);
+  add_polyline(c, {0.3, 0, 3}, {3, 0, 3}, 10, corner);
+  const Skeleton s = simplify_curve_skeleton(c);
+  const Skeleton back = parse_skeleton(skeleton_json(s));
+  EXPECT_EQ(back.bones, s.bones);
+  EXPECT_EQ(back.joints, s.joints);
+}
+
+#define REQUIRE_EXTRACTION() \
+  if (!skeleton_extraction_available()) GTEST_SKIP() << "built without CGAL"
+
+TEST(SkeletonExtraction, CapsuleGivesOneChainAlongItsAxis) {
+  REQUIRE_EXTRACTION();
+  const Mesh m = make_capsule(1, 8, 24, 48);
+  const Skeleton s = extract_skeleton(m);
+  const std::vector<int> d = degrees(s);
+  EXPECT_EQ(count(d, 1), 2);
+  EXPECT_EQ(count(d, 3, true), 0);
+  // On the axis (x = y = 0) within a tenth of the radius, and covering most of it.
+  for (Eigen::Index j = 0; j < s.joints.rows(); ++j) EXPECT_LT(s.joints.row(j).head<2>().norm(), 0.1) << j;
+  EXPECT_LT(s.joints.col(2).minCoeff(), 1.0);
+  EXPECT_GT(s.joints.col(2).maxCoeff(), 7.0);
+}
+
+TEST(SkeletonExtraction, CactusGetsItsArmsAsBranches) {
+  REQUIRE_EXTRACTION();
+  const Mesh m = make_cactus();
+  const Skeleton s = extract_skeleton(m);
+  const std::vector<int> d = degrees(s);
+  EXPECT_EQ(count(d, 1), 4);  // the trunk's two ends and the two arms'
+  EXPECT_GE(count(d, 3, true), 1);
+  // Every joint inside the surface: correlating drops no point as outside.
+  const SkeletonEdges edges = correlate_skeleton(m, s);
+  EXPECT_EQ(edges.dropped_by_reason.outside, 0);
+  EXPECT_GT(edges.points.rows(), 20);
+}
+
+TEST(SkeletonExtraction, OpenMeshIsRefusedWithAClearMessage) {
+  REQUIRE_EXTRACTION();
+  const Mesh grid = make_grid(6);
+  try {
+    extract_skeleton(grid);
+    FAIL() << "no error";
+  } catch (const MeshError& e) {
+    EXPECT_THAT(e.what(), HasSubstr("closed, manifold"));
+    EXPECT_THAT(e.what(), HasSubstr("1 boundary loops"));
+  }
+}
+
+TEST(SkeletonExtraction, SkeletonArapOnAnExtractedSkeletonKeepsMoreVolumeThanArap) {
+  REQUIRE_EXTRACTION();
+  const Mesh m = make_capsule(1, 8, 24, 48);
+  const ResolvedConstraints bend = test::capsule_bend(m);
+  const Skeleton skeleton = load_or_extract_skeleton("auto", m);
+  SolveOptions so;
+  so.iterations = 100;
+  DeformOptions arap;
+  DeformOptions skel;
+  skel.method = Method::SkeletonArap;
+  const DeformResult plain = deform(m, bend, arap, so);
+  const DeformResult with = deform(m, bend, skel, so, &skeleton);
+  EXPECT_LT(with.errors.volume_error, 0.75 * plain.errors.volume_error) << with.errors.volume_error << " vs " << plain.errors.volume_error;
+}
