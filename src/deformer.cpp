@@ -3,10 +3,10 @@
 #include <skelarap/volume_regions.h>
 
 #include "detail/large_pages.h"
-#include "detail/volume_terms.h"
 #include "detail/parallel.h"
 #include "detail/rotation.h"
 #include "detail/sparse_cholesky.h"
+#include "detail/volume_terms.h"
 
 #include <Eigen/Cholesky>
 #include <Eigen/QR>

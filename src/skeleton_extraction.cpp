@@ -99,8 +99,7 @@ double median(std::vector<double> v) {
 // surface vertices the point stands for when that is inside, else to the middle of
 // the inward chord through the nearest surface vertex (along its normal), the centre
 // of the local cross section. A point for which neither is inside stays.
-void move_points_inside(CurveSkeleton& c, const Mesh& mesh) {
-  const detail::RayCaster surface(mesh);
+void move_points_inside(CurveSkeleton& c, const Mesh& mesh, const detail::RayCaster& surface) {
   Eigen::MatrixX3d outward;  // vertex normals, when first needed
   const double extent = (mesh.V.colwise().maxCoeff() - mesh.V.colwise().minCoeff()).norm();
   for (Eigen::Index i = 0; i < c.points.rows(); ++i) {
@@ -127,12 +126,11 @@ void move_points_inside(CurveSkeleton& c, const Mesh& mesh) {
 // A few rounds of umbrella smoothing of the chain nodes (degree 2), each move kept
 // only if the point stays inside: the points moved inside above make the curve
 // jagged, and a jagged chain gives many short bones. Ends and branch nodes stay.
-void smooth_chains(CurveSkeleton& c, const Mesh& mesh, int rounds = 3) {
+void smooth_chains(CurveSkeleton& c, const detail::RayCaster& surface, int rounds = 3) {
   const int n = static_cast<int>(c.points.rows());
   std::vector<std::vector<int>> next(n);
   for (const Edge& e : c.edges)
     if (e[0] != e[1]) next[e[0]].push_back(e[1]), next[e[1]].push_back(e[0]);
-  const detail::RayCaster surface(mesh);
   for (int round = 0; round < rounds; ++round) {
     const Eigen::MatrixX3d before = c.points;
     for (int i = 0; i < n; ++i) {
@@ -242,8 +240,9 @@ CurveSkeleton curve_skeleton(const Mesh& mesh) {
     throw MeshError(why.str());
   }
   CurveSkeleton curve = detail::mean_curvature_flow_skeleton(mesh);
-  move_points_inside(curve, mesh);
-  smooth_chains(curve, mesh);
+  const detail::RayCaster surface(mesh);  // one scene for both inside tests
+  move_points_inside(curve, mesh, surface);
+  smooth_chains(curve, surface);
   return curve;
 }
 

@@ -304,24 +304,33 @@ int run_demo(const std::string& out_dir) {
     std::printf("  %-22s %12s %12s %10s %12s\n", "method", "volume_err", "edge_err", "handle_err", "ms/iter");
     // The three methods on the shape's own skeleton, then skeleton-ARAP on a skeleton
     // extracted from the mesh (when built with CGAL), as `-s auto` does.
-    const bool extract = skeleton_extraction_available();
-    const Skeleton extracted = extract ? extract_skeleton(scene.mesh) : Skeleton{};
-    if (extract) write_text_file_atomically(dir / "extracted.skeleton.json", skeleton_json(extracted));
-    for (int run = 0; run < (extract ? 4 : 3); ++run) {
-      const Method m = run == 0 ? Method::Lse : run == 1 ? Method::Arap : Method::SkeletonArap;
+    struct Run {
+      std::string name, label;  // output file stem, printed label
+      Method method;
+      const Skeleton* skeleton;
+    };
+    std::vector<Run> runs = {{"lse", "lse", Method::Lse, &scene.skeleton},
+                             {"arap", "arap", Method::Arap, &scene.skeleton},
+                             {"skeleton-arap", "skeleton-arap", Method::SkeletonArap, &scene.skeleton}};
+    Skeleton extracted;
+    if (skeleton_extraction_available()) {
+      extracted = extract_skeleton(scene.mesh);
+      write_text_file_atomically(dir / "extracted.skeleton.json", skeleton_json(extracted));
+      runs.push_back({"skeleton-arap-extracted", "skeleton-arap -s auto", Method::SkeletonArap, &extracted});
+    }
+    for (const Run& run : runs) {
       DeformOptions o;
-      o.method = m;
+      o.method = run.method;
       SolveOptions so;
       so.iterations = 100;
-      const DeformResult r = deform(scene.mesh, resolved, o, so, run == 3 ? &extracted : &scene.skeleton);
-      const std::string name = run == 3 ? "skeleton-arap-extracted" : to_string(m);
-      write_mesh(dir / (name + ".obj"), Mesh{r.U, scene.mesh.F});
-      if (run == 2) write_skeleton_edges(dir / "skeleton-edges.obj", r.U, r.skeleton, r.skeleton_positions);
+      const DeformResult r = deform(scene.mesh, resolved, o, so, run.skeleton);
+      write_mesh(dir / (run.name + ".obj"), Mesh{r.U, scene.mesh.F});
+      if (run.name == "skeleton-arap") write_skeleton_edges(dir / "skeleton-edges.obj", r.U, r.skeleton, r.skeleton_positions);
       json report = report_json(scene.mesh, o, r);
-      if (run == 3) report["skeleton"] = "extracted";
+      if (run.skeleton == &extracted) report["skeleton"] = "extracted";
       reports.push_back(report);
-      std::printf("  %-22s %12.4f %12.4f %10.2g %12.3f\n", (run == 3 ? "skeleton-arap -s auto" : name.c_str()),
-                  r.errors.volume_error, r.errors.edge_error, r.errors.handle_error, 1e3 * r.solve.seconds_per_iteration);
+      std::printf("  %-22s %12.4f %12.4f %10.2g %12.3f\n", run.label.c_str(), r.errors.volume_error, r.errors.edge_error,
+                  r.errors.handle_error, 1e3 * r.solve.seconds_per_iteration);
     }
     write_text_file_atomically(dir / "report.json", json{{"shape", scene.name}, {"runs", reports}}.dump(2) + "\n");
   }

@@ -51,9 +51,13 @@ Skeleton simplify_curve_skeleton(const CurveSkeleton& curve, const SkeletonExtra
 bool skeleton_extraction_available();
 
 /// The curve skeleton of a closed triangle mesh by mean curvature flow (CGAL's
-/// defaults), unsimplified, except that a point outside the surface is moved to its
-/// centroid when that is inside (near the concave junction of a thin arm the flow's
-/// curve can cut the corner through the outside; see the README for the figures).
+/// defaults), not simplified, but kept inside: a point outside the surface moves to
+/// its centroid when that is inside, else to the middle of the inward chord through
+/// its nearest surface vertex (near the concave junction of a thin arm the flow's
+/// curve can cut the corner through the outside; see the README for the figures);
+/// then three rounds of smoothing along the chains, each move kept only inside.
+/// Not reproducible bit for bit: CGAL's flow orders its edge collapses by memory
+/// address, so calls on the same mesh can differ by a few curve points.
 /// \throw MeshError naming the problem when the mesh is not closed and manifold;
 /// Error when built without CGAL.
 CurveSkeleton curve_skeleton(const Mesh& mesh);
