@@ -267,11 +267,13 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
       double fan_total = 0;
       for (const SkeletonEdge& e : skeleton->edges) fan_total += options.skeleton_weight * e.weight;
       const double w = options.axis_weight * fan_total / S;
-      for (int p = 0; p + 1 < S; ++p)
-        if (skeleton->point_bone[p] == skeleton->point_bone[p + 1]) {
-          directed.push_back({n + p, n + p + 1, w});
-          directed.push_back({n + p + 1, n + p, w});
-        }
+      for (const Edge& a : skeleton->axis_edges) {
+        if (a[0] < 0 || a[0] >= S || a[1] < 0 || a[1] >= S || a[0] == a[1])
+          throw InvalidInput("axis edge (point " + std::to_string(a[0]) + ", point " + std::to_string(a[1]) +
+                             ") is out of range");
+        directed.push_back({n + a[0], n + a[1], w});
+        directed.push_back({n + a[1], n + a[0], w});
+      }
     }
   }
   // CSR by a counting sort on the row (stable), then each (small) row by neighbour.

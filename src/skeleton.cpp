@@ -464,6 +464,42 @@ void append_point(SkeletonEdges& out, const Candidate& c, const Fan& fan, const 
   out.edge_begin.push_back(static_cast<int>(out.edges.size()));
 }
 
+// Axis edges (see SkeletonEdges::axis_edges) from the kept points, which come bone by
+// bone in order along each bone (from joint bones[b][0] to bones[b][1]).
+std::vector<Edge> axis_edges(const Skeleton& skeleton, const std::vector<int>& point_bone) {
+  const size_t B = skeleton.bones.size();
+  std::vector<int> first(B, -1), last(B, -1);
+  std::vector<Edge> out;
+  for (int s = 0; s < static_cast<int>(point_bone.size()); ++s) {
+    const int b = point_bone[s];
+    if (first[b] < 0) first[b] = s;
+    else out.push_back({last[b], s});
+    last[b] = s;
+  }
+  // Joints joined by bones without kept points are one joint here (union-find).
+  std::vector<int> root(static_cast<size_t>(skeleton.joints.rows()));
+  for (size_t j = 0; j < root.size(); ++j) root[j] = static_cast<int>(j);
+  auto find = [&](int j) {
+    while (root[j] != j) j = root[j] = root[root[j]];
+    return j;
+  };
+  for (size_t b = 0; b < B; ++b)
+    if (first[b] < 0) root[find(skeleton.bones[b][0])] = find(skeleton.bones[b][1]);
+  std::map<int, std::vector<int>> ends;  // joint cluster -> the bone end points at it
+  for (size_t b = 0; b < B; ++b) {
+    if (first[b] < 0) continue;
+    ends[find(skeleton.bones[b][0])].push_back(first[b]);
+    ends[find(skeleton.bones[b][1])].push_back(last[b]);
+  }
+  for (const auto& [joint, points] : ends)
+    for (size_t a = 0; a < points.size(); ++a)
+      for (size_t c = a + 1; c < points.size(); ++c)
+        if (points[a] != points[c]) out.push_back({std::min(points[a], points[c]), std::max(points[a], points[c])});
+  std::sort(out.begin(), out.end());
+  out.erase(std::unique(out.begin(), out.end()), out.end());
+  return out;
+}
+
 // Joints of a closed surface's skeleton that lie outside it (ray parity), for messages.
 std::vector<std::string> joints_outside(const Surface& surface, const Skeleton& skeleton) {
   std::vector<std::string> names;
@@ -527,6 +563,7 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
     }
   }
   out.dropped_points = out.dropped_by_reason.total();
+  out.axis_edges = axis_edges(skeleton, out.point_bone);
   for (const Bone& bone : bones) out.bone_radius.push_back(bone.radius);
 
   std::vector<std::string> drops, empty_bones;

@@ -137,3 +137,31 @@ TEST(SkeletonArap, CrossSectionAreasOfTheCapsule) {
   EXPECT_GT(r.cross_section_area_error, 0.0);
   EXPECT_LT(r.cross_section_area_error, 0.3);
 }
+
+TEST(SkeletonArap, AxisEdgesKeepTheSkeletonLengthAcrossItsJoints) {
+  // The capsule bend shortens the skeleton (the anchors and handles come closer); axis
+  // edges resist that, across the joint between the two bones too.
+  const Mesh m = make_capsule(1, 8, 24, 48);
+  Skeleton s;
+  s.joints.resize(3, 3);
+  s.joints << 0, 0, 0, 0, 0, 4, 0, 0, 8;
+  s.bones = {{0, 1}, {1, 2}};
+  auto axis_length = [](const DeformResult& r, const Eigen::MatrixX3d& P) {
+    double length = 0;
+    for (const Edge& e : r.skeleton.axis_edges) length += (P.row(e[1]) - P.row(e[0])).norm();
+    return length;
+  };
+  DeformOptions without = skeleton_options(), with = skeleton_options();
+  without.axis_weight = 0;
+  with.axis_weight = 10;
+  const DeformResult a = deform(m, test::capsule_bend(m), without, iterations(100), &s);
+  const DeformResult b = deform(m, test::capsule_bend(m), with, iterations(100), &s);
+  ASSERT_EQ(a.skeleton.axis_edges.size(), static_cast<size_t>(a.skeleton.points.rows() - 1));  // one chain
+  const double rest = axis_length(a, a.skeleton.points);
+  const double shortening_without = 1 - axis_length(a, a.skeleton_positions) / rest;
+  const double shortening_with = 1 - axis_length(b, b.skeleton_positions) / rest;
+  std::printf("skeleton shortening: %.4f without axis edges, %.4f with\n", shortening_without, shortening_with);
+  EXPECT_GT(shortening_without, 0.01);
+  EXPECT_LT(shortening_with, 0.75 * shortening_without);  // measured: 0.048 -> 0.029
+  EXPECT_LT(b.errors.volume_error, a.errors.volume_error);
+}

@@ -394,6 +394,59 @@ TEST(SkeletonCorrelate, BranchedSkeletonKeepsJointsClear) {
   }
 }
 
+// Axis edges: consecutive kept points of a bone, and across a joint the end points of
+// every two bones meeting there, so the skeleton points form one connected graph.
+int components(int S, const std::vector<Edge>& edges) {
+  std::vector<int> root(S);
+  for (int s = 0; s < S; ++s) root[s] = s;
+  std::function<int(int)> find = [&](int s) { return root[s] == s ? s : root[s] = find(root[s]); };
+  int count = S;
+  for (const Edge& e : edges)
+    if (find(e[0]) != find(e[1])) root[find(e[0])] = find(e[1]), --count;
+  return count;
+}
+
+TEST(SkeletonCorrelate, AxisEdgesJoinThePointsAlongTheSkeletonAndAcrossJoints) {
+  const Mesh m = make_t_shape();
+  const Skeleton s = t_skeleton();
+  const SkeletonEdges r = correlate_skeleton(m, s);
+  const int S = static_cast<int>(r.points.rows());
+  ASSERT_GT(S, 3);
+  int within = 0, across = 0;
+  for (const Edge& e : r.axis_edges) {
+    ASSERT_GE(e[0], 0);
+    ASSERT_LT(e[1], S);
+    ASSERT_LT(e[0], e[1]);
+    if (r.point_bone[e[0]] == r.point_bone[e[1]]) {
+      ++within;
+      EXPECT_EQ(e[1], e[0] + 1) << "consecutive points of a bone";
+      EXPECT_NEAR((r.points.row(e[1]) - r.points.row(e[0])).norm(), r.spacing, 0.5 * r.spacing);
+    } else {
+      ++across;
+      // Both ends are the points of their bones nearest to the shared joint 1.
+      for (int end : {e[0], e[1]}) {
+        const double d = (r.points.row(end) - s.joints.row(1)).norm();
+        for (int k = 0; k < S; ++k)
+          if (r.point_bone[k] == r.point_bone[end]) EXPECT_LE(d, (r.points.row(k) - s.joints.row(1)).norm() + 1e-12);
+      }
+    }
+  }
+  EXPECT_EQ(within, S - 3);  // three bones, all with kept points
+  EXPECT_EQ(across, 3);      // the three pairs of bones at joint 1
+  EXPECT_EQ(components(S, r.axis_edges), 1);
+
+  // A bone with no kept point (here: shorter than the joint rule's margin) is bridged.
+  Skeleton split = s;
+  split.joints.conservativeResize(5, 3);
+  split.joints.row(4) << 0, 0, 6.3;
+  split.bones = {{0, 1}, {1, 4}, {4, 2}, {1, 3}};
+  const SkeletonEdges b = correlate_skeleton(m, split);
+  std::vector<int> per_bone(4, 0);
+  for (int bone : b.point_bone) ++per_bone[bone];
+  ASSERT_EQ(per_bone[1], 0) << "the short bone keeps no point";
+  EXPECT_EQ(components(static_cast<int>(b.points.rows()), b.axis_edges), 1);
+}
+
 TEST(SkeletonCorrelate, ThinBranchDropsOnlyWhatItsRadiusCovers) {
   // Arm of half-width 0.5 on the trunk of half-width 1. The trunk's cross sections
   // clear the arm's from the arm's wall on (0.5 from the joint), not from the

@@ -42,18 +42,19 @@ struct MethodArguments {
   std::string weights = "cotangent";
   std::string global_step = "classical";
   std::string coupling = "two-way";
-  double constraint_weight = 0;
-  double skeleton_weight = 1;
-  double axis_weight = 0;
+  // Numeric defaults are the library's (DeformOptions, SkeletonOptions), not copies.
+  double constraint_weight = DeformOptions{}.constraint_weight;
+  double skeleton_weight = DeformOptions{}.skeleton_weight;
+  double axis_weight = DeformOptions{}.axis_weight;
   int iterations = 10;
   double tolerance = 0;
   int anderson = 4;
   std::string skeleton_path;
-  double spacing = 0;
-  int rays = 16;
+  double spacing = SkeletonOptions{}.spacing;
+  int rays = SkeletonOptions{}.rays;
   std::string volume = "off";
-  double volume_scale = 1;
-  int volume_refresh = 10;
+  double volume_scale = DeformOptions{}.volume_scale;
+  int volume_refresh = DeformOptions{}.volume_refresh;
   std::string initial_guess = "laplace";
 
   void add_to(CLI::App* app) {
@@ -69,7 +70,7 @@ struct MethodArguments {
     app->add_option("--constraint-weight", constraint_weight, "0: hard constraints; W > 0: soft constraints of weight W")->capture_default_str();
     app->add_option("--coupling", coupling, "skeleton coupling: two-way (default) | one-way (the paper's text)")->capture_default_str();
     app->add_option("--skeleton-weight", skeleton_weight, "lambda, the factor on skeleton edge weights")->capture_default_str();
-    app->add_option("--axis-weight", axis_weight, "weight of edges between consecutive skeleton points (two-way; 0: none)")->capture_default_str();
+    app->add_option("--axis-weight", axis_weight, "weight of the axis edges: consecutive skeleton points along the skeleton, across joints too (two-way; 0: none)")->capture_default_str();
     app->add_option("--spacing", spacing, "skeleton point spacing (0: mean surface edge length)")->capture_default_str();
     app->add_option("--rays", rays, "rays per skeleton point")->capture_default_str();
     app->add_option("--volume", volume, "volume constraint: off | global | per-bone (skeleton-arap; closed meshes)")->capture_default_str();

@@ -3,6 +3,8 @@
 /// `skelarap render`: an offscreen picture of a mesh at rest or deformed through the
 /// core (skelarap::deform), optionally with its skeleton edges.
 
+#include <skelarap/deformer.h>
+
 #include <string>
 
 namespace skelarap::viewer {
@@ -12,7 +14,7 @@ struct RenderRequest {
   std::string method = "arap";
   int iterations = 10;
   std::string coupling = "two-way";
-  double skeleton_weight = 1;
+  double skeleton_weight = DeformOptions{}.skeleton_weight;
   std::string volume = "off";
   std::string size = "800x600";
   std::string view = "front";

@@ -88,9 +88,11 @@ struct DeformOptions {
   Coupling coupling = Coupling::TwoWay;
   /// λ, the factor on every skeleton edge weight.
   double skeleton_weight = 1;
-  /// Axis edges (beyond the paper, two-way only): consecutive skeleton points of a
-  /// bone are joined by an edge of weight axis_weight × the mean total fan weight of
-  /// a point, so that the skeleton keeps its length. 0 disables them.
+  /// Axis edges (beyond the paper, two-way only): skeleton points that are neighbours
+  /// along the skeleton (SkeletonEdges::axis_edges: consecutive points of a bone, and
+  /// the bone ends at each joint) are joined by an edge of weight axis_weight × the
+  /// mean total fan weight of a point, so that the skeleton keeps its length. 0
+  /// disables them.
   double axis_weight = 0;
   /// Volume constraint (needs a closed mesh; MeshError otherwise).
   VolumeConstraint volume = VolumeConstraint::Off;

@@ -82,6 +82,11 @@ struct SkeletonEdges {
   std::vector<SkeletonEdge> edges;  ///< grouped by point, in fan (angular) order per point
   /// #S + 1 offsets: the edges of point s are edges[edge_begin[s] .. edge_begin[s+1]).
   std::vector<int> edge_begin;
+  /// Pairs of skeleton points that are neighbours along the skeleton (the axis edges
+  /// of DeformOptions::axis_weight): consecutive kept points of a bone, and across
+  /// each joint the kept points nearest to it of every two bones meeting there (bones
+  /// with no kept point are bridged: their joints count as one).
+  std::vector<Edge> axis_edges;
   int dropped_points = 0;           ///< points dropped (== dropped_by_reason.total())
   SkeletonDrops dropped_by_reason;
   int clamped_weights = 0;          ///< kept edges whose raw weight was clamped
