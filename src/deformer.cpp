@@ -887,6 +887,8 @@ Deformer::Deformer(const Mesh& rest, const DeformOptions& options, const Skeleto
     throw InvalidInput("the constraint weight must be a finite number >= 0 (0 means hard constraints)");
   if (!(options.skeleton_weight > 0) || !std::isfinite(options.skeleton_weight))
     throw InvalidInput("the skeleton weight must be a finite number > 0");
+  if (!(options.axis_weight >= 0) || !std::isfinite(options.axis_weight))
+    throw InvalidInput("the axis weight must be a finite number >= 0 (0: no axis edges)");
   if (options.volume != VolumeConstraint::Off) {
     if (options.method == Method::Lse) throw InvalidInput("the volume constraint applies to arap and skeleton-arap, not to lse");
     if (!(options.volume_scale > 0) || !std::isfinite(options.volume_scale))

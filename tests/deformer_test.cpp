@@ -6,6 +6,7 @@
 #include <skelarap/metrics.h>
 
 #include <cmath>
+#include <limits>
 #include <random>
 
 using namespace skelarap;
@@ -224,6 +225,29 @@ TEST(Deformer, BadConstraintIndicesAreRefused) {
   Eigen::MatrixX3d nan_target(1, 3);
   nan_target << std::nan(""), 0, 0;
   EXPECT_THROW(d.solve(nan_target, U), InvalidInput);
+}
+
+TEST(Deformer, BadWeightsAreRefusedNamingTheOption) {
+  const Mesh m = make_icosphere(1, 1);
+  auto message = [&](DeformOptions o) {
+    try {
+      Deformer d(m, o);
+    } catch (const InvalidInput& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  DeformOptions o;
+  o.skeleton_weight = 0;
+  EXPECT_THAT(message(o), HasSubstr("skeleton weight"));
+  o = {};
+  o.axis_weight = -1;
+  EXPECT_THAT(message(o), HasSubstr("axis weight"));
+  o.axis_weight = std::nan("");
+  EXPECT_THAT(message(o), HasSubstr("axis weight"));
+  o = {};
+  o.constraint_weight = std::numeric_limits<double>::infinity();
+  EXPECT_THAT(message(o), HasSubstr("constraint weight"));
 }
 
 TEST(Deformer, DegenerateTrianglesStayFinite) {

@@ -328,6 +328,30 @@ TEST(Viewer, SkeletonArapRotationAndLoadedConstraints) {
   EXPECT_NEAR(std::abs(saved.groups[1].motion->rotate->degrees), 60, 1e-3);
 }
 
+TEST(Viewer, AxisWeightSettingMatchesDeform) {
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_DISPLAY();
+  skelarap::test::TempDir tmp;
+  const std::string d = tmp.path.string() + "/";
+  const std::string args = quote(files.mesh) + " -c " + quote(files.constraints) + " -s " + quote(files.skeleton) +
+                           " -m skeleton-arap";
+  EXPECT_VIEWED(view_script(args, "axis-weight 10\nwait-converged\nsave-mesh " + d + "viewer.obj\nquit\n", tmp.path));
+  const CliRun deformed = cli("deform " + args + " --axis-weight 10 -n 300 -o " + quote(tmp / "cli.obj"));
+  ASSERT_EQ(deformed.status, 0) << deformed.output;
+  const skelarap::Mesh a = skelarap::read_mesh(tmp / "viewer.obj").mesh, b = skelarap::read_mesh(tmp / "cli.obj").mesh;
+  ASSERT_EQ(a.V.rows(), b.V.rows());
+  EXPECT_LT(skelarap::test::max_distance(a.V, b.V), 2e-3 * skelarap::bounding_box_diagonal(a.V));
+  // A bad value is refused, naming the setting and the script line.
+  const CliRun bad = view_script(args, "wait-frames 1\naxis-weight -1\nquit\n", tmp.path);
+  EXPECT_EQ(bad.status, 1) << bad.output;
+  EXPECT_THAT(bad.output, ::testing::HasSubstr("line 2"));
+  EXPECT_THAT(bad.output, ::testing::HasSubstr("axis weight"));
+  const CliRun zero = view_script(args, "skeleton-weight 0\nquit\n", tmp.path);
+  EXPECT_EQ(zero.status, 1) << zero.output;
+  EXPECT_THAT(zero.output, ::testing::HasSubstr("skeleton weight"));
+}
+
 TEST(Viewer, ScriptErrorsNameTheLine) {
   REQUIRE_VIEWER_CLI();
   REQUIRE_CAPSULE(files);

@@ -13,7 +13,7 @@
 ///   select-vertices GROUP i j ...  add vertices by index
 ///   drag GROUP dx dy               move a handle group in the view plane, in pixels
 ///   rotate GROUP degrees           rotate a handle group about the view axis through its centroid
-///   method lse|arap|skeleton-arap  coupling two-way|one-way   skeleton-weight L
+///   method lse|arap|skeleton-arap  coupling two-way|one-way   skeleton-weight L   axis-weight A
 ///   volume off|global              iterations N (per step)
 ///   view front|side|top|...        frame
 ///   wait-frames N                  wait-converged [SECONDS]   (default 120 s, then an error)
@@ -47,7 +47,7 @@ class ScriptControl {
   virtual void select_vertices(const std::string& group, const std::vector<int>& vertices) = 0;
   virtual void drag(const std::string& group, float dx, float dy) = 0;
   virtual void rotate(const std::string& group, float degrees) = 0;
-  /// Method settings by name: method, coupling, skeleton-weight, volume, iterations.
+  /// Method settings by name: method, coupling, skeleton-weight, axis-weight, volume, iterations.
   virtual void set_setting(const std::string& key, const std::string& value) = 0;
   virtual void set_view(const std::string& name) = 0;
   virtual void frame_all() = 0;

@@ -60,6 +60,22 @@ enum class Tool { Camera, Brush, Box, Move, Rotate };
 std::string glfw_last_error;
 void glfw_error(int, const char* description) { glfw_last_error = description; }
 
+// A weight setting: the whole value a finite number, > 0 (or >= 0 where 0 switches
+// the term off). Checked here, not by the worker's Deformer, so that a script line
+// with a bad value fails at that line.
+double parse_weight(const std::string& name, const std::string& value, bool zero_allowed) {
+  size_t used = 0;
+  double w = std::nan("");
+  try {
+    w = std::stod(value, &used);
+  } catch (const std::exception&) {
+  }
+  if (used != value.size() || !std::isfinite(w) || w < 0 || (!zero_allowed && w == 0))
+    throw InvalidInput("the " + name + " must be a finite number " + (zero_allowed ? ">= 0" : "> 0") + ", got '" +
+                       value + "'");
+  return w;
+}
+
 const char* kMethods[] = {"lse", "arap", "skeleton-arap"};
 const char* kViews[] = {"front", "back", "left", "right", "top", "bottom", "iso"};
 
@@ -392,7 +408,8 @@ void Viewer::set_setting(const std::string& key, const std::string& value) {
   DeformOptions o = options_;
   if (key == "method") o.method = parse_method(value);
   else if (key == "coupling") o.coupling = parse_coupling(value);
-  else if (key == "skeleton-weight") o.skeleton_weight = std::stod(value);
+  else if (key == "skeleton-weight") o.skeleton_weight = parse_weight("skeleton weight", value, false);
+  else if (key == "axis-weight") o.axis_weight = parse_weight("axis weight", value, true);
   else if (key == "volume") o.volume = parse_volume_constraint(value);
   else throw InvalidInput("unknown setting '" + key + "'");
   if (o.method == Method::SkeletonArap && !skeleton_)
@@ -595,6 +612,11 @@ void Viewer::draw_panel() {
       float lambda = float(options_.skeleton_weight);
       if (ImGui::SliderFloat("lambda", &lambda, 0.01f, 100.0f, "%.3g", ImGuiSliderFlags_Logarithmic))
         guarded([&] { set_setting("skeleton-weight", std::to_string(lambda)); });
+      if (options_.coupling == Coupling::TwoWay) {
+        float axis = float(options_.axis_weight);
+        if (ImGui::SliderFloat("axis weight", &axis, 0.0f, 100.0f, "%.3g"))
+          guarded([&] { set_setting("axis-weight", std::to_string(axis)); });
+      }
     }
     bool volume = options_.volume == VolumeConstraint::Global;
     if (ImGui::Checkbox("hold the volume", &volume)) guarded([&] { set_setting("volume", volume ? "global" : "off"); });
