@@ -352,6 +352,25 @@ TEST(Viewer, AxisWeightSettingMatchesDeform) {
   EXPECT_THAT(zero.output, ::testing::HasSubstr("skeleton weight"));
 }
 
+TEST(Viewer, ScriptFailsWhenTheDeformationFails) {
+  // The volume constraint on an open mesh fails in the deformation thread; the script's
+  // wait-converged reports it (before, the script went on as if it had worked).
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_DISPLAY();
+  skelarap::test::TempDir tmp;
+  skelarap::Mesh open = skelarap::read_mesh(files.mesh).mesh;
+  open.F.conservativeResize(open.F.rows() - 2, 3);  // a hole
+  skelarap::write_mesh(tmp / "open.off", open);
+  const CliRun r = view_script(quote(tmp / "open.off") + " -c " + quote(files.constraints),
+                               "volume global\nwait-converged 60\nquit\n", tmp.path);
+  if (r.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << r.output;
+  EXPECT_EQ(r.status, 1) << r.output;
+  EXPECT_THAT(r.output, ::testing::HasSubstr("line 2"));
+  EXPECT_THAT(r.output, ::testing::HasSubstr("the deformation failed"));
+  EXPECT_THAT(r.output, ::testing::HasSubstr("closed mesh"));
+}
+
 TEST(Viewer, ScriptErrorsNameTheLine) {
   REQUIRE_VIEWER_CLI();
   REQUIRE_CAPSULE(files);

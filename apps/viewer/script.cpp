@@ -75,6 +75,8 @@ void ScriptRunner::step(ScriptControl& control) {
         return;
       }
       waiting_converged_ = false;
+      if (const std::string error = control.deformation_error(); !error.empty())
+        throw InvalidInput("script " + source_ + " line " + std::to_string(c.line) + ": the deformation failed: " + error);
       ++next_;
       continue;
     }

@@ -16,7 +16,8 @@
 ///   method lse|arap|skeleton-arap  coupling two-way|one-way   skeleton-weight L   axis-weight A
 ///   volume off|global              iterations N (per step)
 ///   view front|side|top|...        frame
-///   wait-frames N                  wait-converged [SECONDS]   (default 120 s, then an error)
+///   wait-frames N                  wait-converged [SECONDS]   (default 120 s, then an error;
+///                                  also an error when the deformation failed)
 ///   screenshot PATH                the 3D view without the panel, PNG
 ///   screenshot-window PATH         the whole window, panel included
 ///   save-constraints PATH          load-constraints PATH      save-mesh PATH
@@ -58,6 +59,9 @@ class ScriptControl {
   virtual void save_mesh(const std::filesystem::path& path) = 0;
   /// True when the shown deformation answers every request and has settled.
   virtual bool deformation_idle() = 0;
+  /// What the core threw for the shown deformation (empty: it worked). wait-converged
+  /// fails on it, so that a script does not go on past a failed deformation.
+  virtual std::string deformation_error() = 0;
   virtual void quit() = 0;
 };
 

@@ -104,6 +104,7 @@ class Viewer final : public ScriptControl {
   void load_constraints(const fs::path& path) override;
   void save_mesh(const fs::path& path) override;
   bool deformation_idle() override;
+  std::string deformation_error() override { return frame_.error; }
   void quit() override { quit_ = true; }
 
  private:
