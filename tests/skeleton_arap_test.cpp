@@ -142,10 +142,7 @@ TEST(SkeletonArap, AxisEdgesKeepTheSkeletonLengthAcrossItsJoints) {
   // The capsule bend shortens the skeleton (the anchors and handles come closer); axis
   // edges resist that, across the joint between the two bones too.
   const Mesh m = make_capsule(1, 8, 24, 48);
-  Skeleton s;
-  s.joints.resize(3, 3);
-  s.joints << 0, 0, 0, 0, 0, 4, 0, 0, 8;
-  s.bones = {{0, 1}, {1, 2}};
+  const Skeleton s = test::z_axis_chain({0, 4, 8});
   auto axis_length = [](const DeformResult& r, const Eigen::MatrixX3d& P) {
     double length = 0;
     for (const Edge& e : r.skeleton.axis_edges) length += (P.row(e[1]) - P.row(e[0])).norm();

@@ -1,3 +1,5 @@
+#include "test_util.h"
+
 #include <gtest/gtest.h>
 #include <skelarap/errors.h>
 #include <skelarap/io.h>
@@ -490,10 +492,7 @@ TEST(SkeletonCorrelate, DenseSpacingRunsInParallelWithTheSameRules) {
 TEST(SkeletonCorrelate, StraightChainDropsNothingAtItsJoint) {
   // Two collinear bones: the bisector plane is the cross section at the joint itself.
   const Mesh m = make_capsule(1, 8, 32, 64);
-  Skeleton s;
-  s.joints.resize(3, 3);
-  s.joints << 0, 0, 0, 0, 0, 4, 0, 0, 8;
-  s.bones = {{0, 1}, {1, 2}};
+  const Skeleton s = test::z_axis_chain({0, 4, 8});
   const SkeletonEdges r = correlate_skeleton(m, s);
   expect_consistent(r, m);
   EXPECT_EQ(r.dropped_points, 0);

@@ -8,6 +8,7 @@
 #include <skelarap/io.h>
 #include <skelarap/mesh.h>
 #include <skelarap/shapes.h>
+#include <skelarap/skeleton.h>
 
 #include <Eigen/Geometry>
 #include <array>
@@ -17,6 +18,7 @@
 #include <random>
 #include <string>
 #include <unistd.h>
+#include <vector>
 
 namespace skelarap::test {
 
@@ -34,6 +36,18 @@ inline ResolvedConstraints capsule_bend(const Mesh& m) {
       {"name":"base","select":{"box":{"min":[-2,-2,-2],"max":[2,2,0]}}},
       {"name":"top","select":{"box":{"min":[-2,-2,8],"max":[2,2,10]}},"translate":[5,0,-3]}]})"),
                              m.V);
+}
+
+/// A straight chain skeleton on the z axis: joints at the given heights, a bone
+/// between each two consecutive ones (e.g. {0, 4, 8}: the capsule axis in two bones).
+inline Skeleton z_axis_chain(const std::vector<double>& heights) {
+  Skeleton s;
+  s.joints.setZero(static_cast<Eigen::Index>(heights.size()), 3);
+  for (size_t k = 0; k < heights.size(); ++k) {
+    s.joints(static_cast<Eigen::Index>(k), 2) = heights[k];
+    if (k > 0) s.bones.push_back({static_cast<int>(k) - 1, static_cast<int>(k)});
+  }
+  return s;
 }
 
 /// A fresh empty folder under the system temp dir, removed at destruction.
