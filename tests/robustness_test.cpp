@@ -868,6 +868,22 @@ struct CliInputs {
 
 }  // namespace
 
+TEST(RobustCli, ReportCountsTheAxisEdges) {
+  REQUIRE_CLI();
+  const CliInputs in;
+  const std::string skeleton = "-m skeleton-arap -n 3 -s " + quote(in.skeleton) + " ";
+  CliRun r = cli(in.deform(skeleton + "--axis-weight 10"));
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("\"axis_weight\": 10.0"));
+  EXPECT_THAT(r.output, ::testing::ContainsRegex("\"axis_edges\": [1-9]"));
+  r = cli(in.deform(skeleton));
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("\"axis_edges\": 0"));
+  r = cli(in.deform(skeleton + "--axis-weight -1"));
+  EXPECT_EQ(r.status, 1);
+  EXPECT_THAT(r.output, HasSubstr("axis weight"));
+}
+
 TEST(RobustCli, OutputInAMissingFolderIsRefusedBeforeAnyWork) {
   REQUIRE_CLI();
   const CliInputs in;

@@ -128,6 +128,9 @@ json report_json(const Mesh& mesh, const DeformOptions& o, const DeformResult& r
   if (o.method == Method::SkeletonArap) {
     j["coupling"] = to_string(o.coupling);
     j["skeleton_weight"] = o.skeleton_weight;
+    j["axis_weight"] = o.axis_weight;
+    // Axis edges in the energy: none without a weight, and none with one-way coupling.
+    j["axis_edges"] = o.axis_weight > 0 && o.coupling == Coupling::TwoWay ? r.skeleton.axis_edges.size() : 0;
     j["skeleton_points"] = r.skeleton.points.rows();
     j["skeleton_edges"] = r.skeleton.edges.size();
     j["skeleton_points_dropped"] = r.skeleton.dropped_points;
