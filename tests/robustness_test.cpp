@@ -17,6 +17,8 @@
 #include <skelarap/skeleton.h>
 #include <skelarap/skeleton_extraction.h>
 
+#include <nlohmann/json.hpp>
+
 #include <array>
 #include <bit>
 #include <chrono>
@@ -867,6 +869,36 @@ struct CliInputs {
 };
 
 }  // namespace
+
+TEST(RobustCli, DemoWritesEveryMethodAndItsReport) {
+  // The README's first command ends in `skelarap demo`: every file it lists, and the
+  // figures the README's table shows in kind (the volume held exactly with --volume,
+  // skeleton-ARAP keeping more of it than ARAP).
+  REQUIRE_CLI();
+  test::TempDir tmp;
+  const CliRun r = cli("demo " + quote(tmp.path));
+  ASSERT_EQ(r.status, 0) << r.output;
+  const bool extracted = skeleton_extraction_available();
+  for (const std::string shape : {"capsule", "cactus"}) {
+    std::vector<std::string> files = {"rest.obj", "lse.obj", "arap.obj", "skeleton-arap.obj", "skeleton-arap-volume.obj",
+                                      "skeleton-edges.obj", "constraints.json", "report.json"};
+    if (extracted) files.insert(files.end(), {"skeleton-arap-extracted.obj", "extracted.skeleton.json"});
+    for (const std::string& f : files) EXPECT_TRUE(fs::exists(tmp.path / shape / f)) << shape << "/" << f;
+    std::ifstream in(tmp.path / shape / "report.json");
+    const auto report = nlohmann::json::parse(in);
+    const auto& runs = report.at("runs");
+    ASSERT_EQ(runs.size(), extracted ? 5u : 4u) << shape;
+    std::map<std::string, double> volume_error;
+    for (const auto& run : runs) {
+      const std::string key = run.at("method").get<std::string>() + "/" + run.at("volume_constraint").get<std::string>();
+      if (!run.contains("skeleton")) volume_error[key] = run.at("volume_error").get<double>();
+      EXPECT_LT(run.at("handle_error").get<double>(), 1e-9) << shape << " " << key;
+    }
+    EXPECT_LT(volume_error.at("skeleton-arap/global"), 1e-10) << shape;
+    EXPECT_LT(volume_error.at("skeleton-arap/off"), volume_error.at("arap/off")) << shape;
+    EXPECT_LT(volume_error.at("arap/off"), volume_error.at("lse/off")) << shape;
+  }
+}
 
 TEST(RobustCli, ReportCountsTheAxisEdges) {
   REQUIRE_CLI();

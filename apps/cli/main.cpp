@@ -308,14 +308,19 @@ int run_demo(const std::string& out_dir) {
     std::printf("  %-22s %12s %12s %10s %12s\n", "method", "volume_err", "edge_err", "handle_err", "ms/iter");
     // The three methods on the shape's own skeleton, then skeleton-ARAP on a skeleton
     // extracted from the mesh (when built with CGAL), as `-s auto` does.
+    // The fourth run holds the volume exactly (--volume global), at about the edge
+    // error of skeleton-ARAP without it.
     struct Run {
       std::string name, label;  // output file stem, printed label
       Method method;
       const Skeleton* skeleton;
+      VolumeConstraint volume = VolumeConstraint::Off;
     };
     std::vector<Run> runs = {{"lse", "lse", Method::Lse, &scene.skeleton},
                              {"arap", "arap", Method::Arap, &scene.skeleton},
-                             {"skeleton-arap", "skeleton-arap", Method::SkeletonArap, &scene.skeleton}};
+                             {"skeleton-arap", "skeleton-arap", Method::SkeletonArap, &scene.skeleton},
+                             {"skeleton-arap-volume", "skeleton-arap --volume", Method::SkeletonArap, &scene.skeleton,
+                              VolumeConstraint::Global}};
     Skeleton extracted;
     if (skeleton_extraction_available()) {
       extracted = extract_skeleton(scene.mesh);
@@ -325,6 +330,7 @@ int run_demo(const std::string& out_dir) {
     for (const Run& run : runs) {
       DeformOptions o;
       o.method = run.method;
+      o.volume = run.volume;
       SolveOptions so;
       so.iterations = 100;
       const DeformResult r = deform(scene.mesh, resolved, o, so, run.skeleton);
@@ -338,7 +344,7 @@ int run_demo(const std::string& out_dir) {
     }
     write_text_file_atomically(dir / "report.json", json{{"shape", scene.name}, {"runs", reports}}.dump(2) + "\n");
   }
-  std::printf("wrote %s/{capsule,cactus}/: rest, lse, arap, skeleton-arap%s and skeleton-edges .obj, constraints.json, %sreport.json\n",
+  std::printf("wrote %s/{capsule,cactus}/: rest, lse, arap, skeleton-arap, skeleton-arap-volume%s and skeleton-edges .obj, constraints.json, %sreport.json\n",
               out_dir.c_str(), skeleton_extraction_available() ? ", skeleton-arap-extracted" : "",
               skeleton_extraction_available() ? "extracted.skeleton.json, " : "");
   return 0;
