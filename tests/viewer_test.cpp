@@ -387,6 +387,9 @@ TEST(Viewer, ScriptErrorsNameTheLine) {
   r = view_script(quote(files.mesh), "select-box nosuch 0 0 10 10\n", tmp.path);
   EXPECT_EQ(r.status, 1) << r.output;
   EXPECT_THAT(r.output, ::testing::HasSubstr("no group 'nosuch'"));
+  r = view_script(quote(files.mesh), "iterations 10abc\nquit\n", tmp.path);
+  EXPECT_EQ(r.status, 1) << r.output;
+  EXPECT_THAT(r.output, ::testing::HasSubstr("'10abc' is not an integer"));
 }
 
 TEST(Render, FigureStripHasOnePanelPerEntry) {

@@ -2,6 +2,7 @@
 
 #include <skelarap/errors.h>
 
+#include <cmath>
 #include <fstream>
 #include <sstream>
 
@@ -10,26 +11,8 @@ namespace skelarap::viewer {
 namespace {
 
 float to_float(const std::string& s) {
-  size_t used = 0;
-  float v = 0;
-  try {
-    v = std::stof(s, &used);
-  } catch (const std::exception&) {
-    used = 0;
-  }
-  if (used != s.size()) throw InvalidInput("'" + s + "' is not a number");
-  return v;
-}
-
-int to_int(const std::string& s) {
-  size_t used = 0;
-  int v = 0;
-  try {
-    v = std::stoi(s, &used);
-  } catch (const std::exception&) {
-    used = 0;
-  }
-  if (used != s.size()) throw InvalidInput("'" + s + "' is not an integer");
+  const auto v = static_cast<float>(parse_number(s));
+  if (!std::isfinite(v)) throw InvalidInput("'" + s + "' is out of range");
   return v;
 }
 
@@ -40,6 +23,30 @@ void expect_args(const ScriptCommand& c, size_t count) {
 }
 
 }  // namespace
+
+double parse_number(const std::string& s) {
+  size_t used = 0;
+  double v = 0;
+  try {
+    v = std::stod(s, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (used != s.size() || !std::isfinite(v)) throw InvalidInput("'" + s + "' is not a number");
+  return v;
+}
+
+int parse_integer(const std::string& s) {
+  size_t used = 0;
+  int v = 0;
+  try {
+    v = std::stoi(s, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (used != s.size()) throw InvalidInput("'" + s + "' is not an integer");
+  return v;
+}
 
 std::vector<ScriptCommand> read_script(const std::filesystem::path& path) {
   std::ifstream in(path);
@@ -105,7 +112,7 @@ void ScriptRunner::execute(const ScriptCommand& c, ScriptControl& control) {
   } else if (c.name == "select-vertices") {
     if (a.size() < 2) throw InvalidInput("select-vertices takes a group and vertex indices");
     std::vector<int> vertices;
-    for (size_t i = 1; i < a.size(); ++i) vertices.push_back(to_int(a[i]));
+    for (size_t i = 1; i < a.size(); ++i) vertices.push_back(parse_integer(a[i]));
     control.select_vertices(a[0], vertices);
   } else if (c.name == "drag") {
     expect_args(c, 3);
@@ -126,7 +133,7 @@ void ScriptRunner::execute(const ScriptCommand& c, ScriptControl& control) {
     control.frame_all();
   } else if (c.name == "wait-frames") {
     expect_args(c, 1);
-    frames_to_wait_ = std::max(0, to_int(a[0]));
+    frames_to_wait_ = std::max(0, parse_integer(a[0]));
   } else if (c.name == "wait-converged") {
     if (a.size() > 1) throw InvalidInput("wait-converged takes at most a timeout in seconds");
     const float seconds = a.empty() ? 120.0f : to_float(a[0]);

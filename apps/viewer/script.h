@@ -65,6 +65,11 @@ class ScriptControl {
   virtual void quit() = 0;
 };
 
+/// A whole string as a finite number / an integer ("10abc" is neither), for script
+/// arguments and panel settings. \throw InvalidInput naming the string.
+double parse_number(const std::string& s);
+int parse_integer(const std::string& s);
+
 /// Parses a script file. Throws IoError / InvalidInput naming the file and line.
 std::vector<ScriptCommand> read_script(const std::filesystem::path& path);
 

@@ -60,17 +60,11 @@ enum class Tool { Camera, Brush, Box, Move, Rotate };
 std::string glfw_last_error;
 void glfw_error(int, const char* description) { glfw_last_error = description; }
 
-// A weight setting: the whole value a finite number, > 0 (or >= 0 where 0 switches
-// the term off). Checked here, not by the worker's Deformer, so that a script line
-// with a bad value fails at that line.
+// A weight setting, > 0 (or >= 0 where 0 switches the term off). Checked here, not by
+// the worker's Deformer, so that a script line with a bad value fails at that line.
 double parse_weight(const std::string& name, const std::string& value, bool zero_allowed) {
-  size_t used = 0;
-  double w = std::nan("");
-  try {
-    w = std::stod(value, &used);
-  } catch (const std::exception&) {
-  }
-  if (used != value.size() || !std::isfinite(w) || w < 0 || (!zero_allowed && w == 0))
+  const double w = parse_number(value);
+  if (w < 0 || (!zero_allowed && w == 0))
     throw InvalidInput("the " + name + " must be a finite number " + (zero_allowed ? ">= 0" : "> 0") + ", got '" +
                        value + "'");
   return w;
@@ -400,7 +394,7 @@ void Viewer::rotate(const std::string& group, float degrees) {
 
 void Viewer::set_setting(const std::string& key, const std::string& value) {
   if (key == "iterations") {
-    const int n = std::stoi(value);
+    const int n = parse_integer(value);
     if (n < 1 || n > 1000) throw InvalidInput("iterations per step must be 1..1000");
     iterations_per_step_ = n;
     live_->set_iterations_per_step(n);
