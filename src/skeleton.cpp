@@ -476,20 +476,17 @@ std::vector<Edge> axis_edges(const Skeleton& skeleton, const std::vector<int>& p
     else out.push_back({last[b], s});
     last[b] = s;
   }
-  // Joints joined by bones without kept points are one joint here (union-find).
-  std::vector<int> root(static_cast<size_t>(skeleton.joints.rows()));
-  for (size_t j = 0; j < root.size(); ++j) root[j] = static_cast<int>(j);
-  auto find = [&](int j) {
-    while (root[j] != j) j = root[j] = root[root[j]];
-    return j;
-  };
+  // Joints joined by bones without kept points are one joint here.
+  std::vector<Edge> empty_bones;
   for (size_t b = 0; b < B; ++b)
-    if (first[b] < 0) root[find(skeleton.bones[b][0])] = find(skeleton.bones[b][1]);
+    if (first[b] < 0) empty_bones.push_back(skeleton.bones[b]);
+  const std::vector<int> cluster =
+      connected_components(static_cast<int>(skeleton.joints.rows()), empty_bones).of_vertex;
   std::map<int, std::vector<int>> ends;  // joint cluster -> the bone end points at it
   for (size_t b = 0; b < B; ++b) {
     if (first[b] < 0) continue;
-    ends[find(skeleton.bones[b][0])].push_back(first[b]);
-    ends[find(skeleton.bones[b][1])].push_back(last[b]);
+    ends[cluster[skeleton.bones[b][0]]].push_back(first[b]);
+    ends[cluster[skeleton.bones[b][1]]].push_back(last[b]);
   }
   for (const auto& [joint, points] : ends)
     for (size_t a = 0; a < points.size(); ++a)

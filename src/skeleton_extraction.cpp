@@ -101,7 +101,7 @@ double median(std::vector<double> v) {
 // of the local cross section. A point for which neither is inside stays.
 void move_points_inside(CurveSkeleton& c, const Mesh& mesh, const detail::RayCaster& surface) {
   Eigen::MatrixX3d outward;  // vertex normals, when first needed
-  const double extent = (mesh.V.colwise().maxCoeff() - mesh.V.colwise().minCoeff()).norm();
+  const double extent = bounding_box_diagonal(mesh.V);
   for (Eigen::Index i = 0; i < c.points.rows(); ++i) {
     if (surface.contains(c.points.row(i).transpose())) continue;
     if (surface.contains(c.centroid.row(i).transpose())) {
@@ -158,7 +158,7 @@ Skeleton simplify_curve_skeleton(const CurveSkeleton& c, const SkeletonExtractio
     g.alive[e[0]] = g.alive[e[1]] = 1;
   }
   prune_spurs(g, c, options.prune);
-  const double extent = (c.points.colwise().maxCoeff() - c.points.colwise().minCoeff()).norm();
+  const double extent = bounding_box_diagonal(c.points);
 
   // Chains between joint nodes; loops without any joint node are cut at their first
   // node (and their farthest point, below, so that a loop is at least 2 bones).

@@ -398,16 +398,6 @@ TEST(SkeletonCorrelate, BranchedSkeletonKeepsJointsClear) {
 
 // Axis edges: consecutive kept points of a bone, and across a joint the end points of
 // every two bones meeting there, so the skeleton points form one connected graph.
-int components(int S, const std::vector<Edge>& edges) {
-  std::vector<int> root(S);
-  for (int s = 0; s < S; ++s) root[s] = s;
-  std::function<int(int)> find = [&](int s) { return root[s] == s ? s : root[s] = find(root[s]); };
-  int count = S;
-  for (const Edge& e : edges)
-    if (find(e[0]) != find(e[1])) root[find(e[0])] = find(e[1]), --count;
-  return count;
-}
-
 TEST(SkeletonCorrelate, AxisEdgesJoinThePointsAlongTheSkeletonAndAcrossJoints) {
   const Mesh m = make_t_shape();
   const Skeleton s = t_skeleton();
@@ -435,7 +425,7 @@ TEST(SkeletonCorrelate, AxisEdgesJoinThePointsAlongTheSkeletonAndAcrossJoints) {
   }
   EXPECT_EQ(within, S - 3);  // three bones, all with kept points
   EXPECT_EQ(across, 3);      // the three pairs of bones at joint 1
-  EXPECT_EQ(components(S, r.axis_edges), 1);
+  EXPECT_EQ(connected_components(S, r.axis_edges).count, 1);
 
   // A bone with no kept point (here: shorter than the joint rule's margin) is bridged.
   Skeleton split = s;
@@ -446,7 +436,7 @@ TEST(SkeletonCorrelate, AxisEdgesJoinThePointsAlongTheSkeletonAndAcrossJoints) {
   std::vector<int> per_bone(4, 0);
   for (int bone : b.point_bone) ++per_bone[bone];
   ASSERT_EQ(per_bone[1], 0) << "the short bone keeps no point";
-  EXPECT_EQ(components(static_cast<int>(b.points.rows()), b.axis_edges), 1);
+  EXPECT_EQ(connected_components(static_cast<int>(b.points.rows()), b.axis_edges).count, 1);
 }
 
 TEST(SkeletonCorrelate, ThinBranchDropsOnlyWhatItsRadiusCovers) {

@@ -306,10 +306,9 @@ int run_demo(const std::string& out_dir) {
     json reports = json::array();
     std::printf("%s (%d vertices), 100 iterations:\n", scene.name.c_str(), scene.mesh.vertex_count());
     std::printf("  %-22s %12s %12s %10s %12s\n", "method", "volume_err", "edge_err", "handle_err", "ms/iter");
-    // The three methods on the shape's own skeleton, then skeleton-ARAP on a skeleton
-    // extracted from the mesh (when built with CGAL), as `-s auto` does.
-    // The fourth run holds the volume exactly (--volume global), at about the edge
-    // error of skeleton-ARAP without it.
+    // The three methods on the shape's own skeleton, skeleton-ARAP once more holding
+    // the volume exactly (--volume global), then skeleton-ARAP on a skeleton extracted
+    // from the mesh (when built with CGAL), as `-s auto` does.
     struct Run {
       std::string name, label;  // output file stem, printed label
       Method method;
