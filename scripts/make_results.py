@@ -3,7 +3,7 @@
 
     make_results.py --protocol P.jsonl --experiments E.jsonl [--sweep S.jsonl]
                     [--experiments-spec data/experiments.json] [--machine M.json]
-                    [--commands C.txt] -o docs/results.md
+                    [--drags D.jsonl] [--commands C.txt] -o docs/results.md
 
 Python 3 standard library only. Every figure in the output comes from the input
 files; the notes compare the numbers as they are, so they stay true when the
@@ -307,6 +307,7 @@ def main():
     ap.add_argument("--sweep")
     ap.add_argument("--convergence", help="skelarap_bench --convergence lines")
     ap.add_argument("--resolution", help="skelarap_bench --experiments data/cactus_resolution.json lines")
+    ap.add_argument("--drags", help="skelarap_bench --drags lines")
     ap.add_argument("--experiments-spec", help="data/experiments.json (for the notes of each model)")
     ap.add_argument("--machine", help="JSON object: nproc, cpu, date, threads, compiler, commit, load")
     ap.add_argument("--commands", help="text file with the commands that were run")
@@ -318,6 +319,7 @@ def main():
     sweep = read_lines(args.sweep) if args.sweep else []
     convergence = read_lines(args.convergence) if args.convergence else []
     resolution = read_lines(args.resolution) if args.resolution else []
+    drags = read_lines(args.drags) if args.drags else []
     if not protocol or not experiments:
         sys.exit("make_results.py: no protocol or experiment lines (did the bench run?)")
     spec = {}
@@ -364,6 +366,9 @@ def main():
     L.append("")
     L += overall_notes(experiments, protocol, sweep)
     L.append("")
+    L.append("## Targets")
+    L.append("")
+    L += targets_section(protocol, experiments, convergence, drags)
     L.append("## Table 1, per model")
     L.append("")
     L.append("Methods: `lse` linear Laplacian editing; `arap` Sorkine & Alexa; `skeleton-arap-one-way` the paper's "
@@ -421,6 +426,161 @@ def main():
         f.write(text)
     os.replace(tmp, args.output)
     print("wrote %s (%d lines)" % (args.output, text.count("\n")))
+
+
+def targets_section(protocol, experiments, convergence, drags):
+    """The measurable targets of issues 3 and 4 (and issue 5's per-method ones), each with
+    the figure measured in this run and whether it is met. Speed against CGAL is in speed.md."""
+    rows = []
+
+    def row(issue, target, where, measured, ok):
+        status = ok if isinstance(ok, str) else ("met" if ok else "**not met**")
+        rows.append([issue, target, where, measured, status])
+
+    by_mesh = group_by(protocol, "mesh")
+    meshes = sorted(by_mesh, key=lambda m: by_mesh[m][0]["vertices"])
+    models = group_by(experiments, "experiment")
+
+    def ratio(a, b):
+        return a / b if a is not None and b else None
+
+    # Issue 3: the default two-way method against plain ARAP.
+    for name in ("capsule_4034", "cactus"):
+        rs = models.get(name)
+        if not rs:
+            continue
+        a, sk = find(rs, "arap"), find(rs, SKELETON)
+        if not (a and sk):
+            continue
+        r100 = ratio(err(sk, 100, "volume_error"), err(a, 100, "volume_error"))
+        if r100 is not None:
+            row("3", "volume loss ≤ 0.6× ARAP's after 100 iterations", name, "%.2f×" % r100, r100 <= 0.6)
+        v10s, v10a = err(sk, 10, "volume_error"), err(a, 10, "volume_error")
+        if v10s is not None and v10a is not None:
+            row("3", "volume loss below ARAP's after 10 iterations", name, "%s vs %s" % (pct(v10s), pct(v10a)), v10s < v10a)
+        t = sk.get("time_per_iteration_vs_arap")
+        if t:
+            row("3, 5", "time per iteration ≤ 1.03× ARAP's", name, "%.2f×" % t, t <= 1.03)
+    overheads = []
+    for m in meshes:
+        a, sk = find(by_mesh[m], "arap"), find(by_mesh[m], SKELETON)
+        t = ratio(sk and sk.get("seconds_per_iteration"), a and a.get("seconds_per_iteration"))
+        if t:
+            overheads.append((t, by_mesh[m][0]["vertices"]))
+    if overheads:
+        worst = max(overheads)
+        row("5", "skeleton-ARAP time per iteration ≤ 1.03× ARAP's", "capsules (protocol)",
+            "%.2f–%.2f× (worst at %s vertices)" % (min(overheads)[0], worst[0], format(worst[1], ",")), worst[0] <= 1.03)
+
+    # Issue 4: the volume constraint.
+    worst_volume, where = 0.0, ""
+    for source, rs_all in (("protocol", protocol), ("experiments", experiments)):
+        for r in rs_all:
+            name = r.get("variant", r.get("method"))
+            if not (name.endswith("volume") or name.endswith("per-bone")):
+                continue
+            for k in r.get("after", {}):
+                v = r["after"][k].get("volume_error")
+                if v is not None and v > worst_volume:
+                    worst_volume, where = v, "%s %s @%s" % (r.get("experiment", r.get("mesh")), name, k)
+    row("4", "volume error ≤ 1e-10 (checkpoints 3, 10, 100)", "every volume variant, all models",
+        "%.1e (largest: %s)" % (worst_volume, where) if where else "%.1e" % worst_volume, worst_volume <= 1e-10)
+
+    # Edge error with the option against the same method without it.
+    pairs_protocol = [("arap-volume", "arap"), ("skeleton-arap-volume", SKELETON), ("arap-plain-volume", "arap-plain")]
+    pairs_experiments = [("arap+volume", "arap"), ("skeleton-arap+volume", SKELETON)]
+    for it in (3, 10, 100):
+        cases = []
+        for m in meshes:
+            for with_, without in pairs_protocol:
+                a, b = find(by_mesh[m], with_), find(by_mesh[m], without)
+                q = ratio(a and err(a, it, "edge_error"), b and err(b, it, "edge_error"))
+                if q:
+                    cases.append((q, "%s %s" % (format(by_mesh[m][0]["vertices"], ","), with_)))
+        for name in ("cactus", "horse"):
+            for with_, without in pairs_experiments:
+                rs = models.get(name, [])
+                a, b = find(rs, with_), find(rs, without)
+                q = ratio(a and err(a, it, "edge_error"), b and err(b, it, "edge_error"))
+                if q:
+                    cases.append((q, "%s %s" % (name, with_)))
+        if not cases:
+            continue
+        over = sorted((c for c in cases if c[0] > 1.1), reverse=True)
+        measured = "%.2f–%.2f×" % (min(cases)[0], max(cases)[0])
+        if it == 100:
+            row("4", "edge error with the option vs without, after 100 iterations (no bound; the issue expects "
+                "about 1.3× for ARAP)", "capsules, cactus, horse",
+                measured + " (largest: %s)" % max(cases)[1], "reported")
+        else:
+            if over:
+                measured += "; above 1.1: " + ", ".join("%s %.3f×" % (w, q) for q, w in over)
+            row("4", "edge error with the option ≤ 1.1× without it, after %d iterations" % it,
+                "capsules, cactus, horse", measured, not over)
+    times = []
+    for m in meshes:
+        for with_, without in pairs_protocol:
+            a, b = find(by_mesh[m], with_), find(by_mesh[m], without)
+            q = ratio(a and a.get("seconds_per_iteration"), b and b.get("seconds_per_iteration"))
+            if q:
+                times.append((q, "%s %s" % (format(by_mesh[m][0]["vertices"], ","), with_)))
+    if times:
+        worst = max(times)
+        row("4, 5", "time per iteration with the option ≤ 1.3× without it", "capsules (protocol)",
+            "%.2f–%.2f× (worst: %s)" % (min(times)[0], worst[0], worst[1]), worst[0] <= 1.3)
+    for it, bound in ((3, 1e-3), (10, 1e-4)):
+        worst = None
+        for m in meshes:
+            r = find(by_mesh[m], "skeleton-arap-two-bone-per-bone")
+            a = r and after(r, it)
+            if a and a.get("region_volume_errors"):
+                w = max(a["region_volume_errors"])
+                worst = w if worst is None else max(worst, w)
+        if worst is not None:
+            row("4", "per-bone: every region's volume error ≤ %g after %d iterations" % (bound, it),
+                "two-bone capsules (protocol)", "%.1e" % worst, worst <= bound)
+    if drags:
+        finite = all(d["finite"] == d["drags"] for d in drags)
+        vol = max(max(d.get("max_volume_error", 0), d.get("max_region_volume_error", 0)) for d in drags)
+        row("4", "random drags (`--drags`): all finite, at the target volume",
+            ", ".join(sorted({"%s %s" % (d["mesh"], d["method"]) for d in drags})),
+            "%d drags each, %s finite, largest volume error %.1e" % (drags[0]["drags"], "all" if finite else "NOT all", vol),
+            finite and vol <= 1e-10)
+
+    # Issue 5's convergence targets (the table below has every line).
+    half, third = [], []
+    for r in convergence:
+        q = r.get("iteration_ratio")
+        if r["variant"] not in ("arap", SKELETON):
+            continue
+        if q is None:
+            if r["plain"].get("iterations") is None and r["anderson"].get("iterations") is not None:
+                q = r["anderson"]["iterations"] / r["cap"]  # an upper bound: plain did not get there
+            else:
+                continue
+        half.append((q, "%s %s" % (r["experiment"], r["variant"])))
+        if r["variant"] == "arap" and r["experiment"].startswith("capsule"):
+            third.append((q, r["experiment"]))
+    if half:
+        over = sorted((c for c in half if c[0] > 0.5), reverse=True)
+        row("5", "Anderson: ≤ 0.5× the plain scheme's iterations to 1e-6 of E* (ARAP, skeleton-ARAP)",
+            "every model of the convergence table", "worst %.3f× (%s)" % max(half) +
+            ("; above 0.5: " + ", ".join("%s %.3f×" % (w, q) for q, w in over) if over else ""), not over)
+    if third:
+        row("5", "Anderson: ≤ 1/3 of the plain scheme's iterations, plain ARAP on the capsules", "capsules",
+            "worst %.3f× (%s)" % max(third), max(third)[0] <= 1 / 3)
+
+    met = sum(1 for r in rows if r[-1] == "met")
+    bounded = sum(1 for r in rows if r[-1] != "reported")
+    L = ["Each target of the issues that this run measures, with the figure and whether it is met (speed "
+         "against CGAL and the absolute times: `docs/speed.md`). Ratios compare two variants of the same run. "
+         "A \"<\" figure for the convergence means the plain scheme did not reach 1e-6 within the cap, so the "
+         "ratio is an upper bound.", ""]
+    L.append(md_table(["issue", "target", "where", "measured", ""], rows, ["---", "---", "---", "---", "---"]))
+    L.append("")
+    L.append("%d of %d targets met." % (met, bounded))
+    L.append("")
+    return L
 
 
 def resolution_section(rows):

@@ -51,6 +51,9 @@ $convergence_cmd > "$out/convergence.jsonl"
 resolution_cmd="$bench --shared $shared --experiments data/cactus_resolution.json --timing-rounds 0"
 echo "resolution ..." >&2
 $resolution_cmd > "$out/resolution.jsonl"
+drags_cmd="$bench --shared $shared --drags 1000"
+echo "drags ..." >&2
+$drags_cmd > "$out/drags.jsonl"
 sweep_arg=()
 if [ "${SKIP_SWEEP:-0}" != 1 ]; then
   echo "sweep ..." >&2
@@ -64,8 +67,9 @@ fi
   echo "$experiments_cmd > $out/experiments.jsonl" | sed "s#$shared#../shared#g"
   echo "$convergence_cmd > $out/convergence.jsonl" | sed "s#$shared#../shared#g"
   echo "$resolution_cmd > $out/resolution.jsonl" | sed "s#$shared#../shared#g"
+  echo "$drags_cmd > $out/drags.jsonl" | sed "s#$shared#../shared#g"
   [ "${SKIP_SWEEP:-0}" != 1 ] && echo "$sweep_cmd > $out/sweep.jsonl" | sed "s#$shared#../shared#g"
-  echo "python3 scripts/make_results.py --protocol $out/protocol.jsonl --experiments $out/experiments.jsonl --convergence $out/convergence.jsonl --resolution $out/resolution.jsonl --sweep $out/sweep.jsonl --experiments-spec data/experiments.json -o docs/results.md"
+  echo "python3 scripts/make_results.py --protocol $out/protocol.jsonl --experiments $out/experiments.jsonl --convergence $out/convergence.jsonl --resolution $out/resolution.jsonl --drags $out/drags.jsonl --sweep $out/sweep.jsonl --experiments-spec data/experiments.json -o docs/results.md"
 } > "$out/commands.txt"
 
 cpu="$(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2- | sed 's/^ *//')"
@@ -82,5 +86,5 @@ json.dump({"date": "$(date -u '+%Y-%m-%d %H:%M')", "cpu": "$cpu", "nproc": "$cor
 EOF
 
 python3 scripts/make_results.py --protocol "$out/protocol.jsonl" --experiments "$out/experiments.jsonl" \
-  --convergence "$out/convergence.jsonl" --resolution "$out/resolution.jsonl" "${sweep_arg[@]}" --experiments-spec data/experiments.json --machine "$out/machine.json" \
+  --convergence "$out/convergence.jsonl" --resolution "$out/resolution.jsonl" --drags "$out/drags.jsonl" "${sweep_arg[@]}" --experiments-spec data/experiments.json --machine "$out/machine.json" \
   --commands "$out/commands.txt" -o docs/results.md
