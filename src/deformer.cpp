@@ -2,6 +2,7 @@
 #include <skelarap/errors.h>
 #include <skelarap/volume_regions.h>
 
+#include "detail/edge_kernels.h"
 #include "detail/large_pages.h"
 #include "detail/parallel.h"
 #include "detail/rotation.h"
@@ -155,6 +156,7 @@ struct Deformer::Impl {
     double local = 0, rhs = 0, global = 0, solve = 0;
   } phase;
 
+  detail::EdgeGraph edge_graph() const { return {offset.data(), neighbour.data(), weight.data(), weighted_rest_edge.data()}; }
   double soft_weight2() const { return options.constraint_weight * options.constraint_weight; }
   bool hard() const { return options.constraint_weight <= 0; }
 
@@ -544,31 +546,13 @@ void Deformer::Impl::local_step(double* energy_out) {
   // of the rest mesh. (Its round-off is ~1e-16 of the rest term, far below what the
   // energy is used for: the safeguard's 1e-12 slack and convergence tests.)
   constexpr int kBlock = 64;
+  const detail::EdgeGraph graph = edge_graph();
   detail::parallel_for_blocks(N, [&](int lo, int hi) {
-    Eigen::Matrix3d S[kBlock];
+    Eigen::Matrix3d S[kBlock];  // zero for a node without edges: the identity
     double stretch[kBlock];
-    const double* x0 = X.col(0).data();
-    const double* x1 = X.col(1).data();
-    const double* x2 = X.col(2).data();
     for (int i0 = lo; i0 < hi; i0 += kBlock) {
       const int count = std::min(kBlock, hi - i0);
-      for (int b = 0; b < count; ++b) {
-        const int i = i0 + b;
-        const double xi0 = x0[i], xi1 = x1[i], xi2 = x2[i];
-        double s[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};  // column-major S = Σ (w e) uᵀ
-        double u2 = 0;                               // Σ w |u|²
-        for (int k = offset[i]; k < offset[i + 1]; ++k) {
-          const int j = neighbour[k];
-          const double u0 = xi0 - x0[j], u1 = xi1 - x1[j], u2k = xi2 - x2[j];
-          const double* we = weighted_rest_edge.col(k).data();
-          s[0] += we[0] * u0, s[1] += we[1] * u0, s[2] += we[2] * u0;
-          s[3] += we[0] * u1, s[4] += we[1] * u1, s[5] += we[2] * u1;
-          s[6] += we[0] * u2k, s[7] += we[1] * u2k, s[8] += we[2] * u2k;
-          u2 += weight[k] * (u0 * u0 + u1 * u1 + u2k * u2k);
-        }
-        S[b] = Eigen::Map<const Eigen::Matrix3d>(s);  // zero for a node without edges: the identity
-        stretch[b] = u2;
-      }
+      detail::edge_covariances(graph, X.col(0).data(), X.col(1).data(), X.col(2).data(), i0, count, S[0].data(), stretch);
       detail::closest_rotations(S, &R[i0], count);
       if (!energy_out) continue;
       for (int b = 0; b < count; ++b) {

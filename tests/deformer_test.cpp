@@ -1,5 +1,7 @@
 #include "test_util.h"
 
+#include "detail/edge_kernels.h"
+
 #include <skelarap/deform.h>
 #include <skelarap/deformer.h>
 #include <skelarap/errors.h>
@@ -387,4 +389,43 @@ TEST(Deformer, ChangingTheConstraintsMatchesAFreshDeformer) {
   subset.solve(targets, U, so);
   fresh.solve(targets, V, so);
   EXPECT_LT(test::max_distance(U, V), 1e-8 * bounding_box_diagonal(m.V));
+}
+
+// The local step's covariance pass (detail/edge_kernels.h; the AVX2+FMA build of the loop
+// on CPUs that have it) against the sums written out with Eigen, on a random graph, for a
+// range of nodes that does not start at 0.
+TEST(Deformer, EdgeCovariancesAreTheSumsOverEachNodesEdges) {
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(-1, 1), w(0.1, 2);
+  const int nodes = 60;
+  Eigen::MatrixX3d X = Eigen::MatrixX3d::NullaryExpr(nodes, 3, [&] { return u(rng); });
+  std::vector<int> offset{0}, neighbour;
+  std::vector<double> weight, rest_edge;
+  for (int i = 0; i < nodes; ++i) {
+    const int degree = i % 9;  // 0 (no edges) to 8
+    for (int d = 0; d < degree; ++d) {
+      neighbour.push_back((i + 1 + 7 * d) % nodes);
+      weight.push_back(w(rng));
+      for (int c = 0; c < 3; ++c) rest_edge.push_back(u(rng));
+    }
+    offset.push_back(static_cast<int>(neighbour.size()));
+  }
+  const detail::EdgeGraph g{offset.data(), neighbour.data(), weight.data(), rest_edge.data()};
+  const int first = 5, count = 50;
+  std::vector<Eigen::Matrix3d> S(count);
+  std::vector<double> stretch(count);
+  detail::edge_covariances(g, X.col(0).data(), X.col(1).data(), X.col(2).data(), first, count, S[0].data(), stretch.data());
+  for (int b = 0; b < count; ++b) {
+    const int i = first + b;
+    Eigen::Matrix3d expected = Eigen::Matrix3d::Zero();
+    double expected_stretch = 0;
+    for (int k = offset[i]; k < offset[i + 1]; ++k) {
+      const Eigen::Vector3d edge = X.row(i) - X.row(neighbour[k]);
+      expected += Eigen::Map<const Eigen::Vector3d>(&rest_edge[3 * k]) * edge.transpose();
+      expected_stretch += weight[k] * edge.squaredNorm();
+    }
+    EXPECT_LE((S[b] - expected).norm(), 1e-13 * (1 + expected.norm())) << "node " << i;
+    EXPECT_NEAR(stretch[b], expected_stretch, 1e-13 * (1 + expected_stretch)) << "node " << i;
+    if (offset[i + 1] == offset[i]) EXPECT_EQ(S[b], Eigen::Matrix3d::Zero()) << "node " << i << " has no edges";
+  }
 }
