@@ -1,5 +1,7 @@
 #include "detail/edge_kernels.h"
 
+#include "detail/cpu_features.h"
+
 namespace skelarap::detail {
 
 namespace {
@@ -17,20 +19,12 @@ namespace avx2 {
 #pragma GCC pop_options
 #endif
 
-bool use_avx2() {
-#ifdef SKELARAP_EDGE_AVX2
-  static const bool yes = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
-  return yes;
-#else
-  return false;
-#endif
-}
 }  // namespace
 
 void edge_covariances(const EdgeGraph& g, const double* x0, const double* x1, const double* x2, int first, int count,
                       double* S, double* stretch) {
 #ifdef SKELARAP_EDGE_AVX2
-  if (use_avx2()) return avx2::edge_covariances_loop(g, x0, x1, x2, first, count, S, stretch);
+  if (cpu_has_avx2_fma()) return avx2::edge_covariances_loop(g, x0, x1, x2, first, count, S, stretch);
 #endif
   base::edge_covariances_loop(g, x0, x1, x2, first, count, S, stretch);
 }

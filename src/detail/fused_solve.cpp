@@ -1,5 +1,6 @@
 #include "detail/fused_solve.h"
 
+#include "detail/cpu_features.h"
 #include "detail/etree_split.h"
 
 #include <skelarap/errors.h>
@@ -180,14 +181,6 @@ static inline v4d fnmadd(double a, v4d b, v4d c) { return (v4d)_mm256_fnmadd_pd(
 #pragma GCC pop_options
 #endif
 
-bool use_avx2() {
-#ifdef SKELARAP_FUSED_AVX2
-  static const bool yes = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
-  return yes;
-#else
-  return false;
-#endif
-}
 }  // namespace
 
 void FusedCholeskySolve::solve(const Eigen::MatrixX3d& Bm, Eigen::MatrixX3d& Xm) {
@@ -239,7 +232,7 @@ void FusedCholeskySolve::run(const double* B, long ldb, const int* rows, const d
     }
   };
 #ifdef SKELARAP_FUSED_AVX2
-  if (use_avx2()) {
+  if (cpu_has_avx2_fma()) {
     using V = avx2::v4d;
     run(reinterpret_cast<V*>(z_.data()), reinterpret_cast<V*>(buffer_[0].data()), reinterpret_cast<V*>(buffer_[1].data()),
         reinterpret_cast<V*>(scratch_[0].data()), reinterpret_cast<V*>(scratch_[1].data()), avx2::forward_part, avx2::forward_top, avx2::backward);

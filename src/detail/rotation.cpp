@@ -37,6 +37,8 @@
 
 #include "detail/rotation.h"
 
+#include "detail/cpu_features.h"
+
 #include <Eigen/LU>  // determinant
 #include <Eigen/SVD>
 
@@ -239,7 +241,7 @@ bool rotation_kernel_supported(RotationKernel k) {
   switch (k) {
     case RotationKernel::Scalar: return true;
 #ifdef SKELARAP_X86_KERNELS
-    case RotationKernel::Avx2: return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+    case RotationKernel::Avx2: return cpu_has_avx2_fma();
     case RotationKernel::Avx512: return __builtin_cpu_supports("avx512f");
 #endif
     default: return false;

@@ -1,5 +1,7 @@
 #include "detail/volume_terms.h"
 
+#include "detail/cpu_features.h"
+
 #include <utility>
 
 // The kernel's helpers pass 4-double vectors by value; they are internal (inlined), so
@@ -25,11 +27,6 @@ typedef long long v4di __attribute__((vector_size(32)));
 #include "detail/volume_terms_kernel.inc"
 }  // namespace avx2
 #pragma GCC pop_options
-
-bool use_avx2() {
-  static const bool yes = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
-  return yes;
-}
 #endif
 }  // namespace
 
@@ -37,7 +34,7 @@ void pack_rows(const Eigen::MatrixX3d& X, int lo, int hi, bool rotated, Row4* ro
   const double *x0 = X.col(0).data(), *x1 = X.col(1).data(), *x2 = X.col(2).data();
   if (rotated) std::swap(x0, x2), std::swap(x1, x2);  // (z, x, y)
 #ifdef SKELARAP_VOLUME_AVX2
-  if (use_avx2()) return avx2::pack(x0, x1, x2, lo, hi, rows);
+  if (cpu_has_avx2_fma()) return avx2::pack(x0, x1, x2, lo, hi, rows);
 #endif
   base::pack(x0, x1, x2, lo, hi, rows);
 }
@@ -45,7 +42,7 @@ void pack_rows(const Eigen::MatrixX3d& X, int lo, int hi, bool rotated, Row4* ro
 std::array<double, 2> face_volume_terms(const int* f0, const int* f1, const int* f2, int lo, int hi, const Row4* x,
                                         const Row4* d) {
 #ifdef SKELARAP_VOLUME_AVX2
-  if (use_avx2()) return avx2::face_terms(f0, f1, f2, lo, hi, x, d);
+  if (cpu_has_avx2_fma()) return avx2::face_terms(f0, f1, f2, lo, hi, x, d);
 #endif
   return base::face_terms(f0, f1, f2, lo, hi, x, d);
 }
