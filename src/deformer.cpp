@@ -574,7 +574,11 @@ void Deformer::Impl::assemble_rhs() {
   const auto start = Clock::now();
   // b_i = Σ_j w/2 (R_i + R_j) e_ij = ½ R_i (Σ_j w e_ij) + ½ Σ_j R_j (w e_ij), the first
   // sum a constant of the rest mesh.
+  const detail::EdgeGraph graph = edge_graph();
   detail::parallel_for_blocks(N, [&](int lo, int hi) {
+    if (detail::rotated_rhs(graph, weighted_rest_sum.data(), reinterpret_cast<const double*>(R.data()), lo, hi,
+                            b.col(0).data(), b.col(1).data(), b.col(2).data()))
+      return;  // else Eigen's 3x3 products
     for (int i = lo; i < hi; ++i) {
       Eigen::Vector3d other = Eigen::Vector3d::Zero();
       for (int k = offset[i]; k < offset[i + 1]; ++k) other.noalias() += R[neighbour[k]] * weighted_rest_edge.col(k);

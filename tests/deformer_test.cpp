@@ -429,3 +429,42 @@ TEST(Deformer, EdgeCovariancesAreTheSumsOverEachNodesEdges) {
     if (offset[i + 1] == offset[i]) EXPECT_EQ(S[b], Eigen::Matrix3d::Zero()) << "node " << i << " has no edges";
   }
 }
+
+// The right-hand side kernel (AVX2+FMA; the deformer uses Eigen's products without it)
+// against b_i = ½ (R_i c_i + Σ_j R_j we_ij) written out with Eigen, with matrices that
+// are not rotations (the kernel must not assume orthogonality), over a range of nodes
+// that ends at the last one (whose third column the kernel loads masked, so as not to
+// read past the array).
+TEST(Deformer, RightHandSideKernelMatchesTheRotatedSums) {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(-1, 1);
+  const int nodes = 40;
+  std::vector<int> offset{0}, neighbour;
+  std::vector<double> weight, rest_edge, rest_sum(3 * nodes);
+  for (int i = 0; i < nodes; ++i) {
+    for (int d = 0; d < i % 7; ++d) {
+      neighbour.push_back((i + 3 + 5 * d) % nodes);
+      weight.push_back(1);
+      for (int c = 0; c < 3; ++c) rest_edge.push_back(u(rng));
+    }
+    offset.push_back(static_cast<int>(neighbour.size()));
+    for (int c = 0; c < 3; ++c) rest_sum[3 * i + c] = u(rng);
+  }
+  std::vector<Eigen::Matrix3d> R(nodes);
+  for (auto& r : R) r = Eigen::Matrix3d::NullaryExpr([&] { return u(rng); });
+  const detail::EdgeGraph g{offset.data(), neighbour.data(), weight.data(), rest_edge.data()};
+  Eigen::MatrixX3d b = Eigen::MatrixX3d::Constant(nodes, 3, -7);
+  const int lo = 3;
+  if (!detail::rotated_rhs(g, rest_sum.data(), R[0].data(), lo, nodes, b.col(0).data(), b.col(1).data(), b.col(2).data()))
+    GTEST_SKIP() << "no AVX2+FMA on this CPU: the deformer uses Eigen's products";
+  for (int i = 0; i < nodes; ++i) {
+    if (i < lo) {
+      EXPECT_EQ(b.row(i), Eigen::RowVector3d::Constant(-7)) << "node " << i << " is outside the range";
+      continue;
+    }
+    Eigen::Vector3d expected = R[i] * Eigen::Map<const Eigen::Vector3d>(&rest_sum[3 * i]);
+    for (int k = offset[i]; k < offset[i + 1]; ++k) expected += R[neighbour[k]] * Eigen::Map<const Eigen::Vector3d>(&rest_edge[3 * k]);
+    expected *= 0.5;
+    EXPECT_LE((b.row(i).transpose() - expected).norm(), 1e-14 * (1 + expected.norm())) << "node " << i;
+  }
+}
