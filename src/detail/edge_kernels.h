@@ -6,7 +6,7 @@
 // target`, chosen at run time like the rotation and solve kernels; the library itself is
 // built for the baseline ISA). The covariance loop is plain C++, also compiled for the
 // baseline, where FMA alone takes 6–15% off the local step; the right-hand side uses
-// 4-lane intrinsics (each rotation column one vector), 11–24% faster than Eigen's 3x3
+// 4-lane intrinsics (each rotation column one vector), 7–21% faster than Eigen's 3x3
 // products, which the deformer keeps for CPUs without AVX2. SKELARAP_EDGE_KERNEL=scalar
 // selects the baseline versions (for comparisons). Raw pointers only, so that no Eigen
 // or std function is instantiated inside the target region.
