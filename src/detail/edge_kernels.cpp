@@ -5,10 +5,6 @@
 #include <cstdlib>
 #include <cstring>
 
-#if defined(__x86_64__) && defined(__GNUC__)
-#include <immintrin.h>
-#endif
-
 namespace skelarap::detail {
 
 namespace {
@@ -16,8 +12,7 @@ namespace base {
 #include "detail/edge_kernels.inc"
 }  // namespace base
 
-#if defined(__x86_64__) && defined(__GNUC__)
-#define SKELARAP_EDGE_AVX2 1
+#ifdef SKELARAP_X86_KERNELS
 #pragma GCC push_options
 #pragma GCC target("avx2,fma")
 namespace avx2 {
@@ -49,7 +44,7 @@ static void rotated_rhs_loop(const EdgeGraph& g, const double* weighted_rest_sum
 #pragma GCC pop_options
 #endif
 
-#ifdef SKELARAP_EDGE_AVX2
+#ifdef SKELARAP_X86_KERNELS
 // The AVX2+FMA kernels, unless SKELARAP_EDGE_KERNEL=scalar asks for the baseline ones
 // (the plain loop for the covariances, Eigen's products for the right-hand side).
 bool use_avx2() {
@@ -64,7 +59,7 @@ bool use_avx2() {
 
 void edge_covariances(const EdgeGraph& g, const double* x0, const double* x1, const double* x2, int first, int count,
                       double* S, double* stretch) {
-#ifdef SKELARAP_EDGE_AVX2
+#ifdef SKELARAP_X86_KERNELS
   if (use_avx2()) return avx2::edge_covariances_loop(g, x0, x1, x2, first, count, S, stretch);
 #endif
   base::edge_covariances_loop(g, x0, x1, x2, first, count, S, stretch);
@@ -72,7 +67,7 @@ void edge_covariances(const EdgeGraph& g, const double* x0, const double* x1, co
 
 bool rotated_rhs(const EdgeGraph& g, const double* weighted_rest_sum, const double* R, int lo, int hi, double* b0,
                  double* b1, double* b2) {
-#ifdef SKELARAP_EDGE_AVX2
+#ifdef SKELARAP_X86_KERNELS
   if (use_avx2()) return avx2::rotated_rhs_loop(g, weighted_rest_sum, R, lo, hi, b0, b1, b2), true;
 #endif
   (void)g, (void)weighted_rest_sum, (void)R, (void)lo, (void)hi, (void)b0, (void)b1, (void)b2;

@@ -7,10 +7,6 @@
 
 #include <tbb/parallel_invoke.h>
 
-#if defined(__x86_64__) && defined(__GNUC__)
-#include <immintrin.h>
-#endif
-
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
@@ -167,8 +163,7 @@ typedef double v4d __attribute__((vector_size(32), may_alias));
 #undef FNMADD
 }  // namespace base
 
-#if defined(__x86_64__) && defined(__GNUC__)
-#define SKELARAP_FUSED_AVX2 1
+#ifdef SKELARAP_X86_KERNELS
 #pragma GCC push_options
 #pragma GCC target("avx2,fma")
 namespace avx2 {
@@ -231,7 +226,7 @@ void FusedCholeskySolve::run(const double* B, long ldb, const int* rows, const d
       backward(f, X, 0, ns, z, scratch0);
     }
   };
-#ifdef SKELARAP_FUSED_AVX2
+#ifdef SKELARAP_X86_KERNELS
   if (cpu_has_avx2_fma()) {
     using V = avx2::v4d;
     run(reinterpret_cast<V*>(z_.data()), reinterpret_cast<V*>(buffer_[0].data()), reinterpret_cast<V*>(buffer_[1].data()),

@@ -48,11 +48,6 @@
 #include <cstring>
 #include <limits>
 
-#if defined(__x86_64__) && defined(__GNUC__)
-#include <immintrin.h>
-#define SKELARAP_X86_KERNELS 1
-#endif
-
 namespace skelarap::detail {
 
 namespace {

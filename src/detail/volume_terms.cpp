@@ -17,8 +17,7 @@ typedef long long v4di __attribute__((vector_size(32)));
 #include "detail/volume_terms_kernel.inc"
 }  // namespace base
 
-#if defined(__x86_64__) && defined(__GNUC__)
-#define SKELARAP_VOLUME_AVX2 1
+#ifdef SKELARAP_X86_KERNELS
 #pragma GCC push_options
 #pragma GCC target("avx2,fma")
 namespace avx2 {
@@ -33,7 +32,7 @@ typedef long long v4di __attribute__((vector_size(32)));
 void pack_rows(const Eigen::MatrixX3d& X, int lo, int hi, bool rotated, Row4* rows) {
   const double *x0 = X.col(0).data(), *x1 = X.col(1).data(), *x2 = X.col(2).data();
   if (rotated) std::swap(x0, x2), std::swap(x1, x2);  // (z, x, y)
-#ifdef SKELARAP_VOLUME_AVX2
+#ifdef SKELARAP_X86_KERNELS
   if (cpu_has_avx2_fma()) return avx2::pack(x0, x1, x2, lo, hi, rows);
 #endif
   base::pack(x0, x1, x2, lo, hi, rows);
@@ -41,7 +40,7 @@ void pack_rows(const Eigen::MatrixX3d& X, int lo, int hi, bool rotated, Row4* ro
 
 std::array<double, 2> face_volume_terms(const int* f0, const int* f1, const int* f2, int lo, int hi, const Row4* x,
                                         const Row4* d) {
-#ifdef SKELARAP_VOLUME_AVX2
+#ifdef SKELARAP_X86_KERNELS
   if (cpu_has_avx2_fma()) return avx2::face_terms(f0, f1, f2, lo, hi, x, d);
 #endif
   return base::face_terms(f0, f1, f2, lo, hi, x, d);
