@@ -54,19 +54,28 @@ int main(int argc, char** argv) {
     const skelarap::Mesh mesh = skelarap::read_mesh(shared + "/bench/meshes/" + name).mesh;
     const skelarap::bench::LowerCsc a = skelarap::bench::capsule_free_system(mesh);
     std::vector<double> t_order, t_factor, t_fused, t_reference, t_analyze, t_factorize, t_copy;
+    std::vector<double> t_sequential, t_overlapped, t_overlapped_order;
     long nnz = 0;
     int parts = 0;
-    skelarap::detail::SparseCholesky cholesky;
+    skelarap::detail::SparseCholesky cholesky, overlapped;
     std::vector<int> order;
     for (int r = 0; r < setup_rounds; ++r) {
+      // The order, then the factorization with it given (an order reused from an
+      // earlier set-up is the second part alone) ...
       auto t0 = Clock::now();
       order = skelarap::detail::SparseCholesky::fill_reducing_order(a.n, a.start.data(), a.rows.data());
       t_order.push_back(seconds_since(t0));
       t0 = Clock::now();
       cholesky.factor_lower(a.n, a.start.data(), a.rows.data(), a.values.data(), order.empty() ? nullptr : order.data());
       t_factor.push_back(seconds_since(t0));
+      t_sequential.push_back(t_order.back() + t_factor.back());
       const auto& parts_time = cholesky.last_timings();
       t_analyze.push_back(parts_time.analyze), t_factorize.push_back(parts_time.factorize), t_copy.push_back(parts_time.copy);
+      // ... against both in one call, overlapped (a first set-up), alternating.
+      t0 = Clock::now();
+      overlapped.factor_lower(a.n, a.start.data(), a.rows.data(), a.values.data());
+      t_overlapped.push_back(seconds_since(t0));
+      t_overlapped_order.push_back(overlapped.last_timings().ordering);
     }
     nnz = cholesky.factor_nonzeros();
     parts = cholesky.parallel_parts();
@@ -103,6 +112,15 @@ int main(int argc, char** argv) {
     line["cholmod_solve_seconds"] = median(t_reference);
     line["cholmod_over_fused"] = median(t_reference) / median(t_fused);
     line["solution_difference"] = (X - Xr).cwiseAbs().maxCoeff();
+    // A first set-up: ordering then factorization, against the two overlapped.
+    Eigen::MatrixX3d Xo(a.n, 3);
+    overlapped.solve(B, Xo);
+    line["ordered_then_factored_seconds"] = median(t_sequential);
+    line["overlapped_seconds"] = median(t_overlapped);
+    line["overlapped_ordering_seconds"] = median(t_overlapped_order);
+    line["overlap_speedup"] = median(t_sequential) / median(t_overlapped);
+    line["overlapped_factor_nonzeros"] = overlapped.factor_nonzeros();
+    line["overlapped_solution_difference"] = (Xo - X).cwiseAbs().maxCoeff() / X.cwiseAbs().maxCoeff();
     std::cout << line.dump() << std::endl;
   }
 }

@@ -463,8 +463,12 @@ void Deformer::Impl::factor() {
     // editor does when it adds handles), and the first set that frees a node outside it
     // orders all primary nodes once, restricted from then on.
     std::vector<int> free_order;
+    bool factored = false;
     if (!have_node_order) {
-      free_order = detail::SparseCholesky::fill_reducing_order(nf, cp.data(), ri.data());
+      // Ordered inside the factorization, which overlaps the two (sparse_cholesky.h).
+      classical.factor_lower(nf, cp.data(), ri.data(), vx.data());
+      factored = true;
+      free_order = classical.factor_order();
       node_order.clear();
       for (int c : free_order) node_order.push_back(free_nodes[c]);
       have_node_order = true;
@@ -483,7 +487,8 @@ void Deformer::Impl::factor() {
         if (!node_order.empty()) restrict_order();
       }
     }
-    classical.factor_lower(nf, cp.data(), ri.data(), vx.data(), free_order.size() == static_cast<size_t>(nf) ? free_order.data() : nullptr);
+    if (!factored)
+      classical.factor_lower(nf, cp.data(), ri.data(), vx.data(), free_order.size() == static_cast<size_t>(nf) ? free_order.data() : nullptr);
     classical.map_rows(free_nodes);
     have_classical = true;
   }

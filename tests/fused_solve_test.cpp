@@ -336,6 +336,34 @@ TEST_P(FusedSolveCapsule, MatchesBackend) {
   serial.solve_reference(B, Rs);
   EXPECT_EQ((X - Xs).cwiseAbs().maxCoeff(), 0);
   EXPECT_EQ((R - Rs).cwiseAbs().maxCoeff(), 0);
+  // A first set-up orders and factors in one call, the two overlapped: the same fill,
+  // the same solution to round-off, from the fused solve and from the plain
+  // substitutions on the assembled factor.
+  SparseCholesky overlapped;
+  overlapped.factor_lower(a.n, a.start.data(), a.rows.data(), a.values.data());
+  if (SparseCholesky::backend().starts_with("cholmod")) {
+    EXPECT_TRUE(overlapped.last_timings().overlapped);
+    EXPECT_EQ(overlapped.factor_parts(), 2);
+    EXPECT_EQ(overlapped.parallel_parts(), 2);
+    EXPECT_EQ(overlapped.factor_nonzeros(), c.factor_nonzeros());
+  }
+  Eigen::MatrixX3d Xo, Ro;
+  overlapped.solve(B, Xo);
+  overlapped.solve_reference(B, Ro);
+  EXPECT_LT(relative_error(Xo, X), 1e-12);
+  EXPECT_LT(relative_error(Ro, X), 1e-12);
+  // Its order, given back (as the deformer does for later constraint sets), gives the
+  // same fill through the sequential path.
+  std::vector<int> reused = overlapped.factor_order();
+  if (!reused.empty()) {
+    ASSERT_EQ(static_cast<int>(reused.size()), a.n);
+    SparseCholesky again;
+    again.factor_lower(a.n, a.start.data(), a.rows.data(), a.values.data(), reused.data());
+    EXPECT_FALSE(again.last_timings().overlapped);
+    EXPECT_EQ(again.factor_nonzeros(), c.factor_nonzeros());
+    std::sort(reused.begin(), reused.end());
+    for (int k = 0; k < a.n; ++k) ASSERT_EQ(reused[k], k) << "not a permutation";
+  }
 }
 
 TEST(FusedSolve, ParallelFactorizationRejectsIndefinite) {

@@ -9,10 +9,15 @@
 #include <algorithm>
 #include <chrono>
 #include <cstring>
+#include <limits>
 
 #ifdef SKELARAP_HAVE_CHOLMOD
 #include <cholmod.h>
+#include <tbb/parallel_for.h>
 #include <tbb/parallel_invoke.h>
+#include <tbb/task_group.h>
+
+#include <Eigen/Cholesky>
 #ifdef SKELARAP_HAVE_METIS
 #include <metis.h>
 #endif
@@ -36,6 +41,11 @@ namespace {
 // came out serial. Below kSplitNodes: METIS_NodeND of the whole graph.
 // Returns false (use CHOLMOD's own ordering) when METIS fails.
 constexpr int kSplitNodes = 2000;
+// From this many nodes the ordering and the factorization overlap (order_and_factorize).
+// Below, the fresh memory of the two side factors costs more than the overlap saves: a
+// deformer's first set-up on the 4,034-vertex capsule (2,880 free nodes) took 13.5 ms
+// overlapped against 8.5-15 ms in sequence; 16,226 (11,616): 72 against 80-82 ms.
+constexpr int kOverlapNodes = 10000;
 
 // METIS's options for both calls: one refinement pass per level instead of 10. On the
 // capsules this takes ~15% off the ordering for +0.3-0.5% factor nonzeros.
@@ -55,56 +65,73 @@ bool nodend(std::vector<idx_t>& xadj, std::vector<idx_t>& adjncy, std::vector<id
   return METIS_NodeND(&nv, xadj.data(), adjncy.data(), nullptr, options, perm.data(), iperm.data()) == METIS_OK;
 }
 
-bool split_ordering(int n, const int* start, const int* rows, std::vector<int>& order) {
-  // Adjacency of the whole symmetric pattern from the lower triangle, no diagonal.
-  std::vector<idx_t> xadj(static_cast<size_t>(n) + 1, 0);
+// The symmetric adjacency (no diagonal) of a lower-triangle pattern, as METIS reads it.
+struct Adjacency {
+  std::vector<idx_t> xadj, adjncy;
+};
+
+Adjacency adjacency_of_lower(int n, const int* start, const int* rows) {
+  Adjacency g;
+  g.xadj.assign(static_cast<size_t>(n) + 1, 0);
   for (int j = 0; j < n; ++j)
     for (int k = start[j]; k < start[j + 1]; ++k)
-      if (rows[k] > j) ++xadj[j + 1], ++xadj[rows[k] + 1];
-  for (int j = 0; j < n; ++j) xadj[j + 1] += xadj[j];
-  std::vector<idx_t> adjncy(xadj[n]);
-  {
-    std::vector<idx_t> fill(xadj.begin(), xadj.end() - 1);
-    for (int j = 0; j < n; ++j)
-      for (int k = start[j]; k < start[j + 1]; ++k)
-        if (rows[k] > j) adjncy[fill[j]++] = rows[k], adjncy[fill[rows[k]]++] = j;
-  }
-  order.resize(n);
-  std::vector<idx_t> perm;
-  if (n < kSplitNodes) {
-    if (!nodend(xadj, adjncy, perm)) return false;
-    std::copy(perm.begin(), perm.end(), order.begin());
-    return true;
-  }
-  std::vector<idx_t> part(n);
-  idx_t nv = n, separator = 0;
+      if (rows[k] > j) ++g.xadj[j + 1], ++g.xadj[rows[k] + 1];
+  for (int j = 0; j < n; ++j) g.xadj[j + 1] += g.xadj[j];
+  g.adjncy.resize(g.xadj[n]);
+  std::vector<idx_t> fill(g.xadj.begin(), g.xadj.end() - 1);
+  for (int j = 0; j < n; ++j)
+    for (int k = start[j]; k < start[j + 1]; ++k)
+      if (rows[k] > j) g.adjncy[fill[j]++] = rows[k], g.adjncy[fill[rows[k]]++] = j;
+  return g;
+}
+
+// METIS's top vertex separator: part[v] = 0 or 1 (the sides), 2 (the separator).
+// False when METIS fails or leaves a side empty.
+bool top_separator(Adjacency& g, std::vector<idx_t>& part) {
+  idx_t nv = static_cast<idx_t>(g.xadj.size()) - 1, separator = 0;
+  part.assign(nv, 0);
   idx_t options[METIS_NOPTIONS];
   metis_options(options);
-  if (METIS_ComputeVertexSeparator(&nv, xadj.data(), adjncy.data(), nullptr, options, &separator, part.data()) != METIS_OK)
+  if (METIS_ComputeVertexSeparator(&nv, g.xadj.data(), g.adjncy.data(), nullptr, options, &separator, part.data()) != METIS_OK)
     return false;
-  std::vector<int> local(n);
-  int count[3] = {0, 0, 0};
-  for (int v = 0; v < n; ++v) local[v] = count[part[v]]++;
-  if (count[0] == 0 || count[1] == 0) {
-    if (!nodend(xadj, adjncy, perm)) return false;
+  const auto on = [&](idx_t side) { return std::count(part.begin(), part.end(), side); };
+  return on(0) > 0 && on(1) > 0;
+}
+
+// The nodes of one side of the top separator in METIS's nested-dissection order of
+// that side's subgraph. False when METIS fails.
+bool order_side(const Adjacency& g, const std::vector<idx_t>& part, int side, std::vector<int>& nodes) {
+  const int n = static_cast<int>(part.size());
+  std::vector<int> global;
+  std::vector<idx_t> local(n, -1), sx(1, 0), sa;
+  for (int v = 0; v < n; ++v)
+    if (part[v] == side) local[v] = static_cast<idx_t>(global.size()), global.push_back(v);
+  for (int v : global) {
+    for (idx_t k = g.xadj[v]; k < g.xadj[v + 1]; ++k)
+      if (part[g.adjncy[k]] == side) sa.push_back(local[g.adjncy[k]]);
+    sx.push_back(static_cast<idx_t>(sa.size()));
+  }
+  std::vector<idx_t> perm;
+  if (!nodend(sx, sa, perm)) return false;
+  nodes.resize(global.size());
+  for (size_t k = 0; k < perm.size(); ++k) nodes[k] = global[perm[k]];
+  return true;
+}
+
+bool split_ordering(int n, const int* start, const int* rows, std::vector<int>& order) {
+  Adjacency g = adjacency_of_lower(n, start, rows);
+  order.resize(n);
+  std::vector<idx_t> perm, part;
+  if (n < kSplitNodes || !top_separator(g, part)) {
+    if (!nodend(g.xadj, g.adjncy, perm)) return false;
     std::copy(perm.begin(), perm.end(), order.begin());
     return true;
   }
-  int at = 0;
-  for (int side = 0; side < 2; ++side) {
-    std::vector<idx_t> sx(1, 0), sa;
-    std::vector<int> global;
-    global.reserve(count[side]);
-    for (int v = 0; v < n; ++v) {
-      if (part[v] != side) continue;
-      global.push_back(v);
-      for (idx_t k = xadj[v]; k < xadj[v + 1]; ++k)
-        if (part[adjncy[k]] == side) sa.push_back(local[adjncy[k]]);
-      sx.push_back(static_cast<idx_t>(sa.size()));
-    }
-    if (!nodend(sx, sa, perm)) return false;
-    for (idx_t p : perm) order[at++] = global[p];
-  }
+  std::vector<int> side0, side1;
+  if (!order_side(g, part, 0, side0) || !order_side(g, part, 1, side1)) return false;
+  std::copy(side0.begin(), side0.end(), order.begin());
+  std::copy(side1.begin(), side1.end(), order.begin() + side0.size());
+  int at = static_cast<int>(side0.size() + side1.size());
   for (int v = 0; v < n; ++v)
     if (part[v] == 2) order[at++] = v;
   return true;
@@ -112,52 +139,57 @@ bool split_ordering(int n, const int* start, const int* rows, std::vector<int>& 
 }  // namespace
 #endif
 
-struct SparseCholesky::Impl {
-  cholmod_common common{};
-  cholmod_common common2{};  // the second thread's workspace in factorize()
-  bool have_common2 = false;
-  int factor_parts = 1;  // threads of the last factorize()
-  cholmod_factor* factor = nullptr;
-  // Workspaces of cholmod_solve2, kept across solves so that solving allocates nothing.
-  cholmod_dense* X = nullptr;
-  cholmod_dense* Y = nullptr;
-  cholmod_dense* E = nullptr;
-  long n = 0;
-  FusedCholeskySolve fused;  // solve(): our copy of L, see fused_solve.h
+namespace {
+using Clock = std::chrono::steady_clock;
+double seconds_since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
-  Impl() {
-    use_huge_pages_in_cholmod();  // the factor's ~25 MB at 70k vertices: page faults, see large_pages.h
-    cholmod_start(&common);
-    common.supernodal = CHOLMOD_SIMPLICIAL;
-    common.final_ll = 1;
-    common.nmethods = 1;
-    common.method[0].ordering = CHOLMOD_METIS;
-    common.postorder = 1;
-    common.print = 0;
-    common.error_handler = nullptr;
-  }
-  ~Impl() {
-    release();
-    cholmod_finish(&common);
-    if (have_common2) cholmod_finish(&common2);
-  }
-  // cholmod_factorize(A, factor) for our case (simplicial LL', A lower, L->Perm from
-  // the analysis) with rows [0, mid) and [mid, top) on two threads (see split_elimination_tree):
-  // the steps of cholmod_factorize_p, with its one cholmod_rowfac(S, 0, n) call split
-  // into three. Each row is computed as in the serial call, so L is bit-identical.
-  // False: not positive definite (factor->minor is set).
-  bool factorize(cholmod_sparse* A, long min_parallel_nonzeros);
-  void release() {
-    if (factor) cholmod_free_factor(&factor, &common);
-    if (X) cholmod_free_dense(&X, &common);
-    if (Y) cholmod_free_dense(&Y, &common);
-    if (E) cholmod_free_dense(&E, &common);
-  }
-};
+// Simplicial LL', postordered, quiet (errors are reported by status, not printed).
+void start_common(cholmod_common& c) {
+  cholmod_start(&c);
+  c.supernodal = CHOLMOD_SIMPLICIAL;
+  c.final_ll = 1;
+  c.nmethods = 1;
+  c.method[0].ordering = CHOLMOD_METIS;
+  c.postorder = 1;
+  c.print = 0;
+  c.error_handler = nullptr;
+}
 
-bool SparseCholesky::Impl::factorize(cholmod_sparse* A, long min_parallel_nonzeros) {
-  cholmod_common& c = common;
-  cholmod_factor* L = factor;
+// A lower-triangle CSC matrix (sorted columns, diagonal included) as CHOLMOD reads it, not copied.
+cholmod_sparse lower_view(int n, const int* start, const int* rows, const double* values) {
+  cholmod_sparse view{};
+  view.nrow = view.ncol = static_cast<size_t>(n);
+  view.nzmax = static_cast<size_t>(start[n]);
+  view.p = const_cast<int*>(start);
+  view.i = const_cast<int*>(rows);
+  view.x = const_cast<double*>(values);
+  view.stype = -1;  // symmetric, lower triangle used
+  view.itype = CHOLMOD_INT;
+  view.xtype = CHOLMOD_REAL;
+  view.dtype = CHOLMOD_DOUBLE;
+  view.sorted = 1;
+  view.packed = 1;
+  return view;
+}
+
+[[noreturn]] void throw_not_positive_definite(const std::string& where) {
+  throw SolverError("sparse Cholesky: the system matrix is not positive definite (" + where +
+                    "); is every part of the mesh constrained?");
+}
+[[noreturn]] void throw_out_of_memory(const cholmod_common& c) {
+  throw SolverError("sparse Cholesky: out of memory (CHOLMOD status " + std::to_string(c.status) + ")");
+}
+}  // namespace
+
+namespace {
+// cholmod_factorize(A, L) for our case (simplicial LL', A lower, L->Perm from the
+// analysis) with rows [0, mid) and [mid, top) on two threads (see split_elimination_tree):
+// the steps of cholmod_factorize_p, with its one cholmod_rowfac(S, 0, n) call split
+// into three. Each row is computed as in the serial call, so L is bit-identical.
+// `second` is the second thread's workspace (started here on first use). False: not
+// positive definite (L->minor is set). `parts`: the threads it ran on.
+bool factorize_numeric(cholmod_sparse* A, cholmod_factor* L, cholmod_common& c, cholmod_common& second,
+                       bool& second_started, long min_parallel_nonzeros, int& factor_parts) {
   const int n = static_cast<int>(L->n);
   const int* colcount = static_cast<const int*>(L->ColCount);
   factor_parts = 1;
@@ -167,7 +199,7 @@ bool SparseCholesky::Impl::factorize(cholmod_sparse* A, long min_parallel_nonzer
   if (nonzeros < min_parallel_nonzeros || L->is_super || L->xtype != CHOLMOD_PATTERN) return serial();
   // S = triu(A(p, p)), as cholmod_factorize_p builds it for a lower A.
   cholmod_sparse* S = cholmod_ptranspose(A, 2, static_cast<int*>(L->Perm), nullptr, 0, &c);
-  if (!S) throw SolverError("sparse Cholesky: out of memory (CHOLMOD status " + std::to_string(c.status) + ")");
+  if (!S) throw_out_of_memory(c);
   // Row k of the up-looking factorization reads and writes only the columns of its
   // descendants in the elimination tree: the two subtrees under the top separator are
   // independent (split_elimination_tree), balanced on the squared column counts (flops).
@@ -190,7 +222,7 @@ bool SparseCholesky::Impl::factorize(cholmod_sparse* A, long min_parallel_nonzer
   c.grow2 = grow2;
   if (!ok) {
     cholmod_free_sparse(&S, &c);
-    throw SolverError("sparse Cholesky: out of memory (CHOLMOD status " + std::to_string(c.status) + ")");
+    throw_out_of_memory(c);
   }
   // The threads write disjoint columns in place; a column that had to grow would make
   // CHOLMOD move L's arrays under the other thread. The analysis's counts are exact,
@@ -203,11 +235,9 @@ bool SparseCholesky::Impl::factorize(cholmod_sparse* A, long min_parallel_nonzer
     cholmod_free_sparse(&S, &c);
     throw SolverError("sparse Cholesky: CHOLMOD's factor has less room than its column counts");
   }
-  if (!have_common2) {
-    cholmod_start(&common2);
-    common2.print = 0;
-    common2.error_handler = nullptr;
-    have_common2 = true;
+  if (!second_started) {
+    start_common(second);
+    second_started = true;
   }
   // The second thread gets its own copy of the factor's header (same arrays): each
   // call writes L->minor when a pivot fails.
@@ -215,7 +245,7 @@ bool SparseCholesky::Impl::factorize(cholmod_sparse* A, long min_parallel_nonzer
   factor_parts = 2;
   bool ok0 = true, ok1 = true;
   tbb::parallel_invoke([&] { ok0 = cholmod_rowfac(S, nullptr, beta, 0, mid, L, &c); },
-                       [&] { ok1 = cholmod_rowfac(S, nullptr, beta, mid, top, &L2, &common2); });
+                       [&] { ok1 = cholmod_rowfac(S, nullptr, beta, mid, top, &L2, &second); });
   L->minor = std::min(L->minor, L2.minor);
   if (ok0 && ok1 && L->minor == L->n) ok = cholmod_rowfac(S, nullptr, beta, top, n, L, &c);
   else ok = false;
@@ -223,9 +253,266 @@ bool SparseCholesky::Impl::factorize(cholmod_sparse* A, long min_parallel_nonzer
   if (!ok || L->minor < L->n) return false;
   // cholmod_factorize_p's final conversion.
   if (!c.final_asis && !cholmod_change_factor(L->xtype, L->is_ll, 0, c.final_pack, c.final_monotonic, L, &c))
-    throw SolverError("sparse Cholesky: out of memory (CHOLMOD status " + std::to_string(c.status) + ")");
+    throw_out_of_memory(c);
   return true;
 }
+}  // namespace
+
+struct SparseCholesky::Impl {
+  cholmod_common common{};
+  cholmod_common common2{};  // the second thread's workspace in factorize()
+  bool have_common2 = false;
+  int factor_parts = 1;  // threads of the last factorize()
+  cholmod_factor* factor = nullptr;
+  // Workspaces of cholmod_solve2, kept across solves so that solving allocates nothing.
+  cholmod_dense* X = nullptr;
+  cholmod_dense* Y = nullptr;
+  cholmod_dense* E = nullptr;
+  long n = 0;
+  FusedCholeskySolve fused;  // solve(): our copy of L, see fused_solve.h
+
+  Impl() {
+    use_huge_pages_in_cholmod();  // the factor's ~25 MB at 70k vertices: page faults, see large_pages.h
+    start_common(common);
+  }
+  ~Impl() {
+    release();
+    cholmod_finish(&common);
+    if (have_common2) cholmod_finish(&common2);
+  }
+  // factorize_numeric on `factor` with this object's workspaces.
+  bool factorize(cholmod_sparse* A, long min_parallel_nonzeros) {
+    return factorize_numeric(A, factor, common, common2, have_common2, min_parallel_nonzeros, factor_parts);
+  }
+#ifdef SKELARAP_HAVE_METIS
+  // Our ordering and the factorization in one, overlapped (see order_and_factorize in
+  // the .cpp): sets `factor` and returns Done, or returns UseOrder with `order` set (a
+  // valid order; factor with it), or NotSplit (no two-way split: order the usual way).
+  enum class Ordered { Done, UseOrder, NotSplit };
+  Ordered order_and_factorize(int n, const int* start, const int* rows, const double* values, std::vector<int>& order,
+                              Timings& timings, long min_parallel_nonzeros);
+#endif
+  // The factor order_and_factorize assembles (P A Pᵀ = L Lᵀ in compressed columns,
+  // diagonal first; perm as CHOLMOD's L->Perm), used when `factor` is null. Kept
+  // across factorizations so that a new one reuses the memory.
+  template <class T>
+  using LargeVector = std::vector<T, LargePageAllocator<T>>;  // fresh 25 MB at 70k: see large_pages.h
+  std::vector<int> own_start, own_count, own_perm;
+  LargeVector<int> own_rows;
+  LargeVector<double> own_values;
+#ifdef SKELARAP_HAVE_METIS
+#endif
+  void release_own() {
+    std::vector<int>().swap(own_start), std::vector<int>().swap(own_count), std::vector<int>().swap(own_perm);
+    LargeVector<int>().swap(own_rows), LargeVector<double>().swap(own_values);
+  }
+  void release() {
+    if (factor) cholmod_free_factor(&factor, &common);
+    if (X) cholmod_free_dense(&X, &common);
+    if (Y) cholmod_free_dense(&Y, &common);
+    if (E) cholmod_free_dense(&E, &common);
+  }
+};
+
+
+#ifdef SKELARAP_HAVE_METIS
+namespace {
+// One side of the top separator factored on its own: the principal submatrix of A on
+// the side's nodes and the separator's (positive definite whenever A is), numbered
+// side first, in the side's nested-dissection order, then separator. A side's nodes
+// meet the rest of the graph only through the separator, so the factor's columns of
+// side nodes are those of A's factor, separator rows included; its separator block is
+// chol(A_ss − U), U this side's Schur update of the separator.
+struct SideFactor {
+  cholmod_common common{}, second{};
+  bool second_started = false;
+  cholmod_factor* L = nullptr;
+  int side_nodes = 0;  // local columns [0, side_nodes): side nodes; the rest: separator
+  SideFactor() { start_common(common); }
+  ~SideFactor() {
+    if (L) cholmod_free_factor(&L, &common);
+    cholmod_finish(&common);
+    if (second_started) cholmod_finish(&second);
+  }
+  SideFactor(const SideFactor&) = delete;
+  SideFactor& operator=(const SideFactor&) = delete;
+
+  // False: not positive definite (L->minor is the local column). On two threads
+  // (factorize_numeric) from min_parallel_nonzeros factor entries.
+  bool factor(int n, const int* start, const int* rows, const double* values, const std::vector<int>& nodes,
+              const std::vector<int>& separator, long min_parallel_nonzeros) {
+    const int m = static_cast<int>(nodes.size()), ms = m + static_cast<int>(separator.size());
+    side_nodes = m;
+    std::vector<int> local(n, -1);
+    for (int k = 0; k < m; ++k) local[nodes[k]] = k;
+    for (size_t k = 0; k < separator.size(); ++k) local[separator[k]] = m + static_cast<int>(k);
+    // The submatrix's lower triangle by a counting sort on the (local) column.
+    std::vector<int> sp(static_cast<size_t>(ms) + 1, 0);
+    const auto for_each_entry = [&](auto&& visit) {
+      for (int j = 0; j < n; ++j) {
+        const int lj = local[j];
+        if (lj < 0) continue;
+        for (int k = start[j]; k < start[j + 1]; ++k) {
+          if (rows[k] < j) continue;  // the lower triangle only, as CHOLMOD reads A
+          const int lr = local[rows[k]];
+          if (lr >= 0) visit(std::min(lr, lj), std::max(lr, lj), values[k]);
+        }
+      }
+    };
+    for_each_entry([&](int column, int, double) { ++sp[column + 1]; });
+    for (int c = 0; c < ms; ++c) sp[c + 1] += sp[c];
+    std::vector<int> sr(sp[ms]), fill(sp.begin(), sp.end() - 1);
+    std::vector<double> sx(sp[ms]);
+    for_each_entry([&](int column, int row, double value) {
+      sr[fill[column]] = row;
+      sx[fill[column]++] = value;
+    });
+    for (int c = 0; c < ms; ++c)  // insertion sort: columns are short
+      for (int a = sp[c] + 1; a < sp[c + 1]; ++a)
+        for (int b = a; b > sp[c] && sr[b - 1] > sr[b]; --b) std::swap(sr[b - 1], sr[b]), std::swap(sx[b - 1], sx[b]);
+    cholmod_sparse view = lower_view(ms, sp.data(), sr.data(), sx.data());
+    std::vector<int> identity(ms);
+    for (int k = 0; k < ms; ++k) identity[k] = k;
+    common.method[0].ordering = CHOLMOD_GIVEN;
+    L = cholmod_analyze_p(&view, identity.data(), nullptr, 0, &common);
+    if (!L) throw_out_of_memory(common);
+    int parts = 1;
+    return factorize_numeric(&view, L, common, second, second_started, min_parallel_nonzeros, parts);
+  }
+};
+}  // namespace
+
+// The ordering and the numeric factorization overlapped on two threads. METIS draws
+// from libc's global rand(), so two METIS calls cannot run at once without making the
+// order depend on thread timing; instead, once the top separator and side 0's order
+// are known, side 0 is factored on the second thread while side 1 is ordered. Then
+// side 1 is factored, and the separator block is the dense Cholesky factor of
+// A_ss − U_0 − U_1 = L22_0 L22_0ᵀ + L22_1 L22_1ᵀ − A_ss (each side's L22_i L22_iᵀ =
+// A_ss − U_i). The global factor is assembled from the three pieces in the order
+// side 0, side 1, separator, each side postordered as CHOLMOD does: the fill of
+// split_ordering's order, with the separator rows of both sides computed in parallel
+// (in one factorization they are the serial top of the row-by-row elimination, about
+// a third of its time at 70k vertices).
+SparseCholesky::Impl::Ordered SparseCholesky::Impl::order_and_factorize(int n, const int* start, const int* rows,
+                                                                        const double* values, std::vector<int>& order,
+                                                                        Timings& timings, long min_parallel_nonzeros) {
+  if (n < kOverlapNodes) return Ordered::NotSplit;
+  const auto t0 = Clock::now();
+  Adjacency g = adjacency_of_lower(n, start, rows);
+  std::vector<idx_t> part;
+  if (!top_separator(g, part)) return Ordered::NotSplit;
+  std::vector<int> separator, nodes[2];
+  for (int v = 0; v < n; ++v)
+    if (part[v] == 2) separator.push_back(v);
+  const int s = static_cast<int>(separator.size());
+  if (!order_side(g, part, 0, nodes[0])) return Ordered::NotSplit;
+  SideFactor sides[2];
+  bool positive[2] = {true, true}, ordered1 = false;
+  {
+    tbb::task_group tasks;
+    // Side 0 on one thread: the other one runs METIS meanwhile.
+    tasks.run([&] {
+      positive[0] = sides[0].factor(n, start, rows, values, nodes[0], separator, std::numeric_limits<long>::max());
+    });
+    try {
+      ordered1 = order_side(g, part, 1, nodes[1]);
+      timings.ordering = seconds_since(t0);
+      if (ordered1) positive[1] = sides[1].factor(n, start, rows, values, nodes[1], separator, min_parallel_nonzeros);
+    } catch (...) {
+      tasks.wait();
+      throw;
+    }
+    tasks.wait();
+  }
+  if (!ordered1) return Ordered::NotSplit;
+  const int offset[2] = {0, static_cast<int>(nodes[0].size())};
+  const int top = offset[1] + static_cast<int>(nodes[1].size());
+  for (int i = 0; i < 2; ++i)
+    if (!positive[i]) {
+      const long minor = static_cast<long>(sides[i].L->minor);
+      throw_not_positive_definite(minor < sides[i].side_nodes ? "column " + std::to_string(offset[i] + minor)
+                                                              : "in the top separator");
+    }
+  // Each side's postorder must keep its separator last (it does when the separator
+  // block of the elimination tree is a chain); else factor with the order as it is.
+  for (int i = 0; i < 2; ++i) {
+    const int* perm = static_cast<const int*>(sides[i].L->Perm);
+    for (int k = 0; k < sides[i].side_nodes; ++k)
+      if (perm[k] >= sides[i].side_nodes) {
+        order = nodes[0];
+        order.insert(order.end(), nodes[1].begin(), nodes[1].end());
+        order.insert(order.end(), separator.begin(), separator.end());
+        return Ordered::UseOrder;
+      }
+  }
+  // The separator block, in the separator's own order: T = Σ L22_i L22_iᵀ − A_ss.
+  Eigen::MatrixXd T = Eigen::MatrixXd::Zero(s, s);
+  {
+    std::vector<int> at(n, -1);
+    for (int k = 0; k < s; ++k) at[separator[k]] = k;
+    for (int v : separator)
+      for (int k = start[v]; k < start[v + 1]; ++k)
+        if (rows[k] >= v && at[rows[k]] >= 0) T(std::max(at[rows[k]], at[v]), std::min(at[rows[k]], at[v])) -= values[k];
+  }
+  for (SideFactor& side : sides) {
+    const cholmod_factor* F = side.L;
+    const int m = side.side_nodes;
+    const int *Fp = static_cast<const int*>(F->p), *Fi = static_cast<const int*>(F->i), *Fnz = static_cast<const int*>(F->nz);
+    const int* perm = static_cast<const int*>(F->Perm);
+    const double* Fx = static_cast<const double*>(F->x);
+    Eigen::MatrixXd L22 = Eigen::MatrixXd::Zero(s, s);
+    for (int j = m; j < m + s; ++j)
+      for (int q = Fp[j]; q < Fp[j] + Fnz[j]; ++q) L22(perm[Fi[q]] - m, perm[j] - m) = Fx[q];
+    T.selfadjointView<Eigen::Lower>().rankUpdate(L22);
+  }
+  const Eigen::LLT<Eigen::MatrixXd, Eigen::Lower> separator_factor(T);
+  if (separator_factor.info() != Eigen::Success) throw_not_positive_definite("in the top separator");
+  const Eigen::MatrixXd& L33 = separator_factor.matrixLLT();
+  // The global factor, in own_*: its permutation and column counts, then the columns.
+  own_perm.resize(n);
+  own_count.resize(n);
+  own_start.resize(static_cast<size_t>(n) + 1);
+  for (int i = 0; i < 2; ++i) {
+    const int* side_perm = static_cast<const int*>(sides[i].L->Perm);
+    const int* side_count = static_cast<const int*>(sides[i].L->nz);
+    for (int k = 0; k < sides[i].side_nodes; ++k) {
+      own_perm[offset[i] + k] = nodes[i][side_perm[k]];
+      own_count[offset[i] + k] = side_count[k];
+    }
+  }
+  for (int k = 0; k < s; ++k) own_perm[top + k] = separator[k], own_count[top + k] = s - k;
+  own_start[0] = 0;
+  for (int j = 0; j < n; ++j) own_start[j + 1] = own_start[j] + own_count[j];
+  own_rows.resize(own_start[n]);
+  own_values.resize(own_start[n]);
+  tbb::parallel_for(0, 2, [&](int i) {
+    const cholmod_factor* F = sides[i].L;
+    const int m = sides[i].side_nodes;
+    const int *Fp = static_cast<const int*>(F->p), *Fi = static_cast<const int*>(F->i), *Fnz = static_cast<const int*>(F->nz);
+    const int* side_perm = static_cast<const int*>(F->Perm);
+    const double* Fx = static_cast<const double*>(F->x);
+    int* Li = own_rows.data();
+    double* Lx = own_values.data();
+    for (int k = 0; k < m; ++k) {
+      const int first = own_start[offset[i] + k];
+      int q = first;
+      for (int f = Fp[k]; f < Fp[k] + Fnz[k]; ++f, ++q) {
+        Li[q] = Fi[f] < m ? offset[i] + Fi[f] : top + (side_perm[Fi[f]] - m);
+        Lx[q] = Fx[f];
+      }
+      // The separator rows come in the side's separator order: sort them (few, mostly sorted).
+      for (int a = first + 1; a < q; ++a)
+        for (int b = a; b > first + 1 && Li[b - 1] > Li[b]; --b) std::swap(Li[b - 1], Li[b]), std::swap(Lx[b - 1], Lx[b]);
+    }
+  });
+  for (int k = 0; k < s; ++k)
+    for (int r = k; r < s; ++r) own_rows[own_start[top + k] + r - k] = top + r, own_values[own_start[top + k] + r - k] = L33(r, k);
+  factor_parts = 2;
+  timings.overlapped = true;
+  timings.factorize = seconds_since(t0) - timings.ordering;  // what did not overlap the ordering
+  return Ordered::Done;
+}
+#endif
 
 SparseCholesky::SparseCholesky() : impl_(std::make_unique<Impl>()) {}
 SparseCholesky::~SparseCholesky() = default;
@@ -254,51 +541,62 @@ std::vector<int> SparseCholesky::fill_reducing_order(int n, const int* start, co
 
 void SparseCholesky::factor_lower(int n, const int* start, const int* rows, const double* values, const int* given) {
   impl_->release();
-  cholmod_sparse view{};
-  view.nrow = view.ncol = static_cast<size_t>(n);
-  view.nzmax = static_cast<size_t>(start[n]);
-  view.p = const_cast<int*>(start);
-  view.i = const_cast<int*>(rows);
-  view.x = const_cast<double*>(values);
-  view.stype = -1;  // symmetric, lower triangle used
-  view.itype = CHOLMOD_INT;
-  view.xtype = CHOLMOD_REAL;
-  view.dtype = CHOLMOD_DOUBLE;
-  view.sorted = 1;
-  view.packed = 1;
+  cholmod_sparse view = lower_view(n, start, rows, values);
   cholmod_common& c = impl_->common;
-  using Clock = std::chrono::steady_clock;
-  const auto since = [](Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); };
   timings_ = {};
   auto t0 = Clock::now();
   std::vector<int> order;
-  if (!given) order = fill_reducing_order(n, start, rows);
-  timings_.ordering = since(t0);
-  t0 = Clock::now();
-  c.nmethods = 1;
-  if (given || !order.empty()) {
-    c.method[0].ordering = CHOLMOD_GIVEN;
-    impl_->factor = cholmod_analyze_p(&view, const_cast<int*>(given ? given : order.data()), nullptr, 0, &c);
-  } else {
-    c.method[0].ordering = CHOLMOD_METIS;
-    impl_->factor = cholmod_analyze(&view, &c);
+  bool factored = false;
+  if (!given) {
+#ifdef SKELARAP_HAVE_METIS
+    switch (impl_->order_and_factorize(n, start, rows, values, order, timings_, min_parallel_factor_nonzeros)) {
+      case Impl::Ordered::Done: factored = true; break;
+      case Impl::Ordered::UseOrder: break;
+      case Impl::Ordered::NotSplit: order = fill_reducing_order(n, start, rows); break;
+    }
+#else
+    order = fill_reducing_order(n, start, rows);
+#endif
+    if (!factored) timings_.ordering = seconds_since(t0);
   }
-  if (!impl_->factor) throw SolverError("sparse Cholesky: symbolic analysis failed (CHOLMOD status " + std::to_string(c.status) + ")");
-  timings_.analyze = since(t0);
-  t0 = Clock::now();
-  if (!impl_->factorize(&view, min_parallel_factor_nonzeros))
-    throw SolverError("sparse Cholesky: the system matrix is not positive definite (column " +
-                      std::to_string(impl_->factor->minor) + "); is every part of the mesh constrained?");
-  timings_.factorize = since(t0);
+  if (!factored) {
+    t0 = Clock::now();
+    c.nmethods = 1;
+    if (given || !order.empty()) {
+      c.method[0].ordering = CHOLMOD_GIVEN;
+      impl_->factor = cholmod_analyze_p(&view, const_cast<int*>(given ? given : order.data()), nullptr, 0, &c);
+    } else {
+      c.method[0].ordering = CHOLMOD_METIS;
+      impl_->factor = cholmod_analyze(&view, &c);
+    }
+    if (!impl_->factor) throw SolverError("sparse Cholesky: symbolic analysis failed (CHOLMOD status " + std::to_string(c.status) + ")");
+    timings_.analyze = seconds_since(t0);
+    t0 = Clock::now();
+    if (!impl_->factorize(&view, min_parallel_factor_nonzeros))
+      throw_not_positive_definite("column " + std::to_string(impl_->factor->minor));
+    timings_.factorize = seconds_since(t0);
+  }
   t0 = Clock::now();
   impl_->n = n;
-  // final_ll = 1 makes the simplicial factor LL' (not LDL'); check rather than trust.
-  const cholmod_factor* L = impl_->factor;
-  if (L->is_super || !L->is_ll || L->itype != CHOLMOD_INT || L->xtype != CHOLMOD_REAL)
-    throw SolverError("sparse Cholesky: expected a simplicial LL' factor from CHOLMOD");
-  impl_->fused.set(static_cast<int>(L->n), static_cast<const int*>(L->p), static_cast<const int*>(L->nz),
-                   static_cast<const int*>(L->i), static_cast<const double*>(L->x), static_cast<const int*>(L->Perm));
-  timings_.copy = since(t0);
+  if (factored) {
+    impl_->fused.set(n, impl_->own_start.data(), impl_->own_count.data(), impl_->own_rows.data(), impl_->own_values.data(),
+                     impl_->own_perm.data());
+  } else {
+    impl_->release_own();
+    // final_ll = 1 makes the simplicial factor LL' (not LDL'); check rather than trust.
+    const cholmod_factor* L = impl_->factor;
+    if (L->is_super || !L->is_ll || L->itype != CHOLMOD_INT || L->xtype != CHOLMOD_REAL)
+      throw SolverError("sparse Cholesky: expected a simplicial LL' factor from CHOLMOD");
+    impl_->fused.set(static_cast<int>(L->n), static_cast<const int*>(L->p), static_cast<const int*>(L->nz),
+                     static_cast<const int*>(L->i), static_cast<const double*>(L->x), static_cast<const int*>(L->Perm));
+  }
+  timings_.copy = seconds_since(t0);
+}
+
+std::vector<int> SparseCholesky::factor_order() const {
+  if (!impl_->factor) return impl_->own_perm;
+  const int* perm = static_cast<const int*>(impl_->factor->Perm);
+  return std::vector<int>(perm, perm + impl_->factor->n);
 }
 
 void SparseCholesky::solve(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X) { impl_->fused.solve(B, X); }
@@ -313,6 +611,28 @@ int SparseCholesky::parallel_parts() const { return impl_->fused.parts(); }
 int SparseCholesky::factor_parts() const { return impl_->factor_parts; }
 
 void SparseCholesky::solve_reference(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X) {
+  if (!impl_->factor) {
+    // The assembled factor: plain column-by-column substitutions, one column of B at a time.
+    const Impl& f = *impl_;
+    const int n = static_cast<int>(f.n);
+    Eigen::MatrixX3d Y(n, 3);
+    for (int k = 0; k < n; ++k) Y.row(k) = B.row(f.own_perm[k]);
+    for (int c = 0; c < 3; ++c) {
+      for (int j = 0; j < n; ++j) {
+        const int first = f.own_start[j];
+        Y(j, c) /= f.own_values[first];
+        for (int q = first + 1; q < first + f.own_count[j]; ++q) Y(f.own_rows[q], c) -= f.own_values[q] * Y(j, c);
+      }
+      for (int j = n - 1; j >= 0; --j) {
+        const int first = f.own_start[j];
+        for (int q = first + 1; q < first + f.own_count[j]; ++q) Y(j, c) -= f.own_values[q] * Y(f.own_rows[q], c);
+        Y(j, c) /= f.own_values[first];
+      }
+    }
+    if (X.rows() != n) X.resize(n, 3);
+    for (int k = 0; k < n; ++k) X.row(f.own_perm[k]) = Y.row(k);
+    return;
+  }
   cholmod_dense b{};
   b.nrow = static_cast<size_t>(impl_->n);
   b.ncol = 3;
@@ -328,7 +648,7 @@ void SparseCholesky::solve_reference(const Eigen::MatrixX3d& B, Eigen::MatrixX3d
 }
 
 long SparseCholesky::factor_nonzeros() const {
-  if (!impl_->factor) return 0;
+  if (!impl_->factor) return impl_->own_start.empty() ? 0 : impl_->own_start.back();
   const cholmod_factor* L = impl_->factor;
   if (L->is_super) return static_cast<long>(L->xsize);
   long nnz = 0;
@@ -351,6 +671,7 @@ SparseCholesky::~SparseCholesky() = default;
 std::string SparseCholesky::backend() { return "eigen-simplicial-ldlt-amd"; }
 
 std::vector<int> SparseCholesky::fill_reducing_order(int, const int*, const int*) { return {}; }
+std::vector<int> SparseCholesky::factor_order() const { return {}; }
 
 void SparseCholesky::factor_lower(int n, const int* start, const int* rows, const double* values, const int*) {
   const Eigen::Map<const Eigen::SparseMatrix<double>> lower(n, n, start[n], start, rows, values);

@@ -6,7 +6,12 @@
 // SimplicialLDLT with AMD. solve() allocates nothing after its first call.
 // With METIS at hand the ordering is ours (sparse_cholesky.cpp): METIS's top vertex
 // separator, then METIS nested dissection of each side, so that the elimination tree
-// always has the two-way split the fused solve runs on two threads.
+// always has the two-way split the fused solve runs on two threads. When
+// factor_lower() orders the matrix itself, the ordering and the factorization overlap
+// on two threads (side 0 is factored while side 1 is ordered; each side's separator
+// rows on its own thread), which takes about a quarter off a first set-up at 70k
+// vertices; the order, hence the factor's pattern, is the same as
+// fill_reducing_order's.
 //
 // With CHOLMOD, solve() does not call cholmod_solve2: factor() copies CHOLMOD's
 // simplicial L (of P A Pᵀ = L Lᵀ) into plain CSC arrays, and solve() runs one fused
@@ -36,8 +41,12 @@ class SparseCholesky {
   /// rows[start[j] .. start[j + 1]), sorted, the diagonal included); nothing is copied.
   /// `order` (optional, n entries): the fill-reducing order to use, e.g. an order of a
   /// larger graph restricted to this matrix's rows (fill_reducing_order); without it
-  /// the order is computed here.
+  /// the order is computed here, overlapped with the factorization (see above).
   void factor_lower(int n, const int* start, const int* rows, const double* values, const int* order = nullptr);
+  /// The order of the last factorization (row k of P A Pᵀ is row order[k] of A), to
+  /// pass to later factor_lower calls with the same pattern or, restricted, a subset
+  /// of it. Empty when the backend orders on its own.
+  std::vector<int> factor_order() const;
   /// The order factor_lower computes for a matrix with this pattern (lower triangle
   /// as above), e.g. once for a mesh's whole graph so that later constraint sets,
   /// whose free rows are a subset, skip the ordering (the most expensive part of a
@@ -62,9 +71,12 @@ class SparseCholesky {
   static std::string backend();
   /// Nonzeros of the factor (after factor()).
   long factor_nonzeros() const;
-  /// Wall-clock seconds of the last factor()'s parts, for benchmarks.
+  /// Wall-clock seconds of the last factor()'s parts, for benchmarks. When the ordering
+  /// and the factorization overlap, `ordering` ends when the order is complete and
+  /// `factorize` is the rest (analyze is 0).
   struct Timings {
     double ordering = 0, analyze = 0, factorize = 0, copy = 0;
+    bool overlapped = false;  // ordered and factored at once (no order given, large enough)
   };
   const Timings& last_timings() const { return timings_; }
   /// Below this many factor entries the numeric factorization runs on one thread
