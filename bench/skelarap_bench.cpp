@@ -634,7 +634,7 @@ int run_convergence(const fs::path& file, const fs::path& shared, const std::vec
       d.set_constraints(c.vertices);
       struct Trace {
         std::vector<double> energy, seconds;  // before each iteration, since the start
-        int rejected = 0;
+        int rejected = 0, trials = 0, jumps = 0;
       };
       auto trace = [&](int anderson) {
         Trace t;
@@ -648,7 +648,10 @@ int run_convergence(const fs::path& file, const fs::path& shared, const std::vec
           t.seconds.push_back(std::chrono::duration<double>(Clock::now() - start).count());
         };
         Eigen::MatrixX3d U;
-        t.rejected = d.solve(c.targets, U, so).rejected_steps;
+        const SolveReport r = d.solve(c.targets, U, so);
+        t.rejected = r.rejected_steps;
+        t.trials = r.extrapolation_trials;
+        t.jumps = r.extrapolations;
         return t;
       };
       const Trace plain = trace(0), accelerated = trace(window);
@@ -669,6 +672,8 @@ int run_convergence(const fs::path& file, const fs::path& shared, const std::vec
       line["anderson"]["final_energy"] = accelerated.energy.back();
       line["anderson"]["iterations_run"] = accelerated.energy.size();
       line["anderson"]["rejected_steps"] = accelerated.rejected;
+      line["anderson"]["extrapolation_trials"] = accelerated.trials;
+      line["anderson"]["extrapolations"] = accelerated.jumps;
       if (!line["plain"]["iterations"].is_null() && !line["anderson"]["iterations"].is_null()) {
         line["iteration_ratio"] = line["anderson"]["iterations"].get<double>() / std::max(1.0, line["plain"]["iterations"].get<double>());
         line["time_ratio"] = line["anderson"]["seconds"].get<double>() / std::max(1e-12, line["plain"]["seconds"].get<double>());

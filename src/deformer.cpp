@@ -29,6 +29,14 @@ constexpr int face_block = 2048;  // faces per block of the parallel sums over f
 // Node count from which the local step and the right-hand side run in parallel (TBB).
 // Measured on the capsules (2 cores): forking pays from about 1-2k nodes.
 constexpr int kParallelNodes = 1024;
+// The trend extrapolation of the accelerated iteration (SolveOptions::extrapolate):
+// every kTrendPeriod iterations, x + t (x − x₋ₚ) for these t. On the convergence
+// models (docs/results.md), {2, 8, 32} every 10 gave the lowest worst ratio of
+// iterations to 1e-6 of the converged energy against the plain scheme (0.30, the 16k
+// capsule's skeleton-ARAP) among {1, 3, 9, 27} every 10 (0.32) or 20 (0.40) and
+// {4, 16} every 10 (0.33).
+constexpr int kTrendPeriod = 10;
+constexpr std::array<double, 3> kTrendSteps = {2, 8, 32};
 
 double seconds_since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
@@ -196,6 +204,7 @@ struct Deformer::Impl {
   }
   struct Anderson;
   std::unique_ptr<Anderson> anderson;
+  Eigen::MatrixX3d trend_anchor, trend_origin;  // the trend extrapolation's x₋₁₀ and x (solve())
   // Whether this global step recomputes the volume direction(s): always the first
   // time and in the first 3 iterations from the initial guess (they move the most),
   // then every volume_refresh-th global step, counted across warm-started solves so
@@ -1125,6 +1134,30 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& targets, Eigen::MatrixX3d& U
     d.anderson->rejected();
     ++report.rejected_steps;
   };
+  // The trend extrapolation (SolveOptions::extrapolate): from x, try x + t (x − x₋₁₀)
+  // for each t; keep the lowest energy if below the accepted one, else stay at x.
+  const bool extrapolate = accelerate && so.extrapolate && d.options.volume == VolumeConstraint::Off;
+  bool have_trend_anchor = false;
+  auto extrapolate_trend = [&](double& e, double& accepted_energy) {
+    d.trend_origin = d.X.topRows(d.P);
+    double best = accepted_energy, best_t = 0;
+    for (double t : kTrendSteps) {
+      d.X.topRows(d.P) = d.trend_origin + t * (d.trend_origin - d.trend_anchor);
+      d.solve_dependent();
+      double trial = 0;
+      d.local_step(&trial);
+      ++report.extrapolation_trials;
+      if (primary_energy() < best) best = primary_energy(), best_t = t;
+    }
+    d.X.topRows(d.P) = d.trend_origin + best_t * (d.trend_origin - d.trend_anchor);
+    d.solve_dependent();
+    d.local_step(&e);  // the rotations and energy of the chosen iterate
+    accepted_energy = primary_energy();
+    if (best_t > 0) {
+      ++report.extrapolations;
+      d.anderson->reset();  // its differences belong to the iterates before the jump
+    }
+  };
   double accepted = std::numeric_limits<double>::infinity();
   for (int it = 0; it < iterations; ++it) {
     d.iteration = it;
@@ -1132,6 +1165,11 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& targets, Eigen::MatrixX3d& U
     d.local_step(&e);
     accept_or_fall_back(e, accepted);
     accepted = primary_energy();
+    if (extrapolate && it > 0 && it % kTrendPeriod == 0) {
+      if (have_trend_anchor) extrapolate_trend(e, accepted);
+      d.trend_anchor = d.X.topRows(d.P);
+      have_trend_anchor = true;
+    }
     report.energy.push_back(e);
     if (so.progress) so.progress(it, e);
     if (so.tolerance > 0 && it > 0) {

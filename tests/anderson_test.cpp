@@ -58,6 +58,36 @@ TEST(Anderson, AcceptedEnergiesNeverRise) {
   EXPECT_GT(r.rejected_steps, 0);  // this bend does trigger the safeguard
 }
 
+TEST(Anderson, TrendExtrapolationRunsEveryTenIterationsAndOnlyLowersTheEnergy) {
+  const Mesh m = make_capsule(1, 8, 16, 32);
+  const auto c = test::capsule_bend(m);
+  Deformer d(m);
+  d.set_constraints(c.vertices);
+  SolveOptions so;
+  so.iterations = 300;
+  so.anderson_window = 5;
+  Eigen::MatrixX3d U;
+  const SolveReport with = d.solve(c.targets, U, so);
+  // Its anchor is taken at iteration 10, so the trials (3 each) run at 20, 30, ..., 290.
+  EXPECT_EQ(with.extrapolation_trials, 3 * 28);
+  EXPECT_LE(with.extrapolations, 28);
+  for (size_t k = 1; k < with.energy.size(); ++k) EXPECT_LE(with.energy[k], with.energy[k - 1] * (1 + 1e-12)) << "iteration " << k;
+  so.extrapolate = false;
+  const SolveReport without = d.solve(c.targets, U, so);
+  EXPECT_EQ(without.extrapolation_trials, 0);
+  EXPECT_NEAR(with.energy.back() / without.energy.back(), 1.0, 1e-6);  // the same minimum
+  // Neither the plain scheme nor the volume constraint extrapolates.
+  so.extrapolate = true;
+  so.anderson_window = 0;
+  EXPECT_EQ(d.solve(c.targets, U, so).extrapolation_trials, 0);
+  DeformOptions o;
+  o.volume = VolumeConstraint::Global;
+  Deformer v(m, o);
+  v.set_constraints(c.vertices);
+  so.anderson_window = 5;
+  EXPECT_EQ(v.solve(c.targets, U, so).extrapolation_trials, 0);
+}
+
 TEST(Anderson, KeepsTheVolumeConstraintAfterEveryIteration) {
   const Mesh m = make_capsule(1, 8, 16, 24);
   const auto c = test::capsule_bend(m);

@@ -131,6 +131,17 @@ struct SolveOptions {
   /// skeleton-ARAP), and skeleton-ARAP after 10 iterations loses 7.6% of the capsule's
   /// volume instead of 12% (docs/results.md).
   int anderson_window = 4;
+  /// With Anderson acceleration and no volume constraint: every 10 iterations, also
+  /// try extrapolating along the trend of the last 10, x + t (x − x₋₁₀) for t = 2, 8,
+  /// 32 (one local step each, counted in SolveReport::extrapolation_trials), and move
+  /// to the lowest energy if it is below the current one (the history then restarts).
+  /// The iteration can sit for hundreds of iterations on an energy plateau before it
+  /// slides into the minimum (the 16k capsule's skeleton-ARAP: ~6% above it until
+  /// iteration ~850), and Anderson, which seeks the fixed point, does not shorten that
+  /// slide; the extrapolation does (891 -> 426 iterations there). With the volume
+  /// constraint the extrapolated states, projected back onto the volume, could fall
+  /// below the energy the constrained iteration settles at, so it is not used there.
+  bool extrapolate = true;
   /// Called after every iteration with (iteration, energy before it); may be empty.
   std::function<void(int, double)> progress;
 };
@@ -143,6 +154,8 @@ struct SolveReport {
   double seconds = 0;            ///< wall time of solve()
   double seconds_per_iteration = 0;
   int rejected_steps = 0;        ///< Anderson steps replaced by the plain step
+  int extrapolation_trials = 0;  ///< extra local steps of the trend extrapolation (SolveOptions::extrapolate)
+  int extrapolations = 0;        ///< of which taken
   /// Phases of seconds_per_iteration: local step (rotations + energy), right-hand
   /// side, global step (of which the sparse triangular solves: solve_seconds...).
   double local_seconds_per_iteration = 0;
