@@ -276,10 +276,12 @@ def convergence_section(rows):
     L = ["Iterations (and wall time) to come within %g (relative) of the converged energy E*, the lower of the "
          "two schemes' final energies after up to %d iterations each (`skelarap_bench --experiments "
          "data/convergence.json --convergence %d`). Targets of issue 5: Anderson at most half the plain "
-         "scheme's iterations, and at most a third for plain ARAP on the capsules." % (
+         "scheme's iterations, and at most a third for plain ARAP on the capsules. Anderson's wall time includes "
+         "its rejected steps and its trend extrapolation's trials (every 10 iterations, without the volume "
+         "constraint; `SolveOptions::extrapolate`), one local step each." % (
              rows[0]["relative"], rows[0]["cap"], rows[0]["cap"]), ""]
     header = ["model", "method", "vertices", "plain: iterations / s", "Anderson: iterations / s", "rejected steps",
-              "iterations ratio", "time ratio", "final energies (plain / Anderson)"]
+              "extrapolation trials / taken", "iterations ratio", "time ratio", "final energies (plain / Anderson)"]
     body = []
     for r in rows:
         p, a = r["plain"], r["anderson"]
@@ -293,7 +295,7 @@ def convergence_section(rows):
         else:
             ratios = ["—", "—"]
         body.append([r["experiment"], "`%s`" % r["variant"], format(r["vertices"], ","), it(p), it(a), a["rejected_steps"],
-                     ratios[0], ratios[1],
+                     "%d / %d" % (a.get("extrapolation_trials", 0), a.get("extrapolations", 0)), ratios[0], ratios[1],
                      "%.6g / %.6g" % (p["final_energy"], a["final_energy"])])
     L.append(md_table(header, body))
     L.append("")
