@@ -292,6 +292,8 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
   for (const auto& d : directed) ++offset[d.i + 1];
   for (int i = 0; i < N; ++i) offset[i + 1] += offset[i];
   const size_t nnz = directed.size();
+  detail::reserve_on_huge_pages(neighbour, nnz);
+  detail::reserve_on_huge_pages(weight, nnz);
   neighbour.resize(nnz);
   weight.resize(nnz);
   {
@@ -337,7 +339,7 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
     }
   }, kParallelNodes, 1024);
   primary_edges.clear();
-  primary_edges.reserve(offset[P] / 2);
+  detail::reserve_on_huge_pages(primary_edges, static_cast<size_t>(offset[P] / 2));
   for (int i = 0; i < P; ++i)
     for (int k = offset[i]; k < offset[i + 1]; ++k)
       if (i < neighbour[k]) primary_edges.push_back({i, neighbour[k]});
@@ -351,12 +353,15 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
   skeleton_result = rest.bottomRows(S);
   F = mesh.F;
   cubic_partial.resize(static_cast<size_t>(F.rows() / face_block + 1));
-  position_rows.resize(n);
-  direction_rows.resize(n);
+  if (options.volume == VolumeConstraint::Global) {  // the cubic's packed rows (hold_volume)
+    position_rows.resize(n);
+    direction_rows.resize(n);
+  }
   corner_offset.assign(static_cast<size_t>(n) + 1, 0);
   for (Eigen::Index f = 0; f < F.rows(); ++f)
     for (int c = 0; c < 3; ++c) ++corner_offset[F(f, c) + 1];
   for (int i = 0; i < n; ++i) corner_offset[i + 1] += corner_offset[i];
+  detail::reserve_on_huge_pages(corner_pairs, static_cast<size_t>(corner_offset[n]));
   corner_pairs.resize(static_cast<size_t>(corner_offset[n]));
   {
     std::vector<int> fill(corner_offset.begin(), corner_offset.end() - 1);

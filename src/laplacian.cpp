@@ -1,5 +1,6 @@
 #include <skelarap/laplacian.h>
 
+#include "detail/large_pages.h"
 #include "detail/parallel.h"
 
 #include <algorithm>
@@ -23,7 +24,9 @@ std::vector<WeightedEdge> edge_weights(const Mesh& mesh, Weighting weighting, in
   const int faces = static_cast<int>(mesh.F.rows());
   const int n = static_cast<int>(mesh.V.rows());
   const size_t corners = static_cast<size_t>(faces) * 3;
-  std::vector<double> half(weighting == Weighting::Uniform ? 0 : corners);
+  // The large buffers go on huge pages before their first write (detail/large_pages.h).
+  std::vector<double> half;
+  if (weighting != Weighting::Uniform) detail::reserve_on_huge_pages(half, corners), half.resize(corners);
   if (weighting != Weighting::Uniform)
     detail::parallel_for_blocks(faces, [&](int lo, int hi) {
       for (int f = lo; f < hi; ++f)
@@ -40,7 +43,9 @@ std::vector<WeightedEdge> edge_weights(const Mesh& mesh, Weighting weighting, in
     int b;
     double w;
   };
-  std::vector<Corner> bucket(corners);
+  std::vector<Corner> bucket;
+  detail::reserve_on_huge_pages(bucket, corners);
+  bucket.resize(corners);
   {
     std::vector<int> fill(start.begin(), start.end() - 1);
     for (int f = 0; f < faces; ++f)
@@ -50,7 +55,7 @@ std::vector<WeightedEdge> edge_weights(const Mesh& mesh, Weighting weighting, in
       }
   }
   std::vector<WeightedEdge> edges;
-  edges.reserve(corners / 2 + 16);
+  detail::reserve_on_huge_pages(edges, corners / 2 + 16);
   int clamp_count = 0;
   for (int a = 0; a < n; ++a) {
     Corner* first = bucket.data() + start[a];

@@ -18,6 +18,14 @@ inline constexpr std::size_t kLargeBlock = std::size_t{4} << 20;
 /// kLargeBlock; call it before the block is first written.
 void advise_huge_pages(void* p, std::size_t bytes);
 
+/// v.reserve(n), then the new block marked for huge pages before anything is written
+/// to it (a value-initializing resize would touch every 4 KiB page first).
+template <class Vector>
+void reserve_on_huge_pages(Vector& v, std::size_t n) {
+  v.reserve(n);
+  advise_huge_pages(v.data(), v.capacity() * sizeof(typename Vector::value_type));
+}
+
 /// Sets SuiteSparse's allocation hooks (CHOLMOD's factor and workspaces) to malloc,
 /// calloc and realloc followed by advise_huge_pages (free stays free); once per
 /// process, on the first call. Process-wide, but the same allocator underneath.
