@@ -10,10 +10,11 @@ using namespace skelarap;
 namespace {
 // Energies before each iteration (and the final one) of a solve from the initial guess.
 std::vector<double> energies(Deformer& d, const ResolvedConstraints& c, int iterations, int window,
-                             SolveReport* report = nullptr) {
+                             SolveReport* report = nullptr, bool extrapolate = true) {
   SolveOptions so;
   so.iterations = iterations;
   so.anderson_window = window;
+  so.extrapolate = extrapolate;
   Eigen::MatrixX3d U;
   const SolveReport r = d.solve(c.targets, U, so);
   if (report) *report = r;
@@ -56,36 +57,31 @@ TEST(Anderson, AcceptedEnergiesNeverRise) {
   const std::vector<double> e = energies(d, c, 300, 5, &r);
   for (size_t k = 1; k < e.size(); ++k) EXPECT_LE(e[k], e[k - 1] * (1 + 1e-12)) << "iteration " << k;
   EXPECT_GT(r.rejected_steps, 0);  // this bend does trigger the safeguard
+  // The trend extrapolation (on by default) takes its anchor at iteration 10, then
+  // tries 3 steps at 20, 30, ..., 290; a step is taken only where it lowers the energy.
+  EXPECT_EQ(r.extrapolation_trials, 3 * 28);
+  EXPECT_LE(r.extrapolations, 28);
 }
 
-TEST(Anderson, TrendExtrapolationRunsEveryTenIterationsAndOnlyLowersTheEnergy) {
+TEST(Anderson, TrendExtrapolationEndsAtTheSameMinimumAndIsOffWithoutAndersonOrWithTheVolume) {
   const Mesh m = make_capsule(1, 8, 16, 32);
   const auto c = test::capsule_bend(m);
   Deformer d(m);
   d.set_constraints(c.vertices);
-  SolveOptions so;
-  so.iterations = 300;
-  so.anderson_window = 5;
-  Eigen::MatrixX3d U;
-  const SolveReport with = d.solve(c.targets, U, so);
-  // Its anchor is taken at iteration 10, so the trials (3 each) run at 20, 30, ..., 290.
-  EXPECT_EQ(with.extrapolation_trials, 3 * 28);
-  EXPECT_LE(with.extrapolations, 28);
-  for (size_t k = 1; k < with.energy.size(); ++k) EXPECT_LE(with.energy[k], with.energy[k - 1] * (1 + 1e-12)) << "iteration " << k;
-  so.extrapolate = false;
-  const SolveReport without = d.solve(c.targets, U, so);
+  SolveReport with, without, plain;
+  const double e_with = energies(d, c, 300, 5, &with).back();
+  const double e_without = energies(d, c, 300, 5, &without, false).back();
   EXPECT_EQ(without.extrapolation_trials, 0);
-  EXPECT_NEAR(with.energy.back() / without.energy.back(), 1.0, 1e-6);  // the same minimum
-  // Neither the plain scheme nor the volume constraint extrapolates.
-  so.extrapolate = true;
-  so.anderson_window = 0;
-  EXPECT_EQ(d.solve(c.targets, U, so).extrapolation_trials, 0);
+  EXPECT_NEAR(e_with / e_without, 1.0, 1e-6);
+  energies(d, c, 300, 0, &plain);
+  EXPECT_EQ(plain.extrapolation_trials, 0);
   DeformOptions o;
   o.volume = VolumeConstraint::Global;
   Deformer v(m, o);
   v.set_constraints(c.vertices);
-  so.anderson_window = 5;
-  EXPECT_EQ(v.solve(c.targets, U, so).extrapolation_trials, 0);
+  SolveReport held;
+  energies(v, c, 300, 5, &held);
+  EXPECT_EQ(held.extrapolation_trials, 0);
 }
 
 TEST(Anderson, KeepsTheVolumeConstraintAfterEveryIteration) {
