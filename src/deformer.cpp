@@ -1145,18 +1145,22 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& targets, Eigen::MatrixX3d& U
   bool have_trend_anchor = false;
   auto extrapolate_trend = [&](double& e, double& accepted_energy) {
     d.trend_origin = d.X.topRows(d.P);
-    double best = accepted_energy, best_t = 0;
+    double best = accepted_energy, best_t = 0, trial_energy = 0;
     for (double t : kTrendSteps) {
       d.X.topRows(d.P) = d.trend_origin + t * (d.trend_origin - d.trend_anchor);
       d.solve_dependent();
-      double trial = 0;
-      d.local_step(&trial);
+      d.local_step(&trial_energy);
       ++report.extrapolation_trials;
       if (primary_energy() < best) best = primary_energy(), best_t = t;
     }
-    d.X.topRows(d.P) = d.trend_origin + best_t * (d.trend_origin - d.trend_anchor);
-    d.solve_dependent();
-    d.local_step(&e);  // the rotations and energy of the chosen iterate
+    if (best_t == kTrendSteps.back()) {
+      e = trial_energy;  // the last trial is the chosen iterate: its rotations are current
+    } else {
+      d.X.topRows(d.P) = d.trend_origin + best_t * (d.trend_origin - d.trend_anchor);
+      d.solve_dependent();
+      d.local_step(&e);  // the rotations and energy of the chosen iterate
+      ++report.extrapolation_trials;
+    }
     accepted_energy = primary_energy();
     if (best_t > 0) {
       ++report.extrapolations;

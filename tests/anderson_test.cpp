@@ -58,8 +58,10 @@ TEST(Anderson, AcceptedEnergiesNeverRise) {
   for (size_t k = 1; k < e.size(); ++k) EXPECT_LE(e[k], e[k - 1] * (1 + 1e-12)) << "iteration " << k;
   EXPECT_GT(r.rejected_steps, 0);  // this bend does trigger the safeguard
   // The trend extrapolation (on by default) takes its anchor at iteration 10, then
-  // tries 3 steps at 20, 30, ..., 290; a step is taken only where it lowers the energy.
-  EXPECT_EQ(r.extrapolation_trials, 3 * 28);
+  // tries 3 steps at 20, 30, ..., 290 (and a 4th local step restores the chosen iterate
+  // unless it was the last tried); a step is taken only where it lowers the energy.
+  EXPECT_GE(r.extrapolation_trials, 3 * 28);
+  EXPECT_LE(r.extrapolation_trials, 4 * 28);
   EXPECT_LE(r.extrapolations, 28);
 }
 

@@ -133,7 +133,8 @@ struct SolveOptions {
   int anderson_window = 4;
   /// With Anderson acceleration and no volume constraint: every 10 iterations, also
   /// try extrapolating along the trend of the last 10, x + t (x − x₋₁₀) for t = 2, 8,
-  /// 32 (one local step each, counted in SolveReport::extrapolation_trials), and move
+  /// 32 (one local step each, and one more to restore the chosen iterate's rotations
+  /// unless it is the last one tried: SolveReport::extrapolation_trials), and move
   /// to the lowest energy if it is below the current one (the history then restarts).
   /// The iteration can sit for hundreds of iterations on an energy plateau before it
   /// slides into the minimum (the 16k capsule's skeleton-ARAP: ~6% above it until
@@ -154,7 +155,7 @@ struct SolveReport {
   double seconds = 0;            ///< wall time of solve()
   double seconds_per_iteration = 0;
   int rejected_steps = 0;        ///< Anderson steps replaced by the plain step
-  int extrapolation_trials = 0;  ///< extra local steps of the trend extrapolation (SolveOptions::extrapolate)
+  int extrapolation_trials = 0;  ///< local steps spent by the trend extrapolation (SolveOptions::extrapolate)
   int extrapolations = 0;        ///< of which taken
   /// Phases of seconds_per_iteration: local step (rotations + energy), right-hand
   /// side, global step (of which the sparse triangular solves: solve_seconds...).
