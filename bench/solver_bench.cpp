@@ -115,6 +115,7 @@ int main(int argc, char** argv) {
     // A first set-up: ordering then factorization, against the two overlapped.
     Eigen::MatrixX3d Xo(a.n, 3);
     overlapped.solve(B, Xo);
+    line["overlapped"] = overlapped.last_timings().overlapped;  // false below kOverlapNodes free nodes: both runs sequential
     line["ordered_then_factored_seconds"] = median(t_sequential);
     line["overlapped_seconds"] = median(t_overlapped);
     line["overlapped_ordering_seconds"] = median(t_overlapped_order);

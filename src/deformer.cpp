@@ -204,7 +204,7 @@ struct Deformer::Impl {
   }
   struct Anderson;
   std::unique_ptr<Anderson> anderson;
-  Eigen::MatrixX3d trend_anchor, trend_origin;  // the trend extrapolation's x₋₁₀ and x (solve())
+  Eigen::MatrixX3d trend_anchor, trend_origin;  // the trend extrapolation's x₋₁₀ (then the step) and x (solve())
   // Whether this global step recomputes the volume direction(s): always the first
   // time and in the first 3 iterations from the initial guess (they move the most),
   // then every volume_refresh-th global step, counted across warm-started solves so
@@ -1145,9 +1145,10 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& targets, Eigen::MatrixX3d& U
   bool have_trend_anchor = false;
   auto extrapolate_trend = [&](double& e, double& accepted_energy) {
     d.trend_origin = d.X.topRows(d.P);
+    d.trend_anchor = d.trend_origin - d.trend_anchor;  // now the step x − x₋₁₀ (the caller sets the next anchor)
     double best = accepted_energy, best_t = 0, trial_energy = 0;
     for (double t : kTrendSteps) {
-      d.X.topRows(d.P) = d.trend_origin + t * (d.trend_origin - d.trend_anchor);
+      d.X.topRows(d.P) = d.trend_origin + t * d.trend_anchor;
       d.solve_dependent();
       d.local_step(&trial_energy);
       ++report.extrapolation_trials;
@@ -1156,7 +1157,7 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& targets, Eigen::MatrixX3d& U
     if (best_t == kTrendSteps.back()) {
       e = trial_energy;  // the last trial is the chosen iterate: its rotations are current
     } else {
-      d.X.topRows(d.P) = d.trend_origin + best_t * (d.trend_origin - d.trend_anchor);
+      d.X.topRows(d.P) = d.trend_origin + best_t * d.trend_anchor;
       d.solve_dependent();
       d.local_step(&e);  // the rotations and energy of the chosen iterate
       ++report.extrapolation_trials;

@@ -179,9 +179,7 @@ cholmod_sparse lower_view(int n, const int* start, const int* rows, const double
 [[noreturn]] void throw_out_of_memory(const cholmod_common& c) {
   throw SolverError("sparse Cholesky: out of memory (CHOLMOD status " + std::to_string(c.status) + ")");
 }
-}  // namespace
 
-namespace {
 // cholmod_factorize(A, L) for our case (simplicial LL', A lower, L->Perm from the
 // analysis) with rows [0, mid) and [mid, top) on two threads (see split_elimination_tree):
 // the steps of cholmod_factorize_p, with its one cholmod_rowfac(S, 0, n) call split
@@ -285,9 +283,9 @@ struct SparseCholesky::Impl {
     return factorize_numeric(A, factor, common, common2, have_common2, min_parallel_nonzeros, factor_parts);
   }
 #ifdef SKELARAP_HAVE_METIS
-  // Our ordering and the factorization in one, overlapped (see order_and_factorize in
-  // the .cpp): sets `factor` and returns Done, or returns UseOrder with `order` set (a
-  // valid order; factor with it), or NotSplit (no two-way split: order the usual way).
+  // Our ordering and the factorization in one, overlapped (see order_and_factorize
+  // below): fills the own_* factor and returns Done, or returns UseOrder with `order`
+  // set (a valid order; factor with it), or NotSplit (no two-way split: order the usual way).
   enum class Ordered { Done, UseOrder, NotSplit };
   Ordered order_and_factorize(int n, const int* start, const int* rows, const double* values, std::vector<int>& order,
                               Timings& timings, long min_parallel_nonzeros);
@@ -297,13 +295,11 @@ struct SparseCholesky::Impl {
   // across factorizations so that a new one reuses the memory.
   template <class T>
   using LargeVector = std::vector<T, LargePageAllocator<T>>;  // fresh 25 MB at 70k: see large_pages.h
-  std::vector<int> own_start, own_count, own_perm;
+  std::vector<int> own_start, own_perm;
   LargeVector<int> own_rows;
   LargeVector<double> own_values;
-#ifdef SKELARAP_HAVE_METIS
-#endif
   void release_own() {
-    std::vector<int>().swap(own_start), std::vector<int>().swap(own_count), std::vector<int>().swap(own_perm);
+    std::vector<int>().swap(own_start), std::vector<int>().swap(own_perm);
     LargeVector<int>().swap(own_rows), LargeVector<double>().swap(own_values);
   }
   void release() {
@@ -470,19 +466,17 @@ SparseCholesky::Impl::Ordered SparseCholesky::Impl::order_and_factorize(int n, c
   const Eigen::MatrixXd& L33 = separator_factor.matrixLLT();
   // The global factor, in own_*: its permutation and column counts, then the columns.
   own_perm.resize(n);
-  own_count.resize(n);
-  own_start.resize(static_cast<size_t>(n) + 1);
+  own_start.assign(static_cast<size_t>(n) + 1, 0);  // column counts at j + 1, then their prefix sums
   for (int i = 0; i < 2; ++i) {
     const int* side_perm = static_cast<const int*>(sides[i].L->Perm);
     const int* side_count = static_cast<const int*>(sides[i].L->nz);
     for (int k = 0; k < sides[i].side_nodes; ++k) {
       own_perm[offset[i] + k] = nodes[i][side_perm[k]];
-      own_count[offset[i] + k] = side_count[k];
+      own_start[offset[i] + k + 1] = side_count[k];
     }
   }
-  for (int k = 0; k < s; ++k) own_perm[top + k] = separator[k], own_count[top + k] = s - k;
-  own_start[0] = 0;
-  for (int j = 0; j < n; ++j) own_start[j + 1] = own_start[j] + own_count[j];
+  for (int k = 0; k < s; ++k) own_perm[top + k] = separator[k], own_start[top + k + 1] = s - k;
+  for (int j = 0; j < n; ++j) own_start[j + 1] += own_start[j];
   own_rows.resize(own_start[n]);
   own_values.resize(own_start[n]);
   tbb::parallel_for(0, 2, [&](int i) {
@@ -579,7 +573,9 @@ void SparseCholesky::factor_lower(int n, const int* start, const int* rows, cons
   t0 = Clock::now();
   impl_->n = n;
   if (factored) {
-    impl_->fused.set(n, impl_->own_start.data(), impl_->own_count.data(), impl_->own_rows.data(), impl_->own_values.data(),
+    std::vector<int> count(n);  // the columns are packed
+    for (int j = 0; j < n; ++j) count[j] = impl_->own_start[j + 1] - impl_->own_start[j];
+    impl_->fused.set(n, impl_->own_start.data(), count.data(), impl_->own_rows.data(), impl_->own_values.data(),
                      impl_->own_perm.data());
   } else {
     impl_->release_own();
@@ -621,11 +617,11 @@ void SparseCholesky::solve_reference(const Eigen::MatrixX3d& B, Eigen::MatrixX3d
       for (int j = 0; j < n; ++j) {
         const int first = f.own_start[j];
         Y(j, c) /= f.own_values[first];
-        for (int q = first + 1; q < first + f.own_count[j]; ++q) Y(f.own_rows[q], c) -= f.own_values[q] * Y(j, c);
+        for (int q = first + 1; q < f.own_start[j + 1]; ++q) Y(f.own_rows[q], c) -= f.own_values[q] * Y(j, c);
       }
       for (int j = n - 1; j >= 0; --j) {
         const int first = f.own_start[j];
-        for (int q = first + 1; q < first + f.own_count[j]; ++q) Y(j, c) -= f.own_values[q] * Y(f.own_rows[q], c);
+        for (int q = first + 1; q < f.own_start[j + 1]; ++q) Y(j, c) -= f.own_values[q] * Y(f.own_rows[q], c);
         Y(j, c) /= f.own_values[first];
       }
     }
