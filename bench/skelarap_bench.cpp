@@ -322,7 +322,7 @@ double mean_edge_length(const Mesh& mesh) {
 }
 
 ExperimentVariant parse_variant(const json& j) {
-  static const std::vector<std::string> keys = {"name", "method", "coupling", "skeleton_weight", "axis_weight",
+  static const std::vector<std::string> keys = {"name", "method", "coupling", "skeleton_weight", "fan_normalization", "axis_weight",
                                                 "volume", "volume_scale", "spacing", "spacing_factor", "rays",
                                                 "initial_guess", "anderson"};
   for (const auto& [k, value] : j.items())
@@ -332,6 +332,7 @@ ExperimentVariant parse_variant(const json& j) {
   v.name = j.value("name", to_string(v.options.method));
   if (j.contains("coupling")) v.options.coupling = parse_coupling(j["coupling"].get<std::string>());
   v.options.skeleton_weight = j.value("skeleton_weight", v.options.skeleton_weight);
+  v.options.fan_normalization = j.value("fan_normalization", v.options.fan_normalization);
   v.options.axis_weight = j.value("axis_weight", v.options.axis_weight);
   if (j.contains("volume")) v.options.volume = parse_volume_constraint(j["volume"].get<std::string>());
   v.options.volume_scale = j.value("volume_scale", v.options.volume_scale);
@@ -450,6 +451,7 @@ ExperimentRun run_experiment(const Mesh& mesh, const ResolvedConstraints& c, con
   if (with_skeleton) {
     line["coupling"] = to_string(v.options.coupling);
     line["skeleton_weight"] = v.options.skeleton_weight;
+    line["fan_normalization"] = v.options.fan_normalization;
     line["axis_weight"] = v.options.axis_weight;
     line["spacing"] = skeleton_edges.spacing;
     line["spacing_vs_mean_edge"] = edge_length > 0 ? skeleton_edges.spacing / edge_length : 0.0;

@@ -169,6 +169,7 @@ struct Deformer::Impl {
   bool hard() const { return options.constraint_weight <= 0; }
 
   void build_graph(const Mesh& mesh, const SkeletonEdges* skeleton);
+  std::vector<double> fan_weight_scales(const SkeletonEdges& skeleton) const;
   void check_components() const;
   void factor();
   std::vector<int> node_order;   // fill-reducing order of (some of) the primary nodes (empty: none)
@@ -239,6 +240,26 @@ struct Deformer::Impl {
   double compute_energy();
 };
 
+// DeformOptions::fan_normalization: c·t/r for every skeleton point (all 1 when off).
+std::vector<double> Deformer::Impl::fan_weight_scales(const SkeletonEdges& skeleton) const {
+  std::vector<double> scale(S, 1.0);
+  const double c = options.fan_normalization;
+  if (!(c > 0)) return scale;
+  if (!(skeleton.spacing > 0) || !std::isfinite(skeleton.spacing))
+    throw InvalidInput("fan normalization needs the skeleton point spacing (SkeletonEdges::spacing), got " +
+                       std::to_string(skeleton.spacing));
+  std::vector<double> length(S, 0);
+  std::vector<int> count(S, 0);
+  for (const SkeletonEdge& e : skeleton.edges) {
+    if (e.point < 0 || e.point >= S || e.vertex < 0 || e.vertex >= n) continue;  // refused by build_graph
+    length[e.point] += (rest.row(n + e.point) - rest.row(e.vertex)).norm();
+    ++count[e.point];
+  }
+  for (int s = 0; s < S; ++s)
+    if (count[s] > 0 && length[s] > 0) scale[s] = c * skeleton.spacing * count[s] / length[s];
+  return scale;
+}
+
 void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton) {
   const bool with_skeleton = options.method == Method::SkeletonArap;
   n = mesh.vertex_count();
@@ -265,18 +286,19 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
     directed.push_back({e.b, e.a, e.weight});
   }
   if (with_skeleton) {
+    const std::vector<double> fan_scale = fan_weight_scales(*skeleton);
     for (const SkeletonEdge& e : skeleton->edges) {
       if (e.point < 0 || e.point >= S || e.vertex < 0 || e.vertex >= n || !(e.weight > 0) || !std::isfinite(e.weight))
         throw InvalidInput("skeleton edge (point " + std::to_string(e.point) + ", vertex " + std::to_string(e.vertex) +
                            ") is out of range or has a non-positive weight");
       const int s = n + e.point;
-      const double w = options.skeleton_weight * e.weight;
+      const double w = options.skeleton_weight * fan_scale[e.point] * e.weight;
       directed.push_back({s, e.vertex, w});
       if (two_way) directed.push_back({e.vertex, s, w});
     }
     if (two_way && options.axis_weight > 0 && S > 1) {
       double fan_total = 0;
-      for (const SkeletonEdge& e : skeleton->edges) fan_total += options.skeleton_weight * e.weight;
+      for (const SkeletonEdge& e : skeleton->edges) fan_total += options.skeleton_weight * fan_scale[e.point] * e.weight;
       const double w = options.axis_weight * fan_total / S;
       for (const Edge& a : skeleton->axis_edges) {
         if (a[0] < 0 || a[0] >= S || a[1] < 0 || a[1] >= S || a[0] == a[1])
@@ -894,6 +916,8 @@ Deformer::Deformer(const Mesh& rest, const DeformOptions& options, const Skeleto
     throw InvalidInput("the constraint weight must be a finite number >= 0 (0 means hard constraints)");
   if (!(options.skeleton_weight > 0) || !std::isfinite(options.skeleton_weight))
     throw InvalidInput("the skeleton weight must be a finite number > 0");
+  if (!(options.fan_normalization >= 0) || !std::isfinite(options.fan_normalization))
+    throw InvalidInput("the fan normalization must be a finite number >= 0 (0: off)");
   if (!(options.axis_weight >= 0) || !std::isfinite(options.axis_weight))
     throw InvalidInput("the axis weight must be a finite number >= 0 (0: no axis edges)");
   if (options.volume != VolumeConstraint::Off) {

@@ -162,3 +162,56 @@ TEST(SkeletonArap, AxisEdgesKeepTheSkeletonLengthAcrossItsJoints) {
   EXPECT_LT(shortening_with, 0.75 * shortening_without);  // measured: 0.048 -> 0.029
   EXPECT_LT(b.errors.volume_error, a.errors.volume_error);
 }
+
+TEST(SkeletonArap, FanNormalizationScalesEachFanByCTimesSpacingOverRadius) {
+  // DeformOptions::fan_normalization c multiplies point s's skeleton edge weights by
+  // c·t/r_s (t the spacing, r_s the mean length of its skeleton edges): the same as
+  // giving the unnormalized method those weights.
+  const Mesh m = make_capsule(1, 8, 16, 32);
+  const auto c = test::capsule_bend(m);
+  const SkeletonEdges edges = correlate_skeleton(m, capsule_skeleton(8));
+  SkeletonEdges scaled = edges;
+  const int points = static_cast<int>(edges.points.rows());
+  for (int s = 0; s < points; ++s) {
+    double length = 0;
+    for (int k = edges.edge_begin[s]; k < edges.edge_begin[s + 1]; ++k)
+      length += (m.V.row(edges.edges[k].vertex) - edges.points.row(s)).norm();
+    const double factor = 3.0 * edges.spacing * (edges.edge_begin[s + 1] - edges.edge_begin[s]) / length;
+    EXPECT_GT(factor, 0.5);  // t/r of this coarse capsule is about 0.4: not a trivial factor
+    EXPECT_LT(factor, 2.0);
+    for (int k = edges.edge_begin[s]; k < edges.edge_begin[s + 1]; ++k) scaled.edges[k].weight *= factor;
+  }
+  DeformOptions normalized = skeleton_options(), by_hand = skeleton_options();
+  normalized.fan_normalization = 3;
+  by_hand.fan_normalization = 0;
+  Deformer a(m, normalized, &edges), b(m, by_hand, &scaled), off(m, by_hand, &edges);
+  Eigen::MatrixX3d Ua, Ub, Uoff;
+  for (Deformer* d : {&a, &b, &off}) d->set_constraints(c.vertices);
+  a.solve(c.targets, Ua, iterations(10));
+  b.solve(c.targets, Ub, iterations(10));
+  off.solve(c.targets, Uoff, iterations(10));
+  EXPECT_LT(test::max_distance(Ua, Ub), 1e-9);
+  EXPECT_GT(test::max_distance(Ua, Uoff), 1e-3);  // and it does change the result
+
+  DeformOptions negative = skeleton_options();
+  negative.fan_normalization = -1;
+  EXPECT_THROW(Deformer(m, negative, &edges), InvalidInput);
+}
+
+TEST(SkeletonArap, FanNormalizationKeepsTheFineCapsuleFromStiffening) {
+  // Points every mean edge length are 4x denser on the 70,802-vertex capsule than on
+  // the 4,034 one; without the normalization the skeleton is 4x stiffer there and
+  // after 10 iterations loses more volume than plain ARAP (19% vs 11.5%).
+  SKELARAP_SHARED_MESH(m, "bench/meshes/capsule_70802.off");
+  const auto c = test::capsule_bend(m);
+  const Skeleton s = capsule_skeleton(8);
+  DeformOptions unnormalized = skeleton_options();
+  unnormalized.fan_normalization = 0;
+  const DeformResult plain = deform(m, c, DeformOptions{}, iterations(10));
+  const DeformResult stiff = deform(m, c, unnormalized, iterations(10), &s);
+  const DeformResult skel = deform(m, c, skeleton_options(), iterations(10), &s);
+  EXPECT_GT(stiff.errors.volume_error, plain.errors.volume_error);
+  EXPECT_LT(skel.errors.volume_error, plain.errors.volume_error)
+      << "skeleton " << skel.errors.volume_error << " plain " << plain.errors.volume_error;
+  EXPECT_LT(skel.errors.edge_error, stiff.errors.edge_error);
+}

@@ -45,6 +45,7 @@ struct MethodArguments {
   // Numeric defaults are the library's (DeformOptions, SkeletonOptions), not copies.
   double constraint_weight = DeformOptions{}.constraint_weight;
   double skeleton_weight = DeformOptions{}.skeleton_weight;
+  double fan_normalization = DeformOptions{}.fan_normalization;
   double axis_weight = DeformOptions{}.axis_weight;
   int iterations = 10;
   double tolerance = 0;
@@ -70,6 +71,9 @@ struct MethodArguments {
     app->add_option("--constraint-weight", constraint_weight, "0: hard constraints; W > 0: soft constraints of weight W")->capture_default_str();
     app->add_option("--coupling", coupling, "skeleton coupling: two-way (default) | one-way (the paper's text)")->capture_default_str();
     app->add_option("--skeleton-weight", skeleton_weight, "lambda, the factor on skeleton edge weights")->capture_default_str();
+    app->add_option("--fan-normalization", fan_normalization,
+                    "c: skeleton edge weights x c*spacing/radius, so the skeleton's stiffness does not grow with the point density (0: off)")
+        ->capture_default_str();
     app->add_option("--axis-weight", axis_weight, "weight of the axis edges: consecutive skeleton points along the skeleton, across joints too (two-way; 0: none)")->capture_default_str();
     app->add_option("--spacing", spacing, "skeleton point spacing (0: mean surface edge length)")->capture_default_str();
     app->add_option("--rays", rays, "rays per skeleton point")->capture_default_str();
@@ -88,6 +92,7 @@ struct MethodArguments {
     o.coupling = parse_coupling(coupling);
     o.constraint_weight = constraint_weight;
     o.skeleton_weight = skeleton_weight;
+    o.fan_normalization = fan_normalization;
     o.axis_weight = axis_weight;
     o.volume = parse_volume_constraint(volume);
     o.volume_scale = volume_scale;
@@ -128,6 +133,7 @@ json report_json(const Mesh& mesh, const DeformOptions& o, const DeformResult& r
   if (o.method == Method::SkeletonArap) {
     j["coupling"] = to_string(o.coupling);
     j["skeleton_weight"] = o.skeleton_weight;
+    j["fan_normalization"] = o.fan_normalization;
     j["axis_weight"] = o.axis_weight;
     // Axis edges in the energy: none without a weight, and none with one-way coupling.
     j["axis_edges"] = o.axis_weight > 0 && o.coupling == Coupling::TwoWay ? r.skeleton.axis_edges.size() : 0;

@@ -88,6 +88,19 @@ struct DeformOptions {
   Coupling coupling = Coupling::TwoWay;
   /// λ, the factor on every skeleton edge weight.
   double skeleton_weight = 1;
+  /// Fan density normalization c (0: off): every skeleton edge weight of a point is
+  /// also multiplied by c·t/r, t the point spacing (SkeletonEdges::spacing) and r the
+  /// point's mean skeleton edge length (its cross-section radius). Without it the
+  /// fans' share of the energy grows with the number of points per unit length of
+  /// bone, i.e. with the mesh resolution when the spacing is the mean edge length:
+  /// each fan holds about the energy of a disc of radius r whatever t is, and there
+  /// are 1/t of them per unit length. With it, the share per unit length is set by c
+  /// alone (a fan holds about c/2 times the energy of the surface strip of length t
+  /// around it). The default 8 keeps the weights of the 4,034-vertex capsule (t/r =
+  /// 0.14) and stops the 70,802-vertex one (t/r = 0.034) from being 4x stiffer: there
+  /// skeleton-ARAP lost 22.6% of the volume after 3 iterations and 19.0% after 10
+  /// without it (plain ARAP: 12.9%, 11.5%), 15.6% and 10.6% with it (docs/results.md).
+  double fan_normalization = 8;
   /// Axis edges (beyond the paper, two-way only): skeleton points that are neighbours
   /// along the skeleton (SkeletonEdges::axis_edges: consecutive points of a bone, and
   /// the bone ends at each joint) are joined by an edge of weight axis_weight × the
