@@ -374,8 +374,8 @@ def main():
     L.append("## Table 1, per model")
     L.append("")
     L.append("Methods: `lse` linear Laplacian editing; `arap` Sorkine & Alexa; `skeleton-arap-one-way` the paper's "
-             "system (5) taken literally; `skeleton-arap` the library default (two-way coupling, λ = 1, no axis "
-             "edges, spacing = mean edge length, 16 rays); `+axis10` adds axis edges of weight 10; `+volume` adds "
+             "system (5) taken literally; `skeleton-arap` the library default (two-way coupling, λ = 1, fan "
+             "normalization 8, no axis edges, spacing = mean edge length, 16 rays); `+axis10` adds axis edges of weight 10; `+volume` adds "
              "the exact volume constraint (`--volume global`, beyond the paper); `+per-bone` holds the volume of "
              "every bone's region (`--volume per-bone`). All ARAP variants run the default Anderson-accelerated "
              "iteration (window 4) from the default initial guess (L x = L p, rotations = I), except the `-plain` "
@@ -398,8 +398,8 @@ def main():
     if sweep:
         L.append("## Parameter sweep of two-way skeleton-ARAP")
         L.append("")
-        L.append("One factor at a time around the defaults (λ = 1, axis weight 0, spacing 1× the mean edge length, "
-                 "16 rays), with plain ARAP for comparison (`data/sweep.json`).")
+        L.append("One factor at a time around the defaults (λ = 1, fan normalization 8, axis weight 0, spacing 1× the "
+                 "mean edge length, 16 rays), with plain ARAP for comparison (`data/sweep.json`).")
         L.append("")
         L += sweep_section(sweep)
     # Figures made by scripts/make_figures.sh (rest | LSE | ARAP | skeleton-ARAP | skeleton edges).
