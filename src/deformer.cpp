@@ -246,8 +246,9 @@ std::vector<double> Deformer::Impl::fan_weight_scales(const SkeletonEdges& skele
   const double c = options.fan_normalization;
   if (!(c > 0)) return scale;
   if (!(skeleton.spacing > 0) || !std::isfinite(skeleton.spacing))
-    throw InvalidInput("fan normalization needs the skeleton point spacing (SkeletonEdges::spacing), got " +
-                       std::to_string(skeleton.spacing));
+    throw InvalidInput("the fan normalization needs the skeleton point spacing (SkeletonEdges::spacing, set by "
+                       "correlate_skeleton), got " + std::to_string(skeleton.spacing) +
+                       "; set it, or turn the normalization off (DeformOptions::fan_normalization = 0)");
   std::vector<double> length(S, 0);
   std::vector<int> count(S, 0);
   for (const SkeletonEdge& e : skeleton.edges) {

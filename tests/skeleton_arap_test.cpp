@@ -196,6 +196,16 @@ TEST(SkeletonArap, FanNormalizationScalesEachFanByCTimesSpacingOverRadius) {
   DeformOptions negative = skeleton_options();
   negative.fan_normalization = -1;
   EXPECT_THROW(Deformer(m, negative, &edges), InvalidInput);
+  // Hand-made skeleton edges without a spacing: a clear error, unless it is off.
+  SkeletonEdges no_spacing = edges;
+  no_spacing.spacing = 0;
+  try {
+    Deformer d(m, normalized, &no_spacing);
+    ADD_FAILURE() << "no error without a spacing";
+  } catch (const InvalidInput& e) {
+    EXPECT_THAT(e.what(), HasSubstr("spacing"));
+  }
+  EXPECT_NO_THROW(Deformer(m, by_hand, &no_spacing));
 }
 
 TEST(SkeletonArap, FanNormalizationKeepsTheFineCapsuleFromStiffening) {
