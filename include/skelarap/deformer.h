@@ -141,7 +141,7 @@ struct SolveOptions {
   /// capsule bend had every other step rejected late in a solve). On by default:
   /// on the 4,034-vertex capsule bend, the cactus and the horse it reaches 1e-6 of the
   /// converged energy in 0.06-0.17x the iterations (0.30x on the 16k capsule's
-  /// skeleton-ARAP, with `extrapolate`), and skeleton-ARAP after 10 iterations loses 7.6% of the capsule's
+  /// skeleton-ARAP, with `extrapolate`), and skeleton-ARAP after 10 iterations loses 7.5% of the capsule's
   /// volume instead of 12% (docs/results.md).
   int anderson_window = 4;
   /// With Anderson acceleration and no volume constraint: every 10 iterations, also
