@@ -8,7 +8,6 @@
 
 #include <cmath>
 #include <fstream>
-#include <iostream>
 #include <numbers>
 #include <random>
 
@@ -73,7 +72,6 @@ TEST(VolumeRegions, PerBoneHoldsEveryRegionWhereGlobalLetsVolumeMove) {
     const DeformResult global = deform(m, c, skeleton_volume_options(VolumeConstraint::Global), so, &sk);
     const Eigen::VectorXd moved = region_volume_errors(per_bone.volume_regions, m.V, global.U, m.F);
     EXPECT_LT(global.errors.volume_error, 1e-10);
-    std::cout << iterations << " iterations, global constraint: " << max_abs(moved) << " moved between regions\n";
     EXPECT_GT(max_abs(moved), 0.005) << iterations << " iterations";
   }
 }
