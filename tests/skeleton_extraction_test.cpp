@@ -7,6 +7,13 @@
 #include <skelarap/errors.h>
 #include <skelarap/skeleton_extraction.h>
 
+#include "detail/ordered_arena.h"
+
+#include <tbb/parallel_for.h>
+
+#include <cstdint>
+#include <cstring>
+#include <memory>
 #include <numbers>
 
 using namespace skelarap;
@@ -155,6 +162,65 @@ TEST(SkeletonExtraction, CactusGetsItsArmsAsBranches) {
   const SkeletonEdges edges = correlate_skeleton(m, s);
   EXPECT_EQ(edges.dropped_by_reason.outside, 0);
   EXPECT_GT(edges.points.rows(), 20);
+}
+
+// The arena behind CGAL's polyhedron (ordered_arena.h): inside a scope the addresses
+// follow the calls, whatever the heap holds, and a new scope gives the same ones again.
+TEST(OrderedArena, AddressesRepeatFromScopeToScope) {
+  auto addresses = [] {
+    const detail::OrderedArenaScope scope;
+    std::vector<void*> live;
+    std::vector<std::uintptr_t> seen;
+    for (int k = 0; k < 2000; ++k) {
+      live.push_back(detail::ordered_allocate(16 + (k * 37) % 300));
+      seen.push_back(reinterpret_cast<std::uintptr_t>(live.back()));
+      if (k % 3 == 2) {  // free one now and then: a later block of its size takes its place
+        detail::ordered_deallocate(live[k / 2], 16 + ((k / 2) * 37) % 300);
+        live[k / 2] = nullptr;
+      }
+    }
+    for (size_t k = 0; k < live.size(); ++k)
+      if (live[k]) detail::ordered_deallocate(live[k], 16 + (static_cast<int>(k) * 37) % 300);
+    for (std::uintptr_t& a : seen) a -= seen.front();  // the range's base may differ
+    return seen;
+  };
+  const std::vector<std::uintptr_t> first = addresses();
+  std::vector<std::unique_ptr<char[]>> clutter;  // a heap in another state
+  for (int k = 0; k < 500; ++k) clutter.emplace_back(new char[1 + k % 97]);
+  const std::vector<std::uintptr_t> second = addresses();
+  EXPECT_EQ(first, second);
+  // Outside a scope the allocation is the global heap's, and freeing it is safe.
+  void* outside = detail::ordered_allocate(64);
+  ASSERT_NE(outside, nullptr);
+  detail::ordered_deallocate(outside, 64);
+}
+
+// CGAL's flow orders its collapses by address: without the arena, every extraction of
+// the same mesh in one process gave a slightly different curve (the cactus: 231-251
+// points), and the same call differed from run to run after parallel loops.
+TEST(SkeletonExtraction, RepeatsBitForBitWhateverCameBefore) {
+  REQUIRE_EXTRACTION();
+  const Mesh cactus = make_cactus();
+  const CurveSkeleton first = curve_skeleton(cactus);
+  const Skeleton first_simplified = extract_skeleton(cactus);
+  // Leave the heap in another state: blocks kept and freed on both threads, and an
+  // extraction of another shape.
+  std::vector<std::unique_ptr<char[]>> kept(4000);
+  tbb::parallel_for(0, 4000, [&](int k) {
+    std::unique_ptr<char[]> freed(new char[8 + (k * 53) % 700]);
+    if (k % 2) kept[k].reset(new char[8 + (k * 29) % 400]);
+  });
+  (void)curve_skeleton(make_capsule(1, 8, 24, 48));
+  const CurveSkeleton again = curve_skeleton(cactus);
+  const Skeleton again_simplified = extract_skeleton(cactus);
+  ASSERT_EQ(first.points.rows(), again.points.rows());
+  EXPECT_EQ(std::memcmp(first.points.data(), again.points.data(), sizeof(double) * first.points.size()), 0);
+  EXPECT_EQ(first.edges, again.edges);
+  ASSERT_EQ(first_simplified.joints.rows(), again_simplified.joints.rows());
+  EXPECT_EQ(std::memcmp(first_simplified.joints.data(), again_simplified.joints.data(),
+                        sizeof(double) * first_simplified.joints.size()),
+            0);
+  EXPECT_EQ(first_simplified.bones, again_simplified.bones);
 }
 
 TEST(SkeletonExtraction, OpenMeshIsRefusedWithAClearMessage) {

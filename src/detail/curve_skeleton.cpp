@@ -3,6 +3,10 @@
 #include <skelarap/errors.h>
 
 #ifdef SKELARAP_HAVE_CGAL
+// Before any CGAL header: CGAL's polyhedron orders its edges by address (see
+// ordered_arena.h), so its memory comes from an arena that makes the order repeat.
+#include "detail/ordered_arena.h"
+#define CGAL_ALLOCATOR(T) skelarap::detail::OrderedAllocator<T>
 #include <CGAL/Simple_cartesian.h>
 #include <CGAL/Surface_mesh.h>
 #include <CGAL/extract_mean_curvature_flow_skeleton.h>
@@ -22,6 +26,7 @@ CurveSkeleton mean_curvature_flow_skeleton(const Mesh& mesh) {
   using Point = Kernel::Point_3;
   using SurfaceMesh = CGAL::Surface_mesh<Point>;
   using Skeletonization = CGAL::Mean_curvature_flow_skeletonization<SurfaceMesh>;
+  const OrderedArenaScope arena;  // first: everything CGAL allocates below is freed inside it
   SurfaceMesh sm;
   std::vector<SurfaceMesh::Vertex_index> vertex(mesh.vertex_count());
   for (int i = 0; i < mesh.vertex_count(); ++i) vertex[i] = sm.add_vertex(Point(mesh.V(i, 0), mesh.V(i, 1), mesh.V(i, 2)));
