@@ -56,8 +56,9 @@ bool skeleton_extraction_available();
 /// its nearest surface vertex (near the concave junction of a thin arm the flow's
 /// curve can cut the corner through the outside; see the README for the figures);
 /// then three rounds of smoothing along the chains, each move kept only inside.
-/// Not reproducible bit for bit: CGAL's flow orders its edge collapses by memory
-/// address, so calls on the same mesh can differ by a few curve points.
+/// Reproducible bit for bit: the same mesh gives the same curve on every call and in
+/// every run (CGAL's flow orders its collapses by address; its memory comes from an
+/// arena whose addresses follow the calls). Calls from several threads take turns.
 /// \throw MeshError naming the problem when the mesh is not closed and manifold;
 /// Error when built without CGAL.
 CurveSkeleton curve_skeleton(const Mesh& mesh);
