@@ -491,32 +491,38 @@ def targets_section(protocol, experiments, convergence, drags):
     # Edge error with the option against the same method without it.
     pairs_protocol = [("arap-volume", "arap"), ("skeleton-arap-volume", SKELETON), ("arap-plain-volume", "arap-plain")]
     pairs_experiments = [("arap+volume", "arap"), ("skeleton-arap+volume", SKELETON)]
+    # Each case as (ratio, where, ratio after 100 iterations): near convergence the
+    # ratio tends to that of the two converged shapes, a floor for any faster scheme.
+    def edge_ratio(a, b, it):
+        return ratio(a and err(a, it, "edge_error"), b and err(b, it, "edge_error"))
     for it in (3, 10, 100):
         cases = []
         for m in meshes:
             for with_, without in pairs_protocol:
                 a, b = find(by_mesh[m], with_), find(by_mesh[m], without)
-                q = ratio(a and err(a, it, "edge_error"), b and err(b, it, "edge_error"))
+                q = edge_ratio(a, b, it)
                 if q:
-                    cases.append((q, "%s %s" % (format(by_mesh[m][0]["vertices"], ","), with_)))
+                    cases.append((q, "%s %s" % (format(by_mesh[m][0]["vertices"], ","), with_), edge_ratio(a, b, 100)))
         for name in ("cactus", "horse"):
             for with_, without in pairs_experiments:
                 rs = models.get(name, [])
                 a, b = find(rs, with_), find(rs, without)
-                q = ratio(a and err(a, it, "edge_error"), b and err(b, it, "edge_error"))
+                q = edge_ratio(a, b, it)
                 if q:
-                    cases.append((q, "%s %s" % (name, with_)))
+                    cases.append((q, "%s %s" % (name, with_), edge_ratio(a, b, 100)))
         if not cases:
             continue
-        over = sorted((c for c in cases if c[0] > 1.1), reverse=True)
-        measured = "%.2f–%.2f×" % (min(cases)[0], max(cases)[0])
+        first = lambda c: c[0]
+        over = sorted((c for c in cases if c[0] > 1.1), key=first, reverse=True)
+        measured = "%.2f–%.2f×" % (min(cases, key=first)[0], max(cases, key=first)[0])
         if it == 100:
             row("4", "edge error with the option vs without, after 100 iterations (no bound; the issue expects "
                 "about 1.3× for ARAP)", "capsules, cactus, horse",
-                measured + " (largest: %s)" % max(cases)[1], "reported")
+                measured + " (largest: %s)" % max(cases, key=first)[1], "reported")
         else:
             if over:
-                measured += "; above 1.1: " + ", ".join("%s %.3f×" % (w, q) for q, w in over)
+                measured += "; above 1.1: " + ", ".join(
+                    "%s %.3f×" % (w, q) + (" (%.2f× after 100)" % q100 if q100 else "") for q, w, q100 in over)
             row("4", "edge error with the option ≤ 1.1× without it, after %d iterations" % it,
                 "capsules, cactus, horse", measured, not over)
     times = []
@@ -577,7 +583,11 @@ def targets_section(protocol, experiments, convergence, drags):
     L = ["Each target of the issues that this run measures, with the figure and whether it is met (speed "
          "against CGAL and the absolute times: `docs/speed.md`). Ratios compare two variants of the same run. "
          "A \"<\" figure for the convergence means the plain scheme did not reach 1e-6 within the cap, so the "
-         "ratio is an upper bound.", ""]
+         "ratio is an upper bound. Issue 4's edge-error ratios above 1.1 carry, in brackets, the same pair's ratio after "
+         "100 iterations, where both shapes are close to converged: the constrained shape's own cost. The default "
+         "Anderson-accelerated iteration is near it after 10 iterations, so a faster scheme brings the 10-iteration "
+         "ratio closer to it, not below 1.1; the plain scheme's pair (arap-plain-volume against arap-plain) is "
+         "further from convergence after 10 iterations and has the lower ratio.", ""]
     L.append(md_table(["issue", "target", "where", "measured", ""], rows, ["---", "---", "---", "---", "---"]))
     L.append("")
     L.append("%d of %d targets met." % (met, bounded))
