@@ -523,6 +523,9 @@ def targets_section(protocol, experiments, convergence, drags):
             if over:
                 measured += "; above 1.1: " + ", ".join(
                     "%s %.3f×" % (w, q) + (" (%.2f× after 100)" % q100 if q100 else "") for q, w, q100 in over)
+            plain = [c[0] for c in cases if c[1].endswith(" arap-plain-volume")]
+            if plain:
+                measured += "; the plain scheme's pairs (arap-plain-volume): at most %.3f×" % max(plain)
             row("4", "edge error with the option ≤ 1.1× without it, after %d iterations" % it,
                 "capsules, cactus, horse", measured, not over)
     times = []
@@ -586,8 +589,8 @@ def targets_section(protocol, experiments, convergence, drags):
          "ratio is an upper bound. Issue 4's edge-error ratios above 1.1 carry, in brackets, the same pair's ratio after "
          "100 iterations, where both shapes are close to converged: the constrained shape's own cost. The default "
          "Anderson-accelerated iteration is near it after 10 iterations, so a faster scheme brings the 10-iteration "
-         "ratio closer to it, not below 1.1; the plain scheme's pair (arap-plain-volume against arap-plain) is "
-         "further from convergence after 10 iterations and has the lower ratio.", ""]
+         "ratio closer to it, not below 1.1; the row also gives the plain local-global scheme's pairs, which are "
+         "further from convergence after 10 iterations.", ""]
     L.append(md_table(["issue", "target", "where", "measured", ""], rows, ["---", "---", "---", "---", "---"]))
     L.append("")
     L.append("%d of %d targets met." % (met, bounded))
