@@ -8,7 +8,6 @@
 #include <skelarap/shapes.h>
 
 #include <bit>
-#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <fstream>
@@ -22,6 +21,10 @@ using namespace skelarap;
 namespace {
 
 const fs::path shared_meshes = fs::path(SKELARAP_SHARED_DIR) / "meshes";
+
+// The tests on the real meshes skip without ../shared (the rest of the suite runs).
+#define REQUIRE_SHARED(path) \
+  if (!fs::exists(path)) GTEST_SKIP() << "missing " << (path)
 
 std::string read_bytes(const fs::path& path) {
   std::ifstream in(path, std::ios::binary);
@@ -213,6 +216,7 @@ TEST_F(IoTest, RoundTripOfEveryFormat) {
 }
 
 TEST_F(IoTest, WriteMeshFileReplacesPositionsAndKeepsPolygons) {
+  REQUIRE_SHARED(shared_meshes / "cylinder.obj");
   const MeshFile cylinder = read_mesh(shared_meshes / "cylinder.obj");
   const Eigen::MatrixX3d moved = cylinder.mesh.V * 2.5 + Eigen::MatrixX3d::Constant(cylinder.mesh.V.rows(), 3, 0.1);
   for (const char* name : {"moved.obj", "moved.off", "moved.ply"}) {
@@ -287,6 +291,7 @@ TEST_F(IoTest, ObjCarriesTextureCoordinatesNormalsGroupsAndMaterials) {
 }
 
 TEST_F(IoTest, ObjPolygonsOfTheSharedCylinderAreFanTriangulated) {
+  REQUIRE_SHARED(shared_meshes / "cylinder.obj");
   const MeshFile cylinder = read_mesh(shared_meshes / "cylinder.obj");
   EXPECT_EQ(cylinder.mesh.vertex_count(), 220);
   ASSERT_EQ(cylinder.polygons.size(), 202u);
@@ -311,6 +316,7 @@ TEST_F(IoTest, ObjPolygonsOfTheSharedCylinderAreFanTriangulated) {
   EXPECT_TRUE(d.manifold);
   EXPECT_EQ(d.inconsistently_oriented_edges, 0);
 
+  REQUIRE_SHARED(shared_meshes / "horse_quad.obj");
   const MeshFile horse = read_mesh(shared_meshes / "horse_quad.obj");
   EXPECT_EQ(horse.mesh.vertex_count(), 2400);
   EXPECT_EQ(horse.polygons.size(), 2398u);
@@ -319,6 +325,7 @@ TEST_F(IoTest, ObjPolygonsOfTheSharedCylinderAreFanTriangulated) {
 }
 
 TEST_F(IoTest, OffReadsTheColouredCactus) {
+  REQUIRE_SHARED(shared_meshes / "cactus.off");
   const MeshFile cactus = read_mesh(shared_meshes / "cactus.off");
   EXPECT_EQ(cactus.mesh.vertex_count(), 620);
   EXPECT_EQ(cactus.mesh.face_count(), 1236);
@@ -444,6 +451,7 @@ TEST_F(IoTest, SharedMeshesHaveTheDocumentedCounts) {
                             Expected{"armadillo.obj", 43243, 86482}, Expected{"cylinder.obj", 220, 202},
                             Expected{"xcylinder.obj", 42, 80}}) {
     SCOPED_TRACE(e.name);
+    REQUIRE_SHARED(shared_meshes / e.name);
     const MeshFile file = read_mesh(shared_meshes / e.name);
     EXPECT_EQ(file.mesh.vertex_count(), e.vertices);
     EXPECT_EQ(static_cast<int>(file.polygons.size()), e.faces);
@@ -457,15 +465,15 @@ TEST_F(IoTest, SharedMeshesHaveTheDocumentedCounts) {
   }
 }
 
-TEST_F(IoTest, LargeMeshesReadQuickly) {
-  for (const fs::path& path :
-       {shared_meshes / "armadillo.obj", fs::path(SKELARAP_SHARED_DIR) / "bench" / "meshes" / "capsule_70802.off"}) {
-    if (!fs::exists(path)) GTEST_SKIP() << path << " is missing";
-    const auto start = std::chrono::steady_clock::now();
+// The large meshes read whole (their speed is the bench's business, not a test's).
+TEST_F(IoTest, LargeMeshesAreReadWhole) {
+  for (const auto& [path, vertices] :
+       {std::pair{shared_meshes / "armadillo.obj", 43243},
+        std::pair{fs::path(SKELARAP_SHARED_DIR) / "bench" / "meshes" / "capsule_70802.off", 70802}}) {
+    REQUIRE_SHARED(path);
     const MeshFile file = read_mesh(path);
-    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    EXPECT_GT(file.mesh.vertex_count(), 40000);
-    EXPECT_LT(seconds, 1.0) << path;
+    EXPECT_EQ(file.mesh.vertex_count(), vertices) << path;
+    EXPECT_TRUE(diagnose_mesh(file.mesh).closed) << path;
   }
 }
 
