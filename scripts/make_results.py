@@ -587,10 +587,12 @@ def targets_section(protocol, experiments, convergence, drags):
          "against CGAL and the absolute times: `docs/speed.md`). Ratios compare two variants of the same run. "
          "A \"<\" figure for the convergence means the plain scheme did not reach 1e-6 within the cap, so the "
          "ratio is an upper bound. Issue 4's edge-error ratios above 1.1 carry, in brackets, the same pair's ratio after "
-         "100 iterations, where both shapes are close to converged: the constrained shape's own cost. The default "
-         "Anderson-accelerated iteration is near it after 10 iterations, so a faster scheme brings the 10-iteration "
-         "ratio closer to it, not below 1.1; the row also gives the plain local-global scheme's pairs, which are "
-         "further from convergence after 10 iterations.", ""]
+         "100 iterations, where both shapes are close to converged: the constrained shape's own cost. The ratio "
+         "climbs from about 1.04 after the first iterations toward that one, the sooner the faster the iteration "
+         "converges (test Volume.EdgeErrorRatioClimbsTowardTheConvergedShapesOne), so where the converged ratio is "
+         "above 1.1 a bound at 10 iterations is met by converging slowly: the row also gives the plain local-global "
+         "scheme's pairs. (The bench runs 3 + 7 warm-started iterations, restarting Anderson's history; one solve "
+         "of 10 gives other ratios, e.g. 1.095× at 434 vertices.)", ""]
     L.append(md_table(["issue", "target", "where", "measured", ""], rows, ["---", "---", "---", "---", "---"]))
     L.append("")
     L.append("%d of %d targets met." % (met, bounded))

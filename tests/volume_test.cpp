@@ -154,3 +154,38 @@ TEST(Volume, FaceTermsMatchTheTripleProducts) {
   const Eigen::MatrixX3d Xp = X + h * D, Xm = X - h * D;
   EXPECT_NEAR(terms[1], 6 * (signed_volume(Xp, m.F) - signed_volume(Xm, m.F)) / (2 * h), 1e-5 * (1 + std::abs(terms[1])));
 }
+
+// Issue 4 bounds the edge error with the option at 1.1x that without it after 10
+// iterations. The converged shapes themselves are further apart on the protocol's 434-
+// and 1,794-vertex capsules (about 1.13x and 1.34x), and the ratio climbs from about
+// 1.04 after the first iterations toward the converged one, the sooner the faster the
+// iteration converges: the plain local-global scheme stays within the bound after 10
+// iterations, the default Anderson-accelerated one is further along. A bound at a fixed
+// iteration count below the converged ratio is met by converging slowly.
+TEST(Volume, EdgeErrorRatioClimbsTowardTheConvergedShapesOne) {
+  for (const char* name : {"capsule_434.off", "capsule_1794.off"}) {
+    SCOPED_TRACE(name);
+    SKELARAP_SHARED_MESH(m, std::filesystem::path("bench/meshes") / name);
+    const auto c = test::capsule_bend(m);
+    auto edge_error = [&](bool volume, int iterations, int anderson) {
+      DeformOptions o = volume ? volume_options(Method::Arap) : DeformOptions{};
+      SolveOptions so;
+      so.iterations = iterations;
+      so.anderson_window = anderson;
+      return deform(m, c, o, so).errors.edge_error;
+    };
+    const double first = edge_error(true, 1, 0) / edge_error(false, 1, 0);
+    const double plain_10 = edge_error(true, 10, 0) / edge_error(false, 10, 0);
+    const double accelerated_10 = edge_error(true, 10, 4) / edge_error(false, 10, 4);
+    const double converged = edge_error(true, 1000, 4) / edge_error(false, 1000, 4);
+    std::printf("[ ratio    ] %s: edge error with / without the volume option: after 1 iteration %.3f, after 10 "
+                "%.3f (plain) and %.3f (Anderson), converged %.3f\n",
+                name, first, plain_10, accelerated_10, converged);
+    EXPECT_LT(first, 1.1);
+    EXPECT_LE(plain_10, 1.1);
+    EXPECT_GT(converged, 1.1);
+    EXPECT_LT(first, plain_10);
+    EXPECT_LT(plain_10, accelerated_10);
+    EXPECT_LT(accelerated_10, converged);
+  }
+}
