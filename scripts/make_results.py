@@ -491,8 +491,8 @@ def targets_section(protocol, experiments, convergence, drags):
     # Edge error with the option against the same method without it.
     pairs_protocol = [("arap-volume", "arap"), ("skeleton-arap-volume", SKELETON), ("arap-plain-volume", "arap-plain")]
     pairs_experiments = [("arap+volume", "arap"), ("skeleton-arap+volume", SKELETON)]
-    # Each case as (ratio, where, ratio after 100 iterations): near convergence the
-    # ratio tends to that of the two converged shapes, a floor for any faster scheme.
+    # Each case as (ratio, where, ratio after 100 iterations): as both variants converge
+    # the ratio tends to that of the two converged shapes.
     def edge_ratio(a, b, it):
         return ratio(a and err(a, it, "edge_error"), b and err(b, it, "edge_error"))
     for it in (3, 10, 100):

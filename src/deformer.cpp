@@ -288,18 +288,18 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
   }
   if (with_skeleton) {
     const std::vector<double> fan_scale = fan_weight_scales(*skeleton);
+    double fan_total = 0;  // the axis edges' weight scale (below)
     for (const SkeletonEdge& e : skeleton->edges) {
       if (e.point < 0 || e.point >= S || e.vertex < 0 || e.vertex >= n || !(e.weight > 0) || !std::isfinite(e.weight))
         throw InvalidInput("skeleton edge (point " + std::to_string(e.point) + ", vertex " + std::to_string(e.vertex) +
                            ") is out of range or has a non-positive weight");
       const int s = n + e.point;
       const double w = options.skeleton_weight * fan_scale[e.point] * e.weight;
+      fan_total += w;
       directed.push_back({s, e.vertex, w});
       if (two_way) directed.push_back({e.vertex, s, w});
     }
     if (two_way && options.axis_weight > 0 && S > 1) {
-      double fan_total = 0;
-      for (const SkeletonEdge& e : skeleton->edges) fan_total += options.skeleton_weight * fan_scale[e.point] * e.weight;
       const double w = options.axis_weight * fan_total / S;
       for (const Edge& a : skeleton->axis_edges) {
         if (a[0] < 0 || a[0] >= S || a[1] < 0 || a[1] >= S || a[0] == a[1])

@@ -167,20 +167,21 @@ TEST(SkeletonExtraction, CactusGetsItsArmsAsBranches) {
 // The arena behind CGAL's polyhedron (ordered_arena.h): inside a scope the addresses
 // follow the calls, whatever the heap holds, and a new scope gives the same ones again.
 TEST(OrderedArena, AddressesRepeatFromScopeToScope) {
-  auto addresses = [] {
+  auto bytes = [](int k) { return std::size_t(16 + (k * 37) % 300); };  // of block k
+  auto addresses = [&] {
     const detail::OrderedArenaScope scope;
     std::vector<void*> live;
     std::vector<std::uintptr_t> seen;
     for (int k = 0; k < 2000; ++k) {
-      live.push_back(detail::ordered_allocate(16 + (k * 37) % 300));
+      live.push_back(detail::ordered_allocate(bytes(k)));
       seen.push_back(reinterpret_cast<std::uintptr_t>(live.back()));
       if (k % 3 == 2) {  // free one now and then: a later block of its size takes its place
-        detail::ordered_deallocate(live[k / 2], 16 + ((k / 2) * 37) % 300);
+        detail::ordered_deallocate(live[k / 2], bytes(k / 2));
         live[k / 2] = nullptr;
       }
     }
-    for (size_t k = 0; k < live.size(); ++k)
-      if (live[k]) detail::ordered_deallocate(live[k], 16 + (static_cast<int>(k) * 37) % 300);
+    for (int k = 0; k < static_cast<int>(live.size()); ++k)
+      if (live[k]) detail::ordered_deallocate(live[k], bytes(k));
     for (std::uintptr_t& a : seen) a -= seen.front();  // the range's base may differ
     return seen;
   };
