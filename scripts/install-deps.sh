@@ -18,6 +18,7 @@ packages=(
   libglfw3-dev libimgui-dev libstb-dev  # viewer (skelarap view / render): window, UI, PNG
   libopengl-dev libegl1-mesa-dev libgl1-mesa-dri  # OpenGL 3.3 + EGL (offscreen on Mesa llvmpipe)
   xvfb xauth               # viewer tests: a virtual display (xvfb-run)
+  pybind11-dev python3-dev python3-numpy  # the Python module (python/)
 )
 if [ "${1:-}" = --bench ]; then
   packages+=(

@@ -1,9 +1,13 @@
 #include <skelarap/deform.h>
 #include <skelarap/errors.h>
 
+#include <nlohmann/json.hpp>
+
 #include <chrono>
 #include <sstream>
 #include <cmath>
+
+using nlohmann::json;
 
 namespace skelarap {
 
@@ -97,6 +101,54 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
       }
   }
   return result;
+}
+
+std::string deform_report_json(const Mesh& mesh, const DeformOptions& o, const SolveOptions& so, const DeformResult& r) {
+  json j = {{"method", to_string(o.method)},
+            {"vertices", mesh.vertex_count()},
+            {"faces", mesh.face_count()},
+            {"iterations", r.solve.iterations},
+            {"rejected_steps", r.solve.rejected_steps},
+            {"converged", r.solve.converged},
+            {"setup_seconds", r.setup_seconds},
+            {"seconds_per_iteration", r.solve.seconds_per_iteration},
+            {"solve_seconds", r.solve.seconds},
+            {"volume_rest", r.errors.volume_rest},
+            {"volume", r.errors.volume},
+            {"volume_error", r.errors.volume_error},
+            {"edge_error", r.errors.edge_error},
+            {"handle_error", r.errors.handle_error},
+            {"energy", r.solve.energy},
+            {"weights", o.weighting == Weighting::Cotangent ? "cotangent" : "uniform"},
+            {"global_step", to_string(o.global_step)},
+            {"constraint_weight", o.constraint_weight},
+            {"volume_constraint", to_string(o.volume)},
+            {"initial_guess", to_string(o.initial_guess)},
+            {"anderson_window", so.anderson_window},
+            {"solver", Deformer::solver_backend()}};
+  if (o.method == Method::SkeletonArap) {
+    j["coupling"] = to_string(o.coupling);
+    j["skeleton_weight"] = o.skeleton_weight;
+    j["fan_normalization"] = o.fan_normalization;
+    j["axis_weight"] = o.axis_weight;
+    // Axis edges in the energy: none without a weight, and none with one-way coupling.
+    j["axis_edges"] = o.axis_weight > 0 && o.coupling == Coupling::TwoWay ? r.skeleton.axis_edges.size() : 0;
+    j["skeleton_points"] = r.skeleton.points.rows();
+    j["skeleton_edges"] = r.skeleton.edges.size();
+    j["skeleton_points_dropped"] = r.skeleton.dropped_points;
+    j["skeleton_edge_error"] = r.skeleton_edge_error;
+    j["cross_section_area_error"] = r.cross_section_area_error;
+  }
+  if (o.volume == VolumeConstraint::PerBone) {
+    json regions = json::array();
+    for (int k = 0; k < r.volume_regions.count; ++k)
+      regions.push_back({{"bone", r.volume_regions.region_bone[k]}, {"volume_error", r.region_volume_errors[k]}});
+    j["volume_regions"] = regions;
+  }
+  std::vector<std::string> warnings = r.skeleton.warnings;
+  warnings.insert(warnings.end(), r.warnings.begin(), r.warnings.end());
+  if (!warnings.empty()) j["warnings"] = warnings;
+  return j.dump(2);
 }
 
 }  // namespace skelarap

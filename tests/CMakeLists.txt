@@ -18,6 +18,15 @@ gtest_discover_tests(skelarap_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 
 # sanitized library (Eigen's allocator differs), and the release build checks this.
 if(NOT SKELARAP_SANITIZE)
   add_test(NAME install_and_find_package
-    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/check_install.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/check_install.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR} "${SKELARAP_PYTHON_EXECUTABLE}")
   set_tests_properties(install_and_find_package PROPERTIES TIMEOUT 600)
+endif()
+
+# The Python module's tests (python/), with the module on PYTHONPATH and the CLI for
+# the comparison of reports.
+if(TARGET skelarap_python)
+  add_test(NAME python_module COMMAND ${SKELARAP_PYTHON_EXECUTABLE} -m unittest -v test_skelarap
+           WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/python)
+  set_tests_properties(python_module PROPERTIES TIMEOUT 600 ENVIRONMENT
+    "PYTHONPATH=${SKELARAP_PYTHON_MODULE_DIR};SKELARAP_SOURCE_DIR=${PROJECT_SOURCE_DIR};SKELARAP_SHARED_DIR=${SKELARAP_SHARED_DIR};SKELARAP_CLI=$<$<TARGET_EXISTS:skelarap_cli>:$<TARGET_FILE:skelarap_cli>>;OMP_WAIT_POLICY=PASSIVE;PYTHONDONTWRITEBYTECODE=1")
 endif()

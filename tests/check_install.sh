@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
 # Installs the build tree into a temporary prefix, then configures, builds and runs
-# examples/consumer against it with find_package(skelarap).
+# examples/consumer against it with find_package(skelarap); with a Python interpreter
+# as the third argument, also imports the installed Python module and bends a capsule.
 set -euo pipefail
 build_dir=$1
 source_dir=$2
+python=${3:-}
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 cmake --install "$build_dir" --prefix "$work/prefix" > "$work/install.log"
@@ -12,3 +14,15 @@ test -f "$work/prefix/include/skelarap/deformer.h"
 cmake -S "$source_dir/examples/consumer" -B "$work/build" -DCMAKE_PREFIX_PATH="$work/prefix" -DCMAKE_BUILD_TYPE=Release > "$work/configure.log"
 cmake --build "$work/build" -j2 > "$work/build.log"
 "$work/build/bend_capsule"
+if [ -n "$python" ]; then
+  module_dir="$work/prefix/lib/python3/dist-packages"
+  compgen -G "$module_dir/skelarap*.so" > /dev/null
+  PYTHONPATH="$module_dir" "$python" -c "
+import skelarap as sk
+capsule = sk.make_capsule()
+bend = sk.parse_constraints('{\"groups\": [{\"name\": \"base\", \"select\": {\"box\": {\"min\": [-2,-2,-2], \"max\": [2,2,0]}}}, {\"name\": \"top\", \"select\": {\"box\": {\"min\": [-2,-2,8], \"max\": [2,2,10]}}, \"translate\": [5,0,-3]}]}')
+r = sk.deform(capsule, bend)
+assert r.handle_error < 1e-9 and r.volume_error > 0.01, r.report()
+print('python module: arap volume error %.4f' % r.volume_error)
+"
+fi

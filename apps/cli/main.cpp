@@ -108,51 +108,6 @@ struct MethodArguments {
   }
 };
 
-json report_json(const Mesh& mesh, const DeformOptions& o, const DeformResult& r) {
-  json j = {{"method", to_string(o.method)},
-            {"vertices", mesh.vertex_count()},
-            {"faces", mesh.face_count()},
-            {"iterations", r.solve.iterations},
-            {"rejected_steps", r.solve.rejected_steps},
-            {"converged", r.solve.converged},
-            {"setup_seconds", r.setup_seconds},
-            {"seconds_per_iteration", r.solve.seconds_per_iteration},
-            {"solve_seconds", r.solve.seconds},
-            {"volume_rest", r.errors.volume_rest},
-            {"volume", r.errors.volume},
-            {"volume_error", r.errors.volume_error},
-            {"edge_error", r.errors.edge_error},
-            {"handle_error", r.errors.handle_error},
-            {"energy", r.solve.energy},
-            {"weights", o.weighting == Weighting::Cotangent ? "cotangent" : "uniform"},
-            {"global_step", to_string(o.global_step)},
-            {"constraint_weight", o.constraint_weight},
-            {"volume_constraint", to_string(o.volume)},
-            {"initial_guess", to_string(o.initial_guess)},
-            {"solver", Deformer::solver_backend()}};
-  if (o.method == Method::SkeletonArap) {
-    j["coupling"] = to_string(o.coupling);
-    j["skeleton_weight"] = o.skeleton_weight;
-    j["fan_normalization"] = o.fan_normalization;
-    j["axis_weight"] = o.axis_weight;
-    // Axis edges in the energy: none without a weight, and none with one-way coupling.
-    j["axis_edges"] = o.axis_weight > 0 && o.coupling == Coupling::TwoWay ? r.skeleton.axis_edges.size() : 0;
-    j["skeleton_points"] = r.skeleton.points.rows();
-    j["skeleton_edges"] = r.skeleton.edges.size();
-    j["skeleton_points_dropped"] = r.skeleton.dropped_points;
-    j["skeleton_edge_error"] = r.skeleton_edge_error;
-    j["cross_section_area_error"] = r.cross_section_area_error;
-  }
-  if (o.volume == VolumeConstraint::PerBone) {
-    json regions = json::array();
-    for (int k = 0; k < r.volume_regions.count; ++k)
-      regions.push_back({{"bone", r.volume_regions.region_bone[k]}, {"volume_error", r.region_volume_errors[k]}});
-    j["volume_regions"] = regions;
-    if (!r.warnings.empty()) j["warnings"] = r.warnings;
-  }
-  return j;
-}
-
 std::vector<Edge> skeleton_segments(const SkeletonEdges& s, int first_vertex) {
   std::vector<Edge> segments;
   for (const SkeletonEdge& e : s.edges) segments.push_back({first_vertex + e.point, e.vertex});
@@ -198,8 +153,7 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
   if (show_progress) std::fprintf(stderr, "\n");
   print_warnings(result.skeleton.warnings);
   print_warnings(result.warnings);
-  json report = report_json(file.mesh, options, result);
-  report["anderson_window"] = so.anderson_window;
+  const json report = json::parse(deform_report_json(file.mesh, options, so, result));
   if (!out_path.empty()) write_mesh(out_path, file, result.U);
   if (!skeleton_out.empty()) write_skeleton_edges(skeleton_out, result.U, result.skeleton, result.skeleton_positions);
   if (!report_path.empty()) write_text_file_atomically(report_path, report.dump(2) + "\n");
@@ -341,7 +295,7 @@ int run_demo(const std::string& out_dir) {
       const DeformResult r = deform(scene.mesh, resolved, o, so, run.skeleton);
       write_mesh(dir / (run.name + ".obj"), Mesh{r.U, scene.mesh.F});
       if (run.name == "skeleton-arap") write_skeleton_edges(dir / "skeleton-edges.obj", r.U, r.skeleton, r.skeleton_positions);
-      json report = report_json(scene.mesh, o, r);
+      json report = json::parse(deform_report_json(scene.mesh, o, so, r));
       if (run.skeleton == &extracted) report["skeleton"] = "extracted";
       reports.push_back(report);
       std::printf("  %-22s %12.4f %12.4f %10.2g %12.3f\n", run.label.c_str(), r.errors.volume_error, r.errors.edge_error,

@@ -35,6 +35,14 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
                     const SolveOptions& solve_options = {}, const Skeleton* skeleton = nullptr,
                     const SkeletonOptions& skeleton_options = {});
 
+/// The report of a deform() call as JSON text, the object `skelarap deform` prints:
+/// method, sizes, iterations, times, volume, volume_error, edge_error, handle_error,
+/// the energy per iteration, the options used, for skeleton-arap its skeleton figures
+/// (skeleton_points, skeleton_edges, skeleton_edge_error, cross_section_area_error,
+/// ...), with per-bone volume each region's volume_error, and any warnings.
+std::string deform_report_json(const Mesh& mesh, const DeformOptions& options, const SolveOptions& solve_options,
+                               const DeformResult& result);
+
 /// Area of the cross-section fan of every skeleton point: Σ ½|(v_j − s) × (v_{j+1} − s)|
 /// over consecutive fan vertices (cyclic), with s the point's position.
 Eigen::VectorXd cross_section_areas(const SkeletonEdges& skeleton, const Eigen::MatrixX3d& vertices,

@@ -1,0 +1,453 @@
+// Python bindings (pybind11): a thin front end over the core library, like the CLI.
+// Arrays go in and out as numpy arrays (V: n x 3 float64, F: m x 3 int), the library's
+// exceptions arrive as skelarap.Error and its subclasses (InvalidInput is also a
+// ValueError, IoError also an OSError), and the GIL is released while a deformation
+// runs, so that other Python threads (a UI) keep going.
+
+#include <skelarap/deform.h>
+#include <skelarap/errors.h>
+#include <skelarap/io.h>
+#include <skelarap/mesh.h>
+#include <skelarap/metrics.h>
+#include <skelarap/shapes.h>
+#include <skelarap/skeleton_extraction.h>
+
+#include <pybind11/eigen.h>
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+#include <pybind11/stl/filesystem.h>
+
+#include <limits>
+#include <optional>
+#include <string>
+#include <variant>
+#include <vector>
+
+namespace py = pybind11;
+using namespace skelarap;
+
+namespace {
+
+std::string shape_of(const py::array& a) {
+  std::string s = "(";
+  for (py::ssize_t d = 0; d < a.ndim(); ++d) s += (d ? ", " : "") + std::to_string(a.shape(d));
+  return s + (a.ndim() == 1 ? ",)" : ")");
+}
+
+// The argument as an n x 3 array, or InvalidInput naming it (pybind11's own
+// conversion would only say that no overload matched).
+py::array as_rows_of_three(const py::handle& obj, const std::string& name) {
+  py::array a;
+  try {
+    a = py::array::ensure(obj);
+  } catch (const py::error_already_set&) {
+  }
+  if (!a) throw InvalidInput(name + ": expected an array of shape (n, 3)");
+  if (a.ndim() != 2 || a.shape(1) != 3) throw InvalidInput(name + ": expected an array of shape (n, 3), got shape " + shape_of(a));
+  return a;
+}
+
+Eigen::MatrixX3d positions(const py::handle& obj, const std::string& name) {
+  const py::array a = as_rows_of_three(obj, name);
+  const char kind = a.dtype().kind();
+  if (kind != 'f' && kind != 'i' && kind != 'u') throw InvalidInput(name + ": expected numbers, got dtype " + std::string(py::str(a.dtype())));
+  const auto d = py::array_t<double, py::array::forcecast>::ensure(a);
+  const auto r = d.unchecked<2>();
+  Eigen::MatrixX3d M(r.shape(0), 3);
+  for (py::ssize_t i = 0; i < r.shape(0); ++i)
+    for (int c = 0; c < 3; ++c) M(i, c) = r(i, c);
+  return M;
+}
+
+// Indices must be integers: a float array is refused rather than truncated.
+Eigen::MatrixX3i triangles(const py::handle& obj, const std::string& name) {
+  const py::array a = as_rows_of_three(obj, name);
+  const char kind = a.dtype().kind();
+  if (kind != 'i' && kind != 'u') throw InvalidInput(name + ": expected integer vertex indices, got dtype " + std::string(py::str(a.dtype())));
+  const auto d = py::array_t<long long, py::array::forcecast>::ensure(a);
+  const auto r = d.unchecked<2>();
+  Eigen::MatrixX3i M(r.shape(0), 3);
+  for (py::ssize_t i = 0; i < r.shape(0); ++i)
+    for (int c = 0; c < 3; ++c) {
+      const long long v = r(i, c);
+      if (v < 0 || v > std::numeric_limits<int>::max())
+        throw InvalidInput(name + ": face " + std::to_string(i) + " has the index " + std::to_string(v) + ", not a vertex index");
+      M(i, c) = static_cast<int>(v);
+    }
+  return M;
+}
+
+std::vector<int> indices(const py::handle& obj, const std::string& name) {
+  py::array a;
+  try {
+    a = py::array::ensure(obj);
+  } catch (const py::error_already_set&) {
+  }
+  if (!a || a.ndim() != 1) throw InvalidInput(name + ": expected a one-dimensional sequence of vertex indices");
+  const char kind = a.dtype().kind();
+  if (a.size() > 0 && kind != 'i' && kind != 'u') throw InvalidInput(name + ": expected integer vertex indices, got dtype " + std::string(py::str(a.dtype())));
+  const auto d = py::array_t<long long, py::array::forcecast>::ensure(a);
+  std::vector<int> out;
+  for (py::ssize_t i = 0; i < d.size(); ++i) {
+    const long long v = d.at(i);
+    if (v < 0 || v > std::numeric_limits<int>::max()) throw InvalidInput(name + "[" + std::to_string(i) + "] = " + std::to_string(v) + " is not a vertex index");
+    out.push_back(static_cast<int>(v));
+  }
+  return out;
+}
+
+Mesh make_mesh(const py::handle& V, const py::handle& F) {
+  Mesh m{positions(V, "V"), triangles(F, "F")};
+  validate_mesh(m, "mesh");
+  return m;
+}
+
+py::array_t<int> edge_array(const std::vector<Edge>& edges) {
+  py::array_t<int> a({static_cast<py::ssize_t>(edges.size()), py::ssize_t{2}});
+  auto r = a.mutable_unchecked<2>();
+  for (size_t k = 0; k < edges.size(); ++k) r(k, 0) = edges[k][0], r(k, 1) = edges[k][1];
+  return a;
+}
+
+std::vector<Edge> edge_list(const py::handle& obj, const std::string& name) {
+  const auto a = py::array_t<long long, py::array::forcecast>::ensure(obj);
+  if (!a || a.ndim() != 2 || (a.size() > 0 && a.shape(1) != 2)) throw InvalidInput(name + ": expected an array of index pairs, shape (k, 2)");
+  std::vector<Edge> out;
+  for (py::ssize_t k = 0; k < a.shape(0); ++k) out.push_back({static_cast<int>(a.at(k, 0)), static_cast<int>(a.at(k, 1))});
+  return out;
+}
+
+// DeformOptions from the keyword arguments of Deformer() and deform().
+DeformOptions method_options(const std::string& method, const std::string& weights, const std::string& global_step,
+                             double constraint_weight, const std::string& coupling, double skeleton_weight,
+                             double fan_normalization, double axis_weight, const std::string& volume, double volume_scale,
+                             int volume_refresh, const std::string& initial_guess) {
+  DeformOptions o;
+  o.method = parse_method(method);
+  o.weighting = parse_weighting(weights);
+  o.global_step = parse_global_step(global_step);
+  o.constraint_weight = constraint_weight;
+  o.coupling = parse_coupling(coupling);
+  o.skeleton_weight = skeleton_weight;
+  o.fan_normalization = fan_normalization;
+  o.axis_weight = axis_weight;
+  o.volume = parse_volume_constraint(volume);
+  o.volume_scale = volume_scale;
+  o.volume_refresh = volume_refresh;
+  o.initial_guess = parse_initial_guess(initial_guess);
+  return o;
+}
+
+// Those keyword arguments with their defaults (the library's), for both signatures.
+#define SKELARAP_METHOD_ARGS                                                                                         \
+  py::arg("method") = "arap", py::arg("weights") = "cotangent", py::arg("global_step") = "classical",                \
+      py::arg("constraint_weight") = DeformOptions{}.constraint_weight, py::arg("coupling") = "two-way",             \
+      py::arg("skeleton_weight") = DeformOptions{}.skeleton_weight,                                                  \
+      py::arg("fan_normalization") = DeformOptions{}.fan_normalization, py::arg("axis_weight") = DeformOptions{}.axis_weight, \
+      py::arg("volume") = "off", py::arg("volume_scale") = DeformOptions{}.volume_scale,                             \
+      py::arg("volume_refresh") = DeformOptions{}.volume_refresh, py::arg("initial_guess") = "laplace"
+
+SolveOptions solve_options(int iterations, double tolerance, int anderson) {
+  if (iterations < 0) throw InvalidInput("iterations must be >= 0");
+  if (anderson < 0 || anderson > 8) throw InvalidInput("anderson must be in [0, 8] (0: the plain local-global scheme)");
+  if (!(tolerance >= 0)) throw InvalidInput("tolerance must be >= 0");
+  SolveOptions so;
+  so.iterations = iterations;
+  so.tolerance = tolerance;
+  so.anderson_window = anderson;
+  return so;
+}
+
+// deform()'s result with its report, which needs the mesh and the options.
+struct PyDeformResult {
+  DeformResult result;
+  std::string report_json;
+};
+
+ResolvedConstraints resolve(const py::object& constraints, const Mesh& mesh) {
+  if (py::isinstance<ResolvedConstraints>(constraints)) return constraints.cast<ResolvedConstraints>();
+  if (py::isinstance<ConstraintSet>(constraints)) return resolve_constraints(constraints.cast<ConstraintSet>(), mesh.V);
+  if (py::isinstance<py::str>(constraints) || py::isinstance(constraints, py::module_::import("pathlib").attr("PurePath")))
+    return resolve_constraints(read_constraints(constraints.cast<std::filesystem::path>()), mesh.V,
+                               constraints.cast<std::filesystem::path>().string());
+  throw InvalidInput("constraints: expected a ConstraintSet, a ResolvedConstraints or the path of a constraints file");
+}
+
+void register_exceptions(py::module_& m) {
+  // Python classes made here (not py::register_exception) for the second bases.
+  auto make = [&](const char* name, const py::object& bases, const char* doc) {
+    PyObject* type = PyErr_NewExceptionWithDoc((std::string("skelarap.") + name).c_str(), doc, bases.ptr(), nullptr);
+    if (!type) throw py::error_already_set();
+    m.attr(name) = py::reinterpret_steal<py::object>(type);
+    return type;  // the module keeps the reference
+  };
+  static PyObject* error = make("Error", py::reinterpret_borrow<py::object>(PyExc_RuntimeError), "Base class of skelarap's errors.");
+  const py::object error_only = py::reinterpret_borrow<py::object>(error);
+  auto and_ = [&](PyObject* second) { return py::make_tuple(error_only, py::handle(second)); };
+  static PyObject* invalid_input =
+      make("InvalidInput", and_(PyExc_ValueError), "Malformed or inconsistent input (the message names the element at fault).");
+  static PyObject* io_error = make("IoError", and_(PyExc_OSError), "A file could not be read or written.");
+  static PyObject* mesh_error = make("MeshError", error_only, "The mesh cannot be used for this (e.g. a volume on an open mesh).");
+  static PyObject* solver_error = make("SolverError", error_only, "A factorization or solve failed.");
+  py::register_exception_translator([](std::exception_ptr p) {
+    try {
+      if (p) std::rethrow_exception(p);
+    } catch (const InvalidInput& e) {
+      PyErr_SetString(invalid_input, e.what());
+    } catch (const IoError& e) {
+      PyErr_SetString(io_error, e.what());
+    } catch (const MeshError& e) {
+      PyErr_SetString(mesh_error, e.what());
+    } catch (const SolverError& e) {
+      PyErr_SetString(solver_error, e.what());
+    } catch (const Error& e) {
+      PyErr_SetString(error, e.what());
+    }
+  });
+}
+
+}  // namespace
+
+PYBIND11_MODULE(skelarap, m) {
+  m.doc() = "skelarap: volume-preserving shape deformation of triangle meshes (LSE, ARAP, skeleton-ARAP)";
+  m.attr("__version__") = "0.1.0";
+  register_exceptions(m);
+
+  // --- meshes ---------------------------------------------------------------------
+  py::class_<Mesh>(m, "Mesh", "A triangle mesh: V (n x 3 float64 positions), F (m x 3 int32 corner indices).")
+      .def(py::init(&make_mesh), py::arg("V"), py::arg("F"))
+      .def_property("V", [](const Mesh& s) { return s.V; }, [](Mesh& s, const py::object& V) { s.V = positions(V, "V"); })
+      .def_property("F", [](const Mesh& s) { return s.F; }, [](Mesh& s, const py::object& F) { s.F = triangles(F, "F"); })
+      .def_property_readonly("vertex_count", &Mesh::vertex_count)
+      .def_property_readonly("face_count", &Mesh::face_count)
+      .def("__repr__", [](const Mesh& s) {
+        return "<skelarap.Mesh " + std::to_string(s.vertex_count()) + " vertices, " + std::to_string(s.face_count()) + " faces>";
+      });
+
+  py::class_<MeshFile>(m, "MeshFile", "A mesh as read from a file, with what is needed to write it back as it was.")
+      .def_readonly("mesh", &MeshFile::mesh)
+      .def_property_readonly("V", [](const MeshFile& f) { return f.mesh.V; })
+      .def_property_readonly("F", [](const MeshFile& f) { return f.mesh.F; })
+      .def_readonly("warnings", &MeshFile::warnings)
+      .def_readonly("source", &MeshFile::source)
+      .def("write", [](const MeshFile& f, const std::filesystem::path& path, const py::object& V) {
+        write_mesh(path, f, positions(V, "V"));
+      }, py::arg("path"), py::arg("V"),
+           "Writes the file's faces and attributes with the positions V (format from the extension; atomic).");
+
+  m.def("read_mesh", &read_mesh, py::arg("path"), "Reads an OBJ, OFF, PLY or STL file.");
+  m.def("write_mesh", py::overload_cast<const std::filesystem::path&, const Mesh&>(&write_mesh), py::arg("path"), py::arg("mesh"),
+        "Writes a triangle mesh (format from the extension); a temporary file renamed into place, never a partial file.");
+  m.def("write_line_set", [](const std::filesystem::path& path, const py::object& points, const py::object& segments) {
+    write_line_set(path, positions(points, "points"), edge_list(segments, "segments"));
+  }, py::arg("path"), py::arg("points"), py::arg("segments"), "Writes points and segments as OBJ v/l lines.");
+  m.def("signed_volume", [](const Mesh& mesh) { return signed_volume(mesh.V, mesh.F); }, py::arg("mesh"));
+  m.def("signed_volume", [](const Mesh& mesh, const py::object& V) { return signed_volume(positions(V, "V"), mesh.F); },
+        py::arg("mesh"), py::arg("V"), "The volume enclosed by mesh's faces with positions V.");
+  m.def("unique_edges", [](const Mesh& mesh) { return edge_array(unique_edges(mesh.F)); }, py::arg("mesh"));
+  m.def("diagnose_mesh", [](const Mesh& mesh) {
+    const MeshDiagnostics d = diagnose_mesh(mesh);
+    py::dict j;
+    j["vertices"] = d.vertices, j["faces"] = d.faces, j["edges"] = d.edges, j["components"] = d.components;
+    j["boundary_edges"] = d.boundary_edges, j["boundary_loops"] = d.boundary_loops;
+    j["non_manifold_edges"] = d.non_manifold_edges, j["non_manifold_vertices"] = d.non_manifold_vertices;
+    j["degenerate_faces"] = d.degenerate_faces, j["duplicate_faces"] = d.duplicate_faces;
+    j["unreferenced_vertices"] = d.unreferenced_vertices, j["closed"] = d.closed, j["manifold"] = d.manifold;
+    if (d.closed) j["volume"] = d.volume;
+    j["problems"] = d.problems;
+    return j;
+  }, py::arg("mesh"), "Counts, topology, volume and problems, as `skelarap info --json` prints them.");
+
+  m.def("make_capsule", &make_capsule, py::arg("radius") = 1.0, py::arg("length") = 8.0, py::arg("segments") = 32, py::arg("rings") = 64);
+  m.def("capsule_skeleton", &capsule_skeleton, py::arg("length") = 8.0);
+  m.def("make_cactus", &make_cactus, py::arg("resolution") = 12);
+  m.def("cactus_skeleton", &cactus_skeleton);
+  m.def("make_sphere", &make_sphere, py::arg("radius") = 1.0, py::arg("segments") = 32, py::arg("rings") = 16);
+  m.def("make_icosphere", &make_icosphere, py::arg("radius") = 1.0, py::arg("levels") = 2);
+  m.def("make_grid", &make_grid, py::arg("n") = 10, "A flat open grid (no enclosed volume).");
+
+  // --- constraints ------------------------------------------------------------------
+  py::class_<ConstraintSet>(m, "ConstraintSet", "Groups of anchors and handles, as in a constraints JSON file.")
+      .def("resolve", [](const ConstraintSet& c, const Mesh& mesh) { return resolve_constraints(c, mesh.V); }, py::arg("mesh"),
+           "The constrained vertices of mesh and their targets.")
+      .def("to_json", &constraints_to_json)
+      .def_property_readonly("group_names", [](const ConstraintSet& c) {
+        std::vector<std::string> names;
+        for (const auto& g : c.groups) names.push_back(g.name);
+        return names;
+      });
+  m.def("read_constraints", &read_constraints, py::arg("path"));
+  m.def("parse_constraints", &parse_constraints, py::arg("json_text"), py::arg("what") = "constraints");
+
+  py::class_<ResolvedConstraints>(m, "ResolvedConstraints", "Constrained vertices (sorted) and their targets (k x 3).")
+      .def(py::init([](const py::object& vertices, const py::object& targets) {
+        ResolvedConstraints r;
+        r.vertices = indices(vertices, "vertices");
+        r.targets = positions(targets, "targets");
+        if (static_cast<Eigen::Index>(r.vertices.size()) != r.targets.rows())
+          throw InvalidInput("constraints: " + std::to_string(r.vertices.size()) + " vertices but " + std::to_string(r.targets.rows()) + " targets");
+        return r;
+      }), py::arg("vertices"), py::arg("targets"))
+      .def_readonly("vertices", &ResolvedConstraints::vertices)
+      .def_readonly("targets", &ResolvedConstraints::targets)
+      .def_readonly("group", &ResolvedConstraints::group)
+      .def_readonly("group_sizes", &ResolvedConstraints::group_sizes);
+
+  // --- skeletons --------------------------------------------------------------------
+  py::class_<Skeleton>(m, "Skeleton", "Joints (J x 3) and bones (pairs of joint indices): a chain or a tree.")
+      .def(py::init([](const py::object& joints, const py::object& bones) {
+        Skeleton s{positions(joints, "joints"), edge_list(bones, "bones")};
+        validate_skeleton(s, "skeleton");
+        return s;
+      }), py::arg("joints"), py::arg("bones"))
+      .def_readonly("joints", &Skeleton::joints)
+      .def_property_readonly("bones", [](const Skeleton& s) { return edge_array(s.bones); })
+      .def("to_json", &skeleton_json);
+  m.def("read_skeleton", &read_skeleton, py::arg("path"));
+  m.def("parse_skeleton", &parse_skeleton, py::arg("json_text"), py::arg("what") = "skeleton");
+  m.def("skeleton_extraction_available", &skeleton_extraction_available);
+  m.def("extract_skeleton", [](const Mesh& mesh, double simplify, double prune) {
+    SkeletonExtractionOptions o;
+    o.simplify = simplify;
+    o.prune = prune;
+    py::gil_scoped_release release;
+    return extract_skeleton(mesh, o);
+  }, py::arg("mesh"), py::arg("simplify") = SkeletonExtractionOptions{}.simplify, py::arg("prune") = SkeletonExtractionOptions{}.prune,
+        "A skeleton from CGAL's mean curvature flow, reduced to few bones (closed manifold meshes).");
+
+  py::class_<SkeletonEdges>(m, "SkeletonEdges", "Skeleton points and the skeleton edges joining them to surface vertices.")
+      .def_readonly("points", &SkeletonEdges::points)
+      .def_readonly("point_bone", &SkeletonEdges::point_bone)
+      .def_property_readonly("edges", [](const SkeletonEdges& s) {
+        std::vector<Edge> e;
+        for (const SkeletonEdge& k : s.edges) e.push_back({k.point, k.vertex});
+        return edge_array(e);
+      }, "k x 2: (skeleton point, surface vertex)")
+      .def_property_readonly("weights", [](const SkeletonEdges& s) {
+        Eigen::VectorXd w(static_cast<Eigen::Index>(s.edges.size()));
+        for (size_t k = 0; k < s.edges.size(); ++k) w[static_cast<Eigen::Index>(k)] = s.edges[k].weight;
+        return w;
+      }, "the clamped fan cotangent weight of every edge")
+      .def_property_readonly("axis_edges", [](const SkeletonEdges& s) { return edge_array(s.axis_edges); })
+      .def_readonly("dropped_points", &SkeletonEdges::dropped_points)
+      .def_readonly("clamped_weights", &SkeletonEdges::clamped_weights)
+      .def_readonly("spacing", &SkeletonEdges::spacing)
+      .def_readonly("warnings", &SkeletonEdges::warnings);
+  m.def("correlate_skeleton", [](const Mesh& mesh, const Skeleton& skeleton, double spacing, int rays) {
+    SkeletonOptions o;
+    o.spacing = spacing;
+    o.rays = rays;
+    py::gil_scoped_release release;
+    return correlate_skeleton(mesh, skeleton, o);
+  }, py::arg("mesh"), py::arg("skeleton"), py::arg("spacing") = SkeletonOptions{}.spacing, py::arg("rays") = SkeletonOptions{}.rays,
+        "Samples skeleton points (spacing <= 0: the mean edge length) and joins each to the surface by ray casting.");
+
+  // --- the engine -------------------------------------------------------------------
+  py::class_<SolveReport>(m, "SolveReport")
+      .def_readonly("iterations", &SolveReport::iterations)
+      .def_readonly("energy", &SolveReport::energy)
+      .def_readonly("converged", &SolveReport::converged)
+      .def_readonly("handle_error", &SolveReport::handle_error)
+      .def_readonly("seconds", &SolveReport::seconds)
+      .def_readonly("seconds_per_iteration", &SolveReport::seconds_per_iteration)
+      .def_readonly("rejected_steps", &SolveReport::rejected_steps);
+
+  py::class_<Deformer>(m, "Deformer",
+                       "Precompute once (weights, factorization), then solve() per frame: the interactive use.\n"
+                       "Deformer(mesh, skeleton_edges=None, method='arap', ...); set_constraints(vertices); "
+                       "solve(targets, U=None, iterations=10) -> (U, SolveReport).")
+      .def(py::init([](const Mesh& mesh, const SkeletonEdges* skeleton_edges, const std::string& method, const std::string& weights,
+                       const std::string& global_step, double constraint_weight, const std::string& coupling, double skeleton_weight,
+                       double fan_normalization, double axis_weight, const std::string& volume, double volume_scale, int volume_refresh,
+                       const std::string& initial_guess) {
+        const DeformOptions o = method_options(method, weights, global_step, constraint_weight, coupling, skeleton_weight,
+                                                     fan_normalization, axis_weight, volume, volume_scale, volume_refresh, initial_guess);
+        return Deformer(mesh, o, skeleton_edges);  // the deformer copies what it needs of the skeleton edges
+      }), py::arg("mesh"), py::arg("skeleton_edges") = nullptr, SKELARAP_METHOD_ARGS)
+      .def("set_constraints", [](Deformer& d, const py::object& vertices) {
+        const std::vector<int> v = indices(vertices, "vertices");
+        py::gil_scoped_release release;
+        d.set_constraints(v);
+      }, py::arg("vertices"), "The constrained vertices (the targets of solve() follow their order); factors the system.")
+      .def("solve", [](Deformer& d, const py::object& targets, const py::object& U, int iterations, double tolerance, int anderson) {
+        const Eigen::MatrixX3d T = positions(targets, "targets");
+        SolveOptions so = solve_options(iterations, tolerance, anderson);
+        Eigen::MatrixX3d X;
+        if (!U.is_none()) {
+          X = positions(U, "U");
+          if (X.rows() != d.vertex_count())
+            throw InvalidInput("U: " + std::to_string(X.rows()) + " rows, the mesh has " + std::to_string(d.vertex_count()) + " vertices");
+          so.warm_start = true;
+        }
+        SolveReport report;
+        {
+          py::gil_scoped_release release;
+          report = d.solve(T, X, so);
+        }
+        return py::make_tuple(X, report);
+      }, py::arg("targets"), py::arg("U") = py::none(), py::arg("iterations") = SolveOptions{}.iterations,
+           py::arg("tolerance") = SolveOptions{}.tolerance, py::arg("anderson") = SolveOptions{}.anderson_window,
+           "Deforms to the targets (k x 3, in set_constraints' order). U given: warm start from it (an editor's last frame).")
+      .def_property_readonly("skeleton_positions", &Deformer::skeleton_positions)
+      .def("energy", [](Deformer& d, const py::object& U) { return d.energy(positions(U, "U")); }, py::arg("U"))
+      .def_property_readonly("vertex_count", &Deformer::vertex_count)
+      .def_property_readonly("skeleton_point_count", &Deformer::skeleton_point_count)
+      .def_property_readonly("factor_nonzeros", &Deformer::factor_nonzeros);
+
+  py::class_<PyDeformResult>(m, "DeformResult")
+      .def_property_readonly("U", [](const PyDeformResult& r) { return r.result.U; })
+      .def_property_readonly("volume_error", [](const PyDeformResult& r) { return r.result.errors.volume_error; })
+      .def_property_readonly("edge_error", [](const PyDeformResult& r) { return r.result.errors.edge_error; })
+      .def_property_readonly("handle_error", [](const PyDeformResult& r) { return r.result.errors.handle_error; })
+      .def_property_readonly("volume", [](const PyDeformResult& r) { return r.result.errors.volume; })
+      .def_property_readonly("volume_rest", [](const PyDeformResult& r) { return r.result.errors.volume_rest; })
+      .def_property_readonly("solve", [](const PyDeformResult& r) { return r.result.solve; })
+      .def_property_readonly("setup_seconds", [](const PyDeformResult& r) { return r.result.setup_seconds; })
+      .def_property_readonly("skeleton_edges", [](const PyDeformResult& r) { return r.result.skeleton; })
+      .def_property_readonly("skeleton_positions", [](const PyDeformResult& r) { return r.result.skeleton_positions; })
+      .def_property_readonly("skeleton_edge_error", [](const PyDeformResult& r) { return r.result.skeleton_edge_error; })
+      .def_property_readonly("cross_section_area_error", [](const PyDeformResult& r) { return r.result.cross_section_area_error; })
+      .def_property_readonly("region_volume_errors", [](const PyDeformResult& r) { return r.result.region_volume_errors; })
+      .def_property_readonly("warnings", [](const PyDeformResult& r) {
+        std::vector<std::string> w = r.result.skeleton.warnings;
+        w.insert(w.end(), r.result.warnings.begin(), r.result.warnings.end());
+        return w;
+      })
+      .def("report", [](const PyDeformResult& r) { return py::module_::import("json").attr("loads")(r.report_json); },
+           "The report as a dict, the JSON object `skelarap deform --report` writes.");
+
+  m.def("deform", [](const Mesh& mesh, const py::object& constraints, const py::object& skeleton, int iterations, double tolerance,
+                     int anderson, double spacing, int rays, const std::string& method, const std::string& weights,
+                     const std::string& global_step, double constraint_weight, const std::string& coupling, double skeleton_weight,
+                     double fan_normalization, double axis_weight, const std::string& volume, double volume_scale, int volume_refresh,
+                     const std::string& initial_guess) {
+    const DeformOptions o = method_options(method, weights, global_step, constraint_weight, coupling, skeleton_weight,
+                                                 fan_normalization, axis_weight, volume, volume_scale, volume_refresh, initial_guess);
+    const SolveOptions so = solve_options(iterations, tolerance, anderson);
+    const ResolvedConstraints c = resolve(constraints, mesh);
+    std::optional<Skeleton> s;
+    std::string skeleton_spec;  // a file or "auto", loaded without the GIL
+    if (o.method == Method::SkeletonArap) {
+      if (skeleton.is_none())
+        throw InvalidInput("the skeleton-arap method needs a skeleton: skeleton=Skeleton(...), a skeleton file's path, or \"auto\"");
+      if (py::isinstance<Skeleton>(skeleton)) s = skeleton.cast<Skeleton>();
+      else skeleton_spec = skeleton.cast<std::filesystem::path>().string();
+    }
+    SkeletonOptions so_skeleton;
+    so_skeleton.spacing = spacing;
+    so_skeleton.rays = rays;
+    PyDeformResult r;
+    {
+      py::gil_scoped_release release;
+      if (!skeleton_spec.empty()) s = load_or_extract_skeleton(skeleton_spec, mesh);
+      r.result = deform(mesh, c, o, so, s ? &*s : nullptr, so_skeleton);
+      r.report_json = deform_report_json(mesh, o, so, r.result);
+    }
+    return r;
+  }, py::arg("mesh"), py::arg("constraints"), py::arg("skeleton") = py::none(), py::arg("iterations") = SolveOptions{}.iterations,
+        py::arg("tolerance") = SolveOptions{}.tolerance, py::arg("anderson") = SolveOptions{}.anderson_window,
+        py::arg("spacing") = SkeletonOptions{}.spacing, py::arg("rays") = SkeletonOptions{}.rays, SKELARAP_METHOD_ARGS,
+        "One deformation, as `skelarap deform` runs it: constraints is a ConstraintSet, a ResolvedConstraints or a\n"
+        "constraints file's path; skeleton (skeleton-arap) a Skeleton, a skeleton file's path or \"auto\".");
+}

@@ -1,0 +1,255 @@
+"""Tests of the Python module: the bindings pass arrays and options through to the
+library unchanged, report what the library reports, and turn bad input into the
+library's exceptions with their messages. Run by CTest (tests/CMakeLists.txt) with
+the module's folder on PYTHONPATH."""
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import unittest
+from pathlib import Path
+
+import numpy as np
+import skelarap as sk
+
+SOURCE_DIR = Path(os.environ.get("SKELARAP_SOURCE_DIR", Path(__file__).resolve().parents[2]))
+SHARED_DIR = Path(os.environ.get("SKELARAP_SHARED_DIR", SOURCE_DIR.parent / "shared"))
+CLI = os.environ.get("SKELARAP_CLI", "")
+
+BEND = """{ "groups": [
+  { "name": "base", "select": { "box": { "min": [-2, -2, -2], "max": [2, 2, 0] } } },
+  { "name": "top",  "select": { "box": { "min": [-2, -2, 8], "max": [2, 2, 10] } }, "translate": [5, 0, -3] } ] }"""
+
+
+def rotation(axis, degrees):
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    a = np.radians(degrees)
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + np.sin(a) * K + (1 - np.cos(a)) * K @ K
+
+
+class Capsule(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.mesh = sk.make_capsule(segments=16, rings=24)
+        cls.bend = sk.parse_constraints(BEND)
+        cls.constraints = cls.bend.resolve(cls.mesh)
+
+    def test_mesh_arrays_round_trip(self):
+        self.assertEqual(self.mesh.V.shape, (self.mesh.vertex_count, 3))
+        self.assertEqual(self.mesh.F.shape, (self.mesh.face_count, 3))
+        copy = sk.Mesh(self.mesh.V, self.mesh.F)
+        np.testing.assert_array_equal(copy.V, self.mesh.V)
+        np.testing.assert_array_equal(copy.F, self.mesh.F)
+        # Lists and other dtypes convert; integer positions are numbers too.
+        sk.Mesh(self.mesh.V.tolist(), self.mesh.F.astype(np.int64).tolist())
+
+    def test_deformer_and_deform_give_the_same_result(self):
+        one_shot = sk.deform(self.mesh, self.bend, method="arap", iterations=10)
+        d = sk.Deformer(self.mesh, method="arap")
+        d.set_constraints(self.constraints.vertices)
+        U, report = d.solve(self.constraints.targets, iterations=10)
+        np.testing.assert_array_equal(U, one_shot.U)
+        self.assertEqual(report.iterations, 10)
+        self.assertLess(one_shot.handle_error, 1e-9)
+        np.testing.assert_allclose(U[self.constraints.vertices], self.constraints.targets, atol=1e-9)
+        # The bend loses volume (ARAP does: 11-14% on the protocol's capsules).
+        self.assertGreater(one_shot.volume_error, 0.02)
+
+    def test_report_is_the_cli_report(self):
+        r = sk.deform(self.mesh, self.bend, method="skeleton-arap", skeleton=sk.capsule_skeleton(), iterations=5)
+        rep = r.report()
+        self.assertEqual(rep["method"], "skeleton-arap")
+        self.assertEqual(rep["vertices"], self.mesh.vertex_count)
+        self.assertEqual(rep["iterations"], 5)
+        self.assertEqual(rep["volume_error"], r.volume_error)
+        self.assertEqual(rep["edge_error"], r.edge_error)
+        self.assertEqual(rep["skeleton_points"], r.skeleton_edges.points.shape[0])
+        self.assertEqual(rep["skeleton_edges"], r.skeleton_edges.edges.shape[0])
+        self.assertEqual(rep["skeleton_edge_error"], r.skeleton_edge_error)
+        self.assertEqual(rep["cross_section_area_error"], r.cross_section_area_error)
+        self.assertEqual(len(rep["energy"]), 6)
+
+    @unittest.skipUnless(CLI and (SHARED_DIR / "bench").is_dir(), "needs the CLI and ../shared")
+    def test_same_figures_as_the_cli_on_the_protocol_capsule(self):
+        mesh_path = SHARED_DIR / "bench/meshes/capsule_1794.off"
+        constraints_path = SHARED_DIR / "bench/capsule_bend.constraints.json"
+        skeleton_path = SHARED_DIR / "bench/capsule.skeleton.json"
+        cli = subprocess.run([CLI, "deform", str(mesh_path), "-c", str(constraints_path), "-m", "skeleton-arap",
+                              "-s", str(skeleton_path), "-n", "10"], check=True, capture_output=True, text=True)
+        expected = json.loads(cli.stdout)
+        mesh = sk.read_mesh(mesh_path).mesh
+        got = sk.deform(mesh, constraints_path, method="skeleton-arap", skeleton=skeleton_path, iterations=10).report()
+        for key in ("volume_error", "edge_error", "handle_error", "skeleton_points", "skeleton_edges", "skeleton_edge_error"):
+            self.assertEqual(got[key], expected[key], key)
+
+    def test_warm_start_continues_the_plain_iteration(self):
+        d = sk.Deformer(self.mesh)
+        d.set_constraints(self.constraints.vertices)
+        U10, _ = d.solve(self.constraints.targets, iterations=10, anderson=0)
+        U5, _ = d.solve(self.constraints.targets, iterations=5, anderson=0)
+        U55, _ = d.solve(self.constraints.targets, U5, iterations=5, anderson=0)
+        np.testing.assert_allclose(U55, U10, atol=1e-12)
+        self.assertGreater(np.abs(U5 - U10).max(), 1e-4)
+
+    def test_rigid_motion_of_all_constraints_is_rigid(self):
+        R = rotation([1, 2, 3], 40)
+        t = np.array([0.5, -1.0, 2.0])
+        targets = self.mesh.V[self.constraints.vertices] @ R.T + t
+        expected = self.mesh.V @ R.T + t
+        diagonal = np.linalg.norm(self.mesh.V.max(axis=0) - self.mesh.V.min(axis=0))
+        for method, extra in (("arap", {}), ("skeleton-arap", {"skeleton": sk.capsule_skeleton()})):
+            # Run to convergence: the start (L x = L p, rotations = I) is not rotated.
+            r = sk.deform(self.mesh, sk.ResolvedConstraints(self.constraints.vertices, targets), method=method,
+                          iterations=2000, tolerance=1e-14, **extra)
+            np.testing.assert_allclose(r.U, expected, atol=1e-6 * diagonal, err_msg=method)
+            self.assertLess(r.solve.energy[-1], 1e-10)
+
+    def test_volume_is_held_and_scaled(self):
+        for scale in (1.0, 1.1):
+            r = sk.deform(self.mesh, self.bend, method="arap", volume="global", volume_scale=scale, iterations=10)
+            self.assertLess(abs(r.volume / (scale * r.volume_rest) - 1), 1e-10)
+            self.assertAlmostEqual(sk.signed_volume(self.mesh, r.U), r.volume, places=12)
+
+    def test_per_bone_volume_on_a_two_bone_skeleton(self):
+        two_bones = sk.Skeleton([[0, 0, 0], [0, 0, 3], [0, 0, 8]], [[0, 1], [1, 2]])
+        r = sk.deform(self.mesh, self.bend, method="skeleton-arap", skeleton=two_bones, volume="per-bone", iterations=10)
+        self.assertEqual(len(r.region_volume_errors), 2)
+        self.assertLess(max(r.region_volume_errors), 1e-4)
+        self.assertEqual(len(r.report()["volume_regions"]), 2)
+
+
+class Correlation(unittest.TestCase):
+    def test_skeleton_edges_join_points_to_vertices(self):
+        mesh = sk.make_capsule(segments=16, rings=24)
+        s = sk.correlate_skeleton(mesh, sk.capsule_skeleton(), rays=8)
+        S = s.points.shape[0]
+        self.assertGreater(S, 3)
+        self.assertEqual(s.edges.shape[1], 2)
+        self.assertTrue(((s.edges[:, 0] >= 0) & (s.edges[:, 0] < S)).all())
+        self.assertTrue(((s.edges[:, 1] >= 0) & (s.edges[:, 1] < mesh.vertex_count)).all())
+        self.assertEqual(len(s.weights), s.edges.shape[0])
+        self.assertTrue((s.weights > 0).all())
+        # The points lie on the axis (x = y = 0) between its ends.
+        np.testing.assert_allclose(s.points[:, :2], 0, atol=1e-12)
+        self.assertTrue(((s.points[:, 2] > 0) & (s.points[:, 2] < 8)).all())
+        d = sk.Deformer(mesh, s, method="skeleton-arap")
+        self.assertEqual(d.skeleton_point_count, S)
+
+    def test_cactus_with_its_branched_skeleton(self):
+        cactus = sk.make_cactus()
+        s = sk.correlate_skeleton(cactus, sk.cactus_skeleton())
+        self.assertEqual(len(s.point_bone), s.points.shape[0])
+        self.assertGreater(len(set(s.point_bone)), 2)  # points on the trunk and on both arms
+
+
+class Files(unittest.TestCase):
+    def test_write_and_read_back(self):
+        mesh = sk.make_icosphere(levels=1)
+        rows = lambda V: V[np.lexsort(V.T[::-1])]  # STL keeps no vertex order (its reader welds corners)
+        with tempfile.TemporaryDirectory() as tmp:
+            for ext in ("obj", "off", "ply", "stl"):
+                path = Path(tmp) / f"sphere.{ext}"
+                sk.write_mesh(path, mesh)
+                back = sk.read_mesh(path)
+                self.assertEqual(back.V.shape, mesh.V.shape, ext)
+                np.testing.assert_allclose(rows(back.V), rows(mesh.V), atol=1e-6, err_msg=ext)
+                # MeshFile.write keeps the file's faces with new positions.
+                back.write(Path(tmp) / f"moved.{ext}", back.V + 1)
+                moved = sk.read_mesh(Path(tmp) / f"moved.{ext}")
+                np.testing.assert_allclose(moved.V, back.V + 1, atol=1e-6, err_msg=ext)
+                np.testing.assert_array_equal(moved.F, back.F)
+
+    def test_skeleton_json_round_trip(self):
+        s = sk.cactus_skeleton()
+        back = sk.parse_skeleton(s.to_json())
+        np.testing.assert_array_equal(back.joints, s.joints)
+        np.testing.assert_array_equal(back.bones, s.bones)
+
+
+class Errors(unittest.TestCase):
+    def setUp(self):
+        self.mesh = sk.make_capsule(segments=8, rings=8)
+
+    def assertRaisesWith(self, exc, text, fn, *args, **kwargs):
+        with self.assertRaises(exc) as ctx:
+            fn(*args, **kwargs)
+        self.assertIn(text, str(ctx.exception))
+        return ctx.exception
+
+    def test_exception_classes(self):
+        for name in ("InvalidInput", "IoError", "MeshError", "SolverError"):
+            self.assertTrue(issubclass(getattr(sk, name), sk.Error), name)
+        self.assertTrue(issubclass(sk.InvalidInput, ValueError))
+        self.assertTrue(issubclass(sk.IoError, OSError))
+
+    def test_bad_arrays_name_the_argument(self):
+        self.assertRaisesWith(sk.InvalidInput, "V: expected an array of shape (n, 3), got shape (10, 2)", sk.Mesh,
+                              np.zeros((10, 2)), self.mesh.F)
+        self.assertRaisesWith(sk.InvalidInput, "F: expected integer vertex indices", sk.Mesh, self.mesh.V,
+                              self.mesh.F.astype(float))
+        F = self.mesh.F.copy()
+        F[3, 1] = self.mesh.vertex_count + 5
+        self.assertRaisesWith(sk.InvalidInput, "face 3", sk.Mesh, self.mesh.V, F)
+        V = self.mesh.V.copy()
+        V[7, 2] = np.nan
+        self.assertRaisesWith(sk.InvalidInput, "vertex 7", sk.Mesh, V, self.mesh.F)
+        d = sk.Deformer(self.mesh)
+        self.assertRaisesWith(sk.InvalidInput, "out of range", d.set_constraints, [0, 1, 10**6])
+        d.set_constraints([0, 1])
+        self.assertRaisesWith(sk.InvalidInput, "targets: expected an array of shape (n, 3)", d.solve, np.zeros(6))
+        self.assertRaisesWith(sk.InvalidInput, "U: 3 rows", d.solve, np.zeros((2, 3)), np.zeros((3, 3)))
+
+    def test_bad_options(self):
+        self.assertRaisesWith(sk.InvalidInput, "skeleton-arap", sk.deform, self.mesh, sk.parse_constraints(BEND),
+                              method="arapp")
+        self.assertRaisesWith(sk.InvalidInput, "needs a skeleton", sk.deform, self.mesh, sk.parse_constraints(BEND),
+                              method="skeleton-arap")
+        self.assertRaisesWith(sk.InvalidInput, "anderson", sk.deform, self.mesh, sk.parse_constraints(BEND), anderson=9)
+
+    def test_volume_on_an_open_mesh_is_refused(self):
+        grid = sk.make_grid(4)
+        self.assertRaisesWith(sk.MeshError, "volume", sk.Deformer, grid, volume="global")
+
+    def test_files(self):
+        e = self.assertRaisesWith(sk.IoError, "no_such_mesh.obj", sk.read_mesh, "no_such_mesh.obj")
+        self.assertIsInstance(e, OSError)
+        with tempfile.TemporaryDirectory() as tmp:
+            bad = Path(tmp) / "bad.obj"
+            bad.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 x\n")
+            self.assertRaisesWith(sk.InvalidInput, "bad.obj:4", sk.read_mesh, bad)
+            # A failed write leaves nothing behind.
+            with self.assertRaises(sk.IoError):
+                sk.write_mesh(Path(tmp) / "missing_folder" / "out.obj", self.mesh)
+            self.assertEqual(sorted(p.name for p in Path(tmp).iterdir()), ["bad.obj"])
+
+    def test_bad_skeleton(self):
+        self.assertRaisesWith(sk.InvalidInput, "bone 0", sk.parse_skeleton, '{"joints": [[0,0,0],[0,0,1]], "bones": [[0,5]]}')
+        self.assertRaisesWith(sk.InvalidInput, "bone", sk.Skeleton, [[0, 0, 0], [0, 0, 0]], [[0, 1]])
+        outside = sk.Skeleton([[10, 10, 0], [10, 10, 8]], [[0, 1]])
+        self.assertRaisesWith(sk.InvalidInput, "outside", sk.correlate_skeleton, self.mesh, outside)
+
+
+class Example(unittest.TestCase):
+    def test_the_readme_example_runs(self):
+        with tempfile.TemporaryDirectory() as tmp:
+            out = subprocess.run([sys.executable, str(SOURCE_DIR / "examples/python/bend_capsule.py"), tmp],
+                                 check=True, capture_output=True, text=True, env=os.environ.copy())
+            self.assertIn("skeleton-arap", out.stdout)
+            self.assertIn("frame 5", out.stdout)
+            for name in ("arap.obj", "skeleton-arap.obj"):
+                self.assertGreater(sk.read_mesh(Path(tmp) / name).mesh.vertex_count, 100)
+
+    @unittest.skipUnless((SHARED_DIR / "bench").is_dir(), "needs ../shared")
+    def test_the_readme_snippet_runs(self):
+        readme = (SOURCE_DIR / "README.md").read_text()
+        start = readme.index("```python\n", readme.index("## Python")) + len("```python\n")
+        snippet = readme[start:readme.index("```", start)].replace("../shared", str(SHARED_DIR))
+        with tempfile.TemporaryDirectory() as tmp:
+            subprocess.run([sys.executable, "-c", snippet], check=True, cwd=tmp, capture_output=True, text=True)
+            self.assertGreater(sk.read_mesh(Path(tmp) / "bent.obj").mesh.vertex_count, 4000)
+
+
+if __name__ == "__main__":
+    unittest.main()
