@@ -123,30 +123,26 @@ DeformOptions method_options(const std::string& method, const std::string& weigh
                              double constraint_weight, const std::string& coupling, double skeleton_weight,
                              double fan_normalization, double axis_weight, const std::string& volume, double volume_scale,
                              int volume_refresh, const std::string& initial_guess) {
-  DeformOptions o;
-  o.method = parse_method(method);
-  o.weighting = parse_weighting(weights);
-  o.global_step = parse_global_step(global_step);
-  o.constraint_weight = constraint_weight;
-  o.coupling = parse_coupling(coupling);
-  o.skeleton_weight = skeleton_weight;
-  o.fan_normalization = fan_normalization;
-  o.axis_weight = axis_weight;
-  o.volume = parse_volume_constraint(volume);
-  o.volume_scale = volume_scale;
-  o.volume_refresh = volume_refresh;
-  o.initial_guess = parse_initial_guess(initial_guess);
-  return o;
+  NamedDeformOptions n;
+  n.method = method, n.weights = weights, n.global_step = global_step, n.coupling = coupling;
+  n.volume = volume, n.initial_guess = initial_guess;
+  n.constraint_weight = constraint_weight, n.skeleton_weight = skeleton_weight;
+  n.fan_normalization = fan_normalization, n.axis_weight = axis_weight;
+  n.volume_scale = volume_scale, n.volume_refresh = volume_refresh;
+  return n.parse();
 }
 
 // Those keyword arguments with their defaults (the library's), for both signatures.
-#define SKELARAP_METHOD_ARGS                                                                                         \
-  py::arg("method") = "arap", py::arg("weights") = "cotangent", py::arg("global_step") = "classical",                \
-      py::arg("constraint_weight") = DeformOptions{}.constraint_weight, py::arg("coupling") = "two-way",             \
-      py::arg("skeleton_weight") = DeformOptions{}.skeleton_weight,                                                  \
-      py::arg("fan_normalization") = DeformOptions{}.fan_normalization, py::arg("axis_weight") = DeformOptions{}.axis_weight, \
-      py::arg("volume") = "off", py::arg("volume_scale") = DeformOptions{}.volume_scale,                             \
-      py::arg("volume_refresh") = DeformOptions{}.volume_refresh, py::arg("initial_guess") = "laplace"
+#define SKELARAP_METHOD_ARGS                                                                                     \
+  py::arg("method") = NamedDeformOptions{}.method, py::arg("weights") = NamedDeformOptions{}.weights,            \
+      py::arg("global_step") = NamedDeformOptions{}.global_step,                                                 \
+      py::arg("constraint_weight") = NamedDeformOptions{}.constraint_weight,                                     \
+      py::arg("coupling") = NamedDeformOptions{}.coupling, py::arg("skeleton_weight") = NamedDeformOptions{}.skeleton_weight, \
+      py::arg("fan_normalization") = NamedDeformOptions{}.fan_normalization,                                     \
+      py::arg("axis_weight") = NamedDeformOptions{}.axis_weight, py::arg("volume") = NamedDeformOptions{}.volume, \
+      py::arg("volume_scale") = NamedDeformOptions{}.volume_scale,                                               \
+      py::arg("volume_refresh") = NamedDeformOptions{}.volume_refresh,                                           \
+      py::arg("initial_guess") = NamedDeformOptions{}.initial_guess
 
 SolveOptions solve_options(int iterations, double tolerance, int anderson) {
   if (iterations < 0) throw InvalidInput("iterations must be >= 0");

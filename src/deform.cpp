@@ -119,7 +119,7 @@ std::string deform_report_json(const Mesh& mesh, const DeformOptions& o, const S
             {"edge_error", r.errors.edge_error},
             {"handle_error", r.errors.handle_error},
             {"energy", r.solve.energy},
-            {"weights", o.weighting == Weighting::Cotangent ? "cotangent" : "uniform"},
+            {"weights", to_string(o.weighting)},
             {"global_step", to_string(o.global_step)},
             {"constraint_weight", o.constraint_weight},
             {"volume_constraint", to_string(o.volume)},

@@ -90,6 +90,24 @@ VolumeConstraint parse_volume_constraint(const std::string& s) {
 Weighting parse_weighting(const std::string& s) {
   return parse_choice<Weighting>(s, {{"cotangent", Weighting::Cotangent}, {"uniform", Weighting::Uniform}}, "weighting");
 }
+std::string to_string(Weighting w) { return w == Weighting::Cotangent ? "cotangent" : "uniform"; }
+
+DeformOptions NamedDeformOptions::parse() const {
+  DeformOptions o;
+  o.method = parse_method(method);
+  o.weighting = parse_weighting(weights);
+  o.global_step = parse_global_step(global_step);
+  o.coupling = parse_coupling(coupling);
+  o.volume = parse_volume_constraint(volume);
+  o.initial_guess = parse_initial_guess(initial_guess);
+  o.constraint_weight = constraint_weight;
+  o.skeleton_weight = skeleton_weight;
+  o.fan_normalization = fan_normalization;
+  o.axis_weight = axis_weight;
+  o.volume_scale = volume_scale;
+  o.volume_refresh = volume_refresh;
+  return o;
+}
 
 struct Deformer::Impl {
   DeformOptions options;

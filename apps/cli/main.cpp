@@ -38,68 +38,41 @@ void check_output_folder(const std::string& path, const char* what) {
 }
 
 struct MethodArguments {
-  std::string method = "arap";
-  std::string weights = "cotangent";
-  std::string global_step = "classical";
-  std::string coupling = "two-way";
-  // Numeric defaults are the library's (DeformOptions, SkeletonOptions), not copies.
-  double constraint_weight = DeformOptions{}.constraint_weight;
-  double skeleton_weight = DeformOptions{}.skeleton_weight;
-  double fan_normalization = DeformOptions{}.fan_normalization;
-  double axis_weight = DeformOptions{}.axis_weight;
-  int iterations = 10;
-  double tolerance = 0;
-  int anderson = 4;
+  NamedDeformOptions deform;  // the library's defaults
+  int iterations = SolveOptions{}.iterations;
+  double tolerance = SolveOptions{}.tolerance;
+  int anderson = SolveOptions{}.anderson_window;
   std::string skeleton_path;
   double spacing = SkeletonOptions{}.spacing;
   int rays = SkeletonOptions{}.rays;
-  std::string volume = "off";
-  double volume_scale = DeformOptions{}.volume_scale;
-  int volume_refresh = DeformOptions{}.volume_refresh;
-  std::string initial_guess = "laplace";
 
   void add_to(CLI::App* app) {
-    app->add_option("-m,--method", method, "lse | arap | skeleton-arap")->capture_default_str();
+    app->add_option("-m,--method", deform.method, "lse | arap | skeleton-arap")->capture_default_str();
     app->add_option("-n,--iterations", iterations, "local-global iterations (ARAP methods)")->capture_default_str();
     app->add_option("--tolerance", tolerance, "stop when the relative energy change is below this (0: run all iterations)")->capture_default_str();
     app->add_option("--anderson", anderson, "Anderson acceleration with this window (0: the plain local-global scheme; at most 8)")
         ->capture_default_str()
         ->check(CLI::Range(0, 8));
     app->add_option("-s,--skeleton", skeleton_path, "skeleton JSON (skeleton-arap), or auto: extract one from the mesh");
-    app->add_option("--weights", weights, "cotangent | uniform")->capture_default_str();
-    app->add_option("--global-step", global_step, "classical (energy-consistent, default) | least-squares (the paper's form)")->capture_default_str();
-    app->add_option("--constraint-weight", constraint_weight, "0: hard constraints; W > 0: soft constraints of weight W")->capture_default_str();
-    app->add_option("--coupling", coupling, "skeleton coupling: two-way (default) | one-way (the paper's text)")->capture_default_str();
-    app->add_option("--skeleton-weight", skeleton_weight, "lambda, the factor on skeleton edge weights")->capture_default_str();
-    app->add_option("--fan-normalization", fan_normalization,
+    app->add_option("--weights", deform.weights, "cotangent | uniform")->capture_default_str();
+    app->add_option("--global-step", deform.global_step, "classical (energy-consistent, default) | least-squares (the paper's form)")->capture_default_str();
+    app->add_option("--constraint-weight", deform.constraint_weight, "0: hard constraints; W > 0: soft constraints of weight W")->capture_default_str();
+    app->add_option("--coupling", deform.coupling, "skeleton coupling: two-way (default) | one-way (the paper's text)")->capture_default_str();
+    app->add_option("--skeleton-weight", deform.skeleton_weight, "lambda, the factor on skeleton edge weights")->capture_default_str();
+    app->add_option("--fan-normalization", deform.fan_normalization,
                     "c: skeleton edge weights x c*spacing/radius, so the skeleton's stiffness does not grow with the point density (0: off)")
         ->capture_default_str();
-    app->add_option("--axis-weight", axis_weight, "weight of the axis edges: consecutive skeleton points along the skeleton, across joints too (two-way; 0: none)")->capture_default_str();
+    app->add_option("--axis-weight", deform.axis_weight, "weight of the axis edges: consecutive skeleton points along the skeleton, across joints too (two-way; 0: none)")->capture_default_str();
     app->add_option("--spacing", spacing, "skeleton point spacing (0: mean surface edge length)")->capture_default_str();
     app->add_option("--rays", rays, "rays per skeleton point")->capture_default_str();
-    app->add_option("--volume", volume, "volume constraint: off | global | per-bone (skeleton-arap; closed meshes)")->capture_default_str();
-    app->add_option("--volume-scale", volume_scale, "target volume = S x rest volume")->capture_default_str();
-    app->add_option("--volume-refresh", volume_refresh, "recompute the volume direction every N iterations")->capture_default_str();
-    app->add_option("--initial-guess", initial_guess,
+    app->add_option("--volume", deform.volume, "volume constraint: off | global | per-bone (skeleton-arap; closed meshes)")->capture_default_str();
+    app->add_option("--volume-scale", deform.volume_scale, "target volume = S x rest volume")->capture_default_str();
+    app->add_option("--volume-refresh", deform.volume_refresh, "recompute the volume direction every N iterations")->capture_default_str();
+    app->add_option("--initial-guess", deform.initial_guess,
                     "start of the ARAP methods: laplace (L x = L p, no extra factorization) | lse (least squares, the paper's)")
         ->capture_default_str();
   }
-  DeformOptions options() const {
-    DeformOptions o;
-    o.method = parse_method(method);
-    o.weighting = parse_weighting(weights);
-    o.global_step = parse_global_step(global_step);
-    o.coupling = parse_coupling(coupling);
-    o.constraint_weight = constraint_weight;
-    o.skeleton_weight = skeleton_weight;
-    o.fan_normalization = fan_normalization;
-    o.axis_weight = axis_weight;
-    o.volume = parse_volume_constraint(volume);
-    o.volume_scale = volume_scale;
-    o.volume_refresh = volume_refresh;
-    o.initial_guess = parse_initial_guess(initial_guess);
-    return o;
-  }
+  DeformOptions options() const { return deform.parse(); }
   SkeletonOptions skeleton_options() const {
     SkeletonOptions s;
     s.spacing = spacing;

@@ -77,6 +77,7 @@ GlobalStep parse_global_step(const std::string& s);
 Coupling parse_coupling(const std::string& s);
 VolumeConstraint parse_volume_constraint(const std::string& s);
 Weighting parse_weighting(const std::string& s);
+std::string to_string(Weighting w);
 
 struct DeformOptions {
   Method method = Method::Arap;
@@ -120,6 +121,26 @@ struct DeformOptions {
   int volume_refresh = 10;
   /// The start of a solve without warm start (ARAP methods; LSE is its own start).
   InitialGuess initial_guess = InitialGuess::Laplace;
+};
+
+/// DeformOptions as the front ends take them (the CLI's flags, the Python module's
+/// keyword arguments, the editor's settings): the choices by the names the parse_*
+/// functions read, the numbers as they are, the defaults those of DeformOptions.
+struct NamedDeformOptions {
+  std::string method = to_string(DeformOptions{}.method);
+  std::string weights = to_string(DeformOptions{}.weighting);
+  std::string global_step = to_string(DeformOptions{}.global_step);
+  std::string coupling = to_string(DeformOptions{}.coupling);
+  std::string volume = to_string(DeformOptions{}.volume);
+  std::string initial_guess = to_string(DeformOptions{}.initial_guess);
+  double constraint_weight = DeformOptions{}.constraint_weight;
+  double skeleton_weight = DeformOptions{}.skeleton_weight;
+  double fan_normalization = DeformOptions{}.fan_normalization;
+  double axis_weight = DeformOptions{}.axis_weight;
+  double volume_scale = DeformOptions{}.volume_scale;
+  int volume_refresh = DeformOptions{}.volume_refresh;
+  /// The options; InvalidInput (listing the choices) for an unknown name.
+  DeformOptions parse() const;
 };
 
 struct SolveOptions {
