@@ -9,7 +9,9 @@
 
 #include <cmath>
 #include <limits>
+#include <cstring>
 #include <random>
+#include <thread>
 
 using namespace skelarap;
 using ::testing::HasSubstr;
@@ -466,5 +468,44 @@ TEST(Deformer, RightHandSideKernelMatchesTheRotatedSums) {
     for (int k = offset[i]; k < offset[i + 1]; ++k) expected += R[neighbour[k]] * Eigen::Map<const Eigen::Vector3d>(&rest_edge[3 * k]);
     expected *= 0.5;
     EXPECT_LE((b.row(i).transpose() - expected).norm(), 1e-14 * (1 + expected.norm())) << "node " << i;
+  }
+}
+
+// Deformers set up on two threads at once give what they give one at a time, bit for
+// bit: METIS's random state is global, and without the lock around its calls every
+// concurrent set-up of this capsule got another order and factor size.
+TEST(Deformer, SetUpsOnTwoThreadsAtOnceRepeatTheSequentialResult) {
+  const Mesh m = make_capsule(1, 8, 64, 96);  // ~6k vertices: the split ordering (>= 2,000 free nodes)
+  const auto c = end_vertices(m);
+  Eigen::MatrixX3d targets = rows(m.V, c);
+  for (Eigen::Index k = 0; k < targets.rows(); ++k)
+    if (targets(k, 2) > 4) targets.row(k) += Eigen::RowVector3d(4, 0, -2);
+  const auto run = [&](long& nonzeros) {
+    Deformer d(m);
+    d.set_constraints(c);
+    nonzeros = d.factor_nonzeros();
+    Eigen::MatrixX3d U;
+    SolveOptions so;
+    so.iterations = 2;
+    d.solve(targets, U, so);
+    return U;
+  };
+  long reference_nonzeros = 0;
+  const Eigen::MatrixX3d reference = run(reference_nonzeros);
+  constexpr int kRounds = 6;
+  std::vector<long> nonzeros(2 * kRounds);
+  std::vector<char> same(2 * kRounds, 0);
+  std::vector<std::thread> threads;
+  for (int t = 0; t < 2; ++t)
+    threads.emplace_back([&, t] {
+      for (int r = 0; r < kRounds; ++r) {
+        const Eigen::MatrixX3d U = run(nonzeros[t * kRounds + r]);
+        same[t * kRounds + r] = U.rows() == reference.rows() && std::memcmp(U.data(), reference.data(), sizeof(double) * U.size()) == 0;
+      }
+    });
+  for (auto& t : threads) t.join();
+  for (int k = 0; k < 2 * kRounds; ++k) {
+    EXPECT_EQ(nonzeros[k], reference_nonzeros) << "set-up " << k;
+    EXPECT_TRUE(same[k]) << "set-up " << k;
   }
 }

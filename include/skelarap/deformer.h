@@ -201,6 +201,9 @@ struct SolveReport {
 
 /// Precompute (constructor: weights, adjacency, skeleton edges), set constraints
 /// (factorization), then solve per frame (back-substitutions and local steps only).
+/// Deformers are independent: several can be set up and solved on different threads
+/// at once, and each gives what it gives alone, bit for bit (the one shared resource,
+/// METIS's random state, is used under a lock). One Deformer is not for two threads.
 class Deformer {
  public:
   /// `skeleton` is required for Method::SkeletonArap and ignored otherwise.

@@ -10,6 +10,7 @@
 #include <chrono>
 #include <cstring>
 #include <limits>
+#include <mutex>
 
 #ifdef SKELARAP_HAVE_CHOLMOD
 #include <cholmod.h>
@@ -29,6 +30,18 @@
 namespace skelarap::detail {
 
 #ifdef SKELARAP_HAVE_CHOLMOD
+
+namespace {
+// METIS keeps its random number generator in global state without a lock: two
+// orderings at once (deformers set up on two threads) race on it, and each gets an
+// order, a factor size and a result (to 1e-13) that depend on the other's timing. A
+// probe setting up a 20k-vertex capsule on two threads at once got another factor size
+// in every one of 16 set-ups. Every METIS call, ours and CHOLMOD's, holds this lock.
+std::mutex& metis_mutex() {
+  static std::mutex m;
+  return m;
+}
+}  // namespace
 
 #ifdef SKELARAP_HAVE_METIS
 namespace {
@@ -62,6 +75,7 @@ bool nodend(std::vector<idx_t>& xadj, std::vector<idx_t>& adjncy, std::vector<id
   std::vector<idx_t> iperm(nv);
   idx_t options[METIS_NOPTIONS];
   metis_options(options);
+  const std::lock_guard<std::mutex> lock(metis_mutex());
   return METIS_NodeND(&nv, xadj.data(), adjncy.data(), nullptr, options, perm.data(), iperm.data()) == METIS_OK;
 }
 
@@ -92,6 +106,7 @@ bool top_separator(Adjacency& g, std::vector<idx_t>& part) {
   part.assign(nv, 0);
   idx_t options[METIS_NOPTIONS];
   metis_options(options);
+  const std::lock_guard<std::mutex> lock(metis_mutex());
   if (METIS_ComputeVertexSeparator(&nv, g.xadj.data(), g.adjncy.data(), nullptr, options, &separator, part.data()) != METIS_OK)
     return false;
   const auto on = [&](idx_t side) { return std::count(part.begin(), part.end(), side); };
@@ -561,6 +576,7 @@ void SparseCholesky::factor_lower(int n, const int* start, const int* rows, cons
       impl_->factor = cholmod_analyze_p(&view, const_cast<int*>(given ? given : order.data()), nullptr, 0, &c);
     } else {
       c.method[0].ordering = CHOLMOD_METIS;
+      const std::lock_guard<std::mutex> lock(metis_mutex());
       impl_->factor = cholmod_analyze(&view, &c);
     }
     if (!impl_->factor) throw SolverError("sparse Cholesky: symbolic analysis failed (CHOLMOD status " + std::to_string(c.status) + ")");
