@@ -7,6 +7,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import threading
 import unittest
 from pathlib import Path
 
@@ -118,6 +119,27 @@ class Capsule(unittest.TestCase):
         self.assertEqual(len(r.region_volume_errors), 2)
         self.assertLess(max(r.region_volume_errors), 1e-4)
         self.assertEqual(len(r.report()["volume_regions"]), 2)
+
+    def test_deformations_on_two_threads_repeat_the_sequential_ones(self):
+        # The GIL is released while solving; the results must not depend on that.
+        mesh = sk.make_capsule(segments=64, rings=96)
+        variants = [dict(method="arap"), dict(method="skeleton-arap", skeleton=sk.capsule_skeleton()),
+                    dict(method="arap", volume="global")]
+        expected = [sk.deform(mesh, self.bend, iterations=3, **v).U for v in variants]
+        differing = []
+
+        def work():
+            for _ in range(2):
+                for k, v in enumerate(variants):
+                    if not np.array_equal(sk.deform(mesh, self.bend, iterations=3, **v).U, expected[k]):
+                        differing.append(k)
+
+        threads = [threading.Thread(target=work) for _ in range(2)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        self.assertEqual(differing, [])
 
 
 class Correlation(unittest.TestCase):
