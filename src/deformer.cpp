@@ -1111,7 +1111,10 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& targets, Eigen::MatrixX3d& U
   if (d.constrained.empty()) throw InvalidInput("solve() called before set_constraints()");
   if (targets.rows() != static_cast<Eigen::Index>(d.constrained.size()))
     throw InvalidInput("expected " + std::to_string(d.constrained.size()) + " target positions, got " + std::to_string(targets.rows()));
-  if (!targets.allFinite()) throw InvalidInput("a target position is not finite");
+  for (Eigen::Index k = 0; k < targets.rows(); ++k)
+    if (!targets.row(k).allFinite())
+      throw InvalidInput("the target of constrained vertex " + std::to_string(d.constrained[static_cast<size_t>(k)]) +
+                         " (row " + std::to_string(k) + ") is not finite");
   if (so.warm_start && (U.rows() != d.n || !U.allFinite()))
     throw InvalidInput("the warm start must have one finite position per vertex");
 

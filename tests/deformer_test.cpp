@@ -509,3 +509,18 @@ TEST(Deformer, SetUpsOnTwoThreadsAtOnceRepeatTheSequentialResult) {
     EXPECT_TRUE(same[k]) << "set-up " << k;
   }
 }
+
+TEST(Deformer, ANonFiniteTargetIsRefusedNamingItsVertex) {
+  const Mesh m = make_capsule(1, 8, 16, 24);
+  const auto c = end_vertices(m);
+  Deformer d(m);
+  d.set_constraints(c);
+  Eigen::MatrixX3d targets = rows(m.V, c), U;
+  targets(3, 1) = std::numeric_limits<double>::quiet_NaN();
+  try {
+    d.solve(targets, U);
+    FAIL() << "a NaN target was accepted";
+  } catch (const InvalidInput& e) {
+    EXPECT_THAT(e.what(), HasSubstr("constrained vertex " + std::to_string(c[3]) + " (row 3)"));
+  }
+}

@@ -222,6 +222,8 @@ class Errors(unittest.TestCase):
         d.set_constraints([0, 1])
         self.assertRaisesWith(sk.InvalidInput, "targets: expected an array of shape (n, 3)", d.solve, np.zeros(6))
         self.assertRaisesWith(sk.InvalidInput, "U: 3 rows", d.solve, np.zeros((2, 3)), np.zeros((3, 3)))
+        self.assertRaisesWith(sk.InvalidInput, "constrained vertex 1 (row 1) is not finite", d.solve,
+                              [[0, 0, 0], [0, np.inf, 0]])
 
     def test_bad_options(self):
         self.assertRaisesWith(sk.InvalidInput, "skeleton-arap", sk.deform, self.mesh, sk.parse_constraints(BEND),
