@@ -27,6 +27,16 @@ endif()
 if(TARGET skelarap_python)
   add_test(NAME python_module COMMAND ${SKELARAP_PYTHON_EXECUTABLE} -m unittest -v test_skelarap
            WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/python)
-  set_tests_properties(python_module PROPERTIES TIMEOUT 600 ENVIRONMENT
-    "PYTHONPATH=${SKELARAP_PYTHON_MODULE_DIR};SKELARAP_SOURCE_DIR=${PROJECT_SOURCE_DIR};SKELARAP_SHARED_DIR=${SKELARAP_SHARED_DIR};SKELARAP_CLI=$<$<TARGET_EXISTS:skelarap_cli>:$<TARGET_FILE:skelarap_cli>>;OMP_WAIT_POLICY=PASSIVE;PYTHONDONTWRITEBYTECODE=1")
+  set(python_test_environment
+    "PYTHONPATH=${SKELARAP_PYTHON_MODULE_DIR}" "SKELARAP_SOURCE_DIR=${PROJECT_SOURCE_DIR}" "SKELARAP_SHARED_DIR=${SKELARAP_SHARED_DIR}"
+    "SKELARAP_CLI=$<$<TARGET_EXISTS:skelarap_cli>:$<TARGET_FILE:skelarap_cli>>" "OMP_WAIT_POLICY=PASSIVE" "PYTHONDONTWRITEBYTECODE=1")
+  if(SKELARAP_SANITIZE)
+    # The interpreter is not sanitized: the runtimes are preloaded for the module. No
+    # leak check (CPython keeps its objects at exit by design).
+    execute_process(COMMAND ${CMAKE_CXX_COMPILER} -print-file-name=libasan.so OUTPUT_VARIABLE asan_runtime OUTPUT_STRIP_TRAILING_WHITESPACE)
+    execute_process(COMMAND ${CMAKE_CXX_COMPILER} -print-file-name=libubsan.so OUTPUT_VARIABLE ubsan_runtime OUTPUT_STRIP_TRAILING_WHITESPACE)
+    list(APPEND python_test_environment "LD_PRELOAD=${asan_runtime} ${ubsan_runtime}"
+         "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1:strict_string_checks=1" "UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1")
+  endif()
+  set_tests_properties(python_module PROPERTIES TIMEOUT 600 ENVIRONMENT "${python_test_environment}")
 endif()
