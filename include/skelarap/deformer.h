@@ -124,8 +124,8 @@ struct DeformOptions {
 };
 
 /// DeformOptions as the front ends take them (the CLI's flags, the Python module's
-/// keyword arguments, the editor's settings): the choices by the names the parse_*
-/// functions read, the numbers as they are, the defaults those of DeformOptions.
+/// keyword arguments): the choices by the names the parse_* functions read, the
+/// numbers as they are, the defaults those of DeformOptions.
 struct NamedDeformOptions {
   std::string method = to_string(DeformOptions{}.method);
   std::string weights = to_string(DeformOptions{}.weighting);
