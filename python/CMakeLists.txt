@@ -31,7 +31,9 @@ pybind11_add_module(skelarap_python NO_EXTRAS skelarap_module.cpp)
 set_target_properties(skelarap_python PROPERTIES OUTPUT_NAME skelarap LIBRARY_OUTPUT_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 target_link_libraries(skelarap_python PRIVATE skelarap::skelarap)
 target_compile_options(skelarap_python PRIVATE -Wall -Wextra $<$<BOOL:${SKELARAP_WERROR}>:-Werror>)
-set(SKELARAP_PYTHON_INSTALL_DIR lib/python3/dist-packages CACHE STRING "where `make install` puts the Python module (relative to the prefix)")
+# Debian's interpreter reads PREFIX/lib/python3.X/dist-packages for PREFIX = /usr/local and /usr.
+set(SKELARAP_PYTHON_INSTALL_DIR lib/python${Python3_VERSION_MAJOR}.${Python3_VERSION_MINOR}/dist-packages
+    CACHE STRING "where cmake --install puts the Python module (relative to the prefix)")
 install(TARGETS skelarap_python LIBRARY DESTINATION ${SKELARAP_PYTHON_INSTALL_DIR})
 # For tests/python and the README: the interpreter the module was built for.
 set(SKELARAP_PYTHON_EXECUTABLE "${Python3_EXECUTABLE}" PARENT_SCOPE)

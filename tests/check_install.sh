@@ -15,8 +15,9 @@ cmake -S "$source_dir/examples/consumer" -B "$work/build" -DCMAKE_PREFIX_PATH="$
 cmake --build "$work/build" -j2 > "$work/build.log"
 "$work/build/bend_capsule"
 if [ -n "$python" ]; then
-  module_dir="$work/prefix/lib/python3/dist-packages"
-  compgen -G "$module_dir/skelarap*.so" > /dev/null
+  module=$(compgen -G "$work/prefix/lib/python3*/dist-packages/skelarap*.so" | head -1)
+  test -n "$module"
+  module_dir=$(dirname "$module")
   PYTHONPATH="$module_dir" "$python" -c "
 import skelarap as sk
 capsule = sk.make_capsule()
