@@ -208,11 +208,25 @@ CliRun view_script(const std::string& args, const std::string& script, const fs:
   std::FILE* f = std::fopen(script_path.c_str(), "w");
   std::fputs(script.c_str(), f);
   std::fclose(f);
-  const std::string command =
-      display_prefix() + quote(std::string(SKELARAP_CLI_PATH)) + " view " + args + " --size 640x480 --script " + quote(script_path);
+  // The viewer's own exit status goes to a file: xvfb-run replaces it with 5 when it
+  // fails to remove its temporary folder afterwards ("problem while cleaning up
+  // temporary directory", seen in CI under ctest -j2), whatever the viewer returned.
+  const fs::path status_path = dir / "view.status";
+  const std::string viewer =
+      quote(std::string(SKELARAP_CLI_PATH)) + " view " + args + " --size 640x480 --script " + quote(script_path);
+  const std::string command = display_prefix() + "sh -c " + quote(viewer + "; echo $? > " + quote(status_path));
+  const auto run_viewer = [&] {
+    fs::remove(status_path);
+    CliRun r = run(command);
+    if (std::FILE* s = std::fopen(status_path.c_str(), "r")) {
+      if (std::fscanf(s, "%d", &r.status) != 1) r.status = -1;
+      std::fclose(s);
+    }
+    return r;
+  };
   // Parallel test processes can race for the same display number in xvfb-run -a.
-  CliRun r = run(command);
-  for (int retry = 0; retry < 3 && r.output.find("Xvfb failed to start") != std::string::npos; ++retry) r = run(command);
+  CliRun r = run_viewer();
+  for (int retry = 0; retry < 3 && r.output.find("Xvfb failed to start") != std::string::npos; ++retry) r = run_viewer();
   return r;
 }
 
