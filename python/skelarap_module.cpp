@@ -161,10 +161,15 @@ struct PyDeformResult {
   std::string report_json;
 };
 
+// A str or an os.PathLike (pathlib.Path).
+bool is_path(const py::handle& obj) {
+  return py::isinstance<py::str>(obj) || py::hasattr(obj, "__fspath__");
+}
+
 ResolvedConstraints resolve(const py::object& constraints, const Mesh& mesh) {
   if (py::isinstance<ResolvedConstraints>(constraints)) return constraints.cast<ResolvedConstraints>();
   if (py::isinstance<ConstraintSet>(constraints)) return resolve_constraints(constraints.cast<ConstraintSet>(), mesh.V);
-  if (py::isinstance<py::str>(constraints) || py::isinstance(constraints, py::module_::import("pathlib").attr("PurePath")))
+  if (is_path(constraints))
     return resolve_constraints(read_constraints(constraints.cast<std::filesystem::path>()), mesh.V,
                                constraints.cast<std::filesystem::path>().string());
   throw InvalidInput("constraints: expected a ConstraintSet, a ResolvedConstraints or the path of a constraints file");
@@ -428,7 +433,8 @@ PYBIND11_MODULE(skelarap, m) {
       if (skeleton.is_none())
         throw InvalidInput("the skeleton-arap method needs a skeleton: skeleton=Skeleton(...), a skeleton file's path, or \"auto\"");
       if (py::isinstance<Skeleton>(skeleton)) s = skeleton.cast<Skeleton>();
-      else skeleton_spec = skeleton.cast<std::filesystem::path>().string();
+      else if (is_path(skeleton)) skeleton_spec = skeleton.cast<std::filesystem::path>().string();
+      else throw InvalidInput("skeleton: expected a Skeleton, a skeleton file's path or \"auto\"");
     }
     SkeletonOptions so_skeleton;
     so_skeleton.spacing = spacing;

@@ -231,6 +231,9 @@ class Errors(unittest.TestCase):
         self.assertRaisesWith(sk.InvalidInput, "needs a skeleton", sk.deform, self.mesh, sk.parse_constraints(BEND),
                               method="skeleton-arap")
         self.assertRaisesWith(sk.InvalidInput, "anderson", sk.deform, self.mesh, sk.parse_constraints(BEND), anderson=9)
+        self.assertRaisesWith(sk.InvalidInput, "skeleton: expected a Skeleton", sk.deform, self.mesh,
+                              sk.parse_constraints(BEND), method="skeleton-arap", skeleton=42)
+        self.assertRaisesWith(sk.InvalidInput, "constraints: expected", sk.deform, self.mesh, 42)
 
     def test_volume_on_an_open_mesh_is_refused(self):
         grid = sk.make_grid(4)
