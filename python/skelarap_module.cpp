@@ -35,18 +35,29 @@ std::string shape_of(const py::array& a) {
   return s + (a.ndim() == 1 ? ",)" : ")");
 }
 
-// The argument as an n x 3 array, or InvalidInput naming it (pybind11's own
-// conversion would only say that no overload matched).
+// `obj` as a numpy array (converted from lists and other sequences), or InvalidInput
+// with `expected`. (pybind11's own conversion would only say that no overload matched.)
+py::array as_array(const py::handle& obj, const std::string& expected) {
+  py::array a = py::array::ensure(obj);  // null, with the Python error cleared, when it cannot convert
+  if (!a) throw InvalidInput(expected);
+  return a;
+}
+
+// The argument as an n x 3 array, or InvalidInput naming it.
 py::array as_rows_of_three(const py::handle& obj, const std::string& name) {
-  py::array a;
-  try {
-    a = py::array::ensure(obj);
-  } catch (const py::error_already_set&) {
-  }
-  if (!a) throw InvalidInput(name + ": expected an array of shape (n, 3)");
+  const py::array a = as_array(obj, name + ": expected an array of shape (n, 3)");
   if (a.ndim() != 2 || a.shape(1) != 3) throw InvalidInput(name + ": expected an array of shape (n, 3), got shape " + shape_of(a));
   return a;
 }
+
+// Indices must be integers: a float array is refused rather than truncated.
+void require_integers(const py::array& a, const std::string& name) {
+  const char kind = a.dtype().kind();
+  if (a.size() > 0 && kind != 'i' && kind != 'u')
+    throw InvalidInput(name + ": expected integer vertex indices, got dtype " + std::string(py::str(a.dtype())));
+}
+
+bool is_vertex_index(long long v) { return v >= 0 && v <= std::numeric_limits<int>::max(); }
 
 Eigen::MatrixX3d positions(const py::handle& obj, const std::string& name) {
   const py::array a = as_rows_of_three(obj, name);
@@ -60,39 +71,31 @@ Eigen::MatrixX3d positions(const py::handle& obj, const std::string& name) {
   return M;
 }
 
-// Indices must be integers: a float array is refused rather than truncated.
 Eigen::MatrixX3i triangles(const py::handle& obj, const std::string& name) {
   const py::array a = as_rows_of_three(obj, name);
-  const char kind = a.dtype().kind();
-  if (kind != 'i' && kind != 'u') throw InvalidInput(name + ": expected integer vertex indices, got dtype " + std::string(py::str(a.dtype())));
+  require_integers(a, name);
   const auto d = py::array_t<long long, py::array::forcecast>::ensure(a);
   const auto r = d.unchecked<2>();
   Eigen::MatrixX3i M(r.shape(0), 3);
   for (py::ssize_t i = 0; i < r.shape(0); ++i)
     for (int c = 0; c < 3; ++c) {
-      const long long v = r(i, c);
-      if (v < 0 || v > std::numeric_limits<int>::max())
-        throw InvalidInput(name + ": face " + std::to_string(i) + " has the index " + std::to_string(v) + ", not a vertex index");
-      M(i, c) = static_cast<int>(v);
+      if (!is_vertex_index(r(i, c)))
+        throw InvalidInput(name + ": face " + std::to_string(i) + " has the index " + std::to_string(r(i, c)) + ", not a vertex index");
+      M(i, c) = static_cast<int>(r(i, c));
     }
   return M;
 }
 
 std::vector<int> indices(const py::handle& obj, const std::string& name) {
-  py::array a;
-  try {
-    a = py::array::ensure(obj);
-  } catch (const py::error_already_set&) {
-  }
-  if (!a || a.ndim() != 1) throw InvalidInput(name + ": expected a one-dimensional sequence of vertex indices");
-  const char kind = a.dtype().kind();
-  if (a.size() > 0 && kind != 'i' && kind != 'u') throw InvalidInput(name + ": expected integer vertex indices, got dtype " + std::string(py::str(a.dtype())));
+  const py::array a = as_array(obj, name + ": expected a one-dimensional sequence of vertex indices");
+  if (a.ndim() != 1) throw InvalidInput(name + ": expected a one-dimensional sequence of vertex indices");
+  require_integers(a, name);
   const auto d = py::array_t<long long, py::array::forcecast>::ensure(a);
   std::vector<int> out;
   for (py::ssize_t i = 0; i < d.size(); ++i) {
-    const long long v = d.at(i);
-    if (v < 0 || v > std::numeric_limits<int>::max()) throw InvalidInput(name + "[" + std::to_string(i) + "] = " + std::to_string(v) + " is not a vertex index");
-    out.push_back(static_cast<int>(v));
+    if (!is_vertex_index(d.at(i)))
+      throw InvalidInput(name + "[" + std::to_string(i) + "] = " + std::to_string(d.at(i)) + " is not a vertex index");
+    out.push_back(static_cast<int>(d.at(i)));
   }
   return out;
 }
@@ -169,9 +172,10 @@ bool is_path(const py::handle& obj) {
 ResolvedConstraints resolve(const py::object& constraints, const Mesh& mesh) {
   if (py::isinstance<ResolvedConstraints>(constraints)) return constraints.cast<ResolvedConstraints>();
   if (py::isinstance<ConstraintSet>(constraints)) return resolve_constraints(constraints.cast<ConstraintSet>(), mesh.V);
-  if (is_path(constraints))
-    return resolve_constraints(read_constraints(constraints.cast<std::filesystem::path>()), mesh.V,
-                               constraints.cast<std::filesystem::path>().string());
+  if (is_path(constraints)) {
+    const auto path = constraints.cast<std::filesystem::path>();
+    return resolve_constraints(read_constraints(path), mesh.V, path.string());
+  }
   throw InvalidInput("constraints: expected a ConstraintSet, a ResolvedConstraints or the path of a constraints file");
 }
 
@@ -410,11 +414,7 @@ PYBIND11_MODULE(skelarap, m) {
       .def_property_readonly("skeleton_edge_error", [](const PyDeformResult& r) { return r.result.skeleton_edge_error; })
       .def_property_readonly("cross_section_area_error", [](const PyDeformResult& r) { return r.result.cross_section_area_error; })
       .def_property_readonly("region_volume_errors", [](const PyDeformResult& r) { return r.result.region_volume_errors; })
-      .def_property_readonly("warnings", [](const PyDeformResult& r) {
-        std::vector<std::string> w = r.result.skeleton.warnings;
-        w.insert(w.end(), r.result.warnings.begin(), r.result.warnings.end());
-        return w;
-      })
+      .def_property_readonly("warnings", [](const PyDeformResult& r) { return r.result.all_warnings(); })
       .def("report", [](const PyDeformResult& r) { return py::module_::import("json").attr("loads")(r.report_json); },
            "The report as a dict, the JSON object `skelarap deform --report` writes.");
 

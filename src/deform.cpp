@@ -145,9 +145,7 @@ std::string deform_report_json(const Mesh& mesh, const DeformOptions& o, const S
       regions.push_back({{"bone", r.volume_regions.region_bone[k]}, {"volume_error", r.region_volume_errors[k]}});
     j["volume_regions"] = regions;
   }
-  std::vector<std::string> warnings = r.skeleton.warnings;
-  warnings.insert(warnings.end(), r.warnings.begin(), r.warnings.end());
-  if (!warnings.empty()) j["warnings"] = warnings;
+  if (const auto warnings = r.all_warnings(); !warnings.empty()) j["warnings"] = warnings;
   return j.dump(2);
 }
 

@@ -124,8 +124,7 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
   const DeformResult result = deform(file.mesh, constraints, options, so, options.method == Method::SkeletonArap ? &skeleton : nullptr,
                                      args.skeleton_options());
   if (show_progress) std::fprintf(stderr, "\n");
-  print_warnings(result.skeleton.warnings);
-  print_warnings(result.warnings);
+  print_warnings(result.all_warnings());
   const json report = json::parse(deform_report_json(file.mesh, options, so, result));
   if (!out_path.empty()) write_mesh(out_path, file, result.U);
   if (!skeleton_out.empty()) write_skeleton_edges(skeleton_out, result.U, result.skeleton, result.skeleton_positions);

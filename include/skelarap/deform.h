@@ -27,6 +27,13 @@ struct DeformResult {
   /// Non-fatal notes on the result (e.g. a per-bone region whose rest volume is not
   /// positive), for the caller to show.
   std::vector<std::string> warnings;
+
+  /// The correlation's warnings, then these.
+  std::vector<std::string> all_warnings() const {
+    std::vector<std::string> all = skeleton.warnings;
+    all.insert(all.end(), warnings.begin(), warnings.end());
+    return all;
+  }
 };
 
 /// Deforms `mesh` under `constraints`. `skeleton` is required for
