@@ -36,6 +36,14 @@ if(SKELARAP_SANITIZE)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
+# Scene formats (glTF, FBX, COLLADA, …) through assimp: optional. Only src/io_scene.cpp
+# includes it. Linked by its plain name so that the installed static library's export
+# needs no find_dependency (Debian's libassimp is in the default library path).
+option(SKELARAP_WITH_ASSIMP "Read and write scene formats (glTF, FBX, COLLADA, ...) with assimp" ON)
+if(SKELARAP_WITH_ASSIMP)
+  find_package(assimp 5 QUIET)
+endif()
+
 option(SKELARAP_WITH_CGAL "Build the skeleton extraction (skelarap extract-skeleton, -s auto) with CGAL" ON)
 if(SKELARAP_WITH_CGAL)
   find_package(CGAL QUIET)
@@ -91,6 +99,13 @@ if(CGAL_FOUND)
   message(STATUS "skelarap: skeleton extraction = CGAL ${CGAL_VERSION} mean curvature flow")
 else()
   message(STATUS "skelarap: skeleton extraction off (CGAL not found or disabled)")
+endif()
+if(assimp_FOUND)
+  set_source_files_properties(src/io_scene.cpp PROPERTIES COMPILE_DEFINITIONS SKELARAP_HAVE_ASSIMP=1)
+  target_link_libraries(skelarap PRIVATE assimp)
+  message(STATUS "skelarap: scene formats = assimp ${assimp_VERSION}")
+else()
+  message(STATUS "skelarap: scene formats off (assimp not found or disabled: libassimp-dev)")
 endif()
 set_target_properties(skelarap PROPERTIES POSITION_INDEPENDENT_CODE ON)
 if(SKELARAP_SANITIZE)

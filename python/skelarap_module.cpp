@@ -241,7 +241,10 @@ PYBIND11_MODULE(skelarap, m) {
       }, py::arg("path"), py::arg("V"),
            "Writes the file's faces and attributes with the positions V (format from the extension; atomic).");
 
-  m.def("read_mesh", &read_mesh, py::arg("path"), "Reads an OBJ, OFF, PLY or STL file.");
+  m.def("read_mesh", &read_mesh, py::arg("path"),
+        "Reads an OBJ, OFF, PLY or STL file, or a scene (glTF, FBX, COLLADA, ...) when have_scene_formats().");
+  m.def("have_scene_formats", &have_scene_formats,
+        "Whether this build reads and writes scene formats (glTF, FBX, COLLADA, ... through assimp).");
   m.def("write_mesh", py::overload_cast<const std::filesystem::path&, const Mesh&>(&write_mesh), py::arg("path"), py::arg("mesh"),
         "Writes a triangle mesh (format from the extension); a temporary file renamed into place, never a partial file.");
   m.def("write_line_set", [](const std::filesystem::path& path, const py::object& points, const py::object& segments) {

@@ -9,6 +9,7 @@ packages=(
   libsuitesparse-dev       # CHOLMOD sparse Cholesky
   libmetis-dev             # fill-reducing ordering for CHOLMOD
   libembree-dev            # ray casting for the skeleton correlation
+  libassimp-dev            # scene formats: glTF, FBX, COLLADA, ...
   libcgal-dev              # skeleton extraction (mean curvature flow); also bench/cgal_bench
   libtbb-dev               # parallel loops of the local step
   nlohmann-json3-dev       # constraints, skeletons, reports

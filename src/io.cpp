@@ -1,5 +1,6 @@
 // Format dispatch, input checks before writing, and atomic writes. The formats
-// themselves are in io_obj.cpp, io_off.cpp, io_ply.cpp and io_stl.cpp.
+// themselves are in io_obj.cpp, io_off.cpp, io_ply.cpp and io_stl.cpp, and the scene
+// formats of assimp in io_scene.cpp.
 
 #include <skelarap/errors.h>
 #include <skelarap/io.h>
@@ -28,18 +29,27 @@ MeshFormat mesh_format_from_path(const fs::path& path) {
   if (extension == ".off") return MeshFormat::Off;
   if (extension == ".ply") return MeshFormat::Ply;
   if (extension == ".stl") return MeshFormat::Stl;
+  if (detail::is_scene_extension(extension)) return MeshFormat::Scene;
   throw InvalidInput(path.string() + ": unknown mesh format " + detail::quoted(path.extension().string()) +
-                     " (expected .obj, .off, .ply or .stl)");
+                     (detail::scene_formats_available()
+                          ? " (expected .obj, .off, .ply, .stl, or a scene format that assimp reads: .gltf, "
+                            ".glb, .fbx, .dae, .3ds, .blend, …)"
+                          : " (expected .obj, .off, .ply or .stl; this build has no assimp for scene formats "
+                            "such as .gltf, .glb, .fbx)"));
 }
+
+bool have_scene_formats() { return detail::scene_formats_available(); }
 
 MeshFile read_mesh(const fs::path& path) {
   const MeshFormat format = mesh_format_from_path(path);
+  if (format == MeshFormat::Scene) return detail::read_scene(path);  // assimp reads the file itself
   const std::string data = detail::read_file_contents(path);
   switch (format) {
     case MeshFormat::Obj: return detail::read_obj(data, path);
     case MeshFormat::Off: return detail::read_off(data, path);
     case MeshFormat::Ply: return detail::read_ply(data, path);
     case MeshFormat::Stl: return detail::read_stl(data, path);
+    case MeshFormat::Scene: break;
   }
   throw InvalidInput(path.string() + ": unknown mesh format");
 }
@@ -73,18 +83,23 @@ void check_faces(const fs::path& path, const Polygons& polygons, Eigen::Index ve
 }
 
 /// Checks everything (so that a failure leaves no file behind), formats, then writes.
-/// `attributes` supplies the OBJ texture coordinates, normals and verbatim lines.
+/// `attributes` supplies the OBJ texture coordinates, normals and verbatim lines, or the scene.
 void write_faces(const fs::path& path, const MeshFile& attributes, const Polygons& polygons,
                  const Eigen::MatrixX3d& V) {
   const MeshFormat format = mesh_format_from_path(path);
   check_finite(path, V);
   check_faces(path, polygons, V.rows());
+  if (format == MeshFormat::Scene) {
+    detail::write_scene(path, attributes, polygons, V);
+    return;
+  }
   std::string contents;
   switch (format) {
     case MeshFormat::Obj: contents = detail::format_obj(attributes, polygons, V); break;
     case MeshFormat::Off: contents = detail::format_off(polygons, V); break;
     case MeshFormat::Ply: contents = detail::format_ply(polygons, V); break;
     case MeshFormat::Stl: contents = detail::format_stl(polygons, V); break;
+    case MeshFormat::Scene: break;
   }
   write_text_file_atomically(path, contents);
 }

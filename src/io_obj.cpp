@@ -3,6 +3,7 @@
 // for writing back; point and line elements are skipped with a warning.
 
 #include "detail/io_common.h"
+#include "detail/rotation.h"
 
 #include <skelarap/errors.h>
 
@@ -173,6 +174,26 @@ void check_attribute_indices(const std::vector<std::vector<int>>& per_polygon, s
 }
 }  // namespace
 
+/// The file's normals turned with the surface: a normal used by the corners of several
+/// vertices (a flat face's) turns by the rotation closest to the mean of theirs, so the
+/// file keeps its normals and indices; where each vertex has its own normal, it turns
+/// exactly with its one-ring.
+std::vector<Eigen::Vector3d> turned_normals(const MeshFile& file, const Polygons& polygons, const Eigen::MatrixX3d& V) {
+  if (file.normals.empty() || V.rows() != file.mesh.V.rows() || V == file.mesh.V) return file.normals;
+  const std::vector<Eigen::Matrix3d> vertex_rotation = fitted_vertex_rotations(file.mesh, V);
+  std::vector<Eigen::Matrix3d> sum(file.normals.size(), Eigen::Matrix3d::Zero());
+  for (std::size_t p = 0; p < polygons.size(); ++p) {
+    const std::vector<int>* normals = corner_attributes(file.polygon_normals, polygons, p);
+    if (normals == nullptr) continue;
+    for (std::size_t k = 0; k < polygons[p].size(); ++k)
+      if ((*normals)[k] >= 0) sum[static_cast<std::size_t>((*normals)[k])] += vertex_rotation[static_cast<std::size_t>(polygons[p][k])];
+  }
+  std::vector<Eigen::Vector3d> turned = file.normals;
+  for (std::size_t n = 0; n < turned.size(); ++n)
+    if (!sum[n].isZero()) turned[n] = closest_rotation(sum[n].transpose()) * file.normals[n];  // unused normals stay
+  return turned;
+}
+
 std::string format_obj(const MeshFile& file, const Polygons& polygons, const Eigen::MatrixX3d& V) {
   check_attribute_indices(file.polygon_texcoords, file.texcoords.size(), "texture coordinate");
   check_attribute_indices(file.polygon_normals, file.normals.size(), "normal");
@@ -184,7 +205,7 @@ std::string format_obj(const MeshFile& file, const Polygons& polygons, const Eig
     const int dims = t < file.texcoord_dims.size() ? std::clamp(file.texcoord_dims[t], 1, 3) : 2;
     append_vector(out, "vt", file.texcoords[t], dims);
   }
-  for (const Eigen::Vector3d& n : file.normals) append_vector(out, "vn", n, 3);
+  for (const Eigen::Vector3d& n : turned_normals(file, polygons, V)) append_vector(out, "vn", n, 3);
 
   std::size_t next_statement = 0;
   auto write_statements_before = [&](std::size_t polygon) {

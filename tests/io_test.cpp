@@ -7,6 +7,8 @@
 #include <skelarap/mesh.h>
 #include <skelarap/shapes.h>
 
+#include <Eigen/Geometry>
+
 #include <bit>
 #include <cmath>
 #include <cstring>
@@ -288,6 +290,69 @@ TEST_F(IoTest, ObjCarriesTextureCoordinatesNormalsGroupsAndMaterials) {
   // Attributes go to OBJ only; other formats get the plain polygons.
   write_mesh(dir_ / "moved.off", file, moved);
   EXPECT_EQ(read_mesh(dir_ / "moved.off").polygons, file.polygons);
+}
+
+namespace {
+
+/// Area-weighted vertex normals of a triangle mesh.
+std::vector<Eigen::Vector3d> geometric_normals(const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F) {
+  std::vector<Eigen::Vector3d> n(static_cast<std::size_t>(V.rows()), Eigen::Vector3d::Zero());
+  for (Eigen::Index f = 0; f < F.rows(); ++f) {
+    const Eigen::Vector3d a = V.row(F(f, 0)), b = V.row(F(f, 1)), c = V.row(F(f, 2));
+    const Eigen::Vector3d area_normal = (b - a).cross(c - a);
+    for (int k = 0; k < 3; ++k) n[static_cast<std::size_t>(F(f, k))] += area_normal;
+  }
+  for (Eigen::Vector3d& v : n) v.normalize();
+  return n;
+}
+
+double mean_angle_degrees(const std::vector<Eigen::Vector3d>& a, const std::vector<Eigen::Vector3d>& b) {
+  double sum = 0;
+  for (std::size_t i = 0; i < a.size(); ++i)
+    sum += std::acos(std::clamp(a[i].normalized().dot(b[i].normalized()), -1.0, 1.0));
+  return sum / static_cast<double>(a.size()) * 180.0 / M_PI;
+}
+
+}  // namespace
+
+TEST_F(IoTest, ObjNormalsTurnWithTheSurface) {
+  // A flat-shaded cube: one normal per face, shared by its four corners.
+  const fs::path cube = write_file("cube.obj",
+                                   "v -1 -1 -1\nv 1 -1 -1\nv 1 1 -1\nv -1 1 -1\nv -1 -1 1\nv 1 -1 1\nv 1 1 1\nv -1 1 1\n"
+                                   "vn 0 0 -1\nvn 0 0 1\nvn 0 -1 0\nvn 1 0 0\nvn 0 1 0\nvn -1 0 0\n"
+                                   "f 1//1 4//1 3//1 2//1\nf 5//2 6//2 7//2 8//2\nf 1//3 2//3 6//3 5//3\n"
+                                   "f 2//4 3//4 7//4 6//4\nf 3//5 4//5 8//5 7//5\nf 4//6 1//6 5//6 8//6\n");
+  const MeshFile file = read_mesh(cube);
+  const Eigen::Matrix3d R = Eigen::AngleAxisd(1.1, Eigen::Vector3d(1, -2, 0.5).normalized()).toRotationMatrix();
+  write_mesh(dir_ / "turned.obj", file, (file.mesh.V * R.transpose()).rowwise() + Eigen::RowVector3d(3, 0, -1));
+  const MeshFile turned = read_mesh(dir_ / "turned.obj");
+  ASSERT_EQ(turned.normals.size(), 6u);  // still one per face, same indices
+  EXPECT_EQ(turned.polygon_normals, file.polygon_normals);
+  for (std::size_t n = 0; n < 6; ++n) EXPECT_LT((turned.normals[n] - R * file.normals[n]).norm(), 1e-12) << n;
+
+  // A bent capsule with smooth normals (one per vertex): the turned normals follow the
+  // bent surface's own normals; the rest normals, written unchanged, would not.
+  MeshFile capsule;
+  capsule.mesh = make_capsule(1.0, 8.0, 24, 48);
+  for (Eigen::Index f = 0; f < capsule.mesh.F.rows(); ++f)
+    capsule.polygons.push_back({capsule.mesh.F(f, 0), capsule.mesh.F(f, 1), capsule.mesh.F(f, 2)});
+  capsule.normals = geometric_normals(capsule.mesh.V, capsule.mesh.F);
+  capsule.polygon_normals = capsule.polygons;
+  Eigen::MatrixX3d bent = capsule.mesh.V;  // 90° about y over the length, arc length kept
+  const double radius = 8.0 / (M_PI / 2);
+  for (Eigen::Index v = 0; v < bent.rows(); ++v) {
+    const double z = std::clamp(capsule.mesh.V(v, 2), 0.0, 8.0), angle = z / radius;
+    const double x = capsule.mesh.V(v, 0), beyond = capsule.mesh.V(v, 2) - z;
+    bent(v, 0) = (radius - x) * -std::cos(angle) + radius + beyond * std::sin(angle);
+    bent(v, 2) = (radius - x) * std::sin(angle) + beyond * std::cos(angle);
+  }
+  write_mesh(dir_ / "bent.obj", capsule, bent);
+  const MeshFile written = read_mesh(dir_ / "bent.obj");
+  const std::vector<Eigen::Vector3d> truth = geometric_normals(bent, capsule.mesh.F);
+  const double turned_error = mean_angle_degrees(written.normals, truth);
+  const double stale_error = mean_angle_degrees(capsule.normals, truth);
+  EXPECT_LT(turned_error, 1.0) << "stale: " << stale_error;
+  EXPECT_GT(stale_error, 20.0);
 }
 
 TEST_F(IoTest, ObjPolygonsOfTheSharedCylinderAreFanTriangulated) {

@@ -916,6 +916,33 @@ TEST(RobustCli, ReportCountsTheAxisEdges) {
   EXPECT_THAT(r.output, HasSubstr("axis weight"));
 }
 
+TEST(RobustCli, ConvertAndDeformAScene) {
+  REQUIRE_CLI();
+  if (!have_scene_formats()) GTEST_SKIP() << "built without assimp";
+  const CliInputs in;
+  const fs::path glb = in.dir / "capsule.glb", posed = in.dir / "posed.glb";
+  CliRun r = cli("convert " + quote(in.mesh) + " -o " + quote(glb));
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("wrote"));
+  // The scene deforms as the mesh it came from does (single precision apart).
+  r = cli("deform " + quote(glb) + " -c " + quote(in.bend) + " -m arap -n 5 -o " + quote(posed));
+  ASSERT_EQ(r.status, 0) << r.output;
+  const CliRun from_off = cli(in.deform("-m arap -n 5"));
+  ASSERT_EQ(from_off.status, 0) << from_off.output;
+  const auto volume_error = [](const std::string& report) {
+    return nlohmann::json::parse(report.substr(report.find('{')))["volume_error"].get<double>();
+  };
+  EXPECT_NEAR(volume_error(r.output), volume_error(from_off.output), 1e-5);
+  const MeshFile result = read_mesh(posed);
+  EXPECT_EQ(result.mesh.V.rows(), read_mesh(in.mesh).mesh.V.rows());
+  EXPECT_GT(result.mesh.V.col(0).maxCoeff(), 4.0);  // the top went to x ≈ 5
+  // convert refuses what it cannot write, and writes nothing.
+  r = cli("convert " + quote(glb) + " -o " + quote(in.dir / "capsule.blend"));
+  EXPECT_EQ(r.status, 1);
+  EXPECT_THAT(r.output, HasSubstr(".gltf, .glb"));
+  EXPECT_FALSE(fs::exists(in.dir / "capsule.blend"));
+}
+
 TEST(RobustCli, OutputInAMissingFolderIsRefusedBeforeAnyWork) {
   REQUIRE_CLI();
   const CliInputs in;

@@ -177,6 +177,15 @@ int run_info(const std::string& mesh_path, bool as_json) {
   return 0;
 }
 
+int run_convert(const std::string& mesh_path, const std::string& out_path) {
+  check_output_folder(out_path, "output");
+  const MeshFile file = read_mesh(mesh_path);
+  print_warnings(file.warnings);
+  write_mesh(out_path, file, file.mesh.V);
+  std::cout << "wrote " << out_path << ": " << file.mesh.V.rows() << " vertices, " << file.polygons.size() << " faces\n";
+  return 0;
+}
+
 int run_skeleton_edges(const std::string& mesh_path, const std::string& skeleton_path, const MethodArguments& args,
                        const std::string& out_path) {
   check_output_folder(out_path, "output");
@@ -293,7 +302,7 @@ int main(int argc, char** argv) {
   bool info_json = false;
 
   CLI::App* deform_cmd = app.add_subcommand("deform", "deform a mesh under anchors and handles");
-  deform_cmd->add_option("mesh", mesh_path, "input mesh (OBJ, OFF, PLY, STL)")->required();
+  deform_cmd->add_option("mesh", mesh_path, "input mesh (OBJ, OFF, PLY, STL; glTF, FBX, COLLADA, ... with assimp)")->required();
   deform_cmd->add_option("-c,--constraints", constraints_path, "constraints JSON")->required();
   deform_cmd->add_option("-o,--output", out_path, "output mesh (format from the extension)");
   deform_cmd->add_option("--report", report_path, "write the report JSON here");
@@ -303,6 +312,10 @@ int main(int argc, char** argv) {
   CLI::App* info_cmd = app.add_subcommand("info", "print counts, topology, volume and problems of a mesh");
   info_cmd->add_option("mesh", mesh_path, "input mesh")->required();
   info_cmd->add_flag("--json", info_json, "print JSON");
+
+  CLI::App* convert_cmd = app.add_subcommand("convert", "write a mesh or scene in another format (by extension), as deform writes its result");
+  convert_cmd->add_option("mesh", mesh_path, "input mesh")->required();
+  convert_cmd->add_option("-o,--output", out_path, "output mesh")->required();
 
   CLI::App* skel_cmd = app.add_subcommand("skeleton-edges", "write the skeleton points and skeleton edges as a line set");
   skel_cmd->add_option("mesh", mesh_path, "input mesh")->required();
@@ -332,6 +345,7 @@ int main(int argc, char** argv) {
     app.parse(argc, argv);
     if (*deform_cmd) return run_deform(mesh_path, constraints_path, args, out_path, report_path, skeleton_out);
     if (*info_cmd) return run_info(mesh_path, info_json);
+    if (*convert_cmd) return run_convert(mesh_path, out_path);
     if (*skel_cmd) return run_skeleton_edges(mesh_path, args.skeleton_path, args, out_path);
     if (*extract_cmd) return run_extract_skeleton(mesh_path, extraction, out_path, curve_out);
     if (*demo_cmd) return run_demo(demo_dir);

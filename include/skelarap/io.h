@@ -1,20 +1,32 @@
 #pragma once
 /// \file io.h
 /// Mesh readers and writers: OBJ, OFF (with COFF/NOFF/CNOFF variants), PLY (ASCII
-/// and binary), STL (ASCII and binary). Polygons are fan-triangulated for the
-/// solver; the original faces and OBJ attributes are kept so that a deformed mesh
-/// is written back with the input's vertex order and faces.
+/// and binary), STL (ASCII and binary), our own; and scene formats (glTF, FBX,
+/// COLLADA, …) through assimp, when the build has it. Polygons are
+/// fan-triangulated for the solver; the original faces, OBJ attributes and scenes are
+/// kept so that a deformed mesh is written back with the input's vertex order, faces
+/// and attributes.
 
 #include <skelarap/mesh.h>
 
 #include <filesystem>
+#include <memory>
 #include <string>
 #include <vector>
 
 namespace skelarap {
 
-/// File formats, chosen by extension (case-insensitive).
-enum class MeshFormat { Obj, Off, Ply, Stl };
+namespace detail {
+struct ImportedScene;  // an assimp scene and where the solver's vertices sit in it (src/io_scene.cpp)
+}
+
+/// File formats, chosen by extension (case-insensitive). Scene: any extension assimp
+/// reads other than the four above (.gltf, .glb, .fbx, .dae, .3ds, .blend, …);
+/// written as .gltf, .glb, .fbx (ASCII FBX), .dae or .x3d.
+enum class MeshFormat { Obj, Off, Ply, Stl, Scene };
+
+/// Whether this build reads and writes the scene formats (it was built with assimp).
+bool have_scene_formats();
 
 /// Format for a path from its extension. Throws InvalidInput for an unknown extension.
 MeshFormat mesh_format_from_path(const std::filesystem::path& path);
@@ -40,17 +52,27 @@ struct MeshFile {
   std::vector<ObjStatement> obj_statements;
   std::vector<std::string> warnings;         ///< non-fatal notes (welded vertices, skipped lines)
   std::filesystem::path source;              ///< the file it came from
+  /// Scene formats: the whole imported scene (node hierarchy, every mesh with its
+  /// attributes, materials, skins). `mesh` is its meshes in world coordinates (node
+  /// transforms applied), the copies of a vertex on UV or normal seams welded into one;
+  /// writing to a scene format puts the positions back into each mesh's own frame and
+  /// turns the normals and tangents with the surface. Null for the other formats.
+  std::shared_ptr<const detail::ImportedScene> scene;
 };
 
 /// Reads a mesh. Throws IoError if the file cannot be opened, InvalidInput naming
 /// the file and the line (or byte offset / element for binary files) for malformed
 /// content: bad numbers, missing or out-of-range indices, faces of fewer than 3
-/// vertices, NaN/Inf coordinates, empty meshes, truncated binary files.
+/// vertices, NaN/Inf coordinates, empty meshes, truncated binary files. Scene
+/// formats name the mesh and face instead (assimp's own message when it cannot parse
+/// the file) and refuse a mesh shown by two nodes (an instance).
 MeshFile read_mesh(const std::filesystem::path& path);
 
 /// Writes `file` with the positions replaced by `V` (#V x 3, same vertex count),
 /// keeping faces and OBJ attributes. The format follows the extension of `path`
-/// (OBJ attributes are written only to OBJ). Writes to a temporary file in the
+/// (OBJ attributes are written only to OBJ; a scene only to a scene format, where
+/// other input gives a scene of one mesh). Scene positions are written in single
+/// precision (assimp's). Writes to a temporary file in the
 /// same folder and renames it, so a failure never leaves a partial file or
 /// overwrites an existing one. Throws InvalidInput when V has non-finite values,
 /// IoError when the folder is missing or not writable.

@@ -1,4 +1,5 @@
 #include "detail/io_common.h"
+#include "detail/rotation.h"
 
 #include <skelarap/errors.h>
 
@@ -244,6 +245,21 @@ MeshFile finish_mesh(MeshFile file, const std::vector<double>& xyz, const std::f
   file.source = path;
   validate_mesh(file.mesh, path.string());
   return file;
+}
+
+std::vector<Eigen::Matrix3d> fitted_vertex_rotations(const Mesh& rest, const Eigen::MatrixX3d& deformed) {
+  const auto n = static_cast<std::size_t>(rest.V.rows());
+  if (deformed.rows() != rest.V.rows() || deformed == rest.V) return std::vector<Eigen::Matrix3d>(n, Eigen::Matrix3d::Identity());
+  std::vector<Eigen::Matrix3d> S(n, Eigen::Matrix3d::Zero());
+  for (const Edge& e : unique_edges(rest.F)) {
+    const Eigen::Vector3d r = rest.V.row(e[1]) - rest.V.row(e[0]);
+    const Eigen::Vector3d d = deformed.row(e[1]) - deformed.row(e[0]);
+    const Eigen::Matrix3d outer = r * d.transpose();
+    S[static_cast<std::size_t>(e[0])] += outer;
+    S[static_cast<std::size_t>(e[1])] += outer;
+  }
+  for (Eigen::Matrix3d& m : S) m = closest_rotation(m);
+  return S;
 }
 
 Polygons triangles_as_polygons(const Eigen::MatrixX3i& F) {

@@ -176,6 +176,12 @@ MeshFile finish_mesh(MeshFile file, const std::vector<double>& xyz, const std::f
 
 using Polygons = std::vector<std::vector<int>>;
 
+/// Per vertex, the rotation that best maps its rest one-ring edges onto the deformed
+/// ones (the ARAP local step with uniform weights): normals and tangents written with
+/// deformed positions turn by it. Identity for every vertex when `deformed` equals the
+/// rest positions bitwise, so that writing unchanged positions changes nothing.
+std::vector<Eigen::Matrix3d> fitted_vertex_rotations(const Mesh& rest, const Eigen::MatrixX3d& deformed);
+
 /// Each triangle as a polygon (to write a MeshFile or Mesh that has no polygon list).
 Polygons triangles_as_polygons(const Eigen::MatrixX3i& F);
 
@@ -194,5 +200,20 @@ std::string format_obj(const MeshFile& file, const Polygons& polygons, const Eig
 std::string format_off(const Polygons& polygons, const Eigen::MatrixX3d& V);
 std::string format_ply(const Polygons& polygons, const Eigen::MatrixX3d& V);
 std::string format_stl(const Polygons& polygons, const Eigen::MatrixX3d& V);
+
+// --- scene formats through assimp (src/io_scene.cpp) --------------------------------------
+
+/// Whether assimp reads files with this (lowercase, with the dot) extension. False in a
+/// build without assimp.
+bool is_scene_extension(const std::string& extension);
+bool scene_formats_available();
+/// ".gltf, .glb, …": the scene formats skelarap writes.
+std::string scene_writer_extensions();
+MeshFile read_scene(const std::filesystem::path& path);
+/// Writes `file`'s scene with the positions V (a scene of one mesh with `polygons` when
+/// `file` has none), atomically: the exporter's files (a .gltf and its .bin) are made in
+/// a fresh folder beside `path` and renamed into place.
+void write_scene(const std::filesystem::path& path, const MeshFile& file, const Polygons& polygons,
+                 const Eigen::MatrixX3d& V);
 
 }  // namespace skelarap::detail

@@ -169,9 +169,12 @@ class Correlation(unittest.TestCase):
 class Files(unittest.TestCase):
     def test_write_and_read_back(self):
         mesh = sk.make_icosphere(levels=1)
-        rows = lambda V: V[np.lexsort(V.T[::-1])]  # STL keeps no vertex order (its reader welds corners)
+        rows = lambda V: V[np.lexsort(V.T[::-1])]  # STL, FBX, COLLADA keep no vertex order (corners are welded)
+        formats = ["obj", "off", "ply", "stl"]
+        if sk.have_scene_formats():
+            formats += ["gltf", "glb", "fbx", "dae"]  # through assimp, in single precision
         with tempfile.TemporaryDirectory() as tmp:
-            for ext in ("obj", "off", "ply", "stl"):
+            for ext in formats:
                 path = Path(tmp) / f"sphere.{ext}"
                 sk.write_mesh(path, mesh)
                 back = sk.read_mesh(path)

@@ -1,0 +1,422 @@
+// Scene formats (glTF, FBX, COLLADA, 3DS, …) through assimp. A scene holds several
+// meshes placed by a node hierarchy, with attributes (normals, UVs, skins, materials)
+// that the solver does not need but a user expects to find again in the output. So the
+// imported scene is kept whole: the solver gets one welded triangle mesh in world
+// coordinates (seams split by UVs or normals welded back, node transforms applied), and
+// writing copies the scene, replaces each vertex position (back in its mesh's own
+// frame) and turns its normal and tangent frame by the deformation's rotation there.
+// Without assimp (SKELARAP_HAVE_ASSIMP unset) these formats are refused by name.
+
+#include <skelarap/errors.h>
+#include <skelarap/io.h>
+
+#include "detail/io_common.h"
+
+#include <algorithm>
+#include <array>
+#include <cctype>
+#include <string>
+#include <string_view>
+
+#if SKELARAP_HAVE_ASSIMP
+#include <assimp/Exporter.hpp>
+#include <assimp/Importer.hpp>
+#include <assimp/cimport.h>
+#include <assimp/postprocess.h>
+#include <assimp/scene.h>
+
+#include <cerrno>
+#include <cstring>
+#include <fstream>
+#include <map>
+#include <memory>
+#include <random>
+#endif
+
+namespace skelarap {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+/// Extensions written through assimp, with the exporter each one uses: those whose
+/// output assimp reads back with the same geometry (tests/io_scene_test.cpp). Not
+/// binary FBX: Debian's assimp 5.2 writes files that its own reader refuses (assimp
+/// issue #4686), so .fbx is ASCII FBX 7.5. Not .3ds (it moves the vertices) or .3mf
+/// (its exporter drops the meshes).
+struct SceneWriter {
+  std::string_view extension, exporter;
+};
+constexpr std::array<SceneWriter, 5> scene_writers{
+    {{".gltf", "gltf2"}, {".glb", "glb2"}, {".fbx", "fbxa"}, {".dae", "collada"}, {".x3d", "x3d"}}};
+
+std::string lowercase_extension(const fs::path& path) {
+  std::string extension = path.extension().string();
+  for (char& c : extension) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return extension;
+}
+
+const SceneWriter* scene_writer(const std::string& extension) {
+  for (const SceneWriter& w : scene_writers)
+    if (w.extension == extension) return &w;
+  return nullptr;
+}
+
+}  // namespace
+
+namespace detail {
+
+std::string scene_writer_extensions() {
+  std::string list;
+  for (const SceneWriter& w : scene_writers) {
+    if (!list.empty()) list += ", ";
+    list += w.extension;
+  }
+  return list;
+}
+
+}  // namespace detail
+
+#if SKELARAP_HAVE_ASSIMP
+
+namespace detail {
+
+/// Where the solver's mesh sits in the scene: per assimp mesh, the global transform of
+/// the node that shows it and, per vertex of that mesh, its vertex in MeshFile::mesh.
+struct ImportedScene {
+  struct Placement {
+    bool deformed = false;           ///< false: the mesh has no faces or no node shows it
+    Eigen::Matrix4d to_world;        ///< the node's global transform
+    std::vector<int> file_vertex;    ///< per assimp vertex
+  };
+  std::unique_ptr<aiScene> scene;
+  std::vector<Placement> placements;  ///< per scene->mMeshes[m]
+};
+
+bool is_scene_extension(const std::string& extension) {
+  if (extension.size() < 2) return false;
+  static const Assimp::Importer probe;  // only asks which formats it reads
+  return probe.IsExtensionSupported(extension);
+}
+
+bool scene_formats_available() { return true; }
+
+}  // namespace detail
+
+namespace {
+
+Eigen::Matrix4d to_eigen(const aiMatrix4x4& m) {
+  Eigen::Matrix4d e;
+  e << m.a1, m.a2, m.a3, m.a4, m.b1, m.b2, m.b3, m.b4, m.c1, m.c2, m.c3, m.c4, m.d1, m.d2, m.d3, m.d4;
+  return e;
+}
+
+std::string mesh_name(const aiScene& scene, unsigned m) {
+  const aiString& name = scene.mMeshes[m]->mName;
+  std::string text = "mesh " + std::to_string(m);
+  if (name.length > 0) {
+    text += ' ';
+    text += detail::quoted(std::string_view(name.C_Str(), name.length));
+  }
+  return text;
+}
+
+std::string node_name(const aiNode& node) {
+  return node.mName.length > 0 ? detail::quoted(std::string_view(node.mName.C_Str(), node.mName.length))
+                               : std::string("(unnamed)");
+}
+
+/// Records the node showing each mesh and its global transform. A mesh shown by two
+/// nodes (an instance) would need one vertex to go two places: refused.
+void place_meshes(const aiScene& scene, const aiNode& node, const Eigen::Matrix4d& parent,
+                  std::vector<const aiNode*>& shown_by, detail::ImportedScene& imported, const fs::path& path) {
+  const Eigen::Matrix4d global = parent * to_eigen(node.mTransformation);
+  for (unsigned k = 0; k < node.mNumMeshes; ++k) {
+    const unsigned m = node.mMeshes[k];
+    if (m >= scene.mNumMeshes) continue;  // ValidateDataStructure refuses this already
+    if (shown_by[m] != nullptr)
+      throw InvalidInput(path.string() + ": " + mesh_name(scene, m) + " is shown by two nodes, " +
+                         node_name(*shown_by[m]) + " and " + node_name(node) +
+                         " (an instance); skelarap deforms each vertex once: make the copies separate meshes");
+    shown_by[m] = &node;
+    imported.placements[m].to_world = global;
+  }
+  for (unsigned c = 0; c < node.mNumChildren; ++c)
+    place_meshes(scene, *node.mChildren[c], global, shown_by, imported, path);
+}
+
+/// Names a face of a scene mesh in add_polygon's messages.
+class SceneFacePosition : public detail::InputPosition {
+ public:
+  SceneFacePosition(const fs::path& path, std::string mesh) : path_(path.string()), mesh_(std::move(mesh)) {}
+  void set_face(unsigned face) { face_ = face; }
+  std::string where() const override { return path_ + ": " + mesh_ + ", face " + std::to_string(face_); }
+
+ private:
+  std::string path_, mesh_;
+  unsigned face_ = 0;
+};
+
+/// Welds vertices whose world positions are bitwise equal: the copies an exporter makes
+/// of a vertex on a UV or normal seam have the same position, and the solver needs them
+/// to be one vertex, or the surface would open along every seam.
+class PositionWelder {
+ public:
+  int vertex(const Eigen::Vector3d& p, std::vector<double>& xyz) {
+    std::array<double, 3> key{p.x() + 0.0, p.y() + 0.0, p.z() + 0.0};  // + 0.0: -0 and +0 alike
+    const auto [it, inserted] = index_.try_emplace(key, static_cast<int>(xyz.size() / 3));
+    if (inserted) xyz.insert(xyz.end(), key.begin(), key.end());
+    return it->second;
+  }
+
+ private:
+  std::map<std::array<double, 3>, int> index_;
+};
+
+}  // namespace
+
+namespace detail {
+
+MeshFile read_scene(const fs::path& path) {
+  {
+    std::ifstream probe(path, std::ios::binary);
+    if (!probe) throw IoError("cannot open " + path.string() + ": " + std::strerror(errno));
+  }
+  Assimp::Importer importer;
+  // No triangulation or vertex joining: the scene is written back as it was read, with
+  // its own polygons; the solver's triangles are made here.
+  const aiScene* read = importer.ReadFile(path.string(), aiProcess_ValidateDataStructure);
+  if (read == nullptr)
+    throw InvalidInput(path.string() + ": cannot read the scene (assimp: " + importer.GetErrorString() + ")");
+  auto imported = std::make_shared<ImportedScene>();
+  imported->scene.reset(importer.GetOrphanedScene());
+  const aiScene& scene = *imported->scene;
+  if (scene.mRootNode == nullptr || scene.mNumMeshes == 0)
+    throw InvalidInput(path.string() + ": the scene has no meshes");
+
+  imported->placements.resize(scene.mNumMeshes);
+  std::vector<const aiNode*> shown_by(scene.mNumMeshes, nullptr);
+  place_meshes(scene, *scene.mRootNode, Eigen::Matrix4d::Identity(), shown_by, *imported, path);
+
+  MeshFile file;
+  std::vector<double> xyz;
+  PositionWelder welder;
+  std::size_t skipped_primitives = 0;
+  for (unsigned m = 0; m < scene.mNumMeshes; ++m) {
+    const aiMesh& mesh = *scene.mMeshes[m];
+    ImportedScene::Placement& placement = imported->placements[m];
+    const bool has_polygons = (mesh.mPrimitiveTypes & (aiPrimitiveType_TRIANGLE | aiPrimitiveType_POLYGON)) != 0;
+    if (shown_by[m] == nullptr) {
+      if (has_polygons) file.warnings.push_back(path.string() + ": " + mesh_name(scene, m) +
+                                                " is shown by no node; written back unchanged");
+      continue;
+    }
+    if (!has_polygons) continue;
+    if (std::abs(placement.to_world.topLeftCorner<3, 3>().determinant()) < 1e-300)
+      throw InvalidInput(path.string() + ": " + mesh_name(scene, m) + " is placed by a singular transform (node " +
+                         node_name(*shown_by[m]) + ")");
+    placement.deformed = true;
+    if (mesh.mNumAnimMeshes > 0)
+      file.warnings.push_back(path.string() + ": " + mesh_name(scene, m) + " has " + std::to_string(mesh.mNumAnimMeshes) +
+                              " morph targets; they are written back as they were, not deformed");
+    placement.file_vertex.resize(mesh.mNumVertices);
+    for (unsigned v = 0; v < mesh.mNumVertices; ++v) {
+      const aiVector3D& p = mesh.mVertices[v];
+      const Eigen::Vector4d world = placement.to_world * Eigen::Vector4d(p.x, p.y, p.z, 1.0);
+      if (!world.head<3>().allFinite())
+        throw InvalidInput(path.string() + ": " + mesh_name(scene, m) + ", vertex " + std::to_string(v) +
+                           " has a non-finite coordinate");
+      placement.file_vertex[v] = welder.vertex(world.head<3>(), xyz);
+    }
+    SceneFacePosition where(path, mesh_name(scene, m));
+    std::vector<int> corners;
+    for (unsigned f = 0; f < mesh.mNumFaces; ++f) {
+      const aiFace& face = mesh.mFaces[f];
+      if (face.mNumIndices < 3) {  // points and lines of a mixed mesh
+        ++skipped_primitives;
+        continue;
+      }
+      corners.clear();
+      for (unsigned c = 0; c < face.mNumIndices; ++c) corners.push_back(placement.file_vertex[face.mIndices[c]]);
+      where.set_face(f);
+      add_polygon(file, corners, nullptr, nullptr, where);
+    }
+  }
+  if (file.polygons.empty())
+    throw InvalidInput(path.string() + ": the scene has no faces to deform (" + std::to_string(scene.mNumMeshes) +
+                       (scene.mNumMeshes == 1 ? " mesh" : " meshes") + " of points or lines only, or shown by no node)");
+  if (skipped_primitives > 0)
+    file.warnings.push_back(path.string() + ": skipped " + std::to_string(skipped_primitives) +
+                            " point and line primitives (kept in the scene, not deformed)");
+  const std::size_t scene_vertices = [&] {
+    std::size_t n = 0;
+    for (const auto& placement : imported->placements) n += placement.file_vertex.size();
+    return n;
+  }();
+  if (scene_vertices > xyz.size() / 3)
+    file.warnings.push_back(path.string() + ": welded " + std::to_string(scene_vertices) + " scene vertices into " +
+                            std::to_string(xyz.size() / 3) + " (copies on seams share a position)");
+  file = finish_mesh(std::move(file), xyz, path);
+  file.scene = std::move(imported);
+  return file;
+}
+
+namespace {
+
+aiVector3D to_ai(const Eigen::Vector3d& v) {
+  return aiVector3D(static_cast<ai_real>(v.x()), static_cast<ai_real>(v.y()), static_cast<ai_real>(v.z()));
+}
+
+Eigen::Vector3d to_eigen(const aiVector3D& v) { return Eigen::Vector3d(v.x, v.y, v.z); }
+
+/// Copies the imported scene with V (the solver's vertices, world coordinates) in place
+/// of the rest positions.
+std::unique_ptr<aiScene> deformed_copy(const MeshFile& file, const Eigen::MatrixX3d& V) {
+  aiScene* copy = nullptr;
+  aiCopyScene(file.scene->scene.get(), &copy);
+  std::unique_ptr<aiScene> scene(copy);
+  const std::vector<Eigen::Matrix3d> rotation = fitted_vertex_rotations(file.mesh, V);
+  for (unsigned m = 0; m < scene->mNumMeshes; ++m) {
+    const ImportedScene::Placement& placement = file.scene->placements[m];
+    if (!placement.deformed) continue;
+    aiMesh& mesh = *scene->mMeshes[m];
+    const Eigen::Matrix4d to_local = placement.to_world.inverse();
+    const Eigen::Matrix3d linear = placement.to_world.topLeftCorner<3, 3>();
+    const Eigen::Matrix3d linear_inverse = to_local.topLeftCorner<3, 3>();
+    for (unsigned v = 0; v < mesh.mNumVertices; ++v) {
+      const int w = placement.file_vertex[v];
+      const Eigen::Vector3d p = V.row(w).transpose();
+      mesh.mVertices[v] = to_ai((to_local * p.homogeneous()).head<3>());
+      const Eigen::Matrix3d& R = rotation[static_cast<std::size_t>(w)];
+      // Normals transform by the inverse transpose of the node's linear part, tangents by
+      // the linear part itself; in world space both turn by R.
+      if (mesh.mNormals != nullptr) {
+        const Eigen::Vector3d n = R * (linear_inverse.transpose() * to_eigen(mesh.mNormals[v]));
+        const Eigen::Vector3d local = linear.transpose() * n;
+        if (local.norm() > 0) mesh.mNormals[v] = to_ai(local.normalized());
+      }
+      for (aiVector3D* frame : {mesh.mTangents, mesh.mBitangents}) {
+        if (frame == nullptr) continue;
+        const Eigen::Vector3d t = linear_inverse * (R * (linear * to_eigen(frame[v])));
+        if (t.norm() > 0) frame[v] = to_ai(t.normalized());
+      }
+    }
+  }
+  return scene;
+}
+
+/// A scene of one mesh for output read from a format without one (OBJ to glTF).
+std::unique_ptr<aiScene> scene_of(const Polygons& polygons, const Eigen::MatrixX3d& V) {
+  auto scene = std::make_unique<aiScene>();
+  scene->mRootNode = new aiNode("skelarap");
+  scene->mRootNode->mNumMeshes = 1;
+  scene->mRootNode->mMeshes = new unsigned[1]{0};
+  scene->mNumMaterials = 1;
+  scene->mMaterials = new aiMaterial*[1]{new aiMaterial()};
+  scene->mNumMeshes = 1;
+  scene->mMeshes = new aiMesh*[1]{new aiMesh()};
+  aiMesh& mesh = *scene->mMeshes[0];
+  mesh.mName = "mesh";
+  mesh.mMaterialIndex = 0;
+  mesh.mNumVertices = static_cast<unsigned>(V.rows());
+  mesh.mVertices = new aiVector3D[mesh.mNumVertices];
+  for (unsigned v = 0; v < mesh.mNumVertices; ++v) mesh.mVertices[v] = to_ai(V.row(v).transpose());
+  mesh.mNumFaces = static_cast<unsigned>(polygons.size());
+  mesh.mFaces = new aiFace[mesh.mNumFaces];
+  bool has_polygons = false;
+  for (std::size_t f = 0; f < polygons.size(); ++f) {
+    aiFace& face = mesh.mFaces[f];
+    face.mNumIndices = static_cast<unsigned>(polygons[f].size());
+    face.mIndices = new unsigned[face.mNumIndices];
+    for (unsigned c = 0; c < face.mNumIndices; ++c) face.mIndices[c] = static_cast<unsigned>(polygons[f][c]);
+    has_polygons = has_polygons || face.mNumIndices > 3;
+  }
+  mesh.mPrimitiveTypes = has_polygons ? aiPrimitiveType_TRIANGLE | aiPrimitiveType_POLYGON : aiPrimitiveType_TRIANGLE;
+  return scene;
+}
+
+/// A new folder beside `path`, named after it, for the exporter's files.
+fs::path create_export_folder(const fs::path& path) {
+  const fs::path folder = path.parent_path().empty() ? fs::path(".") : path.parent_path();
+  std::random_device seed;
+  std::mt19937_64 random(seed());
+  for (int attempt = 0; attempt < 100; ++attempt) {
+    std::string name = ".";  // hidden, and named after the target for whoever finds a leftover
+    name += path.filename().string();
+    name += ".export-";
+    name += std::to_string(random() % 1000000000000ull);
+    const fs::path candidate = folder / name;
+    std::error_code error;
+    if (fs::create_directory(candidate, error)) return candidate;
+    if (error) throw IoError("cannot write " + path.string() + ": " + error.message());
+  }
+  throw IoError("cannot write " + path.string() + ": cannot create a temporary folder");
+}
+
+}  // namespace
+
+void write_scene(const fs::path& path, const MeshFile& file, const Polygons& polygons, const Eigen::MatrixX3d& V) {
+  const SceneWriter* writer = scene_writer(lowercase_extension(path));
+  if (writer == nullptr)
+    throw InvalidInput("cannot write " + path.string() + ": assimp reads " + path.extension().string() +
+                       " but skelarap writes scenes only as " + scene_writer_extensions());
+  // write_mesh has checked that V has file.mesh's vertex count.
+  const std::unique_ptr<aiScene> scene = file.scene != nullptr ? deformed_copy(file, V) : scene_of(polygons, V);
+  // The exporter may write several files (a .gltf and its .bin): all go to a fresh
+  // folder first under their final names, then each is renamed into place, so that a
+  // failed export leaves nothing behind and overwrites nothing.
+  const fs::path staging = create_export_folder(path);
+  const auto discard = [&] {
+    std::error_code ignored;
+    fs::remove_all(staging, ignored);
+  };
+  Assimp::Exporter exporter;
+  if (exporter.Export(scene.get(), std::string(writer->exporter), (staging / path.filename()).string()) !=
+      aiReturn_SUCCESS) {
+    const std::string reason = exporter.GetErrorString();
+    discard();
+    throw IoError("cannot write " + path.string() + ": assimp's " + std::string(writer->exporter) +
+                  " exporter failed (" + reason + ")");
+  }
+  std::error_code error;
+  std::vector<fs::path> produced;
+  for (const auto& entry : fs::directory_iterator(staging, error)) produced.push_back(entry.path());
+  // The main file last: whoever sees it finds its companions already there.
+  std::stable_partition(produced.begin(), produced.end(),
+                        [&](const fs::path& p) { return p.filename() != path.filename(); });
+  const fs::path folder = path.parent_path().empty() ? fs::path(".") : path.parent_path();
+  for (const fs::path& p : produced) {
+    fs::rename(p, folder / p.filename(), error);
+    if (error) {
+      discard();
+      throw IoError("cannot write " + (folder / p.filename()).string() + ": " + error.message());
+    }
+  }
+  discard();
+}
+
+}  // namespace detail
+
+#else  // no assimp
+
+namespace detail {
+
+struct ImportedScene {};
+
+bool is_scene_extension(const std::string&) { return false; }
+bool scene_formats_available() { return false; }
+
+MeshFile read_scene(const fs::path& path) {
+  throw InvalidInput(path.string() + ": this build of skelarap reads no scene formats (built without assimp)");
+}
+
+void write_scene(const fs::path& path, const MeshFile&, const Polygons&, const Eigen::MatrixX3d&) {
+  throw InvalidInput("cannot write " + path.string() + ": this build of skelarap writes no scene formats (built "
+                     "without assimp)");
+}
+
+}  // namespace detail
+
+#endif
+
+}  // namespace skelarap

@@ -1,0 +1,350 @@
+// Scene formats through assimp (src/io_scene.cpp): round trips of every format written,
+// scenes of several meshes placed by node transforms, seams welded for the solver and
+// split again on output, normals turned with the surface, and the errors. The scenes
+// are made here with assimp's own data structures and exporters, so that the reader
+// meets files written by another program.
+
+#include <gtest/gtest.h>
+#include <skelarap/errors.h>
+#include <skelarap/io.h>
+#include <skelarap/mesh.h>
+#include <skelarap/shapes.h>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <fstream>
+#include <memory>
+#include <random>
+
+#if SKELARAP_HAVE_ASSIMP
+#include <assimp/Exporter.hpp>
+#include <assimp/Importer.hpp>
+#include <assimp/scene.h>
+#include <Eigen/Geometry>
+#endif
+
+namespace fs = std::filesystem;
+using namespace skelarap;
+
+namespace {
+
+class SceneIoTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
+    dir_ = fs::temp_directory_path() /
+           ("skelarap_scene_" + std::string(info->name()) + "_" + std::to_string(std::random_device{}()));
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+
+  std::vector<std::string> folder_entries() const {
+    std::vector<std::string> names;
+    for (const auto& entry : fs::directory_iterator(dir_)) names.push_back(entry.path().filename().string());
+    std::sort(names.begin(), names.end());
+    return names;
+  }
+
+  fs::path dir_;
+};
+
+/// The rows of V rounded to `digits` decimals and sorted: exporters that write a vertex
+/// per face corner give the welded vertices in another order.
+std::vector<std::array<double, 3>> sorted_rows(const Eigen::MatrixX3d& V, double digits = 5) {
+  const double scale = std::pow(10.0, digits);
+  std::vector<std::array<double, 3>> rows;
+  for (Eigen::Index v = 0; v < V.rows(); ++v)
+    rows.push_back({std::round(V(v, 0) * scale), std::round(V(v, 1) * scale), std::round(V(v, 2) * scale)});
+  std::sort(rows.begin(), rows.end());
+  return rows;
+}
+
+template <class F>
+std::string message_of(F&& f) {
+  try {
+    f();
+  } catch (const std::exception& e) {
+    return e.what();
+  }
+  return "(no exception)";
+}
+
+}  // namespace
+
+#if SKELARAP_HAVE_ASSIMP
+
+namespace {
+
+/// A cube as exporters write one: 24 vertices (4 per face, each with the face's normal
+/// and its own texture coordinates), so every corner of the cube is 3 vertices.
+aiMesh* split_cube(const char* name, unsigned material) {
+  auto* mesh = new aiMesh();
+  mesh->mName = name;
+  mesh->mMaterialIndex = material;
+  mesh->mPrimitiveTypes = aiPrimitiveType_POLYGON;
+  mesh->mNumVertices = 24;
+  mesh->mVertices = new aiVector3D[24];
+  mesh->mNormals = new aiVector3D[24];
+  mesh->mTextureCoords[0] = new aiVector3D[24];
+  mesh->mNumUVComponents[0] = 2;
+  mesh->mNumFaces = 6;
+  mesh->mFaces = new aiFace[6];
+  unsigned v = 0;
+  for (int axis = 0; axis < 3; ++axis)
+    for (int side = 0; side < 2; ++side) {
+      const int u_axis = (axis + 1) % 3, w_axis = (axis + 2) % 3;
+      const float s = side == 0 ? -1.0f : 1.0f;
+      aiFace& face = mesh->mFaces[2 * axis + side];
+      face.mNumIndices = 4;
+      face.mIndices = new unsigned[4];
+      const float corners[4][2] = {{-1, -1}, {1, -1}, {1, 1}, {-1, 1}};
+      for (int c = 0; c < 4; ++c, ++v) {
+        const int k = side == 0 ? 3 - c : c;  // outward orientation on both sides
+        aiVector3D p, n;
+        p[axis] = s;
+        p[u_axis] = corners[k][0];
+        p[w_axis] = corners[k][1];
+        n[axis] = s;
+        mesh->mVertices[v] = p;
+        mesh->mNormals[v] = n;
+        mesh->mTextureCoords[0][v] = aiVector3D(0.25f * static_cast<float>(2 * axis + side), corners[k][1], 0);
+        face.mIndices[c] = v;
+      }
+    }
+  return mesh;
+}
+
+aiNode* node_with_mesh(const char* name, unsigned mesh, const aiMatrix4x4& transform) {
+  auto* node = new aiNode(name);
+  node->mTransformation = transform;
+  node->mNumMeshes = 1;
+  node->mMeshes = new unsigned[1]{mesh};
+  return node;
+}
+
+void add_children(aiNode* parent, std::initializer_list<aiNode*> children) {
+  parent->mNumChildren = static_cast<unsigned>(children.size());
+  parent->mChildren = new aiNode*[children.size()];
+  unsigned c = 0;
+  for (aiNode* child : children) {
+    child->mParent = parent;
+    parent->mChildren[c++] = child;
+  }
+}
+
+/// Two split cubes: "left" under a node that scales by 2 and turns 90° about z inside a
+/// parent that moves it to x = -5; "right" moved to x = +5.
+std::unique_ptr<aiScene> two_cubes_scene() {
+  auto scene = std::make_unique<aiScene>();
+  scene->mNumMaterials = 1;
+  scene->mMaterials = new aiMaterial*[1]{new aiMaterial()};
+  scene->mNumMeshes = 2;
+  scene->mMeshes = new aiMesh*[2]{split_cube("left", 0), split_cube("right", 0)};
+  aiMatrix4x4 turn, scale, move_left, move_right;
+  aiMatrix4x4::RotationZ(static_cast<float>(M_PI / 2), turn);
+  aiMatrix4x4::Scaling(aiVector3D(2, 2, 2), scale);
+  aiMatrix4x4::Translation(aiVector3D(-5, 0, 0), move_left);
+  aiMatrix4x4::Translation(aiVector3D(5, 0, 0), move_right);
+  scene->mRootNode = new aiNode("root");
+  auto* holder = new aiNode("left holder");
+  holder->mTransformation = move_left;
+  add_children(holder, {node_with_mesh("left cube", 0, turn * scale)});
+  add_children(scene->mRootNode, {holder, node_with_mesh("right cube", 1, move_right)});
+  return scene;
+}
+
+void export_scene(const aiScene& scene, const char* exporter, const fs::path& path) {
+  Assimp::Exporter e;
+  ASSERT_EQ(e.Export(&scene, exporter, path.string()), aiReturn_SUCCESS) << e.GetErrorString();
+}
+
+/// The scene as assimp reads it (to look at what skelarap wrote).
+struct ReadScene {
+  Assimp::Importer importer;
+  const aiScene* scene = nullptr;
+  explicit ReadScene(const fs::path& path) { scene = importer.ReadFile(path.string(), 0); }
+};
+
+/// Global transform of the node showing mesh m.
+bool find_mesh_transform(const aiNode& node, const aiMatrix4x4& parent, unsigned m, aiMatrix4x4& out) {
+  const aiMatrix4x4 global = parent * node.mTransformation;
+  for (unsigned k = 0; k < node.mNumMeshes; ++k)
+    if (node.mMeshes[k] == m) {
+      out = global;
+      return true;
+    }
+  for (unsigned c = 0; c < node.mNumChildren; ++c)
+    if (find_mesh_transform(*node.mChildren[c], global, m, out)) return true;
+  return false;
+}
+
+Eigen::Vector3d world(const aiMatrix4x4& T, const aiVector3D& p) {
+  const aiVector3D w = T * p;
+  return {w.x, w.y, w.z};
+}
+
+}  // namespace
+
+TEST_F(SceneIoTest, EveryWrittenSceneFormatReadsBackTheSameSurface) {
+  const Mesh capsule = make_capsule(1.0, 8.0, 16, 24);
+  const double volume = signed_volume(capsule.V, capsule.F);
+  for (const char* extension : {".gltf", ".glb", ".fbx", ".dae", ".x3d"}) {
+    SCOPED_TRACE(extension);
+    const fs::path path = dir_ / (std::string("capsule") + extension);
+    EXPECT_EQ(mesh_format_from_path(path), MeshFormat::Scene);
+    write_mesh(path, capsule);
+    const MeshFile file = read_mesh(path);
+    ASSERT_EQ(file.mesh.V.rows(), capsule.V.rows());  // copies per face corner welded back
+    EXPECT_EQ(file.mesh.F.rows(), capsule.F.rows());
+    EXPECT_EQ(sorted_rows(file.mesh.V), sorted_rows(capsule.V));
+    EXPECT_NEAR(signed_volume(file.mesh.V, file.mesh.F), volume, 1e-5 * volume);
+    EXPECT_TRUE(diagnose_mesh(file.mesh).closed);
+    EXPECT_NE(file.scene, nullptr);
+  }
+  // The text glTF's buffer is a second file; no staging folder is left.
+  EXPECT_TRUE(fs::exists(dir_ / "capsule.bin"));
+  for (const std::string& name : folder_entries()) EXPECT_EQ(name.find(".export-"), std::string::npos) << name;
+}
+
+TEST_F(SceneIoTest, NodeTransformsAreAppliedAndSeamsWelded) {
+  const fs::path path = dir_ / "cubes.glb";
+  export_scene(*two_cubes_scene(), "glb2", path);
+  const MeshFile file = read_mesh(path);
+  ASSERT_EQ(file.mesh.V.rows(), 16);  // 2 × 24 scene vertices, 8 corners per cube
+  EXPECT_EQ(file.mesh.F.rows(), 24);  // glTF has triangles only: the exporter split the squares
+  EXPECT_TRUE(diagnose_mesh(file.mesh).closed);
+  // left: scaled by 2 about its centre, then moved to x = -5; right: moved to x = +5.
+  EXPECT_NEAR(signed_volume(file.mesh.V, file.mesh.F), 64.0 + 8.0, 1e-9);
+  const Eigen::Vector3d min = file.mesh.V.colwise().minCoeff(), max = file.mesh.V.colwise().maxCoeff();
+  EXPECT_NEAR(min.x(), -7.0, 1e-6);
+  EXPECT_NEAR(max.x(), 6.0, 1e-6);
+  EXPECT_NEAR(min.z(), -2.0, 1e-6);
+  EXPECT_NEAR(max.z(), 2.0, 1e-6);
+  bool mentions_weld = false;
+  for (const std::string& w : file.warnings) mentions_weld = mentions_weld || w.find("welded 48") != std::string::npos;
+  EXPECT_TRUE(mentions_weld);
+}
+
+TEST_F(SceneIoTest, DeformedSceneKeepsNodesAttributesAndTurnsNormals) {
+  const fs::path in = dir_ / "cubes.glb", out = dir_ / "moved.glb";
+  export_scene(*two_cubes_scene(), "glb2", in);
+  const MeshFile file = read_mesh(in);
+  // A rigid motion of the whole surface: every vertex fits the same rotation.
+  const Eigen::Matrix3d R = Eigen::AngleAxisd(0.6, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
+  const Eigen::RowVector3d t(0.5, -1.0, 2.0);
+  const Eigen::MatrixX3d V = (file.mesh.V * R.transpose()).rowwise() + t;
+  write_mesh(out, file, V);
+
+  const ReadScene rest(in), moved(out);
+  ASSERT_NE(rest.scene, nullptr);
+  ASSERT_NE(moved.scene, nullptr);
+  ASSERT_EQ(moved.scene->mNumMeshes, 2u);
+  for (unsigned m = 0; m < 2; ++m) {
+    SCOPED_TRACE(m);
+    const aiMesh& a = *rest.scene->mMeshes[m];
+    const aiMesh& b = *moved.scene->mMeshes[m];
+    ASSERT_EQ(b.mNumVertices, a.mNumVertices);  // the seams are split again as they were
+    ASSERT_EQ(b.mNumFaces, a.mNumFaces);
+    ASSERT_NE(b.mNormals, nullptr);
+    ASSERT_NE(b.mTextureCoords[0], nullptr);
+    aiMatrix4x4 Ta, Tb;
+    ASSERT_TRUE(find_mesh_transform(*rest.scene->mRootNode, aiMatrix4x4(), m, Ta));
+    ASSERT_TRUE(find_mesh_transform(*moved.scene->mRootNode, aiMatrix4x4(), m, Tb));
+    for (int i = 0; i < 4; ++i)
+      for (int j = 0; j < 4; ++j) EXPECT_FLOAT_EQ(Tb[i][j], Ta[i][j]);  // nodes untouched
+    aiMatrix3x3 normal_matrix(Ta);
+    normal_matrix.Inverse().Transpose();
+    for (unsigned v = 0; v < a.mNumVertices; ++v) {
+      const Eigen::Vector3d expected = R * world(Ta, a.mVertices[v]) + t.transpose();
+      EXPECT_LT((world(Tb, b.mVertices[v]) - expected).norm(), 1e-5);
+      const aiVector3D na = (normal_matrix * a.mNormals[v]).Normalize(), nb = (normal_matrix * b.mNormals[v]).Normalize();
+      EXPECT_LT((Eigen::Vector3d(nb.x, nb.y, nb.z) - R * Eigen::Vector3d(na.x, na.y, na.z)).norm(), 1e-5);
+      EXPECT_EQ(b.mTextureCoords[0][v], a.mTextureCoords[0][v]);
+    }
+  }
+  // Read back, the deformed scene gives the deformed surface.
+  const MeshFile again = read_mesh(out);
+  ASSERT_EQ(again.mesh.V.rows(), V.rows());
+  EXPECT_LT((again.mesh.V - V).cwiseAbs().maxCoeff(), 1e-5);
+}
+
+TEST_F(SceneIoTest, AnInstancedMeshIsRefusedNamingItsNodes) {
+  auto scene = two_cubes_scene();
+  scene->mRootNode->mChildren[1]->mMeshes[0] = 0;  // "right cube" now shows "left" too
+  const fs::path path = dir_ / "instanced.gltf";
+  export_scene(*scene, "gltf2", path);
+  const std::string message = message_of([&] { read_mesh(path); });
+  EXPECT_NE(message.find(path.string()), std::string::npos) << message;
+  EXPECT_NE(message.find("'left'"), std::string::npos) << message;
+  EXPECT_NE(message.find("'right cube'"), std::string::npos) << message;
+  EXPECT_NE(message.find("two nodes"), std::string::npos) << message;
+}
+
+TEST_F(SceneIoTest, OtherInputIsWrittenAsASceneOfOneMeshWithItsPolygons) {
+  // COLLADA keeps polygons (glTF has only triangles).
+  const fs::path obj = dir_ / "box.obj", glb = dir_ / "box.dae";
+  std::ofstream(obj) << "v -1 -1 -1\nv 1 -1 -1\nv 1 1 -1\nv -1 1 -1\nv -1 -1 1\nv 1 -1 1\nv 1 1 1\nv -1 1 1\n"
+                        "f 1 4 3 2\nf 5 6 7 8\nf 1 2 6 5\nf 2 3 7 6\nf 3 4 8 7\nf 4 1 5 8\n";
+  const MeshFile file = read_mesh(obj);
+  write_mesh(glb, file, file.mesh.V * 3.0);
+  const ReadScene written(glb);
+  ASSERT_NE(written.scene, nullptr);
+  ASSERT_EQ(written.scene->mNumMeshes, 1u);
+  EXPECT_EQ(written.scene->mMeshes[0]->mNumFaces, 6u);
+  EXPECT_EQ(written.scene->mMeshes[0]->mFaces[0].mNumIndices, 4u);
+  const MeshFile back = read_mesh(glb);
+  EXPECT_NEAR(signed_volume(back.mesh.V, back.mesh.F), 216.0, 1e-9);
+}
+
+TEST_F(SceneIoTest, ASceneOfOnlyPointsOrLinesHasNoFaces) {
+  auto scene = two_cubes_scene();
+  for (unsigned m = 0; m < 2; ++m) {  // every face becomes a line
+    aiMesh& mesh = *scene->mMeshes[m];
+    for (unsigned f = 0; f < mesh.mNumFaces; ++f) mesh.mFaces[f].mNumIndices = 2;
+    mesh.mPrimitiveTypes = aiPrimitiveType_LINE;
+  }
+  const fs::path path = dir_ / "lines.dae";
+  export_scene(*scene, "collada", path);
+  const std::string message = message_of([&] { read_mesh(path); });
+  EXPECT_NE(message.find(path.string()), std::string::npos) << message;
+  EXPECT_NE(message.find("no faces"), std::string::npos) << message;
+}
+
+TEST_F(SceneIoTest, ScenesAreWrittenAtomically) {
+  const Mesh box = make_box(Eigen::Vector3d(-1, -1, -1), Eigen::Vector3d(1, 1, 1), 2);
+  // Into a missing folder: an error, and nothing is created.
+  EXPECT_THROW(write_mesh(dir_ / "missing" / "box.gltf", box), IoError);
+  EXPECT_TRUE(folder_entries().empty());
+  // A non-finite position: refused before anything is written; the old file stays.
+  write_mesh(dir_ / "box.glb", box);
+  const auto before = fs::file_size(dir_ / "box.glb");
+  Mesh bad = box;
+  bad.V(3, 1) = std::nan("");
+  EXPECT_THROW(write_mesh(dir_ / "box.glb", bad), InvalidInput);
+  EXPECT_EQ(fs::file_size(dir_ / "box.glb"), before);
+  EXPECT_EQ(folder_entries(), std::vector<std::string>{"box.glb"});
+  // A format assimp reads but skelarap does not write.
+  const std::string message = message_of([&] { write_mesh(dir_ / "box.blend", box); });
+  EXPECT_NE(message.find(".gltf, .glb"), std::string::npos) << message;
+  EXPECT_EQ(folder_entries(), std::vector<std::string>{"box.glb"});
+}
+
+#endif  // SKELARAP_HAVE_ASSIMP
+
+// With or without assimp: what the user is told.
+TEST_F(SceneIoTest, BadOrMissingScenesNameTheFile) {
+  const fs::path missing = dir_ / "missing.glb";
+  const fs::path corrupt = dir_ / "corrupt.glb";
+  std::ofstream(corrupt, std::ios::binary) << "glTF\x02\x00\x00\x00 not a real binary glTF";
+#if SKELARAP_HAVE_ASSIMP
+  EXPECT_THROW(read_mesh(missing), IoError);
+  EXPECT_THROW(read_mesh(corrupt), InvalidInput);
+#endif
+  for (const fs::path& path : {missing, corrupt}) {
+    const std::string message = message_of([&] { read_mesh(path); });
+    EXPECT_NE(message.find(path.string()), std::string::npos) << message;
+  }
+  const std::string unknown = message_of([&] { read_mesh(dir_ / "mesh.unknownformat"); });
+  EXPECT_NE(unknown.find(".gltf"), std::string::npos) << unknown;
+}
