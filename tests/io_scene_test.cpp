@@ -10,6 +10,8 @@
 #include <skelarap/mesh.h>
 #include <skelarap/shapes.h>
 
+#include "test_util.h"
+
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -31,22 +33,9 @@ namespace {
 
 class SceneIoTest : public ::testing::Test {
  protected:
-  void SetUp() override {
-    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-    dir_ = fs::temp_directory_path() /
-           ("skelarap_scene_" + std::string(info->name()) + "_" + std::to_string(std::random_device{}()));
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
+  std::vector<std::string> folder_entries() const { return test::folder_entries(dir_.path); }
 
-  std::vector<std::string> folder_entries() const {
-    std::vector<std::string> names;
-    for (const auto& entry : fs::directory_iterator(dir_)) names.push_back(entry.path().filename().string());
-    std::sort(names.begin(), names.end());
-    return names;
-  }
-
-  fs::path dir_;
+  test::TempDir dir_;
 };
 
 /// The rows of V rounded to `digits` decimals and sorted: exporters that write a vertex

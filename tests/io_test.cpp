@@ -7,6 +7,8 @@
 #include <skelarap/mesh.h>
 #include <skelarap/shapes.h>
 
+#include "test_util.h"
+
 #include <Eigen/Geometry>
 
 #include <bit>
@@ -52,12 +54,7 @@ class IoTest : public ::testing::Test {
     return path;
   }
   /// Names in the test folder (to check that no temporary file was left behind).
-  std::vector<std::string> folder_entries() const {
-    std::vector<std::string> names;
-    for (const auto& entry : fs::directory_iterator(dir_)) names.push_back(entry.path().filename().string());
-    std::sort(names.begin(), names.end());
-    return names;
-  }
+  std::vector<std::string> folder_entries() const { return test::folder_entries(dir_); }
 
   fs::path dir_;
 };

@@ -845,14 +845,6 @@ std::string read_bytes(const fs::path& path) {
 
 void write_bytes(const fs::path& path, const std::string& bytes) { std::ofstream(path, std::ios::binary) << bytes; }
 
-/// Names in a folder, sorted (to see that nothing, not even a temporary, was added).
-std::vector<std::string> entries(const fs::path& dir) {
-  std::vector<std::string> names;
-  for (const auto& e : fs::directory_iterator(dir)) names.push_back(e.path().filename().string());
-  std::sort(names.begin(), names.end());
-  return names;
-}
-
 /// A small capsule, its bend, its skeleton, in a fresh folder.
 struct CliInputs {
   test::TempDir dir;
@@ -972,7 +964,7 @@ TEST(RobustCli, OutputWhoseParentIsAFileIsRefused) {
   const CliInputs in;
   const fs::path file = in.dir / "notes.txt";
   write_bytes(file, "not a folder\n");
-  const std::vector<std::string> before = entries(in.dir.path);
+  const std::vector<std::string> before = test::folder_entries(in.dir.path);
   for (const std::string& args : {in.deform("-o " + quote(file / "out.obj")),
                                   in.deform("--report " + quote(file / "report.json")),
                                   "skeleton-edges " + quote(in.mesh) + " -s " + quote(in.skeleton) + " -o " +
@@ -983,7 +975,7 @@ TEST(RobustCli, OutputWhoseParentIsAFileIsRefused) {
     EXPECT_THAT(r.output, HasSubstr(file.string() + " is not a folder")) << args;
   }
   EXPECT_EQ(read_bytes(file), "not a folder\n");
-  EXPECT_EQ(entries(in.dir.path), before);
+  EXPECT_EQ(test::folder_entries(in.dir.path), before);
 }
 
 TEST(RobustCli, ExtractSkeletonWritesASkeletonThatDeformReads) {
@@ -1025,7 +1017,7 @@ TEST(RobustCli, OutputFolderWithoutWritePermission) {
   fs::permissions(locked, fs::perms::owner_all);
   EXPECT_EQ(r.status, 1) << r.output;
   EXPECT_THAT(r.output, HasSubstr(locked.string() + " is not writable"));
-  EXPECT_TRUE(entries(locked).empty());
+  EXPECT_TRUE(test::folder_entries(locked).empty());
 }
 
 TEST(RobustCli, FailedWriteLeavesNoTemporaryFile) {
@@ -1033,13 +1025,13 @@ TEST(RobustCli, FailedWriteLeavesNoTemporaryFile) {
   // out.obj is a folder: the run succeeds, the rename onto it fails after the write.
   const CliInputs in;
   fs::create_directories(in.dir / "out.obj");
-  const std::vector<std::string> before = entries(in.dir.path);
+  const std::vector<std::string> before = test::folder_entries(in.dir.path);
   const CliRun r = cli(in.deform("-n 2 -o " + quote(in.dir / "out.obj")));
   EXPECT_EQ(r.status, 1) << r.output;
   EXPECT_THAT(r.output, HasSubstr("error: cannot write " + (in.dir / "out.obj").string()));
   EXPECT_TRUE(fs::is_directory(in.dir / "out.obj"));
-  EXPECT_TRUE(entries(in.dir / "out.obj").empty());
-  EXPECT_EQ(entries(in.dir.path), before);  // no .out.obj.tmp-* left behind
+  EXPECT_TRUE(test::folder_entries(in.dir / "out.obj").empty());
+  EXPECT_EQ(test::folder_entries(in.dir.path), before);  // no .out.obj.tmp-* left behind
 }
 
 TEST(RobustCli, ExistingOutputsAreUntouchedWhenTheRunFails) {
@@ -1067,7 +1059,7 @@ TEST(RobustCli, ExistingOutputsAreUntouchedWhenTheRunFails) {
   auto deform = [&](const std::string& mesh, const std::string& constraints, const std::string& extra) {
     return "deform " + quote(in.dir / mesh) + " -c " + quote(in.dir / constraints) + " " + extra;
   };
-  const std::vector<std::string> before = entries(in.dir.path);
+  const std::vector<std::string> before = test::folder_entries(in.dir.path);
   const std::vector<std::pair<std::string, std::string>> runs = {
       {deform("capsule.off", "typo.json", outputs), "unknown key \"tranlsate\""},
       {deform("capsule.off", "empty_group.json", outputs), "group \"nowhere\" selects no vertex"},
@@ -1086,7 +1078,7 @@ TEST(RobustCli, ExistingOutputsAreUntouchedWhenTheRunFails) {
     EXPECT_EQ(read_bytes(out), "precious mesh\n") << args;
     EXPECT_EQ(read_bytes(report), "precious report\n") << args;
     EXPECT_EQ(read_bytes(edges), "precious edges\n") << args;
-    EXPECT_EQ(entries(in.dir.path), before) << args;
+    EXPECT_EQ(test::folder_entries(in.dir.path), before) << args;
   }
 
   // A run that works replaces all three, and leaves nothing else behind.
@@ -1096,7 +1088,7 @@ TEST(RobustCli, ExistingOutputsAreUntouchedWhenTheRunFails) {
   EXPECT_EQ(read_mesh(out).mesh.V.rows(), make_capsule(1, 8, 8, 8).V.rows());
   EXPECT_THAT(read_bytes(report), HasSubstr("\"handle_error\""));
   EXPECT_THAT(read_bytes(edges), HasSubstr("l "));
-  EXPECT_EQ(entries(in.dir.path), before);
+  EXPECT_EQ(test::folder_entries(in.dir.path), before);
 }
 
 // === inputs kept from fuzzing ============================================================

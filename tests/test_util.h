@@ -11,6 +11,7 @@
 #include <skelarap/skeleton.h>
 
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <array>
 #include <cstdio>
 #include <sys/wait.h>
@@ -63,6 +64,14 @@ struct TempDir {
   ~TempDir() { std::filesystem::remove_all(path); }
   std::filesystem::path operator/(const std::string& name) const { return path / name; }
 };
+
+/// Names in a folder, sorted (to see that nothing, not even a temporary, was added).
+inline std::vector<std::string> folder_entries(const std::filesystem::path& dir) {
+  std::vector<std::string> names;
+  for (const auto& e : std::filesystem::directory_iterator(dir)) names.push_back(e.path().filename().string());
+  std::sort(names.begin(), names.end());
+  return names;
+}
 
 /// A random rotation from a fixed seed.
 inline Eigen::Matrix3d random_rotation(unsigned seed) {
