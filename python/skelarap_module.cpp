@@ -125,10 +125,10 @@ std::vector<Edge> edge_list(const py::handle& obj, const std::string& name) {
 DeformOptions method_options(const std::string& method, const std::string& weights, const std::string& global_step,
                              double constraint_weight, const std::string& coupling, double skeleton_weight,
                              double fan_normalization, double axis_weight, const std::string& volume, double volume_scale,
-                             int volume_refresh, const std::string& initial_guess) {
+                             int volume_refresh, const std::string& initial_guess, const std::string& free_components) {
   NamedDeformOptions n;
   n.method = method, n.weights = weights, n.global_step = global_step, n.coupling = coupling;
-  n.volume = volume, n.initial_guess = initial_guess;
+  n.volume = volume, n.initial_guess = initial_guess, n.free_components = free_components;
   n.constraint_weight = constraint_weight, n.skeleton_weight = skeleton_weight;
   n.fan_normalization = fan_normalization, n.axis_weight = axis_weight;
   n.volume_scale = volume_scale, n.volume_refresh = volume_refresh;
@@ -145,7 +145,8 @@ DeformOptions method_options(const std::string& method, const std::string& weigh
       py::arg("axis_weight") = NamedDeformOptions{}.axis_weight, py::arg("volume") = NamedDeformOptions{}.volume, \
       py::arg("volume_scale") = NamedDeformOptions{}.volume_scale,                                               \
       py::arg("volume_refresh") = NamedDeformOptions{}.volume_refresh,                                           \
-      py::arg("initial_guess") = NamedDeformOptions{}.initial_guess
+      py::arg("initial_guess") = NamedDeformOptions{}.initial_guess,                                             \
+      py::arg("free_components") = NamedDeformOptions{}.free_components
 
 SolveOptions solve_options(int iterations, double tolerance, int anderson) {
   if (iterations < 0) throw InvalidInput("iterations must be >= 0");
@@ -368,9 +369,10 @@ PYBIND11_MODULE(skelarap, m) {
       .def(py::init([](const Mesh& mesh, const SkeletonEdges* skeleton_edges, const std::string& method, const std::string& weights,
                        const std::string& global_step, double constraint_weight, const std::string& coupling, double skeleton_weight,
                        double fan_normalization, double axis_weight, const std::string& volume, double volume_scale, int volume_refresh,
-                       const std::string& initial_guess) {
+                       const std::string& initial_guess, const std::string& free_components) {
         const DeformOptions o = method_options(method, weights, global_step, constraint_weight, coupling, skeleton_weight,
-                                                     fan_normalization, axis_weight, volume, volume_scale, volume_refresh, initial_guess);
+                                               fan_normalization, axis_weight, volume, volume_scale, volume_refresh, initial_guess,
+                                               free_components);
         return Deformer(mesh, o, skeleton_edges);  // the deformer copies what it needs of the skeleton edges
       }), py::arg("mesh"), py::arg("skeleton_edges") = nullptr, SKELARAP_METHOD_ARGS)
       .def("set_constraints", [](Deformer& d, const py::object& vertices) {
@@ -378,6 +380,8 @@ PYBIND11_MODULE(skelarap, m) {
         py::gil_scoped_release release;
         d.set_constraints(v);
       }, py::arg("vertices"), "The constrained vertices (the targets of solve() follow their order); factors the system.")
+      .def_property_readonly("warnings", &Deformer::warnings,
+                             "Notes of the last set_constraints: the components without a constraint that follow the nearest part.")
       .def("solve", [](Deformer& d, const py::object& targets, const py::object& U, int iterations, double tolerance, int anderson) {
         const Eigen::MatrixX3d T = positions(targets, "targets");
         SolveOptions so = solve_options(iterations, tolerance, anderson);
@@ -425,9 +429,10 @@ PYBIND11_MODULE(skelarap, m) {
                      int anderson, double spacing, int rays, const std::string& method, const std::string& weights,
                      const std::string& global_step, double constraint_weight, const std::string& coupling, double skeleton_weight,
                      double fan_normalization, double axis_weight, const std::string& volume, double volume_scale, int volume_refresh,
-                     const std::string& initial_guess) {
+                     const std::string& initial_guess, const std::string& free_components) {
     const DeformOptions o = method_options(method, weights, global_step, constraint_weight, coupling, skeleton_weight,
-                                                 fan_normalization, axis_weight, volume, volume_scale, volume_refresh, initial_guess);
+                                           fan_normalization, axis_weight, volume, volume_scale, volume_refresh, initial_guess,
+                                           free_components);
     const SolveOptions so = solve_options(iterations, tolerance, anderson);
     const ResolvedConstraints c = resolve(constraints, mesh);
     std::optional<Skeleton> s;

@@ -71,6 +71,7 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
   }
   Deformer deformer(mesh, options, with_skeleton ? &result.skeleton : nullptr);
   deformer.set_constraints(constraints.vertices);
+  result.warnings = deformer.warnings();
   result.setup_seconds = std::chrono::duration<double>(Clock::now() - start).count();
   result.solve = deformer.solve(constraints.targets, result.U, solve_options);
   result.errors = measure_deformation(mesh, result.U, constraints.vertices, constraints.targets);
@@ -105,6 +106,7 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
 
 std::string deform_report_json(const Mesh& mesh, const DeformOptions& o, const SolveOptions& so, const DeformResult& r) {
   json j = {{"method", to_string(o.method)},
+            {"free_components", to_string(o.free_components)},
             {"vertices", mesh.vertex_count()},
             {"faces", mesh.face_count()},
             {"iterations", r.solve.iterations},

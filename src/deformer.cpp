@@ -63,6 +63,10 @@ std::string to_string(InitialGuess g) { return g == InitialGuess::Laplace ? "lap
 InitialGuess parse_initial_guess(const std::string& s) {
   return parse_choice<InitialGuess>(s, {{"laplace", InitialGuess::Laplace}, {"lse", InitialGuess::Lse}}, "initial guess");
 }
+std::string to_string(FreeComponents f) { return f == FreeComponents::Follow ? "follow" : "error"; }
+FreeComponents parse_free_components(const std::string& s) {
+  return parse_choice<FreeComponents>(s, {{"follow", FreeComponents::Follow}, {"error", FreeComponents::Error}}, "free components");
+}
 std::string to_string(GlobalStep g) { return g == GlobalStep::Classical ? "classical" : "least-squares"; }
 std::string to_string(Coupling c) { return c == Coupling::OneWay ? "one-way" : "two-way"; }
 Method parse_method(const std::string& s) {
@@ -100,6 +104,7 @@ DeformOptions NamedDeformOptions::parse() const {
   o.coupling = parse_coupling(coupling);
   o.volume = parse_volume_constraint(volume);
   o.initial_guess = parse_initial_guess(initial_guess);
+  o.free_components = parse_free_components(free_components);
   o.constraint_weight = constraint_weight;
   o.skeleton_weight = skeleton_weight;
   o.fan_normalization = fan_normalization;
@@ -129,7 +134,17 @@ struct Deformer::Impl {
   std::vector<Edge> primary_edges;  // for the component check
 
   // Constraint set.
-  std::vector<int> constrained;         // as given
+  std::vector<int> constrained;         // as given, then the passengers' vertices
+  int user_constrained = 0;             // how many of them were given
+  // Components without a constrained vertex (FreeComponents::Follow): constrained at
+  // their rest positions inside the solve, then moved by the rigid motion that best
+  // fits their drivers (the nearest vertices of constrained parts) from rest to result.
+  struct Passenger {
+    std::vector<int> vertices, drivers;
+  };
+  std::vector<Passenger> passengers;
+  Eigen::MatrixX3d all_targets;         // the given targets, then the passengers' rest positions
+  std::vector<std::string> warnings;    // of set_constraints
   std::vector<int> free_nodes;          // primary nodes solved for
   std::vector<int> slot;                // N: index in free_nodes, or -1
   Eigen::SparseMatrix<double> M_FC;     // classical, hard: |F| x |C|
@@ -188,7 +203,8 @@ struct Deformer::Impl {
 
   void build_graph(const Mesh& mesh, const SkeletonEdges* skeleton);
   std::vector<double> fan_weight_scales(const SkeletonEdges& skeleton) const;
-  void check_components() const;
+  void find_free_components();
+  void move_passengers(Eigen::MatrixX3d& U) const;
   void factor();
   std::vector<int> node_order;   // fill-reducing order of (some of) the primary nodes (empty: none)
   bool have_node_order = false;
@@ -411,7 +427,9 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
   }
 }
 
-void Deformer::Impl::check_components() const {
+void Deformer::Impl::find_free_components() {
+  passengers.clear();
+  warnings.clear();
   const Components comp = connected_components(P, primary_edges);
   std::vector<char> has_constraint(comp.count, 0);
   for (int v : constrained) has_constraint[comp.of_vertex[v]] = 1;
@@ -420,12 +438,57 @@ void Deformer::Impl::check_components() const {
     ++size[comp.of_vertex[i]];
     if (example[comp.of_vertex[i]] < 0) example[comp.of_vertex[i]] = i;
   }
+  std::vector<int> passenger_of(comp.count, -1);
   for (int c = 0; c < comp.count; ++c) {
     if (has_constraint[c] || offset[example[c] + 1] == offset[example[c]]) continue;  // isolated nodes are kept as they are
     std::ostringstream s;
     s << "connected component " << c << " of the mesh (" << size[c] << " vertices, including vertex " << example[c]
-      << ") has no constrained vertex, so its position is undetermined; add an anchor or handle on it";
-    throw InvalidInput(s.str());
+      << ") has no constrained vertex";
+    if (options.free_components == FreeComponents::Error)
+      throw InvalidInput(s.str() + ", so its position is undetermined; add an anchor or handle on it (or let it "
+                                   "follow the nearest part: free components = follow)");
+    s << ": it follows the nearest constrained part rigidly";
+    warnings.push_back(s.str());
+    passenger_of[c] = static_cast<int>(passengers.size());
+    passengers.emplace_back();
+  }
+  if (passengers.empty()) return;
+  for (int i = 0; i < P; ++i)
+    if (const int p = passenger_of[comp.of_vertex[i]]; p >= 0) passengers[p].vertices.push_back(i);
+  // Drivers: the surface vertices of constrained components nearest to the passenger's
+  // rest centroid (enough of them for a well-posed rigid fit).
+  constexpr std::size_t kDrivers = 32;
+  std::vector<int> driven;
+  for (int i = 0; i < n; ++i)
+    if (has_constraint[comp.of_vertex[i]]) driven.push_back(i);
+  for (Passenger& p : passengers) {
+    Eigen::RowVector3d centroid = Eigen::RowVector3d::Zero();
+    for (int v : p.vertices) centroid += rest.row(v);
+    centroid /= static_cast<double>(p.vertices.size());
+    p.drivers = driven;
+    const std::size_t k = std::min(kDrivers, p.drivers.size());
+    std::partial_sort(p.drivers.begin(), p.drivers.begin() + static_cast<std::ptrdiff_t>(k), p.drivers.end(),
+                      [&](int a, int b) {
+                        const double da = (rest.row(a) - centroid).squaredNorm(), db = (rest.row(b) - centroid).squaredNorm();
+                        return da < db || (da == db && a < b);
+                      });
+    p.drivers.resize(k);
+    for (int v : p.vertices) constrained.push_back(v);
+  }
+}
+
+void Deformer::Impl::move_passengers(Eigen::MatrixX3d& U) const {
+  for (const Passenger& p : passengers) {
+    // Kabsch: the rotation and translation taking the drivers' rest positions closest
+    // to their solved ones (a single driver, or collinear ones, still give a rotation).
+    Eigen::RowVector3d rest_mean = Eigen::RowVector3d::Zero(), mean = Eigen::RowVector3d::Zero();
+    for (int v : p.drivers) rest_mean += rest.row(v), mean += U.row(v);
+    rest_mean /= static_cast<double>(p.drivers.size());
+    mean /= static_cast<double>(p.drivers.size());
+    Eigen::Matrix3d S = Eigen::Matrix3d::Zero();
+    for (int v : p.drivers) S += (rest.row(v) - rest_mean).transpose() * (U.row(v) - mean);
+    const Eigen::Matrix3d R = detail::closest_rotation_svd(S);
+    for (int v : p.vertices) U.row(v) = (R * (rest.row(v) - rest_mean).transpose()).transpose() + mean;
   }
 }
 
@@ -971,7 +1034,8 @@ void Deformer::set_constraints(const std::vector<int>& vertices) {
   }
   if (vertices.empty()) throw InvalidInput("no constrained vertex: give at least one anchor or handle");
   d.constrained = vertices;
-  d.check_components();
+  d.user_constrained = static_cast<int>(vertices.size());
+  d.find_free_components();  // may append the passengers' vertices to d.constrained
   d.factor();
   d.have_state = false;
 }
@@ -1105,16 +1169,25 @@ struct Deformer::Impl::Anderson {
   }
 };
 
-SolveReport Deformer::solve(const Eigen::MatrixX3d& targets, Eigen::MatrixX3d& U, const SolveOptions& so) {
+SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::MatrixX3d& U, const SolveOptions& so) {
   Impl& d = *impl_;
   const auto start = Clock::now();
   if (d.constrained.empty()) throw InvalidInput("solve() called before set_constraints()");
-  if (targets.rows() != static_cast<Eigen::Index>(d.constrained.size()))
-    throw InvalidInput("expected " + std::to_string(d.constrained.size()) + " target positions, got " + std::to_string(targets.rows()));
-  for (Eigen::Index k = 0; k < targets.rows(); ++k)
-    if (!targets.row(k).allFinite())
+  if (given_targets.rows() != d.user_constrained)
+    throw InvalidInput("expected " + std::to_string(d.user_constrained) + " target positions, got " +
+                       std::to_string(given_targets.rows()));
+  for (Eigen::Index k = 0; k < given_targets.rows(); ++k)
+    if (!given_targets.row(k).allFinite())
       throw InvalidInput("the target of constrained vertex " + std::to_string(d.constrained[static_cast<size_t>(k)]) +
                          " (row " + std::to_string(k) + ") is not finite");
+  // The passengers sit at rest during the iterations (they share no edge with the rest).
+  if (!d.passengers.empty()) {
+    d.all_targets.resize(static_cast<Eigen::Index>(d.constrained.size()), 3);
+    d.all_targets.topRows(d.user_constrained) = given_targets;
+    for (size_t k = static_cast<size_t>(d.user_constrained); k < d.constrained.size(); ++k)
+      d.all_targets.row(static_cast<Eigen::Index>(k)) = d.rest.row(d.constrained[k]);
+  }
+  const Eigen::MatrixX3d& targets = d.passengers.empty() ? given_targets : d.all_targets;
   if (so.warm_start && (U.rows() != d.n || !U.allFinite()))
     throw InvalidInput("the warm start must have one finite position per vertex");
 
@@ -1275,8 +1348,9 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& targets, Eigen::MatrixX3d& U
 
   if (!d.X.allFinite()) throw SolverError("the solve produced non-finite positions");
   U = d.X.topRows(d.n);
+  d.move_passengers(U);
   d.have_state = true;
-  for (size_t k = 0; k < d.constrained.size(); ++k)
+  for (size_t k = 0; k < static_cast<size_t>(d.user_constrained); ++k)
     report.handle_error = std::max(report.handle_error, (U.row(d.constrained[k]) - targets.row(static_cast<Eigen::Index>(k))).norm());
   report.seconds = seconds_since(start);
   report.seconds_per_iteration = report.iterations > 0 ? iteration_seconds / report.iterations : 0;
@@ -1285,6 +1359,7 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& targets, Eigen::MatrixX3d& U
 }
 
 const Eigen::MatrixX3d& Deformer::skeleton_positions() const { return impl_->skeleton_result; }
+const std::vector<std::string>& Deformer::warnings() const { return impl_->warnings; }
 
 double Deformer::energy(const Eigen::MatrixX3d& U) {
   Impl& d = *impl_;

@@ -188,14 +188,16 @@ TEST(Deformer, SoftConstraintsApproachTheTargetsAsTheWeightGrows) {
   EXPECT_LT(previous, 0.05);
 }
 
-TEST(Deformer, ComponentWithoutConstraintIsAnErrorNamingIt) {
+TEST(Deformer, ComponentWithoutConstraintFollowsOrIsAnErrorNamingIt) {
   Mesh a = make_box({0, 0, 0}, {1, 1, 1}, 2), b = make_icosphere(0.5, 1);
   Mesh both;
   both.V.resize(a.V.rows() + b.V.rows(), 3);
   both.V << a.V, (b.V.rowwise() + Eigen::RowVector3d(5, 0, 0));
   both.F.resize(a.F.rows() + b.F.rows(), 3);
   both.F << a.F, (b.F.array() + static_cast<int>(a.V.rows())).matrix();
-  Deformer d(both, with_method(Method::Arap));
+  DeformOptions refuse = with_method(Method::Arap);
+  refuse.free_components = FreeComponents::Error;
+  Deformer d(both, refuse);
   try {
     d.set_constraints({0, 1, 2});
     FAIL() << "expected InvalidInput";
@@ -203,6 +205,18 @@ TEST(Deformer, ComponentWithoutConstraintIsAnErrorNamingIt) {
     EXPECT_THAT(e.what(), HasSubstr("component 1"));
     EXPECT_THAT(e.what(), HasSubstr("including vertex " + std::to_string(a.V.rows())));
   }
+  // By default the sphere follows the box: translating every box vertex translates it.
+  Deformer follow(both, with_method(Method::Arap));
+  std::vector<int> box_vertices(static_cast<size_t>(a.V.rows()));
+  std::iota(box_vertices.begin(), box_vertices.end(), 0);
+  follow.set_constraints(box_vertices);
+  ASSERT_EQ(follow.warnings().size(), 1u);
+  EXPECT_THAT(follow.warnings()[0], HasSubstr("component 1"));
+  const Eigen::RowVector3d shift(0.5, -2, 3);
+  Eigen::MatrixX3d moved_box = a.V.rowwise() + shift, followed;
+  follow.solve(moved_box, followed);
+  EXPECT_LT((followed - (both.V.rowwise() + shift)).cwiseAbs().maxCoeff(), 1e-12);
+  EXPECT_THROW(follow.solve(Eigen::MatrixX3d::Zero(3, 3), followed), InvalidInput);  // the targets are the box's alone
   // Constraining both components works; unreferenced vertices are left where they are.
   Mesh with_loose = both;
   with_loose.V.conservativeResize(both.V.rows() + 1, 3);

@@ -138,6 +138,7 @@ struct Attempt {
 struct Job {
   Method method = Method::Arap;
   VolumeConstraint volume = VolumeConstraint::Off;
+  FreeComponents free_components = FreeComponents::Follow;
   std::string name() const {
     return to_string(method) + (volume == VolumeConstraint::Global ? " --volume global" : "");
   }
@@ -152,6 +153,7 @@ Attempt attempt(const Mesh& m, const ResolvedConstraints& c, const Job& run, con
   DeformOptions o;
   o.method = run.method;
   o.volume = run.volume;
+  o.free_components = run.free_components;
   SolveOptions so;
   so.iterations = iterations;
   Attempt a;
@@ -331,13 +333,49 @@ TEST(RobustMesh, SeveralComponentsSomeWithoutAConstraint) {
   EXPECT_EQ(diagnose_mesh(m).components, 2);
   const Skeleton skeleton = capsule_skeleton(8);
 
-  // The bend constrains only the capsule: the sphere's position is undetermined.
+  // The bend constrains only the capsule: the energy leaves the sphere's position
+  // undetermined. Refused on request, naming the sphere...
   const ResolvedConstraints bend = test::capsule_bend(m);
-  for (const Job& run : all_runs)
+  const Eigen::Index sphere_rows = m.V.rows() - cap.V.rows();
+  const Eigen::MatrixX3d sphere_rest = m.V.bottomRows(sphere_rows);
+  for (Job run : all_runs) {
+    run.free_components = FreeComponents::Error;
     expect_refused(attempt(m, bend, run, &skeleton), "InvalidInput",
                    {"connected component 1", "including vertex " + std::to_string(cap.V.rows()),
-                    "has no constrained vertex"},
+                    "has no constrained vertex", "follow"},
                    "sphere without constraint, " + run.name());
+  }
+  // ... and by default it follows the capsule rigidly, with a warning naming it: it keeps
+  // its shape, and its distance to the nearest capsule vertex about stays.
+  const auto nearest_capsule_distance = [&](const Eigen::MatrixX3d& U) {
+    const Eigen::RowVector3d centroid = U.bottomRows(sphere_rows).colwise().mean();
+    return (U.topRows(cap.V.rows()).rowwise() - centroid).rowwise().norm().minCoeff();
+  };
+  for (const Job& run : all_runs) {
+    const Attempt a = attempt(m, bend, run, &skeleton);
+    expect_good(m, bend, run, a, "sphere following the capsule");
+    if (!a.ok) continue;
+    const Eigen::MatrixX3d sphere = a.result.U.bottomRows(sphere_rows);
+    double worst = 0;
+    for (Eigen::Index i = 0; i < sphere_rows; i += 7)
+      for (Eigen::Index j = 0; j < sphere_rows; j += 5)
+        worst = std::max(worst, std::abs((sphere.row(i) - sphere.row(j)).norm() - (sphere_rest.row(i) - sphere_rest.row(j)).norm()));
+    EXPECT_LT(worst, 1e-9) << run.name();
+    EXPECT_GT((sphere - sphere_rest).rowwise().norm().minCoeff(), 0.5) << run.name();  // it moved with the bend
+    EXPECT_NEAR(nearest_capsule_distance(a.result.U), nearest_capsule_distance(m.V), 0.25) << run.name();
+    const std::vector<std::string> warnings = a.result.all_warnings();
+    EXPECT_TRUE(std::any_of(warnings.begin(), warnings.end(), [](const std::string& w) {
+      return w.find("connected component 1") != std::string::npos && w.find("follows the nearest") != std::string::npos;
+    })) << run.name();
+  }
+  // A rigid motion of the capsule's constraints moves the sphere by the same motion.
+  for (const Job& run : all_runs) {
+    if (run.method == Method::Lse) continue;  // LSE is not rotation invariant
+    const test::RigidMotionCase rigid = test::rigid_motion_of_capsule_ends(m, 11, Eigen::RowVector3d(1, -2, 3));
+    const Attempt a = attempt(m, ResolvedConstraints{rigid.vertices, rigid.targets}, run, &skeleton, 400);
+    ASSERT_TRUE(a.ok) << run.name() << ": " << a.error;
+    EXPECT_LT((a.result.U - rigid.expected).rowwise().norm().maxCoeff(), 1e-6) << run.name();
+  }
 
   // With an anchor on the sphere every method works, and the sphere stays put.
   const ResolvedConstraints both = constraints_on(m, R"({"name":"base","select":{"box":{"min":[-2,-2,-2],"max":[2,2,0]}}},
@@ -1063,7 +1101,7 @@ TEST(RobustCli, ExistingOutputsAreUntouchedWhenTheRunFails) {
   const std::vector<std::pair<std::string, std::string>> runs = {
       {deform("capsule.off", "typo.json", outputs), "unknown key \"tranlsate\""},
       {deform("capsule.off", "empty_group.json", outputs), "group \"nowhere\" selects no vertex"},
-      {deform("two_parts.off", "bend.json", outputs), "has no constrained vertex"},
+      {deform("two_parts.off", "bend.json", outputs + " --free-components error"), "has no constrained vertex"},
       {deform("open.off", "bend.json", outputs + " --volume global"), "needs a closed mesh"},
       {deform("garbage.off", "bend.json", outputs), "garbage.off:"},
       {deform("capsule.off", "bend.json", skeleton_outputs + " -m skeleton-arap -s " + quote(in.dir / "far.skeleton.json")),

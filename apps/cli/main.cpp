@@ -68,6 +68,9 @@ struct MethodArguments {
     app->add_option("--volume", deform.volume, "volume constraint: off | global | per-bone (skeleton-arap; closed meshes)")->capture_default_str();
     app->add_option("--volume-scale", deform.volume_scale, "target volume = S x rest volume")->capture_default_str();
     app->add_option("--volume-refresh", deform.volume_refresh, "recompute the volume direction every N iterations")->capture_default_str();
+    app->add_option("--free-components", deform.free_components,
+                    "parts of the mesh without a constrained vertex: follow (move rigidly with the nearest constrained part) | error")
+        ->capture_default_str();
     app->add_option("--initial-guess", deform.initial_guess,
                     "start of the ARAP methods: laplace (L x = L p, no extra factorization) | lse (least squares, the paper's)")
         ->capture_default_str();

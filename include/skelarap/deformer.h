@@ -65,9 +65,20 @@ enum class VolumeConstraint { Off, Global, PerBone };
 ///   the set-up time.
 enum class InitialGuess { Laplace, Lse };
 
+/// What to do with a connected component of the mesh (with its skeleton edges) that
+/// has no constrained vertex: its position is not determined by the energy.
+/// Follow (default): it moves rigidly with the part nearest to it (the rigid motion
+///   that best fits the 32 constrained-part vertices nearest to its centroid, fitted
+///   after every solve): eyes, teeth and buttons go with the head or the coat, as a
+///   user of a character mesh expects. Each such component is named in warnings().
+/// Error: set_constraints refuses the constraint set, naming the component.
+enum class FreeComponents { Follow, Error };
+
 std::string to_string(Method m);
 std::string to_string(InitialGuess g);
 InitialGuess parse_initial_guess(const std::string& s);
+std::string to_string(FreeComponents f);
+FreeComponents parse_free_components(const std::string& s);
 std::string to_string(GlobalStep g);
 std::string to_string(Coupling c);
 std::string to_string(VolumeConstraint v);
@@ -121,6 +132,8 @@ struct DeformOptions {
   int volume_refresh = 10;
   /// The start of a solve without warm start (ARAP methods; LSE is its own start).
   InitialGuess initial_guess = InitialGuess::Laplace;
+  /// Components without a constrained vertex: follow the nearest part, or refuse.
+  FreeComponents free_components = FreeComponents::Follow;
 };
 
 /// DeformOptions as the front ends take them (the CLI's flags, the Python module's
@@ -133,6 +146,7 @@ struct NamedDeformOptions {
   std::string coupling = to_string(DeformOptions{}.coupling);
   std::string volume = to_string(DeformOptions{}.volume);
   std::string initial_guess = to_string(DeformOptions{}.initial_guess);
+  std::string free_components = to_string(DeformOptions{}.free_components);
   double constraint_weight = DeformOptions{}.constraint_weight;
   double skeleton_weight = DeformOptions{}.skeleton_weight;
   double fan_normalization = DeformOptions{}.fan_normalization;
@@ -214,9 +228,12 @@ class Deformer {
   Deformer& operator=(Deformer&&) noexcept;
 
   /// Sets the constrained vertices (sorted or not, unique) and factors the system.
-  /// Throws InvalidInput when an index is out of range or a connected component of
-  /// the mesh (with its skeleton edges) has no constrained vertex, naming it.
+  /// Throws InvalidInput when an index is out of range, or, with FreeComponents::Error,
+  /// when a connected component of the mesh (with its skeleton edges) has no
+  /// constrained vertex, naming it.
   void set_constraints(const std::vector<int>& vertices);
+  /// Notes of the last set_constraints: the components that follow the nearest part.
+  const std::vector<std::string>& warnings() const;
 
   /// Deforms: `targets` (#constrained x 3, in the order given to set_constraints)
   /// and `U` (#V x 3): the start when warm_start, the result on return.

@@ -107,6 +107,23 @@ class Capsule(unittest.TestCase):
             np.testing.assert_allclose(r.U, expected, atol=1e-6 * diagonal, err_msg=method)
             self.assertLess(r.solve.energy[-1], 1e-10)
 
+    def test_a_part_without_constraints_follows_or_is_refused(self):
+        ball = sk.make_icosphere(radius=0.5, levels=1)
+        n = self.mesh.V.shape[0]
+        both = sk.Mesh(np.vstack([self.mesh.V, ball.V + [3, 0, 4]]), np.vstack([self.mesh.F, ball.F + n]).astype(np.int32))
+        t = np.array([0.5, -1.0, 2.0])
+        moved = sk.ResolvedConstraints(self.constraints.vertices, self.mesh.V[self.constraints.vertices] + t)
+        r = sk.deform(both, moved, method="arap", iterations=50)
+        np.testing.assert_allclose(r.U[n:], both.V[n:] + t, atol=1e-6)  # the ball went along
+        self.assertTrue(any("follows the nearest" in w for w in r.warnings))
+        self.assertEqual(r.report()["free_components"], "follow")
+        d = sk.Deformer(both)
+        d.set_constraints(self.constraints.vertices)
+        self.assertEqual(len(d.warnings), 1)
+        with self.assertRaises(sk.InvalidInput) as refused:
+            sk.deform(both, moved, free_components="error")
+        self.assertIn("has no constrained vertex", str(refused.exception))
+
     def test_volume_is_held_and_scaled(self):
         for scale in (1.0, 1.1):
             r = sk.deform(self.mesh, self.bend, method="arap", volume="global", volume_scale=scale, iterations=10)
