@@ -168,6 +168,7 @@ void LiveDeformer::run() {
     frame.factorization_ms = factorization_ms;
     frame.converged = settled && error.empty();
     frame.error = error;
+    if (deformer && error.empty()) frame.warnings = deformer->warnings();
     if (error.empty()) {
       const DeformationErrors e = measure_deformation(rest_, U, vertices, targets);
       frame.volume_change = e.volume_rest != 0 ? (e.volume - e.volume_rest) / e.volume_rest : 0;

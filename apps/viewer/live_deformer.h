@@ -32,6 +32,7 @@ struct LiveFrame {
   double edge_error = 0;              ///< RMS relative edge length change
   bool converged = false;
   std::string error;                  ///< what the core threw for this request (empty: fine)
+  std::vector<std::string> warnings;  ///< the deformer's notes (parts without constraints that follow)
 };
 
 class LiveDeformer {

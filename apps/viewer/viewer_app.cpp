@@ -590,9 +590,20 @@ void Viewer::draw_panel() {
   ImGui::TextUnformatted(fs::path(request_.mesh).filename().string().c_str());
   ImGui::Text("%d vertices, %d triangles", file_.mesh.vertex_count(), file_.mesh.face_count());
   // Two status lines that are always there, so the widgets below never jump.
-  if (!frame_.error.empty()) ImGui::TextColored(ImVec4(1, 0.7f, 0.3f, 1), "%s", frame_.error.c_str());
-  else ImGui::TextUnformatted(deformation_idle() ? "deformation settled" : "deforming...");
-  if (ImGui::IsItemHovered() && !frame_.error.empty()) ImGui::SetTooltip("%s", frame_.error.c_str());
+  if (!frame_.error.empty()) {
+    ImGui::TextColored(ImVec4(1, 0.7f, 0.3f, 1), "%s", frame_.error.c_str());
+    if (ImGui::IsItemHovered()) ImGui::SetTooltip("%s", frame_.error.c_str());
+  } else {
+    const std::string status = std::string(deformation_idle() ? "deformation settled" : "deforming...") +
+                               (frame_.warnings.empty() ? "" : " (" + std::to_string(frame_.warnings.size()) +
+                                                                  " free parts follow the nearest part)");
+    ImGui::TextUnformatted(status.c_str());
+    if (ImGui::IsItemHovered() && !frame_.warnings.empty()) {
+      std::string all;
+      for (const std::string& w : frame_.warnings) all += w + "\n";
+      ImGui::SetTooltip("%s", all.c_str());
+    }
+  }
   ImGui::TextColored(message_is_error_ ? ImVec4(1, 0.4f, 0.35f, 1) : ImVec4(0.5f, 0.9f, 0.5f, 1), "%s",
                      message_.empty() ? " " : message_.c_str());
   if (ImGui::IsItemHovered() && !message_.empty()) ImGui::SetTooltip("%s", message_.c_str());
