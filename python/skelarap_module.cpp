@@ -324,6 +324,9 @@ PYBIND11_MODULE(skelarap, m) {
     return extract_skeleton(mesh, o);
   }, py::arg("mesh"), py::arg("simplify") = SkeletonExtractionOptions{}.simplify, py::arg("prune") = SkeletonExtractionOptions{}.prune,
         "A skeleton from CGAL's mean curvature flow, reduced to few bones (closed manifold meshes).");
+  m.def("rig_skeleton", &rig_skeleton, py::arg("mesh_file"),
+        "The skeleton of a rigged scene read by read_mesh (glTF skins, FBX and COLLADA bones): a joint per bone\n"
+        "at its bind-pose origin, bones to the parent bone; coincident joints merged.");
 
   py::class_<SkeletonEdges>(m, "SkeletonEdges", "Skeleton points and the skeleton edges joining them to surface vertices.")
       .def_readonly("points", &SkeletonEdges::points)

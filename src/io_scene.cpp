@@ -9,6 +9,8 @@
 
 #include <skelarap/errors.h>
 #include <skelarap/io.h>
+#include <skelarap/skeleton.h>
+#include <skelarap/skeleton_extraction.h>
 
 #include "detail/io_common.h"
 
@@ -28,6 +30,7 @@
 #include <cerrno>
 #include <cstring>
 #include <fstream>
+#include <functional>
 #include <map>
 #include <memory>
 #include <random>
@@ -397,6 +400,71 @@ void write_scene(const fs::path& path, const MeshFile& file, const Polygons& pol
 
 }  // namespace detail
 
+
+Skeleton rig_skeleton(const MeshFile& file) {
+  const std::string name = file.source.empty() ? std::string("the mesh") : file.source.string();
+  if (file.scene == nullptr)
+    throw InvalidInput(name + ": no rig: -s rig takes the skeleton of a rigged scene (glTF, FBX, COLLADA, ...)");
+  const aiScene& scene = *file.scene->scene;
+  // Each bone's origin in world coordinates at the bind pose: its offset matrix takes
+  // the mesh's frame to the bone's, so the bone's origin is the inverse's translation.
+  std::map<std::string, Eigen::Vector3d> origin;  // by bone (node) name; the first mesh's wins
+  for (unsigned m = 0; m < scene.mNumMeshes; ++m) {
+    const detail::ImportedScene::Placement& placement = file.scene->placements[m];
+    const aiMesh& mesh = *scene.mMeshes[m];
+    if (!placement.deformed) continue;
+    for (unsigned b = 0; b < mesh.mNumBones; ++b) {
+      const aiBone& bone = *mesh.mBones[b];
+      const Eigen::Matrix4d bind = placement.to_world * to_eigen(bone.mOffsetMatrix).inverse();
+      if (bind.allFinite()) origin.try_emplace(std::string(bone.mName.C_Str()), bind.col(3).head<3>());
+    }
+  }
+  if (origin.empty())
+    throw InvalidInput(name + ": no rig: no mesh of the scene has bones (give a skeleton file, or -s auto)");
+  // Joints at the origins; a bone from each joint to its nearest ancestor in the node
+  // hierarchy that is a bone too. A joint at its parent's place (a twist or helper
+  // bone) is merged into the parent, so that no bone has zero length.
+  double extent = 0;
+  for (const auto& a : origin)
+    for (const auto& b : origin) extent = std::max(extent, (a.second - b.second).norm());
+  extent = std::max(extent, (file.mesh.V.colwise().maxCoeff() - file.mesh.V.colwise().minCoeff()).norm());
+  std::map<const aiNode*, int> joint_of;
+  std::vector<Eigen::Vector3d> joints;
+  Skeleton skeleton;
+  // Visit parents before children, so that a merged joint is known to its descendants.
+  const std::function<void(const aiNode&, int)> visit = [&](const aiNode& node, int parent_joint) {
+    int joint = parent_joint;
+    const auto it = origin.find(std::string(node.mName.C_Str()));
+    if (it != origin.end()) {
+      if (parent_joint >= 0 && (joints[static_cast<size_t>(parent_joint)] - it->second).norm() <= 1e-6 * extent) {
+        joint = parent_joint;  // merged
+      } else {
+        joint = static_cast<int>(joints.size());
+        joints.push_back(it->second);
+        if (parent_joint >= 0) skeleton.bones.push_back({parent_joint, joint});
+      }
+    }
+    for (unsigned c = 0; c < node.mNumChildren; ++c) visit(*node.mChildren[c], joint);
+  };
+  visit(*scene.mRootNode, -1);
+  if (skeleton.bones.empty())
+    throw InvalidInput(name + ": the rig has " + std::to_string(origin.size()) +
+                       " bones but no two of them are a parent and a child at different places: no bone to sample");
+  // Only joints on a bone: a lone root elsewhere carries no skeleton point.
+  std::vector<int> used(joints.size(), -1);
+  for (const Edge& b : skeleton.bones)
+    for (int j : b) used[static_cast<size_t>(j)] = 0;
+  int kept = 0;
+  for (int& u : used)
+    if (u == 0) u = kept++;
+  skeleton.joints.resize(kept, 3);
+  for (size_t j = 0; j < joints.size(); ++j)
+    if (used[j] >= 0) skeleton.joints.row(used[j]) = joints[j].transpose();
+  for (Edge& b : skeleton.bones) b = {used[static_cast<size_t>(b[0])], used[static_cast<size_t>(b[1])]};
+  validate_skeleton(skeleton, name + " (its rig)");
+  return skeleton;
+}
+
 #else  // no assimp
 
 namespace detail {
@@ -416,6 +484,11 @@ void write_scene(const fs::path& path, const MeshFile&, const Polygons&, const E
 }
 
 }  // namespace detail
+
+Skeleton rig_skeleton(const MeshFile& file) {
+  throw InvalidInput((file.source.empty() ? std::string("the mesh") : file.source.string()) +
+                     ": no rig: this build of skelarap reads no scene formats (built without assimp)");
+}
 
 #endif
 

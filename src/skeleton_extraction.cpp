@@ -251,7 +251,14 @@ Skeleton extract_skeleton(const Mesh& mesh, const SkeletonExtractionOptions& opt
 }
 
 Skeleton load_or_extract_skeleton(const std::string& spec, const Mesh& mesh, const SkeletonExtractionOptions& options) {
+  if (spec == "rig")
+    throw InvalidInput("-s rig takes the skeleton of the mesh file's rig, which is not at hand here (a file named rig: "
+                       "./rig; in Python: rig_skeleton(read_mesh(path)))");
   return spec == "auto" ? extract_skeleton(mesh, options) : read_skeleton(spec);
+}
+
+Skeleton load_or_extract_skeleton(const std::string& spec, const MeshFile& file, const SkeletonExtractionOptions& options) {
+  return spec == "rig" ? rig_skeleton(file) : load_or_extract_skeleton(spec, file.mesh, options);
 }
 
 std::string skeleton_json(const Skeleton& skeleton) {

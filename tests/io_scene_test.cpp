@@ -8,7 +8,9 @@
 #include <skelarap/errors.h>
 #include <skelarap/io.h>
 #include <skelarap/mesh.h>
+#include <skelarap/deform.h>
 #include <skelarap/shapes.h>
+#include <skelarap/skeleton_extraction.h>
 
 #include "test_util.h"
 
@@ -317,6 +319,114 @@ TEST_F(SceneIoTest, ScenesAreWrittenAtomically) {
   const std::string message = message_of([&] { write_mesh(dir_ / "box.blend", box); });
   EXPECT_NE(message.find(".gltf, .glb"), std::string::npos) << message;
   EXPECT_EQ(folder_entries(), std::vector<std::string>{"box.glb"});
+}
+
+namespace {
+
+/// A capsule along z (0..8) skinned to a chain of bones under an "Armature" node: hip
+/// at z = 0, spine at 4, a twist bone at the spine's place, head at 8. Each vertex is
+/// bound to one bone (weight 1).
+std::unique_ptr<aiScene> rigged_capsule() {
+  const Mesh capsule = make_capsule(1.0, 8.0, 16, 32);
+  auto scene = std::make_unique<aiScene>();
+  scene->mNumMaterials = 1;
+  scene->mMaterials = new aiMaterial*[1]{new aiMaterial()};
+  scene->mNumMeshes = 1;
+  scene->mMeshes = new aiMesh*[1]{new aiMesh()};
+  aiMesh& mesh = *scene->mMeshes[0];
+  mesh.mName = "body";
+  mesh.mPrimitiveTypes = aiPrimitiveType_TRIANGLE;
+  mesh.mNumVertices = static_cast<unsigned>(capsule.V.rows());
+  mesh.mVertices = new aiVector3D[mesh.mNumVertices];
+  for (unsigned v = 0; v < mesh.mNumVertices; ++v)
+    mesh.mVertices[v] = aiVector3D(static_cast<float>(capsule.V(v, 0)), static_cast<float>(capsule.V(v, 1)),
+                                   static_cast<float>(capsule.V(v, 2)));
+  mesh.mNumFaces = static_cast<unsigned>(capsule.F.rows());
+  mesh.mFaces = new aiFace[mesh.mNumFaces];
+  for (unsigned f = 0; f < mesh.mNumFaces; ++f) {
+    mesh.mFaces[f].mNumIndices = 3;
+    mesh.mFaces[f].mIndices = new unsigned[3]{static_cast<unsigned>(capsule.F(f, 0)), static_cast<unsigned>(capsule.F(f, 1)),
+                                              static_cast<unsigned>(capsule.F(f, 2))};
+  }
+  const char* names[4] = {"hip", "spine", "spine_twist", "head"};
+  const float heights[4] = {0, 4, 4, 8};
+  std::vector<std::vector<aiVertexWeight>> weights(4);
+  for (unsigned v = 0; v < mesh.mNumVertices; ++v) {
+    const double z = capsule.V(v, 2);
+    const unsigned bone = z < 2 ? 0 : (std::abs(z - 4) < 0.2 ? 2 : (z < 6 ? 1 : 3));
+    weights[bone].push_back(aiVertexWeight(v, 1.0f));
+  }
+  mesh.mNumBones = 4;
+  mesh.mBones = new aiBone*[4];
+  for (unsigned b = 0; b < 4; ++b) {
+    auto* bone = new aiBone();
+    bone->mName = names[b];
+    aiMatrix4x4::Translation(aiVector3D(0, 0, -heights[b]), bone->mOffsetMatrix);  // mesh -> bone at bind
+    bone->mNumWeights = static_cast<unsigned>(weights[b].size());
+    bone->mWeights = new aiVertexWeight[bone->mNumWeights];
+    std::copy(weights[b].begin(), weights[b].end(), bone->mWeights);
+    mesh.mBones[b] = bone;
+  }
+  scene->mRootNode = new aiNode("root");
+  auto* armature = new aiNode("Armature");
+  aiNode* chain[4];
+  for (unsigned b = 0; b < 4; ++b) {
+    chain[b] = new aiNode(names[b]);
+    aiMatrix4x4::Translation(aiVector3D(0, 0, b == 0 ? 0.0f : heights[b] - heights[b - 1]), chain[b]->mTransformation);
+  }
+  for (unsigned b = 0; b + 1 < 4; ++b) add_children(chain[b], {chain[b + 1]});
+  add_children(armature, {chain[0]});
+  add_children(scene->mRootNode, {armature, node_with_mesh("body", 0, aiMatrix4x4())});
+  return scene;
+}
+
+}  // namespace
+
+TEST_F(SceneIoTest, TheRigOfASkinnedSceneIsItsSkeleton) {
+  for (const char* exporter : {"glb2", "collada"}) {
+    SCOPED_TRACE(exporter);
+    const fs::path path = dir_ / (std::string("rigged.") + (std::string(exporter) == "glb2" ? "glb" : "dae"));
+    export_scene(*rigged_capsule(), exporter, path);
+    const MeshFile file = read_mesh(path);
+    const Skeleton rig = rig_skeleton(file);
+    // The twist bone sits at the spine's place: merged. Three joints, two bones.
+    ASSERT_EQ(rig.joints.rows(), 3);
+    ASSERT_EQ(rig.bones.size(), 2u);
+    std::vector<double> z;
+    for (Eigen::Index j = 0; j < 3; ++j) {
+      EXPECT_NEAR(rig.joints.row(j).head<2>().norm(), 0.0, 1e-5);
+      z.push_back(rig.joints(j, 2));
+    }
+    std::sort(z.begin(), z.end());
+    EXPECT_NEAR(z[0], 0.0, 1e-5);
+    EXPECT_NEAR(z[1], 4.0, 1e-5);
+    EXPECT_NEAR(z[2], 8.0, 1e-5);
+    // It drives skeleton-ARAP like a hand-written skeleton of the same joints: the same
+    // points (the hip joint at the bottom cap's edge loses its fan rays' points there).
+    DeformOptions o;
+    o.method = Method::SkeletonArap;
+    const DeformResult with_rig = deform(file.mesh, test::capsule_bend(file.mesh), o, {}, &rig);
+    const Skeleton by_hand = test::z_axis_chain({0, 4, 8});
+    const DeformResult with_hand = deform(file.mesh, test::capsule_bend(file.mesh), o, {}, &by_hand);
+    EXPECT_EQ(with_rig.skeleton.points.rows(), with_hand.skeleton.points.rows());
+    EXPECT_NEAR(with_rig.errors.volume_error, with_hand.errors.volume_error, 1e-4);
+    // The deformed scene keeps its skin.
+    const fs::path out = dir_ / (std::string("posed") + path.extension().string());
+    write_mesh(out, file, with_rig.U);
+    const ReadScene posed(out);
+    ASSERT_NE(posed.scene, nullptr);
+    ASSERT_GE(posed.scene->mNumMeshes, 1u);
+    EXPECT_EQ(posed.scene->mMeshes[0]->mNumBones, 4u);
+  }
+}
+
+TEST_F(SceneIoTest, NoRigNoSkeleton) {
+  const fs::path cubes = dir_ / "cubes.glb", obj = dir_ / "box.obj";
+  export_scene(*two_cubes_scene(), "glb2", cubes);
+  EXPECT_NE(message_of([&] { rig_skeleton(read_mesh(cubes)); }).find("no mesh of the scene has bones"), std::string::npos);
+  write_mesh(obj, make_box(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(1, 1, 1), 2));
+  const std::string message = message_of([&] { load_or_extract_skeleton("rig", read_mesh(obj)); });
+  EXPECT_NE(message.find(obj.string() + ": no rig"), std::string::npos) << message;
 }
 
 #endif  // SKELARAP_HAVE_ASSIMP

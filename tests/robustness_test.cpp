@@ -966,6 +966,14 @@ TEST(RobustCli, ConvertAndDeformAScene) {
   const MeshFile result = read_mesh(posed);
   EXPECT_EQ(result.mesh.V.rows(), read_mesh(in.mesh).mesh.V.rows());
   EXPECT_GT(result.mesh.V.col(0).maxCoeff(), 4.0);  // the top went to x ≈ 5
+  // A scene without bones has no rig to take a skeleton from.
+  for (const std::string& args : {"deform " + quote(glb) + " -c " + quote(in.bend) + " -m skeleton-arap -s rig",
+                                  "extract-skeleton " + quote(glb) + " --from-rig -o " + quote(in.dir / "rig.json")}) {
+    r = cli(args);
+    EXPECT_EQ(r.status, 1) << args;
+    EXPECT_THAT(r.output, HasSubstr("no mesh of the scene has bones")) << args;
+  }
+  EXPECT_FALSE(fs::exists(in.dir / "rig.json"));
   // convert refuses what it cannot write, and writes nothing.
   r = cli("convert " + quote(glb) + " -o " + quote(in.dir / "capsule.blend"));
   EXPECT_EQ(r.status, 1);

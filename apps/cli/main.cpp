@@ -53,7 +53,7 @@ struct MethodArguments {
     app->add_option("--anderson", anderson, "Anderson acceleration with this window (0: the plain local-global scheme; at most 8)")
         ->capture_default_str()
         ->check(CLI::Range(0, 8));
-    app->add_option("-s,--skeleton", skeleton_path, "skeleton JSON (skeleton-arap), or auto: extract one from the mesh");
+    app->add_option("-s,--skeleton", skeleton_path, "skeleton JSON (skeleton-arap), auto: extract one from the mesh, or rig: the rigged scene's bones");
     app->add_option("--weights", deform.weights, "cotangent | uniform")->capture_default_str();
     app->add_option("--global-step", deform.global_step, "classical (energy-consistent, default) | least-squares (the paper's form)")->capture_default_str();
     app->add_option("--constraint-weight", deform.constraint_weight, "0: hard constraints; W > 0: soft constraints of weight W")->capture_default_str();
@@ -115,7 +115,7 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
   if (options.method == Method::SkeletonArap) {
     if (args.skeleton_path.empty())
       throw InvalidInput("the skeleton-arap method needs a skeleton: -s SKELETON.json, or -s auto to extract one from the mesh");
-    skeleton = load_or_extract_skeleton(args.skeleton_path, file.mesh);
+    skeleton = load_or_extract_skeleton(args.skeleton_path, file);
   }
   SolveOptions so;
   so.iterations = args.iterations;
@@ -193,7 +193,7 @@ int run_skeleton_edges(const std::string& mesh_path, const std::string& skeleton
                        const std::string& out_path) {
   check_output_folder(out_path, "output");
   const MeshFile file = read_mesh(mesh_path);
-  const SkeletonEdges s = correlate_skeleton(file.mesh, load_or_extract_skeleton(skeleton_path, file.mesh), args.skeleton_options());
+  const SkeletonEdges s = correlate_skeleton(file.mesh, load_or_extract_skeleton(skeleton_path, file), args.skeleton_options());
   print_warnings(s.warnings);
   write_skeleton_edges(out_path, file.mesh.V, s, s.points);
   std::printf("%ld skeleton points, %zu skeleton edges, %d points dropped -> %s\n", static_cast<long>(s.points.rows()),
@@ -202,11 +202,18 @@ int run_skeleton_edges(const std::string& mesh_path, const std::string& skeleton
 }
 
 int run_extract_skeleton(const std::string& mesh_path, const SkeletonExtractionOptions& options, const std::string& out_path,
-                         const std::string& curve_out) {
+                         const std::string& curve_out, bool from_rig) {
   check_output_folder(out_path, "output skeleton");
   check_output_folder(curve_out, "curve skeleton output");
+  if (from_rig && !curve_out.empty()) throw InvalidInput("--curve is a curve skeleton's: it does not go with --from-rig");
   const MeshFile file = read_mesh(mesh_path);
   print_warnings(file.warnings);
+  if (from_rig) {
+    const Skeleton rig = rig_skeleton(file);
+    write_text_file_atomically(out_path, skeleton_json(rig));
+    std::printf("rig: %ld joints, %zu bones -> %s\n", static_cast<long>(rig.joints.rows()), rig.bones.size(), out_path.c_str());
+    return 0;
+  }
   const CurveSkeleton curve = curve_skeleton(file.mesh);
   const Skeleton skeleton = simplify_curve_skeleton(curve, options);
   std::vector<int> degree(skeleton.joints.rows(), 0);
@@ -323,7 +330,7 @@ int main(int argc, char** argv) {
   CLI::App* skel_cmd = app.add_subcommand("skeleton-edges", "write the skeleton points and skeleton edges as a line set");
   skel_cmd->add_option("mesh", mesh_path, "input mesh")->required();
   skel_cmd->add_option("-o,--output", out_path, "output OBJ line set")->required();
-  skel_cmd->add_option("-s,--skeleton", args.skeleton_path, "skeleton JSON, or auto: extract one from the mesh")->required();
+  skel_cmd->add_option("-s,--skeleton", args.skeleton_path, "skeleton JSON, auto: extract one from the mesh, or rig: the rigged scene's bones")->required();
   skel_cmd->add_option("--spacing", args.spacing, "skeleton point spacing (0: mean edge length)");
   skel_cmd->add_option("--rays", args.rays, "rays per skeleton point");
 
@@ -335,6 +342,8 @@ int main(int argc, char** argv) {
   extract_cmd->add_option("--simplify", extraction.simplify, "bone tolerance: a joint where the curve leaves the bone by more than this x the local radius")->capture_default_str();
   extract_cmd->add_option("--prune", extraction.prune, "drop end branches shorter than this x the radius at their branch joint")->capture_default_str();
   extract_cmd->add_option("--curve", curve_out, "also write the unsimplified curve skeleton as an OBJ line set");
+  bool from_rig = false;
+  extract_cmd->add_flag("--from-rig", from_rig, "write the skeleton of a rigged scene's bones (glTF, FBX, COLLADA) instead");
 
   CLI::App* demo_cmd = app.add_subcommand("demo", "bend a built-in capsule and a branched cactus with every method and write the results");
   demo_cmd->add_option("out_dir", demo_dir, "output folder")->capture_default_str();
@@ -350,7 +359,7 @@ int main(int argc, char** argv) {
     if (*info_cmd) return run_info(mesh_path, info_json);
     if (*convert_cmd) return run_convert(mesh_path, out_path);
     if (*skel_cmd) return run_skeleton_edges(mesh_path, args.skeleton_path, args, out_path);
-    if (*extract_cmd) return run_extract_skeleton(mesh_path, extraction, out_path, curve_out);
+    if (*extract_cmd) return run_extract_skeleton(mesh_path, extraction, out_path, curve_out, from_rig);
     if (*demo_cmd) return run_demo(demo_dir);
   } catch (const CLI::ParseError& e) {
     return app.exit(e);

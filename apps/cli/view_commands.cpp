@@ -40,7 +40,7 @@ void add_view_commands(CLI::App& app) {
   CLI::App* r = app.add_subcommand("render", "render a mesh (rest, or deformed with -c) to a PNG, offscreen");
   r->add_option("mesh", render->mesh, "input mesh (OBJ, OFF, PLY, STL)")->required();
   r->add_option("-c,--constraints", render->constraints, "constraints JSON: render the deformed mesh");
-  r->add_option("-s,--skeleton", render->skeleton, "skeleton JSON (skeleton-arap, --skeleton-edges), or auto: extract one");
+  r->add_option("-s,--skeleton", render->skeleton, "skeleton JSON (skeleton-arap, --skeleton-edges), auto: extract one, or rig: the rigged scene's bones");
   r->add_option("-m,--method", render->method, "lse | arap | skeleton-arap")->capture_default_str();
   r->add_option("-n,--iterations", render->iterations, "local-global iterations")->capture_default_str();
   r->add_option("--coupling", render->coupling, "skeleton coupling: two-way | one-way")->capture_default_str();
@@ -67,7 +67,7 @@ void add_view_commands(CLI::App& app) {
   CLI::App* v = app.add_subcommand("view", "interactive viewer: select handles, drag them, watch the deformation live");
   v->add_option("mesh", view->mesh, "input mesh (OBJ, OFF, PLY, STL)")->required();
   v->add_option("-c,--constraints", view->constraints, "constraints JSON to start from");
-  v->add_option("-s,--skeleton", view->skeleton, "skeleton JSON (skeleton-arap), or auto: extract one");
+  v->add_option("-s,--skeleton", view->skeleton, "skeleton JSON (skeleton-arap), auto: extract one, or rig: the rigged scene's bones");
   v->add_option("-m,--method", view->method, "lse | arap | skeleton-arap")->capture_default_str();
   v->add_option("--script", view->script, "run these commands, one per line (see apps/viewer/script.h)");
   v->add_option("--size", view->size, "window size WxH")->capture_default_str();

@@ -88,7 +88,7 @@ RenderSummary run_render(const RenderRequest& r) {
   // Everything the core computes comes first: a bad input fails before any GL work.
   Inputs in;
   in.file = read_mesh(r.mesh);
-  if (!r.skeleton.empty()) in.skeleton = load_or_extract_skeleton(r.skeleton, in.file.mesh);
+  if (!r.skeleton.empty()) in.skeleton = load_or_extract_skeleton(r.skeleton, in.file);
   if (!r.constraints.empty())
     in.constraints = resolve_constraints(read_constraints(r.constraints), in.file.mesh.V, r.constraints);
   const bool deformed = in.constraints.has_value();

@@ -170,9 +170,9 @@ Viewer::Viewer(const ViewRequest& request) : request_(request) {
   const Mesh& mesh = file_.mesh;
   owner_.assign(mesh.vertex_count(), -1);
   frame_.U = mesh.V;
-  if (!request.skeleton.empty()) skeleton_ = correlate_skeleton(mesh, load_or_extract_skeleton(request.skeleton, mesh));
+  if (!request.skeleton.empty()) skeleton_ = correlate_skeleton(mesh, load_or_extract_skeleton(request.skeleton, file_));
   if (options_.method == Method::SkeletonArap && !skeleton_)
-    throw InvalidInput("the skeleton-arap method needs a skeleton: -s SKELETON.json, or -s auto to extract one from the mesh");
+    throw InvalidInput("the skeleton-arap method needs a skeleton: -s SKELETON.json, -s auto to extract one from the mesh, or -s rig for a rigged scene's");
   std::vector<ScriptCommand> commands;
   if (!request.script.empty()) commands = read_script(request.script);
 

@@ -12,6 +12,7 @@
 /// CGAL is found; skeleton_extraction_available() says whether it was.
 
 #include <skelarap/mesh.h>
+#include <skelarap/io.h>
 #include <skelarap/skeleton.h>
 
 #include <string>
@@ -66,9 +67,22 @@ CurveSkeleton curve_skeleton(const Mesh& mesh);
 /// curve_skeleton then simplify_curve_skeleton.
 Skeleton extract_skeleton(const Mesh& mesh, const SkeletonExtractionOptions& options = {});
 
+/// The rig of a skinned scene (glTF skins, FBX and COLLADA bones) as a skeleton, in the
+/// coordinates of `file.mesh`: a joint at each bone's origin in the bind pose, a bone
+/// from each joint to the joint of its nearest ancestor bone in the node hierarchy. A
+/// joint at its parent's place (twist and helper bones) is merged into the parent, and
+/// joints on no bone are left out. Joints outside the surface (a root between the feet)
+/// are kept: the correlation drops the points whose rays miss and warns. Throws
+/// InvalidInput naming the file when it has no rig (not a scene, or no mesh with bones)
+/// or the rig has no bone of non-zero length.
+Skeleton rig_skeleton(const MeshFile& file);
+
 /// "auto": extract_skeleton(mesh); anything else: read_skeleton(spec) (a file named
-/// auto can be given as ./auto).
+/// auto can be given as ./auto). "rig" needs the MeshFile overload.
 Skeleton load_or_extract_skeleton(const std::string& spec, const Mesh& mesh,
+                                  const SkeletonExtractionOptions& options = {});
+/// Also "rig": rig_skeleton(file) (a file named rig can be given as ./rig).
+Skeleton load_or_extract_skeleton(const std::string& spec, const MeshFile& file,
                                   const SkeletonExtractionOptions& options = {});
 
 /// The skeleton as JSON text in the format parse_skeleton reads.

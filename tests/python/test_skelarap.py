@@ -266,6 +266,10 @@ class Errors(unittest.TestCase):
             bad = Path(tmp) / "bad.obj"
             bad.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 x\n")
             self.assertRaisesWith(sk.InvalidInput, "bad.obj:4", sk.read_mesh, bad)
+            good = Path(tmp) / "good.obj"
+            good.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+            self.assertRaisesWith(sk.InvalidInput, "good.obj: no rig", sk.rig_skeleton, sk.read_mesh(good))
+            good.unlink()
             # A failed write leaves nothing behind.
             with self.assertRaises(sk.IoError):
                 sk.write_mesh(Path(tmp) / "missing_folder" / "out.obj", self.mesh)
