@@ -280,6 +280,8 @@ PYBIND11_MODULE(skelarap, m) {
   py::class_<ConstraintSet>(m, "ConstraintSet", "Groups of anchors and handles, as in a constraints JSON file.")
       .def("resolve", [](const ConstraintSet& c, const Mesh& mesh) { return resolve_constraints(c, mesh.V); }, py::arg("mesh"),
            "The constrained vertices of mesh and their targets.")
+      .def("resolve", [](const ConstraintSet& c, const MeshFile& file) { return resolve_constraints(c, file); },
+           py::arg("mesh_file"), "The same for a file read by read_mesh, whose rig serves the bone selectors.")
       .def("to_json", &constraints_to_json)
       .def_property_readonly("group_names", [](const ConstraintSet& c) {
         std::vector<std::string> names;

@@ -53,12 +53,37 @@ Selection parse_selection(const JsonReader& r) {
           sub.fail("vertex index " + std::to_string(index) + " out of range");
         s.vertices.push_back(static_cast<int>(index));
       }
+    } else if (key == "bone") {
+      // "name", {"name": ..., "min_weight": ...}, or a list of these.
+      const auto parse_bone = [&](const JsonReader& b) {
+        BoneSelector bone;
+        if (b.value().is_string()) {
+          bone.bone = b.value().get<std::string>();
+        } else if (b.value().is_object()) {
+          for (const auto& item : b.value().items())
+            if (item.key() != "name" && item.key() != "min_weight")
+              b.fail("unknown key \"" + item.key() + "\" (expected name, min_weight)");
+          bone.bone = b.string("name");
+          if (b.value().contains("min_weight")) bone.min_weight = b.number("min_weight");
+        } else {
+          b.fail("must be a bone name or {\"name\": ..., \"min_weight\": ...}");
+        }
+        if (bone.bone.empty()) b.fail("the bone name is empty");
+        if (!(bone.min_weight > 0 && bone.min_weight <= 1)) b.fail("min_weight must be in (0, 1]");
+        s.bones.push_back(bone);
+      };
+      if (value.is_array()) {
+        if (value.empty()) sub.fail("lists no bone");
+        for (size_t k = 0; k < value.size(); ++k) parse_bone(sub.at(k));
+      } else {
+        parse_bone(sub);
+      }
     } else {
-      sub.fail("unknown selector (expected box, sphere or vertices)");
+      sub.fail("unknown selector (expected box, sphere, vertices or bone)");
     }
     any = true;
   }
-  if (!any) r.fail("selects nothing (give box, sphere or vertices)");
+  if (!any) r.fail("selects nothing (give box, sphere, vertices or bone)");
   return s;
 }
 
@@ -90,7 +115,14 @@ ConstraintSet parse_constraints(const std::string& json_text, const std::string&
         Rotation rotation;
         rotation.axis = rot.vec3("axis");
         rotation.degrees = rot.number("degrees");
-        if (rot.value().contains("center")) rotation.center = rot.vec3("center");
+        if (rot.value().contains("center")) {
+          if (rot.value()["center"].is_string()) {
+            rotation.center_bone = rot.string("center");
+            if (rotation.center_bone.empty()) rot.at("center").fail("the bone name is empty");
+          } else {
+            rotation.center = rot.vec3("center");
+          }
+        }
         if (rotation.axis.norm() == 0) rot.fail("axis must not be zero");
         m.rotate = rotation;
       }
@@ -118,13 +150,18 @@ std::string constraints_to_json(const ConstraintSet& constraints) {
       select["sphere"] = {{"center", vec(g.select.spheres[0].center)}, {"radius", g.select.spheres[0].radius}};
     // An empty selection is written as an empty vertex list (not as `{}`, which
     // parse_constraints refuses), so that every set reads back.
+    if (!g.select.bones.empty()) {
+      select["bone"] = json::array();
+      for (const BoneSelector& b : g.select.bones) select["bone"].push_back({{"name", b.bone}, {"min_weight", b.min_weight}});
+    }
     if (!g.select.vertices.empty() || select.empty()) select["vertices"] = g.select.vertices;
     json group = {{"name", g.name}, {"select", select}};
     if (g.motion) {
       if (g.motion->rotate)
         group["rotate"] = {{"axis", vec(g.motion->rotate->axis)},
                            {"degrees", g.motion->rotate->degrees},
-                           {"center", vec(g.motion->rotate->center)}};
+                           {"center", g.motion->rotate->center_bone.empty() ? vec(g.motion->rotate->center)
+                                                                            : json(g.motion->rotate->center_bone)}};
       group["translate"] = vec(g.motion->translate);
     }
     groups.push_back(group);
@@ -132,8 +169,30 @@ std::string constraints_to_json(const ConstraintSet& constraints) {
   return json{{"groups", groups}}.dump(2) + "\n";
 }
 
+namespace {
+
+/// The bone of the rig that a group asks for, or an error naming the group and the bones there are.
+const SkinWeights::Bone& bone_for(const SkinWeights* skin, const std::string& bone, const std::string& what,
+                                  const std::string& group) {
+  const std::string where = what + ": group \"" + group + "\" asks for bone \"" + bone + "\", but ";
+  if (skin == nullptr || skin->bones.empty())
+    throw InvalidInput(where + "the mesh has no rig (bones come with skinned glTF, FBX or COLLADA scenes)");
+  if (const SkinWeights::Bone* b = skin->find(bone)) return *b;
+  std::string names;
+  for (size_t k = 0; k < skin->bones.size() && k < 20; ++k) names += (k ? ", " : "") + skin->bones[k].name;
+  if (skin->bones.size() > 20) names += ", ...";
+  throw InvalidInput(where + "the rig has no bone of that name (its bones: " + names + ")");
+}
+
+}  // namespace
+
+ResolvedConstraints resolve_constraints(const ConstraintSet& constraints, const MeshFile& file, const std::string& what) {
+  const SkinWeights skin = skin_weights(file);
+  return resolve_constraints(constraints, file.mesh.V, what, &skin);
+}
+
 ResolvedConstraints resolve_constraints(const ConstraintSet& constraints, const Eigen::MatrixX3d& V,
-                                        const std::string& what) {
+                                        const std::string& what, const SkinWeights* skin) {
   const int n = static_cast<int>(V.rows());
   // Per vertex: the group that claimed it first and its target.
   std::map<int, std::pair<int, Eigen::Vector3d>> claimed;
@@ -152,6 +211,12 @@ ResolvedConstraints resolve_constraints(const ConstraintSet& constraints, const 
       }
       selected.push_back(v);
     }
+    for (const BoneSelector& b : group.select.bones)
+      for (const auto& [v, weight] : bone_for(skin, b.bone, what, group.name).weights)
+        if (weight >= b.min_weight && v < n) selected.push_back(v);
+    std::optional<Motion> motion = group.motion;
+    if (motion && motion->rotate && !motion->rotate->center_bone.empty())
+      motion->rotate->center = bone_for(skin, motion->rotate->center_bone, what, group.name).origin;
     for (int v = 0; v < n; ++v) {
       const Eigen::Vector3d p = V.row(v);
       bool in = false;
@@ -167,7 +232,7 @@ ResolvedConstraints resolve_constraints(const ConstraintSet& constraints, const 
     out.group_sizes.push_back(static_cast<int>(selected.size()));
     for (int v : selected) {
       const Eigen::Vector3d rest = V.row(v);
-      const Eigen::Vector3d target = group.motion ? group.motion->apply(rest) : rest;
+      const Eigen::Vector3d target = motion ? motion->apply(rest) : rest;
       if (!target.allFinite()) {
         std::ostringstream s;
         s << what << ": group \"" << group.name << "\" moves vertex " << v << " to a non-finite position ("

@@ -40,6 +40,12 @@ MeshFormat mesh_format_from_path(const fs::path& path) {
 
 bool have_scene_formats() { return detail::scene_formats_available(); }
 
+const SkinWeights::Bone* SkinWeights::find(const std::string& name) const {
+  for (const Bone& b : bones)
+    if (b.name == name) return &b;
+  return nullptr;
+}
+
 MeshFile read_mesh(const fs::path& path) {
   const MeshFormat format = mesh_format_from_path(path);
   if (format == MeshFormat::Scene) return detail::read_scene(path);  // assimp reads the file itself

@@ -401,24 +401,47 @@ void write_scene(const fs::path& path, const MeshFile& file, const Polygons& pol
 }  // namespace detail
 
 
-Skeleton rig_skeleton(const MeshFile& file) {
-  const std::string name = file.source.empty() ? std::string("the mesh") : file.source.string();
-  if (file.scene == nullptr)
-    throw InvalidInput(name + ": no rig: -s rig takes the skeleton of a rigged scene (glTF, FBX, COLLADA, ...)");
+SkinWeights skin_weights(const MeshFile& file) {
+  SkinWeights skin;
+  if (file.scene == nullptr) return skin;
   const aiScene& scene = *file.scene->scene;
-  // Each bone's origin in world coordinates at the bind pose: its offset matrix takes
-  // the mesh's frame to the bone's, so the bone's origin is the inverse's translation.
-  std::map<std::string, Eigen::Vector3d> origin;  // by bone (node) name; the first mesh's wins
+  std::map<std::string, std::size_t> index;  // bone name -> skin.bones; a bone of several meshes is one
+  std::vector<std::map<int, double>> weights;
   for (unsigned m = 0; m < scene.mNumMeshes; ++m) {
     const detail::ImportedScene::Placement& placement = file.scene->placements[m];
     const aiMesh& mesh = *scene.mMeshes[m];
     if (!placement.deformed) continue;
     for (unsigned b = 0; b < mesh.mNumBones; ++b) {
       const aiBone& bone = *mesh.mBones[b];
+      // The offset matrix takes the mesh's frame to the bone's at the bind pose, so
+      // the bone's origin is its inverse's translation (the first mesh's wins).
       const Eigen::Matrix4d bind = placement.to_world * to_eigen(bone.mOffsetMatrix).inverse();
-      if (bind.allFinite()) origin.try_emplace(std::string(bone.mName.C_Str()), bind.col(3).head<3>());
+      if (!bind.allFinite()) continue;
+      const auto [it, inserted] = index.try_emplace(std::string(bone.mName.C_Str()), skin.bones.size());
+      if (inserted) {
+        skin.bones.push_back({it->first, bind.col(3).head<3>(), {}});
+        weights.emplace_back();
+      }
+      for (unsigned w = 0; w < bone.mNumWeights; ++w) {
+        const aiVertexWeight& vw = bone.mWeights[w];
+        if (vw.mVertexId >= placement.file_vertex.size() || !(vw.mWeight > 0)) continue;
+        double& kept = weights[it->second][placement.file_vertex[vw.mVertexId]];
+        kept = std::max(kept, static_cast<double>(vw.mWeight));  // seam copies: the largest
+      }
     }
   }
+  for (std::size_t b = 0; b < skin.bones.size(); ++b)
+    skin.bones[b].weights.assign(weights[b].begin(), weights[b].end());
+  return skin;
+}
+
+Skeleton rig_skeleton(const MeshFile& file) {
+  const std::string name = file.source.empty() ? std::string("the mesh") : file.source.string();
+  if (file.scene == nullptr)
+    throw InvalidInput(name + ": no rig: -s rig takes the skeleton of a rigged scene (glTF, FBX, COLLADA, ...)");
+  const aiScene& scene = *file.scene->scene;
+  std::map<std::string, Eigen::Vector3d> origin;
+  for (const SkinWeights::Bone& b : skin_weights(file).bones) origin.emplace(b.name, b.origin);
   if (origin.empty())
     throw InvalidInput(name + ": no rig: no mesh of the scene has bones (give a skeleton file, or -s auto)");
   // Joints at the origins; a bone from each joint to its nearest ancestor in the node
@@ -484,6 +507,8 @@ void write_scene(const fs::path& path, const MeshFile&, const Polygons&, const E
 }
 
 }  // namespace detail
+
+SkinWeights skin_weights(const MeshFile&) { return {}; }
 
 Skeleton rig_skeleton(const MeshFile& file) {
   throw InvalidInput((file.source.empty() ? std::string("the mesh") : file.source.string()) +

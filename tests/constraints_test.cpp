@@ -43,7 +43,7 @@ TEST(Constraints, TheIssueExampleParsesAndResolves) {
 
 TEST(Constraints, RotateThenTranslate) {
   Motion m;
-  m.rotate = Rotation{Eigen::Vector3d(0, 0, 2), 90, Eigen::Vector3d(1, 0, 0)};
+  m.rotate = Rotation{Eigen::Vector3d(0, 0, 2), 90, Eigen::Vector3d(1, 0, 0), {}};
   m.translate = Eigen::Vector3d(0, 0, 1);
   EXPECT_NEAR((m.apply(Eigen::Vector3d(2, 0, 0)) - Eigen::Vector3d(1, 1, 1)).norm(), 0.0, 1e-15);
 }
@@ -74,6 +74,54 @@ TEST(Constraints, RoundTripThroughJson) {
   EXPECT_EQ(d.groups[1].motion->rotate->degrees, 30);
   EXPECT_EQ(d.groups[1].motion->translate, Eigen::Vector3d(1, 2, 3));
   EXPECT_EQ(d.groups[0].select.boxes[0].max, Eigen::Vector3d(2, 2, 0));
+}
+
+TEST(Constraints, BoneSelectorsAndBoneCenters) {
+  const ConstraintSet c = parse_constraints(R"({ "groups": [
+    { "name": "a", "select": { "bone": "hip" } },
+    { "name": "b", "select": { "bone": [ {"name": "arm", "min_weight": 0.25}, "hand" ], "vertices": [1] },
+      "rotate": { "axis": [1,0,0], "degrees": 30, "center": "elbow" } }
+  ] })");
+  ASSERT_EQ(c.groups[0].select.bones.size(), 1u);
+  EXPECT_EQ(c.groups[0].select.bones[0].bone, "hip");
+  EXPECT_EQ(c.groups[0].select.bones[0].min_weight, 0.5);
+  ASSERT_EQ(c.groups[1].select.bones.size(), 2u);
+  EXPECT_EQ(c.groups[1].select.bones[0].min_weight, 0.25);
+  EXPECT_EQ(c.groups[1].motion->rotate->center_bone, "elbow");
+  const ConstraintSet d = parse_constraints(constraints_to_json(c));  // round trip
+  ASSERT_EQ(d.groups[1].select.bones.size(), 2u);
+  EXPECT_EQ(d.groups[1].select.bones[1].bone, "hand");
+  EXPECT_EQ(d.groups[1].select.bones[0].min_weight, 0.25);
+  EXPECT_EQ(d.groups[1].motion->rotate->center_bone, "elbow");
+
+  // Resolved with a rig: the weights pick the vertices, the bone's origin is the center.
+  Eigen::MatrixX3d V(4, 3);
+  V << 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1;
+  SkinWeights skin;
+  skin.bones = {{"hip", Eigen::Vector3d(0, 0, 0), {{0, 1.0}, {3, 0.4}}},
+                {"arm", Eigen::Vector3d(0, 0, 0), {{2, 0.3}}},
+                {"hand", Eigen::Vector3d(0, 0, 0), {{3, 0.2}}},
+                {"elbow", Eigen::Vector3d(0, 1, 0), {}}};
+  const ResolvedConstraints r = resolve_constraints(c, V, "c.json", &skin);
+  EXPECT_EQ(r.vertices, (std::vector<int>{0, 1, 2}));  // 3 is under every threshold
+  EXPECT_TRUE(r.targets.row(2).isApprox(Eigen::RowVector3d(0, 1, 0)));  // vertex 2 sits on the elbow's origin
+  EXPECT_FALSE(r.targets.row(1).isApprox(V.row(1)));
+
+  // Without a rig, or with a bone the rig lacks: named.
+  EXPECT_THAT(error_of(R"({"groups":[{"name":"g","select":{"bone":"hip"}}]})", V), HasSubstr("has no rig"));
+  try {
+    resolve_constraints(parse_constraints(R"({"groups":[{"name":"g","select":{"bone":"tail"}}]})"), V, "c.json", &skin);
+    FAIL();
+  } catch (const InvalidInput& e) {
+    EXPECT_THAT(e.what(), HasSubstr("group \"g\" asks for bone \"tail\""));
+    EXPECT_THAT(e.what(), HasSubstr("its bones: hip, arm, hand, elbow"));
+  }
+  EXPECT_THAT(error_of(R"({"groups":[{"name":"g","select":{"bone":{"name":"hip","min_weight":0}}}]})", V),
+              HasSubstr("min_weight must be in (0, 1]"));
+  EXPECT_THAT(error_of(R"({"groups":[{"name":"g","select":{"bone":{"name":"hip","weight":1}}}]})", V),
+              HasSubstr("unknown key \"weight\""));
+  EXPECT_THAT(error_of(R"({"groups":[{"name":"g","select":{"bone":[]}}]})", V), HasSubstr("lists no bone"));
+  EXPECT_THAT(error_of(R"({"groups":[{"name":"g","select":{"bone":7}}]})", V), HasSubstr("must be a bone name"));
 }
 
 TEST(Constraints, BadInputNamesTheGroup) {

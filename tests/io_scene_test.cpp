@@ -420,6 +420,35 @@ TEST_F(SceneIoTest, TheRigOfASkinnedSceneIsItsSkeleton) {
   }
 }
 
+TEST_F(SceneIoTest, BonesSelectHandlesAndCentersRotations) {
+  const fs::path path = dir_ / "rigged.glb";
+  export_scene(*rigged_capsule(), "glb2", path);
+  const MeshFile file = read_mesh(path);
+  const ConstraintSet bend = parse_constraints(R"({"groups":[
+      {"name": "base", "select": {"bone": "hip"}},
+      {"name": "top", "select": {"bone": "head"}, "rotate": {"axis": [1,0,0], "degrees": 90, "center": "spine"}}]})");
+  const ResolvedConstraints c = resolve_constraints(bend, file);
+  int base = 0, top = 0;
+  for (Eigen::Index v = 0; v < file.mesh.V.rows(); ++v) {
+    base += file.mesh.V(v, 2) < 2;
+    top += file.mesh.V(v, 2) >= 6;
+  }
+  ASSERT_EQ(c.group_sizes, (std::vector<int>{base, top}));  // the rig's binding, vertex for vertex
+  const Eigen::AngleAxisd turn(M_PI / 2, Eigen::Vector3d::UnitX());
+  for (size_t k = 0; k < c.vertices.size(); ++k) {
+    const Eigen::Vector3d p = file.mesh.V.row(c.vertices[k]);
+    const Eigen::Vector3d expected = c.group[k] == 0 ? p : Eigen::Vector3d(turn * (p - Eigen::Vector3d(0, 0, 4))) + Eigen::Vector3d(0, 0, 4);
+    EXPECT_LT((c.targets.row(static_cast<Eigen::Index>(k)).transpose() - expected).norm(), 1e-5);
+  }
+  // And the pose deforms.
+  DeformOptions o;
+  o.method = Method::SkeletonArap;
+  const Skeleton rig = rig_skeleton(file);
+  const DeformResult r = deform(file.mesh, c, o, {}, &rig);
+  EXPECT_TRUE(r.U.allFinite());
+  EXPECT_LT(r.errors.handle_error, 1e-9);
+}
+
 TEST_F(SceneIoTest, NoRigNoSkeleton) {
   const fs::path cubes = dir_ / "cubes.glb", obj = dir_ / "box.obj";
   export_scene(*two_cubes_scene(), "glb2", cubes);

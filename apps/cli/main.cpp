@@ -109,7 +109,7 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
   check_output_folder(skeleton_out, "skeleton edges output");
   const MeshFile file = read_mesh(mesh_path);
   print_warnings(file.warnings);
-  const ResolvedConstraints constraints = resolve_constraints(read_constraints(constraints_path), file.mesh.V, constraints_path);
+  const ResolvedConstraints constraints = resolve_constraints(read_constraints(constraints_path), file, constraints_path);
   const DeformOptions options = args.options();
   Skeleton skeleton;
   if (options.method == Method::SkeletonArap) {

@@ -90,7 +90,7 @@ RenderSummary run_render(const RenderRequest& r) {
   in.file = read_mesh(r.mesh);
   if (!r.skeleton.empty()) in.skeleton = load_or_extract_skeleton(r.skeleton, in.file);
   if (!r.constraints.empty())
-    in.constraints = resolve_constraints(read_constraints(r.constraints), in.file.mesh.V, r.constraints);
+    in.constraints = resolve_constraints(read_constraints(r.constraints), in.file, r.constraints);
   const bool deformed = in.constraints.has_value();
 
   std::vector<Panel> panels;

@@ -435,7 +435,7 @@ void Viewer::save_constraints(const fs::path& path) {
       Motion motion;
       motion.translate = g.t;
       const Eigen::AngleAxisd aa(g.R);
-      if (std::abs(aa.angle()) > 1e-12) motion.rotate = Rotation{aa.axis(), aa.angle() * 180 / std::numbers::pi, g.center};
+      if (std::abs(aa.angle()) > 1e-12) motion.rotate = Rotation{aa.axis(), aa.angle() * 180 / std::numbers::pi, g.center, {}};
       out.motion = motion;
     }
     set.groups.push_back(out);
@@ -447,7 +447,7 @@ void Viewer::save_constraints(const fs::path& path) {
 
 void Viewer::load_constraints(const fs::path& path) {
   const ConstraintSet set = read_constraints(path);
-  const ResolvedConstraints resolved = resolve_constraints(set, file_.mesh.V, path.string());
+  const ResolvedConstraints resolved = resolve_constraints(set, file_, path.string());
   std::vector<Group> groups;
   std::vector<int> owner(owner_.size(), -1);
   int handles = 0;

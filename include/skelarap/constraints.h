@@ -8,14 +8,18 @@
 ///   { "name": "top",  "select": { "box": { "min": [-2,-2,8], "max": [2,2,10] } }, "translate": [5,0,-3] },
 ///   { "name": "arm",  "select": { "vertices": [12, 13, 40] },
 ///     "rotate": { "axis": [0,0,1], "degrees": 90, "center": [0,0,0] } },
-///   { "name": "tip",  "select": { "sphere": { "center": [0,0,9], "radius": 0.5 } }, "translate": [0,1,0] }
+///   { "name": "tip",  "select": { "sphere": { "center": [0,0,9], "radius": 0.5 } }, "translate": [0,1,0] },
+///   { "name": "head", "select": { "bone": "neck" }, "rotate": { "axis": [1,0,0], "degrees": 30, "center": "neck" } }
 /// ] }
 /// ```
-/// A selection may combine several selectors (box, sphere, vertices); their union is
-/// taken. Boxes and spheres are inclusive. A motion applies rotate (about its center,
-/// default the origin) and then translate: x' = R (x − c) + c + t. A group with no
-/// motion is an anchor.
+/// A selection may combine several selectors (box, sphere, vertices, bone); their union
+/// is taken. Boxes and spheres are inclusive. A bone selector (rigged scenes) takes the
+/// vertices bound to a bone by at least `min_weight` (default 0.5): `"bone": "neck"`,
+/// `"bone": {"name": "neck", "min_weight": 0.3}`, or a list of these. A motion applies
+/// rotate (about its center, default the origin, or a bone's name: its bind-pose origin)
+/// and then translate: x' = R (x − c) + c + t. A group with no motion is an anchor.
 
+#include <skelarap/io.h>
 #include <skelarap/mesh.h>
 
 #include <filesystem>
@@ -33,17 +37,26 @@ struct SphereSelector {
   double radius = 0;
 };
 
+/// The vertices bound to a bone of the rig by at least min_weight (in (0, 1]).
+struct BoneSelector {
+  std::string bone;
+  double min_weight = 0.5;
+};
+
 /// Which vertices a group takes: the union of all selectors given.
 struct Selection {
   std::vector<BoxSelector> boxes;
   std::vector<SphereSelector> spheres;
   std::vector<int> vertices;
+  std::vector<BoneSelector> bones;
 };
 
 struct Rotation {
   Eigen::Vector3d axis = Eigen::Vector3d::UnitZ();
   double degrees = 0;
   Eigen::Vector3d center = Eigen::Vector3d::Zero();
+  /// When set, the center is this bone's bind-pose origin (resolve_constraints puts it in `center`).
+  std::string center_bone;
 };
 
 /// Rotate (optional) then translate.
@@ -80,10 +93,15 @@ struct ResolvedConstraints {
 };
 
 /// Selects the vertices of every group on the rest positions `V` and computes their
-/// targets. Throws InvalidInput naming `what` and the group or vertex when a group
-/// selects no vertex, a vertex index is out of range, or a vertex is in two groups
-/// with different targets.
+/// targets. `skin` (skin_weights of the mesh file; may be null) serves the bone
+/// selectors and bone centers. Throws InvalidInput naming `what` and the group or vertex
+/// when a group selects no vertex, a vertex index is out of range, a vertex is in two
+/// groups with different targets, or a bone is asked for that the rig does not have (or
+/// there is no rig).
 ResolvedConstraints resolve_constraints(const ConstraintSet& constraints, const Eigen::MatrixX3d& V,
+                                        const std::string& what = "constraints", const SkinWeights* skin = nullptr);
+/// The same for a mesh file, with its skin weights.
+ResolvedConstraints resolve_constraints(const ConstraintSet& constraints, const MeshFile& file,
                                         const std::string& what = "constraints");
 
 }  // namespace skelarap

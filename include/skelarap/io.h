@@ -12,6 +12,7 @@
 #include <filesystem>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace skelarap {
@@ -88,5 +89,19 @@ void write_line_set(const std::filesystem::path& path, const Eigen::MatrixX3d& p
 
 /// Writes `text` to `path` atomically (temporary file + rename). Throws IoError.
 void write_text_file_atomically(const std::filesystem::path& path, const std::string& text);
+
+/// The bones of a rigged scene and their vertices, for the constraints' bone selectors.
+struct SkinWeights {
+  struct Bone {
+    std::string name;
+    Eigen::Vector3d origin;                        ///< bind-pose origin, coordinates of MeshFile::mesh
+    std::vector<std::pair<int, double>> weights;   ///< (vertex of MeshFile::mesh, weight), the largest over its copies
+  };
+  std::vector<Bone> bones;  ///< empty: no rig
+  const Bone* find(const std::string& name) const;
+};
+
+/// The skin of `file` (empty unless it is a scene whose meshes have bones).
+SkinWeights skin_weights(const MeshFile& file);
 
 }  // namespace skelarap
