@@ -449,6 +449,26 @@ TEST_F(SceneIoTest, BonesSelectHandlesAndCentersRotations) {
   EXPECT_LT(r.errors.handle_error, 1e-9);
 }
 
+TEST_F(SceneIoTest, TheCommandLinePosesARiggedScene) {
+  if (std::string(SKELARAP_CLI_PATH).empty()) GTEST_SKIP() << "no CLI in this build";
+  const fs::path path = dir_ / "rigged.glb", constraints = dir_ / "pose.json", posed = dir_ / "posed.glb";
+  export_scene(*rigged_capsule(), "glb2", path);
+  std::ofstream(constraints) << R"({"groups":[{"name":"base","select":{"bone":"hip"}},
+      {"name":"top","select":{"bone":"head"},"rotate":{"axis":[1,0,0],"degrees":60,"center":"spine"}}]})";
+  test::CliRun r = test::cli("info " + test::quote(path));
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_THAT(r.output, ::testing::HasSubstr("rig:         4 bones"));
+  EXPECT_THAT(r.output, ::testing::HasSubstr("bone:        \"spine\" at (0, 0, 4)"));
+  r = test::cli("deform " + test::quote(path) + " -c " + test::quote(constraints) + " -m skeleton-arap -s rig -n 5 -o " +
+                test::quote(posed));
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_THAT(r.output, ::testing::HasSubstr("\"skeleton_points\""));
+  EXPECT_EQ(read_mesh(posed).mesh.V.rows(), read_mesh(path).mesh.V.rows());
+  r = test::cli("extract-skeleton " + test::quote(path) + " --from-rig -o " + test::quote(dir_ / "rig.json"));
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_EQ(read_skeleton(dir_ / "rig.json").bones.size(), 2u);
+}
+
 TEST_F(SceneIoTest, NoRigNoSkeleton) {
   const fs::path cubes = dir_ / "cubes.glb", obj = dir_ / "box.obj";
   export_scene(*two_cubes_scene(), "glb2", cubes);

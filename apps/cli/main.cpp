@@ -159,6 +159,13 @@ int run_info(const std::string& mesh_path, bool as_json) {
             {"problems", d.problems},
             {"warnings", file.warnings}};
   if (d.closed) j["volume"] = d.volume;
+  // A rig's bones, by the names the constraints' bone selectors take.
+  const SkinWeights skin = skin_weights(file);
+  if (!skin.bones.empty()) {
+    j["bones"] = json::array();
+    for (const SkinWeights::Bone& b : skin.bones)
+      j["bones"].push_back({{"name", b.name}, {"origin", {b.origin.x(), b.origin.y(), b.origin.z()}}, {"vertices", b.weights.size()}});
+  }
   if (as_json) {
     std::cout << j.dump(2) << "\n";
     return 0;
@@ -174,6 +181,10 @@ int run_info(const std::string& mesh_path, bool as_json) {
     std::printf("volume:      %.10g\n", d.volume);
   else
     std::printf("volume:      (open mesh: no enclosed volume)\n");
+  if (!skin.bones.empty()) std::printf("rig:         %zu bones\n", skin.bones.size());
+  for (const SkinWeights::Bone& b : skin.bones)
+    std::printf("bone:        \"%s\" at (%g, %g, %g), %zu vertices\n", b.name.c_str(), b.origin.x(), b.origin.y(), b.origin.z(),
+                b.weights.size());
   for (const auto& w : file.warnings) std::printf("warning:     %s\n", w.c_str());
   if (d.problems.empty()) std::printf("problems:    none\n");
   for (const auto& p : d.problems) std::printf("problem:     %s\n", p.c_str());
