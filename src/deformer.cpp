@@ -204,7 +204,7 @@ struct Deformer::Impl {
   void build_graph(const Mesh& mesh, const SkeletonEdges* skeleton);
   std::vector<double> fan_weight_scales(const SkeletonEdges& skeleton) const;
   void find_free_components();
-  void move_passengers(Eigen::MatrixX3d& U) const;
+  void move_passengers();  // X of the passengers' nodes, from the drivers' X
   void factor();
   std::vector<int> node_order;   // fill-reducing order of (some of) the primary nodes (empty: none)
   bool have_node_order = false;
@@ -456,7 +456,8 @@ void Deformer::Impl::find_free_components() {
   for (int i = 0; i < P; ++i)
     if (const int p = passenger_of[comp.of_vertex[i]]; p >= 0) passengers[p].vertices.push_back(i);
   // Drivers: the surface vertices of constrained components nearest to the passenger's
-  // rest centroid (enough of them for a well-posed rigid fit).
+  // rest centroid (enough of them for a well-posed rigid fit). A passenger's nodes may
+  // include skeleton points (two-way coupling, a bone inside the free part).
   constexpr std::size_t kDrivers = 32;
   std::vector<int> driven;
   for (int i = 0; i < n; ++i)
@@ -477,18 +478,19 @@ void Deformer::Impl::find_free_components() {
   }
 }
 
-void Deformer::Impl::move_passengers(Eigen::MatrixX3d& U) const {
+void Deformer::Impl::move_passengers() {
   for (const Passenger& p : passengers) {
     // Kabsch: the rotation and translation taking the drivers' rest positions closest
     // to their solved ones (a single driver, or collinear ones, still give a rotation).
     Eigen::RowVector3d rest_mean = Eigen::RowVector3d::Zero(), mean = Eigen::RowVector3d::Zero();
-    for (int v : p.drivers) rest_mean += rest.row(v), mean += U.row(v);
+    for (int v : p.drivers) rest_mean += rest.row(v), mean += X.row(v);
     rest_mean /= static_cast<double>(p.drivers.size());
     mean /= static_cast<double>(p.drivers.size());
     Eigen::Matrix3d S = Eigen::Matrix3d::Zero();
-    for (int v : p.drivers) S += (rest.row(v) - rest_mean).transpose() * (U.row(v) - mean);
+    for (int v : p.drivers) S += (rest.row(v) - rest_mean).transpose() * (X.row(v) - mean);
     const Eigen::Matrix3d R = detail::closest_rotation_svd(S);
-    for (int v : p.vertices) U.row(v) = (R * (rest.row(v) - rest_mean).transpose()).transpose() + mean;
+    // Every node of the part, its skeleton points too (a bone inside a free part).
+    for (int v : p.vertices) X.row(v) = (R * (rest.row(v) - rest_mean).transpose()).transpose() + mean;
   }
 }
 
@@ -1347,8 +1349,8 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
   if (!is_lse && so.final_energy && !report.converged && !accelerate) report.energy.push_back(d.compute_energy());
 
   if (!d.X.allFinite()) throw SolverError("the solve produced non-finite positions");
+  d.move_passengers();
   U = d.X.topRows(d.n);
-  d.move_passengers(U);
   d.have_state = true;
   for (size_t k = 0; k < static_cast<size_t>(d.user_constrained); ++k)
     report.handle_error = std::max(report.handle_error, (U.row(d.constrained[k]) - targets.row(static_cast<Eigen::Index>(k))).norm());

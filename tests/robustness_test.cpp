@@ -368,6 +368,31 @@ TEST(RobustMesh, SeveralComponentsSomeWithoutAConstraint) {
       return w.find("connected component 1") != std::string::npos && w.find("follows the nearest") != std::string::npos;
     })) << run.name();
   }
+  // A bone inside the free sphere: its skeleton points join the sphere's part (two-way
+  // coupling) and go with it, keeping their places inside it.
+  {
+    Skeleton with_ball = skeleton;
+    const Eigen::Index j = with_ball.joints.rows();
+    with_ball.joints.conservativeResize(j + 2, 3);
+    with_ball.joints.row(j) << 6, 0, 3.5;
+    with_ball.joints.row(j + 1) << 6, 0, 4.5;
+    with_ball.bones.push_back({static_cast<int>(j), static_cast<int>(j + 1)});
+    DeformOptions o;
+    o.method = Method::SkeletonArap;
+    const DeformResult r = deform(m, bend, o, {}, &with_ball);
+    ASSERT_TRUE(r.U.allFinite());
+    const Eigen::MatrixX3d sphere = r.U.bottomRows(sphere_rows);
+    const Eigen::RowVector3d centre = sphere.colwise().mean(), rest_centre = sphere_rest.colwise().mean();
+    int inside = 0;
+    for (Eigen::Index s = 0; s < r.skeleton.points.rows(); ++s) {
+      if (r.skeleton.point_bone[static_cast<size_t>(s)] != static_cast<int>(with_ball.bones.size()) - 1) continue;
+      ++inside;
+      EXPECT_NEAR((r.skeleton_positions.row(s) - centre).norm(), (r.skeleton.points.row(s) - rest_centre).norm(), 1e-9);
+    }
+    EXPECT_GT(inside, 0);
+    EXPECT_LT(std::abs((sphere.row(0) - sphere.row(sphere_rows - 1)).norm() -
+                       (sphere_rest.row(0) - sphere_rest.row(sphere_rows - 1)).norm()), 1e-9);
+  }
   // A rigid motion of the capsule's constraints moves the sphere by the same motion.
   for (const Job& run : all_runs) {
     if (run.method == Method::Lse) continue;  // LSE is not rotation invariant
