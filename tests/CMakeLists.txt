@@ -13,7 +13,7 @@ target_compile_definitions(skelarap_tests PRIVATE
 # The scene-format tests build their scenes with assimp itself.
 if(assimp_FOUND)
   target_link_libraries(skelarap_tests PRIVATE assimp)
-  set_source_files_properties(io_scene_test.cpp PROPERTIES COMPILE_DEFINITIONS SKELARAP_HAVE_ASSIMP=1)
+  set_source_files_properties(io_scene_test.cpp viewer_test.cpp PROPERTIES COMPILE_DEFINITIONS SKELARAP_HAVE_ASSIMP=1)
 endif()
 # Passive OpenMP waiting: ctest runs test processes in parallel on few cores.
 gtest_discover_tests(skelarap_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 ENVIRONMENT "OMP_WAIT_POLICY=PASSIVE")

@@ -3,7 +3,12 @@
 // tests skip when the viewer is not built or no OpenGL context can be made; the
 // view tests also need Xvfb.
 
+#include "scene_fixtures.h"
 #include "test_util.h"
+
+#if SKELARAP_HAVE_ASSIMP
+#include <assimp/Exporter.hpp>
+#endif
 
 #include <array>
 #include <cstdio>
@@ -365,6 +370,45 @@ TEST(Viewer, AxisWeightSettingMatchesDeform) {
   EXPECT_EQ(zero.status, 1) << zero.output;
   EXPECT_THAT(zero.output, ::testing::HasSubstr("skeleton weight"));
 }
+
+#if SKELARAP_HAVE_ASSIMP
+TEST(Viewer, BonesSelectGroupsThatTurnAboutTheirJoint) {
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_DISPLAY();
+  skelarap::test::TempDir tmp;
+  const fs::path rigged = tmp / "rigged.glb";
+  Assimp::Exporter exporter;
+  ASSERT_EQ(exporter.Export(skelarap::test::rigged_capsule().get(), "glb2", rigged.string()), aiReturn_SUCCESS);
+  const std::string d = tmp.path.string() + "/";
+  const std::string script = "select-bone anchors hip\n"
+                             "new-group top\n"
+                             "select-bone top head\n"
+                             "rotate top 60\n"
+                             "wait-converged\n"
+                             "save-constraints " + d + "saved.json\n"
+                             "save-mesh " + d + "posed.glb\n"
+                             "quit\n";
+  EXPECT_VIEWED(view_script(quote(rigged), script, tmp.path));
+  const skelarap::MeshFile file = skelarap::read_mesh(rigged);
+  int hip = 0, head = 0;
+  for (Eigen::Index v = 0; v < file.mesh.V.rows(); ++v) hip += file.mesh.V(v, 2) < 2, head += file.mesh.V(v, 2) >= 6;
+  const skelarap::ConstraintSet saved = skelarap::read_constraints(tmp / "saved.json");
+  ASSERT_EQ(saved.groups.size(), 2u);
+  EXPECT_EQ(saved.groups[0].select.vertices.size(), static_cast<size_t>(hip));
+  EXPECT_EQ(saved.groups[1].select.vertices.size(), static_cast<size_t>(head));
+  // The head group turned about its bone's joint, the head bone's origin (0, 0, 8): its
+  // motion leaves that point in place (a turn about the group's centroid would move it).
+  ASSERT_TRUE(saved.groups[1].motion.has_value());
+  const Eigen::Vector3d joint(0, 0, 8);
+  EXPECT_LT((saved.groups[1].motion->apply(joint) - joint).norm(), 1e-5);
+  EXPECT_GT((saved.groups[1].motion->apply(Eigen::Vector3d(0, 0, 9)) - Eigen::Vector3d(0, 0, 9)).norm(), 0.5);
+  EXPECT_EQ(skelarap::read_mesh(tmp / "posed.glb").mesh.V.rows(), file.mesh.V.rows());
+  // A bone the rig lacks is named.
+  const CliRun bad = view_script(quote(rigged), "select-bone anchors tail\nquit\n", tmp.path);
+  EXPECT_EQ(bad.status, 1) << bad.output;
+  EXPECT_THAT(bad.output, ::testing::HasSubstr("no bone \"tail\""));
+}
+#endif
 
 TEST(Viewer, ScriptFailsWhenTheDeformationFails) {
   // The volume constraint on an open mesh fails in the deformation thread; the script's

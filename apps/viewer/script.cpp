@@ -114,6 +114,9 @@ void ScriptRunner::execute(const ScriptCommand& c, ScriptControl& control) {
     std::vector<int> vertices;
     for (size_t i = 1; i < a.size(); ++i) vertices.push_back(parse_integer(a[i]));
     control.select_vertices(a[0], vertices);
+  } else if (c.name == "select-bone") {
+    if (a.size() < 2 || a.size() > 3) throw InvalidInput("select-bone takes a group, a bone name and optionally a minimum weight");
+    control.select_bone(a[0], a[1], a.size() == 3 ? to_float(a[2]) : 0.5f);
   } else if (c.name == "drag") {
     expect_args(c, 3);
     control.drag(a[0], to_float(a[1]), to_float(a[2]));

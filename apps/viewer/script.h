@@ -11,8 +11,11 @@
 ///   brush GROUP x y r              add the vertices within r pixels of (x, y)
 ///   unbrush GROUP x y r            remove them
 ///   select-vertices GROUP i j ...  add vertices by index
+///   select-bone GROUP BONE [W]     add the vertices a rigged scene binds to BONE by at least W
+///                                  (default 0.5); the group then rotates about the bone's joint
 ///   drag GROUP dx dy               move a handle group in the view plane, in pixels
 ///   rotate GROUP degrees           rotate a handle group about the view axis through its centroid
+///                                  (or its bone's joint)
 ///   method lse|arap|skeleton-arap  coupling two-way|one-way   skeleton-weight L   axis-weight A
 ///   volume off|global              iterations N (per step)
 ///   view front|side|top|...        frame
@@ -46,6 +49,9 @@ class ScriptControl {
   virtual void select_box(const std::string& group, float x0, float y0, float x1, float y1, bool add) = 0;
   virtual void brush(const std::string& group, float x, float y, float radius, bool add) = 0;
   virtual void select_vertices(const std::string& group, const std::vector<int>& vertices) = 0;
+  /// Adds the vertices a rigged scene binds to `bone` by at least min_weight; the group
+  /// then rotates about the bone's origin (its joint).
+  virtual void select_bone(const std::string& group, const std::string& bone, float min_weight) = 0;
   virtual void drag(const std::string& group, float dx, float dy) = 0;
   virtual void rotate(const std::string& group, float degrees) = 0;
   /// Method settings by name: method, coupling, skeleton-weight, axis-weight, volume, iterations.

@@ -49,6 +49,7 @@ struct Group {
   Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
   Vector3d t = Vector3d::Zero();
   Vector3d center = Vector3d::Zero();
+  std::optional<Vector3d> pivot;  // rest position to rotate about (a bone's joint), else the centroid
   Vector3f color = kAnchorColor;
 
   Vector3d apply(const Vector3d& x) const { return anchor ? x : Vector3d(R * (x - center) + center + t); }
@@ -86,6 +87,7 @@ class Viewer final : public ScriptControl {
   void select_box(const std::string& group, float x0, float y0, float x1, float y1, bool add) override;
   void brush(const std::string& group, float x, float y, float radius, bool add) override;
   void select_vertices(const std::string& group, const std::vector<int>& vertices) override;
+  void select_bone(const std::string& group, const std::string& bone, float min_weight) override;
   void drag(const std::string& group, float dx, float dy) override;
   void rotate(const std::string& group, float degrees) override;
   void set_setting(const std::string& key, const std::string& value) override;
@@ -126,6 +128,8 @@ class Viewer final : public ScriptControl {
 
   ViewRequest request_;
   MeshFile file_;
+  SkinWeights skin_;      // the rig's bones, for select-bone (empty without a rig)
+  int bone_choice_ = 0;   // the panel's bone list
   std::optional<SkeletonEdges> skeleton_;
   GLFWwindow* window_ = nullptr;
   bool imgui_ready_ = false;
@@ -167,6 +171,7 @@ Viewer::Viewer(const ViewRequest& request) : request_(request) {
 
   // Inputs first: a bad file fails before a window opens.
   file_ = read_mesh(request.mesh);
+  skin_ = skin_weights(file_);
   const Mesh& mesh = file_.mesh;
   owner_.assign(mesh.vertex_count(), -1);
   frame_.U = mesh.V;
@@ -295,6 +300,7 @@ void Viewer::assign(int g, const std::vector<int>& vertices, bool add) {
   // An unrotated group rotates about its own centroid; a rotated one keeps its
   // centre so that its motion stays what it was.
   for (Group& group : groups_) {
+    if (group.vertices.empty()) group.pivot.reset();  // a cleared group forgets its bone
     if (!group.R.isIdentity(1e-12) || group.vertices.empty()) continue;
     group.center.setZero();
     for (int v : group.vertices) group.center += file_.mesh.V.row(v).transpose();
@@ -364,6 +370,20 @@ void Viewer::select_vertices(const std::string& group, const std::vector<int>& v
   assign(group_index(group), vertices, true);
 }
 
+void Viewer::select_bone(const std::string& group, const std::string& bone, float min_weight) {
+  if (skin_.bones.empty()) throw InvalidInput("the mesh has no rig: bones come with skinned glTF, FBX or COLLADA scenes");
+  const SkinWeights::Bone* b = skin_.find(bone);
+  if (b == nullptr) throw InvalidInput("the rig has no bone \"" + bone + "\" (skelarap info lists its bones)");
+  if (!(min_weight > 0 && min_weight <= 1)) throw InvalidInput("the minimum weight must be in (0, 1]");
+  std::vector<int> vertices;
+  for (const auto& [v, w] : b->weights)
+    if (w >= min_weight) vertices.push_back(v);
+  if (vertices.empty()) throw InvalidInput("bone \"" + bone + "\" binds no vertex by a weight of " + std::to_string(min_weight) + " or more");
+  const int g = group_index(group);
+  assign(g, vertices, true);
+  groups_[g].pivot = b->origin;
+}
+
 Vector3d Viewer::moved_centroid(const Group& g) const {
   Vector3d c = Vector3d::Zero();
   for (int v : g.vertices) c += g.apply(file_.mesh.V.row(v).transpose());
@@ -384,8 +404,9 @@ void Viewer::rotate(const std::string& group, float degrees) {
   Group& g = groups_[group_index(group)];
   if (g.anchor) throw InvalidInput("'" + g.name + "' is an anchor group: anchors stay in place");
   if (g.vertices.empty()) throw InvalidInput("'" + g.name + "' has no vertices yet");
-  // Rotate the moved group about its moved centroid m: R <- Rd R, t <- Rd (c + t − m) + m − c.
-  const Vector3d m = moved_centroid(g);
+  // Rotate the moved group about its moved pivot (a bone's joint) or centroid m:
+  // R <- Rd R, t <- Rd (c + t − m) + m − c.
+  const Vector3d m = g.pivot ? g.apply(*g.pivot) : moved_centroid(g);
   const Eigen::Matrix3d Rd = Eigen::AngleAxisd(degrees * kPi / 180, camera_.back().cast<double>()).toRotationMatrix();
   g.R = Rd * g.R;
   g.t = Rd * (g.center + g.t - m) + m - g.center;
@@ -668,6 +689,18 @@ void Viewer::draw_panel() {
     if (ImGui::Button("new handle")) guarded([&] { new_group(unused_name(new_group_name_), false); });
     ImGui::SameLine();
     if (ImGui::Button("new anchor")) guarded([&] { new_group(unused_name(new_group_name_), true); });
+    if (current_ >= 0 && current_ < int(groups_.size()) && !skin_.bones.empty()) {
+      // A rig's bone: its vertices join the group, which then turns about the bone's joint.
+      bone_choice_ = std::clamp(bone_choice_, 0, int(skin_.bones.size()) - 1);
+      if (ImGui::BeginCombo("bone", skin_.bones[bone_choice_].name.c_str())) {
+        for (int b = 0; b < int(skin_.bones.size()); ++b)
+          if (ImGui::Selectable(skin_.bones[b].name.c_str(), b == bone_choice_)) bone_choice_ = b;
+        ImGui::EndCombo();
+      }
+      ImGui::SameLine();
+      if (ImGui::Button("add"))
+        guarded([&] { select_bone(groups_[current_].name, skin_.bones[bone_choice_].name, 0.5f); });
+    }
     if (current_ >= 0 && current_ < int(groups_.size())) {
       if (ImGui::Button("clear")) guarded([&] { assign(current_, groups_[current_].vertices, false); });
       ImGui::SameLine();
