@@ -237,6 +237,18 @@ PYBIND11_MODULE(skelarap, m) {
       .def_property_readonly("F", [](const MeshFile& f) { return f.mesh.F; })
       .def_readonly("warnings", &MeshFile::warnings)
       .def_readonly("source", &MeshFile::source)
+      .def_property_readonly("bones", [](const MeshFile& f) {
+        // name -> (origin, vertices, weights): what the constraints' bone selectors read.
+        py::dict bones;
+        for (const SkinWeights::Bone& b : skin_weights(f).bones) {
+          Eigen::VectorXi vertices(static_cast<Eigen::Index>(b.weights.size()));
+          Eigen::VectorXd weights(static_cast<Eigen::Index>(b.weights.size()));
+          for (size_t k = 0; k < b.weights.size(); ++k)
+            vertices[static_cast<Eigen::Index>(k)] = b.weights[k].first, weights[static_cast<Eigen::Index>(k)] = b.weights[k].second;
+          bones[py::str(b.name)] = py::make_tuple(Eigen::Vector3d(b.origin), vertices, weights);
+        }
+        return bones;
+      }, "A rigged scene's bones: name -> (bind-pose origin, vertices, weights); empty without a rig.")
       .def("write", [](const MeshFile& f, const std::filesystem::path& path, const py::object& V) {
         write_mesh(path, f, positions(V, "V"));
       }, py::arg("path"), py::arg("V"),

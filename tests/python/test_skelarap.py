@@ -2,6 +2,7 @@
 library unchanged, report what the library reports, and turn bad input into the
 library's exceptions with their messages. Run by CTest (tests/CMakeLists.txt) with
 the module's folder on PYTHONPATH."""
+import base64
 import json
 import os
 import subprocess
@@ -202,6 +203,57 @@ class Files(unittest.TestCase):
                 moved = sk.read_mesh(Path(tmp) / f"moved.{ext}")
                 np.testing.assert_allclose(moved.V, back.V + 1, atol=1e-6, err_msg=ext)
                 np.testing.assert_array_equal(moved.F, back.F)
+
+    @unittest.skipUnless(sk.have_scene_formats(), "built without assimp")
+    def test_a_hand_written_rigged_gltf(self):
+        # A tetrahedron skinned to two bones, written by hand (glTF 2.0, data URI): "root"
+        # at the origin binds vertices 0-2, "tip" at z = 1 (child of root) binds vertex 3.
+        positions = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], np.float32)
+        joints = np.array([[0, 0, 0, 0]] * 3 + [[1, 0, 0, 0]], np.uint16)
+        weights = np.array([[1, 0, 0, 0]] * 4, np.float32)
+        indices = np.array([0, 2, 1, 0, 1, 3, 1, 2, 3, 2, 0, 3], np.uint16)
+        inverse_bind = np.stack([np.eye(4), np.eye(4)]).astype(np.float32)
+        inverse_bind[1, 2, 3] = -1  # the tip's bind pose is a translation by z = 1
+        blobs = [positions.tobytes(), joints.tobytes(), weights.tobytes(), indices.tobytes(),
+                 np.ascontiguousarray(inverse_bind.transpose(0, 2, 1)).tobytes()]  # glTF matrices are column-major
+        views, data = [], b""
+        for blob in blobs:
+            views.append({"buffer": 0, "byteOffset": len(data), "byteLength": len(blob)})
+            data += blob + b"\0" * (-len(blob) % 4)
+        gltf = {
+            "asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0, 1]}],
+            "nodes": [{"name": "body", "mesh": 0, "skin": 0}, {"name": "root", "children": [2]},
+                      {"name": "tip", "translation": [0, 0, 1]}],
+            "meshes": [{"primitives": [{"attributes": {"POSITION": 0, "JOINTS_0": 1, "WEIGHTS_0": 2}, "indices": 3}]}],
+            "skins": [{"joints": [1, 2], "inverseBindMatrices": 4}],
+            "accessors": [
+                {"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3", "min": [0, 0, 0], "max": [1, 1, 1]},
+                {"bufferView": 1, "componentType": 5123, "count": 4, "type": "VEC4"},
+                {"bufferView": 2, "componentType": 5126, "count": 4, "type": "VEC4"},
+                {"bufferView": 3, "componentType": 5123, "count": 12, "type": "SCALAR"},
+                {"bufferView": 4, "componentType": 5126, "count": 2, "type": "MAT4"}],
+            "bufferViews": views,
+            "buffers": [{"byteLength": len(data),
+                         "uri": "data:application/octet-stream;base64," + base64.b64encode(data).decode()}]}
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / "tetra.gltf"
+            path.write_text(json.dumps(gltf))
+            f = sk.read_mesh(path)
+            self.assertEqual(f.V.shape, (4, 3))
+            self.assertEqual(sorted(f.bones), ["root", "tip"])
+            origin, vertices, w = f.bones["tip"]
+            np.testing.assert_allclose(origin, [0, 0, 1], atol=1e-6)
+            self.assertEqual(sorted(f.V[vertices].tolist()), [[0, 0, 1]])
+            np.testing.assert_allclose(w, [1.0])
+            self.assertEqual(len(f.bones["root"][1]), 3)
+            rig = sk.rig_skeleton(f)
+            self.assertEqual(len(rig.bones), 1)
+            np.testing.assert_allclose(sorted(rig.joints[:, 2].tolist()), [0, 1], atol=1e-6)
+            c = sk.parse_constraints('{"groups":[{"name":"base","select":{"bone":"root"}},'
+                                     '{"name":"tip","select":{"bone":"tip"},"translate":[0,0,0.5]}]}').resolve(f)
+            self.assertEqual(len(c.vertices), 4)
+            moved = c.targets[np.isin(c.vertices, vertices)]
+            np.testing.assert_allclose(moved, [[0, 0, 1.5]], atol=1e-6)
 
     def test_skeleton_json_round_trip(self):
         s = sk.cactus_skeleton()
