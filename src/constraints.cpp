@@ -148,12 +148,12 @@ std::string constraints_to_json(const ConstraintSet& constraints) {
     if (!g.select.boxes.empty()) select["box"] = {{"min", vec(g.select.boxes[0].min)}, {"max", vec(g.select.boxes[0].max)}};
     if (!g.select.spheres.empty())
       select["sphere"] = {{"center", vec(g.select.spheres[0].center)}, {"radius", g.select.spheres[0].radius}};
-    // An empty selection is written as an empty vertex list (not as `{}`, which
-    // parse_constraints refuses), so that every set reads back.
     if (!g.select.bones.empty()) {
       select["bone"] = json::array();
       for (const BoneSelector& b : g.select.bones) select["bone"].push_back({{"name", b.bone}, {"min_weight", b.min_weight}});
     }
+    // An empty selection is written as an empty vertex list (not as `{}`, which
+    // parse_constraints refuses), so that every set reads back.
     if (!g.select.vertices.empty() || select.empty()) select["vertices"] = g.select.vertices;
     json group = {{"name", g.name}, {"select", select}};
     if (g.motion) {
@@ -212,8 +212,8 @@ ResolvedConstraints resolve_constraints(const ConstraintSet& constraints, const 
       selected.push_back(v);
     }
     for (const BoneSelector& b : group.select.bones)
-      for (const auto& [v, weight] : bone_for(skin, b.bone, what, group.name).weights)
-        if (weight >= b.min_weight && v < n) selected.push_back(v);
+      for (int v : bone_for(skin, b.bone, what, group.name).vertices_bound(b.min_weight))
+        if (v < n) selected.push_back(v);
     std::optional<Motion> motion = group.motion;
     if (motion && motion->rotate && !motion->rotate->center_bone.empty())
       motion->rotate->center = bone_for(skin, motion->rotate->center_bone, what, group.name).origin;

@@ -10,11 +10,8 @@
 #include <fcntl.h>
 #include <unistd.h>
 
-#include <cctype>
 #include <cerrno>
-#include <cstdio>
 #include <cstring>
-#include <random>
 #include <sstream>
 
 namespace skelarap {
@@ -23,22 +20,26 @@ namespace fs = std::filesystem;
 using detail::Polygons;
 
 MeshFormat mesh_format_from_path(const fs::path& path) {
-  std::string extension = path.extension().string();
-  for (char& c : extension) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  const std::string extension = detail::lowercase_extension(path);
   if (extension == ".obj") return MeshFormat::Obj;
   if (extension == ".off") return MeshFormat::Off;
   if (extension == ".ply") return MeshFormat::Ply;
   if (extension == ".stl") return MeshFormat::Stl;
   if (detail::is_scene_extension(extension)) return MeshFormat::Scene;
   throw InvalidInput(path.string() + ": unknown mesh format " + detail::quoted(path.extension().string()) +
-                     (detail::scene_formats_available()
+                     (have_scene_formats()
                           ? " (expected .obj, .off, .ply, .stl, or a scene format that assimp reads: .gltf, "
                             ".glb, .fbx, .dae, .3ds, .blend, …)"
                           : " (expected .obj, .off, .ply or .stl; this build has no assimp for scene formats "
                             "such as .gltf, .glb, .fbx)"));
 }
 
-bool have_scene_formats() { return detail::scene_formats_available(); }
+std::vector<int> SkinWeights::Bone::vertices_bound(double min_weight) const {
+  std::vector<int> out;
+  for (const auto& [v, w] : weights)
+    if (w >= min_weight) out.push_back(v);
+  return out;  // ascending: weights are sorted by vertex
+}
 
 const SkinWeights::Bone* SkinWeights::find(const std::string& name) const {
   for (const Bone& b : bones)
@@ -121,22 +122,13 @@ void write_faces(const fs::path& path, const MeshFile& attributes, const Polygon
 /// Creates a new, uniquely named file beside `path` (O_EXCL: never an existing file).
 /// Returns its descriptor and fills `temporary`.
 int create_temporary_beside(const fs::path& path, fs::path& temporary) {
-  const fs::path folder = path.parent_path().empty() ? fs::path(".") : path.parent_path();
-  std::random_device seed;
-  std::mt19937_64 random(seed());
-  for (int attempt = 0; attempt < 100; ++attempt) {
-    char suffix[17];
-    std::snprintf(suffix, sizeof suffix, "%016llx", static_cast<unsigned long long>(random()));
-    std::string name = ".";  // hidden, and named after the target for whoever finds a leftover
-    name += path.filename().string();
-    name += ".tmp-";
-    name += suffix;
-    temporary = folder / name;
-    const int fd = ::open(temporary.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
-    if (fd >= 0) return fd;
-    if (errno != EEXIST) fail_write(path, std::strerror(errno));
-  }
-  fail_write(path, "cannot create a temporary file");
+  int fd = -1;
+  temporary = detail::create_beside(path, ".tmp-", [&](const fs::path& candidate) {
+    fd = ::open(candidate.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
+    if (fd < 0 && errno != EEXIST) fail_write(path, std::strerror(errno));
+    return fd >= 0;
+  });
+  return fd;
 }
 
 }  // namespace

@@ -172,7 +172,6 @@ void check_attribute_indices(const std::vector<std::vector<int>>& per_polygon, s
         throw InvalidInput("cannot write OBJ: polygon " + std::to_string(p) + " has " + kind + " index " +
                            std::to_string(index) + " out of range [0, " + std::to_string(count) + ")");
 }
-}  // namespace
 
 /// The file's normals turned with the surface: a normal used by the corners of several
 /// vertices (a flat face's) turns by the rotation closest to the mean of theirs, so the
@@ -193,6 +192,8 @@ std::vector<Eigen::Vector3d> turned_normals(const MeshFile& file, const Polygons
     if (!sum[n].isZero()) turned[n] = closest_rotation(sum[n].transpose()) * file.normals[n];  // unused normals stay
   return turned;
 }
+
+}  // namespace
 
 std::string format_obj(const MeshFile& file, const Polygons& polygons, const Eigen::MatrixX3d& V) {
   check_attribute_indices(file.polygon_texcoords, file.texcoords.size(), "texture coordinate");

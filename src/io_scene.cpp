@@ -16,7 +16,6 @@
 
 #include <algorithm>
 #include <array>
-#include <cctype>
 #include <string>
 #include <string_view>
 
@@ -33,7 +32,6 @@
 #include <functional>
 #include <map>
 #include <memory>
-#include <random>
 #endif
 
 namespace skelarap {
@@ -52,12 +50,6 @@ struct SceneWriter {
 };
 constexpr std::array<SceneWriter, 5> scene_writers{
     {{".gltf", "gltf2"}, {".glb", "glb2"}, {".fbx", "fbxa"}, {".dae", "collada"}, {".x3d", "x3d"}}};
-
-std::string lowercase_extension(const fs::path& path) {
-  std::string extension = path.extension().string();
-  for (char& c : extension) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return extension;
-}
 
 const SceneWriter* scene_writer(const std::string& extension) {
   for (const SceneWriter& w : scene_writers)
@@ -102,9 +94,9 @@ bool is_scene_extension(const std::string& extension) {
   return probe.IsExtensionSupported(extension);
 }
 
-bool scene_formats_available() { return true; }
-
 }  // namespace detail
+
+bool have_scene_formats() { return true; }
 
 namespace {
 
@@ -340,20 +332,12 @@ std::unique_ptr<aiScene> scene_of(const Polygons& polygons, const Eigen::MatrixX
 
 /// A new folder beside `path`, named after it, for the exporter's files.
 fs::path create_export_folder(const fs::path& path) {
-  const fs::path folder = path.parent_path().empty() ? fs::path(".") : path.parent_path();
-  std::random_device seed;
-  std::mt19937_64 random(seed());
-  for (int attempt = 0; attempt < 100; ++attempt) {
-    std::string name = ".";  // hidden, and named after the target for whoever finds a leftover
-    name += path.filename().string();
-    name += ".export-";
-    name += std::to_string(random() % 1000000000000ull);
-    const fs::path candidate = folder / name;
+  return create_beside(path, ".export-", [&](const fs::path& candidate) {
     std::error_code error;
-    if (fs::create_directory(candidate, error)) return candidate;
+    if (fs::create_directory(candidate, error)) return true;
     if (error) throw IoError("cannot write " + path.string() + ": " + error.message());
-  }
-  throw IoError("cannot write " + path.string() + ": cannot create a temporary folder");
+    return false;  // it exists
+  });
 }
 
 }  // namespace
@@ -387,7 +371,7 @@ void write_scene(const fs::path& path, const MeshFile& file, const Polygons& pol
   // The main file last: whoever sees it finds its companions already there.
   std::stable_partition(produced.begin(), produced.end(),
                         [&](const fs::path& p) { return p.filename() != path.filename(); });
-  const fs::path folder = path.parent_path().empty() ? fs::path(".") : path.parent_path();
+  const fs::path folder = folder_of(path);
   for (const fs::path& p : produced) {
     fs::rename(p, folder / p.filename(), error);
     if (error) {
@@ -447,11 +431,7 @@ Skeleton rig_skeleton(const MeshFile& file) {
   // Joints at the origins; a bone from each joint to its nearest ancestor in the node
   // hierarchy that is a bone too. A joint at its parent's place (a twist or helper
   // bone) is merged into the parent, so that no bone has zero length.
-  double extent = 0;
-  for (const auto& a : origin)
-    for (const auto& b : origin) extent = std::max(extent, (a.second - b.second).norm());
-  extent = std::max(extent, (file.mesh.V.colwise().maxCoeff() - file.mesh.V.colwise().minCoeff()).norm());
-  std::map<const aiNode*, int> joint_of;
+  const double extent = bounding_box_diagonal(file.mesh.V);
   std::vector<Eigen::Vector3d> joints;
   Skeleton skeleton;
   // Visit parents before children, so that a merged joint is known to its descendants.
@@ -495,7 +475,6 @@ namespace detail {
 struct ImportedScene {};
 
 bool is_scene_extension(const std::string&) { return false; }
-bool scene_formats_available() { return false; }
 
 MeshFile read_scene(const fs::path& path) {
   throw InvalidInput(path.string() + ": this build of skelarap reads no scene formats (built without assimp)");
@@ -507,6 +486,8 @@ void write_scene(const fs::path& path, const MeshFile&, const Polygons&, const E
 }
 
 }  // namespace detail
+
+bool have_scene_formats() { return false; }
 
 SkinWeights skin_weights(const MeshFile&) { return {}; }
 

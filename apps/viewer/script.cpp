@@ -1,5 +1,6 @@
 #include "script.h"
 
+#include <skelarap/constraints.h>
 #include <skelarap/errors.h>
 
 #include <cmath>
@@ -116,7 +117,7 @@ void ScriptRunner::execute(const ScriptCommand& c, ScriptControl& control) {
     control.select_vertices(a[0], vertices);
   } else if (c.name == "select-bone") {
     if (a.size() < 2 || a.size() > 3) throw InvalidInput("select-bone takes a group, a bone name and optionally a minimum weight");
-    control.select_bone(a[0], a[1], a.size() == 3 ? to_float(a[2]) : 0.5f);
+    control.select_bone(a[0], a[1], a.size() == 3 ? to_float(a[2]) : float(BoneSelector{}.min_weight));
   } else if (c.name == "drag") {
     expect_args(c, 3);
     control.drag(a[0], to_float(a[1]), to_float(a[2]));

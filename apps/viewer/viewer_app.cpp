@@ -375,9 +375,7 @@ void Viewer::select_bone(const std::string& group, const std::string& bone, floa
   const SkinWeights::Bone* b = skin_.find(bone);
   if (b == nullptr) throw InvalidInput("the rig has no bone \"" + bone + "\" (skelarap info lists its bones)");
   if (!(min_weight > 0 && min_weight <= 1)) throw InvalidInput("the minimum weight must be in (0, 1]");
-  std::vector<int> vertices;
-  for (const auto& [v, w] : b->weights)
-    if (w >= min_weight) vertices.push_back(v);
+  const std::vector<int> vertices = b->vertices_bound(min_weight);
   if (vertices.empty()) throw InvalidInput("bone \"" + bone + "\" binds no vertex by a weight of " + std::to_string(min_weight) + " or more");
   const int g = group_index(group);
   assign(g, vertices, true);
@@ -468,7 +466,7 @@ void Viewer::save_constraints(const fs::path& path) {
 
 void Viewer::load_constraints(const fs::path& path) {
   const ConstraintSet set = read_constraints(path);
-  const ResolvedConstraints resolved = resolve_constraints(set, file_, path.string());
+  const ResolvedConstraints resolved = resolve_constraints(set, file_.mesh.V, path.string(), &skin_);
   std::vector<Group> groups;
   std::vector<int> owner(owner_.size(), -1);
   int handles = 0;
@@ -699,7 +697,7 @@ void Viewer::draw_panel() {
       }
       ImGui::SameLine();
       if (ImGui::Button("add"))
-        guarded([&] { select_bone(groups_[current_].name, skin_.bones[bone_choice_].name, 0.5f); });
+        guarded([&] { select_bone(groups_[current_].name, skin_.bones[bone_choice_].name, float(BoneSelector{}.min_weight)); });
     }
     if (current_ >= 0 && current_ < int(groups_.size())) {
       if (ImGui::Button("clear")) guarded([&] { assign(current_, groups_[current_].vertices, false); });

@@ -96,6 +96,8 @@ struct SkinWeights {
     std::string name;
     Eigen::Vector3d origin;                        ///< bind-pose origin, coordinates of MeshFile::mesh
     std::vector<std::pair<int, double>> weights;   ///< (vertex of MeshFile::mesh, weight), the largest over its copies
+    /// The vertices bound by at least min_weight, ascending.
+    std::vector<int> vertices_bound(double min_weight) const;
   };
   std::vector<Bone> bones;  ///< empty: no rig
   const Bone* find(const std::string& name) const;

@@ -4,6 +4,9 @@
 #include <skelarap/errors.h>
 
 #include <algorithm>
+#include <random>
+#include <cstdio>
+#include <cctype>
 #include <cerrno>
 #include <charconv>
 #include <cmath>
@@ -245,6 +248,34 @@ MeshFile finish_mesh(MeshFile file, const std::vector<double>& xyz, const std::f
   file.source = path;
   validate_mesh(file.mesh, path.string());
   return file;
+}
+
+std::string lowercase_extension(const std::filesystem::path& path) {
+  std::string extension = path.extension().string();
+  for (char& c : extension) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return extension;
+}
+
+std::filesystem::path folder_of(const std::filesystem::path& path) {
+  return path.parent_path().empty() ? std::filesystem::path(".") : path.parent_path();
+}
+
+std::filesystem::path create_beside(const std::filesystem::path& path, const char* tag,
+                                    const std::function<bool(const std::filesystem::path&)>& try_create) {
+  const std::filesystem::path folder = folder_of(path);
+  std::random_device seed;
+  std::mt19937_64 random(seed());
+  for (int attempt = 0; attempt < 100; ++attempt) {
+    char suffix[17];
+    std::snprintf(suffix, sizeof suffix, "%016llx", static_cast<unsigned long long>(random()));
+    std::string name = ".";
+    name += path.filename().string();
+    name += tag;
+    name += suffix;
+    const std::filesystem::path candidate = folder / name;
+    if (try_create(candidate)) return candidate;
+  }
+  throw IoError("cannot write " + path.string() + ": cannot find a free temporary name beside it");
 }
 
 std::vector<Eigen::Matrix3d> fitted_vertex_rotations(const Mesh& rest, const Eigen::MatrixX3d& deformed) {

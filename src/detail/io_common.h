@@ -14,6 +14,7 @@
 #include <cstdint>
 #include <cstring>
 #include <filesystem>
+#include <functional>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -24,6 +25,19 @@ namespace skelarap::detail {
 
 /// The whole file. Throws IoError naming the path when it is missing or unreadable.
 std::string read_file_contents(const std::filesystem::path& path);
+
+/// The path's extension in lowercase, with the dot (".obj"; "" when it has none).
+std::string lowercase_extension(const std::filesystem::path& path);
+
+/// The folder `path` is in ("." for a bare file name).
+std::filesystem::path folder_of(const std::filesystem::path& path);
+
+/// Makes something new beside `path` under a fresh hidden name ".<file name><tag><random>",
+/// named after the target for whoever finds a leftover: `try_create(candidate)` returns
+/// true when it created it, false when the name was taken (the next one is tried), and
+/// throws for any other failure. Returns the name it made; IoError after 100 taken names.
+std::filesystem::path create_beside(const std::filesystem::path& path, const char* tag,
+                                    const std::function<bool(const std::filesystem::path&)>& try_create);
 
 /// `token` for an error message: in quotes, shortened, non-printable bytes as '?'
 /// (the input may be arbitrary bytes).
@@ -206,7 +220,6 @@ std::string format_stl(const Polygons& polygons, const Eigen::MatrixX3d& V);
 /// Whether assimp reads files with this (lowercase, with the dot) extension. False in a
 /// build without assimp.
 bool is_scene_extension(const std::string& extension);
-bool scene_formats_available();
 /// ".gltf, .glb, …": the scene formats skelarap writes.
 std::string scene_writer_extensions();
 MeshFile read_scene(const std::filesystem::path& path);
