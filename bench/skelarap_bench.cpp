@@ -323,7 +323,7 @@ double mean_edge_length(const Mesh& mesh) {
 
 ExperimentVariant parse_variant(const json& j) {
   static const std::vector<std::string> keys = {"name", "method", "coupling", "skeleton_weight", "fan_normalization", "axis_weight",
-                                                "volume", "volume_scale", "spacing", "spacing_factor", "rays",
+                                                "poisson_ratio", "fan_refresh", "volume", "volume_scale", "spacing", "spacing_factor", "rays",
                                                 "initial_guess", "anderson"};
   for (const auto& [k, value] : j.items())
     if (std::find(keys.begin(), keys.end(), k) == keys.end()) throw InvalidInput("experiments: unknown variant key \"" + k + "\"");
@@ -334,6 +334,8 @@ ExperimentVariant parse_variant(const json& j) {
   v.options.skeleton_weight = j.value("skeleton_weight", v.options.skeleton_weight);
   v.options.fan_normalization = j.value("fan_normalization", v.options.fan_normalization);
   v.options.axis_weight = j.value("axis_weight", v.options.axis_weight);
+  v.options.poisson_ratio = j.value("poisson_ratio", v.options.poisson_ratio);
+  v.options.fan_refresh = j.value("fan_refresh", v.options.fan_refresh);
   if (j.contains("volume")) v.options.volume = parse_volume_constraint(j["volume"].get<std::string>());
   v.options.volume_scale = j.value("volume_scale", v.options.volume_scale);
   if (j.contains("initial_guess")) v.options.initial_guess = parse_initial_guess(j["initial_guess"].get<std::string>());
@@ -453,6 +455,8 @@ ExperimentRun run_experiment(const Mesh& mesh, const ResolvedConstraints& c, con
     line["skeleton_weight"] = v.options.skeleton_weight;
     line["fan_normalization"] = v.options.fan_normalization;
     line["axis_weight"] = v.options.axis_weight;
+    line["poisson_ratio"] = v.options.poisson_ratio;
+    line["fan_refresh"] = v.options.fan_refresh;
     line["spacing"] = skeleton_edges.spacing;
     line["spacing_vs_mean_edge"] = edge_length > 0 ? skeleton_edges.spacing / edge_length : 0.0;
     line["rays"] = so_skel.rays;
@@ -657,12 +661,16 @@ int run_convergence(const fs::path& file, const fs::path& shared, const std::vec
         return t;
       };
       const Trace plain = trace(0), accelerated = trace(window);
-      const double best = std::min(*std::min_element(plain.energy.begin(), plain.energy.end()),
-                                   *std::min_element(accelerated.energy.begin(), accelerated.energy.end()));
+      // E* is the lower final energy. A trace reaches it where it comes within
+      // `relative` of E* and stays there: with fan scales (DeformOptions::poisson_ratio)
+      // the energy is refreshed every few steps and may dip below E* before a refresh
+      // lifts it; without them the traces are monotone and this is the first such step.
+      const double best = std::min(plain.energy.back(), accelerated.energy.back());
       auto reached = [&](const Trace& t) -> json {
-        for (size_t k = 0; k < t.energy.size(); ++k)
-          if (t.energy[k] <= best * (1 + relative)) return {{"iterations", k}, {"seconds", t.seconds[k]}};
-        return {{"iterations", nullptr}, {"seconds", nullptr}};
+        size_t k = t.energy.size();
+        while (k > 0 && std::abs(t.energy[k - 1] - best) <= relative * best) --k;
+        if (k == t.energy.size()) return {{"iterations", nullptr}, {"seconds", nullptr}};
+        return {{"iterations", k}, {"seconds", t.seconds[k]}};
       };
       json line = {{"experiment", model.at("name")},  {"variant", v.name},
                    {"vertices", mesh.vertex_count()}, {"anderson_window", window},

@@ -124,13 +124,15 @@ std::vector<Edge> edge_list(const py::handle& obj, const std::string& name) {
 // DeformOptions from the keyword arguments of Deformer() and deform().
 DeformOptions method_options(const std::string& method, const std::string& weights, const std::string& global_step,
                              double constraint_weight, const std::string& coupling, double skeleton_weight,
-                             double fan_normalization, double axis_weight, const std::string& volume, double volume_scale,
-                             int volume_refresh, const std::string& initial_guess, const std::string& free_components) {
+                             double fan_normalization, double axis_weight, double poisson_ratio, int fan_refresh,
+                             const std::string& volume, double volume_scale, int volume_refresh,
+                             const std::string& initial_guess, const std::string& free_components) {
   NamedDeformOptions n;
   n.method = method, n.weights = weights, n.global_step = global_step, n.coupling = coupling;
   n.volume = volume, n.initial_guess = initial_guess, n.free_components = free_components;
   n.constraint_weight = constraint_weight, n.skeleton_weight = skeleton_weight;
   n.fan_normalization = fan_normalization, n.axis_weight = axis_weight;
+  n.poisson_ratio = poisson_ratio, n.fan_refresh = fan_refresh;
   n.volume_scale = volume_scale, n.volume_refresh = volume_refresh;
   return n.parse();
 }
@@ -142,7 +144,9 @@ DeformOptions method_options(const std::string& method, const std::string& weigh
       py::arg("constraint_weight") = NamedDeformOptions{}.constraint_weight,                                     \
       py::arg("coupling") = NamedDeformOptions{}.coupling, py::arg("skeleton_weight") = NamedDeformOptions{}.skeleton_weight, \
       py::arg("fan_normalization") = NamedDeformOptions{}.fan_normalization,                                     \
-      py::arg("axis_weight") = NamedDeformOptions{}.axis_weight, py::arg("volume") = NamedDeformOptions{}.volume, \
+      py::arg("axis_weight") = NamedDeformOptions{}.axis_weight,                                                 \
+      py::arg("poisson_ratio") = NamedDeformOptions{}.poisson_ratio,                                             \
+      py::arg("fan_refresh") = NamedDeformOptions{}.fan_refresh, py::arg("volume") = NamedDeformOptions{}.volume, \
       py::arg("volume_scale") = NamedDeformOptions{}.volume_scale,                                               \
       py::arg("volume_refresh") = NamedDeformOptions{}.volume_refresh,                                           \
       py::arg("initial_guess") = NamedDeformOptions{}.initial_guess,                                             \
@@ -385,10 +389,11 @@ PYBIND11_MODULE(skelarap, m) {
                        "solve(targets, U=None, iterations=10) -> (U, SolveReport).")
       .def(py::init([](const Mesh& mesh, const SkeletonEdges* skeleton_edges, const std::string& method, const std::string& weights,
                        const std::string& global_step, double constraint_weight, const std::string& coupling, double skeleton_weight,
-                       double fan_normalization, double axis_weight, const std::string& volume, double volume_scale, int volume_refresh,
+                       double fan_normalization, double axis_weight, double poisson_ratio, int fan_refresh,
+                       const std::string& volume, double volume_scale, int volume_refresh,
                        const std::string& initial_guess, const std::string& free_components) {
         const DeformOptions o = method_options(method, weights, global_step, constraint_weight, coupling, skeleton_weight,
-                                               fan_normalization, axis_weight, volume, volume_scale, volume_refresh, initial_guess,
+                                               fan_normalization, axis_weight, poisson_ratio, fan_refresh, volume, volume_scale, volume_refresh, initial_guess,
                                                free_components);
         return Deformer(mesh, o, skeleton_edges);  // the deformer copies what it needs of the skeleton edges
       }), py::arg("mesh"), py::arg("skeleton_edges") = nullptr, SKELARAP_METHOD_ARGS)
@@ -445,10 +450,11 @@ PYBIND11_MODULE(skelarap, m) {
   m.def("deform", [](const Mesh& mesh, const py::object& constraints, const py::object& skeleton, int iterations, double tolerance,
                      int anderson, double spacing, int rays, const std::string& method, const std::string& weights,
                      const std::string& global_step, double constraint_weight, const std::string& coupling, double skeleton_weight,
-                     double fan_normalization, double axis_weight, const std::string& volume, double volume_scale, int volume_refresh,
+                     double fan_normalization, double axis_weight, double poisson_ratio, int fan_refresh,
+                       const std::string& volume, double volume_scale, int volume_refresh,
                      const std::string& initial_guess, const std::string& free_components) {
     const DeformOptions o = method_options(method, weights, global_step, constraint_weight, coupling, skeleton_weight,
-                                           fan_normalization, axis_weight, volume, volume_scale, volume_refresh, initial_guess,
+                                           fan_normalization, axis_weight, poisson_ratio, fan_refresh, volume, volume_scale, volume_refresh, initial_guess,
                                            free_components);
     const SolveOptions so = solve_options(iterations, tolerance, anderson);
     const ResolvedConstraints c = resolve(constraints, mesh);

@@ -133,6 +133,8 @@ std::string deform_report_json(const Mesh& mesh, const DeformOptions& o, const S
     j["skeleton_weight"] = o.skeleton_weight;
     j["fan_normalization"] = o.fan_normalization;
     j["axis_weight"] = o.axis_weight;
+    j["poisson_ratio"] = o.coupling == Coupling::TwoWay ? o.poisson_ratio : 0.0;
+    j["fan_refresh"] = o.fan_refresh;
     // Axis edges in the energy: none without a weight, and none with one-way coupling.
     j["axis_edges"] = o.axis_weight > 0 && o.coupling == Coupling::TwoWay ? r.skeleton.axis_edges.size() : 0;
     j["skeleton_points"] = r.skeleton.points.rows();

@@ -37,6 +37,13 @@ constexpr int kParallelNodes = 1024;
 // {4, 16} every 10 (0.33).
 constexpr int kTrendPeriod = 10;
 constexpr std::array<double, 3> kTrendSteps = {2, 8, 32};
+// Fan scales (DeformOptions::poisson_ratio): the range a cross section may shrink or
+// grow to, and the iteration of a solve from the initial guess that first sets them
+// (the iterates before it are far from any stretch the shape settles at: from the
+// first iteration on, the horse lost 2.5% of its volume after 3 iterations instead of
+// 0.3%).
+constexpr double kMinFanScale = 0.8, kMaxFanScale = 1.25;
+constexpr int kFirstFanRefresh = 3;
 
 double seconds_since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
@@ -109,6 +116,8 @@ DeformOptions NamedDeformOptions::parse() const {
   o.skeleton_weight = skeleton_weight;
   o.fan_normalization = fan_normalization;
   o.axis_weight = axis_weight;
+  o.poisson_ratio = poisson_ratio;
+  o.fan_refresh = fan_refresh;
   o.volume_scale = volume_scale;
   o.volume_refresh = volume_refresh;
   return o;
@@ -132,6 +141,27 @@ struct Deformer::Impl {
   std::vector<double> rest_stretch;     // N, Σ_j w_ij |p_i − p_j|²: constant in the energy
   std::vector<double> degree;     // N, Σ_j w_ij
   std::vector<Edge> primary_edges;  // for the component check
+
+  // Poisson's ratio of the cross sections (DeformOptions::poisson_ratio): the fan
+  // entries of the adjacency (both directions) have their weighted rest edges scaled
+  // by their skeleton point's factor, and the rows holding them their constant sums.
+  struct FanScaling {
+    std::vector<Edge> axis;             // skeleton point pairs along the skeleton
+    std::vector<double> axis_rest;      // their rest distances
+    struct Entry {
+      int k, row, other, point;  // adjacency entry k (row → other) of skeleton point `point`
+      double rest_energy;        // w |e|², its constant term of the energy
+    };
+    std::vector<Entry> entries;
+    Eigen::Matrix3Xd entry_rest;        // their unscaled weighted rest edges w e
+    std::vector<double> scale, target;  // per point: applied, and wanted (refresh_fan_scales)
+    std::vector<double> length, rest_length;  // per point, buffers of refresh_fan_scales
+    int steps_since_refresh = 0;
+    bool active() const { return !entries.empty(); }
+  } fans;
+  void set_up_fan_scaling(const SkeletonEdges& skeleton);
+  void refresh_fan_scales();  // fans.target from the current skeleton points, then applied
+  void apply_fan_scales();  // fans.target into the adjacency's rest edges, sums and row energies
 
   // Constraint set.
   std::vector<int> constrained;         // as given, then the passengers' vertices
@@ -395,6 +425,8 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
       rest_stretch[i] = stretch;
     }
   }, kParallelNodes, 1024);
+  fans = {};
+  if (with_skeleton && two_way && options.poisson_ratio > 0) set_up_fan_scaling(*skeleton);
   primary_edges.clear();
   detail::reserve_on_huge_pages(primary_edges, static_cast<size_t>(offset[P] / 2));
   for (int i = 0; i < P; ++i)
@@ -985,6 +1017,70 @@ void Deformer::Impl::fit_skeleton_points_to_surface() {
   }
 }
 
+void Deformer::Impl::set_up_fan_scaling(const SkeletonEdges& skeleton) {
+  fans.axis = skeleton.axis_edges;
+  for (const Edge& a : fans.axis) {
+    if (a[0] < 0 || a[0] >= S || a[1] < 0 || a[1] >= S || a[0] == a[1])
+      throw InvalidInput("axis edge (point " + std::to_string(a[0]) + ", point " + std::to_string(a[1]) + ") is out of range");
+    fans.axis_rest.push_back((rest.row(n + a[0]) - rest.row(n + a[1])).norm());
+  }
+  if (fans.axis.empty()) return;  // one point: no length to measure
+  for (int i = 0; i < N; ++i)
+    for (int k = offset[i]; k < offset[i + 1]; ++k) {
+      const int j = neighbour[k];
+      const int point = i >= n && j < n ? i - n : (i < n && j >= n ? j - n : -1);
+      if (point >= 0) fans.entries.push_back({k, i, j, point, weighted_rest_edge.col(k).squaredNorm() / weight[k]});
+    }
+  fans.entry_rest.resize(3, static_cast<Eigen::Index>(fans.entries.size()));
+  for (size_t e = 0; e < fans.entries.size(); ++e)
+    fans.entry_rest.col(static_cast<Eigen::Index>(e)) = weighted_rest_edge.col(fans.entries[e].k);
+  fans.scale.assign(S, 1.0);
+  fans.target.assign(S, 1.0);
+  fans.length.assign(S, 0);
+  fans.rest_length.assign(S, 0);
+}
+
+// Each skeleton point's stretch along the skeleton is the summed length of its axis
+// pairs now over at rest; its fan scale is stretch^−ν, clamped.
+void Deformer::Impl::refresh_fan_scales() {
+  std::fill(fans.length.begin(), fans.length.end(), 0.0);
+  std::fill(fans.rest_length.begin(), fans.rest_length.end(), 0.0);
+  for (size_t a = 0; a < fans.axis.size(); ++a) {
+    const Edge& e = fans.axis[a];
+    const double now = (X.row(n + e[0]) - X.row(n + e[1])).norm();
+    for (int p : e) fans.length[p] += now, fans.rest_length[p] += fans.axis_rest[a];
+  }
+  for (int s = 0; s < S; ++s) {
+    const double stretch = fans.rest_length[s] > 0 ? fans.length[s] / fans.rest_length[s] : 1.0;
+    fans.target[s] = stretch > 0 ? std::clamp(std::pow(stretch, -options.poisson_ratio), kMinFanScale, kMaxFanScale)
+                                 : kMaxFanScale;
+  }
+  apply_fan_scales();
+  fans.steps_since_refresh = 0;
+}
+
+// Moves the fan entries from fans.scale to fans.target: their weighted rest edges, the
+// constant sums of their rows, and the rows' energies at the current positions and
+// rotations (so that the safeguard's reference is the accepted iterate under the new
+// scales: the plain step from it cannot raise that energy, the global step minimizing
+// it for these rotations). Per entry, not per row: the change of w|u − f R e|² is
+// (f² − f₀²) w|e|² − 2 (f − f₀) u·(R w e).
+void Deformer::Impl::apply_fan_scales() {
+  for (size_t e = 0; e < fans.entries.size(); ++e) {
+    const FanScaling::Entry& entry = fans.entries[e];
+    const double f0 = fans.scale[entry.point], f = fans.target[entry.point];
+    if (f == f0) continue;
+    const auto base = fans.entry_rest.col(static_cast<Eigen::Index>(e));
+    weighted_rest_edge.col(entry.k) = f * base;
+    weighted_rest_sum.col(entry.row) += (f - f0) * base;
+    const double squared = (f * f - f0 * f0) * entry.rest_energy;
+    rest_stretch[entry.row] += squared;
+    const Eigen::Vector3d u = (X.row(entry.row) - X.row(entry.other)).transpose();
+    node_energy[entry.row] += squared - 2 * (f - f0) * u.dot(R[entry.row] * base);
+  }
+  fans.scale = fans.target;
+}
+
 double Deformer::Impl::compute_energy() {
   double e = 0;
   local_step(&e);
@@ -1004,6 +1100,12 @@ Deformer::Deformer(const Mesh& rest, const DeformOptions& options, const Skeleto
     throw InvalidInput("the fan normalization must be a finite number >= 0 (0: off)");
   if (!(options.axis_weight >= 0) || !std::isfinite(options.axis_weight))
     throw InvalidInput("the axis weight must be a finite number >= 0 (0: no axis edges)");
+  if (!(options.poisson_ratio >= 0 && options.poisson_ratio <= 0.5))
+    throw InvalidInput("the Poisson ratio must be a number from 0 (off) to 0.5 (incompressible), got " +
+                       std::to_string(options.poisson_ratio));
+  if (options.fan_refresh < 1)
+    throw InvalidInput("the fan refresh must be at least 1 (global steps between refreshes), got " +
+                       std::to_string(options.fan_refresh));
   if (options.volume != VolumeConstraint::Off) {
     if (options.method == Method::Lse) throw InvalidInput("the volume constraint applies to arap and skeleton-arap, not to lse");
     if (!(options.volume_scale > 0) || !std::isfinite(options.volume_scale))
@@ -1228,6 +1330,10 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
     d.cold_start = true;
     d.mu.setZero();  // a solve from the initial guess does not depend on earlier ones
     d.X = d.rest;
+    if (d.fans.active()) {
+      std::fill(d.fans.target.begin(), d.fans.target.end(), 1.0);
+      d.apply_fan_scales();
+    }
     place_constraints();
     d.set_identity_rotations();
     d.assemble_rhs();
@@ -1295,6 +1401,14 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
     double e = 0;
     d.local_step(&e);
     accept_or_fall_back(e, accepted);
+    // The fan scales follow the skeleton's stretch (DeformOptions::poisson_ratio); a
+    // solve from the initial guess leaves them at 1 for its first iterations.
+    if (d.fans.active() && d.cold_start && it == 0) d.fans.steps_since_refresh = d.options.fan_refresh - kFirstFanRefresh - 1;
+    const bool refresh_fans = d.fans.active() && ++d.fans.steps_since_refresh >= d.options.fan_refresh;
+    if (refresh_fans) {
+      d.refresh_fan_scales();
+      e = primary_energy();  // the energy under the new scales
+    }
     accepted = primary_energy();
     if (extrapolate && it > 0 && it % kTrendPeriod == 0) {
       if (have_trend_anchor) extrapolate_trend(e, accepted);
@@ -1303,7 +1417,10 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
     }
     report.energy.push_back(e);
     if (so.progress) so.progress(it, e);
-    if (so.tolerance > 0 && it > 0) {
+    // With fan scales, convergence is judged where they are refreshed (the energy
+    // change then includes theirs): between refreshes the iteration settles for
+    // scales that may still move.
+    if (so.tolerance > 0 && it > 0 && (!d.fans.active() || refresh_fans)) {
       const double previous = report.energy[it - 1];
       if (previous <= 0 || std::abs(previous - e) <= so.tolerance * previous) {
         report.converged = true;

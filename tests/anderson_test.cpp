@@ -21,11 +21,13 @@ std::vector<double> energies(Deformer& d, const ResolvedConstraints& c, int iter
   return r.energy;
 }
 
-// First iteration whose energy is within `relative` of `best` (or -1).
+// First iteration from which the energy stays within `relative` of `best` (or -1).
+// (With skeleton-ARAP's fan scales the energy is refreshed as they move, and may dip
+// below the converged one before a refresh lifts it: as skelarap_bench --convergence.)
 int iterations_to_reach(const std::vector<double>& e, double best, double relative) {
-  for (size_t k = 0; k < e.size(); ++k)
-    if (e[k] <= best * (1 + relative)) return static_cast<int>(k);
-  return -1;
+  size_t k = e.size();
+  while (k > 0 && std::abs(e[k - 1] - best) <= relative * best) --k;
+  return k == e.size() ? -1 : static_cast<int>(k);
 }
 }  // namespace
 
@@ -39,7 +41,7 @@ TEST(Anderson, ReachesTheConvergedEnergyInAtMostHalfTheIterations) {
     Deformer d(m, o, method == Method::SkeletonArap ? &s : nullptr);
     d.set_constraints(c.vertices);
     const std::vector<double> plain = energies(d, c, 4000, 0), accelerated = energies(d, c, 4000, 5);
-    const double best = std::min(*std::min_element(plain.begin(), plain.end()), *std::min_element(accelerated.begin(), accelerated.end()));
+    const double best = std::min(plain.back(), accelerated.back());  // the lower converged energy
     const int n_plain = iterations_to_reach(plain, best, 1e-6), n_fast = iterations_to_reach(accelerated, best, 1e-6);
     ASSERT_GT(n_plain, 0) << to_string(method);
     ASSERT_GT(n_fast, 0) << to_string(method);

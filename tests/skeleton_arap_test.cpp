@@ -89,9 +89,76 @@ TEST(SkeletonArap, RigidMotionOfAllHandlesGivesARigidResult) {
 TEST(SkeletonArap, EnergyNeverIncreasesWithTwoWayCoupling) {
   const Mesh m = make_capsule(1, 8, 16, 24);
   const Skeleton s = capsule_skeleton(8);
-  const DeformResult r = deform(m, test::capsule_bend(m), skeleton_options(), iterations(50), &s);
+  DeformOptions o = skeleton_options();
+  o.poisson_ratio = 0;  // fixed fans: one energy throughout
+  const DeformResult r = deform(m, test::capsule_bend(m), o, iterations(50), &s);
   for (size_t k = 1; k < r.solve.energy.size(); ++k)
     EXPECT_LE(r.solve.energy[k], r.solve.energy[k - 1] * (1 + 1e-12)) << "iteration " << k;
+}
+
+TEST(SkeletonArap, PoissonRatioThickensTheShortenedCapsuleAndKeepsItsVolume) {
+  // The bend shortens the capsule's axis; with ν = 0.5 its cross sections grow to make
+  // up for it, with ν = 0 (the paper's fans) they keep their rest size.
+  const Mesh m = make_capsule(1, 8, 24, 48);
+  const auto c = test::capsule_bend(m);
+  const Skeleton s = capsule_skeleton(8);
+  DeformOptions fixed = skeleton_options(), incompressible = skeleton_options();
+  fixed.poisson_ratio = 0;
+  incompressible.poisson_ratio = 0.5;
+  const DeformResult plain = deform(m, c, DeformOptions{}, iterations(100));
+  const DeformResult a = deform(m, c, fixed, iterations(100), &s);
+  const DeformResult b = deform(m, c, incompressible, iterations(100), &s);
+  std::printf("volume error: arap %.4f, nu 0 %.4f, nu 0.5 %.4f\n", plain.errors.volume_error, a.errors.volume_error,
+              b.errors.volume_error);
+  EXPECT_LT(b.errors.volume_error, 0.7 * a.errors.volume_error);
+  EXPECT_LT(b.errors.volume_error, 0.4 * plain.errors.volume_error);
+  EXPECT_LT(b.errors.edge_error, 1.05 * a.errors.edge_error);  // the surface pays nothing for it
+  auto mean_area_ratio = [&](const DeformResult& r) {
+    const Eigen::VectorXd rest = cross_section_areas(r.skeleton, m.V, r.skeleton.points);
+    const Eigen::VectorXd now = cross_section_areas(r.skeleton, r.U, r.skeleton_positions);
+    return (now.array() / rest.array()).mean();
+  };
+  EXPECT_LT(mean_area_ratio(a), 1.0);
+  EXPECT_GT(mean_area_ratio(b), 1.01);
+  EXPECT_LT(b.errors.handle_error, 1e-9);
+}
+
+TEST(SkeletonArap, PoissonRatioEnergyFallsBetweenRefreshesAndTheOptionsAreChecked) {
+  // Between two refreshes of the fan scales the plain iteration minimizes one energy, so
+  // it cannot rise; the energy recorded at a refresh is the iterate's under the new
+  // scales, and the step after it cannot rise above that either (the refresh updates
+  // the safeguard's reference correctly).
+  const Mesh m = make_capsule(1, 8, 16, 24);
+  const Skeleton s = capsule_skeleton(8);
+  DeformOptions o = skeleton_options();
+  o.fan_refresh = 4;
+  SolveOptions so = iterations(40);
+  so.anderson_window = 0;
+  const DeformResult r = deform(m, test::capsule_bend(m), o, so, &s);
+  int refreshes = 0;
+  for (size_t k = 1; k < r.solve.energy.size(); ++k) {
+    const bool refreshed = k >= 3 && k < static_cast<size_t>(so.iterations) && (k - 3) % o.fan_refresh == 0;
+    if (refreshed) {
+      ++refreshes;
+      EXPECT_NE(r.solve.energy[k], r.solve.energy[k - 1]);
+      continue;
+    }
+    EXPECT_LE(r.solve.energy[k], r.solve.energy[k - 1] * (1 + 1e-12)) << "iteration " << k;
+  }
+  EXPECT_EQ(refreshes, 10);
+  // The accelerated default gets there too.
+  const DeformResult accelerated = deform(m, test::capsule_bend(m), o, iterations(200), &s);
+  EXPECT_NEAR(accelerated.errors.volume_error, r.errors.volume_error, 0.02);
+  for (double bad : {-0.1, 0.6}) {
+    DeformOptions wrong = skeleton_options();
+    wrong.poisson_ratio = bad;
+    EXPECT_THAT([&] { deform(m, test::capsule_bend(m), wrong, iterations(3), &s); },
+                ::testing::ThrowsMessage<InvalidInput>(HasSubstr("Poisson ratio")));
+  }
+  DeformOptions wrong = skeleton_options();
+  wrong.fan_refresh = 0;
+  EXPECT_THAT([&] { deform(m, test::capsule_bend(m), wrong, iterations(3), &s); },
+              ::testing::ThrowsMessage<InvalidInput>(HasSubstr("fan refresh")));
 }
 
 TEST(SkeletonArap, SkeletonOutsideTheMeshIsAClearError) {
@@ -148,7 +215,10 @@ TEST(SkeletonArap, AxisEdgesKeepTheSkeletonLengthAcrossItsJoints) {
     for (const Edge& e : r.skeleton.axis_edges) length += (P.row(e[1]) - P.row(e[0])).norm();
     return length;
   };
+  // With the paper's fixed fans: the Poisson ratio (default) already thickens the
+  // shortened skeleton, and axis edges that hold its length then cost volume instead.
   DeformOptions without = skeleton_options(), with = skeleton_options();
+  without.poisson_ratio = with.poisson_ratio = 0;
   without.axis_weight = 0;
   with.axis_weight = 10;
   const DeformResult a = deform(m, test::capsule_bend(m), without, iterations(100), &s);

@@ -63,6 +63,10 @@ struct MethodArguments {
                     "c: skeleton edge weights x c*spacing/radius, so the skeleton's stiffness does not grow with the point density (0: off)")
         ->capture_default_str();
     app->add_option("--axis-weight", deform.axis_weight, "weight of the axis edges: consecutive skeleton points along the skeleton, across joints too (two-way; 0: none)")->capture_default_str();
+    app->add_option("--poisson-ratio", deform.poisson_ratio,
+                    "nu: a skeleton stretched by s along its length scales its cross sections by s^-nu (two-way; 0: off, 0.5: incompressible)")
+        ->capture_default_str();
+    app->add_option("--fan-refresh", deform.fan_refresh, "recompute the cross-section scales of --poisson-ratio every N iterations")->capture_default_str();
     app->add_option("--spacing", spacing, "skeleton point spacing (0: mean surface edge length)")->capture_default_str();
     app->add_option("--rays", rays, "rays per skeleton point")->capture_default_str();
     app->add_option("--volume", deform.volume, "volume constraint: off | global | per-bone (skeleton-arap; closed meshes)")->capture_default_str();

@@ -16,7 +16,7 @@
 ///   drag GROUP dx dy               move a handle group in the view plane, in pixels
 ///   rotate GROUP degrees           rotate a handle group about the view axis through its centroid
 ///                                  (or its bone's joint)
-///   method lse|arap|skeleton-arap  coupling two-way|one-way   skeleton-weight L   axis-weight A
+///   method lse|arap|skeleton-arap  coupling two-way|one-way   skeleton-weight L   axis-weight A   poisson-ratio NU
 ///   volume off|global              iterations N (per step)
 ///   view front|side|top|...        frame
 ///   wait-frames N                  wait-converged [SECONDS]   (default 120 s, then an error;

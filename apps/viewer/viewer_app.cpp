@@ -424,6 +424,7 @@ void Viewer::set_setting(const std::string& key, const std::string& value) {
   else if (key == "coupling") o.coupling = parse_coupling(value);
   else if (key == "skeleton-weight") o.skeleton_weight = parse_weight("skeleton weight", value, false);
   else if (key == "axis-weight") o.axis_weight = parse_weight("axis weight", value, true);
+  else if (key == "poisson-ratio") o.poisson_ratio = parse_weight("Poisson ratio", value, true);
   else if (key == "volume") o.volume = parse_volume_constraint(value);
   else throw InvalidInput("unknown setting '" + key + "'");
   if (o.method == Method::SkeletonArap && !skeleton_)
@@ -641,6 +642,9 @@ void Viewer::draw_panel() {
         float axis = float(options_.axis_weight);
         if (ImGui::SliderFloat("axis weight", &axis, 0.0f, 100.0f, "%.3g"))
           guarded([&] { set_setting("axis-weight", std::to_string(axis)); });
+        float nu = float(options_.poisson_ratio);
+        if (ImGui::SliderFloat("Poisson ratio", &nu, 0.0f, 0.5f, "%.2f"))
+          guarded([&] { set_setting("poisson-ratio", std::to_string(nu)); });
       }
     }
     bool volume = options_.volume == VolumeConstraint::Global;

@@ -119,6 +119,25 @@ struct DeformOptions {
   /// mean total fan weight of a point, so that the skeleton keeps its length. 0
   /// disables them.
   double axis_weight = 0;
+  /// Poisson's ratio ν of the cross sections (beyond the paper, two-way only; 0 turns
+  /// it off, at most 0.5): where the skeleton is stretched along its length by a
+  /// factor s (a skeleton point's axis pairs, SkeletonEdges::axis_edges, summed length
+  /// now over at rest), its fan's rest edges are scaled by s^−ν (clamped to
+  /// [0.8, 1.25]), so that a shortened limb thickens and a stretched one thins. ν = 0.5
+  /// is an incompressible material: fan area × length stays constant. Without it the
+  /// energy keeps every length, so a bend that shortens the axis (a translated handle
+  /// forcing an S-shaped trunk, the inside of a bend) loses volume in proportion: on
+  /// the 4,034-vertex capsule bend the default loses 3.9% after 100 iterations instead
+  /// of 6.7% with ν = 0 (plain ARAP 16.6%), the cactus 0.9% instead of 2.2% (ARAP
+  /// 2.8%), at the same surface edge error (docs/results.md). The scales are a lagged
+  /// term: set from the current skeleton points every fan_refresh iterations, from the
+  /// fourth iteration of a solve from the initial guess on (so after 3 iterations the
+  /// result is ν = 0's) and in every iteration of a warm-started one. Refreshing every
+  /// iteration converged best with Anderson acceleration (capsule bend: 0.18x the plain
+  /// scheme's iterations to 1e-6 of the converged energy; every 2nd or 3rd: 0.54x,
+  /// 0.33x); each refresh costs a pass over the fan edges.
+  double poisson_ratio = 0.5;
+  int fan_refresh = 1;
   /// Volume constraint (needs a closed mesh; MeshError otherwise).
   VolumeConstraint volume = VolumeConstraint::Off;
   /// Target volume = volume_scale × rest volume.
@@ -151,6 +170,8 @@ struct NamedDeformOptions {
   double skeleton_weight = DeformOptions{}.skeleton_weight;
   double fan_normalization = DeformOptions{}.fan_normalization;
   double axis_weight = DeformOptions{}.axis_weight;
+  double poisson_ratio = DeformOptions{}.poisson_ratio;
+  int fan_refresh = DeformOptions{}.fan_refresh;
   double volume_scale = DeformOptions{}.volume_scale;
   int volume_refresh = DeformOptions{}.volume_refresh;
   /// The options; InvalidInput (listing the choices) for an unknown name.
