@@ -355,6 +355,7 @@ json default_variants() {
     {"name": "arap+volume", "method": "arap", "volume": "global"},
     {"name": "skeleton-arap-one-way", "method": "skeleton-arap", "coupling": "one-way"},
     {"name": "skeleton-arap", "method": "skeleton-arap", "coupling": "two-way"},
+    {"name": "skeleton-arap-nu0", "method": "skeleton-arap", "coupling": "two-way", "poisson_ratio": 0},
     {"name": "skeleton-arap+axis10", "method": "skeleton-arap", "coupling": "two-way", "axis_weight": 10},
     {"name": "skeleton-arap+volume", "method": "skeleton-arap", "coupling": "two-way", "volume": "global"},
     {"name": "skeleton-arap+per-bone", "method": "skeleton-arap", "coupling": "two-way", "volume": "per-bone"},

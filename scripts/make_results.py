@@ -375,7 +375,8 @@ def main():
     L.append("")
     L.append("Methods: `lse` linear Laplacian editing; `arap` Sorkine & Alexa; `skeleton-arap-one-way` the paper's "
              "system (5) taken literally; `skeleton-arap` the library default (two-way coupling, λ = 1, fan "
-             "normalization 8, no axis edges, spacing = mean edge length, 16 rays); `+axis10` adds axis edges of weight 10; `+volume` adds "
+             "normalization 8, no axis edges, Poisson ratio 0.5, spacing = mean edge length, 16 rays); `skeleton-arap-nu0` the "
+             "same with the paper's fixed fans (`--poisson-ratio 0`); `+axis10` adds axis edges of weight 10; `+volume` adds "
              "the exact volume constraint (`--volume global`, beyond the paper); `+per-bone` holds the volume of "
              "every bone's region (`--volume per-bone`). All ARAP variants run the default Anderson-accelerated "
              "iteration (window 4) from the default initial guess (L x = L p, rotations = I), except the `-plain` "
@@ -398,7 +399,7 @@ def main():
     if sweep:
         L.append("## Parameter sweep of two-way skeleton-ARAP")
         L.append("")
-        L.append("One factor at a time around the defaults (λ = 1, fan normalization 8, axis weight 0, spacing 1× the "
+        L.append("One factor at a time around the defaults (λ = 1, fan normalization 8, axis weight 0, Poisson ratio 0.5, spacing 1× the "
                  "mean edge length, 16 rays), with plain ARAP for comparison (`data/sweep.json`).")
         L.append("")
         L += sweep_section(sweep)
@@ -687,14 +688,20 @@ def overall_notes(experiments, protocol, sweep):
             fans.append("%s %.1f vertices per fan, skeleton edge error %s" % (
                 name, sk["skeleton_edges"] / sk["skeleton_points"], pct(err(sk, 100, "skeleton_edge_error"))))
     if fans:
-        L.append("- Cross sections after 100 iterations: " + "; ".join(fans) + ". Where the skeleton edges keep "
-                 "their lengths and the volume still goes (the 620-vertex cactus), the loss sits between the cross "
-                 "sections: [cactus_study.md](cactus_study.md) (per-slice volumes, `bench/volume_slices`) finds "
-                 "it in the trunk, not in the arms or caps, with the trunk's centre line about 3% shorter in both "
-                 "methods: the handle is translated without rotation, which forces an S-shaped trunk shorter than "
-                 "at rest, and a length-keeping energy cannot let the cross sections grow to make up for it (rigid "
-                 "fans, λ = 1000, lose about as much; with the top also rotated by the bend's angle the loss "
-                 "mostly goes).")
+        nu0 = []  # the paper's fixed fans (skeleton-arap-nu0) against the default Poisson ratio
+        for name, rows in models.items():
+            sk, fixed = find(rows, SKELETON), find(rows, SKELETON + "-nu0")
+            if sk and fixed and err(sk, 100, "volume_error") is not None and err(fixed, 100, "volume_error") is not None:
+                nu0.append("%s %s → %s" % (name, pct(err(fixed, 100, "volume_error")), pct(err(sk, 100, "volume_error"))))
+        L.append("- Cross sections after 100 iterations: " + "; ".join(fans) + ". With the paper's fixed fans "
+                 "(`skeleton-arap-nu0`) the skeleton edges keep their lengths and the volume still goes: "
+                 "[cactus_study.md](cactus_study.md) (per-slice volumes, `bench/volume_slices`) finds the 620-vertex "
+                 "cactus's loss in the trunk, whose centre line gets about 3% shorter (the handle is translated "
+                 "without rotation, which forces an S-shaped trunk shorter than at rest), and a length-keeping "
+                 "energy cannot let the cross sections grow to make up for it. The default Poisson ratio 0.5 "
+                 "scales each fan by its stretch along the skeleton to the power −0.5 (the fans grow: hence the "
+                 "larger skeleton edge errors, measured against the rest lengths); volume error after 100 "
+                 "iterations, fixed fans → default: " + ("; ".join(nu0) if nu0 else "n/a") + ".")
     pairs = [("cactus", "cactus_5k"), ("cactus-bend90", "cactus_5k-bend90")]
     res = []
     for coarse, fine in pairs:
