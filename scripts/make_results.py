@@ -560,7 +560,7 @@ def targets_section(protocol, experiments, convergence, drags):
             finite and vol <= 1e-10)
 
     # Issue 5's convergence targets (the table below has every line).
-    half, third = [], []
+    half, third, unreached = [], [], []
     for r in convergence:
         q = r.get("iteration_ratio")
         if r["variant"] not in ("arap", SKELETON):
@@ -569,6 +569,9 @@ def targets_section(protocol, experiments, convergence, drags):
             if r["plain"].get("iterations") is None and r["anderson"].get("iterations") is not None:
                 q = r["anderson"]["iterations"] / r["cap"]  # an upper bound: plain did not get there
             else:
+                if r["anderson"].get("iterations") is None:  # Anderson ended away from E*: a miss
+                    unreached.append("%s %s (final energy %.6g vs %.6g)" % (
+                        r["experiment"], r["variant"], r["anderson"]["final_energy"], r["converged_energy"]))
                 continue
         half.append((q, "%s %s" % (r["experiment"], r["variant"])))
         if r["variant"] == "arap" and r["experiment"].startswith("capsule"):
@@ -577,7 +580,9 @@ def targets_section(protocol, experiments, convergence, drags):
         over = sorted((c for c in half if c[0] > 0.5), reverse=True)
         row("5", "Anderson: ≤ 0.5× the plain scheme's iterations to 1e-6 of E* (ARAP, skeleton-ARAP)",
             "every model of the convergence table", "worst %.3f× (%s)" % max(half) +
-            ("; above 0.5: " + ", ".join("%s %.3f×" % (w, q) for q, w in over) if over else ""), not over)
+            ("; above 0.5: " + ", ".join("%s %.3f×" % (w, q) for q, w in over) if over else "") +
+            ("; Anderson not within %d iterations of E*: %s" % (convergence[0]["cap"], ", ".join(unreached))
+             if unreached else ""), not over and not unreached)
     if third:
         row("5", "Anderson: ≤ 1/3 of the plain scheme's iterations, plain ARAP on the capsules", "capsules",
             "worst %.3f× (%s)" % max(third), max(third)[0] <= 1 / 3)

@@ -44,6 +44,13 @@ constexpr std::array<double, 3> kTrendSteps = {2, 8, 32};
 // 0.3%).
 constexpr double kMinFanScale = 0.8, kMaxFanScale = 1.25;
 constexpr int kFirstFanRefresh = 3;
+// A point's stretch is measured over the axis pairs within this many of its bone's
+// radii along the skeleton, not over its own two: at the point spacing (the mean edge
+// length: 0.07 radii on the 16k capsule) the stretch follows the skeleton points'
+// wiggles at the mesh's scale, which the fans then amplify, and there the accelerated
+// iteration did not converge in 3000 iterations (3.8% above the plain scheme's final
+// energy). With 2 radii it reaches it in 470; 3 radii kept less volume on the cactus.
+constexpr double kStretchWindowRadii = 2;
 
 double seconds_since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
@@ -56,6 +63,52 @@ T parse_choice(const std::string& s, std::initializer_list<std::pair<const char*
   }
   throw InvalidInput(std::string("unknown ") + what + " \"" + s + "\" (expected one of: " + list + ")");
 }
+// Per skeleton point p, the axis pairs leaving the points that are closer to p than
+// reach[p] along the skeleton (Dijkstra over the pairs' rest lengths; p's own pairs
+// always): the window its stretch is measured over. CSR: offset (#points + 1), pairs.
+void axis_windows(const std::vector<Edge>& axis, const std::vector<double>& length, const std::vector<double>& reach,
+                  std::vector<int>& offset, std::vector<int>& pairs) {
+  const int points = static_cast<int>(reach.size());
+  std::vector<std::vector<std::pair<int, int>>> adjacent(points);  // (other point, pair)
+  for (size_t a = 0; a < axis.size(); ++a) {
+    adjacent[axis[a][0]].push_back({axis[a][1], static_cast<int>(a)});
+    adjacent[axis[a][1]].push_back({axis[a][0], static_cast<int>(a)});
+  }
+  constexpr double far = std::numeric_limits<double>::infinity();
+  std::vector<double> distance(points, far);
+  std::vector<char> taken(axis.size(), 0);
+  std::vector<int> reached;
+  std::vector<std::pair<double, int>> heap;
+  offset.assign(1, 0);
+  pairs.clear();
+  for (int p0 = 0; p0 < points; ++p0) {
+    const size_t first = pairs.size();
+    distance[p0] = 0;
+    reached.assign(1, p0);
+    heap.assign(1, {0.0, p0});
+    while (!heap.empty()) {
+      std::pop_heap(heap.begin(), heap.end(), std::greater<>());
+      const auto [d, p] = heap.back();
+      heap.pop_back();
+      // (The slack keeps points at a whole number of spacings from p0 on one side at
+      // every scale of the mesh: their distance and the reach round differently.)
+      if (d > distance[p] || (d >= reach[p0] * (1 + 1e-9) && p != p0)) continue;
+      for (const auto& [q, a] : adjacent[p]) {
+        if (!taken[a]) taken[a] = 1, pairs.push_back(a);
+        if (d + length[a] < distance[q]) {
+          if (distance[q] == far) reached.push_back(q);
+          distance[q] = d + length[a];
+          heap.push_back({distance[q], q});
+          std::push_heap(heap.begin(), heap.end(), std::greater<>());
+        }
+      }
+    }
+    for (size_t w = first; w < pairs.size(); ++w) taken[pairs[w]] = 0;
+    for (int p : reached) distance[p] = far;
+    offset.push_back(static_cast<int>(pairs.size()));
+  }
+}
+
 }  // namespace
 
 std::string to_string(Method m) {
@@ -155,7 +208,8 @@ struct Deformer::Impl {
     std::vector<Entry> entries;
     Eigen::Matrix3Xd entry_rest;        // their unscaled weighted rest edges w e
     std::vector<double> scale, target;  // per point: applied, and wanted (refresh_fan_scales)
-    std::vector<double> length, rest_length;  // per point, buffers of refresh_fan_scales
+    std::vector<int> window_offset, window_pairs;  // per point (CSR): the axis pairs its stretch is measured over
+    std::vector<double> pair_length;    // per axis pair, buffer of refresh_fan_scales
     int steps_since_refresh = 0;
     bool active() const { return !entries.empty(); }
   } fans;
@@ -1036,22 +1090,26 @@ void Deformer::Impl::set_up_fan_scaling(const SkeletonEdges& skeleton) {
     fans.entry_rest.col(static_cast<Eigen::Index>(e)) = weighted_rest_edge.col(fans.entries[e].k);
   fans.scale.assign(S, 1.0);
   fans.target.assign(S, 1.0);
-  fans.length.assign(S, 0);
-  fans.rest_length.assign(S, 0);
+  fans.pair_length.assign(fans.axis.size(), 0);
+  std::vector<double> reach(S, 0);  // kStretchWindowRadii of the point's bone's radius
+  for (int p = 0; p < S; ++p) {
+    const int bone = p < static_cast<int>(skeleton.point_bone.size()) ? skeleton.point_bone[p] : -1;
+    if (bone >= 0 && bone < static_cast<int>(skeleton.bone_radius.size()))
+      reach[p] = kStretchWindowRadii * skeleton.bone_radius[bone];
+  }
+  axis_windows(fans.axis, fans.axis_rest, reach, fans.window_offset, fans.window_pairs);
 }
 
-// Each skeleton point's stretch along the skeleton is the summed length of its axis
-// pairs now over at rest; its fan scale is stretch^−ν, clamped.
+// Each skeleton point's stretch along the skeleton is the summed length of the axis
+// pairs of its window now over at rest; its fan scale is stretch^−ν, clamped.
 void Deformer::Impl::refresh_fan_scales() {
-  std::fill(fans.length.begin(), fans.length.end(), 0.0);
-  std::fill(fans.rest_length.begin(), fans.rest_length.end(), 0.0);
-  for (size_t a = 0; a < fans.axis.size(); ++a) {
-    const Edge& e = fans.axis[a];
-    const double now = (X.row(n + e[0]) - X.row(n + e[1])).norm();
-    for (int p : e) fans.length[p] += now, fans.rest_length[p] += fans.axis_rest[a];
-  }
+  for (size_t a = 0; a < fans.axis.size(); ++a)
+    fans.pair_length[a] = (X.row(n + fans.axis[a][0]) - X.row(n + fans.axis[a][1])).norm();
   for (int s = 0; s < S; ++s) {
-    const double stretch = fans.rest_length[s] > 0 ? fans.length[s] / fans.rest_length[s] : 1.0;
+    double now = 0, was = 0;
+    for (int w = fans.window_offset[s]; w < fans.window_offset[s + 1]; ++w)
+      now += fans.pair_length[fans.window_pairs[w]], was += fans.axis_rest[fans.window_pairs[w]];
+    const double stretch = was > 0 ? now / was : 1.0;
     fans.target[s] = stretch > 0 ? std::clamp(std::pow(stretch, -options.poisson_ratio), kMinFanScale, kMaxFanScale)
                                  : kMaxFanScale;
   }
