@@ -121,21 +121,21 @@ struct DeformOptions {
   double axis_weight = 0;
   /// Poisson's ratio ν of the cross sections (beyond the paper, two-way only; 0 turns
   /// it off, at most 0.5): where the skeleton is stretched along its length by a
-  /// factor s (a skeleton point's axis pairs, SkeletonEdges::axis_edges, summed length
-  /// now over at rest), its fan's rest edges are scaled by s^−ν (clamped to
-  /// [0.8, 1.25]), so that a shortened limb thickens and a stretched one thins. ν = 0.5
-  /// is an incompressible material: fan area × length stays constant. Without it the
-  /// energy keeps every length, so a bend that shortens the axis (a translated handle
-  /// forcing an S-shaped trunk, the inside of a bend) loses volume in proportion: on
-  /// the 4,034-vertex capsule bend the default loses 3.9% after 100 iterations instead
-  /// of 6.7% with ν = 0 (plain ARAP 16.6%), the cactus 0.9% instead of 2.2% (ARAP
-  /// 2.8%), at the same surface edge error (docs/results.md). The scales are a lagged
-  /// term: set from the current skeleton points every fan_refresh iterations, from the
-  /// fourth iteration of a solve from the initial guess on (so after 3 iterations the
-  /// result is ν = 0's) and in every iteration of a warm-started one. Refreshing every
-  /// iteration converged best with Anderson acceleration (capsule bend: 0.18x the plain
-  /// scheme's iterations to 1e-6 of the converged energy; every 2nd or 3rd: 0.54x,
-  /// 0.33x); each refresh costs a pass over the fan edges.
+  /// factor s, its fans' rest edges are scaled by s^−ν (clamped to [0.8, 1.25]), so
+  /// that a shortened limb thickens and a stretched one thins. ν = 0.5 is an
+  /// incompressible material: fan area × length stays constant. A point's s is the
+  /// summed length now over at rest of the axis pairs (SkeletonEdges::axis_edges)
+  /// within 2 bone radii of it along the skeleton. Without it the energy keeps every
+  /// length, so a bend that shortens the axis (a translated handle forcing an S-shaped
+  /// trunk, the inside of a bend) loses volume in proportion: on the 4,034-vertex
+  /// capsule bend the default loses 3.9% after 100 iterations instead of 6.7% with
+  /// ν = 0 (plain ARAP 16.6%), the cactus 1.1% instead of 2.2% (ARAP 2.8%), at the
+  /// same surface edge error (docs/results.md). The scales are a lagged term: set from
+  /// the current skeleton points every fan_refresh iterations, from the fourth
+  /// iteration of a solve from the initial guess on (after 3 iterations the result is
+  /// ν = 0's) and in every iteration of a warm-started one; each refresh costs a pass
+  /// over the fan edges. Every iteration (the default) converged best with Anderson
+  /// acceleration.
   double poisson_ratio = 0.5;
   int fan_refresh = 1;
   /// Volume constraint (needs a closed mesh; MeshError otherwise).
