@@ -131,6 +131,17 @@ class Capsule(unittest.TestCase):
             self.assertLess(abs(r.volume / (scale * r.volume_rest) - 1), 1e-10)
             self.assertAlmostEqual(sk.signed_volume(self.mesh, r.U), r.volume, places=12)
 
+    def test_poisson_ratio_keeps_more_volume_than_fixed_fans(self):
+        args = dict(method="skeleton-arap", skeleton=sk.capsule_skeleton(), iterations=100)
+        fixed = sk.deform(self.mesh, self.bend, poisson_ratio=0, **args)
+        default = sk.deform(self.mesh, self.bend, **args)
+        self.assertLess(default.volume_error, 0.8 * fixed.volume_error)
+        self.assertEqual(default.report()["poisson_ratio"], 0.5)
+        self.assertEqual(fixed.report()["poisson_ratio"], 0)
+        with self.assertRaises(sk.InvalidInput) as ctx:
+            sk.deform(self.mesh, self.bend, poisson_ratio=0.7, **args)
+        self.assertIn("Poisson ratio", str(ctx.exception))
+
     def test_per_bone_volume_on_a_two_bone_skeleton(self):
         two_bones = sk.Skeleton([[0, 0, 0], [0, 0, 3], [0, 0, 8]], [[0, 1], [1, 2]])
         r = sk.deform(self.mesh, self.bend, method="skeleton-arap", skeleton=two_bones, volume="per-bone", iterations=10)
