@@ -209,6 +209,7 @@ struct Deformer::Impl {
     Eigen::Matrix3Xd entry_rest;        // their unscaled weighted rest edges w e
     std::vector<double> scale, target;  // per point: applied, and wanted (refresh_fan_scales)
     std::vector<int> window_offset, window_pairs;  // per point (CSR): the axis pairs its stretch is measured over
+    std::vector<double> window_rest;    // per point: its window's rest length
     std::vector<double> pair_length;    // per axis pair, buffer of refresh_fan_scales
     int steps_since_refresh = 0;
     bool active() const { return !entries.empty(); }
@@ -417,12 +418,14 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
       directed.push_back({s, e.vertex, w});
       if (two_way) directed.push_back({e.vertex, s, w});
     }
-    if (two_way && options.axis_weight > 0 && S > 1) {
-      const double w = options.axis_weight * fan_total / S;
-      for (const Edge& a : skeleton->axis_edges) {
+    if (two_way)  // for the axis edges below and the fan scales (set_up_fan_scaling)
+      for (const Edge& a : skeleton->axis_edges)
         if (a[0] < 0 || a[0] >= S || a[1] < 0 || a[1] >= S || a[0] == a[1])
           throw InvalidInput("axis edge (point " + std::to_string(a[0]) + ", point " + std::to_string(a[1]) +
                              ") is out of range");
+    if (two_way && options.axis_weight > 0 && S > 1) {
+      const double w = options.axis_weight * fan_total / S;
+      for (const Edge& a : skeleton->axis_edges) {
         directed.push_back({n + a[0], n + a[1], w});
         directed.push_back({n + a[1], n + a[0], w});
       }
@@ -1072,12 +1075,8 @@ void Deformer::Impl::fit_skeleton_points_to_surface() {
 }
 
 void Deformer::Impl::set_up_fan_scaling(const SkeletonEdges& skeleton) {
-  fans.axis = skeleton.axis_edges;
-  for (const Edge& a : fans.axis) {
-    if (a[0] < 0 || a[0] >= S || a[1] < 0 || a[1] >= S || a[0] == a[1])
-      throw InvalidInput("axis edge (point " + std::to_string(a[0]) + ", point " + std::to_string(a[1]) + ") is out of range");
-    fans.axis_rest.push_back((rest.row(n + a[0]) - rest.row(n + a[1])).norm());
-  }
+  fans.axis = skeleton.axis_edges;  // checked by build_graph
+  for (const Edge& a : fans.axis) fans.axis_rest.push_back((rest.row(n + a[0]) - rest.row(n + a[1])).norm());
   if (fans.axis.empty()) return;  // one point: no length to measure
   for (int i = 0; i < N; ++i)
     for (int k = offset[i]; k < offset[i + 1]; ++k) {
@@ -1098,6 +1097,9 @@ void Deformer::Impl::set_up_fan_scaling(const SkeletonEdges& skeleton) {
       reach[p] = kStretchWindowRadii * skeleton.bone_radius[bone];
   }
   axis_windows(fans.axis, fans.axis_rest, reach, fans.window_offset, fans.window_pairs);
+  fans.window_rest.assign(S, 0);
+  for (int p = 0; p < S; ++p)
+    for (int w = fans.window_offset[p]; w < fans.window_offset[p + 1]; ++w) fans.window_rest[p] += fans.axis_rest[fans.window_pairs[w]];
 }
 
 // Each skeleton point's stretch along the skeleton is the summed length of the axis
@@ -1106,10 +1108,9 @@ void Deformer::Impl::refresh_fan_scales() {
   for (size_t a = 0; a < fans.axis.size(); ++a)
     fans.pair_length[a] = (X.row(n + fans.axis[a][0]) - X.row(n + fans.axis[a][1])).norm();
   for (int s = 0; s < S; ++s) {
-    double now = 0, was = 0;
-    for (int w = fans.window_offset[s]; w < fans.window_offset[s + 1]; ++w)
-      now += fans.pair_length[fans.window_pairs[w]], was += fans.axis_rest[fans.window_pairs[w]];
-    const double stretch = was > 0 ? now / was : 1.0;
+    double now = 0;
+    for (int w = fans.window_offset[s]; w < fans.window_offset[s + 1]; ++w) now += fans.pair_length[fans.window_pairs[w]];
+    const double stretch = fans.window_rest[s] > 0 ? now / fans.window_rest[s] : 1.0;
     fans.target[s] = stretch > 0 ? std::clamp(std::pow(stretch, -options.poisson_ratio), kMinFanScale, kMaxFanScale)
                                  : kMaxFanScale;
   }
@@ -1388,9 +1389,10 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
     d.cold_start = true;
     d.mu.setZero();  // a solve from the initial guess does not depend on earlier ones
     d.X = d.rest;
-    if (d.fans.active()) {
+    if (d.fans.active()) {  // the fan scales start at 1 and are first set at iteration kFirstFanRefresh
       std::fill(d.fans.target.begin(), d.fans.target.end(), 1.0);
       d.apply_fan_scales();
+      d.fans.steps_since_refresh = d.options.fan_refresh - kFirstFanRefresh - 1;
     }
     place_constraints();
     d.set_identity_rotations();
@@ -1459,9 +1461,7 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
     double e = 0;
     d.local_step(&e);
     accept_or_fall_back(e, accepted);
-    // The fan scales follow the skeleton's stretch (DeformOptions::poisson_ratio); a
-    // solve from the initial guess leaves them at 1 for its first iterations.
-    if (d.fans.active() && d.cold_start && it == 0) d.fans.steps_since_refresh = d.options.fan_refresh - kFirstFanRefresh - 1;
+    // The fan scales follow the skeleton's stretch (DeformOptions::poisson_ratio).
     const bool refresh_fans = d.fans.active() && ++d.fans.steps_since_refresh >= d.options.fan_refresh;
     if (refresh_fans) {
       d.refresh_fan_scales();
