@@ -225,6 +225,19 @@ struct Variant {
   int anderson = SolveOptions{}.anderson_window;
 };
 
+/// The solves' phase times (SolveReport's), summed over their iterations.
+struct PhaseSeconds {
+  double local = 0, rhs = 0, global = 0, solve = 0;
+  void add(const SolveReport& r) {
+    local += r.local_seconds_per_iteration * r.iterations;
+    rhs += r.rhs_seconds_per_iteration * r.iterations;
+    global += r.global_seconds_per_iteration * r.iterations;
+    solve += r.solve_seconds_per_iteration * r.iterations;
+  }
+  json per_iteration(int iterations) const {
+    return {{"local", local / iterations}, {"rhs", rhs / iterations}, {"global", global / iterations}, {"solve", solve / iterations}};
+  }
+};
 
 /// One protocol variant on one capsule: its deformer and state stay alive for the
 /// timing rounds after the error checkpoints.
@@ -268,7 +281,7 @@ ProtocolRun run(const Mesh& mesh, const ResolvedConstraints& c, const Skeleton& 
   line["anderson"] = v.anderson;
   int done = 0;
   double iteration_seconds = 0;
-  double phase_seconds[4] = {0, 0, 0, 0};  // local, rhs, global, solve
+  PhaseSeconds phases;
   json after = json::object();
   for (int checkpoint : checkpoints) {
     if (v.options.method == Method::Lse && done > 0) break;
@@ -276,10 +289,7 @@ ProtocolRun run(const Mesh& mesh, const ResolvedConstraints& c, const Skeleton& 
     so.warm_start = done > 0;
     const SolveReport r = d.solve(c.targets, U, so);
     iteration_seconds += r.seconds_per_iteration * r.iterations;
-    phase_seconds[0] += r.local_seconds_per_iteration * r.iterations;
-    phase_seconds[1] += r.rhs_seconds_per_iteration * r.iterations;
-    phase_seconds[2] += r.global_seconds_per_iteration * r.iterations;
-    phase_seconds[3] += r.solve_seconds_per_iteration * r.iterations;
+    phases.add(r);
     done = checkpoint;
     const DeformationErrors e = measure_deformation(mesh, U, c.vertices, c.targets);
     json at = {{"volume_error", e.volume_error}, {"edge_error", e.edge_error}, {"handle_error", e.handle_error}};
@@ -295,8 +305,7 @@ ProtocolRun run(const Mesh& mesh, const ResolvedConstraints& c, const Skeleton& 
   }
   line["seconds_per_iteration"] = v.options.method == Method::Lse ? 0.0 : iteration_seconds / done;
   if (v.options.method != Method::Lse && done > 0)
-    line["phase_seconds_per_iteration"] = {{"local", phase_seconds[0] / done}, {"rhs", phase_seconds[1] / done},
-                                           {"global", phase_seconds[2] / done}, {"solve", phase_seconds[3] / done}};
+    line["phase_seconds_per_iteration"] = phases.per_iteration(done);
   line["after"] = after;
   result.line = std::move(line);
   result.U = std::move(U);
@@ -446,7 +455,8 @@ ExperimentRun run_experiment(const Mesh& mesh, const ResolvedConstraints& c, con
                {"vertices", mesh.vertex_count()},
                {"faces", mesh.face_count()},
                {"setup_seconds", setup},
-               {"factorization_seconds", d.factorization_seconds()}};
+               {"factorization_seconds", d.factorization_seconds()},
+               {"factor_nonzeros", d.factor_nonzeros()}};
   if (!run.lse) {
     line["volume"] = to_string(v.options.volume);
     line["anderson"] = v.anderson;
@@ -468,11 +478,13 @@ ExperimentRun run_experiment(const Mesh& mesh, const ResolvedConstraints& c, con
   }
   int done = 0;
   double iteration_seconds = 0;
+  PhaseSeconds phases;
   json after = json::object();
   for (int checkpoint : checkpoints) {
     if (run.lse && done > 0) break;
     const SolveReport r = run.iterate(c, checkpoint - done, done > 0);
     iteration_seconds += r.seconds_per_iteration * r.iterations;
+    phases.add(r);
     done = checkpoint;
     const DeformationErrors e = measure_deformation(mesh, run.U, c.vertices, c.targets);
     json at = {{"volume_error", e.volume_error}, {"signed_volume_change", (e.volume - e.volume_rest) / e.volume_rest},
@@ -493,6 +505,8 @@ ExperimentRun run_experiment(const Mesh& mesh, const ResolvedConstraints& c, con
     after[run.lse ? "0" : std::to_string(checkpoint)] = at;
   }
   line["mean_seconds_per_iteration"] = run.lse || done == 0 ? 0.0 : iteration_seconds / done;
+  if (!run.lse && done > 0)
+    line["phase_seconds_per_iteration"] = phases.per_iteration(done);
   line["after"] = after;
   run.line = std::move(line);
   return run;

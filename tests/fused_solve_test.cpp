@@ -1,6 +1,7 @@
 // The fused 3-column triangular solve (detail/fused_solve.h) against a dense solve and
 // the backend's own solve (cholmod_solve2), on SPD Laplacian-like systems: tiny ones,
-// ones whose elimination tree splits (two subtrees + separator, a forest) and ones
+// ones whose elimination tree splits (two subtrees + separator, a forest, isolated
+// nodes before a separated tree) and ones
 // where it does not (a path).
 #include "detail/fused_solve.h"
 #include "detail/sparse_cholesky.h"
@@ -190,6 +191,25 @@ TEST(FusedSolve, ForestAndPath) {
     EXPECT_EQ(f.parts(), 2);
     expect_solves(f, A, rng, "forest");
   }
+  // A few isolated nodes first, then a tree that branches below its separator (as in
+  // SplitsAtTheSeparator): the deformer's case of skeleton points whose fan vertices
+  // are all constrained. The split is inside the large tree, not between it and the
+  // isolated nodes (which would leave one part almost empty and the solve serial).
+  {
+    const int isolated = 3, k = 40, n = isolated + 2 * k + 3, sep = isolated + 2 * k;
+    Edges e;
+    for (int i = 0; i + 1 < k; ++i) e.emplace_back(isolated + i, isolated + i + 1), e.emplace_back(isolated + k + i, isolated + k + i + 1);
+    for (int s = sep; s < n; ++s) e.emplace_back(isolated + k - 1, s), e.emplace_back(isolated + 2 * k - 1, s), e.emplace_back(isolated + k / 2, s);
+    e.emplace_back(sep, sep + 1);
+    const auto A = laplacian(n, e, rng);
+    std::vector<int> identity(n);
+    std::iota(identity.begin(), identity.end(), 0);
+    FusedCholeskySolve f;
+    f.min_parallel_nonzeros = 0;
+    set_from_eigen(f, A, identity);
+    EXPECT_EQ(f.parts(), 2);
+    expect_solves(f, A, rng, "isolated nodes + separated tree");
+  }
   // One path in natural order: the tree is a chain, nothing to split.
   {
     const int n = 50;
@@ -224,6 +244,28 @@ TEST(FusedSolve, MatchesBackendOnGrids) {
     if (SparseCholesky::backend().starts_with("cholmod") && n > 10000) EXPECT_EQ(c.parallel_parts(), 2);
     const Eigen::MatrixX3d residual = A * X - B;
     EXPECT_LT(residual.norm() / B.norm(), 1e-10) << nx << "x" << ny;
+  }
+}
+
+TEST(FusedSolve, SplitsAGridWithIsolatedNodes) {
+  // A large grid and a few nodes joined to nothing (skeleton-ARAP's skeleton points
+  // whose fan vertices are all constrained): the ordering separates the grid and the
+  // solve still runs on two threads.
+  if (!SparseCholesky::backend().starts_with("cholmod")) GTEST_SKIP() << "the split ordering needs CHOLMOD with METIS";
+  std::mt19937 rng(8);
+  for (int isolated : {1, 5}) {
+    const int nx = 120, ny = 90, n = nx * ny + isolated;
+    Edges e = grid(nx, ny);
+    for (auto& [a, b] : e) a += isolated, b += isolated;  // the isolated nodes first
+    const auto A = laplacian(n, e, rng);
+    SparseCholesky c;
+    c.factor(A);
+    EXPECT_EQ(c.parallel_parts(), 2) << isolated;
+    const Eigen::MatrixX3d B = random_rhs(n, rng);
+    Eigen::MatrixX3d X, R;
+    c.solve(B, X);
+    c.solve_reference(B, R);
+    EXPECT_LT(relative_error(X, R), 1e-12) << isolated;
   }
 }
 

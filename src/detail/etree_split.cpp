@@ -24,28 +24,32 @@ bool split_elimination_tree(int n, const int* parent, const double* work, int& m
     if (j - lo[j] + 1 != size[j]) return false;  // not postordered: no contiguous subtrees
   std::vector<double> prefix(static_cast<size_t>(n) + 1, 0);
   for (int j = 0; j < n; ++j) prefix[j + 1] = prefix[j] + work[j];
-  // The branch node: down the chain of single children from the root (b has a single
-  // child iff that child, b − 1, spans all of b's descendants).
-  int branch_end = n;  // the branch's children are the subtrees covering [0, branch_end)
-  if (parent[n - 1] < 0 && lo[n - 1] == 0) {
-    int b = n - 1;
-    while (b > 0 && lo[b - 1] == lo[b]) --b;
-    if (lo[b] == b) return false;  // down to a leaf: a path, nothing independent
-    branch_end = b;
-  }
-  // The children from the last: c = branch_end − 1 has the subtree [lo[c], c], the
-  // next one ends at lo[c] − 1; each child start is a candidate boundary.
+  // The candidate boundaries below a branch whose children are the subtrees covering
+  // [0, branch_end), the last child first: child c has the subtree [lo[c], c], the next
+  // one ends at lo[c] − 1. (Trees of the forest before the last tree's range are
+  // independent of everything, so they count as children too.)
   double best = -1;
-  int best_mid = 0;
-  for (int c = branch_end - 1; c >= 0; c = lo[c] - 1) {
-    const int m = lo[c];
-    if (m == 0) continue;
-    const double smaller = std::min(prefix[m], prefix[branch_end] - prefix[m]);
-    if (smaller > best) best = smaller, best_mid = m;
-  }
+  int best_mid = 0, best_top = 0;
+  auto try_branch = [&](int branch_end) {
+    for (int c = branch_end - 1; c >= 0; c = lo[c] - 1) {
+      const int m = lo[c];
+      if (m == 0) continue;
+      const double smaller = std::min(prefix[m], prefix[branch_end] - prefix[m]);
+      if (smaller > best) best = smaller, best_mid = m, best_top = branch_end;
+    }
+  };
+  // A forest branches at a virtual root above its trees (no separator)...
+  if (lo[n - 1] != 0) try_branch(n);
+  // ... and the last tree (or the only one) at the end of the chain of single children
+  // down from its root (b has a single child iff that child, b − 1, spans all of b's
+  // descendants). A forest of one large tree and a few tiny ones (e.g. skeleton points
+  // whose fans are all constrained) splits there.
+  int b = n - 1;
+  while (b > lo[n - 1] && lo[b - 1] == lo[b]) --b;
+  if (lo[b] != b) try_branch(b);  // else down to a leaf: a path, nothing independent
   if (best_mid == 0 || 5 * best < prefix[n]) return false;
   mid = best_mid;
-  top = branch_end;
+  top = best_top;
   return true;
 }
 

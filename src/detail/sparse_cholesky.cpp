@@ -99,16 +99,80 @@ Adjacency adjacency_of_lower(int n, const int* start, const int* rows) {
   return g;
 }
 
+// The subgraph induced by the nodes with label[v] == which: its adjacency and, per
+// node, its index in g.
+struct Subgraph {
+  Adjacency g;
+  std::vector<int> global;
+};
+Subgraph induced_subgraph(const Adjacency& g, const std::vector<idx_t>& label, idx_t which) {
+  const int n = static_cast<int>(label.size());
+  Subgraph sub;
+  std::vector<idx_t> local(n, -1);
+  for (int v = 0; v < n; ++v)
+    if (label[v] == which) local[v] = static_cast<idx_t>(sub.global.size()), sub.global.push_back(v);
+  sub.g.xadj.assign(1, 0);
+  for (int v : sub.global) {
+    for (idx_t k = g.xadj[v]; k < g.xadj[v + 1]; ++k)
+      if (label[g.adjncy[k]] == which) sub.g.adjncy.push_back(local[g.adjncy[k]]);
+    sub.g.xadj.push_back(static_cast<idx_t>(sub.g.adjncy.size()));
+  }
+  return sub;
+}
+
+// component[v] = 1 for the nodes of the largest connected component, 0 for the others;
+// false when the graph is connected (component untouched).
+bool largest_component(const Adjacency& g, std::vector<idx_t>& component) {
+  const int n = static_cast<int>(g.xadj.size()) - 1;
+  std::vector<int> label(n, -1), queue;
+  queue.reserve(n);
+  int best = -1, best_size = 0, count = 0;
+  for (int root = 0; root < n; ++root) {
+    if (label[root] >= 0) continue;
+    queue.assign(1, root);
+    label[root] = count;
+    for (size_t q = 0; q < queue.size(); ++q)
+      for (idx_t k = g.xadj[queue[q]]; k < g.xadj[queue[q] + 1]; ++k)
+        if (label[g.adjncy[k]] < 0) label[g.adjncy[k]] = count, queue.push_back(g.adjncy[k]);
+    if (static_cast<int>(queue.size()) > best_size) best_size = static_cast<int>(queue.size()), best = count;
+    ++count;
+  }
+  if (count <= 1) return false;
+  component.resize(n);
+  for (int v = 0; v < n; ++v) component[v] = label[v] == best ? 1 : 0;
+  return true;
+}
+
 // METIS's top vertex separator: part[v] = 0 or 1 (the sides), 2 (the separator).
-// False when METIS fails or leaves a side empty.
+// False when METIS fails or leaves a side empty. A disconnected graph is separated in
+// its largest component, the other components joining the smaller side: METIS's
+// separator of the whole graph can be far from balanced then (skeleton-ARAP on the
+// 5k cactus, whose graph has a few skeleton points joined only to constrained
+// vertices, got a top split of 10% : 90%, too uneven for the parallel solve).
 bool top_separator(Adjacency& g, std::vector<idx_t>& part) {
-  idx_t nv = static_cast<idx_t>(g.xadj.size()) - 1, separator = 0;
-  part.assign(nv, 0);
-  idx_t options[METIS_NOPTIONS];
-  metis_options(options);
-  const std::lock_guard<std::mutex> lock(metis_mutex());
-  if (METIS_ComputeVertexSeparator(&nv, g.xadj.data(), g.adjncy.data(), nullptr, options, &separator, part.data()) != METIS_OK)
-    return false;
+  const int n = static_cast<int>(g.xadj.size()) - 1;
+  std::vector<idx_t> component;
+  const bool split_component = largest_component(g, component);
+  Subgraph sub;
+  if (split_component) sub = induced_subgraph(g, component, 1);
+  Adjacency& h = split_component ? sub.g : g;
+  idx_t nv = static_cast<idx_t>(h.xadj.size()) - 1, separator = 0;
+  std::vector<idx_t> sub_part(nv, 0);
+  {
+    idx_t options[METIS_NOPTIONS];
+    metis_options(options);
+    const std::lock_guard<std::mutex> lock(metis_mutex());
+    if (nv < 3 || METIS_ComputeVertexSeparator(&nv, h.xadj.data(), h.adjncy.data(), nullptr, options, &separator,
+                                               sub_part.data()) != METIS_OK)
+      return false;
+  }
+  if (split_component) {
+    const idx_t smaller = std::count(sub_part.begin(), sub_part.end(), 0) <= std::count(sub_part.begin(), sub_part.end(), 1) ? 0 : 1;
+    part.assign(n, smaller);
+    for (size_t k = 0; k < sub.global.size(); ++k) part[sub.global[k]] = sub_part[k];
+  } else {
+    part = std::move(sub_part);
+  }
   const auto on = [&](idx_t side) { return std::count(part.begin(), part.end(), side); };
   return on(0) > 0 && on(1) > 0;
 }
@@ -116,20 +180,11 @@ bool top_separator(Adjacency& g, std::vector<idx_t>& part) {
 // The nodes of one side of the top separator in METIS's nested-dissection order of
 // that side's subgraph. False when METIS fails.
 bool order_side(const Adjacency& g, const std::vector<idx_t>& part, int side, std::vector<int>& nodes) {
-  const int n = static_cast<int>(part.size());
-  std::vector<int> global;
-  std::vector<idx_t> local(n, -1), sx(1, 0), sa;
-  for (int v = 0; v < n; ++v)
-    if (part[v] == side) local[v] = static_cast<idx_t>(global.size()), global.push_back(v);
-  for (int v : global) {
-    for (idx_t k = g.xadj[v]; k < g.xadj[v + 1]; ++k)
-      if (part[g.adjncy[k]] == side) sa.push_back(local[g.adjncy[k]]);
-    sx.push_back(static_cast<idx_t>(sa.size()));
-  }
+  Subgraph sub = induced_subgraph(g, part, side);
   std::vector<idx_t> perm;
-  if (!nodend(sx, sa, perm)) return false;
-  nodes.resize(global.size());
-  for (size_t k = 0; k < perm.size(); ++k) nodes[k] = global[perm[k]];
+  if (!nodend(sub.g.xadj, sub.g.adjncy, perm)) return false;
+  nodes.resize(sub.global.size());
+  for (size_t k = 0; k < perm.size(); ++k) nodes[k] = sub.global[perm[k]];
   return true;
 }
 
