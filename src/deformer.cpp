@@ -195,24 +195,27 @@ struct Deformer::Impl {
   std::vector<double> degree;     // N, Σ_j w_ij
   std::vector<Edge> primary_edges;  // for the component check
 
-  // Poisson's ratio of the cross sections (DeformOptions::poisson_ratio): the fan
-  // entries of the adjacency (both directions) have their weighted rest edges scaled
-  // by their skeleton point's factor, and the rows holding them their constant sums.
+  // Poisson's ratio of the cross sections (DeformOptions::poisson_ratio): each fan
+  // edge (a spoke: skeleton point — surface vertex) has its weighted rest edge scaled
+  // by its point's factor in both directions of the adjacency, and the two rows their
+  // constant sums.
   struct FanScaling {
     std::vector<Edge> axis;             // skeleton point pairs along the skeleton
     std::vector<double> axis_rest;      // their rest distances
-    struct Entry {
-      int k, row, other, point;  // adjacency entry k (row → other) of skeleton point `point`
-      double rest_energy;        // w |e|², its constant term of the energy
+    struct Spoke {
+      int vertex;                // the surface vertex (the point is the CSR row, point_spokes)
+      int at_point, at_vertex;   // its adjacency entries: in the point's row, in the vertex's row
+      double rest_energy;        // w |e|², its constant term of the energy (in either row)
     };
-    std::vector<Entry> entries;
-    Eigen::Matrix3Xd entry_rest;        // their unscaled weighted rest edges w e
+    std::vector<int> point_spokes;      // per point (CSR offsets into spokes)
+    std::vector<Spoke> spokes;
+    std::vector<double> spoke_rest;     // 3 per spoke, unscaled: w (p_point − p_vertex)
     std::vector<double> scale, target;  // per point: applied, and wanted (refresh_fan_scales)
     std::vector<int> window_offset, window_pairs;  // per point (CSR): the axis pairs its stretch is measured over
     std::vector<double> window_rest;    // per point: its window's rest length
     std::vector<double> pair_length;    // per axis pair, buffer of refresh_fan_scales
     int steps_since_refresh = 0;
-    bool active() const { return !entries.empty(); }
+    bool active() const { return !spokes.empty(); }
   } fans;
   void set_up_fan_scaling(const SkeletonEdges& skeleton);
   void refresh_fan_scales();  // fans.target from the current skeleton points, then applied
@@ -1078,15 +1081,23 @@ void Deformer::Impl::set_up_fan_scaling(const SkeletonEdges& skeleton) {
   fans.axis = skeleton.axis_edges;  // checked by build_graph
   for (const Edge& a : fans.axis) fans.axis_rest.push_back((rest.row(n + a[0]) - rest.row(n + a[1])).norm());
   if (fans.axis.empty()) return;  // one point: no length to measure
-  for (int i = 0; i < N; ++i)
-    for (int k = offset[i]; k < offset[i + 1]; ++k) {
+  fans.point_spokes.assign(1, 0);
+  for (int p = 0; p < S; ++p) {
+    const int row = n + p;
+    for (int k = offset[row]; k < offset[row + 1]; ++k) {
       const int j = neighbour[k];
-      const int point = i >= n && j < n ? i - n : (i < n && j >= n ? j - n : -1);
-      if (point >= 0) fans.entries.push_back({k, i, j, point, weighted_rest_edge.col(k).squaredNorm() / weight[k]});
+      if (j >= n) continue;  // an axis edge
+      // The reverse entry: skeleton nodes come last in the vertex's (sorted) row.
+      int back = offset[j + 1] - 1;
+      while (back >= offset[j] && neighbour[back] != row) --back;
+      if (back < offset[j] || weight[back] != weight[k])
+        throw Error("fan scaling: skeleton edge (point " + std::to_string(p) + ", vertex " + std::to_string(j) +
+                               ") is not the same in both directions of the adjacency");
+      fans.spokes.push_back({j, k, back, weighted_rest_edge.col(k).squaredNorm() / weight[k]});
+      for (int c = 0; c < 3; ++c) fans.spoke_rest.push_back(weighted_rest_edge(c, k));
     }
-  fans.entry_rest.resize(3, static_cast<Eigen::Index>(fans.entries.size()));
-  for (size_t e = 0; e < fans.entries.size(); ++e)
-    fans.entry_rest.col(static_cast<Eigen::Index>(e)) = weighted_rest_edge.col(fans.entries[e].k);
+    fans.point_spokes.push_back(static_cast<int>(fans.spokes.size()));
+  }
   fans.scale.assign(S, 1.0);
   fans.target.assign(S, 1.0);
   fans.pair_length.assign(fans.axis.size(), 0);
@@ -1118,24 +1129,60 @@ void Deformer::Impl::refresh_fan_scales() {
   fans.steps_since_refresh = 0;
 }
 
-// Moves the fan entries from fans.scale to fans.target: their weighted rest edges, the
-// constant sums of their rows, and the rows' energies at the current positions and
-// rotations (so that the safeguard's reference is the accepted iterate under the new
-// scales: the plain step from it cannot raise that energy, the global step minimizing
-// it for these rotations). Per entry, not per row: the change of w|u − f R e|² is
-// (f² − f₀²) w|e|² − 2 (f − f₀) u·(R w e).
+// Moves the spokes from fans.scale to fans.target: their weighted rest edges (both
+// directions), the constant sums of their two rows, and the rows' energies at the
+// current positions and rotations (so that the safeguard's reference is the accepted
+// iterate under the new scales: the plain step from it cannot raise that energy, the
+// global step minimizing it for these rotations). Per spoke: with b the point's
+// weighted rest edge w (p_point − p_vertex) and u = x_point − x_vertex, the change of
+// w|u − f R e|² is (f² − f₀²) w|e|² − 2 (f − f₀) u·(R b) in either row (the vertex's
+// row has −u and −b). One pass per point, its own row's changes summed on the way;
+// raw arrays, so that the compiler keeps them in registers across the scattered
+// writes to the vertex rows.
 void Deformer::Impl::apply_fan_scales() {
-  for (size_t e = 0; e < fans.entries.size(); ++e) {
-    const FanScaling::Entry& entry = fans.entries[e];
-    const double f0 = fans.scale[entry.point], f = fans.target[entry.point];
+  const double *x0 = X.col(0).data(), *x1 = X.col(1).data(), *x2 = X.col(2).data();
+  const double* rotations = R.front().data();  // 9 per node, column-major
+  const double* rest_edges = fans.spoke_rest.data();
+  double* edges = weighted_rest_edge.data();
+  double* sums = weighted_rest_sum.data();
+  double* stretch = rest_stretch.data();
+  double* energy = node_energy.data();
+  // u·(R b) for the rotation at `r` (column-major 3x3).
+  const auto dot_rotated = [](const double* r, const double* b, const double* u) {
+    return u[0] * (r[0] * b[0] + r[3] * b[1] + r[6] * b[2]) + u[1] * (r[1] * b[0] + r[4] * b[1] + r[7] * b[2]) +
+           u[2] * (r[2] * b[0] + r[5] * b[1] + r[8] * b[2]);
+  };
+  for (int p = 0; p < S; ++p) {
+    const double f0 = fans.scale[p], f = fans.target[p];
     if (f == f0) continue;
-    const auto base = fans.entry_rest.col(static_cast<Eigen::Index>(e));
-    weighted_rest_edge.col(entry.k) = f * base;
-    weighted_rest_sum.col(entry.row) += (f - f0) * base;
-    const double squared = (f * f - f0 * f0) * entry.rest_energy;
-    rest_stretch[entry.row] += squared;
-    const Eigen::Vector3d u = (X.row(entry.row) - X.row(entry.other)).transpose();
-    node_energy[entry.row] += squared - 2 * (f - f0) * u.dot(R[entry.row] * base);
+    const double df = f - f0, squared_factor = f * f - f0 * f0;
+    const int row = n + p;
+    const double x_point[3] = {x0[row], x1[row], x2[row]};
+    const double* R_point = rotations + 9 * static_cast<size_t>(row);
+    double base_sum[3] = {0, 0, 0}, stretch_change = 0, energy_change = 0;
+    for (int q = fans.point_spokes[p]; q < fans.point_spokes[p + 1]; ++q) {
+      const FanScaling::Spoke& spoke = fans.spokes[q];
+      const int v = spoke.vertex;
+      const double* b = rest_edges + 3 * static_cast<size_t>(q);
+      const double u[3] = {x_point[0] - x0[v], x_point[1] - x1[v], x_point[2] - x2[v]};
+      const double squared = squared_factor * spoke.rest_energy;
+      double* to_vertex = edges + 3 * static_cast<size_t>(spoke.at_point);
+      double* from_vertex = edges + 3 * static_cast<size_t>(spoke.at_vertex);
+      double* vertex_sum = sums + 3 * static_cast<size_t>(v);
+      for (int c = 0; c < 3; ++c) {
+        to_vertex[c] = f * b[c];
+        from_vertex[c] = -f * b[c];
+        base_sum[c] += b[c];
+        vertex_sum[c] -= df * b[c];
+      }
+      stretch_change += squared;
+      energy_change += squared - 2 * df * dot_rotated(R_point, b, u);
+      stretch[v] += squared;
+      energy[v] += squared - 2 * df * dot_rotated(rotations + 9 * static_cast<size_t>(v), b, u);
+    }
+    for (int c = 0; c < 3; ++c) sums[3 * static_cast<size_t>(row) + c] += df * base_sum[c];
+    stretch[row] += stretch_change;
+    energy[row] += energy_change;
   }
   fans.scale = fans.target;
 }
