@@ -1082,17 +1082,20 @@ void Deformer::Impl::set_up_fan_scaling(const SkeletonEdges& skeleton) {
   for (const Edge& a : fans.axis) fans.axis_rest.push_back((rest.row(n + a[0]) - rest.row(n + a[1])).norm());
   if (fans.axis.empty()) return;  // one point: no length to measure
   fans.point_spokes.assign(1, 0);
+  std::vector<char> paired(static_cast<size_t>(offset[n]), 0);  // vertex-row entries already matched
   for (int p = 0; p < S; ++p) {
     const int row = n + p;
     for (int k = offset[row]; k < offset[row + 1]; ++k) {
       const int j = neighbour[k];
       if (j >= n) continue;  // an axis edge
-      // The reverse entry: skeleton nodes come last in the vertex's (sorted) row.
-      int back = offset[j + 1] - 1;
-      while (back >= offset[j] && neighbour[back] != row) --back;
-      if (back < offset[j] || weight[back] != weight[k])
+      // The reverse entry: skeleton nodes come last in the vertex's (sorted) row; a
+      // repeated skeleton edge pairs its n-th copy with the n-th copy back.
+      int back = offset[j];
+      while (back < offset[j + 1] && (neighbour[back] != row || paired[back])) ++back;
+      if (back == offset[j + 1] || weight[back] != weight[k])
         throw Error("fan scaling: skeleton edge (point " + std::to_string(p) + ", vertex " + std::to_string(j) +
                                ") is not the same in both directions of the adjacency");
+      paired[back] = 1;
       fans.spokes.push_back({j, k, back, weighted_rest_edge.col(k).squaredNorm() / weight[k]});
       for (int c = 0; c < 3; ++c) fans.spoke_rest.push_back(weighted_rest_edge(c, k));
     }

@@ -233,6 +233,37 @@ TEST(SkeletonArap, AxisEdgesKeepTheSkeletonLengthAcrossItsJoints) {
   EXPECT_LT(b.errors.volume_error, a.errors.volume_error);
 }
 
+TEST(SkeletonArap, ARepeatedSkeletonEdgeActsAsOneOfTheSummedWeight) {
+  // Hand-made skeleton edges may repeat a (point, vertex) pair: the two copies are two
+  // edges of the energy, each scaled by the point's fan scale (Poisson's ratio), so
+  // halves of every weight, each given twice, give the same deformation.
+  const Mesh m = make_capsule(1, 8, 16, 32);
+  const auto c = test::capsule_bend(m);
+  const SkeletonEdges edges = correlate_skeleton(m, capsule_skeleton(8));
+  SkeletonEdges halves = edges;
+  halves.edges.clear();
+  halves.edge_begin.assign(1, 0);
+  for (int s = 0; s + 1 < static_cast<int>(edges.edge_begin.size()); ++s) {
+    for (int k = edges.edge_begin[s]; k < edges.edge_begin[s + 1]; ++k) {
+      SkeletonEdge half = edges.edges[k];
+      half.weight /= 2;
+      half.raw_weight /= 2;
+      halves.edges.push_back(half);
+      halves.edges.push_back(half);
+    }
+    halves.edge_begin.push_back(static_cast<int>(halves.edges.size()));
+  }
+  DeformOptions o = skeleton_options();
+  ASSERT_GT(o.poisson_ratio, 0);
+  Deformer a(m, o, &edges), b(m, o, &halves);
+  Eigen::MatrixX3d Ua, Ub;
+  for (Deformer* d : {&a, &b}) d->set_constraints(c.vertices);
+  a.solve(c.targets, Ua, iterations(20));
+  b.solve(c.targets, Ub, iterations(20));
+  EXPECT_LT(test::max_distance(Ua, Ub), 1e-9);
+  EXPECT_LT(test::max_distance(a.skeleton_positions(), b.skeleton_positions()), 1e-9);
+}
+
 TEST(SkeletonArap, FanNormalizationScalesEachFanByCTimesSpacingOverRadius) {
   // DeformOptions::fan_normalization c multiplies point s's skeleton edge weights by
   // c·t/r_s (t the spacing, r_s the mean length of its skeleton edges): the same as
