@@ -64,13 +64,18 @@ T parse_choice(const std::string& s, std::initializer_list<std::pair<const char*
   throw InvalidInput(std::string("unknown ") + what + " \"" + s + "\" (expected one of: " + list + ")");
 }
 // Per skeleton point p, the axis pairs leaving the points that are closer to p than
-// reach[p] along the skeleton (Dijkstra over the pairs' rest lengths; p's own pairs
-// always): the window its stretch is measured over. CSR: offset (#points + 1), pairs.
+// reach[p] along the skeleton (Dijkstra over the `allowed` pairs' rest lengths): the
+// window its stretch is measured over; a point with no allowed pair gets its own
+// pairs. CSR: offset (#points + 1), pairs.
 void axis_windows(const std::vector<Edge>& axis, const std::vector<double>& length, const std::vector<double>& reach,
-                  std::vector<int>& offset, std::vector<int>& pairs) {
+                  const std::vector<char>& allowed, std::vector<int>& offset, std::vector<int>& pairs) {
   const int points = static_cast<int>(reach.size());
   std::vector<std::vector<std::pair<int, int>>> adjacent(points);  // (other point, pair)
+  std::vector<std::vector<int>> own(points);  // all pairs of a point, allowed or not
   for (size_t a = 0; a < axis.size(); ++a) {
+    own[axis[a][0]].push_back(static_cast<int>(a));
+    own[axis[a][1]].push_back(static_cast<int>(a));
+    if (!allowed[a]) continue;
     adjacent[axis[a][0]].push_back({axis[a][1], static_cast<int>(a)});
     adjacent[axis[a][1]].push_back({axis[a][0], static_cast<int>(a)});
   }
@@ -103,6 +108,7 @@ void axis_windows(const std::vector<Edge>& axis, const std::vector<double>& leng
         }
       }
     }
+    if (pairs.size() == first) pairs.insert(pairs.end(), own[p0].begin(), own[p0].end());
     for (size_t w = first; w < pairs.size(); ++w) taken[pairs[w]] = 0;
     for (int p : reached) distance[p] = far;
     offset.push_back(static_cast<int>(pairs.size()));
@@ -1104,13 +1110,28 @@ void Deformer::Impl::set_up_fan_scaling(const SkeletonEdges& skeleton) {
   fans.scale.assign(S, 1.0);
   fans.target.assign(S, 1.0);
   fans.pair_length.assign(fans.axis.size(), 0);
+  auto bone_of = [&](int p) { return p < static_cast<int>(skeleton.point_bone.size()) ? skeleton.point_bone[p] : -1; };
   std::vector<double> reach(S, 0);  // kStretchWindowRadii of the point's bone's radius
   for (int p = 0; p < S; ++p) {
-    const int bone = p < static_cast<int>(skeleton.point_bone.size()) ? skeleton.point_bone[p] : -1;
+    const int bone = bone_of(p);
     if (bone >= 0 && bone < static_cast<int>(skeleton.bone_radius.size()))
       reach[p] = kStretchWindowRadii * skeleton.bone_radius[bone];
   }
-  axis_windows(fans.axis, fans.axis_rest, reach, fans.window_offset, fans.window_pairs);
+  // The windows follow the skeleton's limbs but stop at branching joints: there limbs
+  // of different stretch meet (a bent leg's under a body's), and a window across would
+  // give each the other's. A pair between two bones continues a limb when each of its
+  // points has no other pair to another bone (a joint of two bones); at a joint of
+  // three or more, every such point has two or more.
+  std::vector<int> crossings(S, 0);
+  auto between_bones = [&](const Edge& a) { return bone_of(a[0]) != bone_of(a[1]); };
+  for (const Edge& a : fans.axis)
+    if (between_bones(a)) ++crossings[a[0]], ++crossings[a[1]];
+  std::vector<char> follows_limb(fans.axis.size(), 1);
+  for (size_t k = 0; k < fans.axis.size(); ++k) {
+    const Edge& a = fans.axis[k];
+    if (between_bones(a)) follows_limb[k] = crossings[a[0]] == 1 && crossings[a[1]] == 1;
+  }
+  axis_windows(fans.axis, fans.axis_rest, reach, follows_limb, fans.window_offset, fans.window_pairs);
   fans.window_rest.assign(S, 0);
   for (int p = 0; p < S; ++p)
     for (int w = fans.window_offset[p]; w < fans.window_offset[p + 1]; ++w) fans.window_rest[p] += fans.axis_rest[fans.window_pairs[w]];

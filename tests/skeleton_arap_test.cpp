@@ -233,6 +233,45 @@ TEST(SkeletonArap, AxisEdgesKeepTheSkeletonLengthAcrossItsJoints) {
   EXPECT_LT(b.errors.volume_error, a.errors.volume_error);
 }
 
+TEST(SkeletonArap, PoissonWindowsContinueThroughAJointOfTwoBones) {
+  // The stretch windows follow a limb across a joint of two bones: the capsule's axis
+  // as two collinear bones samples the same points as one bone, and deforms the same.
+  // (The window reach, 2 radii, is not a whole number of point spacings, nor does a
+  // point sit on a ring or halfway between two: there the windows' ends and the fans'
+  // nearest vertices would hang on round-off.)
+  const Mesh m = make_capsule(1, 8, 24, 50);
+  const auto c = test::capsule_bend(m);
+  const Skeleton whole = capsule_skeleton(8), halves = test::z_axis_chain({0, 4, 8});
+  SkeletonOptions sampling;
+  sampling.spacing = 8.0 / 30;  // 30 points, 15 per half; the reach is 7.5 spacings
+  const DeformResult a = deform(m, c, skeleton_options(), iterations(30), &whole, sampling);
+  const DeformResult b = deform(m, c, skeleton_options(), iterations(30), &halves, sampling);
+  ASSERT_EQ(a.skeleton.points.rows(), b.skeleton.points.rows());
+  ASSERT_LT(test::max_distance(a.skeleton.points, b.skeleton.points), 1e-9);
+  EXPECT_LT(test::max_distance(a.U, b.U), 1e-9);
+}
+
+TEST(SkeletonArap, PoissonWindowsStopAtBranchingJoints) {
+  // The horse with a skeleton through its legs (data/horse_legs.skeleton.json), front
+  // legs anchored and rear legs moved (data/horse.constraints.json). With stretch
+  // windows that ran across the hips and shoulders, a bent leg's stretch thickened or
+  // thinned the body and the Poisson ratio lost more volume than fixed fans (0.52%
+  // against 0.40% after 100 iterations); stopping at joints of three or more bones,
+  // 0.18%.
+  SKELARAP_SHARED_MESH(m, "meshes/horse_tri.off");
+  const std::filesystem::path data = std::filesystem::path(SKELARAP_SOURCE_DIR) / "data";
+  const auto c = resolve_constraints(read_constraints(data / "horse.constraints.json"), m.V);
+  const Skeleton s = read_skeleton(data / "horse_legs.skeleton.json");
+  DeformOptions fixed = skeleton_options();
+  fixed.poisson_ratio = 0;
+  const DeformResult a = deform(m, c, fixed, iterations(100), &s);
+  const DeformResult b = deform(m, c, skeleton_options(), iterations(100), &s);
+  std::printf("horse with legs, volume error after 100 iterations: fixed fans %.4f, nu 0.5 %.4f\n", a.errors.volume_error,
+              b.errors.volume_error);
+  EXPECT_LT(b.errors.volume_error, 0.7 * a.errors.volume_error);
+  EXPECT_LT(b.errors.edge_error, 1.05 * a.errors.edge_error);
+}
+
 TEST(SkeletonArap, ARepeatedSkeletonEdgeActsAsOneOfTheSummedWeight) {
   // Hand-made skeleton edges may repeat a (point, vertex) pair: the two copies are two
   // edges of the energy, each scaled by the point's fan scale (Poisson's ratio), so

@@ -125,12 +125,13 @@ struct DeformOptions {
   /// that a shortened limb thickens and a stretched one thins. ν = 0.5 is an
   /// incompressible material: fan area × length stays constant. A point's s is the
   /// summed length now over at rest of the axis pairs (SkeletonEdges::axis_edges)
-  /// within 2 bone radii of it along the skeleton. Without it the energy keeps every
-  /// length, so a bend that shortens the axis (a translated handle forcing an S-shaped
-  /// trunk, the inside of a bend) loses volume in proportion: on the 4,034-vertex
-  /// capsule bend the default loses 3.9% after 100 iterations instead of 6.7% with
-  /// ν = 0 (plain ARAP 16.6%), the cactus 1.1% instead of 2.2% (ARAP 2.8%), at the
-  /// same surface edge error (docs/results.md). The scales are a lagged term: set from
+  /// within 2 bone radii of it along the skeleton, through joints of two bones but not
+  /// across joints of three or more (where limbs of different stretch meet). Without
+  /// it the energy keeps every length, so a bend that shortens the axis (a translated
+  /// handle forcing an S-shaped trunk, the inside of a bend) loses volume in
+  /// proportion: on the 4,034-vertex capsule bend the default loses 3.9% after 100
+  /// iterations instead of 6.7% with ν = 0 (plain ARAP 16.6%), the cactus 0.8% instead
+  /// of 2.2% (ARAP 2.8%), at the same surface edge error (docs/results.md). The scales are a lagged term: set from
   /// the current skeleton points every fan_refresh iterations, from the fourth
   /// iteration of a solve from the initial guess on (after 3 iterations the result is
   /// ν = 0's) and in every iteration of a warm-started one; each refresh costs a pass
