@@ -51,6 +51,10 @@ constexpr int kFirstFanRefresh = 3;
 // iteration did not converge in 3000 iterations (3.8% above the plain scheme's final
 // energy). With 2 radii it reaches it in 470; 3 radii kept less volume on the cactus.
 constexpr double kStretchWindowRadii = 2;
+// A stretch window passes a joint where the skeleton turns by less than this (see
+// set_up_fan_scaling); measured: 30 to 60 degrees gave the same volumes to 0.1% on the
+// models of docs/results.md.
+constexpr double kLimbTurnDegrees = 45;
 
 double seconds_since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
@@ -63,12 +67,16 @@ T parse_choice(const std::string& s, std::initializer_list<std::pair<const char*
   }
   throw InvalidInput(std::string("unknown ") + what + " \"" + s + "\" (expected one of: " + list + ")");
 }
-// Per skeleton point p, the axis pairs leaving the points that are closer to p than
-// reach[p] along the skeleton (Dijkstra over the `allowed` pairs' rest lengths): the
-// window its stretch is measured over; a point with no allowed pair gets its own
-// pairs. CSR: offset (#points + 1), pairs.
+// Per skeleton point p, the axis pairs within reach[p] of it along the skeleton, each
+// with the part of its length that lies within reach (Dijkstra over the `allowed`
+// pairs' rest lengths): the window its stretch is measured over. A pair whose ends are
+// at distances d_u, d_v counts (r − d_u)⁺ + (r − d_v)⁺ of its length ℓ, at most all of
+// it: on a chain, the stretch of the skeleton within r of p, whatever the pairs'
+// lengths (a long pair bridges the points the joint rule dropped). A point with no
+// allowed pair gets its own pairs. CSR: offset (#points + 1), pairs and weights.
 void axis_windows(const std::vector<Edge>& axis, const std::vector<double>& length, const std::vector<double>& reach,
-                  const std::vector<char>& allowed, std::vector<int>& offset, std::vector<int>& pairs) {
+                  const std::vector<char>& allowed, std::vector<int>& offset, std::vector<int>& pairs,
+                  std::vector<double>& weights) {
   const int points = static_cast<int>(reach.size());
   std::vector<std::vector<std::pair<int, int>>> adjacent(points);  // (other point, pair)
   std::vector<std::vector<int>> own(points);  // all pairs of a point, allowed or not
@@ -82,24 +90,24 @@ void axis_windows(const std::vector<Edge>& axis, const std::vector<double>& leng
   constexpr double far = std::numeric_limits<double>::infinity();
   std::vector<double> distance(points, far);
   std::vector<char> taken(axis.size(), 0);
-  std::vector<int> reached;
+  std::vector<int> reached, candidates;
   std::vector<std::pair<double, int>> heap;
   offset.assign(1, 0);
   pairs.clear();
+  weights.clear();
   for (int p0 = 0; p0 < points; ++p0) {
-    const size_t first = pairs.size();
+    const double r = reach[p0];
     distance[p0] = 0;
     reached.assign(1, p0);
+    candidates.clear();
     heap.assign(1, {0.0, p0});
     while (!heap.empty()) {
       std::pop_heap(heap.begin(), heap.end(), std::greater<>());
       const auto [d, p] = heap.back();
       heap.pop_back();
-      // (The slack keeps points at a whole number of spacings from p0 on one side at
-      // every scale of the mesh: their distance and the reach round differently.)
-      if (d > distance[p] || (d >= reach[p0] * (1 + 1e-9) && p != p0)) continue;
+      if (d > distance[p] || d >= r) continue;
       for (const auto& [q, a] : adjacent[p]) {
-        if (!taken[a]) taken[a] = 1, pairs.push_back(a);
+        if (!taken[a]) taken[a] = 1, candidates.push_back(a);
         if (d + length[a] < distance[q]) {
           if (distance[q] == far) reached.push_back(q);
           distance[q] = d + length[a];
@@ -108,8 +116,14 @@ void axis_windows(const std::vector<Edge>& axis, const std::vector<double>& leng
         }
       }
     }
-    if (pairs.size() == first) pairs.insert(pairs.end(), own[p0].begin(), own[p0].end());
-    for (size_t w = first; w < pairs.size(); ++w) taken[pairs[w]] = 0;
+    for (int a : candidates) {
+      const double within = std::max(0.0, r - distance[axis[a][0]]) + std::max(0.0, r - distance[axis[a][1]]);
+      const double w = length[a] > 0 ? std::min(1.0, within / length[a]) : 1.0;
+      if (w > 0) pairs.push_back(a), weights.push_back(w);
+      taken[a] = 0;
+    }
+    if (pairs.size() == static_cast<size_t>(offset.back()))
+      for (int a : own[p0]) pairs.push_back(a), weights.push_back(1.0);
     for (int p : reached) distance[p] = far;
     offset.push_back(static_cast<int>(pairs.size()));
   }
@@ -218,6 +232,7 @@ struct Deformer::Impl {
     std::vector<double> spoke_rest;     // 3 per spoke, unscaled: w (p_point − p_vertex)
     std::vector<double> scale, target;  // per point: applied, and wanted (refresh_fan_scales)
     std::vector<int> window_offset, window_pairs;  // per point (CSR): the axis pairs its stretch is measured over
+    std::vector<double> window_weight;  // per window entry: the part of the pair's length in the window
     std::vector<double> window_rest;    // per point: its window's rest length
     std::vector<double> pair_length;    // per axis pair, buffer of refresh_fan_scales
     int steps_since_refresh = 0;
@@ -1117,24 +1132,36 @@ void Deformer::Impl::set_up_fan_scaling(const SkeletonEdges& skeleton) {
     if (bone >= 0 && bone < static_cast<int>(skeleton.bone_radius.size()))
       reach[p] = kStretchWindowRadii * skeleton.bone_radius[bone];
   }
-  // The windows follow the skeleton's limbs but stop at branching joints: there limbs
-  // of different stretch meet (a bent leg's under a body's), and a window across would
-  // give each the other's. A pair between two bones continues a limb when each of its
-  // points has no other pair to another bone (a joint of two bones); at a joint of
-  // three or more, every such point has two or more.
-  std::vector<int> crossings(S, 0);
-  auto between_bones = [&](const Edge& a) { return bone_of(a[0]) != bone_of(a[1]); };
-  for (const Edge& a : fans.axis)
-    if (between_bones(a)) ++crossings[a[0]], ++crossings[a[1]];
+  // The windows follow a limb, not the whole skeleton: they pass a joint where one bone
+  // continues the other (turning by less than kLimbTurnDegrees) and stop where the
+  // skeleton turns more, as where a leg leaves the body or an arm the trunk: limbs of
+  // different stretch meet there, and a window across gives each the other's. A bone's
+  // direction at a joint is from the centroid of its points to its point at the joint
+  // (a bone of one point cannot tell: the window passes).
+  int bones = 0;
+  for (int p = 0; p < S; ++p) bones = std::max(bones, bone_of(p) + 1);
+  auto bone_slot = [&](int p) { return bone_of(p) >= 0 ? bone_of(p) : bones; };  // points of no bone: one more slot
+  std::vector<Eigen::Vector3d> centroid(static_cast<size_t>(bones) + 1, Eigen::Vector3d::Zero());
+  std::vector<int> bone_points(centroid.size(), 0);
+  for (int p = 0; p < S; ++p) centroid[bone_slot(p)] += rest.row(n + p).transpose(), ++bone_points[bone_slot(p)];
+  for (size_t b = 0; b < centroid.size(); ++b)
+    if (bone_points[b] > 0) centroid[b] /= bone_points[b];
+  const double min_cos = std::cos(kLimbTurnDegrees * std::acos(-1.0) / 180);
   std::vector<char> follows_limb(fans.axis.size(), 1);
   for (size_t k = 0; k < fans.axis.size(); ++k) {
-    const Edge& a = fans.axis[k];
-    if (between_bones(a)) follows_limb[k] = crossings[a[0]] == 1 && crossings[a[1]] == 1;
+    const int a0 = fans.axis[k][0], a1 = fans.axis[k][1];
+    if (bone_of(a0) == bone_of(a1)) continue;
+    const Eigen::Vector3d in = rest.row(n + a0).transpose() - centroid[bone_slot(a0)];
+    const Eigen::Vector3d out = centroid[bone_slot(a1)] - rest.row(n + a1).transpose();
+    const double tiny = 1e-9 * fans.axis_rest[k];
+    if (in.norm() <= tiny || out.norm() <= tiny) continue;
+    follows_limb[k] = in.normalized().dot(out.normalized()) > min_cos;
   }
-  axis_windows(fans.axis, fans.axis_rest, reach, follows_limb, fans.window_offset, fans.window_pairs);
+  axis_windows(fans.axis, fans.axis_rest, reach, follows_limb, fans.window_offset, fans.window_pairs, fans.window_weight);
   fans.window_rest.assign(S, 0);
   for (int p = 0; p < S; ++p)
-    for (int w = fans.window_offset[p]; w < fans.window_offset[p + 1]; ++w) fans.window_rest[p] += fans.axis_rest[fans.window_pairs[w]];
+    for (int w = fans.window_offset[p]; w < fans.window_offset[p + 1]; ++w)
+      fans.window_rest[p] += fans.window_weight[w] * fans.axis_rest[fans.window_pairs[w]];
 }
 
 // Each skeleton point's stretch along the skeleton is the summed length of the axis
@@ -1144,7 +1171,8 @@ void Deformer::Impl::refresh_fan_scales() {
     fans.pair_length[a] = (X.row(n + fans.axis[a][0]) - X.row(n + fans.axis[a][1])).norm();
   for (int s = 0; s < S; ++s) {
     double now = 0;
-    for (int w = fans.window_offset[s]; w < fans.window_offset[s + 1]; ++w) now += fans.pair_length[fans.window_pairs[w]];
+    for (int w = fans.window_offset[s]; w < fans.window_offset[s + 1]; ++w)
+      now += fans.window_weight[w] * fans.pair_length[fans.window_pairs[w]];
     const double stretch = fans.window_rest[s] > 0 ? now / fans.window_rest[s] : 1.0;
     fans.target[s] = stretch > 0 ? std::clamp(std::pow(stretch, -options.poisson_ratio), kMinFanScale, kMaxFanScale)
                                  : kMaxFanScale;

@@ -936,7 +936,7 @@ TEST(RobustCli, DemoWritesEveryMethodAndItsReport) {
   const bool extracted = skeleton_extraction_available();
   for (const std::string shape : {"capsule", "cactus"}) {
     std::vector<std::string> files = {"rest.obj", "lse.obj", "arap.obj", "skeleton-arap.obj", "skeleton-arap-volume.obj",
-                                      "skeleton-edges.obj", "constraints.json", "report.json"};
+                                      "skeleton-edges.obj", "constraints.json", "skeleton.json", "report.json"};
     if (extracted) files.insert(files.end(), {"skeleton-arap-extracted.obj", "extracted.skeleton.json"});
     for (const std::string& f : files) EXPECT_TRUE(fs::exists(tmp.path / shape / f)) << shape << "/" << f;
     std::ifstream in(tmp.path / shape / "report.json");
@@ -952,6 +952,13 @@ TEST(RobustCli, DemoWritesEveryMethodAndItsReport) {
     EXPECT_LT(volume_error.at("skeleton-arap/global"), 1e-10) << shape;
     EXPECT_LT(volume_error.at("skeleton-arap/off"), volume_error.at("arap/off")) << shape;
     EXPECT_LT(volume_error.at("arap/off"), volume_error.at("lse/off")) << shape;
+    // The files it writes repeat its skeleton-ARAP run with `skelarap deform`.
+    const fs::path dir = tmp.path / shape;
+    const CliRun again = cli("deform " + quote(dir / "rest.obj") + " -c " + quote(dir / "constraints.json") +
+                             " -m skeleton-arap -s " + quote(dir / "skeleton.json") + " -n 100 -o " + quote(dir / "again.obj"));
+    ASSERT_EQ(again.status, 0) << again.output;
+    const auto again_report = nlohmann::json::parse(again.output.substr(again.output.find('{')));
+    EXPECT_NEAR(again_report.at("volume_error").get<double>(), volume_error.at("skeleton-arap/off"), 1e-9) << shape;
   }
 }
 

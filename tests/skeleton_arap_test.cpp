@@ -233,9 +233,10 @@ TEST(SkeletonArap, AxisEdgesKeepTheSkeletonLengthAcrossItsJoints) {
   EXPECT_LT(b.errors.volume_error, a.errors.volume_error);
 }
 
-TEST(SkeletonArap, PoissonWindowsContinueThroughAJointOfTwoBones) {
-  // The stretch windows follow a limb across a joint of two bones: the capsule's axis
-  // as two collinear bones samples the same points as one bone, and deforms the same.
+TEST(SkeletonArap, PoissonWindowsContinueThroughAStraightJoint) {
+  // The stretch windows follow a limb across a joint where one bone continues another:
+  // the capsule's axis as two collinear bones samples the same points as one bone, and
+  // deforms the same.
   // (The window reach, 2 radii, is not a whole number of point spacings, nor does a
   // point sit on a ring or halfway between two: there the windows' ends and the fans'
   // nearest vertices would hang on round-off.)
@@ -251,13 +252,12 @@ TEST(SkeletonArap, PoissonWindowsContinueThroughAJointOfTwoBones) {
   EXPECT_LT(test::max_distance(a.U, b.U), 1e-9);
 }
 
-TEST(SkeletonArap, PoissonWindowsStopAtBranchingJoints) {
+TEST(SkeletonArap, PoissonWindowsStopWhereTheSkeletonTurns) {
   // The horse with a skeleton through its legs (data/horse_legs.skeleton.json), front
   // legs anchored and rear legs moved (data/horse.constraints.json). With stretch
-  // windows that ran across the hips and shoulders, a bent leg's stretch thickened or
+  // windows that ran from the body into the legs, a bent leg's stretch thickened or
   // thinned the body and the Poisson ratio lost more volume than fixed fans (0.52%
-  // against 0.40% after 100 iterations); stopping at joints of three or more bones,
-  // 0.18%.
+  // against 0.40% after 100 iterations); stopping where a leg leaves the body, 0.18%.
   SKELARAP_SHARED_MESH(m, "meshes/horse_tri.off");
   const std::filesystem::path data = std::filesystem::path(SKELARAP_SOURCE_DIR) / "data";
   const auto c = resolve_constraints(read_constraints(data / "horse.constraints.json"), m.V);

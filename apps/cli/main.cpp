@@ -269,6 +269,8 @@ int run_demo(const std::string& out_dir) {
     const ResolvedConstraints resolved = resolve_constraints(constraints, scene.mesh.V);
     write_mesh(dir / "rest.obj", scene.mesh);
     write_text_file_atomically(dir / "constraints.json", constraints_to_json(constraints));
+    // The shape's own skeleton too, so that any run can be repeated with `skelarap deform`.
+    write_text_file_atomically(dir / "skeleton.json", skeleton_json(scene.skeleton));
     json reports = json::array();
     std::printf("%s (%d vertices), 100 iterations:\n", scene.name.c_str(), scene.mesh.vertex_count());
     std::printf("  %-22s %12s %12s %10s %12s\n", "method", "volume_err", "edge_err", "handle_err", "ms/iter");
@@ -309,7 +311,7 @@ int run_demo(const std::string& out_dir) {
     }
     write_text_file_atomically(dir / "report.json", json{{"shape", scene.name}, {"runs", reports}}.dump(2) + "\n");
   }
-  std::printf("wrote %s/{capsule,cactus}/: rest, lse, arap, skeleton-arap, skeleton-arap-volume%s and skeleton-edges .obj, constraints.json, %sreport.json\n",
+  std::printf("wrote %s/{capsule,cactus}/: rest, lse, arap, skeleton-arap, skeleton-arap-volume%s and skeleton-edges .obj, constraints.json, skeleton.json, %sreport.json\n",
               out_dir.c_str(), skeleton_extraction_available() ? ", skeleton-arap-extracted" : "",
               skeleton_extraction_available() ? "extracted.skeleton.json, " : "");
   return 0;

@@ -124,9 +124,10 @@ struct DeformOptions {
   /// factor s, its fans' rest edges are scaled by s^−ν (clamped to [0.8, 1.25]), so
   /// that a shortened limb thickens and a stretched one thins. ν = 0.5 is an
   /// incompressible material: fan area × length stays constant. A point's s is the
-  /// summed length now over at rest of the axis pairs (SkeletonEdges::axis_edges)
-  /// within 2 bone radii of it along the skeleton, through joints of two bones but not
-  /// across joints of three or more (where limbs of different stretch meet). Without
+  /// summed length now over at rest of the skeleton within 2 bone radii of it (the axis
+  /// pairs of SkeletonEdges::axis_edges, each for its part inside that reach), through
+  /// joints where one bone continues another but not where the skeleton turns by more
+  /// than 45° (a leg leaving the body: limbs of different stretch meet there). Without
   /// it the energy keeps every length, so a bend that shortens the axis (a translated
   /// handle forcing an S-shaped trunk, the inside of a bend) loses volume in
   /// proportion: on the 4,034-vertex capsule bend the default loses 3.9% after 100
