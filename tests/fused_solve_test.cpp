@@ -128,6 +128,18 @@ std::vector<int> shuffled(int n, std::mt19937& rng) {
   return p;
 }
 
+// The system of these edges in natural order (no permutation), solved in `parts` parts.
+void expect_natural_order_solves(int n, const Edges& e, std::mt19937& rng, int parts, const char* what) {
+  const auto A = laplacian(n, e, rng);
+  std::vector<int> identity(n);
+  std::iota(identity.begin(), identity.end(), 0);
+  FusedCholeskySolve f;
+  f.min_parallel_nonzeros = 0;
+  set_from_eigen(f, A, identity);
+  EXPECT_EQ(f.parts(), parts) << what;
+  expect_solves(f, A, rng, what);
+}
+
 }  // namespace
 
 TEST(FusedSolve, TinySystems) {
@@ -182,14 +194,7 @@ TEST(FusedSolve, ForestAndPath) {
     const int k = 30;
     Edges e;
     for (int i = 0; i + 1 < k; ++i) e.emplace_back(i, i + 1), e.emplace_back(k + i, k + i + 1);
-    const auto A = laplacian(2 * k, e, rng);
-    std::vector<int> identity(2 * k);
-    std::iota(identity.begin(), identity.end(), 0);
-    FusedCholeskySolve f;
-    f.min_parallel_nonzeros = 0;
-    set_from_eigen(f, A, identity);
-    EXPECT_EQ(f.parts(), 2);
-    expect_solves(f, A, rng, "forest");
+    expect_natural_order_solves(2 * k, e, rng, 2, "forest");
   }
   // A few isolated nodes first, then a tree that branches below its separator (as in
   // SplitsAtTheSeparator): the deformer's case of skeleton points whose fan vertices
@@ -201,28 +206,14 @@ TEST(FusedSolve, ForestAndPath) {
     for (int i = 0; i + 1 < k; ++i) e.emplace_back(isolated + i, isolated + i + 1), e.emplace_back(isolated + k + i, isolated + k + i + 1);
     for (int s = sep; s < n; ++s) e.emplace_back(isolated + k - 1, s), e.emplace_back(isolated + 2 * k - 1, s), e.emplace_back(isolated + k / 2, s);
     e.emplace_back(sep, sep + 1);
-    const auto A = laplacian(n, e, rng);
-    std::vector<int> identity(n);
-    std::iota(identity.begin(), identity.end(), 0);
-    FusedCholeskySolve f;
-    f.min_parallel_nonzeros = 0;
-    set_from_eigen(f, A, identity);
-    EXPECT_EQ(f.parts(), 2);
-    expect_solves(f, A, rng, "isolated nodes + separated tree");
+    expect_natural_order_solves(n, e, rng, 2, "isolated nodes + separated tree");
   }
   // One path in natural order: the tree is a chain, nothing to split.
   {
     const int n = 50;
     Edges e;
     for (int i = 0; i + 1 < n; ++i) e.emplace_back(i, i + 1);
-    const auto A = laplacian(n, e, rng);
-    std::vector<int> identity(n);
-    std::iota(identity.begin(), identity.end(), 0);
-    FusedCholeskySolve f;
-    f.min_parallel_nonzeros = 0;
-    set_from_eigen(f, A, identity);
-    EXPECT_EQ(f.parts(), 1);
-    expect_solves(f, A, rng, "path");
+    expect_natural_order_solves(n, e, rng, 1, "path");
   }
 }
 
