@@ -39,11 +39,13 @@ constexpr int kTrendPeriod = 10;
 constexpr std::array<double, 3> kTrendSteps = {2, 8, 32};
 // Fan scales (DeformOptions::poisson_ratio): the range a cross section may shrink or
 // grow to, and the iteration of a solve from the initial guess that first sets them
-// (the iterates before it are far from any stretch the shape settles at: from the
-// first iteration on, the horse lost 2.5% of its volume after 3 iterations instead of
-// 0.3%).
+// (0: the first, from the initial guess's skeleton points). Volume lost after 3
+// iterations on the 4,034-vertex capsule bend: 3.4% first setting them at iteration
+// 0, 1.0% at 1, 9.5% at 2, 12.9% at 3 (fixed fans' 12.9%); on the horse 0.59%,
+// 2.47%, 1.68%, 0.31% (ARAP 0.39%); after 10 iterations 0 was best or within 0.1% on
+// 9 of the 12 models measured (docs/results.md's and the demo's cactus).
 constexpr double kMinFanScale = 0.8, kMaxFanScale = 1.25;
-constexpr int kFirstFanRefresh = 3;
+constexpr int kFirstFanRefresh = 0;
 // A point's stretch is measured over the axis pairs within this many of its bone's
 // radii along the skeleton, not over its own two: at the point spacing (the mean edge
 // length: 0.07 radii on the 16k capsule) the stretch follows the skeleton points'

@@ -351,15 +351,19 @@ TEST(SkeletonArap, FanNormalizationScalesEachFanByCTimesSpacingOverRadius) {
 TEST(SkeletonArap, FanNormalizationKeepsTheFineCapsuleFromStiffening) {
   // Points every mean edge length are 4x denser on the 70,802-vertex capsule than on
   // the 4,034 one; without the normalization the skeleton is 4x stiffer there and
-  // after 10 iterations loses more volume than plain ARAP (19% vs 11.5%).
+  // after 10 iterations loses more volume than plain ARAP (19% vs 11.5%). With the
+  // paper's fixed fans: the Poisson ratio (default) thickens the shortened capsule from
+  // the first iteration on and so hides the stiffness (9.1% unnormalized).
   SKELARAP_SHARED_MESH(m, "bench/meshes/capsule_70802.off");
   const auto c = test::capsule_bend(m);
   const Skeleton s = capsule_skeleton(8);
-  DeformOptions unnormalized = skeleton_options();
+  DeformOptions normalized = skeleton_options();
+  normalized.poisson_ratio = 0;
+  DeformOptions unnormalized = normalized;
   unnormalized.fan_normalization = 0;
   const DeformResult plain = deform(m, c, DeformOptions{}, iterations(10));
   const DeformResult stiff = deform(m, c, unnormalized, iterations(10), &s);
-  const DeformResult skel = deform(m, c, skeleton_options(), iterations(10), &s);
+  const DeformResult skel = deform(m, c, normalized, iterations(10), &s);
   EXPECT_GT(stiff.errors.volume_error, plain.errors.volume_error);
   EXPECT_LT(skel.errors.volume_error, plain.errors.volume_error)
       << "skeleton " << skel.errors.volume_error << " plain " << plain.errors.volume_error;

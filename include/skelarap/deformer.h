@@ -132,12 +132,12 @@ struct DeformOptions {
   /// handle forcing an S-shaped trunk, the inside of a bend) loses volume in
   /// proportion: on the 4,034-vertex capsule bend the default loses 3.9% after 100
   /// iterations instead of 6.7% with ν = 0 (plain ARAP 16.6%), the cactus 0.8% instead
-  /// of 2.2% (ARAP 2.8%), at the same surface edge error (docs/results.md). The scales are a lagged term: set from
-  /// the current skeleton points every fan_refresh iterations, from the fourth
-  /// iteration of a solve from the initial guess on (after 3 iterations the result is
-  /// ν = 0's) and in every iteration of a warm-started one; each refresh costs a pass
-  /// over the fan edges. Every iteration (the default) converged best with Anderson
-  /// acceleration.
+  /// of 2.2% (ARAP 2.8%), at the same surface edge error (docs/results.md). The
+  /// scales are a lagged term: set from the current skeleton points every fan_refresh
+  /// iterations, from the first iteration on (a solve from the initial guess sets them
+  /// from the initial guess's skeleton; the capsule bend then loses 3.4% after 3
+  /// iterations instead of fixed fans' 12.9%); each refresh costs a pass over the fan
+  /// edges. Every iteration (the default) converged best with Anderson acceleration.
   double poisson_ratio = 0.5;
   int fan_refresh = 1;
   /// Volume constraint (needs a closed mesh; MeshError otherwise).
