@@ -1117,7 +1117,7 @@ void Deformer::Impl::set_up_fan_scaling(const SkeletonEdges& skeleton) {
       while (back < offset[j + 1] && (neighbour[back] != row || paired[back])) ++back;
       if (back == offset[j + 1] || weight[back] != weight[k])
         throw Error("fan scaling: skeleton edge (point " + std::to_string(p) + ", vertex " + std::to_string(j) +
-                               ") is not the same in both directions of the adjacency");
+                    ") is not the same in both directions of the adjacency");
       paired[back] = 1;
       fans.spokes.push_back({j, k, back, weighted_rest_edge.col(k).squaredNorm() / weight[k]});
       for (int c = 0; c < 3; ++c) fans.spoke_rest.push_back(weighted_rest_edge(c, k));
@@ -1166,8 +1166,9 @@ void Deformer::Impl::set_up_fan_scaling(const SkeletonEdges& skeleton) {
       fans.window_rest[p] += fans.window_weight[w] * fans.axis_rest[fans.window_pairs[w]];
 }
 
-// Each skeleton point's stretch along the skeleton is the summed length of the axis
-// pairs of its window now over at rest; its fan scale is stretch^−ν, clamped.
+// Each skeleton point's stretch along the skeleton is its window's length now over at
+// rest (each axis pair weighted by its part inside the window); its fan scale is
+// stretch^−ν, clamped.
 void Deformer::Impl::refresh_fan_scales() {
   for (size_t a = 0; a < fans.axis.size(); ++a)
     fans.pair_length[a] = (X.row(n + fans.axis[a][0]) - X.row(n + fans.axis[a][1])).norm();
