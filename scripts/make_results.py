@@ -737,11 +737,12 @@ def overall_notes(experiments, protocol, sweep):
         if arap and sk and err(sk, 3, "volume_error") is not None and err(sk, 3, "volume_error") > err(arap, 3, "volume_error"):
             early.append("%s (%s vs %s)" % (name, pct(err(sk, 3, "volume_error")), pct(err(arap, 3, "volume_error"))))
     if early:
-        L.append("- After only 3 iterations the two-way skeleton is often *worse* than ARAP: " + ", ".join(early) +
+        L.append("- After only 3 iterations the two-way skeleton is *worse* than ARAP on: " + ", ".join(early) +
                  ". Both start from the same initial guess (L x = L p with all rotations = I, whose cross sections "
-                 "are sheared and shrunken); with skeleton edges the stiffer system probably moves away from it more "
-                 "slowly (not verified). This matters for the paper's horse figure "
-                 "and the real-time claim, which use 3 iterations.")
+                 "are sheared and shrunken). The Poisson ratio's fan scales are set from the first iteration on, "
+                 "from that guess's skeleton; set from the fourth instead (the default until session 14), the horse "
+                 "lost 0.31% after 3 iterations, but the capsule bend 12.9% instead of 3.4% (README, Poisson's "
+                 "ratio). This matters for the paper's horse figure and the real-time claim, which use 3 iterations.")
     ovh = [(n, find(r, SKELETON)["time_per_iteration_vs_arap"]) for n, r in models.items()
            if find(r, SKELETON) and find(r, SKELETON).get("time_per_iteration_vs_arap")]
     if ovh:
