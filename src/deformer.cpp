@@ -297,7 +297,8 @@ struct Deformer::Impl {
   Eigen::VectorXd region_target;
   std::vector<Eigen::MatrixX3d> region_direction;  // per region, N x 3 (zero off the free nodes)
   Eigen::MatrixX3d loop_direction;                 // (#loops · #regions) x 3: mean of D_k over loop l, row l·B + k
-  Eigen::MatrixX3d trial;                          // N x 3: x₀ + Σ μ_k D_k
+  Eigen::MatrixX3d trial;                          // N x 3: x₀ + Σ μ_k D_k (global: x₀ + μ D)
+  Eigen::MatrixX3d predicted;                      // N x 3: where the directions' gradients are taken
   Eigen::VectorXd mu, mu_trial, residual, residual_trial, delta;
   Eigen::MatrixXd jacobian, jacobian_trial;
   Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd> jacobian_solver;
@@ -372,6 +373,7 @@ struct Deformer::Impl {
     loop_direction.setZero(static_cast<Eigen::Index>(regions.loop_count()) * B, 3);
     loop_apex.assign(regions.loop_count(), Eigen::Vector3d::Zero());
     trial.setZero(N, 3);
+    predicted.setZero(N, 3);
     for (Eigen::VectorXd* v : {&mu, &mu_trial, &residual, &residual_trial, &delta}) v->setZero(B);
     jacobian.setZero(B, B);
     jacobian_trial.setZero(B, B);
@@ -525,9 +527,10 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
   skeleton_result = rest.bottomRows(S);
   F = mesh.F;
   cubic_partial.resize(static_cast<size_t>(F.rows() / face_block + 1));
-  if (options.volume == VolumeConstraint::Global) {  // the cubic's packed rows (hold_volume)
+  if (options.volume == VolumeConstraint::Global) {  // the cubic's packed rows and the projected point (hold_volume)
     position_rows.resize(n);
     direction_rows.resize(n);
+    trial.setZero(N, 3);
   }
   corner_offset.assign(static_cast<size_t>(n) + 1, 0);
   for (Eigen::Index f = 0; f < F.rows(); ++f)
@@ -914,29 +917,45 @@ void Deformer::Impl::hold_volume(bool least_squares_form) {
   const int nf = static_cast<int>(free_nodes.size());
   const bool refresh = refresh_volume_direction();
   count_volume_step(refresh);
-  if (refresh) {
-    // D = A⁻¹ ∇vol(x₀): the step of the KKT system with the volume gradient at the
-    // unconstrained solution. Skeleton points have no volume gradient.
+  // D = A⁻¹ ∇vol(at) (skeleton points have no volume gradient), with the cubic's
+  // D-only terms: ∇vol(D), and vol(D) = ⅓ Σ D·∇vol(D) (vol is cubic).
+  auto compute_direction = [&](const Eigen::MatrixX3d& at) {
     Eigen::MatrixX3d& G = direction_all;  // scratch, overwritten with D below
-    volume_gradient(X, G);  // rows [0, n); the skeleton rows are zeroed below
+    volume_gradient(at, G);  // rows [0, n); the skeleton rows are zeroed below
     gradient_F.setZero();
     for (int k = 0; k < nf; ++k)
       if (free_nodes[k] < n) gradient_F.row(k) = G.row(free_nodes[k]);
     (least_squares_form ? least_squares : classical).solve(gradient_F, direction_F);
     have_direction = true;
-    // Scatter D to all nodes (zero on constrained ones).
-    G.setZero();
+    G.setZero();  // D on all nodes, zero on constrained ones
     for (int k = 0; k < nf; ++k) G.row(free_nodes[k]) = direction_F.row(k);
-    // The cubic's D-only terms: ∇vol(D), and vol(D) = ⅓ Σ D·∇vol(D) (vol is cubic).
     volume_gradient(G, direction_gradient);
     direction_volume = G.topRows(n).cwiseProduct(direction_gradient).sum() / 3;
     detail::pack_rows(G, 0, n, true, direction_rows.data());
+  };
+  // The μ that puts x₀ + μ D at the target volume: the cubic's root nearest 0.
+  auto multiplier = [&] {
+    detail::parallel_for_blocks(n, [&](int lo, int hi) { detail::pack_rows(X, lo, hi, false, position_rows.data()); },
+                                8 * kParallelNodes, 4096);
+    return nearest_root(volume_cubic(X, position_rows, direction_rows, F, direction_gradient, direction_volume, cubic_partial),
+                        target_volume);
+  };
+  if (refresh) {
+    // ∇vol is taken where the result will be: at x₀ projected along the last direction
+    // (the first time, at x₀ itself). The iteration's fixed point x* = x₀ + μ A⁻¹ ∇vol(·)
+    // is then a KKT point of the constrained energy, A x* − b = μ ∇vol(x*), up to the
+    // change of D between refreshes. Taken at x₀ (until session 15), it was not: the
+    // plain iteration settled 4e-5 (relative) above the constrained minimum on the
+    // 4,034-vertex capsule bend, its energy rose in 599 of 1,500 steps, and Anderson,
+    // which found the lower energies, was pulled back up (229 rejected steps; now 33).
+    if (have_direction) {
+      trial = X + multiplier() * direction_all;
+      compute_direction(trial);
+    } else {
+      compute_direction(X);
+    }
   }
-  // μ from the cubic.
-  detail::parallel_for_blocks(n, [&](int lo, int hi) { detail::pack_rows(X, lo, hi, false, position_rows.data()); },
-                              8 * kParallelNodes, 4096);
-  const double mu = nearest_root(volume_cubic(X, position_rows, direction_rows, F, direction_gradient, direction_volume, cubic_partial),
-                                 target_volume);
+  const double mu = multiplier();
   // X += μ D (zero off the free nodes), in parallel; per column as Eigen segments, so
   // that it vectorizes (the element loop over three columns did not: possible aliasing).
   detail::parallel_for_blocks(N, [&, mu](int lo, int hi) {
@@ -999,20 +1018,20 @@ void Deformer::Impl::hold_region_volumes(bool least_squares_form) {
   const int B = regions.count;
   const bool refresh = refresh_volume_direction();
   count_volume_step(refresh);
-  if (refresh) {
-    // D_k = A⁻¹ ∇vol_k at the unconstrained solution, one solve per region.
+  // D_k = A⁻¹ ∇vol_k(Y), one solve per region.
+  auto compute_directions = [&](const Eigen::MatrixX3d& Y) {
     for (int k = 0; k < B; ++k) region_direction[k].setZero();
     for (Eigen::Index f = 0; f < F.rows(); ++f) {
       Eigen::MatrixX3d& G = region_direction[regions.face_region[f]];
-      const Eigen::Vector3d a = X.row(F(f, 0)), b = X.row(F(f, 1)), c = X.row(F(f, 2));
+      const Eigen::Vector3d a = Y.row(F(f, 0)), b = Y.row(F(f, 1)), c = Y.row(F(f, 2));
       G.row(F(f, 0)) += b.cross(c).transpose() / 6;
       G.row(F(f, 1)) += c.cross(a).transpose() / 6;
       G.row(F(f, 2)) += a.cross(b).transpose() / 6;
     }
-    for (int l = 0; l < regions.loop_count(); ++l) loop_apex[l] = loop_mean(regions, X, l);
+    for (int l = 0; l < regions.loop_count(); ++l) loop_apex[l] = loop_mean(regions, Y, l);
     for (const auto& e : regions.fan_edges) {
       Eigen::MatrixX3d& G = region_direction[e.region];
-      const Eigen::Vector3d v = X.row(e.v), u = X.row(e.u), c = loop_apex[e.loop];
+      const Eigen::Vector3d v = Y.row(e.v), u = Y.row(e.u), c = loop_apex[e.loop];
       G.row(e.v) += u.cross(c).transpose() / 6;
       G.row(e.u) += c.cross(v).transpose() / 6;
       const Eigen::RowVector3d gc = v.cross(u).transpose() / 6;
@@ -1028,44 +1047,59 @@ void Deformer::Impl::hold_region_volumes(bool least_squares_form) {
         loop_direction.row(l * B + k) = loop_mean(regions, region_direction[k], l).transpose();
     }
     have_direction = true;
-  }
+  };
   // Newton on μ with step halving; the Jacobian's pseudo-inverse copes with a region
   // whose volume the constraints fix (all its vertices constrained: D_k = 0). It starts
   // from the previous global step's μ, and every trial point is evaluated with its
   // Jacobian, so an accepted step is ready for the next one (one pass over the faces
   // per step; the chord method, which keeps the first Jacobian, converged linearly and
   // took more passes: 1.5 against 1.2 ms per iteration on the two-bone capsule bend).
+  // Leaves x₀ + Σ μ_k D_k in `trial`.
   auto evaluate = [&](const Eigen::VectorXd& m, Eigen::VectorXd& res, Eigen::MatrixXd& J) {
     trial = X;
     for (int k = 0; k < B; ++k) trial.noalias() += m[k] * region_direction[k];
     region_residual(trial, res, &J);
   };
-  if (!mu.allFinite()) mu.setZero();
-  evaluate(mu, residual, jacobian);
-  bool trial_is_mu = true;
-  // Stop at round-off of a sum over the faces (a few 1e-15 relative).
-  const double tolerance = 1e-13 * region_target.cwiseAbs().maxCoeff();
-  for (int it = 0; it < 30 && residual.cwiseAbs().maxCoeff() > tolerance; ++it) {
-    jacobian_solver.compute(jacobian);
-    delta.noalias() = jacobian_solver.solve(residual);
-    double step = 1;
-    bool improved = false;
-    for (int h = 0; h < 10 && !improved; ++h, step *= 0.5) {
-      mu_trial = mu - step * delta;
-      evaluate(mu_trial, residual_trial, jacobian_trial);
-      trial_is_mu = false;
-      improved = residual_trial.norm() < residual.norm();
+  auto project = [&] {
+    if (!mu.allFinite()) mu.setZero();
+    evaluate(mu, residual, jacobian);
+    bool trial_is_mu = true;
+    // Stop at round-off of a sum over the faces (a few 1e-15 relative).
+    const double tolerance = 1e-13 * region_target.cwiseAbs().maxCoeff();
+    for (int it = 0; it < 30 && residual.cwiseAbs().maxCoeff() > tolerance; ++it) {
+      jacobian_solver.compute(jacobian);
+      delta.noalias() = jacobian_solver.solve(residual);
+      double step = 1;
+      bool improved = false;
+      for (int h = 0; h < 10 && !improved; ++h, step *= 0.5) {
+        mu_trial = mu - step * delta;
+        evaluate(mu_trial, residual_trial, jacobian_trial);
+        trial_is_mu = false;
+        improved = residual_trial.norm() < residual.norm();
+      }
+      if (!improved) break;
+      mu.swap(mu_trial);
+      residual.swap(residual_trial);
+      jacobian.swap(jacobian_trial);
+      trial_is_mu = true;
     }
-    if (!improved) break;
-    mu.swap(mu_trial);
-    residual.swap(residual_trial);
-    jacobian.swap(jacobian_trial);
-    trial_is_mu = true;
+    if (!trial_is_mu) {
+      trial = X;
+      for (int k = 0; k < B; ++k) trial.noalias() += mu[k] * region_direction[k];
+    }
+  };
+  if (refresh) {
+    // As in hold_volume: the gradients are taken at x₀ projected with the last
+    // directions, so that the fixed point is a KKT point (the first time, at x₀).
+    if (have_direction) {
+      project();
+      predicted.swap(trial);
+      compute_directions(predicted);
+    } else {
+      compute_directions(X);
+    }
   }
-  if (!trial_is_mu) {
-    trial = X;
-    for (int k = 0; k < B; ++k) trial.noalias() += mu[k] * region_direction[k];
-  }
+  project();
   X.swap(trial);
 }
 

@@ -189,3 +189,33 @@ TEST(Volume, EdgeErrorRatioClimbsTowardTheConvergedShapesOne) {
     EXPECT_LT(accelerated_10, converged);
   }
 }
+
+TEST(Volume, TheIterationSettlesAtTheConstrainedMinimum) {
+  // The volume direction's gradient is taken at the projected point, so the fixed
+  // point is a KKT point of the energy on the volume's level set: the plain iteration
+  // descends to it (its energy never rises) and Anderson ends at the same energy
+  // without being pulled back up. With the gradient at the unconstrained solution the
+  // plain iteration settled above the minimum on a slow climb (1,500 iterations on
+  // the 4,034-vertex capsule: 599 rises), and Anderson rose back to it from below.
+  const Mesh m = make_capsule(1, 8, 32, 64);
+  const auto c = test::capsule_bend(m);
+  Deformer d(m, volume_options(Method::Arap));
+  d.set_constraints(c.vertices);
+  auto solve = [&](int window) {
+    SolveOptions so;
+    so.iterations = 1500;
+    so.anderson_window = window;
+    Eigen::MatrixX3d U;
+    return d.solve(c.targets, U, so);
+  };
+  const SolveReport plain = solve(0), accelerated = solve(4);
+  auto rises = [](const std::vector<double>& e) {
+    int count = 0;
+    for (size_t k = 1; k < e.size(); ++k) count += e[k] > e[k - 1] * (1 + 1e-12);
+    return count;
+  };
+  EXPECT_EQ(rises(plain.energy), 0);
+  EXPECT_EQ(rises(accelerated.energy), 0);
+  EXPECT_NEAR(accelerated.energy.back(), plain.energy.back(), 1e-8 * plain.energy.back());
+  EXPECT_LE(accelerated.rejected_steps, 50);
+}

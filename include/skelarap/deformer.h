@@ -47,6 +47,8 @@ enum class Coupling { OneWay, TwoWay };
 /// one Lagrange multiplier: x = x₀ + μ D with x₀ the unconstrained solution,
 /// D = A⁻¹ ∇vol (one more solve through the same factorization) and μ the root
 /// nearest 0 of the cubic vol(x₀ + μ D) = target (Newton, O(faces), no extra solve).
+/// ∇vol is taken at x₀ projected along the previous D, so that the iteration's fixed
+/// point is the constrained minimum of the energy (README, volume constraint).
 ///
 /// PerBone (skeleton-arap only): the volume of every bone's region (see
 /// volume_regions.h) is held at volume_scale × its rest volume, with one multiplier
