@@ -241,6 +241,27 @@ struct PhaseSeconds {
 
 /// One protocol variant on one capsule: its deformer and state stay alive for the
 /// timing rounds after the error checkpoints.
+/// The errors of a solve of n iterations from the initial guess, for each checkpoint
+/// but the last: what `skelarap deform -n N` gives. The checkpoints themselves are one
+/// warm-started chain (3, then 7 more, ...), which restarts Anderson's history at each
+/// checkpoint; without Anderson both are the same and this is skipped.
+json single_solve_errors(Deformer& d, const Mesh& mesh, const ResolvedConstraints& c, int anderson,
+                         const std::vector<int>& checkpoints) {
+  json out = json::object();
+  if (anderson <= 0) return out;
+  for (size_t k = 0; k + 1 < checkpoints.size(); ++k) {
+    SolveOptions so;
+    so.final_energy = false;
+    so.iterations = checkpoints[k];
+    so.anderson_window = anderson;
+    Eigen::MatrixX3d U;
+    d.solve(c.targets, U, so);
+    const DeformationErrors e = measure_deformation(mesh, U, c.vertices, c.targets);
+    out[std::to_string(checkpoints[k])] = {{"volume_error", e.volume_error}, {"edge_error", e.edge_error}};
+  }
+  return out;
+}
+
 struct ProtocolRun {
   json line;
   std::unique_ptr<SkeletonEdges> skeleton_edges = std::make_unique<SkeletonEdges>();
@@ -279,6 +300,7 @@ ProtocolRun run(const Mesh& mesh, const ResolvedConstraints& c, const Skeleton& 
   so.final_energy = false;
   so.anderson_window = v.anderson;
   line["anderson"] = v.anderson;
+  if (v.options.method != Method::Lse) line["single_solve"] = single_solve_errors(d, mesh, c, v.anderson, checkpoints);
   int done = 0;
   double iteration_seconds = 0;
   PhaseSeconds phases;
@@ -476,6 +498,7 @@ ExperimentRun run_experiment(const Mesh& mesh, const ResolvedConstraints& c, con
     line["skeleton_points_dropped"] = skeleton_edges.dropped_points;
     if (!skeleton_edges.warnings.empty()) line["skeleton_warnings"] = skeleton_edges.warnings;
   }
+  if (!run.lse) line["single_solve"] = single_solve_errors(d, mesh, c, run.anderson, checkpoints);
   int done = 0;
   double iteration_seconds = 0;
   PhaseSeconds phases;

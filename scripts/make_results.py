@@ -496,21 +496,28 @@ def targets_section(protocol, experiments, convergence, drags):
     # the ratio tends to that of the two converged shapes.
     def edge_ratio(a, b, it):
         return ratio(a and err(a, it, "edge_error"), b and err(b, it, "edge_error"))
+    def single_ratio(a, b, it):
+        # One solve of `it` iterations from the initial guess (bench key single_solve; absent
+        # without Anderson, where it equals the warm-started checkpoint).
+        def one(r):
+            return r and (r.get("single_solve", {}).get(str(it), {}).get("edge_error") or err(r, it, "edge_error"))
+        return ratio(one(a), one(b))
     for it in (3, 10, 100):
-        cases = []
+        cases, singles = [], []
+        def add(a, b, where):
+            q = edge_ratio(a, b, it)
+            if q:
+                cases.append((q, where, edge_ratio(a, b, 100)))
+            q1 = single_ratio(a, b, it)
+            if q1 and any(r and str(it) in r.get("single_solve", {}) for r in (a, b)):
+                singles.append((q1, where))
         for m in meshes:
             for with_, without in pairs_protocol:
-                a, b = find(by_mesh[m], with_), find(by_mesh[m], without)
-                q = edge_ratio(a, b, it)
-                if q:
-                    cases.append((q, "%s %s" % (format(by_mesh[m][0]["vertices"], ","), with_), edge_ratio(a, b, 100)))
+                add(find(by_mesh[m], with_), find(by_mesh[m], without), "%s %s" % (format(by_mesh[m][0]["vertices"], ","), with_))
         for name in ("cactus", "horse"):
             for with_, without in pairs_experiments:
                 rs = models.get(name, [])
-                a, b = find(rs, with_), find(rs, without)
-                q = edge_ratio(a, b, it)
-                if q:
-                    cases.append((q, "%s %s" % (name, with_), edge_ratio(a, b, 100)))
+                add(find(rs, with_), find(rs, without), "%s %s" % (name, with_))
         if not cases:
             continue
         first = lambda c: c[0]
@@ -527,6 +534,11 @@ def targets_section(protocol, experiments, convergence, drags):
             plain = [c[0] for c in cases if c[1].endswith(" arap-plain-volume")]
             if plain:
                 measured += "; the plain scheme's pairs (arap-plain-volume): at most %.3f×" % max(plain)
+            if it != 3 and singles:  # (the first checkpoint is itself a solve from the initial guess)
+                over_single = sorted((c for c in singles if c[0] > 1.1), key=first, reverse=True)
+                measured += "; one solve of %d from the initial guess instead: %.2f–%.2f×%s" % (
+                    it, min(singles, key=first)[0], max(singles, key=first)[0],
+                    ", above 1.1: " + ", ".join("%s %.3f×" % (w, q) for q, w in over_single) if over_single else "")
             row("4", "edge error with the option ≤ 1.1× without it, after %d iterations" % it,
                 "capsules, cactus, horse", measured, not over)
     times = []
@@ -597,8 +609,8 @@ def targets_section(protocol, experiments, convergence, drags):
          "climbs from about 1.04 after the first iterations toward that one, the sooner the faster the iteration "
          "converges (test Volume.EdgeErrorRatioClimbsTowardTheConvergedShapesOne), so where the converged ratio is "
          "above 1.1 a bound at 10 iterations is met by converging slowly: the row also gives the plain local-global "
-         "scheme's pairs. (The bench runs 3 + 7 warm-started iterations, restarting Anderson's history; one solve "
-         "of 10 gives other ratios, e.g. 1.095× at 434 vertices.)", ""]
+         "scheme's pairs. (The checkpoints are 3 + 7 warm-started iterations, restarting Anderson's history as an "
+         "editor's frames do; the row also gives the ratios of one solve of 10 iterations, what `deform -n 10` does.)", ""]
     L.append(md_table(["issue", "target", "where", "measured", ""], rows, ["---", "---", "---", "---", "---"]))
     L.append("")
     L.append("%d of %d targets met." % (met, bounded))
