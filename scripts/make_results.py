@@ -552,6 +552,17 @@ def targets_section(protocol, experiments, convergence, drags):
         worst = max(times)
         row("4, 5", "time per iteration with the option ≤ 1.3× without it", "capsules (protocol)",
             "%.2f–%.2f× (worst: %s)" % (min(times)[0], worst[0], worst[1]), worst[0] <= 1.3)
+    per_bone = []
+    for m in meshes:
+        a, b = find(by_mesh[m], "skeleton-arap-two-bone-per-bone"), find(by_mesh[m], "skeleton-arap-two-bone")
+        q = ratio(a and a.get("seconds_per_iteration"), b and b.get("seconds_per_iteration"))
+        if q:
+            per_bone.append((q, format(by_mesh[m][0]["vertices"], ",")))
+    if per_bone:
+        # Not bounded by the issue (its time bound is the global option's), but the user pays it.
+        row("4", "per-bone: time per iteration vs the same skeleton without the option (no bound)",
+            "two-bone capsules (protocol)", "%.2f–%.2f× (worst: %s vertices)" % (min(per_bone)[0], max(per_bone)[0], max(per_bone)[1]),
+            "reported")
     for it, bound in ((3, 1e-3), (10, 1e-4)):
         worst = None
         for m in meshes:
