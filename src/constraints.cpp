@@ -6,7 +6,9 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <fstream>
+#include <initializer_list>
 #include <map>
 #include <sstream>
 
@@ -29,17 +31,31 @@ Eigen::Vector3d Motion::apply(const Eigen::Vector3d& x) const {
 
 namespace {
 
+/// Fails naming the first key of the object `r` that is not in `known` (a typo such as
+/// "centre" would otherwise be ignored silently).
+void check_keys(const JsonReader& r, std::initializer_list<const char*> known) {
+  if (!r.value().is_object()) r.fail("expected an object");
+  for (const auto& item : r.value().items())
+    if (std::none_of(known.begin(), known.end(), [&](const char* k) { return item.key() == k; })) {
+      std::string expected;
+      for (const char* k : known) expected += (expected.empty() ? "" : ", ") + std::string(k);
+      r.fail("unknown key \"" + item.key() + "\" (expected " + expected + ")");
+    }
+}
+
 Selection parse_selection(const JsonReader& r) {
   Selection s;
   bool any = false;
   for (const auto& [key, value] : r.value().items()) {
     const JsonReader sub = r.at(key);
     if (key == "box") {
+      check_keys(sub, {"min", "max"});
       s.boxes.push_back({sub.vec3("min"), sub.vec3("max")});
       for (int k = 0; k < 3; ++k)
         if (s.boxes.back().min[k] > s.boxes.back().max[k])
           sub.fail("box min exceeds max on axis " + std::string(1, "xyz"[k]));
     } else if (key == "sphere") {
+      check_keys(sub, {"center", "radius"});
       SphereSelector sp{sub.vec3("center"), sub.number("radius")};
       if (!(sp.radius >= 0)) sub.fail("sphere radius must be >= 0");
       s.spheres.push_back(sp);
@@ -48,9 +64,12 @@ Selection parse_selection(const JsonReader& r) {
       for (size_t k = 0; k < value.size(); ++k) {
         const auto& v = value[k];
         if (!v.is_number_integer()) sub.fail("element " + std::to_string(k) + " is not an integer vertex index");
+        // Compared as JSON holds it: an unsigned value above INT64_MAX reads as a negative long long.
+        constexpr long long max_index = std::numeric_limits<int>::max();
+        const bool in_range = v.is_number_unsigned() ? v.get<std::uint64_t>() <= static_cast<std::uint64_t>(max_index)
+                                                     : v.get<long long>() >= 0 && v.get<long long>() <= max_index;
+        if (!in_range) sub.fail("vertex index " + v.dump() + " out of range");
         const auto index = v.get<long long>();
-        if (index < 0 || index > std::numeric_limits<int>::max())
-          sub.fail("vertex index " + std::to_string(index) + " out of range");
         s.vertices.push_back(static_cast<int>(index));
       }
     } else if (key == "bone") {
@@ -112,6 +131,7 @@ ConstraintSet parse_constraints(const std::string& json_text, const std::string&
       if (gr.value().contains("translate")) m.translate = named.vec3("translate");
       if (gr.value().contains("rotate")) {
         const JsonReader rot = named.at("rotate");
+        check_keys(rot, {"axis", "degrees", "center"});
         Rotation rotation;
         rotation.axis = rot.vec3("axis");
         rotation.degrees = rot.number("degrees");

@@ -151,3 +151,39 @@ TEST(Constraints, BadInputNamesTheGroup) {
   // The same vertex in two groups with the same target is fine.
   EXPECT_EQ(error_of(R"({"groups":[{"name":"a","select":{"vertices":[0,1]}},{"name":"b","select":{"vertices":[1]}}]})", V), "");
 }
+
+TEST(Constraints, UnknownKeysInsideRotationsAndSelectorsAreErrors) {
+  // A typo there used to be ignored: "centre" rotated about the origin without a word.
+  Eigen::MatrixX3d V(4, 3);
+  V << 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1;
+  EXPECT_THAT(error_of(R"({"groups":[{"name":"g","select":{"vertices":[0]},
+                          "rotate":{"axis":[0,0,1],"degrees":90,"centre":[1,0,0]}}]})", V),
+              HasSubstr("group \"g\".rotate: unknown key \"centre\" (expected axis, degrees, center)"));
+  EXPECT_THAT(error_of(R"({"groups":[{"name":"g","select":{"box":{"min":[0,0,0],"max":[1,1,1],"mx":[2,2,2]}}}]})", V),
+              HasSubstr("group \"g\".select.box: unknown key \"mx\""));
+  EXPECT_THAT(error_of(R"({"groups":[{"name":"g","select":{"sphere":{"center":[0,0,0],"radius":1,"radiuss":5}}}]})", V),
+              HasSubstr("group \"g\".select.sphere: unknown key \"radiuss\""));
+  EXPECT_EQ(error_of(R"({"groups":[{"name":"g","select":{"sphere":{"center":[0,0,0],"radius":1}},
+                         "rotate":{"axis":[0,0,1],"degrees":90,"center":[1,0,0]}}]})", V), "");
+}
+
+TEST(Constraints, AVertexIndexBeyondInt64IsNamedAsWritten) {
+  // 2^64 - 1 is an unsigned JSON integer; read as a long long it was "vertex index -1".
+  Eigen::MatrixX3d V(3, 3);
+  V << 0, 0, 0, 1, 0, 0, 0, 1, 0;
+  EXPECT_THAT(error_of(R"({"groups":[{"name":"g","select":{"vertices":[18446744073709551615]}}]})", V),
+              HasSubstr("vertex index 18446744073709551615 out of range"));
+  EXPECT_THAT(error_of(R"({"groups":[{"name":"g","select":{"vertices":[4294967296]}}]})", V),
+              HasSubstr("vertex index 4294967296 out of range"));
+}
+
+TEST(Constraints, AFolderGivenAsTheFileIsNamedAsSuch) {
+  // It used to read as an empty file: "not valid JSON ... unexpected end of input".
+  const test::TempDir dir;
+  try {
+    read_constraints(dir.path);
+    FAIL() << "no IoError";
+  } catch (const IoError& e) {
+    EXPECT_THAT(e.what(), HasSubstr(dir.path.string() + ": is a directory"));
+  }
+}

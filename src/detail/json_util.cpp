@@ -7,6 +7,9 @@
 namespace skelarap::detail {
 
 std::string read_text_file(const std::filesystem::path& path) {
+  // Opening a directory "succeeds" and reads as empty (then "not valid JSON"): say so.
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec)) throw IoError(path.string() + ": is a directory, not a file");
   std::ifstream in(path, std::ios::binary);
   if (!in) throw IoError(path.string() + ": cannot open file for reading");
   std::ostringstream s;
