@@ -310,7 +310,8 @@ bool reaches_into_other_bone(const Bone& bone, const Eigen::Vector3d& hit) {
 
 void check_options(const SkeletonOptions& o) {
   const std::string what = "skeleton options";
-  if (!std::isfinite(o.spacing)) fail(what, "spacing must be finite");
+  if (!std::isfinite(o.spacing) || o.spacing < 0)
+    fail(what, "spacing must be a finite number >= 0 (0: the mean surface edge length), got " + std::to_string(o.spacing));
   if (o.rays < 3 || o.rays > 4096) fail(what, "rays must be in [3, 4096], got " + std::to_string(o.rays));
   if (!std::isfinite(o.min_weight) || !std::isfinite(o.max_weight) || o.min_weight > o.max_weight)
     fail(what, "need finite min_weight <= max_weight");

@@ -525,6 +525,9 @@ TEST(SkeletonCorrelate, RejectsBadInput) {
   o = {};
   o.spacing = 1e-9;  // 8e9 points
   EXPECT_THROW(correlate_skeleton(m, capsule_skeleton(8), o), InvalidInput);
+  o.spacing = -1;  // used to fall back silently to the mean edge length, as 0 does
+  EXPECT_THAT([&] { correlate_skeleton(m, capsule_skeleton(8), o); },
+              ::testing::ThrowsMessage<InvalidInput>(::testing::HasSubstr("spacing must be a finite number >= 0")));
   Skeleton bad = capsule_skeleton(8);
   bad.bones.push_back({0, 7});
   EXPECT_THROW(correlate_skeleton(m, bad), InvalidInput);

@@ -90,6 +90,24 @@ TEST(Volume, OpenMeshIsRefusedWithAClearMessage) {
   EXPECT_THROW(Deformer(make_icosphere(1, 1), volume_options(Method::Lse)), InvalidInput);
 }
 
+TEST(Volume, RefreshBelowOneIsRefusedAsTheFanRefreshIs) {
+  // volume_refresh 0 (or -3) used to be taken silently as "every step".
+  for (int refresh : {0, -3}) {
+    DeformOptions o = volume_options(Method::Arap);
+    o.volume_refresh = refresh;
+    try {
+      Deformer d(make_icosphere(1, 1), o);
+      FAIL() << "expected InvalidInput for volume_refresh " << refresh;
+    } catch (const InvalidInput& e) {
+      EXPECT_THAT(e.what(), HasSubstr("the volume refresh must be at least 1"));
+      EXPECT_THAT(e.what(), HasSubstr("got " + std::to_string(refresh)));
+    }
+  }
+  DeformOptions o = volume_options(Method::Arap);
+  o.volume_refresh = 1;
+  EXPECT_NO_THROW(Deformer(make_icosphere(1, 1), o));
+}
+
 TEST(Volume, RandomDragsStayFiniteAndAtTheTarget) {
   const Mesh m = make_capsule(1, 8, 16, 24);
   const auto c = test::capsule_bend(m);
