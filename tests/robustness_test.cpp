@@ -1169,6 +1169,95 @@ TEST(RobustCli, ExistingOutputsAreUntouchedWhenTheRunFails) {
   EXPECT_EQ(test::folder_entries(in.dir.path), before);
 }
 
+TEST(RobustCli, AnOutputOntoAnInputOrAnotherOutputIsRefused) {
+  // These used to succeed: the report replaced the constraints file, the skeleton edges
+  // (OBJ text) replaced the input .off mesh, and -o and --report wrote one file twice.
+  REQUIRE_CLI();
+  const CliInputs in;
+  const fs::path same = in.dir / "same.obj";
+  const std::string skeleton = " -m skeleton-arap -n 2 -s " + quote(in.skeleton);
+  const std::vector<std::pair<std::string, std::string>> runs = {
+      {in.deform("-n 2 -o " + quote(in.mesh)), "output mesh " + in.mesh.string() + " is the input mesh"},
+      {in.deform("-n 2 -o " + quote(in.dir.path / "." / "capsule.off")), "is the input mesh"},
+      {in.deform("-n 2 --report " + quote(in.bend)), "report " + in.bend.string() + " is the constraints file"},
+      {in.deform(skeleton + " --report " + quote(in.skeleton)), "is the skeleton file"},
+      {in.deform("-n 2 -o " + quote(same) + " --report " + quote(same)), "report " + same.string() + " is also the output mesh"},
+      {in.deform(skeleton + " -o " + quote(same) + " --skeleton-edges " + quote(same)), "is also the output mesh"},
+      {"convert " + quote(in.mesh) + " -o " + quote(in.mesh), "is the input mesh"},
+      {"skeleton-edges " + quote(in.mesh) + " -s " + quote(in.skeleton) + " -o " + quote(in.dir / "capsule.OBJ"), ""},
+  };
+  const std::string mesh_before = read_bytes(in.mesh), bend_before = read_bytes(in.bend), skeleton_before = read_bytes(in.skeleton);
+  const std::vector<std::string> before = test::folder_entries(in.dir.path);
+  for (const auto& [args, message] : runs) {
+    const CliRun r = cli(args);
+    if (message.empty()) {  // capsule.OBJ is another file than capsule.off: written
+      EXPECT_EQ(r.status, 0) << args << "\n" << r.output;
+      fs::remove(in.dir / "capsule.OBJ");
+      continue;
+    }
+    EXPECT_EQ(r.status, 1) << args << "\n" << r.output;
+    EXPECT_THAT(r.output, HasSubstr("error: ")) << args;
+    EXPECT_THAT(r.output, HasSubstr(message)) << args;
+    EXPECT_EQ(read_bytes(in.mesh), mesh_before) << args;
+    EXPECT_EQ(read_bytes(in.bend), bend_before) << args;
+    EXPECT_EQ(read_bytes(in.skeleton), skeleton_before) << args;
+    EXPECT_EQ(test::folder_entries(in.dir.path), before) << args;
+  }
+}
+
+TEST(RobustCli, LineSetsAreRefusedUnderAnotherExtensionOrWithoutASkeleton) {
+  // A line set is OBJ text: skeleton-edges -o edges.off used to write OBJ into a .off
+  // file, and --skeleton-edges with -m arap an OBJ with no segment at all.
+  REQUIRE_CLI();
+  const CliInputs in;
+  const std::vector<std::string> before = test::folder_entries(in.dir.path);
+  const std::vector<std::pair<std::string, std::string>> runs = {
+      {"skeleton-edges " + quote(in.mesh) + " -s " + quote(in.skeleton) + " -o " + quote(in.dir / "edges.off"),
+       "output " + (in.dir / "edges.off").string() + ": it is written as an OBJ line set, so its name must end in .obj"},
+      {in.deform("-m skeleton-arap -n 2 -s " + quote(in.skeleton) + " --skeleton-edges " + quote(in.dir / "edges.ply")),
+       "skeleton edges output " + (in.dir / "edges.ply").string() + ": it is written as an OBJ line set"},
+      {"extract-skeleton " + quote(in.mesh) + " -o " + quote(in.dir / "s.json") + " --curve " + quote(in.dir / "curve.stl"),
+       "curve skeleton output " + (in.dir / "curve.stl").string() + ": it is written as an OBJ line set"},
+      {in.deform("-m arap -n 2 --skeleton-edges " + quote(in.dir / "edges.obj")), "--skeleton-edges needs -m skeleton-arap"},
+  };
+  for (const auto& [args, message] : runs) {
+    const CliRun r = cli(args);
+    EXPECT_EQ(r.status, 1) << args << "\n" << r.output;
+    EXPECT_THAT(r.output, HasSubstr("error: " + message)) << args;
+    EXPECT_EQ(test::folder_entries(in.dir.path), before) << args;
+  }
+  // A skeleton given to a method that does not use one is said to be unused.
+  const CliRun r = cli(in.deform("-m arap -n 2 -s " + quote(in.skeleton)));
+  EXPECT_EQ(r.status, 0) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("warning: -s " + in.skeleton.string() + " is not used"));
+}
+
+TEST(RobustCli, MisusedOptionsAreErrorsWithExitCodeOne) {
+  // -n -5 and --tolerance nan used to run (0 iterations, no tolerance), and CLI11's own
+  // usage errors exited with 104-109 and no "error: " (the README: "error: ...", exit 1).
+  REQUIRE_CLI();
+  const CliInputs in;
+  const fs::path out = in.dir / "out.obj";
+  write_bytes(out, "precious mesh\n");
+  const std::vector<std::pair<std::string, std::string>> runs = {
+      {in.deform("-n -5 -o " + quote(out)), "error: --iterations must be >= 0, got -5"},
+      {in.deform("--tolerance nan -o " + quote(out)), "error: --tolerance must be a finite number >= 0"},
+      {in.deform("--tolerance -1 -o " + quote(out)), "error: --tolerance must be a finite number >= 0"},
+      {in.deform("-n lots -o " + quote(out)), "error: Could not convert: --iterations = lots"},
+      {in.deform("--anderson 9 -o " + quote(out)), "error: --anderson: Value 9 not in range"},
+      {in.deform("--no-such-option -o " + quote(out)), "error: The following argument was not expected: --no-such-option"},
+      {"", "error: A subcommand is required"},
+  };
+  for (const auto& [args, message] : runs) {
+    const CliRun r = cli(args);
+    EXPECT_EQ(r.status, 1) << args << "\n" << r.output;
+    EXPECT_THAT(r.output, HasSubstr(message)) << args;
+    EXPECT_EQ(read_bytes(out), "precious mesh\n") << args;
+  }
+  EXPECT_EQ(cli("--help").status, 0);
+  EXPECT_EQ(cli("deform --help").status, 0);
+}
+
 // === inputs kept from fuzzing ============================================================
 
 namespace {

@@ -14,6 +14,7 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <cctype>
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
@@ -36,6 +37,48 @@ void check_output_folder(const std::string& path, const char* what) {
   if (access(parent.c_str(), W_OK) != 0)
     throw IoError(std::string(what) + " " + path + ": the folder " + parent.string() + " is not writable");
 }
+
+// Line sets are written as OBJ (`v` and `l` lines): any other name would get OBJ text
+// under another format's extension.
+void check_line_set_name(const std::string& path, const char* what) {
+  if (path.empty()) return;
+  std::string extension = fs::path(path).extension().string();
+  for (char& c : extension) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  if (extension != ".obj")
+    throw InvalidInput(std::string(what) + " " + path + ": it is written as an OBJ line set, so its name must end in .obj");
+}
+
+struct NamedPath {
+  std::string path;  // empty: not given
+  const char* what;
+};
+
+bool same_file(const fs::path& a, const fs::path& b) {
+  std::error_code ec_a, ec_b;
+  if (fs::exists(a, ec_a) && fs::exists(b, ec_b)) return fs::equivalent(a, b, ec_a);
+  const fs::path ca = fs::weakly_canonical(fs::absolute(a), ec_a), cb = fs::weakly_canonical(fs::absolute(b), ec_b);
+  return !ec_a && !ec_b && ca == cb;
+}
+
+// Refuses an output that is one of the run's inputs (it would replace the file it read)
+// or another of its outputs (one result would replace the other), before any work.
+void check_distinct_files(const std::vector<NamedPath>& inputs, const std::vector<NamedPath>& outputs) {
+  for (std::size_t i = 0; i < outputs.size(); ++i) {
+    const NamedPath& out = outputs[i];
+    if (out.path.empty()) continue;
+    for (const NamedPath& in : inputs)
+      if (!in.path.empty() && same_file(out.path, in.path))
+        throw InvalidInput(std::string(out.what) + " " + out.path + " is the " + in.what +
+                           ": the run would replace its own input; give another file name");
+    for (std::size_t k = 0; k < i; ++k)
+      if (!outputs[k].path.empty() && same_file(out.path, outputs[k].path))
+        throw InvalidInput(std::string(out.what) + " " + out.path + " is also the " + outputs[k].what +
+                           ": one would replace the other; give two file names");
+  }
+}
+
+// A skeleton argument that names a file (not `auto` or `rig`), for check_distinct_files.
+std::string skeleton_file(const std::string& spec) { return spec == "auto" || spec == "rig" ? "" : spec; }
 
 struct MethodArguments {
   NamedDeformOptions deform;  // the library's defaults
@@ -80,6 +123,12 @@ struct MethodArguments {
         ->capture_default_str();
   }
   DeformOptions options() const { return deform.parse(); }
+  // What the option types do not check: CLI11 takes -n -5 and --tolerance nan.
+  void check_solve_options() const {
+    if (iterations < 0) throw InvalidInput("--iterations must be >= 0, got " + std::to_string(iterations));
+    if (!(tolerance >= 0) || !std::isfinite(tolerance))
+      throw InvalidInput("--tolerance must be a finite number >= 0 (0: run all iterations), got " + std::to_string(tolerance));
+  }
   SkeletonOptions skeleton_options() const {
     SkeletonOptions s;
     s.spacing = spacing;
@@ -108,13 +157,21 @@ void print_warnings(const std::vector<std::string>& warnings) {
 
 int run_deform(const std::string& mesh_path, const std::string& constraints_path, const MethodArguments& args,
                const std::string& out_path, const std::string& report_path, const std::string& skeleton_out) {
+  const DeformOptions options = args.options();
+  args.check_solve_options();
+  if (!skeleton_out.empty() && options.method != Method::SkeletonArap)
+    throw InvalidInput("--skeleton-edges needs -m skeleton-arap (the other methods have no skeleton edges)");
+  check_line_set_name(skeleton_out, "skeleton edges output");
+  check_distinct_files({{mesh_path, "input mesh"}, {constraints_path, "constraints file"}, {skeleton_file(args.skeleton_path), "skeleton file"}},
+                       {{out_path, "output mesh"}, {report_path, "report"}, {skeleton_out, "skeleton edges output"}});
   check_output_folder(out_path, "output mesh");
   check_output_folder(report_path, "report");
   check_output_folder(skeleton_out, "skeleton edges output");
+  if (!args.skeleton_path.empty() && options.method != Method::SkeletonArap)
+    std::cerr << "warning: -s " << args.skeleton_path << " is not used: only -m skeleton-arap uses a skeleton\n";
   const MeshFile file = read_mesh(mesh_path);
   print_warnings(file.warnings);
   const ResolvedConstraints constraints = resolve_constraints(read_constraints(constraints_path), file, constraints_path);
-  const DeformOptions options = args.options();
   Skeleton skeleton;
   if (options.method == Method::SkeletonArap) {
     if (args.skeleton_path.empty())
@@ -196,6 +253,7 @@ int run_info(const std::string& mesh_path, bool as_json) {
 }
 
 int run_convert(const std::string& mesh_path, const std::string& out_path) {
+  check_distinct_files({{mesh_path, "input mesh"}}, {{out_path, "output"}});
   check_output_folder(out_path, "output");
   const MeshFile file = read_mesh(mesh_path);
   print_warnings(file.warnings);
@@ -206,6 +264,8 @@ int run_convert(const std::string& mesh_path, const std::string& out_path) {
 
 int run_skeleton_edges(const std::string& mesh_path, const std::string& skeleton_path, const MethodArguments& args,
                        const std::string& out_path) {
+  check_line_set_name(out_path, "output");
+  check_distinct_files({{mesh_path, "input mesh"}, {skeleton_file(skeleton_path), "skeleton file"}}, {{out_path, "output"}});
   check_output_folder(out_path, "output");
   const MeshFile file = read_mesh(mesh_path);
   const SkeletonEdges s = correlate_skeleton(file.mesh, load_or_extract_skeleton(skeleton_path, file), args.skeleton_options());
@@ -218,6 +278,8 @@ int run_skeleton_edges(const std::string& mesh_path, const std::string& skeleton
 
 int run_extract_skeleton(const std::string& mesh_path, const SkeletonExtractionOptions& options, const std::string& out_path,
                          const std::string& curve_out, bool from_rig) {
+  check_line_set_name(curve_out, "curve skeleton output");
+  check_distinct_files({{mesh_path, "input mesh"}}, {{out_path, "output skeleton"}, {curve_out, "curve skeleton output"}});
   check_output_folder(out_path, "output skeleton");
   check_output_folder(curve_out, "curve skeleton output");
   if (from_rig && !curve_out.empty()) throw InvalidInput("--curve is a curve skeleton's: it does not go with --from-rig");
@@ -348,8 +410,8 @@ int main(int argc, char** argv) {
   skel_cmd->add_option("mesh", mesh_path, "input mesh")->required();
   skel_cmd->add_option("-o,--output", out_path, "output OBJ line set")->required();
   skel_cmd->add_option("-s,--skeleton", args.skeleton_path, "skeleton JSON, auto: extract one from the mesh, or rig: the rigged scene's bones")->required();
-  skel_cmd->add_option("--spacing", args.spacing, "skeleton point spacing (0: mean edge length)");
-  skel_cmd->add_option("--rays", args.rays, "rays per skeleton point");
+  skel_cmd->add_option("--spacing", args.spacing, "skeleton point spacing (0: mean edge length)")->capture_default_str();
+  skel_cmd->add_option("--rays", args.rays, "rays per skeleton point")->capture_default_str();
 
   SkeletonExtractionOptions extraction;
   std::string curve_out;
@@ -379,7 +441,10 @@ int main(int argc, char** argv) {
     if (*extract_cmd) return run_extract_skeleton(mesh_path, extraction, out_path, curve_out, from_rig);
     if (*demo_cmd) return run_demo(demo_dir);
   } catch (const CLI::ParseError& e) {
-    return app.exit(e);
+    if (e.get_exit_code() == 0) return app.exit(e);  // --help, --version
+    // A usage error is an error like any other: `error: ...`, exit code 1 (the README's rule).
+    std::cerr << "error: " << e.what() << "\nRun with --help for more information.\n";
+    return 1;
   } catch (const skelarap::Error& e) {
     std::cerr << "error: " << e.what() << "\n";
     return 1;
