@@ -13,7 +13,10 @@
 #include <array>
 #include <cstdio>
 #include <cstdlib>
+#include <fstream>
+#include <iterator>
 #include <sys/wait.h>
+#include <utility>
 
 #if __has_include(<stb/stb_image.h>)
 #define SKELARAP_TEST_HAVE_STB 1
@@ -192,6 +195,38 @@ TEST(Render, ReportsBadInputsAsErrors) {
   r = cli("render " + quote(files.mesh) + " --view sideways -o " + quote(tmp / "x.png"));
   EXPECT_EQ(r.status, 1) << r.output;
   EXPECT_THAT(r.output, ::testing::HasSubstr("unknown view"));
+  EXPECT_FALSE(fs::exists(tmp / "x.png"));
+}
+
+TEST(Render, RefusesAnImageOntoAnInputOrNotNamedPng) {
+  // render -o cap.off used to replace the input mesh with a PNG, and -o x.jpg wrote PNG
+  // data under a JPEG name; an error was also printed twice ("error: Runtime error").
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  skelarap::test::TempDir tmp;
+  const fs::path mesh = tmp / "capsule.off";
+  const fs::path constraints = tmp / "bend.png";  // a PNG name, to reach the same-file check
+  fs::copy_file(files.mesh, mesh);
+  fs::copy_file(files.constraints, constraints);
+  const auto bytes = [](const fs::path& p) {
+    std::ifstream in(p, std::ios::binary);
+    return std::string(std::istreambuf_iterator<char>(in), {});
+  };
+  const std::string before = bytes(mesh);
+  const std::vector<std::pair<std::string, std::string>> runs = {
+      {"-o " + quote(mesh), "image " + mesh.string() + ": it is written as PNG, so its name must end in .png"},
+      {"-c " + quote(constraints) + " -o " + quote(constraints), "image " + constraints.string() + " is the constraints file"},
+      {"-o " + quote(tmp / "x.jpg"), "image " + (tmp / "x.jpg").string() + ": it is written as PNG"},
+      {"-c " + quote(files.constraints) + " -n -5 -o " + quote(tmp / "x.png"), "--iterations must be >= 0, got -5"}};
+  for (const auto& [args, message] : runs) {
+    const CliRun r = cli("render " + quote(mesh) + " " + args);
+    EXPECT_EQ(r.status, 1) << args << "\n" << r.output;
+    EXPECT_THAT(r.output, ::testing::HasSubstr("error: " + message)) << args;
+    EXPECT_THAT(r.output, ::testing::Not(::testing::HasSubstr("Runtime error"))) << args;
+  }
+  EXPECT_EQ(bytes(mesh), before);
+  EXPECT_EQ(bytes(constraints), bytes(files.constraints));
+  EXPECT_FALSE(fs::exists(tmp / "x.jpg"));
   EXPECT_FALSE(fs::exists(tmp / "x.png"));
 }
 

@@ -441,7 +441,9 @@ int main(int argc, char** argv) {
     if (*extract_cmd) return run_extract_skeleton(mesh_path, extraction, out_path, curve_out, from_rig);
     if (*demo_cmd) return run_demo(demo_dir);
   } catch (const CLI::ParseError& e) {
-    if (e.get_exit_code() == 0) return app.exit(e);  // --help, --version
+    // --help and --version (exit 0), and the errors that view and render have reported
+    // themselves (CLI::RuntimeError: app.exit prints nothing for it).
+    if (e.get_exit_code() == 0 || e.get_name() == "RuntimeError") return app.exit(e);
     // A usage error is an error like any other: `error: ...`, exit code 1 (the README's rule).
     std::cerr << "error: " << e.what() << "\nRun with --help for more information.\n";
     return 1;
