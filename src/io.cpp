@@ -101,12 +101,16 @@ void write_faces(const fs::path& path, const MeshFile& attributes, const Polygon
     return;
   }
   std::string contents;
-  switch (format) {
-    case MeshFormat::Obj: contents = detail::format_obj(attributes, polygons, V); break;
-    case MeshFormat::Off: contents = detail::format_off(polygons, V); break;
-    case MeshFormat::Ply: contents = detail::format_ply(polygons, V); break;
-    case MeshFormat::Stl: contents = detail::format_stl(polygons, V); break;
-    case MeshFormat::Scene: break;
+  try {
+    switch (format) {
+      case MeshFormat::Obj: contents = detail::format_obj(attributes, polygons, V); break;
+      case MeshFormat::Off: contents = detail::format_off(polygons, V); break;
+      case MeshFormat::Ply: contents = detail::format_ply(polygons, V); break;
+      case MeshFormat::Stl: contents = detail::format_stl(polygons, V); break;
+      case MeshFormat::Scene: break;
+    }
+  } catch (const InvalidInput& e) {  // the formatters do not know the file: name it
+    throw InvalidInput("cannot write " + path.string() + ": " + e.what());
   }
   write_text_file_atomically(path, contents);
 }

@@ -169,7 +169,7 @@ void check_attribute_indices(const std::vector<std::vector<int>>& per_polygon, s
   for (std::size_t p = 0; p < per_polygon.size(); ++p)
     for (int index : per_polygon[p])
       if (index >= 0 && static_cast<std::size_t>(index) >= count)
-        throw InvalidInput("cannot write OBJ: polygon " + std::to_string(p) + " has " + kind + " index " +
+        throw InvalidInput("OBJ: polygon " + std::to_string(p) + " has " + kind + " index " +
                            std::to_string(index) + " out of range [0, " + std::to_string(count) + ")");
 }
 

@@ -198,10 +198,10 @@ MeshFile read_stl(std::string_view data, const std::filesystem::path& path) {
 std::string format_stl(const Polygons& polygons, const Eigen::MatrixX3d& V) {
   for (Eigen::Index v = 0; v < V.rows(); ++v)
     if (V.row(v).cwiseAbs().maxCoeff() > FLT_MAX)
-      throw InvalidInput("cannot write STL: vertex " + std::to_string(v) + " is outside the float range");
+      throw InvalidInput("STL: vertex " + std::to_string(v) + " is outside the float range (STL stores single precision)");
   std::size_t triangles = 0;
   for (const auto& polygon : polygons) triangles += polygon.size() - 2;
-  if (triangles > UINT32_MAX) throw InvalidInput("cannot write STL: too many triangles");
+  if (triangles > UINT32_MAX) throw InvalidInput("STL: too many triangles");
 
   std::string out = "binary STL written by skelarap";  // must not start with "solid"
   out.resize(80, ' ');

@@ -785,6 +785,23 @@ TEST_F(IoTest, AFailedWriteLeavesTheExistingFileUntouched) {
   EXPECT_EQ(folder_entries(), (std::vector<std::string>{"keep.obj", "keep.off", "keep.ply", "keep.stl", "taken.obj"}));
 }
 
+TEST_F(IoTest, AVertexOutsideTheFloatRangeIsRefusedNamingTheStlFile) {
+  // The message was "cannot write STL: vertex 1 ...", without the file.
+  const fs::path path = dir_ / "keep.stl";
+  Mesh m = make_icosphere(1, 1);
+  write_mesh(path, m);
+  const std::string before = read_bytes(path);
+  m.V(1, 0) = 1e300;  // finite, but no float holds it
+  try {
+    write_mesh(path, m);
+    FAIL() << "no exception";
+  } catch (const InvalidInput& e) {
+    expect_contains(e.what(), "cannot write " + path.string() + ": STL: vertex 1 is outside the float range");
+  }
+  EXPECT_EQ(read_bytes(path), before);
+  EXPECT_EQ(folder_entries(), (std::vector<std::string>{"keep.stl"}));
+}
+
 TEST_F(IoTest, AtomicTextFilesAndLineSets) {
   const fs::path text = dir_ / "notes.txt";
   write_text_file_atomically(text, "first");
