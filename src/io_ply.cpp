@@ -132,6 +132,7 @@ void locate_mesh_properties(PlyHeader& h, const TextReader& in, const std::files
 
 PlyHeader read_header(TextReader& in, const std::filesystem::path& path) {
   PlyHeader h;
+  if (in.size() == 0) throw InvalidInput(path.string() + ": empty file (expected a PLY header)");  // not "<file>:0:"
   if (!in.next_line() || in.token() != "ply" || in.line_has_token()) in.fail("not a PLY file (expected 'ply')");
   bool has_format = false;
   while (true) {

@@ -573,6 +573,7 @@ TEST_F(IoTest, BadInputNamesTheFileAndThePlace) {
       // OFF
       {"bad_header.off", "OFFX\n3 1 0\n", {":1:", "expected an OFF header"}},
       {"empty.off", "\n# only a comment\n", {"empty file"}},
+      {"empty.ply", "", {"empty.ply: empty file (expected a PLY header)"}},  // was "empty.ply:0: not a PLY file"
       {"missing_counts.off", "OFF\n", {":1:", "missing the vertex and face counts"}},
       {"negative_count.off", "OFF\n-3 1 0\n", {":2:", "vertex count -3 out of range"}},
       {"malformed.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 abc 0\n3 0 1 2\n", {":5:", "malformed number 'abc'"}},
