@@ -573,6 +573,7 @@ TEST_F(IoTest, BadInputNamesTheFileAndThePlace) {
       // OFF
       {"bad_header.off", "OFFX\n3 1 0\n", {":1:", "expected an OFF header"}},
       {"empty.off", "\n# only a comment\n", {"empty file"}},
+      {"empty.ply", "", {"empty.ply: empty file (expected a PLY header)"}},  // was "empty.ply:0: not a PLY file"
       {"missing_counts.off", "OFF\n", {":1:", "missing the vertex and face counts"}},
       {"negative_count.off", "OFF\n-3 1 0\n", {":2:", "vertex count -3 out of range"}},
       {"malformed.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 abc 0\n3 0 1 2\n", {":5:", "malformed number 'abc'"}},
@@ -783,6 +784,23 @@ TEST_F(IoTest, AFailedWriteLeavesTheExistingFileUntouched) {
   fs::create_directory(dir_ / "taken.obj" / "inside");
   EXPECT_THROW(write_mesh(dir_ / "taken.obj", sphere), IoError);
   EXPECT_EQ(folder_entries(), (std::vector<std::string>{"keep.obj", "keep.off", "keep.ply", "keep.stl", "taken.obj"}));
+}
+
+TEST_F(IoTest, AVertexOutsideTheFloatRangeIsRefusedNamingTheStlFile) {
+  // The message was "cannot write STL: vertex 1 ...", without the file.
+  const fs::path path = dir_ / "keep.stl";
+  Mesh m = make_icosphere(1, 1);
+  write_mesh(path, m);
+  const std::string before = read_bytes(path);
+  m.V(1, 0) = 1e300;  // finite, but no float holds it
+  try {
+    write_mesh(path, m);
+    FAIL() << "no exception";
+  } catch (const InvalidInput& e) {
+    expect_contains(e.what(), "cannot write " + path.string() + ": STL: vertex 1 is outside the float range");
+  }
+  EXPECT_EQ(read_bytes(path), before);
+  EXPECT_EQ(folder_entries(), (std::vector<std::string>{"keep.stl"}));
 }
 
 TEST_F(IoTest, AtomicTextFilesAndLineSets) {
