@@ -58,6 +58,7 @@ constexpr double kStretchWindowRadii = 2;
 // models of docs/results.md.
 constexpr double kLimbTurnDegrees = 45;
 
+constexpr double kMinConstraintWeight = 1e-6, kMaxConstraintWeight = 1e6;  // see Deformer::Deformer
 double seconds_since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
 template <class T>
@@ -1289,6 +1290,11 @@ Deformer::Deformer(const Mesh& rest, const DeformOptions& options, const Skeleto
     throw InvalidInput("the skeleton-arap method needs a skeleton with at least one skeleton point");
   if (!(options.constraint_weight >= 0) || !std::isfinite(options.constraint_weight))
     throw InvalidInput("the constraint weight must be a finite number >= 0 (0 means hard constraints)");
+  // Soft constraints add w² to the diagonal of a matrix whose entries are cotangent
+  // weights (scale-free, about 1): beyond 1e±6, w² (1e±12) overflows, vanishes or leaves
+  // the factorization without a usable pivot.
+  if (options.constraint_weight > 0 && !(options.constraint_weight >= kMinConstraintWeight && options.constraint_weight <= kMaxConstraintWeight))
+    throw InvalidInput("the constraint weight " + std::to_string(options.constraint_weight) + " is outside [1e-6, 1e6], where the solve stays accurate (0: hard constraints)");
   if (!(options.skeleton_weight > 0) || !std::isfinite(options.skeleton_weight))
     throw InvalidInput("the skeleton weight must be a finite number > 0");
   if (!(options.fan_normalization >= 0) || !std::isfinite(options.fan_normalization))

@@ -266,6 +266,12 @@ TEST(Deformer, BadWeightsAreRefusedNamingTheOption) {
   o = {};
   o.constraint_weight = std::numeric_limits<double>::infinity();
   EXPECT_THAT(message(o), HasSubstr("constraint weight"));
+  // Finite but beyond what the factorization can hold: w² = 1e616 overflows, 1e-600
+  // vanishes. Refused up front, not left to a pivot failure deep in the solver.
+  for (double w : {1e308, 1e-300, 2e6, 5e-7}) {
+    o.constraint_weight = w;
+    EXPECT_THAT(message(o), HasSubstr("outside [1e-6, 1e6]")) << w;
+  }
 }
 
 TEST(Deformer, DegenerateTrianglesStayFinite) {

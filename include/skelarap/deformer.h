@@ -97,7 +97,7 @@ struct DeformOptions {
   Weighting weighting = Weighting::Cotangent;
   GlobalStep global_step = GlobalStep::Classical;
   /// 0: hard constraints (constrained vertices land exactly on their targets).
-  /// w > 0: soft constraints with weight w, as in the paper's eq. (1).
+  /// w > 0: soft constraints with weight w, as in the paper's eq. (1); from 1e-6 to 1e6.
   double constraint_weight = 0;
   Coupling coupling = Coupling::TwoWay;
   /// λ, the factor on every skeleton edge weight.
