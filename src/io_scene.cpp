@@ -434,6 +434,7 @@ Skeleton rig_skeleton(const MeshFile& file) {
   const double extent = bounding_box_diagonal(file.mesh.V);
   std::vector<Eigen::Vector3d> joints;
   Skeleton skeleton;
+  skeleton.source = name + "'s rig";
   // Visit parents before children, so that a merged joint is known to its descendants.
   const std::function<void(const aiNode&, int)> visit = [&](const aiNode& node, int parent_joint) {
     int joint = parent_joint;

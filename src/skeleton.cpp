@@ -90,6 +90,7 @@ Skeleton parse_skeleton(const std::string& json_text, const std::string& what) {
   const json& bones = array_member(doc, "bones", what);
 
   Skeleton skeleton;
+  skeleton.source = what;
   skeleton.joints.resize(static_cast<Eigen::Index>(joints.size()), 3);
   for (size_t i = 0; i < joints.size(); ++i) {
     const json& j = joints[i];
@@ -518,7 +519,7 @@ std::vector<std::string> joints_outside(const Surface& surface, const Skeleton& 
 
 SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, const SkeletonOptions& options) {
   validate_mesh(mesh, "mesh");
-  validate_skeleton(skeleton, "skeleton");
+  validate_skeleton(skeleton, skeleton.source);
   check_options(options);
 
   SkeletonEdges out;
@@ -576,13 +577,13 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
   const std::vector<std::string> outside = joints_outside(surface, skeleton);
 
   if (out.points.rows() == 0)
-    throw InvalidInput("skeleton (" + list(empty_bones) + ") lies outside the mesh or does not fit it: no " +
+    throw InvalidInput(skeleton.source + " (" + list(empty_bones) + ") lies outside the mesh or does not fit it: no " +
                        "skeleton point could be kept of " + std::to_string(candidates.size()) + " (" +
                        list(drops, "; ") + ")" + (outside.empty() ? "" : "; outside the surface: " + list(outside)));
   for (const std::string& d : drops)
-    out.warnings.push_back("skeleton: of " + std::to_string(candidates.size()) + " skeleton points, dropped " + d);
-  for (const std::string& j : outside) out.warnings.push_back("skeleton: " + j + " lies outside the surface");
-  for (const std::string& b : empty_bones) out.warnings.push_back("skeleton: " + b + ": no skeleton point kept");
+    out.warnings.push_back(skeleton.source + ": of " + std::to_string(candidates.size()) + " skeleton points, dropped " + d);
+  for (const std::string& j : outside) out.warnings.push_back(skeleton.source + ": " + j + " lies outside the surface");
+  for (const std::string& b : empty_bones) out.warnings.push_back(skeleton.source + ": " + b + ": no skeleton point kept");
   return out;
 }
 

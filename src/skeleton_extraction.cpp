@@ -247,7 +247,9 @@ CurveSkeleton curve_skeleton(const Mesh& mesh) {
 }
 
 Skeleton extract_skeleton(const Mesh& mesh, const SkeletonExtractionOptions& options) {
-  return simplify_curve_skeleton(curve_skeleton(mesh), options);
+  Skeleton skeleton = simplify_curve_skeleton(curve_skeleton(mesh), options);
+  skeleton.source = "extracted skeleton";
+  return skeleton;
 }
 
 Skeleton load_or_extract_skeleton(const std::string& spec, const Mesh& mesh, const SkeletonExtractionOptions& options) {

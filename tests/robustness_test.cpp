@@ -1145,7 +1145,7 @@ TEST(RobustCli, ExistingOutputsAreUntouchedWhenTheRunFails) {
       {deform("open.off", "bend.json", outputs + " --volume global"), "needs a closed mesh"},
       {deform("garbage.off", "bend.json", outputs), "garbage.off:"},
       {deform("capsule.off", "bend.json", skeleton_outputs + " -m skeleton-arap -s " + quote(in.dir / "far.skeleton.json")),
-       "lies outside the mesh"},
+       "far.skeleton.json (bone 0 [0, 1]) lies outside the mesh"},  // names the file
       {deform("capsule.off", "bend.json", outputs + " -m nonsense"), "unknown method \"nonsense\""},
   };
   for (const auto& [args, message] : runs) {

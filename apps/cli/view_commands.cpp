@@ -38,14 +38,14 @@ void add_view_commands(CLI::App& app) {
   auto view = std::make_shared<ViewRequest>();
 
   CLI::App* r = app.add_subcommand("render", "render a mesh (rest, or deformed with -c) to a PNG, offscreen");
-  r->add_option("mesh", render->mesh, "input mesh (OBJ, OFF, PLY, STL)")->required();
+  r->add_option("mesh", render->mesh, "input mesh (OBJ, OFF, PLY, STL; glTF, FBX, COLLADA, ... with assimp)")->required();
   r->add_option("-c,--constraints", render->constraints, "constraints JSON: render the deformed mesh");
   r->add_option("-s,--skeleton", render->skeleton, "skeleton JSON (skeleton-arap, --skeleton-edges), auto: extract one, or rig: the rigged scene's bones");
   r->add_option("-m,--method", render->method, "lse | arap | skeleton-arap")->capture_default_str();
   r->add_option("-n,--iterations", render->iterations, "local-global iterations")->capture_default_str();
   r->add_option("--coupling", render->coupling, "skeleton coupling: two-way | one-way")->capture_default_str();
   r->add_option("--skeleton-weight", render->skeleton_weight, "lambda, the factor on skeleton edge weights")->capture_default_str();
-  r->add_option("--volume", render->volume, "volume constraint: off | global")->capture_default_str();
+  r->add_option("--volume", render->volume, "volume constraint: off | global | per-bone (skeleton-arap; closed meshes)")->capture_default_str();
   r->add_option("-o,--output", render->output, "output PNG")->required();
   r->add_option("--size", render->size, "image size WxH")->capture_default_str();
   r->add_option("--view", render->view, "front | back | left | right | side | top | bottom | iso")->capture_default_str();
@@ -65,7 +65,7 @@ void add_view_commands(CLI::App& app) {
   });
 
   CLI::App* v = app.add_subcommand("view", "interactive viewer: select handles, drag them, watch the deformation live");
-  v->add_option("mesh", view->mesh, "input mesh (OBJ, OFF, PLY, STL)")->required();
+  v->add_option("mesh", view->mesh, "input mesh (OBJ, OFF, PLY, STL; glTF, FBX, COLLADA, ... with assimp)")->required();
   v->add_option("-c,--constraints", view->constraints, "constraints JSON to start from");
   v->add_option("-s,--skeleton", view->skeleton, "skeleton JSON (skeleton-arap), auto: extract one, or rig: the rigged scene's bones");
   v->add_option("-m,--method", view->method, "lse | arap | skeleton-arap")->capture_default_str();

@@ -21,6 +21,9 @@ namespace skelarap {
 struct Skeleton {
   Eigen::MatrixX3d joints;          ///< #J x 3
   std::vector<Edge> bones;          ///< pairs of joint indices (not necessarily a < b)
+  /// What errors and warnings about it call it: the file it was read from, or how it
+  /// was made ("extracted skeleton", the rig).
+  std::string source = "skeleton";
 };
 
 /// Parses `{ "joints": [[x,y,z],...], "bones": [[i,j],...] }`. Throws InvalidInput
