@@ -253,9 +253,9 @@ ResolvedConstraints resolve_constraints(const ConstraintSet& constraints, const 
     for (int v : selected) {
       const Eigen::Vector3d rest = V.row(v);
       const Eigen::Vector3d target = motion ? motion->apply(rest) : rest;
-      if (!target.allFinite()) {
+      if (!target.allFinite() || target.cwiseAbs().maxCoeff() > kMaxCoordinate) {
         std::ostringstream s;
-        s << what << ": group \"" << group.name << "\" moves vertex " << v << " to a non-finite position ("
+        s << what << ": group \"" << group.name << "\" moves vertex " << v << " to a non-finite position or beyond ±1e100 ("
           << target.x() << ", " << target.y() << ", " << target.z() << "): the motion is too large";
         throw InvalidInput(s.str());
       }

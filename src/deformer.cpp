@@ -1286,6 +1286,9 @@ double Deformer::Impl::compute_energy() {
 Deformer::Deformer(const Mesh& rest, const DeformOptions& options, const SkeletonEdges* skeleton)
     : impl_(std::make_unique<Impl>()) {
   validate_mesh(rest, "rest mesh");
+  for (Eigen::Index v = 0; v < rest.V.rows(); ++v)
+    if (rest.V.row(v).cwiseAbs().maxCoeff() > kMaxCoordinate)
+      throw InvalidInput("rest mesh: vertex " + std::to_string(v) + " has a coordinate beyond ±1e100, too large to deform in double precision");
   if (options.method == Method::SkeletonArap && (!skeleton || skeleton->points.rows() == 0))
     throw InvalidInput("the skeleton-arap method needs a skeleton with at least one skeleton point");
   if (!(options.constraint_weight >= 0) || !std::isfinite(options.constraint_weight))
@@ -1485,9 +1488,9 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
     throw InvalidInput("expected " + std::to_string(d.user_constrained) + " target positions, got " +
                        std::to_string(given_targets.rows()));
   for (Eigen::Index k = 0; k < given_targets.rows(); ++k)
-    if (!given_targets.row(k).allFinite())
+    if (!given_targets.row(k).allFinite() || given_targets.row(k).cwiseAbs().maxCoeff() > kMaxCoordinate)
       throw InvalidInput("the target of constrained vertex " + std::to_string(d.constrained[static_cast<size_t>(k)]) +
-                         " (row " + std::to_string(k) + ") is not finite");
+                         " (row " + std::to_string(k) + ") is not finite or beyond ±1e100");
   // The passengers sit at rest during the iterations (they share no edge with the rest).
   if (!d.passengers.empty()) {
     d.all_targets.resize(static_cast<Eigen::Index>(d.constrained.size()), 3);

@@ -38,6 +38,7 @@
 namespace fs = std::filesystem;
 using namespace skelarap;
 using ::testing::HasSubstr;
+using ::testing::ThrowsMessage;
 
 namespace {
 
@@ -742,6 +743,34 @@ TEST(RobustConstraints, NonFiniteTargetsAreRefusedNamingTheGroupAndVertex) {
   } catch (const InvalidInput& e) {
     EXPECT_THAT(e.what(), HasSubstr("c.json: group \"far\" moves vertex 0 to a non-finite position"));
   }
+}
+
+TEST(RobustConstraints, TargetsTooFarForDoublePrecisionAreRefused) {
+  // A translate of 1e300 is finite, but the energies (sums of squared lengths) are not:
+  // it ran with exit 0 and reported null energies and edge error. Refused as the
+  // constraints are resolved, and by the deformer for targets given directly.
+  const Mesh m = make_capsule(1, 8, 8, 8);
+  const auto far = [](const std::string& x) {
+    return parse_constraints(std::string(R"({"groups":[{"name":"base","select":{"box":{"min":[-2,-2,-2],"max":[2,2,0]}}},
+        {"name":"top","select":{"box":{"min":[-2,-2,8],"max":[2,2,10]}},"translate":[)") + x + R"(,0,0]}]})");
+  };
+  EXPECT_NO_THROW(resolve_constraints(far("1e90"), m.V, "c.json"));
+  try {
+    resolve_constraints(far("1e300"), m.V, "c.json");
+    ADD_FAILURE() << "a target 1e300 away was accepted";
+  } catch (const InvalidInput& e) {
+    EXPECT_THAT(e.what(), HasSubstr("c.json: group \"top\" moves vertex"));
+    EXPECT_THAT(e.what(), HasSubstr("beyond ±1e100"));
+  }
+  ResolvedConstraints c = resolve_constraints(far("1"), m.V);
+  c.targets(0, 0) = 1e300;
+  Deformer d(m);
+  d.set_constraints(c.vertices);
+  Eigen::MatrixX3d U;
+  EXPECT_THAT([&] { d.solve(c.targets, U); }, ThrowsMessage<InvalidInput>(HasSubstr("beyond ±1e100")));
+  Mesh huge = m;
+  huge.V(3, 1) = -1e120;
+  EXPECT_THAT([&] { Deformer{huge}; }, ThrowsMessage<InvalidInput>(HasSubstr("rest mesh: vertex 3 has a coordinate beyond ±1e100")));
 }
 
 // === stress: seeded random drags ==========================================================

@@ -88,4 +88,9 @@ void require_closed(const Mesh& mesh, const std::string& purpose);
 /// `what` names the source (a file name) in the message.
 void validate_mesh(const Mesh& mesh, const std::string& what = "mesh");
 
+/// The largest coordinate magnitude the deformation accepts (rest positions and
+/// targets): its energies sum squared lengths, which overflow double precision near
+/// 1e154, and a motion of 1e300 gave a finite mesh with an infinite energy.
+constexpr double kMaxCoordinate = 1e100;
+
 }  // namespace skelarap
