@@ -30,6 +30,7 @@
 #include <map>
 #include <numbers>
 #include <random>
+#include <regex>
 #include <sstream>
 #include <sys/stat.h>
 #include <sys/wait.h>
@@ -954,6 +955,25 @@ struct CliInputs {
 
 }  // namespace
 
+namespace {
+// The error columns of `skelarap demo`'s tables (volume, edge and handle error; not the
+// times), by "shape/method": from its output, or from the README's copy of it.
+std::map<std::string, std::array<double, 3>> demo_table(const std::string& text) {
+  static const std::regex shape_line(R"(^(\w+) \(\d+ vertices\), \d+ iterations:)");
+  static const std::regex row(R"(^  (\S+(?: \S+)*?)\s{2,}([0-9.]+)\s+([0-9.]+)\s+([0-9.]+)\s+[0-9.]+\s*$)");
+  std::map<std::string, std::array<double, 3>> table;
+  std::istringstream in(text);
+  std::string line, shape;
+  std::smatch m;
+  while (std::getline(in, line)) {
+    if (std::regex_search(line, m, shape_line)) shape = m[1];
+    else if (!shape.empty() && std::regex_match(line, m, row))
+      table[shape + "/" + m[1].str()] = {std::stod(m[2]), std::stod(m[3]), std::stod(m[4])};
+  }
+  return table;
+}
+}  // namespace
+
 TEST(RobustCli, DemoWritesEveryMethodAndItsReport) {
   // The README's first command ends in `skelarap demo`: every file it lists, and the
   // figures the README's table shows in kind (the volume held exactly with --volume,
@@ -963,6 +983,17 @@ TEST(RobustCli, DemoWritesEveryMethodAndItsReport) {
   const CliRun r = cli("demo " + quote(tmp.path));
   ASSERT_EQ(r.status, 0) << r.output;
   const bool extracted = skeleton_extraction_available();
+  // The README prints this table: its errors must be what the demo gives (to the last
+  // digit shown, with one unit of slack for another CPU's rounding).
+  std::ifstream readme(fs::path(SKELARAP_SOURCE_DIR) / "README.md");
+  ASSERT_TRUE(readme) << "README.md not found";
+  const auto documented = demo_table(std::string(std::istreambuf_iterator<char>(readme), {}));
+  const auto printed = demo_table(r.output);
+  EXPECT_EQ(printed.size(), extracted ? 10u : 8u) << r.output;
+  for (const auto& [key, errors] : printed) {
+    ASSERT_TRUE(documented.count(key)) << key << " is not in the README's demo table";
+    for (int k = 0; k < 3; ++k) EXPECT_NEAR(errors[k], documented.at(key)[k], 1.5e-4) << key << " column " << k;
+  }
   for (const std::string shape : {"capsule", "cactus"}) {
     std::vector<std::string> files = {"rest.obj", "lse.obj", "arap.obj", "skeleton-arap.obj", "skeleton-arap-volume.obj",
                                       "skeleton-edges.obj", "constraints.json", "skeleton.json", "report.json"};
