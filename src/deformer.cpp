@@ -300,11 +300,21 @@ struct Deformer::Impl {
   Eigen::MatrixX3d loop_direction;                 // (#loops · #regions) x 3: mean of D_k over loop l, row l·B + k
   Eigen::MatrixX3d trial;                          // N x 3: x₀ + Σ μ_k D_k (global: x₀ + μ D)
   Eigen::MatrixX3d predicted;                      // N x 3: where the directions' gradients are taken
+  // The faces grouped by region (corners f0, f1, f2; region r's from region_face_begin[r]),
+  // each D_k packed as rows, and one work item (region, direction, block of faces) per
+  // entry of region_items: region_residual's face pass runs the vectorized kernel of the
+  // global constraint (detail/volume_terms.h) over them.
+  std::vector<int> region_f0, region_f1, region_f2, region_face_begin;
+  std::vector<std::vector<detail::Row4>> region_direction_rows;
+  struct RegionItem {
+    int region, direction, lo, hi;  // faces [lo, hi) of the grouped order
+  };
+  std::vector<RegionItem> region_items;
+  std::vector<std::array<double, 2>> region_item_sums;
   Eigen::VectorXd mu, mu_trial, residual, residual_trial, delta;
   Eigen::MatrixXd jacobian, jacobian_trial;
   Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd> jacobian_solver;
   std::vector<Eigen::Vector3d> loop_apex;          // per loop: the centroid of its vertices now
-  std::vector<double> region_partial;  // per block of faces: region volumes and Jacobian rows
   // Seconds spent per phase since solve() reset them, for SolveReport.
   struct PhaseSeconds {
     double local = 0, rhs = 0, global = 0, solve = 0;
@@ -375,10 +385,26 @@ struct Deformer::Impl {
     loop_apex.assign(regions.loop_count(), Eigen::Vector3d::Zero());
     trial.setZero(N, 3);
     predicted.setZero(N, 3);
+    position_rows.resize(n);
+    region_direction_rows.assign(B, std::vector<detail::Row4>(n));
+    region_face_begin.assign(B + 1, 0);
+    for (int f = 0; f < F.rows(); ++f) ++region_face_begin[regions.face_region[f] + 1];
+    for (int r = 0; r < B; ++r) region_face_begin[r + 1] += region_face_begin[r];
+    region_f0.resize(F.rows()), region_f1.resize(F.rows()), region_f2.resize(F.rows());
+    std::vector<int> next(region_face_begin.begin(), region_face_begin.end() - 1);
+    for (int f = 0; f < F.rows(); ++f) {
+      const int at = next[regions.face_region[f]]++;
+      region_f0[at] = F(f, 0), region_f1[at] = F(f, 1), region_f2[at] = F(f, 2);
+    }
+    region_items.clear();
+    for (int r = 0; r < B; ++r)
+      for (int k = 0; k < B; ++k)
+        for (int lo = region_face_begin[r]; lo < region_face_begin[r + 1]; lo += face_block)
+          region_items.push_back({r, k, lo, std::min(lo + face_block, region_face_begin[r + 1])});
+    region_item_sums.resize(region_items.size());
     for (Eigen::VectorXd* v : {&mu, &mu_trial, &residual, &residual_trial, &delta}) v->setZero(B);
     jacobian.setZero(B, B);
     jacobian_trial.setZero(B, B);
-    region_partial.assign(static_cast<size_t>(F.rows() / face_block + 2) * (B + B * B), 0.0);
     jacobian_solver = Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd>(B, B);
   }
   void region_residual(const Eigen::MatrixX3d& Y, Eigen::VectorXd& res, Eigen::MatrixXd* J);
@@ -965,51 +991,42 @@ void Deformer::Impl::hold_volume(bool least_squares_form) {
 }
 
 // Residual vol_r(Y) − target_r of every region and, if J is given, the Jacobian
-// J(r, k) = ∇vol_r(Y) · D_k, in one pass over the faces and the closing fans.
+// J(r, k) = ∇vol_r(Y) · D_k: the faces through the global constraint's kernel, one
+// work item per (region, direction, block of faces) in parallel, summed in item order
+// (thread-independent), then the closing fans.
 void Deformer::Impl::region_residual(const Eigen::MatrixX3d& Y, Eigen::VectorXd& res, Eigen::MatrixXd* J) {
-  const int B = regions.count, stride = B + B * B;  // per block: B volumes, then J row-major
-  // Adds triangle (a, b, c) of region r to the sums at `out`.
-  auto add = [&](double* out, int r, const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c,
-                 auto&& direction_dot) {
-    const Eigen::Vector3d ga = b.cross(c), gb = c.cross(a), gc = a.cross(b);
-    out[r] += a.dot(ga) / 6;
-    if (J)
-      for (int k = 0; k < B; ++k) out[B + r * B + k] += direction_dot(k, ga, gb, gc) / 6;
-  };
-  // The faces, in parallel blocks summed in block order (thread-independent result).
-  const int nfaces = static_cast<int>(F.rows()), blocks = (nfaces + face_block - 1) / face_block;
-  detail::parallel_for_blocks(blocks, [&](int b0, int b1) {
-    for (int blk = b0; blk < b1; ++blk) {
-      double* out = region_partial.data() + static_cast<size_t>(blk) * stride;
-      std::fill(out, out + stride, 0.0);
-      for (int f = blk * face_block; f < std::min(nfaces, (blk + 1) * face_block); ++f) {
-        const int ia = F(f, 0), ib = F(f, 1), ic = F(f, 2);
-        add(out, regions.face_region[f], Y.row(ia), Y.row(ib), Y.row(ic),
-            [&](int k, const Eigen::Vector3d& ga, const Eigen::Vector3d& gb, const Eigen::Vector3d& gc) {
-              const Eigen::MatrixX3d& D = region_direction[k];
-              return D.row(ia).dot(ga) + D.row(ib).dot(gb) + D.row(ic).dot(gc);
-            });
-      }
+  const int B = regions.count;
+  detail::parallel_for_blocks(n, [&](int lo, int hi) { detail::pack_rows(Y, lo, hi, false, position_rows.data()); },
+                              8 * kParallelNodes, 4096);
+  // Without J only the first direction's items are needed (their first sum is the volume).
+  const int items = static_cast<int>(region_items.size());
+  detail::parallel_for_blocks(items, [&](int i0, int i1) {
+    for (int i = i0; i < i1; ++i) {
+      const RegionItem& it = region_items[i];
+      region_item_sums[i] = J || it.direction == 0
+                                ? detail::face_volume_terms(region_f0.data(), region_f1.data(), region_f2.data(), it.lo, it.hi,
+                                                            position_rows.data(), region_direction_rows[it.direction].data())
+                                : std::array<double, 2>{0, 0};
     }
   }, 2, 1);
-  // The closing fans (few), serially into one more block.
-  double* fans = region_partial.data() + static_cast<size_t>(blocks) * stride;
-  std::fill(fans, fans + stride, 0.0);
-  for (int l = 0; l < regions.loop_count(); ++l) loop_apex[l] = loop_mean(regions, Y, l);
-  for (const auto& e : regions.fan_edges)  // the triangle (v, u, centroid)
-    add(fans, e.region, Y.row(e.v), Y.row(e.u), loop_apex[e.loop],
-        [&](int k, const Eigen::Vector3d& gv, const Eigen::Vector3d& gu, const Eigen::Vector3d& gc) {
-          const Eigen::MatrixX3d& D = region_direction[k];
-          return D.row(e.v).dot(gv) + D.row(e.u).dot(gu) + loop_direction.row(e.loop * B + k).dot(gc);
-        });
   res.setZero();
   if (J) J->setZero();
-  for (int blk = 0; blk <= blocks; ++blk) {
-    const double* in = region_partial.data() + static_cast<size_t>(blk) * stride;
-    for (int r = 0; r < B; ++r) res[r] += in[r];
+  for (int i = 0; i < items; ++i) {
+    const RegionItem& it = region_items[i];
+    if (it.direction == 0) res[it.region] += region_item_sums[i][0] / 6;
+    if (J) (*J)(it.region, it.direction) += region_item_sums[i][1] / 6;
+  }
+  // The closing fans (few), serially: triangle (v, u, centroid of the loop).
+  for (int l = 0; l < regions.loop_count(); ++l) loop_apex[l] = loop_mean(regions, Y, l);
+  for (const auto& e : regions.fan_edges) {
+    const Eigen::Vector3d v = Y.row(e.v), u = Y.row(e.u), c = loop_apex[e.loop];
+    const Eigen::Vector3d gv = u.cross(c), gu = c.cross(v), gc = v.cross(u);
+    res[e.region] += v.dot(gv) / 6;
     if (J)
-      for (int r = 0; r < B; ++r)
-        for (int k = 0; k < B; ++k) (*J)(r, k) += in[B + r * B + k];
+      for (int k = 0; k < B; ++k) {
+        const Eigen::MatrixX3d& D = region_direction[k];
+        (*J)(e.region, k) += (D.row(e.v).dot(gv) + D.row(e.u).dot(gu) + loop_direction.row(e.loop * B + k).dot(gc)) / 6;
+      }
   }
   res -= region_target;
 }
@@ -1046,6 +1063,7 @@ void Deformer::Impl::hold_region_volumes(bool least_squares_form) {
       for (int s = 0; s < nf; ++s) region_direction[k].row(free_nodes[s]) = direction_F.row(s);
       for (int l = 0; l < regions.loop_count(); ++l)
         loop_direction.row(l * B + k) = loop_mean(regions, region_direction[k], l).transpose();
+      detail::pack_rows(region_direction[k], 0, n, true, region_direction_rows[k].data());
     }
     have_direction = true;
   };
@@ -1054,7 +1072,9 @@ void Deformer::Impl::hold_region_volumes(bool least_squares_form) {
   // from the previous global step's μ, and every trial point is evaluated with its
   // Jacobian, so an accepted step is ready for the next one (one pass over the faces
   // per step; the chord method, which keeps the first Jacobian, converged linearly and
-  // took more passes: 1.5 against 1.2 ms per iteration on the two-bone capsule bend).
+  // took more passes: 1.5 against 1.2 ms per iteration on the two-bone capsule bend, and
+  // again in session 15 with Jacobian-free residual passes, 2.7-3.4x the time of the
+  // same skeleton without the constraint against 1.9-2.1x).
   // Leaves x₀ + Σ μ_k D_k in `trial`.
   auto evaluate = [&](const Eigen::VectorXd& m, Eigen::VectorXd& res, Eigen::MatrixXd& J) {
     trial = X;
