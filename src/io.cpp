@@ -10,6 +10,7 @@
 #include <fcntl.h>
 #include <unistd.h>
 
+#include <cctype>
 #include <cerrno>
 #include <cstring>
 #include <sstream>
@@ -20,7 +21,7 @@ namespace fs = std::filesystem;
 using detail::Polygons;
 
 MeshFormat mesh_format_from_path(const fs::path& path) {
-  const std::string extension = detail::lowercase_extension(path);
+  const std::string extension = lowercase_extension(path);
   if (extension == ".obj") return MeshFormat::Obj;
   if (extension == ".off") return MeshFormat::Off;
   if (extension == ".ply") return MeshFormat::Ply;
@@ -191,6 +192,19 @@ void write_text_file_atomically(const fs::path& path, const std::string& text) {
   std::error_code ec;
   fs::rename(temporary, path, ec);  // atomic: readers see the old file or the new one
   if (ec) discard_temporary(-1, temporary, path, ec.message());
+}
+
+bool same_file(const fs::path& a, const fs::path& b) {
+  std::error_code ec_a, ec_b;
+  if (fs::exists(a, ec_a) && fs::exists(b, ec_b)) return fs::equivalent(a, b, ec_a);
+  const fs::path ca = fs::weakly_canonical(fs::absolute(a), ec_a), cb = fs::weakly_canonical(fs::absolute(b), ec_b);
+  return !ec_a && !ec_b && ca == cb;
+}
+
+std::string lowercase_extension(const fs::path& path) {
+  std::string extension = path.extension().string();
+  for (char& c : extension) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return extension;
 }
 
 }  // namespace skelarap

@@ -14,7 +14,6 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
-#include <cctype>
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
@@ -42,9 +41,7 @@ void check_output_folder(const std::string& path, const char* what) {
 // under another format's extension.
 void check_line_set_name(const std::string& path, const char* what) {
   if (path.empty()) return;
-  std::string extension = fs::path(path).extension().string();
-  for (char& c : extension) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  if (extension != ".obj")
+  if (lowercase_extension(path) != ".obj")
     throw InvalidInput(std::string(what) + " " + path + ": it is written as an OBJ line set, so its name must end in .obj");
 }
 
@@ -52,13 +49,6 @@ struct NamedPath {
   std::string path;  // empty: not given
   const char* what;
 };
-
-bool same_file(const fs::path& a, const fs::path& b) {
-  std::error_code ec_a, ec_b;
-  if (fs::exists(a, ec_a) && fs::exists(b, ec_b)) return fs::equivalent(a, b, ec_a);
-  const fs::path ca = fs::weakly_canonical(fs::absolute(a), ec_a), cb = fs::weakly_canonical(fs::absolute(b), ec_b);
-  return !ec_a && !ec_b && ca == cb;
-}
 
 // Refuses an output that is one of the run's inputs (it would replace the file it read)
 // or another of its outputs (one result would replace the other), before any work.

@@ -8,7 +8,6 @@
 #include <skelarap/io.h>
 #include <skelarap/skeleton_extraction.h>
 
-#include <cctype>
 #include <filesystem>
 #include <sstream>
 #include <utility>
@@ -72,14 +71,6 @@ Panel make_panel(const Inputs& in, const RenderRequest& r, Method method, bool d
   return panel;
 }
 
-// Whether two paths name one file (an existing file by identity, else by canonical name).
-bool same_file(const fs::path& a, const fs::path& b) {
-  std::error_code ec_a, ec_b;
-  if (fs::exists(a, ec_a) && fs::exists(b, ec_b)) return fs::equivalent(a, b, ec_a);
-  const fs::path ca = fs::weakly_canonical(fs::absolute(a), ec_a), cb = fs::weakly_canonical(fs::absolute(b), ec_b);
-  return !ec_a && !ec_b && ca == cb;
-}
-
 }  // namespace
 
 RenderSummary run_render(const RenderRequest& r) {
@@ -92,9 +83,7 @@ RenderSummary run_render(const RenderRequest& r) {
     throw InvalidInput("unknown --frame '" + r.frame + "' (choose rest, deformed or union)");
   if (r.output.empty()) throw InvalidInput("no output image: -o OUT.png");
   // The image is PNG whatever the name: -o cap.off replaced the input mesh with one.
-  std::string extension = fs::path(r.output).extension().string();
-  for (char& c : extension) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  if (extension != ".png") throw InvalidInput("image " + r.output + ": it is written as PNG, so its name must end in .png");
+  if (lowercase_extension(r.output) != ".png") throw InvalidInput("image " + r.output + ": it is written as PNG, so its name must end in .png");
   for (const auto& [input, what] : {std::pair{r.mesh, "input mesh"}, std::pair{r.constraints, "constraints file"},
                                     std::pair{r.skeleton, "skeleton file"}})
     if (!input.empty() && same_file(r.output, input))

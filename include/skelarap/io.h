@@ -90,6 +90,13 @@ void write_line_set(const std::filesystem::path& path, const Eigen::MatrixX3d& p
 /// Writes `text` to `path` atomically (temporary file + rename). Throws IoError.
 void write_text_file_atomically(const std::filesystem::path& path, const std::string& text);
 
+/// Whether two paths name one file: an existing file by identity, else by canonical
+/// name. The front ends refuse an output that would replace one of their inputs.
+bool same_file(const std::filesystem::path& a, const std::filesystem::path& b);
+
+/// The path's extension in lowercase, with the dot (".obj"; "" when it has none).
+std::string lowercase_extension(const std::filesystem::path& path);
+
 /// The bones of a rigged scene and their vertices, for the constraints' bone selectors.
 struct SkinWeights {
   struct Bone {

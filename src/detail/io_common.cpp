@@ -250,12 +250,6 @@ MeshFile finish_mesh(MeshFile file, const std::vector<double>& xyz, const std::f
   return file;
 }
 
-std::string lowercase_extension(const std::filesystem::path& path) {
-  std::string extension = path.extension().string();
-  for (char& c : extension) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return extension;
-}
-
 std::filesystem::path folder_of(const std::filesystem::path& path) {
   return path.parent_path().empty() ? std::filesystem::path(".") : path.parent_path();
 }

@@ -26,8 +26,6 @@ namespace skelarap::detail {
 /// The whole file. Throws IoError naming the path when it is missing or unreadable.
 std::string read_file_contents(const std::filesystem::path& path);
 
-/// The path's extension in lowercase, with the dot (".obj"; "" when it has none).
-std::string lowercase_extension(const std::filesystem::path& path);
 
 /// The folder `path` is in ("." for a bare file name).
 std::filesystem::path folder_of(const std::filesystem::path& path);
