@@ -112,6 +112,7 @@ ConstraintSet parse_constraints(const std::string& json_text, const std::string&
   const json root = detail::parse_json(json_text, what);
   const JsonReader r(root, what);
   if (!root.is_object() || !root.contains("groups")) r.fail("expected an object with a \"groups\" array");
+  check_keys(r, {"groups"});
   const JsonReader groups = r.at("groups");
   if (!groups.value().is_array()) groups.fail("must be an array");
   ConstraintSet set;
@@ -121,9 +122,7 @@ ConstraintSet parse_constraints(const std::string& json_text, const std::string&
     ConstraintGroup group;
     group.name = gr.value().contains("name") ? gr.string("name") : "group " + std::to_string(g);
     const JsonReader named = gr.renamed("group \"" + group.name + "\"");
-    for (const auto& [key, value] : gr.value().items())
-      if (key != "name" && key != "select" && key != "translate" && key != "rotate")
-        named.fail("unknown key \"" + key + "\" (expected name, select, translate, rotate)");
+    check_keys(named, {"name", "select", "translate", "rotate"});
     if (!gr.value().contains("select")) named.fail("has no \"select\"");
     group.select = parse_selection(named.at("select"));
     if (gr.value().contains("translate") || gr.value().contains("rotate")) {

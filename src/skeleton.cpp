@@ -88,6 +88,9 @@ Skeleton parse_skeleton(const std::string& json_text, const std::string& what) {
                    doc.type_name());
   const json& joints = array_member(doc, "joints", what);
   const json& bones = array_member(doc, "bones", what);
+  for (const auto& item : doc.items())  // a typo ("bone_radius", "Joints") is not ignored silently
+    if (item.key() != "joints" && item.key() != "bones")
+      fail(what, "unknown key \"" + item.key() + "\" (expected joints, bones)");
 
   Skeleton skeleton;
   skeleton.source = what;

@@ -165,6 +165,9 @@ TEST(Constraints, UnknownKeysInsideRotationsAndSelectorsAreErrors) {
               HasSubstr("group \"g\".select.sphere: unknown key \"radiuss\""));
   EXPECT_EQ(error_of(R"({"groups":[{"name":"g","select":{"sphere":{"center":[0,0,0],"radius":1}},
                          "rotate":{"axis":[0,0,1],"degrees":90,"center":[1,0,0]}}]})", V), "");
+  // And beside "groups": an option put there by mistake does nothing otherwise.
+  EXPECT_THAT(error_of(R"({"groups":[{"name":"g","select":{"vertices":[0]}}],"iterations":50})", V),
+              HasSubstr("unknown key \"iterations\" (expected groups)"));
 }
 
 TEST(Constraints, AVertexIndexBeyondInt64IsNamedAsWritten) {

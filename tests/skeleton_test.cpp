@@ -180,6 +180,7 @@ TEST(SkeletonParse, ErrorsNameTheFileAndTheElement) {
       {R"({"joints": [[0,0,0],[0,0,1],[0,0,1]], "bones": [[0,1],[1,2]]})", {"bone 1 [1, 2]", "zero length"}},
       {R"({"joints": [[0,0,0],[0,0,1]], "bones": [[0,1],[1,0]]})", {"bone 1 [1, 0]", "duplicates bone 0"}},
       {R"({"joints": [[0,0,0],[0,0,1]], "bones": []})", {"bad.json", "no bones"}},
+      {R"({"joints": [[0,0,0],[0,0,1]], "bones": [[0,1]], "radii": [1]})", {"bad.json", "unknown key \"radii\" (expected joints, bones)"}},
       {R"({"joints": [[0,0,0],[0,0,1],[0,0,2]], "bones": [[0,1],[0,2]]})", {"bone 1 [0, 2]", "overlaps bone 0", "joint 0"}},
   };
   for (const Case& c : cases) {
