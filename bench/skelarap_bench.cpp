@@ -242,14 +242,15 @@ struct PhaseSeconds {
 /// One protocol variant on one capsule: its deformer and state stay alive for the
 /// timing rounds after the error checkpoints.
 /// The errors of a solve of n iterations from the initial guess, for each checkpoint
-/// but the last: what `skelarap deform -n N` gives. The checkpoints themselves are one
-/// warm-started chain (3, then 7 more, ...), which restarts Anderson's history at each
-/// checkpoint; without Anderson both are the same and this is skipped.
+/// between the first and the last: what `skelarap deform -n N` gives. The checkpoints
+/// themselves are one warm-started chain (3, then 7 more, ...), which restarts
+/// Anderson's history at each checkpoint after the first (the first is such a solve
+/// already); without Anderson both are the same and this is skipped.
 json single_solve_errors(Deformer& d, const Mesh& mesh, const ResolvedConstraints& c, int anderson,
                          const std::vector<int>& checkpoints) {
   json out = json::object();
   if (anderson <= 0) return out;
-  for (size_t k = 0; k + 1 < checkpoints.size(); ++k) {
+  for (size_t k = 1; k + 1 < checkpoints.size(); ++k) {
     SolveOptions so;
     so.final_energy = false;
     so.iterations = checkpoints[k];

@@ -407,7 +407,12 @@ struct Deformer::Impl {
     jacobian_trial.setZero(B, B);
     jacobian_solver = Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd>(B, B);
   }
-  void region_residual(const Eigen::MatrixX3d& Y, Eigen::VectorXd& res, Eigen::MatrixXd* J);
+  void region_residual(const Eigen::MatrixX3d& Y, Eigen::VectorXd& res, Eigen::MatrixXd& J);
+  // position_rows = Y's first n rows packed for the face kernel (detail/volume_terms.h).
+  void pack_positions(const Eigen::MatrixX3d& Y) {
+    detail::parallel_for_blocks(n, [&](int lo, int hi) { detail::pack_rows(Y, lo, hi, false, position_rows.data()); },
+                                8 * kParallelNodes, 4096);
+  }
   void solve_dependent();
   void fit_skeleton_points_to_surface();
   void set_identity_rotations() { std::fill(R.begin(), R.end(), Eigen::Matrix3d::Identity()); }
@@ -962,8 +967,7 @@ void Deformer::Impl::hold_volume(bool least_squares_form) {
   };
   // The μ that puts x₀ + μ D at the target volume: the cubic's root nearest 0.
   auto multiplier = [&] {
-    detail::parallel_for_blocks(n, [&](int lo, int hi) { detail::pack_rows(X, lo, hi, false, position_rows.data()); },
-                                8 * kParallelNodes, 4096);
+    pack_positions(X);
     return nearest_root(volume_cubic(X, position_rows, direction_rows, F, direction_gradient, direction_volume, cubic_partial),
                         target_volume);
   };
@@ -990,31 +994,27 @@ void Deformer::Impl::hold_volume(bool least_squares_form) {
   }, 8 * kParallelNodes, 4096);
 }
 
-// Residual vol_r(Y) − target_r of every region and, if J is given, the Jacobian
+// Residual vol_r(Y) − target_r of every region and the Jacobian
 // J(r, k) = ∇vol_r(Y) · D_k: the faces through the global constraint's kernel, one
 // work item per (region, direction, block of faces) in parallel, summed in item order
 // (thread-independent), then the closing fans.
-void Deformer::Impl::region_residual(const Eigen::MatrixX3d& Y, Eigen::VectorXd& res, Eigen::MatrixXd* J) {
+void Deformer::Impl::region_residual(const Eigen::MatrixX3d& Y, Eigen::VectorXd& res, Eigen::MatrixXd& J) {
   const int B = regions.count;
-  detail::parallel_for_blocks(n, [&](int lo, int hi) { detail::pack_rows(Y, lo, hi, false, position_rows.data()); },
-                              8 * kParallelNodes, 4096);
-  // Without J only the first direction's items are needed (their first sum is the volume).
+  pack_positions(Y);
   const int items = static_cast<int>(region_items.size());
   detail::parallel_for_blocks(items, [&](int i0, int i1) {
     for (int i = i0; i < i1; ++i) {
       const RegionItem& it = region_items[i];
-      region_item_sums[i] = J || it.direction == 0
-                                ? detail::face_volume_terms(region_f0.data(), region_f1.data(), region_f2.data(), it.lo, it.hi,
-                                                            position_rows.data(), region_direction_rows[it.direction].data())
-                                : std::array<double, 2>{0, 0};
+      region_item_sums[i] = detail::face_volume_terms(region_f0.data(), region_f1.data(), region_f2.data(), it.lo, it.hi,
+                                                      position_rows.data(), region_direction_rows[it.direction].data());
     }
   }, 2, 1);
   res.setZero();
-  if (J) J->setZero();
+  J.setZero();
   for (int i = 0; i < items; ++i) {
     const RegionItem& it = region_items[i];
-    if (it.direction == 0) res[it.region] += region_item_sums[i][0] / 6;
-    if (J) (*J)(it.region, it.direction) += region_item_sums[i][1] / 6;
+    if (it.direction == 0) res[it.region] += region_item_sums[i][0] / 6;  // (every direction's first sum is the volume)
+    J(it.region, it.direction) += region_item_sums[i][1] / 6;
   }
   // The closing fans (few), serially: triangle (v, u, centroid of the loop).
   for (int l = 0; l < regions.loop_count(); ++l) loop_apex[l] = loop_mean(regions, Y, l);
@@ -1022,11 +1022,10 @@ void Deformer::Impl::region_residual(const Eigen::MatrixX3d& Y, Eigen::VectorXd&
     const Eigen::Vector3d v = Y.row(e.v), u = Y.row(e.u), c = loop_apex[e.loop];
     const Eigen::Vector3d gv = u.cross(c), gu = c.cross(v), gc = v.cross(u);
     res[e.region] += v.dot(gv) / 6;
-    if (J)
-      for (int k = 0; k < B; ++k) {
-        const Eigen::MatrixX3d& D = region_direction[k];
-        (*J)(e.region, k) += (D.row(e.v).dot(gv) + D.row(e.u).dot(gu) + loop_direction.row(e.loop * B + k).dot(gc)) / 6;
-      }
+    for (int k = 0; k < B; ++k) {
+      const Eigen::MatrixX3d& D = region_direction[k];
+      J(e.region, k) += (D.row(e.v).dot(gv) + D.row(e.u).dot(gu) + loop_direction.row(e.loop * B + k).dot(gc)) / 6;
+    }
   }
   res -= region_target;
 }
@@ -1079,7 +1078,7 @@ void Deformer::Impl::hold_region_volumes(bool least_squares_form) {
   auto evaluate = [&](const Eigen::VectorXd& m, Eigen::VectorXd& res, Eigen::MatrixXd& J) {
     trial = X;
     for (int k = 0; k < B; ++k) trial.noalias() += m[k] * region_direction[k];
-    region_residual(trial, res, &J);
+    region_residual(trial, res, J);
   };
   auto project = [&] {
     if (!mu.allFinite()) mu.setZero();
@@ -1316,8 +1315,11 @@ Deformer::Deformer(const Mesh& rest, const DeformOptions& options, const Skeleto
   // Soft constraints add w² to the diagonal of a matrix whose entries are cotangent
   // weights (scale-free, about 1): beyond 1e±6, w² (1e±12) overflows, vanishes or leaves
   // the factorization without a usable pivot.
-  if (options.constraint_weight > 0 && !(options.constraint_weight >= kMinConstraintWeight && options.constraint_weight <= kMaxConstraintWeight))
-    throw InvalidInput("the constraint weight " + std::to_string(options.constraint_weight) + " is outside [1e-6, 1e6], where the solve stays accurate (0: hard constraints)");
+  if (options.constraint_weight > 0 && !(options.constraint_weight >= kMinConstraintWeight && options.constraint_weight <= kMaxConstraintWeight)) {
+    std::ostringstream s;  // (std::to_string writes 1e308 with 309 digits and 1e-300 as 0.000000)
+    s << "the constraint weight " << options.constraint_weight << " is outside [1e-6, 1e6], where the solve stays accurate (0: hard constraints)";
+    throw InvalidInput(s.str());
+  }
   if (!(options.skeleton_weight > 0) || !std::isfinite(options.skeleton_weight))
     throw InvalidInput("the skeleton weight must be a finite number > 0");
   if (!(options.fan_normalization >= 0) || !std::isfinite(options.fan_normalization))

@@ -119,9 +119,6 @@ Skeleton parse_skeleton(const std::string& json_text, const std::string& what) {
 }
 
 Skeleton read_skeleton(const std::filesystem::path& path) {
-  // Opening a directory "succeeds" and reads as empty; say what is wrong instead.
-  std::error_code ec;
-  if (std::filesystem::is_directory(path, ec)) throw IoError(path.string() + ": is a directory, not a skeleton file");
   return parse_skeleton(detail::read_text_file(path), path.string());
 }
 
