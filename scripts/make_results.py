@@ -240,7 +240,8 @@ def sweep_section(rows):
         lines.append("")
         arap = find(rs, "arap")
         header = ["variant", "λ", "axis", "spacing (× mean edge)", "rays", "points", "volume @3", "volume @10",
-                  "volume @100", "@100 vs ARAP", "@10 < ARAP", "edge @100"]
+                  "volume @100", "@100 vs ARAP", "@10 < ARAP", "edge @100", "factor entries vs ARAP",
+                  "time / it. vs ARAP"]
         body = []
         for r in rs:
             sk = r["method"] == "skeleton-arap"
@@ -258,15 +259,20 @@ def sweep_section(rows):
                 ratio_text(v100, a100) if r["variant"] != "arap" else "1",
                 ("yes" if err(r, 10, "volume_error") < a10 else "no") if (a10 is not None and r["variant"] != "arap") else "—",
                 pct(err(r, 100, "edge_error")),
+                "%.3f×" % (r["factor_nonzeros"] / arap["factor_nonzeros"]) if arap else "n/a",
+                "%.2f×" % (r["seconds_per_iteration"] / arap["seconds_per_iteration"]) if arap else "n/a",
             ])
         lines.append(md_table(header, body))
         lines.append("")
         if arap:
-            target = [r["variant"] for r in rs if r["method"] == "skeleton-arap" and
+            target = [r for r in rs if r["method"] == "skeleton-arap" and
                       err(r, 100, "volume_error") <= 0.6 * err(arap, 100, "volume_error") and
                       err(r, 10, "volume_error") < err(arap, 10, "volume_error")]
-            lines.append("Meets the target (≤ 0.6× ARAP's volume error at 100 iterations and below ARAP at 10): %s." % (
-                ", ".join("`%s`" % t for t in target) if target else "**none of the variants**"))
+            fast = [r["variant"] for r in target if r["seconds_per_iteration"] <= 1.03 * arap["seconds_per_iteration"]]
+            lines.append("Meets the volume target (≤ 0.6× ARAP's volume error at 100 iterations and below ARAP at 10): "
+                         "%s; and also the time target (≤ 1.03× ARAP's time per iteration): %s." % (
+                ", ".join("`%s`" % r["variant"] for r in target) if target else "**none of the variants**",
+                ", ".join("`%s`" % t for t in fast) if fast else "**none**"))
             lines.append("")
     return lines
 
@@ -400,7 +406,12 @@ def main():
         L.append("## Parameter sweep of two-way skeleton-ARAP")
         L.append("")
         L.append("One factor at a time around the defaults (λ = 1, fan normalization 8, axis weight 0, Poisson ratio 0.5, spacing 1× the "
-                 "mean edge length, 16 rays), with plain ARAP for comparison (`data/sweep.json`).")
+                 "mean edge length, 16 rays), with plain ARAP for comparison (`data/sweep.json`). *Factor entries* "
+                 "and *time / it.* are against ARAP's in the same run (its timing rounds, one core). The skeleton's "
+                 "time overhead is mostly the factor's fill, which grows with the number of skeleton points, not "
+                 "with the rays: a point's fan circles its tube, so a nested-dissection separator that cuts a short "
+                 "piece of tube lengthwise must hold every point of that piece. Wider spacing is the lever: the "
+                 "`spacing=` rows show what it costs in volume at 3 and 10 iterations.")
         L.append("")
         L += sweep_section(sweep)
     # Figures made by scripts/make_figures.sh (rest | LSE | ARAP | skeleton-ARAP | skeleton edges).
