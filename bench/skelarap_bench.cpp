@@ -342,7 +342,6 @@ struct ExperimentVariant {
   std::string name;
   DeformOptions options;
   SkeletonOptions skeleton;
-  double spacing_factor = 0;  ///< > 0: spacing = factor x mean edge length
   int anderson = SolveOptions{}.anderson_window;  ///< Anderson window of the solves (0: plain local-global)
 };
 
@@ -372,7 +371,7 @@ ExperimentVariant parse_variant(const json& j) {
   v.options.volume_scale = j.value("volume_scale", v.options.volume_scale);
   if (j.contains("initial_guess")) v.options.initial_guess = parse_initial_guess(j["initial_guess"].get<std::string>());
   v.skeleton.spacing = j.value("spacing", 0.0);
-  v.spacing_factor = j.value("spacing_factor", 0.0);
+  v.skeleton.spacing_factor = j.value("spacing_factor", SkeletonOptions{}.spacing_factor);
   v.skeleton.rays = j.value("rays", v.skeleton.rays);
   v.anderson = j.value("anderson", SolveOptions{}.anderson_window);
   return v;
@@ -462,12 +461,10 @@ ExperimentRun run_experiment(const Mesh& mesh, const ResolvedConstraints& c, con
   run.lse = v.options.method == Method::Lse;
   run.anderson = v.anderson;
   if (with_skeleton && !skeleton) throw InvalidInput("variant " + v.name + " needs a skeleton");
-  SkeletonOptions so_skel = v.skeleton;
-  if (v.spacing_factor > 0) so_skel.spacing = v.spacing_factor * edge_length;
   const auto start = Clock::now();
   run.skeleton_edges = std::make_unique<SkeletonEdges>();
   const SkeletonEdges& skeleton_edges = *run.skeleton_edges;
-  if (with_skeleton) *run.skeleton_edges = correlate_skeleton(mesh, *skeleton, so_skel);
+  if (with_skeleton) *run.skeleton_edges = correlate_skeleton(mesh, *skeleton, v.skeleton);
   run.deformer = std::make_unique<Deformer>(mesh, v.options, with_skeleton ? run.skeleton_edges.get() : nullptr);
   Deformer& d = *run.deformer;
   d.set_constraints(c.vertices);
@@ -493,7 +490,7 @@ ExperimentRun run_experiment(const Mesh& mesh, const ResolvedConstraints& c, con
     line["fan_refresh"] = v.options.fan_refresh;
     line["spacing"] = skeleton_edges.spacing;
     line["spacing_vs_mean_edge"] = edge_length > 0 ? skeleton_edges.spacing / edge_length : 0.0;
-    line["rays"] = so_skel.rays;
+    line["rays"] = v.skeleton.rays;
     line["skeleton_points"] = skeleton_edges.points.rows();
     line["skeleton_edges"] = skeleton_edges.edges.size();
     line["skeleton_points_dropped"] = skeleton_edges.dropped_points;

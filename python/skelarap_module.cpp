@@ -364,14 +364,16 @@ PYBIND11_MODULE(skelarap, m) {
       .def_readonly("clamped_weights", &SkeletonEdges::clamped_weights)
       .def_readonly("spacing", &SkeletonEdges::spacing)
       .def_readonly("warnings", &SkeletonEdges::warnings);
-  m.def("correlate_skeleton", [](const Mesh& mesh, const Skeleton& skeleton, double spacing, int rays) {
+  m.def("correlate_skeleton", [](const Mesh& mesh, const Skeleton& skeleton, double spacing, int rays, double spacing_factor) {
     SkeletonOptions o;
     o.spacing = spacing;
     o.rays = rays;
+    o.spacing_factor = spacing_factor;
     py::gil_scoped_release release;
     return correlate_skeleton(mesh, skeleton, o);
   }, py::arg("mesh"), py::arg("skeleton"), py::arg("spacing") = SkeletonOptions{}.spacing, py::arg("rays") = SkeletonOptions{}.rays,
-        "Samples skeleton points (spacing <= 0: the mean edge length) and joins each to the surface by ray casting.");
+        py::arg("spacing_factor") = SkeletonOptions{}.spacing_factor,
+        "Samples skeleton points (spacing 0: spacing_factor x the mean edge length) and joins each to the surface by ray casting.");
 
   // --- the engine -------------------------------------------------------------------
   py::class_<SolveReport>(m, "SolveReport")
@@ -448,7 +450,7 @@ PYBIND11_MODULE(skelarap, m) {
            "The report as a dict, the JSON object `skelarap deform --report` writes.");
 
   m.def("deform", [](const Mesh& mesh, const py::object& constraints, const py::object& skeleton, int iterations, double tolerance,
-                     int anderson, double spacing, int rays, const std::string& method, const std::string& weights,
+                     int anderson, double spacing, int rays, double spacing_factor, const std::string& method, const std::string& weights,
                      const std::string& global_step, double constraint_weight, const std::string& coupling, double skeleton_weight,
                      double fan_normalization, double axis_weight, double poisson_ratio, int fan_refresh,
                        const std::string& volume, double volume_scale, int volume_refresh,
@@ -470,6 +472,7 @@ PYBIND11_MODULE(skelarap, m) {
     SkeletonOptions so_skeleton;
     so_skeleton.spacing = spacing;
     so_skeleton.rays = rays;
+    so_skeleton.spacing_factor = spacing_factor;
     PyDeformResult r;
     {
       py::gil_scoped_release release;
@@ -480,7 +483,8 @@ PYBIND11_MODULE(skelarap, m) {
     return r;
   }, py::arg("mesh"), py::arg("constraints"), py::arg("skeleton") = py::none(), py::arg("iterations") = SolveOptions{}.iterations,
         py::arg("tolerance") = SolveOptions{}.tolerance, py::arg("anderson") = SolveOptions{}.anderson_window,
-        py::arg("spacing") = SkeletonOptions{}.spacing, py::arg("rays") = SkeletonOptions{}.rays, SKELARAP_METHOD_ARGS,
+        py::arg("spacing") = SkeletonOptions{}.spacing, py::arg("rays") = SkeletonOptions{}.rays,
+        py::arg("spacing_factor") = SkeletonOptions{}.spacing_factor, SKELARAP_METHOD_ARGS,
         "One deformation, as `skelarap deform` runs it: constraints is a ConstraintSet, a ResolvedConstraints or a\n"
         "constraints file's path; skeleton (skeleton-arap) a Skeleton, a skeleton file's path or \"auto\".");
 }

@@ -313,6 +313,9 @@ void check_options(const SkeletonOptions& o) {
   const std::string what = "skeleton options";
   if (!std::isfinite(o.spacing) || o.spacing < 0)
     fail(what, "spacing must be a finite number >= 0 (0: the mean surface edge length), got " + std::to_string(o.spacing));
+  if (!(o.spacing_factor > 0) || !std::isfinite(o.spacing_factor))
+    fail(what, "spacing_factor must be a finite number > 0 (a multiple of the mean surface edge length), got " +
+                   std::to_string(o.spacing_factor));
   if (o.rays < 3 || o.rays > 4096) fail(what, "rays must be in [3, 4096], got " + std::to_string(o.rays));
   if (!std::isfinite(o.min_weight) || !std::isfinite(o.max_weight) || o.min_weight > o.max_weight)
     fail(what, "need finite min_weight <= max_weight");
@@ -524,7 +527,7 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
 
   SkeletonEdges out;
   const EdgeStats stats = edge_stats(mesh);
-  out.spacing = options.spacing > 0 ? options.spacing : stats.mean_length;
+  out.spacing = options.spacing > 0 ? options.spacing : options.spacing_factor * stats.mean_length;
   const Surface surface(mesh, stats.closed);
   std::vector<Bone> bones = bone_geometry(skeleton);
   const std::vector<Candidate> candidates = sample_points(bones, out.spacing);

@@ -1292,6 +1292,28 @@ TEST(RobustCli, LineSetsAreRefusedUnderAnotherExtensionOrWithoutASkeleton) {
   EXPECT_THAT(r.output, HasSubstr("warning: -s " + in.skeleton.string() + " is not used"));
 }
 
+TEST(RobustCli, SpacingFactorScalesTheSkeletonPointsApart) {
+  REQUIRE_CLI();
+  const CliInputs in;
+  const std::string skeleton = "-m skeleton-arap -n 1 -s " + quote(in.skeleton) + " ";
+  auto points = [](const std::string& output) {
+    std::smatch m;
+    static const std::regex count(R"("skeleton_points": (\d+))");
+    return std::regex_search(output, m, count) ? std::stoi(m[1]) : -1;
+  };
+  const CliRun dense = cli(in.deform(skeleton)), wide = cli(in.deform(skeleton + "--spacing-factor 3"));
+  ASSERT_EQ(dense.status, 0) << dense.output;
+  ASSERT_EQ(wide.status, 0) << wide.output;
+  ASSERT_GT(points(dense.output), 6);
+  EXPECT_NEAR(points(wide.output), points(dense.output) / 3.0, 1.0);
+  const CliRun both = cli(in.deform(skeleton + "--spacing 1 --spacing-factor 3"));
+  EXPECT_EQ(both.status, 1);
+  EXPECT_THAT(both.output, HasSubstr("excludes"));
+  const CliRun zero = cli(in.deform(skeleton + "--spacing-factor 0"));
+  EXPECT_EQ(zero.status, 1);
+  EXPECT_THAT(zero.output, HasSubstr("spacing_factor must be a finite number > 0"));
+}
+
 TEST(RobustCli, MisusedOptionsAreErrorsWithExitCodeOne) {
   // -n -5 and --tolerance nan used to run (0 iterations, no tolerance), and CLI11's own
   // usage errors exited with 104-109 and no "error: " (the README: "error: ...", exit 1).

@@ -16,6 +16,7 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <limits>
 #include <map>
 #include <numbers>
 
@@ -322,6 +323,15 @@ TEST(SkeletonCorrelate, DefaultSpacingIsTheMeanEdgeLength) {
   const SkeletonEdges one = correlate_skeleton(m, capsule_skeleton(8), o);
   ASSERT_EQ(one.points.rows(), 1);
   EXPECT_NEAR(one.points(0, 2), 4.0, 1e-12);
+
+  // spacing_factor scales the mean edge length; an absolute spacing overrides it.
+  o = {};
+  o.spacing_factor = 4;
+  const SkeletonEdges wide = correlate_skeleton(m, capsule_skeleton(8), o);
+  EXPECT_DOUBLE_EQ(wide.spacing, 4 * h);
+  EXPECT_EQ(wide.points.rows(), static_cast<int>(std::round(8 / (4 * h))));
+  o.spacing = 1.0;
+  EXPECT_DOUBLE_EQ(correlate_skeleton(m, capsule_skeleton(8), o).spacing, 1.0);
 }
 
 TEST(SkeletonCorrelate, RaysFollowTheOption) {
@@ -529,6 +539,12 @@ TEST(SkeletonCorrelate, RejectsBadInput) {
   o.spacing = -1;  // used to fall back silently to the mean edge length, as 0 does
   EXPECT_THAT([&] { correlate_skeleton(m, capsule_skeleton(8), o); },
               ::testing::ThrowsMessage<InvalidInput>(::testing::HasSubstr("spacing must be a finite number >= 0")));
+  for (double factor : {0.0, -2.0, std::numeric_limits<double>::quiet_NaN()}) {
+    o = {};
+    o.spacing_factor = factor;
+    EXPECT_THAT([&] { correlate_skeleton(m, capsule_skeleton(8), o); },
+                ::testing::ThrowsMessage<InvalidInput>(::testing::HasSubstr("spacing_factor must be a finite number > 0")));
+  }
   Skeleton bad = capsule_skeleton(8);
   bad.bones.push_back({0, 7});
   EXPECT_THROW(correlate_skeleton(m, bad), InvalidInput);

@@ -77,6 +77,7 @@ struct MethodArguments {
   int anderson = SolveOptions{}.anderson_window;
   std::string skeleton_path;
   double spacing = SkeletonOptions{}.spacing;
+  double spacing_factor = SkeletonOptions{}.spacing_factor;
   int rays = SkeletonOptions{}.rays;
 
   void add_to(CLI::App* app) {
@@ -100,7 +101,7 @@ struct MethodArguments {
                     "nu: a skeleton stretched by s along its length scales its cross sections by s^-nu (two-way; 0: off, 0.5: incompressible)")
         ->capture_default_str();
     app->add_option("--fan-refresh", deform.fan_refresh, "recompute the cross-section scales of --poisson-ratio every N iterations")->capture_default_str();
-    app->add_option("--spacing", spacing, "skeleton point spacing (0: mean surface edge length)")->capture_default_str();
+    add_spacing_options(app);
     app->add_option("--rays", rays, "rays per skeleton point")->capture_default_str();
     app->add_option("--volume", deform.volume, "volume constraint: off | global | per-bone (skeleton-arap; closed meshes)")->capture_default_str();
     app->add_option("--volume-scale", deform.volume_scale, "target volume = S x rest volume")->capture_default_str();
@@ -119,9 +120,20 @@ struct MethodArguments {
     if (!(tolerance >= 0) || !std::isfinite(tolerance))
       throw InvalidInput("--tolerance must be a finite number >= 0 (0: run all iterations), got " + std::to_string(tolerance));
   }
+  void add_spacing_options(CLI::App* app) {
+    CLI::Option* absolute =
+        app->add_option("--spacing", spacing, "skeleton point spacing (0: --spacing-factor x the mean surface edge length)")
+            ->capture_default_str();
+    app->add_option("--spacing-factor", spacing_factor,
+                    "skeleton point spacing as F x the mean surface edge length (1 keeps the most volume; 4: "
+                    "4-7% over ARAP's time per iteration instead of 16-25%, less volume kept)")
+        ->capture_default_str()
+        ->excludes(absolute);
+  }
   SkeletonOptions skeleton_options() const {
     SkeletonOptions s;
     s.spacing = spacing;
+    s.spacing_factor = spacing_factor;
     s.rays = rays;
     return s;
   }
@@ -400,7 +412,7 @@ int main(int argc, char** argv) {
   skel_cmd->add_option("mesh", mesh_path, "input mesh")->required();
   skel_cmd->add_option("-o,--output", out_path, "output OBJ line set")->required();
   skel_cmd->add_option("-s,--skeleton", args.skeleton_path, "skeleton JSON, auto: extract one from the mesh, or rig: the rigged scene's bones")->required();
-  skel_cmd->add_option("--spacing", args.spacing, "skeleton point spacing (0: mean edge length)")->capture_default_str();
+  args.add_spacing_options(skel_cmd);
   skel_cmd->add_option("--rays", args.rays, "rays per skeleton point")->capture_default_str();
 
   SkeletonExtractionOptions extraction;

@@ -43,9 +43,13 @@ void validate_skeleton(const Skeleton& skeleton, const std::string& what = "skel
 
 /// Options of the skeleton correlation.
 struct SkeletonOptions {
-  /// Spacing of skeleton points along a bone; <= 0 means the default,
-  /// the mean surface edge length.
+  /// Spacing of skeleton points along a bone; 0 means spacing_factor x the mean
+  /// surface edge length.
   double spacing = 0;
+  /// With spacing 0: the spacing as a multiple of the mean surface edge length (> 0).
+  /// 1 keeps the most volume; wider spacings cost less fill in the factor (4: 4–7% over
+  /// ARAP per iteration instead of 16–25%) and keep less (README, the skeleton's cost).
+  double spacing_factor = 1;
   /// Rays per skeleton point, evenly spaced in the plane perpendicular to the bone (>= 3).
   int rays = 16;
   /// Fan cotangent weights are clamped to [min_weight, max_weight] (scale-free: cotangents).
@@ -103,9 +107,10 @@ struct SkeletonEdges {
 /// Samples skeleton points and correlates them with the surface.
 ///
 /// Rules (all scale-free):
-/// - Spacing h = options.spacing, or the mean surface edge length. A bone of length
-///   L gets n = max(1, round(L / h)) candidate points at t = (k + ½) / n, k = 0..n-1:
-///   mid-intervals, so no point sits on a joint and free bone ends keep a margin h/2.
+/// - Spacing h = options.spacing, or options.spacing_factor x the mean surface edge
+///   length. A bone of length L gets n = max(1, round(L / h)) candidate points at
+///   t = (k + ½) / n, k = 0..n-1: mid-intervals, so no point sits on a joint and free
+///   bone ends keep a margin h/2.
 /// - Rays: options.rays directions cos θ_k u + sin θ_k w, θ_k = 2πk/K, where (u, w)
 ///   is a fixed orthonormal frame of the bone (u from the coordinate axis least
 ///   aligned with the bone, w = d × u), so the fans run counter-clockwise about d.

@@ -187,6 +187,10 @@ class Correlation(unittest.TestCase):
         self.assertTrue(((s.points[:, 2] > 0) & (s.points[:, 2] < 8)).all())
         d = sk.Deformer(mesh, s, method="skeleton-arap")
         self.assertEqual(d.skeleton_point_count, S)
+        # spacing_factor: the spacing as a multiple of the mean edge length.
+        wide = sk.correlate_skeleton(mesh, sk.capsule_skeleton(), rays=8, spacing_factor=3)
+        self.assertAlmostEqual(wide.spacing, 3 * s.spacing, places=12)
+        self.assertLess(wide.points.shape[0], S / 2)
 
     def test_cactus_with_its_branched_skeleton(self):
         cactus = sk.make_cactus()
