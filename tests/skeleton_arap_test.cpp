@@ -49,6 +49,35 @@ TEST(SkeletonArap, TwoWayKeepsMoreVolumeThanPlainArapOnTheBend) {
   EXPECT_TRUE(skel.U.allFinite());
 }
 
+TEST(SkeletonArap, TwoWayCostIsFillThatGrowsWithThePointCount) {
+  // Why two-way skeleton-ARAP costs more than the paper's ~3% per iteration (README,
+  // the skeleton's cost): a fan circles its tube, so every nested-dissection separator
+  // that cuts a piece of tube lengthwise holds that piece's skeleton points, and the
+  // factor grows with their number. The one-way form adds no coupling to the surface,
+  // so it adds no fill, and it has no effect (OneWayCouplingLeavesTheSurfaceAsPlainArap).
+  SKELARAP_SHARED_MESH(m, "bench/meshes/capsule_4034.off");
+  const auto c = test::capsule_bend(m);
+  const Skeleton s = capsule_skeleton(8);
+  auto fill = [&](const DeformOptions& o, const SkeletonEdges* edges) {
+    Deformer d(m, o, edges);
+    d.set_constraints(c.vertices);
+    return static_cast<double>(d.factor_nonzeros());
+  };
+  const double arap = fill(DeformOptions{}, nullptr);
+  std::vector<double> ratios;
+  for (double factor : {1.0, 3.0, 6.0}) {
+    SkeletonOptions so;
+    so.spacing_factor = factor;
+    const SkeletonEdges edges = correlate_skeleton(m, s, so);
+    ratios.push_back(fill(skeleton_options(), &edges) / arap);
+    if (factor == 1.0) EXPECT_LT(fill(skeleton_options(Coupling::OneWay), &edges) / arap, 1.01);
+  }
+  EXPECT_GT(ratios[0], 1.15);  // 56 points: 1.25x
+  EXPECT_LT(ratios[1], ratios[0]);
+  EXPECT_LT(ratios[2], ratios[1]);
+  EXPECT_LT(ratios[2], 1.05);  // 9 points: 1.03x
+}
+
 TEST(SkeletonArap, TwoWayKeepsMoreVolumeOnTheProceduralCapsule) {
   const Mesh m = make_capsule(1, 8, 24, 48);
   const auto c = test::capsule_bend(m);
