@@ -2,7 +2,8 @@
 // Arrays go in and out as numpy arrays (V: n x 3 float64, F: m x 3 int), the library's
 // exceptions arrive as skelarap.Error and its subclasses (InvalidInput is also a
 // ValueError, IoError also an OSError), and the GIL is released while a deformation
-// runs, so that other Python threads (a UI) keep going.
+// runs, so that other Python threads (a UI) keep going (on copies of the meshes; the
+// calls on one Deformer take turns under its lock, see PyDeformer).
 
 #include <skelarap/deform.h>
 #include <skelarap/errors.h>
@@ -19,8 +20,11 @@
 #include <pybind11/stl/filesystem.h>
 
 #include <limits>
+#include <mutex>
 #include <optional>
+#include <sstream>
 #include <string>
+#include <type_traits>
 #include <variant>
 #include <vector>
 
@@ -43,24 +47,46 @@ py::array as_array(const py::handle& obj, const std::string& expected) {
   return a;
 }
 
-// The argument as an n x 3 array, or InvalidInput naming it.
-py::array as_rows_of_three(const py::handle& obj, const std::string& name) {
-  const py::array a = as_array(obj, name + ": expected an array of shape (n, 3)");
-  if (a.ndim() != 2 || a.shape(1) != 3) throw InvalidInput(name + ": expected an array of shape (n, 3), got shape " + shape_of(a));
+// The argument as an n x cols array, or InvalidInput naming it.
+py::array as_rows(const py::handle& obj, const std::string& name, int cols) {
+  const std::string expected = name + ": expected an array of shape (n, " + std::to_string(cols) + ")";
+  const py::array a = as_array(obj, expected);
+  if (a.ndim() != 2 || a.shape(1) != cols) throw InvalidInput(expected + ", got shape " + shape_of(a));
   return a;
 }
 
 // Indices must be integers: a float array is refused rather than truncated.
-void require_integers(const py::array& a, const std::string& name) {
+void require_integers(const py::array& a, const std::string& name, const std::string& noun = "vertex") {
   const char kind = a.dtype().kind();
   if (a.size() > 0 && kind != 'i' && kind != 'u')
-    throw InvalidInput(name + ": expected integer vertex indices, got dtype " + std::string(py::str(a.dtype())));
+    throw InvalidInput(name + ": expected integer " + noun + " indices, got dtype " + std::string(py::str(a.dtype())));
 }
 
-bool is_vertex_index(long long v) { return v >= 0 && v <= std::numeric_limits<int>::max(); }
+// The entries of an integer array (C order) as ints, or InvalidInput with bad(k, value)
+// for the k-th entry outside [0, INT_MAX]. The one check of every index array (F, bones,
+// segments, vertices): unsigned arrays are read as unsigned, so that 2**63 + 1 is named
+// as itself rather than wrapped to a negative number.
+template <class Bad>
+std::vector<int> index_entries(const py::array& a, Bad&& bad) {
+  std::vector<int> out(static_cast<size_t>(a.size()));
+  auto convert = [&](auto zero) {
+    using T = decltype(zero);
+    const auto d = py::array_t<T, py::array::c_style | py::array::forcecast>::ensure(a);
+    const T* p = d.data();
+    for (py::ssize_t k = 0; k < d.size(); ++k) {
+      bool ok = p[k] <= static_cast<T>(std::numeric_limits<int>::max());
+      if constexpr (std::is_signed_v<T>) ok = ok && p[k] >= 0;
+      if (!ok) throw InvalidInput(bad(k, std::to_string(p[k])));
+      out[static_cast<size_t>(k)] = static_cast<int>(p[k]);
+    }
+  };
+  if (a.dtype().kind() == 'u') convert(0ULL);
+  else convert(0LL);
+  return out;
+}
 
 Eigen::MatrixX3d positions(const py::handle& obj, const std::string& name) {
-  const py::array a = as_rows_of_three(obj, name);
+  const py::array a = as_rows(obj, name, 3);
   const char kind = a.dtype().kind();
   if (kind != 'f' && kind != 'i' && kind != 'u') throw InvalidInput(name + ": expected numbers, got dtype " + std::string(py::str(a.dtype())));
   const auto d = py::array_t<double, py::array::forcecast>::ensure(a);
@@ -71,18 +97,32 @@ Eigen::MatrixX3d positions(const py::handle& obj, const std::string& name) {
   return M;
 }
 
-Eigen::MatrixX3i triangles(const py::handle& obj, const std::string& name) {
-  const py::array a = as_rows_of_three(obj, name);
-  require_integers(a, name);
-  const auto d = py::array_t<long long, py::array::forcecast>::ensure(a);
-  const auto r = d.unchecked<2>();
-  Eigen::MatrixX3i M(r.shape(0), 3);
-  for (py::ssize_t i = 0; i < r.shape(0); ++i)
-    for (int c = 0; c < 3; ++c) {
-      if (!is_vertex_index(r(i, c)))
-        throw InvalidInput(name + ": face " + std::to_string(i) + " has the index " + std::to_string(r(i, c)) + ", not a vertex index");
-      M(i, c) = static_cast<int>(r(i, c));
+// Positions of every vertex of a mesh of `vertex_count` (solve's and energy's U,
+// signed_volume's V), which the library reads row by row without checking.
+Eigen::MatrixX3d vertex_positions(const py::handle& obj, const std::string& name, Eigen::Index vertex_count) {
+  const Eigen::MatrixX3d X = positions(obj, name);
+  const std::string rule = name + " must have one row per vertex (N x 3) and be finite: ";
+  if (X.rows() != vertex_count)
+    throw InvalidInput(rule + std::to_string(X.rows()) + (X.rows() == 1 ? " row" : " rows") + ", the mesh has " +
+                       std::to_string(vertex_count) + " vertices");
+  for (Eigen::Index v = 0; v < X.rows(); ++v)
+    if (!X.row(v).allFinite()) {
+      std::ostringstream s;  // (std::to_string has no nan)
+      s << rule << "row " << v << " is (" << X(v, 0) << ", " << X(v, 1) << ", " << X(v, 2) << ")";
+      throw InvalidInput(s.str());
     }
+  return X;
+}
+
+Eigen::MatrixX3i triangles(const py::handle& obj, const std::string& name) {
+  const py::array a = as_rows(obj, name, 3);
+  require_integers(a, name);
+  const std::vector<int> e = index_entries(a, [&](py::ssize_t k, const std::string& value) {
+    return name + ": face " + std::to_string(k / 3) + " has the index " + value + ", not a vertex index";
+  });
+  Eigen::MatrixX3i M(a.shape(0), 3);
+  for (Eigen::Index i = 0; i < M.rows(); ++i)
+    for (int c = 0; c < 3; ++c) M(i, c) = e[static_cast<size_t>(3 * i + c)];
   return M;
 }
 
@@ -90,13 +130,20 @@ std::vector<int> indices(const py::handle& obj, const std::string& name) {
   const py::array a = as_array(obj, name + ": expected a one-dimensional sequence of vertex indices");
   if (a.ndim() != 1) throw InvalidInput(name + ": expected a one-dimensional sequence of vertex indices");
   require_integers(a, name);
-  const auto d = py::array_t<long long, py::array::forcecast>::ensure(a);
-  std::vector<int> out;
-  for (py::ssize_t i = 0; i < d.size(); ++i) {
-    if (!is_vertex_index(d.at(i)))
-      throw InvalidInput(name + "[" + std::to_string(i) + "] = " + std::to_string(d.at(i)) + " is not a vertex index");
-    out.push_back(static_cast<int>(d.at(i)));
-  }
+  return index_entries(a, [&](py::ssize_t k, const std::string& value) {
+    return name + "[" + std::to_string(k) + "] = " + value + " is not a vertex index";
+  });
+}
+
+// Pairs of indices (bones: joint indices, segments: point indices), checked as F is.
+std::vector<Edge> edge_list(const py::handle& obj, const std::string& name, const std::string& pair, const std::string& noun) {
+  const py::array a = as_rows(obj, name, 2);
+  require_integers(a, name, noun);
+  const std::vector<int> e = index_entries(a, [&](py::ssize_t k, const std::string& value) {
+    return name + ": " + pair + " " + std::to_string(k / 2) + " has the index " + value + ", not a " + noun + " index";
+  });
+  std::vector<Edge> out;
+  for (size_t k = 0; k + 1 < e.size(); k += 2) out.push_back({e[k], e[k + 1]});
   return out;
 }
 
@@ -106,19 +153,18 @@ Mesh make_mesh(const py::handle& V, const py::handle& F) {
   return m;
 }
 
+// A Mesh argument, checked before anything reads it: the V and F setters cannot check
+// (setting V, then F, passes through a mismatch), so a face may index past V here.
+const Mesh& checked(const Mesh& mesh) {
+  validate_mesh(mesh, "mesh");
+  return mesh;
+}
+
 py::array_t<int> edge_array(const std::vector<Edge>& edges) {
   py::array_t<int> a({static_cast<py::ssize_t>(edges.size()), py::ssize_t{2}});
   auto r = a.mutable_unchecked<2>();
   for (size_t k = 0; k < edges.size(); ++k) r(k, 0) = edges[k][0], r(k, 1) = edges[k][1];
   return a;
-}
-
-std::vector<Edge> edge_list(const py::handle& obj, const std::string& name) {
-  const auto a = py::array_t<long long, py::array::forcecast>::ensure(obj);
-  if (!a || a.ndim() != 2 || (a.size() > 0 && a.shape(1) != 2)) throw InvalidInput(name + ": expected an array of index pairs, shape (k, 2)");
-  std::vector<Edge> out;
-  for (py::ssize_t k = 0; k < a.shape(0); ++k) out.push_back({static_cast<int>(a.at(k, 0)), static_cast<int>(a.at(k, 1))});
-  return out;
 }
 
 // DeformOptions from the keyword arguments of Deformer() and deform().
@@ -152,6 +198,42 @@ DeformOptions method_options(const std::string& method, const std::string& weigh
       py::arg("initial_guess") = NamedDeformOptions{}.initial_guess,                                             \
       py::arg("free_components") = NamedDeformOptions{}.free_components
 
+// Their documentation, one text for both docstrings, in the words of the CLI's help
+// (apps/cli/main.cpp, MethodArguments::add_to) so that the two agree.
+#define SKELARAP_METHOD_ARGS_DOC                                                                                  \
+  "  method: lse | arap | skeleton-arap (skeleton-arap needs a skeleton)\n"                                       \
+  "  weights: cotangent | uniform\n"                                                                              \
+  "  global_step: classical (energy-consistent, default) | least-squares (the paper's form)\n"                    \
+  "  constraint_weight: 0: hard constraints; W > 0: soft constraints of weight W (1e-6 to 1e6)\n"                 \
+  "  coupling: skeleton coupling: two-way (default) | one-way (the paper's text)\n"                               \
+  "  skeleton_weight: lambda, the factor on skeleton edge weights (> 0)\n"                                        \
+  "  fan_normalization: c: skeleton edge weights x c*spacing/radius, so the skeleton's stiffness does not\n"      \
+  "      grow with the point density (0: off)\n"                                                                  \
+  "  axis_weight: weight of the axis edges: consecutive skeleton points along the skeleton, across joints\n"      \
+  "      too (two-way; 0: none)\n"                                                                                \
+  "  poisson_ratio: nu, 0 to 0.5: a skeleton stretched by s along its length scales its cross sections by\n"      \
+  "      s^-nu (two-way; 0: off, 0.5: incompressible)\n"                                                          \
+  "  fan_refresh: recompute the cross-section scales of poisson_ratio every N iterations (N >= 1)\n"              \
+  "  volume: volume constraint: off | global | per-bone (skeleton-arap; closed meshes)\n"                         \
+  "  volume_scale: target volume = S x rest volume (S > 0)\n"                                                     \
+  "  volume_refresh: recompute the volume direction every N iterations (N >= 1)\n"                                \
+  "  initial_guess: start of the ARAP methods: laplace (L x = L p, no extra factorization) | lse (least\n"        \
+  "      squares, the paper's)\n"                                                                                 \
+  "  free_components: parts of the mesh without a constrained vertex: follow (move rigidly with the\n"            \
+  "      nearest constrained part) | error\n"
+
+// The same for the solve's keywords (deform(), Deformer.solve()) and the correlation's
+// (deform(), correlate_skeleton()).
+#define SKELARAP_SOLVE_ARGS_DOC                                                                                   \
+  "  iterations: local-global iterations (ARAP methods), >= 0\n"                                                  \
+  "  tolerance: stop when the relative energy change is below this (0: run all iterations), >= 0\n"               \
+  "  anderson: Anderson acceleration with this window, 0 to 8 (0: the plain local-global scheme)\n"
+#define SKELARAP_SKELETON_ARGS_DOC                                                                                \
+  "  spacing: skeleton point spacing (0: spacing_factor x the mean surface edge length)\n"                        \
+  "  spacing_factor: skeleton point spacing as F x the mean surface edge length (1 keeps the most volume;\n"      \
+  "      4: 4-7% over ARAP's time per iteration instead of 16-25%, less volume kept)\n"                           \
+  "  rays: rays per skeleton point, 3 to 4096\n"
+
 SolveOptions solve_options(int iterations, double tolerance, int anderson) {
   if (iterations < 0) throw InvalidInput("iterations must be >= 0");
   if (anderson < 0 || anderson > 8) throw InvalidInput("anderson must be in [0, 8] (0: the plain local-global scheme)");
@@ -167,6 +249,27 @@ SolveOptions solve_options(int iterations, double tolerance, int anderson) {
 struct PyDeformResult {
   DeformResult result;
   std::string report_json;
+};
+
+// A Deformer with a lock. One Deformer is not for two threads (deformer.h), but Python
+// threads share objects freely: every call that reads or changes its state goes through
+// locked(), so that concurrent calls take turns instead of racing. The GIL is released
+// before the lock is taken (and taken back after it is let go): a thread waiting for
+// the lock must not hold the GIL that the holder needs to return.
+struct PyDeformer {
+  PyDeformer(const Mesh& mesh, const DeformOptions& options, const SkeletonEdges* skeleton)
+      : deformer(mesh, options, skeleton) {}
+
+  template <class Call>
+  auto locked(Call&& call) {
+    py::gil_scoped_release release;
+    std::lock_guard<std::mutex> lock(mutex);
+    return call(deformer);
+  }
+
+  Deformer deformer;
+  std::vector<std::string> notes;  // of the construction (skeleton edges it does not use)
+  std::mutex mutex;
 };
 
 // A str or an os.PathLike (pathlib.Path).
@@ -225,7 +328,9 @@ PYBIND11_MODULE(skelarap, m) {
   register_exceptions(m);
 
   // --- meshes ---------------------------------------------------------------------
-  py::class_<Mesh>(m, "Mesh", "A triangle mesh: V (n x 3 float64 positions), F (m x 3 int32 corner indices).")
+  py::class_<Mesh>(m, "Mesh",
+                   "A triangle mesh: V (n x 3 float64 positions), F (m x 3 int32 corner indices).\n"
+                   "Setting V or F checks that array alone (set V, then F); what takes the mesh checks the pair.")
       .def(py::init(&make_mesh), py::arg("V"), py::arg("F"))
       .def_property("V", [](const Mesh& s) { return s.V; }, [](Mesh& s, const py::object& V) { s.V = positions(V, "V"); })
       .def_property("F", [](const Mesh& s) { return s.F; }, [](Mesh& s, const py::object& F) { s.F = triangles(F, "F"); })
@@ -236,7 +341,9 @@ PYBIND11_MODULE(skelarap, m) {
       });
 
   py::class_<MeshFile>(m, "MeshFile", "A mesh as read from a file, with what is needed to write it back as it was.")
-      .def_readonly("mesh", &MeshFile::mesh)
+      // A copy: through a reference, the Mesh setters would change the file's mesh behind
+      // its faces and rig (write, bones, resolve and rig_skeleton read them unchecked).
+      .def_property_readonly("mesh", [](const MeshFile& f) { return f.mesh; })
       .def_property_readonly("V", [](const MeshFile& f) { return f.mesh.V; })
       .def_property_readonly("F", [](const MeshFile& f) { return f.mesh.F; })
       .def_readonly("warnings", &MeshFile::warnings)
@@ -265,12 +372,17 @@ PYBIND11_MODULE(skelarap, m) {
   m.def("write_mesh", py::overload_cast<const std::filesystem::path&, const Mesh&>(&write_mesh), py::arg("path"), py::arg("mesh"),
         "Writes a triangle mesh (format from the extension); a temporary file renamed into place, never a partial file.");
   m.def("write_line_set", [](const std::filesystem::path& path, const py::object& points, const py::object& segments) {
-    write_line_set(path, positions(points, "points"), edge_list(segments, "segments"));
+    write_line_set(path, positions(points, "points"), edge_list(segments, "segments", "segment", "point"));
   }, py::arg("path"), py::arg("points"), py::arg("segments"), "Writes points and segments as OBJ v/l lines.");
-  m.def("signed_volume", [](const Mesh& mesh) { return signed_volume(mesh.V, mesh.F); }, py::arg("mesh"));
-  m.def("signed_volume", [](const Mesh& mesh, const py::object& V) { return signed_volume(positions(V, "V"), mesh.F); },
-        py::arg("mesh"), py::arg("V"), "The volume enclosed by mesh's faces with positions V.");
-  m.def("unique_edges", [](const Mesh& mesh) { return edge_array(unique_edges(mesh.F)); }, py::arg("mesh"));
+  m.def("signed_volume", [](const Mesh& mesh) { return signed_volume(checked(mesh).V, mesh.F); }, py::arg("mesh"),
+        "The volume enclosed by the mesh (divergence theorem): positive for a closed, outward-facing surface.");
+  m.def("signed_volume", [](const Mesh& mesh, const py::object& V) {
+    return signed_volume(vertex_positions(V, "V", checked(mesh).V.rows()), mesh.F);
+  }, py::arg("mesh"), py::arg("V"), "The volume enclosed by mesh's faces with positions V (N x 3, finite): of a deformation's U.");
+  m.def("unique_edges", [](const Mesh& mesh) { return edge_array(unique_edges(checked(mesh).F)); }, py::arg("mesh"),
+        "The mesh's undirected edges (k x 2, a < b), sorted.");
+  // Not checked: it is for bad meshes, and it reports the faces with an index out of range
+  // and leaves them out of every other count.
   m.def("diagnose_mesh", [](const Mesh& mesh) {
     const MeshDiagnostics d = diagnose_mesh(mesh);
     py::dict j;
@@ -284,17 +396,26 @@ PYBIND11_MODULE(skelarap, m) {
     return j;
   }, py::arg("mesh"), "Counts, topology, volume and problems, as `skelarap info --json` prints them.");
 
-  m.def("make_capsule", &make_capsule, py::arg("radius") = 1.0, py::arg("length") = 8.0, py::arg("segments") = 32, py::arg("rings") = 64);
-  m.def("capsule_skeleton", &capsule_skeleton, py::arg("length") = 8.0);
-  m.def("make_cactus", &make_cactus, py::arg("resolution") = 12);
-  m.def("cactus_skeleton", &cactus_skeleton);
-  m.def("make_sphere", &make_sphere, py::arg("radius") = 1.0, py::arg("segments") = 32, py::arg("rings") = 16);
-  m.def("make_icosphere", &make_icosphere, py::arg("radius") = 1.0, py::arg("levels") = 2);
-  m.def("make_grid", &make_grid, py::arg("n") = 10, "A flat open grid (no enclosed volume).");
+  // The generators check their parameters (shapes.h): InvalidInput naming the one at fault.
+  m.def("make_capsule", &make_capsule, py::arg("radius") = 1.0, py::arg("length") = 8.0, py::arg("segments") = 32, py::arg("rings") = 64,
+        "A closed capsule along +z: a cylinder of radius from z = 0 to length, capped by hemispheres; segments\n"
+        "around, rings along the cylinder. radius, length > 0 (finite), segments >= 3, rings >= 1.");
+  m.def("capsule_skeleton", &capsule_skeleton, py::arg("length") = 8.0,
+        "The capsule's skeleton: one bone from (0, 0, 0) to (0, 0, length); length > 0 (finite).");
+  m.def("make_cactus", &make_cactus, py::arg("resolution") = 12,
+        "A closed branched shape (a trunk and two arms); resolution >= 4 grid cells across the trunk.");
+  m.def("cactus_skeleton", &cactus_skeleton, "The cactus's branched skeleton: 8 joints, 7 bones.");
+  m.def("make_sphere", &make_sphere, py::arg("radius") = 1.0, py::arg("segments") = 32, py::arg("rings") = 16,
+        "A UV sphere about the origin: segments around the z axis, rings bands from pole to pole.\n"
+        "radius > 0 (finite), segments >= 3, rings >= 2.");
+  m.def("make_icosphere", &make_icosphere, py::arg("radius") = 1.0, py::arg("levels") = 2,
+        "An icosahedron subdivided levels times onto the sphere (20 x 4^levels faces); radius > 0, levels 0 to 13.");
+  m.def("make_grid", &make_grid, py::arg("n") = 10,
+        "A flat open grid, [0, 1]^2 in the xy-plane, of n x n quads (no enclosed volume); n >= 1.");
 
   // --- constraints ------------------------------------------------------------------
   py::class_<ConstraintSet>(m, "ConstraintSet", "Groups of anchors and handles, as in a constraints JSON file.")
-      .def("resolve", [](const ConstraintSet& c, const Mesh& mesh) { return resolve_constraints(c, mesh.V); }, py::arg("mesh"),
+      .def("resolve", [](const ConstraintSet& c, const Mesh& mesh) { return resolve_constraints(c, checked(mesh).V); }, py::arg("mesh"),
            "The constrained vertices of mesh and their targets.")
       .def("resolve", [](const ConstraintSet& c, const MeshFile& file) { return resolve_constraints(c, file); },
            py::arg("mesh_file"), "The same for a file read by read_mesh, whose rig serves the bone selectors.")
@@ -324,17 +445,22 @@ PYBIND11_MODULE(skelarap, m) {
   // --- skeletons --------------------------------------------------------------------
   py::class_<Skeleton>(m, "Skeleton", "Joints (J x 3) and bones (pairs of joint indices): a chain or a tree.")
       .def(py::init([](const py::object& joints, const py::object& bones) {
-        Skeleton s{positions(joints, "joints"), edge_list(bones, "bones")};
+        Skeleton s{positions(joints, "joints"), edge_list(bones, "bones", "bone", "joint")};
         validate_skeleton(s, "skeleton");
         return s;
-      }), py::arg("joints"), py::arg("bones"))
+      }), py::arg("joints"), py::arg("bones"),
+           "joints: J x 3 finite positions; bones: k x 2 integer joint indices (at least one bone, none of zero\n"
+           "length, none repeated). Used by deform(skeleton=...) and correlate_skeleton.")
       .def_readonly("joints", &Skeleton::joints)
       .def_property_readonly("bones", [](const Skeleton& s) { return edge_array(s.bones); })
       .def("to_json", &skeleton_json);
   m.def("read_skeleton", &read_skeleton, py::arg("path"));
   m.def("parse_skeleton", &parse_skeleton, py::arg("json_text"), py::arg("what") = "skeleton");
   m.def("skeleton_extraction_available", &skeleton_extraction_available);
-  m.def("extract_skeleton", [](const Mesh& mesh, double simplify, double prune) {
+  // The functions that release the GIL take their mesh (and skeleton) by value: a copy,
+  // made with the GIL held, that another thread cannot free by assigning mesh.V.
+  m.def("extract_skeleton", [](Mesh mesh, double simplify, double prune) {
+    validate_mesh(mesh, "mesh");
     SkeletonExtractionOptions o;
     o.simplify = simplify;
     o.prune = prune;
@@ -364,7 +490,7 @@ PYBIND11_MODULE(skelarap, m) {
       .def_readonly("clamped_weights", &SkeletonEdges::clamped_weights)
       .def_readonly("spacing", &SkeletonEdges::spacing)
       .def_readonly("warnings", &SkeletonEdges::warnings);
-  m.def("correlate_skeleton", [](const Mesh& mesh, const Skeleton& skeleton, double spacing, int rays, double spacing_factor) {
+  m.def("correlate_skeleton", [](Mesh mesh, Skeleton skeleton, double spacing, int rays, double spacing_factor) {
     SkeletonOptions o;
     o.spacing = spacing;
     o.rays = rays;
@@ -373,7 +499,8 @@ PYBIND11_MODULE(skelarap, m) {
     return correlate_skeleton(mesh, skeleton, o);
   }, py::arg("mesh"), py::arg("skeleton"), py::arg("spacing") = SkeletonOptions{}.spacing, py::arg("rays") = SkeletonOptions{}.rays,
         py::arg("spacing_factor") = SkeletonOptions{}.spacing_factor,
-        "Samples skeleton points (spacing 0: spacing_factor x the mean edge length) and joins each to the surface by ray casting.");
+        "Samples skeleton points along the bones and joins each to the surface by ray casting: the SkeletonEdges\n"
+        "of Deformer(mesh, edges, method=\"skeleton-arap\").\n" SKELARAP_SKELETON_ARGS_DOC);
 
   // --- the engine -------------------------------------------------------------------
   py::class_<SolveReport>(m, "SolveReport")
@@ -385,10 +512,11 @@ PYBIND11_MODULE(skelarap, m) {
       .def_readonly("seconds_per_iteration", &SolveReport::seconds_per_iteration)
       .def_readonly("rejected_steps", &SolveReport::rejected_steps);
 
-  py::class_<Deformer>(m, "Deformer",
-                       "Precompute once (weights, factorization), then solve() per frame: the interactive use.\n"
-                       "Deformer(mesh, skeleton_edges=None, method='arap', ...); set_constraints(vertices); "
-                       "solve(targets, U=None, iterations=10) -> (U, SolveReport).")
+  py::class_<PyDeformer>(m, "Deformer",
+                         "Precompute once (weights, factorization), then solve() per frame: the interactive use.\n"
+                         "Deformer(mesh, skeleton_edges=None, method='arap', ...); set_constraints(vertices); "
+                         "solve(targets, U=None, iterations=10) -> (U, SolveReport).\n"
+                         "Calls on one Deformer from several threads take turns (a lock per Deformer).")
       .def(py::init([](const Mesh& mesh, const SkeletonEdges* skeleton_edges, const std::string& method, const std::string& weights,
                        const std::string& global_step, double constraint_weight, const std::string& coupling, double skeleton_weight,
                        double fan_normalization, double axis_weight, double poisson_ratio, int fan_refresh,
@@ -397,39 +525,53 @@ PYBIND11_MODULE(skelarap, m) {
         const DeformOptions o = method_options(method, weights, global_step, constraint_weight, coupling, skeleton_weight,
                                                fan_normalization, axis_weight, poisson_ratio, fan_refresh, volume, volume_scale, volume_refresh, initial_guess,
                                                free_components);
-        return Deformer(mesh, o, skeleton_edges);  // the deformer copies what it needs of the skeleton edges
-      }), py::arg("mesh"), py::arg("skeleton_edges") = nullptr, SKELARAP_METHOD_ARGS)
-      .def("set_constraints", [](Deformer& d, const py::object& vertices) {
+        // The deformer copies what it needs of the skeleton edges (and ignores them but for skeleton-arap).
+        auto d = std::make_unique<PyDeformer>(mesh, o, skeleton_edges);
+        if (skeleton_edges && o.method != Method::SkeletonArap)
+          d->notes.push_back("skeleton_edges are not used: only method=\"skeleton-arap\" uses a skeleton");
+        return d;
+      }), py::arg("mesh"), py::arg("skeleton_edges") = nullptr, SKELARAP_METHOD_ARGS,
+           "Sets up the deformation of mesh (its weights and skeleton edges; set_constraints factors).\n"
+           "  mesh: the rest shape\n"
+           "  skeleton_edges: SkeletonEdges of correlate_skeleton(mesh, ...), for skeleton-arap (a warning otherwise)\n"
+           SKELARAP_METHOD_ARGS_DOC)
+      .def("set_constraints", [](PyDeformer& d, const py::object& vertices) {
         const std::vector<int> v = indices(vertices, "vertices");
-        py::gil_scoped_release release;
-        d.set_constraints(v);
+        d.locked([&](Deformer& x) { x.set_constraints(v); });
       }, py::arg("vertices"), "The constrained vertices (the targets of solve() follow their order); factors the system.")
-      .def_property_readonly("warnings", &Deformer::warnings,
-                             "Notes of the last set_constraints: the components without a constraint that follow the nearest part.")
-      .def("solve", [](Deformer& d, const py::object& targets, const py::object& U, int iterations, double tolerance, int anderson) {
+      .def_property_readonly("warnings", [](PyDeformer& d) {
+        std::vector<std::string> all = d.notes;
+        const std::vector<std::string> last = d.locked([](Deformer& x) { return x.warnings(); });
+        all.insert(all.end(), last.begin(), last.end());
+        return all;
+      }, "Notes: skeleton edges given but not used, then those of the last set_constraints (the components\n"
+         "without a constraint that follow the nearest part).")
+      .def("solve", [](PyDeformer& d, const py::object& targets, const py::object& U, int iterations, double tolerance, int anderson) {
         const Eigen::MatrixX3d T = positions(targets, "targets");
         SolveOptions so = solve_options(iterations, tolerance, anderson);
         Eigen::MatrixX3d X;
         if (!U.is_none()) {
-          X = positions(U, "U");
-          if (X.rows() != d.vertex_count())
-            throw InvalidInput("U: " + std::to_string(X.rows()) + " rows, the mesh has " + std::to_string(d.vertex_count()) + " vertices");
+          X = vertex_positions(U, "U", d.deformer.vertex_count());  // fixed at construction: no lock needed
           so.warm_start = true;
         }
-        SolveReport report;
-        {
-          py::gil_scoped_release release;
-          report = d.solve(T, X, so);
-        }
+        const SolveReport report = d.locked([&](Deformer& x) { return x.solve(T, X, so); });
         return py::make_tuple(X, report);
       }, py::arg("targets"), py::arg("U") = py::none(), py::arg("iterations") = SolveOptions{}.iterations,
            py::arg("tolerance") = SolveOptions{}.tolerance, py::arg("anderson") = SolveOptions{}.anderson_window,
-           "Deforms to the targets (k x 3, in set_constraints' order). U given: warm start from it (an editor's last frame).")
-      .def_property_readonly("skeleton_positions", &Deformer::skeleton_positions)
-      .def("energy", [](Deformer& d, const py::object& U) { return d.energy(positions(U, "U")); }, py::arg("U"))
-      .def_property_readonly("vertex_count", &Deformer::vertex_count)
-      .def_property_readonly("skeleton_point_count", &Deformer::skeleton_point_count)
-      .def_property_readonly("factor_nonzeros", &Deformer::factor_nonzeros);
+           "Deforms to the targets (k x 3, in set_constraints' order). U given (N x 3, finite): warm start from it\n"
+           "(an editor's last frame).\n" SKELARAP_SOLVE_ARGS_DOC)
+      .def_property_readonly("skeleton_positions", [](PyDeformer& d) {
+        return d.locked([](Deformer& x) { return Eigen::MatrixX3d(x.skeleton_positions()); });  // a copy: solve() rewrites it
+      }, "Skeleton point positions after the last solve (S x 3; empty without a skeleton).")
+      .def("energy", [](PyDeformer& d, const py::object& U) {
+        const Eigen::MatrixX3d X = vertex_positions(U, "U", d.deformer.vertex_count());
+        return d.locked([&](Deformer& x) { return x.energy(X); });  // energy() uses the deformer's work space
+      }, py::arg("U"),
+           "The ARAP energy of surface positions U (N x 3, finite), with the current skeleton positions,\n"
+           "minimized over the rotations.")
+      .def_property_readonly("vertex_count", [](const PyDeformer& d) { return d.deformer.vertex_count(); })
+      .def_property_readonly("skeleton_point_count", [](const PyDeformer& d) { return d.deformer.skeleton_point_count(); })
+      .def_property_readonly("factor_nonzeros", [](PyDeformer& d) { return d.locked([](Deformer& x) { return x.factor_nonzeros(); }); });
 
   py::class_<PyDeformResult>(m, "DeformResult")
       .def_property_readonly("U", [](const PyDeformResult& r) { return r.result.U; })
@@ -449,12 +591,14 @@ PYBIND11_MODULE(skelarap, m) {
       .def("report", [](const PyDeformResult& r) { return py::module_::import("json").attr("loads")(r.report_json); },
            "The report as a dict, the JSON object `skelarap deform --report` writes.");
 
-  m.def("deform", [](const Mesh& mesh, const py::object& constraints, const py::object& skeleton, int iterations, double tolerance,
+  m.def("deform", [](Mesh mesh, const py::object& constraints, const py::object& skeleton, int iterations, double tolerance,
                      int anderson, double spacing, int rays, double spacing_factor, const std::string& method, const std::string& weights,
                      const std::string& global_step, double constraint_weight, const std::string& coupling, double skeleton_weight,
                      double fan_normalization, double axis_weight, double poisson_ratio, int fan_refresh,
-                       const std::string& volume, double volume_scale, int volume_refresh,
+                     const std::string& volume, double volume_scale, int volume_refresh,
                      const std::string& initial_guess, const std::string& free_components) {
+    // mesh is a copy (see extract_skeleton), checked before the constraints read it.
+    validate_mesh(mesh, "mesh");
     const DeformOptions o = method_options(method, weights, global_step, constraint_weight, coupling, skeleton_weight,
                                            fan_normalization, axis_weight, poisson_ratio, fan_refresh, volume, volume_scale, volume_refresh, initial_guess,
                                            free_components);
@@ -462,12 +606,20 @@ PYBIND11_MODULE(skelarap, m) {
     const ResolvedConstraints c = resolve(constraints, mesh);
     std::optional<Skeleton> s;
     std::string skeleton_spec;  // a file or "auto", loaded without the GIL
-    if (o.method == Method::SkeletonArap) {
-      if (skeleton.is_none())
-        throw InvalidInput("the skeleton-arap method needs a skeleton: skeleton=Skeleton(...), a skeleton file's path, or \"auto\"");
+    // Checked whatever the method: a wrong argument is a mistake even where it is not used.
+    if (!skeleton.is_none()) {
       if (py::isinstance<Skeleton>(skeleton)) s = skeleton.cast<Skeleton>();
       else if (is_path(skeleton)) skeleton_spec = skeleton.cast<std::filesystem::path>().string();
       else throw InvalidInput("skeleton: expected a Skeleton, a skeleton file's path or \"auto\"");
+    }
+    std::string unused;  // as the CLI warns of -s without -m skeleton-arap
+    if (o.method == Method::SkeletonArap) {
+      if (skeleton.is_none())
+        throw InvalidInput("the skeleton-arap method needs a skeleton: skeleton=Skeleton(...), a skeleton file's path, or \"auto\"");
+    } else if (!skeleton.is_none()) {
+      unused = (s ? std::string("skeleton") : "skeleton=" + skeleton_spec) +
+               " is not used: only method=\"skeleton-arap\" uses a skeleton";
+      s.reset(), skeleton_spec.clear();  // not read, as the CLI does not read its -s file
     }
     SkeletonOptions so_skeleton;
     so_skeleton.spacing = spacing;
@@ -478,6 +630,7 @@ PYBIND11_MODULE(skelarap, m) {
       py::gil_scoped_release release;
       if (!skeleton_spec.empty()) s = load_or_extract_skeleton(skeleton_spec, mesh);
       r.result = deform(mesh, c, o, so, s ? &*s : nullptr, so_skeleton);
+      if (!unused.empty()) r.result.warnings.insert(r.result.warnings.begin(), unused);  // in the report too
       r.report_json = deform_report_json(mesh, o, so, r.result);
     }
     return r;
@@ -485,6 +638,10 @@ PYBIND11_MODULE(skelarap, m) {
         py::arg("tolerance") = SolveOptions{}.tolerance, py::arg("anderson") = SolveOptions{}.anderson_window,
         py::arg("spacing") = SkeletonOptions{}.spacing, py::arg("rays") = SkeletonOptions{}.rays,
         py::arg("spacing_factor") = SkeletonOptions{}.spacing_factor, SKELARAP_METHOD_ARGS,
-        "One deformation, as `skelarap deform` runs it: constraints is a ConstraintSet, a ResolvedConstraints or a\n"
-        "constraints file's path; skeleton (skeleton-arap) a Skeleton, a skeleton file's path or \"auto\".");
+        "One deformation, as `skelarap deform` runs it; returns a DeformResult (U, errors, report()).\n"
+        "  mesh: the rest shape\n"
+        "  constraints: a ConstraintSet, a ResolvedConstraints or a constraints file's path\n"
+        "  skeleton: for skeleton-arap (required there; a warning with the other methods): a Skeleton, a\n"
+        "      skeleton file's path, or \"auto\" (extract_skeleton)\n"
+        SKELARAP_SOLVE_ARGS_DOC SKELARAP_SKELETON_ARGS_DOC SKELARAP_METHOD_ARGS_DOC);
 }

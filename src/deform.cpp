@@ -127,6 +127,7 @@ std::string deform_report_json(const Mesh& mesh, const DeformOptions& o, const S
             {"volume_constraint", to_string(o.volume)},
             {"initial_guess", to_string(o.initial_guess)},
             {"anderson_window", so.anderson_window},
+            {"tolerance", so.tolerance},
             {"solver", Deformer::solver_backend()}};
   if (o.method == Method::SkeletonArap) {
     j["coupling"] = to_string(o.coupling);
@@ -135,6 +136,8 @@ std::string deform_report_json(const Mesh& mesh, const DeformOptions& o, const S
     j["axis_weight"] = o.axis_weight;
     j["poisson_ratio"] = o.coupling == Coupling::TwoWay ? o.poisson_ratio : 0.0;
     j["fan_refresh"] = o.fan_refresh;
+    j["spacing"] = r.skeleton.spacing;  // the spacing used (pass it as --spacing to repeat the run)
+    j["rays"] = r.skeleton.rays;
     // Axis edges in the energy: none without a weight, and none with one-way coupling.
     j["axis_edges"] = o.axis_weight > 0 && o.coupling == Coupling::TwoWay ? r.skeleton.axis_edges.size() : 0;
     j["skeleton_points"] = r.skeleton.points.rows();
@@ -142,6 +145,10 @@ std::string deform_report_json(const Mesh& mesh, const DeformOptions& o, const S
     j["skeleton_points_dropped"] = r.skeleton.dropped_points;
     j["skeleton_edge_error"] = r.skeleton_edge_error;
     j["cross_section_area_error"] = r.cross_section_area_error;
+  }
+  if (o.volume != VolumeConstraint::Off) {
+    j["volume_scale"] = o.volume_scale;
+    j["volume_refresh"] = o.volume_refresh;
   }
   if (o.volume == VolumeConstraint::PerBone) {
     json regions = json::array();

@@ -422,7 +422,7 @@ SkinWeights skin_weights(const MeshFile& file) {
 Skeleton rig_skeleton(const MeshFile& file) {
   const std::string name = file.source.empty() ? std::string("the mesh") : file.source.string();
   if (file.scene == nullptr)
-    throw InvalidInput(name + ": no rig: -s rig takes the skeleton of a rigged scene (glTF, FBX, COLLADA, ...)");
+    throw InvalidInput(name + ": no rig: a rig skeleton comes from a rigged scene (glTF, FBX, COLLADA, ...), not from a plain mesh file");
   const aiScene& scene = *file.scene->scene;
   std::map<std::string, Eigen::Vector3d> origin;
   for (const SkinWeights::Bone& b : skin_weights(file).bones) origin.emplace(b.name, b.origin);

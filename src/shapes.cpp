@@ -1,12 +1,40 @@
+#include <skelarap/errors.h>
 #include <skelarap/shapes.h>
 
+#include <algorithm>
 #include <cmath>
+#include <limits>
 #include <map>
 #include <numbers>
+#include <sstream>
+#include <string>
 #include <vector>
 
 namespace skelarap {
 namespace {
+
+// The checks of the parameters (shapes.h gives the ranges): a negative count made
+// out-of-range faces, a zero or NaN size degenerate or NaN vertices.
+void require_size(const char* shape, const char* name, double value) {
+  if (value > 0 && std::isfinite(value)) return;
+  std::ostringstream s;  // (std::to_string writes -1 as -1.000000)
+  s << shape << ": " << name << " must be a finite number > 0, got " << value;
+  throw InvalidInput(s.str());
+}
+
+void require_at_least(const char* shape, const char* name, int value, int least, const char* why) {
+  if (value < least)
+    throw InvalidInput(std::string(shape) + ": " + name + " must be at least " + std::to_string(least) + " (" + why +
+                       "), got " + std::to_string(value));
+}
+
+// Face and vertex indices are ints: larger counts would wrap around.
+void require_face_count(const char* shape, const std::string& parameters, long long faces) {
+  if (faces > std::numeric_limits<int>::max())
+    throw InvalidInput(std::string(shape) + ": " + parameters + " give " + std::to_string(faces) +
+                       " faces, more than the " + std::to_string(std::numeric_limits<int>::max()) +
+                       " an int index addresses");
+}
 
 // Closed surface of revolution about +z from a profile of (z, r) that starts and
 // ends at a pole (r = 0). Faces point outward.
@@ -40,7 +68,13 @@ Mesh revolve(const std::vector<std::pair<double, double>>& profile, int segments
 }  // namespace
 
 Mesh make_capsule(double radius, double length, int segments, int rings) {
+  require_size("make_capsule", "radius", radius);
+  require_size("make_capsule", "length", length);  // 0 would stack the cylinder's rings on one another
+  require_at_least("make_capsule", "segments", segments, 3, "around the axis");
+  require_at_least("make_capsule", "rings", rings, 1, "along the cylinder");
   const int cap_rings = std::max(2, segments / 4);
+  require_face_count("make_capsule", "segments = " + std::to_string(segments) + " and rings = " + std::to_string(rings),
+                     2LL * segments * (2LL * cap_rings + rings - 1));
   std::vector<std::pair<double, double>> profile;
   for (int i = 0; i <= cap_rings; ++i) {  // bottom hemisphere, pole first
     const double a = std::numbers::pi / 2 * (1.0 - double(i) / cap_rings);
@@ -55,6 +89,7 @@ Mesh make_capsule(double radius, double length, int segments, int rings) {
 }
 
 Skeleton capsule_skeleton(double length) {
+  require_size("capsule_skeleton", "length", length);  // the bone must not have zero length
   Skeleton s;
   s.joints.resize(2, 3);
   s.joints << 0, 0, 0, 0, 0, length;
@@ -63,6 +98,11 @@ Skeleton capsule_skeleton(double length) {
 }
 
 Mesh make_sphere(double radius, int segments, int rings) {
+  require_size("make_sphere", "radius", radius);
+  require_at_least("make_sphere", "segments", segments, 3, "around the axis");
+  require_at_least("make_sphere", "rings", rings, 2, "from pole to pole");
+  require_face_count("make_sphere", "segments = " + std::to_string(segments) + " and rings = " + std::to_string(rings),
+                     2LL * segments * (rings - 1LL));
   std::vector<std::pair<double, double>> profile;
   for (int i = 0; i <= rings; ++i) {
     const double a = std::numbers::pi * double(i) / rings;
@@ -72,6 +112,10 @@ Mesh make_sphere(double radius, int segments, int rings) {
 }
 
 Mesh make_icosphere(double radius, int levels) {
+  require_size("make_icosphere", "radius", radius);
+  if (levels < 0 || levels > kMaxIcosphereLevels)  // 20 x 4^levels faces
+    throw InvalidInput("make_icosphere: levels must be in [0, " + std::to_string(kMaxIcosphereLevels) +
+                       "] (20 x 4^levels faces must fit an int index), got " + std::to_string(levels));
   const double t = (1.0 + std::sqrt(5.0)) / 2.0;
   std::vector<Eigen::Vector3d> v = {{-1, t, 0}, {1, t, 0}, {-1, -t, 0}, {1, -t, 0},
                                     {0, -1, t}, {0, 1, t}, {0, -1, -t}, {0, 1, -t},
@@ -109,6 +153,15 @@ Mesh make_icosphere(double radius, int levels) {
 }
 
 Mesh make_box(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi, int n) {
+  for (int k = 0; k < 3; ++k)
+    if (!std::isfinite(lo[k]) || !std::isfinite(hi[k]) || !(lo[k] < hi[k])) {
+      std::ostringstream s;
+      s << "make_box: min must be below max on every axis, both finite; axis " << k << " has " << lo[k] << " and "
+        << hi[k];
+      throw InvalidInput(s.str());
+    }
+  require_at_least("make_box", "n", n, 1, "quads along each edge");
+  require_face_count("make_box", "n = " + std::to_string(n), 12LL * n * n);
   // Six n x n patches with shared vertices welded by their integer grid coordinates.
   std::map<std::array<int, 3>, int> index;
   std::vector<Eigen::Vector3d> v;
@@ -153,6 +206,8 @@ Mesh make_box(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi, int n) {
 }
 
 Mesh make_grid(int n) {
+  require_at_least("make_grid", "n", n, 1, "quads along each side");
+  require_face_count("make_grid", "n = " + std::to_string(n), 2LL * n * n);
   Mesh m;
   m.V.resize((n + 1) * (n + 1), 3);
   for (int i = 0; i <= n; ++i)

@@ -528,6 +528,7 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
   SkeletonEdges out;
   const EdgeStats stats = edge_stats(mesh);
   out.spacing = options.spacing > 0 ? options.spacing : options.spacing_factor * stats.mean_length;
+  out.rays = options.rays;
   const Surface surface(mesh, stats.closed);
   std::vector<Bone> bones = bone_geometry(skeleton);
   const std::vector<Candidate> candidates = sample_points(bones, out.spacing);

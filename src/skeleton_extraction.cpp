@@ -148,7 +148,8 @@ Skeleton simplify_curve_skeleton(const CurveSkeleton& c, const SkeletonExtractio
   if (n < 2 || c.edges.empty()) throw InvalidInput("curve skeleton: needs at least 2 points and 1 edge");
   if (static_cast<int>(c.radius.size()) != n) throw InvalidInput("curve skeleton: one radius per point expected");
   if (!c.points.allFinite()) throw InvalidInput("curve skeleton: a point is not finite");
-  if (!(options.simplify >= 0) || !(options.prune >= 0)) throw InvalidInput("skeleton extraction: simplify and prune must be >= 0");
+  if (!(options.simplify >= 0)) throw InvalidInput("skeleton extraction: simplify must be >= 0, got " + std::to_string(options.simplify));
+  if (!(options.prune >= 0)) throw InvalidInput("skeleton extraction: prune must be >= 0, got " + std::to_string(options.prune));
   Graph g{std::vector<std::set<int>>(n), std::vector<char>(n, 0)};
   for (const Edge& e : c.edges) {
     if (e[0] < 0 || e[0] >= n || e[1] < 0 || e[1] >= n)

@@ -1035,7 +1035,7 @@ TEST(RobustCli, ReportCountsTheAxisEdges) {
   EXPECT_THAT(r.output, HasSubstr("\"axis_edges\": 0"));
   r = cli(in.deform(skeleton + "--axis-weight -1"));
   EXPECT_EQ(r.status, 1);
-  EXPECT_THAT(r.output, HasSubstr("axis weight"));
+  EXPECT_THAT(r.output, HasSubstr("--axis-weight: must be a finite number >= 0"));
 }
 
 TEST(RobustCli, ConvertAndDeformAScene) {
@@ -1311,7 +1311,17 @@ TEST(RobustCli, SpacingFactorScalesTheSkeletonPointsApart) {
   EXPECT_THAT(both.output, HasSubstr("excludes"));
   const CliRun zero = cli(in.deform(skeleton + "--spacing-factor 0"));
   EXPECT_EQ(zero.status, 1);
-  EXPECT_THAT(zero.output, HasSubstr("spacing_factor must be a finite number > 0"));
+  EXPECT_THAT(zero.output, HasSubstr("--spacing-factor: must be a finite number > 0, got 0"));
+  // The report says what was used, so that the run can be repeated.
+  EXPECT_THAT(wide.output, ::testing::ContainsRegex("\"spacing\": [0-9]+\\.[0-9]"));
+  EXPECT_THAT(wide.output, HasSubstr("\"rays\": 16"));
+  EXPECT_THAT(wide.output, HasSubstr("\"tolerance\": "));
+  // Without a skeleton method the skeleton options are unused: a warning, not silence.
+  const CliRun arap = cli(in.deform("-m arap -n 1 --rays 8 --spacing-factor 2"));
+  ASSERT_EQ(arap.status, 0) << arap.output;
+  EXPECT_THAT(arap.output, HasSubstr("warning: --rays is not used"));
+  EXPECT_THAT(arap.output, HasSubstr("warning: --spacing-factor is not used"));
+  EXPECT_THAT(arap.output, ::testing::Not(HasSubstr("\"rays\"")));
 }
 
 TEST(RobustCli, MisusedOptionsAreErrorsWithExitCodeOne) {
@@ -1328,6 +1338,12 @@ TEST(RobustCli, MisusedOptionsAreErrorsWithExitCodeOne) {
       {in.deform("-n lots -o " + quote(out)), "error: Could not convert: --iterations = lots"},
       {in.deform("--anderson 9 -o " + quote(out)), "error: --anderson: Value 9 not in range"},
       {in.deform("--no-such-option -o " + quote(out)), "error: The following argument was not expected: --no-such-option"},
+      {in.deform("--volume global --volume-refresh 0 -o " + quote(out)), "error: --volume-refresh: must be an integer >= 1, got 0"},
+      {in.deform("--volume global --volume-scale nan -o " + quote(out)), "error: --volume-scale: must be a finite number > 0, got nan"},
+      {in.deform("--poisson-ratio 0.7 -o " + quote(out)), "error: --poisson-ratio: must be a number from 0 (off) to 0.5"},
+      {in.deform("--rays 2 -o " + quote(out)), "error: --rays: must be an integer from 3 to 4096, got 2"},
+      {in.deform("--constraint-weight -1 -o " + quote(out)), "error: --constraint-weight: must be a finite number >= 0, got -1"},
+      {"bogus " + quote(in.mesh), "error: unknown command \"bogus\" (expected one of: deform, info"},
       {"", "error: A subcommand is required"},
   };
   for (const auto& [args, message] : runs) {

@@ -12,10 +12,12 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <map>
 #include <numbers>
 #include <random>
 #include <set>
+#include <string>
 #include <vector>
 
 namespace skelarap {
@@ -368,6 +370,79 @@ TEST(ShapesGrid, IsAnOpenUpwardSheet) {
     const Eigen::Vector3d normal = (corner(m, f, 1) - corner(m, f, 0)).cross(corner(m, f, 2) - corner(m, f, 0));
     EXPECT_GT(normal.z(), 0);
   }
+}
+
+// ---------------------------------------------------------------------------
+// Parameters out of range: InvalidInput naming the parameter, never a bad mesh
+// (negative counts made out-of-range faces, zero or NaN sizes degenerate or NaN vertices)
+// ---------------------------------------------------------------------------
+
+/// Runs `make` and expects InvalidInput with a message containing `text`.
+template <class Make>
+void expect_refused(Make&& make, const std::string& text) {
+  try {
+    make();
+    ADD_FAILURE() << "no exception; expected one mentioning \"" << text << "\"";
+  } catch (const InvalidInput& e) {
+    EXPECT_NE(std::string(e.what()).find(text), std::string::npos) << e.what();
+  }
+}
+
+TEST(ShapesParameters, CapsuleRanges) {
+  const double nan = std::numeric_limits<double>::quiet_NaN(), inf = std::numeric_limits<double>::infinity();
+  expect_refused([] { make_capsule(1, 8, -5, 8); }, "make_capsule: segments must be at least 3");
+  expect_refused([] { make_capsule(1, 8, 2, 8); }, "segments must be at least 3");
+  expect_refused([] { make_capsule(1, 8, 16, 0); }, "make_capsule: rings must be at least 1");
+  expect_refused([] { make_capsule(-1, 8); }, "make_capsule: radius must be a finite number > 0, got -1");
+  expect_refused([] { make_capsule(0, 8); }, "radius must be a finite number > 0");
+  expect_refused([&] { make_capsule(nan, 8); }, "radius must be a finite number > 0, got nan");
+  expect_refused([&] { make_capsule(1, inf); }, "make_capsule: length must be a finite number > 0, got inf");
+  expect_refused([] { make_capsule(1, 0); }, "length must be a finite number > 0");
+  expect_refused([] { make_capsule(1, 8, 1 << 20, 1 << 12); }, "faces, more than the 2147483647");
+  // The smallest accepted counts still make a closed surface.
+  const Mesh m = make_capsule(1, 8, 3, 1);
+  expect_closed_manifold(m);
+  EXPECT_GT(signed_volume(m.V, m.F), 0);
+}
+
+TEST(ShapesParameters, CapsuleSkeletonLength) {
+  expect_refused([] { capsule_skeleton(0); }, "capsule_skeleton: length must be a finite number > 0, got 0");
+  expect_refused([] { capsule_skeleton(-8); }, "length must be a finite number > 0");
+  expect_refused([] { capsule_skeleton(std::numeric_limits<double>::quiet_NaN()); }, "got nan");
+  EXPECT_NO_THROW(validate_skeleton(capsule_skeleton(0.5)));
+}
+
+TEST(ShapesParameters, SphereRanges) {
+  expect_refused([] { make_sphere(1, -4, 16); }, "make_sphere: segments must be at least 3");
+  expect_refused([] { make_sphere(1, 32, 1); }, "make_sphere: rings must be at least 2");
+  expect_refused([] { make_sphere(-2); }, "make_sphere: radius must be a finite number > 0, got -2");
+  expect_refused([] { make_sphere(std::numeric_limits<double>::infinity()); }, "radius must be a finite number > 0");
+  const Mesh m = make_sphere(1, 3, 2);  // the smallest: a triangular bipyramid
+  expect_closed_manifold(m);
+  EXPECT_EQ(m.vertex_count(), 5);
+}
+
+TEST(ShapesParameters, IcosphereRanges) {
+  expect_refused([] { make_icosphere(1, -1); }, "make_icosphere: levels must be in [0, 13]");
+  expect_refused([] { make_icosphere(1, 14); }, "levels must be in [0, 13]");
+  expect_refused([] { make_icosphere(0, 1); }, "make_icosphere: radius must be a finite number > 0");
+}
+
+TEST(ShapesParameters, BoxRanges) {
+  expect_refused([] { make_box({0, 0, 0}, {1, 1, 1}, 0); }, "make_box: n must be at least 1");
+  expect_refused([] { make_box({0, 0, 0}, {1, 0, 1}, 2); }, "make_box: min must be below max on every axis");
+  expect_refused([] { make_box({0, 0, 0}, {1, 1, std::numeric_limits<double>::quiet_NaN()}, 2); }, "axis 2");
+  expect_refused([] { make_box({0, 0, 0}, {1, 1, 1}, 20000); }, "faces, more than");
+}
+
+TEST(ShapesParameters, GridRanges) {
+  expect_refused([] { make_grid(-3); }, "make_grid: n must be at least 1");
+  expect_refused([] { make_grid(0); }, "make_grid: n must be at least 1");
+  expect_refused([] { make_grid(40000); }, "make_grid: n = 40000 give 3200000000 faces");
+  const Mesh m = make_grid(1);
+  EXPECT_EQ(m.face_count(), 2);
+  EXPECT_TRUE(m.V.allFinite());
+  EXPECT_NO_THROW(validate_mesh(m));
 }
 
 }  // namespace

@@ -14,9 +14,11 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
+#include <limits>
 #include <unistd.h>
 
 namespace fs = std::filesystem;
@@ -67,6 +69,25 @@ void check_distinct_files(const std::vector<NamedPath>& inputs, const std::vecto
   }
 }
 
+// A number option's range, checked when it is parsed so that the error names the option
+// ("--volume-refresh: must be an integer >= 1, got 0"). The library checks the same
+// ranges again (for callers of the API), but its messages cannot know the flag's name.
+CLI::Validator number_in(double lo, double hi, bool above_lo, bool integer, const std::string& wanted) {
+  return CLI::Validator(
+      [=](std::string& text) -> std::string {
+        double v = 0;
+        const bool parsed = CLI::detail::lexical_cast(text, v);
+        const bool ok = parsed && std::isfinite(v) && (above_lo ? v > lo : v >= lo) && v <= hi &&
+                        (!integer || v == std::floor(v));
+        return ok ? std::string() : "must be " + wanted + ", got " + text;
+      },
+      wanted);
+}
+const double kNoLimit = std::numeric_limits<double>::max();
+CLI::Validator positive_number() { return number_in(0, kNoLimit, true, false, "a finite number > 0"); }
+CLI::Validator non_negative_number() { return number_in(0, kNoLimit, false, false, "a finite number >= 0"); }
+CLI::Validator at_least_one() { return number_in(1, kNoLimit, false, true, "an integer >= 1"); }
+
 // A skeleton argument that names a file (not `auto` or `rig`), for check_distinct_files.
 std::string skeleton_file(const std::string& spec) { return spec == "auto" || spec == "rig" ? "" : spec; }
 
@@ -90,22 +111,34 @@ struct MethodArguments {
     app->add_option("-s,--skeleton", skeleton_path, "skeleton JSON (skeleton-arap), auto: extract one from the mesh, or rig: the rigged scene's bones");
     app->add_option("--weights", deform.weights, "cotangent | uniform")->capture_default_str();
     app->add_option("--global-step", deform.global_step, "classical (energy-consistent, default) | least-squares (the paper's form)")->capture_default_str();
-    app->add_option("--constraint-weight", deform.constraint_weight, "0: hard constraints; W > 0: soft constraints of weight W")->capture_default_str();
+    app->add_option("--constraint-weight", deform.constraint_weight, "0: hard constraints; W > 0: soft constraints of weight W")
+        ->capture_default_str()
+        ->check(non_negative_number());
     app->add_option("--coupling", deform.coupling, "skeleton coupling: two-way (default) | one-way (the paper's text)")->capture_default_str();
-    app->add_option("--skeleton-weight", deform.skeleton_weight, "lambda, the factor on skeleton edge weights")->capture_default_str();
+    app->add_option("--skeleton-weight", deform.skeleton_weight, "lambda, the factor on skeleton edge weights")
+        ->capture_default_str()
+        ->check(positive_number());
     app->add_option("--fan-normalization", deform.fan_normalization,
                     "c: skeleton edge weights x c*spacing/radius, so the skeleton's stiffness does not grow with the point density (0: off)")
-        ->capture_default_str();
-    app->add_option("--axis-weight", deform.axis_weight, "weight of the axis edges: consecutive skeleton points along the skeleton, across joints too (two-way; 0: none)")->capture_default_str();
+        ->capture_default_str()
+        ->check(non_negative_number());
+    app->add_option("--axis-weight", deform.axis_weight, "weight of the axis edges: consecutive skeleton points along the skeleton, across joints too (two-way; 0: none)")
+        ->capture_default_str()
+        ->check(non_negative_number());
     app->add_option("--poisson-ratio", deform.poisson_ratio,
                     "nu: a skeleton stretched by s along its length scales its cross sections by s^-nu (two-way; 0: off, 0.5: incompressible)")
-        ->capture_default_str();
-    app->add_option("--fan-refresh", deform.fan_refresh, "recompute the cross-section scales of --poisson-ratio every N iterations")->capture_default_str();
+        ->capture_default_str()
+        ->check(number_in(0, 0.5, false, false, "a number from 0 (off) to 0.5 (incompressible)"));
+    app->add_option("--fan-refresh", deform.fan_refresh, "recompute the cross-section scales of --poisson-ratio every N iterations")
+        ->capture_default_str()
+        ->check(at_least_one());
     add_spacing_options(app);
-    app->add_option("--rays", rays, "rays per skeleton point")->capture_default_str();
+    add_ray_option(app);
     app->add_option("--volume", deform.volume, "volume constraint: off | global | per-bone (skeleton-arap; closed meshes)")->capture_default_str();
-    app->add_option("--volume-scale", deform.volume_scale, "target volume = S x rest volume")->capture_default_str();
-    app->add_option("--volume-refresh", deform.volume_refresh, "recompute the volume direction every N iterations")->capture_default_str();
+    app->add_option("--volume-scale", deform.volume_scale, "target volume = S x rest volume")->capture_default_str()->check(positive_number());
+    app->add_option("--volume-refresh", deform.volume_refresh, "recompute the volume direction every N iterations")
+        ->capture_default_str()
+        ->check(at_least_one());
     app->add_option("--free-components", deform.free_components,
                     "parts of the mesh without a constrained vertex: follow (move rigidly with the nearest constrained part) | error")
         ->capture_default_str();
@@ -123,12 +156,26 @@ struct MethodArguments {
   void add_spacing_options(CLI::App* app) {
     CLI::Option* absolute =
         app->add_option("--spacing", spacing, "skeleton point spacing (0: --spacing-factor x the mean surface edge length)")
-            ->capture_default_str();
+            ->capture_default_str()
+            ->check(non_negative_number());
     app->add_option("--spacing-factor", spacing_factor,
                     "skeleton point spacing as F x the mean surface edge length (1 keeps the most volume; 4: "
                     "4-7% over ARAP's time per iteration instead of 16-25%, less volume kept)")
         ->capture_default_str()
+        ->check(positive_number())
         ->excludes(absolute);
+  }
+  void add_ray_option(CLI::App* app) {
+    app->add_option("--rays", rays, "rays per skeleton point")
+        ->capture_default_str()
+        ->check(number_in(3, 4096, false, true, "an integer from 3 to 4096"));
+  }
+  // The skeleton options given on the command line (set by main after parsing), for the
+  // warning when the method has no skeleton.
+  std::vector<std::string> skeleton_flags_given;
+  void note_skeleton_flags(const CLI::App* app) {
+    for (const char* name : {"--spacing", "--spacing-factor", "--rays"})
+      if (app->get_option(name)->count() > 0) skeleton_flags_given.push_back(name);
   }
   SkeletonOptions skeleton_options() const {
     SkeletonOptions s;
@@ -171,6 +218,9 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
   check_output_folder(skeleton_out, "skeleton edges output");
   if (!args.skeleton_path.empty() && options.method != Method::SkeletonArap)
     std::cerr << "warning: -s " << args.skeleton_path << " is not used: only -m skeleton-arap uses a skeleton\n";
+  if (options.method != Method::SkeletonArap)
+    for (const std::string& flag : args.skeleton_flags_given)
+      std::cerr << "warning: " << flag << " is not used: only -m skeleton-arap samples skeleton points\n";
   const MeshFile file = read_mesh(mesh_path);
   print_warnings(file.warnings);
   const ResolvedConstraints constraints = resolve_constraints(read_constraints(constraints_path), file, constraints_path);
@@ -413,15 +463,19 @@ int main(int argc, char** argv) {
   skel_cmd->add_option("-o,--output", out_path, "output OBJ line set")->required();
   skel_cmd->add_option("-s,--skeleton", args.skeleton_path, "skeleton JSON, auto: extract one from the mesh, or rig: the rigged scene's bones")->required();
   args.add_spacing_options(skel_cmd);
-  skel_cmd->add_option("--rays", args.rays, "rays per skeleton point")->capture_default_str();
+  args.add_ray_option(skel_cmd);
 
   SkeletonExtractionOptions extraction;
   std::string curve_out;
   CLI::App* extract_cmd = app.add_subcommand("extract-skeleton", "extract a skeleton from a closed mesh (mean curvature flow, CGAL) and write it as skeleton JSON");
   extract_cmd->add_option("mesh", mesh_path, "input mesh (closed, manifold)")->required();
   extract_cmd->add_option("-o,--output", out_path, "output skeleton JSON")->required();
-  extract_cmd->add_option("--simplify", extraction.simplify, "bone tolerance: a joint where the curve leaves the bone by more than this x the local radius")->capture_default_str();
-  extract_cmd->add_option("--prune", extraction.prune, "drop end branches shorter than this x the radius at their branch joint")->capture_default_str();
+  extract_cmd->add_option("--simplify", extraction.simplify, "bone tolerance: a joint where the curve leaves the bone by more than this x the local radius")
+      ->capture_default_str()
+      ->check(non_negative_number());
+  extract_cmd->add_option("--prune", extraction.prune, "drop end branches shorter than this x the radius at their branch joint")
+      ->capture_default_str()
+      ->check(non_negative_number());
   extract_cmd->add_option("--curve", curve_out, "also write the unsimplified curve skeleton as an OBJ line set");
   bool from_rig = false;
   extract_cmd->add_flag("--from-rig", from_rig, "write the skeleton of a rigged scene's bones (glTF, FBX, COLLADA) instead");
@@ -433,9 +487,23 @@ int main(int argc, char** argv) {
   add_view_commands(app);
 #endif
 
+  // A mistyped command: CLI11 would only say "A subcommand is required".
+  if (argc > 1 && argv[1][0] != '-') {
+    std::string names;
+    bool known = false;
+    for (const CLI::App* c : app.get_subcommands([](CLI::App*) { return true; })) {
+      names += (names.empty() ? "" : ", ") + c->get_name();
+      known = known || c->check_name(argv[1]);
+    }
+    if (!known) {
+      std::cerr << "error: unknown command \"" << argv[1] << "\" (expected one of: " << names << ")\n";
+      return 1;
+    }
+  }
   // Subcommands registered with callbacks (view, render) run inside parse().
   try {
     app.parse(argc, argv);
+    if (*deform_cmd) args.note_skeleton_flags(deform_cmd);
     if (*deform_cmd) return run_deform(mesh_path, constraints_path, args, out_path, report_path, skeleton_out);
     if (*info_cmd) return run_info(mesh_path, info_json);
     if (*convert_cmd) return run_convert(mesh_path, out_path);

@@ -111,6 +111,8 @@ RenderSummary run_render(const RenderRequest& r) {
       } else if (kind == "skeleton-edges") {
         panels.push_back(make_panel(in, r, Method::SkeletonArap, deformed, true));
       } else {
+        if (kind != "lse" && kind != "arap" && kind != "skeleton-arap")
+          throw InvalidInput("--panels: unknown panel '" + kind + "' (expected rest, skeleton-edges, lse, arap or skeleton-arap)");
         if (!deformed) throw InvalidInput("panel '" + kind + "' needs constraints: -c CONSTRAINTS.json");
         panels.push_back(make_panel(in, r, parse_method(kind), true, false));
       }

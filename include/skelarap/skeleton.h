@@ -98,6 +98,7 @@ struct SkeletonEdges {
   SkeletonDrops dropped_by_reason;
   int clamped_weights = 0;          ///< kept edges whose raw weight was clamped
   double spacing = 0;               ///< the spacing used along the bones
+  int rays = 0;                     ///< the rays cast per point
   /// #bones: each bone's typical cross-section radius, the median over its inside
   /// points of their median ray length (used by the joint rule).
   std::vector<double> bone_radius;

@@ -171,6 +171,28 @@ class Capsule(unittest.TestCase):
         self.assertEqual(differing, [])
 
 
+class OneDeformerOnTwoThreads(unittest.TestCase):
+    def test_concurrent_solves_take_turns(self):
+        # Solves on one Deformer used to race in its work space; now they take its lock.
+        mesh = sk.make_capsule(segments=32, rings=48)
+        c = sk.parse_constraints(BEND).resolve(mesh)
+        d = sk.Deformer(mesh)
+        d.set_constraints(c.vertices)
+        expected, _ = d.solve(c.targets, iterations=30)
+        got = [None, None]
+
+        def work(k):
+            got[k], _ = d.solve(c.targets, iterations=30)
+
+        threads = [threading.Thread(target=work, args=(k,)) for k in range(2)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        for U in got:
+            np.testing.assert_array_equal(U, expected)
+
+
 class Correlation(unittest.TestCase):
     def test_skeleton_edges_join_points_to_vertices(self):
         mesh = sk.make_capsule(segments=16, rings=24)
@@ -308,9 +330,124 @@ class Errors(unittest.TestCase):
         self.assertRaisesWith(sk.InvalidInput, "out of range", d.set_constraints, [0, 1, 10**6])
         d.set_constraints([0, 1])
         self.assertRaisesWith(sk.InvalidInput, "targets: expected an array of shape (n, 3)", d.solve, np.zeros(6))
-        self.assertRaisesWith(sk.InvalidInput, "U: 3 rows", d.solve, np.zeros((2, 3)), np.zeros((3, 3)))
+        self.assertRaisesWith(sk.InvalidInput, "U must have one row per vertex (N x 3) and be finite: 3 rows", d.solve,
+                              np.zeros((2, 3)), np.zeros((3, 3)))
         self.assertRaisesWith(sk.InvalidInput, "constrained vertex 1 (row 1) is not finite", d.solve,
                               [[0, 0, 0], [0, np.inf, 0]])
+
+    def test_energy_checks_U(self):
+        d = sk.Deformer(self.mesh)
+        d.set_constraints([0, 1])
+        rule = "U must have one row per vertex (N x 3) and be finite"
+        self.assertRaisesWith(sk.InvalidInput, rule + ": 0 rows", d.energy, np.zeros((0, 3)))  # was a crash
+        self.assertRaisesWith(sk.InvalidInput, rule + ": 3 rows", d.energy, np.zeros((3, 3)))  # read past U
+        U = self.mesh.V.copy()
+        U[5, 1] = np.nan
+        self.assertRaisesWith(sk.InvalidInput, rule + ": row 5 is", d.energy, U)  # was a silent wrong value
+        self.assertLess(d.energy(self.mesh.V), 1e-9)  # the rest shape costs nothing
+
+    def test_signed_volume_checks_V(self):
+        rule = "V must have one row per vertex (N x 3) and be finite"
+        self.assertRaisesWith(sk.InvalidInput, rule + ": 1 row,", sk.signed_volume, self.mesh, self.mesh.V[:1])
+        V = self.mesh.V.copy()
+        V[2, 0] = np.inf
+        self.assertRaisesWith(sk.InvalidInput, rule + ": row 2 is (inf", sk.signed_volume, self.mesh, V)
+        self.assertEqual(sk.signed_volume(self.mesh, self.mesh.V), sk.signed_volume(self.mesh))
+
+    def test_a_mesh_broken_through_its_setters_is_checked_where_it_is_used(self):
+        # The setters check each array alone (set V, then F); every function reading the pair checks it.
+        broken = sk.make_capsule(segments=8, rings=8)
+        F = broken.F
+        F[0, 0] = 10**7
+        broken.F = F
+        bend = sk.parse_constraints(BEND)
+        out_of_range = "face 0 has vertex index 10000000 out of range"
+        for call in (lambda: sk.signed_volume(broken), lambda: sk.signed_volume(broken, broken.V),
+                     lambda: sk.unique_edges(broken), lambda: bend.resolve(broken), lambda: sk.deform(broken, bend),
+                     lambda: sk.Deformer(broken), lambda: sk.correlate_skeleton(broken, sk.capsule_skeleton()),
+                     lambda: sk.extract_skeleton(broken) if sk.skeleton_extraction_available() else sk.signed_volume(broken)):
+            self.assertRaisesWith(sk.InvalidInput, out_of_range, call)
+        # diagnose_mesh is for bad meshes: it reports the face and reads no further.
+        self.assertIn("face 0 has a vertex index out of range (10000000", sk.diagnose_mesh(broken)["problems"][0])
+        fewer = sk.make_capsule(segments=8, rings=8)
+        fewer.V = fewer.V[:10]
+        self.assertRaisesWith(sk.InvalidInput, "out of range [0, 10)", sk.signed_volume, fewer)
+
+    def test_shape_parameters_out_of_range(self):
+        nan = float("nan")
+        for call, text in ((lambda: sk.make_capsule(segments=-5), "make_capsule: segments must be at least 3"),
+                           (lambda: sk.make_capsule(rings=0), "make_capsule: rings must be at least 1"),
+                           (lambda: sk.make_capsule(radius=-1), "make_capsule: radius must be a finite number > 0, got -1"),
+                           (lambda: sk.make_capsule(radius=nan), "radius must be a finite number > 0, got nan"),
+                           (lambda: sk.make_capsule(length=0), "make_capsule: length must be a finite number > 0"),
+                           (lambda: sk.make_sphere(segments=-4), "make_sphere: segments must be at least 3"),
+                           (lambda: sk.make_sphere(rings=1), "make_sphere: rings must be at least 2"),
+                           (lambda: sk.make_icosphere(levels=-1), "make_icosphere: levels must be in [0, 13]"),
+                           (lambda: sk.make_grid(-3), "make_grid: n must be at least 1"),
+                           (lambda: sk.make_grid(0), "make_grid: n must be at least 1"),
+                           (lambda: sk.capsule_skeleton(0), "capsule_skeleton: length must be a finite number > 0, got 0"),
+                           (lambda: sk.capsule_skeleton(nan), "capsule_skeleton: length must be a finite number > 0, got nan"),
+                           (lambda: sk.make_cactus(0), "make_cactus: resolution must be at least 4")):
+            self.assertRaisesWith(sk.InvalidInput, text, call)
+        self.assertEqual(sk.make_grid(1).face_count, 2)
+
+    def test_index_pairs_are_checked_as_faces_are(self):
+        joints = [[0, 0, 0], [0, 0, 8], [0, 0, 9]]
+        self.assertRaisesWith(sk.InvalidInput, "bones: expected integer joint indices, got dtype float64", sk.Skeleton,
+                              joints, [[0, 1.9]])  # was truncated to [0, 1]
+        self.assertRaisesWith(sk.InvalidInput, "bones: bone 1 has the index 4294967297, not a joint index", sk.Skeleton,
+                              joints, [[0, 1], [1, 2**32 + 1]])  # was wrapped to 1
+        self.assertRaisesWith(sk.InvalidInput, "bones: bone 0 has the index -1", sk.Skeleton, joints, [[-1, 1]])
+        self.assertRaisesWith(sk.InvalidInput, "bones: expected an array of shape (n, 2), got shape (3,)", sk.Skeleton,
+                              joints, [0, 1, 2])
+        np.testing.assert_array_equal(sk.Skeleton(joints, np.array([[0, 1], [1, 2]], np.uint8)).bones, [[0, 1], [1, 2]])
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / "lines.obj"
+            points = [[0, 0, 0], [1, 0, 0]]
+            self.assertRaisesWith(sk.InvalidInput, "segments: expected integer point indices", sk.write_line_set, path,
+                                  points, [[0, 1.0]])
+            self.assertRaisesWith(sk.InvalidInput, "segments: segment 0 has the index 1099511627776, not a point index",
+                                  sk.write_line_set, path, points, [[0, 2**40]])
+            sk.write_line_set(path, points, [[0, 1]])
+            self.assertIn("l 1 2", path.read_text())
+
+    def test_unsigned_indices_are_named_as_they_are(self):
+        F = self.mesh.F.astype(np.uint64)
+        F[0, 0] = 2**63 + 1
+        self.assertRaisesWith(sk.InvalidInput, "F: face 0 has the index 9223372036854775809, not a vertex index", sk.Mesh,
+                              self.mesh.V, F)
+        self.assertRaisesWith(sk.InvalidInput, "vertices[1] = 18446744073709551615 is not a vertex index",
+                              sk.ResolvedConstraints, np.array([0, 2**64 - 1], np.uint64), np.zeros((2, 3)))
+
+    def test_the_skeleton_argument(self):
+        bend = sk.parse_constraints(BEND)
+        for method in ("lse", "arap", "skeleton-arap"):  # its type is checked whatever the method
+            self.assertRaisesWith(sk.InvalidInput, "skeleton: expected a Skeleton", sk.deform, self.mesh, bend,
+                                  method=method, skeleton=42)
+        unused = 'is not used: only method="skeleton-arap" uses a skeleton'
+        r = sk.deform(self.mesh, bend, method="arap", skeleton=sk.capsule_skeleton(), iterations=1)
+        self.assertIn("skeleton " + unused, r.warnings)
+        self.assertIn("skeleton " + unused, r.report()["warnings"])
+        r = sk.deform(self.mesh, bend, method="lse", skeleton="no_such_skeleton.json")  # not read, as in the CLI
+        self.assertIn("skeleton=no_such_skeleton.json " + unused, r.warnings)
+        self.assertEqual(sk.deform(self.mesh, bend, method="arap", iterations=1).warnings, [])
+        edges = sk.correlate_skeleton(self.mesh, sk.capsule_skeleton(), rays=8)
+        d = sk.Deformer(self.mesh, edges, method="arap")
+        self.assertEqual(d.warnings, ["skeleton_edges " + unused.replace("is not", "are not")])
+        self.assertEqual(d.skeleton_point_count, 0)
+        self.assertEqual(sk.Deformer(self.mesh, edges, method="skeleton-arap").warnings, [])
+
+    def test_docstrings_list_every_keyword(self):
+        method_keywords = ["method", "weights", "global_step", "constraint_weight", "coupling", "skeleton_weight",
+                           "fan_normalization", "axis_weight", "poisson_ratio", "fan_refresh", "volume", "volume_scale",
+                           "volume_refresh", "initial_guess", "free_components"]
+        for keyword in ["iterations", "tolerance", "anderson", "spacing", "spacing_factor", "rays"] + method_keywords:
+            self.assertIn(f"\n  {keyword}: ", sk.deform.__doc__, keyword)
+        for keyword in method_keywords:
+            self.assertIn(f"\n  {keyword}: ", sk.Deformer.__init__.__doc__, keyword)
+        for fn in (sk.Deformer.energy, sk.Skeleton.__init__, sk.signed_volume, sk.make_capsule, sk.make_sphere,
+                   sk.make_icosphere, sk.make_grid, sk.make_cactus, sk.capsule_skeleton):
+            self.assertGreater(len(fn.__doc__.split("\n", 1)[-1]), 40, fn.__name__)
 
     def test_bad_options(self):
         self.assertRaisesWith(sk.InvalidInput, "skeleton-arap", sk.deform, self.mesh, sk.parse_constraints(BEND),
