@@ -1332,10 +1332,10 @@ TEST(RobustCli, MisusedOptionsAreErrorsWithExitCodeOne) {
   const fs::path out = in.dir / "out.obj";
   write_bytes(out, "precious mesh\n");
   const std::vector<std::pair<std::string, std::string>> runs = {
-      {in.deform("-n -5 -o " + quote(out)), "error: --iterations must be >= 0, got -5"},
-      {in.deform("--tolerance nan -o " + quote(out)), "error: --tolerance must be a finite number >= 0"},
-      {in.deform("--tolerance -1 -o " + quote(out)), "error: --tolerance must be a finite number >= 0"},
-      {in.deform("-n lots -o " + quote(out)), "error: Could not convert: --iterations = lots"},
+      {in.deform("-n -5 -o " + quote(out)), "error: --iterations: must be an integer >= 0, got -5"},
+      {in.deform("--tolerance nan -o " + quote(out)), "error: --tolerance: must be a finite number >= 0, got nan"},
+      {in.deform("--tolerance -1 -o " + quote(out)), "error: --tolerance: must be a finite number >= 0, got -1"},
+      {in.deform("-n lots -o " + quote(out)), "error: --iterations: must be an integer >= 0, got lots"},
       {in.deform("--anderson 9 -o " + quote(out)), "error: --anderson: Value 9 not in range"},
       {in.deform("--no-such-option -o " + quote(out)), "error: The following argument was not expected: --no-such-option"},
       {in.deform("--volume global --volume-refresh 0 -o " + quote(out)), "error: --volume-refresh: must be an integer >= 1, got 0"},

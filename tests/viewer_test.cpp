@@ -217,7 +217,7 @@ TEST(Render, RefusesAnImageOntoAnInputOrNotNamedPng) {
       {"-o " + quote(mesh), "image " + mesh.string() + ": it is written as PNG, so its name must end in .png"},
       {"-c " + quote(constraints) + " -o " + quote(constraints), "image " + constraints.string() + " is the constraints file"},
       {"-o " + quote(tmp / "x.jpg"), "image " + (tmp / "x.jpg").string() + ": it is written as PNG"},
-      {"-c " + quote(files.constraints) + " -n -5 -o " + quote(tmp / "x.png"), "--iterations must be >= 0, got -5"}};
+      {"-c " + quote(files.constraints) + " -n -5 -o " + quote(tmp / "x.png"), "--iterations: must be an integer >= 0, got -5"}};
   for (const auto& [args, message] : runs) {
     const CliRun r = cli("render " + quote(mesh) + " " + args);
     EXPECT_EQ(r.status, 1) << args << "\n" << r.output;
@@ -404,6 +404,56 @@ TEST(Viewer, AxisWeightSettingMatchesDeform) {
   const CliRun zero = view_script(args, "skeleton-weight 0\nquit\n", tmp.path);
   EXPECT_EQ(zero.status, 1) << zero.output;
   EXPECT_THAT(zero.output, ::testing::HasSubstr("skeleton weight"));
+}
+
+// The correlation options reach the editor: a user who trades volume for time there
+// (--spacing-factor 4: fewer skeleton points, less fill) gets what deform gives. The
+// editor solves a few iterations per frame and Anderson's history does not carry across
+// frames, so it lands where the plain scheme does: the comparison is with
+// deform --anderson 0: with the fan scales the energy moves with the shape and has more
+// than one fixed point, and here the accelerated iteration settles at another one, 6.8% of
+// the diagonal away (energies 4.677 and 4.480; README, Anderson acceleration).
+TEST(Viewer, SpacingFactorMatchesDeform) {
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_DISPLAY();
+  skelarap::test::TempDir tmp;
+  const std::string d = tmp.path.string() + "/";
+  const std::string args = quote(files.mesh) + " -c " + quote(files.constraints) + " -s " + quote(files.skeleton) +
+                           " -m skeleton-arap";
+  EXPECT_VIEWED(view_script(args + " --spacing-factor 4", "wait-converged\nsave-mesh " + d + "viewer.obj\nquit\n", tmp.path));
+  const CliRun wide = cli("deform " + args + " --spacing-factor 4 --anderson 0 -n 300 -o " + quote(tmp / "wide.obj"));
+  ASSERT_EQ(wide.status, 0) << wide.output;
+  const CliRun dense = cli("deform " + args + " --anderson 0 -n 300 -o " + quote(tmp / "dense.obj"));
+  ASSERT_EQ(dense.status, 0) << dense.output;
+  const skelarap::Mesh viewer = skelarap::read_mesh(tmp / "viewer.obj").mesh;
+  const skelarap::Mesh a = skelarap::read_mesh(tmp / "wide.obj").mesh, b = skelarap::read_mesh(tmp / "dense.obj").mesh;
+  ASSERT_EQ(viewer.V.rows(), a.V.rows());
+  const double diagonal = skelarap::bounding_box_diagonal(viewer.V);
+  EXPECT_LT(skelarap::test::max_distance(viewer.V, a.V), 2e-3 * diagonal);
+  // ... and it is not the default spacing's shape.
+  EXPECT_GT(skelarap::test::max_distance(viewer.V, b.V), 1e-2 * diagonal);
+}
+
+TEST(Viewer, CorrelationOptionsAreCheckedAndUnusedOnesWarned) {
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  skelarap::test::TempDir tmp;
+  const std::string inputs = quote(files.mesh) + " -s " + quote(files.skeleton);
+  for (const std::string& command : {"view " + inputs, "render " + inputs + " -o " + quote(tmp / "x.png")}) {
+    SCOPED_TRACE(command);
+    CliRun r = cli(command + " --spacing-factor 0");
+    EXPECT_EQ(r.status, 1) << r.output;
+    EXPECT_THAT(r.output, ::testing::HasSubstr("--spacing-factor: must be a finite number > 0, got 0"));
+    r = cli(command + " --rays 2");
+    EXPECT_EQ(r.status, 1) << r.output;
+    EXPECT_THAT(r.output, ::testing::HasSubstr("--rays: must be an integer from 3 to 4096, got 2"));
+  }
+  EXPECT_FALSE(fs::exists(tmp / "x.png"));
+  // Without a skeleton there is nothing to sample: said, not silently ignored.
+  const CliRun r = cli("render " + quote(files.mesh) + " --spacing-factor 4 --size 64x48 -o " + quote(tmp / "rest.png"));
+  EXPECT_THAT(r.output, ::testing::HasSubstr("warning: --spacing-factor is not used: there is no skeleton"));
+  EXPECT_EQ(cli("render " + quote(files.mesh) + " -m lse --skeleton-weight 0 -o " + quote(tmp / "y.png")).status, 1);
 }
 
 #if SKELARAP_HAVE_ASSIMP

@@ -7,6 +7,8 @@
 #include <skelarap/shapes.h>
 #include <skelarap/skeleton_extraction.h>
 
+#include "cli_options.h"
+
 #include <CLI/CLI.hpp>
 #ifdef SKELARAP_HAVE_VIEWER
 #include "view_commands.h"  // apps/viewer: `view` and `render`
@@ -24,6 +26,7 @@
 namespace fs = std::filesystem;
 using nlohmann::json;
 using namespace skelarap;
+using namespace skelarap::cli;
 
 namespace {
 
@@ -69,24 +72,6 @@ void check_distinct_files(const std::vector<NamedPath>& inputs, const std::vecto
   }
 }
 
-// A number option's range, checked when it is parsed so that the error names the option
-// ("--volume-refresh: must be an integer >= 1, got 0"). The library checks the same
-// ranges again (for callers of the API), but its messages cannot know the flag's name.
-CLI::Validator number_in(double lo, double hi, bool above_lo, bool integer, const std::string& wanted) {
-  return CLI::Validator(
-      [=](std::string& text) -> std::string {
-        double v = 0;
-        const bool parsed = CLI::detail::lexical_cast(text, v);
-        const bool ok = parsed && std::isfinite(v) && (above_lo ? v > lo : v >= lo) && v <= hi &&
-                        (!integer || v == std::floor(v));
-        return ok ? std::string() : "must be " + wanted + ", got " + text;
-      },
-      wanted);
-}
-const double kNoLimit = std::numeric_limits<double>::max();
-CLI::Validator positive_number() { return number_in(0, kNoLimit, true, false, "a finite number > 0"); }
-CLI::Validator non_negative_number() { return number_in(0, kNoLimit, false, false, "a finite number >= 0"); }
-CLI::Validator at_least_one() { return number_in(1, kNoLimit, false, true, "an integer >= 1"); }
 
 // A skeleton argument that names a file (not `auto` or `rig`), for check_distinct_files.
 std::string skeleton_file(const std::string& spec) { return spec == "auto" || spec == "rig" ? "" : spec; }
@@ -97,14 +82,16 @@ struct MethodArguments {
   double tolerance = SolveOptions{}.tolerance;
   int anderson = SolveOptions{}.anderson_window;
   std::string skeleton_path;
-  double spacing = SkeletonOptions{}.spacing;
-  double spacing_factor = SkeletonOptions{}.spacing_factor;
-  int rays = SkeletonOptions{}.rays;
+  SkeletonCorrelationFlags correlation;
 
   void add_to(CLI::App* app) {
     app->add_option("-m,--method", deform.method, "lse | arap | skeleton-arap")->capture_default_str();
-    app->add_option("-n,--iterations", iterations, "local-global iterations (ARAP methods)")->capture_default_str();
-    app->add_option("--tolerance", tolerance, "stop when the relative energy change is below this (0: run all iterations)")->capture_default_str();
+    app->add_option("-n,--iterations", iterations, "local-global iterations (ARAP methods)")
+        ->capture_default_str()
+        ->check(non_negative_integer());
+    app->add_option("--tolerance", tolerance, "stop when the relative energy change is below this (0: run all iterations)")
+        ->capture_default_str()
+        ->check(non_negative_number());
     app->add_option("--anderson", anderson, "Anderson acceleration with this window (0: the plain local-global scheme; at most 8)")
         ->capture_default_str()
         ->check(CLI::Range(0, 8));
@@ -132,8 +119,7 @@ struct MethodArguments {
     app->add_option("--fan-refresh", deform.fan_refresh, "recompute the cross-section scales of --poisson-ratio every N iterations")
         ->capture_default_str()
         ->check(at_least_one());
-    add_spacing_options(app);
-    add_ray_option(app);
+    correlation.add_to(app);
     app->add_option("--volume", deform.volume, "volume constraint: off | global | per-bone (skeleton-arap; closed meshes)")->capture_default_str();
     app->add_option("--volume-scale", deform.volume_scale, "target volume = S x rest volume")->capture_default_str()->check(positive_number());
     app->add_option("--volume-refresh", deform.volume_refresh, "recompute the volume direction every N iterations")
@@ -147,43 +133,10 @@ struct MethodArguments {
         ->capture_default_str();
   }
   DeformOptions options() const { return deform.parse(); }
-  // What the option types do not check: CLI11 takes -n -5 and --tolerance nan.
-  void check_solve_options() const {
-    if (iterations < 0) throw InvalidInput("--iterations must be >= 0, got " + std::to_string(iterations));
-    if (!(tolerance >= 0) || !std::isfinite(tolerance))
-      throw InvalidInput("--tolerance must be a finite number >= 0 (0: run all iterations), got " + std::to_string(tolerance));
-  }
-  void add_spacing_options(CLI::App* app) {
-    CLI::Option* absolute =
-        app->add_option("--spacing", spacing, "skeleton point spacing (0: --spacing-factor x the mean surface edge length)")
-            ->capture_default_str()
-            ->check(non_negative_number());
-    app->add_option("--spacing-factor", spacing_factor,
-                    "skeleton point spacing as F x the mean surface edge length (1 keeps the most volume; 4: "
-                    "4-7% over ARAP's time per iteration instead of 16-25%, less volume kept)")
-        ->capture_default_str()
-        ->check(positive_number())
-        ->excludes(absolute);
-  }
-  void add_ray_option(CLI::App* app) {
-    app->add_option("--rays", rays, "rays per skeleton point")
-        ->capture_default_str()
-        ->check(number_in(3, 4096, false, true, "an integer from 3 to 4096"));
-  }
   // The skeleton options given on the command line (set by main after parsing), for the
   // warning when the method has no skeleton.
   std::vector<std::string> skeleton_flags_given;
-  void note_skeleton_flags(const CLI::App* app) {
-    for (const char* name : {"--spacing", "--spacing-factor", "--rays"})
-      if (app->get_option(name)->count() > 0) skeleton_flags_given.push_back(name);
-  }
-  SkeletonOptions skeleton_options() const {
-    SkeletonOptions s;
-    s.spacing = spacing;
-    s.spacing_factor = spacing_factor;
-    s.rays = rays;
-    return s;
-  }
+  SkeletonOptions skeleton_options() const { return correlation.options(); }
 };
 
 std::vector<Edge> skeleton_segments(const SkeletonEdges& s, int first_vertex) {
@@ -207,7 +160,6 @@ void print_warnings(const std::vector<std::string>& warnings) {
 int run_deform(const std::string& mesh_path, const std::string& constraints_path, const MethodArguments& args,
                const std::string& out_path, const std::string& report_path, const std::string& skeleton_out) {
   const DeformOptions options = args.options();
-  args.check_solve_options();
   if (!skeleton_out.empty() && options.method != Method::SkeletonArap)
     throw InvalidInput("--skeleton-edges needs -m skeleton-arap (the other methods have no skeleton edges)");
   check_line_set_name(skeleton_out, "skeleton edges output");
@@ -462,8 +414,7 @@ int main(int argc, char** argv) {
   skel_cmd->add_option("mesh", mesh_path, "input mesh")->required();
   skel_cmd->add_option("-o,--output", out_path, "output OBJ line set")->required();
   skel_cmd->add_option("-s,--skeleton", args.skeleton_path, "skeleton JSON, auto: extract one from the mesh, or rig: the rigged scene's bones")->required();
-  args.add_spacing_options(skel_cmd);
-  args.add_ray_option(skel_cmd);
+  args.correlation.add_to(skel_cmd);
 
   SkeletonExtractionOptions extraction;
   std::string curve_out;
@@ -503,7 +454,7 @@ int main(int argc, char** argv) {
   // Subcommands registered with callbacks (view, render) run inside parse().
   try {
     app.parse(argc, argv);
-    if (*deform_cmd) args.note_skeleton_flags(deform_cmd);
+    if (*deform_cmd) args.skeleton_flags_given = SkeletonCorrelationFlags::given(deform_cmd);
     if (*deform_cmd) return run_deform(mesh_path, constraints_path, args, out_path, report_path, skeleton_out);
     if (*info_cmd) return run_info(mesh_path, info_json);
     if (*convert_cmd) return run_convert(mesh_path, out_path);

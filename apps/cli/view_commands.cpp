@@ -2,6 +2,8 @@
 
 #include "view_commands.h"
 
+#include "cli_options.h"
+
 #include "render_command.h"
 #include "viewer_app.h"
 
@@ -28,6 +30,14 @@ void run_reporting_errors(F&& body) {
   }
 }
 
+// --spacing, --spacing-factor and --rays shape the skeleton correlation: without -s
+// there is none, and they would be silently ignored.
+void warn_unused_correlation_flags(const CLI::App* command, const std::string& skeleton) {
+  if (!skeleton.empty()) return;
+  for (const std::string& flag : skelarap::cli::SkeletonCorrelationFlags::given(command))
+    std::cerr << "warning: " << flag << " is not used: there is no skeleton (-s)\n";
+}
+
 }  // namespace
 
 void add_view_commands(CLI::App& app) {
@@ -36,16 +46,23 @@ void add_view_commands(CLI::App& app) {
   // Shared with the callbacks, which run after add_view_commands has returned.
   auto render = std::make_shared<RenderRequest>();
   auto view = std::make_shared<ViewRequest>();
+  auto render_correlation = std::make_shared<skelarap::cli::SkeletonCorrelationFlags>();
+  auto view_correlation = std::make_shared<skelarap::cli::SkeletonCorrelationFlags>();
 
   CLI::App* r = app.add_subcommand("render", "render a mesh (rest, or deformed with -c) to a PNG, offscreen");
   r->add_option("mesh", render->mesh, "input mesh (OBJ, OFF, PLY, STL; glTF, FBX, COLLADA, ... with assimp)")->required();
   r->add_option("-c,--constraints", render->constraints, "constraints JSON: render the deformed mesh");
   r->add_option("-s,--skeleton", render->skeleton, "skeleton JSON (skeleton-arap, --skeleton-edges), auto: extract one, or rig: the rigged scene's bones");
   r->add_option("-m,--method", render->method, "lse | arap | skeleton-arap")->capture_default_str();
-  r->add_option("-n,--iterations", render->iterations, "local-global iterations")->capture_default_str();
+  r->add_option("-n,--iterations", render->iterations, "local-global iterations")
+      ->capture_default_str()
+      ->check(skelarap::cli::non_negative_integer());
   r->add_option("--coupling", render->coupling, "skeleton coupling: two-way | one-way")->capture_default_str();
-  r->add_option("--skeleton-weight", render->skeleton_weight, "lambda, the factor on skeleton edge weights")->capture_default_str();
+  r->add_option("--skeleton-weight", render->skeleton_weight, "lambda, the factor on skeleton edge weights")
+      ->capture_default_str()
+      ->check(skelarap::cli::positive_number());
   r->add_option("--volume", render->volume, "volume constraint: off | global | per-bone (skeleton-arap; closed meshes)")->capture_default_str();
+  render_correlation->add_to(r);
   r->add_option("-o,--output", render->output, "output PNG")->required();
   r->add_option("--size", render->size, "image size WxH")->capture_default_str();
   r->add_option("--view", render->view, "front | back | left | right | side | top | bottom | iso")->capture_default_str();
@@ -56,8 +73,10 @@ void add_view_commands(CLI::App& app) {
   r->add_flag("--wireframe", render->wireframe, "overlay the triangle edges");
   r->add_option("--panels", render->panels,
                 "figure strip, one camera: comma-separated rest,lse,arap,skeleton-arap,skeleton-edges");
-  r->callback([render] {
+  r->callback([render, render_correlation, r] {
     run_reporting_errors([&] {
+      render->skeleton_options = render_correlation->options();
+      warn_unused_correlation_flags(r, render->skeleton);
       const auto s = skelarap::viewer::run_render(*render);
       std::printf("wrote %s (%dx%d, %.1f%% covered; %s)\n", render->output.c_str(), s.width, s.height, 100 * s.covered,
                   s.context.c_str());
@@ -69,9 +88,16 @@ void add_view_commands(CLI::App& app) {
   v->add_option("-c,--constraints", view->constraints, "constraints JSON to start from");
   v->add_option("-s,--skeleton", view->skeleton, "skeleton JSON (skeleton-arap), auto: extract one, or rig: the rigged scene's bones");
   v->add_option("-m,--method", view->method, "lse | arap | skeleton-arap")->capture_default_str();
+  view_correlation->add_to(v);
   v->add_option("--script", view->script, "run these commands, one per line (see apps/viewer/script.h)");
   v->add_option("--size", view->size, "window size WxH")->capture_default_str();
   v->add_option("--view", view->view, "initial view: front | back | left | right | top | bottom | iso")->capture_default_str();
   v->add_option("--up", view->up, "world up axis: x | y | z")->capture_default_str();
-  v->callback([view] { run_reporting_errors([&] { skelarap::viewer::run_view(*view); }); });
+  v->callback([view, view_correlation, v] {
+    run_reporting_errors([&] {
+      view->skeleton_options = view_correlation->options();
+      warn_unused_correlation_flags(v, view->skeleton);
+      skelarap::viewer::run_view(*view);
+    });
+  });
 }

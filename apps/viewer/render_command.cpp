@@ -48,7 +48,7 @@ Panel make_panel(const Inputs& in, const RenderRequest& r, Method method, bool d
   if (skeleton_edges && !in.skeleton) throw InvalidInput("skeleton edges need a skeleton: -s SKELETON.json");
   if (!deformed) {
     if (skeleton_edges) {
-      const SkeletonEdges edges = correlate_skeleton(mesh, *in.skeleton);
+      const SkeletonEdges edges = correlate_skeleton(mesh, *in.skeleton, r.skeleton_options);
       panel.overlay.add_skeleton(edges, panel.U, edges.points);
     }
     return panel;
@@ -65,7 +65,7 @@ Panel make_panel(const Inputs& in, const RenderRequest& r, Method method, bool d
   SolveOptions solve;
   solve.iterations = r.iterations;
   const DeformResult result = deform(mesh, *in.constraints, options, solve,
-                                     method == Method::SkeletonArap ? &*in.skeleton : nullptr);
+                                     method == Method::SkeletonArap ? &*in.skeleton : nullptr, r.skeleton_options);
   panel.U = result.U;
   if (skeleton_edges) panel.overlay.add_skeleton(result.skeleton, panel.U, result.skeleton_positions);
   return panel;

@@ -4,6 +4,7 @@
 /// core (skelarap::deform), optionally with its skeleton edges.
 
 #include <skelarap/deformer.h>
+#include <skelarap/skeleton.h>
 
 #include <string>
 
@@ -25,6 +26,7 @@ struct RenderRequest {
   /// Figure strip: comma-separated panels side by side, one camera for all (rest, lse,
   /// arap, skeleton-arap, skeleton-edges). Empty: one panel from method/skeleton_edges.
   std::string panels;
+  SkeletonOptions skeleton_options;  ///< how the skeleton is sampled and joined to the surface
 };
 
 struct RenderSummary {

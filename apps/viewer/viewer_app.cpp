@@ -175,7 +175,7 @@ Viewer::Viewer(const ViewRequest& request) : request_(request) {
   const Mesh& mesh = file_.mesh;
   owner_.assign(mesh.vertex_count(), -1);
   frame_.U = mesh.V;
-  if (!request.skeleton.empty()) skeleton_ = correlate_skeleton(mesh, load_or_extract_skeleton(request.skeleton, file_));
+  if (!request.skeleton.empty()) skeleton_ = correlate_skeleton(mesh, load_or_extract_skeleton(request.skeleton, file_), request.skeleton_options);
   if (options_.method == Method::SkeletonArap && !skeleton_)
     throw InvalidInput("the skeleton-arap method needs a skeleton: -s SKELETON.json, -s auto to extract one from the mesh, or -s rig for a rigged scene's");
   std::vector<ScriptCommand> commands;
@@ -654,6 +654,9 @@ void Viewer::draw_panel() {
     ImGui::Text("volume change  %+.3f %%", 100 * frame_.volume_change);
     ImGui::Text("edge error     %.4f", frame_.edge_error);
     ImGui::Text("ms/iteration   %.2f   (factor %.0f ms)", frame_.ms_per_iteration, frame_.factorization_ms);
+    if (skeleton_ && options_.method == Method::SkeletonArap)
+      ImGui::Text("skeleton       %d points, %d edges, spacing %.3g", int(skeleton_->points.rows()),
+                  int(skeleton_->edges.size()), skeleton_->spacing);
     ImGui::Text("iterations     %d  %s", frame_.iterations, deformation_idle() ? "(settled)" : "(running)");
     ImGui::Text("FPS            %.0f", ImGui::GetIO().Framerate);
   }

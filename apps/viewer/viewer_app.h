@@ -2,6 +2,8 @@
 /// \file viewer_app.h
 /// `skelarap view`: the interactive window (GLFW, OpenGL 3.3 core, Dear ImGui).
 
+#include <skelarap/skeleton.h>
+
 #include <string>
 
 namespace skelarap::viewer {
@@ -13,6 +15,7 @@ struct ViewRequest {
   std::string size = "1280x800";
   std::string view = "front";
   std::string up = "z";
+  SkeletonOptions skeleton_options;  ///< how the skeleton is sampled and joined to the surface
 };
 
 /// Opens the window and runs until it is closed (or the script quits). Throws

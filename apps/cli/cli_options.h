@@ -1,0 +1,77 @@
+#pragma once
+/// \file cli_options.h
+/// Command-line pieces shared by the subcommands of main.cpp and the viewer's `view` and
+/// `render` (view_commands.cpp): number validators that name the option at fault, and
+/// the skeleton correlation's options (--spacing, --spacing-factor, --rays), so that
+/// every command that samples skeleton points takes them the same way.
+
+#include <skelarap/skeleton.h>
+
+#include <CLI/CLI.hpp>
+
+#include <cmath>
+#include <limits>
+#include <string>
+#include <vector>
+
+namespace skelarap::cli {
+
+/// A number option's range, checked when it is parsed so that the error names the option
+/// ("--volume-refresh: must be an integer >= 1, got 0"). The library checks the same
+/// ranges again (for callers of the API), but its messages cannot know the flag's name.
+inline CLI::Validator number_in(double lo, double hi, bool above_lo, bool integer, const std::string& wanted) {
+  return CLI::Validator(
+      [=](std::string& text) -> std::string {
+        double v = 0;
+        const bool parsed = CLI::detail::lexical_cast(text, v);
+        const bool ok = parsed && std::isfinite(v) && (above_lo ? v > lo : v >= lo) && v <= hi &&
+                        (!integer || v == std::floor(v));
+        return ok ? std::string() : "must be " + wanted + ", got " + text;
+      },
+      wanted);
+}
+inline constexpr double kNoLimit = std::numeric_limits<double>::max();
+inline CLI::Validator positive_number() { return number_in(0, kNoLimit, true, false, "a finite number > 0"); }
+inline CLI::Validator non_negative_number() { return number_in(0, kNoLimit, false, false, "a finite number >= 0"); }
+inline CLI::Validator non_negative_integer() { return number_in(0, kNoLimit, false, true, "an integer >= 0"); }
+inline CLI::Validator at_least_one() { return number_in(1, kNoLimit, false, true, "an integer >= 1"); }
+
+/// --spacing, --spacing-factor and --rays: how skeleton points are sampled and joined to
+/// the surface (SkeletonOptions), on every command that correlates a skeleton.
+struct SkeletonCorrelationFlags {
+  double spacing = SkeletonOptions{}.spacing;
+  double spacing_factor = SkeletonOptions{}.spacing_factor;
+  int rays = SkeletonOptions{}.rays;
+
+  void add_to(CLI::App* app) {
+    CLI::Option* absolute =
+        app->add_option("--spacing", spacing, "skeleton point spacing (0: --spacing-factor x the mean surface edge length)")
+            ->capture_default_str()
+            ->check(non_negative_number());
+    app->add_option("--spacing-factor", spacing_factor,
+                    "skeleton point spacing as F x the mean surface edge length (1 keeps the most volume; 4: "
+                    "4-7% over ARAP's time per iteration instead of 16-25%, less volume kept)")
+        ->capture_default_str()
+        ->check(positive_number())
+        ->excludes(absolute);
+    app->add_option("--rays", rays, "rays per skeleton point")
+        ->capture_default_str()
+        ->check(number_in(3, 4096, false, true, "an integer from 3 to 4096"));
+  }
+  /// The flags given on `app`'s command line, for the warning when the method has no skeleton.
+  static std::vector<std::string> given(const CLI::App* app) {
+    std::vector<std::string> names;
+    for (const char* name : {"--spacing", "--spacing-factor", "--rays"})
+      if (app->get_option(name)->count() > 0) names.push_back(name);
+    return names;
+  }
+  SkeletonOptions options() const {
+    SkeletonOptions s;
+    s.spacing = spacing;
+    s.spacing_factor = spacing_factor;
+    s.rays = rays;
+    return s;
+  }
+};
+
+}  // namespace skelarap::cli
