@@ -15,6 +15,7 @@
 #include <cstdlib>
 #include <fstream>
 #include <iterator>
+#include <limits>
 #include <sys/wait.h>
 #include <utility>
 
@@ -382,20 +383,35 @@ TEST(Viewer, SkeletonArapRotationAndLoadedConstraints) {
   EXPECT_NEAR(std::abs(saved.groups[1].motion->rotate->degrees), 60, 1e-3);
 }
 
+// The editor against deform: the capsule bend with skeleton-ARAP, the script that applies
+// `settings` and saves the settled mesh, the mesh `deform` gives after 300 iterations, and
+// the largest distance between two meshes over the diagonal.
+std::string skeleton_bend(const CapsuleFiles& files) {
+  return quote(files.mesh) + " -c " + quote(files.constraints) + " -s " + quote(files.skeleton) + " -m skeleton-arap";
+}
+std::string settle_and_save(const std::string& settings, const fs::path& dir) {
+  return settings + "wait-converged\nsave-mesh " + (dir / "viewer.obj").string() + "\nquit\n";
+}
+skelarap::Mesh deformed(const std::string& args, const fs::path& dir, const std::string& name) {
+  const CliRun r = cli("deform " + args + " -n 300 -o " + quote(dir / name));
+  EXPECT_EQ(r.status, 0) << r.output;
+  return skelarap::read_mesh(dir / name).mesh;
+}
+double relative_distance(const skelarap::Mesh& a, const skelarap::Mesh& b) {
+  EXPECT_EQ(a.V.rows(), b.V.rows());
+  if (a.V.rows() != b.V.rows()) return std::numeric_limits<double>::infinity();
+  return skelarap::test::max_distance(a.V, b.V) / skelarap::bounding_box_diagonal(a.V);
+}
+
 TEST(Viewer, AxisWeightSettingMatchesDeform) {
   REQUIRE_VIEWER_CLI();
   REQUIRE_CAPSULE(files);
   REQUIRE_DISPLAY();
   skelarap::test::TempDir tmp;
-  const std::string d = tmp.path.string() + "/";
-  const std::string args = quote(files.mesh) + " -c " + quote(files.constraints) + " -s " + quote(files.skeleton) +
-                           " -m skeleton-arap";
-  EXPECT_VIEWED(view_script(args, "axis-weight 10\nwait-converged\nsave-mesh " + d + "viewer.obj\nquit\n", tmp.path));
-  const CliRun deformed = cli("deform " + args + " --axis-weight 10 -n 300 -o " + quote(tmp / "cli.obj"));
-  ASSERT_EQ(deformed.status, 0) << deformed.output;
-  const skelarap::Mesh a = skelarap::read_mesh(tmp / "viewer.obj").mesh, b = skelarap::read_mesh(tmp / "cli.obj").mesh;
-  ASSERT_EQ(a.V.rows(), b.V.rows());
-  EXPECT_LT(skelarap::test::max_distance(a.V, b.V), 2e-3 * skelarap::bounding_box_diagonal(a.V));
+  const std::string args = skeleton_bend(files);
+  EXPECT_VIEWED(view_script(args, settle_and_save("axis-weight 10\n", tmp.path), tmp.path));
+  const skelarap::Mesh viewer = skelarap::read_mesh(tmp / "viewer.obj").mesh;
+  EXPECT_LT(relative_distance(viewer, deformed(args + " --axis-weight 10", tmp.path, "cli.obj")), 2e-3);
   // A bad value is refused, naming the setting and the script line.
   const CliRun bad = view_script(args, "wait-frames 1\naxis-weight -1\nquit\n", tmp.path);
   EXPECT_EQ(bad.status, 1) << bad.output;
@@ -409,30 +425,21 @@ TEST(Viewer, AxisWeightSettingMatchesDeform) {
 // The correlation options reach the editor: a user who trades volume for time there
 // (--spacing-factor 4: fewer skeleton points, less fill) gets what deform gives. The
 // editor solves a few iterations per frame and Anderson's history does not carry across
-// frames, so it lands where the plain scheme does: the comparison is with
-// deform --anderson 0: with the fan scales the energy moves with the shape and has more
-// than one fixed point, and here the accelerated iteration settles at another one, 6.8% of
-// the diagonal away (energies 4.677 and 4.480; README, Anderson acceleration).
+// frames, so it lands where the plain scheme does, and the comparison is with
+// deform --anderson 0. (With the fan scales the energy moves with the shape and has more
+// than one fixed point; here the accelerated iteration settles at another one, 6.8% of
+// the diagonal away, energies 4.677 and 4.480: README, Anderson acceleration.)
 TEST(Viewer, SpacingFactorMatchesDeform) {
   REQUIRE_VIEWER_CLI();
   REQUIRE_CAPSULE(files);
   REQUIRE_DISPLAY();
   skelarap::test::TempDir tmp;
-  const std::string d = tmp.path.string() + "/";
-  const std::string args = quote(files.mesh) + " -c " + quote(files.constraints) + " -s " + quote(files.skeleton) +
-                           " -m skeleton-arap";
-  EXPECT_VIEWED(view_script(args + " --spacing-factor 4", "wait-converged\nsave-mesh " + d + "viewer.obj\nquit\n", tmp.path));
-  const CliRun wide = cli("deform " + args + " --spacing-factor 4 --anderson 0 -n 300 -o " + quote(tmp / "wide.obj"));
-  ASSERT_EQ(wide.status, 0) << wide.output;
-  const CliRun dense = cli("deform " + args + " --anderson 0 -n 300 -o " + quote(tmp / "dense.obj"));
-  ASSERT_EQ(dense.status, 0) << dense.output;
+  const std::string args = skeleton_bend(files) + " --anderson 0";
+  EXPECT_VIEWED(view_script(skeleton_bend(files) + " --spacing-factor 4", settle_and_save("", tmp.path), tmp.path));
   const skelarap::Mesh viewer = skelarap::read_mesh(tmp / "viewer.obj").mesh;
-  const skelarap::Mesh a = skelarap::read_mesh(tmp / "wide.obj").mesh, b = skelarap::read_mesh(tmp / "dense.obj").mesh;
-  ASSERT_EQ(viewer.V.rows(), a.V.rows());
-  const double diagonal = skelarap::bounding_box_diagonal(viewer.V);
-  EXPECT_LT(skelarap::test::max_distance(viewer.V, a.V), 2e-3 * diagonal);
-  // ... and it is not the default spacing's shape.
-  EXPECT_GT(skelarap::test::max_distance(viewer.V, b.V), 1e-2 * diagonal);
+  EXPECT_LT(relative_distance(viewer, deformed(args + " --spacing-factor 4", tmp.path, "wide.obj")), 2e-3);
+  // ... and it is not the default spacing's shape (8.5% of the diagonal away).
+  EXPECT_GT(relative_distance(viewer, deformed(args, tmp.path, "dense.obj")), 1e-2);
 }
 
 TEST(Viewer, CorrelationOptionsAreCheckedAndUnusedOnesWarned) {
