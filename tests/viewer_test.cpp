@@ -383,6 +383,8 @@ TEST(Viewer, SkeletonArapRotationAndLoadedConstraints) {
   EXPECT_NEAR(std::abs(saved.groups[1].motion->rotate->degrees), 60, 1e-3);
 }
 
+namespace {
+
 // The editor against deform: the capsule bend with skeleton-ARAP, the script that applies
 // `settings` and saves the settled mesh, the mesh `deform` gives after 300 iterations, and
 // the largest distance between two meshes over the diagonal.
@@ -402,6 +404,8 @@ double relative_distance(const skelarap::Mesh& a, const skelarap::Mesh& b) {
   if (a.V.rows() != b.V.rows()) return std::numeric_limits<double>::infinity();
   return skelarap::test::max_distance(a.V, b.V) / skelarap::bounding_box_diagonal(a.V);
 }
+
+}  // namespace
 
 TEST(Viewer, AxisWeightSettingMatchesDeform) {
   REQUIRE_VIEWER_CLI();
