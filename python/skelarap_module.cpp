@@ -234,6 +234,15 @@ DeformOptions method_options(const std::string& method, const std::string& weigh
   "      4: 4-7% over ARAP's time per iteration instead of 16-25%, less volume kept)\n"                           \
   "  rays: rays per skeleton point, 3 to 4096\n"
 
+// SkeletonOptions from the correlation's keywords (deform(), correlate_skeleton()).
+SkeletonOptions skeleton_options(double spacing, int rays, double spacing_factor) {
+  SkeletonOptions o;
+  o.spacing = spacing;
+  o.rays = rays;
+  o.spacing_factor = spacing_factor;
+  return o;
+}
+
 SolveOptions solve_options(int iterations, double tolerance, int anderson) {
   if (iterations < 0) throw InvalidInput("iterations must be >= 0");
   if (anderson < 0 || anderson > 8) throw InvalidInput("anderson must be in [0, 8] (0: the plain local-global scheme)");
@@ -491,10 +500,7 @@ PYBIND11_MODULE(skelarap, m) {
       .def_readonly("spacing", &SkeletonEdges::spacing)
       .def_readonly("warnings", &SkeletonEdges::warnings);
   m.def("correlate_skeleton", [](Mesh mesh, Skeleton skeleton, double spacing, int rays, double spacing_factor) {
-    SkeletonOptions o;
-    o.spacing = spacing;
-    o.rays = rays;
-    o.spacing_factor = spacing_factor;
+    const SkeletonOptions o = skeleton_options(spacing, rays, spacing_factor);
     py::gil_scoped_release release;
     return correlate_skeleton(mesh, skeleton, o);
   }, py::arg("mesh"), py::arg("skeleton"), py::arg("spacing") = SkeletonOptions{}.spacing, py::arg("rays") = SkeletonOptions{}.rays,
@@ -621,10 +627,7 @@ PYBIND11_MODULE(skelarap, m) {
                " is not used: only method=\"skeleton-arap\" uses a skeleton";
       s.reset(), skeleton_spec.clear();  // not read, as the CLI does not read its -s file
     }
-    SkeletonOptions so_skeleton;
-    so_skeleton.spacing = spacing;
-    so_skeleton.rays = rays;
-    so_skeleton.spacing_factor = spacing_factor;
+    const SkeletonOptions so_skeleton = skeleton_options(spacing, rays, spacing_factor);
     PyDeformResult r;
     {
       py::gil_scoped_release release;

@@ -10,6 +10,7 @@
 #include <CLI/CLI.hpp>
 
 #include <cmath>
+#include <iostream>
 #include <limits>
 #include <string>
 #include <vector>
@@ -64,6 +65,10 @@ struct SkeletonCorrelationFlags {
     for (const char* name : {"--spacing", "--spacing-factor", "--rays"})
       if (app->get_option(name)->count() > 0) names.push_back(name);
     return names;
+  }
+  /// "warning: --rays is not used: <why>" for each of `flags` (those given()).
+  static void warn_unused(const std::vector<std::string>& flags, const std::string& why) {
+    for (const std::string& flag : flags) std::cerr << "warning: " << flag << " is not used: " << why << "\n";
   }
   SkeletonOptions options() const {
     SkeletonOptions s;

@@ -16,11 +16,9 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
-#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
-#include <limits>
 #include <unistd.h>
 
 namespace fs = std::filesystem;
@@ -71,7 +69,6 @@ void check_distinct_files(const std::vector<NamedPath>& inputs, const std::vecto
                            ": one would replace the other; give two file names");
   }
 }
-
 
 // A skeleton argument that names a file (not `auto` or `rig`), for check_distinct_files.
 std::string skeleton_file(const std::string& spec) { return spec == "auto" || spec == "rig" ? "" : spec; }
@@ -171,8 +168,7 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
   if (!args.skeleton_path.empty() && options.method != Method::SkeletonArap)
     std::cerr << "warning: -s " << args.skeleton_path << " is not used: only -m skeleton-arap uses a skeleton\n";
   if (options.method != Method::SkeletonArap)
-    for (const std::string& flag : args.skeleton_flags_given)
-      std::cerr << "warning: " << flag << " is not used: only -m skeleton-arap samples skeleton points\n";
+    SkeletonCorrelationFlags::warn_unused(args.skeleton_flags_given, "only -m skeleton-arap samples skeleton points");
   const MeshFile file = read_mesh(mesh_path);
   print_warnings(file.warnings);
   const ResolvedConstraints constraints = resolve_constraints(read_constraints(constraints_path), file, constraints_path);

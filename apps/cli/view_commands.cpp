@@ -33,9 +33,8 @@ void run_reporting_errors(F&& body) {
 // --spacing, --spacing-factor and --rays shape the skeleton correlation: without -s
 // there is none, and they would be silently ignored.
 void warn_unused_correlation_flags(const CLI::App* command, const std::string& skeleton) {
-  if (!skeleton.empty()) return;
-  for (const std::string& flag : skelarap::cli::SkeletonCorrelationFlags::given(command))
-    std::cerr << "warning: " << flag << " is not used: there is no skeleton (-s)\n";
+  using skelarap::cli::SkeletonCorrelationFlags;
+  if (skeleton.empty()) SkeletonCorrelationFlags::warn_unused(SkeletonCorrelationFlags::given(command), "there is no skeleton (-s)");
 }
 
 }  // namespace
