@@ -354,7 +354,7 @@ double mean_edge_length(const Mesh& mesh) {
 
 ExperimentVariant parse_variant(const json& j) {
   static const std::vector<std::string> keys = {"name", "method", "coupling", "skeleton_weight", "fan_normalization", "axis_weight",
-                                                "poisson_ratio", "fan_refresh", "volume", "volume_scale", "spacing", "spacing_factor", "rays",
+                                                "poisson_ratio", "fan_refresh", "volume", "volume_scale", "volume_refresh", "spacing", "spacing_factor", "rays",
                                                 "initial_guess", "anderson"};
   for (const auto& [k, value] : j.items())
     if (std::find(keys.begin(), keys.end(), k) == keys.end()) throw InvalidInput("experiments: unknown variant key \"" + k + "\"");
@@ -369,6 +369,7 @@ ExperimentVariant parse_variant(const json& j) {
   v.options.fan_refresh = j.value("fan_refresh", v.options.fan_refresh);
   if (j.contains("volume")) v.options.volume = parse_volume_constraint(j["volume"].get<std::string>());
   v.options.volume_scale = j.value("volume_scale", v.options.volume_scale);
+  v.options.volume_refresh = j.value("volume_refresh", v.options.volume_refresh);
   if (j.contains("initial_guess")) v.options.initial_guess = parse_initial_guess(j["initial_guess"].get<std::string>());
   v.skeleton.spacing = j.value("spacing", 0.0);
   v.skeleton.spacing_factor = j.value("spacing_factor", SkeletonOptions{}.spacing_factor);
@@ -659,7 +660,9 @@ int run_experiments(const fs::path& file, const fs::path& shared, const std::vec
 int run_convergence(const fs::path& file, const fs::path& shared, const std::vector<std::string>& only_models,
                     const std::vector<std::string>& only_variants, int window, int cap, double relative) {
   const json spec = read_spec(file);
-  const json variants = json::parse(R"([{"name": "arap", "method": "arap"},
+  // The file's variants if it lists any, else the four the convergence table compares.
+  const json variants = spec.contains("variants") ? spec["variants"]
+                                                  : json::parse(R"([{"name": "arap", "method": "arap"},
                                         {"name": "skeleton-arap", "method": "skeleton-arap"},
                                         {"name": "arap+volume", "method": "arap", "volume": "global"},
                                         {"name": "skeleton-arap+volume", "method": "skeleton-arap", "volume": "global"}])");

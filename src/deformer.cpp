@@ -24,7 +24,7 @@ namespace skelarap {
 
 namespace {
 using Clock = std::chrono::steady_clock;
-constexpr int face_block = 2048;  // faces per block of the parallel sums over faces
+constexpr int face_block = 4096;  // faces per block of the parallel sums over faces
 
 // Node count from which the local step and the right-hand side run in parallel (TBB).
 // Measured on the capsules (2 cores): forking pays from about 1-2k nodes.
@@ -281,11 +281,14 @@ struct Deformer::Impl {
   Eigen::MatrixX3i F;                  // surface triangles
   double target_volume = 0;
   Eigen::MatrixX3d gradient_F, direction_F;  // ∇vol on the free rows, D = A⁻¹ ∇vol
-  Eigen::MatrixX3d direction_all;      // N x 3, D scattered to all nodes
-  Eigen::MatrixX3d direction_gradient; // n x 3, ∇vol(D) (as if D were positions), for the cubic
+  Eigen::MatrixX3d direction_all;      // N x 3, D on the free nodes, 0 on the others
+  Eigen::MatrixX3d gradient_all;       // N x 3, ∇vol on the surface rows, 0 on the skeleton's
   double direction_volume = 0;         // vol(D), the cubic's leading coefficient
   std::vector<detail::Row4> position_rows, direction_rows;  // X and D packed for the cubic's face pass
-  std::vector<std::array<double, 2>> cubic_partial;  // per block of faces, for the parallel sums
+  std::vector<detail::Row4> direction_gradient_rows;        // ∇vol(D) packed, for the cubic's c2
+  std::vector<std::array<double, 1>> direction_partial;     // per block of vertices (pack_direction_terms)
+  void pack_direction_terms();
+  std::vector<std::array<double, 3>> cubic_partial;  // per block of faces, for the parallel sums
   bool have_direction = false;
   bool reuse_volume_direction = false;  // re-projecting an accelerated iterate: keep D
   bool cold_start = true;              // the current solve started from the initial guess
@@ -349,15 +352,18 @@ struct Deformer::Impl {
   void local_step(double* energy_out);
   void assemble_rhs();
   void global_step(bool least_squares);
-  void hold_volume(bool least_squares);
+  void hold_volume(bool least_squares, bool positions_packed);
+  void pack_unsolved_rows();
   // Per vertex, the faces' other two corners (j, k) in the face's order, so that
   // ∇vol_i = Σ (y_j × y_k) / 6 (CSR by vertex, built with the graph).
   std::vector<int> corner_offset;
   std::vector<std::array<int, 2>> corner_pairs;
   void volume_gradient(const Eigen::MatrixX3d& Y, Eigen::MatrixX3d& G) const;
   void hold_region_volumes(bool least_squares);
-  void hold_volume_constraint(bool least_squares) {
-    if (options.volume == VolumeConstraint::Global) hold_volume(least_squares);
+  // positions_packed: position_rows already holds X's surface rows (written by the
+  // solve, or by Anderson's combination), so the cubic need not pack them again.
+  void hold_volume_constraint(bool least_squares, bool positions_packed = false) {
+    if (options.volume == VolumeConstraint::Global) hold_volume(least_squares, positions_packed);
     if (options.volume == VolumeConstraint::PerBone) hold_region_volumes(least_squares);
   }
   struct Anderson;
@@ -385,7 +391,7 @@ struct Deformer::Impl {
     loop_apex.assign(regions.loop_count(), Eigen::Vector3d::Zero());
     trial.setZero(N, 3);
     predicted.setZero(N, 3);
-    position_rows.resize(n);
+    position_rows.resize(N);
     region_direction_rows.assign(B, std::vector<detail::Row4>(n));
     region_face_begin.assign(B + 1, 0);
     for (int f = 0; f < F.rows(); ++f) ++region_face_begin[regions.face_region[f] + 1];
@@ -411,7 +417,7 @@ struct Deformer::Impl {
   // position_rows = Y's first n rows packed for the face kernel (detail/volume_terms.h).
   void pack_positions(const Eigen::MatrixX3d& Y) {
     detail::parallel_for_blocks(n, [&](int lo, int hi) { detail::pack_rows(Y, lo, hi, false, position_rows.data()); },
-                                8 * kParallelNodes, 4096);
+                                kParallelNodes, 1024);
   }
   void solve_dependent();
   void fit_skeleton_points_to_surface();
@@ -560,8 +566,10 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
   F = mesh.F;
   cubic_partial.resize(static_cast<size_t>(F.rows() / face_block + 1));
   if (options.volume == VolumeConstraint::Global) {  // the cubic's packed rows and the projected point (hold_volume)
-    position_rows.resize(n);
+    position_rows.resize(N);  // N: the solve stores every solved row (hold_volume)
     direction_rows.resize(n);
+    direction_gradient_rows.resize(n);
+    direction_partial.resize(static_cast<size_t>(n / kParallelNodes + 1));
     trial.setZero(N, 3);
   }
   corner_offset.assign(static_cast<size_t>(n) + 1, 0);
@@ -804,7 +812,7 @@ void Deformer::Impl::factor() {
   gradient_F.setZero(nf, 3);
   direction_F.setZero(nf, 3);
   direction_all.setZero(N, 3);
-  direction_gradient.setZero(n, 3);
+  gradient_all.setZero(N, 3);
   have_direction = false;
   factor_seconds = seconds_since(start);
 }
@@ -878,10 +886,11 @@ void Deformer::Impl::global_step(bool least_squares_form) {
     } else {
       // X(free) = A⁻¹ (b(free) − fixed + soft), gathered and scattered by the solve.
       const auto solve_start = Clock::now();
-      classical.solve_mapped(b, X);
+      const bool pack = options.volume == VolumeConstraint::Global;
+      classical.solve_mapped(b, X, pack ? position_rows.front().v : nullptr);
       phase.solve += seconds_since(solve_start);
     }
-    hold_volume_constraint(least_squares_form);
+    hold_volume_constraint(least_squares_form, !least_squares_form);
   }
   solve_dependent();
   phase.global += seconds_since(start);
@@ -890,21 +899,24 @@ void Deformer::Impl::global_step(bool least_squares_form) {
 namespace {
 // Coefficients c0..c3 of vol(X + μ D) as a cubic in μ. Per triangle (a, b, c) with
 // directions (α, β, γ), 6·vol is Σ a·(b × c); expanded, the μ² term is Σ_i X_i·∇(6 vol)(D)_i
-// and the μ³ term 6·vol(D), both fixed by D (`direction_gradient` = ∇vol(D) per
-// vertex, `direction_volume` = vol(D), computed when D is): one pass over the faces
-// for c0 and c1 (detail/volume_terms.h, on X and D packed as rows), and a per-vertex
-// dot for c2.
-std::array<double, 4> volume_cubic(const Eigen::MatrixX3d& X, const std::vector<detail::Row4>& x_rows,
-                                   const std::vector<detail::Row4>& d_rows, const Eigen::MatrixX3i& F,
-                                   const Eigen::MatrixX3d& direction_gradient, double direction_volume,
-                                   std::vector<std::array<double, 2>>& partial) {
+// and the μ³ term 6·vol(D), both fixed by D (`d_gradient_rows` = ∇vol(D) per vertex,
+// `direction_volume` = vol(D), computed when D is: pack_direction_terms): one parallel
+// pass over the faces for c0 and c1 (detail/volume_terms.h, on X and D packed as rows)
+// that also does the per-vertex dot for c2.
+std::array<double, 4> volume_cubic(const std::vector<detail::Row4>& x_rows, const std::vector<detail::Row4>& d_rows,
+                                   const std::vector<detail::Row4>& d_gradient_rows, int n, const Eigen::MatrixX3i& F,
+                                   double direction_volume, std::vector<std::array<double, 3>>& partial) {
   const int *f0 = F.col(0).data(), *f1 = F.col(1).data(), *f2 = F.col(2).data();
-  const std::array<double, 2> c = detail::parallel_block_sum<2>(static_cast<int>(F.rows()), face_block, partial, [&](int lo, int hi) {
-    return detail::face_volume_terms(f0, f1, f2, lo, hi, x_rows.data(), d_rows.data());
+  // Block b of faces also takes the b-th share of the vertices' dot for c2, so that one
+  // parallel pass gives all three (a serial dot after it cost a third as much again).
+  const int faces = static_cast<int>(F.rows()), blocks = (faces + face_block - 1) / face_block;
+  const int vertex_share = blocks > 0 ? (n + blocks - 1) / blocks : n;
+  const std::array<double, 3> c = detail::parallel_block_sum<3>(faces, face_block, partial, [&](int lo, int hi) {
+    const std::array<double, 2> terms = detail::face_volume_terms(f0, f1, f2, lo, hi, x_rows.data(), d_rows.data());
+    const int b = lo / face_block, v0 = std::min(n, b * vertex_share), v1 = std::min(n, v0 + vertex_share);
+    return std::array<double, 3>{terms[0], terms[1], detail::row_dot_sum(x_rows.data(), d_gradient_rows.data(), v0, v1)};
   });
-  const Eigen::Index n = direction_gradient.rows();
-  const double c2 = X.topRows(n).cwiseProduct(direction_gradient).sum();
-  return {c[0] / 6, c[1] / 6, c2, direction_volume};
+  return {c[0] / 6, c[1] / 6, c[2], direction_volume};
 }
 
 // The root of c0 + c1 μ + c2 μ² + c3 μ³ = target nearest μ = 0, by Newton from 0
@@ -926,49 +938,89 @@ double nearest_root(const std::array<double, 4>& c, double target) {
 }
 }  // namespace
 
+namespace {
+// 6 ∇vol at vertex i: Σ over its faces (i, j, k), in the face's order, of y_j × y_k.
+inline void volume_gradient_row(const int* corner_offset, const std::array<int, 2>* corner_pairs, int i,
+                                const double* y0, const double* y1, const double* y2, double g[3]) {
+  double a = 0, b = 0, c = 0;
+  for (int q = corner_offset[i]; q < corner_offset[i + 1]; ++q) {
+    const int j = corner_pairs[q][0], k = corner_pairs[q][1];
+    a += y1[j] * y2[k] - y2[j] * y1[k];
+    b += y2[j] * y0[k] - y0[j] * y2[k];
+    c += y0[j] * y1[k] - y1[j] * y0[k];
+  }
+  g[0] = a, g[1] = b, g[2] = c;
+}
+}  // namespace
+
 void Deformer::Impl::volume_gradient(const Eigen::MatrixX3d& Y, Eigen::MatrixX3d& G) const {
-  // ∇vol at vertex i = Σ over its faces of (y_j × y_k) / 6, (i, j, k) in the face's
-  // order: gathered per vertex (corner_pairs), so in parallel and without races.
+  // Gathered per vertex (corner_pairs), so in parallel and without races.
   const double *y0 = Y.col(0).data(), *y1 = Y.col(1).data(), *y2 = Y.col(2).data();
   double *g0 = G.col(0).data(), *g1 = G.col(1).data(), *g2 = G.col(2).data();
   detail::parallel_for_blocks(n, [&](int lo, int hi) {
     for (int i = lo; i < hi; ++i) {
-      double a = 0, b = 0, c = 0;
-      for (int q = corner_offset[i]; q < corner_offset[i + 1]; ++q) {
-        const int j = corner_pairs[q][0], k = corner_pairs[q][1];
-        a += y1[j] * y2[k] - y2[j] * y1[k];
-        b += y2[j] * y0[k] - y0[j] * y2[k];
-        c += y0[j] * y1[k] - y1[j] * y0[k];
-      }
-      g0[i] = a / 6, g1[i] = b / 6, g2[i] = c / 6;
+      double g[3];
+      volume_gradient_row(corner_offset.data(), corner_pairs.data(), i, y0, y1, y2, g);
+      g0[i] = g[0] / 6, g1[i] = g[1] / 6, g2[i] = g[2] / 6;
     }
   }, kParallelNodes, 1024);
 }
 
-void Deformer::Impl::hold_volume(bool least_squares_form) {
+// For the direction D (direction_all): ∇vol(D) per vertex, as if D were positions, and
+// D itself, packed for the cubic (direction_gradient_rows; direction_rows rotated to
+// (z, x, y)), and vol(D) = ⅓ Σ D·∇vol(D) (vol is cubic): one parallel pass over the
+// vertices, summed in block order.
+void Deformer::Impl::pack_direction_terms() {
+  const double *d0 = direction_all.col(0).data(), *d1 = direction_all.col(1).data(), *d2 = direction_all.col(2).data();
+  const std::array<double, 1> sum = detail::parallel_block_sum<1>(n, kParallelNodes, direction_partial, [&](int lo, int hi) {
+    double dot = 0;
+    for (int i = lo; i < hi; ++i) {
+      double g[3];
+      volume_gradient_row(corner_offset.data(), corner_pairs.data(), i, d0, d1, d2, g);
+      for (double& c : g) c /= 6;
+      direction_gradient_rows[i] = detail::Row4{{g[0], g[1], g[2], 0}};
+      direction_rows[i] = detail::Row4{{d2[i], d0[i], d1[i], 0}};
+      dot += d0[i] * g[0] + d1[i] * g[1] + d2[i] * g[2];
+    }
+    return std::array<double, 1>{dot};
+  });
+  direction_volume = sum[0] / 3;
+}
+
+// The surface rows the solve does not write (hard-constrained vertices, vertices
+// without edges) into position_rows: they stay put during a solve, and the solve
+// stores the others (global_step).
+void Deformer::Impl::pack_unsolved_rows() {
+  for (int v = 0; v < n; ++v)
+    if (slot[v] < 0) detail::pack_rows(X, v, v + 1, false, position_rows.data());
+}
+
+void Deformer::Impl::hold_volume(bool least_squares_form, bool positions_packed) {
   const int nf = static_cast<int>(free_nodes.size());
   const bool refresh = refresh_volume_direction();
   count_volume_step(refresh);
   // D = A⁻¹ ∇vol(at) (skeleton points have no volume gradient), with the cubic's
   // D-only terms: ∇vol(D), and vol(D) = ⅓ Σ D·∇vol(D) (vol is cubic).
   auto compute_direction = [&](const Eigen::MatrixX3d& at) {
-    Eigen::MatrixX3d& G = direction_all;  // scratch, overwritten with D below
-    volume_gradient(at, G);  // rows [0, n); the skeleton rows are zeroed below
-    gradient_F.setZero();
-    for (int k = 0; k < nf; ++k)
-      if (free_nodes[k] < n) gradient_F.row(k) = G.row(free_nodes[k]);
-    (least_squares_form ? least_squares : classical).solve(gradient_F, direction_F);
+    volume_gradient(at, gradient_all);  // rows [0, n); the skeleton rows stay 0
+    // D on the free rows; the others stay 0 (factor() zeroes them, nothing else writes them).
+    if (least_squares_form) {
+      for (int k = 0; k < nf; ++k) gradient_F.row(k) = gradient_all.row(free_nodes[k]);
+      least_squares.solve(gradient_F, direction_F);
+      for (int k = 0; k < nf; ++k) direction_all.row(free_nodes[k]) = direction_F.row(k);
+    } else {
+      classical.solve_mapped(gradient_all, direction_all, nullptr, /*add_constant=*/false);
+    }
     have_direction = true;
-    G.setZero();  // D on all nodes, zero on constrained ones
-    for (int k = 0; k < nf; ++k) G.row(free_nodes[k]) = direction_F.row(k);
-    volume_gradient(G, direction_gradient);
-    direction_volume = G.topRows(n).cwiseProduct(direction_gradient).sum() / 3;
-    detail::pack_rows(G, 0, n, true, direction_rows.data());
+    pack_direction_terms();
   };
   // The μ that puts x₀ + μ D at the target volume: the cubic's root nearest 0.
   auto multiplier = [&] {
-    pack_positions(X);
-    return nearest_root(volume_cubic(X, position_rows, direction_rows, F, direction_gradient, direction_volume, cubic_partial),
+    if (!positions_packed) {
+      pack_positions(X);
+      positions_packed = true;
+    }
+    return nearest_root(volume_cubic(position_rows, direction_rows, direction_gradient_rows, n, F, direction_volume, cubic_partial),
                         target_volume);
   };
   if (refresh) {
@@ -1428,9 +1480,10 @@ struct Deformer::Impl::Anderson {
 
   // Records g = G(x) for x = x_before and overwrites `x` with the accelerated
   // iterate, in two fused passes over the history (instead of one per vector
-  // operation), in parallel over blocks of rows.
-  template <class Rows>
-  void step(Rows&& x) {
+  // operation), in parallel over blocks of rows. combined_rows(i0, i1) runs after
+  // rows [i0, i1) of the combination are final, on the thread that wrote them.
+  template <class Rows, class AfterBlock>
+  void step(Rows&& x, const AfterBlock& combined_rows) {
     const Eigen::Index rows = x.rows();
     const int nblocks = static_cast<int>(partial.size());
     const bool add_column = have_last;
@@ -1496,6 +1549,7 @@ struct Deformer::Impl::Anderson {
           Eigen::Map<Eigen::VectorXd> xd(x.col(d).data() + i0, len);
           for (int k = 0; k < cols; ++k) xd -= gamma[k] * Segment(dG[k].col(d).data() + i0, len);
         }
+        combined_rows(static_cast<int>(i0), static_cast<int>(i1));
       }
     }, 2, 1);
     combined = true;
@@ -1542,6 +1596,7 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
   auto place_constraints = [&] {
     for (size_t k = 0; k < d.constrained.size(); ++k)
       if (d.slot[d.constrained[k]] < 0) d.X.row(d.constrained[k]) = targets.row(static_cast<Eigen::Index>(k));
+    if (d.options.volume == VolumeConstraint::Global) d.pack_unsolved_rows();
   };
 
   SolveReport report;
@@ -1661,13 +1716,18 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
     if (accelerate) {
       // On the primary nodes only: one-way skeleton points follow the surface (so the
       // one-way surface stays plain ARAP's, accelerated or not).
-      d.anderson->step(d.X.topRows(d.P));
+      // With the global volume constraint, the combination's surface rows are packed
+      // for the re-projection's face pass as they are written.
+      const bool pack = d.options.volume == VolumeConstraint::Global;
+      d.anderson->step(d.X.topRows(d.P), [&](int lo, int hi) {
+        if (pack && lo < d.n) detail::pack_rows(d.X, lo, std::min(hi, d.n), false, d.position_rows.data());
+      });
       if (d.anderson->combined) {
         if (d.options.volume != VolumeConstraint::Off) {
           // The combination of volume-holding iterates does not hold the volume
           // exactly: project it back along the current direction(s).
           d.reuse_volume_direction = true;
-          d.hold_volume_constraint(least_squares_form);
+          d.hold_volume_constraint(least_squares_form, pack);
           d.reuse_volume_direction = false;
         }
         d.solve_dependent();

@@ -5,6 +5,7 @@
 // where it does not (a path).
 #include "detail/fused_solve.h"
 #include "detail/sparse_cholesky.h"
+#include "detail/volume_terms.h"  // Row4
 #include "protocol_system.h"  // bench/
 #include "test_util.h"
 
@@ -292,6 +293,44 @@ TEST(FusedSolve, MappedSolveGathersAddsAndScatters) {
     // A new factorization drops the map: solving mapped again without one is refused.
     c.factor(A);
     EXPECT_THROW(c.solve_mapped(big_B, big_X), std::exception);
+  }
+}
+
+TEST(FusedSolve, MappedSolveStoresPackedRowsAndCanLeaveTheConstantOut) {
+  // With a packed buffer, each solved row r is also stored as (x, y, z, 0) at 4r, the
+  // same values as in X, and the rows not mapped stay as they were; add_constant =
+  // false solves A⁻¹ B(rows) alone (the volume constraint's direction). Serial and split.
+  std::mt19937 rng(6);
+  for (auto [nx, ny] : {std::pair{20, 20}, {120, 90}}) {
+    const int n = nx * ny, m = n + 11;
+    const auto A = laplacian(n, grid(nx, ny), rng);
+    std::vector<int> map = shuffled(m, rng);
+    map.resize(n);
+    SparseCholesky c;
+    c.factor(A);
+    c.map_rows(map);
+    const Eigen::MatrixX3d big_B = random_rhs(m, rng);
+    c.set_constant(random_rhs(n, rng));
+    Eigen::MatrixX3d gathered(n, 3), expected;
+    for (int i = 0; i < n; ++i) gathered.row(i) = big_B.row(map[i]);
+    c.solve(gathered, expected);
+    Eigen::MatrixX3d big_X = Eigen::MatrixX3d::Zero(m, 3);
+    std::vector<skelarap::detail::Row4> packed(m, skelarap::detail::Row4{{-1, -1, -1, -1}});
+    c.solve_mapped(big_B, big_X, packed.front().v, /*add_constant=*/false);
+    double worst = 0;
+    for (int i = 0; i < n; ++i) worst = std::max(worst, (big_X.row(map[i]) - expected.row(i)).norm());
+    EXPECT_LT(worst, 1e-12 * expected.norm()) << nx << "x" << ny;
+    std::vector<char> mapped(m, 0);
+    for (int r : map) mapped[r] = 1;
+    for (int r = 0; r < m; ++r) {
+      const double* row = packed[r].v;
+      if (!mapped[r]) {
+        EXPECT_EQ(row[0], -1) << "row " << r << " not mapped but packed";
+        continue;
+      }
+      for (int k = 0; k < 3; ++k) ASSERT_EQ(row[k], big_X(r, k)) << "row " << r;
+      ASSERT_EQ(row[3], 0) << "row " << r;
+    }
   }
 }
 

@@ -154,6 +154,7 @@ struct FactorView {
   const int* row_map;
   long ldb, ldx;
   const double* constant;
+  double* packed;  // null, or 4 doubles per row of X: each solved row also stored there
 };
 
 namespace base {
@@ -181,7 +182,7 @@ static inline v4d fnmadd(double a, v4d b, v4d c) { return (v4d)_mm256_fnmadd_pd(
 void FusedCholeskySolve::solve(const Eigen::MatrixX3d& Bm, Eigen::MatrixX3d& Xm) {
   if (Bm.rows() != n_) throw SolverError("fused solve: right-hand side of the wrong size");
   if (Xm.rows() != n_) Xm.resize(n_, 3);
-  run(Bm.data(), n_, perm_.data(), nullptr, Xm.data(), n_);
+  run(Bm.data(), n_, perm_.data(), nullptr, Xm.data(), n_, nullptr);
 }
 
 void FusedCholeskySolve::map_rows(const int* rows) {
@@ -202,17 +203,19 @@ void FusedCholeskySolve::set_constant(const Eigen::MatrixX3d& C) {
   }
 }
 
-void FusedCholeskySolve::solve_mapped(const Eigen::MatrixX3d& Bm, Eigen::MatrixX3d& Xm) {
+void FusedCholeskySolve::solve_mapped(const Eigen::MatrixX3d& Bm, Eigen::MatrixX3d& Xm, double* packed, bool add_constant) {
   if (static_cast<int>(mapped_.size()) != n_) throw SolverError("fused solve: solve_mapped before map_rows");
   if (Bm.rows() <= max_mapped_row_ || Xm.rows() <= max_mapped_row_ || Xm.cols() != 3)
     throw SolverError("fused solve: mapped rows outside the right-hand side or the solution");
-  run(Bm.data(), Bm.rows(), mapped_.data(), constant_.size() == static_cast<size_t>(n_) ? constant_.data()->v : nullptr,
-      Xm.data(), Xm.rows());
+  const bool constant = add_constant && constant_.size() == static_cast<size_t>(n_);
+  run(Bm.data(), Bm.rows(), mapped_.data(), constant ? constant_.data()->v : nullptr,
+      Xm.data(), Xm.rows(), packed);
 }
 
-void FusedCholeskySolve::run(const double* B, long ldb, const int* rows, const double* constant, double* X, long ldx) {
+void FusedCholeskySolve::run(const double* B, long ldb, const int* rows, const double* constant, double* X, long ldx,
+                             double* packed) {
   const FactorView f{n_, top_, first_.data(), row_ptr_.data(), sep_.data(), rows_.data(), value_ptr_.data(),
-                     values_.data(), inv_diag_.data(), rows, ldb, ldx, constant};
+                     values_.data(), inv_diag_.data(), rows, ldb, ldx, constant, packed};
   const int ns = supernodes(), a = sn_mid_, t = sn_top_;
   auto run = [&](auto* z, auto* buffer0, auto* buffer1, auto* scratch0, auto* scratch1, auto forward_part, auto forward_top,
                  auto backward) {

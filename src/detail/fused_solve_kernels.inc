@@ -130,6 +130,11 @@ static void backward(const FactorView& f, double* X, int s_lo, int s_hi, v4d* z,
       zc[k] = x;
       const long r = f.row_map[c0 + k];
       X[r] = x[0], X[r + ld] = x[1], X[r + 2 * ld] = x[2];
+      if (f.packed) {
+        v4d row = x;
+        row[3] = 0;
+        *reinterpret_cast<v4d*>(f.packed + 4 * r) = row;
+      }
     }
   }
 }

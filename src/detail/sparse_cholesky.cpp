@@ -672,7 +672,9 @@ void SparseCholesky::map_rows(const std::vector<int>& rows) {
   impl_->fused.map_rows(rows.data());
 }
 void SparseCholesky::set_constant(const Eigen::MatrixX3d& C) { impl_->fused.set_constant(C); }
-void SparseCholesky::solve_mapped(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X) { impl_->fused.solve_mapped(B, X); }
+void SparseCholesky::solve_mapped(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X, double* packed, bool add_constant) {
+  impl_->fused.solve_mapped(B, X, packed, add_constant);
+}
 
 int SparseCholesky::parallel_parts() const { return impl_->fused.parts(); }
 int SparseCholesky::factor_parts() const { return impl_->factor_parts; }
@@ -757,14 +759,20 @@ void SparseCholesky::factor(const Eigen::SparseMatrix<double>& A) {
 void SparseCholesky::solve(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X) { X = impl_->ldlt.solve(B); }
 void SparseCholesky::map_rows(const std::vector<int>& rows) { impl_->rows = rows; }
 void SparseCholesky::set_constant(const Eigen::MatrixX3d& C) { impl_->constant = C; }
-void SparseCholesky::solve_mapped(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X) {
+void SparseCholesky::solve_mapped(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X, double* packed, bool add_constant) {
   const int n = static_cast<int>(impl_->rows.size());
   if (n == 0 || n != impl_->ldlt.rows()) throw SolverError("sparse Cholesky: solve_mapped before map_rows");
   impl_->b.resize(n, 3);
   for (int i = 0; i < n; ++i) impl_->b.row(i) = B.row(impl_->rows[i]);
-  if (impl_->constant.rows() == n) impl_->b += impl_->constant;
+  if (add_constant && impl_->constant.rows() == n) impl_->b += impl_->constant;
   impl_->x = impl_->ldlt.solve(impl_->b);
   for (int i = 0; i < n; ++i) X.row(impl_->rows[i]) = impl_->x.row(i);
+  if (packed)
+    for (int i = 0; i < n; ++i) {
+      double* row = packed + 4 * static_cast<long>(impl_->rows[i]);
+      for (int c = 0; c < 3; ++c) row[c] = impl_->x(i, c);
+      row[3] = 0;
+    }
 }
 void SparseCholesky::solve_reference(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X) { solve(B, X); }
 int SparseCholesky::parallel_parts() const { return 1; }

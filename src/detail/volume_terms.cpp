@@ -46,4 +46,11 @@ std::array<double, 2> face_volume_terms(const int* f0, const int* f1, const int*
   return base::face_terms(f0, f1, f2, lo, hi, x, d);
 }
 
+double row_dot_sum(const Row4* x, const Row4* g, int lo, int hi) {
+#ifdef SKELARAP_X86_KERNELS
+  if (cpu_has_avx2_fma()) return avx2::dot_rows(x, g, lo, hi);
+#endif
+  return base::dot_rows(x, g, lo, hi);
+}
+
 }  // namespace skelarap::detail

@@ -29,4 +29,7 @@ void pack_rows(const Eigen::MatrixX3d& X, int lo, int hi, bool rotated, Row4* ro
 std::array<double, 2> face_volume_terms(const int* f0, const int* f1, const int* f2, int lo, int hi,
                                         const Row4* x, const Row4* d);
 
+/// Σ over rows [lo, hi) of x[i]·g[i] (both packed by pack_rows(…, false)).
+double row_dot_sum(const Row4* x, const Row4* g, int lo, int hi);
+
 }  // namespace skelarap::detail
