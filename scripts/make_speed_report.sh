@@ -112,7 +112,8 @@ if [ -z "$python" ]; then
     if command -v "$p" > /dev/null && "$p" -c "import matplotlib" 2> /dev/null; then python="$p"; break; fi
   done
 fi
+touch "$out/report.stamp"
 "$python" scripts/make_speed_report.py --skelarap "$out/skelarap.jsonl" --memory "$out/memory.jsonl" --cgal "$out/cgal.jsonl" \
   "${convergence_arg[@]}" --anchors-check "$out/anchors_control.jsonl" --machine "$out/machine.json" --commands "$out/commands.txt" \
   -o docs/speed.md --figure docs/figures/speed.png
-echo "wrote docs/speed.md$( [ -f docs/figures/speed.png ] && echo ' and docs/figures/speed.png')" >&2
+echo "wrote docs/speed.md$( [ docs/figures/speed.png -nt "$out/report.stamp" ] && echo ' and docs/figures/speed.png')" >&2
