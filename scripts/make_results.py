@@ -366,9 +366,14 @@ def main():
              "timed on its own: the 100 of the error measurement, then timing rounds of warm-started iterations "
              "interleaved over the variants of the model), the cost without interference from other jobs on a "
              "shared machine; *time vs ARAP* compares it with plain ARAP on the same model in the same run. "
-             "Repeated runs on a busy shared machine still move these ratios by several percentage points. The "
-             "protocol tables use the protocol bench's own figure, the mean over the 100 iterations, which is "
-             "more exposed to other jobs. Setup = skeleton correlation + weights + factorization.")
+             "Repeated runs on a busy shared machine still move these ratios by several percentage points. "
+             "The fastest iteration leaves out work done every few iterations: with the volume constraint, the "
+             "direction's refresh (one more solve, every 10th global step) is in none of the fastest ones, so "
+             "the experiment tables understate that option's cost; the protocol tables, whose times include it, "
+             "are the ones its target is checked on. The protocol tables use the protocol bench's own figure, "
+             "the median over timing rounds of 10 warm-started iterations (rejected accelerated steps and "
+             "refreshes included), which is more exposed to other jobs. Setup = skeleton correlation + weights "
+             "+ factorization.")
     L.append("")
     L.append("## What the numbers show")
     L.append("")
