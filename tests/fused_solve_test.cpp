@@ -261,7 +261,7 @@ TEST(FusedSolve, SplitsAGridWithIsolatedNodes) {
   }
 }
 
-TEST(FusedSolve, MappedSolveGathersAddsAndScatters) {
+TEST(FusedSolve, MappedSolveGathersAddsScattersAndPacks) {
   // solve_mapped reads rows `map` of a larger B, adds the constant, solves, and writes
   // rows `map` of a larger X, leaving its other rows alone: the same as gathering,
   // solving and scattering by hand, serial (20x20) and split (120x90).
@@ -290,38 +290,16 @@ TEST(FusedSolve, MappedSolveGathersAddsAndScatters) {
     for (int r : map) mapped[r] = 1;
     for (int r = 0; r < m; ++r)
       if (!mapped[r]) EXPECT_EQ(big_X.row(r), Eigen::RowVector3d::Constant(42.0)) << "row " << r << " not mapped but written";
-    // A new factorization drops the map: solving mapped again without one is refused.
-    c.factor(A);
-    EXPECT_THROW(c.solve_mapped(big_B, big_X), std::exception);
-  }
-}
-
-TEST(FusedSolve, MappedSolveStoresPackedRowsAndCanLeaveTheConstantOut) {
-  // With a packed buffer, each solved row r is also stored as (x, y, z, 0) at 4r, the
-  // same values as in X, and the rows not mapped stay as they were; add_constant =
-  // false solves A⁻¹ B(rows) alone (the volume constraint's direction). Serial and split.
-  std::mt19937 rng(6);
-  for (auto [nx, ny] : {std::pair{20, 20}, {120, 90}}) {
-    const int n = nx * ny, m = n + 11;
-    const auto A = laplacian(n, grid(nx, ny), rng);
-    std::vector<int> map = shuffled(m, rng);
-    map.resize(n);
-    SparseCholesky c;
-    c.factor(A);
-    c.map_rows(map);
-    const Eigen::MatrixX3d big_B = random_rhs(m, rng);
-    c.set_constant(random_rhs(n, rng));
-    Eigen::MatrixX3d gathered(n, 3), expected;
+    // With a packed buffer each solved row r is also stored as (x, y, z, 0) at 4r, the
+    // rows not mapped left alone; add_constant = false solves A⁻¹ B(rows) alone (the
+    // volume constraint's direction).
     for (int i = 0; i < n; ++i) gathered.row(i) = big_B.row(map[i]);
     c.solve(gathered, expected);
-    Eigen::MatrixX3d big_X = Eigen::MatrixX3d::Zero(m, 3);
     std::vector<skelarap::detail::Row4> packed(m, skelarap::detail::Row4{{-1, -1, -1, -1}});
     c.solve_mapped(big_B, big_X, packed.front().v, /*add_constant=*/false);
     double worst = 0;
     for (int i = 0; i < n; ++i) worst = std::max(worst, (big_X.row(map[i]) - expected.row(i)).norm());
-    EXPECT_LT(worst, 1e-12 * expected.norm()) << nx << "x" << ny;
-    std::vector<char> mapped(m, 0);
-    for (int r : map) mapped[r] = 1;
+    EXPECT_LT(worst, 1e-12 * expected.norm()) << nx << "x" << ny << " without the constant";
     for (int r = 0; r < m; ++r) {
       const double* row = packed[r].v;
       if (!mapped[r]) {
@@ -331,6 +309,9 @@ TEST(FusedSolve, MappedSolveStoresPackedRowsAndCanLeaveTheConstantOut) {
       for (int k = 0; k < 3; ++k) ASSERT_EQ(row[k], big_X(r, k)) << "row " << r;
       ASSERT_EQ(row[3], 0) << "row " << r;
     }
+    // A new factorization drops the map: solving mapped again without one is refused.
+    c.factor(A);
+    EXPECT_THROW(c.solve_mapped(big_B, big_X), std::exception);
   }
 }
 
