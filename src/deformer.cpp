@@ -875,6 +875,7 @@ void Deformer::Impl::global_step(bool least_squares_form) {
   const auto start = Clock::now();
   const int nf = static_cast<int>(free_nodes.size());
   if (nf > 0) {
+    bool positions_packed = false;  // by the solve, for the volume constraint's face pass
     if (least_squares_form) {
       rhs_P.noalias() = b.topRows(P) - fixed_P;
       rhs_F.noalias() = B_Ft * rhs_P;
@@ -886,11 +887,11 @@ void Deformer::Impl::global_step(bool least_squares_form) {
     } else {
       // X(free) = A⁻¹ (b(free) − fixed + soft), gathered and scattered by the solve.
       const auto solve_start = Clock::now();
-      const bool pack = options.volume == VolumeConstraint::Global;
-      classical.solve_mapped(b, X, pack ? position_rows.front().v : nullptr);
+      positions_packed = options.volume == VolumeConstraint::Global;
+      classical.solve_mapped(b, X, positions_packed ? position_rows.front().v : nullptr);
       phase.solve += seconds_since(solve_start);
     }
-    hold_volume_constraint(least_squares_form, !least_squares_form);
+    hold_volume_constraint(least_squares_form, positions_packed);
   }
   solve_dependent();
   phase.global += seconds_since(start);
