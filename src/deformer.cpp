@@ -5,6 +5,7 @@
 #include "detail/edge_kernels.h"
 #include "detail/large_pages.h"
 #include "detail/parallel.h"
+#include "detail/region_cubics.h"
 #include "detail/rotation.h"
 #include "detail/sparse_cholesky.h"
 #include "detail/volume_terms.h"
@@ -296,28 +297,16 @@ struct Deformer::Impl {
   int iteration = 0;                   // of the current solve, for the refresh rule
 
   // Per-bone volume constraint: one multiplier per region, Newton on the small dense
-  // system vol_r(x₀ + Σ_k μ_k D_k) = target_r with D_k = A⁻¹ ∇vol_k.
+  // system vol_r(x₀ + Σ_k μ_k D_k) = target_r with D_k = A⁻¹ ∇vol_k, whose left sides
+  // are cubic polynomials in μ (detail/region_cubics.h).
   VolumeRegions regions;
   Eigen::VectorXd region_target;
   std::vector<Eigen::MatrixX3d> region_direction;  // per region, N x 3 (zero off the free nodes)
-  Eigen::MatrixX3d loop_direction;                 // (#loops · #regions) x 3: mean of D_k over loop l, row l·B + k
-  Eigen::MatrixX3d trial;                          // N x 3: x₀ + Σ μ_k D_k (global: x₀ + μ D)
-  Eigen::MatrixX3d predicted;                      // N x 3: where the directions' gradients are taken
-  // The faces grouped by region (corners f0, f1, f2; region r's from region_face_begin[r]),
-  // each D_k packed as rows, and one work item (region, direction, block of faces) per
-  // entry of region_items: region_residual's face pass runs the vectorized kernel of the
-  // global constraint (detail/volume_terms.h) over them.
-  std::vector<int> region_f0, region_f1, region_f2, region_face_begin;
-  std::vector<std::vector<detail::Row4>> region_direction_rows;
-  struct RegionItem {
-    int region, direction, lo, hi;  // faces [lo, hi) of the grouped order
-  };
-  std::vector<RegionItem> region_items;
-  std::vector<std::array<double, 2>> region_item_sums;
+  Eigen::MatrixX3d trial;                          // N x 3: x₀ + μ D (global), or where the directions' gradients are taken
+  detail::RegionCubics region_cubics;
   Eigen::VectorXd mu, mu_trial, residual, residual_trial, delta;
   Eigen::MatrixXd jacobian, jacobian_trial;
   Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd> jacobian_solver;
-  std::vector<Eigen::Vector3d> loop_apex;          // per loop: the centroid of its vertices now
   // Seconds spent per phase since solve() reset them, for SolveReport.
   struct PhaseSeconds {
     double local = 0, rhs = 0, global = 0, solve = 0;
@@ -354,17 +343,24 @@ struct Deformer::Impl {
   void global_step(bool least_squares);
   void hold_volume(bool least_squares, bool positions_packed);
   void pack_unsolved_rows();
+  // Where the solve and Anderson's combination pack the positions for the volume
+  // constraint's face pass (nullptr: no constraint).
+  detail::Row4* packed_positions() {
+    if (options.volume == VolumeConstraint::Global) return position_rows.data();
+    if (options.volume == VolumeConstraint::PerBone) return region_cubics.packed_positions();
+    return nullptr;
+  }
   // Per vertex, the faces' other two corners (j, k) in the face's order, so that
   // ∇vol_i = Σ (y_j × y_k) / 6 (CSR by vertex, built with the graph).
   std::vector<int> corner_offset;
   std::vector<std::array<int, 2>> corner_pairs;
   void volume_gradient(const Eigen::MatrixX3d& Y, Eigen::MatrixX3d& G) const;
-  void hold_region_volumes(bool least_squares);
+  void hold_region_volumes(bool least_squares, bool positions_packed);
   // positions_packed: position_rows already holds X's surface rows (written by the
   // solve, or by Anderson's combination), so the cubic need not pack them again.
   void hold_volume_constraint(bool least_squares, bool positions_packed = false) {
     if (options.volume == VolumeConstraint::Global) hold_volume(least_squares, positions_packed);
-    if (options.volume == VolumeConstraint::PerBone) hold_region_volumes(least_squares);
+    if (options.volume == VolumeConstraint::PerBone) hold_region_volumes(least_squares, positions_packed);
   }
   struct Anderson;
   std::unique_ptr<Anderson> anderson;
@@ -387,33 +383,13 @@ struct Deformer::Impl {
     const int B = regions.count;
     region_target = options.volume_scale * region_volumes(regions, mesh.V, mesh.F);
     region_direction.assign(B, Eigen::MatrixX3d::Zero(N, 3));
-    loop_direction.setZero(static_cast<Eigen::Index>(regions.loop_count()) * B, 3);
-    loop_apex.assign(regions.loop_count(), Eigen::Vector3d::Zero());
     trial.setZero(N, 3);
-    predicted.setZero(N, 3);
-    position_rows.resize(N);
-    region_direction_rows.assign(B, std::vector<detail::Row4>(n));
-    region_face_begin.assign(B + 1, 0);
-    for (int f = 0; f < F.rows(); ++f) ++region_face_begin[regions.face_region[f] + 1];
-    for (int r = 0; r < B; ++r) region_face_begin[r + 1] += region_face_begin[r];
-    region_f0.resize(F.rows()), region_f1.resize(F.rows()), region_f2.resize(F.rows());
-    std::vector<int> next(region_face_begin.begin(), region_face_begin.end() - 1);
-    for (int f = 0; f < F.rows(); ++f) {
-      const int at = next[regions.face_region[f]]++;
-      region_f0[at] = F(f, 0), region_f1[at] = F(f, 1), region_f2[at] = F(f, 2);
-    }
-    region_items.clear();
-    for (int r = 0; r < B; ++r)
-      for (int k = 0; k < B; ++k)
-        for (int lo = region_face_begin[r]; lo < region_face_begin[r + 1]; lo += face_block)
-          region_items.push_back({r, k, lo, std::min(lo + face_block, region_face_begin[r + 1])});
-    region_item_sums.resize(region_items.size());
+    region_cubics.set_up(regions, F, n, N);  // apexes after the N rows the solve packs
     for (Eigen::VectorXd* v : {&mu, &mu_trial, &residual, &residual_trial, &delta}) v->setZero(B);
     jacobian.setZero(B, B);
     jacobian_trial.setZero(B, B);
     jacobian_solver = Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd>(B, B);
   }
-  void region_residual(const Eigen::MatrixX3d& Y, Eigen::VectorXd& res, Eigen::MatrixXd& J);
   // position_rows = Y's first n rows packed for the face kernel (detail/volume_terms.h).
   void pack_positions(const Eigen::MatrixX3d& Y) {
     detail::parallel_for_blocks(n, [&](int lo, int hi) { detail::pack_rows(Y, lo, hi, false, position_rows.data()); },
@@ -887,8 +863,9 @@ void Deformer::Impl::global_step(bool least_squares_form) {
     } else {
       // X(free) = A⁻¹ (b(free) − fixed + soft), gathered and scattered by the solve.
       const auto solve_start = Clock::now();
-      positions_packed = options.volume == VolumeConstraint::Global;
-      classical.solve_mapped(b, X, positions_packed ? position_rows.front().v : nullptr);
+      detail::Row4* packed = packed_positions();
+      positions_packed = packed != nullptr;
+      classical.solve_mapped(b, X, packed ? packed->v : nullptr);
       phase.solve += seconds_since(solve_start);
     }
     hold_volume_constraint(least_squares_form, positions_packed);
@@ -993,7 +970,7 @@ void Deformer::Impl::pack_direction_terms() {
 // stores the others (global_step).
 void Deformer::Impl::pack_unsolved_rows() {
   for (int v = 0; v < n; ++v)
-    if (slot[v] < 0) detail::pack_rows(X, v, v + 1, false, position_rows.data());
+    if (slot[v] < 0) detail::pack_rows(X, v, v + 1, false, packed_positions());
 }
 
 void Deformer::Impl::hold_volume(bool least_squares_form, bool positions_packed) {
@@ -1047,96 +1024,32 @@ void Deformer::Impl::hold_volume(bool least_squares_form, bool positions_packed)
   }, 8 * kParallelNodes, 4096);
 }
 
-// Residual vol_r(Y) − target_r of every region and the Jacobian
-// J(r, k) = ∇vol_r(Y) · D_k: the faces through the global constraint's kernel, one
-// work item per (region, direction, block of faces) in parallel, summed in item order
-// (thread-independent), then the closing fans.
-void Deformer::Impl::region_residual(const Eigen::MatrixX3d& Y, Eigen::VectorXd& res, Eigen::MatrixXd& J) {
-  const int B = regions.count;
-  pack_positions(Y);
-  const int items = static_cast<int>(region_items.size());
-  detail::parallel_for_blocks(items, [&](int i0, int i1) {
-    for (int i = i0; i < i1; ++i) {
-      const RegionItem& it = region_items[i];
-      region_item_sums[i] = detail::face_volume_terms(region_f0.data(), region_f1.data(), region_f2.data(), it.lo, it.hi,
-                                                      position_rows.data(), region_direction_rows[it.direction].data());
-    }
-  }, 2, 1);
-  res.setZero();
-  J.setZero();
-  for (int i = 0; i < items; ++i) {
-    const RegionItem& it = region_items[i];
-    if (it.direction == 0) res[it.region] += region_item_sums[i][0] / 6;  // (every direction's first sum is the volume)
-    J(it.region, it.direction) += region_item_sums[i][1] / 6;
-  }
-  // The closing fans (few), serially: triangle (v, u, centroid of the loop).
-  for (int l = 0; l < regions.loop_count(); ++l) loop_apex[l] = loop_mean(regions, Y, l);
-  for (const auto& e : regions.fan_edges) {
-    const Eigen::Vector3d v = Y.row(e.v), u = Y.row(e.u), c = loop_apex[e.loop];
-    const Eigen::Vector3d gv = u.cross(c), gu = c.cross(v), gc = v.cross(u);
-    res[e.region] += v.dot(gv) / 6;
-    for (int k = 0; k < B; ++k) {
-      const Eigen::MatrixX3d& D = region_direction[k];
-      J(e.region, k) += (D.row(e.v).dot(gv) + D.row(e.u).dot(gu) + loop_direction.row(e.loop * B + k).dot(gc)) / 6;
-    }
-  }
-  res -= region_target;
-}
-
-void Deformer::Impl::hold_region_volumes(bool least_squares_form) {
+void Deformer::Impl::hold_region_volumes(bool least_squares_form, bool positions_packed) {
   const int nf = static_cast<int>(free_nodes.size());
   const int B = regions.count;
   const bool refresh = refresh_volume_direction();
   count_volume_step(refresh);
   // D_k = A⁻¹ ∇vol_k(Y), one solve per region.
   auto compute_directions = [&](const Eigen::MatrixX3d& Y) {
-    for (int k = 0; k < B; ++k) region_direction[k].setZero();
-    for (Eigen::Index f = 0; f < F.rows(); ++f) {
-      Eigen::MatrixX3d& G = region_direction[regions.face_region[f]];
-      const Eigen::Vector3d a = Y.row(F(f, 0)), b = Y.row(F(f, 1)), c = Y.row(F(f, 2));
-      G.row(F(f, 0)) += b.cross(c).transpose() / 6;
-      G.row(F(f, 1)) += c.cross(a).transpose() / 6;
-      G.row(F(f, 2)) += a.cross(b).transpose() / 6;
-    }
-    for (int l = 0; l < regions.loop_count(); ++l) loop_apex[l] = loop_mean(regions, Y, l);
-    for (const auto& e : regions.fan_edges) {
-      Eigen::MatrixX3d& G = region_direction[e.region];
-      const Eigen::Vector3d v = Y.row(e.v), u = Y.row(e.u), c = loop_apex[e.loop];
-      G.row(e.v) += u.cross(c).transpose() / 6;
-      G.row(e.u) += c.cross(v).transpose() / 6;
-      const Eigen::RowVector3d gc = v.cross(u).transpose() / 6;
-      const int begin = regions.loop_begin[e.loop], end = regions.loop_begin[e.loop + 1];
-      for (int k = begin; k < end; ++k) G.row(regions.loop_vertex[k]) += gc / (end - begin);
-    }
+    region_cubics.gradients(Y, region_direction);
     for (int k = 0; k < B; ++k) {
       for (int s = 0; s < nf; ++s) gradient_F.row(s) = region_direction[k].row(free_nodes[s]);
       (least_squares_form ? least_squares : classical).solve(gradient_F, direction_F);
       region_direction[k].setZero();
       for (int s = 0; s < nf; ++s) region_direction[k].row(free_nodes[s]) = direction_F.row(s);
-      for (int l = 0; l < regions.loop_count(); ++l)
-        loop_direction.row(l * B + k) = loop_mean(regions, region_direction[k], l).transpose();
-      detail::pack_rows(region_direction[k], 0, n, true, region_direction_rows[k].data());
     }
+    region_cubics.set_directions(region_direction);
     have_direction = true;
   };
-  // Newton on μ with step halving; the Jacobian's pseudo-inverse copes with a region
-  // whose volume the constraints fix (all its vertices constrained: D_k = 0). It starts
-  // from the previous global step's μ, and every trial point is evaluated with its
-  // Jacobian, so an accepted step is ready for the next one (one pass over the faces
-  // per step; the chord method, which keeps the first Jacobian, converged linearly and
-  // took more passes: 1.5 against 1.2 ms per iteration on the two-bone capsule bend, and
-  // again in session 15 with Jacobian-free residual passes, 2.7-3.4x the time of the
-  // same skeleton without the constraint against 1.9-2.1x).
-  // Leaves x₀ + Σ μ_k D_k in `trial`.
-  auto evaluate = [&](const Eigen::VectorXd& m, Eigen::VectorXd& res, Eigen::MatrixXd& J) {
-    trial = X;
-    for (int k = 0; k < B; ++k) trial.noalias() += m[k] * region_direction[k];
-    region_residual(trial, res, J);
-  };
-  auto project = [&] {
+  // The μ that puts every region at its target: Newton with step halving on the region
+  // cubics (no pass over the mesh per step), from the previous global step's μ. The
+  // Jacobian's pseudo-inverse copes with a region whose volume the constraints fix (all
+  // its vertices constrained: D_k = 0).
+  auto solve_multipliers = [&] {
     if (!mu.allFinite()) mu.setZero();
-    evaluate(mu, residual, jacobian);
-    bool trial_is_mu = true;
+    region_cubics.set_positions(X, positions_packed);
+    positions_packed = true;
+    region_cubics.evaluate(mu, region_target, residual, jacobian);
     // Stop at round-off of a sum over the faces (a few 1e-15 relative).
     const double tolerance = 1e-13 * region_target.cwiseAbs().maxCoeff();
     for (int it = 0; it < 30 && residual.cwiseAbs().maxCoeff() > tolerance; ++it) {
@@ -1144,36 +1057,35 @@ void Deformer::Impl::hold_region_volumes(bool least_squares_form) {
       delta.noalias() = jacobian_solver.solve(residual);
       double step = 1;
       bool improved = false;
-      for (int h = 0; h < 10 && !improved; ++h, step *= 0.5) {
+      for (int h = 0; h < 30 && !improved; ++h, step *= 0.5) {
         mu_trial = mu - step * delta;
-        evaluate(mu_trial, residual_trial, jacobian_trial);
-        trial_is_mu = false;
+        region_cubics.evaluate(mu_trial, region_target, residual_trial, jacobian_trial);
         improved = residual_trial.norm() < residual.norm();
       }
       if (!improved) break;
       mu.swap(mu_trial);
       residual.swap(residual_trial);
       jacobian.swap(jacobian_trial);
-      trial_is_mu = true;
-    }
-    if (!trial_is_mu) {
-      trial = X;
-      for (int k = 0; k < B; ++k) trial.noalias() += mu[k] * region_direction[k];
     }
   };
   if (refresh) {
     // As in hold_volume: the gradients are taken at x₀ projected with the last
     // directions, so that the fixed point is a KKT point (the first time, at x₀).
     if (have_direction) {
-      project();
-      predicted.swap(trial);
-      compute_directions(predicted);
+      solve_multipliers();
+      trial = X;
+      for (int k = 0; k < B; ++k) trial.noalias() += mu[k] * region_direction[k];
+      compute_directions(trial);
     } else {
       compute_directions(X);
     }
   }
-  project();
-  X.swap(trial);
+  solve_multipliers();
+  // X += Σ μ_k D_k, in parallel, per column as Eigen segments (as in hold_volume).
+  detail::parallel_for_blocks(N, [&](int lo, int hi) {
+    for (int k = 0; k < B; ++k)
+      for (int c = 0; c < 3; ++c) X.col(c).segment(lo, hi - lo) += mu[k] * region_direction[k].col(c).segment(lo, hi - lo);
+  }, 8 * kParallelNodes, 4096);
 }
 
 void Deformer::Impl::solve_dependent() {
@@ -1597,7 +1509,7 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
   auto place_constraints = [&] {
     for (size_t k = 0; k < d.constrained.size(); ++k)
       if (d.slot[d.constrained[k]] < 0) d.X.row(d.constrained[k]) = targets.row(static_cast<Eigen::Index>(k));
-    if (d.options.volume == VolumeConstraint::Global) d.pack_unsolved_rows();
+    if (d.packed_positions()) d.pack_unsolved_rows();
   };
 
   SolveReport report;
@@ -1717,18 +1629,18 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
     if (accelerate) {
       // On the primary nodes only: one-way skeleton points follow the surface (so the
       // one-way surface stays plain ARAP's, accelerated or not).
-      // With the global volume constraint, the combination's surface rows are packed
+      // With a volume constraint, the combination's surface rows are packed
       // for the re-projection's face pass as they are written.
-      const bool pack = d.options.volume == VolumeConstraint::Global;
+      detail::Row4* const packed = d.packed_positions();
       d.anderson->step(d.X.topRows(d.P), [&](int lo, int hi) {
-        if (pack && lo < d.n) detail::pack_rows(d.X, lo, std::min(hi, d.n), false, d.position_rows.data());
+        if (packed && lo < d.n) detail::pack_rows(d.X, lo, std::min(hi, d.n), false, packed);
       });
       if (d.anderson->combined) {
         if (d.options.volume != VolumeConstraint::Off) {
           // The combination of volume-holding iterates does not hold the volume
           // exactly: project it back along the current direction(s).
           d.reuse_volume_direction = true;
-          d.hold_volume_constraint(least_squares_form, pack);
+          d.hold_volume_constraint(least_squares_form, packed != nullptr);
           d.reuse_volume_direction = false;
         }
         d.solve_dependent();

@@ -1,3 +1,4 @@
+#include "detail/region_cubics.h"
 #include "test_util.h"
 
 #include <skelarap/deform.h>
@@ -159,4 +160,86 @@ TEST(VolumeRegions, RegionWithoutPositiveRestVolumeIsWarnedAbout) {
   const Mesh m = make_capsule(1, 8, 24, 48);
   const Skeleton two = two_bone_capsule_skeleton();
   EXPECT_TRUE(deform(m, test::capsule_bend(m), skeleton_volume_options(VolumeConstraint::PerBone), so, &two).warnings.empty());
+}
+
+namespace {
+// A chain of `bones` equal bones along the capsule's axis (z from 0 to 8).
+Skeleton capsule_chain(int bones) {
+  std::string joints, links;
+  for (int j = 0; j <= bones; ++j) {
+    joints += (j ? "," : "") + std::string("[0,0,") + std::to_string(8.0 * j / bones) + "]";
+    if (j < bones) links += (j ? "," : "") + std::string("[") + std::to_string(j) + "," + std::to_string(j + 1) + "]";
+  }
+  return parse_skeleton("{\"joints\":[" + joints + "],\"bones\":[" + links + "]}");
+}
+}  // namespace
+
+TEST(RegionCubics, PolynomialsAreTheRegionVolumesAlongTheDirections) {
+  // hold_region_volumes solves vol_r(x + Σ μ_k D_k) = target_r on these polynomials
+  // alone, so they must be the region volumes exactly (fans included), with the right
+  // Jacobian. 9 bones exercise the chunking of the directions (8 per face pass) and of
+  // the pairs (36 per dot pass).
+  const Mesh m = make_capsule(1, 8, 16, 48);
+  const int n = m.vertex_count();
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(-1, 1);
+  for (int bones : {2, 3, 9}) {
+    const SkeletonEdges skeleton = correlate_skeleton(m, capsule_chain(bones));
+    const VolumeRegions regions = bone_volume_regions(m, skeleton);
+    ASSERT_EQ(regions.count, bones);
+    const int B = regions.count, N = n + 7;  // 7 rows past the vertices, as the skeleton's
+    detail::RegionCubics cubics;
+    cubics.set_up(regions, m.F, n, N);
+    Eigen::MatrixX3d X = Eigen::MatrixX3d::Zero(N, 3);
+    X.topRows(n) = m.V;
+    for (int i = 0; i < n; ++i)
+      for (int c = 0; c < 3; ++c) X(i, c) += 0.05 * u(rng);
+    std::vector<Eigen::MatrixX3d> D(B, Eigen::MatrixX3d::Zero(N, 3));
+    for (auto& d : D)
+      for (int i = 0; i < n; ++i)
+        for (int c = 0; c < 3; ++c) d(i, c) = u(rng);
+    cubics.set_directions(D);
+    cubics.set_positions(X, false);
+    const Eigen::VectorXd zero = Eigen::VectorXd::Zero(B);
+    Eigen::VectorXd residual(B), moved(B);
+    Eigen::MatrixXd jacobian(B, B), unused(B, B);
+    for (int trial = 0; trial < 4; ++trial) {
+      Eigen::VectorXd mu(B);
+      for (int k = 0; k < B; ++k) mu[k] = 0.3 * u(rng);
+      auto at = [&](const Eigen::VectorXd& m_) {
+        Eigen::MatrixX3d Y = X.topRows(n);
+        for (int k = 0; k < B; ++k) Y += m_[k] * D[k].topRows(n);
+        return region_volumes(regions, Y, m.F);
+      };
+      cubics.evaluate(mu, zero, residual, jacobian);
+      const Eigen::VectorXd exact = at(mu);
+      for (int r = 0; r < B; ++r) EXPECT_NEAR(residual[r], exact[r], 1e-12 * exact.cwiseAbs().sum()) << bones << " bones, region " << r;
+      const double h = 1e-6;
+      for (int k = 0; k < B; ++k) {
+        Eigen::VectorXd plus = mu, minus = mu;
+        plus[k] += h, minus[k] -= h;
+        const Eigen::VectorXd slope = (at(plus) - at(minus)) / (2 * h);
+        for (int r = 0; r < B; ++r)
+          EXPECT_NEAR(jacobian(r, k), slope[r], 1e-6 * (1 + std::abs(slope[r]))) << bones << " bones, region " << r << ", direction " << k;
+      }
+    }
+    // Positions packed by the caller give the same cubics.
+    Eigen::VectorXd mu = Eigen::VectorXd::Constant(B, 0.1);
+    cubics.evaluate(mu, zero, residual, jacobian);
+    detail::pack_rows(X, 0, n, false, cubics.packed_positions());
+    cubics.set_positions(X, true);
+    cubics.evaluate(mu, zero, moved, unused);
+    EXPECT_LT((moved - residual).cwiseAbs().maxCoeff(), 1e-13 * residual.cwiseAbs().sum());
+    // gradients(): ∇vol_r on the vertex rows, zero on the others.
+    std::vector<Eigen::MatrixX3d> G(B, Eigen::MatrixX3d::Constant(N, 3, 7.0));
+    cubics.gradients(X, G);
+    const double h = 1e-6;
+    const Eigen::MatrixX3d Xn = X.topRows(n);
+    const Eigen::VectorXd slope = (region_volumes(regions, Xn + h * D[0].topRows(n), m.F) -
+                                   region_volumes(regions, Xn - h * D[0].topRows(n), m.F)) / (2 * h);
+    for (int r = 0; r < B; ++r) {
+      EXPECT_NEAR((G[r].topRows(n).cwiseProduct(D[0].topRows(n))).sum(), slope[r], 1e-6 * (1 + std::abs(slope[r]))) << bones << " bones, region " << r;
+      EXPECT_EQ(G[r].bottomRows(N - n).cwiseAbs().maxCoeff(), 0.0);
+    }
+  }
 }

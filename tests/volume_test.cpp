@@ -173,6 +173,36 @@ TEST(Volume, FaceTermsMatchTheTripleProducts) {
   EXPECT_NEAR(terms[1], 6 * (signed_volume(Xp, m.F) - signed_volume(Xm, m.F)) / (2 * h), 1e-5 * (1 + std::abs(terms[1])));
 }
 
+TEST(Volume, FaceTermsOfSeveralDirectionsMatchOneAtATime) {
+  // face_volume_terms_multi (the per-bone constraint's face pass) against the
+  // one-direction kernel, for every count it takes.
+  const Mesh m = make_capsule(1, 8, 13, 17);
+  const int n = m.vertex_count(), faces = static_cast<int>(m.F.rows());
+  std::mt19937 rng(4);
+  std::uniform_real_distribution<double> u(-2, 2);
+  Eigen::MatrixX3d X = m.V;
+  std::vector<std::vector<detail::Row4>> d(detail::kMaxFaceDirections, std::vector<detail::Row4>(n));
+  std::vector<const detail::Row4*> pointers;
+  for (auto& rows : d) {
+    Eigen::MatrixX3d D(n, 3);
+    for (Eigen::Index i = 0; i < D.size(); ++i) D.data()[i] = u(rng);
+    detail::pack_rows(D, 0, n, true, rows.data());
+    pointers.push_back(rows.data());
+  }
+  std::vector<detail::Row4> x(n);
+  detail::pack_rows(X, 0, n, false, x.data());
+  const int *f0 = m.F.col(0).data(), *f1 = m.F.col(1).data(), *f2 = m.F.col(2).data();
+  for (int count = 1; count <= detail::kMaxFaceDirections; ++count) {
+    std::vector<double> sums(1 + count);
+    detail::face_volume_terms_multi(f0, f1, f2, 3, faces, x.data(), pointers.data(), count, sums.data());
+    for (int q = 0; q < count; ++q) {
+      const auto one = detail::face_volume_terms(f0, f1, f2, 3, faces, x.data(), pointers[q]);
+      EXPECT_NEAR(sums[0], one[0], 1e-12 * std::abs(one[0])) << count;
+      EXPECT_NEAR(sums[1 + q], one[1], 1e-12 * (1 + std::abs(one[1]))) << count << " directions, direction " << q;
+    }
+  }
+}
+
 // Issue 4 bounds the edge error with the option at 1.1x that without it after 10
 // iterations. The converged shapes themselves are further apart on the protocol's 434-
 // and 1,794-vertex capsules (about 1.13x and 1.34x), and the ratio climbs from about

@@ -53,4 +53,28 @@ double row_dot_sum(const Row4* x, const Row4* g, int lo, int hi) {
   return base::dot_rows(x, g, lo, hi);
 }
 
+void face_volume_terms_multi(const int* f0, const int* f1, const int* f2, int lo, int hi, const Row4* x,
+                             const Row4* const* d, int count, double* sums) {
+#ifdef SKELARAP_X86_KERNELS
+  if (cpu_has_avx2_fma()) return avx2::face_terms_multi(f0, f1, f2, lo, hi, x, d, count, sums);
+#endif
+  base::face_terms_multi(f0, f1, f2, lo, hi, x, d, count, sums);
+}
+
+void gathered_row_dots(const Row4* x, const int* index, const Row4* q, int stride, int count, int lo, int hi,
+                       double* sums) {
+#ifdef SKELARAP_X86_KERNELS
+  if (cpu_has_avx2_fma()) return avx2::gathered_dots(x, index, q, stride, count, lo, hi, sums);
+#endif
+  base::gathered_dots(x, index, q, stride, count, lo, hi, sums);
+}
+
+void pair_cross_sums(const int* corner_begin, const int* corner_rows, int lo, int hi, const Row4* const* d,
+                     const int* pk, const int* pl, int count, Row4* out, int stride) {
+#ifdef SKELARAP_X86_KERNELS
+  if (cpu_has_avx2_fma()) return avx2::pair_crosses(corner_begin, corner_rows, lo, hi, d, pk, pl, count, out, stride);
+#endif
+  base::pair_crosses(corner_begin, corner_rows, lo, hi, d, pk, pl, count, out, stride);
+}
+
 }  // namespace skelarap::detail

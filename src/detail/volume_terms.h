@@ -32,4 +32,26 @@ std::array<double, 2> face_volume_terms(const int* f0, const int* f1, const int*
 /// Σ over rows [lo, hi) of x[i]·g[i] (both packed by pack_rows(…, false)).
 double row_dot_sum(const Row4* x, const Row4* g, int lo, int hi);
 
+/// Directions per call of face_volume_terms_multi, dot products per gathered_row_dots.
+constexpr int kMaxFaceDirections = 8;
+constexpr int kMaxGatheredDots = 36;
+
+/// face_volume_terms for `count` ≤ kMaxFaceDirections directions d[0 .. count) at once
+/// (each face's cross products once): sums[0] = Σ a·(b × c), sums[1 + q] = the slope
+/// along d[q].
+void face_volume_terms_multi(const int* f0, const int* f1, const int* f2, int lo, int hi, const Row4* x,
+                             const Row4* const* d, int count, double* sums);
+
+/// sums[p] = Σ over s in [lo, hi) of x[index[s]]·q[s·stride + p], p < count ≤
+/// kMaxGatheredDots: several dot products of gathered rows with one pass over q.
+void gathered_row_dots(const Row4* x, const int* index, const Row4* q, int stride, int count, int lo, int hi,
+                       double* sums);
+
+/// The polarized volume gradients of pairs of packed fields (detail/region_cubics.h):
+/// out[s·stride + p] = Σ (u_a × v_b + v_a × u_b) / 12 over the corners (a, b) of row s,
+/// corner_rows[2c], corner_rows[2c + 1] for c in [corner_begin[s], corner_begin[s + 1]),
+/// with u = d[pk[p]] and v = d[pl[p]], for s in [lo, hi) and p < count ≤ kMaxGatheredDots.
+void pair_cross_sums(const int* corner_begin, const int* corner_rows, int lo, int hi, const Row4* const* d,
+                     const int* pk, const int* pl, int count, Row4* out, int stride);
+
 }  // namespace skelarap::detail

@@ -66,3 +66,101 @@ static std::array<double, 2> face_terms(const int* f0, const int* f1, const int*
   const v4d volume = volume0 + volume1, slope = slope0 + slope1;
   return {volume[0] + volume[1] + volume[2], slope[0] + slope[1] + slope[2]};
 }
+
+// face_terms for `count` ≤ kMaxFaceDirections directions at once: the cross products of
+// each face are computed once and dotted with every direction (the per-bone constraint).
+// The count is a template parameter so that the accumulators stay in registers (a loop
+// over a run-time count kept them in memory, a store-to-load chain per face).
+template <int Count>
+static void face_terms_n(const int* f0, const int* f1, const int* f2, int lo, int hi, const v4d* X,
+                         const Row4* const* d, double* sums) {
+  const v4d* D[Count];
+  v4d volume = {0, 0, 0, 0}, slope[Count];
+  for (int q = 0; q < Count; ++q) D[q] = reinterpret_cast<const v4d*>(d[q]), slope[q] = volume;
+  for (int f = lo; f < hi; ++f) {
+    const int i = f0[f], j = f1[f], k = f2[f];
+    const v4d a = X[i], b = X[j], c = X[k];
+    const v4d ra = yzx(a), rb = yzx(b), rc = yzx(c);
+    const v4d bc = b * rc - rb * c, ca = c * ra - rc * a, ab = a * rb - ra * b;  // zxy of the crosses
+    volume += zxy(a) * bc;
+    for (int q = 0; q < Count; ++q) slope[q] += D[q][i] * bc + D[q][j] * ca + D[q][k] * ab;
+  }
+  sums[0] = volume[0] + volume[1] + volume[2];
+  for (int q = 0; q < Count; ++q) sums[1 + q] = slope[q][0] + slope[q][1] + slope[q][2];
+}
+
+static void face_terms_multi(const int* f0, const int* f1, const int* f2, int lo, int hi, const Row4* x,
+                             const Row4* const* d, int count, double* sums) {
+  const v4d* X = reinterpret_cast<const v4d*>(x);
+  switch (count) {
+    case 1: return face_terms_n<1>(f0, f1, f2, lo, hi, X, d, sums);
+    case 2: return face_terms_n<2>(f0, f1, f2, lo, hi, X, d, sums);
+    case 3: return face_terms_n<3>(f0, f1, f2, lo, hi, X, d, sums);
+    case 4: return face_terms_n<4>(f0, f1, f2, lo, hi, X, d, sums);
+    case 5: return face_terms_n<5>(f0, f1, f2, lo, hi, X, d, sums);
+    case 6: return face_terms_n<6>(f0, f1, f2, lo, hi, X, d, sums);
+    case 7: return face_terms_n<7>(f0, f1, f2, lo, hi, X, d, sums);
+    default: return face_terms_n<8>(f0, f1, f2, lo, hi, X, d, sums);  // count ≤ kMaxFaceDirections = 8
+  }
+}
+
+// Σ over [lo, hi) of x[index[s]] · q[s · stride + p] for p in [0, count): `count` dot
+// products sharing one gather of x per s (a template count for the few-bone case, as
+// above).
+template <int Count>
+static void gathered_dots_n(const v4d* X, const int* index, const v4d* Q, int stride, int count, int lo, int hi,
+                            double* sums) {
+  const int n = Count > 0 ? Count : count;
+  v4d acc[Count > 0 ? Count : kMaxGatheredDots];
+  for (int p = 0; p < n; ++p) acc[p] = (v4d){0, 0, 0, 0};
+  for (int s = lo; s < hi; ++s) {
+    const v4d xs = X[index[s]];
+    const v4d* qs = Q + static_cast<long>(s) * stride;
+    for (int p = 0; p < n; ++p) acc[p] += xs * qs[p];
+  }
+  for (int p = 0; p < n; ++p) sums[p] = acc[p][0] + acc[p][1] + acc[p][2];
+}
+
+static void gathered_dots(const Row4* x, const int* index, const Row4* q, int stride, int count, int lo, int hi,
+                          double* sums) {
+  const v4d* X = reinterpret_cast<const v4d*>(x);
+  const v4d* Q = reinterpret_cast<const v4d*>(q);
+  switch (count) {
+    case 1: return gathered_dots_n<1>(X, index, Q, stride, count, lo, hi, sums);
+    case 3: return gathered_dots_n<3>(X, index, Q, stride, count, lo, hi, sums);
+    case 6: return gathered_dots_n<6>(X, index, Q, stride, count, lo, hi, sums);
+    case 10: return gathered_dots_n<10>(X, index, Q, stride, count, lo, hi, sums);
+    default: return gathered_dots_n<0>(X, index, Q, stride, count, lo, hi, sums);
+  }
+}
+
+// out[s · stride + p] = Σ over row s's corners (a, b) of (u_a × v_b + v_a × u_b) / 12
+// with u = d[pk[p]], v = d[pl[p]], for s in [lo, hi) and p < count ≤ kMaxGatheredDots
+// (corner_rows: a, b per corner). With u = v this is Σ u_a × u_b / 6.
+static void pair_crosses(const int* corner_begin, const int* corner_rows, int lo, int hi, const Row4* const* d,
+                         const int* pk, const int* pl, int count, Row4* out, int stride) {
+  // Pair by pair, so that the sum stays in a register (an array of sums indexed by the
+  // pair went through memory: a store-to-load chain per corner).
+  for (int s = lo; s < hi; ++s) {
+    v4d* o = reinterpret_cast<v4d*>(out + static_cast<long>(s) * stride);
+    for (int p = 0; p < count; ++p) {
+      const v4d* U = reinterpret_cast<const v4d*>(d[pk[p]]);
+      const v4d* V = reinterpret_cast<const v4d*>(d[pl[p]]);
+      v4d acc = {0, 0, 0, 0};
+      if (U == V) {  // (u_a × u_b + u_a × u_b) / 12: one cross product
+        for (int c = corner_begin[s]; c < corner_begin[s + 1]; ++c) {
+          const v4d ua = U[corner_rows[2 * c]], ub = U[corner_rows[2 * c + 1]];
+          acc += ua * yzx(ub) - yzx(ua) * ub;  // zxy of the cross
+        }
+        o[p] = yzx(acc) * (1.0 / 6);
+        continue;
+      }
+      for (int c = corner_begin[s]; c < corner_begin[s + 1]; ++c) {
+        const int a = corner_rows[2 * c], b = corner_rows[2 * c + 1];
+        const v4d ua = U[a], ub = U[b], va = V[a], vb = V[b];
+        acc += ua * yzx(vb) - yzx(ua) * vb + va * yzx(ub) - yzx(va) * ub;  // zxy of the crosses
+      }
+      o[p] = yzx(acc) * (1.0 / 12);
+    }
+  }
+}

@@ -1,0 +1,253 @@
+#include "detail/region_cubics.h"
+
+#include "detail/parallel.h"
+
+#include <algorithm>
+#include <limits>
+
+namespace skelarap::detail {
+
+namespace {
+// Work items small enough that the two threads share them evenly (the face items come
+// first, the dot items after them, in one pass).
+constexpr int kFaceBlock = 1024;    // faces per work item of the face pass
+constexpr int kRowBlock = 512;      // rows per work item of the dot pass
+constexpr int kParallelRows = 1024;  // fewer rows run serially
+constexpr int kSerialFaces = 8192;   // fewer faces (and fans) run serially
+
+Eigen::Map<const Eigen::Vector3d> vec(const Row4& r) { return Eigen::Map<const Eigen::Vector3d>(r.v); }
+}  // namespace
+
+void RegionCubics::set_up(const VolumeRegions& regions, const Eigen::MatrixX3i& F, int vertices, int apex_row) {
+  const int B = regions_ = regions.count;
+  n_ = vertices;
+  apex_row_ = std::max(apex_row, vertices);
+  rows_ = apex_row_ + regions.loop_count();
+  loop_begin_ = regions.loop_begin.empty() ? std::vector<int>{0} : regions.loop_begin;
+  loop_vertex_ = regions.loop_vertex;
+
+  // The faces, then the closing fans (v, u, apex), grouped by region.
+  face_begin_.assign(B + 1, 0);
+  for (Eigen::Index f = 0; f < F.rows(); ++f) ++face_begin_[regions.face_region[f] + 1];
+  for (const auto& e : regions.fan_edges) ++face_begin_[e.region + 1];
+  for (int r = 0; r < B; ++r) face_begin_[r + 1] += face_begin_[r];
+  const int faces = face_begin_[B];
+  f0_.resize(faces), f1_.resize(faces), f2_.resize(faces);
+  std::vector<int> next(face_begin_.begin(), face_begin_.end() - 1);
+  for (Eigen::Index f = 0; f < F.rows(); ++f) {
+    const int at = next[regions.face_region[f]]++;
+    f0_[at] = F(f, 0), f1_[at] = F(f, 1), f2_[at] = F(f, 2);
+  }
+  for (const auto& e : regions.fan_edges) {
+    const int at = next[e.region]++;
+    f0_[at] = e.v, f1_[at] = e.u, f2_[at] = apex_row_ + e.loop;
+  }
+
+  // Each region's support (its rows in increasing order: the apexes last) and corners.
+  support_.clear(), corners_.clear();
+  support_begin_.assign(1, 0), corner_begin_.assign(1, 0);
+  std::vector<int> position(static_cast<size_t>(rows_), -1);  // row → its index in support_ (current region)
+  for (int r = 0; r < B; ++r) {
+    const size_t first = support_.size();
+    for (int f = face_begin_[r]; f < face_begin_[r + 1]; ++f)
+      for (int v : {f0_[f], f1_[f], f2_[f]})
+        if (position[v] < 0) position[v] = 0, support_.push_back(v);
+    std::sort(support_.begin() + static_cast<long>(first), support_.end());
+    std::vector<int> corners_of(support_.size() - first, 0);
+    for (size_t s = first; s < support_.size(); ++s) position[support_[s]] = static_cast<int>(s);
+    for (int f = face_begin_[r]; f < face_begin_[r + 1]; ++f)
+      for (int v : {f0_[f], f1_[f], f2_[f]}) ++corners_of[position[v] - first];
+    for (int c : corners_of) corner_begin_.push_back(corner_begin_.back() + c);
+    corners_.resize(static_cast<size_t>(corner_begin_.back()));
+    std::vector<int> fill(corner_begin_.begin() + static_cast<long>(first), corner_begin_.end() - 1);
+    for (int f = face_begin_[r]; f < face_begin_[r + 1]; ++f) {
+      const int a = f0_[f], b = f1_[f], c = f2_[f];  // ∇_a = b × c, ∇_b = c × a, ∇_c = a × b
+      corners_[fill[position[a] - first]++] = {b, c};
+      corners_[fill[position[b] - first]++] = {c, a};
+      corners_[fill[position[c] - first]++] = {a, b};
+    }
+    for (size_t s = first; s < support_.size(); ++s) position[support_[s]] = -1;
+    support_begin_.push_back(static_cast<int>(support_.size()));
+  }
+
+  pair_k_.clear(), pair_l_.clear(), triple_k_.clear(), triple_l_.clear(), triple_m_.clear();
+  for (int k = 0; k < B; ++k)
+    for (int l = k; l < B; ++l) {
+      pair_k_.push_back(k), pair_l_.push_back(l);
+      for (int m = l; m < B; ++m) triple_k_.push_back(k), triple_l_.push_back(l), triple_m_.push_back(m);
+    }
+  pairs_ = static_cast<int>(pair_k_.size());
+  triples_ = static_cast<int>(triple_k_.size());
+
+  face_items_.clear(), dot_items_.clear();
+  for (int r = 0; r < B; ++r) {
+    for (int first = 0; first < B; first += kMaxFaceDirections)
+      for (int lo = face_begin_[r]; lo < face_begin_[r + 1]; lo += kFaceBlock)
+        face_items_.push_back({r, first, std::min(kMaxFaceDirections, B - first), lo, std::min(lo + kFaceBlock, face_begin_[r + 1])});
+    for (int first = 0; first < pairs_; first += kMaxGatheredDots)
+      for (int lo = support_begin_[r]; lo < support_begin_[r + 1]; lo += kRowBlock)
+        dot_items_.push_back({r, first, std::min(kMaxGatheredDots, pairs_ - first), lo, std::min(lo + kRowBlock, support_begin_[r + 1])});
+  }
+  face_sums_.assign(face_items_.size() * (1 + kMaxFaceDirections), 0);
+  dot_sums_.assign(dot_items_.size() * kMaxGatheredDots, 0);
+  fields_.assign(support_.size() * static_cast<size_t>(pairs_), Row4{});
+  positions_.assign(static_cast<size_t>(rows_), Row4{});
+  gradient_rows_.assign(static_cast<size_t>(rows_), Row4{});
+  directions_.assign(B, std::vector<Row4>(static_cast<size_t>(rows_)));
+  rotated_directions_.assign(B, std::vector<Row4>(static_cast<size_t>(rows_)));
+  rotated_pointers_.resize(B), direction_pointers_.resize(B);
+  for (int k = 0; k < B; ++k) rotated_pointers_[k] = rotated_directions_[k].data(), direction_pointers_[k] = directions_[k].data();
+  support_gradient_.assign(support_.size(), Row4{});
+  constant_.setZero(B);
+  slope_.setZero(B, B);
+  quadratic_.assign(static_cast<size_t>(B) * pairs_, 0);
+  cubic_.assign(static_cast<size_t>(B) * triples_, 0);
+  cubic_terms_.assign(static_cast<size_t>(B) * B * pairs_, 0);
+}
+
+void RegionCubics::pack_extended(const Eigen::MatrixX3d& M, bool rotated, std::vector<Row4>& rows) const {
+  parallel_for_blocks(n_, [&](int lo, int hi) { pack_rows(M, lo, hi, rotated, rows.data()); }, kParallelRows, 1024);
+  set_apexes(rows);
+}
+
+void RegionCubics::set_apexes(std::vector<Row4>& rows) const {
+  for (size_t l = 0; l + 1 < loop_begin_.size(); ++l) {
+    Row4 apex{{0, 0, 0, 0}};
+    for (int k = loop_begin_[l]; k < loop_begin_[l + 1]; ++k)
+      for (int c = 0; c < 4; ++c) apex.v[c] += rows[loop_vertex_[k]].v[c];
+    for (double& c : apex.v) c /= loop_begin_[l + 1] - loop_begin_[l];
+    rows[apex_row_ + l] = apex;
+  }
+}
+
+void RegionCubics::gradients(const Eigen::MatrixX3d& Y, std::vector<Eigen::MatrixX3d>& G) {
+  pack_extended(Y, false, gradient_rows_);
+  const Row4* y = gradient_rows_.data();
+  const int zero = 0;
+  parallel_for_blocks(static_cast<int>(support_.size()), [&](int lo, int hi) {
+    pair_cross_sums(corner_begin_.data(), corners_.front().data(), lo, hi, &y, &zero, &zero, 1, support_gradient_.data(), 1);
+  }, kParallelRows, 1024);
+  // Q(Y, Y) = ∇vol_r(Y) on the vertex rows; the apexes' (each region's last support
+  // rows) spread over their loops.
+  for (int r = 0; r < regions_; ++r) {
+    Eigen::MatrixX3d& g = G[r];
+    g.setZero();
+    for (int s = support_begin_[r]; s < support_begin_[r + 1]; ++s) {
+      const Eigen::RowVector3d q = vec(support_gradient_[s]).transpose();
+      const int row = support_[s];
+      if (row < n_) {
+        g.row(row) = q;
+        continue;
+      }
+      const int l = row - apex_row_, size = loop_begin_[l + 1] - loop_begin_[l];
+      for (int k = loop_begin_[l]; k < loop_begin_[l + 1]; ++k) g.row(loop_vertex_[k]) += q / size;
+    }
+  }
+}
+
+void RegionCubics::set_directions(const std::vector<Eigen::MatrixX3d>& D) {
+  const int B = regions_;
+  for (int k = 0; k < B; ++k) {
+    pack_extended(D[k], false, directions_[k]);
+    pack_extended(D[k], true, rotated_directions_[k]);
+  }
+  // The fields Q_r(D_k, D_l) at every support row.
+  parallel_for_blocks(static_cast<int>(support_.size()), [&](int lo, int hi) {
+    for (int first = 0; first < pairs_; first += kMaxGatheredDots)
+      pair_cross_sums(corner_begin_.data(), corners_.front().data(), lo, hi, direction_pointers_.data(), &pair_k_[first],
+                      &pair_l_[first], std::min(kMaxGatheredDots, pairs_ - first), fields_.data() + first, pairs_);
+  }, kParallelRows, 256);
+  // D_m·Q_r(D_k, D_l) for every region, direction and pair (each region on one thread;
+  // serially on small meshes, where starting the threads costs more).
+  const int serial_below = static_cast<int>(support_.size()) < kSerialFaces ? std::numeric_limits<int>::max() : 2;
+  parallel_for_blocks(B, [&](int r0, int r1) {
+    for (int r = r0; r < r1; ++r)
+      for (int m = 0; m < B; ++m)
+        for (int first = 0; first < pairs_; first += kMaxGatheredDots)
+          gathered_row_dots(directions_[m].data(), support_.data(), fields_.data() + first, pairs_,
+                            std::min(kMaxGatheredDots, pairs_ - first), support_begin_[r], support_begin_[r + 1],
+                            &cubic_terms_[(static_cast<size_t>(r) * B + m) * pairs_ + first]);
+  }, serial_below, 1);
+  // T_klm = ⅓ D_m·Q(D_k, D_l), symmetric in k, l, m: the mean of its three forms, times
+  // the number of orderings of (k, l, m).
+  for (int r = 0; r < B; ++r)
+    for (int t = 0; t < triples_; ++t) {
+      const int k = triple_k_[t], l = triple_l_[t], m = triple_m_[t];
+      auto term = [&](int dotted, int a, int b) { return cubic_terms_[(static_cast<size_t>(r) * B + dotted) * pairs_ + pair_index(a, b)]; };
+      const double value = (term(m, k, l) + term(l, k, m) + term(k, l, m)) / 9;
+      const int orderings = k == m ? 1 : (k == l || l == m) ? 3 : 6;
+      cubic_[static_cast<size_t>(r) * triples_ + t] = orderings * value;
+    }
+}
+
+void RegionCubics::set_positions(const Eigen::MatrixX3d& X, bool packed) {
+  if (packed) {
+    set_apexes(positions_);
+  } else {
+    pack_extended(X, false, positions_);
+  }
+  // The face items (c, g), then the dot items (H), in one parallel pass; serially below
+  // two blocks of faces, as the global constraint's face pass (the threads' start-up
+  // cost more than the pass at 434 vertices).
+  constexpr int stride = 1 + kMaxFaceDirections;
+  const int face_items = static_cast<int>(face_items_.size());
+  const int serial_below = face_begin_.back() < kSerialFaces ? std::numeric_limits<int>::max() : 2;
+  parallel_for_blocks(face_items + static_cast<int>(dot_items_.size()), [&](int i0, int i1) {
+    for (int i = i0; i < i1; ++i) {
+      if (i < face_items) {
+        const Item& it = face_items_[i];
+        face_volume_terms_multi(f0_.data(), f1_.data(), f2_.data(), it.lo, it.hi, positions_.data(),
+                                rotated_pointers_.data() + it.first, it.count, &face_sums_[static_cast<size_t>(i) * stride]);
+      } else {
+        const Item& it = dot_items_[i - face_items];
+        gathered_row_dots(positions_.data(), support_.data(), fields_.data() + it.first, pairs_, it.count, it.lo, it.hi,
+                          &dot_sums_[static_cast<size_t>(i - face_items) * kMaxGatheredDots]);
+      }
+    }
+  }, serial_below, 1);
+  constant_.setZero();
+  slope_.setZero();
+  for (size_t i = 0; i < face_items_.size(); ++i) {
+    const Item& it = face_items_[i];
+    const double* sums = &face_sums_[i * stride];
+    if (it.first == 0) constant_[it.region] += sums[0] / 6;  // (every group of directions sums the volume)
+    for (int q = 0; q < it.count; ++q) slope_(it.region, it.first + q) += sums[1 + q] / 6;
+  }
+  std::fill(quadratic_.begin(), quadratic_.end(), 0.0);
+  for (size_t i = 0; i < dot_items_.size(); ++i) {
+    const Item& it = dot_items_[i];
+    for (int p = 0; p < it.count; ++p)
+      quadratic_[static_cast<size_t>(it.region) * pairs_ + it.first + p] += dot_sums_[i * kMaxGatheredDots + p];
+  }
+}
+
+void RegionCubics::evaluate(const Eigen::VectorXd& mu, const Eigen::VectorXd& target, Eigen::VectorXd& residual,
+                            Eigen::MatrixXd& jacobian) const {
+  // Each monomial w μ_k μ_l (μ_m) adds w μ_l (μ_m) to ∂/∂μ_k and likewise for the other
+  // factors, which also holds for repeated indices.
+  for (int r = 0; r < regions_; ++r) {
+    double value = constant_[r] - target[r];
+    for (int k = 0; k < regions_; ++k) {
+      value += slope_(r, k) * mu[k];
+      jacobian(r, k) = slope_(r, k);
+    }
+    for (int p = 0; p < pairs_; ++p) {
+      const int k = pair_k_[p], l = pair_l_[p];
+      const double w = (k == l ? 1 : 2) * quadratic_[static_cast<size_t>(r) * pairs_ + p];
+      value += w * mu[k] * mu[l];
+      jacobian(r, k) += w * mu[l];
+      jacobian(r, l) += w * mu[k];
+    }
+    for (int t = 0; t < triples_; ++t) {
+      const int k = triple_k_[t], l = triple_l_[t], m = triple_m_[t];
+      const double w = cubic_[static_cast<size_t>(r) * triples_ + t];
+      value += w * mu[k] * mu[l] * mu[m];
+      jacobian(r, k) += w * mu[l] * mu[m];
+      jacobian(r, l) += w * mu[k] * mu[m];
+      jacobian(r, m) += w * mu[k] * mu[l];
+    }
+    residual[r] = value;
+  }
+}
+
+}  // namespace skelarap::detail

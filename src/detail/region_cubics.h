@@ -1,0 +1,91 @@
+#pragma once
+/// \file region_cubics.h
+/// The polynomials of the per-bone volume constraint (deformer.cpp, hold_region_volumes).
+///
+/// Region r's volume along x + Σ_k μ_k D_k is a cubic polynomial in μ, exactly:
+///
+///     vol_r = c_r + Σ_k g_rk μ_k + Σ_kl H_rkl μ_k μ_l + Σ_klm T_rklm μ_k μ_l μ_m,
+///     c_r = vol_r(x),  g_rk = ∇vol_r(x)·D_k,  H_rkl = x·Q_r(D_k, D_l),  T_rklm = ⅓ D_m·Q_r(D_k, D_l),
+///
+/// with Q_r the polarized volume gradient: Q_r(U, V)_a = Σ (u_b × v_c + v_b × u_c) / 12
+/// over the region's faces (a, b, c), so that Q_r(Y, Y) = ∇vol_r(Y). The fields
+/// Q_r(D_k, D_l) and T depend on the directions alone, which change only when they are
+/// refreshed; for new positions the cubics need one pass over the faces (c and g, all
+/// directions at once) and dot products with the fields (H), and Newton on μ then runs
+/// on the B polynomials without touching the mesh. (Newton on the region volumes
+/// themselves took one pass over the mesh per step and per direction: the constraint
+/// cost 1.6–2.1× the time of the same skeleton without it.)
+///
+/// A region's closing fans are faces too: each cut loop's centroid is one extra row,
+/// its "apex" (the mean of the loop's rows), so every sum treats the fans and the mesh
+/// faces alike.
+
+#include <skelarap/volume_regions.h>
+
+#include "detail/volume_terms.h"
+
+#include <Eigen/Core>
+
+#include <array>
+#include <vector>
+
+namespace skelarap::detail {
+
+class RegionCubics {
+ public:
+  /// The regions of a closed mesh with `vertices` vertices and faces F. Rows are packed
+  /// with the vertices first and the apexes from row `apex_row` ≥ `vertices` on (the
+  /// rows between are free for the caller: packed_positions()).
+  void set_up(const VolumeRegions& regions, const Eigen::MatrixX3i& F, int vertices, int apex_row);
+  int count() const { return regions_; }
+
+  /// G[r] = ∇vol_r(Y) on the first n rows (the apexes' parts spread over their loops'
+  /// vertices); G[r]'s other rows are set to 0.
+  void gradients(const Eigen::MatrixX3d& Y, std::vector<Eigen::MatrixX3d>& G);
+  /// The directions D[k] (their first n rows) changed: the fields and T.
+  void set_directions(const std::vector<Eigen::MatrixX3d>& D);
+  /// The positions X (their first n rows) changed: c, g and H, for the current
+  /// directions. `packed`: packed_positions() already holds X's first n rows.
+  void set_positions(const Eigen::MatrixX3d& X, bool packed);
+  /// Where set_positions packs X (rows [0, n); a caller may write them there first).
+  Row4* packed_positions() { return positions_.data(); }
+  /// residual[r] = vol_r(x + Σ μ_k D_k) − target[r] and jacobian(r, k) = ∂residual[r]/∂μ_k.
+  void evaluate(const Eigen::VectorXd& mu, const Eigen::VectorXd& target, Eigen::VectorXd& residual,
+                Eigen::MatrixXd& jacobian) const;
+
+ private:
+  // Packed rows [0, n): M's first n rows; [apex_row_, rows_): the apexes.
+  void pack_extended(const Eigen::MatrixX3d& M, bool rotated, std::vector<Row4>& rows) const;
+  void set_apexes(std::vector<Row4>& rows) const;  // the apex rows from rows [0, n)
+  int pair_index(int k, int l) const { return k * regions_ - k * (k - 1) / 2 + (l - k); }  // k ≤ l
+
+  int regions_ = 0, n_ = 0, apex_row_ = 0, rows_ = 0, pairs_ = 0, triples_ = 0;
+  std::vector<int> loop_begin_, loop_vertex_;
+  // The faces and fans grouped by region: region r's are [face_begin_[r], face_begin_[r+1]).
+  std::vector<int> f0_, f1_, f2_, face_begin_;
+  // Each region's rows (its support), with their corners: support_[s] is a row of region
+  // r for s in [support_begin_[r], support_begin_[r+1]), and ∇vol_r at that row is
+  // Σ y_a × y_b / 6 over its corners (a, b), corners_[corner_begin_[s] .. corner_begin_[s+1]).
+  std::vector<int> support_, support_begin_, corner_begin_;
+  std::vector<std::array<int, 2>> corners_;
+  std::vector<Row4> fields_;  // Q_r(D_k, D_l) at support row s: fields_[s · pairs_ + pair_index(k, l)]
+  std::vector<Row4> positions_, gradient_rows_, support_gradient_;
+  std::vector<std::vector<Row4>> directions_, rotated_directions_;  // per direction, extended rows
+  std::vector<const Row4*> direction_pointers_, rotated_pointers_;
+  // The coefficients, per region r: c_r; g(r, k); H over the pairs k ≤ l (pair_k_, pair_l_)
+  // at r·pairs + p; T over the triples k ≤ l ≤ m (triple_*), times the number of their
+  // orderings, at r·triples + t.
+  Eigen::VectorXd constant_;
+  Eigen::MatrixXd slope_;
+  std::vector<int> pair_k_, pair_l_, triple_k_, triple_l_, triple_m_;
+  std::vector<double> quadratic_, cubic_;
+  // Work items of the parallel passes, summed in item order (independent of threads).
+  struct Item {
+    int region, first, count, lo, hi;  // directions or pairs [first, first + count), faces or support rows [lo, hi)
+  };
+  std::vector<Item> face_items_, dot_items_;  // one parallel pass runs both lists
+  std::vector<double> face_sums_, dot_sums_;
+  std::vector<double> cubic_terms_;  // D_m·Q_r(pair p) at (r·B + m)·pairs + p
+};
+
+}  // namespace skelarap::detail
