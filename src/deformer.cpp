@@ -356,8 +356,8 @@ struct Deformer::Impl {
   std::vector<std::array<int, 2>> corner_pairs;
   void volume_gradient(const Eigen::MatrixX3d& Y, Eigen::MatrixX3d& G) const;
   void hold_region_volumes(bool least_squares, bool positions_packed);
-  // positions_packed: position_rows already holds X's surface rows (written by the
-  // solve, or by Anderson's combination), so the cubic need not pack them again.
+  // positions_packed: packed_positions() already holds X's surface rows (written by the
+  // solve, or by Anderson's combination), so the cubic(s) need not pack them again.
   void hold_volume_constraint(bool least_squares, bool positions_packed = false) {
     if (options.volume == VolumeConstraint::Global) hold_volume(least_squares, positions_packed);
     if (options.volume == VolumeConstraint::PerBone) hold_region_volumes(least_squares, positions_packed);

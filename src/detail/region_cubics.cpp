@@ -44,7 +44,7 @@ void RegionCubics::set_up(const VolumeRegions& regions, const Eigen::MatrixX3i& 
   }
 
   // Each region's support (its rows in increasing order: the apexes last) and corners.
-  support_.clear(), corners_.clear();
+  support_.clear(), corner_rows_.clear();
   support_begin_.assign(1, 0), corner_begin_.assign(1, 0);
   std::vector<int> position(static_cast<size_t>(rows_), -1);  // row → its index in support_ (current region)
   for (int r = 0; r < B; ++r) {
@@ -58,13 +58,14 @@ void RegionCubics::set_up(const VolumeRegions& regions, const Eigen::MatrixX3i& 
     for (int f = face_begin_[r]; f < face_begin_[r + 1]; ++f)
       for (int v : {f0_[f], f1_[f], f2_[f]}) ++corners_of[position[v] - first];
     for (int c : corners_of) corner_begin_.push_back(corner_begin_.back() + c);
-    corners_.resize(static_cast<size_t>(corner_begin_.back()));
+    corner_rows_.resize(2 * static_cast<size_t>(corner_begin_.back()));
     std::vector<int> fill(corner_begin_.begin() + static_cast<long>(first), corner_begin_.end() - 1);
     for (int f = face_begin_[r]; f < face_begin_[r + 1]; ++f) {
       const int a = f0_[f], b = f1_[f], c = f2_[f];  // ∇_a = b × c, ∇_b = c × a, ∇_c = a × b
-      corners_[fill[position[a] - first]++] = {b, c};
-      corners_[fill[position[b] - first]++] = {c, a};
-      corners_[fill[position[c] - first]++] = {a, b};
+      for (auto [at, u, v] : {std::array<int, 3>{a, b, c}, std::array<int, 3>{b, c, a}, std::array<int, 3>{c, a, b}}) {
+        const int corner = fill[position[at] - first]++;
+        corner_rows_[2 * corner] = u, corner_rows_[2 * corner + 1] = v;
+      }
     }
     for (size_t s = first; s < support_.size(); ++s) position[support_[s]] = -1;
     support_begin_.push_back(static_cast<int>(support_.size()));
@@ -125,7 +126,7 @@ void RegionCubics::gradients(const Eigen::MatrixX3d& Y, std::vector<Eigen::Matri
   const Row4* y = gradient_rows_.data();
   const int zero = 0;
   parallel_for_blocks(static_cast<int>(support_.size()), [&](int lo, int hi) {
-    pair_cross_sums(corner_begin_.data(), corners_.front().data(), lo, hi, &y, &zero, &zero, 1, support_gradient_.data(), 1);
+    pair_cross_sums(corner_begin_.data(), corner_rows_.data(), lo, hi, &y, &zero, &zero, 1, support_gradient_.data(), 1);
   }, kParallelRows, 1024);
   // Q(Y, Y) = ∇vol_r(Y) on the vertex rows; the apexes' (each region's last support
   // rows) spread over their loops.
@@ -154,7 +155,7 @@ void RegionCubics::set_directions(const std::vector<Eigen::MatrixX3d>& D) {
   // The fields Q_r(D_k, D_l) at every support row.
   parallel_for_blocks(static_cast<int>(support_.size()), [&](int lo, int hi) {
     for (int first = 0; first < pairs_; first += kMaxGatheredDots)
-      pair_cross_sums(corner_begin_.data(), corners_.front().data(), lo, hi, direction_pointers_.data(), &pair_k_[first],
+      pair_cross_sums(corner_begin_.data(), corner_rows_.data(), lo, hi, direction_pointers_.data(), &pair_k_[first],
                       &pair_l_[first], std::min(kMaxGatheredDots, pairs_ - first), fields_.data() + first, pairs_);
   }, kParallelRows, 256);
   // D_m·Q_r(D_k, D_l) for every region, direction and pair (each region on one thread;

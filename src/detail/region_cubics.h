@@ -65,9 +65,10 @@ class RegionCubics {
   std::vector<int> f0_, f1_, f2_, face_begin_;
   // Each region's rows (its support), with their corners: support_[s] is a row of region
   // r for s in [support_begin_[r], support_begin_[r+1]), and ∇vol_r at that row is
-  // Σ y_a × y_b / 6 over its corners (a, b), corners_[corner_begin_[s] .. corner_begin_[s+1]).
+  // Σ y_a × y_b / 6 over its corners c in [corner_begin_[s], corner_begin_[s+1]), with
+  // (a, b) = corner_rows_[2c], corner_rows_[2c + 1].
   std::vector<int> support_, support_begin_, corner_begin_;
-  std::vector<std::array<int, 2>> corners_;
+  std::vector<int> corner_rows_;
   std::vector<Row4> fields_;  // Q_r(D_k, D_l) at support row s: fields_[s · pairs_ + pair_index(k, l)]
   std::vector<Row4> positions_, gradient_rows_, support_gradient_;
   std::vector<std::vector<Row4>> directions_, rotated_directions_;  // per direction, extended rows
