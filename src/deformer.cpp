@@ -302,6 +302,7 @@ struct Deformer::Impl {
   VolumeRegions regions;
   Eigen::VectorXd region_target;
   std::vector<Eigen::MatrixX3d> region_direction;  // per region, N x 3 (zero off the free nodes)
+  std::vector<Eigen::MatrixX3d> region_gradient;   // per region, N x 3: ∇vol_r where the directions are taken
   Eigen::MatrixX3d trial;                          // N x 3: x₀ + μ D (global), or where the directions' gradients are taken
   detail::RegionCubics region_cubics;
   Eigen::VectorXd mu, mu_trial, residual, residual_trial, delta;
@@ -342,6 +343,9 @@ struct Deformer::Impl {
   void assemble_rhs();
   void global_step(bool least_squares);
   void hold_volume(bool least_squares, bool positions_packed);
+  // D = A⁻¹ G on the free rows (a volume constraint's direction, G a volume gradient);
+  // D's other rows stay 0 (factor() zeroes them and nothing else writes them).
+  void solve_direction(const Eigen::MatrixX3d& G, Eigen::MatrixX3d& D, bool least_squares);
   void pack_unsolved_rows();
   // Where the solve and Anderson's combination pack the positions for the volume
   // constraint's face pass (nullptr: no constraint).
@@ -383,6 +387,7 @@ struct Deformer::Impl {
     const int B = regions.count;
     region_target = options.volume_scale * region_volumes(regions, mesh.V, mesh.F);
     region_direction.assign(B, Eigen::MatrixX3d::Zero(N, 3));
+    region_gradient.assign(B, Eigen::MatrixX3d::Zero(N, 3));
     trial.setZero(N, 3);
     region_cubics.set_up(regions, F, n, N);  // apexes after the N rows the solve packs
     for (Eigen::VectorXd* v : {&mu, &mu_trial, &residual, &residual_trial, &delta}) v->setZero(B);
@@ -789,6 +794,7 @@ void Deformer::Impl::factor() {
   direction_F.setZero(nf, 3);
   direction_all.setZero(N, 3);
   gradient_all.setZero(N, 3);
+  for (Eigen::MatrixX3d& D : region_direction) D.setZero();
   have_direction = false;
   factor_seconds = seconds_since(start);
 }
@@ -973,22 +979,25 @@ void Deformer::Impl::pack_unsolved_rows() {
     if (slot[v] < 0) detail::pack_rows(X, v, v + 1, false, packed_positions());
 }
 
+void Deformer::Impl::solve_direction(const Eigen::MatrixX3d& G, Eigen::MatrixX3d& D, bool least_squares_form) {
+  if (least_squares_form) {
+    const int nf = static_cast<int>(free_nodes.size());
+    for (int k = 0; k < nf; ++k) gradient_F.row(k) = G.row(free_nodes[k]);
+    least_squares.solve(gradient_F, direction_F);
+    for (int k = 0; k < nf; ++k) D.row(free_nodes[k]) = direction_F.row(k);
+  } else {
+    classical.solve_mapped(G, D, nullptr, /*add_constant=*/false);
+  }
+}
+
 void Deformer::Impl::hold_volume(bool least_squares_form, bool positions_packed) {
-  const int nf = static_cast<int>(free_nodes.size());
   const bool refresh = refresh_volume_direction();
   count_volume_step(refresh);
   // D = A⁻¹ ∇vol(at) (skeleton points have no volume gradient), with the cubic's
   // D-only terms: ∇vol(D), and vol(D) = ⅓ Σ D·∇vol(D) (vol is cubic).
   auto compute_direction = [&](const Eigen::MatrixX3d& at) {
     volume_gradient(at, gradient_all);  // rows [0, n); the skeleton rows stay 0
-    // D on the free rows; the others stay 0 (factor() zeroes them, nothing else writes them).
-    if (least_squares_form) {
-      for (int k = 0; k < nf; ++k) gradient_F.row(k) = gradient_all.row(free_nodes[k]);
-      least_squares.solve(gradient_F, direction_F);
-      for (int k = 0; k < nf; ++k) direction_all.row(free_nodes[k]) = direction_F.row(k);
-    } else {
-      classical.solve_mapped(gradient_all, direction_all, nullptr, /*add_constant=*/false);
-    }
+    solve_direction(gradient_all, direction_all, least_squares_form);
     have_direction = true;
     pack_direction_terms();
   };
@@ -1025,19 +1034,13 @@ void Deformer::Impl::hold_volume(bool least_squares_form, bool positions_packed)
 }
 
 void Deformer::Impl::hold_region_volumes(bool least_squares_form, bool positions_packed) {
-  const int nf = static_cast<int>(free_nodes.size());
   const int B = regions.count;
   const bool refresh = refresh_volume_direction();
   count_volume_step(refresh);
   // D_k = A⁻¹ ∇vol_k(Y), one solve per region.
   auto compute_directions = [&](const Eigen::MatrixX3d& Y) {
-    region_cubics.gradients(Y, region_direction);
-    for (int k = 0; k < B; ++k) {
-      for (int s = 0; s < nf; ++s) gradient_F.row(s) = region_direction[k].row(free_nodes[s]);
-      (least_squares_form ? least_squares : classical).solve(gradient_F, direction_F);
-      region_direction[k].setZero();
-      for (int s = 0; s < nf; ++s) region_direction[k].row(free_nodes[s]) = direction_F.row(s);
-    }
+    region_cubics.gradients(Y, region_gradient);
+    for (int k = 0; k < B; ++k) solve_direction(region_gradient[k], region_direction[k], least_squares_form);
     region_cubics.set_directions(region_direction);
     have_direction = true;
   };
