@@ -177,7 +177,7 @@ void RegionCubics::set_directions(const std::vector<Eigen::MatrixX3d>& D) {
       auto term = [&](int dotted, int a, int b) { return cubic_terms_[(static_cast<size_t>(r) * B + dotted) * pairs_ + pair_index(a, b)]; };
       const double value = (term(m, k, l) + term(l, k, m) + term(k, l, m)) / 9;
       const int orderings = k == m ? 1 : (k == l || l == m) ? 3 : 6;
-      cubic_[static_cast<size_t>(r) * triples_ + t] = orderings * value;
+      cubic_[static_cast<size_t>(t) * B + r] = orderings * value;
     }
 }
 
@@ -217,37 +217,43 @@ void RegionCubics::set_positions(const Eigen::MatrixX3d& X, bool packed) {
   std::fill(quadratic_.begin(), quadratic_.end(), 0.0);
   for (size_t i = 0; i < dot_items_.size(); ++i) {
     const Item& it = dot_items_[i];
-    for (int p = 0; p < it.count; ++p)
-      quadratic_[static_cast<size_t>(it.region) * pairs_ + it.first + p] += dot_sums_[i * kMaxGatheredDots + p];
+    for (int q = 0; q < it.count; ++q) {
+      const int p = it.first + q;
+      quadratic_[static_cast<size_t>(p) * regions_ + it.region] += (pair_k_[p] == pair_l_[p] ? 1 : 2) * dot_sums_[i * kMaxGatheredDots + q];
+    }
   }
 }
 
 void RegionCubics::evaluate(const Eigen::VectorXd& mu, const Eigen::VectorXd& target, Eigen::VectorXd& residual,
                             Eigen::MatrixXd& jacobian) const {
   // Each monomial w μ_k μ_l (μ_m) adds w μ_l (μ_m) to ∂/∂μ_k and likewise for the other
-  // factors, which also holds for repeated indices.
-  for (int r = 0; r < regions_; ++r) {
-    double value = constant_[r] - target[r];
-    for (int k = 0; k < regions_; ++k) {
-      value += slope_(r, k) * mu[k];
-      jacobian(r, k) = slope_(r, k);
-    }
-    for (int p = 0; p < pairs_; ++p) {
-      const int k = pair_k_[p], l = pair_l_[p];
-      const double w = (k == l ? 1 : 2) * quadratic_[static_cast<size_t>(r) * pairs_ + p];
-      value += w * mu[k] * mu[l];
-      jacobian(r, k) += w * mu[l];
-      jacobian(r, l) += w * mu[k];
-    }
-    for (int t = 0; t < triples_; ++t) {
-      const int k = triple_k_[t], l = triple_l_[t], m = triple_m_[t];
-      const double w = cubic_[static_cast<size_t>(r) * triples_ + t];
-      value += w * mu[k] * mu[l] * mu[m];
-      jacobian(r, k) += w * mu[l] * mu[m];
-      jacobian(r, l) += w * mu[k] * mu[m];
-      jacobian(r, m) += w * mu[k] * mu[l];
-    }
-    residual[r] = value;
+  // factors, which also holds for repeated indices. The coefficients are stored term by
+  // term with the regions contiguous, so each monomial updates whole columns of the
+  // Jacobian (loops over the regions that vectorize; by region and term, the updates
+  // of one entry formed a chain of dependent additions: 16% of a per-bone solve's time
+  // on the cactus's 9 bones).
+  const int B = regions_;
+  residual.noalias() = slope_ * mu;
+  residual += constant_ - target;
+  jacobian = slope_;
+  double* value = residual.data();
+  const auto add = [B](double* to, const double* w, double factor) {
+    for (int r = 0; r < B; ++r) to[r] += factor * w[r];
+  };
+  for (int p = 0; p < pairs_; ++p) {
+    const int k = pair_k_[p], l = pair_l_[p];
+    const double* w = &quadratic_[static_cast<size_t>(p) * B];
+    add(value, w, mu[k] * mu[l]);
+    add(jacobian.col(k).data(), w, mu[l]);
+    add(jacobian.col(l).data(), w, mu[k]);
+  }
+  for (int t = 0; t < triples_; ++t) {
+    const int k = triple_k_[t], l = triple_l_[t], m = triple_m_[t];
+    const double* w = &cubic_[static_cast<size_t>(t) * B];
+    add(value, w, mu[k] * mu[l] * mu[m]);
+    add(jacobian.col(k).data(), w, mu[l] * mu[m]);
+    add(jacobian.col(l).data(), w, mu[k] * mu[m]);
+    add(jacobian.col(m).data(), w, mu[k] * mu[l]);
   }
 }
 

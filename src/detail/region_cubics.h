@@ -73,9 +73,9 @@ class RegionCubics {
   std::vector<Row4> positions_, gradient_rows_, support_gradient_;
   std::vector<std::vector<Row4>> directions_, rotated_directions_;  // per direction, extended rows
   std::vector<const Row4*> direction_pointers_, rotated_pointers_;
-  // The coefficients, per region r: c_r; g(r, k); H over the pairs k ≤ l (pair_k_, pair_l_)
-  // at r·pairs + p; T over the triples k ≤ l ≤ m (triple_*), times the number of their
-  // orderings, at r·triples + t.
+  // The coefficients, per region r: c_r; g(r, k); H over the pairs k ≤ l (pair_k_, pair_l_),
+  // times the number of their orderings, at p·B + r; T over the triples k ≤ l ≤ m
+  // (triple_*), times the number of their orderings, at t·B + r.
   Eigen::VectorXd constant_;
   Eigen::MatrixXd slope_;
   std::vector<int> pair_k_, pair_l_, triple_k_, triple_l_, triple_m_;
