@@ -178,18 +178,22 @@ TEST(RegionCubics, PolynomialsAreTheRegionVolumesAlongTheDirections) {
   // hold_region_volumes solves vol_r(x + Σ μ_k D_k) = target_r on these polynomials
   // alone, so they must be the region volumes exactly (fans included), with the right
   // Jacobian. 9 bones exercise the chunking of the directions (8 per face pass) and of
-  // the pairs (36 per dot pass).
+  // the pairs (36 per dot pass). Both modes: the cubics' coefficients (few regions) and
+  // the direct evaluation (many regions), each forced on every bone count.
   const Mesh m = make_capsule(1, 8, 16, 48);
   const int n = m.vertex_count();
   std::mt19937 rng(5);
   std::uniform_real_distribution<double> u(-1, 1);
-  for (int bones : {2, 3, 9}) {
+  for (const bool direct : {false, true})
+  for (int bones : {2, 3, 9, 17}) {
+    SCOPED_TRACE(direct ? "direct" : "cubics");
     const SkeletonEdges skeleton = correlate_skeleton(m, capsule_chain(bones));
     const VolumeRegions regions = bone_volume_regions(m, skeleton);
     ASSERT_EQ(regions.count, bones);
     const int B = regions.count, N = n + 7;  // 7 rows past the vertices, as the skeleton's
     detail::RegionCubics cubics;
-    cubics.set_up(regions, m.F, n, N);
+    cubics.set_up(regions, m.F, n, N, direct ? 0 : 1000);
+    ASSERT_EQ(cubics.direct(), direct);
     Eigen::MatrixX3d X = Eigen::MatrixX3d::Zero(N, 3);
     X.topRows(n) = m.V;
     for (int i = 0; i < n; ++i)

@@ -14,11 +14,13 @@ constexpr int kFaceBlock = 1024;    // faces per work item of the face pass
 constexpr int kRowBlock = 512;      // rows per work item of the dot pass
 constexpr int kParallelRows = 1024;  // fewer rows run serially
 constexpr int kSerialFaces = 8192;   // fewer faces (and fans) run serially
+constexpr int kCombineBlock = 512;   // rows per block of the direct mode's combination
 
 Eigen::Map<const Eigen::Vector3d> vec(const Row4& r) { return Eigen::Map<const Eigen::Vector3d>(r.v); }
 }  // namespace
 
-void RegionCubics::set_up(const VolumeRegions& regions, const Eigen::MatrixX3i& F, int vertices, int apex_row) {
+void RegionCubics::set_up(const VolumeRegions& regions, const Eigen::MatrixX3i& F, int vertices, int apex_row,
+                          int max_cubic_regions) {
   const int B = regions_ = regions.count;
   n_ = vertices;
   apex_row_ = std::max(apex_row, vertices);
@@ -71,8 +73,9 @@ void RegionCubics::set_up(const VolumeRegions& regions, const Eigen::MatrixX3i& 
     support_begin_.push_back(static_cast<int>(support_.size()));
   }
 
+  direct_ = B > max_cubic_regions;
   pair_k_.clear(), pair_l_.clear(), triple_k_.clear(), triple_l_.clear(), triple_m_.clear();
-  for (int k = 0; k < B; ++k)
+  for (int k = 0; k < (direct_ ? 0 : B); ++k)
     for (int l = k; l < B; ++l) {
       pair_k_.push_back(k), pair_l_.push_back(l);
       for (int m = l; m < B; ++m) triple_k_.push_back(k), triple_l_.push_back(l), triple_m_.push_back(m);
@@ -89,13 +92,22 @@ void RegionCubics::set_up(const VolumeRegions& regions, const Eigen::MatrixX3i& 
       for (int lo = support_begin_[r]; lo < support_begin_[r + 1]; lo += kRowBlock)
         dot_items_.push_back({r, first, std::min(kMaxGatheredDots, pairs_ - first), lo, std::min(lo + kRowBlock, support_begin_[r + 1])});
   }
+  direct_items_.clear();
+  if (direct_) {
+    face_items_.clear();  // the direct mode passes over support rows, not faces
+    for (int r = 0; r < B; ++r)
+      for (int lo = support_begin_[r]; lo < support_begin_[r + 1]; lo += kRowBlock)
+        direct_items_.push_back({r, 0, B, lo, std::min(lo + kRowBlock, support_begin_[r + 1])});
+  }
+  direct_sums_.assign(direct_items_.size() * (1 + static_cast<size_t>(B)), 0);
   face_sums_.assign(face_items_.size() * (1 + kMaxFaceDirections), 0);
   dot_sums_.assign(dot_items_.size() * kMaxGatheredDots, 0);
   fields_.assign(support_.size() * static_cast<size_t>(pairs_), Row4{});
   positions_.assign(static_cast<size_t>(rows_), Row4{});
+  trial_.assign(direct_ ? static_cast<size_t>(rows_) : 0, Row4{});
   gradient_rows_.assign(static_cast<size_t>(rows_), Row4{});
   directions_.assign(B, std::vector<Row4>(static_cast<size_t>(rows_)));
-  rotated_directions_.assign(B, std::vector<Row4>(static_cast<size_t>(rows_)));
+  rotated_directions_.assign(B, std::vector<Row4>(direct_ ? 0 : static_cast<size_t>(rows_)));
   rotated_pointers_.resize(B), direction_pointers_.resize(B);
   for (int k = 0; k < B; ++k) rotated_pointers_[k] = rotated_directions_[k].data(), direction_pointers_[k] = directions_[k].data();
   support_gradient_.assign(support_.size(), Row4{});
@@ -150,8 +162,9 @@ void RegionCubics::set_directions(const std::vector<Eigen::MatrixX3d>& D) {
   const int B = regions_;
   for (int k = 0; k < B; ++k) {
     pack_extended(D[k], false, directions_[k]);
-    pack_extended(D[k], true, rotated_directions_[k]);
+    if (!direct_) pack_extended(D[k], true, rotated_directions_[k]);
   }
+  if (direct_) return;  // no fields: evaluate() works from the positions and directions
   // The fields Q_r(D_k, D_l) at every support row.
   parallel_for_blocks(static_cast<int>(support_.size()), [&](int lo, int hi) {
     for (int first = 0; first < pairs_; first += kMaxGatheredDots)
@@ -187,13 +200,15 @@ void RegionCubics::set_positions(const Eigen::MatrixX3d& X, bool packed) {
   } else {
     pack_extended(X, false, positions_);
   }
+  if (direct_) return;  // evaluate() works from the positions
   // The face items (c, g), then the dot items (H), in one parallel pass; serially below
   // two blocks of faces, as the global constraint's face pass (the threads' start-up
   // cost more than the pass at 434 vertices).
   constexpr int stride = 1 + kMaxFaceDirections;
   const int face_items = static_cast<int>(face_items_.size());
+  const int dot_items = static_cast<int>(dot_items_.size());
   const int serial_below = face_begin_.back() < kSerialFaces ? std::numeric_limits<int>::max() : 2;
-  parallel_for_blocks(face_items + static_cast<int>(dot_items_.size()), [&](int i0, int i1) {
+  parallel_for_blocks(face_items + dot_items, [&](int i0, int i1) {
     for (int i = i0; i < i1; ++i) {
       if (i < face_items) {
         const Item& it = face_items_[i];
@@ -225,7 +240,7 @@ void RegionCubics::set_positions(const Eigen::MatrixX3d& X, bool packed) {
 }
 
 void RegionCubics::evaluate(const Eigen::VectorXd& mu, const Eigen::VectorXd& target, Eigen::VectorXd& residual,
-                            Eigen::MatrixXd& jacobian) const {
+                            Eigen::MatrixXd& jacobian) {
   // Each monomial w μ_k μ_l (μ_m) adds w μ_l (μ_m) to ∂/∂μ_k and likewise for the other
   // factors, which also holds for repeated indices. The coefficients are stored term by
   // term with the regions contiguous, so each monomial updates whole columns of the
@@ -233,6 +248,42 @@ void RegionCubics::evaluate(const Eigen::VectorXd& mu, const Eigen::VectorXd& ta
   // of one entry formed a chain of dependent additions: 16% of a per-bone solve's time
   // on the cactus's 9 bones).
   const int B = regions_;
+  if (direct_) {
+    // y = x + Σ_k μ_k D_k, block by block of rows (the same order of additions as the
+    // caller's update of X).
+    parallel_for_blocks(rows_, [&](int lo, int hi) {
+      for (int i0 = lo; i0 < hi; i0 += kCombineBlock) {
+        const int i1 = std::min(hi, i0 + kCombineBlock);
+        for (int i = i0; i < i1; ++i) trial_[i] = positions_[i];
+        for (int k = 0; k < B; ++k) {
+          const double m = mu[k];
+          const Row4* d = directions_[k].data();
+          for (int i = i0; i < i1; ++i)
+            for (int c = 0; c < 4; ++c) trial_[i].v[c] += m * d[i].v[c];
+        }
+      }
+    }, kParallelRows, 1024);
+    // Then each region's gradient at its support rows, dotted with y (3 vol, by Euler's
+    // identity) and with every direction, block by block of its rows.
+    const int stride = 1 + B;
+    const int serial_below = static_cast<int>(support_.size()) < kSerialFaces ? std::numeric_limits<int>::max() : 2;
+    parallel_for_blocks(static_cast<int>(direct_items_.size()), [&](int i0, int i1) {
+      for (int i = i0; i < i1; ++i) {
+        const Item& it = direct_items_[i];
+        region_gradient_dots(corner_begin_.data(), corner_rows_.data(), support_.data(), it.lo, it.hi, trial_.data(),
+                             direction_pointers_.data(), B, &direct_sums_[static_cast<size_t>(i) * stride]);
+      }
+    }, serial_below, 1);
+    residual = -target;
+    jacobian.setZero();
+    for (size_t i = 0; i < direct_items_.size(); ++i) {
+      const double* sums = &direct_sums_[i * stride];
+      const int r = direct_items_[i].region;
+      residual[r] += sums[0] / 18;
+      for (int k = 0; k < B; ++k) jacobian(r, k) += sums[1 + k] / 6;
+    }
+    return;
+  }
   residual.noalias() = slope_ * mu;
   residual += constant_ - target;
   jacobian = slope_;

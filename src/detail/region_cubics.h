@@ -16,6 +16,14 @@
 /// themselves took one pass over the mesh per step and per direction: the constraint
 /// cost 1.6–2.1× the time of the same skeleton without it.)
 ///
+/// With many regions the B² fields and B³ cubic terms cost more than they save (the 32
+/// regions of an extracted skeleton on the 43,243-vertex armadillo: 730 MB of fields,
+/// 328 ms per iteration; direct, 65 ms and a quarter of the memory), so above
+/// kMaxCubicRegions regions evaluate() forms y = x + Σ μ_k D_k at each μ Newton tries and
+/// takes each region's volume and slopes from its gradient at y ("direct" mode: a pass
+/// over the support rows per evaluation, O(rows · B), instead of O(rows · B²) per
+/// position and O(rows · B³) per refresh).
+///
 /// A region's closing fans are faces too: each cut loop's centroid is one extra row,
 /// its "apex" (the mean of the loop's rows), so every sum treats the fans and the mesh
 /// faces alike.
@@ -31,13 +39,22 @@
 
 namespace skelarap::detail {
 
+/// Above this many regions, RegionCubics evaluates the volumes directly (see above). On
+/// the 4,034-vertex capsule bend with a chain of B bones, one core, ms per iteration
+/// cubic / direct: B = 2 0.45 / 0.52, 3 0.50 / 0.56, 4 0.55 / 0.60, 6 0.71 / 0.69,
+/// 8 0.93 / 0.78; the cactus's 9 bones 0.087 / 0.083, the horse's 16 0.40 / 0.31.
+constexpr int kMaxCubicRegions = 5;
+
 class RegionCubics {
  public:
   /// The regions of a closed mesh with `vertices` vertices and faces F. Rows are packed
   /// with the vertices first and the apexes from row `apex_row` ≥ `vertices` on (the
   /// rows between are free for the caller: packed_positions()).
-  void set_up(const VolumeRegions& regions, const Eigen::MatrixX3i& F, int vertices, int apex_row);
+  void set_up(const VolumeRegions& regions, const Eigen::MatrixX3i& F, int vertices, int apex_row,
+              int max_cubic_regions = kMaxCubicRegions);
   int count() const { return regions_; }
+  /// Whether evaluate() passes over the regions' rows (many regions) instead of using the cubics.
+  bool direct() const { return direct_; }
 
   /// G[r] = ∇vol_r(Y) on the first n rows (the apexes' parts spread over their loops'
   /// vertices); G[r]'s other rows are set to 0.
@@ -51,7 +68,7 @@ class RegionCubics {
   Row4* packed_positions() { return positions_.data(); }
   /// residual[r] = vol_r(x + Σ μ_k D_k) − target[r] and jacobian(r, k) = ∂residual[r]/∂μ_k.
   void evaluate(const Eigen::VectorXd& mu, const Eigen::VectorXd& target, Eigen::VectorXd& residual,
-                Eigen::MatrixXd& jacobian) const;
+                Eigen::MatrixXd& jacobian);
 
  private:
   // Packed rows [0, n): M's first n rows; [apex_row_, rows_): the apexes.
@@ -60,6 +77,8 @@ class RegionCubics {
   int pair_index(int k, int l) const { return k * regions_ - k * (k - 1) / 2 + (l - k); }  // k ≤ l
 
   int regions_ = 0, n_ = 0, apex_row_ = 0, rows_ = 0, pairs_ = 0, triples_ = 0;
+  bool direct_ = false;
+  std::vector<Row4> trial_;  // direct mode: x + Σ μ_k D_k
   std::vector<int> loop_begin_, loop_vertex_;
   // The faces and fans grouped by region: region r's are [face_begin_[r], face_begin_[r+1]).
   std::vector<int> f0_, f1_, f2_, face_begin_;
@@ -85,7 +104,8 @@ class RegionCubics {
     int region, first, count, lo, hi;  // directions or pairs [first, first + count), faces or support rows [lo, hi)
   };
   std::vector<Item> face_items_, dot_items_;  // one parallel pass runs both lists
-  std::vector<double> face_sums_, dot_sums_;
+  std::vector<Item> direct_items_;             // direct mode: blocks of each region's support rows
+  std::vector<double> face_sums_, dot_sums_, direct_sums_;
   std::vector<double> cubic_terms_;  // D_m·Q_r(pair p) at (r·B + m)·pairs + p
 };
 

@@ -77,4 +77,12 @@ void pair_cross_sums(const int* corner_begin, const int* corner_rows, int lo, in
   base::pair_crosses(corner_begin, corner_rows, lo, hi, d, pk, pl, count, out, stride);
 }
 
+void region_gradient_dots(const int* corner_begin, const int* corner_rows, const int* support, int lo, int hi,
+                          const Row4* y, const Row4* const* d, int count, double* sums) {
+#ifdef SKELARAP_X86_KERNELS
+  if (cpu_has_avx2_fma()) return avx2::gradient_dots(corner_begin, corner_rows, support, lo, hi, y, d, count, sums);
+#endif
+  base::gradient_dots(corner_begin, corner_rows, support, lo, hi, y, d, count, sums);
+}
+
 }  // namespace skelarap::detail

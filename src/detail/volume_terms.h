@@ -54,4 +54,11 @@ void gathered_row_dots(const Row4* x, const int* index, const Row4* q, int strid
 void pair_cross_sums(const int* corner_begin, const int* corner_rows, int lo, int hi, const Row4* const* d,
                      const int* pk, const int* pl, int count, Row4* out, int stride);
 
+/// The volume of a region and its slopes along `count` directions, from its support
+/// rows s in [lo, hi) (rows support[s], corners as in pair_cross_sums): with
+/// g_s = Σ y_a × y_b over the corners of s (6 ∇vol at that row), sums[0] = Σ y·g_s
+/// (18 vol, by Euler's identity for the cubic vol) and sums[1 + k] = Σ d[k]·g_s (6 ∇vol·d[k]).
+void region_gradient_dots(const int* corner_begin, const int* corner_rows, const int* support, int lo, int hi,
+                          const Row4* y, const Row4* const* d, int count, double* sums);
+
 }  // namespace skelarap::detail

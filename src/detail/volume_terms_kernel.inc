@@ -164,3 +164,42 @@ static void pair_crosses(const int* corner_begin, const int* corner_rows, int lo
     }
   }
 }
+
+// The per-bone constraint's direct mode (detail/region_cubics.h): over support rows s
+// in [lo, hi) with g_s = Σ over row s's corners (a, b) of y_a × y_b (6 ∇vol at that row),
+// sums[0] = Σ_s y[support[s]]·g_s and sums[1 + k] = Σ_s d[k][support[s]]·g_s for k < count.
+// The g of 64 rows at a time stay in L1 for the count dot products, each with its own
+// register accumulators (any count).
+static void gradient_dots(const int* corner_begin, const int* corner_rows, const int* support, int lo, int hi,
+                          const Row4* y, const Row4* const* d, int count, double* sums) {
+  const v4d* Y = reinterpret_cast<const v4d*>(y);
+  constexpr int kBlock = 64;
+  const v4d zero = {0, 0, 0, 0};
+  v4d g[kBlock];
+  v4d volume = zero;
+  for (int k = 0; k < count; ++k) sums[1 + k] = 0;
+  for (int s0 = lo; s0 < hi; s0 += kBlock) {
+    const int len = hi - s0 < kBlock ? hi - s0 : kBlock;
+    for (int b = 0; b < len; ++b) {
+      const int s = s0 + b;
+      v4d acc = zero;
+      for (int c = corner_begin[s]; c < corner_begin[s + 1]; ++c) {
+        const v4d ua = Y[corner_rows[2 * c]], ub = Y[corner_rows[2 * c + 1]];
+        acc += ua * yzx(ub) - yzx(ua) * ub;  // zxy of the cross
+      }
+      g[b] = yzx(acc);
+      volume += Y[support[s]] * g[b];
+    }
+    const int* rows = support + s0;
+    for (int k = 0; k < count; ++k) {
+      const v4d* D = reinterpret_cast<const v4d*>(d[k]);
+      v4d sum0 = zero, sum1 = zero;
+      int b = 0;
+      for (; b + 1 < len; b += 2) sum0 += D[rows[b]] * g[b], sum1 += D[rows[b + 1]] * g[b + 1];
+      if (b < len) sum0 += D[rows[b]] * g[b];
+      const v4d sum = sum0 + sum1;
+      sums[1 + k] += sum[0] + sum[1] + sum[2];
+    }
+  }
+  sums[0] = volume[0] + volume[1] + volume[2];
+}
