@@ -29,6 +29,16 @@ DeformOptions skeleton_volume_options(VolumeConstraint v) {
 }
 
 double max_abs(const Eigen::VectorXd& v) { return v.cwiseAbs().maxCoeff(); }
+
+// A chain of `bones` equal bones along the capsule's axis (z from 0 to 8).
+Skeleton capsule_chain(int bones) {
+  std::string joints, links;
+  for (int j = 0; j <= bones; ++j) {
+    joints += (j ? "," : "") + std::string("[0,0,") + std::to_string(8.0 * j / bones) + "]";
+    if (j < bones) links += (j ? "," : "") + std::string("[") + std::to_string(j) + "," + std::to_string(j + 1) + "]";
+  }
+  return parse_skeleton("{\"joints\":[" + joints + "],\"bones\":[" + links + "]}");
+}
 }  // namespace
 
 TEST(VolumeRegions, PartitionTheEnclosedVolume) {
@@ -78,21 +88,28 @@ TEST(VolumeRegions, PerBoneHoldsEveryRegionWhereGlobalLetsVolumeMove) {
 }
 
 TEST(VolumeRegions, PerBoneHeldAfterEveryWarmStartedIteration) {
+  // Two bones (the regions' cubics) and eight (above detail::kMaxCubicRegions: Newton
+  // evaluates the volumes directly).
   const Mesh m = make_capsule(1, 8, 16, 32);
   const auto c = test::capsule_bend(m);
-  const SkeletonEdges s = correlate_skeleton(m, two_bone_capsule_skeleton());
-  DeformOptions o = skeleton_volume_options(VolumeConstraint::PerBone);
-  o.volume_scale = 1.05;
-  Deformer d(m, o, &s);
-  d.set_constraints(c.vertices);
-  Eigen::MatrixX3d U;
-  SolveOptions so;
-  so.iterations = 1;
-  for (int it = 0; it < 12; ++it) {
-    d.solve(c.targets, U, so);
-    so.warm_start = true;
-    ASSERT_TRUE(U.allFinite());
-    EXPECT_LT(max_abs(region_volume_errors(d.volume_regions(), m.V, U, m.F, 1.05)), 1e-10) << "iteration " << it;
+  for (const Skeleton& skeleton : {two_bone_capsule_skeleton(), capsule_chain(8)}) {
+    const SkeletonEdges s = correlate_skeleton(m, skeleton);
+    DeformOptions o = skeleton_volume_options(VolumeConstraint::PerBone);
+    o.volume_scale = 1.05;
+    Deformer d(m, o, &s);
+    d.set_constraints(c.vertices);
+    const int regions = d.volume_regions().count;
+    ASSERT_EQ(regions, static_cast<int>(skeleton.bones.size()));
+    Eigen::MatrixX3d U;
+    SolveOptions so;
+    so.iterations = 1;
+    for (int it = 0; it < 12; ++it) {
+      d.solve(c.targets, U, so);
+      so.warm_start = true;
+      ASSERT_TRUE(U.allFinite());
+      EXPECT_LT(max_abs(region_volume_errors(d.volume_regions(), m.V, U, m.F, 1.05)), 1e-10)
+          << regions << " regions, iteration " << it;
+    }
   }
 }
 
@@ -161,18 +178,6 @@ TEST(VolumeRegions, RegionWithoutPositiveRestVolumeIsWarnedAbout) {
   const Skeleton two = two_bone_capsule_skeleton();
   EXPECT_TRUE(deform(m, test::capsule_bend(m), skeleton_volume_options(VolumeConstraint::PerBone), so, &two).warnings.empty());
 }
-
-namespace {
-// A chain of `bones` equal bones along the capsule's axis (z from 0 to 8).
-Skeleton capsule_chain(int bones) {
-  std::string joints, links;
-  for (int j = 0; j <= bones; ++j) {
-    joints += (j ? "," : "") + std::string("[0,0,") + std::to_string(8.0 * j / bones) + "]";
-    if (j < bones) links += (j ? "," : "") + std::string("[") + std::to_string(j) + "," + std::to_string(j + 1) + "]";
-  }
-  return parse_skeleton("{\"joints\":[" + joints + "],\"bones\":[" + links + "]}");
-}
-}  // namespace
 
 TEST(RegionCubics, PolynomialsAreTheRegionVolumesAlongTheDirections) {
   // hold_region_volumes solves vol_r(x + Σ μ_k D_k) = target_r on these polynomials
