@@ -306,7 +306,7 @@ struct Deformer::Impl {
   Eigen::MatrixX3d trial;                          // N x 3: x₀ + μ D (global), or where the directions' gradients are taken
   detail::RegionCubics region_cubics;
   Eigen::VectorXd mu, reprojection_mu, mu_trial, residual, residual_trial, delta;  // μ: the global step's
-  Eigen::MatrixXd jacobian, jacobian_trial;
+  Eigen::MatrixXd jacobian;
   Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd> jacobian_solver;
   // Seconds spent per phase since solve() reset them, for SolveReport.
   struct PhaseSeconds {
@@ -392,7 +392,6 @@ struct Deformer::Impl {
     region_cubics.set_up(regions, F, n, N);  // apexes after the N rows the solve packs
     for (Eigen::VectorXd* v : {&mu, &reprojection_mu, &mu_trial, &residual, &residual_trial, &delta}) v->setZero(B);
     jacobian.setZero(B, B);
-    jacobian_trial.setZero(B, B);
     jacobian_solver = Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd>(B, B);
   }
   // position_rows = Y's first n rows packed for the face kernel (detail/volume_terms.h).
@@ -1045,34 +1044,47 @@ void Deformer::Impl::hold_region_volumes(bool least_squares_form, bool positions
     have_direction = true;
   };
   // The μ that puts every region at its target: Newton with step halving on the region
-  // cubics (no pass over the mesh per step). A global step starts from the previous
-  // global step's μ; re-projecting an accelerated iterate, a combination of iterates at
-  // their targets, starts from 0 (on the cactus's 9 bones: 22% fewer Newton steps than
-  // from the global step's μ). The Jacobian's pseudo-inverse copes with a region whose
-  // volume the constraints fix (all its vertices constrained: D_k = 0).
+  // volumes (detail/region_cubics.h). A global step starts from the previous global
+  // step's μ; re-projecting an accelerated iterate, a combination of iterates at their
+  // targets, starts from 0 (on the cactus's 9 bones: 22% fewer Newton steps than from
+  // the global step's μ). The Jacobian's pseudo-inverse copes with a region whose volume
+  // the constraints fix (all its vertices constrained: D_k = 0).
+  // The Jacobian is kept while the residual falls at least 100-fold per step (chord
+  // steps: a residual costs a third of a residual and Jacobian in the direct mode), and
+  // taken anew where it does not.
   Eigen::VectorXd& mu = reuse_volume_direction ? reprojection_mu : this->mu;
   if (reuse_volume_direction) mu.setZero();
   auto solve_multipliers = [&] {
     if (!mu.allFinite()) mu.setZero();
     region_cubics.set_positions(X, positions_packed);
     positions_packed = true;
-    region_cubics.evaluate(mu, region_target, residual, jacobian);
+    region_cubics.evaluate(mu, region_target, residual, &jacobian);
+    jacobian_solver.compute(jacobian);
+    bool jacobian_at_mu = true;
     // Stop at round-off of a sum over the faces (a few 1e-15 relative).
     const double tolerance = 1e-13 * region_target.cwiseAbs().maxCoeff();
     for (int it = 0; it < 30 && residual.cwiseAbs().maxCoeff() > tolerance; ++it) {
-      jacobian_solver.compute(jacobian);
       delta.noalias() = jacobian_solver.solve(residual);
       double step = 1;
       bool improved = false;
       for (int h = 0; h < 30 && !improved; ++h, step *= 0.5) {
         mu_trial = mu - step * delta;
-        region_cubics.evaluate(mu_trial, region_target, residual_trial, jacobian_trial);
+        region_cubics.evaluate(mu_trial, region_target, residual_trial, nullptr);
         improved = residual_trial.norm() < residual.norm();
+        if (!improved && !jacobian_at_mu) break;  // a stale Jacobian: take it anew first
       }
-      if (!improved) break;
-      mu.swap(mu_trial);
-      residual.swap(residual_trial);
-      jacobian.swap(jacobian_trial);
+      if (!improved && jacobian_at_mu) break;
+      const bool fast = improved && residual_trial.norm() <= 0.01 * residual.norm();
+      if (improved) {
+        mu.swap(mu_trial);
+        residual.swap(residual_trial);
+        jacobian_at_mu = false;
+      }
+      if (!fast && residual.cwiseAbs().maxCoeff() > tolerance) {
+        region_cubics.evaluate(mu, region_target, residual, &jacobian);
+        jacobian_solver.compute(jacobian);
+        jacobian_at_mu = true;
+      }
     }
   };
   if (refresh) {

@@ -211,7 +211,7 @@ TEST(RegionCubics, PolynomialsAreTheRegionVolumesAlongTheDirections) {
     cubics.set_positions(X, false);
     const Eigen::VectorXd zero = Eigen::VectorXd::Zero(B);
     Eigen::VectorXd residual(B), moved(B);
-    Eigen::MatrixXd jacobian(B, B), unused(B, B);
+    Eigen::MatrixXd jacobian(B, B);
     for (int trial = 0; trial < 4; ++trial) {
       Eigen::VectorXd mu(B);
       for (int k = 0; k < B; ++k) mu[k] = 0.3 * u(rng);
@@ -220,7 +220,7 @@ TEST(RegionCubics, PolynomialsAreTheRegionVolumesAlongTheDirections) {
         for (int k = 0; k < B; ++k) Y += m_[k] * D[k].topRows(n);
         return region_volumes(regions, Y, m.F);
       };
-      cubics.evaluate(mu, zero, residual, jacobian);
+      cubics.evaluate(mu, zero, residual, &jacobian);
       const Eigen::VectorXd exact = at(mu);
       for (int r = 0; r < B; ++r) EXPECT_NEAR(residual[r], exact[r], 1e-12 * exact.cwiseAbs().sum()) << bones << " bones, region " << r;
       const double h = 1e-6;
@@ -234,10 +234,10 @@ TEST(RegionCubics, PolynomialsAreTheRegionVolumesAlongTheDirections) {
     }
     // Positions packed by the caller give the same cubics.
     Eigen::VectorXd mu = Eigen::VectorXd::Constant(B, 0.1);
-    cubics.evaluate(mu, zero, residual, jacobian);
+    cubics.evaluate(mu, zero, residual, &jacobian);
     detail::pack_rows(X, 0, n, false, cubics.packed_positions());
     cubics.set_positions(X, true);
-    cubics.evaluate(mu, zero, moved, unused);
+    cubics.evaluate(mu, zero, moved, nullptr);
     EXPECT_LT((moved - residual).cwiseAbs().maxCoeff(), 1e-13 * residual.cwiseAbs().sum());
     // gradients(): ∇vol_r on the vertex rows, zero on the others.
     std::vector<Eigen::MatrixX3d> G(B, Eigen::MatrixX3d::Constant(N, 3, 7.0));

@@ -240,13 +240,7 @@ void RegionCubics::set_positions(const Eigen::MatrixX3d& X, bool packed) {
 }
 
 void RegionCubics::evaluate(const Eigen::VectorXd& mu, const Eigen::VectorXd& target, Eigen::VectorXd& residual,
-                            Eigen::MatrixXd& jacobian) {
-  // Each monomial w μ_k μ_l (μ_m) adds w μ_l (μ_m) to ∂/∂μ_k and likewise for the other
-  // factors, which also holds for repeated indices. The coefficients are stored term by
-  // term with the regions contiguous, so each monomial updates whole columns of the
-  // Jacobian (loops over the regions that vectorize; by region and term, the updates
-  // of one entry formed a chain of dependent additions: 16% of a per-bone solve's time
-  // on the cactus's 9 bones).
+                            Eigen::MatrixXd* jacobian) {
   const int B = regions_;
   if (direct_) {
     // y = x + Σ_k μ_k D_k, block by block of rows (the same order of additions as the
@@ -264,29 +258,35 @@ void RegionCubics::evaluate(const Eigen::VectorXd& mu, const Eigen::VectorXd& ta
       }
     }, kParallelRows, 1024);
     // Then each region's gradient at its support rows, dotted with y (3 vol, by Euler's
-    // identity) and with every direction, block by block of its rows.
-    const int stride = 1 + B;
+    // identity) and, for the Jacobian, with every direction, block by block of its rows.
+    const int stride = 1 + B, slopes = jacobian ? B : 0;
     const int serial_below = static_cast<int>(support_.size()) < kSerialFaces ? std::numeric_limits<int>::max() : 2;
     parallel_for_blocks(static_cast<int>(direct_items_.size()), [&](int i0, int i1) {
       for (int i = i0; i < i1; ++i) {
         const Item& it = direct_items_[i];
         region_gradient_dots(corner_begin_.data(), corner_rows_.data(), support_.data(), it.lo, it.hi, trial_.data(),
-                             direction_pointers_.data(), B, &direct_sums_[static_cast<size_t>(i) * stride]);
+                             direction_pointers_.data(), slopes, &direct_sums_[static_cast<size_t>(i) * stride]);
       }
     }, serial_below, 1);
     residual = -target;
-    jacobian.setZero();
+    if (jacobian) jacobian->setZero();
     for (size_t i = 0; i < direct_items_.size(); ++i) {
       const double* sums = &direct_sums_[i * stride];
       const int r = direct_items_[i].region;
       residual[r] += sums[0] / 18;
-      for (int k = 0; k < B; ++k) jacobian(r, k) += sums[1 + k] / 6;
+      for (int k = 0; k < slopes; ++k) (*jacobian)(r, k) += sums[1 + k] / 6;
     }
     return;
   }
+  // Each monomial w μ_k μ_l (μ_m) adds w μ_l (μ_m) to ∂/∂μ_k and likewise for the other
+  // factors, which also holds for repeated indices. The coefficients are stored term by
+  // term with the regions contiguous, so each monomial updates whole columns of the
+  // Jacobian (loops over the regions that vectorize; by region and term, the updates
+  // of one entry formed a chain of dependent additions: 16% of a per-bone solve's time
+  // on the cactus's 9 bones).
   residual.noalias() = slope_ * mu;
   residual += constant_ - target;
-  jacobian = slope_;
+  if (jacobian) *jacobian = slope_;
   double* value = residual.data();
   const auto add = [B](double* to, const double* w, double factor) {
     for (int r = 0; r < B; ++r) to[r] += factor * w[r];
@@ -295,16 +295,18 @@ void RegionCubics::evaluate(const Eigen::VectorXd& mu, const Eigen::VectorXd& ta
     const int k = pair_k_[p], l = pair_l_[p];
     const double* w = &quadratic_[static_cast<size_t>(p) * B];
     add(value, w, mu[k] * mu[l]);
-    add(jacobian.col(k).data(), w, mu[l]);
-    add(jacobian.col(l).data(), w, mu[k]);
+    if (!jacobian) continue;
+    add(jacobian->col(k).data(), w, mu[l]);
+    add(jacobian->col(l).data(), w, mu[k]);
   }
   for (int t = 0; t < triples_; ++t) {
     const int k = triple_k_[t], l = triple_l_[t], m = triple_m_[t];
     const double* w = &cubic_[static_cast<size_t>(t) * B];
     add(value, w, mu[k] * mu[l] * mu[m]);
-    add(jacobian.col(k).data(), w, mu[l] * mu[m]);
-    add(jacobian.col(l).data(), w, mu[k] * mu[m]);
-    add(jacobian.col(m).data(), w, mu[k] * mu[l]);
+    if (!jacobian) continue;
+    add(jacobian->col(k).data(), w, mu[l] * mu[m]);
+    add(jacobian->col(l).data(), w, mu[k] * mu[m]);
+    add(jacobian->col(m).data(), w, mu[k] * mu[l]);
   }
 }
 

@@ -66,9 +66,11 @@ class RegionCubics {
   void set_positions(const Eigen::MatrixX3d& X, bool packed);
   /// Where set_positions packs X (rows [0, n); a caller may write them there first).
   Row4* packed_positions() { return positions_.data(); }
-  /// residual[r] = vol_r(x + Σ μ_k D_k) − target[r] and jacobian(r, k) = ∂residual[r]/∂μ_k.
+  /// residual[r] = vol_r(x + Σ μ_k D_k) − target[r] and, unless jacobian is null,
+  /// (*jacobian)(r, k) = ∂residual[r]/∂μ_k (the residual alone costs about a third of
+  /// both in the direct mode).
   void evaluate(const Eigen::VectorXd& mu, const Eigen::VectorXd& target, Eigen::VectorXd& residual,
-                Eigen::MatrixXd& jacobian);
+                Eigen::MatrixXd* jacobian);
 
  private:
   // Packed rows [0, n): M's first n rows; [apex_row_, rows_): the apexes.
