@@ -302,7 +302,7 @@ struct Deformer::Impl {
   VolumeRegions regions;
   Eigen::VectorXd region_target;
   std::vector<Eigen::MatrixX3d> region_direction;  // per region, N x 3 (zero off the free nodes)
-  std::vector<Eigen::MatrixX3d> region_gradient;   // per region, N x 3: ∇vol_r where the directions are taken
+  Eigen::MatrixX3d region_gradient;                 // N x 3: ∇vol_r of one region where the directions are taken
   Eigen::MatrixX3d trial;                          // N x 3: x₀ + μ D (global), or where the directions' gradients are taken
   detail::RegionCubics region_cubics;
   Eigen::VectorXd mu, reprojection_mu, mu_trial, residual, residual_trial, delta;  // μ: the global step's
@@ -387,7 +387,7 @@ struct Deformer::Impl {
     const int B = regions.count;
     region_target = options.volume_scale * region_volumes(regions, mesh.V, mesh.F);
     region_direction.assign(B, Eigen::MatrixX3d::Zero(N, 3));
-    region_gradient.assign(B, Eigen::MatrixX3d::Zero(N, 3));
+    region_gradient.setZero(N, 3);
     trial.setZero(N, 3);
     region_cubics.set_up(regions, F, n, N);  // apexes after the N rows the solve packs
     for (Eigen::VectorXd* v : {&mu, &reprojection_mu, &mu_trial, &residual, &residual_trial, &delta}) v->setZero(B);
@@ -1038,8 +1038,11 @@ void Deformer::Impl::hold_region_volumes(bool least_squares_form, bool positions
   count_volume_step(refresh);
   // D_k = A⁻¹ ∇vol_k(Y), one solve per region.
   auto compute_directions = [&](const Eigen::MatrixX3d& Y) {
-    region_cubics.gradients(Y, region_gradient);
-    for (int k = 0; k < B; ++k) solve_direction(region_gradient[k], region_direction[k], least_squares_form);
+    region_cubics.gradients(Y);
+    for (int k = 0; k < B; ++k) {
+      region_cubics.gradient(k, region_gradient);
+      solve_direction(region_gradient, region_direction[k], least_squares_form);
+    }
     region_cubics.set_directions(region_direction);
     have_direction = true;
   };

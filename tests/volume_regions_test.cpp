@@ -241,7 +241,8 @@ TEST(RegionCubics, PolynomialsAreTheRegionVolumesAlongTheDirections) {
     EXPECT_LT((moved - residual).cwiseAbs().maxCoeff(), 1e-13 * residual.cwiseAbs().sum());
     // gradients(): ∇vol_r on the vertex rows, zero on the others.
     std::vector<Eigen::MatrixX3d> G(B, Eigen::MatrixX3d::Constant(N, 3, 7.0));
-    cubics.gradients(X, G);
+    cubics.gradients(X);
+    for (int r = 0; r < B; ++r) cubics.gradient(r, G[r]);
     const double h = 1e-6;
     const Eigen::MatrixX3d Xn = X.topRows(n);
     const Eigen::VectorXd slope = (region_volumes(regions, Xn + h * D[0].topRows(n), m.F) -

@@ -13,10 +13,6 @@
 
 namespace skelarap::detail {
 
-namespace {
-constexpr std::size_t kHugePage = std::size_t{2} << 20;
-}
-
 void advise_huge_pages(void* p, std::size_t bytes) {
 #ifdef MADV_HUGEPAGE
   if (!p || bytes < kLargeBlock) return;
@@ -61,24 +57,5 @@ void use_huge_pages_in_cholmod() {
 #endif
 }
 
-template <class T>
-T* LargePageAllocator<T>::allocate(std::size_t n) {
-  const std::size_t bytes = n * sizeof(T);
-  if (bytes < kLargeBlock) return std::allocator<T>{}.allocate(n);
-  const std::size_t rounded = (bytes + kHugePage - 1) / kHugePage * kHugePage;
-  void* p = std::aligned_alloc(kHugePage, rounded);
-  if (!p) throw std::bad_alloc();
-  advise_huge_pages(p, rounded);
-  return static_cast<T*>(p);
-}
-
-template <class T>
-void LargePageAllocator<T>::deallocate(T* p, std::size_t n) {
-  if (n * sizeof(T) < kLargeBlock) std::allocator<T>{}.deallocate(p, n);
-  else std::free(p);
-}
-
-template struct LargePageAllocator<int>;
-template struct LargePageAllocator<double>;
 
 }  // namespace skelarap::detail

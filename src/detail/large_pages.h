@@ -7,12 +7,16 @@
 // is the same either way.
 
 #include <cstddef>
+#include <cstdlib>
 #include <memory>
+#include <new>
 
 namespace skelarap::detail {
 
 /// Blocks below this are left alone.
 inline constexpr std::size_t kLargeBlock = std::size_t{4} << 20;
+/// The huge page size (x86-64 Linux).
+inline constexpr std::size_t kHugePage = std::size_t{2} << 20;
 
 /// Marks the 2 MiB-aligned part of [p, p + bytes) for huge pages when bytes ≥
 /// kLargeBlock; call it before the block is first written.
@@ -39,8 +43,19 @@ struct LargePageAllocator {
   LargePageAllocator() = default;
   template <class U>
   LargePageAllocator(const LargePageAllocator<U>&) {}
-  T* allocate(std::size_t n);
-  void deallocate(T* p, std::size_t n);
+  T* allocate(std::size_t n) {
+    const std::size_t bytes = n * sizeof(T);
+    if (bytes < kLargeBlock) return std::allocator<T>{}.allocate(n);
+    const std::size_t rounded = (bytes + kHugePage - 1) / kHugePage * kHugePage;
+    void* p = std::aligned_alloc(kHugePage, rounded);
+    if (!p) throw std::bad_alloc();
+    advise_huge_pages(p, rounded);
+    return static_cast<T*>(p);
+  }
+  void deallocate(T* p, std::size_t n) {
+    if (n * sizeof(T) < kLargeBlock) std::allocator<T>{}.deallocate(p, n);
+    else std::free(p);
+  }
   template <class U>
   bool operator==(const LargePageAllocator<U>&) const { return true; }
 };

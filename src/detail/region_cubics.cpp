@@ -106,10 +106,17 @@ void RegionCubics::set_up(const VolumeRegions& regions, const Eigen::MatrixX3i& 
   positions_.assign(static_cast<size_t>(rows_), Row4{});
   trial_.assign(direct_ ? static_cast<size_t>(rows_) : 0, Row4{});
   gradient_rows_.assign(static_cast<size_t>(rows_), Row4{});
-  directions_.assign(B, std::vector<Row4>(static_cast<size_t>(rows_)));
-  rotated_directions_.assign(B, std::vector<Row4>(direct_ ? 0 : static_cast<size_t>(rows_)));
+  // One block per kind for all directions, on huge pages: with many bones they are the
+  // largest buffers (44 directions on the 43k-vertex armadillo: 61 MB, 15,000 page
+  // faults of ~10 µs as separate blocks, see detail/large_pages.h).
+  const size_t block = static_cast<size_t>(rows_);
+  direction_block_.assign(B * block, Row4{});
+  rotated_block_.assign(direct_ ? 0 : B * block, Row4{});
   rotated_pointers_.resize(B), direction_pointers_.resize(B);
-  for (int k = 0; k < B; ++k) rotated_pointers_[k] = rotated_directions_[k].data(), direction_pointers_[k] = directions_[k].data();
+  for (int k = 0; k < B; ++k) {
+    direction_pointers_[k] = direction_block_.data() + k * block;
+    rotated_pointers_[k] = direct_ ? nullptr : rotated_block_.data() + k * block;
+  }
   support_gradient_.assign(support_.size(), Row4{});
   constant_.setZero(B);
   slope_.setZero(B, B);
@@ -118,12 +125,12 @@ void RegionCubics::set_up(const VolumeRegions& regions, const Eigen::MatrixX3i& 
   cubic_terms_.assign(static_cast<size_t>(B) * B * pairs_, 0);
 }
 
-void RegionCubics::pack_extended(const Eigen::MatrixX3d& M, bool rotated, std::vector<Row4>& rows) const {
-  parallel_for_blocks(n_, [&](int lo, int hi) { pack_rows(M, lo, hi, rotated, rows.data()); }, kParallelRows, 1024);
+void RegionCubics::pack_extended(const Eigen::MatrixX3d& M, bool rotated, Row4* rows) const {
+  parallel_for_blocks(n_, [&](int lo, int hi) { pack_rows(M, lo, hi, rotated, rows); }, kParallelRows, 1024);
   set_apexes(rows);
 }
 
-void RegionCubics::set_apexes(std::vector<Row4>& rows) const {
+void RegionCubics::set_apexes(Row4* rows) const {
   for (size_t l = 0; l + 1 < loop_begin_.size(); ++l) {
     Row4 apex{{0, 0, 0, 0}};
     for (int k = loop_begin_[l]; k < loop_begin_[l + 1]; ++k)
@@ -133,36 +140,36 @@ void RegionCubics::set_apexes(std::vector<Row4>& rows) const {
   }
 }
 
-void RegionCubics::gradients(const Eigen::MatrixX3d& Y, std::vector<Eigen::MatrixX3d>& G) {
-  pack_extended(Y, false, gradient_rows_);
+void RegionCubics::gradients(const Eigen::MatrixX3d& Y) {
+  pack_extended(Y, false, gradient_rows_.data());
   const Row4* y = gradient_rows_.data();
   const int zero = 0;
   parallel_for_blocks(static_cast<int>(support_.size()), [&](int lo, int hi) {
     pair_cross_sums(corner_begin_.data(), corner_rows_.data(), lo, hi, &y, &zero, &zero, 1, support_gradient_.data(), 1);
   }, kParallelRows, 1024);
+}
+
+void RegionCubics::gradient(int r, Eigen::MatrixX3d& g) const {
   // Q(Y, Y) = ∇vol_r(Y) on the vertex rows; the apexes' (each region's last support
   // rows) spread over their loops.
-  for (int r = 0; r < regions_; ++r) {
-    Eigen::MatrixX3d& g = G[r];
-    g.setZero();
-    for (int s = support_begin_[r]; s < support_begin_[r + 1]; ++s) {
-      const Eigen::RowVector3d q = vec(support_gradient_[s]).transpose();
-      const int row = support_[s];
-      if (row < n_) {
-        g.row(row) = q;
-        continue;
-      }
-      const int l = row - apex_row_, size = loop_begin_[l + 1] - loop_begin_[l];
-      for (int k = loop_begin_[l]; k < loop_begin_[l + 1]; ++k) g.row(loop_vertex_[k]) += q / size;
+  g.setZero();
+  for (int s = support_begin_[r]; s < support_begin_[r + 1]; ++s) {
+    const Eigen::RowVector3d q = vec(support_gradient_[s]).transpose();
+    const int row = support_[s];
+    if (row < n_) {
+      g.row(row) = q;
+      continue;
     }
+    const int l = row - apex_row_, size = loop_begin_[l + 1] - loop_begin_[l];
+    for (int k = loop_begin_[l]; k < loop_begin_[l + 1]; ++k) g.row(loop_vertex_[k]) += q / size;
   }
 }
 
 void RegionCubics::set_directions(const std::vector<Eigen::MatrixX3d>& D) {
   const int B = regions_;
   for (int k = 0; k < B; ++k) {
-    pack_extended(D[k], false, directions_[k]);
-    if (!direct_) pack_extended(D[k], true, rotated_directions_[k]);
+    pack_extended(D[k], false, direction_block_.data() + k * static_cast<size_t>(rows_));
+    if (!direct_) pack_extended(D[k], true, rotated_block_.data() + k * static_cast<size_t>(rows_));
   }
   if (direct_) return;  // no fields: evaluate() works from the positions and directions
   // The fields Q_r(D_k, D_l) at every support row.
@@ -178,7 +185,7 @@ void RegionCubics::set_directions(const std::vector<Eigen::MatrixX3d>& D) {
     for (int r = r0; r < r1; ++r)
       for (int m = 0; m < B; ++m)
         for (int first = 0; first < pairs_; first += kMaxGatheredDots)
-          gathered_row_dots(directions_[m].data(), support_.data(), fields_.data() + first, pairs_,
+          gathered_row_dots(direction_pointers_[m], support_.data(), fields_.data() + first, pairs_,
                             std::min(kMaxGatheredDots, pairs_ - first), support_begin_[r], support_begin_[r + 1],
                             &cubic_terms_[(static_cast<size_t>(r) * B + m) * pairs_ + first]);
   }, serial_below, 1);
@@ -196,9 +203,9 @@ void RegionCubics::set_directions(const std::vector<Eigen::MatrixX3d>& D) {
 
 void RegionCubics::set_positions(const Eigen::MatrixX3d& X, bool packed) {
   if (packed) {
-    set_apexes(positions_);
+    set_apexes(positions_.data());
   } else {
-    pack_extended(X, false, positions_);
+    pack_extended(X, false, positions_.data());
   }
   if (direct_) return;  // evaluate() works from the positions
   // The face items (c, g), then the dot items (H), in one parallel pass; serially below
@@ -251,7 +258,7 @@ void RegionCubics::evaluate(const Eigen::VectorXd& mu, const Eigen::VectorXd& ta
         for (int i = i0; i < i1; ++i) trial_[i] = positions_[i];
         for (int k = 0; k < B; ++k) {
           const double m = mu[k];
-          const Row4* d = directions_[k].data();
+          const Row4* d = direction_pointers_[k];
           for (int i = i0; i < i1; ++i)
             for (int c = 0; c < 4; ++c) trial_[i].v[c] += m * d[i].v[c];
         }

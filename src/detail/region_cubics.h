@@ -30,6 +30,7 @@
 
 #include <skelarap/volume_regions.h>
 
+#include "detail/large_pages.h"
 #include "detail/volume_terms.h"
 
 #include <Eigen/Core>
@@ -56,9 +57,11 @@ class RegionCubics {
   /// Whether evaluate() passes over the regions' rows (many regions) instead of using the cubics.
   bool direct() const { return direct_; }
 
-  /// G[r] = ∇vol_r(Y) on the first n rows (the apexes' parts spread over their loops'
-  /// vertices); G[r]'s other rows are set to 0.
-  void gradients(const Eigen::MatrixX3d& Y, std::vector<Eigen::MatrixX3d>& G);
+  /// Every region's volume gradient at Y (its first n rows), for gradient().
+  void gradients(const Eigen::MatrixX3d& Y);
+  /// G = ∇vol_r at the last gradients() call on the first n rows (the apexes' parts
+  /// spread over their loops' vertices); G's other rows are set to 0.
+  void gradient(int r, Eigen::MatrixX3d& G) const;
   /// The directions D[k] (their first n rows) changed: the fields and T.
   void set_directions(const std::vector<Eigen::MatrixX3d>& D);
   /// The positions X (their first n rows) changed: c, g and H, for the current
@@ -74,8 +77,8 @@ class RegionCubics {
 
  private:
   // Packed rows [0, n): M's first n rows; [apex_row_, rows_): the apexes.
-  void pack_extended(const Eigen::MatrixX3d& M, bool rotated, std::vector<Row4>& rows) const;
-  void set_apexes(std::vector<Row4>& rows) const;  // the apex rows from rows [0, n)
+  void pack_extended(const Eigen::MatrixX3d& M, bool rotated, Row4* rows) const;
+  void set_apexes(Row4* rows) const;  // the apex rows from rows [0, n)
   int pair_index(int k, int l) const { return k * regions_ - k * (k - 1) / 2 + (l - k); }  // k ≤ l
 
   int regions_ = 0, n_ = 0, apex_row_ = 0, rows_ = 0, pairs_ = 0, triples_ = 0;
@@ -92,7 +95,8 @@ class RegionCubics {
   std::vector<int> corner_rows_;
   std::vector<Row4> fields_;  // Q_r(D_k, D_l) at support row s: fields_[s · pairs_ + pair_index(k, l)]
   std::vector<Row4> positions_, gradient_rows_, support_gradient_;
-  std::vector<std::vector<Row4>> directions_, rotated_directions_;  // per direction, extended rows
+  // Direction k's extended rows at k · rows_ (rotated: the cubics' face pass only).
+  std::vector<Row4, LargePageAllocator<Row4>> direction_block_, rotated_block_;
   std::vector<const Row4*> direction_pointers_, rotated_pointers_;
   // The coefficients, per region r: c_r; g(r, k); H over the pairs k ≤ l (pair_k_, pair_l_),
   // times the number of their orderings, at p·B + r; T over the triples k ≤ l ≤ m
