@@ -18,7 +18,7 @@
 ///
 /// With many regions the B² fields and B³ cubic terms cost more than they save (the 32
 /// regions of an extracted skeleton on the 43,243-vertex armadillo: 730 MB of fields,
-/// 328 ms per iteration; direct, 65 ms and a quarter of the memory), so above
+/// 328 ms per iteration; direct, 54 ms and a fifth of the memory), so above
 /// kMaxCubicRegions regions evaluate() forms y = x + Σ μ_k D_k at each μ Newton tries and
 /// takes each region's volume and slopes from its gradient at y ("direct" mode: a pass
 /// over the support rows per evaluation, O(rows · B), instead of O(rows · B²) per
