@@ -1053,7 +1053,7 @@ void Deformer::Impl::hold_region_volumes(bool least_squares_form, bool positions
   // the global step's μ). The Jacobian's pseudo-inverse copes with a region whose volume
   // the constraints fix (all its vertices constrained: D_k = 0).
   // The Jacobian is kept while the residual falls at least 100-fold per step (chord
-  // steps: a residual costs a third of a residual and Jacobian in the direct mode), and
+  // steps: a residual alone skips the direct mode's dots with every direction), and
   // taken anew where it does not.
   Eigen::VectorXd& mu = reuse_volume_direction ? reprojection_mu : this->mu;
   if (reuse_volume_direction) mu.setZero();

@@ -70,8 +70,8 @@ class RegionCubics {
   /// Where set_positions packs X (rows [0, n); a caller may write them there first).
   Row4* packed_positions() { return positions_.data(); }
   /// residual[r] = vol_r(x + Σ μ_k D_k) − target[r] and, unless jacobian is null,
-  /// (*jacobian)(r, k) = ∂residual[r]/∂μ_k (the residual alone costs about a third of
-  /// both in the direct mode).
+  /// (*jacobian)(r, k) = ∂residual[r]/∂μ_k (the residual alone skips, in the direct
+  /// mode, the dot products with every direction).
   void evaluate(const Eigen::VectorXd& mu, const Eigen::VectorXd& target, Eigen::VectorXd& residual,
                 Eigen::MatrixXd* jacobian);
 
