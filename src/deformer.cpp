@@ -1055,13 +1055,20 @@ void Deformer::Impl::hold_region_volumes(bool least_squares_form, bool positions
   // The Jacobian is kept while the residual falls at least 100-fold per step (chord
   // steps: a residual alone skips the direct mode's dots with every direction), and
   // taken anew where it does not.
-  Eigen::VectorXd& mu = reuse_volume_direction ? reprojection_mu : this->mu;
-  if (reuse_volume_direction) mu.setZero();
+  Eigen::VectorXd& multipliers = reuse_volume_direction ? reprojection_mu : mu;
+  if (reuse_volume_direction) multipliers.setZero();
+  // Y += Σ μ_k D_k, in parallel, per column as Eigen segments (as in hold_volume).
+  auto add_directions = [&](Eigen::MatrixX3d& Y) {
+    detail::parallel_for_blocks(N, [&](int lo, int hi) {
+      for (int k = 0; k < B; ++k)
+        for (int c = 0; c < 3; ++c) Y.col(c).segment(lo, hi - lo) += multipliers[k] * region_direction[k].col(c).segment(lo, hi - lo);
+    }, 8 * kParallelNodes, 4096);
+  };
   auto solve_multipliers = [&] {
-    if (!mu.allFinite()) mu.setZero();
+    if (!multipliers.allFinite()) multipliers.setZero();
     region_cubics.set_positions(X, positions_packed);
     positions_packed = true;
-    region_cubics.evaluate(mu, region_target, residual, &jacobian);
+    region_cubics.evaluate(multipliers, region_target, residual, &jacobian);
     jacobian_solver.compute(jacobian);
     bool jacobian_at_mu = true;
     // Stop at round-off of a sum over the faces (a few 1e-15 relative).
@@ -1071,7 +1078,7 @@ void Deformer::Impl::hold_region_volumes(bool least_squares_form, bool positions
       double step = 1;
       bool improved = false;
       for (int h = 0; h < 30 && !improved; ++h, step *= 0.5) {
-        mu_trial = mu - step * delta;
+        mu_trial = multipliers - step * delta;
         region_cubics.evaluate(mu_trial, region_target, residual_trial, nullptr);
         improved = residual_trial.norm() < residual.norm();
         if (!improved && !jacobian_at_mu) break;  // a stale Jacobian: take it anew first
@@ -1079,12 +1086,12 @@ void Deformer::Impl::hold_region_volumes(bool least_squares_form, bool positions
       if (!improved && jacobian_at_mu) break;
       const bool fast = improved && residual_trial.norm() <= 0.01 * residual.norm();
       if (improved) {
-        mu.swap(mu_trial);
+        multipliers.swap(mu_trial);
         residual.swap(residual_trial);
         jacobian_at_mu = false;
       }
       if (!fast && residual.cwiseAbs().maxCoeff() > tolerance) {
-        region_cubics.evaluate(mu, region_target, residual, &jacobian);
+        region_cubics.evaluate(multipliers, region_target, residual, &jacobian);
         jacobian_solver.compute(jacobian);
         jacobian_at_mu = true;
       }
@@ -1096,18 +1103,14 @@ void Deformer::Impl::hold_region_volumes(bool least_squares_form, bool positions
     if (have_direction) {
       solve_multipliers();
       trial = X;
-      for (int k = 0; k < B; ++k) trial.noalias() += mu[k] * region_direction[k];
+      add_directions(trial);
       compute_directions(trial);
     } else {
       compute_directions(X);
     }
   }
   solve_multipliers();
-  // X += Σ μ_k D_k, in parallel, per column as Eigen segments (as in hold_volume).
-  detail::parallel_for_blocks(N, [&](int lo, int hi) {
-    for (int k = 0; k < B; ++k)
-      for (int c = 0; c < 3; ++c) X.col(c).segment(lo, hi - lo) += mu[k] * region_direction[k].col(c).segment(lo, hi - lo);
-  }, 8 * kParallelNodes, 4096);
+  add_directions(X);
 }
 
 void Deformer::Impl::solve_dependent() {

@@ -83,21 +83,17 @@ void RegionCubics::set_up(const VolumeRegions& regions, const Eigen::MatrixX3i& 
   pairs_ = static_cast<int>(pair_k_.size());
   triples_ = static_cast<int>(triple_k_.size());
 
-  face_items_.clear(), dot_items_.clear();
+  // The cubics' passes: faces (c, g) and support rows (H); the direct mode's: support rows.
+  face_items_.clear(), dot_items_.clear(), direct_items_.clear();
   for (int r = 0; r < B; ++r) {
-    for (int first = 0; first < B; first += kMaxFaceDirections)
+    for (int lo = support_begin_[r]; direct_ && lo < support_begin_[r + 1]; lo += kRowBlock)
+      direct_items_.push_back({r, 0, B, lo, std::min(lo + kRowBlock, support_begin_[r + 1])});
+    for (int first = 0; !direct_ && first < B; first += kMaxFaceDirections)
       for (int lo = face_begin_[r]; lo < face_begin_[r + 1]; lo += kFaceBlock)
         face_items_.push_back({r, first, std::min(kMaxFaceDirections, B - first), lo, std::min(lo + kFaceBlock, face_begin_[r + 1])});
-    for (int first = 0; first < pairs_; first += kMaxGatheredDots)
+    for (int first = 0; first < pairs_; first += kMaxGatheredDots)  // (no pairs in the direct mode)
       for (int lo = support_begin_[r]; lo < support_begin_[r + 1]; lo += kRowBlock)
         dot_items_.push_back({r, first, std::min(kMaxGatheredDots, pairs_ - first), lo, std::min(lo + kRowBlock, support_begin_[r + 1])});
-  }
-  direct_items_.clear();
-  if (direct_) {
-    face_items_.clear();  // the direct mode passes over support rows, not faces
-    for (int r = 0; r < B; ++r)
-      for (int lo = support_begin_[r]; lo < support_begin_[r + 1]; lo += kRowBlock)
-        direct_items_.push_back({r, 0, B, lo, std::min(lo + kRowBlock, support_begin_[r + 1])});
   }
   direct_sums_.assign(direct_items_.size() * (1 + static_cast<size_t>(B)), 0);
   face_sums_.assign(face_items_.size() * (1 + kMaxFaceDirections), 0);

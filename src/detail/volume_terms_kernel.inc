@@ -134,6 +134,17 @@ static void gathered_dots(const Row4* x, const int* index, const Row4* q, int st
   }
 }
 
+// Σ over row s's corners (a, b) of u_a × u_b, its lanes rotated (zxy): yzx() of it is
+// the sum itself.
+static inline v4d corner_cross_sum(const int* corner_begin, const int* corner_rows, int s, const v4d* U) {
+  v4d acc = {0, 0, 0, 0};
+  for (int c = corner_begin[s]; c < corner_begin[s + 1]; ++c) {
+    const v4d ua = U[corner_rows[2 * c]], ub = U[corner_rows[2 * c + 1]];
+    acc += ua * yzx(ub) - yzx(ua) * ub;
+  }
+  return acc;
+}
+
 // out[s · stride + p] = Σ over row s's corners (a, b) of (u_a × v_b + v_a × u_b) / 12
 // with u = d[pk[p]], v = d[pl[p]], for s in [lo, hi) and p < count ≤ kMaxGatheredDots
 // (corner_rows: a, b per corner). With u = v this is Σ u_a × u_b / 6.
@@ -146,15 +157,11 @@ static void pair_crosses(const int* corner_begin, const int* corner_rows, int lo
     for (int p = 0; p < count; ++p) {
       const v4d* U = reinterpret_cast<const v4d*>(d[pk[p]]);
       const v4d* V = reinterpret_cast<const v4d*>(d[pl[p]]);
-      v4d acc = {0, 0, 0, 0};
       if (U == V) {  // (u_a × u_b + u_a × u_b) / 12: one cross product
-        for (int c = corner_begin[s]; c < corner_begin[s + 1]; ++c) {
-          const v4d ua = U[corner_rows[2 * c]], ub = U[corner_rows[2 * c + 1]];
-          acc += ua * yzx(ub) - yzx(ua) * ub;  // zxy of the cross
-        }
-        o[p] = yzx(acc) * (1.0 / 6);
+        o[p] = yzx(corner_cross_sum(corner_begin, corner_rows, s, U)) * (1.0 / 6);
         continue;
       }
+      v4d acc = {0, 0, 0, 0};
       for (int c = corner_begin[s]; c < corner_begin[s + 1]; ++c) {
         const int a = corner_rows[2 * c], b = corner_rows[2 * c + 1];
         const v4d ua = U[a], ub = U[b], va = V[a], vb = V[b];
@@ -181,14 +188,8 @@ static void gradient_dots(const int* corner_begin, const int* corner_rows, const
   for (int s0 = lo; s0 < hi; s0 += kBlock) {
     const int len = hi - s0 < kBlock ? hi - s0 : kBlock;
     for (int b = 0; b < len; ++b) {
-      const int s = s0 + b;
-      v4d acc = zero;
-      for (int c = corner_begin[s]; c < corner_begin[s + 1]; ++c) {
-        const v4d ua = Y[corner_rows[2 * c]], ub = Y[corner_rows[2 * c + 1]];
-        acc += ua * yzx(ub) - yzx(ua) * ub;  // zxy of the cross
-      }
-      g[b] = yzx(acc);
-      volume += Y[support[s]] * g[b];
+      g[b] = yzx(corner_cross_sum(corner_begin, corner_rows, s0 + b, Y));
+      volume += Y[support[s0 + b]] * g[b];
     }
     const int* rows = support + s0;
     for (int k = 0; k < count; ++k) {
