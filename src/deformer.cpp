@@ -1057,9 +1057,11 @@ void Deformer::Impl::hold_region_volumes(bool least_squares_form, bool positions
   // taken anew where it does not.
   Eigen::VectorXd& multipliers = reuse_volume_direction ? reprojection_mu : mu;
   if (reuse_volume_direction) multipliers.setZero();
-  // Y += Σ μ_k D_k, in parallel, per column as Eigen segments (as in hold_volume).
-  auto add_directions = [&](Eigen::MatrixX3d& Y) {
-    detail::parallel_for_blocks(N, [&](int lo, int hi) {
+  // Y += Σ μ_k D_k on rows [first, N), in parallel, per column as Eigen segments (as in
+  // hold_volume).
+  auto add_directions = [&](Eigen::MatrixX3d& Y, int first) {
+    detail::parallel_for_blocks(N - first, [&](int lo, int hi) {
+      lo += first, hi += first;
       for (int k = 0; k < B; ++k)
         for (int c = 0; c < 3; ++c) Y.col(c).segment(lo, hi - lo) += multipliers[k] * region_direction[k].col(c).segment(lo, hi - lo);
     }, 8 * kParallelNodes, 4096);
@@ -1103,14 +1105,18 @@ void Deformer::Impl::hold_region_volumes(bool least_squares_form, bool positions
     if (have_direction) {
       solve_multipliers();
       trial = X;
-      add_directions(trial);
+      add_directions(trial, 0);
       compute_directions(trial);
     } else {
       compute_directions(X);
     }
   }
   solve_multipliers();
-  add_directions(X);
+  // In the direct mode the surface is the one whose region volumes Newton found (formed
+  // from the single-precision directions); the skeleton points, which no volume sees,
+  // move along the double-precision ones.
+  if (region_cubics.direct()) region_cubics.combined_positions(multipliers, X);
+  add_directions(X, region_cubics.direct() ? n : 0);
 }
 
 void Deformer::Impl::solve_dependent() {

@@ -179,6 +179,49 @@ TEST(VolumeRegions, RegionWithoutPositiveRestVolumeIsWarnedAbout) {
   EXPECT_TRUE(deform(m, test::capsule_bend(m), skeleton_volume_options(VolumeConstraint::PerBone), so, &two).warnings.empty());
 }
 
+TEST(RegionCubics, DirectModeHoldsDirectionsBeyondTheRangeOfAFloat) {
+  // The direct mode stores the directions as floats, each over its own power-of-two
+  // scale: directions of 1e±45 (a float's range ends at 3.4e38 and 1.2e-38 at full
+  // precision; a direction grows as the mesh's size squared) keep their relative precision.
+  const Mesh m = make_capsule(1, 8, 16, 48);
+  const int n = m.vertex_count();
+  const VolumeRegions regions = bone_volume_regions(m, correlate_skeleton(m, capsule_chain(9)));
+  const int B = regions.count;
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(-1, 1);
+  for (const double size : {1e45, 1e-45}) {
+    detail::RegionCubics cubics;
+    cubics.set_up(regions, m.F, n, n, 0);
+    ASSERT_TRUE(cubics.direct());
+    std::vector<Eigen::MatrixX3d> D(B, Eigen::MatrixX3d::Zero(n, 3));
+    Eigen::VectorXd mu(B);
+    Eigen::MatrixX3d exact_positions = m.V;
+    for (int k = 0; k < B; ++k) {
+      for (int i = 0; i < n; ++i)
+        for (int c = 0; c < 3; ++c) D[k](i, c) = size * u(rng);
+      mu[k] = 0.05 * u(rng) / size;
+      exact_positions += mu[k] * D[k];
+    }
+    cubics.set_directions(D);
+    cubics.set_positions(m.V, false);
+    Eigen::VectorXd residual(B);
+    Eigen::MatrixXd jacobian(B, B);
+    cubics.evaluate(mu, Eigen::VectorXd::Zero(B), residual, &jacobian);
+    Eigen::MatrixX3d Y = m.V;
+    cubics.combined_positions(mu, Y);
+    ASSERT_TRUE(Y.allFinite() && residual.allFinite() && jacobian.allFinite()) << size;
+    EXPECT_LT((Y - exact_positions).cwiseAbs().maxCoeff(), 6e-8 * (mu.cwiseAbs() * size).sum()) << size;
+    const Eigen::VectorXd volumes = region_volumes(regions, Y, m.F);
+    for (int r = 0; r < B; ++r) EXPECT_NEAR(residual[r], volumes[r], 1e-12 * volumes.cwiseAbs().sum()) << size << ", region " << r;
+    // The slopes along D_0, against finite differences of the exact positions.
+    const double h = 1e-6 / size;
+    const Eigen::VectorXd slope = (region_volumes(regions, exact_positions + h * D[0], m.F) -
+                                   region_volumes(regions, exact_positions - h * D[0], m.F)) / (2 * h);
+    for (int r = 0; r < B; ++r)
+      EXPECT_NEAR(jacobian(r, 0) / size, slope[r] / size, 1e-6 * (1 + std::abs(slope[r] / size))) << size << ", region " << r;
+  }
+}
+
 TEST(RegionCubics, PolynomialsAreTheRegionVolumesAlongTheDirections) {
   // hold_region_volumes solves vol_r(x + Σ μ_k D_k) = target_r on these polynomials
   // alone, so they must be the region volumes exactly (fans included), with the right
@@ -221,7 +264,21 @@ TEST(RegionCubics, PolynomialsAreTheRegionVolumesAlongTheDirections) {
         return region_volumes(regions, Y, m.F);
       };
       cubics.evaluate(mu, zero, residual, &jacobian);
-      const Eigen::VectorXd exact = at(mu);
+      Eigen::VectorXd exact = at(mu);
+      if (direct) {
+        // The direct mode holds the directions in single precision: its residual is the
+        // volumes of the positions it forms and hands out, which are x + Σ μ_k D_k to
+        // within the directions' rounding (2⁻²⁴ of |D| ≤ 1).
+        Eigen::MatrixX3d Y = X;
+        cubics.combined_positions(mu, Y);
+        Eigen::MatrixX3d exact_positions = X.topRows(n);
+        for (int k = 0; k < B; ++k) exact_positions += mu[k] * D[k].topRows(n);
+        const double rounding = 6e-8 * mu.cwiseAbs().sum();
+        EXPECT_LT((Y.topRows(n) - exact_positions).cwiseAbs().maxCoeff(), rounding) << bones << " bones";
+        EXPECT_GT((Y.topRows(n) - exact_positions).cwiseAbs().maxCoeff(), 0.0) << "single precision, as the docs say";
+        EXPECT_EQ(Y.bottomRows(N - n), X.bottomRows(N - n)) << "rows past the vertices are the caller's";
+        exact = region_volumes(regions, Y.topRows(n), m.F);
+      }
       for (int r = 0; r < B; ++r) EXPECT_NEAR(residual[r], exact[r], 1e-12 * exact.cwiseAbs().sum()) << bones << " bones, region " << r;
       const double h = 1e-6;
       for (int k = 0; k < B; ++k) {

@@ -3,6 +3,7 @@
 #include "detail/parallel.h"
 
 #include <algorithm>
+#include <cmath>
 #include <limits>
 
 namespace skelarap::detail {
@@ -14,7 +15,6 @@ constexpr int kFaceBlock = 1024;    // faces per work item of the face pass
 constexpr int kRowBlock = 512;      // rows per work item of the dot pass
 constexpr int kParallelRows = 1024;  // fewer rows run serially
 constexpr int kSerialFaces = 8192;   // fewer faces (and fans) run serially
-constexpr int kCombineBlock = 512;   // rows per block of the direct mode's combination
 
 Eigen::Map<const Eigen::Vector3d> vec(const Row4& r) { return Eigen::Map<const Eigen::Vector3d>(r.v); }
 }  // namespace
@@ -103,16 +103,21 @@ void RegionCubics::set_up(const VolumeRegions& regions, const Eigen::MatrixX3i& 
   trial_.assign(direct_ ? static_cast<size_t>(rows_) : 0, Row4{});
   gradient_rows_.assign(static_cast<size_t>(rows_), Row4{});
   // One block per kind for all directions, on huge pages: with many bones they are the
-  // largest buffers (44 directions on the 43k-vertex armadillo: 61 MB, 15,000 page
-  // faults of ~10 µs as separate blocks, see detail/large_pages.h).
+  // largest buffers (44 directions on the 43k-vertex armadillo: 61 MB in double
+  // precision, 30 MB as the direct mode's floats; 15,000 page faults of ~10 µs as
+  // separate blocks, see detail/large_pages.h).
   const size_t block = static_cast<size_t>(rows_);
-  direction_block_.assign(B * block, Row4{});
+  direction_block_.assign(direct_ ? 0 : B * block, Row4{});
   rotated_block_.assign(direct_ ? 0 : B * block, Row4{});
+  interleaved_.assign(direct_ ? B * block : 0, Row4f{});
   rotated_pointers_.resize(B), direction_pointers_.resize(B);
   for (int k = 0; k < B; ++k) {
-    direction_pointers_[k] = direction_block_.data() + k * block;
+    direction_pointers_[k] = direct_ ? nullptr : direction_block_.data() + k * block;
     rotated_pointers_[k] = direct_ ? nullptr : rotated_block_.data() + k * block;
   }
+  trial_mu_.setConstant(direct_ ? B : 0, std::numeric_limits<double>::quiet_NaN());
+  direction_scale_.setOnes(direct_ ? B : 0);
+  scaled_mu_.setZero(direct_ ? B : 0);
   support_gradient_.assign(support_.size(), Row4{});
   constant_.setZero(B);
   slope_.setZero(B, B);
@@ -163,11 +168,39 @@ void RegionCubics::gradient(int r, Eigen::MatrixX3d& g) const {
 
 void RegionCubics::set_directions(const std::vector<Eigen::MatrixX3d>& D) {
   const int B = regions_;
+  if (direct_) {
+    // Interleaved, in single precision, each direction over its power-of-two scale; an
+    // apex row is the mean of its loop's rows (only the slopes read it: evaluate() takes
+    // the apexes of y from y's own loop rows).
+    for (int k = 0; k < B; ++k) {
+      const double largest = D[k].topRows(n_).cwiseAbs().maxCoeff();
+      direction_scale_[k] = largest > 0 && std::isfinite(largest) ? std::ldexp(1.0, std::ilogb(largest) + 1) : 1.0;
+    }
+    parallel_for_blocks(n_, [&](int lo, int hi) {
+      for (int i = lo; i < hi; ++i)
+        for (int k = 0; k < B; ++k) {
+          Row4f& to = interleaved_[static_cast<size_t>(i) * B + k];
+          for (int c = 0; c < 3; ++c) to.v[c] = static_cast<float>(D[k](i, c) / direction_scale_[k]);
+          to.v[3] = 0;
+        }
+    }, kParallelRows, 256);
+    for (size_t l = 0; l + 1 < loop_begin_.size(); ++l)
+      for (int k = 0; k < B; ++k) {
+        double apex[3] = {0, 0, 0};
+        for (int j = loop_begin_[l]; j < loop_begin_[l + 1]; ++j)
+          for (int c = 0; c < 3; ++c) apex[c] += D[k](loop_vertex_[j], c);
+        Row4f& to = interleaved_[static_cast<size_t>(apex_row_ + l) * B + k];
+        const double size = loop_begin_[l + 1] - loop_begin_[l];
+        for (int c = 0; c < 3; ++c) to.v[c] = static_cast<float>(apex[c] / size / direction_scale_[k]);
+        to.v[3] = 0;
+      }
+    trial_mu_.setConstant(std::numeric_limits<double>::quiet_NaN());  // trial_ is of the old directions
+    return;  // no fields: evaluate() works from the positions and directions
+  }
   for (int k = 0; k < B; ++k) {
     pack_extended(D[k], false, direction_block_.data() + k * static_cast<size_t>(rows_));
-    if (!direct_) pack_extended(D[k], true, rotated_block_.data() + k * static_cast<size_t>(rows_));
+    pack_extended(D[k], true, rotated_block_.data() + k * static_cast<size_t>(rows_));
   }
-  if (direct_) return;  // no fields: evaluate() works from the positions and directions
   // The fields Q_r(D_k, D_l) at every support row.
   parallel_for_blocks(static_cast<int>(support_.size()), [&](int lo, int hi) {
     for (int first = 0; first < pairs_; first += kMaxGatheredDots)
@@ -203,7 +236,10 @@ void RegionCubics::set_positions(const Eigen::MatrixX3d& X, bool packed) {
   } else {
     pack_extended(X, false, positions_.data());
   }
-  if (direct_) return;  // evaluate() works from the positions
+  if (direct_) {
+    trial_mu_.setConstant(std::numeric_limits<double>::quiet_NaN());  // trial_ is of the old positions
+    return;  // evaluate() works from the positions
+  }
   // The face items (c, g), then the dot items (H), in one parallel pass; serially below
   // two blocks of faces, as the global constraint's face pass (the threads' start-up
   // cost more than the pass at 434 vertices).
@@ -246,20 +282,7 @@ void RegionCubics::evaluate(const Eigen::VectorXd& mu, const Eigen::VectorXd& ta
                             Eigen::MatrixXd* jacobian) {
   const int B = regions_;
   if (direct_) {
-    // y = x + Σ_k μ_k D_k, block by block of rows (the same order of additions as the
-    // caller's update of X).
-    parallel_for_blocks(rows_, [&](int lo, int hi) {
-      for (int i0 = lo; i0 < hi; i0 += kCombineBlock) {
-        const int i1 = std::min(hi, i0 + kCombineBlock);
-        for (int i = i0; i < i1; ++i) trial_[i] = positions_[i];
-        for (int k = 0; k < B; ++k) {
-          const double m = mu[k];
-          const Row4* d = direction_pointers_[k];
-          for (int i = i0; i < i1; ++i)
-            for (int c = 0; c < 4; ++c) trial_[i].v[c] += m * d[i].v[c];
-        }
-      }
-    }, kParallelRows, 1024);
+    combine(mu);
     // Then each region's gradient at its support rows, dotted with y (3 vol, by Euler's
     // identity) and, for the Jacobian, with every direction, block by block of its rows.
     const int stride = 1 + B, slopes = jacobian ? B : 0;
@@ -268,7 +291,7 @@ void RegionCubics::evaluate(const Eigen::VectorXd& mu, const Eigen::VectorXd& ta
       for (int i = i0; i < i1; ++i) {
         const Item& it = direct_items_[i];
         region_gradient_dots(corner_begin_.data(), corner_rows_.data(), support_.data(), it.lo, it.hi, trial_.data(),
-                             direction_pointers_.data(), slopes, &direct_sums_[static_cast<size_t>(i) * stride]);
+                             interleaved_.data(), B, slopes, &direct_sums_[static_cast<size_t>(i) * stride]);
       }
     }, serial_below, 1);
     residual = -target;
@@ -277,7 +300,7 @@ void RegionCubics::evaluate(const Eigen::VectorXd& mu, const Eigen::VectorXd& ta
       const double* sums = &direct_sums_[i * stride];
       const int r = direct_items_[i].region;
       residual[r] += sums[0] / 18;
-      for (int k = 0; k < slopes; ++k) (*jacobian)(r, k) += sums[1 + k] / 6;
+      for (int k = 0; k < slopes; ++k) (*jacobian)(r, k) += sums[1 + k] / 6 * direction_scale_[k];
     }
     return;
   }
@@ -311,6 +334,27 @@ void RegionCubics::evaluate(const Eigen::VectorXd& mu, const Eigen::VectorXd& ta
     add(jacobian->col(l).data(), w, mu[k] * mu[m]);
     add(jacobian->col(m).data(), w, mu[k] * mu[l]);
   }
+}
+
+void RegionCubics::combine(const Eigen::VectorXd& mu) {
+  if (mu == trial_mu_) return;  // (NaN, the mark of a stale trial_, equals nothing)
+  // The vertex rows, then the apexes as their loops' means (as set_positions takes
+  // them), so that the fans close on the rows the caller gets.
+  scaled_mu_ = mu.cwiseProduct(direction_scale_);
+  parallel_for_blocks(n_, [&](int lo, int hi) {
+    combine_rows(positions_.data(), interleaved_.data(), scaled_mu_.data(), regions_, lo, hi, trial_.data());
+  }, kParallelRows, 1024);
+  set_apexes(trial_.data());
+  trial_mu_ = mu;
+}
+
+void RegionCubics::combined_positions(const Eigen::VectorXd& mu, Eigen::MatrixX3d& X) {
+  if (!direct_) return;
+  combine(mu);
+  parallel_for_blocks(n_, [&](int lo, int hi) {
+    for (int i = lo; i < hi; ++i)
+      for (int c = 0; c < 3; ++c) X(i, c) = trial_[i].v[c];
+  }, kParallelRows, 4096);
 }
 
 }  // namespace skelarap::detail

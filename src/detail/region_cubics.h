@@ -18,11 +18,16 @@
 ///
 /// With many regions the B² fields and B³ cubic terms cost more than they save (the 32
 /// regions of an extracted skeleton on the 43,243-vertex armadillo: 730 MB of fields,
-/// 328 ms per iteration; direct, 54 ms and a fifth of the memory), so above
+/// 328 ms per iteration; direct, 42–54 ms and a fifth of the memory), so above
 /// kMaxCubicRegions regions evaluate() forms y = x + Σ μ_k D_k at each μ Newton tries and
 /// takes each region's volume and slopes from its gradient at y ("direct" mode: a pass
 /// over the support rows per evaluation, O(rows · B), instead of O(rows · B²) per
-/// position and O(rows · B³) per refresh).
+/// position and O(rows · B³) per refresh). Reading the B directions is most of such a
+/// pass, so the direct mode keeps them in single precision, a row's B directions
+/// together: y is still formed in double precision, and the caller takes the surface
+/// from combined_positions(), so the volumes held are exactly those of the result; the
+/// directions' rounding (about 1e-7 relative) only perturbs the step, which the next
+/// iterations correct as they do any step that is not yet the converged one.
 ///
 /// A region's closing fans are faces too: each cut loop's centroid is one extra row,
 /// its "apex" (the mean of the loop's rows), so every sum treats the fans and the mesh
@@ -42,8 +47,9 @@ namespace skelarap::detail {
 
 /// Above this many regions, RegionCubics evaluates the volumes directly (see above). On
 /// the 4,034-vertex capsule bend with a chain of B bones, one core, ms per iteration
-/// cubic / direct: B = 2 0.45 / 0.52, 3 0.50 / 0.56, 4 0.55 / 0.60, 6 0.71 / 0.69,
-/// 8 0.93 / 0.78; the cactus's 9 bones 0.087 / 0.083, the horse's 16 0.40 / 0.31.
+/// cubic / direct (single-precision directions): B = 2 0.32 / 0.35, 3 0.33 / 0.36,
+/// 4 0.34 / 0.36, 6 0.38 / 0.37, 8 0.42 / 0.39; the cactus's 9 bones 0.081 / 0.071, the
+/// horse's 16 0.37 / 0.26.
 constexpr int kMaxCubicRegions = 5;
 
 class RegionCubics {
@@ -74,6 +80,10 @@ class RegionCubics {
   /// mode, the dot products with every direction).
   void evaluate(const Eigen::VectorXd& mu, const Eigen::VectorXd& target, Eigen::VectorXd& residual,
                 Eigen::MatrixXd* jacobian);
+  /// Direct mode: the first n rows of X set to x + Σ μ_k D_k as evaluate() forms them, so
+  /// that the volumes it found are those of X (the directions are held in single
+  /// precision there, see below). The cubic mode leaves the update to the caller.
+  void combined_positions(const Eigen::VectorXd& mu, Eigen::MatrixX3d& X);
 
  private:
   // Packed rows [0, n): M's first n rows; [apex_row_, rows_): the apexes.
@@ -98,6 +108,13 @@ class RegionCubics {
   // Direction k's extended rows at k · rows_ (rotated: the cubics' face pass only).
   std::vector<Row4, LargePageAllocator<Row4>> direction_block_, rotated_block_;
   std::vector<const Row4*> direction_pointers_, rotated_pointers_;
+  // Direct mode: direction k of row i at interleaved_[i · B + k], single precision, as
+  // D_k / direction_scale_[k] (a power of two above max |D_k|: any D_k a double holds
+  // fits a float so, at full precision); scaled_mu_[k] = μ_k · direction_scale_[k]; the μ
+  // of trial_.
+  std::vector<Row4f, LargePageAllocator<Row4f>> interleaved_;
+  Eigen::VectorXd direction_scale_, scaled_mu_, trial_mu_;
+  void combine(const Eigen::VectorXd& mu);  // trial_ = x + Σ μ_k D_k
   // The coefficients, per region r: c_r; g(r, k); H over the pairs k ≤ l (pair_k_, pair_l_),
   // times the number of their orderings, at p·B + r; T over the triples k ≤ l ≤ m
   // (triple_*), times the number of their orderings, at t·B + r.

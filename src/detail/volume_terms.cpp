@@ -14,6 +14,7 @@ namespace {
 namespace base {
 typedef double v4d __attribute__((vector_size(32), may_alias));
 typedef long long v4di __attribute__((vector_size(32)));
+typedef float v4f __attribute__((vector_size(16), may_alias));
 #include "detail/volume_terms_kernel.inc"
 }  // namespace base
 
@@ -23,6 +24,7 @@ typedef long long v4di __attribute__((vector_size(32)));
 namespace avx2 {
 typedef double v4d __attribute__((vector_size(32), may_alias));
 typedef long long v4di __attribute__((vector_size(32)));
+typedef float v4f __attribute__((vector_size(16), may_alias));
 #include "detail/volume_terms_kernel.inc"
 }  // namespace avx2
 #pragma GCC pop_options
@@ -78,11 +80,18 @@ void pair_cross_sums(const int* corner_begin, const int* corner_rows, int lo, in
 }
 
 void region_gradient_dots(const int* corner_begin, const int* corner_rows, const int* support, int lo, int hi,
-                          const Row4* y, const Row4* const* d, int count, double* sums) {
+                          const Row4* y, const Row4f* d, int stride, int count, double* sums) {
 #ifdef SKELARAP_X86_KERNELS
-  if (cpu_has_avx2_fma()) return avx2::gradient_dots(corner_begin, corner_rows, support, lo, hi, y, d, count, sums);
+  if (cpu_has_avx2_fma()) return avx2::gradient_dots(corner_begin, corner_rows, support, lo, hi, y, d, stride, count, sums);
 #endif
-  base::gradient_dots(corner_begin, corner_rows, support, lo, hi, y, d, count, sums);
+  base::gradient_dots(corner_begin, corner_rows, support, lo, hi, y, d, stride, count, sums);
+}
+
+void combine_rows(const Row4* x, const Row4f* d, const double* mu, int count, int lo, int hi, Row4* out) {
+#ifdef SKELARAP_X86_KERNELS
+  if (cpu_has_avx2_fma()) return avx2::combine(x, d, mu, count, lo, hi, out);
+#endif
+  base::combine(x, d, mu, count, lo, hi, out);
 }
 
 }  // namespace skelarap::detail

@@ -54,11 +54,18 @@ void gathered_row_dots(const Row4* x, const int* index, const Row4* q, int strid
 void pair_cross_sums(const int* corner_begin, const int* corner_rows, int lo, int hi, const Row4* const* d,
                      const int* pk, const int* pl, int count, Row4* out, int stride);
 
+/// One packed row in single precision: the direct mode's directions (detail/region_cubics.h).
+struct alignas(16) Row4f {
+  float v[4];
+};
 /// The volume of a region and its slopes along `count` directions, from its support
 /// rows s in [lo, hi) (rows support[s], corners as in pair_cross_sums): with
 /// g_s = Σ y_a × y_b over the corners of s (6 ∇vol at that row), sums[0] = Σ y·g_s
-/// (18 vol, by Euler's identity for the cubic vol) and sums[1 + k] = Σ d[k]·g_s (6 ∇vol·d[k]).
+/// (18 vol, by Euler's identity for the cubic vol) and sums[1 + k] = Σ d_k·g_s (6 ∇vol·d_k),
+/// direction k of row i at d[i · stride + k] (interleaved: one row's directions together).
 void region_gradient_dots(const int* corner_begin, const int* corner_rows, const int* support, int lo, int hi,
-                          const Row4* y, const Row4* const* d, int count, double* sums);
-
+                          const Row4* y, const Row4f* d, int stride, int count, double* sums);
+/// out[i] = x[i] + Σ_k mu[k] d[i · count + k] for i in [lo, hi) (directions interleaved
+/// as in region_gradient_dots), in the same order of operations for every caller.
+void combine_rows(const Row4* x, const Row4f* d, const double* mu, int count, int lo, int hi, Row4* out);
 }  // namespace skelarap::detail

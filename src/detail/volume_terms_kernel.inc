@@ -177,10 +177,17 @@ static void pair_crosses(const int* corner_begin, const int* corner_rows, int lo
 // sums[0] = Σ_s y[support[s]]·g_s and sums[1 + k] = Σ_s d[k][support[s]]·g_s for k < count.
 // The g of 64 rows at a time stay in L1 for the count dot products, each with its own
 // register accumulators (any count).
+// Loads a single-precision packed row as doubles.
+static inline v4d widen(const Row4f& r) {
+  v4f f;
+  __builtin_memcpy(&f, r.v, sizeof f);
+  return __builtin_convertvector(f, v4d);
+}
+
 static void gradient_dots(const int* corner_begin, const int* corner_rows, const int* support, int lo, int hi,
-                          const Row4* y, const Row4* const* d, int count, double* sums) {
+                          const Row4* y, const Row4f* d, int stride, int count, double* sums) {
   const v4d* Y = reinterpret_cast<const v4d*>(y);
-  constexpr int kBlock = 64;
+  constexpr int kBlock = 64, kChunk = 8;  // rows per block; directions per pass over a block (in registers)
   const v4d zero = {0, 0, 0, 0};
   v4d g[kBlock];
   v4d volume = zero;
@@ -192,15 +199,37 @@ static void gradient_dots(const int* corner_begin, const int* corner_rows, const
       volume += Y[support[s0 + b]] * g[b];
     }
     const int* rows = support + s0;
-    for (int k = 0; k < count; ++k) {
-      const v4d* D = reinterpret_cast<const v4d*>(d[k]);
-      v4d sum0 = zero, sum1 = zero;
-      int b = 0;
-      for (; b + 1 < len; b += 2) sum0 += D[rows[b]] * g[b], sum1 += D[rows[b + 1]] * g[b + 1];
-      if (b < len) sum0 += D[rows[b]] * g[b];
-      const v4d sum = sum0 + sum1;
-      sums[1 + k] += sum[0] + sum[1] + sum[2];
+    for (int k0 = 0; k0 < count; k0 += kChunk) {
+      const int chunk = count - k0 < kChunk ? count - k0 : kChunk;
+      v4d acc[kChunk];
+      for (int j = 0; j < kChunk; ++j) acc[j] = zero;
+      for (int b = 0; b < len; ++b) {
+        const Row4f* D = d + static_cast<size_t>(rows[b]) * stride + k0;
+        for (int j = 0; j < chunk; ++j) acc[j] += widen(D[j]) * g[b];
+      }
+      for (int j = 0; j < chunk; ++j) sums[1 + k0 + j] += acc[j][0] + acc[j][1] + acc[j][2];
     }
   }
   sums[0] = volume[0] + volume[1] + volume[2];
+}
+
+// out[i] = x[i] + Σ_k mu[k] d[i · count + k] for i in [lo, hi), four partial sums per row
+// (one chain of additions per row would wait on each add).
+static void combine(const Row4* x, const Row4f* d, const double* mu, int count, int lo, int hi, Row4* out) {
+  const v4d* X = reinterpret_cast<const v4d*>(x);
+  v4d* O = reinterpret_cast<v4d*>(out);
+  const v4d zero = {0, 0, 0, 0};
+  for (int i = lo; i < hi; ++i) {
+    const Row4f* D = d + static_cast<size_t>(i) * count;
+    v4d a0 = X[i], a1 = zero, a2 = zero, a3 = zero;
+    int k = 0;
+    for (; k + 4 <= count; k += 4) {
+      a0 += mu[k] * widen(D[k]);
+      a1 += mu[k + 1] * widen(D[k + 1]);
+      a2 += mu[k + 2] * widen(D[k + 2]);
+      a3 += mu[k + 3] * widen(D[k + 3]);
+    }
+    for (; k < count; ++k) a0 += mu[k] * widen(D[k]);
+    O[i] = (a0 + a1) + (a2 + a3);
+  }
 }
