@@ -1,6 +1,6 @@
 #pragma once
 /// \file region_cubics.h
-/// The polynomials of the per-bone volume constraint (deformer.cpp, hold_region_volumes).
+/// The polynomials of the per-bone volume constraint (deformer_volume.cpp, hold_region_volumes).
 ///
 /// Region r's volume along x + Σ_k μ_k D_k is a cubic polynomial in μ, exactly:
 ///

@@ -1,5 +1,5 @@
 #pragma once
-// The two per-face sums of the volume constraint's cubic (deformer.cpp, hold_volume):
+// The two per-face sums of the volume constraint's cubic (deformer_volume.cpp, hold_volume):
 // for triangles (a, b, c) of positions X with directions (α, β, γ) from D,
 //   6·vol(X)      = Σ a·(b × c)
 //   6·∇vol(X)·D   = Σ α·(b × c) + β·(c × a) + γ·(a × b).

@@ -1,0 +1,228 @@
+// Poisson's ratio of the cross sections (DeformOptions::poisson_ratio): each skeleton
+// point's fan scaled by the skeleton's stretch around it, a lagged term of the energy.
+#include "deformer_impl.h"
+
+namespace skelarap {
+
+namespace {
+// Fan scales (DeformOptions::poisson_ratio): the range a cross section may shrink or
+// grow to.
+constexpr double kMinFanScale = 0.8, kMaxFanScale = 1.25;
+// A point's stretch is measured over the axis pairs within this many of its bone's
+// radii along the skeleton, not over its own two: at the point spacing (the mean edge
+// length: 0.07 radii on the 16k capsule) the stretch follows the skeleton points'
+// wiggles at the mesh's scale, which the fans then amplify, and there the accelerated
+// iteration did not converge in 3000 iterations (3.8% above the plain scheme's final
+// energy). With 2 radii it reaches it in 470; 3 radii kept less volume on the cactus.
+constexpr double kStretchWindowRadii = 2;
+// A stretch window passes a joint where the skeleton turns by less than this (see
+// set_up_fan_scaling); measured: 30 to 60 degrees gave the same volumes to 0.1% on the
+// models of docs/results.md.
+constexpr double kLimbTurnDegrees = 45;
+
+// Per skeleton point p, the axis pairs within reach[p] of it along the skeleton, each
+// with the part of its length that lies within reach (Dijkstra over the `allowed`
+// pairs' rest lengths): the window its stretch is measured over. A pair whose ends are
+// at distances d_u, d_v counts (r − d_u)⁺ + (r − d_v)⁺ of its length ℓ, at most all of
+// it: on a chain, the stretch of the skeleton within r of p, whatever the pairs'
+// lengths (a long pair bridges the points the joint rule dropped). A point with no
+// allowed pair gets its own pairs. CSR: offset (#points + 1), pairs and weights.
+void axis_windows(const std::vector<Edge>& axis, const std::vector<double>& length, const std::vector<double>& reach,
+                  const std::vector<char>& allowed, std::vector<int>& offset, std::vector<int>& pairs,
+                  std::vector<double>& weights) {
+  const int points = static_cast<int>(reach.size());
+  std::vector<std::vector<std::pair<int, int>>> adjacent(points);  // (other point, pair)
+  std::vector<std::vector<int>> own(points);  // all pairs of a point, allowed or not
+  for (size_t a = 0; a < axis.size(); ++a) {
+    own[axis[a][0]].push_back(static_cast<int>(a));
+    own[axis[a][1]].push_back(static_cast<int>(a));
+    if (!allowed[a]) continue;
+    adjacent[axis[a][0]].push_back({axis[a][1], static_cast<int>(a)});
+    adjacent[axis[a][1]].push_back({axis[a][0], static_cast<int>(a)});
+  }
+  constexpr double far = std::numeric_limits<double>::infinity();
+  std::vector<double> distance(points, far);
+  std::vector<char> taken(axis.size(), 0);
+  std::vector<int> reached, candidates;
+  std::vector<std::pair<double, int>> heap;
+  offset.assign(1, 0);
+  pairs.clear();
+  weights.clear();
+  for (int p0 = 0; p0 < points; ++p0) {
+    const double r = reach[p0];
+    distance[p0] = 0;
+    reached.assign(1, p0);
+    candidates.clear();
+    heap.assign(1, {0.0, p0});
+    while (!heap.empty()) {
+      std::pop_heap(heap.begin(), heap.end(), std::greater<>());
+      const auto [d, p] = heap.back();
+      heap.pop_back();
+      if (d > distance[p] || d >= r) continue;
+      for (const auto& [q, a] : adjacent[p]) {
+        if (!taken[a]) taken[a] = 1, candidates.push_back(a);
+        if (d + length[a] < distance[q]) {
+          if (distance[q] == far) reached.push_back(q);
+          distance[q] = d + length[a];
+          heap.push_back({distance[q], q});
+          std::push_heap(heap.begin(), heap.end(), std::greater<>());
+        }
+      }
+    }
+    for (int a : candidates) {
+      const double within = std::max(0.0, r - distance[axis[a][0]]) + std::max(0.0, r - distance[axis[a][1]]);
+      const double w = length[a] > 0 ? std::min(1.0, within / length[a]) : 1.0;
+      if (w > 0) pairs.push_back(a), weights.push_back(w);
+      taken[a] = 0;
+    }
+    if (pairs.size() == static_cast<size_t>(offset.back()))
+      for (int a : own[p0]) pairs.push_back(a), weights.push_back(1.0);
+    for (int p : reached) distance[p] = far;
+    offset.push_back(static_cast<int>(pairs.size()));
+  }
+}
+}  // namespace
+
+void Deformer::Impl::set_up_fan_scaling(const SkeletonEdges& skeleton) {
+  fans.axis = skeleton.axis_edges;  // checked by build_graph
+  for (const Edge& a : fans.axis) fans.axis_rest.push_back((rest.row(n + a[0]) - rest.row(n + a[1])).norm());
+  if (fans.axis.empty()) return;  // one point: no length to measure
+  fans.point_spokes.assign(1, 0);
+  std::vector<char> paired(static_cast<size_t>(offset[n]), 0);  // vertex-row entries already matched
+  for (int p = 0; p < S; ++p) {
+    const int row = n + p;
+    for (int k = offset[row]; k < offset[row + 1]; ++k) {
+      const int j = neighbour[k];
+      if (j >= n) continue;  // an axis edge
+      // The reverse entry: skeleton nodes come last in the vertex's (sorted) row; a
+      // repeated skeleton edge pairs its n-th copy with the n-th copy back.
+      int back = offset[j];
+      while (back < offset[j + 1] && (neighbour[back] != row || paired[back])) ++back;
+      if (back == offset[j + 1] || weight[back] != weight[k])
+        throw Error("fan scaling: skeleton edge (point " + std::to_string(p) + ", vertex " + std::to_string(j) +
+                    ") is not the same in both directions of the adjacency");
+      paired[back] = 1;
+      fans.spokes.push_back({j, k, back, weighted_rest_edge.col(k).squaredNorm() / weight[k]});
+      for (int c = 0; c < 3; ++c) fans.spoke_rest.push_back(weighted_rest_edge(c, k));
+    }
+    fans.point_spokes.push_back(static_cast<int>(fans.spokes.size()));
+  }
+  fans.scale.assign(S, 1.0);
+  fans.target.assign(S, 1.0);
+  fans.pair_length.assign(fans.axis.size(), 0);
+  auto bone_of = [&](int p) { return p < static_cast<int>(skeleton.point_bone.size()) ? skeleton.point_bone[p] : -1; };
+  std::vector<double> reach(S, 0);  // kStretchWindowRadii of the point's bone's radius
+  for (int p = 0; p < S; ++p) {
+    const int bone = bone_of(p);
+    if (bone >= 0 && bone < static_cast<int>(skeleton.bone_radius.size()))
+      reach[p] = kStretchWindowRadii * skeleton.bone_radius[bone];
+  }
+  // The windows follow a limb, not the whole skeleton: they pass a joint where one bone
+  // continues the other (turning by less than kLimbTurnDegrees) and stop where the
+  // skeleton turns more, as where a leg leaves the body or an arm the trunk: limbs of
+  // different stretch meet there, and a window across gives each the other's. A bone's
+  // direction at a joint is from the centroid of its points to its point at the joint
+  // (a bone of one point cannot tell: the window passes).
+  int bones = 0;
+  for (int p = 0; p < S; ++p) bones = std::max(bones, bone_of(p) + 1);
+  auto bone_slot = [&](int p) { return bone_of(p) >= 0 ? bone_of(p) : bones; };  // points of no bone: one more slot
+  std::vector<Eigen::Vector3d> centroid(static_cast<size_t>(bones) + 1, Eigen::Vector3d::Zero());
+  std::vector<int> bone_points(centroid.size(), 0);
+  for (int p = 0; p < S; ++p) centroid[bone_slot(p)] += rest.row(n + p).transpose(), ++bone_points[bone_slot(p)];
+  for (size_t b = 0; b < centroid.size(); ++b)
+    if (bone_points[b] > 0) centroid[b] /= bone_points[b];
+  const double min_cos = std::cos(kLimbTurnDegrees * std::acos(-1.0) / 180);
+  std::vector<char> follows_limb(fans.axis.size(), 1);
+  for (size_t k = 0; k < fans.axis.size(); ++k) {
+    const int a0 = fans.axis[k][0], a1 = fans.axis[k][1];
+    if (bone_of(a0) == bone_of(a1)) continue;
+    const Eigen::Vector3d in = rest.row(n + a0).transpose() - centroid[bone_slot(a0)];
+    const Eigen::Vector3d out = centroid[bone_slot(a1)] - rest.row(n + a1).transpose();
+    const double tiny = 1e-9 * fans.axis_rest[k];
+    if (in.norm() <= tiny || out.norm() <= tiny) continue;
+    follows_limb[k] = in.normalized().dot(out.normalized()) > min_cos;
+  }
+  axis_windows(fans.axis, fans.axis_rest, reach, follows_limb, fans.window_offset, fans.window_pairs, fans.window_weight);
+  fans.window_rest.assign(S, 0);
+  for (int p = 0; p < S; ++p)
+    for (int w = fans.window_offset[p]; w < fans.window_offset[p + 1]; ++w)
+      fans.window_rest[p] += fans.window_weight[w] * fans.axis_rest[fans.window_pairs[w]];
+}
+
+// Each skeleton point's stretch along the skeleton is its window's length now over at
+// rest (each axis pair weighted by its part inside the window); its fan scale is
+// stretch^−ν, clamped.
+void Deformer::Impl::refresh_fan_scales() {
+  for (size_t a = 0; a < fans.axis.size(); ++a)
+    fans.pair_length[a] = (X.row(n + fans.axis[a][0]) - X.row(n + fans.axis[a][1])).norm();
+  for (int s = 0; s < S; ++s) {
+    double now = 0;
+    for (int w = fans.window_offset[s]; w < fans.window_offset[s + 1]; ++w)
+      now += fans.window_weight[w] * fans.pair_length[fans.window_pairs[w]];
+    const double stretch = fans.window_rest[s] > 0 ? now / fans.window_rest[s] : 1.0;
+    fans.target[s] = stretch > 0 ? std::clamp(std::pow(stretch, -options.poisson_ratio), kMinFanScale, kMaxFanScale)
+                                 : kMaxFanScale;
+  }
+  apply_fan_scales();
+  fans.steps_since_refresh = 0;
+}
+
+// Moves the spokes from fans.scale to fans.target: their weighted rest edges (both
+// directions), the constant sums of their two rows, and the rows' energies at the
+// current positions and rotations (so that the safeguard's reference is the accepted
+// iterate under the new scales: the plain step from it cannot raise that energy, the
+// global step minimizing it for these rotations). Per spoke: with b the point's
+// weighted rest edge w (p_point − p_vertex) and u = x_point − x_vertex, the change of
+// w|u − f R e|² is (f² − f₀²) w|e|² − 2 (f − f₀) u·(R b) in either row (the vertex's
+// row has −u and −b). One pass per point, its own row's changes summed on the way;
+// raw arrays, so that the compiler keeps them in registers across the scattered
+// writes to the vertex rows.
+void Deformer::Impl::apply_fan_scales() {
+  const double *x0 = X.col(0).data(), *x1 = X.col(1).data(), *x2 = X.col(2).data();
+  const double* rotations = R.front().data();  // 9 per node, column-major
+  const double* rest_edges = fans.spoke_rest.data();
+  double* edges = weighted_rest_edge.data();
+  double* sums = weighted_rest_sum.data();
+  double* stretch = rest_stretch.data();
+  double* energy = node_energy.data();
+  // u·(R b) for the rotation at `r` (column-major 3x3).
+  const auto dot_rotated = [](const double* r, const double* b, const double* u) {
+    return u[0] * (r[0] * b[0] + r[3] * b[1] + r[6] * b[2]) + u[1] * (r[1] * b[0] + r[4] * b[1] + r[7] * b[2]) +
+           u[2] * (r[2] * b[0] + r[5] * b[1] + r[8] * b[2]);
+  };
+  for (int p = 0; p < S; ++p) {
+    const double f0 = fans.scale[p], f = fans.target[p];
+    if (f == f0) continue;
+    const double df = f - f0, squared_factor = f * f - f0 * f0;
+    const int row = n + p;
+    const double x_point[3] = {x0[row], x1[row], x2[row]};
+    const double* R_point = rotations + 9 * static_cast<size_t>(row);
+    double base_sum[3] = {0, 0, 0}, stretch_change = 0, energy_change = 0;
+    for (int q = fans.point_spokes[p]; q < fans.point_spokes[p + 1]; ++q) {
+      const FanScaling::Spoke& spoke = fans.spokes[q];
+      const int v = spoke.vertex;
+      const double* b = rest_edges + 3 * static_cast<size_t>(q);
+      const double u[3] = {x_point[0] - x0[v], x_point[1] - x1[v], x_point[2] - x2[v]};
+      const double squared = squared_factor * spoke.rest_energy;
+      double* to_vertex = edges + 3 * static_cast<size_t>(spoke.at_point);
+      double* from_vertex = edges + 3 * static_cast<size_t>(spoke.at_vertex);
+      double* vertex_sum = sums + 3 * static_cast<size_t>(v);
+      for (int c = 0; c < 3; ++c) {
+        to_vertex[c] = f * b[c];
+        from_vertex[c] = -f * b[c];
+        base_sum[c] += b[c];
+        vertex_sum[c] -= df * b[c];
+      }
+      stretch_change += squared;
+      energy_change += squared - 2 * df * dot_rotated(R_point, b, u);
+      stretch[v] += squared;
+      energy[v] += squared - 2 * df * dot_rotated(rotations + 9 * static_cast<size_t>(v), b, u);
+    }
+    for (int c = 0; c < 3; ++c) sums[3 * static_cast<size_t>(row) + c] += df * base_sum[c];
+    stretch[row] += stretch_change;
+    energy[row] += energy_change;
+  }
+  fans.scale = fans.target;
+}
+
+}  // namespace skelarap

@@ -1,0 +1,244 @@
+#pragma once
+// The deformer's state (Deformer::Impl), shared by the files that implement it:
+// deformer.cpp (graph, factorization, local and global steps, the solve loop and
+// Anderson acceleration), deformer_volume.cpp (the volume constraints, global and per
+// bone) and deformer_fans.cpp (the fan scales of Poisson's ratio). Private to the library.
+#include <skelarap/deformer.h>
+#include <skelarap/errors.h>
+#include <skelarap/volume_regions.h>
+
+#include "detail/edge_kernels.h"
+#include "detail/large_pages.h"
+#include "detail/parallel.h"
+#include "detail/region_cubics.h"
+#include "detail/rotation.h"
+#include "detail/sparse_cholesky.h"
+#include "detail/volume_terms.h"
+
+#include <Eigen/Cholesky>
+#include <Eigen/QR>
+#include <Eigen/SparseCore>
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <memory>
+#include <numeric>
+#include <sstream>
+
+namespace skelarap {
+
+using Clock = std::chrono::steady_clock;
+inline double seconds_since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+inline constexpr int face_block = 4096;  // faces per block of the parallel sums over faces
+// Node count from which the local step and the right-hand side run in parallel (TBB).
+// Measured on the capsules (2 cores): forking pays from about 1-2k nodes.
+inline constexpr int kParallelNodes = 1024;
+
+struct Deformer::Impl {
+  DeformOptions options;
+  int n = 0;  // surface vertices
+  int S = 0;  // skeleton points
+  int N = 0;  // all nodes: surface vertices, then skeleton points
+  int P = 0;  // primary nodes [0, P) go through the factorization; [P, N) are solved
+              // row by row afterwards (one-way skeleton points)
+  Eigen::MatrixX3d rest;  // N x 3
+
+  // Per-node adjacency (CSR): the edges that enter node i's rotation fit and row.
+  std::vector<int> offset;        // N + 1
+  std::vector<int> neighbour;     // nnz
+  std::vector<double> weight;     // nnz
+  Eigen::Matrix3Xd weighted_rest_edge;  // 3 x nnz, w_ij (p_i − p_j)
+  Eigen::Matrix3Xd weighted_rest_sum;   // 3 x N, Σ_j w_ij (p_i − p_j): constant in b_i
+  std::vector<double> rest_stretch;     // N, Σ_j w_ij |p_i − p_j|²: constant in the energy
+  std::vector<double> degree;     // N, Σ_j w_ij
+  std::vector<Edge> primary_edges;  // for the component check
+
+  // Poisson's ratio of the cross sections (DeformOptions::poisson_ratio): each fan
+  // edge (a spoke: skeleton point — surface vertex) has its weighted rest edge scaled
+  // by its point's factor in both directions of the adjacency, and the two rows their
+  // constant sums.
+  struct FanScaling {
+    std::vector<Edge> axis;             // skeleton point pairs along the skeleton
+    std::vector<double> axis_rest;      // their rest distances
+    struct Spoke {
+      int vertex;                // the surface vertex (the point is the CSR row, point_spokes)
+      int at_point, at_vertex;   // its adjacency entries: in the point's row, in the vertex's row
+      double rest_energy;        // w |e|², its constant term of the energy (in either row)
+    };
+    std::vector<int> point_spokes;      // per point (CSR offsets into spokes)
+    std::vector<Spoke> spokes;
+    std::vector<double> spoke_rest;     // 3 per spoke, unscaled: w (p_point − p_vertex)
+    std::vector<double> scale, target;  // per point: applied, and wanted (refresh_fan_scales)
+    std::vector<int> window_offset, window_pairs;  // per point (CSR): the axis pairs its stretch is measured over
+    std::vector<double> window_weight;  // per window entry: the part of the pair's length in the window
+    std::vector<double> window_rest;    // per point: its window's rest length
+    std::vector<double> pair_length;    // per axis pair, buffer of refresh_fan_scales
+    int steps_since_refresh = 0;
+    bool active() const { return !spokes.empty(); }
+  } fans;
+  void set_up_fan_scaling(const SkeletonEdges& skeleton);
+  void refresh_fan_scales();  // fans.target from the current skeleton points, then applied
+  void apply_fan_scales();  // fans.target into the adjacency's rest edges, sums and row energies
+
+  // Constraint set.
+  std::vector<int> constrained;         // as given, then the passengers' vertices
+  int user_constrained = 0;             // how many of them were given
+  // Components without a constrained vertex (FreeComponents::Follow): constrained at
+  // their rest positions inside the solve, then moved by the rigid motion that best
+  // fits their drivers (the nearest vertices of constrained parts) from rest to result.
+  struct Passenger {
+    std::vector<int> vertices, drivers;
+  };
+  std::vector<Passenger> passengers;
+  Eigen::MatrixX3d all_targets;         // the given targets, then the passengers' rest positions
+  std::vector<std::string> warnings;    // of set_constraints
+  std::vector<int> free_nodes;          // primary nodes solved for
+  std::vector<int> slot;                // N: index in free_nodes, or -1
+  Eigen::SparseMatrix<double> M_FC;     // classical, hard: |F| x |C|
+  Eigen::SparseMatrix<double> B_Ft;     // least squares: |F| x P  (M restricted to free columns, transposed)
+  Eigen::SparseMatrix<double> M_PC;     // least squares, hard: P x |C|
+  detail::SparseCholesky classical, least_squares;
+  bool have_classical = false, have_least_squares = false;
+  double factor_seconds = 0;
+
+  // State and buffers (allocated in set_constraints, reused by every iteration).
+  Eigen::MatrixX3d X;                  // N x 3 current positions
+  bool have_state = false;
+  Eigen::MatrixX3d skeleton_result;    // S x 3 skeleton positions after the last solve
+  std::vector<Eigen::Matrix3d> R;      // N rotations
+  std::vector<double> node_energy;     // N
+  Eigen::MatrixX3d b;                  // N x 3 right-hand side per node
+  Eigen::MatrixX3d rhs_F, x_F, rhs_P;  // reduced system buffers
+  Eigen::MatrixX3d fixed_F, fixed_P;   // constant per solve: constrained columns times targets
+  Eigen::MatrixX3d soft_F;             // w² c on the free rows of constrained vertices
+
+  // Volume constraint.
+  Eigen::MatrixX3i F;                  // surface triangles
+  double target_volume = 0;
+  Eigen::MatrixX3d gradient_F, direction_F;  // ∇vol on the free rows, D = A⁻¹ ∇vol
+  Eigen::MatrixX3d direction_all;      // N x 3, D on the free nodes, 0 on the others
+  Eigen::MatrixX3d gradient_all;       // N x 3, ∇vol on the surface rows, 0 on the skeleton's
+  double direction_volume = 0;         // vol(D), the cubic's leading coefficient
+  std::vector<detail::Row4> position_rows, direction_rows;  // X and D packed for the cubic's face pass
+  std::vector<detail::Row4> direction_gradient_rows;        // ∇vol(D) packed, for the cubic's c2
+  std::vector<std::array<double, 1>> direction_partial;     // per block of vertices (pack_direction_terms)
+  void pack_direction_terms();
+  std::vector<std::array<double, 3>> cubic_partial;  // per block of faces, for the parallel sums
+  bool have_direction = false;
+  bool reuse_volume_direction = false;  // re-projecting an accelerated iterate: keep D
+  bool cold_start = true;              // the current solve started from the initial guess
+  int steps_since_refresh = 0;         // global steps since the direction was computed
+  int iteration = 0;                   // of the current solve, for the refresh rule
+
+  // Per-bone volume constraint: one multiplier per region, Newton on the small dense
+  // system vol_r(x₀ + Σ_k μ_k D_k) = target_r with D_k = A⁻¹ ∇vol_k, whose left sides
+  // are cubic polynomials in μ (detail/region_cubics.h).
+  VolumeRegions regions;
+  Eigen::VectorXd region_target;
+  std::vector<Eigen::MatrixX3d> region_direction;  // per region, N x 3 (zero off the free nodes)
+  Eigen::MatrixX3d region_gradient;                 // N x 3: ∇vol_r of one region where the directions are taken
+  Eigen::MatrixX3d trial;                          // N x 3: x₀ + μ D (global), or where the directions' gradients are taken
+  detail::RegionCubics region_cubics;
+  Eigen::VectorXd mu, reprojection_mu, mu_trial, residual, residual_trial, delta;  // μ: the global step's
+  Eigen::MatrixXd jacobian;
+  Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd> jacobian_solver;
+  // Seconds spent per phase since solve() reset them, for SolveReport.
+  struct PhaseSeconds {
+    double local = 0, rhs = 0, global = 0, solve = 0;
+  } phase;
+
+  detail::EdgeGraph edge_graph() const { return {offset.data(), neighbour.data(), weight.data(), weighted_rest_edge.data()}; }
+  double soft_weight2() const { return options.constraint_weight * options.constraint_weight; }
+  bool hard() const { return options.constraint_weight <= 0; }
+
+  void build_graph(const Mesh& mesh, const SkeletonEdges* skeleton);
+  std::vector<double> fan_weight_scales(const SkeletonEdges& skeleton) const;
+  void find_free_components();
+  void move_passengers();  // X of the passengers' nodes, from the drivers' X
+  void factor();
+  std::vector<int> node_order;   // fill-reducing order of (some of) the primary nodes (empty: none)
+  bool have_node_order = false;
+  bool node_order_is_complete = false;  // node_order has every primary node
+  std::vector<int> primary_node_order() const {
+    // The pattern of the primary rows' matrix, lower triangle with the diagonal.
+    std::vector<int> start(static_cast<size_t>(P) + 1, 0), rows;
+    rows.reserve(static_cast<size_t>(offset[P] / 2 + P));
+    for (int i = 0; i < P; ++i) {
+      rows.push_back(i);
+      for (int e = offset[i]; e < offset[i + 1]; ++e) {
+        const int j = neighbour[e];
+        if (j > i && j < P && rows.back() != j) rows.push_back(j);
+      }
+      start[i + 1] = static_cast<int>(rows.size());
+    }
+    return detail::SparseCholesky::fill_reducing_order(P, start.data(), rows.data());
+  }
+  void local_step(double* energy_out);
+  void assemble_rhs();
+  void global_step(bool least_squares);
+  void hold_volume(bool least_squares, bool positions_packed);
+  // D = A⁻¹ G on the free rows (a volume constraint's direction, G a volume gradient);
+  // D's other rows stay 0 (factor() zeroes them and nothing else writes them).
+  void solve_direction(const Eigen::MatrixX3d& G, Eigen::MatrixX3d& D, bool least_squares);
+  void pack_unsolved_rows();
+  // Where the solve and Anderson's combination pack the positions for the volume
+  // constraint's face pass (nullptr: no constraint).
+  detail::Row4* packed_positions() {
+    if (options.volume == VolumeConstraint::Global) return position_rows.data();
+    if (options.volume == VolumeConstraint::PerBone) return region_cubics.packed_positions();
+    return nullptr;
+  }
+  // Per vertex, the faces' other two corners (j, k) in the face's order, so that
+  // ∇vol_i = Σ (y_j × y_k) / 6 (CSR by vertex, built with the graph).
+  std::vector<int> corner_offset;
+  std::vector<std::array<int, 2>> corner_pairs;
+  void volume_gradient(const Eigen::MatrixX3d& Y, Eigen::MatrixX3d& G) const;
+  void hold_region_volumes(bool least_squares, bool positions_packed);
+  // positions_packed: packed_positions() already holds X's surface rows (written by the
+  // solve, or by Anderson's combination), so the cubic(s) need not pack them again.
+  void hold_volume_constraint(bool least_squares, bool positions_packed = false) {
+    if (options.volume == VolumeConstraint::Global) hold_volume(least_squares, positions_packed);
+    if (options.volume == VolumeConstraint::PerBone) hold_region_volumes(least_squares, positions_packed);
+  }
+  struct Anderson;
+  std::unique_ptr<Anderson> anderson;
+  Eigen::MatrixX3d trend_anchor, trend_origin;  // the trend extrapolation's x₋₁₀ (then the step) and x (solve())
+  // Whether this global step recomputes the volume direction(s): always the first
+  // time and in the first 3 iterations from the initial guess (they move the most),
+  // then every volume_refresh-th global step, counted across warm-started solves so
+  // that an editor's 3-iteration frames do not pay for a refresh at every frame.
+  bool refresh_volume_direction() const {
+    if (reuse_volume_direction && have_direction) return false;
+    return !have_direction || (cold_start && iteration < 3) || options.volume_refresh <= 1 ||
+           steps_since_refresh >= options.volume_refresh;
+  }
+  void count_volume_step(bool refreshed) {
+    if (reuse_volume_direction) return;
+    steps_since_refresh = refreshed ? 1 : steps_since_refresh + 1;
+  }
+  void set_up_regions(const Mesh& mesh, const SkeletonEdges& skeleton) {
+    regions = bone_volume_regions(mesh, skeleton);
+    const int B = regions.count;
+    region_target = options.volume_scale * region_volumes(regions, mesh.V, mesh.F);
+    region_direction.assign(B, Eigen::MatrixX3d::Zero(N, 3));
+    region_gradient.setZero(N, 3);
+    trial.setZero(N, 3);
+    region_cubics.set_up(regions, F, n, N);  // apexes after the N rows the solve packs
+    for (Eigen::VectorXd* v : {&mu, &reprojection_mu, &mu_trial, &residual, &residual_trial, &delta}) v->setZero(B);
+    jacobian.setZero(B, B);
+    jacobian_solver = Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd>(B, B);
+  }
+  // position_rows = Y's first n rows packed for the face kernel (detail/volume_terms.h).
+  void pack_positions(const Eigen::MatrixX3d& Y) {
+    detail::parallel_for_blocks(n, [&](int lo, int hi) { detail::pack_rows(Y, lo, hi, false, position_rows.data()); },
+                                kParallelNodes, 1024);
+  }
+  void solve_dependent();
+  void fit_skeleton_points_to_surface();
+  void set_identity_rotations() { std::fill(R.begin(), R.end(), Eigen::Matrix3d::Identity()); }
+  double compute_energy();
+};
+
+}  // namespace skelarap
