@@ -141,9 +141,10 @@ struct Deformer::Impl {
   Eigen::MatrixX3d region_gradient;                 // N x 3: ∇vol_r of one region where the directions are taken
   Eigen::MatrixX3d trial;                          // N x 3: x₀ + μ D (global), or where the directions' gradients are taken
   detail::RegionCubics region_cubics;
-  Eigen::VectorXd mu, reprojection_mu, mu_trial, residual, residual_trial, delta;  // μ: the global step's
+  Eigen::VectorXd mu, reprojection_mu, mu_trial, residual, residual_trial, residual_change, delta;  // μ: the global step's
   Eigen::MatrixXd jacobian;
   Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd> jacobian_solver;
+  bool jacobian_for_directions = false;  // jacobian_solver holds a Jacobian for the current directions
   // Seconds spent per phase since solve() reset them, for SolveReport.
   struct PhaseSeconds {
     double local = 0, rhs = 0, global = 0, solve = 0;
@@ -226,9 +227,10 @@ struct Deformer::Impl {
     region_gradient.setZero(N, 3);
     trial.setZero(N, 3);
     region_cubics.set_up(regions, F, n, N);  // apexes after the N rows the solve packs
-    for (Eigen::VectorXd* v : {&mu, &reprojection_mu, &mu_trial, &residual, &residual_trial, &delta}) v->setZero(B);
+    for (Eigen::VectorXd* v : {&mu, &reprojection_mu, &mu_trial, &residual, &residual_trial, &residual_change, &delta}) v->setZero(B);
     jacobian.setZero(B, B);
     jacobian_solver = Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd>(B, B);
+    jacobian_for_directions = false;
   }
   // position_rows = Y's first n rows packed for the face kernel (detail/volume_terms.h).
   void pack_positions(const Eigen::MatrixX3d& Y) {

@@ -171,6 +171,7 @@ void Deformer::Impl::hold_region_volumes(bool least_squares_form, bool positions
     }
     region_cubics.set_directions(region_direction);
     have_direction = true;
+    jacobian_for_directions = false;
   };
   // The μ that puts every region at its target: Newton with step halving on the region
   // volumes (detail/region_cubics.h). A global step starts from the previous global
@@ -180,7 +181,12 @@ void Deformer::Impl::hold_region_volumes(bool least_squares_form, bool positions
   // the constraints fix (all its vertices constrained: D_k = 0).
   // The Jacobian is kept while the residual falls at least 100-fold per step (chord
   // steps: a residual alone skips the direct mode's dots with every direction), and
-  // taken anew where it does not.
+  // taken anew where it does not. In the direct mode, where those dots are most of an
+  // evaluation, a projection starts from the last Jacobian for the same directions (the
+  // positions moved little since) and keeps it in step with Broyden's rank-one update,
+  // J += (Δr − J s) sᵀ / sᵀs after each step s, taking it anew only where a step cuts
+  // the residual less than tenfold (pinned: the armadillo's 44 bones 0.77–0.82× the time
+  // per iteration, the paper's 9–16-bone models 0.93–0.96×).
   Eigen::VectorXd& multipliers = reuse_volume_direction ? reprojection_mu : mu;
   if (reuse_volume_direction) multipliers.setZero();
   // Y += Σ μ_k D_k on rows [first, N), in parallel, per column as Eigen segments (as in
@@ -196,9 +202,10 @@ void Deformer::Impl::hold_region_volumes(bool least_squares_form, bool positions
     if (!multipliers.allFinite()) multipliers.setZero();
     region_cubics.set_positions(X, positions_packed);
     positions_packed = true;
-    region_cubics.evaluate(multipliers, region_target, residual, &jacobian);
-    jacobian_solver.compute(jacobian);
-    bool jacobian_at_mu = true;
+    bool jacobian_at_mu = !(region_cubics.direct() && jacobian_for_directions);
+    region_cubics.evaluate(multipliers, region_target, residual, jacobian_at_mu ? &jacobian : nullptr);
+    if (jacobian_at_mu) jacobian_solver.compute(jacobian);
+    jacobian_for_directions = true;
     // Stop at round-off of a sum over the faces (a few 1e-15 relative).
     const double tolerance = 1e-13 * region_target.cwiseAbs().maxCoeff();
     for (int it = 0; it < 30 && residual.cwiseAbs().maxCoeff() > tolerance; ++it) {
@@ -212,7 +219,21 @@ void Deformer::Impl::hold_region_volumes(bool least_squares_form, bool positions
         if (!improved && !jacobian_at_mu) break;  // a stale Jacobian: take it anew first
       }
       if (!improved && jacobian_at_mu) break;
-      const bool fast = improved && residual_trial.norm() <= 0.01 * residual.norm();
+      const bool broyden = region_cubics.direct();
+      const bool fast = improved && residual_trial.norm() <= (broyden ? 0.1 : 0.01) * residual.norm();
+      if (improved && broyden) {
+        // (A region the constraints fix has a zero column, and the minimum-norm step no
+        // component along it: the update keeps the column zero.)
+        delta = mu_trial - multipliers;
+        residual_change = residual_trial - residual;
+        residual_change.noalias() -= jacobian * delta;
+        const double squared = delta.squaredNorm();
+        if (squared > 0) {
+          residual_change /= squared;
+          jacobian.noalias() += residual_change * delta.transpose();
+          jacobian_solver.compute(jacobian);
+        }
+      }
       if (improved) {
         multipliers.swap(mu_trial);
         residual.swap(residual_trial);
