@@ -45,9 +45,7 @@ double nearest_root(const std::array<double, 4>& c, double target) {
   }
   return mu;
 }
-}  // namespace
 
-namespace {
 // 6 ∇vol at vertex i: Σ over its faces (i, j, k), in the face's order, of y_j × y_k.
 inline void volume_gradient_row(const int* corner_offset, const std::array<int, 2>* corner_pairs, int i,
                                 const double* y0, const double* y1, const double* y2, double g[3]) {

@@ -105,7 +105,7 @@ class RegionCubics {
   std::vector<int> corner_rows_;
   std::vector<Row4> fields_;  // Q_r(D_k, D_l) at support row s: fields_[s · pairs_ + pair_index(k, l)]
   std::vector<Row4> positions_, gradient_rows_, support_gradient_;
-  // Direction k's extended rows at k · rows_ (rotated: the cubics' face pass only).
+  // The cubic mode: direction k's extended rows at k · rows_ (rotated: the face pass's).
   std::vector<Row4, LargePageAllocator<Row4>> direction_block_, rotated_block_;
   std::vector<const Row4*> direction_pointers_, rotated_pointers_;
   // Direct mode: direction k of row i at interleaved_[i · B + k], single precision, as

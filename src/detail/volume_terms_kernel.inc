@@ -172,11 +172,6 @@ static void pair_crosses(const int* corner_begin, const int* corner_rows, int lo
   }
 }
 
-// The per-bone constraint's direct mode (detail/region_cubics.h): over support rows s
-// in [lo, hi) with g_s = Σ over row s's corners (a, b) of y_a × y_b (6 ∇vol at that row),
-// sums[0] = Σ_s y[support[s]]·g_s and sums[1 + k] = Σ_s d[k][support[s]]·g_s for k < count.
-// The g of 64 rows at a time stay in L1 for the count dot products, each with its own
-// register accumulators (any count).
 // Loads a single-precision packed row as doubles.
 static inline v4d widen(const Row4f& r) {
   v4f f;
@@ -184,6 +179,12 @@ static inline v4d widen(const Row4f& r) {
   return __builtin_convertvector(f, v4d);
 }
 
+// The per-bone constraint's direct mode (detail/region_cubics.h): over support rows s
+// in [lo, hi) with g_s = Σ over row s's corners (a, b) of y_a × y_b (6 ∇vol at that row),
+// sums[0] = Σ_s y[support[s]]·g_s and sums[1 + k] = Σ_s d_k[support[s]]·g_s for k < count,
+// direction k of row i at d[i · stride + k] (single precision, interleaved). The g of 64
+// rows at a time stay in L1 while the dot products run over them, kChunk directions at a
+// time with their accumulators in registers (a row's kChunk directions are adjacent).
 static void gradient_dots(const int* corner_begin, const int* corner_rows, const int* support, int lo, int hi,
                           const Row4* y, const Row4f* d, int stride, int count, double* sums) {
   const v4d* Y = reinterpret_cast<const v4d*>(y);
