@@ -219,7 +219,8 @@ void Deformer::Impl::hold_region_volumes(bool least_squares_form, bool positions
       if (!improved && jacobian_at_mu) break;
       const bool broyden = region_cubics.direct();
       const bool fast = improved && residual_trial.norm() <= (broyden ? 0.1 : 0.01) * residual.norm();
-      if (improved && broyden) {
+      const bool take_anew = !fast && (improved ? residual_trial : residual).cwiseAbs().maxCoeff() > tolerance;
+      if (improved && broyden && !take_anew) {
         // (A region the constraints fix has a zero column, and the minimum-norm step no
         // component along it: the update keeps the column zero.)
         delta = mu_trial - multipliers;
@@ -237,7 +238,7 @@ void Deformer::Impl::hold_region_volumes(bool least_squares_form, bool positions
         residual.swap(residual_trial);
         jacobian_at_mu = false;
       }
-      if (!fast && residual.cwiseAbs().maxCoeff() > tolerance) {
+      if (take_anew) {
         region_cubics.evaluate(multipliers, region_target, residual, &jacobian);
         jacobian_solver.compute(jacobian);
         jacobian_at_mu = true;

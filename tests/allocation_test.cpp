@@ -83,9 +83,7 @@ TEST(Allocation, IterationsAllocateNothing) {
   k.volume = VolumeConstraint::PerBone;
   EXPECT_EQ(allocations_of_warm_solve(k, 20, &two), allocations_of_warm_solve(k, 1, &two));
   // Eight regions: Newton evaluates the region volumes directly (detail/region_cubics.h).
-  const SkeletonEdges eight = correlate_skeleton(m, parse_skeleton(
-      R"({"joints":[[0,0,0],[0,0,1],[0,0,2],[0,0,3],[0,0,4],[0,0,5],[0,0,6],[0,0,7],[0,0,8]],)"
-      R"("bones":[[0,1],[1,2],[2,3],[3,4],[4,5],[5,6],[6,7],[7,8]]})"));
+  const SkeletonEdges eight = correlate_skeleton(m, test::z_axis_chain({0, 1, 2, 3, 4, 5, 6, 7, 8}));
   ASSERT_GT(bone_volume_regions(m, eight).count, detail::kMaxCubicRegions);
   EXPECT_EQ(allocations_of_warm_solve(k, 20, &eight), allocations_of_warm_solve(k, 1, &eight));
   // The plain scheme (the cases above run with the default Anderson acceleration,

@@ -32,12 +32,9 @@ double max_abs(const Eigen::VectorXd& v) { return v.cwiseAbs().maxCoeff(); }
 
 // A chain of `bones` equal bones along the capsule's axis (z from 0 to 8).
 Skeleton capsule_chain(int bones) {
-  std::string joints, links;
-  for (int j = 0; j <= bones; ++j) {
-    joints += (j ? "," : "") + std::string("[0,0,") + std::to_string(8.0 * j / bones) + "]";
-    if (j < bones) links += (j ? "," : "") + std::string("[") + std::to_string(j) + "," + std::to_string(j + 1) + "]";
-  }
-  return parse_skeleton("{\"joints\":[" + joints + "],\"bones\":[" + links + "]}");
+  std::vector<double> heights;
+  for (int j = 0; j <= bones; ++j) heights.push_back(8.0 * j / bones);
+  return test::z_axis_chain(heights);
 }
 }  // namespace
 

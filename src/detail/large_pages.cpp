@@ -57,5 +57,4 @@ void use_huge_pages_in_cholmod() {
 #endif
 }
 
-
 }  // namespace skelarap::detail
