@@ -151,6 +151,23 @@ TEST(SkeletonExtraction, CapsuleGivesOneChainAlongItsAxis) {
   EXPECT_GT(s.joints.col(2).maxCoeff(), 7.0);
 }
 
+// A surface finer than the flow's edge length (0.002 × the diagonal): a thin rod of
+// 28,800 vertices whose edges are 0.8× that length. Run on it as it is, CGAL's flow
+// collapsed it to 2 points at one end; the extraction coarsens such a surface first
+// (curve_skeleton.cpp).
+TEST(SkeletonExtraction, FineThinRodGivesItsWholeAxis) {
+  REQUIRE_EXTRACTION();
+  const Mesh m = make_capsule(0.1, 8, 48, 600);
+  const Skeleton s = extract_skeleton(m);
+  EXPECT_EQ(count(degrees(s), 1), 2);
+  for (Eigen::Index j = 0; j < s.joints.rows(); ++j) EXPECT_LT(s.joints.row(j).head<2>().norm(), 0.05) << j;
+  EXPECT_LT(s.joints.col(2).minCoeff(), 1.0);
+  EXPECT_GT(s.joints.col(2).maxCoeff(), 7.0);
+  const SkeletonEdges edges = correlate_skeleton(m, s);
+  EXPECT_EQ(edges.dropped_by_reason.outside, 0);
+  EXPECT_GT(edges.points.rows(), 100);
+}
+
 TEST(SkeletonExtraction, CactusGetsItsArmsAsBranches) {
   REQUIRE_EXTRACTION();
   const Mesh m = make_cactus();

@@ -52,7 +52,9 @@ Skeleton simplify_curve_skeleton(const CurveSkeleton& curve, const SkeletonExtra
 bool skeleton_extraction_available();
 
 /// The curve skeleton of a closed triangle mesh by mean curvature flow (CGAL's
-/// defaults), not simplified, but kept inside: a point outside the surface moves to
+/// defaults; a surface with more than 10% of its edges shorter than the flow's
+/// min_edge_length, 0.002 × the bounding-box diagonal, is coarsened first, or the flow
+/// collapses it), not simplified, but kept inside: a point outside the surface moves to
 /// its centroid when that is inside, else to the middle of the inward chord through
 /// its nearest surface vertex (near the concave junction of a thin arm the flow's
 /// curve can cut the corner through the outside; see the README for the figures);

@@ -10,7 +10,14 @@
 #include <CGAL/Simple_cartesian.h>
 #include <CGAL/Surface_mesh.h>
 #include <CGAL/extract_mean_curvature_flow_skeleton.h>
+#include <CGAL/Surface_mesh_simplification/Policies/Edge_collapse/Bounded_normal_change_placement.h>
+#include <CGAL/Surface_mesh_simplification/Policies/Edge_collapse/Edge_length_cost.h>
+#include <CGAL/Surface_mesh_simplification/Policies/Edge_collapse/Edge_length_stop_predicate.h>
+#include <CGAL/Surface_mesh_simplification/Policies/Edge_collapse/LindstromTurk_placement.h>
+#include <CGAL/Surface_mesh_simplification/edge_collapse.h>
 #endif
+
+#include <skelarap/mesh.h>
 
 #include <cmath>
 #include <string>
@@ -21,11 +28,43 @@ namespace skelarap::detail {
 
 bool have_curve_skeleton() { return true; }
 
+namespace {
+using Kernel = CGAL::Simple_cartesian<double>;
+using Point = Kernel::Point_3;
+using SurfaceMesh = CGAL::Surface_mesh<Point>;
+using Skeletonization = CGAL::Mean_curvature_flow_skeletonization<SurfaceMesh>;
+
+// The flow works at the scale of its min_edge_length (0.002 × the bounding-box
+// diagonal: its remeshing collapses shorter edges). On surfaces finer than that it left
+// a skeleton of 2 points at one end (measured: capsules of 188k and 295k vertices; a
+// 28,800-vertex rod of radius 0.1 whose edges are 0.8× that length, its area down to
+// 0.5% in two iterations) or of half the axis (a 73,602-vertex capsule whose edges
+// along the axis are a third of those around it). So when more than kFineEdgeFraction
+// of the edges are shorter than that length, the edges shorter than kCoarseEdgeLength ×
+// it are collapsed before the flow (CGAL's edge collapse, shortest first, Lindstrom–Turk
+// placement, no face allowed to flip): each of those meshes then gave its whole axis,
+// in 0.6–7.2 s instead of 3–68 s (README). Meshes below the fraction (at most 7% on
+// every model in ../shared) run on their own surface, bit for bit as before.
+constexpr double kFlowEdgeLength = 0.002;  // CGAL's default min_edge_length, × the diagonal
+constexpr double kFineEdgeFraction = 0.1;
+constexpr double kCoarseEdgeLength = 1.5;
+
+void coarsen_if_finer_than_the_flow(SurfaceMesh& sm, double diagonal) {
+  namespace SMS = CGAL::Surface_mesh_simplification;
+  const double flow_edge = kFlowEdgeLength * diagonal;
+  std::size_t short_edges = 0;
+  for (const auto e : sm.edges())
+    short_edges += CGAL::squared_distance(sm.point(sm.vertex(e, 0)), sm.point(sm.vertex(e, 1))) < flow_edge * flow_edge;
+  if (short_edges <= kFineEdgeFraction * static_cast<double>(sm.number_of_edges())) return;
+  const SMS::Edge_length_stop_predicate<double> stop(kCoarseEdgeLength * flow_edge);
+  SMS::edge_collapse(sm, stop,
+                     CGAL::parameters::get_cost(SMS::Edge_length_cost<SurfaceMesh>())
+                         .get_placement(SMS::Bounded_normal_change_placement<SMS::LindstromTurk_placement<SurfaceMesh>>()));
+  sm.collect_garbage();
+}
+}  // namespace
+
 CurveSkeleton mean_curvature_flow_skeleton(const Mesh& mesh) {
-  using Kernel = CGAL::Simple_cartesian<double>;
-  using Point = Kernel::Point_3;
-  using SurfaceMesh = CGAL::Surface_mesh<Point>;
-  using Skeletonization = CGAL::Mean_curvature_flow_skeletonization<SurfaceMesh>;
   const OrderedArenaScope arena;  // first: everything CGAL allocates below is freed inside it
   SurfaceMesh sm;
   std::vector<SurfaceMesh::Vertex_index> vertex(mesh.vertex_count());
@@ -33,6 +72,7 @@ CurveSkeleton mean_curvature_flow_skeleton(const Mesh& mesh) {
   for (Eigen::Index f = 0; f < mesh.F.rows(); ++f)
     if (sm.add_face(vertex[mesh.F(f, 0)], vertex[mesh.F(f, 1)], vertex[mesh.F(f, 2)]) == SurfaceMesh::null_face())
       throw MeshError("skeleton extraction: face " + std::to_string(f) + " cannot be added to a manifold surface");
+  coarsen_if_finer_than_the_flow(sm, bounding_box_diagonal(mesh.V));
   Skeletonization::Skeleton skeleton;
   try {
     CGAL::extract_mean_curvature_flow_skeleton(sm, skeleton);
