@@ -592,6 +592,7 @@ PYBIND11_MODULE(skelarap, m) {
       .def_property_readonly("skeleton_positions", [](const PyDeformResult& r) { return r.result.skeleton_positions; })
       .def_property_readonly("skeleton_edge_error", [](const PyDeformResult& r) { return r.result.skeleton_edge_error; })
       .def_property_readonly("cross_section_area_error", [](const PyDeformResult& r) { return r.result.cross_section_area_error; })
+      .def_property_readonly("volume_target_error", [](const PyDeformResult& r) { return r.result.volume_target_error; })
       .def_property_readonly("region_volume_errors", [](const PyDeformResult& r) { return r.result.region_volume_errors; })
       .def_property_readonly("warnings", [](const PyDeformResult& r) { return r.result.all_warnings(); })
       .def("report", [](const PyDeformResult& r) { return py::module_::import("json").attr("loads")(r.report_json); },

@@ -3,6 +3,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <chrono>
 #include <sstream>
 #include <cmath>
@@ -10,6 +11,12 @@
 using nlohmann::json;
 
 namespace skelarap {
+
+namespace {
+// The volume constraint meets its target to round-off (≤ 1e-12 in every measurement of
+// docs/results.md); a result further off than this gets a warning.
+constexpr double kVolumeTargetTolerance = 1e-8;
+}  // namespace
 
 double skeleton_edge_length_error(const SkeletonEdges& skeleton, const Eigen::MatrixX3d& rest_vertices,
                                   const Eigen::MatrixX3d& vertices, const Eigen::MatrixX3d& skeleton_positions) {
@@ -82,6 +89,23 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
     result.cross_section_area_error =
         cross_section_area_error(result.skeleton, mesh.V, result.U, result.skeleton_positions);
   }
+  if (options.volume != VolumeConstraint::Off) {
+    // The constraint holds the volume to round-off; say so when it could not (every
+    // vertex constrained, or a target the shape cannot reach along its direction).
+    const double target = options.volume_scale * result.errors.volume_rest;
+    std::vector<char> constrained(static_cast<size_t>(mesh.vertex_count()), 0);
+    for (int v : constraints.vertices) constrained[static_cast<size_t>(v)] = 1;
+    const bool every_vertex_constrained = std::find(constrained.begin(), constrained.end(), 0) == constrained.end();
+    result.volume_target_error = target != 0 ? std::abs(result.errors.volume - target) / std::abs(target) : 0;
+    if (!(result.volume_target_error <= kVolumeTargetTolerance)) {
+      std::ostringstream w;
+      w << "volume constraint: the volume is " << result.errors.volume << ", " << 100 * result.volume_target_error
+        << "% off its target " << target << " (" << options.volume_scale << " x the rest volume)"
+        << (every_vertex_constrained ? ": every vertex is constrained, so none can move to hold it"
+                                     : ": the shape cannot reach it along the constraint's direction");
+      result.warnings.push_back(w.str());
+    }
+  }
   if (options.volume == VolumeConstraint::PerBone) {
     result.volume_regions = deformer.volume_regions();
     result.region_volume_errors =
@@ -89,6 +113,13 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
     // Near a branch, faces can go to a far bone and the cut loops become irregular:
     // a region's closed "volume" can then be zero or negative at rest. It is still held
     // exactly, but it no longer measures a part of the shape.
+    int off_target = 0;
+    for (Eigen::Index r = 0; r < result.region_volume_errors.size(); ++r)
+      off_target += !(result.region_volume_errors[r] <= kVolumeTargetTolerance);
+    if (off_target > 0)
+      result.warnings.push_back("per-bone volume: " + std::to_string(off_target) + " of " +
+                                std::to_string(result.region_volume_errors.size()) +
+                                " regions more than 1e-8 off their target (the report's volume_regions)");
     const Eigen::VectorXd rest = region_volumes(result.volume_regions, mesh.V, mesh.F);
     const double total = rest.sum();
     for (Eigen::Index r = 0; r < rest.size(); ++r)
@@ -147,6 +178,7 @@ std::string deform_report_json(const Mesh& mesh, const DeformOptions& o, const S
     j["cross_section_area_error"] = r.cross_section_area_error;
   }
   if (o.volume != VolumeConstraint::Off) {
+    j["volume_target_error"] = r.volume_target_error;
     j["volume_scale"] = o.volume_scale;
     j["volume_refresh"] = o.volume_refresh;
   }

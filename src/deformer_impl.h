@@ -200,6 +200,7 @@ struct Deformer::Impl {
   // positions_packed: packed_positions() already holds X's surface rows (written by the
   // solve, or by Anderson's combination), so the cubic(s) need not pack them again.
   void hold_volume_constraint(bool least_squares, bool positions_packed = false) {
+    if (free_nodes.empty()) return;  // nothing can move (every vertex constrained): no direction to solve
     if (options.volume == VolumeConstraint::Global) hold_volume(least_squares, positions_packed);
     if (options.volume == VolumeConstraint::PerBone) hold_region_volumes(least_squares, positions_packed);
   }

@@ -57,7 +57,30 @@ TEST(Volume, ScaleGivesThatMultipleOfTheVolume) {
   for (double scale : {1.1, 0.9}) {
     const DeformResult r = deform(m, c, volume_options(Method::Arap, scale));
     EXPECT_NEAR(r.errors.volume / r.errors.volume_rest, scale, 1e-10);
+    EXPECT_LT(r.volume_target_error, 1e-10);
+    EXPECT_TRUE(r.warnings.empty()) << r.warnings.front();
     EXPECT_LT(r.errors.handle_error, 1e-9);
+  }
+}
+
+// With every vertex constrained nothing can move to hold the volume. This crashed (the
+// re-projection after Anderson's combination solved a system of no unknowns); now the
+// result is the targets, and a warning says why the volume is off.
+TEST(Volume, EveryVertexConstrainedGivesTheTargetsAndAWarning) {
+  const Mesh m = make_capsule(1, 8, 16, 24);
+  ResolvedConstraints c;
+  for (int i = 0; i < m.vertex_count(); ++i) c.vertices.push_back(i);
+  c.targets = m.V.rowwise() + Eigen::RowVector3d(1, 0, 0);
+  for (VolumeConstraint v : {VolumeConstraint::Global, VolumeConstraint::PerBone}) {
+    DeformOptions o = volume_options(v == VolumeConstraint::Global ? Method::Arap : Method::SkeletonArap, 1.1);
+    o.volume = v;
+    const Skeleton skeleton = capsule_skeleton(8);
+    const DeformResult r = deform(m, c, o, {}, &skeleton);
+    ASSERT_TRUE(r.U.allFinite()) << to_string(v);
+    EXPECT_LT(test::max_distance(r.U, c.targets), 1e-12) << to_string(v);
+    EXPECT_NEAR(r.volume_target_error, 1 - 1 / 1.1, 1e-9) << to_string(v);
+    ASSERT_FALSE(r.warnings.empty()) << to_string(v);
+    EXPECT_THAT(r.warnings.front(), HasSubstr("every vertex is constrained")) << to_string(v);
   }
 }
 

@@ -21,6 +21,9 @@ struct DeformResult {
   Eigen::MatrixX3d skeleton_positions; ///< #S x 3 deformed skeleton points
   double skeleton_edge_error = 0;      ///< RMS relative length change of skeleton edges
   double cross_section_area_error = 0; ///< RMS relative change of the fan areas
+  // Volume constraint only: |volume − volume_scale × rest volume| / that target (the
+  // global volume; errors.volume_error is the change from the rest volume).
+  double volume_target_error = 0;
   // Per-bone volume constraint only:
   VolumeRegions volume_regions;        ///< the regions held
   Eigen::VectorXd region_volume_errors;  ///< #regions, relative volume change of each
@@ -46,7 +49,8 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
 /// method, sizes, iterations, times, volume, volume_error, edge_error, handle_error,
 /// the energy per iteration, the options used, for skeleton-arap its skeleton figures
 /// (skeleton_points, skeleton_edges, skeleton_edge_error, cross_section_area_error,
-/// ...), with per-bone volume each region's volume_error, and any warnings.
+/// ...), with a volume constraint volume_target_error, with per-bone volume each
+/// region's volume_error, and any warnings.
 std::string deform_report_json(const Mesh& mesh, const DeformOptions& options, const SolveOptions& solve_options,
                                const DeformResult& result);
 
