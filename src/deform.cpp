@@ -110,18 +110,17 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
     result.volume_regions = deformer.volume_regions();
     result.region_volume_errors =
         region_volume_errors(result.volume_regions, mesh.V, result.U, mesh.F, options.volume_scale);
+    const Eigen::VectorXd rest = region_volumes(result.volume_regions, mesh.V, mesh.F);
+    const double total = rest.sum();
+    int off_target = 0;  // of the regions with a volume at rest (the others: below)
+    for (Eigen::Index r = 0; r < rest.size(); ++r)
+      off_target += rest[r] > 0 && !(result.region_volume_errors[r] <= kVolumeTargetTolerance);
+    if (off_target > 0)
+      result.warnings.push_back("per-bone volume: " + std::to_string(off_target) + " of " + std::to_string(rest.size()) +
+                                " regions more than 1e-8 off their target (the report's volume_regions)");
     // Near a branch, faces can go to a far bone and the cut loops become irregular:
     // a region's closed "volume" can then be zero or negative at rest. It is still held
     // exactly, but it no longer measures a part of the shape.
-    int off_target = 0;
-    for (Eigen::Index r = 0; r < result.region_volume_errors.size(); ++r)
-      off_target += !(result.region_volume_errors[r] <= kVolumeTargetTolerance);
-    if (off_target > 0)
-      result.warnings.push_back("per-bone volume: " + std::to_string(off_target) + " of " +
-                                std::to_string(result.region_volume_errors.size()) +
-                                " regions more than 1e-8 off their target (the report's volume_regions)");
-    const Eigen::VectorXd rest = region_volumes(result.volume_regions, mesh.V, mesh.F);
-    const double total = rest.sum();
     for (Eigen::Index r = 0; r < rest.size(); ++r)
       if (!(rest[r] > 0)) {
         std::ostringstream w;
