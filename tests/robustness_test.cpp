@@ -1322,6 +1322,20 @@ TEST(RobustCli, SpacingFactorScalesTheSkeletonPointsApart) {
   EXPECT_THAT(arap.output, HasSubstr("warning: --rays is not used"));
   EXPECT_THAT(arap.output, HasSubstr("warning: --spacing-factor is not used"));
   EXPECT_THAT(arap.output, ::testing::Not(HasSubstr("\"rays\"")));
+  // So are the coupling's options, the volume's without --volume, and the iteration's
+  // with LSE; those the run uses get no warning.
+  const CliRun coupling = cli(in.deform("-m arap -n 1 --coupling one-way --poisson-ratio 0.3 --volume-scale 1.2"));
+  ASSERT_EQ(coupling.status, 0) << coupling.output;
+  EXPECT_THAT(coupling.output, HasSubstr("warning: --coupling is not used: only -m skeleton-arap has a skeleton"));
+  EXPECT_THAT(coupling.output, HasSubstr("warning: --poisson-ratio is not used"));
+  EXPECT_THAT(coupling.output, HasSubstr("warning: --volume-scale is not used: there is no volume constraint"));
+  const CliRun lse = cli(in.deform("-m lse --anderson 2 --initial-guess lse"));
+  ASSERT_EQ(lse.status, 0) << lse.output;
+  EXPECT_THAT(lse.output, HasSubstr("warning: --anderson is not used: -m lse is one linear solve"));
+  EXPECT_THAT(lse.output, HasSubstr("warning: --initial-guess is not used"));
+  const CliRun used = cli(in.deform(skeleton + "--poisson-ratio 0.3 --volume global --volume-scale 1.2 --anderson 2"));
+  ASSERT_EQ(used.status, 0) << used.output;
+  EXPECT_THAT(used.output, ::testing::Not(HasSubstr("is not used")));
 }
 
 TEST(RobustCli, MisusedOptionsAreErrorsWithExitCodeOne) {

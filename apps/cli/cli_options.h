@@ -37,6 +37,19 @@ inline CLI::Validator non_negative_number() { return number_in(0, kNoLimit, fals
 inline CLI::Validator non_negative_integer() { return number_in(0, kNoLimit, false, true, "an integer >= 0"); }
 inline CLI::Validator at_least_one() { return number_in(1, kNoLimit, false, true, "an integer >= 1"); }
 
+/// Those of `names` (options of `app`) given on its command line.
+inline std::vector<std::string> given_flags(const CLI::App* app, std::initializer_list<const char*> names) {
+  std::vector<std::string> given;
+  for (const char* name : names)
+    if (app->get_option(name)->count() > 0) given.push_back(name);
+  return given;
+}
+
+/// "warning: --rays is not used: <why>" for each of `flags` (e.g. given_flags()).
+inline void warn_unused(const std::vector<std::string>& flags, const std::string& why) {
+  for (const std::string& flag : flags) std::cerr << "warning: " << flag << " is not used: " << why << "\n";
+}
+
 /// --spacing, --spacing-factor and --rays: how skeleton points are sampled and joined to
 /// the surface (SkeletonOptions), on every command that correlates a skeleton.
 struct SkeletonCorrelationFlags {
@@ -60,16 +73,7 @@ struct SkeletonCorrelationFlags {
         ->check(number_in(3, 4096, false, true, "an integer from 3 to 4096"));
   }
   /// The flags given on `app`'s command line, for the warning when the method has no skeleton.
-  static std::vector<std::string> given(const CLI::App* app) {
-    std::vector<std::string> names;
-    for (const char* name : {"--spacing", "--spacing-factor", "--rays"})
-      if (app->get_option(name)->count() > 0) names.push_back(name);
-    return names;
-  }
-  /// "warning: --rays is not used: <why>" for each of `flags` (those given()).
-  static void warn_unused(const std::vector<std::string>& flags, const std::string& why) {
-    for (const std::string& flag : flags) std::cerr << "warning: " << flag << " is not used: " << why << "\n";
-  }
+  static std::vector<std::string> given(const CLI::App* app) { return given_flags(app, {"--spacing", "--spacing-factor", "--rays"}); }
   SkeletonOptions options() const {
     SkeletonOptions s;
     s.spacing = spacing;

@@ -130,9 +130,15 @@ struct MethodArguments {
         ->capture_default_str();
   }
   DeformOptions options() const { return deform.parse(); }
-  // The skeleton options given on the command line (set by main after parsing), for the
-  // warning when the method has no skeleton.
-  std::vector<std::string> skeleton_flags_given;
+  // Options given on the command line (set by main after parsing) that only some
+  // methods use, for the warnings when the chosen one does not.
+  std::vector<std::string> skeleton_flags_given, volume_flags_given, iteration_flags_given;
+  void note_given_flags(const CLI::App* app) {
+    skeleton_flags_given = given_flags(app, {"--spacing", "--spacing-factor", "--rays", "--coupling", "--skeleton-weight",
+                                             "--fan-normalization", "--axis-weight", "--poisson-ratio", "--fan-refresh"});
+    volume_flags_given = given_flags(app, {"--volume-scale", "--volume-refresh"});
+    iteration_flags_given = given_flags(app, {"--tolerance", "--anderson", "--initial-guess"});
+  }
   SkeletonOptions skeleton_options() const { return correlation.options(); }
 };
 
@@ -167,8 +173,9 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
   check_output_folder(skeleton_out, "skeleton edges output");
   if (!args.skeleton_path.empty() && options.method != Method::SkeletonArap)
     std::cerr << "warning: -s " << args.skeleton_path << " is not used: only -m skeleton-arap uses a skeleton\n";
-  if (options.method != Method::SkeletonArap)
-    SkeletonCorrelationFlags::warn_unused(args.skeleton_flags_given, "only -m skeleton-arap samples skeleton points");
+  if (options.method != Method::SkeletonArap) warn_unused(args.skeleton_flags_given, "only -m skeleton-arap has a skeleton");
+  if (options.volume == VolumeConstraint::Off) warn_unused(args.volume_flags_given, "there is no volume constraint (--volume)");
+  if (options.method == Method::Lse) warn_unused(args.iteration_flags_given, "-m lse is one linear solve, not iterations");
   const MeshFile file = read_mesh(mesh_path);
   print_warnings(file.warnings);
   const ResolvedConstraints constraints = resolve_constraints(read_constraints(constraints_path), file, constraints_path);
@@ -450,7 +457,7 @@ int main(int argc, char** argv) {
   // Subcommands registered with callbacks (view, render) run inside parse().
   try {
     app.parse(argc, argv);
-    if (*deform_cmd) args.skeleton_flags_given = SkeletonCorrelationFlags::given(deform_cmd);
+    if (*deform_cmd) args.note_given_flags(deform_cmd);
     if (*deform_cmd) return run_deform(mesh_path, constraints_path, args, out_path, report_path, skeleton_out);
     if (*info_cmd) return run_info(mesh_path, info_json);
     if (*convert_cmd) return run_convert(mesh_path, out_path);

@@ -34,7 +34,7 @@ void run_reporting_errors(F&& body) {
 // there is none, and they would be silently ignored.
 void warn_unused_correlation_flags(const CLI::App* command, const std::string& skeleton) {
   using skelarap::cli::SkeletonCorrelationFlags;
-  if (skeleton.empty()) SkeletonCorrelationFlags::warn_unused(SkeletonCorrelationFlags::given(command), "there is no skeleton (-s)");
+  if (skeleton.empty()) skelarap::cli::warn_unused(SkeletonCorrelationFlags::given(command), "there is no skeleton (-s)");
 }
 
 }  // namespace
