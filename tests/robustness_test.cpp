@@ -1333,6 +1333,9 @@ TEST(RobustCli, SpacingFactorScalesTheSkeletonPointsApart) {
   ASSERT_EQ(lse.status, 0) << lse.output;
   EXPECT_THAT(lse.output, HasSubstr("warning: --anderson is not used: -m lse is one linear solve"));
   EXPECT_THAT(lse.output, HasSubstr("warning: --initial-guess is not used"));
+  const CliRun one_way = cli(in.deform(skeleton + "--coupling one-way --axis-weight 5"));
+  ASSERT_EQ(one_way.status, 0) << one_way.output;
+  EXPECT_THAT(one_way.output, HasSubstr("warning: --axis-weight is not used: one-way coupling"));
   const CliRun used = cli(in.deform(skeleton + "--poisson-ratio 0.3 --volume global --volume-scale 1.2 --anderson 2"));
   ASSERT_EQ(used.status, 0) << used.output;
   EXPECT_THAT(used.output, ::testing::Not(HasSubstr("is not used")));

@@ -132,10 +132,11 @@ struct MethodArguments {
   DeformOptions options() const { return deform.parse(); }
   // Options given on the command line (set by main after parsing) that only some
   // methods use, for the warnings when the chosen one does not.
-  std::vector<std::string> skeleton_flags_given, volume_flags_given, iteration_flags_given;
+  std::vector<std::string> skeleton_flags_given, two_way_flags_given, volume_flags_given, iteration_flags_given;
   void note_given_flags(const CLI::App* app) {
     skeleton_flags_given = given_flags(app, {"--spacing", "--spacing-factor", "--rays", "--coupling", "--skeleton-weight",
                                              "--fan-normalization", "--axis-weight", "--poisson-ratio", "--fan-refresh"});
+    two_way_flags_given = given_flags(app, {"--axis-weight", "--poisson-ratio", "--fan-refresh"});
     volume_flags_given = given_flags(app, {"--volume-scale", "--volume-refresh"});
     iteration_flags_given = given_flags(app, {"--tolerance", "--anderson", "--initial-guess"});
   }
@@ -174,6 +175,8 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
   if (!args.skeleton_path.empty() && options.method != Method::SkeletonArap)
     std::cerr << "warning: -s " << args.skeleton_path << " is not used: only -m skeleton-arap uses a skeleton\n";
   if (options.method != Method::SkeletonArap) warn_unused(args.skeleton_flags_given, "only -m skeleton-arap has a skeleton");
+  else if (options.coupling == Coupling::OneWay)
+    warn_unused(args.two_way_flags_given, "one-way coupling has no axis edges and no Poisson ratio (--coupling two-way)");
   if (options.volume == VolumeConstraint::Off) warn_unused(args.volume_flags_given, "there is no volume constraint (--volume)");
   if (options.method == Method::Lse) warn_unused(args.iteration_flags_given, "-m lse is one linear solve, not iterations");
   const MeshFile file = read_mesh(mesh_path);
