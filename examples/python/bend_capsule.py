@@ -3,7 +3,8 @@ interactively the way an editor does: one Deformer, warm-started frames.
 
     PYTHONPATH=build/python /usr/bin/python3 examples/python/bend_capsule.py [OUT_DIR]
 
-Writes OUT_DIR/arap.obj and OUT_DIR/skeleton-arap.obj (default: the current folder)
+Writes OUT_DIR/arap.obj and OUT_DIR/skeleton-arap.obj (default: out/python, beside
+out/demo of scripts/demo.sh)
 and prints each method's report figures and the frames' times.
 """
 import sys
@@ -12,7 +13,8 @@ from pathlib import Path
 import numpy as np
 import skelarap as sk
 
-out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(".")
+out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path("out/python")
+out.mkdir(parents=True, exist_ok=True)
 capsule = sk.make_capsule()            # radius 1, z from -1 to 9, 2,530 vertices
 skeleton = sk.capsule_skeleton()       # the axis from (0,0,0) to (0,0,8)
 bend = sk.parse_constraints("""{ "groups": [
@@ -21,7 +23,8 @@ bend = sk.parse_constraints("""{ "groups": [
 
 # One call per deformation, as `skelarap deform` runs it.
 for method in ("arap", "skeleton-arap"):
-    result = sk.deform(capsule, bend, method=method, skeleton=skeleton, iterations=10)
+    result = sk.deform(capsule, bend, method=method, skeleton=skeleton if method == "skeleton-arap" else None,
+                       iterations=10)
     sk.write_mesh(out / f"{method}.obj", sk.Mesh(result.U, capsule.F))
     r = result.report()
     print(f"{method:14s} volume error {r['volume_error']:.4f}  edge error {r['edge_error']:.4f}  "
