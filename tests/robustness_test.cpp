@@ -1316,26 +1316,25 @@ TEST(RobustCli, SpacingFactorScalesTheSkeletonPointsApart) {
   EXPECT_THAT(wide.output, ::testing::ContainsRegex("\"spacing\": [0-9]+\\.[0-9]"));
   EXPECT_THAT(wide.output, HasSubstr("\"rays\": 16"));
   EXPECT_THAT(wide.output, HasSubstr("\"tolerance\": "));
-  // Without a skeleton method the skeleton options are unused: a warning, not silence.
-  const CliRun arap = cli(in.deform("-m arap -n 1 --rays 8 --spacing-factor 2"));
-  ASSERT_EQ(arap.status, 0) << arap.output;
-  EXPECT_THAT(arap.output, HasSubstr("warning: --rays is not used"));
-  EXPECT_THAT(arap.output, HasSubstr("warning: --spacing-factor is not used"));
-  EXPECT_THAT(arap.output, ::testing::Not(HasSubstr("\"rays\"")));
-  // So are the coupling's options, the volume's without --volume, and the iteration's
-  // with LSE; those the run uses get no warning.
-  const CliRun coupling = cli(in.deform("-m arap -n 1 --coupling one-way --poisson-ratio 0.3 --volume-scale 1.2"));
-  ASSERT_EQ(coupling.status, 0) << coupling.output;
-  EXPECT_THAT(coupling.output, HasSubstr("warning: --coupling is not used: only -m skeleton-arap has a skeleton"));
-  EXPECT_THAT(coupling.output, HasSubstr("warning: --poisson-ratio is not used"));
-  EXPECT_THAT(coupling.output, HasSubstr("warning: --volume-scale is not used: there is no volume constraint"));
-  const CliRun lse = cli(in.deform("-m lse --anderson 2 --initial-guess lse"));
-  ASSERT_EQ(lse.status, 0) << lse.output;
-  EXPECT_THAT(lse.output, HasSubstr("warning: --anderson is not used: -m lse is one linear solve"));
-  EXPECT_THAT(lse.output, HasSubstr("warning: --initial-guess is not used"));
-  const CliRun one_way = cli(in.deform(skeleton + "--coupling one-way --axis-weight 5"));
-  ASSERT_EQ(one_way.status, 0) << one_way.output;
-  EXPECT_THAT(one_way.output, HasSubstr("warning: --axis-weight is not used: one-way coupling"));
+  // Options the chosen method does not use get a warning, not silence: the skeleton's
+  // without a skeleton method, the two-way coupling's with one-way, the volume's without
+  // --volume, the iterations' with LSE.
+  const std::vector<std::pair<std::string, std::vector<std::string>>> unused = {
+      {"-m arap -n 1 --rays 8 --spacing-factor 2", {"--rays is not used", "--spacing-factor is not used"}},
+      {"-m arap -n 1 --coupling one-way --poisson-ratio 0.3 --volume-scale 1.2",
+       {"--coupling is not used: only -m skeleton-arap has a skeleton", "--poisson-ratio is not used",
+        "--volume-scale is not used: there is no volume constraint"}},
+      {"-m lse --anderson 2 --initial-guess lse",
+       {"--anderson is not used: -m lse is one linear solve", "--initial-guess is not used"}},
+      {skeleton + "--coupling one-way --axis-weight 5", {"--axis-weight is not used: one-way coupling"}},
+  };
+  for (const auto& [args, warnings] : unused) {
+    const CliRun r = cli(in.deform(args));
+    ASSERT_EQ(r.status, 0) << args << "\n" << r.output;
+    for (const std::string& w : warnings) EXPECT_THAT(r.output, HasSubstr("warning: " + w)) << args;
+    if (args.starts_with("-m arap")) EXPECT_THAT(r.output, ::testing::Not(HasSubstr("\"rays\""))) << args;
+  }
+  // Those the run uses get none.
   const CliRun used = cli(in.deform(skeleton + "--poisson-ratio 0.3 --volume global --volume-scale 1.2 --anderson 2"));
   ASSERT_EQ(used.status, 0) << used.output;
   EXPECT_THAT(used.output, ::testing::Not(HasSubstr("is not used")));
