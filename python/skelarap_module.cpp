@@ -243,6 +243,39 @@ SkeletonOptions skeleton_options(double spacing, int rays, double spacing_factor
   return o;
 }
 
+// The keyword arguments of deform() set to other than their defaults that the chosen
+// method does not use, each as a warning, as the CLI warns of the options given (a
+// default passed explicitly cannot be told from one left out).
+std::vector<std::string> unused_keyword_warnings(const DeformOptions& o, const SolveOptions& so, const SkeletonOptions& sk) {
+  const DeformOptions d;
+  const SolveOptions ds;
+  const SkeletonOptions dk;
+  std::vector<std::string> warnings;
+  auto check = [&](bool unused, bool changed, const char* name, const char* why) {
+    if (unused && changed) warnings.push_back(std::string(name) + " is not used: " + why);
+  };
+  const bool skeleton = o.method == Method::SkeletonArap, one_way = skeleton && o.coupling == Coupling::OneWay;
+  const char* no_skeleton = "only method=\"skeleton-arap\" has a skeleton";
+  const char* no_two_way = "one-way coupling has no axis edges and no Poisson ratio (coupling=\"two-way\")";
+  check(!skeleton, sk.spacing != dk.spacing, "spacing", no_skeleton);
+  check(!skeleton, sk.spacing_factor != dk.spacing_factor, "spacing_factor", no_skeleton);
+  check(!skeleton, sk.rays != dk.rays, "rays", no_skeleton);
+  check(!skeleton, o.coupling != d.coupling, "coupling", no_skeleton);
+  check(!skeleton, o.skeleton_weight != d.skeleton_weight, "skeleton_weight", no_skeleton);
+  check(!skeleton, o.fan_normalization != d.fan_normalization, "fan_normalization", no_skeleton);
+  check(!skeleton || one_way, o.axis_weight != d.axis_weight, "axis_weight", skeleton ? no_two_way : no_skeleton);
+  check(!skeleton || one_way, o.poisson_ratio != d.poisson_ratio, "poisson_ratio", skeleton ? no_two_way : no_skeleton);
+  check(!skeleton || one_way, o.fan_refresh != d.fan_refresh, "fan_refresh", skeleton ? no_two_way : no_skeleton);
+  const char* no_volume = "there is no volume constraint (volume=)";
+  check(o.volume == VolumeConstraint::Off, o.volume_scale != d.volume_scale, "volume_scale", no_volume);
+  check(o.volume == VolumeConstraint::Off, o.volume_refresh != d.volume_refresh, "volume_refresh", no_volume);
+  const char* lse = "method=\"lse\" is one linear solve, not iterations";
+  check(o.method == Method::Lse, so.anderson_window != ds.anderson_window, "anderson", lse);
+  check(o.method == Method::Lse, so.tolerance != ds.tolerance, "tolerance", lse);
+  check(o.method == Method::Lse, o.initial_guess != d.initial_guess, "initial_guess", lse);
+  return warnings;
+}
+
 SolveOptions solve_options(int iterations, double tolerance, int anderson) {
   if (iterations < 0) throw InvalidInput("iterations must be >= 0");
   if (anderson < 0 || anderson > 8) throw InvalidInput("anderson must be in [0, 8] (0: the plain local-global scheme)");
@@ -634,7 +667,9 @@ PYBIND11_MODULE(skelarap, m) {
       py::gil_scoped_release release;
       if (!skeleton_spec.empty()) s = load_or_extract_skeleton(skeleton_spec, mesh);
       r.result = deform(mesh, c, o, so, s ? &*s : nullptr, so_skeleton);
-      if (!unused.empty()) r.result.warnings.insert(r.result.warnings.begin(), unused);  // in the report too
+      std::vector<std::string> notes = unused_keyword_warnings(o, so, so_skeleton);
+      if (!unused.empty()) notes.insert(notes.begin(), unused);
+      r.result.warnings.insert(r.result.warnings.begin(), notes.begin(), notes.end());  // in the report too
       r.report_json = deform_report_json(mesh, o, so, r.result);
     }
     return r;

@@ -431,6 +431,19 @@ class Errors(unittest.TestCase):
         r = sk.deform(self.mesh, bend, method="lse", skeleton="no_such_skeleton.json")  # not read, as in the CLI
         self.assertIn("skeleton=no_such_skeleton.json " + unused, r.warnings)
         self.assertEqual(sk.deform(self.mesh, bend, method="arap", iterations=1).warnings, [])
+        # Other keywords the method does not use, when set, as the CLI's options.
+        r = sk.deform(self.mesh, bend, method="arap", iterations=1, poisson_ratio=0.3, rays=8, volume_scale=1.2)
+        self.assertEqual(r.warnings, ['rays is not used: only method="skeleton-arap" has a skeleton',
+                                      'poisson_ratio is not used: only method="skeleton-arap" has a skeleton',
+                                      "volume_scale is not used: there is no volume constraint (volume=)"])
+        r = sk.deform(self.mesh, bend, method="lse", anderson=2)
+        self.assertEqual(r.warnings, ['anderson is not used: method="lse" is one linear solve, not iterations'])
+        r = sk.deform(self.mesh, bend, method="skeleton-arap", skeleton=sk.capsule_skeleton(), iterations=1,
+                      coupling="one-way", axis_weight=5)
+        self.assertIn("axis_weight is not used: one-way coupling", " ".join(r.warnings))
+        r = sk.deform(self.mesh, bend, method="skeleton-arap", skeleton=sk.capsule_skeleton(), iterations=1,
+                      poisson_ratio=0.3, volume="global", volume_scale=1.2, anderson=2)
+        self.assertFalse([w for w in r.warnings if "is not used" in w], r.warnings)
         edges = sk.correlate_skeleton(self.mesh, sk.capsule_skeleton(), rays=8)
         d = sk.Deformer(self.mesh, edges, method="arap")
         self.assertEqual(d.warnings, ["skeleton_edges " + unused.replace("is not", "are not")])
