@@ -141,6 +141,7 @@ TEST(SkeletonSimplification, JsonRoundTrip) {
 TEST(SkeletonExtraction, CapsuleGivesOneChainAlongItsAxis) {
   REQUIRE_EXTRACTION();
   const Mesh m = make_capsule(1, 8, 24, 48);
+  EXPECT_EQ(curve_skeleton(m).flow_vertices, m.vertex_count());  // coarse enough for the flow as it is
   const Skeleton s = extract_skeleton(m);
   const std::vector<int> d = degrees(s);
   EXPECT_EQ(count(d, 1), 2);
@@ -152,13 +153,15 @@ TEST(SkeletonExtraction, CapsuleGivesOneChainAlongItsAxis) {
 }
 
 // A surface finer than the flow's edge length (0.002 × the diagonal): a thin rod of
-// 28,800 vertices whose edges are 0.8× that length. Run on it as it is, CGAL's flow
+// 29,906 vertices whose edges are 0.8× that length. Run on it as it is, CGAL's flow
 // collapsed it to 2 points at one end; the extraction coarsens such a surface first
 // (curve_skeleton.cpp).
 TEST(SkeletonExtraction, FineThinRodGivesItsWholeAxis) {
   REQUIRE_EXTRACTION();
   const Mesh m = make_capsule(0.1, 8, 48, 600);
-  const Skeleton s = extract_skeleton(m);
+  const CurveSkeleton curve = curve_skeleton(m);
+  EXPECT_LT(curve.flow_vertices, m.vertex_count() / 2);
+  const Skeleton s = simplify_curve_skeleton(curve);
   EXPECT_EQ(count(degrees(s), 1), 2);
   for (Eigen::Index j = 0; j < s.joints.rows(); ++j) EXPECT_LT(s.joints.row(j).head<2>().norm(), 0.05) << j;
   EXPECT_LT(s.joints.col(2).minCoeff(), 1.0);

@@ -30,6 +30,9 @@ struct CurveSkeleton {
   /// #P x 3: the centroid of the surface vertices each point stands for (the point
   /// itself where it stands for none).
   Eigen::MatrixX3d centroid;
+  /// Vertices of the surface the flow ran on: the mesh's, or fewer when a surface finer
+  /// than the flow's scale was coarsened first (see curve_skeleton).
+  int flow_vertices = 0;
 };
 
 struct SkeletonExtractionOptions {

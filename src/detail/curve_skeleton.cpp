@@ -36,8 +36,8 @@ using Skeletonization = CGAL::Mean_curvature_flow_skeletonization<SurfaceMesh>;
 
 // The flow works at the scale of its min_edge_length (0.002 × the bounding-box
 // diagonal: its remeshing collapses shorter edges). On surfaces finer than that it left
-// a skeleton of 2 points at one end (measured: capsules of 188k and 295k vertices; a
-// 28,800-vertex rod of radius 0.1 whose edges are 0.8× that length, its area down to
+// a skeleton of 2 points at one end (measured: capsules of 261k and 295k vertices; a
+// 29,906-vertex rod of radius 0.1 whose edges are 0.8× that length, its area down to
 // 0.5% in two iterations) or of half the axis (a 73,602-vertex capsule whose edges
 // along the axis are a third of those around it). So when more than kFineEdgeFraction
 // of the edges are shorter than that length, the edges shorter than kCoarseEdgeLength ×
@@ -81,6 +81,7 @@ CurveSkeleton mean_curvature_flow_skeleton(const Mesh& mesh) {
   }
   const int n = static_cast<int>(num_vertices(skeleton));
   CurveSkeleton c;
+  c.flow_vertices = static_cast<int>(sm.number_of_vertices());
   c.points.resize(n, 3);
   c.radius.assign(n, 0);
   c.centroid.resize(n, 3);
