@@ -1,0 +1,132 @@
+"""Random configurations of the whole API, through the Python module: no crash, every
+result finite, every error one of the library's.
+
+    PYTHONPATH=build/python /usr/bin/python3 fuzz/random_configurations.py [SEED] [RUNS]
+
+Two kinds of runs, alternating:
+- one-shot: deform() on a capsule, the cactus, an icosphere with a one-bone skeleton or a
+  capsule with a separate small sphere, with a random method and options and a random
+  constraint set (a few vertices, one, all, all but one, half, a random subset), the
+  other half of it moved by a random rotation and translation;
+- editor: one Deformer, its constraint set changed now and then, warm-started frames of
+  0-3 iterations with the targets moved at random.
+Prints each failure, the library's refusals by kind, and a final count; exit status 1
+when there was a failure (a crash ends the run with its signal). Session 23: seeds 1-4,
+3,300 runs, all solved, no failure (every vertex constrained with a volume constraint
+had crashed before: Volume.EveryVertexConstrainedGivesTheTargetsAndAWarning).
+"""
+import json
+import random
+import sys
+
+import numpy as np
+import skelarap as sk
+
+seed = int(sys.argv[1]) if len(sys.argv) > 1 else 1
+runs = int(sys.argv[2]) if len(sys.argv) > 2 else 200
+rng = random.Random(seed)
+
+
+def two_components():
+    a, b = sk.make_capsule(1, 8, 12, 20), sk.make_icosphere(0.3, 1)
+    V = np.vstack([a.V, b.V + [0, 2, 4]])
+    return sk.Mesh(V, np.vstack([a.F, b.F + len(a.V)]))
+
+
+SHAPES = [
+    (sk.make_capsule(1, 8, 12, 20), sk.capsule_skeleton(8)),
+    (sk.make_cactus(6), sk.cactus_skeleton()),
+    (sk.make_icosphere(1, 2), sk.Skeleton([[0, 0, -0.5], [0, 0, 0.5]], [[0, 1]])),
+    (two_components(), sk.capsule_skeleton(8)),
+]
+
+
+def constraint_set(V):
+    n = len(V)
+    kind = rng.choice(["few", "one", "all", "all but one", "half", "subset"])
+    if kind == "few":
+        return rng.sample(range(n), 3)
+    if kind == "one":
+        return [rng.randrange(n)]
+    if kind == "all":
+        return list(range(n))
+    if kind == "all but one":
+        left_out = rng.randrange(n)
+        return [i for i in range(n) if i != left_out]
+    if kind == "half":
+        return [i for i in range(n) if V[i, 2] < np.median(V[:, 2])] or [0]
+    return rng.sample(range(n), rng.randrange(1, n))
+
+
+def method_options():
+    method = rng.choice(["lse", "arap", "skeleton-arap"])
+    o = dict(method=method, weights=rng.choice(["cotangent", "uniform"]),
+             global_step=rng.choice(["classical", "least-squares"]), constraint_weight=rng.choice([0, 0, 1e-2, 1e3]))
+    if method != "lse":
+        o["volume"] = rng.choice(["off", "global"] + (["per-bone"] if method == "skeleton-arap" else []))
+        if o["volume"] != "off":
+            o["volume_scale"] = rng.choice([1, 0.5, 1.3])
+        o["initial_guess"] = rng.choice(["laplace", "lse"])
+    if method == "skeleton-arap":
+        o["coupling"] = rng.choice(["two-way", "one-way"])
+        if o["coupling"] == "two-way":
+            o.update(axis_weight=rng.choice([0, 5]), poisson_ratio=rng.choice([0, 0.5]))
+    return o
+
+
+def one_shot(mesh, skeleton):
+    V = np.asarray(mesh.V)
+    chosen = constraint_set(V)
+    half = max(1, len(chosen) // 2)
+    groups = [{"name": "fixed", "select": {"vertices": chosen[:half]}}]
+    if len(chosen) > half:
+        groups.append({"name": "moved", "select": {"vertices": chosen[half:]},
+                       "translate": [rng.uniform(-5, 5) for _ in range(3)],
+                       "rotate": {"axis": [rng.uniform(-1, 1) for _ in range(3)], "degrees": rng.uniform(-360, 360)}})
+    o = method_options()
+    r = sk.deform(mesh, sk.parse_constraints(json.dumps({"groups": groups})),
+                  skeleton if o["method"] == "skeleton-arap" else None, iterations=rng.choice([0, 1, 3, 10]),
+                  anderson=rng.choice([0, 4, 8]) if o["method"] != "lse" else 4, **o)
+    return np.asarray(r.U), o
+
+
+def editor(mesh, skeleton):
+    V = np.asarray(mesh.V)
+    o = method_options()
+    o.pop("volume_scale", None)
+    edges = sk.correlate_skeleton(mesh, skeleton) if o["method"] == "skeleton-arap" else None
+    d = sk.Deformer(mesh, edges, **o)
+    U = None
+    for frame in range(rng.randrange(3, 15)):
+        if frame == 0 or rng.random() < 0.3:
+            chosen = constraint_set(V)
+            d.set_constraints(chosen)
+            base = V[chosen].copy()
+        moved = (np.arange(len(chosen))[:, None] % 2) * np.array([rng.uniform(-4, 4) for _ in range(3)])
+        U, _ = d.solve(base + moved, U, iterations=rng.choice([0, 1, 3]), anderson=rng.choice([0, 4]))
+        U = np.asarray(U)
+        if not np.isfinite(U).all():
+            break
+    return U, o
+
+
+failures = 0
+refused = {}  # the library's errors, by their first words
+for run in range(runs):
+    mesh, skeleton = rng.choice(SHAPES)
+    kind = one_shot if run % 2 == 0 else editor
+    try:
+        U, o = kind(mesh, skeleton)
+        if not np.isfinite(U).all():
+            failures += 1
+            print(f"run {run} ({kind.__name__}): non-finite result with {o}")
+    except sk.Error as e:  # the library's own errors are answers, not failures: counted
+        key = " ".join(str(e).split()[:6])
+        refused[key] = refused.get(key, 0) + 1
+    except Exception as e:  # anything else is a defect
+        failures += 1
+        print(f"run {run} ({kind.__name__}): {e!r}")
+for key, count in sorted(refused.items(), key=lambda kv: -kv[1]):
+    print(f"refused {count}x: {key} ...")
+print(f"{runs} runs (seed {seed}), {runs - sum(refused.values())} solved, {failures} failures")
+sys.exit(1 if failures else 0)
