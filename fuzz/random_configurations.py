@@ -12,8 +12,9 @@ Two kinds of runs, alternating:
   0-3 iterations with the targets moved at random.
 Prints each failure, the library's refusals by kind, and a final count; exit status 1
 when there was a failure (a crash ends the run with its signal). Session 23: seeds 1-4,
-3,300 runs, all solved, no failure (every vertex constrained with a volume constraint
-had crashed before: Volume.EveryVertexConstrainedGivesTheTargetsAndAWarning).
+3,300 runs, all solved, no failure; on the build before (1fc2a25), seed 1 ended in a
+segfault (exit status 139): every vertex constrained with a volume constraint, now
+Volume.EveryVertexConstrainedGivesTheTargetsAndAWarning.
 """
 import json
 import random
