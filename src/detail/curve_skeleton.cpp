@@ -72,9 +72,9 @@ CurveSkeleton mean_curvature_flow_skeleton(const Mesh& mesh) {
   for (Eigen::Index f = 0; f < mesh.F.rows(); ++f)
     if (sm.add_face(vertex[mesh.F(f, 0)], vertex[mesh.F(f, 1)], vertex[mesh.F(f, 2)]) == SurfaceMesh::null_face())
       throw MeshError("skeleton extraction: face " + std::to_string(f) + " cannot be added to a manifold surface");
-  coarsen_if_finer_than_the_flow(sm, bounding_box_diagonal(mesh.V));
   Skeletonization::Skeleton skeleton;
   try {
+    coarsen_if_finer_than_the_flow(sm, bounding_box_diagonal(mesh.V));
     CGAL::extract_mean_curvature_flow_skeleton(sm, skeleton);
   } catch (const std::exception& e) {
     throw Error(std::string("skeleton extraction (CGAL mean curvature flow) failed: ") + e.what());
