@@ -243,9 +243,9 @@ SkeletonOptions skeleton_options(double spacing, int rays, double spacing_factor
   return o;
 }
 
-// The keyword arguments of deform() set to other than their defaults that the chosen
-// method does not use, each as a warning, as the CLI warns of the options given (a
-// default passed explicitly cannot be told from one left out).
+// The keyword arguments of deform() or Deformer() set to other than their defaults that
+// the chosen method does not use, each as a warning, as the CLI warns of the options
+// given (a default passed explicitly cannot be told from one left out).
 std::vector<std::string> unused_keyword_warnings(const DeformOptions& o, const SolveOptions& so, const SkeletonOptions& sk) {
   const DeformOptions d;
   const SolveOptions ds;
@@ -568,6 +568,7 @@ PYBIND11_MODULE(skelarap, m) {
         auto d = std::make_unique<PyDeformer>(mesh, o, skeleton_edges);
         if (skeleton_edges && o.method != Method::SkeletonArap)
           d->notes.push_back("skeleton_edges are not used: only method=\"skeleton-arap\" uses a skeleton");
+        for (std::string& w : unused_keyword_warnings(o, SolveOptions{}, SkeletonOptions{})) d->notes.push_back(std::move(w));
         return d;
       }), py::arg("mesh"), py::arg("skeleton_edges") = nullptr, SKELARAP_METHOD_ARGS,
            "Sets up the deformation of mesh (its weights and skeleton edges; set_constraints factors).\n"

@@ -449,6 +449,8 @@ class Errors(unittest.TestCase):
         self.assertEqual(d.warnings, ["skeleton_edges " + unused.replace("is not", "are not")])
         self.assertEqual(d.skeleton_point_count, 0)
         self.assertEqual(sk.Deformer(self.mesh, edges, method="skeleton-arap").warnings, [])
+        self.assertEqual(sk.Deformer(self.mesh, method="arap", poisson_ratio=0.3).warnings,
+                         ['poisson_ratio is not used: only method="skeleton-arap" has a skeleton'])
 
     def test_docstrings_list_every_keyword(self):
         method_keywords = ["method", "weights", "global_step", "constraint_weight", "coupling", "skeleton_weight",
