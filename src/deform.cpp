@@ -93,11 +93,11 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
     // The constraint holds the volume to round-off; say so when it could not (every
     // vertex constrained, or a target the shape cannot reach along its direction).
     const double target = options.volume_scale * result.errors.volume_rest;
-    std::vector<char> constrained(static_cast<size_t>(mesh.vertex_count()), 0);
-    for (int v : constraints.vertices) constrained[static_cast<size_t>(v)] = 1;
-    const bool every_vertex_constrained = std::find(constrained.begin(), constrained.end(), 0) == constrained.end();
     result.volume_target_error = target != 0 ? std::abs(result.errors.volume - target) / std::abs(target) : 0;
     if (!(result.volume_target_error <= kVolumeTargetTolerance)) {
+      std::vector<char> constrained(static_cast<size_t>(mesh.vertex_count()), 0);
+      for (int v : constraints.vertices) constrained[static_cast<size_t>(v)] = 1;
+      const bool every_vertex_constrained = std::find(constrained.begin(), constrained.end(), 0) == constrained.end();
       std::ostringstream w;
       w << "volume constraint: the volume is " << result.errors.volume << ", " << 100 * result.volume_target_error
         << "% off its target " << target << " (" << options.volume_scale << " x the rest volume)"

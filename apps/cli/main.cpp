@@ -134,8 +134,10 @@ struct MethodArguments {
   // methods use, for the warnings when the chosen one does not.
   std::vector<std::string> skeleton_flags_given, two_way_flags_given, volume_flags_given, iteration_flags_given;
   void note_given_flags(const CLI::App* app) {
-    skeleton_flags_given = given_flags(app, {"--spacing", "--spacing-factor", "--rays", "--coupling", "--skeleton-weight",
-                                             "--fan-normalization", "--axis-weight", "--poisson-ratio", "--fan-refresh"});
+    skeleton_flags_given = SkeletonCorrelationFlags::given(app);
+    for (std::string& flag : given_flags(app, {"--coupling", "--skeleton-weight", "--fan-normalization", "--axis-weight",
+                                               "--poisson-ratio", "--fan-refresh"}))
+      skeleton_flags_given.push_back(std::move(flag));
     two_way_flags_given = given_flags(app, {"--axis-weight", "--poisson-ratio", "--fan-refresh"});
     volume_flags_given = given_flags(app, {"--volume-scale", "--volume-refresh"});
     iteration_flags_given = given_flags(app, {"--tolerance", "--anderson", "--initial-guess"});
