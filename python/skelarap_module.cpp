@@ -319,14 +319,28 @@ bool is_path(const py::handle& obj) {
   return py::isinstance<py::str>(obj) || py::hasattr(obj, "__fspath__");
 }
 
-ResolvedConstraints resolve(const py::object& constraints, const Mesh& mesh) {
+bool uses_bones(const ConstraintSet& set) {
+  for (const ConstraintGroup& g : set.groups)
+    if (!g.select.bones.empty() || (g.motion && g.motion->rotate && !g.motion->rotate->center_bone.empty())) return true;
+  return false;
+}
+
+// `file` (may be null) is the MeshFile that `mesh` came from: its rig serves the bone selectors.
+ResolvedConstraints resolve(const py::object& constraints, const Mesh& mesh, const MeshFile* file) {
   if (py::isinstance<ResolvedConstraints>(constraints)) return constraints.cast<ResolvedConstraints>();
-  if (py::isinstance<ConstraintSet>(constraints)) return resolve_constraints(constraints.cast<ConstraintSet>(), mesh.V);
-  if (is_path(constraints)) {
+  ConstraintSet set;
+  std::string what = "constraints";
+  if (py::isinstance<ConstraintSet>(constraints)) set = constraints.cast<ConstraintSet>();
+  else if (is_path(constraints)) {
     const auto path = constraints.cast<std::filesystem::path>();
-    return resolve_constraints(read_constraints(path), mesh.V, path.string());
-  }
-  throw InvalidInput("constraints: expected a ConstraintSet, a ResolvedConstraints or the path of a constraints file");
+    set = read_constraints(path), what = path.string();
+  } else
+    throw InvalidInput("constraints: expected a ConstraintSet, a ResolvedConstraints or the path of a constraints file");
+  if (file) return resolve_constraints(set, *file, what);
+  if (uses_bones(set))  // the library's "no rig" error, with what to do about it in Python
+    throw InvalidInput(what + ": the constraints name bones, and a Mesh has no rig: pass the MeshFile that "
+                       "read_mesh() returned (deform(read_mesh(path), ...)), not its .mesh");
+  return resolve_constraints(set, mesh.V, what);
 }
 
 void register_exceptions(py::module_& m) {
@@ -457,7 +471,7 @@ PYBIND11_MODULE(skelarap, m) {
 
   // --- constraints ------------------------------------------------------------------
   py::class_<ConstraintSet>(m, "ConstraintSet", "Groups of anchors and handles, as in a constraints JSON file.")
-      .def("resolve", [](const ConstraintSet& c, const Mesh& mesh) { return resolve_constraints(c, checked(mesh).V); }, py::arg("mesh"),
+      .def("resolve", [](const ConstraintSet& c, const Mesh& mesh) { return resolve(py::cast(c), checked(mesh), nullptr); }, py::arg("mesh"),
            "The constrained vertices of mesh and their targets.")
       .def("resolve", [](const ConstraintSet& c, const MeshFile& file) { return resolve_constraints(c, file); },
            py::arg("mesh_file"), "The same for a file read by read_mesh, whose rig serves the bone selectors.")
@@ -632,19 +646,25 @@ PYBIND11_MODULE(skelarap, m) {
       .def("report", [](const PyDeformResult& r) { return py::module_::import("json").attr("loads")(r.report_json); },
            "The report as a dict, the JSON object `skelarap deform --report` writes.");
 
-  m.def("deform", [](Mesh mesh, const py::object& constraints, const py::object& skeleton, int iterations, double tolerance,
+  m.def("deform", [](const py::object& mesh_or_file, const py::object& constraints, const py::object& skeleton, int iterations, double tolerance,
                      int anderson, double spacing, int rays, double spacing_factor, const std::string& method, const std::string& weights,
                      const std::string& global_step, double constraint_weight, const std::string& coupling, double skeleton_weight,
                      double fan_normalization, double axis_weight, double poisson_ratio, int fan_refresh,
                      const std::string& volume, double volume_scale, int volume_refresh,
                      const std::string& initial_guess, const std::string& free_components) {
-    // mesh is a copy (see extract_skeleton), checked before the constraints read it.
+    // A MeshFile (read_mesh) brings its rig for bone selectors. mesh is a copy (see
+    // extract_skeleton), checked before the constraints read it.
+    std::optional<MeshFile> file;
+    if (py::isinstance<MeshFile>(mesh_or_file)) file = mesh_or_file.cast<MeshFile>();
+    else if (!py::isinstance<Mesh>(mesh_or_file))
+      throw InvalidInput("mesh: expected a Mesh or the MeshFile of read_mesh()");
+    Mesh mesh = file ? file->mesh : mesh_or_file.cast<Mesh>();
     validate_mesh(mesh, "mesh");
     const DeformOptions o = method_options(method, weights, global_step, constraint_weight, coupling, skeleton_weight,
                                            fan_normalization, axis_weight, poisson_ratio, fan_refresh, volume, volume_scale, volume_refresh, initial_guess,
                                            free_components);
     const SolveOptions so = solve_options(iterations, tolerance, anderson);
-    const ResolvedConstraints c = resolve(constraints, mesh);
+    const ResolvedConstraints c = resolve(constraints, mesh, file ? &*file : nullptr);
     std::optional<Skeleton> s;
     std::string skeleton_spec;  // a file or "auto", loaded without the GIL
     // Checked whatever the method: a wrong argument is a mistake even where it is not used.
@@ -679,7 +699,7 @@ PYBIND11_MODULE(skelarap, m) {
         py::arg("spacing") = SkeletonOptions{}.spacing, py::arg("rays") = SkeletonOptions{}.rays,
         py::arg("spacing_factor") = SkeletonOptions{}.spacing_factor, SKELARAP_METHOD_ARGS,
         "One deformation, as `skelarap deform` runs it; returns a DeformResult (U, errors, report()).\n"
-        "  mesh: the rest shape\n"
+        "  mesh: the rest shape, a Mesh or the MeshFile of read_mesh() (whose rig serves bone selectors)\n"
         "  constraints: a ConstraintSet, a ResolvedConstraints or a constraints file's path\n"
         "  skeleton: for skeleton-arap (required there; a warning with the other methods): a Skeleton, a\n"
         "      skeleton file's path, or \"auto\" (extract_skeleton)\n"

@@ -207,18 +207,10 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
         for (int c = 1; c < m; ++c)  // insertion sort, stable: rows are short and mostly sorted
           for (int d = c; d > 0 && nb[d - 1] > nb[d]; --d) std::swap(nb[d - 1], nb[d]), std::swap(w[d - 1], w[d]);
       }
-      double sum = 0, stretch = 0;
-      Eigen::Vector3d edge_sum = Eigen::Vector3d::Zero();
-      for (int k = offset[i]; k < offset[i + 1]; ++k) {
-        const Eigen::Vector3d e = (rest.row(i) - rest.row(neighbour[k])).transpose();
-        weighted_rest_edge.col(k) = weight[k] * e;
-        edge_sum += weight[k] * e;
-        stretch += weight[k] * e.squaredNorm();
-        sum += weight[k];
-      }
+      double sum = 0;
+      for (int k = offset[i]; k < offset[i + 1]; ++k) sum += weight[k];
       degree[i] = sum;
-      weighted_rest_sum.col(i) = edge_sum;
-      rest_stretch[i] = stretch;
+      set_rest_constants(i);
     }
   }, kParallelNodes, 1024);
   fans = {};
@@ -256,6 +248,19 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
     for (Eigen::Index f = 0; f < F.rows(); ++f)
       for (int c = 0; c < 3; ++c) corner_pairs[fill[F(f, c)]++] = {F(f, (c + 1) % 3), F(f, (c + 2) % 3)};
   }
+}
+
+void Deformer::Impl::set_rest_constants(int i) {
+  double stretch = 0;
+  Eigen::Vector3d edge_sum = Eigen::Vector3d::Zero();
+  for (int k = offset[i]; k < offset[i + 1]; ++k) {
+    const Eigen::Vector3d e = (rest.row(i) - rest.row(neighbour[k])).transpose();
+    weighted_rest_edge.col(k) = weight[k] * e;
+    edge_sum += weight[k] * e;
+    stretch += weight[k] * e.squaredNorm();
+  }
+  weighted_rest_sum.col(i) = edge_sum;
+  rest_stretch[i] = stretch;
 }
 
 void Deformer::Impl::find_free_components() {
@@ -627,12 +632,18 @@ Deformer::Deformer(const Mesh& rest, const DeformOptions& options, const Skeleto
     s << "the constraint weight " << options.constraint_weight << " is outside [1e-6, 1e6], where the solve stays accurate (0: hard constraints)";
     throw InvalidInput(s.str());
   }
-  if (!(options.skeleton_weight > 0) || !std::isfinite(options.skeleton_weight))
-    throw InvalidInput("the skeleton weight must be a finite number > 0");
-  if (!(options.fan_normalization >= 0) || !std::isfinite(options.fan_normalization))
-    throw InvalidInput("the fan normalization must be a finite number >= 0 (0: off)");
-  if (!(options.axis_weight >= 0) || !std::isfinite(options.axis_weight))
-    throw InvalidInput("the axis weight must be a finite number >= 0 (0: no axis edges)");
+  // The skeleton's factors multiply weights of about 1 in the same matrix as the
+  // surface's: beyond 1e6 the surface rows are lost in round-off (an axis weight of 1e14
+  // gave 4x the edge error; a skeleton weight of 1e16, a factorization without pivot).
+  const auto check_factor = [](double value, const char* name, bool zero_allowed, const char* zero_means) {
+    if ((zero_allowed && value == 0) || (value >= kMinConstraintWeight && value <= kMaxConstraintWeight)) return;
+    std::ostringstream s;
+    s << "the " << name << " " << value << " is outside [1e-6, 1e6], where the solve stays accurate" << zero_means;
+    throw InvalidInput(s.str());
+  };
+  check_factor(options.skeleton_weight, "skeleton weight", false, "");
+  check_factor(options.fan_normalization, "fan normalization", true, " (0: off)");
+  check_factor(options.axis_weight, "axis weight", true, " (0: no axis edges)");
   if (!(options.poisson_ratio >= 0 && options.poisson_ratio <= 0.5))
     throw InvalidInput("the Poisson ratio must be a number from 0 (off) to 0.5 (incompressible), got " +
                        std::to_string(options.poisson_ratio));
@@ -673,11 +684,29 @@ void Deformer::set_constraints(const std::vector<int>& vertices) {
       throw InvalidInput("vertex " + std::to_string(sorted[k]) + " is constrained twice");
   }
   if (vertices.empty()) throw InvalidInput("no constrained vertex: give at least one anchor or handle");
-  d.constrained = vertices;
-  d.user_constrained = static_cast<int>(vertices.size());
-  d.find_free_components();  // may append the passengers' vertices to d.constrained
-  d.factor();
+  // A set refused for a free component leaves the previous one in place (its factor is
+  // untouched until factor()); a failed factorization leaves none, so that solve()
+  // refuses instead of solving the old system with the new set's targets.
+  std::vector<int> old_constrained = std::exchange(d.constrained, vertices);
+  std::vector<Impl::Passenger> old_passengers = d.passengers;
+  std::vector<std::string> old_warnings = d.warnings;
+  const int old_user_constrained = std::exchange(d.user_constrained, static_cast<int>(vertices.size()));
+  try {
+    d.find_free_components();  // may append the passengers' vertices to d.constrained
+  } catch (...) {
+    d.constrained = std::move(old_constrained), d.passengers = std::move(old_passengers);
+    d.warnings = std::move(old_warnings), d.user_constrained = old_user_constrained;
+    throw;
+  }
   d.have_state = false;
+  try {
+    d.factor();
+  } catch (...) {
+    d.constrained.clear(), d.passengers.clear(), d.user_constrained = 0;
+    d.constraints_failed = true;
+    throw;
+  }
+  d.constraints_failed = false;
 }
 
 // Anderson acceleration of the local-global fixed point x ↦ G(x) (one local and one
@@ -814,7 +843,9 @@ struct Deformer::Impl::Anderson {
 SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::MatrixX3d& U, const SolveOptions& so) {
   Impl& d = *impl_;
   const auto start = Clock::now();
-  if (d.constrained.empty()) throw InvalidInput("solve() called before set_constraints()");
+  if (d.constrained.empty())
+    throw InvalidInput(d.constraints_failed ? "solve() called after set_constraints() failed: set the constraints again"
+                                            : "solve() called before set_constraints()");
   if (given_targets.rows() != d.user_constrained)
     throw InvalidInput("expected " + std::to_string(d.user_constrained) + " target positions, got " +
                        std::to_string(given_targets.rows()));
@@ -870,8 +901,7 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
     d.mu.setZero();  // a solve from the initial guess does not depend on earlier ones
     d.X = d.rest;
     if (d.fans.active()) {  // the fan scales start at 1 and are first set at iteration kFirstFanRefresh
-      std::fill(d.fans.target.begin(), d.fans.target.end(), 1.0);
-      d.apply_fan_scales();
+      d.reset_fan_scales();
       d.fans.steps_since_refresh = d.options.fan_refresh - kFirstFanRefresh - 1;
     }
     place_constraints();
@@ -1025,6 +1055,9 @@ const std::vector<std::string>& Deformer::warnings() const { return impl_->warni
 
 double Deformer::energy(const Eigen::MatrixX3d& U) {
   Impl& d = *impl_;
+  if (U.rows() != d.n)
+    throw InvalidInput("energy(): expected positions of " + std::to_string(d.n) + " vertices, got " +
+                       std::to_string(U.rows()));
   const Eigen::MatrixX3d saved = d.X;
   const std::vector<Eigen::Matrix3d> saved_R = d.R;
   d.X.topRows(d.n) = U;

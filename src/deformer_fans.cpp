@@ -167,6 +167,18 @@ void Deformer::Impl::refresh_fan_scales() {
   fans.steps_since_refresh = 0;
 }
 
+// Back to unit scales, bit for bit as set up: apply_fan_scales' incremental updates of
+// the rows' constants leave round-off behind, and a solve from the initial guess must
+// not depend on earlier ones. Its row energies stay those of the incremental update.
+void Deformer::Impl::reset_fan_scales() {
+  std::fill(fans.target.begin(), fans.target.end(), 1.0);
+  apply_fan_scales();
+  for (int p = 0; p < S; ++p) {
+    set_rest_constants(n + p);
+    for (int q = fans.point_spokes[p]; q < fans.point_spokes[p + 1]; ++q) set_rest_constants(fans.spokes[q].vertex);
+  }
+}
+
 // Moves the spokes from fans.scale to fans.target: their weighted rest edges (both
 // directions), the constant sums of their two rows, and the rows' energies at the
 // current positions and rotations (so that the safeguard's reference is the accepted

@@ -81,6 +81,8 @@ struct Deformer::Impl {
   void set_up_fan_scaling(const SkeletonEdges& skeleton);
   void refresh_fan_scales();  // fans.target from the current skeleton points, then applied
   void apply_fan_scales();  // fans.target into the adjacency's rest edges, sums and row energies
+  void reset_fan_scales();  // all scales 1, the rows' constants exactly as set up
+  void set_rest_constants(int row);  // the row's weighted rest edges, their sum and stretch, from rest and weights
 
   // Constraint set.
   std::vector<int> constrained;         // as given, then the passengers' vertices
@@ -92,6 +94,7 @@ struct Deformer::Impl {
     std::vector<int> vertices, drivers;
   };
   std::vector<Passenger> passengers;
+  bool constraints_failed = false;      // the last set_constraints() threw: no set until the next one
   Eigen::MatrixX3d all_targets;         // the given targets, then the passengers' rest positions
   std::vector<std::string> warnings;    // of set_constraints
   std::vector<int> free_nodes;          // primary nodes solved for

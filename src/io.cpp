@@ -153,6 +153,8 @@ void write_mesh(const fs::path& path, const Mesh& mesh) {
 }
 
 void write_line_set(const fs::path& path, const Eigen::MatrixX3d& points, const std::vector<Edge>& segments) {
+  if (lowercase_extension(path) != ".obj")  // OBJ text under another format's name would mislead readers
+    throw InvalidInput("cannot write " + path.string() + ": a line set is written as OBJ, so its name must end in .obj");
   check_finite(path, points);
   std::string out = "# written by skelarap: " + std::to_string(points.rows()) + " points, " +
                     std::to_string(segments.size()) + " segments\n";

@@ -11,7 +11,9 @@
 #include <limits>
 #include <cstring>
 #include <random>
+#include <sstream>
 #include <thread>
+#include <utility>
 
 using namespace skelarap;
 using ::testing::HasSubstr;
@@ -231,6 +233,32 @@ TEST(Deformer, ComponentWithoutConstraintFollowsOrIsAnErrorNamingIt) {
   EXPECT_EQ(U.row(both.V.rows()), Eigen::RowVector3d(9, 9, 9));
 }
 
+TEST(Deformer, ARefusedConstraintSetLeavesThePreviousOneInPlace) {
+  // A box and a sphere apart; the sphere has no constrained vertex in the second set,
+  // which free components = error refuses. The deformer keeps the first set and its
+  // factor (it used to keep the new vertices with the old factor, and solve() read past
+  // the end of its arrays).
+  Mesh a = make_box({0, 0, 0}, {1, 1, 1}, 2), b = make_icosphere(0.5, 1);
+  const int na = static_cast<int>(a.V.rows());
+  Mesh both;
+  both.V.resize(a.V.rows() + b.V.rows(), 3);
+  both.V << a.V, (b.V.rowwise() + Eigen::RowVector3d(5, 0, 0));
+  both.F.resize(a.F.rows() + b.F.rows(), 3);
+  both.F << a.F, (b.F.array() + na).matrix();
+  DeformOptions refuse = with_method(Method::Arap);
+  refuse.free_components = FreeComponents::Error;
+  Deformer d(both, refuse);
+  const std::vector<int> first = {0, 1, na, na + 1};
+  d.set_constraints(first);
+  Eigen::MatrixX3d targets = rows(both.V, first), before, after;
+  targets.row(2) += Eigen::RowVector3d(0, 0, 0.3);
+  d.solve(targets, before);
+  EXPECT_THROW(d.set_constraints({0, 5, 9}), InvalidInput);
+  EXPECT_THROW(d.solve(Eigen::MatrixX3d::Zero(3, 3), after), InvalidInput);  // the refused set's targets
+  d.solve(targets, after);
+  EXPECT_EQ(before, after);
+}
+
 TEST(Deformer, BadConstraintIndicesAreRefused) {
   const Mesh m = make_icosphere(1, 1);
   Deformer d(m);
@@ -243,6 +271,14 @@ TEST(Deformer, BadConstraintIndicesAreRefused) {
   Eigen::MatrixX3d nan_target(1, 3);
   nan_target << std::nan(""), 0, 0;
   EXPECT_THROW(d.solve(nan_target, U), InvalidInput);
+}
+
+TEST(Deformer, EnergyRefusesPositionsOfAnotherMesh) {
+  const Mesh m = make_icosphere(1, 2);
+  Deformer d(m, with_method(Method::Arap));
+  EXPECT_LT(d.energy(m.V), 1e-12);  // the rest shape
+  EXPECT_THAT([&] { d.energy(Eigen::MatrixX3d::Zero(3, 3)); },
+              ::testing::ThrowsMessage<InvalidInput>(HasSubstr("expected positions of 162 vertices, got 3")));
 }
 
 TEST(Deformer, BadWeightsAreRefusedNamingTheOption) {
@@ -272,6 +308,23 @@ TEST(Deformer, BadWeightsAreRefusedNamingTheOption) {
     o.constraint_weight = w;
     EXPECT_THAT(message(o), HasSubstr("outside [1e-6, 1e6]")) << w;
   }
+  // The skeleton's factors too (a skeleton weight of 1e16 failed in the factorization
+  // with a message about constraints; an axis weight of 1e14 gave a wrong shape).
+  const auto printed = [](double w) { return (std::ostringstream() << w).str(); };  // as the message prints it
+  for (double w : {1e16, 2e6, 5e-7}) {
+    o = {};
+    o.skeleton_weight = w;
+    EXPECT_THAT(message(o), HasSubstr("the skeleton weight " + printed(w) + " is outside [1e-6, 1e6]"));
+    o = {};
+    o.axis_weight = w;
+    EXPECT_THAT(message(o), HasSubstr("the axis weight " + printed(w) + " is outside [1e-6, 1e6]"));
+    o = {};
+    o.fan_normalization = w;
+    EXPECT_THAT(message(o), HasSubstr("the fan normalization " + printed(w) + " is outside [1e-6, 1e6]"));
+  }
+  o = {};
+  o.axis_weight = 0, o.fan_normalization = 0, o.skeleton_weight = 1e6;
+  EXPECT_EQ(message(o), "no error");
 }
 
 TEST(Deformer, DegenerateTrianglesStayFinite) {

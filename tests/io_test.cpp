@@ -815,6 +815,13 @@ TEST_F(IoTest, AtomicTextFilesAndLineSets) {
   const std::string lines = read_bytes(dir_ / "skeleton.obj");
   expect_contains(lines, "\nv 0 0 0\nv 0.1 0 0\nv 0 0 0.3333333333333333\nl 1 2\nl 2 3\n");
   EXPECT_THROW(write_line_set(dir_ / "bad.obj", points, {{0, 3}}), InvalidInput);
+  // OBJ text under another format's name is refused (Python's write_line_set("x.off") wrote it).
+  try {
+    write_line_set(dir_ / "lines.off", points, {{0, 1}});
+    ADD_FAILURE() << "a line set named .off was written";
+  } catch (const InvalidInput& e) {
+    expect_contains(e.what(), "lines.off: a line set is written as OBJ, so its name must end in .obj");
+  }
   points(1, 1) = std::numeric_limits<double>::infinity();
   EXPECT_THROW(write_line_set(dir_ / "bad.obj", points, {{0, 1}}), InvalidInput);
   EXPECT_EQ(folder_entries(), (std::vector<std::string>{"notes.txt", "skeleton.obj"}));

@@ -190,6 +190,27 @@ TEST(SkeletonArap, PoissonRatioEnergyFallsBetweenRefreshesAndTheOptionsAreChecke
               ::testing::ThrowsMessage<InvalidInput>(HasSubstr("fan refresh")));
 }
 
+TEST(SkeletonArap, SolvesFromTheInitialGuessRepeatBitForBit) {
+  // The fan scales change the rows' constants incrementally; a cold solve puts them back
+  // exactly as set up, so that it does not depend on the solves before it (they drifted
+  // by 1e-15 and the results with them).
+  const Mesh m = make_capsule(1, 8, 16, 24);
+  const SkeletonEdges edges = correlate_skeleton(m, capsule_skeleton(8));
+  Deformer d(m, skeleton_options(), &edges);
+  const ResolvedConstraints c = test::capsule_bend(m);
+  d.set_constraints(c.vertices);
+  SolveOptions so = iterations(10);
+  so.anderson_window = 0;
+  Eigen::MatrixX3d first, again;
+  d.solve(c.targets, first, so);
+  for (int k = 0; k < 3; ++k) d.solve(c.targets, again, so);
+  EXPECT_EQ(first, again);
+  Deformer fresh(m, skeleton_options(), &edges);
+  fresh.set_constraints(c.vertices);
+  fresh.solve(c.targets, again, so);
+  EXPECT_EQ(first, again);
+}
+
 TEST(SkeletonArap, SkeletonOutsideTheMeshIsAClearError) {
   const Mesh m = make_capsule(1, 8, 16, 24);
   Skeleton outside;

@@ -82,8 +82,8 @@ void write_mesh(const std::filesystem::path& path, const MeshFile& file, const E
 /// Writes a plain triangle mesh (same atomic guarantees).
 void write_mesh(const std::filesystem::path& path, const Mesh& mesh);
 
-/// Writes a line set (points and segments) as OBJ `v`/`l` lines, atomically.
-/// Used to show skeleton points and skeleton edges.
+/// Writes a line set (points and segments) as OBJ `v`/`l` lines, atomically; `path` must
+/// end in .obj (InvalidInput otherwise). Used to show skeleton points and skeleton edges.
 void write_line_set(const std::filesystem::path& path, const Eigen::MatrixX3d& points,
                     const std::vector<Edge>& segments);
 

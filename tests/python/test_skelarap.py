@@ -31,6 +31,14 @@ def rotation(axis, degrees):
     return np.eye(3) + np.sin(a) * K + (1 - np.cos(a)) * K @ K
 
 
+class TestCase(unittest.TestCase):
+    def assertRaisesWith(self, exc, text, fn, *args, **kwargs):
+        with self.assertRaises(exc) as ctx:
+            fn(*args, **kwargs)
+        self.assertIn(text, str(ctx.exception))
+        return ctx.exception
+
+
 class Capsule(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
@@ -221,7 +229,7 @@ class Correlation(unittest.TestCase):
         self.assertGreater(len(set(s.point_bone)), 2)  # points on the trunk and on both arms
 
 
-class Files(unittest.TestCase):
+class Files(TestCase):
     def test_write_and_read_back(self):
         mesh = sk.make_icosphere(levels=1)
         rows = lambda V: V[np.lexsort(V.T[::-1])]  # STL, FBX, COLLADA keep no vertex order (corners are welded)
@@ -291,6 +299,16 @@ class Files(unittest.TestCase):
             self.assertEqual(len(c.vertices), 4)
             moved = c.targets[np.isin(c.vertices, vertices)]
             np.testing.assert_allclose(moved, [[0, 0, 1.5]], atol=1e-6)
+            # deform() takes the MeshFile, whose rig serves the bone selectors; its .mesh
+            # (a Mesh, no rig) gets an error that says what to pass instead.
+            bones = sk.parse_constraints('{"groups":[{"name":"base","select":{"bone":"root"}},'
+                                         '{"name":"tip","select":{"bone":"tip"},"translate":[0,0,0.5]}]}')
+            r = sk.deform(f, bones, method="arap", iterations=3)
+            np.testing.assert_allclose(r.U[3], [0, 0, 1.5], atol=1e-6)
+            self.assertRaisesWith(sk.InvalidInput, "pass the MeshFile that read_mesh() returned", sk.deform, f.mesh, bones)
+            self.assertRaisesWith(sk.InvalidInput, "pass the MeshFile that read_mesh() returned", bones.resolve, f.mesh)
+            self.assertRaisesWith(sk.InvalidInput, "mesh: expected a Mesh or the MeshFile of read_mesh()", sk.deform,
+                                  "not a mesh", bones)
 
     def test_skeleton_json_round_trip(self):
         s = sk.cactus_skeleton()
@@ -299,15 +317,9 @@ class Files(unittest.TestCase):
         np.testing.assert_array_equal(back.bones, s.bones)
 
 
-class Errors(unittest.TestCase):
+class Errors(TestCase):
     def setUp(self):
         self.mesh = sk.make_capsule(segments=8, rings=8)
-
-    def assertRaisesWith(self, exc, text, fn, *args, **kwargs):
-        with self.assertRaises(exc) as ctx:
-            fn(*args, **kwargs)
-        self.assertIn(text, str(ctx.exception))
-        return ctx.exception
 
     def test_exception_classes(self):
         for name in ("InvalidInput", "IoError", "MeshError", "SolverError"):
@@ -410,6 +422,9 @@ class Errors(unittest.TestCase):
                                   sk.write_line_set, path, points, [[0, 2**40]])
             sk.write_line_set(path, points, [[0, 1]])
             self.assertIn("l 1 2", path.read_text())
+            self.assertRaisesWith(sk.InvalidInput, "a line set is written as OBJ, so its name must end in .obj",
+                                  sk.write_line_set, Path(tmp) / "lines.off", points, [[0, 1]])
+            self.assertFalse((Path(tmp) / "lines.off").exists())
 
     def test_unsigned_indices_are_named_as_they_are(self):
         F = self.mesh.F.astype(np.uint64)
