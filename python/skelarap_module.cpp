@@ -446,7 +446,8 @@ PYBIND11_MODULE(skelarap, m) {
     j["boundary_edges"] = d.boundary_edges, j["boundary_loops"] = d.boundary_loops;
     j["non_manifold_edges"] = d.non_manifold_edges, j["non_manifold_vertices"] = d.non_manifold_vertices;
     j["degenerate_faces"] = d.degenerate_faces, j["duplicate_faces"] = d.duplicate_faces;
-    j["unreferenced_vertices"] = d.unreferenced_vertices, j["closed"] = d.closed, j["manifold"] = d.manifold;
+    j["unreferenced_vertices"] = d.unreferenced_vertices, j["coincident_vertices"] = d.coincident_vertices;
+    j["closed"] = d.closed, j["manifold"] = d.manifold;
     if (d.closed) j["volume"] = d.volume;
     j["problems"] = d.problems;
     return j;

@@ -275,6 +275,8 @@ void Deformer::Impl::find_free_components() {
     if (example[comp.of_vertex[i]] < 0) example[comp.of_vertex[i]] = i;
   }
   std::vector<int> passenger_of(comp.count, -1);
+  constexpr size_t kListedFreeComponents = 8;  // named one by one in the warnings
+  long long unlisted_vertices = 0;
   for (int c = 0; c < comp.count; ++c) {
     if (has_constraint[c] || offset[example[c] + 1] == offset[example[c]]) continue;  // isolated nodes are kept as they are
     std::ostringstream s;
@@ -284,9 +286,18 @@ void Deformer::Impl::find_free_components() {
       throw InvalidInput(s.str() + ", so its position is undetermined; add an anchor or handle on it (or let it "
                                    "follow the nearest part: free components = follow)");
     s << ": it follows the nearest constrained part rigidly";
-    warnings.push_back(s.str());
+    if (passengers.size() < kListedFreeComponents) warnings.push_back(s.str());
+    else unlisted_vertices += size[c];
     passenger_of[c] = static_cast<int>(passengers.size());
     passengers.emplace_back();
+  }
+  if (passengers.size() > kListedFreeComponents) {
+    std::ostringstream s;  // an unwelded mesh has one per triangle: a warning each would bury the rest
+    s << "and " << passengers.size() - kListedFreeComponents << " more connected components (" << unlisted_vertices
+      << " vertices) have no constrained vertex and follow the nearest constrained part rigidly";
+    if (passengers.size() * 2 > static_cast<size_t>(comp.count) && comp.count * 8 > P)
+      s << "; with " << comp.count << " components for " << n << " vertices, is the mesh unwelded (triangles that share no vertex)?";
+    warnings.push_back(s.str());
   }
   if (passengers.empty()) return;
   for (int i = 0; i < P; ++i)
@@ -298,18 +309,25 @@ void Deformer::Impl::find_free_components() {
   std::vector<int> driven;
   for (int i = 0; i < n; ++i)
     if (has_constraint[comp.of_vertex[i]]) driven.push_back(i);
+  // The k nearest by a bounded max-heap: no copy of `driven` per passenger (an unwelded
+  // triangle soup has a passenger per triangle: copies took 2.6 GB at 97k vertices).
+  std::vector<std::pair<double, int>> heap;  // (squared distance, vertex), farthest on top
+  heap.reserve(kDrivers + 1);
   for (Passenger& p : passengers) {
     Eigen::RowVector3d centroid = Eigen::RowVector3d::Zero();
     for (int v : p.vertices) centroid += rest.row(v);
     centroid /= static_cast<double>(p.vertices.size());
-    p.drivers = driven;
-    const std::size_t k = std::min(kDrivers, p.drivers.size());
-    std::partial_sort(p.drivers.begin(), p.drivers.begin() + static_cast<std::ptrdiff_t>(k), p.drivers.end(),
-                      [&](int a, int b) {
-                        const double da = (rest.row(a) - centroid).squaredNorm(), db = (rest.row(b) - centroid).squaredNorm();
-                        return da < db || (da == db && a < b);
-                      });
-    p.drivers.resize(k);
+    heap.clear();
+    for (int v : driven) {
+      const std::pair<double, int> candidate((rest.row(v) - centroid).squaredNorm(), v);
+      if (heap.size() == kDrivers && !(candidate < heap.front())) continue;
+      heap.push_back(candidate);
+      std::push_heap(heap.begin(), heap.end());
+      if (heap.size() > kDrivers) std::pop_heap(heap.begin(), heap.end()), heap.pop_back();
+    }
+    std::sort_heap(heap.begin(), heap.end());  // nearest first, ties by index
+    p.drivers.clear();
+    for (const auto& [distance, v] : heap) p.drivers.push_back(v);
     for (int v : p.vertices) constrained.push_back(v);
   }
 }

@@ -12,6 +12,7 @@
 // - A face is degenerate when its area is <= 1e-12 * (bounding box diagonal)^2, which
 //   includes faces repeating a vertex.
 // - Duplicate faces have the same vertex set as an earlier face (in any order/orientation).
+// - Coincident vertices: used vertices at bitwise the same position as an earlier one.
 // - `problems` lists defects only; boundaries and several components are not defects.
 //   At most 10 lines per kind are listed, then "... and N more ...".
 
@@ -120,7 +121,8 @@ MeshDiagnostics diagnose_mesh(const Mesh& mesh) {
   ProblemListing bad_indices("faces with an index out of range"), non_finite("non-finite vertices"),
       non_manifold_edges("non-manifold edges"), non_manifold_vertices("non-manifold vertices"),
       inconsistent("inconsistently oriented edges"), degenerate("zero-area faces"),
-      duplicates("duplicate faces"), unreferenced("unreferenced vertices");
+      duplicates("duplicate faces"), unreferenced("unreferenced vertices"),
+      coincident("vertices at the position of another");
 
   // Faces whose indices are all in range; the others are only reported.
   std::vector<int> faces;
@@ -236,13 +238,32 @@ MeshDiagnostics diagnose_mesh(const Mesh& mesh) {
     });
   }
 
+  // Used vertices at exactly one position: the faces around them do not share them, so
+  // the surface is cut there (an unwelded mesh, a vertex per triangle corner, is all cuts).
+  std::vector<int> by_position;
+  for (int v = 0; v < vertex_count; ++v)
+    if (incidence.degree(v) > 0 && V.row(v).allFinite()) by_position.push_back(v);
+  const auto position = [&](int v) { return std::array<double, 3>{V(v, 0), V(v, 1), V(v, 2)}; };
+  std::stable_sort(by_position.begin(), by_position.end(), [&](int a, int b) { return position(a) < position(b); });
+  for (std::size_t i = 1, first = 0; i < by_position.size(); ++i) {
+    if (position(by_position[i]) != position(by_position[first])) {
+      first = i;
+      continue;
+    }
+    ++d.coincident_vertices;
+    coincident.report([&] {
+      return "vertex " + std::to_string(by_position[i]) + " is at the position of vertex " +
+             std::to_string(by_position[first]) + " without sharing its faces (an unwelded mesh?)";
+    });
+  }
+
   d.components = connected_components(vertex_count, valid_F).count;
   d.closed = !faces.empty() && d.boundary_edges == 0 && d.non_manifold_edges == 0;
   d.manifold = d.non_manifold_edges == 0 && d.non_manifold_vertices == 0;
   d.volume = signed_volume(V, valid_F);
 
   for (const ProblemListing* listing : {&bad_indices, &non_finite, &non_manifold_edges, &non_manifold_vertices,
-                                        &inconsistent, &degenerate, &duplicates, &unreferenced})
+                                        &inconsistent, &degenerate, &duplicates, &unreferenced, &coincident})
     listing->append_to(d.problems);
   if (d.closed && d.inconsistently_oriented_edges == 0 && d.volume < 0) {
     std::ostringstream s;

@@ -240,6 +240,15 @@ CurveSkeleton curve_skeleton(const Mesh& mesh) {
         << " non-manifold vertices (give a skeleton with -s SKELETON.json instead)";
     throw MeshError(why.str());
   }
+  // A surface without inside (a double-sided triangle, a flattened shape) has no medial
+  // axis, and CGAL's inside test loops forever looking for a ray that sees an inside.
+  const double diagonal = (mesh.V.colwise().maxCoeff() - mesh.V.colwise().minCoeff()).norm();
+  if (!(std::abs(d.volume) > 1e-12 * diagonal * diagonal * diagonal)) {
+    std::ostringstream why;
+    why << "skeleton extraction needs a surface that encloses a volume; this one encloses " << d.volume
+        << " (flat or collapsed: " << d.degenerate_faces << " zero-area faces); give a skeleton with -s SKELETON.json instead";
+    throw MeshError(why.str());
+  }
   CurveSkeleton curve = detail::mean_curvature_flow_skeleton(mesh);
   const detail::RayCaster surface(mesh);  // one scene for both inside tests
   move_points_inside(curve, mesh, surface);

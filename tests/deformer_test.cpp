@@ -259,6 +259,32 @@ TEST(Deformer, ARefusedConstraintSetLeavesThePreviousOneInPlace) {
   EXPECT_EQ(before, after);
 }
 
+TEST(Deformer, ManyFreeComponentsAreSummedUpInTheWarnings) {
+  // A triangle soup (every triangle its own component, as an unwelded OBJ): the first
+  // few free components are named, the rest summed up in one warning with a hint.
+  const Mesh welded = make_icosphere(1, 1);
+  Mesh soup;
+  soup.V.resize(3 * welded.F.rows(), 3);
+  soup.F.resize(welded.F.rows(), 3);
+  for (Eigen::Index f = 0; f < welded.F.rows(); ++f)
+    for (int c = 0; c < 3; ++c) {
+      soup.V.row(3 * f + c) = welded.V.row(welded.F(f, c));
+      soup.F(f, c) = static_cast<int>(3 * f + c);
+    }
+  Deformer d(soup, with_method(Method::Arap));
+  d.set_constraints({0, 1, 2});
+  const int free = static_cast<int>(welded.F.rows()) - 1;
+  ASSERT_EQ(d.warnings().size(), 9u);
+  EXPECT_THAT(d.warnings()[0], HasSubstr("component 1 of the mesh (3 vertices, including vertex 3)"));
+  EXPECT_THAT(d.warnings()[8], HasSubstr("and " + std::to_string(free - 8) + " more connected components (" +
+                                         std::to_string(3 * (free - 8)) + " vertices)"));
+  EXPECT_THAT(d.warnings()[8], HasSubstr("is the mesh unwelded"));
+  Eigen::MatrixX3d U;
+  const Eigen::RowVector3d shift(0, 0, 1);
+  d.solve(rows(soup.V, {0, 1, 2}).rowwise() + shift, U);
+  EXPECT_LT((U - (soup.V.rowwise() + shift)).cwiseAbs().maxCoeff(), 1e-12);  // all follow the translation
+}
+
 TEST(Deformer, BadConstraintIndicesAreRefused) {
   const Mesh m = make_icosphere(1, 1);
   Deformer d(m);

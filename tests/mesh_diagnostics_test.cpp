@@ -172,6 +172,26 @@ TEST(MeshDiagnostics, UnreferencedVertex) {
   EXPECT_TRUE(has_problem(d, "vertex " + std::to_string(m.vertex_count() - 1) + " is not used by any face"));
 }
 
+TEST(MeshDiagnostics, UnweldedVerticesAreNamed) {
+  // Two triangles with a common edge by position but not by index: the surface is cut there.
+  Mesh m;
+  m.V.resize(6, 3);
+  m.V << 0, 0, 0, 1, 0, 0, 0, 1, 0, /* second */ 1, 0, 0, 1, 1, 0, 0, 1, 0;
+  m.F.resize(2, 3);
+  m.F << 0, 1, 2, 3, 4, 5;
+  const MeshDiagnostics d = diagnose_mesh(m);
+  EXPECT_EQ(d.coincident_vertices, 2);
+  EXPECT_EQ(d.components, 2);
+  EXPECT_TRUE(has_problem(d, "vertex 3 is at the position of vertex 1 without sharing its faces")) << all_problems(d);
+  EXPECT_TRUE(has_problem(d, "vertex 5 is at the position of vertex 2")) << all_problems(d);
+  // An unreferenced vertex at a used one's position is reported as unreferenced only.
+  Mesh sphere = make_icosphere(1, 1);
+  EXPECT_EQ(diagnose_mesh(sphere).coincident_vertices, 0);
+  sphere.V.conservativeResize(sphere.V.rows() + 1, 3);
+  sphere.V.row(sphere.V.rows() - 1) = sphere.V.row(0);
+  EXPECT_EQ(diagnose_mesh(sphere).coincident_vertices, 0);
+}
+
 TEST(MeshDiagnostics, FlippedFace) {
   Mesh m = make_icosphere(1, 1);
   m.F.row(3) = m.F.row(3).reverse().eval();

@@ -256,6 +256,22 @@ TEST(SkeletonExtraction, OpenMeshIsRefusedWithAClearMessage) {
   }
 }
 
+TEST(SkeletonExtraction, ASurfaceWithoutInsideIsRefusedNotLoopedOn) {
+  // A tetrahedron with two vertices at one place: closed and manifold, but a double-sided
+  // triangle. CGAL's flow looped forever in its inside test on it.
+  REQUIRE_EXTRACTION();
+  Mesh flat;
+  flat.V.resize(4, 3);
+  flat.V << 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 0;
+  flat.F.resize(4, 3);
+  flat.F << 0, 2, 1, 0, 1, 3, 0, 3, 2, 1, 2, 3;
+  EXPECT_THAT([&] { extract_skeleton(flat); },
+              ::testing::ThrowsMessage<MeshError>(HasSubstr("needs a surface that encloses a volume")));
+  Mesh thin = make_capsule(1, 8, 16, 24);
+  thin.V.col(1) *= 1e-6;  // thin but not flat: extracted
+  EXPECT_GE(extract_skeleton(thin).bones.size(), 1u);
+}
+
 TEST(SkeletonExtraction, SkeletonArapOnAnExtractedSkeletonKeepsMoreVolumeThanArap) {
   REQUIRE_EXTRACTION();
   const Mesh m = make_capsule(1, 8, 24, 48);

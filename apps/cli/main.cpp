@@ -227,6 +227,7 @@ int run_info(const std::string& mesh_path, bool as_json) {
             {"degenerate_faces", d.degenerate_faces},
             {"duplicate_faces", d.duplicate_faces},
             {"unreferenced_vertices", d.unreferenced_vertices},
+            {"coincident_vertices", d.coincident_vertices},
             {"closed", d.closed},
             {"manifold", d.manifold},
             {"problems", d.problems},

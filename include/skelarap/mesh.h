@@ -69,6 +69,7 @@ struct MeshDiagnostics {
   int degenerate_faces = 0;        ///< zero-area triangles (relative to the bbox diagonal)
   int duplicate_faces = 0;         ///< triangles with the same three corners as an earlier one
   int unreferenced_vertices = 0;
+  int coincident_vertices = 0;     ///< used vertices at exactly the position of another (unwelded)
   int inconsistently_oriented_edges = 0;  ///< interior edges traversed twice in the same direction
   bool closed = false;             ///< no boundary and no non-manifold edges
   bool manifold = false;           ///< no non-manifold edges or vertices
