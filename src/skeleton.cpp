@@ -2,6 +2,7 @@
 #include <skelarap/skeleton.h>
 
 #include "detail/json_util.h"
+#include "detail/parallel.h"
 #include "detail/ray_caster.h"
 #include "detail/skeleton_fan.h"
 
@@ -336,13 +337,20 @@ struct Fan {
   std::vector<double> raw_weights;
 };
 
-std::vector<Candidate> sample_points(const std::vector<Bone>& bones, double spacing) {
-  constexpr double max_points = 1e7;  // beyond this the spacing is surely a mistake
+// The rays' budget keeps the correlation's memory (~100 bytes a ray) near 400 MB
+// whatever --rays is: the 1e7 points once allowed needed 12 GB, and a tiny spacing ended
+// in bad_alloc.
+std::vector<Candidate> sample_points(const std::vector<Bone>& bones, double spacing, int rays) {
+  constexpr long long kMaxRays = 1 << 22;
+  const double max_points = static_cast<double>(kMaxRays / rays);
   double total = 0;
   for (const Bone& b : bones) total += std::max(1.0, std::round(b.length / spacing));
-  if (total > max_points)
-    fail("skeleton options", "spacing " + std::to_string(spacing) + " gives " + std::to_string(total) +
-                                 " skeleton points (more than 1e7)");
+  if (total > max_points) {
+    std::ostringstream s;  // (std::to_string would print a spacing of 1e-6 as 0.000001 and 1e300 points in full)
+    s << "spacing " << spacing << " gives " << total << " skeleton points, more than the limit of " << max_points
+      << " (" << kMaxRays << " rays in all, at " << rays << " rays a point); give a larger spacing";
+    fail("skeleton options", s.str());
+  }
   std::vector<Candidate> points;
   for (size_t i = 0; i < bones.size(); ++i) {
     const int n = static_cast<int>(std::max(1.0, std::round(bones[i].length / spacing)));
@@ -531,23 +539,28 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
   out.rays = options.rays;
   const Surface surface(mesh, stats.closed);
   std::vector<Bone> bones = bone_geometry(skeleton);
-  const std::vector<Candidate> candidates = sample_points(bones, out.spacing);
+  const std::vector<Candidate> candidates = sample_points(bones, out.spacing, options.rays);
 
   // Two passes: the joint rule needs every bone's radius, measured by the rays.
   // Points are independent and the caster is thread safe; results land in fixed
   // slots, so the output does not depend on the thread count.
-  const auto count = static_cast<long long>(candidates.size());
+  // TBB, whose parallel_for hands an exception (bad_alloc) to the caller; OpenMP
+  // terminated the process on one.
+  const int count = static_cast<int>(candidates.size());
   // Rays cost ~0.1-0.2 µs each; below ~2^15 of them, waking threads costs more than it saves.
-  const bool parallel = count * options.rays >= (1 << 15);
+  const int serial_below = (1 << 15) / options.rays;
+  constexpr int kPointsPerTask = 16;
   std::vector<Rays> rays(candidates.size());
-#pragma omp parallel for schedule(dynamic, 16) if (parallel)
-  for (long long i = 0; i < count; ++i)
-    rays[i] = cast_rays(surface, bones[candidates[i].bone], candidates[i].position, options.rays);
+  detail::parallel_for_blocks(count, [&](int lo, int hi) {
+    for (int i = lo; i < hi; ++i)
+      rays[i] = cast_rays(surface, bones[candidates[i].bone], candidates[i].position, options.rays);
+  }, serial_below, kPointsPerTask);
   measure_radii(bones, candidates, rays);
   std::vector<Fan> fans(candidates.size());
-#pragma omp parallel for schedule(dynamic, 16) if (parallel)
-  for (long long i = 0; i < count; ++i)
-    fans[i] = make_fan(surface, bones[candidates[i].bone], candidates[i].position, rays[i], options);
+  detail::parallel_for_blocks(count, [&](int lo, int hi) {
+    for (int i = lo; i < hi; ++i)
+      fans[i] = make_fan(surface, bones[candidates[i].bone], candidates[i].position, rays[i], options);
+  }, serial_below, kPointsPerTask);
 
   // Assemble the kept points; count the others per reason, noting their bones.
   std::vector<int> kept_per_bone(bones.size(), 0);

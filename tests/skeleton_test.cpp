@@ -536,6 +536,18 @@ TEST(SkeletonCorrelate, RejectsBadInput) {
   o = {};
   o.spacing = 1e-9;  // 8e9 points
   EXPECT_THROW(correlate_skeleton(m, capsule_skeleton(8), o), InvalidInput);
+  // Below the 1e7 points once allowed, a spacing gave more points than the memory held
+  // (4e-6: 2e6 points, aborted in the parallel loop). The limit is 2^22 rays in all.
+  o.spacing = 4e-6;
+  EXPECT_THAT([&] { correlate_skeleton(m, capsule_skeleton(8), o); },
+              ::testing::ThrowsMessage<InvalidInput>(::testing::HasSubstr(
+                  "spacing 4e-06 gives 2e+06 skeleton points, more than the limit of 262144 (4194304 rays in all, at "
+                  "16 rays a point); give a larger spacing")));
+  o.spacing = 0.007, o.rays = 4096;  // 1143 points of 4096 rays
+  EXPECT_THAT([&] { correlate_skeleton(m, capsule_skeleton(8), o); },
+              ::testing::ThrowsMessage<InvalidInput>(::testing::HasSubstr("more than the limit of 1024 (4194304 rays in all, at 4096 rays a point)")));
+  o.spacing = 0.01, o.rays = 16;  // 800 points: fine
+  EXPECT_GT(correlate_skeleton(m, capsule_skeleton(8), o).points.rows(), 700);
   o.spacing = -1;  // used to fall back silently to the mean edge length, as 0 does
   EXPECT_THAT([&] { correlate_skeleton(m, capsule_skeleton(8), o); },
               ::testing::ThrowsMessage<InvalidInput>(::testing::HasSubstr("spacing must be a finite number >= 0")));
