@@ -216,8 +216,13 @@ ResolvedConstraints resolve_constraints(const ConstraintSet& constraints, const 
   // Per vertex: the group that claimed it first and its target.
   std::map<int, std::pair<int, Eigen::Vector3d>> claimed;
   ResolvedConstraints out;
-  // Tolerance for "same target" when two groups select a vertex: relative to the mesh size.
-  const double tolerance = 1e-12 * std::max(1.0, bounding_box_diagonal(V));
+  // "Same target" when two groups select a vertex: equal up to round-off, relative to the
+  // mesh size and to the targets' magnitude (never absolute: a mesh of size 1e-12 had
+  // every conflict pass).
+  const double diagonal = bounding_box_diagonal(V);
+  const auto same_target = [&](const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+    return (a - b).norm() <= 1e-12 * (diagonal + std::max(a.norm(), b.norm()));
+  };
   for (size_t g = 0; g < constraints.groups.size(); ++g) {
     const ConstraintGroup& group = constraints.groups[g];
     std::vector<int> selected;
@@ -259,7 +264,7 @@ ResolvedConstraints resolve_constraints(const ConstraintSet& constraints, const 
         throw InvalidInput(s.str());
       }
       auto [it, inserted] = claimed.try_emplace(v, static_cast<int>(g), target);
-      if (!inserted && (it->second.second - target).norm() > tolerance) {
+      if (!inserted && !same_target(it->second.second, target)) {
         std::ostringstream s;
         s << what << ": vertex " << v << " is in group \"" << constraints.groups[it->second.first].name
           << "\" and in group \"" << group.name << "\" with different targets";

@@ -150,6 +150,16 @@ TEST(Constraints, BadInputNamesTheGroup) {
               HasSubstr("vertex 1 is in group \"a\" and in group \"b\""));
   // The same vertex in two groups with the same target is fine.
   EXPECT_EQ(error_of(R"({"groups":[{"name":"a","select":{"vertices":[0,1]}},{"name":"b","select":{"vertices":[1]}}]})", V), "");
+  // On a mesh of size 1e-12, half its size apart is a conflict too (the tolerance was
+  // 1e-12 absolute below size 1).
+  const Eigen::MatrixX3d tiny = 1e-12 * V;
+  EXPECT_THAT(error_of(R"({"groups":[{"name":"a","select":{"vertices":[0,1]}},
+                                     {"name":"h","select":{"vertices":[1,3]},"translate":[0,0,5e-13]}]})", tiny),
+              HasSubstr("vertex 1 is in group \"a\" and in group \"h\" with different targets"));
+  // Equal up to round-off is the same target, far from the mesh too: a full turn about z
+  // puts vertex 1 where it was (but for round-off) before the same translation.
+  EXPECT_EQ(error_of(R"({"groups":[{"name":"a","select":{"vertices":[1]},"translate":[1e6,0,0]},
+                                   {"name":"b","select":{"vertices":[1]},"rotate":{"axis":[0,0,1],"degrees":360},"translate":[1e6,0,0]}]})", V), "");
 }
 
 TEST(Constraints, UnknownKeysInsideRotationsAndSelectorsAreErrors) {
