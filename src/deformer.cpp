@@ -302,6 +302,17 @@ void Deformer::Impl::find_free_components() {
   if (passengers.empty()) return;
   for (int i = 0; i < P; ++i)
     if (const int p = passenger_of[comp.of_vertex[i]]; p >= 0) passengers[p].vertices.push_back(i);
+  // One-way skeleton points (not primary nodes) whose whole fan is in a free part move
+  // with it: solve_dependent placed them from the part at rest.
+  for (int s = P; s < N; ++s) {
+    if (offset[s] == offset[s + 1]) continue;
+    const int p = passenger_of[comp.of_vertex[neighbour[offset[s]]]];
+    if (p < 0) continue;
+    bool whole_fan = true;
+    for (int k = offset[s]; k < offset[s + 1] && whole_fan; ++k)
+      whole_fan = passenger_of[comp.of_vertex[neighbour[k]]] == p;
+    if (whole_fan) passengers[p].dependent.push_back(s);
+  }
   // Drivers: the surface vertices of constrained components nearest to the passenger's
   // rest centroid (enough of them for a well-posed rigid fit). A passenger's nodes may
   // include skeleton points (two-way coupling, a bone inside the free part).
@@ -345,6 +356,7 @@ void Deformer::Impl::move_passengers() {
     const Eigen::Matrix3d R = detail::closest_rotation_svd(S);
     // Every node of the part, its skeleton points too (a bone inside a free part).
     for (int v : p.vertices) X.row(v) = (R * (rest.row(v) - rest_mean).transpose()).transpose() + mean;
+    for (int v : p.dependent) X.row(v) = (R * (rest.row(v) - rest_mean).transpose()).transpose() + mean;
   }
 }
 

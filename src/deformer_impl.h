@@ -92,6 +92,7 @@ struct Deformer::Impl {
   // fits their drivers (the nearest vertices of constrained parts) from rest to result.
   struct Passenger {
     std::vector<int> vertices, drivers;
+    std::vector<int> dependent;  // one-way skeleton points whose fans are in the part
   };
   std::vector<Passenger> passengers;
   bool constraints_failed = false;      // the last set_constraints() threw: no set until the next one

@@ -211,6 +211,28 @@ TEST(SkeletonArap, SolvesFromTheInitialGuessRepeatBitForBit) {
   EXPECT_EQ(first, again);
 }
 
+TEST(SkeletonArap, OneWaySkeletonPointsOfAFreePartFollowIt) {
+  // Two capsules, the second (x = 5) without a constrained vertex: it follows the first
+  // rigidly, and so must the skeleton points inside it (one-way, they are not in the
+  // system: they stayed where the part was at rest, 3.8 off their fans).
+  const Mesh one = make_capsule(1, 8, 16, 24);
+  Mesh two;
+  two.V.resize(2 * one.V.rows(), 3);
+  two.V << one.V, (one.V.rowwise() + Eigen::RowVector3d(5, 0, 0));
+  two.F.resize(2 * one.F.rows(), 3);
+  two.F << one.F, (one.F.array() + one.vertex_count()).matrix();
+  const Skeleton skeleton = parse_skeleton(R"({"joints":[[0,0,0],[0,0,8],[5,0,0],[5,0,8]],"bones":[[0,1],[2,3]]})");
+  const ResolvedConstraints bend = test::capsule_bend(one);  // the first capsule's vertices
+  const DeformResult r = deform(two, bend, skeleton_options(Coupling::OneWay), iterations(10), &skeleton);
+  const DeformResult alone = deform(one, bend, skeleton_options(Coupling::OneWay), iterations(10), &skeleton);
+  // The second capsule's skeleton edges keep their lengths exactly, so the error is the
+  // first capsule's alone, spread over twice the edges.
+  EXPECT_NEAR(r.skeleton_edge_error, alone.skeleton_edge_error / std::sqrt(2.0), 1e-3);
+  for (Eigen::Index s = 0; s < r.skeleton_positions.rows(); ++s)
+    if (r.skeleton.point_bone[static_cast<size_t>(s)] == 1)
+      EXPECT_GT((r.skeleton_positions.row(s) - r.skeleton.points.row(s)).norm(), 1.0) << "point " << s << " stayed at rest";
+}
+
 TEST(SkeletonArap, SkeletonOutsideTheMeshIsAClearError) {
   const Mesh m = make_capsule(1, 8, 16, 24);
   Skeleton outside;
