@@ -680,13 +680,16 @@ Deformer::Deformer(const Mesh& rest, const DeformOptions& options, const Skeleto
   if (options.fan_refresh < 1)
     throw InvalidInput("the fan refresh must be at least 1 (global steps between refreshes), got " +
                        std::to_string(options.fan_refresh));
+  // Checked with the volume off too, as the other options are whatever the method: a
+  // wrong value is a mistake even where it is not used (the CLI refused it already).
+  if (!(options.volume_scale > 0) || !std::isfinite(options.volume_scale))
+    throw InvalidInput("the volume scale must be a finite number > 0");
+  check_factor(options.volume_scale, "volume scale", false, "");  // 1e300 gave non-finite positions
+  if (options.volume_refresh < 1)
+    throw InvalidInput("the volume refresh must be at least 1 (global steps between refreshes), got " +
+                       std::to_string(options.volume_refresh));
   if (options.volume != VolumeConstraint::Off) {
     if (options.method == Method::Lse) throw InvalidInput("the volume constraint applies to arap and skeleton-arap, not to lse");
-    if (!(options.volume_scale > 0) || !std::isfinite(options.volume_scale))
-      throw InvalidInput("the volume scale must be a finite number > 0");
-    if (options.volume_refresh < 1)
-      throw InvalidInput("the volume refresh must be at least 1 (global steps between refreshes), got " +
-                         std::to_string(options.volume_refresh));
     require_closed(rest, "the volume constraint");
     if (options.volume == VolumeConstraint::PerBone && options.method != Method::SkeletonArap)
       throw InvalidInput("the per-bone volume constraint needs the skeleton-arap method (its regions come from the skeleton)");

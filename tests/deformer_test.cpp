@@ -349,7 +349,10 @@ TEST(Deformer, BadWeightsAreRefusedNamingTheOption) {
     EXPECT_THAT(message(o), HasSubstr("the fan normalization " + printed(w) + " is outside [1e-6, 1e6]"));
   }
   o = {};
-  o.axis_weight = 0, o.fan_normalization = 0, o.skeleton_weight = 1e6;
+  o.volume_scale = 1e300;  // gave non-finite positions with --volume global
+  EXPECT_THAT(message(o), HasSubstr("the volume scale 1e+300 is outside [1e-6, 1e6]"));
+  o = {};
+  o.axis_weight = 0, o.fan_normalization = 0, o.skeleton_weight = 1e6, o.volume_scale = 1e6;
   EXPECT_EQ(message(o), "no error");
 }
 

@@ -488,6 +488,11 @@ class Errors(TestCase):
         self.assertRaisesWith(sk.InvalidInput, "skeleton: expected a Skeleton", sk.deform, self.mesh,
                               sk.parse_constraints(BEND), method="skeleton-arap", skeleton=42)
         self.assertRaisesWith(sk.InvalidInput, "constraints: expected", sk.deform, self.mesh, 42)
+        # Checked with the volume off too, as the CLI does (they were accepted with a warning).
+        self.assertRaisesWith(sk.InvalidInput, "the volume scale must be a finite number > 0", sk.deform, self.mesh,
+                              sk.parse_constraints(BEND), volume_scale=0)
+        self.assertRaisesWith(sk.InvalidInput, "the volume refresh must be at least 1", sk.Deformer, self.mesh,
+                              volume_refresh=0)
 
     def test_volume_on_an_open_mesh_is_refused(self):
         grid = sk.make_grid(4)
