@@ -314,6 +314,16 @@ struct PyDeformer {
   std::mutex mutex;
 };
 
+// A copy that numpy refuses to change in place: `mesh.V[:, 2] *= 2` on a writeable copy
+// changed nothing, silently (a view would dangle once the setter replaces the array).
+// Set the whole array instead: mesh.V = V.
+template <class Matrix>
+py::object read_only_copy(const Matrix& matrix) {
+  py::object array = py::cast(matrix);
+  array.attr("setflags")(py::arg("write") = false);
+  return array;
+}
+
 // A str or an os.PathLike (pathlib.Path).
 bool is_path(const py::handle& obj) {
   return py::isinstance<py::str>(obj) || py::hasattr(obj, "__fspath__");
@@ -386,10 +396,11 @@ PYBIND11_MODULE(skelarap, m) {
   // --- meshes ---------------------------------------------------------------------
   py::class_<Mesh>(m, "Mesh",
                    "A triangle mesh: V (n x 3 float64 positions), F (m x 3 int32 corner indices).\n"
-                   "Setting V or F checks that array alone (set V, then F); what takes the mesh checks the pair.")
+                   "Setting V or F checks that array alone (set V, then F); what takes the mesh checks the pair.\n"
+                   "V and F read as read-only copies: edit a copy (V = mesh.V.copy()) and set it back (mesh.V = V).")
       .def(py::init(&make_mesh), py::arg("V"), py::arg("F"))
-      .def_property("V", [](const Mesh& s) { return s.V; }, [](Mesh& s, const py::object& V) { s.V = positions(V, "V"); })
-      .def_property("F", [](const Mesh& s) { return s.F; }, [](Mesh& s, const py::object& F) { s.F = triangles(F, "F"); })
+      .def_property("V", [](const Mesh& s) { return read_only_copy(s.V); }, [](Mesh& s, const py::object& V) { s.V = positions(V, "V"); })
+      .def_property("F", [](const Mesh& s) { return read_only_copy(s.F); }, [](Mesh& s, const py::object& F) { s.F = triangles(F, "F"); })
       .def_property_readonly("vertex_count", &Mesh::vertex_count)
       .def_property_readonly("face_count", &Mesh::face_count)
       .def("__repr__", [](const Mesh& s) {
@@ -400,8 +411,8 @@ PYBIND11_MODULE(skelarap, m) {
       // A copy: through a reference, the Mesh setters would change the file's mesh behind
       // its faces and rig (write, bones, resolve and rig_skeleton read them unchecked).
       .def_property_readonly("mesh", [](const MeshFile& f) { return f.mesh; })
-      .def_property_readonly("V", [](const MeshFile& f) { return f.mesh.V; })
-      .def_property_readonly("F", [](const MeshFile& f) { return f.mesh.F; })
+      .def_property_readonly("V", [](const MeshFile& f) { return read_only_copy(f.mesh.V); })
+      .def_property_readonly("F", [](const MeshFile& f) { return read_only_copy(f.mesh.F); })
       .def_readonly("warnings", &MeshFile::warnings)
       .def_readonly("source", &MeshFile::source)
       .def_property_readonly("bones", [](const MeshFile& f) {

@@ -54,9 +54,9 @@ detail::CapsuleUnion detail::cactus_field() {
 }
 
 Mesh make_cactus(int resolution) {
-  if (resolution < 4)
-    throw InvalidInput("make_cactus: resolution must be at least 4 cells across the trunk, got " +
-                       std::to_string(resolution));
+  if (resolution < 4 || resolution > kMaxCactusResolution)
+    throw InvalidInput("make_cactus: resolution must be in [4, " + std::to_string(kMaxCactusResolution) +
+                       "] cells across the trunk, got " + std::to_string(resolution));
   const detail::CapsuleUnion field = detail::cactus_field();
   detail::ImplicitMeshOptions options;
   options.cell = 2 * kTrunkRadius / resolution;

@@ -225,6 +225,7 @@ TEST(ShapesCactus, IsDeterministic) {
 
 TEST(ShapesCactus, RejectsTooCoarseResolution) {
   EXPECT_THROW(make_cactus(3), InvalidInput);
+  EXPECT_THROW(make_cactus(kMaxCactusResolution + 1), InvalidInput);  // 10^6 asked for a vector beyond max_size()
   EXPECT_THROW(make_cactus(0), InvalidInput);
 }
 

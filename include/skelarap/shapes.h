@@ -37,8 +37,11 @@ Mesh make_grid(int n = 10);
 
 /// A cactus-like branched shape: the smooth union of a trunk and two arm capsules,
 /// meshed as one closed manifold surface. `resolution` is the number of grid cells
-/// across the trunk's diameter, at least 4. Its branched skeleton is cactus_skeleton().
+/// across the trunk's diameter, in [4, kMaxCactusResolution]. Its branched skeleton is
+/// cactus_skeleton().
 Mesh make_cactus(int resolution = 12);
+/// The mesher's grid holds about 15.5 resolution³ values: 1 GB at 200 (1.9M vertices).
+constexpr int kMaxCactusResolution = 200;
 Skeleton cactus_skeleton();
 
 }  // namespace skelarap

@@ -54,6 +54,16 @@ class Capsule(unittest.TestCase):
         np.testing.assert_array_equal(copy.F, self.mesh.F)
         # Lists and other dtypes convert; integer positions are numbers too.
         sk.Mesh(self.mesh.V.tolist(), self.mesh.F.astype(np.int64).tolist())
+        # V and F are copies: changing them in place would change nothing, so numpy refuses;
+        # setting a whole array works.
+        with self.assertRaises(ValueError):
+            copy.V[:, 2] *= 2
+        with self.assertRaises(ValueError):
+            copy.F[0, 0] = 1
+        V = copy.V.copy()
+        V[:, 2] *= 2
+        copy.V = V
+        np.testing.assert_array_equal(copy.V[:, 2], 2 * self.mesh.V[:, 2])
 
     def test_deformer_and_deform_give_the_same_result(self):
         one_shot = sk.deform(self.mesh, self.bend, method="arap", iterations=10)
@@ -369,7 +379,7 @@ class Errors(TestCase):
     def test_a_mesh_broken_through_its_setters_is_checked_where_it_is_used(self):
         # The setters check each array alone (set V, then F); every function reading the pair checks it.
         broken = sk.make_capsule(segments=8, rings=8)
-        F = broken.F
+        F = broken.F.copy()  # (read-only: a change in place would not reach the mesh)
         F[0, 0] = 10**7
         broken.F = F
         bend = sk.parse_constraints(BEND)
@@ -399,7 +409,8 @@ class Errors(TestCase):
                            (lambda: sk.make_grid(0), "make_grid: n must be at least 1"),
                            (lambda: sk.capsule_skeleton(0), "capsule_skeleton: length must be a finite number > 0, got 0"),
                            (lambda: sk.capsule_skeleton(nan), "capsule_skeleton: length must be a finite number > 0, got nan"),
-                           (lambda: sk.make_cactus(0), "make_cactus: resolution must be at least 4")):
+                           (lambda: sk.make_cactus(0), "make_cactus: resolution must be in [4, 200]"),
+                           (lambda: sk.make_cactus(10**6), "make_cactus: resolution must be in [4, 200] cells across the trunk, got 1000000")):
             self.assertRaisesWith(sk.InvalidInput, text, call)
         self.assertEqual(sk.make_grid(1).face_count, 2)
 
