@@ -142,7 +142,9 @@ ConstraintSet parse_constraints(const std::string& json_text, const std::string&
             rotation.center = rot.vec3("center");
           }
         }
-        if (rotation.axis.norm() == 0) rot.fail("axis must not be zero");
+        const double largest = rotation.axis.cwiseAbs().maxCoeff();
+        if (largest == 0) rot.fail("axis must not be zero");
+        rotation.axis /= largest;  // only its direction counts; [1e-200, 0, 0] has a norm that underflows to 0
         m.rotate = rotation;
       }
       group.motion = m;
@@ -257,6 +259,12 @@ ResolvedConstraints resolve_constraints(const ConstraintSet& constraints, const 
     for (int v : selected) {
       const Eigen::Vector3d rest = V.row(v);
       const Eigen::Vector3d target = motion ? motion->apply(rest) : rest;
+      if (!rest.allFinite() || rest.cwiseAbs().maxCoeff() > kMaxCoordinate) {  // the mesh's fault, not the motion's
+        std::ostringstream s;
+        s << what << ": group \"" << group.name << "\" selects vertex " << v << ", at (" << rest.x() << ", " << rest.y()
+          << ", " << rest.z() << "), beyond ±1e100: too large to deform in double precision";
+        throw InvalidInput(s.str());
+      }
       if (!target.allFinite() || target.cwiseAbs().maxCoeff() > kMaxCoordinate) {
         std::ostringstream s;
         s << what << ": group \"" << group.name << "\" moves vertex " << v << " to a non-finite position or beyond ±1e100 ("

@@ -143,6 +143,13 @@ TEST(Constraints, BadInputNamesTheGroup) {
               HasSubstr("translate"));
   EXPECT_THAT(error_of(R"({"groups":[{"name":"g","select":{"vertices":[0]},"rotate":{"axis":[0,0,0],"degrees":3}}]})", V),
               HasSubstr("axis must not be zero"));
+  // A tiny axis is a direction still (its norm underflowed to 0: "must not be zero").
+  EXPECT_EQ(error_of(R"({"groups":[{"name":"g","select":{"vertices":[0]},"rotate":{"axis":[1e-200,0,0],"degrees":3}}]})", V), "");
+  // A vertex beyond ±1e100 is the mesh's fault, anchor or not (it blamed "the motion").
+  Eigen::MatrixX3d far = V;
+  far(1, 0) = 1e200;
+  EXPECT_THAT(error_of(R"({"groups":[{"name":"a","select":{"vertices":[1]}}]})", far),
+              HasSubstr("group \"a\" selects vertex 1, at (1e+200, 0, 0), beyond ±1e100: too large to deform"));
   EXPECT_THAT(error_of(R"({"groups":[{"name":"g","select":{"vertices":[0]},"tranlsate":[1,0,0]}]})", V),
               HasSubstr("unknown key \"tranlsate\""));
   EXPECT_THAT(error_of(R"({"groups":[{"name":"a","select":{"vertices":[0,1]}},

@@ -736,10 +736,10 @@ TEST(RobustConstraints, HugeAxesAndAnglesStillRotate) {
 
 TEST(RobustConstraints, NonFiniteTargetsAreRefusedNamingTheGroupAndVertex) {
   Eigen::MatrixX3d V(2, 3);
-  V << 1.5e308, 0, 0, 0, 0, 0;
+  V << 1e99, 0, 0, 0, 0, 0;
   try {
     resolve_constraints(parse_constraints(R"({"groups":[{"name":"held","select":{"vertices":[1]}},
-        {"name":"far","select":{"vertices":[0]},"translate":[1e308,0,0]}]})"), V, "c.json");
+        {"name":"far","select":{"vertices":[0]},"translate":[1.7e308,0,0]}]})"), V, "c.json");
     ADD_FAILURE() << "a target at infinity was accepted";
   } catch (const InvalidInput& e) {
     EXPECT_THAT(e.what(), HasSubstr("c.json: group \"far\" moves vertex 0 to a non-finite position"));
