@@ -126,9 +126,11 @@ Skeleton read_skeleton(const std::filesystem::path& path) {
 void validate_skeleton(const Skeleton& skeleton, const std::string& what) {
   const Eigen::MatrixX3d& J = skeleton.joints;
   for (Eigen::Index i = 0; i < J.rows(); ++i)
-    if (!J.row(i).allFinite()) {
+    if (!J.row(i).allFinite() || J.row(i).cwiseAbs().maxCoeff() > kMaxCoordinate) {
+      // (beyond ±1e100 the lengths overflow: joints at ±1e300 read as a bone of zero length)
       std::ostringstream s;
-      s << "joint " << i << " has a non-finite coordinate (" << J(i, 0) << ", " << J(i, 1) << ", " << J(i, 2) << ")";
+      s << "joint " << i << " has a non-finite coordinate or one beyond ±1e100 (" << J(i, 0) << ", " << J(i, 1) << ", "
+        << J(i, 2) << ")";
       fail(what, s.str());
     }
   if (skeleton.bones.empty()) fail(what, "no bones (a skeleton needs at least one bone)");

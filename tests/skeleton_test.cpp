@@ -233,6 +233,12 @@ TEST(SkeletonParse, ValidateChecksSkeletonsBuiltInCode) {
   } catch (const InvalidInput& e) {
     EXPECT_NE(std::string(e.what()).find("code: joint 1 has a non-finite coordinate"), std::string::npos) << e.what();
   }
+  // Joints at ±1e300 read as coinciding (their distance overflowed): named as too far.
+  s = capsule_skeleton(8);
+  s.joints.row(0) << -1e300, 0, 0;
+  s.joints.row(1) << 1e300, 0, 0;
+  EXPECT_THAT([&] { validate_skeleton(s, "code"); },
+              ::testing::ThrowsMessage<InvalidInput>(::testing::HasSubstr("code: joint 0 has a non-finite coordinate or one beyond ±1e100 (-1e+300, 0, 0)")));
 }
 
 // --- fan geometry -----------------------------------------------------------------
