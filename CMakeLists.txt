@@ -25,7 +25,6 @@ include(GNUInstallDirs)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(embree 3 REQUIRED)
-find_package(OpenMP REQUIRED COMPONENTS CXX)
 find_package(TBB REQUIRED)
 if(SKELARAP_WITH_CHOLMOD)
   find_package(CHOLMOD)
@@ -58,7 +57,7 @@ target_include_directories(skelarap
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(skelarap
   PUBLIC Eigen3::Eigen
-  PRIVATE nlohmann_json::nlohmann_json embree OpenMP::OpenMP_CXX TBB::tbb)
+  PRIVATE nlohmann_json::nlohmann_json embree TBB::tbb)
 target_compile_options(skelarap PRIVATE -Wall -Wextra $<$<BOOL:${SKELARAP_WERROR}>:-Werror>)
 if(CHOLMOD_FOUND)
   target_compile_definitions(skelarap PRIVATE SKELARAP_HAVE_CHOLMOD=1)

@@ -29,7 +29,6 @@ fi
 
 export ASAN_OPTIONS="detect_leaks=$leaks:abort_on_error=1:strict_string_checks=1"
 export UBSAN_OPTIONS="halt_on_error=1:print_stacktrace=1"
-export OMP_WAIT_POLICY=PASSIVE
 status=0
 ctest --test-dir build-asan --output-on-failure -j"$jobs" --timeout 1800 || status=$?
 done_at=$(date +%s)

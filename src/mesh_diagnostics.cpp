@@ -118,7 +118,7 @@ MeshDiagnostics diagnose_mesh(const Mesh& mesh) {
     d.bbox_max = V.colwise().maxCoeff().transpose();
   }
 
-  ProblemListing bad_indices("faces with an index out of range"), non_finite("non-finite vertices"),
+  ProblemListing bad_indices("faces with an index out of range"), non_finite("non-finite or too distant vertices"),
       non_manifold_edges("non-manifold edges"), non_manifold_vertices("non-manifold vertices"),
       inconsistent("inconsistently oriented edges"), degenerate("zero-area faces"),
       duplicates("duplicate faces"), unreferenced("unreferenced vertices"),
@@ -142,6 +142,10 @@ MeshDiagnostics diagnose_mesh(const Mesh& mesh) {
   for (int v = 0; v < vertex_count; ++v)
     if (!V.row(v).allFinite())
       non_finite.report([&] { return "vertex " + std::to_string(v) + " has a non-finite coordinate"; });
+    else if (V.row(v).cwiseAbs().maxCoeff() > kMaxCoordinate)  // areas and volumes overflow from about 1e154
+      non_finite.report([&] {
+        return "vertex " + std::to_string(v) + " has a coordinate beyond ±1e100, too large to deform in double precision";
+      });
 
   // Edges, from the directed edges of the faces.
   std::vector<HalfEdge> half_edges;

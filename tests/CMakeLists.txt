@@ -15,8 +15,7 @@ if(assimp_FOUND)
   target_link_libraries(skelarap_tests PRIVATE assimp)
   set_source_files_properties(io_scene_test.cpp viewer_test.cpp PROPERTIES COMPILE_DEFINITIONS SKELARAP_HAVE_ASSIMP=1)
 endif()
-# Passive OpenMP waiting: ctest runs test processes in parallel on few cores.
-gtest_discover_tests(skelarap_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 ENVIRONMENT "OMP_WAIT_POLICY=PASSIVE")
+gtest_discover_tests(skelarap_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 
 # The installed package works for another project (find_package + link + run). Not in
 # the sanitized build: a consumer compiled without the sanitizers does not match a
@@ -34,7 +33,7 @@ if(TARGET skelarap_python)
            WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/python)
   set(python_test_environment
     "PYTHONPATH=${SKELARAP_PYTHON_MODULE_DIR}" "SKELARAP_SOURCE_DIR=${PROJECT_SOURCE_DIR}" "SKELARAP_SHARED_DIR=${SKELARAP_SHARED_DIR}"
-    "SKELARAP_CLI=$<$<TARGET_EXISTS:skelarap_cli>:$<TARGET_FILE:skelarap_cli>>" "OMP_WAIT_POLICY=PASSIVE" "PYTHONDONTWRITEBYTECODE=1")
+    "SKELARAP_CLI=$<$<TARGET_EXISTS:skelarap_cli>:$<TARGET_FILE:skelarap_cli>>" "PYTHONDONTWRITEBYTECODE=1")
   if(SKELARAP_SANITIZE)
     # The interpreter is not sanitized: the runtimes are preloaded for the module. No
     # leak check (CPython keeps its objects at exit by design).

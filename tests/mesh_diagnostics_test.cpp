@@ -192,6 +192,13 @@ TEST(MeshDiagnostics, UnweldedVerticesAreNamed) {
   EXPECT_EQ(diagnose_mesh(sphere).coincident_vertices, 0);
 }
 
+TEST(MeshDiagnostics, VerticesTooFarToDeformAreNamed) {
+  Mesh m = tetrahedron();
+  m.V.row(3) << 0, 0, 1e160;  // its faces' areas overflow: info printed "zero area (inf)" and a NaN volume
+  const MeshDiagnostics d = diagnose_mesh(m);
+  EXPECT_TRUE(has_problem(d, "vertex 3 has a coordinate beyond ±1e100, too large to deform")) << all_problems(d);
+}
+
 TEST(MeshDiagnostics, FlippedFace) {
   Mesh m = make_icosphere(1, 1);
   m.F.row(3) = m.F.row(3).reverse().eval();

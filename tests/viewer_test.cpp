@@ -10,6 +10,7 @@
 #include <assimp/Exporter.hpp>
 #endif
 
+#include <algorithm>
 #include <array>
 #include <cstdio>
 #include <cstdlib>
@@ -507,21 +508,26 @@ TEST(Viewer, BonesSelectGroupsThatTurnAboutTheirJoint) {
 #endif
 
 TEST(Viewer, ScriptFailsWhenTheDeformationFails) {
-  // The volume constraint on an open mesh fails in the deformation thread; the script's
-  // wait-converged reports it (before, the script went on as if it had worked).
+  // A deformation that fails in the deformation thread (here: nothing is constrained)
+  // is reported by the script's wait-converged (before, the script went on as if it had
+  // worked).
   REQUIRE_VIEWER_CLI();
   REQUIRE_CAPSULE(files);
   REQUIRE_DISPLAY();
   skelarap::test::TempDir tmp;
+  CliRun r = view_script(quote(files.mesh), "wait-frames 1\nwait-converged 60\nquit\n", tmp.path);
+  if (r.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << r.output;
+  EXPECT_EQ(r.status, 1) << r.output;
+  EXPECT_THAT(r.output, ::testing::HasSubstr("line 2 (wait-converged): the deformation failed: nothing is constrained"));
+  // The volume constraint on an open mesh is refused by the core when the deformation
+  // takes it up: at the setting's line.
   skelarap::Mesh open = skelarap::read_mesh(files.mesh).mesh;
   open.F.conservativeResize(open.F.rows() - 2, 3);  // a hole
   skelarap::write_mesh(tmp / "open.off", open);
-  const CliRun r = view_script(quote(tmp / "open.off") + " -c " + quote(files.constraints),
-                               "volume global\nwait-converged 60\nquit\n", tmp.path);
-  if (r.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << r.output;
+  r = view_script(quote(tmp / "open.off") + " -c " + quote(files.constraints), "volume global\nwait-converged 60\nquit\n",
+                  tmp.path);
   EXPECT_EQ(r.status, 1) << r.output;
-  EXPECT_THAT(r.output, ::testing::HasSubstr("line 2"));
-  EXPECT_THAT(r.output, ::testing::HasSubstr("the deformation failed"));
+  EXPECT_THAT(r.output, ::testing::HasSubstr("line 1 (volume): "));
   EXPECT_THAT(r.output, ::testing::HasSubstr("closed mesh"));
 }
 
@@ -585,4 +591,185 @@ TEST(Viewer, BrushAddsAndRemovesVertices) {
   ASSERT_EQ(b.groups.size(), 1u);  // the emptied anchor group is not written
   EXPECT_EQ(b.groups[0].name, "handle");
   EXPECT_EQ(b.groups[0].select.vertices, (std::vector<int>{1790, 1791}));
+}
+
+namespace {
+
+std::string file_bytes(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(in), {});
+}
+
+}  // namespace
+
+TEST(Viewer, ScriptOutputsNeverReplaceAnInput) {
+  // `screenshot victim.obj` replaced the loaded mesh with PNG data, `save-constraints
+  // victim.obj` with JSON, a screenshot named after the script replaced the script, and
+  // `screenshot shot.jpg` wrote PNG under a JPEG name: the checks `render` makes.
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_DISPLAY();
+  skelarap::test::TempDir tmp;
+  const fs::path mesh = tmp / "victim.off", constraints = tmp / "bend.png", skeleton = tmp / "capsule.skeleton.json";
+  const fs::path script = tmp / "script.txt";  // where view_script writes it
+  fs::copy_file(files.mesh, mesh);
+  fs::copy_file(files.constraints, constraints);  // a PNG name, to reach the same-file check
+  fs::copy_file(files.skeleton, skeleton);
+  const std::string args = quote(mesh) + " -c " + quote(constraints) + " -s " + quote(skeleton);
+  const std::vector<std::pair<std::string, std::string>> lines = {
+      {"screenshot " + mesh.string(), "image " + mesh.string() + ": it is written as PNG, so its name must end in .png"},
+      {"screenshot " + (tmp / "shot.jpg").string(), "image " + (tmp / "shot.jpg").string() + ": it is written as PNG"},
+      {"screenshot " + script.string(), "image " + script.string() + ": it is written as PNG"},
+      {"screenshot " + constraints.string(), "image " + constraints.string() + " is the constraints file"},
+      {"screenshot-window " + constraints.string(), "image " + constraints.string() + " is the constraints file"},
+      {"save-mesh " + mesh.string(), "mesh " + mesh.string() + " is the input mesh"},
+      {"save-constraints " + mesh.string(), "constraints " + mesh.string() + " is the input mesh"},
+      {"save-constraints " + constraints.string(), "constraints " + constraints.string() + " is the constraints file"},
+      {"save-constraints " + skeleton.string(), "constraints " + skeleton.string() + " is the skeleton file"},
+      {"save-constraints " + script.string(), "constraints " + script.string() + " is the script"}};
+  for (const auto& [line, message] : lines) {
+    SCOPED_TRACE(line);
+    const std::string text = "wait-frames 1\n" + line + "\nquit\n";
+    const CliRun r = view_script(args, text, tmp.path);
+    if (r.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << r.output;
+    EXPECT_EQ(r.status, 1) << r.output;
+    const std::string command = line.substr(0, line.find(' '));
+    EXPECT_THAT(r.output, ::testing::HasSubstr("line 2 (" + command + "): " + message));
+    EXPECT_EQ(file_bytes(script), text);
+  }
+  EXPECT_EQ(file_bytes(mesh), file_bytes(files.mesh));
+  EXPECT_EQ(file_bytes(constraints), file_bytes(files.constraints));
+  EXPECT_EQ(file_bytes(skeleton), file_bytes(files.skeleton));
+  EXPECT_FALSE(fs::exists(tmp / "shot.jpg"));
+
+  // Other names are written, each through a temporary file renamed into place: the
+  // folder holds the three outputs and nothing else.
+  const fs::path out = tmp / "out";
+  fs::create_directory(out);
+  EXPECT_VIEWED(view_script(args,
+                            "screenshot " + (out / "a.png").string() + "\nsave-mesh " + (out / "a.obj").string() +
+                                "\nsave-constraints " + (out / "a.json").string() + "\nquit\n",
+                            tmp.path));
+  std::vector<std::string> written;
+  for (const auto& entry : fs::directory_iterator(out)) written.push_back(entry.path().filename().string());
+  std::sort(written.begin(), written.end());
+  EXPECT_EQ(written, (std::vector<std::string>{"a.json", "a.obj", "a.png"}));
+}
+
+#if SKELARAP_HAVE_ASSIMP
+TEST(Viewer, LoadedRotationAboutABoneTurnsAboutThatBone) {
+  // `"center": "spine"` was read as the origin: the editor's head ended 3.46 from the
+  // targets `skelarap deform` meets, and save-constraints wrote "center": [0, 0, 0].
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_DISPLAY();
+  skelarap::test::TempDir tmp;
+  const fs::path rigged = tmp / "rigged.glb", constraints = tmp / "rig.constraints.json";
+  Assimp::Exporter exporter;
+  ASSERT_EQ(exporter.Export(skelarap::test::rigged_capsule().get(), "glb2", rigged.string()), aiReturn_SUCCESS);
+  std::ofstream(constraints) << R"({ "groups": [
+  { "name": "base", "select": { "bone": "hip" } },
+  { "name": "head", "select": { "bone": "head" }, "rotate": { "axis": [0,1,0], "degrees": 60, "center": "spine" } }
+] })";
+  const std::string d = tmp.path.string() + "/";
+  EXPECT_VIEWED(view_script(quote(rigged) + " -c " + quote(constraints),
+                            "iterations 10\nwait-converged 60\nsave-mesh " + d + "viewer.obj\nsave-constraints " + d +
+                                "saved.json\nquit\n",
+                            tmp.path));
+  const skelarap::MeshFile file = skelarap::read_mesh(rigged);
+  const skelarap::ResolvedConstraints wanted = skelarap::resolve_constraints(skelarap::read_constraints(constraints), file);
+  // The head turned about the spine's joint (0, 0, 4): the editor's mesh meets the
+  // targets the library resolves (hard constraints, as deform meets them).
+  const skelarap::Mesh viewer = skelarap::read_mesh(tmp / "viewer.obj").mesh;
+  ASSERT_EQ(viewer.V.rows(), file.mesh.V.rows());
+  double off = 0;
+  for (size_t k = 0; k < wanted.vertices.size(); ++k)
+    off = std::max(off, (viewer.V.row(wanted.vertices[k]) - wanted.targets.row(Eigen::Index(k))).norm());
+  EXPECT_LT(off, 1e-6);
+  // The saved file keeps the bone's name, so deform resolves it to the same targets.
+  const skelarap::ConstraintSet saved = skelarap::read_constraints(tmp / "saved.json");
+  ASSERT_EQ(saved.groups.size(), 2u);
+  ASSERT_TRUE(saved.groups[1].motion && saved.groups[1].motion->rotate);
+  EXPECT_EQ(saved.groups[1].motion->rotate->center_bone, "spine");
+  const skelarap::ResolvedConstraints again = skelarap::resolve_constraints(saved, file);
+  ASSERT_EQ(again.vertices, wanted.vertices);
+  EXPECT_LT(skelarap::test::max_distance(again.targets, wanted.targets), 1e-9);
+}
+#endif
+
+TEST(Viewer, BadSettingsFailAtTheirOwnLine) {
+  // poisson-ratio 0.7, volume per-bone without skeleton-arap and volume global after
+  // method lse were taken: the worker's Deformer refused them later, so the script ended
+  // with the mesh at rest and exit 0, or failed at a later wait-converged line. The
+  // messages are the core's (the ranges live there), the line is the setting's.
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_DISPLAY();
+  skelarap::test::TempDir tmp;
+  const std::string args = skeleton_bend(files);  // starts with skeleton-arap
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"poisson-ratio 0.7", "line 2 (poisson-ratio): the Poisson ratio must be a number from 0 (off) to 0.5 (incompressible)"},
+      {"poisson-ratio -0.1", "line 2 (poisson-ratio): the Poisson ratio must be a number from 0 (off) to 0.5"},
+      {"method arap\nvolume per-bone", "line 3 (volume): the per-bone volume constraint needs the skeleton-arap method"},
+      {"volume per-bone\nmethod arap", "line 3 (method): the per-bone volume constraint needs the skeleton-arap method"},
+      {"method lse\nvolume global", "line 3 (volume): the volume constraint applies to arap and skeleton-arap, not to lse"},
+      {"volume global\nmethod lse", "line 3 (method): the volume constraint applies to arap and skeleton-arap, not to lse"},
+      {"volume everywhere", "line 2 (volume): "}};
+  for (const auto& [settings, message] : cases) {
+    SCOPED_TRACE(settings);
+    const CliRun r = view_script(args, "wait-frames 1\n" + settings + "\nwait-converged 60\nquit\n", tmp.path);
+    if (r.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << r.output;
+    EXPECT_EQ(r.status, 1) << r.output;
+    EXPECT_THAT(r.output, ::testing::HasSubstr(message));
+  }
+  // The bounds themselves are taken.
+  EXPECT_VIEWED(view_script(args, "poisson-ratio 0.5\npoisson-ratio 0\nquit\n", tmp.path));
+}
+
+TEST(Viewer, PerBoneVolumeMatchesDeform) {
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_DISPLAY();
+  skelarap::test::TempDir tmp;
+  const std::string args = skeleton_bend(files);
+  EXPECT_VIEWED(view_script(args, settle_and_save("volume per-bone\n", tmp.path), tmp.path));
+  const skelarap::Mesh viewer = skelarap::read_mesh(tmp / "viewer.obj").mesh;
+  EXPECT_LT(relative_distance(viewer, deformed(args + " --volume per-bone", tmp.path, "cli.obj")), 2e-3);
+  // ... and it is not the shape without the constraint.
+  EXPECT_GT(relative_distance(viewer, deformed(args, tmp.path, "off.obj")), 1e-3);
+}
+
+TEST(Viewer, AFailedScreenshotNamesItsLine) {
+  // save-mesh named its line when it failed; a screenshot, written at the end of the
+  // frame, failed with the bare error.
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_DISPLAY();
+  skelarap::test::TempDir tmp;
+  const fs::path shot = tmp / "no/such/folder/x.png";
+  const CliRun r = view_script(quote(files.mesh), "wait-frames 1\nscreenshot " + shot.string() + "\nquit\n", tmp.path);
+  if (r.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << r.output;
+  EXPECT_EQ(r.status, 1) << r.output;
+  EXPECT_THAT(r.output, ::testing::HasSubstr("line 2 (screenshot): image " + shot.string()));
+  EXPECT_THAT(r.output, ::testing::HasSubstr("does not exist"));
+}
+
+TEST(Viewer, WaitConvergedTimeoutIsBounded) {
+  // wait-converged 10000000000 timed out at once: now + 1e13 ms overflowed the clock.
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_DISPLAY();
+  skelarap::test::TempDir tmp;
+  const std::string args = quote(files.mesh) + " -c " + quote(files.constraints);
+  for (const std::string timeout : {"10000000000", "1e10", "86401", "0", "-5"}) {
+    SCOPED_TRACE(timeout);
+    const CliRun r = view_script(args, "wait-frames 1\nwait-converged " + timeout + "\nquit\n", tmp.path);
+    if (r.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << r.output;
+    EXPECT_EQ(r.status, 1) << r.output;
+    EXPECT_THAT(r.output, ::testing::HasSubstr("line 2 (wait-converged): the timeout must be a number of seconds above 0 "
+                                               "and at most 86400 (a day), got '" + timeout + "'"));
+    EXPECT_THAT(r.output, ::testing::Not(::testing::HasSubstr("timed out")));
+  }
+  // The longest one is a wait like any other.
+  EXPECT_VIEWED(view_script(args, "wait-converged 86400\nsave-mesh " + (tmp / "bent.obj").string() + "\nquit\n", tmp.path));
+  EXPECT_TRUE(fs::exists(tmp / "bent.obj"));
 }

@@ -4,6 +4,7 @@ add_library(skelarap_viewer STATIC
   gl_util.cpp
   image.cpp
   offscreen.cpp
+  output_paths.cpp
   renderer.cpp
   render_command.cpp
   live_deformer.cpp
@@ -14,7 +15,7 @@ target_include_directories(skelarap_viewer SYSTEM PRIVATE ${SKELARAP_STB_INCLUDE
 target_compile_definitions(skelarap_viewer PRIVATE GL_GLEXT_PROTOTYPES=1)
 target_link_libraries(skelarap_viewer
   PUBLIC skelarap::skelarap
-  PRIVATE PkgConfig::SKELARAP_IMGUI glfw OpenGL::OpenGL OpenGL::EGL Threads::Threads OpenMP::OpenMP_CXX
+  PRIVATE PkgConfig::SKELARAP_IMGUI glfw OpenGL::OpenGL OpenGL::EGL Threads::Threads
           nlohmann_json::nlohmann_json)
 target_compile_options(skelarap_viewer PRIVATE -Wall -Wextra $<$<BOOL:${SKELARAP_WERROR}>:-Werror>)
 

@@ -16,8 +16,8 @@ struct Image {
   double covered_fraction(const std::uint8_t background[3]) const;
 };
 
-/// Writes a PNG through a temporary file in the same folder and a rename, so a
-/// failure never leaves a partial image. Throws IoError.
+/// Writes a PNG atomically (write_text_file_atomically: a temporary file in the same
+/// folder, then a rename), so a failure never leaves a partial image. Throws IoError.
 void write_png(const std::filesystem::path& path, const Image& image);
 
 /// Places images side by side (same height, padded with `background`).

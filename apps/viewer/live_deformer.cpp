@@ -4,7 +4,6 @@
 #include <skelarap/metrics.h>
 
 #include <memory>
-#include <omp.h>
 
 namespace skelarap::viewer {
 
@@ -38,11 +37,12 @@ void LiveDeformer::post_locked() {
   wake_.notify_all();
 }
 
-void LiveDeformer::set_options(const DeformOptions& options) {
+std::uint64_t LiveDeformer::set_options(const DeformOptions& options) {
   std::lock_guard lock(mutex_);
   options_ = options;
   options_changed_ = true;
   post_locked();
+  return ++options_ticket_;
 }
 
 void LiveDeformer::set_constraints(const std::vector<int>& vertices, const Eigen::MatrixX3d& targets) {
@@ -71,6 +71,12 @@ bool LiveDeformer::latest(LiveFrame& out, std::uint64_t have) const {
   return true;
 }
 
+std::optional<std::string> LiveDeformer::options_verdict(std::uint64_t ticket) const {
+  std::lock_guard lock(mutex_);
+  if (options_ticket_tried_ < ticket) return std::nullopt;
+  return options_error_;
+}
+
 std::uint64_t LiveDeformer::request_generation() const {
   std::lock_guard lock(mutex_);
   return request_generation_;
@@ -82,10 +88,6 @@ bool LiveDeformer::idle(std::uint64_t shown) const {
 }
 
 void LiveDeformer::run() {
-  // The core's OpenMP loops spin at their barriers; sharing the cores with the UI
-  // thread and the GL rasterizer, that costs more than it gains. Half the cores
-  // for the solver (this thread's setting only).
-  omp_set_num_threads(std::max(1, int(std::thread::hardware_concurrency()) / 2));
   std::unique_ptr<Deformer> deformer;
   Eigen::MatrixX3d U = rest_.V;
   bool have_solution = false;        // U is a solution worth warm-starting from
@@ -100,7 +102,7 @@ void LiveDeformer::run() {
     Eigen::MatrixX3d targets;
     bool options_changed = false, constraints_changed = false;
     int step = 1;
-    std::uint64_t generation = 0;
+    std::uint64_t generation = 0, options_ticket = 0;
     {
       std::unique_lock lock(mutex_);
       // Sleep while the newest request is answered and settled.
@@ -110,6 +112,7 @@ void LiveDeformer::run() {
       if (generation != answered) iterations_since_request = 0, error.clear();
       options = options_;
       options_changed = options_changed_;
+      options_ticket = options_ticket_;
       constraints_changed = constraints_changed_ || options_changed_;
       options_changed_ = constraints_changed_ = false;
       vertices = vertices_;
@@ -120,14 +123,28 @@ void LiveDeformer::run() {
     bool settled = false;
     SolveReport report;
     double factorization_ms = 0;
+    // The Deformer's constructor is the core's check of the options: its verdict goes
+    // to options_verdict() at once, before the factorization and the solve.
+    const auto tell_options = [&](const std::string& verdict) {
+      if (!options_changed) return;
+      std::lock_guard lock(mutex_);
+      options_ticket_tried_ = options_ticket;
+      options_error_ = verdict;
+    };
     try {
       if (options_changed || !deformer) {
         deformer.reset();
         need_constraints = true;
-        const SkeletonEdges* skeleton = options.method == Method::SkeletonArap && skeleton_ ? &*skeleton_ : nullptr;
-        if (options.method == Method::SkeletonArap && !skeleton)
-          throw InvalidInput("skeleton-ARAP needs a skeleton: start the viewer with -s SKELETON.json");
-        deformer = std::make_unique<Deformer>(rest_, options, skeleton);
+        try {
+          const SkeletonEdges* skeleton = options.method == Method::SkeletonArap && skeleton_ ? &*skeleton_ : nullptr;
+          if (options.method == Method::SkeletonArap && !skeleton)
+            throw InvalidInput("skeleton-ARAP needs a skeleton: start the viewer with -s SKELETON.json");
+          deformer = std::make_unique<Deformer>(rest_, options, skeleton);
+        } catch (const std::exception& e) {
+          tell_options(e.what());
+          throw;
+        }
+        tell_options("");
       }
       if (constraints_changed) need_constraints = true;
       if (vertices.empty()) throw InvalidInput("nothing is constrained yet: select anchors and a handle group");

@@ -44,7 +44,8 @@ class LiveDeformer {
   LiveDeformer& operator=(const LiveDeformer&) = delete;
 
   // Requests: never block on a solve, each one supersedes the previous of its kind.
-  void set_options(const DeformOptions& options);
+  /// Returns a ticket for options_verdict().
+  std::uint64_t set_options(const DeformOptions& options);
   /// A new constrained set (refactorization in the worker) and its targets (#vertices x 3).
   void set_constraints(const std::vector<int>& vertices, const Eigen::MatrixX3d& targets);
   /// New targets for the same vertices (back-substitutions only).
@@ -53,6 +54,11 @@ class LiveDeformer {
 
   /// Copies the newest frame when it is newer than the one of sequence `have`; true if so.
   bool latest(LiveFrame& out, std::uint64_t have) const;
+  /// What the core said of the options of `ticket` (or of newer ones) when the worker
+  /// built its Deformer with them: "" when it took them, else its error (a Poisson ratio
+  /// above 0.5, a volume constraint with LSE, an open mesh ...). Empty while the worker
+  /// has not tried them yet.
+  std::optional<std::string> options_verdict(std::uint64_t ticket) const;
   /// Generation of the newest request.
   std::uint64_t request_generation() const;
   /// True when the newest request has been answered, no more iterations will run,
@@ -77,6 +83,9 @@ class LiveDeformer {
   int iterations_per_step_ = 2;
   bool options_changed_ = true, constraints_changed_ = true;
   std::uint64_t request_generation_ = 0;
+  std::uint64_t options_ticket_ = 0;           // counts set_options calls
+  std::uint64_t options_ticket_tried_ = 0;     // the newest options the worker built a Deformer with
+  std::string options_error_;                  // and what that threw ("" when it worked)
   // Worker state shared with the UI (guarded by mutex_).
   LiveFrame frame_;
   bool settled_ = true;  // the answered request needs no more iterations

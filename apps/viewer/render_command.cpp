@@ -1,6 +1,7 @@
 #include "render_command.h"
 
 #include "offscreen.h"
+#include "output_paths.h"
 #include "renderer.h"
 
 #include <skelarap/deform.h>
@@ -10,7 +11,6 @@
 
 #include <filesystem>
 #include <sstream>
-#include <utility>
 
 namespace fs = std::filesystem;
 
@@ -82,12 +82,9 @@ RenderSummary run_render(const RenderRequest& r) {
   if (r.frame != "rest" && r.frame != "deformed" && r.frame != "union")
     throw InvalidInput("unknown --frame '" + r.frame + "' (choose rest, deformed or union)");
   if (r.output.empty()) throw InvalidInput("no output image: -o OUT.png");
-  // The image is PNG whatever the name: -o cap.off replaced the input mesh with one.
-  if (lowercase_extension(r.output) != ".png") throw InvalidInput("image " + r.output + ": it is written as PNG, so its name must end in .png");
-  for (const auto& [input, what] : {std::pair{r.mesh, "input mesh"}, std::pair{r.constraints, "constraints file"},
-                                    std::pair{r.skeleton, "skeleton file"}})
-    if (!input.empty() && same_file(r.output, input))
-      throw InvalidInput("image " + r.output + " is the " + what + ": give another file name");
+  check_png_name(r.output);
+  check_not_an_input(r.output, "image",
+                     {{r.mesh, "input mesh"}, {r.constraints, "constraints file"}, {skeleton_file(r.skeleton), "skeleton file"}});
   if (r.iterations < 0) throw InvalidInput("--iterations must be >= 0, got " + std::to_string(r.iterations));
   const fs::path out_dir = fs::absolute(fs::path(r.output)).parent_path();
   if (!fs::is_directory(out_dir)) throw IoError("image " + r.output + ": the folder " + out_dir.string() + " does not exist");

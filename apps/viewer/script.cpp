@@ -78,25 +78,42 @@ void ScriptRunner::step(ScriptControl& control) {
     if (waiting_converged_) {
       if (!control.deformation_idle()) {
         if (std::chrono::steady_clock::now() > wait_deadline_)
-          throw InvalidInput("script " + source_ + " line " + std::to_string(c.line) +
-                             ": wait-converged timed out (the deformation is still running)");
+          throw InvalidInput(where(c) + ": wait-converged timed out (the deformation is still running)");
         return;
       }
       waiting_converged_ = false;
       if (const std::string error = control.deformation_error(); !error.empty())
-        throw InvalidInput("script " + source_ + " line " + std::to_string(c.line) + ": the deformation failed: " + error);
+        throw InvalidInput(where(c) + ": the deformation failed: " + error);
       ++next_;
       continue;
     }
+    if (waiting_settings_) {
+      const std::optional<std::string> verdict = control.settings_verdict();
+      if (!verdict) return;  // the worker takes them up within one of its steps
+      waiting_settings_ = false;
+      if (!verdict->empty()) throw InvalidInput(where(c) + ": " + *verdict);
+      ++next_;
+      continue;
+    }
+    last_ = next_;
     try {
       execute(c, control);
     } catch (const std::exception& e) {
-      throw InvalidInput("script " + source_ + " line " + std::to_string(c.line) + " (" + c.name + "): " + e.what());
+      throw InvalidInput(where(c) + ": " + e.what());
     }
-    if (waiting_converged_) return;  // checked from the next frame on
+    if (waiting_converged_ || waiting_settings_) return;  // checked from the next frame on
     ++next_;
     if (frames_to_wait_ > 0 || c.name.rfind("screenshot", 0) == 0) return;  // a screenshot is taken at the end of this frame
   }
+}
+
+std::string ScriptRunner::where(const ScriptCommand& c) const {
+  return "script " + source_ + " line " + std::to_string(c.line) + " (" + c.name + ")";
+}
+
+void ScriptRunner::fail_last(const std::string& what) const {
+  if (commands_.empty()) throw InvalidInput("script " + source_ + ": " + what);
+  throw InvalidInput(where(commands_[last_]) + ": " + what);
 }
 
 void ScriptRunner::execute(const ScriptCommand& c, ScriptControl& control) {
@@ -129,6 +146,7 @@ void ScriptRunner::execute(const ScriptCommand& c, ScriptControl& control) {
              c.name == "iterations") {
     expect_args(c, 1);
     control.set_setting(c.name, a[0]);
+    waiting_settings_ = c.name != "iterations";  // the viewer checks that one itself
   } else if (c.name == "view") {
     expect_args(c, 1);
     control.set_view(a[0]);
@@ -140,9 +158,13 @@ void ScriptRunner::execute(const ScriptCommand& c, ScriptControl& control) {
     frames_to_wait_ = std::max(0, parse_integer(a[0]));
   } else if (c.name == "wait-converged") {
     if (a.size() > 1) throw InvalidInput("wait-converged takes at most a timeout in seconds");
-    const float seconds = a.empty() ? 120.0f : to_float(a[0]);
+    const double seconds = a.empty() ? 120.0 : parse_number(a[0]);
+    if (!(seconds > 0 && seconds <= kMaxWaitSeconds))
+      throw InvalidInput("the timeout must be a number of seconds above 0 and at most " + std::to_string(kMaxWaitSeconds) +
+                         " (a day), got '" + a[0] + "'");
     waiting_converged_ = true;
-    wait_deadline_ = std::chrono::steady_clock::now() + std::chrono::milliseconds(long(seconds * 1000));
+    wait_deadline_ = std::chrono::steady_clock::now() +
+                     std::chrono::duration_cast<std::chrono::steady_clock::duration>(std::chrono::duration<double>(seconds));
   } else if (c.name == "screenshot" || c.name == "screenshot-window") {
     expect_args(c, 1);
     control.screenshot(a[0], c.name == "screenshot-window");

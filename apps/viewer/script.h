@@ -17,18 +17,24 @@
 ///   rotate GROUP degrees           rotate a handle group about the view axis through its centroid
 ///                                  (or its bone's joint)
 ///   method lse|arap|skeleton-arap  coupling two-way|one-way   skeleton-weight L   axis-weight A   poisson-ratio NU
-///   volume off|global              iterations N (per step)
+///   volume off|global|per-bone     (not with lse; per-bone: skeleton-arap only)   iterations N (per step, 1 to 1000)
 ///   view front|side|top|...        frame
-///   wait-frames N                  wait-converged [SECONDS]   (default 120 s, then an error;
-///                                  also an error when the deformation failed)
-///   screenshot PATH                the 3D view without the panel, PNG
+///   wait-frames N                  wait-converged [SECONDS]   (more than 0, at most 86400 (a day),
+///                                  default 120 s, then an error; also an error when the deformation failed)
+///   screenshot PATH                the 3D view without the panel, PNG (PATH must end in .png)
 ///   screenshot-window PATH         the whole window, panel included
 ///   save-constraints PATH          load-constraints PATH      save-mesh PATH
 ///   quit
-/// The anchor set made at start-up is the group "anchors".
+/// The anchor set made at start-up is the group "anchors". A setting line waits for the
+/// core to check the setting, alone and with the others, and fails there: the ranges are
+/// the CLI's options' (poisson-ratio 0.7 fails, so does volume global after method lse,
+/// or on an open mesh). No output (screenshot, save-constraints, save-mesh) may be one of
+/// the viewer's inputs: the mesh, the constraints and skeleton files it started with, or
+/// the script.
 
 #include <chrono>
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -54,8 +60,13 @@ class ScriptControl {
   virtual void select_bone(const std::string& group, const std::string& bone, float min_weight) = 0;
   virtual void drag(const std::string& group, float dx, float dy) = 0;
   virtual void rotate(const std::string& group, float degrees) = 0;
-  /// Method settings by name: method, coupling, skeleton-weight, axis-weight, volume, iterations.
+  /// Method settings by name: method, coupling, skeleton-weight, axis-weight, poisson-ratio,
+  /// volume, iterations.
   virtual void set_setting(const std::string& key, const std::string& value) = 0;
+  /// What the core said of the settings set last, once the deformation has tried them: ""
+  /// when it took them, else why not. Empty until then. A setting line waits for it, so
+  /// that a value the core refuses fails at that line.
+  virtual std::optional<std::string> settings_verdict() = 0;
   virtual void set_view(const std::string& name) = 0;
   virtual void frame_all() = 0;
   /// PNG of the 3D view, or of the whole window with the panel (with_panel).
@@ -87,15 +98,25 @@ class ScriptRunner {
   /// Throws skelarap::InvalidInput "script FILE line N: ..." when a command fails.
   void step(ScriptControl& control);
   bool done() const { return next_ >= commands_.size(); }
+  /// Fails for the command step() ran last, named as step() names its errors: for work
+  /// that ends after step() returned (a screenshot is written at the end of the frame).
+  [[noreturn]] void fail_last(const std::string& what) const;
+
+  /// The longest wait-converged timeout, in seconds: a day. Bounded so that now +
+  /// timeout fits the clock's nanoseconds (1e10 s overflowed it: an instant timeout).
+  static constexpr int kMaxWaitSeconds = 86400;
 
  private:
   void execute(const ScriptCommand& c, ScriptControl& control);
+  std::string where(const ScriptCommand& c) const;  // "script FILE line N (name)"
 
   std::vector<ScriptCommand> commands_;
   std::string source_;
   size_t next_ = 0;
+  size_t last_ = 0;  // the command run last
   int frames_to_wait_ = 0;
   bool waiting_converged_ = false;
+  bool waiting_settings_ = false;  // for the core's verdict on the settings of the current line
   std::chrono::steady_clock::time_point wait_deadline_;
 };
 

@@ -4,6 +4,7 @@
 #include "image.h"
 #include "live_deformer.h"
 #include "offscreen.h"
+#include "output_paths.h"
 #include "renderer.h"
 #include "script.h"
 
@@ -49,6 +50,7 @@ struct Group {
   Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
   Vector3d t = Vector3d::Zero();
   Vector3d center = Vector3d::Zero();
+  std::string center_bone;  // the bone whose origin `center` is (loaded constraints), saved by name
   std::optional<Vector3d> pivot;  // rest position to rotate about (a bone's joint), else the centroid
   Vector3f color = kAnchorColor;
 
@@ -61,17 +63,9 @@ enum class Tool { Camera, Brush, Box, Move, Rotate };
 std::string glfw_last_error;
 void glfw_error(int, const char* description) { glfw_last_error = description; }
 
-// A weight setting, > 0 (or >= 0 where 0 switches the term off). Checked here, not by
-// the worker's Deformer, so that a script line with a bad value fails at that line.
-double parse_weight(const std::string& name, const std::string& value, bool zero_allowed) {
-  const double w = parse_number(value);
-  if (w < 0 || (!zero_allowed && w == 0))
-    throw InvalidInput("the " + name + " must be a finite number " + (zero_allowed ? ">= 0" : "> 0") + ", got '" +
-                       value + "'");
-  return w;
-}
-
 const char* kMethods[] = {"lse", "arap", "skeleton-arap"};
+const char* kVolumes[] = {"off", "global", "per-bone"};  // VolumeConstraint's order
+static_assert(int(VolumeConstraint::Off) == 0 && int(VolumeConstraint::Global) == 1 && int(VolumeConstraint::PerBone) == 2);
 const char* kViews[] = {"front", "back", "left", "right", "top", "bottom", "iso"};
 
 }  // namespace
@@ -93,13 +87,12 @@ class Viewer final : public ScriptControl {
   void set_setting(const std::string& key, const std::string& value) override;
   void set_view(const std::string& name) override;
   void frame_all() override;
-  void screenshot(const fs::path& path, bool with_panel) override {
-    (with_panel ? pending_window_screenshot_ : pending_screenshot_) = path;
-  }
+  void screenshot(const fs::path& path, bool with_panel) override;
   void save_constraints(const fs::path& path) override;
   void load_constraints(const fs::path& path) override;
   void save_mesh(const fs::path& path) override;
   bool deformation_idle() override;
+  std::optional<std::string> settings_verdict() override { return live_->options_verdict(options_ticket_); }
   std::string deformation_error() override { return frame_.error; }
   void quit() override { quit_ = true; }
 
@@ -118,7 +111,11 @@ class Viewer final : public ScriptControl {
   void update_overlay();
   void handle_mouse();
   void draw_panel();
-  void take_screenshot(std::optional<fs::path>& pending);
+  struct PendingScreenshot {
+    fs::path path;
+    bool for_script = false;  // asked for by a script line, which a failure then names
+  };
+  void take_screenshot(std::optional<PendingScreenshot>& pending);
   template <class F>
   void guarded(F&& action);
   void report(const std::string& text, bool error) {
@@ -127,6 +124,7 @@ class Viewer final : public ScriptControl {
   }
 
   ViewRequest request_;
+  std::vector<NamedInput> inputs_;  // the files the viewer started from, which no output may replace
   MeshFile file_;
   SkinWeights skin_;      // the rig's bones, for select-bone (empty without a rig)
   int bone_choice_ = 0;   // the panel's bone list
@@ -143,6 +141,7 @@ class Viewer final : public ScriptControl {
   std::vector<int> owner_;  // #V: group of each vertex, -1 when free
   int current_ = 0;
   DeformOptions options_;
+  std::uint64_t options_ticket_ = 0;  // of the newest options sent to the worker
   int iterations_per_step_ = 2;
   LiveFrame frame_;
   int win_w_ = 1, win_h_ = 1, fb_w_ = 1, fb_h_ = 1;
@@ -158,11 +157,16 @@ class Viewer final : public ScriptControl {
   std::string new_group_name_ = "handle";
   std::string message_;
   bool message_is_error_ = false;
-  std::optional<fs::path> pending_screenshot_, pending_window_screenshot_;  // taken after drawing
+  std::optional<PendingScreenshot> pending_screenshot_, pending_window_screenshot_;  // taken after drawing
   bool quit_ = false;
 };
 
-Viewer::Viewer(const ViewRequest& request) : request_(request) {
+Viewer::Viewer(const ViewRequest& request)
+    : request_(request),
+      inputs_{{request.mesh, "input mesh"},
+              {request.constraints, "constraints file"},
+              {skeleton_file(request.skeleton), "skeleton file"},
+              {request.script, "script"}} {
   int width = 0, height = 0;
   parse_size(request.size, width, height);
   camera_.up = parse_axis(request.up);
@@ -302,6 +306,7 @@ void Viewer::assign(int g, const std::vector<int>& vertices, bool add) {
   for (Group& group : groups_) {
     if (group.vertices.empty()) group.pivot.reset();  // a cleared group forgets its bone
     if (!group.R.isIdentity(1e-12) || group.vertices.empty()) continue;
+    group.center_bone.clear();
     group.center.setZero();
     for (int v : group.vertices) group.center += file_.mesh.V.row(v).transpose();
     group.center /= double(group.vertices.size());
@@ -334,7 +339,7 @@ void Viewer::push_targets() {
 }
 
 void Viewer::push_options() {
-  live_->set_options(options_);
+  options_ticket_ = live_->set_options(options_);
   overlay_dirty_ = true;
 }
 
@@ -419,12 +424,15 @@ void Viewer::set_setting(const std::string& key, const std::string& value) {
     live_->set_iterations_per_step(n);
     return;
   }
+  // Ranges and combinations (poisson-ratio 0.7, volume global with lse) are left to the
+  // core's Deformer, which the worker builds with them: settings_verdict() passes on
+  // what it said, so that the ranges live in the library alone.
   DeformOptions o = options_;
   if (key == "method") o.method = parse_method(value);
   else if (key == "coupling") o.coupling = parse_coupling(value);
-  else if (key == "skeleton-weight") o.skeleton_weight = parse_weight("skeleton weight", value, false);
-  else if (key == "axis-weight") o.axis_weight = parse_weight("axis weight", value, true);
-  else if (key == "poisson-ratio") o.poisson_ratio = parse_weight("Poisson ratio", value, true);
+  else if (key == "skeleton-weight") o.skeleton_weight = parse_number(value);
+  else if (key == "axis-weight") o.axis_weight = parse_number(value);
+  else if (key == "poisson-ratio") o.poisson_ratio = parse_number(value);
   else if (key == "volume") o.volume = parse_volume_constraint(value);
   else throw InvalidInput("unknown setting '" + key + "'");
   if (o.method == Method::SkeletonArap && !skeleton_)
@@ -444,7 +452,15 @@ void Viewer::frame_all() {
   camera_.frame(lo, hi, float(fb_w_) / float(std::max(fb_h_, 1)));
 }
 
+void Viewer::screenshot(const fs::path& path, bool with_panel) {
+  // Checked now, so that a script fails at this line; written after the frame is drawn.
+  check_png_name(path);
+  check_not_an_input(path, "image", inputs_);
+  (with_panel ? pending_window_screenshot_ : pending_screenshot_) = PendingScreenshot{path, script_ && !script_->done()};
+}
+
 void Viewer::save_constraints(const fs::path& path) {
+  check_not_an_input(path, "constraints", inputs_);
   ConstraintSet set;
   for (const Group& g : groups_) {
     if (g.vertices.empty()) continue;  // a group must select something
@@ -455,7 +471,9 @@ void Viewer::save_constraints(const fs::path& path) {
       Motion motion;
       motion.translate = g.t;
       const Eigen::AngleAxisd aa(g.R);
-      if (std::abs(aa.angle()) > 1e-12) motion.rotate = Rotation{aa.axis(), aa.angle() * 180 / std::numbers::pi, g.center, {}};
+      // A bone's name as the centre stays a name: `skelarap deform` resolves it to the same origin.
+      if (std::abs(aa.angle()) > 1e-12)
+        motion.rotate = Rotation{aa.axis(), aa.angle() * 180 / std::numbers::pi, g.center, g.center_bone};
       out.motion = motion;
     }
     set.groups.push_back(out);
@@ -492,6 +510,13 @@ void Viewer::load_constraints(const fs::path& path) {
       if (motion->rotate) {
         g.R = Eigen::AngleAxisd(motion->rotate->degrees * std::numbers::pi / 180, motion->rotate->axis.normalized()).toRotationMatrix();
         g.center = motion->rotate->center;
+        if (const std::string& bone = motion->rotate->center_bone; !bone.empty()) {
+          // A bone's name: its bind-pose origin, as resolve_constraints takes it (which
+          // has checked above that the rig has the bone). The group turns about it too.
+          g.center = skin_.find(bone)->origin;
+          g.center_bone = bone;
+          g.pivot = g.center;
+        }
       }
     }
   }
@@ -509,6 +534,7 @@ void Viewer::load_constraints(const fs::path& path) {
 }
 
 void Viewer::save_mesh(const fs::path& path) {
+  check_not_an_input(path, "mesh", inputs_);
   write_mesh(path, file_, frame_.U);
   report("saved the mesh to " + path.string(), false);
 }
@@ -647,8 +673,11 @@ void Viewer::draw_panel() {
           guarded([&] { set_setting("poisson-ratio", std::to_string(nu)); });
       }
     }
-    bool volume = options_.volume == VolumeConstraint::Global;
-    if (ImGui::Checkbox("hold the volume", &volume)) guarded([&] { set_setting("volume", volume ? "global" : "off"); });
+    if (options_.method != Method::Lse || options_.volume != VolumeConstraint::Off) {  // LSE has none
+      int volume = int(options_.volume);
+      if (ImGui::Combo("hold the volume", &volume, kVolumes, options_.method == Method::SkeletonArap ? 3 : 2))
+        guarded([&] { set_setting("volume", kVolumes[volume]); });
+    }
     int iterations = iterations_per_step_;
     if (ImGui::SliderInt("iterations/step", &iterations, 1, 20)) guarded([&] { set_setting("iterations", std::to_string(iterations)); });
     ImGui::Text("volume change  %+.3f %%", 100 * frame_.volume_change);
@@ -759,7 +788,7 @@ void Viewer::draw_panel() {
     if (ImGui::Button("load")) guarded([&] { load_constraints(constraints_path_); });
     ImGui::InputText("##screenshot", &screenshot_out_);
     ImGui::SameLine();
-    if (ImGui::Button("screenshot")) screenshot(screenshot_out_, false);
+    if (ImGui::Button("screenshot")) guarded([&] { screenshot(screenshot_out_, false); });
   }
   ImGui::End();
 
@@ -770,16 +799,19 @@ void Viewer::draw_panel() {
   if (box_dragging_) draw->AddRect(box_start_, mouse, IM_COL32(255, 220, 60, 220), 0, 0, 1.5f);
 }
 
-void Viewer::take_screenshot(std::optional<fs::path>& pending) {
+void Viewer::take_screenshot(std::optional<PendingScreenshot>& pending) {
   if (!pending) return;
-  const fs::path path = *pending;
+  const PendingScreenshot shot = *pending;
   pending.reset();
   glReadBuffer(GL_BACK);
-  guarded([&] {
-    write_png(path, read_pixels(fb_w_, fb_h_));
-    report("saved a screenshot to " + path.string(), false);
-  });
-  if (script_ && message_is_error_) throw IoError(message_);  // a script must not go on silently
+  try {
+    write_png(shot.path, read_pixels(fb_w_, fb_h_));
+    report("saved a screenshot to " + shot.path.string(), false);
+  } catch (const std::exception& e) {
+    report(e.what(), true);
+    // A script must not go on silently; its screenshot line ran in this frame's step().
+    if (shot.for_script) script_->fail_last(e.what());
+  }
 }
 
 void Viewer::run() {
