@@ -10,9 +10,17 @@
 #include <fcntl.h>
 #include <unistd.h>
 
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
 #include <cctype>
 #include <cerrno>
+#include <cstdint>
+#include <cstdio>
 #include <cstring>
+#include <fstream>
+#include <iterator>
+#include <optional>
 #include <sstream>
 
 namespace skelarap {
@@ -20,13 +28,21 @@ namespace skelarap {
 namespace fs = std::filesystem;
 using detail::Polygons;
 
-MeshFormat mesh_format_from_path(const fs::path& path) {
-  const std::string extension = lowercase_extension(path);
+namespace {
+
+std::optional<MeshFormat> format_of_extension(const std::string& extension) {
   if (extension == ".obj") return MeshFormat::Obj;
   if (extension == ".off") return MeshFormat::Off;
   if (extension == ".ply") return MeshFormat::Ply;
   if (extension == ".stl") return MeshFormat::Stl;
   if (detail::is_scene_extension(extension)) return MeshFormat::Scene;
+  return std::nullopt;
+}
+
+}  // namespace
+
+MeshFormat mesh_format_from_path(const fs::path& path) {
+  if (const std::optional<MeshFormat> format = format_of_extension(lowercase_extension(path))) return *format;
   throw InvalidInput(path.string() + ": unknown mesh format " + detail::quoted(path.extension().string()) +
                      (have_scene_formats()
                           ? " (expected .obj, .off, .ply, .stl, or a scene format that assimp reads: .gltf, "
@@ -94,6 +110,7 @@ void check_faces(const fs::path& path, const Polygons& polygons, Eigen::Index ve
 /// `attributes` supplies the OBJ texture coordinates, normals and verbatim lines, or the scene.
 void write_faces(const fs::path& path, const MeshFile& attributes, const Polygons& polygons,
                  const Eigen::MatrixX3d& V) {
+  check_mesh_output_name(path);
   const MeshFormat format = mesh_format_from_path(path);
   check_finite(path, V);
   check_faces(path, polygons, V.rows());
@@ -194,6 +211,137 @@ void write_text_file_atomically(const fs::path& path, const std::string& text) {
   std::error_code ec;
   fs::rename(temporary, path, ec);  // atomic: readers see the old file or the new one
   if (ec) discard_temporary(-1, temporary, path, ec.message());
+}
+
+void check_mesh_output_name(const fs::path& path) {
+  const std::optional<MeshFormat> format = format_of_extension(lowercase_extension(path));
+  if (!format)
+    throw InvalidInput("cannot write " + path.string() + ": unknown mesh format " +
+                       detail::quoted(path.extension().string()) + " (skelarap writes .obj, .off, .ply, .stl" +
+                       (have_scene_formats() ? " and the scene formats " + detail::scene_writer_extensions()
+                                             : "; this build has no assimp for scene formats") +
+                       ")");
+  if (*format == MeshFormat::Scene) detail::check_scene_output_name(path);
+}
+
+namespace {
+
+/// The JSON of a glTF file: the whole .gltf, or a .glb's first chunk. Null when it is
+/// not there or not JSON (read_mesh says why).
+nlohmann::json gltf_json(const fs::path& path, const std::string& extension) {
+  std::ifstream in(path, std::ios::binary);
+  std::string text;
+  if (extension == ".gltf") {
+    text.assign(std::istreambuf_iterator<char>(in), {});
+  } else {  // GLB: a 12-byte header, then chunks of (length, type, data), the JSON first
+    char header[20];
+    if (!in.read(header, sizeof header) || std::memcmp(header, "glTF", 4) != 0 || std::memcmp(header + 16, "JSON", 4) != 0)
+      return nullptr;
+    std::uint32_t length = 0;
+    std::memcpy(&length, header + 12, sizeof length);  // little-endian, as the machines here
+    text.resize(std::min<std::size_t>(length, 1u << 28));
+    if (!in.read(text.data(), static_cast<std::streamsize>(text.size()))) return nullptr;
+  }
+  return nlohmann::json::parse(text, nullptr, false);  // a discarded value when malformed
+}
+
+}  // namespace
+
+std::vector<fs::path> files_read_by_read_mesh(const fs::path& path) {
+  std::vector<fs::path> files = {path};
+  const std::string extension = lowercase_extension(path);
+  if (extension != ".gltf" && extension != ".glb") return files;
+  const nlohmann::json gltf = gltf_json(path, extension);
+  if (!gltf.is_object()) return files;
+  // assimp opens "<folder of path>/<uri>" as written, without decoding %-escapes.
+  const std::string folder = path.has_parent_path() ? path.parent_path().string() + "/" : "";
+  for (const char* list : {"buffers", "images"}) {
+    const auto it = gltf.find(list);
+    if (it == gltf.end() || !it->is_array()) continue;
+    for (const nlohmann::json& entry : *it) {
+      if (!entry.is_object() || !entry.contains("uri") || !entry["uri"].is_string()) continue;
+      const std::string& uri = entry["uri"].get_ref<const std::string&>();
+      if (!uri.empty() && uri.rfind("data:", 0) != 0) files.push_back(folder + uri);
+    }
+  }
+  return files;
+}
+
+std::vector<fs::path> files_written_by_write_mesh(const fs::path& path, const MeshFile& file) {
+  std::vector<fs::path> files = {path};
+  if (format_of_extension(lowercase_extension(path)) == MeshFormat::Scene)
+    for (fs::path& companion : detail::scene_companions(path, file)) files.push_back(std::move(companion));
+  return files;
+}
+
+// --- all or nothing -----------------------------------------------------------------------
+
+namespace {
+
+/// A hidden second name for the file at `path`, beside it, that keeps its contents when
+/// `path` is replaced: a hard link (nothing is copied), or a copy where the file system
+/// has no links. linkat without AT_SYMLINK_FOLLOW: a symbolic link is kept as a link.
+fs::path keep_aside(const fs::path& path) {
+  return detail::create_beside(path, ".keep-", [&](const fs::path& candidate) {
+    if (::linkat(AT_FDCWD, path.c_str(), AT_FDCWD, candidate.c_str(), 0) == 0) return true;
+    if (errno == EEXIST) return false;
+    std::error_code error;
+    if (fs::is_symlink(fs::symlink_status(path, error)))
+      fs::copy_symlink(path, candidate, error);
+    else
+      fs::copy_file(path, candidate, error);  // never over an existing file
+    if (!error) return true;
+    if (error == std::errc::file_exists) return false;
+    fail_write(path, "cannot keep the file that is there for a rollback (" + error.message() + ")");
+  });
+}
+
+}  // namespace
+
+const fs::path& OutputTransaction::will_write(const fs::path& path) {
+  std::error_code error;
+  if (fs::is_directory(path, error)) fail_write(path, "it is a folder");
+  const fs::file_status status = fs::symlink_status(path, error);
+  if (error && error != std::errc::no_such_file_or_directory) fail_write(path, error.message());
+  // Named twice (a scene's write keeps its files again): the copies, put back last
+  // first, still end with the file that was there before the run.
+  kept_.push_back({path, fs::exists(status) ? keep_aside(path) : fs::path()});
+  return path;
+}
+
+void OutputTransaction::will_write(const std::vector<fs::path>& paths) {
+  for (const fs::path& path : paths) will_write(path);
+}
+
+void OutputTransaction::create_folders(const fs::path& folder) {
+  std::vector<fs::path> missing;  // deepest first
+  for (fs::path p = fs::absolute(folder); p.has_relative_path() && !fs::exists(p); p = p.parent_path())
+    missing.push_back(p);
+  std::error_code error;
+  fs::create_directories(folder, error);
+  if (error) throw IoError("cannot create the folder " + folder.string() + ": " + error.message());
+  created_folders_.insert(created_folders_.end(), missing.rbegin(), missing.rend());
+}
+
+void OutputTransaction::commit() {
+  for (const Kept& k : kept_)
+    if (!k.copy.empty()) ::unlink(k.copy.c_str());
+  kept_.clear();
+  created_folders_.clear();
+  committed_ = true;
+}
+
+OutputTransaction::~OutputTransaction() {
+  if (committed_) return;
+  // Best effort, in reverse order: a copy that cannot be put back stays beside the file,
+  // under its hidden name, rather than being lost.
+  for (auto k = kept_.rbegin(); k != kept_.rend(); ++k) {
+    if (k->copy.empty())
+      ::unlink(k->path.c_str());
+    else
+      ::rename(k->copy.c_str(), k->path.c_str());
+  }
+  for (auto f = created_folders_.rbegin(); f != created_folders_.rend(); ++f) ::rmdir(f->c_str());
 }
 
 bool same_file(const fs::path& a, const fs::path& b) {

@@ -70,6 +70,12 @@ std::string scene_writer_extensions() {
   return list;
 }
 
+void check_scene_output_name(const fs::path& path) {
+  if (scene_writer(lowercase_extension(path)) == nullptr)
+    throw InvalidInput("cannot write " + path.string() + ": assimp reads " + path.extension().string() +
+                       " but skelarap writes scenes only as " + scene_writer_extensions());
+}
+
 }  // namespace detail
 
 #if SKELARAP_HAVE_ASSIMP
@@ -342,44 +348,82 @@ fs::path create_export_folder(const fs::path& path) {
 
 }  // namespace
 
+std::vector<fs::path> scene_companions(const fs::path& path, const MeshFile& file) {
+  // What assimp 5.2's exporters write beside the file (from their sources; write_scene
+  // refuses anything else): glTF2 its buffer, COLLADA each embedded texture. The others
+  // write the one file.
+  const std::string extension = lowercase_extension(path), stem = path.stem().string();
+  if (extension == ".gltf") return {path.parent_path() / (stem + ".bin")};  // write_scene hands it <stem>.gltf
+  std::vector<fs::path> companions;
+  if (extension != ".dae" || file.scene == nullptr) return companions;
+  const aiScene& scene = *file.scene->scene;
+  for (unsigned t = 0; t < scene.mNumTextures; ++t) {
+    if (scene.mTextures[t] == nullptr) continue;
+    // ColladaExporter::WriteTextures' name, with its zero padding (that counts from t, not t + 1).
+    std::string number = std::to_string(t + 1);
+    number.insert(0, static_cast<std::size_t>((t < 1000) + (t < 100) + (t < 10)), '0');
+    const char* hint = scene.mTextures[t]->achFormatHint;
+    companions.push_back(path.parent_path() / (stem + "_texture_" + number + "." +
+                                               std::string(hint, strnlen(hint, HINTMAXTEXTURELEN))));
+  }
+  return companions;
+}
+
+namespace {
+
+/// Removes a folder and what is in it when it goes out of scope.
+struct RemovedAtExit {
+  fs::path folder;
+  ~RemovedAtExit() {
+    std::error_code ignored;
+    fs::remove_all(folder, ignored);
+  }
+};
+
+}  // namespace
+
 void write_scene(const fs::path& path, const MeshFile& file, const Polygons& polygons, const Eigen::MatrixX3d& V) {
-  const SceneWriter* writer = scene_writer(lowercase_extension(path));
-  if (writer == nullptr)
-    throw InvalidInput("cannot write " + path.string() + ": assimp reads " + path.extension().string() +
-                       " but skelarap writes scenes only as " + scene_writer_extensions());
+  check_scene_output_name(path);
+  const SceneWriter& writer = *scene_writer(lowercase_extension(path));
   // write_mesh has checked that V has file.mesh's vertex count.
   const std::unique_ptr<aiScene> scene = file.scene != nullptr ? deformed_copy(file, V) : scene_of(polygons, V);
   // The exporter may write several files (a .gltf and its .bin): all go to a fresh
-  // folder first under their final names, then each is renamed into place, so that a
+  // folder first under their final names, then they are renamed into place, so that a
   // failed export leaves nothing behind and overwrites nothing.
-  const fs::path staging = create_export_folder(path);
-  const auto discard = [&] {
-    std::error_code ignored;
-    fs::remove_all(staging, ignored);
-  };
+  const RemovedAtExit staging{create_export_folder(path)};
+  // glTF2's exporter names the buffer after the path it is given less its last ".gltf",
+  // wherever that is: for "x.gltf/A.GLTF" it wrote "x.bin", outside the folder. Given
+  // "<stem>.gltf", it writes "<stem>.bin" beside it.
+  const fs::path exported =
+      staging.folder / (writer.extension == ".gltf" ? path.stem().string() + ".gltf" : path.filename().string());
   Assimp::Exporter exporter;
-  if (exporter.Export(scene.get(), std::string(writer->exporter), (staging / path.filename()).string()) !=
-      aiReturn_SUCCESS) {
-    const std::string reason = exporter.GetErrorString();
-    discard();
-    throw IoError("cannot write " + path.string() + ": assimp's " + std::string(writer->exporter) +
-                  " exporter failed (" + reason + ")");
-  }
+  if (exporter.Export(scene.get(), std::string(writer.exporter), exported.string()) != aiReturn_SUCCESS)
+    throw IoError("cannot write " + path.string() + ": assimp's " + std::string(writer.exporter) +
+                  " exporter failed (" + exporter.GetErrorString() + ")");
+  // Each file it made and its place; the file itself last, so that whoever sees it finds
+  // its companions already there. A file that files_written_by_write_mesh does not name
+  // could replace one that the caller did not check: refused.
+  const std::vector<fs::path> expected = files_written_by_write_mesh(path, file);
+  std::vector<std::pair<fs::path, fs::path>> moves;
   std::error_code error;
-  std::vector<fs::path> produced;
-  for (const auto& entry : fs::directory_iterator(staging, error)) produced.push_back(entry.path());
-  // The main file last: whoever sees it finds its companions already there.
-  std::stable_partition(produced.begin(), produced.end(),
-                        [&](const fs::path& p) { return p.filename() != path.filename(); });
-  const fs::path folder = folder_of(path);
-  for (const fs::path& p : produced) {
-    fs::rename(p, folder / p.filename(), error);
-    if (error) {
-      discard();
-      throw IoError("cannot write " + (folder / p.filename()).string() + ": " + error.message());
-    }
+  for (const auto& entry : fs::directory_iterator(staging.folder, error)) {
+    if (entry.path() == exported) continue;
+    const auto place = std::find_if(expected.begin() + 1, expected.end(),
+                                    [&](const fs::path& p) { return p.filename() == entry.path().filename(); });
+    if (place == expected.end())
+      throw IoError("cannot write " + path.string() + ": assimp's " + std::string(writer.exporter) + " exporter also made " +
+                    entry.path().filename().string() + ", a file skelarap does not expect beside it (nothing written)");
+    moves.emplace_back(entry.path(), *place);
   }
-  discard();
+  if (error) throw IoError("cannot write " + path.string() + ": " + error.message());
+  moves.emplace_back(exported, path);
+  OutputTransaction placed;  // a rename that fails puts back the companions renamed before it
+  for (const auto& [staged, target] : moves) {
+    placed.will_write(target);
+    fs::rename(staged, target, error);
+    if (error) throw IoError("cannot write " + target.string() + ": " + error.message());
+  }
+  placed.commit();
 }
 
 }  // namespace detail
@@ -480,6 +524,8 @@ bool is_scene_extension(const std::string&) { return false; }
 MeshFile read_scene(const fs::path& path) {
   throw InvalidInput(path.string() + ": this build of skelarap reads no scene formats (built without assimp)");
 }
+
+std::vector<fs::path> scene_companions(const fs::path&, const MeshFile&) { return {}; }
 
 void write_scene(const fs::path& path, const MeshFile&, const Polygons&, const Eigen::MatrixX3d&) {
   throw InvalidInput("cannot write " + path.string() + ": this build of skelarap writes no scene formats (built "

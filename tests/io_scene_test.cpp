@@ -18,6 +18,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstring>
 #include <fstream>
 #include <memory>
 #include <random>
@@ -245,6 +246,43 @@ TEST_F(SceneIoTest, ScenesAreWrittenAtomically) {
   const std::string message = message_of([&] { write_mesh(dir_ / "box.blend", box); });
   EXPECT_NE(message.find(".gltf, .glb"), std::string::npos) << message;
   EXPECT_EQ(folder_entries(), std::vector<std::string>{"box.glb"});
+}
+
+TEST_F(SceneIoTest, TheFilesThatComeWithASceneAreListedAndNoOthersWritten) {
+  // A .gltf's buffer is <stem>.bin beside it. assimp names it after the path it is given
+  // less its last ".gltf": under a folder named *.gltf, A.GLTF's buffer went outside the
+  // folder, where nothing had checked the name.
+  const fs::path folder = dir_ / "scenes.gltf";
+  fs::create_directory(folder);
+  const Mesh box = make_box(Eigen::Vector3d(-1, -1, -1), Eigen::Vector3d(1, 1, 1), 2);
+  EXPECT_EQ(files_written_by_write_mesh(folder / "A.GLTF"), (std::vector<fs::path>{folder / "A.GLTF", folder / "A.bin"}));
+  write_mesh(folder / "A.GLTF", box);
+  EXPECT_EQ(test::folder_entries(folder), (std::vector<std::string>{"A.GLTF", "A.bin"}));
+  EXPECT_EQ(folder_entries(), std::vector<std::string>{"scenes.gltf"});
+  EXPECT_EQ(read_mesh(folder / "A.GLTF").mesh.V.rows(), box.V.rows());
+  EXPECT_EQ(files_read_by_read_mesh(folder / "A.GLTF"), (std::vector<fs::path>{folder / "A.GLTF", folder / "A.bin"}));
+
+  // COLLADA writes each embedded texture beside the .dae; glTF binary keeps it inside.
+  const std::unique_ptr<aiScene> textured = two_cubes_scene();
+  const aiString texture_name("*0");
+  textured->mMaterials[0]->AddProperty(&texture_name, AI_MATKEY_TEXTURE_DIFFUSE(0));
+  const std::string png = "\x89PNG\r\n\x1a\n not really an image";
+  auto* texture = new aiTexture();
+  texture->mWidth = static_cast<unsigned>(png.size());  // mHeight 0: compressed data of mWidth bytes
+  texture->pcData = new aiTexel[png.size() / sizeof(aiTexel) + 1];
+  std::memcpy(texture->pcData, png.data(), png.size());
+  std::strcpy(texture->achFormatHint, "png");
+  textured->mNumTextures = 1;
+  textured->mTextures = new aiTexture*[1]{texture};
+  export_scene(*textured, "glb2", dir_ / "textured.glb");
+  const MeshFile file = read_mesh(dir_ / "textured.glb");
+  EXPECT_EQ(files_read_by_read_mesh(dir_ / "textured.glb"), std::vector<fs::path>{dir_ / "textured.glb"});
+  const std::vector<fs::path> dae = files_written_by_write_mesh(dir_ / "out.dae", file);
+  EXPECT_EQ(dae, (std::vector<fs::path>{dir_ / "out.dae", dir_ / "out_texture_0001.png"}));
+  write_mesh(dir_ / "out.dae", file, file.mesh.V);
+  EXPECT_EQ(folder_entries(), (std::vector<std::string>{"out.dae", "out_texture_0001.png", "scenes.gltf", "textured.glb"}));
+  for (const char* one_file : {"out.glb", "out.fbx", "out.x3d", "out.obj"})
+    EXPECT_EQ(files_written_by_write_mesh(dir_ / one_file, file), std::vector<fs::path>{dir_ / one_file});
 }
 
 TEST_F(SceneIoTest, TheRigOfASkinnedSceneIsItsSkeleton) {

@@ -13,6 +13,7 @@
 
 #include <bit>
 #include <cmath>
+#include <cstdint>
 #include <cstring>
 #include <fstream>
 #include <limits>
@@ -825,4 +826,84 @@ TEST_F(IoTest, AtomicTextFilesAndLineSets) {
   points(1, 1) = std::numeric_limits<double>::infinity();
   EXPECT_THROW(write_line_set(dir_ / "bad.obj", points, {{0, 1}}), InvalidInput);
   EXPECT_EQ(folder_entries(), (std::vector<std::string>{"notes.txt", "skeleton.obj"}));
+}
+
+TEST_F(IoTest, AMeshOutputNameIsCheckedBeforeAnyWork) {
+  // `deform -o out.xyz` failed only after the solve, when write_mesh looked at the name.
+  for (const char* name : {"out.obj", "OUT.OFF", "out.ply", "out.stl"}) EXPECT_NO_THROW(check_mesh_output_name(dir_ / name)) << name;
+  // What no writer takes, and (with assimp) a scene format that assimp reads but skelarap
+  // does not write.
+  std::vector<std::pair<std::string, std::string>> refused = {{"out.xyz", "unknown mesh format '.xyz' (skelarap writes .obj"},
+                                                              {"out", "unknown mesh format ''"}};
+  if (have_scene_formats()) refused.push_back({"out.3ds", "assimp reads .3ds but skelarap writes scenes only as .gltf"});
+  for (const auto& [name, message] : refused) {
+    try {
+      check_mesh_output_name(dir_ / name);
+      ADD_FAILURE() << name << " was accepted";
+    } catch (const InvalidInput& e) {
+      expect_contains(e.what(), "cannot write " + (dir_ / name).string() + ": " + message);
+    }
+  }
+  EXPECT_TRUE(folder_entries().empty());
+}
+
+TEST_F(IoTest, TheFilesOfAGltfAreTheOnesItNames) {
+  // An input .gltf reads its external buffers and images: an output onto one of them
+  // rewrote the input's data (the CLI refuses it with this list).
+  write_file("scene.gltf", R"({"asset":{"version":"2.0"},
+      "buffers":[{"uri":"data.bin","byteLength":4},{"uri":"data:application/octet-stream;base64,AAAA","byteLength":3}],
+      "images":[{"uri":"textures/skin.png"},{"bufferView":0,"mimeType":"image/png"}]})");
+  EXPECT_EQ(files_read_by_read_mesh(dir_ / "scene.gltf"),
+            (std::vector<fs::path>{dir_ / "scene.gltf", dir_ / "data.bin", dir_ / "textures/skin.png"}));
+  // A .glb's first chunk is the same JSON.
+  const std::string json = R"({"buffers":[{"byteLength":4},{"uri":"more.bin","byteLength":4}]})";
+  std::string glb = "glTF";
+  const auto u32 = [&](std::uint32_t v) { glb.append(reinterpret_cast<const char*>(&v), 4); };
+  u32(2), u32(static_cast<std::uint32_t>(20 + json.size())), u32(static_cast<std::uint32_t>(json.size()));
+  glb += "JSON" + json;
+  write_file("scene.glb", glb);
+  EXPECT_EQ(files_read_by_read_mesh(dir_ / "scene.glb"), (std::vector<fs::path>{dir_ / "scene.glb", dir_ / "more.bin"}));
+  // Not glTF, not JSON, not there: the file alone (read_mesh says what is wrong).
+  write_file("broken.gltf", "{ not json");
+  for (const char* name : {"broken.gltf", "missing.gltf", "mesh.obj"})
+    EXPECT_EQ(files_read_by_read_mesh(dir_ / name), std::vector<fs::path>{dir_ / name}) << name;
+  EXPECT_EQ(files_written_by_write_mesh(dir_ / "out.obj"), std::vector<fs::path>{dir_ / "out.obj"});
+}
+
+TEST_F(IoTest, AFailedOutputTakesBackTheOutputsWrittenBeforeIt) {
+  // `deform -o keep.obj --report DIR` replaced keep.obj, then failed on the report.
+  const fs::path kept = write_file("keep.obj", "old mesh\n"), fresh = dir_ / "fresh.json", folder = dir_ / "report.json";
+  fs::create_directory(folder);
+  const std::vector<std::string> before = folder_entries();
+  try {
+    OutputTransaction written;
+    write_mesh(written.will_write(kept), make_icosphere(1, 0));
+    write_text_file_atomically(written.will_write(fresh), "new\n");
+    written.create_folders(dir_ / "made" / "deeper");
+    write_text_file_atomically(written.will_write(dir_ / "made" / "deeper" / "x.txt"), "x\n");
+    write_text_file_atomically(written.will_write(folder), "report\n");  // a folder: refused
+    ADD_FAILURE() << "a folder was written over";
+  } catch (const IoError& e) {
+    expect_contains(e.what(), "cannot write " + folder.string() + ": it is a folder");
+  }
+  EXPECT_EQ(read_bytes(kept), "old mesh\n");
+  EXPECT_EQ(folder_entries(), before);  // the new file and folders gone, no hidden copy left
+  // Committed, the new files stay and the old ones' copies go.
+  {
+    OutputTransaction written;
+    write_text_file_atomically(written.will_write(kept), "new mesh\n");
+    write_text_file_atomically(written.will_write(fresh), "new\n");
+    written.commit();
+  }
+  EXPECT_EQ(read_bytes(kept), "new mesh\n");
+  EXPECT_EQ(read_bytes(fresh), "new\n");
+  EXPECT_EQ(folder_entries(), (std::vector<std::string>{"fresh.json", "keep.obj", "report.json"}));
+  // A symbolic link is put back as the link it was, its target untouched.
+  fs::create_symlink("fresh.json", dir_ / "link.json");
+  {
+    OutputTransaction written;
+    write_text_file_atomically(written.will_write(dir_ / "link.json"), "replaced\n");
+  }
+  EXPECT_TRUE(fs::is_symlink(dir_ / "link.json"));
+  EXPECT_EQ(read_bytes(dir_ / "link.json"), "new\n");
 }

@@ -12,6 +12,7 @@
 #include <filesystem>
 #include <memory>
 #include <string>
+#include <string_view>
 #include <utility>
 #include <vector>
 
@@ -89,6 +90,55 @@ void write_line_set(const std::filesystem::path& path, const Eigen::MatrixX3d& p
 
 /// Writes `text` to `path` atomically (temporary file + rename). Throws IoError.
 void write_text_file_atomically(const std::filesystem::path& path, const std::string& text);
+
+/// Throws the InvalidInput that write_mesh would throw for `path`'s name alone (an
+/// extension that no writer takes, such as .xyz, or a scene format that assimp reads but
+/// skelarap does not write, such as .3ds), so that a front end refuses it before any work.
+void check_mesh_output_name(const std::filesystem::path& path);
+
+/// The files that read_mesh(path) reads: `path`, and for glTF (.gltf, .glb) the external
+/// buffers and images that it names (its `buffers[].uri` and `images[].uri` other than
+/// `data:` URIs), beside it as assimp finds them. Just `path` when it cannot be parsed
+/// (read_mesh reports that). A front end refuses an output that is one of them.
+std::vector<std::filesystem::path> files_read_by_read_mesh(const std::filesystem::path& path);
+
+/// The files that write_mesh(path, file, ...) creates or replaces: `path`, then the
+/// companions that its format's writer puts beside it: a .gltf's buffer (`path` with the
+/// extension .bin), a .dae's embedded textures (<stem>_texture_0001.<format>, one per
+/// texture of `file`'s scene). write_mesh refuses to put any other file in place.
+std::vector<std::filesystem::path> files_written_by_write_mesh(const std::filesystem::path& path,
+                                                                const MeshFile& file = MeshFile{});
+
+/// The outputs of one run as a whole: all of them are written, or none. Name each file
+/// with will_write() before writing it: a file already there is kept aside (a hard link
+/// to it, or a copy, under a hidden name beside it). commit() after the last write drops
+/// what was kept; without it (a later output failed, and its exception leaves the
+/// scope), the destructor removes the files written and puts the kept ones back as they
+/// were. The files themselves are still written atomically, each one at once.
+class OutputTransaction {
+ public:
+  OutputTransaction() = default;
+  OutputTransaction(const OutputTransaction&) = delete;
+  OutputTransaction& operator=(const OutputTransaction&) = delete;
+  ~OutputTransaction();
+
+  /// Keeps what is at `path` (nothing, or a file) so that it can be put back; returns
+  /// `path`. Throws IoError naming `path` when it is a folder or cannot be kept.
+  const std::filesystem::path& will_write(const std::filesystem::path& path);
+  void will_write(const std::vector<std::filesystem::path>& paths);
+  /// Creates `folder` and its missing parents; those it made are removed on a rollback.
+  void create_folders(const std::filesystem::path& folder);
+  /// Every output is written: keep them, drop the old files.
+  void commit();
+
+ private:
+  struct Kept {
+    std::filesystem::path path, copy;  ///< copy empty: there was no file at `path`
+  };
+  std::vector<Kept> kept_;
+  std::vector<std::filesystem::path> created_folders_;
+  bool committed_ = false;
+};
 
 /// Whether two paths name one file: an existing file by identity, else by canonical
 /// name. The front ends refuse an output that would replace one of their inputs.

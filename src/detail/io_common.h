@@ -220,10 +220,16 @@ std::string format_stl(const Polygons& polygons, const Eigen::MatrixX3d& V);
 bool is_scene_extension(const std::string& extension);
 /// ".gltf, .glb, …": the scene formats skelarap writes.
 std::string scene_writer_extensions();
+/// Throws InvalidInput naming `path` unless skelarap writes its scene format.
+void check_scene_output_name(const std::filesystem::path& path);
+/// The files that assimp's exporter for `path`'s format writes beside it when it writes
+/// `file`'s scene (or a scene of one mesh, for a file without one): see
+/// files_written_by_write_mesh.
+std::vector<std::filesystem::path> scene_companions(const std::filesystem::path& path, const MeshFile& file);
 MeshFile read_scene(const std::filesystem::path& path);
 /// Writes `file`'s scene with the positions V (a scene of one mesh with `polygons` when
 /// `file` has none), atomically: the exporter's files (a .gltf and its .bin) are made in
-/// a fresh folder beside `path` and renamed into place.
+/// a fresh folder beside `path` and renamed into place, all of them or none.
 void write_scene(const std::filesystem::path& path, const MeshFile& file, const Polygons& polygons,
                  const Eigen::MatrixX3d& V);
 
