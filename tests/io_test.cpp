@@ -907,3 +907,25 @@ TEST_F(IoTest, AFailedOutputTakesBackTheOutputsWrittenBeforeIt) {
   EXPECT_TRUE(fs::is_symlink(dir_ / "link.json"));
   EXPECT_EQ(read_bytes(dir_ / "link.json"), "new\n");
 }
+
+TEST_F(IoTest, TheLongestFileNameIsWritten) {
+  // The temporary name added 22 characters: a 250-character name failed with "File name
+  // too long" after the work.
+  const long name_max = pathconf(dir_.c_str(), _PC_NAME_MAX);
+  if (name_max <= 0) GTEST_SKIP() << "the folder has no limit on names";
+  const std::string stem(static_cast<std::size_t>(name_max) - 4, 'n');
+  const fs::path mesh = dir_ / (stem + ".obj"), text = dir_ / (stem + ".txt");
+  write_mesh(mesh, make_icosphere(1, 0));
+  write_text_file_atomically(text, "first\n");
+  {
+    OutputTransaction written;  // and its hidden copies of the files there
+    write_mesh(written.will_write(mesh), make_icosphere(1, 1));
+    write_text_file_atomically(written.will_write(text), "second\n");
+  }
+  EXPECT_EQ(read_mesh(mesh).mesh.V.rows(), make_icosphere(1, 0).V.rows());
+  EXPECT_EQ(read_bytes(text), "first\n");
+  if (have_scene_formats()) write_mesh(dir_ / (stem.substr(1) + ".gltf"), make_icosphere(1, 0));  // and its .bin
+  std::vector<std::string> expected = {stem + ".obj", stem + ".txt"};
+  if (have_scene_formats()) expected.insert(expected.begin(), {stem.substr(1) + ".bin", stem.substr(1) + ".gltf"});
+  EXPECT_EQ(folder_entries(), expected);
+}

@@ -1,11 +1,11 @@
 #include "image.h"
 
 #include <skelarap/errors.h>
+#include <skelarap/io.h>
 
 #include <algorithm>
 #include <cstdlib>
-#include <system_error>
-#include <unistd.h>
+#include <string>
 
 #define STB_IMAGE_WRITE_STATIC
 #define STB_IMAGE_WRITE_IMPLEMENTATION
@@ -37,24 +37,15 @@ void write_png(const fs::path& path, const Image& image) {
   const fs::path parent = fs::absolute(path).parent_path();
   if (!fs::is_directory(parent))
     throw IoError("image " + path.string() + ": the folder " + parent.string() + " does not exist");
-  // Temporary name in the same folder, so the rename is atomic.
-  // (Appended piecewise: `"." + string` trips a false -Wrestrict in GCC 12.)
-  std::string name = ".";
-  name += path.filename().string();
-  name += ".tmp";
-  name += std::to_string(::getpid());
-  const fs::path tmp = parent / name;
-  if (!stbi_write_png(tmp.c_str(), image.width, image.height, 4, image.rgba.data(), image.width * 4)) {
-    std::error_code ignored;
-    fs::remove(tmp, ignored);
-    throw IoError("image " + path.string() + ": cannot write " + tmp.string());
-  }
-  std::error_code ec;
-  fs::rename(tmp, path, ec);
-  if (ec) {
-    fs::remove(tmp, ec);
-    throw IoError("image " + path.string() + ": cannot rename the temporary file: " + ec.message());
-  }
+  // Encoded in memory, then written as the library writes every file: to a temporary
+  // beside it, renamed into place, under a name that fits wherever the image's does.
+  std::string png;
+  const auto append = [](void* context, void* data, int size) {
+    static_cast<std::string*>(context)->append(static_cast<const char*>(data), static_cast<std::size_t>(size));
+  };
+  if (!stbi_write_png_to_func(append, &png, image.width, image.height, 4, image.rgba.data(), image.width * 4))
+    throw IoError("image " + path.string() + ": cannot encode it as PNG");
+  write_text_file_atomically(path, png);
 }
 
 Image hstack(const std::vector<Image>& images, const std::uint8_t background[3]) {

@@ -13,6 +13,8 @@
 #include <fstream>
 #include <system_error>
 
+#include <unistd.h>
+
 namespace skelarap::detail {
 
 std::string read_file_contents(const std::filesystem::path& path) {
@@ -257,13 +259,21 @@ std::filesystem::path folder_of(const std::filesystem::path& path) {
 std::filesystem::path create_beside(const std::filesystem::path& path, const char* tag,
                                     const std::function<bool(const std::filesystem::path&)>& try_create) {
   const std::filesystem::path folder = folder_of(path);
+  // The hidden name is longer than the file's own: a name that the folder just takes
+  // (255 bytes, mostly) is cut short, still recognisable by its start.
+  constexpr std::size_t suffix_length = 16;
+  const long name_max = ::pathconf(folder.c_str(), _PC_NAME_MAX);
+  const std::size_t limit = name_max > 0 ? static_cast<std::size_t>(name_max) : 255;
+  const std::size_t reserved = std::strlen(tag) + suffix_length;
+  std::string start = ".";
+  start += path.filename().string();
+  start.resize(std::min(start.size(), limit > reserved + 1 ? limit - reserved : 1));
   std::random_device seed;
   std::mt19937_64 random(seed());
   for (int attempt = 0; attempt < 100; ++attempt) {
-    char suffix[17];
+    char suffix[suffix_length + 1];
     std::snprintf(suffix, sizeof suffix, "%016llx", static_cast<unsigned long long>(random()));
-    std::string name = ".";
-    name += path.filename().string();
+    std::string name = start;
     name += tag;
     name += suffix;
     const std::filesystem::path candidate = folder / name;

@@ -31,7 +31,8 @@ std::string read_file_contents(const std::filesystem::path& path);
 std::filesystem::path folder_of(const std::filesystem::path& path);
 
 /// Makes something new beside `path` under a fresh hidden name ".<file name><tag><random>",
-/// named after the target for whoever finds a leftover: `try_create(candidate)` returns
+/// named after the target for whoever finds a leftover (its start only, when the whole
+/// would be longer than the folder's names may be): `try_create(candidate)` returns
 /// true when it created it, false when the name was taken (the next one is tried), and
 /// throws for any other failure. Returns the name it made; IoError after 100 taken names.
 std::filesystem::path create_beside(const std::filesystem::path& path, const char* tag,
