@@ -1158,18 +1158,51 @@ TEST(RobustCli, OutputFolderWithoutWritePermission) {
   EXPECT_TRUE(test::folder_entries(locked).empty());
 }
 
-TEST(RobustCli, FailedWriteLeavesNoTemporaryFile) {
+TEST(RobustCli, AnOutputThatIsAFolderIsRefusedBeforeAnyWork) {
+  // The rename onto the folder failed after the work, and an earlier output of the run
+  // had replaced its file by then: `-o keep.obj --report DIR` lost keep.obj, and
+  // `extract-skeleton -o DIR --curve curve.obj` left curve.obj behind.
   REQUIRE_CLI();
-  // out.obj is a folder: the run succeeds, the rename onto it fails after the write.
   const CliInputs in;
-  fs::create_directories(in.dir / "out.obj");
+  const fs::path folder = in.dir / "taken.json", obj_folder = in.dir / "taken.obj", keep = in.dir / "keep.obj";
+  for (const fs::path& f : {folder, obj_folder}) fs::create_directories(f / "inside");
+  write_bytes(keep, "keep\n");
   const std::vector<std::string> before = test::folder_entries(in.dir.path);
-  const CliRun r = cli(in.deform("-n 2 -o " + quote(in.dir / "out.obj")));
+  const std::string skeleton = "-m skeleton-arap -n 2 -s " + quote(in.skeleton) + " ";
+  const std::vector<std::pair<std::string, std::string>> runs = {
+      {in.deform("-n 2 -o " + quote(keep) + " --report " + quote(folder)), "report " + folder.string()},
+      {in.deform(skeleton + "-o " + quote(keep) + " --skeleton-edges " + quote(obj_folder)),
+       "skeleton edges output " + obj_folder.string()},
+      {in.deform("-n 2 -o " + quote(obj_folder)), "output mesh " + obj_folder.string()},
+      {"extract-skeleton " + quote(in.mesh) + " -o " + quote(folder) + " --curve " + quote(in.dir / "curve.obj"),
+       "output skeleton " + folder.string()},
+      {"convert " + quote(in.mesh) + " -o " + quote(obj_folder), "output " + obj_folder.string()},
+  };
+  for (const auto& [args, subject] : runs) {
+    const CliRun r = cli(args);
+    EXPECT_EQ(r.status, 1) << args << "\n" << r.output;
+    EXPECT_THAT(r.output, HasSubstr("error: " + subject + " is a folder: give a file name")) << args;
+    EXPECT_EQ(read_bytes(keep), "keep\n") << args;
+    EXPECT_EQ(test::folder_entries(in.dir.path), before) << args;
+    for (const fs::path& f : {folder, obj_folder}) EXPECT_EQ(test::folder_entries(f), std::vector<std::string>{"inside"}) << args;
+  }
+  // Before any work: the missing constraints file is not what is reported.
+  const CliRun r = cli("deform " + quote(in.mesh) + " -c " + quote(in.dir / "missing.json") + " --report " + quote(folder));
+  EXPECT_EQ(r.status, 1);
+  EXPECT_THAT(r.output, HasSubstr("is a folder"));
+}
+
+TEST(RobustCli, TheDemoWritesAllItsFilesOrNone) {
+  // Its second shape's first file is a folder: the first shape's files, written by then,
+  // are taken back, and the folders the demo made.
+  REQUIRE_CLI();
+  test::TempDir tmp;
+  fs::create_directories(tmp / "out" / "cactus" / "rest.obj");
+  const CliRun r = cli("demo " + quote(tmp / "out"));
   EXPECT_EQ(r.status, 1) << r.output;
-  EXPECT_THAT(r.output, HasSubstr("error: cannot write " + (in.dir / "out.obj").string()));
-  EXPECT_TRUE(fs::is_directory(in.dir / "out.obj"));
-  EXPECT_TRUE(test::folder_entries(in.dir / "out.obj").empty());
-  EXPECT_EQ(test::folder_entries(in.dir.path), before);  // no .out.obj.tmp-* left behind
+  EXPECT_THAT(r.output, HasSubstr("error: cannot write " + (tmp / "out" / "cactus" / "rest.obj").string() + ": it is a folder"));
+  EXPECT_EQ(test::folder_entries(tmp / "out"), std::vector<std::string>{"cactus"});
+  EXPECT_EQ(test::folder_entries(tmp / "out" / "cactus"), std::vector<std::string>{"rest.obj"});
 }
 
 TEST(RobustCli, ExistingOutputsAreUntouchedWhenTheRunFails) {
@@ -1263,6 +1296,95 @@ TEST(RobustCli, AnOutputOntoAnInputOrAnotherOutputIsRefused) {
     EXPECT_EQ(read_bytes(in.skeleton), skeleton_before) << args;
     EXPECT_EQ(test::folder_entries(in.dir.path), before) << args;
   }
+}
+
+TEST(RobustCli, TheFilesThatComeWithAGltfAreInputsAndOutputsToo) {
+  // These exited 0: the output's .bin replaced the input's buffer (the input then read as
+  // the deformed mesh), and the report replaced the output's .bin (the .gltf was broken).
+  REQUIRE_CLI();
+  if (!have_scene_formats()) GTEST_SKIP() << "built without assimp";
+  const CliInputs in;
+  const fs::path model = in.dir / "model.gltf", data = in.dir / "data.bin";
+  CliRun r = cli("convert " + quote(in.mesh) + " -o " + quote(model));
+  ASSERT_EQ(r.status, 0) << r.output;
+  fs::rename(in.dir / "model.bin", data);
+  std::string gltf = read_bytes(model);
+  gltf.replace(gltf.find("\"model.bin\""), 11, "\"data.bin\"");
+  write_bytes(model, gltf);
+  const std::vector<std::string> before = test::folder_entries(in.dir.path);
+  const std::string data_before = read_bytes(data);
+  const std::string deform_model = "deform " + quote(model) + " -c " + quote(in.bend) + " -n 2 ";
+  const std::vector<std::pair<std::string, std::string>> runs = {
+      {deform_model + "-o " + quote(in.dir / "data.gltf"),
+       data.string() + " (written with the output mesh " + (in.dir / "data.gltf").string() +
+           ") is a file that the input mesh " + model.string() + " reads: the run would replace its own input"},
+      {deform_model + "--report " + quote(data), "report " + data.string() + " is a file that the input mesh " + model.string() + " reads"},
+      {in.deform("-n 2 -o " + quote(in.dir / "o.gltf") + " --report " + quote(in.dir / "o.bin")),
+       "report " + (in.dir / "o.bin").string() + " is also written with the output mesh " + (in.dir / "o.gltf").string() +
+           ": one would replace the other"},
+      {"convert " + quote(model) + " -o " + quote(in.dir / "data.GLTF"),
+       data.string() + " (written with the output " + (in.dir / "data.GLTF").string() + ") is a file that the input mesh"},
+  };
+  for (const auto& [args, message] : runs) {
+    r = cli(args);
+    EXPECT_EQ(r.status, 1) << args << "\n" << r.output;
+    EXPECT_THAT(r.output, HasSubstr("error: " + message)) << args;
+    EXPECT_EQ(read_bytes(data), data_before) << args;
+    EXPECT_EQ(test::folder_entries(in.dir.path), before) << args;
+  }
+  // Another name is written, with its own buffer, and the input still reads as it was.
+  r = cli(deform_model + "-o " + quote(in.dir / "posed.gltf"));
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_TRUE(fs::exists(in.dir / "posed.bin"));
+  EXPECT_EQ(read_bytes(data), data_before);
+  EXPECT_LT(test::max_distance(read_mesh(model).mesh.V, read_mesh(in.mesh).mesh.V), 1e-6);
+}
+
+TEST(RobustCli, AnUnwritableOutputFormatIsRefusedBeforeAnyWork) {
+  // -o out.xyz and -o out.3ds failed only after the solve.
+  REQUIRE_CLI();
+  const CliInputs in;
+  const std::vector<std::string> before = test::folder_entries(in.dir.path);
+  const std::string no_constraints = "deform " + quote(in.mesh) + " -c " + quote(in.dir / "missing.json");  // never read
+  std::vector<std::pair<std::string, std::string>> runs = {
+      {no_constraints + " -o " + quote(in.dir / "out.xyz"), "cannot write " + (in.dir / "out.xyz").string() + ": unknown mesh format '.xyz'"},
+      {"convert " + quote(in.dir / "missing.off") + " -o " + quote(in.dir / "out.xyz"),
+       "cannot write " + (in.dir / "out.xyz").string() + ": unknown mesh format '.xyz'"},
+  };
+  if (have_scene_formats())
+    runs.push_back({no_constraints + " -o " + quote(in.dir / "out.3ds"),
+                    "cannot write " + (in.dir / "out.3ds").string() + ": assimp reads .3ds but skelarap writes scenes only as"});
+  for (const auto& [args, message] : runs) {
+    const CliRun r = cli(args);
+    EXPECT_EQ(r.status, 1) << args << "\n" << r.output;
+    EXPECT_THAT(r.output, HasSubstr("error: " + message)) << args;
+    EXPECT_EQ(test::folder_entries(in.dir.path), before) << args;
+  }
+}
+
+TEST(RobustCli, AnyNameTheFolderTakesIsWritten) {
+  // A 250-character name failed after the solve with "File name too long": the temporary
+  // name beside it was 22 characters longer. One too long is refused before the work.
+  REQUIRE_CLI();
+  const CliInputs in;
+  const long name_max = pathconf(in.dir.path.c_str(), _PC_NAME_MAX);
+  if (name_max <= 0) GTEST_SKIP() << "the folder has no limit on names";
+  const std::string longest(static_cast<std::size_t>(name_max) - 5, 'x');
+  const fs::path mesh = in.dir / (longest + ".obj"), report = in.dir / (longest + ".json");
+  write_bytes(mesh, "old\n");
+  CliRun r = cli(in.deform("-n 2 -o " + quote(mesh) + " --report " + quote(report)));
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_EQ(read_mesh(mesh).mesh.V.rows(), read_mesh(in.mesh).mesh.V.rows());
+  EXPECT_THAT(read_bytes(report), HasSubstr("\"handle_error\""));
+  const std::vector<std::string> after = test::folder_entries(in.dir.path);
+  EXPECT_EQ(after.size(), 5u);  // the three inputs and the two outputs, no hidden file
+  const fs::path too_long = in.dir / (longest + "x.json");
+  r = cli("deform " + quote(in.mesh) + " -c " + quote(in.dir / "missing.json") + " --report " + quote(too_long));
+  EXPECT_EQ(r.status, 1);
+  EXPECT_THAT(r.output, HasSubstr("error: report " + too_long.string() + ": the name is " + std::to_string(name_max + 1) +
+                                  " bytes long, and the folder " + in.dir.path.string() + " takes at most " +
+                                  std::to_string(name_max)));
+  EXPECT_EQ(test::folder_entries(in.dir.path), after);
 }
 
 TEST(RobustCli, LineSetsAreRefusedUnderAnotherExtensionOrWithoutASkeleton) {

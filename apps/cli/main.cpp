@@ -28,16 +28,53 @@ using namespace skelarap::cli;
 
 namespace {
 
-// Fails early (before any work) when an output file could not be created.
-void check_output_folder(const std::string& path, const char* what) {
-  if (path.empty()) return;
-  const fs::path parent = fs::absolute(fs::path(path)).parent_path();
+/// A file that a run reads or writes, with its role for messages. A companion is a file
+/// that comes with another: a .gltf's buffer, read or written with it.
+struct RunFile {
+  std::string path;        // empty: not given
+  std::string what;        // "input mesh", "report", ...; a companion's: its main file's
+  std::string comes_with;  // a companion's main file, else empty
+
+  RunFile(std::string path, std::string what, std::string comes_with = "")
+      : path(std::move(path)), what(std::move(what)), comes_with(std::move(comes_with)) {}
+
+  // "report r.json", or "o.bin (written with the output mesh o.gltf)"
+  std::string as_output() const {
+    return comes_with.empty() ? what + " " + path : path + " (written with the " + what + " " + comes_with + ")";
+  }
+};
+
+/// `path` (not given: none) and the files that come with it, as the io layer lists them
+/// (files_read_by_read_mesh, files_written_by_write_mesh: `path` first).
+std::vector<RunFile> with_companions(const std::string& path, const char* what, const std::vector<fs::path>& files) {
+  std::vector<RunFile> all;
+  if (path.empty()) return all;
+  for (std::size_t k = 0; k < files.size(); ++k) all.push_back({files[k].string(), what, k == 0 ? "" : path});
+  return all;
+}
+
+std::vector<RunFile> operator+(std::vector<RunFile> a, const std::vector<RunFile>& b) {
+  a.insert(a.end(), b.begin(), b.end());
+  return a;
+}
+
+/// Fails early (before any work) when an output file could not be created: a missing or
+/// read-only folder, a folder of that name (the rename onto it would fail after the
+/// work), a name longer than the folder takes.
+void check_output_path(const RunFile& out) {
+  const fs::path parent = fs::absolute(fs::path(out.path)).parent_path();
   if (fs::exists(parent) && !fs::is_directory(parent))
-    throw IoError(std::string(what) + " " + path + ": " + parent.string() + " is not a folder");
+    throw IoError(out.as_output() + ": " + parent.string() + " is not a folder");
   if (!fs::is_directory(parent))
-    throw IoError(std::string(what) + " " + path + ": the folder " + parent.string() + " does not exist");
+    throw IoError(out.as_output() + ": the folder " + parent.string() + " does not exist");
   if (access(parent.c_str(), W_OK) != 0)
-    throw IoError(std::string(what) + " " + path + ": the folder " + parent.string() + " is not writable");
+    throw IoError(out.as_output() + ": the folder " + parent.string() + " is not writable");
+  const long name_max = pathconf(parent.c_str(), _PC_NAME_MAX);
+  const std::size_t length = fs::path(out.path).filename().string().size();
+  if (name_max > 0 && length > static_cast<std::size_t>(name_max))
+    throw IoError(out.as_output() + ": the name is " + std::to_string(length) + " bytes long, and the folder " +
+                  parent.string() + " takes at most " + std::to_string(name_max));
+  if (fs::is_directory(out.path)) throw IoError(out.as_output() + " is a folder: give a file name");
 }
 
 // Line sets are written as OBJ (`v` and `l` lines): any other name would get OBJ text
@@ -48,29 +85,36 @@ void check_line_set_name(const std::string& path, const char* what) {
     throw InvalidInput(std::string(what) + " " + path + ": it is written as an OBJ line set, so its name must end in .obj");
 }
 
-struct NamedPath {
-  std::string path;  // empty: not given
-  const char* what;
-};
-
-// Refuses an output that is one of the run's inputs (it would replace the file it read)
-// or another of its outputs (one result would replace the other), before any work.
-void check_distinct_files(const std::vector<NamedPath>& inputs, const std::vector<NamedPath>& outputs) {
+/// Refuses, before any work, an output that cannot be created (check_output_path), that
+/// is one of the run's inputs (it would replace the file it read), or that is another of
+/// its outputs (one result would replace the other); companions included: an input
+/// .gltf's buffers and images, an output .gltf's .bin.
+void check_run_files(const std::vector<RunFile>& inputs, const std::vector<RunFile>& outputs) {
   for (std::size_t i = 0; i < outputs.size(); ++i) {
-    const NamedPath& out = outputs[i];
+    const RunFile& out = outputs[i];
     if (out.path.empty()) continue;
-    for (const NamedPath& in : inputs)
+    check_output_path(out);
+    for (const RunFile& in : inputs)
       if (!in.path.empty() && same_file(out.path, in.path))
-        throw InvalidInput(std::string(out.what) + " " + out.path + " is the " + in.what +
+        throw InvalidInput(out.as_output() + " is " +
+                           (in.comes_with.empty() ? "the " + in.what : "a file that the " + in.what + " " + in.comes_with + " reads") +
                            ": the run would replace its own input; give another file name");
-    for (std::size_t k = 0; k < i; ++k)
-      if (!outputs[k].path.empty() && same_file(out.path, outputs[k].path))
-        throw InvalidInput(std::string(out.what) + " " + out.path + " is also the " + outputs[k].what +
+    for (std::size_t k = 0; k < i; ++k) {
+      const RunFile& other = outputs[k];
+      if (!other.path.empty() && same_file(out.path, other.path))
+        throw InvalidInput(out.as_output() + " is also " +
+                           (other.comes_with.empty() ? "the " + other.what : "written with the " + other.what + " " + other.comes_with) +
                            ": one would replace the other; give two file names");
+    }
   }
 }
 
-// A skeleton argument that names a file (not `auto` or `rig`), for check_distinct_files.
+/// An input mesh and the files its reading reads.
+std::vector<RunFile> mesh_input(const std::string& path) {
+  return with_companions(path, "input mesh", files_read_by_read_mesh(path));
+}
+
+// A skeleton argument that names a file (not `auto` or `rig`), for check_run_files.
 std::string skeleton_file(const std::string& spec) { return spec == "auto" || spec == "rig" ? "" : spec; }
 
 struct MethodArguments {
@@ -169,11 +213,14 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
   if (!skeleton_out.empty() && options.method != Method::SkeletonArap)
     throw InvalidInput("--skeleton-edges needs -m skeleton-arap (the other methods have no skeleton edges)");
   check_line_set_name(skeleton_out, "skeleton edges output");
-  check_distinct_files({{mesh_path, "input mesh"}, {constraints_path, "constraints file"}, {skeleton_file(args.skeleton_path), "skeleton file"}},
-                       {{out_path, "output mesh"}, {report_path, "report"}, {skeleton_out, "skeleton edges output"}});
-  check_output_folder(out_path, "output mesh");
-  check_output_folder(report_path, "report");
-  check_output_folder(skeleton_out, "skeleton edges output");
+  if (!out_path.empty()) check_mesh_output_name(out_path);
+  const std::vector<RunFile> inputs =
+      mesh_input(mesh_path) + std::vector<RunFile>{{constraints_path, "constraints file"}, {skeleton_file(args.skeleton_path), "skeleton file"}};
+  const auto outputs = [&](const MeshFile& mesh) {
+    return with_companions(out_path, "output mesh", files_written_by_write_mesh(out_path, mesh)) +
+           std::vector<RunFile>{{report_path, "report"}, {skeleton_out, "skeleton edges output"}};
+  };
+  check_run_files(inputs, outputs(MeshFile{}));  // the companions that the names decide (a .gltf's .bin)
   if (!args.skeleton_path.empty() && options.method != Method::SkeletonArap)
     std::cerr << "warning: -s " << args.skeleton_path << " is not used: only -m skeleton-arap uses a skeleton\n";
   if (options.method != Method::SkeletonArap) warn_unused(args.skeleton_flags_given, "only -m skeleton-arap has a skeleton");
@@ -182,6 +229,7 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
   if (options.volume == VolumeConstraint::Off) warn_unused(args.volume_flags_given, "there is no volume constraint (--volume)");
   if (options.method == Method::Lse) warn_unused(args.iteration_flags_given, "-m lse is one linear solve, not iterations");
   const MeshFile file = read_mesh(mesh_path);
+  check_run_files(inputs, outputs(file));  // and those that its scene decides (a .dae's textures)
   print_warnings(file.warnings);
   const ResolvedConstraints constraints = resolve_constraints(read_constraints(constraints_path), file, constraints_path);
   Skeleton skeleton;
@@ -202,9 +250,15 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
   if (show_progress) std::fprintf(stderr, "\n");
   print_warnings(result.all_warnings());
   const json report = json::parse(deform_report_json(file.mesh, options, so, result));
-  if (!out_path.empty()) write_mesh(out_path, file, result.U);
-  if (!skeleton_out.empty()) write_skeleton_edges(skeleton_out, result.U, result.skeleton, result.skeleton_positions);
-  if (!report_path.empty()) write_text_file_atomically(report_path, report.dump(2) + "\n");
+  OutputTransaction written;  // a later output that fails takes the earlier ones back
+  if (!out_path.empty()) {
+    written.will_write(files_written_by_write_mesh(out_path, file));
+    write_mesh(out_path, file, result.U);
+  }
+  if (!skeleton_out.empty())
+    write_skeleton_edges(written.will_write(skeleton_out), result.U, result.skeleton, result.skeleton_positions);
+  if (!report_path.empty()) write_text_file_atomically(written.will_write(report_path), report.dump(2) + "\n");
+  written.commit();
   std::cout << report.dump(2) << "\n";
   return 0;
 }
@@ -265,9 +319,11 @@ int run_info(const std::string& mesh_path, bool as_json) {
 }
 
 int run_convert(const std::string& mesh_path, const std::string& out_path) {
-  check_distinct_files({{mesh_path, "input mesh"}}, {{out_path, "output"}});
-  check_output_folder(out_path, "output");
+  check_mesh_output_name(out_path);
+  const std::vector<RunFile> inputs = mesh_input(mesh_path);
+  check_run_files(inputs, with_companions(out_path, "output", files_written_by_write_mesh(out_path)));
   const MeshFile file = read_mesh(mesh_path);
+  check_run_files(inputs, with_companions(out_path, "output", files_written_by_write_mesh(out_path, file)));
   print_warnings(file.warnings);
   write_mesh(out_path, file, file.mesh.V);
   std::cout << "wrote " << out_path << ": " << file.mesh.V.rows() << " vertices, " << file.polygons.size() << " faces\n";
@@ -277,8 +333,7 @@ int run_convert(const std::string& mesh_path, const std::string& out_path) {
 int run_skeleton_edges(const std::string& mesh_path, const std::string& skeleton_path, const MethodArguments& args,
                        const std::string& out_path) {
   check_line_set_name(out_path, "output");
-  check_distinct_files({{mesh_path, "input mesh"}, {skeleton_file(skeleton_path), "skeleton file"}}, {{out_path, "output"}});
-  check_output_folder(out_path, "output");
+  check_run_files(mesh_input(mesh_path) + std::vector<RunFile>{{skeleton_file(skeleton_path), "skeleton file"}}, {{out_path, "output"}});
   const MeshFile file = read_mesh(mesh_path);
   const SkeletonEdges s = correlate_skeleton(file.mesh, load_or_extract_skeleton(skeleton_path, file), args.skeleton_options());
   print_warnings(s.warnings);
@@ -291,9 +346,7 @@ int run_skeleton_edges(const std::string& mesh_path, const std::string& skeleton
 int run_extract_skeleton(const std::string& mesh_path, const SkeletonExtractionOptions& options, const std::string& out_path,
                          const std::string& curve_out, bool from_rig) {
   check_line_set_name(curve_out, "curve skeleton output");
-  check_distinct_files({{mesh_path, "input mesh"}}, {{out_path, "output skeleton"}, {curve_out, "curve skeleton output"}});
-  check_output_folder(out_path, "output skeleton");
-  check_output_folder(curve_out, "curve skeleton output");
+  check_run_files(mesh_input(mesh_path), {{out_path, "output skeleton"}, {curve_out, "curve skeleton output"}});
   if (from_rig && !curve_out.empty()) throw InvalidInput("--curve is a curve skeleton's: it does not go with --from-rig");
   const MeshFile file = read_mesh(mesh_path);
   print_warnings(file.warnings);
@@ -309,8 +362,10 @@ int run_extract_skeleton(const std::string& mesh_path, const SkeletonExtractionO
   for (const Edge& b : skeleton.bones) ++degree[b[0]], ++degree[b[1]];
   const long ends = std::count(degree.begin(), degree.end(), 1);
   const long branches = std::count_if(degree.begin(), degree.end(), [](int d) { return d >= 3; });
-  if (!curve_out.empty()) write_line_set(curve_out, curve.points, curve.edges);
-  write_text_file_atomically(out_path, skeleton_json(skeleton));
+  OutputTransaction written;  // the skeleton failing takes the curve back
+  if (!curve_out.empty()) write_line_set(written.will_write(curve_out), curve.points, curve.edges);
+  write_text_file_atomically(written.will_write(out_path), skeleton_json(skeleton));
+  written.commit();
   std::printf("curve skeleton: %ld points, %zu edges -> %ld joints, %zu bones (%ld ends, %ld branch joints) -> %s\n",
               static_cast<long>(curve.points.rows()), curve.edges.size(), static_cast<long>(skeleton.joints.rows()),
               skeleton.bones.size(), ends, branches, out_path.c_str());
@@ -339,15 +394,16 @@ int run_demo(const std::string& out_dir) {
       {"cactus", make_cactus(), cactus_skeleton(), R"({ "groups": [
         { "name": "base", "select": { "box": { "min": [-2, -2, -2], "max": [2, 2, 0] } } },
         { "name": "top",  "select": { "box": { "min": [-1.2, -1.2, 8], "max": [1.2, 1.2, 10] } }, "translate": [5, 0, -3] } ] })"}};
+  OutputTransaction written;  // all the demo's files, or none (a full disk half way)
   for (const DemoScene& scene : scenes) {
     const fs::path dir = fs::path(out_dir) / scene.name;
-    fs::create_directories(dir);
+    written.create_folders(dir);
     const ConstraintSet constraints = parse_constraints(scene.constraints, "built-in " + scene.name + " constraints");
     const ResolvedConstraints resolved = resolve_constraints(constraints, scene.mesh.V);
-    write_mesh(dir / "rest.obj", scene.mesh);
-    write_text_file_atomically(dir / "constraints.json", constraints_to_json(constraints));
+    write_mesh(written.will_write(dir / "rest.obj"), scene.mesh);
+    write_text_file_atomically(written.will_write(dir / "constraints.json"), constraints_to_json(constraints));
     // The shape's own skeleton too, so that any run can be repeated with `skelarap deform`.
-    write_text_file_atomically(dir / "skeleton.json", skeleton_json(scene.skeleton));
+    write_text_file_atomically(written.will_write(dir / "skeleton.json"), skeleton_json(scene.skeleton));
     json reports = json::array();
     std::printf("%s (%d vertices), 100 iterations:\n", scene.name.c_str(), scene.mesh.vertex_count());
     std::printf("  %-22s %12s %12s %10s %12s\n", "method", "volume_err", "edge_err", "handle_err", "ms/iter");
@@ -368,7 +424,7 @@ int run_demo(const std::string& out_dir) {
     Skeleton extracted;
     if (skeleton_extraction_available()) {
       extracted = extract_skeleton(scene.mesh);
-      write_text_file_atomically(dir / "extracted.skeleton.json", skeleton_json(extracted));
+      write_text_file_atomically(written.will_write(dir / "extracted.skeleton.json"), skeleton_json(extracted));
       runs.push_back({"skeleton-arap-extracted", "skeleton-arap -s auto", Method::SkeletonArap, &extracted});
     }
     for (const Run& run : runs) {
@@ -378,16 +434,18 @@ int run_demo(const std::string& out_dir) {
       SolveOptions so;
       so.iterations = 100;
       const DeformResult r = deform(scene.mesh, resolved, o, so, run.skeleton);
-      write_mesh(dir / (run.name + ".obj"), Mesh{r.U, scene.mesh.F});
-      if (run.name == "skeleton-arap") write_skeleton_edges(dir / "skeleton-edges.obj", r.U, r.skeleton, r.skeleton_positions);
+      write_mesh(written.will_write(dir / (run.name + ".obj")), Mesh{r.U, scene.mesh.F});
+      if (run.name == "skeleton-arap")
+        write_skeleton_edges(written.will_write(dir / "skeleton-edges.obj"), r.U, r.skeleton, r.skeleton_positions);
       json report = json::parse(deform_report_json(scene.mesh, o, so, r));
       if (run.skeleton == &extracted) report["skeleton"] = "extracted";
       reports.push_back(report);
       std::printf("  %-22s %12.4f %12.4f %10.2g %12.3f\n", run.label.c_str(), r.errors.volume_error, r.errors.edge_error,
                   r.errors.handle_error, 1e3 * r.solve.seconds_per_iteration);
     }
-    write_text_file_atomically(dir / "report.json", json{{"shape", scene.name}, {"runs", reports}}.dump(2) + "\n");
+    write_text_file_atomically(written.will_write(dir / "report.json"), json{{"shape", scene.name}, {"runs", reports}}.dump(2) + "\n");
   }
+  written.commit();
   std::printf("wrote %s/{capsule,cactus}/: rest, lse, arap, skeleton-arap, skeleton-arap-volume%s and skeleton-edges .obj, constraints.json, skeleton.json, %sreport.json\n",
               out_dir.c_str(), skeleton_extraction_available() ? ", skeleton-arap-extracted" : "",
               skeleton_extraction_available() ? "extracted.skeleton.json, " : "");

@@ -88,6 +88,10 @@ RenderSummary run_render(const RenderRequest& r) {
                                     std::pair{r.skeleton, "skeleton file"}})
     if (!input.empty() && same_file(r.output, input))
       throw InvalidInput("image " + r.output + " is the " + what + ": give another file name");
+  if (!r.mesh.empty())  // a .gltf's texture, as likely a .png as the image
+    for (const fs::path& read : files_read_by_read_mesh(r.mesh))
+      if (same_file(r.output, read))
+        throw InvalidInput("image " + r.output + " is a file that the input mesh " + r.mesh + " reads: give another file name");
   if (r.iterations < 0) throw InvalidInput("--iterations must be >= 0, got " + std::to_string(r.iterations));
   const fs::path out_dir = fs::absolute(fs::path(r.output)).parent_path();
   if (!fs::is_directory(out_dir)) throw IoError("image " + r.output + ": the folder " + out_dir.string() + " does not exist");
