@@ -169,18 +169,20 @@ std::string constraints_to_json(const ConstraintSet& constraints) {
       select["sphere"] = {{"center", vec(g.select.spheres[0].center)}, {"radius", g.select.spheres[0].radius}};
     if (!g.select.bones.empty()) {
       select["bone"] = json::array();
-      for (const BoneSelector& b : g.select.bones) select["bone"].push_back({{"name", b.bone}, {"min_weight", b.min_weight}});
+      for (const BoneSelector& b : g.select.bones)
+        select["bone"].push_back({{"name", valid_utf8(b.bone)}, {"min_weight", b.min_weight}});
     }
     // An empty selection is written as an empty vertex list (not as `{}`, which
     // parse_constraints refuses), so that every set reads back.
     if (!g.select.vertices.empty() || select.empty()) select["vertices"] = g.select.vertices;
-    json group = {{"name", g.name}, {"select", select}};
+    // Names set through the API (a rig's bone names, from assimp) need not be UTF-8.
+    json group = {{"name", valid_utf8(g.name)}, {"select", select}};
     if (g.motion) {
       if (g.motion->rotate)
         group["rotate"] = {{"axis", vec(g.motion->rotate->axis)},
                            {"degrees", g.motion->rotate->degrees},
                            {"center", g.motion->rotate->center_bone.empty() ? vec(g.motion->rotate->center)
-                                                                            : json(g.motion->rotate->center_bone)}};
+                                                                            : json(valid_utf8(g.motion->rotate->center_bone))}};
       group["translate"] = vec(g.motion->translate);
     }
     groups.push_back(group);

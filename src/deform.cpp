@@ -1,5 +1,6 @@
 #include <skelarap/deform.h>
 #include <skelarap/errors.h>
+#include <skelarap/io.h>
 
 #include <nlohmann/json.hpp>
 
@@ -187,7 +188,8 @@ std::string deform_report_json(const Mesh& mesh, const DeformOptions& o, const S
       regions.push_back({{"bone", r.volume_regions.region_bone[k]}, {"volume_error", r.region_volume_errors[k]}});
     j["volume_regions"] = regions;
   }
-  if (const auto warnings = r.all_warnings(); !warnings.empty()) j["warnings"] = warnings;
+  // Warnings name files, whose names need not be UTF-8 (JSON's only encoding).
+  if (const auto warnings = r.all_warnings(); !warnings.empty()) j["warnings"] = valid_utf8(warnings);
   return j.dump(2);
 }
 

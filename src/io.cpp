@@ -344,6 +344,51 @@ OutputTransaction::~OutputTransaction() {
   for (auto f = created_folders_.rbegin(); f != created_folders_.rend(); ++f) ::rmdir(f->c_str());
 }
 
+namespace {
+
+/// The length of the well-formed UTF-8 sequence at text[i] (Unicode's table 3-7: no
+/// overlong forms, no surrogates, nothing above U+10FFFF); 0 when there is none.
+std::size_t utf8_sequence_length(std::string_view text, std::size_t i) {
+  const auto byte = [&](std::size_t k) { return static_cast<unsigned char>(text[k]); };
+  const unsigned char lead = byte(i);
+  if (lead < 0x80) return 1;
+  std::size_t length = 0;
+  unsigned char low = 0x80, high = 0xbf;  // the range of the second byte
+  if (lead >= 0xc2 && lead <= 0xdf) length = 2;
+  else if (lead >= 0xe0 && lead <= 0xef) length = 3, low = lead == 0xe0 ? 0xa0 : 0x80, high = lead == 0xed ? 0x9f : 0xbf;
+  else if (lead >= 0xf0 && lead <= 0xf4) length = 4, low = lead == 0xf0 ? 0x90 : 0x80, high = lead == 0xf4 ? 0x8f : 0xbf;
+  else return 0;
+  if (i + length > text.size() || byte(i + 1) < low || byte(i + 1) > high) return 0;
+  for (std::size_t k = 2; k < length; ++k)
+    if (byte(i + k) < 0x80 || byte(i + k) > 0xbf) return 0;
+  return length;
+}
+
+}  // namespace
+
+std::string valid_utf8(std::string_view bytes) {
+  std::string text;
+  text.reserve(bytes.size());
+  for (std::size_t i = 0; i < bytes.size();) {
+    if (const std::size_t length = utf8_sequence_length(bytes, i); length > 0) {
+      text.append(bytes.substr(i, length));
+      i += length;
+      continue;
+    }
+    char escaped[5];
+    std::snprintf(escaped, sizeof escaped, "\\x%02x", static_cast<unsigned char>(bytes[i++]));
+    text += escaped;
+  }
+  return text;
+}
+
+std::vector<std::string> valid_utf8(const std::vector<std::string>& texts) {
+  std::vector<std::string> valid;
+  valid.reserve(texts.size());
+  for (const std::string& text : texts) valid.push_back(valid_utf8(text));
+  return valid;
+}
+
 bool same_file(const fs::path& a, const fs::path& b) {
   std::error_code ec_a, ec_b;
   if (fs::exists(a, ec_a) && fs::exists(b, ec_b)) return fs::equivalent(a, b, ec_a);

@@ -929,3 +929,17 @@ TEST_F(IoTest, TheLongestFileNameIsWritten) {
   if (have_scene_formats()) expected.insert(expected.begin(), {stem.substr(1) + ".bin", stem.substr(1) + ".gltf"});
   EXPECT_EQ(folder_entries(), expected);
 }
+
+TEST(ValidUtf8, EscapesTheBytesThatAreNotUtf8AndKeepsTheRest) {
+  // A Latin-1 file name in a warning made the report's JSON throw (type_error.316).
+  EXPECT_EQ(valid_utf8("sk\xe9l2.json"), "sk\\xe9l2.json");
+  const std::string unicode = "caf\xc3\xa9 \xe2\x82\xac \xf0\x9f\x98\x80 \xf4\x8f\xbf\xbf";  // é € 😀 U+10FFFF
+  EXPECT_EQ(valid_utf8(unicode), unicode);
+  EXPECT_EQ(valid_utf8("\xc0\xaf"), "\\xc0\\xaf");                    // overlong '/'
+  EXPECT_EQ(valid_utf8("\xed\xa0\x80"), "\\xed\\xa0\\x80");           // a surrogate
+  EXPECT_EQ(valid_utf8("\xf4\x90\x80\x80"), "\\xf4\\x90\\x80\\x80");  // above U+10FFFF
+  EXPECT_EQ(valid_utf8("ab\xe2\x82"), "ab\\xe2\\x82");                // cut short
+  EXPECT_EQ(valid_utf8("\xe2\x82\xe2\x82\xac"), "\\xe2\\x82\xe2\x82\xac");  // a good sequence after a bad one
+  EXPECT_EQ(valid_utf8(std::string("a\0b", 3)), std::string("a\0b", 3));
+  EXPECT_EQ(valid_utf8(std::vector<std::string>{"ok", "\xff"}), (std::vector<std::string>{"ok", "\\xff"}));
+}

@@ -1387,6 +1387,28 @@ TEST(RobustCli, AnyNameTheFolderTakesIsWritten) {
   EXPECT_EQ(test::folder_entries(in.dir.path), after);
 }
 
+TEST(RobustCli, FileNamesThatAreNotUtf8AreReportedInTheJson) {
+  // A warning that named `sk\xe9l2.json` failed the report after the solve (type_error.316),
+  // and `info m\xe9sh.off --json` always failed.
+  REQUIRE_CLI();
+  const CliInputs in;
+  const fs::path skeleton = in.dir / "sk\xe9l2.json", mesh = in.dir / "m\xe9sh.off", report = in.dir / "report.json";
+  write_bytes(skeleton, R"({"joints":[[0,0,0],[0,0,8],[0,5,8]],"bones":[[0,1],[1,2]]})");  // the second bone outside
+  fs::copy_file(in.mesh, mesh);
+  CliRun r = cli(in.deform("-m skeleton-arap -n 2 -s " + quote(skeleton) + " -o " + quote(in.dir / "o1.obj") + " --report " +
+                           quote(report)));
+  ASSERT_EQ(r.status, 0) << r.output;
+  const std::string escaped_skeleton = (in.dir / "sk").string() + "\\xe9l2.json";
+  const auto warnings = nlohmann::json::parse(read_bytes(report)).at("warnings");
+  EXPECT_TRUE(std::any_of(warnings.begin(), warnings.end(), [&](const nlohmann::json& w) {
+    return w.get<std::string>().rfind(escaped_skeleton + ": ", 0) == 0;
+  })) << warnings;
+  EXPECT_TRUE(fs::exists(in.dir / "o1.obj"));
+  r = cli("info " + quote(mesh) + " --json");
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_EQ(nlohmann::json::parse(r.output).at("file").get<std::string>(), (in.dir / "m").string() + "\\xe9sh.off");
+}
+
 TEST(RobustCli, LineSetsAreRefusedUnderAnotherExtensionOrWithoutASkeleton) {
   // A line set is OBJ text: skeleton-edges -o edges.off used to write OBJ into a .off
   // file, and --skeleton-edges with -m arap an OBJ with no segment at all.

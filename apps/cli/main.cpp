@@ -266,7 +266,8 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
 int run_info(const std::string& mesh_path, bool as_json) {
   const MeshFile file = read_mesh(mesh_path);
   const MeshDiagnostics d = diagnose_mesh(file.mesh);
-  json j = {{"file", mesh_path},
+  // File names and the warnings that quote them need not be UTF-8, the only encoding of JSON.
+  json j = {{"file", valid_utf8(mesh_path)},
             {"vertices", d.vertices},
             {"faces", d.faces},
             {"polygons", file.polygons.size()},
@@ -284,14 +285,14 @@ int run_info(const std::string& mesh_path, bool as_json) {
             {"closed", d.closed},
             {"manifold", d.manifold},
             {"problems", d.problems},
-            {"warnings", file.warnings}};
+            {"warnings", valid_utf8(file.warnings)}};
   if (d.closed) j["volume"] = d.volume;
   // A rig's bones, by the names the constraints' bone selectors take.
   const SkinWeights skin = skin_weights(file);
   if (!skin.bones.empty()) {
     j["bones"] = json::array();
     for (const SkinWeights::Bone& b : skin.bones)
-      j["bones"].push_back({{"name", b.name}, {"origin", {b.origin.x(), b.origin.y(), b.origin.z()}}, {"vertices", b.weights.size()}});
+      j["bones"].push_back({{"name", valid_utf8(b.name)}, {"origin", {b.origin.x(), b.origin.y(), b.origin.z()}}, {"vertices", b.weights.size()}});
   }
   if (as_json) {
     std::cout << j.dump(2) << "\n";

@@ -140,6 +140,15 @@ class OutputTransaction {
   bool committed_ = false;
 };
 
+/// `bytes` as valid UTF-8, for JSON (which holds only Unicode text) and other reports:
+/// each byte that is not part of a well-formed UTF-8 sequence becomes the four characters
+/// \xNN (lowercase hex, as the shell's $'...' writes it), so that a file name in
+/// another encoding (Latin-1 `sk\xe9l.json`) stays recognisable instead of failing the
+/// whole report. Valid UTF-8 comes back unchanged.
+std::string valid_utf8(std::string_view bytes);
+/// Each of `texts` as valid_utf8 (a report's warnings, which name files).
+std::vector<std::string> valid_utf8(const std::vector<std::string>& texts);
+
 /// Whether two paths name one file: an existing file by identity, else by canonical
 /// name. The front ends refuse an output that would replace one of their inputs.
 bool same_file(const std::filesystem::path& a, const std::filesystem::path& b);
