@@ -8,6 +8,7 @@
 
 #if SKELARAP_HAVE_ASSIMP
 #include <assimp/Exporter.hpp>
+#include <nlohmann/json.hpp>
 #endif
 
 #include <algorithm>
@@ -231,6 +232,27 @@ TEST(Render, RefusesAnImageOntoAnInputOrNotNamedPng) {
   EXPECT_FALSE(fs::exists(tmp / "x.jpg"));
   EXPECT_FALSE(fs::exists(tmp / "x.png"));
 }
+
+#if SKELARAP_HAVE_ASSIMP
+TEST(Render, RefusesAnImageOntoATextureOfItsGltf) {
+  // A .gltf reads its images too: render -o onto one would replace the model's texture.
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  skelarap::test::TempDir tmp;
+  const fs::path model = tmp / "model.gltf", texture = tmp / "skin.png";
+  ASSERT_EQ(cli("convert " + quote(files.mesh) + " -o " + quote(model)).status, 0);
+  nlohmann::json gltf = nlohmann::json::parse(std::ifstream(model));
+  gltf["images"] = nlohmann::json::array({{{"uri", "skin.png"}}});
+  std::ofstream(model) << gltf.dump();
+  std::ofstream(texture) << "not really a png";
+  const CliRun r = cli("render " + quote(model) + " -o " + quote(texture));
+  EXPECT_EQ(r.status, 1) << r.output;
+  EXPECT_THAT(r.output, ::testing::HasSubstr("error: image " + texture.string() + " is the file that the input mesh " +
+                                             model.string() + " reads: give another file name"));
+  std::ifstream in(texture);
+  EXPECT_EQ(std::string(std::istreambuf_iterator<char>(in), {}), "not really a png");
+}
+#endif
 
 // --- skelarap view, driven by --script in a real window under Xvfb ------------------
 

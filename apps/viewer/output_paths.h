@@ -23,6 +23,10 @@ void check_png_name(const std::filesystem::path& image);
 /// <output> is the input mesh: give another file name".
 void check_not_an_input(const std::filesystem::path& output, const std::string& what, const std::vector<NamedInput>& inputs);
 
+/// The input mesh and the files reading it reads (a .gltf's buffers and images), as
+/// inputs no output may replace.
+std::vector<NamedInput> mesh_inputs(const std::string& mesh);
+
 /// The file a skeleton argument names: none for `auto` and `rig`, which are not files.
 std::string skeleton_file(const std::string& spec);
 

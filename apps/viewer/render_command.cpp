@@ -83,8 +83,10 @@ RenderSummary run_render(const RenderRequest& r) {
     throw InvalidInput("unknown --frame '" + r.frame + "' (choose rest, deformed or union)");
   if (r.output.empty()) throw InvalidInput("no output image: -o OUT.png");
   check_png_name(r.output);
-  check_not_an_input(r.output, "image",
-                     {{r.mesh, "input mesh"}, {r.constraints, "constraints file"}, {skeleton_file(r.skeleton), "skeleton file"}});
+  std::vector<NamedInput> inputs = mesh_inputs(r.mesh);  // a .gltf's texture is as likely a .png as the image
+  inputs.push_back({r.constraints, "constraints file"});
+  inputs.push_back({skeleton_file(r.skeleton), "skeleton file"});
+  check_not_an_input(r.output, "image", inputs);
   if (r.iterations < 0) throw InvalidInput("--iterations must be >= 0, got " + std::to_string(r.iterations));
   const fs::path out_dir = fs::absolute(fs::path(r.output)).parent_path();
   if (!fs::is_directory(out_dir)) throw IoError("image " + r.output + ": the folder " + out_dir.string() + " does not exist");

@@ -163,10 +163,10 @@ class Viewer final : public ScriptControl {
 
 Viewer::Viewer(const ViewRequest& request)
     : request_(request),
-      inputs_{{request.mesh, "input mesh"},
-              {request.constraints, "constraints file"},
-              {skeleton_file(request.skeleton), "skeleton file"},
-              {request.script, "script"}} {
+      inputs_(mesh_inputs(request.mesh)) {
+  inputs_.push_back({request.constraints, "constraints file"});
+  inputs_.push_back({skeleton_file(request.skeleton), "skeleton file"});
+  inputs_.push_back({request.script, "script"});
   int width = 0, height = 0;
   parse_size(request.size, width, height);
   camera_.up = parse_axis(request.up);

@@ -31,7 +31,8 @@ std::string read_file_contents(const std::filesystem::path& path);
 std::filesystem::path folder_of(const std::filesystem::path& path);
 
 /// Makes something new beside `path` under a fresh hidden name ".<file name><tag><random>",
-/// named after the target for whoever finds a leftover: `try_create(candidate)` returns
+/// named after the target for whoever finds a leftover (its start only, when the whole
+/// would be longer than the folder's names may be): `try_create(candidate)` returns
 /// true when it created it, false when the name was taken (the next one is tried), and
 /// throws for any other failure. Returns the name it made; IoError after 100 taken names.
 std::filesystem::path create_beside(const std::filesystem::path& path, const char* tag,
@@ -220,10 +221,16 @@ std::string format_stl(const Polygons& polygons, const Eigen::MatrixX3d& V);
 bool is_scene_extension(const std::string& extension);
 /// ".gltf, .glb, …": the scene formats skelarap writes.
 std::string scene_writer_extensions();
+/// Throws InvalidInput naming `path` unless skelarap writes its scene format.
+void check_scene_output_name(const std::filesystem::path& path);
+/// The files that assimp's exporter for `path`'s format writes beside it when it writes
+/// `file`'s scene (or a scene of one mesh, for a file without one): see
+/// files_written_by_write_mesh.
+std::vector<std::filesystem::path> scene_companions(const std::filesystem::path& path, const MeshFile& file);
 MeshFile read_scene(const std::filesystem::path& path);
 /// Writes `file`'s scene with the positions V (a scene of one mesh with `polygons` when
 /// `file` has none), atomically: the exporter's files (a .gltf and its .bin) are made in
-/// a fresh folder beside `path` and renamed into place.
+/// a fresh folder beside `path` and renamed into place, all of them or none.
 void write_scene(const std::filesystem::path& path, const MeshFile& file, const Polygons& polygons,
                  const Eigen::MatrixX3d& V);
 
