@@ -3,7 +3,8 @@
 #
 #   CC=clang CXX=clang++ cmake -S . -B build-fuzz -DSKELARAP_BUILD_FUZZERS=ON \
 #     -DSKELARAP_BUILD_TESTS=OFF -DSKELARAP_BUILD_BENCH=OFF -DSKELARAP_BUILD_APPS=OFF \
-#     -DSKELARAP_BUILD_VIEWER=OFF -DCMAKE_BUILD_TYPE=RelWithDebInfo
+#     -DSKELARAP_BUILD_VIEWER=OFF -DSKELARAP_BUILD_PYTHON=OFF -DCMAKE_BUILD_TYPE=RelWithDebInfo
+#   (or: cmake --preset fuzz && cmake --build --preset fuzz -j2)
 #   cmake --build build-fuzz -j2
 #   fuzz/run_all.sh 60            # every target for 60 s, prints executions per target
 #

@@ -4,7 +4,9 @@
 #
 #   fuzz/run_all.sh [SECONDS] [BUILD_DIR]      (BUILD_DIR default: build-fuzz)
 #
-# Builds the fuzz build first when it is missing (clang, RelWithDebInfo, -j2). The seeds
+# Builds the fuzz build first when it is missing (clang, RelWithDebInfo, -j2: the `fuzz`
+# preset's settings, so `cmake --preset fuzz && cmake --build --preset fuzz` builds the same
+# BUILD_DIR; the build's errors are printed when it fails). The seeds
 # in fuzz/corpus/<target>/ are only read: new inputs go to BUILD_DIR/fuzz-work/<target>/,
 # crashing inputs to BUILD_DIR/fuzz-work/artifacts/ (keep them as regression data in
 # tests/regression_inputs/). Exit status 1 when a target found a crash, leak or timeout.
@@ -23,8 +25,9 @@ if [[ ! -x $build/fuzz/fuzz_${targets[0]} ]]; then
   echo "== building the fuzz targets in $build"
   CC=${CC:-clang} CXX=${CXX:-clang++} cmake -S "$root" -B "$build" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
     -DSKELARAP_BUILD_FUZZERS=ON -DSKELARAP_BUILD_TESTS=OFF -DSKELARAP_BUILD_BENCH=OFF \
-    -DSKELARAP_BUILD_APPS=OFF -DSKELARAP_BUILD_VIEWER=OFF >/dev/null || exit 2
-  cmake --build "$build" -j2 >/dev/null || { echo "build failed"; exit 2; }
+    -DSKELARAP_BUILD_APPS=OFF -DSKELARAP_BUILD_VIEWER=OFF -DSKELARAP_BUILD_PYTHON=OFF >/dev/null || exit 2
+  cmake --build "$build" -j2 >"$build/fuzz-build.log" 2>&1 ||
+    { grep -E "error|Error" "$build/fuzz-build.log" | head -20; echo "build failed (log: $build/fuzz-build.log)"; exit 2; }
 fi
 
 export OMP_NUM_THREADS=1 OMP_WAIT_POLICY=PASSIVE
