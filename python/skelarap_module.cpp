@@ -462,7 +462,12 @@ PYBIND11_MODULE(skelarap, m) {
     if (d.closed) j["volume"] = d.volume;
     j["problems"] = d.problems;
     return j;
-  }, py::arg("mesh"), "Counts, topology, volume and problems, as `skelarap info --json` prints them.");
+  }, py::arg("mesh"),
+        "Takes a Mesh (not a file) and returns a dict of its counts, topology, volume and problems: vertices,\n"
+        "faces, edges, components, boundary_edges, boundary_loops, non_manifold_edges, non_manifold_vertices,\n"
+        "degenerate_faces, duplicate_faces, unreferenced_vertices, coincident_vertices, closed, manifold, volume\n"
+        "(only when closed), problems: the keys of `skelarap info --json` that describe the surface (not its\n"
+        "file, polygons, warnings, bones, bbox_min or bbox_max).");
 
   // The generators check their parameters (shapes.h): InvalidInput naming the one at fault.
   m.def("make_capsule", &make_capsule, py::arg("radius") = 1.0, py::arg("length") = 8.0, py::arg("segments") = 32, py::arg("rings") = 64,

@@ -19,8 +19,6 @@ constexpr std::array<double, 3> kTrendSteps = {2, 8, 32};
 // within 0.1% on 9 of the 12 models measured (docs/results.md's and the demo's cactus).
 constexpr int kFirstFanRefresh = 0;
 
-constexpr double kMinConstraintWeight = 1e-6, kMaxConstraintWeight = 1e6;  // see Deformer::Deformer
-
 template <class T>
 T parse_choice(const std::string& s, std::initializer_list<std::pair<const char*, T>> choices, const char* what) {
   std::string list;
@@ -656,21 +654,17 @@ Deformer::Deformer(const Mesh& rest, const DeformOptions& options, const Skeleto
     throw InvalidInput("the constraint weight must be a finite number >= 0 (0 means hard constraints)");
   // Soft constraints add w² to the diagonal of a matrix whose entries are cotangent
   // weights (scale-free, about 1): beyond 1e±6, w² (1e±12) overflows, vanishes or leaves
-  // the factorization without a usable pivot.
-  if (options.constraint_weight > 0 && !(options.constraint_weight >= kMinConstraintWeight && options.constraint_weight <= kMaxConstraintWeight)) {
-    std::ostringstream s;  // (std::to_string writes 1e308 with 309 digits and 1e-300 as 0.000000)
-    s << "the constraint weight " << options.constraint_weight << " is outside [1e-6, 1e6], where the solve stays accurate (0: hard constraints)";
-    throw InvalidInput(s.str());
-  }
-  // The skeleton's factors multiply weights of about 1 in the same matrix as the
-  // surface's: beyond 1e6 the surface rows are lost in round-off (an axis weight of 1e14
-  // gave 4x the edge error; a skeleton weight of 1e16, a factorization without pivot).
+  // the factorization without a usable pivot. The skeleton's factors multiply weights of
+  // about 1 in the same matrix: beyond 1e6 the surface rows are lost in round-off (an
+  // axis weight of 1e14 gave 4x the edge error; a skeleton weight of 1e16, a
+  // factorization without pivot).
   const auto check_factor = [](double value, const char* name, bool zero_allowed, const char* zero_means) {
-    if ((zero_allowed && value == 0) || (value >= kMinConstraintWeight && value <= kMaxConstraintWeight)) return;
-    std::ostringstream s;
+    if ((zero_allowed && value == 0) || (value >= kMinWeightFactor && value <= kMaxWeightFactor)) return;
+    std::ostringstream s;  // (std::to_string writes 1e308 with 309 digits and 1e-300 as 0.000000)
     s << "the " << name << " " << value << " is outside [1e-6, 1e6], where the solve stays accurate" << zero_means;
     throw InvalidInput(s.str());
   };
+  check_factor(options.constraint_weight, "constraint weight", true, " (0: hard constraints)");
   check_factor(options.skeleton_weight, "skeleton weight", false, "");
   check_factor(options.fan_normalization, "fan normalization", true, " (0: off)");
   check_factor(options.axis_weight, "axis weight", true, " (0: no axis edges)");

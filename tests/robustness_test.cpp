@@ -1035,7 +1035,7 @@ TEST(RobustCli, ReportCountsTheAxisEdges) {
   EXPECT_THAT(r.output, HasSubstr("\"axis_edges\": 0"));
   r = cli(in.deform(skeleton + "--axis-weight -1"));
   EXPECT_EQ(r.status, 1);
-  EXPECT_THAT(r.output, HasSubstr("--axis-weight: must be a finite number >= 0"));
+  EXPECT_THAT(r.output, HasSubstr("--axis-weight: must be 0 (no axis edges) or a number from 1e-6 to 1e6, got -1"));
 }
 
 TEST(RobustCli, ConvertAndDeformAScene) {
@@ -1499,10 +1499,12 @@ TEST(RobustCli, MisusedOptionsAreErrorsWithExitCodeOne) {
       {in.deform("--anderson 9 -o " + quote(out)), "error: --anderson: Value 9 not in range"},
       {in.deform("--no-such-option -o " + quote(out)), "error: The following argument was not expected: --no-such-option"},
       {in.deform("--volume global --volume-refresh 0 -o " + quote(out)), "error: --volume-refresh: must be an integer >= 1, got 0"},
-      {in.deform("--volume global --volume-scale nan -o " + quote(out)), "error: --volume-scale: must be a finite number > 0, got nan"},
+      {in.deform("--volume global --volume-scale nan -o " + quote(out)), "error: --volume-scale: must be a number from 1e-6 to 1e6, got nan"},
       {in.deform("--poisson-ratio 0.7 -o " + quote(out)), "error: --poisson-ratio: must be a number from 0 (off) to 0.5"},
       {in.deform("--rays 2 -o " + quote(out)), "error: --rays: must be an integer from 3 to 4096, got 2"},
-      {in.deform("--constraint-weight -1 -o " + quote(out)), "error: --constraint-weight: must be a finite number >= 0, got -1"},
+      {in.deform("--constraint-weight -1 -o " + quote(out)), "error: --constraint-weight: must be 0 (hard constraints) or a number from 1e-6 to 1e6, got -1"},
+      {in.deform("--constraint-weight 1e7 -o " + quote(out)), "error: --constraint-weight: must be 0 (hard constraints) or a number from 1e-6 to 1e6, got 1e7"},
+      {in.deform("-m skeleton-arap -s " + quote(in.skeleton) + " --skeleton-weight 1e16 -o " + quote(out)), "error: --skeleton-weight: must be a number from 1e-6 to 1e6, got 1e16"},
       {"bogus " + quote(in.mesh), "error: unknown command \"bogus\" (expected one of: deform, info"},
       {"", "error: A subcommand is required"},
   };

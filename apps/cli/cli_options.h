@@ -5,6 +5,7 @@
 /// the skeleton correlation's options (--spacing, --spacing-factor, --rays), so that
 /// every command that samples skeleton points takes them the same way.
 
+#include <skelarap/deformer.h>
 #include <skelarap/skeleton.h>
 
 #include <CLI/CLI.hpp>
@@ -36,6 +37,20 @@ inline CLI::Validator positive_number() { return number_in(0, kNoLimit, true, fa
 inline CLI::Validator non_negative_number() { return number_in(0, kNoLimit, false, false, "a finite number >= 0"); }
 inline CLI::Validator non_negative_integer() { return number_in(0, kNoLimit, false, true, "an integer >= 0"); }
 inline CLI::Validator at_least_one() { return number_in(1, kNoLimit, false, true, "an integer >= 1"); }
+/// The library's range of weights and factors (kMinWeightFactor..kMaxWeightFactor), or 0
+/// where `zero_means` says what 0 does.
+inline CLI::Validator weight_factor(const std::string& zero_means = "") {
+  const std::string range = "a number from 1e-6 to 1e6";
+  const std::string wanted = zero_means.empty() ? range : "0 (" + zero_means + ") or " + range;
+  return CLI::Validator(
+      [=](std::string& text) -> std::string {
+        double v = 0;
+        const bool parsed = CLI::detail::lexical_cast(text, v);
+        const bool ok = parsed && ((!zero_means.empty() && v == 0) || (v >= kMinWeightFactor && v <= kMaxWeightFactor));
+        return ok ? std::string() : "must be " + wanted + ", got " + text;
+      },
+      wanted);
+}
 
 /// Those of `names` (options of `app`) given on its command line.
 inline std::vector<std::string> given_flags(const CLI::App* app, std::initializer_list<const char*> names) {

@@ -139,20 +139,20 @@ struct MethodArguments {
     app->add_option("-s,--skeleton", skeleton_path, "skeleton JSON (skeleton-arap), auto: extract one from the mesh, or rig: the rigged scene's bones");
     app->add_option("--weights", deform.weights, "cotangent | uniform")->capture_default_str();
     app->add_option("--global-step", deform.global_step, "classical (energy-consistent, default) | least-squares (the paper's form)")->capture_default_str();
-    app->add_option("--constraint-weight", deform.constraint_weight, "0: hard constraints; W > 0: soft constraints of weight W")
+    app->add_option("--constraint-weight", deform.constraint_weight, "0: hard constraints; W in [1e-6, 1e6]: soft constraints of weight W")
         ->capture_default_str()
-        ->check(non_negative_number());
+        ->check(weight_factor("hard constraints"));
     app->add_option("--coupling", deform.coupling, "skeleton coupling: two-way (default) | one-way (the paper's text)")->capture_default_str();
     app->add_option("--skeleton-weight", deform.skeleton_weight, "lambda, the factor on skeleton edge weights")
         ->capture_default_str()
-        ->check(positive_number());
+        ->check(weight_factor());
     app->add_option("--fan-normalization", deform.fan_normalization,
                     "c: skeleton edge weights x c*spacing/radius, so the skeleton's stiffness does not grow with the point density (0: off)")
         ->capture_default_str()
-        ->check(non_negative_number());
+        ->check(weight_factor("off"));
     app->add_option("--axis-weight", deform.axis_weight, "weight of the axis edges: consecutive skeleton points along the skeleton, across joints too (two-way; 0: none)")
         ->capture_default_str()
-        ->check(non_negative_number());
+        ->check(weight_factor("no axis edges"));
     app->add_option("--poisson-ratio", deform.poisson_ratio,
                     "nu: a skeleton stretched by s along its length scales its cross sections by s^-nu (two-way; 0: off, 0.5: incompressible)")
         ->capture_default_str()
@@ -162,7 +162,7 @@ struct MethodArguments {
         ->check(at_least_one());
     correlation.add_to(app);
     app->add_option("--volume", deform.volume, "volume constraint: off | global | per-bone (skeleton-arap; closed meshes)")->capture_default_str();
-    app->add_option("--volume-scale", deform.volume_scale, "target volume = S x rest volume")->capture_default_str()->check(positive_number());
+    app->add_option("--volume-scale", deform.volume_scale, "target volume = S x rest volume")->capture_default_str()->check(weight_factor());
     app->add_option("--volume-refresh", deform.volume_refresh, "recompute the volume direction every N iterations")
         ->capture_default_str()
         ->check(at_least_one());

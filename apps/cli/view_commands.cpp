@@ -59,7 +59,7 @@ void add_view_commands(CLI::App& app) {
   r->add_option("--coupling", render->coupling, "skeleton coupling: two-way | one-way")->capture_default_str();
   r->add_option("--skeleton-weight", render->skeleton_weight, "lambda, the factor on skeleton edge weights")
       ->capture_default_str()
-      ->check(skelarap::cli::positive_number());
+      ->check(skelarap::cli::weight_factor());
   r->add_option("--volume", render->volume, "volume constraint: off | global | per-bone (skeleton-arap; closed meshes)")->capture_default_str();
   render_correlation->add_to(r);
   r->add_option("-o,--output", render->output, "output PNG")->required();

@@ -92,6 +92,11 @@ VolumeConstraint parse_volume_constraint(const std::string& s);
 Weighting parse_weighting(const std::string& s);
 std::string to_string(Weighting w);
 
+/// The range of DeformOptions' weights and factors (constraint_weight, skeleton_weight,
+/// fan_normalization, axis_weight, volume_scale; some also take 0): they multiply
+/// entries of about 1 in one matrix, and beyond it the solve loses its accuracy.
+inline constexpr double kMinWeightFactor = 1e-6, kMaxWeightFactor = 1e6;
+
 struct DeformOptions {
   Method method = Method::Arap;
   Weighting weighting = Weighting::Cotangent;
