@@ -206,17 +206,17 @@ DeformOptions method_options(const std::string& method, const std::string& weigh
   "  global_step: classical (energy-consistent, default) | least-squares (the paper's form)\n"                    \
   "  constraint_weight: 0: hard constraints; W > 0: soft constraints of weight W (1e-6 to 1e6)\n"                 \
   "  coupling: skeleton coupling: two-way (default) | one-way (the paper's text)\n"                               \
-  "  skeleton_weight: lambda, the factor on skeleton edge weights (> 0)\n"                                        \
+  "  skeleton_weight: lambda, the factor on skeleton edge weights (1e-6 to 1e6)\n"                                \
   "  fan_normalization: c: skeleton edge weights x c*spacing/radius, so the skeleton's stiffness does not\n"      \
-  "      grow with the point density (0: off)\n"                                                                  \
+  "      grow with the point density (0: off, else 1e-6 to 1e6)\n"                                              \
   "  axis_weight: weight of the axis edges: consecutive skeleton points along the skeleton, across joints\n"      \
-  "      too (two-way; 0: none)\n"                                                                                \
+  "      too (two-way; 0: none, else 1e-6 to 1e6)\n"                                                            \
   "  poisson_ratio: nu, 0 to 0.5: a skeleton stretched by s along its length scales its cross sections by\n"      \
   "      s^-nu (two-way; 0: off, 0.5: incompressible)\n"                                                          \
   "  fan_refresh: recompute the cross-section scales of poisson_ratio every N iterations (N >= 1)\n"              \
   "  volume: volume constraint: off | global | per-bone (skeleton-arap; closed meshes)\n"                         \
-  "  volume_scale: target volume = S x rest volume (S > 0)\n"                                                     \
-  "  volume_refresh: recompute the volume direction every N iterations (N >= 1)\n"                                \
+  "  volume_scale: target volume = S x rest volume (1e-6 to 1e6; checked with volume=\"off\" too)\n"            \
+  "  volume_refresh: recompute the volume direction every N iterations (N >= 1; checked with volume=\"off\" too)\n" \
   "  initial_guess: start of the ARAP methods: laplace (L x = L p, no extra factorization) | lse (least\n"        \
   "      squares, the paper's)\n"                                                                                 \
   "  free_components: parts of the mesh without a constrained vertex: follow (move rigidly with the\n"            \
