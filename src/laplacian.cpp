@@ -9,7 +9,14 @@
 namespace skelarap {
 
 double cotangent(const Eigen::Vector3d& apex, const Eigen::Vector3d& p, const Eigen::Vector3d& q) {
-  const Eigen::Vector3d u = p - apex, v = q - apex;
+  // The sides scaled by a power of two to about 1 (exactly, so nothing else changes): the
+  // cotangent is scale-free, but |u × v| squared, of the order of the lengths to the
+  // fourth, overflowed beyond lengths of 1e77 (the weight came out 0, and plain ARAP on a
+  // sphere scaled by 1e80 ended 1% off its shape at unit size) and underflowed below 1e-77.
+  const double largest = std::max((p - apex).cwiseAbs().maxCoeff(), (q - apex).cwiseAbs().maxCoeff());
+  if (!(largest > 0)) return 0;  // both sides of zero length
+  const double scale = std::ldexp(1.0, -std::ilogb(largest));
+  const Eigen::Vector3d u = (p - apex) * scale, v = (q - apex) * scale;
   const double floor = 1e-12 * u.norm() * v.norm();
   const double sine = std::max(u.cross(v).norm(), floor);
   if (sine == 0) return 0;  // a corner with a zero-length side: no angle to speak of

@@ -15,6 +15,20 @@ TEST(Laplacian, CotangentOfKnownAngles) {
   EXPECT_NEAR(cotangent(o, x, Eigen::Vector3d(-1, 1e-3, 0)), -1000.0, 1e-3);  // obtuse, nearly flat
 }
 
+TEST(Laplacian, CotangentIsTheSameAtEveryScale) {
+  // |u × v| squared overflowed beyond lengths of 1e77 (the weight came out 0) and
+  // underflowed below 1e-77; the sides are now scaled by a power of two first, which
+  // changes no bit at ordinary scales.
+  const Eigen::Vector3d o(0.1, -0.2, 0.3), p(1.3, 0.4, -0.2), q(-0.5, 1.1, 0.7);
+  const double unit = cotangent(o, p, q);
+  for (const double k : {1e-150, 1e-100, 1e-80, 1e-8, 1e8, 1e80, 1e100, 1e150}) {
+    const double scaled = cotangent(o * k, p * k, q * k);
+    EXPECT_NEAR(scaled, unit, 1e-14 * std::abs(unit)) << k;
+  }
+  EXPECT_EQ(cotangent(o * 1024, p * 1024, q * 1024), unit);  // a power of two: to the bit
+  EXPECT_EQ(cotangent(o, o, q), 0.0);                         // a side of zero length
+}
+
 TEST(Laplacian, WeightsOfTwoTrianglesSharingAnEdge) {
   // A unit square split along its diagonal (0,2): both angles opposite the diagonal are
   // right angles (cot 0), so the diagonal gets the lower clamp; each side is opposite a

@@ -9,7 +9,9 @@
 /// [kMinCotangentWeight, kMaxCotangentWeight]. Clamping keeps every weight positive,
 /// which keeps the ARAP system positive definite and its energy monotone (obtuse
 /// triangles give negative cotangent sums; CGAL clamps those too). The bounds are
-/// dimensionless, so the weights are scale-invariant.
+/// dimensionless, and the sides are scaled by a power of two to about 1 first (the cross
+/// product's norm squared would overflow beyond lengths of 1e77), so the weights are the
+/// same at every scale.
 
 #include <skelarap/mesh.h>
 

@@ -1,5 +1,7 @@
 #include "detail/skeleton_fan.h"
 
+#include <skelarap/laplacian.h>
+
 #include <Eigen/Geometry>
 
 #include <algorithm>
@@ -7,17 +9,6 @@
 #include <numbers>
 
 namespace skelarap::detail {
-namespace {
-
-// Cotangent of the angle between a and b. The cross product is floored relative to
-// |a||b| so that a degenerate (flat) triangle gives a large finite value, which the
-// caller's clamp then bounds, instead of an infinity or a NaN.
-double cotangent(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
-  const double floor = 1e-12 * a.norm() * b.norm();
-  return a.dot(b) / std::max(a.cross(b).norm(), std::max(floor, 1e-300));
-}
-
-}  // namespace
 
 std::vector<int> distinct_fan(const std::vector<int>& ray_vertices) {
   std::vector<int> fan;
@@ -57,8 +48,10 @@ std::vector<double> fan_cotangent_weights(const Eigen::Vector3d& center,
     const Eigen::Vector3d& j = fan[i];
     const Eigen::Vector3d& prev = fan[(i + m - 1) % m];
     const Eigen::Vector3d& next = fan[(i + 1) % m];
-    const double cot_alpha = cotangent(center - prev, j - prev);
-    const double cot_beta = cotangent(center - next, j - next);
+    // (laplacian.h: a flat triangle gives a large finite value, which the caller's clamp
+    // then bounds, instead of an infinity or a NaN)
+    const double cot_alpha = cotangent(prev, center, j);
+    const double cot_beta = cotangent(next, center, j);
     w[i] = 0.5 * (cot_alpha + cot_beta);
   }
   return w;
