@@ -289,8 +289,9 @@ TEST(SkeletonArap, PoissonWindowsContinueThroughAStraightJoint) {
   // deforms the same.
   // (The window reach, 2 radii, is not a whole number of point spacings, nor does a
   // point sit on a ring or halfway between two: there the windows' ends and the fans'
-  // nearest vertices would hang on round-off.)
-  const Mesh m = make_capsule(1, 8, 24, 50);
+  // nearest vertices would hang on round-off. With 50 rings along the axis every third
+  // point, (k + ½) · 8/30, sat halfway between two; 49 leave every point off them.)
+  const Mesh m = make_capsule(1, 8, 24, 49);
   const auto c = test::capsule_bend(m);
   const Skeleton whole = capsule_skeleton(8), halves = test::z_axis_chain({0, 4, 8});
   SkeletonOptions sampling;

@@ -597,6 +597,29 @@ TEST(SkeletonRealMesh, BenchCapsule4034) {
   }
 }
 
+// Embree casts in single precision: given absolute coordinates, the protocol capsule 1e7
+// from the origin lost 72 of its 288 skeleton edges (a float's step there is 1), and at
+// 2e7 every point. The caster now works relative to the mesh's centre.
+TEST(SkeletonRealMesh, FarFromTheOriginTheSameSkeletonEdges) {
+  SKELARAP_SHARED_MESH(capsule, "bench/meshes/capsule_434.off");
+  const Skeleton axis = test::z_axis_chain({0, 8});
+  const SkeletonEdges near = correlate_skeleton(capsule, axis);
+  EXPECT_EQ(near.edges.size(), 288u);
+  for (const double offset : {1e7, 2e7, 1e9}) {
+    SCOPED_TRACE(offset);
+    const Eigen::RowVector3d t(offset, offset, 0);
+    const SkeletonEdges r = correlate_skeleton(test::translated(capsule, t), test::translated(axis, t));
+    EXPECT_EQ(r.dropped_points, near.dropped_points);
+    ASSERT_EQ(r.edges.size(), near.edges.size());
+    for (size_t k = 0; k < r.edges.size(); ++k) {
+      EXPECT_EQ(r.edges[k].point, near.edges[k].point) << "edge " << k;
+      EXPECT_EQ(r.edges[k].vertex, near.edges[k].vertex) << "edge " << k;
+    }
+    ASSERT_EQ(r.points.rows(), near.points.rows());
+    EXPECT_LT(test::max_distance(r.points.rowwise() - t, near.points), 1e-6);
+  }
+}
+
 TEST(SkeletonRealMesh, CactusTrunkOnly) {
   // A trunk-only skeleton on the paper's cactus: the fans at the arm junctions are
   // irregular (rays run into the arms), which the clamp has to absorb.

@@ -143,4 +143,19 @@ inline double max_distance(const Eigen::MatrixX3d& A, const Eigen::MatrixX3d& B)
   return (A - B).rowwise().norm().maxCoeff();
 }
 
+/// The mesh, the constraints' targets or the skeleton moved by t (the tests of precision
+/// far from the origin).
+inline Mesh translated(Mesh m, const Eigen::RowVector3d& t) {
+  m.V.rowwise() += t;
+  return m;
+}
+inline ResolvedConstraints translated(ResolvedConstraints c, const Eigen::RowVector3d& t) {
+  c.targets.rowwise() += t;
+  return c;
+}
+inline Skeleton translated(Skeleton s, const Eigen::RowVector3d& t) {
+  s.joints.rowwise() += t;
+  return s;
+}
+
 }  // namespace skelarap::test

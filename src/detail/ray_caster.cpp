@@ -21,6 +21,7 @@ void check_device(RTCDevice device, const char* step) {
 }  // namespace
 
 RayCaster::RayCaster(const Mesh& mesh) {
+  if (mesh.V.rows() > 0) centre_ = (0.5 * mesh.V.colwise().minCoeff() + 0.5 * mesh.V.colwise().maxCoeff()).transpose();
   device_ = rtcNewDevice(nullptr);
   if (!device_) check_device(nullptr, "create a device");
   RTCGeometry geometry = nullptr;
@@ -33,7 +34,7 @@ RayCaster::RayCaster(const Mesh& mesh) {
         geometry, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, 3 * sizeof(unsigned), mesh.F.rows()));
     check_device(device_, "allocate the mesh buffers");
     for (Eigen::Index v = 0; v < mesh.V.rows(); ++v)
-      for (int k = 0; k < 3; ++k) vertices[3 * v + k] = static_cast<float>(mesh.V(v, k));
+      for (int k = 0; k < 3; ++k) vertices[3 * v + k] = static_cast<float>(mesh.V(v, k) - centre_[k]);
     for (Eigen::Index f = 0; f < mesh.F.rows(); ++f)
       for (int k = 0; k < 3; ++k) indices[3 * f + k] = static_cast<unsigned>(mesh.F(f, k));
     rtcCommitGeometry(geometry);
@@ -65,9 +66,10 @@ RayCaster::~RayCaster() {
 RayHit RayCaster::first_hit(const Eigen::Vector3d& origin, const Eigen::Vector3d& direction,
                             double near) const {
   RTCRayHit q{};
-  q.ray.org_x = static_cast<float>(origin.x());
-  q.ray.org_y = static_cast<float>(origin.y());
-  q.ray.org_z = static_cast<float>(origin.z());
+  const Eigen::Vector3d relative = origin - centre_;  // as the scene's vertices (the distance is the same)
+  q.ray.org_x = static_cast<float>(relative.x());
+  q.ray.org_y = static_cast<float>(relative.y());
+  q.ray.org_z = static_cast<float>(relative.z());
   q.ray.dir_x = static_cast<float>(direction.x());
   q.ray.dir_y = static_cast<float>(direction.y());
   q.ray.dir_z = static_cast<float>(direction.z());
