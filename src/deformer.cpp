@@ -236,6 +236,7 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
     direction_gradient_rows.resize(n);
     direction_partial.resize(static_cast<size_t>(n / kParallelNodes + 1));
     trial.setZero(N, 3);
+    framed_positions.setZero(n, 3);
   }
   corner_offset.assign(static_cast<size_t>(n) + 1, 0);
   for (Eigen::Index f = 0; f < F.rows(); ++f)
@@ -662,8 +663,10 @@ Deformer::Deformer(const Mesh& rest, const DeformOptions& options, const Skeleto
       throw InvalidInput("the per-bone volume constraint needs the skeleton-arap method (its regions come from the skeleton)");
   }
   impl_->options = options;
+  impl_->frame = volume_frame(rest.V, rest.F);
+  impl_->classical.set_packed_frame(impl_->frame.origin.data(), impl_->frame.scale);
   impl_->build_graph(rest, skeleton);
-  impl_->target_volume = options.volume_scale * signed_volume(rest.V, rest.F);
+  impl_->target_volume = options.volume_scale * signed_volume(rest.V, rest.F, impl_->frame);
   if (options.volume == VolumeConstraint::PerBone) impl_->set_up_regions(rest, *skeleton);
   if (options.volume != VolumeConstraint::Off && !(std::abs(impl_->target_volume) > 0))
     throw MeshError("the volume constraint needs a non-zero enclosed volume; this mesh encloses none");
@@ -1005,7 +1008,7 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
       // for the re-projection's face pass as they are written.
       detail::Row4* const packed = d.packed_positions();
       d.anderson->step(d.X.topRows(d.P), [&](int lo, int hi) {
-        if (packed && lo < d.n) detail::pack_rows(d.X, lo, std::min(hi, d.n), false, packed);
+        if (packed && lo < d.n) detail::pack_rows(d.X, lo, std::min(hi, d.n), d.frame, packed);
       });
       if (d.anderson->combined) {
         if (d.options.volume != VolumeConstraint::Off) {

@@ -117,7 +117,11 @@ struct Deformer::Impl {
   Eigen::MatrixX3d fixed_F, fixed_P;   // constant per solve: constrained columns times targets
   Eigen::MatrixX3d soft_F;             // w² c on the free rows of constrained vertices
 
-  // Volume constraint.
+  // Volume constraint. Its sums take the positions in the rest mesh's volume frame (near
+  // the mesh, in units of its size: mesh.h), fixed for the deformer so that every cubic
+  // is of the same polynomial: the volumes, gradients and directions below are the
+  // frame's, μ too, and a step μ D moves X by μ D / frame.scale.
+  VolumeFrame frame;
   Eigen::MatrixX3i F;                  // surface triangles
   double target_volume = 0;
   Eigen::MatrixX3d gradient_F, direction_F;  // ∇vol on the free rows, D = A⁻¹ ∇vol
@@ -198,7 +202,8 @@ struct Deformer::Impl {
   // ∇vol_i = Σ (y_j × y_k) / 6 (CSR by vertex, built with the graph).
   std::vector<int> corner_offset;
   std::vector<std::array<int, 2>> corner_pairs;
-  void volume_gradient(const Eigen::MatrixX3d& Y, Eigen::MatrixX3d& G) const;
+  Eigen::MatrixX3d framed_positions;  // n x 3, volume_gradient's positions in the frame
+  void volume_gradient(const Eigen::MatrixX3d& Y, Eigen::MatrixX3d& G);  // ∇vol in the frame
   void hold_region_volumes(bool least_squares, bool positions_packed);
   // positions_packed: packed_positions() already holds X's surface rows (written by the
   // solve, or by Anderson's combination), so the cubic(s) need not pack them again.
@@ -224,13 +229,13 @@ struct Deformer::Impl {
     steps_since_refresh = refreshed ? 1 : steps_since_refresh + 1;
   }
   void set_up_regions(const Mesh& mesh, const SkeletonEdges& skeleton) {
-    regions = bone_volume_regions(mesh, skeleton);
+    regions = bone_volume_regions(mesh, skeleton);  // (regions.frame: the rest mesh's, as `frame`)
     const int B = regions.count;
-    region_target = options.volume_scale * region_volumes(regions, mesh.V, mesh.F);
+    region_target = options.volume_scale * region_volumes(regions, mesh.V, mesh.F, frame);
     region_direction.assign(B, Eigen::MatrixX3d::Zero(N, 3));
     region_gradient.setZero(N, 3);
     trial.setZero(N, 3);
-    region_cubics.set_up(regions, F, n, N);  // apexes after the N rows the solve packs
+    region_cubics.set_up(regions, F, n, N, frame);  // apexes after the N rows the solve packs
     for (Eigen::VectorXd* v : {&mu, &reprojection_mu, &mu_trial, &residual, &residual_trial, &residual_change, &delta}) v->setZero(B);
     jacobian.setZero(B, B);
     jacobian_solver = Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd>(B, B);
@@ -238,7 +243,7 @@ struct Deformer::Impl {
   }
   // position_rows = Y's first n rows packed for the face kernel (detail/volume_terms.h).
   void pack_positions(const Eigen::MatrixX3d& Y) {
-    detail::parallel_for_blocks(n, [&](int lo, int hi) { detail::pack_rows(Y, lo, hi, false, position_rows.data()); },
+    detail::parallel_for_blocks(n, [&](int lo, int hi) { detail::pack_rows(Y, lo, hi, frame, position_rows.data()); },
                                 kParallelNodes, 1024);
   }
   void solve_dependent();

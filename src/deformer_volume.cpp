@@ -60,9 +60,14 @@ inline void volume_gradient_row(const int* corner_offset, const std::array<int, 
 }
 }  // namespace
 
-void Deformer::Impl::volume_gradient(const Eigen::MatrixX3d& Y, Eigen::MatrixX3d& G) const {
-  // Gathered per vertex (corner_pairs), so in parallel and without races.
-  const double *y0 = Y.col(0).data(), *y1 = Y.col(1).data(), *y2 = Y.col(2).data();
+void Deformer::Impl::volume_gradient(const Eigen::MatrixX3d& Y, Eigen::MatrixX3d& G) {
+  // Y's surface rows in the frame first, in a pass that vectorizes (taken in the gather,
+  // they doubled its arithmetic: 1.2% of an iteration at 4,034 vertices), then gathered
+  // per vertex (corner_pairs), so in parallel and without races.
+  detail::parallel_for_blocks(n, [&](int lo, int hi) {
+    framed_positions.middleRows(lo, hi - lo) = (Y.middleRows(lo, hi - lo).rowwise() - frame.origin) * frame.scale;
+  }, kParallelNodes, 4096);
+  const double *y0 = framed_positions.col(0).data(), *y1 = framed_positions.col(1).data(), *y2 = framed_positions.col(2).data();
   double *g0 = G.col(0).data(), *g1 = G.col(1).data(), *g2 = G.col(2).data();
   detail::parallel_for_blocks(n, [&](int lo, int hi) {
     for (int i = lo; i < hi; ++i) {
@@ -99,7 +104,7 @@ void Deformer::Impl::pack_direction_terms() {
 // stores the others (global_step).
 void Deformer::Impl::pack_unsolved_rows() {
   for (int v = 0; v < n; ++v)
-    if (slot[v] < 0) detail::pack_rows(X, v, v + 1, false, packed_positions());
+    if (slot[v] < 0) detail::pack_rows(X, v, v + 1, frame, packed_positions());
 }
 
 void Deformer::Impl::solve_direction(const Eigen::MatrixX3d& G, Eigen::MatrixX3d& D, bool least_squares_form) {
@@ -142,17 +147,17 @@ void Deformer::Impl::hold_volume(bool least_squares_form, bool positions_packed)
     // 4,034-vertex capsule bend, its energy rose in 599 of 1,500 steps, and Anderson,
     // which found the lower energies, was pulled back up (229 rejected steps; now 33).
     if (have_direction) {
-      trial = X + multiplier() * direction_all;
+      trial = X + (multiplier() / frame.scale) * direction_all;
       compute_direction(trial);
     } else {
       compute_direction(X);
     }
   }
-  const double mu = multiplier();
+  const double step = multiplier() / frame.scale;  // μ out of the frame (exact: a power of two)
   // X += μ D (zero off the free nodes), in parallel; per column as Eigen segments, so
   // that it vectorizes (the element loop over three columns did not: possible aliasing).
-  detail::parallel_for_blocks(N, [&, mu](int lo, int hi) {
-    for (int c = 0; c < 3; ++c) X.col(c).segment(lo, hi - lo) += mu * direction_all.col(c).segment(lo, hi - lo);
+  detail::parallel_for_blocks(N, [&, step](int lo, int hi) {
+    for (int c = 0; c < 3; ++c) X.col(c).segment(lo, hi - lo) += step * direction_all.col(c).segment(lo, hi - lo);
   }, 8 * kParallelNodes, 4096);
 }
 
@@ -187,13 +192,15 @@ void Deformer::Impl::hold_region_volumes(bool least_squares_form, bool positions
   // per iteration, the paper's 9–16-bone models 0.93–0.96×).
   Eigen::VectorXd& multipliers = reuse_volume_direction ? reprojection_mu : mu;
   if (reuse_volume_direction) multipliers.setZero();
-  // Y += Σ μ_k D_k on rows [first, N), in parallel, per column as Eigen segments (as in
-  // hold_volume).
+  // Y += Σ μ_k D_k (out of the frame) on rows [first, N), in parallel, per column as
+  // Eigen segments (as in hold_volume).
   auto add_directions = [&](Eigen::MatrixX3d& Y, int first) {
+    const double length = 1 / frame.scale;  // exact: a power of two
     detail::parallel_for_blocks(N - first, [&](int lo, int hi) {
       lo += first, hi += first;
       for (int k = 0; k < B; ++k)
-        for (int c = 0; c < 3; ++c) Y.col(c).segment(lo, hi - lo) += multipliers[k] * region_direction[k].col(c).segment(lo, hi - lo);
+        for (int c = 0; c < 3; ++c)
+          Y.col(c).segment(lo, hi - lo) += (multipliers[k] * length) * region_direction[k].col(c).segment(lo, hi - lo);
     }, 8 * kParallelNodes, 4096);
   };
   auto solve_multipliers = [&] {

@@ -62,13 +62,36 @@ Components connected_components(int node_count, const std::vector<Edge>& edges) 
   return label_components(uf, node_count);
 }
 
-double signed_volume(const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F) {
+VolumeFrame volume_frame(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eigen::MatrixX3i& F) {
+  VolumeFrame frame;
+  if (F.rows() == 0) return frame;
+  Eigen::RowVector3d lo = V.row(F(0, 0)), hi = lo;
+  for (Eigen::Index f = 0; f < F.rows(); ++f)
+    for (int k = 0; k < 3; ++k) {
+      lo = lo.cwiseMin(V.row(F(f, k)));
+      hi = hi.cwiseMax(V.row(F(f, k)));
+    }
+  // Halves first: lo + hi and hi − lo can overflow near the double range.
+  frame.origin = 0.5 * lo + 0.5 * hi;
+  const double half_extent = (0.5 * hi - 0.5 * lo).maxCoeff();
+  // 2^±1000 at most, so that the scale and its inverse are normal doubles.
+  if (half_extent > 0) frame.scale = std::ldexp(1.0, std::clamp(-(std::ilogb(half_extent) + 1), -1000, 1000));
+  return frame;
+}
+
+double signed_volume(const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F, const VolumeFrame& frame) {
   double sum = 0;
   for (Eigen::Index f = 0; f < F.rows(); ++f) {
-    const Eigen::Vector3d a = V.row(F(f, 0)), b = V.row(F(f, 1)), c = V.row(F(f, 2));
+    const Eigen::Vector3d a = (V.row(F(f, 0)) - frame.origin) * frame.scale, b = (V.row(F(f, 1)) - frame.origin) * frame.scale,
+                          c = (V.row(F(f, 2)) - frame.origin) * frame.scale;
     sum += a.dot(b.cross(c));
   }
   return sum / 6.0;
+}
+
+double signed_volume(const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F) {
+  const VolumeFrame frame = volume_frame(V, F);
+  return signed_volume(V, F, frame) / frame.scale / frame.scale / frame.scale;  // each division exact (a power of two)
 }
 
 Eigen::MatrixX3d signed_volume_gradient(const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F) {
@@ -78,12 +101,15 @@ Eigen::MatrixX3d signed_volume_gradient(const Eigen::MatrixX3d& V, const Eigen::
 }
 
 void signed_volume_gradient(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eigen::MatrixX3i& F, Eigen::Ref<Eigen::MatrixX3d> G) {
+  const VolumeFrame frame = volume_frame(V, F);
+  const double length = 1 / frame.scale;  // exact: the frame's units back to V's (twice, for an area)
   G.setZero();
   for (Eigen::Index f = 0; f < F.rows(); ++f) {
-    const Eigen::Vector3d a = V.row(F(f, 0)), b = V.row(F(f, 1)), c = V.row(F(f, 2));
-    G.row(F(f, 0)) += b.cross(c) / 6.0;
-    G.row(F(f, 1)) += c.cross(a) / 6.0;
-    G.row(F(f, 2)) += a.cross(b) / 6.0;
+    const Eigen::Vector3d a = (V.row(F(f, 0)) - frame.origin) * frame.scale, b = (V.row(F(f, 1)) - frame.origin) * frame.scale,
+                          c = (V.row(F(f, 2)) - frame.origin) * frame.scale;
+    G.row(F(f, 0)) += b.cross(c) / 6 * length * length;
+    G.row(F(f, 1)) += c.cross(a) / 6 * length * length;
+    G.row(F(f, 2)) += a.cross(b) / 6 * length * length;
   }
 }
 

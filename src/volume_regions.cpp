@@ -26,6 +26,7 @@ VolumeRegions bone_volume_regions(const Mesh& mesh, const SkeletonEdges& skeleto
   if (skeleton.points.rows() == 0) throw InvalidInput("the per-bone volume constraint needs a skeleton with at least one point");
   require_closed(mesh, "the per-bone volume constraint");
   VolumeRegions r;
+  r.frame = volume_frame(mesh.V, mesh.F);
   const Eigen::Index nf = mesh.F.rows();
 
   // Faces to bones, bones to regions (in bone order).
@@ -105,14 +106,20 @@ Eigen::Vector3d loop_mean(const VolumeRegions& regions, const Eigen::MatrixX3d& 
   return sum / (end - begin);
 }
 
-Eigen::VectorXd region_volumes(const VolumeRegions& regions, const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F) {
+Eigen::VectorXd region_volumes(const VolumeRegions& regions, const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F,
+                               const VolumeFrame& frame) {
+  const auto at = [&](int v) -> Eigen::Vector3d { return ((V.row(v) - frame.origin) * frame.scale).transpose(); };
   Eigen::VectorXd vol = Eigen::VectorXd::Zero(regions.count);
-  for (Eigen::Index f = 0; f < F.rows(); ++f)
-    vol[regions.face_region[f]] += triple(V.row(F(f, 0)), V.row(F(f, 1)), V.row(F(f, 2)));
+  for (Eigen::Index f = 0; f < F.rows(); ++f) vol[regions.face_region[f]] += triple(at(F(f, 0)), at(F(f, 1)), at(F(f, 2)));
   std::vector<Eigen::Vector3d> apex(static_cast<size_t>(regions.loop_count()));  // once per loop, not per fan edge
-  for (int l = 0; l < regions.loop_count(); ++l) apex[l] = loop_mean(regions, V, l);
-  for (const auto& e : regions.fan_edges) vol[e.region] += triple(V.row(e.v), V.row(e.u), apex[e.loop]);
+  for (int l = 0; l < regions.loop_count(); ++l) apex[l] = (loop_mean(regions, V, l) - frame.origin.transpose()) * frame.scale;
+  for (const auto& e : regions.fan_edges) vol[e.region] += triple(at(e.v), at(e.u), apex[e.loop]);
   return vol / 6;
+}
+
+Eigen::VectorXd region_volumes(const VolumeRegions& regions, const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F) {
+  const double scale = regions.frame.scale;
+  return region_volumes(regions, V, F, regions.frame) / scale / scale / scale;  // each division exact
 }
 
 Eigen::VectorXd region_volume_errors(const VolumeRegions& regions, const Eigen::MatrixX3d& rest, const Eigen::MatrixX3d& V,

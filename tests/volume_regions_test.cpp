@@ -153,23 +153,73 @@ TEST(VolumeRegions, CliReportsTheErrorOfEachRegion) {
   EXPECT_EQ(report["volume_constraint"], "per-bone");
 }
 
+// The region volumes and their constraint are summed about the mesh (VolumeFrame), as the
+// global volume is: the two-bone bend 1e7 from the origin (skeleton included) gives the
+// regions of the same geometry at the origin, with the same volumes, each held to its
+// target (the positions differ as plain ARAP's do there: Volume.FarFromTheOrigin…).
+TEST(VolumeRegions, FarFromTheOriginTheRegionsAndTheirConstraintAreTheSame) {
+  SKELARAP_SHARED_MESH(capsule, "bench/meshes/capsule_434.off");
+  const ResolvedConstraints bend = test::capsule_bend(capsule);
+  const Skeleton skeleton = two_bone_capsule_skeleton();
+  const Eigen::RowVector3d t(1e7, 1e7, 0);
+  const Mesh far = test::translated(capsule, t);
+  const Mesh back = test::translated(far, -t);  // the same geometry at the origin (x − t is exact here)
+  const DeformOptions o = skeleton_volume_options(VolumeConstraint::PerBone);
+  const DeformResult near = deform(back, bend, o, {}, &skeleton);
+  const Skeleton far_skeleton = test::translated(skeleton, t);
+  const DeformResult r = deform(far, test::translated(bend, t), o, {}, &far_skeleton);
+  ASSERT_EQ(r.volume_regions.face_region, near.volume_regions.face_region);
+  const Eigen::VectorXd rest = region_volumes(near.volume_regions, back.V, back.F);
+  const Eigen::VectorXd far_rest = region_volumes(r.volume_regions, far.V, far.F);
+  ASSERT_EQ(rest.size(), 2);
+  for (Eigen::Index k = 0; k < rest.size(); ++k) {
+    EXPECT_NEAR(far_rest[k] / rest[k], 1.0, 1e-14) << "region " << k;
+    EXPECT_LT(r.region_volume_errors[k], 1e-10) << "region " << k;
+  }
+  EXPECT_NEAR(r.errors.volume_error, near.errors.volume_error, 1e-10);
+  EXPECT_LT(test::max_distance(r.U.rowwise() - t, near.U), 1e-5);
+  EXPECT_TRUE(r.warnings.empty()) << r.warnings.front();
+}
+
 TEST(VolumeRegions, RegionWithoutPositiveRestVolumeIsWarnedAbout) {
-  // On the 5k cactus, the branched skeleton's region at the right arm's base closes to
-  // a negative volume at rest (irregular cut loops near the joint): the result says so.
-  SKELARAP_SHARED_MESH(mesh, "meshes/cactus_5k.obj");
+  // Near a branch a cut loop can end where three regions meet: the region it closes is
+  // then not quite closed, and its volume depends on the point it is summed about, the
+  // rest mesh's centre (VolumeRegions::frame). About it every region of the 5k cactus
+  // encloses a positive volume; about the origin, where the sums were taken before, an
+  // arm's base closed to a negative one (−1.2% of the whole). A speck of a second
+  // component at the far corner puts the centre near the origin again: that region is
+  // held as computed, and the result says so.
+  SKELARAP_SHARED_MESH(cactus, "meshes/cactus_5k.obj");
   const std::filesystem::path data = std::filesystem::path(SKELARAP_SOURCE_DIR) / "data";
   const Skeleton skeleton = read_skeleton(data / "cactus_5k.skeleton.json");
-  const ResolvedConstraints c = resolve_constraints(read_constraints(data / "cactus_5k.constraints.json"), mesh.V);
+  const ResolvedConstraints c = resolve_constraints(read_constraints(data / "cactus_5k.constraints.json"), cactus.V);
   SolveOptions so;
   so.iterations = 1;
-  const DeformResult r = deform(mesh, c, skeleton_volume_options(VolumeConstraint::PerBone), so, &skeleton);
+  const DeformOptions o = skeleton_volume_options(VolumeConstraint::PerBone);
+  const auto region_warnings = [](const DeformResult& r) {
+    return std::count_if(r.warnings.begin(), r.warnings.end(),
+                         [](const std::string& w) { return w.find("per-bone volume: region") != std::string::npos; });
+  };
+  const DeformResult centred = deform(cactus, c, o, so, &skeleton);
+  EXPECT_GT(region_volumes(centred.volume_regions, cactus.V, cactus.F).minCoeff(), 0);
+  EXPECT_EQ(region_warnings(centred), 0);
+
+  const Mesh speck = make_icosphere(0.01, 1);
+  Mesh mesh = cactus;
+  mesh.V.conservativeResize(cactus.V.rows() + speck.V.rows(), 3);
+  mesh.V.bottomRows(speck.V.rows()) = speck.V.rowwise() + Eigen::RowVector3d(-0.75, -0.89, -0.56);
+  mesh.F.conservativeResize(cactus.F.rows() + speck.F.rows(), 3);
+  mesh.F.bottomRows(speck.F.rows()) = speck.F.array() + cactus.vertex_count();
+  const DeformResult r = deform(mesh, c, o, so, &skeleton);
+  EXPECT_LT(r.volume_regions.frame.origin.norm(), 0.01);
   const Eigen::VectorXd rest = region_volumes(r.volume_regions, mesh.V, mesh.F);
   int non_positive = 0;
   for (Eigen::Index k = 0; k < rest.size(); ++k) non_positive += !(rest[k] > 0);
   ASSERT_GT(non_positive, 0) << "the case this test is about is gone";
-  ASSERT_EQ(static_cast<int>(r.warnings.size()), non_positive);
-  EXPECT_THAT(r.warnings[0], HasSubstr("per-bone volume: region"));
-  EXPECT_THAT(r.warnings[0], HasSubstr("of the volume at rest"));
+  ASSERT_EQ(region_warnings(r), non_positive);
+  EXPECT_LT(r.region_volume_errors.maxCoeff(), 1e-10);  // held all the same
+  for (const std::string& w : r.warnings)
+    if (w.find("per-bone volume: region") != std::string::npos) EXPECT_THAT(w, HasSubstr("of the volume at rest"));
   // The capsule's two regions are both positive: no warning.
   const Mesh m = make_capsule(1, 8, 24, 48);
   const Skeleton two = two_bone_capsule_skeleton();
@@ -188,7 +238,7 @@ TEST(RegionCubics, DirectModeHoldsDirectionsBeyondTheRangeOfAFloat) {
   std::uniform_real_distribution<double> u(-1, 1);
   for (const double size : {1e45, 1e-45}) {
     detail::RegionCubics cubics;
-    cubics.set_up(regions, m.F, n, n, 0);
+    cubics.set_up(regions, m.F, n, n, {}, 0);
     ASSERT_TRUE(cubics.direct());
     std::vector<Eigen::MatrixX3d> D(B, Eigen::MatrixX3d::Zero(n, 3));
     Eigen::VectorXd mu(B);
@@ -237,7 +287,7 @@ TEST(RegionCubics, PolynomialsAreTheRegionVolumesAlongTheDirections) {
     ASSERT_EQ(regions.count, bones);
     const int B = regions.count, N = n + 7;  // 7 rows past the vertices, as the skeleton's
     detail::RegionCubics cubics;
-    cubics.set_up(regions, m.F, n, N, direct ? 0 : 1000);
+    cubics.set_up(regions, m.F, n, N, {}, direct ? 0 : 1000);
     ASSERT_EQ(cubics.direct(), direct);
     Eigen::MatrixX3d X = Eigen::MatrixX3d::Zero(N, 3);
     X.topRows(n) = m.V;

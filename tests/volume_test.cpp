@@ -155,6 +155,67 @@ TEST(Volume, RandomDragsStayFiniteAndAtTheTarget) {
   }
 }
 
+// Summed about the coordinates' origin, the triple products a·(b × c) cancel down to the
+// volume from terms of |x|³: the protocol capsule moved by (5e6, 5e6, 0) had a volume of
+// 28.4032 instead of 28.41834 (skelarap info) and the constraint ended 0.47% off its
+// target with a warning; at 1e7 the volume was 3.8% off. The sums now take the positions
+// about the mesh (VolumeFrame), so the bend gives the same figures anywhere. Compared with
+// the same geometry at the origin (moving the capsule rounds its coordinates by up to
+// 1e-9: its volume changes by 1.4e-9), what is left is plain ARAP's solve, which is in
+// absolute coordinates (its positions differ by up to 1e-6 at 1e7, about cond(A) ε |x|).
+TEST(Volume, FarFromTheOriginTheVolumesAndTheConstraintAreTheSame) {
+  SKELARAP_SHARED_MESH(capsule, "bench/meshes/capsule_434.off");
+  const ResolvedConstraints bend = test::capsule_bend(capsule);
+  EXPECT_NEAR(signed_volume(capsule.V, capsule.F), 28.41834, 1e-5);
+  for (const double offset : {5e6, 1e7}) {
+    SCOPED_TRACE(offset);
+    const Eigen::RowVector3d t(offset, offset, 0);
+    const Mesh far = test::translated(capsule, t);
+    const Mesh back = test::translated(far, -t);  // the same geometry at the origin (x − t is exact here)
+    const double volume = signed_volume(back.V, back.F);
+    EXPECT_NEAR(diagnose_mesh(far).volume / volume, 1.0, 1e-14);
+    EXPECT_NEAR(volume / signed_volume(capsule.V, capsule.F), 1.0, 1e-8);
+    const ResolvedConstraints c = test::translated(bend, t);
+    const DeformResult plain = deform(back, bend, DeformOptions{}), p = deform(far, c, DeformOptions{});
+    EXPECT_NEAR(p.errors.volume_rest / volume, 1.0, 1e-14);
+    EXPECT_NEAR(p.errors.volume_error, plain.errors.volume_error, 1e-8);
+    const DeformResult held = deform(back, bend, volume_options(Method::Arap)), h = deform(far, c, volume_options(Method::Arap));
+    EXPECT_LT(h.volume_target_error, 1e-10);
+    EXPECT_NEAR(h.errors.volume_error, held.errors.volume_error, 1e-10);
+    EXPECT_TRUE(h.warnings.empty()) << h.warnings.front();
+    EXPECT_LT(test::max_distance(h.U.rowwise() - t, held.U), 1e-5);
+  }
+}
+
+// The constraint's sums grow as the mesh's size L: volumes as L³, the cubic's leading
+// coefficient vol(A⁻¹ ∇vol) as L⁶. Scaled by 1e20–1e50 the icosphere's volume ended
+// 4.4e-6 off its target ("cannot reach it"; Newton stopped on an absolute step size),
+// and from about 1e55 the solve raised "non-finite positions", where plain ARAP holds
+// to 1e80 and coordinates up to 1e100 are accepted. The sums are now in units of the
+// rest mesh's size (VolumeFrame), the same at every scale.
+TEST(Volume, HeldAtEveryScaleOfTheCoordinates) {
+  // (One vertex dragged by 0.3, a neighbour held. Beyond 1e77 the plain ARAP of this drag
+  // ended 1% off its shape at unit size as well: the cotangent weights' cross products
+  // overflowed, Laplacian.CotangentIsTheSameAtEveryScale.)
+  const Mesh sphere = make_icosphere(1, 2);
+  Eigen::MatrixX3d unit_result;
+  for (const double k : {1.0, 1e-100, 1e-30, 1e10, 1e20, 1e50, 1e55, 1e80, 1e100}) {
+    SCOPED_TRACE(k);
+    const Mesh m{sphere.V * k, sphere.F};
+    ResolvedConstraints c;
+    c.vertices = {0, 1};
+    c.targets = m.V.topRows(2);
+    c.targets(0, 0) += 0.3 * k;
+    const DeformResult r = deform(m, c, volume_options(Method::Arap));
+    ASSERT_TRUE(r.U.allFinite());
+    EXPECT_LT(r.volume_target_error, 1e-10);
+    EXPECT_NEAR(signed_volume(r.U, m.F) / signed_volume(m.V, m.F), 1.0, 1e-10);
+    EXPECT_TRUE(r.warnings.empty()) << r.warnings.front();
+    if (k == 1.0) unit_result = r.U;
+    EXPECT_LT(test::max_distance(r.U / k, unit_result), 1e-9);
+  }
+}
+
 // The cubic's face sums (detail/volume_terms.h, vectorized) against the triple
 // products written out, on a random mesh with random directions, at every block
 // boundary the kernel can see (odd and even face counts, an empty range).

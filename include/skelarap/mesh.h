@@ -36,11 +36,31 @@ Components connected_components(int vertex_count, const Eigen::MatrixX3i& F);
 /// Connected components of an explicit edge list over `node_count` nodes.
 Components connected_components(int node_count, const std::vector<Edge>& edges);
 
-/// Signed volume enclosed by the triangles (divergence theorem); positive for
-/// outward-facing triangles of a closed surface.
-double signed_volume(const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F);
+/// Where volumes are summed: on the positions (x − origin) · scale, about an origin near
+/// the mesh and in units of about its size. The triple products a·(b × c) of the volume
+/// sum, taken about the coordinates' origin, cancel down to the volume from terms of
+/// |x|³ (a capsule of volume 28.4 at 5e6 from the origin came out 0.05% off, at 1e7 3.8%),
+/// and they overflow long before the volume does; in the frame they are of the size of
+/// the volume itself. The scale is a power of two, so that scaling rounds nothing.
+struct VolumeFrame {
+  Eigen::RowVector3d origin = Eigen::RowVector3d::Zero();
+  double scale = 1;
+};
+/// The frame of the corners of F: the centre of their bounding box, and the power of two
+/// that takes their largest extent into [1, 2) (1 when the corners coincide).
+VolumeFrame volume_frame(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eigen::MatrixX3i& F);
 
-/// Gradient of signed_volume with respect to every vertex position (#V x 3).
+/// Signed volume enclosed by the triangles (divergence theorem); positive for
+/// outward-facing triangles of a closed surface. Summed in volume_frame(V, F), so that
+/// it does not depend on where the mesh is or how large. (For an open surface, the
+/// signed volume of the cones from the frame's origin.)
+double signed_volume(const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F);
+/// The signed volume of the positions taken in `frame`, (V − origin) · scale: scale³
+/// times the volume.
+double signed_volume(const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F, const VolumeFrame& frame);
+
+/// Gradient of signed_volume with respect to every vertex position (#V x 3), summed in
+/// volume_frame(V, F) as signed_volume is.
 Eigen::MatrixX3d signed_volume_gradient(const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F);
 /// The same into `G`, which must already be #V x 3 (no allocation).
 void signed_volume_gradient(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eigen::MatrixX3i& F, Eigen::Ref<Eigen::MatrixX3d> G);

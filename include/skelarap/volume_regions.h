@@ -32,6 +32,11 @@ struct VolumeRegions {
   };
   std::vector<FanEdge> fan_edges;
   int loop_count() const { return loop_begin.empty() ? 0 : static_cast<int>(loop_begin.size()) - 1; }
+  /// Where the region volumes are summed, whatever the positions: the rest mesh's frame
+  /// (volume_frame). Near a joint a cut "loop" can end where three regions meet, and the
+  /// region it closes is then not quite closed: its volume depends on the point it is
+  /// taken about, which must therefore be one point for the rest and every deformed shape.
+  VolumeFrame frame;
 };
 
 /// Regions of the bones of `skeleton` (a correlation of `mesh`) on the closed mesh.
@@ -43,8 +48,13 @@ VolumeRegions bone_volume_regions(const Mesh& mesh, const SkeletonEdges& skeleto
 /// vertices: with positions, the apex of the loop's closing fans.
 Eigen::Vector3d loop_mean(const VolumeRegions& regions, const Eigen::MatrixX3d& M, int loop);
 
-/// Signed volume of every region with vertex positions V (#regions).
+/// Signed volume of every region with vertex positions V (#regions), summed in
+/// regions.frame.
 Eigen::VectorXd region_volumes(const VolumeRegions& regions, const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F);
+/// The same of the positions taken in `frame` (scale³ times the volumes; the deformer's
+/// constraint, whose frame is regions.frame).
+Eigen::VectorXd region_volumes(const VolumeRegions& regions, const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F,
+                               const VolumeFrame& frame);
 
 /// Relative volume change of every region between rest and deformed positions,
 /// |vol_r(V) − scale · vol_r(rest)| / |scale · vol_r(rest)|.

@@ -154,7 +154,9 @@ struct FactorView {
   const int* row_map;
   long ldb, ldx;
   const double* constant;
-  double* packed;  // null, or 4 doubles per row of X: each solved row also stored there
+  double* packed;  // null, or 4 doubles per row of X: each solved row also stored there,
+  const double* packed_origin;  // as ((x, y, z) − origin) · scale, 0 (origin: 4 doubles, pad 0)
+  double packed_scale;
 };
 
 namespace base {
@@ -203,6 +205,11 @@ void FusedCholeskySolve::set_constant(const Eigen::MatrixX3d& C) {
   }
 }
 
+void FusedCholeskySolve::set_packed_frame(const double origin[3], double scale) {
+  packed_origin_ = Row{{origin[0], origin[1], origin[2], 0}};
+  packed_scale_ = scale;
+}
+
 void FusedCholeskySolve::solve_mapped(const Eigen::MatrixX3d& Bm, Eigen::MatrixX3d& Xm, double* packed, bool add_constant) {
   if (static_cast<int>(mapped_.size()) != n_) throw SolverError("fused solve: solve_mapped before map_rows");
   if (Bm.rows() <= max_mapped_row_ || Xm.rows() <= max_mapped_row_ || Xm.cols() != 3)
@@ -215,7 +222,8 @@ void FusedCholeskySolve::solve_mapped(const Eigen::MatrixX3d& Bm, Eigen::MatrixX
 void FusedCholeskySolve::run(const double* B, long ldb, const int* rows, const double* constant, double* X, long ldx,
                              double* packed) {
   const FactorView f{n_, top_, first_.data(), row_ptr_.data(), sep_.data(), rows_.data(), value_ptr_.data(),
-                     values_.data(), inv_diag_.data(), rows, ldb, ldx, constant, packed};
+                     values_.data(), inv_diag_.data(), rows, ldb, ldx, constant, packed,
+                     packed_origin_.v, packed_scale_};
   const int ns = supernodes(), a = sn_mid_, t = sn_top_;
   auto run = [&](auto* z, auto* buffer0, auto* buffer1, auto* scratch0, auto* scratch1, auto forward_part, auto forward_top,
                  auto backward) {

@@ -44,14 +44,18 @@ class FusedCholeskySolve {
   /// For solve_mapped: a constant C (n x 3, in A's row order) added to the gathered
   /// right-hand side. Kept until the next call or set().
   void set_constant(const Eigen::MatrixX3d& C);
+  /// For solve_mapped's `packed` rows: they are stored as ((x, y, z) − origin) · scale
+  /// (the volume constraint's frame, mesh.h's VolumeFrame). Kept until the next call;
+  /// origin 0, scale 1 until the first.
+  void set_packed_frame(const double origin[3], double scale);
   /// X(rows, :) = A⁻¹ (B(rows, :) + C) with rows and C as set above: the gather from B
   /// and the scatter into X happen inside the substitutions (no reduced copies); the
   /// other rows of X are not touched. X may not alias B. With `packed` (4 doubles per
-  /// row of X, 32-byte aligned), each solved row r is also stored there as
-  /// (x, y, z, 0) at packed + 4r: the volume constraint's face pass reads positions
-  /// in that layout, and writing them here saves a pass over X that, right after the
-  /// two threads' scatter, cost as much as the face pass itself. add_constant = false
-  /// solves without C (the volume constraint's direction A⁻¹ ∇vol).
+  /// row of X, 32-byte aligned), each solved row r is also stored there, in the packed
+  /// frame, as (x', y', z', 0) at packed + 4r: the volume constraint's face pass reads
+  /// positions in that layout, and writing them here saves a pass over X that, right
+  /// after the two threads' scatter, cost as much as the face pass itself. add_constant
+  /// = false solves without C (the volume constraint's direction A⁻¹ ∇vol).
   void solve_mapped(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X, double* packed = nullptr, bool add_constant = true);
   /// 2 when solve() splits the work over two threads, else 1.
   int parts() const { return mid_ > 0 ? 2 : 1; }
@@ -92,6 +96,8 @@ class FusedCholeskySolve {
   std::vector<int> mapped_;
   int max_mapped_row_ = -1;
   std::vector<Row> constant_;
+  Row packed_origin_;  // set_packed_frame's
+  double packed_scale_ = 1;
   void run(const double* B, long ldb, const int* rows, const double* constant, double* X, long ldx, double* packed);
 };
 

@@ -20,8 +20,9 @@ Eigen::Map<const Eigen::Vector3d> vec(const Row4& r) { return Eigen::Map<const E
 }  // namespace
 
 void RegionCubics::set_up(const VolumeRegions& regions, const Eigen::MatrixX3i& F, int vertices, int apex_row,
-                          int max_cubic_regions) {
+                          const VolumeFrame& frame, int max_cubic_regions) {
   const int B = regions_ = regions.count;
+  frame_ = frame;
   n_ = vertices;
   apex_row_ = std::max(apex_row, vertices);
   rows_ = apex_row_ + regions.loop_count();
@@ -126,8 +127,13 @@ void RegionCubics::set_up(const VolumeRegions& regions, const Eigen::MatrixX3i& 
   cubic_terms_.assign(static_cast<size_t>(B) * B * pairs_, 0);
 }
 
-void RegionCubics::pack_extended(const Eigen::MatrixX3d& M, bool rotated, Row4* rows) const {
-  parallel_for_blocks(n_, [&](int lo, int hi) { pack_rows(M, lo, hi, rotated, rows); }, kParallelRows, 1024);
+void RegionCubics::pack_positions(const Eigen::MatrixX3d& X, Row4* rows) const {
+  parallel_for_blocks(n_, [&](int lo, int hi) { pack_rows(X, lo, hi, frame_, rows); }, kParallelRows, 1024);
+  set_apexes(rows);
+}
+
+void RegionCubics::pack_direction(const Eigen::MatrixX3d& D, bool rotated, Row4* rows) const {
+  parallel_for_blocks(n_, [&](int lo, int hi) { pack_rows(D, lo, hi, rotated, rows); }, kParallelRows, 1024);
   set_apexes(rows);
 }
 
@@ -142,7 +148,7 @@ void RegionCubics::set_apexes(Row4* rows) const {
 }
 
 void RegionCubics::gradients(const Eigen::MatrixX3d& Y) {
-  pack_extended(Y, false, gradient_rows_.data());
+  pack_positions(Y, gradient_rows_.data());
   const Row4* y = gradient_rows_.data();
   const int zero = 0;
   parallel_for_blocks(static_cast<int>(support_.size()), [&](int lo, int hi) {
@@ -198,8 +204,8 @@ void RegionCubics::set_directions(const std::vector<Eigen::MatrixX3d>& D) {
     return;  // no fields: evaluate() works from the positions and directions
   }
   for (int k = 0; k < B; ++k) {
-    pack_extended(D[k], false, direction_block_.data() + k * static_cast<size_t>(rows_));
-    pack_extended(D[k], true, rotated_block_.data() + k * static_cast<size_t>(rows_));
+    pack_direction(D[k], false, direction_block_.data() + k * static_cast<size_t>(rows_));
+    pack_direction(D[k], true, rotated_block_.data() + k * static_cast<size_t>(rows_));
   }
   // The fields Q_r(D_k, D_l) at every support row.
   parallel_for_blocks(static_cast<int>(support_.size()), [&](int lo, int hi) {
@@ -234,7 +240,7 @@ void RegionCubics::set_positions(const Eigen::MatrixX3d& X, bool packed) {
   if (packed) {
     set_apexes(positions_.data());
   } else {
-    pack_extended(X, false, positions_.data());
+    pack_positions(X, positions_.data());
   }
   if (direct_) {
     trial_mu_.setConstant(std::numeric_limits<double>::quiet_NaN());  // trial_ is of the old positions
@@ -351,9 +357,10 @@ void RegionCubics::combine(const Eigen::VectorXd& mu) {
 void RegionCubics::combined_positions(const Eigen::VectorXd& mu, Eigen::MatrixX3d& X) {
   if (!direct_) return;
   combine(mu);
+  const double length = 1 / frame_.scale;  // exact: a power of two
   parallel_for_blocks(n_, [&](int lo, int hi) {
     for (int i = lo; i < hi; ++i)
-      for (int c = 0; c < 3; ++c) X(i, c) = trial_[i].v[c];
+      for (int c = 0; c < 3; ++c) X(i, c) = trial_[i].v[c] * length + frame_.origin[c];
   }, kParallelRows, 4096);
 }
 

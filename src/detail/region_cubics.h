@@ -25,7 +25,8 @@
 /// position and O(rows · B³) per refresh). Reading the B directions is most of such a
 /// pass, so the direct mode keeps them in single precision, a row's B directions
 /// together: y is still formed in double precision, and the caller takes the surface
-/// from combined_positions(), so the volumes held are exactly those of the result; the
+/// from combined_positions(), so the volumes held are those of the result (to the
+/// rounding of its coordinates as it leaves the frame, as with any result); the
 /// directions' rounding (about 1e-7 relative) only perturbs the step, which the next
 /// iterations correct as they do any step that is not yet the converged one.
 ///
@@ -56,9 +57,12 @@ class RegionCubics {
  public:
   /// The regions of a closed mesh with `vertices` vertices and faces F. Rows are packed
   /// with the vertices first and the apexes from row `apex_row` ≥ `vertices` on (the
-  /// rows between are free for the caller: packed_positions()).
+  /// rows between are free for the caller: packed_positions()). Positions are taken in
+  /// `frame` (packed by pack_rows with it): the volumes, their gradients and the
+  /// directions (of those gradients) are the frame's, the positions handed out
+  /// (combined_positions) the caller's.
   void set_up(const VolumeRegions& regions, const Eigen::MatrixX3i& F, int vertices, int apex_row,
-              int max_cubic_regions = kMaxCubicRegions);
+              const VolumeFrame& frame = {}, int max_cubic_regions = kMaxCubicRegions);
   int count() const { return regions_; }
   /// Whether evaluate() passes over the regions' rows (many regions) instead of using the cubics.
   bool direct() const { return direct_; }
@@ -73,25 +77,30 @@ class RegionCubics {
   /// The positions X (their first n rows) changed: c, g and H, for the current
   /// directions. `packed`: packed_positions() already holds X's first n rows.
   void set_positions(const Eigen::MatrixX3d& X, bool packed);
-  /// Where set_positions packs X (rows [0, n); a caller may write them there first).
+  /// Where set_positions packs X (rows [0, n), in the frame; a caller may write them
+  /// there first).
   Row4* packed_positions() { return positions_.data(); }
   /// residual[r] = vol_r(x + Σ μ_k D_k) − target[r] and, unless jacobian is null,
   /// (*jacobian)(r, k) = ∂residual[r]/∂μ_k (the residual alone skips, in the direct
   /// mode, the dot products with every direction).
   void evaluate(const Eigen::VectorXd& mu, const Eigen::VectorXd& target, Eigen::VectorXd& residual,
                 Eigen::MatrixXd* jacobian);
-  /// Direct mode: the first n rows of X set to x + Σ μ_k D_k as evaluate() forms them, so
-  /// that the volumes it found are those of X (the directions are held in single
-  /// precision there, see below). The cubic mode leaves the update to the caller.
+  /// Direct mode: the first n rows of X set to x + Σ μ_k D_k as evaluate() forms them
+  /// (taken out of the frame), so that the volumes it found are those of X (the
+  /// directions are held in single precision there, see below). The cubic mode leaves
+  /// the update to the caller.
   void combined_positions(const Eigen::VectorXd& mu, Eigen::MatrixX3d& X);
 
  private:
-  // Packed rows [0, n): M's first n rows; [apex_row_, rows_): the apexes.
-  void pack_extended(const Eigen::MatrixX3d& M, bool rotated, Row4* rows) const;
+  // Packed rows [0, n): the first n rows of the positions X (in the frame) or of a
+  // direction D (rotated or not); [apex_row_, rows_): the apexes.
+  void pack_positions(const Eigen::MatrixX3d& X, Row4* rows) const;
+  void pack_direction(const Eigen::MatrixX3d& D, bool rotated, Row4* rows) const;
   void set_apexes(Row4* rows) const;  // the apex rows from rows [0, n)
   int pair_index(int k, int l) const { return k * regions_ - k * (k - 1) / 2 + (l - k); }  // k ≤ l
 
   int regions_ = 0, n_ = 0, apex_row_ = 0, rows_ = 0, pairs_ = 0, triples_ = 0;
+  VolumeFrame frame_;
   bool direct_ = false;
   std::vector<Row4> trial_;  // direct mode: x + Σ μ_k D_k
   std::vector<int> loop_begin_, loop_vertex_;

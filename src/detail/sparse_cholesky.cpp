@@ -672,6 +672,7 @@ void SparseCholesky::map_rows(const std::vector<int>& rows) {
   impl_->fused.map_rows(rows.data());
 }
 void SparseCholesky::set_constant(const Eigen::MatrixX3d& C) { impl_->fused.set_constant(C); }
+void SparseCholesky::set_packed_frame(const double origin[3], double scale) { impl_->fused.set_packed_frame(origin, scale); }
 void SparseCholesky::solve_mapped(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X, double* packed, bool add_constant) {
   impl_->fused.solve_mapped(B, X, packed, add_constant);
 }
@@ -732,6 +733,8 @@ struct SparseCholesky::Impl {
   Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt;
   std::vector<int> rows;          // solve_mapped's row map
   Eigen::MatrixX3d constant, b, x;
+  Eigen::RowVector3d packed_origin = Eigen::RowVector3d::Zero();  // set_packed_frame's
+  double packed_scale = 1;
 };
 
 SparseCholesky::SparseCholesky() : impl_(std::make_unique<Impl>()) {}
@@ -759,6 +762,10 @@ void SparseCholesky::factor(const Eigen::SparseMatrix<double>& A) {
 void SparseCholesky::solve(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X) { X = impl_->ldlt.solve(B); }
 void SparseCholesky::map_rows(const std::vector<int>& rows) { impl_->rows = rows; }
 void SparseCholesky::set_constant(const Eigen::MatrixX3d& C) { impl_->constant = C; }
+void SparseCholesky::set_packed_frame(const double origin[3], double scale) {
+  impl_->packed_origin = Eigen::RowVector3d(origin[0], origin[1], origin[2]);
+  impl_->packed_scale = scale;
+}
 void SparseCholesky::solve_mapped(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X, double* packed, bool add_constant) {
   const int n = static_cast<int>(impl_->rows.size());
   if (n == 0 || n != impl_->ldlt.rows()) throw SolverError("sparse Cholesky: solve_mapped before map_rows");
@@ -770,7 +777,7 @@ void SparseCholesky::solve_mapped(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X
   if (packed)
     for (int i = 0; i < n; ++i) {
       double* row = packed + 4 * static_cast<long>(impl_->rows[i]);
-      for (int c = 0; c < 3; ++c) row[c] = impl_->x(i, c);
+      for (int c = 0; c < 3; ++c) row[c] = (impl_->x(i, c) - impl_->packed_origin[c]) * impl_->packed_scale;
       row[3] = 0;
     }
 }

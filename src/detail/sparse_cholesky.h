@@ -58,11 +58,14 @@ class SparseCholesky {
   void map_rows(const std::vector<int>& rows);
   /// For solve_mapped: C (n x 3) is added to the gathered right-hand side.
   void set_constant(const Eigen::MatrixX3d& C);
+  /// For solve_mapped's `packed` rows: stored as ((x, y, z) − origin) · scale. Kept
+  /// across factorizations; origin 0, scale 1 until set.
+  void set_packed_frame(const double origin[3], double scale);
   /// X(rows, :) = A⁻¹ (B(rows, :) + C), the gather and scatter done inside the solve;
   /// other rows of X are untouched. Allocates nothing. X may not alias B. With
-  /// `packed`, each solved row r is also stored as (x, y, z, 0) at packed + 4r
-  /// (32-byte aligned; FusedCholeskySolve::solve_mapped says why). add_constant =
-  /// false leaves C out.
+  /// `packed`, each solved row r is also stored, in the packed frame, as (x', y', z', 0)
+  /// at packed + 4r (32-byte aligned; FusedCholeskySolve::solve_mapped says why).
+  /// add_constant = false leaves C out.
   void solve_mapped(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X, double* packed = nullptr, bool add_constant = true);
   /// The backend's own solve (cholmod_solve2, or Eigen's), for tests and benchmarks.
   void solve_reference(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X);

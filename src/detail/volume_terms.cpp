@@ -31,13 +31,25 @@ typedef float v4f __attribute__((vector_size(16), may_alias));
 #endif
 }  // namespace
 
+namespace {
+void pack_columns(const double* x0, const double* x1, const double* x2, int lo, int hi, const double* origin, double scale,
+                  Row4* rows) {
+#ifdef SKELARAP_X86_KERNELS
+  if (cpu_has_avx2_fma()) return avx2::pack(x0, x1, x2, lo, hi, origin, scale, rows);
+#endif
+  base::pack(x0, x1, x2, lo, hi, origin, scale, rows);
+}
+}  // namespace
+
 void pack_rows(const Eigen::MatrixX3d& X, int lo, int hi, bool rotated, Row4* rows) {
   const double *x0 = X.col(0).data(), *x1 = X.col(1).data(), *x2 = X.col(2).data();
   if (rotated) std::swap(x0, x2), std::swap(x1, x2);  // (z, x, y)
-#ifdef SKELARAP_X86_KERNELS
-  if (cpu_has_avx2_fma()) return avx2::pack(x0, x1, x2, lo, hi, rows);
-#endif
-  base::pack(x0, x1, x2, lo, hi, rows);
+  const double zero[3] = {0, 0, 0};
+  pack_columns(x0, x1, x2, lo, hi, zero, 1, rows);
+}
+
+void pack_rows(const Eigen::MatrixX3d& X, int lo, int hi, const VolumeFrame& frame, Row4* rows) {
+  pack_columns(X.col(0).data(), X.col(1).data(), X.col(2).data(), lo, hi, frame.origin.data(), frame.scale, rows);
 }
 
 std::array<double, 2> face_volume_terms(const int* f0, const int* f1, const int* f2, int lo, int hi, const Row4* x,

@@ -8,6 +8,8 @@
 // directions are packed as 4-double rows, each cross product is two multiplies and a
 // lane rotation, AVX2+FMA when the CPU has it (chosen at run time).
 
+#include <skelarap/mesh.h>
+
 #include <Eigen/Core>
 
 #include <array>
@@ -22,6 +24,9 @@ struct alignas(32) Row4 {
 /// rows[i] = (X(i,0), X(i,1), X(i,2), 0) for i in [lo, hi); `rotated` stores
 /// (X(i,2), X(i,0), X(i,1), 0) instead, the layout face_volume_terms wants for D.
 void pack_rows(const Eigen::MatrixX3d& X, int lo, int hi, bool rotated, Row4* rows);
+/// Positions in a volume frame: rows[i] = ((X(i,0), X(i,1), X(i,2)) − origin) · scale, 0
+/// (not rotated). The volume sums of the constraint take positions so (mesh.h, VolumeFrame).
+void pack_rows(const Eigen::MatrixX3d& X, int lo, int hi, const VolumeFrame& frame, Row4* rows);
 
 /// {Σ a·(b × c), Σ α·(b × c) + β·(c × a) + γ·(a × b)} over faces [lo, hi) (corners
 /// f0[f], f1[f], f2[f]), with x packed by pack_rows(X, …, false) and d by

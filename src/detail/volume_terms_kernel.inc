@@ -10,29 +10,30 @@
 static inline v4d yzx(v4d u) { return __builtin_shuffle(u, (v4di){1, 2, 0, 3}); }
 static inline v4d zxy(v4d u) { return __builtin_shuffle(u, (v4di){2, 0, 1, 3}); }
 
-// rows[i] = (x0[i], x1[i], x2[i], 0) for i in [lo, hi). Four rows at a time, as a
-// transpose of three 4-double loads: a row built from three scalars went through the
-// stack (a store-forwarding stall per row, 2.6 ns a row at 4,034 vertices, as long as
-// the face pass itself).
+// rows[i] = ((x0[i], x1[i], x2[i], 0) − origin) · scale for i in [lo, hi) (origin's
+// pad 0). Four rows at a time, as a transpose of three 4-double loads: a row built from
+// three scalars went through the stack (a store-forwarding stall per row, 2.6 ns a row
+// at 4,034 vertices, as long as the face pass itself).
 static inline v4d load4(const double* p) {
   v4d v;
   __builtin_memcpy(&v, p, sizeof v);
   return v;
 }
-static void pack(const double* x0, const double* x1, const double* x2, int lo, int hi, Row4* rows) {
+static void pack(const double* x0, const double* x1, const double* x2, int lo, int hi, const double* origin,
+                 double scale, Row4* rows) {
   v4d* out = reinterpret_cast<v4d*>(rows);
-  const v4d zero = {0, 0, 0, 0};
+  const v4d zero = {0, 0, 0, 0}, o = {origin[0], origin[1], origin[2], 0}, s = {scale, scale, scale, scale};
   int i = lo;
   for (; i + 4 <= hi; i += 4) {
     const v4d a = load4(x0 + i), b = load4(x1 + i), c = load4(x2 + i);
     const v4d ab_low = __builtin_shuffle(a, b, (v4di){0, 4, 1, 5}), ab_high = __builtin_shuffle(a, b, (v4di){2, 6, 3, 7});
     const v4d c0_low = __builtin_shuffle(c, zero, (v4di){0, 4, 1, 5}), c0_high = __builtin_shuffle(c, zero, (v4di){2, 6, 3, 7});
-    out[i] = __builtin_shuffle(ab_low, c0_low, (v4di){0, 1, 4, 5});
-    out[i + 1] = __builtin_shuffle(ab_low, c0_low, (v4di){2, 3, 6, 7});
-    out[i + 2] = __builtin_shuffle(ab_high, c0_high, (v4di){0, 1, 4, 5});
-    out[i + 3] = __builtin_shuffle(ab_high, c0_high, (v4di){2, 3, 6, 7});
+    out[i] = (__builtin_shuffle(ab_low, c0_low, (v4di){0, 1, 4, 5}) - o) * s;
+    out[i + 1] = (__builtin_shuffle(ab_low, c0_low, (v4di){2, 3, 6, 7}) - o) * s;
+    out[i + 2] = (__builtin_shuffle(ab_high, c0_high, (v4di){0, 1, 4, 5}) - o) * s;
+    out[i + 3] = (__builtin_shuffle(ab_high, c0_high, (v4di){2, 3, 6, 7}) - o) * s;
   }
-  for (; i < hi; ++i) out[i] = (v4d){x0[i], x1[i], x2[i], 0};
+  for (; i < hi; ++i) out[i] = ((v4d){x0[i], x1[i], x2[i], 0} - o) * s;
 }
 
 static double dot_rows(const Row4* x, const Row4* g, int lo, int hi) {
