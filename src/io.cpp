@@ -97,10 +97,6 @@ void write_faces(const fs::path& path, const MeshFile& attributes, const Polygon
   const MeshFormat format = mesh_format_from_path(path);
   check_finite(path, V);
   check_faces(path, polygons, V.rows());
-  if (format == MeshFormat::Scene) {
-    detail::write_scene(path, attributes, polygons, V);
-    return;
-  }
   std::string contents;
   try {
     switch (format) {
@@ -108,7 +104,7 @@ void write_faces(const fs::path& path, const MeshFile& attributes, const Polygon
       case MeshFormat::Off: contents = detail::format_off(polygons, V); break;
       case MeshFormat::Ply: contents = detail::format_ply(polygons, V); break;
       case MeshFormat::Stl: contents = detail::format_stl(polygons, V); break;
-      case MeshFormat::Scene: break;
+      case MeshFormat::Scene: detail::write_scene(path, attributes, polygons, V); return;  // (writes its own files)
     }
   } catch (const InvalidInput& e) {  // the formatters do not know the file: name it
     throw InvalidInput("cannot write " + path.string() + ": " + e.what());

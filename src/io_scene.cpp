@@ -16,6 +16,7 @@
 
 #include <algorithm>
 #include <array>
+#include <cctype>
 #include <string>
 #include <string_view>
 
@@ -264,9 +265,48 @@ aiVector3D to_ai(const Eigen::Vector3d& v) {
 
 Eigen::Vector3d to_eigen(const aiVector3D& v) { return Eigen::Vector3d(v.x, v.y, v.z); }
 
-/// Copies the imported scene with V (the solver's vertices, world coordinates) in place
-/// of the rest positions.
-std::unique_ptr<aiScene> deformed_copy(const MeshFile& file, const Eigen::MatrixX3d& V) {
+/// The positions of the scene's deformed meshes as they are written, each in its own
+/// frame, mesh after mesh (first_row per mesh), with their faces (over these rows) and
+/// each row's vertex of MeshFile::mesh: what a single-precision file has to hold.
+struct LocalPositions {
+  Eigen::MatrixX3d V;
+  std::vector<Eigen::Index> first_row;
+  detail::Polygons polygons;
+  std::vector<int> file_vertex;
+};
+
+LocalPositions local_positions(const MeshFile& file, const Eigen::MatrixX3d& V) {
+  const aiScene& scene = *file.scene->scene;
+  LocalPositions local;
+  local.first_row.assign(scene.mNumMeshes, 0);
+  for (unsigned m = 0; m < scene.mNumMeshes; ++m) {
+    const ImportedScene::Placement& placement = file.scene->placements[m];
+    local.first_row[m] = static_cast<Eigen::Index>(local.file_vertex.size());
+    if (!placement.deformed) continue;
+    local.file_vertex.insert(local.file_vertex.end(), placement.file_vertex.begin(), placement.file_vertex.end());
+    const aiMesh& mesh = *scene.mMeshes[m];
+    for (unsigned f = 0; f < mesh.mNumFaces; ++f) {
+      const aiFace& face = mesh.mFaces[f];
+      if (face.mNumIndices < 3) continue;  // points and lines
+      std::vector<int>& polygon = local.polygons.emplace_back();
+      for (unsigned c = 0; c < face.mNumIndices; ++c) polygon.push_back(static_cast<int>(local.first_row[m] + face.mIndices[c]));
+    }
+  }
+  local.V.resize(static_cast<Eigen::Index>(local.file_vertex.size()), 3);
+  for (unsigned m = 0; m < scene.mNumMeshes; ++m) {
+    const ImportedScene::Placement& placement = file.scene->placements[m];
+    if (!placement.deformed) continue;
+    const Eigen::Matrix4d to_local = placement.to_world.inverse();
+    for (std::size_t v = 0; v < placement.file_vertex.size(); ++v)
+      local.V.row(local.first_row[m] + static_cast<Eigen::Index>(v)) =
+          (to_local * V.row(placement.file_vertex[v]).transpose().homogeneous()).head<3>().transpose();
+  }
+  return local;
+}
+
+/// Copies the imported scene with V (the solver's vertices, world coordinates; `placed`
+/// the same in each mesh's frame) in place of the rest positions.
+std::unique_ptr<aiScene> deformed_copy(const MeshFile& file, const Eigen::MatrixX3d& V, const LocalPositions& placed) {
   aiScene* copy = nullptr;
   aiCopyScene(file.scene->scene.get(), &copy);
   std::unique_ptr<aiScene> scene(copy);
@@ -280,8 +320,7 @@ std::unique_ptr<aiScene> deformed_copy(const MeshFile& file, const Eigen::Matrix
     const Eigen::Matrix3d linear_inverse = to_local.topLeftCorner<3, 3>();
     for (unsigned v = 0; v < mesh.mNumVertices; ++v) {
       const int w = placement.file_vertex[v];
-      const Eigen::Vector3d p = V.row(w).transpose();
-      mesh.mVertices[v] = to_ai((to_local * p.homogeneous()).head<3>());
+      mesh.mVertices[v] = to_ai(placed.V.row(placed.first_row[m] + v).transpose());
       const Eigen::Matrix3d& R = rotation[static_cast<std::size_t>(w)];
       // Normals transform by the inverse transpose of the node's linear part, tangents by
       // the linear part itself; in world space both turn by R.
@@ -345,10 +384,21 @@ fs::path create_export_folder(const fs::path& path) {
 void write_scene(const fs::path& path, const MeshFile& file, const Polygons& polygons, const Eigen::MatrixX3d& V) {
   const SceneWriter* writer = scene_writer(lowercase_extension(path));
   if (writer == nullptr)
-    throw InvalidInput("cannot write " + path.string() + ": assimp reads " + path.extension().string() +
-                       " but skelarap writes scenes only as " + scene_writer_extensions());
+    throw InvalidInput("assimp reads " + path.extension().string() + " but skelarap writes scenes only as " +
+                       scene_writer_extensions());
+  // These formats hold positions in single precision (as assimp does), e.g. "GLB".
+  std::string format(writer->extension.substr(1));
+  for (char& c : format) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
   // write_mesh has checked that V has file.mesh's vertex count.
-  const std::unique_ptr<aiScene> scene = file.scene != nullptr ? deformed_copy(file, V) : scene_of(polygons, V);
+  std::unique_ptr<aiScene> scene;
+  if (file.scene != nullptr) {
+    const LocalPositions placed = local_positions(file, V);
+    require_single_precision(format, placed.polygons, placed.V, &placed.file_vertex);
+    scene = deformed_copy(file, V, placed);
+  } else {
+    require_single_precision(format, polygons, V);
+    scene = scene_of(polygons, V);
+  }
   // The exporter may write several files (a .gltf and its .bin): all go to a fresh
   // folder first under their final names, then each is renamed into place, so that a
   // failed export leaves nothing behind and overwrites nothing.
@@ -481,9 +531,8 @@ MeshFile read_scene(const fs::path& path) {
   throw InvalidInput(path.string() + ": this build of skelarap reads no scene formats (built without assimp)");
 }
 
-void write_scene(const fs::path& path, const MeshFile&, const Polygons&, const Eigen::MatrixX3d&) {
-  throw InvalidInput("cannot write " + path.string() + ": this build of skelarap writes no scene formats (built "
-                     "without assimp)");
+void write_scene(const fs::path&, const MeshFile&, const Polygons&, const Eigen::MatrixX3d&) {
+  throw InvalidInput("this build of skelarap writes no scene formats (built without assimp)");
 }
 
 }  // namespace detail

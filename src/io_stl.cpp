@@ -10,7 +10,6 @@
 #include <algorithm>
 #include <array>
 #include <cctype>
-#include <cfloat>
 #include <climits>
 #include <cmath>
 #include <cstring>
@@ -196,9 +195,7 @@ MeshFile read_stl(std::string_view data, const std::filesystem::path& path) {
 }
 
 std::string format_stl(const Polygons& polygons, const Eigen::MatrixX3d& V) {
-  for (Eigen::Index v = 0; v < V.rows(); ++v)
-    if (V.row(v).cwiseAbs().maxCoeff() > FLT_MAX)
-      throw InvalidInput("STL: vertex " + std::to_string(v) + " is outside the float range (STL stores single precision)");
+  require_single_precision("STL", polygons, V);
   std::size_t triangles = 0;
   for (const auto& polygon : polygons) triangles += polygon.size() - 2;
   if (triangles > UINT32_MAX) throw InvalidInput("STL: too many triangles");

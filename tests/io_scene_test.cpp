@@ -17,6 +17,7 @@
 
 #include <algorithm>
 #include <array>
+#include <cctype>
 #include <cmath>
 #include <fstream>
 #include <memory>
@@ -245,6 +246,53 @@ TEST_F(SceneIoTest, ScenesAreWrittenAtomically) {
   const std::string message = message_of([&] { write_mesh(dir_ / "box.blend", box); });
   EXPECT_NE(message.find(".gltf, .glb"), std::string::npos) << message;
   EXPECT_EQ(folder_entries(), std::vector<std::string>{"box.glb"});
+}
+
+TEST_F(SceneIoTest, PositionsThatSinglePrecisionCannotHoldAreRefused) {
+  // These formats hold floats: a coordinate of 1e39 was written as infinity ("vertex 1
+  // has a non-finite coordinate" on reading it back), unit-size triangles 1e12 from the
+  // origin (moved along x: flattened into a plane) or a mesh of size 1e-46 collapsed
+  // (read back: dropped triangles, or no faces), all with exit 0. Now refused before
+  // anything is written, as STL does.
+  const Mesh capsule = make_capsule(1.0, 8.0, 16, 24);
+  Mesh huge = capsule;
+  huge.V(1, 0) = 1e39;
+  const Mesh far = test::translated(capsule, Eigen::RowVector3d(1e12, 0, 0));
+  const Mesh tiny{capsule.V * 1e-46, capsule.F};
+  for (const char* extension : {".gltf", ".glb", ".fbx", ".dae", ".x3d"}) {
+    SCOPED_TRACE(extension);
+    const fs::path path = dir_ / (std::string("capsule") + extension);
+    std::string format(extension + 1);
+    for (char& c : format) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+    std::string message = message_of([&] { write_mesh(path, huge); });
+    EXPECT_NE(message.find("cannot write " + path.string() + ": " + format + ": vertex 1 is outside the float range"),
+              std::string::npos) << message;
+    for (const Mesh* m : {&far, &tiny}) {
+      message = message_of([&] { write_mesh(path, *m); });
+      EXPECT_NE(message.find("cannot write " + path.string() + ": " + format + ": rounded to single precision, "),
+                std::string::npos) << message;
+      EXPECT_NE(message.find("triangles lose their shape"), std::string::npos) << message;
+      EXPECT_NE(message.find("OBJ, OFF and PLY keep double precision"), std::string::npos) << message;
+    }
+    EXPECT_TRUE(folder_entries().empty());
+  }
+}
+
+TEST_F(SceneIoTest, AnOffsetInTheNodeTransformsIsNoLossOfPrecision) {
+  // What is checked is what the file holds: each mesh's positions in its own frame. A
+  // scene placed 1e12 from the origin by its root node keeps its unit-size detail.
+  auto scene = two_cubes_scene();
+  aiMatrix4x4::Translation(aiVector3D(1e12f, 0, 0), scene->mRootNode->mTransformation);
+  const fs::path in = dir_ / "far.glb", out = dir_ / "moved.glb";
+  export_scene(*scene, "glb2", in);
+  const MeshFile file = read_mesh(in);
+  ASSERT_GT(file.mesh.V.col(0).minCoeff(), 9e11);
+  const Eigen::MatrixX3d V = file.mesh.V.rowwise() + Eigen::RowVector3d(0.25, 0, 0);
+  ASSERT_NO_THROW(write_mesh(out, file, V));
+  const MeshFile again = read_mesh(out);
+  ASSERT_EQ(again.mesh.V.rows(), V.rows());
+  EXPECT_LT((again.mesh.V - V).cwiseAbs().maxCoeff(), 1e-3);  // a double's step at 1e12 is 1.2e-4
+  EXPECT_TRUE(diagnose_mesh(again.mesh).problems.empty());
 }
 
 TEST_F(SceneIoTest, TheRigOfASkinnedSceneIsItsSkeleton) {

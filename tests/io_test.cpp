@@ -803,6 +803,40 @@ TEST_F(IoTest, AVertexOutsideTheFloatRangeIsRefusedNamingTheStlFile) {
   EXPECT_EQ(folder_entries(), (std::vector<std::string>{"keep.stl"}));
 }
 
+TEST_F(IoTest, StlRefusesGeometryThatSinglePrecisionCollapses) {
+  // Unit-size triangles 1e12 from the origin (a float's step there is 65,536: the sphere
+  // moved along x flattens into a plane, moved along every axis into a point), or a mesh of
+  // size 1e-46 (below the smallest float): written with exit 0, read back as "dropped 2
+  // triangles" or "no faces". Now refused, nothing written; the message says how many
+  // triangles and where the double-precision formats are.
+  const fs::path path = dir_ / "keep.stl";
+  const Mesh sphere = make_icosphere(1, 1);
+  write_mesh(path, sphere);
+  const std::string before = read_bytes(path);
+  const Mesh flat = test::translated(sphere, Eigen::RowVector3d(1e12, 0, 0));
+  const Mesh point = test::translated(sphere, Eigen::RowVector3d(1e12, 1e12, 1e12));
+  const Mesh tiny{sphere.V * 1e-46, sphere.F};
+  for (const Mesh* m : {&flat, &point, &tiny}) {
+    try {
+      write_mesh(path, *m);
+      ADD_FAILURE() << "no exception";
+    } catch (const InvalidInput& e) {
+      expect_contains(e.what(), "cannot write " + path.string() + ": STL: rounded to single precision, ");
+      expect_contains(e.what(), " of the " + std::to_string(sphere.face_count()) + " triangles lose their shape");
+      expect_contains(e.what(), "OBJ, OFF and PLY keep double precision");
+    }
+    EXPECT_TRUE(read_bytes(path) == before);
+    EXPECT_EQ(folder_entries(), (std::vector<std::string>{"keep.stl"}));
+  }
+  // A sliver in double precision already is not the format's doing: written as it is.
+  Mesh sliver = sphere;
+  sliver.V.row(sphere.F(0, 2)) = 0.5 * (sphere.V.row(sphere.F(0, 0)) + sphere.V.row(sphere.F(0, 1)));
+  EXPECT_NO_THROW(write_mesh(dir_ / "sliver.stl", sliver));
+  // Far, but coarse enough for floats there: written.
+  const Mesh coarse{sphere.V * 1e8, sphere.F};
+  EXPECT_NO_THROW(write_mesh(dir_ / "coarse.stl", test::translated(coarse, Eigen::RowVector3d(1e12, 0, 0))));
+}
+
 TEST_F(IoTest, AtomicTextFilesAndLineSets) {
   const fs::path text = dir_ / "notes.txt";
   write_text_file_atomically(text, "first");

@@ -4,7 +4,10 @@
 #include <skelarap/errors.h>
 
 #include <algorithm>
+#include <array>
+#include <cfloat>
 #include <random>
+#include <sstream>
 #include <cstdio>
 #include <cctype>
 #include <cerrno>
@@ -292,6 +295,58 @@ Polygons triangles_as_polygons(const Eigen::MatrixX3i& F) {
   for (Eigen::Index f = 0; f < F.rows(); ++f)
     faces[static_cast<std::size_t>(f)] = {F(f, 0), F(f, 1), F(f, 2)};
   return faces;
+}
+
+namespace {
+// Whether rounding the triangle's corners to floats (`stored`: V so rounded) changes its
+// normal (its area, its orientation) by more than half: it collapses, turns over, or
+// flattens (unit-size detail 1e12 from the origin along one axis flattens the mesh into a
+// plane). Not for slivers thinner than floats resolve (height under 1e-6 of the longest
+// edge, where rounding changes the normal by a tenth at most): their shape is not the
+// format's doing.
+bool loses_its_shape_in_floats(const Eigen::MatrixX3d& V, const Eigen::MatrixX3f& stored, const std::array<int, 3>& corner) {
+  const Eigen::Vector3d a = V.row(corner[0]), b = V.row(corner[1]), c = V.row(corner[2]);
+  // Over the largest coordinate of the edges, so at any size: about the height over the
+  // longest edge, along the normal.
+  const double largest = std::max({(b - a).cwiseAbs().maxCoeff(), (c - a).cwiseAbs().maxCoeff(), (c - b).cwiseAbs().maxCoeff()});
+  if (!(largest > 0)) return false;
+  const auto normal = [&](const Eigen::Vector3d& p, const Eigen::Vector3d& q, const Eigen::Vector3d& r) -> Eigen::Vector3d {
+    return ((q - p) / largest).cross((r - p) / largest);
+  };
+  const auto rounded = [&](int v) -> Eigen::Vector3d { return stored.row(v).cast<double>().transpose(); };
+  const Eigen::Vector3d exact = normal(a, b, c);
+  return exact.norm() > 1e-6 && (normal(rounded(corner[0]), rounded(corner[1]), rounded(corner[2])) - exact).norm() > 0.5 * exact.norm();
+}
+}  // namespace
+
+void require_single_precision(const std::string& format, const Polygons& polygons, const Eigen::MatrixX3d& V,
+                              const std::vector<int>* vertex_names) {
+  const auto name = [&](Eigen::Index row) { return vertex_names ? (*vertex_names)[static_cast<std::size_t>(row)] : row; };
+  const std::string keep = format + " stores single precision; OBJ, OFF and PLY keep double precision";
+  for (Eigen::Index v = 0; v < V.rows(); ++v)
+    if (V.row(v).cwiseAbs().maxCoeff() > FLT_MAX) {
+      std::ostringstream s;
+      s << format << ": vertex " << name(v) << " is outside the float range, at (" << V(v, 0) << ", " << V(v, 1) << ", "
+        << V(v, 2) << ") (" << keep << ")";
+      throw InvalidInput(s.str());
+    }
+  // What the file holds, as floats in memory (rounded in registers and widened back at
+  // once, GCC 12's vectorizer dropped the rounding).
+  const Eigen::MatrixX3f stored = V.cast<float>();
+  std::size_t triangles = 0, lost = 0;
+  std::array<int, 3> first{};
+  for (const auto& polygon : polygons)
+    for (std::size_t k = 1; k + 1 < polygon.size(); ++k, ++triangles) {  // the fan of read_mesh and of STL
+      const std::array<int, 3> corner{polygon[0], polygon[k], polygon[k + 1]};
+      if (loses_its_shape_in_floats(V, stored, corner) && lost++ == 0) first = corner;
+    }
+  if (lost == 0) return;
+  std::ostringstream s;
+  s << format << ": rounded to single precision, " << lost << " of the " << triangles
+    << " triangles lose their shape (collapse, flatten or turn over; the first: vertices " << name(first[0]) << ", "
+    << name(first[1]) << ", " << name(first[2]) << ", at (" << V(first[0], 0) << ", " << V(first[0], 1) << ", "
+    << V(first[0], 2) << ")): the detail is too fine for floats so far from the origin, or too small (" << keep << ")";
+  throw InvalidInput(s.str());
 }
 
 }  // namespace skelarap::detail

@@ -197,6 +197,18 @@ std::vector<Eigen::Matrix3d> fitted_vertex_rotations(const Mesh& rest, const Eig
 /// Each triangle as a polygon (to write a MeshFile or Mesh that has no polygon list).
 Polygons triangles_as_polygons(const Eigen::MatrixX3i& F);
 
+/// For the writers of single-precision formats (STL, the scenes): throws InvalidInput
+/// "<format>: ..." for positions that the format cannot keep, so that nothing is written:
+/// a coordinate beyond the float range (it would be written as infinity), or triangles
+/// (the polygons' fans) whose shape rounding to float destroys (collapsed, flattened or
+/// turned over) while they are no slivers in double precision (detail far finer than the distance from the origin, e.g.
+/// unit-size triangles at 1e12, or coordinates below the smallest float): a reader drops
+/// them, or finds no faces at all. The message names the first vertex at fault (as
+/// `vertex_names[row]` when given) or the number of such triangles and the first, and the
+/// double-precision formats.
+void require_single_precision(const std::string& format, const Polygons& polygons, const Eigen::MatrixX3d& V,
+                              const std::vector<int>* vertex_names = nullptr);
+
 // --- the formats (src/io_obj.cpp, io_off.cpp, io_ply.cpp, io_stl.cpp) --------------------
 // Readers parse the whole file contents; writers return the file contents, which the
 // caller writes atomically. Writers get checked input (indices in range, V finite).
@@ -223,7 +235,9 @@ std::string scene_writer_extensions();
 MeshFile read_scene(const std::filesystem::path& path);
 /// Writes `file`'s scene with the positions V (a scene of one mesh with `polygons` when
 /// `file` has none), atomically: the exporter's files (a .gltf and its .bin) are made in
-/// a fresh folder beside `path` and renamed into place.
+/// a fresh folder beside `path` and renamed into place. Refuses positions that single
+/// precision cannot hold (require_single_precision) before writing anything; its
+/// InvalidInput messages leave naming the file to the caller, as the formatters' do.
 void write_scene(const std::filesystem::path& path, const MeshFile& file, const Polygons& polygons,
                  const Eigen::MatrixX3d& V);
 
