@@ -230,12 +230,11 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
   skeleton_result = rest.bottomRows(S);
   F = mesh.F;
   cubic_partial.resize(static_cast<size_t>(F.rows() / face_block + 1));
-  if (options.volume == VolumeConstraint::Global) {  // the cubic's packed rows and the projected point (hold_volume)
+  if (options.volume == VolumeConstraint::Global) {  // the cubic's packed rows and the gradient's positions (hold_volume)
     position_rows.resize(N);  // N: the solve stores every solved row (hold_volume)
     direction_rows.resize(n);
     direction_gradient_rows.resize(n);
     direction_partial.resize(static_cast<size_t>(n / kParallelNodes + 1));
-    trial.setZero(N, 3);
     framed_positions.setZero(n, 3);
   }
   corner_offset.assign(static_cast<size_t>(n) + 1, 0);

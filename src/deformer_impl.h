@@ -146,7 +146,7 @@ struct Deformer::Impl {
   Eigen::VectorXd region_target;
   std::vector<Eigen::MatrixX3d> region_direction;  // per region, N x 3 (zero off the free nodes)
   Eigen::MatrixX3d region_gradient;                 // N x 3: ∇vol_r of one region where the directions are taken
-  Eigen::MatrixX3d trial;                          // N x 3: x₀ + μ D (global), or where the directions' gradients are taken
+  Eigen::MatrixX3d trial;                          // N x 3: where the directions' gradients are taken
   detail::RegionCubics region_cubics;
   Eigen::VectorXd mu, reprojection_mu, mu_trial, residual, residual_trial, residual_change, delta;  // μ: the global step's
   Eigen::MatrixXd jacobian;
@@ -203,7 +203,7 @@ struct Deformer::Impl {
   std::vector<int> corner_offset;
   std::vector<std::array<int, 2>> corner_pairs;
   Eigen::MatrixX3d framed_positions;  // n x 3, volume_gradient's positions in the frame
-  void volume_gradient(const Eigen::MatrixX3d& Y, Eigen::MatrixX3d& G);  // ∇vol in the frame
+  void volume_gradient(double step, Eigen::MatrixX3d& G);  // ∇vol in the frame at X + step D (D: direction_all)
   void hold_region_volumes(bool least_squares, bool positions_packed);
   // positions_packed: packed_positions() already holds X's surface rows (written by the
   // solve, or by Anderson's combination), so the cubic(s) need not pack them again.

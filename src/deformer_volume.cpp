@@ -60,12 +60,14 @@ inline void volume_gradient_row(const int* corner_offset, const std::array<int, 
 }
 }  // namespace
 
-void Deformer::Impl::volume_gradient(const Eigen::MatrixX3d& Y, Eigen::MatrixX3d& G) {
-  // Y's surface rows in the frame first, in a pass that vectorizes (taken in the gather,
-  // they doubled its arithmetic: 1.2% of an iteration at 4,034 vertices), then gathered
-  // per vertex (corner_pairs), so in parallel and without races.
+void Deformer::Impl::volume_gradient(double step, Eigen::MatrixX3d& G) {
+  // The positions X + step D taken into the frame first, in a pass that vectorizes
+  // (taken in the gather, the subtractions doubled its arithmetic), then gathered per
+  // vertex (corner_pairs), so in parallel and without races.
   detail::parallel_for_blocks(n, [&](int lo, int hi) {
-    framed_positions.middleRows(lo, hi - lo) = (Y.middleRows(lo, hi - lo).rowwise() - frame.origin) * frame.scale;
+    const int rows = hi - lo;
+    framed_positions.middleRows(lo, rows) =
+        ((X.middleRows(lo, rows) + step * direction_all.middleRows(lo, rows)).rowwise() - frame.origin) * frame.scale;
   }, kParallelNodes, 4096);
   const double *y0 = framed_positions.col(0).data(), *y1 = framed_positions.col(1).data(), *y2 = framed_positions.col(2).data();
   double *g0 = G.col(0).data(), *g1 = G.col(1).data(), *g2 = G.col(2).data();
@@ -121,10 +123,10 @@ void Deformer::Impl::solve_direction(const Eigen::MatrixX3d& G, Eigen::MatrixX3d
 void Deformer::Impl::hold_volume(bool least_squares_form, bool positions_packed) {
   const bool refresh = refresh_volume_direction();
   count_volume_step(refresh);
-  // D = A⁻¹ ∇vol(at) (skeleton points have no volume gradient), with the cubic's
+  // D = A⁻¹ ∇vol(X + step D) (skeleton points have no volume gradient), with the cubic's
   // D-only terms: ∇vol(D), and vol(D) = ⅓ Σ D·∇vol(D) (vol is cubic).
-  auto compute_direction = [&](const Eigen::MatrixX3d& at) {
-    volume_gradient(at, gradient_all);  // rows [0, n); the skeleton rows stay 0
+  auto compute_direction = [&](double step) {
+    volume_gradient(step, gradient_all);  // rows [0, n); the skeleton rows stay 0
     solve_direction(gradient_all, direction_all, least_squares_form);
     have_direction = true;
     pack_direction_terms();
@@ -146,12 +148,7 @@ void Deformer::Impl::hold_volume(bool least_squares_form, bool positions_packed)
     // plain iteration settled 4e-5 (relative) above the constrained minimum on the
     // 4,034-vertex capsule bend, its energy rose in 599 of 1,500 steps, and Anderson,
     // which found the lower energies, was pulled back up (229 rejected steps; now 33).
-    if (have_direction) {
-      trial = X + (multiplier() / frame.scale) * direction_all;
-      compute_direction(trial);
-    } else {
-      compute_direction(X);
-    }
+    compute_direction(have_direction ? multiplier() / frame.scale : 0);
   }
   const double step = multiplier() / frame.scale;  // μ out of the frame (exact: a power of two)
   // X += μ D (zero off the free nodes), in parallel; per column as Eigen segments, so

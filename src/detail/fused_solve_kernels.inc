@@ -77,9 +77,6 @@ static void forward_top(const FactorView& f, const double* B, int s_lo, int s_hi
 static void backward(const FactorView& f, double* X, int s_lo, int s_hi, v4d* z, v4d* acc) {
   const long ld = f.ldx;
   const int* rows = f.rows;
-  // The packed rows' frame, loaded once (the stores below could alias it for the compiler).
-  const v4d packed_origin = *reinterpret_cast<const v4d*>(f.packed_origin);
-  const v4d packed_scale = {f.packed_scale, f.packed_scale, f.packed_scale, f.packed_scale};
   for (int s = s_hi - 1; s >= s_lo; --s) {
     const int c0 = f.first[s], w = f.first[s + 1] - c0;
     const double* triangle = f.values + f.value_ptr[s];
@@ -134,7 +131,7 @@ static void backward(const FactorView& f, double* X, int s_lo, int s_hi, v4d* z,
       const long r = f.row_map[c0 + k];
       X[r] = x[0], X[r + ld] = x[1], X[r + 2 * ld] = x[2];
       if (f.packed) {
-        v4d row = (x - packed_origin) * packed_scale;
+        v4d row = (x - *reinterpret_cast<const v4d*>(f.packed_origin)) * f.packed_scale;
         row[3] = 0;
         *reinterpret_cast<v4d*>(f.packed + 4 * r) = row;
       }
