@@ -166,7 +166,7 @@ void write_mesh(const fs::path& path, const Mesh& mesh) {
 }
 
 void write_line_set(const fs::path& path, const Eigen::MatrixX3d& points, const std::vector<Edge>& segments) {
-  if (lowercase_extension(path) != ".obj")  // OBJ text under another format's name would mislead readers
+  if (!is_line_set_name(path))
     throw InvalidInput("cannot write " + path.string() + ": a line set is written as OBJ, so its name must end in .obj");
   check_finite(path, points);
   std::string out = "# written by skelarap: " + std::to_string(points.rows()) + " points, " +
@@ -208,6 +208,9 @@ void write_text_file_atomically(const fs::path& path, const std::string& text) {
   fs::rename(temporary, path, ec);  // atomic: readers see the old file or the new one
   if (ec) discard_temporary(-1, temporary, path, ec.message());
 }
+
+// OBJ text under another format's name would mislead its readers.
+bool is_line_set_name(const fs::path& path) { return lowercase_extension(path) == ".obj"; }
 
 void check_mesh_output_name(const fs::path& path) {
   const std::optional<MeshFormat> format = format_of_extension(lowercase_extension(path));

@@ -81,7 +81,7 @@ void check_output_path(const RunFile& out) {
 // under another format's extension.
 void check_line_set_name(const std::string& path, const char* what) {
   if (path.empty()) return;
-  if (lowercase_extension(path) != ".obj")
+  if (!is_line_set_name(path))
     throw InvalidInput(std::string(what) + " " + path + ": it is written as an OBJ line set, so its name must end in .obj");
 }
 

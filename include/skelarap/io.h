@@ -87,6 +87,8 @@ void write_mesh(const std::filesystem::path& path, const Mesh& mesh);
 /// end in .obj (InvalidInput otherwise). Used to show skeleton points and skeleton edges.
 void write_line_set(const std::filesystem::path& path, const Eigen::MatrixX3d& points,
                     const std::vector<Edge>& segments);
+/// Whether write_line_set takes `path`'s name (a front end checks it before any work).
+bool is_line_set_name(const std::filesystem::path& path);
 
 /// Writes `text` to `path` atomically (temporary file + rename). Throws IoError.
 void write_text_file_atomically(const std::filesystem::path& path, const std::string& text);
