@@ -1,5 +1,7 @@
 #include "deformer_impl.h"
 
+#include "detail/ray_caster.h"
+
 namespace skelarap {
 
 namespace {
@@ -318,25 +320,14 @@ void Deformer::Impl::find_free_components() {
   std::vector<int> driven;
   for (int i = 0; i < n; ++i)
     if (has_constraint[comp.of_vertex[i]]) driven.push_back(i);
-  // The k nearest by a bounded max-heap: no copy of `driven` per passenger (an unwelded
-  // triangle soup has a passenger per triangle: copies took 2.6 GB at 97k vertices).
-  std::vector<std::pair<double, int>> heap;  // (squared distance, vertex), farthest on top
-  heap.reserve(kDrivers + 1);
+  // Through a BVH: an unwelded triangle soup has a passenger per triangle, and a scan
+  // of all drivers for each took 8 s at 97k vertices.
+  const detail::NearestPoints nearest(rest, std::move(driven));
   for (Passenger& p : passengers) {
     Eigen::RowVector3d centroid = Eigen::RowVector3d::Zero();
     for (int v : p.vertices) centroid += rest.row(v);
     centroid /= static_cast<double>(p.vertices.size());
-    heap.clear();
-    for (int v : driven) {
-      const std::pair<double, int> candidate((rest.row(v) - centroid).squaredNorm(), v);
-      if (heap.size() == kDrivers && !(candidate < heap.front())) continue;
-      heap.push_back(candidate);
-      std::push_heap(heap.begin(), heap.end());
-      if (heap.size() > kDrivers) std::pop_heap(heap.begin(), heap.end()), heap.pop_back();
-    }
-    std::sort_heap(heap.begin(), heap.end());  // nearest first, ties by index
-    p.drivers.clear();
-    for (const auto& [distance, v] : heap) p.drivers.push_back(v);
+    p.drivers = nearest.nearest(centroid.transpose(), kDrivers);
     for (int v : p.vertices) constrained.push_back(v);
   }
 }

@@ -1,12 +1,14 @@
 #include "test_util.h"
 
 #include "detail/edge_kernels.h"
+#include "detail/ray_caster.h"
 
 #include <skelarap/deform.h>
 #include <skelarap/deformer.h>
 #include <skelarap/errors.h>
 #include <skelarap/metrics.h>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <cstring>
@@ -283,6 +285,39 @@ TEST(Deformer, ManyFreeComponentsAreSummedUpInTheWarnings) {
   const Eigen::RowVector3d shift(0, 0, 1);
   d.solve(rows(soup.V, {0, 1, 2}).rowwise() + shift, U);
   EXPECT_LT((U - (soup.V.rowwise() + shift)).cwiseAbs().maxCoeff(), 1e-12);  // all follow the translation
+}
+
+TEST(NearestPoints, MatchesTheBruteForceScanTiesAndFarOffsetsIncluded) {
+  // The free parts' drivers come from this BVH query: it must pick exactly what a scan
+  // of every candidate picks, ties by index, also where floats round (a mesh 1e7 away).
+  std::mt19937 random(7);
+  std::uniform_real_distribution<double> unit(-1, 1);
+  for (const double offset : {0.0, 1e7}) {
+    Eigen::MatrixX3d points(600, 3);
+    for (Eigen::Index i = 0; i < points.rows(); ++i)
+      if (i < 300)  // a lattice: many exactly equal distances
+        points.row(i) = Eigen::RowVector3d(double(i % 10), double(i / 10 % 10), double(i / 100)) * 0.25;
+      else
+        points.row(i) = Eigen::RowVector3d(unit(random), unit(random), unit(random));
+    points.array() += offset;
+    std::vector<int> subset;
+    for (int i = 0; i < points.rows(); i += 2) subset.push_back(i);  // every other row is a candidate
+    const detail::NearestPoints nearest(points, subset);
+    for (int trial = 0; trial < 200; ++trial) {
+      // Lattice points and midpoints (ties), and random points near and far.
+      Eigen::Vector3d q = trial % 2 ? Eigen::Vector3d(0.125 * (trial % 20), 0.25 * (trial % 7), 0.5)
+                                    : Eigen::Vector3d(3 * unit(random), 3 * unit(random), 3 * unit(random));
+      q.array() += offset;
+      for (const std::size_t k : {std::size_t{1}, std::size_t{7}, std::size_t{32}, std::size_t{400}}) {
+        std::vector<std::pair<double, int>> all;
+        for (int row : subset) all.emplace_back((points.row(row).transpose() - q).squaredNorm(), row);
+        std::sort(all.begin(), all.end());
+        std::vector<int> expected;
+        for (std::size_t j = 0; j < std::min(k, all.size()); ++j) expected.push_back(all[j].second);
+        ASSERT_EQ(nearest.nearest(q, k), expected) << "offset " << offset << ", trial " << trial << ", k " << k;
+      }
+    }
+  }
 }
 
 TEST(Deformer, BadConstraintIndicesAreRefused) {

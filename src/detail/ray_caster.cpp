@@ -4,10 +4,13 @@
 
 #include <embree3/rtcore.h>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <limits>
 #include <string>
+#include <tuple>
+#include <utility>
 
 namespace skelarap::detail {
 namespace {
@@ -18,41 +21,59 @@ void check_device(RTCDevice device, const char* step) {
     throw Error(std::string("Embree failed to ") + step + " (error code " + std::to_string(code) + ")");
 }
 
+/// Creates a device and a scene holding one geometry, filled by `fill(geometry)`;
+/// on failure releases everything and throws.
+template <class Fill>
+std::pair<RTCDevice, RTCScene> build_scene(RTCGeometryType type, RTCBuildQuality quality, RTCSceneFlags flags,
+                                           const char* what, Fill fill) {
+  RTCDevice device = rtcNewDevice(nullptr);
+  if (!device) check_device(nullptr, "create a device");
+  RTCGeometry geometry = nullptr;
+  RTCScene scene = nullptr;
+  try {
+    geometry = rtcNewGeometry(device, type);
+    fill(device, geometry);
+    rtcCommitGeometry(geometry);
+    scene = rtcNewScene(device);
+    rtcSetSceneFlags(scene, flags);
+    rtcSetSceneBuildQuality(scene, quality);
+    rtcAttachGeometry(scene, geometry);  // geometry id 0; the scene holds it now
+    rtcReleaseGeometry(geometry);
+    geometry = nullptr;
+    rtcCommitScene(scene);
+    check_device(device, what);
+  } catch (...) {
+    if (geometry) rtcReleaseGeometry(geometry);
+    if (scene) rtcReleaseScene(scene);
+    rtcReleaseDevice(device);
+    throw;
+  }
+  return {device, scene};
+}
+
+Eigen::Vector3d box_centre(const Eigen::MatrixX3d& points) {
+  if (points.rows() == 0) return Eigen::Vector3d::Zero();
+  return (0.5 * points.colwise().minCoeff() + 0.5 * points.colwise().maxCoeff()).transpose();
+}
+
 }  // namespace
 
 RayCaster::RayCaster(const Mesh& mesh) {
-  if (mesh.V.rows() > 0) centre_ = (0.5 * mesh.V.colwise().minCoeff() + 0.5 * mesh.V.colwise().maxCoeff()).transpose();
-  device_ = rtcNewDevice(nullptr);
-  if (!device_) check_device(nullptr, "create a device");
-  RTCGeometry geometry = nullptr;
-  try {
-    geometry = rtcNewGeometry(device_, RTC_GEOMETRY_TYPE_TRIANGLE);
-    // Embree owns these buffers (and pads them as its SIMD loads require).
-    auto* vertices = static_cast<float*>(rtcSetNewGeometryBuffer(
-        geometry, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, 3 * sizeof(float), mesh.V.rows()));
-    auto* indices = static_cast<unsigned*>(rtcSetNewGeometryBuffer(
-        geometry, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, 3 * sizeof(unsigned), mesh.F.rows()));
-    check_device(device_, "allocate the mesh buffers");
-    for (Eigen::Index v = 0; v < mesh.V.rows(); ++v)
-      for (int k = 0; k < 3; ++k) vertices[3 * v + k] = static_cast<float>(mesh.V(v, k) - centre_[k]);
-    for (Eigen::Index f = 0; f < mesh.F.rows(); ++f)
-      for (int k = 0; k < 3; ++k) indices[3 * f + k] = static_cast<unsigned>(mesh.F(f, k));
-    rtcCommitGeometry(geometry);
-
-    scene_ = rtcNewScene(device_);
-    rtcSetSceneFlags(scene_, RTC_SCENE_FLAG_ROBUST);
-    rtcSetSceneBuildQuality(scene_, RTC_BUILD_QUALITY_HIGH);
-    rtcAttachGeometry(scene_, geometry);  // geometry id 0; the scene holds it now
-    rtcReleaseGeometry(geometry);
-    geometry = nullptr;
-    rtcCommitScene(scene_);
-    check_device(device_, "build the ray-casting scene");
-  } catch (...) {
-    if (geometry) rtcReleaseGeometry(geometry);
-    if (scene_) rtcReleaseScene(scene_);
-    rtcReleaseDevice(device_);
-    throw;
-  }
+  centre_ = box_centre(mesh.V);
+  std::tie(device_, scene_) = build_scene(
+      RTC_GEOMETRY_TYPE_TRIANGLE, RTC_BUILD_QUALITY_HIGH, RTC_SCENE_FLAG_ROBUST, "build the ray-casting scene",
+      [&](RTCDevice device, RTCGeometry geometry) {
+        // Embree owns these buffers (and pads them as its SIMD loads require).
+        auto* vertices = static_cast<float*>(rtcSetNewGeometryBuffer(
+            geometry, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, 3 * sizeof(float), mesh.V.rows()));
+        auto* indices = static_cast<unsigned*>(rtcSetNewGeometryBuffer(
+            geometry, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, 3 * sizeof(unsigned), mesh.F.rows()));
+        check_device(device, "allocate the mesh buffers");
+        for (Eigen::Index v = 0; v < mesh.V.rows(); ++v)
+          for (int k = 0; k < 3; ++k) vertices[3 * v + k] = static_cast<float>(mesh.V(v, k) - centre_[k]);
+        for (Eigen::Index f = 0; f < mesh.F.rows(); ++f)
+          for (int k = 0; k < 3; ++k) indices[3 * f + k] = static_cast<unsigned>(mesh.F(f, k));
+      });
   // Large enough to step over float round-off at a hit, small against any feature.
   step_ = 1e-5 * bounding_box_diagonal(mesh.V);
   face_count_ = mesh.face_count();
@@ -112,6 +133,88 @@ int RayCaster::crossings(const Eigen::Vector3d& origin, const Eigen::Vector3d& d
     near = std::nextafter(static_cast<float>(h.distance + step_), std::numeric_limits<float>::infinity());
   }
   return count;
+}
+
+namespace {
+
+struct NearestSearch {
+  const Eigen::MatrixX3d* points;
+  const std::vector<int>* subset;
+  Eigen::Vector3d q;
+  std::size_t k;
+  double slack;
+  std::vector<std::pair<double, int>> heap;  // (squared distance, row), farthest on top
+};
+
+bool visit_candidate(RTCPointQueryFunctionArguments* args) {
+  auto& s = *static_cast<NearestSearch*>(args->userPtr);
+  const int row = (*s.subset)[args->primID];
+  const std::pair<double, int> candidate((s.points->row(row).transpose() - s.q).squaredNorm(), row);
+  if (s.heap.size() == s.k && !(candidate < s.heap.front())) return false;
+  s.heap.push_back(candidate);
+  std::push_heap(s.heap.begin(), s.heap.end());
+  if (s.heap.size() > s.k) std::pop_heap(s.heap.begin(), s.heap.end()), s.heap.pop_back();
+  if (s.heap.size() < s.k) return false;
+  // Only farther boxes can be skipped now: widened so that float boxes never cull a tie.
+  const float radius = static_cast<float>(std::sqrt(s.heap.front().first) + s.slack);
+  if (!(radius < args->query->radius)) return false;
+  args->query->radius = radius;
+  return true;
+}
+
+}  // namespace
+
+NearestPoints::NearestPoints(const Eigen::MatrixX3d& points, std::vector<int> subset)
+    : points_(points), subset_(std::move(subset)) {
+  Eigen::MatrixX3d chosen(static_cast<Eigen::Index>(subset_.size()), 3);
+  for (std::size_t i = 0; i < subset_.size(); ++i) chosen.row(static_cast<Eigen::Index>(i)) = points.row(subset_[i]);
+  centre_ = box_centre(chosen);
+  // Float keeps ~1e-7 of the extent: a slack of 1e-5 of it covers the boxes' rounding.
+  slack_ = 1e-5 * (chosen.rows() ? (chosen.colwise().maxCoeff() - chosen.colwise().minCoeff()).norm() : 0.0);
+  // A user geometry of one box per point: Embree 3's point queries skip its point
+  // geometries (the callback is never called for them).
+  std::vector<float> relative(3 * subset_.size());
+  for (Eigen::Index i = 0; i < chosen.rows(); ++i)
+    for (int c = 0; c < 3; ++c) relative[3 * i + c] = static_cast<float>(chosen(i, c) - centre_[c]);
+  std::tie(device_, scene_) = build_scene(
+      RTC_GEOMETRY_TYPE_USER, RTC_BUILD_QUALITY_MEDIUM, RTC_SCENE_FLAG_NONE, "build the point scene",
+      [&](RTCDevice, RTCGeometry geometry) {
+        rtcSetGeometryUserPrimitiveCount(geometry, static_cast<unsigned>(subset_.size()));
+        rtcSetGeometryUserData(geometry, relative.data());
+        rtcSetGeometryBoundsFunction(
+            geometry,
+            [](const RTCBoundsFunctionArguments* args) {
+              const float* p = static_cast<const float*>(args->geometryUserPtr) + 3 * args->primID;
+              *args->bounds_o = RTCBounds{p[0], p[1], p[2], 0, p[0], p[1], p[2], 0};
+            },
+            nullptr);
+      });
+}
+
+NearestPoints::~NearestPoints() {
+  rtcReleaseScene(scene_);
+  rtcReleaseDevice(device_);
+}
+
+std::vector<int> NearestPoints::nearest(const Eigen::Vector3d& q, std::size_t k) const {
+  if (k == 0 || subset_.empty()) return {};
+  NearestSearch search{&points_, &subset_, q, k, slack_, {}};
+  search.heap.reserve(k + 1);
+  RTCPointQuery query{};
+  const Eigen::Vector3d relative = q - centre_;
+  query.x = static_cast<float>(relative.x());
+  query.y = static_cast<float>(relative.y());
+  query.z = static_cast<float>(relative.z());
+  query.radius = std::numeric_limits<float>::infinity();
+  query.time = 0;
+  RTCPointQueryContext context;
+  rtcInitPointQueryContext(&context);
+  rtcPointQuery(scene_, &query, &context, visit_candidate, &search);
+  std::sort_heap(search.heap.begin(), search.heap.end());  // nearest first, ties by row
+  std::vector<int> rows;
+  rows.reserve(search.heap.size());
+  for (const auto& [distance, row] : search.heap) rows.push_back(row);
+  return rows;
 }
 
 }  // namespace skelarap::detail

@@ -1,10 +1,14 @@
 #pragma once
 /// \file ray_caster.h
-/// First-hit ray queries against a triangle mesh, backed by one Embree scene.
+/// Spatial queries backed by Embree BVHs: first-hit rays against a triangle mesh
+/// (RayCaster) and the k nearest of a fixed set of points (NearestPoints).
 
 #include <skelarap/mesh.h>
 
 #include <Eigen/Core>
+
+#include <cstddef>
+#include <vector>
 
 // Opaque Embree handles, so that users of this header need not include rtcore.h.
 struct RTCDeviceTy;
@@ -54,6 +58,31 @@ class RayCaster {
   Eigen::Vector3d centre_ = Eigen::Vector3d::Zero();  ///< subtracted from what Embree gets
   double step_ = 0;     ///< distance skipped past a hit when counting crossings
   int face_count_ = 0;
+};
+
+/// The k nearest of a fixed set of points to a query point, through an Embree BVH over
+/// the points (a point query that shrinks its radius as it finds closer ones). The
+/// result is exactly the brute-force one: distances are computed in double, and the
+/// BVH (in float, relative to the points' centre) culls only with a radius widened
+/// past float round-off. Queries are const and thread safe.
+class NearestPoints {
+ public:
+  /// The candidates are the rows `subset` of `points`. Throws Error when Embree fails.
+  NearestPoints(const Eigen::MatrixX3d& points, std::vector<int> subset);
+  ~NearestPoints();
+  NearestPoints(const NearestPoints&) = delete;
+  NearestPoints& operator=(const NearestPoints&) = delete;
+
+  /// The (up to) k candidates nearest to q, nearest first, ties by row index.
+  std::vector<int> nearest(const Eigen::Vector3d& q, std::size_t k) const;
+
+ private:
+  const Eigen::MatrixX3d& points_;
+  std::vector<int> subset_;
+  RTCDeviceTy* device_ = nullptr;
+  RTCSceneTy* scene_ = nullptr;
+  Eigen::Vector3d centre_ = Eigen::Vector3d::Zero();
+  double slack_ = 0;  ///< added to the culling radius: covers the float boxes' round-off
 };
 
 }  // namespace skelarap::detail
