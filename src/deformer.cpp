@@ -5,6 +5,18 @@
 namespace skelarap {
 
 namespace {
+// Impl::origin: the bounding box's centre rounded to a multiple of 2^k ≥ the box's
+// extent. Every coordinate x is then within 2^k of it and a multiple of ulp(x) ≤ 2^k
+// apart from it, so x − origin is exact, as is (x − origin) + origin.
+Eigen::RowVector3d exact_shift_origin(const Eigen::MatrixX3d& V) {
+  if (V.rows() == 0) return Eigen::RowVector3d::Zero();
+  const Eigen::RowVector3d lo = V.colwise().minCoeff(), hi = V.colwise().maxCoeff();
+  const double extent = (0.5 * hi - 0.5 * lo).maxCoeff() * 2;  // halves first: no overflow near 1e308
+  if (!(extent > 0)) return Eigen::RowVector3d::Zero();
+  const double unit = std::ldexp(1.0, std::ilogb(extent) + 1);
+  return ((0.5 * lo + 0.5 * hi) / unit).array().round().matrix() * unit;
+}
+
 // The trend extrapolation of the accelerated iteration (SolveOptions::extrapolate):
 // every kTrendPeriod iterations, x + t (x − x₋ₚ) for these t. On the convergence
 // models (docs/results.md), {2, 8, 32} every 10 gave the lowest worst ratio of
@@ -227,7 +239,7 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
   node_energy.assign(N, 0);
   b.setZero(N, 3);
   X = rest;
-  skeleton_result = rest.bottomRows(S);
+  skeleton_result = rest.bottomRows(S).rowwise() + origin;
   F = mesh.F;
   cubic_partial.resize(static_cast<size_t>(F.rows() / face_block + 1));
   if (options.volume == VolumeConstraint::Global) {  // the cubic's packed rows and the gradient's positions (hold_volume)
@@ -680,11 +692,18 @@ Deformer::Deformer(const Mesh& rest, const DeformOptions& options, const Skeleto
       throw InvalidInput("the per-bone volume constraint needs the skeleton-arap method (its regions come from the skeleton)");
   }
   impl_->options = options;
-  impl_->frame = volume_frame(rest.V, rest.F);
+  impl_->origin = exact_shift_origin(rest.V);
+  const Mesh local{rest.V.rowwise() - impl_->origin, rest.F};
+  SkeletonEdges local_skeleton;
+  if (skeleton) {
+    local_skeleton = *skeleton;
+    local_skeleton.points.rowwise() -= impl_->origin;
+  }
+  impl_->frame = volume_frame(local.V, local.F);
   impl_->classical.set_packed_frame(impl_->frame.origin.data(), impl_->frame.scale);
-  impl_->build_graph(rest, skeleton);
-  impl_->target_volume = options.volume_scale * signed_volume(rest.V, rest.F, impl_->frame);
-  if (options.volume == VolumeConstraint::PerBone) impl_->set_up_regions(rest, *skeleton);
+  impl_->build_graph(local, skeleton ? &local_skeleton : nullptr);
+  impl_->target_volume = options.volume_scale * signed_volume(local.V, local.F, impl_->frame);
+  if (options.volume == VolumeConstraint::PerBone) impl_->set_up_regions(local, local_skeleton);
   if (options.volume != VolumeConstraint::Off && !(std::abs(impl_->target_volume) > 0))
     throw MeshError("the volume constraint needs a non-zero enclosed volume; this mesh encloses none");
 }
@@ -873,14 +892,15 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
     if (!given_targets.row(k).allFinite() || given_targets.row(k).cwiseAbs().maxCoeff() > kMaxCoordinate)
       throw InvalidInput("the target of constrained vertex " + std::to_string(d.constrained[static_cast<size_t>(k)]) +
                          " (row " + std::to_string(k) + ") is not finite or beyond ±1e100");
+  d.local_targets = given_targets.rowwise() - d.origin;
   // The passengers sit at rest during the iterations (they share no edge with the rest).
   if (!d.passengers.empty()) {
     d.all_targets.resize(static_cast<Eigen::Index>(d.constrained.size()), 3);
-    d.all_targets.topRows(d.user_constrained) = given_targets;
+    d.all_targets.topRows(d.user_constrained) = d.local_targets;
     for (size_t k = static_cast<size_t>(d.user_constrained); k < d.constrained.size(); ++k)
       d.all_targets.row(static_cast<Eigen::Index>(k)) = d.rest.row(d.constrained[k]);
   }
-  const Eigen::MatrixX3d& targets = d.passengers.empty() ? given_targets : d.all_targets;
+  const Eigen::MatrixX3d& targets = d.passengers.empty() ? d.local_targets : d.all_targets;
   if (so.warm_start && (U.rows() != d.n || !U.allFinite()))
     throw InvalidInput("the warm start must have one finite position per vertex");
 
@@ -909,7 +929,7 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
   report.energy.reserve(static_cast<size_t>(std::max(0, so.iterations)) + 1);  // nothing grows inside the loop
   const bool is_lse = d.options.method == Method::Lse;
   if (so.warm_start && !is_lse) {
-    d.X.topRows(d.n) = U;
+    d.X.topRows(d.n) = U.rowwise() - d.origin;
     place_constraints();
     if (!d.have_state) d.fit_skeleton_points_to_surface();
     d.cold_start = false;
@@ -1060,13 +1080,14 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
 
   if (!d.X.allFinite()) throw SolverError("the solve produced non-finite positions");
   d.move_passengers();
-  U = d.X.topRows(d.n);
+  U = d.X.topRows(d.n).rowwise() + d.origin;
   d.have_state = true;
-  for (size_t k = 0; k < static_cast<size_t>(d.user_constrained); ++k)
-    report.handle_error = std::max(report.handle_error, (U.row(d.constrained[k]) - targets.row(static_cast<Eigen::Index>(k))).norm());
+  for (size_t k = 0; k < static_cast<size_t>(d.user_constrained); ++k)  // in the caller's coordinates
+    report.handle_error =
+        std::max(report.handle_error, (U.row(d.constrained[k]) - given_targets.row(static_cast<Eigen::Index>(k))).norm());
   report.seconds = seconds_since(start);
   report.seconds_per_iteration = report.iterations > 0 ? iteration_seconds / report.iterations : 0;
-  d.skeleton_result = d.X.bottomRows(d.S);
+  d.skeleton_result = d.X.bottomRows(d.S).rowwise() + d.origin;
   return report;
 }
 
@@ -1080,14 +1101,14 @@ double Deformer::energy(const Eigen::MatrixX3d& U) {
                        std::to_string(U.rows()));
   const Eigen::MatrixX3d saved = d.X;
   const std::vector<Eigen::Matrix3d> saved_R = d.R;
-  d.X.topRows(d.n) = U;
+  d.X.topRows(d.n) = U.rowwise() - d.origin;
   const double e = d.compute_energy();
   d.X = saved;
   d.R = saved_R;
   return e;
 }
 
-const VolumeRegions& Deformer::volume_regions() const { return impl_->regions; }
+const VolumeRegions& Deformer::volume_regions() const { return impl_->user_regions; }
 const DeformOptions& Deformer::options() const { return impl_->options; }
 int Deformer::vertex_count() const { return impl_->n; }
 int Deformer::skeleton_point_count() const { return impl_->S; }

@@ -107,8 +107,16 @@ struct Deformer::Impl {
   bool have_classical = false, have_least_squares = false;
   double factor_seconds = 0;
 
+  // Every position inside (rest, X, targets, skeleton points) is taken relative to
+  // `origin`, a point of the rest mesh's bounding box rounded to a multiple of a power
+  // of two at least its extent: the subtraction is then exact, and the solve is the same
+  // wherever the mesh is (in absolute coordinates the capsule bend 1e7 from the origin
+  // came out up to 1e-6 off, cond(A) ε |x|). Zero for a mesh about the origin.
+  Eigen::RowVector3d origin = Eigen::RowVector3d::Zero();
+  Eigen::MatrixX3d local_targets;      // the given targets minus origin
+
   // State and buffers (allocated in set_constraints, reused by every iteration).
-  Eigen::MatrixX3d X;                  // N x 3 current positions
+  Eigen::MatrixX3d X;                  // N x 3 current positions (minus origin)
   bool have_state = false;
   Eigen::MatrixX3d skeleton_result;    // S x 3 skeleton positions after the last solve
   std::vector<Eigen::Matrix3d> R;      // N rotations
@@ -144,6 +152,7 @@ struct Deformer::Impl {
   // system vol_r(x₀ + Σ_k μ_k D_k) = target_r with D_k = A⁻¹ ∇vol_k, whose left sides
   // are cubic polynomials in μ (detail/region_cubics.h).
   VolumeRegions regions;
+  VolumeRegions user_regions;          // the same in the caller's coordinates (volume_regions())
   Eigen::VectorXd region_target;
   std::vector<Eigen::MatrixX3d> region_direction;  // per region, N x 3 (zero off the free nodes)
   Eigen::MatrixX3d region_gradient;                 // N x 3: ∇vol_r of one region where the directions are taken
@@ -231,6 +240,8 @@ struct Deformer::Impl {
   }
   void set_up_regions(const Mesh& mesh, const SkeletonEdges& skeleton) {
     regions = bone_volume_regions(mesh, skeleton);  // (regions.frame: the rest mesh's, as `frame`)
+    user_regions = regions;
+    user_regions.frame.origin += origin;
     const int B = regions.count;
     region_target = options.volume_scale * region_volumes(regions, mesh.V, mesh.F, frame);
     region_direction.assign(B, Eigen::MatrixX3d::Zero(N, 3));

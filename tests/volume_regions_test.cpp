@@ -156,7 +156,9 @@ TEST(VolumeRegions, CliReportsTheErrorOfEachRegion) {
 // The region volumes and their constraint are summed about the mesh (VolumeFrame), as the
 // global volume is: the two-bone bend 1e7 from the origin (skeleton included) gives the
 // regions of the same geometry at the origin, with the same volumes, each held to its
-// target (the positions differ as plain ARAP's do there: Volume.FarFromTheOrigin…).
+// target, and the same deformation (the deformer works relative to a point of the mesh:
+// up to the rounding of the result's coordinates, ulp(1e7) = 1.9e-9; Volume.FarFromTheOrigin…),
+// skeleton points included.
 TEST(VolumeRegions, FarFromTheOriginTheRegionsAndTheirConstraintAreTheSame) {
   SKELARAP_SHARED_MESH(capsule, "bench/meshes/capsule_434.off");
   const ResolvedConstraints bend = test::capsule_bend(capsule);
@@ -177,7 +179,8 @@ TEST(VolumeRegions, FarFromTheOriginTheRegionsAndTheirConstraintAreTheSame) {
     EXPECT_LT(r.region_volume_errors[k], 1e-10) << "region " << k;
   }
   EXPECT_NEAR(r.errors.volume_error, near.errors.volume_error, 1e-10);
-  EXPECT_LT(test::max_distance(r.U.rowwise() - t, near.U), 1e-5);
+  EXPECT_LT(test::max_distance(r.U.rowwise() - t, near.U), 4e-9);
+  EXPECT_LT(test::max_distance(r.skeleton_positions.rowwise() - t, near.skeleton_positions), 4e-9);
   EXPECT_TRUE(r.warnings.empty()) << r.warnings.front();
 }
 

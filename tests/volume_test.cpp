@@ -161,8 +161,10 @@ TEST(Volume, RandomDragsStayFiniteAndAtTheTarget) {
 // target with a warning; at 1e7 the volume was 3.8% off. The sums now take the positions
 // about the mesh (VolumeFrame), so the bend gives the same figures anywhere. Compared with
 // the same geometry at the origin (moving the capsule rounds its coordinates by up to
-// 1e-9: its volume changes by 1.4e-9), what is left is plain ARAP's solve, which is in
-// absolute coordinates (its positions differ by up to 1e-6 at 1e7, about cond(A) ε |x|).
+// 1e-9: its volume changes by 1.4e-9), the solves are the same: the deformer works
+// relative to a point of the mesh (Deformer::Impl::origin; in absolute coordinates plain
+// ARAP's positions differed by up to 1e-6 at 1e7, about cond(A) ε |x|), so what is left
+// is the rounding of the result's coordinates, ulp(1e7) = 1.9e-9.
 TEST(Volume, FarFromTheOriginTheVolumesAndTheConstraintAreTheSame) {
   SKELARAP_SHARED_MESH(capsule, "bench/meshes/capsule_434.off");
   const ResolvedConstraints bend = test::capsule_bend(capsule);
@@ -179,11 +181,12 @@ TEST(Volume, FarFromTheOriginTheVolumesAndTheConstraintAreTheSame) {
     const DeformResult plain = deform(back, bend, DeformOptions{}), p = deform(far, c, DeformOptions{});
     EXPECT_NEAR(p.errors.volume_rest / volume, 1.0, 1e-14);
     EXPECT_NEAR(p.errors.volume_error, plain.errors.volume_error, 1e-8);
+    EXPECT_LT(test::max_distance(p.U.rowwise() - t, plain.U), 4e-9);
     const DeformResult held = deform(back, bend, volume_options(Method::Arap)), h = deform(far, c, volume_options(Method::Arap));
     EXPECT_LT(h.volume_target_error, 1e-10);
     EXPECT_NEAR(h.errors.volume_error, held.errors.volume_error, 1e-10);
     EXPECT_TRUE(h.warnings.empty()) << h.warnings.front();
-    EXPECT_LT(test::max_distance(h.U.rowwise() - t, held.U), 1e-5);
+    EXPECT_LT(test::max_distance(h.U.rowwise() - t, held.U), 4e-9);
   }
 }
 
