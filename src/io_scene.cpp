@@ -28,11 +28,13 @@
 #include <assimp/scene.h>
 
 #include <cerrno>
+#include <cmath>
 #include <cstring>
 #include <fstream>
 #include <functional>
 #include <map>
 #include <memory>
+#include <sstream>
 #endif
 
 namespace skelarap {
@@ -46,11 +48,20 @@ namespace {
 /// binary FBX: Debian's assimp 5.2 writes files that its own reader refuses (assimp
 /// issue #4686), so .fbx is ASCII FBX 7.5. Not .3ds (it moves the vertices) or .3mf
 /// (its exporter drops the meshes).
+/// ASCII FBX and X3D print each coordinate with "%f" (6 decimal places: assimp 5.2's
+/// FBXExportProperty and X3DExporter), the others hold floats. The glTF exporters always
+/// run assimp's JoinIdenticalVertices, which joins the vertices of a mesh closer than
+/// 1e-5 (absolute, as floats) whose other attributes agree.
 struct SceneWriter {
   std::string_view extension, exporter;
+  detail::StoredCoordinates stored = detail::StoredCoordinates::float32;
+  bool joins_close_vertices = false;
 };
-constexpr std::array<SceneWriter, 5> scene_writers{
-    {{".gltf", "gltf2"}, {".glb", "glb2"}, {".fbx", "fbxa"}, {".dae", "collada"}, {".x3d", "x3d"}}};
+constexpr std::array<SceneWriter, 5> scene_writers{{{".gltf", "gltf2", detail::StoredCoordinates::float32, true},
+                                                    {".glb", "glb2", detail::StoredCoordinates::float32, true},
+                                                    {".fbx", "fbxa", detail::StoredCoordinates::float32_six_decimals},
+                                                    {".dae", "collada"},
+                                                    {".x3d", "x3d", detail::StoredCoordinates::float32_six_decimals}}};
 
 const SceneWriter* scene_writer(const std::string& extension) {
   for (const SceneWriter& w : scene_writers)
@@ -310,6 +321,69 @@ LocalPositions local_positions(const MeshFile& file, const Eigen::MatrixX3d& V) 
   return local;
 }
 
+/// JoinIdenticalVertices' distance (its squared distance 1e-10, in floats): assimp 5.2's
+/// glTF exporters may join any two vertices of a mesh closer than this (which of them
+/// they do join depends on their order: 23 of the 2,400 vertices of horse_quad scaled by
+/// 1e-3, every one of which is that close to a neighbour), never two farther apart.
+constexpr double kJoinDistance = 1e-5;
+
+/// Throws InvalidInput "<format>: ..." when two vertices of one mesh (rows
+/// [first_row[m], first_row[m + 1]) of V, in the mesh's own frame) have different float
+/// positions closer than kJoinDistance: the exporter may join them (a mesh of size 2e-4
+/// lost 23 of its 2,400 vertices, and read back had faces of fewer than 3 vertices).
+/// Rows at the same float position are one vertex to the reader anyway.
+void require_vertices_apart(const std::string& format, const Eigen::MatrixX3d& V, std::vector<Eigen::Index> first_row,
+                            const std::vector<int>* vertex_names) {
+  const auto name = [&](Eigen::Index row) { return vertex_names ? (*vertex_names)[static_cast<std::size_t>(row)] : row; };
+  first_row.push_back(V.rows());
+  const Eigen::MatrixX3f stored = V.cast<float>();
+  using Cell = std::array<long long, 3>;
+  const auto cell_of = [&](Eigen::Index r) {
+    Cell c;
+    for (int k = 0; k < 3; ++k) c[k] = static_cast<long long>(std::floor(static_cast<double>(stored(r, k)) / kJoinDistance));
+    return c;
+  };
+  std::size_t joined = 0;
+  Eigen::Index first_a = -1, first_b = -1;
+  for (std::size_t m = 0; m + 1 < first_row.size(); ++m) {
+    std::map<Cell, std::vector<Eigen::Index>> cells;
+    for (Eigen::Index r = first_row[m]; r < first_row[m + 1]; ++r) {
+      // Beyond 1e12 a float's step exceeds the distance: only equal positions are close.
+      if (stored.row(r).cwiseAbs().maxCoeff() > 1e12f) continue;
+      cells[cell_of(r)].push_back(r);
+    }
+    for (Eigen::Index r = first_row[m]; r < first_row[m + 1]; ++r) {
+      if (stored.row(r).cwiseAbs().maxCoeff() > 1e12f) continue;
+      const Cell c = cell_of(r);
+      bool close = false;
+      for (long long dx = -1; dx <= 1 && !close; ++dx)
+        for (long long dy = -1; dy <= 1 && !close; ++dy)
+          for (long long dz = -1; dz <= 1 && !close; ++dz) {
+            const auto it = cells.find({c[0] + dx, c[1] + dy, c[2] + dz});
+            if (it == cells.end()) continue;
+            for (const Eigen::Index q : it->second) {
+              if (q == r || stored.row(q) == stored.row(r)) continue;
+              const double d2 = (stored.row(q) - stored.row(r)).cast<double>().squaredNorm();
+              if (d2 >= kJoinDistance * kJoinDistance) continue;
+              close = true;
+              if (first_a < 0) first_a = std::min(r, q), first_b = std::max(r, q);
+              break;
+            }
+          }
+      joined += close;
+    }
+  }
+  if (joined == 0) return;
+  std::ostringstream s;
+  s << format << ": " << joined << " vertices lie closer than " << kJoinDistance
+    << " to another (the first: vertices " << name(first_a) << " and " << name(first_b) << ", at (" << V(first_a, 0)
+    << ", " << V(first_a, 1) << ", " << V(first_a, 2) << ")), and assimp's " << format
+    << " writer may join such vertices into one (its JoinIdenticalVertices step, at any size of the mesh): the file "
+       "would lose vertices (COLLADA keeps single precision without joining, OBJ, OFF and PLY double precision; or "
+       "scale the mesh up)";
+  throw InvalidInput(s.str());
+}
+
 /// Copies the imported scene with V (the solver's vertices, world coordinates; `placed`
 /// the same in each mesh's frame) in place of the rest positions.
 std::unique_ptr<aiScene> deformed_copy(const MeshFile& file, const Eigen::MatrixX3d& V, const LocalPositions& placed) {
@@ -431,10 +505,12 @@ void write_scene(const fs::path& path, const MeshFile& file, const Polygons& pol
   std::unique_ptr<aiScene> scene;
   if (file.scene != nullptr) {
     const LocalPositions placed = local_positions(file, V);
-    require_single_precision(format, placed.polygons, placed.V, &placed.file_vertex);
+    require_single_precision(format, placed.polygons, placed.V, &placed.file_vertex, writer.stored);
+    if (writer.joins_close_vertices) require_vertices_apart(format, placed.V, placed.first_row, &placed.file_vertex);
     scene = deformed_copy(file, V, placed);
   } else {
-    require_single_precision(format, polygons, V);
+    require_single_precision(format, polygons, V, nullptr, writer.stored);
+    if (writer.joins_close_vertices) require_vertices_apart(format, V, {0}, nullptr);
     scene = scene_of(polygons, V);
   }
   // The exporter may write several files (a .gltf and its .bin): all go to a fresh

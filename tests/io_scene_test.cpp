@@ -316,6 +316,73 @@ TEST_F(SceneIoTest, PositionsThatSinglePrecisionCannotHoldAreRefused) {
   }
 }
 
+TEST_F(SceneIoTest, FbxAndX3dRefuseAMeshTooSmallForTheirSixDecimals) {
+  // assimp's ASCII FBX and X3D writers print each coordinate with "%f": steps of 1e-6
+  // at any size. A capsule of radius 1e-6 (a part modelled in metres) was written as a
+  // few points (read back: "face has fewer than 3 distinct vertices"), with exit 0; the
+  // single-precision check passed it, floats hold it. Now refused like the float cases;
+  // COLLADA, which holds floats, writes it.
+  const Mesh capsule = make_capsule(1.0, 8.0, 16, 24);
+  const Mesh tiny{capsule.V * 1e-6, capsule.F};
+  for (const char* extension : {".fbx", ".x3d"}) {
+    SCOPED_TRACE(extension);
+    const fs::path path = dir_ / (std::string("tiny") + extension);
+    std::string format(extension + 1);
+    for (char& c : format) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+    const std::string message = message_of([&] { write_mesh(path, tiny); });
+    EXPECT_NE(message.find("cannot write " + path.string() + ": " + format + ": rounded to 6 decimal places, "),
+              std::string::npos) << message;
+    EXPECT_NE(message.find("triangles lose their shape"), std::string::npos) << message;
+    EXPECT_NE(message.find("GLB, glTF and COLLADA keep single precision"), std::string::npos) << message;
+    EXPECT_TRUE(folder_entries().empty());
+    // At 1e-2 the same capsule keeps its shape, to the 6 decimals written.
+    const Mesh small{capsule.V * 1e-2, capsule.F};
+    const fs::path written = dir_ / (std::string("small") + extension);
+    ASSERT_NO_THROW(write_mesh(written, small));
+    const MeshFile again = read_mesh(written);
+    ASSERT_EQ(again.mesh.V.rows(), small.V.rows());
+    EXPECT_EQ(sorted_rows(again.mesh.V, 5), sorted_rows(small.V, 5));
+    EXPECT_TRUE(diagnose_mesh(again.mesh).problems.empty());
+    fs::remove(written);
+  }
+  const fs::path dae = dir_ / "tiny.dae";
+  ASSERT_NO_THROW(write_mesh(dae, tiny));
+  const MeshFile again = read_mesh(dae);
+  ASSERT_EQ(again.mesh.V.rows(), tiny.V.rows());
+  EXPECT_EQ(sorted_rows(again.mesh.V * 1e6, 4), sorted_rows(capsule.V, 4));
+}
+
+TEST_F(SceneIoTest, GltfRefusesVerticesItsExporterWouldJoin) {
+  // assimp's glTF exporters always run JoinIdenticalVertices, which may join vertices
+  // closer than 1e-5 whatever the mesh's size: horse_quad scaled by 1e-3 was written with
+  // 2,377 of its 2,400 vertices, this capsule at 1e-6 with faces of fewer than 3 distinct
+  // vertices, both with exit 0 (and unreadable). Now refused before anything is written,
+  // naming two such vertices; COLLADA writes the mesh, and at 1e-3 glTF does too.
+  const Mesh capsule = make_capsule(1.0, 8.0, 16, 24);
+  const Mesh tiny{capsule.V * 1e-5, capsule.F};
+  for (const char* extension : {".gltf", ".glb"}) {
+    SCOPED_TRACE(extension);
+    const fs::path path = dir_ / (std::string("tiny") + extension);
+    std::string format(extension + 1);
+    for (char& c : format) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+    const std::string message = message_of([&] { write_mesh(path, tiny); });
+    EXPECT_NE(message.find("cannot write " + path.string() + ": " + format + ": "), std::string::npos) << message;
+    EXPECT_NE(message.find(" vertices lie closer than 1e-05 to another (the first: vertices "), std::string::npos) << message;
+    EXPECT_NE(message.find("may join such vertices into one"), std::string::npos) << message;
+    EXPECT_TRUE(folder_entries().empty());
+    const Mesh small{capsule.V * 1e-3, capsule.F};
+    const fs::path written = dir_ / (std::string("small") + extension);
+    ASSERT_NO_THROW(write_mesh(written, small));
+    const MeshFile again = read_mesh(written);
+    ASSERT_EQ(again.mesh.V.rows(), small.V.rows());
+    EXPECT_TRUE(diagnose_mesh(again.mesh).problems.empty());
+    for (const fs::path& p : files_written_by_write_mesh(written, MeshFile{})) fs::remove(p);
+  }
+  const fs::path dae = dir_ / "tiny.dae";
+  ASSERT_NO_THROW(write_mesh(dae, tiny));
+  EXPECT_EQ(read_mesh(dae).mesh.V.rows(), tiny.V.rows());
+}
+
 TEST_F(SceneIoTest, AnOffsetInTheNodeTransformsIsNoLossOfPrecision) {
   // What is checked is what the file holds: each mesh's positions in its own frame. A
   // scene placed 1e12 from the origin by its root node keeps its unit-size detail.

@@ -329,8 +329,19 @@ bool loses_its_shape_in_floats(const Eigen::MatrixX3d& V, const Eigen::MatrixX3f
 }
 }  // namespace
 
+namespace {
+// A float as "%f" prints it (6 decimal places), read back as a float.
+float printed_with_six_decimals(float x) {
+  char text[64];  // "%f" of FLT_MAX: 39 digits, the sign, the point and 6 decimals
+  const auto printed = std::to_chars(text, text + sizeof text, static_cast<double>(x), std::chars_format::fixed, 6);
+  float back = x;
+  std::from_chars(text, printed.ptr, back);
+  return back;
+}
+}  // namespace
+
 void require_single_precision(const std::string& format, const Polygons& polygons, const Eigen::MatrixX3d& V,
-                              const std::vector<int>* vertex_names) {
+                              const std::vector<int>* vertex_names, StoredCoordinates stored_as) {
   const auto name = [&](Eigen::Index row) { return vertex_names ? (*vertex_names)[static_cast<std::size_t>(row)] : row; };
   const std::string keep = format + " stores single precision; OBJ, OFF and PLY keep double precision";
   for (Eigen::Index v = 0; v < V.rows(); ++v)
@@ -340,23 +351,32 @@ void require_single_precision(const std::string& format, const Polygons& polygon
         << V(v, 2) << ") (" << keep << ")";
       throw InvalidInput(s.str());
     }
+  // Throws when the triangles lose their shape with the positions stored as `stored`.
+  const auto require_shape = [&](const Eigen::MatrixX3f& stored, const char* rounded, const std::string& why) {
+    std::size_t triangles = 0, lost = 0;
+    std::array<int, 3> first{};
+    for (const auto& polygon : polygons)
+      for (std::size_t k = 1; k + 1 < polygon.size(); ++k, ++triangles) {  // the fan of read_mesh and of STL
+        const std::array<int, 3> corner{polygon[0], polygon[k], polygon[k + 1]};
+        if (loses_its_shape_in_floats(V, stored, corner) && lost++ == 0) first = corner;
+      }
+    if (lost == 0) return;
+    std::ostringstream s;
+    s << format << ": rounded to " << rounded << ", " << lost << " of the " << triangles
+      << " triangles lose their shape (collapse, flatten or turn over; the first: vertices " << name(first[0]) << ", "
+      << name(first[1]) << ", " << name(first[2]) << ", at (" << V(first[0], 0) << ", " << V(first[0], 1) << ", "
+      << V(first[0], 2) << ")): " << why;
+    throw InvalidInput(s.str());
+  };
   // What the file holds, as floats in memory (rounded in registers and widened back at
   // once, GCC 12's vectorizer dropped the rounding).
   const Eigen::MatrixX3f stored = V.cast<float>();
-  std::size_t triangles = 0, lost = 0;
-  std::array<int, 3> first{};
-  for (const auto& polygon : polygons)
-    for (std::size_t k = 1; k + 1 < polygon.size(); ++k, ++triangles) {  // the fan of read_mesh and of STL
-      const std::array<int, 3> corner{polygon[0], polygon[k], polygon[k + 1]};
-      if (loses_its_shape_in_floats(V, stored, corner) && lost++ == 0) first = corner;
-    }
-  if (lost == 0) return;
-  std::ostringstream s;
-  s << format << ": rounded to single precision, " << lost << " of the " << triangles
-    << " triangles lose their shape (collapse, flatten or turn over; the first: vertices " << name(first[0]) << ", "
-    << name(first[1]) << ", " << name(first[2]) << ", at (" << V(first[0], 0) << ", " << V(first[0], 1) << ", "
-    << V(first[0], 2) << ")): the detail is too fine for floats so far from the origin, or too small (" << keep << ")";
-  throw InvalidInput(s.str());
+  require_shape(stored, "single precision", "the detail is too fine for floats so far from the origin, or too small (" + keep + ")");
+  if (stored_as == StoredCoordinates::float32_six_decimals)
+    require_shape(stored.unaryExpr(&printed_with_six_decimals), "6 decimal places",
+                  "the mesh is too small for steps of 1e-6 (" + format + " is written with 6 decimal places, assimp's " +
+                      format + " writer; GLB, glTF and COLLADA keep single precision at any size, OBJ, OFF and PLY "
+                      "double precision)");
 }
 
 }  // namespace skelarap::detail

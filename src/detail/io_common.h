@@ -198,17 +198,24 @@ std::vector<Eigen::Matrix3d> fitted_vertex_rotations(const Mesh& rest, const Eig
 /// Each triangle as a polygon (to write a MeshFile or Mesh that has no polygon list).
 Polygons triangles_as_polygons(const Eigen::MatrixX3i& F);
 
+/// How a format stores a coordinate: as a float (STL, glTF, GLB, COLLADA), or as a
+/// float printed with 6 decimal places (assimp 5.2's ASCII FBX and X3D writers, printf's
+/// "%f": steps of 1e-6 whatever the size, so a mesh of size 1e-6 collapses to a point).
+enum class StoredCoordinates { float32, float32_six_decimals };
+
 /// For the writers of single-precision formats (STL, the scenes): throws InvalidInput
 /// "<format>: ..." for positions that the format cannot keep, so that nothing is written:
 /// a coordinate beyond the float range (it would be written as infinity), or triangles
 /// (the polygons' fans) whose shape rounding to float destroys (collapsed, flattened or
 /// turned over) while they are no slivers in double precision (detail far finer than the distance from the origin, e.g.
 /// unit-size triangles at 1e12, or coordinates below the smallest float): a reader drops
-/// them, or finds no faces at all. The message names the first vertex at fault (as
-/// `vertex_names[row]` when given) or the number of such triangles and the first, and the
-/// double-precision formats.
+/// them, or finds no faces at all. With StoredCoordinates::float32_six_decimals the
+/// rounding is the printed one (a mesh too small for 6 decimals). The message names the
+/// first vertex at fault (as `vertex_names[row]` when given) or the number of such
+/// triangles and the first, and the formats that keep more.
 void require_single_precision(const std::string& format, const Polygons& polygons, const Eigen::MatrixX3d& V,
-                              const std::vector<int>* vertex_names = nullptr);
+                              const std::vector<int>* vertex_names = nullptr,
+                              StoredCoordinates stored = StoredCoordinates::float32);
 
 // --- the formats (src/io_obj.cpp, io_off.cpp, io_ply.cpp, io_stl.cpp) --------------------
 // Readers parse the whole file contents; writers return the file contents, which the
