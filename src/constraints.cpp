@@ -234,7 +234,7 @@ ResolvedConstraints resolve_constraints(const ConstraintSet& constraints, const 
       if (v >= n) {
         std::ostringstream s;
         s << what << ": group \"" << group.name << "\" selects vertex " << v << ", but the mesh has " << n
-          << " vertices";
+          << " vertices (indices count from 0: the last is " << n - 1 << ")";
         throw InvalidInput(s.str());
       }
       selected.push_back(v);

@@ -599,6 +599,19 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
     throw InvalidInput(skeleton.source + " (" + list(empty_bones) + ") lies outside the mesh or does not fit it: no " +
                        "skeleton point could be kept of " + std::to_string(candidates.size()) + " (" +
                        list(drops, "; ") + ")" + (outside.empty() ? "" : "; outside the surface: " + list(outside)));
+  // Most joints outside: the skeleton of another model, or of this one at another scale
+  // or place (an extracted skeleton does not follow a scaled copy of its mesh). Said
+  // first, before the drops that follow from it.
+  std::size_t used_joints = 0;
+  {
+    std::vector<bool> used(static_cast<size_t>(skeleton.joints.rows()), false);
+    for (const Edge& e : skeleton.bones) used[e[0]] = used[e[1]] = true;
+    used_joints = static_cast<std::size_t>(std::count(used.begin(), used.end(), true));
+  }
+  if (2 * outside.size() > used_joints)
+    out.warnings.push_back(skeleton.source + ": " + std::to_string(outside.size()) + " of its " +
+                           std::to_string(used_joints) + " joints lie outside the surface: is it this mesh's skeleton, "
+                           "in the mesh's coordinates (the same scale and place)?");
   for (const std::string& d : drops)
     out.warnings.push_back(skeleton.source + ": of " + std::to_string(candidates.size()) + " skeleton points, dropped " + d);
   for (const std::string& j : outside) out.warnings.push_back(skeleton.source + ": " + j + " lies outside the surface");

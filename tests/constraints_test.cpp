@@ -124,6 +124,15 @@ TEST(Constraints, BoneSelectorsAndBoneCenters) {
   EXPECT_THAT(error_of(R"({"groups":[{"name":"g","select":{"bone":7}}]})", V), HasSubstr("must be a bone name"));
 }
 
+TEST(Constraints, OneBasedIndicesAreToldTheyCountFromZero) {
+  // Indices copied 1-based (from a tool that counts from 1, or OBJ's own face lines) end
+  // at the vertex count: the message said only that the mesh has that many vertices.
+  Eigen::MatrixX3d V(4, 3);
+  V << 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1;
+  EXPECT_THAT(error_of(R"({"groups":[{"name":"g","select":{"vertices":[1, 2, 3, 4]}}]})", V),
+              HasSubstr("group \"g\" selects vertex 4, but the mesh has 4 vertices (indices count from 0: the last is 3)"));
+}
+
 TEST(Constraints, BadInputNamesTheGroup) {
   Eigen::MatrixX3d V(4, 3);
   V << 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1;

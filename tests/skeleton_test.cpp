@@ -388,6 +388,24 @@ TEST(SkeletonCorrelate, PartlyOutsideSkeletonWarnsAndKeepsTheInsidePoints) {
   for (Eigen::Index k = 0; k < r.points.rows(); ++k) EXPECT_LT(r.points(k, 2), 9.0);
 }
 
+TEST(SkeletonCorrelate, MostJointsOutsideAsksWhetherItIsThisMeshsSkeleton) {
+  // A skeleton used on a moved or scaled copy of its mesh (or on another model) gave only
+  // the per-joint and per-bone warnings; now the first says what they point to. One joint
+  // out of two outside (the test above) is a skeleton of this mesh that overreaches: no
+  // such warning.
+  const Mesh m = test::translated(make_capsule(1, 8, 32, 64), Eigen::RowVector3d(0, 0, 5.5));  // z from 4.5 to 14.5
+  const Skeleton s = test::z_axis_chain({0, 2, 4, 6, 8});  // joints 0, 2, 4 below it
+  SkeletonOptions o;
+  o.spacing = 0.25;
+  const SkeletonEdges r = correlate_skeleton(m, s, o);
+  ASSERT_GT(r.points.rows(), 0);
+  ASSERT_FALSE(r.warnings.empty());
+  EXPECT_NE(r.warnings.front().find("3 of its 5 joints lie outside the surface: is it this mesh's skeleton"),
+            std::string::npos) << r.warnings.front();
+  const SkeletonEdges fits = correlate_skeleton(make_capsule(1, 8, 32, 64), s, o);
+  EXPECT_FALSE(mentions(fits.warnings, "this mesh's skeleton")) << ::testing::PrintToString(fits.warnings);
+}
+
 TEST(SkeletonCorrelate, BranchedSkeletonKeepsJointsClear) {
   const Mesh m = make_t_shape();
   const Skeleton s = t_skeleton();
