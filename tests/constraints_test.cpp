@@ -206,6 +206,18 @@ TEST(Constraints, AVertexIndexBeyondInt64IsNamedAsWritten) {
               HasSubstr("vertex index 4294967296 out of range"));
 }
 
+TEST(Constraints, ANumberBeyondADoubleIsNamedWithItsLine) {
+  // nlohmann's parser reports it without a position ("number overflow parsing '1e400'"):
+  // the line is found again, past a string and a longer number that hold the same digits.
+  Eigen::MatrixX3d V(3, 3);
+  V << 0, 0, 0, 1, 0, 0, 0, 1, 0;
+  const std::string text = "{\"groups\": [\n  {\"name\": \"1e400\", \"select\": {\"vertices\": [0]},\n"
+                           "   \"translate\": [21e400, 0,\n                 1e400]}\n]}";
+  EXPECT_THAT(error_of(text, V), HasSubstr("c.json: line 3, column 18: the number 21e400 is not a finite number"));
+  const std::string later = "{\"groups\": [\n  {\"name\": \"1e400\", \"translate\": [0, 0,\n    1e400]}]}";
+  EXPECT_THAT(error_of(later, V), HasSubstr("c.json: line 3, column 5: the number 1e400 is not a finite number"));
+}
+
 TEST(Constraints, AFolderGivenAsTheFileIsNamedAsSuch) {
   // It used to read as an empty file: "not valid JSON ... unexpected end of input".
   const test::TempDir dir;

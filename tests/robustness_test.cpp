@@ -1235,7 +1235,7 @@ TEST(RobustCli, ExistingOutputsAreUntouchedWhenTheRunFails) {
       {deform("capsule.off", "typo.json", outputs), "unknown key \"tranlsate\""},
       {deform("capsule.off", "empty_group.json", outputs), "group \"nowhere\" selects no vertex"},
       {deform("two_parts.off", "bend.json", outputs + " --free-components error"), "has no constrained vertex"},
-      {deform("open.off", "bend.json", outputs + " --volume global"), "needs a closed mesh"},
+      {deform("open.off", "bend.json", outputs + " --volume global"), "open.off: the volume constraint needs a closed mesh"},
       {deform("garbage.off", "bend.json", outputs), "garbage.off:"},
       {deform("capsule.off", "bend.json", skeleton_outputs + " -m skeleton-arap -s " + quote(in.dir / "far.skeleton.json")),
        "far.skeleton.json (bone 0 [0, 1]) lies outside the mesh"},  // names the file

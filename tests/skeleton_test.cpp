@@ -171,7 +171,7 @@ TEST(SkeletonParse, ErrorsNameTheFileAndTheElement) {
       {R"({"joints": [[0,0,0],[0,0,1]], "bones": 3})", {"\"bones\" must be an array"}},
       {R"({"joints": [[0,0,0],[0,1]], "bones": [[0,1]]})", {"joint 1", "3 numbers"}},
       {R"({"joints": [[0,0,0],[0,"a",1]], "bones": [[0,1]]})", {"joint 1", "3 numbers"}},
-      {R"({"joints": [[0,0,0],[1e999,0,1]], "bones": [[0,1]]})", {"bad.json", "not a finite number", "1e999"}},
+      {R"({"joints": [[0,0,0],[1e999,0,1]], "bones": [[0,1]]})", {"bad.json", "line 1, column 22: the number 1e999 is not a finite number"}},
       {R"({"joints": [[0,0,0],[0,0,1]], "bones": [[0,1],[0]]})", {"bone 1", "2 integer joint indices"}},
       {R"({"joints": [[0,0,0],[0,0,1]], "bones": [[0,1.5]]})", {"bone 0", "integer"}},
       {R"({"joints": [[0,0,0],[0,0,1]], "bones": [[0,1],[1,2]]})", {"bone 1", "joint index 2 out of range", "2 joints"}},

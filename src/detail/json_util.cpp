@@ -1,5 +1,7 @@
 #include "detail/json_util.h"
 
+#include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <fstream>
 #include <sstream>
@@ -18,11 +20,51 @@ std::string read_text_file(const std::filesystem::path& path) {
   return s.str();
 }
 
+namespace {
+
+// Where the number literal `token` first stands as a whole number outside strings in
+// `text`, as "line L, column C" (1-based), or "" when it is not found. nlohmann's DOM
+// parser drops the position of its out-of-range error, whose message quotes the literal.
+std::string position_of_number(const std::string& text, const std::string& token) {
+  if (token.empty()) return "";
+  const auto part_of_number = [](char c) {
+    return std::isdigit(static_cast<unsigned char>(c)) || c == '.' || c == 'e' || c == 'E' || c == '+' || c == '-';
+  };
+  long line = 1;
+  std::size_t line_start = 0;
+  bool in_string = false;
+  for (std::size_t at = 0; at < text.size(); ++at) {
+    const char c = text[at];
+    if (c == '\n') line += 1, line_start = at + 1;
+    if (in_string) {
+      if (c == '\\') ++at;  // an escaped character, a quote too
+      else if (c == '"') in_string = false;
+    } else if (c == '"') {
+      in_string = true;
+    } else if (part_of_number(c) && (at == 0 || !part_of_number(text[at - 1]))) {
+      std::size_t end = at;
+      while (end < text.size() && part_of_number(text[end])) ++end;
+      if (text.compare(at, end - at, token) == 0)
+        return "line " + std::to_string(line) + ", column " + std::to_string(at - line_start + 1);
+      at = end - 1;
+    }
+  }
+  return "";
+}
+
+}  // namespace
+
 nlohmann::json parse_json(const std::string& text, const std::string& what) {
   try {
     return nlohmann::json::parse(text);
   } catch (const nlohmann::json::out_of_range& e) {  // 1e999: valid syntax, no double holds it
-    throw InvalidInput(what + ": a number is not a finite number: " + e.what());
+    const std::string message = e.what();
+    const std::size_t open = message.find('\''), close = message.rfind('\'');
+    const std::string token = open != std::string::npos && close > open ? message.substr(open + 1, close - open - 1) : "";
+    const std::string where = position_of_number(text, token);
+    if (!where.empty())
+      throw InvalidInput(what + ": " + where + ": the number " + token + " is not a finite number (beyond the range of a double)");
+    throw InvalidInput(what + ": a number is not a finite number: " + message);
   } catch (const nlohmann::json::exception& e) {
     throw InvalidInput(what + ": not valid JSON: " + e.what());
   }
