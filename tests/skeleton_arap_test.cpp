@@ -3,6 +3,9 @@
 #include <skelarap/deform.h>
 #include <skelarap/errors.h>
 
+#include <cmath>
+#include <set>
+
 using namespace skelarap;
 using ::testing::HasSubstr;
 
@@ -256,6 +259,50 @@ TEST(SkeletonArap, VolumeConstraintHoldsWithTheSkeleton) {
   const DeformResult r = deform(m, test::capsule_bend(m), o, iterations(10), &s);
   EXPECT_LT(r.errors.volume_error, 1e-10);
   EXPECT_LT(r.errors.handle_error, 1e-9);
+}
+
+TEST(SkeletonArap, ASkeletonWithALoopWorks) {
+  // A ring of 8 bones inside a torus (a skeleton graph with a cycle, which no chain or
+  // tree rule covers): one side anchored, the other lifted. The skeleton keeps more
+  // volume than plain ARAP, and per bone every region is held.
+  constexpr int around = 96, across = 24;
+  constexpr double R = 3, r = 1;
+  Mesh torus;
+  torus.V.resize(around * across, 3);
+  torus.F.resize(2 * around * across, 3);
+  const auto index = [](int i, int j) { return (i % around) * across + j % across; };
+  for (int i = 0; i < around; ++i)
+    for (int j = 0; j < across; ++j) {
+      const double a = 2 * M_PI * i / around, b = 2 * M_PI * j / across;
+      torus.V.row(index(i, j)) << (R + r * std::cos(b)) * std::cos(a), (R + r * std::cos(b)) * std::sin(a), r * std::sin(b);
+      torus.F.row(2 * index(i, j)) << index(i, j), index(i + 1, j), index(i + 1, j + 1);
+      torus.F.row(2 * index(i, j) + 1) << index(i, j), index(i + 1, j + 1), index(i, j + 1);
+    }
+  Skeleton ring;
+  ring.joints.resize(8, 3);
+  for (int k = 0; k < 8; ++k) {
+    ring.joints.row(k) << R * std::cos(M_PI * k / 4), R * std::sin(M_PI * k / 4), 0;
+    ring.bones.push_back({k, (k + 1) % 8});
+  }
+  ResolvedConstraints c;
+  for (int v = 0; v < torus.V.rows(); ++v)
+    if (std::abs(torus.V(v, 1)) < 0.6 && std::abs(torus.V(v, 0)) > 2.5) c.vertices.push_back(v);
+  c.targets.resize(static_cast<Eigen::Index>(c.vertices.size()), 3);
+  for (size_t k = 0; k < c.vertices.size(); ++k) c.targets.row(static_cast<Eigen::Index>(k)) = torus.V.row(c.vertices[k]);
+  for (size_t k = 0; k < c.vertices.size(); ++k)
+    if (torus.V(c.vertices[k], 0) > 0) c.targets.row(static_cast<Eigen::Index>(k)) += Eigen::RowVector3d(2, 0, 2);
+  const DeformResult plain = deform(torus, c, DeformOptions{}, iterations(30));
+  const DeformResult skeletal = deform(torus, c, skeleton_options(), iterations(30), &ring);
+  EXPECT_EQ(skeletal.skeleton.point_bone.size(), static_cast<size_t>(skeletal.skeleton.points.rows()));
+  std::set<int> bones(skeletal.skeleton.point_bone.begin(), skeletal.skeleton.point_bone.end());
+  EXPECT_EQ(bones.size(), 8u) << "every bone of the ring keeps skeleton points";
+  EXPECT_LT(skeletal.errors.volume_error, 0.5 * plain.errors.volume_error);  // 0.8% against 5.5%
+  DeformOptions per_bone = skeleton_options();
+  per_bone.volume = VolumeConstraint::PerBone;
+  const DeformResult held = deform(torus, c, per_bone, iterations(10), &ring);
+  ASSERT_EQ(held.region_volume_errors.size(), 8);
+  EXPECT_LT(held.region_volume_errors.maxCoeff(), 1e-10);
+  EXPECT_LT(held.errors.volume_error, 1e-10);
 }
 
 TEST(SkeletonArap, CrossSectionAreasOfTheCapsule) {
