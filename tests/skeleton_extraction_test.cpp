@@ -171,6 +171,22 @@ TEST(SkeletonExtraction, FineThinRodGivesItsWholeAxis) {
   EXPECT_GT(edges.points.rows(), 100);
 }
 
+// The other end: a surface of a few long slivers (../shared's 42-vertex cylinder, axis
+// 1.6 long along x, radius 0.42). Run on it as it is, the flow gave a bone of 0.107; the
+// extraction remeshes such a surface into even triangles first (curve_skeleton.cpp).
+TEST(SkeletonExtraction, CoarseCylinderGivesMostOfItsAxis) {
+  REQUIRE_EXTRACTION();
+  SKELARAP_SHARED_MESH(m, "meshes/xcylinder.obj");
+  const CurveSkeleton curve = curve_skeleton(m);
+  EXPECT_GT(curve.flow_vertices, 10 * m.vertex_count());
+  const Skeleton s = simplify_curve_skeleton(curve);
+  EXPECT_EQ(count(degrees(s), 1), 2);
+  for (Eigen::Index j = 0; j < s.joints.rows(); ++j) EXPECT_LT(s.joints.row(j).tail<2>().norm(), 0.05) << j;
+  // The medial axis of a flat-ended cylinder is 1.6 − 2 × 0.42 = 0.75 long; the flow's ends reach past it.
+  EXPECT_LT(s.joints.col(0).minCoeff(), -0.35);
+  EXPECT_GT(s.joints.col(0).maxCoeff(), 0.35);
+}
+
 TEST(SkeletonExtraction, CactusGetsItsArmsAsBranches) {
   REQUIRE_EXTRACTION();
   const Mesh m = make_cactus();

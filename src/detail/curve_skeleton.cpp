@@ -10,6 +10,7 @@
 #include <CGAL/Simple_cartesian.h>
 #include <CGAL/Surface_mesh.h>
 #include <CGAL/extract_mean_curvature_flow_skeleton.h>
+#include <CGAL/Polygon_mesh_processing/remesh.h>
 #include <CGAL/Surface_mesh_simplification/Policies/Edge_collapse/Bounded_normal_change_placement.h>
 #include <CGAL/Surface_mesh_simplification/Policies/Edge_collapse/Edge_length_cost.h>
 #include <CGAL/Surface_mesh_simplification/Policies/Edge_collapse/Edge_length_stop_predicate.h>
@@ -19,8 +20,10 @@
 
 #include <skelarap/mesh.h>
 
+#include <algorithm>
 #include <cmath>
 #include <string>
+#include <vector>
 
 namespace skelarap::detail {
 
@@ -62,6 +65,30 @@ void coarsen_if_finer_than_the_flow(SurfaceMesh& sm, double diagonal) {
                          .get_placement(SMS::Bounded_normal_change_placement<SMS::LindstromTurk_placement<SurfaceMesh>>()));
   sm.collect_garbage();
 }
+
+// The other end: on a surface of a few long triangles the flow has too few vertices to
+// contract evenly. The 42-vertex cylinder of ../shared (edges a fifth of the diagonal,
+// long slivers along its axis) gave a bone of 0.107 on an axis of 1.6, one skeleton
+// point for skeleton-ARAP; splitting every triangle in four kept the slivers and did not
+// help (0.57, 0.066, 0.21 after 1, 2, 3 splits). So when the median edge is longer than
+// kCoarseMedianEdge × the diagonal, the surface is first remeshed into even triangles of
+// kRefinedEdge × it (CGAL's isotropic remeshing, which keeps the vertices on the input
+// surface). The models of ../shared are all below: at most 0.078 (cylinder.obj).
+constexpr double kCoarseMedianEdge = 0.1;
+constexpr double kRefinedEdge = 0.03;
+
+void refine_if_coarser_than_the_flow(SurfaceMesh& sm, double diagonal) {
+  std::vector<double> lengths;
+  lengths.reserve(sm.number_of_edges());
+  for (const auto e : sm.edges())
+    lengths.push_back(std::sqrt(CGAL::squared_distance(sm.point(sm.vertex(e, 0)), sm.point(sm.vertex(e, 1)))));
+  if (lengths.empty()) return;
+  std::nth_element(lengths.begin(), lengths.begin() + lengths.size() / 2, lengths.end());
+  if (!(lengths[lengths.size() / 2] > kCoarseMedianEdge * diagonal)) return;
+  CGAL::Polygon_mesh_processing::isotropic_remeshing(faces(sm), kRefinedEdge * diagonal, sm,
+                                                     CGAL::parameters::number_of_iterations(3));
+  sm.collect_garbage();
+}
 }  // namespace
 
 CurveSkeleton mean_curvature_flow_skeleton(const Mesh& mesh) {
@@ -75,6 +102,7 @@ CurveSkeleton mean_curvature_flow_skeleton(const Mesh& mesh) {
   Skeletonization::Skeleton skeleton;
   try {
     coarsen_if_finer_than_the_flow(sm, bounding_box_diagonal(mesh.V));
+    refine_if_coarser_than_the_flow(sm, bounding_box_diagonal(mesh.V));
     CGAL::extract_mean_curvature_flow_skeleton(sm, skeleton);
   } catch (const std::exception& e) {
     throw Error(std::string("skeleton extraction (CGAL mean curvature flow) failed: ") + e.what());
