@@ -8,6 +8,7 @@
 #include "detail/io_common.h"
 
 #include <fcntl.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <nlohmann/json.hpp>
@@ -84,6 +85,60 @@ namespace {
   throw IoError("cannot write " + path.string() + ": " + reason);
 }
 
+/// What is at a path that is written to, following links.
+enum class Target { Nothing, File, InPlace, Folder, BlockDevice, Socket };
+
+Target target_at(const fs::path& path) {
+  struct stat status {};
+  if (::stat(path.c_str(), &status) != 0) return Target::Nothing;  // (or a dangling link, replaced as a file is)
+  if (S_ISREG(status.st_mode)) return Target::File;
+  if (S_ISCHR(status.st_mode) || S_ISFIFO(status.st_mode)) return Target::InPlace;
+  if (S_ISDIR(status.st_mode)) return Target::Folder;
+  return S_ISBLK(status.st_mode) ? Target::BlockDevice : Target::Socket;
+}
+
+/// Why no file can be written at `path`, for the writers: `text`
+/// says it of the path itself ("a folder", after "<path> is") or of its folder.
+struct OutputProblem {
+  bool of_the_path = false;
+  std::string text;
+};
+
+std::optional<OutputProblem> output_problem(const fs::path& path) {
+  switch (target_at(path)) {
+    case Target::Folder: return OutputProblem{true, "a folder"};
+    case Target::BlockDevice: return OutputProblem{true, "a block device, not a file"};
+    case Target::Socket: return OutputProblem{true, "a socket, not a file"};
+    case Target::InPlace: return std::nullopt;  // written in place: its folder does not matter
+    case Target::Nothing:
+    case Target::File: break;
+  }
+  std::error_code error;
+  const fs::path parent = fs::absolute(path, error).parent_path();
+  if (error) return OutputProblem{false, error.message()};
+  if (fs::exists(parent, error) && !fs::is_directory(parent, error)) return OutputProblem{false, parent.string() + " is not a folder"};
+  if (!fs::is_directory(parent, error)) return OutputProblem{false, "the folder " + parent.string() + " does not exist"};
+  if (::access(parent.c_str(), W_OK) != 0) return OutputProblem{false, "the folder " + parent.string() + " is not writable"};
+  const long name_max = ::pathconf(parent.c_str(), _PC_NAME_MAX);
+  const std::size_t length = path.filename().string().size();
+  if (name_max > 0 && length > static_cast<std::size_t>(name_max))
+    return OutputProblem{false, "the name is " + std::to_string(length) + " bytes long, and the folder " + parent.string() +
+                                    " takes at most " + std::to_string(name_max)};
+  return std::nullopt;
+}
+
+}  // namespace
+
+bool detail::written_in_place(const fs::path& path) { return target_at(path) == Target::InPlace; }
+
+namespace {
+
+/// Throws the writers' IoError when no file can be written at `path`.
+void require_output_path(const fs::path& path) {
+  if (const std::optional<OutputProblem> problem = output_problem(path))
+    fail_write(path, problem->of_the_path ? "it is " + problem->text : problem->text);
+}
+
 void check_finite(const fs::path& path, const Eigen::MatrixX3d& V) {
   for (Eigen::Index v = 0; v < V.rows(); ++v)
     if (!V.row(v).allFinite()) {
@@ -114,6 +169,7 @@ void write_faces(const fs::path& path, const MeshFile& attributes, const Polygon
   const MeshFormat format = mesh_format_from_path(path);
   check_finite(path, V);
   check_faces(path, polygons, V.rows());
+  require_output_path(path);  // before the formatting's work
   std::string contents;
   try {
     switch (format) {
@@ -127,6 +183,27 @@ void write_faces(const fs::path& path, const MeshFile& attributes, const Polygon
     throw InvalidInput("cannot write " + path.string() + ": " + e.what());
   }
   write_text_file_atomically(path, contents);
+}
+
+/// Writes all of `text` to `fd`; 0, or the errno of the write that failed.
+int write_all(int fd, const std::string& text) {
+  for (std::size_t written = 0; written < text.size();) {
+    const ssize_t n = ::write(fd, text.data() + written, text.size() - written);
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0) return errno;
+    if (n == 0) return EIO;
+    written += static_cast<std::size_t>(n);
+  }
+  return 0;
+}
+
+/// A character device or a pipe: written as it is (a rename would replace the device).
+void write_in_place(const fs::path& path, const std::string& text) {
+  const int fd = ::open(path.c_str(), O_WRONLY | O_CLOEXEC | O_NOCTTY);
+  if (fd < 0) fail_write(path, std::strerror(errno));
+  int error = write_all(fd, text);
+  if (::close(fd) != 0 && error == 0) error = errno;
+  if (error != 0) fail_write(path, std::strerror(error));
 }
 
 /// Closes (fd >= 0) and removes the temporary file, then fails naming `path`.
@@ -195,14 +272,14 @@ void write_line_set(const fs::path& path, const Eigen::MatrixX3d& points, const 
 
 void write_text_file_atomically(const fs::path& path, const std::string& text) {
   if (path.filename().empty()) fail_write(path, "not a file name");
+  require_output_path(path);
+  if (target_at(path) == Target::InPlace) return write_in_place(path, text);
   fs::path temporary;
   const int fd = create_temporary_beside(path, temporary);
-  for (std::size_t written = 0; written < text.size();) {
-    const ssize_t n = ::write(fd, text.data() + written, text.size() - written);
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) discard_temporary(fd, temporary, path, n < 0 ? std::strerror(errno) : "nothing written");
-    written += static_cast<std::size_t>(n);
-  }
+  if (const int error = write_all(fd, text); error != 0) discard_temporary(fd, temporary, path, std::strerror(error));
+  // On the disk before the rename, so that the name never shows a file that a crash left
+  // empty; a full disk or a failing device may only say so here.
+  if (::fsync(fd) != 0) discard_temporary(fd, temporary, path, std::strerror(errno));
   if (::close(fd) != 0) discard_temporary(-1, temporary, path, std::strerror(errno));
   std::error_code ec;
   fs::rename(temporary, path, ec);  // atomic: readers see the old file or the new one
@@ -299,7 +376,14 @@ fs::path keep_aside(const fs::path& path) {
 
 const fs::path& OutputTransaction::will_write(const fs::path& path) {
   std::error_code error;
-  if (fs::is_directory(path, error)) fail_write(path, "it is a folder");
+  switch (target_at(path)) {
+    case Target::Folder: fail_write(path, "it is a folder");
+    case Target::BlockDevice: fail_write(path, "it is a block device, not a file");
+    case Target::Socket: fail_write(path, "it is a socket, not a file");
+    case Target::InPlace: kept_.push_back({path, fs::path(), true}); return path;  // written in place, not taken back
+    case Target::Nothing:
+    case Target::File: break;
+  }
   const fs::file_status status = fs::symlink_status(path, error);
   if (error && error != std::errc::no_such_file_or_directory) fail_write(path, error.message());
   // Named twice (a scene's write keeps its files again): the copies, put back last
@@ -335,6 +419,7 @@ OutputTransaction::~OutputTransaction() {
   // Best effort, in reverse order: a copy that cannot be put back stays beside the file,
   // under its hidden name, rather than being lost.
   for (auto k = kept_.rbegin(); k != kept_.rend(); ++k) {
+    if (k->in_place) continue;
     if (k->copy.empty())
       ::unlink(k->path.c_str());
     else

@@ -439,7 +439,13 @@ void write_scene(const fs::path& path, const MeshFile& file, const Polygons& pol
   }
   // The exporter may write several files (a .gltf and its .bin): all go to a fresh
   // folder first under their final names, then they are renamed into place, so that a
-  // failed export leaves nothing behind and overwrites nothing.
+  // failed export leaves nothing behind and overwrites nothing. A device there would be
+  // replaced by the rename: refused.
+  const std::vector<fs::path> expected = files_written_by_write_mesh(path, file);
+  for (const fs::path& target : expected)
+    if (written_in_place(target))
+      throw IoError("cannot write " + target.string() + ": it is a character device or a pipe, and a scene's files are "
+                    "renamed into place");
   const RemovedAtExit staging{create_export_folder(path)};
   // glTF2's exporter names the buffer after the path it is given less its last ".gltf",
   // wherever that is: for "x.gltf/A.GLTF" it wrote "x.bin", outside the folder. Given
@@ -453,7 +459,6 @@ void write_scene(const fs::path& path, const MeshFile& file, const Polygons& pol
   // Each file it made and its place; the file itself last, so that whoever sees it finds
   // its companions already there. A file that files_written_by_write_mesh does not name
   // could replace one that the caller did not check: refused.
-  const std::vector<fs::path> expected = files_written_by_write_mesh(path, file);
   std::vector<std::pair<fs::path, fs::path>> moves;
   std::error_code error;
   for (const auto& entry : fs::directory_iterator(staging.folder, error)) {

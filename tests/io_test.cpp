@@ -11,11 +11,17 @@
 
 #include <Eigen/Geometry>
 
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
 #include <bit>
+#include <cerrno>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
 #include <fstream>
+#include <functional>
 #include <limits>
 #include <random>
 #include <sstream>
@@ -24,6 +30,7 @@ namespace fs = std::filesystem;
 using namespace skelarap;
 
 namespace {
+
 
 const fs::path shared_meshes = fs::path(SKELARAP_SHARED_DIR) / "meshes";
 
@@ -962,6 +969,86 @@ TEST_F(IoTest, TheLongestFileNameIsWritten) {
   std::vector<std::string> expected = {stem + ".obj", stem + ".txt"};
   if (have_scene_formats()) expected.insert(expected.begin(), {stem.substr(1) + ".bin", stem.substr(1) + ".gltf"});
   EXPECT_EQ(folder_entries(), expected);
+}
+
+TEST_F(IoTest, AWriteThatCannotBeMadeSaysWhy) {
+  // The writers said "No such file or directory", "Not a directory", "File name too long"
+  // (the errno of the temporary file or of the rename): now the folder or the name, as
+  // the CLI's checks before the work say it.
+  const fs::path notes = write_file("notes.txt", "a file\n");
+  const long name_max = pathconf(dir_.c_str(), _PC_NAME_MAX);
+  std::vector<std::pair<fs::path, std::string>> cases = {
+      {dir_ / "missing" / "a.obj", "the folder " + (dir_ / "missing").string() + " does not exist"},
+      {notes / "a.obj", notes.string() + " is not a folder"}};
+  if (name_max > 0)
+    cases.push_back({dir_ / (std::string(static_cast<std::size_t>(name_max) - 3, 'n') + ".obj"),
+                     "the name is " + std::to_string(name_max + 1) + " bytes long, and the folder " + dir_.string() +
+                         " takes at most " + std::to_string(name_max)});
+  for (const auto& [path, reason] : cases) {
+    SCOPED_TRACE(path.string());
+    const auto expect_refused = [&](const std::function<void()>& write) {
+      try {
+        write();
+        ADD_FAILURE() << "written";
+      } catch (const IoError& e) {
+        expect_contains(e.what(), "cannot write " + path.string() + ": " + reason);
+      }
+    };
+    expect_refused([&] { write_text_file_atomically(path, "text\n"); });
+    expect_refused([&] { write_mesh(path, make_icosphere(1, 0)); });
+    expect_refused([&] { write_line_set(path, Eigen::MatrixX3d::Zero(2, 3), {{0, 1}}); });
+  }
+  // A scene (written through a folder of its own beside the file) says the same.
+  if (have_scene_formats()) {
+    const fs::path gltf = dir_ / "missing" / "a.gltf";
+    try {
+      write_mesh(gltf, make_icosphere(1, 0));
+      ADD_FAILURE() << "written";
+    } catch (const IoError& e) {
+      expect_contains(e.what(), "cannot write " + gltf.string() + ": the folder " + (dir_ / "missing").string() + " does not exist");
+    }
+  }
+  EXPECT_EQ(folder_entries(), std::vector<std::string>{"notes.txt"});
+}
+
+TEST_F(IoTest, ADeviceOrAPipeIsWrittenInPlaceNotReplaced) {
+  // A rename onto /dev/null (`--report /dev/null`, as root) replaced the device with a
+  // file, and onto a link to /dev/full replaced the link, so that a full disk went
+  // unnoticed. Links to devices here, so that nothing outside the test's folder is at stake.
+  const fs::path null = dir_ / "null.json", full = dir_ / "full.obj", pipe = dir_ / "pipe.obj";
+  fs::create_symlink("/dev/null", null);
+  fs::create_symlink("/dev/full", full);
+  write_text_file_atomically(null, "discarded\n");
+  EXPECT_TRUE(fs::is_symlink(null));
+  try {
+    write_mesh(full, make_icosphere(1, 0));
+    ADD_FAILURE() << "a write to /dev/full succeeded";
+  } catch (const IoError& e) {
+    expect_contains(e.what(), "cannot write " + full.string() + ": " + std::strerror(ENOSPC));
+  }
+  EXPECT_TRUE(fs::is_symlink(full));
+  // A pipe: what is written reaches its reader (opened first, so that neither side waits).
+  ASSERT_EQ(mkfifo(pipe.c_str(), 0600), 0);
+  const int reader = open(pipe.c_str(), O_RDONLY | O_NONBLOCK);
+  ASSERT_GE(reader, 0);
+  {
+    OutputTransaction written;  // not taken back: a pipe's reader has read it
+    write_line_set(written.will_write(pipe), Eigen::MatrixX3d::Zero(2, 3), {{0, 1}});
+  }
+  char received[256] = {};
+  const ssize_t n = read(reader, received, sizeof received - 1);
+  close(reader);
+  EXPECT_GT(n, 0);
+  EXPECT_NE(std::string(received).find("l 1 2\n"), std::string::npos) << received;
+  EXPECT_TRUE(fs::is_fifo(pipe));
+  EXPECT_EQ(folder_entries(), (std::vector<std::string>{"full.obj", "null.json", "pipe.obj"}));  // no temporary file
+  // A scene's files are renamed into place: refused before anything is written.
+  if (have_scene_formats()) {
+    const fs::path glb = dir_ / "null.glb";
+    fs::create_symlink("/dev/null", glb);
+    EXPECT_THROW(write_mesh(glb, make_icosphere(1, 0)), IoError);
+    EXPECT_TRUE(fs::is_symlink(glb));
+  }
 }
 
 TEST(ValidUtf8, EscapesTheBytesThatAreNotUtf8AndKeepsTheRest) {

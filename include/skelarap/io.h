@@ -90,7 +90,14 @@ void write_line_set(const std::filesystem::path& path, const Eigen::MatrixX3d& p
 /// Whether write_line_set takes `path`'s name (a front end checks it before any work).
 bool is_line_set_name(const std::filesystem::path& path);
 
-/// Writes `text` to `path` atomically (temporary file + rename). Throws IoError.
+/// Writes `text` to `path` atomically: to a new temporary file beside it, flushed to the
+/// disk (fsync), then renamed into place, so that a reader sees the old file or the whole
+/// new one, and a failure (a full disk, a missing folder) leaves the file that was there as
+/// it was and no part of the new one. A character device or a pipe already at `path`
+/// (/dev/null, /dev/stdout, a FIFO; a link to one) is written in place: a rename would
+/// replace the device itself. Throws IoError naming `path` and why: its folder is
+/// missing, not a folder or not writable, its name is longer than the folder takes, it is a
+/// folder or a block device, or the write failed.
 void write_text_file_atomically(const std::filesystem::path& path, const std::string& text);
 
 /// Throws the InvalidInput that write_mesh would throw for `path`'s name alone (an
@@ -116,7 +123,9 @@ std::vector<std::filesystem::path> files_written_by_write_mesh(const std::filesy
 /// to it, or a copy, under a hidden name beside it). commit() after the last write drops
 /// what was kept; without it (a later output failed, and its exception leaves the
 /// scope), the destructor removes the files written and puts the kept ones back as they
-/// were. The files themselves are still written atomically, each one at once.
+/// were. The files themselves are still written atomically, each one at once. A character
+/// device or a pipe (/dev/stdout) is written in place and cannot be taken back: it is left
+/// as it is.
 class OutputTransaction {
  public:
   OutputTransaction() = default;
@@ -136,6 +145,7 @@ class OutputTransaction {
  private:
   struct Kept {
     std::filesystem::path path, copy;  ///< copy empty: there was no file at `path`
+    bool in_place = false;             ///< a device or a pipe: nothing to remove or put back
   };
   std::vector<Kept> kept_;
   std::vector<std::filesystem::path> created_folders_;

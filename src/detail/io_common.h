@@ -27,6 +27,10 @@ namespace skelarap::detail {
 std::string read_file_contents(const std::filesystem::path& path);
 
 
+/// Whether write_text_file_atomically writes `path` in place: a character device or a pipe
+/// (/dev/null, a FIFO, a link to one), which a rename would replace.
+bool written_in_place(const std::filesystem::path& path);
+
 /// The folder `path` is in ("." for a bare file name).
 std::filesystem::path folder_of(const std::filesystem::path& path);
 
