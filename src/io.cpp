@@ -384,10 +384,15 @@ const fs::path& OutputTransaction::will_write(const fs::path& path) {
     case Target::Nothing:
     case Target::File: break;
   }
+  // Named again (a script that saves one file twice): what was there before the first
+  // write is kept already, and is what a rollback puts back. (By name: another name of the
+  // file, a hard link, is kept on its own.)
+  const fs::path name = fs::absolute(path, error).lexically_normal();
+  for (const Kept& k : kept_)
+    if (!error && fs::absolute(k.path, error).lexically_normal() == name) return path;
+  error.clear();
   const fs::file_status status = fs::symlink_status(path, error);
   if (error && error != std::errc::no_such_file_or_directory) fail_write(path, error.message());
-  // Named twice (a scene's write keeps its files again): the copies, put back last
-  // first, still end with the file that was there before the run.
   kept_.push_back({path, fs::exists(status) ? keep_aside(path) : fs::path()});
   return path;
 }

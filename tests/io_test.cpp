@@ -949,6 +949,23 @@ TEST_F(IoTest, AFailedOutputTakesBackTheOutputsWrittenBeforeIt) {
   EXPECT_EQ(read_bytes(dir_ / "link.json"), "new\n");
 }
 
+TEST_F(IoTest, AFileWrittenTwiceInARunIsKeptOnce) {
+  // Each will_write kept another hidden copy: a script that saves one screenshot over and
+  // over held every version on the disk until its end. The first one is what a rollback
+  // puts back, and the only one kept.
+  const fs::path shot = write_file("shot.png", "before the run\n");
+  {
+    OutputTransaction written;
+    for (int k = 0; k < 3; ++k) {
+      write_text_file_atomically(written.will_write(shot), "version " + std::to_string(k) + "\n");
+      write_text_file_atomically(written.will_write(dir_ / "." / "fresh.txt"), "new\n");  // (a new file, by another spelling)
+    }
+    EXPECT_EQ(folder_entries().size(), 3u);  // the two files and one hidden copy
+  }
+  EXPECT_EQ(read_bytes(shot), "before the run\n");
+  EXPECT_EQ(folder_entries(), std::vector<std::string>{"shot.png"});
+}
+
 TEST_F(IoTest, TheLongestFileNameIsWritten) {
   // The temporary name added 22 characters: a 250-character name failed with "File name
   // too long" after the work.
