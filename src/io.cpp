@@ -97,7 +97,7 @@ Target target_at(const fs::path& path) {
   return S_ISBLK(status.st_mode) ? Target::BlockDevice : Target::Socket;
 }
 
-/// Why no file can be written at `path`, for the writers: `text`
+/// Why no file can be written at `path`, for check_output_path and the writers: `text`
 /// says it of the path itself ("a folder", after "<path> is") or of its folder.
 struct OutputProblem {
   bool of_the_path = false;
@@ -348,6 +348,63 @@ std::vector<fs::path> files_written_by_write_mesh(const fs::path& path, const Me
   if (format_of_extension(lowercase_extension(path)) == MeshFormat::Scene)
     for (fs::path& companion : detail::scene_companions(path, file)) files.push_back(std::move(companion));
   return files;
+}
+
+// --- a front end's checks before the work ------------------------------------------------
+
+std::string RunFile::as_output() const {
+  return comes_with.empty() ? what + " " + path.string()
+                            : path.string() + " (written with the " + what + " " + comes_with.string() + ")";
+}
+
+std::string RunFile::as_input() const {
+  return comes_with.empty() ? "the " + what + " " + path.string() : "a file that the " + what + " " + comes_with.string() + " reads";
+}
+
+namespace {
+
+/// `files` (the main one first) in the role `what`, the others as its companions.
+std::vector<RunFile> with_companions(const fs::path& path, const std::string& what, const std::vector<fs::path>& files) {
+  std::vector<RunFile> all;
+  if (path.empty()) return all;
+  for (std::size_t k = 0; k < files.size(); ++k) all.push_back({files[k], what, k == 0 ? fs::path() : path});
+  return all;
+}
+
+}  // namespace
+
+std::vector<RunFile> mesh_input_files(const fs::path& path, const std::string& what) {
+  return with_companions(path, what, path.empty() ? std::vector<fs::path>{} : files_read_by_read_mesh(path));
+}
+
+std::vector<RunFile> mesh_output_files(const fs::path& path, const std::string& what, const MeshFile& file) {
+  return with_companions(path, what, path.empty() ? std::vector<fs::path>{} : files_written_by_write_mesh(path, file));
+}
+
+void check_output_path(const RunFile& out) {
+  const std::optional<OutputProblem> problem = output_problem(out.path);
+  if (!problem) return;
+  if (!problem->of_the_path) throw IoError(out.as_output() + ": " + problem->text);
+  throw IoError(out.as_output() + " is " + problem->text + (target_at(out.path) == Target::Folder ? ": give a file name" : ""));
+}
+
+void check_run_files(const std::vector<RunFile>& inputs, const std::vector<RunFile>& outputs) {
+  for (std::size_t i = 0; i < outputs.size(); ++i) {
+    const RunFile& out = outputs[i];
+    if (out.path.empty()) continue;
+    check_output_path(out);
+    for (const RunFile& in : inputs)
+      if (!in.path.empty() && same_file(out.path, in.path))
+        throw InvalidInput(out.as_output() + " is " + in.as_input() + ": an output may not replace an input; give another file name");
+    for (std::size_t k = 0; k < i; ++k) {
+      const RunFile& other = outputs[k];
+      if (!other.path.empty() && same_file(out.path, other.path))
+        throw InvalidInput(out.as_output() + " is also " +
+                           (other.comes_with.empty() ? "the " + other.what + " " + other.path.string()
+                                                     : "written with the " + other.what + " " + other.comes_with.string()) +
+                           ": one would replace the other; give two file names");
+    }
+  }
 }
 
 // --- all or nothing -----------------------------------------------------------------------

@@ -273,6 +273,8 @@ Skeleton load_or_extract_skeleton(const std::string& spec, const MeshFile& file,
   return spec == "rig" ? rig_skeleton(file) : load_or_extract_skeleton(spec, file.mesh, options);
 }
 
+std::string skeleton_spec_file(const std::string& spec) { return spec == "auto" || spec == "rig" ? "" : spec; }
+
 std::string skeleton_json(const Skeleton& skeleton) {
   nlohmann::json j;
   j["joints"] = nlohmann::json::array();

@@ -31,6 +31,10 @@ using namespace skelarap;
 
 namespace {
 
+std::vector<RunFile> operator+(std::vector<RunFile> a, const std::vector<RunFile>& b) {
+  a.insert(a.end(), b.begin(), b.end());
+  return a;
+}
 
 const fs::path shared_meshes = fs::path(SKELARAP_SHARED_DIR) / "meshes";
 
@@ -1066,6 +1070,45 @@ TEST_F(IoTest, ADeviceOrAPipeIsWrittenInPlaceNotReplaced) {
     EXPECT_THROW(write_mesh(glb, make_icosphere(1, 0)), IoError);
     EXPECT_TRUE(fs::is_symlink(glb));
   }
+}
+
+TEST_F(IoTest, TheRunChecksNameBothFilesAndTheirRoles) {
+  // The checks a front end makes before its work (the CLI's, now the library's: the editor
+  // and the Python module make them too).
+  write_mesh(dir_ / "in.off", make_icosphere(1, 0));
+  write_file("scene.gltf", R"({"asset":{"version":"2.0"},"buffers":[{"uri":"data.bin","byteLength":4}]})");
+  const std::vector<RunFile> inputs = mesh_input_files(dir_ / "in.off") + std::vector<RunFile>{{dir_ / "c.json", "constraints file"}};
+  const auto error_of = [](const std::vector<RunFile>& in, const std::vector<RunFile>& out) -> std::string {
+    try {
+      check_run_files(in, out);
+    } catch (const Error& e) {
+      return e.what();
+    }
+    return "";
+  };
+  const fs::path same = dir_ / "." / "in.off";
+  EXPECT_EQ(error_of(inputs, mesh_output_files(same, "output mesh")),
+            "output mesh " + same.string() + " is the input mesh " + (dir_ / "in.off").string() +
+                ": an output may not replace an input; give another file name");
+  EXPECT_EQ(error_of(inputs, {{dir_ / "c.json", "report"}}),
+            "report " + (dir_ / "c.json").string() + " is the constraints file " + (dir_ / "c.json").string() +
+                ": an output may not replace an input; give another file name");
+  EXPECT_EQ(error_of(inputs, {{dir_ / "o.obj", "output mesh"}, {dir_ / "o.obj", "report"}}),
+            "report " + (dir_ / "o.obj").string() + " is also the output mesh " + (dir_ / "o.obj").string() +
+                ": one would replace the other; give two file names");
+  if (have_scene_formats()) {
+    const fs::path data = dir_ / "data.bin", out = dir_ / "data.gltf";
+    EXPECT_EQ(error_of(mesh_input_files(dir_ / "scene.gltf"), mesh_output_files(out, "output mesh")),
+              data.string() + " (written with the output mesh " + out.string() + ") is a file that the input mesh " +
+                  (dir_ / "scene.gltf").string() + " reads: an output may not replace an input; give another file name");
+  }
+  EXPECT_EQ(error_of(inputs, {{dir_ / "missing" / "r.json", "report"}}),
+            "report " + (dir_ / "missing" / "r.json").string() + ": the folder " + (dir_ / "missing").string() + " does not exist");
+  fs::create_directory(dir_ / "taken.json");
+  EXPECT_EQ(error_of(inputs, {{dir_ / "taken.json", "report"}}), "report " + (dir_ / "taken.json").string() + " is a folder: give a file name");
+  // Empty paths are outputs not given; other names pass.
+  EXPECT_EQ(error_of(inputs, {{"", "report"}, {dir_ / "out.obj", "output mesh"}}), "");
+  EXPECT_EQ(folder_entries(), (std::vector<std::string>{"in.off", "scene.gltf", "taken.json"}));
 }
 
 TEST(ValidUtf8, EscapesTheBytesThatAreNotUtf8AndKeepsTheRest) {

@@ -1317,7 +1317,7 @@ TEST(RobustCli, TheFilesThatComeWithAGltfAreInputsAndOutputsToo) {
   const std::vector<std::pair<std::string, std::string>> runs = {
       {deform_model + "-o " + quote(in.dir / "data.gltf"),
        data.string() + " (written with the output mesh " + (in.dir / "data.gltf").string() +
-           ") is a file that the input mesh " + model.string() + " reads: the run would replace its own input"},
+           ") is a file that the input mesh " + model.string() + " reads: an output may not replace an input"},
       {deform_model + "--report " + quote(data), "report " + data.string() + " is a file that the input mesh " + model.string() + " reads"},
       {in.deform("-n 2 -o " + quote(in.dir / "o.gltf") + " --report " + quote(in.dir / "o.bin")),
        "report " + (in.dir / "o.bin").string() + " is also written with the output mesh " + (in.dir / "o.gltf").string() +

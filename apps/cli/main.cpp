@@ -28,53 +28,9 @@ using namespace skelarap::cli;
 
 namespace {
 
-/// A file that a run reads or writes, with its role for messages. A companion is a file
-/// that comes with another: a .gltf's buffer, read or written with it.
-struct RunFile {
-  std::string path;        // empty: not given
-  std::string what;        // "input mesh", "report", ...; a companion's: its main file's
-  std::string comes_with;  // a companion's main file, else empty
-
-  RunFile(std::string path, std::string what, std::string comes_with = "")
-      : path(std::move(path)), what(std::move(what)), comes_with(std::move(comes_with)) {}
-
-  // "report r.json", or "o.bin (written with the output mesh o.gltf)"
-  std::string as_output() const {
-    return comes_with.empty() ? what + " " + path : path + " (written with the " + what + " " + comes_with + ")";
-  }
-};
-
-/// `path` (not given: none) and the files that come with it, as the io layer lists them
-/// (files_read_by_read_mesh, files_written_by_write_mesh: `path` first).
-std::vector<RunFile> with_companions(const std::string& path, const char* what, const std::vector<fs::path>& files) {
-  std::vector<RunFile> all;
-  if (path.empty()) return all;
-  for (std::size_t k = 0; k < files.size(); ++k) all.push_back({files[k].string(), what, k == 0 ? "" : path});
-  return all;
-}
-
 std::vector<RunFile> operator+(std::vector<RunFile> a, const std::vector<RunFile>& b) {
   a.insert(a.end(), b.begin(), b.end());
   return a;
-}
-
-/// Fails early (before any work) when an output file could not be created: a missing or
-/// read-only folder, a folder of that name (the rename onto it would fail after the
-/// work), a name longer than the folder takes.
-void check_output_path(const RunFile& out) {
-  const fs::path parent = fs::absolute(fs::path(out.path)).parent_path();
-  if (fs::exists(parent) && !fs::is_directory(parent))
-    throw IoError(out.as_output() + ": " + parent.string() + " is not a folder");
-  if (!fs::is_directory(parent))
-    throw IoError(out.as_output() + ": the folder " + parent.string() + " does not exist");
-  if (access(parent.c_str(), W_OK) != 0)
-    throw IoError(out.as_output() + ": the folder " + parent.string() + " is not writable");
-  const long name_max = pathconf(parent.c_str(), _PC_NAME_MAX);
-  const std::size_t length = fs::path(out.path).filename().string().size();
-  if (name_max > 0 && length > static_cast<std::size_t>(name_max))
-    throw IoError(out.as_output() + ": the name is " + std::to_string(length) + " bytes long, and the folder " +
-                  parent.string() + " takes at most " + std::to_string(name_max));
-  if (fs::is_directory(out.path)) throw IoError(out.as_output() + " is a folder: give a file name");
 }
 
 // Line sets are written as OBJ (`v` and `l` lines): any other name would get OBJ text
@@ -85,37 +41,10 @@ void check_line_set_name(const std::string& path, const char* what) {
     throw InvalidInput(std::string(what) + " " + path + ": it is written as an OBJ line set, so its name must end in .obj");
 }
 
-/// Refuses, before any work, an output that cannot be created (check_output_path), that
-/// is one of the run's inputs (it would replace the file it read), or that is another of
-/// its outputs (one result would replace the other); companions included: an input
-/// .gltf's buffers and images, an output .gltf's .bin.
-void check_run_files(const std::vector<RunFile>& inputs, const std::vector<RunFile>& outputs) {
-  for (std::size_t i = 0; i < outputs.size(); ++i) {
-    const RunFile& out = outputs[i];
-    if (out.path.empty()) continue;
-    check_output_path(out);
-    for (const RunFile& in : inputs)
-      if (!in.path.empty() && same_file(out.path, in.path))
-        throw InvalidInput(out.as_output() + " is " +
-                           (in.comes_with.empty() ? "the " + in.what : "a file that the " + in.what + " " + in.comes_with + " reads") +
-                           ": the run would replace its own input; give another file name");
-    for (std::size_t k = 0; k < i; ++k) {
-      const RunFile& other = outputs[k];
-      if (!other.path.empty() && same_file(out.path, other.path))
-        throw InvalidInput(out.as_output() + " is also " +
-                           (other.comes_with.empty() ? "the " + other.what : "written with the " + other.what + " " + other.comes_with) +
-                           ": one would replace the other; give two file names");
-    }
-  }
-}
-
-/// An input mesh and the files its reading reads.
-std::vector<RunFile> mesh_input(const std::string& path) {
-  return with_companions(path, "input mesh", files_read_by_read_mesh(path));
-}
-
-// A skeleton argument that names a file (not `auto` or `rig`), for check_run_files.
-std::string skeleton_file(const std::string& spec) { return spec == "auto" || spec == "rig" ? "" : spec; }
+// The run's outputs are checked before any work by check_run_files (io.h): a folder that
+// is missing or read-only, an output that is a folder or one of the run's inputs or
+// another of its outputs, companions included (an input .gltf's buffers and images, an
+// output .gltf's .bin).
 
 struct MethodArguments {
   NamedDeformOptions deform;  // the library's defaults
@@ -215,9 +144,10 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
   check_line_set_name(skeleton_out, "skeleton edges output");
   if (!out_path.empty()) check_mesh_output_name(out_path);
   const std::vector<RunFile> inputs =
-      mesh_input(mesh_path) + std::vector<RunFile>{{constraints_path, "constraints file"}, {skeleton_file(args.skeleton_path), "skeleton file"}};
+      mesh_input_files(mesh_path) +
+      std::vector<RunFile>{{constraints_path, "constraints file"}, {skeleton_spec_file(args.skeleton_path), "skeleton file"}};
   const auto outputs = [&](const MeshFile& mesh) {
-    return with_companions(out_path, "output mesh", files_written_by_write_mesh(out_path, mesh)) +
+    return mesh_output_files(out_path, "output mesh", mesh) +
            std::vector<RunFile>{{report_path, "report"}, {skeleton_out, "skeleton edges output"}};
   };
   check_run_files(inputs, outputs(MeshFile{}));  // the companions that the names decide (a .gltf's .bin)
@@ -322,10 +252,10 @@ int run_info(const std::string& mesh_path, bool as_json) {
 
 int run_convert(const std::string& mesh_path, const std::string& out_path) {
   check_mesh_output_name(out_path);
-  const std::vector<RunFile> inputs = mesh_input(mesh_path);
-  check_run_files(inputs, with_companions(out_path, "output", files_written_by_write_mesh(out_path)));
+  const std::vector<RunFile> inputs = mesh_input_files(mesh_path);
+  check_run_files(inputs, mesh_output_files(out_path, "output"));
   const MeshFile file = read_mesh(mesh_path);
-  check_run_files(inputs, with_companions(out_path, "output", files_written_by_write_mesh(out_path, file)));
+  check_run_files(inputs, mesh_output_files(out_path, "output", file));
   print_warnings(file.warnings);
   write_mesh(out_path, file, file.mesh.V);
   std::cout << "wrote " << out_path << ": " << file.mesh.V.rows() << " vertices, " << file.polygons.size() << " faces\n";
@@ -335,7 +265,8 @@ int run_convert(const std::string& mesh_path, const std::string& out_path) {
 int run_skeleton_edges(const std::string& mesh_path, const std::string& skeleton_path, const MethodArguments& args,
                        const std::string& out_path) {
   check_line_set_name(out_path, "output");
-  check_run_files(mesh_input(mesh_path) + std::vector<RunFile>{{skeleton_file(skeleton_path), "skeleton file"}}, {{out_path, "output"}});
+  check_run_files(mesh_input_files(mesh_path) + std::vector<RunFile>{{skeleton_spec_file(skeleton_path), "skeleton file"}},
+                  {{out_path, "output"}});
   const MeshFile file = read_mesh(mesh_path);
   const SkeletonEdges s = correlate_skeleton(file.mesh, load_or_extract_skeleton(skeleton_path, file), args.skeleton_options());
   print_warnings(s.warnings);
@@ -348,7 +279,7 @@ int run_skeleton_edges(const std::string& mesh_path, const std::string& skeleton
 int run_extract_skeleton(const std::string& mesh_path, const SkeletonExtractionOptions& options, const std::string& out_path,
                          const std::string& curve_out, bool from_rig) {
   check_line_set_name(curve_out, "curve skeleton output");
-  check_run_files(mesh_input(mesh_path), {{out_path, "output skeleton"}, {curve_out, "curve skeleton output"}});
+  check_run_files(mesh_input_files(mesh_path), {{out_path, "output skeleton"}, {curve_out, "curve skeleton output"}});
   if (from_rig && !curve_out.empty()) throw InvalidInput("--curve is a curve skeleton's: it does not go with --from-rig");
   const MeshFile file = read_mesh(mesh_path);
   print_warnings(file.warnings);

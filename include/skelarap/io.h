@@ -118,6 +118,44 @@ std::vector<std::filesystem::path> files_read_by_read_mesh(const std::filesystem
 std::vector<std::filesystem::path> files_written_by_write_mesh(const std::filesystem::path& path,
                                                                 const MeshFile& file = MeshFile{});
 
+/// A file that a front end (the CLI, the editor, the Python module) reads or writes, with
+/// its role for messages. A companion comes with another file: a .gltf's buffer, read or
+/// written with it.
+struct RunFile {
+  RunFile(std::filesystem::path path, std::string what, std::filesystem::path comes_with = {})
+      : path(std::move(path)), what(std::move(what)), comes_with(std::move(comes_with)) {}
+
+  std::filesystem::path path;        ///< empty: not given (the checks skip it)
+  std::string what;                  ///< "input mesh", "report", ...; a companion's: its main file's
+  std::filesystem::path comes_with;  ///< a companion's main file, else empty
+
+  /// "report r.json", or "o.bin (written with the output mesh o.gltf)".
+  std::string as_output() const;
+  /// "the input mesh m.off", or "a file that the input mesh m.gltf reads".
+  std::string as_input() const;
+};
+
+/// `path` and the files that read_mesh(path) reads with it (files_read_by_read_mesh), as
+/// inputs in the role `what`; none when `path` is empty.
+std::vector<RunFile> mesh_input_files(const std::filesystem::path& path, const std::string& what = "input mesh");
+/// `path` and the files that write_mesh(path, file, ...) puts beside it
+/// (files_written_by_write_mesh), as outputs in the role `what`; none when `path` is empty.
+std::vector<RunFile> mesh_output_files(const std::filesystem::path& path, const std::string& what,
+                                       const MeshFile& file = MeshFile{});
+
+/// Throws IoError "<out.as_output()>: ..." when no file could be written at out.path, so
+/// that a front end refuses it before the work: its folder is missing, not a folder or not
+/// writable, its name is longer than the folder takes, or it is a folder or a block device
+/// (the same checks as write_text_file_atomically's).
+void check_output_path(const RunFile& out);
+
+/// The checks of a front end's outputs before it does any work: check_output_path for each
+/// output, then InvalidInput when an output is one of `inputs` (it would replace a file
+/// the run reads) or another output (one would replace the other), by same_file, naming
+/// both files and their roles: "output mesh a.off is the input mesh ./a.off: an output may
+/// not replace an input; give another file name". Entries with an empty path are skipped.
+void check_run_files(const std::vector<RunFile>& inputs, const std::vector<RunFile>& outputs);
+
 /// The outputs of one run as a whole: all of them are written, or none. Name each file
 /// with will_write() before writing it: a file already there is kept aside (a hard link
 /// to it, or a copy, under a hidden name beside it). commit() after the last write drops

@@ -90,6 +90,10 @@ Skeleton load_or_extract_skeleton(const std::string& spec, const Mesh& mesh,
 Skeleton load_or_extract_skeleton(const std::string& spec, const MeshFile& file,
                                   const SkeletonExtractionOptions& options = {});
 
+/// The file that load_or_extract_skeleton(spec, ...) reads: `spec`, or "" for "auto" and
+/// "rig", which are not files (a front end's outputs must not replace it).
+std::string skeleton_spec_file(const std::string& spec);
+
 /// The skeleton as JSON text in the format parse_skeleton reads.
 std::string skeleton_json(const Skeleton& skeleton);
 
