@@ -159,10 +159,46 @@ ConstraintSet read_constraints(const std::filesystem::path& path) {
   return parse_constraints(detail::read_text_file(path), path.string());
 }
 
+namespace {
+
+/// JSON has no NaN or infinity (nlohmann writes null, which no reader takes back): throws
+/// InvalidInput naming the group and the value, so that nothing is written.
+void require_finite_for_json(const ConstraintGroup& g) {
+  const auto fail = [&](const std::string& what, const std::string& value) {
+    throw InvalidInput("cannot write the constraints: group \"" + g.name + "\" has " + what + " " + value +
+                       ", which is not a finite number");
+  };
+  const auto vec = [&](const std::string& what, const Eigen::Vector3d& v) {
+    if (v.allFinite()) return;
+    std::ostringstream s;  // (std::to_string has no nan)
+    s << "(" << v.x() << ", " << v.y() << ", " << v.z() << ")";
+    fail(what, s.str());
+  };
+  const auto number = [&](const std::string& what, double x) {
+    if (std::isfinite(x)) return;
+    std::ostringstream s;
+    s << x;
+    fail(what, s.str());
+  };
+  for (const BoxSelector& b : g.select.boxes) vec("a box min", b.min), vec("a box max", b.max);
+  for (const SphereSelector& sp : g.select.spheres) vec("a sphere center", sp.center), number("a sphere radius", sp.radius);
+  for (const BoneSelector& b : g.select.bones) number("the min_weight of bone \"" + b.bone + "\"", b.min_weight);
+  if (!g.motion) return;
+  vec("translate", g.motion->translate);
+  if (const std::optional<Rotation>& r = g.motion->rotate) {
+    vec("the rotation axis", r->axis);
+    number("the rotation degrees", r->degrees);
+    if (r->center_bone.empty()) vec("the rotation center", r->center);
+  }
+}
+
+}  // namespace
+
 std::string constraints_to_json(const ConstraintSet& constraints) {
   auto vec = [](const Eigen::Vector3d& v) { return json::array({v.x(), v.y(), v.z()}); };
   json groups = json::array();
   for (const auto& g : constraints.groups) {
+    require_finite_for_json(g);
     json select = json::object();
     // A single selector of each kind round-trips directly; several boxes or spheres
     // are written as vertex lists by the caller (the editor resolves them first).

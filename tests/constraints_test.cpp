@@ -2,6 +2,9 @@
 
 #include <skelarap/errors.h>
 
+#include <functional>
+#include <limits>
+
 using namespace skelarap;
 using ::testing::HasSubstr;
 
@@ -206,4 +209,33 @@ TEST(Constraints, AFolderGivenAsTheFileIsNamedAsSuch) {
   } catch (const IoError& e) {
     EXPECT_THAT(e.what(), HasSubstr(dir.path.string() + ": is a directory"));
   }
+}
+
+TEST(Constraints, ValuesThatAreNotFiniteAreNotWritten) {
+  // constraints_to_json wrote NaN and infinity as null ("translate": [null, 0, 0]), a file
+  // that no reader takes back (the editor saves its groups' motions through it).
+  const ConstraintSet good = parse_constraints(R"({ "groups": [
+    { "name": "base", "select": { "box": { "min": [-2,-2,-2], "max": [2,2,0] } } },
+    { "name": "tip", "select": { "sphere": { "center": [0,0,9], "radius": 0.5 } },
+      "rotate": { "axis": [0,0,1], "degrees": 30, "center": [0,0,8] }, "translate": [1,0,0] } ] })");
+  const double nan = std::numeric_limits<double>::quiet_NaN(), inf = std::numeric_limits<double>::infinity();
+  const std::vector<std::pair<std::function<void(ConstraintSet&)>, std::string>> cases = {
+      {[&](ConstraintSet& c) { c.groups[1].motion->translate.x() = nan; }, "group \"tip\" has translate (nan, 0, 0)"},
+      {[&](ConstraintSet& c) { c.groups[1].motion->rotate->degrees = inf; }, "group \"tip\" has the rotation degrees inf"},
+      {[&](ConstraintSet& c) { c.groups[1].motion->rotate->center.z() = -inf; }, "group \"tip\" has the rotation center (0, 0, -inf)"},
+      {[&](ConstraintSet& c) { c.groups[1].motion->rotate->axis.y() = nan; }, "group \"tip\" has the rotation axis (0, nan, 1)"},
+      {[&](ConstraintSet& c) { c.groups[1].select.spheres[0].radius = nan; }, "group \"tip\" has a sphere radius nan"},
+      {[&](ConstraintSet& c) { c.groups[0].select.boxes[0].max.y() = inf; }, "group \"base\" has a box max (2, inf, 0)"}};
+  for (const auto& [spoil, message] : cases) {
+    SCOPED_TRACE(message);
+    ConstraintSet bad = good;
+    spoil(bad);
+    try {
+      const std::string text = constraints_to_json(bad);
+      ADD_FAILURE() << "written:\n" << text;
+    } catch (const InvalidInput& e) {
+      EXPECT_THAT(e.what(), HasSubstr("cannot write the constraints: " + message + ", which is not a finite number"));
+    }
+  }
+  EXPECT_EQ(parse_constraints(constraints_to_json(good)).groups.size(), 2u);
 }

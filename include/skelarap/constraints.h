@@ -81,7 +81,8 @@ struct ConstraintSet {
 ConstraintSet parse_constraints(const std::string& json_text, const std::string& what = "constraints");
 /// Reads a constraints file (IoError if unreadable, InvalidInput if malformed).
 ConstraintSet read_constraints(const std::filesystem::path& path);
-/// Serializes back to the same JSON format (parse_constraints(to_json(c)) == c).
+/// Serializes back to the same JSON format (parse_constraints(to_json(c)) == c). Throws
+/// InvalidInput naming the group for a value that is not finite (JSON has no NaN).
 std::string constraints_to_json(const ConstraintSet& constraints);
 
 /// Constrained vertices and their targets, sorted by vertex index.
