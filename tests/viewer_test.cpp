@@ -247,8 +247,8 @@ TEST(Render, RefusesAnImageOntoATextureOfItsGltf) {
   std::ofstream(texture) << "not really a png";
   const CliRun r = cli("render " + quote(model) + " -o " + quote(texture));
   EXPECT_EQ(r.status, 1) << r.output;
-  EXPECT_THAT(r.output, ::testing::HasSubstr("error: image " + texture.string() + " is the file that the input mesh " +
-                                             model.string() + " reads: give another file name"));
+  EXPECT_THAT(r.output, ::testing::HasSubstr("error: image " + texture.string() + " is a file that the input mesh " +
+                                             model.string() + " reads: an output may not replace an input; give another file name"));
   std::ifstream in(texture);
   EXPECT_EQ(std::string(std::istreambuf_iterator<char>(in), {}), "not really a png");
 }
@@ -678,7 +678,107 @@ TEST(Viewer, ScriptOutputsNeverReplaceAnInput) {
   EXPECT_EQ(written, (std::vector<std::string>{"a.json", "a.obj", "a.png"}));
 }
 
+TEST(Viewer, ScriptOutputsAreCheckedBeforeItRuns) {
+  // A save into a missing folder, in a format that is not written, or onto a constraints
+  // file that the script loads failed only when its line ran, after the work of the lines
+  // before it (here an unknown command, which fails when it runs, comes first); an output
+  // onto the input mesh named it once, whatever the spelling. Now each fails before the
+  // script starts, at its line, naming the files.
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_DISPLAY();
+  skelarap::test::TempDir tmp;
+  const fs::path mesh = tmp / "victim.off", loaded = tmp / "loaded.json", missing = tmp / "missing";
+  fs::copy_file(files.mesh, mesh);
+  fs::copy_file(files.constraints, loaded);
+  const fs::path respelled = tmp.path / "." / "victim.off";
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"save-mesh " + (missing / "x.obj").string(), "line 3 (save-mesh): mesh " + (missing / "x.obj").string() +
+                                                       ": the folder " + missing.string() + " does not exist"},
+      {"screenshot " + (missing / "x.png").string(), "line 3 (screenshot): image " + (missing / "x.png").string() +
+                                                        ": the folder " + missing.string() + " does not exist"},
+      {"save-mesh " + (tmp / "x.xyz").string(), "line 3 (save-mesh): cannot write " + (tmp / "x.xyz").string() +
+                                                   ": unknown mesh format '.xyz'"},
+      {"save-mesh " + respelled.string(), "line 3 (save-mesh): mesh " + respelled.string() + " is the input mesh " +
+                                             mesh.string() + ": an output may not replace an input"},
+      {"load-constraints " + loaded.string() + "\nsave-constraints " + loaded.string(),
+       "line 4 (save-constraints): constraints " + loaded.string() + " is the loaded constraints file " + loaded.string()}};
+  for (const auto& [lines, message] : cases) {
+    SCOPED_TRACE(lines);
+    const CliRun r = view_script(quote(mesh), "wait-frames 1\nfly-away 3\n" + lines + "\nquit\n", tmp.path);
+    if (r.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << r.output;
+    EXPECT_EQ(r.status, 1) << r.output;
+    EXPECT_THAT(r.output, ::testing::HasSubstr("error: script " + (tmp / "script.txt").string() + " " + message));
+    EXPECT_THAT(r.output, ::testing::Not(::testing::HasSubstr("unknown command")));
+  }
+  EXPECT_EQ(file_bytes(mesh), file_bytes(files.mesh));
+  EXPECT_EQ(file_bytes(loaded), file_bytes(files.constraints));
+  EXPECT_FALSE(fs::exists(missing));
+  EXPECT_FALSE(fs::exists(tmp / "x.xyz"));
+  // Saved before it is loaded, a file is written, then read back.
+  EXPECT_VIEWED(view_script(quote(mesh) + " -c " + quote(files.constraints),
+                            "save-constraints " + (tmp / "round.json").string() + "\nload-constraints " +
+                                (tmp / "round.json").string() + "\nquit\n",
+                            tmp.path));
+  EXPECT_EQ(skelarap::read_constraints(tmp / "round.json").groups.size(), 2u);
+}
+
+TEST(Viewer, AFailedScriptTakesBackWhatItWrote) {
+  // The screenshot, mesh and constraints written before a later line failed stayed, and
+  // the mesh had replaced the file there: a script's outputs are now all or none, as a
+  // CLI run's are.
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_DISPLAY();
+  skelarap::test::TempDir tmp;
+  const fs::path out = tmp / "out";
+  fs::create_directory(out);
+  std::ofstream(out / "a.obj") << "the mesh that was there\n";
+  const std::string writes = "select-vertices handle 1790 1791\nscreenshot " + (out / "a.png").string() + "\nsave-mesh " +
+                             (out / "a.obj").string() + "\nsave-constraints " + (out / "a.json").string() +
+                             "\nsave-mesh " + (out / "a.obj").string() + "\nwait-frames 2\n";
+  const CliRun r = view_script(quote(files.mesh), writes + "fly-away 3\nquit\n", tmp.path);
+  if (r.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << r.output;
+  EXPECT_EQ(r.status, 1) << r.output;
+  EXPECT_THAT(r.output, ::testing::HasSubstr("line 7 (fly-away): unknown command 'fly-away' (the files the script wrote are taken back)"));
+  EXPECT_EQ(skelarap::test::folder_entries(out), std::vector<std::string>{"a.obj"});
+  EXPECT_TRUE(file_bytes(out / "a.obj") == "the mesh that was there\n") << "a.obj was replaced";
+  // Run to its end, the script keeps them all, and nothing else is left in the folder.
+  EXPECT_VIEWED(view_script(quote(files.mesh), writes + "quit\n", tmp.path));
+  EXPECT_EQ(skelarap::test::folder_entries(out), (std::vector<std::string>{"a.json", "a.obj", "a.png"}));
+  EXPECT_EQ(skelarap::read_mesh(out / "a.obj").mesh.V.rows(), skelarap::read_mesh(files.mesh).mesh.V.rows());
+}
+
 #if SKELARAP_HAVE_ASSIMP
+TEST(Viewer, SaveMeshNeverReplacesAFileItsGltfReads) {
+  // save-mesh data.gltf wrote data.bin, the buffer that the loaded model.gltf reads: the
+  // input then read as the saved mesh. The editor checks the files written with its
+  // output as the CLI does (files_written_by_write_mesh against files_read_by_read_mesh).
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_DISPLAY();
+  skelarap::test::TempDir tmp;
+  const fs::path model = tmp / "model.gltf", data = tmp / "data.bin";
+  ASSERT_EQ(cli("convert " + quote(files.mesh) + " -o " + quote(model)).status, 0);
+  fs::rename(tmp / "model.bin", data);
+  nlohmann::json gltf = nlohmann::json::parse(std::ifstream(model));
+  gltf["buffers"][0]["uri"] = "data.bin";
+  std::ofstream(model) << gltf.dump();
+  const std::string before = file_bytes(data);
+  const CliRun r = view_script(quote(model), "wait-frames 1\nsave-mesh " + (tmp / "data.gltf").string() + "\nquit\n", tmp.path);
+  if (r.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << r.output;
+  EXPECT_EQ(r.status, 1) << r.output;
+  EXPECT_THAT(r.output, ::testing::HasSubstr("line 2 (save-mesh): " + data.string() + " (written with the mesh " +
+                                             (tmp / "data.gltf").string() + ") is a file that the input mesh " +
+                                             model.string() + " reads: an output may not replace an input"));
+  EXPECT_EQ(file_bytes(data), before);
+  EXPECT_FALSE(fs::exists(tmp / "data.gltf"));
+  // Another name is written with its own buffer, the two all or none.
+  EXPECT_VIEWED(view_script(quote(model), "save-mesh " + (tmp / "posed.gltf").string() + "\nquit\n", tmp.path));
+  EXPECT_TRUE(fs::exists(tmp / "posed.bin"));
+  EXPECT_EQ(file_bytes(data), before);
+}
+
 TEST(Viewer, LoadedRotationAboutABoneTurnsAboutThatBone) {
   // `"center": "spine"` was read as the origin: the editor's head ended 3.46 from the
   // targets `skelarap deform` meets, and save-constraints wrote "center": [0, 0, 0].

@@ -34,11 +34,9 @@ double Image::covered_fraction(const std::uint8_t background[3]) const {
 }
 
 void write_png(const fs::path& path, const Image& image) {
-  const fs::path parent = fs::absolute(path).parent_path();
-  if (!fs::is_directory(parent))
-    throw IoError("image " + path.string() + ": the folder " + parent.string() + " does not exist");
   // Encoded in memory, then written as every output of the project is (a uniquely
-  // named temporary file beside it, renamed into place), so a failure leaves no part.
+  // named temporary file beside it, renamed into place), so a failure leaves no part;
+  // write_text_file_atomically names the folder that is missing or read-only.
   std::string png;
   const auto append = [](void* context, void* data, int size) {
     static_cast<std::string*>(context)->append(static_cast<const char*>(data), size_t(size));

@@ -9,10 +9,7 @@
 #include <skelarap/io.h>
 #include <skelarap/skeleton_extraction.h>
 
-#include <filesystem>
 #include <sstream>
-
-namespace fs = std::filesystem;
 
 namespace skelarap::viewer {
 
@@ -83,13 +80,11 @@ RenderSummary run_render(const RenderRequest& r) {
     throw InvalidInput("unknown --frame '" + r.frame + "' (choose rest, deformed or union)");
   if (r.output.empty()) throw InvalidInput("no output image: -o OUT.png");
   check_png_name(r.output);
-  std::vector<NamedInput> inputs = mesh_inputs(r.mesh);  // a .gltf's texture is as likely a .png as the image
+  std::vector<RunFile> inputs = mesh_input_files(r.mesh);  // a .gltf's texture is as likely a .png as the image
   inputs.push_back({r.constraints, "constraints file"});
-  inputs.push_back({skeleton_file(r.skeleton), "skeleton file"});
-  check_not_an_input(r.output, "image", inputs);
+  inputs.push_back({skeleton_spec_file(r.skeleton), "skeleton file"});
+  check_run_files(inputs, {{r.output, "image"}});  // and its folder, before any work
   if (r.iterations < 0) throw InvalidInput("--iterations must be >= 0, got " + std::to_string(r.iterations));
-  const fs::path out_dir = fs::absolute(fs::path(r.output)).parent_path();
-  if (!fs::is_directory(out_dir)) throw IoError("image " + r.output + ": the folder " + out_dir.string() + " does not exist");
   const Method method = parse_method(r.method);
 
   // Everything the core computes comes first: a bad input fails before any GL work.

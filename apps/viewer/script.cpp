@@ -111,6 +111,16 @@ std::string ScriptRunner::where(const ScriptCommand& c) const {
   return "script " + source_ + " line " + std::to_string(c.line) + " (" + c.name + ")";
 }
 
+void ScriptRunner::check_each(const std::function<void(const ScriptCommand&)>& check) const {
+  for (const ScriptCommand& c : commands_) {
+    try {
+      check(c);
+    } catch (const std::exception& e) {
+      throw InvalidInput(where(c) + ": " + e.what());
+    }
+  }
+}
+
 void ScriptRunner::fail_last(const std::string& what) const {
   if (commands_.empty()) throw InvalidInput("script " + source_ + ": " + what);
   throw InvalidInput(where(commands_[last_]) + ": " + what);

@@ -29,11 +29,18 @@
 /// core to check the setting, alone and with the others, and fails there: the ranges are
 /// the CLI's options' (poisson-ratio 0.7 fails, so does volume global after method lse,
 /// or on an open mesh). No output (screenshot, save-constraints, save-mesh) may be one of
-/// the viewer's inputs: the mesh, the constraints and skeleton files it started with, or
-/// the script.
+/// the viewer's inputs: the mesh and the files it reads (a .gltf's buffers and images),
+/// the constraints and skeleton files it started with, the script, or a constraints file
+/// loaded before it; nor may the files written with it (a .gltf's .bin). These checks, the
+/// output's name (a mesh format that is written, an image named .png) and its folder
+/// (there, writable) are made for every line before the script starts, naming the line.
+/// A script's outputs are all or none, as a CLI run's are: when a line fails (or the window
+/// is closed before the end), the files that the lines before it wrote are taken back (a
+/// file that was there is put back as it was).
 
 #include <chrono>
 #include <filesystem>
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -98,6 +105,9 @@ class ScriptRunner {
   /// Throws skelarap::InvalidInput "script FILE line N: ..." when a command fails.
   void step(ScriptControl& control);
   bool done() const { return next_ >= commands_.size(); }
+  /// Calls check(c) for every command, in order, before the script runs; what it throws
+  /// fails as step() fails, naming the line (the outputs' checks before any work).
+  void check_each(const std::function<void(const ScriptCommand&)>& check) const;
   /// Fails for the command step() ran last, named as step() names its errors: for work
   /// that ends after step() returned (a screenshot is written at the end of the frame).
   [[noreturn]] void fail_last(const std::string& what) const;

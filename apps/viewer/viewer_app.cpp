@@ -68,6 +68,37 @@ const char* kVolumes[] = {"off", "global", "per-bone"};  // VolumeConstraint's o
 static_assert(int(VolumeConstraint::Off) == 0 && int(VolumeConstraint::Global) == 1 && int(VolumeConstraint::PerBone) == 2);
 const char* kViews[] = {"front", "back", "left", "right", "top", "bottom", "iso"};
 
+/// What the editor writes: save-mesh, save-constraints, a screenshot.
+enum class Output { Mesh, Constraints, Image };
+
+/// The checks of an output before it is written (the library's, as the CLI makes them):
+/// its name (a mesh format that is written, an image named .png), its folder, and that it
+/// and the files written with it (a .gltf's .bin) replace none of `inputs`. Returns those
+/// files. Throws naming the file.
+std::vector<fs::path> check_output(Output kind, const fs::path& path, const MeshFile& mesh, const std::vector<RunFile>& inputs) {
+  switch (kind) {
+    case Output::Mesh: {
+      check_mesh_output_name(path);
+      check_run_files(inputs, mesh_output_files(path, "mesh", mesh));
+      return files_written_by_write_mesh(path, mesh);
+    }
+    case Output::Constraints: check_run_files(inputs, {{path, "constraints"}}); break;
+    case Output::Image:
+      check_png_name(path);
+      check_run_files(inputs, {{path, "image"}});
+      break;
+  }
+  return {path};
+}
+
+/// The output a script line writes, if any.
+std::optional<Output> output_of(const std::string& command) {
+  if (command == "save-mesh") return Output::Mesh;
+  if (command == "save-constraints") return Output::Constraints;
+  if (command == "screenshot" || command == "screenshot-window") return Output::Image;
+  return std::nullopt;
+}
+
 }  // namespace
 
 class Viewer final : public ScriptControl {
@@ -118,13 +149,21 @@ class Viewer final : public ScriptControl {
   void take_screenshot(std::optional<PendingScreenshot>& pending);
   template <class F>
   void guarded(F&& action);
+  /// Checks an output (check_output) and, for a script's line, keeps what is at its files
+  /// so that the script's outputs are all or none; returns `path`.
+  const fs::path& will_write(Output kind, const fs::path& path, bool for_script);
+  bool script_running() const { return script_ && !script_->done(); }
+  void run_frames();
   void report(const std::string& text, bool error) {
     message_ = text;
     message_is_error_ = error;
   }
 
   ViewRequest request_;
-  std::vector<NamedInput> inputs_;  // the files the viewer started from, which no output may replace
+  // The files the viewer read, which no output may replace: those it started from (the
+  // mesh and the files it reads, the constraints, skeleton and script files) and the
+  // constraints files loaded since.
+  std::vector<RunFile> inputs_;
   MeshFile file_;
   SkinWeights skin_;      // the rig's bones, for select-bone (empty without a rig)
   int bone_choice_ = 0;   // the panel's bone list
@@ -134,6 +173,10 @@ class Viewer final : public ScriptControl {
   std::unique_ptr<Renderer> renderer_;
   std::unique_ptr<LiveDeformer> live_;
   std::unique_ptr<ScriptRunner> script_;
+  // A script's outputs, all or none (the CLI's rule for a run): kept until it has run its
+  // last line, taken back when it fails (or the window is closed before its end).
+  std::optional<OutputTransaction> script_outputs_;
+  bool script_wrote_ = false;
 
   Camera camera_;
   DrawStyle style_;
@@ -163,9 +206,9 @@ class Viewer final : public ScriptControl {
 
 Viewer::Viewer(const ViewRequest& request)
     : request_(request),
-      inputs_(mesh_inputs(request.mesh)) {
+      inputs_(mesh_input_files(request.mesh)) {
   inputs_.push_back({request.constraints, "constraints file"});
-  inputs_.push_back({skeleton_file(request.skeleton), "skeleton file"});
+  inputs_.push_back({skeleton_spec_file(request.skeleton), "skeleton file"});
   inputs_.push_back({request.script, "script"});
   int width = 0, height = 0;
   parse_size(request.size, width, height);
@@ -182,8 +225,19 @@ Viewer::Viewer(const ViewRequest& request)
   if (!request.skeleton.empty()) skeleton_ = correlate_skeleton(mesh, load_or_extract_skeleton(request.skeleton, file_), request.skeleton_options);
   if (options_.method == Method::SkeletonArap && !skeleton_)
     throw InvalidInput("the skeleton-arap method needs a skeleton: -s SKELETON.json, -s auto to extract one from the mesh, or -s rig for a rigged scene's");
-  std::vector<ScriptCommand> commands;
-  if (!request.script.empty()) commands = read_script(request.script);
+  if (!request.script.empty()) {
+    script_ = std::make_unique<ScriptRunner>(read_script(request.script), request.script);
+    // Its outputs are checked before any work, as the CLI checks its own: a line that
+    // would write into a missing folder, replace an input (a constraints file that a line
+    // before it loads included) or name a format that is not written fails now, at its line.
+    std::vector<RunFile> inputs = inputs_;
+    script_->check_each([&](const ScriptCommand& c) {
+      if (c.args.size() != 1) return;  // (the line fails when it runs)
+      if (c.name == "load-constraints") inputs.push_back({c.args[0], "loaded constraints file"});
+      if (const std::optional<Output> kind = output_of(c.name)) check_output(*kind, c.args[0], file_, inputs);
+    });
+    script_outputs_.emplace();
+  }
 
   glfwSetErrorCallback(glfw_error);
   const char* display = std::getenv("DISPLAY");
@@ -202,7 +256,7 @@ Viewer::Viewer(const ViewRequest& request)
     throw GlUnavailable("no OpenGL 3.3 core window on display " + std::string(display) + ": " + glfw_last_error);
   }
   glfwMakeContextCurrent(window_);
-  glfwSwapInterval(commands.empty() ? 1 : 0);  // scripts run as fast as they can
+  glfwSwapInterval(script_ ? 0 : 1);  // scripts run as fast as they can
 
   renderer_ = std::make_unique<Renderer>();
   renderer_->set_triangles(mesh.F);
@@ -229,7 +283,6 @@ Viewer::Viewer(const ViewRequest& request)
   glfwGetWindowSize(window_, &win_w_, &win_h_);
   glfwGetFramebufferSize(window_, &fb_w_, &fb_h_);
   frame_all();
-  if (!request.script.empty()) script_ = std::make_unique<ScriptRunner>(std::move(commands), request.script);
 }
 
 Viewer::~Viewer() {
@@ -253,6 +306,15 @@ void Viewer::guarded(F&& action) {
   } catch (const std::exception& e) {
     report(e.what(), true);
   }
+}
+
+const fs::path& Viewer::will_write(Output kind, const fs::path& path, bool for_script) {
+  const std::vector<fs::path> files = check_output(kind, path, file_, inputs_);
+  if (for_script && script_outputs_) {
+    script_outputs_->will_write(files);
+    script_wrote_ = true;
+  }
+  return path;
 }
 
 // --- groups and constraints -----------------------------------------------------
@@ -454,13 +516,12 @@ void Viewer::frame_all() {
 
 void Viewer::screenshot(const fs::path& path, bool with_panel) {
   // Checked now, so that a script fails at this line; written after the frame is drawn.
-  check_png_name(path);
-  check_not_an_input(path, "image", inputs_);
-  (with_panel ? pending_window_screenshot_ : pending_screenshot_) = PendingScreenshot{path, script_ && !script_->done()};
+  check_output(Output::Image, path, file_, inputs_);
+  (with_panel ? pending_window_screenshot_ : pending_screenshot_) = PendingScreenshot{path, script_running()};
 }
 
 void Viewer::save_constraints(const fs::path& path) {
-  check_not_an_input(path, "constraints", inputs_);
+  check_output(Output::Constraints, path, file_, inputs_);
   ConstraintSet set;
   for (const Group& g : groups_) {
     if (g.vertices.empty()) continue;  // a group must select something
@@ -479,7 +540,8 @@ void Viewer::save_constraints(const fs::path& path) {
     set.groups.push_back(out);
   }
   if (set.groups.empty()) throw InvalidInput("nothing to save: no group has vertices");
-  write_text_file_atomically(path, constraints_to_json(set));
+  const std::string text = constraints_to_json(set);  // (refuses a motion that is not finite)
+  write_text_file_atomically(will_write(Output::Constraints, path, script_running()), text);
   report("saved constraints to " + path.string(), false);
 }
 
@@ -530,12 +592,16 @@ void Viewer::load_constraints(const fs::path& path) {
     }
   colors_dirty_ = true;
   push_constraints();
+  // Read now: no output may replace it (the file that -c names is an input already).
+  if (std::none_of(inputs_.begin(), inputs_.end(), [&](const RunFile& in) { return !in.path.empty() && same_file(in.path, path); }))
+    inputs_.push_back({path, "loaded constraints file"});
   report("loaded constraints from " + path.string(), false);
 }
 
 void Viewer::save_mesh(const fs::path& path) {
-  check_not_an_input(path, "mesh", inputs_);
-  write_mesh(path, file_, frame_.U);
+  // write_mesh refuses a vertex that is not finite (naming it) before writing anything, and
+  // writes a .gltf and its .bin all or none.
+  write_mesh(will_write(Output::Mesh, path, script_running()), file_, frame_.U);
   report("saved the mesh to " + path.string(), false);
 }
 
@@ -805,7 +871,7 @@ void Viewer::take_screenshot(std::optional<PendingScreenshot>& pending) {
   pending.reset();
   glReadBuffer(GL_BACK);
   try {
-    write_png(shot.path, read_pixels(fb_w_, fb_h_));
+    write_png(will_write(Output::Image, shot.path, shot.for_script), read_pixels(fb_w_, fb_h_));
     report("saved a screenshot to " + shot.path.string(), false);
   } catch (const std::exception& e) {
     report(e.what(), true);
@@ -815,11 +881,22 @@ void Viewer::take_screenshot(std::optional<PendingScreenshot>& pending) {
 }
 
 void Viewer::run() {
+  try {
+    run_frames();
+    if (script_running()) script_->fail_last("the window was closed before the script's end");
+  } catch (const InvalidInput& e) {
+    // The script failed: script_outputs_ takes its files back when the viewer goes.
+    if (script_outputs_ && script_wrote_) throw InvalidInput(std::string(e.what()) + " (the files the script wrote are taken back)");
+    throw;
+  }
+}
+
+void Viewer::run_frames() {
   while (!glfwWindowShouldClose(window_) && !quit_) {
     // Pace the loop: input wakes it at once; otherwise ~60 frames/s while the worker
     // deforms and a few when idle, so drawing does not starve the solver of CPU.
     const bool busy = !deformation_idle();
-    glfwWaitEventsTimeout(script_ && !script_->done() ? (busy ? 1.0 / 60 : 0.001) : (busy ? 1.0 / 60 : 0.25));
+    glfwWaitEventsTimeout(script_running() ? (busy ? 1.0 / 60 : 0.001) : (busy ? 1.0 / 60 : 0.25));
     glfwGetWindowSize(window_, &win_w_, &win_h_);
     glfwGetFramebufferSize(window_, &fb_w_, &fb_h_);
     if (fb_w_ <= 0 || fb_h_ <= 0 || win_w_ <= 0 || win_h_ <= 0) {  // minimized
@@ -835,7 +912,7 @@ void Viewer::run() {
     ImGui_ImplOpenGL3_NewFrame();
     ImGui_ImplGlfw_NewFrame();
     ImGui::NewFrame();
-    if (script_ && !script_->done()) script_->step(*this);  // errors end the viewer with the line
+    if (script_running()) script_->step(*this);  // errors end the viewer with the line
     guarded([&] { handle_mouse(); });
     draw_panel();
 
@@ -848,6 +925,7 @@ void Viewer::run() {
     ImGui::Render();
     ImGui_ImplOpenGL3_RenderDrawData(ImGui::GetDrawData());
     take_screenshot(pending_window_screenshot_);
+    if (script_outputs_ && script_->done()) script_outputs_->commit(), script_outputs_.reset();  // it ran to its end
     glfwSwapBuffers(window_);
   }
 }
