@@ -428,19 +428,31 @@ PYBIND11_MODULE(skelarap, m) {
         return bones;
       }, "A rigged scene's bones: name -> (bind-pose origin, vertices, weights); empty without a rig.")
       .def("write", [](const MeshFile& f, const std::filesystem::path& path, const py::object& V) {
-        write_mesh(path, f, positions(V, "V"));
+        const Eigen::MatrixX3d X = positions(V, "V");
+        // As the CLI checks its outputs: neither the file nor those written with it (a
+        // .gltf's .bin) may replace the one it was read from or the files that one reads.
+        check_mesh_output_name(path);
+        check_run_files(mesh_input_files(f.source), mesh_output_files(path, "output mesh", f));
+        write_mesh(path, f, X);
       }, py::arg("path"), py::arg("V"),
-           "Writes the file's faces and attributes with the positions V (format from the extension; atomic).");
+           "Writes the file's faces and attributes with the positions V (format from the extension). Refused\n"
+           "(InvalidInput, naming both files) when it or a file written with it (a .gltf's .bin) is the file it\n"
+           "was read from or one that file reads (a .gltf's buffers and images). Atomic: a temporary file renamed\n"
+           "into place, the .gltf and its .bin all or none; a failure (a missing folder, a full disk, a vertex\n"
+           "that is not finite) leaves no part of it and the file that was there as it was.");
 
   m.def("read_mesh", &read_mesh, py::arg("path"),
         "Reads an OBJ, OFF, PLY or STL file, or a scene (glTF, FBX, COLLADA, ...) when have_scene_formats().");
   m.def("have_scene_formats", &have_scene_formats,
         "Whether this build reads and writes scene formats (glTF, FBX, COLLADA, ... through assimp).");
   m.def("write_mesh", py::overload_cast<const std::filesystem::path&, const Mesh&>(&write_mesh), py::arg("path"), py::arg("mesh"),
-        "Writes a triangle mesh (format from the extension); a temporary file renamed into place, never a partial file.");
+        "Writes a triangle mesh (format from the extension); a temporary file renamed into place, never a partial file:\n"
+        "IoError naming the file and why (its folder is missing or not writable, the disk is full), InvalidInput\n"
+        "for a format that is not written or a vertex that is not finite (naming it), the file there kept as it was.");
   m.def("write_line_set", [](const std::filesystem::path& path, const py::object& points, const py::object& segments) {
     write_line_set(path, positions(points, "points"), edge_list(segments, "segments", "segment", "point"));
-  }, py::arg("path"), py::arg("points"), py::arg("segments"), "Writes points and segments as OBJ v/l lines.");
+  }, py::arg("path"), py::arg("points"), py::arg("segments"),
+        "Writes points and segments as OBJ v/l lines (path must end in .obj), atomically as write_mesh does.");
   m.def("signed_volume", [](const Mesh& mesh) { return signed_volume(checked(mesh).V, mesh.F); }, py::arg("mesh"),
         "The volume enclosed by the mesh (divergence theorem): positive for a closed, outward-facing surface.");
   m.def("signed_volume", [](const Mesh& mesh, const py::object& V) {

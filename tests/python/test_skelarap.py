@@ -525,6 +525,59 @@ class Errors(TestCase):
                 sk.write_mesh(Path(tmp) / "missing_folder" / "out.obj", self.mesh)
             self.assertEqual(sorted(p.name for p in Path(tmp).iterdir()), ["bad.obj"])
 
+    def test_a_write_that_cannot_be_made_names_the_folder(self):
+        # It said "No such file or directory" (the temporary file's errno).
+        points = np.zeros((2, 3))
+        with tempfile.TemporaryDirectory() as tmp:
+            missing = Path(tmp) / "missing"
+            back = sk.read_mesh(self._written(Path(tmp) / "m.obj"))
+            for write, name in ((lambda p: sk.write_mesh(p, self.mesh), "out.obj"),
+                                (lambda p: back.write(p, back.V), "out.off"),
+                                (lambda p: sk.write_line_set(p, points, [[0, 1]]), "lines.obj")):
+                e = self.assertRaisesWith(sk.IoError, f"{missing / name}: the folder {missing} does not exist",
+                                          write, missing / name)
+                self.assertIsInstance(e, OSError)
+            self.assertEqual(sorted(p.name for p in Path(tmp).iterdir()), ["m.obj"])
+
+    def test_a_mesh_file_is_not_written_over_the_files_it_was_read_from(self):
+        # MeshFile.write replaced the file it was read from, and a .gltf's buffer: the CLI's
+        # rule (no output replaces an input) holds here too, naming both files.
+        with tempfile.TemporaryDirectory() as tmp:
+            path = self._written(Path(tmp) / "m.obj")
+            before = path.read_bytes()
+            f = sk.read_mesh(path)
+            for target in (path, Path(tmp) / "." / "m.obj"):
+                self.assertRaisesWith(sk.InvalidInput, f"output mesh {target} is the input mesh {path}: an output may not "
+                                      "replace an input; give another file name", f.write, target, f.V + 1)
+            self.assertEqual(path.read_bytes(), before)
+            f.write(Path(tmp) / "moved.obj", f.V + 1)  # another name is written
+            if sk.have_scene_formats():
+                model, data = Path(tmp) / "model.gltf", Path(tmp) / "data.bin"
+                sk.write_mesh(model, self.mesh)
+                (Path(tmp) / "model.bin").rename(data)
+                model.write_text(model.read_text().replace('"model.bin"', '"data.bin"'))
+                scene, data_before = sk.read_mesh(model), data.read_bytes()
+                self.assertRaisesWith(sk.InvalidInput, f"{data} (written with the output mesh {Path(tmp) / 'data.gltf'}) is a "
+                                      f"file that the input mesh {model} reads", scene.write, Path(tmp) / "data.gltf", scene.V)
+                self.assertEqual(data.read_bytes(), data_before)
+                self.assertFalse((Path(tmp) / "data.gltf").exists())
+
+    def test_a_device_is_written_in_place(self):
+        # A link to /dev/full was replaced by the file (the full disk went unnoticed) and one
+        # to /dev/null too: a device or a pipe is written as it is, a rename would replace it.
+        with tempfile.TemporaryDirectory() as tmp:
+            full, null = Path(tmp) / "full.obj", Path(tmp) / "null.obj"
+            full.symlink_to("/dev/full")
+            null.symlink_to("/dev/null")
+            self.assertRaisesWith(sk.IoError, f"cannot write {full}: No space left on device", sk.write_mesh, full, self.mesh)
+            sk.write_line_set(null, np.zeros((2, 3)), [[0, 1]])
+            self.assertTrue(full.is_symlink() and null.is_symlink())
+            self.assertEqual(sorted(p.name for p in Path(tmp).iterdir()), ["full.obj", "null.obj"])
+
+    def _written(self, path):
+        sk.write_mesh(path, self.mesh)
+        return path
+
     def test_bad_skeleton(self):
         self.assertRaisesWith(sk.InvalidInput, "bone 0", sk.parse_skeleton, '{"joints": [[0,0,0],[0,0,1]], "bones": [[0,5]]}')
         self.assertRaisesWith(sk.InvalidInput, "bone", sk.Skeleton, [[0, 0, 0], [0, 0, 0]], [[0, 1]])
