@@ -11,11 +11,17 @@
 
 #include <Eigen/Geometry>
 
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
 #include <bit>
+#include <cerrno>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
 #include <fstream>
+#include <functional>
 #include <limits>
 #include <random>
 #include <sstream>
@@ -24,6 +30,11 @@ namespace fs = std::filesystem;
 using namespace skelarap;
 
 namespace {
+
+std::vector<RunFile> operator+(std::vector<RunFile> a, const std::vector<RunFile>& b) {
+  a.insert(a.end(), b.begin(), b.end());
+  return a;
+}
 
 const fs::path shared_meshes = fs::path(SKELARAP_SHARED_DIR) / "meshes";
 
@@ -942,6 +953,23 @@ TEST_F(IoTest, AFailedOutputTakesBackTheOutputsWrittenBeforeIt) {
   EXPECT_EQ(read_bytes(dir_ / "link.json"), "new\n");
 }
 
+TEST_F(IoTest, AFileWrittenTwiceInARunIsKeptOnce) {
+  // Each will_write kept another hidden copy: a script that saves one screenshot over and
+  // over held every version on the disk until its end. The first one is what a rollback
+  // puts back, and the only one kept.
+  const fs::path shot = write_file("shot.png", "before the run\n");
+  {
+    OutputTransaction written;
+    for (int k = 0; k < 3; ++k) {
+      write_text_file_atomically(written.will_write(shot), "version " + std::to_string(k) + "\n");
+      write_text_file_atomically(written.will_write(dir_ / "." / "fresh.txt"), "new\n");  // (a new file, by another spelling)
+    }
+    EXPECT_EQ(folder_entries().size(), 3u);  // the two files and one hidden copy
+  }
+  EXPECT_EQ(read_bytes(shot), "before the run\n");
+  EXPECT_EQ(folder_entries(), std::vector<std::string>{"shot.png"});
+}
+
 TEST_F(IoTest, TheLongestFileNameIsWritten) {
   // The temporary name added 22 characters: a 250-character name failed with "File name
   // too long" after the work.
@@ -962,6 +990,125 @@ TEST_F(IoTest, TheLongestFileNameIsWritten) {
   std::vector<std::string> expected = {stem + ".obj", stem + ".txt"};
   if (have_scene_formats()) expected.insert(expected.begin(), {stem.substr(1) + ".bin", stem.substr(1) + ".gltf"});
   EXPECT_EQ(folder_entries(), expected);
+}
+
+TEST_F(IoTest, AWriteThatCannotBeMadeSaysWhy) {
+  // The writers said "No such file or directory", "Not a directory", "File name too long"
+  // (the errno of the temporary file or of the rename): now the folder or the name, as
+  // the CLI's checks before the work say it.
+  const fs::path notes = write_file("notes.txt", "a file\n");
+  const long name_max = pathconf(dir_.c_str(), _PC_NAME_MAX);
+  std::vector<std::pair<fs::path, std::string>> cases = {
+      {dir_ / "missing" / "a.obj", "the folder " + (dir_ / "missing").string() + " does not exist"},
+      {notes / "a.obj", notes.string() + " is not a folder"}};
+  if (name_max > 0)
+    cases.push_back({dir_ / (std::string(static_cast<std::size_t>(name_max) - 3, 'n') + ".obj"),
+                     "the name is " + std::to_string(name_max + 1) + " bytes long, and the folder " + dir_.string() +
+                         " takes at most " + std::to_string(name_max)});
+  for (const auto& [path, reason] : cases) {
+    SCOPED_TRACE(path.string());
+    const auto expect_refused = [&](const std::function<void()>& write) {
+      try {
+        write();
+        ADD_FAILURE() << "written";
+      } catch (const IoError& e) {
+        expect_contains(e.what(), "cannot write " + path.string() + ": " + reason);
+      }
+    };
+    expect_refused([&] { write_text_file_atomically(path, "text\n"); });
+    expect_refused([&] { write_mesh(path, make_icosphere(1, 0)); });
+    expect_refused([&] { write_line_set(path, Eigen::MatrixX3d::Zero(2, 3), {{0, 1}}); });
+  }
+  // A scene (written through a folder of its own beside the file) says the same.
+  if (have_scene_formats()) {
+    const fs::path gltf = dir_ / "missing" / "a.gltf";
+    try {
+      write_mesh(gltf, make_icosphere(1, 0));
+      ADD_FAILURE() << "written";
+    } catch (const IoError& e) {
+      expect_contains(e.what(), "cannot write " + gltf.string() + ": the folder " + (dir_ / "missing").string() + " does not exist");
+    }
+  }
+  EXPECT_EQ(folder_entries(), std::vector<std::string>{"notes.txt"});
+}
+
+TEST_F(IoTest, ADeviceOrAPipeIsWrittenInPlaceNotReplaced) {
+  // A rename onto /dev/null (`--report /dev/null`, as root) replaced the device with a
+  // file, and onto a link to /dev/full replaced the link, so that a full disk went
+  // unnoticed. Links to devices here, so that nothing outside the test's folder is at stake.
+  const fs::path null = dir_ / "null.json", full = dir_ / "full.obj", pipe = dir_ / "pipe.obj";
+  fs::create_symlink("/dev/null", null);
+  fs::create_symlink("/dev/full", full);
+  write_text_file_atomically(null, "discarded\n");
+  EXPECT_TRUE(fs::is_symlink(null));
+  try {
+    write_mesh(full, make_icosphere(1, 0));
+    ADD_FAILURE() << "a write to /dev/full succeeded";
+  } catch (const IoError& e) {
+    expect_contains(e.what(), "cannot write " + full.string() + ": " + std::strerror(ENOSPC));
+  }
+  EXPECT_TRUE(fs::is_symlink(full));
+  // A pipe: what is written reaches its reader (opened first, so that neither side waits).
+  ASSERT_EQ(mkfifo(pipe.c_str(), 0600), 0);
+  const int reader = open(pipe.c_str(), O_RDONLY | O_NONBLOCK);
+  ASSERT_GE(reader, 0);
+  {
+    OutputTransaction written;  // not taken back: a pipe's reader has read it
+    write_line_set(written.will_write(pipe), Eigen::MatrixX3d::Zero(2, 3), {{0, 1}});
+  }
+  char received[256] = {};
+  const ssize_t n = read(reader, received, sizeof received - 1);
+  close(reader);
+  EXPECT_GT(n, 0);
+  EXPECT_NE(std::string(received).find("l 1 2\n"), std::string::npos) << received;
+  EXPECT_TRUE(fs::is_fifo(pipe));
+  EXPECT_EQ(folder_entries(), (std::vector<std::string>{"full.obj", "null.json", "pipe.obj"}));  // no temporary file
+  // A scene's files are renamed into place: refused before anything is written.
+  if (have_scene_formats()) {
+    const fs::path glb = dir_ / "null.glb";
+    fs::create_symlink("/dev/null", glb);
+    EXPECT_THROW(write_mesh(glb, make_icosphere(1, 0)), IoError);
+    EXPECT_TRUE(fs::is_symlink(glb));
+  }
+}
+
+TEST_F(IoTest, TheRunChecksNameBothFilesAndTheirRoles) {
+  // The checks a front end makes before its work (the CLI's, now the library's: the editor
+  // and the Python module make them too).
+  write_mesh(dir_ / "in.off", make_icosphere(1, 0));
+  write_file("scene.gltf", R"({"asset":{"version":"2.0"},"buffers":[{"uri":"data.bin","byteLength":4}]})");
+  const std::vector<RunFile> inputs = mesh_input_files(dir_ / "in.off") + std::vector<RunFile>{{dir_ / "c.json", "constraints file"}};
+  const auto error_of = [](const std::vector<RunFile>& in, const std::vector<RunFile>& out) -> std::string {
+    try {
+      check_run_files(in, out);
+    } catch (const Error& e) {
+      return e.what();
+    }
+    return "";
+  };
+  const fs::path same = dir_ / "." / "in.off";
+  EXPECT_EQ(error_of(inputs, mesh_output_files(same, "output mesh")),
+            "output mesh " + same.string() + " is the input mesh " + (dir_ / "in.off").string() +
+                ": an output may not replace an input; give another file name");
+  EXPECT_EQ(error_of(inputs, {{dir_ / "c.json", "report"}}),
+            "report " + (dir_ / "c.json").string() + " is the constraints file " + (dir_ / "c.json").string() +
+                ": an output may not replace an input; give another file name");
+  EXPECT_EQ(error_of(inputs, {{dir_ / "o.obj", "output mesh"}, {dir_ / "o.obj", "report"}}),
+            "report " + (dir_ / "o.obj").string() + " is also the output mesh " + (dir_ / "o.obj").string() +
+                ": one would replace the other; give two file names");
+  if (have_scene_formats()) {
+    const fs::path data = dir_ / "data.bin", out = dir_ / "data.gltf";
+    EXPECT_EQ(error_of(mesh_input_files(dir_ / "scene.gltf"), mesh_output_files(out, "output mesh")),
+              data.string() + " (written with the output mesh " + out.string() + ") is a file that the input mesh " +
+                  (dir_ / "scene.gltf").string() + " reads: an output may not replace an input; give another file name");
+  }
+  EXPECT_EQ(error_of(inputs, {{dir_ / "missing" / "r.json", "report"}}),
+            "report " + (dir_ / "missing" / "r.json").string() + ": the folder " + (dir_ / "missing").string() + " does not exist");
+  fs::create_directory(dir_ / "taken.json");
+  EXPECT_EQ(error_of(inputs, {{dir_ / "taken.json", "report"}}), "report " + (dir_ / "taken.json").string() + " is a folder: give a file name");
+  // Empty paths are outputs not given; other names pass.
+  EXPECT_EQ(error_of(inputs, {{"", "report"}, {dir_ / "out.obj", "output mesh"}}), "");
+  EXPECT_EQ(folder_entries(), (std::vector<std::string>{"in.off", "scene.gltf", "taken.json"}));
 }
 
 TEST(ValidUtf8, EscapesTheBytesThatAreNotUtf8AndKeepsTheRest) {

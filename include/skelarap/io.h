@@ -90,7 +90,14 @@ void write_line_set(const std::filesystem::path& path, const Eigen::MatrixX3d& p
 /// Whether write_line_set takes `path`'s name (a front end checks it before any work).
 bool is_line_set_name(const std::filesystem::path& path);
 
-/// Writes `text` to `path` atomically (temporary file + rename). Throws IoError.
+/// Writes `text` to `path` atomically: to a new temporary file beside it, flushed to the
+/// disk (fsync), then renamed into place, so that a reader sees the old file or the whole
+/// new one, and a failure (a full disk, a missing folder) leaves the file that was there as
+/// it was and no part of the new one. A character device or a pipe already at `path`
+/// (/dev/null, /dev/stdout, a FIFO; a link to one) is written in place: a rename would
+/// replace the device itself. Throws IoError naming `path` and why: its folder is
+/// missing, not a folder or not writable, its name is longer than the folder takes, it is a
+/// folder or a block device, or the write failed.
 void write_text_file_atomically(const std::filesystem::path& path, const std::string& text);
 
 /// Throws the InvalidInput that write_mesh would throw for `path`'s name alone (an
@@ -111,12 +118,52 @@ std::vector<std::filesystem::path> files_read_by_read_mesh(const std::filesystem
 std::vector<std::filesystem::path> files_written_by_write_mesh(const std::filesystem::path& path,
                                                                 const MeshFile& file = MeshFile{});
 
+/// A file that a front end (the CLI, the editor, the Python module) reads or writes, with
+/// its role for messages. A companion comes with another file: a .gltf's buffer, read or
+/// written with it.
+struct RunFile {
+  RunFile(std::filesystem::path path, std::string what, std::filesystem::path comes_with = {})
+      : path(std::move(path)), what(std::move(what)), comes_with(std::move(comes_with)) {}
+
+  std::filesystem::path path;        ///< empty: not given (the checks skip it)
+  std::string what;                  ///< "input mesh", "report", ...; a companion's: its main file's
+  std::filesystem::path comes_with;  ///< a companion's main file, else empty
+
+  /// "report r.json", or "o.bin (written with the output mesh o.gltf)".
+  std::string as_output() const;
+  /// "the input mesh m.off", or "a file that the input mesh m.gltf reads".
+  std::string as_input() const;
+};
+
+/// `path` and the files that read_mesh(path) reads with it (files_read_by_read_mesh), as
+/// inputs in the role `what`; none when `path` is empty.
+std::vector<RunFile> mesh_input_files(const std::filesystem::path& path, const std::string& what = "input mesh");
+/// `path` and the files that write_mesh(path, file, ...) puts beside it
+/// (files_written_by_write_mesh), as outputs in the role `what`; none when `path` is empty.
+std::vector<RunFile> mesh_output_files(const std::filesystem::path& path, const std::string& what,
+                                       const MeshFile& file = MeshFile{});
+
+/// Throws IoError "<out.as_output()>: ..." when no file could be written at out.path, so
+/// that a front end refuses it before the work: its folder is missing, not a folder or not
+/// writable, its name is longer than the folder takes, or it is a folder or a block device
+/// (the same checks as write_text_file_atomically's).
+void check_output_path(const RunFile& out);
+
+/// The checks of a front end's outputs before it does any work: check_output_path for each
+/// output, then InvalidInput when an output is one of `inputs` (it would replace a file
+/// the run reads) or another output (one would replace the other), by same_file, naming
+/// both files and their roles: "output mesh a.off is the input mesh ./a.off: an output may
+/// not replace an input; give another file name". Entries with an empty path are skipped.
+void check_run_files(const std::vector<RunFile>& inputs, const std::vector<RunFile>& outputs);
+
 /// The outputs of one run as a whole: all of them are written, or none. Name each file
 /// with will_write() before writing it: a file already there is kept aside (a hard link
 /// to it, or a copy, under a hidden name beside it). commit() after the last write drops
 /// what was kept; without it (a later output failed, and its exception leaves the
 /// scope), the destructor removes the files written and puts the kept ones back as they
-/// were. The files themselves are still written atomically, each one at once.
+/// were. The files themselves are still written atomically, each one at once. A character
+/// device or a pipe (/dev/stdout) is written in place and cannot be taken back: it is left
+/// as it is.
 class OutputTransaction {
  public:
   OutputTransaction() = default;
@@ -136,6 +183,7 @@ class OutputTransaction {
  private:
   struct Kept {
     std::filesystem::path path, copy;  ///< copy empty: there was no file at `path`
+    bool in_place = false;             ///< a device or a pipe: nothing to remove or put back
   };
   std::vector<Kept> kept_;
   std::vector<std::filesystem::path> created_folders_;
