@@ -646,7 +646,6 @@ TEST(Viewer, ScriptOutputsNeverReplaceAnInput) {
       {"screenshot-window " + constraints.string(), "image " + constraints.string() + " is the constraints file"},
       {"save-mesh " + mesh.string(), "mesh " + mesh.string() + " is the input mesh"},
       {"save-constraints " + mesh.string(), "constraints " + mesh.string() + " is the input mesh"},
-      {"save-constraints " + constraints.string(), "constraints " + constraints.string() + " is the constraints file"},
       {"save-constraints " + skeleton.string(), "constraints " + skeleton.string() + " is the skeleton file"},
       {"save-constraints " + script.string(), "constraints " + script.string() + " is the script"}};
   for (const auto& [line, message] : lines) {
@@ -679,8 +678,8 @@ TEST(Viewer, ScriptOutputsNeverReplaceAnInput) {
 }
 
 TEST(Viewer, ScriptOutputsAreCheckedBeforeItRuns) {
-  // A save into a missing folder, in a format that is not written, or onto a constraints
-  // file that the script loads failed only when its line ran, after the work of the lines
+  // A save into a missing folder or in a format that is not written failed only when its
+  // line ran, after the work of the lines
   // before it (here an unknown command, which fails when it runs, comes first); an output
   // onto the input mesh named it once, whatever the spelling. Now each fails before the
   // script starts, at its line, naming the files.
@@ -700,9 +699,7 @@ TEST(Viewer, ScriptOutputsAreCheckedBeforeItRuns) {
       {"save-mesh " + (tmp / "x.xyz").string(), "line 3 (save-mesh): cannot write " + (tmp / "x.xyz").string() +
                                                    ": unknown mesh format '.xyz'"},
       {"save-mesh " + respelled.string(), "line 3 (save-mesh): mesh " + respelled.string() + " is the input mesh " +
-                                             mesh.string() + ": an output may not replace an input"},
-      {"load-constraints " + loaded.string() + "\nsave-constraints " + loaded.string(),
-       "line 4 (save-constraints): constraints " + loaded.string() + " is the loaded constraints file " + loaded.string()}};
+                                             mesh.string() + ": an output may not replace an input"}};
   for (const auto& [lines, message] : cases) {
     SCOPED_TRACE(lines);
     const CliRun r = view_script(quote(mesh), "wait-frames 1\nfly-away 3\n" + lines + "\nquit\n", tmp.path);
@@ -721,6 +718,27 @@ TEST(Viewer, ScriptOutputsAreCheckedBeforeItRuns) {
                                 (tmp / "round.json").string() + "\nquit\n",
                             tmp.path));
   EXPECT_EQ(skelarap::read_constraints(tmp / "round.json").groups.size(), 2u);
+}
+
+TEST(Viewer, ConstraintsAreSavedOverTheFileTheyWereReadFrom) {
+  // The panel loads and saves constraints under one name: the constraints file read in
+  // (-c, or loaded) is the document being edited, and saving over it is allowed (whole or
+  // not at all); it was refused as an input.
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_DISPLAY();
+  skelarap::test::TempDir tmp;
+  const fs::path given = tmp / "given.json", loaded = tmp / "loaded.json";
+  fs::copy_file(files.constraints, given);
+  std::ofstream(loaded) << R"({"groups": [{"name": "tip", "select": {"vertices": [0, 1]}}]})";
+  EXPECT_VIEWED(view_script(quote(files.mesh) + " -c " + quote(given),
+                            "new-group extra\nselect-vertices extra 5 6 7\nsave-constraints " + given.string() +
+                                "\nload-constraints " + loaded.string() + "\nnew-group more\nselect-vertices more 8\n"
+                                "save-constraints " + loaded.string() +
+                                "\nquit\n",
+                            tmp.path));
+  EXPECT_EQ(skelarap::read_constraints(given).groups.size(), 3u);   // the file's two and "extra"
+  EXPECT_EQ(skelarap::read_constraints(loaded).groups.size(), 2u);  // "tip" and "more"
 }
 
 TEST(Viewer, AFailedScriptTakesBackWhatItWrote) {

@@ -68,6 +68,10 @@ const char* kVolumes[] = {"off", "global", "per-bone"};  // VolumeConstraint's o
 static_assert(int(VolumeConstraint::Off) == 0 && int(VolumeConstraint::Global) == 1 && int(VolumeConstraint::PerBone) == 2);
 const char* kViews[] = {"front", "back", "left", "right", "top", "bottom", "iso"};
 
+/// The roles of the constraints files that the editor reads (RunFile::what).
+const char* const kConstraintsInput = "constraints file";
+const char* const kLoadedConstraintsInput = "loaded constraints file";
+
 /// What the editor writes: save-mesh, save-constraints, a screenshot.
 enum class Output { Mesh, Constraints, Image };
 
@@ -82,7 +86,16 @@ std::vector<fs::path> check_output(Output kind, const fs::path& path, const Mesh
       check_run_files(inputs, mesh_output_files(path, "mesh", mesh));
       return files_written_by_write_mesh(path, mesh);
     }
-    case Output::Constraints: check_run_files(inputs, {{path, "constraints"}}); break;
+    case Output::Constraints: {
+      // The constraints read in (-c, or loaded) are the document the editor edits: saving
+      // over one is what the panel's shared load/save name means, and the file is replaced
+      // whole or not at all. The other inputs stay protected.
+      std::vector<RunFile> protected_inputs;
+      for (const RunFile& in : inputs)
+        if (in.what != kConstraintsInput && in.what != kLoadedConstraintsInput) protected_inputs.push_back(in);
+      check_run_files(protected_inputs, {{path, "constraints"}});
+      break;
+    }
     case Output::Image:
       check_png_name(path);
       check_run_files(inputs, {{path, "image"}});
@@ -207,7 +220,7 @@ class Viewer final : public ScriptControl {
 Viewer::Viewer(const ViewRequest& request)
     : request_(request),
       inputs_(mesh_input_files(request.mesh)) {
-  inputs_.push_back({request.constraints, "constraints file"});
+  inputs_.push_back({request.constraints, kConstraintsInput});
   inputs_.push_back({skeleton_spec_file(request.skeleton), "skeleton file"});
   inputs_.push_back({request.script, "script"});
   int width = 0, height = 0;
@@ -233,7 +246,7 @@ Viewer::Viewer(const ViewRequest& request)
     std::vector<RunFile> inputs = inputs_;
     script_->check_each([&](const ScriptCommand& c) {
       if (c.args.size() != 1) return;  // (the line fails when it runs)
-      if (c.name == "load-constraints") inputs.push_back({c.args[0], "loaded constraints file"});
+      if (c.name == "load-constraints") inputs.push_back({c.args[0], kLoadedConstraintsInput});
       if (const std::optional<Output> kind = output_of(c.name)) check_output(*kind, c.args[0], file_, inputs);
     });
     script_outputs_.emplace();
@@ -594,7 +607,7 @@ void Viewer::load_constraints(const fs::path& path) {
   push_constraints();
   // Read now: no output may replace it (the file that -c names is an input already).
   if (std::none_of(inputs_.begin(), inputs_.end(), [&](const RunFile& in) { return !in.path.empty() && same_file(in.path, path); }))
-    inputs_.push_back({path, "loaded constraints file"});
+    inputs_.push_back({path, kLoadedConstraintsInput});
   report("loaded constraints from " + path.string(), false);
 }
 
