@@ -329,6 +329,17 @@ bool is_path(const py::handle& obj) {
   return py::isinstance<py::str>(obj) || py::hasattr(obj, "__fspath__");
 }
 
+// ConstraintSet.write, Skeleton.write: the JSON that to_json() gives, with the checks
+// and the atomic write of every output (read back by read_constraints / read_skeleton).
+void write_json_text(const std::filesystem::path& path, const char* what, const std::string& text) {
+  check_output_path({path, what});
+  write_text_file_atomically(path, text);
+}
+const char* const kJsonWriteDoc =
+    "Writes to_json() to path (read back by the matching read_ function): IoError naming the file and why\n"
+    "(its folder is missing or not writable, the disk is full); atomic, a temporary file renamed into\n"
+    "place, so a failure leaves the file that was there as it was.";
+
 bool uses_bones(const ConstraintSet& set) {
   for (const ConstraintGroup& g : set.groups)
     if (!g.select.bones.empty() || (g.motion && g.motion->rotate && !g.motion->rotate->center_bone.empty())) return true;
@@ -505,6 +516,8 @@ PYBIND11_MODULE(skelarap, m) {
       .def("resolve", [](const ConstraintSet& c, const MeshFile& file) { return resolve_constraints(c, file); },
            py::arg("mesh_file"), "The same for a file read by read_mesh, whose rig serves the bone selectors.")
       .def("to_json", &constraints_to_json)
+      .def("write", [](const ConstraintSet& c, const std::filesystem::path& path) { write_json_text(path, "constraints", constraints_to_json(c)); },
+           py::arg("path"), kJsonWriteDoc)
       .def_property_readonly("group_names", [](const ConstraintSet& c) {
         std::vector<std::string> names;
         for (const auto& g : c.groups) names.push_back(g.name);
@@ -538,7 +551,9 @@ PYBIND11_MODULE(skelarap, m) {
            "length, none repeated). Used by deform(skeleton=...) and correlate_skeleton.")
       .def_readonly("joints", &Skeleton::joints)
       .def_property_readonly("bones", [](const Skeleton& s) { return edge_array(s.bones); })
-      .def("to_json", &skeleton_json);
+      .def("to_json", &skeleton_json)
+      .def("write", [](const Skeleton& k, const std::filesystem::path& path) { write_json_text(path, "skeleton", skeleton_json(k)); },
+           py::arg("path"), kJsonWriteDoc);
   m.def("read_skeleton", &read_skeleton, py::arg("path"));
   m.def("parse_skeleton", &parse_skeleton, py::arg("json_text"), py::arg("what") = "skeleton");
   m.def("skeleton_extraction_available", &skeleton_extraction_available);

@@ -539,6 +539,22 @@ class Errors(TestCase):
                 self.assertIsInstance(e, OSError)
             self.assertEqual(sorted(p.name for p in Path(tmp).iterdir()), ["m.obj"])
 
+    def test_constraints_and_skeletons_are_written_and_read_back(self):
+        # They had only to_json(): users wrote them with open(), which leaves a partial file
+        # when the write fails. write() checks the folder and replaces the file whole.
+        constraints = sk.parse_constraints('{"groups": [{"name": "a", "select": {"vertices": [0, 1]}}]}')
+        skeleton = sk.Skeleton([[0, 0, 0], [0, 0, 1]], [[0, 1]])
+        with tempfile.TemporaryDirectory() as tmp:
+            constraints.write(Path(tmp) / "c.json")
+            skeleton.write(Path(tmp) / "s.json")
+            self.assertEqual(sk.read_constraints(Path(tmp) / "c.json").group_names, ["a"])
+            np.testing.assert_array_equal(sk.read_skeleton(Path(tmp) / "s.json").joints, skeleton.joints)
+            missing = Path(tmp) / "missing"
+            for write, name in ((constraints.write, "c.json"), (skeleton.write, "s.json")):
+                self.assertRaisesWith(sk.IoError, f"{missing / name}: the folder {missing} does not exist", write,
+                                      missing / name)
+            self.assertEqual(sorted(p.name for p in Path(tmp).iterdir()), ["c.json", "s.json"])
+
     def test_a_mesh_file_is_not_written_over_the_files_it_was_read_from(self):
         # MeshFile.write replaced the file it was read from, and a .gltf's buffer: the CLI's
         # rule (no output replaces an input) holds here too, naming both files.
