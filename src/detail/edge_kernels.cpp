@@ -13,15 +13,7 @@ namespace base {
 }  // namespace base
 
 #ifdef SKELARAP_X86_KERNELS
-// The region's functions are compiled for AVX2+FMA. Clang ignores `#pragma GCC target`
-// (and then refuses the intrinsics below, which need the target feature), so it gets the
-// same target as an attribute on every function of the region; GCC keeps its pragma.
-#if defined(__clang__)
-#pragma clang attribute push(__attribute__((target("avx2,fma"))), apply_to = function)
-#else
-#pragma GCC push_options
-#pragma GCC target("avx2,fma")
-#endif
+SKELARAP_TARGET_BEGIN("avx2,fma")
 namespace avx2 {
 #include "detail/edge_kernels.inc"
 
@@ -48,11 +40,7 @@ static void rotated_rhs_loop(const EdgeGraph& g, const double* weighted_rest_sum
   }
 }
 }  // namespace avx2
-#if defined(__clang__)
-#pragma clang attribute pop
-#else
-#pragma GCC pop_options
-#endif
+SKELARAP_TARGET_END
 #endif
 
 #ifdef SKELARAP_X86_KERNELS

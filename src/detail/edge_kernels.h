@@ -2,14 +2,15 @@
 // The two passes over the edge graph of an ARAP iteration, as raw loops over the CSR
 // adjacency: the local step's edge covariances and the rotated right-hand side.
 //
-// Why here and not inline in the deformer: they are compiled for AVX2+FMA (`#pragma GCC
-// target`, chosen at run time like the rotation and solve kernels; the library itself is
-// built for the baseline ISA). The covariance loop is plain C++, also compiled for the
-// baseline, where FMA alone takes 6–15% off the local step; the right-hand side uses
-// 4-lane intrinsics (each rotation column one vector), 7–21% faster than Eigen's 3x3
-// products, which the deformer keeps for CPUs without AVX2. SKELARAP_EDGE_KERNEL=scalar
-// selects the baseline versions (for comparisons). Raw pointers only, so that no Eigen
-// or std function is instantiated inside the target region.
+// Why here and not inline in the deformer: they are compiled for AVX2+FMA (a
+// SKELARAP_TARGET_BEGIN region, detail/cpu_features.h; chosen at run time like the
+// rotation and solve kernels; the library itself is built for the baseline ISA). The
+// covariance loop is plain C++, also compiled for the baseline, where FMA alone takes
+// 6–15% off the local step; the right-hand side uses 4-lane intrinsics (each rotation
+// column one vector), 7–21% faster than Eigen's 3x3 products, which the deformer keeps
+// for CPUs without AVX2. SKELARAP_EDGE_KERNEL=scalar selects the baseline versions (for
+// comparisons). Raw pointers only, so that no Eigen or std function is instantiated
+// inside the target region.
 //
 // Layouts: the CSR rows offset[i] .. offset[i + 1] of node i hold its neighbours;
 // weighted_rest_edge has 3 doubles per CSR entry (w_ij (p_i − p_j)); positions are

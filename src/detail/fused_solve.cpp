@@ -167,8 +167,7 @@ typedef double v4d __attribute__((vector_size(32), may_alias));
 }  // namespace base
 
 #ifdef SKELARAP_X86_KERNELS
-#pragma GCC push_options
-#pragma GCC target("avx2,fma")
+SKELARAP_TARGET_BEGIN("avx2,fma")
 namespace avx2 {
 typedef double v4d __attribute__((vector_size(32), may_alias));
 static inline v4d fnmadd(double a, v4d b, v4d c) { return (v4d)_mm256_fnmadd_pd(_mm256_set1_pd(a), (__m256d)b, (__m256d)c); }
@@ -176,7 +175,7 @@ static inline v4d fnmadd(double a, v4d b, v4d c) { return (v4d)_mm256_fnmadd_pd(
 #include "detail/fused_solve_kernels.inc"
 #undef FNMADD
 }  // namespace avx2
-#pragma GCC pop_options
+SKELARAP_TARGET_END
 #endif
 
 }  // namespace

@@ -1,5 +1,5 @@
 // The substitution kernels of fused_solve.cpp, included once per instruction set
-// (baseline and AVX2+FMA, inside `#pragma GCC target`) with v4d (4 doubles) and
+// (baseline and AVX2+FMA, inside SKELARAP_TARGET_BEGIN) with v4d (4 doubles) and
 // FNMADD(a, b, c) = c − a·b defined. One row of the permuted solution is a v4d: the 3
 // right-hand-side columns and a pad lane, so that an update of a row by an entry of L
 // is one vector load, multiply-subtract and store. Raw pointers only: no Eigen or std

@@ -192,13 +192,12 @@ Eigen::Matrix3d closest_rotation_svd(const Eigen::Matrix3d& S) {
 // iteration, and the scalar horn() (~100 ns) is latency bound: a chain of dependent
 // multiplies, divisions and square roots with little instruction-level parallelism.
 // Running 4 or 8 covariances side by side in vector registers fills that latency.
-// The kernel is compiled for AVX2+FMA and for AVX-512F with `#pragma GCC target` (the
-// rest of the library stays at the baseline ISA) and chosen at run time with
-// __builtin_cpu_supports, so one binary runs on any x86-64.
+// The kernel is compiled for AVX2+FMA and for AVX-512F in SKELARAP_TARGET_BEGIN regions
+// (detail/cpu_features.h; the rest of the library stays at the baseline ISA) and chosen
+// at run time with __builtin_cpu_supports, so one binary runs on any x86-64.
 
 #ifdef SKELARAP_X86_KERNELS
-#pragma GCC push_options
-#pragma GCC target("avx2,fma")
+SKELARAP_TARGET_BEGIN("avx2,fma")
 namespace avx2 {
 #define LANES 4
 typedef double vd __attribute__((vector_size(32)));
@@ -207,10 +206,9 @@ static inline vd vsqrt(vd v) { return (vd)_mm256_sqrt_pd((__m256d)v); }
 #include "detail/rotation_batch.inc"
 #undef LANES
 }  // namespace avx2
-#pragma GCC pop_options
+SKELARAP_TARGET_END
 
-#pragma GCC push_options
-#pragma GCC target("avx512f")
+SKELARAP_TARGET_BEGIN("avx512f")
 namespace avx512 {
 #define LANES 8
 typedef double vd __attribute__((vector_size(64)));
@@ -220,7 +218,7 @@ static inline vd vsqrt(vd v) { return (vd)_mm512_maskz_sqrt_pd((__mmask8)0xFF, (
 #include "detail/rotation_batch.inc"
 #undef LANES
 }  // namespace avx512
-#pragma GCC pop_options
+SKELARAP_TARGET_END
 #endif
 
 const char* to_string(RotationKernel k) {

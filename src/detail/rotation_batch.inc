@@ -1,5 +1,5 @@
 // The body of the batched closest rotation (see rotation_batch.cpp), included once
-// per instruction set inside a `#pragma GCC target` region with LANES, vd (LANES
+// per instruction set inside a SKELARAP_TARGET_BEGIN region with LANES, vd (LANES
 // doubles), vm (LANES 64-bit ints) and vsqrt(vd) defined. It is horn() of
 // rotation.cpp lane by lane: the same formulas, the same Halley iteration and stopping
 // rules with a per-lane active mask, so each lane computes what closest_rotation

@@ -8,6 +8,15 @@
 // GCC's note that the baseline build passes them differently from an AVX one is moot.
 #pragma GCC diagnostic ignored "-Wpsabi"
 
+// SHUFFLE4(a, b, i, j, k, l): the 4-lane vector of lanes i, j, k, l of a and b (0–3 a's,
+// 4–7 b's), constant indices. GCC's builtin takes them as a mask vector (v4di); clang
+// has no __builtin_shuffle, only __builtin_shufflevector with the indices as arguments.
+#if defined(__clang__)
+#define SHUFFLE4(a, b, i, j, k, l) __builtin_shufflevector(a, b, i, j, k, l)
+#else
+#define SHUFFLE4(a, b, i, j, k, l) __builtin_shuffle(a, b, (v4di){i, j, k, l})
+#endif
+
 namespace skelarap::detail {
 
 namespace {
@@ -19,17 +28,17 @@ typedef float v4f __attribute__((vector_size(16), may_alias));
 }  // namespace base
 
 #ifdef SKELARAP_X86_KERNELS
-#pragma GCC push_options
-#pragma GCC target("avx2,fma")
+SKELARAP_TARGET_BEGIN("avx2,fma")
 namespace avx2 {
 typedef double v4d __attribute__((vector_size(32), may_alias));
 typedef long long v4di __attribute__((vector_size(32)));
 typedef float v4f __attribute__((vector_size(16), may_alias));
 #include "detail/volume_terms_kernel.inc"
 }  // namespace avx2
-#pragma GCC pop_options
+SKELARAP_TARGET_END
 #endif
 }  // namespace
+#undef SHUFFLE4
 
 namespace {
 void pack_columns(const double* x0, const double* x1, const double* x2, int lo, int hi, const double* origin, double scale,

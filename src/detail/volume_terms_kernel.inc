@@ -1,14 +1,14 @@
 // The kernel of volume_terms.cpp, included once per instruction set (baseline and
-// AVX2+FMA, inside `#pragma GCC target`) with v4d (4 doubles) defined. Lanes are
-// (x, y, z, pad); yzx(u) rotates them to (y, z, x, pad).
+// AVX2+FMA, inside SKELARAP_TARGET_BEGIN) with v4d (4 doubles) and SHUFFLE4 defined.
+// Lanes are (x, y, z, pad); yzx(u) rotates them to (y, z, x, pad).
 //
 // For rows u, v: u·yzx(v) − yzx(u)·v = zxy(u × v), the cross product with its lanes
 // rotated; dotting it with zxy(w) gives w·(u × v). The directions come packed rotated
 // (zxy), so only the positions need a rotation: yzx(a), yzx(b), yzx(c) for the three
 // cross products, zxy(a) for the volume term. The pad lanes stay 0.
 
-static inline v4d yzx(v4d u) { return __builtin_shuffle(u, (v4di){1, 2, 0, 3}); }
-static inline v4d zxy(v4d u) { return __builtin_shuffle(u, (v4di){2, 0, 1, 3}); }
+static inline v4d yzx(v4d u) { return SHUFFLE4(u, u, 1, 2, 0, 3); }
+static inline v4d zxy(v4d u) { return SHUFFLE4(u, u, 2, 0, 1, 3); }
 
 // rows[i] = ((x0[i], x1[i], x2[i], 0) − origin) · scale for i in [lo, hi) (origin's
 // pad 0). Four rows at a time, as a transpose of three 4-double loads: a row built from
@@ -26,12 +26,12 @@ static void pack(const double* x0, const double* x1, const double* x2, int lo, i
   int i = lo;
   for (; i + 4 <= hi; i += 4) {
     const v4d a = load4(x0 + i), b = load4(x1 + i), c = load4(x2 + i);
-    const v4d ab_low = __builtin_shuffle(a, b, (v4di){0, 4, 1, 5}), ab_high = __builtin_shuffle(a, b, (v4di){2, 6, 3, 7});
-    const v4d c0_low = __builtin_shuffle(c, zero, (v4di){0, 4, 1, 5}), c0_high = __builtin_shuffle(c, zero, (v4di){2, 6, 3, 7});
-    out[i] = (__builtin_shuffle(ab_low, c0_low, (v4di){0, 1, 4, 5}) - o) * s;
-    out[i + 1] = (__builtin_shuffle(ab_low, c0_low, (v4di){2, 3, 6, 7}) - o) * s;
-    out[i + 2] = (__builtin_shuffle(ab_high, c0_high, (v4di){0, 1, 4, 5}) - o) * s;
-    out[i + 3] = (__builtin_shuffle(ab_high, c0_high, (v4di){2, 3, 6, 7}) - o) * s;
+    const v4d ab_low = SHUFFLE4(a, b, 0, 4, 1, 5), ab_high = SHUFFLE4(a, b, 2, 6, 3, 7);
+    const v4d c0_low = SHUFFLE4(c, zero, 0, 4, 1, 5), c0_high = SHUFFLE4(c, zero, 2, 6, 3, 7);
+    out[i] = (SHUFFLE4(ab_low, c0_low, 0, 1, 4, 5) - o) * s;
+    out[i + 1] = (SHUFFLE4(ab_low, c0_low, 2, 3, 6, 7) - o) * s;
+    out[i + 2] = (SHUFFLE4(ab_high, c0_high, 0, 1, 4, 5) - o) * s;
+    out[i + 3] = (SHUFFLE4(ab_high, c0_high, 2, 3, 6, 7) - o) * s;
   }
   for (; i < hi; ++i) out[i] = ((v4d){x0[i], x1[i], x2[i], 0} - o) * s;
 }
