@@ -25,6 +25,10 @@
 #include <skelarap/shapes.h>
 #include <skelarap/skeleton.h>
 
+#ifndef SKELARAP_FUZZ_CHECKS_THROW
+#include <tbb/global_control.h>
+#endif
+
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -429,3 +433,16 @@ inline bool run_target(std::string_view target, const std::uint8_t* data, std::s
 }
 
 }  // namespace skelarap::fuzz
+
+#ifndef SKELARAP_FUZZ_CHECKS_THROW
+// One thread per fuzz target: the library's parallel loops run on oneTBB, which starts a
+// worker per core on first use (the skeleton harness's deformation reaches them) and
+// reads no environment variable such as OMP_NUM_THREADS; global_control is its limit. The
+// same code runs, on the calling thread, and the machine may be shared. (Defined here,
+// not inline: each fuzz_<target>.cpp is the one file of its program, and libFuzzer looks
+// this function up by name.)
+extern "C" int LLVMFuzzerInitialize(int* /*argc*/, char*** /*argv*/) {
+  static tbb::global_control one_thread(tbb::global_control::max_allowed_parallelism, 1);
+  return 0;
+}
+#endif

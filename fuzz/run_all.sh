@@ -4,15 +4,19 @@
 #
 #   fuzz/run_all.sh [SECONDS] [BUILD_DIR]      (BUILD_DIR default: build-fuzz)
 #
-# Builds the fuzz build first when it is missing (clang, RelWithDebInfo, -j2: the `fuzz`
+# Configures the fuzz build first when it is missing (clang, RelWithDebInfo: the `fuzz`
 # preset's settings, so `cmake --preset fuzz && cmake --build --preset fuzz` builds the same
-# BUILD_DIR; the build's errors are printed when it fails). The seeds
-# in fuzz/corpus/<target>/ are only read: new inputs go to BUILD_DIR/fuzz-work/<target>/,
-# crashing inputs to BUILD_DIR/fuzz-work/artifacts/ (keep them as regression data in
-# tests/regression_inputs/). Exit status 1 when a target found a crash, leak or timeout.
+# BUILD_DIR) and brings it up to date (-j2; the build's errors are printed when it
+# fails). The seeds in fuzz/corpus/<target>/ are only read: new inputs go to
+# BUILD_DIR/fuzz-work/<target>/, crashing inputs to BUILD_DIR/fuzz-work/artifacts/ (keep
+# them as regression data in tests/regression_inputs/). Exit status 1 when a target found
+# a crash, leak or timeout.
 #
 # Environment: FUZZ_TARGETS="obj ply" to run only some; FUZZ_ARGS for extra libFuzzer
-# flags. Each target runs on one core (OMP_NUM_THREADS=1): the machine may be shared.
+# flags. The targets run one after the other, each on one thread for the library: the
+# harness caps oneTBB at one thread (tbb::global_control in fuzz_common.h; TBB reads no
+# environment variable for it), so nothing here sets a thread count. libFuzzer's own
+# RSS-limit thread only sleeps.
 set -uo pipefail
 
 seconds=${1:-60}
@@ -21,16 +25,17 @@ build=${2:-$root/build-fuzz}
 work=$build/fuzz-work
 read -r -a targets <<<"${FUZZ_TARGETS:-obj off ply stl constraints skeleton}"
 
-if [[ ! -x $build/fuzz/fuzz_${targets[0]} ]]; then
-  echo "== building the fuzz targets in $build"
+if [[ ! -f $build/CMakeCache.txt ]]; then
+  echo "== configuring the fuzz build in $build"
   CC=${CC:-clang} CXX=${CXX:-clang++} cmake -S "$root" -B "$build" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
     -DSKELARAP_BUILD_FUZZERS=ON -DSKELARAP_BUILD_TESTS=OFF -DSKELARAP_BUILD_BENCH=OFF \
     -DSKELARAP_BUILD_APPS=OFF -DSKELARAP_BUILD_VIEWER=OFF -DSKELARAP_BUILD_PYTHON=OFF >/dev/null || exit 2
-  cmake --build "$build" -j2 >"$build/fuzz-build.log" 2>&1 ||
-    { grep -E "error|Error" "$build/fuzz-build.log" | head -20; echo "build failed (log: $build/fuzz-build.log)"; exit 2; }
 fi
+# Always brought up to date (a no-op when it is), so that a changed library is fuzzed.
+echo "== building the fuzz targets in $build"
+cmake --build "$build" -j2 >"$build/fuzz-build.log" 2>&1 ||
+  { grep -E "error|Error" "$build/fuzz-build.log" | head -20; echo "build failed (log: $build/fuzz-build.log)"; exit 2; }
 
-export OMP_NUM_THREADS=1 OMP_WAIT_POLICY=PASSIVE
 # LeakSanitizer needs ptrace-like access some containers deny; use it where it works.
 leaks=1
 if ! ASAN_OPTIONS=detect_leaks=1 "$build/fuzz/fuzz_${targets[0]}" -runs=0 "$root/fuzz/corpus/${targets[0]}" \
