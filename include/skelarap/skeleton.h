@@ -143,7 +143,7 @@ struct SkeletonEdges {
 /// The checks run in this order; a dropped point counts under the first it fails.
 /// One summary warning is added per kind of drop, per bone without any kept point,
 /// and per joint that lies outside a closed surface (ray parity).
-/// Large jobs (>= 2^15 rays) run in parallel (OpenMP); the result does not depend on
+/// Large jobs (>= 2^15 rays) run in parallel (oneTBB); the result does not depend on
 /// the number of threads.
 ///
 /// \throw InvalidInput for an invalid mesh, skeleton or options, and when no
