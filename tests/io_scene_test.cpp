@@ -57,6 +57,13 @@ std::vector<std::array<double, 3>> sorted_rows(const Eigen::MatrixX3d& V, double
   return rows;
 }
 
+/// The format's name as the writers' messages give it: ".gltf" -> "GLTF".
+std::string format_name(const char* extension) {
+  std::string format(extension + 1);
+  for (char& c : format) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+  return format;
+}
+
 template <class F>
 std::string message_of(F&& f) {
   try {
@@ -300,8 +307,7 @@ TEST_F(SceneIoTest, PositionsThatSinglePrecisionCannotHoldAreRefused) {
   for (const char* extension : {".gltf", ".glb", ".fbx", ".dae", ".x3d"}) {
     SCOPED_TRACE(extension);
     const fs::path path = dir_ / (std::string("capsule") + extension);
-    std::string format(extension + 1);
-    for (char& c : format) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+    const std::string format = format_name(extension);
     std::string message = message_of([&] { write_mesh(path, huge); });
     EXPECT_NE(message.find("cannot write " + path.string() + ": " + format + ": vertex 1 is outside the float range"),
               std::string::npos) << message;
@@ -327,8 +333,7 @@ TEST_F(SceneIoTest, FbxAndX3dRefuseAMeshTooSmallForTheirSixDecimals) {
   for (const char* extension : {".fbx", ".x3d"}) {
     SCOPED_TRACE(extension);
     const fs::path path = dir_ / (std::string("tiny") + extension);
-    std::string format(extension + 1);
-    for (char& c : format) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+    const std::string format = format_name(extension);
     const std::string message = message_of([&] { write_mesh(path, tiny); });
     EXPECT_NE(message.find("cannot write " + path.string() + ": " + format + ": rounded to 6 decimal places, "),
               std::string::npos) << message;
@@ -363,8 +368,7 @@ TEST_F(SceneIoTest, GltfRefusesVerticesItsExporterWouldJoin) {
   for (const char* extension : {".gltf", ".glb"}) {
     SCOPED_TRACE(extension);
     const fs::path path = dir_ / (std::string("tiny") + extension);
-    std::string format(extension + 1);
-    for (char& c : format) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+    const std::string format = format_name(extension);
     const std::string message = message_of([&] { write_mesh(path, tiny); });
     EXPECT_NE(message.find("cannot write " + path.string() + ": " + format + ": "), std::string::npos) << message;
     EXPECT_NE(message.find(" vertices lie closer than 1e-05 to another (the first: vertices "), std::string::npos) << message;

@@ -679,10 +679,9 @@ TEST(Viewer, ScriptOutputsNeverReplaceAnInput) {
 
 TEST(Viewer, ScriptOutputsAreCheckedBeforeItRuns) {
   // A save into a missing folder or in a format that is not written failed only when its
-  // line ran, after the work of the lines
-  // before it (here an unknown command, which fails when it runs, comes first); an output
-  // onto the input mesh named it once, whatever the spelling. Now each fails before the
-  // script starts, at its line, naming the files.
+  // line ran, after the work of the lines before it (here an unknown command, which fails
+  // when it runs, comes first); an output onto the input mesh named it once, whatever the
+  // spelling. Now each fails before the script starts, at its line, naming the files.
   REQUIRE_VIEWER_CLI();
   REQUIRE_CAPSULE(files);
   REQUIRE_DISPLAY();
