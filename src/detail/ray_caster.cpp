@@ -21,13 +21,26 @@ void check_device(RTCDevice device, const char* step) {
     throw Error(std::string("Embree failed to ") + step + " (error code " + std::to_string(code) + ")");
 }
 
-/// Creates a device and a scene holding one geometry, filled by `fill(geometry)`;
-/// on failure releases everything and throws.
+/// A reference to the process's one Embree device (created on first use, never released:
+/// it lives until exit). Creating a device costs about a millisecond, which every change
+/// of the handle set paid when a free part needed a point query. Devices are thread safe,
+/// and Embree keeps each thread's error code apart.
+RTCDevice shared_device() {
+  static const RTCDevice device = [] {
+    const RTCDevice created = rtcNewDevice(nullptr);
+    if (!created) check_device(nullptr, "create a device");  // throws; the next call tries again
+    return created;
+  }();
+  rtcRetainDevice(device);
+  return device;
+}
+
+/// A reference to the shared device and a scene holding one geometry, filled by
+/// `fill(geometry)`; on failure releases both and throws.
 template <class Fill>
 std::pair<RTCDevice, RTCScene> build_scene(RTCGeometryType type, RTCBuildQuality quality, RTCSceneFlags flags,
                                            const char* what, Fill fill) {
-  RTCDevice device = rtcNewDevice(nullptr);
-  if (!device) check_device(nullptr, "create a device");
+  RTCDevice device = shared_device();
   RTCGeometry geometry = nullptr;
   RTCScene scene = nullptr;
   try {
