@@ -329,12 +329,8 @@ bool is_path(const py::handle& obj) {
   return py::isinstance<py::str>(obj) || py::hasattr(obj, "__fspath__");
 }
 
-// ConstraintSet.write, Skeleton.write: the JSON that to_json() gives, with the checks
-// and the atomic write of every output (read back by read_constraints / read_skeleton).
-void write_json_text(const std::filesystem::path& path, const char* what, const std::string& text) {
-  check_output_path({path, what});
-  write_text_file_atomically(path, text);
-}
+// ConstraintSet.write, Skeleton.write: the JSON that to_json() gives, through the atomic
+// writer of every output (which checks the folder first).
 const char* const kJsonWriteDoc =
     "Writes to_json() to path (read back by the matching read_ function): IoError naming the file and why\n"
     "(its folder is missing or not writable, the disk is full); atomic, a temporary file renamed into\n"
@@ -516,7 +512,7 @@ PYBIND11_MODULE(skelarap, m) {
       .def("resolve", [](const ConstraintSet& c, const MeshFile& file) { return resolve_constraints(c, file); },
            py::arg("mesh_file"), "The same for a file read by read_mesh, whose rig serves the bone selectors.")
       .def("to_json", &constraints_to_json)
-      .def("write", [](const ConstraintSet& c, const std::filesystem::path& path) { write_json_text(path, "constraints", constraints_to_json(c)); },
+      .def("write", [](const ConstraintSet& c, const std::filesystem::path& path) { write_text_file_atomically(path, constraints_to_json(c)); },
            py::arg("path"), kJsonWriteDoc)
       .def_property_readonly("group_names", [](const ConstraintSet& c) {
         std::vector<std::string> names;
@@ -552,7 +548,7 @@ PYBIND11_MODULE(skelarap, m) {
       .def_readonly("joints", &Skeleton::joints)
       .def_property_readonly("bones", [](const Skeleton& s) { return edge_array(s.bones); })
       .def("to_json", &skeleton_json)
-      .def("write", [](const Skeleton& k, const std::filesystem::path& path) { write_json_text(path, "skeleton", skeleton_json(k)); },
+      .def("write", [](const Skeleton& k, const std::filesystem::path& path) { write_text_file_atomically(path, skeleton_json(k)); },
            py::arg("path"), kJsonWriteDoc);
   m.def("read_skeleton", &read_skeleton, py::arg("path"));
   m.def("parse_skeleton", &parse_skeleton, py::arg("json_text"), py::arg("what") = "skeleton");

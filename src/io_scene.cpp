@@ -343,17 +343,16 @@ void require_vertices_apart(const std::string& format, const Eigen::MatrixX3d& V
     for (int k = 0; k < 3; ++k) c[k] = static_cast<long long>(std::floor(static_cast<double>(stored(r, k)) / kJoinDistance));
     return c;
   };
+  // Beyond 1e12 a float's step exceeds the distance: only equal positions are close.
+  const auto in_grid = [&](Eigen::Index r) { return stored.row(r).cwiseAbs().maxCoeff() <= 1e12f; };
   std::size_t joined = 0;
   Eigen::Index first_a = -1, first_b = -1;
   for (std::size_t m = 0; m + 1 < first_row.size(); ++m) {
     std::map<Cell, std::vector<Eigen::Index>> cells;
+    for (Eigen::Index r = first_row[m]; r < first_row[m + 1]; ++r)
+      if (in_grid(r)) cells[cell_of(r)].push_back(r);
     for (Eigen::Index r = first_row[m]; r < first_row[m + 1]; ++r) {
-      // Beyond 1e12 a float's step exceeds the distance: only equal positions are close.
-      if (stored.row(r).cwiseAbs().maxCoeff() > 1e12f) continue;
-      cells[cell_of(r)].push_back(r);
-    }
-    for (Eigen::Index r = first_row[m]; r < first_row[m + 1]; ++r) {
-      if (stored.row(r).cwiseAbs().maxCoeff() > 1e12f) continue;
+      if (!in_grid(r)) continue;
       const Cell c = cell_of(r);
       bool close = false;
       for (long long dx = -1; dx <= 1 && !close; ++dx)

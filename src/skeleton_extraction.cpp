@@ -242,7 +242,7 @@ CurveSkeleton curve_skeleton(const Mesh& mesh) {
   }
   // A surface without inside (a double-sided triangle, a flattened shape) has no medial
   // axis, and CGAL's inside test loops forever looking for a ray that sees an inside.
-  const double diagonal = (mesh.V.colwise().maxCoeff() - mesh.V.colwise().minCoeff()).norm();
+  const double diagonal = bounding_box_diagonal(mesh.V);
   if (!(std::abs(d.volume) > 1e-12 * diagonal * diagonal * diagonal)) {
     std::ostringstream why;
     why << "skeleton extraction needs a surface that encloses a volume; this one encloses " << d.volume

@@ -534,7 +534,7 @@ void Viewer::screenshot(const fs::path& path, bool with_panel) {
 }
 
 void Viewer::save_constraints(const fs::path& path) {
-  check_output(Output::Constraints, path, file_, inputs_);
+  const fs::path& out_path = will_write(Output::Constraints, path, script_running());  // checked before the work
   ConstraintSet set;
   for (const Group& g : groups_) {
     if (g.vertices.empty()) continue;  // a group must select something
@@ -554,7 +554,7 @@ void Viewer::save_constraints(const fs::path& path) {
   }
   if (set.groups.empty()) throw InvalidInput("nothing to save: no group has vertices");
   const std::string text = constraints_to_json(set);  // (refuses a motion that is not finite)
-  write_text_file_atomically(will_write(Output::Constraints, path, script_running()), text);
+  write_text_file_atomically(out_path, text);
   report("saved constraints to " + path.string(), false);
 }
 

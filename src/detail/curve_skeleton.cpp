@@ -101,8 +101,9 @@ CurveSkeleton mean_curvature_flow_skeleton(const Mesh& mesh) {
       throw MeshError("skeleton extraction: face " + std::to_string(f) + " cannot be added to a manifold surface");
   Skeletonization::Skeleton skeleton;
   try {
-    coarsen_if_finer_than_the_flow(sm, bounding_box_diagonal(mesh.V));
-    refine_if_coarser_than_the_flow(sm, bounding_box_diagonal(mesh.V));
+    const double diagonal = bounding_box_diagonal(mesh.V);
+    coarsen_if_finer_than_the_flow(sm, diagonal);
+    refine_if_coarser_than_the_flow(sm, diagonal);
     CGAL::extract_mean_curvature_flow_skeleton(sm, skeleton);
   } catch (const std::exception& e) {
     throw Error(std::string("skeleton extraction (CGAL mean curvature flow) failed: ") + e.what());

@@ -183,7 +183,7 @@ NearestPoints::NearestPoints(const Eigen::MatrixX3d& points, std::vector<int> su
   for (std::size_t i = 0; i < subset_.size(); ++i) chosen.row(static_cast<Eigen::Index>(i)) = points.row(subset_[i]);
   centre_ = box_centre(chosen);
   // Float keeps ~1e-7 of the extent: a slack of 1e-5 of it covers the boxes' rounding.
-  slack_ = 1e-5 * (chosen.rows() ? (chosen.colwise().maxCoeff() - chosen.colwise().minCoeff()).norm() : 0.0);
+  slack_ = 1e-5 * bounding_box_diagonal(chosen);
   // A user geometry of one box per point: Embree 3's point queries skip its point
   // geometries (the callback is never called for them).
   std::vector<float> relative(3 * subset_.size());
