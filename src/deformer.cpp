@@ -42,6 +42,19 @@ T parse_choice(const std::string& s, std::initializer_list<std::pair<const char*
   }
   throw InvalidInput(std::string("unknown ") + what + " \"" + s + "\" (expected one of: " + list + ")");
 }
+
+// Throws InvalidInput naming `what` and the row of M (`noun` k) that has a coordinate that is
+// not finite or beyond ±kMaxCoordinate: the energies sum squared lengths, and a NaN term,
+// clamped at 0 as round-off below zero is, would vanish from the sum without a trace.
+void require_deformable_rows(const Eigen::MatrixX3d& M, const std::string& what, const char* noun) {
+  for (Eigen::Index k = 0; k < M.rows(); ++k)
+    if (!M.row(k).allFinite() || M.row(k).cwiseAbs().maxCoeff() > kMaxCoordinate) {
+      std::ostringstream s;
+      s << what << ": " << noun << " " << k << " is (" << M(k, 0) << ", " << M(k, 1) << ", " << M(k, 2)
+        << "), not finite or beyond ±1e100";
+      throw InvalidInput(s.str());
+    }
+}
 }  // namespace
 
 std::string to_string(Method m) {
@@ -653,6 +666,7 @@ Deformer::Deformer(const Mesh& rest, const DeformOptions& options, const Skeleto
       throw InvalidInput("rest mesh: vertex " + std::to_string(v) + " has a coordinate beyond ±1e100, too large to deform in double precision");
   if (options.method == Method::SkeletonArap && (!skeleton || skeleton->points.rows() == 0))
     throw InvalidInput("the skeleton-arap method needs a skeleton with at least one skeleton point");
+  if (options.method == Method::SkeletonArap) require_deformable_rows(skeleton->points, "skeleton edges", "skeleton point");
   if (!(options.constraint_weight >= 0) || !std::isfinite(options.constraint_weight))
     throw InvalidInput("the constraint weight must be a finite number >= 0 (0 means hard constraints)");
   // Soft constraints add w² to the diagonal of a matrix whose entries are cotangent
@@ -892,6 +906,12 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
     if (!given_targets.row(k).allFinite() || given_targets.row(k).cwiseAbs().maxCoeff() > kMaxCoordinate)
       throw InvalidInput("the target of constrained vertex " + std::to_string(d.constrained[static_cast<size_t>(k)]) +
                          " (row " + std::to_string(k) + ") is not finite or beyond ±1e100");
+  if (so.warm_start) {
+    if (U.rows() != d.n)
+      throw InvalidInput("the warm start must have one position per vertex: " + std::to_string(U.rows()) +
+                         " rows, the mesh has " + std::to_string(d.n) + " vertices");
+    require_deformable_rows(U, "the warm start", "vertex");
+  }
   d.local_targets = given_targets.rowwise() - d.origin;
   // The passengers sit at rest during the iterations (they share no edge with the rest).
   if (!d.passengers.empty()) {
@@ -901,8 +921,6 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
       d.all_targets.row(static_cast<Eigen::Index>(k)) = d.rest.row(d.constrained[k]);
   }
   const Eigen::MatrixX3d& targets = d.passengers.empty() ? d.local_targets : d.all_targets;
-  if (so.warm_start && (U.rows() != d.n || !U.allFinite()))
-    throw InvalidInput("the warm start must have one finite position per vertex");
 
   // Terms that are constant during this solve: the constrained columns times the targets.
   const double w2 = d.soft_weight2();
@@ -1078,7 +1096,17 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
   }
   if (!is_lse && so.final_energy && !report.converged && !accelerate) report.energy.push_back(d.compute_energy());
 
-  if (!d.X.allFinite()) throw SolverError("the solve produced non-finite positions");
+  if (!d.X.allFinite()) {
+    // The state a warm start continues from (X, the fan scales, the volume direction
+    // and multipliers) is no longer usable: the next warm start starts from its U as
+    // after set_constraints, and a cold start is as it always is.
+    d.X = d.rest;
+    d.have_state = false;
+    d.have_direction = false;
+    d.mu.setZero();
+    if (d.fans.active()) d.reset_fan_scales();
+    throw SolverError("the solve produced non-finite positions");
+  }
   d.move_passengers();
   U = d.X.topRows(d.n).rowwise() + d.origin;
   d.have_state = true;
@@ -1099,6 +1127,7 @@ double Deformer::energy(const Eigen::MatrixX3d& U) {
   if (U.rows() != d.n)
     throw InvalidInput("energy(): expected positions of " + std::to_string(d.n) + " vertices, got " +
                        std::to_string(U.rows()));
+  require_deformable_rows(U, "energy()", "vertex");
   const Eigen::MatrixX3d saved = d.X;
   const std::vector<Eigen::Matrix3d> saved_R = d.R;
   d.X.topRows(d.n) = U.rowwise() - d.origin;

@@ -251,7 +251,8 @@ struct SolveReport {
 class Deformer {
  public:
   /// `skeleton` is required for Method::SkeletonArap and ignored otherwise.
-  /// Throws InvalidInput for an invalid mesh or options.
+  /// Throws InvalidInput for an invalid mesh or options, or a skeleton point (of
+  /// skeleton-arap) that is not finite or beyond ±1e100, naming it.
   Deformer(const Mesh& rest, const DeformOptions& options = {}, const SkeletonEdges* skeleton = nullptr);
   ~Deformer();
   Deformer(Deformer&&) noexcept;
@@ -266,13 +267,18 @@ class Deformer {
   const std::vector<std::string>& warnings() const;
 
   /// Deforms: `targets` (#constrained x 3, in the order given to set_constraints)
-  /// and `U` (#V x 3): the start when warm_start, the result on return.
+  /// and `U` (#V x 3): the start when warm_start, the result on return. Throws
+  /// InvalidInput, before any work and with the deformer as it was, for targets of the
+  /// wrong count or a target or warm-start position that is not finite or beyond ±1e100
+  /// (naming its row); SolverError if the solve produced non-finite positions, after
+  /// which a warm start starts afresh from its U (as after set_constraints).
   SolveReport solve(const Eigen::MatrixX3d& targets, Eigen::MatrixX3d& U, const SolveOptions& options = {});
 
   /// Skeleton point positions after the last solve (#S x 3; empty without skeleton).
   const Eigen::MatrixX3d& skeleton_positions() const;
   /// ARAP energy of surface positions U (with the current skeleton positions),
-  /// minimized over the rotations.
+  /// minimized over the rotations. InvalidInput for a U of the wrong row count or a
+  /// position that is not finite or beyond ±1e100 (naming the vertex).
   double energy(const Eigen::MatrixX3d& U);
 
   /// The regions of the per-bone volume constraint (empty, count 0, without it).

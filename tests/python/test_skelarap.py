@@ -368,6 +368,23 @@ class Errors(TestCase):
         self.assertRaisesWith(sk.InvalidInput, rule + ": row 5 is", d.energy, U)  # was a silent wrong value
         self.assertLess(d.energy(self.mesh.V), 1e-9)  # the rest shape costs nothing
 
+    def test_positions_beyond_the_coordinate_range_are_refused_naming_the_vertex(self):
+        # Finite but beyond +-1e100: energy() was inf, and a warm start threw SolverError after the
+        # solve and left the skeleton points non-finite, so that every later warm start threw too.
+        capsule = sk.make_capsule(1, 8, 16, 24)
+        c = sk.parse_constraints(BEND).resolve(capsule)
+        d = sk.Deformer(capsule, sk.correlate_skeleton(capsule, sk.capsule_skeleton()), method="skeleton-arap")
+        d.set_constraints(c.vertices)
+        U, _ = d.solve(c.targets, iterations=3)
+        free = next(v for v in range(capsule.vertex_count) if v not in set(c.vertices))
+        far = U.copy()
+        far[free, 0] = 1e200
+        self.assertRaisesWith(sk.InvalidInput, "energy(): vertex %d is" % free, d.energy, far)
+        self.assertRaisesWith(sk.InvalidInput, "the warm start: vertex %d is" % free, d.solve, c.targets, far, iterations=3)
+        again, report = d.solve(c.targets, U, iterations=3)
+        self.assertTrue(np.isfinite(again).all())
+        self.assertEqual(report.handle_error, 0)
+
     def test_signed_volume_checks_V(self):
         rule = "V must have one row per vertex (N x 3) and be finite"
         self.assertRaisesWith(sk.InvalidInput, rule + ": 1 row,", sk.signed_volume, self.mesh, self.mesh.V[:1])
