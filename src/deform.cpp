@@ -2,6 +2,8 @@
 #include <skelarap/errors.h>
 #include <skelarap/io.h>
 
+#include "detail/argument_checks.h"
+
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
@@ -17,10 +19,24 @@ namespace {
 // The volume constraint meets its target to round-off (≤ 1e-12 in every measurement of
 // docs/results.md); a result further off than this gets a warning.
 constexpr double kVolumeTargetTolerance = 1e-8;
+
+// The skeleton figures read the points' positions and the vertices' by the skeleton
+// edges: positions of another correlation or mesh are refused, naming `what`.
+void require_skeleton_positions(const SkeletonEdges& skeleton, const Eigen::MatrixX3d& vertices,
+                                const Eigen::MatrixX3d& skeleton_positions, const std::string& what) {
+  detail::require_rows(skeleton_positions.rows(), skeleton.points.rows(), what, "the skeleton positions",
+                       "one per skeleton point");
+  for (const SkeletonEdge& e : skeleton.edges) {
+    detail::require_index(e.point, skeleton.points.rows(), what, "a skeleton edge has the point");
+    detail::require_index(e.vertex, vertices.rows(), what, "a skeleton edge has the vertex");
+  }
+}
 }  // namespace
 
 double skeleton_edge_length_error(const SkeletonEdges& skeleton, const Eigen::MatrixX3d& rest_vertices,
                                   const Eigen::MatrixX3d& vertices, const Eigen::MatrixX3d& skeleton_positions) {
+  require_skeleton_positions(skeleton, rest_vertices, skeleton.points, "skeleton_edge_length_error");
+  require_skeleton_positions(skeleton, vertices, skeleton_positions, "skeleton_edge_length_error");
   double sum = 0;
   long count = 0;
   for (const SkeletonEdge& e : skeleton.edges) {
@@ -35,6 +51,7 @@ double skeleton_edge_length_error(const SkeletonEdges& skeleton, const Eigen::Ma
 
 Eigen::VectorXd cross_section_areas(const SkeletonEdges& skeleton, const Eigen::MatrixX3d& vertices,
                                     const Eigen::MatrixX3d& skeleton_positions) {
+  require_skeleton_positions(skeleton, vertices, skeleton_positions, "cross_section_areas");
   const Eigen::Index S = skeleton.points.rows();
   Eigen::VectorXd area = Eigen::VectorXd::Zero(S);
   // Edges are grouped by point in fan order; edge_begin (when given) delimits the groups.

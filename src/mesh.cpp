@@ -1,6 +1,8 @@
 #include <skelarap/errors.h>
 #include <skelarap/mesh.h>
 
+#include "detail/argument_checks.h"
+
 #include <algorithm>
 #include <cmath>
 #include <map>
@@ -63,6 +65,7 @@ Components connected_components(int node_count, const std::vector<Edge>& edges) 
 }
 
 VolumeFrame volume_frame(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eigen::MatrixX3i& F) {
+  detail::require_faces_in_range(F, V.rows(), "volume_frame");
   VolumeFrame frame;
   if (F.rows() == 0) return frame;
   Eigen::RowVector3d lo = V.row(F(0, 0)), hi = lo;
@@ -80,6 +83,7 @@ VolumeFrame volume_frame(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eige
 }
 
 double signed_volume(const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F, const VolumeFrame& frame) {
+  detail::require_faces_in_range(F, V.rows(), "signed_volume");
   double sum = 0;
   for (Eigen::Index f = 0; f < F.rows(); ++f) {
     const Eigen::Vector3d a = (V.row(F(f, 0)) - frame.origin) * frame.scale, b = (V.row(F(f, 1)) - frame.origin) * frame.scale,
@@ -90,6 +94,7 @@ double signed_volume(const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F, const
 }
 
 double signed_volume(const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F) {
+  detail::require_faces_in_range(F, V.rows(), "signed_volume");
   const VolumeFrame frame = volume_frame(V, F);
   return signed_volume(V, F, frame) / frame.scale / frame.scale / frame.scale;  // each division exact (a power of two)
 }
@@ -101,6 +106,8 @@ Eigen::MatrixX3d signed_volume_gradient(const Eigen::MatrixX3d& V, const Eigen::
 }
 
 void signed_volume_gradient(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eigen::MatrixX3i& F, Eigen::Ref<Eigen::MatrixX3d> G) {
+  detail::require_faces_in_range(F, V.rows(), "signed_volume_gradient");
+  detail::require_rows(G.rows(), V.rows(), "signed_volume_gradient", "G", "one row per position");
   const VolumeFrame frame = volume_frame(V, F);
   const double length = 1 / frame.scale;  // exact: the frame's units back to V's (twice, for an area)
   G.setZero();

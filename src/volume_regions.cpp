@@ -1,6 +1,8 @@
 #include <skelarap/errors.h>
 #include <skelarap/volume_regions.h>
 
+#include "detail/argument_checks.h"
+
 #include <algorithm>
 #include <limits>
 #include <map>
@@ -24,6 +26,18 @@ double triple(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::V
 
 VolumeRegions bone_volume_regions(const Mesh& mesh, const SkeletonEdges& skeleton) {
   if (skeleton.points.rows() == 0) throw InvalidInput("the per-bone volume constraint needs a skeleton with at least one point");
+  // Every point's bone names its region: one non-negative bone index per point, and
+  // finite points (a NaN point is nobody's nearest, and its faces would go to point 0).
+  if (skeleton.point_bone.size() != static_cast<size_t>(skeleton.points.rows()))
+    throw InvalidInput("the per-bone volume constraint needs the bone of every skeleton point (SkeletonEdges::point_bone): " +
+                       std::to_string(skeleton.point_bone.size()) + " for " + std::to_string(skeleton.points.rows()) + " points");
+  for (Eigen::Index s = 0; s < skeleton.points.rows(); ++s) {
+    if (skeleton.point_bone[static_cast<size_t>(s)] < 0)
+      throw InvalidInput("the per-bone volume constraint: skeleton point " + std::to_string(s) + " has the bone index " +
+                         std::to_string(skeleton.point_bone[static_cast<size_t>(s)]) + " (SkeletonEdges::point_bone), not a bone");
+    if (!skeleton.points.row(s).allFinite())
+      throw InvalidInput("the per-bone volume constraint: skeleton point " + std::to_string(s) + " has a non-finite coordinate");
+  }
   require_closed(mesh, "the per-bone volume constraint");
   VolumeRegions r;
   r.frame = volume_frame(mesh.V, mesh.F);
@@ -108,6 +122,10 @@ Eigen::Vector3d loop_mean(const VolumeRegions& regions, const Eigen::MatrixX3d& 
 
 Eigen::VectorXd region_volumes(const VolumeRegions& regions, const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F,
                                const VolumeFrame& frame) {
+  detail::require_rows(F.rows(), static_cast<Eigen::Index>(regions.face_region.size()), "region_volumes", "F",
+                       "the faces the regions were made of");
+  detail::require_faces_in_range(F, V.rows(), "region_volumes");
+  for (int v : regions.loop_vertex) detail::require_index(v, V.rows(), "region_volumes", "a cut loop has the vertex");
   const auto at = [&](int v) -> Eigen::Vector3d { return ((V.row(v) - frame.origin) * frame.scale).transpose(); };
   Eigen::VectorXd vol = Eigen::VectorXd::Zero(regions.count);
   for (Eigen::Index f = 0; f < F.rows(); ++f) vol[regions.face_region[f]] += triple(at(F(f, 0)), at(F(f, 1)), at(F(f, 2)));

@@ -9,6 +9,7 @@
 #include <skelarap/deformer.h>
 #include <skelarap/errors.h>
 #include <skelarap/metrics.h>
+#include <skelarap/volume_regions.h>
 
 #include <limits>
 
@@ -92,4 +93,68 @@ TEST(ApiMisuse, ASkeletonPointThatIsNotFiniteIsRefusedNamingIt) {
     EXPECT_THAT([&] { Deformer refused(m, skeleton_arap(), &edges); },
                 ThrowsMessage<InvalidInput>(HasSubstr("skeleton point 3 is"))) << bad;
   }
+}
+
+// bone_volume_regions indexed point_bone by the nearest point without checking it: a
+// correlation without point_bone (or a negative bone) crashed the per-bone constraint.
+TEST(ApiMisuse, PerBoneRegionsRefuseAPointBoneListThatDoesNotNameEveryPointsBone) {
+  const Mesh m = make_capsule(1, 8, 16, 24);
+  DeformOptions o = skeleton_arap();
+  o.volume = VolumeConstraint::PerBone;
+  SkeletonEdges none = correlate_skeleton(m, test::z_axis_chain({0, 4, 8}));
+  none.point_bone.clear();
+  EXPECT_THAT([&] { bone_volume_regions(m, none); }, ThrowsMessage<InvalidInput>(HasSubstr("0 for")));
+  EXPECT_THAT([&] { Deformer refused(m, o, &none); }, ThrowsMessage<InvalidInput>(HasSubstr("SkeletonEdges::point_bone")));
+  SkeletonEdges negative = correlate_skeleton(m, test::z_axis_chain({0, 4, 8}));
+  negative.point_bone[2] = -1;
+  EXPECT_THAT([&] { bone_volume_regions(m, negative); },
+              ThrowsMessage<InvalidInput>(HasSubstr("skeleton point 2 has the bone index -1")));
+  const SkeletonEdges fine = correlate_skeleton(m, test::z_axis_chain({0, 4, 8}));
+  EXPECT_EQ(bone_volume_regions(m, fine).count, 2);
+}
+
+// The functions that take positions and faces (or edges, or a correlation) apart read
+// them by index: positions of another mesh were read out of bounds (a crash, or a
+// figure from whatever memory lay there).
+TEST(ApiMisuse, VolumesAndErrorFiguresRefusePositionsOfAnotherMesh) {
+  const Mesh m = make_capsule(1, 8, 16, 24);
+  const Eigen::MatrixX3d few = m.V.topRows(10);
+  EXPECT_THAT([&] { signed_volume(few, m.F); }, ThrowsMessage<InvalidInput>(HasSubstr("signed_volume: face")));
+  EXPECT_THAT([&] { signed_volume(few, m.F, volume_frame(m.V, m.F)); },
+              ThrowsMessage<InvalidInput>(HasSubstr("outside the 10 positions given")));
+  EXPECT_THAT([&] { volume_frame(few, m.F); }, ThrowsMessage<InvalidInput>(HasSubstr("volume_frame: face")));
+  EXPECT_THAT([&] { signed_volume_gradient(few, m.F); }, ThrowsMessage<InvalidInput>(HasSubstr("signed_volume_gradient: face")));
+  Eigen::MatrixX3d G(5, 3);
+  EXPECT_THAT([&] { signed_volume_gradient(m.V, m.F, G); }, ThrowsMessage<InvalidInput>(HasSubstr("G: 5 rows")));
+
+  const ResolvedConstraints c = test::capsule_bend(m);
+  EXPECT_THAT([&] { measure_deformation(m, few, c.vertices, c.targets); },
+              ThrowsMessage<InvalidInput>(HasSubstr("measure_deformation: the deformed positions: 10 rows")));
+  EXPECT_THAT([&] { max_target_error(m.V, c.vertices, c.targets.topRows(3)); },
+              ThrowsMessage<InvalidInput>(HasSubstr("max_target_error: the targets: 3 rows")));
+  EXPECT_THAT([&] { max_target_error(m.V, {m.vertex_count()}, c.targets.topRows(1)); },
+              ThrowsMessage<InvalidInput>(HasSubstr("index " + std::to_string(m.vertex_count()))));
+  EXPECT_THAT([&] { edge_length_error(m.V, few, unique_edges(m.F)); },
+              ThrowsMessage<InvalidInput>(HasSubstr("edge_length_error: the deformed positions: 10 rows")));
+  EXPECT_THAT([&] { edge_length_error(few, few, unique_edges(m.F)); },
+              ThrowsMessage<InvalidInput>(HasSubstr("outside the 10 positions given")));
+
+  const SkeletonEdges edges = correlate_skeleton(m, test::z_axis_chain({0, 4, 8}));
+  const Eigen::MatrixX3d two_points = edges.points.topRows(2);
+  EXPECT_THAT([&] { cross_section_areas(edges, m.V, two_points); },
+              ThrowsMessage<InvalidInput>(HasSubstr("cross_section_areas: the skeleton positions: 2 rows")));
+  EXPECT_THAT([&] { cross_section_area_error(edges, m.V, few, edges.points); },
+              ThrowsMessage<InvalidInput>(HasSubstr("outside the 10 positions given")));
+  EXPECT_THAT([&] { skeleton_edge_length_error(edges, m.V, m.V, two_points); },
+              ThrowsMessage<InvalidInput>(HasSubstr("skeleton_edge_length_error: the skeleton positions: 2 rows")));
+  const VolumeRegions regions = bone_volume_regions(m, edges);
+  EXPECT_THAT([&] { region_volumes(regions, few, m.F); }, ThrowsMessage<InvalidInput>(HasSubstr("region_volumes: face")));
+  EXPECT_THAT([&] { region_volumes(regions, m.V, m.F.topRows(4)); },
+              ThrowsMessage<InvalidInput>(HasSubstr("region_volumes: F: 4 rows")));
+
+  // With the arrays that belong together, the figures are as before.
+  EXPECT_NEAR(signed_volume(m.V, m.F), region_volumes(regions, m.V, m.F).sum(), 1e-9);
+  Eigen::MatrixX3d at_rest(c.vertices.size(), 3);
+  for (size_t k = 0; k < c.vertices.size(); ++k) at_rest.row(static_cast<Eigen::Index>(k)) = m.V.row(c.vertices[k]);
+  EXPECT_EQ(measure_deformation(m, m.V, c.vertices, at_rest).handle_error, 0);
 }

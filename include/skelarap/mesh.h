@@ -48,6 +48,8 @@ struct VolumeFrame {
 };
 /// The frame of the corners of F: the centre of their bounding box, and the power of two
 /// that takes their largest extent into [1, 2) (1 when the corners coincide).
+/// The volume functions below and volume_frame throw InvalidInput naming the face when
+/// a corner of F is not a row of V (V of another mesh).
 VolumeFrame volume_frame(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eigen::MatrixX3i& F);
 
 /// Signed volume enclosed by the triangles (divergence theorem); positive for

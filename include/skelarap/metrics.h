@@ -17,7 +17,9 @@ double edge_length_error(const Eigen::MatrixX3d& rest, const Eigen::MatrixX3d& d
 /// Max distance of a constrained vertex from its target.
 double max_target_error(const Eigen::MatrixX3d& deformed, const std::vector<int>& vertices, const Eigen::MatrixX3d& targets);
 
-/// The usual figures of one deformation of a mesh.
+/// The usual figures of one deformation of a mesh. These functions throw InvalidInput,
+/// naming the function and the element, when the deformed positions are not one row per
+/// rest position, the targets not one per constrained vertex, or an index is not a row.
 struct DeformationErrors {
   double volume_rest = 0, volume = 0, volume_error = 0;
   double edge_error = 0;

@@ -40,7 +40,8 @@ struct VolumeRegions {
 };
 
 /// Regions of the bones of `skeleton` (a correlation of `mesh`) on the closed mesh.
-/// \throw InvalidInput when the skeleton has no point, MeshError when the mesh is not
+/// \throw InvalidInput when the skeleton has no point, point_bone is not one bone index
+/// (>= 0) per point, or a point is not finite (naming it); MeshError when the mesh is not
 /// closed (a region volume needs an enclosed volume).
 VolumeRegions bone_volume_regions(const Mesh& mesh, const SkeletonEdges& skeleton);
 
@@ -49,7 +50,8 @@ VolumeRegions bone_volume_regions(const Mesh& mesh, const SkeletonEdges& skeleto
 Eigen::Vector3d loop_mean(const VolumeRegions& regions, const Eigen::MatrixX3d& M, int loop);
 
 /// Signed volume of every region with vertex positions V (#regions), summed in
-/// regions.frame.
+/// regions.frame. InvalidInput when F is not the regions' faces' count or a corner or
+/// loop vertex is not a row of V.
 Eigen::VectorXd region_volumes(const VolumeRegions& regions, const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F);
 /// The same of the positions taken in `frame` (scale³ times the volumes; the deformer's
 /// constraint, whose frame is regions.frame).

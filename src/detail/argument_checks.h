@@ -1,0 +1,38 @@
+#pragma once
+// Checks of the arrays that the public functions taking positions and faces separately
+// (the volumes, the error figures) read by index: a face or vertex index past the
+// positions, or positions of another size than the mesh's, is refused with InvalidInput
+// naming the function and the element, rather than read out of bounds.
+
+#include <skelarap/errors.h>
+
+#include <Eigen/Core>
+#include <string>
+
+namespace skelarap::detail {
+
+/// Throws InvalidInput "<what>: face f has vertex index i, outside the N positions given".
+inline void require_faces_in_range(const Eigen::MatrixX3i& F, Eigen::Index vertex_count, const std::string& what) {
+  for (Eigen::Index f = 0; f < F.rows(); ++f)
+    for (int k = 0; k < 3; ++k)
+      if (F(f, k) < 0 || F(f, k) >= vertex_count)
+        throw InvalidInput(what + ": face " + std::to_string(f) + " has vertex index " + std::to_string(F(f, k)) +
+                           ", outside the " + std::to_string(vertex_count) + " positions given");
+}
+
+/// Throws InvalidInput "<what>: <name>: R rows, expected E (<why>)" unless rows == expected.
+inline void require_rows(Eigen::Index rows, Eigen::Index expected, const std::string& what, const std::string& name,
+                         const std::string& why) {
+  if (rows != expected)
+    throw InvalidInput(what + ": " + name + ": " + std::to_string(rows) + " rows, expected " + std::to_string(expected) +
+                       " (" + why + ")");
+}
+
+/// Throws InvalidInput "<what>: <noun> index i, outside the N positions given" unless 0 <= index < count.
+inline void require_index(long index, Eigen::Index count, const std::string& what, const std::string& noun) {
+  if (index < 0 || index >= count)
+    throw InvalidInput(what + ": " + noun + " index " + std::to_string(index) + ", outside the " + std::to_string(count) +
+                       " positions given");
+}
+
+}  // namespace skelarap::detail
