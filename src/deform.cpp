@@ -83,6 +83,14 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
   result.setup_seconds = std::chrono::duration<double>(Clock::now() - start).count();
   result.solve = deformer.solve(constraints.targets, result.U, solve_options);
   result.errors = measure_deformation(mesh, result.U, constraints.vertices, constraints.targets);
+  if (const FoldedEdges& folded = result.errors.folded; folded.count > 0)
+    result.warnings.push_back(std::to_string(folded.count) + " surface edge" + (folded.count == 1 ? "" : "s") +
+                              " folded (the two triangles of edge " + std::to_string(folded.first[0]) + "-" +
+                              std::to_string(folded.first[1]) + (folded.count == 1 ? "" : ", the first,") +
+                              " turned more than 90 degrees further apart than at rest): the surface creases or "
+                              "folds over there (a handle moved or turned further than the method follows, a "
+                              "handle moved but not turned with its bend, which creases at its edge, or one part "
+                              "held by groups that move it apart)");
   if (with_skeleton) {
     result.skeleton_positions = deformer.skeleton_positions();
     result.skeleton_edge_error =
@@ -151,6 +159,7 @@ std::string deform_report_json(const Mesh& mesh, const DeformOptions& o, const S
             {"volume_error", r.errors.volume_error},
             {"edge_error", r.errors.edge_error},
             {"handle_error", r.errors.handle_error},
+            {"folded_edges", r.errors.folded.count},
             {"energy", r.solve.energy},
             {"weights", to_string(o.weighting)},
             {"global_step", to_string(o.global_step)},

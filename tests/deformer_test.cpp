@@ -661,3 +661,67 @@ TEST(Deformer, ANonFiniteTargetIsRefusedNamingItsVertex) {
     EXPECT_THAT(e.what(), HasSubstr("constrained vertex " + std::to_string(c[3]) + " (row 3)"));
   }
 }
+
+TEST(FoldedEdges, CountsHingesTurnedMoreThanNinetyDegreesBeyondTheirRestAngle) {
+  // Two triangles on the diagonal 0-2 of the unit square; the second one turns about it.
+  Eigen::MatrixX3d rest(4, 3);
+  rest << 0, 0, 0, 1, 0, 0, 1, 1, 0, 0, 1, 0;
+  Eigen::MatrixX3i F(2, 3);
+  F << 0, 1, 2, 0, 2, 3;
+  const Eigen::Vector3d axis = Eigen::Vector3d(1, 1, 0).normalized();
+  const auto hinged = [&](double degrees) {
+    Eigen::MatrixX3d V = rest;
+    V.row(3) = (Eigen::AngleAxisd(degrees * std::acos(-1.0) / 180, axis) * Eigen::Vector3d(rest.row(3))).transpose();
+    return V;
+  };
+  EXPECT_EQ(folded_edges(rest, rest, F).count, 0);
+  EXPECT_EQ(folded_edges(rest, hinged(80), F).count, 0);
+  for (double degrees : {100.0, 150.0, 180.0, -120.0}) {
+    const FoldedEdges f = folded_edges(rest, hinged(degrees), F);
+    EXPECT_EQ(f.count, 1) << degrees;
+    EXPECT_EQ(f.first, (Edge{0, 2})) << degrees;
+  }
+  // Measured from the rest angle: a hinge creased by 100 degrees at rest that closes to
+  // 170 has turned by 70 (not folded); opening one back to flat is no fold either.
+  EXPECT_EQ(folded_edges(hinged(100), hinged(170), F).count, 0);
+  EXPECT_EQ(folded_edges(hinged(100), rest, F).count, 0);
+  EXPECT_EQ(folded_edges(hinged(60), hinged(175), F).count, 1);
+  // A triangle collapsed to a point has no normal: skipped, as a boundary edge is.
+  Eigen::MatrixX3d collapsed = rest;
+  collapsed.row(3) = collapsed.row(0);
+  EXPECT_EQ(folded_edges(rest, collapsed, F).count, 0);
+  EXPECT_EQ(folded_edges(rest.topRows(3), rest.topRows(3), F.topRows(1)).count, 0);
+}
+
+TEST(FoldedEdges, TheReportCountsThemAndWarnsWhenABendFoldsTheSurface) {
+  // The capsule's top turned 180 degrees into a U: LSE, which does not turn the surface's
+  // detail, pinches the bend and folds it; a 90-degree turn folds nothing, nor does the
+  // rest pose.
+  const Mesh m = make_capsule(1, 8, 32, 64);
+  const auto u_turn = [&m](double degrees, const std::string& translate) {
+    return resolve_constraints(parse_constraints(R"({"groups":[
+        {"name":"base","select":{"box":{"min":[-2,-2,-2],"max":[2,2,0]}}},
+        {"name":"top","select":{"box":{"min":[-2,-2,8],"max":[2,2,10]}},
+         "rotate":{"axis":[0,1,0],"degrees":)" + std::to_string(degrees) +
+                                                 R"(,"center":[0,0,8]},"translate":)" + translate + "}]}"),
+                               m.V);
+  };
+  SolveOptions so;
+  so.iterations = 30;
+  const DeformResult folded = deform(m, u_turn(180, "[4,0,-4]"), with_method(Method::Lse), so);
+  EXPECT_TRUE(folded.U.allFinite());
+  EXPECT_GT(folded.errors.folded.count, 0);
+  EXPECT_EQ(folded.errors.folded.count, folded_edges(m.V, folded.U, m.F).count);
+  const std::string report = deform_report_json(m, with_method(Method::Lse), so, folded);
+  EXPECT_THAT(report, HasSubstr("\"folded_edges\": " + std::to_string(folded.errors.folded.count)));
+  ASSERT_FALSE(folded.warnings.empty());
+  EXPECT_THAT(folded.warnings.back(), HasSubstr(std::to_string(folded.errors.folded.count) + " surface edges folded"));
+  EXPECT_THAT(folded.warnings.back(), HasSubstr("edge " + std::to_string(folded.errors.folded.first[0]) + "-" +
+                                                std::to_string(folded.errors.folded.first[1])));
+  for (Method method : {Method::Lse, Method::Arap}) {
+    const DeformResult bent = deform(m, u_turn(90, "[4,0,-4]"), with_method(method), so);
+    EXPECT_EQ(bent.errors.folded.count, 0) << to_string(method);
+    EXPECT_TRUE(bent.warnings.empty()) << to_string(method);
+    EXPECT_THAT(deform_report_json(m, with_method(method), so, bent), HasSubstr("\"folded_edges\": 0"));
+  }
+}

@@ -190,6 +190,7 @@ void LiveDeformer::run() {
       const DeformationErrors e = measure_deformation(rest_, U, vertices, targets);
       frame.volume_change = e.volume_rest != 0 ? (e.volume - e.volume_rest) / e.volume_rest : 0;
       frame.edge_error = e.edge_error;
+      frame.folded_edges = e.folded.count;
     }
     {
       std::lock_guard lock(mutex_);

@@ -30,6 +30,7 @@ struct LiveFrame {
   double factorization_ms = 0;
   double volume_change = 0;           ///< (V' − V) / V
   double edge_error = 0;              ///< RMS relative edge length change
+  int folded_edges = 0;               ///< surface edges folded over (metrics.h folded_edges())
   bool converged = false;
   std::string error;                  ///< what the core threw for this request (empty: fine)
   std::vector<std::string> warnings;  ///< the deformer's notes (parts without constraints that follow)

@@ -761,6 +761,10 @@ void Viewer::draw_panel() {
     if (ImGui::SliderInt("iterations/step", &iterations, 1, 20)) guarded([&] { set_setting("iterations", std::to_string(iterations)); });
     ImGui::Text("volume change  %+.3f %%", 100 * frame_.volume_change);
     ImGui::Text("edge error     %.4f", frame_.edge_error);
+    if (frame_.folded_edges > 0)  // the report's folded_edges: the surface creases or folds over
+      ImGui::TextColored(ImVec4(1.0f, 0.45f, 0.3f, 1.0f), "folded edges   %d", frame_.folded_edges);
+    else
+      ImGui::Text("folded edges   0");
     ImGui::Text("ms/iteration   %.2f   (factor %.0f ms)", frame_.ms_per_iteration, frame_.factorization_ms);
     if (skeleton_ && options_.method == Method::SkeletonArap)
       ImGui::Text("skeleton       %d points, %d edges, spacing %.3g", int(skeleton_->points.rows()),

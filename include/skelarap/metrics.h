@@ -17,11 +17,22 @@ double edge_length_error(const Eigen::MatrixX3d& rest, const Eigen::MatrixX3d& d
 /// Max distance of a constrained vertex from its target.
 double max_target_error(const Eigen::MatrixX3d& deformed, const std::vector<int>& vertices, const Eigen::MatrixX3d& targets);
 
+/// Surface edges where the deformed surface folds: edges shared by exactly two triangles
+/// whose normals turned more than 90° further apart than at rest (a crease or a fold over
+/// that the rest shape does not have: a pinched LSE bend, an arm turned through itself,
+/// one part pulled two ways). Triangles of zero area, at rest or deformed, are skipped.
+struct FoldedEdges {
+  int count = 0;
+  Edge first = {-1, -1};  ///< the one with the smallest vertex indices, {-1, -1} when none
+};
+FoldedEdges folded_edges(const Eigen::MatrixX3d& rest, const Eigen::MatrixX3d& deformed, const Eigen::MatrixX3i& F);
+
 /// The usual figures of one deformation of a mesh.
 struct DeformationErrors {
   double volume_rest = 0, volume = 0, volume_error = 0;
   double edge_error = 0;
   double handle_error = 0;
+  FoldedEdges folded;  ///< folded_edges(): the report's folded_edges
 };
 DeformationErrors measure_deformation(const Mesh& rest, const Eigen::MatrixX3d& deformed,
                                       const std::vector<int>& constrained, const Eigen::MatrixX3d& targets);
