@@ -9,6 +9,7 @@
 #include <skelarap/io.h>
 #include <skelarap/skeleton_extraction.h>
 
+#include <algorithm>
 #include <sstream>
 
 namespace skelarap::viewer {
@@ -20,6 +21,8 @@ struct Panel {
   Eigen::MatrixX3d U;
   Overlay overlay;
   bool translucent = false;
+  std::string name;                   ///< its entry of --panels
+  std::vector<std::string> warnings;  ///< its deformation's
 };
 
 std::vector<std::string> split_list(const std::string& s) {
@@ -64,6 +67,7 @@ Panel make_panel(const Inputs& in, const RenderRequest& r, Method method, bool d
   const DeformResult result = deform(mesh, *in.constraints, options, solve,
                                      method == Method::SkeletonArap ? &*in.skeleton : nullptr, r.skeleton_options);
   panel.U = result.U;
+  panel.warnings = result.all_warnings();
   if (skeleton_edges) panel.overlay.add_skeleton(result.skeleton, panel.U, result.skeleton_positions);
   return panel;
 }
@@ -110,6 +114,7 @@ RenderSummary run_render(const RenderRequest& r) {
         if (!deformed) throw InvalidInput("panel '" + kind + "' needs constraints: -c CONSTRAINTS.json");
         panels.push_back(make_panel(in, r, parse_method(kind), true, false));
       }
+      panels.back().name = kind;
     }
     if (panels.empty()) throw InvalidInput("--panels lists no panel");
   }
@@ -146,7 +151,14 @@ RenderSummary run_render(const RenderRequest& r) {
   const std::uint8_t background[3] = {255, 255, 255};
   const Image image = images.size() == 1 ? images.front() : hstack(images, background);
   write_png(r.output, image);
-  return {image.width, image.height, image.covered_fraction(background), context.description()};
+  RenderSummary summary{image.width, image.height, image.covered_fraction(background), context.description(), {}};
+  for (size_t k = 0; k < panels.size(); ++k)
+    for (const std::string& w : panels[k].warnings) {
+      const std::string named = r.panels.empty() ? w : panels[k].name + " panel: " + w;
+      if (std::find(summary.warnings.begin(), summary.warnings.end(), named) == summary.warnings.end())
+        summary.warnings.push_back(named);
+    }
+  return summary;
 }
 
 }  // namespace skelarap::viewer

@@ -7,6 +7,7 @@
 #include <skelarap/skeleton.h>
 
 #include <string>
+#include <vector>
 
 namespace skelarap::viewer {
 
@@ -33,6 +34,9 @@ struct RenderSummary {
   int width = 0, height = 0;
   double covered = 0;             ///< share of non-background pixels
   std::string context;            ///< how the GL context was made
+  /// The deformations' warnings (the report's: folded edges, skeleton points dropped, ...),
+  /// each once, named by its panel's method when the image has several panels.
+  std::vector<std::string> warnings;
 };
 
 /// Loads, deforms (when constraints are given), renders and writes the PNG
