@@ -8,8 +8,8 @@
 
 #if SKELARAP_HAVE_ASSIMP
 #include <assimp/Exporter.hpp>
-#include <nlohmann/json.hpp>
 #endif
+#include <nlohmann/json.hpp>
 
 #include <algorithm>
 #include <array>
@@ -157,6 +157,43 @@ TEST(Render, LseAndSkeletonArapBendsDiffer) {
   EXPECT_GT(differing_share(lse, skel), 0.005);
   EXPECT_GT(skel.covered(), lse.covered());
   EXPECT_GT(differing_share(rest, skel), 0.02);
+}
+
+TEST(Render, PrintsTheDeformationsWarningsAsDeformDoes) {
+  // render deformed the mesh and dropped the report's warnings: a U-turn that LSE pinches
+  // and folds (the report's folded_edges) rendered with exit 0 and only "wrote ...".
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  skelarap::test::TempDir tmp;
+  const fs::path u_turn = tmp / "u_turn.json";
+  std::ofstream(u_turn) << R"({"groups": [
+      {"name": "base", "select": {"box": {"min": [-2, -2, -2], "max": [2, 2, 0]}}},
+      {"name": "top", "select": {"box": {"min": [-2, -2, 8], "max": [2, 2, 10]}},
+       "rotate": {"axis": [0, 1, 0], "degrees": 180, "center": [0, 0, 8]}, "translate": [4, 0, -4]}]})";
+  const auto folded = [&](const std::string& method) {
+    const CliRun d = cli("deform " + quote(files.mesh) + " -c " + quote(u_turn) + " -m " + method + " -n 10 --report " +
+                         quote(tmp / (method + ".json")) + " -o " + quote(tmp / (method + ".obj")));
+    EXPECT_EQ(d.status, 0) << d.output;
+    return nlohmann::json::parse(std::ifstream(tmp / (method + ".json"))).at("folded_edges").get<int>();
+  };
+  const int lse = folded("lse"), arap = folded("arap");
+  ASSERT_GT(lse, 0);
+  const std::string common = "render " + quote(files.mesh) + " -c " + quote(u_turn) + " -n 10 --size 200x150";
+  const CliRun one = cli(common + " -m lse -o " + quote(tmp / "lse.png"));
+  EXPECT_RENDERED(one);
+  EXPECT_THAT(one.output, ::testing::HasSubstr("warning: " + std::to_string(lse) + " surface edges folded"));
+  // In a strip, each panel's warnings are named by the panel.
+  const CliRun strip = cli(common + " --panels rest,lse,arap -o " + quote(tmp / "strip.png"));
+  EXPECT_RENDERED(strip);
+  EXPECT_THAT(strip.output, ::testing::HasSubstr("warning: lse panel: " + std::to_string(lse) + " surface edges folded"));
+  if (arap > 0)
+    EXPECT_THAT(strip.output, ::testing::HasSubstr("warning: arap panel: " + std::to_string(arap) + " surface edge"));
+  EXPECT_THAT(strip.output, ::testing::Not(::testing::HasSubstr("rest panel")));
+  // The protocol's bend folds nothing with LSE on this capsule: no warning.
+  const CliRun bend = cli("render " + quote(files.mesh) + " -c " + quote(files.constraints) +
+                          " -m lse -n 10 --size 200x150 -o " + quote(tmp / "bend.png"));
+  EXPECT_RENDERED(bend);
+  EXPECT_THAT(bend.output, ::testing::Not(::testing::HasSubstr("warning")));
 }
 
 TEST(Render, SkeletonEdgesAreDrawn) {
@@ -890,6 +927,28 @@ TEST(Viewer, AFailedScreenshotNamesItsLine) {
   EXPECT_EQ(r.status, 1) << r.output;
   EXPECT_THAT(r.output, ::testing::HasSubstr("line 2 (screenshot): image " + shot.string()));
   EXPECT_THAT(r.output, ::testing::HasSubstr("does not exist"));
+}
+
+TEST(Viewer, NegativeFrameCountsAndBrushRadiiFailNamingTheLine) {
+  // wait-frames -1 waited no frame and brush with a radius of -5 selected nothing, both
+  // without a word, and the script went on (exit code 0): a mistyped argument.
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_DISPLAY();
+  skelarap::test::TempDir tmp;
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"wait-frames -1", "line 2 (wait-frames): the number of frames must be 0 or more, got '-1'"},
+      {"brush handle 400 300 -5", "line 2 (brush): the brush radius must be a number of pixels above 0, got '-5'"},
+      {"unbrush handle 400 300 0", "line 2 (unbrush): the brush radius must be a number of pixels above 0, got '0'"}};
+  for (const auto& [line, message] : cases) {
+    SCOPED_TRACE(line);
+    const CliRun r = view_script(quote(files.mesh), "wait-frames 1\n" + line + "\nquit\n", tmp.path);
+    if (r.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << r.output;
+    EXPECT_EQ(r.status, 1) << r.output;
+    EXPECT_THAT(r.output, ::testing::HasSubstr(message));
+  }
+  // Zero frames is no wait, and a positive radius brushes.
+  EXPECT_VIEWED(view_script(quote(files.mesh), "wait-frames 0\nbrush handle 400 300 30\nquit\n", tmp.path));
 }
 
 TEST(Viewer, WaitConvergedTimeoutIsBounded) {

@@ -136,7 +136,9 @@ void ScriptRunner::execute(const ScriptCommand& c, ScriptControl& control) {
     control.select_box(a[0], to_float(a[1]), to_float(a[2]), to_float(a[3]), to_float(a[4]), c.name == "select-box");
   } else if (c.name == "brush" || c.name == "unbrush") {
     expect_args(c, 4);
-    control.brush(a[0], to_float(a[1]), to_float(a[2]), to_float(a[3]), c.name == "brush");
+    const float radius = to_float(a[3]);
+    if (!(radius > 0)) throw InvalidInput("the brush radius must be a number of pixels above 0, got '" + a[3] + "'");
+    control.brush(a[0], to_float(a[1]), to_float(a[2]), radius, c.name == "brush");
   } else if (c.name == "select-vertices") {
     if (a.size() < 2) throw InvalidInput("select-vertices takes a group and vertex indices");
     std::vector<int> vertices;
@@ -165,7 +167,9 @@ void ScriptRunner::execute(const ScriptCommand& c, ScriptControl& control) {
     control.frame_all();
   } else if (c.name == "wait-frames") {
     expect_args(c, 1);
-    frames_to_wait_ = std::max(0, parse_integer(a[0]));
+    const int frames = parse_integer(a[0]);
+    if (frames < 0) throw InvalidInput("the number of frames must be 0 or more, got '" + a[0] + "'");
+    frames_to_wait_ = frames;
   } else if (c.name == "wait-converged") {
     if (a.size() > 1) throw InvalidInput("wait-converged takes at most a timeout in seconds");
     const double seconds = a.empty() ? 120.0 : parse_number(a[0]);

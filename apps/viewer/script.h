@@ -8,7 +8,7 @@
 ///   new-anchor-group NAME          a new (empty) anchor group
 ///   select-box GROUP x0 y0 x1 y1   add the vertices drawn inside the box (through the mesh)
 ///   deselect-box GROUP x0 y0 x1 y1 remove them
-///   brush GROUP x y r              add the vertices within r pixels of (x, y)
+///   brush GROUP x y r              add the vertices within r pixels of (x, y) (r above 0)
 ///   unbrush GROUP x y r            remove them
 ///   select-vertices GROUP i j ...  add vertices by index
 ///   select-bone GROUP BONE [W]     add the vertices a rigged scene binds to BONE by at least W
@@ -19,7 +19,7 @@
 ///   method lse|arap|skeleton-arap  coupling two-way|one-way   skeleton-weight L   axis-weight A   poisson-ratio NU
 ///   volume off|global|per-bone     (not with lse; per-bone: skeleton-arap only)   iterations N (per step, 1 to 1000)
 ///   view front|side|top|...        frame
-///   wait-frames N                  wait-converged [SECONDS]   (more than 0, at most 86400 (a day),
+///   wait-frames N (0 or more)      wait-converged [SECONDS]   (more than 0, at most 86400 (a day),
 ///                                  default 120 s, then an error; also an error when the deformation failed)
 ///   screenshot PATH                the 3D view without the panel, PNG (PATH must end in .png)
 ///   screenshot-window PATH         the whole window, panel included
