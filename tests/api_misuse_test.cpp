@@ -138,6 +138,10 @@ TEST(ApiMisuse, VolumesAndErrorFiguresRefusePositionsOfAnotherMesh) {
               ThrowsMessage<InvalidInput>(HasSubstr("edge_length_error: the deformed positions: 10 rows")));
   EXPECT_THAT([&] { edge_length_error(few, few, unique_edges(m.F)); },
               ThrowsMessage<InvalidInput>(HasSubstr("outside the 10 positions given")));
+  EXPECT_THAT([&] { folded_edges(m.V, few, m.F); },
+              ThrowsMessage<InvalidInput>(HasSubstr("folded_edges: the deformed positions: 10 rows")));
+  EXPECT_THAT([&] { folded_edges(few, few, m.F); },
+              ThrowsMessage<InvalidInput>(HasSubstr("folded_edges: face ")));
 
   const SkeletonEdges edges = correlate_skeleton(m, test::z_axis_chain({0, 4, 8}));
   const Eigen::MatrixX3d two_points = edges.points.topRows(2);
