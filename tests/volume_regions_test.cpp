@@ -110,6 +110,34 @@ TEST(VolumeRegions, PerBoneHeldAfterEveryWarmStartedIteration) {
   }
 }
 
+TEST(VolumeRegions, PerBoneKeepsTheConstrainedVerticesExactlyOnTheirTargets) {
+  // Hard constraints put the constrained vertices on their targets exactly, with the
+  // per-bone constraint too. In the direct mode (8 regions) the result's rows came from
+  // the combination in the volume frame, (x − c)·s + Σ μ D taken back out of it, which
+  // moved an anchor whose coordinate the frame's centre rounds (the base, z ≈ −1 about
+  // c_z = 4) by an ulp: `skelarap_bench --drags` reported a handle error of 1.1e-16 of
+  // the diagonal on the cactus's 9 regions.
+  const Mesh m = make_capsule(1, 8, 16, 32);
+  const auto c = test::capsule_bend(m);
+  for (const Skeleton& skeleton : {two_bone_capsule_skeleton(), capsule_chain(8)}) {
+    const SkeletonEdges s = correlate_skeleton(m, skeleton);
+    Deformer d(m, skeleton_volume_options(VolumeConstraint::PerBone), &s);
+    d.set_constraints(c.vertices);
+    Eigen::MatrixX3d U;
+    SolveOptions so;
+    so.iterations = 3;
+    for (int frame = 0; frame < 3; ++frame) {
+      const SolveReport r = d.solve(c.targets, U, so);
+      so.warm_start = true;
+      int off = 0;
+      for (size_t k = 0; k < c.vertices.size(); ++k)
+        off += U.row(c.vertices[k]) != c.targets.row(static_cast<Eigen::Index>(k));
+      EXPECT_EQ(off, 0) << d.volume_regions().count << " regions, frame " << frame;
+      EXPECT_EQ(r.handle_error, 0) << d.volume_regions().count << " regions, frame " << frame;
+    }
+  }
+}
+
 TEST(VolumeRegions, PerBoneRigidMotionStaysRigid) {
   const Mesh m = make_capsule(1, 8, 16, 24);
   const SkeletonEdges s = correlate_skeleton(m, two_bone_capsule_skeleton());

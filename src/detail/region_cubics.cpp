@@ -358,9 +358,13 @@ void RegionCubics::combined_positions(const Eigen::VectorXd& mu, Eigen::MatrixX3
   if (!direct_) return;
   combine(mu);
   const double length = 1 / frame_.scale;  // exact: a power of two
+  // A coordinate the combination left where it was (a constrained vertex: its directions
+  // are zero) keeps X's own value: taken out of the frame it could come back an ulp off
+  // (x − c rounds where c is far from x), and a hard constraint is met exactly.
   parallel_for_blocks(n_, [&](int lo, int hi) {
     for (int i = lo; i < hi; ++i)
-      for (int c = 0; c < 3; ++c) X(i, c) = trial_[i].v[c] * length + frame_.origin[c];
+      for (int c = 0; c < 3; ++c)
+        if (trial_[i].v[c] != positions_[i].v[c]) X(i, c) = trial_[i].v[c] * length + frame_.origin[c];
   }, kParallelRows, 4096);
 }
 
