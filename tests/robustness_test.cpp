@@ -1518,6 +1518,29 @@ TEST(RobustCli, MisusedOptionsAreErrorsWithExitCodeOne) {
   EXPECT_EQ(cli("deform --help").status, 0);
 }
 
+// `--volume global` works with every ARAP method (README: `-m arap --volume global`);
+// only per-bone needs the skeleton. The help said "(skeleton-arap; closed meshes)" of
+// the whole option.
+TEST(RobustCli, HelpSaysOnlyPerBoneVolumeNeedsTheSkeletonMethod) {
+  const CliRun help = cli("deform --help");
+  ASSERT_EQ(help.status, 0);
+  const size_t at = help.output.find("--volume TEXT");
+  ASSERT_NE(at, std::string::npos) << help.output;
+  const std::string line = help.output.substr(at, help.output.find('\n', help.output.find("volume constraint", at)) - at);
+  EXPECT_THAT(line, HasSubstr("per-bone: -m skeleton-arap")) << line;
+  EXPECT_THAT(line, ::testing::Not(HasSubstr("(skeleton-arap;"))) << line;
+  test::TempDir dir;
+  write_mesh(dir / "capsule.off", make_capsule(1, 8, 8, 12));
+  write_text_file_atomically(dir / "bend.json", R"({"groups":[
+      {"name":"base","select":{"box":{"min":[-2,-2,-2],"max":[2,2,0]}}},
+      {"name":"top","select":{"box":{"min":[-2,-2,8],"max":[2,2,10]}},"translate":[5,0,-3]}]})");
+  const std::string run = "deform " + quote(dir / "capsule.off") + " -c " + quote(dir / "bend.json") + " -n 2 ";
+  EXPECT_EQ(cli(run + "-m arap --volume global").status, 0);
+  const CliRun per_bone = cli(run + "-m arap --volume per-bone");
+  EXPECT_EQ(per_bone.status, 1);
+  EXPECT_THAT(per_bone.output, HasSubstr("skeleton-arap"));
+}
+
 // === inputs kept from fuzzing ============================================================
 
 namespace {

@@ -90,7 +90,7 @@ struct MethodArguments {
         ->capture_default_str()
         ->check(at_least_one());
     correlation.add_to(app);
-    app->add_option("--volume", deform.volume, "volume constraint: off | global | per-bone (skeleton-arap; closed meshes)")->capture_default_str();
+    app->add_option("--volume", deform.volume, "volume constraint: off | global | per-bone (per-bone: -m skeleton-arap; closed meshes)")->capture_default_str();
     app->add_option("--volume-scale", deform.volume_scale, "target volume = S x rest volume")->capture_default_str()->check(weight_factor());
     app->add_option("--volume-refresh", deform.volume_refresh, "recompute the volume direction every N iterations")
         ->capture_default_str()

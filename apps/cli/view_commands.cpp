@@ -60,7 +60,7 @@ void add_view_commands(CLI::App& app) {
   r->add_option("--skeleton-weight", render->skeleton_weight, "lambda, the factor on skeleton edge weights")
       ->capture_default_str()
       ->check(skelarap::cli::weight_factor());
-  r->add_option("--volume", render->volume, "volume constraint: off | global | per-bone (skeleton-arap; closed meshes)")->capture_default_str();
+  r->add_option("--volume", render->volume, "volume constraint: off | global | per-bone (per-bone: -m skeleton-arap; closed meshes)")->capture_default_str();
   render_correlation->add_to(r);
   r->add_option("-o,--output", render->output, "output PNG")->required();
   r->add_option("--size", render->size, "image size WxH")->capture_default_str();
