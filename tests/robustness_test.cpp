@@ -956,19 +956,19 @@ struct CliInputs {
 }  // namespace
 
 namespace {
-// The error columns of `skelarap demo`'s tables (volume, edge and handle error; not the
-// times), by "shape/method": from its output, or from the README's copy of it.
-std::map<std::string, std::array<double, 3>> demo_table(const std::string& text) {
+// The error columns of `skelarap demo`'s tables (volume, edge and handle error, folded
+// edges; not the times), by "shape/method": from its output, or from the README's copy of it.
+std::map<std::string, std::array<double, 4>> demo_table(const std::string& text) {
   static const std::regex shape_line(R"(^(\w+) \(\d+ vertices\), \d+ iterations:)");
-  static const std::regex row(R"(^  (\S+(?: \S+)*?)\s{2,}([0-9.]+)\s+([0-9.]+)\s+([0-9.]+)\s+[0-9.]+\s*$)");
-  std::map<std::string, std::array<double, 3>> table;
+  static const std::regex row(R"(^  (\S+(?: \S+)*?)\s{2,}([0-9.]+)\s+([0-9.]+)\s+([0-9.]+)\s+(\d+)\s+[0-9.]+\s*$)");
+  std::map<std::string, std::array<double, 4>> table;
   std::istringstream in(text);
   std::string line, shape;
   std::smatch m;
   while (std::getline(in, line)) {
     if (std::regex_search(line, m, shape_line)) shape = m[1];
     else if (!shape.empty() && std::regex_match(line, m, row))
-      table[shape + "/" + m[1].str()] = {std::stod(m[2]), std::stod(m[3]), std::stod(m[4])};
+      table[shape + "/" + m[1].str()] = {std::stod(m[2]), std::stod(m[3]), std::stod(m[4]), std::stod(m[5])};
   }
   return table;
 }
@@ -993,6 +993,7 @@ TEST(RobustCli, DemoWritesEveryMethodAndItsReport) {
   for (const auto& [key, errors] : printed) {
     ASSERT_TRUE(documented.count(key)) << key << " is not in the README's demo table";
     for (int k = 0; k < 3; ++k) EXPECT_NEAR(errors[k], documented.at(key)[k], 1.5e-4) << key << " column " << k;
+    EXPECT_EQ(errors[3], documented.at(key)[3]) << key << " folded edges";
   }
   for (const std::string shape : {"capsule", "cactus"}) {
     std::vector<std::string> files = {"rest.obj", "lse.obj", "arap.obj", "skeleton-arap.obj", "skeleton-arap-volume.obj",
@@ -1003,15 +1004,19 @@ TEST(RobustCli, DemoWritesEveryMethodAndItsReport) {
     const auto report = nlohmann::json::parse(in);
     const auto& runs = report.at("runs");
     ASSERT_EQ(runs.size(), extracted ? 5u : 4u) << shape;
-    std::map<std::string, double> volume_error;
+    std::map<std::string, double> volume_error, edge_error;
     for (const auto& run : runs) {
       const std::string key = run.at("method").get<std::string>() + "/" + run.at("volume_constraint").get<std::string>();
       if (!run.contains("skeleton")) volume_error[key] = run.at("volume_error").get<double>();
+      if (!run.contains("skeleton")) edge_error[key] = run.at("edge_error").get<double>();
       EXPECT_LT(run.at("handle_error").get<double>(), 1e-9) << shape << " " << key;
+      // The demo's poses are sound ones (the cactus's top turned with its bend): the
+      // rotation-aware methods leave no crease.
+      if (key != "lse/off") EXPECT_EQ(run.at("folded_edges").get<int>(), 0) << shape << " " << key;
     }
     EXPECT_LT(volume_error.at("skeleton-arap/global"), 1e-10) << shape;
     EXPECT_LT(volume_error.at("skeleton-arap/off"), volume_error.at("arap/off")) << shape;
-    EXPECT_LT(volume_error.at("arap/off"), volume_error.at("lse/off")) << shape;
+    EXPECT_LT(edge_error.at("arap/off"), edge_error.at("lse/off")) << shape;
     // The files it writes repeat its skeleton-ARAP run with `skelarap deform`.
     const fs::path dir = tmp.path / shape;
     const CliRun again = cli("deform " + quote(dir / "rest.obj") + " -c " + quote(dir / "constraints.json") +

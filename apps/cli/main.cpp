@@ -325,14 +325,17 @@ struct DemoScene {
 
 int run_demo(const std::string& out_dir) {
   // The capsule bend of the benchmark protocol, and a branched cactus whose trunk top
-  // is bent the same way (the arms are free).
+  // is bent the same way and turned with the bend, as an animator would pose it (the
+  // arms are free): moved but not turned, the top creases the trunk at its edge (the
+  // report's folded_edges: 5 with ARAP, 14 with the extracted skeleton).
   const std::vector<DemoScene> scenes = {
       {"capsule", make_capsule(1.0, 8.0, 32, 64), capsule_skeleton(8.0), R"({ "groups": [
         { "name": "base", "select": { "box": { "min": [-2, -2, -2], "max": [2, 2, 0] } } },
         { "name": "top",  "select": { "box": { "min": [-2, -2, 8], "max": [2, 2, 10] } }, "translate": [5, 0, -3] } ] })"},
       {"cactus", make_cactus(), cactus_skeleton(), R"({ "groups": [
         { "name": "base", "select": { "box": { "min": [-2, -2, -2], "max": [2, 2, 0] } } },
-        { "name": "top",  "select": { "box": { "min": [-1.2, -1.2, 8], "max": [1.2, 1.2, 10] } }, "translate": [5, 0, -3] } ] })"}};
+        { "name": "top",  "select": { "box": { "min": [-1.2, -1.2, 8], "max": [1.2, 1.2, 10] } },
+          "rotate": { "axis": [0, 1, 0], "degrees": 90, "center": [0, 0, 8] }, "translate": [5, 0, -3] } ] })"}};
   OutputTransaction written;  // all the demo's files, or none (a full disk half way)
   for (const DemoScene& scene : scenes) {
     const fs::path dir = fs::path(out_dir) / scene.name;
@@ -345,7 +348,8 @@ int run_demo(const std::string& out_dir) {
     write_text_file_atomically(written.will_write(dir / "skeleton.json"), skeleton_json(scene.skeleton));
     json reports = json::array();
     std::printf("%s (%d vertices), 100 iterations:\n", scene.name.c_str(), scene.mesh.vertex_count());
-    std::printf("  %-22s %12s %12s %10s %12s\n", "method", "volume_err", "edge_err", "handle_err", "ms/iter");
+    std::printf("  %-22s %12s %12s %10s %7s %12s\n", "method", "volume_err", "edge_err", "handle_err", "folded",
+                "ms/iter");
     // The three methods on the shape's own skeleton, skeleton-ARAP once more holding
     // the volume exactly (--volume global), then skeleton-ARAP on a skeleton extracted
     // from the mesh (when built with CGAL), as `-s auto` does.
@@ -379,8 +383,8 @@ int run_demo(const std::string& out_dir) {
       json report = json::parse(deform_report_json(scene.mesh, o, so, r));
       if (run.skeleton == &extracted) report["skeleton"] = "extracted";
       reports.push_back(report);
-      std::printf("  %-22s %12.4f %12.4f %10.2g %12.3f\n", run.label.c_str(), r.errors.volume_error, r.errors.edge_error,
-                  r.errors.handle_error, 1e3 * r.solve.seconds_per_iteration);
+      std::printf("  %-22s %12.4f %12.4f %10.2g %7d %12.3f\n", run.label.c_str(), r.errors.volume_error,
+                  r.errors.edge_error, r.errors.handle_error, r.errors.folded.count, 1e3 * r.solve.seconds_per_iteration);
     }
     write_text_file_atomically(written.will_write(dir / "report.json"), json{{"shape", scene.name}, {"runs", reports}}.dump(2) + "\n");
   }
