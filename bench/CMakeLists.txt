@@ -37,3 +37,8 @@ endif()
 # Where a deformation loses volume, per skeleton point's slice (docs/results.md, cactus study).
 add_executable(volume_slices volume_slices.cpp)
 target_link_libraries(volume_slices PRIVATE skelarap::skelarap nlohmann_json::nlohmann_json CLI11::CLI11)
+
+# The figures of a frame: measure_deformation against DeformationMeter (the editor's).
+add_executable(metrics_bench metrics_bench.cpp)
+target_link_libraries(metrics_bench PRIVATE skelarap::skelarap nlohmann_json::nlohmann_json CLI11::CLI11)
+target_compile_definitions(metrics_bench PRIVATE SKELARAP_SHARED_DIR="${SKELARAP_SHARED_DIR}")

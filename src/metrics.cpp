@@ -12,20 +12,40 @@ double volume_error(double rest_volume, double volume) {
   return rest_volume == 0 ? 0 : std::abs(volume - rest_volume) / std::abs(rest_volume);
 }
 
+namespace {
+// sqrt(mean over the edges of ((l' − l) / l)²), the rest lengths l given (all positive).
+double relative_length_rms(const std::vector<Edge>& edges, const std::vector<double>& rest_length,
+                           const Eigen::MatrixX3d& deformed) {
+  double sum = 0;
+  for (size_t k = 0; k < edges.size(); ++k) {
+    const double l = rest_length[k];
+    const double ld = (deformed.row(edges[k][0]) - deformed.row(edges[k][1])).norm();
+    sum += ((ld - l) / l) * ((ld - l) / l);
+  }
+  return edges.empty() ? 0 : std::sqrt(sum / static_cast<double>(edges.size()));
+}
+
+// The edges of positive rest length, and those lengths (a zero-length edge has no
+// relative change).
+void edges_of_positive_length(const Eigen::MatrixX3d& rest, const std::vector<Edge>& edges, std::vector<Edge>& kept,
+                              std::vector<double>& length) {
+  for (const Edge& e : edges) {
+    const double l = (rest.row(e[0]) - rest.row(e[1])).norm();
+    if (l <= 0) continue;
+    kept.push_back(e);
+    length.push_back(l);
+  }
+}
+}  // namespace
+
 double edge_length_error(const Eigen::MatrixX3d& rest, const Eigen::MatrixX3d& deformed, const std::vector<Edge>& edges) {
   detail::require_rows(deformed.rows(), rest.rows(), "edge_length_error", "the deformed positions", "one row per rest position");
   for (const Edge& e : edges)
     for (int end : e) detail::require_index(end, rest.rows(), "edge_length_error", "an edge has the vertex");
-  double sum = 0;
-  long count = 0;
-  for (const Edge& e : edges) {
-    const double l = (rest.row(e[0]) - rest.row(e[1])).norm();
-    if (l <= 0) continue;
-    const double ld = (deformed.row(e[0]) - deformed.row(e[1])).norm();
-    sum += ((ld - l) / l) * ((ld - l) / l);
-    ++count;
-  }
-  return count ? std::sqrt(sum / count) : 0;
+  std::vector<Edge> kept;
+  std::vector<double> length;
+  edges_of_positive_length(rest, edges, kept, length);
+  return relative_length_rms(kept, length, deformed);
 }
 
 double max_target_error(const Eigen::MatrixX3d& deformed, const std::vector<int>& vertices, const Eigen::MatrixX3d& targets) {
@@ -38,12 +58,24 @@ double max_target_error(const Eigen::MatrixX3d& deformed, const std::vector<int>
   return e;
 }
 
-FoldedEdges folded_edges(const Eigen::MatrixX3d& rest, const Eigen::MatrixX3d& deformed, const Eigen::MatrixX3i& F) {
-  detail::require_rows(deformed.rows(), rest.rows(), "folded_edges", "the deformed positions", "one row per rest position");
-  detail::require_faces_in_range(F, rest.rows(), "folded_edges");
-  // Every side of every face as (smaller vertex, larger vertex, face); the edges with
-  // exactly two sides are the ones with a dihedral angle.
-  std::vector<std::array<int, 3>> sides;
+namespace {
+// The normal of face f of F with positions V, not normalized.
+Eigen::Vector3d face_normal(const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F, Eigen::Index f) {
+  const Eigen::Vector3d a = V.row(F(f, 0)), b = V.row(F(f, 1)), c = V.row(F(f, 2));
+  return (b - a).cross(c - a);
+}
+
+// The angle between two normals, accurate near 0 and pi; negative when one is zero.
+double normal_angle(const Eigen::Vector3d& n, const Eigen::Vector3d& m) {
+  const double s = n.cross(m).norm(), c = n.dot(m);
+  return s == 0 && c == 0 ? -1.0 : std::atan2(s, c);
+}
+
+// Calls hinge(a, b, f, g) for every edge (a < b) shared by exactly two faces f, g, in
+// increasing (a, b).
+template <class Hinge>
+void for_each_hinge(const Eigen::MatrixX3i& F, Hinge hinge) {
+  std::vector<std::array<int, 3>> sides;  // (smaller vertex, larger vertex, face)
   sides.reserve(static_cast<size_t>(3 * F.rows()));
   for (int f = 0; f < F.rows(); ++f)
     for (int k = 0; k < 3; ++k) {
@@ -51,43 +83,71 @@ FoldedEdges folded_edges(const Eigen::MatrixX3d& rest, const Eigen::MatrixX3d& d
       sides.push_back({std::min(a, b), std::max(a, b), f});
     }
   std::sort(sides.begin(), sides.end());
-  const auto normal = [&F](const Eigen::MatrixX3d& V, int f) -> Eigen::Vector3d {
-    const Eigen::Vector3d a = V.row(F(f, 0)), b = V.row(F(f, 1)), c = V.row(F(f, 2));
-    return (b - a).cross(c - a);
-  };
-  // The angle between two normals, accurate near 0 and pi; negative when one is zero.
-  const auto angle = [](const Eigen::Vector3d& n, const Eigen::Vector3d& m) {
-    const double s = n.cross(m).norm(), c = n.dot(m);
-    return s == 0 && c == 0 ? -1.0 : std::atan2(s, c);
-  };
-  FoldedEdges folded;
   for (size_t i = 0; i < sides.size();) {
     size_t j = i + 1;
     while (j < sides.size() && sides[j][0] == sides[i][0] && sides[j][1] == sides[i][1]) ++j;
-    if (j - i == 2) {
-      const int f = sides[i][2], g = sides[i + 1][2];
-      const double at_rest = angle(normal(rest, f), normal(rest, g));
-      const double now = angle(normal(deformed, f), normal(deformed, g));
-      if (at_rest >= 0 && now >= 0 && now - at_rest > std::acos(0.0)) {
-        if (folded.count++ == 0) folded.first = {sides[i][0], sides[i][1]};
-      }
-    }
+    if (j - i == 2) hinge(sides[i][0], sides[i][1], sides[i][2], sides[i + 1][2]);
     i = j;
   }
+}
+
+// A hinge folds when its normals turned more than 90° further apart than at rest: the
+// angle between them above a + 90°, a the rest angle, i.e. their cosine below −sin a (a
+// hinge with a ≥ 90° cannot: the angle is at most 180°). In cosines, so that a frame
+// takes no arc tangent per hinge; the same test for the meter and folded_edges().
+bool can_fold(double rest_angle) { return rest_angle >= 0 && rest_angle < std::acos(0.0); }
+bool folds(double fold_cosine, const Eigen::Vector3d& n, const Eigen::Vector3d& m) {
+  const double lengths = std::sqrt(n.squaredNorm() * m.squaredNorm());
+  return lengths > 0 && n.dot(m) < fold_cosine * lengths;
+}
+}  // namespace
+
+FoldedEdges folded_edges(const Eigen::MatrixX3d& rest, const Eigen::MatrixX3d& deformed, const Eigen::MatrixX3i& F) {
+  detail::require_rows(deformed.rows(), rest.rows(), "folded_edges", "the deformed positions", "one row per rest position");
+  detail::require_faces_in_range(F, rest.rows(), "folded_edges");
+  FoldedEdges folded;
+  for_each_hinge(F, [&](int a, int b, int f, int g) {
+    const double at_rest = normal_angle(face_normal(rest, F, f), face_normal(rest, F, g));
+    if (can_fold(at_rest) && folds(-std::sin(at_rest), face_normal(deformed, F, f), face_normal(deformed, F, g)))
+      if (folded.count++ == 0) folded.first = {a, b};
+  });
   return folded;
 }
 
 DeformationErrors measure_deformation(const Mesh& rest, const Eigen::MatrixX3d& deformed,
                                       const std::vector<int>& constrained, const Eigen::MatrixX3d& targets) {
-  detail::require_rows(deformed.rows(), rest.V.rows(), "measure_deformation", "the deformed positions",
+  return DeformationMeter(rest).measure(deformed, constrained, targets);
+}
+
+DeformationMeter::DeformationMeter(const Mesh& rest) : rest_(rest) {
+  detail::require_faces_in_range(rest.F, rest.V.rows(), "measure_deformation");
+  volume_rest_ = signed_volume(rest.V, rest.F);
+  edges_of_positive_length(rest.V, unique_edges(rest.F), edges_, length_);
+  for_each_hinge(rest.F, [&](int a, int b, int f, int g) {
+    const double at_rest = normal_angle(face_normal(rest.V, rest.F, f), face_normal(rest.V, rest.F, g));
+    if (can_fold(at_rest)) hinges_.push_back({f, g, {a, b}, -std::sin(at_rest)});
+  });
+}
+
+FoldedEdges DeformationMeter::folded(const Eigen::MatrixX3d& deformed) const {
+  FoldedEdges folded;
+  for (const Hinge& h : hinges_)
+    if (folds(h.fold_cosine, face_normal(deformed, rest_.F, h.f), face_normal(deformed, rest_.F, h.g)))
+      if (folded.count++ == 0) folded.first = h.edge;
+  return folded;
+}
+
+DeformationErrors DeformationMeter::measure(const Eigen::MatrixX3d& deformed, const std::vector<int>& constrained,
+                                            const Eigen::MatrixX3d& targets) const {
+  detail::require_rows(deformed.rows(), rest_.V.rows(), "measure_deformation", "the deformed positions",
                        "one row per vertex of the rest mesh");
   DeformationErrors m;
-  m.volume_rest = signed_volume(rest.V, rest.F);
-  m.volume = signed_volume(deformed, rest.F);
+  m.volume_rest = volume_rest_;
+  m.volume = signed_volume(deformed, rest_.F);
   m.volume_error = volume_error(m.volume_rest, m.volume);
-  m.edge_error = edge_length_error(rest.V, deformed, unique_edges(rest.F));
+  m.edge_error = relative_length_rms(edges_, length_, deformed);
   m.handle_error = max_target_error(deformed, constrained, targets);
-  m.folded = folded_edges(rest.V, deformed, rest.F);
+  m.folded = folded(deformed);
   return m;
 }
 

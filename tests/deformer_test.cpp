@@ -693,6 +693,44 @@ TEST(FoldedEdges, CountsHingesTurnedMoreThanNinetyDegreesBeyondTheirRestAngle) {
   EXPECT_EQ(folded_edges(rest.topRows(3), rest.topRows(3), F.topRows(1)).count, 0);
 }
 
+TEST(FoldedEdges, TheMeterGivesTheFiguresOfTheFunctionsToTheBitFrameAfterFrame) {
+  // The editor measures every frame with one DeformationMeter: the same figures as the
+  // functions that find the edges and hinges each time, a zero-length edge and a face of
+  // zero rest area included (both left out by both), on a bend and on a U-turn that LSE
+  // pinches (folds).
+  Mesh m = make_capsule(1, 8, 16, 24);
+  m.V.row(m.F(0, 1)) = m.V.row(m.F(0, 0));  // face 0 collapses to an edge, edge 0-1 to a point
+  const auto constraints = [&m](const std::string& top) {
+    return resolve_constraints(parse_constraints(R"({"groups":[
+        {"name":"base","select":{"box":{"min":[-2,-2,-2],"max":[2,2,0]}}},
+        {"name":"top","select":{"box":{"min":[-2,-2,8],"max":[2,2,10]}},)" + top + "}]}"),
+                               m.V);
+  };
+  const ResolvedConstraints bend = constraints(R"("translate":[4,0,-5])");
+  const ResolvedConstraints u_turn = constraints(R"("rotate":{"axis":[0,1,0],"degrees":180,"center":[0,0,8]},"translate":[4,0,-4])");
+  const DeformationMeter meter(m);
+  int folded_frames = 0;
+  for (const ResolvedConstraints* c : {&bend, &u_turn})
+    for (Method method : {Method::Lse, Method::Arap}) {
+      SolveOptions so;
+      so.iterations = 5;
+      const DeformResult r = deform(m, *c, with_method(method), so);
+      const DeformationErrors e = meter.measure(r.U, c->vertices, c->targets);
+      EXPECT_EQ(e.volume_rest, signed_volume(m.V, m.F));
+      EXPECT_EQ(e.volume, signed_volume(r.U, m.F));
+      EXPECT_EQ(e.edge_error, edge_length_error(m.V, r.U, unique_edges(m.F))) << to_string(method);
+      EXPECT_EQ(e.handle_error, max_target_error(r.U, c->vertices, c->targets));
+      const FoldedEdges f = folded_edges(m.V, r.U, m.F);
+      EXPECT_EQ(e.folded.count, f.count) << to_string(method);
+      EXPECT_EQ(e.folded.first, f.first) << to_string(method);
+      EXPECT_EQ(r.errors.edge_error, e.edge_error);
+      folded_frames += e.folded.count > 0;
+    }
+  EXPECT_GT(folded_frames, 0);  // the hinge comparison was tried on folds, not only on none
+  EXPECT_THAT([&] { meter.measure(m.V.topRows(10), bend.vertices, bend.targets); },
+              ThrowsMessage<InvalidInput>(HasSubstr("measure_deformation: the deformed positions: 10 rows")));
+}
+
 TEST(FoldedEdges, TheReportCountsThemAndWarnsWhenABendFoldsTheSurface) {
   // The capsule's top turned 180 degrees into a U: LSE, which does not turn the surface's
   // detail, pinches the bend and folds it; a 90-degree turn folds nothing, nor does the

@@ -18,7 +18,7 @@ constexpr double kStill = 1e-10;
 }  // namespace
 
 LiveDeformer::LiveDeformer(const Mesh& rest, std::optional<SkeletonEdges> skeleton)
-    : rest_(rest), skeleton_(std::move(skeleton)), diagonal_(bounding_box_diagonal(rest.V)) {
+    : rest_(rest), meter_(rest), skeleton_(std::move(skeleton)), diagonal_(bounding_box_diagonal(rest.V)) {
   frame_.U = rest_.V;
   worker_ = std::thread([this] { run(); });
 }
@@ -187,7 +187,7 @@ void LiveDeformer::run() {
     frame.error = error;
     if (deformer && error.empty()) frame.warnings = deformer->warnings();
     if (error.empty()) {
-      const DeformationErrors e = measure_deformation(rest_, U, vertices, targets);
+      const DeformationErrors e = meter_.measure(U, vertices, targets);
       frame.volume_change = e.volume_rest != 0 ? (e.volume - e.volume_rest) / e.volume_rest : 0;
       frame.edge_error = e.edge_error;
       frame.folded_edges = e.folded.count;

@@ -7,6 +7,7 @@
 
 #include <skelarap/deformer.h>
 #include <skelarap/mesh.h>
+#include <skelarap/metrics.h>
 #include <skelarap/skeleton.h>
 
 #include <condition_variable>
@@ -71,6 +72,7 @@ class LiveDeformer {
   void post_locked();  // bumps the generation and wakes the worker
 
   const Mesh rest_;
+  const DeformationMeter meter_;  // the panel's figures of every frame
   const std::optional<SkeletonEdges> skeleton_;
   const double diagonal_;  // of the rest bounding box: the scale of "no longer moving"
 

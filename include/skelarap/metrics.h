@@ -40,4 +40,31 @@ struct DeformationErrors {
 DeformationErrors measure_deformation(const Mesh& rest, const Eigen::MatrixX3d& deformed,
                                       const std::vector<int>& constrained, const Eigen::MatrixX3d& targets);
 
+/// measure_deformation() for many deformations of one rest mesh, with what depends on the
+/// rest alone (its volume, edges and their lengths, the hinges of two triangles and their
+/// rest angles) found once: the editor measures every frame, and finding the edges and
+/// hinges again (two sorts of the faces' sides) took longer than the iteration itself.
+/// The figures are the same to the bit.
+class DeformationMeter {
+ public:
+  explicit DeformationMeter(const Mesh& rest);
+  /// InvalidInput, naming the function and the element, when deformed is not one row per
+  /// rest vertex, the targets not one per constrained vertex or a constrained index not a vertex.
+  DeformationErrors measure(const Eigen::MatrixX3d& deformed, const std::vector<int>& constrained,
+                            const Eigen::MatrixX3d& targets) const;
+
+ private:
+  struct Hinge {
+    int f, g;            ///< the two faces
+    Edge edge;           ///< the edge they share
+    double fold_cosine;  ///< −sin(rest angle): folded when the normals' cosine is below it
+  };
+  Mesh rest_;
+  double volume_rest_ = 0;
+  std::vector<Edge> edges_;     ///< of positive rest length
+  std::vector<double> length_;  ///< their rest lengths
+  std::vector<Hinge> hinges_;   ///< by edge; those that can fold (rest angle below 90°, no face of zero area)
+  FoldedEdges folded(const Eigen::MatrixX3d& deformed) const;
+};
+
 }  // namespace skelarap
