@@ -190,7 +190,8 @@ struct SkelarapRun {
 
 json errors_json(const skelarap::Mesh& mesh, const Eigen::MatrixX3d& U, const skelarap::ResolvedConstraints& c) {
   const skelarap::DeformationErrors e = skelarap::measure_deformation(mesh, U, c.vertices, c.targets);
-  return {{"volume_error", e.volume_error}, {"edge_error", e.edge_error}, {"handle_error", e.handle_error}};
+  return {{"volume_error", e.volume_error}, {"edge_error", e.edge_error}, {"handle_error", e.handle_error},
+          {"folded_edges", e.folded.count}};
 }
 
 }  // namespace

@@ -315,7 +315,8 @@ ProtocolRun run(const Mesh& mesh, const ResolvedConstraints& c, const Skeleton& 
     phases.add(r);
     done = checkpoint;
     const DeformationErrors e = measure_deformation(mesh, U, c.vertices, c.targets);
-    json at = {{"volume_error", e.volume_error}, {"edge_error", e.edge_error}, {"handle_error", e.handle_error}};
+    json at = {{"volume_error", e.volume_error}, {"edge_error", e.edge_error}, {"handle_error", e.handle_error},
+               {"folded_edges", e.folded.count}};
     if (with_skeleton) {
       at["skeleton_edge_error"] = skeleton_edge_length_error(skeleton_edges, mesh.V, U, d.skeleton_positions());
       at["cross_section_area_error"] = cross_section_area_error(skeleton_edges, mesh.V, U, d.skeleton_positions());
@@ -510,7 +511,7 @@ ExperimentRun run_experiment(const Mesh& mesh, const ResolvedConstraints& c, con
     done = checkpoint;
     const DeformationErrors e = measure_deformation(mesh, run.U, c.vertices, c.targets);
     json at = {{"volume_error", e.volume_error}, {"signed_volume_change", (e.volume - e.volume_rest) / e.volume_rest},
-               {"edge_error", e.edge_error}, {"handle_error", e.handle_error}};
+               {"edge_error", e.edge_error}, {"handle_error", e.handle_error}, {"folded_edges", e.folded.count}};
     if (with_skeleton) at["skeleton_edge_error"] = skeleton_edge_length_error(skeleton_edges, mesh.V, run.U, d.skeleton_positions());
     if (regions) {
       // Per bone region: the signed change as a fraction of the whole rest volume (they

@@ -39,6 +39,13 @@ def err(row, it, key):
     return None if a is None else a.get(key)
 
 
+def folded(row, it):
+    """The folded edges after `it` iterations (creases: metrics.h folded_edges), or — when
+    the bench output predates the key."""
+    n = err(row, it, "folded_edges")
+    return "—" if n is None else "%d" % n
+
+
 def group_by(rows, key):
     out = {}
     for r in rows:
@@ -92,7 +99,7 @@ def experiment_section(name, rows, spec):
             sk["skeleton_points"], sk["skeleton_points_dropped"], sk["skeleton_edges"], sk["spacing"],
             sk.get("spacing_vs_mean_edge", 0), sk["rays"]))
     lines.append("")
-    header = ["method", "volume error", "edge error", "skeleton edge error", "handle error",
+    header = ["method", "volume error", "edge error", "skeleton edge error", "handle error", "folded edges",
               "setup (ms)", "ms / iteration", "time vs ARAP"]
     body = []
     for r in rows:
@@ -106,6 +113,7 @@ def experiment_section(name, rows, spec):
             pct(err(r, it, "edge_error")),
             pct(sk_err) if sk_err is not None else "—",
             "%.1e" % err(r, it, "handle_error"),
+            folded(r, it),
             "%.1f" % (1e3 * r["setup_seconds"]),
             ms(r.get("seconds_per_iteration")) if r["method"] != "lse" else "—",
             vs if r["method"] != "lse" else "—",
@@ -215,7 +223,7 @@ def protocol_section(rows):
         header = ["method", "setup (ms)", "ms / iteration", "vs ARAP"]
         for i in (3, 10, 100):
             header += ["volume @%d" % i, "edge @%d" % i]
-        header += ["handle @100"]
+        header += ["handle @100", "folded @10"]
         body = []
         for r in rs:
             lse = r["method"] == "lse"
@@ -226,6 +234,7 @@ def protocol_section(rows):
                 it = 0 if lse else i
                 cells += [pct(err(r, it, "volume_error")), pct(err(r, it, "edge_error"))]
             cells.append("%.1e" % err(r, 0 if lse else 100, "handle_error"))
+            cells.append(folded(r, 0 if lse else 10))
             body.append(cells)
         lines.append(md_table(header, body))
         lines.append("")
@@ -361,7 +370,9 @@ def main():
     L.append("")
     L.append("Errors: volume error |V′−V|/V (enclosed volume), edge error sqrt(mean(((l′−l)/l)²)) over surface "
              "edges, skeleton edge error the same over skeleton edges, handle error the largest distance of a "
-             "constrained vertex from its target (hard constraints: round-off).")
+             "constrained vertex from its target (hard constraints: round-off), folded edges the surface edges "
+             "whose two triangles turned more than 90° further apart than at rest (creases; the protocol's handles "
+             "move without turning, which creases the tube at their edge).")
     L.append("Times: in the experiment tables, *ms / iteration* is the fastest single iteration (each one is "
              "timed on its own: the 100 of the error measurement, then timing rounds of warm-started iterations "
              "interleaved over the variants of the model), the cost without interference from other jobs on a "
