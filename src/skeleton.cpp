@@ -136,11 +136,20 @@ void validate_skeleton(const Skeleton& skeleton, const std::string& what) {
   if (skeleton.bones.empty()) fail(what, "no bones (a skeleton needs at least one bone)");
   // Zero length is relative to the skeleton's extent, so the check is scale-free.
   const double extent = bounding_box_diagonal(J);
+  // Indices from 1 to #J, none 0: a file numbered from 1, the index #J is the first out of range.
+  int lowest = INT_MAX, highest = INT_MIN;
+  for (const Edge& bone : skeleton.bones)
+    lowest = std::min({lowest, bone[0], bone[1]}), highest = std::max({highest, bone[0], bone[1]});
+  const std::string one_based = lowest == 1 && highest == J.rows()
+                                    ? "; joint indices count from 0, and these run from 1 to " +
+                                          std::to_string(highest) + ": are they numbered from 1?"
+                                    : "";
   std::map<Edge, size_t> seen;
   for (size_t b = 0; b < skeleton.bones.size(); ++b) {
     const Edge& bone = skeleton.bones[b];
     for (int k = 0; k < 2; ++k)
-      if (bone[k] < 0 || bone[k] >= J.rows()) fail(what, out_of_range(b, std::to_string(bone[k]), J.rows()));
+      if (bone[k] < 0 || bone[k] >= J.rows())
+        fail(what, out_of_range(b, std::to_string(bone[k]), J.rows()) + one_based);
     if (bone[0] == bone[1])
       fail(what, bone_name(b, bone) + " joins joint " + std::to_string(bone[0]) + " to itself");
     if ((J.row(bone[0]) - J.row(bone[1])).norm() <= 1e-12 * extent)
@@ -512,6 +521,81 @@ std::vector<Edge> axis_edges(const Skeleton& skeleton, const std::vector<int>& p
   return out;
 }
 
+// Joints at the same place (within the zero-length tolerance of validate_skeleton) are
+// one joint: a hand-written skeleton that repeats a branch joint's coordinates for each of
+// its chains means them as one, and apart they would leave the chains unjoined (no
+// separating plane between their cross sections, no axis edge across). Each bone end is
+// moved to the lowest-numbered joint at its place; the bones keep their order and
+// numbers. `joined` says which, for the warning ("joint 4 = joint 1").
+Skeleton join_coincident_joints(const Skeleton& skeleton, std::vector<std::string>& joined) {
+  const Eigen::MatrixX3d& J = skeleton.joints;
+  const double tolerance = 1e-12 * bounding_box_diagonal(J);
+  std::vector<bool> used(static_cast<size_t>(J.rows()), false);
+  for (const Edge& e : skeleton.bones) used[e[0]] = used[e[1]] = true;
+  std::vector<int> order;
+  for (int j = 0; j < static_cast<int>(J.rows()); ++j)
+    if (used[j]) order.push_back(j);
+  std::sort(order.begin(), order.end(), [&](int a, int b) { return J(a, 0) < J(b, 0) || (J(a, 0) == J(b, 0) && a < b); });
+  std::vector<int> to(static_cast<size_t>(J.rows()));  // union-find, each set rooted at its lowest joint
+  for (int j = 0; j < static_cast<int>(J.rows()); ++j) to[j] = j;
+  const auto root = [&](int j) {
+    while (to[j] != j) j = to[j] = to[to[j]];
+    return j;
+  };
+  for (size_t i = 0; i < order.size(); ++i)
+    for (size_t k = i + 1; k < order.size() && J(order[k], 0) - J(order[i], 0) <= tolerance; ++k)
+      if ((J.row(order[i]) - J.row(order[k])).norm() <= tolerance) {
+        const int a = root(order[i]), b = root(order[k]);
+        to[std::max(a, b)] = std::min(a, b);
+      }
+  for (int j : order) to[j] = root(j);
+  Skeleton out = skeleton;
+  for (Edge& e : out.bones) e = {to[e[0]], to[e[1]]};
+  std::vector<int> moved;
+  for (int j : order)
+    if (to[j] != j) moved.push_back(j);
+  std::sort(moved.begin(), moved.end());
+  for (int j : moved) joined.push_back("joint " + std::to_string(j) + " = joint " + std::to_string(to[j]));
+  return out;
+}
+
+// The closest points of segments [a0, a1] and [b0, b1], as parameters (s, t) in [0, 1].
+std::pair<double, double> closest_parameters(const Eigen::Vector3d& a0, const Eigen::Vector3d& a1,
+                                             const Eigen::Vector3d& b0, const Eigen::Vector3d& b1) {
+  const Eigen::Vector3d u = a1 - a0, v = b1 - b0, w = a0 - b0;
+  const double uu = u.dot(u), uv = u.dot(v), vv = v.dot(v), uw = u.dot(w), vw = v.dot(w);
+  const double det = uu * vv - uv * uv;  // >= 0; 0 for parallel segments
+  double s = det > 1e-12 * uu * vv ? std::clamp((uv * vw - vv * uw) / det, 0.0, 1.0) : 0.0;
+  double t = (uv * s + vw) / vv;  // the nearest to s's point; if off b, b's end and the nearest to it
+  if (t < 0) t = 0, s = std::clamp(-uw / uu, 0.0, 1.0);
+  else if (t > 1) t = 1, s = std::clamp((uv - uw) / uu, 0.0, 1.0);
+  return {s, t};
+}
+
+// Pairs of bones without a joint in common that cross: their closest points lie inside
+// both (not at an end) and nearer than the thinner one's radius, so that their cross
+// sections overlap and pull the same surface two ways. Bones end to end (a gap between
+// two pieces) have their closest points at their ends and do not count.
+std::vector<std::string> crossing_bones(const Skeleton& skeleton, const std::vector<Bone>& bones) {
+  std::vector<std::string> pairs;
+  for (size_t i = 0; i < bones.size(); ++i)
+    for (size_t k = i + 1; k < bones.size(); ++k) {
+      const Edge &p = skeleton.bones[i], &q = skeleton.bones[k];
+      if (p[0] == q[0] || p[0] == q[1] || p[1] == q[0] || p[1] == q[1]) continue;
+      const Bone &a = bones[i], &b = bones[k];
+      const auto [s, t] = closest_parameters(a.a, a.b, b.a, b.b);
+      constexpr double kEnd = 1e-6;
+      if (s <= kEnd || s >= 1 - kEnd || t <= kEnd || t >= 1 - kEnd) continue;
+      const Eigen::Vector3d x = (1 - s) * a.a + s * a.b, y = (1 - t) * b.a + t * b.b;
+      if ((x - y).norm() >= std::min(a.radius, b.radius)) continue;
+      std::ostringstream name;
+      name << "bones " << i << " and " << k << " (" << (x - y).norm() << " apart at (" << x.x() << ", " << x.y()
+           << ", " << x.z() << "))";
+      pairs.push_back(name.str());
+    }
+  return pairs;
+}
+
 // Joints of a closed surface's skeleton that lie outside it (ray parity), for messages.
 std::vector<std::string> joints_outside(const Surface& surface, const Skeleton& skeleton) {
   std::vector<std::string> names;
@@ -534,13 +618,23 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
   validate_mesh(mesh, "mesh");
   validate_skeleton(skeleton, skeleton.source);
   check_options(options);
+  std::vector<std::string> joined_joints;
+  const Skeleton joined = join_coincident_joints(skeleton, joined_joints);
+  if (!joined_joints.empty()) {
+    try {  // joined, two bones may now be one, or leave their joint together
+      validate_skeleton(joined, skeleton.source);
+    } catch (const InvalidInput& e) {
+      throw InvalidInput(std::string(e.what()) + " (with the joints at the same place taken as one: " +
+                         list(joined_joints) + ")");
+    }
+  }
 
   SkeletonEdges out;
   const EdgeStats stats = edge_stats(mesh);
   out.spacing = options.spacing > 0 ? options.spacing : options.spacing_factor * stats.mean_length;
   out.rays = options.rays;
   const Surface surface(mesh, stats.closed);
-  std::vector<Bone> bones = bone_geometry(skeleton);
+  std::vector<Bone> bones = bone_geometry(joined);
   const std::vector<Candidate> candidates = sample_points(bones, out.spacing, options.rays);
 
   // Two passes: the joint rule needs every bone's radius, measured by the rays.
@@ -581,7 +675,7 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
     }
   }
   out.dropped_points = out.dropped_by_reason.total();
-  out.axis_edges = axis_edges(skeleton, out.point_bone);
+  out.axis_edges = axis_edges(joined, out.point_bone);
   for (const Bone& bone : bones) out.bone_radius.push_back(bone.radius);
 
   std::vector<std::string> drops, empty_bones;
@@ -593,7 +687,8 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
   }
   for (size_t b = 0; b < bones.size(); ++b)
     if (kept_per_bone[b] == 0) empty_bones.push_back(bone_name(b, skeleton.bones[b]));
-  const std::vector<std::string> outside = joints_outside(surface, skeleton);
+  const std::vector<std::string> outside = joints_outside(surface, joined);
+  const std::vector<std::string> crossing = crossing_bones(joined, bones);
 
   if (out.points.rows() == 0)
     throw InvalidInput(skeleton.source + " (" + list(empty_bones) + ") lies outside the mesh or does not fit it: no " +
@@ -605,13 +700,23 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
   std::size_t used_joints = 0;
   {
     std::vector<bool> used(static_cast<size_t>(skeleton.joints.rows()), false);
-    for (const Edge& e : skeleton.bones) used[e[0]] = used[e[1]] = true;
+    for (const Edge& e : joined.bones) used[e[0]] = used[e[1]] = true;
     used_joints = static_cast<std::size_t>(std::count(used.begin(), used.end(), true));
   }
   if (2 * outside.size() > used_joints)
     out.warnings.push_back(skeleton.source + ": " + std::to_string(outside.size()) + " of its " +
                            std::to_string(used_joints) + " joints lie outside the surface: is it this mesh's skeleton, "
                            "in the mesh's coordinates (the same scale and place)?");
+  if (!joined_joints.empty())
+    out.warnings.push_back(skeleton.source + ": " + std::to_string(joined_joints.size()) +
+                           (joined_joints.size() == 1 ? " joint is" : " joints are") +
+                           " at the same place as another and taken as one with it, so that the bones there are "
+                           "joined (" + list(joined_joints) + ")");
+  if (!crossing.empty())
+    out.warnings.push_back(skeleton.source + ": " + std::to_string(crossing.size()) + " pair" +
+                           (crossing.size() == 1 ? "" : "s") + " of bones cross within their radius, without " +
+                           "a joint in common, so that their cross sections overlap and pull the surface there " +
+                           "two ways (folds are likely): " + list(crossing, "; "));
   for (const std::string& d : drops)
     out.warnings.push_back(skeleton.source + ": of " + std::to_string(candidates.size()) + " skeleton points, dropped " + d);
   for (const std::string& j : outside) out.warnings.push_back(skeleton.source + ": " + j + " lies outside the surface");

@@ -176,6 +176,8 @@ TEST(SkeletonParse, ErrorsNameTheFileAndTheElement) {
       {R"({"joints": [[0,0,0],[0,0,1]], "bones": [[0,1.5]]})", {"bone 0", "integer"}},
       {R"({"joints": [[0,0,0],[0,0,1]], "bones": [[0,1],[1,2]]})", {"bone 1", "joint index 2 out of range", "2 joints"}},
       {R"({"joints": [[0,0,0],[0,0,1]], "bones": [[-1,1]]})", {"bone 0", "joint index -1 out of range"}},
+      {R"({"joints": [[0,0,0],[0,0,1],[0,0,2]], "bones": [[1,2],[2,3]]})",
+       {"bone 1", "joint index 3 out of range (3 joints)", "count from 0", "run from 1 to 3", "numbered from 1?"}},
       {R"({"joints": [[0,0,0],[0,0,1]], "bones": [[0,99999999999]]})", {"bone 0", "99999999999 out of range"}},
       {R"({"joints": [[0,0,0],[0,0,1]], "bones": [[0,1],[1,1]]})", {"bone 1 [1, 1]", "joins joint 1 to itself"}},
       {R"({"joints": [[0,0,0],[0,0,1],[0,0,1]], "bones": [[0,1],[1,2]]})", {"bone 1 [1, 2]", "zero length"}},
@@ -189,6 +191,17 @@ TEST(SkeletonParse, ErrorsNameTheFileAndTheElement) {
     for (const std::string& part : c.expected)
       EXPECT_NE(message.find(part), std::string::npos) << "input: " << c.text << "\nmessage: " << message
                                                        << "\nexpected: " << part;
+  }
+}
+
+// The hint about numbering from 1 is given only when the indices do run from 1 to #J.
+TEST(SkeletonParse, OutOfRangeIndexHintsAtOneBasedNumberingOnlyWhenItFits) {
+  for (const char* text : {R"({"joints": [[0,0,0],[0,0,1]], "bones": [[0,1],[1,2]]})",    // uses joint 0
+                           R"({"joints": [[0,0,0],[0,0,1],[0,0,2]], "bones": [[1,2],[2,4]]})",  // up to 4
+                           R"({"joints": [[0,0,0],[0,0,1]], "bones": [[1,-1]]})"}) {
+    const std::string message = parse_error(text);
+    EXPECT_NE(message.find("out of range"), std::string::npos) << message;
+    EXPECT_EQ(message.find("numbered from 1"), std::string::npos) << message;
   }
 }
 
@@ -472,6 +485,77 @@ TEST(SkeletonCorrelate, AxisEdgesJoinThePointsAlongTheSkeletonAndAcrossJoints) {
   for (int bone : b.point_bone) ++per_bone[bone];
   ASSERT_EQ(per_bone[1], 0) << "the short bone keeps no point";
   EXPECT_EQ(connected_components(static_cast<int>(b.points.rows()), b.axis_edges).count, 1);
+}
+
+// A hand-written skeleton that repeats the branch joint's coordinates for the arm's chain
+// (joint 4 at joint 1's place, no bone between them) means one joint: the correlation is
+// that of the skeleton with one joint, with a warning naming the pair. Apart, the arm's
+// cross sections fanned into the trunk's (no separating plane at an unshared joint) and
+// no axis edge crossed the joint.
+TEST(SkeletonCorrelate, JointsAtTheSamePlaceAreOneJoint) {
+  const Mesh m = make_t_shape();
+  const Skeleton one = t_skeleton();
+  Skeleton repeated = one;
+  repeated.source = "hand.json";
+  repeated.joints.conservativeResize(6, 3);
+  repeated.joints.row(4) = one.joints.row(1);
+  repeated.joints.row(5) << 2, 2, 2;  // used by no bone: ignored
+  repeated.bones = {{0, 1}, {1, 2}, {4, 3}};
+  const SkeletonEdges a = correlate_skeleton(m, one), b = correlate_skeleton(m, repeated);
+  expect_consistent(b, m);
+  ASSERT_EQ(b.points.rows(), a.points.rows());
+  EXPECT_EQ(b.points, a.points);
+  EXPECT_EQ(b.point_bone, a.point_bone);
+  EXPECT_EQ(b.edge_begin, a.edge_begin);
+  ASSERT_EQ(b.edges.size(), a.edges.size());
+  for (size_t e = 0; e < a.edges.size(); ++e) {
+    EXPECT_EQ(b.edges[e].vertex, a.edges[e].vertex);
+    EXPECT_EQ(b.edges[e].weight, a.edges[e].weight);
+  }
+  EXPECT_EQ(b.axis_edges, a.axis_edges);
+  EXPECT_EQ(b.dropped_by_reason.near_joint, a.dropped_by_reason.near_joint);
+  EXPECT_TRUE(mentions(b.warnings, "hand.json: 1 joint is at the same place as another and taken as one"));
+  EXPECT_TRUE(mentions(b.warnings, "joint 4 = joint 1"));
+  EXPECT_FALSE(mentions(a.warnings, "at the same place"));
+
+  // Taken as one, two bones can become one: refused, naming the bones and the joints.
+  Skeleton twice;
+  twice.source = "twice.json";
+  twice.joints.resize(4, 3);
+  twice.joints << 0, 0, 0.5, 0, 0, 9.5, 0, 0, 0.5, 0, 0, 9.5;
+  twice.bones = {{0, 1}, {2, 3}};
+  try {
+    correlate_skeleton(m, twice);
+    ADD_FAILURE() << "no InvalidInput for a bone repeated through joints at the same place";
+  } catch (const InvalidInput& e) {
+    const std::string message = e.what();
+    for (const char* part : {"twice.json", "bone 1 [0, 1] duplicates bone 0", "joint 2 = joint 0", "joint 3 = joint 1"})
+      EXPECT_NE(message.find(part), std::string::npos) << message << "\nexpected: " << part;
+  }
+}
+
+// Two bones drawn across each other (an X in the capsule, no joint in common) fan the
+// same surface from two points: warned about, naming the pair. Bones of two pieces end to
+// end, and a chain, are not crossings.
+TEST(SkeletonCorrelate, CrossingBonesAreWarnedAbout) {
+  const Mesh m = make_capsule(1, 8, 32, 64);
+  Skeleton x;
+  x.source = "x.json";
+  x.joints.resize(4, 3);
+  x.joints << -0.5, 0, 0.5, 0.5, 0, 7.5, 0.5, 0, 0.5, -0.5, 0, 7.5;
+  x.bones = {{0, 1}, {2, 3}};
+  const SkeletonEdges r = correlate_skeleton(m, x);
+  EXPECT_TRUE(mentions(r.warnings, "x.json: 1 pair of bones cross within their radius")) << ::testing::PrintToString(r.warnings);
+  EXPECT_TRUE(mentions(r.warnings, "bones 0 and 1 (0 apart at (0, 0, 4))")) << ::testing::PrintToString(r.warnings);
+
+  Skeleton pieces;  // two pieces with a gap, each straight along the axis
+  pieces.joints.resize(4, 3);
+  pieces.joints << 0, 0, 0, 0, 0, 3.5, 0, 0, 4.5, 0, 0, 8;
+  pieces.bones = {{0, 1}, {2, 3}};
+  Skeleton chain = pieces;  // and a chain of three
+  chain.bones = {{0, 1}, {1, 2}, {2, 3}};
+  for (const Skeleton* s : {&pieces, &chain})
+    EXPECT_FALSE(mentions(correlate_skeleton(m, *s).warnings, "cross")) << s->joints;
 }
 
 TEST(SkeletonCorrelate, ThinBranchDropsOnlyWhatItsRadiusCovers) {
