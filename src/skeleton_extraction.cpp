@@ -240,19 +240,66 @@ CurveSkeleton curve_skeleton(const Mesh& mesh) {
         << " non-manifold vertices (give a skeleton with -s SKELETON.json instead)";
     throw MeshError(why.str());
   }
+  // The flow runs on the surface alone, in a frame near the origin and of unit size:
+  // vertices no face uses are left out (an exporter's stray vertex at 1000 made the
+  // bounding box, and so the flow's edge length, hundreds of times too large: a
+  // skeleton of one bone 2e-4 long on the cactus, without a word); a mesh whose centre
+  // is farther from the origin than its diagonal is moved to it (CGAL's flow lost its
+  // precision there: the cactus 1e4 from the origin gave 12 joints instead of 9, 1e9
+  // from it the flow did not end); one smaller than 2^-8 or larger than 2^16 (its
+  // diagonal) is scaled by a power of two into [1, 2), which loses no bit (the flow's
+  // absolute tolerances: the cactus scaled by 1e-5 gave 8 joints, one of its arms
+  // lost). Meshes within these bounds run as they are, bit for bit; the curve comes
+  // back in the mesh's coordinates.
+  std::vector<int> local_index(static_cast<size_t>(mesh.vertex_count()), -1);
+  Mesh local;
+  {
+    for (Eigen::Index f = 0; f < mesh.F.rows(); ++f)
+      for (int k = 0; k < 3; ++k) local_index[mesh.F(f, k)] = 0;
+    int used = 0;  // in the mesh's order: a mesh without stray vertices is itself
+    for (int& i : local_index)
+      if (i == 0) i = used++;
+    local.V.resize(used, 3);
+    for (int v = 0; v < mesh.vertex_count(); ++v)
+      if (local_index[v] >= 0) local.V.row(local_index[v]) = mesh.V.row(v);
+    local.F.resize(mesh.F.rows(), 3);
+    for (Eigen::Index f = 0; f < mesh.F.rows(); ++f)
+      for (int k = 0; k < 3; ++k) local.F(f, k) = local_index[mesh.F(f, k)];
+  }
+  Eigen::RowVector3d offset = Eigen::RowVector3d::Zero();
+  double scale = 1;
+  if (local.V.rows() > 0) {
+    const Eigen::RowVector3d centre = 0.5 * local.V.colwise().minCoeff() + 0.5 * local.V.colwise().maxCoeff();
+    const double size = bounding_box_diagonal(local.V);
+    if (centre.norm() > size) offset = centre;
+    if (size > 0 && std::isfinite(size) && (size < std::ldexp(1.0, -8) || size > std::ldexp(1.0, 16))) {
+      int exponent = 0;
+      std::frexp(size, &exponent);  // size = m 2^exponent, m in [0.5, 1)
+      scale = std::ldexp(1.0, 1 - exponent);
+    }
+    if (offset != Eigen::RowVector3d::Zero()) local.V.rowwise() -= offset;
+    if (scale != 1) local.V *= scale;
+  }
   // A surface without inside (a double-sided triangle, a flattened shape) has no medial
   // axis, and CGAL's inside test loops forever looking for a ray that sees an inside.
-  const double diagonal = bounding_box_diagonal(mesh.V);
-  if (!(std::abs(d.volume) > 1e-12 * diagonal * diagonal * diagonal)) {
+  const double diagonal = bounding_box_diagonal(local.V);
+  if (!(std::abs(signed_volume(local.V, local.F)) > 1e-12 * diagonal * diagonal * diagonal)) {
     std::ostringstream why;
     why << "skeleton extraction needs a surface that encloses a volume; this one encloses " << d.volume
         << " (flat or collapsed: " << d.degenerate_faces << " zero-area faces); give a skeleton with -s SKELETON.json instead";
     throw MeshError(why.str());
   }
-  CurveSkeleton curve = detail::mean_curvature_flow_skeleton(mesh);
-  const detail::RayCaster surface(mesh);  // one scene for both inside tests
-  move_points_inside(curve, mesh, surface);
+  CurveSkeleton curve = detail::mean_curvature_flow_skeleton(local);
+  const detail::RayCaster surface(local);  // one scene for both inside tests
+  move_points_inside(curve, local, surface);
   smooth_chains(curve, surface);
+  curve.surface_vertices = static_cast<int>(local.V.rows());
+  if (scale != 1) {
+    curve.points /= scale;
+    curve.centroid /= scale;
+    for (double& r : curve.radius) r /= scale;
+  }
+  if (offset != Eigen::RowVector3d::Zero()) curve.points.rowwise() += offset, curve.centroid.rowwise() += offset;
   return curve;
 }
 

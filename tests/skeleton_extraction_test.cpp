@@ -200,6 +200,48 @@ TEST(SkeletonExtraction, CactusGetsItsArmsAsBranches) {
   EXPECT_GT(edges.points.rows(), 20);
 }
 
+// Meshes as exports come: far from the origin, at a tiny scale, with vertices no face
+// uses. The flow runs on the surface alone, moved to the origin and scaled by a power of
+// two to its own size (skeleton_extraction.cpp): the cactus 1e4 from the origin gave 12
+// joints instead of 9 (1e9 from it the flow never ended), scaled by 2^-20 one arm
+// was lost, and a stray vertex 1000 away gave one bone 2e-4 long.
+TEST(SkeletonExtraction, AFarTinyOrStrayVertexMeshGivesTheSkeletonOfItsSurface) {
+  REQUIRE_EXTRACTION();
+  const Mesh m = make_cactus();
+  const Skeleton s = extract_skeleton(m);
+  ASSERT_GE(s.bones.size(), 5u);
+  const double diagonal = bounding_box_diagonal(m.V);
+
+  Mesh tiny = m;
+  const double scale = std::ldexp(1.0, -20);
+  tiny.V *= scale;
+  const Skeleton t = extract_skeleton(tiny);  // exactly the same work: powers of two lose no bit
+  EXPECT_EQ(t.bones, s.bones);
+  ASSERT_EQ(t.joints.rows(), s.joints.rows());
+  EXPECT_EQ(t.joints, s.joints * scale);
+
+  Mesh stray = m;  // three unused vertices, one first, which renumbers the faces
+  stray.V.resize(m.V.rows() + 3, 3);
+  stray.V.row(0) << 1000, 0, 0;
+  stray.V.middleRows(1, m.V.rows()) = m.V;
+  stray.V.bottomRows(2) << 5, 5, 5, -3, 0, 1;
+  stray.F = m.F.array() + 1;
+  const CurveSkeleton stray_curve = curve_skeleton(stray);
+  EXPECT_EQ(stray_curve.surface_vertices, m.vertex_count());
+  const Skeleton u = simplify_curve_skeleton(stray_curve);
+  EXPECT_EQ(u.bones, s.bones);
+  EXPECT_EQ(u.joints, s.joints);
+
+  Mesh far = m;
+  const Eigen::RowVector3d offset(1e4, -2e4, 5e3);
+  far.V.rowwise() += offset;
+  const Skeleton f = extract_skeleton(far);  // the same up to the round-off of the move
+  EXPECT_EQ(f.bones, s.bones);
+  ASSERT_EQ(f.joints.rows(), s.joints.rows());
+  EXPECT_LT((f.joints.rowwise() - offset - s.joints).cwiseAbs().maxCoeff(), 1e-3 * diagonal);
+  EXPECT_EQ(correlate_skeleton(far, f).dropped_by_reason.outside, 0);
+}
+
 // The arena behind CGAL's polyhedron (ordered_arena.h): inside a scope the addresses
 // follow the calls, whatever the heap holds, and a new scope gives the same ones again.
 TEST(OrderedArena, AddressesRepeatFromScopeToScope) {

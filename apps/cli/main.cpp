@@ -308,9 +308,9 @@ int run_extract_skeleton(const std::string& mesh_path, const SkeletonExtractionO
   std::printf("curve skeleton: %ld points, %zu edges -> %ld joints, %zu bones (%ld ends, %ld branch joints) -> %s\n",
               static_cast<long>(curve.points.rows()), curve.edges.size(), static_cast<long>(skeleton.joints.rows()),
               skeleton.bones.size(), ends, branches, out_path.c_str());
-  if (curve.flow_vertices > 0 && curve.flow_vertices < file.mesh.vertex_count())
+  if (curve.flow_vertices > 0 && curve.flow_vertices < curve.surface_vertices)
     std::printf("(the flow ran on the surface coarsened from %d to %d vertices: its edges were finer than the flow's scale)\n",
-                file.mesh.vertex_count(), curve.flow_vertices);
+                curve.surface_vertices, curve.flow_vertices);
   return 0;
 }
 

@@ -33,6 +33,9 @@ struct CurveSkeleton {
   /// Vertices of the surface the flow ran on: the mesh's, or fewer when a surface finer
   /// than the flow's scale was coarsened first (see curve_skeleton).
   int flow_vertices = 0;
+  /// Vertices of the surface before that: the mesh's vertices that a face uses (the
+  /// others are left out of the flow).
+  int surface_vertices = 0;
 };
 
 struct SkeletonExtractionOptions {
