@@ -237,9 +237,14 @@ CurveSkeleton curve_skeleton(const Mesh& mesh) {
     std::ostringstream why;
     why << "skeleton extraction needs a closed, manifold triangle mesh; this one has " << d.boundary_loops
         << " boundary loops, " << d.non_manifold_edges << " non-manifold edges and " << d.non_manifold_vertices
-        << " non-manifold vertices (give a skeleton with -s SKELETON.json instead)";
+        << " non-manifold vertices";
+    if (d.duplicate_faces > 0) why << " (" << d.duplicate_faces << " duplicate faces: remove them)";
+    why << " (give a skeleton with -s SKELETON.json instead)";
     throw MeshError(why.str());
   }
+  // A part whose faces are turned the other way: CGAL refused its first face as "cannot be
+  // added to a manifold surface"; name the edge where the orientation flips instead.
+  if (d.inconsistently_oriented_edges > 0) require_closed(mesh, "skeleton extraction");
   // The flow runs on the surface alone, in a frame near the origin and of unit size:
   // vertices no face uses are left out (an exporter's stray vertex at 1000 made the
   // bounding box, and so the flow's edge length, hundreds of times too large: a

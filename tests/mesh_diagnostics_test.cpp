@@ -1,6 +1,7 @@
 // diagnose_mesh on closed, open, multi-component and defective meshes.
 
 #include <gtest/gtest.h>
+#include <skelarap/errors.h>
 #include <skelarap/mesh.h>
 #include <skelarap/shapes.h>
 
@@ -145,6 +146,35 @@ TEST(MeshDiagnostics, DuplicateFace) {
   EXPECT_EQ(d.duplicate_faces, 1);
   EXPECT_EQ(d.non_manifold_edges, 3);  // the copy adds a third face to each edge
   EXPECT_TRUE(has_problem(d, "face " + std::to_string(sphere.face_count()) + " duplicates face 5")) << all_problems(d);
+}
+
+// The volume constraint's refusal of an exporter's repeated triangle: the surface is
+// closed, only its edges have three faces; the message said "an open surface" and did
+// not name the duplicate.
+TEST(RequireClosed, ARepeatedFaceIsNamedNotCalledAnOpenSurface) {
+  const Mesh sphere = make_icosphere(1, 1);
+  const Mesh m = with_face(sphere, sphere.F(5, 2), sphere.F(5, 1), sphere.F(5, 0));  // the copy turned over, too
+  try {
+    require_closed(m, "the volume constraint");
+    FAIL() << "not refused";
+  } catch (const MeshError& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find("0 boundary edges and 3 non-manifold edges"), std::string::npos) << what;
+    EXPECT_EQ(what.find("open surface"), std::string::npos) << what;
+    EXPECT_NE(what.find("1 face duplicates another (face " + std::to_string(sphere.face_count()) + " duplicates face 5)"),
+              std::string::npos)
+        << what;
+  }
+  try {  // a hole as well: open, and the duplicate still named
+    Mesh holed = m;
+    holed.F.row(0) = holed.F.row(holed.F.rows() - 2);
+    require_closed(holed, "the volume constraint");
+    FAIL() << "not refused";
+  } catch (const MeshError& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find("an open surface"), std::string::npos) << what;
+    EXPECT_NE(what.find("duplicates face"), std::string::npos) << what;
+  }
 }
 
 TEST(MeshDiagnostics, ZeroAreaFace) {

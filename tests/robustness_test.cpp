@@ -1140,8 +1140,14 @@ TEST(RobustCli, ExtractSkeletonWritesASkeletonThatDeformReads) {
   write_mesh(open, make_grid(5));
   r = cli("extract-skeleton " + quote(open) + " -o " + quote(refused));
   EXPECT_EQ(r.status, 1);
-  EXPECT_THAT(r.output, HasSubstr("error: skeleton extraction needs a closed, manifold triangle mesh"));
+  // Naming the mesh's file, as the volume constraint's refusal does.
+  EXPECT_THAT(r.output, HasSubstr("error: " + open.string() + ": skeleton extraction needs a closed, manifold triangle mesh"));
   EXPECT_FALSE(fs::exists(refused));
+  const fs::path edges = in.dir / "refused.obj";
+  r = cli("skeleton-edges " + quote(open) + " -s auto -o " + quote(edges));
+  EXPECT_EQ(r.status, 1);
+  EXPECT_THAT(r.output, HasSubstr("error: " + open.string() + ": skeleton extraction needs a closed, manifold triangle mesh"));
+  EXPECT_FALSE(fs::exists(edges));
 }
 
 TEST(RobustCli, OutputFolderWithoutWritePermission) {

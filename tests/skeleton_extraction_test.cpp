@@ -314,6 +314,26 @@ TEST(SkeletonExtraction, OpenMeshIsRefusedWithAClearMessage) {
   }
 }
 
+// A part exported with its faces turned the other way: CGAL refused it as "face 11
+// cannot be added to a manifold surface"; the refusal names the edge where the
+// orientation flips. A repeated face says so too.
+TEST(SkeletonExtraction, AFlippedPartOrARepeatedFaceIsNamed) {
+  REQUIRE_EXTRACTION();
+  Mesh m = make_cactus();
+  const double x = m.V.col(0).maxCoeff() - 0.1 * (m.V.col(0).maxCoeff() - m.V.col(0).minCoeff());
+  for (Eigen::Index f = 0; f < m.F.rows(); ++f)
+    if (m.V(m.F(f, 0), 0) + m.V(m.F(f, 1), 0) + m.V(m.F(f, 2), 0) > 3 * x) std::swap(m.F(f, 1), m.F(f, 2));
+  ASSERT_GT(diagnose_mesh(m).inconsistently_oriented_edges, 0);
+  EXPECT_THAT([&] { extract_skeleton(m); },
+              ::testing::ThrowsMessage<MeshError>(::testing::AllOf(
+                  HasSubstr("skeleton extraction needs a consistently oriented"), HasSubstr("e.g. edge ("))));
+  Mesh repeated = make_cactus();
+  repeated.F.conservativeResize(repeated.F.rows() + 1, 3);
+  repeated.F.row(repeated.F.rows() - 1) = repeated.F.row(7);
+  EXPECT_THAT([&] { extract_skeleton(repeated); },
+              ::testing::ThrowsMessage<MeshError>(HasSubstr("(1 duplicate faces: remove them)")));
+}
+
 TEST(SkeletonExtraction, ASurfaceWithoutInsideIsRefusedNotLoopedOn) {
   // A tetrahedron with two vertices at one place: closed and manifold, but a double-sided
   // triangle. CGAL's flow looped forever in its inside test on it.

@@ -136,6 +136,16 @@ void print_warnings(const std::vector<std::string>& warnings) {
   for (const auto& w : warnings) std::cerr << "warning: " << w << "\n";
 }
 
+// The mesh's unsuitability for a step (open, non-manifold, no volume) names its file.
+template <class Step>
+auto naming_the_mesh(const std::string& mesh_path, Step step) {
+  try {
+    return step();
+  } catch (const MeshError& e) {
+    throw MeshError(mesh_path + ": " + e.what());
+  }
+}
+
 int run_deform(const std::string& mesh_path, const std::string& constraints_path, const MethodArguments& args,
                const std::string& out_path, const std::string& report_path, const std::string& skeleton_out) {
   const DeformOptions options = args.options();
@@ -166,7 +176,7 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
   if (options.method == Method::SkeletonArap) {
     if (args.skeleton_path.empty())
       throw InvalidInput("the skeleton-arap method needs a skeleton: -s SKELETON.json, or -s auto to extract one from the mesh");
-    skeleton = load_or_extract_skeleton(args.skeleton_path, file);
+    skeleton = naming_the_mesh(mesh_path, [&] { return load_or_extract_skeleton(args.skeleton_path, file); });
   }
   SolveOptions so;
   so.iterations = args.iterations;
@@ -274,7 +284,9 @@ int run_skeleton_edges(const std::string& mesh_path, const std::string& skeleton
   check_run_files(mesh_input_files(mesh_path) + std::vector<RunFile>{{skeleton_spec_file(skeleton_path), "skeleton file"}},
                   {{out_path, "output"}});
   const MeshFile file = read_mesh(mesh_path);
-  const SkeletonEdges s = correlate_skeleton(file.mesh, load_or_extract_skeleton(skeleton_path, file), args.skeleton_options());
+  const SkeletonEdges s = correlate_skeleton(
+      file.mesh, naming_the_mesh(mesh_path, [&] { return load_or_extract_skeleton(skeleton_path, file); }),
+      args.skeleton_options());
   print_warnings(s.warnings);
   write_skeleton_edges(out_path, file.mesh.V, s, s.points);
   std::printf("%ld skeleton points, %zu skeleton edges, %d points dropped -> %s\n", static_cast<long>(s.points.rows()),
@@ -295,7 +307,7 @@ int run_extract_skeleton(const std::string& mesh_path, const SkeletonExtractionO
     std::printf("rig: %ld joints, %zu bones -> %s\n", static_cast<long>(rig.joints.rows()), rig.bones.size(), out_path.c_str());
     return 0;
   }
-  const CurveSkeleton curve = curve_skeleton(file.mesh);
+  const CurveSkeleton curve = naming_the_mesh(mesh_path, [&] { return curve_skeleton(file.mesh); });
   const Skeleton skeleton = simplify_curve_skeleton(curve, options);
   std::vector<int> degree(skeleton.joints.rows(), 0);
   for (const Edge& b : skeleton.bones) ++degree[b[0]], ++degree[b[1]];
