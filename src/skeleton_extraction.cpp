@@ -322,7 +322,13 @@ Skeleton load_or_extract_skeleton(const std::string& spec, const Mesh& mesh, con
 }
 
 Skeleton load_or_extract_skeleton(const std::string& spec, const MeshFile& file, const SkeletonExtractionOptions& options) {
-  return spec == "rig" ? rig_skeleton(file) : load_or_extract_skeleton(spec, file.mesh, options);
+  if (spec == "rig") return rig_skeleton(file);
+  try {
+    return load_or_extract_skeleton(spec, file.mesh, options);
+  } catch (const MeshError& e) {  // the mesh cannot be extracted from (open, flat, ...): say which
+    if (file.source.empty()) throw;
+    throw MeshError(file.source.string() + ": " + e.what());
+  }
 }
 
 std::string skeleton_spec_file(const std::string& spec) { return spec == "auto" || spec == "rig" ? "" : spec; }

@@ -6,6 +6,8 @@
 #include "scene_fixtures.h"
 #include "test_util.h"
 
+#include <skelarap/skeleton_extraction.h>
+
 #if SKELARAP_HAVE_ASSIMP
 #include <assimp/Exporter.hpp>
 #endif
@@ -235,6 +237,14 @@ TEST(Render, ReportsBadInputsAsErrors) {
   r = cli("render " + quote(files.mesh) + " --view sideways -o " + quote(tmp / "x.png"));
   EXPECT_EQ(r.status, 1) << r.output;
   EXPECT_THAT(r.output, ::testing::HasSubstr("unknown view"));
+  if (skelarap::skeleton_extraction_available()) {
+    // -s auto on an open mesh: the refusal names the mesh's file, as deform's does.
+    const fs::path open = tmp / "grid.obj";
+    skelarap::write_mesh(open, skelarap::make_grid(5));
+    r = cli("render " + quote(open) + " -s auto --skeleton-edges -o " + quote(tmp / "x.png"));
+    EXPECT_EQ(r.status, 1) << r.output;
+    EXPECT_THAT(r.output, ::testing::HasSubstr(open.string() + ": skeleton extraction needs a closed, manifold"));
+  }
   EXPECT_FALSE(fs::exists(tmp / "x.png"));
 }
 

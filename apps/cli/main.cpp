@@ -176,7 +176,7 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
   if (options.method == Method::SkeletonArap) {
     if (args.skeleton_path.empty())
       throw InvalidInput("the skeleton-arap method needs a skeleton: -s SKELETON.json, or -s auto to extract one from the mesh");
-    skeleton = naming_the_mesh(mesh_path, [&] { return load_or_extract_skeleton(args.skeleton_path, file); });
+    skeleton = load_or_extract_skeleton(args.skeleton_path, file);  // a MeshError names the file
   }
   SolveOptions so;
   so.iterations = args.iterations;
@@ -284,9 +284,7 @@ int run_skeleton_edges(const std::string& mesh_path, const std::string& skeleton
   check_run_files(mesh_input_files(mesh_path) + std::vector<RunFile>{{skeleton_spec_file(skeleton_path), "skeleton file"}},
                   {{out_path, "output"}});
   const MeshFile file = read_mesh(mesh_path);
-  const SkeletonEdges s = correlate_skeleton(
-      file.mesh, naming_the_mesh(mesh_path, [&] { return load_or_extract_skeleton(skeleton_path, file); }),
-      args.skeleton_options());
+  const SkeletonEdges s = correlate_skeleton(file.mesh, load_or_extract_skeleton(skeleton_path, file), args.skeleton_options());
   print_warnings(s.warnings);
   write_skeleton_edges(out_path, file.mesh.V, s, s.points);
   std::printf("%ld skeleton points, %zu skeleton edges, %d points dropped -> %s\n", static_cast<long>(s.points.rows()),

@@ -89,7 +89,8 @@ Skeleton rig_skeleton(const MeshFile& file);
 /// auto can be given as ./auto). "rig" needs the MeshFile overload.
 Skeleton load_or_extract_skeleton(const std::string& spec, const Mesh& mesh,
                                   const SkeletonExtractionOptions& options = {});
-/// Also "rig": rig_skeleton(file) (a file named rig can be given as ./rig).
+/// Also "rig": rig_skeleton(file) (a file named rig can be given as ./rig). A MeshError of
+/// the extraction (an open or flat mesh) starts with the file's name.
 Skeleton load_or_extract_skeleton(const std::string& spec, const MeshFile& file,
                                   const SkeletonExtractionOptions& options = {});
 
