@@ -2,6 +2,7 @@
 #include <skelarap/mesh.h>
 
 #include "detail/argument_checks.h"
+#include "detail/duplicate_faces.h"
 
 #include <algorithm>
 #include <array>
@@ -191,25 +192,14 @@ void require_closed(const Mesh& mesh, const std::string& purpose) {
   // An exporter's repeated triangle (a closed mesh with each of its edges doubled) is
   // a common cause of non-manifold edges: name one.
   if (non_manifold > 0) {
-    std::vector<std::pair<std::array<int, 3>, Eigen::Index>> corners;
-    corners.reserve(static_cast<size_t>(mesh.F.rows()));
-    for (Eigen::Index f = 0; f < mesh.F.rows(); ++f) {
-      std::array<int, 3> c{mesh.F(f, 0), mesh.F(f, 1), mesh.F(f, 2)};
-      std::sort(c.begin(), c.end());
-      corners.push_back({c, f});
+    std::vector<int> all_faces(static_cast<size_t>(mesh.F.rows()));
+    std::iota(all_faces.begin(), all_faces.end(), 0);
+    const std::vector<std::pair<int, int>> repeated = detail::duplicate_faces(mesh.F, all_faces);
+    if (!repeated.empty()) {
+      const auto [face, original] = *std::min_element(repeated.begin(), repeated.end());  // the earliest repeat
+      s << "; " << repeated.size() << (repeated.size() == 1 ? " face duplicates" : " faces duplicate")
+        << " another (face " << face << " duplicates face " << original << "): remove the duplicate faces";
     }
-    std::sort(corners.begin(), corners.end());
-    int duplicates = 0;
-    std::pair<Eigen::Index, Eigen::Index> first{-1, -1};
-    for (size_t i = 1; i < corners.size(); ++i)
-      if (corners[i].first == corners[i - 1].first) {
-        ++duplicates;
-        // The earliest face that repeats an earlier one (the sort keeps each set's faces in order).
-        if (first.first < 0 || corners[i].second < first.second) first = {corners[i - 1].second, corners[i].second};
-      }
-    if (duplicates > 0)
-      s << "; " << duplicates << (duplicates == 1 ? " face duplicates" : " faces duplicate") << " another (face "
-        << first.second << " duplicates face " << first.first << "): remove the duplicate faces";
   }
   throw MeshError(s.str());
 }

@@ -18,6 +18,8 @@
 
 #include <skelarap/mesh.h>
 
+#include "detail/duplicate_faces.h"
+
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -211,8 +213,6 @@ MeshDiagnostics diagnose_mesh(const Mesh& mesh) {
   // Faces: degenerate, duplicate.
   const double diagonal = bounding_box_diagonal(V);
   const double min_area = degenerate_area_factor * diagonal * diagonal;
-  std::vector<std::pair<std::array<int, 3>, int>> sorted_corners;
-  sorted_corners.reserve(faces.size());
   for (int f : faces) {
     const Eigen::Vector3d a = V.row(F(f, 0)), b = V.row(F(f, 1)), c = V.row(F(f, 2));
     const double area = 0.5 * (b - a).cross(c - a).norm();
@@ -224,21 +224,14 @@ MeshDiagnostics diagnose_mesh(const Mesh& mesh) {
         return s.str();
       });
     }
-    std::array<int, 3> corners = {F(f, 0), F(f, 1), F(f, 2)};
-    std::sort(corners.begin(), corners.end());
-    sorted_corners.emplace_back(corners, f);
   }
-  std::sort(sorted_corners.begin(), sorted_corners.end());
-  for (std::size_t i = 1, first = 0; i < sorted_corners.size(); ++i) {
-    if (sorted_corners[i].first != sorted_corners[first].first) {
-      first = i;  // the earliest face of a new vertex set
-      continue;
-    }
+  for (const auto& [f, original] : detail::duplicate_faces(F, faces)) {
     ++d.duplicate_faces;
-    duplicates.report([&] {
-      const auto& [c, f] = sorted_corners[i];
-      return "face " + std::to_string(f) + " duplicates face " + std::to_string(sorted_corners[first].second) +
-             " (vertices " + std::to_string(c[0]) + ", " + std::to_string(c[1]) + ", " + std::to_string(c[2]) + ")";
+    duplicates.report([&, f = f, original = original] {
+      std::array<int, 3> c = {F(f, 0), F(f, 1), F(f, 2)};
+      std::sort(c.begin(), c.end());
+      return "face " + std::to_string(f) + " duplicates face " + std::to_string(original) + " (vertices " +
+             std::to_string(c[0]) + ", " + std::to_string(c[1]) + ", " + std::to_string(c[2]) + ")";
     });
   }
 

@@ -119,7 +119,7 @@ DeformationErrors measure_deformation(const Mesh& rest, const Eigen::MatrixX3d& 
   return DeformationMeter(rest).measure(deformed, constrained, targets);
 }
 
-DeformationMeter::DeformationMeter(const Mesh& rest) : rest_(rest) {
+DeformationMeter::DeformationMeter(const Mesh& rest) : F_(rest.F), vertex_count_(rest.V.rows()) {
   detail::require_faces_in_range(rest.F, rest.V.rows(), "measure_deformation");
   volume_rest_ = signed_volume(rest.V, rest.F);
   edges_of_positive_length(rest.V, unique_edges(rest.F), edges_, length_);
@@ -132,18 +132,18 @@ DeformationMeter::DeformationMeter(const Mesh& rest) : rest_(rest) {
 FoldedEdges DeformationMeter::folded(const Eigen::MatrixX3d& deformed) const {
   FoldedEdges folded;
   for (const Hinge& h : hinges_)
-    if (folds(h.fold_cosine, face_normal(deformed, rest_.F, h.f), face_normal(deformed, rest_.F, h.g)))
+    if (folds(h.fold_cosine, face_normal(deformed, F_, h.f), face_normal(deformed, F_, h.g)))
       if (folded.count++ == 0) folded.first = h.edge;
   return folded;
 }
 
 DeformationErrors DeformationMeter::measure(const Eigen::MatrixX3d& deformed, const std::vector<int>& constrained,
                                             const Eigen::MatrixX3d& targets) const {
-  detail::require_rows(deformed.rows(), rest_.V.rows(), "measure_deformation", "the deformed positions",
+  detail::require_rows(deformed.rows(), vertex_count_, "measure_deformation", "the deformed positions",
                        "one row per vertex of the rest mesh");
   DeformationErrors m;
   m.volume_rest = volume_rest_;
-  m.volume = signed_volume(deformed, rest_.F);
+  m.volume = signed_volume(deformed, F_);
   m.volume_error = volume_error(m.volume_rest, m.volume);
   m.edge_error = relative_length_rms(edges_, length_, deformed);
   m.handle_error = max_target_error(deformed, constrained, targets);

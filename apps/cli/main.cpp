@@ -185,14 +185,10 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
   const bool show_progress = isatty(fileno(stderr)) && so.iterations >= 20;
   if (show_progress)
     so.progress = [&](int it, double energy) { std::fprintf(stderr, "\riteration %d/%d  energy %.6g   ", it + 1, so.iterations, energy); };
-  const DeformResult result = [&] {
-    try {
-      return deform(file.mesh, constraints, options, so, options.method == Method::SkeletonArap ? &skeleton : nullptr,
-                    args.skeleton_options());
-    } catch (const MeshError& e) {  // the mesh does not suit the method (open, no volume): name its file
-      throw MeshError(mesh_path + ": " + e.what());
-    }
-  }();
+  const DeformResult result = naming_the_mesh(mesh_path, [&] {
+    return deform(file.mesh, constraints, options, so, options.method == Method::SkeletonArap ? &skeleton : nullptr,
+                  args.skeleton_options());
+  });
   if (show_progress) std::fprintf(stderr, "\n");
   print_warnings(result.all_warnings());
   const json report = json::parse(deform_report_json(file.mesh, options, so, result));

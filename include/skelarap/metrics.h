@@ -59,7 +59,8 @@ class DeformationMeter {
     Edge edge;           ///< the edge they share
     double fold_cosine;  ///< −sin(rest angle): folded when the normals' cosine is below it
   };
-  Mesh rest_;
+  Eigen::MatrixX3i F_;  ///< the rest mesh's faces (its positions are needed at set-up only)
+  Eigen::Index vertex_count_ = 0;
   double volume_rest_ = 0;
   std::vector<Edge> edges_;     ///< of positive rest length
   std::vector<double> length_;  ///< their rest lengths
