@@ -356,7 +356,7 @@ double mean_edge_length(const Mesh& mesh) {
 ExperimentVariant parse_variant(const json& j) {
   static const std::vector<std::string> keys = {"name", "method", "coupling", "skeleton_weight", "fan_normalization", "axis_weight",
                                                 "poisson_ratio", "fan_refresh", "volume", "volume_scale", "volume_refresh", "spacing", "spacing_factor", "rays",
-                                                "initial_guess", "anderson"};
+                                                "joint_points", "initial_guess", "anderson"};
   for (const auto& [k, value] : j.items())
     if (std::find(keys.begin(), keys.end(), k) == keys.end()) throw InvalidInput("experiments: unknown variant key \"" + k + "\"");
   ExperimentVariant v;
@@ -375,6 +375,7 @@ ExperimentVariant parse_variant(const json& j) {
   v.skeleton.spacing = j.value("spacing", 0.0);
   v.skeleton.spacing_factor = j.value("spacing_factor", SkeletonOptions{}.spacing_factor);
   v.skeleton.rays = j.value("rays", v.skeleton.rays);
+  v.skeleton.joint_points = j.value("joint_points", v.skeleton.joint_points);
   v.anderson = j.value("anderson", SolveOptions{}.anderson_window);
   return v;
 }

@@ -571,6 +571,7 @@ PYBIND11_MODULE(skelarap, m) {
   py::class_<SkeletonEdges>(m, "SkeletonEdges", "Skeleton points and the skeleton edges joining them to surface vertices.")
       .def_readonly("points", &SkeletonEdges::points)
       .def_readonly("point_bone", &SkeletonEdges::point_bone)
+      .def_readonly("point_joint", &SkeletonEdges::point_joint, "the joint of each joint point, -1 for a point on a bone")
       .def_property_readonly("edges", [](const SkeletonEdges& s) {
         std::vector<Edge> e;
         for (const SkeletonEdge& k : s.edges) e.push_back({k.point, k.vertex});

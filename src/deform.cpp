@@ -198,6 +198,7 @@ std::string deform_report_json(const Mesh& mesh, const DeformOptions& o, const S
     // Axis edges in the energy: none without a weight, and none with one-way coupling.
     j["axis_edges"] = o.axis_weight > 0 && o.coupling == Coupling::TwoWay ? r.skeleton.axis_edges.size() : 0;
     j["skeleton_points"] = r.skeleton.points.rows();
+    j["joint_points"] = r.skeleton.joint_point_count;
     j["skeleton_edges"] = r.skeleton.edges.size();
     j["skeleton_points_dropped"] = r.skeleton.dropped_points;
     j["skeleton_edge_error"] = r.skeleton_edge_error;

@@ -480,6 +480,7 @@ void append_point(SkeletonEdges& out, const Candidate& c, const Fan& fan, const 
   const auto s = static_cast<Eigen::Index>(out.point_bone.size());  // out.points is sized already
   out.points.row(s) = c.position.transpose();
   out.point_bone.push_back(c.bone);
+  out.point_joint.push_back(-1);
   for (size_t k = 0; k < fan.vertices.size(); ++k) {
     const double raw = fan.raw_weights[k];
     out.clamped_weights += clamped(raw, options);
@@ -489,12 +490,22 @@ void append_point(SkeletonEdges& out, const Candidate& c, const Fan& fan, const 
 }
 
 // Axis edges (see SkeletonEdges::axis_edges) from the kept points, which come bone by
-// bone in order along each bone (from joint bones[b][0] to bones[b][1]).
-std::vector<Edge> axis_edges(const Skeleton& skeleton, const std::vector<int>& point_bone) {
+// bone in order along each bone (from joint bones[b][0] to bones[b][1]), then the joint
+// points (point_joint >= 0). Where a cluster of joints (joined by bones without kept
+// points) has joint points, each bone end there is joined to the joint point of its own
+// joint, or else to the nearest one of the cluster, and the cluster's joint points to
+// each other; elsewhere every two bone ends of a cluster are joined.
+std::vector<Edge> axis_edges(const Skeleton& skeleton, const Eigen::MatrixX3d& points, const std::vector<int>& point_bone,
+                             const std::vector<int>& point_joint) {
   const size_t B = skeleton.bones.size();
   std::vector<int> first(B, -1), last(B, -1);
   std::vector<Edge> out;
+  std::map<int, int> joint_point;  // joint -> its joint point
   for (int s = 0; s < static_cast<int>(point_bone.size()); ++s) {
+    if (point_joint[s] >= 0) {
+      joint_point[point_joint[s]] = s;
+      continue;
+    }
     const int b = point_bone[s];
     if (first[b] < 0) first[b] = s;
     else out.push_back({last[b], s});
@@ -506,18 +517,144 @@ std::vector<Edge> axis_edges(const Skeleton& skeleton, const std::vector<int>& p
     if (first[b] < 0) empty_bones.push_back(skeleton.bones[b]);
   const std::vector<int> cluster =
       connected_components(static_cast<int>(skeleton.joints.rows()), empty_bones).of_vertex;
-  std::map<int, std::vector<int>> ends;  // joint cluster -> the bone end points at it
+  struct End {
+    int point, joint;
+  };
+  std::map<int, std::vector<End>> ends;  // joint cluster -> the bone end points at it
+  std::map<int, std::vector<int>> joint_points;  // joint cluster -> its joint points
   for (size_t b = 0; b < B; ++b) {
     if (first[b] < 0) continue;
-    ends[cluster[skeleton.bones[b][0]]].push_back(first[b]);
-    ends[cluster[skeleton.bones[b][1]]].push_back(last[b]);
+    ends[cluster[skeleton.bones[b][0]]].push_back({first[b], skeleton.bones[b][0]});
+    ends[cluster[skeleton.bones[b][1]]].push_back({last[b], skeleton.bones[b][1]});
   }
-  for (const auto& [joint, points] : ends)
-    for (size_t a = 0; a < points.size(); ++a)
-      for (size_t c = a + 1; c < points.size(); ++c)
-        if (points[a] != points[c]) out.push_back({std::min(points[a], points[c]), std::max(points[a], points[c])});
+  for (const auto& [joint, s] : joint_point) joint_points[cluster[joint]].push_back(s);
+  const auto add = [&](int a, int c) {
+    if (a != c) out.push_back({std::min(a, c), std::max(a, c)});
+  };
+  for (const auto& [c, at] : ends) {
+    const auto it = joint_points.find(c);
+    if (it == joint_points.end()) {
+      for (size_t a = 0; a < at.size(); ++a)
+        for (size_t k = a + 1; k < at.size(); ++k) add(at[a].point, at[k].point);
+      continue;
+    }
+    for (const End& e : at) {
+      const auto own = joint_point.find(e.joint);
+      int to = own != joint_point.end() ? own->second : -1;
+      if (to < 0)
+        for (int s : it->second)
+          if (to < 0 || (points.row(s) - points.row(e.point)).squaredNorm() <
+                            (points.row(to) - points.row(e.point)).squaredNorm())
+            to = s;
+      add(e.point, to);
+    }
+  }
+  for (const auto& [c, at] : joint_points)
+    for (size_t a = 0; a < at.size(); ++a)
+      for (size_t k = a + 1; k < at.size(); ++k) add(at[a], at[k]);
   std::sort(out.begin(), out.end());
   out.erase(std::unique(out.begin(), out.end()), out.end());
+  return out;
+}
+
+// Directions over the sphere, evenly spread: a Fibonacci spiral in the coordinate frame.
+std::vector<Eigen::Vector3d> sphere_directions(int count) {
+  const double golden = std::numbers::pi * (3 - std::sqrt(5.0));
+  std::vector<Eigen::Vector3d> d;
+  for (int k = 0; k < count; ++k) {
+    const double z = 1 - 2 * (k + 0.5) / count, rho = std::sqrt(std::max(0.0, 1 - z * z));
+    d.emplace_back(rho * std::cos(golden * k), rho * std::sin(golden * k), z);
+  }
+  return d;
+}
+
+// A kept point's territory: the slab of its bone's point spacing about its cross section, out
+// to 1.25x its longest ray.
+struct Territory {
+  Eigen::Vector3d point, axis;
+  double half_thickness = 0, reach = 0;
+  bool holds(const Eigen::Vector3d& x) const {
+    const Eigen::Vector3d r = x - point;
+    const double s = r.dot(axis);
+    return std::abs(s) <= half_thickness && (r - s * axis).squaredNorm() <= reach * reach;
+  }
+};
+
+struct JointPoint {
+  int joint = 0, bone = 0;
+  std::vector<int> vertices;
+  double weight = 0;
+};
+
+// The joint points (correlate_skeleton, "Joint points").
+std::vector<JointPoint> joint_points(const Surface& surface, const Skeleton& skeleton, const std::vector<Bone>& bones,
+                                     const std::vector<Candidate>& candidates, const std::vector<Rays>& rays,
+                                     const std::vector<Fan>& fans, double spacing, const SkeletonOptions& options) {
+  std::vector<Territory> territory;
+  std::vector<double> longest(candidates.size(), 0);
+  std::vector<double> bone_weight(bones.size(), 0);
+  std::vector<int> bone_edges(bones.size(), 0);
+  double all_weight = 0;
+  int all_edges = 0;
+  for (size_t i = 0; i < candidates.size(); ++i) {
+    if (fans[i].verdict != Verdict::kept) continue;
+    for (const detail::RayHit& h : rays[i].hits) longest[i] = std::max(longest[i], h.distance);
+    const Bone& bone = bones[candidates[i].bone];
+    const double step = bone.length / std::max(1.0, std::round(bone.length / spacing));  // as sample_points
+    territory.push_back({candidates[i].position, bone.d, 0.5 * step, 1.25 * longest[i]});
+    for (double w : fans[i].raw_weights) {
+      const double c = std::clamp(w, options.min_weight, options.max_weight);
+      bone_weight[candidates[i].bone] += c, ++bone_edges[candidates[i].bone];
+      all_weight += c, ++all_edges;
+    }
+  }
+  std::vector<std::pair<int, std::vector<Leaving>>> shared;
+  for (const auto& [joint, at] : bones_at_joints(skeleton))
+    if (at.size() >= 2 && (!surface.closed() || surface.contains(skeleton.joints.row(joint).transpose())))
+      shared.emplace_back(joint, at);
+  std::vector<JointPoint> out;
+  for (const auto& [joint, at] : shared) {
+    const Eigen::Vector3d J = skeleton.joints.row(joint).transpose();
+    double radius = 0, reach = 0, weight = 0;
+    int edges = 0;
+    for (const Leaving& l : at) {
+      const Bone& bone = bones[l.bone];
+      radius += bone.radius / static_cast<double>(at.size());
+      double along = bone.length, rim = 1.5 * bone.radius;  // no kept point: the whole bone
+      for (size_t i = 0; i < candidates.size(); ++i) {
+        if (fans[i].verdict != Verdict::kept || static_cast<size_t>(candidates[i].bone) != l.bone) continue;
+        const double d = (candidates[i].position - J).norm();
+        if (d < along) along = d, rim = longest[i];
+      }
+      reach = std::max(reach, 1.1 * std::hypot(along, rim));
+      weight += bone_weight[l.bone], edges += bone_edges[l.bone];
+    }
+    if (edges == 0) weight = all_weight, edges = all_edges;
+    if (edges == 0) continue;
+    const int count = static_cast<int>(std::clamp(std::ceil(2 * options.rays * radius / spacing),
+                                                  static_cast<double>(options.rays), 4096.0));
+    std::vector<int> hit_vertices;
+    for (const Eigen::Vector3d& dir : sphere_directions(count)) {
+      const detail::RayHit h = surface.caster().first_hit(J, dir);
+      if (!h.hit || surface.enters(h.face, dir) || h.distance > reach) continue;
+      if (std::any_of(territory.begin(), territory.end(), [&](const Territory& t) { return t.holds(h.point); })) continue;
+      const double own = (h.point - J).squaredNorm();
+      if (std::any_of(shared.begin(), shared.end(), [&](const auto& other) {
+            return other.first != joint && (h.point - skeleton.joints.row(other.first).transpose()).squaredNorm() < own;
+          }))
+        continue;
+      hit_vertices.push_back(surface.nearest_corner(h.face, h.point));
+    }
+    JointPoint p;
+    p.joint = joint;
+    p.vertices = detail::distinct_fan(hit_vertices);
+    if (p.vertices.size() < 3) continue;
+    p.weight = weight / edges;
+    p.bone = static_cast<int>(at.front().bone);
+    for (const Leaving& l : at)
+      if (bones[l.bone].radius > bones[static_cast<size_t>(p.bone)].radius) p.bone = static_cast<int>(l.bone);
+    out.push_back(std::move(p));
+  }
   return out;
 }
 
@@ -675,7 +812,21 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
     }
   }
   out.dropped_points = out.dropped_by_reason.total();
-  out.axis_edges = axis_edges(joined, out.point_bone);
+  if (options.joint_points && out.points.rows() > 0) {
+    const std::vector<JointPoint> at_joints =
+        joint_points(surface, joined, bones, candidates, rays, fans, out.spacing, options);
+    out.points.conservativeResize(out.points.rows() + static_cast<Eigen::Index>(at_joints.size()), 3);
+    for (const JointPoint& j : at_joints) {
+      const auto s = static_cast<Eigen::Index>(out.point_bone.size());
+      out.points.row(s) = joined.joints.row(j.joint);
+      out.point_bone.push_back(j.bone);
+      out.point_joint.push_back(j.joint);
+      for (int v : j.vertices) out.edges.push_back({static_cast<int>(s), v, j.weight, j.weight});
+      out.edge_begin.push_back(static_cast<int>(out.edges.size()));
+    }
+    out.joint_point_count = static_cast<int>(at_joints.size());
+  }
+  out.axis_edges = axis_edges(joined, out.points, out.point_bone, out.point_joint);
   for (const Bone& bone : bones) out.bone_radius.push_back(bone.radius);
 
   std::vector<std::string> drops, empty_bones;

@@ -607,6 +607,85 @@ TEST(SkeletonCorrelate, StraightChainDropsNothingAtItsJoint) {
   EXPECT_EQ(r.dropped_points, 0);
 }
 
+// Joint points (SkeletonOptions::joint_points): the joint rule leaves the junction of the
+// T's arm and trunk without a fan. With a point on the shared joint, every surface vertex
+// near the joint is joined to a skeleton point, or has a neighbour that is; without it a
+// patch around the joint is bare. The joint point stands on the joint, comes after the
+// bones' points, takes the place of the bone ends' pairs across the joint in the axis
+// edges, and its edges weigh the mean fan weight of the three bones.
+TEST(SkeletonCorrelate, JointPointsCoverTheJunction) {
+  const Mesh m = make_t_shape();
+  const Skeleton s = t_skeleton();
+  const Eigen::Vector3d shared = s.joints.row(1);
+  std::vector<std::vector<int>> ring(static_cast<size_t>(m.vertex_count()));
+  for (const Edge& e : unique_edges(m.F)) ring[e[0]].push_back(e[1]), ring[e[1]].push_back(e[0]);
+  // Vertices within 1.6 of the joint (the trunk's walls there, 1 to √2 away, and the arm's
+  // root) that neither are joined nor have a joined neighbour.
+  const auto bare_near_joint = [&](const SkeletonEdges& r) {
+    std::vector<char> joined(ring.size(), 0);
+    for (const SkeletonEdge& e : r.edges) joined[e.vertex] = 1;
+    int bare = 0;
+    for (int v = 0; v < m.vertex_count(); ++v) {
+      if ((m.V.row(v).transpose() - shared).norm() > 1.6 || joined[v]) continue;
+      bare += std::none_of(ring[v].begin(), ring[v].end(), [&](int u) { return joined[u] != 0; });
+    }
+    return bare;
+  };
+  SkeletonOptions o;
+  const SkeletonEdges off = correlate_skeleton(m, s, o);
+  o.joint_points = true;
+  const SkeletonEdges on = correlate_skeleton(m, s, o);
+  expect_consistent(on, m, o);
+  EXPECT_GT(bare_near_joint(off), 10) << "the joint rule alone leaves the junction bare";
+  EXPECT_EQ(bare_near_joint(on), 0);
+  EXPECT_EQ(off.joint_point_count, 0);
+  ASSERT_EQ(on.joint_point_count, 1);
+  const int S = static_cast<int>(on.points.rows()), j = S - 1;
+  ASSERT_EQ(S, static_cast<int>(off.points.rows()) + 1);
+  ASSERT_EQ(on.point_joint.size(), static_cast<size_t>(S));
+  EXPECT_EQ(on.point_joint[j], 1);
+  for (int k = 0; k < j; ++k) EXPECT_EQ(on.point_joint[k], -1);
+  EXPECT_EQ(on.points.topRows(j), off.points);  // the bones' points are those without
+  EXPECT_EQ((on.points.row(j).transpose() - shared).norm(), 0.0);
+  // Its edges: more vertices than a fan, none of them a fan's, at the bones' mean weight.
+  double mean = 0;
+  for (const SkeletonEdge& e : off.edges) mean += e.weight / static_cast<double>(off.edges.size());
+  std::vector<char> in_fans(ring.size(), 0);
+  for (const SkeletonEdge& e : off.edges) in_fans[e.vertex] = 1;
+  EXPECT_GT(on.edge_begin[j + 1] - on.edge_begin[j], 16);
+  for (int e = on.edge_begin[j]; e < on.edge_begin[j + 1]; ++e) {
+    EXPECT_NEAR(on.edges[e].weight, mean, 1e-12);
+    EXPECT_FALSE(in_fans[on.edges[e].vertex]) << "vertex " << on.edges[e].vertex << " is a fan's";
+    EXPECT_LT((m.V.row(on.edges[e].vertex).transpose() - shared).norm(), 2.5);
+  }
+  // Axis edges: the three bones' points nearest to the joint join the joint point, not
+  // each other; the graph stays connected.
+  int to_joint = 0;
+  for (const Edge& e : on.axis_edges) {
+    if (e[1] != j) {
+      EXPECT_EQ(on.point_bone[e[0]], on.point_bone[e[1]]) << "no pair across the joint but through its point";
+      continue;
+    }
+    ++to_joint;
+    const double d = (on.points.row(e[0]).transpose() - shared).norm();
+    for (int k = 0; k < j; ++k)
+      if (on.point_bone[k] == on.point_bone[e[0]]) EXPECT_LE(d, (on.points.row(k).transpose() - shared).norm() + 1e-12);
+  }
+  EXPECT_EQ(to_joint, 3);
+  EXPECT_EQ(connected_components(S, on.axis_edges).count, 1);
+
+  // Where nothing is left bare, nothing is added: a straight chain's joint, and the
+  // capsule's single bone, give the same correlation with the option as without it.
+  const Mesh capsule = make_capsule(1, 8, 32, 64);
+  for (const Skeleton& chain : {test::z_axis_chain({0, 4, 8}), capsule_skeleton(8)}) {
+    const SkeletonEdges a = correlate_skeleton(capsule, chain), b = correlate_skeleton(capsule, chain, o);
+    EXPECT_EQ(b.joint_point_count, 0);
+    EXPECT_EQ(b.points, a.points);
+    EXPECT_EQ(b.edges.size(), a.edges.size());
+    EXPECT_EQ(b.axis_edges, a.axis_edges);
+  }
+}
+
 TEST(SkeletonCorrelate, ClampingRules) {
   const Mesh m = make_capsule(1, 8, 32, 64);
   SkeletonOptions o;

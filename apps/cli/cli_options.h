@@ -71,6 +71,7 @@ struct SkeletonCorrelationFlags {
   double spacing = SkeletonOptions{}.spacing;
   double spacing_factor = SkeletonOptions{}.spacing_factor;
   int rays = SkeletonOptions{}.rays;
+  std::string joint_points = SkeletonOptions{}.joint_points ? "on" : "off";
 
   void add_to(CLI::App* app) {
     CLI::Option* absolute =
@@ -86,14 +87,20 @@ struct SkeletonCorrelationFlags {
     app->add_option("--rays", rays, "rays per skeleton point")
         ->capture_default_str()
         ->check(number_in(3, 4096, false, true, "an integer from 3 to 4096"));
+    app->add_option("--joint-points", joint_points,
+                    "a skeleton point on each joint shared by bones, joined to the junction's surface the joint rule "
+                    "leaves uncovered (on, off)")
+        ->capture_default_str()
+        ->check(CLI::IsMember({"on", "off"}));
   }
   /// The flags given on `app`'s command line, for the warning when the method has no skeleton.
-  static std::vector<std::string> given(const CLI::App* app) { return given_flags(app, {"--spacing", "--spacing-factor", "--rays"}); }
+  static std::vector<std::string> given(const CLI::App* app) { return given_flags(app, {"--spacing", "--spacing-factor", "--rays", "--joint-points"}); }
   SkeletonOptions options() const {
     SkeletonOptions s;
     s.spacing = spacing;
     s.spacing_factor = spacing_factor;
     s.rays = rays;
+    s.joint_points = joint_points == "on";
     return s;
   }
 };

@@ -62,6 +62,10 @@ struct SkeletonOptions {
   /// outside [min_weight, max_weight]: clamping a few weights is a local repair, but
   /// a fan that is mostly out of range does not describe a cross section.
   double max_clamped_fraction = 0.5;
+  /// Joint points: at each joint shared by two or more bones where the joint rule
+  /// leaves surface uncovered, one more skeleton point on the joint, joined to the
+  /// junction's surface in every direction (see correlate_skeleton, "Joint points").
+  bool joint_points = false;
 };
 
 /// One skeleton edge: a skeleton point joined to a surface vertex.
@@ -85,15 +89,20 @@ struct SkeletonDrops {
 /// The result of the correlation: the extra unknowns and extra edges of skeleton-ARAP.
 struct SkeletonEdges {
   Eigen::MatrixX3d points;          ///< #S x 3 rest positions of the kept skeleton points
-  std::vector<int> point_bone;      ///< #S bone index of each point
+  std::vector<int> point_bone;      ///< #S bone index of each point (a joint point: its thickest bone)
+  /// #S: the joint of each joint point (SkeletonOptions::joint_points), -1 for a point on
+  /// a bone. Joint points come after every bone's points.
+  std::vector<int> point_joint;
   std::vector<SkeletonEdge> edges;  ///< grouped by point, in fan (angular) order per point
   /// #S + 1 offsets: the edges of point s are edges[edge_begin[s] .. edge_begin[s+1]).
   std::vector<int> edge_begin;
   /// Pairs of skeleton points that are neighbours along the skeleton (the axis edges
   /// of DeformOptions::axis_weight): consecutive kept points of a bone, and across
   /// each joint the kept points nearest to it of every two bones meeting there (bones
-  /// with no kept point are bridged: their joints count as one).
+  /// with no kept point are bridged: their joints count as one). Where a joint point
+  /// stands, the bones' nearest points are joined to it instead of to each other.
   std::vector<Edge> axis_edges;
+  int joint_point_count = 0;        ///< joint points among the points
   int dropped_points = 0;           ///< points dropped (== dropped_by_reason.total())
   SkeletonDrops dropped_by_reason;
   int clamped_weights = 0;          ///< kept edges whose raw weight was clamped
@@ -140,6 +149,19 @@ struct SkeletonEdges {
 ///   (s, j, j_next); cot = dot / |cross| with |cross| floored. Clamped to
 ///   [min_weight, max_weight]; a point with more than max_clamped_fraction of its
 ///   weights clamped is dropped.
+/// - Joint points (options.joint_points): at each joint J shared by 2+ bones and
+///   inside the surface, N rays leave J over the whole sphere (a Fibonacci spiral in
+///   the coordinate frame; N = 2·K·r/h, r the mean radius of the bones at J, K the
+///   rays per point, so that the hits are as dense as a fan's, clamped to [K, 4096]).
+///   A hit joins the junction when it lies in no kept point's territory (the slab of
+///   its bone's point spacing about its cross section, out to 1.25× its longest ray), no farther
+///   from J than 1.1× the farthest rim of the bones' first kept cross sections
+///   (hypot of its distance from J and its longest ray; a bone without kept points:
+///   its length and 1.5× its radius), and nearer to J than to any other shared
+///   joint. The nearest corners of those hits, without repeats, are joined to a new
+///   point at J when there are 3 or more; each such edge weighs the mean (clamped)
+///   fan weight of the kept points of the bones meeting at J (of all kept points
+///   when those bones keep none). Its bone is the thickest of them.
 /// The checks run in this order; a dropped point counts under the first it fails.
 /// One summary warning is added per kind of drop, per bone without any kept point,
 /// and per joint that lies outside a closed surface (ray parity).
