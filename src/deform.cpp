@@ -60,6 +60,9 @@ Eigen::VectorXd cross_section_areas(const SkeletonEdges& skeleton, const Eigen::
     const size_t begin = k;
     while (k < skeleton.edges.size() && skeleton.edges[k].point == s) ++k;
     const size_t count = k - begin;
+    // A joint point's edges go out over the sphere, not round a cross section: no area.
+    const auto at = static_cast<size_t>(s);
+    if (at < skeleton.point_joint.size() && skeleton.point_joint[at] >= 0) continue;
     const Eigen::Vector3d centre = skeleton_positions.row(s);
     for (size_t j = 0; j < count; ++j) {
       const Eigen::Vector3d a = vertices.row(skeleton.edges[begin + j].vertex).transpose() - centre;

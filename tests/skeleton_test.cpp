@@ -1,6 +1,7 @@
 #include "test_util.h"
 
 #include <gtest/gtest.h>
+#include <skelarap/deform.h>
 #include <skelarap/errors.h>
 #include <skelarap/io.h>
 #include <skelarap/shapes.h>
@@ -673,6 +674,11 @@ TEST(SkeletonCorrelate, JointPointsCoverTheJunction) {
   }
   EXPECT_EQ(to_joint, 3);
   EXPECT_EQ(connected_components(S, on.axis_edges).count, 1);
+  // It is no cross section: no fan area (the bones' points keep theirs), so it does not
+  // enter the report's cross_section_area_error.
+  const Eigen::VectorXd area = cross_section_areas(on, m.V, on.points);
+  EXPECT_EQ(area[j], 0.0);
+  EXPECT_EQ(area.head(j), cross_section_areas(off, m.V, off.points));
 
   // Where nothing is left bare, nothing is added: a straight chain's joint, and the
   // capsule's single bone, give the same correlation with the option as without it.

@@ -55,13 +55,14 @@ std::string deform_report_json(const Mesh& mesh, const DeformOptions& options, c
                                const DeformResult& result);
 
 /// Area of the cross-section fan of every skeleton point: Σ ½|(v_j − s) × (v_{j+1} − s)|
-/// over consecutive fan vertices (cyclic), with s the point's position. This and the two
+/// over consecutive fan vertices (cyclic), with s the point's position; 0 for a joint
+/// point (SkeletonEdges::point_joint), whose edges are no cross section. This and the two
 /// below throw InvalidInput (naming the function) when skeleton_positions is not one row
 /// per skeleton point or a skeleton edge's vertex is not a row of the vertices given.
 Eigen::VectorXd cross_section_areas(const SkeletonEdges& skeleton, const Eigen::MatrixX3d& vertices,
                                     const Eigen::MatrixX3d& skeleton_positions);
 
-/// RMS over skeleton points of the relative change of their fan area.
+/// RMS over skeleton points (joint points left out) of the relative change of their fan area.
 double cross_section_area_error(const SkeletonEdges& skeleton, const Eigen::MatrixX3d& rest_vertices,
                                 const Eigen::MatrixX3d& vertices, const Eigen::MatrixX3d& skeleton_positions);
 
