@@ -662,7 +662,7 @@ PYBIND11_MODULE(skelarap, m) {
         return d.locked([&](Deformer& x) { return x.energy(X); });  // energy() uses the deformer's work space
       }, py::arg("U"),
            "The ARAP energy of surface positions U (N x 3, finite), with the current skeleton positions,\n"
-           "minimized over the rotations.")
+           "minimized over the rotations (without the soft constraints' term that SolveReport.energy has).")
       .def_property_readonly("vertex_count", [](const PyDeformer& d) { return d.deformer.vertex_count(); })
       .def_property_readonly("skeleton_point_count", [](const PyDeformer& d) { return d.deformer.skeleton_point_count(); })
       .def_property_readonly("factor_nonzeros", [](PyDeformer& d) { return d.locked([](Deformer& x) { return x.factor_nonzeros(); }); });

@@ -569,6 +569,14 @@ void Deformer::Impl::local_step(double* energy_out) {
     }
   }, kParallelNodes, 256);
   if (energy_out) {
+    if (soft_targets) {
+      const double w2 = soft_weight2();
+      for (size_t k = 0; k < constrained.size(); ++k) {
+        const int v = constrained[k];
+        if (slot[v] >= 0)
+          node_energy[v] += 2 * w2 * (X.row(v) - soft_targets->row(static_cast<Eigen::Index>(k))).squaredNorm();
+      }
+    }
     double sum = 0;
     for (double e : node_energy) sum += e;
     *energy_out = sum;
@@ -921,6 +929,12 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
       d.all_targets.row(static_cast<Eigen::Index>(k)) = d.rest.row(d.constrained[k]);
   }
   const Eigen::MatrixX3d& targets = d.passengers.empty() ? d.local_targets : d.all_targets;
+  // The energies of this solve have the soft constraints' term (null again on return).
+  struct SoftTargets {
+    const Eigen::MatrixX3d*& pointer;
+    ~SoftTargets() { pointer = nullptr; }
+  } soft_targets{d.soft_targets};
+  if (!d.hard()) d.soft_targets = &targets;
 
   // Terms that are constant during this solve: the constrained columns times the targets.
   const double w2 = d.soft_weight2();

@@ -125,6 +125,13 @@ struct Deformer::Impl {
   Eigen::MatrixX3d rhs_F, x_F, rhs_P;  // reduced system buffers
   Eigen::MatrixX3d fixed_F, fixed_P;   // constant per solve: constrained columns times targets
   Eigen::MatrixX3d soft_F;             // w² c on the free rows of constrained vertices
+  // The targets of the solve in progress with soft constraints (null otherwise, and in
+  // energy()): the energy then has the constraint term the global step minimizes with
+  // it, 2w² Σ_c |x_c − c|² over the constrained nodes with edges (the classical step
+  // L x = b + w² c is its stationary point; E's gradient is 4 (L x − b)). Without it the
+  // energy rose under the plain scheme as the handles pulled, and Anderson's safeguard
+  // rejected a quarter of its steps.
+  const Eigen::MatrixX3d* soft_targets = nullptr;
 
   // Volume constraint. Its sums take the positions in the rest mesh's volume frame (near
   // the mesh, in units of its size: mesh.h), fixed for the deformer so that every cubic

@@ -130,6 +130,35 @@ TEST(Deformer, ClassicalEnergyNeverIncreases) {
   }
 }
 
+TEST(Deformer, SoftConstraintEnergyNeverIncreasesAndHasTheConstraintTerm) {
+  // With soft constraints the classical global step minimizes E + 2w² Σ_c |x_c − c|²
+  // for the current rotations, so that sum is what cannot rise. The report gave E
+  // alone, which rose under the plain scheme as the handles pulled the surface (172
+  // rises in 200 iterations on the 1,794-vertex capsule bend at w = 0.1), and
+  // Anderson's safeguard, comparing E alone, rejected a quarter of its steps.
+  const Mesh m = make_capsule(1, 8, 16, 24);
+  const auto c = test::capsule_bend(m);
+  for (double w : {0.1, 1.0, 10.0}) {
+    DeformOptions o = with_method(Method::Arap);
+    o.constraint_weight = w;
+    Deformer d(m, o);
+    d.set_constraints(c.vertices);
+    Eigen::MatrixX3d U;
+    SolveOptions so;
+    so.iterations = 60;
+    so.anderson_window = 0;
+    const SolveReport r = d.solve(c.targets, U, so);
+    ASSERT_EQ(r.energy.size(), 61u);
+    for (size_t k = 1; k < r.energy.size(); ++k)
+      EXPECT_LE(r.energy[k], r.energy[k - 1] * (1 + 1e-12)) << "w " << w << ", iteration " << k;
+    EXPECT_GT(r.handle_error, 0) << w;  // soft: the handles are off their targets
+    const double term = 2 * w * w * (rows(U, c.vertices) - c.targets).squaredNorm();
+    EXPECT_GT(term, 1e-6 * r.energy.back()) << w;
+    // energy() is E alone; the report's energy has the constraint term.
+    EXPECT_NEAR(r.energy.back(), d.energy(U) + term, 1e-9 * r.energy.back()) << w;
+  }
+}
+
 TEST(Deformer, ScalingTheProblemScalesTheResult) {
   const Mesh m = make_capsule(1, 8, 16, 24);
   const auto c = test::capsule_bend(m);

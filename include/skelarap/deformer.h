@@ -227,7 +227,10 @@ struct SolveOptions {
 
 struct SolveReport {
   int iterations = 0;            ///< local-global iterations done
-  std::vector<double> energy;    ///< energy of the iterate before each iteration, then the final one
+  /// Energy of the iterate before each iteration, then the final one. With soft
+  /// constraints (constraint_weight w > 0) it includes their term 2w² Σ_c |x_c − c|²,
+  /// which the classical global step minimizes with E: that sum is what cannot rise.
+  std::vector<double> energy;
   bool converged = false;        ///< stopped on the tolerance
   double handle_error = 0;       ///< max distance of a constrained vertex from its target
   double seconds = 0;            ///< wall time of solve()
@@ -277,7 +280,8 @@ class Deformer {
   /// Skeleton point positions after the last solve (#S x 3; empty without skeleton).
   const Eigen::MatrixX3d& skeleton_positions() const;
   /// ARAP energy of surface positions U (with the current skeleton positions),
-  /// minimized over the rotations. InvalidInput for a U of the wrong row count or a
+  /// minimized over the rotations: E alone, without the soft constraints' term of
+  /// SolveReport::energy. InvalidInput for a U of the wrong row count or a
   /// position that is not finite or beyond ±1e100 (naming the vertex).
   double energy(const Eigen::MatrixX3d& U);
 
