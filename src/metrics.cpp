@@ -25,15 +25,27 @@ double relative_length_rms(const std::vector<Edge>& edges, const std::vector<dou
   return edges.empty() ? 0 : std::sqrt(sum / static_cast<double>(edges.size()));
 }
 
-// The edges of positive rest length, and those lengths (a zero-length edge has no
-// relative change).
+// The edges whose rest length is more than kShortEdgeFactor of the mean rest length,
+// and those lengths. A zero-length edge has no relative change; an edge much shorter
+// than the others (two vertices a tiny distance apart) has one that says nothing of the
+// shape: its cotangent weight is clamped (at kMaxCotangentWeight = 1e4, i.e. where an
+// edge is about 1e-4 of its triangles' other sides), so the energy does not hold it to
+// its length, and a bend that leaves it 2e-7 long instead of 1e-12 (a change of 2e-8 of
+// the mesh's size) multiplied it by 2e5: one such edge made the capsule bend's edge
+// error 3100 instead of 0.056.
 void edges_of_positive_length(const Eigen::MatrixX3d& rest, const std::vector<Edge>& edges, std::vector<Edge>& kept,
                               std::vector<double>& length) {
-  for (const Edge& e : edges) {
-    const double l = (rest.row(e[0]) - rest.row(e[1])).norm();
-    if (l <= 0) continue;
-    kept.push_back(e);
-    length.push_back(l);
+  std::vector<double> all(edges.size());
+  double mean = 0;
+  for (size_t k = 0; k < edges.size(); ++k) {
+    all[k] = (rest.row(edges[k][0]) - rest.row(edges[k][1])).norm();
+    mean += all[k];
+  }
+  if (!edges.empty()) mean /= static_cast<double>(edges.size());
+  for (size_t k = 0; k < edges.size(); ++k) {
+    if (!(all[k] > kShortEdgeFactor * mean) || all[k] <= 0) continue;
+    kept.push_back(edges[k]);
+    length.push_back(all[k]);
   }
 }
 }  // namespace

@@ -497,6 +497,44 @@ TEST(RobustMesh, ZeroAreaAndNeedleTriangles) {
   for (const Job& run : {all_runs[0], all_runs[1]}) expect_good(grid, gc, run, attempt(grid, gc, run), "flat grid");
 }
 
+TEST(RobustMesh, TwoVerticesATinyDistanceApartDoNotSwampTheEdgeError) {
+  // A vertex of the capsule's middle moved to 1e-12 from its ring neighbour. The energy
+  // does not hold that edge (its cotangent weight is clamped), and the bend left it
+  // ~2e-7 long: its relative change, 2e5, made the reported edge error 3100 (ARAP) and
+  // 48,881 (LSE) where the same bend with the two vertices at one place gives 0.056.
+  const Mesh base = capsule();
+  Eigen::Index a = -1, b = -1;
+  for (Eigen::Index f = 0; f < base.F.rows() && a < 0; ++f)
+    if (std::abs(base.V(base.F(f, 0), 2) - 4) < 0.5 && std::abs(base.V(base.F(f, 1), 2) - 4) < 0.5)
+      a = base.F(f, 0), b = base.F(f, 1);
+  ASSERT_GE(a, 0);
+  auto with_gap = [&](double gap) {
+    Mesh m = base;
+    m.V.row(a) = m.V.row(b) + gap * (base.V.row(a) - base.V.row(b)).normalized();
+    return m;
+  };
+  const Mesh close = with_gap(1e-12), together = with_gap(0);
+  const ResolvedConstraints c = test::capsule_bend(close);
+  ASSERT_EQ(c.vertices, test::capsule_bend(together).vertices);
+  const Skeleton skeleton = capsule_skeleton(8);
+  for (const Job& run : all_runs) {
+    const Attempt near = attempt(close, c, run, &skeleton, 30), at_one_place = attempt(together, c, run, &skeleton, 30);
+    expect_good(close, c, run, near, "1e-12 apart");
+    ASSERT_TRUE(at_one_place.ok) << at_one_place.error;
+    // The same shape to the eye: the edge error of the other edges, not of the tiny one.
+    EXPECT_LT(near.result.errors.edge_error, 1.2 * at_one_place.result.errors.edge_error) << run.name();
+    EXPECT_GT(near.result.errors.edge_error, 0.8 * at_one_place.result.errors.edge_error) << run.name();
+  }
+  // The rule itself: an edge of 1e-4 of the mean length or less is left out, a longer one kept.
+  Eigen::MatrixX3d rest(4, 3), bent(4, 3);
+  rest << 0, 0, 0, 1, 0, 0, 1, 1, 0, 1, 1, 1e-5;
+  bent << 0, 0, 0, 2, 0, 0, 2, 1, 0, 2, 1, 1;
+  const std::vector<Edge> edges = {{0, 1}, {2, 3}};  // mean 0.500005: the short one is 2e-5 of it
+  EXPECT_DOUBLE_EQ(edge_length_error(rest, bent, edges), 1.0);  // (2 - 1) / 1, alone
+  rest(3, 2) = bent(3, 2) = 0.5;
+  EXPECT_DOUBLE_EQ(edge_length_error(rest, bent, edges), std::sqrt(0.5));  // both: (1² + 0²) / 2
+}
+
 TEST(RobustMesh, UnreferencedVertices) {
   const test::TempDir dir;
   // Five loose vertices: two inside the constraint boxes (constrained, without edges:

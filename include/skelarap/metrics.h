@@ -11,7 +11,13 @@ namespace skelarap {
 /// |V' − V| / |V| with V the signed enclosed volume (0 when the rest volume is 0).
 double volume_error(double rest_volume, double volume);
 
-/// sqrt(mean over edges of ((l' − l) / l)²). Zero-length rest edges are skipped.
+/// Rest edges of at most this fraction of the mean rest edge length are left out of the
+/// edge error: their relative change says nothing of the shape (metrics.cpp).
+inline constexpr double kShortEdgeFactor = 1e-4;
+
+/// sqrt(mean over edges of ((l' − l) / l)²). Rest edges of zero length, or of at most
+/// kShortEdgeFactor of the edges' mean rest length (two vertices a tiny distance
+/// apart), are skipped.
 double edge_length_error(const Eigen::MatrixX3d& rest, const Eigen::MatrixX3d& deformed, const std::vector<Edge>& edges);
 
 /// Max distance of a constrained vertex from its target.
