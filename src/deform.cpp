@@ -20,6 +20,12 @@ namespace {
 // docs/results.md); a result further off than this gets a warning.
 constexpr double kVolumeTargetTolerance = 1e-8;
 
+// An edge error (RMS relative change of the edge lengths) above this gets a warning:
+// the handles pull the shape further than it reaches, and what comes out is stretched,
+// not bent. (The protocol bends give 0.03-0.32 with every method; the capsule's top
+// moved 10 bounding-box diagonals gave 7.2 with ARAP, and no warning.)
+constexpr double kStretchWarning = 0.5;
+
 // The skeleton figures read the points' positions and the vertices' by the skeleton
 // edges: positions of another correlation or mesh are refused, naming `what`.
 void require_skeleton_positions(const SkeletonEdges& skeleton, const Eigen::MatrixX3d& vertices,
@@ -108,6 +114,15 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
                               "folds over there (a handle moved or turned further than the method follows, a "
                               "handle moved but not turned with its bend, which creases at its edge, or one part "
                               "held by groups that move it apart)");
+  if (result.errors.edge_error > kStretchWarning) {
+    std::ostringstream w;
+    w.precision(3);
+    w << "the surface is stretched: its edges change length by " << 100 * result.errors.edge_error
+      << "% (RMS, the report's edge_error " << result.errors.edge_error << "; more than " << 100 * kStretchWarning
+      << "% gets this warning): the handles are further from the anchors than the shape reaches, or groups "
+         "pull one part apart, and the result is stretched, not bent";
+    result.warnings.push_back(w.str());
+  }
   if (with_skeleton) {
     result.skeleton_positions = deformer.skeleton_positions();
     result.skeleton_edge_error =

@@ -812,6 +812,44 @@ TEST(RobustConstraints, TargetsTooFarForDoublePrecisionAreRefused) {
   EXPECT_THAT([&] { Deformer{huge}; }, ThrowsMessage<InvalidInput>(HasSubstr("rest mesh: vertex 3 has a coordinate beyond ±1e100")));
 }
 
+TEST(RobustConstraints, AHandleFarBeyondTheShapesReachIsWarnedAbout) {
+  // The capsule's top moved 10 and 100 bounding-box diagonals: every method gives a
+  // finite result on its targets, a stretched one (edge error 7-84), which only LSE's
+  // and ARAP's folded edges, when there were any, warned about. Now the stretch is
+  // named; the protocol's bend (edge error 0.06-0.15) gets no such warning.
+  const Mesh m = capsule();
+  const Skeleton skeleton = capsule_skeleton(8);
+  const double diagonal = bounding_box_diagonal(m.V);
+  auto stretched = [](const Attempt& a) {
+    for (const std::string& w : a.result.warnings)
+      if (w.find("the surface is stretched") != std::string::npos) return true;
+    return false;
+  };
+  for (const double far : {10.0, 100.0}) {
+    std::ostringstream groups;
+    groups.precision(17);
+    groups << R"({"name":"base","select":{"box":{"min":[-2,-2,-2],"max":[2,2,0]}}},)"
+           << R"({"name":"top","select":{"box":{"min":[-2,-2,8],"max":[2,2,10]}},"translate":[)" << far * diagonal
+           << ",0,0]}";
+    const ResolvedConstraints c = constraints_on(m, groups.str());
+    for (const Job& run : all_runs) {
+      const Attempt a = attempt(m, c, run, &skeleton, 10);
+      ASSERT_TRUE(a.ok) << a.error;
+      EXPECT_TRUE(a.result.U.allFinite()) << run.name();
+      EXPECT_LE(a.result.errors.handle_error, 1e-9 * far * diagonal) << run.name();
+      EXPECT_GT(a.result.errors.edge_error, 0.5) << run.name();
+      EXPECT_TRUE(stretched(a)) << far << " diagonals, " << run.name();
+    }
+  }
+  const ResolvedConstraints bend = test::capsule_bend(m);
+  for (const Job& run : all_runs) {
+    const Attempt a = attempt(m, bend, run, &skeleton, 10);
+    ASSERT_TRUE(a.ok) << a.error;
+    EXPECT_LT(a.result.errors.edge_error, 0.5) << run.name();
+    EXPECT_FALSE(stretched(a)) << run.name();
+  }
+}
+
 // === stress: seeded random drags ==========================================================
 
 namespace {
