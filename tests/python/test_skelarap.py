@@ -113,6 +113,71 @@ class Capsule(unittest.TestCase):
         np.testing.assert_allclose(U55, U10, atol=1e-12)
         self.assertGreater(np.abs(U5 - U10).max(), 1e-4)
 
+    def test_a_drag_there_and_back_comes_back_to_the_rest_shape(self):
+        # An editor's session: the top dragged 1.6 diagonals along a half circle (down
+        # through the base) and back in 120 warm-started frames of 3 iterations. ARAP is
+        # not convex, so the way back may lag (measured: 1.1-2.2% of the diagonal), but
+        # no state of the warm start may keep it from the rest shape, and no frame's
+        # energy may rise (fixed fans: nu = 0).
+        V = self.mesh.V
+        diagonal = np.linalg.norm(V.max(axis=0) - V.min(axis=0))
+        rest = V[self.constraints.vertices]
+        top = rest[:, 2] > 1
+        edges = sk.correlate_skeleton(self.mesh, sk.capsule_skeleton())
+        path = [0.8 * diagonal * np.array([np.sin(a), 0, np.cos(a) - 1]) for a in np.linspace(0, np.pi, 60)]
+        for method, options in (("arap", {}), ("arap", {"volume": "global"}), ("skeleton-arap", {"poisson_ratio": 0})):
+            for anderson in (0, 4):
+                label = f"{method} {options} anderson={anderson}"
+                d = sk.Deformer(self.mesh, edges if method == "skeleton-arap" else None, method=method, **options)
+                d.set_constraints(self.constraints.vertices)
+                U, _ = d.solve(rest, iterations=3, anderson=anderson)
+                for offset in path + path[::-1]:
+                    targets = rest.copy()
+                    targets[top] += offset
+                    U, report = d.solve(targets, U, iterations=3, anderson=anderson)
+                    self.assertTrue(np.isfinite(U).all(), label)
+                    e = np.array(report.energy)
+                    self.assertTrue(np.all(e[1:] <= e[:-1] * (1 + 1e-12) + 1e-12 * diagonal ** 2), label)
+                self.assertLess(np.linalg.norm(U - V, axis=1).max(), 0.05 * diagonal, label)
+                U, _ = d.solve(rest, U, iterations=300, anderson=anderson)
+                self.assertLess(np.linalg.norm(U - V, axis=1).max(), 1e-5 * diagonal, label)
+
+    def test_a_full_turn_is_the_rest_shape_unless_skeleton_arap_is_dragged_there(self):
+        # Targets are positions: the top turned 360 degrees about the axis has its rest
+        # positions as targets, and every method gives the rest shape back. Dragged
+        # there in warm-started steps of 10 degrees, ARAP (rotations fit per vertex to
+        # the positions, no count of turns) unwinds to the rest shape again; skeleton-ARAP,
+        # whose fans turn with the skeleton, keeps a full twist (measured: the middle ring
+        # turned 135 degrees plain, 171 with Anderson, at 360).
+        V = self.mesh.V
+        diagonal = np.linalg.norm(V.max(axis=0) - V.min(axis=0))
+        rest = V[self.constraints.vertices]
+        top = rest[:, 2] > 1
+        middle = np.abs(V[:, 2] - 4) < 0.3
+        edges = sk.correlate_skeleton(self.mesh, sk.capsule_skeleton())
+
+        def turned(degrees):
+            targets = rest.copy()
+            targets[top] = (rest[top] - [0, 0, 8]) @ rotation([0, 0, 1], degrees).T + [0, 0, 8]
+            return targets
+
+        for method in ("arap", "skeleton-arap"):
+            for anderson in (0, 4):
+                label = f"{method} anderson={anderson}"
+                d = sk.Deformer(self.mesh, edges if method == "skeleton-arap" else None, method=method)
+                d.set_constraints(self.constraints.vertices)
+                U, _ = d.solve(turned(360), iterations=20, anderson=anderson)
+                self.assertLess(np.linalg.norm(U - V, axis=1).max(), 1e-9 * diagonal, label)
+                for degrees in range(10, 370, 10):
+                    U, _ = d.solve(turned(degrees), U, iterations=10, anderson=anderson)
+                ring = np.mean((U[middle, 0] + 1j * U[middle, 1]) / (V[middle, 0] + 1j * V[middle, 1]))
+                turn = abs(np.degrees(np.angle(ring)))
+                if method == "arap":
+                    self.assertLess(turn, 10, label)
+                    self.assertLess(np.linalg.norm(U - V, axis=1).max(), 0.01 * diagonal, label)
+                else:
+                    self.assertGreater(turn, 90, label)
+
     def test_rigid_motion_of_all_constraints_is_rigid(self):
         R = rotation([1, 2, 3], 40)
         t = np.array([0.5, -1.0, 2.0])
