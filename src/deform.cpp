@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <iomanip>
 #include <sstream>
 #include <cmath>
 
@@ -116,9 +117,9 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
                               "held by groups that move it apart)");
   if (result.errors.edge_error > kStretchWarning) {
     std::ostringstream w;
-    w.precision(3);
-    w << "the surface is stretched: its edges change length by " << 100 * result.errors.edge_error
-      << "% (RMS, the report's edge_error " << result.errors.edge_error << "; more than " << 100 * kStretchWarning
+    w << "the surface is stretched: its edges change length by " << std::lround(100 * result.errors.edge_error)
+      << "% (RMS, the report's edge_error " << std::setprecision(3) << result.errors.edge_error << "; more than "
+      << std::lround(100 * kStretchWarning)
       << "% gets this warning): the handles are further from the anchors than the shape reaches, or groups "
          "pull one part apart, and the result is stretched, not bent";
     result.warnings.push_back(w.str());
