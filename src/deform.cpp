@@ -23,7 +23,7 @@ constexpr double kVolumeTargetTolerance = 1e-8;
 
 // An edge error (RMS relative change of the edge lengths) above this gets a warning:
 // the handles pull the shape further than it reaches, and what comes out is stretched,
-// not bent. (The protocol bends give 0.03-0.32 with every method; the capsule's top
+// not bent. (The demo's bends give 0.03-0.15 with every method; the capsule's top
 // moved 10 bounding-box diagonals gave 7.2 with ARAP, and no warning.)
 constexpr double kStretchWarning = 0.5;
 
