@@ -497,6 +497,44 @@ TEST(RobustMesh, ZeroAreaAndNeedleTriangles) {
   for (const Job& run : {all_runs[0], all_runs[1]}) expect_good(grid, gc, run, attempt(grid, gc, run), "flat grid");
 }
 
+TEST(RobustMesh, TwoVerticesATinyDistanceApartDoNotSwampTheEdgeError) {
+  // A vertex of the capsule's middle moved to 1e-12 from its ring neighbour. The energy
+  // does not hold that edge (its cotangent weight is clamped), and the bend left it
+  // ~2e-7 long: its relative change, 2e5, made the reported edge error 3100 (ARAP) and
+  // 48,881 (LSE) where the same bend with the two vertices at one place gives 0.056.
+  const Mesh base = capsule();
+  Eigen::Index a = -1, b = -1;
+  for (Eigen::Index f = 0; f < base.F.rows() && a < 0; ++f)
+    if (std::abs(base.V(base.F(f, 0), 2) - 4) < 0.5 && std::abs(base.V(base.F(f, 1), 2) - 4) < 0.5)
+      a = base.F(f, 0), b = base.F(f, 1);
+  ASSERT_GE(a, 0);
+  auto with_gap = [&](double gap) {
+    Mesh m = base;
+    m.V.row(a) = m.V.row(b) + gap * (base.V.row(a) - base.V.row(b)).normalized();
+    return m;
+  };
+  const Mesh close = with_gap(1e-12), together = with_gap(0);
+  const ResolvedConstraints c = test::capsule_bend(close);
+  ASSERT_EQ(c.vertices, test::capsule_bend(together).vertices);
+  const Skeleton skeleton = capsule_skeleton(8);
+  for (const Job& run : all_runs) {
+    const Attempt near = attempt(close, c, run, &skeleton, 30), at_one_place = attempt(together, c, run, &skeleton, 30);
+    expect_good(close, c, run, near, "1e-12 apart");
+    ASSERT_TRUE(at_one_place.ok) << at_one_place.error;
+    // The same shape to the eye: the edge error of the other edges, not of the tiny one.
+    EXPECT_LT(near.result.errors.edge_error, 1.2 * at_one_place.result.errors.edge_error) << run.name();
+    EXPECT_GT(near.result.errors.edge_error, 0.8 * at_one_place.result.errors.edge_error) << run.name();
+  }
+  // The rule itself: an edge of 1e-4 of the mean length or less is left out, a longer one kept.
+  Eigen::MatrixX3d rest(4, 3), bent(4, 3);
+  rest << 0, 0, 0, 1, 0, 0, 1, 1, 0, 1, 1, 1e-5;
+  bent << 0, 0, 0, 2, 0, 0, 2, 1, 0, 2, 1, 1;
+  const std::vector<Edge> edges = {{0, 1}, {2, 3}};  // mean 0.500005: the short one is 2e-5 of it
+  EXPECT_DOUBLE_EQ(edge_length_error(rest, bent, edges), 1.0);  // (2 - 1) / 1, alone
+  rest(3, 2) = bent(3, 2) = 0.5;
+  EXPECT_DOUBLE_EQ(edge_length_error(rest, bent, edges), std::sqrt(0.5));  // both: (1² + 0²) / 2
+}
+
 TEST(RobustMesh, UnreferencedVertices) {
   const test::TempDir dir;
   // Five loose vertices: two inside the constraint boxes (constrained, without edges:
@@ -772,6 +810,44 @@ TEST(RobustConstraints, TargetsTooFarForDoublePrecisionAreRefused) {
   Mesh huge = m;
   huge.V(3, 1) = -1e120;
   EXPECT_THAT([&] { Deformer{huge}; }, ThrowsMessage<InvalidInput>(HasSubstr("rest mesh: vertex 3 has a coordinate beyond ±1e100")));
+}
+
+TEST(RobustConstraints, AHandleFarBeyondTheShapesReachIsWarnedAbout) {
+  // The capsule's top moved 10 and 100 bounding-box diagonals: every method gives a
+  // finite result on its targets, a stretched one (edge error 7-84), which only LSE's
+  // and ARAP's folded edges, when there were any, warned about. Now the stretch is
+  // named; the protocol's bend (edge error 0.06-0.15) gets no such warning.
+  const Mesh m = capsule();
+  const Skeleton skeleton = capsule_skeleton(8);
+  const double diagonal = bounding_box_diagonal(m.V);
+  auto stretched = [](const Attempt& a) {
+    for (const std::string& w : a.result.warnings)
+      if (w.find("the surface is stretched") != std::string::npos) return true;
+    return false;
+  };
+  for (const double far : {10.0, 100.0}) {
+    std::ostringstream groups;
+    groups.precision(17);
+    groups << R"({"name":"base","select":{"box":{"min":[-2,-2,-2],"max":[2,2,0]}}},)"
+           << R"({"name":"top","select":{"box":{"min":[-2,-2,8],"max":[2,2,10]}},"translate":[)" << far * diagonal
+           << ",0,0]}";
+    const ResolvedConstraints c = constraints_on(m, groups.str());
+    for (const Job& run : all_runs) {
+      const Attempt a = attempt(m, c, run, &skeleton, 10);
+      ASSERT_TRUE(a.ok) << a.error;
+      EXPECT_TRUE(a.result.U.allFinite()) << run.name();
+      EXPECT_LE(a.result.errors.handle_error, 1e-9 * far * diagonal) << run.name();
+      EXPECT_GT(a.result.errors.edge_error, 0.5) << run.name();
+      EXPECT_TRUE(stretched(a)) << far << " diagonals, " << run.name();
+    }
+  }
+  const ResolvedConstraints bend = test::capsule_bend(m);
+  for (const Job& run : all_runs) {
+    const Attempt a = attempt(m, bend, run, &skeleton, 10);
+    ASSERT_TRUE(a.ok) << a.error;
+    EXPECT_LT(a.result.errors.edge_error, 0.5) << run.name();
+    EXPECT_FALSE(stretched(a)) << run.name();
+  }
 }
 
 // === stress: seeded random drags ==========================================================
