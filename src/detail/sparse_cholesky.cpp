@@ -1,5 +1,6 @@
 #include "detail/sparse_cholesky.h"
 
+#include "detail/abort_trap.h"
 #include "detail/etree_split.h"
 #include "detail/fused_solve.h"
 #include "detail/large_pages.h"
@@ -162,9 +163,17 @@ bool top_separator(Adjacency& g, std::vector<idx_t>& part) {
     idx_t options[METIS_NOPTIONS];
     metis_options(options);
     const std::lock_guard<std::mutex> lock(metis_mutex());
-    if (nv < 3 || METIS_ComputeVertexSeparator(&nv, h.xadj.data(), h.adjncy.data(), nullptr, options, &separator,
-                                               sub_part.data()) != METIS_OK)
-      return false;
+    if (nv < 3) return false;
+    // METIS 5.1 aborts the process when an allocation fails in this call (no GKlib trap,
+    // unlike METIS_NodeND): trapped, it fails like any METIS error (abort_trap.h).
+    struct Call {
+      idx_t *nv, *xadj, *adjncy, *options, *separator, *part;
+    } call{&nv, h.xadj.data(), h.adjncy.data(), options, &separator, sub_part.data()};
+    const auto separate = [](void* p) -> int {
+      const Call& c = *static_cast<const Call*>(p);
+      return METIS_ComputeVertexSeparator(c.nv, c.xadj, c.adjncy, nullptr, c.options, c.separator, c.part);
+    };
+    if (run_trapping_abort(separate, &call, METIS_ERROR_MEMORY) != METIS_OK) return false;
   }
   if (split_component) {
     const idx_t smaller = std::count(sub_part.begin(), sub_part.end(), 0) <= std::count(sub_part.begin(), sub_part.end(), 1) ? 0 : 1;
