@@ -39,6 +39,7 @@
 namespace fs = std::filesystem;
 using namespace skelarap;
 using ::testing::HasSubstr;
+using ::testing::Not;
 using ::testing::ThrowsMessage;
 
 namespace {
@@ -1148,6 +1149,61 @@ TEST(RobustCli, ExtractSkeletonWritesASkeletonThatDeformReads) {
   EXPECT_EQ(r.status, 1);
   EXPECT_THAT(r.output, HasSubstr("error: " + open.string() + ": skeleton extraction needs a closed, manifold triangle mesh"));
   EXPECT_FALSE(fs::exists(edges));
+}
+
+TEST(RobustCli, ProgressNamesEachStepOfALongRun) {
+  // A 1M-vertex deform sat silent through its set-up (24-48 s, LSE 2 min) and showed its
+  // iterations only from -n 20, and only on a terminal. --progress prints each step and
+  // its time, also into a pipe or a file (one line per iteration there).
+  REQUIRE_CLI();
+  const CliInputs in;
+  CliRun r = cli(in.deform("-m arap -n 3 --progress -o " + quote(in.dir / "bent.obj")));
+  ASSERT_EQ(r.status, 0) << r.output;
+  for (const std::string& step : {"reading " + in.mesh.string() + " ... done (", std::string("setting up arap on "),
+                                  std::string("weights, ordering and factorization) ... done ("),
+                                  std::string("iteration 1/3  energy "), std::string("iteration 3/3  energy "),
+                                  "writing " + (in.dir / "bent.obj").string() + " ... done ("})
+    EXPECT_THAT(r.output, HasSubstr(step));
+  r = cli(in.deform("-m lse --progress"));
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("solving lse on "));
+  EXPECT_THAT(r.output, Not(HasSubstr("iteration 1/")));
+  // Without it, a pipe gets no progress (a script's stderr: warnings and errors only).
+  r = cli(in.deform("-m arap -n 30"));
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_THAT(r.output, Not(HasSubstr("iteration 1/")));
+  EXPECT_THAT(r.output, Not(HasSubstr("setting up")));
+  if (skeleton_extraction_available()) {
+    r = cli("extract-skeleton " + quote(in.mesh) + " --progress -o " + quote(in.dir / "s.json"));
+    ASSERT_EQ(r.status, 0) << r.output;
+    EXPECT_THAT(r.output, HasSubstr("extracting a skeleton from "));
+  }
+}
+
+TEST(RobustCli, RunningOutOfMemoryIsSaidSoNotAsStdBadAlloc) {
+  // Under a memory limit (ulimit -v, as batch schedulers set it) a big mesh ended in
+  // "error: std::bad_alloc". The limit here: the least that reads a small mesh (found by
+  // bisection, so it follows this machine's libraries), plus 16 MB; the mesh read under
+  // it needs some 60 MB more.
+  REQUIRE_CLI();
+  const CliInputs in;
+  const fs::path big = in.dir / "big.off";
+  write_mesh(big, make_capsule(1, 8, 256, 384));  // 107k vertices, 8 MB
+  const auto info_under = [&](long kb, const fs::path& mesh) {
+    return test::run_command("ulimit -v " + std::to_string(kb) + " && " + quote(std::string(SKELARAP_CLI_PATH)) + " info " +
+                       quote(mesh));
+  };
+  long lo = 1 << 14, hi = 1 << 22;  // 16 MB .. 4 GB
+  if (info_under(hi, in.mesh).status != 0)
+    GTEST_SKIP() << "the CLI does not run under ulimit -v 4 GB (a sanitizer's shadow memory?)";
+  while (hi - lo > 2048) {
+    const long mid = (lo + hi) / 2;
+    (info_under(mid, in.mesh).status == 0 ? hi : lo) = mid;
+  }
+  const CliRun r = info_under(hi + 16 * 1024, big);
+  ASSERT_EQ(r.status, 1) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("error: out of memory on " + big.string() + ": this run needs more memory than"));
+  EXPECT_THAT(r.output, Not(HasSubstr("bad_alloc")));
 }
 
 TEST(RobustCli, OutputFolderWithoutWritePermission) {

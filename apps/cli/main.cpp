@@ -16,9 +16,11 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
+#include <new>
 #include <unistd.h>
 
 namespace fs = std::filesystem;
@@ -137,6 +139,52 @@ void print_warnings(const std::vector<std::string>& warnings) {
 }
 
 // The mesh's unsuitability for a step (open, non-manifold, no volume) names its file.
+// What a long run is doing, on stderr: the steps of `deform` and `extract-skeleton`
+// (reading, skeleton extraction, the set-up, each iteration, writing) with their times.
+// On when stderr is a terminal and the run is long (20 iterations or more, or a mesh of
+// kLongRunVertices vertices or more, whose set-up alone takes seconds), or always with
+// --progress. Silent otherwise: a script's stderr gets only warnings and errors.
+constexpr long kLongRunVertices = 100000;
+class Progress {
+ public:
+  explicit Progress(bool forced) : forced_(forced), terminal_(isatty(fileno(stderr)) != 0) {}
+  // Decided once the size of the run is known.
+  void decide(long vertices, int iterations) {
+    on_ = forced_ || (terminal_ && (iterations >= 20 || vertices >= kLongRunVertices));
+  }
+  bool on() const { return on_; }
+  // "reading m.off ..." now, "done (1.2 s)" when done() is called.
+  void begin(const std::string& what) {
+    if (!on_ && !forced_) return;  // before decide(): --progress only
+    std::fprintf(stderr, "%s ...", what.c_str());
+    std::fflush(stderr);
+    start_ = std::chrono::steady_clock::now();
+    open_ = true;
+  }
+  void done() {
+    if (!open_) return;
+    std::fprintf(stderr, " done (%.2f s)\n", seconds());
+    open_ = false;
+  }
+  void iteration(int it, int iterations, double energy) {
+    if (open_) done();  // the set-up ends where the first iteration starts
+    // A terminal's line is rewritten in place; a file or pipe gets one line per iteration.
+    std::fprintf(stderr, terminal_ ? "\riteration %d/%d  energy %.6g   " : "iteration %d/%d  energy %.6g\n", it + 1,
+                 iterations, energy);
+    if (terminal_) newline_pending_ = true;
+  }
+  void end_iterations() {
+    if (newline_pending_) std::fprintf(stderr, "\n");
+    newline_pending_ = false;
+    done();
+  }
+
+ private:
+  double seconds() const { return std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count(); }
+  bool forced_, terminal_, on_ = false, open_ = false, newline_pending_ = false;
+  std::chrono::steady_clock::time_point start_;
+};
+
 template <class Step>
 auto naming_the_mesh(const std::string& mesh_path, Step step) {
   try {
@@ -147,7 +195,8 @@ auto naming_the_mesh(const std::string& mesh_path, Step step) {
 }
 
 int run_deform(const std::string& mesh_path, const std::string& constraints_path, const MethodArguments& args,
-               const std::string& out_path, const std::string& report_path, const std::string& skeleton_out) {
+               const std::string& out_path, const std::string& report_path, const std::string& skeleton_out,
+               bool progress_forced) {
   const DeformOptions options = args.options();
   if (!skeleton_out.empty() && options.method != Method::SkeletonArap)
     throw InvalidInput("--skeleton-edges needs -m skeleton-arap (the other methods have no skeleton edges)");
@@ -168,7 +217,11 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
     warn_unused(args.two_way_flags_given, "one-way coupling has no axis edges and no Poisson ratio (--coupling two-way)");
   if (options.volume == VolumeConstraint::Off) warn_unused(args.volume_flags_given, "there is no volume constraint (--volume)");
   if (options.method == Method::Lse) warn_unused(args.iteration_flags_given, "-m lse is one linear solve, not iterations");
+  Progress progress(progress_forced);
+  progress.begin("reading " + mesh_path);  // shown with --progress only: the size is not known yet
   const MeshFile file = read_mesh(mesh_path);
+  progress.done();
+  progress.decide(file.mesh.vertex_count(), options.method == Method::Lse ? 0 : args.iterations);
   check_run_files(inputs, outputs(file));  // and those that its scene decides (a .dae's textures)
   print_warnings(file.warnings);
   const ResolvedConstraints constraints = resolve_constraints(read_constraints(constraints_path), file, constraints_path);
@@ -176,26 +229,37 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
   if (options.method == Method::SkeletonArap) {
     if (args.skeleton_path.empty())
       throw InvalidInput("the skeleton-arap method needs a skeleton: -s SKELETON.json, or -s auto to extract one from the mesh");
+    const bool extracting = args.skeleton_path == "auto";
+    if (extracting && progress.on())
+      progress.begin("extracting a skeleton from " + std::to_string(file.mesh.vertex_count()) + " vertices (-s auto)");
     skeleton = load_or_extract_skeleton(args.skeleton_path, file);  // a MeshError names the file
+    progress.done();
   }
   SolveOptions so;
   so.iterations = args.iterations;
   so.tolerance = args.tolerance;
   so.anderson_window = args.anderson;
-  const bool show_progress = isatty(fileno(stderr)) && so.iterations >= 20;
-  if (show_progress)
-    so.progress = [&](int it, double energy) { std::fprintf(stderr, "\riteration %d/%d  energy %.6g   ", it + 1, so.iterations, energy); };
+  if (progress.on()) {
+    const bool lse = options.method == Method::Lse;  // one solve, no iterations to end the set-up
+    progress.begin(std::string(lse ? "solving" : "setting up") + " " + to_string(options.method) + " on " +
+                   std::to_string(file.mesh.vertex_count()) + " vertices (" +
+                   (options.method == Method::SkeletonArap ? "skeleton correlation, " : "") +
+                   "weights, ordering and factorization" + (lse ? ", the solve)" : ")"));
+    so.progress = [&](int it, double energy) { progress.iteration(it, so.iterations, energy); };
+  }
   const DeformResult result = naming_the_mesh(mesh_path, [&] {
     return deform(file.mesh, constraints, options, so, options.method == Method::SkeletonArap ? &skeleton : nullptr,
                   args.skeleton_options());
   });
-  if (show_progress) std::fprintf(stderr, "\n");
+  progress.end_iterations();
   print_warnings(result.all_warnings());
   const json report = json::parse(deform_report_json(file.mesh, options, so, result));
   OutputTransaction written;  // a later output that fails takes the earlier ones back
   if (!out_path.empty()) {
+    if (progress.on()) progress.begin("writing " + out_path);
     written.will_write(files_written_by_write_mesh(out_path, file));
     write_mesh(out_path, file, result.U);
+    progress.done();
   }
   if (!skeleton_out.empty())
     write_skeleton_edges(written.will_write(skeleton_out), result.U, result.skeleton, result.skeleton_positions);
@@ -289,7 +353,7 @@ int run_skeleton_edges(const std::string& mesh_path, const std::string& skeleton
 }
 
 int run_extract_skeleton(const std::string& mesh_path, const SkeletonExtractionOptions& options, const std::string& out_path,
-                         const std::string& curve_out, bool from_rig) {
+                         const std::string& curve_out, bool from_rig, bool progress_forced) {
   check_line_set_name(curve_out, "curve skeleton output");
   check_run_files(mesh_input_files(mesh_path), {{out_path, "output skeleton"}, {curve_out, "curve skeleton output"}});
   if (from_rig && !curve_out.empty()) throw InvalidInput("--curve is a curve skeleton's: it does not go with --from-rig");
@@ -301,7 +365,12 @@ int run_extract_skeleton(const std::string& mesh_path, const SkeletonExtractionO
     std::printf("rig: %ld joints, %zu bones -> %s\n", static_cast<long>(rig.joints.rows()), rig.bones.size(), out_path.c_str());
     return 0;
   }
+  Progress progress(progress_forced);
+  progress.decide(file.mesh.vertex_count(), 0);
+  progress.begin("extracting a skeleton from " + std::to_string(file.mesh.vertex_count()) +
+                 " vertices (CGAL mean curvature flow)");
   const CurveSkeleton curve = naming_the_mesh(mesh_path, [&] { return curve_skeleton(file.mesh); });
+  progress.done();
   const Skeleton skeleton = simplify_curve_skeleton(curve, options);
   std::vector<int> degree(skeleton.joints.rows(), 0);
   for (const Edge& b : skeleton.bones) ++degree[b[0]], ++degree[b[1]];
@@ -419,6 +488,9 @@ int main(int argc, char** argv) {
   deform_cmd->add_option("--report", report_path, "write the report JSON here");
   deform_cmd->add_option("--skeleton-edges", skeleton_out, "write the skeleton points and edges as an OBJ line set");
   args.add_to(deform_cmd);
+  bool progress = false;
+  deform_cmd->add_flag("--progress", progress,
+                       "print each step (reading, set-up, iterations, writing) and its time on stderr, also when it is not a terminal");
 
   CLI::App* info_cmd = app.add_subcommand("info", "print counts, topology, volume and problems of a mesh");
   info_cmd->add_option("mesh", mesh_path, "input mesh")->required();
@@ -448,6 +520,7 @@ int main(int argc, char** argv) {
   extract_cmd->add_option("--curve", curve_out, "also write the unsimplified curve skeleton as an OBJ line set");
   bool from_rig = false;
   extract_cmd->add_flag("--from-rig", from_rig, "write the skeleton of a rigged scene's bones (glTF, FBX, COLLADA) instead");
+  extract_cmd->add_flag("--progress", progress, "print the extraction's start and time on stderr, also when it is not a terminal");
 
   CLI::App* demo_cmd = app.add_subcommand("demo", "bend a built-in capsule and a branched cactus with every method and write the results");
   demo_cmd->add_option("out_dir", demo_dir, "output folder")->capture_default_str();
@@ -473,11 +546,11 @@ int main(int argc, char** argv) {
   try {
     app.parse(argc, argv);
     if (*deform_cmd) args.note_given_flags(deform_cmd);
-    if (*deform_cmd) return run_deform(mesh_path, constraints_path, args, out_path, report_path, skeleton_out);
+    if (*deform_cmd) return run_deform(mesh_path, constraints_path, args, out_path, report_path, skeleton_out, progress);
     if (*info_cmd) return run_info(mesh_path, info_json);
     if (*convert_cmd) return run_convert(mesh_path, out_path);
     if (*skel_cmd) return run_skeleton_edges(mesh_path, args.skeleton_path, args, out_path);
-    if (*extract_cmd) return run_extract_skeleton(mesh_path, extraction, out_path, curve_out, from_rig);
+    if (*extract_cmd) return run_extract_skeleton(mesh_path, extraction, out_path, curve_out, from_rig, progress);
     if (*demo_cmd) return run_demo(demo_dir);
   } catch (const CLI::ParseError& e) {
     // --help and --version (exit 0), and the errors that view and render have reported
@@ -488,6 +561,12 @@ int main(int argc, char** argv) {
     return 1;
   } catch (const skelarap::Error& e) {
     std::cerr << "error: " << e.what() << "\n";
+    return 1;
+  } catch (const std::bad_alloc&) {
+    // "error: std::bad_alloc" said neither what ran out nor what to do about it.
+    std::cerr << "error: out of memory" << (mesh_path.empty() ? std::string() : " on " + mesh_path)
+              << ": this run needs more memory than the process may take (the machine's free memory, or a limit such "
+                 "as ulimit -v); README, \"Big meshes\", gives the memory of each command by mesh size\n";
     return 1;
   } catch (const std::exception& e) {
     std::cerr << "error: " << e.what() << "\n";
