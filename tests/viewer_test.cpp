@@ -626,9 +626,13 @@ TEST(Render, FigureStripHasOnePanelPerEntry) {
   REQUIRE_CAPSULE(files);
   REQUIRE_PNG_READER();
   skelarap::test::TempDir tmp;
-  EXPECT_RENDERED(cli("render " + quote(files.mesh) + " -c " + quote(files.constraints) + " -s " + quote(files.skeleton) +
-                      " -n 5 --size 160x240 --frame union --panels rest,lse,arap,skeleton-arap,skeleton-edges -o " +
-                      quote(tmp / "strip.png")));
+  const CliRun run = cli("render " + quote(files.mesh) + " -c " + quote(files.constraints) + " -s " + quote(files.skeleton) +
+                         " -n 5 --size 160x240 --frame union --panels rest,lse,arap,skeleton-arap,skeleton-edges -o " +
+                         quote(tmp / "strip.png"));
+  EXPECT_RENDERED(run);
+  // The skeleton-arap and skeleton-edges panels show one deformation: three solves, not
+  // four (the second skeleton-ARAP solve doubled a 250k-vertex strip's time).
+  EXPECT_THAT(run.output, ::testing::HasSubstr("covered; 3 deformations;"));
   const Png strip = read_png(tmp / "strip.png");
   ASSERT_TRUE(strip.ok());
   EXPECT_EQ(strip.width, 5 * 160);

@@ -78,8 +78,8 @@ void add_view_commands(CLI::App& app) {
       warn_unused_correlation_flags(r, render->skeleton);
       const auto s = skelarap::viewer::run_render(*render);
       for (const std::string& w : s.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
-      std::printf("wrote %s (%dx%d, %.1f%% covered; %s)\n", render->output.c_str(), s.width, s.height, 100 * s.covered,
-                  s.context.c_str());
+      std::printf("wrote %s (%dx%d, %.1f%% covered; %d deformation%s; %s)\n", render->output.c_str(), s.width, s.height,
+                  100 * s.covered, s.deformations, s.deformations == 1 ? "" : "s", s.context.c_str());
     });
   });
 

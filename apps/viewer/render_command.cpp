@@ -10,6 +10,7 @@
 #include <skelarap/skeleton_extraction.h>
 
 #include <algorithm>
+#include <map>
 #include <sstream>
 
 namespace skelarap::viewer {
@@ -40,7 +41,13 @@ struct Inputs {
   std::optional<Skeleton> skeleton;
 };
 
-Panel make_panel(const Inputs& in, const RenderRequest& r, Method method, bool deformed, bool skeleton_edges) {
+/// Each method's deformation, run once however many panels show it (a strip's
+/// skeleton-arap and skeleton-edges panels are one deformation: at 250k vertices the
+/// second solve took as long as the first).
+using Deformations = std::map<Method, DeformResult>;
+
+Panel make_panel(const Inputs& in, const RenderRequest& r, Method method, bool deformed, bool skeleton_edges,
+                 Deformations& done) {
   const Mesh& mesh = in.file.mesh;
   Panel panel;
   panel.U = mesh.V;
@@ -64,8 +71,12 @@ Panel make_panel(const Inputs& in, const RenderRequest& r, Method method, bool d
   options.volume = parse_volume_constraint(r.volume);
   SolveOptions solve;
   solve.iterations = r.iterations;
-  const DeformResult result = deform(mesh, *in.constraints, options, solve,
-                                     method == Method::SkeletonArap ? &*in.skeleton : nullptr, r.skeleton_options);
+  auto found = done.find(method);
+  if (found == done.end())
+    found = done.emplace(method, deform(mesh, *in.constraints, options, solve,
+                                        method == Method::SkeletonArap ? &*in.skeleton : nullptr, r.skeleton_options))
+                .first;
+  const DeformResult& result = found->second;
   panel.U = result.U;
   panel.warnings = result.all_warnings();
   if (skeleton_edges) panel.overlay.add_skeleton(result.skeleton, panel.U, result.skeleton_positions);
@@ -100,19 +111,20 @@ RenderSummary run_render(const RenderRequest& r) {
   const bool deformed = in.constraints.has_value();
 
   std::vector<Panel> panels;
+  Deformations done;
   if (r.panels.empty()) {
-    panels.push_back(make_panel(in, r, method, deformed, r.skeleton_edges));
+    panels.push_back(make_panel(in, r, method, deformed, r.skeleton_edges, done));
   } else {
     for (const std::string& kind : split_list(r.panels)) {
       if (kind == "rest") {
-        panels.push_back(make_panel(in, r, method, false, false));
+        panels.push_back(make_panel(in, r, method, false, false, done));
       } else if (kind == "skeleton-edges") {
-        panels.push_back(make_panel(in, r, Method::SkeletonArap, deformed, true));
+        panels.push_back(make_panel(in, r, Method::SkeletonArap, deformed, true, done));
       } else {
         if (kind != "lse" && kind != "arap" && kind != "skeleton-arap")
           throw InvalidInput("--panels: unknown panel '" + kind + "' (expected rest, skeleton-edges, lse, arap or skeleton-arap)");
         if (!deformed) throw InvalidInput("panel '" + kind + "' needs constraints: -c CONSTRAINTS.json");
-        panels.push_back(make_panel(in, r, parse_method(kind), true, false));
+        panels.push_back(make_panel(in, r, parse_method(kind), true, false, done));
       }
       panels.back().name = kind;
     }
@@ -151,7 +163,8 @@ RenderSummary run_render(const RenderRequest& r) {
   const std::uint8_t background[3] = {255, 255, 255};
   const Image image = images.size() == 1 ? images.front() : hstack(images, background);
   write_png(r.output, image);
-  RenderSummary summary{image.width, image.height, image.covered_fraction(background), context.description(), {}};
+  RenderSummary summary{image.width, image.height, image.covered_fraction(background), context.description(), {},
+                        static_cast<int>(done.size())};
   for (size_t k = 0; k < panels.size(); ++k)
     for (const std::string& w : panels[k].warnings) {
       const std::string named = r.panels.empty() ? w : panels[k].name + " panel: " + w;

@@ -37,6 +37,7 @@ struct RenderSummary {
   /// The deformations' warnings (the report's: folded edges, skeleton points dropped, ...),
   /// each once, named by its panel's method when the image has several panels.
   std::vector<std::string> warnings;
+  int deformations = 0;  ///< solves run: one per method, however many panels show it
 };
 
 /// Loads, deforms (when constraints are given), renders and writes the PNG
