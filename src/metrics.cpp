@@ -33,7 +33,7 @@ double relative_length_rms(const std::vector<Edge>& edges, const std::vector<dou
 // its length, and a bend that leaves it 2e-7 long instead of 1e-12 (a change of 2e-8 of
 // the mesh's size) multiplied it by 2e5: one such edge made the capsule bend's edge
 // error 3100 instead of 0.056.
-void edges_of_positive_length(const Eigen::MatrixX3d& rest, const std::vector<Edge>& edges, std::vector<Edge>& kept,
+void edges_of_measurable_length(const Eigen::MatrixX3d& rest, const std::vector<Edge>& edges, std::vector<Edge>& kept,
                               std::vector<double>& length) {
   std::vector<double> all(edges.size());
   double mean = 0;
@@ -56,7 +56,7 @@ double edge_length_error(const Eigen::MatrixX3d& rest, const Eigen::MatrixX3d& d
     for (int end : e) detail::require_index(end, rest.rows(), "edge_length_error", "an edge has the vertex");
   std::vector<Edge> kept;
   std::vector<double> length;
-  edges_of_positive_length(rest, edges, kept, length);
+  edges_of_measurable_length(rest, edges, kept, length);
   return relative_length_rms(kept, length, deformed);
 }
 
@@ -134,7 +134,7 @@ DeformationErrors measure_deformation(const Mesh& rest, const Eigen::MatrixX3d& 
 DeformationMeter::DeformationMeter(const Mesh& rest) : F_(rest.F), vertex_count_(rest.V.rows()) {
   detail::require_faces_in_range(rest.F, rest.V.rows(), "measure_deformation");
   volume_rest_ = signed_volume(rest.V, rest.F);
-  edges_of_positive_length(rest.V, unique_edges(rest.F), edges_, length_);
+  edges_of_measurable_length(rest.V, unique_edges(rest.F), edges_, length_);
   for_each_hinge(rest.F, [&](int a, int b, int f, int g) {
     const double at_rest = normal_angle(face_normal(rest.V, rest.F, f), face_normal(rest.V, rest.F, g));
     if (can_fold(at_rest)) hinges_.push_back({f, g, {a, b}, -std::sin(at_rest)});

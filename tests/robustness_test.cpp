@@ -1244,6 +1244,12 @@ TEST(RobustCli, ProgressNamesEachStepOfALongRun) {
   ASSERT_EQ(r.status, 0) << r.output;
   EXPECT_THAT(r.output, HasSubstr("solving lse on "));
   EXPECT_THAT(r.output, Not(HasSubstr("iteration 1/")));
+  // A step that fails ends its line: the error starts one of its own.
+  const fs::path outside = in.dir / "outside.json";
+  write_bytes(outside, R"({"joints":[[10,10,0],[10,10,8]],"bones":[[0,1]]})");
+  r = cli(in.deform("-m skeleton-arap -s " + quote(outside) + " --progress"));
+  ASSERT_EQ(r.status, 1) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("factorization) ...\nerror: "));
   // Without it, a pipe gets no progress (a script's stderr: warnings and errors only).
   r = cli(in.deform("-m arap -n 30"));
   ASSERT_EQ(r.status, 0) << r.output;

@@ -138,7 +138,6 @@ void print_warnings(const std::vector<std::string>& warnings) {
   for (const auto& w : warnings) std::cerr << "warning: " << w << "\n";
 }
 
-// The mesh's unsuitability for a step (open, non-manifold, no volume) names its file.
 // What a long run is doing, on stderr: the steps of `deform` and `extract-skeleton`
 // (reading, skeleton extraction, the set-up, each iteration, writing) with their times.
 // On when stderr is a terminal and the run is long (20 iterations or more, or a mesh of
@@ -148,6 +147,12 @@ constexpr long kLongRunVertices = 100000;
 class Progress {
  public:
   explicit Progress(bool forced) : forced_(forced), terminal_(isatty(fileno(stderr)) != 0) {}
+  // A step that throws leaves its line open: end it, so that the error starts a line.
+  ~Progress() {
+    if (open_ || newline_pending_) std::fputc('\n', stderr);
+  }
+  Progress(const Progress&) = delete;
+  Progress& operator=(const Progress&) = delete;
   // Decided once the size of the run is known.
   void decide(long vertices, int iterations) {
     on_ = forced_ || (terminal_ && (iterations >= 20 || vertices >= kLongRunVertices));
@@ -185,6 +190,7 @@ class Progress {
   std::chrono::steady_clock::time_point start_;
 };
 
+// The mesh's unsuitability for a step (open, non-manifold, no volume) names its file.
 template <class Step>
 auto naming_the_mesh(const std::string& mesh_path, Step step) {
   try {
