@@ -19,6 +19,7 @@
 #include <pybind11/stl.h>
 #include <pybind11/stl/filesystem.h>
 
+#include <chrono>
 #include <limits>
 #include <mutex>
 #include <optional>
@@ -58,8 +59,11 @@ py::array as_rows(const py::handle& obj, const std::string& name, int cols) {
 // Indices must be integers: a float array is refused rather than truncated.
 void require_integers(const py::array& a, const std::string& name, const std::string& noun = "vertex") {
   const char kind = a.dtype().kind();
-  if (a.size() > 0 && kind != 'i' && kind != 'u')
-    throw InvalidInput(name + ": expected integer " + noun + " indices, got dtype " + std::string(py::str(a.dtype())));
+  if (a.size() == 0 || kind == 'i' || kind == 'u') return;
+  std::string hint;  // the two usual ways to get here
+  if (kind == 'f') hint = " (whole numbers read as floats, as np.loadtxt reads them: convert with .astype(int))";
+  if (kind == 'b') hint = " (a mask: np.flatnonzero(mask) gives its indices)";
+  throw InvalidInput(name + ": expected integer " + noun + " indices, got dtype " + std::string(py::str(a.dtype())) + hint);
 }
 
 // The entries of an integer array (C order) as ints, or InvalidInput with bad(k, value)
@@ -228,6 +232,10 @@ DeformOptions method_options(const std::string& method, const std::string& weigh
   "  iterations: local-global iterations (ARAP methods), >= 0\n"                                                  \
   "  tolerance: stop when the relative energy change is below this (0: run all iterations), >= 0\n"               \
   "  anderson: Anderson acceleration with this window, 0 to 8 (0: the plain local-global scheme)\n"
+#define SKELARAP_PROGRESS_ARG_DOC                                                                                 \
+  "  progress: None, or called after every iteration as progress(iteration, energy); an exception it raises\n"    \
+  "      stops the solve and reaches the caller. Ctrl-C (KeyboardInterrupt) stops a solve run on the main\n"      \
+  "      thread within about 50 ms and an iteration, with or without it.\n"
 #define SKELARAP_SKELETON_ARGS_DOC                                                                                \
   "  spacing: skeleton point spacing (0: spacing_factor x the mean surface edge length)\n"                        \
   "  spacing_factor: skeleton point spacing as F x the mean surface edge length (1 keeps the most volume;\n"      \
@@ -285,6 +293,58 @@ SolveOptions solve_options(int iterations, double tolerance, int anderson) {
   so.tolerance = tolerance;
   so.anderson_window = anderson;
   return so;
+}
+
+// The ident of the interpreter's main thread, the one thread that sees signals (Ctrl-C).
+unsigned long main_thread_ident = 0;
+
+// How often a solve without a progress callback looks for Ctrl-C: taking the GIL every
+// iteration could wait behind another Python thread for its switch interval (5 ms).
+constexpr auto kSignalCheckInterval = std::chrono::milliseconds(50);
+
+// What the progress hook saw: the iterations done, for the note of an interruption.
+struct SolveProgress {
+  int done = 0;
+  int iterations = 0;
+};
+
+// Sets so.progress so that a solve run with the GIL released can be stopped from
+// Python: on the main thread it checks for signals (Ctrl-C: KeyboardInterrupt) at most
+// every kSignalCheckInterval, and `callback` (may be None) is called after every
+// iteration with (iteration, energy). An exception of either is thrown through the
+// library (which is left as after any failed solve: a later warm start starts from the
+// U it is given) and reaches the caller. `callback` is borrowed: the caller keeps it.
+void add_progress(SolveOptions& so, const py::handle& callback, SolveProgress& seen) {
+  const bool main_thread = PyThread_get_thread_ident() == main_thread_ident;
+  seen.iterations = so.iterations;
+  if (!callback.is_none() && !PyCallable_Check(callback.ptr())) throw InvalidInput("progress: expected a callable (iteration, energy) or None");
+  if (callback.is_none() && !main_thread) return;  // nothing to check: signals go to the main thread
+  auto last_check = std::chrono::steady_clock::now();
+  so.progress = [callback, main_thread, last_check, &seen](int iteration, double energy) mutable {
+    seen.done = iteration + 1;
+    if (callback.is_none()) {
+      const auto now = std::chrono::steady_clock::now();
+      if (now - last_check < kSignalCheckInterval) return;
+      last_check = now;
+    }
+    py::gil_scoped_acquire gil;
+    if (main_thread && PyErr_CheckSignals() != 0) throw py::error_already_set();
+    if (!callback.is_none()) callback(iteration, energy);
+  };
+}
+
+// Runs a solve set up by add_progress; a KeyboardInterrupt it ends with gets a note of
+// how far the solve went (Python 3.11's add_note).
+template <class Solve>
+auto interruptible(const SolveProgress& seen, Solve&& solve) {
+  try {
+    return solve();
+  } catch (py::error_already_set& e) {
+    if (e.matches(PyExc_KeyboardInterrupt) && py::hasattr(e.value(), "add_note"))
+      e.value().attr("add_note")("skelarap: the solve stopped after " + std::to_string(seen.done) + " of " +
+                                 std::to_string(seen.iterations) + " iterations");
+    throw;
+  }
 }
 
 // deform()'s result with its report, which needs the mesh and the options.
@@ -360,6 +420,41 @@ ResolvedConstraints resolve(const py::object& constraints, const Mesh& mesh, con
   return resolve_constraints(set, mesh.V, what);
 }
 
+// A number for a repr: %g's 6 significant digits.
+std::string figure(double x) {
+  std::ostringstream s;
+  s << x;
+  return s.str();
+}
+
+std::string plural(size_t n, const std::string& noun) { return std::to_string(n) + " " + noun + (n == 1 ? "" : "s"); }
+std::string vertices_text(Eigen::Index n) { return std::to_string(n) + (n == 1 ? " vertex" : " vertices"); }
+
+// A DeformationMeter with its mesh's vertex count, for the check of U that
+// measure_deformation and the other functions make.
+struct PyMeter {
+  DeformationMeter meter;
+  Eigen::Index vertex_count;
+};
+
+// measure_deformation()'s and DeformationMeter.measure()'s arguments: U one row per vertex
+// and finite, then the constrained vertices and their targets (both or neither).
+struct MeasureArguments {
+  Eigen::MatrixX3d U, targets;
+  std::vector<int> vertices;
+};
+MeasureArguments measure_arguments(Eigen::Index vertex_count, const py::object& U, const py::object& vertices, const py::object& targets) {
+  MeasureArguments a;
+  a.U = vertex_positions(U, "U", vertex_count);
+  if (vertices.is_none() != targets.is_none()) throw InvalidInput("vertices and targets: give both (the handle error) or neither");
+  if (!vertices.is_none()) a.vertices = indices(vertices, "vertices"), a.targets = positions(targets, "targets");
+  return a;
+}
+
+#define SKELARAP_MEASURE_ARGS_DOC                                                                  \
+  "  U: the deformed positions (N x 3, finite), as solve() returns them\n"                          \
+  "  vertices, targets: the constrained vertices and their targets (k x 3), for handle_error (0 without)\n"
+
 void register_exceptions(py::module_& m) {
   // Python classes made here (not py::register_exception) for the second bases.
   auto make = [&](const char* name, const py::object& bases, const char* doc) {
@@ -399,6 +494,21 @@ PYBIND11_MODULE(skelarap, m) {
   m.doc() = "skelarap: volume-preserving shape deformation of triangle meshes (LSE, ARAP, skeleton-ARAP)";
   m.attr("__version__") = "0.1.0";
   register_exceptions(m);
+  main_thread_ident = PyThread_get_thread_ident();  // the module is imported on the main thread, as a rule
+  {
+    const py::object main = py::module_::import("threading").attr("main_thread")();
+    main_thread_ident = main.attr("ident").cast<unsigned long>();
+  }
+
+  // Classes that signatures name (returned or taken before their own definitions below),
+  // registered first so that help() shows skelarap.Skeleton, not skelarap::Skeleton.
+  py::class_<Skeleton> skeleton_class(m, "Skeleton", "Joints (J x 3) and bones (pairs of joint indices): a chain or a tree.");
+  py::class_<ResolvedConstraints> resolved_class(m, "ResolvedConstraints",
+                                                 "Constrained vertices and their targets (k x 3): ConstraintSet.resolve's (sorted), or\n"
+                                                 "ResolvedConstraints(vertices, targets) in code (in the order given).");
+  py::class_<DeformationErrors> errors_class(m, "DeformationErrors",
+                                             "The figures of a deformation (measure_deformation, DeformationMeter.measure):\n"
+                                             "the report's volume, edge and handle error and folded edges.");
 
   // --- meshes ---------------------------------------------------------------------
   py::class_<Mesh>(m, "Mesh",
@@ -408,10 +518,10 @@ PYBIND11_MODULE(skelarap, m) {
       .def(py::init(&make_mesh), py::arg("V"), py::arg("F"))
       .def_property("V", [](const Mesh& s) { return read_only_copy(s.V); }, [](Mesh& s, const py::object& V) { s.V = positions(V, "V"); })
       .def_property("F", [](const Mesh& s) { return read_only_copy(s.F); }, [](Mesh& s, const py::object& F) { s.F = triangles(F, "F"); })
-      .def_property_readonly("vertex_count", &Mesh::vertex_count)
-      .def_property_readonly("face_count", &Mesh::face_count)
+      .def_property_readonly("vertex_count", &Mesh::vertex_count, "n, the rows of V")
+      .def_property_readonly("face_count", &Mesh::face_count, "m, the rows of F")
       .def("__repr__", [](const Mesh& s) {
-        return "<skelarap.Mesh " + std::to_string(s.vertex_count()) + " vertices, " + std::to_string(s.face_count()) + " faces>";
+        return "<skelarap.Mesh " + vertices_text(s.vertex_count()) + ", " + plural(static_cast<size_t>(s.face_count()), "face") + ">";
       });
 
   py::class_<MeshFile>(m, "MeshFile", "A mesh as read from a file, with what is needed to write it back as it was.")
@@ -420,8 +530,16 @@ PYBIND11_MODULE(skelarap, m) {
       .def_property_readonly("mesh", [](const MeshFile& f) { return f.mesh; })
       .def_property_readonly("V", [](const MeshFile& f) { return read_only_copy(f.mesh.V); })
       .def_property_readonly("F", [](const MeshFile& f) { return read_only_copy(f.mesh.F); })
-      .def_readonly("warnings", &MeshFile::warnings)
-      .def_readonly("source", &MeshFile::source)
+      .def_readonly("warnings", &MeshFile::warnings, "non-fatal notes of the reading (welded vertices, skipped lines)")
+      .def_readonly("source", &MeshFile::source, "the file it was read from")
+      .def("__repr__", [](const MeshFile& f) {
+        std::string s = "<skelarap.MeshFile '" + f.source.filename().string() + "': " + vertices_text(f.mesh.vertex_count()) +
+                        ", " + plural(static_cast<size_t>(f.mesh.face_count()), "face");
+        if (f.polygons.size() != static_cast<size_t>(f.mesh.face_count())) s += " (" + plural(f.polygons.size(), "polygon") + ")";
+        if (const size_t bones = skin_weights(f).bones.size()) s += ", " + plural(bones, "bone");
+        if (!f.warnings.empty()) s += ", " + plural(f.warnings.size(), "warning");
+        return s + ">";
+      })
       .def_property_readonly("bones", [](const MeshFile& f) {
         // name -> (origin, vertices, weights): what the constraints' bone selectors read.
         py::dict bones;
@@ -506,23 +624,54 @@ PYBIND11_MODULE(skelarap, m) {
         "A flat open grid, [0, 1]^2 in the xy-plane, of n x n quads (no enclosed volume); n >= 1.");
 
   // --- constraints ------------------------------------------------------------------
-  py::class_<ConstraintSet>(m, "ConstraintSet", "Groups of anchors and handles, as in a constraints JSON file.")
+  py::class_<ConstraintSet>(m, "ConstraintSet",
+                            "Groups of anchors and handles, as in a constraints JSON file: read_constraints(path),\n"
+                            "parse_constraints(text), or ConstraintSet(dict) from a dict of that JSON's form.")
+      .def(py::init([](const py::dict& groups) {
+        // numpy arrays and scalars (np.flatnonzero's indices, np.int64) as lists and numbers
+        const py::cpp_function plain([](const py::handle& o) -> py::object {
+          if (py::hasattr(o, "tolist")) return o.attr("tolist")();
+          throw py::type_error("constraints: " + std::string(py::str(py::type::handle_of(o).attr("__name__"))) + " is not a JSON value");
+        });
+        const std::string text = py::module_::import("json").attr("dumps")(groups, py::arg("default") = plain).cast<std::string>();
+        return parse_constraints(text, "constraints");
+      }), py::arg("groups"),
+           "From a dict of the JSON file's form, numpy arrays and numbers allowed, e.g.\n"
+           "  ConstraintSet({\"groups\": [{\"name\": \"base\", \"select\": {\"vertices\": np.flatnonzero(V[:, 2] < 0)}},\n"
+           "                 {\"name\": \"top\", \"select\": {\"box\": {\"min\": [-2, -2, 8], \"max\": [2, 2, 10]}},\n"
+           "                  \"translate\": [5, 0, -3]}]})\n"
+           "InvalidInput naming the group at fault, as for a file.")
+      .def("to_dict", [](const ConstraintSet& c) { return py::module_::import("json").attr("loads")(constraints_to_json(c)); },
+           "The dict of to_json(): ConstraintSet(c.to_dict()) is c.")
+      .def("__repr__", [](const ConstraintSet& c) {
+        std::string s = "<skelarap.ConstraintSet " + plural(c.groups.size(), "group");
+        for (size_t k = 0; k < c.groups.size(); ++k) {
+          s += k ? ", " : ": ";
+          if (c.groups[k].name.empty()) s += '#', s += std::to_string(k);
+          else s += c.groups[k].name;
+          if (!c.groups[k].motion) s += " (anchor)";
+        }
+        return s + ">";
+      })
       .def("resolve", [](const ConstraintSet& c, const Mesh& mesh) { return resolve(py::cast(c), checked(mesh), nullptr); }, py::arg("mesh"),
            "The constrained vertices of mesh and their targets.")
       .def("resolve", [](const ConstraintSet& c, const MeshFile& file) { return resolve_constraints(c, file); },
            py::arg("mesh_file"), "The same for a file read by read_mesh, whose rig serves the bone selectors.")
-      .def("to_json", &constraints_to_json)
+      .def("to_json", &constraints_to_json, "The JSON text of a constraints file (parse_constraints reads it back).")
       .def("write", [](const ConstraintSet& c, const std::filesystem::path& path) { write_text_file_atomically(path, constraints_to_json(c)); },
            py::arg("path"), kJsonWriteDoc)
       .def_property_readonly("group_names", [](const ConstraintSet& c) {
         std::vector<std::string> names;
         for (const auto& g : c.groups) names.push_back(g.name);
         return names;
-      });
-  m.def("read_constraints", &read_constraints, py::arg("path"));
-  m.def("parse_constraints", &parse_constraints, py::arg("json_text"), py::arg("what") = "constraints");
+      }, "the groups' names, in order (ResolvedConstraints.group indexes them)");
+  m.def("read_constraints", &read_constraints, py::arg("path"),
+        "Reads a constraints JSON file (README, File formats): IoError if unreadable, InvalidInput naming the\n"
+        "file and the group at fault if malformed.");
+  m.def("parse_constraints", &parse_constraints, py::arg("json_text"), py::arg("what") = "constraints",
+        "A ConstraintSet from the JSON text of a constraints file; errors name `what` and the group at fault.");
 
-  py::class_<ResolvedConstraints>(m, "ResolvedConstraints", "Constrained vertices (sorted) and their targets (k x 3).")
+  resolved_class
       .def(py::init([](const py::object& vertices, const py::object& targets) {
         ResolvedConstraints r;
         r.vertices = indices(vertices, "vertices");
@@ -531,13 +680,18 @@ PYBIND11_MODULE(skelarap, m) {
           throw InvalidInput("constraints: " + std::to_string(r.vertices.size()) + " vertices but " + std::to_string(r.targets.rows()) + " targets");
         return r;
       }), py::arg("vertices"), py::arg("targets"))
-      .def_readonly("vertices", &ResolvedConstraints::vertices)
-      .def_readonly("targets", &ResolvedConstraints::targets)
-      .def_readonly("group", &ResolvedConstraints::group)
-      .def_readonly("group_sizes", &ResolvedConstraints::group_sizes);
+      .def_readonly("vertices", &ResolvedConstraints::vertices, "the constrained vertices, sorted")
+      .def_readonly("targets", &ResolvedConstraints::targets, "their targets, k x 3")
+      .def_readonly("group", &ResolvedConstraints::group, "the group of each constrained vertex (empty when built from arrays)")
+      .def_readonly("group_sizes", &ResolvedConstraints::group_sizes, "the vertices each group selected")
+      .def("__repr__", [](const ResolvedConstraints& r) {
+        std::string s = "<skelarap.ResolvedConstraints " + (std::to_string(r.vertices.size()) + (r.vertices.size() == 1 ? " constrained vertex" : " constrained vertices"));
+        if (!r.group_sizes.empty()) s += " in " + plural(r.group_sizes.size(), "group");
+        return s + ">";
+      });
 
   // --- skeletons --------------------------------------------------------------------
-  py::class_<Skeleton>(m, "Skeleton", "Joints (J x 3) and bones (pairs of joint indices): a chain or a tree.")
+  skeleton_class
       .def(py::init([](const py::object& joints, const py::object& bones) {
         Skeleton s{positions(joints, "joints"), edge_list(bones, "bones", "bone", "joint")};
         validate_skeleton(s, "skeleton");
@@ -545,14 +699,21 @@ PYBIND11_MODULE(skelarap, m) {
       }), py::arg("joints"), py::arg("bones"),
            "joints: J x 3 finite positions; bones: k x 2 integer joint indices (at least one bone, none of zero\n"
            "length, none repeated). Used by deform(skeleton=...) and correlate_skeleton.")
-      .def_readonly("joints", &Skeleton::joints)
-      .def_property_readonly("bones", [](const Skeleton& s) { return edge_array(s.bones); })
-      .def("to_json", &skeleton_json)
+      .def_readonly("joints", &Skeleton::joints, "J x 3 joint positions")
+      .def_property_readonly("bones", [](const Skeleton& s) { return edge_array(s.bones); }, "k x 2 joint indices")
+      .def("__repr__", [](const Skeleton& s) {
+        return "<skelarap.Skeleton " + plural(static_cast<size_t>(s.joints.rows()), "joint") + ", " + plural(s.bones.size(), "bone") + ">";
+      })
+      .def("to_json", &skeleton_json, "The JSON text of a skeleton file (parse_skeleton reads it back).")
       .def("write", [](const Skeleton& k, const std::filesystem::path& path) { write_text_file_atomically(path, skeleton_json(k)); },
            py::arg("path"), kJsonWriteDoc);
-  m.def("read_skeleton", &read_skeleton, py::arg("path"));
-  m.def("parse_skeleton", &parse_skeleton, py::arg("json_text"), py::arg("what") = "skeleton");
-  m.def("skeleton_extraction_available", &skeleton_extraction_available);
+  m.def("read_skeleton", &read_skeleton, py::arg("path"),
+        "Reads a skeleton JSON file, {\"joints\": [[x, y, z], ...], \"bones\": [[i, j], ...]}: IoError if unreadable,\n"
+        "InvalidInput naming the file and the joint or bone at fault if malformed.");
+  m.def("parse_skeleton", &parse_skeleton, py::arg("json_text"), py::arg("what") = "skeleton",
+        "A Skeleton from the JSON text of a skeleton file; errors name `what` and the joint or bone at fault.");
+  m.def("skeleton_extraction_available", &skeleton_extraction_available,
+        "Whether this build has extract_skeleton (and skeleton=\"auto\"): CGAL was found.");
   // The functions that release the GIL take their mesh (and skeleton) by value: a copy,
   // made with the GIL held, that another thread cannot free by assigning mesh.V.
   m.def("extract_skeleton", [](Mesh mesh, double simplify, double prune) {
@@ -569,8 +730,8 @@ PYBIND11_MODULE(skelarap, m) {
         "at its bind-pose origin, bones to the parent bone; coincident joints merged.");
 
   py::class_<SkeletonEdges>(m, "SkeletonEdges", "Skeleton points and the skeleton edges joining them to surface vertices.")
-      .def_readonly("points", &SkeletonEdges::points)
-      .def_readonly("point_bone", &SkeletonEdges::point_bone)
+      .def_readonly("points", &SkeletonEdges::points, "S x 3 rest positions of the skeleton points")
+      .def_readonly("point_bone", &SkeletonEdges::point_bone, "the bone of each point")
       .def_readonly("point_joint", &SkeletonEdges::point_joint, "the joint of each joint point, -1 for a point on a bone")
       .def_property_readonly("edges", [](const SkeletonEdges& s) {
         std::vector<Edge> e;
@@ -582,11 +743,17 @@ PYBIND11_MODULE(skelarap, m) {
         for (size_t k = 0; k < s.edges.size(); ++k) w[static_cast<Eigen::Index>(k)] = s.edges[k].weight;
         return w;
       }, "the clamped fan cotangent weight of every edge")
-      .def_property_readonly("axis_edges", [](const SkeletonEdges& s) { return edge_array(s.axis_edges); })
-      .def_readonly("dropped_points", &SkeletonEdges::dropped_points)
-      .def_readonly("clamped_weights", &SkeletonEdges::clamped_weights)
-      .def_readonly("spacing", &SkeletonEdges::spacing)
-      .def_readonly("warnings", &SkeletonEdges::warnings);
+      .def_property_readonly("axis_edges", [](const SkeletonEdges& s) { return edge_array(s.axis_edges); },
+                             "pairs of consecutive skeleton points (two-way coupling's axis edges)")
+      .def_readonly("dropped_points", &SkeletonEdges::dropped_points, "points dropped (no surface vertex reached)")
+      .def_readonly("clamped_weights", &SkeletonEdges::clamped_weights, "kept edges whose weight was clamped")
+      .def_readonly("spacing", &SkeletonEdges::spacing, "the point spacing along the bones")
+      .def_readonly("warnings", &SkeletonEdges::warnings)
+      .def("__repr__", [](const SkeletonEdges& s) {
+        return "<skelarap.SkeletonEdges " + plural(static_cast<size_t>(s.points.rows()), "point") + ", " +
+               plural(s.edges.size(), "edge") + ", spacing " + figure(s.spacing) +
+               (s.dropped_points ? ", " + std::to_string(s.dropped_points) + " dropped" : "") + ">";
+      });
   m.def("correlate_skeleton", [](Mesh mesh, Skeleton skeleton, double spacing, int rays, double spacing_factor) {
     const SkeletonOptions o = skeleton_options(spacing, rays, spacing_factor);
     py::gil_scoped_release release;
@@ -596,15 +763,55 @@ PYBIND11_MODULE(skelarap, m) {
         "Samples skeleton points along the bones and joins each to the surface by ray casting: the SkeletonEdges\n"
         "of Deformer(mesh, edges, method=\"skeleton-arap\").\n" SKELARAP_SKELETON_ARGS_DOC);
 
+  // --- measures ---------------------------------------------------------------------
+  errors_class.def_readonly("volume_rest", &DeformationErrors::volume_rest)
+      .def_readonly("volume", &DeformationErrors::volume)
+      .def_readonly("volume_error", &DeformationErrors::volume_error, "|volume - volume_rest| / |volume_rest| (0 for an open mesh)")
+      .def_readonly("edge_error", &DeformationErrors::edge_error, "RMS relative change of the edge lengths")
+      .def_readonly("handle_error", &DeformationErrors::handle_error, "max distance of a constrained vertex from its target")
+      .def_property_readonly("folded_edges", [](const DeformationErrors& e) { return e.folded.count; },
+                             "edges where the surface folds (normals turned > 90 degrees further apart than at rest)")
+      .def_property_readonly("first_folded_edge", [](const DeformationErrors& e) { return py::make_tuple(e.folded.first[0], e.folded.first[1]); },
+                             "the folded edge of smallest vertex indices, (-1, -1) when none")
+      .def("__repr__", [](const DeformationErrors& e) {
+        return "<skelarap.DeformationErrors volume error " + figure(e.volume_error) + ", edge error " + figure(e.edge_error) +
+               ", handle error " + figure(e.handle_error) + ", " + plural(static_cast<size_t>(e.folded.count), "folded edge") + ">";
+      });
+  m.def("measure_deformation", [](const Mesh& mesh, const py::object& U, const py::object& vertices, const py::object& targets) {
+    const MeasureArguments a = measure_arguments(checked(mesh).V.rows(), U, vertices, targets);
+    Mesh rest = mesh;  // a copy, as the GIL is let go
+    py::gil_scoped_release release;
+    return measure_deformation(rest, a.U, a.vertices, a.targets);
+  }, py::arg("mesh"), py::arg("U"), py::arg("vertices") = py::none(), py::arg("targets") = py::none(),
+        "The figures of deform()'s report for positions U of mesh (DeformationErrors). For many frames of one\n"
+        "mesh, DeformationMeter(mesh).measure(...) gives the same figures faster.\n"
+        "  mesh: the rest shape\n" SKELARAP_MEASURE_ARGS_DOC);
+  py::class_<PyMeter>(m, "DeformationMeter",
+                               "measure_deformation() for many frames of one mesh: its edges, lengths and hinges found once\n"
+                               "(16x faster a frame); the same figures to the bit.")
+      .def(py::init([](const Mesh& mesh) { return PyMeter{DeformationMeter(checked(mesh)), mesh.vertex_count()}; }), py::arg("mesh"))
+      .def("measure", [](const PyMeter& m, const py::object& U, const py::object& vertices, const py::object& targets) {
+        const MeasureArguments a = measure_arguments(m.vertex_count, U, vertices, targets);
+        py::gil_scoped_release release;
+        return m.meter.measure(a.U, a.vertices, a.targets);
+      }, py::arg("U"), py::arg("vertices") = py::none(), py::arg("targets") = py::none(),
+           "The DeformationErrors of positions U of the meter's mesh.\n" SKELARAP_MEASURE_ARGS_DOC);
+
   // --- the engine -------------------------------------------------------------------
-  py::class_<SolveReport>(m, "SolveReport")
-      .def_readonly("iterations", &SolveReport::iterations)
-      .def_readonly("energy", &SolveReport::energy)
-      .def_readonly("converged", &SolveReport::converged)
-      .def_readonly("handle_error", &SolveReport::handle_error)
-      .def_readonly("seconds", &SolveReport::seconds)
+  py::class_<SolveReport>(m, "SolveReport", "What a solve did (Deformer.solve's second result, DeformResult.solve).")
+      .def_readonly("iterations", &SolveReport::iterations, "local-global iterations done")
+      .def_readonly("energy", &SolveReport::energy, "the energy before each iteration, then the final one")
+      .def_readonly("converged", &SolveReport::converged, "stopped on the tolerance")
+      .def_readonly("handle_error", &SolveReport::handle_error, "max distance of a constrained vertex from its target")
+      .def_readonly("seconds", &SolveReport::seconds, "wall time of the solve")
       .def_readonly("seconds_per_iteration", &SolveReport::seconds_per_iteration)
-      .def_readonly("rejected_steps", &SolveReport::rejected_steps);
+      .def_readonly("rejected_steps", &SolveReport::rejected_steps, "Anderson steps replaced by the plain step")
+      .def_readonly("extrapolations", &SolveReport::extrapolations, "trend extrapolations taken")
+      .def("__repr__", [](const SolveReport& r) {
+        return "<skelarap.SolveReport " + plural(static_cast<size_t>(r.iterations), "iteration") +
+               (r.converged ? " (converged)" : "") + ", energy " + (r.energy.empty() ? "-" : figure(r.energy.back())) +
+               ", handle error " + figure(r.handle_error) + ", " + figure(1e3 * r.seconds) + " ms>";
+      });
 
   py::class_<PyDeformer>(m, "Deformer",
                          "Precompute once (weights, factorization), then solve() per frame: the interactive use.\n"
@@ -641,7 +848,8 @@ PYBIND11_MODULE(skelarap, m) {
         return all;
       }, "Notes: skeleton edges given but not used, then those of the last set_constraints (the components\n"
          "without a constraint that follow the nearest part).")
-      .def("solve", [](PyDeformer& d, const py::object& targets, const py::object& U, int iterations, double tolerance, int anderson) {
+      .def("solve", [](PyDeformer& d, const py::object& targets, const py::object& U, int iterations, double tolerance, int anderson,
+                       const py::object& progress) {
         const Eigen::MatrixX3d T = positions(targets, "targets");
         SolveOptions so = solve_options(iterations, tolerance, anderson);
         Eigen::MatrixX3d X;
@@ -649,12 +857,15 @@ PYBIND11_MODULE(skelarap, m) {
           X = vertex_positions(U, "U", d.deformer.vertex_count());  // fixed at construction: no lock needed
           so.warm_start = true;
         }
-        const SolveReport report = d.locked([&](Deformer& x) { return x.solve(T, X, so); });
+        SolveProgress seen;
+        add_progress(so, progress, seen);
+        const SolveReport report = interruptible(seen, [&] { return d.locked([&](Deformer& x) { return x.solve(T, X, so); }); });
         return py::make_tuple(X, report);
       }, py::arg("targets"), py::arg("U") = py::none(), py::arg("iterations") = SolveOptions{}.iterations,
            py::arg("tolerance") = SolveOptions{}.tolerance, py::arg("anderson") = SolveOptions{}.anderson_window,
+           py::arg("progress") = py::none(),
            "Deforms to the targets (k x 3, in set_constraints' order). U given (N x 3, finite): warm start from it\n"
-           "(an editor's last frame).\n" SKELARAP_SOLVE_ARGS_DOC)
+           "(an editor's last frame). Returns (U, SolveReport).\n" SKELARAP_SOLVE_ARGS_DOC SKELARAP_PROGRESS_ARG_DOC)
       .def_property_readonly("skeleton_positions", [](PyDeformer& d) {
         return d.locked([](Deformer& x) { return Eigen::MatrixX3d(x.skeleton_positions()); });  // a copy: solve() rewrites it
       }, "Skeleton point positions after the last solve (S x 3; empty without a skeleton).")
@@ -664,15 +875,31 @@ PYBIND11_MODULE(skelarap, m) {
       }, py::arg("U"),
            "The ARAP energy of surface positions U (N x 3, finite), with the current skeleton positions,\n"
            "minimized over the rotations (without the soft constraints' term that SolveReport.energy has).")
+      .def("__repr__", [](PyDeformer& d) {
+        return d.locked([](Deformer& x) {
+          return "<skelarap.Deformer " + to_string(x.options().method) + ", " + vertices_text(x.vertex_count()) +
+                 (x.skeleton_point_count() ? ", " + plural(static_cast<size_t>(x.skeleton_point_count()), "skeleton point") : "") +
+                 (x.factor_nonzeros() ? "" : ", no constraints set") + ">";
+        });
+      })
       .def_property_readonly("vertex_count", [](const PyDeformer& d) { return d.deformer.vertex_count(); })
       .def_property_readonly("skeleton_point_count", [](const PyDeformer& d) { return d.deformer.skeleton_point_count(); })
       .def_property_readonly("factor_nonzeros", [](PyDeformer& d) { return d.locked([](Deformer& x) { return x.factor_nonzeros(); }); });
 
-  py::class_<PyDeformResult>(m, "DeformResult")
-      .def_property_readonly("U", [](const PyDeformResult& r) { return r.result.U; })
-      .def_property_readonly("volume_error", [](const PyDeformResult& r) { return r.result.errors.volume_error; })
-      .def_property_readonly("edge_error", [](const PyDeformResult& r) { return r.result.errors.edge_error; })
-      .def_property_readonly("handle_error", [](const PyDeformResult& r) { return r.result.errors.handle_error; })
+  py::class_<PyDeformResult>(m, "DeformResult", "What deform() returns: U, the report's figures, report() the whole report.")
+      .def("__repr__", [](const PyDeformResult& r) {
+        return "<skelarap.DeformResult " + vertices_text(r.result.U.rows()) + ", volume error " + figure(r.result.errors.volume_error) +
+               ", edge error " + figure(r.result.errors.edge_error) + ", " + plural(static_cast<size_t>(r.result.solve.iterations), "iteration") +
+               (r.result.all_warnings().empty() ? "" : ", " + plural(r.result.all_warnings().size(), "warning")) + ">";
+      })
+      .def_property_readonly("U", [](const PyDeformResult& r) { return r.result.U; }, "the deformed positions, N x 3")
+      .def_property_readonly("volume_error", [](const PyDeformResult& r) { return r.result.errors.volume_error; }, "|V' - V| / |V|")
+      .def_property_readonly("edge_error", [](const PyDeformResult& r) { return r.result.errors.edge_error; },
+                             "RMS relative change of the edge lengths")
+      .def_property_readonly("handle_error", [](const PyDeformResult& r) { return r.result.errors.handle_error; },
+                             "max distance of a constrained vertex from its target")
+      .def_property_readonly("folded_edges", [](const PyDeformResult& r) { return r.result.errors.folded.count; },
+                             "edges where the surface folds (the report's folded_edges)")
       .def_property_readonly("volume", [](const PyDeformResult& r) { return r.result.errors.volume; })
       .def_property_readonly("volume_rest", [](const PyDeformResult& r) { return r.result.errors.volume_rest; })
       .def_property_readonly("solve", [](const PyDeformResult& r) { return r.result.solve; })
@@ -684,7 +911,7 @@ PYBIND11_MODULE(skelarap, m) {
       .def_property_readonly("volume_target_error", [](const PyDeformResult& r) { return r.result.volume_target_error; })
       .def_property_readonly("region_volume_errors", [](const PyDeformResult& r) { return r.result.region_volume_errors; })
       .def_property_readonly("warnings", [](const PyDeformResult& r) { return r.result.all_warnings(); })
-      .def("report", [](const PyDeformResult& r) { return py::module_::import("json").attr("loads")(r.report_json); },
+      .def("report", [](const PyDeformResult& r) { return py::dict(py::module_::import("json").attr("loads")(r.report_json)); },
            "The report as a dict, the JSON object `skelarap deform --report` writes.");
 
   m.def("deform", [](const py::object& mesh_or_file, const py::object& constraints, const py::object& skeleton, int iterations, double tolerance,
@@ -692,7 +919,7 @@ PYBIND11_MODULE(skelarap, m) {
                      const std::string& global_step, double constraint_weight, const std::string& coupling, double skeleton_weight,
                      double fan_normalization, double axis_weight, double poisson_ratio, int fan_refresh,
                      const std::string& volume, double volume_scale, int volume_refresh,
-                     const std::string& initial_guess, const std::string& free_components) {
+                     const std::string& initial_guess, const std::string& free_components, const py::object& progress) {
     // A MeshFile (read_mesh) brings its rig for bone selectors. mesh is a copy (see
     // extract_skeleton), checked before the constraints read it.
     std::optional<MeshFile> file;
@@ -704,7 +931,9 @@ PYBIND11_MODULE(skelarap, m) {
     const DeformOptions o = method_options(method, weights, global_step, constraint_weight, coupling, skeleton_weight,
                                            fan_normalization, axis_weight, poisson_ratio, fan_refresh, volume, volume_scale, volume_refresh, initial_guess,
                                            free_components);
-    const SolveOptions so = solve_options(iterations, tolerance, anderson);
+    SolveOptions so = solve_options(iterations, tolerance, anderson);
+    SolveProgress seen;
+    add_progress(so, progress, seen);
     const ResolvedConstraints c = resolve(constraints, mesh, file ? &*file : nullptr);
     std::optional<Skeleton> s;
     std::string skeleton_spec;  // a file or "auto", loaded without the GIL
@@ -725,7 +954,7 @@ PYBIND11_MODULE(skelarap, m) {
     }
     const SkeletonOptions so_skeleton = skeleton_options(spacing, rays, spacing_factor);
     PyDeformResult r;
-    {
+    interruptible(seen, [&] {
       py::gil_scoped_release release;
       if (!skeleton_spec.empty()) s = load_or_extract_skeleton(skeleton_spec, mesh);
       r.result = deform(mesh, c, o, so, s ? &*s : nullptr, so_skeleton);
@@ -733,16 +962,17 @@ PYBIND11_MODULE(skelarap, m) {
       if (!unused.empty()) notes.insert(notes.begin(), unused);
       r.result.warnings.insert(r.result.warnings.begin(), notes.begin(), notes.end());  // in the report too
       r.report_json = deform_report_json(mesh, o, so, r.result);
-    }
+      return 0;
+    });
     return r;
   }, py::arg("mesh"), py::arg("constraints"), py::arg("skeleton") = py::none(), py::arg("iterations") = SolveOptions{}.iterations,
         py::arg("tolerance") = SolveOptions{}.tolerance, py::arg("anderson") = SolveOptions{}.anderson_window,
         py::arg("spacing") = SkeletonOptions{}.spacing, py::arg("rays") = SkeletonOptions{}.rays,
-        py::arg("spacing_factor") = SkeletonOptions{}.spacing_factor, SKELARAP_METHOD_ARGS,
+        py::arg("spacing_factor") = SkeletonOptions{}.spacing_factor, SKELARAP_METHOD_ARGS, py::arg("progress") = py::none(),
         "One deformation, as `skelarap deform` runs it; returns a DeformResult (U, errors, report()).\n"
         "  mesh: the rest shape, a Mesh or the MeshFile of read_mesh() (whose rig serves bone selectors)\n"
         "  constraints: a ConstraintSet, a ResolvedConstraints or a constraints file's path\n"
         "  skeleton: for skeleton-arap (required there; a warning with the other methods): a Skeleton, a\n"
         "      skeleton file's path, or \"auto\" (extract_skeleton)\n"
-        SKELARAP_SOLVE_ARGS_DOC SKELARAP_SKELETON_ARGS_DOC SKELARAP_METHOD_ARGS_DOC);
+        SKELARAP_SOLVE_ARGS_DOC SKELARAP_SKELETON_ARGS_DOC SKELARAP_METHOD_ARGS_DOC SKELARAP_PROGRESS_ARG_DOC);
 }

@@ -5,6 +5,7 @@ the module's folder on PYTHONPATH."""
 import base64
 import json
 import os
+import signal
 import subprocess
 import sys
 import tempfile
@@ -681,6 +682,170 @@ class Errors(TestCase):
         self.assertRaisesWith(sk.InvalidInput, "bone", sk.Skeleton, [[0, 0, 0], [0, 0, 0]], [[0, 1]])
         outside = sk.Skeleton([[10, 10, 0], [10, 10, 8]], [[0, 1]])
         self.assertRaisesWith(sk.InvalidInput, "outside", sk.correlate_skeleton, self.mesh, outside)
+
+
+class Measures(TestCase):
+    """The report's figures of any positions, as an animation reads them every frame."""
+
+    def setUp(self):
+        self.mesh = sk.make_capsule(segments=16, rings=24)
+        self.bend = sk.parse_constraints(BEND)
+        self.c = self.bend.resolve(self.mesh)
+
+    def test_measure_deformation_gives_the_report_figures(self):
+        r = sk.deform(self.mesh, self.bend, iterations=5)
+        meter = sk.DeformationMeter(self.mesh)
+        for e in (sk.measure_deformation(self.mesh, r.U, self.c.vertices, self.c.targets),
+                  meter.measure(r.U, self.c.vertices, self.c.targets)):
+            self.assertEqual(e.volume_error, r.volume_error)
+            self.assertEqual(e.edge_error, r.edge_error)
+            self.assertEqual(e.handle_error, r.handle_error)
+            self.assertEqual(e.folded_edges, r.report()["folded_edges"])
+            self.assertEqual(e.volume_rest, r.volume_rest)
+            self.assertIn("volume error", repr(e))
+        # Without the constraints: no handle error; the rest shape has no error at all.
+        self.assertEqual(meter.measure(r.U).handle_error, 0)
+        rest = meter.measure(self.mesh.V)
+        self.assertEqual((rest.volume_error, rest.edge_error, rest.folded_edges), (0, 0, 0))
+
+    def test_measures_check_their_arguments(self):
+        meter = sk.DeformationMeter(self.mesh)
+        for measure in (lambda *a: sk.measure_deformation(self.mesh, *a), meter.measure):
+            self.assertRaisesWith(sk.InvalidInput, "U must have one row per vertex", measure, self.mesh.V[:-1])
+            self.assertRaisesWith(sk.InvalidInput, "give both", measure, self.mesh.V, self.c.vertices)
+            V = self.mesh.V.copy()
+            V[4, 1] = np.nan
+            self.assertRaisesWith(sk.InvalidInput, "row 4", measure, V)
+            self.assertRaisesWith(sk.InvalidInput, "target", measure, self.mesh.V, self.c.vertices, self.c.targets[:-1])
+
+
+class Progress(TestCase):
+    """A long solve can be followed and stopped: a progress callback, Ctrl-C."""
+
+    def setUp(self):
+        self.mesh = sk.make_capsule(segments=8, rings=8)
+        self.c = sk.parse_constraints(BEND).resolve(self.mesh)
+        self.d = sk.Deformer(self.mesh)
+        self.d.set_constraints(self.c.vertices)
+
+    def test_progress_is_called_after_every_iteration(self):
+        seen = []
+        U, report = self.d.solve(self.c.targets, iterations=7, anderson=0, progress=lambda it, e: seen.append((it, e)))
+        self.assertEqual([it for it, _ in seen], list(range(7)))
+        self.assertEqual([e for _, e in seen], report.energy[:7])
+        r = sk.deform(self.mesh, self.c, iterations=4, progress=lambda it, e: seen.append(it))
+        self.assertEqual(seen[7:], [0, 1, 2, 3])
+        self.assertRaisesWith(sk.InvalidInput, "progress: expected a callable", self.d.solve, self.c.targets, progress=3)
+
+    def test_an_exception_of_the_callback_stops_the_solve_and_reaches_the_caller(self):
+        expected, _ = self.d.solve(self.c.targets, iterations=10)
+        done = []
+
+        def stop_at_3(it, energy):
+            done.append(it)
+            if it == 3:
+                raise RuntimeError("enough")
+
+        for solve in (lambda: self.d.solve(self.c.targets, iterations=1000, progress=stop_at_3),
+                      lambda: sk.deform(self.mesh, self.c, iterations=1000, progress=stop_at_3)):
+            done.clear()
+            self.assertRaisesWith(RuntimeError, "enough", solve)
+            self.assertEqual(done, [0, 1, 2, 3])
+        # The deformer is as after any failed solve: a cold start gives what it gave.
+        U, _ = self.d.solve(self.c.targets, iterations=10)
+        np.testing.assert_array_equal(U, expected)
+
+    @unittest.skipUnless(hasattr(BaseException, "add_note"), "the note needs Python 3.11")
+    def test_ctrl_c_stops_a_long_solve_without_a_callback(self):
+        # Before, the solve (the GIL released) ran to its end and only then did Python see
+        # the signal. The note says how far it went: well before the end.
+        _, report = self.d.solve(self.c.targets, iterations=200)
+        iterations = int(20 / report.seconds_per_iteration)  # some 20 s to the end
+        previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+        timer = threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT))
+        try:
+            timer.start()
+            with self.assertRaises(KeyboardInterrupt) as ctx:
+                self.d.solve(self.c.targets, iterations=iterations)
+        finally:
+            timer.cancel()
+            signal.signal(signal.SIGINT, previous)
+        notes = getattr(ctx.exception, "__notes__", [])
+        self.assertEqual(len(notes), 1, notes)
+        done, of = map(int, notes[0].removeprefix("skelarap: the solve stopped after ").removesuffix(" iterations").split(" of "))
+        self.assertEqual(of, iterations)
+        self.assertLess(done, iterations // 2)
+        # And the deformer goes on.
+        U, report = self.d.solve(self.c.targets, iterations=3)
+        self.assertEqual(report.iterations, 3)
+
+
+class Discoverability(TestCase):
+    """What a user sees in a REPL: reprs, signatures with Python names, docstrings."""
+
+    def test_reprs_say_what_the_object_is(self):
+        mesh = sk.make_capsule(segments=8, rings=8)
+        bend = sk.parse_constraints(BEND)
+        c = bend.resolve(mesh)
+        d = sk.Deformer(mesh)
+        self.assertEqual(repr(d), "<skelarap.Deformer arap, 90 vertices, no constraints set>")
+        d.set_constraints(c.vertices)
+        _, report = d.solve(c.targets, iterations=3, anderson=0)
+        edges = sk.correlate_skeleton(mesh, sk.capsule_skeleton())
+        r = sk.deform(mesh, bend, iterations=2)
+        expected = {
+            mesh: "<skelarap.Mesh 90 vertices, 176 faces>",
+            sk.capsule_skeleton(): "<skelarap.Skeleton 2 joints, 1 bone>",
+            bend: "<skelarap.ConstraintSet 2 groups: base (anchor), top>",
+            c: f"<skelarap.ResolvedConstraints {len(c.vertices)} constrained vertices in 2 groups>",
+            report: "<skelarap.SolveReport 3 iterations, energy ",
+            edges: f"<skelarap.SkeletonEdges {len(edges.points)} points, {len(edges.edges)} edges, spacing ",
+            r: "<skelarap.DeformResult 90 vertices, volume error ",
+            d: "<skelarap.Deformer arap, 90 vertices>",
+        }
+        for obj, start in expected.items():
+            self.assertTrue(repr(obj).startswith(start), (repr(obj), start))
+        if (SHARED_DIR / "bench").is_dir():
+            f = sk.read_mesh(SHARED_DIR / "bench/meshes/capsule_434.off")
+            self.assertEqual(repr(f), "<skelarap.MeshFile 'capsule_434.off': 434 vertices, 864 faces>")
+
+    def test_signatures_name_python_types_and_everything_is_documented(self):
+        for name in dir(sk):
+            obj = getattr(sk, name)
+            if name.startswith("__") or not callable(obj):
+                continue
+            self.assertTrue((obj.__doc__ or "").strip(), name)
+            members = [getattr(obj, k) for k in vars(obj) if not k.startswith("_")] if isinstance(obj, type) else [obj]
+            for member in members:
+                doc = getattr(member, "__doc__", "") or ""
+                self.assertNotIn("skelarap::", doc, f"{name}: {doc[:120]}")
+                if callable(member) and not isinstance(obj, type):
+                    self.assertGreater(len(doc.split("\n", 1)[-1].strip()), 20, name)  # more than the signature
+
+    def test_index_errors_say_how_to_get_indices(self):
+        mesh = sk.make_capsule(segments=8, rings=8)
+        self.assertRaisesWith(sk.InvalidInput, ".astype(int)", sk.Mesh, mesh.V, mesh.F.astype(float))
+        d = sk.Deformer(mesh)
+        self.assertRaisesWith(sk.InvalidInput, "np.flatnonzero(mask)", d.set_constraints, mesh.V[:, 2] > 7)
+
+
+class ConstraintsInCode(TestCase):
+    def test_a_constraint_set_from_a_dict_with_numpy_values(self):
+        mesh = sk.make_capsule(segments=16, rings=24)
+        V = mesh.V
+        top = np.flatnonzero(V[:, 2] > 8)
+        built = sk.ConstraintSet({"groups": [
+            {"name": "base", "select": {"box": {"min": np.array([-2, -2, -2]), "max": [2, 2, 0]}}},
+            {"name": "top", "select": {"vertices": top}, "translate": np.array([5.0, 0, -3])},
+            {"name": "tip", "select": {"vertices": [np.int64(top[0] - 1)]}}]})
+        self.assertEqual(built.group_names, ["base", "top", "tip"])
+        c = built.resolve(mesh)
+        np.testing.assert_array_equal(c.targets[np.array(c.group) == 1], V[top] + [5, 0, -3])
+        again = sk.ConstraintSet(built.to_dict())
+        self.assertEqual(again.to_json(), built.to_json())
+        self.assertRaisesWith(sk.InvalidInput, "top", sk.ConstraintSet,
+                              {"groups": [{"name": "top", "select": {"vertices": top}, "translate": [1, 2]}]})
+        self.assertRaisesWith(TypeError, "is not a JSON value", sk.ConstraintSet, {"groups": [{"select": {"vertices": {1, 2}}}]})
 
 
 class Example(unittest.TestCase):
