@@ -901,6 +901,14 @@ struct Deformer::Impl::Anderson {
   }
 };
 
+void Deformer::Impl::forget_state() {
+  X = rest;
+  have_state = false;
+  have_direction = false;
+  mu.setZero();
+  if (fans.active()) reset_fan_scales();
+}
+
 SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::MatrixX3d& U, const SolveOptions& so) {
   Impl& d = *impl_;
   const auto start = Clock::now();
@@ -960,6 +968,15 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
   SolveReport report;
   report.energy.reserve(static_cast<size_t>(std::max(0, so.iterations)) + 1);  // nothing grows inside the loop
   const bool is_lse = d.options.method == Method::Lse;
+  // From here on the state changes: a solve that does not finish (an exception of the
+  // progress callback, non-finite positions) leaves none of it for a warm start.
+  struct ForgetUnlessFinished {
+    Impl& d;
+    bool finished = false;
+    ~ForgetUnlessFinished() {
+      if (!finished) d.forget_state();
+    }
+  } state_guard{d};
   if (so.warm_start && !is_lse) {
     d.X.topRows(d.n) = U.rowwise() - d.origin;
     place_constraints();
@@ -1110,20 +1127,11 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
   }
   if (!is_lse && so.final_energy && !report.converged && !accelerate) report.energy.push_back(d.compute_energy());
 
-  if (!d.X.allFinite()) {
-    // The state a warm start continues from (X, the fan scales, the volume direction
-    // and multipliers) is no longer usable: the next warm start starts from its U as
-    // after set_constraints, and a cold start is as it always is.
-    d.X = d.rest;
-    d.have_state = false;
-    d.have_direction = false;
-    d.mu.setZero();
-    if (d.fans.active()) d.reset_fan_scales();
-    throw SolverError("the solve produced non-finite positions");
-  }
+  if (!d.X.allFinite()) throw SolverError("the solve produced non-finite positions");  // the guard forgets the state
   d.move_passengers();
   U = d.X.topRows(d.n).rowwise() + d.origin;
   d.have_state = true;
+  state_guard.finished = true;
   for (size_t k = 0; k < static_cast<size_t>(d.user_constrained); ++k)  // in the caller's coordinates
     report.handle_error =
         std::max(report.handle_error, (U.row(d.constrained[k]) - given_targets.row(static_cast<Eigen::Index>(k))).norm());

@@ -118,6 +118,10 @@ struct Deformer::Impl {
   // State and buffers (allocated in set_constraints, reused by every iteration).
   Eigen::MatrixX3d X;                  // N x 3 current positions (minus origin)
   bool have_state = false;
+  // Drops the state a warm start continues from (X, the fan scales, the volume direction
+  // and multipliers): the next warm start starts from its U as after set_constraints, and
+  // a cold start is as it always is. After a solve that failed or was stopped part-way.
+  void forget_state();
   Eigen::MatrixX3d skeleton_result;    // S x 3 skeleton positions after the last solve
   std::vector<Eigen::Matrix3d> R;      // N rotations
   std::vector<double> node_energy;     // N

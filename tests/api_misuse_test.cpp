@@ -83,6 +83,51 @@ TEST(ApiMisuse, AWarmStartBeyondTheCoordinateRangeIsRefusedAndTheDeformerIsAsItW
   EXPECT_EQ(d.skeleton_positions(), reference.skeleton_positions());
 }
 
+// An exception thrown by the progress callback (the Python module's Ctrl-C) ends the
+// solve: U is as it was given, and the next solve, cold or warm, gives what a fresh
+// deformer gives, to the bit (skeleton points, fan scales and the volume multiplier left
+// part-way do not leak into it: a warm start from the caller's U fitted the part-way
+// skeleton points to it).
+TEST(ApiMisuse, AnExceptionFromTheProgressCallbackLeavesUAndTheNextSolveAsTheyWere) {
+  const Mesh m = make_capsule(1, 8, 16, 24);
+  const ResolvedConstraints c = test::capsule_bend(m);
+  const SkeletonEdges edges = correlate_skeleton(m, capsule_skeleton());
+  DeformOptions o = skeleton_arap();
+  o.volume = VolumeConstraint::Global;
+  SolveOptions cold;
+  cold.iterations = 8;
+  Deformer reference(m, o, &edges), d(m, o, &edges);
+  reference.set_constraints(c.vertices), d.set_constraints(c.vertices);
+  Eigen::MatrixX3d expected;
+  reference.solve(c.targets, expected, cold);
+
+  struct Stop {};
+  SolveOptions stopped = cold;
+  int calls = 0;
+  stopped.progress = [&](int it, double) {
+    ++calls;
+    if (it == 4) throw Stop{};
+  };
+  Eigen::MatrixX3d U = m.V;
+  EXPECT_THROW(d.solve(c.targets, U, stopped), Stop);
+  EXPECT_EQ(calls, 5);
+  EXPECT_EQ(U, m.V);
+  SolveOptions warm = cold;
+  warm.warm_start = true;
+  Deformer fresh(m, o, &edges);
+  fresh.set_constraints(c.vertices);
+  Eigen::MatrixX3d warm_fresh = expected, warm_after_stop = expected;
+  fresh.solve(c.targets, warm_fresh, warm);
+  EXPECT_THROW(d.solve(c.targets, warm_after_stop, stopped), Stop);
+  EXPECT_EQ(warm_after_stop, expected);
+  d.solve(c.targets, warm_after_stop, warm);
+  EXPECT_EQ(warm_after_stop, warm_fresh);
+  Eigen::MatrixX3d again;
+  d.solve(c.targets, again, cold);
+  EXPECT_EQ(again, expected);
+  EXPECT_EQ(d.skeleton_positions(), reference.skeleton_positions());
+}
+
 // A skeleton point that is not finite was taken in, and the first solve threw
 // SolverError ("non-finite positions") instead of the construction naming the point.
 TEST(ApiMisuse, ASkeletonPointThatIsNotFiniteIsRefusedNamingIt) {

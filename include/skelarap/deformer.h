@@ -222,6 +222,9 @@ struct SolveOptions {
   /// below the energy the constrained iteration settles at, so it is not used there.
   bool extrapolate = true;
   /// Called after every iteration with (iteration, energy before it); may be empty.
+  /// An exception it throws ends the solve and reaches the caller (the Python module's
+  /// Ctrl-C): U is left as it was given, and the deformer keeps nothing of the part-way
+  /// solve (a warm start then begins from its U as after set_constraints).
   std::function<void(int, double)> progress;
 };
 
