@@ -494,11 +494,8 @@ PYBIND11_MODULE(skelarap, m) {
   m.doc() = "skelarap: volume-preserving shape deformation of triangle meshes (LSE, ARAP, skeleton-ARAP)";
   m.attr("__version__") = "0.1.0";
   register_exceptions(m);
-  main_thread_ident = PyThread_get_thread_ident();  // the module is imported on the main thread, as a rule
-  {
-    const py::object main = py::module_::import("threading").attr("main_thread")();
-    main_thread_ident = main.attr("ident").cast<unsigned long>();
-  }
+  // The interpreter's main thread, which need not be the importing one.
+  main_thread_ident = py::module_::import("threading").attr("main_thread")().attr("ident").cast<unsigned long>();
 
   // Classes that signatures name (returned or taken before their own definitions below),
   // registered first so that help() shows skelarap.Skeleton, not skelarap::Skeleton.
@@ -680,7 +677,7 @@ PYBIND11_MODULE(skelarap, m) {
           throw InvalidInput("constraints: " + std::to_string(r.vertices.size()) + " vertices but " + std::to_string(r.targets.rows()) + " targets");
         return r;
       }), py::arg("vertices"), py::arg("targets"))
-      .def_readonly("vertices", &ResolvedConstraints::vertices, "the constrained vertices, sorted")
+      .def_readonly("vertices", &ResolvedConstraints::vertices, "the constrained vertices (sorted when resolved from a ConstraintSet, else as given)")
       .def_readonly("targets", &ResolvedConstraints::targets, "their targets, k x 3")
       .def_readonly("group", &ResolvedConstraints::group, "the group of each constrained vertex (empty when built from arrays)")
       .def_readonly("group_sizes", &ResolvedConstraints::group_sizes, "the vertices each group selected")
