@@ -90,6 +90,7 @@ MeshFile read_obj(std::string_view data, const std::filesystem::path& path) {
   std::vector<double> xyz;
   std::vector<int> polygon_lines;  // for the deferred index range checks
   std::vector<int> vertices, texcoords, normals;
+  DroppedFaces dropped;
   std::size_t skipped_lines = 0;
   std::string first_skipped;
 
@@ -121,9 +122,9 @@ MeshFile read_obj(std::string_view data, const std::filesystem::path& path) {
         texcoords.push_back(c.texcoord);
         normals.push_back(c.normal);
       }
-      add_polygon(file, vertices, start_attribute_list(file.polygon_texcoords, texcoords, file.polygons),
-                  start_attribute_list(file.polygon_normals, normals, file.polygons), in);
-      polygon_lines.push_back(static_cast<int>(in.line_number()));
+      if (add_polygon(file, vertices, start_attribute_list(file.polygon_texcoords, texcoords, file.polygons),
+                      start_attribute_list(file.polygon_normals, normals, file.polygons), in, dropped))
+        polygon_lines.push_back(static_cast<int>(in.line_number()));
     } else if (is_kept_statement(keyword)) {
       std::string text(keyword);
       if (in.line_has_token()) {
@@ -144,7 +145,7 @@ MeshFile read_obj(std::string_view data, const std::filesystem::path& path) {
   if (skipped_lines > 0)
     file.warnings.push_back(path.string() + ": skipped " + std::to_string(skipped_lines) +
                             " line(s) that are not vertices or faces (first at " + first_skipped + ")");
-  return finish_mesh(std::move(file), xyz, path);
+  return finish_mesh(std::move(file), xyz, path, dropped);
 }
 
 namespace {

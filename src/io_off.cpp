@@ -51,6 +51,7 @@ MeshFile read_off(std::string_view data, const std::filesystem::path& path) {
 
   reserve_capped(file.polygons, static_cast<std::size_t>(face_count), data.size() / 8);
   std::vector<int> corners;
+  DroppedFaces dropped;
   for (int f = 0; f < face_count; ++f) {
     if (!in.next_nonblank_line())
       in.fail("the file ends after " + std::to_string(f) + " of the " + std::to_string(face_count) +
@@ -65,12 +66,12 @@ MeshFile read_off(std::string_view data, const std::filesystem::path& path) {
                 std::to_string(vertex_count) + ")");
       corners.push_back(static_cast<int>(index));
     }
-    add_polygon(file, corners, nullptr, nullptr, in);
+    add_polygon(file, corners, nullptr, nullptr, in, dropped);
   }
   if (in.next_nonblank_line())
     in.fail("unexpected content after the " + std::to_string(vertex_count) + " vertices and " +
             std::to_string(face_count) + " faces declared in the header");
-  return finish_mesh(std::move(file), xyz, path);
+  return finish_mesh(std::move(file), xyz, path, dropped);
 }
 
 std::string format_off(const Polygons& polygons, const Eigen::MatrixX3d& V) {

@@ -257,7 +257,8 @@ void skip_property(const PlyProperty& property, auto& values) {
 
 /// Reads every element in header order, keeping positions and faces.
 template <class Values>
-void read_elements(const PlyHeader& h, Values& values, MeshFile& file, std::vector<double>& xyz) {
+void read_elements(const PlyHeader& h, Values& values, MeshFile& file, std::vector<double>& xyz,
+                   DroppedFaces& dropped) {
   std::vector<int> corners;
   for (std::size_t e = 0; e < h.elements.size(); ++e) {
     const PlyElement& element = h.elements[e];
@@ -285,7 +286,7 @@ void read_elements(const PlyHeader& h, Values& values, MeshFile& file, std::vect
                                      std::to_string(h.vertex_count) + ")");
             corners.push_back(static_cast<int>(index));
           }
-          add_polygon(file, corners, nullptr, nullptr, values.position());
+          add_polygon(file, corners, nullptr, nullptr, values.position(), dropped);
         } else {
           skip_property(property, values);
         }
@@ -307,18 +308,19 @@ MeshFile read_ply(std::string_view data, const std::filesystem::path& path) {
   const PlyHeader header = read_header(in, path);
   MeshFile file;
   std::vector<double> xyz;
+  DroppedFaces dropped;
   // Each vertex and face takes at least 3 bytes of data, so the file size bounds the reserve.
   reserve_capped(xyz, 3 * static_cast<std::size_t>(header.vertex_count), data.size());
   reserve_capped(file.polygons, static_cast<std::size_t>(header.face_count), data.size() / 4);
   if (header.encoding == PlyEncoding::Ascii) {
     AsciiValues values(in);
-    read_elements(header, values, file, xyz);
+    read_elements(header, values, file, xyz, dropped);
   } else {
     BinaryReader reader(data, header.data_offset, path, header.encoding == PlyEncoding::BinaryBigEndian);
     BinaryValues values(reader);
-    read_elements(header, values, file, xyz);
+    read_elements(header, values, file, xyz, dropped);
   }
-  return finish_mesh(std::move(file), xyz, path);
+  return finish_mesh(std::move(file), xyz, path, dropped);
 }
 
 std::string format_ply(const Polygons& polygons, const Eigen::MatrixX3d& V) {

@@ -214,6 +214,7 @@ MeshFile read_scene(const fs::path& path) {
   MeshFile file;
   std::vector<double> xyz;
   PositionWelder welder;
+  detail::DroppedFaces dropped;
   std::size_t skipped_primitives = 0;
   for (unsigned m = 0; m < scene.mNumMeshes; ++m) {
     const aiMesh& mesh = *scene.mMeshes[m];
@@ -252,10 +253,10 @@ MeshFile read_scene(const fs::path& path) {
       corners.clear();
       for (unsigned c = 0; c < face.mNumIndices; ++c) corners.push_back(placement.file_vertex[face.mIndices[c]]);
       where.set_face(f);
-      add_polygon(file, corners, nullptr, nullptr, where);
+      add_polygon(file, corners, nullptr, nullptr, where, dropped);
     }
   }
-  if (file.polygons.empty())
+  if (file.polygons.empty() && dropped.count == 0)  // (all dropped: finish_mesh says so)
     throw InvalidInput(path.string() + ": the scene has no faces to deform (" + std::to_string(scene.mNumMeshes) +
                        (scene.mNumMeshes == 1 ? " mesh" : " meshes") + " of points or lines only, or shown by no node)");
   if (skipped_primitives > 0)
@@ -269,7 +270,7 @@ MeshFile read_scene(const fs::path& path) {
   if (scene_vertices > xyz.size() / 3)
     file.warnings.push_back(path.string() + ": welded " + std::to_string(scene_vertices) + " scene vertices into " +
                             std::to_string(xyz.size() / 3) + " (copies on seams share a position)");
-  file = finish_mesh(std::move(file), xyz, path);
+  file = finish_mesh(std::move(file), xyz, path, dropped);
   file.scene = std::move(imported);
   return file;
 }

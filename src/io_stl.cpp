@@ -38,14 +38,11 @@ class Welder {
     return it->second;
   }
 
-  /// Adds a triangle unless two corners welded together (a zero-area sliver of the soup,
-  /// dropped rather than rejected, as it has no topology to get wrong).
-  void add_triangle(MeshFile& file, const int corners[3]) {
-    if (corners[0] == corners[1] || corners[1] == corners[2] || corners[0] == corners[2]) {
-      ++dropped_;
-      return;
-    }
-    file.polygons.push_back({corners[0], corners[1], corners[2]});
+  /// Adds a triangle by the rule of every reader (add_polygon): one whose corners
+  /// welded together is dropped, a zero-area sliver of the soup.
+  void add_triangle(MeshFile& file, const int corners[3], const InputPosition& where) {
+    triangle_.assign(corners, corners + 3);
+    add_polygon(file, triangle_, nullptr, nullptr, where, dropped_);
   }
 
   MeshFile finish(MeshFile file, const std::filesystem::path& path) const {
@@ -54,10 +51,7 @@ class Welder {
       file.warnings.push_back(path.string() + ": welded " + std::to_string(corners_) + " triangle corners into " +
                               std::to_string(vertices) + " vertices (" + std::to_string(corners_ - vertices) +
                               " duplicates merged)");
-    if (dropped_ > 0)
-      file.warnings.push_back(path.string() + ": dropped " + std::to_string(dropped_) +
-                              " triangle(s) with coincident corners");
-    return finish_mesh(std::move(file), xyz_, path);
+    return finish_mesh(std::move(file), xyz_, path, dropped_);
   }
 
  private:
@@ -76,7 +70,9 @@ class Welder {
   };
   std::unordered_map<Key, int, KeyHash> index_;
   std::vector<double> xyz_;
-  std::size_t corners_ = 0, dropped_ = 0;
+  std::size_t corners_ = 0;
+  std::vector<int> triangle_;
+  DroppedFaces dropped_;
 };
 
 bool iequals(std::string_view a, std::string_view b) {
@@ -124,8 +120,8 @@ class AsciiStl {
         for (double& x : p) x = finite_number("vertex coordinate");
         corners[c] = welder.vertex(p);
       }
+      welder.add_triangle(file, corners, in_);  // names the facet's last vertex line
       expect("endloop");
-      welder.add_triangle(file, corners);
       expect("endfacet");
     }
     return welder.finish(std::move(file), path_);
@@ -171,7 +167,7 @@ MeshFile read_binary_stl(std::string_view data, const std::filesystem::path& pat
       corners[c] = welder.vertex(p);
     }
     in.skip(sizeof(std::uint16_t));  // attribute byte count
-    welder.add_triangle(file, corners);
+    welder.add_triangle(file, corners, in);
   }
   return welder.finish(std::move(file), path);
 }

@@ -22,6 +22,7 @@
 #include <cstring>
 #include <fstream>
 #include <functional>
+#include <iomanip>
 #include <limits>
 #include <random>
 #include <sstream>
@@ -503,7 +504,69 @@ TEST_F(IoTest, StlSliversWithCoincidentCornersAreDropped) {
   cube.F.row(12) << 0, 0, 1;  // corners 0 and 1 weld together
   const MeshFile file = read_mesh(write_file("sliver.stl", ascii_stl(cube)));
   EXPECT_EQ(file.mesh.face_count(), 12);
-  EXPECT_TRUE(has_warning_containing(file, "dropped 1 triangle"));
+  EXPECT_TRUE(has_warning_containing(file, "1 face with fewer than 3 distinct vertices dropped (the first at "));
+}
+
+TEST_F(IoTest, EveryReaderDropsFacesOfFewerThanThreeDistinctVertices) {
+  // One rule for all formats: a face whose corners are fewer than 3 distinct vertices
+  // has no area and no topology. STL dropped such slivers while OBJ, OFF and PLY refused
+  // the whole file for one; now each drops them, with one warning per file naming how
+  // many and the first, and the rest of the mesh is the same whatever the format.
+  const Mesh cube = make_box(Eigen::Vector3d::Zero(), Eigen::Vector3d::Ones(), 1);
+  std::string obj, off = "OFF\n8 14 0\n",
+                   ply = "ply\nformat ascii 1.0\nelement vertex 8\nproperty double x\nproperty double y\n"
+                         "property double z\nelement face 14\nproperty list uchar int vertex_indices\nend_header\n";
+  for (Eigen::Index v = 0; v < cube.V.rows(); ++v) {
+    std::ostringstream row;
+    row << std::setprecision(17) << cube.V(v, 0) << ' ' << cube.V(v, 1) << ' ' << cube.V(v, 2) << '\n';
+    obj += "v " + row.str();
+    off += row.str();
+    ply += row.str();
+  }
+  auto add_face = [&](int a, int b, int c) {
+    obj += "f " + std::to_string(a + 1) + ' ' + std::to_string(b + 1) + ' ' + std::to_string(c + 1) + '\n';
+    const std::string indexed = "3 " + std::to_string(a) + ' ' + std::to_string(b) + ' ' + std::to_string(c) + '\n';
+    off += indexed;
+    ply += indexed;
+  };
+  for (Eigen::Index f = 0; f < 12; ++f) {
+    add_face(cube.F(f, 0), cube.F(f, 1), cube.F(f, 2));
+    if (f == 4) add_face(2, 2, 5);   // consecutive repeat: 2 distinct corners
+    if (f == 9) add_face(3, 6, 3);   // cyclic repeat
+  }
+  Mesh slivers = cube;
+  slivers.F.conservativeResize(14, 3);
+  slivers.F.row(12) << 2, 2, 5;
+  slivers.F.row(13) << 3, 6, 3;
+  const std::vector<std::pair<std::string, std::string>> files = {
+      {"slivers.obj", obj}, {"slivers.off", off}, {"slivers.ply", ply}, {"slivers.stl", ascii_stl(slivers)}};
+  for (const auto& [name, text] : files) {
+    SCOPED_TRACE(name);
+    const MeshFile file = read_mesh(write_file(name, text));
+    EXPECT_EQ(file.mesh.face_count(), 12);
+    EXPECT_EQ(file.polygons.size(), 12u);
+    EXPECT_TRUE(has_warning_containing(file, "2 faces with fewer than 3 distinct vertices dropped (the first at " +
+                                                 (dir_ / name).string() + ":"));
+    EXPECT_EQ(std::count_if(file.warnings.begin(), file.warnings.end(),
+                            [](const std::string& w) { return w.find("dropped") != std::string::npos; }),
+              1);
+    const MeshDiagnostics d = diagnose_mesh(file.mesh);
+    EXPECT_TRUE(d.closed);
+    EXPECT_NEAR(d.volume, 1.0, 1e-12);
+    if (name != "slivers.stl") {  // the indexed formats keep the vertex order: the same faces
+      EXPECT_EQ(file.mesh.F, cube.F);
+    }
+  }
+  // The OBJ names the line of the first one (8 vertices, 5 faces, then the sliver).
+  EXPECT_TRUE(has_warning_containing(read_mesh(dir_ / "slivers.obj"), "slivers.obj:14)"));
+  // A face that is not a simple polygon is still refused: it has area, but no one way to
+  // triangulate it that the file meant.
+  try {
+    read_mesh(write_file("bowtie.obj", obj + "f 1 2 1 3\n"));
+    ADD_FAILURE() << "no exception";
+  } catch (const InvalidInput& e) {
+    expect_contains(e.what(), "bowtie.obj:23: face uses a vertex twice (not a simple polygon)");
+  }
 }
 
 TEST_F(IoTest, RepeatedConsecutiveVerticesAreCollapsedWithAWarning) {
@@ -575,7 +638,8 @@ TEST_F(IoTest, BadInputNamesTheFileAndThePlace) {
       {"bad_index.obj", triangle_v + "f 1 2 3x\n", {":4:", "malformed vertex index '3x'"}},
       {"relative_before_first.obj", triangle_v + "f -1 -2 -4\n", {":4:", "relative vertex index -4"}},
       {"two_vertices.obj", triangle_v + "\n\nf 1 2\n", {":6:", "face has 2 vertices"}},
-      {"repeated.obj", triangle_v + "f 1 1 2\n", {":4:", "fewer than 3 distinct vertices"}},
+      {"repeated.obj", triangle_v + "f 1 1 2\n",  // its only face dropped
+       {"no faces: 1 face with fewer than 3 distinct vertices dropped (the first at ", "repeated.obj:4)"}},
       {"not_simple.obj", triangle_v + "v 1 1 0\nf 1 2 1 3\n", {":5:", "not a simple polygon"}},
       {"bad_corner.obj", triangle_v + "f 1/1/1/1 2 3\n", {":4:", "malformed face corner"}},
       {"bad_texcoord.obj", triangle_v + "vt 0 0\nf 1/1 2/2 3/1\n", {":5:", "texture coordinate index 2 out of range"}},
@@ -598,7 +662,7 @@ TEST_F(IoTest, BadInputNamesTheFileAndThePlace) {
       {"long_face.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n4 0 1 2\n", {":6:", "missing face vertex index"}},
       {"huge_face.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n99999999999 0 1 2\n", {":6:", "missing"}},
       {"huge_counts.off", "OFF\n2000000000 2000000000 0\n0 0 0\n", {":3:", "after 1 of the 2000000000 vertices declared"}},
-      {"repeated.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 1\n", {":6:", "fewer than 3 distinct"}},
+      {"repeated.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 1\n", {"no faces: 1 face", "repeated.off:6)"}},
       {"no_faces.off", "OFF\n3 0 0\n0 0 0\n1 0 0\n0 1 0\n", {"no faces"}},
       // PLY (ASCII: lines, binary: byte offsets and elements)
       {"not_ply.ply", "plx\n", {":1:", "not a PLY file"}},

@@ -65,7 +65,10 @@ struct MeshFile {
 /// Reads a mesh. Throws IoError if the file cannot be opened, InvalidInput naming
 /// the file and the line (or byte offset / element for binary files) for malformed
 /// content: bad numbers, missing or out-of-range indices, faces of fewer than 3
-/// vertices, NaN/Inf coordinates, empty meshes, truncated binary files. Scene
+/// vertices, NaN/Inf coordinates, empty meshes, truncated binary files. A face
+/// whose corners are fewer than 3 distinct vertices (no area, no topology: an STL
+/// triangle whose corners weld together, `f 1 1 2`) is dropped in every format, with
+/// one warning saying how many and where the first was. Scene
 /// formats name the mesh and face instead (assimp's own message when it cannot parse
 /// the file) and refuse a mesh shown by two nodes (an instance).
 MeshFile read_mesh(const std::filesystem::path& path);

@@ -203,8 +203,8 @@ void erase_corner(std::size_t i, std::vector<int>& corners, std::vector<int>* te
 }
 }  // namespace
 
-void add_polygon(MeshFile& file, std::vector<int>& corners, std::vector<int>* texcoords,
-                 std::vector<int>* normals, const InputPosition& where) {
+bool add_polygon(MeshFile& file, std::vector<int>& corners, std::vector<int>* texcoords,
+                 std::vector<int>* normals, const InputPosition& where, DroppedFaces& dropped) {
   if (corners.size() < 3)
     where.fail("face has " + std::to_string(corners.size()) + " vertices, at least 3 are needed");
   const std::size_t original_size = corners.size();
@@ -215,7 +215,10 @@ void add_polygon(MeshFile& file, std::vector<int>& corners, std::vector<int>* te
     else
       ++i;
   }
-  if (corners.size() < 3) where.fail("face has fewer than 3 distinct vertices");
+  if (corners.size() < 3) {
+    if (dropped.count++ == 0) dropped.first = where.where();
+    return false;
+  }
   if (corners.size() > 3) {  // a triangle is simple once consecutive repeats are gone
     std::vector<int> sorted = corners;
     std::sort(sorted.begin(), sorted.end());
@@ -228,12 +231,20 @@ void add_polygon(MeshFile& file, std::vector<int>& corners, std::vector<int>* te
   file.polygons.push_back(corners);
   if (texcoords != nullptr) file.polygon_texcoords.push_back(*texcoords);
   if (normals != nullptr) file.polygon_normals.push_back(*normals);
+  return true;
 }
 
-MeshFile finish_mesh(MeshFile file, const std::vector<double>& xyz, const std::filesystem::path& path) {
+MeshFile finish_mesh(MeshFile file, const std::vector<double>& xyz, const std::filesystem::path& path,
+                     const DroppedFaces& dropped) {
+  const std::string dropped_note =
+      dropped.count == 0 ? std::string()
+                         : std::to_string(dropped.count) + (dropped.count == 1 ? " face" : " faces") +
+                               " with fewer than 3 distinct vertices dropped (the first at " + dropped.first + ")";
   const std::size_t vertex_count = xyz.size() / 3;
   if (vertex_count == 0) throw InvalidInput(path.string() + ": the mesh has no vertices");
-  if (file.polygons.empty()) throw InvalidInput(path.string() + ": the mesh has no faces");
+  if (file.polygons.empty())
+    throw InvalidInput(path.string() + ": the mesh has no faces" + (dropped_note.empty() ? "" : ": " + dropped_note));
+  if (!dropped_note.empty()) file.warnings.push_back(path.string() + ": " + dropped_note);
   file.mesh.V.resize(static_cast<Eigen::Index>(vertex_count), 3);
   for (std::size_t v = 0; v < vertex_count; ++v)
     for (int k = 0; k < 3; ++k) file.mesh.V(static_cast<Eigen::Index>(v), k) = xyz[3 * v + k];

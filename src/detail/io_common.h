@@ -176,20 +176,31 @@ void reserve_capped(std::vector<T>& v, std::size_t declared, std::size_t max_pos
   v.reserve(std::min(declared, max_possible));
 }
 
-/// The repeated-vertex rule of all indexed formats (OBJ, OFF, PLY): repeated
-/// consecutive corners (cyclically, e.g. `f 1 2 2 3`) are collapsed with a warning;
-/// the face is an error if fewer than 3 distinct corners remain or a vertex still
-/// occurs twice (e.g. `f 1 2 1 3`, not a simple polygon). Collapsing the per-corner
-/// attribute lists (`texcoords`, `normals`, may be null) follows the corners.
-/// Valid faces are appended to `file.polygons` (and the attribute lists, when given, to
-/// `file.polygon_texcoords` / `polygon_normals`); `where` names the face in messages.
-void add_polygon(MeshFile& file, std::vector<int>& corners, std::vector<int>* texcoords,
-                 std::vector<int>* normals, const InputPosition& where);
+/// The faces add_polygon dropped, for one warning per file (a mesh from a careless
+/// exporter may have thousands of them) naming how many and where the first was.
+struct DroppedFaces {
+  std::size_t count = 0;
+  std::string first;  ///< InputPosition::where() of the first one
+};
 
-/// Completes a parsed file: stores the positions (x y z per vertex), fails for an empty
-/// mesh, fan-triangulates the polygons (filling mesh.F and triangle_polygon), and runs
-/// validate_mesh as a last safety net.
-MeshFile finish_mesh(MeshFile file, const std::vector<double>& xyz, const std::filesystem::path& path);
+/// The repeated-vertex rule of every reader (OBJ, OFF, PLY, STL, scenes): repeated
+/// consecutive corners (cyclically, e.g. `f 1 2 2 3`) are collapsed with a warning;
+/// a face left with fewer than 3 distinct corners (`f 1 1 2`, or an STL triangle whose
+/// corners weld together) has no area and no topology and is dropped, counted in
+/// `dropped`; a face in which a vertex still occurs twice (e.g. `f 1 2 1 3`, not a
+/// simple polygon) is an error. Collapsing the per-corner attribute lists (`texcoords`,
+/// `normals`, may be null) follows the corners.
+/// Kept faces are appended to `file.polygons` (and the attribute lists, when given, to
+/// `file.polygon_texcoords` / `polygon_normals`); `where` names the face in messages.
+/// Returns whether the face was kept.
+bool add_polygon(MeshFile& file, std::vector<int>& corners, std::vector<int>* texcoords,
+                 std::vector<int>* normals, const InputPosition& where, DroppedFaces& dropped);
+
+/// Completes a parsed file: stores the positions (x y z per vertex), warns of the
+/// dropped faces, fails for an empty mesh, fan-triangulates the polygons (filling
+/// mesh.F and triangle_polygon), and runs validate_mesh as a last safety net.
+MeshFile finish_mesh(MeshFile file, const std::vector<double>& xyz, const std::filesystem::path& path,
+                     const DroppedFaces& dropped);
 
 using Polygons = std::vector<std::vector<int>>;
 
