@@ -1015,10 +1015,18 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
   // The energy compared is that of the primary nodes' terms: with one-way coupling the
   // skeleton points' terms follow the surface and must not steer it.
   auto primary_energy = [&] { return std::accumulate(d.node_energy.begin(), d.node_energy.begin() + d.P, 0.0); };
+  // Energies below this are round-off: each node's term cancels its rest term Σ w|e|²
+  // (see local_step), so a rigid result's energy is noise of ~1e-16 of their sum (2e-14
+  // on a small capsule), and comparing two such energies relative to each other
+  // rejected steps (17 of 60 at rest) and never converged (test
+  // Anderson.AnEnergyOfRoundOffIsNeitherARiseNorUnconverged). 1e-14 of the sum is far
+  // above that noise and below any rise worth rejecting at a bend's energy.
+  const double round_off_energy =
+      1e-14 * std::accumulate(d.rest_stretch.begin(), d.rest_stretch.begin() + d.P, 0.0);
   auto accept_or_fall_back = [&](double& e, double accepted) {
     // (A rise within round-off of a converged energy does not count.)
     if (!accelerate || !d.anderson->combined) return;
-    if (primary_energy() <= accepted * (1 + 1e-12)) return d.anderson->accepted();
+    if (primary_energy() <= accepted + std::max(1e-12 * accepted, round_off_energy)) return d.anderson->accepted();
     d.X.topRows(d.P) = d.anderson->g_last;
     d.solve_dependent();
     d.local_step(&e);
@@ -1079,7 +1087,7 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
     // scales that may still move.
     if (so.tolerance > 0 && it > 0 && (!d.fans.active() || refresh_fans)) {
       const double previous = report.energy[it - 1];
-      if (previous <= 0 || std::abs(previous - e) <= so.tolerance * previous) {
+      if (std::max(previous, e) <= round_off_energy || std::abs(previous - e) <= so.tolerance * previous) {
         report.converged = true;
         break;
       }

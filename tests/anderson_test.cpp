@@ -131,3 +131,35 @@ TEST(Anderson, RejectionsInARowHoldTheAccelerationBack) {
   EXPECT_LE(10 * r.rejected_steps, 3 * r.iterations) << r.rejected_steps << " rejected of " << r.iterations;
   EXPECT_LT(e.back(), e[10]);
 }
+
+TEST(Anderson, AnEnergyOfRoundOffIsNeitherARiseNorUnconverged) {
+  // When nothing bends (the handles at rest, or all moved by one rigid motion once the
+  // iteration has turned the mesh) every energy is round-off, ~1e-16 of the mesh's
+  // scale Σ w|e|²; compared relative to each other, as the safeguard and the tolerance
+  // did, they rejected steps that differ by nothing (17 of 60 at rest, each costing a
+  // local step) and never converged. Energies below 1e-14 of that scale now count as
+  // converged and equal.
+  const Mesh m = make_capsule(1, 8, 16, 24);
+  const test::RigidMotionCase moved = test::rigid_motion_of_capsule_ends(m, 11, Eigen::RowVector3d(0.5, -1, 2));
+  Eigen::MatrixX3d at_rest(moved.targets.rows(), 3);
+  for (Eigen::Index k = 0; k < at_rest.rows(); ++k) at_rest.row(k) = m.V.row(moved.vertices[static_cast<size_t>(k)]);
+  Deformer d(m);
+  d.set_constraints(moved.vertices);
+  SolveOptions so;
+  so.iterations = 60;
+  so.anderson_window = 5;
+  Eigen::MatrixX3d U;
+  const SolveReport r = d.solve(at_rest, U, so);
+  EXPECT_EQ(r.rejected_steps, 0);
+  EXPECT_LT(test::max_distance(U, m.V), 1e-9);
+  so.tolerance = 1e-8;
+  const SolveReport stopped = d.solve(at_rest, U, so);
+  EXPECT_TRUE(stopped.converged);
+  EXPECT_LE(stopped.iterations, 3);
+  // Moved rigidly: the initial guess is far from the turned mesh (energy 38 at first);
+  // about 45 iterations reach round-off (2e-14), where the solve now stops.
+  const SolveReport turned = d.solve(moved.targets, U, so);
+  EXPECT_TRUE(turned.converged);
+  EXPECT_LT(turned.iterations, 60);
+  EXPECT_LT(test::max_distance(U, moved.expected), 1e-6);
+}
