@@ -80,7 +80,7 @@ struct SkeletonCorrelationFlags {
             ->check(non_negative_number());
     app->add_option("--spacing-factor", spacing_factor,
                     "skeleton point spacing as F x the mean surface edge length (1 keeps the most volume; 4: "
-                    "4-7% over ARAP's time per iteration instead of 16-25%, less volume kept)")
+                    "5-7% over ARAP's time per iteration instead of 17-26%, less volume kept)")
         ->capture_default_str()
         ->check(positive_number())
         ->excludes(absolute);
