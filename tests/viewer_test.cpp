@@ -191,6 +191,17 @@ TEST(Render, PrintsTheDeformationsWarningsAsDeformDoes) {
   if (arap > 0)
     EXPECT_THAT(strip.output, ::testing::HasSubstr("warning: arap panel: " + std::to_string(arap) + " surface edge"));
   EXPECT_THAT(strip.output, ::testing::Not(::testing::HasSubstr("rest panel")));
+  // The skeleton-arap and skeleton-edges panels show one deformation: its warnings once,
+  // named by the first of them (they were printed for both).
+  const fs::path long_skeleton = tmp / "long.skeleton.json";  // its first joint below the capsule
+  std::ofstream(long_skeleton) << R"({"joints": [[0, 0, -3], [0, 0, 8]], "bones": [[0, 1]]})";
+  const CliRun skeleton_strip = cli("render " + quote(files.mesh) + " -c " + quote(files.constraints) + " -s " +
+                                    quote(long_skeleton) + " -n 5 --size 200x150 --panels rest,skeleton-arap,skeleton-edges -o " +
+                                    quote(tmp / "skeleton_strip.png"));
+  EXPECT_RENDERED(skeleton_strip);
+  EXPECT_THAT(skeleton_strip.output, ::testing::HasSubstr("warning: skeleton-arap panel: "));
+  EXPECT_THAT(skeleton_strip.output, ::testing::HasSubstr("lies outside the surface"));
+  EXPECT_THAT(skeleton_strip.output, ::testing::Not(::testing::HasSubstr("skeleton-edges panel")));
   // The protocol's bend folds nothing with LSE on this capsule: no warning.
   const CliRun bend = cli("render " + quote(files.mesh) + " -c " + quote(files.constraints) +
                           " -m lse -n 10 --size 200x150 -o " + quote(tmp / "bend.png"));

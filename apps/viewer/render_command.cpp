@@ -72,13 +72,16 @@ Panel make_panel(const Inputs& in, const RenderRequest& r, Method method, bool d
   SolveOptions solve;
   solve.iterations = r.iterations;
   auto found = done.find(method);
-  if (found == done.end())
+  const bool solved_here = found == done.end();
+  if (solved_here)
     found = done.emplace(method, deform(mesh, *in.constraints, options, solve,
                                         method == Method::SkeletonArap ? &*in.skeleton : nullptr, r.skeleton_options))
                 .first;
   const DeformResult& result = found->second;
   panel.U = result.U;
-  panel.warnings = result.all_warnings();
+  // A deformation's warnings once, named by the first panel that shows it (a strip's
+  // skeleton-edges panel shows the skeleton-arap panel's deformation).
+  if (solved_here) panel.warnings = result.all_warnings();
   if (skeleton_edges) panel.overlay.add_skeleton(result.skeleton, panel.U, result.skeleton_positions);
   return panel;
 }
