@@ -309,7 +309,7 @@ void Deformer::Impl::find_free_components() {
       << ") has no constrained vertex";
     if (options.free_components == FreeComponents::Error)
       throw InvalidInput(s.str() + ", so its position is undetermined; add an anchor or handle on it (or let it "
-                                   "follow the nearest part: free components = follow)");
+                                   "follow the nearest part: --free-components follow, FreeComponents::Follow in C++)");
     s << ": it follows the nearest constrained part rigidly";
     if (passengers.size() < kListedFreeComponents) warnings.push_back(s.str());
     else unlisted_vertices += size[c];

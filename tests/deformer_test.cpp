@@ -237,6 +237,7 @@ TEST(Deformer, ComponentWithoutConstraintFollowsOrIsAnErrorNamingIt) {
   } catch (const InvalidInput& e) {
     EXPECT_THAT(e.what(), HasSubstr("component 1"));
     EXPECT_THAT(e.what(), HasSubstr("including vertex " + std::to_string(a.V.rows())));
+    EXPECT_THAT(e.what(), HasSubstr("--free-components follow"));  // the option that lets it follow
   }
   // By default the sphere follows the box: translating every box vertex translates it.
   Deformer follow(both, with_method(Method::Arap));

@@ -213,6 +213,8 @@ TEST(SkeletonParse, ReadErrorsAreIoErrorsNamingThePath) {
     FAIL() << "no IoError";
   } catch (const IoError& e) {
     EXPECT_NE(std::string(e.what()).find(missing.string()), std::string::npos) << e.what();
+    // and why, as the mesh readers say it
+    EXPECT_NE(std::string(e.what()).find(": No such file or directory"), std::string::npos) << e.what();
   }
   EXPECT_THROW(read_skeleton(std::filesystem::temp_directory_path()), IoError);
 }

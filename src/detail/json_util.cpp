@@ -2,9 +2,11 @@
 
 #include <algorithm>
 #include <cctype>
+#include <cerrno>
 #include <cmath>
 #include <fstream>
 #include <sstream>
+#include <system_error>
 
 namespace skelarap::detail {
 
@@ -12,8 +14,11 @@ std::string read_text_file(const std::filesystem::path& path) {
   // Opening a directory "succeeds" and reads as empty (then "not valid JSON"): say so.
   std::error_code ec;
   if (std::filesystem::is_directory(path, ec)) throw IoError(path.string() + ": is a directory, not a file");
+  errno = 0;
   std::ifstream in(path, std::ios::binary);
-  if (!in) throw IoError(path.string() + ": cannot open file for reading");
+  if (!in)  // the reason as the mesh readers give it ("No such file or directory", ...)
+    throw IoError(path.string() + ": cannot open file for reading" +
+                  (errno != 0 ? ": " + std::generic_category().message(errno) : std::string()));
   std::ostringstream s;
   s << in.rdbuf();
   if (in.bad()) throw IoError(path.string() + ": read error");
