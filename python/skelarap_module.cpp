@@ -308,29 +308,59 @@ struct SolveProgress {
   int iterations = 0;
 };
 
-// Sets so.progress so that a solve run with the GIL released can be stopped from
-// Python: on the main thread it checks for signals (Ctrl-C: KeyboardInterrupt) at most
-// every kSignalCheckInterval, and `callback` (may be None) is called after every
-// iteration with (iteration, energy). An exception of either is thrown through the
-// library (which is left as after any failed solve: a later warm start starts from the
-// U it is given) and reaches the caller. `callback` is borrowed: the caller keeps it.
-void add_progress(SolveOptions& so, const py::handle& callback, SolveProgress& seen) {
-  const bool main_thread = PyThread_get_thread_ident() == main_thread_ident;
-  seen.iterations = so.iterations;
-  if (!callback.is_none() && !PyCallable_Check(callback.ptr())) throw InvalidInput("progress: expected a callable (iteration, energy) or None");
-  if (callback.is_none() && !main_thread) return;  // nothing to check: signals go to the main thread
-  auto last_check = std::chrono::steady_clock::now();
-  so.progress = [callback, main_thread, last_check, &seen](int iteration, double energy) mutable {
-    seen.done = iteration + 1;
-    if (callback.is_none()) {
+// The progress hook of a library call run with the GIL released, so that Python can
+// stop it: on the main thread it checks for signals (Ctrl-C: KeyboardInterrupt) at
+// most every kSignalCheckInterval, and `callback` (may be None) is called with the
+// hook's arguments every time. An exception of either is thrown through the library
+// and reaches the caller. `callback` is borrowed: the caller keeps it.
+class PythonHook {
+ public:
+  PythonHook(const py::handle& callback, const char* name, const char* arguments)
+      : callback_(callback), main_thread_(PyThread_get_thread_ident() == main_thread_ident) {
+    if (!callback.is_none() && !PyCallable_Check(callback.ptr()))
+      throw InvalidInput(std::string(name) + ": expected a callable " + arguments + " or None");
+  }
+  // Nothing to do without a callback off the main thread: signals go to the main thread.
+  bool needed() const { return !callback_.is_none() || main_thread_; }
+  template <class... Args>
+  void operator()(Args... args) {
+    if (callback_.is_none()) {
       const auto now = std::chrono::steady_clock::now();
-      if (now - last_check < kSignalCheckInterval) return;
-      last_check = now;
+      if (now - last_check_ < kSignalCheckInterval) return;
+      last_check_ = now;
     }
     py::gil_scoped_acquire gil;
-    if (main_thread && PyErr_CheckSignals() != 0) throw py::error_already_set();
-    if (!callback.is_none()) callback(iteration, energy);
+    if (main_thread_ && PyErr_CheckSignals() != 0) throw py::error_already_set();
+    if (!callback_.is_none()) callback_(args...);
+  }
+
+ private:
+  py::handle callback_;
+  bool main_thread_;
+  std::chrono::steady_clock::time_point last_check_ = std::chrono::steady_clock::now();
+};
+
+// Sets so.progress to a PythonHook of `callback`, called after every iteration with
+// (iteration, energy). The library is left as after any failed solve when it throws
+// (a later warm start starts from the U it is given).
+void add_progress(SolveOptions& so, const py::handle& callback, SolveProgress& seen) {
+  PythonHook hook(callback, "progress", "(iteration, energy)");
+  seen.iterations = so.iterations;
+  if (!hook.needed()) return;
+  so.progress = [hook, &seen](int iteration, double energy) mutable {
+    seen.done = iteration + 1;
+    hook(iteration, energy);
   };
+}
+
+// The extraction's options with a PythonHook called after every step of the flow.
+SkeletonExtractionOptions extraction_options(double simplify, double prune, const py::handle& callback) {
+  SkeletonExtractionOptions o;
+  o.simplify = simplify;
+  o.prune = prune;
+  PythonHook hook(callback, "progress", "(steps)");
+  if (hook.needed()) o.progress = [hook](int steps) mutable { hook(steps); };
+  return o;
 }
 
 // Runs a solve set up by add_progress; a KeyboardInterrupt it ends with gets a note of
@@ -713,15 +743,16 @@ PYBIND11_MODULE(skelarap, m) {
         "Whether this build has extract_skeleton (and skeleton=\"auto\"): CGAL was found.");
   // The functions that release the GIL take their mesh (and skeleton) by value: a copy,
   // made with the GIL held, that another thread cannot free by assigning mesh.V.
-  m.def("extract_skeleton", [](Mesh mesh, double simplify, double prune) {
+  m.def("extract_skeleton", [](Mesh mesh, double simplify, double prune, const py::object& progress) {
     validate_mesh(mesh, "mesh");
-    SkeletonExtractionOptions o;
-    o.simplify = simplify;
-    o.prune = prune;
+    const SkeletonExtractionOptions o = extraction_options(simplify, prune, progress);
     py::gil_scoped_release release;
     return extract_skeleton(mesh, o);
   }, py::arg("mesh"), py::arg("simplify") = SkeletonExtractionOptions{}.simplify, py::arg("prune") = SkeletonExtractionOptions{}.prune,
-        "A skeleton from CGAL's mean curvature flow, reduced to few bones (closed manifold meshes).");
+        py::arg("progress") = py::none(),
+        "A skeleton from CGAL's mean curvature flow, reduced to few bones (closed manifold meshes).\n"
+        "  progress: None, or called after every step of the flow as progress(steps); an exception it raises\n"
+        "      stops the extraction and reaches the caller (Ctrl-C stops it too: some seconds at 100k faces)");
   m.def("rig_skeleton", &rig_skeleton, py::arg("mesh_file"),
         "The skeleton of a rigged scene read by read_mesh (glTF skins, FBX and COLLADA bones): a joint per bone\n"
         "at its bind-pose origin, bones to the parent bone; coincident joints merged.");
@@ -950,10 +981,13 @@ PYBIND11_MODULE(skelarap, m) {
       s.reset(), skeleton_spec.clear();  // not read, as the CLI does not read its -s file
     }
     const SkeletonOptions so_skeleton = skeleton_options(spacing, rays, spacing_factor);
+    // skeleton="auto" stops on Ctrl-C; `progress` is the iterations' (iteration, energy).
+    const SkeletonExtractionOptions flow_options =
+        extraction_options(SkeletonExtractionOptions{}.simplify, SkeletonExtractionOptions{}.prune, py::none());
     PyDeformResult r;
     interruptible(seen, [&] {
       py::gil_scoped_release release;
-      if (!skeleton_spec.empty()) s = load_or_extract_skeleton(skeleton_spec, mesh);
+      if (!skeleton_spec.empty()) s = load_or_extract_skeleton(skeleton_spec, mesh, flow_options);
       r.result = deform(mesh, c, o, so, s ? &*s : nullptr, so_skeleton);
       std::vector<std::string> notes = unused_keyword_warnings(o, so, so_skeleton);
       if (!unused.empty()) notes.insert(notes.begin(), unused);

@@ -231,7 +231,7 @@ Skeleton simplify_curve_skeleton(const CurveSkeleton& c, const SkeletonExtractio
 
 bool skeleton_extraction_available() { return detail::have_curve_skeleton(); }
 
-CurveSkeleton curve_skeleton(const Mesh& mesh) {
+CurveSkeleton curve_skeleton(const Mesh& mesh, const FlowProgress& progress) {
   const MeshDiagnostics d = diagnose_mesh(mesh);
   if (!d.closed || !d.manifold) {
     std::ostringstream why;
@@ -294,7 +294,7 @@ CurveSkeleton curve_skeleton(const Mesh& mesh) {
         << " (flat or collapsed: " << d.degenerate_faces << " zero-area faces); give a skeleton with -s SKELETON.json instead";
     throw MeshError(why.str());
   }
-  CurveSkeleton curve = detail::mean_curvature_flow_skeleton(local);
+  CurveSkeleton curve = detail::mean_curvature_flow_skeleton(local, progress);
   const detail::RayCaster surface(local);  // one scene for both inside tests
   move_points_inside(curve, local, surface);
   smooth_chains(curve, surface);
@@ -309,7 +309,7 @@ CurveSkeleton curve_skeleton(const Mesh& mesh) {
 }
 
 Skeleton extract_skeleton(const Mesh& mesh, const SkeletonExtractionOptions& options) {
-  Skeleton skeleton = simplify_curve_skeleton(curve_skeleton(mesh), options);
+  Skeleton skeleton = simplify_curve_skeleton(curve_skeleton(mesh, options.progress), options);
   skeleton.source = "extracted skeleton";
   return skeleton;
 }

@@ -302,6 +302,31 @@ TEST(SkeletonExtraction, RepeatsBitForBitWhateverCameBefore) {
   EXPECT_EQ(first_simplified.bones, again_simplified.bones);
 }
 
+TEST(SkeletonExtraction, ProgressFollowsTheFlowAndItsExceptionStopsIt) {
+  // The flow (7 s at 86k faces) could not be stopped: Python's Ctrl-C waited for its
+  // end. Now each contraction step calls options.progress; what it throws stops the
+  // extraction and reaches the caller as it is (not turned into "CGAL failed"), and
+  // the next extraction repeats the first bit for bit.
+  REQUIRE_EXTRACTION();
+  const Mesh cactus = make_cactus();
+  SkeletonExtractionOptions o;
+  std::vector<int> steps;
+  o.progress = [&](int done) { steps.push_back(done); };
+  const Skeleton first = extract_skeleton(cactus, o);
+  ASSERT_GT(steps.size(), 3u);
+  for (size_t k = 0; k < steps.size(); ++k) EXPECT_EQ(steps[k], static_cast<int>(k + 1));
+  EXPECT_LT(steps.size(), 500u);  // the area test ended it, not the step limit
+  struct Stop {};
+  o.progress = [](int done) {
+    if (done == 3) throw Stop{};
+  };
+  EXPECT_THROW(extract_skeleton(cactus, o), Stop);
+  const Skeleton again = extract_skeleton(cactus);
+  ASSERT_EQ(first.joints.rows(), again.joints.rows());
+  EXPECT_EQ(std::memcmp(first.joints.data(), again.joints.data(), sizeof(double) * first.joints.size()), 0);
+  EXPECT_EQ(first.bones, again.bones);
+}
+
 TEST(SkeletonExtraction, OpenMeshIsRefusedWithAClearMessage) {
   REQUIRE_EXTRACTION();
   const Mesh grid = make_grid(6);

@@ -15,10 +15,17 @@
 #include <skelarap/io.h>
 #include <skelarap/skeleton.h>
 
+#include <functional>
 #include <string>
 #include <vector>
 
 namespace skelarap {
+
+/// Called after each contraction step of the mean curvature flow with the steps done
+/// (from 1; CGAL stops when the surface's area settles, or at 500). An exception it
+/// throws stops the extraction and reaches the caller, nothing kept: a cancel button,
+/// Python's Ctrl-C (the flow takes 7 s on the 43k-vertex armadillo).
+using FlowProgress = std::function<void(int steps)>;
 
 /// A curve skeleton before simplification: points, the edges between them, and a
 /// local radius per point (the mean distance to the surface vertices it stands for;
@@ -46,6 +53,8 @@ struct SkeletonExtractionOptions {
   /// A terminal branch (from an end node to a branch node) shorter than this multiple
   /// of the branch node's radius is removed: it is a bump of the surface, not a limb.
   double prune = 1.0;
+  /// See FlowProgress; none by default.
+  FlowProgress progress;
 };
 
 /// Reduces a curve skeleton to joints and bones (see the file comment): nodes of
@@ -70,9 +79,9 @@ bool skeleton_extraction_available();
 /// arena whose addresses follow the calls). Calls from several threads take turns.
 /// \throw MeshError naming the problem when the mesh is not closed and manifold;
 /// Error when built without CGAL.
-CurveSkeleton curve_skeleton(const Mesh& mesh);
+CurveSkeleton curve_skeleton(const Mesh& mesh, const FlowProgress& progress = {});
 
-/// curve_skeleton then simplify_curve_skeleton.
+/// curve_skeleton (with options.progress) then simplify_curve_skeleton.
 Skeleton extract_skeleton(const Mesh& mesh, const SkeletonExtractionOptions& options = {});
 
 /// The rig of a skinned scene (glTF skins, FBX and COLLADA bones) as a skeleton, in the

@@ -9,7 +9,8 @@
 #define CGAL_ALLOCATOR(T) skelarap::detail::OrderedAllocator<T>
 #include <CGAL/Simple_cartesian.h>
 #include <CGAL/Surface_mesh.h>
-#include <CGAL/extract_mean_curvature_flow_skeleton.h>
+#include <CGAL/Mean_curvature_flow_skeletonization.h>
+#include <CGAL/Polygon_mesh_processing/measure.h>
 #include <CGAL/Polygon_mesh_processing/remesh.h>
 #include <CGAL/Surface_mesh_simplification/Policies/Edge_collapse/Bounded_normal_change_placement.h>
 #include <CGAL/Surface_mesh_simplification/Policies/Edge_collapse/Edge_length_cost.h>
@@ -22,6 +23,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -91,7 +93,7 @@ void refine_if_coarser_than_the_flow(SurfaceMesh& sm, double diagonal) {
 }
 }  // namespace
 
-CurveSkeleton mean_curvature_flow_skeleton(const Mesh& mesh) {
+CurveSkeleton mean_curvature_flow_skeleton(const Mesh& mesh, const FlowProgress& progress) {
   const OrderedArenaScope arena;  // first: everything CGAL allocates below is freed inside it
   SurfaceMesh sm;
   std::vector<SurfaceMesh::Vertex_index> vertex(mesh.vertex_count());
@@ -99,15 +101,39 @@ CurveSkeleton mean_curvature_flow_skeleton(const Mesh& mesh) {
   for (Eigen::Index f = 0; f < mesh.F.rows(); ++f)
     if (sm.add_face(vertex[mesh.F(f, 0)], vertex[mesh.F(f, 1)], vertex[mesh.F(f, 2)]) == SurfaceMesh::null_face())
       throw MeshError("skeleton extraction: face " + std::to_string(f) + " cannot be added to a manifold surface");
-  Skeletonization::Skeleton skeleton;
-  try {
+  // CGAL's failures become an Error; what `progress` throws passes through as it is.
+  auto in_cgal = [](auto&& step) {
+    try {
+      step();
+    } catch (const std::exception& e) {
+      throw Error(std::string("skeleton extraction (CGAL mean curvature flow) failed: ") + e.what());
+    }
+  };
+  std::unique_ptr<Skeletonization> flow;
+  in_cgal([&] {
     const double diagonal = bounding_box_diagonal(mesh.V);
     coarsen_if_finer_than_the_flow(sm, diagonal);
     refine_if_coarser_than_the_flow(sm, diagonal);
-    CGAL::extract_mean_curvature_flow_skeleton(sm, skeleton);
-  } catch (const std::exception& e) {
-    throw Error(std::string("skeleton extraction (CGAL mean curvature flow) failed: ") + e.what());
+    flow = std::make_unique<Skeletonization>(sm);
+  });
+  // Skeletonization::contract_until_convergence, step by step so that `progress` can
+  // stop it: the same steps and the same test (the change of the meso-skeleton's area
+  // over the input's, below area_variation_factor), bit for bit the same curve.
+  double original_area = 0, last_area = 0;
+  in_cgal([&] { original_area = CGAL::Polygon_mesh_processing::area(flow->meso_skeleton()); });
+  for (std::size_t steps = 1;; ++steps) {
+    double area = 0;
+    in_cgal([&] {
+      flow->contract();
+      area = CGAL::Polygon_mesh_processing::area(flow->meso_skeleton());
+    });
+    if (progress) progress(static_cast<int>(steps));
+    if (std::abs(last_area - area) / original_area < flow->area_variation_factor()) break;
+    last_area = area;
+    if (steps >= flow->max_iterations()) break;
   }
+  Skeletonization::Skeleton skeleton;
+  in_cgal([&] { flow->convert_to_skeleton(skeleton); });
   const int n = static_cast<int>(num_vertices(skeleton));
   CurveSkeleton c;
   c.flow_vertices = static_cast<int>(sm.number_of_vertices());
@@ -158,7 +184,7 @@ CurveSkeleton mean_curvature_flow_skeleton(const Mesh& mesh) {
 
 bool have_curve_skeleton() { return false; }
 
-CurveSkeleton mean_curvature_flow_skeleton(const Mesh&) {
+CurveSkeleton mean_curvature_flow_skeleton(const Mesh&, const FlowProgress&) {
   throw Error("skeleton extraction needs CGAL, and this skelarap was built without it (install libcgal-dev and rebuild), "
               "or give a skeleton file with -s SKELETON.json");
 }

@@ -10,10 +10,11 @@ namespace skelarap::detail {
 bool have_curve_skeleton();
 
 /// CGAL::extract_mean_curvature_flow_skeleton with its default parameters, on a
-/// closed manifold triangle mesh (the caller checks). Radius of a point: the mean
-/// distance to the surface vertices it stands for (the flow's correspondence), or
-/// the mean of its neighbours' where it stands for none. \throw Error without CGAL,
-/// or when CGAL rejects the mesh or fails.
-CurveSkeleton mean_curvature_flow_skeleton(const Mesh& mesh);
+/// closed manifold triangle mesh (the caller checks), `progress` (may be empty) called
+/// after each contraction step. Radius of a point: the mean distance to the surface
+/// vertices it stands for (the flow's correspondence), or the mean of its neighbours'
+/// where it stands for none. \throw Error without CGAL, or when CGAL rejects the mesh
+/// or fails; what `progress` throws, as it is.
+CurveSkeleton mean_curvature_flow_skeleton(const Mesh& mesh, const FlowProgress& progress);
 
 }  // namespace skelarap::detail

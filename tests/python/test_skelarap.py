@@ -780,6 +780,29 @@ class Progress(TestCase):
         self.assertEqual(report.iterations, 3)
 
 
+    @unittest.skipUnless(sk.skeleton_extraction_available(), "the extraction needs CGAL")
+    def test_the_skeleton_extraction_can_be_followed_and_stopped(self):
+        # The flow ran to its end (7 s on the armadillo) whatever Python asked; now each
+        # step calls progress(steps), and its exception (or Ctrl-C's) stops it. A later
+        # extraction gives the same skeleton to the bit.
+        cactus = sk.make_cactus()
+        steps = []
+        expected = sk.extract_skeleton(cactus, progress=steps.append)
+        self.assertGreater(len(steps), 3)
+        self.assertEqual(steps, list(range(1, len(steps) + 1)))
+
+        def stop_at_3(done):
+            if done == 3:
+                raise RuntimeError("enough")
+
+        self.assertRaisesWith(RuntimeError, "enough", sk.extract_skeleton, cactus, progress=stop_at_3)
+        again = sk.extract_skeleton(cactus)
+        np.testing.assert_array_equal(again.joints, expected.joints)
+        np.testing.assert_array_equal(again.bones, expected.bones)
+        self.assertRaisesWith(sk.InvalidInput, "progress: expected a callable (steps) or None",
+                              sk.extract_skeleton, cactus, progress=3)
+
+
 class Discoverability(TestCase):
     """What a user sees in a REPL: reprs, signatures with Python names, docstrings."""
 
