@@ -63,7 +63,8 @@ Selection parse_selection(const JsonReader& r) {
       if (!value.is_array()) sub.fail("must be an array of vertex indices");
       for (size_t k = 0; k < value.size(); ++k) {
         const auto& v = value[k];
-        if (!v.is_number_integer()) sub.fail("element " + std::to_string(k) + " is not an integer vertex index");
+        if (!v.is_number_integer())
+          sub.fail("element " + std::to_string(k) + " is not an integer vertex index" + detail::whole_float_hint(v));
         // Compared as JSON holds it: an unsigned value above INT64_MAX reads as a negative long long.
         constexpr long long max_index = std::numeric_limits<int>::max();
         const bool in_range = v.is_number_unsigned() ? v.get<std::uint64_t>() <= static_cast<std::uint64_t>(max_index)

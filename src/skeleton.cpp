@@ -106,7 +106,13 @@ Skeleton parse_skeleton(const std::string& json_text, const std::string& what) {
   for (size_t b = 0; b < bones.size(); ++b) {
     const json& e = bones[b];
     const bool ok = e.is_array() && e.size() == 2 && e[0].is_number_integer() && e[1].is_number_integer();
-    if (!ok) fail(what, "bone " + std::to_string(b) + " must be [i, j] (2 integer joint indices), got " + excerpt(e));
+    if (!ok) {
+      std::string hint;  // for the first float of a pair of numbers
+      if (e.is_array())
+        for (const json& x : e)
+          if (hint.empty()) hint = detail::whole_float_hint(x);
+      fail(what, "bone " + std::to_string(b) + " must be [i, j] (2 integer joint indices), got " + excerpt(e) + hint);
+    }
     Edge bone{};
     for (int k = 0; k < 2; ++k) {
       const auto index = as_index(e[k]);

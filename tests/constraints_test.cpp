@@ -7,6 +7,7 @@
 
 using namespace skelarap;
 using ::testing::HasSubstr;
+using ::testing::Not;
 
 namespace {
 std::string error_of(const std::string& json, const Eigen::MatrixX3d& V) {
@@ -148,6 +149,10 @@ TEST(Constraints, BadInputNamesTheGroup) {
   EXPECT_THAT(error_of(R"({"groups":[{"name":"g","select":{"vertices":[9]}}]})", V), HasSubstr("vertex 9"));
   EXPECT_THAT(error_of(R"({"groups":[{"name":"g","select":{"vertices":[-1]}}]})", V), HasSubstr("out of range"));
   EXPECT_THAT(error_of(R"({"groups":[{"name":"g","select":{"vertices":[1.5]}}]})", V), HasSubstr("not an integer"));
+  EXPECT_THAT(error_of(R"({"groups":[{"name":"g","select":{"vertices":[1.5]}}]})", V), Not(HasSubstr("write")));
+  // A float with no fraction (Python's json.dumps of a float array) says how to write it.
+  EXPECT_THAT(error_of(R"({"groups":[{"name":"g","select":{"vertices":[0, 3.0]}}]})", V),
+              HasSubstr("element 1 is not an integer vertex index (3.0 is written as a fraction: write 3)"));
   EXPECT_THAT(error_of(R"({"groups":[{"name":"g","select":{"box":{"min":[0,0],"max":[1,1,1]}}}]})", V),
               HasSubstr("select.box.min"));
   EXPECT_THAT(error_of(R"({"groups":[{"name":"g","select":{"cone":{}}}]})", V), HasSubstr("unknown selector"));

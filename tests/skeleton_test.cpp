@@ -175,6 +175,7 @@ TEST(SkeletonParse, ErrorsNameTheFileAndTheElement) {
       {R"({"joints": [[0,0,0],[1e999,0,1]], "bones": [[0,1]]})", {"bad.json", "line 1, column 22: the number 1e999 is not a finite number"}},
       {R"({"joints": [[0,0,0],[0,0,1]], "bones": [[0,1],[0]]})", {"bone 1", "2 integer joint indices"}},
       {R"({"joints": [[0,0,0],[0,0,1]], "bones": [[0,1.5]]})", {"bone 0", "integer"}},
+      {R"({"joints": [[0,0,0],[0,0,1]], "bones": [[0,1.0]]})", {"bone 0", "integer", "(1.0 is written as a fraction: write 1)"}},
       {R"({"joints": [[0,0,0],[0,0,1]], "bones": [[0,1],[1,2]]})", {"bone 1", "joint index 2 out of range", "2 joints"}},
       {R"({"joints": [[0,0,0],[0,0,1]], "bones": [[-1,1]]})", {"bone 0", "joint index -1 out of range"}},
       {R"({"joints": [[0,0,0],[0,0,1],[0,0,2]], "bones": [[1,2],[2,3]]})",

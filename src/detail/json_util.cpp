@@ -75,6 +75,13 @@ nlohmann::json parse_json(const std::string& text, const std::string& what) {
   }
 }
 
+std::string whole_float_hint(const nlohmann::json& v) {
+  if (!v.is_number_float()) return "";
+  const double x = v.get<double>();
+  if (!std::isfinite(x) || x != std::trunc(x) || std::abs(x) > 1e15) return "";
+  return " (" + v.dump() + " is written as a fraction: write " + std::to_string(static_cast<long long>(x)) + ")";
+}
+
 JsonReader JsonReader::at(const std::string& key) const {
   if (!value_->is_object()) fail("expected an object");
   auto it = value_->find(key);

@@ -18,6 +18,12 @@ std::string read_text_file(const std::filesystem::path& path);
 nlohmann::json parse_json(const std::string& text, const std::string& what);
 
 /// A JSON value with the file name and the path that leads to it, for messages.
+/// For a message refusing `v` as an index: " (3.0 is written as a fraction: write 3)"
+/// when v is a float with no fraction (as Python's json.dumps writes a float array's
+/// indices), else "". Indices stay integers, as in the Python module: a float is
+/// refused rather than truncated.
+std::string whole_float_hint(const nlohmann::json& v);
+
 class JsonReader {
  public:
   JsonReader(const nlohmann::json& value, std::string what, std::string path = "")
