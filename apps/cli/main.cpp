@@ -165,6 +165,13 @@ class Progress {
     std::fflush(stderr);
     start_ = std::chrono::steady_clock::now();
     open_ = true;
+    what_ = what;
+  }
+  // How far the open step is ("step 37"), on a terminal: its line rewritten in place.
+  void status(const std::string& how_far) {
+    if (!open_ || !terminal_) return;
+    std::fprintf(stderr, "\r%s ... %s", what_.c_str(), how_far.c_str());
+    std::fflush(stderr);
   }
   void done() {
     if (!open_) return;
@@ -188,6 +195,7 @@ class Progress {
   double seconds() const { return std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count(); }
   bool forced_, terminal_, on_ = false, open_ = false, newline_pending_ = false;
   std::chrono::steady_clock::time_point start_;
+  std::string what_;
 };
 
 // The mesh's unsuitability for a step (open, non-manifold, no volume) names its file.
@@ -238,7 +246,9 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
     const bool extracting = args.skeleton_path == "auto";
     if (extracting && progress.on())
       progress.begin("extracting a skeleton from " + std::to_string(file.mesh.vertex_count()) + " vertices (-s auto)");
-    skeleton = load_or_extract_skeleton(args.skeleton_path, file);  // a MeshError names the file
+    SkeletonExtractionOptions extraction;
+    extraction.progress = [&](int steps) { progress.status("flow step " + std::to_string(steps)); };
+    skeleton = load_or_extract_skeleton(args.skeleton_path, file, extraction);  // a MeshError names the file
     progress.done();
   }
   SolveOptions so;
@@ -375,7 +385,9 @@ int run_extract_skeleton(const std::string& mesh_path, const SkeletonExtractionO
   progress.decide(file.mesh.vertex_count(), 0);
   progress.begin("extracting a skeleton from " + std::to_string(file.mesh.vertex_count()) +
                  " vertices (CGAL mean curvature flow)");
-  const CurveSkeleton curve = naming_the_mesh(mesh_path, [&] { return curve_skeleton(file.mesh); });
+  const CurveSkeleton curve = naming_the_mesh(mesh_path, [&] {
+    return curve_skeleton(file.mesh, [&](int steps) { progress.status("flow step " + std::to_string(steps)); });
+  });
   progress.done();
   const Skeleton skeleton = simplify_curve_skeleton(curve, options);
   std::vector<int> degree(skeleton.joints.rows(), 0);

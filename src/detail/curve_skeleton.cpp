@@ -23,7 +23,7 @@
 
 #include <algorithm>
 #include <cmath>
-#include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -109,12 +109,12 @@ CurveSkeleton mean_curvature_flow_skeleton(const Mesh& mesh, const FlowProgress&
       throw Error(std::string("skeleton extraction (CGAL mean curvature flow) failed: ") + e.what());
     }
   };
-  std::unique_ptr<Skeletonization> flow;
+  std::optional<Skeletonization> flow;  // on the stack, as in CGAL's one-call form
   in_cgal([&] {
     const double diagonal = bounding_box_diagonal(mesh.V);
     coarsen_if_finer_than_the_flow(sm, diagonal);
     refine_if_coarser_than_the_flow(sm, diagonal);
-    flow = std::make_unique<Skeletonization>(sm);
+    flow.emplace(sm);
   });
   // Skeletonization::contract_until_convergence, step by step so that `progress` can
   // stop it: the same steps and the same test (the change of the meso-skeleton's area
