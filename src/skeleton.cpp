@@ -619,7 +619,8 @@ std::vector<JointPoint> joint_points(const Surface& surface, const Skeleton& ske
     if (at.size() >= 2 && (!surface.closed() || surface.contains(skeleton.joints.row(joint).transpose())))
       shared.emplace_back(joint, at);
   std::vector<JointPoint> out;
-  for (const auto& [joint, at] : shared) {
+  for (const auto& [this_joint, at] : shared) {
+    const int joint = this_joint;  // a lambda below captures it: clang before 16 cannot capture a binding
     const Eigen::Vector3d J = skeleton.joints.row(joint).transpose();
     double radius = 0, reach = 0, weight = 0;
     int edges = 0;

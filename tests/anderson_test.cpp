@@ -137,7 +137,7 @@ TEST(Anderson, AnEnergyOfRoundOffIsNeitherARiseNorUnconverged) {
   // iteration has turned the mesh) every energy is round-off, ~1e-16 of the mesh's
   // scale Σ w|e|²; compared relative to each other, as the safeguard and the tolerance
   // did, they rejected steps that differ by nothing (17 of 60 at rest, each costing a
-  // local step) and never converged. Energies below 1e-14 of that scale now count as
+  // local step) and never converged. Energies below 1e-15 of that scale now count as
   // converged and equal.
   const Mesh m = make_capsule(1, 8, 16, 24);
   const test::RigidMotionCase moved = test::rigid_motion_of_capsule_ends(m, 11, Eigen::RowVector3d(0.5, -1, 2));

@@ -1069,7 +1069,9 @@ TEST_F(IoTest, AWriteThatCannotBeMadeSaysWhy) {
     cases.push_back({dir_ / (std::string(static_cast<std::size_t>(name_max) - 3, 'n') + ".obj"),
                      "the name is " + std::to_string(name_max + 1) + " bytes long, and the folder " + dir_.string() +
                          " takes at most " + std::to_string(name_max)});
-  for (const auto& [path, reason] : cases) {
+  for (const auto& refused : cases) {
+    const fs::path& path = refused.first;  // not a structured binding: the lambdas capture it (clang 14)
+    const std::string& reason = refused.second;
     SCOPED_TRACE(path.string());
     const auto expect_refused = [&](const std::function<void()>& write) {
       try {

@@ -191,7 +191,7 @@ struct SolveOptions {
   /// Local-global iterations (ignored by LSE).
   int iterations = 10;
   /// Stop early when the relative energy decrease falls below this (0: never), or when
-  /// the energy is round-off (below 1e-14 of the rest edges' Σ w|e|²: a rigid result).
+  /// the energy is round-off (below 1e-15 of the rest edges' Σ w|e|²: a rigid result).
   double tolerance = 0;
   /// Start from the given U (and the last skeleton positions) instead of the initial guess.
   /// (Anderson's history does not carry over: n + m warm-started iterations equal
