@@ -238,6 +238,16 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
       set_rest_constants(i);
     }
   }, kParallelNodes, 1024);
+  // Energies below this are round-off: each node's term cancels its rest term Σ w|e|²
+  // (see local_step), so a rigid result's energy is noise of 4e-17 to 1e-16 of their
+  // sum (1e-14 to 2.5e-14 on a capsule whose sum is 250: at rest, moved rigidly), and
+  // comparing two such energies relative to each other rejected steps (17 of 60 at
+  // rest) and never converged (test Anderson.AnEnergyOfRoundOffIsNeitherARiseNorUnconverged).
+  // 1e-15 of the sum is 10x that noise and below the 1e-12 relative slack down to
+  // energies of 1e-3 of the sum (1e-14 was above it for the capsule bend's converged
+  // 2.4, where clang's rounding then let a 1.2e-12 rise through). The rest sums, before
+  // any fan scale: a scale for the noise, not a term of the energy.
+  round_off_energy = 1e-15 * std::accumulate(rest_stretch.begin(), rest_stretch.begin() + P, 0.0);
   fans = {};
   if (with_skeleton && two_way && options.poisson_ratio > 0) set_up_fan_scaling(*skeleton);
   primary_edges.clear();
@@ -1015,16 +1025,7 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
   // The energy compared is that of the primary nodes' terms: with one-way coupling the
   // skeleton points' terms follow the surface and must not steer it.
   auto primary_energy = [&] { return std::accumulate(d.node_energy.begin(), d.node_energy.begin() + d.P, 0.0); };
-  // Energies below this are round-off: each node's term cancels its rest term Σ w|e|²
-  // (see local_step), so a rigid result's energy is noise of 4e-17 to 1e-16 of their
-  // sum (1e-14 to 2.5e-14 on a capsule whose sum is 250: at rest, moved rigidly), and
-  // comparing two such energies relative to each other rejected steps (17 of 60 at
-  // rest) and never converged (test Anderson.AnEnergyOfRoundOffIsNeitherARiseNorUnconverged).
-  // 1e-15 of the sum is 10x that noise and below the 1e-12 relative slack down to
-  // energies of 1e-3 of the sum (1e-14 was above it for the capsule bend's converged
-  // 2.4, where clang's rounding then let a 1.2e-12 rise through).
-  const double round_off_energy =
-      1e-15 * std::accumulate(d.rest_stretch.begin(), d.rest_stretch.begin() + d.P, 0.0);
+  const double round_off_energy = d.round_off_energy;
   auto accept_or_fall_back = [&](double& e, double accepted) {
     // (A rise within round-off of a converged energy does not count.)
     if (!accelerate || !d.anderson->combined) return;

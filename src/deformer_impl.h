@@ -52,6 +52,7 @@ struct Deformer::Impl {
   Eigen::Matrix3Xd weighted_rest_edge;  // 3 x nnz, w_ij (p_i − p_j)
   Eigen::Matrix3Xd weighted_rest_sum;   // 3 x N, Σ_j w_ij (p_i − p_j): constant in b_i
   std::vector<double> rest_stretch;     // N, Σ_j w_ij |p_i − p_j|²: constant in the energy
+  double round_off_energy = 0;          // energies below it are round-off (build_graph)
   std::vector<double> degree;     // N, Σ_j w_ij
   std::vector<Edge> primary_edges;  // for the component check
 

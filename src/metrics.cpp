@@ -34,7 +34,7 @@ double relative_length_rms(const std::vector<Edge>& edges, const std::vector<dou
 // the mesh's size) multiplied it by 2e5: one such edge made the capsule bend's edge
 // error 3100 instead of 0.056.
 void edges_of_measurable_length(const Eigen::MatrixX3d& rest, const std::vector<Edge>& edges, std::vector<Edge>& kept,
-                              std::vector<double>& length) {
+                                std::vector<double>& length) {
   std::vector<double> all(edges.size());
   double mean = 0;
   for (size_t k = 0; k < edges.size(); ++k) {
@@ -43,7 +43,7 @@ void edges_of_measurable_length(const Eigen::MatrixX3d& rest, const std::vector<
   }
   if (!edges.empty()) mean /= static_cast<double>(edges.size());
   for (size_t k = 0; k < edges.size(); ++k) {
-    if (!(all[k] > kShortEdgeFactor * mean) || all[k] <= 0) continue;
+    if (!(all[k] > kShortEdgeFactor * mean)) continue;  // zero-length ones too (mean >= 0)
     kept.push_back(edges[k]);
     length.push_back(all[k]);
   }

@@ -173,6 +173,10 @@ class Progress {
     std::fprintf(stderr, "\r%s ... %s", what_.c_str(), how_far.c_str());
     std::fflush(stderr);
   }
+  // The skeleton extraction's hook: its flow's steps as the status.
+  FlowProgress flow_steps() {
+    return [this](int steps) { status("flow step " + std::to_string(steps)); };
+  }
   void done() {
     if (!open_) return;
     std::fprintf(stderr, " done (%.2f s)\n", seconds());
@@ -247,7 +251,7 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
     if (extracting && progress.on())
       progress.begin("extracting a skeleton from " + std::to_string(file.mesh.vertex_count()) + " vertices (-s auto)");
     SkeletonExtractionOptions extraction;
-    extraction.progress = [&](int steps) { progress.status("flow step " + std::to_string(steps)); };
+    extraction.progress = progress.flow_steps();
     skeleton = load_or_extract_skeleton(args.skeleton_path, file, extraction);  // a MeshError names the file
     progress.done();
   }
@@ -386,7 +390,7 @@ int run_extract_skeleton(const std::string& mesh_path, const SkeletonExtractionO
   progress.begin("extracting a skeleton from " + std::to_string(file.mesh.vertex_count()) +
                  " vertices (CGAL mean curvature flow)");
   const CurveSkeleton curve = naming_the_mesh(mesh_path, [&] {
-    return curve_skeleton(file.mesh, [&](int steps) { progress.status("flow step " + std::to_string(steps)); });
+    return curve_skeleton(file.mesh, progress.flow_steps());
   });
   progress.done();
   const Skeleton skeleton = simplify_curve_skeleton(curve, options);
