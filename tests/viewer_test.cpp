@@ -21,6 +21,7 @@
 #include <iterator>
 #include <limits>
 #include <sys/wait.h>
+#include <tuple>
 #include <utility>
 
 #if __has_include(<stb/stb_image.h>)
@@ -685,6 +686,72 @@ std::string file_bytes(const fs::path& p) {
 }
 
 }  // namespace
+
+TEST(Viewer, UndoAndRedoStepThroughTheGroupEdits) {
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_DISPLAY();
+  skelarap::test::TempDir tmp;
+  const std::string d = tmp.path.string() + "/";
+  const std::string script = "select-vertices anchors 0 1 2\n"
+                             "new-group top\n"
+                             "select-vertices top 1790 1791\n"
+                             "drag top 40 0\n"
+                             "save-constraints " + d + "moved.json\n"
+                             "undo\n"  // the drag
+                             "save-constraints " + d + "unmoved.json\n"
+                             "redo\n"
+                             "save-constraints " + d + "redone.json\n"
+                             "undo\nundo\nundo\n"  // the drag, the selection, the new group
+                             "save-constraints " + d + "anchors.json\n"
+                             "load-constraints " + d + "moved.json\n"
+                             "undo\n"  // the load
+                             "save-constraints " + d + "unloaded.json\n"
+                             "select-vertices handle 5\n"  // a new edit: nothing left to redo
+                             "save-constraints " + d + "branch.json\n"
+                             "quit\n";
+  EXPECT_VIEWED(view_script(quote(files.mesh), script, tmp.path));
+  using skelarap::ConstraintSet;
+  const ConstraintSet moved = skelarap::read_constraints(tmp / "moved.json");
+  ASSERT_EQ(moved.groups.size(), 2u);
+  EXPECT_EQ(moved.groups[1].name, "top");
+  ASSERT_TRUE(moved.groups[1].motion.has_value());
+  EXPECT_GT(moved.groups[1].motion->translate.norm(), 0.1);
+
+  const ConstraintSet unmoved = skelarap::read_constraints(tmp / "unmoved.json");
+  ASSERT_EQ(unmoved.groups.size(), 2u);
+  EXPECT_EQ(unmoved.groups[1].select.vertices, (std::vector<int>{1790, 1791}));
+  ASSERT_TRUE(unmoved.groups[1].motion.has_value());
+  EXPECT_EQ(unmoved.groups[1].motion->translate.norm(), 0.0);
+
+  EXPECT_EQ(file_bytes(tmp / "redone.json"), file_bytes(tmp / "moved.json"));
+
+  // Back to the start's groups: the anchors' three vertices and the empty "handle".
+  const ConstraintSet anchors = skelarap::read_constraints(tmp / "anchors.json");
+  ASSERT_EQ(anchors.groups.size(), 1u);
+  EXPECT_EQ(anchors.groups[0].name, "anchors");
+  EXPECT_EQ(anchors.groups[0].select.vertices, (std::vector<int>{0, 1, 2}));
+  EXPECT_EQ(file_bytes(tmp / "unloaded.json"), file_bytes(tmp / "anchors.json"));
+
+  const ConstraintSet branch = skelarap::read_constraints(tmp / "branch.json");
+  ASSERT_EQ(branch.groups.size(), 2u);
+  EXPECT_EQ(branch.groups[1].name, "handle");
+  EXPECT_EQ(branch.groups[1].select.vertices, (std::vector<int>{5}));
+
+  // With nothing to undo or redo, the line fails by name (the start is no step).
+  for (const auto& [lines, line, message] :
+       {std::tuple<std::string, int, std::string>{"undo\n", 1, "nothing to undo"},
+        {"select-vertices handle 7\nundo\nundo\n", 3, "nothing to undo"},
+        {"select-vertices handle 7\nundo\nredo\nredo\n", 4, "nothing to redo"},
+        {"select-vertices handle 7\nundo\nnew-group x\nredo\n", 4, "nothing to redo"}}) {
+    const CliRun bad = view_script(quote(files.mesh), lines + "quit\n", tmp.path);
+    if (bad.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << bad.output;
+    EXPECT_NE(bad.status, 0) << lines;
+    EXPECT_THAT(bad.output, ::testing::HasSubstr("line " + std::to_string(line) + " (")) << lines << bad.output;
+    EXPECT_THAT(bad.output, ::testing::HasSubstr(message)) << lines << bad.output;
+  }
+}
+
 
 TEST(Viewer, ScriptOutputsNeverReplaceAnInput) {
   // `screenshot victim.obj` replaced the loaded mesh with PNG data, `save-constraints

@@ -24,6 +24,8 @@
 ///   screenshot PATH                the 3D view without the panel, PNG (PATH must end in .png)
 ///   screenshot-window PATH         the whole window, panel included
 ///   save-constraints PATH          load-constraints PATH      save-mesh PATH
+///   undo                           redo     (the group edits above, as Ctrl+Z and Ctrl+Y do:
+///                                  each line is one step; an error when there is none)
 ///   quit
 /// The anchor set made at start-up is the group "anchors". A setting line waits for the
 /// core to check the setting, alone and with the others, and fails there: the ranges are
@@ -86,6 +88,10 @@ class ScriptControl {
   /// What the core threw for the shown deformation (empty: it worked). wait-converged
   /// fails on it, so that a script does not go on past a failed deformation.
   virtual std::string deformation_error() = 0;
+  /// Takes back the last edit of the groups (selection, motion, a new group, loaded
+  /// constraints) / makes it again. \throw InvalidInput when there is none.
+  virtual void undo() = 0;
+  virtual void redo() = 0;
   virtual void quit() = 0;
 };
 

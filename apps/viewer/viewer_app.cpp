@@ -56,7 +56,18 @@ struct Group {
 
   Vector3d apply(const Vector3d& x) const { return anchor ? x : Vector3d(R * (x - center) + center + t); }
   bool moved() const { return !anchor && (!R.isIdentity(1e-12) || t.norm() > 0); }
+  bool operator==(const Group&) const = default;
 };
+
+/// What undo and redo step through: the groups (their vertices and motions). The method
+/// settings, the camera and the display are not edits of the document.
+struct EditState {
+  std::vector<Group> groups;
+  int current = 0;  // the group selected in the panel, restored with them
+};
+
+/// Edits that can be undone; the oldest are forgotten beyond this many.
+constexpr size_t kMaxUndoSteps = 100;
 
 enum class Tool { Camera, Brush, Box, Move, Rotate };
 
@@ -138,6 +149,8 @@ class Viewer final : public ScriptControl {
   bool deformation_idle() override;
   std::optional<std::string> settings_verdict() override { return live_->options_verdict(options_ticket_); }
   std::string deformation_error() override { return frame_.error; }
+  void undo() override;
+  void redo() override;
   void quit() override { quit_ = true; }
 
  private:
@@ -150,6 +163,12 @@ class Viewer final : public ScriptControl {
   void push_constraints();
   void push_targets();
   void collect_constraints(std::vector<int>& vertices, Eigen::MatrixX3d& targets) const;
+  /// Runs an edit of the groups as one undo step (unless a mouse stroke is open: the
+  /// stroke is the step). An edit that changes nothing leaves no step.
+  template <class F>
+  void edit(F&& action);
+  void record(EditState before);  // an undo step back to `before`, if the groups changed
+  void restore(EditState state);
   void push_options();
   void update_colors();
   void update_overlay();
@@ -196,6 +215,8 @@ class Viewer final : public ScriptControl {
   std::vector<Group> groups_;
   std::vector<int> owner_;  // #V: group of each vertex, -1 when free
   int current_ = 0;
+  std::vector<EditState> undo_, redo_;
+  std::optional<EditState> stroke_start_;  // the groups before the open mouse stroke (brush, move, rotate)
   DeformOptions options_;
   std::uint64_t options_ticket_ = 0;  // of the newest options sent to the worker
   int iterations_per_step_ = 2;
@@ -293,6 +314,7 @@ Viewer::Viewer(const ViewRequest& request)
     new_group("handle", false);
     current_ = 0;
   }
+  undo_.clear();  // the start is the first state, not an edit
   glfwGetWindowSize(window_, &win_w_, &win_h_);
   glfwGetFramebufferSize(window_, &fb_w_, &fb_h_);
   frame_all();
@@ -353,22 +375,26 @@ void Viewer::new_group(const std::string& name, bool anchor) {
   if (name.empty()) throw InvalidInput("a group needs a name");
   for (const Group& g : groups_)
     if (g.name == name) throw InvalidInput("there is already a group '" + name + "'");
-  Group g;
-  g.name = name;
-  g.anchor = anchor;
-  int handles = 0;
-  for (const Group& other : groups_) handles += other.anchor ? 0 : 1;
-  g.color = anchor ? kAnchorColor : kHandleColors[handles % std::size(kHandleColors)];
-  groups_.push_back(g);
-  current_ = int(groups_.size()) - 1;
+  edit([&] {
+    Group g;
+    g.name = name;
+    g.anchor = anchor;
+    int handles = 0;
+    for (const Group& other : groups_) handles += other.anchor ? 0 : 1;
+    g.color = anchor ? kAnchorColor : kHandleColors[handles % std::size(kHandleColors)];
+    groups_.push_back(g);
+    current_ = int(groups_.size()) - 1;
+  });
 }
 
 void Viewer::assign(int g, const std::vector<int>& vertices, bool add) {
-  bool changed = false;
-  for (int v : vertices) {
+  // All checked before any is assigned: a failed call changes nothing.
+  for (int v : vertices)
     if (v < 0 || v >= int(owner_.size()))
       throw InvalidInput("vertex " + std::to_string(v) + " is out of range (the mesh has " +
                          std::to_string(owner_.size()) + " vertices)");
+  bool changed = false;
+  for (int v : vertices) {
     const int to = add ? g : (owner_[v] == g ? -1 : owner_[v]);
     if (owner_[v] != to) owner_[v] = to, changed = true;
   }
@@ -388,6 +414,57 @@ void Viewer::assign(int g, const std::vector<int>& vertices, bool add) {
   }
   colors_dirty_ = true;
   push_constraints();
+}
+
+template <class F>
+void Viewer::edit(F&& action) {
+  if (stroke_start_) return action();
+  EditState before{groups_, current_};
+  try {
+    action();
+  } catch (...) {
+    record(std::move(before));  // (the edits fail before they change anything, but if one did, it can be undone)
+    throw;
+  }
+  record(std::move(before));
+}
+
+void Viewer::record(EditState before) {
+  if (before.groups == groups_) return;
+  if (undo_.size() == kMaxUndoSteps) undo_.erase(undo_.begin());
+  undo_.push_back(std::move(before));
+  redo_.clear();  // a new edit starts a new branch
+}
+
+void Viewer::restore(EditState state) {
+  std::vector<int> owner(owner_.size(), -1);
+  for (size_t g = 0; g < state.groups.size(); ++g)
+    for (int v : state.groups[g].vertices) owner[v] = int(g);
+  // The same constrained vertices: only their targets change, no new factorization.
+  bool same_vertices = true;
+  for (size_t v = 0; v < owner.size() && same_vertices; ++v) same_vertices = (owner[v] >= 0) == (owner_[v] >= 0);
+  groups_ = std::move(state.groups);
+  owner_ = std::move(owner);
+  current_ = std::clamp(state.current, 0, std::max(0, int(groups_.size()) - 1));
+  colors_dirty_ = true;
+  if (same_vertices) push_targets();
+  else push_constraints();
+}
+
+void Viewer::undo() {
+  if (undo_.empty()) throw InvalidInput("nothing to undo");
+  EditState previous = std::move(undo_.back());
+  undo_.pop_back();
+  redo_.push_back({groups_, current_});
+  restore(std::move(previous));
+}
+
+void Viewer::redo() {
+  if (redo_.empty()) throw InvalidInput("nothing to redo");
+  EditState next = std::move(redo_.back());
+  redo_.pop_back();
+  undo_.push_back({groups_, current_});
+  restore(std::move(next));
 }
 
 void Viewer::collect_constraints(std::vector<int>& vertices, Eigen::MatrixX3d& targets) const {
@@ -438,16 +515,17 @@ std::vector<int> Viewer::vertices_in_window(float x0, float y0, float x1, float 
 
 void Viewer::select_box(const std::string& group, float x0, float y0, float x1, float y1, bool add) {
   const int g = group_index(group);
-  assign(g, vertices_in_window(x0, y0, x1, y1, false), add);
+  edit([&] { assign(g, vertices_in_window(x0, y0, x1, y1, false), add); });
 }
 
 void Viewer::brush(const std::string& group, float x, float y, float radius, bool add) {
   const int g = group_index(group);
-  assign(g, vertices_in_window(x, y, radius, 0, true), add);
+  edit([&] { assign(g, vertices_in_window(x, y, radius, 0, true), add); });
 }
 
 void Viewer::select_vertices(const std::string& group, const std::vector<int>& vertices) {
-  assign(group_index(group), vertices, true);
+  const int g = group_index(group);
+  edit([&] { assign(g, vertices, true); });
 }
 
 void Viewer::select_bone(const std::string& group, const std::string& bone, float min_weight) {
@@ -458,8 +536,10 @@ void Viewer::select_bone(const std::string& group, const std::string& bone, floa
   const std::vector<int> vertices = b->vertices_bound(min_weight);
   if (vertices.empty()) throw InvalidInput("bone \"" + bone + "\" binds no vertex by a weight of " + std::to_string(min_weight) + " or more");
   const int g = group_index(group);
-  assign(g, vertices, true);
-  groups_[g].pivot = b->origin;
+  edit([&] {
+    assign(g, vertices, true);
+    groups_[g].pivot = b->origin;
+  });
 }
 
 Vector3d Viewer::moved_centroid(const Group& g) const {
@@ -474,7 +554,7 @@ void Viewer::drag(const std::string& group, float dx, float dy) {
   if (g.vertices.empty()) throw InvalidInput("'" + g.name + "' has no vertices yet");
   const Vector3d m = moved_centroid(g);
   const float pixel = camera_.pixel_size_at(m.cast<float>(), fb_h_) * float(fb_h_) / float(win_h_);
-  g.t += (pixel * (dx * camera_.right() - dy * camera_.screen_up())).cast<double>();
+  edit([&] { g.t += (pixel * (dx * camera_.right() - dy * camera_.screen_up())).cast<double>(); });
   push_targets();
 }
 
@@ -486,8 +566,10 @@ void Viewer::rotate(const std::string& group, float degrees) {
   // R <- Rd R, t <- Rd (c + t − m) + m − c.
   const Vector3d m = g.pivot ? g.apply(*g.pivot) : moved_centroid(g);
   const Eigen::Matrix3d Rd = Eigen::AngleAxisd(degrees * kPi / 180, camera_.back().cast<double>()).toRotationMatrix();
-  g.R = Rd * g.R;
-  g.t = Rd * (g.center + g.t - m) + m - g.center;
+  edit([&] {
+    g.R = Rd * g.R;
+    g.t = Rd * (g.center + g.t - m) + m - g.center;
+  });
   push_targets();
 }
 
@@ -595,14 +677,16 @@ void Viewer::load_constraints(const fs::path& path) {
       }
     }
   }
-  groups_ = std::move(groups);
-  owner_ = std::move(owner);
-  current_ = 0;
-  for (size_t k = 0; k < groups_.size(); ++k)
-    if (!groups_[k].anchor) {
-      current_ = int(k);
-      break;
-    }
+  edit([&] {
+    groups_ = std::move(groups);
+    owner_ = std::move(owner);
+    current_ = 0;
+    for (size_t k = 0; k < groups_.size(); ++k)
+      if (!groups_[k].anchor) {
+        current_ = int(k);
+        break;
+      }
+  });
   colors_dirty_ = true;
   push_constraints();
   // Read now: no output may replace it (the file that -c names is an input already).
@@ -652,7 +736,18 @@ void Viewer::update_overlay() {
 
 void Viewer::handle_mouse() {
   ImGuiIO& io = ImGui::GetIO();
-  if (!io.WantCaptureKeyboard && ImGui::IsKeyPressed(GLFW_KEY_F)) frame_all();
+  if (stroke_start_ && !ImGui::IsMouseDown(0)) {  // the stroke ended: it is one undo step
+    record(std::move(*stroke_start_));
+    stroke_start_.reset();
+  }
+  if (!io.WantCaptureKeyboard) {
+    if (ImGui::IsKeyPressed(GLFW_KEY_F)) frame_all();
+    // Ctrl+Z undoes, Ctrl+Shift+Z or Ctrl+Y redoes (not in the middle of a stroke).
+    if (io.KeyCtrl && !stroke_start_) {
+      if (ImGui::IsKeyPressed(GLFW_KEY_Z) && !io.KeyShift) undo();
+      else if (ImGui::IsKeyPressed(GLFW_KEY_Y) || (ImGui::IsKeyPressed(GLFW_KEY_Z) && io.KeyShift)) redo();
+    }
+  }
   const bool dragging_tool = box_dragging_;
   if (io.WantCaptureMouse && !dragging_tool) return;
   const ImVec2 mouse = io.MousePos, delta = io.MouseDelta;
@@ -677,6 +772,7 @@ void Viewer::handle_mouse() {
     case Tool::Camera:
       break;
     case Tool::Brush:
+      if (ImGui::IsMouseClicked(0) && !stroke_start_) stroke_start_ = EditState{groups_, current_};
       if (ImGui::IsMouseDown(0)) brush(group, mouse.x, mouse.y, brush_radius_, !remove);
       break;
     case Tool::Box:
@@ -698,6 +794,7 @@ void Viewer::handle_mouse() {
           const float x = p.x() * win_w_ / fb_w_ - mouse.x, y = p.y() * win_h_ / fb_h_ - mouse.y;
           if (x * x + y * y < best) best = x * x + y * y, current_ = owner_[v];
         }
+        if (!stroke_start_) stroke_start_ = EditState{groups_, current_};
       }
       if (ImGui::IsMouseDown(0) && (delta.x != 0 || delta.y != 0) && !groups_[current_].anchor &&
           !groups_[current_].vertices.empty()) {
@@ -786,7 +883,7 @@ void Viewer::draw_panel() {
     tool_ = Tool(tool);
     ImGui::SliderFloat("brush radius", &brush_radius_, 3, 150, "%.0f px");
     ImGui::Checkbox("remove from group (or hold Ctrl)", &brush_remove_);
-    ImGui::TextDisabled("left drag: tool (orbit in camera mode)\nright drag: orbit, middle/shift drag: pan\nwheel: zoom, F: frame all");
+    ImGui::TextDisabled("left drag: tool (orbit in camera mode)\nright drag: orbit, middle/shift drag: pan\nwheel: zoom, F: frame all\nCtrl+Z: undo, Ctrl+Y or Ctrl+Shift+Z: redo");
   }
 
   if (ImGui::CollapsingHeader("Groups", ImGuiTreeNodeFlags_DefaultOpen)) {
@@ -819,25 +916,38 @@ void Viewer::draw_panel() {
         guarded([&] { select_bone(groups_[current_].name, skin_.bones[bone_choice_].name, float(BoneSelector{}.min_weight)); });
     }
     if (current_ >= 0 && current_ < int(groups_.size())) {
-      if (ImGui::Button("clear")) guarded([&] { assign(current_, groups_[current_].vertices, false); });
+      if (ImGui::Button("clear")) guarded([&] { edit([&] { assign(current_, groups_[current_].vertices, false); }); });
       ImGui::SameLine();
       if (ImGui::Button("reset motion")) {
-        groups_[current_].R.setIdentity();
-        groups_[current_].t.setZero();
+        edit([&] {
+          groups_[current_].R.setIdentity();
+          groups_[current_].t.setZero();
+        });
         push_targets();
       }
       ImGui::SameLine();
       if (ImGui::Button("delete")) {
         guarded([&] {
-          assign(current_, groups_[current_].vertices, false);
-          groups_.erase(groups_.begin() + current_);
-          for (int& o : owner_) o = o > current_ ? o - 1 : o;
-          current_ = std::max(0, current_ - 1);
+          edit([&] {
+            assign(current_, groups_[current_].vertices, false);
+            groups_.erase(groups_.begin() + current_);
+            for (int& o : owner_) o = o > current_ ? o - 1 : o;
+            current_ = std::max(0, current_ - 1);
+          });
           colors_dirty_ = true;
           push_constraints();
         });
       }
     }
+    ImGui::BeginDisabled(undo_.empty() || stroke_start_.has_value());
+    if (ImGui::Button("undo")) guarded([&] { undo(); });
+    ImGui::EndDisabled();
+    ImGui::SameLine();
+    ImGui::BeginDisabled(redo_.empty() || stroke_start_.has_value());
+    if (ImGui::Button("redo")) guarded([&] { redo(); });
+    ImGui::EndDisabled();
+    ImGui::SameLine();
+    ImGui::TextDisabled("Ctrl+Z, Ctrl+Y (%zu / %zu steps)", undo_.size(), redo_.size());
   }
 
   if (ImGui::CollapsingHeader("Display", ImGuiTreeNodeFlags_DefaultOpen)) {
