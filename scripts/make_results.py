@@ -156,7 +156,7 @@ def experiment_notes(rows, table_it, its):
                  err(sk, i, "volume_error") >= err(arap, i, "volume_error")]
         if worse:
             out.append("- **Skeleton-ARAP does not beat plain ARAP on volume after %s iteration%s.**" % (
-                ", ".join(str(i) for i in worse), "" if len(worse) == 1 else "s"))
+                ", ".join(str(i) for i in worse), "" if worse == [1] else "s"))
         last = its[-1]
         ea, es = err(arap, last, "edge_error"), err(sk, last, "edge_error")
         if ea and es:

@@ -72,7 +72,7 @@ fi
   echo "python3 scripts/make_results.py --protocol $out/protocol.jsonl --experiments $out/experiments.jsonl --convergence $out/convergence.jsonl --resolution $out/resolution.jsonl --drags $out/drags.jsonl --sweep $out/sweep.jsonl --experiments-spec data/experiments.json -o docs/results.md"
 } > "$out/commands.txt"
 
-cpu="$(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2- | sed 's/^ *//')"
+cpu="$(bash scripts/cpu_description.sh)"
 compiler="$(grep -m1 '^CMAKE_CXX_COMPILER:' "$build/CMakeCache.txt" | cut -d= -f2-)"
 compiler="$("${compiler:-c++}" --version | head -1)"
 commit="$(git rev-parse --short HEAD 2>/dev/null || echo unknown)"

@@ -86,7 +86,7 @@ load_after="$(cut -d' ' -f1-3 /proc/loadavg)"
   echo "python3 scripts/make_speed_report.py --skelarap $out/skelarap.jsonl --memory $out/memory.jsonl --cgal $out/cgal.jsonl --convergence $out/convergence.jsonl --anchors-check $out/anchors_control.jsonl -o docs/speed.md --figure docs/figures/speed.png"
 } | sed "s#$shared#../shared#g" > "$out/commands.txt"
 
-cpu="$(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2- | sed 's/^ *//')"
+cpu="$(bash scripts/cpu_description.sh)"
 compiler="$(grep -m1 '^CMAKE_CXX_COMPILER:' "$build/CMakeCache.txt" | cut -d= -f2-)"
 compiler="$("${compiler:-c++}" --version | head -1)"
 cgal_version="$(dpkg-query -W -f='${Version}' libcgal-dev 2>/dev/null || echo unknown)"
