@@ -947,7 +947,7 @@ PYBIND11_MODULE(skelarap, m) {
                      const std::string& global_step, double constraint_weight, const std::string& coupling, double skeleton_weight,
                      double fan_normalization, double axis_weight, double poisson_ratio, int fan_refresh,
                      const std::string& volume, double volume_scale, int volume_refresh,
-                     const std::string& initial_guess, const std::string& free_components, const py::object& progress) {
+                     const std::string& initial_guess, const std::string& free_components, const py::object& progress, int steps) {
     // A MeshFile (read_mesh) brings its rig for bone selectors. mesh is a copy (see
     // extract_skeleton), checked before the constraints read it.
     std::optional<MeshFile> file;
@@ -988,7 +988,9 @@ PYBIND11_MODULE(skelarap, m) {
     interruptible(seen, [&] {
       py::gil_scoped_release release;
       if (!skeleton_spec.empty()) s = load_or_extract_skeleton(skeleton_spec, mesh, flow_options);
-      r.result = deform(mesh, c, o, so, s ? &*s : nullptr, so_skeleton);
+      DeformSteps stepping;
+      stepping.count = steps;
+      r.result = deform(mesh, c, o, so, s ? &*s : nullptr, so_skeleton, stepping);
       std::vector<std::string> notes = unused_keyword_warnings(o, so, so_skeleton);
       if (!unused.empty()) notes.insert(notes.begin(), unused);
       r.result.warnings.insert(r.result.warnings.begin(), notes.begin(), notes.end());  // in the report too
@@ -1000,10 +1002,21 @@ PYBIND11_MODULE(skelarap, m) {
         py::arg("tolerance") = SolveOptions{}.tolerance, py::arg("anderson") = SolveOptions{}.anderson_window,
         py::arg("spacing") = SkeletonOptions{}.spacing, py::arg("rays") = SkeletonOptions{}.rays,
         py::arg("spacing_factor") = SkeletonOptions{}.spacing_factor, SKELARAP_METHOD_ARGS, py::arg("progress") = py::none(),
+        py::arg("steps") = DeformSteps{}.count,
         "One deformation, as `skelarap deform` runs it; returns a DeformResult (U, errors, report()).\n"
         "  mesh: the rest shape, a Mesh or the MeshFile of read_mesh() (whose rig serves bone selectors)\n"
         "  constraints: a ConstraintSet, a ResolvedConstraints or a constraints file's path\n"
         "  skeleton: for skeleton-arap (required there; a warning with the other methods): a Skeleton, a\n"
         "      skeleton file's path, or \"auto\" (extract_skeleton)\n"
-        SKELARAP_SOLVE_ARGS_DOC SKELARAP_SKELETON_ARGS_DOC SKELARAP_METHOD_ARGS_DOC SKELARAP_PROGRESS_ARG_DOC);
+        SKELARAP_SOLVE_ARGS_DOC SKELARAP_SKELETON_ARGS_DOC SKELARAP_METHOD_ARGS_DOC SKELARAP_PROGRESS_ARG_DOC
+        "  steps: reach the targets in this many steps of the motions, each `iterations` iterations\n"
+        "      warm-started from the last, as a drag does (skelarap deform --steps; a 360 degree turn in one\n"
+        "      step is the rest shape)\n");
+
+  m.def("targets_part_way", [](const ResolvedConstraints& c, const Eigen::MatrixX3d& V, double t) { return targets_part_way(c, V, t); },
+        py::arg("constraints"), py::arg("V"), py::arg("t"),
+        "The targets a fraction t in [0, 1] of the way: each group's motion by t (its rotation by t x its angle,\n"
+        "then t x its translation) for constraints resolved from a ConstraintSet or a file; the straight line\n"
+        "from the rest positions V to the targets for a ResolvedConstraints made from arrays. t = 1: the targets.\n"
+        "With a Deformer, solve(targets_part_way(c, V, k / n), U) for k = 1..n drags the handles there.");
 }

@@ -29,6 +29,17 @@ Eigen::Vector3d Motion::apply(const Eigen::Vector3d& x) const {
   return y + translate;
 }
 
+Eigen::Vector3d Motion::apply_part(const Eigen::Vector3d& x, double t) const {
+  if (t == 1) return apply(x);  // exactly the targets at the end
+  Motion part;
+  part.translate = t * translate;
+  if (rotate) {
+    part.rotate = rotate;
+    part.rotate->degrees = t * rotate->degrees;  // (apply takes whole turns off)
+  }
+  return part.apply(x);
+}
+
 namespace {
 
 /// Fails naming the first key of the object `r` that is not in `known` (a typo such as
@@ -282,6 +293,7 @@ ResolvedConstraints resolve_constraints(const ConstraintSet& constraints, const 
     std::optional<Motion> motion = group.motion;
     if (motion && motion->rotate && !motion->rotate->center_bone.empty())
       motion->rotate->center = bone_for(skin, motion->rotate->center_bone, what, group.name).origin;
+    out.motions.push_back(motion);
     for (int v = 0; v < n; ++v) {
       const Eigen::Vector3d p = V.row(v);
       bool in = false;
@@ -327,6 +339,31 @@ ResolvedConstraints resolve_constraints(const ConstraintSet& constraints, const 
     out.targets.row(k++) = gt.second.transpose();
   }
   return out;
+}
+
+Eigen::MatrixX3d targets_part_way(const ResolvedConstraints& c, const Eigen::MatrixX3d& V, double t) {
+  if (!(t >= 0 && t <= 1)) throw InvalidInput("targets_part_way: the fraction must be in [0, 1], got " + std::to_string(t));
+  if (t == 1) return c.targets;
+  // Motions recorded by resolve_constraints, one per group (a set made in code has none).
+  bool by_motion = !c.motions.empty() && c.group.size() == c.vertices.size();
+  for (size_t k = 0; by_motion && k < c.group.size(); ++k)
+    by_motion = c.group[k] >= 0 && static_cast<size_t>(c.group[k]) < c.motions.size();
+  Eigen::MatrixX3d targets(c.targets.rows(), 3);
+  for (size_t k = 0; k < c.vertices.size(); ++k) {
+    const int v = c.vertices[k];
+    if (v < 0 || v >= V.rows())
+      throw InvalidInput("targets_part_way: constrained vertex " + std::to_string(v) + " is not a row of the " +
+                         std::to_string(V.rows()) + " rest positions");
+    const auto row = static_cast<Eigen::Index>(k);
+    const Eigen::Vector3d rest = V.row(v);
+    if (!by_motion) {
+      targets.row(row) = (rest + t * (c.targets.row(row).transpose() - rest)).transpose();
+      continue;
+    }
+    const std::optional<Motion>& motion = c.motions[static_cast<size_t>(c.group[k])];
+    targets.row(row) = (motion ? motion->apply_part(rest, t) : rest).transpose();
+  }
+  return targets;
 }
 
 }  // namespace skelarap

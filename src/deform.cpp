@@ -27,6 +27,9 @@ constexpr double kVolumeTargetTolerance = 1e-8;
 // moved 10 bounding-box diagonals gave 7.2 with ARAP, and no warning.)
 constexpr double kStretchWarning = 0.5;
 
+// DeformSteps::count's bound: beyond it a typo (1e9 steps) would run for days.
+constexpr int kMaxSteps = 100000;
+
 // The skeleton figures read the points' positions and the vertices' by the skeleton
 // edges: positions of another correlation or mesh are refused, naming `what`.
 void require_skeleton_positions(const SkeletonEdges& skeleton, const Eigen::MatrixX3d& vertices,
@@ -95,7 +98,10 @@ double cross_section_area_error(const SkeletonEdges& skeleton, const Eigen::Matr
 }
 
 DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, const DeformOptions& options,
-                    const SolveOptions& solve_options, const Skeleton* skeleton, const SkeletonOptions& skeleton_options) {
+                    const SolveOptions& solve_options, const Skeleton* skeleton, const SkeletonOptions& skeleton_options,
+                    const DeformSteps& steps) {
+  if (steps.count < 1 || steps.count > kMaxSteps)
+    throw InvalidInput("steps: expected 1 to " + std::to_string(kMaxSteps) + " steps, got " + std::to_string(steps.count));
   using Clock = std::chrono::steady_clock;
   const auto start = Clock::now();
   DeformResult result;
@@ -108,7 +114,35 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
   deformer.set_constraints(constraints.vertices);
   result.warnings = deformer.warnings();
   result.setup_seconds = std::chrono::duration<double>(Clock::now() - start).count();
-  result.solve = deformer.solve(constraints.targets, result.U, solve_options);
+  result.steps = steps.count;
+  if (steps.count == 1) {
+    result.solve = deformer.solve(constraints.targets, result.U, solve_options);
+    if (steps.on_step) steps.on_step(1, result.U);
+  } else {
+    SolveReport total;
+    SolveOptions step_options = solve_options;
+    for (int k = 1; k <= steps.count; ++k) {
+      const double t = k == steps.count ? 1.0 : double(k) / steps.count;
+      step_options.warm_start = k > 1;  // each step goes on from the one before
+      const SolveReport step = deformer.solve(targets_part_way(constraints, mesh.V, t), result.U, step_options);
+      total.iterations += step.iterations;
+      total.rejected_steps += step.rejected_steps;
+      total.extrapolation_trials += step.extrapolation_trials;
+      total.extrapolations += step.extrapolations;
+      total.seconds += step.seconds;
+      if (k == steps.count) {
+        SolveReport last = step;
+        last.iterations = total.iterations;
+        last.rejected_steps = total.rejected_steps;
+        last.extrapolation_trials = total.extrapolation_trials;
+        last.extrapolations = total.extrapolations;
+        last.seconds = total.seconds;
+        last.seconds_per_iteration = total.iterations > 0 ? total.seconds / total.iterations : 0;
+        result.solve = std::move(last);
+      }
+      if (steps.on_step) steps.on_step(k, result.U);
+    }
+  }
   result.errors = measure_deformation(mesh, result.U, constraints.vertices, constraints.targets);
   if (const FoldedEdges& folded = result.errors.folded; folded.count > 0)
     result.warnings.push_back(std::to_string(folded.count) + " surface edge" + (folded.count == 1 ? "" : "s") +
@@ -185,6 +219,7 @@ std::string deform_report_json(const Mesh& mesh, const DeformOptions& o, const S
             {"vertices", mesh.vertex_count()},
             {"faces", mesh.face_count()},
             {"iterations", r.solve.iterations},
+            {"steps", r.steps},
             {"rejected_steps", r.solve.rejected_steps},
             {"converged", r.solve.converged},
             {"setup_seconds", r.setup_seconds},

@@ -8,6 +8,7 @@
 using namespace skelarap;
 using ::testing::HasSubstr;
 using ::testing::Not;
+using ::testing::ThrowsMessage;
 
 namespace {
 std::string error_of(const std::string& json, const Eigen::MatrixX3d& V) {
@@ -264,4 +265,49 @@ TEST(Constraints, ValuesThatAreNotFiniteAreNotWritten) {
     }
   }
   EXPECT_EQ(parse_constraints(constraints_to_json(good)).groups.size(), 2u);
+}
+
+TEST(Constraints, TargetsPartWayFollowTheMotions) {
+  const Mesh m = make_capsule(1, 8, 16, 32);
+  // The top turns 270 degrees about the axis and rises 2; the base stays.
+  const ConstraintSet set = parse_constraints(R"({ "groups": [
+    { "name": "base", "select": { "box": { "min": [-2,-2,-2], "max": [2,2,0] } } },
+    { "name": "top",  "select": { "box": { "min": [-2,-2,8], "max": [2,2,10] } },
+      "rotate": { "axis": [0,0,1], "degrees": 270, "center": [0,0,8] }, "translate": [0,0,2] } ] })");
+  const ResolvedConstraints r = resolve_constraints(set, m.V);
+  ASSERT_EQ(r.motions.size(), 2u);
+  EXPECT_FALSE(r.motions[0].has_value());
+  EXPECT_EQ(targets_part_way(r, m.V, 1.0), r.targets);  // exactly
+  const Eigen::MatrixX3d start = targets_part_way(r, m.V, 0.0), third = targets_part_way(r, m.V, 1.0 / 3);
+  for (size_t k = 0; k < r.vertices.size(); ++k) {
+    const auto row = static_cast<Eigen::Index>(k);
+    const Eigen::Vector3d p = m.V.row(r.vertices[k]);
+    EXPECT_NEAR((start.row(row).transpose() - p).norm(), 0.0, 1e-14);
+    // A third of the way: 90 degrees (not a third of the straight line to the target,
+    // which would cut across the axis), risen 2/3.
+    const Eigen::Vector3d expected = p.z() <= 0 ? p : Eigen::Vector3d(-p.y(), p.x(), p.z() + 2.0 / 3);
+    EXPECT_NEAR((third.row(row).transpose() - expected).norm(), 0.0, 1e-12) << "vertex " << r.vertices[k];
+  }
+  // A whole turn goes round: half of 360 degrees is 180, where the target is the rest.
+  ConstraintSet turn = set;
+  turn.groups[1].motion->rotate->degrees = 360;
+  turn.groups[1].motion->translate.setZero();
+  const ResolvedConstraints whole = resolve_constraints(turn, m.V);
+  const Eigen::MatrixX3d half = targets_part_way(whole, m.V, 0.5);
+  for (size_t k = 0; k < whole.vertices.size(); ++k) {
+    const Eigen::Vector3d p = m.V.row(whole.vertices[k]);
+    if (p.z() >= 8) EXPECT_NEAR((half.row(static_cast<Eigen::Index>(k)).transpose() - Eigen::Vector3d(-p.x(), -p.y(), p.z())).norm(), 0.0, 1e-12);
+  }
+  // Made in code (no motions): the straight line from rest to target.
+  ResolvedConstraints code;
+  code.vertices = {0, 5};
+  code.targets = m.V({0, 5}, Eigen::placeholders::all);
+  code.targets.row(1) += Eigen::RowVector3d(4, 0, 0);
+  const Eigen::MatrixX3d quarter = targets_part_way(code, m.V, 0.25);
+  EXPECT_NEAR((quarter.row(1) - m.V.row(5) - Eigen::RowVector3d(1, 0, 0)).norm(), 0.0, 1e-14);
+  EXPECT_NEAR((quarter.row(0) - m.V.row(0)).norm(), 0.0, 0.0);
+  for (double bad : {-0.1, 1.5, std::numeric_limits<double>::quiet_NaN()})
+    EXPECT_THAT([&] { targets_part_way(r, m.V, bad); }, ThrowsMessage<InvalidInput>(HasSubstr("[0, 1]")));
+  code.vertices[1] = 100000;
+  EXPECT_THAT([&] { targets_part_way(code, m.V, 0.5); }, ThrowsMessage<InvalidInput>(HasSubstr("vertex 100000")));
 }

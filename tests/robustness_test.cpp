@@ -1411,6 +1411,53 @@ TEST(RobustCli, ExistingOutputsAreUntouchedWhenTheRunFails) {
   EXPECT_EQ(test::folder_entries(in.dir.path), before);
 }
 
+TEST(RobustCli, StepsWriteEveryFrameOrNone) {
+  REQUIRE_CLI();
+  const CliInputs in;
+  const fs::path frames = in.dir / "frames", out = in.dir / "out.obj", report = in.dir / "report.json";
+  fs::create_directory(frames);
+  const std::string pattern = (frames / "bend_##.obj").string();
+  const CliRun r = cli(in.deform("-n 3 --steps 4 --frames " + quote(pattern) + " -o " + quote(out) + " --report " + quote(report)));
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_EQ(test::folder_entries(frames), (std::vector<std::string>{"bend_01.obj", "bend_02.obj", "bend_03.obj", "bend_04.obj"}));
+  EXPECT_EQ(read_bytes(frames / "bend_04.obj"), read_bytes(out));  // the last step is the result
+  const Mesh rest = make_capsule(1, 8, 8, 8), first = read_mesh(frames / "bend_01.obj").mesh;
+  // The top a quarter of the way (5, 0, -3) / 4 along its motion at the first step.
+  int top = -1;
+  for (int v = 0; v < rest.vertex_count() && top < 0; ++v) top = rest.V(v, 2) >= 8 ? v : -1;
+  ASSERT_GE(top, 0);
+  EXPECT_NEAR((first.V.row(top) - rest.V.row(top) - Eigen::RowVector3d(1.25, 0, -0.75)).norm(), 0.0, 1e-5);
+  const std::string report_text = read_bytes(report);
+  EXPECT_THAT(report_text, HasSubstr("\"steps\": 4"));
+  EXPECT_THAT(report_text, HasSubstr("\"iterations\": 12"));  // 3 per step
+
+  // Refused before any work, nothing written: no run of #, a frame onto another output, a
+  // frame in a missing folder, a step count out of range.
+  write_bytes(frames / "bend_01.obj", "precious frame\n");
+  const std::vector<std::string> before = test::folder_entries(in.dir.path), frames_before = test::folder_entries(frames);
+  const std::vector<std::pair<std::string, std::string>> runs = {
+      {in.deform("--steps 2 --frames " + quote(frames / "bend.obj")), "needs a run of # for the step number"},
+      {in.deform("--steps 4 --frames " + quote(pattern) + " -o " + quote(frames / "bend_03.obj")), "is also the output mesh"},
+      {in.deform("--steps 2 --frames " + quote(in.dir / "missing" / "f_#.obj")), "missing"},
+      {in.deform("--steps 2 --frames " + quote(frames / "f_#.xyz")), "f_1.xyz"},
+      {in.deform("--steps 0"), "--steps"},
+      {"deform " + quote(in.mesh) + " -c " + quote(in.dir / "none.json") + " --steps 2 --frames " + quote(pattern), "none.json"},
+  };
+  for (const auto& [args, message] : runs) {
+    const CliRun bad = cli(args);
+    EXPECT_EQ(bad.status, 1) << args << "\n" << bad.output;
+    EXPECT_THAT(bad.output, HasSubstr("error: ")) << args;
+    EXPECT_THAT(bad.output, HasSubstr(message)) << args << "\n" << bad.output;
+    EXPECT_EQ(test::folder_entries(in.dir.path), before) << args;
+    EXPECT_EQ(test::folder_entries(frames), frames_before) << args;
+    EXPECT_EQ(read_bytes(frames / "bend_01.obj"), "precious frame\n") << args;
+  }
+  // LSE is linear: the steps are allowed (the frames show the motion's way) and said to change nothing.
+  const CliRun lse = cli(in.deform("-m lse --steps 2"));
+  EXPECT_EQ(lse.status, 0) << lse.output;
+  EXPECT_THAT(lse.output, HasSubstr("warning: --steps 2 with -m lse"));
+}
+
 TEST(RobustCli, AnOutputOntoAnInputOrAnotherOutputIsRefused) {
   // These used to succeed: the report replaced the constraints file, the skeleton edges
   // (OBJ text) replaced the input .off mesh, and -o and --report wrote one file twice.

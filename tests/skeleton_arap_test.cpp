@@ -4,6 +4,7 @@
 #include <skelarap/errors.h>
 
 #include <cmath>
+#include <complex>
 #include <set>
 
 using namespace skelarap;
@@ -488,4 +489,53 @@ TEST(SkeletonArap, FanNormalizationKeepsTheFineCapsuleFromStiffening) {
   EXPECT_LT(skel.errors.volume_error, plain.errors.volume_error)
       << "skeleton " << skel.errors.volume_error << " plain " << plain.errors.volume_error;
   EXPECT_LT(skel.errors.edge_error, stiff.errors.edge_error);
+}
+
+TEST(SkeletonArap, StepsFollowATwistThatOneSolveCannotSee) {
+  // The top turned 360 degrees about the axis: its targets are its rest positions, so one
+  // solve gives the rest shape back. In 36 warm-started steps of 10 degrees (deform's
+  // DeformSteps, `skelarap deform --steps 36`) skeleton-ARAP's fans turn with the
+  // skeleton and the middle of the capsule keeps a full twist, half of it there.
+  const Mesh m = make_capsule(1, 8, 16, 24);
+  const ResolvedConstraints c = resolve_constraints(parse_constraints(R"({ "groups": [
+    { "name": "base", "select": { "box": { "min": [-2,-2,-2], "max": [2,2,0] } } },
+    { "name": "top",  "select": { "box": { "min": [-2,-2,8], "max": [2,2,10] } },
+      "rotate": { "axis": [0,0,1], "degrees": 360, "center": [0,0,8] } } ] })"), m.V);
+  const Skeleton skeleton = capsule_skeleton(8);
+  const auto middle_turn_degrees = [&](const Eigen::MatrixX3d& U) {
+    std::complex<double> sum = 0;
+    for (Eigen::Index v = 0; v < m.V.rows(); ++v)
+      if (std::abs(m.V(v, 2) - 4) < 0.3) sum += std::complex<double>(U(v, 0), U(v, 1)) / std::complex<double>(m.V(v, 0), m.V(v, 1));
+    return std::abs(std::arg(sum)) * 180 / M_PI;
+  };
+  const double diagonal = bounding_box_diagonal(m.V);
+  const DeformResult once = deform(m, c, skeleton_options(), iterations(10), &skeleton);
+  EXPECT_LT(test::max_distance(once.U, m.V), 1e-6 * diagonal);
+  EXPECT_EQ(once.steps, 1);
+
+  DeformSteps steps;
+  steps.count = 36;
+  std::vector<int> seen;
+  Eigen::MatrixX3d last;
+  steps.on_step = [&](int k, const Eigen::MatrixX3d& U) { seen.push_back(k), last = U; };
+  const DeformResult stepped = deform(m, c, skeleton_options(), iterations(10), &skeleton, {}, steps);
+  EXPECT_GT(middle_turn_degrees(stepped.U), 90);  // (measured: about 170)
+  EXPECT_GT(test::max_distance(stepped.U, m.V), 0.1 * diagonal);
+  EXPECT_LT(stepped.errors.handle_error, 1e-9 * diagonal);  // on the final targets
+  ASSERT_EQ(seen.size(), 36u);
+  for (int k = 1; k <= 36; ++k) EXPECT_EQ(seen[static_cast<size_t>(k - 1)], k);
+  EXPECT_EQ(last, stepped.U);
+  EXPECT_EQ(stepped.steps, 36);
+  EXPECT_EQ(stepped.solve.iterations, 360);  // the steps' iterations summed
+  EXPECT_THAT(deform_report_json(m, skeleton_options(), iterations(10), stepped), HasSubstr("\"steps\": 36"));
+
+  // What on_step throws reaches the caller; a count out of range is refused.
+  steps.on_step = [](int k, const Eigen::MatrixX3d&) {
+    if (k == 3) throw IoError("frame 3 cannot be written");
+  };
+  EXPECT_THROW(deform(m, c, skeleton_options(), iterations(2), &skeleton, {}, steps), IoError);
+  for (int bad : {0, -1, 100001}) {
+    steps.count = bad;
+    EXPECT_THROW(deform(m, c, skeleton_options(), iterations(2), &skeleton, {}, steps), InvalidInput) << bad;
+  }
 }

@@ -212,10 +212,35 @@ auto naming_the_mesh(const std::string& mesh_path, Step step) {
   }
 }
 
+// `deform --steps N --frames PATTERN`: the handles' motions in N steps, each step's mesh
+// written to PATTERN with its run of '#' in the file name replaced by the step number,
+// zero-padded to the run's length (frames/bend_###.obj: frames/bend_001.obj, ...).
+struct StepArguments {
+  int steps = 1;
+  std::string frames;
+
+  std::string frame_path(int step) const {
+    const fs::path pattern(frames);
+    const std::string name = pattern.filename().string();
+    const size_t end = name.find_last_of('#');
+    if (end == std::string::npos)
+      throw InvalidInput("--frames " + frames + ": the file name needs a run of # for the step number (e.g. frames/bend_###.obj)");
+    size_t begin = end;
+    while (begin > 0 && name[begin - 1] == '#') --begin;
+    std::string number = std::to_string(step);
+    if (number.size() < end + 1 - begin) number.insert(0, end + 1 - begin - number.size(), '0');
+    return (pattern.parent_path() / (name.substr(0, begin) + number + name.substr(end + 1))).string();
+  }
+};
+
 int run_deform(const std::string& mesh_path, const std::string& constraints_path, const MethodArguments& args,
-               const std::string& out_path, const std::string& report_path, const std::string& skeleton_out,
-               bool progress_forced) {
+               const StepArguments& stepping, const std::string& out_path, const std::string& report_path,
+               const std::string& skeleton_out, bool progress_forced) {
   const DeformOptions options = args.options();
+  std::vector<std::string> frame_paths;
+  if (!stepping.frames.empty())
+    for (int k = 1; k <= stepping.steps; ++k) frame_paths.push_back(stepping.frame_path(k));
+  if (!frame_paths.empty()) check_mesh_output_name(frame_paths.front());  // (one extension for all)
   if (!skeleton_out.empty() && options.method != Method::SkeletonArap)
     throw InvalidInput("--skeleton-edges needs -m skeleton-arap (the other methods have no skeleton edges)");
   check_line_set_name(skeleton_out, "skeleton edges output");
@@ -224,8 +249,10 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
       mesh_input_files(mesh_path) +
       std::vector<RunFile>{{constraints_path, "constraints file"}, {skeleton_spec_file(args.skeleton_path), "skeleton file"}};
   const auto outputs = [&](const MeshFile& mesh) {
-    return mesh_output_files(out_path, "output mesh", mesh) +
-           std::vector<RunFile>{{report_path, "report"}, {skeleton_out, "skeleton edges output"}};
+    std::vector<RunFile> files = mesh_output_files(out_path, "output mesh", mesh) +
+                                 std::vector<RunFile>{{report_path, "report"}, {skeleton_out, "skeleton edges output"}};
+    for (const std::string& frame : frame_paths) files = files + mesh_output_files(frame, "frame", mesh);
+    return files;
   };
   check_run_files(inputs, outputs(MeshFile{}));  // the companions that the names decide (a .gltf's .bin)
   if (!args.skeleton_path.empty() && options.method != Method::SkeletonArap)
@@ -235,6 +262,9 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
     warn_unused(args.two_way_flags_given, "one-way coupling has no axis edges and no Poisson ratio (--coupling two-way)");
   if (options.volume == VolumeConstraint::Off) warn_unused(args.volume_flags_given, "there is no volume constraint (--volume)");
   if (options.method == Method::Lse) warn_unused(args.iteration_flags_given, "-m lse is one linear solve, not iterations");
+  if (options.method == Method::Lse && stepping.steps > 1)
+    std::cerr << "warning: --steps " << stepping.steps << " with -m lse: the method is linear, so every step gives what one would "
+                 "(the frames are the motion's steps, the result is the same)\n";
   Progress progress(progress_forced);
   progress.begin("reading " + mesh_path);  // shown with --progress only: the size is not known yet
   const MeshFile file = read_mesh(mesh_path);
@@ -267,14 +297,22 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
                    "weights, ordering and factorization" + (lse ? ", the solve)" : ")"));
     so.progress = [&](int it, double energy) { progress.iteration(it, so.iterations, energy); };
   }
+  OutputTransaction written;  // a later output that fails takes the earlier ones back (frames included)
+  DeformSteps steps;
+  steps.count = stepping.steps;
+  if (!frame_paths.empty())
+    steps.on_step = [&](int k, const Eigen::MatrixX3d& U) {
+      const std::string& frame = frame_paths[static_cast<size_t>(k - 1)];
+      written.will_write(files_written_by_write_mesh(frame, file));
+      write_mesh(frame, file, U);
+    };
   const DeformResult result = naming_the_mesh(mesh_path, [&] {
     return deform(file.mesh, constraints, options, so, options.method == Method::SkeletonArap ? &skeleton : nullptr,
-                  args.skeleton_options());
+                  args.skeleton_options(), steps);
   });
   progress.end_iterations();
   print_warnings(result.all_warnings());
   const json report = json::parse(deform_report_json(file.mesh, options, so, result));
-  OutputTransaction written;  // a later output that fails takes the earlier ones back
   if (!out_path.empty()) {
     if (progress.on()) progress.begin("writing " + out_path);
     written.will_write(files_written_by_write_mesh(out_path, file));
@@ -510,6 +548,13 @@ int main(int argc, char** argv) {
   deform_cmd->add_option("--report", report_path, "write the report JSON here");
   deform_cmd->add_option("--skeleton-edges", skeleton_out, "write the skeleton points and edges as an OBJ line set");
   args.add_to(deform_cmd);
+  StepArguments stepping;
+  deform_cmd->add_option("--steps", stepping.steps,
+                         "reach the targets in N steps of the motions, each -n iterations warm-started from the last (as a drag does)")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 100000));
+  deform_cmd->add_option("--frames", stepping.frames,
+                         "write each step's mesh here, the run of # in the name replaced by the step number (frames/bend_###.obj)");
   bool progress = false;
   deform_cmd->add_flag("--progress", progress,
                        "print each step (reading, set-up, iterations, writing) and its time on stderr, also when it is not a terminal");
@@ -568,7 +613,7 @@ int main(int argc, char** argv) {
   try {
     app.parse(argc, argv);
     if (*deform_cmd) args.note_given_flags(deform_cmd);
-    if (*deform_cmd) return run_deform(mesh_path, constraints_path, args, out_path, report_path, skeleton_out, progress);
+    if (*deform_cmd) return run_deform(mesh_path, constraints_path, args, stepping, out_path, report_path, skeleton_out, progress);
     if (*info_cmd) return run_info(mesh_path, info_json);
     if (*convert_cmd) return run_convert(mesh_path, out_path);
     if (*skel_cmd) return run_skeleton_edges(mesh_path, args.skeleton_path, args, out_path);

@@ -65,6 +65,9 @@ struct Motion {
   Eigen::Vector3d translate = Eigen::Vector3d::Zero();
   /// Applies the motion to a point.
   Eigen::Vector3d apply(const Eigen::Vector3d& x) const;
+  /// Applies a fraction t of it: the rotation by t × its angle about the same centre,
+  /// then t × the translation (t = 1: apply; t = 0: x). A 360° turn goes round once.
+  Eigen::Vector3d apply_part(const Eigen::Vector3d& x, double t) const;
 };
 
 struct ConstraintGroup {
@@ -91,7 +94,16 @@ struct ResolvedConstraints {
   Eigen::MatrixX3d targets;     ///< #vertices x 3
   std::vector<int> group;       ///< group index per constrained vertex
   std::vector<int> group_sizes; ///< vertices selected per group
+  /// Per group, its motion with a bone centre resolved (none: an anchor), for
+  /// targets_part_way. Empty for constraints made in code from vertices and targets.
+  std::vector<std::optional<Motion>> motions;
 };
+
+/// The targets a fraction t ∈ [0, 1] of the way: each constrained vertex moved by t of its
+/// group's motion (Motion::apply_part), or, without recorded motions, on the straight line
+/// from its rest position in `V` to its target. t = 1 gives `targets` exactly. Throws
+/// InvalidInput when t is outside [0, 1] or a constrained vertex is not a row of V.
+Eigen::MatrixX3d targets_part_way(const ResolvedConstraints& constraints, const Eigen::MatrixX3d& V, double t);
 
 /// Selects the vertices of every group on the rest positions `V` and computes their
 /// targets. `skin` (skin_weights of the mesh file; may be null) serves the bone

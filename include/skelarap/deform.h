@@ -9,6 +9,8 @@
 #include <skelarap/metrics.h>
 #include <skelarap/skeleton.h>
 
+#include <functional>
+
 namespace skelarap {
 
 struct DeformResult {
@@ -16,6 +18,7 @@ struct DeformResult {
   SolveReport solve;
   DeformationErrors errors;
   double setup_seconds = 0;            ///< correlation + weights + factorization
+  int steps = 1;                       ///< DeformSteps::count
   // Skeleton methods only:
   SkeletonEdges skeleton;              ///< the correlation used
   Eigen::MatrixX3d skeleton_positions; ///< #S x 3 deformed skeleton points
@@ -39,11 +42,28 @@ struct DeformResult {
   }
 };
 
+/// Reaching the targets in steps, as a drag in the editor does: the handles move a
+/// fraction k / count of their motions at step k (targets_part_way), and each step is a
+/// solve of solve_options.iterations iterations warm-started from the step before. One
+/// solve from the rest shape takes the targets as positions only, so it cannot tell a turn
+/// of 360° from none (the rest shape) nor 270° from −90°; in steps the shape follows the
+/// motion's way where the method keeps it (skeleton-ARAP keeps a full twist, ARAP's
+/// per-vertex rotations unwind it).
+struct DeformSteps {
+  int count = 1;  ///< 1: one solve from the initial guess (at most 100000)
+  /// Called after each step k = 1..count with its positions (e.g. to write frames). What
+  /// it throws ends deform() and reaches the caller.
+  std::function<void(int step, const Eigen::MatrixX3d& U)> on_step;
+};
+
 /// Deforms `mesh` under `constraints`. `skeleton` is required for
 /// Method::SkeletonArap. Throws what the steps throw (InvalidInput, SolverError).
+/// With steps.count > 1, result.solve is the last step's solve, except `iterations`,
+/// `rejected_steps`, `extrapolation_trials`, `extrapolations` and `seconds`, which sum the
+/// steps (seconds_per_iteration is their quotient); `converged` is the last step's.
 DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, const DeformOptions& options,
                     const SolveOptions& solve_options = {}, const Skeleton* skeleton = nullptr,
-                    const SkeletonOptions& skeleton_options = {});
+                    const SkeletonOptions& skeleton_options = {}, const DeformSteps& steps = {});
 
 /// The report of a deform() call as JSON text, the object `skelarap deform` prints:
 /// method, sizes, iterations, times, volume, volume_error, edge_error, handle_error,

@@ -179,6 +179,36 @@ class Capsule(unittest.TestCase):
                 else:
                     self.assertGreater(turn, 90, label)
 
+    def test_steps_follow_the_motion_of_a_full_turn(self):
+        # deform(steps=36) drags the top round in 36 warm-started steps, as the loop above
+        # does by hand; one step is the rest shape. targets_part_way gives the steps' targets.
+        twist = sk.parse_constraints("""{ "groups": [
+          { "name": "base", "select": { "box": { "min": [-2, -2, -2], "max": [2, 2, 0] } } },
+          { "name": "top", "select": { "box": { "min": [-2, -2, 8], "max": [2, 2, 10] } },
+            "rotate": { "axis": [0, 0, 1], "degrees": 360, "center": [0, 0, 8] } } ] }""")
+        V = self.mesh.V
+        c = twist.resolve(self.mesh)
+        half = sk.targets_part_way(c, V, 0.5)
+        rest = V[c.vertices]
+        top = rest[:, 2] > 1
+        np.testing.assert_allclose(half[top][:, :2], -rest[top][:, :2], atol=1e-12)  # turned 180 degrees
+        np.testing.assert_array_equal(half[~top], rest[~top])
+        np.testing.assert_array_equal(sk.targets_part_way(c, V, 1.0), c.targets)
+        middle = np.abs(V[:, 2] - 4) < 0.3
+        diagonal = np.linalg.norm(V.max(axis=0) - V.min(axis=0))
+        options = dict(skeleton=sk.capsule_skeleton(), method="skeleton-arap", iterations=10)
+        once = sk.deform(self.mesh, twist, **options)
+        self.assertLess(np.linalg.norm(once.U - V, axis=1).max(), 1e-6 * diagonal)
+        stepped = sk.deform(self.mesh, twist, steps=36, **options)
+        ring = np.mean((stepped.U[middle, 0] + 1j * stepped.U[middle, 1]) / (V[middle, 0] + 1j * V[middle, 1]))
+        self.assertGreater(abs(np.degrees(np.angle(ring))), 90)
+        self.assertEqual(stepped.report()["steps"], 36)
+        self.assertEqual(stepped.solve.iterations, 360)
+        with self.assertRaisesRegex(sk.InvalidInput, "steps"):
+            sk.deform(self.mesh, twist, steps=0, **options)
+        with self.assertRaisesRegex(sk.InvalidInput, r"\[0, 1\]"):
+            sk.targets_part_way(c, V, 2.0)
+
     def test_rigid_motion_of_all_constraints_is_rigid(self):
         R = rotation([1, 2, 3], 40)
         t = np.array([0.5, -1.0, 2.0])
