@@ -162,6 +162,28 @@ TEST(Render, LseAndSkeletonArapBendsDiffer) {
   EXPECT_GT(differing_share(rest, skel), 0.02);
 }
 
+TEST(Render, StepsShowTheTwistThatOneSolveCannotSee) {
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_PNG_READER();
+  skelarap::test::TempDir tmp;
+  const fs::path twist = tmp / "twist.json";
+  std::ofstream(twist) << R"({ "groups": [
+    { "name": "base", "select": { "box": { "min": [-2, -2, -2], "max": [2, 2, 0] } } },
+    { "name": "top", "select": { "box": { "min": [-2, -2, 8], "max": [2, 2, 10] } },
+      "rotate": { "axis": [0, 0, 1], "degrees": 360, "center": [0, 0, 8] } } ] })";
+  const std::string common = "render " + quote(files.mesh) + " -c " + quote(twist) + " -s " + quote(files.skeleton) +
+                             " -m skeleton-arap -n 10 --size 400x300 --view iso --wireframe";
+  EXPECT_RENDERED(cli("render " + quote(files.mesh) + " --size 400x300 --view iso --wireframe -o " + quote(tmp / "rest.png")));
+  EXPECT_RENDERED(cli(common + " -o " + quote(tmp / "once.png")));
+  EXPECT_RENDERED(cli(common + " --steps 36 -o " + quote(tmp / "steps.png")));
+  const Png rest = read_png(tmp / "rest.png"), once = read_png(tmp / "once.png"), steps = read_png(tmp / "steps.png");
+  ASSERT_TRUE(rest.ok() && once.ok() && steps.ok());
+  EXPECT_LT(differing_share(rest, once), 0.001);  // one solve: the rest shape
+  EXPECT_GT(differing_share(rest, steps), 0.01);  // in steps: twisted
+  EXPECT_EQ(cli(common + " --steps 0 -o " + quote(tmp / "bad.png")).status, 1);
+}
+
 TEST(Render, PrintsTheDeformationsWarningsAsDeformDoes) {
   // render deformed the mesh and dropped the report's warnings: a U-turn that LSE pinches
   // and folds (the report's folded_edges) rendered with exit 0 and only "wrote ...".

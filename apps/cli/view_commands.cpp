@@ -56,6 +56,9 @@ void add_view_commands(CLI::App& app) {
   r->add_option("-n,--iterations", render->iterations, "local-global iterations")
       ->capture_default_str()
       ->check(skelarap::cli::non_negative_integer());
+  r->add_option("--steps", render->steps, "reach the targets in N steps of the motions, as deform --steps does")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 100000));
   r->add_option("--coupling", render->coupling, "skeleton coupling: two-way | one-way")->capture_default_str();
   r->add_option("--skeleton-weight", render->skeleton_weight, "lambda, the factor on skeleton edge weights")
       ->capture_default_str()

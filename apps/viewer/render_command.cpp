@@ -75,7 +75,8 @@ Panel make_panel(const Inputs& in, const RenderRequest& r, Method method, bool d
   const bool solved_here = found == done.end();
   if (solved_here)
     found = done.emplace(method, deform(mesh, *in.constraints, options, solve,
-                                        method == Method::SkeletonArap ? &*in.skeleton : nullptr, r.skeleton_options))
+                                        method == Method::SkeletonArap ? &*in.skeleton : nullptr, r.skeleton_options,
+                                        DeformSteps{r.steps, {}}))
                 .first;
   const DeformResult& result = found->second;
   panel.U = result.U;

@@ -15,6 +15,7 @@ struct RenderRequest {
   std::string mesh, constraints, skeleton, output;
   std::string method = "arap";
   int iterations = 10;
+  int steps = 1;  ///< the motions in this many warm-started steps (deform's DeformSteps)
   std::string coupling = "two-way";
   double skeleton_weight = DeformOptions{}.skeleton_weight;
   std::string volume = "off";

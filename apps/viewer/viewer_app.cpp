@@ -169,6 +169,8 @@ class Viewer final : public ScriptControl {
   void edit(F&& action);
   void record(EditState before);  // an undo step back to `before`, if the groups changed
   void restore(EditState state);
+  // undo (from the undo list to the redo list) or redo (the other way).
+  void step_through_history(std::vector<EditState>& from, std::vector<EditState>& to, const char* when_empty);
   void push_options();
   void update_colors();
   void update_overlay();
@@ -451,20 +453,15 @@ void Viewer::restore(EditState state) {
   else push_constraints();
 }
 
-void Viewer::undo() {
-  if (undo_.empty()) throw InvalidInput("nothing to undo");
-  EditState previous = std::move(undo_.back());
-  undo_.pop_back();
-  redo_.push_back({groups_, current_});
-  restore(std::move(previous));
-}
+void Viewer::undo() { step_through_history(undo_, redo_, "nothing to undo"); }
+void Viewer::redo() { step_through_history(redo_, undo_, "nothing to redo"); }
 
-void Viewer::redo() {
-  if (redo_.empty()) throw InvalidInput("nothing to redo");
-  EditState next = std::move(redo_.back());
-  redo_.pop_back();
-  undo_.push_back({groups_, current_});
-  restore(std::move(next));
+void Viewer::step_through_history(std::vector<EditState>& from, std::vector<EditState>& to, const char* when_empty) {
+  if (from.empty()) throw InvalidInput(when_empty);
+  EditState state = std::move(from.back());
+  from.pop_back();
+  to.push_back({groups_, current_});
+  restore(std::move(state));
 }
 
 void Viewer::collect_constraints(std::vector<int>& vertices, Eigen::MatrixX3d& targets) const {
