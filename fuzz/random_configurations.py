@@ -87,7 +87,7 @@ def one_shot(mesh, skeleton):
     o = method_options()
     r = sk.deform(mesh, sk.parse_constraints(json.dumps({"groups": groups})),
                   skeleton if o["method"] == "skeleton-arap" else None, iterations=rng.choice([0, 1, 3, 10]),
-                  anderson=rng.choice([0, 4, 8]) if o["method"] != "lse" else 4, **o)
+                  anderson=rng.choice([0, 4, 8]) if o["method"] != "lse" else 4, steps=rng.choice([1, 1, 4]), **o)
     return np.asarray(r.U), o
 
 

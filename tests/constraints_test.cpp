@@ -301,7 +301,7 @@ TEST(Constraints, TargetsPartWayFollowTheMotions) {
   // Made in code (no motions): the straight line from rest to target.
   ResolvedConstraints code;
   code.vertices = {0, 5};
-  code.targets = m.V({0, 5}, Eigen::placeholders::all);
+  code.targets = m.V({0, 5}, Eigen::all);
   code.targets.row(1) += Eigen::RowVector3d(4, 0, 0);
   const Eigen::MatrixX3d quarter = targets_part_way(code, m.V, 0.25);
   EXPECT_NEAR((quarter.row(1) - m.V.row(5) - Eigen::RowVector3d(1, 0, 0)).norm(), 0.0, 1e-14);
