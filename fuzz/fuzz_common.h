@@ -281,6 +281,22 @@ inline void check_resolved(const ConstraintSet& set, const ResolvedConstraints& 
   }
 }
 
+// targets_part_way (deform's steps): the whole way is the targets to the bit, no way the
+// rest positions (up to the rounding of R(0)(x − c) + c), and every step finite.
+inline void check_part_way(const ConstraintSet& set, const ResolvedConstraints& rc, const Mesh& m) {
+  FUZZ_CHECK(rc.motions.size() == set.groups.size());
+  FUZZ_CHECK(targets_part_way(rc, m.V, 1.0) == rc.targets);
+  const Eigen::MatrixX3d start = targets_part_way(rc, m.V, 0.0);
+  for (std::size_t k = 0; k < rc.vertices.size(); ++k) {
+    const Eigen::Vector3d p = m.V.row(rc.vertices[k]).transpose();
+    const std::optional<Motion>& motion = rc.motions[static_cast<std::size_t>(rc.group[k])];
+    const double scale = 1 + p.norm() + (motion && motion->rotate ? motion->rotate->center.norm() : 0.0);
+    if (!std::isfinite(scale) || scale > 1e100) continue;
+    FUZZ_CHECK((start.row(static_cast<Eigen::Index>(k)).transpose() - p).norm() <= 1e-12 * scale);
+  }
+  for (const double t : {0.25, 0.5, 0.999}) FUZZ_CHECK(targets_part_way(rc, m.V, t).allFinite());
+}
+
 inline int run_constraints(const std::uint8_t* data, std::size_t size) {
   const std::string text(reinterpret_cast<const char*>(data), size);
   ConstraintSet set;
@@ -306,6 +322,7 @@ inline int run_constraints(const std::uint8_t* data, std::size_t size) {
     return 0;
   }
   check_resolved(set, rc, m);
+  check_part_way(set, rc, m);
 
   const double scale = bounding_box_diagonal(m.V) + rc.targets.cwiseAbs().maxCoeff();
   for (const Method method : {Method::Lse, Method::Arap}) {
