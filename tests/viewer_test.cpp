@@ -775,6 +775,35 @@ TEST(Viewer, UndoAndRedoStepThroughTheGroupEdits) {
 }
 
 
+TEST(Viewer, ATurnIsSavedAsItWasMadeBeyondHalfATurn) {
+  // The rotation matrix alone says at most 180 degrees: 300 degrees were saved as 60 the
+  // other way, which `deform --steps` then turned the short way round.
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_DISPLAY();
+  skelarap::test::TempDir tmp;
+  const std::string d = tmp.path.string() + "/";
+  const std::string script = "select-box anchors 0 430 640 480\n"
+                             "new-group top\n"
+                             "select-box top 0 0 640 50\n"
+                             "rotate top 200\nrotate top 100\n"
+                             "save-constraints " + d + "turned.json\n"
+                             "load-constraints " + d + "turned.json\n"
+                             "save-constraints " + d + "again.json\n"
+                             "rotate top 60\n"  // a whole turn: the positions are the rest ones, the turn is kept
+                             "save-constraints " + d + "whole.json\n"
+                             "quit\n";
+  EXPECT_VIEWED(view_script(quote(files.mesh), script, tmp.path));
+  const skelarap::ConstraintSet turned = skelarap::read_constraints(tmp / "turned.json");
+  ASSERT_EQ(turned.groups.size(), 2u);
+  ASSERT_TRUE(turned.groups[1].motion && turned.groups[1].motion->rotate);
+  EXPECT_NEAR(std::abs(turned.groups[1].motion->rotate->degrees), 300, 1e-9);
+  EXPECT_EQ(file_bytes(tmp / "again.json"), file_bytes(tmp / "turned.json"));  // loaded as saved
+  const skelarap::ConstraintSet whole = skelarap::read_constraints(tmp / "whole.json");
+  ASSERT_TRUE(whole.groups[1].motion && whole.groups[1].motion->rotate);
+  EXPECT_NEAR(std::abs(whole.groups[1].motion->rotate->degrees), 360, 1e-9);
+}
+
 TEST(Viewer, ScriptOutputsNeverReplaceAnInput) {
   // `screenshot victim.obj` replaced the loaded mesh with PNG data, `save-constraints
   // victim.obj` with JSON, a screenshot named after the script replaced the script, and

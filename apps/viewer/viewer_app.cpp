@@ -39,7 +39,6 @@ using Eigen::Vector3f;
 const Vector3f kAnchorColor(0.85f, 0.22f, 0.20f);
 const Vector3f kHandleColors[] = {{0.96f, 0.74f, 0.10f}, {0.22f, 0.68f, 0.32f}, {0.18f, 0.62f, 0.88f},
                                   {0.72f, 0.32f, 0.80f}, {0.96f, 0.48f, 0.16f}, {0.10f, 0.75f, 0.70f}};
-constexpr float kPi = 3.14159265f;
 
 /// An anchor group (held in place) or a handle group, moved by x' = R (x − c) + c + t
 /// (the constraint files' rotate-then-translate, with c the rotation centre).
@@ -52,10 +51,28 @@ struct Group {
   Vector3d center = Vector3d::Zero();
   std::string center_bone;  // the bone whose origin `center` is (loaded constraints), saved by name
   std::optional<Vector3d> pivot;  // rest position to rotate about (a bone's joint), else the centroid
+  // The turn as it was made, about one axis by any angle, for saving: R alone says at most
+  // 180 degrees, and a 270-degree twist saved from it came back from `deform --steps` as
+  // 90 degrees the other way. Unset once turns about different axes compose.
+  struct Turn {
+    Vector3d axis;  // unit
+    double degrees = 0;
+    bool operator==(const Turn&) const = default;
+  };
+  std::optional<Turn> turn;
   Vector3f color = kAnchorColor;
 
   Vector3d apply(const Vector3d& x) const { return anchor ? x : Vector3d(R * (x - center) + center + t); }
-  bool moved() const { return !anchor && (!R.isIdentity(1e-12) || t.norm() > 0); }
+  bool moved() const { return !anchor && (!R.isIdentity(1e-12) || t.norm() > 0 || (turn && turn->degrees != 0)); }
+  // Rd = the rotation by `degrees` about the unit `axis`, composed onto R: the turn goes on
+  // about the same axis (or its opposite), else it is no longer one turn.
+  void add_turn(const Vector3d& axis, double degrees) {
+    const bool first = !turn && R.isIdentity(1e-12);
+    if (first) turn = Turn{axis, degrees};
+    else if (turn && turn->axis.dot(axis) > 1 - 1e-9) turn->degrees += degrees;
+    else if (turn && turn->axis.dot(axis) < -(1 - 1e-9)) turn->degrees -= degrees;
+    else turn.reset();
+  }
   bool operator==(const Group&) const = default;
 };
 
@@ -562,8 +579,10 @@ void Viewer::rotate(const std::string& group, float degrees) {
   // Rotate the moved group about its moved pivot (a bone's joint) or centroid m:
   // R <- Rd R, t <- Rd (c + t − m) + m − c.
   const Vector3d m = g.pivot ? g.apply(*g.pivot) : moved_centroid(g);
-  const Eigen::Matrix3d Rd = Eigen::AngleAxisd(degrees * kPi / 180, camera_.back().cast<double>()).toRotationMatrix();
+  const Vector3d axis = camera_.back().cast<double>().normalized();
+  const Eigen::Matrix3d Rd = Eigen::AngleAxisd(double(degrees) * std::numbers::pi / 180, axis).toRotationMatrix();
   edit([&] {
+    g.add_turn(axis, degrees);
     g.R = Rd * g.R;
     g.t = Rd * (g.center + g.t - m) + m - g.center;
   });
@@ -625,7 +644,9 @@ void Viewer::save_constraints(const fs::path& path) {
       motion.translate = g.t;
       const Eigen::AngleAxisd aa(g.R);
       // A bone's name as the centre stays a name: `skelarap deform` resolves it to the same origin.
-      if (std::abs(aa.angle()) > 1e-12)
+      if (g.turn && g.turn->degrees != 0)  // the turn as made (R is the same rotation)
+        motion.rotate = Rotation{g.turn->axis, g.turn->degrees, g.center, g.center_bone};
+      else if (std::abs(aa.angle()) > 1e-12)
         motion.rotate = Rotation{aa.axis(), aa.angle() * 180 / std::numbers::pi, g.center, g.center_bone};
       out.motion = motion;
     }
@@ -663,6 +684,7 @@ void Viewer::load_constraints(const fs::path& path) {
       g.t = motion->translate;
       if (motion->rotate) {
         g.R = Eigen::AngleAxisd(motion->rotate->degrees * std::numbers::pi / 180, motion->rotate->axis.normalized()).toRotationMatrix();
+        g.turn = Group::Turn{motion->rotate->axis.normalized(), motion->rotate->degrees};
         g.center = motion->rotate->center;
         if (const std::string& bone = motion->rotate->center_bone; !bone.empty()) {
           // A bone's name: its bind-pose origin, as resolve_constraints takes it (which
@@ -919,6 +941,7 @@ void Viewer::draw_panel() {
         edit([&] {
           groups_[current_].R.setIdentity();
           groups_[current_].t.setZero();
+          groups_[current_].turn.reset();
         });
         push_targets();
       }
