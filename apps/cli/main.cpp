@@ -154,7 +154,7 @@ class Progress {
   Progress(const Progress&) = delete;
   Progress& operator=(const Progress&) = delete;
   // Decided once the size of the run is known.
-  void decide(long vertices, int iterations) {
+  void decide(long vertices, long iterations) {
     on_ = forced_ || (terminal_ && (iterations >= 20 || vertices >= kLongRunVertices));
   }
   bool on() const { return on_; }
@@ -182,11 +182,13 @@ class Progress {
     std::fprintf(stderr, " done (%.2f s)\n", seconds());
     open_ = false;
   }
-  void iteration(int it, int iterations, double energy) {
+  // `step` (of `steps`, --steps) is named when there are several.
+  void iteration(int it, int iterations, double energy, int step = 1, int steps = 1) {
     if (open_) done();  // the set-up ends where the first iteration starts
     // A terminal's line is rewritten in place; a file or pipe gets one line per iteration.
-    std::fprintf(stderr, terminal_ ? "\riteration %d/%d  energy %.6g   " : "iteration %d/%d  energy %.6g\n", it + 1,
-                 iterations, energy);
+    const std::string of_step = steps > 1 ? "step " + std::to_string(step) + "/" + std::to_string(steps) + "  " : "";
+    std::fprintf(stderr, terminal_ ? "\r%siteration %d/%d  energy %.6g   " : "%siteration %d/%d  energy %.6g\n",
+                 of_step.c_str(), it + 1, iterations, energy);
     if (terminal_) newline_pending_ = true;
   }
   void end_iterations() {
@@ -269,7 +271,7 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
   progress.begin("reading " + mesh_path);  // shown with --progress only: the size is not known yet
   const MeshFile file = read_mesh(mesh_path);
   progress.done();
-  progress.decide(file.mesh.vertex_count(), options.method == Method::Lse ? 0 : args.iterations);
+  progress.decide(file.mesh.vertex_count(), options.method == Method::Lse ? 0 : static_cast<long>(args.iterations) * stepping.steps);
   check_run_files(inputs, outputs(file));  // and those that its scene decides (a .dae's textures)
   print_warnings(file.warnings);
   const ResolvedConstraints constraints = resolve_constraints(read_constraints(constraints_path), file, constraints_path);
@@ -285,6 +287,7 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
     skeleton = load_or_extract_skeleton(args.skeleton_path, file, extraction);  // a MeshError names the file
     progress.done();
   }
+  int step = 1;  // the step under way (--steps)
   SolveOptions so;
   so.iterations = args.iterations;
   so.tolerance = args.tolerance;
@@ -295,17 +298,18 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
                    std::to_string(file.mesh.vertex_count()) + " vertices (" +
                    (options.method == Method::SkeletonArap ? "skeleton correlation, " : "") +
                    "weights, ordering and factorization" + (lse ? ", the solve)" : ")"));
-    so.progress = [&](int it, double energy) { progress.iteration(it, so.iterations, energy); };
+    so.progress = [&](int it, double energy) { progress.iteration(it, so.iterations, energy, step, stepping.steps); };
   }
   OutputTransaction written;  // a later output that fails takes the earlier ones back (frames included)
   DeformSteps steps;
   steps.count = stepping.steps;
-  if (!frame_paths.empty())
-    steps.on_step = [&](int k, const Eigen::MatrixX3d& U) {
-      const std::string& frame = frame_paths[static_cast<size_t>(k - 1)];
-      written.will_write(files_written_by_write_mesh(frame, file));
-      write_mesh(frame, file, U);
-    };
+  steps.on_step = [&](int k, const Eigen::MatrixX3d& U) {
+    step = k + 1;  // (for the progress lines)
+    if (frame_paths.empty()) return;
+    const std::string& frame = frame_paths[static_cast<size_t>(k - 1)];
+    written.will_write(files_written_by_write_mesh(frame, file));
+    write_mesh(frame, file, U);
+  };
   const DeformResult result = naming_the_mesh(mesh_path, [&] {
     return deform(file.mesh, constraints, options, so, options.method == Method::SkeletonArap ? &skeleton : nullptr,
                   args.skeleton_options(), steps);
