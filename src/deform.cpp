@@ -120,28 +120,25 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
     if (steps.on_step) steps.on_step(1, result.U);
   } else {
     SolveReport total;
+    double iteration_seconds = 0;  // the steps' iterations alone, as seconds_per_iteration counts them
     SolveOptions step_options = solve_options;
     for (int k = 1; k <= steps.count; ++k) {
-      const double t = k == steps.count ? 1.0 : double(k) / steps.count;
       step_options.warm_start = k > 1;  // each step goes on from the one before
-      const SolveReport step = deformer.solve(targets_part_way(constraints, mesh.V, t), result.U, step_options);
-      total.iterations += step.iterations;
-      total.rejected_steps += step.rejected_steps;
-      total.extrapolation_trials += step.extrapolation_trials;
-      total.extrapolations += step.extrapolations;
-      total.seconds += step.seconds;
-      if (k == steps.count) {
-        SolveReport last = step;
-        last.iterations = total.iterations;
-        last.rejected_steps = total.rejected_steps;
-        last.extrapolation_trials = total.extrapolation_trials;
-        last.extrapolations = total.extrapolations;
-        last.seconds = total.seconds;
-        last.seconds_per_iteration = total.iterations > 0 ? total.seconds / total.iterations : 0;
-        result.solve = std::move(last);
-      }
+      result.solve = deformer.solve(targets_part_way(constraints, mesh.V, double(k) / steps.count), result.U, step_options);
+      total.iterations += result.solve.iterations;
+      total.rejected_steps += result.solve.rejected_steps;
+      total.extrapolation_trials += result.solve.extrapolation_trials;
+      total.extrapolations += result.solve.extrapolations;
+      total.seconds += result.solve.seconds;
+      iteration_seconds += result.solve.seconds_per_iteration * result.solve.iterations;
       if (steps.on_step) steps.on_step(k, result.U);
     }
+    result.solve.iterations = total.iterations;
+    result.solve.rejected_steps = total.rejected_steps;
+    result.solve.extrapolation_trials = total.extrapolation_trials;
+    result.solve.extrapolations = total.extrapolations;
+    result.solve.seconds = total.seconds;
+    result.solve.seconds_per_iteration = total.iterations > 0 ? iteration_seconds / total.iterations : 0;
   }
   result.errors = measure_deformation(mesh, result.U, constraints.vertices, constraints.targets);
   if (const FoldedEdges& folded = result.errors.folded; folded.count > 0)
