@@ -15,6 +15,7 @@
 
 #include <algorithm>
 #include <array>
+#include <complex>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
@@ -121,6 +122,16 @@ bool read_png_available() {
 #endif
 }
 
+// The capsule's top turned 360 degrees about its axis (its targets: its rest positions).
+fs::path write_twist360(const fs::path& dir) {
+  const fs::path twist = dir / "twist.json";
+  std::ofstream(twist) << R"({ "groups": [
+    { "name": "base", "select": { "box": { "min": [-2, -2, -2], "max": [2, 2, 0] } } },
+    { "name": "top", "select": { "box": { "min": [-2, -2, 8], "max": [2, 2, 10] } },
+      "rotate": { "axis": [0, 0, 1], "degrees": 360, "center": [0, 0, 8] } } ] })";
+  return twist;
+}
+
 }  // namespace
 
 TEST(Render, RestCapsuleHasTheSizeAndASaneCoverage) {
@@ -167,11 +178,7 @@ TEST(Render, StepsShowTheTwistThatOneSolveCannotSee) {
   REQUIRE_CAPSULE(files);
   REQUIRE_PNG_READER();
   skelarap::test::TempDir tmp;
-  const fs::path twist = tmp / "twist.json";
-  std::ofstream(twist) << R"({ "groups": [
-    { "name": "base", "select": { "box": { "min": [-2, -2, -2], "max": [2, 2, 0] } } },
-    { "name": "top", "select": { "box": { "min": [-2, -2, 8], "max": [2, 2, 10] } },
-      "rotate": { "axis": [0, 0, 1], "degrees": 360, "center": [0, 0, 8] } } ] })";
+  const fs::path twist = write_twist360(tmp.path);
   const std::string common = "render " + quote(files.mesh) + " -c " + quote(twist) + " -s " + quote(files.skeleton) +
                              " -m skeleton-arap -n 10 --size 400x300 --view iso --wireframe";
   EXPECT_RENDERED(cli("render " + quote(files.mesh) + " --size 400x300 --view iso --wireframe -o " + quote(tmp / "rest.png")));
@@ -774,7 +781,6 @@ TEST(Viewer, UndoAndRedoStepThroughTheGroupEdits) {
   }
 }
 
-
 TEST(Viewer, ATurnIsSavedAsItWasMadeBeyondHalfATurn) {
   // The rotation matrix alone says at most 180 degrees: 300 degrees were saved as 60 the
   // other way, which `deform --steps` then turned the short way round.
@@ -802,6 +808,45 @@ TEST(Viewer, ATurnIsSavedAsItWasMadeBeyondHalfATurn) {
   const skelarap::ConstraintSet whole = skelarap::read_constraints(tmp / "whole.json");
   ASSERT_TRUE(whole.groups[1].motion && whole.groups[1].motion->rotate);
   EXPECT_NEAR(std::abs(whole.groups[1].motion->rotate->degrees), 360, 1e-9);
+}
+
+TEST(Viewer, DragInFollowsTheMotionsAsDeformStepsDoes) {
+  // Loaded, a 360-degree turn of the top is its rest positions: the editor showed the rest
+  // shape. drag-in takes the handles there in steps, and skeleton-ARAP keeps the twist.
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_DISPLAY();
+  skelarap::test::TempDir tmp;
+  const fs::path twist = write_twist360(tmp.path);
+  const std::string d = tmp.path.string() + "/";
+  const std::string script = "wait-converged\nsave-mesh " + d + "loaded.obj\n"
+                             "drag-in 24\nwait-converged\nsave-mesh " + d + "dragged.obj\n"
+                             "save-constraints " + d + "saved.json\nquit\n";
+  EXPECT_VIEWED(view_script(quote(files.mesh) + " -c " + quote(twist) + " -s " + quote(files.skeleton) + " -m skeleton-arap",
+                            script, tmp.path));
+  const skelarap::Mesh rest = skelarap::read_mesh(files.mesh).mesh;
+  const skelarap::Mesh loaded = skelarap::read_mesh(tmp / "loaded.obj").mesh, dragged = skelarap::read_mesh(tmp / "dragged.obj").mesh;
+  const double diagonal = skelarap::bounding_box_diagonal(rest.V);
+  EXPECT_LT(skelarap::test::max_distance(loaded.V, rest.V), 1e-3 * diagonal);
+  std::complex<double> ring = 0;
+  for (Eigen::Index v = 0; v < rest.V.rows(); ++v)
+    if (std::abs(rest.V(v, 2) - 4) < 0.3)
+      ring += std::complex<double>(dragged.V(v, 0), dragged.V(v, 1)) / std::complex<double>(rest.V(v, 0), rest.V(v, 1));
+  EXPECT_GT(std::abs(std::arg(ring)) * 180 / M_PI, 90);
+  // The motions are unchanged by the drag-in: the file saved is the one loaded.
+  const skelarap::ConstraintSet saved = skelarap::read_constraints(tmp / "saved.json");
+  ASSERT_EQ(saved.groups.size(), 2u);
+  ASSERT_TRUE(saved.groups[1].motion && saved.groups[1].motion->rotate);
+  EXPECT_NEAR(saved.groups[1].motion->rotate->degrees, 360, 1e-9);
+
+  for (const auto& [lines, message] : {std::pair<std::string, std::string>{"drag-in 0\n", "1 to 10000 steps"},
+                                       {"drag-in 5\n", "nothing to drag in"}}) {
+    const CliRun bad = view_script(quote(files.mesh), lines + "quit\n", tmp.path);
+    if (bad.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << bad.output;
+    EXPECT_NE(bad.status, 0) << lines;
+    EXPECT_THAT(bad.output, ::testing::HasSubstr("line 1 (drag-in)")) << bad.output;
+    EXPECT_THAT(bad.output, ::testing::HasSubstr(message)) << bad.output;
+  }
 }
 
 TEST(Viewer, ScriptOutputsNeverReplaceAnInput) {

@@ -191,6 +191,9 @@ void ScriptRunner::execute(const ScriptCommand& c, ScriptControl& control) {
   } else if (c.name == "save-mesh") {
     expect_args(c, 1);
     control.save_mesh(a[0]);
+  } else if (c.name == "drag-in") {
+    expect_args(c, 1);
+    control.drag_in(parse_integer(a[0]));
   } else if (c.name == "undo" || c.name == "redo") {
     expect_args(c, 0);
     c.name == "undo" ? control.undo() : control.redo();

@@ -26,6 +26,9 @@
 ///   save-constraints PATH          load-constraints PATH      save-mesh PATH
 ///   undo                           redo     (the group edits above, as Ctrl+Z and Ctrl+Y do:
 ///                                  each line is one step; an error when there is none)
+///   drag-in N                      take the handles from rest along their motions in N steps,
+///                                  each settled before the next (deform --steps); wait-converged
+///                                  waits for the last
 ///   quit
 /// The anchor set made at start-up is the group "anchors". A setting line waits for the
 /// core to check the setting, alone and with the others, and fails there: the ranges are
@@ -92,6 +95,10 @@ class ScriptControl {
   /// constraints) / makes it again. \throw InvalidInput when there is none.
   virtual void undo() = 0;
   virtual void redo() = 0;
+  /// Takes the handle groups from rest along their motions in `steps` steps (1 to 10000),
+  /// each settled before the next, as `deform --steps` does; deformation_idle() is false
+  /// until the last has settled. An edit meanwhile takes them the whole way first.
+  virtual void drag_in(int steps) = 0;
   virtual void quit() = 0;
 };
 

@@ -73,6 +73,15 @@ struct Group {
     else if (turn && turn->axis.dot(axis) < -(1 - 1e-9)) turn->degrees -= degrees;
     else turn.reset();
   }
+  // A fraction f of the motion (drag-in, as deform --steps' targets_part_way takes the
+  // saved motion): the turn by f of its angle about the centre, then f of the translation.
+  Vector3d apply_part(const Vector3d& x, double f) const {
+    if (anchor || f >= 1) return apply(x);
+    const Eigen::AngleAxisd matrix_turn(R);
+    const Vector3d axis = turn ? turn->axis : matrix_turn.axis();
+    const double radians = f * (turn ? turn->degrees * std::numbers::pi / 180 : matrix_turn.angle());
+    return Eigen::AngleAxisd(radians, axis) * (x - center) + center + f * t;
+  }
   bool operator==(const Group&) const = default;
 };
 
@@ -85,6 +94,8 @@ struct EditState {
 
 /// Edits that can be undone; the oldest are forgotten beyond this many.
 constexpr size_t kMaxUndoSteps = 100;
+/// drag-in's bound (each step settles before the next).
+constexpr int kMaxDragInSteps = 10000;
 
 enum class Tool { Camera, Brush, Box, Move, Rotate };
 
@@ -168,6 +179,7 @@ class Viewer final : public ScriptControl {
   std::string deformation_error() override { return frame_.error; }
   void undo() override;
   void redo() override;
+  void drag_in(int steps) override;
   void quit() override { quit_ = true; }
 
  private:
@@ -186,6 +198,7 @@ class Viewer final : public ScriptControl {
   void edit(F&& action);
   void record(EditState before);  // an undo step back to `before`, if the groups changed
   void restore(EditState state);
+  void finish_drag_in();  // an edit during a drag-in takes the handles to the whole way first
   // undo (from the undo list to the redo list) or redo (the other way).
   void step_through_history(std::vector<EditState>& from, std::vector<EditState>& to, const char* when_empty);
   void push_options();
@@ -236,6 +249,12 @@ class Viewer final : public ScriptControl {
   int current_ = 0;
   std::vector<EditState> undo_, redo_;
   std::optional<EditState> stroke_start_;  // the groups before the open mouse stroke (brush, move, rotate)
+  // drag_in(): the handles at step/steps of their motions, the next step once it settles.
+  struct DragIn {
+    int step = 1, steps = 1;
+  };
+  std::optional<DragIn> drag_in_;
+  int drag_in_steps_ = 20;  // the panel's choice
   DeformOptions options_;
   std::uint64_t options_ticket_ = 0;  // of the newest options sent to the worker
   int iterations_per_step_ = 2;
@@ -437,6 +456,7 @@ void Viewer::assign(int g, const std::vector<int>& vertices, bool add) {
 
 template <class F>
 void Viewer::edit(F&& action) {
+  finish_drag_in();
   if (stroke_start_) return action();
   EditState before{groups_, current_};
   try {
@@ -456,6 +476,7 @@ void Viewer::record(EditState before) {
 }
 
 void Viewer::restore(EditState state) {
+  drag_in_.reset();
   std::vector<int> owner(owner_.size(), -1);
   for (size_t g = 0; g < state.groups.size(); ++g)
     for (int v : state.groups[g].vertices) owner[v] = int(g);
@@ -482,12 +503,28 @@ void Viewer::step_through_history(std::vector<EditState>& from, std::vector<Edit
 }
 
 void Viewer::collect_constraints(std::vector<int>& vertices, Eigen::MatrixX3d& targets) const {
+  const double fraction = drag_in_ ? double(drag_in_->step) / drag_in_->steps : 1.0;
   vertices.clear();
   for (int v = 0; v < int(owner_.size()); ++v)
     if (owner_[v] >= 0) vertices.push_back(v);
   targets.resize(Eigen::Index(vertices.size()), 3);
   for (size_t k = 0; k < vertices.size(); ++k)
-    targets.row(Eigen::Index(k)) = groups_[owner_[vertices[k]]].apply(file_.mesh.V.row(vertices[k]).transpose()).transpose();
+    targets.row(Eigen::Index(k)) = groups_[owner_[vertices[k]]].apply_part(file_.mesh.V.row(vertices[k]).transpose(), fraction).transpose();
+}
+
+void Viewer::drag_in(int steps) {
+  if (steps < 1 || steps > kMaxDragInSteps)
+    throw InvalidInput("drag-in takes 1 to " + std::to_string(kMaxDragInSteps) + " steps, got " + std::to_string(steps));
+  if (std::none_of(groups_.begin(), groups_.end(), [](const Group& g) { return g.moved() && !g.vertices.empty(); }))
+    throw InvalidInput("nothing to drag in: no handle group is moved");
+  drag_in_ = DragIn{1, steps};
+  push_targets();
+}
+
+void Viewer::finish_drag_in() {
+  if (!drag_in_) return;
+  drag_in_.reset();
+  push_targets();  // the whole motions at once
 }
 
 void Viewer::push_constraints() {
@@ -722,7 +759,7 @@ void Viewer::save_mesh(const fs::path& path) {
 }
 
 bool Viewer::deformation_idle() {
-  return live_->idle(frame_.sequence);
+  return !drag_in_ && live_->idle(frame_.sequence);
 }
 
 // --- drawing ----------------------------------------------------------------------
@@ -959,6 +996,13 @@ void Viewer::draw_panel() {
         });
       }
     }
+    if (ImGui::Button(drag_in_ ? "dragging in..." : "drag in")) guarded([&] { drag_in(drag_in_steps_); });
+    if (ImGui::IsItemHovered())
+      ImGui::SetTooltip("take the handles from rest along their motions in steps, each settled before the next\n"
+                        "(as deform --steps; a turn of 360 degrees shows as a twist, not as the rest shape)");
+    ImGui::SameLine();
+    ImGui::SetNextItemWidth(90);
+    ImGui::SliderInt("steps", &drag_in_steps_, 2, 100);
     ImGui::BeginDisabled(undo_.empty() || stroke_start_.has_value());
     if (ImGui::Button("undo")) guarded([&] { undo(); });
     ImGui::EndDisabled();
@@ -1055,6 +1099,10 @@ void Viewer::run_frames() {
       frame_ = std::move(newest);
       renderer_->set_positions(frame_.U);
       overlay_dirty_ = true;
+    }
+    if (drag_in_ && live_->idle(frame_.sequence)) {  // this step settled: the next, or the end
+      if (++drag_in_->step > drag_in_->steps) drag_in_.reset();
+      else push_targets();
     }
     ImGui_ImplOpenGL3_NewFrame();
     ImGui_ImplGlfw_NewFrame();
