@@ -115,30 +115,29 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
   result.warnings = deformer.warnings();
   result.setup_seconds = std::chrono::duration<double>(Clock::now() - start).count();
   result.steps = steps.count;
-  if (steps.count == 1) {
-    result.solve = deformer.solve(constraints.targets, result.U, solve_options);
-    if (steps.on_step) steps.on_step(1, result.U);
-  } else {
-    SolveReport total;
-    double iteration_seconds = 0;  // the steps' iterations alone, as seconds_per_iteration counts them
-    SolveOptions step_options = solve_options;
-    for (int k = 1; k <= steps.count; ++k) {
-      step_options.warm_start = k > 1;  // each step goes on from the one before
-      result.solve = deformer.solve(targets_part_way(constraints, mesh.V, double(k) / steps.count), result.U, step_options);
-      total.iterations += result.solve.iterations;
-      total.rejected_steps += result.solve.rejected_steps;
-      total.extrapolation_trials += result.solve.extrapolation_trials;
-      total.extrapolations += result.solve.extrapolations;
-      total.seconds += result.solve.seconds;
-      iteration_seconds += result.solve.seconds_per_iteration * result.solve.iterations;
-      if (steps.on_step) steps.on_step(k, result.U);
-    }
-    result.solve.iterations = total.iterations;
-    result.solve.rejected_steps = total.rejected_steps;
-    result.solve.extrapolation_trials = total.extrapolation_trials;
-    result.solve.extrapolations = total.extrapolations;
-    result.solve.seconds = total.seconds;
-    result.solve.seconds_per_iteration = total.iterations > 0 ? iteration_seconds / total.iterations : 0;
+  // Step k solves for k / count of the motions (the whole: the targets themselves),
+  // warm-started from step k − 1.
+  SolveReport summed;
+  double iteration_seconds = 0;  // the steps' iterations alone, as seconds_per_iteration counts them
+  SolveOptions step_options = solve_options;
+  for (int k = 1; k <= steps.count; ++k) {
+    step_options.warm_start = solve_options.warm_start || k > 1;
+    result.solve = deformer.solve(targets_part_way(constraints, mesh.V, double(k) / steps.count), result.U, step_options);
+    summed.iterations += result.solve.iterations;
+    summed.rejected_steps += result.solve.rejected_steps;
+    summed.extrapolation_trials += result.solve.extrapolation_trials;
+    summed.extrapolations += result.solve.extrapolations;
+    summed.seconds += result.solve.seconds;
+    iteration_seconds += result.solve.seconds_per_iteration * result.solve.iterations;
+    if (steps.on_step) steps.on_step(k, result.U);
+  }
+  if (steps.count > 1) {  // the report of the last step, with the work of them all
+    result.solve.iterations = summed.iterations;
+    result.solve.rejected_steps = summed.rejected_steps;
+    result.solve.extrapolation_trials = summed.extrapolation_trials;
+    result.solve.extrapolations = summed.extrapolations;
+    result.solve.seconds = summed.seconds;
+    result.solve.seconds_per_iteration = summed.iterations > 0 ? iteration_seconds / summed.iterations : 0;
   }
   result.errors = measure_deformation(mesh, result.U, constraints.vertices, constraints.targets);
   if (const FoldedEdges& folded = result.errors.folded; folded.count > 0)

@@ -73,14 +73,18 @@ struct Group {
     else if (turn && turn->axis.dot(axis) < -(1 - 1e-9)) turn->degrees -= degrees;
     else turn.reset();
   }
-  // A fraction f of the motion (drag-in, as deform --steps' targets_part_way takes the
-  // saved motion): the turn by f of its angle about the centre, then f of the translation.
-  Vector3d apply_part(const Vector3d& x, double f) const {
-    if (anchor || f >= 1) return apply(x);
+  // The motion as the constraint files write it (a handle's; the turn as made where there
+  // is one). Saved, and taken part way by drag-in as deform --steps takes the saved one.
+  Motion motion() const {
+    Motion m;
+    m.translate = t;
     const Eigen::AngleAxisd matrix_turn(R);
-    const Vector3d axis = turn ? turn->axis : matrix_turn.axis();
-    const double radians = f * (turn ? turn->degrees * std::numbers::pi / 180 : matrix_turn.angle());
-    return Eigen::AngleAxisd(radians, axis) * (x - center) + center + f * t;
+    // A bone's name as the centre stays a name: `skelarap deform` resolves it to the same origin.
+    if (turn && turn->degrees != 0)  // (R is the same rotation)
+      m.rotate = Rotation{turn->axis, turn->degrees, center, center_bone};
+    else if (std::abs(matrix_turn.angle()) > 1e-12)
+      m.rotate = Rotation{matrix_turn.axis(), matrix_turn.angle() * 180 / std::numbers::pi, center, center_bone};
+    return m;
   }
   bool operator==(const Group&) const = default;
 };
@@ -508,8 +512,17 @@ void Viewer::collect_constraints(std::vector<int>& vertices, Eigen::MatrixX3d& t
   for (int v = 0; v < int(owner_.size()); ++v)
     if (owner_[v] >= 0) vertices.push_back(v);
   targets.resize(Eigen::Index(vertices.size()), 3);
-  for (size_t k = 0; k < vertices.size(); ++k)
-    targets.row(Eigen::Index(k)) = groups_[owner_[vertices[k]]].apply_part(file_.mesh.V.row(vertices[k]).transpose(), fraction).transpose();
+  // Part way (drag-in): each handle's motion, once per group, by the fraction.
+  std::vector<std::optional<Motion>> part_way(groups_.size());
+  if (fraction < 1)
+    for (size_t g = 0; g < groups_.size(); ++g)
+      if (!groups_[g].anchor) part_way[g] = groups_[g].motion();
+  for (size_t k = 0; k < vertices.size(); ++k) {
+    const int g = owner_[vertices[k]];
+    const Vector3d rest = file_.mesh.V.row(vertices[k]).transpose();
+    const auto& motion = part_way[size_t(g)];
+    targets.row(Eigen::Index(k)) = (motion ? motion->apply_part(rest, fraction) : groups_[g].apply(rest)).transpose();
+  }
 }
 
 void Viewer::drag_in(int steps) {
@@ -676,17 +689,7 @@ void Viewer::save_constraints(const fs::path& path) {
     ConstraintGroup out;
     out.name = g.name;
     out.select.vertices = g.vertices;
-    if (!g.anchor) {
-      Motion motion;
-      motion.translate = g.t;
-      const Eigen::AngleAxisd aa(g.R);
-      // A bone's name as the centre stays a name: `skelarap deform` resolves it to the same origin.
-      if (g.turn && g.turn->degrees != 0)  // the turn as made (R is the same rotation)
-        motion.rotate = Rotation{g.turn->axis, g.turn->degrees, g.center, g.center_bone};
-      else if (std::abs(aa.angle()) > 1e-12)
-        motion.rotate = Rotation{aa.axis(), aa.angle() * 180 / std::numbers::pi, g.center, g.center_bone};
-      out.motion = motion;
-    }
+    if (!g.anchor) out.motion = g.motion();
     set.groups.push_back(out);
   }
   if (set.groups.empty()) throw InvalidInput("nothing to save: no group has vertices");
