@@ -294,6 +294,8 @@ ProtocolRun run(const Mesh& mesh, const ResolvedConstraints& c, const Skeleton& 
                {"factor_nonzeros", d.factor_nonzeros()}, {"solver", Deformer::solver_backend()}};
   if (with_skeleton) {
     line["skeleton_points"] = skeleton_edges.points.rows();
+    line["skeleton_unknowns"] = d.skeleton_unknown_count();
+    line["knot_spacing"] = v.options.knot_spacing;
     line["skeleton_edges"] = skeleton_edges.edges.size();
   }
   Eigen::MatrixX3d U;
@@ -356,7 +358,7 @@ double mean_edge_length(const Mesh& mesh) {
 ExperimentVariant parse_variant(const json& j) {
   static const std::vector<std::string> keys = {"name", "method", "coupling", "skeleton_weight", "fan_normalization", "axis_weight",
                                                 "poisson_ratio", "fan_refresh", "volume", "volume_scale", "volume_refresh", "spacing", "spacing_factor", "rays",
-                                                "joint_points", "initial_guess", "anderson"};
+                                                "joint_points", "initial_guess", "anderson", "knot_spacing"};
   for (const auto& [k, value] : j.items())
     if (std::find(keys.begin(), keys.end(), k) == keys.end()) throw InvalidInput("experiments: unknown variant key \"" + k + "\"");
   ExperimentVariant v;
@@ -368,6 +370,7 @@ ExperimentVariant parse_variant(const json& j) {
   v.options.axis_weight = j.value("axis_weight", v.options.axis_weight);
   v.options.poisson_ratio = j.value("poisson_ratio", v.options.poisson_ratio);
   v.options.fan_refresh = j.value("fan_refresh", v.options.fan_refresh);
+  v.options.knot_spacing = j.value("knot_spacing", v.options.knot_spacing);
   if (j.contains("volume")) v.options.volume = parse_volume_constraint(j["volume"].get<std::string>());
   v.options.volume_scale = j.value("volume_scale", v.options.volume_scale);
   v.options.volume_refresh = j.value("volume_refresh", v.options.volume_refresh);
@@ -381,7 +384,8 @@ ExperimentVariant parse_variant(const json& j) {
 }
 
 /// The default variants: the paper's three methods, the paper's literal one-way
-/// coupling, and the additions beyond the paper (exact volume, axis edges).
+/// coupling, and the additions beyond the paper (exact volume, axis edges, and every
+/// skeleton point its own unknown against the default knots).
 json default_variants() {
   return json::parse(R"([
     {"name": "lse", "method": "lse"},
@@ -389,6 +393,7 @@ json default_variants() {
     {"name": "arap+volume", "method": "arap", "volume": "global"},
     {"name": "skeleton-arap-one-way", "method": "skeleton-arap", "coupling": "one-way"},
     {"name": "skeleton-arap", "method": "skeleton-arap", "coupling": "two-way"},
+    {"name": "skeleton-arap-all-points", "method": "skeleton-arap", "coupling": "two-way", "knot_spacing": 0},
     {"name": "skeleton-arap-nu0", "method": "skeleton-arap", "coupling": "two-way", "poisson_ratio": 0},
     {"name": "skeleton-arap+axis10", "method": "skeleton-arap", "coupling": "two-way", "axis_weight": 10},
     {"name": "skeleton-arap+volume", "method": "skeleton-arap", "coupling": "two-way", "volume": "global"},
@@ -491,6 +496,8 @@ ExperimentRun run_experiment(const Mesh& mesh, const ResolvedConstraints& c, con
     line["axis_weight"] = v.options.axis_weight;
     line["poisson_ratio"] = v.options.poisson_ratio;
     line["fan_refresh"] = v.options.fan_refresh;
+    line["knot_spacing"] = v.options.knot_spacing;
+    line["skeleton_unknowns"] = d.skeleton_unknown_count();
     line["spacing"] = skeleton_edges.spacing;
     line["spacing_vs_mean_edge"] = edge_length > 0 ? skeleton_edges.spacing / edge_length : 0.0;
     line["rays"] = v.skeleton.rays;
@@ -746,7 +753,7 @@ int main(int argc, char** argv) {
   app.add_option("--shared", shared, "the shared folder with bench/")->capture_default_str();
   app.add_option("--volume-refresh", volume_refresh, "volume variants: recompute the direction every N iterations")->capture_default_str();
   app.add_option("--max-vertices", max_vertices, "skip capsules larger than this");
-  app.add_option("--methods", only, "variants to run (lse arap arap-plain skeleton-arap skeleton-arap-one-way arap-volume arap-plain-volume skeleton-arap-volume skeleton-arap-two-bone skeleton-arap-two-bone-per-bone; with --experiments: the variant names)");
+  app.add_option("--methods", only, "variants to run (lse arap arap-plain skeleton-arap skeleton-arap-one-way skeleton-arap-all-points arap-volume arap-plain-volume skeleton-arap-volume skeleton-arap-two-bone skeleton-arap-two-bone-per-bone; with --experiments: the variant names)");
   std::string experiments;
   std::vector<std::string> only_models;
   app.add_option("--experiments", experiments,
@@ -809,6 +816,9 @@ int main(int argc, char** argv) {
   add("arap-plain", Method::Arap, Coupling::TwoWay, VolumeConstraint::Off, false, 0);  // no Anderson acceleration
   add("skeleton-arap", Method::SkeletonArap);
   add("skeleton-arap-one-way", Method::SkeletonArap, Coupling::OneWay);
+  // Every skeleton point its own unknown (no axis knots): what the knots save, same run.
+  add("skeleton-arap-all-points", Method::SkeletonArap);
+  if (!variants.empty() && variants.back().name == "skeleton-arap-all-points") variants.back().options.knot_spacing = 0;
   add("arap-volume", Method::Arap, Coupling::TwoWay, VolumeConstraint::Global);
   // The volume option's own cost per iteration, without Anderson's extra rejections.
   add("arap-plain-volume", Method::Arap, Coupling::TwoWay, VolumeConstraint::Global, false, 0);

@@ -174,7 +174,7 @@ py::array_t<int> edge_array(const std::vector<Edge>& edges) {
 // DeformOptions from the keyword arguments of Deformer() and deform().
 DeformOptions method_options(const std::string& method, const std::string& weights, const std::string& global_step,
                              double constraint_weight, const std::string& coupling, double skeleton_weight,
-                             double fan_normalization, double axis_weight, double poisson_ratio, int fan_refresh,
+                             double fan_normalization, double axis_weight, double poisson_ratio, int fan_refresh, double knot_spacing,
                              const std::string& volume, double volume_scale, int volume_refresh,
                              const std::string& initial_guess, const std::string& free_components) {
   NamedDeformOptions n;
@@ -182,7 +182,7 @@ DeformOptions method_options(const std::string& method, const std::string& weigh
   n.volume = volume, n.initial_guess = initial_guess, n.free_components = free_components;
   n.constraint_weight = constraint_weight, n.skeleton_weight = skeleton_weight;
   n.fan_normalization = fan_normalization, n.axis_weight = axis_weight;
-  n.poisson_ratio = poisson_ratio, n.fan_refresh = fan_refresh;
+  n.poisson_ratio = poisson_ratio, n.fan_refresh = fan_refresh, n.knot_spacing = knot_spacing;
   n.volume_scale = volume_scale, n.volume_refresh = volume_refresh;
   return n.parse();
 }
@@ -196,7 +196,8 @@ DeformOptions method_options(const std::string& method, const std::string& weigh
       py::arg("fan_normalization") = NamedDeformOptions{}.fan_normalization,                                     \
       py::arg("axis_weight") = NamedDeformOptions{}.axis_weight,                                                 \
       py::arg("poisson_ratio") = NamedDeformOptions{}.poisson_ratio,                                             \
-      py::arg("fan_refresh") = NamedDeformOptions{}.fan_refresh, py::arg("volume") = NamedDeformOptions{}.volume, \
+      py::arg("fan_refresh") = NamedDeformOptions{}.fan_refresh,                                                 \
+      py::arg("knot_spacing") = NamedDeformOptions{}.knot_spacing, py::arg("volume") = NamedDeformOptions{}.volume, \
       py::arg("volume_scale") = NamedDeformOptions{}.volume_scale,                                               \
       py::arg("volume_refresh") = NamedDeformOptions{}.volume_refresh,                                           \
       py::arg("initial_guess") = NamedDeformOptions{}.initial_guess,                                             \
@@ -218,6 +219,8 @@ DeformOptions method_options(const std::string& method, const std::string& weigh
   "  poisson_ratio: nu, 0 to 0.5: a skeleton stretched by s along its length scales its cross sections by\n"      \
   "      s^-nu (two-way; 0: off, 0.5: incompressible)\n"                                                          \
   "  fan_refresh: recompute the cross-section scales of poisson_ratio every N iterations (N >= 1)\n"              \
+  "  knot_spacing: the global step solves for skeleton points about K bone radii apart along each bone, the\n"   \
+  "      others on lines between them (two-way; 0: every point)\n"                                              \
   "  volume: volume constraint: off | global | per-bone (skeleton-arap; closed meshes)\n"                         \
   "  volume_scale: target volume = S x rest volume (1e-6 to 1e6; checked with volume=\"off\" too)\n"            \
   "  volume_refresh: recompute the volume direction every N iterations (N >= 1; checked with volume=\"off\" too)\n" \
@@ -264,7 +267,7 @@ std::vector<std::string> unused_keyword_warnings(const DeformOptions& o, const S
   };
   const bool skeleton = o.method == Method::SkeletonArap, one_way = skeleton && o.coupling == Coupling::OneWay;
   const char* no_skeleton = "only method=\"skeleton-arap\" has a skeleton";
-  const char* no_two_way = "one-way coupling has no axis edges and no Poisson ratio (coupling=\"two-way\")";
+  const char* no_two_way = "one-way coupling has no axis edges, Poisson ratio or knots (coupling=\"two-way\")";
   check(!skeleton, sk.spacing != dk.spacing, "spacing", no_skeleton);
   check(!skeleton, sk.spacing_factor != dk.spacing_factor, "spacing_factor", no_skeleton);
   check(!skeleton, sk.rays != dk.rays, "rays", no_skeleton);
@@ -274,6 +277,7 @@ std::vector<std::string> unused_keyword_warnings(const DeformOptions& o, const S
   check(!skeleton || one_way, o.axis_weight != d.axis_weight, "axis_weight", skeleton ? no_two_way : no_skeleton);
   check(!skeleton || one_way, o.poisson_ratio != d.poisson_ratio, "poisson_ratio", skeleton ? no_two_way : no_skeleton);
   check(!skeleton || one_way, o.fan_refresh != d.fan_refresh, "fan_refresh", skeleton ? no_two_way : no_skeleton);
+  check(!skeleton || one_way, o.knot_spacing != d.knot_spacing, "knot_spacing", skeleton ? no_two_way : no_skeleton);
   const char* no_volume = "there is no volume constraint (volume=)";
   check(o.volume == VolumeConstraint::Off, o.volume_scale != d.volume_scale, "volume_scale", no_volume);
   check(o.volume == VolumeConstraint::Off, o.volume_refresh != d.volume_refresh, "volume_refresh", no_volume);
@@ -848,11 +852,11 @@ PYBIND11_MODULE(skelarap, m) {
                          "Calls on one Deformer from several threads take turns (a lock per Deformer).")
       .def(py::init([](const Mesh& mesh, const SkeletonEdges* skeleton_edges, const std::string& method, const std::string& weights,
                        const std::string& global_step, double constraint_weight, const std::string& coupling, double skeleton_weight,
-                       double fan_normalization, double axis_weight, double poisson_ratio, int fan_refresh,
+                       double fan_normalization, double axis_weight, double poisson_ratio, int fan_refresh, double knot_spacing,
                        const std::string& volume, double volume_scale, int volume_refresh,
                        const std::string& initial_guess, const std::string& free_components) {
         const DeformOptions o = method_options(method, weights, global_step, constraint_weight, coupling, skeleton_weight,
-                                               fan_normalization, axis_weight, poisson_ratio, fan_refresh, volume, volume_scale, volume_refresh, initial_guess,
+                                               fan_normalization, axis_weight, poisson_ratio, fan_refresh, knot_spacing, volume, volume_scale, volume_refresh, initial_guess,
                                                free_components);
         // The deformer copies what it needs of the skeleton edges (and ignores them but for skeleton-arap).
         auto d = std::make_unique<PyDeformer>(mesh, o, skeleton_edges);
@@ -945,7 +949,7 @@ PYBIND11_MODULE(skelarap, m) {
   m.def("deform", [](const py::object& mesh_or_file, const py::object& constraints, const py::object& skeleton, int iterations, double tolerance,
                      int anderson, double spacing, int rays, double spacing_factor, const std::string& method, const std::string& weights,
                      const std::string& global_step, double constraint_weight, const std::string& coupling, double skeleton_weight,
-                     double fan_normalization, double axis_weight, double poisson_ratio, int fan_refresh,
+                     double fan_normalization, double axis_weight, double poisson_ratio, int fan_refresh, double knot_spacing,
                      const std::string& volume, double volume_scale, int volume_refresh,
                      const std::string& initial_guess, const std::string& free_components, const py::object& progress, int steps) {
     // A MeshFile (read_mesh) brings its rig for bone selectors. mesh is a copy (see
@@ -957,7 +961,7 @@ PYBIND11_MODULE(skelarap, m) {
     Mesh mesh = file ? file->mesh : mesh_or_file.cast<Mesh>();
     validate_mesh(mesh, "mesh");
     const DeformOptions o = method_options(method, weights, global_step, constraint_weight, coupling, skeleton_weight,
-                                           fan_normalization, axis_weight, poisson_ratio, fan_refresh, volume, volume_scale, volume_refresh, initial_guess,
+                                           fan_normalization, axis_weight, poisson_ratio, fan_refresh, knot_spacing, volume, volume_scale, volume_refresh, initial_guess,
                                            free_components);
     SolveOptions so = solve_options(iterations, tolerance, anderson);
     SolveProgress seen;

@@ -397,7 +397,9 @@ def main():
     L.append("")
     L.append("Methods: `lse` linear Laplacian editing; `arap` Sorkine & Alexa; `skeleton-arap-one-way` the paper's "
              "system (5) taken literally; `skeleton-arap` the library default (two-way coupling, λ = 1, fan "
-             "normalization 8, no axis edges, Poisson ratio 0.5, spacing = mean edge length, 16 rays); `skeleton-arap-nu0` the "
+             "normalization 8, no axis edges, Poisson ratio 0.5, spacing = mean edge length, 16 rays, knots half a bone radius "
+             "apart); `skeleton-arap-all-points` the same with every skeleton point its own unknown of the global step "
+             "(`--knot-spacing 0`, the default until session 30); `skeleton-arap-nu0` the "
              "same with the paper's fixed fans (`--poisson-ratio 0`); `+axis10` adds axis edges of weight 10; `+volume` adds "
              "the exact volume constraint (`--volume global`, beyond the paper); `+per-bone` holds the volume of "
              "every bone's region (`--volume per-bone`). All ARAP variants run the default Anderson-accelerated "
@@ -757,6 +759,23 @@ def overall_notes(experiments, protocol, sweep):
                  "scales each fan by its stretch along the skeleton to the power −0.5 (the fans grow: hence the "
                  "larger skeleton edge errors, measured against the rest lengths); volume error after 100 "
                  "iterations, fixed fans → default: " + ("; ".join(nu0) if nu0 else "n/a") + ".")
+    knots = []  # the default knots against every skeleton point an unknown (skeleton-arap-all-points)
+    for name, rows in models.items():
+        sk, every, arap = find(rows, SKELETON), find(rows, SKELETON + "-all-points"), find(rows, "arap")
+        if not (sk and every and arap and sk.get("skeleton_unknowns")):
+            continue
+        vols = "/".join("%s → %s" % (pct(err(every, k, "volume_error")), pct(err(sk, k, "volume_error")))
+                        for k in (3, 10, 100) if err(sk, k, "volume_error") is not None)
+        times = ""
+        if sk.get("time_per_iteration_vs_arap") and every.get("time_per_iteration_vs_arap"):
+            times = ", time %.2f× → %.2f× ARAP's" % (every["time_per_iteration_vs_arap"], sk["time_per_iteration_vs_arap"])
+        knots.append("%s %d of %d points, factor %.3f× → %.3f× ARAP's%s, volume error after 3/10/100 %s" % (
+            name, sk["skeleton_unknowns"], sk["skeleton_points"], every["factor_nonzeros"] / arap["factor_nonzeros"],
+            sk["factor_nonzeros"] / arap["factor_nonzeros"], times, vols))
+    if knots:
+        L.append("- Axis knots (the default, beyond the paper): the global step solves for knots half a bone radius "
+                 "apart and puts the other skeleton points on the lines between them. Every point an unknown "
+                 "(`skeleton-arap-all-points`) → knots: " + "; ".join(knots) + ".")
     pairs = [("cactus", "cactus_5k"), ("cactus-bend90", "cactus_5k-bend90")]
     res = []
     for coarse, fine in pairs:

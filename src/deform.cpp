@@ -159,6 +159,7 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
   }
   if (with_skeleton) {
     result.skeleton_positions = deformer.skeleton_positions();
+    result.skeleton_unknowns = deformer.skeleton_unknown_count();
     result.skeleton_edge_error =
         skeleton_edge_length_error(result.skeleton, mesh.V, result.U, result.skeleton_positions);
     result.cross_section_area_error =
@@ -248,6 +249,8 @@ std::string deform_report_json(const Mesh& mesh, const DeformOptions& o, const S
     // Axis edges in the energy: none without a weight, and none with one-way coupling.
     j["axis_edges"] = o.axis_weight > 0 && o.coupling == Coupling::TwoWay ? r.skeleton.axis_edges.size() : 0;
     j["skeleton_points"] = r.skeleton.points.rows();
+    j["knot_spacing"] = o.knot_spacing;
+    j["skeleton_unknowns"] = r.skeleton_unknowns;  // the knots, or every point (DeformOptions::knot_spacing)
     j["joint_points"] = r.skeleton.joint_point_count;
     j["skeleton_edges"] = r.skeleton.edges.size();
     j["skeleton_points_dropped"] = r.skeleton.dropped_points;

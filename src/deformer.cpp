@@ -117,6 +117,7 @@ DeformOptions NamedDeformOptions::parse() const {
   o.axis_weight = axis_weight;
   o.poisson_ratio = poisson_ratio;
   o.fan_refresh = fan_refresh;
+  o.knot_spacing = knot_spacing;
   o.volume_scale = volume_scale;
   o.volume_refresh = volume_refresh;
   return o;
@@ -250,6 +251,7 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
   round_off_energy = 1e-15 * std::accumulate(rest_stretch.begin(), rest_stretch.begin() + P, 0.0);
   fans = {};
   if (with_skeleton && two_way && options.poisson_ratio > 0) set_up_fan_scaling(*skeleton);
+  if (with_skeleton) set_up_knots(*skeleton);
   primary_edges.clear();
   detail::reserve_on_huge_pages(primary_edges, static_cast<size_t>(offset[P] / 2));
   for (int i = 0; i < P; ++i)
@@ -392,11 +394,16 @@ void Deformer::Impl::factor() {
   std::vector<int> con_slot(N, -1);
   for (size_t k = 0; k < constrained.size(); ++k) con_slot[constrained[k]] = static_cast<int>(k);
   free_nodes.clear();
-  for (int i = 0; i < P; ++i) {
+  const int last_free_candidate = knots.active() ? n : P;  // with knots, the skeleton's unknowns are the knots
+  for (int i = 0; i < last_free_candidate; ++i) {
     if (offset[i + 1] == offset[i]) continue;  // no edges: the node keeps its position
     if (hard() && con_slot[i] >= 0) continue;
     slot[i] = static_cast<int>(free_nodes.size());
     free_nodes.push_back(i);
+  }
+  for (int c = 0; c < knots.count; ++c) {  // knot c is solved in row n + c
+    slot[n + c] = static_cast<int>(free_nodes.size());
+    free_nodes.push_back(n + c);
   }
   const int nf = static_cast<int>(free_nodes.size());
   const int nc = static_cast<int>(constrained.size());
@@ -413,25 +420,29 @@ void Deformer::Impl::factor() {
   // M_FC (hard constraints): column k = constrained[k], rows = its free neighbours.
   M_FC.resize(nf, hard() ? nc : 0);
   M_FC.setZero();
-  if (hard() && nc > 0) {
-    std::vector<int> cp(static_cast<size_t>(nc) + 1, 0), ri;
-    std::vector<double> vx;
+  std::vector<int> cp, ri;  // the classical matrix's lower triangle, by column
+  std::vector<double> vx;
+  if (knots.active() && need_classical) {
+    factor_with_knots(nf, con_slot, cp, ri, vx);  // M_FC too
+  } else if (hard() && nc > 0) {
+    std::vector<int> col_start(static_cast<size_t>(nc) + 1, 0), rows;
+    std::vector<double> values;
     for (int k = 0; k < nc; ++k) {
       const int v = constrained[k];
       if (v < P)
         for (int e = offset[v]; e < offset[v + 1]; ++e) {
           const int j = neighbour[e];
           if (j >= P || slot[j] < 0) continue;
-          if (static_cast<int>(ri.size()) > cp[k] && ri.back() == slot[j]) {
-            vx.back() -= weight[e];
+          if (static_cast<int>(rows.size()) > col_start[k] && rows.back() == slot[j]) {
+            values.back() -= weight[e];
           } else {
-            ri.push_back(slot[j]);
-            vx.push_back(-weight[e]);
+            rows.push_back(slot[j]);
+            values.push_back(-weight[e]);
           }
         }
-      cp[k + 1] = static_cast<int>(ri.size());
+      col_start[k + 1] = static_cast<int>(rows.size());
     }
-    M_FC = Eigen::Map<const Eigen::SparseMatrix<double>>(nf, nc, static_cast<Eigen::Index>(ri.size()), cp.data(), ri.data(), vx.data());
+    M_FC = Eigen::Map<const Eigen::SparseMatrix<double>>(nf, nc, static_cast<Eigen::Index>(rows.size()), col_start.data(), rows.data(), values.data());
   }
   have_classical = have_least_squares = false;
   B_Ft.resize(nf, P);
@@ -447,8 +458,8 @@ void Deformer::Impl::factor() {
       soft_node.assign(N, 0);
       for (int v : constrained) soft_node[v] = 1;
     }
-    std::vector<int> cp(static_cast<size_t>(nf) + 1, 0), ri;
-    std::vector<double> vx;
+    if (!knots.active()) {
+    cp.assign(static_cast<size_t>(nf) + 1, 0);
     ri.reserve(static_cast<size_t>(offset[P] / 2 + nf));
     vx.reserve(ri.capacity());
     for (int c = 0; c < nf; ++c) {
@@ -466,6 +477,7 @@ void Deformer::Impl::factor() {
         }
       }
       cp[c + 1] = static_cast<int>(ri.size());
+    }
     }
     // The fill-reducing order, the largest part of a factorization at 70k vertices:
     // the first constraint set orders its own free nodes (a smaller graph than all
@@ -491,7 +503,13 @@ void Deformer::Impl::factor() {
           if (slot[v] >= 0) free_order.push_back(slot[v]);
         return free_order.size() == static_cast<size_t>(nf);
       };
-      if (!node_order.empty() && !restrict_order() && !node_order_is_complete) {
+      if (!node_order.empty() && !restrict_order() && knots.active()) {
+        // The knots' matrix is not the primary nodes' graph: order this one afresh.
+        classical.factor_lower(nf, cp.data(), ri.data(), vx.data());
+        factored = true;
+        node_order.clear();
+        for (int c : classical.factor_order()) node_order.push_back(free_nodes[c]);
+      } else if (!node_order.empty() && !restrict_order() && !node_order_is_complete) {
         node_order = primary_node_order();
         node_order_is_complete = true;
         if (!node_order.empty()) restrict_order();
@@ -630,7 +648,9 @@ void Deformer::Impl::global_step(bool least_squares_form) {
       const auto solve_start = Clock::now();
       detail::Row4* packed = packed_positions();
       positions_packed = packed != nullptr;
+      reduce_to_knots(b);  // (b's skeleton rows are not read again before the next assemble_rhs)
       classical.solve_mapped(b, X, packed ? packed->v : nullptr);
+      expand_knots(X);
       phase.solve += seconds_since(solve_start);
     }
     hold_volume_constraint(least_squares_form, positions_packed);
@@ -703,6 +723,8 @@ Deformer::Deformer(const Mesh& rest, const DeformOptions& options, const Skeleto
   check_factor(options.skeleton_weight, "skeleton weight", false, "");
   check_factor(options.fan_normalization, "fan normalization", true, " (0: off)");
   check_factor(options.axis_weight, "axis weight", true, " (0: no axis edges)");
+  if (!(options.knot_spacing >= 0) || !std::isfinite(options.knot_spacing))
+    throw InvalidInput("the knot spacing must be a finite number >= 0 (bone radii; 0: every skeleton point its own unknown)");
   if (!(options.poisson_ratio >= 0 && options.poisson_ratio <= 0.5))
     throw InvalidInput("the Poisson ratio must be a number from 0 (off) to 0.5 (incompressible), got " +
                        std::to_string(options.poisson_ratio));
@@ -1174,6 +1196,10 @@ const VolumeRegions& Deformer::volume_regions() const { return impl_->user_regio
 const DeformOptions& Deformer::options() const { return impl_->options; }
 int Deformer::vertex_count() const { return impl_->n; }
 int Deformer::skeleton_point_count() const { return impl_->S; }
+int Deformer::skeleton_unknown_count() const {
+  const Impl& d = *impl_;
+  return d.knots.active() ? d.knots.count : d.P - d.n;
+}
 double Deformer::factorization_seconds() const { return impl_->factor_seconds; }
 long Deformer::factor_nonzeros() const {
   if (impl_->have_classical) return impl_->classical.factor_nonzeros();

@@ -85,6 +85,24 @@ struct Deformer::Impl {
   void reset_fan_scales();  // all scales 1, the rows' constants exactly as set up
   void set_rest_constants(int row);  // the row's weighted rest edges, their sum and stretch, from rest and weights
 
+  // Axis knots (DeformOptions::knot_spacing): the global step's unknowns for the
+  // skeleton points. Knot c is solved in row n + c of b and X (its own point's row
+  // is overwritten for the solve: reduce_to_knots, then expand_knots writes every
+  // point's row back from the knots). Point s = Σ share · knot over its entries.
+  struct AxisKnots {
+    int count = 0;
+    std::vector<int> offset;     // S + 1 (CSR per point)
+    std::vector<int> knot;       // 1 or 2 per point
+    std::vector<double> share;   // their weights (sum 1)
+    Eigen::MatrixX3d rows;       // count x 3, buffer
+    bool active() const { return count > 0; }
+  } knots;
+  void set_up_knots(const SkeletonEdges& skeleton);
+  void reduce_to_knots(Eigen::MatrixX3d& B);  // B's knot rows = Σ share · B's point rows
+  void expand_knots(Eigen::MatrixX3d& Y);     // Y's point rows from its knot rows
+  void factor_with_knots(int nf, const std::vector<int>& con_slot, std::vector<int>& cp, std::vector<int>& ri,
+                         std::vector<double>& vx);
+
   // Constraint set.
   std::vector<int> constrained;         // as given, then the passengers' vertices
   int user_constrained = 0;             // how many of them were given

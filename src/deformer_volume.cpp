@@ -116,7 +116,8 @@ void Deformer::Impl::solve_direction(const Eigen::MatrixX3d& G, Eigen::MatrixX3d
     least_squares.solve(gradient_F, direction_F);
     for (int k = 0; k < nf; ++k) D.row(free_nodes[k]) = direction_F.row(k);
   } else {
-    classical.solve_mapped(G, D, nullptr, /*add_constant=*/false);
+    classical.solve_mapped(G, D, nullptr, /*add_constant=*/false);  // (G's skeleton rows, hence its knot rows, are 0)
+    expand_knots(D);
   }
 }
 

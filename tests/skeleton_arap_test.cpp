@@ -59,6 +59,8 @@ TEST(SkeletonArap, TwoWayCostIsFillThatGrowsWithThePointCount) {
   // that cuts a piece of tube lengthwise holds that piece's skeleton points, and the
   // factor grows with their number. The one-way form adds no coupling to the surface,
   // so it adds no fill, and it has no effect (OneWayCouplingLeavesTheSurfaceAsPlainArap).
+  // (Every point its own unknown here; the knots of AxisKnotsCutTheFillAndKeepTheVolume
+  // cut this fill.)
   SKELARAP_SHARED_MESH(m, "bench/meshes/capsule_4034.off");
   const auto c = test::capsule_bend(m);
   const Skeleton s = capsule_skeleton(8);
@@ -69,17 +71,113 @@ TEST(SkeletonArap, TwoWayCostIsFillThatGrowsWithThePointCount) {
   };
   const double arap = fill(DeformOptions{}, nullptr);
   std::vector<double> ratios;
+  DeformOptions every_point = skeleton_options();
+  every_point.knot_spacing = 0;
   for (double factor : {1.0, 3.0, 6.0}) {
     SkeletonOptions so;
     so.spacing_factor = factor;
     const SkeletonEdges edges = correlate_skeleton(m, s, so);
-    ratios.push_back(fill(skeleton_options(), &edges) / arap);
+    ratios.push_back(fill(every_point, &edges) / arap);
     if (factor == 1.0) EXPECT_LT(fill(skeleton_options(Coupling::OneWay), &edges) / arap, 1.01);
   }
   EXPECT_GT(ratios[0], 1.15);  // 56 points: 1.25x
   EXPECT_LT(ratios[1], ratios[0]);
   EXPECT_LT(ratios[2], ratios[1]);
   EXPECT_LT(ratios[2], 1.05);  // 9 points: 1.03x
+}
+
+TEST(SkeletonArap, AxisKnotsCutTheFillAndKeepTheVolume) {
+  // The default knots (half a bone radius apart) solve for 20 of the 56 skeleton
+  // points of the 4,034-vertex capsule: a quarter of the fill that every point as an
+  // unknown adds to ARAP's factor (measured 1.106x against 1.250x), and the same volume
+  // after 100 iterations (3.72% against 3.94%; plain ARAP 16.6%).
+  SKELARAP_SHARED_MESH(m, "bench/meshes/capsule_4034.off");
+  const auto c = test::capsule_bend(m);
+  const Skeleton s = capsule_skeleton(8);
+  const SkeletonEdges edges = correlate_skeleton(m, s);
+  DeformOptions every_point = skeleton_options();
+  every_point.knot_spacing = 0;
+  auto fill = [&](const DeformOptions& o, const SkeletonEdges* e, int* unknowns = nullptr) {
+    Deformer d(m, o, e);
+    d.set_constraints(c.vertices);
+    if (unknowns) *unknowns = d.skeleton_unknown_count();
+    return static_cast<double>(d.factor_nonzeros());
+  };
+  const double arap = fill(DeformOptions{}, nullptr);
+  int knots = 0, points = 0;
+  const double with_knots = fill(skeleton_options(), &edges, &knots) / arap;
+  const double without = fill(every_point, &edges, &points) / arap;
+  EXPECT_EQ(points, edges.points.rows());
+  EXPECT_LT(knots, points / 2);
+  EXPECT_GT(without, 1.2);
+  EXPECT_LT(with_knots - 1, 0.5 * (without - 1));
+  const DeformResult plain = deform(m, c, DeformOptions{}, iterations(100));
+  const DeformResult k = deform(m, c, skeleton_options(), iterations(100), &s);
+  const DeformResult all = deform(m, c, every_point, iterations(100), &s);
+  EXPECT_EQ(k.skeleton_unknowns, knots);
+  EXPECT_LT(k.errors.volume_error, 1.05 * all.errors.volume_error) << k.errors.volume_error << " vs " << all.errors.volume_error;
+  EXPECT_LT(k.errors.volume_error, 0.3 * plain.errors.volume_error);
+  EXPECT_LT(k.errors.edge_error, 1.05 * all.errors.edge_error);
+  EXPECT_LT(k.errors.handle_error, 1e-9);
+}
+
+TEST(SkeletonArap, PointsBetweenKnotsLieOnTheLineBetweenThem) {
+  // Evenly spaced points of a straight bone: between two knots their second differences
+  // vanish, so after a bend at most (knots - 2) interior points are kinks; with every
+  // point its own unknown nearly all are.
+  const Mesh m = make_capsule(1, 8, 24, 48);
+  const auto c = test::capsule_bend(m);
+  const Skeleton s = capsule_skeleton(8);
+  auto kinks = [&](double knot_spacing, int* unknowns) {
+    DeformOptions o = skeleton_options();
+    o.knot_spacing = knot_spacing;
+    const DeformResult r = deform(m, c, o, iterations(10), &s);
+    *unknowns = r.skeleton_unknowns;
+    const Eigen::MatrixX3d& y = r.skeleton_positions;  // in the bone's order (one bone)
+    int count = 0;
+    for (Eigen::Index i = 1; i + 1 < y.rows(); ++i)
+      if ((y.row(i - 1) - 2 * y.row(i) + y.row(i + 1)).norm() > 1e-9 * r.skeleton.spacing) ++count;
+    return count;
+  };
+  int knots = 0, points = 0;
+  const int with_knots = kinks(1.0, &knots), without = kinks(0, &points);  // knots a radius apart
+  ASSERT_GT(points, 20);
+  ASSERT_LT(knots, points / 2);
+  EXPECT_LE(with_knots, knots - 2);
+  EXPECT_GT(without, points / 2);
+}
+
+TEST(SkeletonArap, ANewConstraintSetWithKnotsSolvesAsAFreshDeformer) {
+  // The knots' matrix is not the graph of the nodes, so a constraint set that frees
+  // vertices outside the first set's order is ordered afresh (deformer.cpp, factor()).
+  const Mesh m = make_capsule(1, 8, 24, 48);
+  const SkeletonEdges edges = correlate_skeleton(m, capsule_skeleton(8));
+  const ResolvedConstraints bend = test::capsule_bend(m);
+  ResolvedConstraints more;  // the bend plus a ring at z = 4 held at rest
+  for (size_t k = 0; k < bend.vertices.size(); ++k) more.vertices.push_back(bend.vertices[k]);
+  for (int v = 0; v < m.vertex_count(); ++v)
+    if (std::abs(m.V(v, 2) - 4) < 0.05) more.vertices.push_back(v);
+  more.targets.resize(static_cast<Eigen::Index>(more.vertices.size()), 3);
+  more.targets.topRows(bend.targets.rows()) = bend.targets;
+  for (size_t k = bend.vertices.size(); k < more.vertices.size(); ++k)
+    more.targets.row(static_cast<Eigen::Index>(k)) = m.V.row(more.vertices[k]);
+  ASSERT_GT(more.vertices.size(), bend.vertices.size());
+  const SolveOptions so = iterations(10);
+  Eigen::MatrixX3d reused, fresh_U;
+  Deformer d(m, skeleton_options(), &edges);
+  ASSERT_LT(d.skeleton_unknown_count(), edges.points.rows());
+  // more, then bend: the second frees the ring, which the first set's order lacks.
+  for (const ResolvedConstraints* set : std::vector<const ResolvedConstraints*>{&more, &bend}) {
+    d.set_constraints(set->vertices);
+    d.solve(set->targets, reused, so);
+    Deformer fresh(m, skeleton_options(), &edges);
+    fresh.set_constraints(set->vertices);
+    fresh.solve(set->targets, fresh_U, so);
+    EXPECT_LT(test::max_distance(reused, fresh_U), 1e-9);
+  }
+  DeformOptions wrong = skeleton_options();
+  wrong.knot_spacing = -1;
+  EXPECT_THAT([&] { Deformer(m, wrong, &edges); }, ::testing::ThrowsMessage<InvalidInput>(HasSubstr("knot spacing")));
 }
 
 TEST(SkeletonArap, TwoWayKeepsMoreVolumeOnTheProceduralCapsule) {

@@ -88,6 +88,10 @@ struct MethodArguments {
                     "nu: a skeleton stretched by s along its length scales its cross sections by s^-nu (two-way; 0: off, 0.5: incompressible)")
         ->capture_default_str()
         ->check(number_in(0, 0.5, false, false, "a number from 0 (off) to 0.5 (incompressible)"));
+    app->add_option("--knot-spacing", deform.knot_spacing,
+                    "the global step solves for skeleton points about K bone radii apart along each bone, the others on lines between them (two-way; 0: every point)")
+        ->capture_default_str()
+        ->check(non_negative_number());
     app->add_option("--fan-refresh", deform.fan_refresh, "recompute the cross-section scales of --poisson-ratio every N iterations")
         ->capture_default_str()
         ->check(at_least_one());
@@ -111,9 +115,9 @@ struct MethodArguments {
   void note_given_flags(const CLI::App* app) {
     skeleton_flags_given = SkeletonCorrelationFlags::given(app);
     for (std::string& flag : given_flags(app, {"--coupling", "--skeleton-weight", "--fan-normalization", "--axis-weight",
-                                               "--poisson-ratio", "--fan-refresh"}))
+                                               "--poisson-ratio", "--fan-refresh", "--knot-spacing"}))
       skeleton_flags_given.push_back(std::move(flag));
-    two_way_flags_given = given_flags(app, {"--axis-weight", "--poisson-ratio", "--fan-refresh"});
+    two_way_flags_given = given_flags(app, {"--axis-weight", "--poisson-ratio", "--fan-refresh", "--knot-spacing"});
     volume_flags_given = given_flags(app, {"--volume-scale", "--volume-refresh"});
     iteration_flags_given = given_flags(app, {"--tolerance", "--anderson", "--initial-guess"});
   }

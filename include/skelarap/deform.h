@@ -24,6 +24,7 @@ struct DeformResult {
   Eigen::MatrixX3d skeleton_positions; ///< #S x 3 deformed skeleton points
   double skeleton_edge_error = 0;      ///< RMS relative length change of skeleton edges
   double cross_section_area_error = 0; ///< RMS relative change of the fan areas
+  int skeleton_unknowns = 0;           ///< Deformer::skeleton_unknown_count (the knots)
   // Volume constraint only: |volume − volume_scale × rest volume| / that target (the
   // global volume; errors.volume_error is the change from the rest volume).
   double volume_target_error = 0;

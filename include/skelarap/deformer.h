@@ -147,6 +147,17 @@ struct DeformOptions {
   /// edges. Every iteration (the default) converged best with Anderson acceleration.
   double poisson_ratio = 0.5;
   int fan_refresh = 1;
+  /// Axis knots (beyond the paper; two-way coupling, classical global step, Laplace
+  /// initial guess): the global step does not solve for every skeleton point. Along each
+  /// bone it solves for knots, a subset of the bone's points about knot_spacing × the
+  /// bone's radius (SkeletonEdges::bone_radius) apart, and places the points between two
+  /// knots on the straight line between them (interpolated by their position along the
+  /// bone). Every point keeps its fan, its rotation and its edges; only the axis is
+  /// resolved more coarsely, at a scale (half a radius) on which a limb does not bend.
+  /// Why: each free skeleton point adds a row to the factor that reaches around its
+  /// tube, 20–25% fill over ARAP's; knots cut that to 2–10% on the capsules at the same
+  /// volume (README, axis knots). 0: every point is its own unknown.
+  double knot_spacing = 0.5;
   /// Volume constraint (needs a closed mesh; MeshError otherwise).
   VolumeConstraint volume = VolumeConstraint::Off;
   /// Target volume = volume_scale × rest volume.
@@ -181,6 +192,7 @@ struct NamedDeformOptions {
   double axis_weight = DeformOptions{}.axis_weight;
   double poisson_ratio = DeformOptions{}.poisson_ratio;
   int fan_refresh = DeformOptions{}.fan_refresh;
+  double knot_spacing = DeformOptions{}.knot_spacing;
   double volume_scale = DeformOptions{}.volume_scale;
   int volume_refresh = DeformOptions{}.volume_refresh;
   /// The options; InvalidInput (listing the choices) for an unknown name.
@@ -294,6 +306,9 @@ class Deformer {
   const DeformOptions& options() const;
   int vertex_count() const;
   int skeleton_point_count() const;
+  /// Skeleton unknowns of the global step: the knots (DeformOptions::knot_spacing), or
+  /// every skeleton point without them; 0 without a skeleton or with one-way coupling.
+  int skeleton_unknown_count() const;
   /// Seconds spent in set_constraints (ordering + factorization).
   double factorization_seconds() const;
   /// Entries of the Cholesky factor of the global step (0 before set_constraints).

@@ -1,0 +1,147 @@
+// Axis knots (DeformOptions::knot_spacing): the skeleton points of a bone enter the
+// global step through a few knots, each point on the straight line between its two.
+//
+// Why: a skeleton point's fan circles its tube, so in any fill-reducing order its row
+// of the factor reaches around the tube at every level of the dissection, and one free
+// point per mean edge length added 20-25% to ARAP's factor (README, the skeleton's
+// cost). The points' positions vary slowly along a bone, on the scale of its radius;
+// solving for knots half a radius apart (a Galerkin reduction: the global step
+// minimizes the same energy over positions with the skeleton points on those
+// polylines) left 2-10% of fill on the protocol capsules at the same volume loss, to
+// 0.1% after 100 iterations. The local step and the right-hand side are unchanged:
+// every point keeps its fan, its rotation and its row of b.
+#include "deformer_impl.h"
+
+namespace skelarap {
+
+void Deformer::Impl::set_up_knots(const SkeletonEdges& skeleton) {
+  knots = {};
+  const bool applies = options.method == Method::SkeletonArap && options.coupling == Coupling::TwoWay &&
+                       options.global_step == GlobalStep::Classical && options.initial_guess == InitialGuess::Laplace;
+  if (!applies || !(options.knot_spacing > 0) || S == 0) return;
+  // Points by bone; a joint point (or a point without a bone) is its own knot.
+  const int bones = static_cast<int>(skeleton.bone_radius.size());
+  std::vector<std::vector<int>> by_bone(static_cast<size_t>(bones));
+  std::vector<int> alone;
+  for (int s = 0; s < S; ++s) {
+    const int b = s < static_cast<int>(skeleton.point_bone.size()) ? skeleton.point_bone[s] : -1;
+    const bool joint = s < static_cast<int>(skeleton.point_joint.size()) && skeleton.point_joint[s] >= 0;
+    if (joint || b < 0 || b >= bones) alone.push_back(s);
+    else by_bone[b].push_back(s);
+  }
+  std::vector<std::vector<std::pair<int, double>>> entries(static_cast<size_t>(S));
+  int count = 0;
+  for (int s : alone) entries[s] = {{count++, 1.0}};
+  for (int b = 0; b < bones; ++b) {
+    std::vector<int>& points = by_bone[b];
+    if (points.empty()) continue;
+    // The bone's points lie on its segment: order them by their position along it.
+    const Eigen::RowVector3d first = skeleton.points.row(points.front());
+    Eigen::RowVector3d axis = skeleton.points.row(points.back()) - first;
+    for (int s : points)
+      if ((skeleton.points.row(s) - first).norm() > axis.norm()) axis = skeleton.points.row(s) - first;
+    const double length = axis.norm();
+    std::vector<double> t;
+    if (length > 0) axis /= length;
+    std::sort(points.begin(), points.end(), [&](int a, int c) {
+      return (skeleton.points.row(a) - first).dot(axis) < (skeleton.points.row(c) - first).dot(axis);
+    });
+    for (int s : points) t.push_back((skeleton.points.row(s) - first).dot(axis));
+    const double reach = options.knot_spacing * skeleton.bone_radius[b];
+    const int m = static_cast<int>(points.size());
+    // Knots: the first point, then each time the farthest point within `reach` of the
+    // last knot (the next point when none is), and always the last point.
+    std::vector<int> knot_at;  // indices into points
+    knot_at.push_back(0);
+    while (knot_at.back() < m - 1) {
+      const int from = knot_at.back();
+      int to = from + 1;
+      while (to + 1 < m && t[to + 1] - t[from] <= reach) ++to;
+      knot_at.push_back(to);
+    }
+    for (size_t k = 0; k < knot_at.size(); ++k) entries[points[knot_at[k]]] = {{count + static_cast<int>(k), 1.0}};
+    for (size_t k = 0; k + 1 < knot_at.size(); ++k) {
+      const int a = knot_at[k], c = knot_at[k + 1];
+      for (int i = a + 1; i < c; ++i) {
+        const double share = (t[i] - t[a]) / (t[c] - t[a]);
+        entries[points[i]] = {{count + static_cast<int>(k), 1 - share}, {count + static_cast<int>(k) + 1, share}};
+      }
+    }
+    count += static_cast<int>(knot_at.size());
+  }
+  if (count == S) return;  // every point is a knot: nothing to reduce
+  knots.count = count;
+  knots.offset.assign(1, 0);
+  for (int s = 0; s < S; ++s) {
+    for (const auto& [knot, share] : entries[s]) {
+      knots.knot.push_back(knot);
+      knots.share.push_back(share);
+    }
+    knots.offset.push_back(static_cast<int>(knots.knot.size()));
+  }
+  knots.rows.setZero(count, 3);
+}
+
+void Deformer::Impl::reduce_to_knots(Eigen::MatrixX3d& B) {
+  if (!knots.active()) return;
+  knots.rows.setZero();
+  for (int s = 0; s < S; ++s)
+    for (int e = knots.offset[s]; e < knots.offset[s + 1]; ++e) knots.rows.row(knots.knot[e]) += knots.share[e] * B.row(n + s);
+  B.middleRows(n, knots.count) = knots.rows;
+}
+
+void Deformer::Impl::expand_knots(Eigen::MatrixX3d& Y) {
+  if (!knots.active()) return;
+  knots.rows = Y.middleRows(n, knots.count);
+  for (int s = 0; s < S; ++s) {
+    Eigen::RowVector3d y = Eigen::RowVector3d::Zero();
+    for (int e = knots.offset[s]; e < knots.offset[s + 1]; ++e) y += knots.share[e] * knots.rows.row(knots.knot[e]);
+    Y.row(n + s) = y;
+  }
+}
+
+// The classical matrix Kᵀ A K over the free surface vertices and the knots (K: the
+// identity on the free surface, the points' shares on the knots), lower triangle by
+// column, and M_FC = Kᵀ A(:, constrained).
+void Deformer::Impl::factor_with_knots(int nf, const std::vector<int>& con_slot, std::vector<int>& cp,
+                                        std::vector<int>& ri, std::vector<double>& vx) {
+  const double w2 = soft_weight2();
+  // The unknowns of node i with their factors: a free surface vertex is one; a
+  // skeleton point is its knots; a hard-constrained vertex has none.
+  auto for_unknowns = [&](int i, auto&& f) {
+    if (i < n) {
+      if (slot[i] >= 0) f(slot[i], 1.0);
+      return;
+    }
+    const int s = i - n;
+    for (int e = knots.offset[s]; e < knots.offset[s + 1]; ++e) f(slot[n + knots.knot[e]], knots.share[e]);
+  };
+  std::vector<Eigen::Triplet<double>> entries, constrained_entries;
+  entries.reserve(static_cast<size_t>(offset[P] + P));
+  for (int i = 0; i < P; ++i) {
+    if (offset[i + 1] == offset[i]) continue;
+    const bool soft_node = !hard() && i < n && con_slot[i] >= 0;
+    const double diagonal = degree[i] + (soft_node ? w2 : 0.0);
+    for_unknowns(i, [&](int a, double pa) {
+      for_unknowns(i, [&](int c, double pc) {
+        if (a >= c) entries.emplace_back(a, c, pa * pc * diagonal);
+      });
+      for (int e = offset[i]; e < offset[i + 1]; ++e)
+        for_unknowns(neighbour[e], [&](int c, double pc) {
+          if (a >= c) entries.emplace_back(a, c, -pa * pc * weight[e]);
+        });
+    });
+    if (hard() && con_slot[i] >= 0)  // a constrained vertex's column of M_FC
+      for (int e = offset[i]; e < offset[i + 1]; ++e)
+        for_unknowns(neighbour[e], [&](int c, double pc) { constrained_entries.emplace_back(c, con_slot[i], -pc * weight[e]); });
+  }
+  Eigen::SparseMatrix<double> A(nf, nf);
+  A.setFromTriplets(entries.begin(), entries.end());  // sums the repeated entries
+  A.makeCompressed();
+  cp.assign(A.outerIndexPtr(), A.outerIndexPtr() + nf + 1);
+  ri.assign(A.innerIndexPtr(), A.innerIndexPtr() + A.nonZeros());
+  vx.assign(A.valuePtr(), A.valuePtr() + A.nonZeros());
+  if (hard() && !constrained.empty()) M_FC.setFromTriplets(constrained_entries.begin(), constrained_entries.end());
+}
+
+}  // namespace skelarap
