@@ -494,7 +494,7 @@ void Deformer::Impl::factor() {
       node_order.clear();
       for (int c : free_order) node_order.push_back(free_nodes[c]);
       have_node_order = true;
-      node_order_is_complete = nf == P;
+      node_order_is_complete = nf == (knots.active() ? n + knots.count : P);
     } else {
       auto restrict_order = [&] {
         free_order.clear();
@@ -503,14 +503,8 @@ void Deformer::Impl::factor() {
           if (slot[v] >= 0) free_order.push_back(slot[v]);
         return free_order.size() == static_cast<size_t>(nf);
       };
-      if (!node_order.empty() && !restrict_order() && knots.active()) {
-        // The knots' matrix is not the primary nodes' graph: order this one afresh.
-        classical.factor_lower(nf, cp.data(), ri.data(), vx.data());
-        factored = true;
-        node_order.clear();
-        for (int c : classical.factor_order()) node_order.push_back(free_nodes[c]);
-      } else if (!node_order.empty() && !restrict_order() && !node_order_is_complete) {
-        node_order = primary_node_order();
+      if (!node_order.empty() && !restrict_order() && !node_order_is_complete) {
+        node_order = knots.active() ? knot_node_order() : primary_node_order();
         node_order_is_complete = true;
         if (!node_order.empty()) restrict_order();
       }

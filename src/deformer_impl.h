@@ -102,6 +102,11 @@ struct Deformer::Impl {
   void expand_knots(Eigen::MatrixX3d& Y);     // Y's point rows from its knot rows
   void factor_with_knots(int nf, const std::vector<int>& con_slot, std::vector<int>& cp, std::vector<int>& ri,
                          std::vector<double>& vx);
+  std::vector<int> knot_node_order() const;
+  template <class Unknown, class KnotUnknown>  // (deformer_knots.cpp)
+  void knot_matrix_entries(Unknown unknown, KnotUnknown knot_unknown, const std::vector<int>& con_slot, double w2,
+                           std::vector<Eigen::Triplet<double>>& entries,
+                           std::vector<Eigen::Triplet<double>>* constrained_entries) const;
 
   // Constraint set.
   std::vector<int> constrained;         // as given, then the passengers' vertices

@@ -100,28 +100,29 @@ void Deformer::Impl::expand_knots(Eigen::MatrixX3d& Y) {
   }
 }
 
-// The classical matrix Kᵀ A K over the free surface vertices and the knots (K: the
-// identity on the free surface, the points' shares on the knots), lower triangle by
-// column, and M_FC = Kᵀ A(:, constrained).
-void Deformer::Impl::factor_with_knots(int nf, const std::vector<int>& con_slot, std::vector<int>& cp,
-                                        std::vector<int>& ri, std::vector<double>& vx) {
-  const double w2 = soft_weight2();
-  // The unknowns of node i with their factors: a free surface vertex is one; a
-  // skeleton point is its knots; a hard-constrained vertex has none.
+// The entries (row >= column) of Kᵀ A K, A the classical matrix of the primary nodes and
+// K the identity on the free surface vertices and the points' shares on the knots, and
+// of Kᵀ A(:, c) for the hard-constrained vertices c (`constrained_entries`, null: not
+// wanted). `unknown(i)` numbers a surface vertex's unknown (-1: none), `knot_unknown(k)`
+// knot k's; `con_slot` (may be empty) the constrained vertices' columns, `w2` the soft
+// constraints' diagonal term.
+template <class Unknown, class KnotUnknown>
+void Deformer::Impl::knot_matrix_entries(Unknown unknown, KnotUnknown knot_unknown, const std::vector<int>& con_slot, double w2,
+                                         std::vector<Eigen::Triplet<double>>& entries,
+                                         std::vector<Eigen::Triplet<double>>* constrained_entries) const {
   auto for_unknowns = [&](int i, auto&& f) {
     if (i < n) {
-      if (slot[i] >= 0) f(slot[i], 1.0);
+      if (const int u = unknown(i); u >= 0) f(u, 1.0);
       return;
     }
     const int s = i - n;
-    for (int e = knots.offset[s]; e < knots.offset[s + 1]; ++e) f(slot[n + knots.knot[e]], knots.share[e]);
+    for (int e = knots.offset[s]; e < knots.offset[s + 1]; ++e) f(knot_unknown(knots.knot[e]), knots.share[e]);
   };
-  std::vector<Eigen::Triplet<double>> entries, constrained_entries;
   entries.reserve(static_cast<size_t>(offset[P] + P));
   for (int i = 0; i < P; ++i) {
     if (offset[i + 1] == offset[i]) continue;
-    const bool soft_node = !hard() && i < n && con_slot[i] >= 0;
-    const double diagonal = degree[i] + (soft_node ? w2 : 0.0);
+    const bool is_constrained = i < n && !con_slot.empty() && con_slot[i] >= 0;
+    const double diagonal = degree[i] + (is_constrained && !hard() ? w2 : 0.0);
     for_unknowns(i, [&](int a, double pa) {
       for_unknowns(i, [&](int c, double pc) {
         if (a >= c) entries.emplace_back(a, c, pa * pc * diagonal);
@@ -131,17 +132,46 @@ void Deformer::Impl::factor_with_knots(int nf, const std::vector<int>& con_slot,
           if (a >= c) entries.emplace_back(a, c, -pa * pc * weight[e]);
         });
     });
-    if (hard() && con_slot[i] >= 0)  // a constrained vertex's column of M_FC
+    if (constrained_entries && is_constrained && hard())  // the vertex's column of M_FC
       for (int e = offset[i]; e < offset[i + 1]; ++e)
-        for_unknowns(neighbour[e], [&](int c, double pc) { constrained_entries.emplace_back(c, con_slot[i], -pc * weight[e]); });
+        for_unknowns(neighbour[e], [&](int c, double pc) { constrained_entries->emplace_back(c, con_slot[i], -pc * weight[e]); });
   }
-  Eigen::SparseMatrix<double> A(nf, nf);
-  A.setFromTriplets(entries.begin(), entries.end());  // sums the repeated entries
+}
+
+namespace {
+// The lower triangle of the matrix of `entries` (repeated entries summed), by column.
+void lower_columns(int size, const std::vector<Eigen::Triplet<double>>& entries, std::vector<int>& cp, std::vector<int>& ri,
+                   std::vector<double>* vx) {
+  Eigen::SparseMatrix<double> A(size, size);
+  A.setFromTriplets(entries.begin(), entries.end());
   A.makeCompressed();
-  cp.assign(A.outerIndexPtr(), A.outerIndexPtr() + nf + 1);
+  cp.assign(A.outerIndexPtr(), A.outerIndexPtr() + size + 1);
   ri.assign(A.innerIndexPtr(), A.innerIndexPtr() + A.nonZeros());
-  vx.assign(A.valuePtr(), A.valuePtr() + A.nonZeros());
+  if (vx) vx->assign(A.valuePtr(), A.valuePtr() + A.nonZeros());
+}
+}  // namespace
+
+// The classical matrix Kᵀ A K over the free surface vertices and the knots, lower
+// triangle by column, and M_FC = Kᵀ A(:, constrained).
+void Deformer::Impl::factor_with_knots(int nf, const std::vector<int>& con_slot, std::vector<int>& cp,
+                                        std::vector<int>& ri, std::vector<double>& vx) {
+  std::vector<Eigen::Triplet<double>> entries, constrained_entries;
+  knot_matrix_entries([&](int i) { return slot[i]; }, [&](int k) { return slot[n + k]; }, con_slot, soft_weight2(), entries,
+                      &constrained_entries);
+  lower_columns(nf, entries, cp, ri, &vx);
   if (hard() && !constrained.empty()) M_FC.setFromTriplets(constrained_entries.begin(), constrained_entries.end());
+}
+
+// The fill-reducing order of Kᵀ A K with every surface vertex and every knot free, as
+// node ids (knot k: n + k), for later constraint sets to restrict (primary_node_order's
+// counterpart with knots).
+std::vector<int> Deformer::Impl::knot_node_order() const {
+  std::vector<Eigen::Triplet<double>> entries;
+  knot_matrix_entries([](int i) { return i; }, [&](int k) { return n + k; }, {}, 0.0, entries, nullptr);
+  for (int u = 0; u < n + knots.count; ++u) entries.emplace_back(u, u, 1.0);  // every column has its diagonal
+  std::vector<int> cp, ri;
+  lower_columns(n + knots.count, entries, cp, ri, nullptr);
+  return detail::SparseCholesky::fill_reducing_order(n + knots.count, cp.data(), ri.data());
 }
 
 }  // namespace skelarap
