@@ -47,8 +47,9 @@ struct SkeletonOptions {
   /// surface edge length.
   double spacing = 0;
   /// With spacing 0: the spacing as a multiple of the mean surface edge length (> 0).
-  /// 1 keeps the most volume; wider spacings cost less fill in the factor (4: 4–7% over
-  /// ARAP per iteration instead of 16–25%) and keep less (README, the skeleton's cost).
+  /// 1 keeps the most volume; wider spacings cost less fill in the factor and keep less
+  /// (README, the skeleton's cost). The axis knots (DeformOptions::knot_spacing) cut the
+  /// fill without thinning the fans.
   double spacing_factor = 1;
   /// Rays per skeleton point, evenly spaced in the plane perpendicular to the bone (>= 3).
   int rays = 16;
