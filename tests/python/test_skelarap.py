@@ -256,6 +256,19 @@ class Capsule(unittest.TestCase):
             sk.deform(self.mesh, self.bend, poisson_ratio=0.7, **args)
         self.assertIn("Poisson ratio", str(ctx.exception))
 
+    def test_axis_knots_are_the_default_and_keep_the_volume(self):
+        mesh = sk.make_capsule(1, 8, 24, 48)
+        args = dict(method="skeleton-arap", skeleton=sk.capsule_skeleton(), iterations=30)
+        knots = sk.deform(mesh, self.bend, **args)
+        every = sk.deform(mesh, self.bend, knot_spacing=0, **args)
+        self.assertEqual(knots.report()["knot_spacing"], 0.5)
+        self.assertEqual(every.report()["skeleton_unknowns"], every.report()["skeleton_points"])
+        self.assertLess(knots.report()["skeleton_unknowns"], knots.report()["skeleton_points"])
+        self.assertLess(abs(knots.volume_error - every.volume_error), 0.1 * every.volume_error)
+        with self.assertRaises(sk.InvalidInput) as ctx:
+            sk.deform(mesh, self.bend, knot_spacing=-1, **args)
+        self.assertIn("knot spacing", str(ctx.exception))
+
     def test_per_bone_volume_on_a_two_bone_skeleton(self):
         two_bones = sk.Skeleton([[0, 0, 0], [0, 0, 3], [0, 0, 8]], [[0, 1], [1, 2]])
         r = sk.deform(self.mesh, self.bend, method="skeleton-arap", skeleton=two_bones, volume="per-bone", iterations=10)
