@@ -63,7 +63,8 @@ void Deformer::Impl::set_up_knots(const SkeletonEdges& skeleton) {
     for (size_t k = 0; k + 1 < knot_at.size(); ++k) {
       const int a = knot_at[k], c = knot_at[k + 1];
       for (int i = a + 1; i < c; ++i) {
-        const double share = (t[i] - t[a]) / (t[c] - t[a]);
+        const double span = t[c] - t[a];  // > 0 for distinct points; coinciding ones share evenly
+        const double share = span > 0 ? (t[i] - t[a]) / span : 0.5;
         entries[points[i]] = {{count + static_cast<int>(k), 1 - share}, {count + static_cast<int>(k) + 1, share}};
       }
     }

@@ -537,6 +537,21 @@ TEST(Viewer, AxisWeightSettingMatchesDeform) {
   EXPECT_THAT(zero.output, ::testing::HasSubstr("skeleton weight"));
 }
 
+TEST(Viewer, KnotSpacingSettingMatchesDeform) {
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_DISPLAY();
+  skelarap::test::TempDir tmp;
+  const std::string args = skeleton_bend(files);
+  EXPECT_VIEWED(view_script(args, settle_and_save("knot-spacing 0\n", tmp.path), tmp.path));
+  const skelarap::Mesh viewer = skelarap::read_mesh(tmp / "viewer.obj").mesh;
+  EXPECT_LT(relative_distance(viewer, deformed(args + " --knot-spacing 0", tmp.path, "cli.obj")), 2e-3);
+  const CliRun bad = view_script(args, "wait-frames 1\nknot-spacing -1\nquit\n", tmp.path);
+  EXPECT_EQ(bad.status, 1) << bad.output;
+  EXPECT_THAT(bad.output, ::testing::HasSubstr("line 2"));
+  EXPECT_THAT(bad.output, ::testing::HasSubstr("knot spacing"));
+}
+
 // The correlation options reach the editor: a user who trades volume for time there
 // (--spacing-factor 4: fewer skeleton points, less fill) gets what deform gives. The
 // editor solves a few iterations per frame and Anderson's history does not carry across

@@ -154,7 +154,7 @@ void ScriptRunner::execute(const ScriptCommand& c, ScriptControl& control) {
     expect_args(c, 2);
     control.rotate(a[0], to_float(a[1]));
   } else if (c.name == "method" || c.name == "coupling" || c.name == "skeleton-weight" || c.name == "axis-weight" ||
-             c.name == "poisson-ratio" || c.name == "volume" ||
+             c.name == "poisson-ratio" || c.name == "knot-spacing" || c.name == "volume" ||
              c.name == "iterations") {
     expect_args(c, 1);
     control.set_setting(c.name, a[0]);

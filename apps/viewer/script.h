@@ -17,6 +17,7 @@
 ///   rotate GROUP degrees           rotate a handle group about the view axis through its centroid
 ///                                  (or its bone's joint)
 ///   method lse|arap|skeleton-arap  coupling two-way|one-way   skeleton-weight L   axis-weight A   poisson-ratio NU
+///   knot-spacing R                 the skeleton's axis knots, in bone radii (0: every point an unknown)
 ///   volume off|global|per-bone     (not with lse; per-bone: skeleton-arap only)   iterations N (per step, 1 to 1000)
 ///   view front|side|top|...        frame
 ///   wait-frames N (0 or more)      wait-converged [SECONDS]   (more than 0, at most 86400 (a day),
@@ -73,7 +74,7 @@ class ScriptControl {
   virtual void drag(const std::string& group, float dx, float dy) = 0;
   virtual void rotate(const std::string& group, float degrees) = 0;
   /// Method settings by name: method, coupling, skeleton-weight, axis-weight, poisson-ratio,
-  /// volume, iterations.
+  /// knot-spacing, volume, iterations.
   virtual void set_setting(const std::string& key, const std::string& value) = 0;
   /// What the core said of the settings set last, once the deformation has tried them: ""
   /// when it took them, else why not. Empty until then. A setting line waits for it, so

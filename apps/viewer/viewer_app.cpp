@@ -656,6 +656,7 @@ void Viewer::set_setting(const std::string& key, const std::string& value) {
   else if (key == "skeleton-weight") o.skeleton_weight = parse_number(value);
   else if (key == "axis-weight") o.axis_weight = parse_number(value);
   else if (key == "poisson-ratio") o.poisson_ratio = parse_number(value);
+  else if (key == "knot-spacing") o.knot_spacing = parse_number(value);
   else if (key == "volume") o.volume = parse_volume_constraint(value);
   else throw InvalidInput("unknown setting '" + key + "'");
   if (o.method == Method::SkeletonArap && !skeleton_)
