@@ -71,7 +71,8 @@ def method_options():
     if method == "skeleton-arap":
         o["coupling"] = rng.choice(["two-way", "one-way"])
         if o["coupling"] == "two-way":
-            o.update(axis_weight=rng.choice([0, 5]), poisson_ratio=rng.choice([0, 0.5]))
+            o.update(axis_weight=rng.choice([0, 5]), poisson_ratio=rng.choice([0, 0.5]),
+                     knot_spacing=rng.choice([0, 0.5, 0.5, 3]))
     return o
 
 
