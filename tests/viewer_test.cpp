@@ -518,38 +518,39 @@ double relative_distance(const skelarap::Mesh& a, const skelarap::Mesh& b) {
 
 }  // namespace
 
-TEST(Viewer, AxisWeightSettingMatchesDeform) {
+namespace {
+// A method setting of the editor's script gives what deform gives with the same flag,
+// and a bad value fails at its line, naming the setting (`bad_message`).
+void expect_setting_matches_deform(const std::string& setting, const std::string& flag, const std::string& bad_setting,
+                                   const std::string& bad_message) {
   REQUIRE_VIEWER_CLI();
   REQUIRE_CAPSULE(files);
   REQUIRE_DISPLAY();
   skelarap::test::TempDir tmp;
   const std::string args = skeleton_bend(files);
-  EXPECT_VIEWED(view_script(args, settle_and_save("axis-weight 10\n", tmp.path), tmp.path));
+  EXPECT_VIEWED(view_script(args, settle_and_save(setting + "\n", tmp.path), tmp.path));
   const skelarap::Mesh viewer = skelarap::read_mesh(tmp / "viewer.obj").mesh;
-  EXPECT_LT(relative_distance(viewer, deformed(args + " --axis-weight 10", tmp.path, "cli.obj")), 2e-3);
-  // A bad value is refused, naming the setting and the script line.
-  const CliRun bad = view_script(args, "wait-frames 1\naxis-weight -1\nquit\n", tmp.path);
+  EXPECT_LT(relative_distance(viewer, deformed(args + " " + flag, tmp.path, "cli.obj")), 2e-3);
+  const CliRun bad = view_script(args, "wait-frames 1\n" + bad_setting + "\nquit\n", tmp.path);
   EXPECT_EQ(bad.status, 1) << bad.output;
   EXPECT_THAT(bad.output, ::testing::HasSubstr("line 2"));
-  EXPECT_THAT(bad.output, ::testing::HasSubstr("axis weight"));
-  const CliRun zero = view_script(args, "skeleton-weight 0\nquit\n", tmp.path);
+  EXPECT_THAT(bad.output, ::testing::HasSubstr(bad_message));
+}
+}  // namespace
+
+TEST(Viewer, AxisWeightSettingMatchesDeform) {
+  expect_setting_matches_deform("axis-weight 10", "--axis-weight 10", "axis-weight -1", "axis weight");
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_DISPLAY();
+  skelarap::test::TempDir tmp;
+  const CliRun zero = view_script(skeleton_bend(files), "skeleton-weight 0\nquit\n", tmp.path);
   EXPECT_EQ(zero.status, 1) << zero.output;
   EXPECT_THAT(zero.output, ::testing::HasSubstr("skeleton weight"));
 }
 
 TEST(Viewer, KnotSpacingSettingMatchesDeform) {
-  REQUIRE_VIEWER_CLI();
-  REQUIRE_CAPSULE(files);
-  REQUIRE_DISPLAY();
-  skelarap::test::TempDir tmp;
-  const std::string args = skeleton_bend(files);
-  EXPECT_VIEWED(view_script(args, settle_and_save("knot-spacing 0\n", tmp.path), tmp.path));
-  const skelarap::Mesh viewer = skelarap::read_mesh(tmp / "viewer.obj").mesh;
-  EXPECT_LT(relative_distance(viewer, deformed(args + " --knot-spacing 0", tmp.path, "cli.obj")), 2e-3);
-  const CliRun bad = view_script(args, "wait-frames 1\nknot-spacing -1\nquit\n", tmp.path);
-  EXPECT_EQ(bad.status, 1) << bad.output;
-  EXPECT_THAT(bad.output, ::testing::HasSubstr("line 2"));
-  EXPECT_THAT(bad.output, ::testing::HasSubstr("knot spacing"));
+  expect_setting_matches_deform("knot-spacing 0", "--knot-spacing 0", "knot-spacing -1", "knot spacing");
 }
 
 // The correlation options reach the editor: a user who trades volume for time there
