@@ -44,6 +44,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <cstdlib>
 #include <cstring>
 #include <limits>
@@ -266,22 +267,27 @@ void closest_rotations(const Eigen::Matrix3d* S, Eigen::Matrix3d* R, int count, 
     return;
   }
   double dummy[9];
-  // The batch's covariances are copied first: with R = S the kernel overwrites them,
-  // and the lanes it hands back to the scalar path still need them.
+  // When R overlaps S the batch's covariances are copied first: the kernel overwrites
+  // them, and the lanes it hands back to the scalar path still need them. (The local
+  // step's R and S are apart, and skips the copy.)
+  const auto address = [](const Eigen::Matrix3d* p) { return reinterpret_cast<std::uintptr_t>(p); };
+  const bool overlap = address(R) < address(S + count) && address(S) < address(R + count);
   Eigen::Matrix3d batch[8];
+  const Eigen::Matrix3d* source[8];
   const double* in[8];
   double* out[8];
   for (int i = 0; i < count; i += lanes) {
     // A short last batch repeats its first covariance in the spare lanes, into `dummy`.
     for (int l = 0; l < lanes; ++l) {
       const bool real = i + l < count;
-      batch[l] = S[real ? i + l : i];
-      in[l] = batch[l].data();
+      source[l] = &S[real ? i + l : i];
+      if (overlap) batch[l] = *source[l], source[l] = &batch[l];
+      in[l] = source[l]->data();
       out[l] = real ? R[i + l].data() : dummy;
     }
     unsigned scalar = lanes_fn(in, out);
     for (int l = 0; scalar; ++l, scalar >>= 1)
-      if ((scalar & 1) && i + l < count) R[i + l] = closest_rotation(batch[l]);
+      if ((scalar & 1) && i + l < count) R[i + l] = closest_rotation(*source[l]);
   }
 }
 

@@ -20,8 +20,24 @@ static inline bool any_lane(vm m) {
 // (Raw pointers only: no Eigen or std function is instantiated inside the target region.)
 static unsigned rotation_lanes(const double* const* S_in, double* const* R_out) {
   vd s[9];  // column-major, like Eigen: s[3 c + r] = S(r, c)
+#if LANES == 4
+  // Entries 0-3 and 4-7 of the four matrices as two 4x4 transposes (the element-wise
+  // loop compiled to 36 scalar loads and inserts), entry 8 gathered.
+  for (int e0 = 0; e0 < 8; e0 += 4) {
+    const __m256d r0 = _mm256_loadu_pd(S_in[0] + e0), r1 = _mm256_loadu_pd(S_in[1] + e0);
+    const __m256d r2 = _mm256_loadu_pd(S_in[2] + e0), r3 = _mm256_loadu_pd(S_in[3] + e0);
+    const __m256d t0 = _mm256_unpacklo_pd(r0, r1), t1 = _mm256_unpackhi_pd(r0, r1);
+    const __m256d t2 = _mm256_unpacklo_pd(r2, r3), t3 = _mm256_unpackhi_pd(r2, r3);
+    s[e0] = (vd)_mm256_permute2f128_pd(t0, t2, 0x20);
+    s[e0 + 1] = (vd)_mm256_permute2f128_pd(t1, t3, 0x20);
+    s[e0 + 2] = (vd)_mm256_permute2f128_pd(t0, t2, 0x31);
+    s[e0 + 3] = (vd)_mm256_permute2f128_pd(t1, t3, 0x31);
+  }
+  s[8] = (vd)_mm256_set_pd(S_in[3][8], S_in[2][8], S_in[1][8], S_in[0][8]);
+#else
   for (int e = 0; e < 9; ++e)
     for (int l = 0; l < LANES; ++l) s[e][l] = S_in[l][e];
+#endif
   vd norm2 = s[0] * s[0];
   for (int e = 1; e < 9; ++e) norm2 += s[e] * s[e];
   vm ok = (norm2 >= 1e-280) & (norm2 <= 1e280);  // false for NaN
@@ -108,6 +124,21 @@ static unsigned rotation_lanes(const double* const* S_in, double* const* R_out) 
   r[2] = sc * (x * z - w * y), r[5] = sc * (y * z + w * x), r[8] = 1 - sc * (x * x + y * y);
 
   unsigned scalar = 0;
+#if LANES == 4
+  // Every lane written by the transposes back (the caller redoes the flagged ones).
+  for (int l = 0; l < LANES; ++l)
+    if (!converged[l]) scalar |= 1u << l;
+  for (int e0 = 0; e0 < 8; e0 += 4) {
+    const __m256d c0 = (__m256d)r[e0], c1 = (__m256d)r[e0 + 1], c2 = (__m256d)r[e0 + 2], c3 = (__m256d)r[e0 + 3];
+    const __m256d t0 = _mm256_unpacklo_pd(c0, c1), t1 = _mm256_unpackhi_pd(c0, c1);
+    const __m256d t2 = _mm256_unpacklo_pd(c2, c3), t3 = _mm256_unpackhi_pd(c2, c3);
+    _mm256_storeu_pd(R_out[0] + e0, _mm256_permute2f128_pd(t0, t2, 0x20));
+    _mm256_storeu_pd(R_out[1] + e0, _mm256_permute2f128_pd(t1, t3, 0x20));
+    _mm256_storeu_pd(R_out[2] + e0, _mm256_permute2f128_pd(t0, t2, 0x31));
+    _mm256_storeu_pd(R_out[3] + e0, _mm256_permute2f128_pd(t1, t3, 0x31));
+  }
+  for (int l = 0; l < LANES; ++l) R_out[l][8] = r[8][l];
+#else
   for (int l = 0; l < LANES; ++l) {
     if (!converged[l]) {
       scalar |= 1u << l;
@@ -116,5 +147,6 @@ static unsigned rotation_lanes(const double* const* S_in, double* const* R_out) 
     double* out = R_out[l];
     for (int e = 0; e < 9; ++e) out[e] = r[e][l];
   }
+#endif
   return scalar;
 }
