@@ -458,26 +458,26 @@ void Deformer::Impl::factor() {
       soft_node.assign(N, 0);
       for (int v : constrained) soft_node[v] = 1;
     }
-    if (!knots.active()) {
-    cp.assign(static_cast<size_t>(nf) + 1, 0);
-    ri.reserve(static_cast<size_t>(offset[P] / 2 + nf));
-    vx.reserve(ri.capacity());
-    for (int c = 0; c < nf; ++c) {
-      const int i = free_nodes[c];
-      ri.push_back(c);
-      vx.push_back(degree[i] + (!hard() && soft_node[i] ? w2 : 0.0));
-      for (int e = offset[i]; e < offset[i + 1]; ++e) {
-        const int j = neighbour[e];
-        if (j <= i || j >= P || slot[j] < 0) continue;
-        if (ri.back() == slot[j]) {
-          vx.back() -= weight[e];
-        } else {
-          ri.push_back(slot[j]);
-          vx.push_back(-weight[e]);
+    if (!knots.active()) {  // (with knots, factor_with_knots built them)
+      cp.assign(static_cast<size_t>(nf) + 1, 0);
+      ri.reserve(static_cast<size_t>(offset[P] / 2 + nf));
+      vx.reserve(ri.capacity());
+      for (int c = 0; c < nf; ++c) {
+        const int i = free_nodes[c];
+        ri.push_back(c);
+        vx.push_back(degree[i] + (!hard() && soft_node[i] ? w2 : 0.0));
+        for (int e = offset[i]; e < offset[i + 1]; ++e) {
+          const int j = neighbour[e];
+          if (j <= i || j >= P || slot[j] < 0) continue;
+          if (ri.back() == slot[j]) {
+            vx.back() -= weight[e];
+          } else {
+            ri.push_back(slot[j]);
+            vx.push_back(-weight[e]);
+          }
         }
+        cp[c + 1] = static_cast<int>(ri.size());
       }
-      cp[c + 1] = static_cast<int>(ri.size());
-    }
     }
     // The fill-reducing order, the largest part of a factorization at 70k vertices:
     // the first constraint set orders its own free nodes (a smaller graph than all

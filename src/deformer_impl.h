@@ -122,8 +122,9 @@ struct Deformer::Impl {
   bool constraints_failed = false;      // the last set_constraints() threw: no set until the next one
   Eigen::MatrixX3d all_targets;         // the given targets, then the passengers' rest positions
   std::vector<std::string> warnings;    // of set_constraints
-  std::vector<int> free_nodes;          // primary nodes solved for
-  std::vector<int> slot;                // N: index in free_nodes, or -1
+  std::vector<int> free_nodes;          // rows solved for: free primary nodes (with knots: the
+                                        // free surface vertices, then knot k in row n + k)
+  std::vector<int> slot;                // N: index in free_nodes, or -1 (with knots, row n + k: knot k's)
   Eigen::SparseMatrix<double> M_FC;     // classical, hard: |F| x |C|
   Eigen::SparseMatrix<double> B_Ft;     // least squares: |F| x P  (M restricted to free columns, transposed)
   Eigen::SparseMatrix<double> M_PC;     // least squares, hard: P x |C|
