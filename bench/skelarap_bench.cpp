@@ -802,14 +802,15 @@ int main(int argc, char** argv) {
   std::vector<Variant> variants;
   auto add = [&](const std::string& name, Method method, Coupling coupling = Coupling::TwoWay,
                  VolumeConstraint volume = VolumeConstraint::Off, bool two_bone = false,
-                 int anderson = SolveOptions{}.anderson_window) {
-    if (!only.empty() && std::find(only.begin(), only.end(), name) == only.end()) return;
+                 int anderson = SolveOptions{}.anderson_window) -> Variant* {
+    if (!only.empty() && std::find(only.begin(), only.end(), name) == only.end()) return nullptr;
     DeformOptions o;
     o.method = method;
     o.coupling = coupling;
     o.volume = volume;
     o.volume_refresh = volume_refresh;
     variants.push_back({name, o, two_bone, anderson});
+    return &variants.back();
   };
   add("lse", Method::Lse);
   add("arap", Method::Arap);
@@ -817,8 +818,7 @@ int main(int argc, char** argv) {
   add("skeleton-arap", Method::SkeletonArap);
   add("skeleton-arap-one-way", Method::SkeletonArap, Coupling::OneWay);
   // Every skeleton point its own unknown (no axis knots): what the knots save, same run.
-  add("skeleton-arap-all-points", Method::SkeletonArap);
-  if (!variants.empty() && variants.back().name == "skeleton-arap-all-points") variants.back().options.knot_spacing = 0;
+  if (Variant* v = add("skeleton-arap-all-points", Method::SkeletonArap)) v->options.knot_spacing = 0;
   add("arap-volume", Method::Arap, Coupling::TwoWay, VolumeConstraint::Global);
   // The volume option's own cost per iteration, without Anderson's extra rejections.
   add("arap-plain-volume", Method::Arap, Coupling::TwoWay, VolumeConstraint::Global, false, 0);

@@ -219,7 +219,7 @@ DeformOptions method_options(const std::string& method, const std::string& weigh
   "  poisson_ratio: nu, 0 to 0.5: a skeleton stretched by s along its length scales its cross sections by\n"      \
   "      s^-nu (two-way; 0: off, 0.5: incompressible)\n"                                                          \
   "  fan_refresh: recompute the cross-section scales of poisson_ratio every N iterations (N >= 1)\n"              \
-  "  knot_spacing: the global step solves for skeleton points about K bone radii apart along each bone, the\n"   \
+  "  knot_spacing: the global step solves for skeleton points about R bone radii apart along each bone, the\n"   \
   "      others on lines between them (two-way; 0: every point)\n"                                              \
   "  volume: volume constraint: off | global | per-bone (skeleton-arap; closed meshes)\n"                         \
   "  volume_scale: target volume = S x rest volume (1e-6 to 1e6; checked with volume=\"off\" too)\n"            \

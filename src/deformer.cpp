@@ -422,7 +422,7 @@ void Deformer::Impl::factor() {
   M_FC.setZero();
   std::vector<int> cp, ri;  // the classical matrix's lower triangle, by column
   std::vector<double> vx;
-  if (knots.active() && need_classical) {
+  if (knots.active()) {  // (set only with the classical global step)
     factor_with_knots(nf, con_slot, cp, ri, vx);  // M_FC too
   } else if (hard() && nc > 0) {
     std::vector<int> col_start(static_cast<size_t>(nc) + 1, 0), rows;

@@ -7,8 +7,8 @@
 // cost). The points' positions vary slowly along a bone, on the scale of its radius;
 // solving for knots half a radius apart (a Galerkin reduction: the global step
 // minimizes the same energy over positions with the skeleton points on those
-// polylines) left 2-10% of fill on the protocol capsules at the same volume loss, to
-// 0.1% after 100 iterations. The local step and the right-hand side are unchanged:
+// polylines) left 3-13% of fill on the protocol capsules of 1,794 vertices and more, at
+// the volume loss of every point an unknown (README, axis knots). The local step and the right-hand side are unchanged:
 // every point keeps its fan, its rotation and its row of b.
 #include "deformer_impl.h"
 
@@ -40,13 +40,12 @@ void Deformer::Impl::set_up_knots(const SkeletonEdges& skeleton) {
     Eigen::RowVector3d axis = skeleton.points.row(points.back()) - first;
     for (int s : points)
       if ((skeleton.points.row(s) - first).norm() > axis.norm()) axis = skeleton.points.row(s) - first;
-    const double length = axis.norm();
+    if (axis.norm() > 0) axis.normalize();
+    std::vector<std::pair<double, int>> along;  // (position along the bone, point)
+    for (int s : points) along.emplace_back((skeleton.points.row(s) - first).dot(axis), s);
+    std::sort(along.begin(), along.end());
     std::vector<double> t;
-    if (length > 0) axis /= length;
-    std::sort(points.begin(), points.end(), [&](int a, int c) {
-      return (skeleton.points.row(a) - first).dot(axis) < (skeleton.points.row(c) - first).dot(axis);
-    });
-    for (int s : points) t.push_back((skeleton.points.row(s) - first).dot(axis));
+    for (size_t k = 0; k < along.size(); ++k) t.push_back(along[k].first), points[k] = along[k].second;
     const double reach = options.knot_spacing * skeleton.bone_radius[b];
     const int m = static_cast<int>(points.size());
     // Knots: the first point, then each time the farthest point within `reach` of the

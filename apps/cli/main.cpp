@@ -89,7 +89,7 @@ struct MethodArguments {
         ->capture_default_str()
         ->check(number_in(0, 0.5, false, false, "a number from 0 (off) to 0.5 (incompressible)"));
     app->add_option("--knot-spacing", deform.knot_spacing,
-                    "the global step solves for skeleton points about K bone radii apart along each bone, the others on lines between them (two-way; 0: every point)")
+                    "the global step solves for skeleton points about R bone radii apart along each bone, the others on lines between them (two-way; 0: every point)")
         ->capture_default_str()
         ->check(non_negative_number());
     app->add_option("--fan-refresh", deform.fan_refresh, "recompute the cross-section scales of --poisson-ratio every N iterations")

@@ -155,8 +155,8 @@ struct DeformOptions {
   /// bone). Every point keeps its fan, its rotation and its edges; only the axis is
   /// resolved more coarsely, at a scale (half a radius) on which a limb does not bend.
   /// Why: each free skeleton point adds a row to the factor that reaches around its
-  /// tube, 20–25% fill over ARAP's; knots cut that to 2–10% on the capsules at the same
-  /// volume (README, axis knots). 0: every point is its own unknown.
+  /// tube, 20–25% fill over ARAP's; knots cut that to 3–13% on the capsules of 1,794
+  /// vertices and more at the same volume (README, axis knots). 0: every point is its own unknown.
   double knot_spacing = 0.5;
   /// Volume constraint (needs a closed mesh; MeshError otherwise).
   VolumeConstraint volume = VolumeConstraint::Off;
