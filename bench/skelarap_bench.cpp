@@ -269,6 +269,7 @@ struct ProtocolRun {
   std::unique_ptr<Deformer> deformer;
   Eigen::MatrixX3d U;
   std::vector<double> round_seconds;  // seconds per iteration of each timing round
+  std::vector<double> round_local, round_rhs, round_global, round_solve;  // their phases, per iteration
   int round_rejected_steps = 0;       // Anderson steps rejected in the timing rounds (each costs a local step)
 };
 
@@ -753,7 +754,7 @@ int main(int argc, char** argv) {
   app.add_option("--shared", shared, "the shared folder with bench/")->capture_default_str();
   app.add_option("--volume-refresh", volume_refresh, "volume variants: recompute the direction every N iterations")->capture_default_str();
   app.add_option("--max-vertices", max_vertices, "skip capsules larger than this");
-  app.add_option("--methods", only, "variants to run (lse arap arap-plain skeleton-arap skeleton-arap-one-way skeleton-arap-all-points arap-volume arap-plain-volume skeleton-arap-volume skeleton-arap-two-bone skeleton-arap-two-bone-per-bone; with --experiments: the variant names)");
+  app.add_option("--methods", only, "variants to run (lse arap arap-plain skeleton-arap skeleton-arap-plain skeleton-arap-one-way skeleton-arap-all-points arap-volume arap-plain-volume skeleton-arap-volume skeleton-arap-two-bone skeleton-arap-two-bone-per-bone; with --experiments: the variant names)");
   std::string experiments;
   std::vector<std::string> only_models;
   app.add_option("--experiments", experiments,
@@ -816,6 +817,8 @@ int main(int argc, char** argv) {
   add("arap", Method::Arap);
   add("arap-plain", Method::Arap, Coupling::TwoWay, VolumeConstraint::Off, false, 0);  // no Anderson acceleration
   add("skeleton-arap", Method::SkeletonArap);
+  // The skeleton's own cost per iteration, without Anderson's rejections (beside arap-plain).
+  add("skeleton-arap-plain", Method::SkeletonArap, Coupling::TwoWay, VolumeConstraint::Off, false, 0);
   add("skeleton-arap-one-way", Method::SkeletonArap, Coupling::OneWay);
   // Every skeleton point its own unknown (no axis knots): what the knots save, same run.
   if (Variant* v = add("skeleton-arap-all-points", Method::SkeletonArap)) v->options.knot_spacing = 0;
@@ -848,6 +851,10 @@ int main(int argc, char** argv) {
         so.anderson_window = variants[k].anderson;
         const SolveReport r = runs[k].deformer->solve(c.targets, runs[k].U, so);
         runs[k].round_seconds.push_back(r.seconds_per_iteration);
+        runs[k].round_local.push_back(r.local_seconds_per_iteration);
+        runs[k].round_rhs.push_back(r.rhs_seconds_per_iteration);
+        runs[k].round_global.push_back(r.global_seconds_per_iteration);
+        runs[k].round_solve.push_back(r.solve_seconds_per_iteration);
         runs[k].round_rejected_steps += r.rejected_steps;
       }
     for (size_t k = 0; k < runs.size(); ++k) {
@@ -859,6 +866,13 @@ int main(int argc, char** argv) {
         line["seconds_per_iteration"] = median(runs[k].round_seconds);
         line["timing_rounds"] = runs[k].round_seconds.size();
         line["timing_rejected_steps"] = runs[k].round_rejected_steps;
+        // The phases of the timing rounds (medians), and what is outside them: Anderson's
+        // combination, the fan refresh, the constraints' placement.
+        const double local = median(runs[k].round_local), rhs = median(runs[k].round_rhs),
+                     global = median(runs[k].round_global);
+        line["phase_seconds_per_iteration"] = {{"local", local}, {"rhs", rhs}, {"global", global},
+                                               {"solve", median(runs[k].round_solve)},
+                                               {"other", line["seconds_per_iteration"].get<double>() - local - rhs - global}};
       }
       if (v.name == "arap") arap_time = line["seconds_per_iteration"];
       if (arap_time > 0 && v.options.method == Method::SkeletonArap)

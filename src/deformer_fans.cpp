@@ -107,6 +107,13 @@ void Deformer::Impl::set_up_fan_scaling(const SkeletonEdges& skeleton) {
     }
     fans.point_spokes.push_back(static_cast<int>(fans.spokes.size()));
   }
+  fans.point_rest_sum.assign(3 * static_cast<size_t>(S), 0.0);
+  fans.point_rest_energy.assign(S, 0.0);
+  for (int p = 0; p < S; ++p)
+    for (int q = fans.point_spokes[p]; q < fans.point_spokes[p + 1]; ++q) {
+      for (int c = 0; c < 3; ++c) fans.point_rest_sum[3 * p + c] += fans.spoke_rest[3 * q + c];
+      fans.point_rest_energy[p] += fans.spokes[q].rest_energy;
+    }
   fans.scale.assign(S, 1.0);
   fans.target.assign(S, 1.0);
   fans.pair_length.assign(fans.axis.size(), 0);
@@ -153,6 +160,10 @@ void Deformer::Impl::set_up_fan_scaling(const SkeletonEdges& skeleton) {
 // rest (each axis pair weighted by its part inside the window); its fan scale is
 // stretch^−ν, clamped.
 void Deformer::Impl::refresh_fan_scales() {
+  // stretch^−ν; the default ν = ½ as 1/√stretch, a fifth of pow's time (which was
+  // a tenth of the refresh on the cactus).
+  const double nu = options.poisson_ratio;
+  const auto scale_of = [nu](double stretch) { return nu == 0.5 ? 1 / std::sqrt(stretch) : std::pow(stretch, -nu); };
   for (size_t a = 0; a < fans.axis.size(); ++a)
     fans.pair_length[a] = (X.row(n + fans.axis[a][0]) - X.row(n + fans.axis[a][1])).norm();
   for (int s = 0; s < S; ++s) {
@@ -160,7 +171,7 @@ void Deformer::Impl::refresh_fan_scales() {
     for (int w = fans.window_offset[s]; w < fans.window_offset[s + 1]; ++w)
       now += fans.window_weight[w] * fans.pair_length[fans.window_pairs[w]];
     const double stretch = fans.window_rest[s] > 0 ? now / fans.window_rest[s] : 1.0;
-    fans.target[s] = stretch > 0 ? std::clamp(std::pow(stretch, -options.poisson_ratio), kMinFanScale, kMaxFanScale)
+    fans.target[s] = stretch > 0 ? std::clamp(scale_of(stretch), kMinFanScale, kMaxFanScale)
                                  : kMaxFanScale;
   }
   apply_fan_scales();
@@ -186,9 +197,9 @@ void Deformer::Impl::reset_fan_scales() {
 // global step minimizing it for these rotations). Per spoke: with b the point's
 // weighted rest edge w (p_point − p_vertex) and u = x_point − x_vertex, the change of
 // w|u − f R e|² is (f² − f₀²) w|e|² − 2 (f − f₀) u·(R b) in either row (the vertex's
-// row has −u and −b). One pass per point, its own row's changes summed on the way;
-// raw arrays, so that the compiler keeps them in registers across the scattered
-// writes to the vertex rows.
+// row has −u and −b). Two passes per point, the vertex rows', then the point's own
+// (its sums precomputed): one pass doing both kept too many values live for the
+// registers and ran 2x slower (the cactus: 13 ns per spoke, 8% of an iteration).
 void Deformer::Impl::apply_fan_scales() {
   const double *x0 = X.col(0).data(), *x1 = X.col(1).data(), *x2 = X.col(2).data();
   const double* rotations = R.front().data();  // 9 per node, column-major
@@ -197,42 +208,44 @@ void Deformer::Impl::apply_fan_scales() {
   double* sums = weighted_rest_sum.data();
   double* stretch = rest_stretch.data();
   double* energy = node_energy.data();
-  // u·(R b) for the rotation at `r` (column-major 3x3).
-  const auto dot_rotated = [](const double* r, const double* b, const double* u) {
-    return u[0] * (r[0] * b[0] + r[3] * b[1] + r[6] * b[2]) + u[1] * (r[1] * b[0] + r[4] * b[1] + r[7] * b[2]) +
-           u[2] * (r[2] * b[0] + r[5] * b[1] + r[8] * b[2]);
-  };
   for (int p = 0; p < S; ++p) {
     const double f0 = fans.scale[p], f = fans.target[p];
     if (f == f0) continue;
     const double df = f - f0, squared_factor = f * f - f0 * f0;
-    const int row = n + p;
-    const double x_point[3] = {x0[row], x1[row], x2[row]};
-    const double* R_point = rotations + 9 * static_cast<size_t>(row);
-    double base_sum[3] = {0, 0, 0}, stretch_change = 0, energy_change = 0;
-    for (int q = fans.point_spokes[p]; q < fans.point_spokes[p + 1]; ++q) {
+    const int row = n + p, first = fans.point_spokes[p], last = fans.point_spokes[p + 1];
+    const double xp0 = x0[row], xp1 = x1[row], xp2 = x2[row];
+    for (int q = first; q < last; ++q) {  // the vertex rows
       const FanScaling::Spoke& spoke = fans.spokes[q];
       const int v = spoke.vertex;
-      const double* b = rest_edges + 3 * static_cast<size_t>(q);
-      const double u[3] = {x_point[0] - x0[v], x_point[1] - x1[v], x_point[2] - x2[v]};
+      const double b0 = rest_edges[3 * q], b1 = rest_edges[3 * q + 1], b2 = rest_edges[3 * q + 2];
+      const double u0 = xp0 - x0[v], u1 = xp1 - x1[v], u2 = xp2 - x2[v];
+      const double* r = rotations + 9 * static_cast<size_t>(v);
+      const double dot = u0 * (r[0] * b0 + r[3] * b1 + r[6] * b2) + u1 * (r[1] * b0 + r[4] * b1 + r[7] * b2) +
+                         u2 * (r[2] * b0 + r[5] * b1 + r[8] * b2);
       const double squared = squared_factor * spoke.rest_energy;
       double* to_vertex = edges + 3 * static_cast<size_t>(spoke.at_point);
       double* from_vertex = edges + 3 * static_cast<size_t>(spoke.at_vertex);
       double* vertex_sum = sums + 3 * static_cast<size_t>(v);
-      for (int c = 0; c < 3; ++c) {
-        to_vertex[c] = f * b[c];
-        from_vertex[c] = -f * b[c];
-        base_sum[c] += b[c];
-        vertex_sum[c] -= df * b[c];
-      }
-      stretch_change += squared;
-      energy_change += squared - 2 * df * dot_rotated(R_point, b, u);
+      to_vertex[0] = f * b0, to_vertex[1] = f * b1, to_vertex[2] = f * b2;
+      from_vertex[0] = -f * b0, from_vertex[1] = -f * b1, from_vertex[2] = -f * b2;
+      vertex_sum[0] -= df * b0, vertex_sum[1] -= df * b1, vertex_sum[2] -= df * b2;
       stretch[v] += squared;
-      energy[v] += squared - 2 * df * dot_rotated(rotations + 9 * static_cast<size_t>(v), b, u);
+      energy[v] += squared - 2 * df * dot;
     }
-    for (int c = 0; c < 3; ++c) sums[3 * static_cast<size_t>(row) + c] += df * base_sum[c];
-    stretch[row] += stretch_change;
-    energy[row] += energy_change;
+    // The point's row: Σ_q u·(R b) with R its own rotation, kept in registers.
+    const double* r = rotations + 9 * static_cast<size_t>(row);
+    const double r0 = r[0], r1 = r[1], r2 = r[2], r3 = r[3], r4 = r[4], r5 = r[5], r6 = r[6], r7 = r[7], r8 = r[8];
+    double dot = 0;
+    for (int q = first; q < last; ++q) {
+      const int v = fans.spokes[q].vertex;
+      const double b0 = rest_edges[3 * q], b1 = rest_edges[3 * q + 1], b2 = rest_edges[3 * q + 2];
+      dot += (xp0 - x0[v]) * (r0 * b0 + r3 * b1 + r6 * b2) + (xp1 - x1[v]) * (r1 * b0 + r4 * b1 + r7 * b2) +
+             (xp2 - x2[v]) * (r2 * b0 + r5 * b1 + r8 * b2);
+    }
+    const double squared = squared_factor * fans.point_rest_energy[p];
+    for (int c = 0; c < 3; ++c) sums[3 * static_cast<size_t>(row) + c] += df * fans.point_rest_sum[3 * p + c];
+    stretch[row] += squared;
+    energy[row] += squared - 2 * df * dot;
   }
   fans.scale = fans.target;
 }

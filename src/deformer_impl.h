@@ -71,6 +71,8 @@ struct Deformer::Impl {
     std::vector<int> point_spokes;      // per point (CSR offsets into spokes)
     std::vector<Spoke> spokes;
     std::vector<double> spoke_rest;     // 3 per spoke, unscaled: w (p_point − p_vertex)
+    std::vector<double> point_rest_sum;     // 3 per point: the sum of its spokes' spoke_rest
+    std::vector<double> point_rest_energy;  // per point: the sum of its spokes' rest_energy
     std::vector<double> scale, target;  // per point: applied, and wanted (refresh_fan_scales)
     std::vector<int> window_offset, window_pairs;  // per point (CSR): the axis pairs its stretch is measured over
     std::vector<double> window_weight;  // per window entry: the part of the pair's length in the window
