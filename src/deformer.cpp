@@ -599,9 +599,7 @@ void Deformer::Impl::local_step(double* energy_out) {
           node_energy[v] += 2 * w2 * (X.row(v) - soft_targets->row(static_cast<Eigen::Index>(k))).squaredNorm();
       }
     }
-    double sum = 0;
-    for (double e : node_energy) sum += e;
-    *energy_out = sum;
+    *energy_out = energy_sum(0, N);
   }
   phase.local += seconds_since(start);
 }
@@ -1040,7 +1038,7 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
   // the local-global scheme being monotone), and the history starts over.
   // The energy compared is that of the primary nodes' terms: with one-way coupling the
   // skeleton points' terms follow the surface and must not steer it.
-  auto primary_energy = [&] { return std::accumulate(d.node_energy.begin(), d.node_energy.begin() + d.P, 0.0); };
+  auto primary_energy = [&] { return d.energy_sum(0, d.P); };
   const double round_off_energy = d.round_off_energy;
   auto accept_or_fall_back = [&](double& e, double accepted) {
     // (A rise within round-off of a converged energy does not count.)

@@ -152,6 +152,11 @@ struct Deformer::Impl {
   Eigen::MatrixX3d skeleton_result;    // S x 3 skeleton positions after the last solve
   std::vector<Eigen::Matrix3d> R;      // N rotations
   std::vector<double> node_energy;     // N
+  // Σ node_energy[first, last), vectorized (Eigen's several accumulators): a plain loop
+  // is one chain of dependent additions, 7 µs at 4,034 nodes, twice per iteration.
+  double energy_sum(int first, int last) const {
+    return Eigen::Map<const Eigen::ArrayXd>(node_energy.data() + first, last - first).sum();
+  }
   Eigen::MatrixX3d b;                  // N x 3 right-hand side per node
   Eigen::MatrixX3d rhs_F, x_F, rhs_P;  // reduced system buffers
   Eigen::MatrixX3d fixed_F, fixed_P;   // constant per solve: constrained columns times targets
