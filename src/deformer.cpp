@@ -1,4 +1,5 @@
 #include "deformer_impl.h"
+#include "detail/anderson_kernels.h"
 
 #include "detail/ray_caster.h"
 
@@ -865,31 +866,19 @@ struct Deformer::Impl::Anderson {
     // Pass 1: the new differences, f and g; the dot products of the new column. Per
     // block of rows (in L1), first the elementwise part, then each dot product as its
     // own vectorized loop (one loop accumulating all of them was latency-bound).
-    using Segment = Eigen::Map<const Eigen::VectorXd>;
     detail::parallel_for_blocks(nblocks, [&](int b0, int b1) {
+      const double* history[max_window];
       for (int b = b0; b < b1; ++b) {
         std::array<double, 2 * max_window> sums{};
-        const Eigen::Index i0 = Eigen::Index(b) * block, i1 = std::min<Eigen::Index>(rows, i0 + block), len = i1 - i0;
+        const Eigen::Index i0 = Eigen::Index(b) * block, len = std::min<Eigen::Index>(rows, i0 + block) - i0;
         for (int d = 0; d < 3; ++d) {
-          const double* xd = x.col(d).data();
-          const double* xb = x_before.col(d).data();
-          double *fl = f_last.col(d).data(), *gl = g_last.col(d).data();
-          double *dfc = dF[c].col(d).data(), *dgc = dG[c].col(d).data();
-          for (Eigen::Index i = i0; i < i1; ++i) {
-            const double g = xd[i], f = g - xb[i];
-            if (add_column) {
-              dfc[i] = f - fl[i];
-              dgc[i] = g - gl[i];
-            }
-            fl[i] = f;
-            gl[i] = g;
-          }
-          const Segment f(fl + i0, len), df(dfc + i0, len);
-          for (int k = 0; k < cols; ++k) {
-            const Segment dfk(dF[k].col(d).data() + i0, len);
-            if (add_column) sums[k] += df.dot(dfk);
-            sums[max_window + k] += dfk.dot(f);
-          }
+          double* new_df = add_column ? dF[c].col(d).data() + i0 : nullptr;
+          double* new_dg = add_column ? dG[c].col(d).data() + i0 : nullptr;
+          double* f = f_last.col(d).data() + i0;
+          detail::anderson_record(x.col(d).data() + i0, x_before.col(d).data() + i0, f, g_last.col(d).data() + i0,
+                                  new_df, new_dg, len);
+          for (int k = 0; k < cols; ++k) history[k] = dF[k].col(d).data() + i0;
+          detail::anderson_dots(history, cols, new_df, f, len, sums.data(), sums.data() + max_window);
         }
         partial[b] = sums;
       }
@@ -910,13 +899,14 @@ struct Deformer::Impl::Anderson {
     const double scale = gram.topLeftCorner(cols, cols).diagonal().maxCoeff();
     ldlt.compute(gram.topLeftCorner(cols, cols) + Small::Identity(cols, cols) * (1e-10 * scale + 1e-300));
     gamma = ldlt.solve(rhs);
-    // Pass 2: x = g − ΔG γ (x holds g), per block of rows, one vectorized update per column.
+    // Pass 2: x = g − ΔG γ (x holds g), per block of rows.
     detail::parallel_for_blocks(nblocks, [&](int b0, int b1) {
+      const double* history[max_window];
       for (int b = b0; b < b1; ++b) {
-        const Eigen::Index i0 = Eigen::Index(b) * block, i1 = std::min<Eigen::Index>(rows, i0 + block), len = i1 - i0;
+        const Eigen::Index i0 = Eigen::Index(b) * block, i1 = std::min<Eigen::Index>(rows, i0 + block);
         for (int d = 0; d < 3; ++d) {
-          Eigen::Map<Eigen::VectorXd> xd(x.col(d).data() + i0, len);
-          for (int k = 0; k < cols; ++k) xd -= gamma[k] * Segment(dG[k].col(d).data() + i0, len);
+          for (int k = 0; k < cols; ++k) history[k] = dG[k].col(d).data() + i0;
+          detail::anderson_combine(x.col(d).data() + i0, history, gamma.data(), cols, i1 - i0);
         }
         combined_rows(static_cast<int>(i0), static_cast<int>(i1));
       }

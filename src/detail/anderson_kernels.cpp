@@ -1,0 +1,49 @@
+#include "detail/anderson_kernels.h"
+
+#include "detail/cpu_features.h"
+
+// The 4-lane helpers of the baseline build are static inline functions of this file:
+// GCC's warning that their vector returns have another ABI without AVX is moot (it is
+// given at the end of the file, so it is turned off for all of it).
+#pragma GCC diagnostic ignored "-Wpsabi"
+
+namespace skelarap::detail {
+
+namespace {
+namespace base {
+#include "detail/anderson_kernels.inc"
+}  // namespace base
+
+#ifdef SKELARAP_X86_KERNELS
+SKELARAP_TARGET_BEGIN("avx2,fma")
+namespace avx2 {
+#include "detail/anderson_kernels.inc"
+}  // namespace avx2
+SKELARAP_TARGET_END
+#endif
+}  // namespace
+
+void anderson_record(const double* x, const double* x_before, double* f_last, double* g_last, double* new_df,
+                     double* new_dg, long len) {
+#ifdef SKELARAP_X86_KERNELS
+  if (cpu_has_avx2_fma()) return avx2::record_loop(x, x_before, f_last, g_last, new_df, new_dg, len);
+#endif
+  base::record_loop(x, x_before, f_last, g_last, new_df, new_dg, len);
+}
+
+void anderson_dots(const double* const* dF, int cols, const double* new_df, const double* f, long len,
+                   double* new_dots, double* f_dots) {
+#ifdef SKELARAP_X86_KERNELS
+  if (cpu_has_avx2_fma()) return avx2::dots_loop(dF, cols, new_df, f, len, new_dots, f_dots);
+#endif
+  base::dots_loop(dF, cols, new_df, f, len, new_dots, f_dots);
+}
+
+void anderson_combine(double* x, const double* const* dG, const double* gamma, int cols, long len) {
+#ifdef SKELARAP_X86_KERNELS
+  if (cpu_has_avx2_fma()) return avx2::combine_loop(x, dG, gamma, cols, len);
+#endif
+  base::combine_loop(x, dG, gamma, cols, len);
+}
+
+}  // namespace skelarap::detail
