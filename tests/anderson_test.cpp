@@ -1,9 +1,11 @@
 // Anderson acceleration of the local-global iteration (SolveOptions::anderson_window).
+#include "detail/anderson_kernels.h"
 #include "test_util.h"
 
 #include <skelarap/deform.h>
 
 #include <algorithm>
+#include <random>
 
 using namespace skelarap;
 
@@ -162,4 +164,55 @@ TEST(Anderson, AnEnergyOfRoundOffIsNeitherARiseNorUnconverged) {
   EXPECT_TRUE(turned.converged);
   EXPECT_LT(turned.iterations, 60);
   EXPECT_LT(test::max_distance(U, moved.expected), 1e-6);
+}
+
+// The step's kernels (detail/anderson_kernels.h), both builds, against plain loops, on
+// lengths around the 4- and 8-lane steps and a block's 1024 rows.
+TEST(Anderson, StepKernelsMatchPlainLoops) {
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(-1, 1);
+  const auto random = [&](long len) {
+    std::vector<double> v(static_cast<size_t>(len));
+    for (double& x : v) x = u(rng);
+    return v;
+  };
+  for (const bool baseline : {true, false})
+    for (const long len : {1L, 3L, 4L, 7L, 8L, 13L, 1024L, 1027L}) {
+      SCOPED_TRACE("baseline " + std::to_string(baseline) + ", length " + std::to_string(len));
+      const std::vector<double> x = random(len), x_before = random(len), f_start = random(len), g_start = random(len);
+      for (const bool with_column : {true, false}) {
+        std::vector<double> f = f_start, g = g_start, df(static_cast<size_t>(len), 9), dg(static_cast<size_t>(len), 9);
+        detail::anderson_record(x.data(), x_before.data(), f.data(), g.data(), with_column ? df.data() : nullptr,
+                                with_column ? dg.data() : nullptr, len, baseline);
+        for (long i = 0; i < len; ++i) {
+          const double fi = x[i] - x_before[i];
+          EXPECT_EQ(f[i], fi);
+          EXPECT_EQ(g[i], x[i]);
+          EXPECT_EQ(df[i], with_column ? fi - f_start[i] : 9);
+          EXPECT_EQ(dg[i], with_column ? x[i] - g_start[i] : 9);
+        }
+      }
+      const int cols = 5;
+      std::vector<std::vector<double>> history;
+      const double* columns[cols];
+      for (int k = 0; k < cols; ++k) history.push_back(random(len)), columns[k] = history[k].data();
+      const std::vector<double> new_df = random(len), f = random(len);
+      double new_dots[cols], f_dots[cols];
+      std::fill(new_dots, new_dots + cols, 1.0), std::fill(f_dots, f_dots + cols, 2.0);  // the kernel adds to them
+      detail::anderson_dots(columns, cols, new_df.data(), f.data(), len, new_dots, f_dots, baseline);
+      for (int k = 0; k < cols; ++k) {
+        double expected_new = 1, expected_f = 2;
+        for (long i = 0; i < len; ++i) expected_new += history[k][i] * new_df[i], expected_f += history[k][i] * f[i];
+        EXPECT_NEAR(new_dots[k], expected_new, 1e-12 * len) << k;
+        EXPECT_NEAR(f_dots[k], expected_f, 1e-12 * len) << k;
+      }
+      const double gamma[cols] = {0.5, -1.25, 2, 0, 3};
+      std::vector<double> combined = x;
+      detail::anderson_combine(combined.data(), columns, gamma, cols, len, baseline);
+      for (long i = 0; i < len; ++i) {
+        double expected = x[i];
+        for (int k = 0; k < cols; ++k) expected -= gamma[k] * history[k][i];
+        EXPECT_NEAR(combined[i], expected, 1e-13) << i;
+      }
+    }
 }

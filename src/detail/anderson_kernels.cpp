@@ -24,25 +24,29 @@ SKELARAP_TARGET_END
 }  // namespace
 
 void anderson_record(const double* x, const double* x_before, double* f_last, double* g_last, double* new_df,
-                     double* new_dg, long len) {
+                     double* new_dg, long len, bool baseline) {
 #ifdef SKELARAP_X86_KERNELS
-  if (cpu_has_avx2_fma()) return avx2::record_loop(x, x_before, f_last, g_last, new_df, new_dg, len);
+  if (!baseline && cpu_has_avx2_fma()) return avx2::record_loop(x, x_before, f_last, g_last, new_df, new_dg, len);
 #endif
+  (void)baseline;
   base::record_loop(x, x_before, f_last, g_last, new_df, new_dg, len);
 }
 
 void anderson_dots(const double* const* dF, int cols, const double* new_df, const double* f, long len,
-                   double* new_dots, double* f_dots) {
+                   double* new_dots, double* f_dots, bool baseline) {
 #ifdef SKELARAP_X86_KERNELS
-  if (cpu_has_avx2_fma()) return avx2::dots_loop(dF, cols, new_df, f, len, new_dots, f_dots);
+  if (!baseline && cpu_has_avx2_fma()) return avx2::dots_loop(dF, cols, new_df, f, len, new_dots, f_dots);
 #endif
+  (void)baseline;
   base::dots_loop(dF, cols, new_df, f, len, new_dots, f_dots);
 }
 
-void anderson_combine(double* x, const double* const* dG, const double* gamma, int cols, long len) {
+void anderson_combine(double* x, const double* const* dG, const double* gamma, int cols, long len,
+                      bool baseline) {
 #ifdef SKELARAP_X86_KERNELS
-  if (cpu_has_avx2_fma()) return avx2::combine_loop(x, dG, gamma, cols, len);
+  if (!baseline && cpu_has_avx2_fma()) return avx2::combine_loop(x, dG, gamma, cols, len);
 #endif
+  (void)baseline;
   base::combine_loop(x, dG, gamma, cols, len);
 }
 
