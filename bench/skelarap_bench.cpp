@@ -834,7 +834,7 @@ int main(int argc, char** argv) {
     if (count > max_vertices) continue;
     const Mesh mesh = read_mesh(path).mesh;
     const ResolvedConstraints c = resolve_constraints(constraints, mesh.V, path.string());
-    double arap_time = 0;
+    double arap_time = 0, arap_plain_time = 0;
     std::map<std::string, json> done;  // lines by variant, for the ratios of the volume variants
     const VolumeRegions split = bone_volume_regions(mesh, correlate_skeleton(mesh, two_bone));
     std::vector<ProtocolRun> runs;
@@ -875,8 +875,11 @@ int main(int argc, char** argv) {
                                                {"other", line["seconds_per_iteration"].get<double>() - local - rhs - global}};
       }
       if (v.name == "arap") arap_time = line["seconds_per_iteration"];
-      if (arap_time > 0 && v.options.method == Method::SkeletonArap)
-        line["time_per_iteration_vs_arap"] = line["seconds_per_iteration"].get<double>() / arap_time;
+      if (v.name == "arap-plain") arap_plain_time = line["seconds_per_iteration"];
+      // Against ARAP with the same iteration: the plain scheme's against arap-plain.
+      const double base_time = v.anderson == 0 ? arap_plain_time : arap_time;
+      if (base_time > 0 && v.options.method == Method::SkeletonArap)
+        line["time_per_iteration_vs_arap"] = line["seconds_per_iteration"].get<double>() / base_time;
       // The volume constraint against the same method without it, in the same run.
       std::string base;
       for (const std::string suffix : {"-volume", "-per-bone"})
