@@ -10,17 +10,8 @@
 namespace skelarap::detail {
 
 namespace {
-namespace base {
-#include "detail/anderson_kernels.inc"
-}  // namespace base
-
-#ifdef SKELARAP_X86_KERNELS
-SKELARAP_TARGET_BEGIN("avx2,fma")
-namespace avx2 {
-#include "detail/anderson_kernels.inc"
-}  // namespace avx2
-SKELARAP_TARGET_END
-#endif
+#define SKELARAP_KERNELS_INC "detail/anderson_kernels.inc"
+#include "detail/per_isa.inc"
 }  // namespace
 
 void anderson_record(const double* x, const double* x_before, double* f_last, double* g_last, double* new_df,

@@ -8,14 +8,12 @@
 namespace skelarap::detail {
 
 namespace {
-namespace base {
-#include "detail/edge_kernels.inc"
-}  // namespace base
+#define SKELARAP_KERNELS_INC "detail/edge_kernels.inc"
+#include "detail/per_isa.inc"
 
 #ifdef SKELARAP_X86_KERNELS
 SKELARAP_TARGET_BEGIN("avx2,fma")
-namespace avx2 {
-#include "detail/edge_kernels.inc"
+namespace avx2 {  // the right-hand side's loop, with intrinsics (AVX2 only)
 
 // M v for a column-major 3x3 M, as a 4-lane vector (lane 3 is garbage): the first two
 // columns by unaligned loads of 4, the third masked to 3 (its 4th double is the next
