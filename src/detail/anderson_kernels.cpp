@@ -5,7 +5,9 @@
 // The 4-lane helpers of the baseline build are static inline functions of this file:
 // GCC's warning that their vector returns have another ABI without AVX is moot (it is
 // given at the end of the file, so it is turned off for all of it).
+#if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic ignored "-Wpsabi"
+#endif
 
 namespace skelarap::detail {
 
