@@ -847,6 +847,15 @@ struct Deformer::Impl::Anderson {
     backoff = std::min(backoff > 0 ? 2 * backoff : 1, kMaxHold);
   }
   void accepted() { backoff = 0; }
+  // x_before = x, in parallel over the blocks: one thread copied 1.7 MB in 0.13 ms at
+  // 70,802 nodes, 2% of an iteration.
+  template <class Rows>
+  void record_start(const Rows& x) {
+    detail::parallel_for_blocks(static_cast<int>(partial.size()), [&](int b0, int b1) {
+      const Eigen::Index i0 = Eigen::Index(b0) * block, i1 = std::min<Eigen::Index>(x.rows(), Eigen::Index(b1) * block);
+      x_before.middleRows(i0, i1 - i0) = x.middleRows(i0, i1 - i0);
+    }, 2, 1);
+  }
 
   // Records g = G(x) for x = x_before and overwrites `x` with the accelerated
   // iterate, in two fused passes over the history (instead of one per vector
@@ -1099,7 +1108,7 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
         break;
       }
     }
-    if (accelerate) d.anderson->x_before = d.X.topRows(d.P);
+    if (accelerate) d.anderson->record_start(d.X.topRows(d.P));
     d.assemble_rhs();
     d.global_step(least_squares_form);
     if (accelerate) {
