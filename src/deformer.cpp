@@ -873,8 +873,9 @@ struct Deformer::Impl::Anderson {
     }
     const int cols = columns;
     // Pass 1: the new differences, f and g; the dot products of the new column. Per
-    // block of rows (in L1), first the elementwise part, then each dot product as its
-    // own vectorized loop (one loop accumulating all of them was latency-bound).
+    // block of rows (in L1), first the elementwise part, then the two dot products of
+    // each history column in one vectorized loop (one loop accumulating all of them, in
+    // scalar code, was latency-bound).
     detail::parallel_for_blocks(nblocks, [&](int b0, int b1) {
       const double* history[max_window];
       for (int b = b0; b < b1; ++b) {

@@ -29,25 +29,34 @@ static void record_loop(const double* x, const double* x_before, double* f_last,
   }
 }
 
-static double dot_loop(const double* a, const double* b, long len) {
-  Lanes s0 = {0, 0, 0, 0}, s1 = {0, 0, 0, 0};
+// a·b, and with c given a·c too: each product with its own two accumulators, a read
+// once for both.
+static void dot_loop(const double* a, const double* b, const double* c, long len, double* ab, double* ac) {
+  Lanes s0 = {0, 0, 0, 0}, s1 = {0, 0, 0, 0}, t0 = {0, 0, 0, 0}, t1 = {0, 0, 0, 0};
   long i = 0;
   for (; i + 8 <= len; i += 8) {
-    s0 += load(a + i) * load(b + i);
-    s1 += load(a + i + 4) * load(b + i + 4);
+    const Lanes a0 = load(a + i), a1 = load(a + i + 4);
+    s0 += a0 * load(b + i), s1 += a1 * load(b + i + 4);
+    if (c) t0 += a0 * load(c + i), t1 += a1 * load(c + i + 4);
   }
-  if (i + 4 <= len) s0 += load(a + i) * load(b + i), i += 4;
-  double s = lane_sum(s0 + s1);
-  for (; i < len; ++i) s += a[i] * b[i];
-  return s;
+  if (i + 4 <= len) {
+    const Lanes a0 = load(a + i);
+    s0 += a0 * load(b + i);
+    if (c) t0 += a0 * load(c + i);
+    i += 4;
+  }
+  double s = lane_sum(s0 + s1), t = lane_sum(t0 + t1);
+  for (; i < len; ++i) {
+    s += a[i] * b[i];
+    if (c) t += a[i] * c[i];
+  }
+  *ab += s;
+  if (c) *ac += t;
 }
 
 static void dots_loop(const double* const* dF, int cols, const double* new_df, const double* f, long len,
                       double* new_dots, double* f_dots) {
-  for (int k = 0; k < cols; ++k) {
-    if (new_df) new_dots[k] += dot_loop(dF[k], new_df, len);
-    f_dots[k] += dot_loop(dF[k], f, len);
-  }
+  for (int k = 0; k < cols; ++k) dot_loop(dF[k], f, new_df, len, &f_dots[k], &new_dots[k]);
 }
 
 static void combine_loop(double* x, const double* const* dG, const double* gamma, int cols, long len) {
