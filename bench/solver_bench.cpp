@@ -5,7 +5,7 @@
 // the ARAP system of the capsule bend: the cotangent Laplacian restricted to the free
 // vertices (anchors z <= 0 and handles z >= 8 removed).
 //
-// Usage: solver_bench [--shared DIR] [--max-vertices N] [--rounds R] [--setup-rounds S]
+// Usage: solver_bench [--shared DIR] [--min-vertices N] [--max-vertices N] [--rounds R] [--setup-rounds S]
 // Prints one JSON line per capsule.
 
 #include "detail/sparse_cholesky.h"
@@ -40,8 +40,9 @@ double median(std::vector<double> v) {
 int main(int argc, char** argv) {
   CLI::App app{"skelarap solver parts benchmark (ordering, factorization, 3-column solve); prints JSON lines"};
   std::string shared = SKELARAP_SHARED_DIR;
-  int max_vertices = 1 << 30, rounds = 15, setup_rounds = 0;
+  int max_vertices = 1 << 30, min_vertices = 0, rounds = 15, setup_rounds = 0;
   app.add_option("--shared", shared, "the shared folder with bench/")->capture_default_str();
+  app.add_option("--min-vertices", min_vertices, "skip capsules smaller than this");
   app.add_option("--max-vertices", max_vertices, "skip capsules larger than this");
   app.add_option("--rounds", rounds, "timing rounds (medians are reported)")->capture_default_str();
   app.add_option("--setup-rounds", setup_rounds, "rounds of ordering + factorization (default: max(3, rounds / 5))");
@@ -49,7 +50,7 @@ int main(int argc, char** argv) {
   if (setup_rounds <= 0) setup_rounds = std::max(3, rounds / 5);
 
   for (int n : {434, 1794, 4034, 16226, 70802}) {
-    if (n > max_vertices) continue;
+    if (n > max_vertices || n < min_vertices) continue;
     const std::string name = "capsule_" + std::to_string(n) + ".off";
     const skelarap::Mesh mesh = skelarap::read_mesh(shared + "/bench/meshes/" + name).mesh;
     const skelarap::bench::LowerCsc a = skelarap::bench::capsule_free_system(mesh);
@@ -111,6 +112,9 @@ int main(int argc, char** argv) {
     line["fused_solve_seconds"] = median(t_fused);
     line["cholmod_solve_seconds"] = median(t_reference);
     line["cholmod_over_fused"] = median(t_reference) / median(t_fused);
+    // The fastest rounds: on a shared machine the least disturbed, steadier than medians.
+    line["fused_solve_fastest_seconds"] = *std::min_element(t_fused.begin(), t_fused.end());
+    line["cholmod_solve_fastest_seconds"] = *std::min_element(t_reference.begin(), t_reference.end());
     line["solution_difference"] = (X - Xr).cwiseAbs().maxCoeff();
     // A first set-up: ordering then factorization, against the two overlapped.
     Eigen::MatrixX3d Xo(a.n, 3);

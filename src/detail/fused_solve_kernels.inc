@@ -36,7 +36,33 @@ static inline void forward_supernode(const FactorView& f, int s, v4d* z, v4d* bu
     for (int t = sep; t < r1; ++t) buffer[rows[t] - f.top] = FNMADD(*v++, z0, buffer[rows[t] - f.top]);
     return;
   }
-  for (int t = r0; t < r1; ++t) {
+  // Each row's sum over the run in two chains (alternate columns); four rows at a time,
+  // so that eight chains hide the multiply-add latency and each zc[k] is loaded once for
+  // the four. The same sums, in the same order, as one row at a time.
+  auto target = [&](int t) -> v4d& { return t < sep ? z[rows[t]] : buffer[rows[t] - f.top]; };
+  int t = r0;
+  for (; t + 4 <= r1; t += 4, v += 4 * w) {
+    const double *v0 = v, *v1 = v + w, *v2 = v + 2 * w, *v3 = v + 3 * w;
+    v4d a0 = {0, 0, 0, 0}, a1 = a0, b0 = a0, b1 = a0, c0 = a0, c1 = a0, d0 = a0, d1 = a0;
+    int k = 0;
+    for (; k + 1 < w; k += 2) {
+      const v4d x0 = zc[k], x1 = zc[k + 1];
+      a0 = FNMADD(-v0[k], x0, a0), a1 = FNMADD(-v0[k + 1], x1, a1);
+      b0 = FNMADD(-v1[k], x0, b0), b1 = FNMADD(-v1[k + 1], x1, b1);
+      c0 = FNMADD(-v2[k], x0, c0), c1 = FNMADD(-v2[k + 1], x1, c1);
+      d0 = FNMADD(-v3[k], x0, d0), d1 = FNMADD(-v3[k + 1], x1, d1);
+    }
+    if (k < w) {
+      const v4d x0 = zc[k];
+      a0 = FNMADD(-v0[k], x0, a0), b0 = FNMADD(-v1[k], x0, b0);
+      c0 = FNMADD(-v2[k], x0, c0), d0 = FNMADD(-v3[k], x0, d0);
+    }
+    target(t) -= a0 + a1;
+    target(t + 1) -= b0 + b1;
+    target(t + 2) -= c0 + c1;
+    target(t + 3) -= d0 + d1;
+  }
+  for (; t < r1; ++t, v += w) {
     v4d a0 = {0, 0, 0, 0}, a1 = {0, 0, 0, 0};
     int k = 0;
     for (; k + 1 < w; k += 2) {
@@ -44,9 +70,7 @@ static inline void forward_supernode(const FactorView& f, int s, v4d* z, v4d* bu
       a1 = FNMADD(-v[k + 1], zc[k + 1], a1);
     }
     if (k < w) a0 = FNMADD(-v[k], zc[k], a0);
-    v += w;
-    v4d& target = t < sep ? z[rows[t]] : buffer[rows[t] - f.top];
-    target -= a0 + a1;
+    target(t) -= a0 + a1;
   }
 }
 
@@ -93,12 +117,27 @@ static void backward(const FactorView& f, double* X, int s_lo, int s_hi, v4d* z,
       if (t < r1) s0 = FNMADD(v[0], z[rows[t]], s0);
       acc[0] = s0 + s1;
     } else {
-      // Four columns at a time in registers (accumulators kept in memory would chain
-      // every row through a store and a reload), then the rest one by one with two
+      // Eight, then four columns at a time in registers (accumulators kept in memory
+      // would chain every row through a store and a reload; eight chains hide the
+      // multiply-add latency that four leave exposed), then the rest one by one with two
       // accumulators over alternate rows. The rows below are re-read per group of
       // columns, from L1.
       const int m = r1 - r0;
       int k = 0;
+      for (; k + 8 <= w; k += 8) {  // eight chains where the run is wide enough
+        v4d a0 = zc[k], a1 = zc[k + 1], a2 = zc[k + 2], a3 = zc[k + 3];
+        v4d a4 = zc[k + 4], a5 = zc[k + 5], a6 = zc[k + 6], a7 = zc[k + 7];
+        const double* vk = v + k;
+        for (int t = 0; t < m; ++t, vk += w) {
+          const v4d zr = z[rows[r0 + t]];
+          a0 = FNMADD(vk[0], zr, a0), a1 = FNMADD(vk[1], zr, a1);
+          a2 = FNMADD(vk[2], zr, a2), a3 = FNMADD(vk[3], zr, a3);
+          a4 = FNMADD(vk[4], zr, a4), a5 = FNMADD(vk[5], zr, a5);
+          a6 = FNMADD(vk[6], zr, a6), a7 = FNMADD(vk[7], zr, a7);
+        }
+        acc[k] = a0, acc[k + 1] = a1, acc[k + 2] = a2, acc[k + 3] = a3;
+        acc[k + 4] = a4, acc[k + 5] = a5, acc[k + 6] = a6, acc[k + 7] = a7;
+      }
       for (; k + 4 <= w; k += 4) {
         v4d a0 = zc[k], a1 = zc[k + 1], a2 = zc[k + 2], a3 = zc[k + 3];
         const double* vk = v + k;
@@ -125,7 +164,17 @@ static void backward(const FactorView& f, double* X, int s_lo, int s_hi, v4d* z,
     for (int k = w - 1; k >= 0; --k) {
       const double* col = triangle + static_cast<long>(k) * (w - 1) - static_cast<long>(k) * (k - 1) / 2;
       v4d a = acc[k];
-      for (int k2 = k + 1; k2 < w; ++k2) a = FNMADD(col[k2 - k - 1], zc[k2], a);
+      int k2 = k + 1;
+      if (w - k2 >= 8) {  // a long column of a wide run: four chains, not one
+        v4d a1 = {0, 0, 0, 0}, a2 = a1, a3 = a1;
+        const double* c = col - k - 1;
+        for (; k2 + 4 <= w; k2 += 4) {
+          a = FNMADD(c[k2], zc[k2], a), a1 = FNMADD(c[k2 + 1], zc[k2 + 1], a1);
+          a2 = FNMADD(c[k2 + 2], zc[k2 + 2], a2), a3 = FNMADD(c[k2 + 3], zc[k2 + 3], a3);
+        }
+        a += (a1 + a2) + a3;
+      }
+      for (; k2 < w; ++k2) a = FNMADD(col[k2 - k - 1], zc[k2], a);
       const v4d x = a * f.inv_diag[c0 + k];
       zc[k] = x;
       const long r = f.row_map[c0 + k];
