@@ -443,3 +443,37 @@ TEST(FusedSolve, ParallelFactorizationRejectsIndefinite) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Protocol, FusedSolveCapsule, ::testing::Values(16226, 70802));
+
+TEST(FusedSolve, RelaxedSupernodesSolveAsFundamentalOnes) {
+  // A triangulated grid in its natural (banded) order: each column's pattern is its
+  // parent's (the next column's) shifted by one row, so the fundamental runs are narrow
+  // and relaxed runs pad them with zeros: fewer runs, more stored entries, the same
+  // solution. Then in a shuffled order (other trees, other runs), split in two parts.
+  std::mt19937 rng(9);
+  const int nx = 20, ny = 15, n = nx * ny;
+  const auto A = laplacian(n, grid(nx, ny), rng);
+  std::vector<int> natural(n);
+  std::iota(natural.begin(), natural.end(), 0);
+  const std::vector<int> orders[2] = {natural, shuffled(n, rng)};
+  for (const std::vector<int>& order : orders) {
+    const bool banded = &order == &orders[0];
+    FusedCholeskySolve fundamental, relaxed;
+    fundamental.relaxed_zero_fraction = 0;
+    for (FusedCholeskySolve* f : {&fundamental, &relaxed}) {
+      f->min_parallel_nonzeros = 0;
+      set_from_eigen(*f, A, order);
+      expect_solves(*f, A, rng, f == &relaxed ? "relaxed" : "fundamental");
+    }
+    EXPECT_EQ(fundamental.stored_entries(), fundamental.nonzeros());
+    EXPECT_EQ(relaxed.nonzeros(), fundamental.nonzeros());
+    if (banded) {
+      EXPECT_GT(relaxed.stored_entries(), relaxed.nonzeros());
+      EXPECT_LT(relaxed.supernodes(), fundamental.supernodes() / 2);
+    }
+    const Eigen::MatrixX3d B = random_rhs(n, rng);
+    Eigen::MatrixX3d X, Y;
+    fundamental.solve(B, X);
+    relaxed.solve(B, Y);
+    EXPECT_LT(relative_error(Y, X), 1e-13);
+  }
+}

@@ -76,13 +76,24 @@ void FusedCholeskySolve::set(int n, const int* start, const int* count, const in
   // Column j's off-diagonal rows and values: below(j), len(j).
   const auto below = [&](int j) { return rows_in + start[j] + 1; };
   const auto len = [&](int j) { return count[j] - 1; };
-  // Supernodes: column j joins j - 1's run when pattern(j - 1) = {j} ∪ pattern(j), and
-  // runs never cross the part boundaries mid_ and top_.
+  // Supernodes: column j joins j - 1's run when j is j - 1's parent in the elimination
+  // tree and pattern(j - 1) = {j} ∪ pattern(j) (a fundamental supernode), or, relaxed,
+  // pattern(j - 1) \ {j} ⊂ pattern(j) and the run stays narrow and mostly nonzero (the
+  // missing entries are stored as zeros). Runs never cross the part boundaries mid_ and
+  // top_.
   first_.clear();
+  long run_entries = 0;  // below-diagonal entries of L in the current run
   for (int j = 0; j < n; ++j) {
-    const bool joins = j > 0 && j != mid_ && j != top_ && len(j - 1) == len(j) + 1 && below(j - 1)[0] == j &&
-                       std::equal(below(j - 1) + 1, below(j - 1) + len(j - 1), below(j));
-    if (!joins) first_.push_back(j);
+    bool joins = j > 0 && j != mid_ && j != top_ && len(j - 1) > 0 && below(j - 1)[0] == j;
+    if (joins && !(len(j - 1) == len(j) + 1 && std::equal(below(j - 1) + 1, below(j - 1) + len(j - 1), below(j)))) {
+      const long w = j - first_.back() + 1, m = len(j);
+      const long stored = w * (w - 1) / 2 + w * m;
+      joins = w <= relaxed_max_width &&
+              static_cast<double>(stored - run_entries - m) <= relaxed_zero_fraction * static_cast<double>(stored) &&
+              std::includes(below(j), below(j) + m, below(j - 1) + 1, below(j - 1) + len(j - 1));
+    }
+    if (!joins) first_.push_back(j), run_entries = 0;
+    run_entries += len(j);
   }
   first_.push_back(n);
   const int ns = supernodes();
@@ -114,6 +125,29 @@ void FusedCholeskySolve::set(int n, const int* start, const int* count, const in
       continue;
     }
     double* block = triangle + static_cast<long>(w) * (w - 1) / 2;
+    long entries = 0;
+    for (int k = 0; k < w; ++k) entries += len(c0 + k);
+    if (entries != value_ptr_[s + 1] - value_ptr_[s]) {
+      // A relaxed run: columns whose patterns are subsets of the run's, the missing
+      // entries stored as zeros.
+      std::fill(triangle, values_.data() + value_ptr_[s + 1], 0.0);
+      const int* run_rows = rows_.data() + row_ptr_[s];
+      for (int k = 0; k < w; ++k) {
+        const int* r_k = below(c0 + k);
+        const double* v = values_in + start[c0 + k] + 1;
+        double* column = triangle + static_cast<long>(k) * (w - 1) - static_cast<long>(k) * (k - 1) / 2;
+        int t = 0;
+        for (int e = 0; e < len(c0 + k); ++e) {
+          if (r_k[e] < c0 + w) {
+            column[r_k[e] - (c0 + k + 1)] = v[e];
+          } else {
+            while (run_rows[t] < r_k[e]) ++t;
+            block[static_cast<long>(t) * w + k] = v[e];
+          }
+        }
+      }
+      continue;
+    }
     for (int k = 0; k < w; ++k) {
       const int inside = w - 1 - k;  // column c0 + k: rows inside the run, then the m rows below
       const double* v = values_in + start[c0 + k] + 1;

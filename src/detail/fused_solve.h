@@ -7,7 +7,7 @@
 // Why hand-written: cholmod_solve2 with 3 columns permutes into a workspace, goes
 // through the simplicial L column by column on one thread. Here L is regrouped into
 // supernodes (runs of columns j, j+1, ... whose patterns below the run are the same,
-// found from the simplicial pattern): a row below a run is then read and written once
+// found from the simplicial pattern; relaxed: nearly the same, padded with zeros): a row below a run is then read and written once
 // per run instead of once per column (the solution rows are the traffic that misses
 // the caches at 70k vertices), and only one row index is stored per row per run.
 //
@@ -61,11 +61,21 @@ class FusedCholeskySolve {
   int parts() const { return mid_ > 0 ? 2 : 1; }
   int size() const { return n_; }
   long nonzeros() const { return nonzeros_; }
+  /// Entries stored: the factor's and the relaxed runs' zeros.
+  long stored_entries() const { return static_cast<long>(values_.size()) + n_; }
   /// Supernodes (runs of columns solved together), after set().
   int supernodes() const { return static_cast<int>(first_.size()) - 1; }
   /// Below this many entries of L the solve stays serial (forking costs more). Takes
   /// effect at the next set().
   long min_parallel_nonzeros = 30000;
+  /// Relaxed supernodes: a column joins its parent's run (the next column) when its
+  /// pattern is a subset of the run's, the run is at most `relaxed_max_width` columns
+  /// wide and at most this fraction of the run's stored entries are zeros (0: fundamental
+  /// supernodes only). Fewer, wider runs: fewer scattered updates of solution rows for a
+  /// few percent more entries (70,802-vertex capsule: 29,308 → 18,496 runs, +2.6% entries,
+  /// the solve 4-5% faster; 4,034 and 16,226: 5-9%). Takes effect at the next set().
+  double relaxed_zero_fraction = 0.2;
+  int relaxed_max_width = 16;
 
  private:
   int n_ = 0;
