@@ -94,6 +94,24 @@ static void forward_top(const FactorView& f, const double* B, int s_lo, int s_hi
   for (int s = s_lo; s < s_hi; ++s) forward_supernode(f, s, z, nullptr);  // all rows >= top: no buffer needed
 }
 
+// The last R < 4 columns of a run's rows below (backward): each column in two chains
+// over alternate rows, all R in one pass over the rows.
+template <int R>
+static inline void backward_rest(const double* v, int w, const int* rows, int m, const v4d* z, const v4d* zc, v4d* acc) {
+  v4d a[R], b[R];
+  for (int c = 0; c < R; ++c) a[c] = zc[c], b[c] = v4d{0, 0, 0, 0};
+  int t = 0;
+  for (; t + 1 < m; t += 2, v += 2 * w) {
+    const v4d z0 = z[rows[t]], z1 = z[rows[t + 1]];
+    for (int c = 0; c < R; ++c) a[c] = FNMADD(v[c], z0, a[c]), b[c] = FNMADD(v[w + c], z1, b[c]);
+  }
+  if (t < m) {
+    const v4d z0 = z[rows[t]];
+    for (int c = 0; c < R; ++c) a[c] = FNMADD(v[c], z0, a[c]);
+  }
+  for (int c = 0; c < R; ++c) acc[c] = a[c] + b[c];
+}
+
 // Backward substitution over supernodes [s_lo, s_hi), last first: every row read is
 // in the part or an ancestor, already final. Each row below a run is read once for
 // the whole run (into `acc`, one accumulator per column of the run), then the
@@ -148,16 +166,11 @@ static void backward(const FactorView& f, double* X, int s_lo, int s_hi, v4d* z,
         }
         acc[k] = a0, acc[k + 1] = a1, acc[k + 2] = a2, acc[k + 3] = a3;
       }
-      for (; k < w; ++k) {
-        v4d a0 = zc[k], a1 = {0, 0, 0, 0};
-        const double* vk = v + k;
-        int t = 0;
-        for (; t + 1 < m; t += 2, vk += 2 * w) {
-          a0 = FNMADD(vk[0], z[rows[r0 + t]], a0);
-          a1 = FNMADD(vk[w], z[rows[r0 + t + 1]], a1);
-        }
-        if (t < m) a0 = FNMADD(vk[0], z[rows[r0 + t]], a0);
-        acc[k] = a0 + a1;
+      switch (w - k) {  // the last 1-3 columns in one pass over the rows
+        case 3: backward_rest<3>(v + k, w, rows + r0, m, z, zc + k, acc + k); break;
+        case 2: backward_rest<2>(v + k, w, rows + r0, m, z, zc + k, acc + k); break;
+        case 1: backward_rest<1>(v + k, w, rows + r0, m, z, zc + k, acc + k); break;
+        default: break;
       }
     }
     // Triangle, upwards: column k's entries (rows k+1..w-1) start at offset(k).
