@@ -1089,9 +1089,10 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
     const bool refresh_fans = d.fans.active() && ++d.fans.steps_since_refresh >= d.options.fan_refresh;
     if (refresh_fans) {
       d.refresh_fan_scales();
-      e = primary_energy();  // the energy under the new scales
+      e = accepted = primary_energy();  // the energy under the new scales (two-way: P = N)
+    } else {
+      accepted = primary_energy();
     }
-    accepted = primary_energy();
     if (extrapolate && it > 0 && it % kTrendPeriod == 0) {
       if (have_trend_anchor) extrapolate_trend(e, accepted);
       d.trend_anchor = d.X.topRows(d.P);
