@@ -7,8 +7,8 @@ typedef double Lanes __attribute__((vector_size(32)));
 typedef double UnalignedLanes __attribute__((vector_size(32), aligned(8)));
 
 static inline Lanes load(const double* p) { return *reinterpret_cast<const UnalignedLanes*>(p); }
-static inline void store(double* p, Lanes v) { *reinterpret_cast<UnalignedLanes*>(p) = v; }
-static inline double lane_sum(Lanes v) { return (v[0] + v[1]) + (v[2] + v[3]); }
+static inline void store(double* p, const Lanes& v) { *reinterpret_cast<UnalignedLanes*>(p) = v; }
+static inline double lane_sum(const Lanes& v) { return (v[0] + v[1]) + (v[2] + v[3]); }
 
 static void record_loop(const double* x, const double* x_before, double* f_last, double* g_last, double* new_df,
                         double* new_dg, long len) {
