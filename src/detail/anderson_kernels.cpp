@@ -4,7 +4,8 @@
 
 // The 4-lane helpers of the baseline build are static inline functions of this file:
 // GCC's warning that their vector returns have another ABI without AVX is moot (it is
-// given at the end of the file, so it is turned off for all of it).
+// given at the end of the file, so it is turned off for all of it). Their vector
+// arguments go by reference: for those GCC gives a note that the pragma does not silence.
 #if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic ignored "-Wpsabi"
 #endif
