@@ -38,8 +38,13 @@ static unsigned rotation_lanes(const double* const* S_in, double* const* R_out) 
   for (int e = 0; e < 9; ++e)
     for (int l = 0; l < LANES; ++l) s[e][l] = S_in[l][e];
 #endif
-  vd norm2 = s[0] * s[0];
-  for (int e = 1; e < 9; ++e) norm2 += s[e] * s[e];
+  // Sums of squares as trees, not chains: the fit is one long chain of dependent steps
+  // (the lanes share it), and these two chains were 18 of its multiply-adds.
+  const auto squares = [&] {
+    return ((s[0] * s[0] + s[1] * s[1]) + (s[2] * s[2] + s[3] * s[3])) +
+           ((s[4] * s[4] + s[5] * s[5]) + (s[6] * s[6] + s[7] * s[7]) + s[8] * s[8]);
+  };
+  vd norm2 = squares();
   vm ok = (norm2 >= 1e-280) & (norm2 <= 1e280);  // false for NaN
   const vd one = norm2 * 0 + 1;
   norm2 = ok ? norm2 : one;
@@ -47,8 +52,7 @@ static unsigned rotation_lanes(const double* const* S_in, double* const* R_out) 
   for (int e = 0; e < 9; ++e) s[e] *= factor;
   const vd xx = s[0], yx = s[1], zx = s[2], xy = s[3], yy = s[4], zy = s[5], xz = s[6], yz = s[7], zz = s[8];
 
-  vd f2 = s[0] * s[0];
-  for (int e = 1; e < 9; ++e) f2 += s[e] * s[e];
+  const vd f2 = squares();
   // SᵀS (symmetric) and Σσᵢ⁴ = ‖SᵀS‖²_F.
   const vd m00 = xx * xx + yx * yx + zx * zx, m11 = xy * xy + yy * yy + zy * zy, m22 = xz * xz + yz * yz + zz * zz;
   const vd m01 = xx * xy + yx * yy + zx * zy, m02 = xx * xz + yx * yz + zx * zz, m12 = xy * xz + yy * yz + zy * zz;
