@@ -448,7 +448,7 @@ TEST(FusedSolve, RelaxedSupernodesSolveAsFundamentalOnes) {
   // A triangulated grid in its natural (banded) order: each column's pattern is its
   // parent's (the next column's) shifted by one row, so the fundamental runs are narrow
   // and relaxed runs pad them with zeros: fewer runs, more stored entries, the same
-  // solution. Then in a shuffled order (other trees, other runs), split in two parts.
+  // solution. Then in a shuffled order (other trees, other runs).
   std::mt19937 rng(9);
   const int nx = 20, ny = 15, n = nx * ny;
   const auto A = laplacian(n, grid(nx, ny), rng);

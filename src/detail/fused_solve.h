@@ -7,9 +7,10 @@
 // Why hand-written: cholmod_solve2 with 3 columns permutes into a workspace, goes
 // through the simplicial L column by column on one thread. Here L is regrouped into
 // supernodes (runs of columns j, j+1, ... whose patterns below the run are the same,
-// found from the simplicial pattern; relaxed: nearly the same, padded with zeros): a row below a run is then read and written once
-// per run instead of once per column (the solution rows are the traffic that misses
-// the caches at 70k vertices), and only one row index is stored per row per run.
+// found from the simplicial pattern; relaxed: nearly the same, padded with zeros): a
+// row below a run is then read and written once per run instead of once per column
+// (the solution rows are the traffic that misses the caches at 70k vertices), and only
+// one row index is stored per row per run.
 //
 // Parallel split (when L has at least `min_parallel_nonzeros` entries): the
 // elimination tree of a nested-dissection (METIS) ordering has the top separator as
@@ -73,7 +74,7 @@ class FusedCholeskySolve {
   /// wide and at most this fraction of the run's stored entries are zeros (0: fundamental
   /// supernodes only). Fewer, wider runs: fewer scattered updates of solution rows for a
   /// few percent more entries (70,802-vertex capsule: 29,308 → 18,496 runs, +2.6% entries,
-  /// the solve 4-5% faster; 4,034 and 16,226: 5-9%). Takes effect at the next set().
+  /// the solve 3-6% faster; 4,034 and 16,226: 5-9%). Takes effect at the next set().
   double relaxed_zero_fraction = 0.2;
   int relaxed_max_width = 16;
 

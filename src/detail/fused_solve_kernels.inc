@@ -137,9 +137,9 @@ static void backward(const FactorView& f, double* X, int s_lo, int s_hi, v4d* z,
     } else {
       // Eight, then four columns at a time in registers (accumulators kept in memory
       // would chain every row through a store and a reload; eight chains hide the
-      // multiply-add latency that four leave exposed), then the rest one by one with two
-      // accumulators over alternate rows. The rows below are re-read per group of
-      // columns, from L1.
+      // multiply-add latency that four leave exposed), then the last 1-3 together, each
+      // with two accumulators over alternate rows. The rows below are re-read per group
+      // of columns, from L1.
       const int m = r1 - r0;
       int k = 0;
       for (; k + 8 <= w; k += 8) {  // eight chains where the run is wide enough
