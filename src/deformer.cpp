@@ -1087,12 +1087,9 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
     accept_or_fall_back(e, accepted);
     // The fan scales follow the skeleton's stretch (DeformOptions::poisson_ratio).
     const bool refresh_fans = d.fans.active() && ++d.fans.steps_since_refresh >= d.options.fan_refresh;
-    if (refresh_fans) {
-      d.refresh_fan_scales();
-      e = accepted = primary_energy();  // the energy under the new scales (two-way: P = N)
-    } else {
-      accepted = primary_energy();
-    }
+    if (refresh_fans) d.refresh_fan_scales();
+    accepted = primary_energy();
+    if (refresh_fans) e = accepted;  // the energy under the new scales (fans are two-way: P = N)
     if (extrapolate && it > 0 && it % kTrendPeriod == 0) {
       if (have_trend_anchor) extrapolate_trend(e, accepted);
       d.trend_anchor = d.X.topRows(d.P);
