@@ -590,7 +590,7 @@ void Deformer::Impl::local_step(double* energy_out) {
         node_energy[i] = std::max(0.0, stretch[b] - 2 * trace_RS + rest_stretch[i]);
       }
     }
-  }, kParallelNodes, 256);
+  }, kParallelEdgePassNodes, kEdgePassGrain);
   if (energy_out) {
     if (soft_targets) {
       const double w2 = soft_weight2();
@@ -619,7 +619,7 @@ void Deformer::Impl::assemble_rhs() {
       for (int k = offset[i]; k < offset[i + 1]; ++k) other.noalias() += R[neighbour[k]] * weighted_rest_edge.col(k);
       b.row(i) = (0.5 * (R[i] * weighted_rest_sum.col(i) + other)).transpose();
     }
-  }, kParallelNodes, 512);
+  }, kParallelEdgePassNodes, kEdgePassGrain);
   phase.rhs += seconds_since(start);
 }
 

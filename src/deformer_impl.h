@@ -32,9 +32,13 @@ namespace skelarap {
 using Clock = std::chrono::steady_clock;
 inline double seconds_since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 inline constexpr int face_block = 4096;  // faces per block of the parallel sums over faces
-// Node count from which the local step and the right-hand side run in parallel (TBB).
-// Measured on the capsules (2 cores): forking pays from about 1-2k nodes.
+// Node count from which the volume passes run in parallel (TBB), and their blocks.
 inline constexpr int kParallelNodes = 1024;
+// Node count from which the local step and the right-hand side run in parallel, in
+// pieces of at least kEdgePassGrain nodes. Measured in session 33 (README, Performance):
+// the 620-vertex cactus's iteration 0.8x of the serial one's, no gain below ~300 nodes.
+inline constexpr int kParallelEdgePassNodes = 320;
+inline constexpr int kEdgePassGrain = 256;
 
 struct Deformer::Impl {
   DeformOptions options;
