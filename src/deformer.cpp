@@ -1,4 +1,5 @@
 #include "deformer_impl.h"
+#include "detail/locality_order.h"
 #include "detail/anderson_kernels.h"
 
 #include "detail/ray_caster.h"
@@ -176,7 +177,8 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
     double fan_total = 0;  // the axis edges' weight scale (below)
     for (const SkeletonEdge& e : skeleton->edges) {
       if (e.point < 0 || e.point >= S || e.vertex < 0 || e.vertex >= n || !(e.weight > 0) || !std::isfinite(e.weight))
-        throw InvalidInput("skeleton edge (point " + std::to_string(e.point) + ", vertex " + std::to_string(e.vertex) +
+        throw InvalidInput("skeleton edge (point " + std::to_string(e.point) + ", vertex " +
+                           std::to_string(e.vertex >= 0 && e.vertex < n ? user_vertex[e.vertex] : e.vertex) +
                            ") is out of range or has a non-positive weight");
       const int s = n + e.point;
       const double w = options.skeleton_weight * fan_scale[e.point] * e.weight;
@@ -307,10 +309,14 @@ void Deformer::Impl::find_free_components() {
   const Components comp = connected_components(P, primary_edges);
   std::vector<char> has_constraint(comp.count, 0);
   for (int v : constrained) has_constraint[comp.of_vertex[v]] = 1;
-  std::vector<int> size(comp.count, 0), example(comp.count, -1);
+  // example: a node of the component; named: its smallest vertex in the caller's
+  // numbering (the components come in the order of those, as in the caller's).
+  std::vector<int> size(comp.count, 0), example(comp.count, -1), named(comp.count, -1);
   for (int i = 0; i < P; ++i) {
-    ++size[comp.of_vertex[i]];
-    if (example[comp.of_vertex[i]] < 0) example[comp.of_vertex[i]] = i;
+    const int c = comp.of_vertex[i], caller = i < n ? user_vertex[i] : i;
+    ++size[c];
+    if (example[c] < 0) example[c] = i;
+    if (named[c] < 0 || caller < named[c]) named[c] = caller;
   }
   std::vector<int> passenger_of(comp.count, -1);
   constexpr size_t kListedFreeComponents = 8;  // named one by one in the warnings
@@ -318,7 +324,7 @@ void Deformer::Impl::find_free_components() {
   for (int c = 0; c < comp.count; ++c) {
     if (has_constraint[c] || offset[example[c] + 1] == offset[example[c]]) continue;  // isolated nodes are kept as they are
     std::ostringstream s;
-    s << "connected component " << c << " of the mesh (" << size[c] << " vertices, including vertex " << example[c]
+    s << "connected component " << c << " of the mesh (" << size[c] << " vertices, including vertex " << named[c]
       << ") has no constrained vertex";
     if (options.free_components == FreeComponents::Error)
       throw InvalidInput(s.str() + ", so its position is undetermined; add an anchor or handle on it (or let it "
@@ -740,17 +746,31 @@ Deformer::Deformer(const Mesh& rest, const DeformOptions& options, const Skeleto
   }
   impl_->options = options;
   impl_->origin = exact_shift_origin(rest.V);
-  const Mesh local{rest.V.rowwise() - impl_->origin, rest.F};
-  SkeletonEdges local_skeleton;
+  // The caller's mesh shifted by the origin, and the same in our vertex order (see
+  // Impl::user_vertex): the vertices permuted, the faces (in their order) and the
+  // skeleton edges renumbered. An out-of-range skeleton vertex stays as given, for
+  // build_graph to refuse by the caller's number.
+  const Mesh user_local{rest.V.rowwise() - impl_->origin, rest.F};
+  const int n = static_cast<int>(rest.V.rows());
+  impl_->user_vertex = detail::locality_order(n, rest.F);
+  impl_->internal_vertex = detail::inverse_permutation(impl_->user_vertex);
+  Mesh local{Eigen::MatrixX3d(n, 3), Eigen::MatrixX3i(rest.F.rows(), 3)};
+  for (int i = 0; i < n; ++i) local.V.row(i) = user_local.V.row(impl_->user_vertex[i]);
+  for (Eigen::Index f = 0; f < rest.F.rows(); ++f)
+    for (int c = 0; c < 3; ++c) local.F(f, c) = impl_->internal_vertex[rest.F(f, c)];
+  SkeletonEdges user_skeleton, local_skeleton;
   if (skeleton) {
-    local_skeleton = *skeleton;
-    local_skeleton.points.rowwise() -= impl_->origin;
+    user_skeleton = *skeleton;
+    user_skeleton.points.rowwise() -= impl_->origin;
+    local_skeleton = user_skeleton;
+    for (SkeletonEdge& e : local_skeleton.edges)
+      if (e.vertex >= 0 && e.vertex < n) e.vertex = impl_->internal_vertex[e.vertex];
   }
   impl_->frame = volume_frame(local.V, local.F);
   impl_->classical.set_packed_frame(impl_->frame.origin.data(), impl_->frame.scale);
   impl_->build_graph(local, skeleton ? &local_skeleton : nullptr);
   impl_->target_volume = options.volume_scale * signed_volume(local.V, local.F, impl_->frame);
-  if (options.volume == VolumeConstraint::PerBone) impl_->set_up_regions(local, local_skeleton);
+  if (options.volume == VolumeConstraint::PerBone) impl_->set_up_regions(user_local, user_skeleton);
   if (options.volume != VolumeConstraint::Off && !(std::abs(impl_->target_volume) > 0))
     throw MeshError("the volume constraint needs a non-zero enclosed volume; this mesh encloses none");
 }
@@ -773,7 +793,9 @@ void Deformer::set_constraints(const std::vector<int>& vertices) {
   // A set refused for a free component leaves the previous one in place (its factor is
   // untouched until factor()); a failed factorization leaves none, so that solve()
   // refuses instead of solving the old system with the new set's targets.
-  std::vector<int> old_constrained = std::exchange(d.constrained, vertices);
+  std::vector<int> internal(vertices.size());
+  for (size_t k = 0; k < vertices.size(); ++k) internal[k] = d.internal_vertex[vertices[k]];
+  std::vector<int> old_constrained = std::exchange(d.constrained, std::move(internal));
   std::vector<Impl::Passenger> old_passengers = d.passengers;
   std::vector<std::string> old_warnings = d.warnings;
   const int old_user_constrained = std::exchange(d.user_constrained, static_cast<int>(vertices.size()));
@@ -944,7 +966,7 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
                        std::to_string(given_targets.rows()));
   for (Eigen::Index k = 0; k < given_targets.rows(); ++k)
     if (!given_targets.row(k).allFinite() || given_targets.row(k).cwiseAbs().maxCoeff() > kMaxCoordinate)
-      throw InvalidInput("the target of constrained vertex " + std::to_string(d.constrained[static_cast<size_t>(k)]) +
+      throw InvalidInput("the target of constrained vertex " + std::to_string(d.user_vertex[d.constrained[static_cast<size_t>(k)]]) +
                          " (row " + std::to_string(k) + ") is not finite or beyond ±1e100");
   if (so.warm_start) {
     if (U.rows() != d.n)
@@ -1002,7 +1024,7 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
     }
   } state_guard{d};
   if (so.warm_start && !is_lse) {
-    d.X.topRows(d.n) = U.rowwise() - d.origin;
+    d.take_user_positions(U);
     place_constraints();
     if (!d.have_state) d.fit_skeleton_points_to_surface();
     d.cold_start = false;
@@ -1152,12 +1174,12 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
 
   if (!d.X.allFinite()) throw SolverError("the solve produced non-finite positions");  // the guard forgets the state
   d.move_passengers();
-  U = d.X.topRows(d.n).rowwise() + d.origin;
+  d.give_user_positions(U);
   d.have_state = true;
   state_guard.finished = true;
   for (size_t k = 0; k < static_cast<size_t>(d.user_constrained); ++k)  // in the caller's coordinates
-    report.handle_error =
-        std::max(report.handle_error, (U.row(d.constrained[k]) - given_targets.row(static_cast<Eigen::Index>(k))).norm());
+    report.handle_error = std::max(
+        report.handle_error, (U.row(d.user_vertex[d.constrained[k]]) - given_targets.row(static_cast<Eigen::Index>(k))).norm());
   report.seconds = seconds_since(start);
   report.seconds_per_iteration = report.iterations > 0 ? iteration_seconds / report.iterations : 0;
   d.skeleton_result = d.X.bottomRows(d.S).rowwise() + d.origin;
@@ -1175,7 +1197,7 @@ double Deformer::energy(const Eigen::MatrixX3d& U) {
   require_deformable_rows(U, "energy()", "vertex");
   const Eigen::MatrixX3d saved = d.X;
   const std::vector<Eigen::Matrix3d> saved_R = d.R;
-  d.X.topRows(d.n) = U.rowwise() - d.origin;
+  d.take_user_positions(U);
   const double e = d.compute_energy();
   d.X = saved;
   d.R = saved_R;

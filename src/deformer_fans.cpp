@@ -99,7 +99,7 @@ void Deformer::Impl::set_up_fan_scaling(const SkeletonEdges& skeleton) {
       int back = offset[j];
       while (back < offset[j + 1] && (neighbour[back] != row || paired[back])) ++back;
       if (back == offset[j + 1] || weight[back] != weight[k])
-        throw Error("fan scaling: skeleton edge (point " + std::to_string(p) + ", vertex " + std::to_string(j) +
+        throw Error("fan scaling: skeleton edge (point " + std::to_string(p) + ", vertex " + std::to_string(user_vertex[j]) +
                     ") is not the same in both directions of the adjacency");
       paired[back] = 1;
       fans.spokes.push_back({j, k, back, weighted_rest_edge.col(k).squaredNorm() / weight[k]});

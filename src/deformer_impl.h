@@ -48,6 +48,23 @@ struct Deformer::Impl {
   int P = 0;  // primary nodes [0, P) go through the factorization; [P, N) are solved
               // row by row afterwards (one-way skeleton points)
   Eigen::MatrixX3d rest;  // N x 3
+  // The surface vertices are numbered internally in detail::locality_order (memory
+  // locality of the edge passes); the API speaks the caller's numbering. Node i < n is
+  // the caller's vertex user_vertex[i]; the caller's vertex v is node internal_vertex[v].
+  std::vector<int> user_vertex, internal_vertex;
+  // Rows of a caller's #V x 3 matrix to internal rows (X.topRows(n) = U in our order,
+  // minus the origin) and back.
+  void take_user_positions(const Eigen::MatrixX3d& U) {
+    detail::parallel_for_blocks(n, [&](int lo, int hi) {
+      for (int i = lo; i < hi; ++i) X.row(i) = U.row(user_vertex[i]) - origin;
+    }, kParallelNodes, 4096);
+  }
+  void give_user_positions(Eigen::MatrixX3d& U) const {
+    U.resize(n, 3);
+    detail::parallel_for_blocks(n, [&](int lo, int hi) {
+      for (int i = lo; i < hi; ++i) U.row(user_vertex[i]) = X.row(i) + origin;
+    }, kParallelNodes, 4096);
+  }
 
   // Per-node adjacency (CSR): the edges that enter node i's rotation fit and row.
   std::vector<int> offset;        // N + 1
@@ -285,12 +302,16 @@ struct Deformer::Impl {
     if (reuse_volume_direction) return;
     steps_since_refresh = refreshed ? 1 : steps_since_refresh + 1;
   }
-  void set_up_regions(const Mesh& mesh, const SkeletonEdges& skeleton) {
-    regions = bone_volume_regions(mesh, skeleton);  // (regions.frame: the rest mesh's, as `frame`)
+  // The regions of the caller's mesh (numbering and all, shifted by the origin), and
+  // the internal ones the same with our vertex numbers.
+  void set_up_regions(const Mesh& user_mesh, const SkeletonEdges& user_skeleton) {
+    regions = bone_volume_regions(user_mesh, user_skeleton);  // (regions.frame: the rest mesh's, as `frame`)
+    region_target = options.volume_scale * region_volumes(regions, user_mesh.V, user_mesh.F, frame);
     user_regions = regions;
     user_regions.frame.origin += origin;
+    for (int& v : regions.loop_vertex) v = internal_vertex[v];
+    for (VolumeRegions::FanEdge& e : regions.fan_edges) e.u = internal_vertex[e.u], e.v = internal_vertex[e.v];
     const int B = regions.count;
-    region_target = options.volume_scale * region_volumes(regions, mesh.V, mesh.F, frame);
     region_direction.assign(B, Eigen::MatrixX3d::Zero(N, 3));
     region_gradient.setZero(N, 3);
     trial.setZero(N, 3);

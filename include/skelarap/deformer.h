@@ -264,6 +264,9 @@ struct SolveReport {
 
 /// Precompute (constructor: weights, adjacency, skeleton edges), set constraints
 /// (factorization), then solve per frame (back-substitutions and local steps only).
+/// Inside, the surface vertices are renumbered for memory locality; every argument and
+/// result keeps the caller's numbering, and a renumbered mesh gives the same
+/// deformation up to round-off.
 /// Deformers are independent: several can be set up and solved on different threads
 /// at once, and each gives what it gives alone, bit for bit (the one shared resource,
 /// METIS's random state, is used under a lock). One Deformer is not for two threads.
