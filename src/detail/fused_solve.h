@@ -68,9 +68,10 @@ class FusedCholeskySolve {
   int supernodes() const { return static_cast<int>(first_.size()) - 1; }
   /// Below this many entries of L the solve stays serial (forking costs more). Takes
   /// effect at the next set(). Inside the deformer's iteration (the local step just ran
-  /// on both threads) the split paid from about 1,100 vertices (~15k entries): on the
-  /// 1,794-vertex protocol capsule (28,610 entries) the solve took 25 µs instead of 42
-  /// (was serial under the former 30,000); at ~1,000 vertices and below it was no faster.
+  /// on both threads) the split paid from about 1,100 vertices (~15k entries), in some
+  /// phases of the VM and not in others: on the 1,794-vertex protocol capsule (28,610
+  /// entries, serial under the former 30,000) the solve took 25 µs instead of 42, or the
+  /// same (README); at ~1,000 vertices and below it was no faster.
   long min_parallel_nonzeros = 15000;
   /// Relaxed supernodes: a column joins its parent's run (the next column) when its
   /// pattern is a subset of the run's, the run is at most `relaxed_max_width` columns
