@@ -747,17 +747,22 @@ Deformer::Deformer(const Mesh& rest, const DeformOptions& options, const Skeleto
   impl_->options = options;
   impl_->origin = exact_shift_origin(rest.V);
   // The caller's mesh shifted by the origin, and the same in our vertex order (see
-  // Impl::user_vertex): the vertices permuted, the faces (in their order) and the
+  // Impl::user_vertex): the vertices and faces permuted, the faces' corners and the
   // skeleton edges renumbered. An out-of-range skeleton vertex stays as given, for
   // build_graph to refuse by the caller's number.
   const Mesh user_local{rest.V.rowwise() - impl_->origin, rest.F};
   const int n = static_cast<int>(rest.V.rows());
   impl_->user_vertex = detail::locality_order(n, rest.F);
   impl_->internal_vertex = detail::inverse_permutation(impl_->user_vertex);
+  // The faces too come in our order, by their first vertex in it (a stable counting
+  // sort), so that the volume terms' passes over the faces read nearby vertices: faces
+  // in random order made the 70,802-vertex capsule's iteration with `--volume global`
+  // 1.17x slower.
+  impl_->user_face = detail::faces_by_first_vertex(n, rest.F, impl_->internal_vertex);
   Mesh local{Eigen::MatrixX3d(n, 3), Eigen::MatrixX3i(rest.F.rows(), 3)};
   for (int i = 0; i < n; ++i) local.V.row(i) = user_local.V.row(impl_->user_vertex[i]);
   for (Eigen::Index f = 0; f < rest.F.rows(); ++f)
-    for (int c = 0; c < 3; ++c) local.F(f, c) = impl_->internal_vertex[rest.F(f, c)];
+    for (int c = 0; c < 3; ++c) local.F(f, c) = impl_->internal_vertex[rest.F(impl_->user_face[f], c)];
   SkeletonEdges user_skeleton, local_skeleton;
   if (skeleton) {
     user_skeleton = *skeleton;

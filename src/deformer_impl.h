@@ -52,6 +52,7 @@ struct Deformer::Impl {
   // locality of the edge passes); the API speaks the caller's numbering. Node i < n is
   // the caller's vertex user_vertex[i]; the caller's vertex v is node internal_vertex[v].
   std::vector<int> user_vertex, internal_vertex;
+  std::vector<int> user_face;  // face f of F is the caller's face user_face[f]
   // Rows of a caller's #V x 3 matrix to internal rows (X.topRows(n) = U in our order,
   // minus the origin) and back.
   void take_user_positions(const Eigen::MatrixX3d& U) {
@@ -311,6 +312,7 @@ struct Deformer::Impl {
     user_regions.frame.origin += origin;
     for (int& v : regions.loop_vertex) v = internal_vertex[v];
     for (VolumeRegions::FanEdge& e : regions.fan_edges) e.u = internal_vertex[e.u], e.v = internal_vertex[e.v];
+    for (size_t f = 0; f < user_face.size(); ++f) regions.face_region[f] = user_regions.face_region[user_face[f]];
     const int B = regions.count;
     region_direction.assign(B, Eigen::MatrixX3d::Zero(N, 3));
     region_gradient.setZero(N, 3);

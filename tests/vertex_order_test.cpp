@@ -1,6 +1,6 @@
-// The deformer numbers the surface vertices in its own order, for memory locality
-// (detail/locality_order.h); the caller's numbering must not show: not in the results,
-// not in the regions, not in the messages.
+// The deformer numbers the surface vertices and orders the faces its own way, for
+// memory locality (detail/locality_order.h); the caller's numbering must not show: not
+// in the results, not in the regions, not in the messages.
 #include "test_util.h"
 
 #include "detail/locality_order.h"
@@ -19,23 +19,27 @@ using ::testing::HasSubstr;
 
 namespace {
 
-// The mesh with its vertices renumbered: new vertex k is old vertex shuffle[k].
+// The mesh with its vertices renumbered (new vertex k is old vertex old_of[k]) and its
+// faces reordered (new face k is old face old_face[k]).
 struct Shuffled {
   Mesh mesh;
-  std::vector<int> old_of, new_of;
+  std::vector<int> old_of, new_of, old_face;
 };
 Shuffled shuffle(const Mesh& m, unsigned seed) {
   Shuffled s;
+  std::mt19937 rng(seed);
   s.old_of.resize(static_cast<size_t>(m.V.rows()));
   std::iota(s.old_of.begin(), s.old_of.end(), 0);
-  std::mt19937 rng(seed);
   std::shuffle(s.old_of.begin(), s.old_of.end(), rng);
   s.new_of = detail::inverse_permutation(s.old_of);
+  s.old_face.resize(static_cast<size_t>(m.F.rows()));
+  std::iota(s.old_face.begin(), s.old_face.end(), 0);
+  std::shuffle(s.old_face.begin(), s.old_face.end(), rng);
   s.mesh.V.resize(m.V.rows(), 3);
   for (Eigen::Index k = 0; k < m.V.rows(); ++k) s.mesh.V.row(k) = m.V.row(s.old_of[k]);
-  s.mesh.F = m.F;
+  s.mesh.F.resize(m.F.rows(), 3);
   for (Eigen::Index f = 0; f < m.F.rows(); ++f)
-    for (int c = 0; c < 3; ++c) s.mesh.F(f, c) = s.new_of[m.F(f, c)];
+    for (int c = 0; c < 3; ++c) s.mesh.F(f, c) = s.new_of[m.F(s.old_face[f], c)];
   return s;
 }
 
@@ -85,7 +89,8 @@ TEST(LocalityOrder, PutsNeighboursCloseWhateverTheInputNumbering) {
 }
 
 TEST(LocalityOrder, TheCallersVertexNumberingDoesNotChangeTheDeformation) {
-  // The cactus with its branched skeleton, and the same mesh renumbered at random:
+  // The cactus with its branched skeleton, and the same mesh renumbered (vertices and
+  // faces) at random:
   // every method gives the same shape vertex for vertex (to round-off: the sums run in
   // another order, METIS sees another graph), and the regions of the per-bone volume
   // are the caller's.
@@ -144,6 +149,10 @@ TEST(LocalityOrder, TheCallersVertexNumberingDoesNotChangeTheDeformation) {
       const VolumeRegions direct = bone_volume_regions(cactus, edges);
       EXPECT_EQ(given.volume_regions().loop_vertex, direct.loop_vertex);
       EXPECT_EQ(given.volume_regions().face_region, direct.face_region);
+      const std::vector<int>& shuffled_faces = renumbered.volume_regions().face_region;
+      ASSERT_EQ(shuffled_faces.size(), direct.face_region.size());
+      for (size_t f = 0; f < shuffled_faces.size(); ++f)  // each face in the region of its original
+        EXPECT_EQ(shuffled_faces[f], direct.face_region[s.old_face[f]]) << "face " << f;
       const Eigen::VectorXd volumes = region_volumes(given.volume_regions(), U, cactus.F);
       const Eigen::VectorXd shuffled_volumes = region_volumes(renumbered.volume_regions(), W, s.mesh.F);
       ASSERT_EQ(volumes.size(), shuffled_volumes.size());

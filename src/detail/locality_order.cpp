@@ -1,5 +1,7 @@
 #include "detail/locality_order.h"
 
+#include <algorithm>
+
 namespace skelarap::detail {
 
 std::vector<int> locality_order(int n, const Eigen::MatrixX3i& F) {
@@ -40,6 +42,15 @@ std::vector<int> locality_order(int n, const Eigen::MatrixX3i& F) {
     search(v, 1, component);               // the component, and its farthest vertex from v
     search(component.back(), 2, order);   // its vertices in order, from there
   }
+  return order;
+}
+
+std::vector<int> faces_by_first_vertex(int n, const Eigen::MatrixX3i& F, const std::vector<int>& position) {
+  const auto first = [&](Eigen::Index f) { return std::min({position[F(f, 0)], position[F(f, 1)], position[F(f, 2)]}); };
+  std::vector<int> start(static_cast<size_t>(n) + 1, 0), order(static_cast<size_t>(F.rows()));
+  for (Eigen::Index f = 0; f < F.rows(); ++f) ++start[first(f) + 1];
+  for (int v = 0; v < n; ++v) start[v + 1] += start[v];
+  for (Eigen::Index f = 0; f < F.rows(); ++f) order[start[first(f)]++] = static_cast<int>(f);
   return order;
 }
 

@@ -20,6 +20,11 @@ namespace skelarap::detail {
 /// Deterministic: it depends only on n and F. F's entries must be in [0, n).
 std::vector<int> locality_order(int n, const Eigen::MatrixX3i& F);
 
+/// The faces ordered by their first vertex in a vertex order (`position[v]`: where
+/// vertex v stands in it; the smallest of a face's three), ties in the faces' order:
+/// face k of the result is face result[k] of F.
+std::vector<int> faces_by_first_vertex(int n, const Eigen::MatrixX3i& F, const std::vector<int>& position);
+
 /// The inverse permutation: inverse[order[k]] = k.
 std::vector<int> inverse_permutation(const std::vector<int>& order);
 
