@@ -292,7 +292,7 @@ ProtocolRun run(const Mesh& mesh, const ResolvedConstraints& c, const Skeleton& 
 
   json line = {{"method", v.name}, {"vertices", mesh.vertex_count()}, {"faces", mesh.face_count()},
                {"setup_seconds", setup}, {"constraint_change_seconds", constraint_change},
-               {"factor_nonzeros", d.factor_nonzeros()}, {"solver", Deformer::solver_backend()}};
+               {"factor_nonzeros", d.factor_nonzeros()}, {"solve_parts", d.solve_parts()}, {"solver", Deformer::solver_backend()}};
   if (with_skeleton) {
     line["skeleton_points"] = skeleton_edges.points.rows();
     line["skeleton_unknowns"] = d.skeleton_unknown_count();
@@ -485,7 +485,7 @@ ExperimentRun run_experiment(const Mesh& mesh, const ResolvedConstraints& c, con
                {"faces", mesh.face_count()},
                {"setup_seconds", setup},
                {"factorization_seconds", d.factorization_seconds()},
-               {"factor_nonzeros", d.factor_nonzeros()}};
+               {"factor_nonzeros", d.factor_nonzeros()}, {"solve_parts", d.solve_parts()}};
   if (!run.lse) {
     line["volume"] = to_string(v.options.volume);
     line["anderson"] = v.anderson;

@@ -1218,6 +1218,10 @@ int Deformer::skeleton_unknown_count() const {
   return d.knots.active() ? d.knots.count : d.P - d.n;
 }
 double Deformer::factorization_seconds() const { return impl_->factor_seconds; }
+int Deformer::solve_parts() const {
+  if (impl_->have_classical) return impl_->classical.parallel_parts();
+  return impl_->have_least_squares ? impl_->least_squares.parallel_parts() : 0;
+}
 long Deformer::factor_nonzeros() const {
   if (impl_->have_classical) return impl_->classical.factor_nonzeros();
   return impl_->have_least_squares ? impl_->least_squares.factor_nonzeros() : 0;

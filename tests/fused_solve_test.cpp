@@ -209,6 +209,20 @@ TEST(FusedSolve, ForestAndPath) {
     e.emplace_back(sep, sep + 1);
     expect_natural_order_solves(n, e, rng, 2, "isolated nodes + separated tree");
   }
+  // A small tree hung off the top separator beside the large one that holds both halves
+  // (skeleton-ARAP on the 5k cactus: an arm's knots): the first branch below the top is
+  // lopsided, the split one branch lower, between the two halves; the small tree is
+  // solved with the separator.
+  {
+    const int k = 40, small = 8, s1 = 2 * k, c0 = s1 + 3, s0 = c0 + small, n = s0 + 2;
+    Edges e;
+    for (int i = 0; i + 1 < k; ++i) e.emplace_back(i, i + 1), e.emplace_back(k + i, k + i + 1);
+    for (int s = s1; s < s1 + 3; ++s) e.emplace_back(k - 1, s), e.emplace_back(2 * k - 1, s), e.emplace_back(k / 2, s);
+    e.emplace_back(s1, s1 + 1), e.emplace_back(s1 + 1, s1 + 2);
+    for (int i = c0; i + 1 < c0 + small; ++i) e.emplace_back(i, i + 1);
+    e.emplace_back(s1 + 2, s0), e.emplace_back(c0 + small - 1, s0), e.emplace_back(s0, s0 + 1);
+    expect_natural_order_solves(n, e, rng, 2, "lopsided branch below the top");
+  }
   // One path in natural order: the tree is a chain, nothing to split.
   {
     const int n = 50;

@@ -637,3 +637,29 @@ TEST(SkeletonArap, StepsFollowATwistThatOneSolveCannotSee) {
     EXPECT_THROW(deform(m, c, skeleton_options(), iterations(2), &skeleton, {}, steps), InvalidInput) << bad;
   }
 }
+
+TEST(SkeletonArap, TheSolveRunsOnTwoThreadsOnThePapersModels) {
+  // The elimination tree of skeleton-ARAP's system must split for the solve's two
+  // threads like plain ARAP's. On the 5k cactus its first branch below the top
+  // separator was lopsided (an arm's 611 nodes beside 4,284) and the solve ran serially
+  // at 1.8x ARAP's time; the split is now found one branch lower (etree_split.cpp).
+  const std::filesystem::path data = std::filesystem::path(SKELARAP_SOURCE_DIR) / "data";
+  struct Model {
+    const char *mesh, *constraints, *skeleton;
+  };
+  for (const Model& model : {Model{"meshes/cactus_5k.obj", "cactus_5k.constraints.json", "cactus_5k.skeleton.json"},
+                             Model{"meshes/horse_tri.off", "horse.constraints.json", "horse.skeleton.json"},
+                             Model{"bench/meshes/capsule_4034.off", nullptr, nullptr}}) {
+    SCOPED_TRACE(model.mesh);
+    SKELARAP_SHARED_MESH(m, model.mesh);
+    const ResolvedConstraints c = model.constraints ? resolve_constraints(read_constraints(data / model.constraints), m.V)
+                                                    : test::capsule_bend(m);
+    const Skeleton s = model.skeleton ? read_skeleton(data / model.skeleton) : capsule_skeleton(8);
+    const SkeletonEdges edges = correlate_skeleton(m, s);
+    Deformer arap(m, DeformOptions{}), skeleton(m, skeleton_options(), &edges);
+    arap.set_constraints(c.vertices);
+    skeleton.set_constraints(c.vertices);
+    EXPECT_EQ(arap.solve_parts(), 2);
+    EXPECT_EQ(skeleton.solve_parts(), 2);
+  }
+}

@@ -316,6 +316,10 @@ class Deformer {
   double factorization_seconds() const;
   /// Entries of the Cholesky factor of the global step (0 before set_constraints).
   long factor_nonzeros() const;
+  /// Threads the global step's triangular solves run on: 2 when the elimination tree
+  /// splits into two balanced parts (a system large enough to pay for it), else 1; 0
+  /// before set_constraints.
+  int solve_parts() const;
   /// Name of the sparse solver backend.
   static std::string solver_backend();
 

@@ -44,9 +44,24 @@ bool split_elimination_tree(int n, const int* parent, const double* work, int& m
   // down from its root (b has a single child iff that child, b − 1, spans all of b's
   // descendants). A forest of one large tree and a few tiny ones (e.g. skeleton points
   // whose fans are all constrained) splits there.
+  // Then down into the branch's heaviest child, to its own branch, and so on: where a
+  // branch is lopsided (skeleton-ARAP on the 5k cactus: 611 nodes of an arm hung off
+  // the top separator beside the other 4,284, which METIS had split 2,249 : 1,997 one
+  // branch lower), a lower one splits better. The heavy child's siblings then go with
+  // the first part (those before it) or with the separator (those after it, solved
+  // serially after both parts); the time is about the total minus the smaller part,
+  // which `best` maximizes whatever the level.
+  constexpr int kMaxBranchLevels = 8;
   int b = n - 1;
-  while (b > lo[n - 1] && lo[b - 1] == lo[b]) --b;
-  if (lo[b] != b) try_branch(b);  // else down to a leaf: a path, nothing independent
+  for (int level = 0; level < kMaxBranchLevels; ++level) {
+    while (b > lo[b] && lo[b - 1] == lo[b]) --b;
+    if (lo[b] == b) break;  // down to a leaf: a path, nothing independent
+    try_branch(b);
+    int heavy = b - 1;
+    for (int c = b - 1; c >= lo[b]; c = lo[c] - 1)
+      if (prefix[c + 1] - prefix[lo[c]] > prefix[heavy + 1] - prefix[lo[heavy]]) heavy = c;
+    b = heavy;
+  }
   if (best_mid == 0 || 5 * best < prefix[n]) return false;
   mid = best_mid;
   top = best_top;
