@@ -35,7 +35,7 @@ inline constexpr int face_block = 4096;  // faces per block of the parallel sums
 // Node count from which the volume passes run in parallel (TBB), and their blocks.
 inline constexpr int kParallelNodes = 1024;
 // Node count from which the local step and the right-hand side run in parallel, in
-// pieces of at least kEdgePassGrain nodes. Measured in session 33 (README, Performance):
+// pieces of at least kEdgePassGrain nodes. Measured in session 33 (docs/performance.md):
 // the 620-vertex cactus's iteration 0.8x of the serial one's, no gain below ~300 nodes.
 inline constexpr int kParallelEdgePassNodes = 320;
 inline constexpr int kEdgePassGrain = 256;

@@ -3,8 +3,8 @@
 //
 // Why: a skeleton point's fan circles its tube, so in any fill-reducing order its row
 // of the factor reaches around the tube at every level of the dissection, and one free
-// point per mean edge length added 20-25% to ARAP's factor (README, the skeleton's
-// cost). The points' positions vary slowly along a bone, on the scale of its radius;
+// point per mean edge length added 20-25% to ARAP's factor (docs/performance.md, the
+// skeleton's cost). The points' positions vary slowly along a bone, on the scale of its radius;
 // solving for knots half a radius apart (a Galerkin reduction: the global step
 // minimizes the same energy over positions with the skeleton points on those
 // polylines) left 3-13% of fill on the protocol capsules of 1,794 vertices and more, at

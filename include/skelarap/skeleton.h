@@ -48,7 +48,7 @@ struct SkeletonOptions {
   double spacing = 0;
   /// With spacing 0: the spacing as a multiple of the mean surface edge length (> 0).
   /// 1 keeps the most volume; wider spacings cost less fill in the factor and keep less
-  /// (README, the skeleton's cost). The axis knots (DeformOptions::knot_spacing) cut the
+  /// (docs/performance.md, the skeleton's cost). The axis knots (DeformOptions::knot_spacing) cut the
   /// fill without thinning the fans.
   double spacing_factor = 1;
   /// Rays per skeleton point, evenly spaced in the plane perpendicular to the bone (>= 3).

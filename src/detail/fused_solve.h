@@ -71,7 +71,7 @@ class FusedCholeskySolve {
   /// on both threads) the split paid from about 1,100 vertices (~15k entries), in some
   /// phases of the VM and not in others: on the 1,794-vertex protocol capsule (28,610
   /// entries, serial under the former 30,000) the solve took 25 µs instead of 42, or the
-  /// same (README); at ~1,000 vertices and below it was no faster.
+  /// same (docs/performance.md); at ~1,000 vertices and below it was no faster.
   long min_parallel_nonzeros = 15000;
   /// Relaxed supernodes: a column joins its parent's run (the next column) when its
   /// pattern is a subset of the run's, the run is at most `relaxed_max_width` columns

@@ -4,8 +4,8 @@
 // vertex order those reads can be scattered over the whole array (scanned meshes,
 // meshes written by editors). In breadth-first order from a far vertex (Cuthill–McKee
 // without the degree sort) a vertex's neighbours lie within about one BFS front of it,
-// so that the passes stream through memory. Measured in session 33 (README,
-// Performance → Vertex order): the armadillo's ARAP iteration took 0.77-0.78x the time of
+// so that the passes stream through memory. Measured in session 33 (docs/performance.md,
+// Vertex order): the armadillo's ARAP iteration took 0.77-0.78x the time of
 // its own order, a randomly renumbered 70,802-vertex capsule 0.65x.
 #include <Eigen/Core>
 

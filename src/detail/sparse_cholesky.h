@@ -2,7 +2,7 @@
 // Sparse Cholesky factorization of a symmetric positive definite matrix, factored
 // once and solved many times with three right-hand-side columns at once.
 // Backend: CHOLMOD simplicial LL' with a METIS ordering when built with CHOLMOD
-// (fastest on this kind of system for 3 columns, see the README), else Eigen's
+// (fastest on this kind of system for 3 columns, see docs/performance.md), else Eigen's
 // SimplicialLDLT with AMD. solve() allocates nothing after its first call.
 // With METIS at hand the ordering is ours (sparse_cholesky.cpp): METIS's top vertex
 // separator, then METIS nested dissection of each side, so that the elimination tree
