@@ -255,11 +255,28 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
   fans = {};
   if (with_skeleton && two_way && options.poisson_ratio > 0) set_up_fan_scaling(*skeleton);
   if (with_skeleton) set_up_knots(*skeleton);
-  primary_edges.clear();
-  detail::reserve_on_huge_pages(primary_edges, static_cast<size_t>(offset[P] / 2));
-  for (int i = 0; i < P; ++i)
-    for (int k = offset[i]; k < offset[i + 1]; ++k)
-      if (i < neighbour[k]) primary_edges.push_back({i, neighbour[k]});
+  // The primary nodes' connected components, numbered in the order of their smallest
+  // node (as connected_components numbers them), by breadth-first search over the
+  // rows: once here, not at every constraint set (the editor's changes of handles).
+  primary_components.count = 0;
+  primary_components.of_vertex.assign(P, -1);
+  {
+    std::vector<int> queue(static_cast<size_t>(P));
+    for (int seed = 0; seed < P; ++seed) {
+      if (primary_components.of_vertex[seed] >= 0) continue;
+      const int label = primary_components.count++;
+      int head = 0, tail = 0;
+      queue[tail++] = seed;
+      primary_components.of_vertex[seed] = label;
+      while (head < tail) {
+        const int i = queue[head++];
+        for (int k = offset[i]; k < offset[i + 1]; ++k) {
+          const int j = neighbour[k];
+          if (j < P && primary_components.of_vertex[j] < 0) primary_components.of_vertex[j] = label, queue[tail++] = j;
+        }
+      }
+    }
+  }
   R.clear();
   R.reserve(N);
   detail::advise_huge_pages(R.data(), sizeof(Eigen::Matrix3d) * R.capacity());
@@ -306,7 +323,7 @@ void Deformer::Impl::set_rest_constants(int i) {
 void Deformer::Impl::find_free_components() {
   passengers.clear();
   warnings.clear();
-  const Components comp = connected_components(P, primary_edges);
+  const Components& comp = primary_components;
   std::vector<char> has_constraint(comp.count, 0);
   for (int v : constrained) has_constraint[comp.of_vertex[v]] = 1;
   // example: a node of the component; named: its smallest vertex in the caller's
@@ -774,10 +791,12 @@ Deformer::Deformer(const Mesh& rest, const DeformOptions& options, const Skeleto
   impl_->frame = volume_frame(local.V, local.F);
   impl_->classical.set_packed_frame(impl_->frame.origin.data(), impl_->frame.scale);
   impl_->build_graph(local, skeleton ? &local_skeleton : nullptr);
-  impl_->target_volume = options.volume_scale * signed_volume(local.V, local.F, impl_->frame);
-  if (options.volume == VolumeConstraint::PerBone) impl_->set_up_regions(user_local, user_skeleton);
-  if (options.volume != VolumeConstraint::Off && !(std::abs(impl_->target_volume) > 0))
-    throw MeshError("the volume constraint needs a non-zero enclosed volume; this mesh encloses none");
+  if (options.volume != VolumeConstraint::Off) {  // (a pass over the faces the other methods do not need)
+    impl_->target_volume = options.volume_scale * signed_volume(local.V, local.F, impl_->frame);
+    if (options.volume == VolumeConstraint::PerBone) impl_->set_up_regions(user_local, user_skeleton);
+    if (!(std::abs(impl_->target_volume) > 0))
+      throw MeshError("the volume constraint needs a non-zero enclosed volume; this mesh encloses none");
+  }
 }
 
 Deformer::~Deformer() = default;

@@ -76,7 +76,7 @@ struct Deformer::Impl {
   std::vector<double> rest_stretch;     // N, Σ_j w_ij |p_i − p_j|²: constant in the energy
   double round_off_energy = 0;          // energies below it are round-off (build_graph)
   std::vector<double> degree;     // N, Σ_j w_ij
-  std::vector<Edge> primary_edges;  // for the component check
+  Components primary_components;  // of the primary nodes' graph, for the component check (build_graph)
 
   // Poisson's ratio of the cross sections (DeformOptions::poisson_ratio): each fan
   // edge (a spoke: skeleton point — surface vertex) has its weighted rest edge scaled

@@ -5,22 +5,55 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 
 namespace skelarap {
+
+namespace {
+
+// 2^−ilogb(x) for x > 0, as std::ldexp(1.0, −std::ilogb(x)) gives it: read off the
+// exponent bits where x and the result are normal doubles, else from the library.
+// (The two library calls were a third of the weights' set-up time at 70k vertices.)
+inline double inverse_power_of_two(double x) {
+  std::uint64_t bits;
+  std::memcpy(&bits, &x, sizeof bits);
+  const int biased = static_cast<int>((bits >> 52) & 0x7ff);
+  if (biased < 1 || biased > 2045) return std::ldexp(1.0, -std::ilogb(x));  // subnormal, huge, inf, NaN
+  const std::uint64_t result_bits = static_cast<std::uint64_t>(2046 - biased) << 52;  // 2^(1023 − (biased − 1023) − 1023)
+  double result;
+  std::memcpy(&result, &result_bits, sizeof result);
+  return result;
+}
+
+// The cotangent of the angle at `apex` (see cotangent() below for the why of each step).
+// The floor 1e-12 |u| |v| needs its two square roots only when the sine is near it: a
+// squared sine clearly above the squared floor (0.5% margin, far beyond round-off)
+// returns the same dot / sine as max(sine, floor) would.
+inline double cotangent_at(const Eigen::Vector3d& apex, const Eigen::Vector3d& p, const Eigen::Vector3d& q) {
+  const double largest = std::max((p - apex).cwiseAbs().maxCoeff(), (q - apex).cwiseAbs().maxCoeff());
+  if (!(largest > 0)) return 0;  // both sides of zero length
+  const double scale = inverse_power_of_two(largest);
+  const Eigen::Vector3d u = (p - apex) * scale, v = (q - apex) * scale;
+  const Eigen::Vector3d normal = u.cross(v);
+  const double uu = u.squaredNorm(), vv = v.squaredNorm(), cross2 = normal.squaredNorm();
+  if (uu > 1e-200 && vv > 1e-200 && cross2 > 1.01e-24 * uu * vv) return u.dot(v) / std::sqrt(cross2);
+  const double floor = 1e-12 * std::sqrt(uu) * std::sqrt(vv);
+  const double sine = std::max(std::sqrt(cross2), floor);
+  if (sine == 0) return 0;  // a corner with a zero-length side: no angle to speak of
+  return u.dot(v) / sine;
+}
+
+}  // namespace
 
 double cotangent(const Eigen::Vector3d& apex, const Eigen::Vector3d& p, const Eigen::Vector3d& q) {
   // The sides scaled by a power of two to about 1 (exactly, so nothing else changes): the
   // cotangent is scale-free, but |u × v| squared, of the order of the lengths to the
   // fourth, overflowed beyond lengths of 1e77 (the weight came out 0, and plain ARAP on a
   // sphere scaled by 1e80 ended 1% off its shape at unit size) and underflowed below 1e-77.
-  const double largest = std::max((p - apex).cwiseAbs().maxCoeff(), (q - apex).cwiseAbs().maxCoeff());
-  if (!(largest > 0)) return 0;  // both sides of zero length
-  const double scale = std::ldexp(1.0, -std::ilogb(largest));
-  const Eigen::Vector3d u = (p - apex) * scale, v = (q - apex) * scale;
-  const double floor = 1e-12 * u.norm() * v.norm();
-  const double sine = std::max(u.cross(v).norm(), floor);
-  if (sine == 0) return 0;  // a corner with a zero-length side: no angle to speak of
-  return u.dot(v) / sine;
+  // The sine is floored at 1e-12 |u| |v|, so that a degenerate corner gives a large
+  // finite weight (clamped later), not an infinite one.
+  return cotangent_at(apex, p, q);
 }
 
 std::vector<WeightedEdge> edge_weights(const Mesh& mesh, Weighting weighting, int* clamped) {
@@ -39,7 +72,7 @@ std::vector<WeightedEdge> edge_weights(const Mesh& mesh, Weighting weighting, in
       for (int f = lo; f < hi; ++f)
         for (int k = 0; k < 3; ++k) {
           const int i = mesh.F(f, k), j = mesh.F(f, (k + 1) % 3), o = mesh.F(f, (k + 2) % 3);
-          half[static_cast<size_t>(f) * 3 + k] = 0.5 * cotangent(mesh.V.row(o), mesh.V.row(i), mesh.V.row(j));
+          half[static_cast<size_t>(f) * 3 + k] = 0.5 * cotangent_at(mesh.V.row(o), mesh.V.row(i), mesh.V.row(j));
         }
     }, 4096, 2048);
   std::vector<int> start(static_cast<size_t>(n) + 1, 0);

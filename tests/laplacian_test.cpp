@@ -3,6 +3,8 @@
 #include <skelarap/laplacian.h>
 
 #include <cmath>
+#include <limits>
+#include <random>
 
 using namespace skelarap;
 
@@ -27,6 +29,51 @@ TEST(Laplacian, CotangentIsTheSameAtEveryScale) {
   }
   EXPECT_EQ(cotangent(o * 1024, p * 1024, q * 1024), unit);  // a power of two: to the bit
   EXPECT_EQ(cotangent(o, o, q), 0.0);                         // a side of zero length
+}
+
+// The cotangent as it was first written: ldexp/ilogb for the scale, the floor's two
+// square roots always taken. The library's shortcuts (the scale from the exponent
+// bits, the floor only near it) must give the same double, bit for bit, or every
+// weight and so every result would move.
+static double reference_cotangent(const Eigen::Vector3d& apex, const Eigen::Vector3d& p, const Eigen::Vector3d& q) {
+  const double largest = std::max((p - apex).cwiseAbs().maxCoeff(), (q - apex).cwiseAbs().maxCoeff());
+  if (!(largest > 0)) return 0;
+  const double scale = std::ldexp(1.0, -std::ilogb(largest));
+  const Eigen::Vector3d u = (p - apex) * scale, v = (q - apex) * scale;
+  const double floor = 1e-12 * u.norm() * v.norm();
+  const double sine = std::max(u.cross(v).norm(), floor);
+  if (sine == 0) return 0;
+  return u.dot(v) / sine;
+}
+
+TEST(Laplacian, CotangentIsTheReferenceFormulaBitForBit) {
+  std::mt19937_64 rng(34);
+  std::uniform_real_distribution<double> unit(-1, 1);
+  std::uniform_int_distribution<int> exponent(-300, 300);
+  auto point = [&](double s) -> Eigen::Vector3d { return Eigen::Vector3d(unit(rng), unit(rng), unit(rng)) * s; };
+  auto same = [](double a, double b) { return a == b || (std::isnan(a) && std::isnan(b)); };
+  int checked = 0, near_floor = 0;
+  for (int t = 0; t < 200000; ++t) {
+    const double s = std::ldexp(1.0, exponent(rng));
+    Eigen::Vector3d o = point(s), p = point(s), q = point(s);
+    switch (t % 8) {
+      case 1: q = o + (p - o) * (1 + 1e-13 * unit(rng)) + point(s * 1e-14); break;  // nearly flat: at the floor
+      case 2: q = o + (p - o) * 0.5 + point(s * 1e-12); break;                     // the floor's neighbourhood
+      case 3: p = o + point(s * 1e-9); break;                                      // one side tiny against the other
+      case 4: q = p; break;                                                        // two corners at one point
+      case 5: o = p; break;                                                        // a side of zero length
+      case 6: o = point(std::numeric_limits<double>::denorm_min() * 64), p = point(4e-320), q = point(1e-321); break;
+      case 7: o = point(1e307), p = point(1.7e308), q = point(1e308); break;      // near the top of the range
+      default: break;
+    }
+    const double expected = reference_cotangent(o, p, q), got = cotangent(o, p, q);
+    ASSERT_TRUE(same(got, expected)) << "t " << t << ": " << got << " vs " << expected;
+    ++checked;
+    const Eigen::Vector3d u = p - o, v = q - o;
+    if (u.cross(v).norm() < 2e-12 * u.norm() * v.norm() && u.norm() > 0 && v.norm() > 0) ++near_floor;
+  }
+  EXPECT_EQ(checked, 200000);
+  EXPECT_GT(near_floor, 10000);  // the floor's side of the shortcut was exercised
 }
 
 TEST(Laplacian, WeightsOfTwoTrianglesSharingAnEdge) {

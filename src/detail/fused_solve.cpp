@@ -5,6 +5,8 @@
 
 #include <skelarap/errors.h>
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
 #include <tbb/parallel_invoke.h>
 
 #include <algorithm>
@@ -114,47 +116,52 @@ void FusedCholeskySolve::set(int n, const int* start, const int* count, const in
   // Every entry of rows_ and values_ is written below: resize, no clearing pass.
   rows_.resize(row_ptr_[ns]);
   values_.resize(value_ptr_[ns]);
-  for (int s = 0; s < ns; ++s) {
-    const int c0 = first_[s], w = first_[s + 1] - c0, m = row_ptr_[s + 1] - row_ptr_[s];
-    const int* r = below(first_[s + 1] - 1);
-    std::copy(r, r + m, rows_.begin() + row_ptr_[s]);
-    sep_[s] = row_ptr_[s] + static_cast<int>(std::lower_bound(r, r + m, top_) - r);
-    double* triangle = values_.data() + value_ptr_[s];
-    if (w == 1) {
-      std::copy(values_in + start[c0] + 1, values_in + start[c0] + 1 + m, triangle);
-      continue;
-    }
-    double* block = triangle + static_cast<long>(w) * (w - 1) / 2;
-    long entries = 0;
-    for (int k = 0; k < w; ++k) entries += len(c0 + k);
-    if (entries != value_ptr_[s + 1] - value_ptr_[s]) {
-      // A relaxed run: columns whose patterns are subsets of the run's, the missing
-      // entries stored as zeros.
-      std::fill(triangle, values_.data() + value_ptr_[s + 1], 0.0);
-      const int* run_rows = rows_.data() + row_ptr_[s];
-      for (int k = 0; k < w; ++k) {
-        const int* r_k = below(c0 + k);
-        const double* v = values_in + start[c0 + k] + 1;
-        double* column = triangle + static_cast<long>(k) * (w - 1) - static_cast<long>(k) * (k - 1) / 2;
-        int t = 0;
-        for (int e = 0; e < len(c0 + k); ++e) {
-          if (r_k[e] < c0 + w) {
-            column[r_k[e] - (c0 + k + 1)] = v[e];
-          } else {
-            while (run_rows[t] < r_k[e]) ++t;
-            block[static_cast<long>(t) * w + k] = v[e];
+  // Each supernode writes its own ranges of rows_, values_ and sep_: the copy runs in
+  // parallel (at 70,802 vertices it was 8 ms of the set-up on one thread, most of it
+  // the first writes to 17 MB of fresh pages).
+  tbb::parallel_for(tbb::blocked_range<int>(0, ns, 512), [&](const tbb::blocked_range<int>& range) {
+    for (int s = range.begin(); s < range.end(); ++s) {
+      const int c0 = first_[s], w = first_[s + 1] - c0, m = row_ptr_[s + 1] - row_ptr_[s];
+      const int* r = below(first_[s + 1] - 1);
+      std::copy(r, r + m, rows_.begin() + row_ptr_[s]);
+      sep_[s] = row_ptr_[s] + static_cast<int>(std::lower_bound(r, r + m, top_) - r);
+      double* triangle = values_.data() + value_ptr_[s];
+      if (w == 1) {
+        std::copy(values_in + start[c0] + 1, values_in + start[c0] + 1 + m, triangle);
+        continue;
+      }
+      double* block = triangle + static_cast<long>(w) * (w - 1) / 2;
+      long entries = 0;
+      for (int k = 0; k < w; ++k) entries += len(c0 + k);
+      if (entries != value_ptr_[s + 1] - value_ptr_[s]) {
+        // A relaxed run: columns whose patterns are subsets of the run's, the missing
+        // entries stored as zeros.
+        std::fill(triangle, values_.data() + value_ptr_[s + 1], 0.0);
+        const int* run_rows = rows_.data() + row_ptr_[s];
+        for (int k = 0; k < w; ++k) {
+          const int* r_k = below(c0 + k);
+          const double* v = values_in + start[c0 + k] + 1;
+          double* column = triangle + static_cast<long>(k) * (w - 1) - static_cast<long>(k) * (k - 1) / 2;
+          int t = 0;
+          for (int e = 0; e < len(c0 + k); ++e) {
+            if (r_k[e] < c0 + w) {
+              column[r_k[e] - (c0 + k + 1)] = v[e];
+            } else {
+              while (run_rows[t] < r_k[e]) ++t;
+              block[static_cast<long>(t) * w + k] = v[e];
+            }
           }
         }
+        continue;
       }
-      continue;
+      for (int k = 0; k < w; ++k) {
+        const int inside = w - 1 - k;  // column c0 + k: rows inside the run, then the m rows below
+        const double* v = values_in + start[c0 + k] + 1;
+        triangle = std::copy(v, v + inside, triangle);
+        for (int t = 0; t < m; ++t) block[static_cast<long>(t) * w + k] = v[inside + t];
+      }
     }
-    for (int k = 0; k < w; ++k) {
-      const int inside = w - 1 - k;  // column c0 + k: rows inside the run, then the m rows below
-      const double* v = values_in + start[c0 + k] + 1;
-      triangle = std::copy(v, v + inside, triangle);
-      for (int t = 0; t < m; ++t) block[static_cast<long>(t) * w + k] = v[inside + t];
-    }
-  }
+  });
   z_.assign(n, Row{});
   for (auto& b : buffer_) b.assign(mid_ > 0 ? n - top_ : 0, Row{});
   for (auto& b : scratch_) b.assign(max_width_, Row{});
