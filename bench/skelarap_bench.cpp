@@ -243,9 +243,10 @@ struct PhaseSeconds {
 /// timing rounds after the error checkpoints.
 /// The errors of a solve of n iterations from the initial guess, for each checkpoint
 /// between the first and the last: what `skelarap deform -n N` gives. The checkpoints
-/// themselves are one warm-started chain (3, then 7 more, ...), which restarts
-/// Anderson's history at each checkpoint after the first (the first is such a solve
-/// already); without Anderson both are the same and this is skipped.
+/// themselves are one warm-started chain (3, then 7 more, ...), which since session 34
+/// continues Anderson's history (SolveOptions::warm_start): the two agree, a check of
+/// that; until then the chain restarted the history at each checkpoint. Without
+/// Anderson both are the same and this is skipped.
 json single_solve_errors(Deformer& d, const Mesh& mesh, const ResolvedConstraints& c, int anderson,
                          const std::vector<int>& checkpoints) {
   json out = json::object();

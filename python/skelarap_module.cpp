@@ -838,6 +838,7 @@ PYBIND11_MODULE(skelarap, m) {
       .def_readonly("seconds", &SolveReport::seconds, "wall time of the solve")
       .def_readonly("seconds_per_iteration", &SolveReport::seconds_per_iteration)
       .def_readonly("rejected_steps", &SolveReport::rejected_steps, "Anderson steps replaced by the plain step")
+      .def_readonly("continued_history", &SolveReport::continued_history, "Anderson's history carried over from the last solve (a warm start continuing it: the same targets, from the U it returned)")
       .def_readonly("extrapolations", &SolveReport::extrapolations, "trend extrapolations taken")
       .def("__repr__", [](const SolveReport& r) {
         return "<skelarap.SolveReport " + plural(static_cast<size_t>(r.iterations), "iteration") +

@@ -649,8 +649,9 @@ def targets_section(protocol, experiments, convergence, drags):
          "climbs from about 1.04 after the first iterations toward that one, the sooner the faster the iteration "
          "converges (test Volume.EdgeErrorRatioClimbsTowardTheConvergedShapesOne), so where the converged ratio is "
          "above 1.1 a bound at 10 iterations is met by converging slowly: the row also gives the plain local-global "
-         "scheme's pairs. (The checkpoints are 3 + 7 warm-started iterations, restarting Anderson's history as an "
-         "editor's frames do; the row also gives the ratios of one solve of 10 iterations, what `deform -n 10` does.)", ""]
+         "scheme's pairs. (The checkpoints are 3 + 7 warm-started iterations, which continue Anderson's history "
+         "(SolveOptions::warm_start) and so equal one solve of 10 iterations, what `deform -n 10` does; the row also "
+         "gives that solve's ratios, a check.)", ""]
     L.append(md_table(["issue", "target", "where", "measured", ""], rows, ["---", "---", "---", "---", "---"]))
     L.append("")
     L.append("%d of %d targets met." % (met, bounded))

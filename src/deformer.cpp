@@ -831,6 +831,7 @@ void Deformer::set_constraints(const std::vector<int>& vertices) {
     throw;
   }
   d.have_state = false;
+  d.history_continues = false;
   try {
     d.factor();
   } catch (...) {
@@ -971,9 +972,28 @@ struct Deformer::Impl::Anderson {
   }
 };
 
+// A hash of the primary rows' bits (four independent lanes, so that it is not one long
+// chain of multiplies): 212,406 doubles at 70,802 vertices in about 0.1 ms.
+std::uint64_t Deformer::Impl::primary_rows_fingerprint() const {
+  std::uint64_t lane[4] = {0x9e3779b97f4a7c15ull, 0xc2b2ae3d27d4eb4full, 0x165667b19e3779f9ull, 0x27d4eb2f165667c5ull};
+  for (int c = 0; c < 3; ++c) {
+    const double* x = X.col(c).data();
+    for (int i = 0; i < P; ++i) {
+      const double value = x[i] + 0.0;  // −0 as +0: the way back from U (x + origin − origin) gives +0
+      std::uint64_t bits;
+      std::memcpy(&bits, &value, sizeof bits);
+      std::uint64_t& h = lane[i & 3];
+      h = (h ^ bits) * 0x100000001b3ull;
+      h ^= h >> 29;
+    }
+  }
+  return lane[0] ^ (lane[1] * 3) ^ (lane[2] * 5) ^ (lane[3] * 7);
+}
+
 void Deformer::Impl::forget_state() {
   X = rest;
   have_state = false;
+  history_continues = false;
   have_direction = false;
   mu.setZero();
   if (fans.active()) reset_fan_scales();
@@ -1075,10 +1095,17 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
   const bool least_squares_form = d.options.global_step == GlobalStep::LeastSquares;
   const int iterations = is_lse ? 0 : std::max(0, so.iterations);
   const bool accelerate = so.anderson_window > 0 && iterations > 0;
+  // A warm start that continues the last accelerated solve keeps its history (see
+  // Impl::history_continues).
+  const bool continue_history = accelerate && so.warm_start && !is_lse && d.history_continues && d.anderson &&
+                                d.history_window == so.anderson_window && d.history_targets == given_targets &&
+                                d.primary_rows_fingerprint() == d.history_fingerprint;
+  d.history_continues = false;
   if (accelerate) {
     if (!d.anderson) d.anderson = std::make_unique<Impl::Anderson>();
-    d.anderson->prepare(so.anderson_window, d.P);
+    if (!continue_history) d.anderson->prepare(so.anderson_window, d.P);
   }
+  report.continued_history = continue_history;
   // The safeguard: an accelerated iterate whose energy is above the last accepted one
   // is replaced by the plain step G(x) it came from (whose energy cannot be higher,
   // the local-global scheme being monotone), and the history starts over.
@@ -1099,7 +1126,9 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
   // The trend extrapolation (SolveOptions::extrapolate): from x, try x + t (x − x₋₁₀)
   // for each t; keep the lowest energy if below the accepted one, else stay at x.
   const bool extrapolate = accelerate && so.extrapolate && d.options.volume == VolumeConstraint::Off;
-  bool have_trend_anchor = false;
+  // Counted from the start of the history, so that a continued one extrapolates where
+  // one long solve would.
+  if (!continue_history) d.trend_iterations = 0, d.have_trend_anchor = false;
   auto extrapolate_trend = [&](double& e, double& accepted_energy) {
     d.trend_origin = d.X.topRows(d.P);
     d.trend_anchor = d.trend_origin - d.trend_anchor;  // now the step x − x₋₁₀ (the caller sets the next anchor)
@@ -1136,10 +1165,11 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
     if (refresh_fans) d.refresh_fan_scales();
     accepted = primary_energy();
     if (refresh_fans) e = accepted;  // the energy under the new scales (fans are two-way: P = N)
-    if (extrapolate && it > 0 && it % kTrendPeriod == 0) {
-      if (have_trend_anchor) extrapolate_trend(e, accepted);
+    const int trend_it = d.trend_iterations + it;
+    if (extrapolate && trend_it > 0 && trend_it % kTrendPeriod == 0) {
+      if (d.have_trend_anchor) extrapolate_trend(e, accepted);
       d.trend_anchor = d.X.topRows(d.P);
-      have_trend_anchor = true;
+      d.have_trend_anchor = true;
     }
     report.energy.push_back(e);
     if (so.progress) so.progress(it, e);
@@ -1197,6 +1227,13 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
   if (!is_lse && so.final_energy && !report.converged && !accelerate) report.energy.push_back(d.compute_energy());
 
   if (!d.X.allFinite()) throw SolverError("the solve produced non-finite positions");  // the guard forgets the state
+  if (accelerate && report.iterations > 0) {  // (the passengers' rows are moved below; a warm start puts them back)
+    d.history_continues = true;
+    d.trend_iterations += report.iterations;
+    d.history_window = so.anderson_window;
+    d.history_targets = given_targets;
+    d.history_fingerprint = d.primary_rows_fingerprint();
+  }
   d.move_passengers();
   d.give_user_positions(U);
   d.have_state = true;

@@ -1,4 +1,6 @@
 #pragma once
+
+#include <cstdint>
 // The deformer's state (Deformer::Impl), shared by the files that implement it:
 // deformer.cpp (graph, factorization, local and global steps, the solve loop and
 // Anderson acceleration), deformer_volume.cpp (the volume constraints, global and per
@@ -167,6 +169,19 @@ struct Deformer::Impl {
   // State and buffers (allocated in set_constraints, reused by every iteration).
   Eigen::MatrixX3d X;                  // N x 3 current positions (minus origin)
   bool have_state = false;
+  // Anderson's history carries over to a warm-started solve that continues the last
+  // accelerated one: the same targets and window, from the positions it left (their
+  // fingerprint), so that n and then m iterations are the n + m of one solve. The
+  // editor iterates step by step toward targets that have stopped moving; a history
+  // restarted at every step converged more slowly. A stale history could only cost
+  // rejected steps (the safeguard), never a wrong result.
+  bool history_continues = false;
+  int history_window = 0;
+  Eigen::MatrixX3d history_targets;
+  std::uint64_t history_fingerprint = 0;
+  int trend_iterations = 0;        // iterations of the history before this solve (the trend extrapolation's clock)
+  bool have_trend_anchor = false;  // trend_anchor holds x of the last extrapolation point
+  std::uint64_t primary_rows_fingerprint() const;
   // Drops the state a warm start continues from (X, the fan scales, the volume direction
   // and multipliers): the next warm start starts from its U as after set_constraints, and
   // a cold start is as it always is. After a solve that failed or was stopped part-way.

@@ -216,3 +216,60 @@ TEST(Anderson, StepKernelsMatchPlainLoops) {
       }
     }
 }
+
+// A warm start that continues the last accelerated solve (the same targets, from the U
+// it returned) keeps Anderson's history: 3 and then 7 iterations are the 10 of one solve,
+// to the bit, with the volume constraint and the skeleton's fan scales too. A new
+// target, another U, another window or new constraints start the history over.
+TEST(Anderson, AWarmStartThatContinuesTheLastSolveKeepsItsHistory) {
+  const Mesh m = make_capsule(1, 8, 16, 32);
+  const auto c = test::capsule_bend(m);
+  const SkeletonEdges s = correlate_skeleton(m, capsule_skeleton(8));
+  for (Method method : {Method::Arap, Method::SkeletonArap})
+    for (VolumeConstraint volume : {VolumeConstraint::Off, VolumeConstraint::Global}) {
+      SCOPED_TRACE(to_string(method) + (volume == VolumeConstraint::Off ? "" : " --volume global"));
+      DeformOptions o;
+      o.method = method;
+      o.volume = volume;
+      const SkeletonEdges* skeleton = method == Method::SkeletonArap ? &s : nullptr;
+      SolveOptions so;
+      so.iterations = 13;  // past the trend extrapolation's tenth iteration
+      Eigen::MatrixX3d one;
+      Deformer single(m, o, skeleton);
+      single.set_constraints(c.vertices);
+      single.solve(c.targets, one, so);
+      Deformer chained(m, o, skeleton);
+      chained.set_constraints(c.vertices);
+      Eigen::MatrixX3d U;
+      so.iterations = 3;
+      EXPECT_FALSE(chained.solve(c.targets, U, so).continued_history);
+      so.warm_start = true;
+      so.iterations = 10;
+      const SolveReport r = chained.solve(c.targets, U, so);
+      EXPECT_TRUE(r.continued_history);
+      EXPECT_EQ(test::max_distance(U, one), 0.0);
+    }
+  Deformer d(m);
+  d.set_constraints(c.vertices);
+  SolveOptions so;
+  so.iterations = 3;
+  Eigen::MatrixX3d U;
+  d.solve(c.targets, U, so);
+  so.warm_start = true;
+  EXPECT_TRUE(d.solve(c.targets, U, so).continued_history);
+  Eigen::MatrixX3d moved = c.targets;
+  moved.row(0).x() += 1e-9;  // another target
+  EXPECT_FALSE(d.solve(moved, U, so).continued_history);
+  EXPECT_TRUE(d.solve(moved, U, so).continued_history);
+  Eigen::MatrixX3d other = U;
+  Eigen::Index middle = 0;  // a free vertex (a constrained one would be put back on its target)
+  (m.V.col(2).array() - 4).abs().minCoeff(&middle);
+  other(middle, 2) += 1e-9;  // another U
+  EXPECT_FALSE(d.solve(moved, other, so).continued_history);
+  so.anderson_window = 3;  // another window
+  EXPECT_FALSE(d.solve(moved, other, so).continued_history);
+  d.set_constraints(c.vertices);  // new constraints (the same set)
+  EXPECT_FALSE(d.solve(moved, other, so).continued_history);
+  so.anderson_window = 0;  // the plain scheme has no history
+  EXPECT_FALSE(d.solve(moved, other, so).continued_history);
+}

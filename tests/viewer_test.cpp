@@ -555,18 +555,19 @@ TEST(Viewer, KnotSpacingSettingMatchesDeform) {
 
 // The correlation options reach the editor: a user who trades volume for time there
 // (--spacing-factor 4: fewer skeleton points, less fill) gets what deform gives. The
-// editor solves a few iterations per frame and Anderson's history does not carry across
-// frames, so it lands where the plain scheme does, and the comparison is with
-// deform --anderson 0. (With the fan scales the energy moves with the shape and has more
-// than one fixed point; here the accelerated iteration settles at another one, 6.8% of
-// the diagonal away, energies 4.677 and 4.480: README, Anderson acceleration.)
+// editor solves a few iterations per frame; with the handle still, each frame's warm
+// start continues the last one's Anderson history (SolveOptions::warm_start), so it
+// lands where one accelerated solve does. (With the fan scales the energy moves with the
+// shape and has more than one fixed point: the plain scheme settles at another one, 6.8%
+// of the diagonal away, energies 4.677 and 4.480 (README, Anderson acceleration), where
+// the editor landed while the history restarted at every frame.)
 TEST(Viewer, SpacingFactorMatchesDeform) {
   REQUIRE_VIEWER_CLI();
   REQUIRE_CAPSULE(files);
   REQUIRE_DISPLAY();
   skelarap::test::TempDir tmp;
-  const std::string args = skeleton_bend(files) + " --anderson 0";
-  EXPECT_VIEWED(view_script(skeleton_bend(files) + " --spacing-factor 4", settle_and_save("", tmp.path), tmp.path));
+  const std::string args = skeleton_bend(files);
+  EXPECT_VIEWED(view_script(args + " --spacing-factor 4", settle_and_save("", tmp.path), tmp.path));
   const skelarap::Mesh viewer = skelarap::read_mesh(tmp / "viewer.obj").mesh;
   EXPECT_LT(relative_distance(viewer, deformed(args + " --spacing-factor 4", tmp.path, "wide.obj")), 2e-3);
   // ... and it is not the default spacing's shape (8.5% of the diagonal away).

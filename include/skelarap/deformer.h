@@ -206,8 +206,11 @@ struct SolveOptions {
   /// the energy is round-off (below 1e-15 of the rest edges' Σ w|e|²: a rigid result).
   double tolerance = 0;
   /// Start from the given U (and the last skeleton positions) instead of the initial guess.
-  /// (Anderson's history does not carry over: n + m warm-started iterations equal
-  /// n + m plain ones only with anderson_window = 0.)
+  /// Anderson's history carries over when the warm start continues the last accelerated
+  /// solve: the same targets and window, and U as that solve returned it (an editor
+  /// iterating step by step toward a handle that has stopped). Then n and then m
+  /// iterations are the n + m of one solve (SolveReport::continued_history). Otherwise
+  /// (new targets, another U, new constraints) the history starts over.
   bool warm_start = false;
   /// Evaluate the energy of the final positions (one extra local step).
   bool final_energy = true;
@@ -252,6 +255,7 @@ struct SolveReport {
   double seconds = 0;            ///< wall time of solve()
   double seconds_per_iteration = 0;
   int rejected_steps = 0;        ///< Anderson steps replaced by the plain step
+  bool continued_history = false;  ///< Anderson's history carried over from the last solve (SolveOptions::warm_start)
   int extrapolation_trials = 0;  ///< local steps spent by the trend extrapolation (SolveOptions::extrapolate)
   int extrapolations = 0;        ///< of which taken
   /// Phases of seconds_per_iteration: local step (rotations + energy), right-hand
