@@ -1126,9 +1126,10 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
   // The trend extrapolation (SolveOptions::extrapolate): from x, try x + t (x − x₋₁₀)
   // for each t; keep the lowest energy if below the accepted one, else stay at x.
   const bool extrapolate = accelerate && so.extrapolate && d.options.volume == VolumeConstraint::Off;
-  // Counted from the start of the history, so that a continued one extrapolates where
-  // one long solve would.
-  if (!continue_history) d.trend_iterations = 0, d.have_trend_anchor = false;
+  // (Counted per solve, a continued history or not: in the editor's steps of 2
+  // iterations it never fires. Counted across the continued solves it cost 4 local steps
+  // every 10 iterations there, and the shape settled in 0.96-1.24x the iterations.)
+  bool have_trend_anchor = false;
   auto extrapolate_trend = [&](double& e, double& accepted_energy) {
     d.trend_origin = d.X.topRows(d.P);
     d.trend_anchor = d.trend_origin - d.trend_anchor;  // now the step x − x₋₁₀ (the caller sets the next anchor)
@@ -1165,11 +1166,10 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
     if (refresh_fans) d.refresh_fan_scales();
     accepted = primary_energy();
     if (refresh_fans) e = accepted;  // the energy under the new scales (fans are two-way: P = N)
-    const int trend_it = d.trend_iterations + it;
-    if (extrapolate && trend_it > 0 && trend_it % kTrendPeriod == 0) {
-      if (d.have_trend_anchor) extrapolate_trend(e, accepted);
+    if (extrapolate && it > 0 && it % kTrendPeriod == 0) {
+      if (have_trend_anchor) extrapolate_trend(e, accepted);
       d.trend_anchor = d.X.topRows(d.P);
-      d.have_trend_anchor = true;
+      have_trend_anchor = true;
     }
     report.energy.push_back(e);
     if (so.progress) so.progress(it, e);
@@ -1229,7 +1229,6 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
   if (!d.X.allFinite()) throw SolverError("the solve produced non-finite positions");  // the guard forgets the state
   if (accelerate && report.iterations > 0) {  // (the passengers' rows are moved below; a warm start puts them back)
     d.history_continues = true;
-    d.trend_iterations += report.iterations;
     d.history_window = so.anderson_window;
     d.history_targets = given_targets;
     d.history_fingerprint = d.primary_rows_fingerprint();

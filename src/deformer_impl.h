@@ -179,8 +179,6 @@ struct Deformer::Impl {
   int history_window = 0;
   Eigen::MatrixX3d history_targets;
   std::uint64_t history_fingerprint = 0;
-  int trend_iterations = 0;        // iterations of the history before this solve (the trend extrapolation's clock)
-  bool have_trend_anchor = false;  // trend_anchor holds x of the last extrapolation point
   std::uint64_t primary_rows_fingerprint() const;
   // Drops the state a warm start continues from (X, the fan scales, the volume direction
   // and multipliers): the next warm start starts from its U as after set_constraints, and
