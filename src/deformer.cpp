@@ -1098,7 +1098,8 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
   // A warm start that continues the last accelerated solve keeps its history (see
   // Impl::history_continues).
   const bool continue_history = accelerate && so.warm_start && !is_lse && d.history_continues && d.anderson &&
-                                d.history_window == so.anderson_window && d.history_targets == given_targets &&
+                                d.history_window == so.anderson_window && d.history_targets.rows() == given_targets.rows() &&
+                                d.history_targets == given_targets &&
                                 d.primary_rows_fingerprint() == d.history_fingerprint;
   d.history_continues = false;
   if (accelerate) {
