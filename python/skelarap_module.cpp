@@ -898,7 +898,9 @@ PYBIND11_MODULE(skelarap, m) {
            py::arg("tolerance") = SolveOptions{}.tolerance, py::arg("anderson") = SolveOptions{}.anderson_window,
            py::arg("progress") = py::none(),
            "Deforms to the targets (k x 3, in set_constraints' order). U given (N x 3, finite): warm start from it\n"
-           "(an editor's last frame). Returns (U, SolveReport).\n" SKELARAP_SOLVE_ARGS_DOC SKELARAP_PROGRESS_ARG_DOC)
+           "(an editor's last frame); with the same targets and the U the last solve returned, it continues that\n"
+           "solve, Anderson's history included (report.continued_history). Returns (U, SolveReport).\n"
+           SKELARAP_SOLVE_ARGS_DOC SKELARAP_PROGRESS_ARG_DOC)
       .def_property_readonly("skeleton_positions", [](PyDeformer& d) {
         return d.locked([](Deformer& x) { return Eigen::MatrixX3d(x.skeleton_positions()); });  // a copy: solve() rewrites it
       }, "Skeleton point positions after the last solve (S x 3; empty without a skeleton).")
