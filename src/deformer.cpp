@@ -255,27 +255,15 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
   fans = {};
   if (with_skeleton && two_way && options.poisson_ratio > 0) set_up_fan_scaling(*skeleton);
   if (with_skeleton) set_up_knots(*skeleton);
-  // The primary nodes' connected components, numbered in the order of their smallest
-  // node (as connected_components numbers them), by breadth-first search over the
-  // rows: once here, not at every constraint set (the editor's changes of handles).
-  primary_components.count = 0;
-  primary_components.of_vertex.assign(P, -1);
+  // The primary nodes' connected components for the free-component check: once here,
+  // not at every constraint set (the editor's changes of handles).
   {
-    std::vector<int> queue(static_cast<size_t>(P));
-    for (int seed = 0; seed < P; ++seed) {
-      if (primary_components.of_vertex[seed] >= 0) continue;
-      const int label = primary_components.count++;
-      int head = 0, tail = 0;
-      queue[tail++] = seed;
-      primary_components.of_vertex[seed] = label;
-      while (head < tail) {
-        const int i = queue[head++];
-        for (int k = offset[i]; k < offset[i + 1]; ++k) {
-          const int j = neighbour[k];
-          if (j < P && primary_components.of_vertex[j] < 0) primary_components.of_vertex[j] = label, queue[tail++] = j;
-        }
-      }
-    }
+    std::vector<Edge> primary_edges;
+    detail::reserve_on_huge_pages(primary_edges, static_cast<size_t>(offset[P] / 2));
+    for (int i = 0; i < P; ++i)
+      for (int k = offset[i]; k < offset[i + 1]; ++k)
+        if (i < neighbour[k]) primary_edges.push_back({i, neighbour[k]});
+    primary_components = connected_components(P, primary_edges);
   }
   R.clear();
   R.reserve(N);

@@ -1,6 +1,4 @@
 #pragma once
-
-#include <cstdint>
 // The deformer's state (Deformer::Impl), shared by the files that implement it:
 // deformer.cpp (graph, factorization, local and global steps, the solve loop and
 // Anderson acceleration), deformer_volume.cpp (the volume constraints, global and per
@@ -24,6 +22,7 @@
 #include <array>
 #include <chrono>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <memory>
 #include <numeric>
