@@ -587,7 +587,9 @@ void Deformer::Impl::local_step(double* energy_out) {
   // energy is used for: the safeguard's 1e-12 slack and convergence tests.)
   constexpr int kBlock = 64;
   const detail::EdgeGraph graph = edge_graph();
+  const bool fans_behind = fans.vertices_behind;
   detail::parallel_for_blocks(N, [&](int lo, int hi) {
+    if (fans_behind) catch_up_fan_vertices(lo, hi);
     Eigen::Matrix3d S[kBlock];  // zero for a node without edges: the identity
     double stretch[kBlock];
     for (int i0 = lo; i0 < hi; i0 += kBlock) {
@@ -601,7 +603,9 @@ void Deformer::Impl::local_step(double* energy_out) {
         node_energy[i] = std::max(0.0, stretch[b] - 2 * trace_RS + rest_stretch[i]);
       }
     }
+    if (fans.active()) fan_dots(lo, hi);
   }, kParallelEdgePassNodes, kEdgePassGrain);
+  if (fans_behind) finish_fan_catch_up();
   if (energy_out) {
     if (soft_targets) {
       const double w2 = soft_weight2();
@@ -621,7 +625,9 @@ void Deformer::Impl::assemble_rhs() {
   // b_i = Σ_j w/2 (R_i + R_j) e_ij = ½ R_i (Σ_j w e_ij) + ½ Σ_j R_j (w e_ij), the first
   // sum a constant of the rest mesh.
   const detail::EdgeGraph graph = edge_graph();
+  const bool fans_behind = fans.vertices_behind;
   detail::parallel_for_blocks(N, [&](int lo, int hi) {
+    if (fans_behind) catch_up_fan_vertices(lo, hi);
     if (detail::rotated_rhs(graph, weighted_rest_sum.data(), reinterpret_cast<const double*>(R.data()), lo, hi,
                             b.col(0).data(), b.col(1).data(), b.col(2).data()))
       return;  // else Eigen's 3x3 products
@@ -631,6 +637,7 @@ void Deformer::Impl::assemble_rhs() {
       b.row(i) = (0.5 * (R[i] * weighted_rest_sum.col(i) + other)).transpose();
     }
   }, kParallelEdgePassNodes, kEdgePassGrain);
+  if (fans_behind) finish_fan_catch_up();
   phase.rhs += seconds_since(start);
 }
 
@@ -1152,8 +1159,10 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
     accept_or_fall_back(e, accepted);
     // The fan scales follow the skeleton's stretch (DeformOptions::poisson_ratio).
     const bool refresh_fans = d.fans.active() && ++d.fans.steps_since_refresh >= d.options.fan_refresh;
-    if (refresh_fans) d.refresh_fan_scales();
-    accepted = primary_energy();
+    // (Right after a refresh node_energy lacks the change of the vertices' rows: only
+    // the sum is current. The next local step sets it again.)
+    const double fan_energy_change = refresh_fans ? d.refresh_fan_scales() : 0.0;
+    accepted = primary_energy() + fan_energy_change;
     if (refresh_fans) e = accepted;  // the energy under the new scales (fans are two-way: P = N)
     if (extrapolate && it > 0 && it % kTrendPeriod == 0) {
       if (have_trend_anchor) extrapolate_trend(e, accepted);

@@ -102,7 +102,7 @@ void Deformer::Impl::set_up_fan_scaling(const SkeletonEdges& skeleton) {
         throw Error("fan scaling: skeleton edge (point " + std::to_string(p) + ", vertex " + std::to_string(user_vertex[j]) +
                     ") is not the same in both directions of the adjacency");
       paired[back] = 1;
-      fans.spokes.push_back({j, k, back, weighted_rest_edge.col(k).squaredNorm() / weight[k]});
+      fans.spokes.push_back({j, p, k, back, weighted_rest_edge.col(k).squaredNorm() / weight[k]});
       for (int c = 0; c < 3; ++c) fans.spoke_rest.push_back(weighted_rest_edge(c, k));
     }
     fans.point_spokes.push_back(static_cast<int>(fans.spokes.size()));
@@ -115,7 +115,22 @@ void Deformer::Impl::set_up_fan_scaling(const SkeletonEdges& skeleton) {
       fans.point_rest_energy[p] += fans.spokes[q].rest_energy;
     }
   fans.scale.assign(S, 1.0);
+  fans.vertex_scale.assign(S, 1.0);
   fans.target.assign(S, 1.0);
+  fans.vertex_dot.assign(fans.spokes.size(), 0.0);
+  fans.point_dot.assign(S, 0.0);
+  {  // the spokes by vertex (a counting sort keeps them by point within a vertex)
+    std::vector<int> count(n + 1, 0);
+    for (const FanScaling::Spoke& spoke : fans.spokes) ++count[spoke.vertex + 1];
+    for (int v = 0; v < n; ++v)
+      if (count[v + 1] > 0) fans.fan_vertices.push_back(v);
+    fans.vertex_spoke_offset.assign(1, 0);
+    for (int v : fans.fan_vertices) fans.vertex_spoke_offset.push_back(fans.vertex_spoke_offset.back() + count[v + 1]);
+    std::vector<int> fill(n, 0);
+    for (size_t k = 0; k < fans.fan_vertices.size(); ++k) fill[fans.fan_vertices[k]] = fans.vertex_spoke_offset[k];
+    fans.vertex_spokes.resize(fans.spokes.size());
+    for (size_t q = 0; q < fans.spokes.size(); ++q) fans.vertex_spokes[fill[fans.spokes[q].vertex]++] = static_cast<int>(q);
+  }
   fans.pair_length.assign(fans.axis.size(), 0);
   auto bone_of = [&](int p) { return p < static_cast<int>(skeleton.point_bone.size()) ? skeleton.point_bone[p] : -1; };
   std::vector<double> reach(S, 0);  // kStretchWindowRadii of the point's bone's radius
@@ -158,8 +173,18 @@ void Deformer::Impl::set_up_fan_scaling(const SkeletonEdges& skeleton) {
 
 // Each skeleton point's stretch along the skeleton is its window's length now over at
 // rest (each axis pair weighted by its part inside the window); its fan scale is
-// stretch^−ν, clamped.
-void Deformer::Impl::refresh_fan_scales() {
+// stretch^−ν, clamped. The scales go into the adjacency's weighted rest edges, the
+// rows' constant sums and stretches, and the energy: the accepted iterate's energy
+// under the new scales, so that the safeguard's reference is the energy the next plain
+// step cannot raise (the global step minimizing it for these rotations). Per spoke:
+// with b the point's weighted rest edge w (p_point − p_vertex) and u = x_point −
+// x_vertex, the change of w|u − f R e|² is (f² − f₀²) w|e|² − 2 (f − f₀) u·(R b) in
+// either row (the vertex's row has −u and −b); u·(R b) comes from the local step
+// (fan_dots). Here only the points' own rows change, serially; the vertices' rows
+// follow in the next edge pass, in parallel and where the rows are in cache
+// (catch_up_fan_vertices): done here, their scattered reads and writes took 14–42 µs
+// of a 225–330 µs skeleton iteration at 4,034 vertices (the VM's two phases).
+double Deformer::Impl::refresh_fan_scales() {
   // stretch^−ν; the default ν = ½ as 1/√stretch, a fifth of pow's time (which was
   // a tenth of the refresh on the cactus).
   const double nu = options.poisson_ratio;
@@ -174,80 +199,106 @@ void Deformer::Impl::refresh_fan_scales() {
     fans.target[s] = stretch > 0 ? std::clamp(scale_of(stretch), kMinFanScale, kMaxFanScale)
                                  : kMaxFanScale;
   }
-  apply_fan_scales();
   fans.steps_since_refresh = 0;
-}
-
-// Back to unit scales, bit for bit as set up: apply_fan_scales' incremental updates of
-// the rows' constants leave round-off behind, and a solve from the initial guess must
-// not depend on earlier ones. Its row energies stay those of the incremental update.
-void Deformer::Impl::reset_fan_scales() {
-  std::fill(fans.target.begin(), fans.target.end(), 1.0);
-  apply_fan_scales();
-  for (int p = 0; p < S; ++p) {
-    set_rest_constants(n + p);
-    for (int q = fans.point_spokes[p]; q < fans.point_spokes[p + 1]; ++q) set_rest_constants(fans.spokes[q].vertex);
-  }
-}
-
-// Moves the spokes from fans.scale to fans.target: their weighted rest edges (both
-// directions), the constant sums of their two rows, and the rows' energies at the
-// current positions and rotations (so that the safeguard's reference is the accepted
-// iterate under the new scales: the plain step from it cannot raise that energy, the
-// global step minimizing it for these rotations). Per spoke: with b the point's
-// weighted rest edge w (p_point − p_vertex) and u = x_point − x_vertex, the change of
-// w|u − f R e|² is (f² − f₀²) w|e|² − 2 (f − f₀) u·(R b) in either row (the vertex's
-// row has −u and −b). Two passes per point, the vertex rows', then the point's own
-// (its sums precomputed): one pass doing both kept too many values live for the
-// registers and ran 2x slower (the cactus: 13 ns per spoke, 8% of an iteration).
-void Deformer::Impl::apply_fan_scales() {
-  const double *x0 = X.col(0).data(), *x1 = X.col(1).data(), *x2 = X.col(2).data();
-  const double* rotations = R.front().data();  // 9 per node, column-major
   const double* rest_edges = fans.spoke_rest.data();
   double* edges = weighted_rest_edge.data();
-  double* sums = weighted_rest_sum.data();
-  double* stretch = rest_stretch.data();
-  double* energy = node_energy.data();
+  double energy_change = 0;
   for (int p = 0; p < S; ++p) {
     const double f0 = fans.scale[p], f = fans.target[p];
     if (f == f0) continue;
     const double df = f - f0, squared_factor = f * f - f0 * f0;
-    const int row = n + p, first = fans.point_spokes[p], last = fans.point_spokes[p + 1];
-    const double xp0 = x0[row], xp1 = x1[row], xp2 = x2[row];
-    for (int q = first; q < last; ++q) {  // the vertex rows
-      const FanScaling::Spoke& spoke = fans.spokes[q];
-      const int v = spoke.vertex;
-      const double b0 = rest_edges[3 * q], b1 = rest_edges[3 * q + 1], b2 = rest_edges[3 * q + 2];
-      const double u0 = xp0 - x0[v], u1 = xp1 - x1[v], u2 = xp2 - x2[v];
-      const double* r = rotations + 9 * static_cast<size_t>(v);
-      const double dot = u0 * (r[0] * b0 + r[3] * b1 + r[6] * b2) + u1 * (r[1] * b0 + r[4] * b1 + r[7] * b2) +
-                         u2 * (r[2] * b0 + r[5] * b1 + r[8] * b2);
-      const double squared = squared_factor * spoke.rest_energy;
-      double* to_vertex = edges + 3 * static_cast<size_t>(spoke.at_point);
-      double* from_vertex = edges + 3 * static_cast<size_t>(spoke.at_vertex);
-      double* vertex_sum = sums + 3 * static_cast<size_t>(v);
-      to_vertex[0] = f * b0, to_vertex[1] = f * b1, to_vertex[2] = f * b2;
-      from_vertex[0] = -f * b0, from_vertex[1] = -f * b1, from_vertex[2] = -f * b2;
-      vertex_sum[0] -= df * b0, vertex_sum[1] -= df * b1, vertex_sum[2] -= df * b2;
-      stretch[v] += squared;
-      energy[v] += squared - 2 * df * dot;
-    }
-    // The point's row: Σ_q u·(R b) with R its own rotation, kept in registers.
-    const double* r = rotations + 9 * static_cast<size_t>(row);
-    const double r0 = r[0], r1 = r[1], r2 = r[2], r3 = r[3], r4 = r[4], r5 = r[5], r6 = r[6], r7 = r[7], r8 = r[8];
-    double dot = 0;
-    for (int q = first; q < last; ++q) {
-      const int v = fans.spokes[q].vertex;
-      const double b0 = rest_edges[3 * q], b1 = rest_edges[3 * q + 1], b2 = rest_edges[3 * q + 2];
-      dot += (xp0 - x0[v]) * (r0 * b0 + r3 * b1 + r6 * b2) + (xp1 - x1[v]) * (r1 * b0 + r4 * b1 + r7 * b2) +
-             (xp2 - x2[v]) * (r2 * b0 + r5 * b1 + r8 * b2);
+    const int row = n + p;
+    for (int q = fans.point_spokes[p]; q < fans.point_spokes[p + 1]; ++q) {
+      double* to_vertex = edges + 3 * static_cast<size_t>(fans.spokes[q].at_point);
+      for (int c = 0; c < 3; ++c) to_vertex[c] = f * rest_edges[3 * q + c];
+      energy_change += squared_factor * fans.spokes[q].rest_energy - 2 * df * fans.vertex_dot[q];  // the vertex's row
     }
     const double squared = squared_factor * fans.point_rest_energy[p];
-    for (int c = 0; c < 3; ++c) sums[3 * static_cast<size_t>(row) + c] += df * fans.point_rest_sum[3 * p + c];
-    stretch[row] += squared;
-    energy[row] += squared - 2 * df * dot;
+    for (int c = 0; c < 3; ++c) weighted_rest_sum(c, row) += df * fans.point_rest_sum[3 * p + c];
+    rest_stretch[row] += squared;
+    energy_change += squared - 2 * df * fans.point_dot[p];
+    fans.scale[p] = f;
+    fans.vertices_behind = true;
   }
-  fans.scale = fans.target;
+  return energy_change;
+}
+
+// The fan vertices in [lo, hi) from fans.vertex_scale to fans.scale: the spoke's entry
+// in the vertex's row, its constant sum and stretch (the same operations in the same
+// order as when the refresh did them, point by point).
+void Deformer::Impl::catch_up_fan_vertices(int lo, int hi) {
+  const auto first = std::lower_bound(fans.fan_vertices.begin(), fans.fan_vertices.end(), lo);
+  const double* rest_edges = fans.spoke_rest.data();
+  double* edges = weighted_rest_edge.data();
+  for (auto it = first; it != fans.fan_vertices.end() && *it < hi; ++it) {
+    const int v = *it;
+    const size_t slot = static_cast<size_t>(it - fans.fan_vertices.begin());
+    double* vertex_sum = weighted_rest_sum.col(v).data();
+    for (int k = fans.vertex_spoke_offset[slot]; k < fans.vertex_spoke_offset[slot + 1]; ++k) {
+      const int q = fans.vertex_spokes[k];
+      const FanScaling::Spoke& spoke = fans.spokes[q];
+      const int p = spoke.point;
+      const double f0 = fans.vertex_scale[p], f = fans.scale[p];
+      if (f == f0) continue;
+      const double df = f - f0;
+      double* from_vertex = edges + 3 * static_cast<size_t>(spoke.at_vertex);
+      for (int c = 0; c < 3; ++c) {
+        from_vertex[c] = -f * rest_edges[3 * q + c];
+        vertex_sum[c] -= df * rest_edges[3 * q + c];
+      }
+      rest_stretch[v] += (f * f - f0 * f0) * spoke.rest_energy;
+    }
+  }
+}
+
+void Deformer::Impl::finish_fan_catch_up() {
+  fans.vertex_scale = fans.scale;
+  fans.vertices_behind = false;
+}
+
+// After the rotations of nodes [lo, hi): u·(R b) of their spokes (see refresh_fan_scales).
+void Deformer::Impl::fan_dots(int lo, int hi) {
+  const double *x0 = X.col(0).data(), *x1 = X.col(1).data(), *x2 = X.col(2).data();
+  const double* rest_edges = fans.spoke_rest.data();
+  const auto first = std::lower_bound(fans.fan_vertices.begin(), fans.fan_vertices.end(), lo);
+  for (auto it = first; it != fans.fan_vertices.end() && *it < hi; ++it) {
+    const int v = *it;
+    const size_t slot = static_cast<size_t>(it - fans.fan_vertices.begin());
+    const double* r = R[v].data();  // column-major
+    for (int k = fans.vertex_spoke_offset[slot]; k < fans.vertex_spoke_offset[slot + 1]; ++k) {
+      const int q = fans.vertex_spokes[k], row = n + fans.spokes[q].point;
+      const double b0 = rest_edges[3 * q], b1 = rest_edges[3 * q + 1], b2 = rest_edges[3 * q + 2];
+      fans.vertex_dot[q] = (x0[row] - x0[v]) * (r[0] * b0 + r[3] * b1 + r[6] * b2) +
+                           (x1[row] - x1[v]) * (r[1] * b0 + r[4] * b1 + r[7] * b2) +
+                           (x2[row] - x2[v]) * (r[2] * b0 + r[5] * b1 + r[8] * b2);
+    }
+  }
+  for (int p = std::max(lo, n) - n; p < hi - n; ++p) {
+    const int row = n + p;
+    const double* r = R[row].data();
+    const double xp0 = x0[row], xp1 = x1[row], xp2 = x2[row];
+    double dot = 0;
+    for (int q = fans.point_spokes[p]; q < fans.point_spokes[p + 1]; ++q) {
+      const int v = fans.spokes[q].vertex;
+      const double b0 = rest_edges[3 * q], b1 = rest_edges[3 * q + 1], b2 = rest_edges[3 * q + 2];
+      dot += (xp0 - x0[v]) * (r[0] * b0 + r[3] * b1 + r[6] * b2) + (xp1 - x1[v]) * (r[1] * b0 + r[4] * b1 + r[7] * b2) +
+             (xp2 - x2[v]) * (r[2] * b0 + r[5] * b1 + r[8] * b2);
+    }
+    fans.point_dot[p] = dot;
+  }
+}
+
+// Back to unit scales, bit for bit as set up: the refreshes' incremental updates of the
+// rows' constants leave round-off behind, and a solve from the initial guess must not
+// depend on earlier ones.
+void Deformer::Impl::reset_fan_scales() {
+  std::fill(fans.scale.begin(), fans.scale.end(), 1.0);
+  std::fill(fans.target.begin(), fans.target.end(), 1.0);
+  finish_fan_catch_up();
+  for (int p = 0; p < S; ++p) {
+    set_rest_constants(n + p);
+    for (int q = fans.point_spokes[p]; q < fans.point_spokes[p + 1]; ++q) set_rest_constants(fans.spokes[q].vertex);
+  }
 }
 
 }  // namespace skelarap

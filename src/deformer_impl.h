@@ -87,7 +87,7 @@ struct Deformer::Impl {
     std::vector<Edge> axis;             // skeleton point pairs along the skeleton
     std::vector<double> axis_rest;      // their rest distances
     struct Spoke {
-      int vertex;                // the surface vertex (the point is the CSR row, point_spokes)
+      int vertex, point;         // the surface vertex, the skeleton point (also its CSR row, point_spokes)
       int at_point, at_vertex;   // its adjacency entries: in the point's row, in the vertex's row
       double rest_energy;        // w |e|², its constant term of the energy (in either row)
     };
@@ -96,7 +96,19 @@ struct Deformer::Impl {
     std::vector<double> spoke_rest;     // 3 per spoke, unscaled: w (p_point − p_vertex)
     std::vector<double> point_rest_sum;     // 3 per point: the sum of its spokes' spoke_rest
     std::vector<double> point_rest_energy;  // per point: the sum of its spokes' rest_energy
-    std::vector<double> scale, target;  // per point: applied, and wanted (refresh_fan_scales)
+    // Per point: the scale its own row holds, the one its spokes' vertex rows hold (they
+    // catch up in the next edge pass: catch_up_fan_vertices), and the one wanted
+    // (refresh_fan_scales).
+    std::vector<double> scale, vertex_scale, target;
+    bool vertices_behind = false;       // some vertex_scale differs from scale
+    // The spokes by surface vertex: fan_vertices (ascending) and CSR offsets into
+    // vertex_spokes (spoke numbers, ascending: by point, as apply order was).
+    std::vector<int> fan_vertices, vertex_spoke_offset, vertex_spokes;
+    // u·(R b) of the last local step, u = x_point − x_vertex and b the spoke's
+    // spoke_rest: per spoke with the vertex's rotation, per point summed over its spokes
+    // with the point's. The refresh's change of the energy comes from them, without
+    // reading the rotations and positions again (scattered: 3x the refresh's time).
+    std::vector<double> vertex_dot, point_dot;
     std::vector<int> window_offset, window_pairs;  // per point (CSR): the axis pairs its stretch is measured over
     std::vector<double> window_weight;  // per window entry: the part of the pair's length in the window
     std::vector<double> window_rest;    // per point: its window's rest length
@@ -105,8 +117,12 @@ struct Deformer::Impl {
     bool active() const { return !spokes.empty(); }
   } fans;
   void set_up_fan_scaling(const SkeletonEdges& skeleton);
-  void refresh_fan_scales();  // fans.target from the current skeleton points, then applied
-  void apply_fan_scales();  // fans.target into the adjacency's rest edges, sums and row energies
+  // fans.target from the current skeleton points, applied to the points' rows (the
+  // vertices' rows follow in the next edge pass); returns the energy's change.
+  double refresh_fan_scales();
+  void catch_up_fan_vertices(int lo, int hi);  // fan vertices in [lo, hi) to fans.scale (inside an edge pass)
+  void finish_fan_catch_up();  // after an edge pass that caught all up
+  void fan_dots(int lo, int hi);  // fans.vertex_dot and point_dot of nodes [lo, hi) (after their rotations)
   void reset_fan_scales();  // all scales 1, the rows' constants exactly as set up
   void set_rest_constants(int row);  // the row's weighted rest edges, their sum and stretch, from rest and weights
 

@@ -258,25 +258,46 @@ TEST(SkeletonArap, PoissonRatioEnergyFallsBetweenRefreshesAndTheOptionsAreChecke
   // Between two refreshes of the fan scales the plain iteration minimizes one energy, so
   // it cannot rise; the energy recorded at a refresh is the iterate's under the new
   // scales, and the step after it cannot rise above that either (the refresh updates
-  // the safeguard's reference correctly).
+  // the safeguard's reference correctly). Refreshes come at iterations 0, R, 2R, ...
+  // A stretch (the top pulled up by a quarter of the length) makes the cross sections
+  // shrink, and with a refresh every 25 iterations the iterate has settled for the old
+  // scales by the time they change: the refresh then raises the energy by far more than
+  // the step after it lowers it, so a refresh that left its change out of the recorded
+  // energy (or got its sign wrong) would show as a rise after it.
   const Mesh m = make_capsule(1, 8, 16, 24);
   const Skeleton s = capsule_skeleton(8);
+  const ResolvedConstraints stretch = resolve_constraints(parse_constraints(R"({"groups":[
+      {"name":"base","select":{"box":{"min":[-2,-2,-2],"max":[2,2,0]}}},
+      {"name":"top","select":{"box":{"min":[-2,-2,8],"max":[2,2,10]}},"translate":[0,0,2]}]})"),
+                                                          m.V);
   DeformOptions o = skeleton_options();
+  o.fan_refresh = 25;
+  SolveOptions so = iterations(60);
+  so.anderson_window = 0;
+  const DeformResult stretched = deform(m, stretch, o, so, &s);
+  const std::vector<double>& e = stretched.solve.energy;
+  ASSERT_GE(e.size(), 60u);
+  for (size_t k = 1; k < 60; ++k) {
+    if (k % 25 == 0) continue;  // a refresh
+    EXPECT_LE(e[k], e[k - 1] * (1 + 1e-12)) << "iteration " << k;
+  }
+  // The test's premise: settled before the refresh at 25, which raises the energy.
+  EXPECT_LT(std::abs(e[24] - e[23]), 1e-9 * e[24]);
+  EXPECT_GT(e[25], e[24] * (1 + 1e-4));
+  // The bend, refreshed every 4 iterations: its refreshes lower the energy.
   o.fan_refresh = 4;
-  SolveOptions so = iterations(40);
+  so = iterations(40);
   so.anderson_window = 0;
   const DeformResult r = deform(m, test::capsule_bend(m), o, so, &s);
   int refreshes = 0;
   for (size_t k = 1; k < r.solve.energy.size(); ++k) {
-    const bool refreshed = k >= 3 && k < static_cast<size_t>(so.iterations) && (k - 3) % o.fan_refresh == 0;
-    if (refreshed) {
+    if (k < static_cast<size_t>(so.iterations) && k % o.fan_refresh == 0) {
       ++refreshes;
       EXPECT_NE(r.solve.energy[k], r.solve.energy[k - 1]);
-      continue;
     }
     EXPECT_LE(r.solve.energy[k], r.solve.energy[k - 1] * (1 + 1e-12)) << "iteration " << k;
   }
-  EXPECT_EQ(refreshes, 10);
+  EXPECT_EQ(refreshes, 9);
   // The accelerated default gets there too.
   const DeformResult accelerated = deform(m, test::capsule_bend(m), o, iterations(200), &s);
   EXPECT_NEAR(accelerated.errors.volume_error, r.errors.volume_error, 0.02);
