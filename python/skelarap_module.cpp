@@ -19,12 +19,14 @@
 #include <pybind11/stl.h>
 #include <pybind11/stl/filesystem.h>
 
+#include <atomic>
 #include <chrono>
 #include <limits>
 #include <mutex>
 #include <optional>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <type_traits>
 #include <variant>
 #include <vector>
@@ -238,7 +240,8 @@ DeformOptions method_options(const std::string& method, const std::string& weigh
 #define SKELARAP_PROGRESS_ARG_DOC                                                                                 \
   "  progress: None, or called after every iteration as progress(iteration, energy); an exception it raises\n"    \
   "      stops the solve and reaches the caller. Ctrl-C (KeyboardInterrupt) stops a solve run on the main\n"      \
-  "      thread within about 50 ms and an iteration, with or without it.\n"
+  "      thread within about 50 ms and an iteration, with or without it. Calling the Deformer that is\n"         \
+  "      solving from it raises InvalidInput (other deformers are free).\n"
 #define SKELARAP_SKELETON_ARGS_DOC                                                                                \
   "  spacing: skeleton point spacing (0: spacing_factor x the mean surface edge length)\n"                        \
   "  spacing_factor: skeleton point spacing as F x the mean surface edge length (1 keeps the most volume;\n"      \
@@ -391,21 +394,32 @@ struct PyDeformResult {
 // threads share objects freely: every call that reads or changes its state goes through
 // locked(), so that concurrent calls take turns instead of racing. The GIL is released
 // before the lock is taken (and taken back after it is let go): a thread waiting for
-// the lock must not hold the GIL that the holder needs to return.
+// the lock must not hold the GIL that the holder needs to return. A call from the
+// thread that holds the lock comes from solve()'s own progress callback: it gets an
+// error, where waiting for the lock would hang the interpreter for good.
 struct PyDeformer {
   PyDeformer(const Mesh& mesh, const DeformOptions& options, const SkeletonEdges* skeleton)
       : deformer(mesh, options, skeleton) {}
 
   template <class Call>
   auto locked(Call&& call) {
+    if (holder.load() == std::this_thread::get_id())
+      throw InvalidInput("this Deformer is in its solve() (the call came from solve's progress callback): "
+                         "call it after solve() returns");
     py::gil_scoped_release release;
     std::lock_guard<std::mutex> lock(mutex);
+    struct Holding {  // cleared before the lock is let go
+      std::atomic<std::thread::id>& holder;
+      ~Holding() { holder.store(std::thread::id()); }
+    } holding{holder};
+    holder.store(std::this_thread::get_id());
     return call(deformer);
   }
 
   Deformer deformer;
   std::vector<std::string> notes;  // of the construction (skeleton edges it does not use)
   std::mutex mutex;
+  std::atomic<std::thread::id> holder{};  // the thread inside locked(), if any
 };
 
 // A copy that numpy refuses to change in place: `mesh.V[:, 2] *= 2` on a writeable copy

@@ -800,6 +800,7 @@ Deformer& Deformer::operator=(Deformer&&) noexcept = default;
 
 void Deformer::set_constraints(const std::vector<int>& vertices) {
   Impl& d = *impl_;
+  d.refuse_inside_solve("set_constraints()");
   std::vector<int> sorted = vertices;
   std::sort(sorted.begin(), sorted.end());
   for (size_t k = 0; k < sorted.size(); ++k) {
@@ -997,6 +998,12 @@ void Deformer::Impl::forget_state() {
 SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::MatrixX3d& U, const SolveOptions& so) {
   Impl& d = *impl_;
   const auto start = Clock::now();
+  d.refuse_inside_solve("solve()");
+  struct InSolve {
+    bool& flag;
+    ~InSolve() { flag = false; }
+  } in_solve{d.in_solve};
+  d.in_solve = true;
   if (d.constrained.empty())
     throw InvalidInput(d.constraints_failed ? "solve() called after set_constraints() failed: set the constraints again"
                                             : "solve() called before set_constraints()");
@@ -1249,6 +1256,7 @@ const std::vector<std::string>& Deformer::warnings() const { return impl_->warni
 
 double Deformer::energy(const Eigen::MatrixX3d& U) {
   Impl& d = *impl_;
+  d.refuse_inside_solve("energy()");
   if (U.rows() != d.n)
     throw InvalidInput("energy(): expected positions of " + std::to_string(d.n) + " vertices, got " +
                        std::to_string(U.rows()));

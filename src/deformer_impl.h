@@ -43,6 +43,14 @@ inline constexpr int kEdgePassGrain = 256;
 
 struct Deformer::Impl {
   DeformOptions options;
+  // Set while solve() runs: a call back into the Deformer from its progress callback
+  // would change the state under the solve, and gets an error instead.
+  bool in_solve = false;
+  void refuse_inside_solve(const char* call) const {
+    if (in_solve)
+      throw InvalidInput(std::string(call) + " called from inside this Deformer's solve() (from its progress callback): "
+                         "call it after solve() returns");
+  }
   int n = 0;  // surface vertices
   int S = 0;  // skeleton points
   int N = 0;  // all nodes: surface vertices, then skeleton points

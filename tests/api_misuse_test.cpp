@@ -11,7 +11,11 @@
 #include <skelarap/metrics.h>
 #include <skelarap/volume_regions.h>
 
+#include <functional>
 #include <limits>
+#include <string>
+#include <utility>
+#include <vector>
 
 using namespace skelarap;
 using ::testing::HasSubstr;
@@ -126,6 +130,39 @@ TEST(ApiMisuse, AnExceptionFromTheProgressCallbackLeavesUAndTheNextSolveAsTheyWe
   d.solve(c.targets, again, cold);
   EXPECT_EQ(again, expected);
   EXPECT_EQ(d.skeleton_positions(), reference.skeleton_positions());
+}
+
+TEST(ApiMisuse, ACallBackIntoTheDeformerFromItsProgressCallbackIsRefusedAndTheSolveStops) {
+  // solve(), set_constraints() and energy() would change the state under the solve.
+  const Mesh m = make_capsule(1, 8, 16, 24);
+  const ResolvedConstraints c = test::capsule_bend(m);
+  Deformer reference(m), d(m);
+  reference.set_constraints(c.vertices), d.set_constraints(c.vertices);
+  SolveOptions plain;
+  plain.iterations = 6;
+  Eigen::MatrixX3d expected;
+  reference.solve(c.targets, expected, plain);
+  const std::vector<std::pair<std::string, std::function<void()>>> calls = {
+      {"solve()", [&] { Eigen::MatrixX3d inner; d.solve(c.targets, inner, plain); }},
+      {"set_constraints()", [&] { d.set_constraints(c.vertices); }},
+      {"energy()", [&] { d.energy(m.V); }},
+  };
+  for (const auto& [name, call] : calls) {
+    SolveOptions calling = plain;
+    int iterations = 0;
+    calling.progress = [&](int, double) {
+      ++iterations;
+      call();
+    };
+    Eigen::MatrixX3d U;
+    EXPECT_THAT([&] { d.solve(c.targets, U, calling); },
+                ::testing::ThrowsMessage<InvalidInput>(
+                    HasSubstr(name + " called from inside this Deformer's solve() (from its progress callback)")));
+    EXPECT_EQ(iterations, 1) << name;
+    Eigen::MatrixX3d after;
+    d.solve(c.targets, after, plain);  // the deformer works as before
+    EXPECT_EQ(after, expected) << name;
+  }
 }
 
 // A skeleton point that is not finite was taken in, and the first solve threw

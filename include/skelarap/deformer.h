@@ -240,7 +240,9 @@ struct SolveOptions {
   /// Called after every iteration with (iteration, energy before it); may be empty.
   /// An exception it throws ends the solve and reaches the caller (the Python module's
   /// Ctrl-C): U is left as it was given, and the deformer keeps nothing of the part-way
-  /// solve (a warm start then begins from its U as after set_constraints).
+  /// solve (a warm start then begins from its U as after set_constraints). It must not
+  /// call the solving Deformer's solve, set_constraints or energy: they throw
+  /// InvalidInput there (which then ends the solve).
   std::function<void(int, double)> progress;
 };
 

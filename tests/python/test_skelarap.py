@@ -798,6 +798,35 @@ class Progress(TestCase):
         U, _ = self.d.solve(self.c.targets, iterations=10)
         np.testing.assert_array_equal(U, expected)
 
+    def test_a_call_into_the_deformer_from_its_own_callback_is_refused_not_a_hang(self):
+        # The callback runs inside solve(), which holds the deformer's lock: waiting for
+        # it hung the interpreter for good.
+        expected, _ = self.d.solve(self.c.targets, iterations=6, anderson=0)
+        calls = {"energy": lambda: self.d.energy(self.mesh.V),
+                 "solve": lambda: self.d.solve(self.c.targets, iterations=1),
+                 "set_constraints": lambda: self.d.set_constraints(self.c.vertices),
+                 "skeleton_positions": lambda: self.d.skeleton_positions}
+        for name, call in calls.items():
+            done = []
+
+            def calling(it, energy):
+                done.append(it)
+                call()
+
+            with self.subTest(name):
+                self.assertRaisesWith(sk.InvalidInput, "this Deformer is in its solve() (the call came from solve's "
+                                      "progress callback): call it after solve() returns",
+                                      self.d.solve, self.c.targets, iterations=6, anderson=0, progress=calling)
+                self.assertEqual(done, [0])
+                U, _ = self.d.solve(self.c.targets, iterations=6, anderson=0)
+                np.testing.assert_array_equal(U, expected)
+        # Another deformer is free to use.
+        other = sk.Deformer(self.mesh)
+        other.set_constraints(self.c.vertices)
+        energies = []
+        self.d.solve(self.c.targets, iterations=2, progress=lambda it, e: energies.append(other.energy(self.mesh.V)))
+        self.assertEqual(len(energies), 2)
+
     @unittest.skipUnless(hasattr(BaseException, "add_note"), "the note needs Python 3.11")
     def test_ctrl_c_stops_a_long_solve_without_a_callback(self):
         # Before, the solve (the GIL released) ran to its end and only then did Python see
