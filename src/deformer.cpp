@@ -596,6 +596,7 @@ void Deformer::Impl::local_step(double* energy_out) {
       const int count = std::min(kBlock, hi - i0);
       detail::edge_covariances(graph, X.col(0).data(), X.col(1).data(), X.col(2).data(), i0, count, S[0].data(), stretch);
       detail::closest_rotations(S, &R[i0], count);
+      if (fans.active()) fan_dots(i0, i0 + count);  // R and X of the block in cache
       if (!energy_out) continue;
       for (int b = 0; b < count; ++b) {
         const int i = i0 + b;
@@ -603,7 +604,6 @@ void Deformer::Impl::local_step(double* energy_out) {
         node_energy[i] = std::max(0.0, stretch[b] - 2 * trace_RS + rest_stretch[i]);
       }
     }
-    if (fans.active()) fan_dots(lo, hi);
   }, kParallelEdgePassNodes, kEdgePassGrain);
   if (fans_behind) finish_fan_catch_up();
   if (energy_out) {

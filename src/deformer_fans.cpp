@@ -120,16 +120,20 @@ void Deformer::Impl::set_up_fan_scaling(const SkeletonEdges& skeleton) {
   fans.vertex_dot.assign(fans.spokes.size(), 0.0);
   fans.point_dot.assign(S, 0.0);
   {  // the spokes by vertex (a counting sort keeps them by point within a vertex)
-    std::vector<int> count(n + 1, 0);
-    for (const FanScaling::Spoke& spoke : fans.spokes) ++count[spoke.vertex + 1];
-    for (int v = 0; v < n; ++v)
-      if (count[v + 1] > 0) fans.fan_vertices.push_back(v);
-    fans.vertex_spoke_offset.assign(1, 0);
-    for (int v : fans.fan_vertices) fans.vertex_spoke_offset.push_back(fans.vertex_spoke_offset.back() + count[v + 1]);
-    std::vector<int> fill(n, 0);
-    for (size_t k = 0; k < fans.fan_vertices.size(); ++k) fill[fans.fan_vertices[k]] = fans.vertex_spoke_offset[k];
-    fans.vertex_spokes.resize(fans.spokes.size());
-    for (size_t q = 0; q < fans.spokes.size(); ++q) fans.vertex_spokes[fill[fans.spokes[q].vertex]++] = static_cast<int>(q);
+    std::vector<int> fill(n + 1, 0);
+    for (const FanScaling::Spoke& spoke : fans.spokes) ++fill[spoke.vertex + 1];
+    for (int v = 0; v < n; ++v) fill[v + 1] += fill[v];
+    const size_t spokes = fans.spokes.size();
+    fans.by_vertex_vertex.resize(spokes), fans.by_vertex_point.resize(spokes), fans.by_vertex_entry.resize(spokes);
+    fans.by_vertex_rest.resize(3 * spokes), fans.by_vertex_rest_energy.resize(spokes);
+    for (size_t q = 0; q < spokes; ++q) {
+      const FanScaling::Spoke& spoke = fans.spokes[q];
+      const int k = fill[spoke.vertex]++;
+      fans.by_vertex_vertex[k] = spoke.vertex, fans.by_vertex_point[k] = spoke.point;
+      fans.by_vertex_entry[k] = spoke.at_vertex;
+      for (int c = 0; c < 3; ++c) fans.by_vertex_rest[3 * k + c] = fans.spoke_rest[3 * q + c];
+      fans.by_vertex_rest_energy[k] = spoke.rest_energy;
+    }
   }
   fans.pair_length.assign(fans.axis.size(), 0);
   auto bone_of = [&](int p) { return p < static_cast<int>(skeleton.point_bone.size()) ? skeleton.point_bone[p] : -1; };
@@ -211,7 +215,6 @@ double Deformer::Impl::refresh_fan_scales() {
     for (int q = fans.point_spokes[p]; q < fans.point_spokes[p + 1]; ++q) {
       double* to_vertex = edges + 3 * static_cast<size_t>(fans.spokes[q].at_point);
       for (int c = 0; c < 3; ++c) to_vertex[c] = f * rest_edges[3 * q + c];
-      energy_change += squared_factor * fans.spokes[q].rest_energy - 2 * df * fans.vertex_dot[q];  // the vertex's row
     }
     const double squared = squared_factor * fans.point_rest_energy[p];
     for (int c = 0; c < 3; ++c) weighted_rest_sum(c, row) += df * fans.point_rest_sum[3 * p + c];
@@ -220,34 +223,40 @@ double Deformer::Impl::refresh_fan_scales() {
     fans.scale[p] = f;
     fans.vertices_behind = true;
   }
+  if (fans.vertices_behind)  // the vertices' rows, from the scales they hold
+    for (size_t k = 0; k < fans.by_vertex_point.size(); ++k) {
+      const int p = fans.by_vertex_point[k];
+      const double f0 = fans.vertex_scale[p], f = fans.scale[p];
+      if (f != f0) energy_change += (f * f - f0 * f0) * fans.by_vertex_rest_energy[k] - 2 * (f - f0) * fans.vertex_dot[k];
+    }
   return energy_change;
 }
 
 // The fan vertices in [lo, hi) from fans.vertex_scale to fans.scale: the spoke's entry
 // in the vertex's row, its constant sum and stretch (the same operations in the same
 // order as when the refresh did them, point by point).
+std::pair<size_t, size_t> Deformer::Impl::fan_spokes_of(int lo, int hi) const {
+  const auto& v = fans.by_vertex_vertex;
+  return {static_cast<size_t>(std::lower_bound(v.begin(), v.end(), lo) - v.begin()),
+          static_cast<size_t>(std::lower_bound(v.begin(), v.end(), hi) - v.begin())};
+}
+
 void Deformer::Impl::catch_up_fan_vertices(int lo, int hi) {
-  const auto first = std::lower_bound(fans.fan_vertices.begin(), fans.fan_vertices.end(), lo);
-  const double* rest_edges = fans.spoke_rest.data();
+  const auto [first, last] = fan_spokes_of(lo, hi);
+  const double* rest_edges = fans.by_vertex_rest.data();
   double* edges = weighted_rest_edge.data();
-  for (auto it = first; it != fans.fan_vertices.end() && *it < hi; ++it) {
-    const int v = *it;
-    const size_t slot = static_cast<size_t>(it - fans.fan_vertices.begin());
+  for (size_t k = first; k < last; ++k) {
+    const int v = fans.by_vertex_vertex[k], p = fans.by_vertex_point[k];
+    const double f0 = fans.vertex_scale[p], f = fans.scale[p];
+    if (f == f0) continue;
+    const double df = f - f0;
+    double* from_vertex = edges + 3 * static_cast<size_t>(fans.by_vertex_entry[k]);
     double* vertex_sum = weighted_rest_sum.col(v).data();
-    for (int k = fans.vertex_spoke_offset[slot]; k < fans.vertex_spoke_offset[slot + 1]; ++k) {
-      const int q = fans.vertex_spokes[k];
-      const FanScaling::Spoke& spoke = fans.spokes[q];
-      const int p = spoke.point;
-      const double f0 = fans.vertex_scale[p], f = fans.scale[p];
-      if (f == f0) continue;
-      const double df = f - f0;
-      double* from_vertex = edges + 3 * static_cast<size_t>(spoke.at_vertex);
-      for (int c = 0; c < 3; ++c) {
-        from_vertex[c] = -f * rest_edges[3 * q + c];
-        vertex_sum[c] -= df * rest_edges[3 * q + c];
-      }
-      rest_stretch[v] += (f * f - f0 * f0) * spoke.rest_energy;
+    for (int c = 0; c < 3; ++c) {
+      from_vertex[c] = -f * rest_edges[3 * k + c];
+      vertex_sum[c] -= df * rest_edges[3 * k + c];
     }
+    rest_stretch[v] += (f * f - f0 * f0) * fans.by_vertex_rest_energy[k];
   }
 }
 
@@ -260,18 +269,15 @@ void Deformer::Impl::finish_fan_catch_up() {
 void Deformer::Impl::fan_dots(int lo, int hi) {
   const double *x0 = X.col(0).data(), *x1 = X.col(1).data(), *x2 = X.col(2).data();
   const double* rest_edges = fans.spoke_rest.data();
-  const auto first = std::lower_bound(fans.fan_vertices.begin(), fans.fan_vertices.end(), lo);
-  for (auto it = first; it != fans.fan_vertices.end() && *it < hi; ++it) {
-    const int v = *it;
-    const size_t slot = static_cast<size_t>(it - fans.fan_vertices.begin());
+  const auto [first, last] = fan_spokes_of(lo, hi);
+  for (size_t k = first; k < last; ++k) {
+    const int v = fans.by_vertex_vertex[k], row = n + fans.by_vertex_point[k];
     const double* r = R[v].data();  // column-major
-    for (int k = fans.vertex_spoke_offset[slot]; k < fans.vertex_spoke_offset[slot + 1]; ++k) {
-      const int q = fans.vertex_spokes[k], row = n + fans.spokes[q].point;
-      const double b0 = rest_edges[3 * q], b1 = rest_edges[3 * q + 1], b2 = rest_edges[3 * q + 2];
-      fans.vertex_dot[q] = (x0[row] - x0[v]) * (r[0] * b0 + r[3] * b1 + r[6] * b2) +
-                           (x1[row] - x1[v]) * (r[1] * b0 + r[4] * b1 + r[7] * b2) +
-                           (x2[row] - x2[v]) * (r[2] * b0 + r[5] * b1 + r[8] * b2);
-    }
+    const double* b = &fans.by_vertex_rest[3 * k];
+    const double b0 = b[0], b1 = b[1], b2 = b[2];
+    fans.vertex_dot[k] = (x0[row] - x0[v]) * (r[0] * b0 + r[3] * b1 + r[6] * b2) +
+                         (x1[row] - x1[v]) * (r[1] * b0 + r[4] * b1 + r[7] * b2) +
+                         (x2[row] - x2[v]) * (r[2] * b0 + r[5] * b1 + r[8] * b2);
   }
   for (int p = std::max(lo, n) - n; p < hi - n; ++p) {
     const int row = n + p;

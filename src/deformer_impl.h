@@ -109,13 +109,17 @@ struct Deformer::Impl {
     // (refresh_fan_scales).
     std::vector<double> scale, vertex_scale, target;
     bool vertices_behind = false;       // some vertex_scale differs from scale
-    // The spokes by surface vertex: fan_vertices (ascending) and CSR offsets into
-    // vertex_spokes (spoke numbers, ascending: by point, as apply order was).
-    std::vector<int> fan_vertices, vertex_spoke_offset, vertex_spokes;
+    // The spokes again by surface vertex, for the passes in vertex order (a vertex's
+    // spokes by point, the order the refresh once applied them in): each spoke's vertex
+    // (ascending), point, entry in the vertex's row, spoke_rest (3) and rest_energy.
+    // Flat arrays, one loop over spokes: read through the spoke numbers the scattered
+    // loads, and a loop per vertex its mispredicted exits, cost 2-3x the work on one core.
+    std::vector<int> by_vertex_vertex, by_vertex_point, by_vertex_entry;
+    std::vector<double> by_vertex_rest, by_vertex_rest_energy;
     // u·(R b) of the last local step, u = x_point − x_vertex and b the spoke's
-    // spoke_rest: per spoke with the vertex's rotation, per point summed over its spokes
-    // with the point's. The refresh's change of the energy comes from them, without
-    // reading the rotations and positions again (scattered: 3x the refresh's time).
+    // spoke_rest: per spoke (in vertex order) with the vertex's rotation, per point
+    // summed over its spokes with the point's. The refresh's change of the energy comes
+    // from them, without reading the rotations and positions again.
     std::vector<double> vertex_dot, point_dot;
     std::vector<int> window_offset, window_pairs;  // per point (CSR): the axis pairs its stretch is measured over
     std::vector<double> window_weight;  // per window entry: the part of the pair's length in the window
@@ -129,6 +133,7 @@ struct Deformer::Impl {
   // vertices' rows follow in the next edge pass); returns the energy's change.
   double refresh_fan_scales();
   void catch_up_fan_vertices(int lo, int hi);  // fan vertices in [lo, hi) to fans.scale (inside an edge pass)
+  std::pair<size_t, size_t> fan_spokes_of(int lo, int hi) const;  // spokes (vertex order) of vertices [lo, hi)
   void finish_fan_catch_up();  // after an edge pass that caught all up
   void fan_dots(int lo, int hi);  // fans.vertex_dot and point_dot of nodes [lo, hi) (after their rotations)
   void reset_fan_scales();  // all scales 1, the rows' constants exactly as set up
