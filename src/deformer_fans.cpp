@@ -232,15 +232,15 @@ double Deformer::Impl::refresh_fan_scales() {
   return energy_change;
 }
 
-// The fan vertices in [lo, hi) from fans.vertex_scale to fans.scale: the spoke's entry
-// in the vertex's row, its constant sum and stretch (the same operations in the same
-// order as when the refresh did them, point by point).
 std::pair<size_t, size_t> Deformer::Impl::fan_spokes_of(int lo, int hi) const {
   const auto& v = fans.by_vertex_vertex;
   return {static_cast<size_t>(std::lower_bound(v.begin(), v.end(), lo) - v.begin()),
           static_cast<size_t>(std::lower_bound(v.begin(), v.end(), hi) - v.begin())};
 }
 
+// The fan vertices in [lo, hi) from fans.vertex_scale to fans.scale: the spoke's entry
+// in the vertex's row, its constant sum and stretch (the same operations in the same
+// order as when the refresh did them, point by point).
 void Deformer::Impl::catch_up_fan_vertices(int lo, int hi) {
   const auto [first, last] = fan_spokes_of(lo, hi);
   const double* rest_edges = fans.by_vertex_rest.data();
