@@ -123,6 +123,7 @@ void Deformer::Impl::set_up_fan_scaling(const SkeletonEdges& skeleton) {
     std::vector<int> fill(n + 1, 0);
     for (const FanScaling::Spoke& spoke : fans.spokes) ++fill[spoke.vertex + 1];
     for (int v = 0; v < n; ++v) fill[v + 1] += fill[v];
+    fans.vertex_first_spoke = fill;
     const size_t spokes = fans.spokes.size();
     fans.by_vertex_vertex.resize(spokes), fans.by_vertex_point.resize(spokes), fans.by_vertex_entry.resize(spokes);
     fans.by_vertex_rest.resize(3 * spokes), fans.by_vertex_rest_energy.resize(spokes);
@@ -233,9 +234,10 @@ double Deformer::Impl::refresh_fan_scales() {
 }
 
 std::pair<size_t, size_t> Deformer::Impl::fan_spokes_of(int lo, int hi) const {
-  const auto& v = fans.by_vertex_vertex;
-  return {static_cast<size_t>(std::lower_bound(v.begin(), v.end(), lo) - v.begin()),
-          static_cast<size_t>(std::lower_bound(v.begin(), v.end(), hi) - v.begin())};
+  // (Not a binary search over by_vertex_vertex: its mispredicted branches, twice per
+  // block of 64 nodes, cost more than the block's spokes.)
+  const std::vector<int>& first = fans.vertex_first_spoke;
+  return {static_cast<size_t>(first[std::min(lo, n)]), static_cast<size_t>(first[std::min(hi, n)])};
 }
 
 // The fan vertices in [lo, hi) from fans.vertex_scale to fans.scale: the spoke's entry

@@ -115,6 +115,7 @@ struct Deformer::Impl {
     // Flat arrays, one loop over spokes: read through the spoke numbers the scattered
     // loads, and a loop per vertex its mispredicted exits, cost 2-3x the work on one core.
     std::vector<int> by_vertex_vertex, by_vertex_point, by_vertex_entry;
+    std::vector<int> vertex_first_spoke;  // n + 1 CSR offsets of the above by vertex (a range in O(1))
     std::vector<double> by_vertex_rest, by_vertex_rest_energy;
     // u·(R b) of the last local step, u = x_point − x_vertex and b the spoke's
     // spoke_rest: per spoke (in vertex order) with the vertex's rotation, per point
