@@ -301,7 +301,6 @@ void Deformer::Impl::fan_dots(int lo, int hi) {
 // depend on earlier ones.
 void Deformer::Impl::reset_fan_scales() {
   std::fill(fans.scale.begin(), fans.scale.end(), 1.0);
-  std::fill(fans.target.begin(), fans.target.end(), 1.0);
   finish_fan_catch_up();
   for (int p = 0; p < S; ++p) {
     set_rest_constants(n + p);
