@@ -852,6 +852,8 @@ PYBIND11_MODULE(skelarap, m) {
       .def_readonly("seconds", &SolveReport::seconds, "wall time of the solve")
       .def_readonly("seconds_per_iteration", &SolveReport::seconds_per_iteration)
       .def_readonly("rejected_steps", &SolveReport::rejected_steps, "Anderson steps replaced by the plain step")
+      .def_readonly("volume_evaluations", &SolveReport::volume_evaluations,
+                    "per-bone volume: evaluations of the region volumes by the multipliers' Newton iteration")
       .def_readonly("continued_history", &SolveReport::continued_history, "Anderson's history carried over from the last solve (a warm start continuing it: the same targets, from the U it returned)")
       .def_readonly("extrapolations", &SolveReport::extrapolations, "trend extrapolations taken")
       .def("__repr__", [](const SolveReport& r) {

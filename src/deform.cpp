@@ -127,6 +127,7 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
     summed.rejected_steps += result.solve.rejected_steps;
     summed.extrapolation_trials += result.solve.extrapolation_trials;
     summed.extrapolations += result.solve.extrapolations;
+    summed.volume_evaluations += result.solve.volume_evaluations;
     summed.seconds += result.solve.seconds;
     iteration_seconds += result.solve.seconds_per_iteration * result.solve.iterations;
     if (steps.on_step) steps.on_step(k, result.U);
@@ -136,6 +137,7 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
     result.solve.rejected_steps = summed.rejected_steps;
     result.solve.extrapolation_trials = summed.extrapolation_trials;
     result.solve.extrapolations = summed.extrapolations;
+    result.solve.volume_evaluations = summed.volume_evaluations;
     result.solve.seconds = summed.seconds;
     result.solve.seconds_per_iteration = summed.iterations > 0 ? iteration_seconds / summed.iterations : 0;
   }
@@ -267,6 +269,7 @@ std::string deform_report_json(const Mesh& mesh, const DeformOptions& o, const S
     for (int k = 0; k < r.volume_regions.count; ++k)
       regions.push_back({{"bone", r.volume_regions.region_bone[k]}, {"volume_error", r.region_volume_errors[k]}});
     j["volume_regions"] = regions;
+    j["volume_evaluations"] = r.solve.volume_evaluations;  // Newton's, over all steps
   }
   // Warnings name files, whose names need not be UTF-8 (JSON's only encoding).
   if (const auto warnings = r.all_warnings(); !warnings.empty()) j["warnings"] = valid_utf8(warnings);

@@ -1058,6 +1058,7 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
   };
 
   SolveReport report;
+  const long volume_evaluations_before = d.region_cubics.evaluations();
   report.energy.reserve(static_cast<size_t>(std::max(0, so.iterations)) + 1);  // nothing grows inside the loop
   const bool is_lse = d.options.method == Method::Lse;
   // From here on the state changes: a solve that does not finish (an exception of the
@@ -1246,6 +1247,7 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
     report.handle_error = std::max(
         report.handle_error, (U.row(d.user_vertex[d.constrained[k]]) - given_targets.row(static_cast<Eigen::Index>(k))).norm());
   report.seconds = seconds_since(start);
+  report.volume_evaluations = d.region_cubics.evaluations() - volume_evaluations_before;
   report.seconds_per_iteration = report.iterations > 0 ? iteration_seconds / report.iterations : 0;
   d.skeleton_result = d.X.bottomRows(d.S).rowwise() + d.origin;
   return report;

@@ -6,6 +6,21 @@
 namespace skelarap {
 
 namespace {
+
+// Newton's line search on the region volumes gives up after this many halvings of a
+// step (to 1/256 of it). In the runs measured (the per-bone models of
+// data/experiments.json, the protocol's two-bone capsules, 200 random drags of the
+// bench's --drags) no full step ever needed a halving; where one failed, it was at a
+// region out of reach (README, "A region can also be out of reach"), where the residual
+// cannot fall and every halving failed too: 30 of them were 30 wasted evaluations
+// (each a pass over the regions' rows) at the end of every projection.
+constexpr int kMaxStepHalvings = 8;
+// A full step that fails, where the Jacobian predicts it to take less than this
+// fraction off the residual's norm, is not halved at all. (On that armadillo every
+// failed step had a predicted gain below 1e-6, rounded: the regions in reach are at
+// their targets and the residual is the unreachable ones'.)
+constexpr double kLeastGain = 1e-3;
+
 // Coefficients c0..c3 of vol(X + μ D) as a cubic in μ. Per triangle (a, b, c) with
 // directions (α, β, γ), 6·vol is Σ a·(b × c); expanded, the μ² term is Σ_i X_i·∇(6 vol)(D)_i
 // and the μ³ term 6·vol(D), both fixed by D (`d_gradient_rows` = ∇vol(D) per vertex,
@@ -215,11 +230,15 @@ void Deformer::Impl::hold_region_volumes(bool least_squares_form, bool positions
       delta.noalias() = jacobian_solver.solve(residual);
       double step = 1;
       bool improved = false;
-      for (int h = 0; h < 30 && !improved; ++h, step *= 0.5) {
+      for (int h = 0; h < kMaxStepHalvings && !improved; ++h, step *= 0.5) {
         mu_trial = multipliers - step * delta;
         region_cubics.evaluate(mu_trial, region_target, residual_trial, nullptr);
         improved = residual_trial.norm() < residual.norm();
         if (!improved && !jacobian_at_mu) break;  // a stale Jacobian: take it anew first
+        // A failed step that the Jacobian itself expected to gain next to nothing: the
+        // residual is at its least-squares floor (a region out of reach), and shorter
+        // steps gain nothing either.
+        if (!improved && h == 0 && (residual - jacobian * delta).norm() >= (1 - kLeastGain) * residual.norm()) break;
       }
       if (!improved && jacobian_at_mu) break;
       const bool broyden = region_cubics.direct();

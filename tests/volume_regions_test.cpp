@@ -138,6 +138,46 @@ TEST(VolumeRegions, PerBoneKeepsTheConstrainedVerticesExactlyOnTheirTargets) {
   }
 }
 
+// A region whose every vertex is held cannot change its volume, so a volume scale of
+// 1.05 leaves it 5% off for good: the multipliers' Newton iteration then ends each
+// projection on steps that cannot cut the residual (the Jacobian's row of that region
+// is zero). It halved such a step 30 times, each halving an evaluation of the region
+// volumes (on the armadillo's 32 regions, 35 evaluations per projection instead of 7,
+// and 2.4x the time per iteration); now it stops at the first. The regions in reach
+// are held all the same.
+TEST(VolumeRegions, ARegionOutOfReachCostsNoMoreEvaluationsThanAFewPerGlobalStep) {
+  const Mesh m = make_capsule(1, 8, 16, 32);
+  ResolvedConstraints c = test::capsule_bend(m);
+  for (int i = 0; i < m.vertex_count(); ++i)  // bone 5's region (z 5..6) and a margin, held in place
+    if (m.V(i, 2) >= 4.8 && m.V(i, 2) <= 6.2) {
+      c.vertices.push_back(i);
+      c.targets.conservativeResize(c.targets.rows() + 1, 3);
+      c.targets.bottomRows(1) = m.V.row(i);
+    }
+  DeformOptions o = skeleton_volume_options(VolumeConstraint::PerBone);
+  o.volume_scale = 1.05;
+  SolveOptions so;
+  so.iterations = 10;
+  so.anderson_window = 0;  // one projection per global step
+  const Skeleton sk = capsule_chain(8);
+  const DeformResult r = deform(m, c, o, so, &sk);
+  ASSERT_EQ(r.region_volume_errors.size(), 8);
+  ASSERT_TRUE(r.U.allFinite());
+  int held = 0;  // at its rest volume: 0.05 / 1.05 off its target
+  for (int k = 0; k < 8; ++k)
+    if (std::abs(r.region_volume_errors[k] - 0.05 / 1.05) < 1e-12)
+      ++held;
+    else
+      EXPECT_LT(r.region_volume_errors[k], 1e-10) << "region " << k;
+  EXPECT_EQ(held, 1);
+  EXPECT_THAT(::testing::PrintToString(r.all_warnings()), HasSubstr("1 of 8 regions"));
+  // 11 global steps (the initial guess and 10 iterations): 96 evaluations, where each
+  // step used to end on 30 failed halvings (502; 194 with the halvings held to 8 and no
+  // test of the Jacobian's prediction).
+  EXPECT_GT(r.solve.volume_evaluations, 11);
+  EXPECT_LE(r.solve.volume_evaluations, 11 * 12);
+}
+
 TEST(VolumeRegions, PerBoneRigidMotionStaysRigid) {
   const Mesh m = make_capsule(1, 8, 16, 24);
   const SkeletonEdges s = correlate_skeleton(m, two_bone_capsule_skeleton());

@@ -60,7 +60,7 @@ struct DeformSteps {
 /// Deforms `mesh` under `constraints`. `skeleton` is required for
 /// Method::SkeletonArap. Throws what the steps throw (InvalidInput, SolverError).
 /// With steps.count > 1, result.solve is the last step's solve, except `iterations`,
-/// `rejected_steps`, `extrapolation_trials`, `extrapolations` and `seconds`, which sum the
+/// `rejected_steps`, `extrapolation_trials`, `extrapolations`, `volume_evaluations` and `seconds`, which sum the
 /// steps (seconds_per_iteration averages their iterations); `converged` is the last step's.
 DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, const DeformOptions& options,
                     const SolveOptions& solve_options = {}, const Skeleton* skeleton = nullptr,

@@ -260,6 +260,10 @@ struct SolveReport {
   bool continued_history = false;  ///< Anderson's history carried over from the last solve (SolveOptions::warm_start)
   int extrapolation_trials = 0;  ///< local steps spent by the trend extrapolation (SolveOptions::extrapolate)
   int extrapolations = 0;        ///< of which taken
+  /// VolumeConstraint::PerBone: evaluations of the region volumes by the multipliers'
+  /// Newton iteration (each a pass over the regions' rows when there are more than a few
+  /// regions); a handful per global step, more where a region is out of reach.
+  long volume_evaluations = 0;
   /// Phases of seconds_per_iteration: local step (rotations + energy), right-hand
   /// side, global step (of which the sparse triangular solves: solve_seconds...).
   double local_seconds_per_iteration = 0;

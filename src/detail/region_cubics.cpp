@@ -286,6 +286,7 @@ void RegionCubics::set_positions(const Eigen::MatrixX3d& X, bool packed) {
 
 void RegionCubics::evaluate(const Eigen::VectorXd& mu, const Eigen::VectorXd& target, Eigen::VectorXd& residual,
                             Eigen::MatrixXd* jacobian) {
+  ++evaluations_;
   const int B = regions_;
   if (direct_) {
     combine(mu);

@@ -85,6 +85,8 @@ class RegionCubics {
   /// mode, the dot products with every direction).
   void evaluate(const Eigen::VectorXd& mu, const Eigen::VectorXd& target, Eigen::VectorXd& residual,
                 Eigen::MatrixXd* jacobian);
+  /// evaluate() calls since set_up (SolveReport::volume_evaluations).
+  long evaluations() const { return evaluations_; }
   /// Direct mode: the first n rows of X set to x + Σ μ_k D_k as evaluate() forms them
   /// (taken out of the frame), so that the volumes it found are those of X (the
   /// directions are held in single precision there, see below). The cubic mode leaves
@@ -100,6 +102,7 @@ class RegionCubics {
   int pair_index(int k, int l) const { return k * regions_ - k * (k - 1) / 2 + (l - k); }  // k ≤ l
 
   int regions_ = 0, n_ = 0, apex_row_ = 0, rows_ = 0, pairs_ = 0, triples_ = 0;
+  long evaluations_ = 0;
   VolumeFrame frame_;
   bool direct_ = false;
   std::vector<Row4> trial_;  // direct mode: x + Σ μ_k D_k
