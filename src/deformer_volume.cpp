@@ -237,8 +237,12 @@ void Deformer::Impl::hold_region_volumes(bool least_squares_form, bool positions
         if (!improved && !jacobian_at_mu) break;  // a stale Jacobian: take it anew first
         // A failed step that the Jacobian itself expected to gain next to nothing: the
         // residual is at its least-squares floor (a region out of reach), and shorter
-        // steps gain nothing either.
-        if (!improved && h == 0 && (residual - jacobian * delta).norm() >= (1 - kLeastGain) * residual.norm()) break;
+        // steps gain nothing either. (residual_change as the buffer: no allocation.)
+        if (!improved && h == 0) {
+          residual_change = residual;
+          residual_change.noalias() -= jacobian * delta;
+          if (residual_change.norm() >= (1 - kLeastGain) * residual.norm()) break;
+        }
       }
       if (!improved && jacobian_at_mu) break;
       const bool broyden = region_cubics.direct();

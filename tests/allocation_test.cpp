@@ -40,8 +40,9 @@ using namespace skelarap;
 namespace {
 // Allocations of a warm-started solve of `iterations`, after a first solve.
 long allocations_of_warm_solve(const DeformOptions& o, int iterations, const SkeletonEdges* skeleton = nullptr,
-                               int anderson = SolveOptions{}.anderson_window, const Mesh& m = make_capsule(1, 8, 16, 24)) {
-  const auto c = test::capsule_bend(m);
+                               int anderson = SolveOptions{}.anderson_window, const Mesh& m = make_capsule(1, 8, 16, 24),
+                               const ResolvedConstraints* constraints = nullptr) {
+  const auto c = constraints ? *constraints : test::capsule_bend(m);
   Deformer d(m, o, skeleton);
   d.set_constraints(c.vertices);
   Eigen::MatrixX3d U;
@@ -86,6 +87,19 @@ TEST(Allocation, IterationsAllocateNothing) {
   const SkeletonEdges eight = correlate_skeleton(m, test::z_axis_chain({0, 1, 2, 3, 4, 5, 6, 7, 8}));
   ASSERT_GT(bone_volume_regions(m, eight).count, detail::kMaxCubicRegions);
   EXPECT_EQ(allocations_of_warm_solve(k, 20, &eight), allocations_of_warm_solve(k, 1, &eight));
+  // A region out of reach (every vertex of bone 5's held, the targets 1.05x): Newton ends
+  // each projection on a failed step, and the test of its predicted gain.
+  ResolvedConstraints held = test::capsule_bend(m);
+  for (int i = 0; i < m.vertex_count(); ++i)
+    if (m.V(i, 2) >= 4.8 && m.V(i, 2) <= 6.2) {
+      held.vertices.push_back(i);
+      held.targets.conservativeResize(held.targets.rows() + 1, 3);
+      held.targets.bottomRows(1) = m.V.row(i);
+    }
+  DeformOptions out_of_reach = k;
+  out_of_reach.volume_scale = 1.05;
+  EXPECT_EQ(allocations_of_warm_solve(out_of_reach, 20, &eight, 4, m, &held),
+            allocations_of_warm_solve(out_of_reach, 1, &eight, 4, m, &held));
   // The plain scheme (the cases above run with the default Anderson acceleration,
   // whose history is sized once per solve).
   EXPECT_EQ(allocations_of_warm_solve(DeformOptions{}, 20, nullptr, 0), allocations_of_warm_solve(DeformOptions{}, 1, nullptr, 0));
