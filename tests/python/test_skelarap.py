@@ -275,6 +275,9 @@ class Capsule(unittest.TestCase):
         self.assertEqual(len(r.region_volume_errors), 2)
         self.assertLess(max(r.region_volume_errors), 1e-4)
         self.assertEqual(len(r.report()["volume_regions"]), 2)
+        # Newton's evaluations of the region volumes: at least one per global step (11).
+        self.assertGreaterEqual(r.solve.volume_evaluations, 11)
+        self.assertEqual(r.report()["volume_evaluations"], r.solve.volume_evaluations)
 
     def test_deformations_on_two_threads_repeat_the_sequential_ones(self):
         # The GIL is released while solving; the results must not depend on that.
