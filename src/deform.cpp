@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <chrono>
 #include <iomanip>
+#include <limits>
 #include <sstream>
 #include <cmath>
 
@@ -180,7 +181,9 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
       w << "volume constraint: the volume is " << result.errors.volume << ", " << 100 * result.volume_target_error
         << "% off its target " << target << " (" << options.volume_scale << " x the rest volume)"
         << (every_vertex_constrained ? ": every vertex is constrained, so none can move to hold it"
-                                     : ": the shape cannot reach it along the constraint's direction");
+            : options.volume == VolumeConstraint::PerBone
+                ? ": the sum of the bone regions' volumes, of which some are off theirs (per-bone warning)"
+                : ": the shape cannot reach it along the constraint's direction");
       result.warnings.push_back(w.str());
     }
   }
@@ -190,12 +193,32 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
         region_volume_errors(result.volume_regions, mesh.V, result.U, mesh.F, options.volume_scale);
     const Eigen::VectorXd rest = region_volumes(result.volume_regions, mesh.V, mesh.F);
     const double total = rest.sum();
-    int off_target = 0;  // of the regions with a volume at rest (the others: below)
+    // The regions with a volume at rest that end off their target (the others: below),
+    // named with their bones, the farthest off first (at most kNamed of them).
+    std::vector<Eigen::Index> off_target;
     for (Eigen::Index r = 0; r < rest.size(); ++r)
-      off_target += rest[r] > 0 && !(result.region_volume_errors[r] <= kVolumeTargetTolerance);
-    if (off_target > 0)
-      result.warnings.push_back("per-bone volume: " + std::to_string(off_target) + " of " + std::to_string(rest.size()) +
-                                " regions more than 1e-8 off their target (the report's volume_regions)");
+      if (rest[r] > 0 && !(result.region_volume_errors[r] <= kVolumeTargetTolerance)) off_target.push_back(r);
+    if (!off_target.empty()) {
+      const auto error_of = [&](Eigen::Index r) {  // NaN first
+        const double e = result.region_volume_errors[r];
+        return std::isnan(e) ? std::numeric_limits<double>::infinity() : e;
+      };
+      std::stable_sort(off_target.begin(), off_target.end(),
+                       [&](Eigen::Index a, Eigen::Index b) { return error_of(a) > error_of(b); });
+      constexpr size_t kNamed = 5;
+      std::ostringstream w;
+      w << "per-bone volume: " << off_target.size() << " of " << rest.size()
+        << " regions more than 1e-8 off their target:";
+      for (size_t k = 0; k < std::min(kNamed, off_target.size()); ++k) {
+        const Eigen::Index r = off_target[k];
+        w << (k ? "," : "") << " bone " << result.volume_regions.region_bone[static_cast<size_t>(r)] << "'s "
+          << 100 * result.region_volume_errors[r] << "%";
+      }
+      if (off_target.size() > kNamed) w << ", ...";
+      w << " (their free vertices cannot bring them back along the constraint's directions, as where a handle "
+           "cuts through a region: select the handle whole, or use --volume global; the report's volume_regions)";
+      result.warnings.push_back(w.str());
+    }
     // Near a branch, faces can go to a far bone and the cut loops become irregular:
     // a region's closed "volume" can then be zero or negative at rest. It is still held
     // exactly, but it no longer measures a part of the shape.

@@ -170,7 +170,9 @@ TEST(VolumeRegions, ARegionOutOfReachCostsNoMoreEvaluationsThanAFewPerGlobalStep
     else
       EXPECT_LT(r.region_volume_errors[k], 1e-10) << "region " << k;
   EXPECT_EQ(held, 1);
-  EXPECT_THAT(::testing::PrintToString(r.all_warnings()), HasSubstr("1 of 8 regions"));
+  const std::string warnings = ::testing::PrintToString(r.all_warnings());
+  EXPECT_THAT(warnings, HasSubstr("1 of 8 regions more than 1e-8 off their target: bone 5's 4.7619%"));
+  EXPECT_THAT(warnings, HasSubstr("the sum of the bone regions' volumes"));  // the total's, under per-bone
   // 11 global steps (the initial guess and 10 iterations): 96 evaluations, where each
   // step used to end on 30 failed halvings (502; 194 with the halvings held to 8 and no
   // test of the Jacobian's prediction).
