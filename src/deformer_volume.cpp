@@ -7,18 +7,18 @@ namespace skelarap {
 
 namespace {
 
-// Newton's line search on the region volumes gives up after this many halvings of a
-// step (to 1/256 of it). In the runs measured (the per-bone models of
-// data/experiments.json, the protocol's two-bone capsules, 200 random drags of the
-// bench's --drags) no full step ever needed a halving; where one failed, it was at a
-// region out of reach (README, "A region can also be out of reach"), where the residual
-// cannot fall and every halving failed too: 30 of them were 30 wasted evaluations
-// (each a pass over the regions' rows) at the end of every projection.
-constexpr int kMaxStepHalvings = 8;
-// A full step that fails, where the Jacobian predicts it to take less than this
-// fraction off the residual's norm, is not halved at all. (On that armadillo every
-// failed step had a predicted gain below 1e-6, rounded: the regions in reach are at
-// their targets and the residual is the unreachable ones'.)
+// Newton's line search on the region volumes halves a failed step up to this many
+// times. Far from the targets the first steps overshoot by orders of magnitude (a volume
+// scale of 1e6: 13 halvings), but a failed step that the Jacobian predicts to take less
+// than kLeastGain off the residual's norm is not halved at all: that is a region out of
+// reach (README, "A region can also be out of reach"), where the residual cannot fall and
+// every halving failed too, 30 wasted evaluations (each a pass over the regions' rows)
+// at the end of every projection. (On the armadillo every such step had a predicted gain
+// below 1e-6: the regions in reach were at their targets, the residual was the others'.)
+// In the ordinary runs measured (the per-bone models of data/experiments.json, the
+// protocol's two-bone capsules, 200 random drags of the bench's --drags) no full step
+// ever failed.
+constexpr int kMaxStepHalvings = 30;
 constexpr double kLeastGain = 1e-3;
 
 // Coefficients c0..c3 of vol(X + μ D) as a cubic in μ. Per triangle (a, b, c) with

@@ -143,8 +143,8 @@ TEST(VolumeRegions, PerBoneKeepsTheConstrainedVerticesExactlyOnTheirTargets) {
 // projection on steps that cannot cut the residual (the Jacobian's row of that region
 // is zero). It halved such a step 30 times, each halving an evaluation of the region
 // volumes (on the armadillo's 32 regions, 35 evaluations per projection instead of 7,
-// and 2.4x the time per iteration); now it stops at the first. The regions in reach
-// are held all the same.
+// and 2.4x the time per iteration); now it stops at the first, which the Jacobian
+// predicted to gain nothing. The regions in reach are held all the same.
 TEST(VolumeRegions, ARegionOutOfReachCostsNoMoreEvaluationsThanAFewPerGlobalStep) {
   const Mesh m = make_capsule(1, 8, 16, 32);
   ResolvedConstraints c = test::capsule_bend(m);
@@ -174,10 +174,29 @@ TEST(VolumeRegions, ARegionOutOfReachCostsNoMoreEvaluationsThanAFewPerGlobalStep
   EXPECT_THAT(warnings, HasSubstr("1 of 8 regions more than 1e-8 off their target: bone 5's 4.7619%"));
   EXPECT_THAT(warnings, HasSubstr("the sum of the bone regions' volumes"));  // the total's, under per-bone
   // 11 global steps (the initial guess and 10 iterations): 96 evaluations, where each
-  // step used to end on 30 failed halvings (502; 194 with the halvings held to 8 and no
-  // test of the Jacobian's prediction).
+  // step used to end on 30 failed halvings (502).
   EXPECT_GT(r.solve.volume_evaluations, 11);
   EXPECT_LE(r.solve.volume_evaluations, 11 * 12);
+}
+
+// Far from its targets Newton's first steps overshoot by orders of magnitude and need
+// many halvings (a volume scale of 1e6 on one bone: 13): the test of the predicted gain
+// must leave them be (held to 8 halvings, the protocol's 1,794-vertex capsule ended at
+// 0.96x its rest volume). (Two bones at 1e6 end 32% off on this capsule, before that
+// test as after it.)
+TEST(VolumeRegions, PerBoneReachesAFarTargetThroughManyHalvings) {
+  const Mesh m = make_capsule(1, 8, 16, 32);
+  const auto c = test::capsule_bend(m);
+  const Skeleton one = test::z_axis_chain({0, 8}), two = two_bone_capsule_skeleton();
+  for (const Skeleton* sk : {&one, &two})
+    for (const double scale : {100.0, sk == &one ? 1e6 : 1e4}) {
+      DeformOptions o = skeleton_volume_options(VolumeConstraint::PerBone);
+      o.volume_scale = scale;
+      const DeformResult r = deform(m, c, o, SolveOptions{}, sk);
+      ASSERT_TRUE(r.U.allFinite());
+      EXPECT_LT(max_abs(r.region_volume_errors), 1e-10) << sk->bones.size() << " bones, scale " << scale;
+      EXPECT_LT(r.volume_target_error, 1e-10) << sk->bones.size() << " bones, scale " << scale;
+    }
 }
 
 TEST(VolumeRegions, PerBoneRigidMotionStaysRigid) {
