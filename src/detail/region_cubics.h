@@ -85,7 +85,7 @@ class RegionCubics {
   /// mode, the dot products with every direction).
   void evaluate(const Eigen::VectorXd& mu, const Eigen::VectorXd& target, Eigen::VectorXd& residual,
                 Eigen::MatrixXd* jacobian);
-  /// evaluate() calls since set_up (SolveReport::volume_evaluations).
+  /// evaluate() calls so far (Deformer::solve reports its own: SolveReport::volume_evaluations).
   long evaluations() const { return evaluations_; }
   /// Direct mode: the first n rows of X set to x + Σ μ_k D_k as evaluate() forms them
   /// (taken out of the frame), so that the volumes it found are those of X (the
