@@ -272,6 +272,7 @@ struct ProtocolRun {
   std::vector<double> round_seconds;  // seconds per iteration of each timing round
   std::vector<double> round_local, round_rhs, round_global, round_solve;  // their phases, per iteration
   int round_rejected_steps = 0;       // Anderson steps rejected in the timing rounds (each costs a local step)
+  long round_volume_evaluations = 0;  // per-bone: Newton's evaluations of the region volumes in them
 };
 
 ProtocolRun run(const Mesh& mesh, const ResolvedConstraints& c, const Skeleton& skeleton, const Variant& v,
@@ -857,6 +858,7 @@ int main(int argc, char** argv) {
         runs[k].round_global.push_back(r.global_seconds_per_iteration);
         runs[k].round_solve.push_back(r.solve_seconds_per_iteration);
         runs[k].round_rejected_steps += r.rejected_steps;
+        runs[k].round_volume_evaluations += r.volume_evaluations;
       }
     for (size_t k = 0; k < runs.size(); ++k) {
       const Variant& v = variants[k];
@@ -867,6 +869,8 @@ int main(int argc, char** argv) {
         line["seconds_per_iteration"] = median(runs[k].round_seconds);
         line["timing_rounds"] = runs[k].round_seconds.size();
         line["timing_rejected_steps"] = runs[k].round_rejected_steps;
+        if (variants[k].options.volume == VolumeConstraint::PerBone)
+          line["timing_volume_evaluations"] = runs[k].round_volume_evaluations;
         // The phases of the timing rounds (medians), and what is outside them: Anderson's
         // combination, the fan refresh, the constraints' placement.
         const double local = median(runs[k].round_local), rhs = median(runs[k].round_rhs),
