@@ -270,28 +270,23 @@ void Deformer::Impl::finish_fan_catch_up() {
 // After the rotations of nodes [lo, hi): u·(R b) of their spokes (see refresh_fan_scales).
 void Deformer::Impl::fan_dots(int lo, int hi) {
   const double *x0 = X.col(0).data(), *x1 = X.col(1).data(), *x2 = X.col(2).data();
-  const double* rest_edges = fans.spoke_rest.data();
+  // (x_row − x_v)·(R b), R column-major and b a spoke's 3 rest values.
+  const auto spoke_dot = [&](int row, int v, const double* r, const double* b) {
+    const double b0 = b[0], b1 = b[1], b2 = b[2];
+    return (x0[row] - x0[v]) * (r[0] * b0 + r[3] * b1 + r[6] * b2) +
+           (x1[row] - x1[v]) * (r[1] * b0 + r[4] * b1 + r[7] * b2) +
+           (x2[row] - x2[v]) * (r[2] * b0 + r[5] * b1 + r[8] * b2);
+  };
   const auto [first, last] = fan_spokes_of(lo, hi);
   for (size_t k = first; k < last; ++k) {
-    const int v = fans.by_vertex_vertex[k], row = n + fans.by_vertex_point[k];
-    const double* r = R[v].data();  // column-major
-    const double* b = &fans.by_vertex_rest[3 * k];
-    const double b0 = b[0], b1 = b[1], b2 = b[2];
-    fans.vertex_dot[k] = (x0[row] - x0[v]) * (r[0] * b0 + r[3] * b1 + r[6] * b2) +
-                         (x1[row] - x1[v]) * (r[1] * b0 + r[4] * b1 + r[7] * b2) +
-                         (x2[row] - x2[v]) * (r[2] * b0 + r[5] * b1 + r[8] * b2);
+    const int v = fans.by_vertex_vertex[k];
+    fans.vertex_dot[k] = spoke_dot(n + fans.by_vertex_point[k], v, R[v].data(), &fans.by_vertex_rest[3 * k]);
   }
   for (int p = std::max(lo, n) - n; p < hi - n; ++p) {
     const int row = n + p;
-    const double* r = R[row].data();
-    const double xp0 = x0[row], xp1 = x1[row], xp2 = x2[row];
     double dot = 0;
-    for (int q = fans.point_spokes[p]; q < fans.point_spokes[p + 1]; ++q) {
-      const int v = fans.spokes[q].vertex;
-      const double b0 = rest_edges[3 * q], b1 = rest_edges[3 * q + 1], b2 = rest_edges[3 * q + 2];
-      dot += (xp0 - x0[v]) * (r[0] * b0 + r[3] * b1 + r[6] * b2) + (xp1 - x1[v]) * (r[1] * b0 + r[4] * b1 + r[7] * b2) +
-             (xp2 - x2[v]) * (r[2] * b0 + r[5] * b1 + r[8] * b2);
-    }
+    for (int q = fans.point_spokes[p]; q < fans.point_spokes[p + 1]; ++q)
+      dot += spoke_dot(row, fans.spokes[q].vertex, R[row].data(), &fans.spoke_rest[3 * q]);
     fans.point_dot[p] = dot;
   }
 }

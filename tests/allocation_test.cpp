@@ -89,13 +89,7 @@ TEST(Allocation, IterationsAllocateNothing) {
   EXPECT_EQ(allocations_of_warm_solve(k, 20, &eight), allocations_of_warm_solve(k, 1, &eight));
   // A region out of reach (every vertex of bone 5's held, the targets 1.05x): Newton ends
   // each projection on a failed step, and the test of its predicted gain.
-  ResolvedConstraints held = test::capsule_bend(m);
-  for (int i = 0; i < m.vertex_count(); ++i)
-    if (m.V(i, 2) >= 4.8 && m.V(i, 2) <= 6.2) {
-      held.vertices.push_back(i);
-      held.targets.conservativeResize(held.targets.rows() + 1, 3);
-      held.targets.bottomRows(1) = m.V.row(i);
-    }
+  const ResolvedConstraints held = test::holding_in_place(m, test::capsule_bend(m), 4.8, 6.2);
   DeformOptions out_of_reach = k;
   out_of_reach.volume_scale = 1.05;
   EXPECT_EQ(allocations_of_warm_solve(out_of_reach, 20, &eight, 4, m, &held),

@@ -39,6 +39,17 @@ inline ResolvedConstraints capsule_bend(const Mesh& m) {
                              m.V);
 }
 
+/// c with every vertex of m whose z lies in [z_lo, z_hi] added, held at its rest position.
+inline ResolvedConstraints holding_in_place(const Mesh& m, ResolvedConstraints c, double z_lo, double z_hi) {
+  for (int i = 0; i < m.vertex_count(); ++i)
+    if (m.V(i, 2) >= z_lo && m.V(i, 2) <= z_hi) {
+      c.vertices.push_back(i);
+      c.targets.conservativeResize(c.targets.rows() + 1, 3);
+      c.targets.bottomRows(1) = m.V.row(i);
+    }
+  return c;
+}
+
 /// A straight chain skeleton on the z axis: joints at the given heights, a bone
 /// between each two consecutive ones (e.g. {0, 4, 8}: the capsule axis in two bones).
 inline Skeleton z_axis_chain(const std::vector<double>& heights) {

@@ -147,13 +147,8 @@ TEST(VolumeRegions, PerBoneKeepsTheConstrainedVerticesExactlyOnTheirTargets) {
 // predicted to gain nothing. The regions in reach are held all the same.
 TEST(VolumeRegions, ARegionOutOfReachCostsNoMoreEvaluationsThanAFewPerGlobalStep) {
   const Mesh m = make_capsule(1, 8, 16, 32);
-  ResolvedConstraints c = test::capsule_bend(m);
-  for (int i = 0; i < m.vertex_count(); ++i)  // bone 5's region (z 5..6) and a margin, held in place
-    if (m.V(i, 2) >= 4.8 && m.V(i, 2) <= 6.2) {
-      c.vertices.push_back(i);
-      c.targets.conservativeResize(c.targets.rows() + 1, 3);
-      c.targets.bottomRows(1) = m.V.row(i);
-    }
+  // Bone 5's region (z 5..6) and a margin held in place.
+  const ResolvedConstraints c = test::holding_in_place(m, test::capsule_bend(m), 4.8, 6.2);
   DeformOptions o = skeleton_volume_options(VolumeConstraint::PerBone);
   o.volume_scale = 1.05;
   SolveOptions so;
