@@ -253,6 +253,7 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
   // any fan scale: a scale for the noise, not a term of the energy.
   round_off_energy = 1e-15 * std::accumulate(rest_stretch.begin(), rest_stretch.begin() + P, 0.0);
   fans = {};
+  if (with_skeleton && two_way) set_up_spokes();
   if (with_skeleton && two_way && options.poisson_ratio > 0) set_up_fan_scaling(*skeleton);
   if (with_skeleton) set_up_knots(*skeleton);
   // The primary nodes' connected components for the free-component check: once here,
@@ -587,8 +588,8 @@ void Deformer::Impl::local_step(double* energy_out) {
   // energy is used for: the safeguard's 1e-12 slack and convergence tests.)
   constexpr int kBlock = 64;
   const detail::EdgeGraph graph = edge_graph();
-  const bool fans_behind = fans.vertices_behind;
-  detail::parallel_for_blocks(N, [&](int lo, int hi) {
+  const bool fans_behind = fans.vertices_behind, spokes = fans.has_spokes();
+  for_edge_pass_nodes(n, N, [&](int lo, int hi) {
     if (fans_behind) catch_up_fan_vertices(lo, hi);
     Eigen::Matrix3d S[kBlock];  // zero for a node without edges: the identity
     double stretch[kBlock];
@@ -596,7 +597,7 @@ void Deformer::Impl::local_step(double* energy_out) {
       const int count = std::min(kBlock, hi - i0);
       detail::edge_covariances(graph, X.col(0).data(), X.col(1).data(), X.col(2).data(), i0, count, S[0].data(), stretch);
       detail::closest_rotations(S, &R[i0], count);
-      if (fans.active()) fan_dots(i0, i0 + count);  // R and X of the block in cache
+      if (spokes) fan_rotations_of_block(i0, i0 + count);  // R and X of the block in cache
       if (!energy_out) continue;
       for (int b = 0; b < count; ++b) {
         const int i = i0 + b;
@@ -604,7 +605,7 @@ void Deformer::Impl::local_step(double* energy_out) {
         node_energy[i] = std::max(0.0, stretch[b] - 2 * trace_RS + rest_stretch[i]);
       }
     }
-  }, kParallelEdgePassNodes, kEdgePassGrain);
+  });
   if (fans_behind) finish_fan_catch_up();
   if (energy_out) {
     if (soft_targets) {
@@ -624,10 +625,12 @@ void Deformer::Impl::assemble_rhs() {
   const auto start = Clock::now();
   // b_i = Σ_j w/2 (R_i + R_j) e_ij = ½ R_i (Σ_j w e_ij) + ½ Σ_j R_j (w e_ij), the first
   // sum a constant of the rest mesh.
+  // A two-way skeleton's points read their spokes' R_v b (FanScaling::rotated_rest).
   const detail::EdgeGraph graph = edge_graph();
-  const bool fans_behind = fans.vertices_behind;
-  detail::parallel_for_blocks(N, [&](int lo, int hi) {
+  const bool fans_behind = fans.vertices_behind, spokes = fans.has_spokes();
+  for_edge_pass_nodes(n, N, [&](int lo, int hi) {
     if (fans_behind) catch_up_fan_vertices(lo, hi);
+    if (spokes && lo >= n) return point_rhs_rows(lo - n, hi - n);
     if (detail::rotated_rhs(graph, weighted_rest_sum.data(), reinterpret_cast<const double*>(R.data()), lo, hi,
                             b.col(0).data(), b.col(1).data(), b.col(2).data()))
       return;  // else Eigen's 3x3 products
@@ -636,7 +639,7 @@ void Deformer::Impl::assemble_rhs() {
       for (int k = offset[i]; k < offset[i + 1]; ++k) other.noalias() += R[neighbour[k]] * weighted_rest_edge.col(k);
       b.row(i) = (0.5 * (R[i] * weighted_rest_sum.col(i) + other)).transpose();
     }
-  }, kParallelEdgePassNodes, kEdgePassGrain);
+  });
   if (fans_behind) finish_fan_catch_up();
   phase.rhs += seconds_since(start);
 }
@@ -1265,10 +1268,12 @@ double Deformer::energy(const Eigen::MatrixX3d& U) {
   require_deformable_rows(U, "energy()", "vertex");
   const Eigen::MatrixX3d saved = d.X;
   const std::vector<Eigen::Matrix3d> saved_R = d.R;
+  const std::vector<double> saved_rotated_rest = d.fans.rotated_rest;
   d.take_user_positions(U);
   const double e = d.compute_energy();
   d.X = saved;
   d.R = saved_R;
+  d.fans.rotated_rest = saved_rotated_rest;
   return e;
 }
 

@@ -83,10 +83,7 @@ void axis_windows(const std::vector<Edge>& axis, const std::vector<double>& leng
 }
 }  // namespace
 
-void Deformer::Impl::set_up_fan_scaling(const SkeletonEdges& skeleton) {
-  fans.axis = skeleton.axis_edges;  // checked by build_graph
-  for (const Edge& a : fans.axis) fans.axis_rest.push_back((rest.row(n + a[0]) - rest.row(n + a[1])).norm());
-  if (fans.axis.empty()) return;  // one point: no length to measure
+void Deformer::Impl::set_up_spokes() {
   fans.point_spokes.assign(1, 0);
   std::vector<char> paired(static_cast<size_t>(offset[n]), 0);  // vertex-row entries already matched
   for (int p = 0; p < S; ++p) {
@@ -107,6 +104,33 @@ void Deformer::Impl::set_up_fan_scaling(const SkeletonEdges& skeleton) {
     }
     fans.point_spokes.push_back(static_cast<int>(fans.spokes.size()));
   }
+  {  // the spokes by vertex (a counting sort keeps them by point within a vertex)
+    std::vector<int> fill(n + 1, 0);
+    for (const FanScaling::Spoke& spoke : fans.spokes) ++fill[spoke.vertex + 1];
+    for (int v = 0; v < n; ++v) fill[v + 1] += fill[v];
+    fans.vertex_first_spoke = fill;
+    const size_t spokes = fans.spokes.size();
+    fans.by_vertex_vertex.resize(spokes), fans.by_vertex_point.resize(spokes), fans.by_vertex_entry.resize(spokes);
+    fans.spoke_by_vertex.resize(spokes);
+    fans.by_vertex_rest.resize(3 * spokes), fans.by_vertex_rest_energy.resize(spokes);
+    for (size_t q = 0; q < spokes; ++q) {
+      const FanScaling::Spoke& spoke = fans.spokes[q];
+      const int k = fill[spoke.vertex]++;
+      fans.by_vertex_vertex[k] = spoke.vertex, fans.by_vertex_point[k] = spoke.point;
+      fans.by_vertex_entry[k] = spoke.at_vertex;
+      fans.spoke_by_vertex[q] = k;
+      for (int c = 0; c < 3; ++c) fans.by_vertex_rest[3 * k + c] = fans.spoke_rest[3 * q + c];
+      fans.by_vertex_rest_energy[k] = spoke.rest_energy;
+    }
+  }
+  fans.rotated_rest = fans.by_vertex_rest;  // R = I
+}
+
+void Deformer::Impl::set_up_fan_scaling(const SkeletonEdges& skeleton) {
+  fans.axis = skeleton.axis_edges;  // checked by build_graph
+  for (const Edge& a : fans.axis) fans.axis_rest.push_back((rest.row(n + a[0]) - rest.row(n + a[1])).norm());
+  if (fans.axis.empty() || fans.spokes.empty()) return;  // one point: no length to measure
+  fans.scaling = true;
   fans.point_rest_sum.assign(3 * static_cast<size_t>(S), 0.0);
   fans.point_rest_energy.assign(S, 0.0);
   for (int p = 0; p < S; ++p)
@@ -119,23 +143,6 @@ void Deformer::Impl::set_up_fan_scaling(const SkeletonEdges& skeleton) {
   fans.target.assign(S, 1.0);
   fans.vertex_dot.assign(fans.spokes.size(), 0.0);
   fans.point_dot.assign(S, 0.0);
-  {  // the spokes by vertex (a counting sort keeps them by point within a vertex)
-    std::vector<int> fill(n + 1, 0);
-    for (const FanScaling::Spoke& spoke : fans.spokes) ++fill[spoke.vertex + 1];
-    for (int v = 0; v < n; ++v) fill[v + 1] += fill[v];
-    fans.vertex_first_spoke = fill;
-    const size_t spokes = fans.spokes.size();
-    fans.by_vertex_vertex.resize(spokes), fans.by_vertex_point.resize(spokes), fans.by_vertex_entry.resize(spokes);
-    fans.by_vertex_rest.resize(3 * spokes), fans.by_vertex_rest_energy.resize(spokes);
-    for (size_t q = 0; q < spokes; ++q) {
-      const FanScaling::Spoke& spoke = fans.spokes[q];
-      const int k = fill[spoke.vertex]++;
-      fans.by_vertex_vertex[k] = spoke.vertex, fans.by_vertex_point[k] = spoke.point;
-      fans.by_vertex_entry[k] = spoke.at_vertex;
-      for (int c = 0; c < 3; ++c) fans.by_vertex_rest[3 * k + c] = fans.spoke_rest[3 * q + c];
-      fans.by_vertex_rest_energy[k] = spoke.rest_energy;
-    }
-  }
   fans.pair_length.assign(fans.axis.size(), 0);
   auto bone_of = [&](int p) { return p < static_cast<int>(skeleton.point_bone.size()) ? skeleton.point_bone[p] : -1; };
   std::vector<double> reach(S, 0);  // kStretchWindowRadii of the point's bone's radius
@@ -267,27 +274,53 @@ void Deformer::Impl::finish_fan_catch_up() {
   fans.vertices_behind = false;
 }
 
-// After the rotations of nodes [lo, hi): u·(R b) of their spokes (see refresh_fan_scales).
-void Deformer::Impl::fan_dots(int lo, int hi) {
+namespace {
+// (x_row − x_v)·(R b), R column-major and b a spoke's 3 rest values: a spoke's u·(R b)
+// (see refresh_fan_scales).
+double spoke_dot(const double* x0, const double* x1, const double* x2, int row, int v, const double* r, const double* b) {
+  const double b0 = b[0], b1 = b[1], b2 = b[2];
+  return (x0[row] - x0[v]) * (r[0] * b0 + r[3] * b1 + r[6] * b2) +
+         (x1[row] - x1[v]) * (r[1] * b0 + r[4] * b1 + r[7] * b2) +
+         (x2[row] - x2[v]) * (r[2] * b0 + r[5] * b1 + r[8] * b2);
+}
+}  // namespace
+
+void Deformer::Impl::fan_rotations_of_block(int lo, int hi) {
   const double *x0 = X.col(0).data(), *x1 = X.col(1).data(), *x2 = X.col(2).data();
-  // (x_row − x_v)·(R b), R column-major and b a spoke's 3 rest values.
-  const auto spoke_dot = [&](int row, int v, const double* r, const double* b) {
-    const double b0 = b[0], b1 = b[1], b2 = b[2];
-    return (x0[row] - x0[v]) * (r[0] * b0 + r[3] * b1 + r[6] * b2) +
-           (x1[row] - x1[v]) * (r[1] * b0 + r[4] * b1 + r[7] * b2) +
-           (x2[row] - x2[v]) * (r[2] * b0 + r[5] * b1 + r[8] * b2);
-  };
   const auto [first, last] = fan_spokes_of(lo, hi);
   for (size_t k = first; k < last; ++k) {
     const int v = fans.by_vertex_vertex[k];
-    fans.vertex_dot[k] = spoke_dot(n + fans.by_vertex_point[k], v, R[v].data(), &fans.by_vertex_rest[3 * k]);
+    const double* r = R[v].data();
+    const double* e = &fans.by_vertex_rest[3 * k];
+    double* rb = &fans.rotated_rest[3 * k];
+    rb[0] = r[0] * e[0] + r[3] * e[1] + r[6] * e[2];
+    rb[1] = r[1] * e[0] + r[4] * e[1] + r[7] * e[2];
+    rb[2] = r[2] * e[0] + r[5] * e[1] + r[8] * e[2];
+    if (fans.scaling) {
+      const int row = n + fans.by_vertex_point[k];
+      fans.vertex_dot[k] = (x0[row] - x0[v]) * rb[0] + (x1[row] - x1[v]) * rb[1] + (x2[row] - x2[v]) * rb[2];
+    }
   }
+  if (!fans.scaling) return;
   for (int p = std::max(lo, n) - n; p < hi - n; ++p) {
     const int row = n + p;
     double dot = 0;
     for (int q = fans.point_spokes[p]; q < fans.point_spokes[p + 1]; ++q)
-      dot += spoke_dot(row, fans.spokes[q].vertex, R[row].data(), &fans.spoke_rest[3 * q]);
+      dot += spoke_dot(x0, x1, x2, row, fans.spokes[q].vertex, R[row].data(), &fans.spoke_rest[3 * q]);
     fans.point_dot[p] = dot;
+  }
+}
+
+void Deformer::Impl::point_rhs_rows(int first, int last) {
+  for (int p = first; p < last; ++p) {
+    const int row = n + p;
+    Eigen::Vector3d spokes = Eigen::Vector3d::Zero();
+    for (int q = fans.point_spokes[p]; q < fans.point_spokes[p + 1]; ++q)
+      spokes += Eigen::Map<const Eigen::Vector3d>(&fans.rotated_rest[3 * static_cast<size_t>(fans.spoke_by_vertex[q])]);
+    Eigen::Vector3d other = (fans.scaling ? fans.scale[p] : 1.0) * spokes;
+    for (int k = offset[row]; k < offset[row + 1]; ++k)
+      if (neighbour[k] >= n) other.noalias() += R[neighbour[k]] * weighted_rest_edge.col(k);  // an axis edge
+    b.row(row) = (0.5 * (R[row] * weighted_rest_sum.col(row) + other)).transpose();
   }
 }
 

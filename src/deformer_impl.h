@@ -41,6 +41,19 @@ inline constexpr int kParallelNodes = 1024;
 inline constexpr int kParallelEdgePassNodes = 320;
 inline constexpr int kEdgePassGrain = 256;
 
+// The edge passes' parallel loop over nodes [0, N), the skeleton points [n, N) first:
+// their rows are the costly ones (a fan's vertices lie all around its tube, far apart
+// in memory), and at the end of the range, in one piece, they kept one thread busy
+// while the other waited. body(lo, hi) gets ranges of one kind of node.
+template <class Body>
+void for_edge_pass_nodes(int n, int N, const Body& body) {
+  const int points = N - n;  // index v of the loop: the point n + v below `points`, else the vertex v − points
+  detail::parallel_for_blocks(N, [&](int lo, int hi) {
+    if (lo < points) body(n + lo, n + std::min(hi, points));
+    if (hi > points) body(std::max(lo, points) - points, hi - points);
+  }, kParallelEdgePassNodes, kEdgePassGrain);
+}
+
 struct Deformer::Impl {
   DeformOptions options;
   // Set while solve() runs: a call back into the Deformer from its progress callback
@@ -87,10 +100,10 @@ struct Deformer::Impl {
   std::vector<double> degree;     // N, Σ_j w_ij
   Components primary_components;  // of the primary nodes' graph, for the component check (build_graph)
 
-  // Poisson's ratio of the cross sections (DeformOptions::poisson_ratio): each fan
-  // edge (a spoke: skeleton point — surface vertex) has its weighted rest edge scaled
-  // by its point's factor in both directions of the adjacency, and the two rows their
-  // constant sums.
+  // The spokes (fan edges: skeleton point — surface vertex) of a two-way skeleton, and
+  // Poisson's ratio of the cross sections (DeformOptions::poisson_ratio): each spoke
+  // has its weighted rest edge scaled by its point's factor in both directions of the
+  // adjacency, and the two rows their constant sums.
   struct FanScaling {
     std::vector<Edge> axis;             // skeleton point pairs along the skeleton
     std::vector<double> axis_rest;      // their rest distances
@@ -122,13 +135,23 @@ struct Deformer::Impl {
     // summed over its spokes with the point's. The refresh's change of the energy comes
     // from them, without reading the rotations and positions again.
     std::vector<double> vertex_dot, point_dot;
+    // The points' rows of the right-hand side read R_v b of their spokes (b the
+    // unscaled rest edge), not R_v: a fan's vertices lie all around its tube, two
+    // cache lines of R each, often last written by the other core. The local step's
+    // block of a fan vertex forms R_v b where R_v is in cache (fan_rotations_of_block),
+    // and the points' rows read them in order (point_rhs_rows).
+    std::vector<int> spoke_by_vertex;   // per spoke (point order): its place in vertex order
+    std::vector<double> rotated_rest;   // 3 per spoke (vertex order): R_v b, R_v of the last local step
+    bool has_spokes() const { return !spokes.empty(); }
     std::vector<int> window_offset, window_pairs;  // per point (CSR): the axis pairs its stretch is measured over
     std::vector<double> window_weight;  // per window entry: the part of the pair's length in the window
     std::vector<double> window_rest;    // per point: its window's rest length
     std::vector<double> pair_length;    // per axis pair, buffer of refresh_fan_scales
     int steps_since_refresh = 0;
-    bool active() const { return !spokes.empty(); }
+    bool scaling = false;  // Poisson's ratio is on (set_up_fan_scaling)
+    bool active() const { return scaling; }
   } fans;
+  void set_up_spokes();  // the spoke tables (two-way skeletons)
   void set_up_fan_scaling(const SkeletonEdges& skeleton);
   // fans.target from the current skeleton points, applied to the points' rows (the
   // vertices' rows follow in the next edge pass); returns the energy's change.
@@ -136,7 +159,10 @@ struct Deformer::Impl {
   void catch_up_fan_vertices(int lo, int hi);  // fan vertices in [lo, hi) to fans.scale (inside an edge pass)
   std::pair<size_t, size_t> fan_spokes_of(int lo, int hi) const;  // spokes (vertex order) of vertices [lo, hi)
   void finish_fan_catch_up();  // after an edge pass that caught all up
-  void fan_dots(int lo, int hi);  // fans.vertex_dot and point_dot of nodes [lo, hi) (after their rotations)
+  // After the rotations of nodes [lo, hi): R_v b of their fan vertices' spokes
+  // (fans.rotated_rest), and with Poisson's ratio their spokes' u·(R b) (vertex_dot, point_dot).
+  void fan_rotations_of_block(int lo, int hi);
+  void point_rhs_rows(int first, int last);  // b of points [first, last), from fans.rotated_rest
   void reset_fan_scales();  // all scales 1, the rows' constants exactly as set up
   void set_rest_constants(int row);  // the row's weighted rest edges, their sum and stretch, from rest and weights
 
@@ -372,7 +398,10 @@ struct Deformer::Impl {
   }
   void solve_dependent();
   void fit_skeleton_points_to_surface();
-  void set_identity_rotations() { std::fill(R.begin(), R.end(), Eigen::Matrix3d::Identity()); }
+  void set_identity_rotations() {
+    std::fill(R.begin(), R.end(), Eigen::Matrix3d::Identity());
+    fans.rotated_rest = fans.by_vertex_rest;
+  }
   double compute_energy();
 };
 
