@@ -245,7 +245,7 @@ DeformOptions method_options(const std::string& method, const std::string& weigh
 #define SKELARAP_SKELETON_ARGS_DOC                                                                                \
   "  spacing: skeleton point spacing (0: spacing_factor x the mean surface edge length)\n"                        \
   "  spacing_factor: skeleton point spacing as F x the mean surface edge length (1 keeps the most volume;\n"      \
-  "      4: 5-7% over ARAP's time per iteration instead of 17-26%, less volume kept)\n"                           \
+  "      4: less time per iteration and less volume kept, see the sweep of docs/results.md)\n"               \
   "  rays: rays per skeleton point, 3 to 4096\n"
 
 // SkeletonOptions from the correlation's keywords (deform(), correlate_skeleton()).

@@ -79,8 +79,8 @@ struct SkeletonCorrelationFlags {
             ->capture_default_str()
             ->check(non_negative_number());
     app->add_option("--spacing-factor", spacing_factor,
-                    "skeleton point spacing as F x the mean surface edge length (1 keeps the most volume; 4: "
-                    "5-7% over ARAP's time per iteration instead of 17-26%, less volume kept)")
+                    "skeleton point spacing as F x the mean surface edge length (1 keeps the most volume; 4: less "
+                    "time per iteration and less volume kept, see the sweep of docs/results.md)")
         ->capture_default_str()
         ->check(positive_number())
         ->excludes(absolute);
