@@ -20,6 +20,17 @@ constexpr double kStretchWindowRadii = 2;
 // models of docs/results.md.
 constexpr double kLimbTurnDegrees = 45;
 
+// Σ_{w in [lo, hi)} weight[w] value[index[w]], in four sums over alternate entries
+// (independent chains of additions).
+double gathered_dot(const double* weight, const double* value, const int* index, int lo, int hi) {
+  double sum[4] = {0, 0, 0, 0};
+  int w = lo;
+  for (; w + 4 <= hi; w += 4)
+    for (int c = 0; c < 4; ++c) sum[c] += weight[w + c] * value[index[w + c]];
+  for (int c = 0; w < hi; ++w, ++c) sum[c] += weight[w] * value[index[w]];
+  return (sum[0] + sum[1]) + (sum[2] + sum[3]);
+}
+
 // Per skeleton point p, the axis pairs within reach[p] of it along the skeleton, each
 // with the part of its length that lies within reach (Dijkstra over the `allowed`
 // pairs' rest lengths): the window its stretch is measured over. A pair whose ends are
@@ -204,9 +215,10 @@ double Deformer::Impl::refresh_fan_scales() {
   for (size_t a = 0; a < fans.axis.size(); ++a)
     fans.pair_length[a] = (X.row(n + fans.axis[a][0]) - X.row(n + fans.axis[a][1])).norm();
   for (int s = 0; s < S; ++s) {
-    double now = 0;
-    for (int w = fans.window_offset[s]; w < fans.window_offset[s + 1]; ++w)
-      now += fans.window_weight[w] * fans.pair_length[fans.window_pairs[w]];
+    // Four sums: a window holds up to ~120 pairs (the 70,802-vertex capsule's ±2 radii
+    // at its point spacing), and one chain of dependent additions took 30 µs there.
+    const double now = gathered_dot(fans.window_weight.data(), fans.pair_length.data(), fans.window_pairs.data(),
+                                    fans.window_offset[s], fans.window_offset[s + 1]);
     const double stretch = fans.window_rest[s] > 0 ? now / fans.window_rest[s] : 1.0;
     fans.target[s] = stretch > 0 ? std::clamp(scale_of(stretch), kMinFanScale, kMaxFanScale)
                                  : kMaxFanScale;
@@ -231,12 +243,16 @@ double Deformer::Impl::refresh_fan_scales() {
     fans.scale[p] = f;
     fans.vertices_behind = true;
   }
-  if (fans.vertices_behind)  // the vertices' rows, from the scales they hold
-    for (size_t k = 0; k < fans.by_vertex_point.size(); ++k) {
+  if (fans.vertices_behind) {  // the vertices' rows, from the scales they hold (four sums, as above)
+    double sum[4] = {0, 0, 0, 0};
+    const size_t spokes = fans.by_vertex_point.size();
+    for (size_t k = 0; k < spokes; ++k) {  // (a spoke whose scale stays adds exactly 0)
       const int p = fans.by_vertex_point[k];
       const double f0 = fans.vertex_scale[p], f = fans.scale[p];
-      if (f != f0) energy_change += (f * f - f0 * f0) * fans.by_vertex_rest_energy[k] - 2 * (f - f0) * fans.vertex_dot[k];
+      sum[k % 4] += (f * f - f0 * f0) * fans.by_vertex_rest_energy[k] - 2 * (f - f0) * fans.vertex_dot[k];
     }
+    energy_change += (sum[0] + sum[1]) + (sum[2] + sum[3]);
+  }
   return energy_change;
 }
 
