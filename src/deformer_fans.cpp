@@ -203,10 +203,10 @@ void Deformer::Impl::set_up_fan_scaling(const SkeletonEdges& skeleton) {
 // with b the point's weighted rest edge w (p_point − p_vertex) and u = x_point −
 // x_vertex, the change of w|u − f R e|² is (f² − f₀²) w|e|² − 2 (f − f₀) u·(R b) in
 // either row (the vertex's row has −u and −b); u·(R b) comes from the local step
-// (fan_dots). Here only the points' own rows change, serially; the vertices' rows
-// follow in the next edge pass, in parallel and where the rows are in cache
-// (catch_up_fan_vertices): done here, their scattered reads and writes took 14–42 µs
-// of a 225–330 µs skeleton iteration at 4,034 vertices (the VM's two phases).
+// (fan_rotations_of_block). Here only the points' own rows change, serially; the
+// vertices' rows follow in the next edge pass, in parallel and where the rows are in
+// cache (catch_up_fan_vertices): done here, their scattered reads and writes took
+// 14–42 µs of a 225–330 µs skeleton iteration at 4,034 vertices (the VM's two phases).
 double Deformer::Impl::refresh_fan_scales() {
   // stretch^−ν; the default ν = ½ as 1/√stretch, a fifth of pow's time (which was
   // a tenth of the refresh on the cactus).
