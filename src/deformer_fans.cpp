@@ -291,13 +291,15 @@ void Deformer::Impl::finish_fan_catch_up() {
 }
 
 namespace {
-// (x_row − x_v)·(R b), R column-major and b a spoke's 3 rest values: a spoke's u·(R b)
-// (see refresh_fan_scales).
-double spoke_dot(const double* x0, const double* x1, const double* x2, int row, int v, const double* r, const double* b) {
-  const double b0 = b[0], b1 = b[1], b2 = b[2];
-  return (x0[row] - x0[v]) * (r[0] * b0 + r[3] * b1 + r[6] * b2) +
-         (x1[row] - x1[v]) * (r[1] * b0 + r[4] * b1 + r[7] * b2) +
-         (x2[row] - x2[v]) * (r[2] * b0 + r[5] * b1 + r[8] * b2);
+// out = R b, R column-major (9 doubles) and b a spoke's 3 rest values.
+void rotate(const double* r, const double* b, double* out) {
+  out[0] = r[0] * b[0] + r[3] * b[1] + r[6] * b[2];
+  out[1] = r[1] * b[0] + r[4] * b[1] + r[7] * b[2];
+  out[2] = r[2] * b[0] + r[5] * b[1] + r[8] * b[2];
+}
+// (x_row − x_v)·rb: a spoke's u·(R b) (see refresh_fan_scales).
+double spoke_dot(const double* x0, const double* x1, const double* x2, int row, int v, const double* rb) {
+  return (x0[row] - x0[v]) * rb[0] + (x1[row] - x1[v]) * rb[1] + (x2[row] - x2[v]) * rb[2];
 }
 }  // namespace
 
@@ -306,23 +308,19 @@ void Deformer::Impl::fan_rotations_of_block(int lo, int hi) {
   const auto [first, last] = fan_spokes_of(lo, hi);
   for (size_t k = first; k < last; ++k) {
     const int v = fans.by_vertex_vertex[k];
-    const double* r = R[v].data();
-    const double* e = &fans.by_vertex_rest[3 * k];
     double* rb = &fans.rotated_rest[3 * k];
-    rb[0] = r[0] * e[0] + r[3] * e[1] + r[6] * e[2];
-    rb[1] = r[1] * e[0] + r[4] * e[1] + r[7] * e[2];
-    rb[2] = r[2] * e[0] + r[5] * e[1] + r[8] * e[2];
-    if (fans.scaling) {
-      const int row = n + fans.by_vertex_point[k];
-      fans.vertex_dot[k] = (x0[row] - x0[v]) * rb[0] + (x1[row] - x1[v]) * rb[1] + (x2[row] - x2[v]) * rb[2];
-    }
+    rotate(R[v].data(), &fans.by_vertex_rest[3 * k], rb);
+    if (fans.scaling) fans.vertex_dot[k] = spoke_dot(x0, x1, x2, n + fans.by_vertex_point[k], v, rb);
   }
   if (!fans.scaling) return;
   for (int p = std::max(lo, n) - n; p < hi - n; ++p) {
     const int row = n + p;
     double dot = 0;
-    for (int q = fans.point_spokes[p]; q < fans.point_spokes[p + 1]; ++q)
-      dot += spoke_dot(x0, x1, x2, row, fans.spokes[q].vertex, R[row].data(), &fans.spoke_rest[3 * q]);
+    for (int q = fans.point_spokes[p]; q < fans.point_spokes[p + 1]; ++q) {
+      double rb[3];
+      rotate(R[row].data(), &fans.spoke_rest[3 * q], rb);
+      dot += spoke_dot(x0, x1, x2, row, fans.spokes[q].vertex, rb);
+    }
     fans.point_dot[p] = dot;
   }
 }
