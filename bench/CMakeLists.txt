@@ -42,3 +42,11 @@ target_link_libraries(volume_slices PRIVATE skelarap::skelarap nlohmann_json::nl
 add_executable(metrics_bench metrics_bench.cpp)
 target_link_libraries(metrics_bench PRIVATE skelarap::skelarap nlohmann_json::nlohmann_json CLI11::CLI11)
 target_compile_definitions(metrics_bench PRIVATE SKELARAP_SHARED_DIR="${SKELARAP_SHARED_DIR}")
+
+# A bench pointed at a missing shared folder says which file it could not open and exits
+# with 1 (bench_main.h), instead of dying on an uncaught exception.
+foreach(bench skelarap_bench solver_bench metrics_bench)
+  add_test(NAME ${bench}.MissingSharedFolderIsAClearError
+    COMMAND bash -c [[out=$("$0" --shared /nonexistent/shared 2>&1); rc=$?; echo "$out"; echo "exit code $rc"
+                      [ "$rc" -eq 1 ] && grep -q "^error: .*/nonexistent/shared/bench/" <<< "$out"]] $<TARGET_FILE:${bench}>)
+endforeach()

@@ -7,6 +7,8 @@
 // Usage: metrics_bench [--shared DIR] [--max-vertices N] [--rounds R]
 // Prints one JSON line per capsule.
 
+#include "bench_main.h"
+
 #include <skelarap/io.h>
 #include <skelarap/metrics.h>
 
@@ -35,7 +37,7 @@ double seconds_of(F work, int reps) {
 }
 }  // namespace
 
-int main(int argc, char** argv) {
+static int run_bench(int argc, char** argv) {
   CLI::App app{"skelarap deformation figures benchmark (measure_deformation against DeformationMeter); prints JSON lines"};
   std::string shared = SKELARAP_SHARED_DIR;
   int max_vertices = 1 << 30, rounds = 9;
@@ -75,4 +77,7 @@ int main(int argc, char** argv) {
                            {"edge_error", sink / (2.0 * rounds * reps)}};
     std::cout << line.dump() << std::endl;
   }
+  return 0;
 }
+
+int main(int argc, char** argv) { return skelarap::bench::main_reporting_errors(run_bench, argc, argv); }

@@ -28,6 +28,8 @@
 // (time_per_iteration_vs_arap, overhead_vs_arap_percent) compares on a shared machine.
 // The median and the mean (errors phase only) are reported too.
 
+#include "bench_main.h"
+
 #include <skelarap/deform.h>
 #include <skelarap/errors.h>
 #include <skelarap/io.h>
@@ -294,7 +296,7 @@ ProtocolRun run(const Mesh& mesh, const ResolvedConstraints& c, const Skeleton& 
 
   json line = {{"method", v.name}, {"vertices", mesh.vertex_count()}, {"faces", mesh.face_count()},
                {"setup_seconds", setup}, {"constraint_change_seconds", constraint_change},
-               {"factor_nonzeros", d.factor_nonzeros()}, {"solve_parts", d.solve_parts()}, {"solver", Deformer::solver_backend()}};
+               {"factor_nonzeros", d.factor_nonzeros()}, {"solve_parts", d.solve_parts()}, {"solve_part_entries", d.solve_part_entries()}, {"solver", Deformer::solver_backend()}};
   if (with_skeleton) {
     line["skeleton_points"] = skeleton_edges.points.rows();
     line["skeleton_unknowns"] = d.skeleton_unknown_count();
@@ -487,7 +489,7 @@ ExperimentRun run_experiment(const Mesh& mesh, const ResolvedConstraints& c, con
                {"faces", mesh.face_count()},
                {"setup_seconds", setup},
                {"factorization_seconds", d.factorization_seconds()},
-               {"factor_nonzeros", d.factor_nonzeros()}, {"solve_parts", d.solve_parts()}};
+               {"factor_nonzeros", d.factor_nonzeros()}, {"solve_parts", d.solve_parts()}, {"solve_part_entries", d.solve_part_entries()}};
   if (!run.lse) {
     line["volume"] = to_string(v.options.volume);
     line["anderson"] = v.anderson;
@@ -747,7 +749,7 @@ int run_convergence(const fs::path& file, const fs::path& shared, const std::vec
 
 }  // namespace
 
-int main(int argc, char** argv) {
+static int run_bench(int argc, char** argv) {
   CLI::App app{"skelarap benchmark (capsule bend of ../shared/bench/PROTOCOL.md); prints JSON lines"};
   std::string shared = SKELARAP_SHARED_DIR;
   int max_vertices = 1 << 30;
@@ -783,14 +785,9 @@ int main(int argc, char** argv) {
   if (soak_frames > 0) return run_soak(shared, soak_frames);
   if (drags > 0) return run_drags(shared, drags);
   if (!experiments.empty()) {
-    try {
-      if (convergence_cap > 0)
-        return run_convergence(experiments, shared, only_models, only, anderson_window, convergence_cap, 1e-6);
-      return run_experiments(experiments, shared, only_models, only, timing_rounds, timing_iterations);
-    } catch (const std::exception& e) {
-      std::cerr << "error: " << e.what() << std::endl;
-      return 1;
-    }
+    if (convergence_cap > 0)
+      return run_convergence(experiments, shared, only_models, only, anderson_window, convergence_cap, 1e-6);
+    return run_experiments(experiments, shared, only_models, only, timing_rounds, timing_iterations);
   }
 
   const fs::path bench = fs::path(shared) / "bench";
@@ -902,3 +899,5 @@ int main(int argc, char** argv) {
   }
   return 0;
 }
+
+int main(int argc, char** argv) { return skelarap::bench::main_reporting_errors(run_bench, argc, argv); }

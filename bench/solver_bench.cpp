@@ -8,6 +8,7 @@
 // Usage: solver_bench [--shared DIR] [--min-vertices N] [--max-vertices N] [--rounds R] [--setup-rounds S]
 // Prints one JSON line per capsule.
 
+#include "bench_main.h"
 #include "detail/sparse_cholesky.h"
 #include "protocol_system.h"
 
@@ -37,7 +38,7 @@ double median(std::vector<double> v) {
 
 }  // namespace
 
-int main(int argc, char** argv) {
+static int run_bench(int argc, char** argv) {
   CLI::App app{"skelarap solver parts benchmark (ordering, factorization, 3-column solve); prints JSON lines"};
   std::string shared = SKELARAP_SHARED_DIR;
   int max_vertices = 1 << 30, min_vertices = 0, rounds = 15, setup_rounds = 0;
@@ -128,4 +129,7 @@ int main(int argc, char** argv) {
     line["overlapped_solution_difference"] = (Xo - X).cwiseAbs().maxCoeff() / X.cwiseAbs().maxCoeff();
     std::cout << line.dump() << std::endl;
   }
+  return 0;
 }
+
+int main(int argc, char** argv) { return skelarap::bench::main_reporting_errors(run_bench, argc, argv); }

@@ -10,6 +10,8 @@
 //
 // One JSON line per point, then one per method with the totals.
 
+#include "bench_main.h"
+
 #include <skelarap/deform.h>
 #include <skelarap/io.h>
 
@@ -21,7 +23,7 @@
 using namespace skelarap;
 using nlohmann::json;
 
-int main(int argc, char** argv) {
+static int run_bench(int argc, char** argv) {
   CLI::App app{"per-slice volume change of ARAP and skeleton-ARAP"};
   std::string mesh_path, constraints_path, skeleton_path;
   int subdivide = 0, iterations = 100;
@@ -118,3 +120,5 @@ int main(int argc, char** argv) {
   }
   return 0;
 }
+
+int main(int argc, char** argv) { return skelarap::bench::main_reporting_errors(run_bench, argc, argv); }

@@ -937,7 +937,10 @@ PYBIND11_MODULE(skelarap, m) {
       .def_property_readonly("skeleton_point_count", [](const PyDeformer& d) { return d.deformer.skeleton_point_count(); })
       .def_property_readonly("factor_nonzeros", [](PyDeformer& d) { return d.locked([](Deformer& x) { return x.factor_nonzeros(); }); })
       .def_property_readonly("solve_parts", [](PyDeformer& d) { return d.locked([](Deformer& x) { return x.solve_parts(); }); },
-                             "threads of the global step's triangular solves: 2 when the elimination tree splits, else 1 (0 before set_constraints)");
+                             "threads of the global step's triangular solves: 2 when the elimination tree splits, else 1 (0 before set_constraints)")
+      .def_property_readonly("solve_part_entries", [](PyDeformer& d) { return d.locked([](Deformer& x) { return x.solve_part_entries(); }); },
+                             "factor entries in the solve's two parallel parts and in the separator solved after them, "
+                             "[part 0, part 1, separator] ([0, 0, all] when serial; zeros before set_constraints)");
 
   py::class_<PyDeformResult>(m, "DeformResult", "What deform() returns: U, the report's figures, report() the whole report.")
       .def("__repr__", [](const PyDeformResult& r) {

@@ -593,11 +593,16 @@ void Deformer::Impl::local_step(double* energy_out) {
     if (fans_behind) catch_up_fan_vertices(lo, hi);
     Eigen::Matrix3d S[kBlock];  // zero for a node without edges: the identity
     double stretch[kBlock];
+    size_t spoke = spokes ? fan_spokes_of(lo, hi).first : 0;  // the next block's first spoke
     for (int i0 = lo; i0 < hi; i0 += kBlock) {
       const int count = std::min(kBlock, hi - i0);
       detail::edge_covariances(graph, X.col(0).data(), X.col(1).data(), X.col(2).data(), i0, count, S[0].data(), stretch);
       detail::closest_rotations(S, &R[i0], count);
-      if (spokes) fan_rotations_of_block(i0, i0 + count);  // R and X of the block in cache
+      if (spokes) {  // R and X of the block in cache
+        const size_t first_spoke = spoke;
+        if (i0 < n) spoke = spokes_before(spoke, i0 + count);
+        fan_rotations_of_block(i0, i0 + count, first_spoke, spoke);
+      }
       if (!energy_out) continue;
       for (int b = 0; b < count; ++b) {
         const int i = i0 + b;
@@ -1289,6 +1294,10 @@ double Deformer::factorization_seconds() const { return impl_->factor_seconds; }
 int Deformer::solve_parts() const {
   if (impl_->have_classical) return impl_->classical.parallel_parts();
   return impl_->have_least_squares ? impl_->least_squares.parallel_parts() : 0;
+}
+std::array<long, 3> Deformer::solve_part_entries() const {
+  if (impl_->have_classical) return impl_->classical.part_entries();
+  return impl_->have_least_squares ? impl_->least_squares.part_entries() : std::array<long, 3>{};
 }
 long Deformer::factor_nonzeros() const {
   if (impl_->have_classical) return impl_->classical.factor_nonzeros();

@@ -256,9 +256,15 @@ double Deformer::Impl::refresh_fan_scales() {
   return energy_change;
 }
 
+size_t Deformer::Impl::spokes_before(size_t first, int end) const {
+  const std::vector<int>& vertex = fans.by_vertex_vertex;
+  while (first < vertex.size() && vertex[first] < end) ++first;
+  return first;
+}
+
 std::pair<size_t, size_t> Deformer::Impl::fan_spokes_of(int lo, int hi) const {
-  // (Not a binary search over by_vertex_vertex: its mispredicted branches, twice per
-  // block of 64 nodes, cost more than the block's spokes.)
+  // (Not a binary search over by_vertex_vertex: its mispredicted branches cost more
+  // than a block's spokes.)
   const std::vector<int>& first = fans.vertex_first_spoke;
   return {static_cast<size_t>(first[std::min(lo, n)]), static_cast<size_t>(first[std::min(hi, n)])};
 }
@@ -303,10 +309,9 @@ double spoke_dot(const double* x0, const double* x1, const double* x2, int row, 
 }
 }  // namespace
 
-void Deformer::Impl::fan_rotations_of_block(int lo, int hi) {
+void Deformer::Impl::fan_rotations_of_block(int lo, int hi, size_t first_spoke, size_t last_spoke) {
   const double *x0 = X.col(0).data(), *x1 = X.col(1).data(), *x2 = X.col(2).data();
-  const auto [first, last] = fan_spokes_of(lo, hi);
-  for (size_t k = first; k < last; ++k) {
+  for (size_t k = first_spoke; k < last_spoke; ++k) {
     const int v = fans.by_vertex_vertex[k];
     double* rb = &fans.rotated_rest[3 * k];
     rotate(R[v].data(), &fans.by_vertex_rest[3 * k], rb);

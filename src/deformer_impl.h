@@ -158,10 +158,15 @@ struct Deformer::Impl {
   double refresh_fan_scales();
   void catch_up_fan_vertices(int lo, int hi);  // fan vertices in [lo, hi) to fans.scale (inside an edge pass)
   std::pair<size_t, size_t> fan_spokes_of(int lo, int hi) const;  // spokes (vertex order) of vertices [lo, hi)
+  // The first spoke (vertex order) past `first` whose vertex is `end` or more: the
+  // local step walks its blocks' spokes with this cursor. (A lookup of
+  // vertex_first_spoke per block of 64 nodes missed the cache: 3% of the perf samples
+  // of the skeleton's local step at 70,802 vertices.)
+  size_t spokes_before(size_t first, int end) const;
   void finish_fan_catch_up();  // after an edge pass that caught all up
   // After the rotations of nodes [lo, hi): R_v b of their fan vertices' spokes
   // (fans.rotated_rest), and with Poisson's ratio their spokes' u·(R b) (vertex_dot, point_dot).
-  void fan_rotations_of_block(int lo, int hi);
+  void fan_rotations_of_block(int lo, int hi, size_t first_spoke, size_t last_spoke);
   void point_rhs_rows(int first, int last);  // b of points [first, last), from fans.rotated_rest
   void reset_fan_scales();  // all scales 1, the rows' constants exactly as set up
   void set_rest_constants(int row);  // the row's weighted rest edges, their sum and stretch, from rest and weights

@@ -684,3 +684,24 @@ TEST(SkeletonArap, TheSolveRunsOnTwoThreadsOnThePapersModels) {
     EXPECT_EQ(skeleton.solve_parts(), 2);
   }
 }
+
+TEST(SkeletonArap, TheSolvesTwoPartsAreEvenOnTheLargestProtocolCapsule) {
+  // The parallel solve waits for its larger part. METIS lets a separator's larger side
+  // be 1.2x the mean: on the 70,802-vertex capsule skeleton-ARAP's sides came out
+  // 23,608 : 27,009 nodes, its larger part with 1,149,338 factor entries against
+  // 990,779 and ARAP's 1,041,473. A lopsided separator is now computed again with a
+  // tighter bound (sparse_cholesky.cpp, top_separator).
+  SKELARAP_SHARED_MESH(m, "bench/meshes/capsule_70802.off");
+  const ResolvedConstraints c = test::capsule_bend(m);
+  const SkeletonEdges edges = correlate_skeleton(m, read_skeleton(test::shared_dir() / "bench/capsule.skeleton.json"));
+  Deformer arap(m, DeformOptions{}), skeleton(m, skeleton_options(), &edges);
+  for (Deformer* d : {&arap, &skeleton}) {
+    d->set_constraints(c.vertices);
+    const std::array<long, 3> parts = d->solve_part_entries();
+    SCOPED_TRACE(d == &arap ? "arap" : "skeleton-arap");
+    EXPECT_EQ(parts[0] + parts[1] + parts[2], d->factor_nonzeros());
+    ASSERT_GT(std::min(parts[0], parts[1]), 0);
+    EXPECT_LE(static_cast<double>(std::max(parts[0], parts[1])) / std::min(parts[0], parts[1]), 1.03)
+        << parts[0] << " : " << parts[1] << " (top " << parts[2] << ")";
+  }
+}

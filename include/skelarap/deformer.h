@@ -32,6 +32,7 @@
 #include <skelarap/skeleton.h>
 #include <skelarap/volume_regions.h>
 
+#include <array>
 #include <functional>
 #include <memory>
 #include <string>
@@ -330,6 +331,10 @@ class Deformer {
   /// splits into two balanced parts (a system large enough to pay for it), else 1; 0
   /// before set_constraints.
   int solve_parts() const;
+  /// Entries of that factor in the solve's two parts, which run side by side, and in
+  /// the separator solved after them ({0, 0, all} when serial): the solve waits for
+  /// its larger part.
+  std::array<long, 3> solve_part_entries() const;
   /// Name of the sparse solver backend.
   static std::string solver_backend();
 

@@ -171,6 +171,7 @@ void FusedCholeskySolve::plan_split(const int* start, const int* count, const in
   const int n = n_;
   mid_ = 0;
   top_ = 0;  // serial: all columns are "separator", solved by forward_top
+  part_entries_ = {0, 0, nonzeros()};
   if (nonzeros() < min_parallel_nonzeros || n < 4) return;
   // Elimination tree: the parent of j is the first off-diagonal row of column j. Work:
   // entries of L per column, a proxy for the flops of both passes.
@@ -181,6 +182,8 @@ void FusedCholeskySolve::plan_split(const int* start, const int* count, const in
     work[j] = count[j];
   }
   split_elimination_tree(n, parent.data(), work.data(), mid_, top_);  // no split: both 0, serial
+  part_entries_ = {0, 0, 0};
+  for (int j = 0; j < n; ++j) part_entries_[j < mid_ ? 0 : j < top_ ? 1 : 2] += count[j];
 }
 
 namespace {

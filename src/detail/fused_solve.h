@@ -26,6 +26,7 @@
 
 #include "detail/large_pages.h"
 
+#include <array>
 #include <cstddef>
 #include <vector>
 
@@ -60,6 +61,9 @@ class FusedCholeskySolve {
   void solve_mapped(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X, double* packed = nullptr, bool add_constant = true);
   /// 2 when solve() splits the work over two threads, else 1.
   int parts() const { return mid_ > 0 ? 2 : 1; }
+  /// Entries of L in the two parts that run side by side and in the top (the
+  /// separator, solved alone after them), after set(); a serial solve is all top.
+  std::array<long, 3> part_entries() const { return part_entries_; }
   int size() const { return n_; }
   long nonzeros() const { return nonzeros_; }
   /// Entries stored: the factor's and the relaxed runs' zeros.
@@ -85,6 +89,7 @@ class FusedCholeskySolve {
  private:
   int n_ = 0;
   long nonzeros_ = 0;
+  std::array<long, 3> part_entries_{};
   // Supernode s: columns [first_[s], first_[s + 1]) (width w), the rows below them
   // rows_[row_ptr_[s] .. row_ptr_[s + 1]) (sorted; those >= top_ from sep_[s]), and
   // values from value_ptr_[s]: the strictly lower triangle inside the run (column by

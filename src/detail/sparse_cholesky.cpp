@@ -144,12 +144,49 @@ bool largest_component(const Adjacency& g, std::vector<idx_t>& component) {
   return true;
 }
 
+// METIS_ComputeVertexSeparator of h: part[v] = 0 or 1 (the sides), 2 (the separator);
+// ufactor > 0 bounds the larger side at (1 + ufactor/1000)x the mean, 0 leaves
+// METIS's default. False when METIS fails.
+bool metis_vertex_separator(Adjacency& h, idx_t ufactor, std::vector<idx_t>& part) {
+  idx_t nv = static_cast<idx_t>(h.xadj.size()) - 1, separator = 0;
+  part.assign(nv, 0);
+  idx_t options[METIS_NOPTIONS];
+  metis_options(options);
+  if (ufactor > 0) options[METIS_OPTION_UFACTOR] = ufactor;
+  const std::lock_guard<std::mutex> lock(metis_mutex());
+  // METIS 5.1 aborts the process when an allocation fails in this call (no GKlib trap,
+  // unlike METIS_NodeND): trapped, it fails like any METIS error (abort_trap.h).
+  struct Call {
+    idx_t *nv, *xadj, *adjncy, *options, *separator, *part;
+  } call{&nv, h.xadj.data(), h.adjncy.data(), options, &separator, part.data()};
+  const auto separate = [](void* p) -> int {
+    const Call& c = *static_cast<const Call*>(p);
+    return METIS_ComputeVertexSeparator(c.nv, c.xadj, c.adjncy, nullptr, c.options, c.separator, c.part);
+  };
+  return run_trapping_abort(separate, &call, METIS_ERROR_MEMORY) == METIS_OK;
+}
+
+// How much larger the larger side of a separation is than the mean of the two (0:
+// equal; infinite when a side is empty), and the separator's size.
+double side_imbalance(const std::vector<idx_t>& part) {
+  const long side0 = std::count(part.begin(), part.end(), 0), side1 = std::count(part.begin(), part.end(), 1);
+  if (side0 == 0 || side1 == 0) return std::numeric_limits<double>::infinity();
+  return 2.0 * std::max(side0, side1) / static_cast<double>(side0 + side1) - 1;
+}
+long separator_size(const std::vector<idx_t>& part) { return std::count(part.begin(), part.end(), 2); }
+
 // METIS's top vertex separator: part[v] = 0 or 1 (the sides), 2 (the separator).
 // False when METIS fails or leaves a side empty. A disconnected graph is separated in
 // its largest component, the other components joining the smaller side: METIS's
 // separator of the whole graph can be far from balanced then (skeleton-ARAP on the
 // 5k cactus, whose graph has a few skeleton points joined only to constrained
 // vertices, got a top split of 10% : 90%, too uneven for the parallel solve).
+// METIS lets a separator's larger side be up to 1.2x the mean. The parallel solve
+// waits for its larger part, so a split more than 2% off is tried again with a bound
+// of 1.03x, and the new one kept when it is more even and its separator at most a
+// quarter larger: the 70,802-vertex capsule's skeleton-ARAP graph got sides of
+// 23,608 : 27,009 nodes, whose larger part of the solve had 10% more factor entries
+// than ARAP's; the second try gave 25,408 : 25,208 (docs/performance.md).
 bool top_separator(Adjacency& g, std::vector<idx_t>& part) {
   const int n = static_cast<int>(g.xadj.size()) - 1;
   std::vector<idx_t> component;
@@ -157,24 +194,15 @@ bool top_separator(Adjacency& g, std::vector<idx_t>& part) {
   Subgraph sub;
   if (split_component) sub = induced_subgraph(g, component, 1);
   Adjacency& h = split_component ? sub.g : g;
-  idx_t nv = static_cast<idx_t>(h.xadj.size()) - 1, separator = 0;
-  std::vector<idx_t> sub_part(nv, 0);
-  {
-    idx_t options[METIS_NOPTIONS];
-    metis_options(options);
-    const std::lock_guard<std::mutex> lock(metis_mutex());
-    if (nv < 3) return false;
-    // METIS 5.1 aborts the process when an allocation fails in this call (no GKlib trap,
-    // unlike METIS_NodeND): trapped, it fails like any METIS error (abort_trap.h).
-    struct Call {
-      idx_t *nv, *xadj, *adjncy, *options, *separator, *part;
-    } call{&nv, h.xadj.data(), h.adjncy.data(), options, &separator, sub_part.data()};
-    const auto separate = [](void* p) -> int {
-      const Call& c = *static_cast<const Call*>(p);
-      return METIS_ComputeVertexSeparator(c.nv, c.xadj, c.adjncy, nullptr, c.options, c.separator, c.part);
-    };
-    if (run_trapping_abort(separate, &call, METIS_ERROR_MEMORY) != METIS_OK) return false;
-  }
+  if (static_cast<idx_t>(h.xadj.size()) - 1 < 3) return false;
+  std::vector<idx_t> sub_part, tighter;
+  if (!metis_vertex_separator(h, 0, sub_part)) return false;
+  constexpr double kRetryImbalance = 0.02;
+  constexpr idx_t kTighterUfactor = 30;
+  const double imbalance = side_imbalance(sub_part);
+  if (imbalance > kRetryImbalance && metis_vertex_separator(h, kTighterUfactor, tighter) &&
+      side_imbalance(tighter) < imbalance && 4 * separator_size(tighter) <= 5 * separator_size(sub_part))
+    sub_part = std::move(tighter);
   if (split_component) {
     const idx_t smaller = std::count(sub_part.begin(), sub_part.end(), 0) <= std::count(sub_part.begin(), sub_part.end(), 1) ? 0 : 1;
     part.assign(n, smaller);
@@ -687,6 +715,7 @@ void SparseCholesky::solve_mapped(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X
 }
 
 int SparseCholesky::parallel_parts() const { return impl_->fused.parts(); }
+std::array<long, 3> SparseCholesky::part_entries() const { return impl_->fused.part_entries(); }
 int SparseCholesky::factor_parts() const { return impl_->factor_parts; }
 
 void SparseCholesky::solve_reference(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X) {
@@ -792,6 +821,7 @@ void SparseCholesky::solve_mapped(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X
 }
 void SparseCholesky::solve_reference(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X) { solve(B, X); }
 int SparseCholesky::parallel_parts() const { return 1; }
+std::array<long, 3> SparseCholesky::part_entries() const { return {0, 0, factor_nonzeros()}; }
 int SparseCholesky::factor_parts() const { return 1; }
 
 long SparseCholesky::factor_nonzeros() const { return impl_->ldlt.matrixL().nestedExpression().nonZeros(); }

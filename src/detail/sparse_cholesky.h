@@ -21,6 +21,7 @@
 
 #include <Eigen/Core>
 #include <Eigen/SparseCore>
+#include <array>
 #include <memory>
 #include <string>
 #include <vector>
@@ -71,6 +72,9 @@ class SparseCholesky {
   void solve_reference(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X);
   /// Independent parts solve() runs in parallel (1: serial), after factor().
   int parallel_parts() const;
+  /// Entries of L in the two parts solve() runs side by side and in the top (the
+  /// separator, solved after them), after factor(); a serial solve has all in the top.
+  std::array<long, 3> part_entries() const;
   /// Threads the last numeric factorization ran on (1 or 2), after factor().
   int factor_parts() const;
   /// Name of the backend, for reports.

@@ -69,7 +69,9 @@ class Capsule(unittest.TestCase):
     def test_deformer_and_deform_give_the_same_result(self):
         one_shot = sk.deform(self.mesh, self.bend, method="arap", iterations=10)
         d = sk.Deformer(self.mesh, method="arap")
+        self.assertEqual(list(d.solve_part_entries), [0, 0, 0])  # no factor yet
         d.set_constraints(self.constraints.vertices)
+        self.assertEqual(sum(d.solve_part_entries), d.factor_nonzeros)
         U, report = d.solve(self.constraints.targets, iterations=10)
         np.testing.assert_array_equal(U, one_shot.U)
         self.assertEqual(report.iterations, 10)
