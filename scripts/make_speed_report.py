@@ -351,8 +351,16 @@ def main():
                                                                       ms(compare[n]["cgal_seconds_per_iteration"]))
                                                         for n in common)))
     L.append(line)
-    L.append("- Threads: skelarap's local step runs on every core (oneTBB), CGAL's is sequential; both global steps "
-             "are sequential sparse back-substitutions (3 right-hand sides).")
+    two_part = [n for n in sizes if own_field("arap-plain", n, "solve_parts") == 2]
+    serial = [n for n in sizes if own_field("arap-plain", n, "solve_parts") == 1]
+    solves = "CGAL's global step is a sequential sparse back-substitution (3 right-hand sides)"
+    if two_part:
+        solves += ("; skelarap's runs its triangular solves in two parts of the elimination tree on two threads, then "
+                   "the separator, on %s vertices (`solve_parts` of the protocol bench's `arap-plain` lines)%s" % (
+                       ", ".join(thousands(n) for n in two_part),
+                       ", serially on %s (a factor too small to pay for the threads)" % ", ".join(thousands(n) for n in serial)
+                       if serial else ""))
+    L.append("- Threads: skelarap's local step runs on every core (oneTBB), CGAL's is sequential. " + solves + ".")
     L.append("")
 
     if a.figure:
