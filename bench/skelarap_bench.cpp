@@ -26,7 +26,8 @@
 // stamps each one); seconds_per_iteration is the fastest of all, the cost of an
 // iteration without interference, which is what the ratio to ARAP
 // (time_per_iteration_vs_arap, overhead_vs_arap_percent) compares on a shared machine.
-// The median and the mean (errors phase only) are reported too.
+// The median and the mean (errors phase only) are reported too, and the ratio of the
+// medians (median_time_per_iteration_vs_arap), the steadier one on small models.
 
 #include "bench_main.h"
 
@@ -645,10 +646,13 @@ int run_experiments(const fs::path& file, const fs::path& shared, const std::vec
     for (int round = 0; round < timing_rounds; ++round)
       for (ExperimentRun& run : runs)
         if (!run.lse) run.iterate(c, timing_iterations, true);
-    double arap_time = 0;
+    double arap_time = 0, arap_median = 0;
     for (ExperimentRun& run : runs) {
       finish_timing(run);
-      if (run.line["variant"] == "arap") arap_time = run.line["seconds_per_iteration"];
+      if (run.line["variant"] == "arap") {
+        arap_time = run.line["seconds_per_iteration"];
+        arap_median = run.line["median_seconds_per_iteration"];
+      }
     }
     for (ExperimentRun& run : runs) {
       json& line = run.line;
@@ -656,6 +660,13 @@ int run_experiments(const fs::path& file, const fs::path& shared, const std::vec
         const double ratio = line["seconds_per_iteration"].get<double>() / arap_time;
         line["time_per_iteration_vs_arap"] = ratio;
         line["overhead_vs_arap_percent"] = 100 * (ratio - 1);
+        // The same with the medians. On a small model the fastest iteration can be an
+        // outlier: on the 2,400-vertex horse (192 timed iterations each, two cores)
+        // ARAP's fastest was 0.111-0.119 ms in some runs and 0.142 in others, plain
+        // ARAP's 0.081-0.084 or 0.136-0.137, their medians 0.162-0.166 and 0.138-0.148
+        // in all five runs; skeleton-ARAP's ratio came out 0.98-1.37 from the fastest,
+        // 1.09-1.16 from the medians.
+        if (arap_median > 0) line["median_time_per_iteration_vs_arap"] = line["median_seconds_per_iteration"].get<double>() / arap_median;
       }
       line["timing_rounds"] = timing_rounds;
       line["peak_rss_mb"] = peak_rss_mb();
