@@ -167,7 +167,7 @@ bool metis_vertex_separator(Adjacency& h, idx_t ufactor, std::vector<idx_t>& par
 }
 
 // How much larger the larger side of a separation is than the mean of the two (0:
-// equal; infinite when a side is empty), and the separator's size.
+// equal; infinite when a side is empty).
 double side_imbalance(const std::vector<idx_t>& part) {
   const long side0 = std::count(part.begin(), part.end(), 0), side1 = std::count(part.begin(), part.end(), 1);
   if (side0 == 0 || side1 == 0) return std::numeric_limits<double>::infinity();
