@@ -821,6 +821,14 @@ def overall_notes(experiments, protocol, sweep):
                  ". The paper reports about +3%. The extra work is the skeleton edges in the local step and the "
                  "right-hand side, and the extra fill of the factor; skeleton edges per surface edge: " +
                  ", ".join("%s %.0f%%" % (n, 100 * edge_share(r)) for n, r in models.items() if edge_share(r)) + ".")
+    med = [(n, find(r, SKELETON)["median_time_per_iteration_vs_arap"]) for n, r in models.items()
+           if find(r, SKELETON) and find(r, SKELETON).get("median_time_per_iteration_vs_arap")]
+    if med:
+        L.append("- The same from the medians of the same timed iterations (`median_time_per_iteration_vs_arap`): " +
+                 ", ".join("%s %+.0f%%" % (n, 100 * (x - 1)) for n, x in med) +
+                 ". The two statistics disagree by several percentage points on some models (on the 4,034-vertex "
+                 "capsule, pinned to one core, two runs in session 38: +16% from the fastest iterations, +8% and "
+                 "+10% from the medians), so neither is the overhead to a percent.")
     same, differ = [], []
     for name, rows in models.items():
         arap, one = find(rows, "arap"), find(rows, "skeleton-arap-one-way")
