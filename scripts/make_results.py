@@ -813,19 +813,19 @@ def overall_notes(experiments, protocol, sweep):
                  "from that guess's skeleton; set from the fourth instead (the default until session 14), the horse "
                  "lost 0.31% after 3 iterations, but the capsule bend 12.9% instead of 3.4% (README, Poisson's "
                  "ratio). This matters for the paper's horse figure and the real-time claim, which use 3 iterations.")
-    ovh = [(n, find(r, SKELETON)["time_per_iteration_vs_arap"]) for n, r in models.items()
-           if find(r, SKELETON) and find(r, SKELETON).get("time_per_iteration_vs_arap")]
+    def overheads(field):  # "model +x%, ..." of skeleton-ARAP's time ratio to ARAP in `field`, or None
+        pairs = [(n, find(r, SKELETON)[field]) for n, r in models.items() if find(r, SKELETON) and find(r, SKELETON).get(field)]
+        return ", ".join("%s %+.0f%%" % (n, 100 * (x - 1)) for n, x in pairs) if pairs else None
+
+    ovh = overheads("time_per_iteration_vs_arap")
     if ovh:
-        L.append("- Time per iteration of skeleton-ARAP vs ARAP (fastest iteration, same run): " +
-                 ", ".join("%s %+.0f%%" % (n, 100 * (x - 1)) for n, x in ovh) +
+        L.append("- Time per iteration of skeleton-ARAP vs ARAP (fastest iteration, same run): " + ovh +
                  ". The paper reports about +3%. The extra work is the skeleton edges in the local step and the "
                  "right-hand side, and the extra fill of the factor; skeleton edges per surface edge: " +
                  ", ".join("%s %.0f%%" % (n, 100 * edge_share(r)) for n, r in models.items() if edge_share(r)) + ".")
-    med = [(n, find(r, SKELETON)["median_time_per_iteration_vs_arap"]) for n, r in models.items()
-           if find(r, SKELETON) and find(r, SKELETON).get("median_time_per_iteration_vs_arap")]
+    med = overheads("median_time_per_iteration_vs_arap")
     if med:
-        L.append("- The same from the medians of the same timed iterations (`median_time_per_iteration_vs_arap`): " +
-                 ", ".join("%s %+.0f%%" % (n, 100 * (x - 1)) for n, x in med) +
+        L.append("- The same from the medians of the same timed iterations (`median_time_per_iteration_vs_arap`): " + med +
                  ". The two statistics disagree by several percentage points on some models (on the 4,034-vertex "
                  "capsule, pinned to one core, two runs in session 38: +16% from the fastest iterations, +8% and "
                  "+10% from the medians), so neither is the overhead to a percent.")
