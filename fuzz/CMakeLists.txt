@@ -29,7 +29,7 @@ set(SKELARAP_FUZZ_TARGETS obj off ply stl constraints skeleton)
 foreach(name IN LISTS SKELARAP_FUZZ_TARGETS)
   add_executable(fuzz_${name} fuzz_${name}.cpp)
   target_include_directories(fuzz_${name} PRIVATE ${PROJECT_SOURCE_DIR}/src ${CMAKE_CURRENT_SOURCE_DIR})
-  target_link_libraries(fuzz_${name} PRIVATE skelarap::skelarap nlohmann_json::nlohmann_json TBB::tbb)
+  target_link_libraries(fuzz_${name} PRIVATE skelarap::skelarap nlohmann_json::nlohmann_json)
   target_compile_options(fuzz_${name} PRIVATE -Wall -Wextra -fsanitize=fuzzer,${SKELARAP_FUZZ_SANITIZERS}
                                               -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   target_link_options(fuzz_${name} PRIVATE -fsanitize=fuzzer,${SKELARAP_FUZZ_SANITIZERS})

@@ -24,10 +24,7 @@
 #include <skelarap/mesh.h>
 #include <skelarap/shapes.h>
 #include <skelarap/skeleton.h>
-
-#ifndef SKELARAP_FUZZ_CHECKS_THROW
-#include <tbb/global_control.h>
-#endif
+#include <skelarap/threads.h>
 
 #include <algorithm>
 #include <cmath>
@@ -454,12 +451,12 @@ inline bool run_target(std::string_view target, const std::uint8_t* data, std::s
 #ifndef SKELARAP_FUZZ_CHECKS_THROW
 // One thread per fuzz target: the library's parallel loops run on oneTBB, which starts a
 // worker per core on first use (the skeleton harness's deformation reaches them) and
-// reads no environment variable such as OMP_NUM_THREADS; global_control is its limit. The
-// same code runs, on the calling thread, and the machine may be shared. (Defined here,
+// reads no environment variable such as OMP_NUM_THREADS; skelarap::ThreadLimit is its
+// limit. The same code runs, on the calling thread, and the machine may be shared. (Defined here,
 // not inline: each fuzz_<target>.cpp is the one file of its program, and libFuzzer looks
 // this function up by name.)
 extern "C" int LLVMFuzzerInitialize(int* /*argc*/, char*** /*argv*/) {
-  static tbb::global_control one_thread(tbb::global_control::max_allowed_parallelism, 1);
+  static const skelarap::ThreadLimit one_thread(1);
   return 0;
 }
 #endif

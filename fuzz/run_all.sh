@@ -14,7 +14,7 @@
 #
 # Environment: FUZZ_TARGETS="obj ply" to run only some; FUZZ_ARGS for extra libFuzzer
 # flags. The targets run one after the other, each on one thread for the library: the
-# harness caps oneTBB at one thread (tbb::global_control in fuzz_common.h; TBB reads no
+# harness caps oneTBB at one thread (skelarap::ThreadLimit in fuzz_common.h; TBB reads no
 # environment variable for it), so nothing here sets a thread count. libFuzzer's own
 # RSS-limit thread only sleeps.
 set -uo pipefail

@@ -12,6 +12,7 @@
 #include <skelarap/metrics.h>
 #include <skelarap/shapes.h>
 #include <skelarap/skeleton_extraction.h>
+#include <skelarap/threads.h>
 
 #include <pybind11/eigen.h>
 #include <pybind11/numpy.h>
@@ -611,6 +612,18 @@ PYBIND11_MODULE(skelarap, m) {
            "into place, the .gltf and its .bin all or none; a failure (a missing folder, a full disk, a vertex\n"
            "that is not finite) leaves no part of it and the file that was there as it was.");
 
+  m.def("max_threads", &max_threads,
+        "The number of threads the library's parallel loops may use now: every core, or the cap of set_max_threads().");
+  m.def("set_max_threads", [](int count) {
+    // The module's own cap (a C++ ThreadLimit), replaced by the next call; 0 removes it.
+    static std::unique_ptr<ThreadLimit> limit;
+    if (count < 0) throw InvalidInput("set_max_threads: must be an integer >= 0 (0: every core), got " + std::to_string(count));
+    limit.reset();
+    if (count > 0) limit = std::make_unique<ThreadLimit>(count);
+  }, py::arg("count"),
+        "Caps the library's worker threads at count for the whole process (1: every loop on the calling thread;\n"
+        "0: every core again, the default). The results do not depend on it. oneTBB reads no environment variable\n"
+        "for this, as OpenMP reads OMP_NUM_THREADS.");
   m.def("read_mesh", &read_mesh, py::arg("path"),
         "Reads an OBJ, OFF, PLY or STL file, or a scene (glTF, FBX, COLLADA, ...) when have_scene_formats().");
   m.def("have_scene_formats", &have_scene_formats,

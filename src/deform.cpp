@@ -1,6 +1,7 @@
 #include <skelarap/deform.h>
 #include <skelarap/errors.h>
 #include <skelarap/io.h>
+#include <skelarap/threads.h>
 
 #include "detail/argument_checks.h"
 
@@ -261,7 +262,8 @@ std::string deform_report_json(const Mesh& mesh, const DeformOptions& o, const S
             {"initial_guess", to_string(o.initial_guess)},
             {"anderson_window", so.anderson_window},
             {"tolerance", so.tolerance},
-            {"solver", Deformer::solver_backend()}};
+            {"solver", Deformer::solver_backend()},
+            {"threads", max_threads()}};
   if (o.method == Method::SkeletonArap) {
     j["coupling"] = to_string(o.coupling);
     j["skeleton_weight"] = o.skeleton_weight;

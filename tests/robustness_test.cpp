@@ -1778,3 +1778,30 @@ TEST(RobustRegression, KeptFuzzInputsAreRefusedCleanlyOrWork) {
   }
   EXPECT_GT(count, 0);
 }
+
+TEST(RobustCli, ThreadsCapTheRunAndLeaveItsResults) {
+  REQUIRE_CLI();
+  const CliInputs in;
+  const std::string bend = "-m skeleton-arap -n 5 -s " + quote(in.skeleton) + " --volume global ";
+  const CliRun all = cli(in.deform(bend + "-o " + quote(in.dir / "all.obj")));
+  const CliRun one = cli(in.deform(bend + "--threads 1 -o " + quote(in.dir / "one.obj")));
+  ASSERT_EQ(all.status, 0) << all.output;
+  ASSERT_EQ(one.status, 0) << one.output;
+  EXPECT_THAT(one.output, HasSubstr("\"threads\": 1,"));
+  EXPECT_THAT(all.output, ::testing::ContainsRegex("\"threads\": [1-9]"));
+  EXPECT_EQ(read_bytes(in.dir / "one.obj"), read_bytes(in.dir / "all.obj"));
+  for (const std::string& value : {"-1", "1.5", "many"}) {
+    const CliRun r = cli(in.deform("--threads " + value + " -o " + quote(in.dir / "never.obj")));
+    EXPECT_EQ(r.status, 1) << value;
+    EXPECT_THAT(r.output, HasSubstr("--threads: must be an integer from 0 to 4096, got " + value));
+  }
+  EXPECT_FALSE(fs::exists(in.dir / "never.obj"));
+  // The other commands that deform or correlate take it too.
+  const CliRun edges = cli("skeleton-edges " + quote(in.mesh) + " -s " + quote(in.skeleton) + " --threads 1 -o " +
+                           quote(in.dir / "edges.obj"));
+  EXPECT_EQ(edges.status, 0) << edges.output;
+  for (const char* command : {"demo", "extract-skeleton"}) {
+    const CliRun help = cli(std::string(command) + " --help");
+    EXPECT_THAT(help.output, HasSubstr("--threads")) << command;
+  }
+}

@@ -7,12 +7,14 @@
 
 #include <skelarap/deformer.h>
 #include <skelarap/skeleton.h>
+#include <skelarap/threads.h>
 
 #include <CLI/CLI.hpp>
 
 #include <cmath>
 #include <iostream>
 #include <limits>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -64,6 +66,20 @@ inline std::vector<std::string> given_flags(const CLI::App* app, std::initialize
 inline void warn_unused(const std::vector<std::string>& flags, const std::string& why) {
   for (const std::string& flag : flags) std::cerr << "warning: " << flag << " is not used: " << why << "\n";
 }
+
+/// --threads N: a cap on the library's worker threads for the command's run (0, the
+/// default: every core), on every command that deforms or correlates.
+struct ThreadsFlag {
+  int threads = 0;
+
+  void add_to(CLI::App* app) {
+    app->add_option("--threads", threads, "worker threads (0: every core; the results do not depend on it)")
+        ->capture_default_str()
+        ->check(number_in(0, 4096, false, true, "an integer from 0 to 4096"));
+  }
+  /// The cap, in force while the returned object lives (none for 0).
+  std::unique_ptr<ThreadLimit> limit() const { return threads > 0 ? std::make_unique<ThreadLimit>(threads) : nullptr; }
+};
 
 /// --spacing, --spacing-factor and --rays: how skeleton points are sampled and joined to
 /// the surface (SkeletonOptions), on every command that correlates a skeleton.

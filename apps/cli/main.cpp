@@ -563,6 +563,8 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1, 100000));
   deform_cmd->add_option("--frames", stepping.frames,
                          "write each step's mesh here, the run of # in the name replaced by the step number (frames/bend_###.obj)");
+  skelarap::cli::ThreadsFlag threads;  // (one subcommand runs: they share it)
+  threads.add_to(deform_cmd);
   bool progress = false;
   deform_cmd->add_flag("--progress", progress,
                        "print each step (reading, set-up, iterations, writing) and its time on stderr, also when it is not a terminal");
@@ -580,6 +582,7 @@ int main(int argc, char** argv) {
   skel_cmd->add_option("-o,--output", out_path, "output OBJ line set")->required();
   skel_cmd->add_option("-s,--skeleton", args.skeleton_path, "skeleton JSON, auto: extract one from the mesh, or rig: the rigged scene's bones")->required();
   args.correlation.add_to(skel_cmd);
+  threads.add_to(skel_cmd);
 
   SkeletonExtractionOptions extraction;
   std::string curve_out;
@@ -596,9 +599,11 @@ int main(int argc, char** argv) {
   bool from_rig = false;
   extract_cmd->add_flag("--from-rig", from_rig, "write the skeleton of a rigged scene's bones (glTF, FBX, COLLADA) instead");
   extract_cmd->add_flag("--progress", progress, "print the extraction's start and time on stderr, also when it is not a terminal");
+  threads.add_to(extract_cmd);
 
   CLI::App* demo_cmd = app.add_subcommand("demo", "bend a built-in capsule and a branched cactus with every method and write the results");
   demo_cmd->add_option("out_dir", demo_dir, "output folder")->capture_default_str();
+  threads.add_to(demo_cmd);
 
 #ifdef SKELARAP_HAVE_VIEWER
   add_view_commands(app);
@@ -621,6 +626,7 @@ int main(int argc, char** argv) {
   try {
     app.parse(argc, argv);
     if (*deform_cmd) args.note_given_flags(deform_cmd);
+    const auto thread_limit = threads.limit();
     if (*deform_cmd) return run_deform(mesh_path, constraints_path, args, stepping, out_path, report_path, skeleton_out, progress);
     if (*info_cmd) return run_info(mesh_path, info_json);
     if (*convert_cmd) return run_convert(mesh_path, out_path);

@@ -47,6 +47,8 @@ void add_view_commands(CLI::App& app) {
   auto view = std::make_shared<ViewRequest>();
   auto render_correlation = std::make_shared<skelarap::cli::SkeletonCorrelationFlags>();
   auto view_correlation = std::make_shared<skelarap::cli::SkeletonCorrelationFlags>();
+  auto render_threads = std::make_shared<skelarap::cli::ThreadsFlag>();
+  auto view_threads = std::make_shared<skelarap::cli::ThreadsFlag>();
 
   CLI::App* r = app.add_subcommand("render", "render a mesh (rest, or deformed with -c) to a PNG, offscreen");
   r->add_option("mesh", render->mesh, "input mesh (OBJ, OFF, PLY, STL; glTF, FBX, COLLADA, ... with assimp)")->required();
@@ -65,6 +67,7 @@ void add_view_commands(CLI::App& app) {
       ->check(skelarap::cli::weight_factor());
   r->add_option("--volume", render->volume, "volume constraint: off | global | per-bone (per-bone: -m skeleton-arap; closed meshes)")->capture_default_str();
   render_correlation->add_to(r);
+  render_threads->add_to(r);
   r->add_option("-o,--output", render->output, "output PNG")->required();
   r->add_option("--size", render->size, "image size WxH")->capture_default_str();
   r->add_option("--view", render->view, "front | back | left | right | side | top | bottom | iso")->capture_default_str();
@@ -75,8 +78,9 @@ void add_view_commands(CLI::App& app) {
   r->add_flag("--wireframe", render->wireframe, "overlay the triangle edges");
   r->add_option("--panels", render->panels,
                 "figure strip, one camera: comma-separated rest,lse,arap,skeleton-arap,skeleton-edges");
-  r->callback([render, render_correlation, r] {
+  r->callback([render, render_correlation, render_threads, r] {
     run_reporting_errors([&] {
+      const auto thread_limit = render_threads->limit();
       render->skeleton_options = render_correlation->options();
       warn_unused_correlation_flags(r, render->skeleton);
       const auto s = skelarap::viewer::run_render(*render);
@@ -92,12 +96,14 @@ void add_view_commands(CLI::App& app) {
   v->add_option("-s,--skeleton", view->skeleton, "skeleton JSON (skeleton-arap), auto: extract one, or rig: the rigged scene's bones");
   v->add_option("-m,--method", view->method, "lse | arap | skeleton-arap")->capture_default_str();
   view_correlation->add_to(v);
+  view_threads->add_to(v);
   v->add_option("--script", view->script, "run these commands, one per line (see apps/viewer/script.h)");
   v->add_option("--size", view->size, "window size WxH")->capture_default_str();
   v->add_option("--view", view->view, "initial view: front | back | left | right | top | bottom | iso")->capture_default_str();
   v->add_option("--up", view->up, "world up axis: x | y | z")->capture_default_str();
-  v->callback([view, view_correlation, v] {
+  v->callback([view, view_correlation, view_threads, v] {
     run_reporting_errors([&] {
+      const auto thread_limit = view_threads->limit();
       view->skeleton_options = view_correlation->options();
       warn_unused_correlation_flags(v, view->skeleton);
       skelarap::viewer::run_view(*view);

@@ -325,6 +325,26 @@ class OneDeformerOnTwoThreads(unittest.TestCase):
             np.testing.assert_array_equal(U, expected)
 
 
+class ThreadCap(TestCase):
+    def test_a_cap_of_one_thread_gives_the_same_result(self):
+        mesh = sk.make_capsule(segments=48, rings=96)
+        bend = sk.parse_constraints(BEND)
+        before = sk.max_threads()
+        try:
+            results = []
+            for cap in (0, 1):
+                sk.set_max_threads(cap)
+                self.assertEqual(sk.max_threads(), 1 if cap == 1 else before)
+                r = sk.deform(mesh, bend, method="arap", iterations=8)
+                self.assertEqual(r.report()["threads"], sk.max_threads())
+                results.append(r.U)
+            np.testing.assert_array_equal(results[0], results[1])
+        finally:
+            sk.set_max_threads(0)
+        self.assertEqual(sk.max_threads(), before)
+        self.assertRaisesWith(sk.InvalidInput, "must be an integer >= 0", sk.set_max_threads, -1)
+
+
 class Correlation(unittest.TestCase):
     def test_skeleton_edges_join_points_to_vertices(self):
         mesh = sk.make_capsule(segments=16, rings=24)
