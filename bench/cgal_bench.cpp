@@ -44,6 +44,7 @@
 #include <skelarap/io.h>
 #include <skelarap/mesh.h>
 #include <skelarap/metrics.h>
+#include <skelarap/threads.h>
 
 #include <CGAL/Simple_cartesian.h>
 #include <CGAL/Surface_mesh.h>
@@ -222,7 +223,12 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"outside-roi", "control"}))
       ->capture_default_str();
   app.add_option("--checkpoints", checkpoints, "iteration counts at which the errors are measured")->capture_default_str();
+  int threads = 0;
+  app.add_option("--threads", threads, "skelarap's worker threads (0: every core; CGAL's deformation is sequential)")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 4096));
   CLI11_PARSE(app, argc, argv);
+  const auto thread_limit = threads > 0 ? std::make_unique<skelarap::ThreadLimit>(threads) : nullptr;
   std::sort(checkpoints.begin(), checkpoints.end());
   checkpoints.erase(std::unique(checkpoints.begin(), checkpoints.end()), checkpoints.end());
   if (checkpoints.empty() || checkpoints.front() < 1) {
@@ -312,7 +318,8 @@ int main(int argc, char** argv) {
                     {"faces", mesh.face_count()}, {"setup_seconds", setup}, {"solver", solver},
                     {"seconds_per_iteration", t}, {"min_seconds_per_iteration", minimum(times)},
                     {"timing_rounds", timing_rounds}, {"timing_iterations", round_iterations},
-                    {"after", after}, {"rss_growth_mb", rss}, {"peak_rss_mb", peak}, {"run", "cgal_bench"}};
+                    {"after", after}, {"rss_growth_mb", rss}, {"peak_rss_mb", peak}, {"run", "cgal_bench"},
+                    {"threads", skelarap::max_threads()}};
       };
       json our_line = method_line("arap", skelarap::Deformer::solver_backend(), our_setup, our_t, our_times, our_after, our_rss);
       json cgal_line = method_line("cgal-arap", "CGAL " CGAL_VERSION_STR " Surface_mesh_deformation ORIGINAL_ARAP, Eigen SparseLU/COLAMD",

@@ -35,6 +35,7 @@
 #include <skelarap/errors.h>
 #include <skelarap/io.h>
 #include <skelarap/skeleton_extraction.h>
+#include <skelarap/threads.h>
 
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
@@ -297,7 +298,8 @@ ProtocolRun run(const Mesh& mesh, const ResolvedConstraints& c, const Skeleton& 
 
   json line = {{"method", v.name}, {"vertices", mesh.vertex_count()}, {"faces", mesh.face_count()},
                {"setup_seconds", setup}, {"constraint_change_seconds", constraint_change},
-               {"factor_nonzeros", d.factor_nonzeros()}, {"solve_parts", d.solve_parts()}, {"solve_part_entries", d.solve_part_entries()}, {"solver", Deformer::solver_backend()}};
+               {"factor_nonzeros", d.factor_nonzeros()}, {"solve_parts", d.solve_parts()}, {"solve_part_entries", d.solve_part_entries()}, {"solver", Deformer::solver_backend()},
+               {"threads", max_threads()}};
   if (with_skeleton) {
     line["skeleton_points"] = skeleton_edges.points.rows();
     line["skeleton_unknowns"] = d.skeleton_unknown_count();
@@ -490,7 +492,8 @@ ExperimentRun run_experiment(const Mesh& mesh, const ResolvedConstraints& c, con
                {"faces", mesh.face_count()},
                {"setup_seconds", setup},
                {"factorization_seconds", d.factorization_seconds()},
-               {"factor_nonzeros", d.factor_nonzeros()}, {"solve_parts", d.solve_parts()}, {"solve_part_entries", d.solve_part_entries()}};
+               {"factor_nonzeros", d.factor_nonzeros()}, {"solve_parts", d.solve_parts()}, {"solve_part_entries", d.solve_part_entries()},
+               {"threads", max_threads()}};
   if (!run.lse) {
     line["volume"] = to_string(v.options.volume);
     line["anderson"] = v.anderson;
@@ -792,7 +795,12 @@ static int run_bench(int argc, char** argv) {
   app.add_option("--convergence", convergence_cap,
                  "with --experiments: iterations to reach 1e-6 of the converged energy, plain vs Anderson, up to this many each");
   app.add_option("--anderson", anderson_window, "with --convergence: the Anderson window")->capture_default_str();
+  int threads = 0;
+  app.add_option("--threads", threads, "worker threads (0: every core; the lines' `threads` says what ran)")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 4096));
   CLI11_PARSE(app, argc, argv);
+  const auto thread_limit = threads > 0 ? std::make_unique<ThreadLimit>(threads) : nullptr;
   if (soak_frames > 0) return run_soak(shared, soak_frames);
   if (drags > 0) return run_drags(shared, drags);
   if (!experiments.empty()) {
