@@ -3,6 +3,7 @@
 
 #include "detail/argument_checks.h"
 #include "detail/duplicate_faces.h"
+#include "detail/volume_sum.h"
 
 #include <algorithm>
 #include <array>
@@ -66,16 +67,9 @@ Components connected_components(int node_count, const std::vector<Edge>& edges) 
   return label_components(uf, node_count);
 }
 
-VolumeFrame volume_frame(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eigen::MatrixX3i& F) {
-  detail::require_faces_in_range(F, V.rows(), "volume_frame");
+namespace detail {
+VolumeFrame frame_of_box(const Eigen::RowVector3d& lo, const Eigen::RowVector3d& hi) {
   VolumeFrame frame;
-  if (F.rows() == 0) return frame;
-  Eigen::RowVector3d lo = V.row(F(0, 0)), hi = lo;
-  for (Eigen::Index f = 0; f < F.rows(); ++f)
-    for (int k = 0; k < 3; ++k) {
-      lo = lo.cwiseMin(V.row(F(f, k)));
-      hi = hi.cwiseMax(V.row(F(f, k)));
-    }
   // Halves first: lo + hi and hi − lo can overflow near the double range.
   frame.origin = 0.5 * lo + 0.5 * hi;
   const double half_extent = (0.5 * hi - 0.5 * lo).maxCoeff();
@@ -84,21 +78,45 @@ VolumeFrame volume_frame(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eige
   return frame;
 }
 
-double signed_volume(const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F, const VolumeFrame& frame) {
-  detail::require_faces_in_range(F, V.rows(), "signed_volume");
+double volume_sum(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eigen::MatrixX3i& F, const VolumeFrame& frame) {
   double sum = 0;
   for (Eigen::Index f = 0; f < F.rows(); ++f) {
     const Eigen::Vector3d a = (V.row(F(f, 0)) - frame.origin) * frame.scale, b = (V.row(F(f, 1)) - frame.origin) * frame.scale,
                           c = (V.row(F(f, 2)) - frame.origin) * frame.scale;
     sum += a.dot(b.cross(c));
   }
-  return sum / 6.0;
+  return sum;
+}
+}  // namespace detail
+
+namespace {
+// volume_frame without its check.
+VolumeFrame frame_of_corners(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eigen::MatrixX3i& F) {
+  if (F.rows() == 0) return VolumeFrame{};
+  Eigen::RowVector3d lo = V.row(F(0, 0)), hi = lo;
+  for (Eigen::Index f = 0; f < F.rows(); ++f)
+    for (int k = 0; k < 3; ++k) {
+      lo = lo.cwiseMin(V.row(F(f, k)));
+      hi = hi.cwiseMax(V.row(F(f, k)));
+    }
+  return detail::frame_of_box(lo, hi);
+}
+}  // namespace
+
+VolumeFrame volume_frame(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eigen::MatrixX3i& F) {
+  detail::require_faces_in_range(F, V.rows(), "volume_frame");
+  return frame_of_corners(V, F);
+}
+
+double signed_volume(const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F, const VolumeFrame& frame) {
+  detail::require_faces_in_range(F, V.rows(), "signed_volume");
+  return detail::volume_sum(V, F, frame) / 6.0;
 }
 
 double signed_volume(const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F) {
-  detail::require_faces_in_range(F, V.rows(), "signed_volume");
-  const VolumeFrame frame = volume_frame(V, F);
-  return signed_volume(V, F, frame) / frame.scale / frame.scale / frame.scale;  // each division exact (a power of two)
+  detail::require_faces_in_range(F, V.rows(), "signed_volume");  // once (it took three passes over F)
+  const VolumeFrame frame = frame_of_corners(V, F);
+  return detail::volume_sum(V, F, frame) / 6.0 / frame.scale / frame.scale / frame.scale;  // each division exact (a power of two)
 }
 
 Eigen::MatrixX3d signed_volume_gradient(const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F) {
@@ -110,7 +128,7 @@ Eigen::MatrixX3d signed_volume_gradient(const Eigen::MatrixX3d& V, const Eigen::
 void signed_volume_gradient(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eigen::MatrixX3i& F, Eigen::Ref<Eigen::MatrixX3d> G) {
   detail::require_faces_in_range(F, V.rows(), "signed_volume_gradient");
   detail::require_rows(G.rows(), V.rows(), "signed_volume_gradient", "G", "one row per position");
-  const VolumeFrame frame = volume_frame(V, F);
+  const VolumeFrame frame = frame_of_corners(V, F);
   const double length = 1 / frame.scale;  // exact: the frame's units back to V's (twice, for an area)
   G.setZero();
   for (Eigen::Index f = 0; f < F.rows(); ++f) {

@@ -1,10 +1,15 @@
 #include <skelarap/metrics.h>
 
 #include "detail/argument_checks.h"
+#include "detail/parallel.h"
+#include "detail/volume_sum.h"
+
+#include <tbb/parallel_invoke.h>
 
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <utility>
 
 namespace skelarap {
 
@@ -134,6 +139,11 @@ DeformationErrors measure_deformation(const Mesh& rest, const Eigen::MatrixX3d& 
 DeformationMeter::DeformationMeter(const Mesh& rest) : F_(rest.F), vertex_count_(rest.V.rows()) {
   detail::require_faces_in_range(rest.F, rest.V.rows(), "measure_deformation");
   volume_rest_ = signed_volume(rest.V, rest.F);
+  std::vector<char> used(static_cast<size_t>(rest.V.rows()), 0);
+  for (Eigen::Index f = 0; f < F_.rows(); ++f)
+    for (int k = 0; k < 3; ++k) used[static_cast<size_t>(F_(f, k))] = 1;
+  for (int v = 0; v < static_cast<int>(used.size()); ++v)
+    if (used[static_cast<size_t>(v)]) corners_.push_back(v);
   edges_of_measurable_length(rest.V, unique_edges(rest.F), edges_, length_);
   for_each_hinge(rest.F, [&](int a, int b, int f, int g) {
     const double at_rest = normal_angle(face_normal(rest.V, rest.F, f), face_normal(rest.V, rest.F, g));
@@ -141,11 +151,39 @@ DeformationMeter::DeformationMeter(const Mesh& rest) : F_(rest.F), vertex_count_
   });
 }
 
+double DeformationMeter::volume(const Eigen::MatrixX3d& deformed) const {
+  // signed_volume(deformed, F_) to the bit, without its check of the faces (done at
+  // set-up) and with the frame's box over the corner vertices once each, in order
+  // (min and max do not round: any order gives the same box).
+  if (corners_.empty()) return 0;
+  Eigen::RowVector3d lo = deformed.row(corners_[0]), hi = lo;
+  for (int v : corners_) {
+    lo = lo.cwiseMin(deformed.row(v));
+    hi = hi.cwiseMax(deformed.row(v));
+  }
+  const VolumeFrame frame = detail::frame_of_box(lo, hi);
+  return detail::volume_sum(deformed, F_, frame) / 6.0 / frame.scale / frame.scale / frame.scale;
+}
+
 FoldedEdges DeformationMeter::folded(const Eigen::MatrixX3d& deformed) const {
+  // In parallel blocks of hinges, each block's count and first folded hinge, combined in
+  // block order: the figures of one pass in hinge order (integers: no rounding to differ).
+  const int hinges = static_cast<int>(hinges_.size()), blocks = (hinges + kHingeBlock - 1) / kHingeBlock;
+  std::vector<std::pair<int, int>> partial(static_cast<size_t>(blocks), {0, -1});  // (count, first hinge)
+  detail::parallel_for_blocks(blocks, [&](int b0, int b1) {
+    for (int b = b0; b < b1; ++b) {
+      auto& [count, first] = partial[static_cast<size_t>(b)];
+      for (int k = b * kHingeBlock, end = std::min(hinges, k + kHingeBlock); k < end; ++k) {
+        const Hinge& h = hinges_[static_cast<size_t>(k)];
+        if (folds(h.fold_cosine, face_normal(deformed, F_, h.f), face_normal(deformed, F_, h.g)) && count++ == 0) first = k;
+      }
+    }
+  }, 2, 1);
   FoldedEdges folded;
-  for (const Hinge& h : hinges_)
-    if (folds(h.fold_cosine, face_normal(deformed, F_, h.f), face_normal(deformed, F_, h.g)))
-      if (folded.count++ == 0) folded.first = h.edge;
+  for (const auto& [count, first] : partial) {
+    if (count > 0 && folded.count == 0) folded.first = hinges_[static_cast<size_t>(first)].edge;
+    folded.count += count;
+  }
   return folded;
 }
 
@@ -155,11 +193,21 @@ DeformationErrors DeformationMeter::measure(const Eigen::MatrixX3d& deformed, co
                        "one row per vertex of the rest mesh");
   DeformationErrors m;
   m.volume_rest = volume_rest_;
-  m.volume = signed_volume(deformed, F_);
-  m.volume_error = volume_error(m.volume_rest, m.volume);
-  m.edge_error = relative_length_rms(edges_, length_, deformed);
   m.handle_error = max_target_error(deformed, constrained, targets);
-  m.folded = folded(deformed);
+  // The volume and the edge lengths are one serial sum each (their rounding as
+  // signed_volume's and edge_length_error's); the hinges, in parallel blocks, run beside
+  // them. Below a few thousand hinges, starting a second thread costs more than it saves.
+  auto sums = [&] {
+    m.volume = volume(deformed);
+    m.edge_error = relative_length_rms(edges_, length_, deformed);
+  };
+  if (hinges_.size() < 4 * static_cast<size_t>(kHingeBlock)) {
+    sums();
+    m.folded = folded(deformed);
+  } else {
+    tbb::parallel_invoke(sums, [&] { m.folded = folded(deformed); });
+  }
+  m.volume_error = volume_error(m.volume_rest, m.volume);
   return m;
 }
 

@@ -761,6 +761,36 @@ TEST(FoldedEdges, TheMeterGivesTheFiguresOfTheFunctionsToTheBitFrameAfterFrame) 
               ThrowsMessage<InvalidInput>(HasSubstr("measure_deformation: the deformed positions: 10 rows")));
 }
 
+TEST(FoldedEdges, TheMetersParallelPassesGiveTheFunctionsFiguresToTheBit) {
+  // Above 4 blocks of hinges the meter tests them in parallel blocks beside the volume
+  // and edge sums, and takes the volume frame's box over the corner vertices: the same
+  // figures as the serial functions. A vertex on no face (far away) is in no box.
+  Mesh m = make_capsule(1, 8, 64, 128);
+  const Eigen::Index far = m.V.rows();
+  m.V.conservativeResize(far + 1, 3);
+  m.V.row(far) << 50, -70, 90;
+  const DeformationMeter meter(m);
+  ASSERT_GT(3 * m.F.rows() / 2, 6 * 4096);  // hinges: several blocks, the parallel path
+  const ResolvedConstraints u_turn = resolve_constraints(parse_constraints(R"({"groups":[
+      {"name":"base","select":{"box":{"min":[-2,-2,-2],"max":[2,2,0]}}},
+      {"name":"top","select":{"box":{"min":[-2,-2,8],"max":[2,2,10]}},
+       "rotate":{"axis":[0,1,0],"degrees":180,"center":[0,0,8]},"translate":[4,0,-4]}]})"), m.V);
+  int folded_frames = 0;
+  for (Method method : {Method::Lse, Method::Arap}) {
+    SolveOptions so;
+    so.iterations = 5;
+    const DeformResult r = deform(m, u_turn, with_method(method), so);
+    const DeformationErrors e = meter.measure(r.U, u_turn.vertices, u_turn.targets);
+    EXPECT_EQ(e.volume, signed_volume(r.U, m.F)) << to_string(method);
+    EXPECT_EQ(e.edge_error, edge_length_error(m.V, r.U, unique_edges(m.F))) << to_string(method);
+    const FoldedEdges f = folded_edges(m.V, r.U, m.F);
+    EXPECT_EQ(e.folded.count, f.count) << to_string(method);
+    EXPECT_EQ(e.folded.first, f.first) << to_string(method);
+    folded_frames += e.folded.count > 1;
+  }
+  EXPECT_GT(folded_frames, 0);  // folds to count and order, not only none
+}
+
 TEST(FoldedEdges, TheReportCountsThemAndWarnsWhenABendFoldsTheSurface) {
   // The capsule's top turned 180 degrees into a U: LSE, which does not turn the surface's
   // detail, pinches the bend and folds it; a 90-degree turn folds nothing, nor does the

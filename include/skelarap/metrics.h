@@ -71,7 +71,10 @@ class DeformationMeter {
   std::vector<Edge> edges_;     ///< of positive rest length
   std::vector<double> length_;  ///< their rest lengths
   std::vector<Hinge> hinges_;   ///< by edge; those that can fold (rest angle below 90°, no face of zero area)
+  std::vector<int> corners_;    ///< the vertices that are corners of faces, ascending (the volume frame's box)
+  static constexpr int kHingeBlock = 4096;  ///< hinges per block of the parallel fold test
   FoldedEdges folded(const Eigen::MatrixX3d& deformed) const;
+  double volume(const Eigen::MatrixX3d& deformed) const;
 };
 
 }  // namespace skelarap
