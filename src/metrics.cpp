@@ -169,13 +169,19 @@ FoldedEdges DeformationMeter::folded(const Eigen::MatrixX3d& deformed) const {
   // In parallel blocks of hinges, each block's count and first folded hinge, combined in
   // block order: the figures of one pass in hinge order (integers: no rounding to differ).
   const int hinges = static_cast<int>(hinges_.size()), blocks = (hinges + kHingeBlock - 1) / kHingeBlock;
+  // Each face's normal once (a face is in up to three hinges).
+  const int faces = static_cast<int>(F_.rows());
+  std::vector<Eigen::Vector3d> normal(static_cast<size_t>(faces));
+  detail::parallel_for_blocks(faces, [&](int lo, int hi) {
+    for (int f = lo; f < hi; ++f) normal[static_cast<size_t>(f)] = face_normal(deformed, F_, f);
+  }, 4 * kHingeBlock, kHingeBlock);
   std::vector<std::pair<int, int>> partial(static_cast<size_t>(blocks), {0, -1});  // (count, first hinge)
   detail::parallel_for_blocks(blocks, [&](int b0, int b1) {
     for (int b = b0; b < b1; ++b) {
       auto& [count, first] = partial[static_cast<size_t>(b)];
       for (int k = b * kHingeBlock, end = std::min(hinges, k + kHingeBlock); k < end; ++k) {
         const Hinge& h = hinges_[static_cast<size_t>(k)];
-        if (folds(h.fold_cosine, face_normal(deformed, F_, h.f), face_normal(deformed, F_, h.g)) && count++ == 0) first = k;
+        if (folds(h.fold_cosine, normal[static_cast<size_t>(h.f)], normal[static_cast<size_t>(h.g)]) && count++ == 0) first = k;
       }
     }
   }, 2, 1);
@@ -195,17 +201,18 @@ DeformationErrors DeformationMeter::measure(const Eigen::MatrixX3d& deformed, co
   m.volume_rest = volume_rest_;
   m.handle_error = max_target_error(deformed, constrained, targets);
   // The volume and the edge lengths are one serial sum each (their rounding as
-  // signed_volume's and edge_length_error's); the hinges, in parallel blocks, run beside
-  // them. Below a few thousand hinges, starting a second thread costs more than it saves.
-  auto sums = [&] {
-    m.volume = volume(deformed);
-    m.edge_error = relative_length_rms(edges_, length_, deformed);
-  };
-  if (hinges_.size() < 4 * static_cast<size_t>(kHingeBlock)) {
-    sums();
-    m.folded = folded(deformed);
+  // signed_volume's and edge_length_error's), run as two tasks beside the fold test's
+  // parallel blocks. Below one block of hinges (about 1,400 vertices), starting the other
+  // threads costs more than it saves.
+  auto volume_sum = [&] { m.volume = volume(deformed); };
+  auto length_sum = [&] { m.edge_error = relative_length_rms(edges_, length_, deformed); };
+  auto fold_test = [&] { m.folded = folded(deformed); };
+  if (hinges_.size() < static_cast<size_t>(kHingeBlock)) {
+    volume_sum();
+    length_sum();
+    fold_test();
   } else {
-    tbb::parallel_invoke(sums, [&] { m.folded = folded(deformed); });
+    tbb::parallel_invoke(volume_sum, length_sum, fold_test);
   }
   m.volume_error = volume_error(m.volume_rest, m.volume);
   return m;

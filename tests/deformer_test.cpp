@@ -762,9 +762,9 @@ TEST(FoldedEdges, TheMeterGivesTheFiguresOfTheFunctionsToTheBitFrameAfterFrame) 
 }
 
 TEST(FoldedEdges, TheMetersParallelPassesGiveTheFunctionsFiguresToTheBit) {
-  // Above 4 blocks of hinges the meter tests them in parallel blocks beside the volume
-  // and edge sums, and takes the volume frame's box over the corner vertices: the same
-  // figures as the serial functions. A vertex on no face (far away) is in no box.
+  // From one block of hinges on, the meter tests them in parallel blocks beside the
+  // volume and edge sums, and takes the volume frame's box over the corner vertices: the
+  // same figures as the serial functions. A vertex on no face (far away) is in no box.
   Mesh m = make_capsule(1, 8, 64, 128);
   const Eigen::Index far = m.V.rows();
   m.V.conservativeResize(far + 1, 3);

@@ -2,9 +2,10 @@
 /// \file threads.h
 /// How many threads the library's parallel loops use: those of a Deformer's set-up
 /// (weights, ordering, factorization) and iterations (local step, right-hand side,
-/// two-part solve, volume constraint), and of the skeleton correlation. By default they
-/// use every core the process may run on. A program that runs several deformers side by
-/// side, or shares the machine, caps them with a ThreadLimit.
+/// two-part solve, volume constraint), of the skeleton correlation and of
+/// DeformationMeter::measure. By default they use every core the process may run on. A
+/// program that runs several deformers side by side, or shares the machine, caps them
+/// with a ThreadLimit.
 /// The results do not depend on the number of threads: the parallel sums are added in a
 /// fixed order (test `Threads.OneThreadGivesTheResultsOfAllToTheBit`).
 
