@@ -87,6 +87,10 @@ double volume_sum(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eigen::Matr
   }
   return sum;
 }
+
+double volume_in_units(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eigen::MatrixX3i& F, const VolumeFrame& frame) {
+  return volume_sum(V, F, frame) / 6.0 / frame.scale / frame.scale / frame.scale;
+}
 }  // namespace detail
 
 namespace {
@@ -115,8 +119,7 @@ double signed_volume(const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F, const
 
 double signed_volume(const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F) {
   detail::require_faces_in_range(F, V.rows(), "signed_volume");  // once (it took three passes over F)
-  const VolumeFrame frame = frame_of_corners(V, F);
-  return detail::volume_sum(V, F, frame) / 6.0 / frame.scale / frame.scale / frame.scale;  // each division exact (a power of two)
+  return detail::volume_in_units(V, F, frame_of_corners(V, F));
 }
 
 Eigen::MatrixX3d signed_volume_gradient(const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F) {

@@ -161,8 +161,7 @@ double DeformationMeter::volume(const Eigen::MatrixX3d& deformed) const {
     lo = lo.cwiseMin(deformed.row(v));
     hi = hi.cwiseMax(deformed.row(v));
   }
-  const VolumeFrame frame = detail::frame_of_box(lo, hi);
-  return detail::volume_sum(deformed, F_, frame) / 6.0 / frame.scale / frame.scale / frame.scale;
+  return detail::volume_in_units(deformed, F_, detail::frame_of_box(lo, hi));
 }
 
 FoldedEdges DeformationMeter::folded(const Eigen::MatrixX3d& deformed) const {

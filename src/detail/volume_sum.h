@@ -16,4 +16,9 @@ VolumeFrame frame_of_box(const Eigen::RowVector3d& lo, const Eigen::RowVector3d&
 /// signed volume there). F's indices must be rows of V.
 double volume_sum(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eigen::MatrixX3i& F, const VolumeFrame& frame);
 
+/// The signed volume in V's units, summed in `frame`: volume_sum / 6, then divided by
+/// the frame's scale three times (each division exact: a power of two), as
+/// signed_volume(V, F) returns it.
+double volume_in_units(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eigen::MatrixX3i& F, const VolumeFrame& frame);
+
 }  // namespace skelarap::detail
