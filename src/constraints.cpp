@@ -74,6 +74,11 @@ Selection parse_selection(const JsonReader& r) {
       if (!value.is_array()) sub.fail("must be an array of vertex indices");
       for (size_t k = 0; k < value.size(); ++k) {
         const auto& v = value[k];
+        // true/false: a mask of all vertices where the indices were meant (numpy's V[:, 2] > 8).
+        if (v.is_boolean())
+          sub.fail("element " + std::to_string(k) + " is " + v.dump() +
+                   ", not an integer vertex index: a mask of the vertices? give the indices of its true entries "
+                   "(in Python, np.flatnonzero(mask))");
         if (!v.is_number_integer())
           sub.fail("element " + std::to_string(k) + " is not an integer vertex index" + detail::whole_float_hint(v));
         // Compared as JSON holds it: an unsigned value above INT64_MAX reads as a negative long long.

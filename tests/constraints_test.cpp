@@ -154,6 +154,9 @@ TEST(Constraints, BadInputNamesTheGroup) {
   // A float with no fraction (Python's json.dumps of a float array) says how to write it.
   EXPECT_THAT(error_of(R"({"groups":[{"name":"g","select":{"vertices":[0, 3.0]}}]})", V),
               HasSubstr("element 1 is not an integer vertex index (3.0 is written as a fraction: write 3)"));
+  // A mask (Python's json.dumps of a boolean array) is named as one.
+  EXPECT_THAT(error_of(R"({"groups":[{"name":"g","select":{"vertices":[false, true]}}]})", V),
+              HasSubstr("select.vertices: element 0 is false, not an integer vertex index: a mask of the vertices?"));
   EXPECT_THAT(error_of(R"({"groups":[{"name":"g","select":{"box":{"min":[0,0],"max":[1,1,1]}}}]})", V),
               HasSubstr("select.box.min"));
   EXPECT_THAT(error_of(R"({"groups":[{"name":"g","select":{"cone":{}}}]})", V), HasSubstr("unknown selector"));

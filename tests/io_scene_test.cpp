@@ -338,7 +338,11 @@ TEST_F(SceneIoTest, FbxAndX3dRefuseAMeshTooSmallForTheirSixDecimals) {
     EXPECT_NE(message.find("cannot write " + path.string() + ": " + format + ": rounded to 6 decimal places, "),
               std::string::npos) << message;
     EXPECT_NE(message.find("triangles lose their shape"), std::string::npos) << message;
-    EXPECT_NE(message.find("GLB, glTF and COLLADA keep single precision"), std::string::npos) << message;
+    // The formats it points to: COLLADA writes the mesh (below); GLB and glTF hold floats
+    // but join its vertices, as the message says (GltfRefusesVerticesItsExporterWouldJoin).
+    EXPECT_NE(message.find("COLLADA keeps single precision at any size, GLB and glTF too but their writer joins "
+                           "vertices closer than 1e-5"),
+              std::string::npos) << message;
     EXPECT_TRUE(folder_entries().empty());
     // At 1e-2 the same capsule keeps its shape, to the 6 decimals written.
     const Mesh small{capsule.V * 1e-2, capsule.F};
@@ -350,6 +354,7 @@ TEST_F(SceneIoTest, FbxAndX3dRefuseAMeshTooSmallForTheirSixDecimals) {
     EXPECT_TRUE(diagnose_mesh(again.mesh).problems.empty());
     fs::remove(written);
   }
+  EXPECT_NE(message_of([&] { write_mesh(dir_ / "tiny.glb", tiny); }).find("closer than 1e-05"), std::string::npos);
   const fs::path dae = dir_ / "tiny.dae";
   ASSERT_NO_THROW(write_mesh(dae, tiny));
   const MeshFile again = read_mesh(dae);

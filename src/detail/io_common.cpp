@@ -386,8 +386,8 @@ void require_single_precision(const std::string& format, const Polygons& polygon
   if (stored_as == StoredCoordinates::float32_six_decimals)
     require_shape(stored.unaryExpr(&printed_with_six_decimals), "6 decimal places",
                   "the mesh is too small for steps of 1e-6 (" + format + " is written with 6 decimal places, assimp's " +
-                      format + " writer; GLB, glTF and COLLADA keep single precision at any size, OBJ, OFF and PLY "
-                      "double precision)");
+                      format + " writer; COLLADA keeps single precision at any size, GLB and glTF too but their "
+                      "writer joins vertices closer than 1e-5, OBJ, OFF and PLY keep double precision)");
 }
 
 }  // namespace skelarap::detail

@@ -966,6 +966,11 @@ class ConstraintsInCode(TestCase):
         self.assertRaisesWith(sk.InvalidInput, "top", sk.ConstraintSet,
                               {"groups": [{"name": "top", "select": {"vertices": top}, "translate": [1, 2]}]})
         self.assertRaisesWith(TypeError, "is not a JSON value", sk.ConstraintSet, {"groups": [{"select": {"vertices": {1, 2}}}]})
+        # A boolean mask where the indices were meant: named, with the way to its indices.
+        self.assertRaisesWith(sk.InvalidInput, 'group "top".select.vertices: element 0 is false', sk.ConstraintSet,
+                              {"groups": [{"name": "top", "select": {"vertices": V[:, 2] > 8}}]})
+        self.assertRaisesWith(sk.InvalidInput, "np.flatnonzero(mask)", sk.ConstraintSet,
+                              {"groups": [{"name": "top", "select": {"vertices": V[:, 2] > 8}}]})
 
 
 class Example(unittest.TestCase):
