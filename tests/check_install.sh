@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Installs the build tree into a temporary prefix, then configures, builds and runs
-# examples/consumer against it with find_package(skelarap); with a Python interpreter
+# examples/consumer (its three programs, and drag on bad input) against it with
+# find_package(skelarap); with a Python interpreter
 # as the third argument, also imports the installed Python module and bends a capsule.
 set -euo pipefail
 build_dir=$1
@@ -14,6 +15,13 @@ test -f "$work/prefix/include/skelarap/deformer.h"
 cmake -S "$source_dir/examples/consumer" -B "$work/build" -DCMAKE_PREFIX_PATH="$work/prefix" -DCMAKE_BUILD_TYPE=Release > "$work/configure.log"
 cmake --build "$work/build" -j2 > "$work/build.log"
 "$work/build/bend_capsule"
+"$work/build/three_methods"
+"$work/build/drag" "$work/bent.obj"
+test -s "$work/bent.obj"
+# Bad input gets the library's message and exit 1, and no output.
+if "$work/build/drag" "$source_dir/README.md" "$work/none.json" "$work/bad.obj" 2> "$work/drag.err"; then exit 1; fi
+grep -q "error: " "$work/drag.err"
+test ! -e "$work/bad.obj"
 if [ -n "$python" ]; then
   module=$(compgen -G "$work/prefix/lib/python3*/dist-packages/skelarap*.so" | head -1)
   test -n "$module"
