@@ -118,8 +118,9 @@ struct DeformOptions {
   /// alone (a fan holds about c/2 times the energy of the surface strip of length t
   /// around it). The default 8 keeps the weights of the 4,034-vertex capsule (t/r =
   /// 0.14) and stops the 70,802-vertex one (t/r = 0.034) from being 4x stiffer: there
-  /// skeleton-ARAP lost 22.6% of the volume after 3 iterations and 19.0% after 10
-  /// without it (plain ARAP: 12.9%, 11.5%), 15.6% and 10.6% with it (docs/results.md).
+  /// skeleton-ARAP loses 19.1% of the volume after 3 iterations and 8.6% after 10
+  /// without it (plain ARAP: 12.9%, 11.4%), 6.8% and 5.4% with it (`skelarap deform`,
+  /// session 40; the fans' stiffness is what slows the first iterations).
   double fan_normalization = 8;
   /// Axis edges (beyond the paper, two-way only): skeleton points that are neighbours
   /// along the skeleton (SkeletonEdges::axis_edges: consecutive points of a bone, and
@@ -138,13 +139,13 @@ struct DeformOptions {
   /// than 45° (a leg leaving the body: limbs of different stretch meet there). Without
   /// it the energy keeps every length, so a bend that shortens the axis (a translated
   /// handle forcing an S-shaped trunk, the inside of a bend) loses volume in
-  /// proportion: on the 4,034-vertex capsule bend the default loses 3.9% after 100
-  /// iterations instead of 6.7% with ν = 0 (plain ARAP 16.6%), the cactus 0.8% instead
+  /// proportion: on the 4,034-vertex capsule bend the default loses 3.7% after 100
+  /// iterations instead of 6.8% with ν = 0 (plain ARAP 15.1%), the cactus 0.8% instead
   /// of 2.2% (ARAP 2.8%), at the same surface edge error (docs/results.md). The
   /// scales are a lagged term: set from the current skeleton points every fan_refresh
   /// iterations, from the first iteration on (a solve from the initial guess sets them
-  /// from the initial guess's skeleton; the capsule bend then loses 3.4% after 3
-  /// iterations instead of fixed fans' 12.9%); each refresh costs a pass over the fan
+  /// from the initial guess's skeleton; the capsule bend then loses 1.9% after 3
+  /// iterations instead of fixed fans' 12.8%); each refresh costs a pass over the fan
   /// edges. Every iteration (the default) converged best with Anderson acceleration.
   double poisson_ratio = 0.5;
   int fan_refresh = 1;
