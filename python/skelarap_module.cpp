@@ -247,14 +247,17 @@ DeformOptions method_options(const std::string& method, const std::string& weigh
   "  spacing: skeleton point spacing (0: spacing_factor x the mean surface edge length)\n"                        \
   "  spacing_factor: skeleton point spacing as F x the mean surface edge length (1 keeps the most volume;\n"      \
   "      4: less time per iteration and less volume kept, see the sweep of docs/results.md)\n"               \
-  "  rays: rays per skeleton point, 3 to 4096\n"
+  "  rays: rays per skeleton point, 3 to 4096\n"                                                                  \
+  "  joint_points: a skeleton point on each shared joint, joined to the junction's surface in every\n"        \
+  "      direction (off by default; the README's Joint points)\n"
 
 // SkeletonOptions from the correlation's keywords (deform(), correlate_skeleton()).
-SkeletonOptions skeleton_options(double spacing, int rays, double spacing_factor) {
+SkeletonOptions skeleton_options(double spacing, int rays, double spacing_factor, bool joint_points) {
   SkeletonOptions o;
   o.spacing = spacing;
   o.rays = rays;
   o.spacing_factor = spacing_factor;
+  o.joint_points = joint_points;
   return o;
 }
 
@@ -275,6 +278,7 @@ std::vector<std::string> unused_keyword_warnings(const DeformOptions& o, const S
   check(!skeleton, sk.spacing != dk.spacing, "spacing", no_skeleton);
   check(!skeleton, sk.spacing_factor != dk.spacing_factor, "spacing_factor", no_skeleton);
   check(!skeleton, sk.rays != dk.rays, "rays", no_skeleton);
+  check(!skeleton, sk.joint_points != dk.joint_points, "joint_points", no_skeleton);
   check(!skeleton, o.coupling != d.coupling, "coupling", no_skeleton);
   check(!skeleton, o.skeleton_weight != d.skeleton_weight, "skeleton_weight", no_skeleton);
   check(!skeleton, o.fan_normalization != d.fan_normalization, "fan_normalization", no_skeleton);
@@ -813,12 +817,12 @@ PYBIND11_MODULE(skelarap, m) {
                plural(s.edges.size(), "edge") + ", spacing " + figure(s.spacing) +
                (s.dropped_points ? ", " + std::to_string(s.dropped_points) + " dropped" : "") + ">";
       });
-  m.def("correlate_skeleton", [](Mesh mesh, Skeleton skeleton, double spacing, int rays, double spacing_factor) {
-    const SkeletonOptions o = skeleton_options(spacing, rays, spacing_factor);
+  m.def("correlate_skeleton", [](Mesh mesh, Skeleton skeleton, double spacing, int rays, double spacing_factor, bool joint_points) {
+    const SkeletonOptions o = skeleton_options(spacing, rays, spacing_factor, joint_points);
     py::gil_scoped_release release;
     return correlate_skeleton(mesh, skeleton, o);
   }, py::arg("mesh"), py::arg("skeleton"), py::arg("spacing") = SkeletonOptions{}.spacing, py::arg("rays") = SkeletonOptions{}.rays,
-        py::arg("spacing_factor") = SkeletonOptions{}.spacing_factor,
+        py::arg("spacing_factor") = SkeletonOptions{}.spacing_factor, py::arg("joint_points") = SkeletonOptions{}.joint_points,
         "Samples skeleton points along the bones and joins each to the surface by ray casting: the SkeletonEdges\n"
         "of Deformer(mesh, edges, method=\"skeleton-arap\").\n" SKELARAP_SKELETON_ARGS_DOC);
 
@@ -984,7 +988,7 @@ PYBIND11_MODULE(skelarap, m) {
            "The report as a dict, the JSON object `skelarap deform --report` writes.");
 
   m.def("deform", [](const py::object& mesh_or_file, const py::object& constraints, const py::object& skeleton, int iterations, double tolerance,
-                     int anderson, double spacing, int rays, double spacing_factor, const std::string& method, const std::string& weights,
+                     int anderson, double spacing, int rays, double spacing_factor, bool joint_points, const std::string& method, const std::string& weights,
                      const std::string& global_step, double constraint_weight, const std::string& coupling, double skeleton_weight,
                      double fan_normalization, double axis_weight, double poisson_ratio, int fan_refresh, double knot_spacing,
                      const std::string& volume, double volume_scale, int volume_refresh,
@@ -1021,7 +1025,7 @@ PYBIND11_MODULE(skelarap, m) {
                " is not used: only method=\"skeleton-arap\" uses a skeleton";
       s.reset(), skeleton_spec.clear();  // not read, as the CLI does not read its -s file
     }
-    const SkeletonOptions so_skeleton = skeleton_options(spacing, rays, spacing_factor);
+    const SkeletonOptions so_skeleton = skeleton_options(spacing, rays, spacing_factor, joint_points);
     // skeleton="auto" stops on Ctrl-C; `progress` is the iterations' (iteration, energy).
     const SkeletonExtractionOptions flow_options =
         extraction_options(SkeletonExtractionOptions{}.simplify, SkeletonExtractionOptions{}.prune, py::none());
@@ -1042,7 +1046,8 @@ PYBIND11_MODULE(skelarap, m) {
   }, py::arg("mesh"), py::arg("constraints"), py::arg("skeleton") = py::none(), py::arg("iterations") = SolveOptions{}.iterations,
         py::arg("tolerance") = SolveOptions{}.tolerance, py::arg("anderson") = SolveOptions{}.anderson_window,
         py::arg("spacing") = SkeletonOptions{}.spacing, py::arg("rays") = SkeletonOptions{}.rays,
-        py::arg("spacing_factor") = SkeletonOptions{}.spacing_factor, SKELARAP_METHOD_ARGS, py::arg("progress") = py::none(),
+        py::arg("spacing_factor") = SkeletonOptions{}.spacing_factor, py::arg("joint_points") = SkeletonOptions{}.joint_points,
+        SKELARAP_METHOD_ARGS, py::arg("progress") = py::none(),
         py::arg("steps") = DeformSteps{}.count,
         "One deformation, as `skelarap deform` runs it; returns a DeformResult (U, errors, report()).\n"
         "  mesh: the rest shape, a Mesh or the MeshFile of read_mesh() (whose rig serves bone selectors)\n"

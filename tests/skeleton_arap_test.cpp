@@ -705,3 +705,27 @@ TEST(SkeletonArap, TheSolvesTwoPartsAreEvenOnTheLargestProtocolCapsule) {
         << parts[0] << " : " << parts[1] << " (top " << parts[2] << ")";
   }
 }
+
+TEST(SkeletonArap, TheSolveRunsOnTwoThreadsOnTheArmadilloWithJointPoints) {
+  // data/armadillo.skeleton.json is what `skelarap extract-skeleton` gives for the
+  // armadillo. Its free graph with the knots and joint points is disconnected, and the
+  // smaller components joined the side METIS had numbered 1: they sat between the two
+  // sides' trees, the factor was no longer postordered, and the solve ran on one thread
+  // (1.49x ARAP's iteration instead of 1.10-1.17x). The other components now join side 0.
+  // The solve waits for its larger part: METIS's first separator left 20,146 : 14,101
+  // nodes, and the tighter second one (0.4% off) was refused for being 1.54x larger (142
+  // nodes against 92), which left the parts 0.73 : 1. A second separator up to twice the
+  // first is now taken: parts 0.89 : 1.
+  SKELARAP_SHARED_MESH(m, "meshes/armadillo.obj");
+  const std::filesystem::path data = std::filesystem::path(SKELARAP_SOURCE_DIR) / "data";
+  const ResolvedConstraints c = resolve_constraints(read_constraints(data / "armadillo_hands.constraints.json"), m.V);
+  SkeletonOptions with_joints;
+  with_joints.joint_points = true;
+  const SkeletonEdges edges = correlate_skeleton(m, read_skeleton(data / "armadillo.skeleton.json"), with_joints);
+  ASSERT_GT(edges.joint_point_count, 0);
+  Deformer skeleton(m, skeleton_options(), &edges);
+  skeleton.set_constraints(c.vertices);
+  EXPECT_EQ(skeleton.solve_parts(), 2);
+  const std::array<long, 3> parts = skeleton.solve_part_entries();
+  EXPECT_GT(std::min(parts[0], parts[1]), 0.85 * std::max(parts[0], parts[1]));
+}

@@ -183,10 +183,13 @@ long separator_size(const std::vector<idx_t>& part) { return std::count(part.beg
 // vertices, got a top split of 10% : 90%, too uneven for the parallel solve).
 // METIS lets a separator's larger side be up to 1.2x the mean. The parallel solve
 // waits for its larger part, so a split more than 2% off is tried again with a bound
-// of 1.03x, and the new one kept when it is more even and its separator at most a
-// quarter larger: the 70,802-vertex capsule's skeleton-ARAP graph got sides of
+// of 1.03x, and the new one kept when it is more even and its separator at most twice
+// as large: the 70,802-vertex capsule's skeleton-ARAP graph got sides of
 // 23,608 : 27,009 nodes, whose larger part of the solve had 10% more factor entries
-// than ARAP's; the second try gave 25,408 : 25,208 (docs/performance.md).
+// than ARAP's; the second try gave 25,408 : 25,208 (docs/performance.md). The
+// separator is solved serially after both parts, but it is a few hundred nodes: on the
+// armadillo's skeleton graph the second try's 142 nodes against 92 took the parts from
+// 0.73 : 1 to 0.89 : 1 (at most a quarter larger, the bound until session 40, refused it).
 bool top_separator(Adjacency& g, std::vector<idx_t>& part) {
   const int n = static_cast<int>(g.xadj.size()) - 1;
   std::vector<idx_t> component;
@@ -201,11 +204,18 @@ bool top_separator(Adjacency& g, std::vector<idx_t>& part) {
   constexpr idx_t kTighterUfactor = 30;
   const double imbalance = side_imbalance(sub_part);
   if (imbalance > kRetryImbalance && metis_vertex_separator(h, kTighterUfactor, tighter) &&
-      side_imbalance(tighter) < imbalance && 4 * separator_size(tighter) <= 5 * separator_size(sub_part))
+      side_imbalance(tighter) < imbalance && separator_size(tighter) <= 2 * separator_size(sub_part))
     sub_part = std::move(tighter);
   if (split_component) {
-    const idx_t smaller = std::count(sub_part.begin(), sub_part.end(), 0) <= std::count(sub_part.begin(), sub_part.end(), 1) ? 0 : 1;
-    part.assign(n, smaller);
+    // The other components join the smaller side, as side 0: ordered first, their trees
+    // then come before the largest component's in the elimination tree, which keeps the
+    // separator's subtree contiguous (postordered) for the parallel solve's split. In
+    // side 1 they sat between the two sides' trees, and the solve ran serial
+    // (skeleton-ARAP with joint points on the armadillo: 1.49x ARAP's iteration).
+    if (std::count(sub_part.begin(), sub_part.end(), 0) > std::count(sub_part.begin(), sub_part.end(), 1))
+      for (idx_t& p : sub_part)
+        if (p < 2) p = 1 - p;
+    part.assign(n, 0);
     for (size_t k = 0; k < sub.global.size(); ++k) part[sub.global[k]] = sub_part[k];
   } else {
     part = std::move(sub_part);

@@ -371,6 +371,23 @@ class Correlation(unittest.TestCase):
         s = sk.correlate_skeleton(cactus, sk.cactus_skeleton())
         self.assertEqual(len(s.point_bone), s.points.shape[0])
         self.assertGreater(len(set(s.point_bone)), 2)  # points on the trunk and on both arms
+        # Joint points (off by default): one point on each shared joint (the arms' roots and
+        # elbows), with edges in every direction, the bones' points unchanged; deform() takes
+        # the same keyword.
+        self.assertTrue(all(j == -1 for j in s.point_joint))
+        with_joints = sk.correlate_skeleton(cactus, sk.cactus_skeleton(), joint_points=True)
+        joints = [j for j in with_joints.point_joint if j >= 0]
+        self.assertEqual(len(joints), len(set(joints)))
+        self.assertGreaterEqual(len(joints), 2)
+        self.assertEqual(with_joints.points.shape[0], s.points.shape[0] + len(joints))
+        self.assertGreater(len(with_joints.edges), len(s.edges))
+        base = {"name": "base", "select": {"box": {"min": [-9, -9, -9], "max": [9, 9, 0]}}}
+        bend = sk.ConstraintSet({"groups": [base, {"name": "top", "select": {"box": {"min": [-9, -9, 8], "max": [9, 9, 9]}},
+                                                  "translate": [2, 0, -1]}]})
+        r = sk.deform(cactus, bend, method="skeleton-arap", skeleton=sk.cactus_skeleton(), joint_points=True, iterations=3)
+        self.assertEqual(r.report()["joint_points"], len(joints))
+        self.assertEqual(sk.deform(cactus, bend, method="skeleton-arap", skeleton=sk.cactus_skeleton(),
+                                   iterations=3).report()["joint_points"], 0)
 
 
 class Files(TestCase):
