@@ -709,9 +709,10 @@ TEST(SkeletonArap, TheSolvesTwoPartsAreEvenOnTheLargestProtocolCapsule) {
 TEST(SkeletonArap, TheSolveRunsOnTwoThreadsOnTheArmadilloWithJointPoints) {
   // data/armadillo.skeleton.json is what `skelarap extract-skeleton` gives for the
   // armadillo. Its free graph with the knots and joint points is disconnected, and the
-  // smaller components joined the side METIS had numbered 1: they sat between the two
+  // components other than the largest joined the smaller side, which METIS had numbered
+  // 1: they sat between the two
   // sides' trees, the factor was no longer postordered, and the solve ran on one thread
-  // (1.49x ARAP's iteration instead of 1.10-1.17x). The other components now join side 0.
+  // (1.42-1.49x ARAP's iteration instead of 1.09-1.11x). The other components now join side 0.
   // The solve waits for its larger part: METIS's first separator left 20,146 : 14,101
   // nodes, and the tighter second one (0.4% off) was refused for being 1.54x larger (142
   // nodes against 92), which left the parts 0.73 : 1. A second separator up to twice the

@@ -189,7 +189,7 @@ long separator_size(const std::vector<idx_t>& part) { return std::count(part.beg
 // than ARAP's; the second try gave 25,408 : 25,208 (docs/performance.md). The
 // separator is solved serially after both parts, but it is a few hundred nodes: on the
 // armadillo's skeleton graph the second try's 142 nodes against 92 took the parts from
-// 0.73 : 1 to 0.89 : 1 (at most a quarter larger, the bound until session 40, refused it).
+// 0.73 : 1 to 0.87 : 1 (at most a quarter larger, the bound until session 40, refused it).
 bool top_separator(Adjacency& g, std::vector<idx_t>& part) {
   const int n = static_cast<int>(g.xadj.size()) - 1;
   std::vector<idx_t> component;
@@ -211,7 +211,7 @@ bool top_separator(Adjacency& g, std::vector<idx_t>& part) {
     // then come before the largest component's in the elimination tree, which keeps the
     // separator's subtree contiguous (postordered) for the parallel solve's split. In
     // side 1 they sat between the two sides' trees, and the solve ran serial
-    // (skeleton-ARAP with joint points on the armadillo: 1.49x ARAP's iteration).
+    // (skeleton-ARAP with joint points on the armadillo: 1.42-1.49x ARAP's iteration).
     if (std::count(sub_part.begin(), sub_part.end(), 0) > std::count(sub_part.begin(), sub_part.end(), 1))
       for (idx_t& p : sub_part)
         if (p < 2) p = 1 - p;
