@@ -228,7 +228,7 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->check(CLI::Range(0, 4096));
   CLI11_PARSE(app, argc, argv);
-  const auto thread_limit = threads > 0 ? std::make_unique<skelarap::ThreadLimit>(threads) : nullptr;
+  const auto thread_limit = skelarap::thread_limit_unless_zero(threads);
   std::sort(checkpoints.begin(), checkpoints.end());
   checkpoints.erase(std::unique(checkpoints.begin(), checkpoints.end()), checkpoints.end());
   if (checkpoints.empty() || checkpoints.front() < 1) {

@@ -800,7 +800,7 @@ static int run_bench(int argc, char** argv) {
       ->capture_default_str()
       ->check(CLI::Range(0, 4096));
   CLI11_PARSE(app, argc, argv);
-  const auto thread_limit = threads > 0 ? std::make_unique<ThreadLimit>(threads) : nullptr;
+  const auto thread_limit = thread_limit_unless_zero(threads);
   if (soak_frames > 0) return run_soak(shared, soak_frames);
   if (drags > 0) return run_drags(shared, drags);
   if (!experiments.empty()) {

@@ -623,7 +623,7 @@ PYBIND11_MODULE(skelarap, m) {
     static std::unique_ptr<ThreadLimit> limit;
     if (count < 0) throw InvalidInput("set_max_threads: must be an integer >= 0 (0: every core), got " + std::to_string(count));
     limit.reset();
-    if (count > 0) limit = std::make_unique<ThreadLimit>(count);
+    limit = thread_limit_unless_zero(count);
   }, py::arg("count"),
         "Caps the library's worker threads at count for the whole process (1: every loop on the calling thread;\n"
         "0: every core again, the default). The results do not depend on it. oneTBB reads no environment variable\n"

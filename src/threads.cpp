@@ -28,4 +28,9 @@ ThreadLimit::ThreadLimit(int count) {
 
 ThreadLimit::~ThreadLimit() = default;
 
+std::unique_ptr<ThreadLimit> thread_limit_unless_zero(int count) {
+  if (count < 0) throw InvalidInput("thread limit: must be an integer >= 0 (0: every core), got " + std::to_string(count));
+  return count > 0 ? std::make_unique<ThreadLimit>(count) : nullptr;
+}
+
 }  // namespace skelarap

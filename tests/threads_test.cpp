@@ -71,6 +71,15 @@ TEST(Threads, ALimitCapsTheLoopsWhileItLivesAndTheSmallestHolds) {
   }
   EXPECT_THROW(ThreadLimit(0), InvalidInput);
   EXPECT_THROW(ThreadLimit(-1), InvalidInput);
+  // The `--threads N` rule: 0 is no cap, N a cap while it lives.
+  EXPECT_EQ(thread_limit_unless_zero(0), nullptr);
+  {
+    const auto one = thread_limit_unless_zero(1);
+    ASSERT_NE(one, nullptr);
+    EXPECT_EQ(max_threads(), 1);
+  }
+  EXPECT_EQ(max_threads(), all);
+  EXPECT_THROW(thread_limit_unless_zero(-1), InvalidInput);
 }
 
 TEST(Threads, OneThreadGivesTheResultsOfAllToTheBit) {

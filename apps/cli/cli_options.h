@@ -78,7 +78,7 @@ struct ThreadsFlag {
         ->check(number_in(0, 4096, false, true, "an integer from 0 to 4096"));
   }
   /// The cap, in force while the returned object lives (none for 0).
-  std::unique_ptr<ThreadLimit> limit() const { return threads > 0 ? std::make_unique<ThreadLimit>(threads) : nullptr; }
+  std::unique_ptr<ThreadLimit> limit() const { return thread_limit_unless_zero(threads); }
 };
 
 /// --spacing, --spacing-factor and --rays: how skeleton points are sampled and joined to

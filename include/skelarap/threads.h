@@ -34,4 +34,9 @@ class ThreadLimit {
   std::unique_ptr<Impl> impl_;
 };
 
+/// A ThreadLimit of `count`, or none for 0 (every core): the rule of the CLI's and the
+/// benches' `--threads N` and of Python's set_max_threads. Throws InvalidInput for a
+/// negative count.
+std::unique_ptr<ThreadLimit> thread_limit_unless_zero(int count);
+
 }  // namespace skelarap
