@@ -275,6 +275,44 @@ TEST(FusedSolve, SplitsAGridWithIsolatedNodes) {
   }
 }
 
+TEST(FusedSolve, SplitsDisconnectedGraphsInAnyNumbering) {
+  // A large grid with small grids and isolated nodes beside it (skeleton-ARAP's graph
+  // with joint points is like this), the nodes numbered at random: the largest component
+  // is separated, the others join side 0, and the solve still runs on two even threads.
+  // (With the others on side 1 the separator's subtree was not contiguous and the solve
+  // fell back to one thread: the armadillo in session 40. Random numberings make METIS
+  // number the smaller side 1 on some seeds, which the plain grids never did.)
+  if (!SparseCholesky::backend().starts_with("cholmod")) GTEST_SKIP() << "the split ordering needs CHOLMOD with METIS";
+  for (unsigned seed = 0; seed < 12; ++seed) {
+    std::mt19937 rng(seed);
+    std::uniform_int_distribution<int> side(90, 130), small(1, 8), count(1, 4);
+    const int nx = side(rng), ny = side(rng);
+    Edges e = grid(nx, ny);
+    int n = nx * ny;
+    for (int c = count(rng); c > 0; --c) {  // small grids, single nodes among them
+      const int sx = small(rng), sy = small(rng);
+      for (auto [a, b] : grid(sx, sy)) e.emplace_back(n + a, n + b);
+      n += sx * sy;
+    }
+    std::vector<int> label(n);
+    std::iota(label.begin(), label.end(), 0);
+    std::shuffle(label.begin(), label.end(), rng);
+    for (auto& [a, b] : e) a = label[a], b = label[b];
+    const auto A = laplacian(n, e, rng);
+    SparseCholesky c;
+    c.factor(A);
+    ASSERT_EQ(c.parallel_parts(), 2) << "seed " << seed;
+    const auto parts = c.part_entries();
+    EXPECT_GT(static_cast<double>(std::min(parts[0], parts[1])), 0.8 * static_cast<double>(std::max(parts[0], parts[1])))
+        << "seed " << seed << ": parts " << parts[0] << " : " << parts[1];
+    const Eigen::MatrixX3d B = random_rhs(n, rng);
+    Eigen::MatrixX3d X, R;
+    c.solve(B, X);
+    c.solve_reference(B, R);
+    EXPECT_LT(relative_error(X, R), 1e-12) << "seed " << seed;
+  }
+}
+
 TEST(FusedSolve, MappedSolveGathersAddsScattersAndPacks) {
   // solve_mapped reads rows `map` of a larger B, adds the constant, solves, and writes
   // rows `map` of a larger X, leaving its other rows alone: the same as gathering,
