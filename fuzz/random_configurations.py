@@ -10,6 +10,8 @@ Two kinds of runs, alternating:
   other half of it moved by a random rotation and translation;
 - editor: one Deformer, its constraint set changed now and then, warm-started frames of
   0-3 iterations with the targets moved at random.
+On the shape large enough for the two-thread solve, each run is repeated on one thread
+and must give the same result bit for bit.
 Prints each failure, the library's refusals by kind, and a final count; exit status 1
 when there was a failure (a crash ends the run with its signal). Session 23: seeds 1-4,
 3,300 runs, all solved, no failure; on the build before (1fc2a25), seed 1 ended in a
@@ -28,8 +30,8 @@ runs = int(sys.argv[2]) if len(sys.argv) > 2 else 200
 rng = random.Random(seed)
 
 
-def two_components():
-    a, b = sk.make_capsule(1, 8, 12, 20), sk.make_icosphere(0.3, 1)
+def two_components(segments=12, rings=20):
+    a, b = sk.make_capsule(1, 8, segments, rings), sk.make_icosphere(0.3, 1)
     V = np.vstack([a.V, b.V + [0, 2, 4]])
     return sk.Mesh(V, np.vstack([a.F, b.F + len(a.V)]))
 
@@ -39,7 +41,11 @@ SHAPES = [
     (sk.make_cactus(6), sk.cactus_skeleton()),
     (sk.make_icosphere(1, 2), sk.Skeleton([[0, 0, -0.5], [0, 0, 0.5]], [[0, 1]])),
     (two_components(), sk.capsule_skeleton(8)),
+    # Above the 2,000 nodes from which the solve is split over two threads at a top
+    # separator, with another component beside the largest (sparse_cholesky.cpp).
+    (two_components(32, 64), sk.capsule_skeleton(8)),
 ]
+SPLIT_NODES = 2000
 
 
 def constraint_set(V):
@@ -117,11 +123,25 @@ refused = {}  # the library's errors, by their first words
 for run in range(runs):
     mesh, skeleton = rng.choice(SHAPES)
     kind = one_shot if run % 2 == 0 else editor
+    state = rng.getstate()
     try:
         U, o = kind(mesh, skeleton)
         if not np.isfinite(U).all():
             failures += 1
             print(f"run {run} ({kind.__name__}): non-finite result with {o}")
+        elif len(mesh.V) > SPLIT_NODES:
+            # The same run on one thread: the two-part solve and the parallel loops must
+            # give the same result bit for bit (their work is split, not reordered).
+            rng.setstate(state)
+            sk.set_max_threads(1)
+            try:
+                U1, _ = kind(mesh, skeleton)
+            finally:
+                sk.set_max_threads(0)
+            if not np.array_equal(U, U1):
+                failures += 1
+                print(f"run {run} ({kind.__name__}): one thread gave another result "
+                      f"(max difference {np.abs(U - U1).max():.3g}) with {o}")
     except sk.Error as e:  # the library's own errors are answers, not failures: counted
         key = " ".join(str(e).split()[:6])
         refused[key] = refused.get(key, 0) + 1

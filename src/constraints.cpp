@@ -47,7 +47,8 @@ namespace {
 void check_keys(const JsonReader& r, std::initializer_list<const char*> known) {
   if (!r.value().is_object()) r.fail("expected an object");
   for (const auto& item : r.value().items())
-    if (std::none_of(known.begin(), known.end(), [&](const char* k) { return item.key() == k; })) {
+    if (!detail::is_comment(r, item.key()) &&
+        std::none_of(known.begin(), known.end(), [&](const char* k) { return item.key() == k; })) {
       std::string expected;
       for (const char* k : known) expected += (expected.empty() ? "" : ", ") + std::string(k);
       r.fail("unknown key \"" + item.key() + "\" (expected " + expected + ")");
@@ -58,6 +59,7 @@ Selection parse_selection(const JsonReader& r) {
   Selection s;
   bool any = false;
   for (const auto& [key, value] : r.value().items()) {
+    if (detail::is_comment(r, key)) continue;
     const JsonReader sub = r.at(key);
     if (key == "box") {
       check_keys(sub, {"min", "max"});
@@ -97,7 +99,7 @@ Selection parse_selection(const JsonReader& r) {
           bone.bone = b.value().get<std::string>();
         } else if (b.value().is_object()) {
           for (const auto& item : b.value().items())
-            if (item.key() != "name" && item.key() != "min_weight")
+            if (item.key() != "name" && item.key() != "min_weight" && !detail::is_comment(b, item.key()))
               b.fail("unknown key \"" + item.key() + "\" (expected name, min_weight)");
           bone.bone = b.string("name");
           if (b.value().contains("min_weight")) bone.min_weight = b.number("min_weight");

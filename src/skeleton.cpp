@@ -90,7 +90,7 @@ Skeleton parse_skeleton(const std::string& json_text, const std::string& what) {
   const json& joints = array_member(doc, "joints", what);
   const json& bones = array_member(doc, "bones", what);
   for (const auto& item : doc.items())  // a typo ("bone_radius", "Joints") is not ignored silently
-    if (item.key() != "joints" && item.key() != "bones")
+    if (item.key() != "joints" && item.key() != "bones" && !detail::is_comment(detail::JsonReader(doc, what), item.key()))
       fail(what, "unknown key \"" + item.key() + "\" (expected joints, bones)");
 
   Skeleton skeleton;

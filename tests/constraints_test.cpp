@@ -208,6 +208,33 @@ TEST(Constraints, UnknownKeysInsideRotationsAndSelectorsAreErrors) {
               HasSubstr("unknown key \"iterations\" (expected groups)"));
 }
 
+TEST(Constraints, CommentsAreIgnoredAnywhereButMustBeStrings) {
+  // As the project's own data files (data/*.json) note where they came from.
+  Eigen::MatrixX3d V(4, 3);
+  V << 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1;
+  const std::string commented = R"({"comment": "made by hand", "groups": [
+      {"comment": "the base", "name": "a", "select": {"comment": "one corner", "box": {"min": [0,0,0], "max": [0,0,0], "comment": "x"}}},
+      {"name": "b", "select": {"vertices": [3], "sphere": {"center": [0,1,0], "radius": 0, "comment": ""}},
+       "rotate": {"axis": [0,0,1], "degrees": 90, "comment": "a quarter turn"}}]})";
+  const ConstraintSet with = parse_constraints(commented, "c.json");
+  const ConstraintSet without = parse_constraints(R"({"groups": [
+      {"name": "a", "select": {"box": {"min": [0,0,0], "max": [0,0,0]}}},
+      {"name": "b", "select": {"vertices": [3], "sphere": {"center": [0,1,0], "radius": 0}}, "rotate": {"axis": [0,0,1], "degrees": 90}}]})", "c.json");
+  const ResolvedConstraints rw = resolve_constraints(with, V), ro = resolve_constraints(without, V);
+  EXPECT_EQ(rw.vertices, (std::vector<int>{0, 2, 3}));
+  EXPECT_EQ(rw.vertices, ro.vertices);
+  EXPECT_EQ(rw.targets, ro.targets);
+  // A comment that is not a string is refused (an object put there as data by mistake),
+  // and a selection of nothing but a comment still selects nothing.
+  EXPECT_THAT(error_of(R"({"comment": 3, "groups": [{"name":"g","select":{"vertices":[0]}}]})", V),
+              HasSubstr("c.json: comment: must be a string (a note, ignored)"));
+  EXPECT_THAT(error_of(R"({"groups": [{"name":"g","select":{"vertices":[0]},"comment":{"translate":[1,0,0]}}]})", V),
+              HasSubstr("group \"g\".comment: must be a string"));
+  EXPECT_THAT(error_of(R"({"groups": [{"name":"g","select":{"comment":"the tip"}}]})", V), HasSubstr("selects nothing"));
+  EXPECT_THAT(error_of(R"({"groups": [{"name":"g","select":{"vertices":[0]},"comments":"x"}]})", V),
+              HasSubstr("unknown key \"comments\""));
+}
+
 TEST(Constraints, AVertexIndexBeyondInt64IsNamedAsWritten) {
   // 2^64 - 1 is an unsigned JSON integer; read as a long long it was "vertex index -1".
   Eigen::MatrixX3d V(3, 3);

@@ -157,6 +157,14 @@ TEST(SkeletonParse, ReadsJointsAndBones) {
   EXPECT_EQ(s.bones[1], (Edge{2, 1}));  // kept as written
 }
 
+TEST(SkeletonParse, ACommentIsIgnoredButMustBeAString) {
+  const Skeleton s = parse_skeleton(R"({"comment": "extracted, then moved by hand", "joints": [[0,0,0],[0,0,8]], "bones": [[0,1]]})");
+  EXPECT_EQ(s.joints.rows(), 2);
+  EXPECT_EQ(s.bones.size(), 1u);
+  EXPECT_NE(parse_error(R"({"comment": ["a"], "joints": [[0,0,0],[0,0,8]], "bones": [[0,1]]})").find("bad.json: comment: must be a string"),
+            std::string::npos);
+}
+
 TEST(SkeletonParse, ErrorsNameTheFileAndTheElement) {
   struct Case {
     const char* text;

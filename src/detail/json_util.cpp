@@ -127,4 +127,10 @@ void JsonReader::fail(const std::string& message) const {
   throw InvalidInput(what_ + ": " + (path_.empty() ? "" : path_ + ": ") + message);
 }
 
+bool is_comment(const JsonReader& object, const std::string& key) {
+  if (key != "comment") return false;
+  if (!object.value()["comment"].is_string()) object.at("comment").fail("must be a string (a note, ignored)");
+  return true;
+}
+
 }  // namespace skelarap::detail

@@ -49,4 +49,10 @@ class JsonReader {
   std::string what_, path_;
 };
 
+/// Every object of a constraints or skeleton file may carry a "comment": a string for
+/// people (where the file came from, what a group is for), ignored by the readers.
+/// True when `key` of `object` is that comment; fails when its value is not a string,
+/// so that a misused "comment" (an object meant as data) is not dropped silently.
+bool is_comment(const JsonReader& object, const std::string& key);
+
 }  // namespace skelarap::detail

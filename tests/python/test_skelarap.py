@@ -988,6 +988,12 @@ class ConstraintsInCode(TestCase):
                               {"groups": [{"name": "top", "select": {"vertices": V[:, 2] > 8}}]})
         self.assertRaisesWith(sk.InvalidInput, "np.flatnonzero(mask)", sk.ConstraintSet,
                               {"groups": [{"name": "top", "select": {"vertices": V[:, 2] > 8}}]})
+        # A "comment" (a string) is ignored wherever it is; anything else there is refused.
+        commented = sk.ConstraintSet({"comment": "by hand", "groups": [
+            {"comment": "the base", "name": "base", "select": {"vertices": [0], "comment": "one vertex"}}]})
+        self.assertEqual(commented.group_names, ["base"])
+        self.assertRaisesWith(sk.InvalidInput, 'group "base".comment: must be a string', sk.ConstraintSet,
+                              {"groups": [{"comment": 1, "name": "base", "select": {"vertices": [0]}}]})
 
 
 class Example(unittest.TestCase):
