@@ -317,6 +317,31 @@ TEST(Deformer, ManyFreeComponentsAreSummedUpInTheWarnings) {
   EXPECT_LT((U - (soup.V.rowwise() + shift)).cwiseAbs().maxCoeff(), 1e-12);  // all follow the translation
 }
 
+TEST(Deformer, TheSolvesPartsAreEvenOnAMeshOfTwoPartsOfDifferentSizes) {
+  // The parallel solve waits for its larger part. With two capsules side by side (a
+  // body and its clothes, say) the larger was split in halves and the smaller added to
+  // one of them: parts 0.63 : 1 for 16,802 + 6,082 vertices (0.87 : 1 now). With the
+  // smaller at 60% of the larger, weighed in the split, METIS's first separator cut off
+  // a cap's tip and the even one was refused for being more than twice its size: 0.63
+  // : 1 (0.84 : 1 now). top_separator in sparse_cholesky.cpp.
+  for (auto [segments, rings] : {std::pair{64, 64}, {64, 128}}) {
+    const Mesh a = make_capsule(1, 8, 96, 128), b = make_capsule(1, 8, segments, rings);
+    Mesh both{Eigen::MatrixX3d(a.V.rows() + b.V.rows(), 3), Eigen::MatrixX3i(a.F.rows() + b.F.rows(), 3)};
+    both.V << a.V, b.V.rowwise() + Eigen::RowVector3d(3, 0, 0);
+    both.F << a.F, b.F.array() + static_cast<int>(a.V.rows());
+    std::vector<int> constrained;
+    for (int v = 0; v < both.V.rows(); ++v)
+      if (both.V(v, 2) < 0 || both.V(v, 2) > 8) constrained.push_back(v);
+    Deformer d(both, DeformOptions{});
+    d.set_constraints(constrained);
+    const std::array<long, 3> parts = d.solve_part_entries();
+    SCOPED_TRACE(std::to_string(a.V.rows()) + " + " + std::to_string(b.V.rows()) + " vertices");
+    ASSERT_EQ(d.solve_parts(), 2);
+    EXPECT_GE(static_cast<double>(std::min(parts[0], parts[1])) / std::max(parts[0], parts[1]), 0.8)
+        << parts[0] << " : " << parts[1] << " (top " << parts[2] << ")";
+  }
+}
+
 TEST(NearestPoints, MatchesTheBruteForceScanTiesAndFarOffsetsIncluded) {
   // The free parts' drivers come from this BVH query: it must pick exactly what a scan
   // of every candidate picks, ties by index, also where floats round (a mesh 1e7 away).

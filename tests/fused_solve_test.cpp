@@ -313,6 +313,36 @@ TEST(FusedSolve, SplitsDisconnectedGraphsInAnyNumbering) {
   }
 }
 
+TEST(FusedSolve, BalancesALargeComponentAgainstTheOthers) {
+  // A mesh of several sizeable parts (a body and its clothes, two capsules): the other
+  // components' nodes count on their side, so the largest is split unevenly to even out
+  // the parts. With it split in halves and the others added to one, a 120 x 90 grid
+  // beside grids of 4,000 nodes gave parts 0.6-0.7 : 1.
+  if (!SparseCholesky::backend().starts_with("cholmod")) GTEST_SKIP() << "the split ordering needs CHOLMOD with METIS";
+  std::mt19937 rng(9);
+  for (auto [sx, sy] : {std::pair{80, 50}, {40, 25}, {63, 63}}) {
+    Edges e = grid(120, 90);
+    int n = 120 * 90;
+    const int others = sx * sy;
+    for (int copy = 0; copy < (sx == 40 ? 4 : 1); ++copy) {  // 40 x 25: four of them
+      for (auto [a, b] : grid(sx, sy)) e.emplace_back(n + a, n + b);
+      n += others;
+    }
+    const auto A = laplacian(n, e, rng);
+    SparseCholesky c;
+    c.factor(A);
+    ASSERT_EQ(c.parallel_parts(), 2) << sx << "x" << sy;
+    const auto parts = c.part_entries();
+    EXPECT_GT(static_cast<double>(std::min(parts[0], parts[1])), 0.8 * static_cast<double>(std::max(parts[0], parts[1])))
+        << sx << "x" << sy << ": parts " << parts[0] << " : " << parts[1];
+    const Eigen::MatrixX3d B = random_rhs(n, rng);
+    Eigen::MatrixX3d X, R;
+    c.solve(B, X);
+    c.solve_reference(B, R);
+    EXPECT_LT(relative_error(X, R), 1e-12) << sx << "x" << sy;
+  }
+}
+
 TEST(FusedSolve, MappedSolveGathersAddsScattersAndPacks) {
   // solve_mapped reads rows `map` of a larger B, adds the constant, solves, and writes
   // rows `map` of a larger X, leaving its other rows alone: the same as gathering,

@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstring>
 #include <limits>
 #include <mutex>
@@ -122,10 +123,11 @@ Subgraph induced_subgraph(const Adjacency& g, const std::vector<idx_t>& label, i
 }
 
 // component[v] = 1 for the nodes of the largest connected component, 0 for the others;
-// false when the graph is connected (component untouched).
-bool largest_component(const Adjacency& g, std::vector<idx_t>& component) {
+// false when the graph is connected (component untouched). `sizes`: every component's
+// node count, the largest's first.
+bool largest_component(const Adjacency& g, std::vector<idx_t>& component, std::vector<int>* sizes = nullptr) {
   const int n = static_cast<int>(g.xadj.size()) - 1;
-  std::vector<int> label(n, -1), queue;
+  std::vector<int> label(n, -1), queue, size;
   queue.reserve(n);
   int best = -1, best_size = 0, count = 0;
   for (int root = 0; root < n; ++root) {
@@ -136,9 +138,14 @@ bool largest_component(const Adjacency& g, std::vector<idx_t>& component) {
       for (idx_t k = g.xadj[queue[q]]; k < g.xadj[queue[q] + 1]; ++k)
         if (label[g.adjncy[k]] < 0) label[g.adjncy[k]] = count, queue.push_back(g.adjncy[k]);
     if (static_cast<int>(queue.size()) > best_size) best_size = static_cast<int>(queue.size()), best = count;
+    size.push_back(static_cast<int>(queue.size()));
     ++count;
   }
   if (count <= 1) return false;
+  if (sizes) {  // the components' sizes, the largest's first
+    std::swap(size[0], size[best]);
+    *sizes = std::move(size);
+  }
   component.resize(n);
   for (int v = 0; v < n; ++v) component[v] = label[v] == best ? 1 : 0;
   return true;
@@ -147,7 +154,7 @@ bool largest_component(const Adjacency& g, std::vector<idx_t>& component) {
 // METIS_ComputeVertexSeparator of h: part[v] = 0 or 1 (the sides), 2 (the separator);
 // ufactor > 0 bounds the larger side at (1 + ufactor/1000)x the mean, 0 leaves
 // METIS's default. False when METIS fails.
-bool metis_vertex_separator(Adjacency& h, idx_t ufactor, std::vector<idx_t>& part) {
+bool metis_vertex_separator(Adjacency& h, idx_t ufactor, std::vector<idx_t>& part, idx_t* node_weights = nullptr) {
   idx_t nv = static_cast<idx_t>(h.xadj.size()) - 1, separator = 0;
   part.assign(nv, 0);
   idx_t options[METIS_NOPTIONS];
@@ -157,62 +164,111 @@ bool metis_vertex_separator(Adjacency& h, idx_t ufactor, std::vector<idx_t>& par
   // METIS 5.1 aborts the process when an allocation fails in this call (no GKlib trap,
   // unlike METIS_NodeND): trapped, it fails like any METIS error (abort_trap.h).
   struct Call {
-    idx_t *nv, *xadj, *adjncy, *options, *separator, *part;
-  } call{&nv, h.xadj.data(), h.adjncy.data(), options, &separator, part.data()};
+    idx_t *nv, *xadj, *adjncy, *weights, *options, *separator, *part;
+  } call{&nv, h.xadj.data(), h.adjncy.data(), node_weights, options, &separator, part.data()};
   const auto separate = [](void* p) -> int {
     const Call& c = *static_cast<const Call*>(p);
-    return METIS_ComputeVertexSeparator(c.nv, c.xadj, c.adjncy, nullptr, c.options, c.separator, c.part);
+    return METIS_ComputeVertexSeparator(c.nv, c.xadj, c.adjncy, c.weights, c.options, c.separator, c.part);
   };
   return run_trapping_abort(separate, &call, METIS_ERROR_MEMORY) == METIS_OK;
 }
 
 // How much larger the larger side of a separation is than the mean of the two (0:
-// equal; infinite when a side is empty).
-double side_imbalance(const std::vector<idx_t>& part) {
-  const long side0 = std::count(part.begin(), part.end(), 0), side1 = std::count(part.begin(), part.end(), 1);
+// equal; infinite when a side is empty), the nodes counted with their weights (none:
+// 1 each).
+double side_imbalance(const std::vector<idx_t>& part, const std::vector<idx_t>& weights) {
+  long side0 = 0, side1 = 0;
+  for (size_t v = 0; v < part.size(); ++v) {
+    const long w = weights.empty() ? 1 : weights[v];
+    if (part[v] == 0) side0 += w;
+    if (part[v] == 1) side1 += w;
+  }
   if (side0 == 0 || side1 == 0) return std::numeric_limits<double>::infinity();
   return 2.0 * std::max(side0, side1) / static_cast<double>(side0 + side1) - 1;
 }
 long separator_size(const std::vector<idx_t>& part) { return std::count(part.begin(), part.end(), 2); }
 
+// The two-part solve's critical path in factor entries, estimated: the larger side's
+// (a nested-dissection factor of m mesh nodes has about 3 m log2 m entries: 2.5-2.9 on
+// the capsules) and then the separator's k nodes, a dense block of k²/2.
+double split_cost(const std::vector<idx_t>& part, const std::vector<idx_t>& weights) {
+  const double imbalance = side_imbalance(part, weights);
+  if (!std::isfinite(imbalance)) return std::numeric_limits<double>::infinity();
+  double total = 0;
+  for (size_t v = 0; v < part.size(); ++v)
+    if (part[v] < 2) total += weights.empty() ? 1 : weights[v];
+  const double larger = 0.5 * total * (1 + imbalance), k = static_cast<double>(separator_size(part));
+  return 3 * larger * std::log2(std::max(2.0, larger)) + 0.5 * k * k;
+}
+
 // METIS's top vertex separator: part[v] = 0 or 1 (the sides), 2 (the separator).
 // False when METIS fails or leaves a side empty. A disconnected graph is separated in
-// its largest component, the other components joining the smaller side: METIS's
-// separator of the whole graph can be far from balanced then (skeleton-ARAP on the
-// 5k cactus, whose graph has a few skeleton points joined only to constrained
-// vertices, got a top split of 10% : 90%, too uneven for the parallel solve).
+// its largest component, the other components on side 0: METIS's separator of the
+// whole graph can be far from balanced then (skeleton-ARAP on the 5k cactus, whose
+// graph has a few skeleton points joined only to constrained vertices, got a top split
+// of 10% : 90%, too uneven for the parallel solve).
 // METIS lets a separator's larger side be up to 1.2x the mean. The parallel solve
 // waits for its larger part, so a split more than 2% off is tried again with a bound
-// of 1.03x, and the new one kept when it is more even and its separator at most twice
-// as large: the 70,802-vertex capsule's skeleton-ARAP graph got sides of
+// of 1.03x, and the new one kept when its estimated critical path (split_cost) is
+// shorter: the 70,802-vertex capsule's skeleton-ARAP graph got sides of
 // 23,608 : 27,009 nodes, whose larger part of the solve had 10% more factor entries
 // than ARAP's; the second try gave 25,408 : 25,208 (docs/performance.md). The
-// separator is solved serially after both parts, but it is a few hundred nodes: on the
-// armadillo's skeleton graph the second try's 142 nodes against 92 took the parts from
-// 0.73 : 1 to 0.87 : 1 (at most a quarter larger, the bound until session 40, refused it).
+// separator is solved serially after both parts, but it is a few hundred nodes. Until
+// session 41 the second try was kept only when its separator was at most twice the
+// first's (a quarter larger until session 40): that refused the even split of two
+// capsules of 70,802 and 40,834 vertices, whose first separator, 42 nodes, cut off a
+// cap's tip (20% off) where the even one took 235 (parts 0.60 : 1 -> 0.83 : 1).
 bool top_separator(Adjacency& g, std::vector<idx_t>& part) {
   const int n = static_cast<int>(g.xadj.size()) - 1;
   std::vector<idx_t> component;
-  const bool split_component = largest_component(g, component);
+  std::vector<int> sizes;
+  const bool split_component = largest_component(g, component, &sizes);
   Subgraph sub;
-  if (split_component) sub = induced_subgraph(g, component, 1);
+  std::vector<idx_t> weights;
+  if (split_component) {
+    sub = induced_subgraph(g, component, 1);
+    // Other components of more than 1% of the nodes (more than the retry below lets
+    // pass) are one isolated node weighing what they will cost: METIS then balances the
+    // sides with them on one, the largest component split unevenly. Two capsules of
+    // 16,226 and 6,082 vertices: parts 0.63 : 1 -> 0.88 : 1, ARAP 9% faster
+    // (docs/performance.md). Fewer (a skeleton's few points joined only to constrained
+    // vertices) are left out: the weight changed METIS's separators of those graphs,
+    // for the worse as often. The cost: a nested-dissection factor of a mesh of m nodes
+    // has about m log m entries, so a component of m nodes weighs m log m / log(s) nodes
+    // of the largest component's sides of s nodes (four grids of 1,000 nodes beside one
+    // of 10,800: parts 0.72 : 1 with the nodes counted as nodes, 0.84 : 1 so weighed).
+    const int others = n - sizes[0];
+    if (100L * others > n) {
+      const double side_log = std::log2(std::max(2.0, 0.5 * sizes[0]));
+      double weight = 0;
+      for (size_t c = 1; c < sizes.size(); ++c) weight += sizes[c] * std::log2(std::max(2, sizes[c])) / side_log;
+      weights.assign(sub.global.size(), 1);
+      weights.push_back(std::max<idx_t>(1, static_cast<idx_t>(std::lround(weight))));
+      sub.g.xadj.push_back(sub.g.xadj.back());
+    }
+  }
   Adjacency& h = split_component ? sub.g : g;
   if (static_cast<idx_t>(h.xadj.size()) - 1 < 3) return false;
   std::vector<idx_t> sub_part, tighter;
-  if (!metis_vertex_separator(h, 0, sub_part)) return false;
+  idx_t* w = weights.empty() ? nullptr : weights.data();
+  if (!metis_vertex_separator(h, 0, sub_part, w)) return false;
   constexpr double kRetryImbalance = 0.02;
   constexpr idx_t kTighterUfactor = 30;
-  const double imbalance = side_imbalance(sub_part);
-  if (imbalance > kRetryImbalance && metis_vertex_separator(h, kTighterUfactor, tighter) &&
-      side_imbalance(tighter) < imbalance && separator_size(tighter) <= 2 * separator_size(sub_part))
+  const double imbalance = side_imbalance(sub_part, weights);
+  if (imbalance > kRetryImbalance && metis_vertex_separator(h, kTighterUfactor, tighter, w) &&
+      split_cost(tighter, weights) < split_cost(sub_part, weights))
     sub_part = std::move(tighter);
   if (split_component) {
-    // The other components join the smaller side, as side 0: ordered first, their trees
-    // then come before the largest component's in the elimination tree, which keeps the
-    // separator's subtree contiguous (postordered) for the parallel solve's split. In
-    // side 1 they sat between the two sides' trees, and the solve ran serial
-    // (skeleton-ARAP with joint points on the armadillo: 1.42-1.49x ARAP's iteration).
-    if (std::count(sub_part.begin(), sub_part.end(), 0) > std::count(sub_part.begin(), sub_part.end(), 1))
+    // The other components go to side 0 (the heavy node's side, or the smaller one):
+    // ordered first, their trees then come before the largest component's in the
+    // elimination tree, which keeps the separator's subtree contiguous (postordered) for
+    // the parallel solve's split. In side 1 they sat between the two sides' trees, and
+    // the solve ran serial (skeleton-ARAP with joint points on the armadillo: 1.42-1.49x
+    // ARAP's iteration).
+    const bool swap_sides = weights.empty() ? std::count(sub_part.begin(), sub_part.end(), 0) > std::count(sub_part.begin(), sub_part.end(), 1)
+                                            : sub_part.back() == 1;
+    if (!weights.empty()) sub_part.pop_back();
+    if (swap_sides)
       for (idx_t& p : sub_part)
         if (p < 2) p = 1 - p;
     part.assign(n, 0);
