@@ -11,7 +11,7 @@ Two kinds of runs, alternating:
 - editor: one Deformer, its constraint set changed now and then, warm-started frames of
   0-3 iterations with the targets moved at random.
 On the shape large enough for the two-thread solve, each run is repeated on one thread
-and must give the same result bit for bit.
+and must give the same result bit for bit (and must not fail where two threads solved).
 Prints each failure, the library's refusals by kind, and a final count; exit status 1
 when there was a failure (a crash ends the run with its signal). Session 23: seeds 1-4,
 3,300 runs, all solved, no failure; on the build before (1fc2a25), seed 1 ended in a
@@ -41,11 +41,12 @@ SHAPES = [
     (sk.make_cactus(6), sk.cactus_skeleton()),
     (sk.make_icosphere(1, 2), sk.Skeleton([[0, 0, -0.5], [0, 0, 0.5]], [[0, 1]])),
     (two_components(), sk.capsule_skeleton(8)),
-    # Above the 2,000 nodes from which the solve is split over two threads at a top
-    # separator, with another component beside the largest (sparse_cholesky.cpp).
+    # 2,572 vertices: above the 2,000 free nodes from which the solve is split over two
+    # threads at a top separator (sparse_cholesky.cpp) unless most are constrained, with
+    # another component beside the largest.
     (two_components(32, 64), sk.capsule_skeleton(8)),
 ]
-SPLIT_NODES = 2000
+SPLIT_VERTICES = 2000
 
 
 def constraint_set(V):
@@ -118,6 +119,23 @@ def editor(mesh, skeleton):
     return U, o
 
 
+def same_on_one_thread(kind, mesh, skeleton, state, U):
+    """The run again from the same random state on one thread: the two-part solve and the
+    parallel loops must give the same result bit for bit (their work is split, not
+    reordered). Any error here is a failure, a refusal too: the first run was solved."""
+    rng.setstate(state)
+    sk.set_max_threads(1)
+    try:
+        U1, _ = kind(mesh, skeleton)
+    except Exception as e:
+        return f"one thread failed where two solved: {e!r}"
+    finally:
+        sk.set_max_threads(0)
+    if not np.array_equal(U, U1):
+        return f"one thread gave another result (max difference {np.abs(U - U1).max():.3g})"
+    return None
+
+
 failures = 0
 refused = {}  # the library's errors, by their first words
 for run in range(runs):
@@ -126,28 +144,20 @@ for run in range(runs):
     state = rng.getstate()
     try:
         U, o = kind(mesh, skeleton)
-        if not np.isfinite(U).all():
-            failures += 1
-            print(f"run {run} ({kind.__name__}): non-finite result with {o}")
-        elif len(mesh.V) > SPLIT_NODES:
-            # The same run on one thread: the two-part solve and the parallel loops must
-            # give the same result bit for bit (their work is split, not reordered).
-            rng.setstate(state)
-            sk.set_max_threads(1)
-            try:
-                U1, _ = kind(mesh, skeleton)
-            finally:
-                sk.set_max_threads(0)
-            if not np.array_equal(U, U1):
-                failures += 1
-                print(f"run {run} ({kind.__name__}): one thread gave another result "
-                      f"(max difference {np.abs(U - U1).max():.3g}) with {o}")
     except sk.Error as e:  # the library's own errors are answers, not failures: counted
         key = " ".join(str(e).split()[:6])
         refused[key] = refused.get(key, 0) + 1
+        continue
     except Exception as e:  # anything else is a defect
         failures += 1
         print(f"run {run} ({kind.__name__}): {e!r}")
+        continue
+    problem = "non-finite result" if not np.isfinite(U).all() else None
+    if problem is None and len(mesh.V) > SPLIT_VERTICES:
+        problem = same_on_one_thread(kind, mesh, skeleton, state, U)
+    if problem:
+        failures += 1
+        print(f"run {run} ({kind.__name__}): {problem} with {o}")
 for key, count in sorted(refused.items(), key=lambda kv: -kv[1]):
     print(f"refused {count}x: {key} ...")
 print(f"{runs} runs (seed {seed}), {runs - sum(refused.values())} solved, {failures} failures")

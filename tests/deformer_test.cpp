@@ -323,7 +323,8 @@ TEST(Deformer, TheSolvesPartsAreEvenOnAMeshOfTwoPartsOfDifferentSizes) {
   // one of them: parts 0.63 : 1 for 16,802 + 6,082 vertices (0.87 : 1 now). With the
   // smaller at 60% of the larger, weighed in the split, METIS's first separator cut off
   // a cap's tip and the even one was refused for being more than twice its size: 0.63
-  // : 1 (0.84 : 1 now). top_separator in sparse_cholesky.cpp.
+  // : 1 (0.84 : 1 now, with METIS 5.1.0 from Debian 12). top_separator in
+  // sparse_cholesky.cpp.
   for (auto [segments, rings] : {std::pair{64, 64}, {64, 128}}) {
     const Mesh a = make_capsule(1, 8, 96, 128), b = make_capsule(1, 8, segments, rings);
     Mesh both{Eigen::MatrixX3d(a.V.rows() + b.V.rows(), 3), Eigen::MatrixX3i(a.F.rows() + b.F.rows(), 3)};

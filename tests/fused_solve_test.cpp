@@ -317,7 +317,8 @@ TEST(FusedSolve, BalancesALargeComponentAgainstTheOthers) {
   // A mesh of several sizeable parts (a body and its clothes, two capsules): the other
   // components' nodes count on their side, so the largest is split unevenly to even out
   // the parts. With it split in halves and the others added to one, a 120 x 90 grid
-  // beside grids of 4,000 nodes gave parts 0.6-0.7 : 1.
+  // beside grids of 4,000 nodes gave parts 0.6-0.7 : 1 (0.83-0.86 now, with METIS
+  // 5.1.0 from Debian 12: METIS is deterministic, but another version may split otherwise).
   if (!SparseCholesky::backend().starts_with("cholmod")) GTEST_SKIP() << "the split ordering needs CHOLMOD with METIS";
   std::mt19937 rng(9);
   for (auto [sx, sy] : {std::pair{80, 50}, {40, 25}, {63, 63}}) {
@@ -340,6 +341,35 @@ TEST(FusedSolve, BalancesALargeComponentAgainstTheOthers) {
     c.solve(B, X);
     c.solve_reference(B, R);
     EXPECT_LT(relative_error(X, R), 1e-12) << sx << "x" << sy;
+  }
+}
+
+TEST(FusedSolve, EqualComponentsAreTheParts) {
+  // Others that outweigh the largest component: it goes whole to one side, the others
+  // to the other, with no separator between them. Two equal grids are the two parts;
+  // three stay 1 : 2 (all the others on one side: the limit of top_separator).
+  if (!SparseCholesky::backend().starts_with("cholmod")) GTEST_SKIP() << "the split ordering needs CHOLMOD with METIS";
+  std::mt19937 rng(10);
+  for (int copies : {2, 3}) {
+    Edges e;
+    int n = 0;
+    for (int copy = 0; copy < copies; ++copy) {
+      for (auto [a, b] : grid(100, 80)) e.emplace_back(n + a, n + b);
+      n += 100 * 80;
+    }
+    const auto A = laplacian(n, e, rng);
+    SparseCholesky c;
+    c.factor(A);
+    ASSERT_EQ(c.parallel_parts(), 2) << copies;
+    const auto parts = c.part_entries();
+    EXPECT_EQ(parts[2], 0) << copies;
+    const double ratio = static_cast<double>(std::min(parts[0], parts[1])) / std::max(parts[0], parts[1]);
+    if (copies == 2) EXPECT_GT(ratio, 0.95) << parts[0] << " : " << parts[1];
+    const Eigen::MatrixX3d B = random_rhs(n, rng);
+    Eigen::MatrixX3d X, R;
+    c.solve(B, X);
+    c.solve_reference(B, R);
+    EXPECT_LT(relative_error(X, R), 1e-12) << copies;
   }
 }
 

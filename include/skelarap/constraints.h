@@ -80,7 +80,8 @@ struct ConstraintSet {
   std::vector<ConstraintGroup> groups;
 };
 
-/// Parses the JSON text. Throws InvalidInput naming `what` and the group at fault.
+/// Parses the JSON text. Throws InvalidInput naming `what` and the group at fault. A
+/// "comment" string in any object is ignored (so not kept in the set).
 ConstraintSet parse_constraints(const std::string& json_text, const std::string& what = "constraints");
 /// Reads a constraints file (IoError if unreadable, InvalidInput if malformed).
 ConstraintSet read_constraints(const std::filesystem::path& path);

@@ -28,7 +28,8 @@ struct Skeleton {
 
 /// Parses `{ "joints": [[x,y,z],...], "bones": [[i,j],...] }`. Throws InvalidInput
 /// naming `what` (the file) and the joint or bone at fault (bad JSON, index out of
-/// range, zero-length bone, non-finite coordinates, no bones).
+/// range, zero-length bone, non-finite coordinates, no bones, an unknown key). A
+/// "comment" string beside joints and bones is ignored.
 Skeleton parse_skeleton(const std::string& json_text, const std::string& what = "skeleton");
 /// Reads and parses a skeleton file. \throw IoError naming the path when it cannot
 /// be read; InvalidInput (naming the path) as parse_skeleton.

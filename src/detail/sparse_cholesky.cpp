@@ -227,23 +227,26 @@ bool top_separator(Adjacency& g, std::vector<idx_t>& part) {
   std::vector<idx_t> weights;
   if (split_component) {
     sub = induced_subgraph(g, component, 1);
-    // Other components of more than 1% of the nodes (more than the retry below lets
-    // pass) are one isolated node weighing what they will cost: METIS then balances the
-    // sides with them on one, the largest component split unevenly. Two capsules of
+    // Other components that weigh more than 1% of the nodes (more than the retry below
+    // lets pass) are one isolated node weighing what they will cost: METIS then balances
+    // the sides with them on one, the largest component split unevenly. Two capsules of
     // 16,226 and 6,082 vertices: parts 0.63 : 1 -> 0.88 : 1, ARAP 9% faster
-    // (docs/performance.md). Fewer (a skeleton's few points joined only to constrained
-    // vertices) are left out: the weight changed METIS's separators of those graphs,
-    // for the worse as often. The cost: a nested-dissection factor of a mesh of m nodes
-    // has about m log m entries, so a component of m nodes weighs m log m / log(s) nodes
-    // of the largest component's sides of s nodes (four grids of 1,000 nodes beside one
-    // of 10,800: parts 0.72 : 1 with the nodes counted as nodes, 0.84 : 1 so weighed).
-    const int others = n - sizes[0];
-    if (100L * others > n) {
-      const double side_log = std::log2(std::max(2.0, 0.5 * sizes[0]));
-      double weight = 0;
-      for (size_t c = 1; c < sizes.size(); ++c) weight += sizes[c] * std::log2(std::max(2, sizes[c])) / side_log;
+    // (docs/performance.md). Lighter ones (a skeleton's few points joined only to
+    // constrained vertices) are left out: the weight changed METIS's separators of those
+    // graphs, for the worse as often. The cost: a nested-dissection factor of a mesh of m
+    // nodes has about m log m entries, so a component of m nodes weighs m log m / log(s)
+    // nodes of the largest component's sides of s nodes (four grids of 1,000 nodes
+    // beside one of 10,800: parts 0.72 : 1 with the nodes counted as nodes, 0.84 : 1 so
+    // weighed). Others that outweigh the largest component get it whole on side 1 and an
+    // empty separator; all of them stay on side 0, so three equal components split
+    // 1 : 2 (as before the weights).
+    const double side_log = std::log2(std::max(2.0, 0.5 * sizes[0]));
+    double weight = 0;
+    for (size_t c = 1; c < sizes.size(); ++c) weight += sizes[c] * std::log2(std::max(2, sizes[c])) / side_log;
+    if (weight > 0.01 * n) {
+      const double most = std::numeric_limits<idx_t>::max() / 2 - static_cast<double>(n);  // METIS sums the weights
       weights.assign(sub.global.size(), 1);
-      weights.push_back(std::max<idx_t>(1, static_cast<idx_t>(std::lround(weight))));
+      weights.push_back(static_cast<idx_t>(std::lround(std::min(weight, most))));
       sub.g.xadj.push_back(sub.g.xadj.back());
     }
   }
@@ -251,11 +254,23 @@ bool top_separator(Adjacency& g, std::vector<idx_t>& part) {
   if (static_cast<idx_t>(h.xadj.size()) - 1 < 3) return false;
   std::vector<idx_t> sub_part, tighter;
   idx_t* w = weights.empty() ? nullptr : weights.data();
-  if (!metis_vertex_separator(h, 0, sub_part, w)) return false;
+  // The heavy node in the separator (not seen, but METIS may match it while coarsening)
+  // joins the lighter side, so that the sides' weights count it.
+  const auto separate = [&](idx_t ufactor, std::vector<idx_t>& p) {
+    if (!metis_vertex_separator(h, ufactor, p, w)) return false;
+    if (w && p.back() == 2) {
+      p.back() = 0;
+      const double with_0 = side_imbalance(p, weights);
+      p.back() = 1;
+      if (with_0 < side_imbalance(p, weights)) p.back() = 0;
+    }
+    return true;
+  };
+  if (!separate(0, sub_part)) return false;
   constexpr double kRetryImbalance = 0.02;
   constexpr idx_t kTighterUfactor = 30;
   const double imbalance = side_imbalance(sub_part, weights);
-  if (imbalance > kRetryImbalance && metis_vertex_separator(h, kTighterUfactor, tighter, w) &&
+  if (imbalance > kRetryImbalance && separate(kTighterUfactor, tighter) &&
       split_cost(tighter, weights) < split_cost(sub_part, weights))
     sub_part = std::move(tighter);
   if (split_component) {
