@@ -42,19 +42,6 @@ Eigen::Vector3d Motion::apply_part(const Eigen::Vector3d& x, double t) const {
 
 namespace {
 
-/// Fails naming the first key of the object `r` that is not in `known` (a typo such as
-/// "centre" would otherwise be ignored silently).
-void check_keys(const JsonReader& r, std::initializer_list<const char*> known) {
-  if (!r.value().is_object()) r.fail("expected an object");
-  for (const auto& item : r.value().items())
-    if (!detail::is_comment(r, item.key()) &&
-        std::none_of(known.begin(), known.end(), [&](const char* k) { return item.key() == k; })) {
-      std::string expected;
-      for (const char* k : known) expected += (expected.empty() ? "" : ", ") + std::string(k);
-      r.fail("unknown key \"" + item.key() + "\" (expected " + expected + ")");
-    }
-}
-
 Selection parse_selection(const JsonReader& r) {
   Selection s;
   bool any = false;
@@ -62,13 +49,13 @@ Selection parse_selection(const JsonReader& r) {
     if (detail::is_comment(r, key)) continue;
     const JsonReader sub = r.at(key);
     if (key == "box") {
-      check_keys(sub, {"min", "max"});
+      sub.check_keys({"min", "max"});
       s.boxes.push_back({sub.vec3("min"), sub.vec3("max")});
       for (int k = 0; k < 3; ++k)
         if (s.boxes.back().min[k] > s.boxes.back().max[k])
           sub.fail("box min exceeds max on axis " + std::string(1, "xyz"[k]));
     } else if (key == "sphere") {
-      check_keys(sub, {"center", "radius"});
+      sub.check_keys({"center", "radius"});
       SphereSelector sp{sub.vec3("center"), sub.number("radius")};
       if (!(sp.radius >= 0)) sub.fail("sphere radius must be >= 0");
       s.spheres.push_back(sp);
@@ -98,9 +85,7 @@ Selection parse_selection(const JsonReader& r) {
         if (b.value().is_string()) {
           bone.bone = b.value().get<std::string>();
         } else if (b.value().is_object()) {
-          for (const auto& item : b.value().items())
-            if (item.key() != "name" && item.key() != "min_weight" && !detail::is_comment(b, item.key()))
-              b.fail("unknown key \"" + item.key() + "\" (expected name, min_weight)");
+          b.check_keys({"name", "min_weight"});
           bone.bone = b.string("name");
           if (b.value().contains("min_weight")) bone.min_weight = b.number("min_weight");
         } else {
@@ -131,7 +116,7 @@ ConstraintSet parse_constraints(const std::string& json_text, const std::string&
   const json root = detail::parse_json(json_text, what);
   const JsonReader r(root, what);
   if (!root.is_object() || !root.contains("groups")) r.fail("expected an object with a \"groups\" array");
-  check_keys(r, {"groups"});
+  r.check_keys({"groups"});
   const JsonReader groups = r.at("groups");
   if (!groups.value().is_array()) groups.fail("must be an array");
   ConstraintSet set;
@@ -141,7 +126,7 @@ ConstraintSet parse_constraints(const std::string& json_text, const std::string&
     ConstraintGroup group;
     group.name = gr.value().contains("name") ? gr.string("name") : "group " + std::to_string(g);
     const JsonReader named = gr.renamed("group \"" + group.name + "\"");
-    check_keys(named, {"name", "select", "translate", "rotate"});
+    named.check_keys({"name", "select", "translate", "rotate"});
     if (!gr.value().contains("select")) named.fail("has no \"select\"");
     group.select = parse_selection(named.at("select"));
     if (gr.value().contains("translate") || gr.value().contains("rotate")) {
@@ -149,7 +134,7 @@ ConstraintSet parse_constraints(const std::string& json_text, const std::string&
       if (gr.value().contains("translate")) m.translate = named.vec3("translate");
       if (gr.value().contains("rotate")) {
         const JsonReader rot = named.at("rotate");
-        check_keys(rot, {"axis", "degrees", "center"});
+        rot.check_keys({"axis", "degrees", "center"});
         Rotation rotation;
         rotation.axis = rot.vec3("axis");
         rotation.degrees = rot.number("degrees");

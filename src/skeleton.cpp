@@ -89,9 +89,7 @@ Skeleton parse_skeleton(const std::string& json_text, const std::string& what) {
                    doc.type_name());
   const json& joints = array_member(doc, "joints", what);
   const json& bones = array_member(doc, "bones", what);
-  for (const auto& item : doc.items())  // a typo ("bone_radius", "Joints") is not ignored silently
-    if (item.key() != "joints" && item.key() != "bones" && !detail::is_comment(detail::JsonReader(doc, what), item.key()))
-      fail(what, "unknown key \"" + item.key() + "\" (expected joints, bones)");
+  detail::JsonReader(doc, what).check_keys({"joints", "bones"});  // a typo ("bone_radius", "Joints") is an error
 
   Skeleton skeleton;
   skeleton.source = what;

@@ -127,6 +127,17 @@ void JsonReader::fail(const std::string& message) const {
   throw InvalidInput(what_ + ": " + (path_.empty() ? "" : path_ + ": ") + message);
 }
 
+void JsonReader::check_keys(std::initializer_list<const char*> known) const {
+  if (!value().is_object()) fail("expected an object");
+  for (const auto& item : value().items())
+    if (!is_comment(*this, item.key()) &&
+        std::none_of(known.begin(), known.end(), [&](const char* k) { return item.key() == k; })) {
+      std::string expected;
+      for (const char* k : known) expected += (expected.empty() ? "" : ", ") + std::string(k);
+      fail("unknown key \"" + item.key() + "\" (expected " + expected + ")");
+    }
+}
+
 bool is_comment(const JsonReader& object, const std::string& key) {
   if (key != "comment") return false;
   if (!object.value()["comment"].is_string()) object.at("comment").fail("must be a string (a note, ignored)");

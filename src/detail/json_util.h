@@ -6,6 +6,7 @@
 
 #include <Eigen/Core>
 #include <filesystem>
+#include <initializer_list>
 #include <nlohmann/json.hpp>
 #include <string>
 
@@ -41,6 +42,10 @@ class JsonReader {
   std::string string(const std::string& key) const;     ///< a string member
   Eigen::Vector3d vec3(const std::string& key) const;   ///< a member [x, y, z] of finite numbers
   Eigen::Vector3d as_vec3() const;                      ///< this value as [x, y, z]
+  /// Fails naming the first key of this object that is neither in `known` nor a
+  /// "comment" (is_comment): a typo such as "centre" would otherwise be ignored
+  /// silently. Fails too when this is not an object.
+  void check_keys(std::initializer_list<const char*> known) const;
 
   [[noreturn]] void fail(const std::string& message) const;
 

@@ -173,31 +173,32 @@ bool metis_vertex_separator(Adjacency& h, idx_t ufactor, std::vector<idx_t>& par
   return run_trapping_abort(separate, &call, METIS_ERROR_MEMORY) == METIS_OK;
 }
 
+// The two sides' node counts of a separation, the nodes counted with their weights
+// (none: 1 each).
+std::array<double, 2> side_weights(const std::vector<idx_t>& part, const std::vector<idx_t>& weights) {
+  std::array<double, 2> side{0, 0};
+  for (size_t v = 0; v < part.size(); ++v)
+    if (part[v] < 2) side[part[v]] += weights.empty() ? 1 : weights[v];
+  return side;
+}
+
 // How much larger the larger side of a separation is than the mean of the two (0:
-// equal; infinite when a side is empty), the nodes counted with their weights (none:
-// 1 each).
+// equal; infinite when a side is empty).
 double side_imbalance(const std::vector<idx_t>& part, const std::vector<idx_t>& weights) {
-  long side0 = 0, side1 = 0;
-  for (size_t v = 0; v < part.size(); ++v) {
-    const long w = weights.empty() ? 1 : weights[v];
-    if (part[v] == 0) side0 += w;
-    if (part[v] == 1) side1 += w;
-  }
+  const auto [side0, side1] = side_weights(part, weights);
   if (side0 == 0 || side1 == 0) return std::numeric_limits<double>::infinity();
-  return 2.0 * std::max(side0, side1) / static_cast<double>(side0 + side1) - 1;
+  return 2.0 * std::max(side0, side1) / (side0 + side1) - 1;
 }
 long separator_size(const std::vector<idx_t>& part) { return std::count(part.begin(), part.end(), 2); }
 
 // The two-part solve's critical path in factor entries, estimated: the larger side's
 // (a nested-dissection factor of m mesh nodes has about 3 m log2 m entries: 2.5-2.9 on
-// the capsules) and then the separator's k nodes, a dense block of k²/2.
+// the capsules) and then the separator's k nodes, a dense block of k²/2. Infinite when
+// a side is empty.
 double split_cost(const std::vector<idx_t>& part, const std::vector<idx_t>& weights) {
-  const double imbalance = side_imbalance(part, weights);
-  if (!std::isfinite(imbalance)) return std::numeric_limits<double>::infinity();
-  double total = 0;
-  for (size_t v = 0; v < part.size(); ++v)
-    if (part[v] < 2) total += weights.empty() ? 1 : weights[v];
-  const double larger = 0.5 * total * (1 + imbalance), k = static_cast<double>(separator_size(part));
+  const auto [side0, side1] = side_weights(part, weights);
+  if (side0 == 0 || side1 == 0) return std::numeric_limits<double>::infinity();
+  const double larger = std::max(side0, side1), k = static_cast<double>(separator_size(part));
   return 3 * larger * std::log2(std::max(2.0, larger)) + 0.5 * k * k;
 }
 
