@@ -253,4 +253,11 @@ void validate_mesh(const Mesh& mesh, const std::string& what) {
   }
 }
 
+void validate_deformable_mesh(const Mesh& mesh, const std::string& what) {
+  validate_mesh(mesh, what);
+  for (Eigen::Index v = 0; v < mesh.V.rows(); ++v)
+    if (mesh.V.row(v).cwiseAbs().maxCoeff() > kMaxCoordinate)
+      throw InvalidInput(what + ": vertex " + std::to_string(v) + " has a coordinate beyond ±1e100, too large to deform in double precision");
+}
+
 }  // namespace skelarap

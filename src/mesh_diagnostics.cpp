@@ -9,8 +9,9 @@
 // - A vertex is non-manifold when its faces form more than one fan, i.e. more than one
 //   group of faces connected through edges at the vertex (e.g. two cones touching at
 //   their tips). Unreferenced vertices are counted separately.
-// - A face is degenerate when its area is <= 1e-12 * (bounding box diagonal)^2, which
-//   includes faces repeating a vertex.
+// - A face is degenerate when its area is <= 1e-12 * (its corners' largest coordinate
+//   difference)^2: corners on a line or a point, to round-off (faces repeating a vertex
+//   too), whatever the mesh's size and wherever its other vertices are.
 // - Duplicate faces have the same vertex set as an earlier face (in any order/orientation).
 // - Coincident vertices: used vertices at bitwise the same position as an earlier one.
 // - `problems` lists defects only; boundaries and several components are not defects.
@@ -31,6 +32,8 @@
 namespace skelarap {
 namespace {
 
+// A face's area, at most this in units of the square of its corners' largest coordinate
+// difference, is zero area.
 constexpr double degenerate_area_factor = 1e-12;
 
 /// Lines of one kind of problem; lists the first few and counts the rest.
@@ -210,13 +213,18 @@ MeshDiagnostics diagnose_mesh(const Mesh& mesh) {
     }
   }
 
-  // Faces: degenerate, duplicate.
-  const double diagonal = bounding_box_diagonal(V);
-  const double min_area = degenerate_area_factor * diagonal * diagonal;
+  // Faces: degenerate, duplicate. A face is degenerate when its area is next to nothing
+  // for its own edges (corners on a line or on one point, to round-off): against the
+  // bounding box, one stray vertex 1e8 away from a capsule made all its faces "zero
+  // area". The edges are taken in units of the longest coordinate difference, so that
+  // the products cannot overflow.
   for (int f : faces) {
     const Eigen::Vector3d a = V.row(F(f, 0)), b = V.row(F(f, 1)), c = V.row(F(f, 2));
-    const double area = 0.5 * (b - a).cross(c - a).norm();
-    if (area <= min_area) {
+    const double unit = std::max((b - a).cwiseAbs().maxCoeff(), (c - a).cwiseAbs().maxCoeff());
+    if (!std::isfinite(unit)) continue;  // a corner beyond the double range, reported above
+    const double relative_area = unit > 0 ? 0.5 * ((b - a) / unit).cross((c - a) / unit).norm() : 0;
+    if (relative_area <= degenerate_area_factor) {
+      const double area = 0.5 * (b - a).cross(c - a).norm();
       ++d.degenerate_faces;
       degenerate.report([&] {
         std::ostringstream s;

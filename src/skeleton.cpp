@@ -1,6 +1,7 @@
 #include <skelarap/errors.h>
 #include <skelarap/skeleton.h>
 
+#include "detail/argument_checks.h"
 #include "detail/json_util.h"
 #include "detail/parallel.h"
 #include "detail/ray_caster.h"
@@ -130,7 +131,7 @@ Skeleton read_skeleton(const std::filesystem::path& path) {
 void validate_skeleton(const Skeleton& skeleton, const std::string& what) {
   const Eigen::MatrixX3d& J = skeleton.joints;
   for (Eigen::Index i = 0; i < J.rows(); ++i)
-    if (!J.row(i).allFinite() || J.row(i).cwiseAbs().maxCoeff() > kMaxCoordinate) {
+    if (!detail::deformable_position(J.row(i))) {
       // (beyond ±1e100 the lengths overflow: joints at ±1e300 read as a bone of zero length)
       std::ostringstream s;
       s << "joint " << i << " has a non-finite coordinate or one beyond ±1e100 (" << J(i, 0) << ", " << J(i, 1) << ", "
@@ -757,7 +758,7 @@ std::vector<std::string> joints_outside(const Surface& surface, const Skeleton& 
 }  // namespace
 
 SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, const SkeletonOptions& options) {
-  validate_mesh(mesh, "mesh");
+  validate_deformable_mesh(mesh, "mesh");
   validate_skeleton(skeleton, skeleton.source);
   check_options(options);
   std::vector<std::string> joined_joints;
@@ -777,6 +778,19 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
   out.rays = options.rays;
   const Surface surface(mesh, stats.closed);
   std::vector<Bone> bones = bone_geometry(joined);
+  // A spacing beyond the longest bone gives every bone one point, as the longest bone's
+  // length does; but the fan normalization scales the spokes by the spacing, and --spacing
+  // 1e15 gave an energy that rose between iterations (1e17: a factorization that failed).
+  double longest = 0;
+  for (const Bone& b : bones) longest = std::max(longest, b.length);
+  std::string spacing_note;
+  if (out.spacing > longest) {
+    std::ostringstream s;
+    s << "spacing " << out.spacing << " is longer than the longest bone (" << longest << "): taken as " << longest
+      << " (one skeleton point a bone)";
+    spacing_note = s.str();
+    out.spacing = longest;
+  }
   const std::vector<Candidate> candidates = sample_points(bones, out.spacing, options.rays);
 
   // Two passes: the joint rule needs every bone's radius, measured by the rays.
@@ -876,6 +890,7 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
   for (const std::string& d : drops)
     out.warnings.push_back(skeleton.source + ": of " + std::to_string(candidates.size()) + " skeleton points, dropped " + d);
   for (const std::string& j : outside) out.warnings.push_back(skeleton.source + ": " + j + " lies outside the surface");
+  if (!spacing_note.empty()) out.warnings.push_back(skeleton.source + ": " + spacing_note);
   for (const std::string& b : empty_bones) out.warnings.push_back(skeleton.source + ": " + b + ": no skeleton point kept");
   return out;
 }

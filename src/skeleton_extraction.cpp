@@ -232,6 +232,7 @@ Skeleton simplify_curve_skeleton(const CurveSkeleton& c, const SkeletonExtractio
 bool skeleton_extraction_available() { return detail::have_curve_skeleton(); }
 
 CurveSkeleton curve_skeleton(const Mesh& mesh, const FlowProgress& progress) {
+  validate_deformable_mesh(mesh, "mesh");
   const MeshDiagnostics d = diagnose_mesh(mesh);
   if (!d.closed || !d.manifold) {
     std::ostringstream why;
@@ -291,7 +292,10 @@ CurveSkeleton curve_skeleton(const Mesh& mesh, const FlowProgress& progress) {
   if (!(std::abs(signed_volume(local.V, local.F)) > 1e-12 * diagonal * diagonal * diagonal)) {
     std::ostringstream why;
     why << "skeleton extraction needs a surface that encloses a volume; this one encloses " << d.volume
-        << " (flat or collapsed: " << d.degenerate_faces << " zero-area faces); give a skeleton with -s SKELETON.json instead";
+        << ", next to nothing for its bounding box's diagonal of " << diagonal / scale;
+    if (d.degenerate_faces > 0) why << " (flat or collapsed: " << d.degenerate_faces << " zero-area faces)";
+    else why << " (flat, or a vertex far from the rest?)";
+    why << "; give a skeleton with -s SKELETON.json instead";
     throw MeshError(why.str());
   }
   CurveSkeleton curve = detail::mean_curvature_flow_skeleton(local, progress);

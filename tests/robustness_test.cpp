@@ -611,8 +611,10 @@ TEST(RobustMesh, HugeAndTinyScalesGiveTheSameShape) {
     expect_good(unit, c, run, a, "unit");
     if (a.ok) reference[run.name()] = a.result.U;
   }
-  for (const double s : {1e8, 1e-8}) {
-    const std::string label = "scale " + std::to_string(s);
+  // 1e18 and 1e-19: beyond single precision's comfort (Embree's rays abort the process from
+  // 1.8e18, and its edge tests underflowed at 1e-19: the skeleton "lay outside the mesh").
+  for (const double s : {1e8, 1e-8, 1e18, 1e-19, 1e50, 1e-50}) {
+    const std::string label = (std::ostringstream() << "scale " << s).str();
     const Mesh m = through_file(scaled(unit, s), dir, "scaled.off");
     const MeshDiagnostics d = diagnose_mesh(m);
     EXPECT_TRUE(d.problems.empty()) << label << problems_of(d);
@@ -629,6 +631,49 @@ TEST(RobustMesh, HugeAndTinyScalesGiveTheSameShape) {
         EXPECT_LE(test::max_distance(a.result.U / s, reference[run.name()]), 1e-6 * diagonal) << label << " " << run.name();
     }
   }
+}
+
+TEST(RobustMesh, AStrayVertexFarAwayIsNamedNotBlamedOnTheSkeleton) {
+  // One vertex of the capsule pulled 1e8 away (a spike of the surface). The ray caster's
+  // frame came from the bounding box: its floats rounded the capsule to units of 4, every
+  // joint read as outside, and correlate_skeleton blamed the skeleton; the zero-area test
+  // against the box's diagonal called every face zero area.
+  // (Vertex 200 is at x = -0.92: pulled to -x, the spike points out of the capsule.)
+  Mesh m = capsule();
+  const int stray = 200;
+  m.V(stray, 0) = -1e8;
+  const MeshDiagnostics d = diagnose_mesh(m);
+  EXPECT_EQ(d.degenerate_faces, 0) << problems_of(d);
+  // The skeleton keeps its points but for the one or two whose rays run up the spike (in
+  // its own far floats), where they were.
+  SkeletonOptions o;
+  o.spacing = 0.5;  // (the default, the mean edge length, is the spike's)
+  const SkeletonEdges spiked = correlate_skeleton(m, capsule_skeleton(8), o);
+  const SkeletonEdges plain = correlate_skeleton(capsule(), capsule_skeleton(8), o);
+  EXPECT_GE(spiked.points.rows(), plain.points.rows() - 2);
+  for (Eigen::Index p = 0; p < spiked.points.rows(); ++p)
+    EXPECT_LT((plain.points.rowwise() - spiked.points.row(p)).rowwise().norm().minCoeff(), 1e-6) << p;
+  // Beyond what the deformation takes, the vertex is the fault named.
+  m.V(stray, 0) = 1e200;
+  EXPECT_THAT([&] { correlate_skeleton(m, capsule_skeleton(8), o); },
+              ::testing::ThrowsMessage<InvalidInput>(::testing::HasSubstr("vertex 200 has a coordinate beyond ±1e100")));
+}
+
+TEST(RobustSkeleton, ASpacingBeyondTheLongestBoneIsTakenAsItsLength) {
+  // Every bone gets one point either way, but the fan normalization scales the spokes by
+  // the spacing: 1e15 gave an energy that rose between iterations, 1e17 a failed
+  // factorization. Now the same skeleton edges as a spacing of the bone's length.
+  const Mesh m = capsule();
+  SkeletonOptions at_length, beyond;
+  at_length.spacing = 8, beyond.spacing = 1e15;
+  const SkeletonEdges a = correlate_skeleton(m, capsule_skeleton(8), at_length);
+  const SkeletonEdges b = correlate_skeleton(m, capsule_skeleton(8), beyond);
+  EXPECT_EQ(b.spacing, 8);
+  ASSERT_EQ(a.edges.size(), b.edges.size());
+  for (size_t k = 0; k < a.edges.size(); ++k) EXPECT_EQ(a.edges[k].weight, b.edges[k].weight) << k;
+  ASSERT_FALSE(b.warnings.empty());
+  EXPECT_THAT(b.warnings.back(), ::testing::HasSubstr("spacing 1e+15 is longer than the longest bone (8): taken as 8"));
+  EXPECT_TRUE(a.warnings.empty() || a.warnings.back().find("longest bone") == std::string::npos);
 }
 
 namespace {

@@ -88,7 +88,7 @@ struct MeshDiagnostics {
   int boundary_loops = 0;
   int non_manifold_edges = 0;      ///< edges with more than two incident triangles
   int non_manifold_vertices = 0;   ///< vertices whose one-ring is not a single fan
-  int degenerate_faces = 0;        ///< zero-area triangles (relative to the bbox diagonal)
+  int degenerate_faces = 0;        ///< zero-area triangles (area ≤ 1e-12 × the square of their own size)
   int duplicate_faces = 0;         ///< triangles with the same three corners as an earlier one
   int unreferenced_vertices = 0;
   int coincident_vertices = 0;     ///< used vertices at exactly the position of another (unwelded)
@@ -110,6 +110,11 @@ void require_closed(const Mesh& mesh, const std::string& purpose);
 /// three distinct corners. Throws InvalidInput naming the element at fault.
 /// `what` names the source (a file name) in the message.
 void validate_mesh(const Mesh& mesh, const std::string& what = "mesh");
+/// validate_mesh, and every vertex within ±kMaxCoordinate (below): what the deformation,
+/// the skeleton's correlation and the skeleton extraction take. Throws InvalidInput
+/// naming the vertex, so that a stray vertex at 1e200 is named as the fault rather than
+/// the skeleton that the rays then missed.
+void validate_deformable_mesh(const Mesh& mesh, const std::string& what = "mesh");
 
 /// The largest coordinate magnitude the deformation accepts (rest positions and
 /// targets): its energies sum squared lengths, which overflow double precision near

@@ -69,10 +69,37 @@ Eigen::Vector3d box_centre(const Eigen::MatrixX3d& points) {
   return (0.5 * points.colwise().minCoeff() + 0.5 * points.colwise().maxCoeff()).transpose();
 }
 
+/// The middle of a column (the upper median: no rounding), reordering `values`.
+double median_of(std::vector<double>& values) {
+  const auto middle = values.begin() + static_cast<std::ptrdiff_t>(values.size() / 2);
+  std::nth_element(values.begin(), middle, values.end());
+  return *middle;
+}
+
+/// Rays must stay inside Embree's float range (|x| < 1.8e18, else an assertion aborts
+/// the process): a scene coordinate beyond this is clamped, a ray from beyond it misses.
+constexpr float kSceneLimit = 1e17f;
+
 }  // namespace
 
 RayCaster::RayCaster(const Mesh& mesh) {
-  centre_ = box_centre(mesh.V);
+  // The scene's frame: the vertices' median, and a power of two that takes their median
+  // distance from it (in the max norm) into [1, 2). Robust to a stray vertex: about the
+  // box's centre, one vertex 1e8 away from a capsule of size 10 rounded the capsule's
+  // floats to units of 4, and a bounding-box step skipped 1,000 units past each hit, so
+  // every skeleton joint read as outside. The scale keeps Embree's floats at unit size
+  // whatever the mesh's: a capsule scaled by 1e18 made rays Embree aborts on, one at
+  // 1e-19 underflowed in its edge tests.
+  std::vector<double> column(static_cast<size_t>(mesh.V.rows()));
+  for (int k = 0; k < 3; ++k) {
+    for (Eigen::Index v = 0; v < mesh.V.rows(); ++v) column[static_cast<size_t>(v)] = mesh.V(v, k);
+    centre_[k] = column.empty() ? 0 : median_of(column);
+  }
+  for (Eigen::Index v = 0; v < mesh.V.rows(); ++v)
+    column[static_cast<size_t>(v)] = (mesh.V.row(v).transpose() - centre_).cwiseAbs().maxCoeff();
+  const double radius = column.empty() ? 0 : median_of(column);
+  const double size = radius > 0 ? radius : (mesh.V.rows() ? (mesh.V.rowwise() - centre_.transpose()).cwiseAbs().maxCoeff() : 0);
+  if (size > 0 && std::isfinite(size)) scale_ = std::ldexp(1.0, std::clamp(-std::ilogb(size), -1000, 1000));
   std::tie(device_, scene_) = build_scene(
       RTC_GEOMETRY_TYPE_TRIANGLE, RTC_BUILD_QUALITY_HIGH, RTC_SCENE_FLAG_ROBUST, "build the ray-casting scene",
       [&](RTCDevice device, RTCGeometry geometry) {
@@ -83,12 +110,14 @@ RayCaster::RayCaster(const Mesh& mesh) {
             geometry, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, 3 * sizeof(unsigned), mesh.F.rows()));
         check_device(device, "allocate the mesh buffers");
         for (Eigen::Index v = 0; v < mesh.V.rows(); ++v)
-          for (int k = 0; k < 3; ++k) vertices[3 * v + k] = static_cast<float>(mesh.V(v, k) - centre_[k]);
+          for (int k = 0; k < 3; ++k)
+            vertices[3 * v + k] = std::clamp(static_cast<float>((mesh.V(v, k) - centre_[k]) * scale_), -kSceneLimit, kSceneLimit);
         for (Eigen::Index f = 0; f < mesh.F.rows(); ++f)
           for (int k = 0; k < 3; ++k) indices[3 * f + k] = static_cast<unsigned>(mesh.F(f, k));
       });
-  // Large enough to step over float round-off at a hit, small against any feature.
-  step_ = 1e-5 * bounding_box_diagonal(mesh.V);
+  // Large enough to step over float round-off at a hit, small against any feature (in
+  // the scene's units, where the mesh's typical radius is 1 to 2).
+  step_ = 3e-5;
   face_count_ = mesh.face_count();
 }
 
@@ -99,15 +128,19 @@ RayCaster::~RayCaster() {
 
 RayHit RayCaster::first_hit(const Eigen::Vector3d& origin, const Eigen::Vector3d& direction,
                             double near) const {
+  RayHit hit;
+  const Eigen::Vector3d relative = (origin - centre_) * scale_;  // as the scene's vertices
+  const float tnear = static_cast<float>(near * scale_);
+  if (!(relative.cwiseAbs().maxCoeff() < kSceneLimit) || !direction.allFinite() || !(tnear >= 0 && tnear < kSceneLimit))
+    return hit;  // from beyond the scene (or NaN): no ray Embree takes
   RTCRayHit q{};
-  const Eigen::Vector3d relative = origin - centre_;  // as the scene's vertices (the distance is the same)
   q.ray.org_x = static_cast<float>(relative.x());
   q.ray.org_y = static_cast<float>(relative.y());
   q.ray.org_z = static_cast<float>(relative.z());
   q.ray.dir_x = static_cast<float>(direction.x());
   q.ray.dir_y = static_cast<float>(direction.y());
   q.ray.dir_z = static_cast<float>(direction.z());
-  q.ray.tnear = static_cast<float>(near);
+  q.ray.tnear = tnear;
   q.ray.tfar = std::numeric_limits<float>::infinity();
   q.ray.mask = ~0u;
   q.hit.geomID = RTC_INVALID_GEOMETRY_ID;
@@ -116,11 +149,10 @@ RayHit RayCaster::first_hit(const Eigen::Vector3d& origin, const Eigen::Vector3d
   rtcInitIntersectContext(&context);
   rtcIntersect1(scene_, &context, &q);
 
-  RayHit hit;
   if (q.hit.geomID == RTC_INVALID_GEOMETRY_ID) return hit;
   hit.hit = true;
   hit.face = static_cast<int>(q.hit.primID);
-  hit.distance = q.ray.tfar;
+  hit.distance = q.ray.tfar / scale_;  // exact: a power of two
   hit.point = origin + hit.distance * direction;
   return hit;
 }
@@ -138,12 +170,13 @@ int RayCaster::crossings(const Eigen::Vector3d& origin, const Eigen::Vector3d& d
   int count = 0;
   double near = 0;
   // Step past each hit; the step also skips the twin hit on a neighbouring triangle
-  // when the ray passes through a shared edge. Stepping at least one float ulp, and
-  // at most once per triangle, guarantees the loop ends far from the origin too.
+  // when the ray passes through a shared edge. Stepping at least one float ulp (in the
+  // scene's units, which first_hit gives Embree exactly), and at most once per
+  // triangle, guarantees the loop ends far from the origin too.
   for (RayHit h = first_hit(origin, direction, near); h.hit && count < face_count_;
        h = first_hit(origin, direction, near)) {
     ++count;
-    near = std::nextafter(static_cast<float>(h.distance + step_), std::numeric_limits<float>::infinity());
+    near = std::nextafter(static_cast<float>(h.distance * scale_ + step_), std::numeric_limits<float>::infinity()) / scale_;
   }
   return count;
 }

@@ -27,9 +27,10 @@ struct RayHit {
 /// An Embree scene over one mesh. Building it is the expensive part; queries are
 /// const and thread safe (Embree allows concurrent rtcIntersect1 on a committed scene).
 /// Embree works in single precision, so the scene and the rays are given to it relative
-/// to the centre of the mesh's bounding box: hits are accurate to ~1e-7 of the mesh
-/// size wherever the mesh is (in absolute coordinates a capsule 1e7 from the origin lost
-/// a quarter of its skeleton edges to float rounding, at 2e7 all of them).
+/// to the vertices' median and scaled to unit size by a power of two: hits are accurate
+/// to ~1e-7 of the mesh size wherever the mesh is and whatever its size (in absolute
+/// coordinates a capsule 1e7 from the origin lost a quarter of its skeleton edges to
+/// float rounding, at 2e7 all of them).
 class RayCaster {
  public:
   /// Builds the scene (high build quality: on a 70k-vertex capsule it builds as fast
@@ -55,8 +56,9 @@ class RayCaster {
  private:
   RTCDeviceTy* device_ = nullptr;
   RTCSceneTy* scene_ = nullptr;
-  Eigen::Vector3d centre_ = Eigen::Vector3d::Zero();  ///< subtracted from what Embree gets
-  double step_ = 0;     ///< distance skipped past a hit when counting crossings
+  Eigen::Vector3d centre_ = Eigen::Vector3d::Zero();  ///< subtracted from what Embree gets,
+  double scale_ = 1;                                  ///< then scaled by this (a power of two)
+  double step_ = 0;     ///< distance skipped past a hit when counting crossings (scene units)
   int face_count_ = 0;
 };
 
