@@ -22,6 +22,7 @@
 
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <limits>
 #include <mutex>
 #include <optional>
@@ -165,6 +166,19 @@ Mesh make_mesh(const py::handle& V, const py::handle& F) {
 const Mesh& checked(const Mesh& mesh) {
   validate_mesh(mesh, "mesh");
   return mesh;
+}
+
+// A copy that numpy refuses to change in place, for the properties that return a new
+// array at each access: `mesh.V[:, 2] *= 2` or `result.U[:] = 0` on a writeable copy
+// changed nothing, silently (a view would dangle once a setter or a solve replaces the
+// data). Set the whole array instead (mesh.V = V), or take .copy().
+py::object read_only(py::object array) {
+  array.attr("setflags")(py::arg("write") = false);
+  return array;
+}
+template <class Matrix>
+py::object read_only_copy(const Matrix& matrix) {
+  return read_only(py::cast(matrix));
 }
 
 py::array_t<int> edge_array(const std::vector<Edge>& edges) {
@@ -427,14 +441,29 @@ struct PyDeformer {
   std::atomic<std::thread::id> holder{};  // the thread inside locked(), if any
 };
 
-// A copy that numpy refuses to change in place: `mesh.V[:, 2] *= 2` on a writeable copy
-// changed nothing, silently (a view would dangle once the setter replaces the array).
-// Set the whole array instead: mesh.V = V.
-template <class Matrix>
-py::object read_only_copy(const Matrix& matrix) {
-  py::object array = py::cast(matrix);
-  array.attr("setflags")(py::arg("write") = false);
-  return array;
+// The path (JSON style, "groups[0].translate[1]") and value of the first float in a
+// dict, list or numpy array of a JSON value's form that is NaN or infinite; none if none.
+std::optional<std::string> first_non_finite(const py::handle& obj, const std::string& path) {
+  if (py::isinstance<py::float_>(obj)) {  // numpy's float64 too
+    const double x = obj.cast<double>();
+    if (std::isfinite(x)) return std::nullopt;
+    return (path.empty() ? std::string("the value") : path) + " (" + std::string(py::str(obj)) + ")";
+  }
+  if (py::isinstance<py::dict>(obj)) {
+    for (const auto& [key, value] : obj.cast<py::dict>()) {
+      const std::string name = py::str(key);
+      if (auto where = first_non_finite(value, path.empty() ? name : path + "." + name)) return where;
+    }
+    return std::nullopt;
+  }
+  if (py::isinstance<py::list>(obj) || py::isinstance<py::tuple>(obj)) {
+    size_t k = 0;
+    for (const auto& item : obj)
+      if (auto where = first_non_finite(item, path + "[" + std::to_string(k++) + "]")) return where;
+    return std::nullopt;
+  }
+  if (!py::isinstance<py::str>(obj) && py::hasattr(obj, "tolist")) return first_non_finite(obj.attr("tolist")(), path);  // numpy
+  return std::nullopt;
 }
 
 // A str or an os.PathLike (pathlib.Path).
@@ -566,8 +595,10 @@ PYBIND11_MODULE(skelarap, m) {
                    "Setting V or F checks that array alone (set V, then F); what takes the mesh checks the pair.\n"
                    "V and F read as read-only copies: edit a copy (V = mesh.V.copy()) and set it back (mesh.V = V).")
       .def(py::init(&make_mesh), py::arg("V"), py::arg("F"))
-      .def_property("V", [](const Mesh& s) { return read_only_copy(s.V); }, [](Mesh& s, const py::object& V) { s.V = positions(V, "V"); })
-      .def_property("F", [](const Mesh& s) { return read_only_copy(s.F); }, [](Mesh& s, const py::object& F) { s.F = triangles(F, "F"); })
+      .def_property("V", [](const Mesh& s) { return read_only_copy(s.V); }, [](Mesh& s, const py::object& V) { s.V = positions(V, "V"); },
+                    "n x 3 vertex positions (a read-only copy: set the whole array, mesh.V = V)")
+      .def_property("F", [](const Mesh& s) { return read_only_copy(s.F); }, [](Mesh& s, const py::object& F) { s.F = triangles(F, "F"); },
+                    "m x 3 triangles, rows of vertex indices (a read-only copy: set the whole array, mesh.F = F)")
       .def_property_readonly("vertex_count", &Mesh::vertex_count, "n, the rows of V")
       .def_property_readonly("face_count", &Mesh::face_count, "m, the rows of F")
       .def("__repr__", [](const Mesh& s) {
@@ -577,9 +608,9 @@ PYBIND11_MODULE(skelarap, m) {
   py::class_<MeshFile>(m, "MeshFile", "A mesh as read from a file, with what is needed to write it back as it was.")
       // A copy: through a reference, the Mesh setters would change the file's mesh behind
       // its faces and rig (write, bones, resolve and rig_skeleton read them unchecked).
-      .def_property_readonly("mesh", [](const MeshFile& f) { return f.mesh; })
-      .def_property_readonly("V", [](const MeshFile& f) { return read_only_copy(f.mesh.V); })
-      .def_property_readonly("F", [](const MeshFile& f) { return read_only_copy(f.mesh.F); })
+      .def_property_readonly("mesh", [](const MeshFile& f) { return f.mesh; }, "the triangle mesh read (a copy)")
+      .def_property_readonly("V", [](const MeshFile& f) { return read_only_copy(f.mesh.V); }, "mesh.V (read-only)")
+      .def_property_readonly("F", [](const MeshFile& f) { return read_only_copy(f.mesh.F); }, "mesh.F (read-only)")
       .def_readonly("warnings", &MeshFile::warnings, "non-fatal notes of the reading (welded vertices, skipped lines)")
       .def_readonly("source", &MeshFile::source, "the file it was read from")
       .def("__repr__", [](const MeshFile& f) {
@@ -690,6 +721,21 @@ PYBIND11_MODULE(skelarap, m) {
                             "Groups of anchors and handles, as in a constraints JSON file: read_constraints(path),\n"
                             "parse_constraints(text), or ConstraintSet(dict) from a dict of that JSON's form.")
       .def(py::init([](const py::dict& groups) {
+        // json.dumps writes NaN and inf as bare words that no JSON reader takes: the
+        // message pointed at a column of text the caller never wrote.
+        // Named as the file reader names a group's elements.
+        std::optional<std::string> where;
+        if (groups.contains("groups") && py::isinstance<py::list>(groups["groups"])) {
+          size_t g = 0;
+          for (const auto& group : groups["groups"].cast<py::list>()) {
+            std::string label = "group " + std::to_string(g++);
+            if (py::isinstance<py::dict>(group) && group.cast<py::dict>().contains("name") && py::isinstance<py::str>(group["name"]))
+              label = group["name"].cast<std::string>();
+            if ((where = first_non_finite(group, "group \"" + label + "\""))) break;
+          }
+        }
+        if (!where) where = first_non_finite(groups, "");
+        if (where) throw InvalidInput("constraints: " + *where + " is not a finite number");
         // numpy arrays and scalars (np.flatnonzero's indices, np.int64) as lists and numbers
         const py::cpp_function plain([](const py::handle& o) -> py::object {
           if (py::hasattr(o, "tolist")) return o.attr("tolist")();
@@ -762,7 +808,7 @@ PYBIND11_MODULE(skelarap, m) {
            "joints: J x 3 finite positions; bones: k x 2 integer joint indices (at least one bone, none of zero\n"
            "length, none repeated). Used by deform(skeleton=...) and correlate_skeleton.")
       .def_readonly("joints", &Skeleton::joints, "J x 3 joint positions")
-      .def_property_readonly("bones", [](const Skeleton& s) { return edge_array(s.bones); }, "k x 2 joint indices")
+      .def_property_readonly("bones", [](const Skeleton& s) { return read_only(edge_array(s.bones)); }, "k x 2 joint indices")
       .def("__repr__", [](const Skeleton& s) {
         return "<skelarap.Skeleton " + plural(static_cast<size_t>(s.joints.rows()), "joint") + ", " + plural(s.bones.size(), "bone") + ">";
       })
@@ -799,19 +845,19 @@ PYBIND11_MODULE(skelarap, m) {
       .def_property_readonly("edges", [](const SkeletonEdges& s) {
         std::vector<Edge> e;
         for (const SkeletonEdge& k : s.edges) e.push_back({k.point, k.vertex});
-        return edge_array(e);
+        return read_only(edge_array(e));
       }, "k x 2: (skeleton point, surface vertex)")
       .def_property_readonly("weights", [](const SkeletonEdges& s) {
         Eigen::VectorXd w(static_cast<Eigen::Index>(s.edges.size()));
         for (size_t k = 0; k < s.edges.size(); ++k) w[static_cast<Eigen::Index>(k)] = s.edges[k].weight;
-        return w;
+        return read_only_copy(w);
       }, "the clamped fan cotangent weight of every edge")
-      .def_property_readonly("axis_edges", [](const SkeletonEdges& s) { return edge_array(s.axis_edges); },
+      .def_property_readonly("axis_edges", [](const SkeletonEdges& s) { return read_only(edge_array(s.axis_edges)); },
                              "pairs of consecutive skeleton points (two-way coupling's axis edges)")
       .def_readonly("dropped_points", &SkeletonEdges::dropped_points, "points dropped (no surface vertex reached)")
       .def_readonly("clamped_weights", &SkeletonEdges::clamped_weights, "kept edges whose weight was clamped")
       .def_readonly("spacing", &SkeletonEdges::spacing, "the point spacing along the bones")
-      .def_readonly("warnings", &SkeletonEdges::warnings)
+      .def_readonly("warnings", &SkeletonEdges::warnings, "notes of the correlation (dropped points, joints outside, a spacing taken shorter)")
       .def("__repr__", [](const SkeletonEdges& s) {
         return "<skelarap.SkeletonEdges " + plural(static_cast<size_t>(s.points.rows()), "point") + ", " +
                plural(s.edges.size(), "edge") + ", spacing " + figure(s.spacing) +
@@ -827,8 +873,8 @@ PYBIND11_MODULE(skelarap, m) {
         "of Deformer(mesh, edges, method=\"skeleton-arap\").\n" SKELARAP_SKELETON_ARGS_DOC);
 
   // --- measures ---------------------------------------------------------------------
-  errors_class.def_readonly("volume_rest", &DeformationErrors::volume_rest)
-      .def_readonly("volume", &DeformationErrors::volume)
+  errors_class.def_readonly("volume_rest", &DeformationErrors::volume_rest, "the signed volume of the rest shape")
+      .def_readonly("volume", &DeformationErrors::volume, "the signed volume of the deformed shape")
       .def_readonly("volume_error", &DeformationErrors::volume_error, "|volume - volume_rest| / |volume_rest| (0 for an open mesh)")
       .def_readonly("edge_error", &DeformationErrors::edge_error, "RMS relative change of the edge lengths")
       .def_readonly("handle_error", &DeformationErrors::handle_error, "max distance of a constrained vertex from its target")
@@ -851,7 +897,7 @@ PYBIND11_MODULE(skelarap, m) {
         "  mesh: the rest shape\n" SKELARAP_MEASURE_ARGS_DOC);
   py::class_<PyMeter>(m, "DeformationMeter",
                                "measure_deformation() for many frames of one mesh: its edges, lengths and hinges found once\n"
-                               "(16x faster a frame); the same figures to the bit.")
+                               "(about 40x faster a frame at 4,034 vertices); the same figures to the bit.")
       .def(py::init([](const Mesh& mesh) { return PyMeter{DeformationMeter(checked(mesh)), mesh.vertex_count()}; }), py::arg("mesh"))
       .def("measure", [](const PyMeter& m, const py::object& U, const py::object& vertices, const py::object& targets) {
         const MeasureArguments a = measure_arguments(m.vertex_count, U, vertices, targets);
@@ -867,7 +913,7 @@ PYBIND11_MODULE(skelarap, m) {
       .def_readonly("converged", &SolveReport::converged, "stopped on the tolerance")
       .def_readonly("handle_error", &SolveReport::handle_error, "max distance of a constrained vertex from its target")
       .def_readonly("seconds", &SolveReport::seconds, "wall time of the solve")
-      .def_readonly("seconds_per_iteration", &SolveReport::seconds_per_iteration)
+      .def_readonly("seconds_per_iteration", &SolveReport::seconds_per_iteration, "seconds / iterations")
       .def_readonly("rejected_steps", &SolveReport::rejected_steps, "Anderson steps replaced by the plain step")
       .def_readonly("volume_evaluations", &SolveReport::volume_evaluations,
                     "per-bone volume: evaluations of the region volumes by the multipliers' Newton iteration")
@@ -906,7 +952,9 @@ PYBIND11_MODULE(skelarap, m) {
       .def("set_constraints", [](PyDeformer& d, const py::object& vertices) {
         const std::vector<int> v = indices(vertices, "vertices");
         d.locked([&](Deformer& x) { x.set_constraints(v); });
-      }, py::arg("vertices"), "The constrained vertices (the targets of solve() follow their order); factors the system.")
+      }, py::arg("vertices"), "The constrained vertices (the targets of solve() follow their order); factors the system.\n"
+                               "A later call reuses the first one's fill-reducing order where it can, so the same constraints\n"
+                               "after others can round differently (about 1e-12 relative) from a fresh Deformer's.")
       .def_property_readonly("warnings", [](PyDeformer& d) {
         std::vector<std::string> all = d.notes;
         const std::vector<std::string> last = d.locked([](Deformer& x) { return x.warnings(); });
@@ -935,7 +983,7 @@ PYBIND11_MODULE(skelarap, m) {
            "solve, Anderson's history included (report.continued_history). Returns (U, SolveReport).\n"
            SKELARAP_SOLVE_ARGS_DOC SKELARAP_PROGRESS_ARG_DOC)
       .def_property_readonly("skeleton_positions", [](PyDeformer& d) {
-        return d.locked([](Deformer& x) { return Eigen::MatrixX3d(x.skeleton_positions()); });  // a copy: solve() rewrites it
+        return read_only_copy(d.locked([](Deformer& x) { return Eigen::MatrixX3d(x.skeleton_positions()); }));  // a copy: solve() rewrites it
       }, "Skeleton point positions after the last solve (S x 3; empty without a skeleton).")
       .def("energy", [](PyDeformer& d, const py::object& U) {
         const Eigen::MatrixX3d X = vertex_positions(U, "U", d.deformer.vertex_count());
@@ -950,9 +998,11 @@ PYBIND11_MODULE(skelarap, m) {
                  (x.factor_nonzeros() ? "" : ", no constraints set") + ">";
         });
       })
-      .def_property_readonly("vertex_count", [](const PyDeformer& d) { return d.deformer.vertex_count(); })
-      .def_property_readonly("skeleton_point_count", [](const PyDeformer& d) { return d.deformer.skeleton_point_count(); })
-      .def_property_readonly("factor_nonzeros", [](PyDeformer& d) { return d.locked([](Deformer& x) { return x.factor_nonzeros(); }); })
+      .def_property_readonly("vertex_count", [](const PyDeformer& d) { return d.deformer.vertex_count(); }, "N, the rest mesh's vertices")
+      .def_property_readonly("skeleton_point_count", [](const PyDeformer& d) { return d.deformer.skeleton_point_count(); },
+                             "the skeleton points (skeleton-arap; 0 for the other methods)")
+      .def_property_readonly("factor_nonzeros", [](PyDeformer& d) { return d.locked([](Deformer& x) { return x.factor_nonzeros(); }); },
+                             "entries of the global step's Cholesky factor (0 before set_constraints)")
       .def_property_readonly("solve_parts", [](PyDeformer& d) { return d.locked([](Deformer& x) { return x.solve_parts(); }); },
                              "threads of the global step's triangular solves: 2 when the elimination tree splits, else 1 (0 before set_constraints)")
       .def_property_readonly("solve_part_entries", [](PyDeformer& d) { return d.locked([](Deformer& x) { return x.solve_part_entries(); }); },
@@ -965,7 +1015,7 @@ PYBIND11_MODULE(skelarap, m) {
                ", edge error " + figure(r.result.errors.edge_error) + ", " + plural(static_cast<size_t>(r.result.solve.iterations), "iteration") +
                (r.result.all_warnings().empty() ? "" : ", " + plural(r.result.all_warnings().size(), "warning")) + ">";
       })
-      .def_property_readonly("U", [](const PyDeformResult& r) { return r.result.U; }, "the deformed positions, N x 3")
+      .def_property_readonly("U", [](const PyDeformResult& r) { return read_only_copy(r.result.U); }, "the deformed positions, N x 3 (a read-only copy)")
       .def_property_readonly("volume_error", [](const PyDeformResult& r) { return r.result.errors.volume_error; }, "|V' - V| / |V|")
       .def_property_readonly("edge_error", [](const PyDeformResult& r) { return r.result.errors.edge_error; },
                              "RMS relative change of the edge lengths")
@@ -973,17 +1023,25 @@ PYBIND11_MODULE(skelarap, m) {
                              "max distance of a constrained vertex from its target")
       .def_property_readonly("folded_edges", [](const PyDeformResult& r) { return r.result.errors.folded.count; },
                              "edges where the surface folds (the report's folded_edges)")
-      .def_property_readonly("volume", [](const PyDeformResult& r) { return r.result.errors.volume; })
-      .def_property_readonly("volume_rest", [](const PyDeformResult& r) { return r.result.errors.volume_rest; })
-      .def_property_readonly("solve", [](const PyDeformResult& r) { return r.result.solve; })
-      .def_property_readonly("setup_seconds", [](const PyDeformResult& r) { return r.result.setup_seconds; })
-      .def_property_readonly("skeleton_edges", [](const PyDeformResult& r) { return r.result.skeleton; })
-      .def_property_readonly("skeleton_positions", [](const PyDeformResult& r) { return r.result.skeleton_positions; })
-      .def_property_readonly("skeleton_edge_error", [](const PyDeformResult& r) { return r.result.skeleton_edge_error; })
-      .def_property_readonly("cross_section_area_error", [](const PyDeformResult& r) { return r.result.cross_section_area_error; })
-      .def_property_readonly("volume_target_error", [](const PyDeformResult& r) { return r.result.volume_target_error; })
-      .def_property_readonly("region_volume_errors", [](const PyDeformResult& r) { return r.result.region_volume_errors; })
-      .def_property_readonly("warnings", [](const PyDeformResult& r) { return r.result.all_warnings(); })
+      .def_property_readonly("volume", [](const PyDeformResult& r) { return r.result.errors.volume; }, "the signed volume of U")
+      .def_property_readonly("volume_rest", [](const PyDeformResult& r) { return r.result.errors.volume_rest; }, "the signed volume of the rest shape")
+      .def_property_readonly("solve", [](const PyDeformResult& r) { return r.result.solve; }, "the SolveReport of the solve")
+      .def_property_readonly("setup_seconds", [](const PyDeformResult& r) { return r.result.setup_seconds; },
+                             "seconds of the set-up: skeleton correlation, weights, factorization")
+      .def_property_readonly("skeleton_edges", [](const PyDeformResult& r) { return r.result.skeleton; },
+                             "the SkeletonEdges used (skeleton-arap; empty for the other methods)")
+      .def_property_readonly("skeleton_positions", [](const PyDeformResult& r) { return read_only_copy(r.result.skeleton_positions); },
+                             "the deformed skeleton points, S x 3 (skeleton-arap; a read-only copy)")
+      .def_property_readonly("skeleton_edge_error", [](const PyDeformResult& r) { return r.result.skeleton_edge_error; },
+                             "RMS relative length change of the skeleton edges (skeleton-arap)")
+      .def_property_readonly("cross_section_area_error", [](const PyDeformResult& r) { return r.result.cross_section_area_error; },
+                             "RMS relative change of the cross-section fans' areas (skeleton-arap)")
+      .def_property_readonly("volume_target_error", [](const PyDeformResult& r) { return r.result.volume_target_error; },
+                             "|volume - target| / |target| of the volume constraint (0 without one)")
+      .def_property_readonly("region_volume_errors", [](const PyDeformResult& r) { return r.result.region_volume_errors; },
+                             "the relative volume change of each bone region (volume=\"per-bone\"; empty otherwise)")
+      .def_property_readonly("warnings", [](const PyDeformResult& r) { return r.result.all_warnings(); },
+                             "the run's non-fatal notes (the skeleton correlation's among them)")
       .def("report", [](const PyDeformResult& r) { return py::dict(py::module_::import("json").attr("loads")(r.report_json)); },
            "The report as a dict, the JSON object `skelarap deform --report` writes.");
 
@@ -1059,7 +1117,7 @@ PYBIND11_MODULE(skelarap, m) {
         "      warm-started from the last, as a drag does (skelarap deform --steps; a 360 degree turn in one\n"
         "      step is the rest shape)\n");
 
-  m.def("targets_part_way", [](const ResolvedConstraints& c, const Eigen::MatrixX3d& V, double t) { return targets_part_way(c, V, t); },
+  m.def("targets_part_way", [](const ResolvedConstraints& c, const py::object& V, double t) { return targets_part_way(c, positions(V, "V"), t); },
         py::arg("constraints"), py::arg("V"), py::arg("t"),
         "The targets a fraction t in [0, 1] of the way: each group's motion by t (its rotation by t x its angle,\n"
         "then t x its translation) for constraints resolved from a ConstraintSet or a file; the straight line\n"

@@ -1,6 +1,7 @@
 #include <skelarap/constraints.h>
 #include <skelarap/errors.h>
 
+#include "detail/argument_checks.h"
 #include "detail/json_util.h"
 
 #include <Eigen/Geometry>
@@ -302,13 +303,13 @@ ResolvedConstraints resolve_constraints(const ConstraintSet& constraints, const 
     for (int v : selected) {
       const Eigen::Vector3d rest = V.row(v);
       const Eigen::Vector3d target = motion ? motion->apply(rest) : rest;
-      if (!rest.allFinite() || rest.cwiseAbs().maxCoeff() > kMaxCoordinate) {  // the mesh's fault, not the motion's
+      if (!detail::deformable_position(rest)) {  // the mesh's fault, not the motion's
         std::ostringstream s;
         s << what << ": group \"" << group.name << "\" selects vertex " << v << ", at (" << rest.x() << ", " << rest.y()
           << ", " << rest.z() << "), beyond ±1e100: too large to deform in double precision";
         throw InvalidInput(s.str());
       }
-      if (!target.allFinite() || target.cwiseAbs().maxCoeff() > kMaxCoordinate) {
+      if (!detail::deformable_position(target)) {
         std::ostringstream s;
         s << what << ": group \"" << group.name << "\" moves vertex " << v << " to a non-finite position or beyond ±1e100 ("
           << target.x() << ", " << target.y() << ", " << target.z() << "): the motion is too large";
@@ -348,6 +349,12 @@ Eigen::MatrixX3d targets_part_way(const ResolvedConstraints& c, const Eigen::Mat
                          std::to_string(V.rows()) + " rest positions");
     const auto row = static_cast<Eigen::Index>(k);
     const Eigen::Vector3d rest = V.row(v);
+    if (!detail::deformable_position(rest)) {  // it would pass through into the targets
+      std::ostringstream s;
+      s << "targets_part_way: constrained vertex " << v << " is at (" << rest.x() << ", " << rest.y() << ", " << rest.z()
+        << ") in the rest positions, not finite or beyond ±1e100";
+      throw InvalidInput(s.str());
+    }
     if (!by_motion) {
       targets.row(row) = (rest + t * (c.targets.row(row).transpose() - rest)).transpose();
       continue;

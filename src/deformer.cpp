@@ -1,6 +1,7 @@
 #include "deformer_impl.h"
 #include "detail/locality_order.h"
 #include "detail/anderson_kernels.h"
+#include "detail/argument_checks.h"
 
 #include "detail/ray_caster.h"
 
@@ -50,7 +51,7 @@ T parse_choice(const std::string& s, std::initializer_list<std::pair<const char*
 // clamped at 0 as round-off below zero is, would vanish from the sum without a trace.
 void require_deformable_rows(const Eigen::MatrixX3d& M, const std::string& what, const char* noun) {
   for (Eigen::Index k = 0; k < M.rows(); ++k)
-    if (!M.row(k).allFinite() || M.row(k).cwiseAbs().maxCoeff() > kMaxCoordinate) {
+    if (!detail::deformable_position(M.row(k))) {
       std::ostringstream s;
       s << what << ": " << noun << " " << k << " is (" << M(k, 0) << ", " << M(k, 1) << ", " << M(k, 2)
         << "), not finite or beyond ±1e100";
@@ -717,10 +718,7 @@ double Deformer::Impl::compute_energy() {
 
 Deformer::Deformer(const Mesh& rest, const DeformOptions& options, const SkeletonEdges* skeleton)
     : impl_(std::make_unique<Impl>()) {
-  validate_mesh(rest, "rest mesh");
-  for (Eigen::Index v = 0; v < rest.V.rows(); ++v)
-    if (rest.V.row(v).cwiseAbs().maxCoeff() > kMaxCoordinate)
-      throw InvalidInput("rest mesh: vertex " + std::to_string(v) + " has a coordinate beyond ±1e100, too large to deform in double precision");
+  validate_deformable_mesh(rest, "rest mesh");
   if (options.method == Method::SkeletonArap && (!skeleton || skeleton->points.rows() == 0))
     throw InvalidInput("the skeleton-arap method needs a skeleton with at least one skeleton point");
   if (options.method == Method::SkeletonArap) require_deformable_rows(skeleton->points, "skeleton edges", "skeleton point");
@@ -1019,7 +1017,7 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
     throw InvalidInput("expected " + std::to_string(d.user_constrained) + " target positions, got " +
                        std::to_string(given_targets.rows()));
   for (Eigen::Index k = 0; k < given_targets.rows(); ++k)
-    if (!given_targets.row(k).allFinite() || given_targets.row(k).cwiseAbs().maxCoeff() > kMaxCoordinate)
+    if (!detail::deformable_position(given_targets.row(k)))
       throw InvalidInput("the target of constrained vertex " + std::to_string(d.user_vertex[d.constrained[static_cast<size_t>(k)]]) +
                          " (row " + std::to_string(k) + ") is not finite or beyond ±1e100");
   if (so.warm_start) {

@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <sstream>
 #include <utility>
 
 namespace skelarap {
@@ -69,6 +70,15 @@ double max_target_error(const Eigen::MatrixX3d& deformed, const std::vector<int>
   detail::require_rows(targets.rows(), static_cast<Eigen::Index>(vertices.size()), "max_target_error", "the targets",
                        "one per constrained vertex");
   for (int v : vertices) detail::require_index(v, deformed.rows(), "max_target_error", "the constrained vertex has the");
+  // A NaN distance would drop out of the maximum (std::max keeps the first), and a handle
+  // error of 0 would pass for met.
+  for (Eigen::Index k = 0; k < targets.rows(); ++k)
+    if (!detail::deformable_position(targets.row(k))) {
+      std::ostringstream s;  // (std::to_string has no nan)
+      s << "max_target_error: the target of constrained vertex " << vertices[static_cast<size_t>(k)] << " (row " << k << ") is ("
+        << targets(k, 0) << ", " << targets(k, 1) << ", " << targets(k, 2) << "), not finite or beyond ±1e100";
+      throw InvalidInput(s.str());
+    }
   double e = 0;
   for (size_t k = 0; k < vertices.size(); ++k)
     e = std::max(e, (deformed.row(vertices[k]) - targets.row(static_cast<Eigen::Index>(k))).norm());

@@ -216,6 +216,16 @@ TEST(ApiMisuse, VolumesAndErrorFiguresRefusePositionsOfAnotherMesh) {
               ThrowsMessage<InvalidInput>(HasSubstr("max_target_error: the targets: 3 rows")));
   EXPECT_THAT([&] { max_target_error(m.V, {m.vertex_count()}, c.targets.topRows(1)); },
               ThrowsMessage<InvalidInput>(HasSubstr("index " + std::to_string(m.vertex_count()))));
+  // A NaN target dropped out of the maximum (std::max keeps its first argument): a
+  // handle error of 0 for a target nowhere. Refused, as an infinite one is.
+  for (double bad : {std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity(), 1e200}) {
+    Eigen::MatrixX3d targets = c.targets;
+    targets(2, 1) = bad;
+    EXPECT_THAT([&] { max_target_error(m.V, c.vertices, targets); },
+                ThrowsMessage<InvalidInput>(HasSubstr("the target of constrained vertex " + std::to_string(c.vertices[2]) + " (row 2)")))
+        << bad;
+    EXPECT_THAT([&] { measure_deformation(m, m.V, c.vertices, targets); }, ThrowsMessage<InvalidInput>(HasSubstr("not finite")));
+  }
   EXPECT_THAT([&] { edge_length_error(m.V, few, unique_edges(m.F)); },
               ThrowsMessage<InvalidInput>(HasSubstr("edge_length_error: the deformed positions: 10 rows")));
   EXPECT_THAT([&] { edge_length_error(few, few, unique_edges(m.F)); },

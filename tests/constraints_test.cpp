@@ -338,6 +338,11 @@ TEST(Constraints, TargetsPartWayFollowTheMotions) {
   EXPECT_NEAR((quarter.row(0) - m.V.row(0)).norm(), 0.0, 0.0);
   for (double bad : {-0.1, 1.5, std::numeric_limits<double>::quiet_NaN()})
     EXPECT_THAT([&] { targets_part_way(r, m.V, bad); }, ThrowsMessage<InvalidInput>(HasSubstr("[0, 1]")));
+  // A rest position that is not finite passed through into the targets.
+  Eigen::MatrixX3d nan_rest = m.V;
+  nan_rest(5, 2) = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_THAT([&] { targets_part_way(code, nan_rest, 0.5); },
+              ThrowsMessage<InvalidInput>(HasSubstr("constrained vertex 5 is at (")));
   code.vertices[1] = 100000;
   EXPECT_THAT([&] { targets_part_way(code, m.V, 0.5); }, ThrowsMessage<InvalidInput>(HasSubstr("vertex 100000")));
 }

@@ -103,7 +103,8 @@ struct ResolvedConstraints {
 /// The targets a fraction t ∈ [0, 1] of the way: each constrained vertex moved by t of its
 /// group's motion (Motion::apply_part), or, without recorded motions, on the straight line
 /// from its rest position in `V` to its target. t = 1 gives `targets` exactly. Throws
-/// InvalidInput when t is outside [0, 1] or a constrained vertex is not a row of V.
+/// InvalidInput when t is outside [0, 1], or for t < 1 when a constrained vertex is not a
+/// row of V or its row there is not finite or beyond ±kMaxCoordinate.
 Eigen::MatrixX3d targets_part_way(const ResolvedConstraints& constraints, const Eigen::MatrixX3d& V, double t);
 
 /// Selects the vertices of every group on the rest positions `V` and computes their

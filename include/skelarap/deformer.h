@@ -295,7 +295,10 @@ class Deformer {
   /// Sets the constrained vertices (sorted or not, unique) and factors the system.
   /// Throws InvalidInput when an index is out of range, or, with FreeComponents::Error,
   /// when a connected component of the mesh (with its skeleton edges) has no
-  /// constrained vertex, naming it.
+  /// constrained vertex, naming it. A later call reuses the fill-reducing order of the
+  /// first where it can (the ordering is most of a set-up), so the same constraints after
+  /// others can round differently (about 1e-12 relative) from a fresh deformer's; the same
+  /// sequence of calls repeats to the bit.
   void set_constraints(const std::vector<int>& vertices);
   /// Notes of the last set_constraints: the components that follow the nearest part.
   const std::vector<std::string>& warnings() const;

@@ -20,7 +20,8 @@ inline constexpr double kShortEdgeFactor = 1e-4;
 /// apart), are skipped.
 double edge_length_error(const Eigen::MatrixX3d& rest, const Eigen::MatrixX3d& deformed, const std::vector<Edge>& edges);
 
-/// Max distance of a constrained vertex from its target.
+/// Max distance of a constrained vertex from its target. InvalidInput naming the row when a
+/// target is not finite or beyond ±kMaxCoordinate (a NaN would drop out of the maximum).
 double max_target_error(const Eigen::MatrixX3d& deformed, const std::vector<int>& vertices, const Eigen::MatrixX3d& targets);
 
 /// Surface edges where the deformed surface folds: edges shared by exactly two triangles

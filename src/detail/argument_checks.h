@@ -5,6 +5,7 @@
 // naming the function and the element, rather than read out of bounds.
 
 #include <skelarap/errors.h>
+#include <skelarap/mesh.h>
 
 #include <Eigen/Core>
 #include <string>
@@ -33,6 +34,13 @@ inline void require_index(long index, Eigen::Index count, const std::string& wha
   if (index < 0 || index >= count)
     throw InvalidInput(what + ": " + noun + " index " + std::to_string(index) + ", outside the " + std::to_string(count) +
                        " positions given");
+}
+
+/// Whether every coordinate of the position p is finite and within ±kMaxCoordinate (the
+/// range the deformation and its figures accept: mesh.h).
+template <class Derived>
+bool deformable_position(const Eigen::MatrixBase<Derived>& p) {
+  return p.allFinite() && p.cwiseAbs().maxCoeff() <= kMaxCoordinate;
 }
 
 }  // namespace skelarap::detail

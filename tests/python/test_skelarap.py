@@ -40,7 +40,7 @@ class TestCase(unittest.TestCase):
         return ctx.exception
 
 
-class Capsule(unittest.TestCase):
+class Capsule(TestCase):
     @classmethod
     def setUpClass(cls):
         cls.mesh = sk.make_capsule(segments=16, rings=24)
@@ -196,6 +196,11 @@ class Capsule(unittest.TestCase):
         np.testing.assert_allclose(half[top][:, :2], -rest[top][:, :2], atol=1e-12)  # turned 180 degrees
         np.testing.assert_array_equal(half[~top], rest[~top])
         np.testing.assert_array_equal(sk.targets_part_way(c, V, 1.0), c.targets)
+        # V is checked as every array argument is: named, not passed through into the targets.
+        self.assertRaisesWith(sk.InvalidInput, "V: expected", sk.targets_part_way, c, V[:, :2], 0.5)
+        nan_rest = V.copy()
+        nan_rest[c.vertices[0], 2] = np.nan
+        self.assertRaisesWith(sk.InvalidInput, "constrained vertex %d is at" % c.vertices[0], sk.targets_part_way, c, nan_rest, 0.5)
         middle = np.abs(V[:, 2] - 4) < 0.3
         diagonal = np.linalg.norm(V.max(axis=0) - V.min(axis=0))
         options = dict(skeleton=sk.capsule_skeleton(), method="skeleton-arap", iterations=10)
@@ -657,6 +662,12 @@ class Errors(TestCase):
         for fn in (sk.Deformer.energy, sk.Skeleton.__init__, sk.signed_volume, sk.make_capsule, sk.make_sphere,
                    sk.make_icosphere, sk.make_grid, sk.make_cactus, sk.capsule_skeleton):
             self.assertGreater(len(fn.__doc__.split("\n", 1)[-1]), 40, fn.__name__)
+        # Every property says what it holds (help() showed 26 of them bare).
+        import inspect
+        for name, cls in inspect.getmembers(sk, inspect.isclass):
+            for attribute, value in vars(cls).items():
+                if isinstance(value, property):
+                    self.assertTrue((value.__doc__ or "").strip(), f"{name}.{attribute}")
 
     def test_bad_options(self):
         self.assertRaisesWith(sk.InvalidInput, "skeleton-arap", sk.deform, self.mesh, sk.parse_constraints(BEND),
@@ -802,6 +813,30 @@ class Measures(TestCase):
             V[4, 1] = np.nan
             self.assertRaisesWith(sk.InvalidInput, "row 4", measure, V)
             self.assertRaisesWith(sk.InvalidInput, "target", measure, self.mesh.V, self.c.vertices, self.c.targets[:-1])
+            # A NaN target dropped out of the maximum: a handle error of 0 for a target nowhere.
+            targets = self.c.targets.copy()
+            targets[3, 0] = np.nan
+            self.assertRaisesWith(sk.InvalidInput, "(row 3)", measure, self.mesh.V, self.c.vertices, targets)
+
+
+class ReturnedArrays(TestCase):
+    def test_arrays_made_anew_at_each_access_are_read_only(self):
+        # A change in place of such a copy changed nothing, silently (`r.U[:] = 0` left r.U
+        # as it was); like Mesh.V, they refuse it, and a copy can be changed.
+        mesh = sk.make_capsule(segments=16, rings=24)
+        r = sk.deform(mesh, sk.parse_constraints(BEND), method="skeleton-arap", skeleton=sk.capsule_skeleton(), iterations=2)
+        edges = r.skeleton_edges
+        d = sk.Deformer(mesh, edges, method="skeleton-arap")
+        for name, array in (("U", r.U), ("skeleton_positions", r.skeleton_positions), ("bones", sk.capsule_skeleton().bones),
+                            ("edges", edges.edges), ("weights", edges.weights), ("axis_edges", edges.axis_edges),
+                            ("Deformer.skeleton_positions", d.skeleton_positions)):
+            self.assertFalse(array.flags.writeable, name)
+            with self.assertRaises(ValueError, msg=name):
+                array[...] = 0
+            copy = array.copy()
+            copy[...] = 0
+            self.assertFalse(copy.any(), name)
+        self.assertTrue(r.U.any())
 
 
 class Progress(TestCase):
@@ -983,6 +1018,12 @@ class ConstraintsInCode(TestCase):
         self.assertRaisesWith(sk.InvalidInput, "top", sk.ConstraintSet,
                               {"groups": [{"name": "top", "select": {"vertices": top}, "translate": [1, 2]}]})
         self.assertRaisesWith(TypeError, "is not a JSON value", sk.ConstraintSet, {"groups": [{"select": {"vertices": {1, 2}}}]})
+        # NaN and inf, which json.dumps writes as words no JSON reader takes: named as a file's are.
+        self.assertRaisesWith(sk.InvalidInput, 'group "top".translate[0] (nan) is not a finite number', sk.ConstraintSet,
+                              {"groups": [{"name": "top", "select": {"vertices": top}, "translate": [np.nan, 0, 0]}]})
+        self.assertRaisesWith(sk.InvalidInput, 'group "group 1".select.sphere.radius (inf) is not a finite number',
+                              sk.ConstraintSet, {"groups": [{"name": "top", "select": {"vertices": top}},
+                                                            {"select": {"sphere": {"center": [0, 0, 0], "radius": np.float32("inf")}}}]})
         # A boolean mask where the indices were meant: named, with the way to its indices.
         self.assertRaisesWith(sk.InvalidInput, 'group "top".select.vertices: element 0 is false', sk.ConstraintSet,
                               {"groups": [{"name": "top", "select": {"vertices": V[:, 2] > 8}}]})
