@@ -429,6 +429,13 @@ fs::path keep_aside(const fs::path& path) {
   });
 }
 
+/// Whether `a` and `b` are two names of one file (links not followed): rename(2) of one
+/// onto the other does nothing and succeeds, so it cannot take the kept name away.
+bool same_inode(const fs::path& a, const fs::path& b) {
+  struct stat sa {}, sb {};
+  return ::lstat(a.c_str(), &sa) == 0 && ::lstat(b.c_str(), &sb) == 0 && sa.st_dev == sb.st_dev && sa.st_ino == sb.st_ino;
+}
+
 }  // namespace
 
 const fs::path& OutputTransaction::will_write(const fs::path& path) {
@@ -484,6 +491,8 @@ OutputTransaction::~OutputTransaction() {
     if (k->in_place) continue;
     if (k->copy.empty())
       ::unlink(k->path.c_str());
+    else if (same_inode(k->copy, k->path))
+      ::unlink(k->copy.c_str());  // never replaced (its write failed): the hard link only has to go
     else
       ::rename(k->copy.c_str(), k->path.c_str());
   }

@@ -12,8 +12,12 @@
 #include <Eigen/Geometry>
 
 #include <fcntl.h>
+#include <sys/resource.h>
 #include <sys/stat.h>
+#include <sys/wait.h>
 #include <unistd.h>
+
+#include <csignal>
 
 #include <bit>
 #include <cerrno>
@@ -1015,6 +1019,45 @@ TEST_F(IoTest, AFailedOutputTakesBackTheOutputsWrittenBeforeIt) {
   }
   EXPECT_TRUE(fs::is_symlink(dir_ / "link.json"));
   EXPECT_EQ(read_bytes(dir_ / "link.json"), "new\n");
+}
+
+TEST_F(IoTest, AFailedWriteOverAFileLeavesNoHiddenCopyOfIt) {
+  // The file was never replaced, so the rollback's rename of its hidden hard link onto it
+  // did nothing (rename(2) of two names of one file): `.e.json.keep-<hex>` stayed.
+  const fs::path mesh = write_file("e.obj", "old mesh\n"), text = write_file("e.json", "old\n");
+  const std::vector<std::string> before = folder_entries();
+  Eigen::MatrixX3d bad = make_icosphere(1, 0).V;
+  bad(2, 0) = std::numeric_limits<double>::infinity();
+  try {
+    OutputTransaction written;
+    write_mesh(written.will_write(mesh), Mesh{bad, make_icosphere(1, 0).F});
+    ADD_FAILURE() << "a non-finite vertex was written";
+  } catch (const InvalidInput& e) {
+    expect_contains(e.what(), "vertex 2");
+  }
+  EXPECT_EQ(read_bytes(mesh), "old mesh\n");
+  EXPECT_EQ(folder_entries(), before);
+  // A write that the disk refuses (a file size limit, as a full disk would): in a child,
+  // so that the limit does not outlive the case.
+  const pid_t child = fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {
+    signal(SIGXFSZ, SIG_IGN);  // write(2) fails with EFBIG instead
+    const rlimit none{0, 0};
+    setrlimit(RLIMIT_FSIZE, &none);
+    try {
+      OutputTransaction written;
+      write_text_file_atomically(written.will_write(text), "new\n");
+    } catch (const IoError& e) {
+      _exit(std::string(e.what()) == "cannot write " + text.string() + ": " + std::strerror(EFBIG) ? 0 : 2);
+    }
+    _exit(3);  // written
+  }
+  int status = 0;
+  ASSERT_EQ(waitpid(child, &status, 0), child);
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << "child status " << status;
+  EXPECT_EQ(read_bytes(text), "old\n");
+  EXPECT_EQ(folder_entries(), before);
 }
 
 TEST_F(IoTest, AFileWrittenTwiceInARunIsKeptOnce) {

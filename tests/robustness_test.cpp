@@ -1411,6 +1411,28 @@ TEST(RobustCli, ExistingOutputsAreUntouchedWhenTheRunFails) {
   EXPECT_EQ(test::folder_entries(in.dir.path), before);
 }
 
+TEST(RobustCli, AWriteTheDiskRefusesLeavesTheFileThereAndNoHiddenCopy) {
+  // `ulimit -f 0` (SIGXFSZ ignored: write(2) fails with EFBIG, as on a full disk): the
+  // files were intact, but each left its hidden hard link `.<name>.keep-<hex>` beside it.
+  REQUIRE_CLI();
+  const CliInputs in;
+  const fs::path out = in.dir / "out.obj", report = in.dir / "report.json", skeleton = in.dir / "e.json";
+  for (const fs::path& p : {out, report, skeleton}) write_bytes(p, "old\n");
+  const std::vector<std::string> before = test::folder_entries(in.dir.path);
+  const auto limited = [](const std::string& args) {
+    return test::run_command("trap '' XFSZ; ulimit -f 0; " + quote(std::string(SKELARAP_CLI_PATH)) + " " + args);
+  };
+  for (const std::string& args : {in.deform("-n 1 -o " + quote(out) + " --report " + quote(report)),
+                                  in.deform("-n 1 --report " + quote(report)),
+                                  "extract-skeleton " + quote(in.mesh) + " -o " + quote(skeleton)}) {
+    const CliRun r = limited(args);
+    EXPECT_EQ(r.status, 1) << args << "\n" << r.output;
+    EXPECT_THAT(r.output, HasSubstr(std::string(": ") + std::strerror(EFBIG))) << args;
+    for (const fs::path& p : {out, report, skeleton}) EXPECT_EQ(read_bytes(p), "old\n") << args;
+    EXPECT_EQ(test::folder_entries(in.dir.path), before) << args;
+  }
+}
+
 TEST(RobustCli, StepsWriteEveryFrameOrNone) {
   REQUIRE_CLI();
   const CliInputs in;
