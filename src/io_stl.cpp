@@ -82,9 +82,10 @@ bool iequals(std::string_view a, std::string_view b) {
   return true;
 }
 
-/// Text starting with "solid" and without control bytes (binary data has plenty).
+/// Text starting with "solid" (after a byte order mark) and without control bytes
+/// (binary data has plenty).
 bool looks_like_ascii(std::string_view data) {
-  std::size_t start = 0;
+  std::size_t start = utf8_bom_length(data);
   while (start < data.size() && std::isspace(static_cast<unsigned char>(data[start]))) ++start;
   if (!iequals(data.substr(start, 5), "solid")) return false;
   for (char c : data) {

@@ -573,6 +573,52 @@ TEST_F(IoTest, EveryReaderDropsFacesOfFewerThanThreeDistinctVertices) {
   }
 }
 
+TEST_F(IoTest, EveryTextReaderSkipsAByteOrderMark) {
+  // A UTF-8 byte order mark (Windows editors write one) was part of the first token: an
+  // OBJ lost its first vertex with only a warning, and its faces used the wrong vertices;
+  // OFF, PLY and ASCII STL refused the file.
+  const std::string bom = "\xef\xbb\xbf";
+  const Mesh cube = make_box(Eigen::Vector3d::Zero(), Eigen::Vector3d::Ones(), 1);
+  std::string obj, off = "OFF\n8 12 0\n",
+                   ply = "ply\nformat ascii 1.0\nelement vertex 8\nproperty double x\nproperty double y\n"
+                         "property double z\nelement face 12\nproperty list uchar int vertex_indices\nend_header\n";
+  for (Eigen::Index v = 0; v < cube.V.rows(); ++v) {
+    std::ostringstream row;
+    row << cube.V(v, 0) << ' ' << cube.V(v, 1) << ' ' << cube.V(v, 2) << '\n';
+    obj += "v " + row.str();
+    off += row.str();
+    ply += row.str();
+  }
+  for (Eigen::Index f = 0; f < cube.F.rows(); ++f) {
+    obj += "f " + std::to_string(cube.F(f, 0) + 1) + ' ' + std::to_string(cube.F(f, 1) + 1) + ' ' +
+           std::to_string(cube.F(f, 2) + 1) + '\n';
+    const std::string indexed = "3 " + std::to_string(cube.F(f, 0)) + ' ' + std::to_string(cube.F(f, 1)) +
+                                ' ' + std::to_string(cube.F(f, 2)) + '\n';
+    off += indexed;
+    ply += indexed;
+  }
+  write_mesh(dir_ / "binary.ply", cube);  // a binary PLY's header is text too
+  const std::vector<std::pair<std::string, std::string>> files = {
+      {"m.obj", obj}, {"m.off", off}, {"m.ply", ply}, {"m.stl", ascii_stl(cube)}, {"b.ply", read_bytes(dir_ / "binary.ply")}};
+  for (const auto& [name, text] : files) {
+    SCOPED_TRACE(name);
+    const MeshFile plain = read_mesh(write_file(name, text));
+    const MeshFile marked = read_mesh(write_file("bom_" + name, bom + text));
+    EXPECT_EQ(marked.mesh.V, plain.mesh.V);
+    EXPECT_EQ(marked.mesh.F, plain.mesh.F);
+    EXPECT_EQ(marked.warnings.size(), plain.warnings.size());  // (an STL's welding note)
+  }
+  // Lines are counted as before: the mark is on line 1.
+  try {
+    read_mesh(write_file("bad.obj", bom + "v 0 0 0\nv 1 x 0\n"));
+    ADD_FAILURE() << "no exception";
+  } catch (const InvalidInput& e) {
+    expect_contains(e.what(), "bad.obj:2: malformed number 'x'");
+  }
+  // Only at the start: elsewhere it is no blank.
+  EXPECT_THAT(invalid_input_message(write_file("late.off", "OFF\n" + bom + "8 12 0\n")), ::testing::HasSubstr("late.off:2:"));
+}
+
 TEST_F(IoTest, RepeatedConsecutiveVerticesAreCollapsedWithAWarning) {
   const MeshFile file = read_mesh(write_file("repeat.obj", "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 2 3 4 1\n"));
   EXPECT_EQ(file.polygons, (std::vector<std::vector<int>>{{0, 1, 2, 3}}));

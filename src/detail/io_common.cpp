@@ -96,8 +96,10 @@ void InputPosition::warn(MeshFile& file, const std::string& message) const {
   file.warnings.push_back(where() + ": " + message);
 }
 
+std::size_t utf8_bom_length(std::string_view text) { return text.starts_with("\xef\xbb\xbf") ? 3 : 0; }
+
 TextReader::TextReader(std::string_view text, const std::filesystem::path& path, char comment)
-    : text_(text), path_(path.string()), comment_(comment) {}
+    : text_(text), path_(path.string()), comment_(comment), next_(utf8_bom_length(text)) {}
 
 bool TextReader::next_line() {
   if (next_ >= text_.size()) {

@@ -80,8 +80,13 @@ class InputPosition {
   void warn(MeshFile& file, const std::string& message) const;
 };
 
+/// 3 when `text` starts with a UTF-8 byte order mark (EF BB BF, which Windows editors
+/// put first), else 0: the text readers skip it, or its bytes would be the first token.
+std::size_t utf8_bom_length(std::string_view text);
+
 /// Reads text line by line, and tokens (separated by blanks) within a line. Lines end
-/// at '\n'; a trailing '\r' is dropped, and so is everything from `comment` on.
+/// at '\n'; a trailing '\r' is dropped, and so is everything from `comment` on. A
+/// leading UTF-8 byte order mark is skipped (offsets still count it).
 class TextReader : public InputPosition {
  public:
   TextReader(std::string_view text, const std::filesystem::path& path, char comment = '\0');
