@@ -208,6 +208,27 @@ TEST(Constraints, UnknownKeysInsideRotationsAndSelectorsAreErrors) {
               HasSubstr("unknown key \"iterations\" (expected groups)"));
 }
 
+TEST(Constraints, AKeyGivenTwiceInAnObjectIsAnError) {
+  // The parser kept the last one: a second "groups" array dropped the first groups, a
+  // second "translate" moved the group elsewhere, without a word.
+  Eigen::MatrixX3d V(4, 3);
+  V << 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1;
+  EXPECT_EQ(error_of(R"({"groups":[{"name":"a","select":{"vertices":[0]}}],
+                         "groups":[{"name":"b","select":{"vertices":[1]}}]})", V),
+            "c.json: the key \"groups\" is given twice (a key may appear once in an object: which one was meant?)");
+  EXPECT_THAT(error_of(R"({"groups":[{"name":"a","select":{"vertices":[0]}},
+                          {"name":"b","select":{"vertices":[1]},"translate":[1,0,0],"translate":[0,1,0]}]})", V),
+              HasSubstr("c.json: groups[1]: the key \"translate\" is given twice"));
+  EXPECT_THAT(error_of(R"({"groups":[{"name":"a","select":{"vertices":[0],"box":{"min":[0,0,0],"max":[1,1,1],"min":[2,2,2]}}}]})", V),
+              HasSubstr("c.json: groups[0].select.box: the key \"min\" is given twice"));
+  // Nested arrays count their elements, objects and numbers alike.
+  EXPECT_THAT(error_of(R"({"comment":"x","groups":[{"name":"a","select":{"vertices":[0]},"rotate":{"axis":[0,0,1],"degrees":9}},
+                          {"name":"b","select":{"vertices":[1, 2]},"rotate":{"axis":[0,0,1],"degrees":9,"degrees":9}}]})", V),
+              HasSubstr("c.json: groups[1].rotate: the key \"degrees\" is given twice"));
+  // The same key in two objects is no repetition.
+  EXPECT_EQ(error_of(R"({"groups":[{"name":"a","select":{"vertices":[0]}},{"name":"b","select":{"vertices":[1]}}]})", V), "");
+}
+
 TEST(Constraints, CommentsAreIgnoredAnywhereButMustBeStrings) {
   // As the project's own data files (data/*.json) note where they came from.
   Eigen::MatrixX3d V(4, 3);

@@ -195,6 +195,9 @@ TEST(SkeletonParse, ErrorsNameTheFileAndTheElement) {
       {R"({"joints": [[0,0,0],[0,0,1]], "bones": []})", {"bad.json", "no bones"}},
       {R"({"joints": [[0,0,0],[0,0,1]], "bones": [[0,1]], "radii": [1]})", {"bad.json", "unknown key \"radii\" (expected joints, bones)"}},
       {R"({"joints": [[0,0,0],[0,0,1],[0,0,2]], "bones": [[0,1],[0,2]]})", {"bone 1 [0, 2]", "overlaps bone 0", "joint 0"}},
+      // The parser kept the last one, silently.
+      {R"({"joints": [[0,0,0],[0,0,1]], "bones": [[0,1]], "joints": [[0,0,0],[0,0,2]]})",
+       {"bad.json: the key \"joints\" is given twice"}},
   };
   for (const Case& c : cases) {
     const std::string message = parse_error(c.text);

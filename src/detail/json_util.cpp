@@ -5,8 +5,10 @@
 #include <cerrno>
 #include <cmath>
 #include <fstream>
+#include <set>
 #include <sstream>
 #include <system_error>
+#include <vector>
 
 namespace skelarap::detail {
 
@@ -57,11 +59,70 @@ std::string position_of_number(const std::string& text, const std::string& token
   return "";
 }
 
+/// Refuses a key given twice in one object, which nlohmann's parser takes silently, the
+/// last one winning (a second "groups" array dropped the first). Follows the parse's
+/// events to know where it is, so that the message gives the object's path as
+/// JsonReader's messages do (`groups[1]`).
+class DuplicateKeyCheck {
+ public:
+  explicit DuplicateKeyCheck(const std::string& what) : what_(what) {}
+
+  bool operator()(int /*depth*/, nlohmann::json::parse_event_t event, const nlohmann::json& parsed) {
+    using Event = nlohmann::json::parse_event_t;
+    switch (event) {
+      case Event::object_start:
+      case Event::array_start:
+        count_element();
+        open_.push_back({event == Event::object_start});
+        break;
+      case Event::object_end:
+      case Event::array_end:
+        open_.pop_back();
+        break;
+      case Event::key: {
+        Open& object = open_.back();
+        const std::string& key = parsed.get_ref<const std::string&>();
+        if (!object.keys.insert(key).second)
+          throw InvalidInput(what_ + ": " + (open_.size() > 1 ? path_to(open_.size() - 1) + ": " : "") + "the key \"" +
+                             key + "\" is given twice (a key may appear once in an object: which one was meant?)");
+        object.key = key;
+        break;
+      }
+      case Event::value:
+        count_element();
+        break;
+    }
+    return true;  // keep everything
+  }
+
+ private:
+  struct Open {
+    bool object;
+    std::set<std::string> keys = {};
+    std::string key = {};  // of the member being read
+    long index = -1;       // of the array element being read
+  };
+  // A value starts: the next element of an enclosing array.
+  void count_element() {
+    if (!open_.empty() && !open_.back().object) ++open_.back().index;
+  }
+  // The path of the value open_[depth] (0: the document), as "groups[1].select".
+  std::string path_to(std::size_t depth) const {
+    std::string path;
+    for (std::size_t k = 0; k < depth; ++k)
+      path += open_[k].object ? (path.empty() ? "" : ".") + open_[k].key : "[" + std::to_string(open_[k].index) + "]";
+    return path;
+  }
+
+  const std::string& what_;
+  std::vector<Open> open_;
+};
+
 }  // namespace
 
 nlohmann::json parse_json(const std::string& text, const std::string& what) {
   try {
-    return nlohmann::json::parse(text);
+    return nlohmann::json::parse(text, DuplicateKeyCheck(what));
   } catch (const nlohmann::json::out_of_range& e) {  // 1e999: valid syntax, no double holds it
     const std::string message = e.what();
     const std::size_t open = message.find('\''), close = message.rfind('\'');
