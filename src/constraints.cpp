@@ -120,11 +120,17 @@ ConstraintSet parse_constraints(const std::string& json_text, const std::string&
   const JsonReader groups = r.at("groups");
   if (!groups.value().is_array()) groups.fail("must be an array");
   ConstraintSet set;
+  std::map<std::string, size_t> group_of_name;  // messages name groups: two of one name would read as one
   for (size_t g = 0; g < groups.value().size(); ++g) {
     const JsonReader gr = groups.at(g);
     if (!gr.value().is_object()) gr.fail("must be an object");
     ConstraintGroup group;
-    group.name = gr.value().contains("name") ? gr.string("name") : "group " + std::to_string(g);
+    const bool named_in_file = gr.value().contains("name");
+    group.name = named_in_file ? gr.string("name") : "group " + std::to_string(g);
+    if (const auto [first, inserted] = group_of_name.try_emplace(group.name, g); !inserted)
+      gr.fail(std::string(named_in_file ? "" : "it has no name, and ") + "its name \"" + group.name +
+              "\" is also the name of groups[" + std::to_string(first->second) +
+              "]: give each group a name of its own (the messages name groups by it)");
     const JsonReader named = gr.renamed("group \"" + group.name + "\"");
     named.check_keys({"name", "select", "translate", "rotate"});
     if (!gr.value().contains("select")) named.fail("has no \"select\"");

@@ -229,6 +229,21 @@ TEST(Constraints, AKeyGivenTwiceInAnObjectIsAnError) {
   EXPECT_EQ(error_of(R"({"groups":[{"name":"a","select":{"vertices":[0]}},{"name":"b","select":{"vertices":[1]}}]})", V), "");
 }
 
+TEST(Constraints, TwoGroupsOfOneNameAreAnError) {
+  // Allowed, they made messages such as `vertex 0 is in group "a" and in group "a" with
+  // different targets`.
+  Eigen::MatrixX3d V(4, 3);
+  V << 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1;
+  EXPECT_EQ(error_of(R"({"groups":[{"name":"a","select":{"vertices":[0]}},{"name":"b","select":{"vertices":[1]}},
+                                   {"name":"a","select":{"vertices":[0]},"translate":[1,0,0]}]})", V),
+            "c.json: groups[2]: its name \"a\" is also the name of groups[0]: give each group a name of its own (the "
+            "messages name groups by it)");
+  // An unnamed group is named by its place, which a named one may have taken.
+  EXPECT_THAT(error_of(R"({"groups":[{"name":"group 1","select":{"vertices":[0]}},{"select":{"vertices":[1]}}]})", V),
+              HasSubstr("c.json: groups[1]: it has no name, and its name \"group 1\" is also the name of groups[0]"));
+  EXPECT_EQ(error_of(R"({"groups":[{"select":{"vertices":[0]}},{"select":{"vertices":[1]}}]})", V), "");
+}
+
 TEST(Constraints, CommentsAreIgnoredAnywhereButMustBeStrings) {
   // As the project's own data files (data/*.json) note where they came from.
   Eigen::MatrixX3d V(4, 3);
