@@ -1736,6 +1736,40 @@ TEST(RobustCli, MisusedOptionsAreErrorsWithExitCodeOne) {
   EXPECT_EQ(cli("deform --help").status, 0);
 }
 
+TEST(RobustCli, AnEmptyFileNameIsRefusedNamingTheOption) {
+  // deform took -o "", --report "", --frames "" for "not given" (exit 0, nothing written),
+  // and -c "" for a file named "" ("error: : cannot open file for reading").
+  REQUIRE_CLI();
+  const CliInputs in;
+  const std::string mesh = quote(in.mesh), skeleton = quote(in.skeleton), out = quote(in.dir / "o.obj");
+  const std::vector<std::string> before = test::folder_entries(in.dir.path);
+  const std::vector<std::pair<std::string, std::string>> runs = {
+      {in.deform("-o ''"), "--output"},
+      {in.deform("--report ''"), "--report"},
+      {in.deform("--steps 2 --frames ''"), "--frames"},
+      {in.deform("-m skeleton-arap -s " + skeleton + " --skeleton-edges ''"), "--skeleton-edges"},
+      {in.deform("-m skeleton-arap -s ''"), "--skeleton"},
+      {"deform " + mesh + " -c ''", "--constraints"},
+      {"deform '' -c " + quote(in.bend), "mesh"},
+      {"info ''", "mesh"},
+      {"convert " + mesh + " -o ''", "--output"},
+      {"convert '' -o " + out, "mesh"},
+      {"skeleton-edges " + mesh + " -s " + skeleton + " -o ''", "--output"},
+      {"skeleton-edges " + mesh + " -s '' -o " + out, "--skeleton"},
+      {"extract-skeleton " + mesh + " -o ''", "--output"},
+      {"extract-skeleton " + mesh + " -o " + quote(in.dir / "s.json") + " --curve ''", "--curve"},
+      {"demo ''", "out_dir"},
+  };
+  for (const auto& [args, option] : runs) {
+    const CliRun r = cli(args);
+    EXPECT_EQ(r.status, 1) << args << "\n" << r.output;
+    EXPECT_THAT(r.output, HasSubstr("error: " + option + ": must not be empty: give a " +
+                                    (option == "out_dir" ? "folder" : "file") + " name"))
+        << args;
+    EXPECT_EQ(test::folder_entries(in.dir.path), before) << args;
+  }
+}
+
 // `--volume global` works with every ARAP method (README: `-m arap --volume global`);
 // only per-bone needs the skeleton. The help said "(skeleton-arap; closed meshes)" of
 // the whole option.

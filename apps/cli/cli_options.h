@@ -54,6 +54,15 @@ inline CLI::Validator weight_factor(const std::string& zero_means = "") {
       wanted);
 }
 
+/// For every option that names a file or a folder (`what`): an empty value (`-o ""`, an
+/// unset shell variable) is refused naming the option. deform took it for "not given"
+/// and wrote nothing, or opened a file named "" ("error: : cannot open file").
+inline CLI::Validator non_empty_path(const std::string& what = "file") {
+  return CLI::Validator(
+      [=](std::string& text) -> std::string { return text.empty() ? "must not be empty: give a " + what + " name" : std::string(); },
+      "");
+}
+
 /// Those of `names` (options of `app`) given on its command line.
 inline std::vector<std::string> given_flags(const CLI::App* app, std::initializer_list<const char*> names) {
   std::vector<std::string> given;

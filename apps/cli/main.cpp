@@ -67,7 +67,8 @@ struct MethodArguments {
     app->add_option("--anderson", anderson, "Anderson acceleration with this window (0: the plain local-global scheme; at most 8)")
         ->capture_default_str()
         ->check(CLI::Range(0, 8));
-    app->add_option("-s,--skeleton", skeleton_path, "skeleton JSON (skeleton-arap), auto: extract one from the mesh, or rig: the rigged scene's bones");
+    app->add_option("-s,--skeleton", skeleton_path, "skeleton JSON (skeleton-arap), auto: extract one from the mesh, or rig: the rigged scene's bones")
+        ->check(non_empty_path());
     app->add_option("--weights", deform.weights, "cotangent | uniform")->capture_default_str();
     app->add_option("--global-step", deform.global_step, "classical (energy-consistent, default) | least-squares (the paper's form)")->capture_default_str();
     app->add_option("--constraint-weight", deform.constraint_weight, "0: hard constraints; W in [1e-6, 1e6]: soft constraints of weight W")
@@ -550,11 +551,11 @@ int main(int argc, char** argv) {
   bool info_json = false;
 
   CLI::App* deform_cmd = app.add_subcommand("deform", "deform a mesh under anchors and handles");
-  deform_cmd->add_option("mesh", mesh_path, "input mesh (OBJ, OFF, PLY, STL; glTF, FBX, COLLADA, ... with assimp)")->required();
-  deform_cmd->add_option("-c,--constraints", constraints_path, "constraints JSON")->required();
-  deform_cmd->add_option("-o,--output", out_path, "output mesh (format from the extension)");
-  deform_cmd->add_option("--report", report_path, "write the report JSON here");
-  deform_cmd->add_option("--skeleton-edges", skeleton_out, "write the skeleton points and edges as an OBJ line set");
+  deform_cmd->add_option("mesh", mesh_path, "input mesh (OBJ, OFF, PLY, STL; glTF, FBX, COLLADA, ... with assimp)")->required()->check(non_empty_path());
+  deform_cmd->add_option("-c,--constraints", constraints_path, "constraints JSON")->required()->check(non_empty_path());
+  deform_cmd->add_option("-o,--output", out_path, "output mesh (format from the extension)")->check(non_empty_path());
+  deform_cmd->add_option("--report", report_path, "write the report JSON here")->check(non_empty_path());
+  deform_cmd->add_option("--skeleton-edges", skeleton_out, "write the skeleton points and edges as an OBJ line set")->check(non_empty_path());
   args.add_to(deform_cmd);
   StepArguments stepping;
   deform_cmd->add_option("--steps", stepping.steps,
@@ -562,7 +563,8 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->check(CLI::Range(1, 100000));
   deform_cmd->add_option("--frames", stepping.frames,
-                         "write each step's mesh here, the run of # in the name replaced by the step number (frames/bend_###.obj)");
+                         "write each step's mesh here, the run of # in the name replaced by the step number (frames/bend_###.obj)")
+      ->check(non_empty_path());
   skelarap::cli::ThreadsFlag threads;  // (one subcommand runs: they share it)
   threads.add_to(deform_cmd);
   bool progress = false;
@@ -570,39 +572,41 @@ int main(int argc, char** argv) {
                        "print each step (reading, set-up, iterations, writing) and its time on stderr, also when it is not a terminal");
 
   CLI::App* info_cmd = app.add_subcommand("info", "print counts, topology, volume and problems of a mesh");
-  info_cmd->add_option("mesh", mesh_path, "input mesh")->required();
+  info_cmd->add_option("mesh", mesh_path, "input mesh")->required()->check(non_empty_path());
   info_cmd->add_flag("--json", info_json, "print JSON");
 
   CLI::App* convert_cmd = app.add_subcommand("convert", "write a mesh or scene in another format (by extension), as deform writes its result");
-  convert_cmd->add_option("mesh", mesh_path, "input mesh")->required();
-  convert_cmd->add_option("-o,--output", out_path, "output mesh")->required();
+  convert_cmd->add_option("mesh", mesh_path, "input mesh")->required()->check(non_empty_path());
+  convert_cmd->add_option("-o,--output", out_path, "output mesh")->required()->check(non_empty_path());
 
   CLI::App* skel_cmd = app.add_subcommand("skeleton-edges", "write the skeleton points and skeleton edges as a line set");
-  skel_cmd->add_option("mesh", mesh_path, "input mesh")->required();
-  skel_cmd->add_option("-o,--output", out_path, "output OBJ line set")->required();
-  skel_cmd->add_option("-s,--skeleton", args.skeleton_path, "skeleton JSON, auto: extract one from the mesh, or rig: the rigged scene's bones")->required();
+  skel_cmd->add_option("mesh", mesh_path, "input mesh")->required()->check(non_empty_path());
+  skel_cmd->add_option("-o,--output", out_path, "output OBJ line set")->required()->check(non_empty_path());
+  skel_cmd->add_option("-s,--skeleton", args.skeleton_path, "skeleton JSON, auto: extract one from the mesh, or rig: the rigged scene's bones")
+      ->required()
+      ->check(non_empty_path());
   args.correlation.add_to(skel_cmd);
   threads.add_to(skel_cmd);
 
   SkeletonExtractionOptions extraction;
   std::string curve_out;
   CLI::App* extract_cmd = app.add_subcommand("extract-skeleton", "extract a skeleton from a closed mesh (mean curvature flow, CGAL) and write it as skeleton JSON");
-  extract_cmd->add_option("mesh", mesh_path, "input mesh (closed, manifold)")->required();
-  extract_cmd->add_option("-o,--output", out_path, "output skeleton JSON")->required();
+  extract_cmd->add_option("mesh", mesh_path, "input mesh (closed, manifold)")->required()->check(non_empty_path());
+  extract_cmd->add_option("-o,--output", out_path, "output skeleton JSON")->required()->check(non_empty_path());
   extract_cmd->add_option("--simplify", extraction.simplify, "bone tolerance: a joint where the curve leaves the bone by more than this x the local radius")
       ->capture_default_str()
       ->check(non_negative_number());
   extract_cmd->add_option("--prune", extraction.prune, "drop end branches shorter than this x the radius at their branch joint")
       ->capture_default_str()
       ->check(non_negative_number());
-  extract_cmd->add_option("--curve", curve_out, "also write the unsimplified curve skeleton as an OBJ line set");
+  extract_cmd->add_option("--curve", curve_out, "also write the unsimplified curve skeleton as an OBJ line set")->check(non_empty_path());
   bool from_rig = false;
   extract_cmd->add_flag("--from-rig", from_rig, "write the skeleton of a rigged scene's bones (glTF, FBX, COLLADA) instead");
   extract_cmd->add_flag("--progress", progress, "print the extraction's start and time on stderr, also when it is not a terminal");
   threads.add_to(extract_cmd);
 
   CLI::App* demo_cmd = app.add_subcommand("demo", "bend a built-in capsule and a branched cactus with every method and write the results");
-  demo_cmd->add_option("out_dir", demo_dir, "output folder")->capture_default_str();
+  demo_cmd->add_option("out_dir", demo_dir, "output folder")->capture_default_str()->check(non_empty_path("folder"));
   threads.add_to(demo_cmd);
 
 #ifdef SKELARAP_HAVE_VIEWER

@@ -51,9 +51,11 @@ void add_view_commands(CLI::App& app) {
   auto view_threads = std::make_shared<skelarap::cli::ThreadsFlag>();
 
   CLI::App* r = app.add_subcommand("render", "render a mesh (rest, or deformed with -c) to a PNG, offscreen");
-  r->add_option("mesh", render->mesh, "input mesh (OBJ, OFF, PLY, STL; glTF, FBX, COLLADA, ... with assimp)")->required();
-  r->add_option("-c,--constraints", render->constraints, "constraints JSON: render the deformed mesh");
-  r->add_option("-s,--skeleton", render->skeleton, "skeleton JSON (skeleton-arap, --skeleton-edges), auto: extract one, or rig: the rigged scene's bones");
+  using skelarap::cli::non_empty_path;
+  r->add_option("mesh", render->mesh, "input mesh (OBJ, OFF, PLY, STL; glTF, FBX, COLLADA, ... with assimp)")->required()->check(non_empty_path());
+  r->add_option("-c,--constraints", render->constraints, "constraints JSON: render the deformed mesh")->check(non_empty_path());
+  r->add_option("-s,--skeleton", render->skeleton, "skeleton JSON (skeleton-arap, --skeleton-edges), auto: extract one, or rig: the rigged scene's bones")
+      ->check(non_empty_path());
   r->add_option("-m,--method", render->method, "lse | arap | skeleton-arap")->capture_default_str();
   r->add_option("-n,--iterations", render->iterations, "local-global iterations")
       ->capture_default_str()
@@ -68,7 +70,7 @@ void add_view_commands(CLI::App& app) {
   r->add_option("--volume", render->volume, "volume constraint: off | global | per-bone (per-bone: -m skeleton-arap; closed meshes)")->capture_default_str();
   render_correlation->add_to(r);
   render_threads->add_to(r);
-  r->add_option("-o,--output", render->output, "output PNG")->required();
+  r->add_option("-o,--output", render->output, "output PNG")->required()->check(non_empty_path());
   r->add_option("--size", render->size, "image size WxH")->capture_default_str();
   r->add_option("--view", render->view, "front | back | left | right | side | top | bottom | iso")->capture_default_str();
   r->add_option("--up", render->up, "world up axis: x | y | z")->capture_default_str();
@@ -91,13 +93,14 @@ void add_view_commands(CLI::App& app) {
   });
 
   CLI::App* v = app.add_subcommand("view", "interactive viewer: select handles, drag them, watch the deformation live");
-  v->add_option("mesh", view->mesh, "input mesh (OBJ, OFF, PLY, STL; glTF, FBX, COLLADA, ... with assimp)")->required();
-  v->add_option("-c,--constraints", view->constraints, "constraints JSON to start from");
-  v->add_option("-s,--skeleton", view->skeleton, "skeleton JSON (skeleton-arap), auto: extract one, or rig: the rigged scene's bones");
+  v->add_option("mesh", view->mesh, "input mesh (OBJ, OFF, PLY, STL; glTF, FBX, COLLADA, ... with assimp)")->required()->check(non_empty_path());
+  v->add_option("-c,--constraints", view->constraints, "constraints JSON to start from")->check(non_empty_path());
+  v->add_option("-s,--skeleton", view->skeleton, "skeleton JSON (skeleton-arap), auto: extract one, or rig: the rigged scene's bones")
+      ->check(non_empty_path());
   v->add_option("-m,--method", view->method, "lse | arap | skeleton-arap")->capture_default_str();
   view_correlation->add_to(v);
   view_threads->add_to(v);
-  v->add_option("--script", view->script, "run these commands, one per line (see apps/viewer/script.h)");
+  v->add_option("--script", view->script, "run these commands, one per line (see apps/viewer/script.h)")->check(non_empty_path());
   v->add_option("--size", view->size, "window size WxH")->capture_default_str();
   v->add_option("--view", view->view, "initial view: front | back | left | right | top | bottom | iso")->capture_default_str();
   v->add_option("--up", view->up, "world up axis: x | y | z")->capture_default_str();
