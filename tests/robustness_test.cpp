@@ -1770,6 +1770,27 @@ TEST(RobustCli, AnEmptyFileNameIsRefusedNamingTheOption) {
   }
 }
 
+TEST(RobustCli, APrintoutThatCannotBeWrittenIsAnError) {
+  // `info --json >/dev/full` and deform's report to a full disk exited 0, the printout lost.
+  REQUIRE_CLI();
+  if (!fs::exists("/dev/full")) GTEST_SKIP() << "no /dev/full";
+  const CliInputs in;
+  const auto to = [](const std::string& device, const std::string& args) {  // stderr still to the test
+    return test::run_command("{ " + quote(std::string(SKELARAP_CLI_PATH)) + " " + args + " >" + device + "; }");
+  };
+  for (const std::string& args : {"info " + quote(in.mesh) + " --json", "info " + quote(in.mesh),
+                                  in.deform("-n 1 -o " + quote(in.dir / "x.obj")), std::string("deform --help")}) {
+    const CliRun full = to("/dev/full", args);
+    EXPECT_EQ(full.status, 1) << args << "\n" << full.output;
+    EXPECT_THAT(full.output, HasSubstr("error: cannot write the standard output")) << args;
+    if (args.starts_with("info"))  // (the reason, when the last write is the one that failed)
+      EXPECT_THAT(full.output, HasSubstr(std::string("standard output: ") + std::strerror(ENOSPC))) << args;
+    const CliRun null = to("/dev/null", args);
+    EXPECT_EQ(null.status, 0) << args << "\n" << null.output;
+    EXPECT_EQ(null.output, "") << args;
+  }
+}
+
 // `--volume global` works with every ARAP method (README: `-m arap --volume global`);
 // only per-bone needs the skeleton. The help said "(skeleton-arap; closed meshes)" of
 // the whole option.

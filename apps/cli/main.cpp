@@ -16,8 +16,10 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <cerrno>
 #include <chrono>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <iostream>
 #include <new>
@@ -539,9 +541,7 @@ int run_demo(const std::string& out_dir) {
   return 0;
 }
 
-}  // namespace
-
-int main(int argc, char** argv) {
+int run(int argc, char** argv) {
   CLI::App app{"skelarap: volume-preserving shape deformation of triangle meshes (LSE, ARAP, skeleton-ARAP)"};
   app.require_subcommand(1);
   app.set_version_flag("--version", "skelarap 0.1.0");
@@ -658,4 +658,20 @@ int main(int argc, char** argv) {
     return 1;
   }
   return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const int status = run(argc, argv);
+  // What a command prints (deform's report, info, --help) is its result for a script: when
+  // it could not be written (a full disk, >/dev/full), the run must not pass for a success.
+  errno = 0;
+  std::cout.flush();  // (synced with stdio: fflush(stdout), which may fail first)
+  const bool flushed = std::fflush(stdout) == 0;
+  const int error = errno;
+  if (flushed && !std::ferror(stdout) && std::cout) return status;
+  std::cerr << "error: cannot write the standard output" << (error != 0 ? std::string(": ") + std::strerror(error) : "")
+            << " (what the command printed is lost)\n";
+  return 1;
 }
