@@ -140,13 +140,11 @@ void require_output_path(const fs::path& path) {
 }
 
 void check_finite(const fs::path& path, const Eigen::MatrixX3d& V) {
-  for (Eigen::Index v = 0; v < V.rows(); ++v)
-    if (!V.row(v).allFinite()) {
-      std::ostringstream s;
-      s << "cannot write " << path.string() << ": vertex " << v << " has a non-finite coordinate (" << V(v, 0)
-        << ", " << V(v, 1) << ", " << V(v, 2) << ")";
-      throw InvalidInput(s.str());
-    }
+  try {
+    for (Eigen::Index v = 0; v < V.rows(); ++v) detail::require_finite("vertex", static_cast<std::size_t>(v), V.row(v).transpose());
+  } catch (const InvalidInput& e) {
+    throw InvalidInput("cannot write " + path.string() + ": " + e.what());
+  }
 }
 
 void check_faces(const fs::path& path, const Polygons& polygons, Eigen::Index vertex_count) {

@@ -177,7 +177,7 @@ void check_attribute_indices(const std::vector<std::vector<int>>& per_polygon, s
 /// The file's normals turned with the surface: a normal used by the corners of several
 /// vertices (a flat face's) turns by the rotation closest to the mean of theirs, so the
 /// file keeps its normals and indices; where each vertex has its own normal, it turns
-/// exactly with its one-ring.
+/// exactly with its one-ring. A turned normal is of unit length (unit_direction).
 std::vector<Eigen::Vector3d> turned_normals(const MeshFile& file, const Polygons& polygons, const Eigen::MatrixX3d& V) {
   if (file.normals.empty() || V.rows() != file.mesh.V.rows() || V == file.mesh.V) return file.normals;
   const std::vector<Eigen::Matrix3d> vertex_rotation = fitted_vertex_rotations(file.mesh, V);
@@ -190,7 +190,7 @@ std::vector<Eigen::Vector3d> turned_normals(const MeshFile& file, const Polygons
   }
   std::vector<Eigen::Vector3d> turned = file.normals;
   for (std::size_t n = 0; n < turned.size(); ++n)
-    if (!sum[n].isZero()) turned[n] = closest_rotation(sum[n].transpose()) * file.normals[n];  // unused normals stay
+    if (!sum[n].isZero()) turned[n] = closest_rotation(sum[n].transpose()) * unit_direction(file.normals[n]);  // unused normals stay
   return turned;
 }
 
@@ -205,9 +205,16 @@ std::string format_obj(const MeshFile& file, const Polygons& polygons, const Eig
   for (Eigen::Index v = 0; v < V.rows(); ++v) append_vector(out, "v", V.row(v).transpose(), 3);
   for (std::size_t t = 0; t < file.texcoords.size(); ++t) {
     const int dims = t < file.texcoord_dims.size() ? std::clamp(file.texcoord_dims[t], 1, 3) : 2;
-    append_vector(out, "vt", file.texcoords[t], dims);
+    Eigen::Vector3d uvw = Eigen::Vector3d::Zero();  // what is written
+    uvw.head(dims) = file.texcoords[t].head(dims);
+    require_finite("texture coordinate", t, uvw);  // (set through the API: the reader refuses them)
+    append_vector(out, "vt", uvw, dims);
   }
-  for (const Eigen::Vector3d& n : turned_normals(file, polygons, V)) append_vector(out, "vn", n, 3);
+  const std::vector<Eigen::Vector3d> normals = turned_normals(file, polygons, V);
+  for (std::size_t n = 0; n < normals.size(); ++n) {
+    require_finite("normal", n, normals[n]);
+    append_vector(out, "vn", normals[n], 3);
+  }
 
   std::size_t next_statement = 0;
   auto write_statements_before = [&](std::size_t polygon) {

@@ -404,19 +404,38 @@ std::unique_ptr<aiScene> deformed_copy(const MeshFile& file, const Eigen::Matrix
       const Eigen::Matrix3d& R = rotation[static_cast<std::size_t>(w)];
       // Normals transform by the inverse transpose of the node's linear part, tangents by
       // the linear part itself; in world space both turn by R.
+      // Directions, kept of unit length at each step so that no product overflows.
       if (mesh.mNormals != nullptr) {
-        const Eigen::Vector3d n = R * (linear_inverse.transpose() * to_eigen(mesh.mNormals[v]));
-        const Eigen::Vector3d local = linear.transpose() * n;
-        if (local.norm() > 0) mesh.mNormals[v] = to_ai(local.normalized());
+        const Eigen::Vector3d n = R * unit_direction(linear_inverse.transpose() * to_eigen(mesh.mNormals[v]));
+        const Eigen::Vector3d local = unit_direction(linear.transpose() * n);
+        if (!local.isZero()) mesh.mNormals[v] = to_ai(local);
       }
       for (aiVector3D* frame : {mesh.mTangents, mesh.mBitangents}) {
         if (frame == nullptr) continue;
-        const Eigen::Vector3d t = linear_inverse * (R * (linear * to_eigen(frame[v])));
-        if (t.norm() > 0) frame[v] = to_ai(t.normalized());
+        const Eigen::Vector3d t = unit_direction(linear_inverse * (R * unit_direction(linear * to_eigen(frame[v]))));
+        if (!t.isZero()) frame[v] = to_ai(t);
       }
     }
   }
   return scene;
+}
+
+/// Throws InvalidInput "<format>: <mesh>, the normal of vertex 5 has a non-finite
+/// coordinate ..." for a normal, tangent or texture coordinate of `scene` that is NaN or
+/// infinite (the input's own, written back as it was): nothing would read it back.
+void require_finite_attributes(const std::string& format, const aiScene& scene) {
+  for (unsigned m = 0; m < scene.mNumMeshes; ++m) {
+    const aiMesh& mesh = *scene.mMeshes[m];
+    const auto check = [&](const aiVector3D* values, const std::string& what) {
+      if (values == nullptr) return;
+      for (unsigned v = 0; v < mesh.mNumVertices; ++v)
+        require_finite(format + ": " + mesh_name(scene, m) + ", the " + what + " of vertex", v, to_eigen(values[v]));
+    };
+    check(mesh.mNormals, "normal");
+    check(mesh.mTangents, "tangent");
+    check(mesh.mBitangents, "bitangent");
+    for (unsigned k = 0; k < AI_MAX_NUMBER_OF_TEXTURECOORDS; ++k) check(mesh.mTextureCoords[k], "texture coordinates " + std::to_string(k));
+  }
 }
 
 /// A scene of one mesh for output read from a format without one (OBJ to glTF).
@@ -513,6 +532,7 @@ void write_scene(const fs::path& path, const MeshFile& file, const Polygons& pol
     if (writer.joins_close_vertices) require_vertices_apart(format, V, {0}, nullptr);
     scene = scene_of(polygons, V);
   }
+  require_finite_attributes(format, *scene);
   // The exporter may write several files (a .gltf and its .bin): all go to a fresh
   // folder first under their final names, then they are renamed into place, so that a
   // failed export leaves nothing behind and overwrites nothing. A device there would be

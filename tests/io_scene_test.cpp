@@ -322,6 +322,25 @@ TEST_F(SceneIoTest, PositionsThatSinglePrecisionCannotHoldAreRefused) {
   }
 }
 
+TEST_F(SceneIoTest, NonFiniteNormalsOrTextureCoordinatesAreNotWritten) {
+  // A scene's attributes are written back as the file had them: a NaN normal or texture
+  // coordinate went into the output. Refused, naming the mesh and the vertex.
+  for (const bool normal : {true, false}) {
+    auto scene = two_cubes_scene();
+    aiMesh& right = *scene->mMeshes[1];
+    (normal ? right.mNormals : right.mTextureCoords[0])[5].y = std::numeric_limits<float>::quiet_NaN();
+    const fs::path in = dir_ / "in.gltf", out = dir_ / "out.glb";
+    export_scene(*scene, "gltf2", in);
+    const MeshFile file = read_mesh(in);
+    const std::vector<std::string> before = folder_entries();
+    const std::string message = message_of([&] { write_mesh(out, file, file.mesh.V); });
+    EXPECT_NE(message.find("cannot write " + out.string() + ": GLB: mesh 1 'right', the "), std::string::npos) << message;
+    EXPECT_NE(message.find(std::string(normal ? "the normal" : "the texture coordinates 0") +
+                           " of vertex 5 has a non-finite coordinate"), std::string::npos) << message;
+    EXPECT_EQ(folder_entries(), before);
+  }
+}
+
 TEST_F(SceneIoTest, FbxAndX3dRefuseAMeshTooSmallForTheirSixDecimals) {
   // assimp's ASCII FBX and X3D writers print each coordinate with "%f": steps of 1e-6
   // at any size. A capsule of radius 1e-6 (a part modelled in metres) was written as a

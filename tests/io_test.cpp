@@ -90,6 +90,17 @@ std::string invalid_input_message(const fs::path& path) {
   return "";
 }
 
+/// The message of the InvalidInput that write_mesh(path, file, its positions) throws.
+std::string invalid_write_message(const fs::path& path, const MeshFile& file) {
+  try {
+    write_mesh(path, file, file.mesh.V * Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitZ()).toRotationMatrix().transpose());
+  } catch (const InvalidInput& e) {
+    return e.what();
+  }
+  ADD_FAILURE() << path << ": written";
+  return "";
+}
+
 void expect_contains(const std::string& text, const std::string& piece) {
   EXPECT_NE(text.find(piece), std::string::npos) << "'" << piece << "' not found in: " << text;
 }
@@ -367,6 +378,33 @@ TEST_F(IoTest, ObjNormalsTurnWithTheSurface) {
   const double stale_error = mean_angle_degrees(capsule.normals, truth);
   EXPECT_LT(turned_error, 1.0) << "stale: " << stale_error;
   EXPECT_GT(stale_error, 20.0);
+}
+
+TEST_F(IoTest, ObjNormalsOfAnyLengthTurnWithoutOverflowAndNothingNonFiniteIsWritten) {
+  // `vn 1.7e308 1.7e308 1.7e308` turned by 45° was written `vn 1.7e+308 5.98e+292 inf`.
+  // A normal is a direction: it is turned as a unit vector, whatever its length.
+  const std::string corners = "v -1 -1 -1\nv 1 -1 -1\nv 1 1 -1\nv -1 1 -1\nv -1 -1 1\nv 1 -1 1\nv 1 1 1\nv -1 1 1\n";
+  const MeshFile file = read_mesh(write_file("cube.obj", corners +
+                                             "vn 1.7e308 1.7e308 1.7e308\nvn 0 0 1e-320\nvn 0 3 0\nvn 0 0 0\nvt 0.5 1\n"
+                                             "f 1//1 4//1 3//1 2//1\nf 5//2 6//2 7//2 8//2\nf 1//3 2//3 6//3 5//3\n"
+                                             "f 2/1/4 3/1/4 7/1/4 6/1/4\nf 3 4 8 7\nf 4 1 5 8\n"));
+  const Eigen::Matrix3d R = Eigen::AngleAxisd(M_PI / 4, Eigen::Vector3d::UnitX()).toRotationMatrix();
+  write_mesh(dir_ / "turned.obj", file, file.mesh.V * R.transpose());
+  const MeshFile turned = read_mesh(dir_ / "turned.obj");  // (which refuses non-finite values)
+  ASSERT_EQ(turned.normals.size(), 4u);
+  const std::vector<Eigen::Vector3d> directions = {Eigen::Vector3d::Ones().normalized(), Eigen::Vector3d::UnitZ(),
+                                                   Eigen::Vector3d::UnitY(), Eigen::Vector3d::Zero()};
+  for (std::size_t n = 0; n < 4; ++n) EXPECT_LT((turned.normals[n] - R * directions[n]).norm(), 1e-12) << n;
+  // Given through the API, a non-finite normal or texture coordinate is refused, naming it.
+  MeshFile bad = file;
+  bad.normals[2].y() = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_THAT(invalid_write_message(dir_ / "bad.obj", bad), ::testing::HasSubstr("cannot write " + (dir_ / "bad.obj").string() +
+                                                                              ": normal 2 has a non-finite coordinate ("));  // (as it would be written: turned)
+  bad = file;
+  bad.texcoords[0].x() = std::numeric_limits<double>::infinity();
+  EXPECT_THAT(invalid_write_message(dir_ / "bad.obj", bad),
+              ::testing::HasSubstr(": texture coordinate 0 has a non-finite coordinate (inf, 1, 0)"));
+  EXPECT_FALSE(fs::exists(dir_ / "bad.obj"));
 }
 
 TEST_F(IoTest, ObjPolygonsOfTheSharedCylinderAreFanTriangulated) {

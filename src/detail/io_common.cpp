@@ -86,6 +86,21 @@ void append_number(std::string& out, long long value) {
 
 // --- positions and messages ---------------------------------------------------------------
 
+void require_finite(const std::string& what, std::size_t index, const Eigen::Vector3d& v) {
+  if (v.allFinite()) return;
+  std::ostringstream s;  // (std::to_string has no nan)
+  s << what << " " << index << " has a non-finite coordinate (" << v.x() << ", " << v.y() << ", " << v.z() << ")";
+  throw InvalidInput(s.str());
+}
+
+Eigen::Vector3d unit_direction(const Eigen::Vector3d& normal) {
+  // Over the largest coordinate first: Eigen's stableNormalized multiplies it back into
+  // the norm, which overflowed for 1.7e308 per axis (and gave a zero vector).
+  const double largest = normal.cwiseAbs().maxCoeff();
+  if (!(largest > 0) || !std::isfinite(largest)) return normal;  // zero stays; NaN, inf: refused when written
+  return (normal / largest).normalized();
+}
+
 void fail_at_line(const std::filesystem::path& path, std::size_t line, const std::string& message) {
   throw InvalidInput(path.string() + ":" + std::to_string(line) + ": " + message);
 }

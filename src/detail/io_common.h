@@ -56,6 +56,15 @@ void append_number(std::string& out, double value);
 void append_number(std::string& out, long long value);
 inline void append_number(std::string& out, int value) { append_number(out, static_cast<long long>(value)); }
 
+/// For the writers: throws InvalidInput "<what> <index> has a non-finite coordinate (x, y, z)"
+/// unless `v` is finite. No format's reader takes NaN or infinity back.
+void require_finite(const std::string& what, std::size_t index, const Eigen::Vector3d& v);
+
+/// A normal's direction as a unit vector, so that turning it cannot overflow (a normal of
+/// 1.7e308 per axis was written turned as `vn 1.7e+308 5.98e+292 inf`). Zero stays zero;
+/// a non-finite one stays as it is.
+Eigen::Vector3d unit_direction(const Eigen::Vector3d& normal);
+
 /// Throws InvalidInput "<file>:<line>: message" (for checks made after the line was read).
 [[noreturn]] void fail_at_line(const std::filesystem::path& path, std::size_t line, const std::string& message);
 
