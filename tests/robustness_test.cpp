@@ -1492,7 +1492,8 @@ TEST(RobustCli, AnOutputOntoAnInputOrAnotherOutputIsRefused) {
       {in.deform("-n 2 -o " + quote(in.dir.path / "." / "capsule.off")), "is the input mesh"},
       {in.deform("-n 2 --report " + quote(in.bend)), "report " + in.bend.string() + " is the constraints file"},
       {in.deform(skeleton + " --report " + quote(in.skeleton)), "is the skeleton file"},
-      {in.deform("-n 2 -o " + quote(same) + " --report " + quote(same)), "report " + same.string() + " is also the output mesh"},
+      // (Now refused by its name: a report is JSON.)
+      {in.deform("-n 2 -o " + quote(same) + " --report " + quote(same)), "report " + same.string() + ": it is written as JSON"},
       {in.deform(skeleton + " -o " + quote(same) + " --skeleton-edges " + quote(same)), "is also the output mesh"},
       {"convert " + quote(in.mesh) + " -o " + quote(in.mesh), "is the input mesh"},
       {"skeleton-edges " + quote(in.mesh) + " -s " + quote(in.skeleton) + " -o " + quote(in.dir / "capsule.OBJ"), ""},
@@ -1536,10 +1537,10 @@ TEST(RobustCli, TheFilesThatComeWithAGltfAreInputsAndOutputsToo) {
       {deform_model + "-o " + quote(in.dir / "data.gltf"),
        data.string() + " (written with the output mesh " + (in.dir / "data.gltf").string() +
            ") is a file that the input mesh " + model.string() + " reads: an output may not replace an input"},
-      {deform_model + "--report " + quote(data), "report " + data.string() + " is a file that the input mesh " + model.string() + " reads"},
+      // (A report named .bin is now refused by its name: it is JSON.)
+      {deform_model + "--report " + quote(data), "report " + data.string() + ": it is written as JSON, so its name must end in .json"},
       {in.deform("-n 2 -o " + quote(in.dir / "o.gltf") + " --report " + quote(in.dir / "o.bin")),
-       "report " + (in.dir / "o.bin").string() + " is also written with the output mesh " + (in.dir / "o.gltf").string() +
-           ": one would replace the other"},
+       "report " + (in.dir / "o.bin").string() + ": it is written as JSON"},
       {"convert " + quote(model) + " -o " + quote(in.dir / "data.GLTF"),
        data.string() + " (written with the output " + (in.dir / "data.GLTF").string() + ") is a file that the input mesh"},
   };
@@ -1652,6 +1653,36 @@ TEST(RobustCli, LineSetsAreRefusedUnderAnotherExtensionOrWithoutASkeleton) {
   const CliRun r = cli(in.deform("-m arap -n 2 -s " + quote(in.skeleton)));
   EXPECT_EQ(r.status, 0) << r.output;
   EXPECT_THAT(r.output, HasSubstr("warning: -s " + in.skeleton.string() + " is not used"));
+}
+
+TEST(RobustCli, JsonOutputsAreRefusedUnderAnotherExtension) {
+  // extract-skeleton -o sk.obj wrote JSON over a mesh, with exit 0; --report r.off too.
+  REQUIRE_CLI();
+  const CliInputs in;
+  const fs::path mesh = in.dir / "sk.obj";
+  write_mesh(mesh, make_icosphere(1, 0));
+  const std::string mesh_before = read_bytes(mesh);
+  const std::vector<std::string> before = test::folder_entries(in.dir.path);
+  const std::vector<std::pair<std::string, std::string>> runs = {
+      {"extract-skeleton " + quote(in.mesh) + " -o " + quote(mesh),
+       "output skeleton " + mesh.string() + ": it is written as JSON, so its name must end in .json"},
+      {"extract-skeleton " + quote(in.mesh) + " --from-rig -o " + quote(mesh), "output skeleton " + mesh.string() + ": it is written as JSON"},
+      {in.deform("-n 1 --report " + quote(mesh)), "report " + mesh.string() + ": it is written as JSON, so its name must end in .json"},
+      {in.deform("-n 1 --report " + quote(in.dir / "report")), "report " + (in.dir / "report").string() + ": it is written as JSON"},
+  };
+  for (const auto& [args, message] : runs) {
+    const CliRun r = cli(args);
+    EXPECT_EQ(r.status, 1) << args << "\n" << r.output;
+    EXPECT_THAT(r.output, HasSubstr("error: " + message)) << args;
+    EXPECT_EQ(read_bytes(mesh), mesh_before) << args;
+    EXPECT_EQ(test::folder_entries(in.dir.path), before) << args;
+  }
+  // Any case of .json, and a device or a pipe, which is written in place.
+  CliRun r = cli(in.deform("-n 1 --report " + quote(in.dir / "R.JSON")));
+  EXPECT_EQ(r.status, 0) << r.output;
+  EXPECT_TRUE(fs::exists(in.dir / "R.JSON"));
+  r = cli(in.deform("-n 1 --report /dev/null"));
+  EXPECT_EQ(r.status, 0) << r.output;
 }
 
 TEST(RobustCli, SpacingFactorScalesTheSkeletonPointsApart) {
