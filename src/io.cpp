@@ -140,13 +140,11 @@ void require_output_path(const fs::path& path) {
 }
 
 void check_finite(const fs::path& path, const Eigen::MatrixX3d& V) {
-  for (Eigen::Index v = 0; v < V.rows(); ++v)
-    if (!V.row(v).allFinite()) {
-      std::ostringstream s;
-      s << "cannot write " << path.string() << ": vertex " << v << " has a non-finite coordinate (" << V(v, 0)
-        << ", " << V(v, 1) << ", " << V(v, 2) << ")";
-      throw InvalidInput(s.str());
-    }
+  try {
+    for (Eigen::Index v = 0; v < V.rows(); ++v) detail::require_finite("vertex", static_cast<std::size_t>(v), V.row(v).transpose());
+  } catch (const InvalidInput& e) {
+    throw InvalidInput("cannot write " + path.string() + ": " + e.what());
+  }
 }
 
 void check_faces(const fs::path& path, const Polygons& polygons, Eigen::Index vertex_count) {
@@ -429,6 +427,13 @@ fs::path keep_aside(const fs::path& path) {
   });
 }
 
+/// Whether `a` and `b` are two names of one file (links not followed): rename(2) of one
+/// onto the other does nothing and succeeds, so it cannot take the kept name away.
+bool same_inode(const fs::path& a, const fs::path& b) {
+  struct stat sa {}, sb {};
+  return ::lstat(a.c_str(), &sa) == 0 && ::lstat(b.c_str(), &sb) == 0 && sa.st_dev == sb.st_dev && sa.st_ino == sb.st_ino;
+}
+
 }  // namespace
 
 const fs::path& OutputTransaction::will_write(const fs::path& path) {
@@ -484,6 +489,8 @@ OutputTransaction::~OutputTransaction() {
     if (k->in_place) continue;
     if (k->copy.empty())
       ::unlink(k->path.c_str());
+    else if (same_inode(k->copy, k->path))
+      ::unlink(k->copy.c_str());  // never replaced (its write failed): the hard link only has to go
     else
       ::rename(k->copy.c_str(), k->path.c_str());
   }

@@ -12,8 +12,12 @@
 #include <Eigen/Geometry>
 
 #include <fcntl.h>
+#include <sys/resource.h>
 #include <sys/stat.h>
+#include <sys/wait.h>
 #include <unistd.h>
+
+#include <csignal>
 
 #include <bit>
 #include <cerrno>
@@ -83,6 +87,17 @@ std::string invalid_input_message(const fs::path& path) {
     return "";
   }
   ADD_FAILURE() << path << ": expected InvalidInput, nothing thrown";
+  return "";
+}
+
+/// The message of the InvalidInput that write_mesh(path, file, its positions) throws.
+std::string invalid_write_message(const fs::path& path, const MeshFile& file) {
+  try {
+    write_mesh(path, file, file.mesh.V * Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitZ()).toRotationMatrix().transpose());
+  } catch (const InvalidInput& e) {
+    return e.what();
+  }
+  ADD_FAILURE() << path << ": written";
   return "";
 }
 
@@ -365,6 +380,33 @@ TEST_F(IoTest, ObjNormalsTurnWithTheSurface) {
   EXPECT_GT(stale_error, 20.0);
 }
 
+TEST_F(IoTest, ObjNormalsOfAnyLengthTurnWithoutOverflowAndNothingNonFiniteIsWritten) {
+  // `vn 1.7e308 1.7e308 1.7e308` turned by 45° was written `vn 1.7e+308 5.98e+292 inf`.
+  // A normal is a direction: it is turned as a unit vector, whatever its length.
+  const std::string corners = "v -1 -1 -1\nv 1 -1 -1\nv 1 1 -1\nv -1 1 -1\nv -1 -1 1\nv 1 -1 1\nv 1 1 1\nv -1 1 1\n";
+  const MeshFile file = read_mesh(write_file("cube.obj", corners +
+                                             "vn 1.7e308 1.7e308 1.7e308\nvn 0 0 1e-320\nvn 0 3 0\nvn 0 0 0\nvt 0.5 1\n"
+                                             "f 1//1 4//1 3//1 2//1\nf 5//2 6//2 7//2 8//2\nf 1//3 2//3 6//3 5//3\n"
+                                             "f 2/1/4 3/1/4 7/1/4 6/1/4\nf 3 4 8 7\nf 4 1 5 8\n"));
+  const Eigen::Matrix3d R = Eigen::AngleAxisd(M_PI / 4, Eigen::Vector3d::UnitX()).toRotationMatrix();
+  write_mesh(dir_ / "turned.obj", file, file.mesh.V * R.transpose());
+  const MeshFile turned = read_mesh(dir_ / "turned.obj");  // (which refuses non-finite values)
+  ASSERT_EQ(turned.normals.size(), 4u);
+  const std::vector<Eigen::Vector3d> directions = {Eigen::Vector3d::Ones().normalized(), Eigen::Vector3d::UnitZ(),
+                                                   Eigen::Vector3d::UnitY(), Eigen::Vector3d::Zero()};
+  for (std::size_t n = 0; n < 4; ++n) EXPECT_LT((turned.normals[n] - R * directions[n]).norm(), 1e-12) << n;
+  // Given through the API, a non-finite normal or texture coordinate is refused, naming it.
+  MeshFile bad = file;
+  bad.normals[2].y() = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_THAT(invalid_write_message(dir_ / "bad.obj", bad), ::testing::HasSubstr("cannot write " + (dir_ / "bad.obj").string() +
+                                                                              ": normal 2 has a non-finite coordinate ("));  // (as it would be written: turned)
+  bad = file;
+  bad.texcoords[0].x() = std::numeric_limits<double>::infinity();
+  EXPECT_THAT(invalid_write_message(dir_ / "bad.obj", bad),
+              ::testing::HasSubstr(": texture coordinate 0 has a non-finite coordinate (inf, 1, 0)"));
+  EXPECT_FALSE(fs::exists(dir_ / "bad.obj"));
+}
+
 TEST_F(IoTest, ObjPolygonsOfTheSharedCylinderAreFanTriangulated) {
   REQUIRE_SHARED(shared_meshes / "cylinder.obj");
   const MeshFile cylinder = read_mesh(shared_meshes / "cylinder.obj");
@@ -567,6 +609,52 @@ TEST_F(IoTest, EveryReaderDropsFacesOfFewerThanThreeDistinctVertices) {
   } catch (const InvalidInput& e) {
     expect_contains(e.what(), "bowtie.obj:23: face uses a vertex twice (not a simple polygon)");
   }
+}
+
+TEST_F(IoTest, EveryTextReaderSkipsAByteOrderMark) {
+  // A UTF-8 byte order mark (Windows editors write one) was part of the first token: an
+  // OBJ lost its first vertex with only a warning, and its faces used the wrong vertices;
+  // OFF, PLY and ASCII STL refused the file.
+  const std::string bom = "\xef\xbb\xbf";
+  const Mesh cube = make_box(Eigen::Vector3d::Zero(), Eigen::Vector3d::Ones(), 1);
+  std::string obj, off = "OFF\n8 12 0\n",
+                   ply = "ply\nformat ascii 1.0\nelement vertex 8\nproperty double x\nproperty double y\n"
+                         "property double z\nelement face 12\nproperty list uchar int vertex_indices\nend_header\n";
+  for (Eigen::Index v = 0; v < cube.V.rows(); ++v) {
+    std::ostringstream row;
+    row << cube.V(v, 0) << ' ' << cube.V(v, 1) << ' ' << cube.V(v, 2) << '\n';
+    obj += "v " + row.str();
+    off += row.str();
+    ply += row.str();
+  }
+  for (Eigen::Index f = 0; f < cube.F.rows(); ++f) {
+    obj += "f " + std::to_string(cube.F(f, 0) + 1) + ' ' + std::to_string(cube.F(f, 1) + 1) + ' ' +
+           std::to_string(cube.F(f, 2) + 1) + '\n';
+    const std::string indexed = "3 " + std::to_string(cube.F(f, 0)) + ' ' + std::to_string(cube.F(f, 1)) +
+                                ' ' + std::to_string(cube.F(f, 2)) + '\n';
+    off += indexed;
+    ply += indexed;
+  }
+  write_mesh(dir_ / "binary.ply", cube);  // a binary PLY's header is text too
+  const std::vector<std::pair<std::string, std::string>> files = {
+      {"m.obj", obj}, {"m.off", off}, {"m.ply", ply}, {"m.stl", ascii_stl(cube)}, {"b.ply", read_bytes(dir_ / "binary.ply")}};
+  for (const auto& [name, text] : files) {
+    SCOPED_TRACE(name);
+    const MeshFile plain = read_mesh(write_file(name, text));
+    const MeshFile marked = read_mesh(write_file("bom_" + name, bom + text));
+    EXPECT_EQ(marked.mesh.V, plain.mesh.V);
+    EXPECT_EQ(marked.mesh.F, plain.mesh.F);
+    EXPECT_EQ(marked.warnings.size(), plain.warnings.size());  // (an STL's welding note)
+  }
+  // Lines are counted as before: the mark is on line 1.
+  try {
+    read_mesh(write_file("bad.obj", bom + "v 0 0 0\nv 1 x 0\n"));
+    ADD_FAILURE() << "no exception";
+  } catch (const InvalidInput& e) {
+    expect_contains(e.what(), "bad.obj:2: malformed number 'x'");
+  }
+  // Only at the start: elsewhere it is no blank.
+  EXPECT_THAT(invalid_input_message(write_file("late.off", "OFF\n" + bom + "8 12 0\n")), ::testing::HasSubstr("late.off:2:"));
 }
 
 TEST_F(IoTest, RepeatedConsecutiveVerticesAreCollapsedWithAWarning) {
@@ -1015,6 +1103,45 @@ TEST_F(IoTest, AFailedOutputTakesBackTheOutputsWrittenBeforeIt) {
   }
   EXPECT_TRUE(fs::is_symlink(dir_ / "link.json"));
   EXPECT_EQ(read_bytes(dir_ / "link.json"), "new\n");
+}
+
+TEST_F(IoTest, AFailedWriteOverAFileLeavesNoHiddenCopyOfIt) {
+  // The file was never replaced, so the rollback's rename of its hidden hard link onto it
+  // did nothing (rename(2) of two names of one file): `.e.json.keep-<hex>` stayed.
+  const fs::path mesh = write_file("e.obj", "old mesh\n"), text = write_file("e.json", "old\n");
+  const std::vector<std::string> before = folder_entries();
+  Eigen::MatrixX3d bad = make_icosphere(1, 0).V;
+  bad(2, 0) = std::numeric_limits<double>::infinity();
+  try {
+    OutputTransaction written;
+    write_mesh(written.will_write(mesh), Mesh{bad, make_icosphere(1, 0).F});
+    ADD_FAILURE() << "a non-finite vertex was written";
+  } catch (const InvalidInput& e) {
+    expect_contains(e.what(), "vertex 2");
+  }
+  EXPECT_EQ(read_bytes(mesh), "old mesh\n");
+  EXPECT_EQ(folder_entries(), before);
+  // A write that the disk refuses (a file size limit, as a full disk would): in a child,
+  // so that the limit does not outlive the case.
+  const pid_t child = fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {
+    signal(SIGXFSZ, SIG_IGN);  // write(2) fails with EFBIG instead
+    const rlimit none{0, 0};
+    setrlimit(RLIMIT_FSIZE, &none);
+    try {
+      OutputTransaction written;
+      write_text_file_atomically(written.will_write(text), "new\n");
+    } catch (const IoError& e) {
+      _exit(std::string(e.what()) == "cannot write " + text.string() + ": " + std::strerror(EFBIG) ? 0 : 2);
+    }
+    _exit(3);  // written
+  }
+  int status = 0;
+  ASSERT_EQ(waitpid(child, &status, 0), child);
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << "child status " << status;
+  EXPECT_EQ(read_bytes(text), "old\n");
+  EXPECT_EQ(folder_entries(), before);
 }
 
 TEST_F(IoTest, AFileWrittenTwiceInARunIsKeptOnce) {

@@ -1456,6 +1456,28 @@ TEST(RobustCli, ExistingOutputsAreUntouchedWhenTheRunFails) {
   EXPECT_EQ(test::folder_entries(in.dir.path), before);
 }
 
+TEST(RobustCli, AWriteTheDiskRefusesLeavesTheFileThereAndNoHiddenCopy) {
+  // `ulimit -f 0` (SIGXFSZ ignored: write(2) fails with EFBIG, as on a full disk): the
+  // files were intact, but each left its hidden hard link `.<name>.keep-<hex>` beside it.
+  REQUIRE_CLI();
+  const CliInputs in;
+  const fs::path out = in.dir / "out.obj", report = in.dir / "report.json", skeleton = in.dir / "e.json";
+  for (const fs::path& p : {out, report, skeleton}) write_bytes(p, "old\n");
+  const std::vector<std::string> before = test::folder_entries(in.dir.path);
+  const auto limited = [](const std::string& args) {
+    return test::run_command("trap '' XFSZ; ulimit -f 0; " + quote(std::string(SKELARAP_CLI_PATH)) + " " + args);
+  };
+  for (const std::string& args : {in.deform("-n 1 -o " + quote(out) + " --report " + quote(report)),
+                                  in.deform("-n 1 --report " + quote(report)),
+                                  "extract-skeleton " + quote(in.mesh) + " -o " + quote(skeleton)}) {
+    const CliRun r = limited(args);
+    EXPECT_EQ(r.status, 1) << args << "\n" << r.output;
+    EXPECT_THAT(r.output, HasSubstr(std::string(": ") + std::strerror(EFBIG))) << args;
+    for (const fs::path& p : {out, report, skeleton}) EXPECT_EQ(read_bytes(p), "old\n") << args;
+    EXPECT_EQ(test::folder_entries(in.dir.path), before) << args;
+  }
+}
+
 TEST(RobustCli, StepsWriteEveryFrameOrNone) {
   REQUIRE_CLI();
   const CliInputs in;
@@ -1515,7 +1537,8 @@ TEST(RobustCli, AnOutputOntoAnInputOrAnotherOutputIsRefused) {
       {in.deform("-n 2 -o " + quote(in.dir.path / "." / "capsule.off")), "is the input mesh"},
       {in.deform("-n 2 --report " + quote(in.bend)), "report " + in.bend.string() + " is the constraints file"},
       {in.deform(skeleton + " --report " + quote(in.skeleton)), "is the skeleton file"},
-      {in.deform("-n 2 -o " + quote(same) + " --report " + quote(same)), "report " + same.string() + " is also the output mesh"},
+      // (Now refused by its name: a report is JSON.)
+      {in.deform("-n 2 -o " + quote(same) + " --report " + quote(same)), "report " + same.string() + ": it is written as JSON"},
       {in.deform(skeleton + " -o " + quote(same) + " --skeleton-edges " + quote(same)), "is also the output mesh"},
       {"convert " + quote(in.mesh) + " -o " + quote(in.mesh), "is the input mesh"},
       {"skeleton-edges " + quote(in.mesh) + " -s " + quote(in.skeleton) + " -o " + quote(in.dir / "capsule.OBJ"), ""},
@@ -1559,10 +1582,10 @@ TEST(RobustCli, TheFilesThatComeWithAGltfAreInputsAndOutputsToo) {
       {deform_model + "-o " + quote(in.dir / "data.gltf"),
        data.string() + " (written with the output mesh " + (in.dir / "data.gltf").string() +
            ") is a file that the input mesh " + model.string() + " reads: an output may not replace an input"},
-      {deform_model + "--report " + quote(data), "report " + data.string() + " is a file that the input mesh " + model.string() + " reads"},
+      // (A report named .bin is now refused by its name: it is JSON.)
+      {deform_model + "--report " + quote(data), "report " + data.string() + ": it is written as JSON, so its name must end in .json"},
       {in.deform("-n 2 -o " + quote(in.dir / "o.gltf") + " --report " + quote(in.dir / "o.bin")),
-       "report " + (in.dir / "o.bin").string() + " is also written with the output mesh " + (in.dir / "o.gltf").string() +
-           ": one would replace the other"},
+       "report " + (in.dir / "o.bin").string() + ": it is written as JSON"},
       {"convert " + quote(model) + " -o " + quote(in.dir / "data.GLTF"),
        data.string() + " (written with the output " + (in.dir / "data.GLTF").string() + ") is a file that the input mesh"},
   };
@@ -1677,6 +1700,36 @@ TEST(RobustCli, LineSetsAreRefusedUnderAnotherExtensionOrWithoutASkeleton) {
   EXPECT_THAT(r.output, HasSubstr("warning: -s " + in.skeleton.string() + " is not used"));
 }
 
+TEST(RobustCli, JsonOutputsAreRefusedUnderAnotherExtension) {
+  // extract-skeleton -o sk.obj wrote JSON over a mesh, with exit 0; --report r.off too.
+  REQUIRE_CLI();
+  const CliInputs in;
+  const fs::path mesh = in.dir / "sk.obj";
+  write_mesh(mesh, make_icosphere(1, 0));
+  const std::string mesh_before = read_bytes(mesh);
+  const std::vector<std::string> before = test::folder_entries(in.dir.path);
+  const std::vector<std::pair<std::string, std::string>> runs = {
+      {"extract-skeleton " + quote(in.mesh) + " -o " + quote(mesh),
+       "output skeleton " + mesh.string() + ": it is written as JSON, so its name must end in .json"},
+      {"extract-skeleton " + quote(in.mesh) + " --from-rig -o " + quote(mesh), "output skeleton " + mesh.string() + ": it is written as JSON"},
+      {in.deform("-n 1 --report " + quote(mesh)), "report " + mesh.string() + ": it is written as JSON, so its name must end in .json"},
+      {in.deform("-n 1 --report " + quote(in.dir / "report")), "report " + (in.dir / "report").string() + ": it is written as JSON"},
+  };
+  for (const auto& [args, message] : runs) {
+    const CliRun r = cli(args);
+    EXPECT_EQ(r.status, 1) << args << "\n" << r.output;
+    EXPECT_THAT(r.output, HasSubstr("error: " + message)) << args;
+    EXPECT_EQ(read_bytes(mesh), mesh_before) << args;
+    EXPECT_EQ(test::folder_entries(in.dir.path), before) << args;
+  }
+  // Any case of .json, and a device or a pipe, which is written in place.
+  CliRun r = cli(in.deform("-n 1 --report " + quote(in.dir / "R.JSON")));
+  EXPECT_EQ(r.status, 0) << r.output;
+  EXPECT_TRUE(fs::exists(in.dir / "R.JSON"));
+  r = cli(in.deform("-n 1 --report /dev/null"));
+  EXPECT_EQ(r.status, 0) << r.output;
+}
+
 TEST(RobustCli, SpacingFactorScalesTheSkeletonPointsApart) {
   REQUIRE_CLI();
   const CliInputs in;
@@ -1757,6 +1810,61 @@ TEST(RobustCli, MisusedOptionsAreErrorsWithExitCodeOne) {
   }
   EXPECT_EQ(cli("--help").status, 0);
   EXPECT_EQ(cli("deform --help").status, 0);
+}
+
+TEST(RobustCli, AnEmptyFileNameIsRefusedNamingTheOption) {
+  // deform took -o "", --report "", --frames "" for "not given" (exit 0, nothing written),
+  // and -c "" for a file named "" ("error: : cannot open file for reading").
+  REQUIRE_CLI();
+  const CliInputs in;
+  const std::string mesh = quote(in.mesh), skeleton = quote(in.skeleton), out = quote(in.dir / "o.obj");
+  const std::vector<std::string> before = test::folder_entries(in.dir.path);
+  const std::vector<std::pair<std::string, std::string>> runs = {
+      {in.deform("-o ''"), "--output"},
+      {in.deform("--report ''"), "--report"},
+      {in.deform("--steps 2 --frames ''"), "--frames"},
+      {in.deform("-m skeleton-arap -s " + skeleton + " --skeleton-edges ''"), "--skeleton-edges"},
+      {in.deform("-m skeleton-arap -s ''"), "--skeleton"},
+      {"deform " + mesh + " -c ''", "--constraints"},
+      {"deform '' -c " + quote(in.bend), "mesh"},
+      {"info ''", "mesh"},
+      {"convert " + mesh + " -o ''", "--output"},
+      {"convert '' -o " + out, "mesh"},
+      {"skeleton-edges " + mesh + " -s " + skeleton + " -o ''", "--output"},
+      {"skeleton-edges " + mesh + " -s '' -o " + out, "--skeleton"},
+      {"extract-skeleton " + mesh + " -o ''", "--output"},
+      {"extract-skeleton " + mesh + " -o " + quote(in.dir / "s.json") + " --curve ''", "--curve"},
+      {"demo ''", "out_dir"},
+  };
+  for (const auto& [args, option] : runs) {
+    const CliRun r = cli(args);
+    EXPECT_EQ(r.status, 1) << args << "\n" << r.output;
+    EXPECT_THAT(r.output, HasSubstr("error: " + option + ": must not be empty: give a " +
+                                    (option == "out_dir" ? "folder" : "file") + " name"))
+        << args;
+    EXPECT_EQ(test::folder_entries(in.dir.path), before) << args;
+  }
+}
+
+TEST(RobustCli, APrintoutThatCannotBeWrittenIsAnError) {
+  // `info --json >/dev/full` and deform's report to a full disk exited 0, the printout lost.
+  REQUIRE_CLI();
+  if (!fs::exists("/dev/full")) GTEST_SKIP() << "no /dev/full";
+  const CliInputs in;
+  const auto to = [](const std::string& device, const std::string& args) {  // stderr still to the test
+    return test::run_command("{ " + quote(std::string(SKELARAP_CLI_PATH)) + " " + args + " >" + device + "; }");
+  };
+  for (const std::string& args : {"info " + quote(in.mesh) + " --json", "info " + quote(in.mesh),
+                                  in.deform("-n 1 -o " + quote(in.dir / "x.obj")), std::string("deform --help")}) {
+    const CliRun full = to("/dev/full", args);
+    EXPECT_EQ(full.status, 1) << args << "\n" << full.output;
+    EXPECT_THAT(full.output, HasSubstr("error: cannot write the standard output")) << args;
+    if (args.starts_with("info"))  // (the reason, when the last write is the one that failed)
+      EXPECT_THAT(full.output, HasSubstr(std::string("standard output: ") + std::strerror(ENOSPC))) << args;
+    const CliRun null = to("/dev/null", args);
+    EXPECT_EQ(null.status, 0) << args << "\n" << null.output;
+    EXPECT_EQ(null.output, "") << args;
+  }
 }
 
 // `--volume global` works with every ARAP method (README: `-m arap --volume global`);

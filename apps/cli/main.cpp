@@ -16,8 +16,10 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <cerrno>
 #include <chrono>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <iostream>
 #include <new>
@@ -35,12 +37,26 @@ std::vector<RunFile> operator+(std::vector<RunFile> a, const std::vector<RunFile
   return a;
 }
 
-// Line sets are written as OBJ (`v` and `l` lines): any other name would get OBJ text
-// under another format's extension.
+// An output written in one format is named for it (`named_for_it`): OBJ text under
+// another format's extension misleads its readers, and JSON under .obj replaced a mesh
+// (extract-skeleton -o sk.obj).
+void check_output_name(const std::string& path, const char* what, bool named_for_it, const char* format,
+                       const char* extension) {
+  if (path.empty() || named_for_it) return;
+  throw InvalidInput(std::string(what) + " " + path + ": it is written as " + format + ", so its name must end in " + extension);
+}
+
+// Line sets are written as OBJ (`v` and `l` lines).
 void check_line_set_name(const std::string& path, const char* what) {
-  if (path.empty()) return;
-  if (!is_line_set_name(path))
-    throw InvalidInput(std::string(what) + " " + path + ": it is written as an OBJ line set, so its name must end in .obj");
+  check_output_name(path, what, is_line_set_name(path), "an OBJ line set", ".obj");
+}
+
+// Reports and skeletons are JSON. A character device or a pipe (--report /dev/stdout,
+// /dev/null) is written in place, and is no file of another format to replace.
+void check_json_name(const std::string& path, const char* what) {
+  std::error_code ignored;
+  const bool in_place = fs::is_character_file(path, ignored) || fs::is_fifo(path, ignored);
+  check_output_name(path, what, in_place || lowercase_extension(path) == ".json", "JSON", ".json");
 }
 
 // The run's outputs are checked before any work by check_run_files (io.h): a folder that
@@ -67,7 +83,8 @@ struct MethodArguments {
     app->add_option("--anderson", anderson, "Anderson acceleration with this window (0: the plain local-global scheme; at most 8)")
         ->capture_default_str()
         ->check(CLI::Range(0, 8));
-    app->add_option("-s,--skeleton", skeleton_path, "skeleton JSON (skeleton-arap), auto: extract one from the mesh, or rig: the rigged scene's bones");
+    app->add_option("-s,--skeleton", skeleton_path, "skeleton JSON (skeleton-arap), auto: extract one from the mesh, or rig: the rigged scene's bones")
+        ->check(non_empty_path());
     app->add_option("--weights", deform.weights, "cotangent | uniform")->capture_default_str();
     app->add_option("--global-step", deform.global_step, "classical (energy-consistent, default) | least-squares (the paper's form)")->capture_default_str();
     app->add_option("--constraint-weight", deform.constraint_weight, "0: hard constraints; W in [1e-6, 1e6]: soft constraints of weight W")
@@ -250,6 +267,7 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
   if (!skeleton_out.empty() && options.method != Method::SkeletonArap)
     throw InvalidInput("--skeleton-edges needs -m skeleton-arap (the other methods have no skeleton edges)");
   check_line_set_name(skeleton_out, "skeleton edges output");
+  check_json_name(report_path, "report");
   if (!out_path.empty()) check_mesh_output_name(out_path);
   const std::vector<RunFile> inputs =
       mesh_input_files(mesh_path) +
@@ -420,6 +438,7 @@ int run_skeleton_edges(const std::string& mesh_path, const std::string& skeleton
 
 int run_extract_skeleton(const std::string& mesh_path, const SkeletonExtractionOptions& options, const std::string& out_path,
                          const std::string& curve_out, bool from_rig, bool progress_forced) {
+  check_json_name(out_path, "output skeleton");
   check_line_set_name(curve_out, "curve skeleton output");
   check_run_files(mesh_input_files(mesh_path), {{out_path, "output skeleton"}, {curve_out, "curve skeleton output"}});
   if (from_rig && !curve_out.empty()) throw InvalidInput("--curve is a curve skeleton's: it does not go with --from-rig");
@@ -538,9 +557,7 @@ int run_demo(const std::string& out_dir) {
   return 0;
 }
 
-}  // namespace
-
-int main(int argc, char** argv) {
+int run(int argc, char** argv) {
   CLI::App app{"skelarap: volume-preserving shape deformation of triangle meshes (LSE, ARAP, skeleton-ARAP)"};
   app.require_subcommand(1);
   app.set_version_flag("--version", "skelarap 0.1.0");
@@ -550,11 +567,11 @@ int main(int argc, char** argv) {
   bool info_json = false;
 
   CLI::App* deform_cmd = app.add_subcommand("deform", "deform a mesh under anchors and handles");
-  deform_cmd->add_option("mesh", mesh_path, "input mesh (OBJ, OFF, PLY, STL; glTF, FBX, COLLADA, ... with assimp)")->required();
-  deform_cmd->add_option("-c,--constraints", constraints_path, "constraints JSON")->required();
-  deform_cmd->add_option("-o,--output", out_path, "output mesh (format from the extension)");
-  deform_cmd->add_option("--report", report_path, "write the report JSON here");
-  deform_cmd->add_option("--skeleton-edges", skeleton_out, "write the skeleton points and edges as an OBJ line set");
+  deform_cmd->add_option("mesh", mesh_path, "input mesh (OBJ, OFF, PLY, STL; glTF, FBX, COLLADA, ... with assimp)")->required()->check(non_empty_path());
+  deform_cmd->add_option("-c,--constraints", constraints_path, "constraints JSON")->required()->check(non_empty_path());
+  deform_cmd->add_option("-o,--output", out_path, "output mesh (format from the extension)")->check(non_empty_path());
+  deform_cmd->add_option("--report", report_path, "write the report JSON here")->check(non_empty_path());
+  deform_cmd->add_option("--skeleton-edges", skeleton_out, "write the skeleton points and edges as an OBJ line set")->check(non_empty_path());
   args.add_to(deform_cmd);
   StepArguments stepping;
   deform_cmd->add_option("--steps", stepping.steps,
@@ -562,7 +579,8 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->check(CLI::Range(1, 100000));
   deform_cmd->add_option("--frames", stepping.frames,
-                         "write each step's mesh here, the run of # in the name replaced by the step number (frames/bend_###.obj)");
+                         "write each step's mesh here, the run of # in the name replaced by the step number (frames/bend_###.obj)")
+      ->check(non_empty_path());
   skelarap::cli::ThreadsFlag threads;  // (one subcommand runs: they share it)
   threads.add_to(deform_cmd);
   bool progress = false;
@@ -570,39 +588,41 @@ int main(int argc, char** argv) {
                        "print each step (reading, set-up, iterations, writing) and its time on stderr, also when it is not a terminal");
 
   CLI::App* info_cmd = app.add_subcommand("info", "print counts, topology, volume and problems of a mesh");
-  info_cmd->add_option("mesh", mesh_path, "input mesh")->required();
+  info_cmd->add_option("mesh", mesh_path, "input mesh")->required()->check(non_empty_path());
   info_cmd->add_flag("--json", info_json, "print JSON");
 
   CLI::App* convert_cmd = app.add_subcommand("convert", "write a mesh or scene in another format (by extension), as deform writes its result");
-  convert_cmd->add_option("mesh", mesh_path, "input mesh")->required();
-  convert_cmd->add_option("-o,--output", out_path, "output mesh")->required();
+  convert_cmd->add_option("mesh", mesh_path, "input mesh")->required()->check(non_empty_path());
+  convert_cmd->add_option("-o,--output", out_path, "output mesh")->required()->check(non_empty_path());
 
   CLI::App* skel_cmd = app.add_subcommand("skeleton-edges", "write the skeleton points and skeleton edges as a line set");
-  skel_cmd->add_option("mesh", mesh_path, "input mesh")->required();
-  skel_cmd->add_option("-o,--output", out_path, "output OBJ line set")->required();
-  skel_cmd->add_option("-s,--skeleton", args.skeleton_path, "skeleton JSON, auto: extract one from the mesh, or rig: the rigged scene's bones")->required();
+  skel_cmd->add_option("mesh", mesh_path, "input mesh")->required()->check(non_empty_path());
+  skel_cmd->add_option("-o,--output", out_path, "output OBJ line set")->required()->check(non_empty_path());
+  skel_cmd->add_option("-s,--skeleton", args.skeleton_path, "skeleton JSON, auto: extract one from the mesh, or rig: the rigged scene's bones")
+      ->required()
+      ->check(non_empty_path());
   args.correlation.add_to(skel_cmd);
   threads.add_to(skel_cmd);
 
   SkeletonExtractionOptions extraction;
   std::string curve_out;
   CLI::App* extract_cmd = app.add_subcommand("extract-skeleton", "extract a skeleton from a closed mesh (mean curvature flow, CGAL) and write it as skeleton JSON");
-  extract_cmd->add_option("mesh", mesh_path, "input mesh (closed, manifold)")->required();
-  extract_cmd->add_option("-o,--output", out_path, "output skeleton JSON")->required();
+  extract_cmd->add_option("mesh", mesh_path, "input mesh (closed, manifold)")->required()->check(non_empty_path());
+  extract_cmd->add_option("-o,--output", out_path, "output skeleton JSON")->required()->check(non_empty_path());
   extract_cmd->add_option("--simplify", extraction.simplify, "bone tolerance: a joint where the curve leaves the bone by more than this x the local radius")
       ->capture_default_str()
       ->check(non_negative_number());
   extract_cmd->add_option("--prune", extraction.prune, "drop end branches shorter than this x the radius at their branch joint")
       ->capture_default_str()
       ->check(non_negative_number());
-  extract_cmd->add_option("--curve", curve_out, "also write the unsimplified curve skeleton as an OBJ line set");
+  extract_cmd->add_option("--curve", curve_out, "also write the unsimplified curve skeleton as an OBJ line set")->check(non_empty_path());
   bool from_rig = false;
   extract_cmd->add_flag("--from-rig", from_rig, "write the skeleton of a rigged scene's bones (glTF, FBX, COLLADA) instead");
   extract_cmd->add_flag("--progress", progress, "print the extraction's start and time on stderr, also when it is not a terminal");
   threads.add_to(extract_cmd);
 
   CLI::App* demo_cmd = app.add_subcommand("demo", "bend a built-in capsule and a branched cactus with every method and write the results");
-  demo_cmd->add_option("out_dir", demo_dir, "output folder")->capture_default_str();
+  demo_cmd->add_option("out_dir", demo_dir, "output folder")->capture_default_str()->check(non_empty_path("folder"));
   threads.add_to(demo_cmd);
 
 #ifdef SKELARAP_HAVE_VIEWER
@@ -654,4 +674,20 @@ int main(int argc, char** argv) {
     return 1;
   }
   return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const int status = run(argc, argv);
+  // What a command prints (deform's report, info, --help) is its result for a script: when
+  // it could not be written (a full disk, >/dev/full), the run must not pass for a success.
+  errno = 0;
+  std::cout.flush();  // (synced with stdio: fflush(stdout), which may fail first)
+  const bool flushed = std::fflush(stdout) == 0;
+  const int error = errno;
+  if (flushed && !std::ferror(stdout) && std::cout) return status;
+  std::cerr << "error: cannot write the standard output" << (error != 0 ? std::string(": ") + std::strerror(error) : "")
+            << " (what the command printed is lost)\n";
+  return 1;
 }

@@ -56,6 +56,15 @@ void append_number(std::string& out, double value);
 void append_number(std::string& out, long long value);
 inline void append_number(std::string& out, int value) { append_number(out, static_cast<long long>(value)); }
 
+/// For the writers: throws InvalidInput "<what> <index> has a non-finite coordinate (x, y, z)"
+/// unless `v` is finite. No format's reader takes NaN or infinity back.
+void require_finite(const std::string& what, std::size_t index, const Eigen::Vector3d& v);
+
+/// A normal's direction as a unit vector, so that turning it cannot overflow (a normal of
+/// 1.7e308 per axis was written turned as `vn 1.7e+308 5.98e+292 inf`). Zero stays zero;
+/// a non-finite one stays as it is.
+Eigen::Vector3d unit_direction(const Eigen::Vector3d& normal);
+
 /// Throws InvalidInput "<file>:<line>: message" (for checks made after the line was read).
 [[noreturn]] void fail_at_line(const std::filesystem::path& path, std::size_t line, const std::string& message);
 
@@ -80,8 +89,13 @@ class InputPosition {
   void warn(MeshFile& file, const std::string& message) const;
 };
 
+/// 3 when `text` starts with a UTF-8 byte order mark (EF BB BF, which Windows editors
+/// put first), else 0: the text readers skip it, or its bytes would be the first token.
+std::size_t utf8_bom_length(std::string_view text);
+
 /// Reads text line by line, and tokens (separated by blanks) within a line. Lines end
-/// at '\n'; a trailing '\r' is dropped, and so is everything from `comment` on.
+/// at '\n'; a trailing '\r' is dropped, and so is everything from `comment` on. A
+/// leading UTF-8 byte order mark is skipped (offsets still count it).
 class TextReader : public InputPosition {
  public:
   TextReader(std::string_view text, const std::filesystem::path& path, char comment = '\0');
