@@ -26,6 +26,7 @@
 #include <cstring>
 #include <fstream>
 #include <functional>
+#include <array>
 #include <iomanip>
 #include <limits>
 #include <random>
@@ -182,6 +183,38 @@ std::string pyramid_ply(PlyBody::Encoding encoding) {
          "element material 1\nproperty list int uint8 name\n"
          "end_header\n" +
          body.data();
+}
+
+/// The OBJ, OFF and ASCII PLY texts of positions V and triangles `faces` (given as they
+/// are, repeated corners too: the readers' input).
+struct IndexedTexts {
+  std::string obj, off, ply;
+};
+IndexedTexts indexed_texts(const Eigen::MatrixX3d& V, const std::vector<std::array<int, 3>>& faces) {
+  const std::string counts = std::to_string(V.rows()) + " " + std::to_string(faces.size());
+  IndexedTexts t{"", "OFF\n" + counts + " 0\n",
+                 "ply\nformat ascii 1.0\nelement vertex " + std::to_string(V.rows()) +
+                     "\nproperty double x\nproperty double y\nproperty double z\nelement face " +
+                     std::to_string(faces.size()) + "\nproperty list uchar int vertex_indices\nend_header\n"};
+  for (Eigen::Index v = 0; v < V.rows(); ++v) {
+    std::ostringstream row;
+    row << std::setprecision(17) << V(v, 0) << ' ' << V(v, 1) << ' ' << V(v, 2) << '\n';
+    t.obj += "v " + row.str();
+    t.off += row.str();
+    t.ply += row.str();
+  }
+  for (const auto& [a, b, c] : faces) {
+    t.obj += "f " + std::to_string(a + 1) + ' ' + std::to_string(b + 1) + ' ' + std::to_string(c + 1) + '\n';
+    const std::string indexed = "3 " + std::to_string(a) + ' ' + std::to_string(b) + ' ' + std::to_string(c) + '\n';
+    t.off += indexed;
+    t.ply += indexed;
+  }
+  return t;
+}
+std::vector<std::array<int, 3>> face_list(const Eigen::MatrixX3i& F) {
+  std::vector<std::array<int, 3>> faces;
+  for (Eigen::Index f = 0; f < F.rows(); ++f) faces.push_back({F(f, 0), F(f, 1), F(f, 2)});
+  return faces;
 }
 
 /// ASCII STL text of the triangles of `mesh` (the corners of each facet spelled out).
@@ -555,27 +588,13 @@ TEST_F(IoTest, EveryReaderDropsFacesOfFewerThanThreeDistinctVertices) {
   // the whole file for one; now each drops them, with one warning per file naming how
   // many and the first, and the rest of the mesh is the same whatever the format.
   const Mesh cube = make_box(Eigen::Vector3d::Zero(), Eigen::Vector3d::Ones(), 1);
-  std::string obj, off = "OFF\n8 14 0\n",
-                   ply = "ply\nformat ascii 1.0\nelement vertex 8\nproperty double x\nproperty double y\n"
-                         "property double z\nelement face 14\nproperty list uchar int vertex_indices\nend_header\n";
-  for (Eigen::Index v = 0; v < cube.V.rows(); ++v) {
-    std::ostringstream row;
-    row << std::setprecision(17) << cube.V(v, 0) << ' ' << cube.V(v, 1) << ' ' << cube.V(v, 2) << '\n';
-    obj += "v " + row.str();
-    off += row.str();
-    ply += row.str();
-  }
-  auto add_face = [&](int a, int b, int c) {
-    obj += "f " + std::to_string(a + 1) + ' ' + std::to_string(b + 1) + ' ' + std::to_string(c + 1) + '\n';
-    const std::string indexed = "3 " + std::to_string(a) + ' ' + std::to_string(b) + ' ' + std::to_string(c) + '\n';
-    off += indexed;
-    ply += indexed;
-  };
+  std::vector<std::array<int, 3>> faces;
   for (Eigen::Index f = 0; f < 12; ++f) {
-    add_face(cube.F(f, 0), cube.F(f, 1), cube.F(f, 2));
-    if (f == 4) add_face(2, 2, 5);   // consecutive repeat: 2 distinct corners
-    if (f == 9) add_face(3, 6, 3);   // cyclic repeat
+    faces.push_back({cube.F(f, 0), cube.F(f, 1), cube.F(f, 2)});
+    if (f == 4) faces.push_back({2, 2, 5});  // consecutive repeat: 2 distinct corners
+    if (f == 9) faces.push_back({3, 6, 3});  // cyclic repeat
   }
+  const auto [obj, off, ply] = indexed_texts(cube.V, faces);
   Mesh slivers = cube;
   slivers.F.conservativeResize(14, 3);
   slivers.F.row(12) << 2, 2, 5;
@@ -617,24 +636,7 @@ TEST_F(IoTest, EveryTextReaderSkipsAByteOrderMark) {
   // OFF, PLY and ASCII STL refused the file.
   const std::string bom = "\xef\xbb\xbf";
   const Mesh cube = make_box(Eigen::Vector3d::Zero(), Eigen::Vector3d::Ones(), 1);
-  std::string obj, off = "OFF\n8 12 0\n",
-                   ply = "ply\nformat ascii 1.0\nelement vertex 8\nproperty double x\nproperty double y\n"
-                         "property double z\nelement face 12\nproperty list uchar int vertex_indices\nend_header\n";
-  for (Eigen::Index v = 0; v < cube.V.rows(); ++v) {
-    std::ostringstream row;
-    row << cube.V(v, 0) << ' ' << cube.V(v, 1) << ' ' << cube.V(v, 2) << '\n';
-    obj += "v " + row.str();
-    off += row.str();
-    ply += row.str();
-  }
-  for (Eigen::Index f = 0; f < cube.F.rows(); ++f) {
-    obj += "f " + std::to_string(cube.F(f, 0) + 1) + ' ' + std::to_string(cube.F(f, 1) + 1) + ' ' +
-           std::to_string(cube.F(f, 2) + 1) + '\n';
-    const std::string indexed = "3 " + std::to_string(cube.F(f, 0)) + ' ' + std::to_string(cube.F(f, 1)) +
-                                ' ' + std::to_string(cube.F(f, 2)) + '\n';
-    off += indexed;
-    ply += indexed;
-  }
+  const auto [obj, off, ply] = indexed_texts(cube.V, face_list(cube.F));
   write_mesh(dir_ / "binary.ply", cube);  // a binary PLY's header is text too
   const std::vector<std::pair<std::string, std::string>> files = {
       {"m.obj", obj}, {"m.off", off}, {"m.ply", ply}, {"m.stl", ascii_stl(cube)}, {"b.ply", read_bytes(dir_ / "binary.ply")}};
