@@ -19,6 +19,7 @@
 
 #include <csignal>
 
+#include <array>
 #include <bit>
 #include <cerrno>
 #include <cmath>
@@ -26,7 +27,6 @@
 #include <cstring>
 #include <fstream>
 #include <functional>
-#include <array>
 #include <iomanip>
 #include <limits>
 #include <random>
