@@ -270,7 +270,14 @@ MeshDiagnostics diagnose_mesh(const Mesh& mesh) {
   for (const ProblemListing* listing : {&bad_indices, &non_finite, &non_manifold_edges, &non_manifold_vertices,
                                         &inconsistent, &degenerate, &duplicates, &unreferenced, &coincident})
     listing->append_to(d.problems);
-  if (d.closed && d.inconsistently_oriented_edges == 0 && d.volume < 0) {
+  const double diagonal = bounding_box_diagonal(V);
+  if (d.closed && d.inconsistently_oriented_edges == 0 && !(std::abs(d.volume) > 1e-12 * diagonal * diagonal * diagonal)) {
+    // (a flat closed surface: its volume error is 0 whatever it becomes, and the volume
+    // constraint and the skeleton extraction refuse it)
+    std::ostringstream s;
+    s << "the surface is closed but encloses no volume (" << d.volume << "): it is flat or collapsed";
+    d.problems.push_back(s.str());
+  } else if (d.closed && d.inconsistently_oriented_edges == 0 && d.volume < 0) {
     std::ostringstream s;
     s << "the surface is oriented inward (signed volume " << d.volume << " < 0)";
     d.problems.push_back(s.str());

@@ -229,6 +229,18 @@ TEST(MeshDiagnostics, VerticesTooFarToDeformAreNamed) {
   EXPECT_TRUE(has_problem(d, "vertex 3 has a coordinate beyond ±1e100, too large to deform")) << all_problems(d);
 }
 
+TEST(MeshDiagnostics, AClosedSurfaceThatEnclosesNoVolumeIsAProblem) {
+  // A tetrahedron flattened into its base plane: closed and manifold, volume 0, and "problems:
+  // none" until now (its volume error stays 0 whatever a deformation does).
+  Mesh m = tetrahedron();
+  m.V.row(3) << 0.3, 0.3, 0;
+  m.V.col(2).setZero();
+  const MeshDiagnostics d = diagnose_mesh(m);
+  EXPECT_TRUE(d.closed);
+  EXPECT_TRUE(has_problem(d, "the surface is closed but encloses no volume")) << all_problems(d);
+  EXPECT_FALSE(has_problem(diagnose_mesh(tetrahedron()), "encloses no volume"));
+}
+
 TEST(MeshDiagnostics, FlippedFace) {
   Mesh m = make_icosphere(1, 1);
   m.F.row(3) = m.F.row(3).reverse().eval();
