@@ -342,6 +342,9 @@ ResolvedConstraints resolve_constraints(const ConstraintSet& constraints, const 
 
 Eigen::MatrixX3d targets_part_way(const ResolvedConstraints& c, const Eigen::MatrixX3d& V, double t) {
   if (!(t >= 0 && t <= 1)) throw InvalidInput("targets_part_way: the fraction must be in [0, 1], got " + std::to_string(t));
+  // (A set made in code with fewer target rows than vertices was written past its end.)
+  detail::require_rows(c.targets.rows(), static_cast<Eigen::Index>(c.vertices.size()), "targets_part_way", "the targets",
+                       "one per constrained vertex");
   if (t == 1) return c.targets;
   // Motions recorded by resolve_constraints, one per group (a set made in code has none).
   bool by_motion = !c.motions.empty() && c.group.size() == c.vertices.size();

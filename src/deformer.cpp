@@ -134,7 +134,7 @@ std::vector<double> Deformer::Impl::fan_weight_scales(const SkeletonEdges& skele
   if (!(c > 0)) return scale;
   if (!(skeleton.spacing > 0) || !std::isfinite(skeleton.spacing))
     throw InvalidInput("the fan normalization needs the skeleton point spacing (SkeletonEdges::spacing, set by "
-                       "correlate_skeleton), got " + std::to_string(skeleton.spacing) +
+                       "correlate_skeleton), got " + detail::number_text(skeleton.spacing) +
                        "; set it, or turn the normalization off (DeformOptions::fan_normalization = 0)");
   std::vector<double> length(S, 0);
   std::vector<int> count(S, 0);
@@ -177,10 +177,12 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
     const std::vector<double> fan_scale = fan_weight_scales(*skeleton);
     double fan_total = 0;  // the axis edges' weight scale (below)
     for (const SkeletonEdge& e : skeleton->edges) {
-      if (e.point < 0 || e.point >= S || e.vertex < 0 || e.vertex >= n || !(e.weight > 0) || !std::isfinite(e.weight))
+      // (A weight of 1e300 failed the factorization as "is every part of the mesh
+      // constrained?": the bound of the other weight factors.)
+      if (e.point < 0 || e.point >= S || e.vertex < 0 || e.vertex >= n || !(e.weight > 0) || !(e.weight <= kMaxWeightFactor))
         throw InvalidInput("skeleton edge (point " + std::to_string(e.point) + ", vertex " +
                            std::to_string(e.vertex >= 0 && e.vertex < n ? user_vertex[e.vertex] : e.vertex) +
-                           ") is out of range or has a non-positive weight");
+                           ") is out of range or has a weight (" + detail::number_text(e.weight) + ") outside (0, 1e6]");
       const int s = n + e.point;
       const double w = options.skeleton_weight * fan_scale[e.point] * e.weight;
       fan_total += w;
@@ -719,6 +721,20 @@ double Deformer::Impl::compute_energy() {
 Deformer::Deformer(const Mesh& rest, const DeformOptions& options, const SkeletonEdges* skeleton)
     : impl_(std::make_unique<Impl>()) {
   validate_deformable_mesh(rest, "rest mesh");
+  // An enum cast from an integer out of its range (a C API, a bad file reader) was taken
+  // for one of the choices, or crashed the set-up (GlobalStep 7).
+  const auto check_choice = [](int value, int count, const char* name) {
+    if (value < 0 || value >= count)
+      throw InvalidInput(std::string("DeformOptions::") + name + " is " + std::to_string(value) + ", not one of its " +
+                         std::to_string(count) + " choices");
+  };
+  check_choice(static_cast<int>(options.method), 3, "method");
+  check_choice(static_cast<int>(options.weighting), 2, "weighting");
+  check_choice(static_cast<int>(options.global_step), 2, "global_step");
+  check_choice(static_cast<int>(options.coupling), 2, "coupling");
+  check_choice(static_cast<int>(options.volume), 3, "volume");
+  check_choice(static_cast<int>(options.initial_guess), 2, "initial_guess");
+  check_choice(static_cast<int>(options.free_components), 2, "free_components");
   if (options.method == Method::SkeletonArap && (!skeleton || skeleton->points.rows() == 0))
     throw InvalidInput("the skeleton-arap method needs a skeleton with at least one skeleton point");
   if (options.method == Method::SkeletonArap) require_deformable_rows(skeleton->points, "skeleton edges", "skeleton point");
@@ -744,7 +760,7 @@ Deformer::Deformer(const Mesh& rest, const DeformOptions& options, const Skeleto
     throw InvalidInput("the knot spacing must be a finite number >= 0 (bone radii; 0: every skeleton point its own unknown)");
   if (!(options.poisson_ratio >= 0 && options.poisson_ratio <= 0.5))
     throw InvalidInput("the Poisson ratio must be a number from 0 (off) to 0.5 (incompressible), got " +
-                       std::to_string(options.poisson_ratio));
+                       detail::number_text(options.poisson_ratio));
   if (options.fan_refresh < 1)
     throw InvalidInput("the fan refresh must be at least 1 (global steps between refreshes), got " +
                        std::to_string(options.fan_refresh));
@@ -801,11 +817,17 @@ Deformer::Deformer(const Mesh& rest, const DeformOptions& options, const Skeleto
 }
 
 Deformer::~Deformer() = default;
+
+Deformer::Impl& Deformer::live() const {
+  // Every call on a moved-from deformer dereferenced a null state.
+  if (!impl_) throw InvalidInput("this Deformer was moved from: its state went with the move (assign it a Deformer to use it again)");
+  return *impl_;
+}
 Deformer::Deformer(Deformer&&) noexcept = default;
 Deformer& Deformer::operator=(Deformer&&) noexcept = default;
 
 void Deformer::set_constraints(const std::vector<int>& vertices) {
-  Impl& d = *impl_;
+  Impl& d = live();
   d.refuse_inside_solve("set_constraints()");
   std::vector<int> sorted = vertices;
   std::sort(sorted.begin(), sorted.end());
@@ -1002,7 +1024,7 @@ void Deformer::Impl::forget_state() {
 }
 
 SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::MatrixX3d& U, const SolveOptions& so) {
-  Impl& d = *impl_;
+  Impl& d = live();
   const auto start = Clock::now();
   d.refuse_inside_solve("solve()");
   struct InSolve {
@@ -1259,11 +1281,11 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
   return report;
 }
 
-const Eigen::MatrixX3d& Deformer::skeleton_positions() const { return impl_->skeleton_result; }
-const std::vector<std::string>& Deformer::warnings() const { return impl_->warnings; }
+const Eigen::MatrixX3d& Deformer::skeleton_positions() const { return live().skeleton_result; }
+const std::vector<std::string>& Deformer::warnings() const { return live().warnings; }
 
 double Deformer::energy(const Eigen::MatrixX3d& U) {
-  Impl& d = *impl_;
+  Impl& d = live();
   d.refuse_inside_solve("energy()");
   if (U.rows() != d.n)
     throw InvalidInput("energy(): expected positions of " + std::to_string(d.n) + " vertices, got " +
@@ -1280,26 +1302,29 @@ double Deformer::energy(const Eigen::MatrixX3d& U) {
   return e;
 }
 
-const VolumeRegions& Deformer::volume_regions() const { return impl_->user_regions; }
-const DeformOptions& Deformer::options() const { return impl_->options; }
-int Deformer::vertex_count() const { return impl_->n; }
-int Deformer::skeleton_point_count() const { return impl_->S; }
+const VolumeRegions& Deformer::volume_regions() const { return live().user_regions; }
+const DeformOptions& Deformer::options() const { return live().options; }
+int Deformer::vertex_count() const { return live().n; }
+int Deformer::skeleton_point_count() const { return live().S; }
 int Deformer::skeleton_unknown_count() const {
-  const Impl& d = *impl_;
+  const Impl& d = live();
   return d.knots.active() ? d.knots.count : d.P - d.n;
 }
-double Deformer::factorization_seconds() const { return impl_->factor_seconds; }
+double Deformer::factorization_seconds() const { return live().factor_seconds; }
 int Deformer::solve_parts() const {
-  if (impl_->have_classical) return impl_->classical.parallel_parts();
-  return impl_->have_least_squares ? impl_->least_squares.parallel_parts() : 0;
+  const Impl& d = live();
+  if (d.have_classical) return d.classical.parallel_parts();
+  return d.have_least_squares ? d.least_squares.parallel_parts() : 0;
 }
 std::array<long, 3> Deformer::solve_part_entries() const {
-  if (impl_->have_classical) return impl_->classical.part_entries();
-  return impl_->have_least_squares ? impl_->least_squares.part_entries() : std::array<long, 3>{};
+  const Impl& d = live();
+  if (d.have_classical) return d.classical.part_entries();
+  return d.have_least_squares ? d.least_squares.part_entries() : std::array<long, 3>{};
 }
 long Deformer::factor_nonzeros() const {
-  if (impl_->have_classical) return impl_->classical.factor_nonzeros();
-  return impl_->have_least_squares ? impl_->least_squares.factor_nonzeros() : 0;
+  const Impl& d = live();
+  if (d.have_classical) return d.classical.factor_nonzeros();
+  return d.have_least_squares ? d.least_squares.factor_nonzeros() : 0;
 }
 std::string Deformer::solver_backend() { return detail::SparseCholesky::backend(); }
 

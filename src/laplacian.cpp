@@ -1,5 +1,6 @@
 #include <skelarap/laplacian.h>
 
+#include "detail/argument_checks.h"
 #include "detail/large_pages.h"
 #include "detail/parallel.h"
 
@@ -61,6 +62,7 @@ std::vector<WeightedEdge> edge_weights(const Mesh& mesh, Weighting weighting, in
   // face f), computed in parallel; then the corners are bucketed by the smaller end of
   // their edge (a counting sort, no comparison sort of all corners) and each small
   // bucket is sorted by the other end and merged into unique edges, sorted by (a, b).
+  detail::require_faces_in_range(mesh.F, mesh.V.rows(), "edge_weights");  // (a corner past V: a heap overrun)
   const int faces = static_cast<int>(mesh.F.rows());
   const int n = static_cast<int>(mesh.V.rows());
   const size_t corners = static_cast<size_t>(faces) * 3;
@@ -123,6 +125,10 @@ std::vector<WeightedEdge> edge_weights(const Mesh& mesh, Weighting weighting, in
 }
 
 Eigen::SparseMatrix<double> graph_laplacian(int node_count, const std::vector<WeightedEdge>& edges) {
+  for (const auto& e : edges) {  // (Eigen asserts on them only in debug builds)
+    detail::require_index(e.a, node_count, "graph_laplacian", "an edge has the node", "nodes");
+    detail::require_index(e.b, node_count, "graph_laplacian", "an edge has the node", "nodes");
+  }
   std::vector<Eigen::Triplet<double>> t;
   t.reserve(edges.size() * 4);
   for (const auto& e : edges) {

@@ -53,6 +53,7 @@ Components label_components(UnionFind& uf, int n) {
 }  // namespace
 
 Components connected_components(int vertex_count, const Eigen::MatrixX3i& F) {
+  detail::require_faces_in_range(F, vertex_count, "connected_components");  // (the union-find wrote out of bounds)
   UnionFind uf(vertex_count);
   for (Eigen::Index f = 0; f < F.rows(); ++f) {
     uf.unite(F(f, 0), F(f, 1));
@@ -62,6 +63,8 @@ Components connected_components(int vertex_count, const Eigen::MatrixX3i& F) {
 }
 
 Components connected_components(int node_count, const std::vector<Edge>& edges) {
+  for (const Edge& e : edges)
+    for (int end : e) detail::require_index(end, node_count, "connected_components", "an edge has the node", "nodes");
   UnionFind uf(node_count);
   for (const Edge& e : edges) uf.unite(e[0], e[1]);
   return label_components(uf, node_count);
@@ -144,6 +147,7 @@ void signed_volume_gradient(const Eigen::Ref<const Eigen::MatrixX3d>& V, const E
 }
 
 Mesh subdivide_midpoint(const Mesh& mesh) {
+  detail::require_faces_in_range(mesh.F, mesh.V.rows(), "subdivide_midpoint");
   const std::vector<Edge> edges = unique_edges(mesh.F);
   const int n = mesh.vertex_count();
   Mesh out;

@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <iomanip>
 #include <map>
 #include <numbers>
 #include <sstream>
@@ -28,12 +29,16 @@ void require_at_least(const char* shape, const char* name, int value, int least,
                        "), got " + std::to_string(value));
 }
 
-// Face and vertex indices are ints: larger counts would wrap around.
-void require_face_count(const char* shape, const std::string& parameters, long long faces) {
-  if (faces > std::numeric_limits<int>::max())
-    throw InvalidInput(std::string(shape) + ": " + parameters + " give " + std::to_string(faces) +
-                       " faces, more than the " + std::to_string(std::numeric_limits<int>::max()) +
-                       " an int index addresses");
+// Face and vertex indices are ints: larger counts would wrap around. The count is
+// computed in double by the callers: in long long, 2 segments (2 cap_rings + rings) with
+// both at INT_MAX overflowed too (and came out as bad_alloc).
+void require_face_count(const char* shape, const std::string& parameters, double faces) {
+  if (faces > std::numeric_limits<int>::max()) {
+    std::ostringstream s;
+    s << shape << ": " << parameters << " give " << std::fixed << std::setprecision(0) << faces << " faces, more than the " << std::numeric_limits<int>::max()
+      << " an int index addresses";
+    throw InvalidInput(s.str());
+  }
 }
 
 // Closed surface of revolution about +z from a profile of (z, r) that starts and
@@ -74,7 +79,7 @@ Mesh make_capsule(double radius, double length, int segments, int rings) {
   require_at_least("make_capsule", "rings", rings, 1, "along the cylinder");
   const int cap_rings = std::max(2, segments / 4);
   require_face_count("make_capsule", "segments = " + std::to_string(segments) + " and rings = " + std::to_string(rings),
-                     2LL * segments * (2LL * cap_rings + rings - 1));
+                     2.0 * segments * (2.0 * cap_rings + rings - 1));
   std::vector<std::pair<double, double>> profile;
   for (int i = 0; i <= cap_rings; ++i) {  // bottom hemisphere, pole first
     const double a = std::numbers::pi / 2 * (1.0 - double(i) / cap_rings);
@@ -102,7 +107,7 @@ Mesh make_sphere(double radius, int segments, int rings) {
   require_at_least("make_sphere", "segments", segments, 3, "around the axis");
   require_at_least("make_sphere", "rings", rings, 2, "from pole to pole");
   require_face_count("make_sphere", "segments = " + std::to_string(segments) + " and rings = " + std::to_string(rings),
-                     2LL * segments * (rings - 1LL));
+                     2.0 * segments * (rings - 1.0));
   std::vector<std::pair<double, double>> profile;
   for (int i = 0; i <= rings; ++i) {
     const double a = std::numbers::pi * double(i) / rings;
@@ -161,7 +166,7 @@ Mesh make_box(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi, int n) {
       throw InvalidInput(s.str());
     }
   require_at_least("make_box", "n", n, 1, "quads along each edge");
-  require_face_count("make_box", "n = " + std::to_string(n), 12LL * n * n);
+  require_face_count("make_box", "n = " + std::to_string(n), 12.0 * n * n);
   // Six n x n patches with shared vertices welded by their integer grid coordinates.
   std::map<std::array<int, 3>, int> index;
   std::vector<Eigen::Vector3d> v;
@@ -207,7 +212,7 @@ Mesh make_box(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi, int n) {
 
 Mesh make_grid(int n) {
   require_at_least("make_grid", "n", n, 1, "quads along each side");
-  require_face_count("make_grid", "n = " + std::to_string(n), 2LL * n * n);
+  require_face_count("make_grid", "n = " + std::to_string(n), 2.0 * n * n);
   Mesh m;
   m.V.resize((n + 1) * (n + 1), 3);
   for (int i = 0; i <= n; ++i)

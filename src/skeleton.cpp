@@ -329,13 +329,15 @@ bool reaches_into_other_bone(const Bone& bone, const Eigen::Vector3d& hit) {
 void check_options(const SkeletonOptions& o) {
   const std::string what = "skeleton options";
   if (!std::isfinite(o.spacing) || o.spacing < 0)
-    fail(what, "spacing must be a finite number >= 0 (0: the mean surface edge length), got " + std::to_string(o.spacing));
+    fail(what, "spacing must be a finite number >= 0 (0: the mean surface edge length), got " + detail::number_text(o.spacing));
   if (!(o.spacing_factor > 0) || !std::isfinite(o.spacing_factor))
     fail(what, "spacing_factor must be a finite number > 0 (a multiple of the mean surface edge length), got " +
-                   std::to_string(o.spacing_factor));
+                   detail::number_text(o.spacing_factor));
   if (o.rays < 3 || o.rays > 4096) fail(what, "rays must be in [3, 4096], got " + std::to_string(o.rays));
   if (!std::isfinite(o.min_weight) || !std::isfinite(o.max_weight) || o.min_weight > o.max_weight)
     fail(what, "need finite min_weight <= max_weight");
+  if (o.max_weight > 1e6)  // the deformer's bound on weights (kMaxWeightFactor, deformer.h)
+    fail(what, "max_weight must be at most 1e6, got " + detail::number_text(o.max_weight));
   if (!(o.max_clamped_fraction >= 0 && o.max_clamped_fraction <= 1))
     fail(what, "max_clamped_fraction must be in [0, 1]");
 }

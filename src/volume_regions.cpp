@@ -114,8 +114,13 @@ VolumeRegions bone_volume_regions(const Mesh& mesh, const SkeletonEdges& skeleto
 }
 
 Eigen::Vector3d loop_mean(const VolumeRegions& regions, const Eigen::MatrixX3d& M, int loop) {
+  detail::require_index(loop, regions.loop_count(), "loop_mean", "the loop", "cut loops");
   Eigen::Vector3d sum = Eigen::Vector3d::Zero();
   const int begin = regions.loop_begin[loop], end = regions.loop_begin[loop + 1];
+  if (!(begin >= 0 && begin < end && end <= static_cast<int>(regions.loop_vertex.size())))
+    throw InvalidInput("loop_mean: loop " + std::to_string(loop) + " spans [" + std::to_string(begin) + ", " +
+                       std::to_string(end) + ") of the " + std::to_string(regions.loop_vertex.size()) + " loop vertices");
+  for (int k = begin; k < end; ++k) detail::require_index(regions.loop_vertex[k], M.rows(), "loop_mean", "the loop has the vertex");
   for (int k = begin; k < end; ++k) sum += M.row(regions.loop_vertex[k]).transpose();
   return sum / (end - begin);
 }
@@ -126,6 +131,13 @@ Eigen::VectorXd region_volumes(const VolumeRegions& regions, const Eigen::Matrix
                        "the faces the regions were made of");
   detail::require_faces_in_range(F, V.rows(), "region_volumes");
   for (int v : regions.loop_vertex) detail::require_index(v, V.rows(), "region_volumes", "a cut loop has the vertex");
+  for (int r : regions.face_region) detail::require_index(r, regions.count, "region_volumes", "a face has the region", "regions");
+  for (const auto& e : regions.fan_edges) {
+    detail::require_index(e.region, regions.count, "region_volumes", "a fan edge has the region", "regions");
+    detail::require_index(e.loop, regions.loop_count(), "region_volumes", "a fan edge has the loop", "cut loops");
+    detail::require_index(e.u, V.rows(), "region_volumes", "a fan edge has the vertex");
+    detail::require_index(e.v, V.rows(), "region_volumes", "a fan edge has the vertex");
+  }
   const auto at = [&](int v) -> Eigen::Vector3d { return ((V.row(v) - frame.origin) * frame.scale).transpose(); };
   Eigen::VectorXd vol = Eigen::VectorXd::Zero(regions.count);
   for (Eigen::Index f = 0; f < F.rows(); ++f) vol[regions.face_region[f]] += triple(at(F(f, 0)), at(F(f, 1)), at(F(f, 2)));

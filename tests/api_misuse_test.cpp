@@ -8,6 +8,7 @@
 #include <skelarap/deform.h>
 #include <skelarap/deformer.h>
 #include <skelarap/errors.h>
+#include <skelarap/laplacian.h>
 #include <skelarap/metrics.h>
 #include <skelarap/volume_regions.h>
 
@@ -248,9 +249,98 @@ TEST(ApiMisuse, VolumesAndErrorFiguresRefusePositionsOfAnotherMesh) {
   EXPECT_THAT([&] { region_volumes(regions, m.V, m.F.topRows(4)); },
               ThrowsMessage<InvalidInput>(HasSubstr("region_volumes: F: 4 rows")));
 
+  // Regions edited in code: a face's region, a loop index (they were read out of bounds).
+  VolumeRegions bad_face = regions;
+  bad_face.face_region[0] = -1;
+  EXPECT_THAT([&] { region_volumes(bad_face, m.V, m.F); },
+              ThrowsMessage<InvalidInput>(HasSubstr("region_volumes: a face has the region index -1")));
+  EXPECT_THAT([&] { loop_mean(regions, m.V, regions.loop_count()); },
+              ThrowsMessage<InvalidInput>(HasSubstr("loop_mean: the loop index")));
+  EXPECT_THAT([&] { loop_mean(regions, few, 0); }, ThrowsMessage<InvalidInput>(HasSubstr("outside the 10 positions given")));
+
   // With the arrays that belong together, the figures are as before.
   EXPECT_NEAR(signed_volume(m.V, m.F), region_volumes(regions, m.V, m.F).sum(), 1e-9);
   Eigen::MatrixX3d at_rest(c.vertices.size(), 3);
   for (size_t k = 0; k < c.vertices.size(); ++k) at_rest.row(static_cast<Eigen::Index>(k)) = m.V.row(c.vertices[k]);
   EXPECT_EQ(measure_deformation(m, m.V, c.vertices, at_rest).handle_error, 0);
+}
+
+TEST(ApiMisuse, TheMeshFunctionsRefuseIndicesPastTheirArrays) {
+  // A face corner or an edge end past the vertices made the union-find, the weights'
+  // buckets and the Laplacian's triplets write out of bounds (segfault, heap corruption,
+  // or nothing seen at all).
+  Mesh m = make_capsule(1, 8, 8, 8);
+  const int n = m.vertex_count();
+  for (int bad : {n, -2}) {
+    Mesh broken = m;
+    broken.F(10, 1) = bad;
+    const std::string index = "index " + std::to_string(bad);
+    EXPECT_THAT([&] { connected_components(n, broken.F); }, ThrowsMessage<InvalidInput>(HasSubstr("connected_components: face 10")));
+    EXPECT_THAT([&] { edge_weights(broken, Weighting::Uniform); }, ThrowsMessage<InvalidInput>(HasSubstr("edge_weights: face 10")));
+    EXPECT_THAT([&] { subdivide_midpoint(broken); }, ThrowsMessage<InvalidInput>(HasSubstr("subdivide_midpoint: face 10")));
+    EXPECT_THAT([&] { connected_components(3, std::vector<Edge>{{0, bad}}); },
+                ThrowsMessage<InvalidInput>(HasSubstr("an edge has the node " + index + ", outside the 3 nodes")));
+    EXPECT_THAT([&] { graph_laplacian(3, {{0, bad, 1.0}}); },
+                ThrowsMessage<InvalidInput>(HasSubstr("graph_laplacian: an edge has the node " + index)));
+  }
+  EXPECT_EQ(connected_components(n, m.F).count, 1);
+}
+
+TEST(ApiMisuse, AMovedFromDeformerIsRefusedNotDereferenced) {
+  const Mesh m = make_capsule(1, 8, 8, 8);
+  const ResolvedConstraints c = test::capsule_bend(m);
+  Deformer d(m);
+  d.set_constraints(c.vertices);
+  Deformer taken = std::move(d);
+  Eigen::MatrixX3d U;
+  const auto moved = ThrowsMessage<InvalidInput>(HasSubstr("this Deformer was moved from"));
+  EXPECT_THAT([&] { d.solve(c.targets, U); }, moved);
+  EXPECT_THAT([&] { d.set_constraints(c.vertices); }, moved);
+  EXPECT_THAT([&] { d.energy(m.V); }, moved);
+  EXPECT_THAT([&] { d.vertex_count(); }, moved);
+  EXPECT_THAT([&] { d.warnings(); }, moved);
+  EXPECT_THAT([&] { d.factor_nonzeros(); }, moved);
+  taken.solve(c.targets, U);  // the state went with the move
+  EXPECT_LT(max_target_error(U, c.vertices, c.targets), 1e-9);
+  d = std::move(taken);  // and a deformer assigned to it is one again
+  EXPECT_EQ(d.vertex_count(), m.vertex_count());
+}
+
+TEST(ApiMisuse, AnOptionOutOfItsEnumIsRefusedNamingIt) {
+  // An integer cast to an enum was taken for one of the choices, or (GlobalStep 7)
+  // crashed the set-up.
+  const Mesh m = make_capsule(1, 8, 8, 8);
+  DeformOptions o;
+  o.global_step = static_cast<GlobalStep>(7);
+  EXPECT_THAT([&] { Deformer d(m, o); }, ThrowsMessage<InvalidInput>(HasSubstr("DeformOptions::global_step is 7")));
+  o = {};
+  o.method = static_cast<Method>(-1);
+  EXPECT_THAT([&] { Deformer d(m, o); }, ThrowsMessage<InvalidInput>(HasSubstr("DeformOptions::method is -1")));
+  o = {};
+  o.weighting = static_cast<Weighting>(2);
+  EXPECT_THAT([&] { Deformer d(m, o); }, ThrowsMessage<InvalidInput>(HasSubstr("DeformOptions::weighting is 2")));
+}
+
+TEST(ApiMisuse, TargetsPartWayRefusesTargetsThatDoNotMatchTheVertices) {
+  // The result had one row per target and was written one row per vertex.
+  const Mesh m = make_capsule(1, 8, 8, 8);
+  ResolvedConstraints c;
+  for (int v = 0; v < 40; ++v) c.vertices.push_back(v);
+  c.targets = Eigen::MatrixX3d::Zero(1, 3);
+  for (double t : {0.5, 1.0})
+    EXPECT_THAT([&] { targets_part_way(c, m.V, t); },
+                ThrowsMessage<InvalidInput>(HasSubstr("targets_part_way: the targets: 1 rows, expected 40")));
+}
+
+TEST(ApiMisuse, ASkeletonEdgeWeightBeyondTheSolvesRangeIsRefusedNamingTheEdge) {
+  // 1e300 failed the factorization as "is every part of the mesh constrained?".
+  const Mesh m = make_capsule(1, 8, 16, 24);
+  SkeletonEdges edges = correlate_skeleton(m, capsule_skeleton(8));
+  edges.edges[3].weight = 1e300;
+  EXPECT_THAT([&] { Deformer d(m, skeleton_arap(), &edges); },
+              ThrowsMessage<InvalidInput>(HasSubstr("has a weight (1e+300) outside (0, 1e6]")));
+  SkeletonOptions o;
+  o.max_weight = 1e9;
+  EXPECT_THAT([&] { correlate_skeleton(m, capsule_skeleton(8), o); },
+              ThrowsMessage<InvalidInput>(HasSubstr("max_weight must be at most 1e6, got 1e+09")));
 }

@@ -400,6 +400,10 @@ TEST(ShapesParameters, CapsuleRanges) {
   expect_refused([&] { make_capsule(1, inf); }, "make_capsule: length must be a finite number > 0, got inf");
   expect_refused([] { make_capsule(1, 0); }, "length must be a finite number > 0");
   expect_refused([] { make_capsule(1, 8, 1 << 20, 1 << 12); }, "faces, more than the 2147483647");
+  // Both at INT_MAX: the count overflowed a long long (undefined; it came out as bad_alloc).
+  constexpr int most = std::numeric_limits<int>::max();
+  expect_refused([] { make_capsule(1, 8, most, most); }, "faces, more than the 2147483647");
+  expect_refused([] { make_sphere(1, most, most); }, "faces, more than the 2147483647");
   // The smallest accepted counts still make a closed surface.
   const Mesh m = make_capsule(1, 8, 3, 1);
   expect_closed_manifold(m);

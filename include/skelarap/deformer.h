@@ -75,6 +75,8 @@ enum class InitialGuess { Laplace, Lse };
 ///   after every solve): eyes, teeth and buttons go with the head or the coat, as a
 ///   user of a character mesh expects. Each such component is named in warnings().
 /// Error: set_constraints refuses the constraint set, naming the component.
+/// A vertex that no face (and no skeleton edge) uses is not such a component: it has no
+/// energy term, and stays where it is with either choice, without a warning.
 enum class FreeComponents { Follow, Error };
 
 std::string to_string(Method m);
@@ -211,8 +213,12 @@ struct SolveOptions {
   /// Anderson's history carries over when the warm start continues the last accelerated
   /// solve: the same targets and window, and U as that solve returned it (an editor
   /// iterating step by step toward a handle that has stopped). Then n and then m
-  /// iterations are the n + m of one solve (SolveReport::continued_history). Otherwise
-  /// (new targets, another U, new constraints) the history starts over.
+  /// iterations are the n + m of one solve (SolveReport::continued_history), but for the
+  /// trend extrapolation below, whose trials every 10 iterations are counted per solve:
+  /// where one fires, even untaken, the two differ by round-off that the iteration carries
+  /// on (8e-8 after 4 + 21 against 25 iterations of skeleton-ARAP on the 1,794-vertex
+  /// capsule; bit for bit with extrapolate off). Otherwise (new targets, another U, new
+  /// constraints) the history starts over.
   bool warm_start = false;
   /// Evaluate the energy of the final positions (one extra local step).
   bool final_energy = true;
@@ -344,6 +350,8 @@ class Deformer {
 
  private:
   struct Impl;
+  /// The state, or InvalidInput for a moved-from deformer (its state went with the move).
+  Impl& live() const;
   std::unique_ptr<Impl> impl_;
 };
 

@@ -8,6 +8,7 @@
 #include <skelarap/mesh.h>
 
 #include <Eigen/Core>
+#include <sstream>
 #include <string>
 
 namespace skelarap::detail {
@@ -29,11 +30,20 @@ inline void require_rows(Eigen::Index rows, Eigen::Index expected, const std::st
                        " (" + why + ")");
 }
 
-/// Throws InvalidInput "<what>: <noun> index i, outside the N positions given" unless 0 <= index < count.
-inline void require_index(long index, Eigen::Index count, const std::string& what, const std::string& noun) {
+/// Throws InvalidInput "<what>: <noun> index i, outside the N <of>" unless 0 <= index < count.
+inline void require_index(long index, Eigen::Index count, const std::string& what, const std::string& noun,
+                          const std::string& of = "positions given") {
   if (index < 0 || index >= count)
     throw InvalidInput(what + ": " + noun + " index " + std::to_string(index) + ", outside the " + std::to_string(count) +
-                       " positions given");
+                       " " + of);
+}
+
+/// A number for a message, %g-like: std::to_string writes 1e300 with 301 digits and 1e-7
+/// as 0.000000.
+inline std::string number_text(double x) {
+  std::ostringstream s;
+  s << x;
+  return s.str();
 }
 
 /// Whether every coordinate of the position p is finite and within ±kMaxCoordinate (the
