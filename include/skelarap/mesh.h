@@ -47,7 +47,11 @@ struct VolumeFrame {
   double scale = 1;
 };
 /// The frame of the corners of F: the centre of their bounding box, and the power of two
-/// that takes their largest extent into [1, 2) (1 when the corners coincide).
+/// that takes their largest extent into [1, 2) (1 when the corners coincide). A known
+/// limit: a surface with one corner far out (a spike 1e6 times the rest's size) has the
+/// rest far from that centre, and its volume loses digits (56% off with a corner 1e7 out
+/// on the 1,794-vertex capsule); the ray caster's median frame (ray_caster.h) would fix
+/// it at the cost of a selection per call, which the editor's per-frame meter pays for.
 /// The volume functions below and volume_frame throw InvalidInput naming the face when
 /// a corner of F is not a row of V (V of another mesh).
 VolumeFrame volume_frame(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eigen::MatrixX3i& F);
