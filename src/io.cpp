@@ -6,6 +6,7 @@
 #include <skelarap/io.h>
 
 #include "detail/io_common.h"
+#include "detail/json_util.h"
 
 #include <fcntl.h>
 #include <sys/stat.h>
@@ -282,6 +283,12 @@ void write_text_file_atomically(const fs::path& path, const std::string& text) {
   std::error_code ec;
   fs::rename(temporary, path, ec);  // atomic: readers see the old file or the new one
   if (ec) discard_temporary(-1, temporary, path, ec.message());
+}
+
+std::string read_text_input(const fs::path& path) {
+  std::string text = detail::read_text_file(path);
+  text.erase(0, detail::utf8_bom_length(text));
+  return text;
 }
 
 // OBJ text under another format's name would mislead its readers.

@@ -1176,3 +1176,40 @@ TEST(Viewer, WaitConvergedTimeoutIsBounded) {
   EXPECT_VIEWED(view_script(args, "wait-converged 86400\nsave-mesh " + (tmp / "bent.obj").string() + "\nquit\n", tmp.path));
   EXPECT_TRUE(fs::exists(tmp / "bent.obj"));
 }
+
+TEST(Viewer, AFolderGivenAsTheScriptIsRefused) {
+  // --script DIR opened the folder, read no line and ran an empty script: the window stayed
+  // open, interactive, with no error. Refused before any window, as -c DIR is (no display
+  // needed: the check comes first).
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  skelarap::test::TempDir tmp;
+  const fs::path folder = tmp / "sdir";
+  fs::create_directory(folder);
+  const CliRun r = run("env -u DISPLAY " + quote(std::string(SKELARAP_CLI_PATH)) + " view " + quote(files.mesh) +
+                       " --script " + quote(folder));
+  EXPECT_EQ(r.status, 1) << r.output;
+  EXPECT_THAT(r.output, ::testing::HasSubstr("error: script " + folder.string() + ": is a directory, not a file"));
+  EXPECT_EQ(skelarap::test::folder_entries(tmp.path), std::vector<std::string>{"sdir"});
+}
+
+TEST(Viewer, AScriptsByteOrderMarkIsSkipped) {
+  // A script saved with a UTF-8 byte order mark (Windows editors) failed at once with
+  // "line 1 (\xef\xbb\xbfnew-group): unknown command", the mark invisible in the message.
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_DISPLAY();
+  skelarap::test::TempDir tmp;
+  const std::string bom = "\xef\xbb\xbf";
+  EXPECT_VIEWED(view_script(quote(files.mesh),
+                            bom + "new-group tip\nselect-vertices tip 1790 1791\nsave-constraints " +
+                                (tmp / "c.json").string() + "\nquit\n",
+                            tmp.path));
+  const skelarap::ConstraintSet saved = skelarap::read_constraints(tmp / "c.json");
+  ASSERT_EQ(saved.groups.size(), 1u);
+  EXPECT_EQ(saved.groups[0].name, "tip");
+  // The lines are counted as before: the mark is on line 1.
+  const CliRun bad = view_script(quote(files.mesh), bom + "wait-frames 1\nfly-away 3\n", tmp.path);
+  EXPECT_EQ(bad.status, 1) << bad.output;
+  EXPECT_THAT(bad.output, ::testing::HasSubstr("line 2 (fly-away): unknown command 'fly-away'"));
+}

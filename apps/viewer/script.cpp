@@ -2,9 +2,9 @@
 
 #include <skelarap/constraints.h>
 #include <skelarap/errors.h>
+#include <skelarap/io.h>
 
 #include <cmath>
-#include <fstream>
 #include <sstream>
 
 namespace skelarap::viewer {
@@ -50,8 +50,14 @@ int parse_integer(const std::string& s) {
 }
 
 std::vector<ScriptCommand> read_script(const std::filesystem::path& path) {
-  std::ifstream in(path);
-  if (!in) throw IoError("script " + path.string() + ": cannot be read");
+  // The library's reading of a text input: a folder read as an empty script, which left
+  // the window open with nothing to run, and a byte order mark was part of line 1's command.
+  std::istringstream in;
+  try {
+    in.str(read_text_input(path));
+  } catch (const IoError& e) {
+    throw IoError("script " + std::string(e.what()));
+  }
   std::vector<ScriptCommand> commands;
   std::string text;
   for (int line = 1; std::getline(in, text); ++line) {

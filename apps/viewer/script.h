@@ -2,7 +2,8 @@
 /// \file script.h
 /// `skelarap view --script FILE`: commands, one per line, that drive the real
 /// window as a user would (tests under Xvfb, demos). Blank lines and lines
-/// starting with '#' are skipped. Pixels are window coordinates from the top-left.
+/// starting with '#' are skipped, and so is a UTF-8 byte order mark at the start.
+/// Pixels are window coordinates from the top-left.
 ///
 ///   new-group NAME                 a new (empty) handle group, made current
 ///   new-anchor-group NAME          a new (empty) anchor group
@@ -108,7 +109,8 @@ class ScriptControl {
 double parse_number(const std::string& s);
 int parse_integer(const std::string& s);
 
-/// Parses a script file. Throws IoError / InvalidInput naming the file and line.
+/// Parses a script file (read_text_input: a folder is refused, a leading byte order mark
+/// skipped). Throws IoError / InvalidInput naming the file and line.
 std::vector<ScriptCommand> read_script(const std::filesystem::path& path);
 
 /// Runs the commands over the frames of the viewer: call step() once per frame;

@@ -103,6 +103,12 @@ bool is_line_set_name(const std::filesystem::path& path);
 /// folder or a block device, or the write failed.
 void write_text_file_atomically(const std::filesystem::path& path, const std::string& text);
 
+/// The whole of a front end's own text input (the editor's script), read as the library
+/// reads its text inputs: a folder is refused ("<path>: is a directory, not a file", as a
+/// constraints or skeleton file is: opened, it reads as empty), and a leading UTF-8 byte
+/// order mark is dropped, as the mesh readers skip it. Throws IoError naming `path`.
+std::string read_text_input(const std::filesystem::path& path);
+
 /// Throws the InvalidInput that write_mesh would throw for `path`'s name alone (an
 /// extension that no writer takes, such as .xyz, or a scene format that assimp reads but
 /// skelarap does not write, such as .3ds), so that a front end refuses it before any work.
