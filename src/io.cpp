@@ -294,6 +294,26 @@ std::string read_text_input(const fs::path& path) {
 // OBJ text under another format's name would mislead its readers.
 bool is_line_set_name(const fs::path& path) { return lowercase_extension(path) == ".obj"; }
 
+namespace {
+
+// An output written in one format is named for it (`named_for_it`).
+void check_output_name(const fs::path& path, const std::string& what, bool named_for_it, const char* format,
+                       const char* extension) {
+  if (path.empty() || named_for_it) return;
+  throw InvalidInput(what + " " + path.string() + ": it is written as " + format + ", so its name must end in " + extension);
+}
+
+}  // namespace
+
+void check_json_output_name(const fs::path& path, const std::string& what) {
+  // A device or a pipe (--report /dev/stdout, /dev/null) is no file of another format to replace.
+  check_output_name(path, what, target_at(path) == Target::InPlace || lowercase_extension(path) == ".json", "JSON", ".json");
+}
+
+void check_line_set_output_name(const fs::path& path, const std::string& what) {
+  check_output_name(path, what, is_line_set_name(path), "an OBJ line set", ".obj");
+}
+
 void check_mesh_output_name(const fs::path& path) {
   const std::optional<MeshFormat> format = format_of_extension(lowercase_extension(path));
   if (!format)

@@ -887,9 +887,9 @@ TEST(Viewer, ScriptOutputsNeverReplaceAnInput) {
       {"screenshot " + constraints.string(), "image " + constraints.string() + " is the constraints file"},
       {"screenshot-window " + constraints.string(), "image " + constraints.string() + " is the constraints file"},
       {"save-mesh " + mesh.string(), "mesh " + mesh.string() + " is the input mesh"},
-      {"save-constraints " + mesh.string(), "constraints " + mesh.string() + " is the input mesh"},
+      {"save-constraints " + mesh.string(), "constraints " + mesh.string() + ": it is written as JSON, so its name must end in .json"},
       {"save-constraints " + skeleton.string(), "constraints " + skeleton.string() + " is the skeleton file"},
-      {"save-constraints " + script.string(), "constraints " + script.string() + " is the script"}};
+      {"save-constraints " + script.string(), "constraints " + script.string() + ": it is written as JSON"}};
   for (const auto& [line, message] : lines) {
     SCOPED_TRACE(line);
     const std::string text = "wait-frames 1\n" + line + "\nquit\n";
@@ -1212,4 +1212,27 @@ TEST(Viewer, AScriptsByteOrderMarkIsSkipped) {
   const CliRun bad = view_script(quote(files.mesh), bom + "wait-frames 1\nfly-away 3\n", tmp.path);
   EXPECT_EQ(bad.status, 1) << bad.output;
   EXPECT_THAT(bad.output, ::testing::HasSubstr("line 2 (fly-away): unknown command 'fly-away'"));
+}
+
+TEST(Viewer, ConstraintsAreSavedOnlyUnderAJsonName) {
+  // save-constraints c.obj wrote JSON into c.obj, where the CLI refuses a JSON output not
+  // named .json. The script's check before it runs and the panel's save are one check.
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_DISPLAY();
+  skelarap::test::TempDir tmp;
+  const fs::path obj = tmp / "c.obj";
+  std::ofstream(obj) << "ORIGINAL\n";
+  const CliRun r = view_script(quote(files.mesh) + " -c " + quote(files.constraints),
+                               "wait-frames 1\nsave-constraints " + obj.string() + "\nquit\n", tmp.path);
+  if (r.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << r.output;
+  EXPECT_EQ(r.status, 1) << r.output;
+  EXPECT_THAT(r.output, ::testing::HasSubstr("line 2 (save-constraints): constraints " + obj.string() +
+                                             ": it is written as JSON, so its name must end in .json"));
+  EXPECT_EQ(file_bytes(obj), "ORIGINAL\n");
+  // Any case of .json is taken, and so is a device, written in place.
+  EXPECT_VIEWED(view_script(quote(files.mesh) + " -c " + quote(files.constraints),
+                            "save-constraints " + (tmp / "C.JSON").string() + "\nsave-constraints /dev/null\nquit\n",
+                            tmp.path));
+  EXPECT_EQ(skelarap::read_constraints(tmp / "C.JSON").groups.size(), 2u);
 }

@@ -37,27 +37,8 @@ std::vector<RunFile> operator+(std::vector<RunFile> a, const std::vector<RunFile
   return a;
 }
 
-// An output written in one format is named for it (`named_for_it`): OBJ text under
-// another format's extension misleads its readers, and JSON under .obj replaced a mesh
-// (extract-skeleton -o sk.obj).
-void check_output_name(const std::string& path, const char* what, bool named_for_it, const char* format,
-                       const char* extension) {
-  if (path.empty() || named_for_it) return;
-  throw InvalidInput(std::string(what) + " " + path + ": it is written as " + format + ", so its name must end in " + extension);
-}
-
-// Line sets are written as OBJ (`v` and `l` lines).
-void check_line_set_name(const std::string& path, const char* what) {
-  check_output_name(path, what, is_line_set_name(path), "an OBJ line set", ".obj");
-}
-
-// Reports and skeletons are JSON. A character device or a pipe (--report /dev/stdout,
-// /dev/null) is written in place, and is no file of another format to replace.
-void check_json_name(const std::string& path, const char* what) {
-  std::error_code ignored;
-  const bool in_place = fs::is_character_file(path, ignored) || fs::is_fifo(path, ignored);
-  check_output_name(path, what, in_place || lowercase_extension(path) == ".json", "JSON", ".json");
-}
+// Outputs named for their format (the library's check_json_output_name and
+// check_line_set_output_name): JSON under .obj replaced a mesh (extract-skeleton -o sk.obj).
 
 // The run's outputs are checked before any work by check_run_files (io.h): a folder that
 // is missing or read-only, an output that is a folder or one of the run's inputs or
@@ -266,8 +247,8 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
   if (!frame_paths.empty()) check_mesh_output_name(frame_paths.front());  // (one extension for all)
   if (!skeleton_out.empty() && options.method != Method::SkeletonArap)
     throw InvalidInput("--skeleton-edges needs -m skeleton-arap (the other methods have no skeleton edges)");
-  check_line_set_name(skeleton_out, "skeleton edges output");
-  check_json_name(report_path, "report");
+  check_line_set_output_name(skeleton_out, "skeleton edges output");
+  check_json_output_name(report_path, "report");
   if (!out_path.empty()) check_mesh_output_name(out_path);
   const std::vector<RunFile> inputs =
       mesh_input_files(mesh_path) +
@@ -424,7 +405,7 @@ int run_convert(const std::string& mesh_path, const std::string& out_path) {
 
 int run_skeleton_edges(const std::string& mesh_path, const std::string& skeleton_path, const MethodArguments& args,
                        const std::string& out_path) {
-  check_line_set_name(out_path, "output");
+  check_line_set_output_name(out_path, "output");
   check_run_files(mesh_input_files(mesh_path) + std::vector<RunFile>{{skeleton_spec_file(skeleton_path), "skeleton file"}},
                   {{out_path, "output"}});
   const MeshFile file = read_mesh(mesh_path);
@@ -438,8 +419,8 @@ int run_skeleton_edges(const std::string& mesh_path, const std::string& skeleton
 
 int run_extract_skeleton(const std::string& mesh_path, const SkeletonExtractionOptions& options, const std::string& out_path,
                          const std::string& curve_out, bool from_rig, bool progress_forced) {
-  check_json_name(out_path, "output skeleton");
-  check_line_set_name(curve_out, "curve skeleton output");
+  check_json_output_name(out_path, "output skeleton");
+  check_line_set_output_name(curve_out, "curve skeleton output");
   check_run_files(mesh_input_files(mesh_path), {{out_path, "output skeleton"}, {curve_out, "curve skeleton output"}});
   if (from_rig && !curve_out.empty()) throw InvalidInput("--curve is a curve skeleton's: it does not go with --from-rig");
   const MeshFile file = read_mesh(mesh_path);

@@ -39,7 +39,8 @@
 /// the viewer's inputs: the mesh and the files it reads (a .gltf's buffers and images),
 /// the constraints and skeleton files it started with, the script, or a constraints file
 /// loaded before it; nor may the files written with it (a .gltf's .bin). These checks, the
-/// output's name (a mesh format that is written, an image named .png) and its folder
+/// output's name (a mesh format that is written, constraints named .json, an image named
+/// .png) and its folder
 /// (there, writable) are made for every line before the script starts, naming the line.
 /// A script's outputs are all or none, as a CLI run's are: when a line fails (or the window
 /// is closed before the end), the files that the lines before it wrote are taken back (a

@@ -119,7 +119,8 @@ const char* const kLoadedConstraintsInput = "loaded constraints file";
 enum class Output { Mesh, Constraints, Image };
 
 /// The checks of an output before it is written (the library's, as the CLI makes them):
-/// its name (a mesh format that is written, an image named .png), its folder, and that it
+/// its name (a mesh format that is written, constraints named .json, an image named
+/// .png), its folder, and that it
 /// and the files written with it (a .gltf's .bin) replace none of `inputs`. Returns those
 /// files. Throws naming the file.
 std::vector<fs::path> check_output(Output kind, const fs::path& path, const MeshFile& mesh, const std::vector<RunFile>& inputs) {
@@ -130,6 +131,7 @@ std::vector<fs::path> check_output(Output kind, const fs::path& path, const Mesh
       return files_written_by_write_mesh(path, mesh);
     }
     case Output::Constraints: {
+      check_json_output_name(path, "constraints");  // (the CLI's: JSON under c.obj passed for a mesh)
       // The constraints read in (-c, or loaded) are the document the editor edits: saving
       // over one is what the panel's shared load/save name means, and the file is replaced
       // whole or not at all. The other inputs stay protected.

@@ -93,6 +93,15 @@ void write_line_set(const std::filesystem::path& path, const Eigen::MatrixX3d& p
 /// Whether write_line_set takes `path`'s name (a front end checks it before any work).
 bool is_line_set_name(const std::filesystem::path& path);
 
+/// A front end's checks of an output's name before any work, naming it by its role
+/// `what`: InvalidInput "<what> <path>: it is written as JSON, so its name must end in
+/// .json" (a report, a skeleton, constraints: JSON under .obj replaced a mesh), or "... as
+/// an OBJ line set, so its name must end in .obj". A JSON output onto a character device
+/// or a pipe (/dev/stdout), written in place, takes any name. An empty path passes (not
+/// given).
+void check_json_output_name(const std::filesystem::path& path, const std::string& what);
+void check_line_set_output_name(const std::filesystem::path& path, const std::string& what);
+
 /// Writes `text` to `path` atomically: to a new temporary file beside it, flushed to the
 /// disk (fsync), then renamed into place, so that a reader sees the old file or the whole
 /// new one, and a failure (a full disk, a missing folder) leaves the file that was there as
