@@ -509,19 +509,27 @@ void OutputTransaction::commit() {
 }
 
 OutputTransaction::~OutputTransaction() {
-  if (committed_) return;
+  if (!committed_) roll_back();
+}
+
+bool OutputTransaction::roll_back() {
+  bool took_back = false;
   // Best effort, in reverse order: a copy that cannot be put back stays beside the file,
   // under its hidden name, rather than being lost.
   for (auto k = kept_.rbegin(); k != kept_.rend(); ++k) {
     if (k->in_place) continue;
     if (k->copy.empty())
-      ::unlink(k->path.c_str());
+      took_back |= ::unlink(k->path.c_str()) == 0;  // (no file: its write failed before the rename)
     else if (same_inode(k->copy, k->path))
       ::unlink(k->copy.c_str());  // never replaced (its write failed): the hard link only has to go
     else
-      ::rename(k->copy.c_str(), k->path.c_str());
+      took_back |= ::rename(k->copy.c_str(), k->path.c_str()) == 0;
   }
-  for (auto f = created_folders_.rbegin(); f != created_folders_.rend(); ++f) ::rmdir(f->c_str());
+  for (auto f = created_folders_.rbegin(); f != created_folders_.rend(); ++f) took_back |= ::rmdir(f->c_str()) == 0;
+  kept_.clear();
+  created_folders_.clear();
+  committed_ = true;  // (done: the destructor has nothing left to do)
+  return took_back;
 }
 
 namespace {

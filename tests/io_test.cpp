@@ -1163,6 +1163,31 @@ TEST_F(IoTest, AFileWrittenTwiceInARunIsKeptOnce) {
   EXPECT_EQ(folder_entries(), std::vector<std::string>{"shot.png"});
 }
 
+TEST_F(IoTest, ARollBackSaysWhetherItTookAnythingBack) {
+  // The editor said "the files the script wrote are taken back" for a script whose one
+  // write had failed (nothing written) or had gone to a device: roll_back() tells.
+  const fs::path kept = write_file("kept.obj", "old\n"), fresh = dir_ / "fresh.json";
+  {
+    OutputTransaction written;
+    written.will_write(fresh);  // named, never written
+    written.will_write(kept);   // named, its write failed: still the file that was there
+    written.will_write(fs::path("/dev/null"));
+    write_text_file_atomically("/dev/null", "in place\n");
+    EXPECT_FALSE(written.roll_back());
+  }
+  EXPECT_EQ(read_bytes(kept), "old\n");
+  EXPECT_EQ(folder_entries(), std::vector<std::string>{"kept.obj"});
+  for (const fs::path& target : {fresh, kept}) {
+    SCOPED_TRACE(target);
+    OutputTransaction written;
+    write_text_file_atomically(written.will_write(target), "new\n");
+    EXPECT_TRUE(written.roll_back());
+    EXPECT_FALSE(written.roll_back());  // done once: the destructor has nothing left either
+  }
+  EXPECT_EQ(read_bytes(kept), "old\n");
+  EXPECT_EQ(folder_entries(), std::vector<std::string>{"kept.obj"});
+}
+
 TEST_F(IoTest, TheLongestFileNameIsWritten) {
   // The temporary name added 22 characters: a 250-character name failed with "File name
   // too long" after the work.

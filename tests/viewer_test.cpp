@@ -1236,3 +1236,34 @@ TEST(Viewer, ConstraintsAreSavedOnlyUnderAJsonName) {
                             tmp.path));
   EXPECT_EQ(skelarap::read_constraints(tmp / "C.JSON").groups.size(), 2u);
 }
+
+TEST(Viewer, AFailedScriptSaysItTookFilesBackOnlyWhenItDid) {
+  // "(the files the script wrote are taken back)" ended the error of a script whose only
+  // write had failed: a first save-constraints with no group vertices, a save-mesh onto a
+  // link to /dev/full.
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_DISPLAY();
+  skelarap::test::TempDir tmp;
+  fs::create_symlink("/dev/full", tmp / "full.obj");
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"save-constraints " + (tmp / "c.json").string(), "line 1 (save-constraints): nothing to save: no group has vertices"},
+      {"save-mesh " + (tmp / "full.obj").string(), "line 1 (save-mesh): "}};
+  for (const auto& [line, message] : cases) {
+    SCOPED_TRACE(line);
+    const CliRun r = view_script(quote(files.mesh), line + "\nquit\n", tmp.path);
+    if (r.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << r.output;
+    EXPECT_EQ(r.status, 1) << r.output;
+    EXPECT_THAT(r.output, ::testing::HasSubstr(message));
+    EXPECT_THAT(r.output, ::testing::Not(::testing::HasSubstr("taken back")));
+  }
+  EXPECT_EQ(skelarap::test::folder_entries(tmp.path), (std::vector<std::string>{"full.obj", "script.txt", "view.status"}));
+  // When a write is taken back, it is said (Viewer.AFailedScriptTakesBackWhatItWrote).
+  const CliRun r = view_script(quote(files.mesh), "select-vertices handle 1\nsave-constraints " + (tmp / "c.json").string() +
+                                                      "\nsave-mesh " + (tmp / "full.obj").string() + "\nquit\n",
+                               tmp.path);
+  EXPECT_EQ(r.status, 1) << r.output;
+  EXPECT_THAT(r.output, ::testing::HasSubstr("line 3 (save-mesh): "));
+  EXPECT_THAT(r.output, ::testing::HasSubstr("(the files the script wrote are taken back)"));
+  EXPECT_FALSE(fs::exists(tmp / "c.json"));
+}

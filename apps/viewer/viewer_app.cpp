@@ -246,7 +246,6 @@ class Viewer final : public ScriptControl {
   // A script's outputs, all or none (the CLI's rule for a run): kept until it has run its
   // last line, taken back when it fails (or the window is closed before its end).
   std::optional<OutputTransaction> script_outputs_;
-  bool script_wrote_ = false;
 
   Camera camera_;
   DrawStyle style_;
@@ -389,10 +388,7 @@ void Viewer::guarded(F&& action) {
 
 const fs::path& Viewer::will_write(Output kind, const fs::path& path, bool for_script) {
   const std::vector<fs::path> files = check_output(kind, path, file_, inputs_);
-  if (for_script && script_outputs_) {
-    script_outputs_->will_write(files);
-    script_wrote_ = true;
-  }
+  if (for_script && script_outputs_) script_outputs_->will_write(files);
   return path;
 }
 
@@ -1082,8 +1078,10 @@ void Viewer::run() {
     run_frames();
     if (script_running()) script_->fail_last("the window was closed before the script's end");
   } catch (const InvalidInput& e) {
-    // The script failed: script_outputs_ takes its files back when the viewer goes.
-    if (script_outputs_ && script_wrote_) throw InvalidInput(std::string(e.what()) + " (the files the script wrote are taken back)");
+    // The script failed: its files are taken back now, and said so only when there was one
+    // to take back (not for a write that failed, nor for a device written in place).
+    if (script_outputs_ && script_outputs_->roll_back())
+      throw InvalidInput(std::string(e.what()) + " (the files the script wrote are taken back)");
     throw;
   }
 }

@@ -197,6 +197,11 @@ class OutputTransaction {
   void create_folders(const std::filesystem::path& folder);
   /// Every output is written: keep them, drop the old files.
   void commit();
+  /// Takes the outputs back now, as the destructor would without commit(). Returns
+  /// whether that removed or put back a file or a folder: false when nothing named was
+  /// written (each write failed, or went in place to a device), so that a message can say
+  /// what it did.
+  bool roll_back();
 
  private:
   struct Kept {
