@@ -15,7 +15,9 @@
 
 #include <algorithm>
 #include <array>
+#include <cerrno>
 #include <complex>
+#include <csignal>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
@@ -23,6 +25,7 @@
 #include <limits>
 #include <sys/wait.h>
 #include <tuple>
+#include <unistd.h>
 #include <utility>
 
 #if __has_include(<stb/stb_image.h>)
@@ -1266,4 +1269,111 @@ TEST(Viewer, AFailedScriptSaysItTookFilesBackOnlyWhenItDid) {
   EXPECT_THAT(r.output, ::testing::HasSubstr("line 3 (save-mesh): "));
   EXPECT_THAT(r.output, ::testing::HasSubstr("(the files the script wrote are taken back)"));
   EXPECT_FALSE(fs::exists(tmp / "c.json"));
+}
+
+namespace {
+
+// `view ARGS --script` with `script`, sent `signal` once `ready` (a file the script
+// writes) exists: the viewer alone, or its whole process group (xvfb-run and its X server
+// too) as Ctrl+C in a terminal and `timeout -s INT` send it. The viewer runs in a child
+// whose SIGINT is the default, as a terminal's foreground job: a test run in the
+// background inherits it ignored, and the viewer keeps an ignored signal ignored. Returns
+// its output and its own exit status (-1 when the group's shell died with it, or when it
+// did not end within a minute of the signal: then it is killed).
+CliRun interrupt_view(const std::string& args, const std::string& script, const fs::path& dir, const fs::path& ready,
+                      int signal, bool whole_group = false) {
+  const fs::path script_path = dir / "script.txt", pid_path = dir / "pid", status_path = dir / "status", log = dir / "log";
+  std::ofstream(script_path) << script;
+  for (const fs::path& p : {pid_path, status_path, log, ready}) fs::remove(p);
+  const std::string viewer = "echo $$ > " + quote(pid_path) + "; exec " + quote(std::string(SKELARAP_CLI_PATH)) +
+                             " view " + args + " --size 640x480 --script " + quote(script_path);
+  const std::string command = display_prefix() + "sh -c " + quote("sh -c " + quote(viewer) + "; echo $? > " + quote(status_path)) +
+                              " > " + quote(log) + " 2>&1";
+  const pid_t child = fork();
+  if (child == 0) {
+    setpgid(0, 0);
+    std::signal(SIGINT, SIG_DFL);
+    std::signal(SIGTERM, SIG_DFL);
+    execl("/bin/sh", "sh", "-c", command.c_str(), static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  bool child_ended = false;
+  const auto poll_child = [&] { return child_ended = child_ended || waitpid(child, nullptr, WNOHANG) == child; };
+  int pid = 0;
+  const auto viewer_gone = [&](double seconds) {  // (not our child: kill(pid, 0) until it is no more)
+    for (int k = 0; k < seconds * 20; ++k) {
+      poll_child();
+      if (kill(pid, 0) != 0 && errno == ESRCH) return true;
+      usleep(50000);
+    }
+    return false;
+  };
+  CliRun r;
+  for (int k = 0; k < 1200 && !poll_child(); ++k) {  // a minute for the window to open and the script to get there
+    if (fs::exists(ready) && fs::exists(pid_path)) {
+      usleep(300000);  // on to the next line
+      std::ifstream(pid_path) >> pid;
+      if (pid <= 0 || kill(whole_group ? -child : pid, signal) != 0) break;
+      if (!viewer_gone(60)) {
+        kill(-child, SIGKILL);
+        viewer_gone(10);
+        return r;
+      }
+      break;
+    }
+    usleep(50000);
+  }
+  for (int k = 0; k < 1200 && !poll_child(); ++k) usleep(50000);  // the shells after it
+  if (!child_ended) kill(-child, SIGKILL), waitpid(child, nullptr, 0);
+  std::ifstream(status_path) >> r.status;
+  r.output = file_bytes(log);
+  return r;
+}
+
+}  // namespace
+
+TEST(Viewer, AnInterruptedScriptFailsAndTakesBackWhatItWrote) {
+  // Ctrl+C (SIGINT) during a script killed the viewer where it stood: the mesh it had
+  // saved over keep.obj, its screenshot and a hidden `.keep.obj.keep-<hex>` stayed. An
+  // interrupted script now fails as a failed script does (its writes taken back), with
+  // 128 + the signal as its exit status; a session past its script's end closes as when
+  // its window is closed.
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_DISPLAY();
+  skelarap::test::TempDir tmp;
+  const fs::path keep = tmp / "keep.obj", shot = tmp / "new.png";
+  const std::string script = "save-mesh " + keep.string() + "\nscreenshot " + shot.string() + "\nwait-frames 100000000\nquit\n";
+  for (const auto& [signal, name] : {std::pair<int, std::string>{SIGINT, "SIGINT"}, {SIGTERM, "SIGTERM"}}) {
+    SCOPED_TRACE(name);
+    std::ofstream(keep) << "ORIGINAL\n";
+    const CliRun r = interrupt_view(quote(files.mesh), script, tmp.path, shot, signal);
+    if (r.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << r.output;
+    EXPECT_EQ(r.status, 128 + signal) << r.output;
+    EXPECT_THAT(r.output, ::testing::HasSubstr("line 3 (wait-frames): interrupted by " + name +
+                                               " before the script's end (the files the script wrote are taken back)"));
+    EXPECT_TRUE(file_bytes(keep) == "ORIGINAL\n") << "keep.obj was replaced";
+    EXPECT_EQ(skelarap::test::folder_entries(tmp.path),
+              (std::vector<std::string>{"keep.obj", "log", "pid", "script.txt", "status"}));
+  }
+  // Ctrl+C in a terminal, or timeout -s INT, signals the whole group: xvfb-run then stops
+  // its X server, and Xlib ends the viewer from inside its next X call (exit()), unless the
+  // viewer noticed the signal first. Either way, the same end (the status is lost with the
+  // shells that the signal ended).
+  std::ofstream(keep) << "ORIGINAL\n";
+  const CliRun group = interrupt_view(quote(files.mesh), script, tmp.path, shot, SIGINT, true);
+  EXPECT_THAT(group.output, ::testing::HasSubstr("line 3 (wait-frames): interrupted by SIGINT before the script's end (the "
+                                                 "files the script wrote are taken back)"));
+  EXPECT_TRUE(file_bytes(keep) == "ORIGINAL\n") << "keep.obj was replaced";
+  std::vector<std::string> left = skelarap::test::folder_entries(tmp.path);
+  left.erase(std::remove(left.begin(), left.end(), "status"), left.end());
+  EXPECT_EQ(left, (std::vector<std::string>{"keep.obj", "log", "pid", "script.txt"}));
+  // The script ran to its end (its outputs are kept): the window left open is closed.
+  const fs::path saved = tmp / "saved.obj";
+  const CliRun r = interrupt_view(quote(files.mesh), "save-mesh " + saved.string() + "\n", tmp.path, saved, SIGINT);
+  EXPECT_EQ(r.status, 0) << r.output;
+  EXPECT_THAT(r.output, ::testing::Not(::testing::HasSubstr("error")));
+  EXPECT_EQ(skelarap::read_mesh(saved).mesh.V.rows(), skelarap::read_mesh(files.mesh).mesh.V.rows());
+  EXPECT_EQ(skelarap::test::folder_entries(tmp.path),
+            (std::vector<std::string>{"keep.obj", "log", "pid", "saved.obj", "script.txt", "status"}));
 }

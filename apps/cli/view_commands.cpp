@@ -24,6 +24,9 @@ void run_reporting_errors(F&& body) {
     body();
   } catch (const CLI::Error&) {
     throw;
+  } catch (const skelarap::viewer::Interrupted& e) {
+    std::cerr << "error: " << e.what() << "\n";
+    throw CLI::RuntimeError(128 + e.signal());  // as a shell reports a command its signal ended: 130 for SIGINT
   } catch (const std::exception& e) {
     std::cerr << "error: " << e.what() << "\n";
     throw CLI::RuntimeError(1);

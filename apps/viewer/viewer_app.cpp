@@ -21,8 +21,10 @@
 
 #include <algorithm>
 #include <cmath>
+#include <csignal>
 #include <cstdio>
 #include <cstdlib>
+#include <exception>
 #include <memory>
 #include <numbers>
 #include <optional>
@@ -30,6 +32,8 @@
 namespace fs = std::filesystem;
 
 namespace skelarap::viewer {
+
+class Viewer;
 
 namespace {
 
@@ -102,6 +106,52 @@ constexpr size_t kMaxUndoSteps = 100;
 constexpr int kMaxDragInSteps = 10000;
 
 enum class Tool { Camera, Brush, Box, Move, Rotate };
+
+/// The signal (SIGINT, SIGTERM) that asked the viewer to close, 0 until one does: set by
+/// the handler, which may do nothing else (async-signal-safe), and read by the frame loop.
+volatile std::sig_atomic_t interrupt_signal = 0;
+extern "C" void note_interrupt(int signal) { interrupt_signal = signal; }
+
+/// While it lives, SIGINT and SIGTERM set interrupt_signal instead of ending the process
+/// where it stands: killed, a script's outputs stayed (a file replaced, a hidden kept copy
+/// of it beside it). A signal ignored when the viewer started (a background job's SIGINT)
+/// stays ignored, as shells expect.
+class InterruptHandlers {
+ public:
+  InterruptHandlers() {
+    interrupt_signal = 0;
+    struct sigaction action {};
+    action.sa_handler = note_interrupt;
+    sigemptyset(&action.sa_mask);
+    action.sa_flags = SA_RESTART;  // a write under way goes on, not fails with EINTR
+    for (int k = 0; k < 2; ++k)
+      if (::sigaction(kSignals[k], nullptr, &previous_[k]) == 0 && previous_[k].sa_handler != SIG_IGN)
+        ::sigaction(kSignals[k], &action, nullptr);
+  }
+  ~InterruptHandlers() {
+    for (int k = 0; k < 2; ++k) ::sigaction(kSignals[k], &previous_[k], nullptr);
+  }
+  InterruptHandlers(const InterruptHandlers&) = delete;
+  InterruptHandlers& operator=(const InterruptHandlers&) = delete;
+
+ private:
+  static constexpr int kSignals[2] = {SIGINT, SIGTERM};
+  struct sigaction previous_[2] {};
+};
+
+const char* signal_name(int signal) { return signal == SIGINT ? "SIGINT" : signal == SIGTERM ? "SIGTERM" : "a signal"; }
+
+/// Xlib ends the process with exit() when the display goes (an Xvfb that Ctrl+C or
+/// `timeout -s INT` stopped with the viewer, a closed X session), from inside whichever X
+/// call noticed, past every destructor on the stack: a script's outputs stayed, with a
+/// hidden kept copy beside a replaced file. at_exit_during_view() (std::atexit) ends the
+/// script as run() would have.
+struct ViewExit {
+  bool in_view = false;               // between the window's making and its teardown
+  Viewer* open_script = nullptr;      // a viewer whose script's outputs are not committed
+  std::string failure;                // a failed script's error, while its window is torn down
+} view_exit;
+void at_exit_during_view();
 
 std::string glfw_last_error;
 void glfw_error(int, const char* description) { glfw_last_error = description; }
@@ -187,8 +237,15 @@ class Viewer final : public ScriptControl {
   void redo() override;
   void drag_in(int steps) override;
   void quit() override { quit_ = true; }
+  /// For at_exit_during_view(): ends the running script as run() would (its outputs taken
+  /// back) and returns its error.
+  std::string fail_at_exit();
 
  private:
+  /// `what` (a script's error) after taking its outputs back, saying so when one was.
+  std::string script_failure(std::string what);
+  /// The end of a script that did not reach its last line, in the words of fail_last.
+  std::string unfinished_script_reason(const char* otherwise) const;
   int group_index(const std::string& name) const;
   std::string unused_name(const std::string& base) const;  // base, or "base 2", "base 3", ...
   /// Adds (or removes) vertices to group g; a vertex belongs to one group at most.
@@ -314,6 +371,9 @@ Viewer::Viewer(const ViewRequest& request)
       if (const std::optional<Output> kind = output_of(c.name)) check_output(*kind, c.args[0], file_, inputs);
     });
     script_outputs_.emplace();
+    view_exit.open_script = this;
+    static const bool hooked = std::atexit(at_exit_during_view) == 0;
+    (void)hooked;
   }
 
   glfwSetErrorCallback(glfw_error);
@@ -364,6 +424,7 @@ Viewer::Viewer(const ViewRequest& request)
 }
 
 Viewer::~Viewer() {
+  if (view_exit.open_script == this) view_exit.open_script = nullptr;
   live_.reset();  // joins the worker
   if (imgui_ready_) {
     ImGui_ImplOpenGL3_Shutdown();
@@ -1073,21 +1134,44 @@ void Viewer::take_screenshot(std::optional<PendingScreenshot>& pending) {
   }
 }
 
+std::string Viewer::script_failure(std::string what) {
+  // Said only when a file was taken back (not for a write that failed, nor for a device
+  // written in place).
+  if (script_outputs_ && script_outputs_->roll_back()) what += " (the files the script wrote are taken back)";
+  script_outputs_.reset();
+  view_exit.open_script = nullptr;
+  return what;
+}
+
+std::string Viewer::unfinished_script_reason(const char* otherwise) const {
+  return interrupt_signal != 0 ? std::string("interrupted by ") + signal_name(interrupt_signal) + " before the script's end"
+                               : otherwise;
+}
+
+std::string Viewer::fail_at_exit() {
+  try {
+    script_->fail_last(unfinished_script_reason("the display was lost before the script's end"));
+  } catch (const InvalidInput& e) {
+    return script_failure(e.what());
+  }
+  return {};
+}
+
 void Viewer::run() {
+  const InterruptHandlers handlers;
   try {
     run_frames();
-    if (script_running()) script_->fail_last("the window was closed before the script's end");
+    if (script_running()) script_->fail_last(unfinished_script_reason("the window was closed before the script's end"));
   } catch (const InvalidInput& e) {
-    // The script failed: its files are taken back now, and said so only when there was one
-    // to take back (not for a write that failed, nor for a device written in place).
-    if (script_outputs_ && script_outputs_->roll_back())
-      throw InvalidInput(std::string(e.what()) + " (the files the script wrote are taken back)");
-    throw;
+    // The script failed: its files are taken back now, before the window goes.
+    const std::string what = script_failure(e.what());
+    if (interrupt_signal != 0) throw Interrupted(what, interrupt_signal);
+    throw InvalidInput(what);
   }
 }
 
 void Viewer::run_frames() {
-  while (!glfwWindowShouldClose(window_) && !quit_) {
+  while (!glfwWindowShouldClose(window_) && !quit_ && interrupt_signal == 0) {  // (a signal closes it too)
     // Pace the loop: input wakes it at once; otherwise ~60 frames/s while the worker
     // deforms and a few when idle, so drawing does not starve the solver of CPU.
     const bool busy = !deformation_idle();
@@ -1124,14 +1208,47 @@ void Viewer::run_frames() {
     ImGui::Render();
     ImGui_ImplOpenGL3_RenderDrawData(ImGui::GetDrawData());
     take_screenshot(pending_window_screenshot_);
-    if (script_outputs_ && script_->done()) script_outputs_->commit(), script_outputs_.reset();  // it ran to its end
+    if (script_outputs_ && script_->done()) {  // it ran to its end
+      script_outputs_->commit();
+      script_outputs_.reset();
+      view_exit.open_script = nullptr;
+    }
     glfwSwapBuffers(window_);
   }
 }
 
+namespace {
+
+void at_exit_during_view() {
+  if (!view_exit.in_view) return;  // (the end of a run that went through run_view)
+  view_exit.in_view = false;
+  std::string failure = view_exit.failure;
+  if (Viewer* viewer = view_exit.open_script) failure = viewer->fail_at_exit();
+  if (!failure.empty()) std::fprintf(stderr, "error: %s\n", failure.c_str());
+  // Interrupted, the process ends as run_view's caller ends it: 128 + the signal for a
+  // script that did not finish, 0 for a window closed by it.
+  if (interrupt_signal != 0) {
+    std::fflush(nullptr);
+    std::_Exit(failure.empty() ? 0 : 128 + interrupt_signal);
+  }
+}
+
+}  // namespace
+
 void run_view(const ViewRequest& request) {
-  Viewer viewer(request);
-  viewer.run();
+  std::exception_ptr failure;
+  {
+    Viewer viewer(request);
+    view_exit.in_view = true;
+    try {
+      viewer.run();
+    } catch (const std::exception& e) {
+      view_exit.failure = e.what();  // for at_exit_during_view, should the teardown lose the display
+      failure = std::current_exception();
+    }
+  }  // the window goes
+  view_exit = ViewExit{};
+  if (failure) std::rethrow_exception(failure);
 }
 
 }  // namespace skelarap::viewer
