@@ -1377,3 +1377,41 @@ TEST(Viewer, AnInterruptedScriptFailsAndTakesBackWhatItWrote) {
   EXPECT_EQ(skelarap::test::folder_entries(tmp.path),
             (std::vector<std::string>{"keep.obj", "log", "pid", "saved.obj", "script.txt", "status"}));
 }
+
+TEST(Viewer, TheMeshAndScreenshotsSavedRightAfterADragShowTheDrag) {
+  // save-mesh right after a drag saved the rest shape (the deformation had not answered the
+  // drag yet), where save-constraints at the same line records the drag; a screenshot there
+  // showed the rest shape too. They now wait until the shape is solved for the targets.
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_PNG_READER();
+  REQUIRE_DISPLAY();
+  skelarap::test::TempDir tmp;
+  const std::string d = tmp.path.string() + "/";
+  const std::string script = "screenshot " + d + "rest.png\n"
+                             "select-box anchors 0 430 640 480\n"
+                             "new-group top\n"
+                             "select-box top 0 0 640 50\n"
+                             "drag top 160 90\n"
+                             "save-mesh " + d + "early.obj\n"
+                             "screenshot " + d + "early.png\n"
+                             "save-constraints " + d + "early.json\n"
+                             "wait-converged\n"
+                             "save-mesh " + d + "late.obj\n"
+                             "quit\n";
+  EXPECT_VIEWED(view_script(quote(files.mesh), script, tmp.path));
+  const skelarap::MeshFile rest = skelarap::read_mesh(files.mesh);
+  const skelarap::Mesh early = skelarap::read_mesh(tmp / "early.obj").mesh, late = skelarap::read_mesh(tmp / "late.obj").mesh;
+  const double diagonal = skelarap::bounding_box_diagonal(rest.mesh.V);
+  // The mesh saved meets the targets of the constraints saved with it (hard constraints) ...
+  const skelarap::ResolvedConstraints saved =
+      skelarap::resolve_constraints(skelarap::read_constraints(tmp / "early.json"), rest);
+  ASSERT_GT(skelarap::test::max_distance(saved.targets, rest.mesh.V(saved.vertices, Eigen::all)), 0.1 * diagonal);
+  EXPECT_LT(skelarap::test::max_distance(early.V(saved.vertices, Eigen::all), saved.targets), 1e-9 * diagonal);
+  EXPECT_GT(skelarap::test::max_distance(early.V, rest.mesh.V), 0.1 * diagonal);
+  EXPECT_GT(skelarap::test::max_distance(late.V, rest.mesh.V), 0.1 * diagonal);
+  // ... and the screenshot shows it bent.
+  const Png before = read_png(tmp / "rest.png"), after = read_png(tmp / "early.png");
+  ASSERT_TRUE(before.ok() && after.ok());
+  EXPECT_GT(differing_share(before, after), 0.02);
+}

@@ -101,6 +101,10 @@ void ScriptRunner::step(ScriptControl& control) {
       ++next_;
       continue;
     }
+    // What save-mesh and a screenshot save is the shape of the targets that the lines before
+    // set (right after a drag, the one shown is still the rest shape).
+    const bool shows_the_shape = c.name == "save-mesh" || c.name.rfind("screenshot", 0) == 0;
+    if (shows_the_shape && !control.shape_current()) return;
     last_ = next_;
     try {
       execute(c, control);

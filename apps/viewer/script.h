@@ -26,6 +26,9 @@
 ///   screenshot PATH                the 3D view without the panel, PNG (PATH must end in .png)
 ///   screenshot-window PATH         the whole window, panel included
 ///   save-constraints PATH          load-constraints PATH      save-mesh PATH
+///                                  (save-mesh and the screenshots first wait until the shape
+///                                  has been solved for the current targets: wait-converged
+///                                  for the settled shape)
 ///   undo                           redo     (the group edits above, as Ctrl+Z and Ctrl+Y do:
 ///                                  each line is one step; an error when there is none)
 ///   drag-in N                      take the handles from rest along their motions in N steps,
@@ -91,6 +94,10 @@ class ScriptControl {
   virtual void save_mesh(const std::filesystem::path& path) = 0;
   /// True when the shown deformation answers every request and has settled.
   virtual bool deformation_idle() = 0;
+  /// True when the shown shape has been solved (one step at least) for the current
+  /// targets, the whole motions (not a drag-in's part way): save-mesh and the screenshots
+  /// wait for it, so that what they save goes with what save-constraints saves there.
+  virtual bool shape_current() = 0;
   /// What the core threw for the shown deformation (empty: it worked). wait-converged
   /// fails on it, so that a script does not go on past a failed deformation.
   virtual std::string deformation_error() = 0;

@@ -28,6 +28,7 @@
 #include <memory>
 #include <numbers>
 #include <optional>
+#include <utility>
 
 namespace fs = std::filesystem;
 
@@ -231,6 +232,7 @@ class Viewer final : public ScriptControl {
   void load_constraints(const fs::path& path) override;
   void save_mesh(const fs::path& path) override;
   bool deformation_idle() override;
+  bool shape_current() override { return !drag_in_ && frame_.generation == live_->request_generation(); }
   std::optional<std::string> settings_verdict() override { return live_->options_verdict(options_ticket_); }
   std::string deformation_error() override { return frame_.error; }
   void undo() override;
@@ -335,6 +337,7 @@ class Viewer final : public ScriptControl {
   std::string message_;
   bool message_is_error_ = false;
   std::optional<PendingScreenshot> pending_screenshot_, pending_window_screenshot_;  // taken after drawing
+  std::optional<fs::path> pending_mesh_;  // the panel's save-mesh, made once shape_current()
   bool quit_ = false;
 };
 
@@ -815,6 +818,15 @@ void Viewer::load_constraints(const fs::path& path) {
 }
 
 void Viewer::save_mesh(const fs::path& path) {
+  // The shape solved for the current targets: right after an edit the one shown is still
+  // the last request's (a drag's rest shape), where save-constraints saves the edit. A
+  // script's line waits for it; the panel's save is made when it comes (run_frames).
+  if (!shape_current() && !script_running()) {
+    check_output(Output::Mesh, path, file_, inputs_);  // refused now rather than then
+    pending_mesh_ = path;
+    report("saving the mesh to " + path.string() + " once the deformation has caught up ...", false);
+    return;
+  }
   // write_mesh refuses a vertex that is not finite (naming it) before writing anything, and
   // writes a .gltf and its .bin all or none.
   write_mesh(will_write(Output::Mesh, path, script_running()), file_, frame_.U);
@@ -1120,7 +1132,8 @@ void Viewer::draw_panel() {
 }
 
 void Viewer::take_screenshot(std::optional<PendingScreenshot>& pending) {
-  if (!pending) return;
+  // Of the shape solved for the current targets, as save_mesh (a script's line waited for it).
+  if (!pending || (!pending->for_script && !shape_current())) return;
   const PendingScreenshot shot = *pending;
   pending.reset();
   glReadBuffer(GL_BACK);
@@ -1192,6 +1205,7 @@ void Viewer::run_frames() {
       if (++drag_in_->step > drag_in_->steps) drag_in_.reset();
       else push_targets();
     }
+    if (pending_mesh_ && shape_current()) guarded([&] { save_mesh(*std::exchange(pending_mesh_, std::nullopt)); });
     ImGui_ImplOpenGL3_NewFrame();
     ImGui_ImplGlfw_NewFrame();
     ImGui::NewFrame();
