@@ -105,6 +105,15 @@ Weighting parse_weighting(const std::string& s) {
 }
 std::string to_string(Weighting w) { return w == Weighting::Cotangent ? "cotangent" : "uniform"; }
 
+bool takes_volume_constraint(Method method, VolumeConstraint volume) {
+  switch (volume) {
+    case VolumeConstraint::Off: return true;
+    case VolumeConstraint::Global: return method != Method::Lse;
+    case VolumeConstraint::PerBone: return method == Method::SkeletonArap;
+  }
+  return false;
+}
+
 DeformOptions NamedDeformOptions::parse() const {
   DeformOptions o;
   o.method = parse_method(method);
@@ -757,9 +766,10 @@ Deformer::Deformer(const Mesh& rest, const DeformOptions& options, const Skeleto
     throw InvalidInput("the volume refresh must be at least 1 (global steps between refreshes), got " +
                        std::to_string(options.volume_refresh));
   if (options.volume != VolumeConstraint::Off) {
-    if (options.method == Method::Lse) throw InvalidInput("the volume constraint applies to arap and skeleton-arap, not to lse");
+    if (!takes_volume_constraint(options.method, VolumeConstraint::Global))
+      throw InvalidInput("the volume constraint applies to arap and skeleton-arap, not to " + to_string(options.method));
     require_closed(rest, "the volume constraint");
-    if (options.volume == VolumeConstraint::PerBone && options.method != Method::SkeletonArap)
+    if (!takes_volume_constraint(options.method, options.volume))
       throw InvalidInput("the per-bone volume constraint needs the skeleton-arap method (its regions come from the skeleton)");
   }
   impl_->options = options;

@@ -1415,3 +1415,50 @@ TEST(Viewer, TheMeshAndScreenshotsSavedRightAfterADragShowTheDrag) {
   ASSERT_TRUE(before.ok() && after.ok());
   EXPECT_GT(differing_share(before, after), 0.02);
 }
+
+namespace {
+// The columns [x0, x0 + width) of an image.
+Png columns(const Png& p, int x0, int width) {
+  Png out;
+  out.width = width, out.height = p.height;
+  for (int y = 0; y < p.height; ++y)
+    out.rgb.insert(out.rgb.end(), p.rgb.begin() + 3 * (size_t(y) * p.width + x0), p.rgb.begin() + 3 * (size_t(y) * p.width + x0 + width));
+  return out;
+}
+}  // namespace
+
+TEST(Render, AStripsVolumeConstraintGoesToThePanelsThatTakeIt) {
+  // --panels lse,arap --volume global failed ("the volume constraint applies to arap and
+  // skeleton-arap, not to lse", no panel named), so no strip could compare LSE with ARAP
+  // holding the volume. The panels whose method takes it get it, the others are drawn
+  // without it with a note; only a strip where no panel takes it is refused.
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_PNG_READER();
+  skelarap::test::TempDir tmp;
+  const std::string common = "render " + quote(files.mesh) + " -c " + quote(files.constraints) + " -n 10 --size 120x160 --frame rest";
+  const CliRun strip = cli(common + " --panels lse,arap --volume global -o " + quote(tmp / "strip.png"));
+  EXPECT_RENDERED(strip);
+  EXPECT_THAT(strip.output, ::testing::HasSubstr("note: lse panel: drawn without --volume global, which applies to arap and skeleton-arap"));
+  EXPECT_THAT(strip.output, ::testing::Not(::testing::HasSubstr("arap panel: drawn")));
+  EXPECT_RENDERED(cli(common + " -m lse -o " + quote(tmp / "lse.png")));
+  EXPECT_RENDERED(cli(common + " -m arap --volume global -o " + quote(tmp / "volume.png")));
+  EXPECT_RENDERED(cli(common + " -m arap -o " + quote(tmp / "arap.png")));
+  const Png s = read_png(tmp / "strip.png"), lse = read_png(tmp / "lse.png"), volume = read_png(tmp / "volume.png"),
+            arap = read_png(tmp / "arap.png");
+  ASSERT_TRUE(s.ok() && lse.ok() && volume.ok() && arap.ok());
+  ASSERT_EQ(s.width, 240);
+  EXPECT_EQ(columns(s, 0, 120).rgb, lse.rgb);
+  EXPECT_EQ(columns(s, 120, 120).rgb, volume.rgb);
+  EXPECT_NE(volume.rgb, arap.rgb);  // (the constraint shows)
+  // per-bone: skeleton-arap alone; and a strip with no panel that takes it is refused, naming them.
+  const CliRun none = cli(common + " --panels rest,lse --volume global -o " + quote(tmp / "none.png"));
+  EXPECT_EQ(none.status, 1) << none.output;
+  EXPECT_THAT(none.output, ::testing::HasSubstr("error: --volume global applies to the arap and skeleton-arap panels, and "
+                                                "--panels rest,lse has none"));
+  const CliRun per_bone = cli(common + " --panels lse,arap --volume per-bone -o " + quote(tmp / "none.png"));
+  EXPECT_EQ(per_bone.status, 1) << per_bone.output;
+  EXPECT_THAT(per_bone.output, ::testing::HasSubstr("error: --volume per-bone applies to the skeleton-arap panels, and "
+                                                    "--panels lse,arap has none"));
+  EXPECT_FALSE(fs::exists(tmp / "none.png"));
+}

@@ -88,6 +88,8 @@ void add_view_commands(CLI::App& app) {
       const auto thread_limit = render_threads->limit();
       render->skeleton_options = render_correlation->options();
       warn_unused_correlation_flags(r, render->skeleton);
+      const skelarap::viewer::RenderPlan plan = skelarap::viewer::plan_render(*render);
+      for (const std::string& note : plan.notes) std::fprintf(stderr, "note: %s\n", note.c_str());
       const auto s = skelarap::viewer::run_render(*render);
       for (const std::string& w : s.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
       std::printf("wrote %s (%dx%d, %.1f%% covered; %d deformation%s; %s)\n", render->output.c_str(), s.width, s.height,

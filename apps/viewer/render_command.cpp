@@ -41,20 +41,95 @@ struct Inputs {
   std::optional<Skeleton> skeleton;
 };
 
+/// One picture of the image: an entry of --panels, or the single panel.
+struct PanelSpec {
+  std::string name;  ///< its entry of --panels ("" for the single panel)
+  bool deformed = false;
+  bool skeleton_edges = false;
+  Method method = Method::Arap;  ///< of a deformed panel
+};
+
+/// The panels and the deformations they show, from the request alone.
+struct Layout {
+  std::vector<PanelSpec> panels;
+  RenderPlan plan;
+};
+
+/// The methods that take `volume`, for messages ("arap and skeleton-arap").
+std::string methods_taking(VolumeConstraint volume) {
+  std::string names;
+  for (const Method m : {Method::Lse, Method::Arap, Method::SkeletonArap})
+    if (takes_volume_constraint(m, volume)) names += (names.empty() ? "" : " and ") + to_string(m);
+  return names;
+}
+
+Layout layout(const RenderRequest& r) {
+  Layout out;
+  const bool deformed = !r.constraints.empty();
+  const Method method = parse_method(r.method);  // (checked with --panels too)
+  if (r.panels.empty()) {
+    out.panels.push_back({"", deformed, r.skeleton_edges, method});
+  } else {
+    for (const std::string& kind : split_list(r.panels)) {
+      if (kind == "rest") {
+        out.panels.push_back({kind, false, false, method});
+      } else if (kind == "skeleton-edges") {
+        out.panels.push_back({kind, deformed, true, Method::SkeletonArap});
+      } else {
+        if (kind != "lse" && kind != "arap" && kind != "skeleton-arap")
+          throw InvalidInput("--panels: unknown panel '" + kind + "' (expected rest, skeleton-edges, lse, arap or skeleton-arap)");
+        if (!deformed) throw InvalidInput("panel '" + kind + "' needs constraints: -c CONSTRAINTS.json");
+        out.panels.push_back({kind, true, false, parse_method(kind)});
+      }
+    }
+    if (out.panels.empty()) throw InvalidInput("--panels lists no panel");
+  }
+  DeformOptions base;
+  base.coupling = parse_coupling(r.coupling);
+  base.skeleton_weight = r.skeleton_weight;
+  base.volume = parse_volume_constraint(r.volume);
+  std::vector<std::string> shown_by;  // the first panel that shows each deformation
+  for (const PanelSpec& p : out.panels) {
+    out.plan.skeleton_drawn = out.plan.skeleton_drawn || p.skeleton_edges;
+    const auto same = [&](const DeformOptions& o) { return o.method == p.method; };
+    if (!p.deformed || std::any_of(out.plan.deformations.begin(), out.plan.deformations.end(), same)) continue;
+    out.plan.deformations.push_back(base);
+    out.plan.deformations.back().method = p.method;
+    shown_by.push_back(p.name);
+  }
+  // A strip compares methods: the volume constraint goes to the panels whose method takes
+  // it, and the others are drawn as they are (a single panel is the core's to refuse).
+  auto& runs = out.plan.deformations;
+  const auto takes = [&](const DeformOptions& o) { return takes_volume_constraint(o.method, o.volume); };
+  if (!r.panels.empty() && !runs.empty() && base.volume != VolumeConstraint::Off) {
+    const std::string takers = methods_taking(base.volume);
+    if (std::none_of(runs.begin(), runs.end(), takes))
+      throw InvalidInput("--volume " + r.volume + " applies to the " + takers + " panels, and --panels " + r.panels +
+                         " has none");
+    for (size_t k = 0; k < runs.size(); ++k)
+      if (!takes(runs[k])) {
+        runs[k].volume = VolumeConstraint::Off;
+        out.plan.notes.push_back(shown_by[k] + " panel: drawn without --volume " + r.volume + ", which applies to " + takers);
+      }
+  }
+  return out;
+}
+
 /// Each method's deformation, run once however many panels show it (a strip's
 /// skeleton-arap and skeleton-edges panels are one deformation: at 250k vertices the
 /// second solve took as long as the first).
 using Deformations = std::map<Method, DeformResult>;
 
-Panel make_panel(const Inputs& in, const RenderRequest& r, Method method, bool deformed, bool skeleton_edges,
-                 Deformations& done) {
+Panel make_panel(const Inputs& in, const RenderRequest& r, const PanelSpec& spec, const RenderPlan& plan, Deformations& done) {
   const Mesh& mesh = in.file.mesh;
+  const Method method = spec.method;
   Panel panel;
   panel.U = mesh.V;
-  panel.translucent = skeleton_edges;
-  if (skeleton_edges && !in.skeleton) throw InvalidInput("skeleton edges need a skeleton: -s SKELETON.json");
-  if (!deformed) {
-    if (skeleton_edges) {
+  panel.translucent = spec.skeleton_edges;
+  panel.name = spec.name;
+  if (spec.skeleton_edges && !in.skeleton) throw InvalidInput("skeleton edges need a skeleton: -s SKELETON.json");
+  if (!spec.deformed) {
+    if (spec.skeleton_edges) {
       const SkeletonEdges edges = correlate_skeleton(mesh, *in.skeleton, r.skeleton_options);
       panel.overlay.add_skeleton(edges, panel.U, edges.points);
     }
@@ -62,13 +137,10 @@ Panel make_panel(const Inputs& in, const RenderRequest& r, Method method, bool d
   }
   if (method == Method::SkeletonArap && !in.skeleton)
     throw InvalidInput("the skeleton-arap method needs a skeleton: -s SKELETON.json");
-  if (skeleton_edges && method != Method::SkeletonArap)
+  if (spec.skeleton_edges && method != Method::SkeletonArap)
     throw InvalidInput("--skeleton-edges of a deformed mesh needs -m skeleton-arap (only it moves the skeleton points)");
-  DeformOptions options;
-  options.method = method;
-  options.coupling = parse_coupling(r.coupling);
-  options.skeleton_weight = r.skeleton_weight;
-  options.volume = parse_volume_constraint(r.volume);
+  const DeformOptions& options =
+      *std::find_if(plan.deformations.begin(), plan.deformations.end(), [&](const DeformOptions& o) { return o.method == method; });
   SolveOptions solve;
   solve.iterations = r.iterations;
   auto found = done.find(method);
@@ -83,11 +155,13 @@ Panel make_panel(const Inputs& in, const RenderRequest& r, Method method, bool d
   // A deformation's warnings once, named by the first panel that shows it (a strip's
   // skeleton-edges panel shows the skeleton-arap panel's deformation).
   if (solved_here) panel.warnings = result.all_warnings();
-  if (skeleton_edges) panel.overlay.add_skeleton(result.skeleton, panel.U, result.skeleton_positions);
+  if (spec.skeleton_edges) panel.overlay.add_skeleton(result.skeleton, panel.U, result.skeleton_positions);
   return panel;
 }
 
 }  // namespace
+
+RenderPlan plan_render(const RenderRequest& request) { return layout(request).plan; }
 
 RenderSummary run_render(const RenderRequest& r) {
   int width = 0, height = 0;
@@ -104,7 +178,7 @@ RenderSummary run_render(const RenderRequest& r) {
   inputs.push_back({skeleton_spec_file(r.skeleton), "skeleton file"});
   check_run_files(inputs, {{r.output, "image"}});  // and its folder, before any work
   if (r.iterations < 0) throw InvalidInput("--iterations must be >= 0, got " + std::to_string(r.iterations));
-  const Method method = parse_method(r.method);
+  const Layout laid_out = layout(r);
 
   // Everything the core computes comes first: a bad input fails before any GL work.
   Inputs in;
@@ -116,24 +190,7 @@ RenderSummary run_render(const RenderRequest& r) {
 
   std::vector<Panel> panels;
   Deformations done;
-  if (r.panels.empty()) {
-    panels.push_back(make_panel(in, r, method, deformed, r.skeleton_edges, done));
-  } else {
-    for (const std::string& kind : split_list(r.panels)) {
-      if (kind == "rest") {
-        panels.push_back(make_panel(in, r, method, false, false, done));
-      } else if (kind == "skeleton-edges") {
-        panels.push_back(make_panel(in, r, Method::SkeletonArap, deformed, true, done));
-      } else {
-        if (kind != "lse" && kind != "arap" && kind != "skeleton-arap")
-          throw InvalidInput("--panels: unknown panel '" + kind + "' (expected rest, skeleton-edges, lse, arap or skeleton-arap)");
-        if (!deformed) throw InvalidInput("panel '" + kind + "' needs constraints: -c CONSTRAINTS.json");
-        panels.push_back(make_panel(in, r, parse_method(kind), true, false, done));
-      }
-      panels.back().name = kind;
-    }
-    if (panels.empty()) throw InvalidInput("--panels lists no panel");
-  }
+  for (const PanelSpec& spec : laid_out.panels) panels.push_back(make_panel(in, r, spec, laid_out.plan, done));
 
   // One camera for every panel, so that a strip compares like with like.
   Eigen::Vector3f lo, hi, plo, phi;

@@ -41,6 +41,23 @@ struct RenderSummary {
   int deformations = 0;  ///< solves run: one per method, however many panels show it
 };
 
+/// What run_render will deform, worked out from the request alone (before any file is
+/// read), for the CLI's warnings on options it leaves unused, as deform's.
+struct RenderPlan {
+  /// One per deformation run: each method that a panel shows, once (a strip's
+  /// skeleton-arap and skeleton-edges panels are one), with the options it runs with.
+  /// Empty without constraints. In a strip, --volume goes to the panels whose method takes
+  /// it (takes_volume_constraint) and the others are drawn without it.
+  std::vector<DeformOptions> deformations;
+  std::vector<std::string> notes;  ///< "lse panel: drawn without --volume global (...)"
+  bool skeleton_drawn = false;     ///< skeleton edges drawn (over the rest shape too)
+};
+
+/// Throws InvalidInput for a request that cannot be drawn: an unknown panel, a method or
+/// a coupling or volume option that is not one, a deformed panel without constraints, and
+/// a strip's --volume that no panel's method takes (naming the panels).
+RenderPlan plan_render(const RenderRequest& request);
+
 /// Loads, deforms (when constraints are given), renders and writes the PNG
 /// atomically (a strip of size.width x panels wide with `panels`). Throws skelarap::Error (GlUnavailable when no GL context exists).
 RenderSummary run_render(const RenderRequest& request);

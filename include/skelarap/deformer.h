@@ -93,6 +93,11 @@ VolumeConstraint parse_volume_constraint(const std::string& s);
 Weighting parse_weighting(const std::string& s);
 std::string to_string(Weighting w);
 
+/// Whether `method` takes the volume constraint `volume` (Off: every method): global with
+/// arap and skeleton-arap, per-bone with skeleton-arap alone (its regions come from the
+/// skeleton). The Deformer refuses the others; a render strip draws their panels without it.
+bool takes_volume_constraint(Method method, VolumeConstraint volume);
+
 /// The range of DeformOptions' weights and factors (constraint_weight, skeleton_weight,
 /// fan_normalization, axis_weight, volume_scale; some also take 0): they multiply
 /// entries of about 1 in one matrix, and beyond it the solve loses its accuracy.
