@@ -1416,6 +1416,38 @@ TEST(Viewer, TheMeshAndScreenshotsSavedRightAfterADragShowTheDrag) {
   EXPECT_GT(differing_share(before, after), 0.02);
 }
 
+TEST(Render, OptionsItsDeformationsDoNotUseAreWarnedAsDeformWarns) {
+  // render took them in silence where deform warns: the skeleton's options with -m arap,
+  // --volume without -c (nothing is deformed), --steps with LSE, and --skeleton-edges
+  // beside --panels, which decides what is drawn. One rule for both commands.
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  skelarap::test::TempDir tmp;
+  const std::string mesh = quote(files.mesh), bend = " -c " + quote(files.constraints), skeleton = " -s " + quote(files.skeleton);
+  const std::vector<std::pair<std::string, std::vector<std::string>>> cases = {
+      {bend + " --coupling one-way --skeleton-weight 3",
+       {"--coupling is not used: only -m skeleton-arap has a skeleton", "--skeleton-weight is not used: only -m skeleton-arap"}},
+      {" --volume global -n 5", {"--volume is not used: there are no constraints (-c): nothing is deformed", "--iterations is not used"}},
+      {bend + " -m lse --steps 3", {"--steps 3 with -m lse: the method is linear"}},
+      {skeleton + " --panels rest --skeleton-edges", {"--skeleton-edges is not used: --panels says what is drawn",
+                                                      "-s " + files.skeleton.string() + " is not used"}},
+      {bend + " -m lse --panels rest,arap", {"--method is not used: --panels names the methods"}}};
+  for (const auto& [args, warnings] : cases) {
+    SCOPED_TRACE(args);
+    const CliRun r = cli("render " + mesh + args + " --size 80x60 -o " + quote(tmp / "q.png"));
+    EXPECT_RENDERED(r);
+    for (const std::string& w : warnings) EXPECT_THAT(r.output, ::testing::HasSubstr("warning: " + w));
+  }
+  // Those the drawing uses get none.
+  for (const std::string& args : {bend + skeleton + " -m skeleton-arap --coupling one-way --skeleton-weight 3 --steps 2 -n 2",
+                                  skeleton + " --skeleton-edges --rays 8", bend + skeleton + " --panels lse,skeleton-edges --rays 8 -n 2"}) {
+    SCOPED_TRACE(args);
+    const CliRun r = cli("render " + mesh + args + " --size 80x60 -o " + quote(tmp / "q.png"));
+    EXPECT_RENDERED(r);
+    EXPECT_THAT(r.output, ::testing::Not(::testing::HasSubstr("is not used")));
+  }
+}
+
 namespace {
 // The columns [x0, x0 + width) of an image.
 Png columns(const Png& p, int x0, int width) {

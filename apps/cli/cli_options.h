@@ -11,6 +11,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <iostream>
 #include <limits>
@@ -63,11 +64,12 @@ inline CLI::Validator non_empty_path(const std::string& what = "file") {
       "");
 }
 
-/// Those of `names` (options of `app`) given on its command line.
+/// Those of `names` given on `app`'s command line (names that `app` has no option for are
+/// skipped: deform and render share lists).
 inline std::vector<std::string> given_flags(const CLI::App* app, std::initializer_list<const char*> names) {
   std::vector<std::string> given;
   for (const char* name : names)
-    if (app->get_option(name)->count() > 0) given.push_back(name);
+    if (const CLI::Option* option = app->get_option_no_throw(name); option && option->count() > 0) given.push_back(name);
   return given;
 }
 
@@ -129,5 +131,55 @@ struct SkeletonCorrelationFlags {
     return s;
   }
 };
+
+/// What a run deforms, for warn_unused_options.
+struct DeformationsRun {
+  std::vector<DeformOptions> deformations;  ///< one per solve (a render strip's methods); none: nothing is deformed
+  int steps = 1;                            ///< --steps
+  std::string skeleton;                     ///< -s as given
+  bool skeleton_drawn = false;              ///< render's --skeleton-edges of the rest shape (it uses -s)
+};
+
+/// The warnings of `deform` and `render` for the options given on `command` that the run
+/// does not use, rather than ignoring them silently: the skeleton's without a skeleton-arap
+/// deformation, the two-way coupling's with one-way, the volume's without a volume
+/// constraint, the iterations' with LSE alone (and --steps, which LSE's linear solve does
+/// not need), and, when nothing is deformed (render without -c), every deformation option.
+inline void warn_unused_options(const CLI::App* command, const DeformationsRun& run) {
+  const auto any = [&](auto&& test) { return std::any_of(run.deformations.begin(), run.deformations.end(), test); };
+  const bool deforms = !run.deformations.empty();
+  const bool skeleton_arap = any([](const DeformOptions& o) { return o.method == Method::SkeletonArap; });
+  const bool two_way = any([](const DeformOptions& o) { return o.method == Method::SkeletonArap && o.coupling == Coupling::TwoWay; });
+  const bool volume = any([](const DeformOptions& o) { return o.volume != VolumeConstraint::Off; });
+  const bool iterates = any([](const DeformOptions& o) { return o.method != Method::Lse; });
+  if (!run.skeleton.empty() && !skeleton_arap && !run.skeleton_drawn)
+    std::cerr << "warning: -s " << run.skeleton << " is not used: "
+              << (deforms ? "only -m skeleton-arap uses a skeleton" : "nothing is deformed without -c, and no --skeleton-edges are drawn")
+              << "\n";
+  if (!deforms) {
+    warn_unused(given_flags(command, {"--method", "--iterations", "--steps", "--coupling", "--skeleton-weight", "--volume"}),
+                "there are no constraints (-c): nothing is deformed");
+    if (!run.skeleton_drawn)
+      warn_unused(SkeletonCorrelationFlags::given(command),
+                  run.skeleton.empty() ? "there is no skeleton (-s)" : "no --skeleton-edges are drawn");
+    return;
+  }
+  if (!skeleton_arap) {
+    warn_unused(SkeletonCorrelationFlags::given(command), "only -m skeleton-arap has a skeleton");
+    warn_unused(given_flags(command, {"--coupling", "--skeleton-weight", "--fan-normalization", "--axis-weight", "--poisson-ratio",
+                                      "--fan-refresh", "--knot-spacing"}),
+                "only -m skeleton-arap has a skeleton");
+  } else if (!two_way) {
+    warn_unused(given_flags(command, {"--axis-weight", "--poisson-ratio", "--fan-refresh", "--knot-spacing"}),
+                "one-way coupling has no axis edges and no Poisson ratio (--coupling two-way)");
+  }
+  if (!volume) warn_unused(given_flags(command, {"--volume-scale", "--volume-refresh"}), "there is no volume constraint (--volume)");
+  if (!iterates) {
+    warn_unused(given_flags(command, {"--tolerance", "--anderson", "--initial-guess"}), "-m lse is one linear solve, not iterations");
+    if (run.steps > 1)
+      std::cerr << "warning: --steps " << run.steps << " with -m lse: the method is linear, so every step gives what one would "
+                   "(the result is the same; deform's --frames still show the motion's steps)\n";
+  }
+}
 
 }  // namespace skelarap::cli

@@ -107,18 +107,7 @@ struct MethodArguments {
         ->capture_default_str();
   }
   DeformOptions options() const { return deform.parse(); }
-  // Options given on the command line (set by main after parsing) that only some
-  // methods use, for the warnings when the chosen one does not.
-  std::vector<std::string> skeleton_flags_given, two_way_flags_given, volume_flags_given, iteration_flags_given;
-  void note_given_flags(const CLI::App* app) {
-    skeleton_flags_given = SkeletonCorrelationFlags::given(app);
-    for (std::string& flag : given_flags(app, {"--coupling", "--skeleton-weight", "--fan-normalization", "--axis-weight",
-                                               "--poisson-ratio", "--fan-refresh", "--knot-spacing"}))
-      skeleton_flags_given.push_back(std::move(flag));
-    two_way_flags_given = given_flags(app, {"--axis-weight", "--poisson-ratio", "--fan-refresh", "--knot-spacing"});
-    volume_flags_given = given_flags(app, {"--volume-scale", "--volume-refresh"});
-    iteration_flags_given = given_flags(app, {"--tolerance", "--anderson", "--initial-guess"});
-  }
+  const CLI::App* command = nullptr;  // the subcommand run, set by main after parsing (for warn_unused_options)
   SkeletonOptions skeleton_options() const { return correlation.options(); }
 };
 
@@ -260,16 +249,7 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
     return files;
   };
   check_run_files(inputs, outputs(MeshFile{}));  // the companions that the names decide (a .gltf's .bin)
-  if (!args.skeleton_path.empty() && options.method != Method::SkeletonArap)
-    std::cerr << "warning: -s " << args.skeleton_path << " is not used: only -m skeleton-arap uses a skeleton\n";
-  if (options.method != Method::SkeletonArap) warn_unused(args.skeleton_flags_given, "only -m skeleton-arap has a skeleton");
-  else if (options.coupling == Coupling::OneWay)
-    warn_unused(args.two_way_flags_given, "one-way coupling has no axis edges and no Poisson ratio (--coupling two-way)");
-  if (options.volume == VolumeConstraint::Off) warn_unused(args.volume_flags_given, "there is no volume constraint (--volume)");
-  if (options.method == Method::Lse) warn_unused(args.iteration_flags_given, "-m lse is one linear solve, not iterations");
-  if (options.method == Method::Lse && stepping.steps > 1)
-    std::cerr << "warning: --steps " << stepping.steps << " with -m lse: the method is linear, so every step gives what one would "
-                 "(the frames are the motion's steps, the result is the same)\n";
+  warn_unused_options(args.command, {{options}, stepping.steps, args.skeleton_path});
   Progress progress(progress_forced);
   progress.begin("reading " + mesh_path);  // shown with --progress only: the size is not known yet
   const MeshFile file = read_mesh(mesh_path);
@@ -626,7 +606,7 @@ int run(int argc, char** argv) {
   // Subcommands registered with callbacks (view, render) run inside parse().
   try {
     app.parse(argc, argv);
-    if (*deform_cmd) args.note_given_flags(deform_cmd);
+    args.command = deform_cmd;
     const auto thread_limit = threads.limit();
     if (*deform_cmd) return run_deform(mesh_path, constraints_path, args, stepping, out_path, report_path, skeleton_out, progress);
     if (*info_cmd) return run_info(mesh_path, info_json);

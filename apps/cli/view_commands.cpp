@@ -87,8 +87,15 @@ void add_view_commands(CLI::App& app) {
     run_reporting_errors([&] {
       const auto thread_limit = render_threads->limit();
       render->skeleton_options = render_correlation->options();
-      warn_unused_correlation_flags(r, render->skeleton);
+      // The options its deformations leave unused are warned about as deform warns, before the work.
       const skelarap::viewer::RenderPlan plan = skelarap::viewer::plan_render(*render);
+      skelarap::cli::warn_unused_options(r, {plan.deformations, render->steps, render->skeleton, plan.skeleton_drawn});
+      if (!render->panels.empty()) {  // (render's own: the panels replace -m and --skeleton-edges)
+        skelarap::cli::warn_unused(skelarap::cli::given_flags(r, {"--skeleton-edges"}),
+                                   "--panels says what is drawn (a skeleton-edges panel draws them)");
+        if (!plan.deformations.empty())
+          skelarap::cli::warn_unused(skelarap::cli::given_flags(r, {"--method"}), "--panels names the methods");
+      }
       for (const std::string& note : plan.notes) std::fprintf(stderr, "note: %s\n", note.c_str());
       const auto s = skelarap::viewer::run_render(*render);
       for (const std::string& w : s.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
