@@ -6,6 +6,7 @@
 #include <skelarap/io.h>
 
 #include "detail/io_common.h"
+#include "detail/json_util.h"
 
 #include <fcntl.h>
 #include <sys/stat.h>
@@ -284,8 +285,34 @@ void write_text_file_atomically(const fs::path& path, const std::string& text) {
   if (ec) discard_temporary(-1, temporary, path, ec.message());
 }
 
+std::string read_text_input(const fs::path& path) {
+  std::string text = detail::read_text_file(path);
+  text.erase(0, detail::utf8_bom_length(text));
+  return text;
+}
+
 // OBJ text under another format's name would mislead its readers.
 bool is_line_set_name(const fs::path& path) { return lowercase_extension(path) == ".obj"; }
+
+namespace {
+
+// An output written in one format is named for it (`named_for_it`).
+void check_output_name(const fs::path& path, const std::string& what, bool named_for_it, const char* format,
+                       const char* extension) {
+  if (path.empty() || named_for_it) return;
+  throw InvalidInput(what + " " + path.string() + ": it is written as " + format + ", so its name must end in " + extension);
+}
+
+}  // namespace
+
+void check_json_output_name(const fs::path& path, const std::string& what) {
+  // A device or a pipe (--report /dev/stdout, /dev/null) is no file of another format to replace.
+  check_output_name(path, what, target_at(path) == Target::InPlace || lowercase_extension(path) == ".json", "JSON", ".json");
+}
+
+void check_line_set_output_name(const fs::path& path, const std::string& what) {
+  check_output_name(path, what, is_line_set_name(path), "an OBJ line set", ".obj");
+}
 
 void check_mesh_output_name(const fs::path& path) {
   const std::optional<MeshFormat> format = format_of_extension(lowercase_extension(path));
@@ -482,19 +509,27 @@ void OutputTransaction::commit() {
 }
 
 OutputTransaction::~OutputTransaction() {
-  if (committed_) return;
+  if (!committed_) roll_back();
+}
+
+bool OutputTransaction::roll_back() {
+  bool took_back = false;
   // Best effort, in reverse order: a copy that cannot be put back stays beside the file,
   // under its hidden name, rather than being lost.
   for (auto k = kept_.rbegin(); k != kept_.rend(); ++k) {
     if (k->in_place) continue;
     if (k->copy.empty())
-      ::unlink(k->path.c_str());
+      took_back |= ::unlink(k->path.c_str()) == 0;  // (no file: its write failed before the rename)
     else if (same_inode(k->copy, k->path))
       ::unlink(k->copy.c_str());  // never replaced (its write failed): the hard link only has to go
     else
-      ::rename(k->copy.c_str(), k->path.c_str());
+      took_back |= ::rename(k->copy.c_str(), k->path.c_str()) == 0;
   }
-  for (auto f = created_folders_.rbegin(); f != created_folders_.rend(); ++f) ::rmdir(f->c_str());
+  for (auto f = created_folders_.rbegin(); f != created_folders_.rend(); ++f) took_back |= ::rmdir(f->c_str()) == 0;
+  kept_.clear();
+  created_folders_.clear();
+  committed_ = true;  // (done: the destructor has nothing left to do)
+  return took_back;
 }
 
 namespace {

@@ -15,7 +15,9 @@
 
 #include <algorithm>
 #include <array>
+#include <cerrno>
 #include <complex>
+#include <csignal>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
@@ -23,6 +25,7 @@
 #include <limits>
 #include <sys/wait.h>
 #include <tuple>
+#include <unistd.h>
 #include <utility>
 
 #if __has_include(<stb/stb_image.h>)
@@ -887,9 +890,9 @@ TEST(Viewer, ScriptOutputsNeverReplaceAnInput) {
       {"screenshot " + constraints.string(), "image " + constraints.string() + " is the constraints file"},
       {"screenshot-window " + constraints.string(), "image " + constraints.string() + " is the constraints file"},
       {"save-mesh " + mesh.string(), "mesh " + mesh.string() + " is the input mesh"},
-      {"save-constraints " + mesh.string(), "constraints " + mesh.string() + " is the input mesh"},
+      {"save-constraints " + mesh.string(), "constraints " + mesh.string() + ": it is written as JSON, so its name must end in .json"},
       {"save-constraints " + skeleton.string(), "constraints " + skeleton.string() + " is the skeleton file"},
-      {"save-constraints " + script.string(), "constraints " + script.string() + " is the script"}};
+      {"save-constraints " + script.string(), "constraints " + script.string() + ": it is written as JSON"}};
   for (const auto& [line, message] : lines) {
     SCOPED_TRACE(line);
     const std::string text = "wait-frames 1\n" + line + "\nquit\n";
@@ -1175,4 +1178,319 @@ TEST(Viewer, WaitConvergedTimeoutIsBounded) {
   // The longest one is a wait like any other.
   EXPECT_VIEWED(view_script(args, "wait-converged 86400\nsave-mesh " + (tmp / "bent.obj").string() + "\nquit\n", tmp.path));
   EXPECT_TRUE(fs::exists(tmp / "bent.obj"));
+}
+
+TEST(Viewer, AFolderGivenAsTheScriptIsRefused) {
+  // --script DIR opened the folder, read no line and ran an empty script: the window stayed
+  // open, interactive, with no error. Refused before any window, as -c DIR is (no display
+  // needed: the check comes first).
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  skelarap::test::TempDir tmp;
+  const fs::path folder = tmp / "sdir";
+  fs::create_directory(folder);
+  const CliRun r = run("env -u DISPLAY " + quote(std::string(SKELARAP_CLI_PATH)) + " view " + quote(files.mesh) +
+                       " --script " + quote(folder));
+  EXPECT_EQ(r.status, 1) << r.output;
+  EXPECT_THAT(r.output, ::testing::HasSubstr("error: script " + folder.string() + ": is a directory, not a file"));
+  EXPECT_EQ(skelarap::test::folder_entries(tmp.path), std::vector<std::string>{"sdir"});
+}
+
+TEST(Viewer, AScriptsByteOrderMarkIsSkipped) {
+  // A script saved with a UTF-8 byte order mark (Windows editors) failed at once with
+  // "line 1 (\xef\xbb\xbfnew-group): unknown command", the mark invisible in the message.
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_DISPLAY();
+  skelarap::test::TempDir tmp;
+  const std::string bom = "\xef\xbb\xbf";
+  EXPECT_VIEWED(view_script(quote(files.mesh),
+                            bom + "new-group tip\nselect-vertices tip 1790 1791\nsave-constraints " +
+                                (tmp / "c.json").string() + "\nquit\n",
+                            tmp.path));
+  const skelarap::ConstraintSet saved = skelarap::read_constraints(tmp / "c.json");
+  ASSERT_EQ(saved.groups.size(), 1u);
+  EXPECT_EQ(saved.groups[0].name, "tip");
+  // The lines are counted as before: the mark is on line 1.
+  const CliRun bad = view_script(quote(files.mesh), bom + "wait-frames 1\nfly-away 3\n", tmp.path);
+  EXPECT_EQ(bad.status, 1) << bad.output;
+  EXPECT_THAT(bad.output, ::testing::HasSubstr("line 2 (fly-away): unknown command 'fly-away'"));
+}
+
+TEST(Viewer, ConstraintsAreSavedOnlyUnderAJsonName) {
+  // save-constraints c.obj wrote JSON into c.obj, where the CLI refuses a JSON output not
+  // named .json. The script's check before it runs and the panel's save are one check.
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_DISPLAY();
+  skelarap::test::TempDir tmp;
+  const fs::path obj = tmp / "c.obj";
+  std::ofstream(obj) << "ORIGINAL\n";
+  const CliRun r = view_script(quote(files.mesh) + " -c " + quote(files.constraints),
+                               "wait-frames 1\nsave-constraints " + obj.string() + "\nquit\n", tmp.path);
+  if (r.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << r.output;
+  EXPECT_EQ(r.status, 1) << r.output;
+  EXPECT_THAT(r.output, ::testing::HasSubstr("line 2 (save-constraints): constraints " + obj.string() +
+                                             ": it is written as JSON, so its name must end in .json"));
+  EXPECT_EQ(file_bytes(obj), "ORIGINAL\n");
+  // Any case of .json is taken, and so is a device, written in place.
+  EXPECT_VIEWED(view_script(quote(files.mesh) + " -c " + quote(files.constraints),
+                            "save-constraints " + (tmp / "C.JSON").string() + "\nsave-constraints /dev/null\nquit\n",
+                            tmp.path));
+  EXPECT_EQ(skelarap::read_constraints(tmp / "C.JSON").groups.size(), 2u);
+}
+
+TEST(Viewer, AFailedScriptSaysItTookFilesBackOnlyWhenItDid) {
+  // "(the files the script wrote are taken back)" ended the error of a script whose only
+  // write had failed: a first save-constraints with no group vertices, a save-mesh onto a
+  // link to /dev/full.
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_DISPLAY();
+  skelarap::test::TempDir tmp;
+  fs::create_symlink("/dev/full", tmp / "full.obj");
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"save-constraints " + (tmp / "c.json").string(), "line 1 (save-constraints): nothing to save: no group has vertices"},
+      {"save-mesh " + (tmp / "full.obj").string(), "line 1 (save-mesh): "}};
+  for (const auto& [line, message] : cases) {
+    SCOPED_TRACE(line);
+    const CliRun r = view_script(quote(files.mesh), line + "\nquit\n", tmp.path);
+    if (r.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << r.output;
+    EXPECT_EQ(r.status, 1) << r.output;
+    EXPECT_THAT(r.output, ::testing::HasSubstr(message));
+    EXPECT_THAT(r.output, ::testing::Not(::testing::HasSubstr("taken back")));
+  }
+  EXPECT_EQ(skelarap::test::folder_entries(tmp.path), (std::vector<std::string>{"full.obj", "script.txt", "view.status"}));
+  // When a write is taken back, it is said (Viewer.AFailedScriptTakesBackWhatItWrote).
+  const CliRun r = view_script(quote(files.mesh), "select-vertices handle 1\nsave-constraints " + (tmp / "c.json").string() +
+                                                      "\nsave-mesh " + (tmp / "full.obj").string() + "\nquit\n",
+                               tmp.path);
+  EXPECT_EQ(r.status, 1) << r.output;
+  EXPECT_THAT(r.output, ::testing::HasSubstr("line 3 (save-mesh): "));
+  EXPECT_THAT(r.output, ::testing::HasSubstr("(the files the script wrote are taken back)"));
+  EXPECT_FALSE(fs::exists(tmp / "c.json"));
+}
+
+namespace {
+
+// `view ARGS --script` with `script`, sent `signal` once `ready` (a file the script
+// writes) exists: the viewer alone, or its whole process group (xvfb-run and its X server
+// too) as Ctrl+C in a terminal and `timeout -s INT` send it. The viewer runs in a child
+// whose SIGINT is the default, as a terminal's foreground job: a test run in the
+// background inherits it ignored, and the viewer keeps an ignored signal ignored. Returns
+// its output and its own exit status (-1 when the group's shell died with it, or when it
+// did not end within a minute of the signal: then it is killed).
+CliRun interrupt_view(const std::string& args, const std::string& script, const fs::path& dir, const fs::path& ready,
+                      int signal, bool whole_group = false) {
+  const fs::path script_path = dir / "script.txt", pid_path = dir / "pid", status_path = dir / "status", log = dir / "log";
+  std::ofstream(script_path) << script;
+  for (const fs::path& p : {pid_path, status_path, log, ready}) fs::remove(p);
+  const std::string viewer = "echo $$ > " + quote(pid_path) + "; exec " + quote(std::string(SKELARAP_CLI_PATH)) +
+                             " view " + args + " --size 640x480 --script " + quote(script_path);
+  const std::string command = display_prefix() + "sh -c " + quote("sh -c " + quote(viewer) + "; echo $? > " + quote(status_path)) +
+                              " > " + quote(log) + " 2>&1";
+  const pid_t child = fork();
+  if (child == 0) {
+    setpgid(0, 0);
+    std::signal(SIGINT, SIG_DFL);
+    std::signal(SIGTERM, SIG_DFL);
+    execl("/bin/sh", "sh", "-c", command.c_str(), static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  bool child_ended = false;
+  const auto poll_child = [&] { return child_ended = child_ended || waitpid(child, nullptr, WNOHANG) == child; };
+  int pid = 0;
+  const auto viewer_gone = [&](double seconds) {  // (not our child: kill(pid, 0) until it is no more)
+    for (int k = 0; k < seconds * 20; ++k) {
+      poll_child();
+      if (kill(pid, 0) != 0 && errno == ESRCH) return true;
+      usleep(50000);
+    }
+    return false;
+  };
+  CliRun r;
+  for (int k = 0; k < 1200 && !poll_child(); ++k) {  // a minute for the window to open and the script to get there
+    if (fs::exists(ready) && fs::exists(pid_path)) {
+      usleep(300000);  // on to the next line
+      std::ifstream(pid_path) >> pid;
+      if (pid <= 0 || kill(whole_group ? -child : pid, signal) != 0) break;
+      if (!viewer_gone(60)) {
+        kill(-child, SIGKILL);
+        viewer_gone(10);
+        return r;
+      }
+      break;
+    }
+    usleep(50000);
+  }
+  for (int k = 0; k < 1200 && !poll_child(); ++k) usleep(50000);  // the shells after it
+  if (!child_ended) kill(-child, SIGKILL), waitpid(child, nullptr, 0);
+  std::ifstream(status_path) >> r.status;
+  r.output = file_bytes(log);
+  return r;
+}
+
+}  // namespace
+
+TEST(Viewer, AnInterruptedScriptFailsAndTakesBackWhatItWrote) {
+  // Ctrl+C (SIGINT) during a script killed the viewer where it stood: the mesh it had
+  // saved over keep.obj, its screenshot and a hidden `.keep.obj.keep-<hex>` stayed. An
+  // interrupted script now fails as a failed script does (its writes taken back), with
+  // 128 + the signal as its exit status; a session past its script's end closes as when
+  // its window is closed.
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_DISPLAY();
+  skelarap::test::TempDir tmp;
+  const fs::path keep = tmp / "keep.obj", shot = tmp / "new.png";
+  const std::string script = "save-mesh " + keep.string() + "\nscreenshot " + shot.string() + "\nwait-frames 100000000\nquit\n";
+  for (const auto& [signal, name] : {std::pair<int, std::string>{SIGINT, "SIGINT"}, {SIGTERM, "SIGTERM"}}) {
+    SCOPED_TRACE(name);
+    std::ofstream(keep) << "ORIGINAL\n";
+    const CliRun r = interrupt_view(quote(files.mesh), script, tmp.path, shot, signal);
+    if (r.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << r.output;
+    EXPECT_EQ(r.status, 128 + signal) << r.output;
+    EXPECT_THAT(r.output, ::testing::HasSubstr("line 3 (wait-frames): interrupted by " + name +
+                                               " before the script's end (the files the script wrote are taken back)"));
+    EXPECT_TRUE(file_bytes(keep) == "ORIGINAL\n") << "keep.obj was replaced";
+    EXPECT_EQ(skelarap::test::folder_entries(tmp.path),
+              (std::vector<std::string>{"keep.obj", "log", "pid", "script.txt", "status"}));
+  }
+  // Ctrl+C in a terminal, or timeout -s INT, signals the whole group: xvfb-run then stops
+  // its X server, and Xlib ends the viewer from inside its next X call (exit()), unless the
+  // viewer noticed the signal first. Either way, the same end (the status is lost with the
+  // shells that the signal ended).
+  std::ofstream(keep) << "ORIGINAL\n";
+  const CliRun group = interrupt_view(quote(files.mesh), script, tmp.path, shot, SIGINT, true);
+  EXPECT_THAT(group.output, ::testing::HasSubstr("line 3 (wait-frames): interrupted by SIGINT before the script's end (the "
+                                                 "files the script wrote are taken back)"));
+  EXPECT_TRUE(file_bytes(keep) == "ORIGINAL\n") << "keep.obj was replaced";
+  std::vector<std::string> left = skelarap::test::folder_entries(tmp.path);
+  left.erase(std::remove(left.begin(), left.end(), "status"), left.end());
+  EXPECT_EQ(left, (std::vector<std::string>{"keep.obj", "log", "pid", "script.txt"}));
+  // The script ran to its end (its outputs are kept): the window left open is closed.
+  const fs::path saved = tmp / "saved.obj";
+  const CliRun r = interrupt_view(quote(files.mesh), "save-mesh " + saved.string() + "\n", tmp.path, saved, SIGINT);
+  EXPECT_EQ(r.status, 0) << r.output;
+  EXPECT_THAT(r.output, ::testing::Not(::testing::HasSubstr("error")));
+  EXPECT_EQ(skelarap::read_mesh(saved).mesh.V.rows(), skelarap::read_mesh(files.mesh).mesh.V.rows());
+  EXPECT_EQ(skelarap::test::folder_entries(tmp.path),
+            (std::vector<std::string>{"keep.obj", "log", "pid", "saved.obj", "script.txt", "status"}));
+}
+
+TEST(Viewer, TheMeshAndScreenshotsSavedRightAfterADragShowTheDrag) {
+  // save-mesh right after a drag saved the rest shape (the deformation had not answered the
+  // drag yet), where save-constraints at the same line records the drag; a screenshot there
+  // showed the rest shape too. They now wait until the shape is solved for the targets.
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_PNG_READER();
+  REQUIRE_DISPLAY();
+  skelarap::test::TempDir tmp;
+  const std::string d = tmp.path.string() + "/";
+  const std::string script = "screenshot " + d + "rest.png\n"
+                             "select-box anchors 0 430 640 480\n"
+                             "new-group top\n"
+                             "select-box top 0 0 640 50\n"
+                             "drag top 160 90\n"
+                             "save-mesh " + d + "early.obj\n"
+                             "screenshot " + d + "early.png\n"
+                             "save-constraints " + d + "early.json\n"
+                             "wait-converged\n"
+                             "save-mesh " + d + "late.obj\n"
+                             "quit\n";
+  EXPECT_VIEWED(view_script(quote(files.mesh), script, tmp.path));
+  const skelarap::MeshFile rest = skelarap::read_mesh(files.mesh);
+  const skelarap::Mesh early = skelarap::read_mesh(tmp / "early.obj").mesh, late = skelarap::read_mesh(tmp / "late.obj").mesh;
+  const double diagonal = skelarap::bounding_box_diagonal(rest.mesh.V);
+  // The mesh saved meets the targets of the constraints saved with it (hard constraints) ...
+  const skelarap::ResolvedConstraints saved =
+      skelarap::resolve_constraints(skelarap::read_constraints(tmp / "early.json"), rest);
+  ASSERT_GT(skelarap::test::max_distance(saved.targets, rest.mesh.V(saved.vertices, Eigen::all)), 0.1 * diagonal);
+  EXPECT_LT(skelarap::test::max_distance(early.V(saved.vertices, Eigen::all), saved.targets), 1e-9 * diagonal);
+  EXPECT_GT(skelarap::test::max_distance(early.V, rest.mesh.V), 0.1 * diagonal);
+  EXPECT_GT(skelarap::test::max_distance(late.V, rest.mesh.V), 0.1 * diagonal);
+  // ... and the screenshot shows it bent.
+  const Png before = read_png(tmp / "rest.png"), after = read_png(tmp / "early.png");
+  ASSERT_TRUE(before.ok() && after.ok());
+  EXPECT_GT(differing_share(before, after), 0.02);
+}
+
+TEST(Render, OptionsItsDeformationsDoNotUseAreWarnedAsDeformWarns) {
+  // render took them in silence where deform warns: the skeleton's options with -m arap,
+  // --volume without -c (nothing is deformed), --steps with LSE, and --skeleton-edges
+  // beside --panels, which decides what is drawn. One rule for both commands.
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  skelarap::test::TempDir tmp;
+  const std::string mesh = quote(files.mesh), bend = " -c " + quote(files.constraints), skeleton = " -s " + quote(files.skeleton);
+  const std::vector<std::pair<std::string, std::vector<std::string>>> cases = {
+      {bend + " --coupling one-way --skeleton-weight 3",
+       {"--coupling is not used: only -m skeleton-arap has a skeleton", "--skeleton-weight is not used: only -m skeleton-arap"}},
+      {" --volume global -n 5", {"--volume is not used: there are no constraints (-c): nothing is deformed", "--iterations is not used"}},
+      {bend + " -m lse --steps 3", {"--steps 3 with -m lse: the method is linear"}},
+      {skeleton + " --panels rest --skeleton-edges", {"--skeleton-edges is not used: --panels says what is drawn",
+                                                      "-s " + files.skeleton.string() + " is not used"}},
+      {bend + " -m lse --panels rest,arap", {"--method is not used: --panels names the methods"}}};
+  for (const auto& [args, warnings] : cases) {
+    SCOPED_TRACE(args);
+    const CliRun r = cli("render " + mesh + args + " --size 80x60 -o " + quote(tmp / "q.png"));
+    EXPECT_RENDERED(r);
+    for (const std::string& w : warnings) EXPECT_THAT(r.output, ::testing::HasSubstr("warning: " + w));
+  }
+  // Those the drawing uses get none.
+  for (const std::string& args : {bend + skeleton + " -m skeleton-arap --coupling one-way --skeleton-weight 3 --steps 2 -n 2",
+                                  skeleton + " --skeleton-edges --rays 8", bend + skeleton + " --panels lse,skeleton-edges --rays 8 -n 2"}) {
+    SCOPED_TRACE(args);
+    const CliRun r = cli("render " + mesh + args + " --size 80x60 -o " + quote(tmp / "q.png"));
+    EXPECT_RENDERED(r);
+    EXPECT_THAT(r.output, ::testing::Not(::testing::HasSubstr("is not used")));
+  }
+}
+
+namespace {
+// The columns [x0, x0 + width) of an image.
+Png columns(const Png& p, int x0, int width) {
+  Png out;
+  out.width = width, out.height = p.height;
+  for (int y = 0; y < p.height; ++y)
+    out.rgb.insert(out.rgb.end(), p.rgb.begin() + 3 * (size_t(y) * p.width + x0), p.rgb.begin() + 3 * (size_t(y) * p.width + x0 + width));
+  return out;
+}
+}  // namespace
+
+TEST(Render, AStripsVolumeConstraintGoesToThePanelsThatTakeIt) {
+  // --panels lse,arap --volume global failed ("the volume constraint applies to arap and
+  // skeleton-arap, not to lse", no panel named), so no strip could compare LSE with ARAP
+  // holding the volume. The panels whose method takes it get it, the others are drawn
+  // without it with a note; only a strip where no panel takes it is refused.
+  REQUIRE_VIEWER_CLI();
+  REQUIRE_CAPSULE(files);
+  REQUIRE_PNG_READER();
+  skelarap::test::TempDir tmp;
+  const std::string common = "render " + quote(files.mesh) + " -c " + quote(files.constraints) + " -n 10 --size 120x160 --frame rest";
+  const CliRun strip = cli(common + " --panels lse,arap --volume global -o " + quote(tmp / "strip.png"));
+  EXPECT_RENDERED(strip);
+  EXPECT_THAT(strip.output, ::testing::HasSubstr("note: lse panel: drawn without --volume global, which applies to arap and skeleton-arap"));
+  EXPECT_THAT(strip.output, ::testing::Not(::testing::HasSubstr("arap panel: drawn")));
+  EXPECT_RENDERED(cli(common + " -m lse -o " + quote(tmp / "lse.png")));
+  EXPECT_RENDERED(cli(common + " -m arap --volume global -o " + quote(tmp / "volume.png")));
+  EXPECT_RENDERED(cli(common + " -m arap -o " + quote(tmp / "arap.png")));
+  const Png s = read_png(tmp / "strip.png"), lse = read_png(tmp / "lse.png"), volume = read_png(tmp / "volume.png"),
+            arap = read_png(tmp / "arap.png");
+  ASSERT_TRUE(s.ok() && lse.ok() && volume.ok() && arap.ok());
+  ASSERT_EQ(s.width, 240);
+  EXPECT_EQ(columns(s, 0, 120).rgb, lse.rgb);
+  EXPECT_EQ(columns(s, 120, 120).rgb, volume.rgb);
+  EXPECT_NE(volume.rgb, arap.rgb);  // (the constraint shows)
+  // per-bone: skeleton-arap alone; and a strip with no panel that takes it is refused, naming them.
+  const CliRun none = cli(common + " --panels rest,lse --volume global -o " + quote(tmp / "none.png"));
+  EXPECT_EQ(none.status, 1) << none.output;
+  EXPECT_THAT(none.output, ::testing::HasSubstr("error: --volume global applies to the arap and skeleton-arap panels, and "
+                                                "--panels rest,lse has none"));
+  const CliRun per_bone = cli(common + " --panels lse,arap --volume per-bone -o " + quote(tmp / "none.png"));
+  EXPECT_EQ(per_bone.status, 1) << per_bone.output;
+  EXPECT_THAT(per_bone.output, ::testing::HasSubstr("error: --volume per-bone applies to the skeleton-arap panels, and "
+                                                    "--panels lse,arap has none"));
+  EXPECT_FALSE(fs::exists(tmp / "none.png"));
 }

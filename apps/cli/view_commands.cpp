@@ -24,6 +24,9 @@ void run_reporting_errors(F&& body) {
     body();
   } catch (const CLI::Error&) {
     throw;
+  } catch (const skelarap::viewer::Interrupted& e) {
+    std::cerr << "error: " << e.what() << "\n";
+    throw CLI::RuntimeError(128 + e.signal());  // as a shell reports a command its signal ended: 130 for SIGINT
   } catch (const std::exception& e) {
     std::cerr << "error: " << e.what() << "\n";
     throw CLI::RuntimeError(1);
@@ -84,7 +87,16 @@ void add_view_commands(CLI::App& app) {
     run_reporting_errors([&] {
       const auto thread_limit = render_threads->limit();
       render->skeleton_options = render_correlation->options();
-      warn_unused_correlation_flags(r, render->skeleton);
+      // The options its deformations leave unused are warned about as deform warns, before the work.
+      const skelarap::viewer::RenderPlan plan = skelarap::viewer::plan_render(*render);
+      skelarap::cli::warn_unused_options(r, {plan.deformations, render->steps, render->skeleton, plan.skeleton_drawn});
+      if (!render->panels.empty()) {  // (render's own: the panels replace -m and --skeleton-edges)
+        skelarap::cli::warn_unused(skelarap::cli::given_flags(r, {"--skeleton-edges"}),
+                                   "--panels says what is drawn (a skeleton-edges panel draws them)");
+        if (!plan.deformations.empty())
+          skelarap::cli::warn_unused(skelarap::cli::given_flags(r, {"--method"}), "--panels names the methods");
+      }
+      for (const std::string& note : plan.notes) std::fprintf(stderr, "note: %s\n", note.c_str());
       const auto s = skelarap::viewer::run_render(*render);
       for (const std::string& w : s.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
       std::printf("wrote %s (%dx%d, %.1f%% covered; %d deformation%s; %s)\n", render->output.c_str(), s.width, s.height,

@@ -2,7 +2,8 @@
 /// \file script.h
 /// `skelarap view --script FILE`: commands, one per line, that drive the real
 /// window as a user would (tests under Xvfb, demos). Blank lines and lines
-/// starting with '#' are skipped. Pixels are window coordinates from the top-left.
+/// starting with '#' are skipped, and so is a UTF-8 byte order mark at the start.
+/// Pixels are window coordinates from the top-left.
 ///
 ///   new-group NAME                 a new (empty) handle group, made current
 ///   new-anchor-group NAME          a new (empty) anchor group
@@ -25,6 +26,9 @@
 ///   screenshot PATH                the 3D view without the panel, PNG (PATH must end in .png)
 ///   screenshot-window PATH         the whole window, panel included
 ///   save-constraints PATH          load-constraints PATH      save-mesh PATH
+///                                  (save-mesh and the screenshots first wait until the shape
+///                                  has been solved for the current targets: wait-converged
+///                                  for the settled shape)
 ///   undo                           redo     (the group edits above, as Ctrl+Z and Ctrl+Y do:
 ///                                  each line is one step; an error when there is none)
 ///   drag-in N                      take the handles from rest along their motions in N steps,
@@ -38,7 +42,8 @@
 /// the viewer's inputs: the mesh and the files it reads (a .gltf's buffers and images),
 /// the constraints and skeleton files it started with, the script, or a constraints file
 /// loaded before it; nor may the files written with it (a .gltf's .bin). These checks, the
-/// output's name (a mesh format that is written, an image named .png) and its folder
+/// output's name (a mesh format that is written, constraints named .json, an image named
+/// .png) and its folder
 /// (there, writable) are made for every line before the script starts, naming the line.
 /// A script's outputs are all or none, as a CLI run's are: when a line fails (or the window
 /// is closed before the end), the files that the lines before it wrote are taken back (a
@@ -89,6 +94,10 @@ class ScriptControl {
   virtual void save_mesh(const std::filesystem::path& path) = 0;
   /// True when the shown deformation answers every request and has settled.
   virtual bool deformation_idle() = 0;
+  /// True when the shown shape has been solved (one step at least) for the current
+  /// targets, the whole motions (not a drag-in's part way): save-mesh and the screenshots
+  /// wait for it, so that what they save goes with what save-constraints saves there.
+  virtual bool shape_current() = 0;
   /// What the core threw for the shown deformation (empty: it worked). wait-converged
   /// fails on it, so that a script does not go on past a failed deformation.
   virtual std::string deformation_error() = 0;
@@ -108,7 +117,8 @@ class ScriptControl {
 double parse_number(const std::string& s);
 int parse_integer(const std::string& s);
 
-/// Parses a script file. Throws IoError / InvalidInput naming the file and line.
+/// Parses a script file (read_text_input: a folder is refused, a leading byte order mark
+/// skipped). Throws IoError / InvalidInput naming the file and line.
 std::vector<ScriptCommand> read_script(const std::filesystem::path& path);
 
 /// Runs the commands over the frames of the viewer: call step() once per frame;

@@ -21,15 +21,20 @@
 
 #include <algorithm>
 #include <cmath>
+#include <csignal>
 #include <cstdio>
 #include <cstdlib>
+#include <exception>
 #include <memory>
 #include <numbers>
 #include <optional>
+#include <utility>
 
 namespace fs = std::filesystem;
 
 namespace skelarap::viewer {
+
+class Viewer;
 
 namespace {
 
@@ -103,6 +108,52 @@ constexpr int kMaxDragInSteps = 10000;
 
 enum class Tool { Camera, Brush, Box, Move, Rotate };
 
+/// The signal (SIGINT, SIGTERM) that asked the viewer to close, 0 until one does: set by
+/// the handler, which may do nothing else (async-signal-safe), and read by the frame loop.
+volatile std::sig_atomic_t interrupt_signal = 0;
+extern "C" void note_interrupt(int signal) { interrupt_signal = signal; }
+
+/// While it lives, SIGINT and SIGTERM set interrupt_signal instead of ending the process
+/// where it stands: killed, a script's outputs stayed (a file replaced, a hidden kept copy
+/// of it beside it). A signal ignored when the viewer started (a background job's SIGINT)
+/// stays ignored, as shells expect.
+class InterruptHandlers {
+ public:
+  InterruptHandlers() {
+    interrupt_signal = 0;
+    struct sigaction action {};
+    action.sa_handler = note_interrupt;
+    sigemptyset(&action.sa_mask);
+    action.sa_flags = SA_RESTART;  // a write under way goes on, not fails with EINTR
+    for (int k = 0; k < 2; ++k)
+      if (::sigaction(kSignals[k], nullptr, &previous_[k]) == 0 && previous_[k].sa_handler != SIG_IGN)
+        ::sigaction(kSignals[k], &action, nullptr);
+  }
+  ~InterruptHandlers() {
+    for (int k = 0; k < 2; ++k) ::sigaction(kSignals[k], &previous_[k], nullptr);
+  }
+  InterruptHandlers(const InterruptHandlers&) = delete;
+  InterruptHandlers& operator=(const InterruptHandlers&) = delete;
+
+ private:
+  static constexpr int kSignals[2] = {SIGINT, SIGTERM};
+  struct sigaction previous_[2] {};
+};
+
+const char* signal_name(int signal) { return signal == SIGINT ? "SIGINT" : signal == SIGTERM ? "SIGTERM" : "a signal"; }
+
+/// Xlib ends the process with exit() when the display goes (an Xvfb that Ctrl+C or
+/// `timeout -s INT` stopped with the viewer, a closed X session), from inside whichever X
+/// call noticed, past every destructor on the stack: a script's outputs stayed, with a
+/// hidden kept copy beside a replaced file. at_exit_during_view() (std::atexit) ends the
+/// script as run() would have.
+struct ViewExit {
+  bool in_view = false;               // between the window's making and its teardown
+  Viewer* open_script = nullptr;      // a viewer whose script's outputs are not committed
+  std::string failure;                // a failed script's error, while its window is torn down
+} view_exit;
+void at_exit_during_view();
+
 std::string glfw_last_error;
 void glfw_error(int, const char* description) { glfw_last_error = description; }
 
@@ -119,7 +170,8 @@ const char* const kLoadedConstraintsInput = "loaded constraints file";
 enum class Output { Mesh, Constraints, Image };
 
 /// The checks of an output before it is written (the library's, as the CLI makes them):
-/// its name (a mesh format that is written, an image named .png), its folder, and that it
+/// its name (a mesh format that is written, constraints named .json, an image named
+/// .png), its folder, and that it
 /// and the files written with it (a .gltf's .bin) replace none of `inputs`. Returns those
 /// files. Throws naming the file.
 std::vector<fs::path> check_output(Output kind, const fs::path& path, const MeshFile& mesh, const std::vector<RunFile>& inputs) {
@@ -130,6 +182,7 @@ std::vector<fs::path> check_output(Output kind, const fs::path& path, const Mesh
       return files_written_by_write_mesh(path, mesh);
     }
     case Output::Constraints: {
+      check_json_output_name(path, "constraints");  // (the CLI's: JSON under c.obj passed for a mesh)
       // The constraints read in (-c, or loaded) are the document the editor edits: saving
       // over one is what the panel's shared load/save name means, and the file is replaced
       // whole or not at all. The other inputs stay protected.
@@ -179,14 +232,22 @@ class Viewer final : public ScriptControl {
   void load_constraints(const fs::path& path) override;
   void save_mesh(const fs::path& path) override;
   bool deformation_idle() override;
+  bool shape_current() override { return !drag_in_ && frame_.generation == live_->request_generation(); }
   std::optional<std::string> settings_verdict() override { return live_->options_verdict(options_ticket_); }
   std::string deformation_error() override { return frame_.error; }
   void undo() override;
   void redo() override;
   void drag_in(int steps) override;
   void quit() override { quit_ = true; }
+  /// For at_exit_during_view(): ends the running script as run() would (its outputs taken
+  /// back) and returns its error.
+  std::string fail_at_exit();
 
  private:
+  /// `what` (a script's error) after taking its outputs back, saying so when one was.
+  std::string script_failure(std::string what);
+  /// The end of a script that did not reach its last line, in the words of fail_last.
+  std::string unfinished_script_reason(const char* otherwise) const;
   int group_index(const std::string& name) const;
   std::string unused_name(const std::string& base) const;  // base, or "base 2", "base 3", ...
   /// Adds (or removes) vertices to group g; a vertex belongs to one group at most.
@@ -244,7 +305,6 @@ class Viewer final : public ScriptControl {
   // A script's outputs, all or none (the CLI's rule for a run): kept until it has run its
   // last line, taken back when it fails (or the window is closed before its end).
   std::optional<OutputTransaction> script_outputs_;
-  bool script_wrote_ = false;
 
   Camera camera_;
   DrawStyle style_;
@@ -277,6 +337,7 @@ class Viewer final : public ScriptControl {
   std::string message_;
   bool message_is_error_ = false;
   std::optional<PendingScreenshot> pending_screenshot_, pending_window_screenshot_;  // taken after drawing
+  std::optional<fs::path> pending_mesh_;  // the panel's save-mesh, made once shape_current()
   bool quit_ = false;
 };
 
@@ -313,6 +374,9 @@ Viewer::Viewer(const ViewRequest& request)
       if (const std::optional<Output> kind = output_of(c.name)) check_output(*kind, c.args[0], file_, inputs);
     });
     script_outputs_.emplace();
+    view_exit.open_script = this;
+    static const bool hooked = std::atexit(at_exit_during_view) == 0;
+    (void)hooked;
   }
 
   glfwSetErrorCallback(glfw_error);
@@ -363,6 +427,7 @@ Viewer::Viewer(const ViewRequest& request)
 }
 
 Viewer::~Viewer() {
+  if (view_exit.open_script == this) view_exit.open_script = nullptr;
   live_.reset();  // joins the worker
   if (imgui_ready_) {
     ImGui_ImplOpenGL3_Shutdown();
@@ -387,10 +452,7 @@ void Viewer::guarded(F&& action) {
 
 const fs::path& Viewer::will_write(Output kind, const fs::path& path, bool for_script) {
   const std::vector<fs::path> files = check_output(kind, path, file_, inputs_);
-  if (for_script && script_outputs_) {
-    script_outputs_->will_write(files);
-    script_wrote_ = true;
-  }
+  if (for_script && script_outputs_) script_outputs_->will_write(files);
   return path;
 }
 
@@ -756,6 +818,15 @@ void Viewer::load_constraints(const fs::path& path) {
 }
 
 void Viewer::save_mesh(const fs::path& path) {
+  // The shape solved for the current targets: right after an edit the one shown is still
+  // the last request's (a drag's rest shape), where save-constraints saves the edit. A
+  // script's line waits for it; the panel's save is made when it comes (run_frames).
+  if (!shape_current() && !script_running()) {
+    check_output(Output::Mesh, path, file_, inputs_);  // refused now rather than then
+    pending_mesh_ = path;
+    report("saving the mesh to " + path.string() + " once the deformation has caught up ...", false);
+    return;
+  }
   // write_mesh refuses a vertex that is not finite (naming it) before writing anything, and
   // writes a .gltf and its .bin all or none.
   write_mesh(will_write(Output::Mesh, path, script_running()), file_, frame_.U);
@@ -1061,7 +1132,8 @@ void Viewer::draw_panel() {
 }
 
 void Viewer::take_screenshot(std::optional<PendingScreenshot>& pending) {
-  if (!pending) return;
+  // Of the shape solved for the current targets, as save_mesh (a script's line waited for it).
+  if (!pending || (!pending->for_script && !shape_current())) return;
   const PendingScreenshot shot = *pending;
   pending.reset();
   glReadBuffer(GL_BACK);
@@ -1075,19 +1147,44 @@ void Viewer::take_screenshot(std::optional<PendingScreenshot>& pending) {
   }
 }
 
+std::string Viewer::script_failure(std::string what) {
+  // Said only when a file was taken back (not for a write that failed, nor for a device
+  // written in place).
+  if (script_outputs_ && script_outputs_->roll_back()) what += " (the files the script wrote are taken back)";
+  script_outputs_.reset();
+  view_exit.open_script = nullptr;
+  return what;
+}
+
+std::string Viewer::unfinished_script_reason(const char* otherwise) const {
+  return interrupt_signal != 0 ? std::string("interrupted by ") + signal_name(interrupt_signal) + " before the script's end"
+                               : otherwise;
+}
+
+std::string Viewer::fail_at_exit() {
+  try {
+    script_->fail_last(unfinished_script_reason("the display was lost before the script's end"));
+  } catch (const InvalidInput& e) {
+    return script_failure(e.what());
+  }
+  return {};
+}
+
 void Viewer::run() {
+  const InterruptHandlers handlers;
   try {
     run_frames();
-    if (script_running()) script_->fail_last("the window was closed before the script's end");
+    if (script_running()) script_->fail_last(unfinished_script_reason("the window was closed before the script's end"));
   } catch (const InvalidInput& e) {
-    // The script failed: script_outputs_ takes its files back when the viewer goes.
-    if (script_outputs_ && script_wrote_) throw InvalidInput(std::string(e.what()) + " (the files the script wrote are taken back)");
-    throw;
+    // The script failed: its files are taken back now, before the window goes.
+    const std::string what = script_failure(e.what());
+    if (interrupt_signal != 0) throw Interrupted(what, interrupt_signal);
+    throw InvalidInput(what);
   }
 }
 
 void Viewer::run_frames() {
-  while (!glfwWindowShouldClose(window_) && !quit_) {
+  while (!glfwWindowShouldClose(window_) && !quit_ && interrupt_signal == 0) {  // (a signal closes it too)
     // Pace the loop: input wakes it at once; otherwise ~60 frames/s while the worker
     // deforms and a few when idle, so drawing does not starve the solver of CPU.
     const bool busy = !deformation_idle();
@@ -1108,6 +1205,7 @@ void Viewer::run_frames() {
       if (++drag_in_->step > drag_in_->steps) drag_in_.reset();
       else push_targets();
     }
+    if (pending_mesh_ && shape_current()) guarded([&] { save_mesh(*std::exchange(pending_mesh_, std::nullopt)); });
     ImGui_ImplOpenGL3_NewFrame();
     ImGui_ImplGlfw_NewFrame();
     ImGui::NewFrame();
@@ -1124,14 +1222,47 @@ void Viewer::run_frames() {
     ImGui::Render();
     ImGui_ImplOpenGL3_RenderDrawData(ImGui::GetDrawData());
     take_screenshot(pending_window_screenshot_);
-    if (script_outputs_ && script_->done()) script_outputs_->commit(), script_outputs_.reset();  // it ran to its end
+    if (script_outputs_ && script_->done()) {  // it ran to its end
+      script_outputs_->commit();
+      script_outputs_.reset();
+      view_exit.open_script = nullptr;
+    }
     glfwSwapBuffers(window_);
   }
 }
 
+namespace {
+
+void at_exit_during_view() {
+  if (!view_exit.in_view) return;  // (the end of a run that went through run_view)
+  view_exit.in_view = false;
+  std::string failure = view_exit.failure;
+  if (Viewer* viewer = view_exit.open_script) failure = viewer->fail_at_exit();
+  if (!failure.empty()) std::fprintf(stderr, "error: %s\n", failure.c_str());
+  // Interrupted, the process ends as run_view's caller ends it: 128 + the signal for a
+  // script that did not finish, 0 for a window closed by it.
+  if (interrupt_signal != 0) {
+    std::fflush(nullptr);
+    std::_Exit(failure.empty() ? 0 : 128 + interrupt_signal);
+  }
+}
+
+}  // namespace
+
 void run_view(const ViewRequest& request) {
-  Viewer viewer(request);
-  viewer.run();
+  std::exception_ptr failure;
+  {
+    Viewer viewer(request);
+    view_exit.in_view = true;
+    try {
+      viewer.run();
+    } catch (const std::exception& e) {
+      view_exit.failure = e.what();  // for at_exit_during_view, should the teardown lose the display
+      failure = std::current_exception();
+    }
+  }  // the window goes
+  view_exit = ViewExit{};
+  if (failure) std::rethrow_exception(failure);
 }
 
 }  // namespace skelarap::viewer

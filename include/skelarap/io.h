@@ -93,6 +93,15 @@ void write_line_set(const std::filesystem::path& path, const Eigen::MatrixX3d& p
 /// Whether write_line_set takes `path`'s name (a front end checks it before any work).
 bool is_line_set_name(const std::filesystem::path& path);
 
+/// A front end's checks of an output's name before any work, naming it by its role
+/// `what`: InvalidInput "<what> <path>: it is written as JSON, so its name must end in
+/// .json" (a report, a skeleton, constraints: JSON under .obj replaced a mesh), or "... as
+/// an OBJ line set, so its name must end in .obj". A JSON output onto a character device
+/// or a pipe (/dev/stdout), written in place, takes any name. An empty path passes (not
+/// given).
+void check_json_output_name(const std::filesystem::path& path, const std::string& what);
+void check_line_set_output_name(const std::filesystem::path& path, const std::string& what);
+
 /// Writes `text` to `path` atomically: to a new temporary file beside it, flushed to the
 /// disk (fsync), then renamed into place, so that a reader sees the old file or the whole
 /// new one, and a failure (a full disk, a missing folder) leaves the file that was there as
@@ -102,6 +111,12 @@ bool is_line_set_name(const std::filesystem::path& path);
 /// missing, not a folder or not writable, its name is longer than the folder takes, it is a
 /// folder or a block device, or the write failed.
 void write_text_file_atomically(const std::filesystem::path& path, const std::string& text);
+
+/// The whole of a front end's own text input (the editor's script), read as the library
+/// reads its text inputs: a folder is refused ("<path>: is a directory, not a file", as a
+/// constraints or skeleton file is: opened, it reads as empty), and a leading UTF-8 byte
+/// order mark is dropped, as the mesh readers skip it. Throws IoError naming `path`.
+std::string read_text_input(const std::filesystem::path& path);
 
 /// Throws the InvalidInput that write_mesh would throw for `path`'s name alone (an
 /// extension that no writer takes, such as .xyz, or a scene format that assimp reads but
@@ -182,6 +197,11 @@ class OutputTransaction {
   void create_folders(const std::filesystem::path& folder);
   /// Every output is written: keep them, drop the old files.
   void commit();
+  /// Takes the outputs back now, as the destructor would without commit(). Returns
+  /// whether that removed or put back a file or a folder: false when nothing named was
+  /// written (each write failed, or went in place to a device), so that a message can say
+  /// what it did.
+  bool roll_back();
 
  private:
   struct Kept {
