@@ -141,11 +141,8 @@ void require_output_path(const fs::path& path) {
 }
 
 void check_finite(const fs::path& path, const Eigen::MatrixX3d& V) {
-  try {
-    for (Eigen::Index v = 0; v < V.rows(); ++v) detail::require_finite("vertex", static_cast<std::size_t>(v), V.row(v).transpose());
-  } catch (const InvalidInput& e) {
-    throw InvalidInput("cannot write " + path.string() + ": " + e.what());
-  }
+  const std::string vertex = "cannot write " + path.string() + ": vertex";
+  for (Eigen::Index v = 0; v < V.rows(); ++v) detail::require_finite(vertex, static_cast<std::size_t>(v), V.row(v).transpose());
 }
 
 void check_faces(const fs::path& path, const Polygons& polygons, Eigen::Index vertex_count) {

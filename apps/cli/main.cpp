@@ -37,9 +37,6 @@ std::vector<RunFile> operator+(std::vector<RunFile> a, const std::vector<RunFile
   return a;
 }
 
-// Outputs named for their format (the library's check_json_output_name and
-// check_line_set_output_name): JSON under .obj replaced a mesh (extract-skeleton -o sk.obj).
-
 // The run's outputs are checked before any work by check_run_files (io.h): a folder that
 // is missing or read-only, an output that is a folder or one of the run's inputs or
 // another of its outputs, companions included (an input .gltf's buffers and images, an
