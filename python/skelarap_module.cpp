@@ -919,6 +919,8 @@ PYBIND11_MODULE(skelarap, m) {
                     "per-bone volume: evaluations of the region volumes by the multipliers' Newton iteration")
       .def_readonly("continued_history", &SolveReport::continued_history, "Anderson's history carried over from the last solve (a warm start continuing it: the same targets, from the U it returned)")
       .def_readonly("extrapolations", &SolveReport::extrapolations, "trend extrapolations taken")
+      .def_readonly("extrapolation_trials", &SolveReport::extrapolation_trials,
+                    "local steps spent by the trend extrapolation (taken or not)")
       .def("__repr__", [](const SolveReport& r) {
         return "<skelarap.SolveReport " + plural(static_cast<size_t>(r.iterations), "iteration") +
                (r.converged ? " (converged)" : "") + ", energy " + (r.energy.empty() ? "-" : figure(r.energy.back())) +

@@ -1175,7 +1175,8 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
   auto extrapolate_trend = [&](double& e, double& accepted_energy) {
     d.trend_origin = d.X.topRows(d.P);
     d.trend_anchor = d.trend_origin - d.trend_anchor;  // now the step x − x₋₁₀ (the caller sets the next anchor)
-    double best = accepted_energy, best_t = 0, trial_energy = 0;
+    // (A fall within round-off of the energy does not count: a jump resets the history.)
+    double best = accepted_energy - std::max(1e-12 * accepted_energy, round_off_energy), best_t = 0, trial_energy = 0;
     for (double t : kTrendSteps) {
       d.X.topRows(d.P) = d.trend_origin + t * d.trend_anchor;
       d.solve_dependent();
@@ -1203,17 +1204,23 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
     double e = 0;
     d.local_step(&e);
     accept_or_fall_back(e, accepted);
-    // The fan scales follow the skeleton's stretch (DeformOptions::poisson_ratio).
-    const bool refresh_fans = d.fans.active() && ++d.fans.steps_since_refresh >= d.options.fan_refresh;
-    // (Right after a refresh node_energy lacks the change of the vertices' rows: only
-    // the sum is current. The next local step sets it again.)
-    const double fan_energy_change = refresh_fans ? d.refresh_fan_scales() : 0.0;
-    accepted = primary_energy() + fan_energy_change;
-    if (refresh_fans) e = accepted;  // the energy under the new scales (fans are two-way: P = N)
+    accepted = primary_energy();
+    // Before the fan scales' refresh: then the local step that puts back the rotations
+    // of an untaken trial's iterate runs under the same scales as the one above, and
+    // gives them to the bit (after it, an untaken trial left a trace of 2e-8 in the
+    // positions: Anderson.AnUntakenTrendTrialLeavesNoTrace).
     if (extrapolate && it > 0 && it % kTrendPeriod == 0) {
       if (have_trend_anchor) extrapolate_trend(e, accepted);
       d.trend_anchor = d.X.topRows(d.P);
       have_trend_anchor = true;
+    }
+    // The fan scales follow the skeleton's stretch (DeformOptions::poisson_ratio).
+    const bool refresh_fans = d.fans.active() && ++d.fans.steps_since_refresh >= d.options.fan_refresh;
+    // (Right after a refresh node_energy lacks the change of the vertices' rows: only
+    // the sum is current. The next local step sets it again.)
+    if (refresh_fans) {
+      accepted += d.refresh_fan_scales();
+      e = accepted;  // the energy under the new scales (fans are two-way: P = N)
     }
     report.energy.push_back(e);
     if (so.progress) so.progress(it, e);

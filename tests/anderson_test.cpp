@@ -90,6 +90,29 @@ TEST(Anderson, TrendExtrapolationEndsAtTheSameMinimumAndIsOffWithoutAndersonOrWi
   EXPECT_EQ(held.extrapolation_trials, 0);
 }
 
+// A trend trial that is lower only by round-off is not taken: a jump clears Anderson's
+// history, and such jumps at the minimum kept skeleton-ARAP from converging to 1e-15
+// (here 1,438 iterations instead of 94, with the trials compared before the fan scales'
+// refresh and without the slack).
+TEST(Anderson, ATrendTrialLowerOnlyByRoundOffIsNotTaken) {
+  SKELARAP_SHARED_MESH(m, "bench/meshes/capsule_1794.off");
+  const auto c = test::capsule_bend(m);
+  const SkeletonEdges s = correlate_skeleton(m, read_skeleton(test::shared_dir() / "bench/capsule.skeleton.json"));
+  DeformOptions o;
+  o.method = Method::SkeletonArap;
+  Deformer d(m, o, &s);
+  d.set_constraints(c.vertices);
+  SolveOptions so;
+  so.iterations = 3000;
+  so.tolerance = 1e-15;
+  Eigen::MatrixX3d U;
+  const SolveReport r = d.solve(c.targets, U, so);
+  ASSERT_TRUE(r.converged);
+  EXPECT_GT(r.extrapolation_trials, 0);
+  EXPECT_LE(r.extrapolations, 2) << r.iterations << " iterations";
+  EXPECT_LT(r.iterations, 300);
+}
+
 TEST(Anderson, KeepsTheVolumeConstraintAfterEveryIteration) {
   const Mesh m = make_capsule(1, 8, 16, 24);
   const auto c = test::capsule_bend(m);
@@ -272,4 +295,41 @@ TEST(Anderson, AWarmStartThatContinuesTheLastSolveKeepsItsHistory) {
   EXPECT_FALSE(d.solve(moved, other, so).continued_history);
   so.anderson_window = 0;  // the plain scheme has no history
   EXPECT_FALSE(d.solve(moved, other, so).continued_history);
+}
+
+// The same across the trend extrapolation's trials (at a solve's 20th iteration, then
+// every 10th): a trial that is not taken leaves no trace, so 5 and then 20 iterations are
+// the 25 of one solve to the bit, though only the single solve tries one. With the
+// skeleton's fan scales (refreshed every iteration) an untaken trial used to leave
+// 2e-8 here: the rotations were recomputed after that iteration's refresh.
+TEST(Anderson, AnUntakenTrendTrialLeavesNoTrace) {
+  const Mesh m = make_capsule(1, 8, 16, 32);
+  const auto c = test::capsule_bend(m);
+  const SkeletonEdges s = correlate_skeleton(m, capsule_skeleton(8));
+  for (Method method : {Method::Arap, Method::SkeletonArap}) {
+    SCOPED_TRACE(to_string(method));
+    DeformOptions o;
+    o.method = method;
+    const SkeletonEdges* skeleton = method == Method::SkeletonArap ? &s : nullptr;
+    SolveOptions so;
+    so.iterations = 25;
+    Eigen::MatrixX3d one;
+    Deformer single(m, o, skeleton);
+    single.set_constraints(c.vertices);
+    const SolveReport whole = single.solve(c.targets, one, so);
+    ASSERT_GT(whole.extrapolation_trials, 0);  // the single solve tries the trend at its 20th iteration...
+    ASSERT_EQ(whole.extrapolations, 0);        // ... and does not take it
+    Deformer chained(m, o, skeleton);
+    chained.set_constraints(c.vertices);
+    Eigen::MatrixX3d U;
+    so.iterations = 5;
+    chained.solve(c.targets, U, so);
+    so.warm_start = true;
+    so.iterations = 20;
+    const SolveReport rest = chained.solve(c.targets, U, so);
+    ASSERT_TRUE(rest.continued_history);
+    ASSERT_EQ(rest.extrapolation_trials, 0);  // 20 iterations: its first trials would be at its 21st
+    EXPECT_EQ(test::max_distance(U, one), 0.0);
+    EXPECT_EQ(rest.energy.back(), whole.energy.back());
+  }
 }

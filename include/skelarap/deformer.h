@@ -218,11 +218,10 @@ struct SolveOptions {
   /// Anderson's history carries over when the warm start continues the last accelerated
   /// solve: the same targets and window, and U as that solve returned it (an editor
   /// iterating step by step toward a handle that has stopped). Then n and then m
-  /// iterations are the n + m of one solve (SolveReport::continued_history), but for the
-  /// trend extrapolation below, whose trials every 10 iterations are counted per solve:
-  /// where one fires, even untaken, the two differ by round-off that the iteration carries
-  /// on (8e-8 after 4 + 21 against 25 iterations of skeleton-ARAP on the 1,794-vertex
-  /// capsule; bit for bit with extrapolate off). Otherwise (new targets, another U, new
+  /// iterations are the n + m of one solve to the bit (SolveReport::continued_history),
+  /// but for the trend extrapolation below, whose trials every 10 iterations are counted
+  /// per solve: where one of the two takes a trial that the other does not try, they
+  /// differ (an untaken trial leaves no trace). Otherwise (new targets, another U, new
   /// constraints) the history starts over.
   bool warm_start = false;
   /// Evaluate the energy of the final positions (one extra local step).
@@ -242,7 +241,8 @@ struct SolveOptions {
   /// try extrapolating along the trend of the last 10, x + t (x − x₋₁₀) for t = 2, 8,
   /// 32 (one local step each, and one more to restore the chosen iterate's rotations
   /// unless it is the last one tried: SolveReport::extrapolation_trials), and move
-  /// to the lowest energy if it is below the current one (the history then restarts).
+  /// to the lowest energy if it is below the current one by more than round-off (1e-12
+  /// of it; the history then restarts).
   /// The iteration can sit for hundreds of iterations on an energy plateau before it
   /// slides into the minimum (the 16k capsule's skeleton-ARAP: ~6% above it until
   /// iteration ~850), and Anderson, which seeks the fixed point, does not shorten that

@@ -116,6 +116,22 @@ class Capsule(TestCase):
         np.testing.assert_allclose(U55, U10, atol=1e-12)
         self.assertGreater(np.abs(U5 - U10).max(), 1e-4)
 
+    def test_warm_starts_past_the_trend_trials_are_one_solve_when_none_is_taken(self):
+        # The report counts the trend extrapolation's trials and the ones taken; a trial
+        # not taken leaves no trace, so 5 + 20 accelerated iterations are the 25 of one
+        # solve, though only that one tries the trend (at its 20th iteration).
+        edges = sk.correlate_skeleton(self.mesh, sk.capsule_skeleton())
+        d = sk.Deformer(self.mesh, edges, method="skeleton-arap")
+        d.set_constraints(self.constraints.vertices)
+        U25, whole = d.solve(self.constraints.targets, iterations=25)
+        self.assertGreater(whole.extrapolation_trials, 0)
+        self.assertEqual(whole.extrapolations, 0)
+        U5, _ = d.solve(self.constraints.targets, iterations=5)
+        U20, rest = d.solve(self.constraints.targets, U5, iterations=20)
+        self.assertTrue(rest.continued_history)
+        self.assertEqual(rest.extrapolation_trials, 0)
+        self.assertEqual(np.abs(U20 - U25).max(), 0.0)
+
     def test_a_drag_there_and_back_comes_back_to_the_rest_shape(self):
         # An editor's session: the top dragged 1.6 diagonals along a half circle (down
         # through the base) and back in 120 warm-started frames of 3 iterations. ARAP is
