@@ -436,6 +436,7 @@ struct PyDeformer {
   }
 
   Deformer deformer;
+  std::optional<SkeletonEdges> skeleton_edges;  // skeleton-arap's (given, or correlated from skeleton=)
   std::vector<std::string> notes;  // of the construction (skeleton edges it does not use)
   std::mutex mutex;
   std::atomic<std::thread::id> holder{};  // the thread inside locked(), if any
@@ -469,6 +470,32 @@ std::optional<std::string> first_non_finite(const py::handle& obj, const std::st
 // A str or an os.PathLike (pathlib.Path).
 bool is_path(const py::handle& obj) {
   return py::isinstance<py::str>(obj) || py::hasattr(obj, "__fspath__");
+}
+
+// The skeleton argument of deform() and Deformer(): a Skeleton, or a skeleton file's path
+// or "auto" (loaded or extracted later, without the GIL, by load_or_extract_skeleton).
+struct SkeletonArgument {
+  std::optional<Skeleton> skeleton;
+  std::string spec;
+  bool given() const { return skeleton || !spec.empty(); }
+  std::string name() const { return skeleton ? std::string("skeleton") : "skeleton=" + spec; }
+};
+constexpr const char* kSkeletonNeeded =
+    "the skeleton-arap method needs a skeleton: skeleton=Skeleton(...), a skeleton file's path, or \"auto\"";
+SkeletonArgument skeleton_argument(const py::object& skeleton) {
+  SkeletonArgument a;
+  if (skeleton.is_none()) return a;
+  if (py::isinstance<Skeleton>(skeleton)) a.skeleton = skeleton.cast<Skeleton>();
+  else if (is_path(skeleton)) a.spec = skeleton.cast<std::filesystem::path>().string();
+  else throw InvalidInput("skeleton: expected a Skeleton, a skeleton file's path or \"auto\"");
+  if (!a.skeleton && a.spec.empty()) throw InvalidInput("skeleton: an empty path");
+  return a;
+}
+// Its Skeleton: loaded, extracted with the default flow, or as given.
+Skeleton skeleton_of(const SkeletonArgument& a, const Mesh& mesh) {
+  if (a.skeleton) return *a.skeleton;
+  const SkeletonExtractionOptions flow;
+  return load_or_extract_skeleton(a.spec, mesh, flow);
 }
 
 // ConstraintSet.write, Skeleton.write: the JSON that to_json() gives, through the atomic
@@ -932,7 +959,8 @@ PYBIND11_MODULE(skelarap, m) {
                          "Deformer(mesh, skeleton_edges=None, method='arap', ...); set_constraints(vertices); "
                          "solve(targets, U=None, iterations=10) -> (U, SolveReport).\n"
                          "Calls on one Deformer from several threads take turns (a lock per Deformer).")
-      .def(py::init([](const Mesh& mesh, const SkeletonEdges* skeleton_edges, const std::string& method, const std::string& weights,
+      .def(py::init([](const Mesh& mesh, const SkeletonEdges* skeleton_edges, const py::object& skeleton, double spacing, int rays,
+                       double spacing_factor, bool joint_points, const std::string& method, const std::string& weights,
                        const std::string& global_step, double constraint_weight, const std::string& coupling, double skeleton_weight,
                        double fan_normalization, double axis_weight, double poisson_ratio, int fan_refresh, double knot_spacing,
                        const std::string& volume, double volume_scale, int volume_refresh,
@@ -940,17 +968,51 @@ PYBIND11_MODULE(skelarap, m) {
         const DeformOptions o = method_options(method, weights, global_step, constraint_weight, coupling, skeleton_weight,
                                                fan_normalization, axis_weight, poisson_ratio, fan_refresh, knot_spacing, volume, volume_scale, volume_refresh, initial_guess,
                                                free_components);
+        const SkeletonOptions so_skeleton = skeleton_options(spacing, rays, spacing_factor, joint_points);
+        SkeletonArgument skeleton_given = skeleton_argument(skeleton);
+        if (skeleton_edges && skeleton_given.given())
+          throw InvalidInput("skeleton_edges and skeleton: give one (skeleton_edges are a skeleton already correlated)");
+        std::vector<std::string> notes;
+        const bool uses_skeleton = o.method == Method::SkeletonArap;
+        if (skeleton_edges && !uses_skeleton) notes.push_back("skeleton_edges are not used: only method=\"skeleton-arap\" uses a skeleton");
+        if (skeleton_given.given() && !uses_skeleton) {
+          notes.push_back(skeleton_given.name() + " is not used: only method=\"skeleton-arap\" uses a skeleton");
+          skeleton_given = {};
+        }
+        if (uses_skeleton && !skeleton_edges && !skeleton_given.given()) throw InvalidInput(kSkeletonNeeded);
+        for (std::string& w : unused_keyword_warnings(o, SolveOptions{}, so_skeleton)) notes.push_back(std::move(w));
+        // The correlation's options are skeleton='s (skeleton_edges are correlated already).
+        const SkeletonOptions defaults;
+        if (skeleton_edges && uses_skeleton &&
+            (so_skeleton.spacing != defaults.spacing || so_skeleton.rays != defaults.rays ||
+             so_skeleton.spacing_factor != defaults.spacing_factor || so_skeleton.joint_points != defaults.joint_points))
+          notes.push_back("spacing, rays, spacing_factor and joint_points are not used with skeleton_edges: "
+                          "they are correlated already (correlate_skeleton takes them)");
+        std::optional<SkeletonEdges> edges;  // those the deformer is set up with
+        {
+          py::gil_scoped_release release;
+          if (skeleton_given.given()) {
+            edges = correlate_skeleton(mesh, skeleton_of(skeleton_given, mesh), so_skeleton);
+            notes.insert(notes.end(), edges->warnings.begin(), edges->warnings.end());
+          } else if (skeleton_edges && uses_skeleton) {
+            edges = *skeleton_edges;
+          }
+        }
         // The deformer copies what it needs of the skeleton edges (and ignores them but for skeleton-arap).
-        auto d = std::make_unique<PyDeformer>(mesh, o, skeleton_edges);
-        if (skeleton_edges && o.method != Method::SkeletonArap)
-          d->notes.push_back("skeleton_edges are not used: only method=\"skeleton-arap\" uses a skeleton");
-        for (std::string& w : unused_keyword_warnings(o, SolveOptions{}, SkeletonOptions{})) d->notes.push_back(std::move(w));
+        auto d = std::make_unique<PyDeformer>(mesh, o, edges ? &*edges : skeleton_edges);
+        d->skeleton_edges = std::move(edges);
+        d->notes = std::move(notes);
         return d;
-      }), py::arg("mesh"), py::arg("skeleton_edges") = nullptr, SKELARAP_METHOD_ARGS,
+      }), py::arg("mesh"), py::arg("skeleton_edges") = nullptr, py::arg("skeleton") = py::none(),
+           py::arg("spacing") = SkeletonOptions{}.spacing, py::arg("rays") = SkeletonOptions{}.rays,
+           py::arg("spacing_factor") = SkeletonOptions{}.spacing_factor, py::arg("joint_points") = SkeletonOptions{}.joint_points,
+           SKELARAP_METHOD_ARGS,
            "Sets up the deformation of mesh (its weights and skeleton edges; set_constraints factors).\n"
            "  mesh: the rest shape\n"
            "  skeleton_edges: SkeletonEdges of correlate_skeleton(mesh, ...), for skeleton-arap (a warning otherwise)\n"
-           SKELARAP_METHOD_ARGS_DOC)
+           "  skeleton: or, as deform() takes it, a Skeleton, a skeleton file's path, or \"auto\" (extract_skeleton),\n"
+           "      correlated here with the options below (Deformer.skeleton_edges then has the result)\n"
+           SKELARAP_SKELETON_ARGS_DOC SKELARAP_METHOD_ARGS_DOC)
       .def("set_constraints", [](PyDeformer& d, const py::object& vertices) {
         const std::vector<int> v = indices(vertices, "vertices");
         d.locked([&](Deformer& x) { x.set_constraints(v); });
@@ -984,6 +1046,10 @@ PYBIND11_MODULE(skelarap, m) {
            "(an editor's last frame); with the same targets and the U the last solve returned, it continues that\n"
            "solve, Anderson's history included (report.continued_history). Returns (U, SolveReport).\n"
            SKELARAP_SOLVE_ARGS_DOC SKELARAP_PROGRESS_ARG_DOC)
+      .def_property_readonly("skeleton_edges", [](PyDeformer& d) -> py::object {
+        if (!d.skeleton_edges) return py::none();
+        return py::cast(*d.skeleton_edges);
+      }, "the SkeletonEdges of skeleton-arap (as given, or correlated from skeleton=); None for the other methods")
       .def_property_readonly("skeleton_positions", [](PyDeformer& d) {
         return read_only_copy(d.locked([](Deformer& x) { return Eigen::MatrixX3d(x.skeleton_positions()); }));  // a copy: solve() rewrites it
       }, "Skeleton point positions after the last solve (S x 3; empty without a skeleton).")
@@ -1068,31 +1134,21 @@ PYBIND11_MODULE(skelarap, m) {
     SolveProgress seen;
     add_progress(so, progress, seen);
     const ResolvedConstraints c = resolve(constraints, mesh, file ? &*file : nullptr);
-    std::optional<Skeleton> s;
-    std::string skeleton_spec;  // a file or "auto", loaded without the GIL
     // Checked whatever the method: a wrong argument is a mistake even where it is not used.
-    if (!skeleton.is_none()) {
-      if (py::isinstance<Skeleton>(skeleton)) s = skeleton.cast<Skeleton>();
-      else if (is_path(skeleton)) skeleton_spec = skeleton.cast<std::filesystem::path>().string();
-      else throw InvalidInput("skeleton: expected a Skeleton, a skeleton file's path or \"auto\"");
-    }
+    SkeletonArgument skeleton_given = skeleton_argument(skeleton);
     std::string unused;  // as the CLI warns of -s without -m skeleton-arap
     if (o.method == Method::SkeletonArap) {
-      if (skeleton.is_none())
-        throw InvalidInput("the skeleton-arap method needs a skeleton: skeleton=Skeleton(...), a skeleton file's path, or \"auto\"");
-    } else if (!skeleton.is_none()) {
-      unused = (s ? std::string("skeleton") : "skeleton=" + skeleton_spec) +
-               " is not used: only method=\"skeleton-arap\" uses a skeleton";
-      s.reset(), skeleton_spec.clear();  // not read, as the CLI does not read its -s file
+      if (!skeleton_given.given()) throw InvalidInput(kSkeletonNeeded);
+    } else if (skeleton_given.given()) {
+      unused = skeleton_given.name() + " is not used: only method=\"skeleton-arap\" uses a skeleton";
+      skeleton_given = {};  // not read, as the CLI does not read its -s file
     }
     const SkeletonOptions so_skeleton = skeleton_options(spacing, rays, spacing_factor, joint_points);
-    // skeleton="auto" stops on Ctrl-C; `progress` is the iterations' (iteration, energy).
-    const SkeletonExtractionOptions flow_options =
-        extraction_options(SkeletonExtractionOptions{}.simplify, SkeletonExtractionOptions{}.prune, py::none());
     PyDeformResult r;
     interruptible(seen, [&] {
       py::gil_scoped_release release;
-      if (!skeleton_spec.empty()) s = load_or_extract_skeleton(skeleton_spec, mesh, flow_options);
+      std::optional<Skeleton> s;
+      if (skeleton_given.given()) s = skeleton_of(skeleton_given, mesh);
       DeformSteps stepping;
       stepping.count = steps;
       r.result = deform(mesh, c, o, so, s ? &*s : nullptr, so_skeleton, stepping);

@@ -667,13 +667,50 @@ class Errors(TestCase):
         self.assertEqual(sk.Deformer(self.mesh, method="arap", poisson_ratio=0.3).warnings,
                          ['poisson_ratio is not used: only method="skeleton-arap" has a skeleton'])
 
+    def test_a_deformer_takes_a_skeleton_as_deform_does(self):
+        # skeleton= as deform() takes it (a Skeleton, a file, "auto"), correlated with the
+        # correlation's keywords; Deformer.skeleton_edges has the result, and the solve is
+        # deform()'s to the bit.
+        constraints = sk.parse_constraints(BEND).resolve(self.mesh)
+        d = sk.Deformer(self.mesh, skeleton=sk.capsule_skeleton(), method="skeleton-arap", rays=12)
+        expected = sk.correlate_skeleton(self.mesh, sk.capsule_skeleton(), rays=12)
+        np.testing.assert_array_equal(d.skeleton_edges.edges, expected.edges)
+        np.testing.assert_array_equal(d.skeleton_edges.weights, expected.weights)
+        d.set_constraints(constraints.vertices)
+        U, _ = d.solve(constraints.targets)
+        r = sk.deform(self.mesh, constraints, method="skeleton-arap", skeleton=sk.capsule_skeleton(), rays=12)
+        self.assertEqual(np.abs(U - r.U).max(), 0.0)
+        with tempfile.TemporaryDirectory() as folder:
+            path = os.path.join(folder, "capsule.skeleton.json")
+            sk.capsule_skeleton().write(path)
+            from_file = sk.Deformer(self.mesh, skeleton=path, method="skeleton-arap", rays=12)
+            np.testing.assert_array_equal(from_file.skeleton_edges.edges, expected.edges)
+            self.assertRaisesWith(sk.IoError, "missing.json", sk.Deformer, self.mesh,
+                                  skeleton=os.path.join(folder, "missing.json"), method="skeleton-arap")
+        if sk.skeleton_extraction_available():
+            self.assertGreater(sk.Deformer(self.mesh, skeleton="auto", method="skeleton-arap").skeleton_point_count, 0)
+        given = sk.Deformer(self.mesh, expected, method="skeleton-arap")
+        np.testing.assert_array_equal(given.skeleton_edges.edges, expected.edges)
+        self.assertIsNone(sk.Deformer(self.mesh).skeleton_edges)
+        self.assertRaisesWith(sk.InvalidInput, "needs a skeleton", sk.Deformer, self.mesh, method="skeleton-arap")
+        self.assertRaisesWith(sk.InvalidInput, "give one", sk.Deformer, self.mesh, expected,
+                              skeleton=sk.capsule_skeleton(), method="skeleton-arap")
+        self.assertRaisesWith(sk.InvalidInput, "skeleton: expected a Skeleton", sk.Deformer, self.mesh, skeleton=42,
+                              method="skeleton-arap")
+        self.assertRaisesWith(sk.InvalidInput, "skeleton: an empty path", sk.Deformer, self.mesh, skeleton="",
+                              method="skeleton-arap")
+        self.assertEqual(sk.Deformer(self.mesh, skeleton=sk.capsule_skeleton()).warnings,
+                         ['skeleton is not used: only method="skeleton-arap" uses a skeleton'])
+        self.assertIn("not used with skeleton_edges",
+                      " ".join(sk.Deformer(self.mesh, expected, method="skeleton-arap", rays=8).warnings))
+
     def test_docstrings_list_every_keyword(self):
         method_keywords = ["method", "weights", "global_step", "constraint_weight", "coupling", "skeleton_weight",
                            "fan_normalization", "axis_weight", "poisson_ratio", "fan_refresh", "volume", "volume_scale",
                            "volume_refresh", "initial_guess", "free_components"]
         for keyword in ["iterations", "tolerance", "anderson", "spacing", "spacing_factor", "rays"] + method_keywords:
             self.assertIn(f"\n  {keyword}: ", sk.deform.__doc__, keyword)
-        for keyword in method_keywords:
+        for keyword in ["skeleton_edges", "skeleton", "spacing", "spacing_factor", "rays", "joint_points"] + method_keywords:
             self.assertIn(f"\n  {keyword}: ", sk.Deformer.__init__.__doc__, keyword)
         for fn in (sk.Deformer.energy, sk.Skeleton.__init__, sk.signed_volume, sk.make_capsule, sk.make_sphere,
                    sk.make_icosphere, sk.make_grid, sk.make_cactus, sk.capsule_skeleton):
