@@ -233,7 +233,7 @@ struct SolveOptions {
   /// rejections in a row the next 1, then 2 steps stay plain (the volume-constrained
   /// capsule bend had every other step rejected late in a solve). On by default:
   /// on the 4,034-vertex capsule bend, the cactus and the horse it reaches 1e-6 of the
-  /// converged energy in 0.07-0.20x the iterations (the 16k capsule: under 0.14x, the
+  /// converged energy in 0.05-0.21x the iterations (the 16k capsule: under 0.14x, the
   /// plain scheme not there within 3000), and skeleton-ARAP after 10 iterations loses 3.9% of
   /// the 4,034-vertex capsule's volume instead of 6.9% (docs/results.md).
   int anderson_window = 4;
