@@ -4,6 +4,7 @@
 #include "detail/argument_checks.h"
 
 #include "detail/ray_caster.h"
+#include "detail/volume_sum.h"
 
 namespace skelarap {
 
@@ -815,7 +816,10 @@ Deformer::Deformer(const Mesh& rest, const DeformOptions& options, const Skeleto
     for (SkeletonEdge& e : local_skeleton.edges)
       if (e.vertex >= 0 && e.vertex < n) e.vertex = impl_->internal_vertex[e.vertex];
   }
-  impl_->frame = volume_frame(local.V, local.F);
+  // The per-bone regions are summed about a point that the numbering does not move
+  // (VolumeRegions::frame), and the constraint sums them in this frame.
+  impl_->frame = options.volume == VolumeConstraint::PerBone ? detail::box_centred_frame(local.V, local.F)
+                                                             : volume_frame(local.V, local.F);
   impl_->classical.set_packed_frame(impl_->frame.origin.data(), impl_->frame.scale);
   impl_->build_graph(local, skeleton ? &local_skeleton : nullptr);
   if (options.volume != VolumeConstraint::Off) {  // (a pass over the faces the other methods do not need)

@@ -379,7 +379,7 @@ struct Deformer::Impl {
   // The regions of the caller's mesh (numbering and all, shifted by the origin), and
   // the internal ones the same with our vertex numbers.
   void set_up_regions(const Mesh& user_mesh, const SkeletonEdges& user_skeleton) {
-    regions = bone_volume_regions(user_mesh, user_skeleton);  // (regions.frame: the rest mesh's, as `frame`)
+    regions = bone_volume_regions(user_mesh, user_skeleton);  // (regions.frame: the rest mesh's box-centred one, as `frame`)
     region_target = options.volume_scale * region_volumes(regions, user_mesh.V, user_mesh.F, frame);
     user_regions = regions;
     user_regions.frame.origin += origin;

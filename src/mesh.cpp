@@ -11,6 +11,7 @@
 #include <map>
 #include <numeric>
 #include <sstream>
+#include <utility>
 
 namespace skelarap {
 
@@ -71,14 +72,32 @@ Components connected_components(int node_count, const std::vector<Edge>& edges) 
 }
 
 namespace detail {
-VolumeFrame frame_of_box(const Eigen::RowVector3d& lo, const Eigen::RowVector3d& hi) {
+VolumeFrame frame_of_box(const Eigen::RowVector3d& lo, const Eigen::RowVector3d& hi, const Eigen::RowVector3d& origin) {
   VolumeFrame frame;
-  // Halves first: lo + hi and hi − lo can overflow near the double range.
-  frame.origin = 0.5 * lo + 0.5 * hi;
+  frame.origin = origin;
+  // Halves first: hi − lo can overflow near the double range.
   const double half_extent = (0.5 * hi - 0.5 * lo).maxCoeff();
   // 2^±1000 at most, so that the scale and its inverse are normal doubles.
   if (half_extent > 0) frame.scale = std::ldexp(1.0, std::clamp(-(std::ilogb(half_extent) + 1), -1000, 1000));
   return frame;
+}
+
+Eigen::RowVector3d median_corner(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eigen::MatrixX3i& F) {
+  // The first corner of kMedianSample faces spread evenly over F (all of them when
+  // fewer): a spike's few faces cannot move the median, and a selection over a fixed
+  // sample costs the same at any size (on the stack: the meter calls it every frame).
+  constexpr Eigen::Index kMedianSample = 1023;
+  const Eigen::Index m = F.rows(), count = std::min(m, kMedianSample);
+  Eigen::RowVector3d median = Eigen::RowVector3d::Zero();
+  if (count == 0) return median;
+  std::array<double, kMedianSample> column;
+  for (int k = 0; k < 3; ++k) {
+    for (Eigen::Index i = 0; i < count; ++i) column[static_cast<size_t>(i)] = V(F(i * m / count, 0), k);
+    auto middle = column.begin() + count / 2;  // the upper median: one of the values, no rounding
+    std::nth_element(column.begin(), middle, column.begin() + count);
+    median[k] = *middle;
+  }
+  return median;
 }
 
 double volume_sum(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eigen::MatrixX3i& F, const VolumeFrame& frame) {
@@ -97,18 +116,32 @@ double volume_in_units(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eigen:
 }  // namespace detail
 
 namespace {
-// volume_frame without its check.
-VolumeFrame frame_of_corners(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eigen::MatrixX3i& F) {
-  if (F.rows() == 0) return VolumeFrame{};
+// The bounding box of the corners of F.
+std::pair<Eigen::RowVector3d, Eigen::RowVector3d> corner_box(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eigen::MatrixX3i& F) {
   Eigen::RowVector3d lo = V.row(F(0, 0)), hi = lo;
   for (Eigen::Index f = 0; f < F.rows(); ++f)
     for (int k = 0; k < 3; ++k) {
       lo = lo.cwiseMin(V.row(F(f, k)));
       hi = hi.cwiseMax(V.row(F(f, k)));
     }
-  return detail::frame_of_box(lo, hi);
+  return {lo, hi};
+}
+
+// volume_frame without its check.
+VolumeFrame frame_of_corners(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eigen::MatrixX3i& F) {
+  if (F.rows() == 0) return VolumeFrame{};
+  const auto [lo, hi] = corner_box(V, F);
+  return detail::frame_of_box(lo, hi, detail::median_corner(V, F));
 }
 }  // namespace
+
+namespace detail {
+VolumeFrame box_centred_frame(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eigen::MatrixX3i& F) {
+  if (F.rows() == 0) return VolumeFrame{};
+  const auto [lo, hi] = corner_box(V, F);
+  return frame_of_box(lo, hi, 0.5 * lo + 0.5 * hi);  // halves first: lo + hi can overflow
+}
+}  // namespace detail
 
 VolumeFrame volume_frame(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eigen::MatrixX3i& F) {
   detail::require_faces_in_range(F, V.rows(), "volume_frame");

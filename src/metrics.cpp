@@ -171,7 +171,7 @@ double DeformationMeter::volume(const Eigen::MatrixX3d& deformed) const {
     lo = lo.cwiseMin(deformed.row(v));
     hi = hi.cwiseMax(deformed.row(v));
   }
-  return detail::volume_in_units(deformed, F_, detail::frame_of_box(lo, hi));
+  return detail::volume_in_units(deformed, F_, detail::frame_of_box(lo, hi, detail::median_corner(deformed, F_)));
 }
 
 FoldedEdges DeformationMeter::folded(const Eigen::MatrixX3d& deformed) const {

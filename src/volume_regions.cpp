@@ -2,6 +2,7 @@
 #include <skelarap/volume_regions.h>
 
 #include "detail/argument_checks.h"
+#include "detail/volume_sum.h"
 
 #include <algorithm>
 #include <limits>
@@ -40,7 +41,8 @@ VolumeRegions bone_volume_regions(const Mesh& mesh, const SkeletonEdges& skeleto
   }
   require_closed(mesh, "the per-bone volume constraint");
   VolumeRegions r;
-  r.frame = volume_frame(mesh.V, mesh.F);
+  detail::require_faces_in_range(mesh.F, mesh.V.rows(), "the per-bone volume constraint");
+  r.frame = detail::box_centred_frame(mesh.V, mesh.F);
   const Eigen::Index nf = mesh.F.rows();
 
   // Faces to bones, bones to regions (in bone order).

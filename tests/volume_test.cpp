@@ -190,6 +190,37 @@ TEST(Volume, FarFromTheOriginTheVolumesAndTheConstraintAreTheSame) {
   }
 }
 
+// One corner pulled far out (a spike 1e6–1e8 times the capsule's size, along (1, 1, 1)):
+// with the frame's origin at its bounding box's centre, the rest of the surface lay far
+// from it, its coordinates there rounded to ulp(5e6), and the volume lost digits (0.7%,
+// 40% and 30-fold off). The origin is now the median of a sample of corners, inside the
+// surface: 3e-15 at most. Checked against the same sum taken in long double about a
+// vertex of the capsule.
+TEST(Volume, OneCornerFarOutDoesNotCostTheVolumeItsDigits) {
+  SKELARAP_SHARED_MESH(capsule, "bench/meshes/capsule_1794.off");
+  Eigen::Index top = 0;
+  capsule.V.col(2).maxCoeff(&top);
+  for (const double out : {1e6, 1e7, 1e8}) {
+    SCOPED_TRACE(out);
+    Mesh spiked = capsule;
+    spiked.V.row(top).array() += out;
+    long double sum = 0;
+    const Eigen::RowVector3d o = spiked.V.row(0);
+    for (Eigen::Index f = 0; f < spiked.F.rows(); ++f) {
+      long double p[3][3];
+      for (int k = 0; k < 3; ++k)
+        for (int c = 0; c < 3; ++c) p[k][c] = static_cast<long double>(spiked.V(spiked.F(f, k), c)) - o[c];
+      sum += p[0][0] * (p[1][1] * p[2][2] - p[1][2] * p[2][1]) - p[0][1] * (p[1][0] * p[2][2] - p[1][2] * p[2][0]) +
+             p[0][2] * (p[1][0] * p[2][1] - p[1][1] * p[2][0]);
+    }
+    const double expected = static_cast<double>(sum / 6);
+    EXPECT_NEAR(signed_volume(spiked.V, spiked.F) / expected, 1.0, 1e-9);
+    const DeformationErrors measured = DeformationMeter(spiked).measure(spiked.V, {}, Eigen::MatrixX3d(0, 3));
+    EXPECT_EQ(measured.volume, signed_volume(spiked.V, spiked.F));  // the meter's frame is the same, to the bit
+    EXPECT_EQ(measured.volume_rest, measured.volume);
+  }
+}
+
 // The constraint's sums grow as the mesh's size L: volumes as L³, the cubic's leading
 // coefficient vol(A⁻¹ ∇vol) as L⁶. Scaled by 1e20–1e50 the icosphere's volume ended
 // 4.4e-6 off its target ("cannot reach it"; Newton stopped on an absolute step size),

@@ -46,12 +46,14 @@ struct VolumeFrame {
   Eigen::RowVector3d origin = Eigen::RowVector3d::Zero();
   double scale = 1;
 };
-/// The frame of the corners of F: the centre of their bounding box, and the power of two
-/// that takes their largest extent into [1, 2) (1 when the corners coincide). A known
-/// limit: a surface with one corner far out (a spike 1e6 times the rest's size) has the
-/// rest far from that centre, and its volume loses digits (56% off with a corner 1e7 out
-/// on the 1,794-vertex capsule); the ray caster's median frame (ray_caster.h) would fix
-/// it at the cost of a selection per call, which the editor's per-frame meter pays for.
+/// The frame of the corners of F: about the per-coordinate median of the first corners
+/// of up to 1,023 faces spread evenly over F (a corner itself: no rounding), and the power
+/// of two that takes the corners' largest extent into [1, 2) (1 when they coincide). The
+/// median keeps the origin inside the surface when one corner is far out: about the
+/// bounding box's centre (the rule until session 43) a spike 1e7 times the capsule's size
+/// left the rest of it 5e6 from the origin, rounded there, and its volume 40% off; now
+/// 3e-15 (test Volume.OneCornerFarOutDoesNotCostTheVolumeItsDigits). A fixed sample, so
+/// that the editor's per-frame meter pays the same small selection at any size.
 /// The volume functions below and volume_frame throw InvalidInput naming the face when
 /// a corner of F is not a row of V (V of another mesh).
 VolumeFrame volume_frame(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eigen::MatrixX3i& F);

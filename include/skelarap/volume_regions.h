@@ -32,10 +32,12 @@ struct VolumeRegions {
   };
   std::vector<FanEdge> fan_edges;
   int loop_count() const { return loop_begin.empty() ? 0 : static_cast<int>(loop_begin.size()) - 1; }
-  /// Where the region volumes are summed, whatever the positions: the rest mesh's frame
-  /// (volume_frame). Near a joint a cut "loop" can end where three regions meet, and the
-  /// region it closes is then not quite closed: its volume depends on the point it is
-  /// taken about, which must therefore be one point for the rest and every deformed shape.
+  /// Where the region volumes are summed, whatever the positions: about the centre of the
+  /// rest mesh's bounding box, with volume_frame's scale. Near a joint a cut "loop" can
+  /// end where three regions meet, and the region it closes is then not quite closed: its
+  /// volume depends on the point it is taken about, which must therefore be one point
+  /// for the rest and every deformed shape, and one that the vertices' numbering does not
+  /// move (volume_frame's median of a sample of corners does).
   VolumeFrame frame;
 };
 

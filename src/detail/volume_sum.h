@@ -9,8 +9,19 @@
 
 namespace skelarap::detail {
 
-/// The frame of a bounding box [lo, hi] (volume_frame's rule).
-VolumeFrame frame_of_box(const Eigen::RowVector3d& lo, const Eigen::RowVector3d& hi);
+/// volume_frame's rule: the scale from the bounding box [lo, hi] of the corners, about
+/// `origin` (median_corner).
+VolumeFrame frame_of_box(const Eigen::RowVector3d& lo, const Eigen::RowVector3d& hi, const Eigen::RowVector3d& origin);
+
+/// The origin of volume_frame: the per-coordinate median of the first corners of up to
+/// 1,023 faces spread evenly over F (unchecked: F's indices must be rows of V).
+Eigen::RowVector3d median_corner(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eigen::MatrixX3i& F);
+
+/// The frame about the centre of the corners' bounding box, with volume_frame's scale:
+/// a point that does not depend on the order of the vertices or the faces (unchecked).
+/// The per-bone regions are summed in it: a region that is not quite closed has a
+/// volume that depends on the point (VolumeRegions::frame).
+VolumeFrame box_centred_frame(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eigen::MatrixX3i& F);
 
 /// Σ over the faces, in order, of a·(b × c), the corners in `frame` (six times the
 /// signed volume there). F's indices must be rows of V.
