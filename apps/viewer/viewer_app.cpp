@@ -1162,6 +1162,11 @@ std::string Viewer::unfinished_script_reason(const char* otherwise) const {
 }
 
 std::string Viewer::fail_at_exit() {
+  // The worker first (it waits for at most the iterations of one step): exit() runs this
+  // from inside an X call of the main thread, past the destructor that would join it, and
+  // the script's files are then taken back with nothing else running. (The worker takes
+  // no X call and holds its lock only briefly, so the join cannot wait on this thread.)
+  live_.reset();
   try {
     script_->fail_last(unfinished_script_reason("the display was lost before the script's end"));
   } catch (const InvalidInput& e) {
