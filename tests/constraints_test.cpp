@@ -2,6 +2,7 @@
 
 #include <skelarap/errors.h>
 
+#include <fstream>
 #include <functional>
 #include <limits>
 
@@ -302,6 +303,30 @@ TEST(Constraints, AFolderGivenAsTheFileIsNamedAsSuch) {
   } catch (const IoError& e) {
     EXPECT_THAT(e.what(), HasSubstr(dir.path.string() + ": is a directory"));
   }
+}
+
+TEST(Constraints, ADeviceThatNeverEndsOrABinaryFileIsNotReadAsText) {
+  // -c /dev/zero was read until the memory ran out (and the error then named the mesh).
+  // Reading stops at the first NUL byte, which no text input holds; a skeleton and the
+  // editor's script are read the same way (read_text_input).
+  const auto io_error_of = [](const std::function<void()>& read) -> std::string {
+    try {
+      read();
+    } catch (const IoError& e) {
+      return e.what();
+    }
+    return "no IoError";
+  };
+  for (const std::string device : {"/dev/zero", "/dev/urandom"}) {
+    if (!std::filesystem::exists(device)) continue;
+    EXPECT_THAT(io_error_of([&] { read_constraints(device); }), HasSubstr(device + ": not a text file (a NUL byte at byte "));
+    EXPECT_THAT(io_error_of([&] { read_skeleton(device); }), HasSubstr(device + ": not a text file"));
+    EXPECT_THAT(io_error_of([&] { read_text_input(device); }), HasSubstr(device + ": not a text file"));
+  }
+  const test::TempDir dir;
+  const std::filesystem::path file = dir.path / "c.json";
+  std::ofstream(file, std::ios::binary) << std::string("{\"groups\": []}\0junk", 19);
+  EXPECT_THAT(io_error_of([&] { read_constraints(file); }), HasSubstr(file.string() + ": not a text file (a NUL byte at byte 14)"));
 }
 
 TEST(Constraints, ValuesThatAreNotFiniteAreNotWritten) {

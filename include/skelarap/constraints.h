@@ -83,7 +83,8 @@ struct ConstraintSet {
 /// Parses the JSON text. Throws InvalidInput naming `what` and the group at fault. A
 /// "comment" string in any object is ignored (so not kept in the set).
 ConstraintSet parse_constraints(const std::string& json_text, const std::string& what = "constraints");
-/// Reads a constraints file (IoError if unreadable, InvalidInput if malformed).
+/// Reads a constraints file (IoError if unreadable or not text, as read_text_input;
+/// InvalidInput if malformed).
 ConstraintSet read_constraints(const std::filesystem::path& path);
 /// Serializes back to the same JSON format (parse_constraints(to_json(c)) == c). Throws
 /// InvalidInput naming the group for a value that is not finite (JSON has no NaN).

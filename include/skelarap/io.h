@@ -115,7 +115,10 @@ void write_text_file_atomically(const std::filesystem::path& path, const std::st
 /// The whole of a front end's own text input (the editor's script), read as the library
 /// reads its text inputs: a folder is refused ("<path>: is a directory, not a file", as a
 /// constraints or skeleton file is: opened, it reads as empty), and a leading UTF-8 byte
-/// order mark is dropped, as the mesh readers skip it. Throws IoError naming `path`.
+/// order mark is dropped, as the mesh readers skip it. A pipe or a device is read too, up
+/// to its end or its first NUL byte, which no text holds ("<path>: not a text file (a NUL
+/// byte at byte N)", as for a binary file: /dev/zero was read until the memory ran out).
+/// Throws IoError naming `path`.
 std::string read_text_input(const std::filesystem::path& path);
 
 /// Throws the InvalidInput that write_mesh would throw for `path`'s name alone (an

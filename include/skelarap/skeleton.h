@@ -32,7 +32,7 @@ struct Skeleton {
 /// "comment" string beside joints and bones is ignored.
 Skeleton parse_skeleton(const std::string& json_text, const std::string& what = "skeleton");
 /// Reads and parses a skeleton file. \throw IoError naming the path when it cannot
-/// be read; InvalidInput (naming the path) as parse_skeleton.
+/// be read or is not text (as read_text_input); InvalidInput (naming the path) as parse_skeleton.
 Skeleton read_skeleton(const std::filesystem::path& path);
 
 /// Checks a skeleton built in code the way parse_skeleton checks a file: finite

@@ -21,10 +21,21 @@ std::string read_text_file(const std::filesystem::path& path) {
   if (!in)  // the reason as the mesh readers give it ("No such file or directory", ...)
     throw IoError(path.string() + ": cannot open file for reading" +
                   (errno != 0 ? ": " + std::generic_category().message(errno) : std::string()));
-  std::ostringstream s;
-  s << in.rdbuf();
+  // In chunks, and no further than a NUL byte, which no text input holds: a device that
+  // never ends (--script /dev/zero, -c /dev/urandom) was read until the memory ran out,
+  // and the out-of-memory error then named the mesh.
+  std::string text;
+  char chunk[1 << 16];
+  while (in) {
+    in.read(chunk, sizeof chunk);
+    const std::streamsize got = in.gcount();
+    if (const char* nul = std::find(chunk, chunk + got, '\0'); nul != chunk + got)
+      throw IoError(path.string() + ": not a text file (a NUL byte at byte " +
+                    std::to_string(text.size() + static_cast<size_t>(nul - chunk)) + ")");
+    text.append(chunk, static_cast<size_t>(got));
+  }
   if (in.bad()) throw IoError(path.string() + ": read error");
-  return s.str();
+  return text;
 }
 
 namespace {

@@ -12,7 +12,8 @@
 
 namespace skelarap::detail {
 
-/// Reads a whole file. Throws IoError naming the path.
+/// Reads a whole text file (a JSON input, a script; a pipe or a device too). Throws
+/// IoError naming the path, also at the first NUL byte ("not a text file").
 std::string read_text_file(const std::filesystem::path& path);
 
 /// Parses JSON; a syntax error becomes InvalidInput naming `what` and the byte offset.
