@@ -389,6 +389,11 @@ SkeletonExtractionOptions extraction_options(double simplify, double prune, cons
   return o;
 }
 
+// The default flow of skeleton="auto" (deform(), Deformer()): stops on Ctrl-C.
+SkeletonExtractionOptions default_extraction_options() {
+  return extraction_options(SkeletonExtractionOptions{}.simplify, SkeletonExtractionOptions{}.prune, py::none());
+}
+
 // Runs a solve set up by add_progress; a KeyboardInterrupt it ends with gets a note of
 // how far the solve went (Python 3.11's add_note).
 template <class Solve>
@@ -491,10 +496,10 @@ SkeletonArgument skeleton_argument(const py::object& skeleton) {
   if (!a.skeleton && a.spec.empty()) throw InvalidInput("skeleton: an empty path");
   return a;
 }
-// Its Skeleton: loaded, extracted with the default flow, or as given.
-Skeleton skeleton_of(const SkeletonArgument& a, const Mesh& mesh) {
+// Its Skeleton: as given, loaded, or extracted with `flow` (extraction_options' default
+// flow, made with the GIL held: "auto" then stops on Ctrl-C).
+Skeleton skeleton_of(const SkeletonArgument& a, const Mesh& mesh, const SkeletonExtractionOptions& flow) {
   if (a.skeleton) return *a.skeleton;
-  const SkeletonExtractionOptions flow;
   return load_or_extract_skeleton(a.spec, mesh, flow);
 }
 
@@ -989,10 +994,11 @@ PYBIND11_MODULE(skelarap, m) {
           notes.push_back("spacing, rays, spacing_factor and joint_points are not used with skeleton_edges: "
                           "they are correlated already (correlate_skeleton takes them)");
         std::optional<SkeletonEdges> edges;  // those the deformer is set up with
+        const SkeletonExtractionOptions flow = default_extraction_options();
         {
           py::gil_scoped_release release;
           if (skeleton_given.given()) {
-            edges = correlate_skeleton(mesh, skeleton_of(skeleton_given, mesh), so_skeleton);
+            edges = correlate_skeleton(mesh, skeleton_of(skeleton_given, mesh, flow), so_skeleton);
             notes.insert(notes.end(), edges->warnings.begin(), edges->warnings.end());
           } else if (skeleton_edges && uses_skeleton) {
             edges = *skeleton_edges;
@@ -1144,11 +1150,12 @@ PYBIND11_MODULE(skelarap, m) {
       skeleton_given = {};  // not read, as the CLI does not read its -s file
     }
     const SkeletonOptions so_skeleton = skeleton_options(spacing, rays, spacing_factor, joint_points);
+    const SkeletonExtractionOptions flow = default_extraction_options();
     PyDeformResult r;
     interruptible(seen, [&] {
       py::gil_scoped_release release;
       std::optional<Skeleton> s;
-      if (skeleton_given.given()) s = skeleton_of(skeleton_given, mesh);
+      if (skeleton_given.given()) s = skeleton_of(skeleton_given, mesh, flow);
       DeformSteps stepping;
       stepping.count = steps;
       r.result = deform(mesh, c, o, so, s ? &*s : nullptr, so_skeleton, stepping);

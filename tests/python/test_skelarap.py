@@ -10,6 +10,7 @@ import subprocess
 import sys
 import tempfile
 import threading
+import time
 import unittest
 from pathlib import Path
 
@@ -1003,6 +1004,33 @@ class Progress(TestCase):
         np.testing.assert_array_equal(again.bones, expected.bones)
         self.assertRaisesWith(sk.InvalidInput, "progress: expected a callable (steps) or None",
                               sk.extract_skeleton, cactus, progress=3)
+
+    @unittest.skipUnless(sk.skeleton_extraction_available(), "the extraction needs CGAL")
+    def test_ctrl_c_stops_the_extraction_of_skeleton_auto(self):
+        # deform(skeleton="auto") and Deformer(skeleton="auto") extract with a flow that
+        # checks for Ctrl-C: the signal, 0.3 s in, stops them well before the extraction's
+        # end (some 7 s on the armadillo; without the check Python saw the signal only then).
+        path = SHARED_DIR / "meshes" / "armadillo.obj"
+        if not path.exists():
+            self.skipTest(f"missing {path}")
+        armadillo = sk.read_mesh(str(path)).mesh
+        start = time.perf_counter()
+        sk.extract_skeleton(armadillo)
+        whole = time.perf_counter() - start
+        hands = sk.ResolvedConstraints([0], armadillo.V[[0]])
+        for run in (lambda: sk.deform(armadillo, hands, method="skeleton-arap", skeleton="auto"),
+                    lambda: sk.Deformer(armadillo, skeleton="auto", method="skeleton-arap")):
+            previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+            timer = threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT))
+            try:
+                start = time.perf_counter()
+                timer.start()
+                with self.assertRaises(KeyboardInterrupt):
+                    run()
+                self.assertLess(time.perf_counter() - start, whole / 2)
+            finally:
+                timer.cancel()
+                signal.signal(signal.SIGINT, previous)
 
 
 class Discoverability(TestCase):
