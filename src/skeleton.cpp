@@ -181,7 +181,8 @@ namespace {
 // edge shared by exactly two triangles, so that inside and outside make sense), from
 // one sort of the half-edges.
 struct EdgeStats {
-  double mean_length = 0;
+  double mean_length = 0, median_length = 0, longest = 0;
+  Edge longest_edge{0, 0};
   bool closed = false;
 };
 EdgeStats edge_stats(const Mesh& mesh) {
@@ -195,15 +196,21 @@ EdgeStats edge_stats(const Mesh& mesh) {
   EdgeStats stats;
   stats.closed = true;
   double sum = 0;
-  size_t edges = 0;
+  std::vector<double> lengths;
+  lengths.reserve(halves.size() / 2);
   for (size_t i = 0, j = 0; i < halves.size(); i = j) {
     while (j < halves.size() && halves[j] == halves[i]) ++j;
     stats.closed = stats.closed && j - i == 2;
-    sum += (mesh.V.row(halves[i][0]) - mesh.V.row(halves[i][1])).norm();
-    ++edges;
+    const double length = (mesh.V.row(halves[i][0]) - mesh.V.row(halves[i][1])).norm();
+    sum += length;
+    if (length > stats.longest) stats.longest = length, stats.longest_edge = halves[i];
+    lengths.push_back(length);
   }
-  if (edges == 0) throw InvalidInput("skeleton correlation: the mesh has no edges");
-  stats.mean_length = sum / static_cast<double>(edges);
+  if (lengths.empty()) throw InvalidInput("skeleton correlation: the mesh has no edges");
+  stats.mean_length = sum / static_cast<double>(lengths.size());
+  const auto middle = lengths.begin() + static_cast<std::ptrdiff_t>(lengths.size() / 2);
+  std::nth_element(lengths.begin(), middle, lengths.end());
+  stats.median_length = *middle;
   return stats;
 }
 
@@ -785,7 +792,20 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
   // 1e15 gave an energy that rose between iterations (1e17: a factorization that failed).
   double longest = 0;
   for (const Bone& b : bones) longest = std::max(longest, b.length);
-  std::string spacing_note;
+  std::string inflated_note, spacing_note;
+  // The mean is the default's unit, and a few far-out vertices (a spike) can make it
+  // many times the typical edge: every regular mesh tried has a mean within 1.7x the
+  // median. Said, not changed: the mean is the documented default.
+  constexpr double kInflatedMean = 3;
+  if (!(options.spacing > 0) && stats.mean_length > kInflatedMean * stats.median_length) {
+    std::ostringstream s;
+    s << "the default spacing (" << options.spacing_factor << " x the mean surface edge length, " << stats.mean_length
+      << ") is inflated by a few long edges: the mean is " << stats.mean_length / stats.median_length
+      << " x the median edge length (" << stats.median_length << "), and the longest edge, between vertices "
+      << stats.longest_edge[0] << " and " << stats.longest_edge[1] << ", is " << stats.longest
+      << " long; give the spacing (--spacing)";
+    inflated_note = s.str();
+  }
   if (out.spacing > longest) {
     std::ostringstream s;
     s << "spacing " << out.spacing << " is longer than the longest bone (" << longest << "): taken as " << longest
@@ -892,6 +912,7 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
   for (const std::string& d : drops)
     out.warnings.push_back(skeleton.source + ": of " + std::to_string(candidates.size()) + " skeleton points, dropped " + d);
   for (const std::string& j : outside) out.warnings.push_back(skeleton.source + ": " + j + " lies outside the surface");
+  if (!inflated_note.empty()) out.warnings.push_back(skeleton.source + ": " + inflated_note);
   if (!spacing_note.empty()) out.warnings.push_back(skeleton.source + ": " + spacing_note);
   for (const std::string& b : empty_bones) out.warnings.push_back(skeleton.source + ": " + b + ": no skeleton point kept");
   return out;

@@ -676,6 +676,30 @@ TEST(RobustSkeleton, ASpacingBeyondTheLongestBoneIsTakenAsItsLength) {
   EXPECT_TRUE(a.warnings.empty() || a.warnings.back().find("longest bone") == std::string::npos);
 }
 
+TEST(RobustSkeleton, ADefaultSpacingInflatedByAFewLongEdgesIsNamed) {
+  // The default spacing is the mean edge length: one vertex pulled 1e3 out made it 54
+  // times the median edge, and the skeleton came down to one point with only "spacing ...
+  // is longer than the longest bone" to say why. The cause is now said first.
+  const Mesh m = capsule();
+  EXPECT_TRUE(correlate_skeleton(m, capsule_skeleton(8)).warnings.empty());
+  Mesh spiked = m;
+  Eigen::Index top = 0;
+  spiked.V.col(2).maxCoeff(&top);
+  spiked.V.row(top).array() += 1e3;
+  const SkeletonEdges s = correlate_skeleton(spiked, capsule_skeleton(8));
+  ASSERT_GE(s.warnings.size(), 2u);
+  EXPECT_THAT(s.warnings[0], ::testing::MatchesRegex(".*the default spacing \\(1 x the mean surface edge length, .*\\) is "
+                                                     "inflated by a few long edges: the mean is .* x the median edge "
+                                                     "length \\(.*\\), and the longest edge, between vertices [0-9]+ and "
+                                                     "[0-9]+, is .* long; give the spacing \\(--spacing\\)"));
+  EXPECT_THAT(s.warnings[0], ::testing::ContainsRegex("vertices ([0-9]+ and )?" + std::to_string(top) + "[ ,]"));
+  EXPECT_THAT(s.warnings[1], ::testing::HasSubstr("is longer than the longest bone"));
+  SkeletonOptions given;
+  given.spacing = 0.2;  // a spacing given: no word on the mean
+  for (const std::string& w : correlate_skeleton(spiked, capsule_skeleton(8), given).warnings)
+    EXPECT_THAT(w, ::testing::Not(::testing::HasSubstr("inflated")));
+}
+
 namespace {
 
 /// A torus (major radius 3, minor 1) of n x m vertices, as polygons of mixed sizes:

@@ -45,7 +45,9 @@ void validate_skeleton(const Skeleton& skeleton, const std::string& what = "skel
 /// Options of the skeleton correlation.
 struct SkeletonOptions {
   /// Spacing of skeleton points along a bone; 0 means spacing_factor x the mean
-  /// surface edge length.
+  /// surface edge length. (A few very long edges, a spike, inflate the mean: when it is
+  /// over 3x the median edge length, SkeletonEdges::warnings says so, naming the longest
+  /// edge. Regular meshes have it within 1.7x: the shared meshes, the procedural shapes.)
   double spacing = 0;
   /// With spacing 0: the spacing as a multiple of the mean surface edge length (> 0).
   /// 1 keeps the most volume; wider spacings cost less fill in the factor and keep less
