@@ -313,6 +313,10 @@ void check_line_set_output_name(const fs::path& path, const std::string& what) {
 
 void check_mesh_output_name(const fs::path& path) {
   const std::optional<MeshFormat> format = format_of_extension(lowercase_extension(path));
+  std::error_code ec;
+  if (!format && fs::is_directory(path, ec))  // (-o out/: "unknown mesh format ''" said less)
+    throw InvalidInput("cannot write " + path.string() + ": it is a folder; give the file's name in it (" +
+                       (path / "bent.obj").string() + ")");
   if (!format)
     throw InvalidInput("cannot write " + path.string() + ": unknown mesh format " +
                        detail::quoted(path.extension().string()) + " (skelarap writes .obj, .off, .ply, .stl" +

@@ -1044,6 +1044,15 @@ TEST_F(IoTest, AMeshOutputNameIsCheckedBeforeAnyWork) {
     }
   }
   EXPECT_TRUE(folder_entries().empty());
+  // A folder given as the output (-o out/) is called a folder, not a format ''.
+  fs::create_directory(dir_ / "out");
+  try {
+    check_mesh_output_name(dir_ / "out");
+    ADD_FAILURE() << "a folder was accepted";
+  } catch (const InvalidInput& e) {
+    expect_contains(e.what(), "cannot write " + (dir_ / "out").string() + ": it is a folder; give the file's name in it (" +
+                                  (dir_ / "out" / "bent.obj").string() + ")");
+  }
 }
 
 TEST_F(IoTest, TheFilesOfAGltfAreTheOnesItNames) {
