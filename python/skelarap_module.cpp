@@ -722,11 +722,17 @@ PYBIND11_MODULE(skelarap, m) {
     j["unreferenced_vertices"] = d.unreferenced_vertices, j["coincident_vertices"] = d.coincident_vertices;
     j["closed"] = d.closed, j["manifold"] = d.manifold;
     if (d.closed) j["volume"] = d.volume;
+    py::dict lengths;
+    lengths["mean"] = d.mean_edge_length, lengths["median"] = d.median_edge_length;
+    lengths["longest"] = d.longest_edge_length, lengths["longest_edge"] = std::vector<int>{d.longest_edge[0], d.longest_edge[1]};
+    j["edge_length"] = lengths;
     j["problems"] = d.problems;
     return j;
   }, py::arg("mesh"),
         "Takes a Mesh (not a file) and returns a dict of its counts, topology, volume and problems: vertices,\n"
-        "faces, edges, components, boundary_edges, boundary_loops, non_manifold_edges, non_manifold_vertices,\n"
+        "faces, edges, edge_length (mean, median, longest, longest_edge: of the edges with finite ends; a mean\n"
+        "far above the median says a few long edges inflate the default skeleton spacing), components,\n"
+        "boundary_edges, boundary_loops, non_manifold_edges, non_manifold_vertices,\n"
         "degenerate_faces, duplicate_faces, unreferenced_vertices, coincident_vertices, closed, manifold, volume\n"
         "(only when closed), problems: the keys of `skelarap info --json` that describe the surface (not its\n"
         "file, polygons, warnings, bones, bbox_min or bbox_max).");

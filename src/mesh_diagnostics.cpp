@@ -161,11 +161,19 @@ MeshDiagnostics diagnose_mesh(const Mesh& mesh) {
         half_edges.push_back({{std::min(a, b), std::max(a, b)}, a, f});
   std::sort(half_edges.begin(), half_edges.end());
   std::vector<Edge> boundary;
+  std::vector<double> lengths;
+  lengths.reserve(half_edges.size() / 2);
+  double length_sum = 0;
   for (std::size_t begin = 0, end; begin < half_edges.size(); begin = end) {
     const Edge key = half_edges[begin].key;
     for (end = begin + 1; end < half_edges.size() && half_edges[end].key == key;) ++end;
     const std::size_t count = end - begin;
     ++d.edges;
+    if (const double length = (V.row(key[0]) - V.row(key[1])).norm(); std::isfinite(length)) {
+      lengths.push_back(length);
+      length_sum += length;
+      if (length > d.longest_edge_length) d.longest_edge_length = length, d.longest_edge = key;
+    }
     if (count == 1) {
       boundary.push_back(key);
     } else if (count == 2) {
@@ -186,6 +194,12 @@ MeshDiagnostics diagnose_mesh(const Mesh& mesh) {
         return line + (count > 10 ? ", ..." : "");
       });
     }
+  }
+  if (!lengths.empty()) {
+    d.mean_edge_length = length_sum / static_cast<double>(lengths.size());
+    const auto middle = lengths.begin() + static_cast<std::ptrdiff_t>(lengths.size() / 2);
+    std::nth_element(lengths.begin(), middle, lengths.end());
+    d.median_edge_length = *middle;
   }
   d.boundary_edges = static_cast<int>(boundary.size());
   if (!boundary.empty()) {

@@ -5,7 +5,10 @@
 #include <skelarap/mesh.h>
 #include <skelarap/shapes.h>
 
+#include <algorithm>
 #include <cmath>
+#include <limits>
+#include <vector>
 #include <numbers>
 
 using namespace skelarap;
@@ -81,6 +84,45 @@ TEST(MeshDiagnostics, BoxIsClosedWithTheExactVolume) {
   EXPECT_TRUE(d.closed);
   EXPECT_NEAR(d.volume, 6.0, 1e-12);
   EXPECT_TRUE(d.problems.empty()) << all_problems(d);
+}
+
+// The edge lengths: the mean is the default skeleton spacing's unit, so info shows it,
+// with the median and the longest edge that would tell a spike.
+TEST(MeshDiagnostics, EdgeLengthsGiveTheMeanTheMedianAndTheLongestEdge) {
+  // A 1 x 2 x 3 box split 3 ways along each side: the cube's grid edges are 1/3, 2/3 and
+  // 1 long, and each square's diagonal is longer.
+  const Mesh box = make_box(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(1, 2, 3), 3);
+  const MeshDiagnostics d = diagnose_mesh(box);
+  const std::vector<Edge> edges = unique_edges(box.F);
+  ASSERT_EQ(static_cast<int>(edges.size()), d.edges);
+  std::vector<double> lengths;
+  for (const Edge& e : edges) lengths.push_back((box.V.row(e[0]) - box.V.row(e[1])).norm());
+  double sum = 0;
+  for (double l : lengths) sum += l;
+  EXPECT_NEAR(d.mean_edge_length, sum / static_cast<double>(lengths.size()), 1e-14);
+  std::sort(lengths.begin(), lengths.end());
+  EXPECT_EQ(d.median_edge_length, lengths[lengths.size() / 2]);
+  EXPECT_EQ(d.longest_edge_length, lengths.back());
+  EXPECT_DOUBLE_EQ((box.V.row(d.longest_edge[0]) - box.V.row(d.longest_edge[1])).norm(), lengths.back());
+  // One corner pulled far out: its edge is the longest, and the mean leaves the median.
+  Mesh spiked = make_capsule(1, 8, 16, 24);
+  Eigen::Index top = 0;
+  spiked.V.col(2).maxCoeff(&top);
+  spiked.V(top, 2) += 1e3;
+  const MeshDiagnostics s = diagnose_mesh(spiked);
+  EXPECT_TRUE(s.longest_edge[0] == top || s.longest_edge[1] == top) << s.longest_edge[0] << " " << s.longest_edge[1];
+  EXPECT_GT(s.longest_edge_length, 1e3);
+  EXPECT_GT(s.mean_edge_length, 10 * s.median_edge_length);
+  // Edges with a non-finite end are left out; no edge at all gives zeros.
+  Mesh broken = tetrahedron();
+  broken.V(3, 0) = std::numeric_limits<double>::quiet_NaN();
+  const MeshDiagnostics b = diagnose_mesh(broken);
+  EXPECT_TRUE(std::isfinite(b.mean_edge_length) && std::isfinite(b.longest_edge_length));
+  EXPECT_GT(b.longest_edge_length, 0);
+  EXPECT_TRUE(b.longest_edge[0] != 3 && b.longest_edge[1] != 3);
+  const MeshDiagnostics none = diagnose_mesh(Mesh{});
+  EXPECT_EQ(none.mean_edge_length, 0);
+  EXPECT_EQ(none.longest_edge_length, 0);
 }
 
 TEST(MeshDiagnostics, OpenGridHasOneBoundaryLoop) {

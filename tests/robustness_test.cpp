@@ -1697,6 +1697,27 @@ TEST(RobustCli, FileNamesThatAreNotUtf8AreReportedInTheJson) {
   EXPECT_EQ(nlohmann::json::parse(r.output).at("file").get<std::string>(), (in.dir / "m").string() + "\\xe9sh.off");
 }
 
+TEST(RobustCli, InfoGivesTheEdgeLengthsThatTheDefaultSpacingComesFrom) {
+  // A user choosing --spacing needed the mean edge length, the default's unit, which only
+  // deform's report gave afterwards ("spacing").
+  REQUIRE_CLI();
+  const CliInputs in;
+  CliRun r = cli("info " + quote(in.mesh) + " --json");
+  ASSERT_EQ(r.status, 0) << r.output;
+  const nlohmann::json lengths = nlohmann::json::parse(r.output).at("edge_length");
+  const double mean = lengths.at("mean").get<double>();
+  EXPECT_GT(mean, 0);
+  EXPECT_LE(lengths.at("median").get<double>(), lengths.at("longest").get<double>());
+  EXPECT_EQ(lengths.at("longest_edge").size(), 2u);
+  const CliRun report = cli(in.deform("-m skeleton-arap -n 1 -s " + quote(in.skeleton) + " -o " + quote(in.dir / "o.obj")));
+  ASSERT_EQ(report.status, 0) << report.output;
+  EXPECT_NEAR(nlohmann::json::parse(report.output.substr(report.output.find('{'))).at("spacing").get<double>(), mean, 1e-12 * mean);
+  r = cli("info " + quote(in.mesh));
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_THAT(r.output, ::testing::ContainsRegex("\nedge length: mean [0-9.e+-]+, median [0-9.e+-]+, longest [0-9.e+-]+ "
+                                                 "\\(vertices [0-9]+ and [0-9]+\\)\n"));
+}
+
 TEST(RobustCli, LineSetsAreRefusedUnderAnotherExtensionOrWithoutASkeleton) {
   // A line set is OBJ text: skeleton-edges -o edges.off used to write OBJ into a .off
   // file, and --skeleton-edges with -m arap an OBJ with no segment at all.

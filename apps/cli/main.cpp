@@ -311,6 +311,14 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
   return 0;
 }
 
+// info --json's edge lengths (diagnose_mesh in Python gives the same keys).
+json edge_length_json(const MeshDiagnostics& d) {
+  return {{"mean", d.mean_edge_length},
+          {"median", d.median_edge_length},
+          {"longest", d.longest_edge_length},
+          {"longest_edge", {d.longest_edge[0], d.longest_edge[1]}}};
+}
+
 int run_info(const std::string& mesh_path, bool as_json) {
   const MeshFile file = read_mesh(mesh_path);
   const MeshDiagnostics d = diagnose_mesh(file.mesh);
@@ -320,6 +328,7 @@ int run_info(const std::string& mesh_path, bool as_json) {
             {"faces", d.faces},
             {"polygons", file.polygons.size()},
             {"edges", d.edges},
+            {"edge_length", edge_length_json(d)},
             {"bbox_min", {d.bbox_min.x(), d.bbox_min.y(), d.bbox_min.z()}},
             {"bbox_max", {d.bbox_max.x(), d.bbox_max.y(), d.bbox_max.z()}},
             {"components", d.components},
@@ -350,6 +359,9 @@ int run_info(const std::string& mesh_path, bool as_json) {
   std::printf("file:        %s\n", mesh_path.c_str());
   std::printf("vertices:    %d\nfaces:       %d triangles (%zu polygons in the file)\nedges:       %d\n", d.vertices, d.faces,
               file.polygons.size(), d.edges);
+  if (d.longest_edge_length > 0)
+    std::printf("edge length: mean %g, median %g, longest %g (vertices %d and %d)\n", d.mean_edge_length,
+                d.median_edge_length, d.longest_edge_length, d.longest_edge[0], d.longest_edge[1]);
   std::printf("bbox:        [%g, %g, %g] .. [%g, %g, %g]\n", d.bbox_min.x(), d.bbox_min.y(), d.bbox_min.z(), d.bbox_max.x(),
               d.bbox_max.y(), d.bbox_max.z());
   std::printf("components:  %d\nboundary:    %d loops (%d edges)\n", d.components, d.boundary_loops, d.boundary_edges);

@@ -102,6 +102,11 @@ struct MeshDiagnostics {
   bool closed = false;             ///< no boundary and no non-manifold edges
   bool manifold = false;           ///< no non-manifold edges or vertices
   double volume = 0;               ///< signed enclosed volume, meaningful only when closed
+  /// Lengths of the edges with finite ends (0 when there is none): the mean, the unit of
+  /// the default skeleton spacing (SkeletonOptions), the median, and the longest with its
+  /// vertices. A mean far above the median says that a few long edges (a spike) inflate it.
+  double mean_edge_length = 0, median_edge_length = 0, longest_edge_length = 0;
+  Edge longest_edge{0, 0};
   std::vector<std::string> problems;  ///< one line per problem, naming the elements
 };
 MeshDiagnostics diagnose_mesh(const Mesh& mesh);

@@ -108,6 +108,17 @@ class Capsule(TestCase):
         for key in ("volume_error", "edge_error", "handle_error", "skeleton_points", "skeleton_edges", "skeleton_edge_error"):
             self.assertEqual(got[key], expected[key], key)
 
+    def test_diagnose_mesh_gives_the_edge_lengths(self):
+        # The mean is the default skeleton spacing's unit (correlate_skeleton's spacing).
+        lengths = np.linalg.norm(np.diff(self.mesh.V[sk.unique_edges(self.mesh)], axis=1)[:, 0], axis=1)
+        got = sk.diagnose_mesh(self.mesh)["edge_length"]
+        self.assertAlmostEqual(got["mean"], lengths.mean(), delta=1e-12)
+        self.assertEqual(got["median"], np.sort(lengths)[len(lengths) // 2])
+        self.assertEqual(got["longest"], lengths.max())
+        a, b = got["longest_edge"]
+        self.assertAlmostEqual(np.linalg.norm(self.mesh.V[a] - self.mesh.V[b]), lengths.max(), delta=1e-15)
+        self.assertAlmostEqual(sk.correlate_skeleton(self.mesh, sk.capsule_skeleton()).spacing, got["mean"], delta=1e-12)
+
     def test_warm_start_continues_the_plain_iteration(self):
         d = sk.Deformer(self.mesh)
         d.set_constraints(self.constraints.vertices)
