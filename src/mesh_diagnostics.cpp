@@ -20,6 +20,7 @@
 #include <skelarap/mesh.h>
 
 #include "detail/duplicate_faces.h"
+#include "detail/edge_lengths.h"
 
 #include <algorithm>
 #include <array>
@@ -161,19 +162,14 @@ MeshDiagnostics diagnose_mesh(const Mesh& mesh) {
         half_edges.push_back({{std::min(a, b), std::max(a, b)}, a, f});
   std::sort(half_edges.begin(), half_edges.end());
   std::vector<Edge> boundary;
-  std::vector<double> lengths;
+  detail::EdgeLengthSummary lengths;
   lengths.reserve(half_edges.size() / 2);
-  double length_sum = 0;
   for (std::size_t begin = 0, end; begin < half_edges.size(); begin = end) {
     const Edge key = half_edges[begin].key;
     for (end = begin + 1; end < half_edges.size() && half_edges[end].key == key;) ++end;
     const std::size_t count = end - begin;
     ++d.edges;
-    if (const double length = (V.row(key[0]) - V.row(key[1])).norm(); std::isfinite(length)) {
-      lengths.push_back(length);
-      length_sum += length;
-      if (length > d.longest_edge_length) d.longest_edge_length = length, d.longest_edge = key;
-    }
+    lengths.add(key, (V.row(key[0]) - V.row(key[1])).norm());
     if (count == 1) {
       boundary.push_back(key);
     } else if (count == 2) {
@@ -195,12 +191,9 @@ MeshDiagnostics diagnose_mesh(const Mesh& mesh) {
       });
     }
   }
-  if (!lengths.empty()) {
-    d.mean_edge_length = length_sum / static_cast<double>(lengths.size());
-    const auto middle = lengths.begin() + static_cast<std::ptrdiff_t>(lengths.size() / 2);
-    std::nth_element(lengths.begin(), middle, lengths.end());
-    d.median_edge_length = *middle;
-  }
+  const detail::EdgeLengths summary = lengths.summary();
+  d.mean_edge_length = summary.mean, d.median_edge_length = summary.median;
+  d.longest_edge_length = summary.longest, d.longest_edge = summary.longest_edge;
   d.boundary_edges = static_cast<int>(boundary.size());
   if (!boundary.empty()) {
     const Components loops = connected_components(vertex_count, boundary);

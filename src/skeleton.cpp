@@ -2,6 +2,7 @@
 #include <skelarap/skeleton.h>
 
 #include "detail/argument_checks.h"
+#include "detail/edge_lengths.h"
 #include "detail/json_util.h"
 #include "detail/parallel.h"
 #include "detail/ray_caster.h"
@@ -177,12 +178,11 @@ void validate_skeleton(const Skeleton& skeleton, const std::string& what) {
 
 namespace {
 
-// The mean edge length (the default spacing) and whether the surface is closed (every
+// The edge lengths (their mean is the default spacing) and whether the surface is closed (every
 // edge shared by exactly two triangles, so that inside and outside make sense), from
 // one sort of the half-edges.
 struct EdgeStats {
-  double mean_length = 0, median_length = 0, longest = 0;
-  Edge longest_edge{0, 0};
+  detail::EdgeLengths lengths;
   bool closed = false;
 };
 EdgeStats edge_stats(const Mesh& mesh) {
@@ -195,22 +195,15 @@ EdgeStats edge_stats(const Mesh& mesh) {
   std::sort(halves.begin(), halves.end());
   EdgeStats stats;
   stats.closed = true;
-  double sum = 0;
-  std::vector<double> lengths;
+  detail::EdgeLengthSummary lengths;
   lengths.reserve(halves.size() / 2);
   for (size_t i = 0, j = 0; i < halves.size(); i = j) {
     while (j < halves.size() && halves[j] == halves[i]) ++j;
     stats.closed = stats.closed && j - i == 2;
-    const double length = (mesh.V.row(halves[i][0]) - mesh.V.row(halves[i][1])).norm();
-    sum += length;
-    if (length > stats.longest) stats.longest = length, stats.longest_edge = halves[i];
-    lengths.push_back(length);
+    lengths.add(halves[i], (mesh.V.row(halves[i][0]) - mesh.V.row(halves[i][1])).norm());
   }
-  if (lengths.empty()) throw InvalidInput("skeleton correlation: the mesh has no edges");
-  stats.mean_length = sum / static_cast<double>(lengths.size());
-  const auto middle = lengths.begin() + static_cast<std::ptrdiff_t>(lengths.size() / 2);
-  std::nth_element(lengths.begin(), middle, lengths.end());
-  stats.median_length = *middle;
+  stats.lengths = lengths.summary();
+  if (stats.lengths.count == 0) throw InvalidInput("skeleton correlation: the mesh has no edges");
   return stats;
 }
 
@@ -783,7 +776,7 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
 
   SkeletonEdges out;
   const EdgeStats stats = edge_stats(mesh);
-  out.spacing = options.spacing > 0 ? options.spacing : options.spacing_factor * stats.mean_length;
+  out.spacing = options.spacing > 0 ? options.spacing : options.spacing_factor * stats.lengths.mean;
   out.rays = options.rays;
   const Surface surface(mesh, stats.closed);
   std::vector<Bone> bones = bone_geometry(joined);
@@ -797,13 +790,12 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
   // many times the typical edge: every regular mesh tried has a mean within 1.7x the
   // median. Said, not changed: the mean is the documented default.
   constexpr double kInflatedMean = 3;
-  if (!(options.spacing > 0) && stats.mean_length > kInflatedMean * stats.median_length) {
+  if (const detail::EdgeLengths& l = stats.lengths; !(options.spacing > 0) && l.mean > kInflatedMean * l.median) {
     std::ostringstream s;
-    s << "the default spacing (" << options.spacing_factor << " x the mean surface edge length, " << stats.mean_length
-      << ") is inflated by a few long edges: the mean is " << stats.mean_length / stats.median_length
-      << " x the median edge length (" << stats.median_length << "), and the longest edge, between vertices "
-      << stats.longest_edge[0] << " and " << stats.longest_edge[1] << ", is " << stats.longest
-      << " long; give the spacing (--spacing)";
+    s << "the default spacing (" << options.spacing_factor << " x the mean surface edge length, " << l.mean
+      << ") is inflated by a few long edges: the mean is " << l.mean / l.median << " x the median edge length ("
+      << l.median << "), and the longest edge, between vertices " << l.longest_edge[0] << " and " << l.longest_edge[1]
+      << ", is " << l.longest << " long; give the spacing (--spacing)";
     inflated_note = s.str();
   }
   if (out.spacing > longest) {
