@@ -1,7 +1,7 @@
 """Random configurations of the whole API, through the Python module: no crash, every
 result finite, every error one of the library's.
 
-    PYTHONPATH=build/python /usr/bin/python3 fuzz/random_configurations.py [SEED] [RUNS]
+    PYTHONPATH=build/python /usr/bin/python3 fuzz/random_configurations.py [SEED] [RUNS] [-v]
 
 Two kinds of runs, alternating:
 - one-shot: deform() on a capsule, the cactus, an icosphere with a one-bone skeleton or a
@@ -12,6 +12,12 @@ Two kinds of runs, alternating:
   0-3 iterations with the targets moved at random.
 On the shape large enough for the two-thread solve, each run is repeated on one thread
 and must give the same result bit for bit (and must not fail where two threads solved).
+The options drawn include the correlation's (spacing factor, rays, joint points), the
+skeleton's weights, the refresh periods and a tolerance. With a volume option, the report
+must meet its target or warn that it does not; the misses are counted by constraint kind
+(every vertex constrained, or nearly, cannot hold it; nor can a free part that follows
+rigidly when the volume scale is not 1). `-v` as a third argument prints each miss and
+each refusal with its options.
 Prints each failure, the library's refusals by kind, and a final count; exit status 1
 when there was a failure (a crash ends the run with its signal). Session 23: seeds 1-4,
 3,300 runs, all solved, no failure; on the build before (1fc2a25), seed 1 ended in a
@@ -27,6 +33,7 @@ import skelarap as sk
 
 seed = int(sys.argv[1]) if len(sys.argv) > 1 else 1
 runs = int(sys.argv[2]) if len(sys.argv) > 2 else 200
+VERBOSE = len(sys.argv) > 3 and sys.argv[3] == "-v"  # print each volume target missed
 rng = random.Random(seed)
 
 
@@ -49,9 +56,13 @@ SHAPES = [
 SPLIT_VERTICES = 2000
 
 
+last_kind = None  # the kind of the last constraint_set(), for the volume check
+
+
 def constraint_set(V):
+    global last_kind
     n = len(V)
-    kind = rng.choice(["few", "one", "all", "all but one", "half", "subset"])
+    kind = last_kind = rng.choice(["few", "one", "all", "all but one", "half", "subset"])
     if kind == "few":
         return rng.sample(range(n), 3)
     if kind == "one":
@@ -66,7 +77,11 @@ def constraint_set(V):
     return rng.sample(range(n), rng.randrange(1, n))
 
 
+last_options = None  # the last method_options(), for the verbose refusals
+
+
 def method_options():
+    global last_options
     method = rng.choice(["lse", "arap", "skeleton-arap"])
     o = dict(method=method, weights=rng.choice(["cotangent", "uniform"]),
              global_step=rng.choice(["classical", "least-squares"]), constraint_weight=rng.choice([0, 0, 1e-2, 1e3]))
@@ -79,8 +94,19 @@ def method_options():
         o["coupling"] = rng.choice(["two-way", "one-way"])
         if o["coupling"] == "two-way":
             o.update(axis_weight=rng.choice([0, 5]), poisson_ratio=rng.choice([0, 0.5]),
-                     knot_spacing=rng.choice([0, 0.5, 0.5, 3]))
+                     knot_spacing=rng.choice([0, 0.5, 0.5, 3]), fan_refresh=rng.choice([1, 1, 7]),
+                     fan_normalization=rng.choice([0, 8, 8, 100]))
+        o["skeleton_weight"] = rng.choice([1, 1, 1e-3, 100])
+    if o.get("volume", "off") != "off":
+        o["volume_refresh"] = rng.choice([1, 10, 10, 1000])
+    last_options = o
     return o
+
+
+def correlation_options():
+    """The skeleton correlation's options, as deform() and Deformer() take them."""
+    return dict(spacing_factor=rng.choice([1, 1, 0.5, 4]), rays=rng.choice([16, 16, 3, 64]),
+                joint_points=rng.random() < 0.25)
 
 
 def one_shot(mesh, skeleton):
@@ -93,17 +119,41 @@ def one_shot(mesh, skeleton):
                        "translate": [rng.uniform(-5, 5) for _ in range(3)],
                        "rotate": {"axis": [rng.uniform(-1, 1) for _ in range(3)], "degrees": rng.uniform(-360, 360)}})
     o = method_options()
+    if o["method"] == "skeleton-arap":
+        o.update(correlation_options())
+    iterations = rng.choice([0, 1, 3, 10])
     r = sk.deform(mesh, sk.parse_constraints(json.dumps({"groups": groups})),
-                  skeleton if o["method"] == "skeleton-arap" else None, iterations=rng.choice([0, 1, 3, 10]),
-                  anderson=rng.choice([0, 4, 8]) if o["method"] != "lse" else 4, steps=rng.choice([1, 1, 4]), **o)
+                  skeleton if o["method"] == "skeleton-arap" else None, iterations=iterations,
+                  anderson=rng.choice([0, 4, 8]) if o["method"] != "lse" else 4, steps=rng.choice([1, 1, 4]),
+                  tolerance=rng.choice([0, 0, 1e-6]), **o)
+    if o.get("volume", "off") != "off" and iterations > 0:
+        check_volume_target(r.report(), o)
     return np.asarray(r.U), o
+
+
+volume_misses = {}  # volume options off their target (> 1e-8), by constraint kind and option
+
+
+def check_volume_target(report, o):
+    """The volume constraint meets its target after any iteration (issue 4) unless every
+    vertex but a few is constrained; a miss must be warned about (deform.cpp), and is
+    counted here by kind, so that a run shows where the target is not reached."""
+    miss = report["volume_target_error"] > 1e-8
+    if miss and not any("off its target" in w for w in report.get("warnings", [])):
+        raise AssertionError(f"volume {report['volume_target_error']:.3g} off target without a warning")
+    if miss:
+        key = f"{o['volume']}, constraints {last_kind}"
+        volume_misses[key] = volume_misses.get(key, 0) + 1
+        if VERBOSE:
+            print(f"volume {report['volume_target_error']:.3g} off target: {o}, constraints {last_kind}, "
+                  f"{report['iterations']} iterations, warnings {report.get('warnings')}")
 
 
 def editor(mesh, skeleton):
     V = np.asarray(mesh.V)
     o = method_options()
     o.pop("volume_scale", None)
-    edges = sk.correlate_skeleton(mesh, skeleton) if o["method"] == "skeleton-arap" else None
+    edges = sk.correlate_skeleton(mesh, skeleton, **correlation_options()) if o["method"] == "skeleton-arap" else None
     d = sk.Deformer(mesh, edges, **o)
     U = None
     for frame in range(rng.randrange(3, 15)):
@@ -146,6 +196,9 @@ for run in range(runs):
         U, o = kind(mesh, skeleton)
     except sk.Error as e:  # the library's own errors are answers, not failures: counted
         key = " ".join(str(e).split()[:6])
+        if VERBOSE:
+            print(f"run {run} ({kind.__name__}, shape {SHAPES.index((mesh, skeleton))}) refused: {e}; "
+                  f"options {last_options}, constraints {last_kind}")
         refused[key] = refused.get(key, 0) + 1
         continue
     except Exception as e:  # anything else is a defect
@@ -160,5 +213,7 @@ for run in range(runs):
         print(f"run {run} ({kind.__name__}): {problem} with {o}")
 for key, count in sorted(refused.items(), key=lambda kv: -kv[1]):
     print(f"refused {count}x: {key} ...")
+for key, count in sorted(volume_misses.items(), key=lambda kv: -kv[1]):
+    print(f"volume off its target (warned) {count}x: {key}")
 print(f"{runs} runs (seed {seed}), {runs - sum(refused.values())} solved, {failures} failures")
 sys.exit(1 if failures else 0)

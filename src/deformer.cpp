@@ -514,7 +514,11 @@ void Deformer::Impl::factor() {
     bool factored = false;
     if (!have_node_order) {
       // Ordered inside the factorization, which overlaps the two (sparse_cholesky.h).
-      classical.factor_lower(nf, cp.data(), ri.data(), vx.data());
+      try {
+        classical.factor_lower(nf, cp.data(), ri.data(), vx.data());
+      } catch (const detail::NotPositiveDefinite&) {
+        throw SolverError(singular_system_message(false));
+      }
       factored = true;
       free_order = classical.factor_order();
       node_order.clear();
@@ -535,8 +539,13 @@ void Deformer::Impl::factor() {
         if (!node_order.empty()) restrict_order();
       }
     }
-    if (!factored)
-      classical.factor_lower(nf, cp.data(), ri.data(), vx.data(), free_order.size() == static_cast<size_t>(nf) ? free_order.data() : nullptr);
+    try {
+      if (!factored)
+        classical.factor_lower(nf, cp.data(), ri.data(), vx.data(),
+                               free_order.size() == static_cast<size_t>(nf) ? free_order.data() : nullptr);
+    } catch (const detail::NotPositiveDefinite&) {
+      throw SolverError(singular_system_message(false));
+    }
     classical.map_rows(free_nodes);
     have_classical = true;
   }
@@ -570,8 +579,22 @@ void Deformer::Impl::factor() {
       soft.setFromTriplets(ts.begin(), ts.end());
     }
     Eigen::SparseMatrix<double> A_ls = Eigen::SparseMatrix<double>(B_Ft * B_Ft.transpose()) + soft;
-    least_squares.factor(A_ls);
+    try {
+      least_squares.factor(A_ls);
+    } catch (const detail::NotPositiveDefinite&) {
+      throw SolverError(singular_system_message(true));
+    }
     have_least_squares = true;
+    // The check's right-hand side as a solve forms it (B (δ − fixed) + w² c, with δ = M p
+    // and the targets at rest): A p itself adds the round-off of A's large entries.
+    Eigen::MatrixX3d rest_P = rest.topRows(P), rest_C(nc, 3);
+    for (int k = 0; k < nc; ++k) rest_C.row(k) = rest.row(constrained[k]);
+    Eigen::MatrixX3d rest_rhs = B_Ft * (M * rest_P - M_PC * rest_C);
+    if (!hard())
+      for (int v : constrained)
+        if (slot[v] >= 0) rest_rhs.row(slot[v]) += w2 * rest.row(v);
+    set_up_soft_centroids();  // (the check below moves the components as a solve does)
+    check_least_squares_accuracy(rest_rhs);
   }
   rhs_F.setZero(nf, 3);
   x_F.setZero(nf, 3);
@@ -579,6 +602,7 @@ void Deformer::Impl::factor() {
   fixed_F.setZero(nf, 3);
   fixed_P.setZero(P, 3);
   soft_F.setZero(nf, 3);
+  set_up_soft_centroids();
   gradient_F.setZero(nf, 3);
   direction_F.setZero(nf, 3);
   direction_all.setZero(N, 3);
@@ -686,9 +710,102 @@ void Deformer::Impl::global_step(bool least_squares_form) {
       phase.solve += seconds_since(solve_start);
     }
     hold_volume_constraint(least_squares_form, positions_packed);
+    hold_soft_centroids();
   }
   solve_dependent();
   phase.global += seconds_since(start);
+}
+
+// Soft constraints (weight w > 0): the system (L + w² C) x = b + w² c has the
+// translations of each component in its eigenvalue w² k / n (k constrained nodes), which
+// round-off swamps as w falls. A soft anchor of weight 1e-6 left the 2,530-vertex
+// capsule 3.5 from its rest shape, the exact answer, and 1e-4 left it 1e-4 away
+// (test SoftConstraints.AWeakAnchorAtRestLeavesTheShapeAtRest). But every term of the
+// right-hand side but the targets' sums to zero over a component (each edge adds one
+// term to one node and takes it from the other; so does a volume gradient), and L has
+// no translation in its rows: the exact solution has, in each component, its
+// constrained nodes' centroid on their targets' centroid. So each component is moved
+// by what puts it there, which in exact arithmetic moves nothing. The same holds for the
+// least-squares form, (Lᵀ L + w² C) x = Lᵀ b + w² c, and for every affine combination
+// of such iterates (Anderson's, the trend's), so a volume re-projection is the one other
+// place that needs it.
+// With every rotation I and the targets at rest, the rest shape p is the least-squares
+// solution, so the solve's answer to that right-hand side shows how far round-off takes
+// it: one more solve at set-up. The least-squares
+// form's normal equations square the weights' spread, and with a skeleton weight of 1e5
+// the 302-vertex capsule anchored at rest came out 0.65 from rest, 6.3 at 1e6, without
+// a word (test LeastSquaresForm.AnInaccurateSolveIsWarnedAbout). The classical step's
+// matrix, unsquared, stays within 3e-7 there.
+void Deformer::Impl::check_least_squares_accuracy(const Eigen::MatrixX3d& rest_rhs) {
+  const int nf = static_cast<int>(free_nodes.size());
+  Eigen::MatrixX3d p(nf, 3), x(nf, 3);
+  for (int k = 0; k < nf; ++k) p.row(k) = rest.row(free_nodes[k]);
+  least_squares.solve(rest_rhs, x);
+  // Soft constraints: each component moved as the solves move it (hold_soft_centroids).
+  if (!hard() && !soft_group_count.empty()) {
+    soft_group_shift.setZero();
+    for (size_t k = 0; k < constrained.size(); ++k)
+      if (const int group = soft_group_of_constraint[k]; group >= 0)
+        soft_group_shift.row(group) += rest.row(constrained[k]) - x.row(slot[constrained[k]]);
+    for (size_t group = 0; group < soft_group_count.size(); ++group)
+      soft_group_shift.row(static_cast<Eigen::Index>(group)) /= soft_group_count[group];
+    for (int k = 0; k < nf; ++k)
+      if (const int group = soft_group_of_node[static_cast<size_t>(free_nodes[k])]; group >= 0)
+        x.row(k) += soft_group_shift.row(group);
+  }
+  const double size = (rest.topRows(n).colwise().maxCoeff() - rest.topRows(n).colwise().minCoeff()).norm();
+  const double off = nf > 0 ? (x - p).rowwise().norm().maxCoeff() : 0;
+  constexpr double kVisible = 1e-4;  // of the shape's size
+  if (!(off > kVisible * size)) return;
+  const auto [lowest, highest] = weight_spread();
+  std::ostringstream w;
+  w << "the least-squares form's solve is off by up to " << detail::number_text(off) << " ("
+    << detail::number_text(100 * off / size) << "% of the shape's size): the rest shape, solved for as a check, "
+    << "came back that far from itself. Its normal equations square the spread of the weights, here from "
+    << detail::number_text(lowest) << " to " << detail::number_text(highest) << "; ";
+  if (options.method == Method::SkeletonArap) w << "lower the skeleton weight, fan normalization or axis weight, or ";
+  if (options.method == Method::Lse) w << "use uniform weights, whose spread is the vertex degrees'";
+  else w << "use the classical global step with the Laplace initial guess, which do not square it";
+  warnings.push_back(w.str());
+}
+
+void Deformer::Impl::set_up_soft_centroids() {
+  soft_group_of_node.clear(), soft_group_of_constraint.clear(), soft_group_count.clear();
+  soft_group_shift.resize(0, 3);
+  if (hard()) return;
+  const Components& comp = primary_components;
+  std::vector<int> group_of_component(static_cast<size_t>(comp.count), -1);
+  soft_group_of_constraint.assign(constrained.size(), -1);
+  for (size_t k = 0; k < constrained.size(); ++k) {
+    const int v = constrained[k];
+    if (v >= P || slot[v] < 0) continue;  // not in the solve: placed on its target
+    int& group = group_of_component[static_cast<size_t>(comp.of_vertex[v])];
+    if (group < 0) group = static_cast<int>(soft_group_count.size()), soft_group_count.push_back(0);
+    soft_group_of_constraint[k] = group;
+    ++soft_group_count[static_cast<size_t>(group)];
+  }
+  soft_group_of_node.assign(static_cast<size_t>(P), -1);
+  for (int i = 0; i < P; ++i)  // the nodes the solve moves (knots' points included)
+    if (offset[i + 1] > offset[i]) soft_group_of_node[static_cast<size_t>(i)] = group_of_component[static_cast<size_t>(comp.of_vertex[i])];
+  soft_group_shift.setZero(static_cast<Eigen::Index>(soft_group_count.size()), 3);
+  soft_shift_floor = 1e-13 * (rest.colwise().maxCoeff() - rest.colwise().minCoeff()).norm();
+}
+
+void Deformer::Impl::hold_soft_centroids() {
+  if (!soft_targets || soft_group_count.empty()) return;
+  soft_group_shift.setZero();
+  for (size_t k = 0; k < constrained.size(); ++k)
+    if (const int group = soft_group_of_constraint[k]; group >= 0)
+      soft_group_shift.row(group) += soft_targets->row(static_cast<Eigen::Index>(k)) - X.row(constrained[k]);
+  for (size_t group = 0; group < soft_group_count.size(); ++group)
+    soft_group_shift.row(static_cast<Eigen::Index>(group)) /= soft_group_count[group];
+  // A shift below round-off of the positions changes nothing one could see, and the pass
+  // over the nodes costs 0.1 ms at 70k vertices: at W = 1 the shifts stay below it.
+  if (!(soft_group_shift.cwiseAbs().maxCoeff() > soft_shift_floor)) return;
+  detail::parallel_for_blocks(P, [&](int lo, int hi) {
+    for (int i = lo; i < hi; ++i)
+      if (const int group = soft_group_of_node[static_cast<size_t>(i)]; group >= 0) X.row(i) += soft_group_shift.row(group);
+  }, kParallelNodes, 4096);
 }
 
 void Deformer::Impl::solve_dependent() {
@@ -878,6 +995,39 @@ void Deformer::set_constraints(const std::vector<int>& vertices) {
     throw;
   }
   d.constraints_failed = false;
+}
+
+// set_constraints() finds the free components before it factors, so every part of the
+// mesh is held by then (a constrained vertex, or the rigid motion of one it follows): the
+// matrix is positive definite in exact arithmetic, and a failed factorization is
+// round-off. The old message asked whether every part was constrained, which it was.
+std::pair<double, double> Deformer::Impl::weight_spread(bool* soft_lowest) const {
+  double lowest = std::numeric_limits<double>::infinity(), highest = 0;
+  for (int e = 0; e < offset[P]; ++e)
+    if (weight[e] > 0) lowest = std::min(lowest, weight[e]), highest = std::max(highest, weight[e]);
+  const bool soft = !hard() && soft_weight2() < lowest;
+  if (soft) lowest = soft_weight2();
+  if (soft_lowest) *soft_lowest = soft;
+  return {lowest, highest};
+}
+
+std::string Deformer::Impl::singular_system_message(bool least_squares) const {
+  bool soft_lowest = false;
+  const auto [lowest, highest] = weight_spread(&soft_lowest);
+  const bool skeleton = options.method == Method::SkeletonArap;
+  std::ostringstream m;
+  m << "sparse Cholesky: the " << (least_squares ? "least-squares " : "") << "system matrix is singular to round-off ("
+    << "every part of the mesh is held, by a constrained vertex or by following one): its weights run from "
+    << detail::number_text(lowest) << (soft_lowest ? " (the soft constraints' weight squared)" : "") << " to "
+    << detail::number_text(highest) << ", "
+    << (least_squares ? "a spread that the least-squares form's normal equations square, "
+                        "more than double precision resolves"
+                      : "a spread beyond what double precision resolves")
+    << "; raise the constraint weight" << (hard() ? "" : " (or use hard constraints, weight 0)")
+    << (skeleton ? ", lower the skeleton weight, fan normalization or axis weight" : "");
+  if (least_squares && options.method != Method::Lse)
+    m << ", or use the classical global step with the Laplace initial guess, which do not square it";
+  return m.str();
 }
 
 // Anderson acceleration of the local-global fixed point x ↦ G(x) (one local and one
@@ -1256,6 +1406,7 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
           // exactly: project it back along the current direction(s).
           d.reuse_volume_direction = true;
           d.hold_volume_constraint(least_squares_form, packed != nullptr);
+          d.hold_soft_centroids();  // the re-projection's direction moved them
           d.reuse_volume_direction = false;
         }
         d.solve_dependent();

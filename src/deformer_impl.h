@@ -263,6 +263,20 @@ struct Deformer::Impl {
   // energy rose under the plain scheme as the handles pulled, and Anderson's safeguard
   // rejected a quarter of its steps.
   const Eigen::MatrixX3d* soft_targets = nullptr;
+  // Soft constraints' translations (hold_soft_centroids): per primary node, the group
+  // (a connected component with constrained nodes in the solve) it moves with, or -1;
+  // per constrained vertex its group, or -1; each group's count of those and its shift.
+  std::vector<int> soft_group_of_node, soft_group_of_constraint;
+  std::vector<int> soft_group_count;
+  Eigen::MatrixX3d soft_group_shift;
+  double soft_shift_floor = 0;  // shifts up to this (1e-13 of the rest shape's size) are skipped
+  void set_up_soft_centroids();
+  void hold_soft_centroids();
+  /// Solves the least-squares system for the rest shape, whose answer is known, and
+  /// warns when it comes back visibly off (the normal equations square the weights' spread).
+  void check_least_squares_accuracy(const Eigen::MatrixX3d& rest_rhs);
+  /// The smallest and largest weight of the graph (the soft constraints' w² counted).
+  std::pair<double, double> weight_spread(bool* soft_lowest = nullptr) const;
 
   // Volume constraint. Its sums take the positions in the rest mesh's volume frame (near
   // the mesh, in units of its size: mesh.h), fixed for the deformer so that every cubic
@@ -314,6 +328,8 @@ struct Deformer::Impl {
   void find_free_components();
   void move_passengers();  // X of the passengers' nodes, from the drivers' X
   void factor();
+  /// The message of a factorization that failed once every part was held: round-off.
+  std::string singular_system_message(bool least_squares) const;
   std::vector<int> node_order;   // fill-reducing order of (some of) the primary nodes (empty: none)
   bool have_node_order = false;
   bool node_order_is_complete = false;  // node_order has every primary node

@@ -134,6 +134,14 @@ void Deformer::Impl::solve_direction(const Eigen::MatrixX3d& G, Eigen::MatrixX3d
     classical.solve_mapped(G, D, nullptr, /*add_constant=*/false);  // (G's skeleton rows, hence its knot rows, are 0)
     expand_knots(D);
   }
+  // A free part that follows the rest rigidly keeps its rest shape: with soft constraints
+  // it is in the solve (held at rest), and a direction that changed its volume was undone
+  // when it was moved into place, which left the whole volume off its target (the fuzz's
+  // volume scale 1.3 with one anchor: 3e-4 off). Hard constraints fix its nodes, D = 0
+  // there; so here. (It is a component of its own, so nothing else depends on its rows.)
+  if (!hard())
+    for (const Passenger& p : passengers)
+      for (int v : p.vertices) D.row(v).setZero();
 }
 
 void Deformer::Impl::hold_volume(bool least_squares_form, bool positions_packed) {

@@ -221,6 +221,145 @@ TEST(Deformer, SoftConstraintsApproachTheTargetsAsTheWeightGrows) {
   EXPECT_LT(previous, 0.05);
 }
 
+// A soft anchor at its rest position: the rest shape is the exact answer of every
+// method. The system's translations sit in an eigenvalue w² k / n, which round-off
+// swamped: with w = 1e-6 the 2,530-vertex capsule came out 3.5 (LSE), 1.8 (ARAP) and 2.0
+// (skeleton-ARAP) from rest, with w = 1e-4 1e-3 to 1e-4; each component is now moved so
+// that its constrained nodes' centroid is on their targets', as the exact solution's is.
+TEST(SoftConstraints, AWeakAnchorAtRestLeavesTheShapeAtRest) {
+  const Mesh m = make_capsule(1, 8, 32, 64);
+  const SkeletonEdges edges = correlate_skeleton(m, capsule_skeleton(8));
+  ResolvedConstraints anchor;
+  anchor.vertices = {5};
+  anchor.targets = m.V.row(5);
+  struct Case {
+    Method method;
+    VolumeConstraint volume;
+  };
+  for (const Case& c : {Case{Method::Lse, VolumeConstraint::Off}, Case{Method::Arap, VolumeConstraint::Off},
+                        Case{Method::Arap, VolumeConstraint::Global}, Case{Method::SkeletonArap, VolumeConstraint::Off},
+                        Case{Method::SkeletonArap, VolumeConstraint::PerBone}})
+    for (double w : {1e-6, 1e-4}) {
+      DeformOptions o = with_method(c.method);
+      o.constraint_weight = w;
+      o.volume = c.volume;
+      Deformer d(m, o, c.method == Method::SkeletonArap ? &edges : nullptr);
+      d.set_constraints(anchor.vertices);
+      Eigen::MatrixX3d U;
+      SolveOptions so;
+      so.iterations = 5;
+      d.solve(anchor.targets, U, so);
+      EXPECT_LT(test::max_distance(U, m.V), 1e-7) << to_string(c.method) << " volume " << static_cast<int>(c.volume)
+                                                  << ", w " << w;
+    }
+}
+
+// The property the correction rests on, with handles that pull: the constrained
+// vertices' centroid is on their targets' (the soft constraints' only translation).
+TEST(SoftConstraints, TheConstrainedCentroidIsOnTheTargetsCentroid) {
+  const Mesh m = make_capsule(1, 8, 16, 24);
+  const auto c = test::capsule_bend(m);
+  for (GlobalStep step : {GlobalStep::Classical, GlobalStep::LeastSquares})
+    for (double w : {1e-3, 0.1, 10.0}) {
+      DeformOptions o = with_method(Method::Arap);
+      o.constraint_weight = w;
+      o.global_step = step;
+      const DeformResult r = deform(m, c, o);
+      const Eigen::RowVector3d off = rows(r.U, c.vertices).colwise().mean() - c.targets.colwise().mean();
+      EXPECT_LT(off.norm(), 1e-9) << "w " << w;
+      EXPECT_GT(r.errors.handle_error, 1e-3) << "w " << w;  // soft: the handles are off their targets
+    }
+}
+
+// When the spread of the weights is beyond double precision even so, the factorization
+// fails; every part of the mesh is held by then, so the message says it is round-off
+// and what to change (it asked "is every part of the mesh constrained?", which it was).
+TEST(SoftConstraints, ASystemSingularToRoundOffIsSaidToBeSoWithWhatToChange) {
+  const Mesh m = make_capsule(1, 8, 12, 20);
+  const SkeletonEdges edges = correlate_skeleton(m, capsule_skeleton(8));
+  ResolvedConstraints anchor;
+  anchor.vertices = {5};
+  anchor.targets = m.V.row(5);
+  int refused = 0;
+  for (GlobalStep step : {GlobalStep::Classical, GlobalStep::LeastSquares})
+    for (double lambda : {1e2, 1e3, 1e4, 1e5, 1e6})
+      for (double w : {1e-6, 1e-4}) {
+        DeformOptions o = with_method(Method::SkeletonArap);
+        o.constraint_weight = w;
+        o.skeleton_weight = lambda;
+        o.global_step = step;
+        const std::string what = "lambda " + std::to_string(lambda) + ", w " + std::to_string(w);
+        try {
+          Deformer d(m, o, &edges);
+          d.set_constraints(anchor.vertices);
+          Eigen::MatrixX3d U;
+          SolveOptions so;
+          so.iterations = 2;
+          d.solve(anchor.targets, U, so);
+          // Solved: at rest. (The least-squares form's normal equations square the
+          // spread, and from lambda 1e5 its solve is off by a bone radius and more even
+          // with hard constraints: README, Methods and options.)
+          if (step == GlobalStep::Classical || lambda <= 1e3) EXPECT_LT(test::max_distance(U, m.V), 1e-5) << what;
+        } catch (const SolverError& e) {
+          ++refused;
+          EXPECT_THAT(e.what(), HasSubstr("singular to round-off (every part of the mesh is held")) << what;
+          EXPECT_THAT(e.what(), HasSubstr("raise the constraint weight (or use hard constraints, weight 0), lower the "
+                                          "skeleton weight, fan normalization or axis weight"))
+              << what;
+          EXPECT_THAT(e.what(), ::testing::Not(HasSubstr("is every part of the mesh constrained"))) << what;
+          if (step == GlobalStep::LeastSquares && std::string(e.what()).find("least-squares system") != std::string::npos)
+            EXPECT_THAT(e.what(), HasSubstr("or use the classical global step with the Laplace initial guess")) << what;
+        }
+      }
+  // Session 44's build refused 9 of the 20 (the classical step at lambda 1e3 with w 1e-6
+  // and at 1e6, the least-squares one from 1e3 to 1e5; round-off decides which, and the
+  // classical step solved lambda 1e4 and 1e5): the message above is checked on those.
+  EXPECT_GE(refused, 1);
+}
+
+// The least-squares form's normal equations square the weights' spread: with a skeleton
+// weight of 1e5 the capsule anchored at rest (hard constraints) came out 0.65 from rest,
+// 6.3 at 1e6, without a word. Its set-up now solves for the rest shape as a check and
+// warns when it comes back visibly off; at the default weight it does not.
+TEST(LeastSquaresForm, AnInaccurateSolveIsWarnedAbout) {
+  const Mesh m = make_capsule(1, 8, 12, 20);
+  const SkeletonEdges edges = correlate_skeleton(m, capsule_skeleton(8));
+  ResolvedConstraints anchor;
+  anchor.vertices = {5};
+  anchor.targets = m.V.row(5);
+  const std::string warning = "the least-squares form's solve is off by up to ";
+  for (double lambda : {1.0, 1e5, 1e6}) {
+    DeformOptions o = with_method(Method::SkeletonArap);
+    o.skeleton_weight = lambda;
+    o.global_step = GlobalStep::LeastSquares;
+    Deformer d(m, o, &edges);
+    d.set_constraints(anchor.vertices);
+    Eigen::MatrixX3d U;
+    d.solve(anchor.targets, U);
+    const double off = test::max_distance(U, m.V);
+    const auto& w = d.warnings();
+    const bool warned = std::any_of(w.begin(), w.end(), [&](const std::string& s) { return s.find(warning) != std::string::npos; });
+    if (lambda == 1.0) {
+      EXPECT_LT(off, 1e-9);
+      EXPECT_FALSE(warned);
+    } else {
+      EXPECT_GT(off, 0.1) << lambda;  // what the warning is for
+      EXPECT_TRUE(warned) << lambda;
+      for (const std::string& s : w)
+        if (s.find(warning) != std::string::npos) {
+          EXPECT_THAT(s, HasSubstr("lower the skeleton weight, fan normalization or axis weight, or use the classical global step"));
+        }
+    }
+    // The classical step solves the same weights to within 3e-7.
+    o.global_step = GlobalStep::Classical;
+    Deformer classical(m, o, &edges);
+    classical.set_constraints(anchor.vertices);
+    classical.solve(anchor.targets, U);
+    EXPECT_LT(test::max_distance(U, m.V), 1e-6) << lambda;
+    for (const std::string& s : classical.warnings()) EXPECT_THAT(s, ::testing::Not(HasSubstr(warning)));
+  }
+}
+
 TEST(Deformer, ComponentWithoutConstraintFollowsOrIsAnErrorNamingIt) {
   Mesh a = make_box({0, 0, 0}, {1, 1, 1}, 2), b = make_icosphere(0.5, 1);
   Mesh both;

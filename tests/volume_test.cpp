@@ -84,6 +84,35 @@ TEST(Volume, EveryVertexConstrainedGivesTheTargetsAndAWarning) {
   }
 }
 
+// A part without constraints follows the rest rigidly and keeps its rest volume. With
+// soft constraints it is in the solve, held at rest, and the volume's direction also
+// moved it; moving it into place undid that and left the whole off its target (3e-4 at a
+// volume scale of 1.3, a warning said so; found by fuzz/random_configurations.py). Hard
+// constraints fix it; now soft ones do too, and the other parts hold the target.
+TEST(Volume, AFreePartThatFollowsKeepsItsVolumeAndTheWholeMeetsTheTarget) {
+  const Mesh capsule = make_capsule(1, 8, 12, 20), sphere = make_icosphere(0.3, 1);
+  Mesh both;
+  both.V.resize(capsule.V.rows() + sphere.V.rows(), 3);
+  both.V << capsule.V, (sphere.V.rowwise() + Eigen::RowVector3d(0, 2, 4));
+  both.F.resize(capsule.F.rows() + sphere.F.rows(), 3);
+  both.F << capsule.F, (sphere.F.array() + static_cast<int>(capsule.V.rows())).matrix();
+  const auto bend = test::capsule_bend(capsule);  // on the capsule's vertices, numbered first
+  const Skeleton skeleton = capsule_skeleton(8);
+  const double sphere_rest = signed_volume(sphere.V, sphere.F);
+  for (VolumeConstraint v : {VolumeConstraint::Global, VolumeConstraint::PerBone})
+    for (double w : {0.0, 0.01, 1.0}) {
+      DeformOptions o = volume_options(v == VolumeConstraint::Global ? Method::Arap : Method::SkeletonArap, 1.3);
+      o.volume = v;
+      o.constraint_weight = w;
+      const DeformResult r = deform(both, bend, o, {}, &skeleton);
+      const std::string what = to_string(v) + ", w " + std::to_string(w);
+      EXPECT_LT(r.volume_target_error, 1e-10) << what;
+      for (const std::string& warning : r.warnings) EXPECT_THAT(warning, ::testing::Not(HasSubstr("off its target"))) << what;
+      const Eigen::MatrixX3d moved_sphere = r.U.bottomRows(sphere.V.rows());
+      EXPECT_NEAR(signed_volume(moved_sphere, sphere.F), sphere_rest, 1e-12 * sphere_rest) << what;
+    }
+}
+
 TEST(Volume, KeepsMoreVolumeThanPlainArapOnTheBend) {
   const Mesh m = make_capsule(1, 8, 16, 24);
   const auto c = test::capsule_bend(m);

@@ -311,7 +311,8 @@ class Deformer {
   /// others can round differently (about 1e-12 relative) from a fresh deformer's; the same
   /// sequence of calls repeats to the bit.
   void set_constraints(const std::vector<int>& vertices);
-  /// Notes of the last set_constraints: the components that follow the nearest part.
+  /// Notes of the last set_constraints: the components that follow the nearest part, and
+  /// a least-squares form whose solve round-off takes visibly off (its set-up's check).
   const std::vector<std::string>& warnings() const;
 
   /// Deforms: `targets` (#constrained x 3, in the order given to set_constraints)

@@ -362,8 +362,7 @@ cholmod_sparse lower_view(int n, const int* start, const int* rows, const double
 }
 
 [[noreturn]] void throw_not_positive_definite(const std::string& where) {
-  throw SolverError("sparse Cholesky: the system matrix is not positive definite (" + where +
-                    "); is every part of the mesh constrained?");
+  throw NotPositiveDefinite("sparse Cholesky: the system matrix is not positive definite (" + where + ")");
 }
 [[noreturn]] void throw_out_of_memory(const cholmod_common& c) {
   throw SolverError("sparse Cholesky: out of memory (CHOLMOD status " + std::to_string(c.status) + ")");
@@ -876,7 +875,7 @@ void SparseCholesky::factor(const Eigen::SparseMatrix<double>& A) {
   impl_->constant.resize(0, 3);
   impl_->ldlt.compute(A);
   if (impl_->ldlt.info() != Eigen::Success || (impl_->ldlt.vectorD().array() <= 0).any())
-    throw SolverError("sparse Cholesky: the system matrix is not positive definite; is every part of the mesh constrained?");
+    throw NotPositiveDefinite("sparse Cholesky: the system matrix is not positive definite");
 }
 
 void SparseCholesky::solve(const Eigen::MatrixX3d& B, Eigen::MatrixX3d& X) { X = impl_->ldlt.solve(B); }

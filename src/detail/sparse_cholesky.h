@@ -19,6 +19,8 @@
 // applied in the same pass, on 2 threads along the elimination tree (see
 // sparse_cholesky.cpp). cholmod_solve2 is kept as solve_reference().
 
+#include <skelarap/errors.h>
+
 #include <Eigen/Core>
 #include <Eigen/SparseCore>
 #include <array>
@@ -28,6 +30,13 @@
 
 namespace skelarap::detail {
 
+/// The factorization met a pivot that is not positive: the matrix is singular or
+/// indefinite, in exact arithmetic or to round-off (the caller knows which, and says).
+class NotPositiveDefinite : public SolverError {
+ public:
+  using SolverError::SolverError;
+};
+
 class SparseCholesky {
  public:
   SparseCholesky();
@@ -36,7 +45,7 @@ class SparseCholesky {
   SparseCholesky& operator=(const SparseCholesky&) = delete;
 
   /// Analyzes and factors A (n x n, symmetric; only the lower triangle is read by
-  /// CHOLMOD). Throws SolverError when A is not positive definite.
+  /// CHOLMOD). Throws NotPositiveDefinite when A is not positive definite.
   void factor(const Eigen::SparseMatrix<double>& A);
   /// The same from raw compressed columns of the lower triangle (column j: rows
   /// rows[start[j] .. start[j + 1]), sorted, the diagonal included); nothing is copied.
