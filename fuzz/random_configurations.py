@@ -3,28 +3,38 @@ result finite, every error one of the library's.
 
     PYTHONPATH=build/python /usr/bin/python3 fuzz/random_configurations.py [SEED] [RUNS] [-v]
 
-Two kinds of runs, alternating:
-- one-shot: deform() on a capsule, the cactus, an icosphere with a one-bone skeleton or a
-  capsule with a separate small sphere, with a random method and options and a random
-  constraint set (a few vertices, one, all, all but one, half, a random subset), the
-  other half of it moved by a random rotation and translation;
+Three kinds of runs, in turn:
+- one-shot: deform() on a capsule, the procedural cactus, an icosphere with a one-bone
+  skeleton, a capsule with a separate small sphere, or the paper's cactus with its tree
+  skeleton (when ../shared is beside the checkout), with a random method and options and
+  a random constraint set (a few vertices, one, all, all but one, half, a random subset),
+  the other half of it moved by a random rotation and translation;
 - editor: one Deformer, its constraint set changed now and then, warm-started frames of
-  0-3 iterations with the targets moved at random.
+  0-3 iterations with the targets moved at random;
+- at rest: deform() with a random set of vertices held where they are, whose exact answer
+  is the rest shape for every method and option (the volume at scale 1; the soft weight
+  drawn from 1e-6 to 1e3): the result must be within 1e-6 of the size of it, unless the
+  least-squares form warned that its solve is off.
 On the shape large enough for the two-thread solve, each run is repeated on one thread
 and must give the same result bit for bit (and must not fail where two threads solved).
 The options drawn include the correlation's (spacing factor, rays, joint points), the
 skeleton's weights, the refresh periods and a tolerance. With a volume option, the report
 must meet its target or warn that it does not; the misses are counted by constraint kind
-(every vertex constrained, or nearly, cannot hold it; nor can a free part that follows
-rigidly when the volume scale is not 1). `-v` as a third argument prints each miss and
-each refusal with its options.
+(every vertex constrained, or nearly, cannot hold it, nor can a drag far beyond the
+shape's reach). `-v` as a third argument prints each miss and each refusal with its
+options.
 Prints each failure, the library's refusals by kind, and a final count; exit status 1
 when there was a failure (a crash ends the run with its signal). Session 23: seeds 1-4,
 3,300 runs, all solved, no failure; on the build before (1fc2a25), seed 1 ended in a
 segfault (exit status 139): every vertex constrained with a volume constraint, now
-Volume.EveryVertexConstrainedGivesTheTargetsAndAWarning.
+Volume.EveryVertexConstrainedGivesTheTargetsAndAWarning. Session 44 (the options above,
+the volume check and the at-rest runs added): seeds 12-21 found a free part's volume lost
+under soft constraints (Volume.AFreePartThatFollowsKeepsItsVolumeAndTheWholeMeetsTheTarget)
+and per-bone soft runs thrown far from rest (SoftConstraints.AWeakAnchorAtRestLeavesTheShapeAtRest);
+after the fixes, seeds 17-21, 7,500 runs, no failure.
 """
 import json
+import pathlib
 import random
 import sys
 
@@ -54,6 +64,11 @@ SHAPES = [
     (two_components(32, 64), sk.capsule_skeleton(8)),
 ]
 SPLIT_VERTICES = 2000
+# The paper's cactus with its tree skeleton, when ../shared is beside the checkout.
+_root = pathlib.Path(__file__).resolve().parent.parent
+_cactus = _root.parent / "shared" / "meshes" / "cactus.off"
+if _cactus.exists():
+    SHAPES.append((sk.read_mesh(str(_cactus)).mesh, sk.read_skeleton(str(_root / "data" / "cactus.skeleton.json"))))
 
 
 last_kind = None  # the kind of the last constraint_set(), for the volume check
@@ -169,6 +184,32 @@ def editor(mesh, skeleton):
     return U, o
 
 
+def at_rest(mesh, skeleton):
+    """Every vertex of a random set held at its rest position: the rest shape is the exact
+    answer of every method and option (the volume at scale 1), so the result must be it
+    to round-off, unless the least-squares form warned that it cannot solve that well."""
+    V = np.asarray(mesh.V)
+    chosen = constraint_set(V)
+    o = method_options()
+    if o["method"] == "skeleton-arap":
+        o.update(correlation_options())
+    o["volume_scale"] = 1
+    o["constraint_weight"] = rng.choice([0, 1e-6, 1e-2, 1e3])
+    iterations, anderson = rng.choice([0, 1, 3, 10]), rng.choice([0, 4, 8]) if o["method"] != "lse" else 4
+    r = sk.deform(mesh, sk.parse_constraints(json.dumps({"groups": [{"name": "rest", "select": {"vertices": chosen}}]})),
+                  skeleton if o["method"] == "skeleton-arap" else None, iterations=iterations, anderson=anderson,
+                  steps=rng.choice([1, 1, 4]), **o)
+    U = np.asarray(r.U)
+    off = np.abs(U - V).max() / np.linalg.norm(V.max(0) - V.min(0))
+    # The least-squares form squares the weights' spread; it warns from 1e-4 of the size.
+    squared = o["method"] == "lse" or o.get("global_step") == "least-squares" or o.get("initial_guess") == "lse"
+    warned = any("least-squares form's solve" in w for w in r.report().get("warnings", []))
+    if off > (1e-4 if squared else 1e-6) and not warned:
+        raise AssertionError(f"the rest shape moved by {off:.3g} of its size with {o}, constraints {last_kind} "
+                             f"({len(chosen)} vertices), {iterations} iterations, anderson {anderson}")
+    return U, o
+
+
 def same_on_one_thread(kind, mesh, skeleton, state, U):
     """The run again from the same random state on one thread: the two-part solve and the
     parallel loops must give the same result bit for bit (their work is split, not
@@ -190,7 +231,7 @@ failures = 0
 refused = {}  # the library's errors, by their first words
 for run in range(runs):
     mesh, skeleton = rng.choice(SHAPES)
-    kind = one_shot if run % 2 == 0 else editor
+    kind = (one_shot, editor, at_rest)[run % 3]
     state = rng.getstate()
     try:
         U, o = kind(mesh, skeleton)

@@ -1037,7 +1037,7 @@ PYBIND11_MODULE(skelarap, m) {
         all.insert(all.end(), last.begin(), last.end());
         return all;
       }, "Notes: skeleton edges given but not used, then those of the last set_constraints (the components\n"
-         "without a constraint that follow the nearest part).")
+         "without a constraint that follow the nearest part, a least-squares solve that round-off takes visibly off).")
       .def("solve", [](PyDeformer& d, const py::object& targets, const py::object& U, int iterations, double tolerance, int anderson,
                        const py::object& progress) {
         const Eigen::MatrixX3d T = positions(targets, "targets");

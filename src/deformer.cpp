@@ -709,6 +709,10 @@ void Deformer::Impl::global_step(bool least_squares_form) {
       expand_knots(X);
       phase.solve += seconds_since(solve_start);
     }
+    // (Before the volume step too: its gradients, taken where the translation's round-off
+    // put x₀, lost digits; with a weight of 1e-6, per bone, with uniform weights, the
+    // procedural cactus held at rest came out 0.015 from rest after the initial guess.)
+    if (hold_soft_centroids()) positions_packed = false;
     hold_volume_constraint(least_squares_form, positions_packed);
     hold_soft_centroids();
   }
@@ -738,23 +742,18 @@ void Deformer::Impl::global_step(bool least_squares_form) {
 // matrix, unsquared, stays within 3e-7 there.
 void Deformer::Impl::check_least_squares_accuracy(const Eigen::MatrixX3d& rest_rhs) {
   const int nf = static_cast<int>(free_nodes.size());
-  Eigen::MatrixX3d p(nf, 3), x(nf, 3);
-  for (int k = 0; k < nf; ++k) p.row(k) = rest.row(free_nodes[k]);
+  Eigen::MatrixX3d x(nf, 3);
   least_squares.solve(rest_rhs, x);
-  // Soft constraints: each component moved as the solves move it (hold_soft_centroids).
-  if (!hard() && !soft_group_count.empty()) {
-    soft_group_shift.setZero();
-    for (size_t k = 0; k < constrained.size(); ++k)
-      if (const int group = soft_group_of_constraint[k]; group >= 0)
-        soft_group_shift.row(group) += rest.row(constrained[k]) - x.row(slot[constrained[k]]);
-    for (size_t group = 0; group < soft_group_count.size(); ++group)
-      soft_group_shift.row(static_cast<Eigen::Index>(group)) /= soft_group_count[group];
-    for (int k = 0; k < nf; ++k)
-      if (const int group = soft_group_of_node[static_cast<size_t>(free_nodes[k])]; group >= 0)
-        x.row(k) += soft_group_shift.row(group);
+  Eigen::MatrixX3d Y = rest;  // the solved rows in place, the others at rest
+  for (int k = 0; k < nf; ++k) Y.row(free_nodes[k]) = x.row(k);
+  if (!hard()) {  // each component moved as the solves move it
+    Eigen::MatrixX3d at_rest(static_cast<Eigen::Index>(constrained.size()), 3);
+    for (size_t k = 0; k < constrained.size(); ++k) at_rest.row(static_cast<Eigen::Index>(k)) = rest.row(constrained[k]);
+    centre_soft_groups(Y, &at_rest, 0);
   }
   const double size = (rest.topRows(n).colwise().maxCoeff() - rest.topRows(n).colwise().minCoeff()).norm();
-  const double off = nf > 0 ? (x - p).rowwise().norm().maxCoeff() : 0;
+  double off = 0;
+  for (int k = 0; k < nf; ++k) off = std::max(off, (Y.row(free_nodes[k]) - rest.row(free_nodes[k])).norm());
   constexpr double kVisible = 1e-4;  // of the shape's size
   if (!(off > kVisible * size)) return;
   const auto [lowest, highest] = weight_spread();
@@ -791,21 +790,28 @@ void Deformer::Impl::set_up_soft_centroids() {
   soft_shift_floor = 1e-13 * (rest.colwise().maxCoeff() - rest.colwise().minCoeff()).norm();
 }
 
-void Deformer::Impl::hold_soft_centroids() {
-  if (!soft_targets || soft_group_count.empty()) return;
+bool Deformer::Impl::hold_soft_centroids() {
+  return soft_targets && centre_soft_groups(X, soft_targets, soft_shift_floor);
+}
+
+bool Deformer::Impl::centre_soft_groups(Eigen::MatrixX3d& Y, const Eigen::MatrixX3d* targets, double floor) {
+  if (soft_group_count.empty()) return false;
   soft_group_shift.setZero();
   for (size_t k = 0; k < constrained.size(); ++k)
-    if (const int group = soft_group_of_constraint[k]; group >= 0)
-      soft_group_shift.row(group) += soft_targets->row(static_cast<Eigen::Index>(k)) - X.row(constrained[k]);
+    if (const int group = soft_group_of_constraint[k]; group >= 0) {
+      soft_group_shift.row(group) -= Y.row(constrained[k]);
+      if (targets) soft_group_shift.row(group) += targets->row(static_cast<Eigen::Index>(k));
+    }
   for (size_t group = 0; group < soft_group_count.size(); ++group)
     soft_group_shift.row(static_cast<Eigen::Index>(group)) /= soft_group_count[group];
   // A shift below round-off of the positions changes nothing one could see, and the pass
   // over the nodes costs 0.1 ms at 70k vertices: at W = 1 the shifts stay below it.
-  if (!(soft_group_shift.cwiseAbs().maxCoeff() > soft_shift_floor)) return;
+  if (!(soft_group_shift.cwiseAbs().maxCoeff() > floor)) return false;
   detail::parallel_for_blocks(P, [&](int lo, int hi) {
     for (int i = lo; i < hi; ++i)
-      if (const int group = soft_group_of_node[static_cast<size_t>(i)]; group >= 0) X.row(i) += soft_group_shift.row(group);
+      if (const int group = soft_group_of_node[static_cast<size_t>(i)]; group >= 0) Y.row(i) += soft_group_shift.row(group);
   }, kParallelNodes, 4096);
+  return true;
 }
 
 void Deformer::Impl::solve_dependent() {

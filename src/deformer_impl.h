@@ -271,7 +271,11 @@ struct Deformer::Impl {
   Eigen::MatrixX3d soft_group_shift;
   double soft_shift_floor = 0;  // shifts up to this (1e-13 of the rest shape's size) are skipped
   void set_up_soft_centroids();
-  void hold_soft_centroids();
+  bool hold_soft_centroids();  // X's groups onto the soft targets; whether X moved
+  /// Moves each soft group of Y (positions on `targets`, or a direction whose targets are
+  /// 0 when it is null) so that its constrained nodes' centroid is on their targets'; a
+  /// shift of at most `floor` is skipped. Whether Y moved.
+  bool centre_soft_groups(Eigen::MatrixX3d& Y, const Eigen::MatrixX3d* targets, double floor);
   /// Solves the least-squares system for the rest shape, whose answer is known, and
   /// warns when it comes back visibly off (the normal equations square the weights' spread).
   void check_least_squares_accuracy(const Eigen::MatrixX3d& rest_rhs);

@@ -142,6 +142,13 @@ void Deformer::Impl::solve_direction(const Eigen::MatrixX3d& G, Eigen::MatrixX3d
   if (!hard())
     for (const Passenger& p : passengers)
       for (int v : p.vertices) D.row(v).setZero();
+  // Soft constraints: D's translations are round-off amplified as the positions' are
+  // (hold_soft_centroids), and a volume gradient sums to zero over a component, so the
+  // exact D has its constrained nodes' centroid at 0. Taken at x + μ D far off the frame,
+  // the next gradient lost its digits: with a weight of 1e-6, per bone, the procedural
+  // cactus held at rest came out 9e4 from rest after 5 iterations (with the shift before
+  // the volume step, global_step; test SoftConstraints.AWeakAnchorAtRestLeavesTheShapeAtRest).
+  if (!hard()) centre_soft_groups(D, nullptr, 0);
 }
 
 void Deformer::Impl::hold_volume(bool least_squares_form, bool positions_packed) {

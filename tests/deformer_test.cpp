@@ -252,6 +252,22 @@ TEST(SoftConstraints, AWeakAnchorAtRestLeavesTheShapeAtRest) {
       EXPECT_LT(test::max_distance(U, m.V), 1e-7) << to_string(c.method) << " volume " << static_cast<int>(c.volume)
                                                   << ", w " << w;
     }
+  // Per bone on the branched cactus: its volume step took its gradients where the
+  // translation's round-off had put the shape, in the regions' own frame, and its
+  // directions carried that round-off too; with w = 1e-6 the shape came out 9e4 from rest
+  // (found by fuzz/random_configurations.py's at-rest runs). Both are centred now.
+  const Mesh cactus = make_cactus(6);
+  DeformOptions o = with_method(Method::SkeletonArap);
+  o.constraint_weight = 1e-6;
+  o.volume = VolumeConstraint::PerBone;
+  const SkeletonEdges cactus_edges = correlate_skeleton(cactus, cactus_skeleton());
+  Deformer d(cactus, o, &cactus_edges);
+  d.set_constraints({862, 1038, 1706});
+  Eigen::MatrixX3d U;
+  SolveOptions so;
+  so.iterations = 5;
+  d.solve(rows(cactus.V, {862, 1038, 1706}), U, so);
+  EXPECT_LT(test::max_distance(U, cactus.V), 1e-7);
 }
 
 // The property the correction rests on, with handles that pull: the constrained

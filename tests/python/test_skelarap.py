@@ -336,6 +336,31 @@ class Capsule(TestCase):
         self.assertEqual(differing, [])
 
 
+    def test_a_weak_soft_anchor_at_rest_leaves_the_shape_at_rest(self):
+        # Round-off in the soft system's translations left it up to 1.8 from rest at
+        # w = 1e-6 on this size of capsule (C++: SoftConstraints.*).
+        mesh = sk.make_capsule(segments=32, rings=64)
+        for method in ["lse", "arap", "skeleton-arap"]:
+            d = sk.Deformer(mesh, skeleton=sk.capsule_skeleton() if method == "skeleton-arap" else None,
+                            method=method, constraint_weight=1e-6)
+            d.set_constraints([5])
+            U, _ = d.solve(mesh.V[[5]], iterations=3)
+            self.assertLess(np.abs(U - mesh.V).max(), 1e-7, method)
+
+    def test_an_inaccurate_least_squares_solve_is_in_the_warnings(self):
+        mesh = sk.make_capsule(segments=12, rings=20)
+        d = sk.Deformer(mesh, skeleton=sk.capsule_skeleton(), method="skeleton-arap", global_step="least-squares",
+                        skeleton_weight=1e5)
+        d.set_constraints([5])
+        self.assertTrue(any("the least-squares form's solve is off by up to" in w for w in d.warnings), d.warnings)
+        r = sk.deform(mesh, sk.ResolvedConstraints([5], mesh.V[[5]]), sk.capsule_skeleton(), method="skeleton-arap",
+                      global_step="least-squares", skeleton_weight=1e5, iterations=2)
+        self.assertTrue(any("the least-squares form's solve" in w for w in r.report()["warnings"]))
+        d = sk.Deformer(mesh, skeleton=sk.capsule_skeleton(), method="skeleton-arap", global_step="least-squares")
+        d.set_constraints([5])
+        self.assertEqual(d.warnings, [])  # at the default skeleton weight the check passes
+
+
 class OneDeformerOnTwoThreads(unittest.TestCase):
     def test_concurrent_solves_take_turns(self):
         # Solves on one Deformer used to race in its work space; now they take its lock.
