@@ -11,10 +11,11 @@ Three kinds of runs, in turn:
   the other half of it moved by a random rotation and translation;
 - editor: one Deformer, its constraint set changed now and then, warm-started frames of
   0-3 iterations with the targets moved at random;
-- at rest: deform() with a random set of vertices held where they are, whose exact answer
-  is the rest shape for every method and option (the volume at scale 1; the soft weight
-  drawn from 1e-6 to 1e3): the result must be within 1e-6 of the size of it, unless the
-  least-squares form warned that its solve is off.
+- at rest: deform() with a random set of vertices held where they are, or all moved by
+  one translation of up to 100 sizes, whose exact answer is the rest shape so moved for
+  every method and option (the volume at scale 1; the soft weight drawn from 1e-6 to 1e3):
+  the result must be within 1e-6 of the size of it (1e-4 for the least-squares form, which
+  squares the weights' spread), unless that form warned that its solve is off.
 On the shape large enough for the two-thread solve, each run is repeated on one thread
 and must give the same result bit for bit (and must not fail where two threads solved).
 The options drawn include the correlation's (spacing factor, rays, joint points), the
@@ -196,17 +197,29 @@ def at_rest(mesh, skeleton):
     o["volume_scale"] = 1
     o["constraint_weight"] = rng.choice([0, 1e-6, 1e-2, 1e3])
     iterations, anderson = rng.choice([0, 1, 3, 10]), rng.choice([0, 4, 8]) if o["method"] != "lse" else 4
-    r = sk.deform(mesh, sk.parse_constraints(json.dumps({"groups": [{"name": "rest", "select": {"vertices": chosen}}]})),
+    size = np.linalg.norm(V.max(0) - V.min(0))
+    # Half the runs move every held vertex by one translation, up to 100 sizes: the
+    # translated rest shape is then the exact answer (translations are in every method's
+    # null space).
+    shift = np.array([rng.uniform(-100, 100) * size for _ in range(3)]) if rng.random() < 0.5 else np.zeros(3)
+    group = {"name": "rest", "select": {"vertices": chosen}}
+    if shift.any():
+        group["translate"] = shift.tolist()
+    # (In steps, a translation is not exact: each step's iterations start from the last
+    # step's shape with the handles far ahead of it, and ARAP is not convex.)
+    steps = 1 if shift.any() else rng.choice([1, 1, 4])
+    r = sk.deform(mesh, sk.parse_constraints(json.dumps({"groups": [group]})),
                   skeleton if o["method"] == "skeleton-arap" else None, iterations=iterations, anderson=anderson,
-                  steps=rng.choice([1, 1, 4]), **o)
+                  steps=steps, **o)
     U = np.asarray(r.U)
-    off = np.abs(U - V).max() / np.linalg.norm(V.max(0) - V.min(0))
+    off = np.abs(U - (V + shift)).max() / size
     # The least-squares form squares the weights' spread; it warns from 1e-4 of the size.
     squared = o["method"] == "lse" or o.get("global_step") == "least-squares" or o.get("initial_guess") == "lse"
     warned = any("least-squares form's solve" in w for w in r.report().get("warnings", []))
     if off > (1e-4 if squared else 1e-6) and not warned:
         raise AssertionError(f"the rest shape moved by {off:.3g} of its size with {o}, constraints {last_kind} "
-                             f"({len(chosen)} vertices), {iterations} iterations, anderson {anderson}")
+                             f"({len(chosen)} vertices, translated by {shift.tolist()}), {iterations} iterations, "
+                             f"anderson {anderson}, {steps} steps")
     return U, o
 
 

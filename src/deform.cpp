@@ -118,12 +118,16 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
   result.setup_seconds = std::chrono::duration<double>(Clock::now() - start).count();
   result.steps = steps.count;
   // Step k solves for k / count of the motions (the whole: the targets themselves),
-  // warm-started from step k − 1.
+  // warm-started from step k − 1. Without iterations a warm start returns the shape it
+  // is given, so each step is then the initial guess of its own targets: warm-started,
+  // the shape stayed at the first step's while the hard-constrained vertices went on to
+  // the targets (-n 0 --steps 4 tore the capsule bend: edge error 1.98, 64 folded edges;
+  // test RobustCli.StepsWithoutIterationsGiveTheInitialGuessOfTheTargets).
   SolveReport summed;
   double iteration_seconds = 0;  // the steps' iterations alone, as seconds_per_iteration counts them
   SolveOptions step_options = solve_options;
   for (int k = 1; k <= steps.count; ++k) {
-    step_options.warm_start = solve_options.warm_start || k > 1;
+    step_options.warm_start = solve_options.warm_start || (k > 1 && solve_options.iterations > 0);
     result.solve = deformer.solve(targets_part_way(constraints, mesh.V, double(k) / steps.count), result.U, step_options);
     summed.iterations += result.solve.iterations;
     summed.rejected_steps += result.solve.rejected_steps;

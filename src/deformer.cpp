@@ -943,6 +943,7 @@ Deformer::Deformer(const Mesh& rest, const DeformOptions& options, const Skeleto
   // (VolumeRegions::frame), and the constraint sums them in this frame.
   impl_->frame = options.volume == VolumeConstraint::PerBone ? detail::box_centred_frame(local.V, local.F)
                                                              : volume_frame(local.V, local.F);
+  impl_->rest_frame_origin = impl_->frame.origin;
   impl_->classical.set_packed_frame(impl_->frame.origin.data(), impl_->frame.scale);
   impl_->build_graph(local, skeleton ? &local_skeleton : nullptr);
   if (options.volume != VolumeConstraint::Off) {  // (a pass over the faces the other methods do not need)
@@ -1001,6 +1002,29 @@ void Deformer::set_constraints(const std::vector<int>& vertices) {
     throw;
   }
   d.constraints_failed = false;
+}
+
+// The volume sums take the positions about the frame's origin, and their terms grow as
+// |x|³ there while the volume stays: a shape moved far from the rest frame loses digits.
+// Per bone, the procedural cactus translated 100 times its size, the rest shape the
+// exact answer, came out a tenth of its size off (fuzz/random_configurations.py's at-rest
+// runs; test Volume.AShapeMovedFarFromItsRestFrameKeepsItsVolumesDigits). The volumes do
+// not depend on the origin, so it follows the constrained vertices' mean motion, in whole
+// units of the frame (the power of two of its scale), so that a drag within the shape's
+// reach leaves it at rest, and the results as they were, to the bit.
+void Deformer::Impl::follow_volume_frame(const Eigen::MatrixX3d& targets) {
+  if (constrained.empty()) return;
+  Eigen::RowVector3d motion = Eigen::RowVector3d::Zero();
+  for (size_t k = 0; k < constrained.size(); ++k)
+    motion += targets.row(static_cast<Eigen::Index>(k)) - rest.row(constrained[k]);
+  motion /= static_cast<double>(constrained.size());
+  const double unit = 1 / frame.scale;  // exact: a power of two
+  Eigen::RowVector3d origin = rest_frame_origin;
+  for (int c = 0; c < 3; ++c) origin[c] += unit * std::round(motion[c] / unit);
+  if (!origin.allFinite() || origin == frame.origin) return;
+  frame.origin = origin;
+  classical.set_packed_frame(frame.origin.data(), frame.scale);
+  if (options.volume == VolumeConstraint::PerBone) region_cubics.set_frame_origin(frame.origin);
 }
 
 // set_constraints() finds the free components before it factors, so every part of the
@@ -1227,6 +1251,7 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
       d.all_targets.row(static_cast<Eigen::Index>(k)) = d.rest.row(d.constrained[k]);
   }
   const Eigen::MatrixX3d& targets = d.passengers.empty() ? d.local_targets : d.all_targets;
+  if (d.options.volume != VolumeConstraint::Off) d.follow_volume_frame(targets);
   // The energies of this solve have the soft constraints' term (null again on return).
   struct SoftTargets {
     const Eigen::MatrixX3d*& pointer;

@@ -287,6 +287,8 @@ struct Deformer::Impl {
   // is of the same polynomial: the volumes, gradients and directions below are the
   // frame's, μ too, and a step μ D moves X by μ D / frame.scale.
   VolumeFrame frame;
+  Eigen::RowVector3d rest_frame_origin = Eigen::RowVector3d::Zero();  // frame's origin at set-up
+  void follow_volume_frame(const Eigen::MatrixX3d& targets);
   Eigen::MatrixX3i F;                  // surface triangles
   double target_volume = 0;
   Eigen::MatrixX3d gradient_F, direction_F;  // ∇vol on the free rows, D = A⁻¹ ∇vol

@@ -1549,6 +1549,27 @@ TEST(RobustCli, StepsWriteEveryFrameOrNone) {
   EXPECT_THAT(lse.output, HasSubstr("warning: --steps 2 with -m lse"));
 }
 
+// Without iterations a warm start returns the shape it is given, so each step of
+// --steps was the first step's initial guess with only the hard-constrained vertices
+// moved on to the targets: -n 0 --steps 4 tore the capsule bend (edge error 1.98, 64
+// folded edges; found by fuzz/random_configurations.py's at-rest runs). Each step is now
+// the initial guess of its own targets, so the result is that of one step, and a warning
+// says the steps change nothing.
+TEST(RobustCli, StepsWithoutIterationsGiveTheInitialGuessOfTheTargets) {
+  REQUIRE_CLI();
+  const CliInputs in;
+  for (const std::string& method : std::vector<std::string>{"arap", "skeleton-arap -s " + quote(in.skeleton)}) {
+    const CliRun one = cli(in.deform("-m " + method + " -n 0 -o " + quote(in.dir / "one.obj")));
+    const CliRun four = cli(in.deform("-m " + method + " -n 0 --steps 4 -o " + quote(in.dir / "four.obj")));
+    ASSERT_EQ(one.status, 0) << one.output;
+    ASSERT_EQ(four.status, 0) << four.output;
+    EXPECT_EQ(read_bytes(in.dir / "four.obj"), read_bytes(in.dir / "one.obj")) << method;
+    EXPECT_THAT(four.output, HasSubstr("warning: --steps 4 with -n 0: no iteration carries a step's shape")) << method;
+    EXPECT_THAT(four.output, HasSubstr("\"folded_edges\": 0,")) << method;
+    EXPECT_THAT(one.output, ::testing::Not(HasSubstr("--steps"))) << method;
+  }
+}
+
 TEST(RobustCli, AnOutputOntoAnInputOrAnotherOutputIsRefused) {
   // These used to succeed: the report replaced the constraints file, the skeleton edges
   // (OBJ text) replaced the input .off mesh, and -o and --report wrote one file twice.

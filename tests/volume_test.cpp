@@ -113,6 +113,33 @@ TEST(Volume, AFreePartThatFollowsKeepsItsVolumeAndTheWholeMeetsTheTarget) {
     }
 }
 
+// The volume sums take the positions about the frame's origin, fixed at the rest
+// shape, and their terms grow as |x|³ there: the capsule moved 1e4 times its size (every
+// constrained vertex by one translation, the moved rest shape the exact answer) came out
+// with its volume 0.2% off the target, and 1e6 times its size blew the solve up (edge
+// error 15, volume 2,000 times off). The frame now follows the constrained vertices'
+// mean motion in whole units of it; per bone too.
+TEST(Volume, AShapeMovedFarFromItsRestFrameKeepsItsVolumesDigits) {
+  const Mesh m = make_capsule(1, 8, 16, 24);
+  const double size = bounding_box_diagonal(m.V);
+  const Skeleton skeleton = capsule_skeleton(8);
+  ResolvedConstraints c = test::capsule_bend(m);
+  for (double far : {1e2, 1e4, 1e6})
+    for (VolumeConstraint v : {VolumeConstraint::Global, VolumeConstraint::PerBone}) {
+      const Eigen::RowVector3d shift = far * size * Eigen::RowVector3d(0.7, -0.3, 0.5);
+      for (Eigen::Index k = 0; k < c.targets.rows(); ++k) c.targets.row(k) = m.V.row(c.vertices[static_cast<size_t>(k)]) + shift;
+      DeformOptions o = volume_options(v == VolumeConstraint::Global ? Method::Arap : Method::SkeletonArap);
+      o.volume = v;
+      const DeformResult r = deform(m, c, o, {}, &skeleton);
+      const std::string what = to_string(v) + " at " + std::to_string(far) + " sizes";
+      // (1e6 sizes out, the coordinates themselves keep about 1e-10 of the shape's size,
+      // and the report measures the volume from them.)
+      EXPECT_LT(r.volume_target_error, far < 1e5 ? 1e-10 : 1e-8) << what;
+      EXPECT_LT(test::max_distance(r.U, m.V.rowwise() + shift), 1e-6 * far * size) << what;  // the digits |x| leaves
+      EXPECT_LT(test::max_distance(r.U, m.V.rowwise() + shift), 1e-3 * size) << what;
+    }
+}
+
 TEST(Volume, KeepsMoreVolumeThanPlainArapOnTheBend) {
   const Mesh m = make_capsule(1, 8, 16, 24);
   const auto c = test::capsule_bend(m);

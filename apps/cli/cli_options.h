@@ -138,6 +138,7 @@ struct DeformationsRun {
   int steps = 1;                            ///< --steps
   std::string skeleton;                     ///< -s as given
   bool skeleton_drawn = false;              ///< render's --skeleton-edges of the rest shape (it uses -s)
+  int iterations = SolveOptions{}.iterations;  ///< -n
 };
 
 /// The warnings of `deform` and `render` for the options given on `command` that the run
@@ -179,6 +180,10 @@ inline void warn_unused_options(const CLI::App* command, const DeformationsRun& 
     if (run.steps > 1)
       std::cerr << "warning: --steps " << run.steps << " with -m lse: the method is linear, so every step gives what one would "
                    "(the result is the same; deform's --frames still show the motion's steps)\n";
+  } else if (run.steps > 1 && run.iterations == 0) {
+    std::cerr << "warning: --steps " << run.steps << " with -n 0: no iteration carries a step's shape to the next, so each "
+                 "step is the initial guess of its targets and the result that of one step (deform's --frames still show "
+                 "the motion's steps)\n";
   }
 }
 

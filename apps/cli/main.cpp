@@ -246,7 +246,7 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
     return files;
   };
   check_run_files(inputs, outputs(MeshFile{}));  // the companions that the names decide (a .gltf's .bin)
-  warn_unused_options(args.command, {{options}, stepping.steps, args.skeleton_path});
+  warn_unused_options(args.command, {{options}, stepping.steps, args.skeleton_path, false, args.iterations});
   Progress progress(progress_forced);
   progress.begin("reading " + mesh_path);  // shown with --progress only: the size is not known yet
   const MeshFile file = read_mesh(mesh_path);

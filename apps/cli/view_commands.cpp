@@ -89,7 +89,8 @@ void add_view_commands(CLI::App& app) {
       render->skeleton_options = render_correlation->options();
       // The options its deformations leave unused are warned about as deform warns, before the work.
       const skelarap::viewer::RenderPlan plan = skelarap::viewer::plan_render(*render);
-      skelarap::cli::warn_unused_options(r, {plan.deformations, render->steps, render->skeleton, plan.skeleton_drawn});
+      skelarap::cli::warn_unused_options(r, {plan.deformations, render->steps, render->skeleton, plan.skeleton_drawn,
+                                              render->iterations});
       if (!render->panels.empty()) {  // (render's own: the panels replace -m and --skeleton-edges)
         skelarap::cli::warn_unused(skelarap::cli::given_flags(r, {"--skeleton-edges"}),
                                    "--panels says what is drawn (a skeleton-edges panel draws them)");

@@ -66,6 +66,9 @@ class RegionCubics {
   int count() const { return regions_; }
   /// Whether evaluate() passes over the regions' rows (many regions) instead of using the cubics.
   bool direct() const { return direct_; }
+  /// Moves the frame's origin (the caller's, between solves: the sums depend on no
+  /// position kept from before; directions are not in the frame).
+  void set_frame_origin(const Eigen::RowVector3d& origin) { frame_.origin = origin; }
 
   /// Every region's volume gradient at Y (its first n rows), for gradient().
   void gradients(const Eigen::MatrixX3d& Y);
