@@ -140,11 +140,18 @@ Eigen::VectorXd region_volumes(const VolumeRegions& regions, const Eigen::Matrix
     detail::require_index(e.u, V.rows(), "region_volumes", "a fan edge has the vertex");
     detail::require_index(e.v, V.rows(), "region_volumes", "a fan edge has the vertex");
   }
-  const auto at = [&](int v) -> Eigen::Vector3d { return ((V.row(v) - frame.origin) * frame.scale).transpose(); };
+  // About the vertices' mean, which moves with the shape: a region left open where three
+  // meet has a volume that depends on the point it is summed about (RegionCubics, which
+  // sums them so too, says why).
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (Eigen::Index v = 0; v < V.rows(); ++v) mean += ((V.row(v) - frame.origin) * frame.scale).transpose();
+  if (V.rows() > 0) mean /= static_cast<double>(V.rows());
+  const auto at = [&](int v) -> Eigen::Vector3d { return ((V.row(v) - frame.origin) * frame.scale).transpose() - mean; };
   Eigen::VectorXd vol = Eigen::VectorXd::Zero(regions.count);
   for (Eigen::Index f = 0; f < F.rows(); ++f) vol[regions.face_region[f]] += triple(at(F(f, 0)), at(F(f, 1)), at(F(f, 2)));
   std::vector<Eigen::Vector3d> apex(static_cast<size_t>(regions.loop_count()));  // once per loop, not per fan edge
-  for (int l = 0; l < regions.loop_count(); ++l) apex[l] = (loop_mean(regions, V, l) - frame.origin.transpose()) * frame.scale;
+  for (int l = 0; l < regions.loop_count(); ++l)
+    apex[l] = (loop_mean(regions, V, l) - frame.origin.transpose()) * frame.scale - mean;
   for (const auto& e : regions.fan_edges) vol[e.region] += triple(at(e.v), at(e.u), apex[e.loop]);
   return vol / 6;
 }

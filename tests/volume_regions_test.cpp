@@ -268,14 +268,42 @@ TEST(VolumeRegions, FarFromTheOriginTheRegionsAndTheirConstraintAreTheSame) {
   EXPECT_TRUE(r.warnings.empty()) << r.warnings.front();
 }
 
+// Where three regions meet (the cactus's branches) the fans of two cut paths end on
+// different apexes and leave a region's surface open, so its "volume" depends on the
+// point it is summed about. About the rest box's centre, fixed in space, a rigid motion
+// of the whole shape changed the regions' volumes, and per bone then bent a shape that
+// should only have moved: the paper's cactus turned 90° with its handles came out with
+// an edge error of 0.07 after 1,000 iterations (without the option: 7e-13). They are
+// summed about the vertices' mean now, which moves with the shape.
+TEST(VolumeRegions, ARigidMotionKeepsTheVolumesOfRegionsOpenAtABranch) {
+  const Mesh cactus = make_cactus(6);
+  const SkeletonEdges edges = correlate_skeleton(cactus, cactus_skeleton());
+  const VolumeRegions regions = bone_volume_regions(cactus, edges);
+  const Eigen::Matrix3d R = Eigen::AngleAxisd(1.3, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
+  const Eigen::MatrixX3d moved = (cactus.V * R.transpose()).rowwise() + Eigen::RowVector3d(3, -1, 2);
+  const Eigen::VectorXd rest = region_volumes(regions, cactus.V, cactus.F), after = region_volumes(regions, moved, cactus.F);
+  ASSERT_EQ(rest.size(), after.size());
+  EXPECT_LT((after - rest).cwiseAbs().maxCoeff(), 1e-12 * rest.cwiseAbs().maxCoeff());
+  EXPECT_NEAR(rest.sum(), signed_volume(cactus.V, cactus.F), 1e-12 * rest.sum());  // the regions still add up
+  // And the deformation: every constrained vertex moved by that motion gives the moved shape.
+  std::vector<int> ends;
+  const double lo = cactus.V.col(2).minCoeff(), hi = cactus.V.col(2).maxCoeff();
+  for (int v = 0; v < cactus.vertex_count(); ++v)
+    if (cactus.V(v, 2) < lo + 0.1 * (hi - lo) || cactus.V(v, 2) > hi - 0.1 * (hi - lo)) ends.push_back(v);
+  test::RigidMotionCase c{ends, Eigen::MatrixX3d(static_cast<Eigen::Index>(ends.size()), 3), moved};
+  for (size_t k = 0; k < ends.size(); ++k) c.targets.row(static_cast<Eigen::Index>(k)) = moved.row(ends[k]);
+  Deformer d(cactus, skeleton_volume_options(VolumeConstraint::PerBone), &edges);
+  EXPECT_LT(test::max_distance(test::solve_to_convergence(d, c), moved), 1e-6 * bounding_box_diagonal(cactus.V));
+}
+
 TEST(VolumeRegions, RegionWithoutPositiveRestVolumeIsWarnedAbout) {
   // Near a branch a cut loop can end where three regions meet: the region it closes is
   // then not quite closed, and its volume depends on the point it is summed about, the
-  // rest mesh's centre (VolumeRegions::frame). About it every region of the 5k cactus
-  // encloses a positive volume; about the origin, where the sums were taken before, an
-  // arm's base closed to a negative one (−1.2% of the whole). A speck of a second
-  // component at the far corner puts the centre near the origin again: that region is
-  // held as computed, and the result says so.
+  // vertices' mean (RegionCubics). About it every region of the 5k cactus encloses a
+  // positive volume; about the origin, where the sums were taken before, an arm's base
+  // closed to a negative one (−1.2% of the whole). A second component of 2,562 vertices
+  // beyond the far corner puts the mean near the origin again: that region is held as
+  // computed, and the result says so.
   SKELARAP_SHARED_MESH(cactus, "meshes/cactus_5k.obj");
   const std::filesystem::path data = std::filesystem::path(SKELARAP_SOURCE_DIR) / "data";
   const Skeleton skeleton = read_skeleton(data / "cactus_5k.skeleton.json");
@@ -291,14 +319,16 @@ TEST(VolumeRegions, RegionWithoutPositiveRestVolumeIsWarnedAbout) {
   EXPECT_GT(region_volumes(centred.volume_regions, cactus.V, cactus.F).minCoeff(), 0);
   EXPECT_EQ(region_warnings(centred), 0);
 
-  const Mesh speck = make_icosphere(0.01, 1);
+  const Mesh speck = make_icosphere(0.01, 4);
+  const Eigen::RowVector3d far = -static_cast<double>(cactus.V.rows()) / static_cast<double>(speck.V.rows()) *
+                                 cactus.V.colwise().mean();  // the mean of both at the origin
   Mesh mesh = cactus;
   mesh.V.conservativeResize(cactus.V.rows() + speck.V.rows(), 3);
-  mesh.V.bottomRows(speck.V.rows()) = speck.V.rowwise() + Eigen::RowVector3d(-0.75, -0.89, -0.56);
+  mesh.V.bottomRows(speck.V.rows()) = speck.V.rowwise() + far;
   mesh.F.conservativeResize(cactus.F.rows() + speck.F.rows(), 3);
   mesh.F.bottomRows(speck.F.rows()) = speck.F.array() + cactus.vertex_count();
   const DeformResult r = deform(mesh, c, o, so, &skeleton);
-  EXPECT_LT(r.volume_regions.frame.origin.norm(), 0.01);
+  EXPECT_LT(mesh.V.colwise().mean().norm(), 1e-3);
   const Eigen::VectorXd rest = region_volumes(r.volume_regions, mesh.V, mesh.F);
   int non_positive = 0;
   for (Eigen::Index k = 0; k < rest.size(); ++k) non_positive += !(rest[k] > 0);

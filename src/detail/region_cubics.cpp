@@ -17,6 +17,7 @@ constexpr int kParallelRows = 1024;  // fewer rows run serially
 constexpr int kSerialFaces = 8192;   // fewer faces (and fans) run serially
 
 Eigen::Map<const Eigen::Vector3d> vec(const Row4& r) { return Eigen::Map<const Eigen::Vector3d>(r.v); }
+constexpr int kMeanBlock = 4096;  // rows per block of the means' sums (any thread count: one result)
 }  // namespace
 
 void RegionCubics::set_up(const VolumeRegions& regions, const Eigen::MatrixX3i& F, int vertices, int apex_row,
@@ -101,8 +102,11 @@ void RegionCubics::set_up(const VolumeRegions& regions, const Eigen::MatrixX3i& 
   dot_sums_.assign(dot_items_.size() * kMaxGatheredDots, 0);
   fields_.assign(support_.size() * static_cast<size_t>(pairs_), Row4{});
   positions_.assign(static_cast<size_t>(rows_), Row4{});
+  centred_.assign(static_cast<size_t>(rows_), Row4{});
   trial_.assign(direct_ ? static_cast<size_t>(rows_) : 0, Row4{});
   gradient_rows_.assign(static_cast<size_t>(rows_), Row4{});
+  still_.assign(static_cast<size_t>(n_), 0);
+  mean_partial_.resize(static_cast<size_t>(n_ / kMeanBlock + 1));
   // One block per kind for all directions, on huge pages: with many bones they are the
   // largest buffers (44 directions on the 43k-vertex armadillo: 61 MB in double
   // precision, 30 MB as the direct mode's floats; 15,000 page faults of ~10 µs as
@@ -127,13 +131,30 @@ void RegionCubics::set_up(const VolumeRegions& regions, const Eigen::MatrixX3i& 
   cubic_terms_.assign(static_cast<size_t>(B) * B * pairs_, 0);
 }
 
-void RegionCubics::pack_positions(const Eigen::MatrixX3d& X, Row4* rows) const {
+Eigen::Vector3d RegionCubics::centre_rows(Row4* rows) {
+  const std::array<double, 3> sum = parallel_block_sum<3>(n_, kMeanBlock, mean_partial_, [&](int lo, int hi) {
+    std::array<double, 3> s{0, 0, 0};
+    for (int i = lo; i < hi; ++i)
+      for (int c = 0; c < 3; ++c) s[c] += rows[i].v[c];
+    return s;
+  });
+  const Eigen::Vector3d mean = n_ > 0 ? Eigen::Vector3d(Eigen::Vector3d(sum[0], sum[1], sum[2]) / n_) : Eigen::Vector3d::Zero();
+  parallel_for_blocks(n_, [&](int lo, int hi) {
+    for (int i = lo; i < hi; ++i)
+      for (int c = 0; c < 3; ++c) rows[i].v[c] -= mean[c];
+  }, kParallelRows, 4096);
+  return mean;
+}
+
+void RegionCubics::pack_positions(const Eigen::MatrixX3d& X, Row4* rows, Eigen::Vector3d& mean) {
   parallel_for_blocks(n_, [&](int lo, int hi) { pack_rows(X, lo, hi, frame_, rows); }, kParallelRows, 1024);
+  mean = centre_rows(rows);
   set_apexes(rows);
 }
 
-void RegionCubics::pack_direction(const Eigen::MatrixX3d& D, bool rotated, Row4* rows) const {
+void RegionCubics::pack_direction(const Eigen::MatrixX3d& D, bool rotated, Row4* rows) {
   parallel_for_blocks(n_, [&](int lo, int hi) { pack_rows(D, lo, hi, rotated, rows); }, kParallelRows, 1024);
+  centre_rows(rows);
   set_apexes(rows);
 }
 
@@ -148,7 +169,8 @@ void RegionCubics::set_apexes(Row4* rows) const {
 }
 
 void RegionCubics::gradients(const Eigen::MatrixX3d& Y) {
-  pack_positions(Y, gradient_rows_.data());
+  Eigen::Vector3d unused;
+  pack_positions(Y, gradient_rows_.data(), unused);
   const Row4* y = gradient_rows_.data();
   const int zero = 0;
   parallel_for_blocks(static_cast<int>(support_.size()), [&](int lo, int hi) {
@@ -170,6 +192,11 @@ void RegionCubics::gradient(int r, Eigen::MatrixX3d& g) const {
     const int l = row - apex_row_, size = loop_begin_[l + 1] - loop_begin_[l];
     for (int k = loop_begin_[l]; k < loop_begin_[l + 1]; ++k) g.row(loop_vertex_[k]) += q / size;
   }
+  // The reference point, the vertices' mean, moves with every vertex: the projection.
+  if (n_ > 0) {
+    const Eigen::RowVector3d mean = g.topRows(n_).colwise().sum() / n_;
+    g.topRows(n_).rowwise() -= mean;
+  }
 }
 
 void RegionCubics::set_directions(const std::vector<Eigen::MatrixX3d>& D) {
@@ -177,18 +204,27 @@ void RegionCubics::set_directions(const std::vector<Eigen::MatrixX3d>& D) {
   if (direct_) {
     // Interleaved, in single precision, each direction over its power-of-two scale; an
     // apex row is the mean of its loop's rows (only the slopes read it: evaluate() takes
-    // the apexes of y from y's own loop rows).
+    // the apexes of y from y's own loop rows). The combination is centred once formed
+    // (combine), so the directions are not; the slopes then leave out the reference
+    // point's motion, which only a region open at a branch feels, and which only slows
+    // Newton a little: the volumes it meets are the combination's own.
     for (int k = 0; k < B; ++k) {
       const double largest = D[k].topRows(n_).cwiseAbs().maxCoeff();
       direction_scale_[k] = largest > 0 && std::isfinite(largest) ? std::ldexp(1.0, std::ilogb(largest) + 1) : 1.0;
     }
     parallel_for_blocks(n_, [&](int lo, int hi) {
-      for (int i = lo; i < hi; ++i)
+      for (int i = lo; i < hi; ++i) {
+        bool still = true;
         for (int k = 0; k < B; ++k) {
           Row4f& to = interleaved_[static_cast<size_t>(i) * B + k];
-          for (int c = 0; c < 3; ++c) to.v[c] = static_cast<float>(D[k](i, c) / direction_scale_[k]);
+          for (int c = 0; c < 3; ++c) {
+            to.v[c] = static_cast<float>(D[k](i, c) / direction_scale_[k]);
+            still = still && D[k](i, c) == 0;
+          }
           to.v[3] = 0;
         }
+        still_[static_cast<size_t>(i)] = still;
+      }
     }, kParallelRows, 256);
     for (size_t l = 0; l + 1 < loop_begin_.size(); ++l)
       for (int k = 0; k < B; ++k) {
@@ -237,11 +273,12 @@ void RegionCubics::set_directions(const std::vector<Eigen::MatrixX3d>& D) {
 }
 
 void RegionCubics::set_positions(const Eigen::MatrixX3d& X, bool packed) {
-  if (packed) {
-    set_apexes(positions_.data());
-  } else {
-    pack_positions(X, positions_.data());
-  }
+  // positions_ stays in the frame (the solve writes its rows there, and the rows it does
+  // not write, the constrained vertices', must stay as they were); the sums read centred_.
+  if (!packed) parallel_for_blocks(n_, [&](int lo, int hi) { pack_rows(X, lo, hi, frame_, positions_.data()); }, kParallelRows, 1024);
+  std::copy(positions_.begin(), positions_.begin() + n_, centred_.begin());
+  position_mean_ = centre_rows(centred_.data());
+  set_apexes(centred_.data());
   if (direct_) {
     trial_mu_.setConstant(std::numeric_limits<double>::quiet_NaN());  // trial_ is of the old positions
     return;  // evaluate() works from the positions
@@ -257,11 +294,11 @@ void RegionCubics::set_positions(const Eigen::MatrixX3d& X, bool packed) {
     for (int i = i0; i < i1; ++i) {
       if (i < face_items) {
         const Item& it = face_items_[i];
-        face_volume_terms_multi(f0_.data(), f1_.data(), f2_.data(), it.lo, it.hi, positions_.data(),
+        face_volume_terms_multi(f0_.data(), f1_.data(), f2_.data(), it.lo, it.hi, centred_.data(),
                                 rotated_pointers_.data() + it.first, it.count, &face_sums_[static_cast<size_t>(i) * stride]);
       } else {
         const Item& it = dot_items_[i - face_items];
-        gathered_row_dots(positions_.data(), support_.data(), fields_.data() + it.first, pairs_, it.count, it.lo, it.hi,
+        gathered_row_dots(centred_.data(), support_.data(), fields_.data() + it.first, pairs_, it.count, it.lo, it.hi,
                           &dot_sums_[static_cast<size_t>(i - face_items) * kMaxGatheredDots]);
       }
     }
@@ -349,8 +386,12 @@ void RegionCubics::combine(const Eigen::VectorXd& mu) {
   // them), so that the fans close on the rows the caller gets.
   scaled_mu_ = mu.cwiseProduct(direction_scale_);
   parallel_for_blocks(n_, [&](int lo, int hi) {
-    combine_rows(positions_.data(), interleaved_.data(), scaled_mu_.data(), regions_, lo, hi, trial_.data());
+    combine_rows(centred_.data(), interleaved_.data(), scaled_mu_.data(), regions_, lo, hi, trial_.data());
   }, kParallelRows, 1024);
+  // About the combination's own mean: the directions are held as floats, so the mean of
+  // a combination of them is not the combination of their means (taken so, a region open
+  // at a branch came out 1e-9 off, the gap's volume about a point 1e-7 of a step away).
+  trial_mean_ = centre_rows(trial_.data());
   set_apexes(trial_.data());
   trial_mu_ = mu;
 }
@@ -359,13 +400,15 @@ void RegionCubics::combined_positions(const Eigen::VectorXd& mu, Eigen::MatrixX3
   if (!direct_) return;
   combine(mu);
   const double length = 1 / frame_.scale;  // exact: a power of two
-  // A coordinate the combination left where it was (a constrained vertex: its directions
-  // are zero) keeps X's own value: taken out of the frame it could come back an ulp off
-  // (x − c rounds where c is far from x), and a hard constraint is met exactly.
+  // The means taken out of the rows: the positions' and the combination's.
+  const Eigen::Vector3d mean = position_mean_ + trial_mean_;
+  // A vertex that no direction moves (a constrained vertex) keeps X's own value: taken
+  // out of the frame it could come back an ulp off (x − c rounds where c is far from x),
+  // and a hard constraint is met exactly.
   parallel_for_blocks(n_, [&](int lo, int hi) {
     for (int i = lo; i < hi; ++i)
-      for (int c = 0; c < 3; ++c)
-        if (trial_[i].v[c] != positions_[i].v[c]) X(i, c) = trial_[i].v[c] * length + frame_.origin[c];
+      if (!still_[static_cast<size_t>(i)])
+        for (int c = 0; c < 3; ++c) X(i, c) = (trial_[i].v[c] + mean[c]) * length + frame_.origin[c];
   }, kParallelRows, 4096);
 }
 

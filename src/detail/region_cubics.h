@@ -33,6 +33,16 @@
 /// A region's closing fans are faces too: each cut loop's centroid is one extra row,
 /// its "apex" (the mean of the loop's rows), so every sum treats the fans and the mesh
 /// faces alike.
+///
+/// Where three regions meet (a branch), the fans of two cut paths end on different
+/// apexes and leave a region's surface open there, so its "volume" depends on the point
+/// it is summed about. Every region is summed about the vertices' mean, which moves with
+/// the shape: a rigid motion keeps every region's volume, and the regions still add up
+/// to the whole (an open surface's volume about o is its volume about 0 less ⅓ o·A, A its
+/// vector area, and the regions' A sum to 0). So the positions are packed less their
+/// mean, the directions less theirs (the direct mode's combinations less their own), and
+/// the gradients are projected (less their mean).
+/// About the rest box's centre instead, a rigid turn of the cactus by 90° was not kept.
 
 #include <skelarap/volume_regions.h>
 
@@ -99,8 +109,8 @@ class RegionCubics {
  private:
   // Packed rows [0, n): the first n rows of the positions X (in the frame) or of a
   // direction D (rotated or not); [apex_row_, rows_): the apexes.
-  void pack_positions(const Eigen::MatrixX3d& X, Row4* rows) const;
-  void pack_direction(const Eigen::MatrixX3d& D, bool rotated, Row4* rows) const;
+  void pack_positions(const Eigen::MatrixX3d& X, Row4* rows, Eigen::Vector3d& mean);  // mean: the one taken out
+  void pack_direction(const Eigen::MatrixX3d& D, bool rotated, Row4* rows);
   void set_apexes(Row4* rows) const;  // the apex rows from rows [0, n)
   int pair_index(int k, int l) const { return k * regions_ - k * (k - 1) / 2 + (l - k); }  // k ≤ l
 
@@ -119,7 +129,14 @@ class RegionCubics {
   std::vector<int> support_, support_begin_, corner_begin_;
   std::vector<int> corner_rows_;
   std::vector<Row4> fields_;  // Q_r(D_k, D_l) at support row s: fields_[s · pairs_ + pair_index(k, l)]
-  std::vector<Row4> positions_, gradient_rows_, support_gradient_;
+  std::vector<Row4> positions_, centred_, gradient_rows_, support_gradient_;  // centred_: positions_ less their mean
+  // The means taken out (see above), in the frame's units: of the positions' rows at the
+  // last set_positions and of the direct mode's last combination; the rows that no
+  // direction moves (direct mode).
+  Eigen::Vector3d position_mean_ = Eigen::Vector3d::Zero(), trial_mean_ = Eigen::Vector3d::Zero();
+  std::vector<char> still_;
+  std::vector<std::array<double, 3>> mean_partial_;
+  Eigen::Vector3d centre_rows(Row4* rows);  // rows [0, n) less their mean, which it returns
   // The cubic mode: direction k's extended rows at k · rows_ (rotated: the face pass's).
   std::vector<Row4, LargePageAllocator<Row4>> direction_block_, rotated_block_;
   std::vector<const Row4*> direction_pointers_, rotated_pointers_;
