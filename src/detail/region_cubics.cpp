@@ -106,6 +106,7 @@ void RegionCubics::set_up(const VolumeRegions& regions, const Eigen::MatrixX3i& 
   trial_.assign(direct_ ? static_cast<size_t>(rows_) : 0, Row4{});
   gradient_rows_.assign(static_cast<size_t>(rows_), Row4{});
   still_.assign(static_cast<size_t>(n_), 0);
+  direction_mean_.assign(static_cast<size_t>(B), Eigen::Vector3d::Zero());
   mean_partial_.resize(static_cast<size_t>(n_ / kMeanBlock + 1));
   // One block per kind for all directions, on huge pages: with many bones they are the
   // largest buffers (44 directions on the 43k-vertex armadillo: 61 MB in double
@@ -205,12 +206,14 @@ void RegionCubics::set_directions(const std::vector<Eigen::MatrixX3d>& D) {
     // Interleaved, in single precision, each direction over its power-of-two scale; an
     // apex row is the mean of its loop's rows (only the slopes read it: evaluate() takes
     // the apexes of y from y's own loop rows). The combination is centred once formed
-    // (combine), so the directions are not; the slopes then leave out the reference
-    // point's motion, which only a region open at a branch feels, and which only slows
-    // Newton a little: the volumes it meets are the combination's own.
+    // (combine), so the directions are not, and evaluate() adds to the slopes the
+    // reference point's motion, which a region open at a branch feels (without it, 30 of
+    // the armadillo's 32 regions ended up to 74% off their volumes).
     for (int k = 0; k < B; ++k) {
       const double largest = D[k].topRows(n_).cwiseAbs().maxCoeff();
       direction_scale_[k] = largest > 0 && std::isfinite(largest) ? std::ldexp(1.0, std::ilogb(largest) + 1) : 1.0;
+      direction_mean_[static_cast<size_t>(k)] =
+          n_ > 0 ? Eigen::Vector3d(D[k].topRows(n_).colwise().sum().transpose() / n_) : Eigen::Vector3d::Zero();
     }
     parallel_for_blocks(n_, [&](int lo, int hi) {
       for (int i = lo; i < hi; ++i) {
@@ -345,6 +348,21 @@ void RegionCubics::evaluate(const Eigen::VectorXd& mu, const Eigen::VectorXd& ta
       const int r = direct_items_[i].region;
       residual[r] += sums[0] / 18;
       for (int k = 0; k < slopes; ++k) (*jacobian)(r, k) += sums[1 + k] / 6 * direction_scale_[k];
+    }
+    if (jacobian) {
+      // The reference point (the mean) moves by mean(D_k) per unit of μ_k, and a region's
+      // volume about it changes by −mean(D_k)·N_r / 6, N_r = Σ a×b + b×c + c×a over its
+      // faces and fans (twice its vector area; 0 where it is closed).
+      parallel_for_blocks(B, [&](int r0, int r1) {
+        for (int r = r0; r < r1; ++r) {
+          Eigen::Vector3d normal = Eigen::Vector3d::Zero();
+          for (int f = face_begin_[r]; f < face_begin_[r + 1]; ++f) {
+            const auto a = vec(trial_[f0_[f]]), b = vec(trial_[f1_[f]]), c = vec(trial_[f2_[f]]);
+            normal += a.cross(b) + b.cross(c) + c.cross(a);
+          }
+          for (int k = 0; k < B; ++k) (*jacobian)(r, k) -= direction_mean_[static_cast<size_t>(k)].dot(normal) / 6;
+        }
+      }, B < 8 ? B + 1 : 2, 1);
     }
     return;
   }

@@ -134,6 +134,7 @@ class RegionCubics {
   // last set_positions and of the direct mode's last combination; the rows that no
   // direction moves (direct mode).
   Eigen::Vector3d position_mean_ = Eigen::Vector3d::Zero(), trial_mean_ = Eigen::Vector3d::Zero();
+  std::vector<Eigen::Vector3d> direction_mean_;  // direct mode: each direction's, for the slopes
   std::vector<char> still_;
   std::vector<std::array<double, 3>> mean_partial_;
   Eigen::Vector3d centre_rows(Row4* rows);  // rows [0, n) less their mean, which it returns
