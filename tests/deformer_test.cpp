@@ -56,6 +56,34 @@ DeformOptions with_method(Method m) {
   return o;
 }
 
+// A capsule, its skeleton's correlation and vertex 5 held where it is: the rest shape is
+// then the exact answer of every method and option.
+struct AnchoredAtRest {
+  Mesh mesh;
+  SkeletonEdges edges;
+  ResolvedConstraints anchor;
+};
+AnchoredAtRest anchored_at_rest(int segments, int rings) {
+  AnchoredAtRest a;
+  a.mesh = make_capsule(1, 8, segments, rings);
+  a.edges = correlate_skeleton(a.mesh, capsule_skeleton(8));
+  a.anchor.vertices = {5};
+  a.anchor.targets = a.mesh.V.row(5);
+  return a;
+}
+// A deformer of it with options o (skeleton-arap on its edges), solved for `iterations`.
+Eigen::MatrixX3d solved_at_rest(const AnchoredAtRest& a, const DeformOptions& o, int iterations,
+                                std::vector<std::string>* warnings = nullptr) {
+  Deformer d(a.mesh, o, o.method == Method::SkeletonArap ? &a.edges : nullptr);
+  d.set_constraints(a.anchor.vertices);
+  Eigen::MatrixX3d U;
+  SolveOptions so;
+  so.iterations = iterations;
+  d.solve(a.anchor.targets, U, so);
+  if (warnings) *warnings = d.warnings();
+  return U;
+}
+
 }  // namespace
 
 TEST(Deformer, UnmovedHandlesGiveTheRestMesh) {
@@ -227,11 +255,7 @@ TEST(Deformer, SoftConstraintsApproachTheTargetsAsTheWeightGrows) {
 // (skeleton-ARAP) from rest, with w = 1e-4 1e-3 to 1e-4; each component is now moved so
 // that its constrained nodes' centroid is on their targets', as the exact solution's is.
 TEST(SoftConstraints, AWeakAnchorAtRestLeavesTheShapeAtRest) {
-  const Mesh m = make_capsule(1, 8, 32, 64);
-  const SkeletonEdges edges = correlate_skeleton(m, capsule_skeleton(8));
-  ResolvedConstraints anchor;
-  anchor.vertices = {5};
-  anchor.targets = m.V.row(5);
+  const AnchoredAtRest capsule = anchored_at_rest(32, 64);
   struct Case {
     Method method;
     VolumeConstraint volume;
@@ -243,14 +267,8 @@ TEST(SoftConstraints, AWeakAnchorAtRestLeavesTheShapeAtRest) {
       DeformOptions o = with_method(c.method);
       o.constraint_weight = w;
       o.volume = c.volume;
-      Deformer d(m, o, c.method == Method::SkeletonArap ? &edges : nullptr);
-      d.set_constraints(anchor.vertices);
-      Eigen::MatrixX3d U;
-      SolveOptions so;
-      so.iterations = 5;
-      d.solve(anchor.targets, U, so);
-      EXPECT_LT(test::max_distance(U, m.V), 1e-7) << to_string(c.method) << " volume " << static_cast<int>(c.volume)
-                                                  << ", w " << w;
+      EXPECT_LT(test::max_distance(solved_at_rest(capsule, o, 5), capsule.mesh.V), 1e-7)
+          << to_string(c.method) << " volume " << static_cast<int>(c.volume) << ", w " << w;
     }
   // Per bone on the branched cactus: its volume step took its gradients where the
   // translation's round-off had put the shape, in the regions' own frame, and its
@@ -291,11 +309,7 @@ TEST(SoftConstraints, TheConstrainedCentroidIsOnTheTargetsCentroid) {
 // fails; every part of the mesh is held by then, so the message says it is round-off
 // and what to change (it asked "is every part of the mesh constrained?", which it was).
 TEST(SoftConstraints, ASystemSingularToRoundOffIsSaidToBeSoWithWhatToChange) {
-  const Mesh m = make_capsule(1, 8, 12, 20);
-  const SkeletonEdges edges = correlate_skeleton(m, capsule_skeleton(8));
-  ResolvedConstraints anchor;
-  anchor.vertices = {5};
-  anchor.targets = m.V.row(5);
+  const AnchoredAtRest capsule = anchored_at_rest(12, 20);
   int refused = 0;
   for (GlobalStep step : {GlobalStep::Classical, GlobalStep::LeastSquares})
     for (double lambda : {1e2, 1e3, 1e4, 1e5, 1e6})
@@ -306,16 +320,11 @@ TEST(SoftConstraints, ASystemSingularToRoundOffIsSaidToBeSoWithWhatToChange) {
         o.global_step = step;
         const std::string what = "lambda " + std::to_string(lambda) + ", w " + std::to_string(w);
         try {
-          Deformer d(m, o, &edges);
-          d.set_constraints(anchor.vertices);
-          Eigen::MatrixX3d U;
-          SolveOptions so;
-          so.iterations = 2;
-          d.solve(anchor.targets, U, so);
+          const Eigen::MatrixX3d U = solved_at_rest(capsule, o, 2);
           // Solved: at rest. (The least-squares form's normal equations square the
           // spread, and from lambda 1e5 its solve is off by a bone radius and more even
           // with hard constraints: README, Methods and options.)
-          if (step == GlobalStep::Classical || lambda <= 1e3) EXPECT_LT(test::max_distance(U, m.V), 1e-5) << what;
+          if (step == GlobalStep::Classical || lambda <= 1e3) EXPECT_LT(test::max_distance(U, capsule.mesh.V), 1e-5) << what;
         } catch (const SolverError& e) {
           ++refused;
           EXPECT_THAT(e.what(), HasSubstr("singular to round-off (every part of the mesh is held")) << what;
@@ -338,22 +347,14 @@ TEST(SoftConstraints, ASystemSingularToRoundOffIsSaidToBeSoWithWhatToChange) {
 // 6.3 at 1e6, without a word. Its set-up now solves for the rest shape as a check and
 // warns when it comes back visibly off; at the default weight it does not.
 TEST(LeastSquaresForm, AnInaccurateSolveIsWarnedAbout) {
-  const Mesh m = make_capsule(1, 8, 12, 20);
-  const SkeletonEdges edges = correlate_skeleton(m, capsule_skeleton(8));
-  ResolvedConstraints anchor;
-  anchor.vertices = {5};
-  anchor.targets = m.V.row(5);
+  const AnchoredAtRest capsule = anchored_at_rest(12, 20);
   const std::string warning = "the least-squares form's solve is off by up to ";
   for (double lambda : {1.0, 1e5, 1e6}) {
     DeformOptions o = with_method(Method::SkeletonArap);
     o.skeleton_weight = lambda;
     o.global_step = GlobalStep::LeastSquares;
-    Deformer d(m, o, &edges);
-    d.set_constraints(anchor.vertices);
-    Eigen::MatrixX3d U;
-    d.solve(anchor.targets, U);
-    const double off = test::max_distance(U, m.V);
-    const auto& w = d.warnings();
+    std::vector<std::string> w;
+    const double off = test::max_distance(solved_at_rest(capsule, o, SolveOptions{}.iterations, &w), capsule.mesh.V);
     const bool warned = std::any_of(w.begin(), w.end(), [&](const std::string& s) { return s.find(warning) != std::string::npos; });
     if (lambda == 1.0) {
       EXPECT_LT(off, 1e-9);
@@ -368,11 +369,8 @@ TEST(LeastSquaresForm, AnInaccurateSolveIsWarnedAbout) {
     }
     // The classical step solves the same weights to within 3e-7.
     o.global_step = GlobalStep::Classical;
-    Deformer classical(m, o, &edges);
-    classical.set_constraints(anchor.vertices);
-    classical.solve(anchor.targets, U);
-    EXPECT_LT(test::max_distance(U, m.V), 1e-6) << lambda;
-    for (const std::string& s : classical.warnings()) EXPECT_THAT(s, ::testing::Not(HasSubstr(warning)));
+    EXPECT_LT(test::max_distance(solved_at_rest(capsule, o, SolveOptions{}.iterations, &w), capsule.mesh.V), 1e-6) << lambda;
+    for (const std::string& s : w) EXPECT_THAT(s, ::testing::Not(HasSubstr(warning)));
   }
 }
 
