@@ -720,26 +720,13 @@ void Deformer::Impl::global_step(bool least_squares_form) {
   phase.global += seconds_since(start);
 }
 
-// Soft constraints (weight w > 0): the system (L + w² C) x = b + w² c has the
-// translations of each component in its eigenvalue w² k / n (k constrained nodes), which
-// round-off swamps as w falls. A soft anchor of weight 1e-6 left the 2,530-vertex
-// capsule 3.5 from its rest shape, the exact answer, and 1e-4 left it 1e-4 away
-// (test SoftConstraints.AWeakAnchorAtRestLeavesTheShapeAtRest). But every term of the
-// right-hand side but the targets' sums to zero over a component (each edge adds one
-// term to one node and takes it from the other; so does a volume gradient), and L has
-// no translation in its rows: the exact solution has, in each component, its
-// constrained nodes' centroid on their targets' centroid. So each component is moved
-// by what puts it there, which in exact arithmetic moves nothing. The same holds for the
-// least-squares form, (Lᵀ L + w² C) x = Lᵀ b + w² c, and for every affine combination
-// of such iterates (Anderson's, the trend's), so a volume re-projection is the one other
-// place that needs it.
 // With every rotation I and the targets at rest, the rest shape p is the least-squares
 // solution, so the solve's answer to that right-hand side shows how far round-off takes
-// it: one more solve at set-up. The least-squares
-// form's normal equations square the weights' spread, and with a skeleton weight of 1e5
-// the 302-vertex capsule anchored at rest came out 0.65 from rest, 6.3 at 1e6, without
-// a word (test LeastSquaresForm.AnInaccurateSolveIsWarnedAbout). The classical step's
-// matrix, unsquared, stays within 3e-7 there.
+// it: one more solve at set-up. The least-squares form's normal equations square the
+// weights' spread, and with a skeleton weight of 1e5 the 302-vertex capsule anchored at
+// rest came out 0.65 from rest, 6.3 at 1e6, without a word (test
+// LeastSquaresForm.AnInaccurateSolveIsWarnedAbout). The classical step's matrix,
+// unsquared, stays within 3e-7 there.
 void Deformer::Impl::check_least_squares_accuracy(const Eigen::MatrixX3d& rest_rhs) {
   const int nf = static_cast<int>(free_nodes.size());
   Eigen::MatrixX3d x(nf, 3);
@@ -768,6 +755,19 @@ void Deformer::Impl::check_least_squares_accuracy(const Eigen::MatrixX3d& rest_r
   warnings.push_back(w.str());
 }
 
+// Soft constraints (weight w > 0): the system (L + w² C) x = b + w² c has the
+// translations of each component in its eigenvalue w² k / n (k constrained nodes), which
+// round-off swamps as w falls. A soft anchor of weight 1e-6 left the 2,530-vertex
+// capsule 3.5 from its rest shape, the exact answer, and 1e-4 left it 1e-4 away
+// (test SoftConstraints.AWeakAnchorAtRestLeavesTheShapeAtRest). But every term of the
+// right-hand side but the targets' sums to zero over a component (each edge adds one
+// term to one node and takes it from the other; so does a volume gradient), and L has
+// no translation in its rows: the exact solution has, in each component, its
+// constrained nodes' centroid on their targets' centroid. So each component is moved
+// by what puts it there, which in exact arithmetic moves nothing. The same holds for the
+// least-squares form, (Lᵀ L + w² C) x = Lᵀ b + w² c, and for every affine combination
+// of such iterates (Anderson's, the trend's), so a volume re-projection is the one other
+// place that needs it.
 void Deformer::Impl::set_up_soft_centroids() {
   soft_group_of_node.clear(), soft_group_of_constraint.clear(), soft_group_count.clear();
   soft_group_shift.resize(0, 3);
@@ -1006,12 +1006,12 @@ void Deformer::set_constraints(const std::vector<int>& vertices) {
 
 // The volume sums take the positions about the frame's origin, and their terms grow as
 // |x|³ there while the volume stays: a shape moved far from the rest frame loses digits.
-// Per bone, the procedural cactus translated 100 times its size, the rest shape the
-// exact answer, came out a tenth of its size off (fuzz/random_configurations.py's at-rest
-// runs; test Volume.AShapeMovedFarFromItsRestFrameKeepsItsVolumesDigits). The volumes do
-// not depend on the origin, so it follows the constrained vertices' mean motion, in whole
-// units of the frame (the power of two of its scale), so that a drag within the shape's
-// reach leaves it at rest, and the results as they were, to the bit.
+// The capsule with its handles moved by one translation of 1e4 times its size (the moved
+// rest shape the exact answer) ended 0.14% off its volume target, and 1e6 times its size
+// blew the solve up (test Volume.AShapeMovedFarFromItsRestFrameKeepsItsVolumesDigits). The
+// volumes do not depend on the origin, so it follows the constrained vertices' mean
+// motion, in whole units of the frame (the power of two of its scale), so that a drag
+// within the shape's reach leaves it at rest, and the results as they were, to the bit.
 void Deformer::Impl::follow_volume_frame(const Eigen::MatrixX3d& targets) {
   if (constrained.empty()) return;
   Eigen::RowVector3d motion = Eigen::RowVector3d::Zero();
@@ -1027,10 +1027,6 @@ void Deformer::Impl::follow_volume_frame(const Eigen::MatrixX3d& targets) {
   if (options.volume == VolumeConstraint::PerBone) region_cubics.set_frame_origin(frame.origin);
 }
 
-// set_constraints() finds the free components before it factors, so every part of the
-// mesh is held by then (a constrained vertex, or the rigid motion of one it follows): the
-// matrix is positive definite in exact arithmetic, and a failed factorization is
-// round-off. The old message asked whether every part was constrained, which it was.
 std::pair<double, double> Deformer::Impl::weight_spread(bool* soft_lowest) const {
   double lowest = std::numeric_limits<double>::infinity(), highest = 0;
   for (int e = 0; e < offset[P]; ++e)
@@ -1041,6 +1037,10 @@ std::pair<double, double> Deformer::Impl::weight_spread(bool* soft_lowest) const
   return {lowest, highest};
 }
 
+// set_constraints() finds the free components before it factors, so every part of the
+// mesh is held by then (a constrained vertex, or the rigid motion of one it follows): the
+// matrix is positive definite in exact arithmetic, and a failed factorization is
+// round-off. The old message asked whether every part was constrained, which it was.
 std::string Deformer::Impl::singular_system_message(bool least_squares) const {
   bool soft_lowest = false;
   const auto [lowest, highest] = weight_spread(&soft_lowest);
