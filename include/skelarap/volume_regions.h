@@ -32,12 +32,14 @@ struct VolumeRegions {
   };
   std::vector<FanEdge> fan_edges;
   int loop_count() const { return loop_begin.empty() ? 0 : static_cast<int>(loop_begin.size()) - 1; }
-  /// Where the region volumes are summed, whatever the positions: about the centre of the
-  /// rest mesh's bounding box, with volume_frame's scale. Near a joint a cut "loop" can
-  /// end where three regions meet, and the region it closes is then not quite closed: its
-  /// volume depends on the point it is taken about, which must therefore be one point
-  /// for the rest and every deformed shape, and one that the vertices' numbering does not
-  /// move (volume_frame's median of a sample of corners does).
+  /// The frame the region volumes are summed in: the centre of the rest mesh's bounding
+  /// box, with volume_frame's scale (one that the vertices' numbering does not move).
+  /// Near a joint a cut "loop" can end where three regions meet, and the region it
+  /// closes is then not quite closed: its volume depends on the point it is taken about.
+  /// That point is the positions' own vertex mean (not the frame's origin), which moves
+  /// with the shape, so that a rigid motion keeps every region's volume (until session
+  /// 44 it was this frame's origin, fixed in space, and per bone bent a branched shape
+  /// that was only moved).
   VolumeFrame frame;
 };
 
@@ -52,7 +54,7 @@ VolumeRegions bone_volume_regions(const Mesh& mesh, const SkeletonEdges& skeleto
 Eigen::Vector3d loop_mean(const VolumeRegions& regions, const Eigen::MatrixX3d& M, int loop);
 
 /// Signed volume of every region with vertex positions V (#regions), summed in
-/// regions.frame. InvalidInput when F is not the regions' faces' count or a corner or
+/// regions.frame about V's vertex mean. InvalidInput when F is not the regions' faces' count or a corner or
 /// loop vertex is not a row of V.
 Eigen::VectorXd region_volumes(const VolumeRegions& regions, const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F);
 /// The same of the positions taken in `frame` (scale³ times the volumes; the deformer's
