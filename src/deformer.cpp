@@ -433,6 +433,7 @@ void Deformer::Impl::factor() {
   }
   const int nf = static_cast<int>(free_nodes.size());
   const int nc = static_cast<int>(constrained.size());
+  set_up_soft_centroids();  // (of the free nodes above; the least-squares check below uses them)
   const bool is_lse = options.method == Method::Lse;
   const bool need_classical = !is_lse && options.global_step == GlobalStep::Classical;
   const bool need_least_squares =
@@ -593,7 +594,6 @@ void Deformer::Impl::factor() {
     if (!hard())
       for (int v : constrained)
         if (slot[v] >= 0) rest_rhs.row(slot[v]) += w2 * rest.row(v);
-    set_up_soft_centroids();  // (the check below moves the components as a solve does)
     check_least_squares_accuracy(rest_rhs);
   }
   rhs_F.setZero(nf, 3);
@@ -602,7 +602,6 @@ void Deformer::Impl::factor() {
   fixed_F.setZero(nf, 3);
   fixed_P.setZero(P, 3);
   soft_F.setZero(nf, 3);
-  set_up_soft_centroids();
   gradient_F.setZero(nf, 3);
   direction_F.setZero(nf, 3);
   direction_all.setZero(N, 3);
@@ -713,8 +712,10 @@ void Deformer::Impl::global_step(bool least_squares_form) {
     // put x₀, lost digits; with a weight of 1e-6, per bone, with uniform weights, the
     // procedural cactus held at rest came out 0.015 from rest after the initial guess.)
     if (hold_soft_centroids()) positions_packed = false;
-    hold_volume_constraint(least_squares_form, positions_packed);
-    hold_soft_centroids();
+    if (options.volume != VolumeConstraint::Off) {
+      hold_volume_constraint(least_squares_form, positions_packed);
+      hold_soft_centroids();  // the volume's direction moved them
+    }
   }
   solve_dependent();
   phase.global += seconds_since(start);

@@ -147,9 +147,9 @@ Eigen::Vector3d RegionCubics::centre_rows(Row4* rows) {
   return mean;
 }
 
-void RegionCubics::pack_positions(const Eigen::MatrixX3d& X, Row4* rows, Eigen::Vector3d& mean) {
+void RegionCubics::pack_positions(const Eigen::MatrixX3d& X, Row4* rows) {
   parallel_for_blocks(n_, [&](int lo, int hi) { pack_rows(X, lo, hi, frame_, rows); }, kParallelRows, 1024);
-  mean = centre_rows(rows);
+  centre_rows(rows);
   set_apexes(rows);
 }
 
@@ -170,8 +170,7 @@ void RegionCubics::set_apexes(Row4* rows) const {
 }
 
 void RegionCubics::gradients(const Eigen::MatrixX3d& Y) {
-  Eigen::Vector3d unused;
-  pack_positions(Y, gradient_rows_.data(), unused);
+  pack_positions(Y, gradient_rows_.data());
   const Row4* y = gradient_rows_.data();
   const int zero = 0;
   parallel_for_blocks(static_cast<int>(support_.size()), [&](int lo, int hi) {

@@ -109,7 +109,7 @@ class RegionCubics {
  private:
   // Packed rows [0, n): the first n rows of the positions X (in the frame) or of a
   // direction D (rotated or not); [apex_row_, rows_): the apexes.
-  void pack_positions(const Eigen::MatrixX3d& X, Row4* rows, Eigen::Vector3d& mean);  // mean: the one taken out
+  void pack_positions(const Eigen::MatrixX3d& X, Row4* rows);  // (the gradients' rows)
   void pack_direction(const Eigen::MatrixX3d& D, bool rotated, Row4* rows);
   void set_apexes(Row4* rows) const;  // the apex rows from rows [0, n)
   int pair_index(int k, int l) const { return k * regions_ - k * (k - 1) / 2 + (l - k); }  // k ≤ l
