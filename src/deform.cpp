@@ -224,15 +224,16 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
            "cuts through a region: select the handle whole, or use --volume global; the report's volume_regions)";
       result.warnings.push_back(w.str());
     }
-    // Near a branch, faces can go to a far bone and the cut loops become irregular:
-    // a region's closed "volume" can then be zero or negative at rest. It is still held
+    // Every region is closed (volume_regions.h), and a piece of a solid bounded by one
+    // outward surface encloses a positive volume; a region that also owns inward-facing
+    // faces (a cavity, an inverted part) can enclose zero or less. It is still held
     // exactly, but it no longer measures a part of the shape.
     for (Eigen::Index r = 0; r < rest.size(); ++r)
       if (!(rest[r] > 0)) {
         std::ostringstream w;
         w << "per-bone volume: region " << r << " (bone " << result.volume_regions.region_bone[static_cast<size_t>(r)]
           << ") encloses " << 100 * rest[r] / total
-          << "% of the volume at rest (irregular cut loops near a joint); it is held as computed, but it does not "
+          << "% of the volume at rest (its faces include inward-facing ones, as of a cavity or an inverted part); it is held as computed, but it does not "
              "measure a part of the shape";
         result.warnings.push_back(w.str());
       }

@@ -6,7 +6,6 @@
 
 #include <algorithm>
 #include <limits>
-#include <map>
 
 namespace skelarap {
 
@@ -76,41 +75,47 @@ VolumeRegions bone_volume_regions(const Mesh& mesh, const SkeletonEdges& skeleto
       half.push_back({std::min(a, b), std::max(a, b), static_cast<int>(f), a, b});
     }
   std::sort(half.begin(), half.end(), [](const HalfEdge& x, const HalfEdge& y) { return x.lo != y.lo ? x.lo < y.lo : x.hi < y.hi; });
-  // Cut edges per region pair (lower region first), as (u→v in the lower region's face).
-  std::map<std::pair<int, int>, std::vector<Edge>> cuts;
+  // Cut edges, as u→v in the face of the lower of their two regions (the other sees v→u).
+  struct CutEdge {
+    Edge edge;
+    int lower, upper;
+  };
+  std::vector<CutEdge> cuts;
   for (size_t k = 0; k + 1 < half.size(); k += 2) {
     const HalfEdge &x = half[k], &y = half[k + 1];
     const int rx = r.face_region[x.face], ry = r.face_region[y.face];
     if (rx == ry) continue;
     const HalfEdge& lower = rx < ry ? x : y;
-    cuts[{std::min(rx, ry), std::max(rx, ry)}].push_back({lower.from, lower.to});
+    cuts.push_back({{lower.from, lower.to}, std::min(rx, ry), std::max(rx, ry)});
   }
 
-  // Loops: connected components of each pair's cut edges.
-  r.loop_begin.push_back(0);
+  // Loops: the connected components of all cut edges together, whichever regions they
+  // part. A region's cut edges are a cycle (the boundary of a set of faces of a closed
+  // mesh), and so are those of them in any one component: the fan of a region's edges of
+  // a component to one apex closes it, and each region is a closed surface whose volume
+  // is the same about any point. (Until session 45 the loops were per pair of regions:
+  // where three regions meet, at a branch, a region's boundary went through two loops,
+  // fanned to two apexes, and was left open.)
+  std::vector<Edge> cut_edges;
+  cut_edges.reserve(cuts.size());
+  for (const CutEdge& c : cuts) cut_edges.push_back(c.edge);
   const int n = mesh.vertex_count();
-  for (const auto& [pair, edges] : cuts) {
-    const Components comp = connected_components(n, edges);
-    std::map<int, int> loop_of_component;
-    for (const Edge& e : edges) {
-      const int c = comp.of_vertex[e[0]];
-      if (!loop_of_component.count(c)) loop_of_component[c] = static_cast<int>(loop_of_component.size());
-    }
-    const int first_loop = r.loop_count();
-    std::vector<std::vector<int>> loops(loop_of_component.size());
-    std::vector<char> seen(static_cast<size_t>(n), 0);
-    for (const Edge& e : edges) {
-      const int l = loop_of_component[comp.of_vertex[e[0]]];
-      for (int v : e)
-        if (!seen[v]) seen[v] = 1, loops[l].push_back(v);
-      // Edge u→v lies in a face of pair.first; the other region sees v→u.
-      r.fan_edges.push_back({pair.first, e[0], e[1], first_loop + l});
-      r.fan_edges.push_back({pair.second, e[1], e[0], first_loop + l});
-    }
-    for (const auto& loop : loops) {
-      r.loop_vertex.insert(r.loop_vertex.end(), loop.begin(), loop.end());
-      r.loop_begin.push_back(static_cast<int>(r.loop_vertex.size()));
-    }
+  const Components comp = connected_components(n, cut_edges);
+  std::vector<int> loop_of_component(static_cast<size_t>(comp.count), -1);
+  std::vector<std::vector<int>> loops;
+  std::vector<char> seen(static_cast<size_t>(n), 0);
+  for (const CutEdge& c : cuts) {
+    int& l = loop_of_component[comp.of_vertex[c.edge[0]]];
+    if (l < 0) l = static_cast<int>(loops.size()), loops.emplace_back();
+    for (int v : c.edge)
+      if (!seen[v]) seen[v] = 1, loops[l].push_back(v);
+    r.fan_edges.push_back({c.lower, c.edge[0], c.edge[1], l});
+    r.fan_edges.push_back({c.upper, c.edge[1], c.edge[0], l});
+  }
+  r.loop_begin.push_back(0);
+  for (const auto& loop : loops) {
+    r.loop_vertex.insert(r.loop_vertex.end(), loop.begin(), loop.end());
+    r.loop_begin.push_back(static_cast<int>(r.loop_vertex.size()));
   }
   return r;
 }

@@ -268,13 +268,14 @@ TEST(VolumeRegions, FarFromTheOriginTheRegionsAndTheirConstraintAreTheSame) {
   EXPECT_TRUE(r.warnings.empty()) << r.warnings.front();
 }
 
-// Where three regions meet (the cactus's branches) the fans of two cut paths end on
-// different apexes and leave a region's surface open, so its "volume" depends on the
-// point it is summed about. About the rest box's centre, fixed in space, a rigid motion
-// of the whole shape changed the regions' volumes, and per bone then bent a shape that
-// should only have moved: the paper's cactus turned 90° with its handles came out with
-// an edge error of 0.07 after 1,000 iterations (without the option: 7e-13). They are
-// summed about the vertices' mean now, which moves with the shape.
+// Where three regions meet (the cactus's branches) the fans of two cut paths ended on
+// different apexes until session 45 and left a region's surface open, so its "volume"
+// depended on the point it is summed about. About the rest box's centre, fixed in
+// space, a rigid motion of the whole shape changed the regions' volumes, and per bone
+// then bent a shape that should only have moved: the paper's cactus turned 90° with its
+// handles came out with an edge error of 0.07 after 1,000 iterations (without the
+// option: 7e-13). Session 44 summed them about the vertices' mean, which moves with the
+// shape; session 45 closed the regions (RegionsAreClosedAtEveryBranch).
 TEST(VolumeRegions, ARigidMotionKeepsTheVolumesOfRegionsOpenAtABranch) {
   const Mesh cactus = make_cactus(6);
   const SkeletonEdges edges = correlate_skeleton(cactus, cactus_skeleton());
@@ -296,51 +297,69 @@ TEST(VolumeRegions, ARigidMotionKeepsTheVolumesOfRegionsOpenAtABranch) {
   EXPECT_LT(test::max_distance(test::solve_to_convergence(d, c), moved), 1e-6 * bounding_box_diagonal(cactus.V));
 }
 
-TEST(VolumeRegions, RegionWithoutPositiveRestVolumeIsWarnedAbout) {
-  // Near a branch a cut loop can end where three regions meet: the region it closes is
-  // then not quite closed, and its volume depends on the point it is summed about, the
-  // vertices' mean (RegionCubics). About it every region of the 5k cactus encloses a
-  // positive volume; about the origin, where the sums were taken before, an arm's base
-  // closed to a negative one (−1.2% of the whole). A second component of 2,562 vertices
-  // beyond the far corner puts the mean near the origin again: that region is held as
-  // computed, and the result says so.
+// Where three regions meet (the branches of a cactus) the cut edges of the three pairs
+// of regions join: they are one loop, fanned to one apex, so that every region is closed
+// (until session 45 the loops were per pair, and a region's boundary through two of them
+// was fanned to two apexes and left open). A closed region's volume is the same about
+// any point: a second component far away, which moves the vertices' mean they are
+// summed about, changes none. With the loops per pair, about the origin an arm's base
+// of the 5k cactus closed to −1.2% of the whole volume, about the mean to a positive one.
+TEST(VolumeRegions, RegionsAreClosedAtEveryBranch) {
   SKELARAP_SHARED_MESH(cactus, "meshes/cactus_5k.obj");
-  const std::filesystem::path data = std::filesystem::path(SKELARAP_SOURCE_DIR) / "data";
-  const Skeleton skeleton = read_skeleton(data / "cactus_5k.skeleton.json");
-  const ResolvedConstraints c = resolve_constraints(read_constraints(data / "cactus_5k.constraints.json"), cactus.V);
-  SolveOptions so;
-  so.iterations = 1;
-  const DeformOptions o = skeleton_volume_options(VolumeConstraint::PerBone);
-  const auto region_warnings = [](const DeformResult& r) {
-    return std::count_if(r.warnings.begin(), r.warnings.end(),
-                         [](const std::string& w) { return w.find("per-bone volume: region") != std::string::npos; });
-  };
-  const DeformResult centred = deform(cactus, c, o, so, &skeleton);
-  EXPECT_GT(region_volumes(centred.volume_regions, cactus.V, cactus.F).minCoeff(), 0);
-  EXPECT_EQ(region_warnings(centred), 0);
+  const Skeleton skeleton = read_skeleton(std::filesystem::path(SKELARAP_SOURCE_DIR) / "data" / "cactus_5k.skeleton.json");
+  const SkeletonEdges edges = correlate_skeleton(cactus, skeleton);
+  const VolumeRegions regions = bone_volume_regions(cactus, edges);
+  ASSERT_GE(regions.count, 4);
+  const Eigen::VectorXd alone = region_volumes(regions, cactus.V, cactus.F);
+  EXPECT_NEAR(alone.sum(), signed_volume(cactus.V, cactus.F), 1e-12 * alone.sum());  // they add up
+  EXPECT_GT(alone.minCoeff(), 0);
+  for (const double far : {-1.0, 1.0, 3.0}) {
+    // The speck's rows after the cactus's: the regions' faces and loops are the same.
+    const Mesh speck = make_icosphere(0.01, 4);
+    Eigen::MatrixX3d V(cactus.V.rows() + speck.V.rows(), 3);
+    const Eigen::RowVector3d shift = far * bounding_box_diagonal(cactus.V) * Eigen::RowVector3d(1, 0.5, 0.2);
+    V << cactus.V, speck.V.rowwise() + (cactus.V.colwise().mean() + shift * static_cast<double>(V.rows()) /
+                                                                     static_cast<double>(speck.V.rows()));
+    ASSERT_GT((V.colwise().mean() - cactus.V.colwise().mean()).norm(), 0.5 * bounding_box_diagonal(cactus.V));
+    const Eigen::VectorXd beside = region_volumes(regions, V, cactus.F);
+    EXPECT_LT((beside - alone).cwiseAbs().maxCoeff(), 1e-10 * alone.sum()) << "far " << far;  // round-off
+  }
+}
 
-  const Mesh speck = make_icosphere(0.01, 4);
-  const Eigen::RowVector3d far = -static_cast<double>(cactus.V.rows()) / static_cast<double>(speck.V.rows()) *
-                                 cactus.V.colwise().mean();  // the mean of both at the origin
-  Mesh mesh = cactus;
-  mesh.V.conservativeResize(cactus.V.rows() + speck.V.rows(), 3);
-  mesh.V.bottomRows(speck.V.rows()) = speck.V.rowwise() + far;
-  mesh.F.conservativeResize(cactus.F.rows() + speck.F.rows(), 3);
-  mesh.F.bottomRows(speck.F.rows()) = speck.F.array() + cactus.vertex_count();
-  const DeformResult r = deform(mesh, c, o, so, &skeleton);
-  EXPECT_LT(mesh.V.colwise().mean().norm(), 1e-3);
+// Every region of a solid bounded by one outward surface is a piece of it, and encloses
+// a positive volume. A cavity can take more than its piece: the capsule's top region
+// (its faces nearest the bone above z = 6) also owns an inward-facing sphere beyond the
+// top, larger than the rest of it. That region is held as computed, and the result says
+// so.
+TEST(VolumeRegions, RegionWithoutPositiveRestVolumeIsWarnedAbout) {
+  const Mesh capsule = make_capsule(1, 8, 24, 48), cavity = make_icosphere(1.4, 3);
+  Mesh mesh = capsule;
+  mesh.V.conservativeResize(capsule.V.rows() + cavity.V.rows(), 3);
+  mesh.V.bottomRows(cavity.V.rows()) = cavity.V.rowwise() + Eigen::RowVector3d(0, 0, 11);
+  mesh.F.conservativeResize(capsule.F.rows() + cavity.F.rows(), 3);
+  mesh.F.bottomRows(cavity.F.rows()) = cavity.F.rowwise().reverse().array() + capsule.vertex_count();  // inward
+  ASSERT_GT(signed_volume(mesh.V, mesh.F), 0);
+  const Skeleton two = parse_skeleton(R"({"joints":[[0,0,0],[0,0,6],[0,0,8]],"bones":[[0,1],[1,2]]})");
+  SolveOptions so;
+  so.iterations = 3;
+  const auto region_warnings = [](const DeformResult& r) {
+    std::vector<std::string> found;
+    for (const std::string& w : r.warnings)
+      if (w.find("per-bone volume: region") != std::string::npos) found.push_back(w);
+    return found;
+  };
+  const DeformResult r = deform(mesh, test::capsule_bend(capsule), skeleton_volume_options(VolumeConstraint::PerBone), so, &two);
   const Eigen::VectorXd rest = region_volumes(r.volume_regions, mesh.V, mesh.F);
-  int non_positive = 0;
-  for (Eigen::Index k = 0; k < rest.size(); ++k) non_positive += !(rest[k] > 0);
-  ASSERT_GT(non_positive, 0) << "the case this test is about is gone";
-  ASSERT_EQ(region_warnings(r), non_positive);
+  ASSERT_EQ(rest.size(), 2);
+  EXPECT_GT(rest[0], 0);
+  EXPECT_LT(rest[1], 0);
+  const auto warned = region_warnings(r);
+  ASSERT_EQ(warned.size(), 1u);
+  EXPECT_THAT(warned[0], HasSubstr("of the volume at rest"));
   EXPECT_LT(r.region_volume_errors.maxCoeff(), 1e-10);  // held all the same
-  for (const std::string& w : r.warnings)
-    if (w.find("per-bone volume: region") != std::string::npos) EXPECT_THAT(w, HasSubstr("of the volume at rest"));
-  // The capsule's two regions are both positive: no warning.
-  const Mesh m = make_capsule(1, 8, 24, 48);
-  const Skeleton two = two_bone_capsule_skeleton();
-  EXPECT_TRUE(deform(m, test::capsule_bend(m), skeleton_volume_options(VolumeConstraint::PerBone), so, &two).warnings.empty());
+  // Without the cavity both regions are positive: no warning.
+  EXPECT_TRUE(deform(capsule, test::capsule_bend(capsule), skeleton_volume_options(VolumeConstraint::PerBone), so, &two)
+                  .warnings.empty());
 }
 
 TEST(RegionCubics, DirectModeHoldsDirectionsBeyondTheRangeOfAFloat) {

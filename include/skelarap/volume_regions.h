@@ -5,11 +5,13 @@
 /// Each face belongs to the bone of the skeleton point nearest to its centroid (the
 /// "vertices whose nearest skeleton point lies on that bone" rule, applied to face
 /// centroids so that every face lies in exactly one region). A region's surface is
-/// open where it meets another region; every such cut loop (a connected set of edges
-/// between the same two regions) is closed by a fan of triangles to the centroid of
-/// the loop's vertices, oriented so that the two regions' fans cancel. The region
-/// volumes therefore add up to the enclosed volume of the whole mesh, and a bent limb
-/// cannot take volume from the body without changing both regions' volumes.
+/// open where it meets another region; every cut loop (a connected set of cut edges,
+/// between whichever regions: where three meet, at a branch, their cuts are one loop)
+/// is closed by a fan of triangles to the centroid of the loop's vertices, each cut
+/// edge fanned once for each of its two regions, in opposite directions. Each region is
+/// then a closed surface, whose volume is the same about any point; the region volumes
+/// add up to the enclosed volume of the whole mesh, and a bent limb cannot take volume
+/// from the body without changing both regions' volumes.
 
 #include <skelarap/mesh.h>
 #include <skelarap/skeleton.h>
@@ -34,12 +36,11 @@ struct VolumeRegions {
   int loop_count() const { return loop_begin.empty() ? 0 : static_cast<int>(loop_begin.size()) - 1; }
   /// The frame the region volumes are summed in: the centre of the rest mesh's bounding
   /// box, with volume_frame's scale (one that the vertices' numbering does not move).
-  /// Near a joint a cut "loop" can end where three regions meet, and the region it
-  /// closes is then not quite closed: its volume depends on the point it is taken about.
-  /// That point is the positions' own vertex mean (not the frame's origin), which moves
-  /// with the shape, so that a rigid motion keeps every region's volume (until session
-  /// 44 it was this frame's origin, fixed in space, and per bone bent a branched shape
-  /// that was only moved).
+  /// The sums are taken about the positions' own vertex mean, near every term, for
+  /// their round-off: a closed region's volume is the same about any point. (Until
+  /// session 45 the loops were per pair of regions, a region through a branch was left
+  /// open, and its volume depended on that point: about this frame's origin, fixed in
+  /// space, per bone bent a branched shape that was only moved.)
   VolumeFrame frame;
 };
 

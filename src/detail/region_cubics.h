@@ -34,15 +34,11 @@
 /// its "apex" (the mean of the loop's rows), so every sum treats the fans and the mesh
 /// faces alike.
 ///
-/// Where three regions meet (a branch), the fans of two cut paths end on different
-/// apexes and leave a region's surface open there, so its "volume" depends on the point
-/// it is summed about. Every region is summed about the vertices' mean, which moves with
-/// the shape: a rigid motion keeps every region's volume, and the regions still add up
-/// to the whole (an open surface's volume about o is its volume about 0 less ⅓ o·A, A its
-/// vector area, and the regions' A sum to 0). So the positions are packed less their
-/// mean, the directions less theirs (the direct mode's combinations less their own), and
-/// the gradients are projected (less their mean).
-/// About the rest box's centre instead, a rigid turn of the cactus by 90° was not kept.
+/// Every region is closed (volume_regions.h: the cuts that meet at a branch are one
+/// loop), so its volume is the same about any point; the positions are packed less
+/// their vertex mean, about which the sums lose the fewest digits. (Until session 45 a
+/// region through a branch was open, and the directions' and gradients' means, the
+/// reference point's motion, entered its volume too.)
 
 #include <skelarap/volume_regions.h>
 
