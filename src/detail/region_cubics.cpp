@@ -106,7 +106,6 @@ void RegionCubics::set_up(const VolumeRegions& regions, const Eigen::MatrixX3i& 
   trial_.assign(direct_ ? static_cast<size_t>(rows_) : 0, Row4{});
   gradient_rows_.assign(static_cast<size_t>(rows_), Row4{});
   still_.assign(static_cast<size_t>(n_), 0);
-  direction_mean_.assign(static_cast<size_t>(B), Eigen::Vector3d::Zero());
   mean_partial_.resize(static_cast<size_t>(n_ / kMeanBlock + 1));
   // One block per kind for all directions, on huge pages: with many bones they are the
   // largest buffers (44 directions on the 43k-vertex armadillo: 61 MB in double
@@ -192,11 +191,6 @@ void RegionCubics::gradient(int r, Eigen::MatrixX3d& g) const {
     const int l = row - apex_row_, size = loop_begin_[l + 1] - loop_begin_[l];
     for (int k = loop_begin_[l]; k < loop_begin_[l + 1]; ++k) g.row(loop_vertex_[k]) += q / size;
   }
-  // The reference point, the vertices' mean, moves with every vertex: the projection.
-  if (n_ > 0) {
-    const Eigen::RowVector3d mean = g.topRows(n_).colwise().sum() / n_;
-    g.topRows(n_).rowwise() -= mean;
-  }
 }
 
 void RegionCubics::set_directions(const std::vector<Eigen::MatrixX3d>& D) {
@@ -204,15 +198,10 @@ void RegionCubics::set_directions(const std::vector<Eigen::MatrixX3d>& D) {
   if (direct_) {
     // Interleaved, in single precision, each direction over its power-of-two scale; an
     // apex row is the mean of its loop's rows (only the slopes read it: evaluate() takes
-    // the apexes of y from y's own loop rows). The combination is centred once formed
-    // (combine), so the directions are not, and evaluate() adds to the slopes the
-    // reference point's motion, which a region open at a branch feels (without it, 30 of
-    // the armadillo's 32 regions ended up to 74% off their volumes).
+    // the apexes of y from y's own loop rows).
     for (int k = 0; k < B; ++k) {
       const double largest = D[k].topRows(n_).cwiseAbs().maxCoeff();
       direction_scale_[k] = largest > 0 && std::isfinite(largest) ? std::ldexp(1.0, std::ilogb(largest) + 1) : 1.0;
-      direction_mean_[static_cast<size_t>(k)] =
-          n_ > 0 ? Eigen::Vector3d(D[k].topRows(n_).colwise().sum().transpose() / n_) : Eigen::Vector3d::Zero();
     }
     parallel_for_blocks(n_, [&](int lo, int hi) {
       for (int i = lo; i < hi; ++i) {
@@ -348,21 +337,6 @@ void RegionCubics::evaluate(const Eigen::VectorXd& mu, const Eigen::VectorXd& ta
       residual[r] += sums[0] / 18;
       for (int k = 0; k < slopes; ++k) (*jacobian)(r, k) += sums[1 + k] / 6 * direction_scale_[k];
     }
-    if (jacobian) {
-      // The reference point (the mean) moves by mean(D_k) per unit of μ_k, and a region's
-      // volume about it changes by −mean(D_k)·N_r / 6, N_r = Σ a×b + b×c + c×a over its
-      // faces and fans (twice its vector area; 0 where it is closed).
-      parallel_for_blocks(B, [&](int r0, int r1) {
-        for (int r = r0; r < r1; ++r) {
-          Eigen::Vector3d normal = Eigen::Vector3d::Zero();
-          for (int f = face_begin_[r]; f < face_begin_[r + 1]; ++f) {
-            const auto a = vec(trial_[f0_[f]]), b = vec(trial_[f1_[f]]), c = vec(trial_[f2_[f]]);
-            normal += a.cross(b) + b.cross(c) + c.cross(a);
-          }
-          for (int k = 0; k < B; ++k) (*jacobian)(r, k) -= direction_mean_[static_cast<size_t>(k)].dot(normal) / 6;
-        }
-      }, B < 8 ? B + 1 : 2, 1);
-    }
     return;
   }
   // Each monomial w μ_k μ_l (μ_m) adds w μ_l (μ_m) to ∂/∂μ_k and likewise for the other
@@ -405,10 +379,6 @@ void RegionCubics::combine(const Eigen::VectorXd& mu) {
   parallel_for_blocks(n_, [&](int lo, int hi) {
     combine_rows(centred_.data(), interleaved_.data(), scaled_mu_.data(), regions_, lo, hi, trial_.data());
   }, kParallelRows, 1024);
-  // About the combination's own mean: the directions are held as floats, so the mean of
-  // a combination of them is not the combination of their means (taken so, a region open
-  // at a branch came out 1e-9 off, the gap's volume about a point 1e-7 of a step away).
-  trial_mean_ = centre_rows(trial_.data());
   set_apexes(trial_.data());
   trial_mu_ = mu;
 }
@@ -417,8 +387,7 @@ void RegionCubics::combined_positions(const Eigen::VectorXd& mu, Eigen::MatrixX3
   if (!direct_) return;
   combine(mu);
   const double length = 1 / frame_.scale;  // exact: a power of two
-  // The means taken out of the rows: the positions' and the combination's.
-  const Eigen::Vector3d mean = position_mean_ + trial_mean_;
+  const Eigen::Vector3d& mean = position_mean_;  // taken out of the rows
   // A vertex that no direction moves (a constrained vertex) keeps X's own value: taken
   // out of the frame it could come back an ulp off (x − c rounds where c is far from x),
   // and a hard constraint is met exactly.

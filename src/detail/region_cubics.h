@@ -126,11 +126,9 @@ class RegionCubics {
   std::vector<int> corner_rows_;
   std::vector<Row4> fields_;  // Q_r(D_k, D_l) at support row s: fields_[s · pairs_ + pair_index(k, l)]
   std::vector<Row4> positions_, centred_, gradient_rows_, support_gradient_;  // centred_: positions_ less their mean
-  // The means taken out (see above), in the frame's units: of the positions' rows at the
-  // last set_positions and of the direct mode's last combination; the rows that no
-  // direction moves (direct mode).
-  Eigen::Vector3d position_mean_ = Eigen::Vector3d::Zero(), trial_mean_ = Eigen::Vector3d::Zero();
-  std::vector<Eigen::Vector3d> direction_mean_;  // direct mode: each direction's, for the slopes
+  // The mean taken out of the positions' rows at the last set_positions (see above), in
+  // the frame's units; the rows that no direction moves (direct mode).
+  Eigen::Vector3d position_mean_ = Eigen::Vector3d::Zero();
   std::vector<char> still_;
   std::vector<std::array<double, 3>> mean_partial_;
   Eigen::Vector3d centre_rows(Row4* rows);  // rows [0, n) less their mean, which it returns
