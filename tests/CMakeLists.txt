@@ -44,3 +44,17 @@ if(TARGET skelarap_python)
   endif()
   set_tests_properties(python_module PROPERTIES TIMEOUT 600 ENVIRONMENT "${python_test_environment}")
 endif()
+
+# The documentation's relative links and anchors (README.md, docs/*.md). The script uses
+# only Python's standard library, so it runs with the Python module's interpreter when
+# there is one and with any python3 otherwise: it needs no module built.
+set(SKELARAP_DOC_LINKS_PYTHON "${SKELARAP_PYTHON_EXECUTABLE}")
+if(NOT SKELARAP_DOC_LINKS_PYTHON)
+  find_program(SKELARAP_PATH_PYTHON3 python3)
+  set(SKELARAP_DOC_LINKS_PYTHON "${SKELARAP_PATH_PYTHON3}")
+endif()
+if(SKELARAP_DOC_LINKS_PYTHON)
+  add_test(NAME doc_links COMMAND ${SKELARAP_DOC_LINKS_PYTHON} ${CMAKE_SOURCE_DIR}/scripts/check_doc_links.py ${CMAKE_SOURCE_DIR})
+else()
+  message(STATUS "skelarap: test doc_links = off (no python3)")
+endif()
