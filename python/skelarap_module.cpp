@@ -263,7 +263,7 @@ DeformOptions method_options(const std::string& method, const std::string& weigh
   "      4: less time per iteration and less volume kept, see the sweep of docs/results.md)\n"               \
   "  rays: rays per skeleton point, 3 to 4096\n"                                                                  \
   "  joint_points: a skeleton point on each shared joint, joined to the junction's surface in every\n"        \
-  "      direction (off by default; the README's Joint points)\n"
+  "      direction (off by default; docs/methods.md, Joint points)\n"
 
 // SkeletonOptions from the correlation's keywords (deform(), correlate_skeleton()).
 SkeletonOptions skeleton_options(double spacing, int rays, double spacing_factor, bool joint_points) {
@@ -812,7 +812,7 @@ PYBIND11_MODULE(skelarap, m) {
         return names;
       }, "the groups' names, in order (ResolvedConstraints.group indexes them)");
   m.def("read_constraints", &read_constraints, py::arg("path"),
-        "Reads a constraints JSON file (README, File formats): IoError if unreadable, InvalidInput naming the\n"
+        "Reads a constraints JSON file (docs/cli.md, File formats): IoError if unreadable, InvalidInput naming the\n"
         "file and the group at fault if malformed.");
   m.def("parse_constraints", &parse_constraints, py::arg("json_text"), py::arg("what") = "constraints",
         "A ConstraintSet from the JSON text of a constraints file; errors name `what` and the group at fault.");

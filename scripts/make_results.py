@@ -167,7 +167,7 @@ def experiment_notes(rows, table_it, its):
         if same:
             out.append("- The paper's literal one-way coupling reproduces plain ARAP's surface to the digit (the skeleton rows are met by the skeleton points alone).")
         else:
-            out.append("- The one-way coupling differs from plain ARAP here (unexpected: see the README's coupling section).")
+            out.append("- The one-way coupling differs from plain ARAP here (unexpected: see docs/methods.md, the skeleton coupling).")
     vol = find(rows, "skeleton-arap+volume")
     avol = find(rows, "arap+volume")
     if avol and arap:
@@ -811,7 +811,7 @@ def overall_notes(experiments, protocol, sweep):
                  ". Both start from the same initial guess (L x = L p with all rotations = I, whose cross sections "
                  "are sheared and shrunken). The Poisson ratio's fan scales are set from the first iteration on, "
                  "from that guess's skeleton; set from the fourth instead (the default until session 14), the horse "
-                 "lost 0.31% after 3 iterations, but the capsule bend 12.9% instead of 3.4% (README, Poisson's "
+                 "lost 0.31% after 3 iterations, but the capsule bend 12.9% instead of 3.4% (docs/methods.md, Poisson's "
                  "ratio). This matters for the paper's horse figure and the real-time claim, which use 3 iterations.")
     def overheads(field):  # "model +x%, ..." of skeleton-ARAP's time ratio to ARAP in `field`, or None
         pairs = [(n, find(r, SKELETON)[field]) for n, r in models.items() if find(r, SKELETON) and find(r, SKELETON).get(field)]

@@ -8,7 +8,7 @@
 // solving for knots half a radius apart (a Galerkin reduction: the global step
 // minimizes the same energy over positions with the skeleton points on those
 // polylines) left 3-13% of fill on the protocol capsules of 1,794 vertices and more, at
-// the volume loss of every point an unknown (README, axis knots). The local step and the right-hand side are unchanged:
+// the volume loss of every point an unknown (docs/methods.md, axis knots). The local step and the right-hand side are unchanged:
 // every point keeps its fan, its rotation and its row of b.
 #include "deformer_impl.h"
 

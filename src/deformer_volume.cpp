@@ -11,7 +11,7 @@ namespace {
 // times. Far from the targets the first steps overshoot by orders of magnitude (a volume
 // scale of 1e6: 13 halvings), but a failed step that the Jacobian predicts to take less
 // than kLeastGain off the residual's norm is not halved at all: that is a region out of
-// reach (README, "A region can also be out of reach"), where the residual cannot fall and
+// reach (docs/methods.md, "A region can also be out of reach"), where the residual cannot fall and
 // every halving failed too, 30 wasted evaluations (each a pass over the regions' rows)
 // at the end of every projection. (On the armadillo every such step had a predicted gain
 // below 1e-6: the regions in reach were at their targets, the residual was the others'.)

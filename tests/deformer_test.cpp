@@ -323,7 +323,7 @@ TEST(SoftConstraints, ASystemSingularToRoundOffIsSaidToBeSoWithWhatToChange) {
           const Eigen::MatrixX3d U = solved_at_rest(capsule, o, 2);
           // Solved: at rest. (The least-squares form's normal equations square the
           // spread, and from lambda 1e5 its solve is off by a bone radius and more even
-          // with hard constraints: README, Methods and options.)
+          // with hard constraints: docs/methods.md, Methods and options.)
           if (step == GlobalStep::Classical || lambda <= 1e3) EXPECT_LT(test::max_distance(U, capsule.mesh.V), 1e-5) << what;
         } catch (const SolverError& e) {
           ++refused;

@@ -1846,7 +1846,7 @@ TEST(RobustCli, SpacingFactorScalesTheSkeletonPointsApart) {
 
 TEST(RobustCli, MisusedOptionsAreErrorsWithExitCodeOne) {
   // -n -5 and --tolerance nan used to run (0 iterations, no tolerance), and CLI11's own
-  // usage errors exited with 104-109 and no "error: " (the README: "error: ...", exit 1).
+  // usage errors exited with 104-109 and no "error: " (docs/cli.md: "error: ...", exit 1).
   REQUIRE_CLI();
   const CliInputs in;
   const fs::path out = in.dir / "out.obj";
@@ -1933,7 +1933,7 @@ TEST(RobustCli, APrintoutThatCannotBeWrittenIsAnError) {
   }
 }
 
-// `--volume global` works with every ARAP method (README: `-m arap --volume global`);
+// `--volume global` works with every ARAP method (docs/cli.md: `-m arap --volume global`);
 // only per-bone needs the skeleton. The help said "(skeleton-arap; closed meshes)" of
 // the whole option.
 TEST(RobustCli, HelpSaysOnlyPerBoneVolumeNeedsTheSkeletonMethod) {

@@ -54,7 +54,7 @@ TEST(SkeletonArap, TwoWayKeepsMoreVolumeThanPlainArapOnTheBend) {
 }
 
 TEST(SkeletonArap, TwoWayCostIsFillThatGrowsWithThePointCount) {
-  // Why two-way skeleton-ARAP costs more than the paper's ~3% per iteration (README,
+  // Why two-way skeleton-ARAP costs more than the paper's ~3% per iteration (docs/performance.md,
   // the skeleton's cost): a fan circles its tube, so every nested-dissection separator
   // that cuts a piece of tube lengthwise holds that piece's skeleton points, and the
   // factor grows with their number. The one-way form adds no coupling to the surface,

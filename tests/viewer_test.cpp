@@ -562,7 +562,7 @@ TEST(Viewer, KnotSpacingSettingMatchesDeform) {
 // start continues the last one's Anderson history (SolveOptions::warm_start), so it
 // lands where one accelerated solve does. (With the fan scales the energy moves with the
 // shape and has more than one fixed point: the plain scheme settles at another one, 6.8%
-// of the diagonal away, energies 4.677 and 4.480 (README, Anderson acceleration), where
+// of the diagonal away, energies 4.677 and 4.480 (docs/methods.md, volume constraint), where
 // the editor landed while the history restarted at every frame.)
 TEST(Viewer, SpacingFactorMatchesDeform) {
   REQUIRE_VIEWER_CLI();

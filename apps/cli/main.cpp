@@ -627,7 +627,7 @@ int run(int argc, char** argv) {
     // --help and --version (exit 0), and the errors that view and render have reported
     // themselves (CLI::RuntimeError: app.exit prints nothing for it).
     if (e.get_exit_code() == 0 || e.get_name() == "RuntimeError") return app.exit(e);
-    // A usage error is an error like any other: `error: ...`, exit code 1 (the README's rule).
+    // A usage error is an error like any other: `error: ...`, exit code 1 (the rule of docs/cli.md, Command line).
     std::cerr << "error: " << e.what() << "\nRun with --help for more information.\n";
     return 1;
   } catch (const skelarap::Error& e) {
@@ -637,7 +637,7 @@ int run(int argc, char** argv) {
     // "error: std::bad_alloc" said neither what ran out nor what to do about it.
     std::cerr << "error: out of memory" << (mesh_path.empty() ? std::string() : " on " + mesh_path)
               << ": this run needs more memory than the process may take (the machine's free memory, or a limit such "
-                 "as ulimit -v); README, \"Big meshes\", gives the memory of each command by mesh size\n";
+                 "as ulimit -v); docs/robustness.md, \"Big meshes\", gives the memory of each command by mesh size\n";
     return 1;
   } catch (const std::exception& e) {
     std::cerr << "error: " << e.what() << "\n";

@@ -49,7 +49,7 @@ enum class Coupling { OneWay, TwoWay };
 /// D = A⁻¹ ∇vol (one more solve through the same factorization) and μ the root
 /// nearest 0 of the cubic vol(x₀ + μ D) = target (Newton, O(faces), no extra solve).
 /// ∇vol is taken at x₀ projected along the previous D, so that the iteration's fixed
-/// point is the constrained minimum of the energy (README, volume constraint).
+/// point is the constrained minimum of the energy (docs/methods.md, volume constraint).
 ///
 /// PerBone (skeleton-arap only): the volume of every bone's region (see
 /// volume_regions.h) is held at volume_scale × its rest volume, with one multiplier
@@ -165,7 +165,7 @@ struct DeformOptions {
   /// resolved more coarsely, at a scale (half a radius) on which a limb does not bend.
   /// Why: each free skeleton point adds a row to the factor that reaches around its
   /// tube, 20–25% fill over ARAP's; knots cut that to 3–13% on the capsules of 1,794
-  /// vertices and more at the same volume (README, axis knots). 0: every point is its own unknown.
+  /// vertices and more at the same volume (docs/methods.md, axis knots). 0: every point is its own unknown.
   double knot_spacing = 0.5;
   /// Volume constraint (needs a closed mesh; MeshError otherwise).
   VolumeConstraint volume = VolumeConstraint::Off;

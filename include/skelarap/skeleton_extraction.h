@@ -72,7 +72,7 @@ bool skeleton_extraction_available();
 /// collapses it), not simplified, but kept inside: a point outside the surface moves to
 /// its centroid when that is inside, else to the middle of the inward chord through
 /// its nearest surface vertex (near the concave junction of a thin arm the flow's
-/// curve can cut the corner through the outside; see the README for the figures);
+/// curve can cut the corner through the outside; see docs/methods.md, skeleton extraction, for the figures);
 /// then three rounds of smoothing along the chains, each move kept only inside.
 /// Reproducible bit for bit: the same mesh gives the same curve on every call and in
 /// every run (CGAL's flow orders its collapses by address; its memory comes from an

@@ -48,7 +48,7 @@ using Skeletonization = CGAL::Mean_curvature_flow_skeletonization<SurfaceMesh>;
 // of the edges are shorter than that length, the edges shorter than kCoarseEdgeLength ×
 // it are collapsed before the flow (CGAL's edge collapse, shortest first, Lindstrom–Turk
 // placement, no face allowed to flip): each of those meshes then gave its whole axis,
-// in 0.6–7.2 s instead of 3–68 s (README). Meshes below the fraction (at most 7% on
+// in 0.6–7.2 s instead of 3–68 s (docs/methods.md, skeleton extraction). Meshes below the fraction (at most 7% on
 // every model in ../shared) run on their own surface, bit for bit as before.
 constexpr double kFlowEdgeLength = 0.002;  // CGAL's default min_edge_length, × the diagonal
 constexpr double kFineEdgeFraction = 0.1;
