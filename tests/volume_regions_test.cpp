@@ -493,3 +493,21 @@ TEST(RegionCubics, PolynomialsAreTheRegionVolumesAlongTheDirections) {
     }
   }
 }
+
+// The armadillo with its extracted skeleton (44 bones, 32 regions), the feet anchored and
+// everything above y = 0.3 (the head and both hands, cut at the wrists) moved: the
+// handles' boxes cut through regions. With the regions open at the branches (until
+// session 45) 7 of the 32 ended 0.1–18.9% off their volumes after 10 iterations, their
+// volumes moved by the handles' motion of the reference point; closed, every region is
+// within round-off.
+TEST(VolumeRegions, HandlesThatCutThroughRegionsStillHoldEveryRegion) {
+  SKELARAP_SHARED_MESH(m, "meshes/armadillo.obj");
+  const std::filesystem::path data = std::filesystem::path(SKELARAP_SOURCE_DIR) / "data";
+  const ResolvedConstraints c = resolve_constraints(read_constraints(data / "armadillo_hands.constraints.json"), m.V);
+  const Skeleton skeleton = read_skeleton(data / "armadillo.skeleton.json");
+  const DeformResult r = deform(m, c, skeleton_volume_options(VolumeConstraint::PerBone), SolveOptions{}, &skeleton);
+  ASSERT_EQ(r.region_volume_errors.size(), 32);
+  EXPECT_LT(max_abs(r.region_volume_errors), 1e-10);
+  EXPECT_LT(r.volume_target_error, 1e-10);
+  for (const std::string& w : r.all_warnings()) EXPECT_THAT(w, ::testing::Not(HasSubstr("off their target")));
+}
