@@ -145,9 +145,8 @@ Eigen::VectorXd region_volumes(const VolumeRegions& regions, const Eigen::Matrix
     detail::require_index(e.u, V.rows(), "region_volumes", "a fan edge has the vertex");
     detail::require_index(e.v, V.rows(), "region_volumes", "a fan edge has the vertex");
   }
-  // About the vertices' mean, which moves with the shape: a region left open where three
-  // meet has a volume that depends on the point it is summed about (RegionCubics, which
-  // sums them so too, says why).
+  // About the vertices' mean, near every term, for the digits: a closed region's volume
+  // is the same about any point (RegionCubics sums them so too).
   Eigen::Vector3d mean = Eigen::Vector3d::Zero();
   for (Eigen::Index v = 0; v < V.rows(); ++v) mean += ((V.row(v) - frame.origin) * frame.scale).transpose();
   if (V.rows() > 0) mean /= static_cast<double>(V.rows());

@@ -19,8 +19,8 @@ Eigen::RowVector3d median_corner(const Eigen::Ref<const Eigen::MatrixX3d>& V, co
 
 /// The frame about the centre of the corners' bounding box, with volume_frame's scale:
 /// a point that does not depend on the order of the vertices or the faces (unchecked).
-/// The per-bone regions are summed in it: a region that is not quite closed has a
-/// volume that depends on the point (VolumeRegions::frame).
+/// The per-bone regions are summed in it (VolumeRegions::frame), so that their round-off
+/// does not depend on the numbering either.
 VolumeFrame box_centred_frame(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eigen::MatrixX3i& F);
 
 /// Σ over the faces, in order, of a·(b × c), the corners in `frame` (six times the
