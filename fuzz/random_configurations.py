@@ -14,9 +14,8 @@ Three kinds of runs, in turn:
 - at rest: deform() with a random set of vertices held where they are, or all moved by
   one translation of up to 100 sizes, whose exact answer is the rest shape so moved for
   every method and option (the volume at scale 1; the soft weight drawn from 1e-6 to 1e3):
-  the result must be within 1e-6 of the size of it (1e-4 of the coordinates' size for the
-  least-squares form, which squares the weights' spread), unless that form warned that its
-  solve is off.
+  the result must be within 1e-6 of the size of it (1e-4 for the least-squares form, which
+  squares the weights' spread), unless that form warned that its solve is off.
 On the shape large enough for the two-thread solve, each run is repeated on one thread
 and must give the same result bit for bit (and must not fail where two threads solved).
 The options drawn include the correlation's (spacing factor, rays, joint points), the
@@ -219,12 +218,12 @@ def at_rest(mesh, skeleton):
     U = np.asarray(r.U)
     off = np.abs(U - (V + shift)).max() / size
     # The least-squares form squares the weights' spread; it warns from 1e-4 of the size
-    # (checked at rest: moved far, its round-off grows with the coordinates, so 1e-4 of
-    # their size: λ = 100 translated by 170 sizes came out 6e-4 of the shape's size off).
+    # (checked at rest; moved far it solves for the positions less the targets' mean, as
+    # well as at home: until session 45 its round-off grew with the coordinates, and
+    # λ = 100 translated by 170 sizes came out 6e-4 of the shape's size off).
     squared = o["method"] == "lse" or o.get("global_step") == "least-squares" or o.get("initial_guess") == "lse"
     warned = any("least-squares form's solve" in w for w in r.report().get("warnings", []))
-    reach = 1 + np.linalg.norm(shift) / size  # the coordinates' size, in shape sizes
-    if off > (1e-4 * reach if squared else 1e-6) and not warned:
+    if off > (1e-4 if squared else 1e-6) and not warned:
         raise AssertionError(f"the rest shape moved by {off:.3g} of its size with {o}, constraints {last_kind} "
                              f"({len(chosen)} vertices, translated by {shift.tolist()}), {iterations} iterations, "
                              f"anderson {anderson}, {steps} steps")

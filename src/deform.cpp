@@ -220,8 +220,9 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
           << 100 * result.region_volume_errors[r] << "%";
       }
       if (off_target.size() > kNamed) w << ", ...";
-      w << " (their free vertices cannot bring them back along the constraint's directions, as where a handle "
-           "cuts through a region: select the handle whole, or use --volume global; the report's volume_regions)";
+      w << " (their free vertices cannot bring them back along the constraint's directions, as where most of a "
+           "region is held, or the handles pull it beyond its reach: hold fewer of its vertices, or use --volume "
+           "global; the report's volume_regions)";
       result.warnings.push_back(w.str());
     }
     // Every region is closed (volume_regions.h), and a piece of a solid bounded by one

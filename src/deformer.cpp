@@ -691,13 +691,20 @@ void Deformer::Impl::global_step(bool least_squares_form) {
   if (nf > 0) {
     bool positions_packed = false;  // by the solve, for the volume constraint's face pass
     if (least_squares_form) {
+      // For x less the shift, with the targets less it: every part's M·1 = 0, so the
+      // system moves with a translation.
       rhs_P.noalias() = b.topRows(P) - fixed_P;
       rhs_F.noalias() = B_Ft * rhs_P;
       rhs_F += soft_F;
+      if (!hard()) {
+        const double w2 = soft_weight2();
+        for (int v : constrained)
+          if (slot[v] >= 0) rhs_F.row(slot[v]) -= w2 * least_squares_shift;
+      }
       const auto solve_start = Clock::now();
       least_squares.solve(rhs_F, x_F);
       phase.solve += seconds_since(solve_start);
-      for (int k = 0; k < nf; ++k) X.row(free_nodes[k]) = x_F.row(k);
+      for (int k = 0; k < nf; ++k) X.row(free_nodes[k]) = x_F.row(k) + least_squares_shift;
     } else {
       // X(free) = A⁻¹ (b(free) − fixed + soft), gathered and scattered by the solve.
       const auto solve_start = Clock::now();
@@ -1262,9 +1269,11 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
 
   // Terms that are constant during this solve: the constrained columns times the targets.
   const double w2 = d.soft_weight2();
+  if (d.have_least_squares)
+    d.least_squares_shift = targets.rows() > 0 ? Eigen::RowVector3d(targets.colwise().mean()) : Eigen::RowVector3d::Zero();
   if (d.hard()) {
     d.fixed_F.noalias() = d.M_FC * targets;
-    d.fixed_P.noalias() = d.M_PC * targets;
+    if (d.have_least_squares) d.fixed_P.noalias() = d.M_PC * (targets.rowwise() - d.least_squares_shift);
   } else {
     d.soft_F.setZero();
     for (size_t k = 0; k < d.constrained.size(); ++k)

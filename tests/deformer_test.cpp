@@ -374,6 +374,34 @@ TEST(LeastSquaresForm, AnInaccurateSolveIsWarnedAbout) {
   }
 }
 
+// Moved far, the least-squares form's round-off grew with the coordinates: every 7th
+// vertex held at rest and all translated 1e4 sizes away, skeleton-ARAP with λ = 100 came
+// out 1.6e-9 of the size off and soft LSE (W = 0.01) 1.5e-8 (the fuzz found 6e-4 at 170
+// sizes with a fan normalization of 100 and an axis weight of 5 as well). It now solves
+// for the positions less the targets' mean: 2e-12 of the size for both, about an ulp of
+// coordinates of 1e5.
+TEST(LeastSquaresForm, AShapeMovedFarIsSolvedAsWellAsAtHome) {
+  const AnchoredAtRest capsule = anchored_at_rest(12, 20);
+  const double size = bounding_box_diagonal(capsule.mesh.V);
+  const Eigen::RowVector3d shift = Eigen::RowVector3d(0.6, -0.7, 0.4) * 1e4 * size;
+  std::vector<int> held;
+  for (int v = 0; v < capsule.mesh.vertex_count(); v += 7) held.push_back(v);
+  DeformOptions lse = with_method(Method::Lse), skeleton = with_method(Method::SkeletonArap), soft = lse;
+  skeleton.skeleton_weight = 100;
+  skeleton.global_step = GlobalStep::LeastSquares;
+  soft.constraint_weight = 1e-2;
+  for (const DeformOptions* o : {&lse, &skeleton, &soft}) {
+    Deformer d(capsule.mesh, *o, o->method == Method::SkeletonArap ? &capsule.edges : nullptr);
+    d.set_constraints(held);
+    Eigen::MatrixX3d U;
+    SolveOptions so;
+    so.iterations = 3;
+    d.solve(rows(capsule.mesh.V, held).rowwise() + shift, U, so);
+    EXPECT_LT(test::max_distance(U, capsule.mesh.V.rowwise() + shift), 1e-10 * size)
+        << to_string(o->method) << ", soft weight " << o->constraint_weight;
+  }
+}
+
 TEST(Deformer, ComponentWithoutConstraintFollowsOrIsAnErrorNamingIt) {
   Mesh a = make_box({0, 0, 0}, {1, 1, 1}, 2), b = make_icosphere(0.5, 1);
   Mesh both;
