@@ -225,7 +225,8 @@ def at_rest(mesh, skeleton):
     warned = any("least-squares form's solve" in w for w in r.report().get("warnings", []))
     if off > (1e-4 if squared else 1e-6) and not warned:
         raise AssertionError(f"the rest shape moved by {off:.3g} of its size with {o}, constraints {last_kind} "
-                             f"({len(chosen)} vertices, translated by {shift.tolist()}), {iterations} iterations, "
+                             f"({len(chosen)} vertices{': ' + str(list(chosen)) if len(chosen) <= 20 else ''}, "
+                             f"translated by {shift.tolist()}), {iterations} iterations, "
                              f"anderson {anderson}, {steps} steps")
     return U, o
 
@@ -264,7 +265,7 @@ for run in range(runs):
         continue
     except Exception as e:  # anything else is a defect
         failures += 1
-        print(f"run {run} ({kind.__name__}): {e!r}")
+        print(f"run {run} ({kind.__name__}, shape {SHAPES.index((mesh, skeleton))}): {e!r}")
         continue
     problem = "non-finite result" if not np.isfinite(U).all() else None
     if problem is None and len(mesh.V) > SPLIT_VERTICES:

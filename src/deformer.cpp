@@ -691,20 +691,20 @@ void Deformer::Impl::global_step(bool least_squares_form) {
   if (nf > 0) {
     bool positions_packed = false;  // by the solve, for the volume constraint's face pass
     if (least_squares_form) {
-      // For x less the shift, with the targets less it: every part's M·1 = 0, so the
-      // system moves with a translation.
+      // For x less its part's shift, with the targets less it: every part's M·1 = 0, so
+      // its system moves with a translation of it.
       rhs_P.noalias() = b.topRows(P) - fixed_P;
       rhs_F.noalias() = B_Ft * rhs_P;
       rhs_F += soft_F;
       if (!hard()) {
         const double w2 = soft_weight2();
         for (int v : constrained)
-          if (slot[v] >= 0) rhs_F.row(slot[v]) -= w2 * least_squares_shift;
+          if (slot[v] >= 0) rhs_F.row(slot[v]) -= w2 * shift_of_node(v);
       }
       const auto solve_start = Clock::now();
       least_squares.solve(rhs_F, x_F);
       phase.solve += seconds_since(solve_start);
-      for (int k = 0; k < nf; ++k) X.row(free_nodes[k]) = x_F.row(k) + least_squares_shift;
+      for (int k = 0; k < nf; ++k) X.row(free_nodes[k]) = x_F.row(k) + shift_of_node(free_nodes[k]);
     } else {
       // X(free) = A⁻¹ (b(free) − fixed + soft), gathered and scattered by the solve.
       const auto solve_start = Clock::now();
@@ -776,6 +776,23 @@ void Deformer::Impl::check_least_squares_accuracy(const Eigen::MatrixX3d& rest_r
 // least-squares form, (Lᵀ L + w² C) x = Lᵀ b + w² c, and for every affine combination
 // of such iterates (Anderson's, the trend's), so a volume re-projection is the one other
 // place that needs it.
+void Deformer::Impl::set_least_squares_shifts(const Eigen::MatrixX3d& targets) {
+  const std::vector<int>& part = primary_components.of_vertex;
+  least_squares_shift.setZero(primary_components.count, 3);  // (no allocation after the first solve)
+  Eigen::VectorXi& count = least_squares_shift_count;
+  count.setZero(primary_components.count);
+  for (size_t k = 0; k < constrained.size(); ++k)
+    if (const int v = constrained[k]; v < P) {
+      least_squares_shift.row(part[v]) += targets.row(static_cast<Eigen::Index>(k));
+      ++count[part[v]];
+    }
+  for (int c = 0; c < primary_components.count; ++c)
+    if (count[c] > 0) least_squares_shift.row(c) /= count[c];
+  shifted_targets = targets;
+  for (size_t k = 0; k < constrained.size(); ++k)
+    if (const int v = constrained[k]; v < P) shifted_targets.row(static_cast<Eigen::Index>(k)) -= shift_of_node(v);
+}
+
 void Deformer::Impl::set_up_soft_centroids() {
   soft_group_of_node.clear(), soft_group_of_constraint.clear(), soft_group_count.clear();
   soft_group_shift.resize(0, 3);
@@ -1269,11 +1286,10 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
 
   // Terms that are constant during this solve: the constrained columns times the targets.
   const double w2 = d.soft_weight2();
-  if (d.have_least_squares)
-    d.least_squares_shift = targets.rows() > 0 ? Eigen::RowVector3d(targets.colwise().mean()) : Eigen::RowVector3d::Zero();
+  if (d.have_least_squares) d.set_least_squares_shifts(targets);
   if (d.hard()) {
     d.fixed_F.noalias() = d.M_FC * targets;
-    if (d.have_least_squares) d.fixed_P.noalias() = d.M_PC * (targets.rowwise() - d.least_squares_shift);
+    if (d.have_least_squares) d.fixed_P.noalias() = d.M_PC * d.shifted_targets;
   } else {
     d.soft_F.setZero();
     for (size_t k = 0; k < d.constrained.size(); ++k)

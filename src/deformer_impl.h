@@ -255,10 +255,16 @@ struct Deformer::Impl {
   Eigen::MatrixX3d b;                  // N x 3 right-hand side per node
   Eigen::MatrixX3d rhs_F, x_F, rhs_P;  // reduced system buffers
   Eigen::MatrixX3d fixed_F, fixed_P;   // constant per solve: constrained columns times targets
-  // The least-squares form solves for the positions less this, the targets' mean (fixed_P
-  // is of the targets less it): its error grows with the coordinates' size, and with the
-  // shape moved 1e4 sizes away λ = 100 came out 1.6e-7 of the size off, 1e-12 so.
-  Eigen::RowVector3d least_squares_shift = Eigen::RowVector3d::Zero();
+  // The least-squares form solves for the positions less a shift per connected part,
+  // the mean of its targets (fixed_P is of the targets less theirs): its error grows with
+  // the coordinates' size, and moved 1e4 sizes away soft LSE came out 1.5e-8 of the
+  // size off, 2e-12 so. Per part, since a part that follows another has its targets at
+  // rest, and the whole's mean would be far from both.
+  Eigen::MatrixX3d least_squares_shift;  // per component of primary_components
+  Eigen::MatrixX3d shifted_targets;      // the targets less their part's shift
+  Eigen::VectorXi least_squares_shift_count;
+  void set_least_squares_shifts(const Eigen::MatrixX3d& targets);
+  auto shift_of_node(int i) const { return least_squares_shift.row(primary_components.of_vertex[static_cast<size_t>(i)]); }
   Eigen::MatrixX3d soft_F;             // w² c on the free rows of constrained vertices
   // The targets of the solve in progress with soft constraints (null otherwise, and in
   // energy()): the energy then has the constraint term the global step minimizes with

@@ -400,6 +400,23 @@ TEST(LeastSquaresForm, AShapeMovedFarIsSolvedAsWellAsAtHome) {
     EXPECT_LT(test::max_distance(U, capsule.mesh.V.rowwise() + shift), 1e-10 * size)
         << to_string(o->method) << ", soft weight " << o->constraint_weight;
   }
+  // A part that follows another is held at rest inside the solve: the shift is per part
+  // (one for the whole, the mean of targets far and at home, left the fuzz's capsule
+  // following a held sphere 7e-4 of the size off).
+  Mesh both = capsule.mesh;
+  const Mesh sphere = make_icosphere(0.3, 1);
+  both.V.conservativeResize(capsule.mesh.V.rows() + sphere.V.rows(), 3);
+  both.V.bottomRows(sphere.V.rows()) = sphere.V.rowwise() + Eigen::RowVector3d(0, 2, 4);
+  both.F.conservativeResize(capsule.mesh.F.rows() + sphere.F.rows(), 3);
+  both.F.bottomRows(sphere.F.rows()) = sphere.F.array() + capsule.mesh.vertex_count();
+  const std::vector<int> on_sphere = {capsule.mesh.vertex_count() + 3};
+  for (const DeformOptions* o : {&lse, &soft}) {
+    Deformer d(both, *o);
+    d.set_constraints(on_sphere);
+    Eigen::MatrixX3d U;
+    d.solve(rows(both.V, on_sphere).rowwise() + shift, U);
+    EXPECT_LT(test::max_distance(U, both.V.rowwise() + shift), 1e-10 * size) << "soft weight " << o->constraint_weight;
+  }
 }
 
 TEST(Deformer, ComponentWithoutConstraintFollowsOrIsAnErrorNamingIt) {
