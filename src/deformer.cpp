@@ -763,19 +763,8 @@ void Deformer::Impl::check_least_squares_accuracy(const Eigen::MatrixX3d& rest_r
   warnings.push_back(w.str());
 }
 
-// Soft constraints (weight w > 0): the system (L + w² C) x = b + w² c has the
-// translations of each component in its eigenvalue w² k / n (k constrained nodes), which
-// round-off swamps as w falls. A soft anchor of weight 1e-6 left the 2,530-vertex
-// capsule 3.5 from its rest shape, the exact answer, and 1e-4 left it 1e-4 away
-// (test SoftConstraints.AWeakAnchorAtRestLeavesTheShapeAtRest). But every term of the
-// right-hand side but the targets' sums to zero over a component (each edge adds one
-// term to one node and takes it from the other; so does a volume gradient), and L has
-// no translation in its rows: the exact solution has, in each component, its
-// constrained nodes' centroid on their targets' centroid. So each component is moved
-// by what puts it there, which in exact arithmetic moves nothing. The same holds for the
-// least-squares form, (Lᵀ L + w² C) x = Lᵀ b + w² c, and for every affine combination
-// of such iterates (Anderson's, the trend's), so a volume re-projection is the one other
-// place that needs it.
+// The least-squares form's shifts (deformer_impl.h): per connected part, the mean of
+// its targets; shifted_targets, each target less its part's.
 void Deformer::Impl::set_least_squares_shifts(const Eigen::MatrixX3d& targets) {
   const std::vector<int>& part = primary_components.of_vertex;
   least_squares_shift.setZero(primary_components.count, 3);  // (no allocation after the first solve)
@@ -793,6 +782,19 @@ void Deformer::Impl::set_least_squares_shifts(const Eigen::MatrixX3d& targets) {
     if (const int v = constrained[k]; v < P) shifted_targets.row(static_cast<Eigen::Index>(k)) -= shift_of_node(v);
 }
 
+// Soft constraints (weight w > 0): the system (L + w² C) x = b + w² c has the
+// translations of each component in its eigenvalue w² k / n (k constrained nodes), which
+// round-off swamps as w falls. A soft anchor of weight 1e-6 left the 2,530-vertex
+// capsule 3.5 from its rest shape, the exact answer, and 1e-4 left it 1e-4 away
+// (test SoftConstraints.AWeakAnchorAtRestLeavesTheShapeAtRest). But every term of the
+// right-hand side but the targets' sums to zero over a component (each edge adds one
+// term to one node and takes it from the other; so does a volume gradient), and L has
+// no translation in its rows: the exact solution has, in each component, its
+// constrained nodes' centroid on their targets' centroid. So each component is moved
+// by what puts it there, which in exact arithmetic moves nothing. The same holds for the
+// least-squares form, (Lᵀ L + w² C) x = Lᵀ b + w² c, and for every affine combination
+// of such iterates (Anderson's, the trend's), so a volume re-projection is the one other
+// place that needs it.
 void Deformer::Impl::set_up_soft_centroids() {
   soft_group_of_node.clear(), soft_group_of_constraint.clear(), soft_group_count.clear();
   soft_group_shift.resize(0, 3);
