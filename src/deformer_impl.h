@@ -2,7 +2,10 @@
 // The deformer's state (Deformer::Impl), shared by the files that implement it:
 // deformer.cpp (graph, factorization, local and global steps, the solve loop and
 // Anderson acceleration), deformer_volume.cpp (the volume constraints, global and per
-// bone) and deformer_fans.cpp (the fan scales of Poisson's ratio). Private to the library.
+// bone), deformer_fans.cpp (the fan scales of Poisson's ratio), deformer_knots.cpp (the
+// axis knots) and deformer_round_off.cpp (the guards of the solves' digits: soft
+// constraints' centroids, the least-squares form's shifts and check, the volume frame,
+// the singular system's message). Private to the library.
 #include <skelarap/deformer.h>
 #include <skelarap/errors.h>
 #include <skelarap/volume_regions.h>
