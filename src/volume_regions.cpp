@@ -132,19 +132,51 @@ Eigen::Vector3d loop_mean(const VolumeRegions& regions, const Eigen::MatrixX3d& 
   return sum / (end - begin);
 }
 
+namespace {
+// The regions' indices against V and F (InvalidInput naming the call `where`).
+void require_regions_of(const VolumeRegions& regions, const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F, const char* where) {
+  detail::require_rows(F.rows(), static_cast<Eigen::Index>(regions.face_region.size()), where, "F",
+                       "the faces the regions were made of");
+  detail::require_faces_in_range(F, V.rows(), where);
+  for (int v : regions.loop_vertex) detail::require_index(v, V.rows(), where, "a cut loop has the vertex");
+  for (int r : regions.face_region) detail::require_index(r, regions.count, where, "a face has the region", "regions");
+  for (const auto& e : regions.fan_edges) {
+    detail::require_index(e.region, regions.count, where, "a fan edge has the region", "regions");
+    detail::require_index(e.loop, regions.loop_count(), where, "a fan edge has the loop", "cut loops");
+    detail::require_index(e.u, V.rows(), where, "a fan edge has the vertex");
+    detail::require_index(e.v, V.rows(), where, "a fan edge has the vertex");
+  }
+}
+}  // namespace
+
+Mesh region_surfaces(const VolumeRegions& regions, const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F,
+                     std::vector<int>& face_region) {
+  require_regions_of(regions, V, F, "region_surfaces");
+  Mesh out;
+  out.V.resize(V.rows() + regions.loop_count(), 3);
+  out.V.topRows(V.rows()) = V;
+  for (int l = 0; l < regions.loop_count(); ++l) out.V.row(V.rows() + l) = loop_mean(regions, V, l).transpose();
+  // Region by region: its faces of F, then its fans (v, u, apex), as region_volumes sums them.
+  std::vector<int> begin(static_cast<size_t>(regions.count) + 1, 0);
+  for (int r : regions.face_region) ++begin[static_cast<size_t>(r) + 1];
+  for (const auto& e : regions.fan_edges) ++begin[static_cast<size_t>(e.region) + 1];
+  for (int r = 0; r < regions.count; ++r) begin[r + 1] += begin[r];
+  out.F.resize(begin.back(), 3);
+  face_region.assign(static_cast<size_t>(begin.back()), 0);
+  std::vector<int> next(begin.begin(), begin.end() - 1);
+  const auto put = [&](int r, int a, int b, int c) {
+    const int row = next[static_cast<size_t>(r)]++;
+    out.F.row(row) << a, b, c;
+    face_region[static_cast<size_t>(row)] = r;
+  };
+  for (Eigen::Index f = 0; f < F.rows(); ++f) put(regions.face_region[f], F(f, 0), F(f, 1), F(f, 2));
+  for (const auto& e : regions.fan_edges) put(e.region, e.v, e.u, static_cast<int>(V.rows()) + e.loop);
+  return out;
+}
+
 Eigen::VectorXd region_volumes(const VolumeRegions& regions, const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F,
                                const VolumeFrame& frame) {
-  detail::require_rows(F.rows(), static_cast<Eigen::Index>(regions.face_region.size()), "region_volumes", "F",
-                       "the faces the regions were made of");
-  detail::require_faces_in_range(F, V.rows(), "region_volumes");
-  for (int v : regions.loop_vertex) detail::require_index(v, V.rows(), "region_volumes", "a cut loop has the vertex");
-  for (int r : regions.face_region) detail::require_index(r, regions.count, "region_volumes", "a face has the region", "regions");
-  for (const auto& e : regions.fan_edges) {
-    detail::require_index(e.region, regions.count, "region_volumes", "a fan edge has the region", "regions");
-    detail::require_index(e.loop, regions.loop_count(), "region_volumes", "a fan edge has the loop", "cut loops");
-    detail::require_index(e.u, V.rows(), "region_volumes", "a fan edge has the vertex");
-    detail::require_index(e.v, V.rows(), "region_volumes", "a fan edge has the vertex");
-  }
+  require_regions_of(regions, V, F, "region_volumes");
   // About the vertices' mean, near every term, for the digits: a closed region's volume
   // is the same about any point (RegionCubics sums them so too).
   Eigen::Vector3d mean = Eigen::Vector3d::Zero();

@@ -10,7 +10,9 @@
 #include <cmath>
 #include <fstream>
 #include <numbers>
+#include <map>
 #include <random>
+#include <set>
 
 using namespace skelarap;
 using ::testing::HasSubstr;
@@ -29,6 +31,24 @@ DeformOptions skeleton_volume_options(VolumeConstraint v) {
 }
 
 double max_abs(const Eigen::VectorXd& v) { return v.cwiseAbs().maxCoeff(); }
+
+// Edges of the faces F that are not once in each direction (0: a closed surface).
+int open_edges(const Eigen::MatrixX3i& F) {
+  std::map<std::pair<int, int>, int> balance;  // (a, b) less (b, a), a < b
+  for (Eigen::Index f = 0; f < F.rows(); ++f)
+    for (int k = 0; k < 3; ++k) {
+      const int a = F(f, k), b = F(f, (k + 1) % 3);
+      balance[{std::min(a, b), std::max(a, b)}] += a < b ? 1 : -1;
+    }
+  return static_cast<int>(std::count_if(balance.begin(), balance.end(), [](const auto& e) { return e.second != 0; }));
+}
+
+// The faces of F in `rows`.
+Eigen::MatrixX3i face_rows(const Eigen::MatrixX3i& F, const std::vector<int>& rows) {
+  Eigen::MatrixX3i out(static_cast<Eigen::Index>(rows.size()), 3);
+  for (size_t k = 0; k < rows.size(); ++k) out.row(static_cast<Eigen::Index>(k)) = F.row(rows[k]);
+  return out;
+}
 
 // A chain of `bones` equal bones along the capsule's axis (z from 0 to 8).
 Skeleton capsule_chain(int bones) {
@@ -228,13 +248,42 @@ TEST(VolumeRegions, CliReportsTheErrorOfEachRegion) {
       {"name":"top","select":{"box":{"min":[-2,-2,8],"max":[2,2,10]}},"translate":[5,0,-3]}]})");
   const auto run = test::cli("deform " + test::quote(dir / "capsule.off") + " -c " + test::quote(dir / "bend.json") +
                              " -m skeleton-arap -s " + test::quote(dir / "two.json") + " --volume per-bone -n 3 --report " +
-                             test::quote(dir / "report.json") + " -o " + test::quote(dir / "out.off"));
+                             test::quote(dir / "report.json") + " -o " + test::quote(dir / "out.off") +
+                             " --volume-regions " + test::quote(dir / "regions.obj"));
   ASSERT_EQ(run.status, 0) << run.output;
   std::ifstream in(dir / "report.json");
   const auto report = nlohmann::json::parse(in);
   ASSERT_EQ(report["volume_regions"].size(), 2u);
   for (const auto& region : report["volume_regions"]) EXPECT_LT(region["volume_error"].get<double>(), 1e-10);
   EXPECT_EQ(report["volume_constraint"], "per-bone");
+  // --volume-regions: each region of the result as the closed surface it holds, one OBJ
+  // group per region, their volumes adding up to the result's.
+  const MeshFile regions = read_mesh(dir / "regions.obj"), result = read_mesh(dir / "out.off");
+  ASSERT_EQ(regions.obj_statements.size(), 2u);
+  EXPECT_EQ(regions.obj_statements[0].text, "g region_0_bone_0");
+  EXPECT_EQ(regions.obj_statements[1].text, "g region_1_bone_1");
+  EXPECT_EQ(regions.mesh.V.rows(), result.mesh.V.rows() + 1);  // and the cut loop's apex
+  double sum = 0;
+  for (int g = 0; g < 2; ++g) {
+    std::vector<int> rows;
+    const int end = g == 0 ? regions.obj_statements[1].before_polygon : static_cast<int>(regions.mesh.F.rows());
+    for (int f = regions.obj_statements[static_cast<size_t>(g)].before_polygon; f < end; ++f) rows.push_back(f);
+    const Eigen::MatrixX3i F = face_rows(regions.mesh.F, rows);
+    EXPECT_EQ(open_edges(F), 0) << "region " << g;
+    sum += signed_volume(regions.mesh.V, F);
+  }
+  EXPECT_NEAR(sum, signed_volume(result.mesh.V, result.mesh.F), 1e-9 * sum);
+  // Without per-bone there are no regions to write; and the file is OBJ.
+  for (const std::string& wrong : {std::string(" --volume global --volume-regions ") + test::quote(dir / "r.obj"),
+                                   std::string(" --volume per-bone --volume-regions ") + test::quote(dir / "r.off")}) {
+    const auto refused = test::cli("deform " + test::quote(dir / "capsule.off") + " -c " + test::quote(dir / "bend.json") +
+                                   " -m skeleton-arap -s " + test::quote(dir / "two.json") + wrong);
+    EXPECT_EQ(refused.status, 1) << refused.output;
+    EXPECT_THAT(refused.output, ::testing::AnyOf(HasSubstr("--volume-regions needs --volume per-bone"),
+                                                 HasSubstr("so its name must end in .obj")));
+  }
+  EXPECT_FALSE(std::filesystem::exists(dir / "r.obj"));
+  EXPECT_FALSE(std::filesystem::exists(dir / "r.off"));
 }
 
 // The region volumes and their constraint are summed about the mesh (VolumeFrame), as the
@@ -324,6 +373,37 @@ TEST(VolumeRegions, RegionsAreClosedAtEveryBranch) {
     const Eigen::VectorXd beside = region_volumes(regions, V, cactus.F);
     EXPECT_LT((beside - alone).cwiseAbs().maxCoeff(), 1e-10 * alone.sum()) << "far " << far;  // round-off
   }
+}
+
+// The surfaces region_volumes() sums, as region_surfaces() gives them: each region's
+// faces and closing fans are a closed surface (every edge once in each direction; with
+// the loops per pair, as until session 45, the regions through the cactus's branches
+// were not), and its signed volume is the region's volume.
+TEST(VolumeRegions, EveryRegionIsAClosedSurface) {
+  const Mesh cactus = make_cactus(6);
+  const VolumeRegions regions = bone_volume_regions(cactus, correlate_skeleton(cactus, cactus_skeleton()));
+  ASSERT_GE(regions.count, 5);
+  std::vector<int> face_region;
+  const Mesh surfaces = region_surfaces(regions, cactus.V, cactus.F, face_region);
+  ASSERT_EQ(surfaces.V.rows(), cactus.V.rows() + regions.loop_count());
+  ASSERT_EQ(face_region.size(), static_cast<size_t>(surfaces.F.rows()));
+  const Eigen::VectorXd volumes = region_volumes(regions, cactus.V, cactus.F);
+  int regions_with_two_loops = 0;  // (a trunk's, between two branches)
+  for (int r = 0; r < regions.count; ++r) {
+    std::vector<int> rows;
+    std::set<int> apexes;
+    for (Eigen::Index f = 0; f < surfaces.F.rows(); ++f)
+      if (face_region[static_cast<size_t>(f)] == r) {
+        rows.push_back(static_cast<int>(f));
+        for (int k = 0; k < 3; ++k)
+          if (surfaces.F(f, k) >= cactus.V.rows()) apexes.insert(surfaces.F(f, k));
+      }
+    const Eigen::MatrixX3i F = face_rows(surfaces.F, rows);
+    EXPECT_EQ(open_edges(F), 0) << "region " << r;
+    EXPECT_NEAR(signed_volume(surfaces.V, F), volumes[r], 1e-12 * volumes.sum()) << "region " << r;
+    regions_with_two_loops += apexes.size() >= 2;
+  }
+  EXPECT_GT(regions_with_two_loops, 0);
 }
 
 // Every region of a solid bounded by one outward surface is a piece of it, and encloses

@@ -6,6 +6,7 @@
 #include <skelarap/io.h>
 #include <skelarap/shapes.h>
 #include <skelarap/skeleton_extraction.h>
+#include <skelarap/volume_regions.h>
 
 #include "cli_options.h"
 
@@ -223,9 +224,32 @@ struct StepArguments {
   }
 };
 
+// Each region of --volume per-bone as the closed surface it holds (region_surfaces: its
+// faces and closing fans), one OBJ group per region named by its bone, so that a viewer
+// shows them apart.
+void write_volume_regions(const fs::path& path, const Eigen::MatrixX3d& U, const Eigen::MatrixX3i& F,
+                          const VolumeRegions& regions) {
+  std::vector<int> face_region;
+  MeshFile out;
+  out.mesh = region_surfaces(regions, U, F, face_region);
+  for (size_t f = 0; f < face_region.size(); ++f)
+    if (f == 0 || face_region[f] != face_region[f - 1]) {
+      const int r = face_region[f];
+      out.obj_statements.push_back({static_cast<int>(f), "g region_" + std::to_string(r) + "_bone_" +
+                                                             std::to_string(regions.region_bone[static_cast<size_t>(r)])});
+    }
+  write_mesh(path, out, out.mesh.V);
+}
+
+// The files a deform run writes (each optional).
+struct DeformOutputs {
+  std::string mesh, report, skeleton_edges, volume_regions;
+};
+
 int run_deform(const std::string& mesh_path, const std::string& constraints_path, const MethodArguments& args,
-               const StepArguments& stepping, const std::string& out_path, const std::string& report_path,
-               const std::string& skeleton_out, bool progress_forced) {
+               const StepArguments& stepping, const DeformOutputs& outputs_given, bool progress_forced) {
+  const std::string &out_path = outputs_given.mesh, &report_path = outputs_given.report,
+                    &skeleton_out = outputs_given.skeleton_edges, &regions_out = outputs_given.volume_regions;
   const DeformOptions options = args.options();
   std::vector<std::string> frame_paths;
   if (!stepping.frames.empty())
@@ -234,6 +258,11 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
   if (!skeleton_out.empty() && options.method != Method::SkeletonArap)
     throw InvalidInput("--skeleton-edges needs -m skeleton-arap (the other methods have no skeleton edges)");
   check_line_set_output_name(skeleton_out, "skeleton edges output");
+  if (!regions_out.empty() && options.volume != VolumeConstraint::PerBone)
+    throw InvalidInput("--volume-regions needs --volume per-bone (the regions are that constraint's)");
+  if (!regions_out.empty() && !is_line_set_name(regions_out))
+    throw InvalidInput("volume regions output " + regions_out +
+                       ": it is written as OBJ, one group per region, so its name must end in .obj");
   check_json_output_name(report_path, "report");
   if (!out_path.empty()) check_mesh_output_name(out_path);
   const std::vector<RunFile> inputs =
@@ -241,7 +270,9 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
       std::vector<RunFile>{{constraints_path, "constraints file"}, {skeleton_spec_file(args.skeleton_path), "skeleton file"}};
   const auto outputs = [&](const MeshFile& mesh) {
     std::vector<RunFile> files = mesh_output_files(out_path, "output mesh", mesh) +
-                                 std::vector<RunFile>{{report_path, "report"}, {skeleton_out, "skeleton edges output"}};
+                                 std::vector<RunFile>{{report_path, "report"},
+                                                      {skeleton_out, "skeleton edges output"},
+                                                      {regions_out, "volume regions output"}};
     for (const std::string& frame : frame_paths) files = files + mesh_output_files(frame, "frame", mesh);
     return files;
   };
@@ -305,6 +336,7 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
   }
   if (!skeleton_out.empty())
     write_skeleton_edges(written.will_write(skeleton_out), result.U, result.skeleton, result.skeleton_positions);
+  if (!regions_out.empty()) write_volume_regions(written.will_write(regions_out), result.U, file.mesh.F, result.volume_regions);
   if (!report_path.empty()) write_text_file_atomically(written.will_write(report_path), report.dump(2) + "\n");
   written.commit();
   std::cout << report.dump(2) << "\n";
@@ -533,7 +565,7 @@ int run(int argc, char** argv) {
   app.set_version_flag("--version", "skelarap 0.1.0");
 
   MethodArguments args;
-  std::string mesh_path, constraints_path, out_path, report_path, skeleton_out, demo_dir = "skelarap-demo";
+  std::string mesh_path, constraints_path, out_path, report_path, skeleton_out, regions_out, demo_dir = "skelarap-demo";
   bool info_json = false;
 
   CLI::App* deform_cmd = app.add_subcommand("deform", "deform a mesh under anchors and handles");
@@ -542,6 +574,9 @@ int run(int argc, char** argv) {
   deform_cmd->add_option("-o,--output", out_path, "output mesh (format from the extension)")->check(non_empty_path());
   deform_cmd->add_option("--report", report_path, "write the report JSON here")->check(non_empty_path());
   deform_cmd->add_option("--skeleton-edges", skeleton_out, "write the skeleton points and edges as an OBJ line set")->check(non_empty_path());
+  deform_cmd->add_option("--volume-regions", regions_out,
+                         "with --volume per-bone: write each bone's region, closed as its volume is, as an OBJ group")
+      ->check(non_empty_path());
   args.add_to(deform_cmd);
   StepArguments stepping;
   deform_cmd->add_option("--steps", stepping.steps,
@@ -617,7 +652,8 @@ int run(int argc, char** argv) {
     app.parse(argc, argv);
     args.command = deform_cmd;
     const auto thread_limit = threads.limit();
-    if (*deform_cmd) return run_deform(mesh_path, constraints_path, args, stepping, out_path, report_path, skeleton_out, progress);
+    if (*deform_cmd) return run_deform(mesh_path, constraints_path, args, stepping, {out_path, report_path, skeleton_out, regions_out},
+                                       progress);
     if (*info_cmd) return run_info(mesh_path, info_json);
     if (*convert_cmd) return run_convert(mesh_path, out_path);
     if (*skel_cmd) return run_skeleton_edges(mesh_path, args.skeleton_path, args, out_path);

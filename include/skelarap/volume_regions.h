@@ -54,6 +54,14 @@ VolumeRegions bone_volume_regions(const Mesh& mesh, const SkeletonEdges& skeleto
 /// vertices: with positions, the apex of the loop's closing fans.
 Eigen::Vector3d loop_mean(const VolumeRegions& regions, const Eigen::MatrixX3d& M, int loop);
 
+/// Each region as the closed surface whose volume region_volumes() gives, to see or check
+/// them: the rows of V, then one row per cut loop (row V.rows() + l: loop l's mean, the
+/// apex of its fans); region by region, its faces of F, then its closing fans (v, u,
+/// apex). face_region gets the region of every face of the result. InvalidInput as
+/// region_volumes.
+Mesh region_surfaces(const VolumeRegions& regions, const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F,
+                     std::vector<int>& face_region);
+
 /// Signed volume of every region with vertex positions V (#regions), summed in
 /// regions.frame about V's vertex mean. InvalidInput when F is not the regions' faces' count or a corner or
 /// loop vertex is not a row of V.
