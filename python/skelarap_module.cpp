@@ -13,6 +13,7 @@
 #include <skelarap/shapes.h>
 #include <skelarap/skeleton_extraction.h>
 #include <skelarap/threads.h>
+#include <skelarap/volume_regions.h>
 
 #include <pybind11/eigen.h>
 #include <pybind11/numpy.h>
@@ -412,6 +413,7 @@ auto interruptible(const SolveProgress& seen, Solve&& solve) {
 struct PyDeformResult {
   DeformResult result;
   std::string report_json;
+  Eigen::MatrixX3i F;  // the mesh's faces, for region_surfaces()
 };
 
 // A Deformer with a lock. One Deformer is not for two threads (deformer.h), but Python
@@ -1122,6 +1124,16 @@ PYBIND11_MODULE(skelarap, m) {
                              "the relative volume change of each bone region (volume=\"per-bone\"; empty otherwise)")
       .def_property_readonly("warnings", [](const PyDeformResult& r) { return r.result.all_warnings(); },
                              "the run's non-fatal notes (the skeleton correlation's among them)")
+      .def("region_surfaces", [](const PyDeformResult& r) {
+             if (r.result.volume_regions.count == 0)
+               throw InvalidInput("region_surfaces() needs a result of volume=\"per-bone\" (there are no regions)");
+             std::vector<int> face_region;
+             Mesh surfaces = region_surfaces(r.result.volume_regions, r.result.U, r.F, face_region);
+             return py::make_tuple(std::move(surfaces), py::array_t<int>(static_cast<py::ssize_t>(face_region.size()), face_region.data()));
+           },
+           "Each bone region of U as the closed surface whose volume is held (volume=\"per-bone\"): (Mesh, face_region),\n"
+           "the mesh U's rows then one apex per cut loop, its faces region by region (the region's faces, then its\n"
+           "closing fans), face_region the region of each face (as skelarap deform --volume-regions writes them).")
       .def("report", [](const PyDeformResult& r) { return py::dict(py::module_::import("json").attr("loads")(r.report_json)); },
            "The report as a dict, the JSON object `skelarap deform --report` writes.");
 
@@ -1169,6 +1181,7 @@ PYBIND11_MODULE(skelarap, m) {
       if (!unused.empty()) notes.insert(notes.begin(), unused);
       r.result.warnings.insert(r.result.warnings.begin(), notes.begin(), notes.end());  // in the report too
       r.report_json = deform_report_json(mesh, o, so, r.result);
+      r.F = mesh.F;
       return 0;
     });
     return r;

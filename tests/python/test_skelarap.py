@@ -313,6 +313,16 @@ class Capsule(TestCase):
         # Newton's evaluations of the region volumes: at least one per global step (11).
         self.assertGreaterEqual(r.solve.volume_evaluations, 11)
         self.assertEqual(r.report()["volume_evaluations"], r.solve.volume_evaluations)
+        # Each region as the closed surface it holds: their volumes are the whole result's.
+        surfaces, face_region = r.region_surfaces()
+        self.assertEqual(len(face_region), len(surfaces.F))
+        self.assertEqual(sorted(set(face_region.tolist())), [0, 1])
+        self.assertEqual(len(surfaces.V), len(self.mesh.V) + 1)  # and the cut loop's apex
+        parts = [sk.signed_volume(sk.Mesh(surfaces.V, surfaces.F[face_region == k])) for k in (0, 1)]
+        self.assertAlmostEqual(sum(parts) / r.volume, 1, delta=1e-12)
+        with self.assertRaises(sk.InvalidInput) as ctx:
+            sk.deform(self.mesh, self.bend, method="arap", iterations=1).region_surfaces()
+        self.assertIn("per-bone", str(ctx.exception))
 
     def test_deformations_on_two_threads_repeat_the_sequential_ones(self):
         # The GIL is released while solving; the results must not depend on that.
