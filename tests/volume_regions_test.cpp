@@ -351,8 +351,9 @@ TEST(VolumeRegions, ARigidMotionKeepsTheVolumesOfRegionsOpenAtABranch) {
 // (until session 45 the loops were per pair, and a region's boundary through two of them
 // was fanned to two apexes and left open). A closed region's volume is the same about
 // any point: a second component far away, which moves the vertices' mean they are
-// summed about, changes none. With the loops per pair, about the origin an arm's base
-// of the 5k cactus closed to −1.2% of the whole volume, about the mean to a positive one.
+// summed about, changes none. With the loops per pair it moved the 5k cactus's regions
+// by up to 0.0014, 12% of the whole volume (and about the origin an arm's base had
+// closed to −1.2% of the whole, about the mean to a positive volume).
 TEST(VolumeRegions, RegionsAreClosedAtEveryBranch) {
   SKELARAP_SHARED_MESH(cactus, "meshes/cactus_5k.obj");
   const Skeleton skeleton = read_skeleton(std::filesystem::path(SKELARAP_SOURCE_DIR) / "data" / "cactus_5k.skeleton.json");
