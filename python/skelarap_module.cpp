@@ -1124,6 +1124,13 @@ PYBIND11_MODULE(skelarap, m) {
                              "the relative volume change of each bone region (volume=\"per-bone\"; empty otherwise)")
       .def_property_readonly("warnings", [](const PyDeformResult& r) { return r.result.all_warnings(); },
                              "the run's non-fatal notes (the skeleton correlation's among them)")
+      .def("region_volumes", [](const PyDeformResult& r, const py::object& V) {
+             if (r.result.volume_regions.count == 0)
+               throw InvalidInput("region_volumes() needs a result of volume=\"per-bone\" (there are no regions)");
+             return region_volumes(r.result.volume_regions, vertex_positions(V, "V", r.result.U.rows()), r.F);
+           }, py::arg("V"),
+           "The signed volume of each bone region (volume=\"per-bone\") with positions V (N x 3): of the rest mesh,\n"
+           "of U, or of a frame of one's own; region_volume_errors compares U's with the rest's.")
       .def("region_surfaces", [](const PyDeformResult& r) {
              if (r.result.volume_regions.count == 0)
                throw InvalidInput("region_surfaces() needs a result of volume=\"per-bone\" (there are no regions)");

@@ -320,9 +320,16 @@ class Capsule(TestCase):
         self.assertEqual(len(surfaces.V), len(self.mesh.V) + 1)  # and the cut loop's apex
         parts = [sk.signed_volume(sk.Mesh(surfaces.V, surfaces.F[face_region == k])) for k in (0, 1)]
         self.assertAlmostEqual(sum(parts) / r.volume, 1, delta=1e-12)
-        with self.assertRaises(sk.InvalidInput) as ctx:
-            sk.deform(self.mesh, self.bend, method="arap", iterations=1).region_surfaces()
-        self.assertIn("per-bone", str(ctx.exception))
+        # region_volumes(V): of U, each region's closed surface; of the rest mesh, the targets.
+        np.testing.assert_allclose(r.region_volumes(r.U), parts, rtol=1e-12)
+        rest = r.region_volumes(self.mesh.V)
+        np.testing.assert_allclose(np.abs(r.region_volumes(r.U) - rest) / np.abs(rest), r.region_volume_errors, atol=1e-15)
+        with self.assertRaises(sk.InvalidInput):
+            r.region_volumes(self.mesh.V[:10])
+        for call in (lambda a: a.region_surfaces(), lambda a: a.region_volumes(self.mesh.V)):
+            with self.assertRaises(sk.InvalidInput) as ctx:
+                call(sk.deform(self.mesh, self.bend, method="arap", iterations=1))
+            self.assertIn("per-bone", str(ctx.exception))
 
     def test_deformations_on_two_threads_repeat_the_sequential_ones(self):
         # The GIL is released while solving; the results must not depend on that.
