@@ -602,6 +602,7 @@ void Deformer::Impl::factor() {
   fixed_F.setZero(nf, 3);
   fixed_P.setZero(P, 3);
   soft_F.setZero(nf, 3);
+  least_squares_soft_F.setZero(nf, 3);
   gradient_F.setZero(nf, 3);
   direction_F.setZero(nf, 3);
   direction_all.setZero(N, 3);
@@ -695,12 +696,7 @@ void Deformer::Impl::global_step(bool least_squares_form) {
       // its system moves with a translation of it.
       rhs_P.noalias() = b.topRows(P) - fixed_P;
       rhs_F.noalias() = B_Ft * rhs_P;
-      rhs_F += soft_F;
-      if (!hard()) {
-        const double w2 = soft_weight2();
-        for (int v : constrained)
-          if (slot[v] >= 0) rhs_F.row(slot[v]) -= w2 * shift_of_node(v);
-      }
+      rhs_F += least_squares_soft_F;
       const auto solve_start = Clock::now();
       least_squares.solve(rhs_F, x_F);
       phase.solve += seconds_since(solve_start);
@@ -918,8 +914,6 @@ void Deformer::set_constraints(const std::vector<int>& vertices) {
   d.constraints_failed = false;
 }
 
-// The volume sums take the positions about the frame's origin, and their terms grow as
-// |x|³ there while the volume stays: a shape moved far from the rest frame loses digits.
 // Anderson acceleration of the local-global fixed point x ↦ G(x) (one local and one
 // global step), on the primary nodes' positions: the next iterate is the combination of the last
 // `window` G-values whose residuals f = G(x) − x combine to the least-squares smallest
@@ -1128,7 +1122,10 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
   } else {
     d.soft_F.setZero();
     for (size_t k = 0; k < d.constrained.size(); ++k)
-      if (d.slot[d.constrained[k]] >= 0) d.soft_F.row(d.slot[d.constrained[k]]) = w2 * targets.row(static_cast<Eigen::Index>(k));
+      if (const int row = d.slot[d.constrained[k]]; row >= 0) {
+        d.soft_F.row(row) = w2 * targets.row(static_cast<Eigen::Index>(k));
+        if (d.have_least_squares) d.least_squares_soft_F.row(row) = w2 * d.shifted_targets.row(static_cast<Eigen::Index>(k));
+      }
   }
   if (d.have_classical) {  // the classical solve adds them to b(free) as it gathers it
     d.rhs_F.noalias() = d.soft_F - d.fixed_F;

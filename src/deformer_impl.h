@@ -265,6 +265,7 @@ struct Deformer::Impl {
   // rest, and the whole's mean would be far from both.
   Eigen::MatrixX3d least_squares_shift;  // per component of primary_components
   Eigen::MatrixX3d shifted_targets;      // the targets less their part's shift
+  Eigen::MatrixX3d least_squares_soft_F;  // soft_F of shifted_targets (0 with hard constraints)
   Eigen::VectorXi least_squares_shift_count;
   void set_least_squares_shifts(const Eigen::MatrixX3d& targets);
   auto shift_of_node(int i) const { return least_squares_shift.row(primary_components.of_vertex[static_cast<size_t>(i)]); }

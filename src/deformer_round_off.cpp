@@ -122,6 +122,8 @@ bool Deformer::Impl::centre_soft_groups(Eigen::MatrixX3d& Y, const Eigen::Matrix
   return true;
 }
 
+// The volume sums take the positions about the frame's origin, and their terms grow as
+// |x|³ there while the volume stays: a shape moved far from the rest frame loses digits.
 // The capsule with its handles moved by one translation of 1e4 times its size (the moved
 // rest shape the exact answer) ended 0.14% off its volume target, and 1e6 times its size
 // blew the solve up (test Volume.AShapeMovedFarFromItsRestFrameKeepsItsVolumesDigits). The

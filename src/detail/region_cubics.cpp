@@ -17,7 +17,6 @@ constexpr int kParallelRows = 1024;  // fewer rows run serially
 constexpr int kSerialFaces = 8192;   // fewer faces (and fans) run serially
 
 Eigen::Map<const Eigen::Vector3d> vec(const Row4& r) { return Eigen::Map<const Eigen::Vector3d>(r.v); }
-constexpr int kMeanBlock = 4096;  // rows per block of the means' sums (any thread count: one result)
 }  // namespace
 
 void RegionCubics::set_up(const VolumeRegions& regions, const Eigen::MatrixX3i& F, int vertices, int apex_row,
@@ -102,11 +101,8 @@ void RegionCubics::set_up(const VolumeRegions& regions, const Eigen::MatrixX3i& 
   dot_sums_.assign(dot_items_.size() * kMaxGatheredDots, 0);
   fields_.assign(support_.size() * static_cast<size_t>(pairs_), Row4{});
   positions_.assign(static_cast<size_t>(rows_), Row4{});
-  centred_.assign(static_cast<size_t>(rows_), Row4{});
   trial_.assign(direct_ ? static_cast<size_t>(rows_) : 0, Row4{});
   gradient_rows_.assign(static_cast<size_t>(rows_), Row4{});
-  still_.assign(static_cast<size_t>(n_), 0);
-  mean_partial_.resize(static_cast<size_t>(n_ / kMeanBlock + 1));
   // One block per kind for all directions, on huge pages: with many bones they are the
   // largest buffers (44 directions on the 43k-vertex armadillo: 61 MB in double
   // precision, 30 MB as the direct mode's floats; 15,000 page faults of ~10 µs as
@@ -131,30 +127,13 @@ void RegionCubics::set_up(const VolumeRegions& regions, const Eigen::MatrixX3i& 
   cubic_terms_.assign(static_cast<size_t>(B) * B * pairs_, 0);
 }
 
-Eigen::Vector3d RegionCubics::centre_rows(Row4* rows) {
-  const std::array<double, 3> sum = parallel_block_sum<3>(n_, kMeanBlock, mean_partial_, [&](int lo, int hi) {
-    std::array<double, 3> s{0, 0, 0};
-    for (int i = lo; i < hi; ++i)
-      for (int c = 0; c < 3; ++c) s[c] += rows[i].v[c];
-    return s;
-  });
-  const Eigen::Vector3d mean = n_ > 0 ? Eigen::Vector3d(Eigen::Vector3d(sum[0], sum[1], sum[2]) / n_) : Eigen::Vector3d::Zero();
-  parallel_for_blocks(n_, [&](int lo, int hi) {
-    for (int i = lo; i < hi; ++i)
-      for (int c = 0; c < 3; ++c) rows[i].v[c] -= mean[c];
-  }, kParallelRows, 4096);
-  return mean;
-}
-
-void RegionCubics::pack_positions(const Eigen::MatrixX3d& X, Row4* rows) {
+void RegionCubics::pack_positions(const Eigen::MatrixX3d& X, Row4* rows) const {
   parallel_for_blocks(n_, [&](int lo, int hi) { pack_rows(X, lo, hi, frame_, rows); }, kParallelRows, 1024);
-  centre_rows(rows);
   set_apexes(rows);
 }
 
-void RegionCubics::pack_direction(const Eigen::MatrixX3d& D, bool rotated, Row4* rows) {
+void RegionCubics::pack_direction(const Eigen::MatrixX3d& D, bool rotated, Row4* rows) const {
   parallel_for_blocks(n_, [&](int lo, int hi) { pack_rows(D, lo, hi, rotated, rows); }, kParallelRows, 1024);
-  centre_rows(rows);
   set_apexes(rows);
 }
 
@@ -204,18 +183,12 @@ void RegionCubics::set_directions(const std::vector<Eigen::MatrixX3d>& D) {
       direction_scale_[k] = largest > 0 && std::isfinite(largest) ? std::ldexp(1.0, std::ilogb(largest) + 1) : 1.0;
     }
     parallel_for_blocks(n_, [&](int lo, int hi) {
-      for (int i = lo; i < hi; ++i) {
-        bool still = true;
+      for (int i = lo; i < hi; ++i)
         for (int k = 0; k < B; ++k) {
           Row4f& to = interleaved_[static_cast<size_t>(i) * B + k];
-          for (int c = 0; c < 3; ++c) {
-            to.v[c] = static_cast<float>(D[k](i, c) / direction_scale_[k]);
-            still = still && D[k](i, c) == 0;
-          }
+          for (int c = 0; c < 3; ++c) to.v[c] = static_cast<float>(D[k](i, c) / direction_scale_[k]);
           to.v[3] = 0;
         }
-        still_[static_cast<size_t>(i)] = still;
-      }
     }, kParallelRows, 256);
     for (size_t l = 0; l + 1 < loop_begin_.size(); ++l)
       for (int k = 0; k < B; ++k) {
@@ -264,12 +237,11 @@ void RegionCubics::set_directions(const std::vector<Eigen::MatrixX3d>& D) {
 }
 
 void RegionCubics::set_positions(const Eigen::MatrixX3d& X, bool packed) {
-  // positions_ stays in the frame (the solve writes its rows there, and the rows it does
-  // not write, the constrained vertices', must stay as they were); the sums read centred_.
-  if (!packed) parallel_for_blocks(n_, [&](int lo, int hi) { pack_rows(X, lo, hi, frame_, positions_.data()); }, kParallelRows, 1024);
-  std::copy(positions_.begin(), positions_.begin() + n_, centred_.begin());
-  position_mean_ = centre_rows(centred_.data());
-  set_apexes(centred_.data());
+  if (packed) {
+    set_apexes(positions_.data());
+  } else {
+    pack_positions(X, positions_.data());
+  }
   if (direct_) {
     trial_mu_.setConstant(std::numeric_limits<double>::quiet_NaN());  // trial_ is of the old positions
     return;  // evaluate() works from the positions
@@ -285,11 +257,11 @@ void RegionCubics::set_positions(const Eigen::MatrixX3d& X, bool packed) {
     for (int i = i0; i < i1; ++i) {
       if (i < face_items) {
         const Item& it = face_items_[i];
-        face_volume_terms_multi(f0_.data(), f1_.data(), f2_.data(), it.lo, it.hi, centred_.data(),
+        face_volume_terms_multi(f0_.data(), f1_.data(), f2_.data(), it.lo, it.hi, positions_.data(),
                                 rotated_pointers_.data() + it.first, it.count, &face_sums_[static_cast<size_t>(i) * stride]);
       } else {
         const Item& it = dot_items_[i - face_items];
-        gathered_row_dots(centred_.data(), support_.data(), fields_.data() + it.first, pairs_, it.count, it.lo, it.hi,
+        gathered_row_dots(positions_.data(), support_.data(), fields_.data() + it.first, pairs_, it.count, it.lo, it.hi,
                           &dot_sums_[static_cast<size_t>(i - face_items) * kMaxGatheredDots]);
       }
     }
@@ -377,7 +349,7 @@ void RegionCubics::combine(const Eigen::VectorXd& mu) {
   // them), so that the fans close on the rows the caller gets.
   scaled_mu_ = mu.cwiseProduct(direction_scale_);
   parallel_for_blocks(n_, [&](int lo, int hi) {
-    combine_rows(centred_.data(), interleaved_.data(), scaled_mu_.data(), regions_, lo, hi, trial_.data());
+    combine_rows(positions_.data(), interleaved_.data(), scaled_mu_.data(), regions_, lo, hi, trial_.data());
   }, kParallelRows, 1024);
   set_apexes(trial_.data());
   trial_mu_ = mu;
@@ -387,14 +359,13 @@ void RegionCubics::combined_positions(const Eigen::VectorXd& mu, Eigen::MatrixX3
   if (!direct_) return;
   combine(mu);
   const double length = 1 / frame_.scale;  // exact: a power of two
-  const Eigen::Vector3d& mean = position_mean_;  // taken out of the rows
-  // A vertex that no direction moves (a constrained vertex) keeps X's own value: taken
-  // out of the frame it could come back an ulp off (x − c rounds where c is far from x),
-  // and a hard constraint is met exactly.
+  // A coordinate the combination left where it was (a constrained vertex: its directions
+  // are zero) keeps X's own value: taken out of the frame it could come back an ulp off
+  // (x − c rounds where c is far from x), and a hard constraint is met exactly.
   parallel_for_blocks(n_, [&](int lo, int hi) {
     for (int i = lo; i < hi; ++i)
-      if (!still_[static_cast<size_t>(i)])
-        for (int c = 0; c < 3; ++c) X(i, c) = (trial_[i].v[c] + mean[c]) * length + frame_.origin[c];
+      for (int c = 0; c < 3; ++c)
+        if (trial_[i].v[c] != positions_[i].v[c]) X(i, c) = trial_[i].v[c] * length + frame_.origin[c];
   }, kParallelRows, 4096);
 }
 

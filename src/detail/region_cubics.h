@@ -35,10 +35,12 @@
 /// faces alike.
 ///
 /// Every region is closed (volume_regions.h: the cuts that meet at a branch are one
-/// loop), so its volume is the same about any point; the positions are packed less
-/// their vertex mean, about which the sums lose the fewest digits. (Until session 45 a
-/// region through a branch was open, and the directions' and gradients' means, the
-/// reference point's motion, entered its volume too.)
+/// loop), so its volume is the same about any point, and the sums are taken about the
+/// frame's origin, which follows the handles (Deformer::Impl::follow_volume_frame).
+/// (Until session 45 a region through a branch was open, its volume depended on that
+/// point, and session 44 summed the positions about their vertex mean, corrected for the
+/// mean's motion along the directions: two more passes over the rows per projection,
+/// which the closed regions do not need.)
 
 #include <skelarap/volume_regions.h>
 
@@ -105,8 +107,8 @@ class RegionCubics {
  private:
   // Packed rows [0, n): the first n rows of the positions X (in the frame) or of a
   // direction D (rotated or not); [apex_row_, rows_): the apexes.
-  void pack_positions(const Eigen::MatrixX3d& X, Row4* rows);  // (the gradients' rows)
-  void pack_direction(const Eigen::MatrixX3d& D, bool rotated, Row4* rows);
+  void pack_positions(const Eigen::MatrixX3d& X, Row4* rows) const;
+  void pack_direction(const Eigen::MatrixX3d& D, bool rotated, Row4* rows) const;
   void set_apexes(Row4* rows) const;  // the apex rows from rows [0, n)
   int pair_index(int k, int l) const { return k * regions_ - k * (k - 1) / 2 + (l - k); }  // k ≤ l
 
@@ -125,13 +127,7 @@ class RegionCubics {
   std::vector<int> support_, support_begin_, corner_begin_;
   std::vector<int> corner_rows_;
   std::vector<Row4> fields_;  // Q_r(D_k, D_l) at support row s: fields_[s · pairs_ + pair_index(k, l)]
-  std::vector<Row4> positions_, centred_, gradient_rows_, support_gradient_;  // centred_: positions_ less their mean
-  // The mean taken out of the positions' rows at the last set_positions (see above), in
-  // the frame's units; the rows that no direction moves (direct mode).
-  Eigen::Vector3d position_mean_ = Eigen::Vector3d::Zero();
-  std::vector<char> still_;
-  std::vector<std::array<double, 3>> mean_partial_;
-  Eigen::Vector3d centre_rows(Row4* rows);  // rows [0, n) less their mean, which it returns
+  std::vector<Row4> positions_, gradient_rows_, support_gradient_;
   // The cubic mode: direction k's extended rows at k · rows_ (rotated: the face pass's).
   std::vector<Row4, LargePageAllocator<Row4>> direction_block_, rotated_block_;
   std::vector<const Row4*> direction_pointers_, rotated_pointers_;
