@@ -772,7 +772,7 @@ static int run_bench(int argc, char** argv) {
   app.add_option("--shared", shared, "the shared folder with bench/")->capture_default_str();
   app.add_option("--volume-refresh", volume_refresh, "volume variants: recompute the direction every N iterations")->capture_default_str();
   app.add_option("--max-vertices", max_vertices, "skip capsules larger than this");
-  app.add_option("--methods", only, "variants to run (lse arap arap-plain skeleton-arap skeleton-arap-plain skeleton-arap-one-way skeleton-arap-all-points arap-volume arap-plain-volume skeleton-arap-volume skeleton-arap-two-bone skeleton-arap-two-bone-per-bone; with --experiments: the variant names)");
+  app.add_option("--methods", only, "variants to run (lse arap arap-plain skeleton-arap skeleton-arap-plain skeleton-arap-one-way skeleton-arap-all-points skeleton-arap-nu0 arap-volume arap-plain-volume skeleton-arap-volume skeleton-arap-two-bone skeleton-arap-two-bone-per-bone; with --experiments: the variant names)");
   std::string experiments;
   std::vector<std::string> only_models;
   app.add_option("--experiments", experiments,
@@ -840,6 +840,8 @@ static int run_bench(int argc, char** argv) {
   add("skeleton-arap-one-way", Method::SkeletonArap, Coupling::OneWay);
   // Every skeleton point its own unknown (no axis knots): what the knots save, same run.
   if (Variant* v = add("skeleton-arap-all-points", Method::SkeletonArap)) v->options.knot_spacing = 0;
+  // The paper's fixed fans (no Poisson's ratio): what the fan scales' refresh costs.
+  if (Variant* v = add("skeleton-arap-nu0", Method::SkeletonArap)) v->options.poisson_ratio = 0;
   add("arap-volume", Method::Arap, Coupling::TwoWay, VolumeConstraint::Global);
   // The volume option's own cost per iteration, without Anderson's extra rejections.
   add("arap-plain-volume", Method::Arap, Coupling::TwoWay, VolumeConstraint::Global, false, 0);

@@ -849,9 +849,9 @@ Deformer::Deformer(const Mesh& rest, const DeformOptions& options, const Skeleto
     for (SkeletonEdge& e : local_skeleton.edges)
       if (e.vertex >= 0 && e.vertex < n) e.vertex = impl_->internal_vertex[e.vertex];
   }
-  // The per-bone regions are summed about a point that the numbering does not move
-  // (VolumeRegions::frame), and the constraint sums them in this frame.
-  impl_->frame = options.volume == VolumeConstraint::PerBone ? detail::box_centred_frame(local.V, local.F)
+  // The per-bone regions are summed about a point that neither the numbering nor a
+  // spike moves (VolumeRegions::frame), and the constraint sums them in this frame.
+  impl_->frame = options.volume == VolumeConstraint::PerBone ? detail::corner_median_frame(local.V, local.F)
                                                              : volume_frame(local.V, local.F);
   impl_->rest_frame_origin = impl_->frame.origin;
   impl_->classical.set_packed_frame(impl_->frame.origin.data(), impl_->frame.scale);

@@ -12,6 +12,7 @@
 #include <numeric>
 #include <sstream>
 #include <utility>
+#include <vector>
 
 namespace skelarap {
 
@@ -136,10 +137,29 @@ VolumeFrame frame_of_corners(const Eigen::Ref<const Eigen::MatrixX3d>& V, const 
 }  // namespace
 
 namespace detail {
-VolumeFrame box_centred_frame(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eigen::MatrixX3i& F) {
+Eigen::RowVector3d median_of_corners(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eigen::MatrixX3i& F) {
+  std::vector<char> corner(static_cast<size_t>(V.rows()), 0);
+  for (Eigen::Index f = 0; f < F.rows(); ++f)
+    for (int k = 0; k < 3; ++k) corner[static_cast<size_t>(F(f, k))] = 1;
+  std::vector<Eigen::Index> corners;
+  for (Eigen::Index v = 0; v < V.rows(); ++v)
+    if (corner[static_cast<size_t>(v)]) corners.push_back(v);
+  Eigen::RowVector3d median = Eigen::RowVector3d::Zero();
+  if (corners.empty()) return median;
+  std::vector<double> column(corners.size());
+  for (int k = 0; k < 3; ++k) {
+    for (size_t i = 0; i < corners.size(); ++i) column[i] = V(corners[i], k);
+    const auto middle = column.begin() + static_cast<std::ptrdiff_t>(column.size() / 2);
+    std::nth_element(column.begin(), middle, column.end());
+    median[k] = *middle;
+  }
+  return median;
+}
+
+VolumeFrame corner_median_frame(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eigen::MatrixX3i& F) {
   if (F.rows() == 0) return VolumeFrame{};
   const auto [lo, hi] = corner_box(V, F);
-  return frame_of_box(lo, hi, 0.5 * lo + 0.5 * hi);  // halves first: lo + hi can overflow
+  return frame_of_box(lo, hi, median_of_corners(V, F));
 }
 }  // namespace detail
 

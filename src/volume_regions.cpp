@@ -41,7 +41,7 @@ VolumeRegions bone_volume_regions(const Mesh& mesh, const SkeletonEdges& skeleto
   require_closed(mesh, "the per-bone volume constraint");
   VolumeRegions r;
   detail::require_faces_in_range(mesh.F, mesh.V.rows(), "the per-bone volume constraint");
-  r.frame = detail::box_centred_frame(mesh.V, mesh.F);
+  r.frame = detail::corner_median_frame(mesh.V, mesh.F);
   const Eigen::Index nf = mesh.F.rows();
 
   // Faces to bones, bones to regions (in bone order).
@@ -177,17 +177,18 @@ Mesh region_surfaces(const VolumeRegions& regions, const Eigen::MatrixX3d& V, co
 Eigen::VectorXd region_volumes(const VolumeRegions& regions, const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F,
                                const VolumeFrame& frame) {
   require_regions_of(regions, V, F, "region_volumes");
-  // About the vertices' mean, near every term, for the digits: a closed region's volume
-  // is the same about any point (RegionCubics sums them so too).
-  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-  for (Eigen::Index v = 0; v < V.rows(); ++v) mean += ((V.row(v) - frame.origin) * frame.scale).transpose();
-  if (V.rows() > 0) mean /= static_cast<double>(V.rows());
-  const auto at = [&](int v) -> Eigen::Vector3d { return ((V.row(v) - frame.origin) * frame.scale).transpose() - mean; };
+  // About the positions' own median corner, inside the surface (detail::median_of_corners:
+  // about the vertices' mean, until session 46, a spike pulled the point far out), in
+  // the frame's units: a closed region's volume is the same about any point, and the
+  // terms are smallest about one inside it. (RegionCubics sums about the frame's origin,
+  // the rest's median corner moved with the handles.)
+  const Eigen::RowVector3d centre = detail::median_of_corners(V, F);
+  const auto at = [&](int v) -> Eigen::Vector3d { return ((V.row(v) - centre) * frame.scale).transpose(); };
   Eigen::VectorXd vol = Eigen::VectorXd::Zero(regions.count);
   for (Eigen::Index f = 0; f < F.rows(); ++f) vol[regions.face_region[f]] += triple(at(F(f, 0)), at(F(f, 1)), at(F(f, 2)));
   std::vector<Eigen::Vector3d> apex(static_cast<size_t>(regions.loop_count()));  // once per loop, not per fan edge
   for (int l = 0; l < regions.loop_count(); ++l)
-    apex[l] = (loop_mean(regions, V, l) - frame.origin.transpose()) * frame.scale - mean;
+    apex[l] = (loop_mean(regions, V, l) - centre.transpose()) * frame.scale;
   for (const auto& e : regions.fan_edges) vol[e.region] += triple(at(e.v), at(e.u), apex[e.loop]);
   return vol / 6;
 }

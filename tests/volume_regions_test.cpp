@@ -350,10 +350,11 @@ TEST(VolumeRegions, ARigidMotionKeepsTheVolumesOfRegionsOpenAtABranch) {
 // of regions join: they are one loop, fanned to one apex, so that every region is closed
 // (until session 45 the loops were per pair, and a region's boundary through two of them
 // was fanned to two apexes and left open). A closed region's volume is the same about
-// any point: a second component far away, which moves the vertices' mean they are
-// summed about, changes none. With the loops per pair it moved the 5k cactus's regions
-// by up to 0.0014, 12% of the whole volume (and about the origin an arm's base had
-// closed to −1.2% of the whole, about the mean to a positive volume).
+// any point: each region's surface (region_surfaces) summed about points up to three
+// diagonals away gives its volume. With the loops per pair, a second component far away,
+// which moved the vertices' mean the sums were then taken about, moved the 5k cactus's
+// regions by up to 0.0014, 12% of the whole volume (and about the origin an arm's base
+// had closed to −1.2% of the whole, about the mean to a positive volume).
 TEST(VolumeRegions, RegionsAreClosedAtEveryBranch) {
   SKELARAP_SHARED_MESH(cactus, "meshes/cactus_5k.obj");
   const Skeleton skeleton = read_skeleton(std::filesystem::path(SKELARAP_SOURCE_DIR) / "data" / "cactus_5k.skeleton.json");
@@ -363,16 +364,66 @@ TEST(VolumeRegions, RegionsAreClosedAtEveryBranch) {
   const Eigen::VectorXd alone = region_volumes(regions, cactus.V, cactus.F);
   EXPECT_NEAR(alone.sum(), signed_volume(cactus.V, cactus.F), 1e-12 * alone.sum());  // they add up
   EXPECT_GT(alone.minCoeff(), 0);
+  std::vector<int> face_region;
+  const Mesh surfaces = region_surfaces(regions, cactus.V, cactus.F, face_region);
   for (const double far : {-1.0, 1.0, 3.0}) {
-    // The speck's rows after the cactus's: the regions' faces and loops are the same.
-    const Mesh speck = make_icosphere(0.01, 4);
-    Eigen::MatrixX3d V(cactus.V.rows() + speck.V.rows(), 3);
-    const Eigen::RowVector3d shift = far * bounding_box_diagonal(cactus.V) * Eigen::RowVector3d(1, 0.5, 0.2);
-    V << cactus.V, speck.V.rowwise() + (cactus.V.colwise().mean() + shift * static_cast<double>(V.rows()) /
-                                                                     static_cast<double>(speck.V.rows()));
-    ASSERT_GT((V.colwise().mean() - cactus.V.colwise().mean()).norm(), 0.5 * bounding_box_diagonal(cactus.V));
-    const Eigen::VectorXd beside = region_volumes(regions, V, cactus.F);
-    EXPECT_LT((beside - alone).cwiseAbs().maxCoeff(), 1e-10 * alone.sum()) << "far " << far;  // round-off
+    VolumeFrame about;
+    about.origin = cactus.V.colwise().mean() + far * bounding_box_diagonal(cactus.V) * Eigen::RowVector3d(1, 0.5, 0.2);
+    for (int r = 0; r < regions.count; ++r) {
+      std::vector<int> rows;
+      for (Eigen::Index f = 0; f < surfaces.F.rows(); ++f)
+        if (face_region[static_cast<size_t>(f)] == r) rows.push_back(static_cast<int>(f));
+      EXPECT_NEAR(signed_volume(surfaces.V, face_rows(surfaces.F, rows), about), alone[r], 1e-10 * alone.sum())
+          << "far " << far << ", region " << r;  // round-off
+    }
+  }
+}
+
+// One corner pulled far out (a spike 1e4 and 1e6 times the capsule's size along
+// (1, 1, 1)): the global constraint's frame is about a median corner, inside the
+// surface, and holds the volume to 1e-14 there. Until session 46 the per-bone regions
+// were summed in a frame about the bounding box's centre (for an origin the numbering
+// does not move) and about the vertices' mean, both pulled far out by the spike: the
+// two-bone capsule's regions then ended 2.5e-7 and 8.6e-4 off their targets. Now the
+// frame's origin is the median of every corner vertex, each once, and the regions' sums
+// are about the positions' own such median.
+TEST(VolumeRegions, OneCornerFarOutDoesNotCostTheRegionsTheirDigits) {
+  SKELARAP_SHARED_MESH(capsule, "bench/meshes/capsule_1794.off");
+  Eigen::Index top = 0;
+  capsule.V.col(2).maxCoeff(&top);
+  const ResolvedConstraints bend = test::capsule_bend(capsule);
+  SkeletonOptions given_spacing;  // (the spike inflates the default, the mean edge length)
+  given_spacing.spacing = 0.2;
+  SolveOptions so;
+  so.iterations = 10;
+  const Skeleton two = two_bone_capsule_skeleton();
+  for (const double out : {1e4, 1e6}) {
+    SCOPED_TRACE(out);
+    Mesh spiked = capsule;
+    spiked.V.row(top).array() += out;
+    const VolumeRegions regions = bone_volume_regions(spiked, correlate_skeleton(spiked, two, given_spacing));
+    ASSERT_EQ(regions.count, 2);
+    // Each region's surface (faces and fans) summed in long double about a vertex of the
+    // capsule, against region_volumes.
+    std::vector<int> face_region;
+    const Mesh surfaces = region_surfaces(regions, spiked.V, spiked.F, face_region);
+    std::vector<long double> expected(2, 0.0L);
+    const Eigen::RowVector3d o = spiked.V.row(0);
+    for (Eigen::Index f = 0; f < surfaces.F.rows(); ++f) {
+      long double p[3][3];
+      for (int k = 0; k < 3; ++k)
+        for (int c = 0; c < 3; ++c) p[k][c] = static_cast<long double>(surfaces.V(surfaces.F(f, k), c)) - o[c];
+      expected[static_cast<size_t>(face_region[static_cast<size_t>(f)])] +=
+          (p[0][0] * (p[1][1] * p[2][2] - p[1][2] * p[2][1]) - p[0][1] * (p[1][0] * p[2][2] - p[1][2] * p[2][0]) +
+           p[0][2] * (p[1][0] * p[2][1] - p[1][1] * p[2][0])) / 6;
+    }
+    const Eigen::VectorXd volumes = region_volumes(regions, spiked.V, spiked.F);
+    for (int r = 0; r < 2; ++r) EXPECT_NEAR(volumes[r] / static_cast<double>(expected[static_cast<size_t>(r)]), 1.0, 1e-12) << "region " << r;
+    const DeformResult held = deform(spiked, bend, skeleton_volume_options(VolumeConstraint::PerBone), so,
+                                     &two, given_spacing);
+    ASSERT_TRUE(held.U.allFinite());
+    EXPECT_LT(held.region_volume_errors.maxCoeff(), 1e-10);
+    EXPECT_LT(held.volume_target_error, 1e-10);
   }
 }
 

@@ -34,13 +34,13 @@ struct VolumeRegions {
   };
   std::vector<FanEdge> fan_edges;
   int loop_count() const { return loop_begin.empty() ? 0 : static_cast<int>(loop_begin.size()) - 1; }
-  /// The frame the region volumes are summed in: the centre of the rest mesh's bounding
-  /// box, with volume_frame's scale (one that the vertices' numbering does not move).
-  /// The sums are taken about the positions' own vertex mean, near every term, for
-  /// their round-off: a closed region's volume is the same about any point. (Until
-  /// session 45 the loops were per pair of regions, a region through a branch was left
-  /// open, and its volume depended on that point: about this frame's origin, fixed in
-  /// space, per bone bent a branched shape that was only moved.)
+  /// The frame the region volumes are summed in: about the per-coordinate median of the
+  /// rest mesh's corner vertices (each once: a point inside the surface that neither the
+  /// numbering nor a far corner moves; until session 46 the bounding box's centre, which a
+  /// spike pulled far out), with volume_frame's scale. region_volumes sums the positions
+  /// about their own such median: a closed region's volume is the same about any point.
+  /// (Until session 45 the loops were per pair of regions, a region through a branch was
+  /// left open, and its volume depended on that point.)
   VolumeFrame frame;
 };
 
@@ -63,7 +63,7 @@ Mesh region_surfaces(const VolumeRegions& regions, const Eigen::MatrixX3d& V, co
                      std::vector<int>& face_region);
 
 /// Signed volume of every region with vertex positions V (#regions), summed in
-/// regions.frame about V's vertex mean. InvalidInput when F is not the regions' faces' count or a corner or
+/// regions.frame's units about V's median corner. InvalidInput when F is not the regions' faces' count or a corner or
 /// loop vertex is not a row of V.
 Eigen::VectorXd region_volumes(const VolumeRegions& regions, const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F);
 /// The same of the positions taken in `frame` (scale³ times the volumes; the deformer's

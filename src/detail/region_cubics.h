@@ -36,7 +36,8 @@
 ///
 /// Every region is closed (volume_regions.h: the cuts that meet at a branch are one
 /// loop), so its volume is the same about any point, and the sums are taken about the
-/// frame's origin, which follows the handles (Deformer::Impl::follow_volume_frame).
+/// frame's origin (the rest's median corner, detail::corner_median_frame), which follows
+/// the handles (Deformer::Impl::follow_volume_frame).
 /// (Until session 45 a region through a branch was open, its volume depended on that
 /// point, and session 44 summed the positions about their vertex mean, corrected for the
 /// mean's motion along the directions: two more passes over the rows per projection,

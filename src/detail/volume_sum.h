@@ -17,11 +17,17 @@ VolumeFrame frame_of_box(const Eigen::RowVector3d& lo, const Eigen::RowVector3d&
 /// 1,023 faces spread evenly over F (unchecked: F's indices must be rows of V).
 Eigen::RowVector3d median_corner(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eigen::MatrixX3i& F);
 
-/// The frame about the centre of the corners' bounding box, with volume_frame's scale:
-/// a point that does not depend on the order of the vertices or the faces (unchecked).
-/// The per-bone regions are summed in it (VolumeRegions::frame), so that their round-off
-/// does not depend on the numbering either.
-VolumeFrame box_centred_frame(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eigen::MatrixX3i& F);
+/// The per-coordinate median of every vertex that is a corner of F, each once (the
+/// upper median: one of the values, no rounding): a point inside the surface that a far
+/// corner cannot move, and that does not depend on the order of the vertices or the
+/// faces (unchecked). O(#V + #F), for set-up and measurement, not for every frame.
+Eigen::RowVector3d median_of_corners(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eigen::MatrixX3i& F);
+
+/// The frame about median_of_corners, with volume_frame's scale. The per-bone regions
+/// are summed in it (VolumeRegions::frame), so that their round-off depends on neither
+/// the numbering (as volume_frame's sample of the faces' first corners does) nor a
+/// spike (as the bounding box's centre, the rule until session 46, did).
+VolumeFrame corner_median_frame(const Eigen::Ref<const Eigen::MatrixX3d>& V, const Eigen::MatrixX3i& F);
 
 /// Σ over the faces, in order, of a·(b × c), the corners in `frame` (six times the
 /// signed volume there). F's indices must be rows of V.
