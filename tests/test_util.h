@@ -156,6 +156,17 @@ inline double max_distance(const Eigen::MatrixX3d& A, const Eigen::MatrixX3d& B)
 
 /// The mesh, the constraints' targets or the skeleton moved by t (the tests of precision
 /// far from the origin).
+// Six times face f's signed volume about o, in long double: a reference sum for the
+// volume's round-off.
+inline long double long_double_triple(const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F, Eigen::Index f,
+                                      const Eigen::RowVector3d& o) {
+  long double p[3][3];
+  for (int k = 0; k < 3; ++k)
+    for (int c = 0; c < 3; ++c) p[k][c] = static_cast<long double>(V(F(f, k), c)) - o[c];
+  return p[0][0] * (p[1][1] * p[2][2] - p[1][2] * p[2][1]) - p[0][1] * (p[1][0] * p[2][2] - p[1][2] * p[2][0]) +
+         p[0][2] * (p[1][0] * p[2][1] - p[1][1] * p[2][0]);
+}
+
 inline Mesh translated(Mesh m, const Eigen::RowVector3d& t) {
   m.V.rowwise() += t;
   return m;

@@ -409,14 +409,8 @@ TEST(VolumeRegions, OneCornerFarOutDoesNotCostTheRegionsTheirDigits) {
     const Mesh surfaces = region_surfaces(regions, spiked.V, spiked.F, face_region);
     std::vector<long double> expected(2, 0.0L);
     const Eigen::RowVector3d o = spiked.V.row(0);
-    for (Eigen::Index f = 0; f < surfaces.F.rows(); ++f) {
-      long double p[3][3];
-      for (int k = 0; k < 3; ++k)
-        for (int c = 0; c < 3; ++c) p[k][c] = static_cast<long double>(surfaces.V(surfaces.F(f, k), c)) - o[c];
-      expected[static_cast<size_t>(face_region[static_cast<size_t>(f)])] +=
-          (p[0][0] * (p[1][1] * p[2][2] - p[1][2] * p[2][1]) - p[0][1] * (p[1][0] * p[2][2] - p[1][2] * p[2][0]) +
-           p[0][2] * (p[1][0] * p[2][1] - p[1][1] * p[2][0])) / 6;
-    }
+    for (Eigen::Index f = 0; f < surfaces.F.rows(); ++f)
+      expected[static_cast<size_t>(face_region[static_cast<size_t>(f)])] += test::long_double_triple(surfaces.V, surfaces.F, f, o) / 6;
     const Eigen::VectorXd volumes = region_volumes(regions, spiked.V, spiked.F);
     for (int r = 0; r < 2; ++r) EXPECT_NEAR(volumes[r] / static_cast<double>(expected[static_cast<size_t>(r)]), 1.0, 1e-12) << "region " << r;
     const DeformResult held = deform(spiked, bend, skeleton_volume_options(VolumeConstraint::PerBone), so,

@@ -262,13 +262,7 @@ TEST(Volume, OneCornerFarOutDoesNotCostTheVolumeItsDigits) {
     spiked.V.row(top).array() += out;
     long double sum = 0;
     const Eigen::RowVector3d o = spiked.V.row(0);
-    for (Eigen::Index f = 0; f < spiked.F.rows(); ++f) {
-      long double p[3][3];
-      for (int k = 0; k < 3; ++k)
-        for (int c = 0; c < 3; ++c) p[k][c] = static_cast<long double>(spiked.V(spiked.F(f, k), c)) - o[c];
-      sum += p[0][0] * (p[1][1] * p[2][2] - p[1][2] * p[2][1]) - p[0][1] * (p[1][0] * p[2][2] - p[1][2] * p[2][0]) +
-             p[0][2] * (p[1][0] * p[2][1] - p[1][1] * p[2][0]);
-    }
+    for (Eigen::Index f = 0; f < spiked.F.rows(); ++f) sum += test::long_double_triple(spiked.V, spiked.F, f, o);
     const double expected = static_cast<double>(sum / 6);
     EXPECT_NEAR(signed_volume(spiked.V, spiked.F) / expected, 1.0, 1e-9);
     const DeformationErrors measured = DeformationMeter(spiked).measure(spiked.V, {}, Eigen::MatrixX3d(0, 3));
