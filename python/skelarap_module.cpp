@@ -1085,6 +1085,10 @@ PYBIND11_MODULE(skelarap, m) {
                              "the skeleton points (skeleton-arap; 0 for the other methods)")
       .def_property_readonly("factor_nonzeros", [](PyDeformer& d) { return d.locked([](Deformer& x) { return x.factor_nonzeros(); }); },
                              "entries of the global step's Cholesky factor (0 before set_constraints)")
+      .def_property_readonly("least_squares_refinements",
+                             [](PyDeformer& d) { return d.locked([](Deformer& x) { return x.least_squares_refinements(); }); },
+                             "refinement steps each least-squares solve takes (the normal equations square the weights' "
+                             "spread; 0 at the default weights, and without a least-squares system)")
       .def_property_readonly("solve_parts", [](PyDeformer& d) { return d.locked([](Deformer& x) { return x.solve_parts(); }); },
                              "threads of the global step's triangular solves: 2 when the elimination tree splits, else 1 (0 before set_constraints)")
       .def_property_readonly("solve_part_entries", [](PyDeformer& d) { return d.locked([](Deformer& x) { return x.solve_part_entries(); }); },

@@ -116,6 +116,7 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
   deformer.set_constraints(constraints.vertices);
   result.warnings = deformer.warnings();
   result.setup_seconds = std::chrono::duration<double>(Clock::now() - start).count();
+  result.least_squares_refinements = deformer.least_squares_refinements();
   result.steps = steps.count;
   // Step k solves for k / count of the motions (the whole: the targets themselves),
   // warm-started from step k − 1. Without iterations a warm start returns the shape it
@@ -263,6 +264,7 @@ std::string deform_report_json(const Mesh& mesh, const DeformOptions& o, const S
             {"energy", r.solve.energy},
             {"weights", to_string(o.weighting)},
             {"global_step", to_string(o.global_step)},
+            {"least_squares_refinements", r.least_squares_refinements},
             {"constraint_weight", o.constraint_weight},
             {"volume_constraint", to_string(o.volume)},
             {"initial_guess", to_string(o.initial_guess)},

@@ -573,10 +573,11 @@ void Deformer::Impl::factor() {
     M_PC.setFromTriplets(tPC.begin(), tPC.end());
     // Soft constraints add w² to the diagonal of the constrained rows.
     Eigen::SparseMatrix<double> soft(nf, nf);
+    soft_free_slots.clear();
     if (!hard()) {
       std::vector<Eigen::Triplet<double>> ts;
       for (int v : constrained)
-        if (slot[v] >= 0) ts.emplace_back(slot[v], slot[v], w2);
+        if (slot[v] >= 0) ts.emplace_back(slot[v], slot[v], w2), soft_free_slots.push_back(slot[v]);
       soft.setFromTriplets(ts.begin(), ts.end());
     }
     Eigen::SparseMatrix<double> A_ls = Eigen::SparseMatrix<double>(B_Ft * B_Ft.transpose()) + soft;
@@ -590,11 +591,15 @@ void Deformer::Impl::factor() {
     // and the targets at rest): A p itself adds the round-off of A's large entries.
     Eigen::MatrixX3d rest_P = rest.topRows(P), rest_C(nc, 3);
     for (int k = 0; k < nc; ++k) rest_C.row(k) = rest.row(constrained[k]);
-    Eigen::MatrixX3d rest_rhs = B_Ft * (M * rest_P - M_PC * rest_C);
+    const Eigen::MatrixX3d target_P = M * rest_P - M_PC * rest_C;
+    Eigen::MatrixX3d soft_rhs_F = Eigen::MatrixX3d::Zero(nf, 3);
     if (!hard())
       for (int v : constrained)
-        if (slot[v] >= 0) rest_rhs.row(slot[v]) += w2 * rest.row(v);
-    check_least_squares_accuracy(rest_rhs);
+        if (slot[v] >= 0) soft_rhs_F.row(slot[v]) = w2 * rest.row(v);
+    refine_residual_P.setZero(P, 3);
+    refine_residual_F.setZero(nf, 3);
+    refine_step_F.setZero(nf, 3);
+    check_least_squares_accuracy(target_P, soft_rhs_F);
   }
   rhs_F.setZero(nf, 3);
   x_F.setZero(nf, 3);
@@ -699,6 +704,7 @@ void Deformer::Impl::global_step(bool least_squares_form) {
       rhs_F += least_squares_soft_F;
       const auto solve_start = Clock::now();
       least_squares.solve(rhs_F, x_F);
+      for (int k = 0; k < least_squares_refinements; ++k) refine_least_squares(rhs_P, least_squares_soft_F, x_F);
       phase.solve += seconds_since(solve_start);
       for (int k = 0; k < nf; ++k) X.row(free_nodes[k]) = x_F.row(k) + shift_of_node(free_nodes[k]);
     } else {
@@ -1382,6 +1388,12 @@ std::array<long, 3> Deformer::solve_part_entries() const {
   if (d.have_classical) return d.classical.part_entries();
   return d.have_least_squares ? d.least_squares.part_entries() : std::array<long, 3>{};
 }
+
+int Deformer::least_squares_refinements() const {
+  const Impl& d = live();
+  return d.have_least_squares ? d.least_squares_refinements : 0;
+}
+
 long Deformer::factor_nonzeros() const {
   const Impl& d = live();
   if (d.have_classical) return d.classical.factor_nonzeros();

@@ -290,9 +290,21 @@ struct Deformer::Impl {
   /// 0 when it is null) so that its constrained nodes' centroid is on their targets'; a
   /// shift of at most `floor` is skipped. Whether Y moved.
   bool centre_soft_groups(Eigen::MatrixX3d& Y, const Eigen::MatrixX3d* targets, double floor);
-  /// Solves the least-squares system for the rest shape, whose answer is known, and
-  /// warns when it comes back visibly off (the normal equations square the weights' spread).
-  void check_least_squares_accuracy(const Eigen::MatrixX3d& rest_rhs);
+  /// Solves the least-squares system for the rest shape, whose answer is known, with as
+  /// many refinement steps (refine_least_squares) as bring it back to round-off, at most
+  /// kMaxLeastSquaresRefinements; sets least_squares_refinements to that count, and warns
+  /// when it still comes back visibly off (the normal equations square the weights' spread).
+  /// target_P: the rest's B x target (M p − M_PC c); soft_rhs_F: the soft term w² c.
+  void check_least_squares_accuracy(const Eigen::MatrixX3d& target_P, const Eigen::MatrixX3d& soft_rhs_F);
+  /// One step of iterative refinement of x_F, the least-squares solution of B x ≈ target_P
+  /// (plus the soft rows): x += A⁻¹ (Bᵀ (target_P − B x) + soft_rhs_F − w² x_soft), the
+  /// residual taken with B, not with A = BᵀB, whose entries' round-off is what squares
+  /// the spread of the weights. Each step shrinks the error by about the factor that A's
+  /// factorization misses by (3e-3 with a skeleton weight of 1e5, 0.27 at 1e6).
+  void refine_least_squares(const Eigen::MatrixX3d& target_P, const Eigen::MatrixX3d& soft_rhs_F, Eigen::MatrixX3d& x);
+  int least_squares_refinements = 0;  // per least-squares solve (check_least_squares_accuracy)
+  std::vector<int> soft_free_slots;   // free rows of the soft-constrained vertices (w² on A's diagonal)
+  Eigen::MatrixX3d refine_residual_P, refine_residual_F, refine_step_F;  // refine_least_squares' buffers
   /// The smallest and largest weight of the graph (the soft constraints' w² counted).
   std::pair<double, double> weight_spread(bool* soft_lowest = nullptr) const;
 

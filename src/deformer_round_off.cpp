@@ -13,31 +13,67 @@ namespace skelarap {
 // solution, so the solve's answer to that right-hand side shows how far round-off takes
 // it: one more solve at set-up. The least-squares form's normal equations square the
 // weights' spread, and with a skeleton weight of 1e5 the 302-vertex capsule anchored at
-// rest came out 0.65 from rest, 6.3 at 1e6, without a word (test
-// LeastSquaresForm.AnInaccurateSolveIsWarnedAbout). The classical step's matrix,
+// rest came out 0.65 from rest, 6.3 at 1e6, without a word. The check now also counts
+// the refinement steps that bring it back, which every solve then takes (test
+// LeastSquaresForm.AnInaccurateSolveIsRefinedOrWarnedAbout). The classical step's matrix,
 // unsquared, stays within 3e-7 there.
-void Deformer::Impl::check_least_squares_accuracy(const Eigen::MatrixX3d& rest_rhs) {
+void Deformer::Impl::refine_least_squares(const Eigen::MatrixX3d& target_P, const Eigen::MatrixX3d& soft_rhs_F,
+                                          Eigen::MatrixX3d& x) {
+  refine_residual_P.noalias() = target_P - B_Ft.transpose() * x;
+  refine_residual_F.noalias() = B_Ft * refine_residual_P;
+  refine_residual_F += soft_rhs_F;
+  const double w2 = soft_weight2();
+  for (int row : soft_free_slots) refine_residual_F.row(row) -= w2 * x.row(row);
+  least_squares.solve(refine_residual_F, refine_step_F);
+  x += refine_step_F;
+}
+
+// Measured on the 1,794-vertex capsule anchored at rest, skeleton weight 1e3 to 1e6:
+// the rest shape came back 1.7e-6, 1.9e-4, 9.0e-3 and 0.64 from itself; after 1, 2, 3
+// and 8 refinements 1.9e-12, 3.0e-11, 2.2e-10 and 8.3e-5.
+constexpr int kMaxLeastSquaresRefinements = 8;
+
+void Deformer::Impl::check_least_squares_accuracy(const Eigen::MatrixX3d& target_P, const Eigen::MatrixX3d& soft_rhs_F) {
   const int nf = static_cast<int>(free_nodes.size());
-  Eigen::MatrixX3d x(nf, 3);
-  least_squares.solve(rest_rhs, x);
-  Eigen::MatrixX3d Y = rest;  // the solved rows in place, the others at rest
-  for (int k = 0; k < nf; ++k) Y.row(free_nodes[k]) = x.row(k);
-  if (!hard()) {  // each component moved as the solves move it
-    Eigen::MatrixX3d at_rest(static_cast<Eigen::Index>(constrained.size()), 3);
-    for (size_t k = 0; k < constrained.size(); ++k) at_rest.row(static_cast<Eigen::Index>(k)) = rest.row(constrained[k]);
-    centre_soft_groups(Y, &at_rest, 0);
-  }
   const double size = (rest.topRows(n).colwise().maxCoeff() - rest.topRows(n).colwise().minCoeff()).norm();
-  double off = 0;
-  for (int k = 0; k < nf; ++k) off = std::max(off, (Y.row(free_nodes[k]) - rest.row(free_nodes[k])).norm());
+  // How far the solved rest shape is from itself (with soft constraints, each
+  // component moved as the solves move it).
+  Eigen::MatrixX3d Y = rest;  // the solved rows in place, the others at rest
+  const auto off_rest = [&](const Eigen::MatrixX3d& x) {
+    for (int k = 0; k < nf; ++k) Y.row(free_nodes[k]) = x.row(k);
+    if (!hard()) {
+      Eigen::MatrixX3d at_rest(static_cast<Eigen::Index>(constrained.size()), 3);
+      for (size_t k = 0; k < constrained.size(); ++k) at_rest.row(static_cast<Eigen::Index>(k)) = rest.row(constrained[k]);
+      centre_soft_groups(Y, &at_rest, 0);
+    }
+    double off = 0;
+    for (int k = 0; k < nf; ++k) off = std::max(off, (Y.row(free_nodes[k]) - rest.row(free_nodes[k])).norm());
+    return off;
+  };
+  Eigen::MatrixX3d rhs = B_Ft * target_P + soft_rhs_F, x(nf, 3);
+  least_squares.solve(rhs, x);
+  double off = off_rest(x);
+  // Refined while that pays: down to round-off (1e-9 of the size), each step at least
+  // halving the error.
+  constexpr double kRoundOff = 1e-9;
+  least_squares_refinements = 0;
+  while (off > kRoundOff * size && least_squares_refinements < kMaxLeastSquaresRefinements) {
+    Eigen::MatrixX3d refined = x;
+    refine_least_squares(target_P, soft_rhs_F, refined);
+    const double refined_off = off_rest(refined);
+    if (!(refined_off < 0.5 * off)) break;
+    x = refined, off = refined_off;
+    ++least_squares_refinements;
+  }
   constexpr double kVisible = 1e-4;  // of the shape's size
   if (!(off > kVisible * size)) return;
   const auto [lowest, highest] = weight_spread();
   std::ostringstream w;
   w << "the least-squares form's solve is off by up to " << detail::number_text(off) << " ("
-    << detail::number_text(100 * off / size) << "% of the shape's size): the rest shape, solved for as a check, "
-    << "came back that far from itself. Its normal equations square the spread of the weights, here from "
-    << detail::number_text(lowest) << " to " << detail::number_text(highest) << "; ";
+    << detail::number_text(100 * off / size) << "% of the shape's size";
+  if (least_squares_refinements > 0) w << ", after " << least_squares_refinements << " refinement steps a solve";
+  w << "): the rest shape, solved for as a check, came back that far from itself. Its normal equations square the "
+    << "spread of the weights, here from " << detail::number_text(lowest) << " to " << detail::number_text(highest) << "; ";
   if (options.method == Method::SkeletonArap) w << "lower the skeleton weight, fan normalization or axis weight, or ";
   if (options.method == Method::Lse) w << "use uniform weights, whose spread is the vertex degrees'";
   else w << "use the classical global step with the Laplace initial guess, which do not square it";

@@ -79,6 +79,16 @@ TEST(Allocation, IterationsAllocateNothing) {
   DeformOptions k;
   k.method = Method::SkeletonArap;
   EXPECT_EQ(allocations_of_warm_solve(k, 20, &s), allocations_of_warm_solve(k, 1, &s));
+  // The least-squares form with refinement steps (a skeleton weight of 1e5).
+  DeformOptions refined = k;
+  refined.global_step = GlobalStep::LeastSquares;
+  refined.skeleton_weight = 1e5;
+  {
+    Deformer d(m, refined, &s);
+    d.set_constraints(test::capsule_bend(m).vertices);
+    ASSERT_GE(d.least_squares_refinements(), 1);
+  }
+  EXPECT_EQ(allocations_of_warm_solve(refined, 20, &s), allocations_of_warm_solve(refined, 1, &s));
   // Per-bone volume: two regions, a cut loop, Newton on the multipliers.
   const SkeletonEdges two = correlate_skeleton(m, parse_skeleton(R"({"joints":[[0,0,0],[0,0,3],[0,0,8]],"bones":[[0,1],[1,2]]})"));
   k.volume = VolumeConstraint::PerBone;

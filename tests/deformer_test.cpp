@@ -344,33 +344,44 @@ TEST(SoftConstraints, ASystemSingularToRoundOffIsSaidToBeSoWithWhatToChange) {
 
 // The least-squares form's normal equations square the weights' spread: with a skeleton
 // weight of 1e5 the capsule anchored at rest (hard constraints) came out 0.65 from rest,
-// 6.3 at 1e6, without a word. Its set-up now solves for the rest shape as a check and
-// warns when it comes back visibly off; at the default weight it does not.
-TEST(LeastSquaresForm, AnInaccurateSolveIsWarnedAbout) {
+// 6.3 at 1e6, without a word. Its set-up now solves for the rest shape as a check, and
+// refines each solve as many times as bring that back to round-off (session 46: before,
+// 1e5 came out 0.65 off and was warned about); where refinement cannot (1e6 here: the
+// first step does not halve the error) it warns. At the default weight it does neither.
+TEST(LeastSquaresForm, AnInaccurateSolveIsRefinedOrWarnedAbout) {
   const AnchoredAtRest capsule = anchored_at_rest(12, 20);
   const std::string warning = "the least-squares form's solve is off by up to ";
   for (double lambda : {1.0, 1e5, 1e6}) {
+    SCOPED_TRACE(lambda);
     DeformOptions o = with_method(Method::SkeletonArap);
     o.skeleton_weight = lambda;
     o.global_step = GlobalStep::LeastSquares;
     std::vector<std::string> w;
     const double off = test::max_distance(solved_at_rest(capsule, o, SolveOptions{}.iterations, &w), capsule.mesh.V);
     const bool warned = std::any_of(w.begin(), w.end(), [&](const std::string& s) { return s.find(warning) != std::string::npos; });
+    Deformer d(capsule.mesh, o, &capsule.edges);
+    d.set_constraints(capsule.anchor.vertices);
     if (lambda == 1.0) {
       EXPECT_LT(off, 1e-9);
       EXPECT_FALSE(warned);
+      EXPECT_EQ(d.least_squares_refinements(), 0);
+    } else if (lambda == 1e5) {
+      EXPECT_LT(off, 1e-7);  // 4e-9: refined
+      EXPECT_FALSE(warned);
+      EXPECT_GE(d.least_squares_refinements(), 1);
     } else {
-      EXPECT_GT(off, 0.1) << lambda;  // what the warning is for
-      EXPECT_TRUE(warned) << lambda;
+      EXPECT_GT(off, 0.1);  // what the warning is for
+      EXPECT_TRUE(warned);
       for (const std::string& s : w)
         if (s.find(warning) != std::string::npos) {
           EXPECT_THAT(s, HasSubstr("lower the skeleton weight, fan normalization or axis weight, or use the classical global step"));
         }
     }
-    // The classical step solves the same weights to within 3e-7.
+    // The classical step solves the same weights to within 3e-7, unrefined.
     o.global_step = GlobalStep::Classical;
-    EXPECT_LT(test::max_distance(solved_at_rest(capsule, o, SolveOptions{}.iterations, &w), capsule.mesh.V), 1e-6) << lambda;
+    EXPECT_LT(test::max_distance(solved_at_rest(capsule, o, SolveOptions{}.iterations, &w), capsule.mesh.V), 1e-6);
     for (const std::string& s : w) EXPECT_THAT(s, ::testing::Not(HasSubstr(warning)));
+    EXPECT_EQ(Deformer(capsule.mesh, o, &capsule.edges).least_squares_refinements(), 0);
   }
 }
 

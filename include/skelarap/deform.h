@@ -18,6 +18,7 @@ struct DeformResult {
   SolveReport solve;
   DeformationErrors errors;
   double setup_seconds = 0;            ///< correlation + weights + factorization
+  int least_squares_refinements = 0;   ///< Deformer::least_squares_refinements
   int steps = 1;                       ///< DeformSteps::count
   // Skeleton methods only:
   SkeletonEdges skeleton;              ///< the correlation used

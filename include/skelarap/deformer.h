@@ -343,6 +343,12 @@ class Deformer {
   double factorization_seconds() const;
   /// Entries of the Cholesky factor of the global step (0 before set_constraints).
   long factor_nonzeros() const;
+  /// Refinement steps each least-squares solve takes (LSE, the least-squares global step,
+  /// the LSE initial guess): the normal equations square the spread of the weights, and
+  /// each step (one more solve, and B x and Bᵀ r) takes back what that lost, as many as
+  /// bring the rest shape, solved for as a check at set_constraints, back to 1e-9 of its
+  /// size (at most 8; 0 at the default weights). 0 without a least-squares system.
+  int least_squares_refinements() const;
   /// Threads the global step's triangular solves run on: 2 when the elimination tree
   /// splits into two balanced parts (a system large enough to pay for it), else 1; 0
   /// before set_constraints.

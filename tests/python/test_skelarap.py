@@ -364,17 +364,29 @@ class Capsule(TestCase):
             U, _ = d.solve(mesh.V[[5]], iterations=3)
             self.assertLess(np.abs(U - mesh.V).max(), 1e-7, method)
 
-    def test_an_inaccurate_least_squares_solve_is_in_the_warnings(self):
+    def test_an_inaccurate_least_squares_solve_is_refined_or_in_the_warnings(self):
+        # (C++: LeastSquaresForm.AnInaccurateSolveIsRefinedOrWarnedAbout.) At a skeleton
+        # weight of 1e5 refinement brings the solve back; at 1e6 it cannot, and says so.
         mesh = sk.make_capsule(segments=12, rings=20)
         d = sk.Deformer(mesh, skeleton=sk.capsule_skeleton(), method="skeleton-arap", global_step="least-squares",
                         skeleton_weight=1e5)
         d.set_constraints([5])
-        self.assertTrue(any("the least-squares form's solve is off by up to" in w for w in d.warnings), d.warnings)
+        self.assertEqual(d.warnings, [])
+        self.assertGreaterEqual(d.least_squares_refinements, 1)
         r = sk.deform(mesh, sk.ResolvedConstraints([5], mesh.V[[5]]), sk.capsule_skeleton(), method="skeleton-arap",
                       global_step="least-squares", skeleton_weight=1e5, iterations=2)
+        self.assertEqual(r.report()["least_squares_refinements"], d.least_squares_refinements)
+        self.assertLess(np.abs(r.U - mesh.V).max(), 1e-7)
+        d = sk.Deformer(mesh, skeleton=sk.capsule_skeleton(), method="skeleton-arap", global_step="least-squares",
+                        skeleton_weight=1e6)
+        d.set_constraints([5])
+        self.assertTrue(any("the least-squares form's solve is off by up to" in w for w in d.warnings), d.warnings)
+        r = sk.deform(mesh, sk.ResolvedConstraints([5], mesh.V[[5]]), sk.capsule_skeleton(), method="skeleton-arap",
+                      global_step="least-squares", skeleton_weight=1e6, iterations=2)
         self.assertTrue(any("the least-squares form's solve" in w for w in r.report()["warnings"]))
         d = sk.Deformer(mesh, skeleton=sk.capsule_skeleton(), method="skeleton-arap", global_step="least-squares")
         d.set_constraints([5])
+        self.assertEqual(d.least_squares_refinements, 0)
         self.assertEqual(d.warnings, [])  # at the default skeleton weight the check passes
 
 
