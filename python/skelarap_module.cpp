@@ -1088,7 +1088,7 @@ PYBIND11_MODULE(skelarap, m) {
       .def_property_readonly("least_squares_refinements",
                              [](PyDeformer& d) { return d.locked([](Deformer& x) { return x.least_squares_refinements(); }); },
                              "refinement steps each least-squares solve takes (the normal equations square the weights' "
-                             "spread; 0 at the default weights, and without a least-squares system)")
+                             "spread; at the default weights 0 on most meshes; 0 without a least-squares system)")
       .def_property_readonly("solve_parts", [](PyDeformer& d) { return d.locked([](Deformer& x) { return x.solve_parts(); }); },
                              "threads of the global step's triangular solves: 2 when the elimination tree splits, else 1 (0 before set_constraints)")
       .def_property_readonly("solve_part_entries", [](PyDeformer& d) { return d.locked([](Deformer& x) { return x.solve_part_entries(); }); },

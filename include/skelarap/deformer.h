@@ -347,7 +347,8 @@ class Deformer {
   /// the LSE initial guess): the normal equations square the spread of the weights, and
   /// each step (one more solve, and B x and Bᵀ r) takes back what that lost, as many as
   /// bring the rest shape, solved for as a check at set_constraints, back to 1e-9 of its
-  /// size (at most 8; 0 at the default weights). 0 without a least-squares system.
+  /// size (at most 8; at the default weights 0 on most meshes, 1 for LSE on the
+  /// 70,802-vertex capsule). 0 without a least-squares system.
   int least_squares_refinements() const;
   /// Threads the global step's triangular solves run on: 2 when the elimination tree
   /// splits into two balanced parts (a system large enough to pay for it), else 1; 0
