@@ -300,7 +300,9 @@ struct Deformer::Impl {
   /// (plus the soft rows): x += A⁻¹ (Bᵀ (target_P − B x) + soft_rhs_F − w² x_soft), the
   /// residual taken with B, not with A = BᵀB, whose entries' round-off is what squares
   /// the spread of the weights. Each step shrinks the error by about the factor that A's
-  /// factorization misses by (3e-3 with a skeleton weight of 1e5, 0.27 at 1e6).
+  /// factorization misses by (3e-3 with a skeleton weight of 1e5, 0.27 at 1e6). (The
+  /// residual of the normal equations, rhs − Bᵀ (B x), cancels as A's entries do: tried,
+  /// it stalled at 1.2e-3 of the size after 3 steps at 1e6, where this reaches 8e-6.)
   void refine_least_squares(const Eigen::MatrixX3d& target_P, const Eigen::MatrixX3d& soft_rhs_F, Eigen::MatrixX3d& x);
   int least_squares_refinements = 0;  // per least-squares solve (check_least_squares_accuracy)
   std::vector<int> soft_free_slots;   // free rows of the soft-constrained vertices (w² on A's diagonal)
