@@ -40,7 +40,8 @@ fixes, seeds 22-25, 6,000 runs, no failure. Session 45 (the least-squares form h
 of the size at any distance, no longer 1e-4 of the coordinates' size): seed 4502 found a
 part that follows another 7e-4 off, 900 sizes away
 (LeastSquaresForm.AShapeMovedFarIsSolvedAsWellAsAtHome); after the fix, seeds 4502-4510,
-13,500 runs, no failure.
+13,500 runs, no failure. Session 46 (per-bone frame about the median corner; the
+least-squares form's refinement): seeds 4512-4515, 6,000 runs, no failure.
 """
 import json
 import pathlib
