@@ -384,7 +384,8 @@ TEST(VolumeRegions, RegionsAreClosedAtEveryBranch) {
 // surface, and holds the volume to 1e-14 there. Until session 46 the per-bone regions
 // were summed in a frame about the bounding box's centre (for an origin the numbering
 // does not move) and about the vertices' mean, both pulled far out by the spike: the
-// two-bone capsule's regions then ended 2.5e-7 and 8.6e-4 off their targets. Now the
+// two-bone capsule's volume then ended 2.2e-7 and 2.1e-3 off its target, and the
+// reported region errors were 6.2e-6 and 1.89. Now the
 // frame's origin is the median of every corner vertex, each once, and the regions' sums
 // are about the positions' own such median.
 TEST(VolumeRegions, OneCornerFarOutDoesNotCostTheRegionsTheirDigits) {
