@@ -164,6 +164,12 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
       << std::lround(100 * kStretchWarning)
       << "% gets this warning): the handles are further from the anchors than the shape reaches, or groups "
          "pull one part apart, and the result is stretched, not bent";
+    // The constraint puts back what the method lost, along its direction only: where the
+    // weights make the method lose much, it distorts (docs/methods.md, Volume constraint).
+    if (options.volume != VolumeConstraint::Off)
+      w << "; or the volume constraint puts back more volume than the method's weights let it move evenly (a "
+           "stiff skeleton, --skeleton-weight, or the least-squares global step: run without --volume to see what "
+           "the method alone loses)";
     result.warnings.push_back(w.str());
   }
   if (with_skeleton) {

@@ -920,6 +920,34 @@ TEST(RobustConstraints, AHandleFarBeyondTheShapesReachIsWarnedAbout) {
   }
 }
 
+// The volume constraint puts back what the method loses, along its one direction: with a
+// stiff skeleton and the least-squares step the bend loses a fifth of its volume, and
+// putting it back stretched the 1,794-vertex capsule's edges by 371% (λ = 100), under a
+// warning that blamed only the handles. It now names the constraint too.
+TEST(RobustConstraints, AStretchUnderTheVolumeConstraintNamesItToo) {
+  const Mesh m = make_capsule(1, 8, 24, 48);
+  const Skeleton skeleton = capsule_skeleton(8);
+  DeformOptions o;
+  o.method = Method::SkeletonArap;
+  o.skeleton_weight = 100;
+  o.global_step = GlobalStep::LeastSquares;
+  o.volume = VolumeConstraint::Global;
+  const ResolvedConstraints bend = test::capsule_bend(m);
+  SolveOptions so;
+  so.iterations = 10;
+  const DeformResult r = deform(m, bend, o, so, &skeleton);
+  ASSERT_GT(r.errors.edge_error, 0.5);
+  EXPECT_LT(r.volume_target_error, 1e-10);
+  const auto warned = std::find_if(r.warnings.begin(), r.warnings.end(),
+                                   [](const std::string& w) { return w.find("the surface is stretched") != std::string::npos; });
+  ASSERT_NE(warned, r.warnings.end());
+  EXPECT_THAT(*warned, HasSubstr("or the volume constraint puts back more volume than the method's weights let it move"));
+  o.volume = VolumeConstraint::Off;  // without it: no stretch, and no such clause anywhere
+  const DeformResult alone = deform(m, bend, o, so, &skeleton);
+  EXPECT_LT(alone.errors.edge_error, 0.5);
+  for (const std::string& w : alone.warnings) EXPECT_THAT(w, ::testing::Not(HasSubstr("volume constraint puts back")));
+}
+
 // === stress: seeded random drags ==========================================================
 
 namespace {
