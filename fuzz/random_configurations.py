@@ -41,7 +41,7 @@ of the size at any distance, no longer 1e-4 of the coordinates' size): seed 4502
 part that follows another 7e-4 off, 900 sizes away
 (LeastSquaresForm.AShapeMovedFarIsSolvedAsWellAsAtHome); after the fix, seeds 4502-4510,
 13,500 runs, no failure. Session 46 (per-bone frame about the median corner; the
-least-squares form's refinement): seeds 4512-4515, 6,000 runs, no failure.
+least-squares form's refinement, the stretch warning): seeds 4512-4525, 21,000 runs, no failure.
 """
 import json
 import pathlib
