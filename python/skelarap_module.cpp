@@ -416,6 +416,12 @@ struct PyDeformResult {
   Eigen::MatrixX3i F;  // the mesh's faces, for region_surfaces()
 };
 
+// The bone regions of a result, for its region methods (InvalidInput naming the call).
+void require_regions(const PyDeformResult& r, const char* call) {
+  if (r.result.volume_regions.count == 0)
+    throw InvalidInput(std::string(call) + " needs a result of volume=\"per-bone\" (there are no regions)");
+}
+
 // A Deformer with a lock. One Deformer is not for two threads (deformer.h), but Python
 // threads share objects freely: every call that reads or changes its state goes through
 // locked(), so that concurrent calls take turns instead of racing. The GIL is released
@@ -1129,15 +1135,13 @@ PYBIND11_MODULE(skelarap, m) {
       .def_property_readonly("warnings", [](const PyDeformResult& r) { return r.result.all_warnings(); },
                              "the run's non-fatal notes (the skeleton correlation's among them)")
       .def("region_volumes", [](const PyDeformResult& r, const py::object& V) {
-             if (r.result.volume_regions.count == 0)
-               throw InvalidInput("region_volumes() needs a result of volume=\"per-bone\" (there are no regions)");
+             require_regions(r, "region_volumes()");
              return region_volumes(r.result.volume_regions, vertex_positions(V, "V", r.result.U.rows()), r.F);
            }, py::arg("V"),
            "The signed volume of each bone region (volume=\"per-bone\") with positions V (N x 3): of the rest mesh,\n"
            "of U, or of a frame of one's own; region_volume_errors compares U's with the rest's.")
       .def("region_surfaces", [](const PyDeformResult& r) {
-             if (r.result.volume_regions.count == 0)
-               throw InvalidInput("region_surfaces() needs a result of volume=\"per-bone\" (there are no regions)");
+             require_regions(r, "region_surfaces()");
              std::vector<int> face_region;
              Mesh surfaces = region_surfaces(r.result.volume_regions, r.result.U, r.F, face_region);
              return py::make_tuple(std::move(surfaces), py::array_t<int>(static_cast<py::ssize_t>(face_region.size()), face_region.data()));

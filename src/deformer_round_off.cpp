@@ -39,13 +39,11 @@ void Deformer::Impl::check_least_squares_accuracy(const Eigen::MatrixX3d& target
   // How far the solved rest shape is from itself (with soft constraints, each
   // component moved as the solves move it).
   Eigen::MatrixX3d Y = rest;  // the solved rows in place, the others at rest
+  Eigen::MatrixX3d at_rest(static_cast<Eigen::Index>(constrained.size()), 3);  // the targets at rest
+  for (size_t k = 0; k < constrained.size(); ++k) at_rest.row(static_cast<Eigen::Index>(k)) = rest.row(constrained[k]);
   const auto off_rest = [&](const Eigen::MatrixX3d& x) {
     for (int k = 0; k < nf; ++k) Y.row(free_nodes[k]) = x.row(k);
-    if (!hard()) {
-      Eigen::MatrixX3d at_rest(static_cast<Eigen::Index>(constrained.size()), 3);
-      for (size_t k = 0; k < constrained.size(); ++k) at_rest.row(static_cast<Eigen::Index>(k)) = rest.row(constrained[k]);
-      centre_soft_groups(Y, &at_rest, 0);
-    }
+    if (!hard()) centre_soft_groups(Y, &at_rest, 0);
     double off = 0;
     for (int k = 0; k < nf; ++k) off = std::max(off, (Y.row(free_nodes[k]) - rest.row(free_nodes[k])).norm());
     return off;

@@ -66,8 +66,9 @@ Mesh region_surfaces(const VolumeRegions& regions, const Eigen::MatrixX3d& V, co
 /// regions.frame's units about V's median corner. InvalidInput when F is not the regions' faces' count or a corner or
 /// loop vertex is not a row of V.
 Eigen::VectorXd region_volumes(const VolumeRegions& regions, const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F);
-/// The same of the positions taken in `frame` (scale³ times the volumes; the deformer's
-/// constraint, whose frame is regions.frame).
+/// The same in `frame`'s units (scale³ times the volumes; only its scale counts, the sums
+/// being about V's median corner whatever its origin; the deformer's constraint, whose
+/// frame is regions.frame).
 Eigen::VectorXd region_volumes(const VolumeRegions& regions, const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F,
                                const VolumeFrame& frame);
 
