@@ -57,12 +57,20 @@ CliRun run(const std::string& command) { return skelarap::test::run_command(comm
       GTEST_SKIP() << "the CLI is built without the viewer";                                 \
   } while (0)
 
-// Skips when the failure is the lack of an OpenGL context, else fails with the output.
-#define EXPECT_RENDERED(run_result)                                                                            \
-  do {                                                                                                         \
-    const CliRun& rr_ = (run_result);                                                                          \
-    if (rr_.status != 0 && rr_.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << rr_.output;      \
-    ASSERT_EQ(rr_.status, 0) << rr_.output;                                                                    \
+// Skips the test when the run failed for the lack of an OpenGL context.
+#define SKIP_WITHOUT_GL(run_result)                                                                    \
+  do {                                                                                                 \
+    const CliRun& gl_ = (run_result);                                                                  \
+    if (gl_.status != 0 && gl_.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << gl_.output; \
+  } while (0)
+
+// Skips when the failure is the lack of an OpenGL context, else expects success (a
+// render, or a viewer session).
+#define EXPECT_RENDERED(run_result)          \
+  do {                                       \
+    const CliRun& rr_ = (run_result);        \
+    SKIP_WITHOUT_GL(rr_);                    \
+    ASSERT_EQ(rr_.status, 0) << rr_.output;  \
   } while (0)
 
 struct Png {
@@ -388,13 +396,8 @@ CliRun view_script(const std::string& args, const std::string& script, const fs:
 #define REQUIRE_DISPLAY()                                                             \
   if (display_prefix().empty()) GTEST_SKIP() << "neither xvfb-run nor a $DISPLAY";
 
-// Skips when the window cannot get a GL context, else expects success.
-#define EXPECT_VIEWED(run_result)                                                                        \
-  do {                                                                                                   \
-    const CliRun& vr_ = (run_result);                                                                    \
-    if (vr_.status != 0 && vr_.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << vr_.output; \
-    ASSERT_EQ(vr_.status, 0) << vr_.output;                                                              \
-  } while (0)
+// A viewer session: as a render (the window cannot get a GL context: skip).
+#define EXPECT_VIEWED(run_result) EXPECT_RENDERED(run_result)
 
 // Holds the bottom cap, drags the top cap right and down (640x480 window, front
 // view: the capsule stands along z and fills the height).
@@ -646,7 +649,7 @@ TEST(Viewer, ScriptFailsWhenTheDeformationFails) {
   REQUIRE_DISPLAY();
   skelarap::test::TempDir tmp;
   CliRun r = view_script(quote(files.mesh), "wait-frames 1\nwait-converged 60\nquit\n", tmp.path);
-  if (r.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << r.output;
+  SKIP_WITHOUT_GL(r);
   EXPECT_EQ(r.status, 1) << r.output;
   EXPECT_THAT(r.output, ::testing::HasSubstr("line 2 (wait-converged): the deformation failed: nothing is constrained"));
   // The volume constraint on an open mesh is refused by the core when the deformation
@@ -667,7 +670,7 @@ TEST(Viewer, ScriptErrorsNameTheLine) {
   REQUIRE_DISPLAY();
   skelarap::test::TempDir tmp;
   CliRun r = view_script(quote(files.mesh), "wait-frames 1\nfly-away 3\n", tmp.path);
-  if (r.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << r.output;
+  SKIP_WITHOUT_GL(r);
   EXPECT_EQ(r.status, 1) << r.output;
   EXPECT_THAT(r.output, ::testing::HasSubstr("line 2"));
   EXPECT_THAT(r.output, ::testing::HasSubstr("unknown command"));
@@ -794,7 +797,7 @@ TEST(Viewer, UndoAndRedoStepThroughTheGroupEdits) {
         {"select-vertices handle 7\nundo\nredo\nredo\n", 4, "nothing to redo"},
         {"select-vertices handle 7\nundo\nnew-group x\nredo\n", 4, "nothing to redo"}}) {
     const CliRun bad = view_script(quote(files.mesh), lines + "quit\n", tmp.path);
-    if (bad.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << bad.output;
+    SKIP_WITHOUT_GL(bad);
     EXPECT_NE(bad.status, 0) << lines;
     EXPECT_THAT(bad.output, ::testing::HasSubstr("line " + std::to_string(line) + " (")) << lines << bad.output;
     EXPECT_THAT(bad.output, ::testing::HasSubstr(message)) << lines << bad.output;
@@ -862,7 +865,7 @@ TEST(Viewer, DragInFollowsTheMotionsAsDeformStepsDoes) {
   for (const auto& [lines, message] : {std::pair<std::string, std::string>{"drag-in 0\n", "1 to 10000 steps"},
                                        {"drag-in 5\n", "nothing to drag in"}}) {
     const CliRun bad = view_script(quote(files.mesh), lines + "quit\n", tmp.path);
-    if (bad.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << bad.output;
+    SKIP_WITHOUT_GL(bad);
     EXPECT_NE(bad.status, 0) << lines;
     EXPECT_THAT(bad.output, ::testing::HasSubstr("line 1 (drag-in)")) << bad.output;
     EXPECT_THAT(bad.output, ::testing::HasSubstr(message)) << bad.output;
@@ -897,7 +900,7 @@ TEST(Viewer, ScriptOutputsNeverReplaceAnInput) {
     SCOPED_TRACE(line);
     const std::string text = "wait-frames 1\n" + line + "\nquit\n";
     const CliRun r = view_script(args, text, tmp.path);
-    if (r.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << r.output;
+    SKIP_WITHOUT_GL(r);
     EXPECT_EQ(r.status, 1) << r.output;
     const std::string command = line.substr(0, line.find(' '));
     EXPECT_THAT(r.output, ::testing::HasSubstr("line 2 (" + command + "): " + message));
@@ -947,7 +950,7 @@ TEST(Viewer, ScriptOutputsAreCheckedBeforeItRuns) {
   for (const auto& [lines, message] : cases) {
     SCOPED_TRACE(lines);
     const CliRun r = view_script(quote(mesh), "wait-frames 1\nfly-away 3\n" + lines + "\nquit\n", tmp.path);
-    if (r.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << r.output;
+    SKIP_WITHOUT_GL(r);
     EXPECT_EQ(r.status, 1) << r.output;
     EXPECT_THAT(r.output, ::testing::HasSubstr("error: script " + (tmp / "script.txt").string() + " " + message));
     EXPECT_THAT(r.output, ::testing::Not(::testing::HasSubstr("unknown command")));
@@ -1000,7 +1003,7 @@ TEST(Viewer, AFailedScriptTakesBackWhatItWrote) {
                              (out / "a.obj").string() + "\nsave-constraints " + (out / "a.json").string() +
                              "\nsave-mesh " + (out / "a.obj").string() + "\nwait-frames 2\n";
   const CliRun r = view_script(quote(files.mesh), writes + "fly-away 3\nquit\n", tmp.path);
-  if (r.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << r.output;
+  SKIP_WITHOUT_GL(r);
   EXPECT_EQ(r.status, 1) << r.output;
   EXPECT_THAT(r.output, ::testing::HasSubstr("line 7 (fly-away): unknown command 'fly-away' (the files the script wrote are taken back)"));
   EXPECT_EQ(skelarap::test::folder_entries(out), std::vector<std::string>{"a.obj"});
@@ -1028,7 +1031,7 @@ TEST(Viewer, SaveMeshNeverReplacesAFileItsGltfReads) {
   std::ofstream(model) << gltf.dump();
   const std::string before = file_bytes(data);
   const CliRun r = view_script(quote(model), "wait-frames 1\nsave-mesh " + (tmp / "data.gltf").string() + "\nquit\n", tmp.path);
-  if (r.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << r.output;
+  SKIP_WITHOUT_GL(r);
   EXPECT_EQ(r.status, 1) << r.output;
   EXPECT_THAT(r.output, ::testing::HasSubstr("line 2 (save-mesh): " + data.string() + " (written with the mesh " +
                                              (tmp / "data.gltf").string() + ") is a file that the input mesh " +
@@ -1101,7 +1104,7 @@ TEST(Viewer, BadSettingsFailAtTheirOwnLine) {
   for (const auto& [settings, message] : cases) {
     SCOPED_TRACE(settings);
     const CliRun r = view_script(args, "wait-frames 1\n" + settings + "\nwait-converged 60\nquit\n", tmp.path);
-    if (r.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << r.output;
+    SKIP_WITHOUT_GL(r);
     EXPECT_EQ(r.status, 1) << r.output;
     EXPECT_THAT(r.output, ::testing::HasSubstr(message));
   }
@@ -1131,7 +1134,7 @@ TEST(Viewer, AFailedScreenshotNamesItsLine) {
   skelarap::test::TempDir tmp;
   const fs::path shot = tmp / "no/such/folder/x.png";
   const CliRun r = view_script(quote(files.mesh), "wait-frames 1\nscreenshot " + shot.string() + "\nquit\n", tmp.path);
-  if (r.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << r.output;
+  SKIP_WITHOUT_GL(r);
   EXPECT_EQ(r.status, 1) << r.output;
   EXPECT_THAT(r.output, ::testing::HasSubstr("line 2 (screenshot): image " + shot.string()));
   EXPECT_THAT(r.output, ::testing::HasSubstr("does not exist"));
@@ -1151,7 +1154,7 @@ TEST(Viewer, NegativeFrameCountsAndBrushRadiiFailNamingTheLine) {
   for (const auto& [line, message] : cases) {
     SCOPED_TRACE(line);
     const CliRun r = view_script(quote(files.mesh), "wait-frames 1\n" + line + "\nquit\n", tmp.path);
-    if (r.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << r.output;
+    SKIP_WITHOUT_GL(r);
     EXPECT_EQ(r.status, 1) << r.output;
     EXPECT_THAT(r.output, ::testing::HasSubstr(message));
   }
@@ -1169,7 +1172,7 @@ TEST(Viewer, WaitConvergedTimeoutIsBounded) {
   for (const std::string timeout : {"10000000000", "1e10", "86401", "0", "-5"}) {
     SCOPED_TRACE(timeout);
     const CliRun r = view_script(args, "wait-frames 1\nwait-converged " + timeout + "\nquit\n", tmp.path);
-    if (r.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << r.output;
+    SKIP_WITHOUT_GL(r);
     EXPECT_EQ(r.status, 1) << r.output;
     EXPECT_THAT(r.output, ::testing::HasSubstr("line 2 (wait-converged): the timeout must be a number of seconds above 0 "
                                                "and at most 86400 (a day), got '" + timeout + "'"));
@@ -1228,7 +1231,7 @@ TEST(Viewer, ConstraintsAreSavedOnlyUnderAJsonName) {
   std::ofstream(obj) << "ORIGINAL\n";
   const CliRun r = view_script(quote(files.mesh) + " -c " + quote(files.constraints),
                                "wait-frames 1\nsave-constraints " + obj.string() + "\nquit\n", tmp.path);
-  if (r.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << r.output;
+  SKIP_WITHOUT_GL(r);
   EXPECT_EQ(r.status, 1) << r.output;
   EXPECT_THAT(r.output, ::testing::HasSubstr("line 2 (save-constraints): constraints " + obj.string() +
                                              ": it is written as JSON, so its name must end in .json"));
@@ -1255,7 +1258,7 @@ TEST(Viewer, AFailedScriptSaysItTookFilesBackOnlyWhenItDid) {
   for (const auto& [line, message] : cases) {
     SCOPED_TRACE(line);
     const CliRun r = view_script(quote(files.mesh), line + "\nquit\n", tmp.path);
-    if (r.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << r.output;
+    SKIP_WITHOUT_GL(r);
     EXPECT_EQ(r.status, 1) << r.output;
     EXPECT_THAT(r.output, ::testing::HasSubstr(message));
     EXPECT_THAT(r.output, ::testing::Not(::testing::HasSubstr("taken back")));
@@ -1348,7 +1351,7 @@ TEST(Viewer, AnInterruptedScriptFailsAndTakesBackWhatItWrote) {
     SCOPED_TRACE(name);
     std::ofstream(keep) << "ORIGINAL\n";
     const CliRun r = interrupt_view(quote(files.mesh), script, tmp.path, shot, signal);
-    if (r.output.find("no OpenGL") != std::string::npos) GTEST_SKIP() << r.output;
+    SKIP_WITHOUT_GL(r);
     EXPECT_EQ(r.status, 128 + signal) << r.output;
     EXPECT_THAT(r.output, ::testing::HasSubstr("line 3 (wait-frames): interrupted by " + name +
                                                " before the script's end (the files the script wrote are taken back)"));
