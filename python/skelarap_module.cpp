@@ -919,9 +919,17 @@ PYBIND11_MODULE(skelarap, m) {
         "of Deformer(mesh, edges, method=\"skeleton-arap\").\n" SKELARAP_SKELETON_ARGS_DOC);
 
   // --- measures ---------------------------------------------------------------------
-  errors_class.def_readonly("volume_rest", &DeformationErrors::volume_rest, "the signed volume of the rest shape")
-      .def_readonly("volume", &DeformationErrors::volume, "the signed volume of the deformed shape")
-      .def_readonly("volume_error", &DeformationErrors::volume_error, "|volume - volume_rest| / |volume_rest| (0 for an open mesh)")
+  // The volume figures are None where the rest mesh encloses no volume (the report's null).
+  const auto volume_figure = [](const DeformationErrors& e, double x) { return e.volume_defined ? py::object(py::float_(x)) : py::none(); };
+  errors_class
+      .def_readonly("volume_defined", &DeformationErrors::volume_defined,
+                    "False when the rest mesh encloses no volume (open, flat or collapsed): the volume figures are None")
+      .def_property_readonly("volume_rest", [=](const DeformationErrors& e) { return volume_figure(e, e.volume_rest); },
+                             "the signed volume of the rest shape (None: volume_defined is False)")
+      .def_property_readonly("volume", [=](const DeformationErrors& e) { return volume_figure(e, e.volume); },
+                             "the signed volume of the deformed shape (None: volume_defined is False)")
+      .def_property_readonly("volume_error", [=](const DeformationErrors& e) { return volume_figure(e, e.volume_error); },
+                             "|volume - volume_rest| / |volume_rest| (None: volume_defined is False)")
       .def_readonly("edge_error", &DeformationErrors::edge_error, "RMS relative change of the edge lengths")
       .def_readonly("handle_error", &DeformationErrors::handle_error, "max distance of a constrained vertex from its target")
       .def_property_readonly("folded_edges", [](const DeformationErrors& e) { return e.folded.count; },
@@ -929,7 +937,8 @@ PYBIND11_MODULE(skelarap, m) {
       .def_property_readonly("first_folded_edge", [](const DeformationErrors& e) { return py::make_tuple(e.folded.first[0], e.folded.first[1]); },
                              "the folded edge of smallest vertex indices, (-1, -1) when none")
       .def("__repr__", [](const DeformationErrors& e) {
-        return "<skelarap.DeformationErrors volume error " + figure(e.volume_error) + ", edge error " + figure(e.edge_error) +
+        return "<skelarap.DeformationErrors volume error " + (e.volume_defined ? figure(e.volume_error) : "none") +
+               ", edge error " + figure(e.edge_error) +
                ", handle error " + figure(e.handle_error) + ", " + plural(static_cast<size_t>(e.folded.count), "folded edge") + ">";
       });
   m.def("measure_deformation", [](const Mesh& mesh, const py::object& U, const py::object& vertices, const py::object& targets) {
@@ -1103,20 +1112,23 @@ PYBIND11_MODULE(skelarap, m) {
 
   py::class_<PyDeformResult>(m, "DeformResult", "What deform() returns: U, the report's figures, report() the whole report.")
       .def("__repr__", [](const PyDeformResult& r) {
-        return "<skelarap.DeformResult " + vertices_text(r.result.U.rows()) + ", volume error " + figure(r.result.errors.volume_error) +
+        return "<skelarap.DeformResult " + vertices_text(r.result.U.rows()) + ", volume error " + (r.result.errors.volume_defined ? figure(r.result.errors.volume_error) : "none") +
                ", edge error " + figure(r.result.errors.edge_error) + ", " + plural(static_cast<size_t>(r.result.solve.iterations), "iteration") +
                (r.result.all_warnings().empty() ? "" : ", " + plural(r.result.all_warnings().size(), "warning")) + ">";
       })
       .def_property_readonly("U", [](const PyDeformResult& r) { return read_only_copy(r.result.U); }, "the deformed positions, N x 3 (a read-only copy)")
-      .def_property_readonly("volume_error", [](const PyDeformResult& r) { return r.result.errors.volume_error; }, "|V' - V| / |V|")
+      .def_property_readonly("volume_error", [=](const PyDeformResult& r) { return volume_figure(r.result.errors, r.result.errors.volume_error); },
+                             "|V' - V| / |V| (None when the rest mesh encloses no volume)")
       .def_property_readonly("edge_error", [](const PyDeformResult& r) { return r.result.errors.edge_error; },
                              "RMS relative change of the edge lengths")
       .def_property_readonly("handle_error", [](const PyDeformResult& r) { return r.result.errors.handle_error; },
                              "max distance of a constrained vertex from its target")
       .def_property_readonly("folded_edges", [](const PyDeformResult& r) { return r.result.errors.folded.count; },
                              "edges where the surface folds (the report's folded_edges)")
-      .def_property_readonly("volume", [](const PyDeformResult& r) { return r.result.errors.volume; }, "the signed volume of U")
-      .def_property_readonly("volume_rest", [](const PyDeformResult& r) { return r.result.errors.volume_rest; }, "the signed volume of the rest shape")
+      .def_property_readonly("volume", [=](const PyDeformResult& r) { return volume_figure(r.result.errors, r.result.errors.volume); },
+                             "the signed volume of U (None when the rest mesh encloses no volume)")
+      .def_property_readonly("volume_rest", [=](const PyDeformResult& r) { return volume_figure(r.result.errors, r.result.errors.volume_rest); },
+                             "the signed volume of the rest shape (None when it encloses none)")
       .def_property_readonly("solve", [](const PyDeformResult& r) { return r.result.solve; }, "the SolveReport of the solve")
       .def_property_readonly("setup_seconds", [](const PyDeformResult& r) { return r.result.setup_seconds; },
                              "seconds of the set-up: skeleton correlation, weights, factorization")

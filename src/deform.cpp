@@ -149,6 +149,8 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
     result.solve.seconds_per_iteration = summed.iterations > 0 ? iteration_seconds / summed.iterations : 0;
   }
   result.errors = measure_deformation(mesh, result.U, constraints.vertices, constraints.targets);
+  if (!result.errors.volume_defined)
+    result.warnings.push_back("the report's volume_rest, volume and volume_error are null: " + volume_problem(mesh));
   if (const FoldedEdges& folded = result.errors.folded; folded.count > 0)
     result.warnings.push_back(std::to_string(folded.count) + " surface edge" + (folded.count == 1 ? "" : "s") +
                               " folded (the two triangles of edge " + std::to_string(folded.first[0]) + "-" +
@@ -159,8 +161,9 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
                               "held by groups that move it apart)");
   if (result.errors.edge_error > kStretchWarning) {
     std::ostringstream w;
-    w << "the surface is stretched: its edges change length by " << std::lround(100 * result.errors.edge_error)
-      << "% (RMS, the report's edge_error " << std::setprecision(3) << result.errors.edge_error << "; more than "
+    // (Not lround: beyond 9e16, a handle moved 1e20 away, it overflowed into a negative figure.)
+    w << "the surface is stretched: its edges change length by " << std::setprecision(3)
+      << 100 * result.errors.edge_error << "% (RMS, the report's edge_error " << result.errors.edge_error << "; more than "
       << std::lround(100 * kStretchWarning)
       << "% gets this warning): the handles are further from the anchors than the shape reaches, or groups "
          "pull one part apart, and the result is stretched, not bent";
@@ -250,6 +253,8 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
 }
 
 std::string deform_report_json(const Mesh& mesh, const DeformOptions& o, const SolveOptions& so, const DeformResult& r) {
+  // (null where the rest mesh encloses no volume: the figures would measure nothing)
+  const auto volume_figure = [&](double x) { return r.errors.volume_defined ? json(x) : json(nullptr); };
   json j = {{"method", to_string(o.method)},
             {"free_components", to_string(o.free_components)},
             {"vertices", mesh.vertex_count()},
@@ -261,9 +266,9 @@ std::string deform_report_json(const Mesh& mesh, const DeformOptions& o, const S
             {"setup_seconds", r.setup_seconds},
             {"seconds_per_iteration", r.solve.seconds_per_iteration},
             {"solve_seconds", r.solve.seconds},
-            {"volume_rest", r.errors.volume_rest},
-            {"volume", r.errors.volume},
-            {"volume_error", r.errors.volume_error},
+            {"volume_rest", volume_figure(r.errors.volume_rest)},
+            {"volume", volume_figure(r.errors.volume)},
+            {"volume_error", volume_figure(r.errors.volume_error)},
             {"edge_error", r.errors.edge_error},
             {"handle_error", r.errors.handle_error},
             {"folded_edges", r.errors.folded.count},

@@ -330,10 +330,12 @@ void Deformer::Impl::find_free_components() {
   for (int v : constrained) has_constraint[comp.of_vertex[v]] = 1;
   // example: a node of the component; named: its smallest vertex in the caller's
   // numbering (the components come in the order of those, as in the caller's).
-  std::vector<int> size(comp.count, 0), example(comp.count, -1), named(comp.count, -1);
+  // size: the component's mesh vertices; points: its skeleton points (two-way: nodes of
+  // the component too, but not vertices of the mesh the message names).
+  std::vector<int> size(comp.count, 0), points(comp.count, 0), example(comp.count, -1), named(comp.count, -1);
   for (int i = 0; i < P; ++i) {
     const int c = comp.of_vertex[i], caller = i < n ? user_vertex[i] : i;
-    ++size[c];
+    ++(i < n ? size[c] : points[c]);
     if (example[c] < 0) example[c] = i;
     if (named[c] < 0 || caller < named[c]) named[c] = caller;
   }
@@ -343,8 +345,9 @@ void Deformer::Impl::find_free_components() {
   for (int c = 0; c < comp.count; ++c) {
     if (has_constraint[c] || offset[example[c] + 1] == offset[example[c]]) continue;  // isolated nodes are kept as they are
     std::ostringstream s;
-    s << "connected component " << c << " of the mesh (" << size[c] << " vertices, including vertex " << named[c]
-      << ") has no constrained vertex";
+    s << "connected component " << c << " of the mesh (" << size[c] << " vertices, including vertex " << named[c];
+    if (points[c] > 0) s << ", and " << points[c] << " skeleton point" << (points[c] == 1 ? "" : "s");
+    s << ") has no constrained vertex";
     if (options.free_components == FreeComponents::Error)
       throw InvalidInput(s.str() + ", so its position is undetermined; add an anchor or handle on it (or let it "
                                    "follow the nearest part: --free-components follow, FreeComponents::Follow in C++)");

@@ -1,7 +1,7 @@
 // Object File Format: `[ST][C][N]OFF` header, counts on the header line or the next,
 // one vertex per line (x y z, then normals / colours / texture coordinates, ignored),
-// one face per line (`n i0 .. in-1`, then an optional colour, ignored). `#` starts a
-// comment; blank lines are skipped.
+// one face per line (`n i0 .. in-1`, then an optional colour of 1 to 4 numbers,
+// ignored). `#` starts a comment; blank lines are skipped.
 
 #include "detail/io_common.h"
 
@@ -47,6 +47,8 @@ MeshFile read_off(std::string_view data, const std::filesystem::path& path) {
               " vertices declared in the header");
     for (const char* axis : {"vertex x coordinate", "vertex y coordinate", "vertex z coordinate"})
       xyz.push_back(in.read_finite_double(axis));
+    // (Text there was taken silently: a line of another format, or a merged line.)
+    while (in.line_has_token()) in.read_double("vertex data after x y z (a normal, colour or texture coordinates: numbers)");
   }
 
   reserve_capped(file.polygons, static_cast<std::size_t>(face_count), data.size() / 8);
@@ -65,6 +67,15 @@ MeshFile read_off(std::string_view data, const std::filesystem::path& path) {
         in.fail("face vertex index " + std::to_string(index) + " out of range [0, " +
                 std::to_string(vertex_count) + ")");
       corners.push_back(static_cast<int>(index));
+    }
+    // After the indices OFF has room for a colour only: a colormap index, RGB or RGBA.
+    constexpr int kMaxColourNumbers = 4;
+    for (int k = 0; in.line_has_token(); ++k) {
+      if (k == kMaxColourNumbers)
+        in.fail("more than " + std::to_string(kMaxColourNumbers) + " numbers after the face's " + std::to_string(size) +
+                " vertex indices (OFF has room for a colour only there: a colormap index, RGB or RGBA); is the face's "
+                "vertex count right?");
+      in.read_double("face colour after the vertex indices (a colormap index, RGB or RGBA: numbers)");
     }
     add_polygon(file, corners, nullptr, nullptr, in, dropped);
   }

@@ -230,7 +230,7 @@ double bounding_box_diagonal(const Eigen::MatrixX3d& V) {
   return (V.colwise().maxCoeff() - V.colwise().minCoeff()).norm();
 }
 
-void require_closed(const Mesh& mesh, const std::string& purpose) {
+ClosedSurfaceCheck check_closed(const Mesh& mesh) {
   // Undirected key of each directed edge, and whether it runs from the smaller index.
   std::vector<std::pair<Edge, bool>> half;
   half.reserve(static_cast<size_t>(mesh.F.rows()) * 3);
@@ -254,17 +254,19 @@ void require_closed(const Mesh& mesh, const std::string& purpose) {
     }
     i = j;
   }
+  ClosedSurfaceCheck check;
   if (boundary == 0 && non_manifold == 0) {
-    if (same_direction == 0) return;
+    if (same_direction == 0) return check;
     std::ostringstream s;
-    s << purpose << " needs a consistently oriented closed mesh, but " << same_direction
-      << " edges are traversed in the same direction by both their faces (e.g. edge (" << same_example[0] << ", "
-      << same_example[1] << ")): the enclosed volume is not defined; reorient the faces";
-    throw MeshError(s.str());
+    s << same_direction << " edges are traversed in the same direction by both their faces (e.g. edge ("
+      << same_example[0] << ", " << same_example[1] << ")): the enclosed volume is not defined; reorient the faces";
+    check.requirement = "a consistently oriented closed mesh";
+    check.problem = s.str();
+    return check;
   }
   std::ostringstream s;
-  s << purpose << " needs a closed mesh, but this one has " << boundary << " boundary edges and " << non_manifold
-    << " non-manifold edges (e.g. edge (" << example[0] << ", " << example[1] << ")): ";
+  s << "this one has " << boundary << " boundary edges and " << non_manifold << " non-manifold edges (e.g. edge ("
+    << example[0] << ", " << example[1] << ")): ";
   if (boundary > 0) s << "an open surface encloses no volume";
   else s << "a surface with edges of more than two faces encloses no defined volume";
   // An exporter's repeated triangle (a closed mesh with each of its edges doubled) is
@@ -279,7 +281,20 @@ void require_closed(const Mesh& mesh, const std::string& purpose) {
         << " another (face " << face << " duplicates face " << original << "): remove the duplicate faces";
     }
   }
-  throw MeshError(s.str());
+  check.requirement = "a closed mesh";
+  check.problem = s.str();
+  return check;
+}
+
+void require_closed(const Mesh& mesh, const std::string& purpose) {
+  const ClosedSurfaceCheck check = check_closed(mesh);
+  if (!check.closed()) throw MeshError(purpose + " needs " + check.requirement + ", but " + check.problem);
+}
+
+bool encloses_no_volume(double volume, double bounding_box_diagonal) {
+  // (Divided, not d³: coordinates up to kMaxCoordinate would overflow it.)
+  const double d = bounding_box_diagonal, relative = std::abs(volume) / d / d / d;
+  return !(relative > 1e-12) || !std::isfinite(volume);
 }
 
 void validate_mesh(const Mesh& mesh, const std::string& what) {
@@ -315,6 +330,18 @@ void validate_deformable_mesh(const Mesh& mesh, const std::string& what) {
   for (Eigen::Index v = 0; v < mesh.V.rows(); ++v)
     if (mesh.V.row(v).cwiseAbs().maxCoeff() > kMaxCoordinate)
       throw InvalidInput(what + ": vertex " + std::to_string(v) + " has a coordinate beyond ±1e100, too large to deform in double precision");
+  // Every corner at one point: no edge has a length to keep, no face a normal (the
+  // deformation would run and write a shape of nothing, its edge error 0 for want of edges).
+  const Eigen::RowVector3d first = mesh.V.row(mesh.F(0, 0));
+  bool one_point = true;
+  for (Eigen::Index f = 0; f < mesh.F.rows() && one_point; ++f)
+    for (int k = 0; k < 3; ++k) one_point = one_point && mesh.V.row(mesh.F(f, k)) == first;
+  if (one_point) {
+    std::ostringstream s;
+    s << what << ": every corner of its faces is at one point (" << first(0) << ", " << first(1) << ", " << first(2)
+      << "): the mesh is collapsed, with no edge length or shape to keep";
+    throw InvalidInput(s.str());
+  }
 }
 
 }  // namespace skelarap

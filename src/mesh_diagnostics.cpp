@@ -264,8 +264,17 @@ MeshDiagnostics diagnose_mesh(const Mesh& mesh) {
     }
     ++d.coincident_vertices;
     coincident.report([&] {
-      return "vertex " + std::to_string(by_position[i]) + " is at the position of vertex " +
-             std::to_string(by_position[first]) + " without sharing its faces (an unwelded mesh?)";
+      // Corners of one face: that face's edge between them has zero length (a collapsed
+      // face, not a cut).
+      const int v = by_position[i], w = by_position[first];
+      const int* w_faces = incidence.faces.data() + incidence.start[w];
+      int shared = -1;
+      for (int k = incidence.start[v]; k < incidence.start[v + 1] && shared < 0; ++k)
+        if (std::find(w_faces, w_faces + incidence.degree(w), incidence.faces[k]) != w_faces + incidence.degree(w))
+          shared = incidence.faces[k];
+      return "vertex " + std::to_string(v) + " is at the position of vertex " + std::to_string(w) +
+             (shared >= 0 ? ": their edge in face " + std::to_string(shared) + " has zero length"
+                          : " without sharing its faces (an unwelded mesh?)");
     });
   }
 
@@ -278,7 +287,13 @@ MeshDiagnostics diagnose_mesh(const Mesh& mesh) {
                                         &inconsistent, &degenerate, &duplicates, &unreferenced, &coincident})
     listing->append_to(d.problems);
   const double diagonal = bounding_box_diagonal(V);
-  if (d.closed && d.inconsistently_oriented_edges == 0 && !(std::abs(d.volume) > 1e-12 * diagonal * diagonal * diagonal)) {
+  if (d.closed && d.inconsistently_oriented_edges == 0 && !std::isfinite(d.volume)) {
+    // (coordinates far beyond what the deformation takes, kMaxCoordinate: the volume
+    // overflows the double range)
+    std::ostringstream s;
+    s << "the enclosed volume is beyond the double range (" << d.volume << "): the coordinates are too large";
+    d.problems.push_back(s.str());
+  } else if (d.closed && d.inconsistently_oriented_edges == 0 && encloses_no_volume(d.volume, diagonal)) {
     // (a flat closed surface: its volume error is 0 whatever it becomes, and the volume
     // constraint and the skeleton extraction refuse it)
     std::ostringstream s;

@@ -18,6 +18,19 @@ double volume_error(double rest_volume, double volume) {
   return rest_volume == 0 ? 0 : std::abs(volume - rest_volume) / std::abs(rest_volume);
 }
 
+std::string volume_problem(const Mesh& rest) {
+  const ClosedSurfaceCheck closed = check_closed(rest);
+  if (!closed.closed()) return "the volume needs " + closed.requirement + ", but " + closed.problem;
+  const double volume = signed_volume(rest.V, rest.F);
+  if (encloses_no_volume(volume, bounding_box_diagonal(rest.V))) {
+    std::ostringstream s;
+    s << "the surface is closed but encloses no volume (" << volume << "): "
+      << (std::isfinite(volume) ? "it is flat or collapsed" : "its coordinates are beyond the double range");
+    return s.str();
+  }
+  return {};
+}
+
 namespace {
 // sqrt(mean over the edges of ((l' − l) / l)²), the rest lengths l given (all positive).
 double relative_length_rms(const std::vector<Edge>& edges, const std::vector<double>& rest_length,
@@ -149,6 +162,7 @@ DeformationErrors measure_deformation(const Mesh& rest, const Eigen::MatrixX3d& 
 DeformationMeter::DeformationMeter(const Mesh& rest) : F_(rest.F), vertex_count_(rest.V.rows()) {
   detail::require_faces_in_range(rest.F, rest.V.rows(), "measure_deformation");
   volume_rest_ = signed_volume(rest.V, rest.F);
+  volume_defined_ = volume_problem(rest).empty();
   std::vector<char> used(static_cast<size_t>(rest.V.rows()), 0);
   for (Eigen::Index f = 0; f < F_.rows(); ++f)
     for (int k = 0; k < 3; ++k) used[static_cast<size_t>(F_(f, k))] = 1;
@@ -223,7 +237,8 @@ DeformationErrors DeformationMeter::measure(const Eigen::MatrixX3d& deformed, co
   } else {
     tbb::parallel_invoke(volume_sum, length_sum, fold_test);
   }
-  m.volume_error = volume_error(m.volume_rest, m.volume);
+  m.volume_defined = volume_defined_;
+  m.volume_error = volume_defined_ ? volume_error(m.volume_rest, m.volume) : 0;
   return m;
 }
 

@@ -749,6 +749,12 @@ TEST_F(IoTest, BadInputNamesTheFileAndThePlace) {
       {"extra_content.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n3 0 2 1\n", {":7:", "unexpected content"}},
       {"index_out_of_range.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 3\n", {":6:", "index 3 out of range"}},
       {"short_face.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n2 0 1\n", {":6:", "face has 2 vertices"}},
+      // Text after a face's indices or a vertex's coordinates was taken silently; after the
+      // indices OFF has room for a colour only (1 to 4 numbers).
+      {"face_text.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2 extra\n", {":6:", "malformed number 'extra' for face colour"}},
+      {"face_numbers.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2 1 1 1 1 1\n",
+       {":6:", "more than 4 numbers after the face's 3 vertex indices"}},
+      {"vertex_text.off", "OFF\n3 1 0\n0 0 0\n1 0 0 x\n0 1 0\n3 0 1 2\n", {":4:", "malformed number 'x' for vertex data after x y z"}},
       {"long_face.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n4 0 1 2\n", {":6:", "missing face vertex index"}},
       {"huge_face.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n99999999999 0 1 2\n", {":6:", "missing"}},
       {"huge_counts.off", "OFF\n2000000000 2000000000 0\n0 0 0\n", {":3:", "after 1 of the 2000000000 vertices declared"}},

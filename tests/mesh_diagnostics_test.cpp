@@ -256,6 +256,13 @@ TEST(MeshDiagnostics, UnweldedVerticesAreNamed) {
   EXPECT_EQ(d.components, 2);
   EXPECT_TRUE(has_problem(d, "vertex 3 is at the position of vertex 1 without sharing its faces")) << all_problems(d);
   EXPECT_TRUE(has_problem(d, "vertex 5 is at the position of vertex 2")) << all_problems(d);
+  // Corners of one face at one position do share it: its edge between them has zero
+  // length (this was "without sharing its faces (an unwelded mesh?)" too).
+  Mesh collapsed = tetrahedron();
+  collapsed.V.row(1) = collapsed.V.row(0);
+  EXPECT_TRUE(has_problem(diagnose_mesh(collapsed), "vertex 1 is at the position of vertex 0: their edge in face "))
+      << all_problems(diagnose_mesh(collapsed));
+  EXPECT_FALSE(has_problem(diagnose_mesh(collapsed), "without sharing")) << all_problems(diagnose_mesh(collapsed));
   // An unreferenced vertex at a used one's position is reported as unreferenced only.
   Mesh sphere = make_icosphere(1, 1);
   EXPECT_EQ(diagnose_mesh(sphere).coincident_vertices, 0);
@@ -281,6 +288,15 @@ TEST(MeshDiagnostics, AClosedSurfaceThatEnclosesNoVolumeIsAProblem) {
   EXPECT_TRUE(d.closed);
   EXPECT_TRUE(has_problem(d, "the surface is closed but encloses no volume")) << all_problems(d);
   EXPECT_FALSE(has_problem(diagnose_mesh(tetrahedron()), "encloses no volume"));
+  // Scaled by 1e150 (beyond what deforms), the volume overflows: that is no flat surface
+  // ("encloses no volume (inf): it is flat or collapsed" until now).
+  const Mesh huge{tetrahedron().V * 1e150, tetrahedron().F};
+  const MeshDiagnostics h = diagnose_mesh(huge);
+  EXPECT_TRUE(has_problem(h, "the enclosed volume is beyond the double range")) << all_problems(h);
+  EXPECT_FALSE(has_problem(h, "flat or collapsed")) << all_problems(h);
+  // Nor is a large one that deforms (1e90: the box's diagonal cubed overflows, the volume not).
+  const Mesh large{tetrahedron().V * 1e90, tetrahedron().F};
+  EXPECT_FALSE(has_problem(diagnose_mesh(large), "volume")) << all_problems(diagnose_mesh(large));
 }
 
 TEST(MeshDiagnostics, FlippedFace) {

@@ -199,6 +199,17 @@ void expect_good(const Mesh& m, const ResolvedConstraints& c, const Job& run, co
   if (run.volume == VolumeConstraint::Global)
     EXPECT_NEAR(r.errors.volume / r.errors.volume_rest, 1.0, 1e-8) << label << " " << run.name();
   if (run.method == Method::SkeletonArap) EXPECT_TRUE(r.skeleton_positions.allFinite()) << label;
+  // A rest mesh that encloses no volume (open, non-manifold, flat) has no volume change to
+  // report: the open capsule's "volume error" was 0.107, a flat grid's 0 (a division by
+  // zero), both without a word. Now none, and a warning that says why.
+  const std::string no_volume = volume_problem(m);
+  EXPECT_EQ(r.errors.volume_defined, no_volume.empty()) << label << " " << run.name();
+  if (!no_volume.empty()) {
+    EXPECT_EQ(r.errors.volume_error, 0) << label << " " << run.name();
+    EXPECT_TRUE(std::any_of(r.warnings.begin(), r.warnings.end(), [&](const std::string& w) {
+      return w == "the report's volume_rest, volume and volume_error are null: " + no_volume;
+    })) << label << " " << run.name() << ": " << no_volume;
+  }
 }
 
 /// A refusal of the given kind whose message has every piece.
@@ -384,6 +395,16 @@ TEST(RobustMesh, SeveralComponentsSomeWithoutAConstraint) {
     o.method = Method::SkeletonArap;
     const DeformResult r = deform(m, bend, o, {}, &with_ball);
     ASSERT_TRUE(r.U.allFinite());
+    // The warning counts the sphere's vertices as vertices and its points as points (it
+    // said "(" + sphere + points + " vertices" with the points counted in).
+    int ball_points = 0;
+    for (int bone : r.skeleton.point_bone) ball_points += bone == static_cast<int>(with_ball.bones.size()) - 1;
+    const std::vector<std::string> ball_warnings = r.all_warnings();
+    const std::string counted = "(" + std::to_string(sphere_rows) + " vertices, including vertex " +
+                                std::to_string(cap.V.rows()) + ", and " + std::to_string(ball_points) + " skeleton point";
+    EXPECT_TRUE(std::any_of(ball_warnings.begin(), ball_warnings.end(),
+                            [&](const std::string& w) { return w.find(counted) != std::string::npos; }))
+        << counted << "\n" << testing::PrintToString(ball_warnings);
     const Eigen::MatrixX3d sphere = r.U.bottomRows(sphere_rows);
     const Eigen::RowVector3d centre = sphere.colwise().mean(), rest_centre = sphere_rest.colwise().mean();
     int inside = 0;
@@ -496,6 +517,26 @@ TEST(RobustMesh, ZeroAreaAndNeedleTriangles) {
   const ResolvedConstraints gc = constraints_on(grid, R"({"name":"left","select":{"box":{"min":[-1,-1,-1],"max":[0.01,2,1]}}},
       {"name":"right","select":{"box":{"min":[0.99,-1,-1],"max":[2,2,1]}},"translate":[0,0,0.4]})");
   for (const Job& run : {all_runs[0], all_runs[1]}) expect_good(grid, gc, run, attempt(grid, gc, run), "flat grid");
+}
+
+TEST(RobustMesh, AMeshCollapsedToAPointIsRefusedNamingThePoint) {
+  // Every vertex at one point: deform wrote a "result" with exit 0, no warning and edge
+  // error 0 (every edge of zero rest length is left out of it). Now refused by every
+  // method, and by the skeleton's correlation.
+  Mesh m = make_icosphere(1, 1);
+  m.V.rowwise() = Eigen::RowVector3d(1, 2, 3);
+  const ResolvedConstraints c = constraints_on(m, R"({"name":"a","select":{"vertices":[0]}},)"
+                                                  R"({"name":"h","select":{"vertices":[1]},"translate":[1,0,0]})");
+  const Skeleton skeleton = capsule_skeleton(8);
+  for (const Job& run : all_runs)
+    expect_refused(attempt(m, c, run, &skeleton), "InvalidInput",
+                   {"every corner of its faces is at one point (1, 2, 3)", "the mesh is collapsed"}, run.name());
+  // One face's corners at one point is no collapse: the capsule with its top fan's corners
+  // merged still deforms.
+  Mesh pinched = capsule();
+  pinched.V.row(pinched.F(0, 1)) = pinched.V.row(pinched.F(0, 0));
+  pinched.V.row(pinched.F(0, 2)) = pinched.V.row(pinched.F(0, 0));
+  EXPECT_TRUE(attempt(pinched, test::capsule_bend(pinched), all_runs[1]).ok);
 }
 
 TEST(RobustMesh, TwoVerticesATinyDistanceApartDoNotSwampTheEdgeError) {
@@ -918,6 +959,24 @@ TEST(RobustConstraints, AHandleFarBeyondTheShapesReachIsWarnedAbout) {
     EXPECT_LT(a.result.errors.edge_error, 0.5) << run.name();
     EXPECT_FALSE(stretched(a)) << run.name();
   }
+  // 1e20 away: the percentage went through lround, which overflowed past 9e16 and said
+  // "its edges change length by -9223372036854775808%".
+  const ResolvedConstraints very_far = constraints_on(
+      m, R"({"name":"base","select":{"box":{"min":[-2,-2,-2],"max":[2,2,0]}}},)"
+         R"({"name":"top","select":{"box":{"min":[-2,-2,8],"max":[2,2,10]}},"translate":[1e20,0,-3]})");
+  const Attempt a = attempt(m, very_far, all_runs.front(), &skeleton, 3);
+  ASSERT_TRUE(a.ok) << a.error;
+  ASSERT_GT(a.result.errors.edge_error, 1e17);
+  bool named = false;
+  for (const std::string& w : a.result.warnings) {
+    const std::string lead = "its edges change length by ";
+    if (const size_t at = w.find(lead); at != std::string::npos) {
+      named = true;
+      const double percent = std::stod(w.substr(at + lead.size()));
+      EXPECT_NEAR(percent / (100 * a.result.errors.edge_error), 1.0, 0.01) << w;
+    }
+  }
+  EXPECT_TRUE(named);
 }
 
 // The volume constraint puts back what the method loses, along its one direction: with a
@@ -1560,6 +1619,8 @@ TEST(RobustCli, StepsWriteEveryFrameOrNone) {
       {in.deform("--steps 2 --frames " + quote(in.dir / "missing" / "f_#.obj")), "missing"},
       {in.deform("--steps 2 --frames " + quote(frames / "f_#.xyz")), "f_1.xyz"},
       {in.deform("--steps 0"), "--steps"},
+      // f_100 after f_99 would sort before f_11 (the frames were written so, unpadded).
+      {in.deform("-n 0 --steps 100 --frames " + quote(pattern)), "its run of 2 # holds step numbers up to 99, but --steps 100 needs 3 digits"},
       {"deform " + quote(in.mesh) + " -c " + quote(in.dir / "none.json") + " --steps 2 --frames " + quote(pattern), "none.json"},
   };
   for (const auto& [args, message] : runs) {
@@ -1575,6 +1636,9 @@ TEST(RobustCli, StepsWriteEveryFrameOrNone) {
   const CliRun lse = cli(in.deform("-m lse --steps 2"));
   EXPECT_EQ(lse.status, 0) << lse.output;
   EXPECT_THAT(lse.output, HasSubstr("warning: --steps 2 with -m lse"));
+  const CliRun lse_iterations = cli(in.deform("-m lse -n 50"));
+  EXPECT_EQ(lse_iterations.status, 0) << lse_iterations.output;
+  EXPECT_THAT(lse_iterations.output, HasSubstr("warning: --iterations is not used: -m lse is one linear solve"));
 }
 
 // Without iterations a warm start returns the shape it is given, so each step of
@@ -1884,8 +1948,17 @@ TEST(RobustCli, MisusedOptionsAreErrorsWithExitCodeOne) {
       {in.deform("--tolerance nan -o " + quote(out)), "error: --tolerance: must be a finite number >= 0, got nan"},
       {in.deform("--tolerance -1 -o " + quote(out)), "error: --tolerance: must be a finite number >= 0, got -1"},
       {in.deform("-n lots -o " + quote(out)), "error: --iterations: must be an integer >= 0, got lots"},
-      {in.deform("--anderson 9 -o " + quote(out)), "error: --anderson: Value 9 not in range"},
-      {in.deform("--no-such-option -o " + quote(out)), "error: The following argument was not expected: --no-such-option"},
+      {in.deform("--anderson 9 -o " + quote(out)), "error: --anderson: must be an integer from 0 to 8, got 9"},
+      // CLI11's own checks said "Value 1.5 not in range 0 to 8", "Value 1e2 not in range 1
+      // to 100000" and "Could not convert: --iterations = 1e3", and took 0x10 for 16.
+      {in.deform("--anderson 1.5 -o " + quote(out)), "error: --anderson: must be an integer from 0 to 8, got 1.5"},
+      {in.deform("--steps 1e2 -o " + quote(out)), "error: --steps: must be an integer from 1 to 100000, got 1e2"},
+      {in.deform("-n 1e3 -o " + quote(out)), "error: --iterations: must be an integer >= 0, got 1e3"},
+      {in.deform("-n 0x10 -o " + quote(out)), "error: --iterations: must be an integer >= 0, got 0x10"},
+      {in.deform("-n 99999999999 -o " + quote(out)), "error: --iterations: must be an integer >= 0 of at most 2147483647, got 99999999999"},
+      // An option of another command ("The following arguments were not expected: 0x0 --size").
+      {in.deform("--size 640x480 -o " + quote(out)), "error: deform has no option --size"},
+      {in.deform("--no-such-option -o " + quote(out)), "error: deform has no option --no-such-option\nRun deform --help for its options."},
       {in.deform("--volume global --volume-refresh 0 -o " + quote(out)), "error: --volume-refresh: must be an integer >= 1, got 0"},
       {in.deform("--volume global --volume-scale nan -o " + quote(out)), "error: --volume-scale: must be a number from 1e-6 to 1e6, got nan"},
       {in.deform("--poisson-ratio 0.7 -o " + quote(out)), "error: --poisson-ratio: must be a number from 0 (off) to 0.5"},

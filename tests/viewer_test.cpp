@@ -245,7 +245,7 @@ TEST(Render, PrintsTheDeformationsWarningsAsDeformDoes) {
   EXPECT_THAT(skeleton_strip.output, ::testing::Not(::testing::HasSubstr("skeleton-edges panel")));
   // The protocol's bend folds nothing with LSE on this capsule: no warning.
   const CliRun bend = cli("render " + quote(files.mesh) + " -c " + quote(files.constraints) +
-                          " -m lse -n 10 --size 200x150 -o " + quote(tmp / "bend.png"));
+                          " -m lse --size 200x150 -o " + quote(tmp / "bend.png"));
   EXPECT_RENDERED(bend);
   EXPECT_THAT(bend.output, ::testing::Not(::testing::HasSubstr("warning")));
 }

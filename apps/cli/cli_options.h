@@ -24,14 +24,26 @@ namespace skelarap::cli {
 /// A number option's range, checked when it is parsed so that the error names the option
 /// ("--volume-refresh: must be an integer >= 1, got 0"). The library checks the same
 /// ranges again (for callers of the API), but its messages cannot know the flag's name.
+/// Integers are written in decimal digits and fit an int: CLI11 itself took 0x10 for 16
+/// and refused 1e3 and 99999999999 with its own message ("Could not convert"), which the
+/// validator's range check had let pass as numbers.
+inline bool decimal_digits(const std::string& text) {
+  const size_t first = !text.empty() && (text[0] == '+' || text[0] == '-') ? 1 : 0;
+  return first < text.size() && std::all_of(text.begin() + static_cast<std::ptrdiff_t>(first), text.end(),
+                                            [](char c) { return c >= '0' && c <= '9'; });
+}
 inline CLI::Validator number_in(double lo, double hi, bool above_lo, bool integer, const std::string& wanted) {
+  if (integer) hi = std::min(hi, static_cast<double>(std::numeric_limits<int>::max()));
   return CLI::Validator(
       [=](std::string& text) -> std::string {
         double v = 0;
-        const bool parsed = CLI::detail::lexical_cast(text, v);
+        const bool parsed = (!integer || decimal_digits(text)) && CLI::detail::lexical_cast(text, v);
         const bool ok = parsed && std::isfinite(v) && (above_lo ? v > lo : v >= lo) && v <= hi &&
                         (!integer || v == std::floor(v));
-        return ok ? std::string() : "must be " + wanted + ", got " + text;
+        if (ok) return {};
+        if (parsed && integer && v > hi && hi == std::numeric_limits<int>::max())
+          return "must be " + wanted + " of at most " + std::to_string(std::numeric_limits<int>::max()) + ", got " + text;
+        return "must be " + wanted + ", got " + text;
       },
       wanted);
 }
@@ -176,7 +188,8 @@ inline void warn_unused_options(const CLI::App* command, const DeformationsRun& 
   }
   if (!volume) warn_unused(given_flags(command, {"--volume-scale", "--volume-refresh"}), "there is no volume constraint (--volume)");
   if (!iterates) {
-    warn_unused(given_flags(command, {"--tolerance", "--anderson", "--initial-guess"}), "-m lse is one linear solve, not iterations");
+    warn_unused(given_flags(command, {"--iterations", "--tolerance", "--anderson", "--initial-guess"}),
+                "-m lse is one linear solve, not iterations");
     if (run.steps > 1)
       std::cerr << "warning: --steps " << run.steps << " with -m lse: the method is linear, so every step gives what one would "
                    "(the result is the same; deform's --frames still show the motion's steps)\n";

@@ -17,6 +17,7 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <cctype>
 #include <cerrno>
 #include <chrono>
 #include <cstdio>
@@ -61,7 +62,7 @@ struct MethodArguments {
         ->check(non_negative_number());
     app->add_option("--anderson", anderson, "Anderson acceleration with this window (0: the plain local-global scheme; at most 8)")
         ->capture_default_str()
-        ->check(CLI::Range(0, 8));
+        ->check(number_in(0, 8, false, true, "an integer from 0 to 8"));
     app->add_option("-s,--skeleton", skeleton_path, "skeleton JSON (skeleton-arap), auto: extract one from the mesh, or rig: the rigged scene's bones")
         ->check(non_empty_path());
     app->add_option("--weights", deform.weights, "cotangent | uniform")->capture_default_str();
@@ -219,7 +220,14 @@ struct StepArguments {
     size_t begin = end;
     while (begin > 0 && name[begin - 1] == '#') --begin;
     std::string number = std::to_string(step);
-    if (number.size() < end + 1 - begin) number.insert(0, end + 1 - begin - number.size(), '0');
+    const size_t width = end + 1 - begin;
+    // (A longer number would break the names' order: f_99 after f_100 in a listing.)
+    if (number.size() > width)
+      throw InvalidInput("--frames " + frames + ": its run of " + std::to_string(width) + " # holds step numbers up to " +
+                         std::string(width, '9') + ", but --steps " + std::to_string(steps) + " needs " +
+                         std::to_string(std::to_string(steps).size()) + " digits: write " +
+                         std::to_string(std::to_string(steps).size()) + " # or more");
+    number.insert(0, width - number.size(), '0');
     return (pattern.parent_path() / (name.substr(0, begin) + number + name.substr(end + 1))).string();
   }
 };
@@ -582,7 +590,7 @@ int run(int argc, char** argv) {
   deform_cmd->add_option("--steps", stepping.steps,
                          "reach the targets in N steps of the motions, each -n iterations warm-started from the last (as a drag does)")
       ->capture_default_str()
-      ->check(CLI::Range(1, 100000));
+      ->check(skelarap::cli::number_in(1, 100000, false, true, "an integer from 1 to 100000"));
   deform_cmd->add_option("--frames", stepping.frames,
                          "write each step's mesh here, the run of # in the name replaced by the step number (frames/bend_###.obj)")
       ->check(non_empty_path());
@@ -664,6 +672,24 @@ int run(int argc, char** argv) {
     // themselves (CLI::RuntimeError: app.exit prints nothing for it).
     if (e.get_exit_code() == 0 || e.get_name() == "RuntimeError") return app.exit(e);
     // A usage error is an error like any other: `error: ...`, exit code 1 (the rule of docs/cli.md, Command line).
+    // An option the command lacks: name the command, and the commands that have it
+    // (CLI11 said "The following arguments were not expected: 0x0 --size").
+    // (By type: CLI11 gives this error the app's name, not "ExtrasError".)
+    if (dynamic_cast<const CLI::ExtrasError*>(&e) && app.get_subcommands().size() == 1) {
+      const CLI::App* command = app.get_subcommands().front();
+      for (const std::string& extra : command->remaining()) {
+        if (extra.size() < 2 || extra[0] != '-' || std::isdigit(static_cast<unsigned char>(extra[1]))) continue;
+        const std::string name = extra.substr(0, extra.find('='));  // (--size=640x480)
+        std::string others;
+        int count = 0;
+        for (const CLI::App* c : app.get_subcommands([](CLI::App*) { return true; }))
+          if (c != command && c->get_option_no_throw(name)) others += (count++ > 0 ? ", " : "") + c->get_name();
+        std::cerr << "error: " << command->get_name() << " has no option " << name
+                  << (count > 0 ? " (" + others + (count == 1 ? " has it)" : " have it)") : "") << "\nRun "
+                  << command->get_name() << " --help for its options.\n";
+        return 1;
+      }
+    }
     std::cerr << "error: " << e.what() << "\nRun with --help for more information.\n";
     return 1;
   } catch (const skelarap::Error& e) {

@@ -65,7 +65,7 @@ void add_view_commands(CLI::App& app) {
       ->check(skelarap::cli::non_negative_integer());
   r->add_option("--steps", render->steps, "reach the targets in N steps of the motions, as deform --steps does")
       ->capture_default_str()
-      ->check(CLI::Range(1, 100000));
+      ->check(skelarap::cli::number_in(1, 100000, false, true, "an integer from 1 to 100000"));
   r->add_option("--coupling", render->coupling, "skeleton coupling: two-way | one-way")->capture_default_str();
   r->add_option("--skeleton-weight", render->skeleton_weight, "lambda, the factor on skeleton edge weights")
       ->capture_default_str()

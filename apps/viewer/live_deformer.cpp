@@ -188,7 +188,8 @@ void LiveDeformer::run() {
     if (deformer && error.empty()) frame.warnings = deformer->warnings();
     if (error.empty()) {
       const DeformationErrors e = meter_.measure(U, vertices, targets);
-      frame.volume_change = e.volume_rest != 0 ? (e.volume - e.volume_rest) / e.volume_rest : 0;
+      frame.volume_defined = e.volume_defined;
+      frame.volume_change = e.volume_defined ? (e.volume - e.volume_rest) / e.volume_rest : 0;
       frame.edge_error = e.edge_error;
       frame.folded_edges = e.folded.count;
     }

@@ -29,7 +29,8 @@ struct LiveFrame {
   int iterations = 0;                 ///< iterations since the last request
   double ms_per_iteration = 0;
   double factorization_ms = 0;
-  double volume_change = 0;           ///< (V' − V) / V
+  double volume_change = 0;           ///< (V' − V) / V; 0 when the rest mesh encloses no volume
+  bool volume_defined = true;         ///< DeformationErrors::volume_defined (false: an open mesh)
   double edge_error = 0;              ///< RMS relative edge length change
   int folded_edges = 0;               ///< surface edges folded over (metrics.h folded_edges())
   bool converged = false;

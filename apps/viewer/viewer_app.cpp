@@ -987,7 +987,8 @@ void Viewer::draw_panel() {
     }
     int iterations = iterations_per_step_;
     if (ImGui::SliderInt("iterations/step", &iterations, 1, 20)) guarded([&] { set_setting("iterations", std::to_string(iterations)); });
-    ImGui::Text("volume change  %+.3f %%", 100 * frame_.volume_change);
+    if (frame_.volume_defined) ImGui::Text("volume change  %+.3f %%", 100 * frame_.volume_change);
+    else ImGui::Text("volume change  none (the mesh encloses no volume)");
     ImGui::Text("edge error     %.4f", frame_.edge_error);
     if (frame_.folded_edges > 0)  // the report's folded_edges: the surface creases or folds over
       ImGui::TextColored(ImVec4(1.0f, 0.45f, 0.3f, 1.0f), "folded edges   %d", frame_.folded_edges);

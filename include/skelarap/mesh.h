@@ -111,11 +111,24 @@ struct MeshDiagnostics {
 };
 MeshDiagnostics diagnose_mesh(const Mesh& mesh);
 
-/// Throws MeshError unless every edge has exactly two incident triangles that traverse
-/// it in opposite directions (a closed, consistently oriented surface that encloses a
-/// volume). The message names `purpose`, the number of boundary and non-manifold (or
-/// inconsistently oriented) edges and one of them.
+/// Whether every edge has exactly two incident triangles that traverse it in opposite
+/// directions (a closed, consistently oriented surface that encloses a volume); if not,
+/// what it would take (`requirement`, "a closed mesh") and what is wrong (`problem`: the
+/// number of boundary and non-manifold, or inconsistently oriented, edges and one of them).
+struct ClosedSurfaceCheck {
+  std::string requirement, problem;  ///< both empty when closed
+  bool closed() const { return problem.empty(); }
+};
+ClosedSurfaceCheck check_closed(const Mesh& mesh);
+
+/// Throws MeshError unless check_closed() finds the mesh closed; the message names
+/// `purpose` and the problem.
 void require_closed(const Mesh& mesh, const std::string& purpose);
+
+/// A closed surface's signed volume that says it encloses none: at most 1e-12 of its
+/// bounding box diagonal cubed (flat or collapsed: a relative volume change means
+/// nothing), or beyond the double range.
+bool encloses_no_volume(double volume, double bounding_box_diagonal);
 
 /// Checks that every coordinate is finite, every index in range, every face has
 /// three distinct corners. Throws InvalidInput naming the element at fault.

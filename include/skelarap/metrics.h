@@ -4,12 +4,18 @@
 
 #include <skelarap/mesh.h>
 
+#include <string>
 #include <vector>
 
 namespace skelarap {
 
 /// |V' − V| / |V| with V the signed enclosed volume (0 when the rest volume is 0).
 double volume_error(double rest_volume, double volume);
+
+/// Why the rest mesh has no volume to measure a change of: not closed (check_closed's
+/// problem) or closed but flat, collapsed or beyond the double range
+/// (encloses_no_volume); empty when it encloses one.
+std::string volume_problem(const Mesh& rest);
 
 /// Rest edges of at most this fraction of the mean rest edge length are left out of the
 /// edge error: their relative change says nothing of the shape (metrics.cpp).
@@ -39,6 +45,9 @@ FoldedEdges folded_edges(const Eigen::MatrixX3d& rest, const Eigen::MatrixX3d& d
 /// naming the function and the element, when the deformed positions are not one row per
 /// rest position, the targets not one per constrained vertex, or an index is not a row.
 struct DeformationErrors {
+  /// False when the rest mesh encloses no volume (volume_problem()): then volume_rest and
+  /// volume are the signed sums over the faces, which measure nothing, and volume_error is 0.
+  bool volume_defined = true;
   double volume_rest = 0, volume = 0, volume_error = 0;
   double edge_error = 0;
   double handle_error = 0;
@@ -69,6 +78,7 @@ class DeformationMeter {
   Eigen::MatrixX3i F_;  ///< the rest mesh's faces (its positions are needed at set-up only)
   Eigen::Index vertex_count_ = 0;
   double volume_rest_ = 0;
+  bool volume_defined_ = true;  ///< volume_problem() of the rest mesh is empty
   std::vector<Edge> edges_;     ///< of positive rest length
   std::vector<double> length_;  ///< their rest lengths
   std::vector<Hinge> hinges_;   ///< by edge; those that can fold (rest angle below 90°, no face of zero area)

@@ -923,6 +923,21 @@ class Measures(TestCase):
         rest = meter.measure(self.mesh.V)
         self.assertEqual((rest.volume_error, rest.edge_error, rest.folded_edges), (0, 0, 0))
 
+    def test_an_open_mesh_has_no_volume_figures(self):
+        # The capsule with two faces taken out encloses no volume: its "volume error" was a
+        # number that measured nothing. Now None, here and in the report, with a warning.
+        open_mesh = sk.Mesh(self.mesh.V, self.mesh.F[:-2])
+        r = sk.deform(open_mesh, self.bend, iterations=3)
+        self.assertIsNone(r.volume_error)
+        self.assertIsNone(r.volume)
+        self.assertIsNone(r.report()["volume_error"])
+        self.assertTrue(any("an open surface encloses no volume" in w for w in r.warnings), r.warnings)
+        e = sk.DeformationMeter(open_mesh).measure(r.U)
+        self.assertFalse(e.volume_defined)
+        self.assertIsNone(e.volume_rest)
+        self.assertIn("volume error none", repr(e))
+        self.assertTrue(sk.DeformationMeter(self.mesh).measure(self.mesh.V).volume_defined)
+
     def test_measures_check_their_arguments(self):
         meter = sk.DeformationMeter(self.mesh)
         for measure in (lambda *a: sk.measure_deformation(self.mesh, *a), meter.measure):
