@@ -1958,6 +1958,7 @@ TEST(RobustCli, MisusedOptionsAreErrorsWithExitCodeOne) {
       {in.deform("-n 99999999999 -o " + quote(out)), "error: --iterations: must be an integer >= 0 of at most 2147483647, got 99999999999"},
       // An option of another command ("The following arguments were not expected: 0x0 --size").
       {in.deform("--size 640x480 -o " + quote(out)), "error: deform has no option --size"},
+      {in.deform("-n 5 -n 6 -o " + quote(out)), "error: --iterations is given 2 times: give it once"},
       {in.deform("--no-such-option -o " + quote(out)), "error: deform has no option --no-such-option\nRun deform --help for its options."},
       {in.deform("--volume global --volume-refresh 0 -o " + quote(out)), "error: --volume-refresh: must be an integer >= 1, got 0"},
       {in.deform("--volume global --volume-scale nan -o " + quote(out)), "error: --volume-scale: must be a number from 1e-6 to 1e6, got nan"},

@@ -690,7 +690,14 @@ int run(int argc, char** argv) {
         return 1;
       }
     }
-    std::cerr << "error: " << e.what() << "\nRun with --help for more information.\n";
+    // An option given twice ("--iterations: At Most 1 required but received 2").
+    const std::string message = e.what(), at_most = ": At Most 1 required but received ";
+    if (const size_t at = message.find(at_most); dynamic_cast<const CLI::ArgumentMismatch*>(&e) && at != std::string::npos) {
+      std::cerr << "error: " << message.substr(0, at) << " is given " << message.substr(at + at_most.size())
+                << " times: give it once\n";
+      return 1;
+    }
+    std::cerr << "error: " << message << "\nRun with --help for more information.\n";
     return 1;
   } catch (const skelarap::Error& e) {
     std::cerr << "error: " << e.what() << "\n";
