@@ -494,7 +494,8 @@ struct SkeletonArgument {
   std::string name() const { return skeleton ? std::string("skeleton") : "skeleton=" + spec; }
 };
 constexpr const char* kSkeletonNeeded =
-    "the skeleton-arap method needs a skeleton: skeleton=Skeleton(...), a skeleton file's path, or \"auto\"";
+    "the skeleton-arap method needs a skeleton: skeleton=Skeleton(...), a skeleton file's path, \"auto\", or (deform of a "
+    "read_mesh() MeshFile) \"rig\"";
 SkeletonArgument skeleton_argument(const py::object& skeleton) {
   SkeletonArgument a;
   if (skeleton.is_none()) return a;
@@ -506,9 +507,11 @@ SkeletonArgument skeleton_argument(const py::object& skeleton) {
 }
 // Its Skeleton: as given, loaded, or extracted with `flow` (extraction_options' default
 // flow, made with the GIL held: "auto" then stops on Ctrl-C).
-Skeleton skeleton_of(const SkeletonArgument& a, const Mesh& mesh, const SkeletonExtractionOptions& flow) {
+// With the MeshFile the mesh came from (deform(read_mesh(...))), "rig" is its rig's skeleton.
+Skeleton skeleton_of(const SkeletonArgument& a, const Mesh& mesh, const SkeletonExtractionOptions& flow,
+                     const MeshFile* file = nullptr) {
   if (a.skeleton) return *a.skeleton;
-  return load_or_extract_skeleton(a.spec, mesh, flow);
+  return file ? load_or_extract_skeleton(a.spec, *file, flow) : load_or_extract_skeleton(a.spec, mesh, flow);
 }
 
 // ConstraintSet.write, Skeleton.write: the JSON that to_json() gives, through the atomic
@@ -679,6 +682,9 @@ PYBIND11_MODULE(skelarap, m) {
         // .gltf's .bin) may replace the one it was read from or the files that one reads.
         check_mesh_output_name(path);
         check_run_files(mesh_input_files(f.source), mesh_output_files(path, "output mesh", f));
+        // What the format keeps (a .dae's numbering, an .x3d's rig): Python warnings, as the CLI's.
+        for (const std::string& note : write_mesh_notes(path, f))
+          if (PyErr_WarnEx(PyExc_UserWarning, note.c_str(), 1) < 0) throw py::error_already_set();
         write_mesh(path, f, X);
       }, py::arg("path"), py::arg("V"),
            "Writes the file's faces and attributes with the positions V (format from the extension). Refused\n"
@@ -812,7 +818,10 @@ PYBIND11_MODULE(skelarap, m) {
       .def("resolve", [](const ConstraintSet& c, const MeshFile& file) { return resolve_constraints(c, file); },
            py::arg("mesh_file"), "The same for a file read by read_mesh, whose rig serves the bone selectors.")
       .def("to_json", &constraints_to_json, "The JSON text of a constraints file (parse_constraints reads it back).")
-      .def("write", [](const ConstraintSet& c, const std::filesystem::path& path) { write_text_file_atomically(path, constraints_to_json(c)); },
+      .def("write", [](const ConstraintSet& c, const std::filesystem::path& path) {
+             check_json_output_name(path, "constraints");  // (the CLI's and the viewer's rule: JSON under c.obj passed for a mesh)
+             write_text_file_atomically(path, constraints_to_json(c));
+           },
            py::arg("path"), kJsonWriteDoc)
       .def_property_readonly("group_names", [](const ConstraintSet& c) {
         std::vector<std::string> names;
@@ -859,7 +868,10 @@ PYBIND11_MODULE(skelarap, m) {
         return "<skelarap.Skeleton " + plural(static_cast<size_t>(s.joints.rows()), "joint") + ", " + plural(s.bones.size(), "bone") + ">";
       })
       .def("to_json", &skeleton_json, "The JSON text of a skeleton file (parse_skeleton reads it back).")
-      .def("write", [](const Skeleton& k, const std::filesystem::path& path) { write_text_file_atomically(path, skeleton_json(k)); },
+      .def("write", [](const Skeleton& k, const std::filesystem::path& path) {
+             check_json_output_name(path, "skeleton");
+             write_text_file_atomically(path, skeleton_json(k));
+           },
            py::arg("path"), kJsonWriteDoc);
   m.def("read_skeleton", &read_skeleton, py::arg("path"),
         "Reads a skeleton JSON file, {\"joints\": [[x, y, z], ...], \"bones\": [[i, j], ...]}: IoError if unreadable,\n"
@@ -1200,7 +1212,7 @@ PYBIND11_MODULE(skelarap, m) {
     interruptible(seen, [&] {
       py::gil_scoped_release release;
       std::optional<Skeleton> s;
-      if (skeleton_given.given()) s = skeleton_of(skeleton_given, mesh, flow);
+      if (skeleton_given.given()) s = skeleton_of(skeleton_given, mesh, flow, file ? &*file : nullptr);
       DeformSteps stepping;
       stepping.count = steps;
       r.result = deform(mesh, c, o, so, s ? &*s : nullptr, so_skeleton, stepping);

@@ -189,7 +189,11 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
     for (const SkeletonEdge& e : skeleton->edges) {
       // (A weight of 1e300 failed the factorization as "is every part of the mesh
       // constrained?": the bound of the other weight factors.)
-      if (e.point < 0 || e.point >= S || e.vertex < 0 || e.vertex >= n || !(e.weight > 0) || !(e.weight <= kMaxWeightFactor))
+      if (e.vertex < 0 || e.vertex >= n)
+        throw InvalidInput("skeleton edge (point " + std::to_string(e.point) + ", vertex " + std::to_string(e.vertex) +
+                           "): the mesh has no vertex " + std::to_string(e.vertex) + " (it has " + std::to_string(n) +
+                           "): were the edges made for another mesh?");
+      if (e.point < 0 || e.point >= S || !(e.weight > 0) || !(e.weight <= kMaxWeightFactor))
         throw InvalidInput("skeleton edge (point " + std::to_string(e.point) + ", vertex " +
                            std::to_string(e.vertex >= 0 && e.vertex < n ? user_vertex[e.vertex] : e.vertex) +
                            ") is out of range or has a weight (" + detail::number_text(e.weight) + ") outside (0, 1e6]");
@@ -790,6 +794,15 @@ Deformer::Deformer(const Mesh& rest, const DeformOptions& options, const Skeleto
   if (options.method == Method::SkeletonArap && (!skeleton || skeleton->points.rows() == 0))
     throw InvalidInput("the skeleton-arap method needs a skeleton with at least one skeleton point");
   if (options.method == Method::SkeletonArap) require_deformable_rows(skeleton->points, "skeleton edges", "skeleton point");
+  // Edges correlated with another mesh (Python: Deformer(mesh, correlate_skeleton(other,
+  // ...))) set up and solved, the points joined to unrelated vertices.
+  if (options.method == Method::SkeletonArap && skeleton->mesh_fingerprint != 0 &&
+      skeleton->mesh_fingerprint != mesh_fingerprint(rest))
+    throw InvalidInput("the skeleton edges were correlated with another mesh (of " +
+                       std::to_string(skeleton->mesh_vertex_count) + " vertices; this one has " +
+                       std::to_string(rest.vertex_count()) +
+                       (skeleton->mesh_vertex_count == rest.vertex_count() ? ", but other positions or faces" : "") +
+                       "): correlate the skeleton with this mesh");
   if (!(options.constraint_weight >= 0) || !std::isfinite(options.constraint_weight))
     throw InvalidInput("the constraint weight must be a finite number >= 0 (0 means hard constraints)");
   // Soft constraints add w² to the diagonal of a matrix whose entries are cotangent

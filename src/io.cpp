@@ -578,6 +578,46 @@ std::vector<std::string> valid_utf8(const std::vector<std::string>& texts) {
   return valid;
 }
 
+std::vector<std::string> write_mesh_notes(const fs::path& path, const MeshFile& file) {
+  std::vector<std::string> notes;
+  const std::string extension = lowercase_extension(path);
+  if (extension == ".dae" || extension == ".fbx") {
+    // (Measured: the capsule of 434 vertices written to either and read back had 54 of
+    // them under other numbers, each where the faces first use it.)
+    const int n = file.mesh.vertex_count();
+    std::vector<int> number(static_cast<size_t>(n), -1);
+    int next = 0;
+    const auto use = [&](int v) {
+      if (v >= 0 && v < n && number[static_cast<size_t>(v)] < 0) number[static_cast<size_t>(v)] = next++;
+    };
+    if (!file.polygons.empty()) {
+      for (const std::vector<int>& polygon : file.polygons)
+        for (int v : polygon) use(v);
+    } else {
+      for (Eigen::Index f = 0; f < file.mesh.F.rows(); ++f)
+        for (int c = 0; c < 3; ++c) use(file.mesh.F(f, c));
+    }
+    int moved = 0, first = -1;
+    for (int v = 0; v < n; ++v)
+      if (number[static_cast<size_t>(v)] != v && moved++ == 0) first = v;
+    if (moved > 0) {
+      std::ostringstream s;
+      s << path.string() << ": " << (extension == ".dae" ? "COLLADA" : "FBX")
+        << " is read back a vertex per face corner, welded in the order the faces first use them: " << moved
+        << " of the " << n << " vertices come back under other numbers (the first, vertex " << first << ", as "
+        << (number[static_cast<size_t>(first)] < 0 ? std::string("none: no face uses it")
+                                                   : std::to_string(number[static_cast<size_t>(first)]))
+        << "), so constraints that list this mesh's vertex numbers select other vertices there (boxes, spheres and "
+           "bones do not depend on the numbering; .glb and .gltf keep it)";
+      notes.push_back(s.str());
+    }
+  }
+  if (extension == ".x3d" && !skin_weights(file).bones.empty())
+    notes.push_back(path.string() + ": X3D keeps no skin: the rig's bones are not written (.glb, .gltf, .fbx and .dae "
+                                    "keep them)");
+  return notes;
+}
+
 bool same_file(const fs::path& a, const fs::path& b) {
   std::error_code ec_a, ec_b;
   if (fs::exists(a, ec_a) && fs::exists(b, ec_b)) return fs::equivalent(a, b, ec_a);

@@ -225,6 +225,20 @@ Mesh subdivide_midpoint(const Mesh& mesh) {
   return out;
 }
 
+std::uint64_t mesh_fingerprint(const Mesh& mesh) {
+  // FNV-1a over the sizes and the bytes of V and F.
+  std::uint64_t h = 14695981039346656037ull;
+  const auto mix = [&h](const void* data, size_t bytes) {
+    const auto* p = static_cast<const unsigned char*>(data);
+    for (size_t k = 0; k < bytes; ++k) h = (h ^ p[k]) * 1099511628211ull;
+  };
+  const Eigen::Index sizes[2] = {mesh.V.rows(), mesh.F.rows()};
+  mix(sizes, sizeof sizes);
+  mix(mesh.V.data(), static_cast<size_t>(mesh.V.size()) * sizeof(double));
+  mix(mesh.F.data(), static_cast<size_t>(mesh.F.size()) * sizeof(int));
+  return h == 0 ? 1 : h;
+}
+
 double bounding_box_diagonal(const Eigen::MatrixX3d& V) {
   if (V.rows() == 0) return 0;
   return (V.colwise().maxCoeff() - V.colwise().minCoeff()).norm();

@@ -775,6 +775,8 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
   }
 
   SkeletonEdges out;
+  out.mesh_fingerprint = mesh_fingerprint(mesh);
+  out.mesh_vertex_count = mesh.vertex_count();
   const EdgeStats stats = edge_stats(mesh);
   out.spacing = options.spacing > 0 ? options.spacing : options.spacing_factor * stats.lengths.mean;
   out.rays = options.rays;

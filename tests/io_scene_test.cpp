@@ -428,6 +428,44 @@ TEST_F(SceneIoTest, AnOffsetInTheNodeTransformsIsNoLossOfPrecision) {
   EXPECT_TRUE(diagnose_mesh(again.mesh).problems.empty());
 }
 
+TEST_F(SceneIoTest, WhatAFormatRenumbersOrDropsIsSaidBeforeWriting) {
+  // COLLADA and FBX come back a vertex per face corner, welded in the order the faces
+  // first use them: the capsule's constraints by vertex number then selected other
+  // vertices, with no word. write_mesh_notes says so, and how many, before writing.
+  const Mesh capsule = make_capsule(1.0, 8.0, 16, 24);
+  MeshFile source;
+  source.mesh = capsule;
+  for (const char* extension : {".dae", ".fbx", ".glb", ".gltf", ".x3d"}) {
+    SCOPED_TRACE(extension);
+    const fs::path path = dir_ / (std::string("capsule") + extension);
+    const std::vector<std::string> notes = write_mesh_notes(path, source);
+    write_mesh(path, capsule);
+    const MeshFile back = read_mesh(path);
+    ASSERT_EQ(back.mesh.V.rows(), capsule.V.rows());
+    int moved = 0;
+    for (Eigen::Index v = 0; v < capsule.V.rows(); ++v) moved += (back.mesh.V.row(v) - capsule.V.row(v)).norm() > 1e-5;
+    if (std::string(extension) == ".dae" || std::string(extension) == ".fbx") {
+      ASSERT_GT(moved, 0);
+      ASSERT_EQ(notes.size(), 1u);
+      EXPECT_THAT(notes[0], ::testing::HasSubstr(": " + std::to_string(moved) + " of the " + std::to_string(capsule.V.rows()) +
+                                      " vertices come back under other numbers"));
+    } else {
+      EXPECT_EQ(moved, 0);
+      EXPECT_TRUE(notes.empty()) << notes[0];
+    }
+  }
+  // A mesh numbered in the order its faces use it comes back as it is: no note.
+  const MeshFile read_back = read_mesh(dir_ / "capsule.dae");
+  EXPECT_TRUE(write_mesh_notes(dir_ / "again.dae", read_back).empty());
+  // X3D keeps no skin.
+  export_scene(*rigged_capsule(), "glb2", dir_ / "rigged.glb");
+  const MeshFile rigged = read_mesh(dir_ / "rigged.glb");
+  const std::vector<std::string> x3d = write_mesh_notes(dir_ / "rigged.x3d", rigged);
+  ASSERT_FALSE(x3d.empty());
+  EXPECT_THAT(x3d.back(), ::testing::HasSubstr("X3D keeps no skin"));
+  EXPECT_TRUE(write_mesh_notes(dir_ / "rigged.glb2.glb", rigged).empty());
+}
+
 TEST_F(SceneIoTest, TheRigOfASkinnedSceneIsItsSkeleton) {
   for (const char* exporter : {"glb2", "collada"}) {
     SCOPED_TRACE(exporter);

@@ -371,6 +371,34 @@ TEST(SkeletonArap, SkeletonOutsideTheMeshIsAClearError) {
   EXPECT_THROW(deform(m, test::capsule_bend(m), skeleton_options(), iterations(3), nullptr), InvalidInput);
 }
 
+TEST(SkeletonArap, SkeletonEdgesOfAnotherMeshAreRefused) {
+  // Edges correlated with one mesh and given with another set up and solved, the points
+  // joined to unrelated vertices (or, from a larger mesh, "skeleton edge (point 10,
+  // vertex 621) is out of range or has a weight ..."). Now refused, saying so.
+  const Mesh m = make_capsule(1, 8, 16, 24), other = make_capsule(1, 8, 16, 30);
+  const SkeletonEdges edges = correlate_skeleton(m, capsule_skeleton(8));
+  EXPECT_NO_THROW(Deformer(m, skeleton_options(), &edges));
+  const auto message = [&](const Mesh& mesh, const SkeletonEdges& e) {
+    try {
+      Deformer d(mesh, skeleton_options(), &e);
+    } catch (const InvalidInput& error) {
+      return std::string(error.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_THAT(message(other, edges), HasSubstr("the skeleton edges were correlated with another mesh (of " +
+                                               std::to_string(m.vertex_count()) + " vertices; this one has " +
+                                               std::to_string(other.vertex_count()) + ")"));
+  Mesh moved = m;
+  moved.V(3, 0) += 1e-3;  // the same count, another shape
+  EXPECT_THAT(message(moved, edges), HasSubstr("but other positions or faces"));
+  // Edges made by hand carry no fingerprint: only their indices are checked.
+  SkeletonEdges by_hand = correlate_skeleton(other, capsule_skeleton(8));
+  by_hand.mesh_fingerprint = 0;
+  EXPECT_THAT(message(m, by_hand), HasSubstr("the mesh has no vertex"));
+  EXPECT_THAT(message(m, by_hand), HasSubstr("were the edges made for another mesh?"));
+}
+
 TEST(SkeletonArap, VolumeConstraintHoldsWithTheSkeleton) {
   const Mesh m = make_capsule(1, 8, 16, 24);
   const Skeleton s = capsule_skeleton(8);

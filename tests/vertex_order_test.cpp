@@ -99,6 +99,7 @@ TEST(LocalityOrder, TheCallersVertexNumberingDoesNotChangeTheDeformation) {
   const SkeletonEdges edges = correlate_skeleton(cactus, cactus_skeleton());
   SkeletonEdges shuffled_edges = edges;
   for (SkeletonEdge& e : shuffled_edges.edges) e.vertex = s.new_of[e.vertex];
+  shuffled_edges.mesh_fingerprint = mesh_fingerprint(s.mesh);  // (remapped by hand: now the renumbered mesh's)
   // Anchors: the bottom; handles: the top, moved.
   const double lo = cactus.V.col(2).minCoeff(), hi = cactus.V.col(2).maxCoeff();
   std::vector<int> constrained;

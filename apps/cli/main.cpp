@@ -293,6 +293,8 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
   progress.decide(file.mesh.vertex_count(), options.method == Method::Lse ? 0 : static_cast<long>(args.iterations) * stepping.steps);
   check_run_files(inputs, outputs(file));  // and those that its scene decides (a .dae's textures)
   print_warnings(file.warnings);
+  for (const std::string& output : {out_path, frame_paths.empty() ? std::string() : frame_paths.front()})
+    if (!output.empty()) print_warnings(write_mesh_notes(output, file));  // (what the output's format keeps)
   const ResolvedConstraints constraints = resolve_constraints(read_constraints(constraints_path), file, constraints_path);
   Skeleton skeleton;
   if (options.method == Method::SkeletonArap) {
@@ -427,6 +429,7 @@ int run_convert(const std::string& mesh_path, const std::string& out_path) {
   const MeshFile file = read_mesh(mesh_path);
   check_run_files(inputs, mesh_output_files(out_path, "output", file));
   print_warnings(file.warnings);
+  print_warnings(write_mesh_notes(out_path, file));
   write_mesh(out_path, file, file.mesh.V);
   std::cout << "wrote " << out_path << ": " << file.mesh.V.rows() << " vertices, " << file.polygons.size() << " faces\n";
   return 0;

@@ -830,7 +830,9 @@ void Viewer::save_mesh(const fs::path& path) {
   // write_mesh refuses a vertex that is not finite (naming it) before writing anything, and
   // writes a .gltf and its .bin all or none.
   write_mesh(will_write(Output::Mesh, path, script_running()), file_, frame_.U);
-  report("saved the mesh to " + path.string(), false);
+  std::string notes;  // what the format keeps (write_mesh_notes: a .dae's numbering, an .x3d's rig)
+  for (const std::string& note : write_mesh_notes(path, file_)) notes += "; note: " + note;
+  report("saved the mesh to " + path.string() + notes, false);
 }
 
 bool Viewer::deformation_idle() {

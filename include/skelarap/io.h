@@ -86,6 +86,14 @@ void write_mesh(const std::filesystem::path& path, const MeshFile& file, const E
 /// Writes a plain triangle mesh (same atomic guarantees).
 void write_mesh(const std::filesystem::path& path, const Mesh& mesh);
 
+/// What writing `file` to `path` keeps from a reader of that file, said before writing
+/// it (the front ends print these as warnings): COLLADA and FBX come back a vertex per
+/// face corner, welded in the order the faces first use them, so a mesh numbered
+/// otherwise comes back renumbered (a constraints file of its vertex numbers then
+/// selects other vertices); X3D keeps no skin, so a rig is not written. Empty when the
+/// file comes back as it is.
+std::vector<std::string> write_mesh_notes(const std::filesystem::path& path, const MeshFile& file);
+
 /// Writes a line set (points and segments) as OBJ `v`/`l` lines, atomically; `path` must
 /// end in .obj (InvalidInput otherwise). Used to show skeleton points and skeleton edges.
 void write_line_set(const std::filesystem::path& path, const Eigen::MatrixX3d& points,

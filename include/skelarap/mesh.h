@@ -6,6 +6,7 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>  // cross products, used with every mesh
 #include <array>
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -84,6 +85,11 @@ Mesh subdivide_midpoint(const Mesh& mesh);
 
 /// Diagonal of the axis-aligned bounding box (0 for an empty mesh).
 double bounding_box_diagonal(const Eigen::MatrixX3d& V);
+
+/// A 64-bit hash of the mesh's positions and faces (their bytes; never 0): what a
+/// result made for one mesh records of it, so that its use with another is caught
+/// (SkeletonEdges::mesh_fingerprint).
+std::uint64_t mesh_fingerprint(const Mesh& mesh);
 
 /// Topology and quality report of a mesh, as printed by `skelarap info`.
 struct MeshDiagnostics {

@@ -116,6 +116,12 @@ struct SkeletonEdges {
   /// points of their median ray length (used by the joint rule).
   std::vector<double> bone_radius;
   std::vector<std::string> warnings;
+  /// The mesh correlated with: its mesh_fingerprint() and vertex count. A Deformer given
+  /// another mesh refuses these edges (they would join the points to unrelated vertices);
+  /// 0 (edges made by hand) is not checked. Edges remapped to a renumbered copy of the
+  /// mesh take that copy's mesh_fingerprint().
+  std::uint64_t mesh_fingerprint = 0;
+  int mesh_vertex_count = 0;
 };
 
 /// Samples skeleton points and correlates them with the surface.

@@ -553,6 +553,14 @@ class Files(TestCase):
                                          '{"name":"tip","select":{"bone":"tip"},"translate":[0,0,0.5]}]}')
             r = sk.deform(f, bones, method="arap", iterations=3)
             np.testing.assert_allclose(r.U[3], [0, 0, 1.5], atol=1e-6)
+            # skeleton="rig" is the MeshFile's rig, as the CLI's -s rig ("not at hand here" until now).
+            def outcome(skeleton):
+                try:
+                    return sk.deform(f, bones, method="skeleton-arap", skeleton=skeleton, iterations=3).U.tolist()
+                except sk.Error as e:
+                    return str(e)
+            self.assertNotIn("not at hand", str(outcome("rig")))
+            self.assertEqual(outcome("rig"), outcome(rig))
             self.assertRaisesWith(sk.InvalidInput, "pass the MeshFile that read_mesh() returned", sk.deform, f.mesh, bones)
             self.assertRaisesWith(sk.InvalidInput, "pass the MeshFile that read_mesh() returned", bones.resolve, f.mesh)
             self.assertRaisesWith(sk.InvalidInput, "mesh: expected a Mesh or the MeshFile of read_mesh()", sk.deform,
@@ -851,6 +859,11 @@ class Errors(TestCase):
             for write, name in ((constraints.write, "c.json"), (skeleton.write, "s.json")):
                 self.assertRaisesWith(sk.IoError, f"{missing / name}: the folder {missing} does not exist", write,
                                       missing / name)
+            # JSON under another format's name (c.obj) is refused, as the CLI and the viewer
+            # refuse it (it was written).
+            for write, name, what in ((constraints.write, "c.obj", "constraints"), (skeleton.write, "s.obj", "skeleton")):
+                self.assertRaisesWith(sk.InvalidInput, f"{what} {Path(tmp) / name}: it is written as JSON", write,
+                                      Path(tmp) / name)
             self.assertEqual(sorted(p.name for p in Path(tmp).iterdir()), ["c.json", "s.json"])
 
     def test_a_mesh_file_is_not_written_over_the_files_it_was_read_from(self):
