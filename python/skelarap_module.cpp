@@ -386,7 +386,10 @@ SkeletonExtractionOptions extraction_options(double simplify, double prune, cons
   o.simplify = simplify;
   o.prune = prune;
   PythonHook hook(callback, "progress", "(steps)");
-  if (hook.needed()) o.progress = [hook](int steps) mutable { hook(steps); };
+  // (0: the surface's preparation, before the flow: checked for Ctrl-C, not reported.)
+  PythonHook signals_only(py::none(), "progress", "(steps)");
+  if (hook.needed())
+    o.progress = [hook, signals_only](int steps) mutable { steps == 0 ? signals_only() : hook(steps); };
   return o;
 }
 

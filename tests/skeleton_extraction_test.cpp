@@ -311,16 +311,27 @@ TEST(SkeletonExtraction, ProgressFollowsTheFlowAndItsExceptionStopsIt) {
   const Mesh cactus = make_cactus();
   SkeletonExtractionOptions o;
   std::vector<int> steps;
-  o.progress = [&](int done) { steps.push_back(done); };
+  int preparing = 0;  // the calls with 0: while the surface is prepared, before the first step
+  o.progress = [&](int done) { done == 0 ? void(++preparing) : steps.push_back(done); };
   const Skeleton first = extract_skeleton(cactus, o);
   ASSERT_GT(steps.size(), 3u);
   for (size_t k = 0; k < steps.size(); ++k) EXPECT_EQ(steps[k], static_cast<int>(k + 1));
+  EXPECT_GE(preparing, 4);  // between the preparation's parts
   EXPECT_LT(steps.size(), 500u);  // the area test ended it, not the step limit
   struct Stop {};
   o.progress = [](int done) {
     if (done == 3) throw Stop{};
   };
   EXPECT_THROW(extract_skeleton(cactus, o), Stop);
+  // Thrown while the surface is prepared (from within CGAL's coarsening too), it reaches
+  // the caller as it is, not as "CGAL failed".
+  for (int at : {1, 2, 4}) {
+    int calls = 0;
+    o.progress = [&](int done) {
+      if (done == 0 && ++calls == at) throw Stop{};
+    };
+    EXPECT_THROW(extract_skeleton(cactus, o), Stop) << at;
+  }
   const Skeleton again = extract_skeleton(cactus);
   ASSERT_EQ(first.joints.rows(), again.joints.rows());
   EXPECT_EQ(std::memcmp(first.joints.data(), again.joints.data(), sizeof(double) * first.joints.size()), 0);

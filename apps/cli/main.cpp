@@ -165,7 +165,7 @@ class Progress {
   }
   // The skeleton extraction's hook: its flow's steps as the status.
   FlowProgress flow_steps() {
-    return [this](int steps) { status("flow step " + std::to_string(steps)); };
+    return [this](int steps) { status(steps == 0 ? "preparing the surface" : "flow step " + std::to_string(steps)); };
   }
   void done() {
     if (!open_) return;

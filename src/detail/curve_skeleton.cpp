@@ -16,12 +16,14 @@
 #include <CGAL/Surface_mesh_simplification/Policies/Edge_collapse/Edge_length_cost.h>
 #include <CGAL/Surface_mesh_simplification/Policies/Edge_collapse/Edge_length_stop_predicate.h>
 #include <CGAL/Surface_mesh_simplification/Policies/Edge_collapse/LindstromTurk_placement.h>
+#include <CGAL/Surface_mesh_simplification/Edge_collapse_visitor_base.h>
 #include <CGAL/Surface_mesh_simplification/edge_collapse.h>
 #endif
 
 #include <skelarap/mesh.h>
 
 #include <algorithm>
+#include <exception>
 #include <cmath>
 #include <optional>
 #include <string>
@@ -54,7 +56,30 @@ constexpr double kFlowEdgeLength = 0.002;  // CGAL's default min_edge_length, ×
 constexpr double kFineEdgeFraction = 0.1;
 constexpr double kCoarseEdgeLength = 1.5;
 
-void coarsen_if_finer_than_the_flow(SurfaceMesh& sm, double diagonal) {
+// What the caller's progress throws during the preparation, carried through CGAL's
+// code (which the preparation runs in) as a type that in_cgal below does not catch.
+struct PreparationStopped {
+  std::exception_ptr what;
+};
+
+// progress(0) every kCollapsesPerCheck edge collapses: the coarsening of a fine mesh is
+// most of the time before the flow's first step (1.8 s of the armadillo's 4.5), and a
+// Ctrl-C waited for it.
+constexpr int kCollapsesPerCheck = 2000;
+struct CollapseVisitor : CGAL::Surface_mesh_simplification::Edge_collapse_visitor_base<SurfaceMesh> {
+  const FlowProgress* progress = nullptr;
+  int collapses = 0;
+  void OnCollapsed(const Profile&, const vertex_descriptor&) {
+    if (++collapses % kCollapsesPerCheck != 0 || !progress || !*progress) return;
+    try {
+      (*progress)(0);
+    } catch (...) {
+      throw PreparationStopped{std::current_exception()};
+    }
+  }
+};
+
+void coarsen_if_finer_than_the_flow(SurfaceMesh& sm, double diagonal, const FlowProgress& progress) {
   namespace SMS = CGAL::Surface_mesh_simplification;
   const double flow_edge = kFlowEdgeLength * diagonal;
   std::size_t short_edges = 0;
@@ -62,9 +87,12 @@ void coarsen_if_finer_than_the_flow(SurfaceMesh& sm, double diagonal) {
     short_edges += CGAL::squared_distance(sm.point(sm.vertex(e, 0)), sm.point(sm.vertex(e, 1))) < flow_edge * flow_edge;
   if (short_edges <= kFineEdgeFraction * static_cast<double>(sm.number_of_edges())) return;
   const SMS::Edge_length_stop_predicate<double> stop(kCoarseEdgeLength * flow_edge);
+  CollapseVisitor visitor;
+  visitor.progress = &progress;
   SMS::edge_collapse(sm, stop,
                      CGAL::parameters::get_cost(SMS::Edge_length_cost<SurfaceMesh>())
-                         .get_placement(SMS::Bounded_normal_change_placement<SMS::LindstromTurk_placement<SurfaceMesh>>()));
+                         .get_placement(SMS::Bounded_normal_change_placement<SMS::LindstromTurk_placement<SurfaceMesh>>())
+                         .visitor(visitor));
   sm.collect_garbage();
 }
 
@@ -110,12 +138,23 @@ CurveSkeleton mean_curvature_flow_skeleton(const Mesh& mesh, const FlowProgress&
     }
   };
   std::optional<Skeletonization> flow;  // on the stack, as in CGAL's one-call form
-  in_cgal([&] {
+  // The preparation calls progress(0) between its parts and while it coarsens (each
+  // part runs in CGAL's code, whose failures in_cgal turns into an Error).
+  const auto preparing = [&] {
+    if (progress) progress(0);
+  };
+  try {
     const double diagonal = bounding_box_diagonal(mesh.V);
-    coarsen_if_finer_than_the_flow(sm, diagonal);
-    refine_if_coarser_than_the_flow(sm, diagonal);
-    flow.emplace(sm);
-  });
+    preparing();
+    in_cgal([&] { coarsen_if_finer_than_the_flow(sm, diagonal, progress); });
+    preparing();
+    in_cgal([&] { refine_if_coarser_than_the_flow(sm, diagonal); });
+    preparing();
+    in_cgal([&] { flow.emplace(sm); });
+    preparing();
+  } catch (PreparationStopped& stopped) {
+    std::rethrow_exception(stopped.what);
+  }
   // Skeletonization::contract_until_convergence, step by step so that `progress` can
   // stop it: the same steps and the same test (the change of the meso-skeleton's area
   // over the input's, below area_variation_factor), bit for bit the same curve.

@@ -1102,14 +1102,20 @@ class Progress(TestCase):
     def test_ctrl_c_stops_the_extraction_of_skeleton_auto(self):
         # deform(skeleton="auto") and Deformer(skeleton="auto") extract with a flow that
         # checks for Ctrl-C: the signal, 0.3 s in, stops them well before the extraction's
-        # end (some 7 s on the armadillo; without the check Python saw the signal only then).
+        # end (some 4.5 s on the armadillo; without the check Python saw the signal only
+        # then). The check runs between CGAL's steps, and the armadillo's first contraction
+        # step is 40% of the whole (55% under the sanitizers): the bound is half-way from
+        # the end of that step to the end, not half the whole (which a loaded sanitizer run
+        # missed, 19.6 s against 17.8).
         path = SHARED_DIR / "meshes" / "armadillo.obj"
         if not path.exists():
             self.skipTest(f"missing {path}")
         armadillo = sk.read_mesh(str(path)).mesh
         start = time.perf_counter()
-        sk.extract_skeleton(armadillo)
+        step_ends = []
+        sk.extract_skeleton(armadillo, progress=lambda steps: step_ends.append(time.perf_counter() - start))
         whole = time.perf_counter() - start
+        bound = step_ends[0] + (whole - step_ends[0]) / 2
         hands = sk.ResolvedConstraints([0], armadillo.V[[0]])
         for run in (lambda: sk.deform(armadillo, hands, method="skeleton-arap", skeleton="auto"),
                     lambda: sk.Deformer(armadillo, skeleton="auto", method="skeleton-arap")):
@@ -1120,7 +1126,7 @@ class Progress(TestCase):
                 timer.start()
                 with self.assertRaises(KeyboardInterrupt):
                     run()
-                self.assertLess(time.perf_counter() - start, whole / 2)
+                self.assertLess(time.perf_counter() - start, bound)
             finally:
                 timer.cancel()
                 signal.signal(signal.SIGINT, previous)
