@@ -279,7 +279,8 @@ SkeletonOptions skeleton_options(double spacing, int rays, double spacing_factor
 // The keyword arguments of deform() or Deformer() set to other than their defaults that
 // the chosen method does not use, each as a warning, as the CLI warns of the options
 // given (a default passed explicitly cannot be told from one left out).
-std::vector<std::string> unused_keyword_warnings(const DeformOptions& o, const SolveOptions& so, const SkeletonOptions& sk) {
+std::vector<std::string> unused_keyword_warnings(const DeformOptions& o, const SolveOptions& so, const SkeletonOptions& sk,
+                                                 int steps = 1) {
   const DeformOptions d;
   const SolveOptions ds;
   const SkeletonOptions dk;
@@ -308,6 +309,14 @@ std::vector<std::string> unused_keyword_warnings(const DeformOptions& o, const S
   check(o.method == Method::Lse, so.anderson_window != ds.anderson_window, "anderson", lse);
   check(o.method == Method::Lse, so.tolerance != ds.tolerance, "tolerance", lse);
   check(o.method == Method::Lse, o.initial_guess != d.initial_guess, "initial_guess", lse);
+  check(o.method == Method::Lse, so.iterations != ds.iterations, "iterations", lse);
+  // The CLI's warnings of --steps that change nothing (cli_options.h, warn_unused_options).
+  if (steps > 1 && o.method == Method::Lse)
+    warnings.push_back("steps=" + std::to_string(steps) + " with method=\"lse\": the method is linear, so every step "
+                       "gives what one would (the result is the same)");
+  else if (steps > 1 && so.iterations == 0)
+    warnings.push_back("steps=" + std::to_string(steps) + " with iterations=0: no iteration carries a step's shape to the "
+                       "next, so each step is the initial guess of its targets and the result that of one step");
   return warnings;
 }
 
@@ -974,7 +983,8 @@ PYBIND11_MODULE(skelarap, m) {
         py::gil_scoped_release release;
         return m.meter.measure(a.U, a.vertices, a.targets);
       }, py::arg("U"), py::arg("vertices") = py::none(), py::arg("targets") = py::none(),
-           "The DeformationErrors of positions U of the meter's mesh.\n" SKELARAP_MEASURE_ARGS_DOC);
+           "The DeformationErrors of positions U of the meter's mesh.\n" SKELARAP_MEASURE_ARGS_DOC)
+      .def("__repr__", [](const PyMeter& m) { return "<skelarap.DeformationMeter of a mesh of " + vertices_text(m.vertex_count) + ">"; });
 
   // --- the engine -------------------------------------------------------------------
   py::class_<SolveReport>(m, "SolveReport", "What a solve did (Deformer.solve's second result, DeformResult.solve).")
@@ -1219,7 +1229,7 @@ PYBIND11_MODULE(skelarap, m) {
       DeformSteps stepping;
       stepping.count = steps;
       r.result = deform(mesh, c, o, so, s ? &*s : nullptr, so_skeleton, stepping);
-      std::vector<std::string> notes = unused_keyword_warnings(o, so, so_skeleton);
+      std::vector<std::string> notes = unused_keyword_warnings(o, so, so_skeleton, steps);
       if (!unused.empty()) notes.insert(notes.begin(), unused);
       r.result.warnings.insert(r.result.warnings.begin(), notes.begin(), notes.end());  // in the report too
       r.report_json = deform_report_json(mesh, o, so, r.result);

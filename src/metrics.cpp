@@ -79,16 +79,19 @@ double edge_length_error(const Eigen::MatrixX3d& rest, const Eigen::MatrixX3d& d
   return relative_length_rms(kept, length, deformed);
 }
 
-double max_target_error(const Eigen::MatrixX3d& deformed, const std::vector<int>& vertices, const Eigen::MatrixX3d& targets) {
-  detail::require_rows(targets.rows(), static_cast<Eigen::Index>(vertices.size()), "max_target_error", "the targets",
+namespace {
+// max_target_error, its messages naming `function` (the one the caller called).
+double max_target_error_of(const Eigen::MatrixX3d& deformed, const std::vector<int>& vertices,
+                           const Eigen::MatrixX3d& targets, const char* function) {
+  detail::require_rows(targets.rows(), static_cast<Eigen::Index>(vertices.size()), function, "the targets",
                        "one per constrained vertex");
-  for (int v : vertices) detail::require_index(v, deformed.rows(), "max_target_error", "the constrained vertex has the");
+  for (int v : vertices) detail::require_index(v, deformed.rows(), function, "the constrained vertex has the");
   // A NaN distance would drop out of the maximum (std::max keeps the first), and a handle
   // error of 0 would pass for met.
   for (Eigen::Index k = 0; k < targets.rows(); ++k)
     if (!detail::deformable_position(targets.row(k))) {
       std::ostringstream s;  // (std::to_string has no nan)
-      s << "max_target_error: the target of constrained vertex " << vertices[static_cast<size_t>(k)] << " (row " << k << ") is ("
+      s << function << ": the target of constrained vertex " << vertices[static_cast<size_t>(k)] << " (row " << k << ") is ("
         << targets(k, 0) << ", " << targets(k, 1) << ", " << targets(k, 2) << "), not finite or beyond ±1e100";
       throw InvalidInput(s.str());
     }
@@ -96,6 +99,11 @@ double max_target_error(const Eigen::MatrixX3d& deformed, const std::vector<int>
   for (size_t k = 0; k < vertices.size(); ++k)
     e = std::max(e, (deformed.row(vertices[k]) - targets.row(static_cast<Eigen::Index>(k))).norm());
   return e;
+}
+}  // namespace
+
+double max_target_error(const Eigen::MatrixX3d& deformed, const std::vector<int>& vertices, const Eigen::MatrixX3d& targets) {
+  return max_target_error_of(deformed, vertices, targets, "max_target_error");
 }
 
 namespace {
@@ -222,7 +230,7 @@ DeformationErrors DeformationMeter::measure(const Eigen::MatrixX3d& deformed, co
                        "one row per vertex of the rest mesh");
   DeformationErrors m;
   m.volume_rest = volume_rest_;
-  m.handle_error = max_target_error(deformed, constrained, targets);
+  m.handle_error = max_target_error_of(deformed, constrained, targets, "measure_deformation");
   // The volume and the edge lengths are one serial sum each (their rounding as
   // signed_volume's and edge_length_error's), run as two tasks beside the fold test's
   // parallel blocks. Below one block of hinges (about 1,400 vertices), starting the other

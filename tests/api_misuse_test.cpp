@@ -217,6 +217,9 @@ TEST(ApiMisuse, VolumesAndErrorFiguresRefusePositionsOfAnotherMesh) {
               ThrowsMessage<InvalidInput>(HasSubstr("max_target_error: the targets: 3 rows")));
   EXPECT_THAT([&] { max_target_error(m.V, {m.vertex_count()}, c.targets.topRows(1)); },
               ThrowsMessage<InvalidInput>(HasSubstr("index " + std::to_string(m.vertex_count()))));
+  // Through measure_deformation, its messages name it (they said "max_target_error: ...").
+  EXPECT_THAT([&] { measure_deformation(m, m.V, {m.vertex_count()}, c.targets.topRows(1)); },
+              ThrowsMessage<InvalidInput>(HasSubstr("measure_deformation: the constrained vertex has the index " + std::to_string(m.vertex_count()))));
   // A NaN target dropped out of the maximum (std::max keeps its first argument): a
   // handle error of 0 for a target nowhere. Refused, as an infinite one is.
   for (double bad : {std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity(), 1e200}) {

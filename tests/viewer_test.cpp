@@ -289,6 +289,14 @@ TEST(Render, ReportsBadInputsAsErrors) {
   r = cli("render " + quote(files.mesh) + " --view sideways -o " + quote(tmp / "x.png"));
   EXPECT_EQ(r.status, 1) << r.output;
   EXPECT_THAT(r.output, ::testing::HasSubstr("unknown view"));
+  // --size is each panel's: five of 8192 made a strip 40,960 wide, written.
+  r = cli("render " + quote(files.mesh) + " -c " + quote(files.constraints) +
+          " --panels rest,lse,arap,rest,lse --size 8192x16 -o " + quote(tmp / "x.png"));
+  EXPECT_EQ(r.status, 1) << r.output;
+  EXPECT_THAT(r.output, ::testing::HasSubstr("5 panels make a strip 40960 pixels wide, more than 16384; give a width of at most 3276"));
+  r = cli("render " + quote(files.mesh) + " --panels '' -o " + quote(tmp / "x.png"));  // (taken for no --panels)
+  EXPECT_EQ(r.status, 1) << r.output;
+  EXPECT_THAT(r.output, ::testing::HasSubstr("--panels: must list panels"));
   if (skelarap::skeleton_extraction_available()) {
     // -s auto on an open mesh: the refusal names the mesh's file, as deform's does.
     const fs::path open = tmp / "grid.obj";

@@ -406,13 +406,14 @@ int run_info(const std::string& mesh_path, bool as_json) {
                 d.median_edge_length, d.longest_edge_length, d.longest_edge[0], d.longest_edge[1]);
   std::printf("bbox:        [%g, %g, %g] .. [%g, %g, %g]\n", d.bbox_min.x(), d.bbox_min.y(), d.bbox_min.z(), d.bbox_max.x(),
               d.bbox_max.y(), d.bbox_max.z());
-  std::printf("components:  %d\nboundary:    %d loops (%d edges)\n", d.components, d.boundary_loops, d.boundary_edges);
+  std::printf("components:  %d\nboundary:    %d loop%s (%d edge%s)\n", d.components, d.boundary_loops,
+              d.boundary_loops == 1 ? "" : "s", d.boundary_edges, d.boundary_edges == 1 ? "" : "s");
   std::printf("closed:      %s\nmanifold:    %s\n", d.closed ? "yes" : "no", d.manifold ? "yes" : "no");
   if (d.closed)
     std::printf("volume:      %.10g\n", d.volume);
   else
     std::printf("volume:      (open mesh: no enclosed volume)\n");
-  if (!skin.bones.empty()) std::printf("rig:         %zu bones\n", skin.bones.size());
+  if (!skin.bones.empty()) std::printf("rig:         %zu bone%s\n", skin.bones.size(), skin.bones.size() == 1 ? "" : "s");
   for (const SkinWeights::Bone& b : skin.bones)
     std::printf("bone:        \"%s\" at (%g, %g, %g), %zu vertices\n", b.name.c_str(), b.origin.x(), b.origin.y(), b.origin.z(),
                 b.weights.size());
@@ -455,12 +456,15 @@ int run_extract_skeleton(const std::string& mesh_path, const SkeletonExtractionO
   check_line_set_output_name(curve_out, "curve skeleton output");
   check_run_files(mesh_input_files(mesh_path), {{out_path, "output skeleton"}, {curve_out, "curve skeleton output"}});
   if (from_rig && !curve_out.empty()) throw InvalidInput("--curve is a curve skeleton's: it does not go with --from-rig");
+  if (from_rig && (options.simplify != SkeletonExtractionOptions{}.simplify || options.prune != SkeletonExtractionOptions{}.prune))
+    std::cerr << "warning: --simplify and --prune are not used: --from-rig writes the rig's bones as they are\n";
   const MeshFile file = read_mesh(mesh_path);
   print_warnings(file.warnings);
   if (from_rig) {
     const Skeleton rig = rig_skeleton(file);
     write_text_file_atomically(out_path, skeleton_json(rig));
-    std::printf("rig: %ld joints, %zu bones -> %s\n", static_cast<long>(rig.joints.rows()), rig.bones.size(), out_path.c_str());
+    std::printf("rig: %ld joints, %zu bone%s -> %s\n", static_cast<long>(rig.joints.rows()), rig.bones.size(),
+                rig.bones.size() == 1 ? "" : "s", out_path.c_str());
     return 0;
   }
   Progress progress(progress_forced);

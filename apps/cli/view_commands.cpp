@@ -74,7 +74,7 @@ void add_view_commands(CLI::App& app) {
   render_correlation->add_to(r);
   render_threads->add_to(r);
   r->add_option("-o,--output", render->output, "output PNG")->required()->check(non_empty_path());
-  r->add_option("--size", render->size, "image size WxH")->capture_default_str();
+  r->add_option("--size", render->size, "image size WxH (with --panels: each panel's; the strip at most 16384 wide)")->capture_default_str();
   r->add_option("--view", render->view, "front | back | left | right | side | top | bottom | iso")->capture_default_str();
   r->add_option("--up", render->up, "world up axis: x | y | z")->capture_default_str();
   r->add_option("--frame", render->frame, "box the camera frames: rest | deformed | union")->capture_default_str();
@@ -82,7 +82,12 @@ void add_view_commands(CLI::App& app) {
   r->add_flag("--flat", render->flat, "flat shading");
   r->add_flag("--wireframe", render->wireframe, "overlay the triangle edges");
   r->add_option("--panels", render->panels,
-                "figure strip, one camera: comma-separated rest,lse,arap,skeleton-arap,skeleton-edges");
+                "figure strip, one camera: comma-separated rest,lse,arap,skeleton-arap,skeleton-edges")
+      ->check(CLI::Validator(
+          [](std::string& text) {  // ("" was taken for no --panels)
+            return text.empty() ? std::string("must list panels (rest, lse, arap, skeleton-arap, skeleton-edges)") : std::string();
+          },
+          ""));
   r->callback([render, render_correlation, render_threads, r] {
     run_reporting_errors([&] {
       const auto thread_limit = render_threads->limit();

@@ -179,6 +179,14 @@ RenderSummary run_render(const RenderRequest& r) {
   check_run_files(inputs, {{r.output, "image"}});  // and its folder, before any work
   if (r.iterations < 0) throw InvalidInput("--iterations must be >= 0, got " + std::to_string(r.iterations));
   const Layout laid_out = layout(r);
+  // --size is each panel's: a strip of 5 at 8192x16 was 40,960 pixels wide (and 8192x8192
+  // would have taken 1.3 GB).
+  constexpr int kMaxStripWidth = 16384;
+  if (const long strip = static_cast<long>(width) * static_cast<long>(laid_out.panels.size()); strip > kMaxStripWidth)
+    throw InvalidInput("--size " + r.size + " is each panel's: " + std::to_string(laid_out.panels.size()) +
+                       " panels make a strip " + std::to_string(strip) + " pixels wide, more than " +
+                       std::to_string(kMaxStripWidth) + "; give a width of at most " +
+                       std::to_string(kMaxStripWidth / static_cast<long>(laid_out.panels.size())));
 
   // Everything the core computes comes first: a bad input fails before any GL work.
   Inputs in;

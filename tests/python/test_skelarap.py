@@ -727,6 +727,13 @@ class Errors(TestCase):
                                       "volume_scale is not used: there is no volume constraint (volume=)"])
         r = sk.deform(self.mesh, bend, method="lse", anderson=2)
         self.assertEqual(r.warnings, ['anderson is not used: method="lse" is one linear solve, not iterations'])
+        r = sk.deform(self.mesh, bend, method="lse", iterations=50)
+        self.assertEqual(r.warnings, ['iterations is not used: method="lse" is one linear solve, not iterations'])
+        # The CLI's warnings of steps that change nothing (Python had none).
+        self.assertIn('steps=3 with method="lse": the method is linear',
+                      " ".join(sk.deform(self.mesh, bend, method="lse", steps=3).warnings))
+        self.assertIn("steps=3 with iterations=0: no iteration carries",
+                      " ".join(sk.deform(self.mesh, bend, method="arap", iterations=0, steps=3).warnings))
         r = sk.deform(self.mesh, bend, method="skeleton-arap", skeleton=sk.capsule_skeleton(), iterations=1,
                       coupling="one-way", axis_weight=5)
         self.assertIn("axis_weight is not used: one-way coupling", " ".join(r.warnings))
