@@ -909,6 +909,16 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
   if (!inflated_note.empty()) out.warnings.push_back(skeleton.source + ": " + inflated_note);
   if (!spacing_note.empty()) out.warnings.push_back(skeleton.source + ": " + spacing_note);
   for (const std::string& b : empty_bones) out.warnings.push_back(skeleton.source + ": " + b + ": no skeleton point kept");
+  // What to do about it (the armadillo's extracted skeleton: 12 such bones, its fingers
+  // and ears, and more volume lost than ARAP's on a small pose; docs/methods.md).
+  if (!empty_bones.empty())
+    out.warnings.push_back(skeleton.source + ": " + std::to_string(empty_bones.size()) + " bone" +
+                           (empty_bones.size() == 1 ? " keeps" : "s keep") +
+                           " no skeleton point (dropped by the rules above, most often the joint rule: a short bone's "
+                           "cross sections reach into its neighbours'), so the surface there is held by the surface "
+                           "alone; joint points (--joint-points on) cover the "
+                           "junctions, and a skeleton without such short bones (fewer, longer ones: extract-skeleton "
+                           "--prune, or one made by hand) fits the shape better");
   return out;
 }
 

@@ -573,6 +573,25 @@ TEST(SkeletonCorrelate, CrossingBonesAreWarnedAbout) {
     EXPECT_FALSE(mentions(correlate_skeleton(m, *s).warnings, "cross")) << s->joints;
 }
 
+TEST(SkeletonCorrelate, ABoneWithoutPointsIsNamedWithWhatToDo) {
+  // A short side bone whose cross sections all reach into the trunk's keeps no point:
+  // named, and (session 47: the armadillo's extracted skeleton had 12 such, and kept less
+  // volume than ARAP) what to do about it said once.
+  const Mesh m = make_capsule(1, 8, 16, 24);
+  Skeleton stub;
+  stub.source = "stub.json";
+  stub.joints.resize(3, 3);
+  stub.joints << 0, 0, 0.5, 0, 0, 4, 0.3, 0, 4.2;
+  stub.bones = {{0, 1}, {1, 2}};
+  const SkeletonEdges r = correlate_skeleton(m, stub);
+  EXPECT_TRUE(mentions(r.warnings, "stub.json: bone 1 [1, 2]: no skeleton point kept")) << ::testing::PrintToString(r.warnings);
+  EXPECT_TRUE(mentions(r.warnings, "stub.json: 1 bone keeps no skeleton point (dropped by the rules above"))
+      << ::testing::PrintToString(r.warnings);
+  EXPECT_TRUE(mentions(r.warnings, "--joint-points on")) << ::testing::PrintToString(r.warnings);
+  // A bone with points gets neither.
+  EXPECT_FALSE(mentions(correlate_skeleton(m, capsule_skeleton(8)).warnings, "no skeleton point"));
+}
+
 TEST(SkeletonCorrelate, ThinBranchDropsOnlyWhatItsRadiusCovers) {
   // Arm of half-width 0.5 on the trunk of half-width 1. The trunk's cross sections
   // clear the arm's from the arm's wall on (0.5 from the joint), not from the
