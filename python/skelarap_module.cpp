@@ -48,6 +48,7 @@ std::string shape_of(const py::array& a) {
 // `obj` as a numpy array (converted from lists and other sequences), or InvalidInput
 // with `expected`. (pybind11's own conversion would only say that no overload matched.)
 py::array as_array(const py::handle& obj, const std::string& expected) {
+  if (obj.is_none()) throw InvalidInput(expected + ", got None");  // (numpy makes it an object array of shape ())
   py::array a = py::array::ensure(obj);  // null, with the Python error cleared, when it cannot convert
   if (!a) throw InvalidInput(expected);
   return a;
@@ -66,7 +67,13 @@ void require_integers(const py::array& a, const std::string& name, const std::st
   const char kind = a.dtype().kind();
   if (a.size() == 0 || kind == 'i' || kind == 'u') return;
   std::string hint;  // the two usual ways to get here
-  if (kind == 'f') hint = " (whole numbers read as floats, as np.loadtxt reads them: convert with .astype(int))";
+  if (kind == 'f') {
+    // The usual way to get here is np.loadtxt; a fraction is no index at all.
+    const auto d = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(a);
+    const bool whole = std::all_of(d.data(), d.data() + d.size(), [](double x) { return x == std::floor(x); });
+    hint = whole ? " (whole numbers read as floats, as np.loadtxt reads them: convert with .astype(int))"
+                 : " (with fractions: not indices)";
+  }
   if (kind == 'b') hint = " (a mask: np.flatnonzero(mask) gives its indices)";
   throw InvalidInput(name + ": expected integer " + noun + " indices, got dtype " + std::string(py::str(a.dtype())) + hint);
 }
@@ -156,7 +163,7 @@ std::vector<Edge> edge_list(const py::handle& obj, const std::string& name, cons
   return out;
 }
 
-Mesh make_mesh(const py::handle& V, const py::handle& F) {
+Mesh make_mesh(const py::object& V, const py::object& F) {  // (object: "V: handle" in the signature said nothing)
   Mesh m{positions(V, "V"), triangles(F, "F")};
   validate_mesh(m, "mesh");
   return m;

@@ -1178,12 +1178,19 @@ class Discoverability(TestCase):
             for member in members:
                 doc = getattr(member, "__doc__", "") or ""
                 self.assertNotIn("skelarap::", doc, f"{name}: {doc[:120]}")
+                self.assertNotIn(": handle", doc, f"{name}: {doc[:120]}")  # (Mesh(V: handle, F: handle))
                 if callable(member) and not isinstance(obj, type):
                     self.assertGreater(len(doc.split("\n", 1)[-1].strip()), 20, name)  # more than the signature
+
+    def test_none_for_an_array_is_named_as_none(self):
+        # numpy made None an object array of shape (): "got shape ()".
+        self.assertRaisesWith(sk.InvalidInput, "V: expected an array of shape (n, 3), got None", sk.Mesh, None,
+                              [[0, 1, 2]])
 
     def test_index_errors_say_how_to_get_indices(self):
         mesh = sk.make_capsule(segments=8, rings=8)
         self.assertRaisesWith(sk.InvalidInput, ".astype(int)", sk.Mesh, mesh.V, mesh.F.astype(float))
+        self.assertRaisesWith(sk.InvalidInput, "(with fractions: not indices)", sk.Mesh, mesh.V, mesh.F + 0.5)
         d = sk.Deformer(mesh)
         self.assertRaisesWith(sk.InvalidInput, "np.flatnonzero(mask)", d.set_constraints, mesh.V[:, 2] > 7)
 
