@@ -24,10 +24,10 @@ namespace skelarap {
 /// Called after each contraction step of the mean curvature flow with the steps done
 /// (from 1; CGAL stops when the surface's area settles, or at 500), and with 0 while the
 /// surface is prepared for the flow (between its parts, and every 2,000 edge collapses
-/// of a fine mesh's coarsening: 40% of the armadillo's extraction came before the first
-/// step). An exception it throws stops the extraction and reaches the caller, nothing
-/// kept: a cancel button, Python's Ctrl-C (the whole takes 4.5-7 s on the 43k-vertex
-/// armadillo).
+/// of a fine mesh's coarsening: 8.3 s of a 319,602-vertex capsule's 8.9). An exception it
+/// throws stops the extraction and reaches the caller, nothing kept: a cancel button,
+/// Python's Ctrl-C (the whole takes 4.5-7 s on the 43k-vertex armadillo, whose first
+/// step, 1.8 s inside CGAL, is not interrupted).
 using FlowProgress = std::function<void(int steps)>;
 
 /// A curve skeleton before simplification: points, the edges between them, and a

@@ -63,8 +63,8 @@ struct PreparationStopped {
 };
 
 // progress(0) every kCollapsesPerCheck edge collapses: the coarsening of a fine mesh is
-// most of the time before the flow's first step (1.8 s of the armadillo's 4.5), and a
-// Ctrl-C waited for it.
+// most of its extraction (a 319,602-vertex capsule: 8.3 s of 8.9 before the flow's first
+// step), and a Ctrl-C waited for it.
 constexpr int kCollapsesPerCheck = 2000;
 struct CollapseVisitor : CGAL::Surface_mesh_simplification::Edge_collapse_visitor_base<SurfaceMesh> {
   const FlowProgress* progress = nullptr;
