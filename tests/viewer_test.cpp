@@ -1442,7 +1442,9 @@ TEST(Render, OptionsItsDeformationsDoNotUseAreWarnedAsDeformWarns) {
       {bend + " -m lse --steps 3", {"--steps 3 with -m lse: the method is linear"}},
       {skeleton + " --panels rest --skeleton-edges", {"--skeleton-edges is not used: --panels says what is drawn",
                                                       "-s " + files.skeleton.string() + " is not used"}},
-      {bend + " -m lse --panels rest,arap", {"--method is not used: --panels names the methods"}}};
+      {bend + " -m lse --panels rest,arap", {"--method is not used: --panels names the methods"}},
+      {bend + skeleton + " --panels lse,arap",
+       {"-s " + files.skeleton.string() + " is not used: only the skeleton-arap and skeleton-edges panels use a skeleton"}}};
   for (const auto& [args, warnings] : cases) {
     SCOPED_TRACE(args);
     const CliRun r = cli("render " + mesh + args + " --size 80x60 -o " + quote(tmp / "q.png"));

@@ -165,9 +165,13 @@ inline void warn_unused_options(const CLI::App* command, const DeformationsRun& 
   const bool two_way = any([](const DeformOptions& o) { return o.method == Method::SkeletonArap && o.coupling == Coupling::TwoWay; });
   const bool volume = any([](const DeformOptions& o) { return o.volume != VolumeConstraint::Off; });
   const bool iterates = any([](const DeformOptions& o) { return o.method != Method::Lse; });
+  // (render's --panels name the methods: "only -m skeleton-arap" would point at an option it ignores)
+  const bool panels = !given_flags(command, {"--panels"}).empty();
   if (!run.skeleton.empty() && !skeleton_arap && !run.skeleton_drawn)
     std::cerr << "warning: -s " << run.skeleton << " is not used: "
-              << (deforms ? "only -m skeleton-arap uses a skeleton" : "nothing is deformed without -c, and no --skeleton-edges are drawn")
+              << (!deforms ? "nothing is deformed without -c, and no --skeleton-edges are drawn"
+                  : panels ? "only the skeleton-arap and skeleton-edges panels use a skeleton"
+                           : "only -m skeleton-arap uses a skeleton")
               << "\n";
   if (!deforms) {
     warn_unused(given_flags(command, {"--method", "--iterations", "--steps", "--coupling", "--skeleton-weight", "--volume"}),
