@@ -572,6 +572,8 @@ std::string figure(double x) {
 }
 
 std::string plural(size_t n, const std::string& noun) { return std::to_string(n) + " " + noun + (n == 1 ? "" : "s"); }
+// A repr's volume error: "none" where the rest mesh encloses no volume.
+std::string volume_error_text(const DeformationErrors& e) { return e.volume_defined ? figure(e.volume_error) : "none"; }
 std::string vertices_text(Eigen::Index n) { return std::to_string(n) + (n == 1 ? " vertex" : " vertices"); }
 
 // A DeformationMeter with its mesh's vertex count, for the check of U that
@@ -968,7 +970,7 @@ PYBIND11_MODULE(skelarap, m) {
       .def_property_readonly("first_folded_edge", [](const DeformationErrors& e) { return py::make_tuple(e.folded.first[0], e.folded.first[1]); },
                              "the folded edge of smallest vertex indices, (-1, -1) when none")
       .def("__repr__", [](const DeformationErrors& e) {
-        return "<skelarap.DeformationErrors volume error " + (e.volume_defined ? figure(e.volume_error) : "none") +
+        return "<skelarap.DeformationErrors volume error " + volume_error_text(e) +
                ", edge error " + figure(e.edge_error) +
                ", handle error " + figure(e.handle_error) + ", " + plural(static_cast<size_t>(e.folded.count), "folded edge") + ">";
       });
@@ -1144,7 +1146,7 @@ PYBIND11_MODULE(skelarap, m) {
 
   py::class_<PyDeformResult>(m, "DeformResult", "What deform() returns: U, the report's figures, report() the whole report.")
       .def("__repr__", [](const PyDeformResult& r) {
-        return "<skelarap.DeformResult " + vertices_text(r.result.U.rows()) + ", volume error " + (r.result.errors.volume_defined ? figure(r.result.errors.volume_error) : "none") +
+        return "<skelarap.DeformResult " + vertices_text(r.result.U.rows()) + ", volume error " + volume_error_text(r.result.errors) +
                ", edge error " + figure(r.result.errors.edge_error) + ", " + plural(static_cast<size_t>(r.result.solve.iterations), "iteration") +
                (r.result.all_warnings().empty() ? "" : ", " + plural(r.result.all_warnings().size(), "warning")) + ">";
       })

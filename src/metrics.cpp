@@ -18,10 +18,11 @@ double volume_error(double rest_volume, double volume) {
   return rest_volume == 0 ? 0 : std::abs(volume - rest_volume) / std::abs(rest_volume);
 }
 
-std::string volume_problem(const Mesh& rest) {
+namespace {
+// volume_problem with the rest mesh's signed volume known (DeformationMeter has it).
+std::string volume_problem_of(const Mesh& rest, double volume) {
   const ClosedSurfaceCheck closed = check_closed(rest);
   if (!closed.closed()) return "the volume needs " + closed.requirement + ", but " + closed.problem;
-  const double volume = signed_volume(rest.V, rest.F);
   if (encloses_no_volume(volume, bounding_box_diagonal(rest.V))) {
     std::ostringstream s;
     s << "the surface is closed but encloses no volume (" << volume << "): "
@@ -30,6 +31,9 @@ std::string volume_problem(const Mesh& rest) {
   }
   return {};
 }
+}  // namespace
+
+std::string volume_problem(const Mesh& rest) { return volume_problem_of(rest, signed_volume(rest.V, rest.F)); }
 
 namespace {
 // sqrt(mean over the edges of ((l' − l) / l)²), the rest lengths l given (all positive).
@@ -170,7 +174,7 @@ DeformationErrors measure_deformation(const Mesh& rest, const Eigen::MatrixX3d& 
 DeformationMeter::DeformationMeter(const Mesh& rest) : F_(rest.F), vertex_count_(rest.V.rows()) {
   detail::require_faces_in_range(rest.F, rest.V.rows(), "measure_deformation");
   volume_rest_ = signed_volume(rest.V, rest.F);
-  volume_defined_ = volume_problem(rest).empty();
+  volume_defined_ = volume_problem_of(rest, volume_rest_).empty();
   std::vector<char> used(static_cast<size_t>(rest.V.rows()), 0);
   for (Eigen::Index f = 0; f < F_.rows(); ++f)
     for (int k = 0; k < 3; ++k) used[static_cast<size_t>(F_(f, k))] = 1;
