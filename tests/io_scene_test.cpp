@@ -466,6 +466,32 @@ TEST_F(SceneIoTest, WhatAFormatRenumbersOrDropsIsSaidBeforeWriting) {
   EXPECT_TRUE(write_mesh_notes(dir_ / "rigged.glb2.glb", rigged).empty());
 }
 
+TEST_F(SceneIoTest, TheRenumberingNoteCountsTheVerticesOfEveryMeshOfAScene) {
+  // A scene of two meshes (the cubes, each under its own node) written to COLLADA and
+  // FBX: the note's count is the count of vertices that come back under other numbers,
+  // over both meshes.
+  // Each cube's faces listed last to first, so that the faces do not use the vertices in
+  // the order they are numbered.
+  auto scene = two_cubes_scene();
+  for (unsigned m = 0; m < scene->mNumMeshes; ++m) std::reverse(scene->mMeshes[m]->mFaces, scene->mMeshes[m]->mFaces + scene->mMeshes[m]->mNumFaces);
+  export_scene(*scene, "glb2", dir_ / "cubes.glb");
+  const MeshFile cubes = read_mesh(dir_ / "cubes.glb");
+  ASSERT_EQ(cubes.mesh.V.rows(), 16);
+  for (const char* extension : {".dae", ".fbx"}) {
+    SCOPED_TRACE(extension);
+    const fs::path path = dir_ / (std::string("cubes") + extension);
+    const std::vector<std::string> notes = write_mesh_notes(path, cubes);
+    write_mesh(path, cubes, cubes.mesh.V);
+    const MeshFile back = read_mesh(path);
+    ASSERT_EQ(back.mesh.V.rows(), cubes.mesh.V.rows());
+    int moved = 0;
+    for (Eigen::Index v = 0; v < cubes.mesh.V.rows(); ++v) moved += (back.mesh.V.row(v) - cubes.mesh.V.row(v)).norm() > 1e-5;
+    ASSERT_GT(moved, 8);  // more than one cube's 8 corners: both meshes renumbered
+    ASSERT_EQ(notes.size(), 1u);
+    EXPECT_THAT(notes[0], ::testing::HasSubstr(": " + std::to_string(moved) + " of the 16 vertices come back under other numbers"));
+  }
+}
+
 TEST_F(SceneIoTest, TheRigOfASkinnedSceneIsItsSkeleton) {
   for (const char* exporter : {"glb2", "collada"}) {
     SCOPED_TRACE(exporter);
