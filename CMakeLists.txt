@@ -59,6 +59,14 @@ target_link_libraries(skelarap
   PUBLIC Eigen3::Eigen
   PRIVATE nlohmann_json::nlohmann_json embree TBB::tbb)
 target_compile_options(skelarap PRIVATE -Wall -Wextra $<$<BOOL:${SKELARAP_WERROR}>:-Werror>)
+# Eigen matrices cross the API (results are allocated in the library and freed in the
+# caller, and the other way round), so both sides must agree on Eigen's allocator. Eigen
+# picks it from the compiler flags: a program built with -march=native or -mavx (32-byte
+# alignment) or with -fsanitize=address took Eigen's own aligned allocator and freed the
+# library's plain malloc blocks with it (a crash at the first DeformResult). The library
+# is built for baseline x86-64, where these two are Eigen's own values; PUBLIC gives them
+# to every program that links it (test: install_and_find_package, with -mavx2).
+target_compile_definitions(skelarap PUBLIC EIGEN_MAX_ALIGN_BYTES=16 EIGEN_MALLOC_ALREADY_ALIGNED=1)
 if(CHOLMOD_FOUND)
   target_compile_definitions(skelarap PRIVATE SKELARAP_HAVE_CHOLMOD=1)
   if(CHOLMOD_WITH_METIS)

@@ -254,6 +254,27 @@ const SkinWeights::Bone& bone_for(const SkinWeights* skin, const std::string& bo
   throw InvalidInput(where + "the rig has no bone of that name (its bones: " + names + ")");
 }
 
+/// A group made in code is held to what parse_constraints holds a file's to: a zero
+/// rotation axis became a scaling (AngleAxis of a zero vector is cos θ · I) and a negative
+/// sphere radius selected nothing, both without a word.
+void require_resolvable(const ConstraintGroup& group, const std::string& what) {
+  const std::string where = what + ": group \"" + group.name + "\"";
+  for (const SphereSelector& sphere : group.select.spheres)
+    if (!(sphere.radius >= 0)) throw InvalidInput(where + ": sphere radius must be >= 0, got " + detail::number_text(sphere.radius));
+  for (const BoneSelector& bone : group.select.bones)
+    if (!(bone.min_weight > 0 && bone.min_weight <= 1))
+      throw InvalidInput(where + ": the min_weight of bone \"" + bone.bone + "\" must be in (0, 1], got " +
+                         detail::number_text(bone.min_weight));
+  if (!group.motion || !group.motion->rotate) return;
+  const Rotation& rotation = *group.motion->rotate;
+  if (!rotation.axis.allFinite() || rotation.axis.cwiseAbs().maxCoeff() == 0) {
+    std::ostringstream s;
+    s << where << ": the rotation axis (" << rotation.axis.x() << ", " << rotation.axis.y() << ", " << rotation.axis.z()
+      << ") must be finite and not zero";
+    throw InvalidInput(s.str());
+  }
+}
+
 }  // namespace
 
 ResolvedConstraints resolve_constraints(const ConstraintSet& constraints, const MeshFile& file, const std::string& what) {
@@ -276,8 +297,11 @@ ResolvedConstraints resolve_constraints(const ConstraintSet& constraints, const 
   };
   for (size_t g = 0; g < constraints.groups.size(); ++g) {
     const ConstraintGroup& group = constraints.groups[g];
+    require_resolvable(group, what);
     std::vector<int> selected;
     for (int v : group.select.vertices) {
+      if (v < 0) throw InvalidInput(what + ": group \"" + group.name + "\" selects vertex " + std::to_string(v) +
+                                    ": vertex indices count from 0");
       if (v >= n) {
         std::ostringstream s;
         s << what << ": group \"" << group.name << "\" selects vertex " << v << ", but the mesh has " << n
@@ -343,13 +367,10 @@ ResolvedConstraints resolve_constraints(const ConstraintSet& constraints, const 
 Eigen::MatrixX3d targets_part_way(const ResolvedConstraints& c, const Eigen::MatrixX3d& V, double t) {
   if (!(t >= 0 && t <= 1)) throw InvalidInput("targets_part_way: the fraction must be in [0, 1], got " + std::to_string(t));
   // (A set made in code with fewer target rows than vertices was written past its end.)
-  detail::require_rows(c.targets.rows(), static_cast<Eigen::Index>(c.vertices.size()), "targets_part_way", "the targets",
-                       "one per constrained vertex");
+  detail::require_consistent(c, "targets_part_way");
   if (t == 1) return c.targets;
   // Motions recorded by resolve_constraints, one per group (a set made in code has none).
-  bool by_motion = !c.motions.empty() && c.group.size() == c.vertices.size();
-  for (size_t k = 0; by_motion && k < c.group.size(); ++k)
-    by_motion = c.group[k] >= 0 && static_cast<size_t>(c.group[k]) < c.motions.size();
+  const bool by_motion = !c.motions.empty();
   Eigen::MatrixX3d targets(c.targets.rows(), 3);
   for (size_t k = 0; k < c.vertices.size(); ++k) {
     const int v = c.vertices[k];

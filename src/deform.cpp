@@ -104,6 +104,7 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
                     const DeformSteps& steps) {
   if (steps.count < 1 || steps.count > kMaxSteps)
     throw InvalidInput("steps: expected 1 to " + std::to_string(kMaxSteps) + " steps, got " + std::to_string(steps.count));
+  detail::require_consistent(constraints, "deform");  // before the set-up, naming the call made
   using Clock = std::chrono::steady_clock;
   const auto start = Clock::now();
   DeformResult result;

@@ -59,6 +59,33 @@ void require_deformable_rows(const Eigen::MatrixX3d& M, const std::string& what,
       throw InvalidInput(s.str());
     }
 }
+
+// The axis knots and the Poisson windows read each point's bone and that bone's radius:
+// edges made or trimmed in code without them set up with both silently off (every
+// point its own unknown, another result), so they are required as correlate_skeleton
+// gives them.
+void require_point_bones(const SkeletonEdges& e) {
+  const size_t S = static_cast<size_t>(e.points.rows());
+  const std::string where = "skeleton edges: ";
+  if (e.point_bone.size() != S)
+    throw InvalidInput(where + "SkeletonEdges::point_bone has " + std::to_string(e.point_bone.size()) + " entries for " +
+                       std::to_string(S) + " skeleton points (one bone index each, as correlate_skeleton gives them)");
+  if (!e.point_joint.empty() && e.point_joint.size() != S)
+    throw InvalidInput(where + "SkeletonEdges::point_joint has " + std::to_string(e.point_joint.size()) + " entries for " +
+                       std::to_string(S) + " skeleton points (one each, or none)");
+  for (size_t s = 0; s < S; ++s) {
+    const int b = e.point_bone[s];
+    if (b < 0 || static_cast<size_t>(b) >= e.bone_radius.size())
+      throw InvalidInput(where + "skeleton point " + std::to_string(s) + " has the bone index " + std::to_string(b) +
+                         " (SkeletonEdges::point_bone), but SkeletonEdges::bone_radius gives the radii of " +
+                         std::to_string(e.bone_radius.size()) + " bones");
+    const double r = e.bone_radius[static_cast<size_t>(b)];
+    if (!(r > 0) || !std::isfinite(r))
+      throw InvalidInput(where + "bone " + std::to_string(b) + " of skeleton point " + std::to_string(s) +
+                         " has the radius " + detail::number_text(r) +
+                         " (SkeletonEdges::bone_radius), not a finite number > 0");
+  }
+}
 }  // namespace
 
 std::string to_string(Method m) {
@@ -793,7 +820,10 @@ Deformer::Deformer(const Mesh& rest, const DeformOptions& options, const Skeleto
   check_choice(static_cast<int>(options.free_components), 2, "free_components");
   if (options.method == Method::SkeletonArap && (!skeleton || skeleton->points.rows() == 0))
     throw InvalidInput("the skeleton-arap method needs a skeleton with at least one skeleton point");
-  if (options.method == Method::SkeletonArap) require_deformable_rows(skeleton->points, "skeleton edges", "skeleton point");
+  if (options.method == Method::SkeletonArap) {
+    require_deformable_rows(skeleton->points, "skeleton edges", "skeleton point");
+    require_point_bones(*skeleton);
+  }
   // Edges correlated with another mesh (Python: Deformer(mesh, correlate_skeleton(other,
   // ...))) set up and solved, the points joined to unrelated vertices.
   if (options.method == Method::SkeletonArap && skeleton->mesh_fingerprint != 0 &&
@@ -893,12 +923,29 @@ Deformer::Impl& Deformer::live() const {
   if (!impl_) throw InvalidInput("this Deformer was moved from: its state went with the move (assign it a Deformer to use it again)");
   return *impl_;
 }
-Deformer::Deformer(Deformer&&) noexcept = default;
-Deformer& Deformer::operator=(Deformer&&) noexcept = default;
+namespace {
+// (Moved or assigned from its own progress callback, a Deformer freed the state that
+// the solve under way went on to use.)
+const char* const kMoveWhileBusy =
+    "a Deformer cannot be moved or assigned while it is in solve(), set_constraints() or energy() (from its progress "
+    "callback, or from another thread): the call under way works on its state";
+}  // namespace
+
+Deformer::Deformer(Deformer&& other) {
+  if (other.impl_ && other.impl_->busy.load(std::memory_order_acquire)) throw InvalidInput(kMoveWhileBusy);
+  impl_ = std::move(other.impl_);
+}
+Deformer& Deformer::operator=(Deformer&& other) {
+  if (this == &other) return *this;
+  for (const Impl* state : {impl_.get(), other.impl_.get()})
+    if (state && state->busy.load(std::memory_order_acquire)) throw InvalidInput(kMoveWhileBusy);
+  impl_ = std::move(other.impl_);
+  return *this;
+}
 
 void Deformer::set_constraints(const std::vector<int>& vertices) {
   Impl& d = live();
-  d.refuse_inside_solve("set_constraints()");
+  const Impl::Busy busy(d, "set_constraints()");
   std::vector<int> sorted = vertices;
   std::sort(sorted.begin(), sorted.end());
   for (size_t k = 0; k < sorted.size(); ++k) {
@@ -1096,12 +1143,17 @@ void Deformer::Impl::forget_state() {
 SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::MatrixX3d& U, const SolveOptions& so) {
   Impl& d = live();
   const auto start = Clock::now();
-  d.refuse_inside_solve("solve()");
-  struct InSolve {
-    bool& flag;
-    ~InSolve() { flag = false; }
-  } in_solve{d.in_solve};
-  d.in_solve = true;
+  const Impl::Busy busy(d, "solve()");
+  // (A negative count ran no iteration, a window above the largest was taken as the
+  // largest, a NaN tolerance never stopped: each without a word.)
+  if (so.iterations < 0)
+    throw InvalidInput("SolveOptions::iterations is " + std::to_string(so.iterations) + ": give 0 or more");
+  if (so.anderson_window < 0 || so.anderson_window > Impl::Anderson::max_window)
+    throw InvalidInput("SolveOptions::anderson_window is " + std::to_string(so.anderson_window) + ": give 0 (off) to " +
+                       std::to_string(Impl::Anderson::max_window));
+  if (!(so.tolerance >= 0) || !std::isfinite(so.tolerance))
+    throw InvalidInput("SolveOptions::tolerance is " + detail::number_text(so.tolerance) +
+                       ": give a finite number >= 0 (0: run every iteration)");
   if (d.constrained.empty())
     throw InvalidInput(d.constraints_failed ? "solve() called after set_constraints() failed: set the constraints again"
                                             : "solve() called before set_constraints()");
@@ -1369,7 +1421,7 @@ const std::vector<std::string>& Deformer::warnings() const { return live().warni
 
 double Deformer::energy(const Eigen::MatrixX3d& U) {
   Impl& d = live();
-  d.refuse_inside_solve("energy()");
+  const Impl::Busy busy(d, "energy()");
   if (U.rows() != d.n)
     throw InvalidInput("energy(): expected positions of " + std::to_string(d.n) + " vertices, got " +
                        std::to_string(U.rows()));

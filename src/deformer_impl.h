@@ -18,6 +18,9 @@
 #include "detail/sparse_cholesky.h"
 #include "detail/volume_terms.h"
 
+#include <atomic>
+#include <thread>
+
 #include <Eigen/Cholesky>
 #include <Eigen/QR>
 #include <Eigen/SparseCore>
@@ -59,14 +62,36 @@ void for_edge_pass_nodes(int n, int N, const Body& body) {
 
 struct Deformer::Impl {
   DeformOptions options;
-  // Set while solve() runs: a call back into the Deformer from its progress callback
-  // would change the state under the solve, and gets an error instead.
-  bool in_solve = false;
-  void refuse_inside_solve(const char* call) const {
-    if (in_solve)
-      throw InvalidInput(std::string(call) + " called from inside this Deformer's solve() (from its progress callback): "
-                         "call it after solve() returns");
-  }
+  // Set while solve(), set_constraints() or energy() runs (Busy below): a call back into
+  // the Deformer from solve's progress callback would change the state under the solve,
+  // and one from another thread would race with the call under way; both get an error
+  // instead, as does a move of the Deformer then (which freed the state under the solve).
+  std::atomic<bool> busy{false};
+  std::atomic<std::thread::id> busy_thread{};
+  class Busy {
+   public:
+    Busy(Impl& d, const char* call) : d_(d) {
+      if (d.busy.exchange(true, std::memory_order_acquire)) {
+        if (d.busy_thread.load(std::memory_order_relaxed) == std::this_thread::get_id())
+          throw InvalidInput(std::string(call) +
+                             " called from inside this Deformer's solve() (from its progress callback): call it after "
+                             "solve() returns");
+        throw InvalidInput(std::string(call) +
+                           " called while another thread is in a call of this Deformer: one Deformer is for one thread "
+                           "at a time (give each thread its own)");
+      }
+      d.busy_thread.store(std::this_thread::get_id(), std::memory_order_relaxed);
+    }
+    ~Busy() {
+      d_.busy_thread.store(std::thread::id(), std::memory_order_relaxed);
+      d_.busy.store(false, std::memory_order_release);
+    }
+    Busy(const Busy&) = delete;
+    Busy& operator=(const Busy&) = delete;
+
+   private:
+    Impl& d_;
+  };
   int n = 0;  // surface vertices
   int S = 0;  // skeleton points
   int N = 0;  // all nodes: surface vertices, then skeleton points

@@ -22,6 +22,9 @@ std::vector<Edge> unique_edges(const Eigen::MatrixX3i& F) {
   for (Eigen::Index f = 0; f < F.rows(); ++f)
     for (int k = 0; k < 3; ++k) {
       int a = F(f, k), b = F(f, (k + 1) % 3);
+      if (a < 0 || b < 0)
+        throw InvalidInput("unique_edges: face " + std::to_string(f) + " has vertex index " + std::to_string(std::min(a, b)) +
+                           ", below 0");
       if (a == b) continue;
       edges.push_back({std::min(a, b), std::max(a, b)});
     }
@@ -245,6 +248,7 @@ double bounding_box_diagonal(const Eigen::MatrixX3d& V) {
 }
 
 ClosedSurfaceCheck check_closed(const Mesh& mesh) {
+  detail::require_faces_in_range(mesh.F, mesh.V.rows(), "check_closed");  // (a bad index read as boundary edges)
   // Undirected key of each directed edge, and whether it runs from the smaller index.
   std::vector<std::pair<Edge, bool>> half;
   half.reserve(static_cast<size_t>(mesh.F.rows()) * 3);

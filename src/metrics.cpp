@@ -75,6 +75,7 @@ void edges_of_measurable_length(const Eigen::MatrixX3d& rest, const std::vector<
 
 double edge_length_error(const Eigen::MatrixX3d& rest, const Eigen::MatrixX3d& deformed, const std::vector<Edge>& edges) {
   detail::require_rows(deformed.rows(), rest.rows(), "edge_length_error", "the deformed positions", "one row per rest position");
+  detail::require_finite_rows(deformed, "edge_length_error", "the deformed positions");
   for (const Edge& e : edges)
     for (int end : e) detail::require_index(end, rest.rows(), "edge_length_error", "an edge has the vertex");
   std::vector<Edge> kept;
@@ -97,6 +98,13 @@ double max_target_error_of(const Eigen::MatrixX3d& deformed, const std::vector<i
       std::ostringstream s;  // (std::to_string has no nan)
       s << function << ": the target of constrained vertex " << vertices[static_cast<size_t>(k)] << " (row " << k << ") is ("
         << targets(k, 0) << ", " << targets(k, 1) << ", " << targets(k, 2) << "), not finite or beyond ±1e100";
+      throw InvalidInput(s.str());
+    }
+  for (int v : vertices)
+    if (!deformed.row(v).allFinite()) {
+      std::ostringstream s;
+      s << function << ": constrained vertex " << v << " is at (" << deformed(v, 0) << ", " << deformed(v, 1) << ", "
+        << deformed(v, 2) << ") in the deformed positions, not a finite position";
       throw InvalidInput(s.str());
     }
   double e = 0;
@@ -156,6 +164,7 @@ bool folds(double fold_cosine, const Eigen::Vector3d& n, const Eigen::Vector3d& 
 
 FoldedEdges folded_edges(const Eigen::MatrixX3d& rest, const Eigen::MatrixX3d& deformed, const Eigen::MatrixX3i& F) {
   detail::require_rows(deformed.rows(), rest.rows(), "folded_edges", "the deformed positions", "one row per rest position");
+  detail::require_finite_rows(deformed, "folded_edges", "the deformed positions");
   detail::require_faces_in_range(F, rest.rows(), "folded_edges");
   FoldedEdges folded;
   for_each_hinge(F, [&](int a, int b, int f, int g) {
@@ -232,6 +241,7 @@ DeformationErrors DeformationMeter::measure(const Eigen::MatrixX3d& deformed, co
                                             const Eigen::MatrixX3d& targets) const {
   detail::require_rows(deformed.rows(), vertex_count_, "measure_deformation", "the deformed positions",
                        "one row per vertex of the rest mesh");
+  detail::require_finite_rows(deformed, "measure_deformation", "the deformed positions");
   DeformationErrors m;
   m.volume_rest = volume_rest_;
   m.handle_error = max_target_error_of(deformed, constrained, targets, "measure_deformation");

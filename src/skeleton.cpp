@@ -16,6 +16,7 @@
 #include <climits>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <map>
 #include <numbers>
 #include <optional>
@@ -40,10 +41,47 @@ std::string out_of_range(size_t b, const std::string& index, Eigen::Index joint_
          std::to_string(joint_count) + " joints)";
 }
 
-// A JSON value as quoted in a message, cut short.
+// excerpt's text of v, appended to `out` until it holds more than kExcerptLength
+// characters, arrays and objects below kExcerptDepth levels written as [...] and {...}.
+constexpr size_t kExcerptLength = 60;
+constexpr int kExcerptDepth = 8;
+void append_excerpt(const json& v, std::string& out, int depth) {
+  if (!v.is_structured()) {
+    out += v.dump();
+    return;
+  }
+  const char open = v.is_array() ? '[' : '{', close = v.is_array() ? ']' : '}';
+  if (depth >= kExcerptDepth) {
+    out += std::string{open} + "..." + close;
+    return;
+  }
+  out += open;
+  for (auto it = v.begin(); it != v.end() && out.size() <= kExcerptLength; ++it) {
+    if (it != v.begin()) out += ',';
+    if (v.is_object()) out += json(it.key()).dump() + ':';
+    append_excerpt(*it, out, depth + 1);
+  }
+  out += close;
+}
+
+// A JSON value as quoted in a message, cut short. (Not dump(): it recursed through a
+// joint nested 100,000 arrays deep and overflowed the stack.)
 std::string excerpt(const json& value) {
-  std::string s = value.dump();
-  return s.size() <= 60 ? s : s.substr(0, 57) + "...";
+  std::string s;
+  append_excerpt(value, s, 0);
+  return s.size() <= kExcerptLength ? s : s.substr(0, kExcerptLength - 3) + "...";
+}
+
+// The diagonal of the box of the joints that bones use (in range), 0 when none: the
+// scale of "zero length" and of "at the same place". (Over every joint, one that no bone
+// uses, far off, made the bones "zero length".)
+double used_joints_extent(const Skeleton& skeleton) {
+  const Eigen::MatrixX3d& J = skeleton.joints;
+  Eigen::Vector3d low = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()), high = -low;
+  for (const Edge& bone : skeleton.bones)
+    for (int j : bone)
+      if (j >= 0 && j < J.rows()) low = low.cwiseMin(J.row(j).transpose()), high = high.cwiseMax(J.row(j).transpose());
+  return (high - low).allFinite() ? (high - low).norm() : 0.0;
 }
 
 const json& array_member(const json& doc, const char* key, const std::string& what) {
@@ -141,7 +179,7 @@ void validate_skeleton(const Skeleton& skeleton, const std::string& what) {
     }
   if (skeleton.bones.empty()) fail(what, "no bones (a skeleton needs at least one bone)");
   // Zero length is relative to the skeleton's extent, so the check is scale-free.
-  const double extent = bounding_box_diagonal(J);
+  const double extent = used_joints_extent(skeleton);
   // Indices from 1 to #J, none 0: a file numbered from 1, the index #J is the first out of range.
   int lowest = INT_MAX, highest = INT_MIN;
   for (const Edge& bone : skeleton.bones)
@@ -674,13 +712,21 @@ std::vector<JointPoint> joint_points(const Surface& surface, const Skeleton& ske
 // numbers. `joined` says which, for the warning ("joint 4 = joint 1").
 Skeleton join_coincident_joints(const Skeleton& skeleton, std::vector<std::string>& joined) {
   const Eigen::MatrixX3d& J = skeleton.joints;
-  const double tolerance = 1e-12 * bounding_box_diagonal(J);
+  const double tolerance = 1e-12 * used_joints_extent(skeleton);
   std::vector<bool> used(static_cast<size_t>(J.rows()), false);
   for (const Edge& e : skeleton.bones) used[e[0]] = used[e[1]] = true;
   std::vector<int> order;
   for (int j = 0; j < static_cast<int>(J.rows()); ++j)
     if (used[j]) order.push_back(j);
-  std::sort(order.begin(), order.end(), [&](int a, int b) { return J(a, 0) < J(b, 0) || (J(a, 0) == J(b, 0) && a < b); });
+  // Sorted along the used joints' longest extent, so that few joints lie within the
+  // tolerance of each other along it (along x, a chain of 50,000 joints on the z axis had
+  // every pair compared: 5 s).
+  Eigen::Vector3d low = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()), high = -low;
+  for (int j : order) low = low.cwiseMin(J.row(j).transpose()), high = high.cwiseMax(J.row(j).transpose());
+  int axis = 0;
+  if (!order.empty()) (high - low).maxCoeff(&axis);
+  std::sort(order.begin(), order.end(),
+            [&](int a, int b) { return J(a, axis) < J(b, axis) || (J(a, axis) == J(b, axis) && a < b); });
   std::vector<int> to(static_cast<size_t>(J.rows()));  // union-find, each set rooted at its lowest joint
   for (int j = 0; j < static_cast<int>(J.rows()); ++j) to[j] = j;
   const auto root = [&](int j) {
@@ -688,7 +734,7 @@ Skeleton join_coincident_joints(const Skeleton& skeleton, std::vector<std::strin
     return j;
   };
   for (size_t i = 0; i < order.size(); ++i)
-    for (size_t k = i + 1; k < order.size() && J(order[k], 0) - J(order[i], 0) <= tolerance; ++k)
+    for (size_t k = i + 1; k < order.size() && J(order[k], axis) - J(order[i], axis) <= tolerance; ++k)
       if ((J.row(order[i]) - J.row(order[k])).norm() <= tolerance) {
         const int a = root(order[i]), b = root(order[k]);
         to[std::max(a, b)] = std::min(a, b);
@@ -722,9 +768,35 @@ std::pair<double, double> closest_parameters(const Eigen::Vector3d& a0, const Ei
 // sections overlap and pull the same surface two ways. Bones end to end (a gap between
 // two pieces) have their closest points at their ends and do not count.
 std::vector<std::string> crossing_bones(const Skeleton& skeleton, const std::vector<Bone>& bones) {
-  std::vector<std::string> pairs;
-  for (size_t i = 0; i < bones.size(); ++i)
-    for (size_t k = i + 1; k < bones.size(); ++k) {
+  // A sweep along the skeleton's longest extent e (every pair was tried before: 12.5 s
+  // for a chain of 50,000 bones). Closest points x, y inside both bones make x − y
+  // perpendicular to both, so |(x − y)·e| ≤ |x − y| |e ∓ d| for either bone's direction d:
+  // crossing bones have spans along e that overlap once each is widened by its radius
+  // times |e ∓ d| (0 for a bone along e, the radius across it).
+  Eigen::Vector3d low = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()), high = -low;
+  for (const Bone& b : bones) low = low.cwiseMin(b.a).cwiseMin(b.b), high = high.cwiseMax(b.a).cwiseMax(b.b);
+  int axis = 0;
+  (high - low).maxCoeff(&axis);
+  const double slack = 1e-9 * (high - low).norm();  // round-off of the perpendicularity
+  struct Span {
+    double begin, end;
+    size_t bone;
+  };
+  std::vector<Span> spans;
+  spans.reserve(bones.size());
+  for (size_t i = 0; i < bones.size(); ++i) {
+    const Bone& b = bones[i];
+    const double along = b.length > 0 ? std::abs(b.b[axis] - b.a[axis]) / b.length : 0;  // |d·e|
+    const double widen = b.radius * std::sqrt(std::max(0.0, 2 - 2 * along)) + slack;
+    spans.push_back({std::min(b.a[axis], b.b[axis]) - widen, std::max(b.a[axis], b.b[axis]) + widen, i});
+  }
+  std::sort(spans.begin(), spans.end(), [](const Span& x, const Span& y) { return x.begin < y.begin || (x.begin == y.begin && x.bone < y.bone); });
+  std::vector<std::pair<std::pair<size_t, size_t>, std::string>> found;  // by bone pair, for the order of the messages
+  std::vector<Span> open;  // the spans begun so far that may reach the next one
+  for (const Span& next : spans) {
+    open.erase(std::remove_if(open.begin(), open.end(), [&](const Span& o) { return o.end < next.begin; }), open.end());
+    for (const Span& earlier : open) {
+      const size_t i = std::min(earlier.bone, next.bone), k = std::max(earlier.bone, next.bone);
       const Edge &p = skeleton.bones[i], &q = skeleton.bones[k];
       if (p[0] == q[0] || p[0] == q[1] || p[1] == q[0] || p[1] == q[1]) continue;
       const Bone &a = bones[i], &b = bones[k];
@@ -736,9 +808,34 @@ std::vector<std::string> crossing_bones(const Skeleton& skeleton, const std::vec
       std::ostringstream name;
       name << "bones " << i << " and " << k << " (" << (x - y).norm() << " apart at (" << x.x() << ", " << x.y()
            << ", " << x.z() << "))";
-      pairs.push_back(name.str());
+      found.push_back({{i, k}, name.str()});
     }
+    open.push_back(next);
+  }
+  std::sort(found.begin(), found.end());
+  std::vector<std::string> pairs;
+  for (auto& [bone_pair, name] : found) pairs.push_back(std::move(name));
   return pairs;
+}
+
+// The diagonal of the box of the 2nd to 98th percentiles of the positions on each axis:
+// the mesh's size for the warning of a small skeleton, which a stray vertex far off (a
+// spike 1,700 away from a capsule of 10) would otherwise set.
+double typical_extent(const Eigen::MatrixX3d& V) {
+  if (V.rows() == 0) return 0;
+  Eigen::Vector3d box;
+  std::vector<double> x(static_cast<size_t>(V.rows()));
+  for (int axis = 0; axis < 3; ++axis) {
+    for (Eigen::Index v = 0; v < V.rows(); ++v) x[static_cast<size_t>(v)] = V(v, axis);
+    const auto at = [&](double fraction) {
+      const auto k = static_cast<std::ptrdiff_t>(fraction * static_cast<double>(x.size() - 1));
+      std::nth_element(x.begin(), x.begin() + k, x.end());
+      return x[static_cast<size_t>(k)];
+    };
+    const double high = at(0.98), low = at(0.02);
+    box[axis] = high - low;
+  }
+  return box.norm();
 }
 
 // Joints of a closed surface's skeleton that lie outside it (ray parity), for messages.
@@ -804,6 +901,19 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
     std::ostringstream s;
     s << "spacing " << out.spacing << " is longer than the longest bone (" << longest << "): taken as " << longest
       << " (one skeleton point a bone)";
+    // Many bones far shorter than the spacing (a curve skeleton's polyline given as it
+    // is): one point each is far denser than the spacing, every point its own unknown
+    // (the axis knots are per bone). A chain of 10,000 bones in the 1,794-vertex capsule:
+    // 10.1% of the volume lost after 30 iterations instead of 3.6% with its one bone, 34 ms an
+    // iteration on one thread, 722 MB.
+    double total = 0;
+    for (const Bone& b : bones) total += b.length;
+    constexpr double kDenser = 4;
+    if (static_cast<double>(bones.size()) > kDenser * std::max(1.0, total / out.spacing))
+      s << "; its " << bones.size() << " bones, " << total << " long in all, take " << bones.size()
+        << " points where the spacing asked for would place about " << std::max(1L, std::lround(total / out.spacing))
+        << ": the more points, the more time per iteration, and each point short of its neighbours is its own "
+           "unknown (the axis knots are per bone), which keeps less volume; join chains of short bones into longer ones";
     spacing_note = s.str();
     out.spacing = longest;
   }
@@ -893,6 +1003,21 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
     out.warnings.push_back(skeleton.source + ": " + std::to_string(outside.size()) + " of its " +
                            std::to_string(used_joints) + " joints lie outside the surface: is it this mesh's skeleton, "
                            "in the mesh's coordinates (the same scale and place)?");
+  // A skeleton a small part of the mesh's size: another model's (horse_tri's one bone in
+  // horse_6k, not one joint outside it), or one in other units. Its few points then hold
+  // little of the surface, without another word.
+  constexpr double kSmallSkeleton = 0.1;
+  if (const double extent = used_joints_extent(joined), size = typical_extent(mesh.V); extent < kSmallSkeleton * size) {
+    std::vector<char> reached(static_cast<size_t>(mesh.vertex_count()), 0);
+    for (const SkeletonEdge& e : out.edges) reached[static_cast<size_t>(e.vertex)] = 1;
+    std::ostringstream s;
+    s << skeleton.source << ": its joints span " << extent << ", " << std::lround(100 * extent / size)
+      << "% of the mesh's size (" << size << ", the box of its middle 96% on each axis), and its skeleton edges reach "
+      << std::count(reached.begin(), reached.end(), 1) << " of the " << mesh.vertex_count()
+      << " vertices: is it this mesh's skeleton, in the mesh's units? A skeleton holds the parts of the surface "
+         "that it reaches";
+    out.warnings.push_back(s.str());
+  }
   if (!joined_joints.empty())
     out.warnings.push_back(skeleton.source + ": " + std::to_string(joined_joints.size()) +
                            (joined_joints.size() == 1 ? " joint is" : " joints are") +

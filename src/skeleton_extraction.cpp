@@ -338,6 +338,9 @@ Skeleton load_or_extract_skeleton(const std::string& spec, const MeshFile& file,
 std::string skeleton_spec_file(const std::string& spec) { return spec == "auto" || spec == "rig" ? "" : spec; }
 
 std::string skeleton_json(const Skeleton& skeleton) {
+  // What parse_skeleton would refuse is not written: a NaN joint came out as null, a bone
+  // past the joints as it was, in a file that did not read back.
+  validate_skeleton(skeleton, "cannot write " + skeleton.source);
   nlohmann::json j;
   j["joints"] = nlohmann::json::array();
   for (Eigen::Index i = 0; i < skeleton.joints.rows(); ++i)

@@ -17,9 +17,9 @@ if(assimp_FOUND)
 endif()
 gtest_discover_tests(skelarap_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 
-# The installed package works for another project (find_package + link + run). Not in
-# the sanitized build: a consumer compiled without the sanitizers does not match a
-# sanitized library (Eigen's allocator differs), and the release build checks this.
+# The installed package works for another project (find_package + link + run), also one
+# compiled for AVX2. Not in the sanitized build: a consumer compiled without the
+# sanitizers cannot link a sanitized library, and the release build checks this.
 if(NOT SKELARAP_SANITIZE)
   add_test(NAME install_and_find_package
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/check_install.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR} "${SKELARAP_PYTHON_EXECUTABLE}")

@@ -10,11 +10,13 @@
 #include <skelarap/errors.h>
 #include <skelarap/laplacian.h>
 #include <skelarap/metrics.h>
+#include <skelarap/skeleton_extraction.h>
 #include <skelarap/volume_regions.h>
 
 #include <functional>
 #include <limits>
 #include <string>
+#include <thread>
 #include <utility>
 #include <vector>
 
@@ -134,7 +136,8 @@ TEST(ApiMisuse, AnExceptionFromTheProgressCallbackLeavesUAndTheNextSolveAsTheyWe
 }
 
 TEST(ApiMisuse, ACallBackIntoTheDeformerFromItsProgressCallbackIsRefusedAndTheSolveStops) {
-  // solve(), set_constraints() and energy() would change the state under the solve.
+  // solve(), set_constraints() and energy() would change the state under the solve; a
+  // move or an assignment freed it (a crash in the next pass of Anderson's history).
   const Mesh m = make_capsule(1, 8, 16, 24);
   const ResolvedConstraints c = test::capsule_bend(m);
   Deformer reference(m), d(m);
@@ -143,27 +146,39 @@ TEST(ApiMisuse, ACallBackIntoTheDeformerFromItsProgressCallbackIsRefusedAndTheSo
   plain.iterations = 6;
   Eigen::MatrixX3d expected;
   reference.solve(c.targets, expected, plain);
-  const std::vector<std::pair<std::string, std::function<void()>>> calls = {
-      {"solve()", [&] { Eigen::MatrixX3d inner; d.solve(c.targets, inner, plain); }},
-      {"set_constraints()", [&] { d.set_constraints(c.vertices); }},
-      {"energy()", [&] { d.energy(m.V); }},
+  const std::string inside = " called from inside this Deformer's solve() (from its progress callback)";
+  const std::string moving = "a Deformer cannot be moved or assigned while it is in solve()";
+  struct Call {
+    std::string name;
+    std::function<void()> call;
+    std::string message;
   };
-  for (const auto& [name, call] : calls) {
+  const std::vector<Call> calls = {
+      {"solve()", [&] { Eigen::MatrixX3d inner; d.solve(c.targets, inner, plain); }, "solve()" + inside},
+      {"set_constraints()", [&] { d.set_constraints(c.vertices); }, "set_constraints()" + inside},
+      {"energy()", [&] { d.energy(m.V); }, "energy()" + inside},
+      {"move out", [&] { Deformer stolen = std::move(d); }, moving},
+      {"assign over", [&] { d = Deformer(m); }, moving},
+      {"assign from", [&] { Deformer other(m); other = std::move(d); }, moving},
+  };
+  for (const Call& call : calls) {
     SolveOptions calling = plain;
     int iterations = 0;
     calling.progress = [&](int, double) {
       ++iterations;
-      call();
+      call.call();
     };
     Eigen::MatrixX3d U;
-    EXPECT_THAT([&] { d.solve(c.targets, U, calling); },
-                ::testing::ThrowsMessage<InvalidInput>(
-                    HasSubstr(name + " called from inside this Deformer's solve() (from its progress callback)")));
-    EXPECT_EQ(iterations, 1) << name;
+    EXPECT_THAT([&] { d.solve(c.targets, U, calling); }, ::testing::ThrowsMessage<InvalidInput>(HasSubstr(call.message)));
+    EXPECT_EQ(iterations, 1) << call.name;
     Eigen::MatrixX3d after;
-    d.solve(c.targets, after, plain);  // the deformer works as before
-    EXPECT_EQ(after, expected) << name;
+    d.solve(c.targets, after, plain);  // still this deformer, working as before
+    EXPECT_EQ(after, expected) << call.name;
   }
+  Deformer moved = std::move(d);  // outside a call, moves go on as ever
+  Eigen::MatrixX3d after;
+  moved.solve(c.targets, after, plain);
+  EXPECT_EQ(after, expected);
 }
 
 // A skeleton point that is not finite was taken in, and the first solve threw
@@ -332,7 +347,7 @@ TEST(ApiMisuse, TargetsPartWayRefusesTargetsThatDoNotMatchTheVertices) {
   c.targets = Eigen::MatrixX3d::Zero(1, 3);
   for (double t : {0.5, 1.0})
     EXPECT_THAT([&] { targets_part_way(c, m.V, t); },
-                ThrowsMessage<InvalidInput>(HasSubstr("targets_part_way: the targets: 1 rows, expected 40")));
+                ThrowsMessage<InvalidInput>(HasSubstr("targets_part_way: the constraints' targets: 1 rows, expected 40")));
 }
 
 TEST(ApiMisuse, ASkeletonEdgeWeightBeyondTheSolvesRangeIsRefusedNamingTheEdge) {
@@ -346,4 +361,198 @@ TEST(ApiMisuse, ASkeletonEdgeWeightBeyondTheSolvesRangeIsRefusedNamingTheEdge) {
   o.max_weight = 1e9;
   EXPECT_THAT([&] { correlate_skeleton(m, capsule_skeleton(8), o); },
               ThrowsMessage<InvalidInput>(HasSubstr("max_weight must be at most 1e6, got 1e+09")));
+}
+
+// A group made in code met none of parse_constraints' checks: a zero rotation axis became
+// a scaling (the targets at half their distance from the centre after 60°), a negative
+// sphere radius selected nothing, a negative vertex index was read before the mesh.
+TEST(ApiMisuse, AConstraintGroupMadeInCodeIsHeldToTheFilesRules) {
+  const Mesh m = make_capsule(1, 8, 16, 24);
+  const auto group_of = [](const std::function<void(ConstraintGroup&)>& change) {
+    ConstraintGroup g;
+    g.name = "twist";
+    g.select.vertices = {3};
+    change(g);
+    ConstraintSet set;
+    set.groups.push_back(g);
+    return set;
+  };
+  const auto rotation_about = [&](const Eigen::Vector3d& axis) {
+    return group_of([&](ConstraintGroup& g) {
+      Rotation r;
+      r.axis = axis;
+      r.degrees = 60;
+      g.motion = Motion{r, Eigen::Vector3d::Zero()};
+    });
+  };
+  EXPECT_THAT([&] { resolve_constraints(rotation_about(Eigen::Vector3d::Zero()), m.V); },
+              ThrowsMessage<InvalidInput>(HasSubstr("group \"twist\": the rotation axis (0, 0, 0) must be finite and not zero")));
+  EXPECT_THAT([&] { resolve_constraints(rotation_about(Eigen::Vector3d(std::nan(""), 0, 1)), m.V); },
+              ThrowsMessage<InvalidInput>(HasSubstr("must be finite and not zero")));
+  EXPECT_NO_THROW(resolve_constraints(rotation_about(Eigen::Vector3d(0, 0, 1e-200)), m.V));  // a direction all the same
+  EXPECT_THAT([&] { resolve_constraints(group_of([](ConstraintGroup& g) { g.select.spheres.push_back({{0, 0, 0}, -1}); }), m.V); },
+              ThrowsMessage<InvalidInput>(HasSubstr("group \"twist\": sphere radius must be >= 0, got -1")));
+  EXPECT_THAT([&] { resolve_constraints(group_of([](ConstraintGroup& g) { g.select.vertices = {5, -2}; }), m.V); },
+              ThrowsMessage<InvalidInput>(HasSubstr("group \"twist\" selects vertex -2: vertex indices count from 0")));
+  EXPECT_THAT([&] { resolve_constraints(group_of([](ConstraintGroup& g) { g.select.bones.push_back({"spine", 0.0}); }), m.V); },
+              ThrowsMessage<InvalidInput>(HasSubstr("the min_weight of bone \"spine\" must be in (0, 1], got 0")));
+}
+
+// NaN positions measured as met: a handle error of 0 and no folded edge, so that a
+// check of handle_error < 1e-9 passed on a NaN result.
+TEST(ApiMisuse, TheErrorFiguresRefuseDeformedPositionsThatAreNotFiniteNamingTheVertex) {
+  const Mesh m = make_capsule(1, 8, 16, 24);
+  const ResolvedConstraints c = test::capsule_bend(m);
+  const DeformationMeter meter(m);
+  for (const int bad_vertex : {c.vertices[0], free_middle_vertex(m, c)}) {
+    for (const double bad : {std::numeric_limits<double>::quiet_NaN(), -std::numeric_limits<double>::infinity()}) {
+      Eigen::MatrixX3d U = m.V;
+      U(bad_vertex, 1) = bad;
+      const std::string vertex = "vertex " + std::to_string(bad_vertex) + " is at (";
+      EXPECT_THAT([&] { measure_deformation(m, U, c.vertices, c.targets); },
+                  ThrowsMessage<InvalidInput>(HasSubstr("measure_deformation: the deformed positions: " + vertex)));
+      EXPECT_THAT([&] { meter.measure(U, c.vertices, c.targets); },
+                  ThrowsMessage<InvalidInput>(HasSubstr("measure_deformation: the deformed positions: " + vertex)));
+      EXPECT_THAT([&] { folded_edges(m.V, U, m.F); }, ThrowsMessage<InvalidInput>(HasSubstr("folded_edges: the deformed positions: " + vertex)));
+      EXPECT_THAT([&] { edge_length_error(m.V, U, unique_edges(m.F)); },
+                  ThrowsMessage<InvalidInput>(HasSubstr("edge_length_error: the deformed positions: " + vertex)));
+      if (bad_vertex == c.vertices[0])
+        EXPECT_THAT([&] { max_target_error(U, c.vertices, c.targets); },
+                    ThrowsMessage<InvalidInput>(HasSubstr("max_target_error: constrained vertex " + std::to_string(bad_vertex))));
+      else
+        EXPECT_GT(max_target_error(U, c.vertices, c.targets), 1);  // only the constrained rows count there
+    }
+  }
+  EXPECT_EQ(meter.measure(m.V, c.vertices, c.targets).folded.count, 0);  // finite positions measure as before
+}
+
+// skeleton_json wrote [null, 0, 0] for a NaN joint and bones past the joints, in files that
+// read_skeleton then refused.
+TEST(ApiMisuse, ASkeletonThatWouldNotReadBackIsNotWritten) {
+  Skeleton s = test::z_axis_chain({0, 4, 8});
+  EXPECT_EQ(parse_skeleton(skeleton_json(s)).bones, s.bones);
+  Skeleton nan_joint = s;
+  nan_joint.joints(0, 0) = std::nan("");
+  EXPECT_THAT([&] { skeleton_json(nan_joint); }, ThrowsMessage<InvalidInput>(HasSubstr("cannot write skeleton: joint 0 has a non-finite")));
+  Skeleton past = s;
+  past.bones.push_back({0, 7});
+  EXPECT_THAT([&] { skeleton_json(past); }, ThrowsMessage<InvalidInput>(HasSubstr("cannot write skeleton: bone 2")));
+}
+
+// The guard was a plain bool: a call from another thread during a solve raced with it, and
+// when refused was told it came "from its progress callback".
+TEST(ApiMisuse, ACallFromAnotherThreadDuringASolveIsRefusedAsSuch) {
+  const Mesh m = make_capsule(1, 8, 16, 24);
+  const ResolvedConstraints c = test::capsule_bend(m);
+  Deformer d(m);
+  d.set_constraints(c.vertices);
+  SolveOptions so;
+  so.iterations = 3;
+  std::vector<std::string> refused;
+  so.progress = [&](int iteration, double) {
+    if (iteration != 1) return;
+    // The other thread calls while this one is inside solve() (held here until it is done).
+    std::thread other([&] {
+      for (const auto& call : std::vector<std::function<void()>>{
+               [&] { Eigen::MatrixX3d U; d.solve(c.targets, U); },
+               [&] { d.set_constraints(c.vertices); },
+               [&] { d.energy(m.V); }}) {
+        try {
+          call();
+          refused.push_back("(not refused)");
+        } catch (const InvalidInput& e) {
+          refused.push_back(e.what());
+        }
+      }
+    });
+    other.join();
+  };
+  Eigen::MatrixX3d U;
+  const SolveReport report = d.solve(c.targets, U, so);
+  EXPECT_EQ(report.iterations, 3);  // the solve went on
+  ASSERT_EQ(refused.size(), 3u);
+  for (const std::string& message : refused)
+    EXPECT_THAT(message, HasSubstr("called while another thread is in a call of this Deformer: one Deformer is for one "
+                                   "thread at a time"));
+  EXPECT_THAT(refused[0], ::testing::StartsWith("solve()"));
+  EXPECT_THAT(refused[1], ::testing::StartsWith("set_constraints()"));
+  EXPECT_NO_THROW(d.energy(m.V));  // free again once the solve returned
+}
+
+// A negative count ran no iteration, windows above 8 ran as 8, a NaN tolerance never stopped.
+TEST(ApiMisuse, SolveOptionsOutOfTheirRangesAreRefusedNamingTheField) {
+  const Mesh m = make_capsule(1, 8, 16, 24);
+  const ResolvedConstraints c = test::capsule_bend(m);
+  Deformer d(m);
+  d.set_constraints(c.vertices);
+  const auto refused = [&](const std::function<void(SolveOptions&)>& change, const std::string& message) {
+    SolveOptions so;
+    change(so);
+    Eigen::MatrixX3d U;
+    EXPECT_THAT([&] { d.solve(c.targets, U, so); }, ThrowsMessage<InvalidInput>(HasSubstr(message)));
+  };
+  refused([](SolveOptions& so) { so.iterations = -1; }, "SolveOptions::iterations is -1: give 0 or more");
+  refused([](SolveOptions& so) { so.anderson_window = 9; }, "SolveOptions::anderson_window is 9: give 0 (off) to 8");
+  refused([](SolveOptions& so) { so.anderson_window = -1; }, "SolveOptions::anderson_window is -1");
+  refused([](SolveOptions& so) { so.tolerance = std::nan(""); }, "SolveOptions::tolerance is nan");
+  refused([](SolveOptions& so) { so.tolerance = -1e-3; }, "SolveOptions::tolerance is -0.001");
+  SolveOptions edge;
+  edge.iterations = 0;
+  edge.anderson_window = 8;
+  Eigen::MatrixX3d U;
+  EXPECT_NO_THROW(d.solve(c.targets, U, edge));
+}
+
+// Edges without their points' bones (made or trimmed in code) set up with the axis knots
+// and the Poisson windows silently off: 56 unknowns instead of 20 on the 4k capsule, and
+// another volume.
+TEST(ApiMisuse, SkeletonEdgesWithoutTheBonesOfTheirPointsAreRefused) {
+  const Mesh m = make_capsule(1, 8, 16, 24);
+  const SkeletonEdges edges = correlate_skeleton(m, test::z_axis_chain({0, 4, 8}));
+  ASSERT_GT(edges.points.rows(), 2);
+  EXPECT_NO_THROW(Deformer fine(m, skeleton_arap(), &edges));
+  const auto refused = [&](const std::function<void(SkeletonEdges&)>& change, const std::string& message) {
+    SkeletonEdges changed = edges;
+    change(changed);
+    EXPECT_THAT([&] { Deformer d(m, skeleton_arap(), &changed); }, ThrowsMessage<InvalidInput>(HasSubstr(message)));
+  };
+  refused([](SkeletonEdges& e) { e.point_bone.clear(); }, "SkeletonEdges::point_bone has 0 entries for");
+  refused([](SkeletonEdges& e) { e.bone_radius.clear(); },
+          "skeleton point 0 has the bone index 0 (SkeletonEdges::point_bone), but SkeletonEdges::bone_radius gives the radii of 0 bones");
+  refused([](SkeletonEdges& e) { e.point_bone[1] = 5; }, "skeleton point 1 has the bone index 5");
+  refused([](SkeletonEdges& e) { e.bone_radius[0] = std::nan(""); }, "has the radius nan (SkeletonEdges::bone_radius)");
+  refused([](SkeletonEdges& e) { e.point_joint.assign(1, -1); }, "SkeletonEdges::point_joint has 1 entries");
+}
+
+// deform() named targets_part_way for targets of another count, and targets_part_way fell
+// back to straight lines for group entries past the recorded motions (a twist dragged in
+// steps unwound).
+TEST(ApiMisuse, ConstraintsThatDoNotHangTogetherAreRefusedByTheCallMade) {
+  const Mesh m = make_capsule(1, 8, 16, 24);
+  ResolvedConstraints c = test::capsule_bend(m);
+  ResolvedConstraints few = c;
+  few.targets.conservativeResize(4, 3);
+  EXPECT_THAT([&] { deform(m, few, {}); },
+              ThrowsMessage<InvalidInput>(HasSubstr("deform: the constraints' targets: 4 rows, expected " +
+                                                    std::to_string(c.vertices.size()))));
+  ASSERT_FALSE(c.motions.empty());
+  ResolvedConstraints stray = c;
+  stray.group.back() = 77;
+  EXPECT_THAT([&] { targets_part_way(stray, m.V, 0.5); },
+              ThrowsMessage<InvalidInput>(HasSubstr("targets_part_way: constrained vertex " + std::to_string(c.vertices.back()) +
+                                                    " is in group 77, but the constraints record the motions of")));
+  ResolvedConstraints short_groups = c;
+  short_groups.group.pop_back();
+  EXPECT_THAT([&] { deform(m, short_groups, {}, {}, nullptr, {}, DeformSteps{4, {}}); },
+              ThrowsMessage<InvalidInput>(HasSubstr("deform: the constraints have")));
+  ResolvedConstraints in_code{c.vertices, c.targets, {}, {}, {}};  // no motions: straight lines, as documented
+  EXPECT_NO_THROW(targets_part_way(in_code, m.V, 0.5));
+}
+
+// A bad corner index read as boundary edges (check_closed) or as an edge of vertex -3.
+TEST(ApiMisuse, TopologyQueriesRefuseANegativeCornerIndex) {
+  Mesh m = make_capsule(1, 8, 16, 24);
+  m.F(5, 1) = -3;
+  EXPECT_THAT([&] { check_closed(m); }, ThrowsMessage<InvalidInput>(HasSubstr("check_closed: face 5 has vertex index -3")));
+  EXPECT_THAT([&] { unique_edges(m.F); }, ThrowsMessage<InvalidInput>(HasSubstr("unique_edges: face 5 has vertex index -3")));
 }

@@ -22,6 +22,18 @@ test -s "$work/bent.obj"
 if "$work/build/drag" "$source_dir/README.md" "$work/none.json" "$work/bad.obj" 2> "$work/drag.err"; then exit 1; fi
 grep -q "error: " "$work/drag.err"
 test ! -e "$work/bad.obj"
+# A program built for a newer instruction set than the library's baseline x86-64 (AVX2's
+# 32-byte alignment switches Eigen to its own aligned allocator unless the package's
+# definitions say otherwise): the same results, no crash at the first freed matrix.
+if grep -qw avx2 /proc/cpuinfo 2> /dev/null; then
+  cmake -S "$source_dir/examples/consumer" -B "$work/build-avx2" -DCMAKE_PREFIX_PATH="$work/prefix" -DCMAKE_BUILD_TYPE=Release \
+    "-DCMAKE_CXX_FLAGS=-mavx2 -mfma" > "$work/configure-avx2.log"
+  cmake --build "$work/build-avx2" -j2 > "$work/build-avx2.log"
+  "$work/build/three_methods" | sed 's/set-up.*//' > "$work/baseline.txt"
+  "$work/build-avx2/three_methods" | sed 's/set-up.*//' > "$work/avx2.txt"
+  diff "$work/baseline.txt" "$work/avx2.txt"
+  "$work/build-avx2/drag" "$work/bent-avx2.obj"
+fi
 if [ -n "$python" ]; then
   module=$(compgen -G "$work/prefix/lib/python3*/dist-packages/skelarap*.so" | head -1)
   test -n "$module"

@@ -269,6 +269,31 @@ TEST(SkeletonParse, ValidateChecksSkeletonsBuiltInCode) {
               ::testing::ThrowsMessage<InvalidInput>(::testing::HasSubstr("code: joint 0 has a non-finite coordinate or one beyond ±1e100 (-1e+300, 0, 0)")));
 }
 
+// A joint nested 100,000 arrays deep overflowed the stack while its message quoted it
+// (nlohmann's dump recurses): a segfault of the CLI and of the Python interpreter.
+TEST(SkeletonParse, ADeeplyNestedEntryIsQuotedShortWithoutRecursingThroughIt) {
+  constexpr int depth = 100000;
+  const std::string nested = std::string(depth, '[') + "0" + std::string(depth, ']');
+  const std::string joints = parse_error(R"({"joints": [)" + nested + R"(, [0,0,8]], "bones": [[0,1]]})");
+  EXPECT_THAT(joints, ::testing::HasSubstr("bad.json: joint 0 must be [x, y, z] (3 numbers), got [[[[[[[[[...]]]]]]]]]"));
+  const std::string bones = parse_error(R"({"joints": [[0,0,0], [0,0,8]], "bones": [)" + nested + "]}");
+  EXPECT_THAT(bones, ::testing::HasSubstr("bad.json: bone 0 must be [i, j] (2 integer joint indices), got [[[[[[[[[...]]]]]]]]]"));
+  // Long but shallow: cut at 60 characters as before.
+  const std::string wide = parse_error(R"({"joints": [[0,0,0,1,2,3,4,5,6,7,8,9,10,11,12,13,14,15,16,17,18,19,20,21,22]], "bones": [[0,1]]})");
+  EXPECT_THAT(wide, ::testing::HasSubstr("got [0,0,0,1,2,3,4,5,6,7,8,9,10,11,12,13,14,15,16,17,18,19,20..."));
+}
+
+// "Zero length" and "at the same place" were measured against the box of every joint: one
+// that no bone uses, 1e13 away, made the bone of a capsule's axis "zero length".
+TEST(SkeletonParse, AJointNoBoneUsesDoesNotSetTheScaleOfZeroLength) {
+  const Skeleton s = parse_skeleton(R"({"joints": [[0,0,0], [0,0,8], [1e13,0,0]], "bones": [[0,1]]})");
+  EXPECT_EQ(s.bones.size(), 1u);
+  const SkeletonEdges r = correlate_skeleton(make_capsule(1, 8, 16, 24), s);
+  EXPECT_GT(r.points.rows(), 10);
+  EXPECT_THAT(parse_error(R"({"joints": [[0,0,0], [0,0,0], [0,0,8]], "bones": [[0,1]]})"),
+              ::testing::HasSubstr("has zero length"));  // a bone of zero length is still one
+}
+
 // --- fan geometry -----------------------------------------------------------------
 
 TEST(SkeletonFan, RegularPolygonWeightIsTanPiOverN) {
@@ -571,6 +596,49 @@ TEST(SkeletonCorrelate, CrossingBonesAreWarnedAbout) {
   chain.bones = {{0, 1}, {1, 2}, {2, 3}};
   for (const Skeleton* s : {&pieces, &chain})
     EXPECT_FALSE(mentions(correlate_skeleton(m, *s).warnings, "cross")) << s->joints;
+
+  // Three bones through one place, listed against the order of their spans along the
+  // axis (the search sweeps along it): the three pairs, named in the order of the bones.
+  Skeleton star;
+  star.source = "star.json";
+  star.joints.resize(6, 3);
+  star.joints << 0, -0.5, 0.6, 0, 0.5, 7.4, 0.5, 0, 0.5, -0.5, 0, 7.5, -0.5, 0, 0.4, 0.5, 0, 7.6;
+  star.bones = {{0, 1}, {2, 3}, {4, 5}};
+  const SkeletonEdges three = correlate_skeleton(m, star);
+  EXPECT_TRUE(mentions(three.warnings, "star.json: 3 pairs of bones cross within their radius")) << ::testing::PrintToString(three.warnings);
+  std::string named;
+  for (const std::string& w : three.warnings)
+    if (w.find("cross within") != std::string::npos) named = w;
+  const size_t first = named.find("bones 0 and 1"), second = named.find("bones 0 and 2"), third = named.find("bones 1 and 2");
+  ASSERT_NE(first, std::string::npos) << named;
+  ASSERT_NE(second, std::string::npos) << named;
+  ASSERT_NE(third, std::string::npos) << named;
+  EXPECT_LT(first, second);
+  EXPECT_LT(second, third);
+}
+
+// A skeleton a small part of the mesh's size (another model's, or in other units) held a
+// few rings of the surface without a word; a polyline of many bones far shorter than the
+// spacing got a point a bone, far denser than the spacing, with a note on the spacing only.
+TEST(SkeletonCorrelate, ASkeletonTooSmallOrOfManyTinyBonesIsWarnedAbout) {
+  const Mesh m = make_capsule(1, 8, 32, 64);
+  Skeleton small = test::z_axis_chain({3.9, 4.1});
+  small.source = "small.json";
+  const SkeletonEdges tiny = correlate_skeleton(m, small);
+  EXPECT_TRUE(mentions(tiny.warnings, "small.json: its joints span 0.2, 2% of the mesh's size")) << ::testing::PrintToString(tiny.warnings);
+  EXPECT_TRUE(mentions(tiny.warnings, "is it this mesh's skeleton, in the mesh's units?"));
+  Skeleton whole = test::z_axis_chain({0, 4, 8});
+  EXPECT_FALSE(mentions(correlate_skeleton(m, whole).warnings, "of the mesh's size"));
+
+  std::vector<double> heights;
+  for (int k = 0; k <= 400; ++k) heights.push_back(0.5 + 7.0 * k / 400);
+  Skeleton polyline = test::z_axis_chain(heights);
+  polyline.source = "polyline.json";
+  const SkeletonEdges dense = correlate_skeleton(m, polyline);
+  EXPECT_TRUE(mentions(dense.warnings, "polyline.json: spacing")) << ::testing::PrintToString(dense.warnings);
+  EXPECT_TRUE(mentions(dense.warnings, "its 400 bones, 7 long in all, take 400 points where the spacing asked for would place about"));
+  EXPECT_TRUE(mentions(dense.warnings, "join chains of short bones into longer ones"));
+  EXPECT_FALSE(mentions(correlate_skeleton(m, whole).warnings, "join chains"));
 }
 
 TEST(SkeletonCorrelate, ABoneWithoutPointsIsNamedWithWhatToDo) {

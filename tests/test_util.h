@@ -39,11 +39,17 @@ inline ResolvedConstraints capsule_bend(const Mesh& m) {
                              m.V);
 }
 
-/// c with every vertex of m whose z lies in [z_lo, z_hi] added, held at its rest position.
+/// c with every vertex of m whose z lies in [z_lo, z_hi] added, held at its rest position
+/// (a group of its own, without a motion).
 inline ResolvedConstraints holding_in_place(const Mesh& m, ResolvedConstraints c, double z_lo, double z_hi) {
+  const int held = static_cast<int>(c.group_sizes.size());
+  c.group_sizes.push_back(0);
+  c.motions.emplace_back();
   for (int i = 0; i < m.vertex_count(); ++i)
     if (m.V(i, 2) >= z_lo && m.V(i, 2) <= z_hi) {
       c.vertices.push_back(i);
+      c.group.push_back(held);
+      ++c.group_sizes.back();
       c.targets.conservativeResize(c.targets.rows() + 1, 3);
       c.targets.bottomRows(1) = m.V.row(i);
     }

@@ -711,7 +711,11 @@ int run(int argc, char** argv) {
     return 1;
   } catch (const std::bad_alloc&) {
     // "error: std::bad_alloc" said neither what ran out nor what to do about it.
+    // A skeleton's points cost memory too (a chain of 20,000 short bones in a 1,794-vertex
+    // capsule ran out where its mesh alone takes a few MB).
+    const std::string skeleton_file = skeleton_spec_file(args.skeleton_path);
     std::cerr << "error: out of memory" << (mesh_path.empty() ? std::string() : " on " + mesh_path)
+              << (skeleton_file.empty() ? std::string() : " with the skeleton " + skeleton_file)
               << ": this run needs more memory than the process may take (the machine's free memory, or a limit such "
                  "as ulimit -v); docs/robustness.md, \"Big meshes\", gives the memory of each command by mesh size\n";
     return 1;

@@ -52,7 +52,10 @@ struct DeformResult {
 /// motion's way where the method keeps it (skeleton-ARAP keeps a full twist, ARAP's
 /// per-vertex rotations unwind it).
 struct DeformSteps {
-  int count = 1;  ///< 1: one solve from the initial guess (at most 100000)
+  /// 1: one solve from the initial guess (at most 100000). Step k solves for k / count of
+  /// the motions (targets_part_way), step 1 from the initial guess and each later one
+  /// warm-started from the step before.
+  int count = 1;
   /// Called after each step k = 1..count with its positions (e.g. to write frames). What
   /// it throws ends deform() and reaches the caller.
   std::function<void(int step, const Eigen::MatrixX3d& U)> on_step;

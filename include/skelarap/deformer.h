@@ -208,6 +208,8 @@ struct NamedDeformOptions {
   DeformOptions parse() const;
 };
 
+/// solve() throws InvalidInput, naming the field, for a value outside its range:
+/// iterations below 0, anderson_window outside 0..8, a tolerance below 0 or not finite.
 struct SolveOptions {
   /// Local-global iterations (ignored by LSE).
   int iterations = 10;
@@ -254,8 +256,8 @@ struct SolveOptions {
   /// An exception it throws ends the solve and reaches the caller (the Python module's
   /// Ctrl-C): U is left as it was given, and the deformer keeps nothing of the part-way
   /// solve (a warm start then begins from its U as after set_constraints). It must not
-  /// call the solving Deformer's solve, set_constraints or energy: they throw
-  /// InvalidInput there (which then ends the solve).
+  /// call the solving Deformer's solve, set_constraints or energy, nor move or assign it:
+  /// they throw InvalidInput there (which then ends the solve).
   std::function<void(int, double)> progress;
 };
 
@@ -292,7 +294,9 @@ struct SolveReport {
 /// deformation up to round-off.
 /// Deformers are independent: several can be set up and solved on different threads
 /// at once, and each gives what it gives alone, bit for bit (the one shared resource,
-/// METIS's random state, is used under a lock). One Deformer is not for two threads.
+/// METIS's random state, is used under a lock). One Deformer is for one thread at a
+/// time: a solve(), set_constraints() or energy() called while another thread is in one
+/// of them throws InvalidInput (the guard does not cover the const accessors).
 class Deformer {
  public:
   /// `skeleton` is required for Method::SkeletonArap and ignored otherwise.
@@ -300,8 +304,10 @@ class Deformer {
   /// skeleton-arap) that is not finite or beyond ±1e100, naming it.
   Deformer(const Mesh& rest, const DeformOptions& options = {}, const SkeletonEdges* skeleton = nullptr);
   ~Deformer();
-  Deformer(Deformer&&) noexcept;
-  Deformer& operator=(Deformer&&) noexcept;
+  /// Moves take the state along. InvalidInput while the Deformer (either one, when
+  /// assigning) is in a call: from solve's progress callback, or from another thread.
+  Deformer(Deformer&&);
+  Deformer& operator=(Deformer&&);
 
   /// Sets the constrained vertices (sorted or not, unique) and factors the system.
   /// Throws InvalidInput when an index is out of range, or, with FreeComponents::Error,

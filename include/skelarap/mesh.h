@@ -5,6 +5,7 @@
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>  // cross products, used with every mesh
+#include <skelarap/errors.h>  // what every function here and in the headers that include this one throws
 #include <array>
 #include <cstdint>
 #include <string>

@@ -23,18 +23,20 @@ inline constexpr double kShortEdgeFactor = 1e-4;
 
 /// sqrt(mean over edges of ((l' − l) / l)²). Rest edges of zero length, or of at most
 /// kShortEdgeFactor of the edges' mean rest length (two vertices a tiny distance
-/// apart), are skipped.
+/// apart), are skipped. InvalidInput naming the vertex when a deformed position is not finite.
 double edge_length_error(const Eigen::MatrixX3d& rest, const Eigen::MatrixX3d& deformed, const std::vector<Edge>& edges);
 
 /// Max distance of a constrained vertex from its target. InvalidInput naming the row when a
-/// target is not finite or beyond ±kMaxCoordinate (a NaN would drop out of the maximum).
+/// target is not finite or beyond ±kMaxCoordinate, or the vertex when its deformed position
+/// is not finite (a NaN would drop out of the maximum).
 double max_target_error(const Eigen::MatrixX3d& deformed, const std::vector<int>& vertices, const Eigen::MatrixX3d& targets);
 
 /// Surface edges where the deformed surface folds: edges shared by exactly two triangles
 /// whose normals turned more than 90° further apart than at rest (a crease or a fold over
 /// that the rest shape does not have: a pinched LSE bend, an arm turned through itself,
 /// one part pulled two ways). Triangles of zero area, at rest or deformed, are skipped.
-/// InvalidInput when deformed is not one row per rest row or a corner of F is not a row.
+/// InvalidInput when deformed is not one row per rest row, a corner of F is not a row, or a
+/// deformed position is not finite (naming the vertex).
 struct FoldedEdges {
   int count = 0;
   Edge first = {-1, -1};  ///< the one with the smallest vertex indices, {-1, -1} when none
@@ -43,7 +45,8 @@ FoldedEdges folded_edges(const Eigen::MatrixX3d& rest, const Eigen::MatrixX3d& d
 
 /// The usual figures of one deformation of a mesh. These functions throw InvalidInput,
 /// naming the function and the element, when the deformed positions are not one row per
-/// rest position, the targets not one per constrained vertex, or an index is not a row.
+/// rest position or one of them is not finite, the targets not one per constrained vertex,
+/// or an index is not a row.
 struct DeformationErrors {
   /// False when the rest mesh encloses no volume (volume_problem()): then volume_rest and
   /// volume are the signed sums over the faces, which measure nothing, and volume_error is 0.
@@ -65,7 +68,8 @@ class DeformationMeter {
  public:
   explicit DeformationMeter(const Mesh& rest);
   /// InvalidInput, naming the function and the element, when deformed is not one row per
-  /// rest vertex, the targets not one per constrained vertex or a constrained index not a vertex.
+  /// rest vertex or a row is not finite, the targets not one per constrained vertex or a
+  /// constrained index not a vertex.
   DeformationErrors measure(const Eigen::MatrixX3d& deformed, const std::vector<int>& constrained,
                             const Eigen::MatrixX3d& targets) const;
 

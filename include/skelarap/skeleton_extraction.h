@@ -110,7 +110,8 @@ Skeleton load_or_extract_skeleton(const std::string& spec, const MeshFile& file,
 /// "rig", which are not files (a front end's outputs must not replace it).
 std::string skeleton_spec_file(const std::string& spec);
 
-/// The skeleton as JSON text in the format parse_skeleton reads.
+/// The skeleton as JSON text in the format parse_skeleton reads. \throw InvalidInput
+/// ("cannot write <source>: ...", as validate_skeleton) for a skeleton it would refuse.
 std::string skeleton_json(const Skeleton& skeleton);
 
 }  // namespace skelarap

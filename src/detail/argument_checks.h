@@ -4,6 +4,7 @@
 // positions, or positions of another size than the mesh's, is refused with InvalidInput
 // naming the function and the element, rather than read out of bounds.
 
+#include <skelarap/constraints.h>
 #include <skelarap/errors.h>
 #include <skelarap/mesh.h>
 
@@ -36,6 +37,40 @@ inline void require_index(long index, Eigen::Index count, const std::string& wha
   if (index < 0 || index >= count)
     throw InvalidInput(what + ": " + noun + " index " + std::to_string(index) + ", outside the " + std::to_string(count) +
                        " " + of);
+}
+
+/// Throws InvalidInput "<what>: <name>: vertex v is at (x, y, z), not a finite position"
+/// for the first row of V with a NaN or an infinity (the error figures: a NaN drops out
+/// of a maximum and out of the fold test, and a handle error of 0 passed for met).
+inline void require_finite_rows(const Eigen::MatrixX3d& V, const std::string& what, const std::string& name) {
+  if (V.allFinite()) return;
+  for (Eigen::Index v = 0; v < V.rows(); ++v)
+    if (!V.row(v).allFinite()) {
+      std::ostringstream s;
+      s << what << ": " << name << ": vertex " << v << " is at (" << V(v, 0) << ", " << V(v, 1) << ", " << V(v, 2)
+        << "), not a finite position";
+      throw InvalidInput(s.str());
+    }
+}
+
+/// Throws InvalidInput naming `what` when a ResolvedConstraints made or changed in code
+/// does not hang together: not one target row per vertex, or (with recorded motions) not
+/// one group per vertex, each a group with a motion entry. (A group index past the
+/// motions made targets_part_way drop the rotations for straight lines: a twist dragged
+/// in steps unwound.)
+inline void require_consistent(const ResolvedConstraints& c, const std::string& what) {
+  require_rows(c.targets.rows(), static_cast<Eigen::Index>(c.vertices.size()), what, "the constraints' targets",
+               "one per constrained vertex");
+  if (c.motions.empty()) return;
+  if (c.group.size() != c.vertices.size())
+    throw InvalidInput(what + ": the constraints have " + std::to_string(c.group.size()) + " group entries for " +
+                       std::to_string(c.vertices.size()) + " constrained vertices (one each, indexing the " +
+                       std::to_string(c.motions.size()) + " motions)");
+  for (size_t k = 0; k < c.group.size(); ++k)
+    if (c.group[k] < 0 || static_cast<size_t>(c.group[k]) >= c.motions.size())
+      throw InvalidInput(what + ": constrained vertex " + std::to_string(c.vertices[k]) + " is in group " +
+                         std::to_string(c.group[k]) + ", but the constraints record the motions of " +
+                         std::to_string(c.motions.size()) + " groups");
 }
 
 /// A number for a message, %g-like: std::to_string writes 1e300 with 301 digits and 1e-7
