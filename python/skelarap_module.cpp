@@ -57,7 +57,10 @@ py::array as_array(const py::handle& obj, const std::string& expected) {
 // The argument as an n x cols array, or InvalidInput naming it.
 py::array as_rows(const py::handle& obj, const std::string& name, int cols) {
   const std::string expected = name + ": expected an array of shape (n, " + std::to_string(cols) + ")";
-  const py::array a = as_array(obj, expected);
+  py::array a = as_array(obj, expected);
+  // An empty list is no rows (Skeleton(J, []) was "got shape (0,)"; the check of the
+  // whole then says what is missing: "no bones").
+  if (a.ndim() == 1 && a.size() == 0) a = a.reshape(std::vector<py::ssize_t>{0, cols});
   if (a.ndim() != 2 || a.shape(1) != cols) throw InvalidInput(expected + ", got shape " + shape_of(a));
   return a;
 }

@@ -246,7 +246,8 @@ const SkinWeights::Bone& bone_for(const SkinWeights* skin, const std::string& bo
                                   const std::string& group) {
   const std::string where = what + ": group \"" + group + "\" asks for bone \"" + bone + "\", but ";
   if (skin == nullptr || skin->bones.empty())
-    throw InvalidInput(where + "the mesh has no rig (bones come with skinned glTF, FBX or COLLADA scenes)");
+    throw InvalidInput(where + "the mesh has no rig (bones come with skinned glTF, FBX or COLLADA scenes; a bone "
+                               "selector names a rig's bone, not a bone of the -s skeleton)");
   if (const SkinWeights::Bone* b = skin->find(bone)) return *b;
   std::string names;
   for (size_t k = 0; k < skin->bones.size() && k < 20; ++k) names += (k ? ", " : "") + skin->bones[k].name;

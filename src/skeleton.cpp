@@ -1030,7 +1030,7 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
                            "two ways (folds are likely): " + list(crossing, "; "));
   for (const std::string& d : drops)
     out.warnings.push_back(skeleton.source + ": of " + std::to_string(candidates.size()) + " skeleton points, dropped " + d);
-  for (const std::string& j : outside) out.warnings.push_back(skeleton.source + ": " + j + " lies outside the surface");
+  for (const std::string& j : outside) out.warnings.push_back(skeleton.source + ": " + j + " lies outside the surface (or on it)");
   if (!inflated_note.empty()) out.warnings.push_back(skeleton.source + ": " + inflated_note);
   if (!spacing_note.empty()) out.warnings.push_back(skeleton.source + ": " + spacing_note);
   for (const std::string& b : empty_bones) out.warnings.push_back(skeleton.source + ": " + b + ": no skeleton point kept");

@@ -115,6 +115,7 @@ TEST(Constraints, BoneSelectorsAndBoneCenters) {
 
   // Without a rig, or with a bone the rig lacks: named.
   EXPECT_THAT(error_of(R"({"groups":[{"name":"g","select":{"bone":"hip"}}]})", V), HasSubstr("has no rig"));
+  EXPECT_THAT(error_of(R"({"groups":[{"name":"g","select":{"bone":"hip"}}]})", V), HasSubstr("not a bone of the -s skeleton"));
   try {
     resolve_constraints(parse_constraints(R"({"groups":[{"name":"g","select":{"bone":"tail"}}]})"), V, "c.json", &skin);
     FAIL();

@@ -266,6 +266,7 @@ struct SolveReport {
   /// Energy of the iterate before each iteration, then the final one. With soft
   /// constraints (constraint_weight w > 0) it includes their term 2w² Σ_c |x_c − c|²,
   /// which the classical global step minimizes with E: that sum is what cannot rise.
+  /// Empty for LSE, which has no iterations.
   std::vector<double> energy;
   bool converged = false;        ///< stopped on the tolerance
   double handle_error = 0;       ///< max distance of a constrained vertex from its target

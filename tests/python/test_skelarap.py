@@ -572,6 +572,11 @@ class Files(TestCase):
         np.testing.assert_array_equal(back.joints, s.joints)
         np.testing.assert_array_equal(back.bones, s.bones)
 
+    def test_a_skeleton_without_bones_says_so(self):
+        # An empty list was refused as an array "of shape (0,)".
+        self.assertRaisesWith(sk.InvalidInput, "skeleton: no bones (a skeleton needs at least one bone)", sk.Skeleton,
+                              [[0, 0, 0], [0, 0, 8]], [])
+
 
 class Errors(TestCase):
     def setUp(self):
