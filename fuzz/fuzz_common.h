@@ -190,6 +190,10 @@ inline void check_deformations(const Mesh& m) {
   rc.vertices = constrained;
   rc.targets = targets;
 
+  // Every corner at one point: refused by validate_deformable_mesh before any method's own checks.
+  bool collapsed = true;
+  for (Eigen::Index f = 0; f < m.F.rows() && collapsed; ++f)
+    for (int k = 0; k < 3; ++k) collapsed = collapsed && (m.V.row(m.F(f, k)).array() == m.V.row(m.F(0, 0)).array()).all();
   bool closed = true;
   try {
     require_closed(m, "fuzz");
@@ -220,9 +224,10 @@ inline void check_deformations(const Mesh& m) {
       // InvalidInput / SolverError: a clean refusal (e.g. a zero enclosed volume).
     }
     // Only the volume constraint refuses a mesh (MeshError), and it always refuses an open,
-    // non-manifold or inconsistently oriented one (a closed one only when it encloses no volume).
+    // non-manifold or inconsistently oriented one (a closed one only when it encloses no volume),
+    // unless every method refused it first: a mesh collapsed to one point (InvalidInput).
     if (refused_as_open) FUZZ_CHECK(run.volume == VolumeConstraint::Global);
-    if (run.volume == VolumeConstraint::Global && !closed) FUZZ_CHECK(refused_as_open);
+    if (run.volume == VolumeConstraint::Global && !closed && !collapsed) FUZZ_CHECK(refused_as_open);
   }
 }
 
