@@ -20,6 +20,7 @@
 #include <map>
 #include <numbers>
 #include <optional>
+#include <set>
 #include <sstream>
 
 namespace skelarap {
@@ -405,6 +406,11 @@ std::vector<Candidate> sample_points(const std::vector<Bone>& bones, double spac
     std::ostringstream s;  // (std::to_string would print a spacing of 1e-6 as 0.000001 and 1e300 points in full)
     s << "spacing " << spacing << " gives " << total << " skeleton points, more than the limit of " << max_points
       << " (" << kMaxRays << " rays in all, at " << rays << " rays a point); give a larger spacing";
+    // (A joint at 1e99 gave this message alone, without the bone that made the count.)
+    size_t longest = 0;
+    for (size_t i = 1; i < bones.size(); ++i)
+      if (bones[i].length > bones[longest].length) longest = i;
+    s << " (the longest bone, bone " << longest << ", is " << bones[longest].length << " long: are its joints where they should be?)";
     fail("skeleton options", s.str());
   }
   std::vector<Candidate> points;
@@ -838,6 +844,43 @@ double typical_extent(const Eigen::MatrixX3d& V) {
   return box.norm();
 }
 
+// Pairs of used joints nearer than `reach` that are neither one joint nor the two ends of
+// a bone: a hand-written branch joint repeated 1e-4 apart for each chain leaves the
+// chains unjoined, as apart as if they were far (joined only when at one place).
+std::vector<std::string> near_joints(const Skeleton& skeleton, double reach) {
+  const Eigen::MatrixX3d& J = skeleton.joints;
+  std::vector<int> used;
+  {
+    std::vector<char> on_bone(static_cast<size_t>(J.rows()), 0);
+    for (const Edge& e : skeleton.bones) on_bone[static_cast<size_t>(e[0])] = on_bone[static_cast<size_t>(e[1])] = 1;
+    for (int j = 0; j < static_cast<int>(J.rows()); ++j)
+      if (on_bone[static_cast<size_t>(j)]) used.push_back(j);
+  }
+  if (used.empty() || !(reach > 0)) return {};
+  std::set<Edge> bone_ends;
+  for (const Edge& e : skeleton.bones) bone_ends.insert({std::min(e[0], e[1]), std::max(e[0], e[1])});
+  Eigen::Vector3d low = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()), high = -low;
+  for (int j : used) low = low.cwiseMin(J.row(j).transpose()), high = high.cwiseMax(J.row(j).transpose());
+  int axis = 0;
+  (high - low).maxCoeff(&axis);
+  std::sort(used.begin(), used.end(), [&](int a, int b) { return J(a, axis) < J(b, axis) || (J(a, axis) == J(b, axis) && a < b); });
+  std::vector<std::pair<Edge, double>> pairs;
+  for (size_t i = 0; i < used.size(); ++i)
+    for (size_t k = i + 1; k < used.size() && J(used[k], axis) - J(used[i], axis) < reach; ++k) {
+      const int a = std::min(used[i], used[k]), b = std::max(used[i], used[k]);
+      const double d = (J.row(a) - J.row(b)).norm();
+      if (d > 0 && d < reach && !bone_ends.count({a, b})) pairs.push_back({{a, b}, d});
+    }
+  std::sort(pairs.begin(), pairs.end());
+  std::vector<std::string> names;
+  for (const auto& [pair, d] : pairs) {
+    std::ostringstream name;
+    name << "joints " << pair[0] << " and " << pair[1] << " (" << d << " apart)";
+    names.push_back(name.str());
+  }
+  return names;
+}
+
 // Joints of a closed surface's skeleton that lie outside it (ray parity), for messages.
 std::vector<std::string> joints_outside(const Surface& surface, const Skeleton& skeleton) {
   std::vector<std::string> names;
@@ -1018,6 +1061,13 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
          "that it reaches";
     out.warnings.push_back(s.str());
   }
+  constexpr double kNearJoints = 0.1;  // of the point spacing
+  if (const std::vector<std::string> near = near_joints(joined, kNearJoints * out.spacing); !near.empty())
+    out.warnings.push_back(skeleton.source + ": " + std::to_string(near.size()) + " pair" + (near.size() == 1 ? "" : "s") +
+                           " of joints lie closer than a tenth of the point spacing (" + detail::number_text(out.spacing) +
+                           ") without a bone between them, and are not one joint, so the bones at them are not joined: "
+                           "if each pair is meant as one joint, give it one index (or the same coordinates): " +
+                           list(near, "; "));
   if (!joined_joints.empty())
     out.warnings.push_back(skeleton.source + ": " + std::to_string(joined_joints.size()) +
                            (joined_joints.size() == 1 ? " joint is" : " joints are") +

@@ -577,6 +577,26 @@ TEST(SkeletonCorrelate, JointsAtTheSamePlaceAreOneJoint) {
 // Two bones drawn across each other (an X in the capsule, no joint in common) fan the
 // same surface from two points: warned about, naming the pair. Bones of two pieces end to
 // end, and a chain, are not crossings.
+// A branch joint repeated a little apart for each chain (1e-4) was neither joined nor
+// warned about: the chains stayed unjoined.
+TEST(SkeletonCorrelate, JointsNearlyAtOnePlaceWithoutABoneBetweenAreWarnedAbout) {
+  const Mesh m = make_capsule(1, 8, 32, 64);
+  Skeleton apart;
+  apart.source = "apart.json";
+  apart.joints.resize(4, 3);
+  apart.joints << 0, 0, 0, 0, 0, 4, 0, 0, 4.0001, 0, 0, 8;
+  apart.bones = {{0, 1}, {2, 3}};
+  const SkeletonEdges r = correlate_skeleton(m, apart);
+  EXPECT_TRUE(mentions(r.warnings, "apart.json: 1 pair of joints lie closer than a tenth of the point spacing")) << ::testing::PrintToString(r.warnings);
+  EXPECT_TRUE(mentions(r.warnings, "joints 1 and 2 (0.0001 apart)"));
+  Skeleton chained = apart;  // the same joints with a (short) bone between them: meant
+  chained.bones = {{0, 1}, {1, 2}, {2, 3}};
+  EXPECT_FALSE(mentions(correlate_skeleton(m, chained).warnings, "closer than a tenth"));
+  Skeleton far = apart;  // a gap of two tenths of the spacing and more: two pieces, as drawn
+  far.joints.row(2) << 0, 0, 4.5;
+  EXPECT_FALSE(mentions(correlate_skeleton(m, far).warnings, "closer than a tenth"));
+}
+
 TEST(SkeletonCorrelate, CrossingBonesAreWarnedAbout) {
   const Mesh m = make_capsule(1, 8, 32, 64);
   Skeleton x;
@@ -836,7 +856,8 @@ TEST(SkeletonCorrelate, RejectsBadInput) {
   EXPECT_THAT([&] { correlate_skeleton(m, capsule_skeleton(8), o); },
               ::testing::ThrowsMessage<InvalidInput>(::testing::HasSubstr(
                   "spacing 4e-06 gives 2e+06 skeleton points, more than the limit of 262144 (4194304 rays in all, at "
-                  "16 rays a point); give a larger spacing")));
+                  "16 rays a point); give a larger spacing (the longest bone, bone 0, is 8 long: are its joints where they "
+                  "should be?)")));
   o.spacing = 0.007, o.rays = 4096;  // 1143 points of 4096 rays
   EXPECT_THAT([&] { correlate_skeleton(m, capsule_skeleton(8), o); },
               ::testing::ThrowsMessage<InvalidInput>(::testing::HasSubstr("more than the limit of 1024 (4194304 rays in all, at 4096 rays a point)")));
