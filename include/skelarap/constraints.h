@@ -104,8 +104,11 @@ struct ResolvedConstraints {
 /// The targets a fraction t ∈ [0, 1] of the way: each constrained vertex moved by t of its
 /// group's motion (Motion::apply_part), or, without recorded motions, on the straight line
 /// from its rest position in `V` to its target. t = 1 gives `targets` exactly. Throws
-/// InvalidInput when t is outside [0, 1], or for t < 1 when a constrained vertex is not a
-/// row of V or its row there is not finite or beyond ±kMaxCoordinate.
+/// InvalidInput when t is outside [0, 1]; when the constraints do not hang together (not
+/// one target row per vertex, or, with recorded motions, not one group per vertex, each a
+/// group with a motion entry; deform() checks the same before its set-up); or for t < 1
+/// when a constrained vertex is not a row of V or its row there is not finite or beyond
+/// ±kMaxCoordinate.
 Eigen::MatrixX3d targets_part_way(const ResolvedConstraints& constraints, const Eigen::MatrixX3d& V, double t);
 
 /// Selects the vertices of every group on the rest positions `V` and computes their
@@ -113,7 +116,8 @@ Eigen::MatrixX3d targets_part_way(const ResolvedConstraints& constraints, const 
 /// selectors and bone centers. Throws InvalidInput naming `what` and the group or vertex
 /// when a group selects no vertex, a vertex index is out of range, a vertex is in two
 /// groups with different targets, or a bone is asked for that the rig does not have (or
-/// there is no rig).
+/// there is no rig); and for a group made in code that a file could not hold (a rotation
+/// axis of zero or not finite, a negative sphere radius, a min_weight outside (0, 1]).
 ResolvedConstraints resolve_constraints(const ConstraintSet& constraints, const Eigen::MatrixX3d& V,
                                         const std::string& what = "constraints", const SkinWeights* skin = nullptr);
 /// The same for a mesh file, with its skin weights.
