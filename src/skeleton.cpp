@@ -73,16 +73,49 @@ std::string excerpt(const json& value) {
   return s.size() <= kExcerptLength ? s : s.substr(0, kExcerptLength - 3) + "...";
 }
 
-// The diagonal of the box of the joints that bones use (in range), 0 when none: the
-// scale of "zero length" and of "at the same place". (Over every joint, one that no bone
-// uses, far off, made the bones "zero length".)
-double used_joints_extent(const Skeleton& skeleton) {
-  const Eigen::MatrixX3d& J = skeleton.joints;
-  Eigen::Vector3d low = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()), high = -low;
+// The joints that bones use (indices in range), ascending. A joint no bone uses counts
+// nowhere: over every joint, one far off made the bones "zero length".
+std::vector<int> used_joints(const Skeleton& skeleton) {
+  std::vector<char> on_bone(static_cast<size_t>(skeleton.joints.rows()), 0);
   for (const Edge& bone : skeleton.bones)
     for (int j : bone)
-      if (j >= 0 && j < J.rows()) low = low.cwiseMin(J.row(j).transpose()), high = high.cwiseMax(J.row(j).transpose());
-  return (high - low).allFinite() ? (high - low).norm() : 0.0;
+      if (j >= 0 && j < skeleton.joints.rows()) on_bone[static_cast<size_t>(j)] = 1;
+  std::vector<int> used;
+  for (int j = 0; j < static_cast<int>(on_bone.size()); ++j)
+    if (on_bone[static_cast<size_t>(j)]) used.push_back(j);
+  return used;
+}
+
+// The box of the joints that bones use: its diagonal (0 when none) is the scale of "zero
+// length" and of "at the same place"; its longest axis the direction the searches for
+// near pairs sweep along (along x, a chain of 50,000 joints on the z axis had every pair
+// compared).
+struct JointBox {
+  Eigen::Vector3d low = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()), high = -low;
+  explicit JointBox(const Skeleton& skeleton) {
+    for (int j : used_joints(skeleton))
+      low = low.cwiseMin(skeleton.joints.row(j).transpose()), high = high.cwiseMax(skeleton.joints.row(j).transpose());
+  }
+  double diagonal() const { return (high - low).allFinite() ? (high - low).norm() : 0.0; }
+  int longest_axis() const {
+    int axis = 0;
+    if ((high - low).allFinite()) (high - low).maxCoeff(&axis);
+    return axis;
+  }
+};
+
+// Calls near(a, b, d) for every pair of joints a < b that bones use and that lie at most
+// `distance` apart (d their distance): a sweep along the joints' longest extent.
+template <class Near>
+void for_each_near_joint_pair(const Skeleton& skeleton, double distance, Near&& near) {
+  const Eigen::MatrixX3d& J = skeleton.joints;
+  std::vector<int> order = used_joints(skeleton);
+  const int axis = JointBox(skeleton).longest_axis();
+  std::sort(order.begin(), order.end(), [&](int a, int b) { return J(a, axis) < J(b, axis) || (J(a, axis) == J(b, axis) && a < b); });
+  for (size_t i = 0; i < order.size(); ++i)
+    for (size_t k = i + 1; k < order.size() && J(order[k], axis) - J(order[i], axis) <= distance; ++k)
+      if (const double d = (J.row(order[i]) - J.row(order[k])).norm(); d <= distance)
+        near(std::min(order[i], order[k]), std::max(order[i], order[k]), d);
 }
 
 const json& array_member(const json& doc, const char* key, const std::string& what) {
@@ -180,7 +213,7 @@ void validate_skeleton(const Skeleton& skeleton, const std::string& what) {
     }
   if (skeleton.bones.empty()) fail(what, "no bones (a skeleton needs at least one bone)");
   // Zero length is relative to the skeleton's extent, so the check is scale-free.
-  const double extent = used_joints_extent(skeleton);
+  const double extent = JointBox(skeleton).diagonal();
   // Indices from 1 to #J, none 0: a file numbered from 1, the index #J is the first out of range.
   int lowest = INT_MAX, highest = INT_MIN;
   for (const Edge& bone : skeleton.bones)
@@ -718,41 +751,23 @@ std::vector<JointPoint> joint_points(const Surface& surface, const Skeleton& ske
 // numbers. `joined` says which, for the warning ("joint 4 = joint 1").
 Skeleton join_coincident_joints(const Skeleton& skeleton, std::vector<std::string>& joined) {
   const Eigen::MatrixX3d& J = skeleton.joints;
-  const double tolerance = 1e-12 * used_joints_extent(skeleton);
-  std::vector<bool> used(static_cast<size_t>(J.rows()), false);
-  for (const Edge& e : skeleton.bones) used[e[0]] = used[e[1]] = true;
-  std::vector<int> order;
-  for (int j = 0; j < static_cast<int>(J.rows()); ++j)
-    if (used[j]) order.push_back(j);
-  // Sorted along the used joints' longest extent, so that few joints lie within the
-  // tolerance of each other along it (along x, a chain of 50,000 joints on the z axis had
-  // every pair compared: 5 s).
-  Eigen::Vector3d low = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()), high = -low;
-  for (int j : order) low = low.cwiseMin(J.row(j).transpose()), high = high.cwiseMax(J.row(j).transpose());
-  int axis = 0;
-  if (!order.empty()) (high - low).maxCoeff(&axis);
-  std::sort(order.begin(), order.end(),
-            [&](int a, int b) { return J(a, axis) < J(b, axis) || (J(a, axis) == J(b, axis) && a < b); });
+  const double tolerance = 1e-12 * JointBox(skeleton).diagonal();
+  const std::vector<int> order = used_joints(skeleton);
   std::vector<int> to(static_cast<size_t>(J.rows()));  // union-find, each set rooted at its lowest joint
   for (int j = 0; j < static_cast<int>(J.rows()); ++j) to[j] = j;
   const auto root = [&](int j) {
     while (to[j] != j) j = to[j] = to[to[j]];
     return j;
   };
-  for (size_t i = 0; i < order.size(); ++i)
-    for (size_t k = i + 1; k < order.size() && J(order[k], axis) - J(order[i], axis) <= tolerance; ++k)
-      if ((J.row(order[i]) - J.row(order[k])).norm() <= tolerance) {
-        const int a = root(order[i]), b = root(order[k]);
-        to[std::max(a, b)] = std::min(a, b);
-      }
+  for_each_near_joint_pair(skeleton, tolerance, [&](int a, int b, double) {
+    const int ra = root(a), rb = root(b);
+    to[std::max(ra, rb)] = std::min(ra, rb);
+  });
   for (int j : order) to[j] = root(j);
   Skeleton out = skeleton;
   for (Edge& e : out.bones) e = {to[e[0]], to[e[1]]};
-  std::vector<int> moved;
-  for (int j : order)
-    if (to[j] != j) moved.push_back(j);
-  std::sort(moved.begin(), moved.end());
-  for (int j : moved) joined.push_back("joint " + std::to_string(j) + " = joint " + std::to_string(to[j]));
+  for (int j : order)  // (ascending)
+    if (to[j] != j) joined.push_back("joint " + std::to_string(j) + " = joint " + std::to_string(to[j]));
   return out;
 }
 
@@ -779,11 +794,9 @@ std::vector<std::string> crossing_bones(const Skeleton& skeleton, const std::vec
   // perpendicular to both, so |(x − y)·e| ≤ |x − y| |e ∓ d| for either bone's direction d:
   // crossing bones have spans along e that overlap once each is widened by its radius
   // times |e ∓ d| (0 for a bone along e, the radius across it).
-  Eigen::Vector3d low = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()), high = -low;
-  for (const Bone& b : bones) low = low.cwiseMin(b.a).cwiseMin(b.b), high = high.cwiseMax(b.a).cwiseMax(b.b);
-  int axis = 0;
-  (high - low).maxCoeff(&axis);
-  const double slack = 1e-9 * (high - low).norm();  // round-off of the perpendicularity
+  const JointBox box(skeleton);  // (the bones' ends)
+  const int axis = box.longest_axis();
+  const double slack = 1e-9 * box.diagonal();  // round-off of the perpendicularity
   struct Span {
     double begin, end;
     size_t bone;
@@ -848,29 +861,13 @@ double typical_extent(const Eigen::MatrixX3d& V) {
 // a bone: a hand-written branch joint repeated 1e-4 apart for each chain leaves the
 // chains unjoined, as apart as if they were far (joined only when at one place).
 std::vector<std::string> near_joints(const Skeleton& skeleton, double reach) {
-  const Eigen::MatrixX3d& J = skeleton.joints;
-  std::vector<int> used;
-  {
-    std::vector<char> on_bone(static_cast<size_t>(J.rows()), 0);
-    for (const Edge& e : skeleton.bones) on_bone[static_cast<size_t>(e[0])] = on_bone[static_cast<size_t>(e[1])] = 1;
-    for (int j = 0; j < static_cast<int>(J.rows()); ++j)
-      if (on_bone[static_cast<size_t>(j)]) used.push_back(j);
-  }
-  if (used.empty() || !(reach > 0)) return {};
+  if (!(reach > 0)) return {};
   std::set<Edge> bone_ends;
   for (const Edge& e : skeleton.bones) bone_ends.insert({std::min(e[0], e[1]), std::max(e[0], e[1])});
-  Eigen::Vector3d low = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()), high = -low;
-  for (int j : used) low = low.cwiseMin(J.row(j).transpose()), high = high.cwiseMax(J.row(j).transpose());
-  int axis = 0;
-  (high - low).maxCoeff(&axis);
-  std::sort(used.begin(), used.end(), [&](int a, int b) { return J(a, axis) < J(b, axis) || (J(a, axis) == J(b, axis) && a < b); });
   std::vector<std::pair<Edge, double>> pairs;
-  for (size_t i = 0; i < used.size(); ++i)
-    for (size_t k = i + 1; k < used.size() && J(used[k], axis) - J(used[i], axis) < reach; ++k) {
-      const int a = std::min(used[i], used[k]), b = std::max(used[i], used[k]);
-      const double d = (J.row(a) - J.row(b)).norm();
-      if (d > 0 && d < reach && !bone_ends.count({a, b})) pairs.push_back({{a, b}, d});
-    }
+  for_each_near_joint_pair(skeleton, reach, [&](int a, int b, double d) {
+    if (d > 0 && d < reach && !bone_ends.count({a, b})) pairs.push_back({{a, b}, d});
+  });
   std::sort(pairs.begin(), pairs.end());
   std::vector<std::string> names;
   for (const auto& [pair, d] : pairs) {
@@ -885,10 +882,8 @@ std::vector<std::string> near_joints(const Skeleton& skeleton, double reach) {
 std::vector<std::string> joints_outside(const Surface& surface, const Skeleton& skeleton) {
   std::vector<std::string> names;
   if (!surface.closed()) return names;
-  std::vector<bool> used(static_cast<size_t>(skeleton.joints.rows()), false);
-  for (const Edge& e : skeleton.bones) used[e[0]] = used[e[1]] = true;
-  for (Eigen::Index j = 0; j < skeleton.joints.rows(); ++j)
-    if (used[j] && !surface.contains(skeleton.joints.row(j).transpose())) {
+  for (int j : used_joints(skeleton))
+    if (!surface.contains(skeleton.joints.row(j).transpose())) {
       std::ostringstream name;
       name << "joint " << j << " (" << skeleton.joints(j, 0) << ", " << skeleton.joints(j, 1) << ", "
            << skeleton.joints(j, 2) << ")";
@@ -1036,21 +1031,16 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
   // Most joints outside: the skeleton of another model, or of this one at another scale
   // or place (an extracted skeleton does not follow a scaled copy of its mesh). Said
   // first, before the drops that follow from it.
-  std::size_t used_joints = 0;
-  {
-    std::vector<bool> used(static_cast<size_t>(skeleton.joints.rows()), false);
-    for (const Edge& e : joined.bones) used[e[0]] = used[e[1]] = true;
-    used_joints = static_cast<std::size_t>(std::count(used.begin(), used.end(), true));
-  }
-  if (2 * outside.size() > used_joints)
+  const std::size_t joint_count = used_joints(joined).size();
+  if (2 * outside.size() > joint_count)
     out.warnings.push_back(skeleton.source + ": " + std::to_string(outside.size()) + " of its " +
-                           std::to_string(used_joints) + " joints lie outside the surface: is it this mesh's skeleton, "
+                           std::to_string(joint_count) + " joints lie outside the surface: is it this mesh's skeleton, "
                            "in the mesh's coordinates (the same scale and place)?");
   // A skeleton a small part of the mesh's size: another model's (horse_tri's one bone in
   // horse_6k, not one joint outside it), or one in other units. Its few points then hold
   // little of the surface, without another word.
   constexpr double kSmallSkeleton = 0.1;
-  if (const double extent = used_joints_extent(joined), size = typical_extent(mesh.V); extent < kSmallSkeleton * size) {
+  if (const double extent = JointBox(joined).diagonal(), size = typical_extent(mesh.V); extent < kSmallSkeleton * size) {
     std::vector<char> reached(static_cast<size_t>(mesh.vertex_count()), 0);
     for (const SkeletonEdge& e : out.edges) reached[static_cast<size_t>(e.vertex)] = 1;
     std::ostringstream s;
