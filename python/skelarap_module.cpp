@@ -553,13 +553,12 @@ bool uses_bones(const ConstraintSet& set) {
 ResolvedConstraints resolve(const py::object& constraints, const Mesh& mesh, const MeshFile* file) {
   if (py::isinstance<ResolvedConstraints>(constraints)) return constraints.cast<ResolvedConstraints>();
   ConstraintSet set;
-  std::string what = "constraints";
   if (py::isinstance<ConstraintSet>(constraints)) set = constraints.cast<ConstraintSet>();
-  else if (is_path(constraints)) {
-    const auto path = constraints.cast<std::filesystem::path>();
-    set = read_constraints(path), what = path.string();
-  } else
+  else if (is_path(constraints)) set = read_constraints(constraints.cast<std::filesystem::path>());
+  else
     throw InvalidInput("constraints: expected a ConstraintSet, a ResolvedConstraints or the path of a constraints file");
+  // Messages name the file the set was read from (its source), or "constraints".
+  const std::string what = set.source.empty() ? "constraints" : set.source;
   if (file) return resolve_constraints(set, *file, what);
   if (uses_bones(set))  // the library's "no rig" error, with what to do about it in Python
     throw InvalidInput(what + ": the constraints name bones, and a Mesh has no rig: pass the MeshFile that "
@@ -847,6 +846,8 @@ PYBIND11_MODULE(skelarap, m) {
              write_text_file_atomically(path, constraints_to_json(c));
            },
            py::arg("path"), kJsonWriteDoc)
+      .def_readonly("source", &ConstraintSet::source,
+                    "the file it was read from (or parse_constraints's what), which resolve's messages name")
       .def_property_readonly("group_names", [](const ConstraintSet& c) {
         std::vector<std::string> names;
         for (const auto& g : c.groups) names.push_back(g.name);

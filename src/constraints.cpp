@@ -121,6 +121,7 @@ ConstraintSet parse_constraints(const std::string& json_text, const std::string&
   const JsonReader groups = r.at("groups");
   if (!groups.value().is_array()) groups.fail("must be an array");
   ConstraintSet set;
+  set.source = what;
   std::map<std::string, size_t> group_of_name;  // messages name groups: two of one name would read as one
   for (size_t g = 0; g < groups.value().size(); ++g) {
     const JsonReader gr = groups.at(g);
@@ -284,7 +285,8 @@ ResolvedConstraints resolve_constraints(const ConstraintSet& constraints, const 
 }
 
 ResolvedConstraints resolve_constraints(const ConstraintSet& constraints, const Eigen::MatrixX3d& V,
-                                        const std::string& what, const SkinWeights* skin) {
+                                        const std::string& what_given, const SkinWeights* skin) {
+  const std::string what = !what_given.empty() ? what_given : !constraints.source.empty() ? constraints.source : "constraints";
   const int n = static_cast<int>(V.rows());
   // Per vertex: the group that claimed it first and its target.
   std::map<int, std::pair<int, Eigen::Vector3d>> claimed;

@@ -1113,23 +1113,22 @@ struct Deformer::Impl::Anderson {
   }
 };
 
-// A hash of the primary rows' bits (four independent lanes, so that it is not one long
+namespace {
+// A hash of the bits of positions (four independent lanes, so that it is not one long
 // chain of multiplies): 212,406 doubles at 70,802 vertices in about 0.1 ms.
-std::uint64_t Deformer::Impl::primary_rows_fingerprint() const {
+std::uint64_t positions_fingerprint(const Eigen::MatrixX3d& U) {
   std::uint64_t lane[4] = {0x9e3779b97f4a7c15ull, 0xc2b2ae3d27d4eb4full, 0x165667b19e3779f9ull, 0x27d4eb2f165667c5ull};
-  for (int c = 0; c < 3; ++c) {
-    const double* x = X.col(c).data();
-    for (int i = 0; i < P; ++i) {
-      const double value = x[i] + 0.0;  // −0 as +0: the way back from U (x + origin − origin) gives +0
-      std::uint64_t bits;
-      std::memcpy(&bits, &value, sizeof bits);
-      std::uint64_t& h = lane[i & 3];
-      h = (h ^ bits) * 0x100000001b3ull;
-      h ^= h >> 29;
-    }
+  const double* x = U.data();
+  for (Eigen::Index i = 0; i < U.size(); ++i) {
+    std::uint64_t bits;
+    std::memcpy(&bits, &x[i], sizeof bits);
+    std::uint64_t& h = lane[i & 3];
+    h = (h ^ bits) * 0x100000001b3ull;
+    h ^= h >> 29;
   }
   return lane[0] ^ (lane[1] * 3) ^ (lane[2] * 5) ^ (lane[3] * 7);
 }
+}  // namespace
 
 void Deformer::Impl::forget_state() {
   X = rest;
@@ -1225,8 +1224,14 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
       if (!finished) d.forget_state();
     }
   } state_guard{d};
+  // A warm start from the very U the last solve returned keeps that solve's positions as
+  // they were: U is X + origin rounded, and (X + origin) − origin is not X off the origin
+  // (the 5k cactus: a chain of 3 + 7 accelerated iterations ended 0.013 from one solve
+  // of 10, its history dropped for the positions' round-off).
+  const bool from_returned_positions = so.warm_start && !is_lse && d.have_state && U.rows() == d.n &&
+                                       positions_fingerprint(U) == d.returned_fingerprint;
   if (so.warm_start && !is_lse) {
-    d.take_user_positions(U);
+    if (!from_returned_positions) d.take_user_positions(U);
     place_constraints();
     if (!d.have_state) d.fit_skeleton_points_to_surface();
     d.cold_start = false;
@@ -1257,8 +1262,7 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
   // Impl::history_continues).
   const bool continue_history = accelerate && so.warm_start && !is_lse && d.history_continues && d.anderson &&
                                 d.history_window == so.anderson_window && d.history_targets.rows() == given_targets.rows() &&
-                                d.history_targets == given_targets &&
-                                d.primary_rows_fingerprint() == d.history_fingerprint;
+                                d.history_targets == given_targets && from_returned_positions;
   d.history_continues = false;
   if (accelerate) {
     if (!d.anderson) d.anderson = std::make_unique<Impl::Anderson>();
@@ -1315,6 +1319,9 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
       d.anderson->reset();  // its differences belong to the iterates before the jump
     }
   };
+  const auto meets_tolerance = [&](double previous, double current) {
+    return std::max(previous, current) <= round_off_energy || std::abs(previous - current) <= so.tolerance * previous;
+  };
   double accepted = std::numeric_limits<double>::infinity();
   for (int it = 0; it < iterations; ++it) {
     d.iteration = it;
@@ -1344,12 +1351,9 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
     // With fan scales, convergence is judged where they are refreshed (the energy
     // change then includes theirs): between refreshes the iteration settles for
     // scales that may still move.
-    if (so.tolerance > 0 && it > 0 && (!d.fans.active() || refresh_fans)) {
-      const double previous = report.energy[it - 1];
-      if (std::max(previous, e) <= round_off_energy || std::abs(previous - e) <= so.tolerance * previous) {
-        report.converged = true;
-        break;
-      }
+    if (so.tolerance > 0 && it > 0 && (!d.fans.active() || refresh_fans) && meets_tolerance(report.energy[it - 1], e)) {
+      report.converged = true;
+      break;
     }
     if (accelerate) d.anderson->record_start(d.X.topRows(d.P));
     d.assemble_rhs();
@@ -1394,16 +1398,24 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
     report.solve_seconds_per_iteration = d.phase.solve * per;
   }
   if (!is_lse && so.final_energy && !report.converged && !accelerate) report.energy.push_back(d.compute_energy());
+  // The final energy is judged as the loop judges each iterate's: a solve capped at the
+  // iteration it would have stopped at converged too (it said not, while one more allowed
+  // iteration said it did, on the very same shape). With fan scales the loop judges only
+  // at their refreshes, which the final energy is not.
+  if (so.tolerance > 0 && so.final_energy && !report.converged && report.iterations > 0 && !d.fans.active() &&
+      report.energy.size() == static_cast<size_t>(report.iterations) + 1 &&
+      meets_tolerance(report.energy[report.energy.size() - 2], report.energy.back()))
+    report.converged = true;
 
   if (!d.X.allFinite()) throw SolverError("the solve produced non-finite positions");  // the guard forgets the state
   if (accelerate && report.iterations > 0) {  // (the passengers' rows are moved below; a warm start puts them back)
     d.history_continues = true;
     d.history_window = so.anderson_window;
     d.history_targets = given_targets;
-    d.history_fingerprint = d.primary_rows_fingerprint();
   }
   d.move_passengers();
   d.give_user_positions(U);
+  d.returned_fingerprint = positions_fingerprint(U);
   d.have_state = true;
   state_guard.finished = true;
   for (size_t k = 0; k < static_cast<size_t>(d.user_constrained); ++k)  // in the caller's coordinates

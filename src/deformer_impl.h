@@ -258,16 +258,17 @@ struct Deformer::Impl {
   Eigen::MatrixX3d X;                  // N x 3 current positions (minus origin)
   bool have_state = false;
   // Anderson's history carries over to a warm-started solve that continues the last
-  // accelerated one: the same targets and window, from the positions it left (their
-  // fingerprint), so that n and then m iterations are the n + m of one solve. The
+  // accelerated one: the same targets and window, from the U it returned (then X is kept
+  // as it was, not taken back from U with round-off), so that n and then m iterations are
+  // the n + m of one solve. The
   // editor iterates step by step toward targets that have stopped moving; a history
   // restarted at every step converged more slowly. A stale history could only cost
   // rejected steps (the safeguard), never a wrong result.
   bool history_continues = false;
   int history_window = 0;
   Eigen::MatrixX3d history_targets;
-  std::uint64_t history_fingerprint = 0;
-  std::uint64_t primary_rows_fingerprint() const;
+  // Of the U the last solve returned (positions_fingerprint): a warm start from it keeps X.
+  std::uint64_t returned_fingerprint = 0;
   // Drops the state a warm start continues from (X, the fan scales, the volume direction
   // and multipliers): the next warm start starts from its U as after set_constraints, and
   // a cold start is as it always is. After a solve that failed or was stopped part-way.

@@ -242,15 +242,24 @@ TEST(Anderson, StepKernelsMatchPlainLoops) {
 
 // A warm start that continues the last accelerated solve (the same targets, from the U
 // it returned) keeps Anderson's history: 3 and then 7 iterations are the 10 of one solve,
-// to the bit, with the volume constraint and the skeleton's fan scales too. A new
-// target, another U, another window or new constraints start the history over.
+// to the bit, with the volume constraint and the skeleton's fan scales too, and off the
+// origin (where U is the solve's positions rounded: the history was dropped there until
+// session 49). A new target, another U, another window or new constraints start the
+// history over.
 TEST(Anderson, AWarmStartThatContinuesTheLastSolveKeepsItsHistory) {
-  const Mesh m = make_capsule(1, 8, 16, 32);
-  const auto c = test::capsule_bend(m);
-  const SkeletonEdges s = correlate_skeleton(m, capsule_skeleton(8));
+  const Mesh at_origin = make_capsule(1, 8, 16, 32);
+  const auto at_origin_bend = test::capsule_bend(at_origin);
+  for (const Eigen::RowVector3d shift : {Eigen::RowVector3d(0, 0, 0), Eigen::RowVector3d(0, 0, 8), Eigen::RowVector3d(1e4, 0, 0)})
   for (Method method : {Method::Arap, Method::SkeletonArap})
     for (VolumeConstraint volume : {VolumeConstraint::Off, VolumeConstraint::Global}) {
-      SCOPED_TRACE(to_string(method) + (volume == VolumeConstraint::Off ? "" : " --volume global"));
+      SCOPED_TRACE(to_string(method) + (volume == VolumeConstraint::Off ? "" : " --volume global") + " shifted by " +
+                   std::to_string(shift.x()) + ", " + std::to_string(shift.z()));
+      const Mesh m{at_origin.V.rowwise() + shift, at_origin.F};
+      auto c = at_origin_bend;
+      c.targets.rowwise() += shift;
+      Skeleton bone = capsule_skeleton(8);
+      bone.joints.rowwise() += shift;
+      const SkeletonEdges s = correlate_skeleton(m, bone);
       DeformOptions o;
       o.method = method;
       o.volume = volume;
@@ -272,6 +281,8 @@ TEST(Anderson, AWarmStartThatContinuesTheLastSolveKeepsItsHistory) {
       EXPECT_TRUE(r.continued_history);
       EXPECT_EQ(test::max_distance(U, one), 0.0);
     }
+  const Mesh& m = at_origin;
+  const auto& c = at_origin_bend;
   Deformer d(m);
   d.set_constraints(c.vertices);
   SolveOptions so;

@@ -295,6 +295,25 @@ TEST(Constraints, ANumberBeyondADoubleIsNamedWithItsLine) {
   EXPECT_THAT(error_of(later, V), HasSubstr("c.json: line 3, column 5: the number 1e400 is not a finite number"));
 }
 
+TEST(Constraints, ASetReadEarlierIsNamedByItsFileWhenResolved) {
+  // Resolved later without a name (as Python's ConstraintSet.resolve does), the messages
+  // said "constraints" rather than the file at fault.
+  const test::TempDir dir;
+  const std::filesystem::path path = dir.path / "bend.json";
+  std::ofstream(path) << R"({"groups":[{"name":"far","select":{"box":{"min":[5,5,5],"max":[6,6,6]}}}]})";
+  const ConstraintSet set = read_constraints(path);
+  EXPECT_EQ(set.source, path.string());
+  Eigen::MatrixX3d V(4, 3);
+  V << 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1;
+  EXPECT_THAT([&] { resolve_constraints(set, V); },
+              ThrowsMessage<InvalidInput>(HasSubstr(path.string() + ": group \"far\" selects no vertex")));
+  // A name given still wins, and a set made in code is "constraints".
+  EXPECT_THAT([&] { resolve_constraints(set, V, "given"); }, ThrowsMessage<InvalidInput>(HasSubstr("given: group \"far\"")));
+  ConstraintSet made = set;
+  made.source.clear();
+  EXPECT_THAT([&] { resolve_constraints(made, V); }, ThrowsMessage<InvalidInput>(HasSubstr("constraints: group \"far\"")));
+}
+
 TEST(Constraints, AFolderGivenAsTheFileIsNamedAsSuch) {
   // It used to read as an empty file: "not valid JSON ... unexpected end of input".
   const test::TempDir dir;

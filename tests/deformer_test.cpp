@@ -119,6 +119,34 @@ TEST(Deformer, RigidMotionOfAllConstraintsMovesTheWholeMeshRigidly) {
   }
 }
 
+// A solve capped at the iteration the tolerance would have stopped it at has converged
+// too: the final energy is judged as each iterate's is. It said it had not, while the
+// same solve allowed one more iteration said it had, on the very same shape.
+TEST(Deformer, ASolveCappedWhereTheToleranceWouldStopItHasConverged) {
+  const Mesh m = make_capsule(1, 8, 16, 32);
+  const auto c = test::capsule_bend(m);
+  for (int window : {0, 4}) {
+    SCOPED_TRACE("anderson " + std::to_string(window));
+    Deformer d(m);
+    d.set_constraints(c.vertices);
+    SolveOptions so;
+    so.anderson_window = window;
+    so.tolerance = 1e-3;
+    so.iterations = 1000;
+    Eigen::MatrixX3d stopped, capped;
+    const SolveReport free_run = d.solve(c.targets, stopped, so);
+    ASSERT_TRUE(free_run.converged);
+    ASSERT_GT(free_run.iterations, 1);
+    so.iterations = free_run.iterations;
+    const SolveReport at_cap = d.solve(c.targets, capped, so);
+    EXPECT_TRUE(at_cap.converged);
+    EXPECT_EQ(at_cap.iterations, free_run.iterations);
+    EXPECT_EQ(test::max_distance(capped, stopped), 0.0);
+    so.iterations = free_run.iterations - 1;  // one short: not converged
+    EXPECT_FALSE(d.solve(c.targets, capped, so).converged);
+  }
+}
+
 TEST(Deformer, LseTranslatesUnderATranslationButDoesNotRotate) {
   for (const auto& [name, m] : test_meshes()) {
     const auto c = end_vertices(m);

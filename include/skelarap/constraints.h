@@ -78,6 +78,9 @@ struct ConstraintGroup {
 
 struct ConstraintSet {
   std::vector<ConstraintGroup> groups;
+  /// Where the set was read from (the file's path, or parse_constraints's `what`), so that
+  /// resolve_constraints's messages name it; empty for a set made in code.
+  std::string source;
 };
 
 /// Parses the JSON text. Throws InvalidInput naming `what` and the group at fault. A
@@ -113,15 +116,16 @@ Eigen::MatrixX3d targets_part_way(const ResolvedConstraints& constraints, const 
 
 /// Selects the vertices of every group on the rest positions `V` and computes their
 /// targets. `skin` (skin_weights of the mesh file; may be null) serves the bone
-/// selectors and bone centers. Throws InvalidInput naming `what` and the group or vertex
+/// selectors and bone centers. Throws InvalidInput naming `what` (empty: the set's
+/// source, or "constraints" for a set made in code) and the group or vertex
 /// when a group selects no vertex, a vertex index is out of range, a vertex is in two
 /// groups with different targets, or a bone is asked for that the rig does not have (or
 /// there is no rig); and for a group made in code that a file could not hold (a rotation
 /// axis of zero or not finite, a negative sphere radius, a min_weight outside (0, 1]).
 ResolvedConstraints resolve_constraints(const ConstraintSet& constraints, const Eigen::MatrixX3d& V,
-                                        const std::string& what = "constraints", const SkinWeights* skin = nullptr);
+                                        const std::string& what = "", const SkinWeights* skin = nullptr);
 /// The same for a mesh file, with its skin weights.
 ResolvedConstraints resolve_constraints(const ConstraintSet& constraints, const MeshFile& file,
-                                        const std::string& what = "constraints");
+                                        const std::string& what = "");
 
 }  // namespace skelarap

@@ -268,7 +268,10 @@ struct SolveReport {
   /// which the classical global step minimizes with E: that sum is what cannot rise.
   /// Empty for LSE, which has no iterations.
   std::vector<double> energy;
-  bool converged = false;        ///< stopped on the tolerance
+  /// Stopped on the tolerance, or its final energy met it (capped at the iteration that
+  /// would have stopped it; not judged without final_energy, nor between the fan scales'
+  /// refreshes of DeformOptions::poisson_ratio, where the loop does not judge either).
+  bool converged = false;
   double handle_error = 0;       ///< max distance of a constrained vertex from its target
   double seconds = 0;            ///< wall time of solve()
   double seconds_per_iteration = 0;

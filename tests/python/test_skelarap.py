@@ -1236,6 +1236,21 @@ class ConstraintsInCode(TestCase):
                               {"groups": [{"comment": 1, "name": "base", "select": {"vertices": [0]}}]})
 
 
+    def test_a_set_read_from_a_file_is_named_by_it_when_resolved(self):
+        # Read first and resolved later (or passed to deform), its messages said
+        # "constraints", not the file at fault.
+        mesh = sk.make_capsule(segments=16, rings=24)
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / "far.json"
+            path.write_text('{"groups": [{"name": "far", "select": {"box": {"min": [50, 50, 50], "max": [60, 60, 60]}}}]}')
+            far = sk.read_constraints(path)
+            self.assertEqual(far.source, str(path))
+            self.assertRaisesWith(sk.InvalidInput, f'{path}: group "far" selects no vertex', far.resolve, mesh)
+            self.assertRaisesWith(sk.InvalidInput, f'{path}: group "far" selects no vertex', sk.deform, mesh, far)
+        self.assertRaisesWith(sk.InvalidInput, 'constraints: group "far" selects no vertex', sk.ConstraintSet(
+            {"groups": [{"name": "far", "select": {"box": {"min": [50, 50, 50], "max": [60, 60, 60]}}}]}).resolve, mesh)
+
+
 class Example(unittest.TestCase):
     def test_the_readme_example_runs(self):
         with tempfile.TemporaryDirectory() as tmp:
