@@ -1181,7 +1181,11 @@ PYBIND11_MODULE(skelarap, m) {
       .def_property_readonly("volume_target_error", [](const PyDeformResult& r) { return r.result.volume_target_error; },
                              "|volume - target| / |target| of the volume constraint (0 without one)")
       .def_property_readonly("region_volume_errors", [](const PyDeformResult& r) { return r.result.region_volume_errors; },
-                             "the relative volume change of each bone region (volume=\"per-bone\"; empty otherwise)")
+                             "the relative volume change of each bone region from rest, as volume_error is the whole's\n"
+                             "(volume=\"per-bone\"; empty otherwise)")
+      .def_property_readonly("region_volume_target_errors", [](const PyDeformResult& r) { return r.result.region_volume_target_errors; },
+                             "each bone region's |volume - target| / |target|, as volume_target_error is the whole's\n"
+                             "(volume=\"per-bone\"; the same as region_volume_errors at volume_scale 1)")
       .def_property_readonly("warnings", [](const PyDeformResult& r) { return r.result.all_warnings(); },
                              "the run's non-fatal notes (the skeleton correlation's among them)")
       .def("region_volumes", [](const PyDeformResult& r, const py::object& V) {

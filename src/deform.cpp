@@ -205,18 +205,20 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
   }
   if (options.volume == VolumeConstraint::PerBone) {
     result.volume_regions = deformer.volume_regions();
-    result.region_volume_errors =
-        region_volume_errors(result.volume_regions, mesh.V, result.U, mesh.F, options.volume_scale);
+    result.region_volume_errors = region_volume_errors(result.volume_regions, mesh.V, result.U, mesh.F);
+    result.region_volume_target_errors =
+        options.volume_scale == 1 ? result.region_volume_errors
+                                  : region_volume_errors(result.volume_regions, mesh.V, result.U, mesh.F, options.volume_scale);
     const Eigen::VectorXd rest = region_volumes(result.volume_regions, mesh.V, mesh.F);
     const double total = rest.sum();
     // The regions with a volume at rest that end off their target (the others: below),
     // named with their bones, the farthest off first (at most kNamed of them).
     std::vector<Eigen::Index> off_target;
     for (Eigen::Index r = 0; r < rest.size(); ++r)
-      if (rest[r] > 0 && !(result.region_volume_errors[r] <= kVolumeTargetTolerance)) off_target.push_back(r);
+      if (rest[r] > 0 && !(result.region_volume_target_errors[r] <= kVolumeTargetTolerance)) off_target.push_back(r);
     if (!off_target.empty()) {
       const auto error_of = [&](Eigen::Index r) {  // NaN first
-        const double e = result.region_volume_errors[r];
+        const double e = result.region_volume_target_errors[r];
         return std::isnan(e) ? std::numeric_limits<double>::infinity() : e;
       };
       std::stable_sort(off_target.begin(), off_target.end(),
@@ -228,7 +230,7 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
       for (size_t k = 0; k < std::min(kNamed, off_target.size()); ++k) {
         const Eigen::Index r = off_target[k];
         w << (k ? "," : "") << " bone " << result.volume_regions.region_bone[static_cast<size_t>(r)] << "'s "
-          << 100 * result.region_volume_errors[r] << "%";
+          << 100 * result.region_volume_target_errors[r] << "%";
       }
       if (off_target.size() > kNamed) w << ", ...";
       w << " (their free vertices cannot bring them back along the constraint's directions, as where most of a "
@@ -312,7 +314,9 @@ std::string deform_report_json(const Mesh& mesh, const DeformOptions& o, const S
   if (o.volume == VolumeConstraint::PerBone) {
     json regions = json::array();
     for (int k = 0; k < r.volume_regions.count; ++k)
-      regions.push_back({{"bone", r.volume_regions.region_bone[k]}, {"volume_error", r.region_volume_errors[k]}});
+      regions.push_back({{"bone", r.volume_regions.region_bone[k]},
+                         {"volume_error", r.region_volume_errors[k]},
+                         {"volume_target_error", r.region_volume_target_errors[k]}});
     j["volume_regions"] = regions;
     j["volume_evaluations"] = r.solve.volume_evaluations;  // Newton's, over all steps
   }

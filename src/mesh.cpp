@@ -315,6 +315,31 @@ bool encloses_no_volume(double volume, double bounding_box_diagonal) {
   return !(relative > 1e-12) || !std::isfinite(volume);
 }
 
+std::string why_no_volume(const Mesh& mesh) {
+  // Each part's signed volume, by the component of its faces' first corners.
+  const Components parts = connected_components(static_cast<int>(mesh.V.rows()), mesh.F);
+  std::vector<std::vector<int>> faces_of(static_cast<size_t>(parts.count));
+  for (int f = 0; f < mesh.F.rows(); ++f) faces_of[static_cast<size_t>(parts.of_vertex[mesh.F(f, 0)])].push_back(f);
+  const double diagonal = bounding_box_diagonal(mesh.V);
+  int outward = -1, inward = -1;  // the largest part of each sign, by a vertex of it
+  double most_out = 0, most_in = 0;
+  for (int c = 0; c < parts.count; ++c) {
+    const std::vector<int>& faces = faces_of[static_cast<size_t>(c)];
+    if (faces.empty()) continue;
+    Eigen::MatrixX3i F(static_cast<Eigen::Index>(faces.size()), 3);
+    for (size_t k = 0; k < faces.size(); ++k) F.row(static_cast<Eigen::Index>(k)) = mesh.F.row(faces[k]);
+    const double volume = signed_volume(mesh.V, F);
+    if (encloses_no_volume(volume, diagonal)) continue;
+    if (volume > most_out) most_out = volume, outward = mesh.F(faces[0], 0);
+    if (volume < most_in) most_in = volume, inward = mesh.F(faces[0], 0);
+  }
+  if (outward < 0 || inward < 0) return "it is flat or collapsed";
+  std::ostringstream s;
+  s << "its parts enclose volumes of opposite signs that cancel (the part of vertex " << outward << ": " << most_out
+    << ", the part of vertex " << inward << ": " << most_in << "): one is inside out; reorient its faces";
+  return s.str();
+}
+
 void validate_mesh(const Mesh& mesh, const std::string& what) {
   if (mesh.V.rows() == 0) throw InvalidInput(what + ": the mesh has no vertices");
   if (mesh.F.rows() == 0) throw InvalidInput(what + ": the mesh has no faces");

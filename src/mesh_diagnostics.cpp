@@ -297,7 +297,7 @@ MeshDiagnostics diagnose_mesh(const Mesh& mesh) {
     // (a flat closed surface: its volume error is 0 whatever it becomes, and the volume
     // constraint and the skeleton extraction refuse it)
     std::ostringstream s;
-    s << "the surface is closed but encloses no volume (" << d.volume << "): it is flat or collapsed";
+    s << "the surface is closed but encloses no volume (" << d.volume << "): " << why_no_volume(Mesh{V, valid_F});
     d.problems.push_back(s.str());
   } else if (d.closed && d.inconsistently_oriented_edges == 0 && d.volume < 0) {
     std::ostringstream s;

@@ -26,7 +26,7 @@ std::string volume_problem_of(const Mesh& rest, double volume) {
   if (encloses_no_volume(volume, bounding_box_diagonal(rest.V))) {
     std::ostringstream s;
     s << "the surface is closed but encloses no volume (" << volume << "): "
-      << (std::isfinite(volume) ? "it is flat or collapsed" : "its coordinates are beyond the double range");
+      << (std::isfinite(volume) ? why_no_volume(rest) : "its coordinates are beyond the double range");
     return s.str();
   }
   return {};
@@ -119,10 +119,17 @@ double max_target_error(const Eigen::MatrixX3d& deformed, const std::vector<int>
 }
 
 namespace {
-// The normal of face f of F with positions V, not normalized.
+// The normal of face f of F with positions V, not normalized but scaled by a power of
+// two (exact) to a largest component in [1, 2): the fold test multiplies four of them,
+// which underflowed to 0 (or overflowed) for coordinates of 1e-40 (1e40) and found no
+// fold there, where the deformer works from 1e-100 to 1e100.
 Eigen::Vector3d face_normal(const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F, Eigen::Index f) {
   const Eigen::Vector3d a = V.row(F(f, 0)), b = V.row(F(f, 1)), c = V.row(F(f, 2));
-  return (b - a).cross(c - a);
+  const Eigen::Vector3d n = (b - a).cross(c - a);
+  const double largest = n.cwiseAbs().maxCoeff();
+  if (!(largest > 0) || !std::isfinite(largest)) return n;
+  const int exponent = std::ilogb(largest);
+  return n.unaryExpr([exponent](double x) { return std::ldexp(x, -exponent); });
 }
 
 // The angle between two normals, accurate near 0 and pi; negative when one is zero.

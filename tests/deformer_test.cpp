@@ -984,6 +984,14 @@ TEST(FoldedEdges, CountsHingesTurnedMoreThanNinetyDegreesBeyondTheirRestAngle) {
   collapsed.row(3) = collapsed.row(0);
   EXPECT_EQ(folded_edges(rest, collapsed, F).count, 0);
   EXPECT_EQ(folded_edges(rest.topRows(3), rest.topRows(3), F.topRows(1)).count, 0);
+  // At any scale the deformer takes (1e-100 to 1e100): the product of the normals'
+  // lengths underflowed to 0 below 1e-40 and overflowed above 1e40, and no fold was seen.
+  for (double scale : {1e-100, 1e-45, 1e45, 1e100}) {
+    const Mesh scaled_rest{rest * scale, F};
+    EXPECT_EQ(folded_edges(scaled_rest.V, hinged(150) * scale, F).count, 1) << scale;
+    EXPECT_EQ(folded_edges(scaled_rest.V, hinged(80) * scale, F).count, 0) << scale;
+    EXPECT_EQ(DeformationMeter(scaled_rest).measure(hinged(150) * scale, {}, Eigen::MatrixX3d(0, 3)).folded.count, 1) << scale;
+  }
 }
 
 TEST(FoldedEdges, TheMeterGivesTheFiguresOfTheFunctionsToTheBitFrameAfterFrame) {

@@ -1,8 +1,10 @@
 // diagnose_mesh on closed, open, multi-component and defective meshes.
 
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
 #include <skelarap/errors.h>
 #include <skelarap/mesh.h>
+#include <skelarap/metrics.h>
 #include <skelarap/shapes.h>
 
 #include <algorithm>
@@ -297,6 +299,22 @@ TEST(MeshDiagnostics, AClosedSurfaceThatEnclosesNoVolumeIsAProblem) {
   // Nor is a large one that deforms (1e90: the box's diagonal cubed overflows, the volume not).
   const Mesh large{tetrahedron().V * 1e90, tetrahedron().F};
   EXPECT_FALSE(has_problem(diagnose_mesh(large), "volume")) << all_problems(diagnose_mesh(large));
+}
+
+TEST(MeshDiagnostics, TwoPartsThatCancelEachOthersVolumeAreNamed) {
+  // Two capsules side by side, the second inside out: their volumes cancel, and the
+  // message said "it is flat or collapsed", which neither is.
+  const Mesh one = make_capsule(1, 4, 12, 16);
+  const Eigen::Index n = one.V.rows();
+  Mesh two{Eigen::MatrixX3d(2 * n, 3), Eigen::MatrixX3i(2 * one.F.rows(), 3)};
+  two.V << one.V, one.V.rowwise() + Eigen::RowVector3d(5, 0, 0);
+  two.F << one.F, (one.F.rowwise().reverse().array() + static_cast<int>(n)).matrix();
+  const MeshDiagnostics d = diagnose_mesh(two);
+  EXPECT_TRUE(has_problem(d, "its parts enclose volumes of opposite signs that cancel (the part of vertex 0: ")) << all_problems(d);
+  const std::string inward = "the part of vertex " + std::to_string(n + one.F(0, 2)) + ": -";  // its first face's first corner, reversed
+  EXPECT_TRUE(has_problem(d, inward)) << all_problems(d);
+  EXPECT_FALSE(has_problem(d, "flat or collapsed")) << all_problems(d);
+  EXPECT_THAT(volume_problem(two), ::testing::HasSubstr("one is inside out; reorient its faces"));
 }
 
 TEST(MeshDiagnostics, FlippedFace) {

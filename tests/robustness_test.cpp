@@ -2014,6 +2014,23 @@ TEST(RobustCli, AnEmptyFileNameIsRefusedNamingTheOption) {
   }
 }
 
+// The report's volume_target_error (1e-15) measures the double-precision result: an STL
+// file of it was 5.7e-9 off the volume, without a word.
+TEST(RobustCli, AVolumeHeldToRoundOffWrittenAsFloatsIsSaidToBeHeldToTheirRounding) {
+  REQUIRE_CLI();
+  const CliInputs in;
+  const CliRun stl = cli(in.deform("-n 2 --volume global -o " + quote(in.dir / "held.stl")));
+  EXPECT_EQ(stl.status, 0) << stl.output;
+  EXPECT_THAT(stl.output, HasSubstr("warning: " + (in.dir / "held.stl").string() +
+                                    ": this format keeps single-precision positions, so the file's shape holds the volume to their rounding"));
+  for (const std::string& args : {in.deform("-n 2 --volume global -o " + quote(in.dir / "held.obj")),
+                                  in.deform("-n 2 -o " + quote(in.dir / "free.stl"))}) {
+    const CliRun run = cli(args);
+    EXPECT_EQ(run.status, 0) << run.output;
+    EXPECT_THAT(run.output, Not(HasSubstr("single-precision"))) << args;
+  }
+}
+
 TEST(RobustCli, APrintoutThatCannotBeWrittenIsAnError) {
   // `info --json >/dev/full` and deform's report to a full disk exited 0, the printout lost.
   REQUIRE_CLI();

@@ -176,15 +176,26 @@ TEST(VolumeRegions, ARegionOutOfReachCostsNoMoreEvaluationsThanAFewPerGlobalStep
   so.anderson_window = 0;  // one projection per global step
   const Skeleton sk = capsule_chain(8);
   const DeformResult r = deform(m, c, o, so, &sk);
+  ASSERT_EQ(r.region_volume_target_errors.size(), 8);
   ASSERT_EQ(r.region_volume_errors.size(), 8);
   ASSERT_TRUE(r.U.allFinite());
   int held = 0;  // at its rest volume: 0.05 / 1.05 off its target
   for (int k = 0; k < 8; ++k)
-    if (std::abs(r.region_volume_errors[k] - 0.05 / 1.05) < 1e-12)
+    if (std::abs(r.region_volume_target_errors[k] - 0.05 / 1.05) < 1e-12) {
       ++held;
-    else
-      EXPECT_LT(r.region_volume_errors[k], 1e-10) << "region " << k;
+      EXPECT_LT(r.region_volume_errors[k], 1e-10) << "region " << k;  // no change from rest
+    } else {
+      EXPECT_LT(r.region_volume_target_errors[k], 1e-10) << "region " << k;
+      EXPECT_NEAR(r.region_volume_errors[k], 0.05, 1e-10) << "region " << k;  // 1.05x its rest volume
+    }
   EXPECT_EQ(held, 1);
+  // The report gives both per region, as it gives both of the whole.
+  const auto report = nlohmann::json::parse(deform_report_json(m, o, so, r));
+  ASSERT_EQ(report["volume_regions"].size(), 8u);
+  for (int k = 0; k < 8; ++k) {
+    EXPECT_EQ(report["volume_regions"][k]["volume_error"].get<double>(), r.region_volume_errors[k]);
+    EXPECT_EQ(report["volume_regions"][k]["volume_target_error"].get<double>(), r.region_volume_target_errors[k]);
+  }
   const std::string warnings = ::testing::PrintToString(r.all_warnings());
   EXPECT_THAT(warnings, HasSubstr("1 of 8 regions more than 1e-8 off their target: bone 5's 4.7619%"));
   EXPECT_THAT(warnings, HasSubstr("the sum of the bone regions' volumes"));  // the total's, under per-bone
@@ -209,7 +220,7 @@ TEST(VolumeRegions, PerBoneReachesAFarTargetThroughManyHalvings) {
       o.volume_scale = scale;
       const DeformResult r = deform(m, c, o, SolveOptions{}, sk);
       ASSERT_TRUE(r.U.allFinite());
-      EXPECT_LT(max_abs(r.region_volume_errors), 1e-10) << sk->bones.size() << " bones, scale " << scale;
+      EXPECT_LT(max_abs(r.region_volume_target_errors), 1e-10) << sk->bones.size() << " bones, scale " << scale;
       EXPECT_LT(r.volume_target_error, 1e-10) << sk->bones.size() << " bones, scale " << scale;
     }
 }

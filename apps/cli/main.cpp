@@ -294,7 +294,15 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
   check_run_files(inputs, outputs(file));  // and those that its scene decides (a .dae's textures)
   print_warnings(file.warnings);
   for (const std::string& output : {out_path, frame_paths.empty() ? std::string() : frame_paths.front()})
-    if (!output.empty()) print_warnings(write_mesh_notes(output, file));  // (what the output's format keeps)
+    if (!output.empty()) {
+      print_warnings(write_mesh_notes(output, file));  // (what the output's format keeps)
+      // A volume held to round-off, written as floats: the file's is held to their rounding.
+      const MeshFormat format = mesh_format_from_path(output);
+      if (options.volume != VolumeConstraint::Off && (format == MeshFormat::Stl || format == MeshFormat::Scene))
+        std::cerr << "warning: " << output << ": this format keeps single-precision positions, so the file's shape "
+                  << "holds the volume to their rounding (about 1e-8 of it), not to the report's volume_target_error, "
+                     "which measures the double-precision result (.obj, .off and .ply keep it)\n";
+    }
   const ResolvedConstraints constraints = resolve_constraints(read_constraints(constraints_path), file, constraints_path);
   Skeleton skeleton;
   if (options.method == Method::SkeletonArap) {

@@ -31,7 +31,13 @@ struct DeformResult {
   double volume_target_error = 0;
   // Per-bone volume constraint only:
   VolumeRegions volume_regions;        ///< the regions held
-  Eigen::VectorXd region_volume_errors;  ///< #regions, relative volume change of each
+  /// #regions, the relative volume change of each from rest, as errors.volume_error is
+  /// the whole's: |vol_r(U) − vol_r(rest)| / vol_r(rest).
+  Eigen::VectorXd region_volume_errors;
+  /// #regions, each one's error against its target, as volume_target_error is the
+  /// whole's: |vol_r(U) − S·vol_r(rest)| / (S·vol_r(rest)), S = volume_scale (the same as
+  /// region_volume_errors at S = 1).
+  Eigen::VectorXd region_volume_target_errors;
   /// Non-fatal notes on the result (e.g. a per-bone region whose rest volume is not
   /// positive), for the caller to show.
   std::vector<std::string> warnings;

@@ -137,6 +137,11 @@ void require_closed(const Mesh& mesh, const std::string& purpose);
 /// nothing), or beyond the double range.
 bool encloses_no_volume(double volume, double bounding_box_diagonal);
 
+/// Why a closed surface that encloses no volume (encloses_no_volume) does not: "it is flat
+/// or collapsed", or, when its connected parts enclose volumes of opposite signs that
+/// cancel, which parts do (one is inside out), naming a vertex of each.
+std::string why_no_volume(const Mesh& mesh);
+
 /// Checks that every coordinate is finite, every index in range, every face has
 /// three distinct corners. Throws InvalidInput naming the element at fault.
 /// `what` names the source (a file name) in the message.

@@ -324,6 +324,14 @@ class Capsule(TestCase):
         np.testing.assert_allclose(r.region_volumes(r.U), parts, rtol=1e-12)
         rest = r.region_volumes(self.mesh.V)
         np.testing.assert_allclose(np.abs(r.region_volumes(r.U) - rest) / np.abs(rest), r.region_volume_errors, atol=1e-15)
+        # At a volume scale of 1.1: the change from rest (as volume_error) and the error
+        # against the target (as volume_target_error), both per region.
+        scaled = sk.deform(self.mesh, self.bend, method="skeleton-arap", skeleton=two_bones, volume="per-bone",
+                           volume_scale=1.1, iterations=10)
+        np.testing.assert_allclose(scaled.region_volume_errors, [0.1, 0.1], atol=1e-10)
+        self.assertLess(max(scaled.region_volume_target_errors), 1e-10)
+        self.assertEqual([g["volume_target_error"] for g in scaled.report()["volume_regions"]],
+                         list(scaled.region_volume_target_errors))
         with self.assertRaises(sk.InvalidInput):
             r.region_volumes(self.mesh.V[:10])
         for call in (lambda a: a.region_surfaces(), lambda a: a.region_volumes(self.mesh.V)):
