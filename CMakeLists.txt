@@ -121,6 +121,11 @@ if(SKELARAP_SANITIZE)
   target_link_options(skelarap INTERFACE -fsanitize=address,undefined)
 endif()
 
+# --- what the front ends share (signal handling)
+if(SKELARAP_BUILD_APPS)
+  add_subdirectory(apps/common)
+endif()
+
 # --- viewer (`skelarap render` / `skelarap view`): optional, needs OpenGL + EGL, GLFW, Dear ImGui, stb
 option(SKELARAP_BUILD_VIEWER "Build the offscreen renderer and the interactive viewer (needs GL, GLFW, ImGui, stb)" ON)
 if(SKELARAP_BUILD_VIEWER AND SKELARAP_BUILD_APPS)

@@ -22,8 +22,10 @@
 #include <cstring>
 #include <fstream>
 #include <iterator>
+#include <map>
 #include <optional>
 #include <sstream>
+#include <tuple>
 
 namespace skelarap {
 
@@ -414,22 +416,42 @@ void check_output_path(const RunFile& out) {
   throw IoError(out.as_output() + " is " + problem->text + (target_at(out.path) == Target::Folder ? ": give a file name" : ""));
 }
 
+namespace {
+/// What same_file compares, as one key: two paths are one file when their keys are equal
+/// (an existing file by its device and inode, another by its weakly canonical path; one
+/// that cannot be resolved is no other's). By key, the check of a run's files is a sort,
+/// not every pair: 1,200 frames of --frames took 44 s of path resolving before any work.
+using FileKey = std::tuple<int, dev_t, ino_t, std::string>;
+FileKey file_key(const fs::path& path, std::size_t unique) {
+  struct stat s {};
+  if (::stat(path.c_str(), &s) == 0) return {0, s.st_dev, s.st_ino, {}};
+  std::error_code error;
+  const fs::path canonical = fs::weakly_canonical(fs::absolute(path), error);
+  if (error) return {2, 0, static_cast<ino_t>(unique), {}};
+  return {1, 0, 0, canonical.string()};
+}
+}  // namespace
+
 void check_run_files(const std::vector<RunFile>& inputs, const std::vector<RunFile>& outputs) {
+  std::map<FileKey, std::size_t> input_at, output_at;  // each key's first file
+  for (std::size_t k = 0; k < inputs.size(); ++k)
+    if (!inputs[k].path.empty()) input_at.emplace(file_key(inputs[k].path, k), k);
   for (std::size_t i = 0; i < outputs.size(); ++i) {
     const RunFile& out = outputs[i];
     if (out.path.empty()) continue;
     check_output_path(out);
-    for (const RunFile& in : inputs)
-      if (!in.path.empty() && same_file(out.path, in.path))
-        throw InvalidInput(out.as_output() + " is " + in.as_input() + ": an output may not replace an input; give another file name");
-    for (std::size_t k = 0; k < i; ++k) {
-      const RunFile& other = outputs[k];
-      if (!other.path.empty() && same_file(out.path, other.path))
-        throw InvalidInput(out.as_output() + " is also " +
-                           (other.comes_with.empty() ? "the " + other.what + " " + other.path.string()
-                                                     : "written with the " + other.what + " " + other.comes_with.string()) +
-                           ": one would replace the other; give two file names");
+    const FileKey key = file_key(out.path, inputs.size() + i);
+    if (const auto in = input_at.find(key); in != input_at.end())
+      throw InvalidInput(out.as_output() + " is " + inputs[in->second].as_input() +
+                         ": an output may not replace an input; give another file name");
+    if (const auto earlier = output_at.find(key); earlier != output_at.end()) {
+      const RunFile& other = outputs[earlier->second];
+      throw InvalidInput(out.as_output() + " is also " +
+                         (other.comes_with.empty() ? "the " + other.what + " " + other.path.string()
+                                                   : "written with the " + other.what + " " + other.comes_with.string()) +
+                         ": one would replace the other; give two file names");
     }
+    output_at.emplace(key, i);
   }
 }
 

@@ -23,6 +23,7 @@
 #include <bit>
 #include <chrono>
 #include <cmath>
+#include <csignal>
 #include <cstdint>
 #include <cstdio>
 #include <cstring>
@@ -32,6 +33,7 @@
 #include <random>
 #include <regex>
 #include <sstream>
+#include <fcntl.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -2011,6 +2013,53 @@ TEST(RobustCli, AnEmptyFileNameIsRefusedNamingTheOption) {
                                     (option == "out_dir" ? "folder" : "file") + " name"))
         << args;
     EXPECT_EQ(test::folder_entries(in.dir.path), before) << args;
+  }
+}
+
+// Ctrl+C (SIGINT) or kill (SIGTERM) during `deform --steps --frames` ended the run where
+// it stood: the frames solved so far had replaced the old ones (a sequence of two runs
+// mixed), with hidden kept copies and temporary files beside them. The run now stops at
+// its next iteration, takes back what it wrote and exits with 128 + the signal.
+TEST(RobustCli, AnInterruptedAnimationTakesBackItsFrames) {
+  REQUIRE_CLI();
+  const CliInputs in;
+  const fs::path frames = in.dir / "frames";
+  fs::create_directory(frames);
+  for (const auto& [signal, name] : {std::pair<int, std::string>{SIGINT, "SIGINT"}, {SIGTERM, "SIGTERM"}}) {
+    SCOPED_TRACE(name);
+    write_bytes(frames / "f_00002.obj", "precious frame\n");
+    const std::vector<std::string> before = test::folder_entries(frames);
+    const fs::path log = in.dir / "log", third = frames / "f_00003.obj";
+    const std::string cli_path = SKELARAP_CLI_PATH, mesh = in.mesh.string(), bend = in.bend.string(),
+                      pattern = (frames / "f_#####.obj").string(), log_path = log.string();
+    const pid_t child = fork();
+    if (child == 0) {
+      std::signal(SIGINT, SIG_DFL);  // (a test run in the background has SIGINT ignored, which the CLI keeps)
+      std::signal(SIGTERM, SIG_DFL);
+      const int out = ::open(log_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+      ::dup2(out, 1);
+      ::dup2(out, 2);
+      // Long enough to be under way when the third frame appears: 20,000 steps.
+      execl(cli_path.c_str(), cli_path.c_str(), "deform", mesh.c_str(), "-c", bend.c_str(), "-n", "5", "--steps", "20000",
+            "--frames", pattern.c_str(), static_cast<char*>(nullptr));
+      _exit(127);
+    }
+    ASSERT_GT(child, 0);
+    bool under_way = false;
+    for (int k = 0; k < 1200 && !under_way; ++k) {  // at most a minute
+      under_way = fs::exists(third);
+      if (!under_way) usleep(50000);
+    }
+    kill(child, under_way ? signal : SIGKILL);
+    int status = 0;
+    ASSERT_EQ(waitpid(child, &status, 0), child);
+    ASSERT_TRUE(under_way) << "no third frame within a minute";
+    const std::string output = read_bytes(log);
+    ASSERT_TRUE(WIFEXITED(status)) << "ended by a signal\n" << output;
+    EXPECT_EQ(WEXITSTATUS(status), 128 + signal) << output;
+    EXPECT_THAT(output, HasSubstr("error: interrupted by " + name + " at step ")) << output;
+    EXPECT_EQ(test::folder_entries(frames), before);
+    EXPECT_EQ(read_bytes(frames / "f_00002.obj"), "precious frame\n");
   }
 }
 

@@ -1,6 +1,6 @@
 add_executable(skelarap_cli main.cpp)
 set_target_properties(skelarap_cli PROPERTIES OUTPUT_NAME skelarap)
-target_link_libraries(skelarap_cli PRIVATE skelarap::skelarap CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_link_libraries(skelarap_cli PRIVATE skelarap::skelarap skelarap_app_common CLI11::CLI11 nlohmann_json::nlohmann_json)
 target_compile_options(skelarap_cli PRIVATE -Wall -Wextra $<$<BOOL:${SKELARAP_WERROR}>:-Werror>)
 # `view` and `render` (apps/viewer), when the viewer is built.
 if(TARGET skelarap_viewer)

@@ -9,6 +9,7 @@
 #include <skelarap/volume_regions.h>
 
 #include "cli_options.h"
+#include "interrupts.h"
 
 #include <CLI/CLI.hpp>
 #ifdef SKELARAP_HAVE_VIEWER
@@ -165,7 +166,10 @@ class Progress {
   }
   // The skeleton extraction's hook: its flow's steps as the status.
   FlowProgress flow_steps() {
-    return [this](int steps) { status(steps == 0 ? "preparing the surface" : "flow step " + std::to_string(steps)); };
+    return [this](int steps) {
+      app::stop_if_interrupted("during the skeleton extraction");
+      status(steps == 0 ? "preparing the surface" : "flow step " + std::to_string(steps));
+    };
   }
   void done() {
     if (!open_) return;
@@ -256,6 +260,7 @@ struct DeformOutputs {
 
 int run_deform(const std::string& mesh_path, const std::string& constraints_path, const MethodArguments& args,
                const StepArguments& stepping, const DeformOutputs& outputs_given, bool progress_forced) {
+  const app::InterruptHandlers interrupts;  // stops at an iteration, not where the signal lands (frames half put back)
   const std::string &out_path = outputs_given.mesh, &report_path = outputs_given.report,
                     &skeleton_out = outputs_given.skeleton_edges, &regions_out = outputs_given.volume_regions;
   const DeformOptions options = args.options();
@@ -281,7 +286,10 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
                                  std::vector<RunFile>{{report_path, "report"},
                                                       {skeleton_out, "skeleton edges output"},
                                                       {regions_out, "volume regions output"}};
-    for (const std::string& frame : frame_paths) files = files + mesh_output_files(frame, "frame", mesh);
+    for (const std::string& frame : frame_paths) {  // (appended in place: a copy per frame made it quadratic)
+      const std::vector<RunFile> of_frame = mesh_output_files(frame, "frame", mesh);
+      files.insert(files.end(), of_frame.begin(), of_frame.end());
+    }
     return files;
   };
   check_run_files(inputs, outputs(MeshFile{}));  // the companions that the names decide (a .gltf's .bin)
@@ -327,14 +335,20 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
                    std::to_string(file.mesh.vertex_count()) + " vertices (" +
                    (options.method == Method::SkeletonArap ? "skeleton correlation, " : "") +
                    "weights, ordering and factorization" + (lse ? ", the solve)" : ")"));
-    so.progress = [&](int it, double energy) { progress.iteration(it, so.iterations, energy, step, stepping.steps); };
   }
+  // Every iteration a safe point for SIGINT and SIGTERM: the frames written so far are then taken back.
+  so.progress = [&](int it, double energy) {
+    app::stop_if_interrupted(stepping.steps > 1 ? "at step " + std::to_string(step) + " of " + std::to_string(stepping.steps)
+                                                : "at iteration " + std::to_string(it + 1));
+    if (progress.on()) progress.iteration(it, so.iterations, energy, step, stepping.steps);
+  };
   OutputTransaction written;  // a later output that fails takes the earlier ones back (frames included)
   DeformSteps steps;
   steps.count = stepping.steps;
   steps.on_step = [&](int k, const Eigen::MatrixX3d& U) {
     step = k + 1;  // (for the progress lines)
     if (frame_paths.empty()) return;
+    app::stop_if_interrupted("at step " + std::to_string(k) + " of " + std::to_string(stepping.steps) + " (the frames written are taken back)");
     const std::string& frame = frame_paths[static_cast<size_t>(k - 1)];
     written.will_write(files_written_by_write_mesh(frame, file));
     write_mesh(frame, file, U);
@@ -356,6 +370,7 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
     write_skeleton_edges(written.will_write(skeleton_out), result.U, result.skeleton, result.skeleton_positions);
   if (!regions_out.empty()) write_volume_regions(written.will_write(regions_out), result.U, file.mesh.F, result.volume_regions);
   if (!report_path.empty()) write_text_file_atomically(written.will_write(report_path), report.dump(2) + "\n");
+  app::stop_if_interrupted("before the outputs were put in place");
   written.commit();
   std::cout << report.dump(2) << "\n";
   return 0;
@@ -460,6 +475,7 @@ int run_skeleton_edges(const std::string& mesh_path, const std::string& skeleton
 
 int run_extract_skeleton(const std::string& mesh_path, const SkeletonExtractionOptions& options, const std::string& out_path,
                          const std::string& curve_out, bool from_rig, bool progress_forced) {
+  const app::InterruptHandlers interrupts;  // the flow's steps are the safe points
   check_json_output_name(out_path, "output skeleton");
   check_line_set_output_name(curve_out, "curve skeleton output");
   check_run_files(mesh_input_files(mesh_path), {{out_path, "output skeleton"}, {curve_out, "curve skeleton output"}});
@@ -491,6 +507,7 @@ int run_extract_skeleton(const std::string& mesh_path, const SkeletonExtractionO
   OutputTransaction written;  // the skeleton failing takes the curve back
   if (!curve_out.empty()) write_line_set(written.will_write(curve_out), curve.points, curve.edges);
   write_text_file_atomically(written.will_write(out_path), skeleton_json(skeleton));
+  app::stop_if_interrupted("before the outputs were put in place");
   written.commit();
   std::printf("curve skeleton: %ld points, %zu edges -> %ld joints, %zu bones (%ld ends, %ld branch joints) -> %s\n",
               static_cast<long>(curve.points.rows()), curve.edges.size(), static_cast<long>(skeleton.joints.rows()),
@@ -511,6 +528,7 @@ struct DemoScene {
 };
 
 int run_demo(const std::string& out_dir) {
+  const app::InterruptHandlers interrupts;  // between runs, so that the files written are taken back
   // The capsule bend of the benchmark protocol, and a branched cactus whose trunk top
   // is bent the same way and turned with the bend, as an animator would pose it (the
   // arms are free): moved but not turned, the top creases the trunk at its edge (the
@@ -558,6 +576,7 @@ int run_demo(const std::string& out_dir) {
       runs.push_back({"skeleton-arap-extracted", "skeleton-arap -s auto", Method::SkeletonArap, &extracted});
     }
     for (const Run& run : runs) {
+      app::stop_if_interrupted("during the demo (the files written are taken back)");
       DeformOptions o;
       o.method = run.method;
       o.volume = run.volume;
@@ -575,6 +594,7 @@ int run_demo(const std::string& out_dir) {
     }
     write_text_file_atomically(written.will_write(dir / "report.json"), json{{"shape", scene.name}, {"runs", reports}}.dump(2) + "\n");
   }
+  app::stop_if_interrupted("before the outputs were put in place");
   written.commit();
   std::printf("wrote %s/{capsule,cactus}/: rest, lse, arap, skeleton-arap, skeleton-arap-volume%s and skeleton-edges .obj, constraints.json, skeleton.json, %sreport.json\n",
               out_dir.c_str(), skeleton_extraction_available() ? ", skeleton-arap-extracted" : "",
@@ -714,6 +734,9 @@ int run(int argc, char** argv) {
     }
     std::cerr << "error: " << message << "\nRun with --help for more information.\n";
     return 1;
+  } catch (const app::Interrupted& e) {
+    std::cerr << "error: " << e.what() << "\n";
+    return 128 + e.signal();  // as a shell reports a command that the signal ended: 130 for SIGINT
   } catch (const skelarap::Error& e) {
     std::cerr << "error: " << e.what() << "\n";
     return 1;

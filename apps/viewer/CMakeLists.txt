@@ -14,7 +14,7 @@ target_include_directories(skelarap_viewer PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_include_directories(skelarap_viewer SYSTEM PRIVATE ${SKELARAP_STB_INCLUDE_DIR})
 target_compile_definitions(skelarap_viewer PRIVATE GL_GLEXT_PROTOTYPES=1)
 target_link_libraries(skelarap_viewer
-  PUBLIC skelarap::skelarap
+  PUBLIC skelarap::skelarap skelarap_app_common
   PRIVATE PkgConfig::SKELARAP_IMGUI glfw OpenGL::OpenGL OpenGL::EGL Threads::Threads
           nlohmann_json::nlohmann_json)
 target_compile_options(skelarap_viewer PRIVATE -Wall -Wextra $<$<BOOL:${SKELARAP_WERROR}>:-Werror>)

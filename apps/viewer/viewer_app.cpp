@@ -108,39 +108,9 @@ constexpr int kMaxDragInSteps = 10000;
 
 enum class Tool { Camera, Brush, Box, Move, Rotate };
 
-/// The signal (SIGINT, SIGTERM) that asked the viewer to close, 0 until one does: set by
-/// the handler, which may do nothing else (async-signal-safe), and read by the frame loop.
-volatile std::sig_atomic_t interrupt_signal = 0;
-extern "C" void note_interrupt(int signal) { interrupt_signal = signal; }
-
-/// While it lives, SIGINT and SIGTERM set interrupt_signal instead of ending the process
-/// where it stands: killed, a script's outputs stayed (a file replaced, a hidden kept copy
-/// of it beside it). A signal ignored when the viewer started (a background job's SIGINT)
-/// stays ignored, as shells expect.
-class InterruptHandlers {
- public:
-  InterruptHandlers() {
-    interrupt_signal = 0;
-    struct sigaction action {};
-    action.sa_handler = note_interrupt;
-    sigemptyset(&action.sa_mask);
-    action.sa_flags = SA_RESTART;  // a write under way goes on, not fails with EINTR
-    for (int k = 0; k < 2; ++k)
-      if (::sigaction(kSignals[k], nullptr, &previous_[k]) == 0 && previous_[k].sa_handler != SIG_IGN)
-        ::sigaction(kSignals[k], &action, nullptr);
-  }
-  ~InterruptHandlers() {
-    for (int k = 0; k < 2; ++k) ::sigaction(kSignals[k], &previous_[k], nullptr);
-  }
-  InterruptHandlers(const InterruptHandlers&) = delete;
-  InterruptHandlers& operator=(const InterruptHandlers&) = delete;
-
- private:
-  static constexpr int kSignals[2] = {SIGINT, SIGTERM};
-  struct sigaction previous_[2] {};
-};
-
-const char* signal_name(int signal) { return signal == SIGINT ? "SIGINT" : signal == SIGTERM ? "SIGTERM" : "a signal"; }
+using app::InterruptHandlers;
+using app::interrupt_signal;
+using app::signal_name;
 
 /// Xlib ends the process with exit() when the display goes (an Xvfb that Ctrl+C or
 /// `timeout -s INT` stopped with the viewer, a closed X session), from inside whichever X
@@ -1160,7 +1130,7 @@ std::string Viewer::script_failure(std::string what) {
 }
 
 std::string Viewer::unfinished_script_reason(const char* otherwise) const {
-  return interrupt_signal != 0 ? std::string("interrupted by ") + signal_name(interrupt_signal) + " before the script's end"
+  return interrupt_signal() != 0 ? std::string("interrupted by ") + signal_name(interrupt_signal()) + " before the script's end"
                                : otherwise;
 }
 
@@ -1186,13 +1156,13 @@ void Viewer::run() {
   } catch (const InvalidInput& e) {
     // The script failed: its files are taken back now, before the window goes.
     const std::string what = script_failure(e.what());
-    if (interrupt_signal != 0) throw Interrupted(what, interrupt_signal);
+    if (interrupt_signal() != 0) throw Interrupted(what, interrupt_signal());
     throw InvalidInput(what);
   }
 }
 
 void Viewer::run_frames() {
-  while (!glfwWindowShouldClose(window_) && !quit_ && interrupt_signal == 0) {  // (a signal closes it too)
+  while (!glfwWindowShouldClose(window_) && !quit_ && interrupt_signal() == 0) {  // (a signal closes it too)
     // Pace the loop: input wakes it at once; otherwise ~60 frames/s while the worker
     // deforms and a few when idle, so drawing does not starve the solver of CPU.
     const bool busy = !deformation_idle();
@@ -1249,9 +1219,9 @@ void at_exit_during_view() {
   if (!failure.empty()) std::fprintf(stderr, "error: %s\n", failure.c_str());
   // Interrupted, the process ends as run_view's caller ends it: 128 + the signal for a
   // script that did not finish, 0 for a window closed by it.
-  if (interrupt_signal != 0) {
+  if (interrupt_signal() != 0) {
     std::fflush(nullptr);
-    std::_Exit(failure.empty() ? 0 : 128 + interrupt_signal);
+    std::_Exit(failure.empty() ? 0 : 128 + interrupt_signal());
   }
 }
 

@@ -5,6 +5,8 @@
 #include <skelarap/errors.h>
 #include <skelarap/skeleton.h>
 
+#include "interrupts.h"
+
 #include <string>
 
 namespace skelarap::viewer {
@@ -19,17 +21,9 @@ struct ViewRequest {
   SkeletonOptions skeleton_options;  ///< how the skeleton is sampled and joined to the surface
 };
 
-/// A script ended by SIGINT or SIGTERM (Ctrl+C, kill): it fails as any failed script
-/// does, its files taken back, and the process should exit with 128 + signal() (130 for
-/// SIGINT), as a shell reports a command that the signal ended.
-class Interrupted : public InvalidInput {
- public:
-  Interrupted(const std::string& what, int signal) : InvalidInput(what), signal_(signal) {}
-  int signal() const { return signal_; }
-
- private:
-  int signal_;
-};
+/// A script ended by SIGINT or SIGTERM (Ctrl+C, kill) fails as any failed script does,
+/// its files taken back: app::Interrupted.
+using app::Interrupted;
 
 /// Opens the window and runs until it is closed (or the script quits). SIGINT and SIGTERM
 /// close it as the window's close button does, once the window is open; a script still
