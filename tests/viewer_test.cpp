@@ -637,9 +637,19 @@ TEST(Viewer, BonesSelectGroupsThatTurnAboutTheirJoint) {
   // The head group turned about its bone's joint, the head bone's origin (0, 0, 8): its
   // motion leaves that point in place (a turn about the group's centroid would move it).
   ASSERT_TRUE(saved.groups[1].motion.has_value());
+  const skelarap::ResolvedConstraints resolved = skelarap::resolve_constraints(saved, file);  // (a bone centre's origin)
+  ASSERT_TRUE(resolved.motions[1].has_value());
   const Eigen::Vector3d joint(0, 0, 8);
-  EXPECT_LT((saved.groups[1].motion->apply(joint) - joint).norm(), 1e-5);
-  EXPECT_GT((saved.groups[1].motion->apply(Eigen::Vector3d(0, 0, 9)) - Eigen::Vector3d(0, 0, 9)).norm(), 0.5);
+  EXPECT_LT((resolved.motions[1]->apply(joint) - joint).norm(), 1e-5);
+  EXPECT_GT((resolved.motions[1]->apply(Eigen::Vector3d(0, 0, 9)) - Eigen::Vector3d(0, 0, 9)).norm(), 0.5);
+  // Saved as a turn about the joint, by the bone's name, not about the group's centroid
+  // with a translation making up for it: `deform --steps` then turns it about the joint
+  // all the way (the joint slid away from it half way).
+  ASSERT_TRUE(saved.groups[1].motion->rotate.has_value());
+  EXPECT_EQ(saved.groups[1].motion->rotate->center_bone, "head");
+  EXPECT_LT(saved.groups[1].motion->translate.norm(), 1e-9);
+  for (double t : {0.25, 0.5, 0.75})
+    EXPECT_LT((resolved.motions[1]->apply_part(joint, t) - joint).norm(), 1e-9) << t;
   EXPECT_EQ(skelarap::read_mesh(tmp / "posed.glb").mesh.V.rows(), file.mesh.V.rows());
   // A bone the rig lacks is named.
   const CliRun bad = view_script(quote(rigged), "select-bone anchors tail\nquit\n", tmp.path);

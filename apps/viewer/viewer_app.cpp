@@ -476,11 +476,15 @@ void Viewer::assign(int g, const std::vector<int>& vertices, bool add) {
   for (Group& group : groups_) group.vertices.clear();
   for (int v = 0; v < int(owner_.size()); ++v)
     if (owner_[v] >= 0) groups_[owner_[v]].vertices.push_back(v);
-  // An unrotated group rotates about its own centroid; a rotated one keeps its
-  // centre so that its motion stays what it was.
+  // An unrotated group rotates about its bone's joint (its pivot) or else its own
+  // centroid; a rotated one keeps its centre so that its motion stays what it was.
   for (Group& group : groups_) {
-    if (group.vertices.empty()) group.pivot.reset();  // a cleared group forgets its bone
+    if (group.vertices.empty()) group.pivot.reset(), group.center_bone.clear();  // a cleared group forgets its bone
     if (!group.R.isIdentity(1e-12) || group.vertices.empty()) continue;
+    if (group.pivot) {
+      group.center = *group.pivot;
+      continue;
+    }
     group.center_bone.clear();
     group.center.setZero();
     for (int v : group.vertices) group.center += file_.mesh.V.row(v).transpose();
@@ -634,7 +638,13 @@ void Viewer::select_bone(const std::string& group, const std::string& bone, floa
   const int g = group_index(group);
   edit([&] {
     assign(g, vertices, true);
-    groups_[g].pivot = b->origin;
+    Group& chosen = groups_[g];
+    chosen.pivot = b->origin;
+    // Unrotated, it turns about the joint as its centre, saved by the bone's name: a turn
+    // saved about its centroid with the translation that makes up for it ended in the same
+    // pose, but `deform --steps` took it there the other way (the limb's root slid out of
+    // the body by 1.5 radii half way).
+    if (chosen.R.isIdentity(1e-12)) chosen.center = b->origin, chosen.center_bone = b->name;
   });
 }
 
