@@ -1617,6 +1617,9 @@ TEST(RobustCli, StepsWriteEveryFrameOrNone) {
   const std::vector<std::string> before = test::folder_entries(in.dir.path), frames_before = test::folder_entries(frames);
   const std::vector<std::pair<std::string, std::string>> runs = {
       {in.deform("--steps 2 --frames " + quote(frames / "bend.obj")), "needs a run of # for the step number"},
+      // (only the last run was numbered: f_#_1.obj; a # in the folder was said to be missing)
+      {in.deform("--steps 2 --frames " + quote(frames / "f_#_#.obj")), "the file name has more than one run of #"},
+      {in.deform("--steps 2 --frames " + quote(frames / "#" / "f.obj")), "(a # in the folder's name is not one)"},
       {in.deform("--steps 4 --frames " + quote(pattern) + " -o " + quote(frames / "bend_03.obj")), "is also the output mesh"},
       {in.deform("--steps 2 --frames " + quote(in.dir / "missing" / "f_#.obj")), "missing"},
       {in.deform("--steps 2 --frames " + quote(frames / "f_#.xyz")), "f_1.xyz"},
@@ -1634,6 +1637,17 @@ TEST(RobustCli, StepsWriteEveryFrameOrNone) {
     EXPECT_EQ(test::folder_entries(frames), frames_before) << args;
     EXPECT_EQ(read_bytes(frames / "bend_01.obj"), "precious frame\n") << args;
   }
+  // A shorter run over a longer one's frames says that the later ones stay; --frames
+  // without --steps says it writes one frame (both were silent).
+  const CliRun shorter = cli(in.deform("-n 1 --steps 2 --frames " + quote(pattern)));
+  EXPECT_EQ(shorter.status, 0) << shorter.output;
+  EXPECT_THAT(shorter.output, HasSubstr("warning: " + (frames / "bend_03.obj").string() +
+                                        " is there, from an earlier run of more steps: this run writes 2 frames"));
+  const CliRun longest = cli(in.deform("-n 1 --steps 4 --frames " + quote(pattern)));
+  EXPECT_THAT(longest.output, Not(HasSubstr("from an earlier run"))) << longest.output;
+  const CliRun one = cli(in.deform("-n 1 --frames " + quote(in.dir / "single_#.obj")));
+  EXPECT_EQ(one.status, 0) << one.output;
+  EXPECT_THAT(one.output, HasSubstr("warning: --frames without --steps writes one frame, " + (in.dir / "single_1.obj").string()));
   // LSE is linear: the steps are allowed (the frames show the motion's way) and said to change nothing.
   const CliRun lse = cli(in.deform("-m lse --steps 2"));
   EXPECT_EQ(lse.status, 0) << lse.output;

@@ -220,9 +220,13 @@ struct StepArguments {
     const std::string name = pattern.filename().string();
     const size_t end = name.find_last_of('#');
     if (end == std::string::npos)
-      throw InvalidInput("--frames " + frames + ": the file name needs a run of # for the step number (e.g. frames/bend_###.obj)");
+      throw InvalidInput("--frames " + frames + ": the file name needs a run of # for the step number (e.g. frames/bend_###.obj)" +
+                         (frames.find('#') != std::string::npos ? " (a # in the folder's name is not one)" : ""));
     size_t begin = end;
     while (begin > 0 && name[begin - 1] == '#') --begin;
+    // (Two runs: only the last was numbered, f_#_#.obj writing f_#_1.obj, f_#_2.obj, ...)
+    if (name.find('#') < begin)
+      throw InvalidInput("--frames " + frames + ": the file name has more than one run of #; give one, for the step number");
     std::string number = std::to_string(step);
     const size_t width = end + 1 - begin;
     // (A longer number would break the names' order: f_99 after f_100 in a listing.)
@@ -268,6 +272,22 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
   if (!stepping.frames.empty())
     for (int k = 1; k <= stepping.steps; ++k) frame_paths.push_back(stepping.frame_path(k));
   if (!frame_paths.empty()) check_mesh_output_name(frame_paths.front());  // (one extension for all)
+  if (!frame_paths.empty() && stepping.steps == 1)
+    std::cerr << "warning: --frames without --steps writes one frame, " << frame_paths.front()
+              << " (--steps N writes the N steps of the handles' motions)\n";
+  // A longer earlier run's frames beyond this one's last stay, and the folder then holds two runs.
+  if (!frame_paths.empty()) {
+    std::string next;
+    try {
+      next = stepping.frame_path(stepping.steps + 1);
+    } catch (const InvalidInput&) {  // (its number does not fit the run of #: no such frame)
+    }
+    std::error_code error;
+    if (!next.empty() && fs::exists(next, error))
+      std::cerr << "warning: " << next << " is there, from an earlier run of more steps: this run writes "
+                << stepping.steps << " frames, and the later ones stay as they are (remove them, or the sequence "
+                   "mixes the two runs)\n";
+  }
   if (!skeleton_out.empty() && options.method != Method::SkeletonArap)
     throw InvalidInput("--skeleton-edges needs -m skeleton-arap (the other methods have no skeleton edges)");
   check_line_set_output_name(skeleton_out, "skeleton edges output");
