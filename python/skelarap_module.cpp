@@ -1112,6 +1112,8 @@ PYBIND11_MODULE(skelarap, m) {
            "Deforms to the targets (k x 3, in set_constraints' order). U given (N x 3, finite): warm start from it\n"
            "(an editor's last frame); with the same targets and the U the last solve returned, it continues that\n"
            "solve, Anderson's history included (report.continued_history). Returns (U, SolveReport).\n"
+           "A volume constraint that cannot be met (every vertex held, a drag beyond the shape's reach) is not\n"
+           "reported here: measure U (DeformationMeter(mesh).measure(U).volume) or use deform(), which warns.\n"
            SKELARAP_SOLVE_ARGS_DOC SKELARAP_PROGRESS_ARG_DOC)
       .def_property_readonly("skeleton_edges", [](PyDeformer& d) -> py::object {
         if (!d.skeleton_edges) return py::none();
