@@ -160,6 +160,18 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
                               "folds over there (a handle moved or turned further than the method follows, a "
                               "handle moved but not turned with its bend, which creases at its edge, or one part "
                               "held by groups that move it apart)");
+  // A volume of the other sign: much of the surface is turned inside out, which the fold
+  // test cannot see where a whole region turned together (ARAP on a tube of radius 0.01
+  // and length 10 bent into a U: its Laplace start mirrored 1,803 of 2,007 rings, the
+  // iterations kept them, and 5 folded edges were the only word).
+  if (result.errors.volume_defined && result.errors.volume_rest * result.errors.volume < 0) {
+    std::ostringstream w;
+    w << "the result encloses a volume of the other sign (" << result.errors.volume << ", at rest "
+      << result.errors.volume_rest << "): much of the surface is turned inside out, mirrored in the initial guess "
+      << "and kept by the iterations; reach the targets in steps (--steps N, as a drag does)"
+      << (options.method == Method::Arap ? ", or use -m skeleton-arap, whose skeleton keeps the cross sections" : "");
+    result.warnings.push_back(w.str());
+  }
   if (result.errors.edge_error > kStretchWarning) {
     std::ostringstream w;
     // (Not lround: beyond 9e16, a handle moved 1e20 away, it overflowed into a negative figure.)

@@ -296,6 +296,7 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
   // 2.4, where clang's rounding then let a 1.2e-12 rise through). The rest sums, before
   // any fan scale: a scale for the noise, not a term of the energy.
   round_off_energy = 1e-15 * std::accumulate(rest_stretch.begin(), rest_stretch.begin() + P, 0.0);
+  warn_of_the_surface(mesh, ew);  // (with the adjacency built)
   fans = {};
   if (with_skeleton && two_way) set_up_spokes();
   if (with_skeleton && two_way && options.poisson_ratio > 0) set_up_fan_scaling(*skeleton);
@@ -353,9 +354,61 @@ void Deformer::Impl::set_rest_constants(int i) {
   rest_stretch[i] = stretch;
 }
 
+void Deformer::Impl::warn_of_the_surface(const Mesh& mesh, const std::vector<WeightedEdge>& edges) {
+  // Sliver and needle triangles (an angle near 0) give huge cotangent weights, edges so
+  // stiff that the rest of the shape bends around them: 5% of the 5k cactus's faces split
+  // 1e-6 off an edge's middle cost ARAP 22.5% of its volume under the 90° bend where the
+  // clean mesh lost 9.3%, and skeleton-ARAP 10.5% for 2.0%, without a word. The shared
+  // meshes' largest weight is 51 (horse_6k).
+  constexpr double kStiffWeight = 1e3;
+  long stiff = 0;
+  const WeightedEdge* first = nullptr;
+  for (const WeightedEdge& e : edges)
+    if (e.weight > kStiffWeight && stiff++ == 0) first = &e;
+  if (stiff > 0) {
+    std::ostringstream s;
+    s << stiff << " surface edge" << (stiff == 1 ? " has a cotangent weight" : "s have cotangent weights") << " above "
+      << kStiffWeight << " (the first, edge " << user_vertex[first->a] << "-" << user_vertex[first->b] << ", "
+      << detail::number_text(first->weight) << "), from sliver or needle triangles (an angle near 0): such edges are "
+      << "so stiff that the shape bends around them and loses volume; remesh or collapse those triangles, or use "
+         "--weights uniform";
+    mesh_warnings.push_back(s.str());
+  }
+  // Vertices at one position that no edge joins: the surface is cut there (an unwelded
+  // seam, or two copies of a shell), and the deformation opens it: the capsule with its
+  // half y > 0 on its own copies of the 96 seam vertices opened by 0.65 on a radius of 1,
+  // with only the open mesh's note about the volume.
+  std::vector<int> by_position;
+  for (int v = 0; v < n; ++v)
+    if (offset[v + 1] > offset[v]) by_position.push_back(v);
+  const auto position = [&](int v) { return std::array<double, 3>{mesh.V(v, 0), mesh.V(v, 1), mesh.V(v, 2)}; };
+  std::sort(by_position.begin(), by_position.end(), [&](int a, int b) { return position(a) < position(b); });
+  const auto joined = [&](int a, int b) {
+    return std::find(neighbour.begin() + offset[a], neighbour.begin() + offset[a + 1], b) != neighbour.begin() + offset[a + 1];
+  };
+  long cut = 0;
+  std::array<int, 2> example{-1, -1};
+  for (size_t i = 1, first_at = 0; i < by_position.size(); ++i) {
+    if (position(by_position[i]) != position(by_position[first_at])) {
+      first_at = i;
+      continue;
+    }
+    if (joined(by_position[i], by_position[first_at])) continue;  // a collapsed edge, not a cut
+    if (cut++ == 0) example = {user_vertex[by_position[first_at]], user_vertex[by_position[i]]};
+  }
+  if (cut > 0) {
+    std::ostringstream s;
+    s << cut << (cut == 1 ? " vertex is" : " vertices are") << " at the position of another that no edge joins it to "
+      << "(vertex " << std::max(example[0], example[1]) << " at vertex " << std::min(example[0], example[1])
+      << "'s): the surface is cut there, an unwelded seam or two copies of one shell, and the deformation can open "
+         "it; weld the mesh (skelarap info lists such vertices)";
+    mesh_warnings.push_back(s.str());
+  }
+}
+
 void Deformer::Impl::find_free_components() {
   passengers.clear();
-  warnings.clear();
+  warnings = mesh_warnings;
   const Components& comp = primary_components;
   std::vector<char> has_constraint(comp.count, 0);
   for (int v : constrained) has_constraint[comp.of_vertex[v]] = 1;

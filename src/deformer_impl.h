@@ -235,7 +235,8 @@ struct Deformer::Impl {
   std::vector<Passenger> passengers;
   bool constraints_failed = false;      // the last set_constraints() threw: no set until the next one
   Eigen::MatrixX3d all_targets;         // the given targets, then the passengers' rest positions
-  std::vector<std::string> warnings;    // of set_constraints
+  std::vector<std::string> warnings;    // of the mesh (mesh_warnings), then of set_constraints
+  std::vector<std::string> mesh_warnings;  // of the construction: stiff edges, unwelded seams
   std::vector<int> free_nodes;          // rows solved for: free primary nodes (with knots: the
                                         // free surface vertices, then knot k in row n + k)
   std::vector<int> slot;                // N: index in free_nodes, or -1 (with knots, row n + k: knot k's)
@@ -387,6 +388,8 @@ struct Deformer::Impl {
   std::vector<double> fan_weight_scales(const SkeletonEdges& skeleton) const;
   void find_free_components();
   void move_passengers();  // X of the passengers' nodes, from the drivers' X
+  // mesh_warnings of the surface given to build_graph (in our numbering) and its weights.
+  void warn_of_the_surface(const Mesh& mesh, const std::vector<WeightedEdge>& edges);
   void factor();
   /// The message of a factorization that failed once every part was held: round-off.
   std::string singular_system_message(bool least_squares) const;

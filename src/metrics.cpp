@@ -132,6 +132,25 @@ Eigen::Vector3d face_normal(const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F
   return n.unaryExpr([exponent](double x) { return std::ldexp(x, -exponent); });
 }
 
+// Whether face f at rest is no needle or sliver: twice its area at least 1e-3 of its
+// longest side squared (an angle of about 0.1 degree or more; the shared meshes' least
+// is 0.012, horse_6k's). A needle's normal turns over when its short side moves by round-off
+// of the shape: 200 edges of a capsule split at 1e-6 of their length were 16 folded edges
+// under a bend of 0.2 that folds nothing on the clean capsule, 70 with LSE. Measured in
+// a frame scaled by a power of two (exact), so at any coordinate scale.
+bool well_shaped(const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F, Eigen::Index f) {
+  constexpr double kLeastShape = 1e-3;
+  const Eigen::Vector3d a = V.row(F(f, 0)), b = V.row(F(f, 1)), c = V.row(F(f, 2));
+  Eigen::Vector3d u = b - a, w = c - a;
+  const double largest = std::max(u.cwiseAbs().maxCoeff(), w.cwiseAbs().maxCoeff());
+  if (!(largest > 0) || !std::isfinite(largest)) return false;
+  const int exponent = std::ilogb(largest);
+  u = u.unaryExpr([exponent](double x) { return std::ldexp(x, -exponent); });
+  w = w.unaryExpr([exponent](double x) { return std::ldexp(x, -exponent); });
+  const double longest = std::max({u.squaredNorm(), w.squaredNorm(), (u - w).squaredNorm()});
+  return u.cross(w).norm() >= kLeastShape * longest;
+}
+
 // The angle between two normals, accurate near 0 and pi; negative when one is zero.
 double normal_angle(const Eigen::Vector3d& n, const Eigen::Vector3d& m) {
   const double s = n.cross(m).norm(), c = n.dot(m);
@@ -175,6 +194,7 @@ FoldedEdges folded_edges(const Eigen::MatrixX3d& rest, const Eigen::MatrixX3d& d
   detail::require_faces_in_range(F, rest.rows(), "folded_edges");
   FoldedEdges folded;
   for_each_hinge(F, [&](int a, int b, int f, int g) {
+    if (!well_shaped(rest, F, f) || !well_shaped(rest, F, g)) return;
     const double at_rest = normal_angle(face_normal(rest, F, f), face_normal(rest, F, g));
     if (can_fold(at_rest) && folds(-std::sin(at_rest), face_normal(deformed, F, f), face_normal(deformed, F, g)))
       if (folded.count++ == 0) folded.first = {a, b};
@@ -198,6 +218,7 @@ DeformationMeter::DeformationMeter(const Mesh& rest) : F_(rest.F), vertex_count_
     if (used[static_cast<size_t>(v)]) corners_.push_back(v);
   edges_of_measurable_length(rest.V, unique_edges(rest.F), edges_, length_);
   for_each_hinge(rest.F, [&](int a, int b, int f, int g) {
+    if (!well_shaped(rest.V, rest.F, f) || !well_shaped(rest.V, rest.F, g)) return;
     const double at_rest = normal_angle(face_normal(rest.V, rest.F, f), face_normal(rest.V, rest.F, g));
     if (can_fold(at_rest)) hinges_.push_back({f, g, {a, b}, -std::sin(at_rest)});
   });

@@ -217,14 +217,31 @@ Skeleton simplify_curve_skeleton(const CurveSkeleton& c, const SkeletonExtractio
         add_chain(chain);
       }
     }
+  // Joints at one place are one: two copies of one shell (a doubled export) flow to two
+  // curves on top of each other, whose skeleton every reader then refused ("bone 1
+  // duplicates bone 0", after joining the coincident joints) though extract-skeleton
+  // wrote it without a word.
+  std::vector<int> merged_into(joints.size());
+  std::vector<Eigen::Vector3d> kept;
+  for (size_t j = 0; j < joints.size(); ++j) {
+    merged_into[j] = static_cast<int>(kept.size());
+    for (size_t k = 0; k < kept.size(); ++k)
+      if ((kept[k] - joints[j]).norm() <= 1e-9 * extent) {
+        merged_into[j] = static_cast<int>(k);
+        break;
+      }
+    if (merged_into[j] == static_cast<int>(kept.size())) kept.push_back(joints[j]);
+  }
   // Drop repeated bones (two chains between the same pair of joints kept straight).
   std::set<std::pair<int, int>> seen;
   std::vector<Edge> bones;
-  for (const Edge& b : s.bones)
-    if (seen.insert({std::min(b[0], b[1]), std::max(b[0], b[1])}).second) bones.push_back(b);
+  for (const Edge& bone : s.bones) {
+    const Edge b{merged_into[static_cast<size_t>(bone[0])], merged_into[static_cast<size_t>(bone[1])]};
+    if (b[0] != b[1] && seen.insert({std::min(b[0], b[1]), std::max(b[0], b[1])}).second) bones.push_back(b);
+  }
   s.bones = bones;
-  s.joints.resize(static_cast<Eigen::Index>(joints.size()), 3);
-  for (size_t j = 0; j < joints.size(); ++j) s.joints.row(static_cast<Eigen::Index>(j)) = joints[j].transpose();
+  s.joints.resize(static_cast<Eigen::Index>(kept.size()), 3);
+  for (size_t j = 0; j < kept.size(); ++j) s.joints.row(static_cast<Eigen::Index>(j)) = kept[j].transpose();
   validate_skeleton(s, "extracted skeleton");
   return s;
 }
@@ -240,6 +257,12 @@ CurveSkeleton curve_skeleton(const Mesh& mesh, const FlowProgress& progress) {
         << " boundary loops, " << d.non_manifold_edges << " non-manifold edges and " << d.non_manifold_vertices
         << " non-manifold vertices";
     if (d.duplicate_faces > 0) why << " (" << d.duplicate_faces << " duplicate faces: remove them)";
+    // The first of them by name, as `skelarap info` gives it (the count alone named none).
+    for (const std::string& problem : d.problems)
+      if (problem.find("non-manifold") != std::string::npos || problem.find("boundary") != std::string::npos) {
+        why << "; " << problem;
+        break;
+      }
     why << " (give a skeleton with -s SKELETON.json instead)";
     throw MeshError(why.str());
   }
@@ -298,6 +321,10 @@ CurveSkeleton curve_skeleton(const Mesh& mesh, const FlowProgress& progress) {
     why << "; give a skeleton with -s SKELETON.json instead";
     throw MeshError(why.str());
   }
+  // Inside out (every face turned inward): the flow ran the wrong way and gave a bone a
+  // third of the capsule's length, kept without a word. A skeleton has no orientation, so
+  // the flow runs on the surface turned outward.
+  if (signed_volume(local.V, local.F) < 0) local.F.col(1).swap(local.F.col(2));
   CurveSkeleton curve = detail::mean_curvature_flow_skeleton(local, progress);
   const detail::RayCaster surface(local);  // one scene for both inside tests
   move_points_inside(curve, local, surface);

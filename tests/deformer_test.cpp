@@ -147,6 +147,68 @@ TEST(Deformer, ASolveCappedWhereTheToleranceWouldStopItHasConverged) {
   }
 }
 
+// Surfaces that deform badly without a word said so nowhere: sliver triangles (their huge
+// weights make edges the shape bends around), an unwelded seam (opened by the deformation),
+// and a result turned inside out (the fold test sees no fold where a region turned whole).
+TEST(Deformer, SliversSeamsAndAnInsideOutResultAreWarnedAbout) {
+  const Mesh capsule = make_capsule(1, 8, 16, 32);
+  const auto bend = test::capsule_bend(capsule);
+  const auto warnings_of = [&](const Mesh& m) {
+    Deformer d(m);
+    d.set_constraints(bend.vertices);
+    return ::testing::PrintToString(d.warnings());
+  };
+  EXPECT_THAT(warnings_of(capsule), Not(HasSubstr("cotangent weight")));
+  EXPECT_THAT(warnings_of(capsule), Not(HasSubstr("at the position of another")));
+  // A sliver: face 100 split in three at a point 1e-6 off the middle of its first side
+  // (the surface unchanged, closed), the third (a, b, p) a sliver.
+  Mesh sliver = capsule;
+  const Eigen::Index f = 100, n = capsule.V.rows();
+  const int a = capsule.F(f, 0), b = capsule.F(f, 1), c = capsule.F(f, 2), p = static_cast<int>(n);
+  const Eigen::RowVector3d middle = 0.5 * (capsule.V.row(a) + capsule.V.row(b));
+  sliver.V.conservativeResize(n + 1, 3);
+  sliver.V.row(n) = middle + 1e-6 * (capsule.V.row(c) - middle);
+  sliver.F.conservativeResize(capsule.F.rows() + 2, 3);
+  sliver.F.row(f) << a, b, p;
+  sliver.F.row(capsule.F.rows()) << b, c, p;
+  sliver.F.row(capsule.F.rows() + 1) << c, a, p;
+  EXPECT_THAT(warnings_of(sliver), HasSubstr("have cotangent weights above 1000"));
+  // An unwelded seam: the faces of one vertex on one side use a copy of it.
+  Mesh seam = capsule;
+  const int v = capsule.F(f, 0);
+  seam.V.conservativeResize(n + 1, 3);
+  seam.V.row(n) = capsule.V.row(v);
+  seam.F(f, 0) = static_cast<int>(n);
+  const std::string seam_warnings = warnings_of(seam);
+  EXPECT_THAT(seam_warnings, HasSubstr("1 vertex is at the position of another that no edge joins it to (vertex " +
+                                       std::to_string(n) + " at vertex " + std::to_string(v) + "'s)"));
+  // It stays through later constraint sets (the warnings of set_constraints start from it).
+  Deformer twice(seam);
+  twice.set_constraints(bend.vertices);
+  twice.set_constraints(bend.vertices);
+  EXPECT_THAT(::testing::PrintToString(twice.warnings()), HasSubstr("at the position of another"));
+  // A thin tube bent into a U: ARAP's Laplace start mirrors most of its rings.
+  const Mesh tube = make_capsule(0.01, 10, 16, 1000);
+  std::vector<int> held;
+  Eigen::MatrixX3d targets(0, 3);
+  for (int w = 0; w < tube.vertex_count(); ++w)
+    if (tube.V(w, 2) <= 0.49 || tube.V(w, 2) >= 9.51) {
+      held.push_back(w);
+      targets.conservativeResize(targets.rows() + 1, 3);
+      targets.row(targets.rows() - 1) = tube.V.row(w) + (tube.V(w, 2) >= 9.51 ? Eigen::RowVector3d(3, 0, -9.5) : Eigen::RowVector3d::Zero());
+    }
+  ResolvedConstraints u_bend;
+  u_bend.vertices = held;
+  u_bend.targets = targets;
+  u_bend.group.assign(held.size(), 0);
+  u_bend.group_sizes = {static_cast<int>(held.size())};
+  SolveOptions so;
+  so.iterations = 30;
+  const DeformResult r = deform(tube, u_bend, DeformOptions{}, so);
+  ASSERT_LT(r.errors.volume, 0);
+  EXPECT_THAT(::testing::PrintToString(r.warnings), HasSubstr("the result encloses a volume of the other sign"));
+}
+
 TEST(Deformer, LseTranslatesUnderATranslationButDoesNotRotate) {
   for (const auto& [name, m] : test_meshes()) {
     const auto c = end_vertices(m);
@@ -543,11 +605,13 @@ TEST(Deformer, ManyFreeComponentsAreSummedUpInTheWarnings) {
   Deformer d(soup, with_method(Method::Arap));
   d.set_constraints({0, 1, 2});
   const int free = static_cast<int>(welded.F.rows()) - 1;
-  ASSERT_EQ(d.warnings().size(), 9u);
-  EXPECT_THAT(d.warnings()[0], HasSubstr("component 1 of the mesh (3 vertices, including vertex 3)"));
-  EXPECT_THAT(d.warnings()[8], HasSubstr("and " + std::to_string(free - 8) + " more connected components (" +
+  ASSERT_EQ(d.warnings().size(), 10u);
+  // First the surface's: its corners are cut apart everywhere (an unwelded mesh).
+  EXPECT_THAT(d.warnings()[0], HasSubstr("vertices are at the position of another that no edge joins it to"));
+  EXPECT_THAT(d.warnings()[1], HasSubstr("component 1 of the mesh (3 vertices, including vertex 3)"));
+  EXPECT_THAT(d.warnings()[9], HasSubstr("and " + std::to_string(free - 8) + " more connected components (" +
                                          std::to_string(3 * (free - 8)) + " vertices)"));
-  EXPECT_THAT(d.warnings()[8], HasSubstr("is the mesh unwelded"));
+  EXPECT_THAT(d.warnings()[9], HasSubstr("is the mesh unwelded"));
   Eigen::MatrixX3d U;
   const Eigen::RowVector3d shift(0, 0, 1);
   d.solve(rows(soup.V, {0, 1, 2}).rowwise() + shift, U);
@@ -984,6 +1048,15 @@ TEST(FoldedEdges, CountsHingesTurnedMoreThanNinetyDegreesBeyondTheirRestAngle) {
   collapsed.row(3) = collapsed.row(0);
   EXPECT_EQ(folded_edges(rest, collapsed, F).count, 0);
   EXPECT_EQ(folded_edges(rest.topRows(3), rest.topRows(3), F.topRows(1)).count, 0);
+  // A needle's normal turns over when its short side moves by round-off: a hinge with a
+  // needle (here 1e-7 high on a side of 1) is no fold (200 such on a capsule were 16
+  // folded edges under a bend that folds nothing on the clean one).
+  Eigen::MatrixX3d needle = rest;
+  needle.row(3) << 0.5 + 5e-8, 0.5 - 5e-8, 0;  // a hair off the diagonal 0-2
+  Eigen::MatrixX3d flipped = needle;
+  flipped.row(3) << 0.5 - 5e-8, 0.5 + 5e-8, 0;  // across it: the needle's normal turned over
+  EXPECT_EQ(folded_edges(needle, flipped, F).count, 0);
+  EXPECT_EQ(DeformationMeter(Mesh{needle, F}).measure(flipped, {}, Eigen::MatrixX3d(0, 3)).folded.count, 0);
   // At any scale the deformer takes (1e-100 to 1e100): the product of the normals'
   // lengths underflowed to 0 below 1e-40 and overflowed above 1e40, and no fold was seen.
   for (double scale : {1e-100, 1e-45, 1e45, 1e100}) {

@@ -370,6 +370,41 @@ TEST(SkeletonExtraction, AFlippedPartOrARepeatedFaceIsNamed) {
               ::testing::ThrowsMessage<MeshError>(HasSubstr("(1 duplicate faces: remove them)")));
 }
 
+// Turned inside out whole, the capsule's flow gave a bone a third of its axis, kept
+// without a word; two copies of it on top of each other gave a skeleton that every
+// reader refused (its two bones one after joining the coincident joints); two solids
+// touching at a vertex were refused naming no vertex.
+TEST(SkeletonExtraction, AnInsideOutOrDoubledSurfaceGivesItsSkeletonAndATouchingOneIsNamed) {
+  REQUIRE_EXTRACTION();
+  const Mesh m = make_capsule(1, 8, 24, 48);
+  const Skeleton outward = extract_skeleton(m);
+  Mesh inside_out = m;
+  inside_out.F.col(1).swap(inside_out.F.col(2));
+  const Skeleton turned = extract_skeleton(inside_out);
+  EXPECT_EQ(turned.joints.rows(), outward.joints.rows());
+  EXPECT_LT((turned.joints - outward.joints).cwiseAbs().maxCoeff(), 1e-9);
+  const Eigen::Index n = m.V.rows();
+  Mesh doubled{Eigen::MatrixX3d(2 * n, 3), Eigen::MatrixX3i(2 * m.F.rows(), 3)};
+  doubled.V << m.V, m.V;
+  doubled.F << m.F, (m.F.array() + static_cast<int>(n)).matrix();
+  const Skeleton twin = extract_skeleton(doubled);
+  EXPECT_NO_THROW(parse_skeleton(skeleton_json(twin), "twin")) << skeleton_json(twin);
+  EXPECT_GT(twin.joints.col(2).maxCoeff() - twin.joints.col(2).minCoeff(), 6.0);
+  Mesh touching{Eigen::MatrixX3d(2 * n, 3), Eigen::MatrixX3i(2 * m.F.rows(), 3)};
+  Eigen::Index top = 0;
+  m.V.col(2).maxCoeff(&top);  // the second capsule stands on the first's pole
+  touching.V << m.V, (m.V.rowwise() + Eigen::RowVector3d(0, 0, m.V(top, 2) - m.V.col(2).minCoeff()));
+  Eigen::Index bottom = 0;
+  m.V.col(2).minCoeff(&bottom);
+  Eigen::MatrixX3i upper = (m.F.array() + static_cast<int>(n)).matrix();
+  for (Eigen::Index f = 0; f < upper.rows(); ++f)
+    for (int c = 0; c < 3; ++c)
+      if (upper(f, c) == n + bottom) upper(f, c) = static_cast<int>(top);
+  touching.F << m.F, upper;
+  EXPECT_THAT([&] { extract_skeleton(touching); },
+              ::testing::ThrowsMessage<MeshError>(HasSubstr("; vertex " + std::to_string(top) + " is non-manifold")));
+}
+
 TEST(SkeletonExtraction, ASurfaceWithoutInsideIsRefusedNotLoopedOn) {
   // A tetrahedron with two vertices at one place: closed and manifold, but a double-sided
   // triangle. CGAL's flow looped forever in its inside test on it.
