@@ -1047,8 +1047,13 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
     s << skeleton.source << ": its joints span " << extent << ", " << std::lround(100 * extent / size)
       << "% of the mesh's size (" << size << ", the box of its middle 96% on each axis), and its skeleton edges reach "
       << std::count(reached.begin(), reached.end(), 1) << " of the " << mesh.vertex_count()
-      << " vertices: is it this mesh's skeleton, in the mesh's units? A skeleton holds the parts of the surface "
-         "that it reaches";
+      << " vertices: "
+      << (skeleton.source == "extracted skeleton"
+              ? "the mean curvature flow collapsed the shape (a cone or a wedge flows to its apex, a finely "
+                "tessellated one the most), or the mesh's box is set by parts far from the rest; where it holds too "
+                "little, give a skeleton made by hand (-s SKELETON.json)"
+              : "is it this mesh's skeleton, in the mesh's units?")
+      << " A skeleton holds the parts of the surface that it reaches";
     out.warnings.push_back(s.str());
   }
   constexpr double kNearJoints = 0.1;  // of the point spacing

@@ -269,6 +269,43 @@ CurveSkeleton curve_skeleton(const Mesh& mesh, const FlowProgress& progress) {
   // A part whose faces are turned the other way: CGAL refused its first face as "cannot be
   // added to a manifold surface"; name the edge where the orientation flips instead.
   if (d.inconsistently_oriented_edges > 0) require_closed(mesh, "skeleton extraction");
+  // Several solids: each flows on its own, in its own frame. Together, the box of all of
+  // them set the flow's scale: a speck of 1e-3 a thousand units from the capsule
+  // coarsened the capsule to 11 vertices and gave a bone 0.025 long. Parts enclosing less
+  // than 1e-3 of the largest's volume (specks, an exporter's stray shell) get no bones.
+  {
+    const Components parts = connected_components(mesh.vertex_count(), mesh.F);
+    std::vector<std::vector<int>> faces_of(static_cast<size_t>(parts.count));
+    for (Eigen::Index f = 0; f < mesh.F.rows(); ++f) faces_of[static_cast<size_t>(parts.of_vertex[mesh.F(f, 0)])].push_back(static_cast<int>(f));
+    std::vector<Mesh> solids;
+    std::vector<double> volumes;
+    for (const std::vector<int>& faces : faces_of) {
+      if (faces.empty()) continue;  // (a vertex no face uses)
+      Mesh solid{mesh.V, Eigen::MatrixX3i(static_cast<Eigen::Index>(faces.size()), 3)};
+      for (size_t k = 0; k < faces.size(); ++k) solid.F.row(static_cast<Eigen::Index>(k)) = mesh.F.row(faces[k]);
+      volumes.push_back(std::abs(signed_volume(solid.V, solid.F)));
+      solids.push_back(std::move(solid));
+    }
+    if (solids.size() > 1) {
+      const double largest = *std::max_element(volumes.begin(), volumes.end());
+      CurveSkeleton all;
+      all.points.resize(0, 3), all.centroid.resize(0, 3);
+      for (size_t k = 0; k < solids.size(); ++k) {
+        if (!(volumes[k] >= 1e-3 * largest)) continue;
+        const CurveSkeleton part = curve_skeleton(solids[k], progress);  // (one solid: the path below)
+        const Eigen::Index at = all.points.rows();
+        all.points.conservativeResize(at + part.points.rows(), 3);
+        all.points.bottomRows(part.points.rows()) = part.points;
+        all.centroid.conservativeResize(at + part.centroid.rows(), 3);
+        all.centroid.bottomRows(part.centroid.rows()) = part.centroid;
+        all.radius.insert(all.radius.end(), part.radius.begin(), part.radius.end());
+        for (const Edge& e : part.edges) all.edges.push_back({e[0] + static_cast<int>(at), e[1] + static_cast<int>(at)});
+        all.flow_vertices += part.flow_vertices;
+        all.surface_vertices += part.surface_vertices;
+      }
+      return all;
+    }
+  }
   // The flow runs on the surface alone, in a frame near the origin and of unit size:
   // vertices no face uses are left out (an exporter's stray vertex at 1000 made the
   // bounding box, and so the flow's edge length, hundreds of times too large: a

@@ -390,6 +390,15 @@ TEST(SkeletonExtraction, AnInsideOutOrDoubledSurfaceGivesItsSkeletonAndATouching
   const Skeleton twin = extract_skeleton(doubled);
   EXPECT_NO_THROW(parse_skeleton(skeleton_json(twin), "twin")) << skeleton_json(twin);
   EXPECT_GT(twin.joints.col(2).maxCoeff() - twin.joints.col(2).minCoeff(), 6.0);
+  // A speck (1e-3 across) a thousand units away set the flow's scale for both: the
+  // capsule's bone was 0.025 long. Each solid flows on its own; the speck gets no bone.
+  const Mesh speck = make_icosphere(5e-4, 1);
+  Mesh with_speck{Eigen::MatrixX3d(n + speck.V.rows(), 3), Eigen::MatrixX3i(m.F.rows() + speck.F.rows(), 3)};
+  with_speck.V << m.V, speck.V.rowwise() + Eigen::RowVector3d(1000, 0, 0);
+  with_speck.F << m.F, (speck.F.array() + static_cast<int>(n)).matrix();
+  const Skeleton far = extract_skeleton(with_speck);
+  EXPECT_EQ(far.joints.rows(), outward.joints.rows());
+  EXPECT_LT((far.joints - outward.joints).cwiseAbs().maxCoeff(), 1e-9);
   Mesh touching{Eigen::MatrixX3d(2 * n, 3), Eigen::MatrixX3i(2 * m.F.rows(), 3)};
   Eigen::Index top = 0;
   m.V.col(2).maxCoeff(&top);  // the second capsule stands on the first's pole

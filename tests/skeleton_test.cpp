@@ -647,6 +647,12 @@ TEST(SkeletonCorrelate, ASkeletonTooSmallOrOfManyTinyBonesIsWarnedAbout) {
   const SkeletonEdges tiny = correlate_skeleton(m, small);
   EXPECT_TRUE(mentions(tiny.warnings, "small.json: its joints span 0.2, 2% of the mesh's size")) << ::testing::PrintToString(tiny.warnings);
   EXPECT_TRUE(mentions(tiny.warnings, "is it this mesh's skeleton, in the mesh's units?"));
+  // One the extraction made (a finely tessellated cone flows to its apex) is no other
+  // model's: the warning says what happened to it instead.
+  small.source = "extracted skeleton";
+  const SkeletonEdges collapsed = correlate_skeleton(m, small);
+  EXPECT_TRUE(mentions(collapsed.warnings, "the mean curvature flow collapsed the shape")) << ::testing::PrintToString(collapsed.warnings);
+  EXPECT_FALSE(mentions(collapsed.warnings, "in the mesh's units"));
   Skeleton whole = test::z_axis_chain({0, 4, 8});
   EXPECT_FALSE(mentions(correlate_skeleton(m, whole).warnings, "of the mesh's size"));
 
