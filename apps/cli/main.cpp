@@ -358,8 +358,9 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
   }
   // Every iteration a safe point for SIGINT and SIGTERM: the frames written so far are then taken back.
   so.progress = [&](int it, double energy) {
-    app::stop_if_interrupted(stepping.steps > 1 ? "at step " + std::to_string(step) + " of " + std::to_string(stepping.steps)
-                                                : "at iteration " + std::to_string(it + 1));
+    if (app::interrupt_signal() != 0)  // (the message is made only then: not a string per iteration)
+      app::stop_if_interrupted(stepping.steps > 1 ? "at step " + std::to_string(step) + " of " + std::to_string(stepping.steps)
+                                                  : "at iteration " + std::to_string(it + 1));
     if (progress.on()) progress.iteration(it, so.iterations, energy, step, stepping.steps);
   };
   OutputTransaction written;  // a later output that fails takes the earlier ones back (frames included)
@@ -368,7 +369,9 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
   steps.on_step = [&](int k, const Eigen::MatrixX3d& U) {
     step = k + 1;  // (for the progress lines)
     if (frame_paths.empty()) return;
-    app::stop_if_interrupted("at step " + std::to_string(k) + " of " + std::to_string(stepping.steps) + " (the frames written are taken back)");
+    if (app::interrupt_signal() != 0)
+      app::stop_if_interrupted("at step " + std::to_string(k) + " of " + std::to_string(stepping.steps) +
+                               " (the frames written are taken back)");
     const std::string& frame = frame_paths[static_cast<size_t>(k - 1)];
     written.will_write(files_written_by_write_mesh(frame, file));
     write_mesh(frame, file, U);
