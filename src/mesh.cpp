@@ -315,23 +315,29 @@ bool encloses_no_volume(double volume, double bounding_box_diagonal) {
   return !(relative > 1e-12) || !std::isfinite(volume);
 }
 
-std::string why_no_volume(const Mesh& mesh) {
-  // Each part's signed volume, by the component of its faces' first corners.
+std::vector<Eigen::MatrixX3i> faces_by_component(const Mesh& mesh) {
   const Components parts = connected_components(static_cast<int>(mesh.V.rows()), mesh.F);
   std::vector<std::vector<int>> faces_of(static_cast<size_t>(parts.count));
   for (int f = 0; f < mesh.F.rows(); ++f) faces_of[static_cast<size_t>(parts.of_vertex[mesh.F(f, 0)])].push_back(f);
-  const double diagonal = bounding_box_diagonal(mesh.V);
-  int outward = -1, inward = -1;  // the largest part of each sign, by a vertex of it
-  double most_out = 0, most_in = 0;
-  for (int c = 0; c < parts.count; ++c) {
-    const std::vector<int>& faces = faces_of[static_cast<size_t>(c)];
+  std::vector<Eigen::MatrixX3i> out;
+  for (const std::vector<int>& faces : faces_of) {
     if (faces.empty()) continue;
     Eigen::MatrixX3i F(static_cast<Eigen::Index>(faces.size()), 3);
     for (size_t k = 0; k < faces.size(); ++k) F.row(static_cast<Eigen::Index>(k)) = mesh.F.row(faces[k]);
+    out.push_back(std::move(F));
+  }
+  return out;
+}
+
+std::string why_no_volume(const Mesh& mesh) {
+  const double diagonal = bounding_box_diagonal(mesh.V);
+  int outward = -1, inward = -1;  // the largest part of each sign, by a vertex of it
+  double most_out = 0, most_in = 0;
+  for (const Eigen::MatrixX3i& F : faces_by_component(mesh)) {
     const double volume = signed_volume(mesh.V, F);
     if (encloses_no_volume(volume, diagonal)) continue;
-    if (volume > most_out) most_out = volume, outward = mesh.F(faces[0], 0);
-    if (volume < most_in) most_in = volume, inward = mesh.F(faces[0], 0);
+    if (volume > most_out) most_out = volume, outward = F(0, 0);
+    if (volume < most_in) most_in = volume, inward = F(0, 0);
   }
   if (outward < 0 || inward < 0) return "it is flat or collapsed";
   std::ostringstream s;

@@ -119,6 +119,11 @@ double max_target_error(const Eigen::MatrixX3d& deformed, const std::vector<int>
 }
 
 namespace {
+// x times 2^-exponent, exactly (no rounding, as long as nothing underflows to a subnormal).
+Eigen::Vector3d times_power_of_two(const Eigen::Vector3d& x, int exponent) {
+  return x.unaryExpr([exponent](double c) { return std::ldexp(c, -exponent); });
+}
+
 // The normal of face f of F with positions V, not normalized but scaled by a power of
 // two (exact) to a largest component in [1, 2): the fold test multiplies four of them,
 // which underflowed to 0 (or overflowed) for coordinates of 1e-40 (1e40) and found no
@@ -128,8 +133,7 @@ Eigen::Vector3d face_normal(const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F
   const Eigen::Vector3d n = (b - a).cross(c - a);
   const double largest = n.cwiseAbs().maxCoeff();
   if (!(largest > 0) || !std::isfinite(largest)) return n;
-  const int exponent = std::ilogb(largest);
-  return n.unaryExpr([exponent](double x) { return std::ldexp(x, -exponent); });
+  return times_power_of_two(n, std::ilogb(largest));
 }
 
 // Whether face f at rest is no needle or sliver: twice its area at least 1e-3 of its
@@ -141,12 +145,10 @@ Eigen::Vector3d face_normal(const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F
 bool well_shaped(const Eigen::MatrixX3d& V, const Eigen::MatrixX3i& F, Eigen::Index f) {
   constexpr double kLeastShape = 1e-3;
   const Eigen::Vector3d a = V.row(F(f, 0)), b = V.row(F(f, 1)), c = V.row(F(f, 2));
-  Eigen::Vector3d u = b - a, w = c - a;
-  const double largest = std::max(u.cwiseAbs().maxCoeff(), w.cwiseAbs().maxCoeff());
+  const double largest = std::max((b - a).cwiseAbs().maxCoeff(), (c - a).cwiseAbs().maxCoeff());
   if (!(largest > 0) || !std::isfinite(largest)) return false;
   const int exponent = std::ilogb(largest);
-  u = u.unaryExpr([exponent](double x) { return std::ldexp(x, -exponent); });
-  w = w.unaryExpr([exponent](double x) { return std::ldexp(x, -exponent); });
+  const Eigen::Vector3d u = times_power_of_two(b - a, exponent), w = times_power_of_two(c - a, exponent);
   const double longest = std::max({u.squaredNorm(), w.squaredNorm(), (u - w).squaredNorm()});
   return u.cross(w).norm() >= kLeastShape * longest;
 }

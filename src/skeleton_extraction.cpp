@@ -274,25 +274,32 @@ CurveSkeleton curve_skeleton(const Mesh& mesh, const FlowProgress& progress) {
   // coarsened the capsule to 11 vertices and gave a bone 0.025 long. Parts enclosing less
   // than 1e-3 of the largest's volume (specks, an exporter's stray shell) get no bones.
   {
-    const Components parts = connected_components(mesh.vertex_count(), mesh.F);
-    std::vector<std::vector<int>> faces_of(static_cast<size_t>(parts.count));
-    for (Eigen::Index f = 0; f < mesh.F.rows(); ++f) faces_of[static_cast<size_t>(parts.of_vertex[mesh.F(f, 0)])].push_back(static_cast<int>(f));
-    std::vector<Mesh> solids;
-    std::vector<double> volumes;
-    for (const std::vector<int>& faces : faces_of) {
-      if (faces.empty()) continue;  // (a vertex no face uses)
-      Mesh solid{mesh.V, Eigen::MatrixX3i(static_cast<Eigen::Index>(faces.size()), 3)};
-      for (size_t k = 0; k < faces.size(); ++k) solid.F.row(static_cast<Eigen::Index>(k)) = mesh.F.row(faces[k]);
-      volumes.push_back(std::abs(signed_volume(solid.V, solid.F)));
-      solids.push_back(std::move(solid));
-    }
+    std::vector<Eigen::MatrixX3i> solids = faces_by_component(mesh);
     if (solids.size() > 1) {
+      std::vector<double> volumes;
+      for (const Eigen::MatrixX3i& F : solids) volumes.push_back(std::abs(signed_volume(mesh.V, F)));
       const double largest = *std::max_element(volumes.begin(), volumes.end());
+      // A solid with its own vertices only (not a copy of all of them per solid).
+      std::vector<int> renumbered(static_cast<size_t>(mesh.vertex_count()), -1);
+      const auto solid = [&](const Eigen::MatrixX3i& F) {
+        std::vector<int> used;
+        Mesh part{Eigen::MatrixX3d(0, 3), F};
+        for (Eigen::Index f = 0; f < F.rows(); ++f)
+          for (int c = 0; c < 3; ++c) {
+            int& r = renumbered[static_cast<size_t>(F(f, c))];
+            if (r < 0) r = static_cast<int>(used.size()), used.push_back(F(f, c));
+            part.F(f, c) = r;
+          }
+        part.V.resize(static_cast<Eigen::Index>(used.size()), 3);
+        for (size_t k = 0; k < used.size(); ++k) part.V.row(static_cast<Eigen::Index>(k)) = mesh.V.row(used[k]);
+        for (int v : used) renumbered[static_cast<size_t>(v)] = -1;
+        return part;
+      };
       CurveSkeleton all;
       all.points.resize(0, 3), all.centroid.resize(0, 3);
       for (size_t k = 0; k < solids.size(); ++k) {
         if (!(volumes[k] >= 1e-3 * largest)) continue;
-        const CurveSkeleton part = curve_skeleton(solids[k], progress);  // (one solid: the path below)
+        const CurveSkeleton part = curve_skeleton(solid(solids[k]), progress);  // (one solid: the path below)
         const Eigen::Index at = all.points.rows();
         all.points.conservativeResize(at + part.points.rows(), 3);
         all.points.bottomRows(part.points.rows()) = part.points;

@@ -35,6 +35,9 @@ struct Components {
   int count = 0;
 };
 Components connected_components(int vertex_count, const Eigen::MatrixX3i& F);
+/// The faces of each connected component that has any, in component order (a face by the
+/// component of its corners); vertices no face uses have none.
+std::vector<Eigen::MatrixX3i> faces_by_component(const Mesh& mesh);
 /// Connected components of an explicit edge list over `node_count` nodes.
 Components connected_components(int node_count, const std::vector<Edge>& edges);
 
