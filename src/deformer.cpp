@@ -2,6 +2,7 @@
 #include "detail/locality_order.h"
 #include "detail/anderson_kernels.h"
 #include "detail/argument_checks.h"
+#include "detail/coincident_vertices.h"
 
 #include "detail/ray_caster.h"
 #include "detail/volume_sum.h"
@@ -381,21 +382,15 @@ void Deformer::Impl::warn_of_the_surface(const Mesh& mesh, const std::vector<Wei
   std::vector<int> by_position;
   for (int v = 0; v < n; ++v)
     if (offset[v + 1] > offset[v]) by_position.push_back(v);
-  const auto position = [&](int v) { return std::array<double, 3>{mesh.V(v, 0), mesh.V(v, 1), mesh.V(v, 2)}; };
-  std::sort(by_position.begin(), by_position.end(), [&](int a, int b) { return position(a) < position(b); });
   const auto joined = [&](int a, int b) {
     return std::find(neighbour.begin() + offset[a], neighbour.begin() + offset[a + 1], b) != neighbour.begin() + offset[a + 1];
   };
   long cut = 0;
   std::array<int, 2> example{-1, -1};
-  for (size_t i = 1, first_at = 0; i < by_position.size(); ++i) {
-    if (position(by_position[i]) != position(by_position[first_at])) {
-      first_at = i;
-      continue;
-    }
-    if (joined(by_position[i], by_position[first_at])) continue;  // a collapsed edge, not a cut
-    if (cut++ == 0) example = {user_vertex[by_position[first_at]], user_vertex[by_position[i]]};
-  }
+  detail::for_each_coincident_vertex(mesh.V, std::move(by_position), [&](int v, int first) {
+    if (joined(v, first)) return;  // a collapsed edge, not a cut
+    if (cut++ == 0) example = {user_vertex[first], user_vertex[v]};
+  });
   if (cut > 0) {
     std::ostringstream s;
     s << cut << (cut == 1 ? " vertex is" : " vertices are") << " at the position of another that no edge joins it to "

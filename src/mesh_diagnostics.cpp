@@ -19,6 +19,7 @@
 
 #include <skelarap/mesh.h>
 
+#include "detail/coincident_vertices.h"
 #include "detail/duplicate_faces.h"
 #include "detail/edge_lengths.h"
 
@@ -255,18 +256,11 @@ MeshDiagnostics diagnose_mesh(const Mesh& mesh) {
   std::vector<int> by_position;
   for (int v = 0; v < vertex_count; ++v)
     if (incidence.degree(v) > 0 && V.row(v).allFinite()) by_position.push_back(v);
-  const auto position = [&](int v) { return std::array<double, 3>{V(v, 0), V(v, 1), V(v, 2)}; };
-  std::stable_sort(by_position.begin(), by_position.end(), [&](int a, int b) { return position(a) < position(b); });
-  for (std::size_t i = 1, first = 0; i < by_position.size(); ++i) {
-    if (position(by_position[i]) != position(by_position[first])) {
-      first = i;
-      continue;
-    }
+  detail::for_each_coincident_vertex(V, std::move(by_position), [&](int v, int w) {
     ++d.coincident_vertices;
     coincident.report([&] {
       // Corners of one face: that face's edge between them has zero length (a collapsed
       // face, not a cut).
-      const int v = by_position[i], w = by_position[first];
       const int* w_faces = incidence.faces.data() + incidence.start[w];
       int shared = -1;
       for (int k = incidence.start[v]; k < incidence.start[v + 1] && shared < 0; ++k)
@@ -276,7 +270,7 @@ MeshDiagnostics diagnose_mesh(const Mesh& mesh) {
              (shared >= 0 ? ": their edge in face " + std::to_string(shared) + " has zero length"
                           : " without sharing its faces (an unwelded mesh?)");
     });
-  }
+  });
 
   d.components = connected_components(vertex_count, valid_F).count;
   d.closed = !faces.empty() && d.boundary_edges == 0 && d.non_manifold_edges == 0;
