@@ -417,9 +417,9 @@ void check_output_path(const RunFile& out) {
 }
 
 namespace {
-/// What same_file compares, as one key: two paths are one file when their keys are equal
-/// (an existing file by its device and inode, another by its weakly canonical path; one
-/// that cannot be resolved is no other's). By key, the check of a run's files is a sort,
+/// A file's identity, as one key: two paths are one file when their keys are equal (an
+/// existing file by its device and inode, another by its weakly canonical path; one that
+/// cannot be resolved, told apart by `unique`, is no other's). By key, the check of a run's files is a sort,
 /// not every pair: 1,200 frames of --frames took 44 s of path resolving before any work.
 using FileKey = std::tuple<int, dev_t, ino_t, std::string>;
 FileKey file_key(const fs::path& path, std::size_t unique) {
@@ -431,6 +431,8 @@ FileKey file_key(const fs::path& path, std::size_t unique) {
   return {1, 0, 0, canonical.string()};
 }
 }  // namespace
+
+bool same_file(const fs::path& a, const fs::path& b) { return file_key(a, 0) == file_key(b, 1); }
 
 void check_run_files(const std::vector<RunFile>& inputs, const std::vector<RunFile>& outputs) {
   std::map<FileKey, std::size_t> input_at, output_at;  // each key's first file
@@ -638,13 +640,6 @@ std::vector<std::string> write_mesh_notes(const fs::path& path, const MeshFile& 
     notes.push_back(path.string() + ": X3D keeps no skin: the rig's bones are not written (.glb, .gltf, .fbx and .dae "
                                     "keep them)");
   return notes;
-}
-
-bool same_file(const fs::path& a, const fs::path& b) {
-  std::error_code ec_a, ec_b;
-  if (fs::exists(a, ec_a) && fs::exists(b, ec_b)) return fs::equivalent(a, b, ec_a);
-  const fs::path ca = fs::weakly_canonical(fs::absolute(a), ec_a), cb = fs::weakly_canonical(fs::absolute(b), ec_b);
-  return !ec_a && !ec_b && ca == cb;
 }
 
 std::string lowercase_extension(const fs::path& path) {

@@ -665,6 +665,22 @@ TEST_F(IoTest, RepeatedConsecutiveVerticesAreCollapsedWithAWarning) {
   EXPECT_TRUE(has_warning_containing(file, "repeat.obj:5: face repeats consecutive vertices"));
 }
 
+// The front ends refuse an output that would replace an input by this test.
+TEST_F(IoTest, SameFileKnowsAFileByItsIdentityAndAFileToBeByItsName) {
+  const fs::path file = write_file("mesh.obj", "v 0 0 0\n");
+  fs::create_directories(dir_ / "sub");
+  fs::create_hard_link(file, dir_ / "link.obj");
+  fs::create_symlink(file, dir_ / "symlink.obj");
+  EXPECT_TRUE(same_file(file, dir_ / "sub" / ".." / "mesh.obj"));
+  EXPECT_TRUE(same_file(file, dir_ / "link.obj"));
+  EXPECT_TRUE(same_file(dir_ / "symlink.obj", file));
+  EXPECT_FALSE(same_file(file, dir_ / "other.obj"));
+  // Files still to be written are one when their names resolve to one.
+  EXPECT_TRUE(same_file(dir_ / "new.obj", dir_ / "sub" / ".." / "new.obj"));
+  EXPECT_FALSE(same_file(dir_ / "new.obj", dir_ / "new2.obj"));
+  EXPECT_FALSE(same_file(dir_ / "new.obj", file));
+}
+
 // --- the shared meshes and speed ------------------------------------------------------------
 
 TEST_F(IoTest, SharedMeshesHaveTheDocumentedCounts) {
