@@ -694,8 +694,15 @@ void Deformer::Impl::factor() {
   direction_F.setZero(nf, 3);
   direction_all.setZero(N, 3);
   gradient_all.setZero(N, 3);
+  if (options.volume == VolumeConstraint::Global) {  // (sized here: no allocation inside an iteration)
+    lagged_gradient.setZero(N, 3);
+    lagged_soft_F.setZero(nf, 3);
+    lagged_rows.resize(static_cast<size_t>(n));
+    lagged_gradient_rows.resize(static_cast<size_t>(n));
+  }
   for (Eigen::MatrixX3d& D : region_direction) D.setZero();
   have_direction = false;
+  volume_multiplier = 0;
   factor_seconds = seconds_since(start);
 }
 
@@ -784,9 +791,16 @@ void Deformer::Impl::global_step(bool least_squares_form) {
       rhs_P.noalias() = b.topRows(P) - fixed_P;
       rhs_F.noalias() = B_Ft * rhs_P;
       rhs_F += least_squares_soft_F;
+      add_lagged_volume_term(nullptr, &rhs_F);
+      // (The refinements' residual takes the lagged term with the soft one.)
+      const Eigen::MatrixX3d* soft_F = &least_squares_soft_F;
+      if (lagged_multiplier != 0) {
+        lagged_soft_F.noalias() = rhs_F - B_Ft * rhs_P;
+        soft_F = &lagged_soft_F;
+      }
       const auto solve_start = Clock::now();
       least_squares.solve(rhs_F, x_F);
-      for (int k = 0; k < least_squares_refinements; ++k) refine_least_squares(rhs_P, least_squares_soft_F, x_F);
+      for (int k = 0; k < least_squares_refinements; ++k) refine_least_squares(rhs_P, *soft_F, x_F);
       phase.solve += seconds_since(solve_start);
       for (int k = 0; k < nf; ++k) X.row(free_nodes[k]) = x_F.row(k) + shift_of_node(free_nodes[k]);
     } else {
@@ -794,6 +808,7 @@ void Deformer::Impl::global_step(bool least_squares_form) {
       const auto solve_start = Clock::now();
       detail::Row4* packed = packed_positions();
       positions_packed = packed != nullptr;
+      add_lagged_volume_term(&b, nullptr);
       reduce_to_knots(b);  // (b's skeleton rows are not read again before the next assemble_rhs)
       classical.solve_mapped(b, X, packed ? packed->v : nullptr);
       expand_knots(X);
@@ -1183,6 +1198,7 @@ void Deformer::Impl::forget_state() {
   have_state = false;
   history_continues = false;
   have_direction = false;
+  volume_multiplier = 0;
   mu.setZero();
   if (fans.active()) reset_fan_scales();
 }
@@ -1287,6 +1303,7 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
     // R = I (b = δ = L p): LSE itself, or the initial guess of the ARAP methods.
     d.iteration = 0;
     d.have_direction = false;
+    d.volume_multiplier = 0;
     d.cold_start = true;
     d.mu.setZero();  // a solve from the initial guess does not depend on earlier ones
     d.X = d.rest;
@@ -1319,7 +1336,8 @@ SolveReport Deformer::solve(const Eigen::MatrixX3d& given_targets, Eigen::Matrix
   report.continued_history = continue_history;
   // The safeguard: an accelerated iterate whose energy is above the last accepted one
   // is replaced by the plain step G(x) it came from (whose energy cannot be higher,
-  // the local-global scheme being monotone), and the history starts over.
+  // the local-global scheme being monotone; with the volume constraint nearly so: its
+  // step is the constrained minimum only at the fixed point), and the history starts over.
   // The energy compared is that of the primary nodes' terms: with one-way coupling the
   // skeleton points' terms follow the surface and must not steer it.
   auto primary_energy = [&] { return d.energy_sum(0, d.P); };

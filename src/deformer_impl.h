@@ -356,6 +356,15 @@ struct Deformer::Impl {
   void pack_direction_terms();
   std::vector<std::array<double, 3>> cubic_partial;  // per block of faces, for the parallel sums
   bool have_direction = false;
+  // Between the direction's refreshes the global step solves x₀ = A⁻¹ (b + μ′ ∇vol(X))
+  // with μ′ the last global step's multiplier and ∇vol at the current iterate, then
+  // corrects along the kept D: the stale D then moves x only by the small correction,
+  // and every step's fixed point is the KKT point (add_lagged_volume_term).
+  double volume_multiplier = 0;        // μ of the last global step (frame units), 0 before any
+  double lagged_multiplier = 0;        // μ′ in this global step's right-hand side (0: none)
+  Eigen::MatrixX3d lagged_gradient;    // N x 3, ∇vol(X) on the surface rows, 0 on the others
+  Eigen::MatrixX3d lagged_soft_F;      // least-squares form: the soft term and the lagged one
+  std::vector<detail::Row4> lagged_rows, lagged_gradient_rows;  // X packed in the frame, and ∇vol there
   bool reuse_volume_direction = false;  // re-projecting an accelerated iterate: keep D
   bool cold_start = true;              // the current solve started from the initial guess
   int steps_since_refresh = 0;         // global steps since the direction was computed
@@ -414,6 +423,10 @@ struct Deformer::Impl {
   void assemble_rhs();
   void global_step(bool least_squares);
   void hold_volume(bool least_squares, bool positions_packed);
+  // With the global volume constraint between refreshes: (μ′ / scale) ∇vol(X), on the
+  // surface rows of `rhs` (the classical form's b; nullptr: gathered onto the free rows
+  // of `rhs_F`, the least-squares form's). Sets lagged_multiplier (0: nothing added).
+  void add_lagged_volume_term(Eigen::MatrixX3d* rhs, Eigen::MatrixX3d* rhs_F);
   // D = A⁻¹ G on the free rows (a volume constraint's direction, G a volume gradient);
   // D's other rows stay 0 (factor() zeroes them and nothing else writes them).
   void solve_direction(const Eigen::MatrixX3d& G, Eigen::MatrixX3d& D, bool least_squares);

@@ -151,6 +151,48 @@ void Deformer::Impl::solve_direction(const Eigen::MatrixX3d& G, Eigen::MatrixX3d
   if (!hard()) centre_soft_groups(D, nullptr, 0);
 }
 
+void Deformer::Impl::add_lagged_volume_term(Eigen::MatrixX3d* rhs, Eigen::MatrixX3d* rhs_F) {
+  lagged_multiplier = 0;
+  // Not at a refresh: its fresh D is taken where this step lands, as before. (Lagged at
+  // the first 3 iterations' refreshes too, Anderson on the 1,794-vertex capsule bend
+  // settled in another minimum, 3.33 against 2.94, with 6 folded edges.)
+  if (options.volume != VolumeConstraint::Global || !have_direction || volume_multiplier == 0 ||
+      refresh_volume_direction())
+    return;
+  lagged_multiplier = volume_multiplier;
+  // ∇vol(X) in the frame, by the vectorized corner-pair kernel on X packed in the frame
+  // (detail/volume_terms.h; as a scalar gather it cost a fifth of an iteration at 4,034
+  // vertices), added to the rows as it is computed.
+  const double length = lagged_multiplier / frame.scale;  // μ′ out of the frame
+  const bool into_rhs = rhs != nullptr && (hard() || passengers.empty());
+  Eigen::MatrixX3d& out = into_rhs ? *rhs : lagged_gradient;
+  detail::parallel_for_blocks(n, [&](int lo, int hi) { detail::pack_rows(X, lo, hi, frame, lagged_rows.data()); },
+                              kParallelNodes, 4096);
+  const detail::Row4* y = lagged_rows.data();
+  const int zero = 0;
+  double *o0 = out.col(0).data(), *o1 = out.col(1).data(), *o2 = out.col(2).data();
+  detail::parallel_for_blocks(n, [&](int lo, int hi) {
+    detail::Row4* g = lagged_gradient_rows.data();
+    detail::pair_cross_sums(corner_offset.data(), corner_pairs.data()->data(), lo, hi, &y, &zero, &zero, 1, g, 1);
+    if (into_rhs) {
+      for (int i = lo; i < hi; ++i) o0[i] += length * g[i].v[0], o1[i] += length * g[i].v[1], o2[i] += length * g[i].v[2];
+    } else {
+      for (int i = lo; i < hi; ++i) o0[i] = length * g[i].v[0], o1[i] = length * g[i].v[1], o2[i] = length * g[i].v[2];
+    }
+  }, kParallelNodes, 1024);
+  if (into_rhs) return;
+  // A free part that follows the rest rigidly has no part in the volume step (as D = 0 there).
+  if (!hard())
+    for (const Passenger& p : passengers)
+      for (int v : p.vertices) lagged_gradient.row(v).setZero();
+  if (rhs) {
+    rhs->topRows(n) += lagged_gradient.topRows(n);
+  } else {
+    const int nf = static_cast<int>(free_nodes.size());
+    for (int k = 0; k < nf; ++k) rhs_F->row(k) += lagged_gradient.row(free_nodes[k]);
+  }
+}
+
 void Deformer::Impl::hold_volume(bool least_squares_form, bool positions_packed) {
   const bool refresh = refresh_volume_direction();
   count_volume_step(refresh);
@@ -181,7 +223,11 @@ void Deformer::Impl::hold_volume(bool least_squares_form, bool positions_packed)
     // which found the lower energies, was pulled back up (229 rejected steps; now 33).
     compute_direction(have_direction ? multiplier() / frame.scale : 0);
   }
-  const double step = multiplier() / frame.scale;  // μ out of the frame (exact: a power of two)
+  const double correction = multiplier();
+  // A re-projection of Anderson's combination leaves the multiplier of the plain step,
+  // which a rejection of the combination returns to.
+  if (!reuse_volume_direction) volume_multiplier = lagged_multiplier + correction;
+  const double step = correction / frame.scale;  // μ out of the frame (exact: a power of two)
   // X += μ D (zero off the free nodes), in parallel; per column as Eigen segments, so
   // that it vectorizes (the element loop over three columns did not: possible aliasing).
   detail::parallel_for_blocks(N, [&, step](int lo, int hi) {

@@ -174,9 +174,10 @@ struct DeformOptions {
   /// Recompute the direction D = A⁻¹∇vol (per-bone: every D_k) every this many
   /// global steps (1: always), counted across warm-started solves. The first 3
   /// iterations from the initial guess always refresh it: they move the most. The
-  /// volume is met exactly either way (μ is solved every iteration); on the capsule
-  /// bend refreshing every 10th iteration gave the same errors as every iteration to 3
-  /// digits.
+  /// volume is met exactly either way (μ is solved every iteration). Global: between
+  /// refreshes the step takes the last μ's term μ∇vol(x) into the right-hand side and
+  /// moves along the kept D only by the correction, so that it converges as a refresh
+  /// at every step does (docs/methods.md, volume constraint).
   int volume_refresh = 10;
   /// The start of a solve without warm start (ARAP methods; LSE is its own start).
   InitialGuess initial_guess = InitialGuess::Laplace;
