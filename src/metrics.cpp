@@ -287,7 +287,8 @@ DeformationErrors DeformationMeter::measure(const Eigen::MatrixX3d& deformed, co
     length_sum();
     fold_test();
   } else {
-    tbb::parallel_invoke(volume_sum, length_sum, fold_test);
+    detail::IsolatedContext isolated;
+    tbb::parallel_invoke(volume_sum, length_sum, fold_test, isolated.context);
   }
   m.volume_defined = volume_defined_;
   m.volume_error = volume_defined_ ? volume_error(m.volume_rest, m.volume) : 0;

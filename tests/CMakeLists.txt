@@ -2,7 +2,7 @@ find_package(GTest REQUIRED)
 include(GoogleTest)
 file(GLOB SKELARAP_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
 add_executable(skelarap_tests ${SKELARAP_TEST_SOURCES})
-target_link_libraries(skelarap_tests PRIVATE skelarap::skelarap GTest::gmock GTest::gtest GTest::gtest_main nlohmann_json::nlohmann_json)
+target_link_libraries(skelarap_tests PRIVATE skelarap::skelarap GTest::gmock GTest::gtest GTest::gtest_main nlohmann_json::nlohmann_json TBB::tbb)
 target_include_directories(skelarap_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/src ${PROJECT_SOURCE_DIR}/bench)
 # Real meshes live in ../shared beside the checkout (never copied into the repository).
 get_filename_component(SKELARAP_SHARED_DIR ${PROJECT_SOURCE_DIR}/../shared ABSOLUTE)

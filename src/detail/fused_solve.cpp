@@ -5,6 +5,8 @@
 
 #include <skelarap/errors.h>
 
+#include "detail/parallel.h"
+
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_invoke.h>
@@ -119,6 +121,7 @@ void FusedCholeskySolve::set(int n, const int* start, const int* count, const in
   // Each supernode writes its own ranges of rows_, values_ and sep_: the copy runs in
   // parallel (at 70,802 vertices it was 8 ms of the set-up on one thread, most of it
   // the first writes to 17 MB of fresh pages).
+  IsolatedContext isolated;
   tbb::parallel_for(tbb::blocked_range<int>(0, ns, 512), [&](const tbb::blocked_range<int>& range) {
     for (int s = range.begin(); s < range.end(); ++s) {
       const int c0 = first_[s], w = first_[s + 1] - c0, m = row_ptr_[s + 1] - row_ptr_[s];
@@ -161,7 +164,7 @@ void FusedCholeskySolve::set(int n, const int* start, const int* count, const in
         for (int t = 0; t < m; ++t) block[static_cast<long>(t) * w + k] = v[inside + t];
       }
     }
-  });
+  }, isolated.context);
   z_.assign(n, Row{});
   for (auto& b : buffer_) b.assign(mid_ > 0 ? n - top_ : 0, Row{});
   for (auto& b : scratch_) b.assign(max_width_, Row{});
@@ -271,10 +274,13 @@ void FusedCholeskySolve::run(const double* B, long ldb, const int* rows, const d
   auto run = [&](auto* z, auto* buffer0, auto* buffer1, auto* scratch0, auto* scratch1, auto forward_part, auto forward_top,
                  auto backward) {
     if (mid_ > 0) {
-      tbb::parallel_invoke([&] { forward_part(f, B, 0, a, z, buffer0); }, [&] { forward_part(f, B, a, t, z, buffer1); });
+      IsolatedContext forward_isolated, backward_isolated;
+      tbb::parallel_invoke([&] { forward_part(f, B, 0, a, z, buffer0); }, [&] { forward_part(f, B, a, t, z, buffer1); },
+                           forward_isolated.context);
       forward_top(f, B, t, ns, z, buffer0, buffer1);
       backward(f, X, t, ns, z, scratch0);
-      tbb::parallel_invoke([&] { backward(f, X, 0, a, z, scratch0); }, [&] { backward(f, X, a, t, z, scratch1); });
+      tbb::parallel_invoke([&] { backward(f, X, 0, a, z, scratch0); }, [&] { backward(f, X, a, t, z, scratch1); },
+                           backward_isolated.context);
     } else {
       forward_top(f, B, 0, ns, z, nullptr, nullptr);  // top_ = 0: the whole factor
       backward(f, X, 0, ns, z, scratch0);

@@ -6,12 +6,22 @@
 
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
+#include <tbb/task_group.h>
 
 #include <algorithm>
 #include <array>
 #include <vector>
 
 namespace skelarap::detail {
+
+/// The context every parallel algorithm of the library runs in (pass `.context` as the
+/// last argument): isolated from the caller's. Bound to it, as TBB binds by default, a
+/// caller's cancellation (its own parallel_for ended by an exception in another item)
+/// cut our loops short: solves and factors came back wrong without a word, or crashed
+/// (test Embedding.ACancelledCallersLoopDoesNotCutTheLibrarysWorkShort).
+struct IsolatedContext {
+  tbb::task_group_context context{tbb::task_group_context::isolated};
+};
 
 /// Runs body(i) for i in [0, n): serially below `serial_below`, where starting the
 /// workers costs more than it saves, else in parallel chunks of about `grain`.
@@ -21,9 +31,10 @@ void parallel_for_each(int n, const Body& body, int serial_below = 4096, int gra
     for (int i = 0; i < n; ++i) body(i);
     return;
   }
+  IsolatedContext isolated;
   tbb::parallel_for(tbb::blocked_range<int>(0, n, grain), [&](const tbb::blocked_range<int>& r) {
     for (int i = r.begin(); i != r.end(); ++i) body(i);
-  });
+  }, isolated.context);
 }
 
 /// Runs body(lo, hi) over a partition of [0, n) into ranges of about `grain` or more:
@@ -35,7 +46,9 @@ void parallel_for_blocks(int n, const Body& body, int serial_below, int grain) {
     if (n > 0) body(0, n);
     return;
   }
-  tbb::parallel_for(tbb::blocked_range<int>(0, n, grain), [&](const tbb::blocked_range<int>& r) { body(r.begin(), r.end()); });
+  IsolatedContext isolated;
+  tbb::parallel_for(tbb::blocked_range<int>(0, n, grain), [&](const tbb::blocked_range<int>& r) { body(r.begin(), r.end()); },
+                    isolated.context);
 }
 
 }  // namespace skelarap::detail

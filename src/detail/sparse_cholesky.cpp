@@ -4,6 +4,7 @@
 #include "detail/etree_split.h"
 #include "detail/fused_solve.h"
 #include "detail/large_pages.h"
+#include "detail/parallel.h"
 
 #include <skelarap/errors.h>
 
@@ -16,6 +17,7 @@
 
 #ifdef SKELARAP_HAVE_CHOLMOD
 #include <cholmod.h>
+
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_invoke.h>
 #include <tbb/task_group.h>
@@ -430,8 +432,9 @@ bool factorize_numeric(cholmod_sparse* A, cholmod_factor* L, cholmod_common& c, 
   cholmod_factor L2 = *L;
   factor_parts = 2;
   bool ok0 = true, ok1 = true;
+  IsolatedContext isolated;
   tbb::parallel_invoke([&] { ok0 = cholmod_rowfac(S, nullptr, beta, 0, mid, L, &c); },
-                       [&] { ok1 = cholmod_rowfac(S, nullptr, beta, mid, top, &L2, &second); });
+                       [&] { ok1 = cholmod_rowfac(S, nullptr, beta, mid, top, &L2, &second); }, isolated.context);
   L->minor = std::min(L->minor, L2.minor);
   if (ok0 && ok1 && L->minor == L->n) ok = cholmod_rowfac(S, nullptr, beta, top, n, L, &c);
   else ok = false;
@@ -593,7 +596,8 @@ SparseCholesky::Impl::Ordered SparseCholesky::Impl::order_and_factorize(int n, c
   SideFactor sides[2];
   bool positive[2] = {true, true}, ordered1 = false;
   {
-    tbb::task_group tasks;
+    IsolatedContext isolated;
+    tbb::task_group tasks(isolated.context);
     // Side 0 on one thread: the other one runs METIS meanwhile.
     tasks.run([&] {
       positive[0] = sides[0].factor(n, start, rows, values, nodes[0], separator, std::numeric_limits<long>::max());
@@ -667,6 +671,7 @@ SparseCholesky::Impl::Ordered SparseCholesky::Impl::order_and_factorize(int n, c
   for (int j = 0; j < n; ++j) own_start[j + 1] += own_start[j];
   own_rows.resize(own_start[n]);
   own_values.resize(own_start[n]);
+  IsolatedContext copy_isolated;
   tbb::parallel_for(0, 2, [&](int i) {
     const cholmod_factor* F = sides[i].L;
     const int m = sides[i].side_nodes;
@@ -686,7 +691,7 @@ SparseCholesky::Impl::Ordered SparseCholesky::Impl::order_and_factorize(int n, c
       for (int a = first + 1; a < q; ++a)
         for (int b = a; b > first + 1 && Li[b - 1] > Li[b]; --b) std::swap(Li[b - 1], Li[b]), std::swap(Lx[b - 1], Lx[b]);
     }
-  });
+  }, copy_isolated.context);
   for (int k = 0; k < s; ++k)
     for (int r = k; r < s; ++r) own_rows[own_start[top + k] + r - k] = top + r, own_values[own_start[top + k] + r - k] = L33(r, k);
   factor_parts = 2;

@@ -1,0 +1,53 @@
+// The library inside a host program's own parallelism.
+
+#include "test_util.h"
+
+#include <skelarap/deformer.h>
+
+#include <tbb/parallel_for.h>
+#include <tbb/task_group.h>
+
+#include <atomic>
+
+using namespace skelarap;
+
+// The caller's tbb::parallel_for: one item sets up and solves a Deformer while another
+// cancels the loop (as an exception in it does). Bound to the caller's context, the
+// library's own loops were cancelled with it: set-ups and solves returned without a
+// word with parts undone (U 6 off the right shape in 6 of 10 trials on the 16,226-vertex
+// capsule; a crash in the ordering's factor of one side).
+TEST(Embedding, ACancelledCallersLoopDoesNotCutTheLibrarysWorkShort) {
+  SKELARAP_SHARED_MESH(m, "bench/meshes/capsule_4034.off");
+  const auto c = test::capsule_bend(m);
+  SolveOptions so;
+  so.iterations = 30;
+  Eigen::MatrixX3d reference;
+  {
+    Deformer d(m, DeformOptions{});
+    d.set_constraints(c.vertices);
+    d.solve(c.targets, reference, so);
+  }
+  for (int trial = 0; trial < 5; ++trial) {
+    SCOPED_TRACE(trial);
+    Deformer d(m, DeformOptions{});
+    Eigen::MatrixX3d U;
+    std::atomic<bool> started{false}, finished{false};
+    tbb::task_group_context callers;
+    tbb::parallel_for(0, 2, 1, [&](int item) {
+      if (item == 0) {
+        started = true;
+        d.set_constraints(c.vertices);
+        d.solve(c.targets, U, so);
+        finished = true;
+      } else {
+        while (!started) std::this_thread::yield();
+        while (!finished) callers.cancel_group_execution(), std::this_thread::yield();
+      }
+    }, tbb::simple_partitioner(), callers);
+    if (!finished) GTEST_SKIP() << "the caller's loop ran its items one after the other";
+    EXPECT_EQ(test::max_distance(U, reference), 0);
+    Eigen::MatrixX3d again;
+    d.solve(c.targets, again, so);  // the factor it made there is whole
+    EXPECT_EQ(test::max_distance(again, reference), 0);
+  }
+}
