@@ -38,6 +38,8 @@ double gathered_dot(const double* weight, const double* value, const int* index,
 // it: on a chain, the stretch of the skeleton within r of p, whatever the pairs'
 // lengths (a long pair bridges the points the joint rule dropped). A point with no
 // allowed pair gets its own pairs. CSR: offset (#points + 1), pairs and weights.
+constexpr size_t kMaxWindowEntries = size_t(1) << 24;  // about 200 MB of windows
+
 void axis_windows(const std::vector<Edge>& axis, const std::vector<double>& length, const std::vector<double>& reach,
                   const std::vector<char>& allowed, std::vector<int>& offset, std::vector<int>& pairs,
                   std::vector<double>& weights) {
@@ -90,6 +92,15 @@ void axis_windows(const std::vector<Edge>& axis, const std::vector<double>& leng
       for (int a : own[p0]) pairs.push_back(a), weights.push_back(1.0);
     for (int p : reached) distance[p] = far;
     offset.push_back(static_cast<int>(pairs.size()));
+    // A window holds about 4 radii / spacing pairs, so the whole grows with the square of
+    // the points: 20,000 points on the capsule took 2.8 GB, 80,000 were killed for memory.
+    if (pairs.size() > kMaxWindowEntries)
+      throw InvalidInput("poisson_ratio (--poisson-ratio): the skeleton points' stretch windows (" +
+                         std::to_string(static_cast<int>(kStretchWindowRadii)) + " bone radii each way along the skeleton) hold more than " +
+                         std::to_string(kMaxWindowEntries) + " skeleton pairs in all by point " + std::to_string(p0 + 1) +
+                         " of " + std::to_string(points) +
+                         ": the skeleton spacing is too fine for them; give a larger spacing, or poisson_ratio 0 (no fan "
+                         "scales)");
   }
 }
 }  // namespace

@@ -758,3 +758,22 @@ TEST(SkeletonArap, TheSolveRunsOnTwoThreadsOnTheArmadilloWithJointPoints) {
   const std::array<long, 3> parts = skeleton.solve_part_entries();
   EXPECT_GT(std::min(parts[0], parts[1]), 0.85 * std::max(parts[0], parts[1]));
 }
+
+TEST(SkeletonArap, ASpacingTooFineForTheStretchWindowsIsRefusedBeforeItTakesTheMemory) {
+  // A point's stretch window (Poisson's ratio) holds about 4 radii / spacing pairs, so
+  // the windows grow with the square of the point count: a spacing of 1e-4 on the
+  // capsule (80,000 points) was killed for memory with no message.
+  const Mesh m = make_capsule(1, 8, 16, 32);
+  SkeletonOptions fine;
+  fine.spacing = 1e-3;  // 8,000 points
+  const SkeletonEdges edges = correlate_skeleton(m, capsule_skeleton(8), fine);
+  try {
+    Deformer d(m, skeleton_options(), &edges);
+    FAIL() << "expected InvalidInput";
+  } catch (const InvalidInput& e) {
+    EXPECT_THAT(e.what(), HasSubstr("the skeleton spacing is too fine for them; give a larger spacing, or poisson_ratio 0"));
+  }
+  DeformOptions no_fan_scales = skeleton_options();
+  no_fan_scales.poisson_ratio = 0;
+  EXPECT_NO_THROW(Deformer(m, no_fan_scales, &edges));
+}
