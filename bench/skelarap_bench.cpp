@@ -365,7 +365,7 @@ double mean_edge_length(const Mesh& mesh) {
 
 ExperimentVariant parse_variant(const json& j) {
   static const std::vector<std::string> keys = {"name", "method", "coupling", "skeleton_weight", "fan_normalization", "axis_weight",
-                                                "poisson_ratio", "fan_refresh", "volume", "volume_scale", "volume_refresh", "spacing", "spacing_factor", "rays",
+                                                "poisson_ratio", "fan_refresh", "volume", "volume_scale", "volume_refresh", "volume_lag", "spacing", "spacing_factor", "rays",
                                                 "joint_points", "initial_guess", "anderson", "knot_spacing"};
   for (const auto& [k, value] : j.items())
     if (std::find(keys.begin(), keys.end(), k) == keys.end()) throw InvalidInput("experiments: unknown variant key \"" + k + "\"");
@@ -382,6 +382,7 @@ ExperimentVariant parse_variant(const json& j) {
   if (j.contains("volume")) v.options.volume = parse_volume_constraint(j["volume"].get<std::string>());
   v.options.volume_scale = j.value("volume_scale", v.options.volume_scale);
   v.options.volume_refresh = j.value("volume_refresh", v.options.volume_refresh);
+  v.options.volume_lag = j.value("volume_lag", v.options.volume_lag);
   if (j.contains("initial_guess")) v.options.initial_guess = parse_initial_guess(j["initial_guess"].get<std::string>());
   v.skeleton.spacing = j.value("spacing", 0.0);
   v.skeleton.spacing_factor = j.value("spacing_factor", SkeletonOptions{}.spacing_factor);

@@ -203,7 +203,7 @@ py::array_t<int> edge_array(const std::vector<Edge>& edges) {
 DeformOptions method_options(const std::string& method, const std::string& weights, const std::string& global_step,
                              double constraint_weight, const std::string& coupling, double skeleton_weight,
                              double fan_normalization, double axis_weight, double poisson_ratio, int fan_refresh, double knot_spacing,
-                             const std::string& volume, double volume_scale, int volume_refresh,
+                             const std::string& volume, double volume_scale, int volume_refresh, bool volume_lag,
                              const std::string& initial_guess, const std::string& free_components) {
   NamedDeformOptions n;
   n.method = method, n.weights = weights, n.global_step = global_step, n.coupling = coupling;
@@ -211,7 +211,7 @@ DeformOptions method_options(const std::string& method, const std::string& weigh
   n.constraint_weight = constraint_weight, n.skeleton_weight = skeleton_weight;
   n.fan_normalization = fan_normalization, n.axis_weight = axis_weight;
   n.poisson_ratio = poisson_ratio, n.fan_refresh = fan_refresh, n.knot_spacing = knot_spacing;
-  n.volume_scale = volume_scale, n.volume_refresh = volume_refresh;
+  n.volume_scale = volume_scale, n.volume_refresh = volume_refresh, n.volume_lag = volume_lag;
   return n.parse();
 }
 
@@ -228,6 +228,7 @@ DeformOptions method_options(const std::string& method, const std::string& weigh
       py::arg("knot_spacing") = NamedDeformOptions{}.knot_spacing, py::arg("volume") = NamedDeformOptions{}.volume, \
       py::arg("volume_scale") = NamedDeformOptions{}.volume_scale,                                               \
       py::arg("volume_refresh") = NamedDeformOptions{}.volume_refresh,                                           \
+      py::arg("volume_lag") = NamedDeformOptions{}.volume_lag,                                                   \
       py::arg("initial_guess") = NamedDeformOptions{}.initial_guess,                                             \
       py::arg("free_components") = NamedDeformOptions{}.free_components
 
@@ -252,6 +253,8 @@ DeformOptions method_options(const std::string& method, const std::string& weigh
   "  volume: volume constraint: off | global | per-bone (skeleton-arap; closed meshes)\n"                         \
   "  volume_scale: target volume = S x rest volume (1e-6 to 1e6; checked with volume=\"off\" too)\n"            \
   "  volume_refresh: recompute the volume direction every N iterations (N >= 1; checked with volume=\"off\" too)\n" \
+  "  volume_lag: volume=\"global\": the last multiplier's term in each step, only its correction along the kept\n" \
+  "    direction (converges as a refresh at every step does, for one more pass over the faces)\n"             \
   "  initial_guess: start of the ARAP methods: laplace (L x = L p, no extra factorization) | lse (least\n"        \
   "      squares, the paper's)\n"                                                                                 \
   "  free_components: parts of the mesh without a constrained vertex: follow (move rigidly with the\n"            \
@@ -315,6 +318,7 @@ std::vector<std::string> unused_keyword_warnings(const DeformOptions& o, const S
   const char* no_volume = "there is no volume constraint (volume=)";
   check(o.volume == VolumeConstraint::Off, o.volume_scale != d.volume_scale, "volume_scale", no_volume);
   check(o.volume == VolumeConstraint::Off, o.volume_refresh != d.volume_refresh, "volume_refresh", no_volume);
+  check(o.volume != VolumeConstraint::Global, o.volume_lag != d.volume_lag, "volume_lag", "it applies to volume=\"global\" only");
   const char* lse = "method=\"lse\" is one linear solve, not iterations";
   check(o.method == Method::Lse, so.anderson_window != ds.anderson_window, "anderson", lse);
   check(o.method == Method::Lse, so.tolerance != ds.tolerance, "tolerance", lse);
@@ -1029,10 +1033,10 @@ PYBIND11_MODULE(skelarap, m) {
                        double spacing_factor, bool joint_points, const std::string& method, const std::string& weights,
                        const std::string& global_step, double constraint_weight, const std::string& coupling, double skeleton_weight,
                        double fan_normalization, double axis_weight, double poisson_ratio, int fan_refresh, double knot_spacing,
-                       const std::string& volume, double volume_scale, int volume_refresh,
+                       const std::string& volume, double volume_scale, int volume_refresh, bool volume_lag,
                        const std::string& initial_guess, const std::string& free_components) {
         const DeformOptions o = method_options(method, weights, global_step, constraint_weight, coupling, skeleton_weight,
-                                               fan_normalization, axis_weight, poisson_ratio, fan_refresh, knot_spacing, volume, volume_scale, volume_refresh, initial_guess,
+                                               fan_normalization, axis_weight, poisson_ratio, fan_refresh, knot_spacing, volume, volume_scale, volume_refresh, volume_lag, initial_guess,
                                                free_components);
         const SkeletonOptions so_skeleton = skeleton_options(spacing, rays, spacing_factor, joint_points);
         SkeletonArgument skeleton_given = skeleton_argument(skeleton);
@@ -1212,7 +1216,7 @@ PYBIND11_MODULE(skelarap, m) {
                      int anderson, double spacing, int rays, double spacing_factor, bool joint_points, const std::string& method, const std::string& weights,
                      const std::string& global_step, double constraint_weight, const std::string& coupling, double skeleton_weight,
                      double fan_normalization, double axis_weight, double poisson_ratio, int fan_refresh, double knot_spacing,
-                     const std::string& volume, double volume_scale, int volume_refresh,
+                     const std::string& volume, double volume_scale, int volume_refresh, bool volume_lag,
                      const std::string& initial_guess, const std::string& free_components, const py::object& progress, int steps) {
     // A MeshFile (read_mesh) brings its rig for bone selectors. mesh is a copy (see
     // extract_skeleton), checked before the constraints read it.
@@ -1223,7 +1227,7 @@ PYBIND11_MODULE(skelarap, m) {
     Mesh mesh = file ? file->mesh : mesh_or_file.cast<Mesh>();
     validate_mesh(mesh, "mesh");
     const DeformOptions o = method_options(method, weights, global_step, constraint_weight, coupling, skeleton_weight,
-                                           fan_normalization, axis_weight, poisson_ratio, fan_refresh, knot_spacing, volume, volume_scale, volume_refresh, initial_guess,
+                                           fan_normalization, axis_weight, poisson_ratio, fan_refresh, knot_spacing, volume, volume_scale, volume_refresh, volume_lag, initial_guess,
                                            free_components);
     SolveOptions so = solve_options(iterations, tolerance, anderson);
     SolveProgress seen;

@@ -7,6 +7,9 @@
 #include "detail/ray_caster.h"
 #include "detail/volume_sum.h"
 
+#include <cstdio>
+#include <cstdlib>
+
 namespace skelarap {
 
 namespace {
@@ -161,6 +164,7 @@ DeformOptions NamedDeformOptions::parse() const {
   o.knot_spacing = knot_spacing;
   o.volume_scale = volume_scale;
   o.volume_refresh = volume_refresh;
+  o.volume_lag = volume_lag;
   return o;
 }
 
@@ -694,7 +698,7 @@ void Deformer::Impl::factor() {
   direction_F.setZero(nf, 3);
   direction_all.setZero(N, 3);
   gradient_all.setZero(N, 3);
-  if (options.volume == VolumeConstraint::Global) {  // (sized here: no allocation inside an iteration)
+  if (options.volume == VolumeConstraint::Global && options.volume_lag) {  // (sized here: no allocation inside an iteration)
     lagged_gradient.setZero(N, 3);
     lagged_soft_F.setZero(nf, 3);
     lagged_rows.resize(static_cast<size_t>(n));
@@ -979,7 +983,16 @@ Deformer::Deformer(const Mesh& rest, const DeformOptions& options, const Skeleto
   }
 }
 
-Deformer::~Deformer() = default;
+Deformer::~Deformer() {
+  // (Reset from its own progress callback, a Deformer freed the state under the solve,
+  // which went on in freed memory. A destructor cannot throw: it says so and stops.)
+  if (impl_ && impl_->busy.load(std::memory_order_acquire)) {
+    std::fputs("skelarap: a Deformer was destroyed while it was in solve(), set_constraints() or energy() (from its "
+               "progress callback, or from another thread); stopping the process instead of going on in freed memory\n",
+               stderr);
+    std::abort();
+  }
+}
 
 Deformer::Impl& Deformer::live() const {
   // Every call on a moved-from deformer dereferenced a null state.
@@ -994,15 +1007,35 @@ const char* const kMoveWhileBusy =
     "callback, or from another thread): the call under way works on its state";
 }  // namespace
 
+// A move claims the states it takes or frees as a call does (Impl::busy), for as long as
+// it runs: a call under way refuses the move, and a call that starts meanwhile is
+// refused. (Checked, not claimed, a call could start between the check and the move:
+// 11 of 1,000 moves on another thread's solving Deformer went through, and freeing the
+// moved-to Deformer then corrupted the heap.)
+bool Deformer::claim_for_move(Impl* state) {
+  return !state || !state->busy.exchange(true, std::memory_order_acquire);
+}
+void Deformer::release_after_move(Impl* state) {
+  if (state) state->busy.store(false, std::memory_order_release);
+}
+
 Deformer::Deformer(Deformer&& other) {
-  if (other.impl_ && other.impl_->busy.load(std::memory_order_acquire)) throw InvalidInput(kMoveWhileBusy);
+  Impl* const state = other.impl_.get();
+  if (!claim_for_move(state)) throw InvalidInput(kMoveWhileBusy);
   impl_ = std::move(other.impl_);
+  release_after_move(state);
 }
 Deformer& Deformer::operator=(Deformer&& other) {
   if (this == &other) return *this;
-  for (const Impl* state : {impl_.get(), other.impl_.get()})
-    if (state && state->busy.load(std::memory_order_acquire)) throw InvalidInput(kMoveWhileBusy);
-  impl_ = std::move(other.impl_);
+  Impl* const mine = impl_.get();
+  Impl* const theirs = other.impl_.get();
+  if (!claim_for_move(mine)) throw InvalidInput(kMoveWhileBusy);
+  if (!claim_for_move(theirs)) {
+    release_after_move(mine);
+    throw InvalidInput(kMoveWhileBusy);
+  }
+  impl_ = std::move(other.impl_);  // frees `mine`, claimed: no call is in it
+  release_after_move(theirs);
   return *this;
 }
 

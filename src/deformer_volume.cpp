@@ -156,7 +156,7 @@ void Deformer::Impl::add_lagged_volume_term(Eigen::MatrixX3d* rhs, Eigen::Matrix
   // Not at a refresh: its fresh D is taken where this step lands, as before. (Lagged at
   // the first 3 iterations' refreshes too, Anderson on the 1,794-vertex capsule bend
   // settled in another minimum, 3.33 against 2.94, with 6 folded edges.)
-  if (options.volume != VolumeConstraint::Global || !have_direction || volume_multiplier == 0 ||
+  if (!options.volume_lag || options.volume != VolumeConstraint::Global || !have_direction || volume_multiplier == 0 ||
       refresh_volume_direction())
     return;
   lagged_multiplier = volume_multiplier;

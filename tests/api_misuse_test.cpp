@@ -181,6 +181,25 @@ TEST(ApiMisuse, ACallBackIntoTheDeformerFromItsProgressCallbackIsRefusedAndTheSo
   EXPECT_EQ(after, expected);
 }
 
+// Reset from its own progress callback, a Deformer freed the state that the solve went
+// on to use (a crash, or heap corruption, later). A destructor cannot throw: it stops.
+TEST(ApiMisuseDeathTest, ADeformerDestroyedInItsOwnCallStopsTheProcessWithAMessage) {
+  GTEST_FLAG_SET(death_test_style, "threadsafe");  // (TBB's threads: no plain fork)
+  const Mesh m = make_capsule(1, 8, 16, 24);
+  const auto c = test::capsule_bend(m);
+  EXPECT_DEATH(
+      {
+        auto d = std::make_unique<Deformer>(m);
+        d->set_constraints(c.vertices);
+        SolveOptions so;
+        so.iterations = 3;
+        so.progress = [&](int, double) { d.reset(); };
+        Eigen::MatrixX3d U;
+        d->solve(c.targets, U, so);
+      },
+      "a Deformer was destroyed while it was in solve\\(\\), set_constraints\\(\\) or energy\\(\\)");
+}
+
 // A skeleton point that is not finite was taken in, and the first solve threw
 // SolverError ("non-finite positions") instead of the construction naming the point.
 TEST(ApiMisuse, ASkeletonPointThatIsNotFiniteIsRefusedNamingIt) {

@@ -1939,6 +1939,7 @@ TEST(RobustCli, SpacingFactorScalesTheSkeletonPointsApart) {
       {"-m lse --anderson 2 --initial-guess lse",
        {"--anderson is not used: -m lse is one linear solve", "--initial-guess is not used"}},
       {skeleton + "--coupling one-way --axis-weight 5", {"--axis-weight is not used: one-way coupling"}},
+      {skeleton + "--volume per-bone --volume-lag", {"--volume-lag is not used: it applies to --volume global only"}},
   };
   for (const auto& [args, warnings] : unused) {
     const CliRun r = cli(in.deform(args));
@@ -1947,9 +1948,10 @@ TEST(RobustCli, SpacingFactorScalesTheSkeletonPointsApart) {
     if (args.starts_with("-m arap")) EXPECT_THAT(r.output, ::testing::Not(HasSubstr("\"rays\""))) << args;
   }
   // Those the run uses get none.
-  const CliRun used = cli(in.deform(skeleton + "--poisson-ratio 0.3 --volume global --volume-scale 1.2 --anderson 2"));
+  const CliRun used = cli(in.deform(skeleton + "--poisson-ratio 0.3 --volume global --volume-scale 1.2 --anderson 2 --volume-lag"));
   ASSERT_EQ(used.status, 0) << used.output;
   EXPECT_THAT(used.output, ::testing::Not(HasSubstr("is not used")));
+  EXPECT_THAT(used.output, HasSubstr("\"volume_lag\": true"));
 }
 
 TEST(RobustCli, MisusedOptionsAreErrorsWithExitCodeOne) {

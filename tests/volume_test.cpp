@@ -437,16 +437,18 @@ TEST(Volume, TheIterationSettlesAtTheConstrainedMinimum) {
 }
 
 TEST(Volume, BetweenRefreshesTheLaggedMultiplierConvergesAsARefreshAtEveryStepDoes) {
-  // Between the direction's refreshes the global step puts the last multiplier's term
-  // into the right-hand side and corrects only the rest along the kept direction.
-  // Before, the whole step went along the stale direction: at a volume scale of 1.5
-  // Anderson took 2-8x the iterations of a refresh at every step (the cactus 795 against
-  // 122, the horse 627 against 87) and its energy rose at the refreshes.
+  // volume_lag: between the direction's refreshes the global step puts the last
+  // multiplier's term into the right-hand side and corrects only the rest along the
+  // kept direction. Without it the whole step goes along the stale direction: at a
+  // volume scale of 1.5 Anderson takes 2-8x the iterations of a refresh at every step
+  // (the cactus 795 against 122, the horse 627 against 87), its energy rising at the
+  // refreshes.
   const Mesh m = make_capsule(1, 8, 32, 64);
   const auto c = test::capsule_bend(m);
-  auto solve = [&](int refresh, int window) {
+  auto solve = [&](int refresh, int window, bool lag) {
     DeformOptions o = volume_options(Method::Arap, 1.5);
     o.volume_refresh = refresh;
+    o.volume_lag = lag;
     Deformer d(m, o);
     d.set_constraints(c.vertices);
     SolveOptions so;
@@ -463,14 +465,15 @@ TEST(Volume, BetweenRefreshesTheLaggedMultiplierConvergesAsARefreshAtEveryStepDo
   };
   for (int window : {0, 4}) {
     SCOPED_TRACE(window);
-    const SolveReport every = solve(1, window), tenth = solve(10, window);
-    std::printf("[ refresh  ] window %d: iterations to a 1e-10 change %d (refresh every step), %d (every 10th); "
-                "energy rises %d, %d\n",
-                window, every.iterations, tenth.iterations, rises(every.energy), rises(tenth.energy));
+    const SolveReport every = solve(1, window, false), tenth = solve(10, window, true), kept = solve(10, window, false);
+    std::printf("[ refresh  ] window %d: iterations to a 1e-10 change %d (refresh every step), %d (every 10th, "
+                "lagged), %d (every 10th, not lagged); energy rises %d, %d, %d\n",
+                window, every.iterations, tenth.iterations, kept.iterations, rises(every.energy), rises(tenth.energy),
+                rises(kept.energy));
     ASSERT_TRUE(every.converged);
     ASSERT_TRUE(tenth.converged);
     // (Measured: 1,619 against 1,552 plain, 333 against 283 with Anderson, 0 and 3
-    // rises; before, 1,882 and 562, with 13 rises.)
+    // rises; not lagged, 1,882 and 562, with 13 rises.)
     EXPECT_LE(tenth.iterations, (window == 0 ? 1.1 : 1.3) * every.iterations);
     EXPECT_LE(rises(tenth.energy), 5);
     EXPECT_NEAR(tenth.energy.back(), every.energy.back(), 1e-6 * every.energy.back());

@@ -174,11 +174,17 @@ struct DeformOptions {
   /// Recompute the direction D = A⁻¹∇vol (per-bone: every D_k) every this many
   /// global steps (1: always), counted across warm-started solves. The first 3
   /// iterations from the initial guess always refresh it: they move the most. The
-  /// volume is met exactly either way (μ is solved every iteration). Global: between
-  /// refreshes the step takes the last μ's term μ∇vol(x) into the right-hand side and
-  /// moves along the kept D only by the correction, so that it converges as a refresh
-  /// at every step does (docs/methods.md, volume constraint).
+  /// volume is met exactly either way (μ is solved every iteration).
   int volume_refresh = 10;
+  /// VolumeConstraint::Global: between refreshes, take the last step's multiplier's term
+  /// μ′∇vol(x) into the right-hand side (∇vol at the current iterate: one more pass over
+  /// the faces' corners) and correct only the rest along the kept D. Every step then has
+  /// the KKT point as its fixed point, and Anderson converges as with a refresh at every
+  /// step: on the cactus at volume scale 1.5, 102 iterations to 1e-6 of the converged
+  /// energy instead of 795 (horse 87 instead of 627; at scale 1 82 instead of 118), for
+  /// 5–13% more time per iteration. Off by default: at a volume scale of 1 it gains
+  /// less, and it costs the time target of 1.3x ARAP's (docs/methods.md, volume constraint).
+  bool volume_lag = false;
   /// The start of a solve without warm start (ARAP methods; LSE is its own start).
   InitialGuess initial_guess = InitialGuess::Laplace;
   /// Components without a constrained vertex: follow the nearest part, or refuse.
@@ -205,6 +211,7 @@ struct NamedDeformOptions {
   double knot_spacing = DeformOptions{}.knot_spacing;
   double volume_scale = DeformOptions{}.volume_scale;
   int volume_refresh = DeformOptions{}.volume_refresh;
+  bool volume_lag = DeformOptions{}.volume_lag;
   /// The options; InvalidInput (listing the choices) for an unknown name.
   DeformOptions parse() const;
 };
@@ -310,7 +317,13 @@ class Deformer {
   Deformer(const Mesh& rest, const DeformOptions& options = {}, const SkeletonEdges* skeleton = nullptr);
   ~Deformer();
   /// Moves take the state along. InvalidInput while the Deformer (either one, when
-  /// assigning) is in a call: from solve's progress callback, or from another thread.
+  /// assigning) is in a call: from solve's progress callback, or from another thread
+  /// (a call that another thread starts during the move is refused in turn). Moving
+  /// the Deformer object itself while another thread may call it is a data race, as for
+  /// any C++ object: hand it over between threads when neither uses it.
+  /// Destroying a Deformer while it is in a call (from its own progress callback, or
+  /// from another thread) aborts the process with a message: the call under way would
+  /// go on in freed memory.
   Deformer(Deformer&&);
   Deformer& operator=(Deformer&&);
 
@@ -376,6 +389,8 @@ class Deformer {
   struct Impl;
   /// The state, or InvalidInput for a moved-from deformer (its state went with the move).
   Impl& live() const;
+  static bool claim_for_move(Impl* state);  // false: a call holds it
+  static void release_after_move(Impl* state);
   std::unique_ptr<Impl> impl_;
 };
 

@@ -801,7 +801,7 @@ class Errors(TestCase):
     def test_docstrings_list_every_keyword(self):
         method_keywords = ["method", "weights", "global_step", "constraint_weight", "coupling", "skeleton_weight",
                            "fan_normalization", "axis_weight", "poisson_ratio", "fan_refresh", "volume", "volume_scale",
-                           "volume_refresh", "initial_guess", "free_components"]
+                           "volume_refresh", "volume_lag", "initial_guess", "free_components"]
         for keyword in ["iterations", "tolerance", "anderson", "spacing", "spacing_factor", "rays"] + method_keywords:
             self.assertIn(f"\n  {keyword}: ", sk.deform.__doc__, keyword)
         for keyword in ["skeleton_edges", "skeleton", "spacing", "spacing_factor", "rays", "joint_points"] + method_keywords:
