@@ -281,6 +281,9 @@ DeformOptions method_options(const std::string& method, const std::string& weigh
 
 // SkeletonOptions from the correlation's keywords (deform(), correlate_skeleton()).
 SkeletonOptions skeleton_options(double spacing, int rays, double spacing_factor, bool joint_points) {
+  // As the CLI refuses --spacing with --spacing-factor (the factor was dropped unsaid).
+  if (spacing != SkeletonOptions{}.spacing && spacing_factor != SkeletonOptions{}.spacing_factor)
+    throw InvalidInput("spacing and spacing_factor: give one (spacing_factor scales the mean edge length when spacing is 0)");
   SkeletonOptions o;
   o.spacing = spacing;
   o.rays = rays;
@@ -754,7 +757,12 @@ PYBIND11_MODULE(skelarap, m) {
   // Not checked: it is for bad meshes, and it reports the faces with an index out of range
   // and leaves them out of every other count.
   m.def("diagnose_mesh", [](const Mesh& mesh) {
-    const MeshDiagnostics d = diagnose_mesh(mesh);
+    const Mesh copy = mesh;  // diagnosed without the GIL
+    MeshDiagnostics d;
+    {
+      py::gil_scoped_release release;
+      d = diagnose_mesh(copy);
+    }
     py::dict j;
     j["vertices"] = d.vertices, j["faces"] = d.faces, j["edges"] = d.edges, j["components"] = d.components;
     j["boundary_edges"] = d.boundary_edges, j["boundary_loops"] = d.boundary_loops;
@@ -941,7 +949,7 @@ PYBIND11_MODULE(skelarap, m) {
       }, "the clamped fan cotangent weight of every edge")
       .def_property_readonly("axis_edges", [](const SkeletonEdges& s) { return read_only(edge_array(s.axis_edges)); },
                              "pairs of consecutive skeleton points (two-way coupling's axis edges)")
-      .def_readonly("dropped_points", &SkeletonEdges::dropped_points, "points dropped (no surface vertex reached)")
+      .def_readonly("dropped_points", &SkeletonEdges::dropped_points, "points dropped, for any reason: outside the surface, near a joint (the joint rule), fewer than 3 fan vertices, a fan not star-shaped, too many weights clamped (the warnings give the counts)")
       .def_readonly("clamped_weights", &SkeletonEdges::clamped_weights, "kept edges whose weight was clamped")
       .def_readonly("spacing", &SkeletonEdges::spacing, "the point spacing along the bones")
       .def_readonly("warnings", &SkeletonEdges::warnings, "notes of the correlation (dropped points, joints outside, a spacing taken shorter)")
@@ -994,7 +1002,12 @@ PYBIND11_MODULE(skelarap, m) {
   py::class_<PyMeter>(m, "DeformationMeter",
                                "measure_deformation() for many frames of one mesh: its edges, lengths and hinges found once\n"
                                "(about 40x faster a frame at 4,034 vertices); the same figures to the bit.")
-      .def(py::init([](const Mesh& mesh) { return PyMeter{DeformationMeter(checked(mesh)), mesh.vertex_count()}; }), py::arg("mesh"))
+      .def(py::init([](const Mesh& mesh) {
+             const Mesh rest = checked(mesh);  // a copy: the set-up runs without the GIL
+             py::gil_scoped_release release;
+             return PyMeter{DeformationMeter(rest), rest.vertex_count()};
+           }),
+           py::arg("mesh"))
       .def("measure", [](const PyMeter& m, const py::object& U, const py::object& vertices, const py::object& targets) {
         const MeasureArguments a = measure_arguments(m.vertex_count, U, vertices, targets);
         py::gil_scoped_release release;
@@ -1060,17 +1073,22 @@ PYBIND11_MODULE(skelarap, m) {
                           "they are correlated already (correlate_skeleton takes them)");
         std::optional<SkeletonEdges> edges;  // those the deformer is set up with
         const SkeletonExtractionOptions flow = default_extraction_options();
+        // The set-up runs without the GIL, on a copy of the mesh: read in place, the mesh
+        // that another thread was assigning V and F to crashed the extraction, or the
+        // correlation saw another mesh's vertices.
+        const Mesh rest = mesh;
+        std::unique_ptr<PyDeformer> d;
         {
           py::gil_scoped_release release;
           if (skeleton_given.given()) {
-            edges = correlate_skeleton(mesh, skeleton_of(skeleton_given, mesh, flow), so_skeleton);
+            edges = correlate_skeleton(rest, skeleton_of(skeleton_given, rest, flow), so_skeleton);
             notes.insert(notes.end(), edges->warnings.begin(), edges->warnings.end());
           } else if (skeleton_edges && uses_skeleton) {
             edges = *skeleton_edges;
           }
+          // The deformer copies what it needs of the skeleton edges (and ignores them but for skeleton-arap).
+          d = std::make_unique<PyDeformer>(rest, o, edges ? &*edges : skeleton_edges);
         }
-        // The deformer copies what it needs of the skeleton edges (and ignores them but for skeleton-arap).
-        auto d = std::make_unique<PyDeformer>(mesh, o, edges ? &*edges : skeleton_edges);
         d->skeleton_edges = std::move(edges);
         d->notes = std::move(notes);
         return d;

@@ -254,8 +254,15 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
     // outward surface encloses a positive volume; a region that also owns inward-facing
     // faces (a cavity, an inverted part) can enclose zero or less. It is still held
     // exactly, but it no longer measures a part of the shape.
+    // Faces that all point inward make every region negative, as the whole: that is the
+    // orientation, said once (each region was called a cavity, at "50%" of the volume).
+    const double outward = total < 0 ? -1 : 1;
+    if (total < 0)
+      result.warnings.push_back("per-bone volume: the mesh's faces point inward (it encloses " + detail::number_text(total) +
+                                "), so every region's volume is negative as the whole's; each is held as computed "
+                                "(orient the faces outward for volumes that read positive; `skelarap info` tells)");
     for (Eigen::Index r = 0; r < rest.size(); ++r)
-      if (!(rest[r] > 0)) {
+      if (!(outward * rest[r] > 0)) {
         std::ostringstream w;
         w << "per-bone volume: region " << r << " (bone " << result.volume_regions.region_bone[static_cast<size_t>(r)]
           << ") encloses " << 100 * rest[r] / total

@@ -310,6 +310,7 @@ class Surface {
   }
 
   bool contains(const Eigen::Vector3d& p) const { return caster_.contains(p); }
+  bool touches(const Eigen::Vector3d& p) const { return caster_.touches(p); }
 
   const Mesh& mesh() const { return mesh_; }
 
@@ -784,10 +785,11 @@ std::pair<double, double> closest_parameters(const Eigen::Vector3d& a0, const Ei
   return {s, t};
 }
 
-// Pairs of bones without a joint in common that cross: their closest points lie inside
-// both (not at an end) and nearer than the thinner one's radius, so that their cross
-// sections overlap and pull the same surface two ways. Bones end to end (a gap between
-// two pieces) have their closest points at their ends and do not count.
+// Pairs of bones without a joint in common that cross or touch: their closest points
+// lie inside at least one of them (not at both ends) and nearer than the thinner one's
+// radius, so that their cross sections overlap and pull the same surface two ways. Bones
+// end to end (a gap between two pieces) have their closest points at their ends and do
+// not count.
 std::vector<std::string> crossing_bones(const Skeleton& skeleton, const std::vector<Bone>& bones) {
   // A sweep along the skeleton's longest extent e (every pair was tried before: 12.5 s
   // for a chain of 50,000 bones). Closest points x, y inside both bones make x − y
@@ -820,8 +822,13 @@ std::vector<std::string> crossing_bones(const Skeleton& skeleton, const std::vec
       if (p[0] == q[0] || p[0] == q[1] || p[1] == q[0] || p[1] == q[1]) continue;
       const Bone &a = bones[i], &b = bones[k];
       const auto [s, t] = closest_parameters(a.a, a.b, b.a, b.b);
+      // End to end (both closest points at ends) is a gap between two pieces. One end
+      // inside the other bone is a branch started mid-bone without a joint (a T, or a
+      // bone lying along another): it was let through, and the T folded 10 edges of
+      // the capsule bend without a word.
       constexpr double kEnd = 1e-6;
-      if (s <= kEnd || s >= 1 - kEnd || t <= kEnd || t >= 1 - kEnd) continue;
+      const auto at_end = [&](double u) { return u <= kEnd || u >= 1 - kEnd; };
+      if (at_end(s) && at_end(t)) continue;
       const Eigen::Vector3d x = (1 - s) * a.a + s * a.b, y = (1 - t) * b.a + t * b.b;
       if ((x - y).norm() >= std::min(a.radius, b.radius)) continue;
       std::ostringstream name;
@@ -883,7 +890,7 @@ std::vector<std::string> joints_outside(const Surface& surface, const Skeleton& 
   std::vector<std::string> names;
   if (!surface.closed()) return names;
   for (int j : used_joints(skeleton))
-    if (!surface.contains(skeleton.joints.row(j).transpose())) {
+    if (const Eigen::Vector3d p = skeleton.joints.row(j).transpose(); !surface.contains(p) || surface.touches(p)) {
       std::ostringstream name;
       name << "joint " << j << " (" << skeleton.joints(j, 0) << ", " << skeleton.joints(j, 1) << ", "
            << skeleton.joints(j, 2) << ")";
@@ -1021,6 +1028,20 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
   }
   for (size_t b = 0; b < bones.size(); ++b)
     if (kept_per_bone[b] == 0) empty_bones.push_back(bone_name(b, skeleton.bones[b]));
+  // A stub (a bone a tiny part of the others, 1e-9 long) makes its joint a branch of
+  // three, whose joint rule drops the cross sections around it: 15 points on the
+  // capsule, and the volume lost after 30 iterations went from 3.6% to 8.3%, unsaid.
+  std::vector<std::string> stubs;
+  if (bones.size() > 1) {
+    std::vector<double> lengths;
+    for (const Bone& b : bones) lengths.push_back(b.length);
+    std::nth_element(lengths.begin(), lengths.begin() + static_cast<std::ptrdiff_t>(lengths.size() / 2), lengths.end());
+    const double median = lengths[lengths.size() / 2];
+    constexpr double kStub = 1e-3;  // of the median bone
+    for (size_t b = 0; b < bones.size(); ++b)
+      if (bones[b].length < kStub * median)
+        stubs.push_back(bone_name(b, skeleton.bones[b]) + " is " + detail::number_text(bones[b].length) + " long");
+  }
   const std::vector<std::string> outside = joints_outside(surface, joined);
   const std::vector<std::string> crossing = crossing_bones(joined, bones);
 
@@ -1070,7 +1091,7 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
                            "joined (" + list(joined_joints) + ")");
   if (!crossing.empty())
     out.warnings.push_back(skeleton.source + ": " + std::to_string(crossing.size()) + " pair" +
-                           (crossing.size() == 1 ? "" : "s") + " of bones cross within their radius, without " +
+                           (crossing.size() == 1 ? "" : "s") + " of bones cross or touch (one's end inside the other) within their radius, without " +
                            "a joint in common, so that their cross sections overlap and pull the surface there " +
                            "two ways (folds are likely): " + list(crossing, "; "));
   for (const std::string& d : drops)
@@ -1079,6 +1100,10 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
   if (!inflated_note.empty()) out.warnings.push_back(skeleton.source + ": " + inflated_note);
   if (!spacing_note.empty()) out.warnings.push_back(skeleton.source + ": " + spacing_note);
   for (const std::string& b : empty_bones) out.warnings.push_back(skeleton.source + ": " + b + ": no skeleton point kept");
+  if (!stubs.empty())
+    out.warnings.push_back(skeleton.source + ": " + list(stubs, "; ") +
+                           ", under a thousandth of the median bone: a stub makes its joints branches, where the "
+                           "cross sections near them are dropped; remove it unless it is meant");
   // What to do about it (the armadillo's extracted skeleton: 12 such bones, its fingers
   // and ears, and more volume lost than ARAP's on a small pose; docs/methods.md).
   if (!empty_bones.empty())

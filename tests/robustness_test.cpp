@@ -1927,6 +1927,7 @@ TEST(RobustCli, SpacingFactorScalesTheSkeletonPointsApart) {
   // The report says what was used, so that the run can be repeated.
   EXPECT_THAT(wide.output, ::testing::ContainsRegex("\"spacing\": [0-9]+\\.[0-9]"));
   EXPECT_THAT(wide.output, HasSubstr("\"rays\": 16"));
+  EXPECT_THAT(wide.output, HasSubstr("\"skeleton\": \"" + in.skeleton.string() + "\""));
   EXPECT_THAT(wide.output, HasSubstr("\"tolerance\": "));
   // Options the chosen method does not use get a warning, not silence: the skeleton's
   // without a skeleton method, the two-way coupling's with one-way, the volume's without

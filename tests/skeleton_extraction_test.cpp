@@ -302,6 +302,21 @@ TEST(SkeletonExtraction, RepeatsBitForBitWhateverCameBefore) {
   EXPECT_EQ(first_simplified.bones, again_simplified.bones);
 }
 
+// From its own progress callback (a plug-in pumping its UI there), an extraction waited
+// for itself for ever: the process-wide lock of the flow's arena, held by the outer one.
+TEST(SkeletonExtraction, AnExtractionFromItsOwnProgressCallbackIsRefusedNotAHang) {
+  REQUIRE_EXTRACTION();
+  const Mesh cactus = make_cactus();
+  SkeletonExtractionOptions o;
+  o.progress = [&](int done) {
+    if (done == 1) extract_skeleton(cactus);
+  };
+  EXPECT_THAT([&] { extract_skeleton(cactus, o); },
+              ::testing::ThrowsMessage<InvalidInput>(::testing::HasSubstr(
+                  "extract_skeleton called from inside a skeleton extraction on this thread (from its progress callback)")));
+  EXPECT_GT(extract_skeleton(cactus).bones.size(), 0u);  // and the next one runs
+}
+
 TEST(SkeletonExtraction, ProgressFollowsTheFlowAndItsExceptionStopsIt) {
   // The flow (7 s at 86k faces) could not be stopped: Python's Ctrl-C waited for its
   // end. Now each contraction step calls options.progress; what it throws stops the

@@ -597,6 +597,23 @@ TEST(SkeletonCorrelate, JointsNearlyAtOnePlaceWithoutABoneBetweenAreWarnedAbout)
   EXPECT_FALSE(mentions(correlate_skeleton(m, far).warnings, "closer than a tenth"));
 }
 
+// A bone of 1e-9 at the capsule's middle joint made it a branch of three: the joint rule
+// dropped 15 points there, with no word of the stub.
+TEST(SkeletonCorrelate, AStubBoneIsWarnedAbout) {
+  const Mesh m = make_capsule(1, 8, 32, 64);
+  Skeleton stub;
+  stub.source = "stub.json";
+  stub.joints.resize(4, 3);
+  stub.joints << 0, 0, 0, 0, 0, 4, 1e-9, 0, 4, 0, 0, 8;
+  stub.bones = {{0, 1}, {1, 2}, {1, 3}};
+  const SkeletonEdges r = correlate_skeleton(m, stub);
+  EXPECT_TRUE(mentions(r.warnings, "under a thousandth of the median bone: a stub")) << ::testing::PrintToString(r.warnings);
+  EXPECT_TRUE(mentions(r.warnings, "bone 1")) << ::testing::PrintToString(r.warnings);
+  Skeleton chain = stub;
+  chain.bones = {{0, 1}, {1, 3}};
+  EXPECT_FALSE(mentions(correlate_skeleton(m, chain).warnings, "a stub"));
+}
+
 TEST(SkeletonCorrelate, CrossingBonesAreWarnedAbout) {
   const Mesh m = make_capsule(1, 8, 32, 64);
   Skeleton x;
@@ -605,7 +622,7 @@ TEST(SkeletonCorrelate, CrossingBonesAreWarnedAbout) {
   x.joints << -0.5, 0, 0.5, 0.5, 0, 7.5, 0.5, 0, 0.5, -0.5, 0, 7.5;
   x.bones = {{0, 1}, {2, 3}};
   const SkeletonEdges r = correlate_skeleton(m, x);
-  EXPECT_TRUE(mentions(r.warnings, "x.json: 1 pair of bones cross within their radius")) << ::testing::PrintToString(r.warnings);
+  EXPECT_TRUE(mentions(r.warnings, "x.json: 1 pair of bones cross or touch (one's end inside the other) within their radius")) << ::testing::PrintToString(r.warnings);
   EXPECT_TRUE(mentions(r.warnings, "bones 0 and 1 (0 apart at (0, 0, 4))")) << ::testing::PrintToString(r.warnings);
 
   Skeleton pieces;  // two pieces with a gap, each straight along the axis
@@ -625,16 +642,33 @@ TEST(SkeletonCorrelate, CrossingBonesAreWarnedAbout) {
   star.joints << 0, -0.5, 0.6, 0, 0.5, 7.4, 0.5, 0, 0.5, -0.5, 0, 7.5, -0.5, 0, 0.4, 0.5, 0, 7.6;
   star.bones = {{0, 1}, {2, 3}, {4, 5}};
   const SkeletonEdges three = correlate_skeleton(m, star);
-  EXPECT_TRUE(mentions(three.warnings, "star.json: 3 pairs of bones cross within their radius")) << ::testing::PrintToString(three.warnings);
+  EXPECT_TRUE(mentions(three.warnings, "star.json: 3 pairs of bones cross or touch (one's end inside the other) within their radius")) << ::testing::PrintToString(three.warnings);
   std::string named;
   for (const std::string& w : three.warnings)
-    if (w.find("cross within") != std::string::npos) named = w;
+    if (w.find("cross or touch") != std::string::npos) named = w;
   const size_t first = named.find("bones 0 and 1"), second = named.find("bones 0 and 2"), third = named.find("bones 1 and 2");
   ASSERT_NE(first, std::string::npos) << named;
   ASSERT_NE(second, std::string::npos) << named;
   ASSERT_NE(third, std::string::npos) << named;
   EXPECT_LT(first, second);
   EXPECT_LT(second, third);
+
+  // A branch started in the middle of a bone without a joint there (a T), and a bone
+  // lying along another: no warning until session 50, and the T folded 10 edges of the
+  // capsule bend.
+  Skeleton t;
+  t.source = "t.json";
+  t.joints.resize(4, 3);
+  t.joints << 0, 0, 0, 0, 0, 8, 0, 0, 4, 0.9, 0, 4;
+  t.bones = {{0, 1}, {2, 3}};
+  EXPECT_TRUE(mentions(correlate_skeleton(m, t).warnings, "t.json: 1 pair of bones cross or touch"));
+  Skeleton along = t;
+  along.joints.row(2) << 0, 0, 2;
+  along.joints.row(3) << 0, 0, 5;
+  EXPECT_TRUE(mentions(correlate_skeleton(m, along).warnings, "t.json: 1 pair of bones cross or touch"));
+  Skeleton joined = t;  // the same T with its joint: a branch, no warning
+  joined.bones = {{0, 2}, {2, 1}, {2, 3}};
+  EXPECT_FALSE(mentions(correlate_skeleton(m, joined).warnings, "cross or touch"));
 }
 
 // A skeleton a small part of the mesh's size (another model's, or in other units) held a

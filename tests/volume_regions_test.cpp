@@ -649,3 +649,20 @@ TEST(VolumeRegions, HandlesThatCutThroughRegionsStillHoldEveryRegion) {
   EXPECT_LT(r.volume_target_error, 1e-10);
   for (const std::string& w : r.all_warnings()) EXPECT_THAT(w, ::testing::Not(HasSubstr("off their target")));
 }
+
+// Faces that all point inward make every region negative, as the whole: each region
+// was warned of as a cavity "enclosing 50% of the volume", and the orientation went
+// unnamed.
+TEST(VolumeRegions, AnInsideOutMeshIsNamedOnceNotEachRegionAsACavity) {
+  Mesh m = make_capsule(1, 8, 24, 48);
+  m.F.col(1).swap(m.F.col(2));
+  const auto c = test::capsule_bend(m);
+  const Skeleton sk = two_bone_capsule_skeleton();
+  SolveOptions so;
+  so.iterations = 3;
+  const DeformResult r = deform(m, c, skeleton_volume_options(VolumeConstraint::PerBone), so, &sk);
+  const std::string all = ::testing::PrintToString(r.warnings);
+  EXPECT_THAT(all, ::testing::HasSubstr("per-bone volume: the mesh's faces point inward"));
+  EXPECT_THAT(all, ::testing::Not(::testing::HasSubstr("cavity")));
+  EXPECT_LT(max_abs(r.region_volume_errors), 1e-10);
+}

@@ -385,7 +385,9 @@ int run_deform(const std::string& mesh_path, const std::string& constraints_path
   });
   progress.end_iterations();
   print_warnings(result.all_warnings());
-  const json report = json::parse(deform_report_json(file.mesh, options, so, result));
+  json report = json::parse(deform_report_json(file.mesh, options, so, result));
+  // Which skeleton, so that the run can be repeated: the file as given, "auto" or "rig".
+  if (options.method == Method::SkeletonArap) report["skeleton"] = valid_utf8(args.skeleton_path);
   if (!out_path.empty()) {
     if (progress.on()) progress.begin("writing " + out_path);
     written.will_write(files_written_by_write_mesh(out_path, file));

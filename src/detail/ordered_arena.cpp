@@ -1,5 +1,7 @@
 #include "detail/ordered_arena.h"
 
+#include <skelarap/errors.h>
+
 #include <algorithm>
 #include <atomic>
 #include <new>
@@ -78,7 +80,12 @@ std::size_t rounded(std::size_t bytes) { return (std::max<std::size_t>(bytes, 1)
 
 }  // namespace
 
-OrderedArenaScope::OrderedArenaScope() : lock_(scope_mutex()) {
+OrderedArenaScope::OrderedArenaScope() : lock_(scope_mutex(), std::defer_lock) {
+  // (From its own progress callback an extraction waited for itself for ever.)
+  if (in_scope)
+    throw InvalidInput("extract_skeleton called from inside a skeleton extraction on this thread (from its progress "
+                       "callback): call it after the extraction returns");
+  lock_.lock();
   Arena& a = arena();
   if (!a.reserve_tried) a.reserve();
   a.reset();

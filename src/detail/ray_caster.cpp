@@ -166,6 +166,21 @@ bool RayCaster::contains(const Eigen::Vector3d& p) const {
   return odd >= 2;
 }
 
+bool RayCaster::touches(const Eigen::Vector3d& p) const {
+  // Rays from just behind p, both ways along three skew directions: a surface through p
+  // is hit at about the step back, whichever way it faces.
+  const double tolerance = 1e-6 / scale_;  // scene units are the mesh's size over scale_
+  static const std::array<Eigen::Vector3d, 3> directions = {Eigen::Vector3d(0.5773, 0.6123, 0.5402).normalized(),
+                                                            Eigen::Vector3d(-0.7071, 0.3162, -0.6325).normalized(),
+                                                            Eigen::Vector3d(0.2673, -0.8018, 0.5345).normalized()};
+  for (const Eigen::Vector3d& d : directions)
+    for (const double sign : {1.0, -1.0}) {
+      const RayHit h = first_hit(p - sign * tolerance * d, sign * d);
+      if (h.hit && h.distance <= 2 * tolerance) return true;
+    }
+  return false;
+}
+
 int RayCaster::crossings(const Eigen::Vector3d& origin, const Eigen::Vector3d& direction) const {
   int count = 0;
   double near = 0;

@@ -53,6 +53,10 @@ class RayCaster {
   /// miscount; two such rays at once are unlikely).
   bool contains(const Eigen::Vector3d& p) const;
 
+  /// Whether p lies on the surface, within 1e-6 of the mesh's size (the parity of
+  /// contains() is a toss-up there: a joint placed on a vertex read as inside).
+  bool touches(const Eigen::Vector3d& p) const;
+
  private:
   RTCDeviceTy* device_ = nullptr;
   RTCSceneTy* scene_ = nullptr;

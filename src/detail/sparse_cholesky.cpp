@@ -15,6 +15,8 @@
 #include <limits>
 #include <mutex>
 
+#include <pthread.h>
+
 #ifdef SKELARAP_HAVE_CHOLMOD
 #include <cholmod.h>
 
@@ -45,6 +47,13 @@ std::mutex& metis_mutex() {
   static std::mutex m;
   return m;
 }
+// A fork while another thread held the lock left it held in the child, whose next set-up
+// waited for ever (5 of 8 forks during set-ups on other threads). The fork now waits for
+// the METIS call under way (the abort trap's lock is only taken under this one).
+[[maybe_unused]] const bool fork_handlers = [] {
+  pthread_atfork([] { metis_mutex().lock(); }, [] { metis_mutex().unlock(); }, [] { metis_mutex().unlock(); });
+  return true;
+}();
 }  // namespace
 
 #ifdef SKELARAP_HAVE_METIS

@@ -830,6 +830,12 @@ class Errors(TestCase):
                               sk.parse_constraints(BEND), volume_scale=0)
         self.assertRaisesWith(sk.InvalidInput, "the volume refresh must be at least 1", sk.Deformer, self.mesh,
                               volume_refresh=0)
+        self.assertRaisesWith(sk.InvalidInput, "spacing and spacing_factor: give one", sk.deform, self.mesh,
+                              sk.parse_constraints(BEND), method="skeleton-arap", skeleton=sk.capsule_skeleton(),
+                              spacing=0.5, spacing_factor=2)
+        r = sk.deform(self.mesh, sk.parse_constraints(BEND), iterations=1, volume="per-bone", method="skeleton-arap",
+                      skeleton=sk.capsule_skeleton(), volume_lag=True)
+        self.assertIn('volume_lag is not used: it applies to volume="global" only', r.warnings)
 
     def test_volume_on_an_open_mesh_is_refused(self):
         grid = sk.make_grid(4)
