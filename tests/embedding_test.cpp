@@ -3,11 +3,18 @@
 #include "test_util.h"
 
 #include <skelarap/deformer.h>
+#include <skelarap/threads.h>
 
 #include <tbb/parallel_for.h>
 #include <tbb/task_group.h>
 
 #include <atomic>
+#include <chrono>
+#include <csignal>
+#include <thread>
+
+#include <sys/wait.h>
+#include <unistd.h>
 
 using namespace skelarap;
 
@@ -50,4 +57,40 @@ TEST(Embedding, ACancelledCallersLoopDoesNotCutTheLibrarysWorkShort) {
     d.solve(c.targets, again, so);  // the factor it made there is whole
     EXPECT_EQ(test::max_distance(again, reference), 0);
   }
+}
+
+// A fork while another thread held the library's METIS lock left the child with the
+// lock held: its first set-up waited for ever (5 of 8 forks during set-ups).
+TEST(Embedding, AChildForkedDuringASetUpCanSetUpItself) {
+  const Mesh big = make_capsule(1, 8, 48, 96), small = make_capsule(1, 8, 8, 12);
+  const auto c_big = test::capsule_bend(big);
+  const auto c_small = test::capsule_bend(small);
+  std::atomic<bool> stop{false};
+  std::thread setups([&] {
+    while (!stop) {
+      Deformer d(big);
+      d.set_constraints(c_big.vertices);
+    }
+  });
+  int hung = 0, failed = 0;
+  for (int k = 0; k < 6; ++k) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(3 + 7 * k));
+    const pid_t child = fork();
+    if (child == 0) {
+      alarm(20);  // a hang ends the child by SIGALRM, not the test run
+      const ThreadLimit serial(1);
+      Deformer d(small);
+      d.set_constraints(c_small.vertices);
+      _exit(0);
+    }
+    ASSERT_GT(child, 0);
+    int status = 0;
+    waitpid(child, &status, 0);
+    hung += WIFSIGNALED(status) && WTERMSIG(status) == SIGALRM;
+    failed += !(WIFEXITED(status) && WEXITSTATUS(status) == 0);
+  }
+  stop = true;
+  setups.join();
+  EXPECT_EQ(hung, 0);
+  EXPECT_EQ(failed, 0);
 }
