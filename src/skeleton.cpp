@@ -431,7 +431,7 @@ struct Fan {
 // The rays' budget keeps the correlation's memory (~100 bytes a ray) near 400 MB
 // whatever --rays is: the 1e7 points once allowed needed 12 GB, and a tiny spacing ended
 // in bad_alloc.
-std::vector<Candidate> sample_points(const std::vector<Bone>& bones, double spacing, int rays) {
+std::vector<Candidate> sample_points(const std::vector<Bone>& bones, double spacing, int rays, const std::string& source) {
   constexpr long long kMaxRays = 1 << 22;
   const double max_points = static_cast<double>(kMaxRays / rays);
   double total = 0;
@@ -445,7 +445,7 @@ std::vector<Candidate> sample_points(const std::vector<Bone>& bones, double spac
     for (size_t i = 1; i < bones.size(); ++i)
       if (bones[i].length > bones[longest].length) longest = i;
     s << " (the longest bone, bone " << longest << ", is " << bones[longest].length << " long: are its joints where they should be?)";
-    fail("skeleton options", s.str());
+    fail((source == Skeleton{}.source ? "" : source + ": ") + "skeleton options", s.str());  // the file whose bone it names
   }
   std::vector<Candidate> points;
   for (size_t i = 0; i < bones.size(); ++i) {
@@ -962,7 +962,7 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
     spacing_note = s.str();
     out.spacing = longest;
   }
-  const std::vector<Candidate> candidates = sample_points(bones, out.spacing, options.rays);
+  const std::vector<Candidate> candidates = sample_points(bones, out.spacing, options.rays, skeleton.source);
 
   // Two passes: the joint rule needs every bone's radius, measured by the rays.
   // Points are independent and the caster is thread safe; results land in fixed

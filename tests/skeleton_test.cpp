@@ -901,6 +901,10 @@ TEST(SkeletonCorrelate, RejectsBadInput) {
   o.spacing = 0.007, o.rays = 4096;  // 1143 points of 4096 rays
   EXPECT_THAT([&] { correlate_skeleton(m, capsule_skeleton(8), o); },
               ::testing::ThrowsMessage<InvalidInput>(::testing::HasSubstr("more than the limit of 1024 (4194304 rays in all, at 4096 rays a point)")));
+  Skeleton from_file = capsule_skeleton(8);  // the message names the file, whose bone it names
+  from_file.source = "capsule.json";
+  EXPECT_THAT([&] { correlate_skeleton(m, from_file, o); },
+              ::testing::ThrowsMessage<InvalidInput>(::testing::HasSubstr("capsule.json: skeleton options: spacing")));
   o.spacing = 0.01, o.rays = 16;  // 800 points: fine
   EXPECT_GT(correlate_skeleton(m, capsule_skeleton(8), o).points.rows(), 700);
   o.spacing = -1;  // used to fall back silently to the mean edge length, as 0 does
