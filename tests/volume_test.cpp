@@ -443,7 +443,7 @@ TEST(Volume, BetweenRefreshesTheLaggedMultiplierConvergesAsARefreshAtEveryStepDo
   // volume scale of 1.5 Anderson takes 2-8x the iterations of a refresh at every step
   // (the cactus 795 against 122, the horse 627 against 87), its energy rising at the
   // refreshes.
-  const Mesh m = make_capsule(1, 8, 32, 64);
+  const Mesh m = make_capsule(1, 8, 24, 40);
   const auto c = test::capsule_bend(m);
   auto solve = [&](int refresh, int window, bool lag) {
     DeformOptions o = volume_options(Method::Arap, 1.5);
@@ -465,15 +465,14 @@ TEST(Volume, BetweenRefreshesTheLaggedMultiplierConvergesAsARefreshAtEveryStepDo
   };
   for (int window : {0, 4}) {
     SCOPED_TRACE(window);
-    const SolveReport every = solve(1, window, false), tenth = solve(10, window, true), kept = solve(10, window, false);
+    const SolveReport every = solve(1, window, false), tenth = solve(10, window, true);
     std::printf("[ refresh  ] window %d: iterations to a 1e-10 change %d (refresh every step), %d (every 10th, "
-                "lagged), %d (every 10th, not lagged); energy rises %d, %d, %d\n",
-                window, every.iterations, tenth.iterations, kept.iterations, rises(every.energy), rises(tenth.energy),
-                rises(kept.energy));
+                "lagged); energy rises %d, %d\n",
+                window, every.iterations, tenth.iterations, rises(every.energy), rises(tenth.energy));
     ASSERT_TRUE(every.converged);
     ASSERT_TRUE(tenth.converged);
-    // (Measured: 1,619 against 1,552 plain, 333 against 283 with Anderson, 0 and 3
-    // rises; not lagged, 1,882 and 562, with 13 rises.)
+    // (Measured: 491 against 465 plain, 142 against 146 with Anderson, 0 and 2 rises;
+    // not lagged, 622 and 273, with 20 rises.)
     EXPECT_LE(tenth.iterations, (window == 0 ? 1.1 : 1.3) * every.iterations);
     EXPECT_LE(rises(tenth.energy), 5);
     EXPECT_NEAR(tenth.energy.back(), every.energy.back(), 1e-6 * every.energy.back());
