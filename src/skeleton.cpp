@@ -812,6 +812,20 @@ std::vector<std::string> crossing_bones(const Skeleton& skeleton, const std::vec
     spans.push_back({std::min(b.a[axis], b.b[axis]) - widen, std::max(b.a[axis], b.b[axis]) + widen, i});
   }
   std::sort(spans.begin(), spans.end(), [](const Span& x, const Span& y) { return x.begin < y.begin || (x.begin == y.begin && x.bone < y.bone); });
+  // Bones joined through one short bone (a neck of 0.1, a junction split into two joints)
+  // are a junction, whose cross sections the joint rule already drops: not a crossing.
+  std::map<std::pair<int, int>, double> link;  // joints -> the shortest bone between them
+  for (size_t i = 0; i < bones.size(); ++i) {
+    const auto key = std::minmax(skeleton.bones[i][0], skeleton.bones[i][1]);
+    const auto [at, added] = link.emplace(key, bones[i].length);
+    if (!added) at->second = std::min(at->second, bones[i].length);
+  }
+  const auto joined_by_short_bone = [&](const Edge& p, const Edge& q, double reach) {
+    for (int a : p)
+      for (int b : q)
+        if (const auto l = link.find(std::minmax(a, b)); l != link.end() && l->second < reach) return true;
+    return false;
+  };
   std::vector<std::pair<std::pair<size_t, size_t>, std::string>> found;  // by bone pair, for the order of the messages
   std::vector<Span> open;  // the spans begun so far that may reach the next one
   for (const Span& next : spans) {
@@ -821,6 +835,7 @@ std::vector<std::string> crossing_bones(const Skeleton& skeleton, const std::vec
       const Edge &p = skeleton.bones[i], &q = skeleton.bones[k];
       if (p[0] == q[0] || p[0] == q[1] || p[1] == q[0] || p[1] == q[1]) continue;
       const Bone &a = bones[i], &b = bones[k];
+      if (joined_by_short_bone(p, q, 2 * std::min(a.radius, b.radius))) continue;
       const auto [s, t] = closest_parameters(a.a, a.b, b.a, b.b);
       // End to end (both closest points at ends) is a gap between two pieces. One end
       // inside the other bone is a branch started mid-bone without a joint (a T, or a
@@ -886,11 +901,14 @@ std::vector<std::string> near_joints(const Skeleton& skeleton, double reach) {
 }
 
 // Joints of a closed surface's skeleton that lie outside it (ray parity), for messages.
-std::vector<std::string> joints_outside(const Surface& surface, const Skeleton& skeleton) {
+// The joints outside the surface, or (on_surface) those on it, within 1e-6 of the mesh's
+// size, where the inside test is a toss-up (a joint on a vertex passed as inside).
+std::vector<std::string> joints_outside(const Surface& surface, const Skeleton& skeleton, bool on_surface = false) {
   std::vector<std::string> names;
   if (!surface.closed()) return names;
   for (int j : used_joints(skeleton))
-    if (const Eigen::Vector3d p = skeleton.joints.row(j).transpose(); !surface.contains(p) || surface.touches(p)) {
+    if (const Eigen::Vector3d p = skeleton.joints.row(j).transpose();
+        on_surface ? surface.touches(p) : !surface.touches(p) && !surface.contains(p)) {
       std::ostringstream name;
       name << "joint " << j << " (" << skeleton.joints(j, 0) << ", " << skeleton.joints(j, 1) << ", "
            << skeleton.joints(j, 2) << ")";
@@ -1043,6 +1061,7 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
         stubs.push_back(bone_name(b, skeleton.bones[b]) + " is " + detail::number_text(bones[b].length) + " long");
   }
   const std::vector<std::string> outside = joints_outside(surface, joined);
+  const std::vector<std::string> on_surface = joints_outside(surface, joined, true);
   const std::vector<std::string> crossing = crossing_bones(joined, bones);
 
   if (out.points.rows() == 0)
@@ -1096,7 +1115,10 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
                            "two ways (folds are likely): " + list(crossing, "; "));
   for (const std::string& d : drops)
     out.warnings.push_back(skeleton.source + ": of " + std::to_string(candidates.size()) + " skeleton points, dropped " + d);
-  for (const std::string& j : outside) out.warnings.push_back(skeleton.source + ": " + j + " lies outside the surface (or on it)");
+  for (const std::string& j : outside) out.warnings.push_back(skeleton.source + ": " + j + " lies outside the surface");
+  for (const std::string& j : on_surface)
+    out.warnings.push_back(skeleton.source + ": " + j + " lies on the surface (within 1e-6 of the mesh's size): the cross "
+                                                        "sections of its bones there reach no surface around them");
   if (!inflated_note.empty()) out.warnings.push_back(skeleton.source + ": " + inflated_note);
   if (!spacing_note.empty()) out.warnings.push_back(skeleton.source + ": " + spacing_note);
   for (const std::string& b : empty_bones) out.warnings.push_back(skeleton.source + ": " + b + ": no skeleton point kept");

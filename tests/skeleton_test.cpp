@@ -669,6 +669,13 @@ TEST(SkeletonCorrelate, CrossingBonesAreWarnedAbout) {
   Skeleton joined = t;  // the same T with its joint: a branch, no warning
   joined.bones = {{0, 2}, {2, 1}, {2, 3}};
   EXPECT_FALSE(mentions(correlate_skeleton(m, joined).warnings, "cross or touch"));
+  // Nor bones joined through one short bone: a neck of 0.1 between the chest, where a
+  // clavicle leaves, and the head's bone (a junction; the joint rule drops its sections).
+  Skeleton neck;
+  neck.joints.resize(5, 3);
+  neck.joints << 0, 0, 0, 0, 0, 4, 0, 0, 4.1, 0, 0, 8, 0.9, 0, 4.3;  // (the clavicle rising: 0.095 from the head bone's end)
+  neck.bones = {{0, 1}, {1, 2}, {2, 3}, {1, 4}};
+  EXPECT_FALSE(mentions(correlate_skeleton(m, neck).warnings, "cross or touch")) << ::testing::PrintToString(correlate_skeleton(m, neck).warnings);
 }
 
 // A skeleton a small part of the mesh's size (another model's, or in other units) held a
@@ -1015,4 +1022,23 @@ TEST(SkeletonRealMesh, CactusTrunkOnly) {
   std::printf("cactus.off trunk: %d points, %zu edges, %d dropped, %d clamped, raw weights [%.3f, %.3f], radius %.4f\n",
               static_cast<int>(r.points.rows()), r.edges.size(), r.dropped_points, r.clamped_weights, lo, hi,
               r.bone_radius[0]);
+}
+
+// A joint on a vertex passed as inside (the parity test is a toss-up on the surface); it
+// is now said to be on the surface, apart from the joints outside, which it does not
+// count among (the "is it this mesh's skeleton?" majority).
+TEST(SkeletonCorrelate, AJointOnTheSurfaceIsSaidToBeThereNotOutside) {
+  const Mesh m = make_capsule(1, 8, 32, 64);
+  Eigen::Index top = 0;
+  m.V.col(2).maxCoeff(&top);  // the pole vertex
+  Skeleton s;
+  s.source = "pole.json";
+  s.joints.resize(2, 3);
+  s.joints << 0, 0, 1, m.V(top, 0), m.V(top, 1), m.V(top, 2);
+  s.bones = {{0, 1}};
+  const SkeletonEdges r = correlate_skeleton(m, s);
+  EXPECT_TRUE(mentions(r.warnings, "pole.json: joint 1")) << ::testing::PrintToString(r.warnings);
+  EXPECT_TRUE(mentions(r.warnings, "lies on the surface (within 1e-6 of the mesh's size)"));
+  EXPECT_FALSE(mentions(r.warnings, "is it this mesh's skeleton"));
+  EXPECT_FALSE(mentions(r.warnings, "lies outside the surface"));
 }

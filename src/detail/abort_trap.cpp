@@ -9,15 +9,15 @@ namespace {
 thread_local sigjmp_buf* trap = nullptr;  // set while this thread runs a trapped call
 struct sigaction host_handler {};          // the disposition the trapped call replaced
 
-extern "C" void jump_out_of_abort(int signal, siginfo_t* info, void* context) {
+extern "C" void jump_out_of_abort(int, siginfo_t*, void*) {
   if (trap) siglongjmp(*trap, 1);
-  // Another thread's abort: the disposition it would have met without the trap (a host
-  // program's crash reporter ran in 3 of 10 such aborts when this took the default).
-  if (host_handler.sa_flags & SA_SIGINFO) return host_handler.sa_sigaction(signal, info, context);
-  if (host_handler.sa_handler == SIG_IGN) return;
-  if (host_handler.sa_handler != SIG_DFL) return host_handler.sa_handler(signal);
-  std::signal(SIGABRT, SIG_DFL);
-  std::raise(SIGABRT);
+  // Another thread's abort: the disposition it would have met without the trap, put back
+  // and the signal raised again, to arrive when this handler returns (it is blocked
+  // here) with the host's own flags and mask. (Taking the default, a host program's
+  // crash reporter ran in 3 of 10 such aborts; called from here as a function, one that
+  // resets itself and raises again would have come back here.)
+  sigaction(SIGABRT, &host_handler, nullptr);
+  raise(SIGABRT);
 }
 
 std::mutex& trap_mutex() {

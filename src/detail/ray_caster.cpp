@@ -169,7 +169,10 @@ bool RayCaster::contains(const Eigen::Vector3d& p) const {
 bool RayCaster::touches(const Eigen::Vector3d& p) const {
   // Rays from just behind p, both ways along three skew directions: a surface through p
   // is hit at about the step back, whichever way it faces.
-  const double tolerance = 1e-6 / scale_;  // scene units are the mesh's size over scale_
+  // 1e-6 of the mesh's size, and at least 8 float steps of p's scene coordinates (which
+  // Embree rounds to floats: ~1e-6 at |x| ≈ 8 in the scene's unit size).
+  const double largest = ((p - centre_) * scale_).cwiseAbs().maxCoeff();
+  const double tolerance = 1e-6 * std::max(1.0, largest) / scale_;  // scene units are the mesh's size over scale_
   static const std::array<Eigen::Vector3d, 3> directions = {Eigen::Vector3d(0.5773, 0.6123, 0.5402).normalized(),
                                                             Eigen::Vector3d(-0.7071, 0.3162, -0.6325).normalized(),
                                                             Eigen::Vector3d(0.2673, -0.8018, 0.5345).normalized()};
