@@ -793,15 +793,16 @@ void Deformer::Impl::global_step(bool least_squares_form) {
       // For x less its part's shift, with the targets less it: every part's M·1 = 0, so
       // its system moves with a translation of it.
       rhs_P.noalias() = b.topRows(P) - fixed_P;
-      rhs_F.noalias() = B_Ft * rhs_P;
-      rhs_F += least_squares_soft_F;
-      add_lagged_volume_term(nullptr, &rhs_F);
-      // (The refinements' residual takes the lagged term with the soft one.)
+      // The soft term, and with volume_lag the lagged volume term with it (the refinements'
+      // residual takes both).
       const Eigen::MatrixX3d* soft_F = &least_squares_soft_F;
-      if (lagged_multiplier != 0) {
-        lagged_soft_F.noalias() = rhs_F - B_Ft * rhs_P;
-        soft_F = &lagged_soft_F;
+      if (options.volume_lag && options.volume == VolumeConstraint::Global) {
+        lagged_soft_F = least_squares_soft_F;
+        add_lagged_volume_term(nullptr, &lagged_soft_F);
+        if (lagged_multiplier != 0) soft_F = &lagged_soft_F;
       }
+      rhs_F.noalias() = B_Ft * rhs_P;
+      rhs_F += *soft_F;
       const auto solve_start = Clock::now();
       least_squares.solve(rhs_F, x_F);
       for (int k = 0; k < least_squares_refinements; ++k) refine_least_squares(rhs_P, *soft_F, x_F);

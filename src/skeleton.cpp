@@ -900,20 +900,24 @@ std::vector<std::string> near_joints(const Skeleton& skeleton, double reach) {
   return names;
 }
 
-// Joints of a closed surface's skeleton that lie outside it (ray parity), for messages.
-// The joints outside the surface, or (on_surface) those on it, within 1e-6 of the mesh's
-// size, where the inside test is a toss-up (a joint on a vertex passed as inside).
-std::vector<std::string> joints_outside(const Surface& surface, const Skeleton& skeleton, bool on_surface = false) {
-  std::vector<std::string> names;
+// Joints of a closed surface's skeleton that lie outside it (ray parity), and those on it,
+// within 1e-6 of the mesh's size, where the inside test is a toss-up (a joint on a vertex
+// passed as inside), named for messages.
+struct JointsNotInside {
+  std::vector<std::string> outside, on_surface;
+};
+JointsNotInside joints_not_inside(const Surface& surface, const Skeleton& skeleton) {
+  JointsNotInside names;
   if (!surface.closed()) return names;
-  for (int j : used_joints(skeleton))
-    if (const Eigen::Vector3d p = skeleton.joints.row(j).transpose();
-        on_surface ? surface.touches(p) : !surface.touches(p) && !surface.contains(p)) {
-      std::ostringstream name;
-      name << "joint " << j << " (" << skeleton.joints(j, 0) << ", " << skeleton.joints(j, 1) << ", "
-           << skeleton.joints(j, 2) << ")";
-      names.push_back(name.str());
-    }
+  for (int j : used_joints(skeleton)) {
+    const Eigen::Vector3d p = skeleton.joints.row(j).transpose();
+    const bool on = surface.touches(p);
+    if (!on && surface.contains(p)) continue;
+    std::ostringstream name;
+    name << "joint " << j << " (" << skeleton.joints(j, 0) << ", " << skeleton.joints(j, 1) << ", "
+         << skeleton.joints(j, 2) << ")";
+    (on ? names.on_surface : names.outside).push_back(name.str());
+  }
   return names;
 }
 
@@ -1060,8 +1064,8 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
       if (bones[b].length < kStub * median)
         stubs.push_back(bone_name(b, skeleton.bones[b]) + " is " + detail::number_text(bones[b].length) + " long");
   }
-  const std::vector<std::string> outside = joints_outside(surface, joined);
-  const std::vector<std::string> on_surface = joints_outside(surface, joined, true);
+  const JointsNotInside not_inside = joints_not_inside(surface, joined);
+  const std::vector<std::string>&outside = not_inside.outside, &on_surface = not_inside.on_surface;
   const std::vector<std::string> crossing = crossing_bones(joined, bones);
 
   if (out.points.rows() == 0)

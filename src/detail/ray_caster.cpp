@@ -157,12 +157,19 @@ RayHit RayCaster::first_hit(const Eigen::Vector3d& origin, const Eigen::Vector3d
   return hit;
 }
 
-bool RayCaster::contains(const Eigen::Vector3d& p) const {
+namespace {
+// Three skew directions, for the inside test's vote and the on-surface probe.
+const std::array<Eigen::Vector3d, 3>& probe_directions() {
   static const std::array<Eigen::Vector3d, 3> directions = {Eigen::Vector3d(0.5773, 0.6123, 0.5402).normalized(),
                                                             Eigen::Vector3d(-0.7071, 0.3162, -0.6325).normalized(),
                                                             Eigen::Vector3d(0.2673, -0.8018, 0.5345).normalized()};
+  return directions;
+}
+}  // namespace
+
+bool RayCaster::contains(const Eigen::Vector3d& p) const {
   int odd = 0;
-  for (const auto& d : directions) odd += crossings(p, d) % 2;
+  for (const auto& d : probe_directions()) odd += crossings(p, d) % 2;
   return odd >= 2;
 }
 
@@ -173,10 +180,7 @@ bool RayCaster::touches(const Eigen::Vector3d& p) const {
   // Embree rounds to floats: ~1e-6 at |x| ≈ 8 in the scene's unit size).
   const double largest = ((p - centre_) * scale_).cwiseAbs().maxCoeff();
   const double tolerance = 1e-6 * std::max(1.0, largest) / scale_;  // scene units are the mesh's size over scale_
-  static const std::array<Eigen::Vector3d, 3> directions = {Eigen::Vector3d(0.5773, 0.6123, 0.5402).normalized(),
-                                                            Eigen::Vector3d(-0.7071, 0.3162, -0.6325).normalized(),
-                                                            Eigen::Vector3d(0.2673, -0.8018, 0.5345).normalized()};
-  for (const Eigen::Vector3d& d : directions)
+  for (const Eigen::Vector3d& d : probe_directions())
     for (const double sign : {1.0, -1.0}) {
       const RayHit h = first_hit(p - sign * tolerance * d, sign * d);
       if (h.hit && h.distance <= 2 * tolerance) return true;
