@@ -513,11 +513,16 @@ Fan make_fan(const Surface& surface, const Bone& bone, const Eigen::Vector3d& p,
     ray_vertices.push_back(surface.nearest_corner(h.face, h.point));
   }
   Fan fan;
-  fan.vertices = detail::distinct_fan(ray_vertices);
-  if (fan.vertices.size() < 3) return {Verdict::few_vertices, {}, {}};
-
+  const std::vector<int> distinct = detail::distinct_fan(ray_vertices);
   std::vector<Eigen::Vector3d> positions;
-  for (int v : fan.vertices) positions.push_back(surface.mesh().V.row(v).transpose());
+  for (int v : distinct) positions.push_back(surface.mesh().V.row(v).transpose());
+  const std::vector<int> kept = detail::unstacked_fan(p, bone.d, positions);
+  if (kept.size() < 3) return {Verdict::few_vertices, {}, {}};
+  for (size_t k = 0; k < kept.size(); ++k) {
+    fan.vertices.push_back(distinct[kept[k]]);
+    positions[k] = positions[kept[k]];
+  }
+  positions.resize(kept.size());
   if (!detail::fan_is_star_shaped(p, bone.d, positions)) return {Verdict::not_star_shaped, {}, {}};
 
   fan.raw_weights = detail::fan_cotangent_weights(p, positions);

@@ -337,6 +337,21 @@ TEST(SkeletonFan, DistinctFanKeepsFirstOccurrences) {
   EXPECT_EQ(detail::distinct_fan({5, 5, 5}), (std::vector<int>{5}));
 }
 
+TEST(SkeletonFan, CornersStackedAlongTheAxisAreOneDirection) {
+  const Eigen::Vector3d c = Eigen::Vector3d::Zero(), z = Eigen::Vector3d::UnitZ();
+  auto at = [](double degrees, double height = 0) {
+    return Eigen::Vector3d(std::cos(degrees * kPi / 180), std::sin(degrees * kPi / 180), height);
+  };
+  // Two corners at one angle, one above the other (a ray's hit midway between two rings
+  // names either): the second is dropped, here and across the wrap-around.
+  EXPECT_EQ(detail::unstacked_fan(c, z, {at(0, -0.1), at(0, 0.1), at(120), at(240)}), (std::vector<int>{0, 2, 3}));
+  EXPECT_EQ(detail::unstacked_fan(c, z, {at(0), at(120), at(240), at(360, 0.2)}), (std::vector<int>{0, 1, 2}));
+  // Distinct angles, however close, a vertex on the axis, and a turn back stay for the star test.
+  EXPECT_EQ(detail::unstacked_fan(c, z, {at(0), at(1e-6), at(120), at(240)}).size(), 4u);
+  EXPECT_EQ(detail::unstacked_fan(c, z, {at(0), Eigen::Vector3d(0, 0, 1), at(120), at(240)}).size(), 4u);
+  EXPECT_EQ(detail::unstacked_fan(c, z, {at(0), at(200), at(100), at(300)}).size(), 4u);
+}
+
 // --- correlation ------------------------------------------------------------------
 
 TEST(SkeletonCorrelate, CapsuleFansAreCrossSections) {
@@ -408,6 +423,23 @@ TEST(SkeletonCorrelate, RaysFollowTheOption) {
     const int count = dense.edge_begin[s + 1] - dense.edge_begin[s];
     EXPECT_GE(count, 3);
     EXPECT_LE(count, 64);  // two rings of 32
+  }
+}
+
+TEST(SkeletonCorrelate, ManyRaysDoNotMakeARoundFanIrregular) {
+  // On the protocol's 1,794-vertex capsule a skeleton point lies midway between two rings
+  // (z = 4): a ray's hit there is as near the corner below as the one above, and the face
+  // the ray hit named either. From 64 rays on, two of the fan's vertices stood at one
+  // angle, a zero turn, and the point was dropped as an irregular fan.
+  SKELARAP_SHARED_MESH(m, "bench/meshes/capsule_1794.off");
+  for (int rays : {16, 64, 128, 1024}) {
+    SCOPED_TRACE(rays);
+    SkeletonOptions o;
+    o.rays = rays;
+    const SkeletonEdges r = correlate_skeleton(m, capsule_skeleton(8), o);
+    EXPECT_EQ(r.dropped_points, 0);
+    expect_consistent(r, m, o);
+    for (size_t s = 0; s + 1 < r.edge_begin.size(); ++s) EXPECT_LE(r.edge_begin[s + 1] - r.edge_begin[s], 64);
   }
 }
 

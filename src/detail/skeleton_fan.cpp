@@ -17,15 +17,41 @@ std::vector<int> distinct_fan(const std::vector<int>& ray_vertices) {
   return fan;
 }
 
+namespace {
+// r's part perpendicular to the unit axis; zero when r is on the axis (no angle).
+Eigen::Vector3d radial_part(const Eigen::Vector3d& r, const Eigen::Vector3d& axis) {
+  const Eigen::Vector3d radial = r - r.dot(axis) * axis;
+  return radial.norm() <= 1e-12 * r.norm() ? Eigen::Vector3d::Zero() : radial;
+}
+}  // namespace
+
+std::vector<int> unstacked_fan(const Eigen::Vector3d& center, const Eigen::Vector3d& axis,
+                               const std::vector<Eigen::Vector3d>& fan) {
+  constexpr double kStacked = 1e-9;  // rad
+  auto stacked = [&](const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+    if (a.isZero(0) || b.isZero(0)) return false;
+    return std::abs(std::atan2(a.cross(b).dot(axis), a.dot(b))) <= kStacked;
+  };
+  std::vector<int> kept;
+  std::vector<Eigen::Vector3d> radial;
+  for (size_t i = 0; i < fan.size(); ++i) {
+    const Eigen::Vector3d r = radial_part(fan[i] - center, axis);
+    if (!radial.empty() && stacked(radial.back(), r)) continue;
+    kept.push_back(static_cast<int>(i));
+    radial.push_back(r);
+  }
+  while (kept.size() > 1 && stacked(radial.back(), radial.front())) kept.pop_back(), radial.pop_back();
+  return kept;
+}
+
 bool fan_is_star_shaped(const Eigen::Vector3d& center, const Eigen::Vector3d& axis,
                         const std::vector<Eigen::Vector3d>& fan) {
   const size_t m = fan.size();
   if (m < 3) return false;
   std::vector<Eigen::Vector3d> radial(m);
   for (size_t i = 0; i < m; ++i) {
-    const Eigen::Vector3d r = fan[i] - center;
-    radial[i] = r - r.dot(axis) * axis;
-    if (radial[i].norm() <= 1e-12 * r.norm()) return false;  // on the axis: no angle
+    radial[i] = radial_part(fan[i] - center, axis);
+    if (radial[i].isZero(0)) return false;  // on the axis: no angle
   }
   double total = 0;
   for (size_t i = 0; i < m; ++i) {

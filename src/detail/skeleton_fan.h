@@ -14,6 +14,16 @@ namespace skelarap::detail {
 /// repeats).
 std::vector<int> distinct_fan(const std::vector<int>& ray_vertices);
 
+/// Indices into `fan` of the vertices kept when every vertex at the angle about the unit
+/// `axis` of the one kept before it (cyclically, within 1e-9 rad) is dropped. Such a pair
+/// is two corners stacked along the axis: a ray whose hit lies midway between two rings
+/// has both at the same distance, and the face it hit names one or the other, so the
+/// more rays, the more such pairs (64 rays on the 1,794-vertex capsule: a zero turn in
+/// the middle fan, which the star test refused). A vertex on the axis is kept (the star
+/// test refuses it).
+std::vector<int> unstacked_fan(const Eigen::Vector3d& center, const Eigen::Vector3d& axis,
+                               const std::vector<Eigen::Vector3d>& fan);
+
 /// True when the fan, projected on the plane through `center` perpendicular to the
 /// unit `axis`, turns strictly counter-clockwise about `axis`: every step between
 /// consecutive vertices (cyclically) turns by an angle in (0, π) and the steps add up
