@@ -253,8 +253,8 @@ DeformOptions method_options(const std::string& method, const std::string& weigh
   "  volume: volume constraint: off | global | per-bone (skeleton-arap; closed meshes)\n"                         \
   "  volume_scale: target volume = S x rest volume (1e-6 to 1e6; checked with volume=\"off\" too)\n"            \
   "  volume_refresh: recompute the volume direction every N iterations (N >= 1; checked with volume=\"off\" too)\n" \
-  "  volume_lag: volume=\"global\": the last multiplier's term in each step, only its correction along the kept\n" \
-  "    direction (converges as a refresh at every step does, for one more pass over the faces)\n"             \
+  "  volume_lag: the last multipliers' term in each step, only their correction along the kept directions\n"  \
+  "    (converges as a refresh at every step does, for one more pass over the faces)\n"                      \
   "  initial_guess: start of the ARAP methods: laplace (L x = L p, no extra factorization) | lse (least\n"        \
   "      squares, the paper's)\n"                                                                                 \
   "  free_components: parts of the mesh without a constrained vertex: follow (move rigidly with the\n"            \
@@ -321,7 +321,7 @@ std::vector<std::string> unused_keyword_warnings(const DeformOptions& o, const S
   const char* no_volume = "there is no volume constraint (volume=)";
   check(o.volume == VolumeConstraint::Off, o.volume_scale != d.volume_scale, "volume_scale", no_volume);
   check(o.volume == VolumeConstraint::Off, o.volume_refresh != d.volume_refresh, "volume_refresh", no_volume);
-  check(o.volume != VolumeConstraint::Global, o.volume_lag != d.volume_lag, "volume_lag", "it applies to volume=\"global\" only");
+  check(o.volume == VolumeConstraint::Off, o.volume_lag != d.volume_lag, "volume_lag", no_volume);
   const char* lse = "method=\"lse\" is one linear solve, not iterations";
   check(o.method == Method::Lse, so.anderson_window != ds.anderson_window, "anderson", lse);
   check(o.method == Method::Lse, so.tolerance != ds.tolerance, "tolerance", lse);
@@ -530,7 +530,7 @@ SkeletonArgument skeleton_argument(const py::object& skeleton) {
   if (skeleton.is_none()) return a;
   if (py::isinstance<Skeleton>(skeleton)) a.skeleton = skeleton.cast<Skeleton>();
   else if (is_path(skeleton)) a.spec = skeleton.cast<std::filesystem::path>().string();
-  else throw InvalidInput("skeleton: expected a Skeleton, a skeleton file's path or \"auto\"");
+  else throw InvalidInput("skeleton: expected a Skeleton, a skeleton file's path, \"auto\" or \"rig\"");
   if (!a.skeleton && a.spec.empty()) throw InvalidInput("skeleton: an empty path");
   return a;
 }
@@ -1288,7 +1288,8 @@ PYBIND11_MODULE(skelarap, m) {
         "  mesh: the rest shape, a Mesh or the MeshFile of read_mesh() (whose rig serves bone selectors)\n"
         "  constraints: a ConstraintSet, a ResolvedConstraints or a constraints file's path\n"
         "  skeleton: for skeleton-arap (required there; a warning with the other methods): a Skeleton, a\n"
-        "      skeleton file's path, or \"auto\" (extract_skeleton)\n"
+        "      skeleton file's path, \"auto\" (extract_skeleton), or \"rig\" (the rig of a MeshFile from\n"
+        "      read_mesh(), as -s rig)\n"
         SKELARAP_SOLVE_ARGS_DOC SKELARAP_SKELETON_ARGS_DOC SKELARAP_METHOD_ARGS_DOC SKELARAP_PROGRESS_ARG_DOC
         "  steps: reach the targets in this many steps of the motions, each `iterations` iterations\n"
         "      warm-started from the last, as a drag does (skelarap deform --steps; a 360 degree turn in one\n"

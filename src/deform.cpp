@@ -329,7 +329,7 @@ std::string deform_report_json(const Mesh& mesh, const DeformOptions& o, const S
     j["volume_target_error"] = r.volume_target_error;
     j["volume_scale"] = o.volume_scale;
     j["volume_refresh"] = o.volume_refresh;
-    if (o.volume == VolumeConstraint::Global) j["volume_lag"] = o.volume_lag;
+    j["volume_lag"] = o.volume_lag;
   }
   if (o.volume == VolumeConstraint::PerBone) {
     json regions = json::array();

@@ -698,7 +698,7 @@ void Deformer::Impl::factor() {
   direction_F.setZero(nf, 3);
   direction_all.setZero(N, 3);
   gradient_all.setZero(N, 3);
-  if (options.volume == VolumeConstraint::Global && options.volume_lag) {  // (sized here: no allocation inside an iteration)
+  if (options.volume != VolumeConstraint::Off && options.volume_lag) {  // (sized here: no allocation inside an iteration)
     lagged_gradient.setZero(N, 3);
     lagged_soft_F.setZero(nf, 3);
     lagged_rows.resize(static_cast<size_t>(n));
@@ -796,10 +796,10 @@ void Deformer::Impl::global_step(bool least_squares_form) {
       // The soft term, and with volume_lag the lagged volume term with it (the refinements'
       // residual takes both).
       const Eigen::MatrixX3d* soft_F = &least_squares_soft_F;
-      if (options.volume_lag && options.volume == VolumeConstraint::Global) {
+      if (options.volume_lag && options.volume != VolumeConstraint::Off) {
         lagged_soft_F = least_squares_soft_F;
         add_lagged_volume_term(nullptr, &lagged_soft_F);
-        if (lagged_multiplier != 0) soft_F = &lagged_soft_F;
+        if (volume_term_lagged) soft_F = &lagged_soft_F;
       }
       rhs_F.noalias() = B_Ft * rhs_P;
       rhs_F += *soft_F;

@@ -359,10 +359,13 @@ struct Deformer::Impl {
   // Between the direction's refreshes the global step solves x₀ = A⁻¹ (b + μ′ ∇vol(X))
   // with μ′ the last global step's multiplier and ∇vol at the current iterate, then
   // corrects along the kept D: the stale D then moves x only by the small correction,
-  // and every step's fixed point is the KKT point (add_lagged_volume_term).
+  // and every step's fixed point is the KKT point (add_lagged_volume_term). Per bone the
+  // same with Σ_k μ′_k ∇vol_k(X) and the kept D_k.
   double volume_multiplier = 0;        // μ of the last global step (frame units), 0 before any
   double lagged_multiplier = 0;        // μ′ in this global step's right-hand side (0: none)
-  Eigen::MatrixX3d lagged_gradient;    // N x 3, ∇vol(X) on the surface rows, 0 on the others
+  bool volume_term_lagged = false;     // this global step's right-hand side has the lagged term
+  Eigen::VectorXd lagged_mu, lagged_weights;  // per bone: the μ′_k of that term, and μ′_k / frame.scale
+  Eigen::MatrixX3d lagged_gradient;    // N x 3, μ′ ∇vol(X) (per bone Σ μ′_k ∇vol_k(X)) on the surface rows, 0 on the others
   Eigen::MatrixX3d lagged_soft_F;      // least-squares form: the soft term and the lagged one
   std::vector<detail::Row4> lagged_rows, lagged_gradient_rows;  // X packed in the frame, and ∇vol there
   bool reuse_volume_direction = false;  // re-projecting an accelerated iterate: keep D
@@ -423,9 +426,9 @@ struct Deformer::Impl {
   void assemble_rhs();
   void global_step(bool least_squares);
   void hold_volume(bool least_squares, bool positions_packed);
-  // With the global volume constraint between refreshes: (μ′ / scale) ∇vol(X), on the
-  // surface rows of `rhs` (the classical form's b; nullptr: gathered onto the free rows
-  // of `rhs_F`, the least-squares form's). Sets lagged_multiplier (0: nothing added).
+  // With volume_lag between refreshes: (μ′ / scale) ∇vol(X) (per bone Σ_k (μ′_k / scale)
+  // ∇vol_k(X)), on the surface rows of `rhs` (the classical form's b; nullptr: gathered
+  // onto the free rows of `rhs_F`, the least-squares form's). Sets volume_term_lagged.
   void add_lagged_volume_term(Eigen::MatrixX3d* rhs, Eigen::MatrixX3d* rhs_F);
   // D = A⁻¹ G on the free rows (a volume constraint's direction, G a volume gradient);
   // D's other rows stay 0 (factor() zeroes them and nothing else writes them).
@@ -483,7 +486,9 @@ struct Deformer::Impl {
     region_gradient.setZero(N, 3);
     trial.setZero(N, 3);
     region_cubics.set_up(regions, F, n, N, frame);  // apexes after the N rows the solve packs
-    for (Eigen::VectorXd* v : {&mu, &reprojection_mu, &mu_trial, &residual, &residual_trial, &residual_change, &delta}) v->setZero(B);
+    for (Eigen::VectorXd* v : {&mu, &reprojection_mu, &mu_trial, &residual, &residual_trial, &residual_change, &delta, &lagged_mu,
+                               &lagged_weights})
+      v->setZero(B);
     jacobian.setZero(B, B);
     jacobian_solver = Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd>(B, B);
     jacobian_for_directions = false;

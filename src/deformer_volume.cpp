@@ -153,33 +153,45 @@ void Deformer::Impl::solve_direction(const Eigen::MatrixX3d& G, Eigen::MatrixX3d
 
 void Deformer::Impl::add_lagged_volume_term(Eigen::MatrixX3d* rhs, Eigen::MatrixX3d* rhs_F) {
   lagged_multiplier = 0;
+  volume_term_lagged = false;
   // Not at a refresh: its fresh D is taken where this step lands, as before. (Lagged at
   // the first 3 iterations' refreshes too, Anderson on the 1,794-vertex capsule bend
   // settled in another minimum, 3.33 against 2.94, with 6 folded edges.)
-  if (!options.volume_lag || options.volume != VolumeConstraint::Global || !have_direction || volume_multiplier == 0 ||
-      refresh_volume_direction())
-    return;
-  lagged_multiplier = volume_multiplier;
-  // ∇vol(X) in the frame, by the vectorized corner-pair kernel on X packed in the frame
-  // (detail/volume_terms.h; as a scalar gather it cost a fifth of an iteration at 4,034
-  // vertices), added to the rows as it is computed.
-  const double length = lagged_multiplier / frame.scale;  // μ′ out of the frame
-  const bool into_rhs = rhs != nullptr && (hard() || passengers.empty());
-  Eigen::MatrixX3d& out = into_rhs ? *rhs : lagged_gradient;
-  detail::parallel_for_blocks(n, [&](int lo, int hi) { detail::pack_rows(X, lo, hi, frame, lagged_rows.data()); },
-                              kParallelNodes, 4096);
-  const detail::Row4* y = lagged_rows.data();
-  const int zero = 0;
-  double *o0 = out.col(0).data(), *o1 = out.col(1).data(), *o2 = out.col(2).data();
-  detail::parallel_for_blocks(n, [&](int lo, int hi) {
-    detail::Row4* g = lagged_gradient_rows.data();
-    detail::pair_cross_sums(corner_offset.data(), corner_pairs.data()->data(), lo, hi, &y, &zero, &zero, 1, g, 1);
-    if (into_rhs) {
-      for (int i = lo; i < hi; ++i) o0[i] += length * g[i].v[0], o1[i] += length * g[i].v[1], o2[i] += length * g[i].v[2];
-    } else {
-      for (int i = lo; i < hi; ++i) o0[i] = length * g[i].v[0], o1[i] = length * g[i].v[1], o2[i] = length * g[i].v[2];
-    }
-  }, kParallelNodes, 1024);
+  if (!options.volume_lag || options.volume == VolumeConstraint::Off || !have_direction || refresh_volume_direction()) return;
+  const bool per_bone = options.volume == VolumeConstraint::PerBone;
+  if (per_bone ? (mu.array() == 0).all() : volume_multiplier == 0) return;
+  volume_term_lagged = true;
+  bool into_rhs = false;
+  if (per_bone) {
+    // Σ_k μ′_k ∇vol_k(X), from the regions' own gradient pass (the fans to the cut loops'
+    // centroids spread over the loops, as for the directions).
+    lagged_mu = mu;
+    lagged_weights = lagged_mu / frame.scale;  // out of the frame
+    region_cubics.gradients(X);
+    region_cubics.weighted_gradient(lagged_weights, lagged_gradient);
+  } else {
+    lagged_multiplier = volume_multiplier;
+    // ∇vol(X) in the frame, by the vectorized corner-pair kernel on X packed in the frame
+    // (detail/volume_terms.h; as a scalar gather it cost a fifth of an iteration at 4,034
+    // vertices), added to the rows as it is computed.
+    const double length = lagged_multiplier / frame.scale;  // μ′ out of the frame
+    into_rhs = rhs != nullptr && (hard() || passengers.empty());
+    Eigen::MatrixX3d& out = into_rhs ? *rhs : lagged_gradient;
+    detail::parallel_for_blocks(n, [&](int lo, int hi) { detail::pack_rows(X, lo, hi, frame, lagged_rows.data()); },
+                                kParallelNodes, 4096);
+    const detail::Row4* y = lagged_rows.data();
+    const int zero = 0;
+    double *o0 = out.col(0).data(), *o1 = out.col(1).data(), *o2 = out.col(2).data();
+    detail::parallel_for_blocks(n, [&](int lo, int hi) {
+      detail::Row4* g = lagged_gradient_rows.data();
+      detail::pair_cross_sums(corner_offset.data(), corner_pairs.data()->data(), lo, hi, &y, &zero, &zero, 1, g, 1);
+      if (into_rhs) {
+        for (int i = lo; i < hi; ++i) o0[i] += length * g[i].v[0], o1[i] += length * g[i].v[1], o2[i] += length * g[i].v[2];
+      } else {
+        for (int i = lo; i < hi; ++i) o0[i] = length * g[i].v[0], o1[i] = length * g[i].v[1], o2[i] = length * g[i].v[2];
+      }
+    }, kParallelNodes, 1024);
+  }
   if (into_rhs) return;
   // A free part that follows the rest rigidly has no part in the volume step (as D = 0 there).
   if (!hard())
@@ -264,8 +276,11 @@ void Deformer::Impl::hold_region_volumes(bool least_squares_form, bool positions
   // J += (Δr − J s) sᵀ / sᵀs after each step s, taking it anew only where a step cuts
   // the residual less than tenfold (pinned: the armadillo's 44 bones 0.77–0.82× the time
   // per iteration, the paper's 9–16-bone models 0.93–0.96×).
+  // With the lagged term (volume_lag) this step solves for the correction to its μ′_k,
+  // from 0, and μ = μ′ + the correction.
   Eigen::VectorXd& multipliers = reuse_volume_direction ? reprojection_mu : mu;
-  if (reuse_volume_direction) multipliers.setZero();
+  const bool lagged = !reuse_volume_direction && volume_term_lagged;
+  if (reuse_volume_direction || lagged) multipliers.setZero();
   // Y += Σ μ_k D_k (out of the frame) on rows [first, N), in parallel, per column as
   // Eigen segments (as in hold_volume).
   auto add_directions = [&](Eigen::MatrixX3d& Y, int first) {
@@ -352,6 +367,7 @@ void Deformer::Impl::hold_region_volumes(bool least_squares_form, bool positions
   // move along the double-precision ones.
   if (region_cubics.direct()) region_cubics.combined_positions(multipliers, X);
   add_directions(X, region_cubics.direct() ? n : 0);
+  if (lagged) mu += lagged_mu;
 }
 
 }  // namespace skelarap

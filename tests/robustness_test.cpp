@@ -1940,7 +1940,7 @@ TEST(RobustCli, SpacingFactorScalesTheSkeletonPointsApart) {
       {"-m lse --anderson 2 --initial-guess lse",
        {"--anderson is not used: -m lse is one linear solve", "--initial-guess is not used"}},
       {skeleton + "--coupling one-way --axis-weight 5", {"--axis-weight is not used: one-way coupling"}},
-      {skeleton + "--volume per-bone --volume-lag", {"--volume-lag is not used: it applies to --volume global only"}},
+      {skeleton + "--volume-lag", {"--volume-lag is not used: there is no volume constraint"}},
   };
   for (const auto& [args, warnings] : unused) {
     const CliRun r = cli(in.deform(args));

@@ -666,3 +666,49 @@ TEST(VolumeRegions, AnInsideOutMeshIsNamedOnceNotEachRegionAsACavity) {
   EXPECT_THAT(all, ::testing::Not(::testing::HasSubstr("cavity")));
   EXPECT_LT(max_abs(r.region_volume_errors), 1e-10);
 }
+
+TEST(VolumeRegions, BetweenRefreshesTheLaggedMultipliersConvergeAsARefreshAtEveryStepDoes) {
+  // volume_lag per bone: between the directions' refreshes the global step puts the last
+  // multipliers' term Σ_k μ′_k ∇vol_k(x) into the right-hand side and corrects only the
+  // rest along the kept directions, so every step's fixed point is the KKT point. Without
+  // it the whole step goes along the stale directions and each refresh changes the
+  // fixed-point map. Two bones (the regions' cubics) and eight (the direct mode).
+  const Mesh m = make_capsule(1, 8, 24, 40);
+  const auto c = test::capsule_bend(m);
+  for (const Skeleton& skeleton : {two_bone_capsule_skeleton(), capsule_chain(8)}) {
+    const SkeletonEdges s = correlate_skeleton(m, skeleton);
+    auto solve = [&](int refresh, int window, bool lag) {
+      DeformOptions o = skeleton_volume_options(VolumeConstraint::PerBone);
+      o.volume_scale = 1.2;
+      o.volume_refresh = refresh;
+      o.volume_lag = lag;
+      Deformer d(m, o, &s);
+      d.set_constraints(c.vertices);
+      SolveOptions so;
+      so.iterations = 3000;
+      so.tolerance = 1e-10;
+      so.anderson_window = window;
+      Eigen::MatrixX3d U;
+      SolveReport r = d.solve(c.targets, U, so);
+      EXPECT_LT(max_abs(region_volume_errors(d.volume_regions(), m.V, U, m.F, 1.2)), 1e-10);
+      return r;
+    };
+    for (int window : {0, 4}) {
+      SCOPED_TRACE(testing::Message() << skeleton.bones.size() << " bones, window " << window);
+      const SolveReport every = solve(1, window, false), lagged = solve(10, window, true);
+      std::printf("[ refresh  ] %zu bones, window %d: iterations to a 1e-10 change %d (refresh every step), %d (every 10th, "
+                  "lagged)\n", skeleton.bones.size(), window, every.iterations, lagged.iterations);
+      ASSERT_TRUE(every.converged);
+      ASSERT_TRUE(lagged.converged);
+      // (Measured: 2,300 and 2,624 plain, 180 and 219 with Anderson for two bones; 2,039
+      // and 2,194, 231 and 181 for eight.)
+      EXPECT_LE(lagged.iterations, 1.3 * every.iterations);
+      EXPECT_NEAR(lagged.energy.back(), every.energy.back(), 1e-6 * every.energy.back());
+      if (window > 0) {
+        // Not lagged, Anderson takes many times the iterations (1,845 and 1,665).
+        const SolveReport stale = solve(10, window, false);
+        EXPECT_GT(stale.iterations, 3 * every.iterations);
+      }
+    }
+  }
+}

@@ -190,9 +190,8 @@ inline void warn_unused_options(const CLI::App* command, const DeformationsRun& 
     warn_unused(given_flags(command, {"--axis-weight", "--poisson-ratio", "--fan-refresh", "--knot-spacing"}),
                 "one-way coupling has no axis edges and no Poisson ratio (--coupling two-way)");
   }
-  if (!volume) warn_unused(given_flags(command, {"--volume-scale", "--volume-refresh"}), "there is no volume constraint (--volume)");
-  if (!any([](const DeformOptions& o) { return o.volume == VolumeConstraint::Global; }))
-    warn_unused(given_flags(command, {"--volume-lag"}), "it applies to --volume global only");
+  if (!volume)
+    warn_unused(given_flags(command, {"--volume-scale", "--volume-refresh", "--volume-lag"}), "there is no volume constraint (--volume)");
   if (!iterates) {
     warn_unused(given_flags(command, {"--iterations", "--tolerance", "--anderson", "--initial-guess"}),
                 "-m lse is one linear solve, not iterations");

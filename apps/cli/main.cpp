@@ -100,7 +100,7 @@ struct MethodArguments {
         ->capture_default_str()
         ->check(at_least_one());
     app->add_flag("--volume-lag", deform.volume_lag,
-                  "--volume global: the last multiplier's term in each step, only its correction along the kept direction "
+                  "the last multipliers' term in each step, only their correction along the kept directions "
                   "(converges as a refresh at every step does, for one more pass over the faces)");
     app->add_option("--free-components", deform.free_components,
                     "parts of the mesh without a constrained vertex: follow (move rigidly with the nearest constrained part) | error")

@@ -176,14 +176,16 @@ struct DeformOptions {
   /// iterations from the initial guess always refresh it: they move the most. The
   /// volume is met exactly either way (μ is solved every iteration).
   int volume_refresh = 10;
-  /// VolumeConstraint::Global: between refreshes, take the last step's multiplier's term
-  /// μ′∇vol(x) into the right-hand side (∇vol at the current iterate: one more pass over
-  /// the faces' corners) and correct only the rest along the kept D. Every step then has
-  /// the KKT point as its fixed point, and Anderson converges as with a refresh at every
-  /// step: on the cactus at volume scale 1.5, 102 iterations to 1e-6 of the converged
-  /// energy instead of 795 (horse 87 instead of 627; at scale 1 82 instead of 118), for
-  /// 5–13% more time per iteration. Off by default: at a volume scale of 1 it gains
-  /// less, and it costs the time target of 1.3x ARAP's (docs/methods.md, volume constraint).
+  /// Between refreshes, take the last step's multiplier's term μ′∇vol(x) (per bone
+  /// Σ_k μ′_k ∇vol_k(x)) into the right-hand side (∇vol at the current iterate: one more
+  /// pass over the faces' corners) and correct only the rest along the kept D (D_k). Every
+  /// step then has the KKT point as its fixed point, and Anderson converges as with a
+  /// refresh at every step: on the cactus at volume scale 1.5, 102 iterations to 1e-6 of
+  /// the converged energy instead of 795 (horse 87 instead of 627; at scale 1 82 instead
+  /// of 118), for 5–14% more time per iteration; per bone at scale 1.2 262 iterations
+  /// where 1,500 did not reach it. Off by default: at a volume scale of 1 it gains less,
+  /// it costs the time target of 1.3x ARAP's, and per bone the first iterations' edge
+  /// error can be higher (docs/methods.md, volume constraint and per-bone volume).
   bool volume_lag = false;
   /// The start of a solve without warm start (ARAP methods; LSE is its own start).
   InitialGuess initial_guess = InitialGuess::Laplace;

@@ -157,14 +157,24 @@ void RegionCubics::gradients(const Eigen::MatrixX3d& Y) {
 }
 
 void RegionCubics::gradient(int r, Eigen::MatrixX3d& g) const {
+  g.setZero();
+  add_gradient(r, 1, g);
+}
+
+void RegionCubics::weighted_gradient(const Eigen::VectorXd& w, Eigen::MatrixX3d& g) const {
+  g.setZero();
+  for (int r = 0; r < regions_; ++r)
+    if (w[r] != 0) add_gradient(r, w[r], g);
+}
+
+void RegionCubics::add_gradient(int r, double weight, Eigen::MatrixX3d& g) const {
   // Q(Y, Y) = ∇vol_r(Y) on the vertex rows; the apexes' (each region's last support
   // rows) spread over their loops.
-  g.setZero();
   for (int s = support_begin_[r]; s < support_begin_[r + 1]; ++s) {
-    const Eigen::RowVector3d q = vec(support_gradient_[s]).transpose();
+    const Eigen::RowVector3d q = weight * vec(support_gradient_[s]).transpose();
     const int row = support_[s];
     if (row < n_) {
-      g.row(row) = q;
+      g.row(row) += q;
       continue;
     }
     const int l = row - apex_row_, size = loop_begin_[l + 1] - loop_begin_[l];

@@ -84,6 +84,8 @@ class RegionCubics {
   /// G = ∇vol_r at the last gradients() call on the first n rows (the apexes' parts
   /// spread over their loops' vertices); G's other rows are set to 0.
   void gradient(int r, Eigen::MatrixX3d& G) const;
+  /// G = Σ_r w[r] ∇vol_r at the last gradients() call, as gradient() lays each out.
+  void weighted_gradient(const Eigen::VectorXd& w, Eigen::MatrixX3d& G) const;
   /// The directions D[k] (their first n rows) changed: the fields and T.
   void set_directions(const std::vector<Eigen::MatrixX3d>& D);
   /// The positions X (their first n rows) changed: c, g and H, for the current
@@ -111,6 +113,7 @@ class RegionCubics {
   void pack_positions(const Eigen::MatrixX3d& X, Row4* rows) const;
   void pack_direction(const Eigen::MatrixX3d& D, bool rotated, Row4* rows) const;
   void set_apexes(Row4* rows) const;  // the apex rows from rows [0, n)
+  void add_gradient(int r, double weight, Eigen::MatrixX3d& G) const;  // G += weight ∇vol_r
   int pair_index(int k, int l) const { return k * regions_ - k * (k - 1) / 2 + (l - k); }  // k ≤ l
 
   int regions_ = 0, n_ = 0, apex_row_ = 0, rows_ = 0, pairs_ = 0, triples_ = 0;

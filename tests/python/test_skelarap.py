@@ -833,9 +833,9 @@ class Errors(TestCase):
         self.assertRaisesWith(sk.InvalidInput, "spacing and spacing_factor: give one", sk.deform, self.mesh,
                               sk.parse_constraints(BEND), method="skeleton-arap", skeleton=sk.capsule_skeleton(),
                               spacing=0.5, spacing_factor=2)
-        r = sk.deform(self.mesh, sk.parse_constraints(BEND), iterations=1, volume="per-bone", method="skeleton-arap",
+        r = sk.deform(self.mesh, sk.parse_constraints(BEND), iterations=1, method="skeleton-arap",
                       skeleton=sk.capsule_skeleton(), volume_lag=True)
-        self.assertIn('volume_lag is not used: it applies to volume="global" only', r.warnings)
+        self.assertIn('volume_lag is not used: there is no volume constraint (volume=)', r.warnings)
 
     def test_volume_on_an_open_mesh_is_refused(self):
         grid = sk.make_grid(4)
