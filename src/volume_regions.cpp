@@ -10,15 +10,37 @@
 namespace skelarap {
 
 namespace {
-// Index of the skeleton point nearest to p (brute force: a few hundred points).
-int nearest_point(const Eigen::MatrixX3d& points, const Eigen::Vector3d& p) {
-  int best = 0;
+// Index of the point among `candidates` nearest to p (brute force: a few hundred points).
+int nearest_point(const Eigen::MatrixX3d& points, const std::vector<int>& candidates, const Eigen::Vector3d& p) {
+  int best = candidates.front();
   double best_d2 = std::numeric_limits<double>::infinity();
-  for (Eigen::Index s = 0; s < points.rows(); ++s) {
+  for (int s : candidates) {
     const double d2 = (points.row(s).transpose() - p).squaredNorm();
-    if (d2 < best_d2) best_d2 = d2, best = static_cast<int>(s);
+    if (d2 < best_d2) best_d2 = d2, best = s;
   }
   return best;
+}
+
+// The connected part of the mesh of each skeleton point: the one most of its fan's
+// vertices lie in (-1: a point without edges).
+std::vector<int> point_parts(const SkeletonEdges& skeleton, const Components& parts) {
+  const int S = static_cast<int>(skeleton.points.rows());
+  std::vector<int> point_part(static_cast<size_t>(S), -1);
+  if (skeleton.edge_begin.size() != static_cast<size_t>(S) + 1) return point_part;
+  std::vector<int> votes(static_cast<size_t>(parts.count), 0);
+  for (int s = 0; s < S; ++s) {
+    const int begin = skeleton.edge_begin[s], end = std::min(skeleton.edge_begin[s + 1], static_cast<int>(skeleton.edges.size()));
+    auto part_of = [&](int k) {
+      const int v = skeleton.edges[k].vertex;
+      return v >= 0 && v < static_cast<int>(parts.of_vertex.size()) ? parts.of_vertex[v] : -1;
+    };
+    int& best = point_part[s];
+    for (int k = begin; k < end; ++k)
+      if (const int part = part_of(k); part >= 0 && ++votes[part] > (best < 0 ? 0 : votes[best])) best = part;
+    for (int k = begin; k < end; ++k)
+      if (const int part = part_of(k); part >= 0) votes[part] = 0;
+  }
+  return point_part;
 }
 
 double triple(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c) { return a.dot(b.cross(c)); }
@@ -44,23 +66,39 @@ VolumeRegions bone_volume_regions(const Mesh& mesh, const SkeletonEdges& skeleto
   r.frame = detail::corner_median_frame(mesh.V, mesh.F);
   const Eigen::Index nf = mesh.F.rows();
 
-  // Faces to bones, bones to regions (in bone order).
-  std::vector<int> face_bone(static_cast<size_t>(nf));
-  int bones = 0;
+  // Faces to bones: a face goes to the bone of the nearest skeleton point of its own
+  // connected part, so that no region reaches from one separate solid into another (two
+  // capsules side by side, a bone in each: 17% of the thick one's faces went to the thin
+  // one's bone, and 0.43% of the thin one's volume moved to the thick one). Regions are
+  // the (bone, part) pairs that own faces, in bone order, then part order: one region per
+  // bone on a mesh of one part. A part without a point of its own (a prop, an eye) has
+  // its faces in the region of the point nearest each: it shares that region's volume, so
+  // that a part that follows the rest rigidly (DeformOptions::free_components), whose
+  // volume cannot change, leaves the scaled volume to the rest of its region.
+  const Components parts = connected_components(mesh.vertex_count(), mesh.F);
+  const std::vector<int> point_part = point_parts(skeleton, parts);
+  std::vector<std::vector<int>> part_points(static_cast<size_t>(parts.count));
+  std::vector<int> all_points(static_cast<size_t>(skeleton.points.rows()));
+  for (size_t s = 0; s < all_points.size(); ++s) {
+    all_points[s] = static_cast<int>(s);
+    if (point_part[s] >= 0) part_points[point_part[s]].push_back(static_cast<int>(s));
+  }
+  std::vector<std::pair<int, int>> face_key(static_cast<size_t>(nf));  // (bone, part)
   for (Eigen::Index f = 0; f < nf; ++f) {
     const Eigen::Vector3d centroid = (mesh.V.row(mesh.F(f, 0)) + mesh.V.row(mesh.F(f, 1)) + mesh.V.row(mesh.F(f, 2))).transpose() / 3;
-    face_bone[f] = skeleton.point_bone[nearest_point(skeleton.points, centroid)];
-    bones = std::max(bones, face_bone[f] + 1);
+    const int part = parts.of_vertex[mesh.F(f, 0)];
+    const std::vector<int>& candidates = part_points[part].empty() ? all_points : part_points[part];
+    const int s = nearest_point(skeleton.points, candidates, centroid);
+    face_key[f] = {skeleton.point_bone[s], point_part[s]};
   }
-  std::vector<int> bone_region(bones, -1);
-  for (int b : face_bone) bone_region[b] = 0;
-  for (int b = 0; b < bones; ++b)
-    if (bone_region[b] == 0) {
-      bone_region[b] = r.count++;
-      r.region_bone.push_back(b);
-    }
+  std::vector<std::pair<int, int>> keys = face_key;
+  std::sort(keys.begin(), keys.end());
+  keys.erase(std::unique(keys.begin(), keys.end()), keys.end());
+  r.count = static_cast<int>(keys.size());
+  for (const auto& key : keys) r.region_bone.push_back(key.first);
   r.face_region.resize(static_cast<size_t>(nf));
-  for (Eigen::Index f = 0; f < nf; ++f) r.face_region[f] = bone_region[face_bone[f]];
+  for (Eigen::Index f = 0; f < nf; ++f)
+    r.face_region[f] = static_cast<int>(std::lower_bound(keys.begin(), keys.end(), face_key[f]) - keys.begin());
 
   // Cut edges: edges whose two faces (closed mesh: exactly two, opposite directions)
   // lie in different regions. half[k] = (min, max, face, from-vertex).

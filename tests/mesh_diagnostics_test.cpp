@@ -1,7 +1,7 @@
 // diagnose_mesh on closed, open, multi-component and defective meshes.
 
 #include <gmock/gmock.h>
-#include <gtest/gtest.h>
+#include "test_util.h"
 #include <skelarap/errors.h>
 #include <skelarap/mesh.h>
 #include <skelarap/metrics.h>
@@ -16,16 +16,6 @@
 using namespace skelarap;
 
 namespace {
-
-/// Appends `b` to `a` (b's indices shifted).
-Mesh concatenate(const Mesh& a, const Mesh& b) {
-  Mesh m;
-  m.V.resize(a.V.rows() + b.V.rows(), 3);
-  m.V << a.V, b.V;
-  m.F.resize(a.F.rows() + b.F.rows(), 3);
-  m.F << a.F, (b.F.array() + a.vertex_count()).matrix();
-  return m;
-}
 
 Mesh with_face(Mesh m, int a, int b, int c) {
   m.F.conservativeResize(m.F.rows() + 1, 3);
@@ -140,14 +130,14 @@ TEST(MeshDiagnostics, OpenGridHasOneBoundaryLoop) {
 TEST(MeshDiagnostics, TwoGridsHaveTwoLoopsAndTwoComponents) {
   Mesh second = make_grid(3);
   second.V.col(2).array() += 1.0;
-  const MeshDiagnostics d = diagnose_mesh(concatenate(make_grid(3), second));
+  const MeshDiagnostics d = diagnose_mesh(test::concatenate(make_grid(3), second));
   EXPECT_EQ(d.boundary_loops, 2);
   EXPECT_EQ(d.components, 2);
 }
 
 TEST(MeshDiagnostics, TwoComponents) {
   const MeshDiagnostics d =
-      diagnose_mesh(concatenate(make_icosphere(1, 1), make_box(Eigen::Vector3d(3, 3, 3), Eigen::Vector3d(4, 4, 4), 2)));
+      diagnose_mesh(test::concatenate(make_icosphere(1, 1), make_box(Eigen::Vector3d(3, 3, 3), Eigen::Vector3d(4, 4, 4), 2)));
   EXPECT_EQ(d.components, 2);
   EXPECT_TRUE(d.closed);
   EXPECT_TRUE(d.manifold);
@@ -171,7 +161,7 @@ TEST(MeshDiagnostics, NonManifoldEdge) {
 TEST(MeshDiagnostics, NonManifoldVertexWhereTwoSolidsTouch) {
   Mesh touching = tetrahedron();
   const Mesh other = tetrahedron(Eigen::RowVector3d(-1, -1, -1));
-  touching = concatenate(touching, other);
+  touching = test::concatenate(touching, other);
   touching.F = touching.F.unaryExpr([](int i) { return i == 4 ? 0 : i; });  // share vertex 0 instead of 4
   touching.V.row(4) = Eigen::RowVector3d(5, 5, 5);                          // now unreferenced
   const MeshDiagnostics d = diagnose_mesh(touching);

@@ -48,16 +48,6 @@ namespace {
 
 // --- building quirky meshes -------------------------------------------------------------
 
-/// `b` appended to `a` (b's indices shifted).
-Mesh concat(const Mesh& a, const Mesh& b) {
-  Mesh m;
-  m.V.resize(a.V.rows() + b.V.rows(), 3);
-  m.V << a.V, b.V;
-  m.F.resize(a.F.rows() + b.F.rows(), 3);
-  m.F << a.F, (b.F.array() + static_cast<int>(a.V.rows())).matrix();
-  return m;
-}
-
 Mesh translated(Mesh m, const Eigen::RowVector3d& t) {
   m.V.rowwise() += t;
   return m;
@@ -310,7 +300,7 @@ TEST(RobustMesh, NonManifoldVertexWhereTwoSpheresTouch) {
   Eigen::Index north = 0, south = 0;
   a.V.col(2).maxCoeff(&north);
   a.V.col(2).minCoeff(&south);
-  Mesh m = concat(a, translated(a, Eigen::RowVector3d(0, 0, 2)));
+  Mesh m = test::concatenate(a, translated(a, Eigen::RowVector3d(0, 0, 2)));
   const int welded = static_cast<int>(a.V.rows() + south);
   for (Eigen::Index f = a.F.rows(); f < m.F.rows(); ++f)
     for (int k = 0; k < 3; ++k)
@@ -344,7 +334,7 @@ TEST(RobustMesh, NonManifoldVertexWhereTwoSpheresTouch) {
 TEST(RobustMesh, SeveralComponentsSomeWithoutAConstraint) {
   const test::TempDir dir;
   const Mesh cap = capsule();
-  const Mesh m = through_file(concat(cap, translated(make_icosphere(1, 2), Eigen::RowVector3d(6, 0, 4))), dir,
+  const Mesh m = through_file(test::concatenate(cap, translated(make_icosphere(1, 2), Eigen::RowVector3d(6, 0, 4))), dir,
                               "two_parts.off");
   EXPECT_EQ(diagnose_mesh(m).components, 2);
   const Skeleton skeleton = capsule_skeleton(8);
@@ -1524,7 +1514,7 @@ TEST(RobustCli, ExistingOutputsAreUntouchedWhenTheRunFails) {
   write_bytes(in.dir / "empty_group.json",
               R"({"groups":[{"name":"nowhere","select":{"box":{"min":[50,50,50],"max":[60,60,60]}}}]})");
   write_mesh(in.dir / "two_parts.off",
-             concat(make_capsule(1, 8, 8, 8), translated(make_icosphere(1, 1), Eigen::RowVector3d(6, 0, 4))));
+             test::concatenate(make_capsule(1, 8, 8, 8), translated(make_icosphere(1, 1), Eigen::RowVector3d(6, 0, 4))));
   {
     Mesh open = make_capsule(1, 8, 8, 8);
     open.F.conservativeResize(open.F.rows() - 1, 3);

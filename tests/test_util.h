@@ -23,6 +23,16 @@
 
 namespace skelarap::test {
 
+/// `b` appended to `a` (b's indices shifted): a mesh of two parts.
+inline Mesh concatenate(const Mesh& a, const Mesh& b) {
+  Mesh m;
+  m.V.resize(a.V.rows() + b.V.rows(), 3);
+  m.V << a.V, b.V;
+  m.F.resize(a.F.rows() + b.F.rows(), 3);
+  m.F << a.F, (b.F.array() + static_cast<int>(a.V.rows())).matrix();
+  return m;
+}
+
 inline std::filesystem::path shared_dir() { return SKELARAP_SHARED_DIR; }
 
 /// A real mesh from ../shared; skips the test when ../shared is not there.

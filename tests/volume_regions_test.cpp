@@ -712,3 +712,41 @@ TEST(VolumeRegions, BetweenRefreshesTheLaggedMultipliersConvergeAsARefreshAtEver
     }
   }
 }
+
+TEST(VolumeRegions, ARegionNeverReachesFromOneSolidIntoAnother) {
+  // Two separate capsules side by side, a bone in each; the thick one bent, the thin one
+  // held at both ends. Each face used to go to the nearest skeleton point of either: 17%
+  // of the thick capsule's faces went to the thin one's bone, and per bone the thin one,
+  // which does not move, gained 0.43% of volume from the thick one.
+  const Mesh thick = make_capsule(1.5, 8, 48, 64);
+  Mesh thin = make_capsule(0.5, 8, 24, 64);
+  thin.V.col(0).array() += 2.3;
+  const Mesh m = test::concatenate(thick, thin);
+  const Skeleton skeleton = parse_skeleton(R"({"joints":[[0,0,0],[0,0,8],[2.3,0,0],[2.3,0,8]],"bones":[[0,1],[2,3]]})");
+  const SkeletonEdges s = correlate_skeleton(m, skeleton);
+  const VolumeRegions r = bone_volume_regions(m, s);
+  const int thick_faces = static_cast<int>(thick.F.rows());
+  ASSERT_EQ(r.count, 2);
+  for (int f = 0; f < static_cast<int>(m.F.rows()); ++f)
+    ASSERT_EQ(r.region_bone[r.face_region[f]], f < thick_faces ? 0 : 1) << "face " << f;
+  EXPECT_EQ(r.loop_count(), 0);  // nothing to cut
+
+  const ResolvedConstraints c = resolve_constraints(parse_constraints(R"({"groups":[
+      {"name":"bases","select":{"box":{"min":[-2,-2,-2],"max":[3,2,0]}}},
+      {"name":"thin top","select":{"box":{"min":[1.6,-1,8],"max":[3,1,9]}}},
+      {"name":"thick top","select":{"box":{"min":[-2,-2,8],"max":[1.5,2,10]}},"translate":[-5,0,-3]}]})"),
+                                                 m.V);
+  DeformOptions o = skeleton_volume_options(VolumeConstraint::PerBone);
+  Deformer d(m, o, &s);
+  d.set_constraints(c.vertices);
+  Eigen::MatrixX3d U;
+  SolveOptions so;
+  so.iterations = 10;
+  d.solve(c.targets, U, so);
+  const Eigen::Index n = m.vertex_count();
+  const Eigen::MatrixX3d thin_rest = m.V.bottomRows(thin.V.rows()), thin_now = U.middleRows(thick.V.rows(), thin.V.rows());
+  const double rest = signed_volume(thin_rest, thin.F), now = signed_volume(thin_now, thin.F);
+  EXPECT_LT(std::abs(now - rest) / rest, 1e-9);
+  EXPECT_LT((thin_now - thin_rest).cwiseAbs().maxCoeff(), 1e-9);  // the thin capsule stays put
+  EXPECT_LT(max_abs(region_volume_errors(d.volume_regions(), m.V, U.topRows(n), m.F)), 1e-10);
+}

@@ -4,7 +4,11 @@
 ///
 /// Each face belongs to the bone of the skeleton point nearest to its centroid (the
 /// "vertices whose nearest skeleton point lies on that bone" rule, applied to face
-/// centroids so that every face lies in exactly one region). A region's surface is
+/// centroids so that every face lies in exactly one region), among the points of the
+/// face's own connected part (a point's part: the one most of its fan's vertices lie
+/// in), so that no region reaches from one separate solid into another. A region is a
+/// (bone, part) pair: one per bone on a mesh of one part. A part without a point of its
+/// own (a prop) has its faces in the region of the point nearest each. A region's surface is
 /// open where it meets another region; every cut loop (a connected set of cut edges,
 /// between whichever regions: where three meet, at a branch, their cuts are one loop)
 /// is closed by a fan of triangles to the centroid of the loop's vertices, each cut
@@ -21,8 +25,8 @@
 namespace skelarap {
 
 struct VolumeRegions {
-  int count = 0;                  ///< regions: bones that own at least one face
-  std::vector<int> region_bone;   ///< #regions, the bone of each region
+  int count = 0;                  ///< regions: (bone, part) pairs that own at least one face
+  std::vector<int> region_bone;   ///< #regions, the bone of each region (in bone order, then part order)
   std::vector<int> face_region;   ///< #F, the region of each face
   /// Cut loops, as vertex lists: loop l has vertices loop_vertex[loop_begin[l] .. loop_begin[l+1]).
   std::vector<int> loop_begin;
