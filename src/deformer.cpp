@@ -302,6 +302,7 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
   // any fan scale: a scale for the noise, not a term of the energy.
   round_off_energy = 1e-15 * std::accumulate(rest_stretch.begin(), rest_stretch.begin() + P, 0.0);
   warn_of_the_surface(mesh, ew);  // (with the adjacency built)
+  if (with_skeleton && two_way) warn_of_a_stiff_skeleton();
   fans = {};
   if (with_skeleton && two_way) set_up_spokes();
   if (with_skeleton && two_way && options.poisson_ratio > 0) set_up_fan_scaling(*skeleton);
@@ -403,6 +404,27 @@ void Deformer::Impl::warn_of_the_surface(const Mesh& mesh, const std::vector<Wei
          "it; weld the mesh (skelarap info lists such vertices)";
     mesh_warnings.push_back(s.str());
   }
+}
+
+void Deformer::Impl::warn_of_a_stiff_skeleton() {
+  // The initial guess keeps the cross sections unturned (rotations I), and a skeleton
+  // much stiffer than the default holds them so: each local step fits its rotations to
+  // the unturned fans, and they turn about λ times more slowly. Converged, a stiff
+  // skeleton keeps the volume (the capsule bend at λ = 100: 3.0% lost after 100
+  // iterations), but the first tens of iterations lose more than plain ARAP.
+  const double c = options.fan_normalization, stiffness = options.skeleton_weight * (c > 0 ? c / 8 : 1);
+  constexpr double kStiff = 10;
+  if (!(stiffness >= kStiff)) return;
+  std::ostringstream s;
+  s << "a skeleton " << detail::number_text(stiffness) << " times the default stiffness (--skeleton-weight "
+    << detail::number_text(options.skeleton_weight);
+  if (c != DeformOptions{}.fan_normalization) s << ", --fan-normalization " << detail::number_text(c);
+  s << "): the initial guess leaves the cross sections unturned, and the iterations turn them about that many times "
+       "more slowly, so the first tens keep less volume than at the default (the protocol's capsule bend loses 13% of "
+       "its volume after 10 iterations at a weight of 10, 24% at 100 and 25% at 1000, against 3.9% at 1; after 100 "
+       "iterations 1.9%, 3.0% and 14%); give it about 3 iterations per unit of weight, or warm-start from a solve at "
+       "the default weight";
+  mesh_warnings.push_back(s.str());
 }
 
 void Deformer::Impl::find_free_components() {

@@ -402,6 +402,7 @@ struct Deformer::Impl {
   void move_passengers();  // X of the passengers' nodes, from the drivers' X
   // mesh_warnings of the surface given to build_graph (in our numbering) and its weights.
   void warn_of_the_surface(const Mesh& mesh, const std::vector<WeightedEdge>& edges);
+  void warn_of_a_stiff_skeleton();  // into mesh_warnings
   void factor();
   /// The message of a factorization that failed once every part was held: round-off.
   std::string singular_system_message(bool least_squares) const;

@@ -53,6 +53,40 @@ TEST(SkeletonArap, TwoWayKeepsMoreVolumeThanPlainArapOnTheBend) {
   EXPECT_TRUE(skel.U.allFinite());
 }
 
+TEST(SkeletonArap, AStiffSkeletonIsWarnedAboutForItsSlowStart) {
+  // From the initial guess (rotations I) a skeleton much stiffer than the default holds
+  // the cross sections unturned, and the iterations turn them about λ times more slowly:
+  // after 10 iterations the capsule bend loses more volume at λ = 100 than plain ARAP,
+  // though the converged result keeps it. The set-up says so.
+  const Mesh m = make_capsule(1, 8, 16, 32);
+  const auto c = test::capsule_bend(m);
+  const Skeleton s = capsule_skeleton(8);
+  auto solved = [&](double lambda, double normalization) {
+    DeformOptions o = skeleton_options();
+    o.skeleton_weight = lambda;
+    o.fan_normalization = normalization;
+    return deform(m, c, o, iterations(10), &s);
+  };
+  auto stiffness_warnings = [](const DeformResult& r) {
+    std::vector<std::string> found;
+    for (const std::string& w : r.warnings)
+      if (w.find("times the default stiffness") != std::string::npos) found.push_back(w);
+    return found;
+  };
+  const DeformResult plain = deform(m, c, DeformOptions{}, iterations(10));
+  const DeformResult soft = solved(1, 8), stiff = solved(100, 8);
+  EXPECT_GT(stiff.errors.volume_error, plain.errors.volume_error);
+  EXPECT_LT(soft.errors.volume_error, plain.errors.volume_error);
+  EXPECT_TRUE(stiffness_warnings(soft).empty());
+  EXPECT_TRUE(stiffness_warnings(solved(3, 8)).empty());
+  ASSERT_EQ(stiffness_warnings(stiff).size(), 1u);
+  EXPECT_THAT(stiffness_warnings(stiff)[0], HasSubstr("a skeleton 100 times the default stiffness (--skeleton-weight 100)"));
+  // The fan normalization scales the stiffness as λ does.
+  const std::vector<std::string> normalized = stiffness_warnings(solved(1, 80));
+  ASSERT_EQ(normalized.size(), 1u);
+  EXPECT_THAT(normalized[0], HasSubstr("a skeleton 10 times the default stiffness (--skeleton-weight 1, --fan-normalization 80)"));
+}
+
 TEST(SkeletonArap, TwoWayCostIsFillThatGrowsWithThePointCount) {
   // Why two-way skeleton-ARAP costs more than the paper's ~3% per iteration (docs/performance.md,
   // the skeleton's cost): a fan circles its tube, so every nested-dissection separator

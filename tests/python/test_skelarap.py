@@ -379,7 +379,8 @@ class Capsule(TestCase):
         d = sk.Deformer(mesh, skeleton=sk.capsule_skeleton(), method="skeleton-arap", global_step="least-squares",
                         skeleton_weight=1e5)
         d.set_constraints([5])
-        self.assertEqual(d.warnings, [])
+        self.assertFalse(any("least-squares" in w for w in d.warnings), d.warnings)
+        self.assertTrue(any("times the default stiffness" in w for w in d.warnings), d.warnings)
         self.assertGreaterEqual(d.least_squares_refinements, 1)
         r = sk.deform(mesh, sk.ResolvedConstraints([5], mesh.V[[5]]), sk.capsule_skeleton(), method="skeleton-arap",
                       global_step="least-squares", skeleton_weight=1e5, iterations=2)
