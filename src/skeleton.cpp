@@ -18,6 +18,7 @@
 #include <cstdint>
 #include <limits>
 #include <map>
+#include <memory>
 #include <numbers>
 #include <optional>
 #include <set>
@@ -277,6 +278,61 @@ EdgeStats edge_stats(const Mesh& mesh) {
   stats.lengths = lengths.summary();
   if (stats.lengths.count == 0) throw InvalidInput("skeleton correlation: the mesh has no edges");
   return stats;
+}
+
+// The faces the rays see: on a closed mesh of several parts, not those of a part that
+// lies inside another and faces outward as the whole does (an eye in a head, teeth): the
+// rays from the skeleton points of the head went to the eye's vertices, or read its
+// surface as the mesh's outside and dropped their points, and a joint in the eye read as
+// outside (parity counts both surfaces). A part inside another that faces inward is a
+// cavity of that solid, and stays. Parts are tested only when there are at most
+// kMaxNestingParts (each gets a ray caster of its own).
+struct OuterFaces {
+  Eigen::MatrixX3i F;                    // the faces the rays see (all when `inner` is empty)
+  std::vector<std::array<int, 2>> inner;  // each inner part: its lowest vertex and its vertex count
+};
+OuterFaces outer_faces(const Mesh& mesh, bool closed) {
+  constexpr size_t kMaxNestingParts = 64;
+  OuterFaces out{mesh.F, {}};
+  if (!closed) return out;
+  const std::vector<Eigen::MatrixX3i> parts = faces_by_component(mesh);
+  if (parts.size() < 2 || parts.size() > kMaxNestingParts) return out;
+  const double whole = signed_volume(mesh.V, mesh.F);
+  std::vector<std::unique_ptr<detail::RayCaster>> casters;
+  std::vector<std::vector<int>> vertices(parts.size());
+  for (size_t c = 0; c < parts.size(); ++c) {
+    // The part alone, its vertices numbered anew (a caster copies the vertices it has).
+    std::vector<int>& used = vertices[c];
+    used.assign(parts[c].data(), parts[c].data() + parts[c].size());
+    std::sort(used.begin(), used.end());
+    used.erase(std::unique(used.begin(), used.end()), used.end());
+    Mesh part;
+    part.V.resize(static_cast<Eigen::Index>(used.size()), 3);
+    for (size_t k = 0; k < used.size(); ++k) part.V.row(static_cast<Eigen::Index>(k)) = mesh.V.row(used[k]);
+    part.F = parts[c].unaryExpr([&](int v) { return static_cast<int>(std::lower_bound(used.begin(), used.end(), v) - used.begin()); });
+    casters.push_back(std::make_unique<detail::RayCaster>(part));
+  }
+  std::vector<char> is_inner(parts.size(), 0);
+  for (size_t c = 0; c < parts.size(); ++c) {
+    if (!(signed_volume(mesh.V, parts[c]) * whole > 0)) continue;  // a cavity, or flat
+    const Eigen::Vector3d on_part =
+        (mesh.V.row(parts[c](0, 0)) + mesh.V.row(parts[c](0, 1)) + mesh.V.row(parts[c](0, 2))).transpose() / 3;
+    for (size_t d = 0; d < parts.size() && !is_inner[c]; ++d) is_inner[c] = d != c && casters[d]->contains(on_part);
+  }
+  Eigen::Index kept = 0;
+  for (size_t c = 0; c < parts.size(); ++c) kept += is_inner[c] ? 0 : parts[c].rows();
+  if (kept == mesh.F.rows()) return out;
+  out.F.resize(kept, 3);
+  kept = 0;
+  for (size_t c = 0; c < parts.size(); ++c) {
+    if (is_inner[c]) {
+      out.inner.push_back({vertices[c].front(), static_cast<int>(vertices[c].size())});
+      continue;
+    }
+    out.F.middleRows(kept, parts[c].rows()) = parts[c];
+    kept += parts[c].rows();
+  }
+  return out;
 }
 
 // The surface as the rays see it.
@@ -946,10 +1002,30 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
   SkeletonEdges out;
   out.mesh_fingerprint = mesh_fingerprint(mesh);
   out.mesh_vertex_count = mesh.vertex_count();
-  const EdgeStats stats = edge_stats(mesh);
+  const EdgeStats whole_stats = edge_stats(mesh);
+  // The rays' surface: without the parts inside others (outer_faces), which also leave
+  // the spacing's mean edge length.
+  Mesh outer;
+  const OuterFaces seen = outer_faces(mesh, whole_stats.closed);
+  if (!seen.inner.empty()) {
+    outer.V = mesh.V;
+    outer.F = seen.F;
+    std::ostringstream s;
+    s << seen.inner.size() << (seen.inner.size() == 1 ? " part of the mesh lies" : " parts of the mesh lie")
+      << " inside another part (";
+    for (size_t k = 0; k < seen.inner.size() && k < 5; ++k)
+      s << (k ? "; " : "") << "the part of vertex " << seen.inner[k][0] << ", " << seen.inner[k][1] << " vertices";
+    s << (seen.inner.size() > 5 ? "; ..." : "") << "), as an eye in a head: the skeleton's rays and inside tests see "
+      << "only the surface around " << (seen.inner.size() == 1 ? "it" : "them") << ", and no skeleton point is joined "
+      << "to " << (seen.inner.size() == 1 ? "it" : "them") << " (without constraints of its own a part follows the "
+      << "nearest constrained part rigidly)";
+    out.warnings.push_back(s.str());
+  }
+  const Mesh& rays_mesh = seen.inner.empty() ? mesh : outer;
+  const EdgeStats stats = seen.inner.empty() ? whole_stats : edge_stats(outer);
   out.spacing = options.spacing > 0 ? options.spacing : options.spacing_factor * stats.lengths.mean;
   out.rays = options.rays;
-  const Surface surface(mesh, stats.closed);
+  const Surface surface(rays_mesh, whole_stats.closed);
   std::vector<Bone> bones = bone_geometry(joined);
   // A spacing beyond the longest bone gives every bone one point, as the longest bone's
   // length does; but the fan normalization scales the spokes by the spacing, and --spacing

@@ -443,6 +443,43 @@ TEST(SkeletonCorrelate, ManyRaysDoNotMakeARoundFanIrregular) {
   }
 }
 
+TEST(SkeletonCorrelate, APartInsideAnotherIsNeitherJoinedNorReadAsTheOutside) {
+  // An eye: a small sphere inside the capsule, facing outward as the capsule does. The
+  // rays of the points near it hit the eye first: off the axis they read its surface as
+  // the mesh's outside (3 points dropped), on the axis the points inside the eye were
+  // joined to the eye alone (48 skeleton edges to it), and a joint in the eye read as
+  // outside the mesh. The rays now see the surface around it alone.
+  const Mesh capsule = make_capsule(1, 8, 32, 64);
+  const int capsule_vertices = capsule.vertex_count();
+  const SkeletonEdges plain = correlate_skeleton(capsule, capsule_skeleton(8));
+  for (const Eigen::RowVector3d& at : {Eigen::RowVector3d(0.55, 0, 4), Eigen::RowVector3d(0, 0, 4)}) {
+    SCOPED_TRACE(testing::Message() << "eye at " << at);
+    Mesh eye = make_icosphere(0.3, 2);
+    eye.V.rowwise() += at;
+    const Mesh m = test::concatenate(capsule, eye);
+    SkeletonOptions o;
+    o.spacing = plain.spacing;  // (the eye's short edges are left out of the default's mean too)
+    const SkeletonEdges r = correlate_skeleton(m, capsule_skeleton(8), o);
+    EXPECT_EQ(r.dropped_points, 0);
+    EXPECT_EQ(r.points.rows(), plain.points.rows());
+    for (const SkeletonEdge& e : r.edges) ASSERT_LT(e.vertex, capsule_vertices);
+    EXPECT_EQ(r.edges.size(), plain.edges.size());
+    EXPECT_EQ(correlate_skeleton(m, capsule_skeleton(8)).spacing, plain.spacing);
+    ASSERT_FALSE(r.warnings.empty());
+    EXPECT_THAT(r.warnings.front(), ::testing::HasSubstr("1 part of the mesh lies inside another part (the part of vertex " +
+                                              std::to_string(capsule_vertices)));
+    // A joint in the eye is inside the mesh.
+    const SkeletonEdges two = correlate_skeleton(m, test::z_axis_chain({0, 4, 8}), o);
+    for (const std::string& w : two.warnings) EXPECT_THAT(w, ::testing::Not(::testing::HasSubstr("outside"))) << w;
+  }
+  // A cavity (the sphere facing inward) is the solid's own surface: the rays still see it.
+  Mesh cavity = make_icosphere(0.3, 2);
+  cavity.V.rowwise() += Eigen::RowVector3d(0.55, 0, 4);
+  cavity.F = cavity.F.rowwise().reverse().eval();
+  const SkeletonEdges hollow = correlate_skeleton(test::concatenate(capsule, cavity), capsule_skeleton(8));
+  for (const std::string& w : hollow.warnings) EXPECT_THAT(w, ::testing::Not(::testing::HasSubstr("inside another part")));
+}
+
 TEST(SkeletonCorrelate, SkeletonOutsideTheMeshThrows) {
   const Mesh m = make_capsule(1, 8, 32, 64);
   Skeleton s = capsule_skeleton(8);
