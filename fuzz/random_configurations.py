@@ -124,7 +124,8 @@ def method_options():
         o["skeleton_weight"] = rng.choice([1, 1, 1e-3, 100])
     if o.get("volume", "off") != "off":
         o["volume_refresh"] = rng.choice([1, 10, 10, 1000])
-    if o.get("volume") == "global":  # (since session 50: the seeds before it drew other runs after this point)
+    # (global since session 50, per-bone since 51: the seeds before drew other runs after this point)
+    if o.get("volume") in ("global", "per-bone"):
         o["volume_lag"] = rng.choice([False, True])
     last_options = o
     return o
