@@ -321,7 +321,8 @@ std::vector<std::string> unused_keyword_warnings(const DeformOptions& o, const S
   const char* no_volume = "there is no volume constraint (volume=)";
   check(o.volume == VolumeConstraint::Off, o.volume_scale != d.volume_scale, "volume_scale", no_volume);
   check(o.volume == VolumeConstraint::Off, o.volume_refresh != d.volume_refresh, "volume_refresh", no_volume);
-  check(o.volume == VolumeConstraint::Off, o.volume_lag != d.volume_lag, "volume_lag", no_volume);
+  check(o.volume == VolumeConstraint::Off || o.global_step == GlobalStep::LeastSquares, o.volume_lag != d.volume_lag, "volume_lag",
+        o.volume == VolumeConstraint::Off ? no_volume : "it applies to the classical global step (global_step=\"classical\")");
   const char* lse = "method=\"lse\" is one linear solve, not iterations";
   check(o.method == Method::Lse, so.anderson_window != ds.anderson_window, "anderson", lse);
   check(o.method == Method::Lse, so.tolerance != ds.tolerance, "tolerance", lse);

@@ -722,7 +722,6 @@ void Deformer::Impl::factor() {
   gradient_all.setZero(N, 3);
   if (options.volume != VolumeConstraint::Off && options.volume_lag) {  // (sized here: no allocation inside an iteration)
     lagged_gradient.setZero(N, 3);
-    lagged_soft_F.setZero(nf, 3);
     lagged_rows.resize(static_cast<size_t>(n));
     lagged_gradient_rows.resize(static_cast<size_t>(n));
   }
@@ -815,14 +814,12 @@ void Deformer::Impl::global_step(bool least_squares_form) {
       // For x less its part's shift, with the targets less it: every part's M·1 = 0, so
       // its system moves with a translation of it.
       rhs_P.noalias() = b.topRows(P) - fixed_P;
-      // The soft term, and with volume_lag the lagged volume term with it (the refinements'
-      // residual takes both).
+      // (No lagged volume term here (volume_lag): with Anderson this form then stalled
+      // below its fixed point's energy, 47.1 against 62.8 after 3,000 iterations on a
+      // two-bone capsule at volume scale 1.2.)
       const Eigen::MatrixX3d* soft_F = &least_squares_soft_F;
-      if (options.volume_lag && options.volume != VolumeConstraint::Off) {
-        lagged_soft_F = least_squares_soft_F;
-        add_lagged_volume_term(nullptr, &lagged_soft_F);
-        if (volume_term_lagged) soft_F = &lagged_soft_F;
-      }
+      volume_term_lagged = false;
+      lagged_multiplier = 0;
       rhs_F.noalias() = B_Ft * rhs_P;
       rhs_F += *soft_F;
       const auto solve_start = Clock::now();
@@ -835,7 +832,7 @@ void Deformer::Impl::global_step(bool least_squares_form) {
       const auto solve_start = Clock::now();
       detail::Row4* packed = packed_positions();
       positions_packed = packed != nullptr;
-      add_lagged_volume_term(&b, nullptr);
+      add_lagged_volume_term(b);
       reduce_to_knots(b);  // (b's skeleton rows are not read again before the next assemble_rhs)
       classical.solve_mapped(b, X, packed ? packed->v : nullptr);
       expand_knots(X);

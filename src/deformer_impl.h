@@ -366,7 +366,6 @@ struct Deformer::Impl {
   bool volume_term_lagged = false;     // this global step's right-hand side has the lagged term
   Eigen::VectorXd lagged_mu, lagged_weights;  // per bone: the μ′_k of that term, and μ′_k / frame.scale
   Eigen::MatrixX3d lagged_gradient;    // N x 3, μ′ ∇vol(X) (per bone Σ μ′_k ∇vol_k(X)) on the surface rows, 0 on the others
-  Eigen::MatrixX3d lagged_soft_F;      // least-squares form: the soft term and the lagged one
   std::vector<detail::Row4> lagged_rows, lagged_gradient_rows;  // X packed in the frame, and ∇vol there
   bool reuse_volume_direction = false;  // re-projecting an accelerated iterate: keep D
   bool cold_start = true;              // the current solve started from the initial guess
@@ -428,9 +427,8 @@ struct Deformer::Impl {
   void global_step(bool least_squares);
   void hold_volume(bool least_squares, bool positions_packed);
   // With volume_lag between refreshes: (μ′ / scale) ∇vol(X) (per bone Σ_k (μ′_k / scale)
-  // ∇vol_k(X)), on the surface rows of `rhs` (the classical form's b; nullptr: gathered
-  // onto the free rows of `rhs_F`, the least-squares form's). Sets volume_term_lagged.
-  void add_lagged_volume_term(Eigen::MatrixX3d* rhs, Eigen::MatrixX3d* rhs_F);
+  // ∇vol_k(X)), on the surface rows of the classical form's b. Sets volume_term_lagged.
+  void add_lagged_volume_term(Eigen::MatrixX3d& rhs);
   // D = A⁻¹ G on the free rows (a volume constraint's direction, G a volume gradient);
   // D's other rows stay 0 (factor() zeroes them and nothing else writes them).
   void solve_direction(const Eigen::MatrixX3d& G, Eigen::MatrixX3d& D, bool least_squares);

@@ -151,7 +151,7 @@ void Deformer::Impl::solve_direction(const Eigen::MatrixX3d& G, Eigen::MatrixX3d
   if (!hard()) centre_soft_groups(D, nullptr, 0);
 }
 
-void Deformer::Impl::add_lagged_volume_term(Eigen::MatrixX3d* rhs, Eigen::MatrixX3d* rhs_F) {
+void Deformer::Impl::add_lagged_volume_term(Eigen::MatrixX3d& rhs) {
   lagged_multiplier = 0;
   volume_term_lagged = false;
   // Not at a refresh: its fresh D is taken where this step lands, as before. (Lagged at
@@ -175,8 +175,8 @@ void Deformer::Impl::add_lagged_volume_term(Eigen::MatrixX3d* rhs, Eigen::Matrix
     // (detail/volume_terms.h; as a scalar gather it cost a fifth of an iteration at 4,034
     // vertices), added to the rows as it is computed.
     const double length = lagged_multiplier / frame.scale;  // μ′ out of the frame
-    into_rhs = rhs != nullptr && (hard() || passengers.empty());
-    Eigen::MatrixX3d& out = into_rhs ? *rhs : lagged_gradient;
+    into_rhs = hard() || passengers.empty();
+    Eigen::MatrixX3d& out = into_rhs ? rhs : lagged_gradient;
     detail::parallel_for_blocks(n, [&](int lo, int hi) { detail::pack_rows(X, lo, hi, frame, lagged_rows.data()); },
                                 kParallelNodes, 4096);
     const detail::Row4* y = lagged_rows.data();
@@ -197,12 +197,7 @@ void Deformer::Impl::add_lagged_volume_term(Eigen::MatrixX3d* rhs, Eigen::Matrix
   if (!hard())
     for (const Passenger& p : passengers)
       for (int v : p.vertices) lagged_gradient.row(v).setZero();
-  if (rhs) {
-    rhs->topRows(n) += lagged_gradient.topRows(n);
-  } else {
-    const int nf = static_cast<int>(free_nodes.size());
-    for (int k = 0; k < nf; ++k) rhs_F->row(k) += lagged_gradient.row(free_nodes[k]);
-  }
+  rhs.topRows(n) += lagged_gradient.topRows(n);
 }
 
 void Deformer::Impl::hold_volume(bool least_squares_form, bool positions_packed) {

@@ -281,12 +281,15 @@ EdgeStats edge_stats(const Mesh& mesh) {
 }
 
 // The faces the rays see: on a closed mesh of several parts, not those of a part that
-// lies inside another and faces outward as the whole does (an eye in a head, teeth): the
-// rays from the skeleton points of the head went to the eye's vertices, or read its
-// surface as the mesh's outside and dropped their points, and a joint in the eye read as
-// outside (parity counts both surfaces). A part inside another that faces inward is a
-// cavity of that solid, and stays. Parts are tested only when there are at most
-// kMaxNestingParts (each gets a ray caster of its own).
+// lies inside the solid of the others and faces outward as the whole does (an eye in a
+// head, teeth): the rays from the skeleton points of the head went to the eye's vertices,
+// or read its surface as the mesh's outside and dropped their points, and a joint in the
+// eye read as outside (parity counts both surfaces). Inside means every one of up to 9
+// of the part's vertices (those on another part left out: parts that touch) is inside
+// the others' solid, by the parity of all their surfaces together: a part inside a cavity
+// is not inside (a ball in a hollow shell), nor are parts that overlap (each has vertices
+// outside the other), and a cavity, which faces inward, is the solid's own surface. Parts
+// are tested only when there are at most kMaxNestingParts (each gets a ray caster).
 struct OuterFaces {
   Eigen::MatrixX3i F;                    // the faces the rays see (all when `inner` is empty)
   std::vector<std::array<int, 2>> inner;  // each inner part: its lowest vertex and its vertex count
@@ -312,16 +315,28 @@ OuterFaces outer_faces(const Mesh& mesh, bool closed) {
     part.F = parts[c].unaryExpr([&](int v) { return static_cast<int>(std::lower_bound(used.begin(), used.end(), v) - used.begin()); });
     casters.push_back(std::make_unique<detail::RayCaster>(part));
   }
+  constexpr size_t kSamples = 9;
   std::vector<char> is_inner(parts.size(), 0);
+  std::vector<const detail::RayCaster*> others;
   for (size_t c = 0; c < parts.size(); ++c) {
     if (!(signed_volume(mesh.V, parts[c]) * whole > 0)) continue;  // a cavity, or flat
-    const Eigen::Vector3d on_part =
-        (mesh.V.row(parts[c](0, 0)) + mesh.V.row(parts[c](0, 1)) + mesh.V.row(parts[c](0, 2))).transpose() / 3;
-    for (size_t d = 0; d < parts.size() && !is_inner[c]; ++d) is_inner[c] = d != c && casters[d]->contains(on_part);
+    others.clear();
+    for (size_t d = 0; d < parts.size(); ++d)
+      if (d != c) others.push_back(casters[d].get());
+    const std::vector<int>& used = vertices[c];
+    int judged = 0;
+    bool inside = true;
+    for (size_t k = 0; k < kSamples && inside; ++k) {
+      const Eigen::Vector3d p = mesh.V.row(used[k * (used.size() - 1) / (kSamples - 1)]).transpose();
+      if (std::any_of(others.begin(), others.end(), [&](const detail::RayCaster* d) { return d->touches(p); })) continue;
+      ++judged;
+      inside = detail::RayCaster::inside_all(others, p);
+    }
+    is_inner[c] = judged > 0 && inside;
   }
   Eigen::Index kept = 0;
   for (size_t c = 0; c < parts.size(); ++c) kept += is_inner[c] ? 0 : parts[c].rows();
-  if (kept == mesh.F.rows()) return out;
+  if (kept == mesh.F.rows() || kept == 0) return out;
   out.F.resize(kept, 3);
   kept = 0;
   for (size_t c = 0; c < parts.size(); ++c) {
@@ -1018,7 +1033,7 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
     s << (seen.inner.size() > 5 ? "; ..." : "") << "), as an eye in a head: the skeleton's rays and inside tests see "
       << "only the surface around " << (seen.inner.size() == 1 ? "it" : "them") << ", and no skeleton point is joined "
       << "to " << (seen.inner.size() == 1 ? "it" : "them") << " (without constraints of its own a part follows the "
-      << "nearest constrained part rigidly)";
+      << "nearest constrained part rigidly, and --free-components error refuses it)";
     out.warnings.push_back(s.str());
   }
   const Mesh& rays_mesh = seen.inner.empty() ? mesh : outer;

@@ -29,14 +29,19 @@ std::vector<int> point_parts(const SkeletonEdges& skeleton, const Components& pa
   if (skeleton.edge_begin.size() != static_cast<size_t>(S) + 1) return point_part;
   std::vector<int> votes(static_cast<size_t>(parts.count), 0);
   for (int s = 0; s < S; ++s) {
-    const int begin = skeleton.edge_begin[s], end = std::min(skeleton.edge_begin[s + 1], static_cast<int>(skeleton.edges.size()));
+    const int begin = std::max(0, skeleton.edge_begin[s]);
+    const int end = std::min(skeleton.edge_begin[s + 1], static_cast<int>(skeleton.edges.size()));
     auto part_of = [&](int k) {
       const int v = skeleton.edges[k].vertex;
       return v >= 0 && v < static_cast<int>(parts.of_vertex.size()) ? parts.of_vertex[v] : -1;
     };
     int& best = point_part[s];
-    for (int k = begin; k < end; ++k)
-      if (const int part = part_of(k); part >= 0 && ++votes[part] > (best < 0 ? 0 : votes[best])) best = part;
+    for (int k = begin; k < end; ++k) {
+      const int part = part_of(k);
+      if (part < 0) continue;
+      ++votes[part];
+      if (best < 0 || votes[part] > votes[best]) best = part;
+    }
     for (int k = begin; k < end; ++k)
       if (const int part = part_of(k); part >= 0) votes[part] = 0;
   }
@@ -77,17 +82,20 @@ VolumeRegions bone_volume_regions(const Mesh& mesh, const SkeletonEdges& skeleto
   // volume cannot change, leaves the scaled volume to the rest of its region.
   const Components parts = connected_components(mesh.vertex_count(), mesh.F);
   const std::vector<int> point_part = point_parts(skeleton, parts);
+  // (A part without points of its own looks among the points that have a part, if any:
+  // a point without edges would make it a region of its own.)
   std::vector<std::vector<int>> part_points(static_cast<size_t>(parts.count));
-  std::vector<int> all_points(static_cast<size_t>(skeleton.points.rows()));
-  for (size_t s = 0; s < all_points.size(); ++s) {
-    all_points[s] = static_cast<int>(s);
-    if (point_part[s] >= 0) part_points[point_part[s]].push_back(static_cast<int>(s));
+  std::vector<int> fallback_points, points_with_part;
+  for (int s = 0; s < static_cast<int>(skeleton.points.rows()); ++s) {
+    fallback_points.push_back(s);
+    if (point_part[s] >= 0) part_points[point_part[s]].push_back(s), points_with_part.push_back(s);
   }
+  if (!points_with_part.empty()) fallback_points.swap(points_with_part);
   std::vector<std::pair<int, int>> face_key(static_cast<size_t>(nf));  // (bone, part)
   for (Eigen::Index f = 0; f < nf; ++f) {
     const Eigen::Vector3d centroid = (mesh.V.row(mesh.F(f, 0)) + mesh.V.row(mesh.F(f, 1)) + mesh.V.row(mesh.F(f, 2))).transpose() / 3;
     const int part = parts.of_vertex[mesh.F(f, 0)];
-    const std::vector<int>& candidates = part_points[part].empty() ? all_points : part_points[part];
+    const std::vector<int>& candidates = part_points[part].empty() ? fallback_points : part_points[part];
     const int s = nearest_point(skeleton.points, candidates, centroid);
     face_key[f] = {skeleton.point_bone[s], point_part[s]};
   }

@@ -104,6 +104,17 @@ TEST(Allocation, IterationsAllocateNothing) {
   out_of_reach.volume_scale = 1.05;
   EXPECT_EQ(allocations_of_warm_solve(out_of_reach, 20, &eight, 4, m, &held),
             allocations_of_warm_solve(out_of_reach, 1, &eight, 4, m, &held));
+  // The lagged volume terms (volume_lag), global and per bone, at a volume scale whose
+  // multipliers are far from 0, past a refresh (every 10th step).
+  DeformOptions lagged = v;
+  lagged.volume_lag = true;
+  lagged.volume_scale = 1.2;
+  EXPECT_EQ(allocations_of_warm_solve(lagged, 20), allocations_of_warm_solve(lagged, 1));
+  DeformOptions lagged_per_bone = k;
+  lagged_per_bone.volume_lag = true;
+  lagged_per_bone.volume_scale = 1.2;
+  EXPECT_EQ(allocations_of_warm_solve(lagged_per_bone, 20, &two), allocations_of_warm_solve(lagged_per_bone, 1, &two));
+  EXPECT_EQ(allocations_of_warm_solve(lagged_per_bone, 20, &eight), allocations_of_warm_solve(lagged_per_bone, 1, &eight));
   // The plain scheme (the cases above run with the default Anderson acceleration,
   // whose history is sized once per solve).
   EXPECT_EQ(allocations_of_warm_solve(DeformOptions{}, 20, nullptr, 0), allocations_of_warm_solve(DeformOptions{}, 1, nullptr, 0));

@@ -1931,6 +1931,8 @@ TEST(RobustCli, SpacingFactorScalesTheSkeletonPointsApart) {
        {"--anderson is not used: -m lse is one linear solve", "--initial-guess is not used"}},
       {skeleton + "--coupling one-way --axis-weight 5", {"--axis-weight is not used: one-way coupling"}},
       {skeleton + "--volume-lag", {"--volume-lag is not used: there is no volume constraint"}},
+      {"-m arap -n 1 --volume global --global-step least-squares --volume-lag",
+       {"--volume-lag is not used: it applies to the classical global step"}},
   };
   for (const auto& [args, warnings] : unused) {
     const CliRun r = cli(in.deform(args));

@@ -480,6 +480,30 @@ TEST(SkeletonCorrelate, APartInsideAnotherIsNeitherJoinedNorReadAsTheOutside) {
   for (const std::string& w : hollow.warnings) EXPECT_THAT(w, ::testing::Not(::testing::HasSubstr("inside another part")));
 }
 
+TEST(SkeletonCorrelate, PartsThatTouchOverlapOrSitInACavityAreNotInsideEachOther) {
+  // Judged by one face centroid against each other part alone, these were "inside": the
+  // upper of two stacked cubes (its bottom on the lower's top: 4 of 8 points dropped),
+  // both of two overlapping cubes (no faces left: "the mesh has no edges"), a ball in a
+  // hollow shell (its own bone's points then outside).
+  auto box = [](double x0, double z0, double x1, double z1) {
+    return make_box(Eigen::Vector3d(x0, -1, z0), Eigen::Vector3d(x1, 1, z1), 4);
+  };
+  auto no_inner_part = [](const SkeletonEdges& r) {
+    for (const std::string& w : r.warnings) EXPECT_THAT(w, ::testing::Not(::testing::HasSubstr("inside another part")));
+  };
+  const SkeletonEdges stacked = correlate_skeleton(test::concatenate(box(-1, 0, 1, 2), box(-1, 2, 1, 4)), test::z_axis_chain({0.2, 3.8}));
+  no_inner_part(stacked);
+  const SkeletonEdges overlapping =
+      correlate_skeleton(test::concatenate(box(-1, 0, 1, 2), box(-0.5, 1, 1.5, 3)), test::z_axis_chain({0.2, 1.8}));
+  no_inner_part(overlapping);
+  Mesh hollow = make_icosphere(2, 3), cavity = make_icosphere(1.5, 3);
+  cavity.F = cavity.F.rowwise().reverse().eval();
+  const Mesh rattle = test::concatenate(test::concatenate(hollow, cavity), make_icosphere(0.5, 3));
+  const SkeletonEdges ball = correlate_skeleton(rattle, test::z_axis_chain({-0.3, 0.3}));
+  no_inner_part(ball);
+  for (const SkeletonEdge& e : ball.edges) EXPECT_GE(e.vertex, hollow.vertex_count() + cavity.vertex_count());
+}
+
 TEST(SkeletonCorrelate, SkeletonOutsideTheMeshThrows) {
   const Mesh m = make_capsule(1, 8, 32, 64);
   Skeleton s = capsule_skeleton(8);

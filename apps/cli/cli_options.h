@@ -192,6 +192,8 @@ inline void warn_unused_options(const CLI::App* command, const DeformationsRun& 
   }
   if (!volume)
     warn_unused(given_flags(command, {"--volume-scale", "--volume-refresh", "--volume-lag"}), "there is no volume constraint (--volume)");
+  else if (!any([](const DeformOptions& o) { return o.volume != VolumeConstraint::Off && o.global_step == GlobalStep::Classical; }))
+    warn_unused(given_flags(command, {"--volume-lag"}), "it applies to the classical global step (--global-step classical)");
   if (!iterates) {
     warn_unused(given_flags(command, {"--iterations", "--tolerance", "--anderson", "--initial-guess"}),
                 "-m lse is one linear solve, not iterations");

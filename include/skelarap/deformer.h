@@ -183,7 +183,9 @@ struct DeformOptions {
   /// refresh at every step: on the cactus at volume scale 1.5, 102 iterations to 1e-6 of
   /// the converged energy instead of 795 (horse 87 instead of 627; at scale 1 82 instead
   /// of 118), for 5–14% more time per iteration; per bone at scale 1.2 262 iterations
-  /// where 1,500 did not reach it. Off by default: at a volume scale of 1 it gains less,
+  /// where 1,500 did not reach it. The classical global step only (with the least-squares
+  /// form Anderson stalled below the fixed point's energy: 47.1 against 62.8 after 3,000
+  /// iterations on a two-bone capsule at scale 1.2). Off by default: at a volume scale of 1 it gains less,
   /// it costs the time target of 1.3x ARAP's, and per bone the first iterations' edge
   /// error can be higher (docs/methods.md, volume constraint and per-bone volume).
   bool volume_lag = false;

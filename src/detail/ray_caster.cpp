@@ -173,6 +173,16 @@ bool RayCaster::contains(const Eigen::Vector3d& p) const {
   return odd >= 2;
 }
 
+bool RayCaster::inside_all(const std::vector<const RayCaster*>& surfaces, const Eigen::Vector3d& p) {
+  int odd = 0;
+  for (const auto& d : probe_directions()) {
+    int count = 0;
+    for (const RayCaster* s : surfaces) count += s->crossings(p, d);
+    odd += count % 2;
+  }
+  return odd >= 2;
+}
+
 bool RayCaster::touches(const Eigen::Vector3d& p) const {
   // Rays from just behind p, both ways along three skew directions: a surface through p
   // is hit at about the step back, whichever way it faces.

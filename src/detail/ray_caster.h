@@ -53,6 +53,11 @@ class RayCaster {
   /// miscount; two such rays at once are unlikely).
   bool contains(const Eigen::Vector3d& p) const;
 
+  /// Whether p is inside the solid that several closed surfaces bound together: the
+  /// parity of their crossings summed, along the three directions of contains() (a
+  /// cavity's surface inside a shell's cancels the shell's).
+  static bool inside_all(const std::vector<const RayCaster*>& surfaces, const Eigen::Vector3d& p);
+
   /// Whether p lies on the surface, within 1e-6 of the mesh's size (the parity of
   /// contains() is a toss-up there: a joint placed on a vertex read as inside).
   bool touches(const Eigen::Vector3d& p) const;
