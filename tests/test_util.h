@@ -33,6 +33,19 @@ inline Mesh concatenate(const Mesh& a, const Mesh& b) {
   return m;
 }
 
+/// A solve from the initial guess until the energy changes by less than 1e-10 relative
+/// (at most 3,000 iterations), with Anderson's window `window` (0: the plain scheme).
+inline SolveReport solve_until_converged(const Mesh& m, const DeformOptions& o, const ResolvedConstraints& c, int window,
+                                         Eigen::MatrixX3d& U, const SkeletonEdges* skeleton = nullptr) {
+  Deformer d(m, o, skeleton);
+  d.set_constraints(c.vertices);
+  SolveOptions so;
+  so.iterations = 3000;
+  so.tolerance = 1e-10;
+  so.anderson_window = window;
+  return d.solve(c.targets, U, so);
+}
+
 inline std::filesystem::path shared_dir() { return SKELARAP_SHARED_DIR; }
 
 /// A real mesh from ../shared; skips the test when ../shared is not there.

@@ -682,15 +682,9 @@ TEST(VolumeRegions, BetweenRefreshesTheLaggedMultipliersConvergeAsARefreshAtEver
       o.volume_scale = 1.2;
       o.volume_refresh = refresh;
       o.volume_lag = lag;
-      Deformer d(m, o, &s);
-      d.set_constraints(c.vertices);
-      SolveOptions so;
-      so.iterations = 3000;
-      so.tolerance = 1e-10;
-      so.anderson_window = window;
       Eigen::MatrixX3d U;
-      SolveReport r = d.solve(c.targets, U, so);
-      EXPECT_LT(max_abs(region_volume_errors(d.volume_regions(), m.V, U, m.F, 1.2)), 1e-10);
+      const SolveReport r = test::solve_until_converged(m, o, c, window, U, &s);
+      EXPECT_LT(max_abs(region_volume_errors(bone_volume_regions(m, s), m.V, U, m.F, 1.2)), 1e-10);
       return r;
     };
     for (int window : {0, 4}) {

@@ -449,14 +449,8 @@ TEST(Volume, BetweenRefreshesTheLaggedMultiplierConvergesAsARefreshAtEveryStepDo
     DeformOptions o = volume_options(Method::Arap, 1.5);
     o.volume_refresh = refresh;
     o.volume_lag = lag;
-    Deformer d(m, o);
-    d.set_constraints(c.vertices);
-    SolveOptions so;
-    so.iterations = 3000;
-    so.tolerance = 1e-10;
-    so.anderson_window = window;
     Eigen::MatrixX3d U;
-    return d.solve(c.targets, U, so);
+    return test::solve_until_converged(m, o, c, window, U);
   };
   auto rises = [](const std::vector<double>& e) {
     int count = 0;
