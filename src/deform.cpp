@@ -223,6 +223,15 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
                                   : region_volume_errors(result.volume_regions, mesh.V, result.U, mesh.F, options.volume_scale);
     const Eigen::VectorXd rest = region_volumes(result.volume_regions, mesh.V, mesh.F);
     const double total = rest.sum();
+    // A region by its bone, and by its number too where the bone has regions in two
+    // separate parts of the mesh (volume_regions.h).
+    const std::vector<int>& region_bone = result.volume_regions.region_bone;
+    const auto region_name = [&](Eigen::Index r) {
+      const int bone = region_bone[static_cast<size_t>(r)];
+      return std::count(region_bone.begin(), region_bone.end(), bone) > 1
+                 ? "region " + std::to_string(r) + " (bone " + std::to_string(bone) + ")"
+                 : "bone " + std::to_string(bone);
+    };
     // The regions with a volume at rest that end off their target (the others: below),
     // named with their bones, the farthest off first (at most kNamed of them).
     std::vector<Eigen::Index> off_target;
@@ -241,8 +250,7 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
         << " regions more than 1e-8 off their target:";
       for (size_t k = 0; k < std::min(kNamed, off_target.size()); ++k) {
         const Eigen::Index r = off_target[k];
-        w << (k ? "," : "") << " bone " << result.volume_regions.region_bone[static_cast<size_t>(r)] << "'s "
-          << 100 * result.region_volume_target_errors[r] << "%";
+        w << (k ? "," : "") << " " << region_name(r) << "'s " << 100 * result.region_volume_target_errors[r] << "%";
       }
       if (off_target.size() > kNamed) w << ", ...";
       w << " (their free vertices cannot bring them back along the constraint's directions, as where most of a "

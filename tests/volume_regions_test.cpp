@@ -11,6 +11,7 @@
 #include <fstream>
 #include <numbers>
 #include <map>
+#include <numeric>
 #include <random>
 #include <set>
 
@@ -743,4 +744,30 @@ TEST(VolumeRegions, ARegionNeverReachesFromOneSolidIntoAnother) {
   EXPECT_LT(std::abs(now - rest) / rest, 1e-9);
   EXPECT_LT((thin_now - thin_rest).cwiseAbs().maxCoeff(), 1e-9);  // the thin capsule stays put
   EXPECT_LT(max_abs(region_volume_errors(d.volume_regions(), m.V, U.topRows(n), m.F)), 1e-10);
+}
+
+TEST(VolumeRegions, ABoneWithRegionsInTwoPartsIsNamedWithEachRegionsNumber) {
+  // One bone through two stacked boxes (two parts that touch): a region in each, both of
+  // bone 0, so warnings name each by its number too.
+  const Mesh lower = make_box(Eigen::Vector3d(-1, -1, 0), Eigen::Vector3d(1, 1, 2), 4),
+             upper = make_box(Eigen::Vector3d(-1, -1, 2), Eigen::Vector3d(1, 1, 4), 4);
+  const Mesh m = test::concatenate(lower, upper);
+  const Skeleton skeleton = test::z_axis_chain({0.2, 3.8});
+  const SkeletonEdges s = correlate_skeleton(m, skeleton);
+  const VolumeRegions r = bone_volume_regions(m, s);
+  ASSERT_EQ(r.count, 2);
+  EXPECT_EQ(r.region_bone, (std::vector<int>{0, 0}));
+  for (int f = 0; f < static_cast<int>(m.F.rows()); ++f) EXPECT_EQ(r.face_region[f], f < lower.F.rows() ? 0 : 1);
+  // Every vertex held: neither region can reach a volume scale of 1.05.
+  std::vector<int> all(static_cast<size_t>(m.vertex_count()));
+  std::iota(all.begin(), all.end(), 0);
+  DeformOptions o = skeleton_volume_options(VolumeConstraint::PerBone);
+  o.volume_scale = 1.05;
+  SolveOptions so;
+  so.iterations = 2;
+  const DeformResult held = deform(m, ResolvedConstraints{all, m.V}, o, so, &skeleton);
+  bool named = false;
+  for (const std::string& w : held.warnings)
+    named = named || w.find("region 0 (bone 0)'s") != std::string::npos && w.find("region 1 (bone 0)'s") != std::string::npos;
+  EXPECT_TRUE(named) << ::testing::PrintToString(held.warnings);
 }
