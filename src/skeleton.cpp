@@ -4,6 +4,7 @@
 #include "detail/argument_checks.h"
 #include "detail/edge_lengths.h"
 #include "detail/json_util.h"
+#include "detail/nested_parts.h"
 #include "detail/parallel.h"
 #include "detail/ray_caster.h"
 #include "detail/skeleton_fan.h"
@@ -280,80 +281,14 @@ EdgeStats edge_stats(const Mesh& mesh) {
   return stats;
 }
 
-// The faces the rays see: on a closed mesh of several parts, not those of a part that
-// lies inside the solid of the others and faces outward as the whole does (an eye in a
-// head, teeth): the rays from the skeleton points of the head went to the eye's vertices,
-// or read its surface as the mesh's outside and dropped their points, and a joint in the
-// eye read as outside (parity counts both surfaces). Inside means every one of up to 9
-// of the part's vertices (those on another part left out: parts that touch) is inside
-// the others' solid, by the parity of all their surfaces together: a part inside a cavity
-// is not inside (a ball in a hollow shell), nor are parts that overlap (each has vertices
-// outside the other), and a cavity, which faces inward, is the solid's own surface. Parts
-// are tested only when there are at most kMaxNestingParts (each gets a ray caster).
-struct OuterFaces {
-  Eigen::MatrixX3i F;                    // the faces the rays see (all when `inner` is empty)
-  std::vector<std::array<int, 2>> inner;  // each inner part: its lowest vertex and its vertex count
-};
-OuterFaces outer_faces(const Mesh& mesh, bool closed) {
-  constexpr size_t kMaxNestingParts = 64;
-  OuterFaces out{mesh.F, {}};
-  if (!closed) return out;
-  const std::vector<Eigen::MatrixX3i> parts = faces_by_component(mesh);
-  if (parts.size() < 2 || parts.size() > kMaxNestingParts) return out;
-  const double whole = signed_volume(mesh.V, mesh.F);
-  std::vector<std::unique_ptr<detail::RayCaster>> casters;
-  std::vector<std::vector<int>> vertices(parts.size());
-  for (size_t c = 0; c < parts.size(); ++c) {
-    // The part alone, its vertices numbered anew (a caster copies the vertices it has).
-    std::vector<int>& used = vertices[c];
-    used.assign(parts[c].data(), parts[c].data() + parts[c].size());
-    std::sort(used.begin(), used.end());
-    used.erase(std::unique(used.begin(), used.end()), used.end());
-    Mesh part;
-    part.V.resize(static_cast<Eigen::Index>(used.size()), 3);
-    for (size_t k = 0; k < used.size(); ++k) part.V.row(static_cast<Eigen::Index>(k)) = mesh.V.row(used[k]);
-    part.F = parts[c].unaryExpr([&](int v) { return static_cast<int>(std::lower_bound(used.begin(), used.end(), v) - used.begin()); });
-    casters.push_back(std::make_unique<detail::RayCaster>(part));
-  }
-  constexpr size_t kSamples = 9;
-  std::vector<char> is_inner(parts.size(), 0);
-  std::vector<const detail::RayCaster*> others;
-  for (size_t c = 0; c < parts.size(); ++c) {
-    if (!(signed_volume(mesh.V, parts[c]) * whole > 0)) continue;  // a cavity, or flat
-    others.clear();
-    for (size_t d = 0; d < parts.size(); ++d)
-      if (d != c) others.push_back(casters[d].get());
-    const std::vector<int>& used = vertices[c];
-    int judged = 0;
-    bool inside = true;
-    for (size_t k = 0; k < kSamples && inside; ++k) {
-      const Eigen::Vector3d p = mesh.V.row(used[k * (used.size() - 1) / (kSamples - 1)]).transpose();
-      if (std::any_of(others.begin(), others.end(), [&](const detail::RayCaster* d) { return d->touches(p); })) continue;
-      ++judged;
-      inside = detail::RayCaster::inside_all(others, p);
-    }
-    is_inner[c] = judged > 0 && inside;
-  }
-  Eigen::Index kept = 0;
-  for (size_t c = 0; c < parts.size(); ++c) kept += is_inner[c] ? 0 : parts[c].rows();
-  if (kept == mesh.F.rows() || kept == 0) return out;
-  out.F.resize(kept, 3);
-  kept = 0;
-  for (size_t c = 0; c < parts.size(); ++c) {
-    if (is_inner[c]) {
-      out.inner.push_back({vertices[c].front(), static_cast<int>(vertices[c].size())});
-      continue;
-    }
-    out.F.middleRows(kept, parts[c].rows()) = parts[c];
-    kept += parts[c].rows();
-  }
-  return out;
-}
-
 // The surface as the rays see it.
 class Surface {
  public:
-  Surface(const Mesh& mesh, bool closed) : mesh_(mesh), caster_(mesh), closed_(closed) {
+  // `parts` (with the whole mesh's caster): a mesh of several parts, whose inside is the
+  // solid they bound together (detail::inside_solid); `mesh` is then the faces the rays
+  // see, without the inner parts.
+  Surface(const Mesh& mesh, bool closed, const detail::NestedParts* parts = nullptr, const detail::RayCaster* whole = nullptr)
+      : mesh_(mesh), caster_(mesh), closed_(closed), parts_(parts), whole_(whole) {
     // Inside/outside tests need the outward side; accept inward-oriented meshes too.
     orientation_ = closed_ && signed_volume(mesh.V, mesh.F) < 0 ? -1.0 : 1.0;
   }
@@ -380,7 +315,7 @@ class Surface {
     return best;
   }
 
-  bool contains(const Eigen::Vector3d& p) const { return caster_.contains(p); }
+  bool contains(const Eigen::Vector3d& p) const { return parts_ ? detail::inside_solid(*parts_, *whole_, p) : caster_.contains(p); }
   bool touches(const Eigen::Vector3d& p) const { return caster_.touches(p); }
 
   const Mesh& mesh() const { return mesh_; }
@@ -389,6 +324,8 @@ class Surface {
   const Mesh& mesh_;
   detail::RayCaster caster_;
   bool closed_ = false;
+  const detail::NestedParts* parts_ = nullptr;
+  const detail::RayCaster* whole_ = nullptr;
   double orientation_ = 1.0;
 };
 
@@ -1018,29 +955,45 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
   out.mesh_fingerprint = mesh_fingerprint(mesh);
   out.mesh_vertex_count = mesh.vertex_count();
   const EdgeStats whole_stats = edge_stats(mesh);
-  // The rays' surface: without the parts inside others (outer_faces), which also leave
-  // the spacing's mean edge length.
+  // A mesh of several parts: the rays see the surface without the parts inside the
+  // others' solid (an eye in a head: detail/nested_parts.h), which also leave the
+  // spacing's mean edge length; a point is inside when inside the solid the parts bound
+  // together (two overlapping parts: parity alone called their overlap outside).
+  std::unique_ptr<detail::RayCaster> whole_caster;
+  detail::NestedParts parts;
   Mesh outer;
-  const OuterFaces seen = outer_faces(mesh, whole_stats.closed);
-  if (!seen.inner.empty()) {
+  if (faces_by_component(mesh).size() > 1) {
+    whole_caster = std::make_unique<detail::RayCaster>(mesh);
+    parts = detail::nested_parts(mesh, *whole_caster);
+  }
+  if (parts.inner_count() > 0) {
     outer.V = mesh.V;
-    outer.F = seen.F;
+    std::vector<int> seen;
+    for (size_t c = 0; c < parts.faces.size(); ++c)
+      if (!parts.inner[c]) seen.push_back(static_cast<int>(c));
+    Eigen::Index rows = 0;
+    for (int c : seen) rows += parts.faces[c].rows();
+    outer.F.resize(rows, 3);
+    rows = 0;
+    for (int c : seen) outer.F.middleRows(rows, parts.faces[c].rows()) = parts.faces[c], rows += parts.faces[c].rows();
+    const int inner = parts.inner_count();
     std::ostringstream s;
-    s << seen.inner.size() << (seen.inner.size() == 1 ? " part of the mesh lies" : " parts of the mesh lie")
-      << " inside another part (";
-    for (size_t k = 0; k < seen.inner.size() && k < 5; ++k)
-      s << (k ? "; " : "") << "the part of vertex " << seen.inner[k][0] << ", " << seen.inner[k][1] << " vertices";
-    s << (seen.inner.size() > 5 ? "; ..." : "") << "), as an eye in a head: the skeleton's rays and inside tests see "
-      << "only the surface around " << (seen.inner.size() == 1 ? "it" : "them") << ", and no skeleton point is joined "
-      << "to " << (seen.inner.size() == 1 ? "it" : "them") << " (without constraints of its own a part follows the "
-      << "nearest constrained part rigidly, and --free-components error refuses it)";
+    s << inner << (inner == 1 ? " part of the mesh lies" : " parts of the mesh lie") << " inside another part (";
+    int named = 0;
+    for (size_t c = 0; c < parts.faces.size(); ++c)
+      if (parts.inner[c] && named++ < 5)
+        s << (named > 1 ? "; " : "") << "the part of vertex " << parts.lowest_vertex[c] << ", " << parts.vertex_count[c] << " vertices";
+    s << (inner > 5 ? "; ..." : "") << "), as an eye in a head: the skeleton's rays and inside tests see only the surface "
+      << "around " << (inner == 1 ? "it" : "them") << ", and no skeleton point is joined to " << (inner == 1 ? "it" : "them")
+      << " (without constraints of its own a part follows the nearest constrained part rigidly, and --free-components "
+         "error refuses it)";
     out.warnings.push_back(s.str());
   }
-  const Mesh& rays_mesh = seen.inner.empty() ? mesh : outer;
-  const EdgeStats stats = seen.inner.empty() ? whole_stats : edge_stats(outer);
+  const Mesh& rays_mesh = parts.inner_count() > 0 ? outer : mesh;
+  const EdgeStats stats = parts.inner_count() > 0 ? edge_stats(outer) : whole_stats;
   out.spacing = options.spacing > 0 ? options.spacing : options.spacing_factor * stats.lengths.mean;
   out.rays = options.rays;
-  const Surface surface(rays_mesh, whole_stats.closed);
+  const Surface surface(rays_mesh, whole_stats.closed, whole_caster ? &parts : nullptr, whole_caster.get());
   std::vector<Bone> bones = bone_geometry(joined);
   // A spacing beyond the longest bone gives every bone one point, as the longest bone's
   // length does; but the fan normalization scales the spokes by the spacing, and --spacing

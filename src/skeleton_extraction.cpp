@@ -2,6 +2,7 @@
 #include <skelarap/skeleton_extraction.h>
 
 #include "detail/curve_skeleton.h"
+#include "detail/nested_parts.h"
 #include "detail/ray_caster.h"
 
 #include <nlohmann/json.hpp>
@@ -272,10 +273,15 @@ CurveSkeleton curve_skeleton(const Mesh& mesh, const FlowProgress& progress) {
   // Several solids: each flows on its own, in its own frame. Together, the box of all of
   // them set the flow's scale: a speck of 1e-3 a thousand units from the capsule
   // coarsened the capsule to 11 vertices and gave a bone 0.025 long. Parts enclosing less
-  // than 1e-3 of the largest's volume (specks, an exporter's stray shell) get no bones.
+  // than 1e-3 of the largest's volume (specks, an exporter's stray shell) get no bones, nor
+  // do parts inside the others' solid (an eye in a head: detail/nested_parts.h), which the
+  // correlation leaves out of its rays (each eye had a stub bone, its point fanned to the
+  // head's surface around it).
   {
     std::vector<Eigen::MatrixX3i> solids = faces_by_component(mesh);
     if (solids.size() > 1) {
+      const detail::RayCaster whole(mesh);
+      const detail::NestedParts nesting = detail::nested_parts(mesh, whole);
       std::vector<double> volumes;
       for (const Eigen::MatrixX3i& F : solids) volumes.push_back(std::abs(signed_volume(mesh.V, F)));
       const double largest = *std::max_element(volumes.begin(), volumes.end());
@@ -298,7 +304,7 @@ CurveSkeleton curve_skeleton(const Mesh& mesh, const FlowProgress& progress) {
       CurveSkeleton all;
       all.points.resize(0, 3), all.centroid.resize(0, 3);
       for (size_t k = 0; k < solids.size(); ++k) {
-        if (!(volumes[k] >= 1e-3 * largest)) continue;
+        if (!(volumes[k] >= 1e-3 * largest) || nesting.inner[k]) continue;
         const CurveSkeleton part = curve_skeleton(solid(solids[k]), progress);  // (one solid: the path below)
         const Eigen::Index at = all.points.rows();
         all.points.conservativeResize(at + part.points.rows(), 3);

@@ -152,6 +152,18 @@ TEST(SkeletonExtraction, CapsuleGivesOneChainAlongItsAxis) {
   EXPECT_GT(s.joints.col(2).maxCoeff(), 7.0);
 }
 
+TEST(SkeletonExtraction, APartInsideAnotherGetsNoBones) {
+  // An eye in the capsule: extracted as a solid of its own it had a stub bone, whose point
+  // the correlation (which leaves the eye out of its rays) fanned to the capsule's surface.
+  REQUIRE_EXTRACTION();
+  const Mesh capsule = make_capsule(1, 8, 24, 48);
+  Mesh eye = make_icosphere(0.3, 2);
+  eye.V.rowwise() += Eigen::RowVector3d(0.55, 0, 4);
+  const Skeleton s = extract_skeleton(test::concatenate(capsule, eye));
+  for (Eigen::Index j = 0; j < s.joints.rows(); ++j) EXPECT_LT(s.joints.row(j).head<2>().norm(), 0.1) << j;
+  EXPECT_EQ(s.joints.rows(), extract_skeleton(capsule).joints.rows());
+}
+
 // A surface finer than the flow's edge length (0.002 × the diagonal): a thin rod of
 // 29,906 vertices whose edges are 0.8× that length. Run on it as it is, CGAL's flow
 // collapsed it to 2 points at one end; the extraction coarsens such a surface first

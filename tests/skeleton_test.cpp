@@ -504,6 +504,43 @@ TEST(SkeletonCorrelate, PartsThatTouchOverlapOrSitInACavityAreNotInsideEachOther
   for (const SkeletonEdge& e : ball.edges) EXPECT_GE(e.vertex, hollow.vertex_count() + cavity.vertex_count());
 }
 
+TEST(SkeletonCorrelate, InnerPartsAreFoundAmongManyPartsOpenOnesAndNestedOnes) {
+  // Found by an audit: the inner-part test was off above 64 parts and on any mesh with an
+  // open part (a hat), and a part inside two surfaces (a pupil in an eye in the head)
+  // read as outside by the parity of both; an overlapping helmet made the head's joint
+  // read as outside. Each part is now judged against each closed part on its own.
+  const Mesh capsule = make_capsule(1, 8, 32, 64);
+  Mesh eye = make_icosphere(0.3, 2), pupil = make_icosphere(0.1, 1);
+  eye.V.rowwise() += Eigen::RowVector3d(0.55, 0, 4);
+  pupil.V.rowwise() += Eigen::RowVector3d(0.6, 0, 4);
+  Mesh m = test::concatenate(test::concatenate(capsule, eye), pupil);
+  for (int k = 0; k < 70; ++k) {  // buttons on the outside
+    Mesh button = make_icosphere(0.05, 0);
+    button.V.rowwise() += Eigen::RowVector3d(1.1 * std::cos(0.3 * k), 1.1 * std::sin(0.3 * k), 0.1 * k);
+    m = test::concatenate(m, button);
+  }
+  Mesh hat = make_sphere(1.2, 16, 8);  // a hemisphere above the top: open
+  Eigen::MatrixX3i upper(0, 3);
+  for (Eigen::Index f = 0; f < hat.F.rows(); ++f)
+    if ((hat.V.row(hat.F(f, 0)) + hat.V.row(hat.F(f, 1)) + hat.V.row(hat.F(f, 2)))(2) > 0)
+      upper.conservativeResize(upper.rows() + 1, 3), upper.row(upper.rows() - 1) = hat.F.row(f);
+  hat.F = upper;
+  hat.V.col(2).array() += 8.5;
+  m = test::concatenate(m, hat);
+  const SkeletonEdges r = correlate_skeleton(m, test::z_axis_chain({0, 4, 8}));
+  ASSERT_FALSE(r.warnings.empty());
+  EXPECT_THAT(r.warnings.front(), ::testing::HasSubstr("2 parts of the mesh lie inside another part (the part of vertex " +
+                                                       std::to_string(capsule.vertex_count()) + ", 162 vertices; the part of vertex " +
+                                                       std::to_string(capsule.vertex_count() + 162) + ", 42 vertices)"));
+  EXPECT_EQ(r.dropped_by_reason.outside, 0);
+  for (const SkeletonEdge& e : r.edges) ASSERT_LT(e.vertex, capsule.vertex_count());
+  // A helmet overlapping the head: the joint inside both is inside.
+  Mesh helmet = make_icosphere(1.3, 3);
+  helmet.V.rowwise() += Eigen::RowVector3d(0, 0, 8.5);
+  const SkeletonEdges helmeted = correlate_skeleton(test::concatenate(capsule, helmet), test::z_axis_chain({0, 4, 8}));
+  for (const std::string& w : helmeted.warnings) EXPECT_THAT(w, ::testing::Not(::testing::HasSubstr("joint 2")));
+}
+
 TEST(SkeletonCorrelate, SkeletonOutsideTheMeshThrows) {
   const Mesh m = make_capsule(1, 8, 32, 64);
   Skeleton s = capsule_skeleton(8);

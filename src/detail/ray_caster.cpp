@@ -157,29 +157,17 @@ RayHit RayCaster::first_hit(const Eigen::Vector3d& origin, const Eigen::Vector3d
   return hit;
 }
 
-namespace {
 // Three skew directions, for the inside test's vote and the on-surface probe.
-const std::array<Eigen::Vector3d, 3>& probe_directions() {
+const std::array<Eigen::Vector3d, 3>& RayCaster::probe_directions() {
   static const std::array<Eigen::Vector3d, 3> directions = {Eigen::Vector3d(0.5773, 0.6123, 0.5402).normalized(),
                                                             Eigen::Vector3d(-0.7071, 0.3162, -0.6325).normalized(),
                                                             Eigen::Vector3d(0.2673, -0.8018, 0.5345).normalized()};
   return directions;
 }
-}  // namespace
 
 bool RayCaster::contains(const Eigen::Vector3d& p) const {
   int odd = 0;
   for (const auto& d : probe_directions()) odd += crossings(p, d) % 2;
-  return odd >= 2;
-}
-
-bool RayCaster::inside_all(const std::vector<const RayCaster*>& surfaces, const Eigen::Vector3d& p) {
-  int odd = 0;
-  for (const auto& d : probe_directions()) {
-    int count = 0;
-    for (const RayCaster* s : surfaces) count += s->crossings(p, d);
-    odd += count % 2;
-  }
   return odd >= 2;
 }
 
@@ -200,6 +188,18 @@ bool RayCaster::touches(const Eigen::Vector3d& p) const {
 
 int RayCaster::crossings(const Eigen::Vector3d& origin, const Eigen::Vector3d& direction) const {
   int count = 0;
+  for_each_crossing(origin, direction, [&](int) { ++count; });
+  return count;
+}
+
+void RayCaster::crossed_faces(const Eigen::Vector3d& origin, const Eigen::Vector3d& direction, std::vector<int>& faces) const {
+  faces.clear();
+  for_each_crossing(origin, direction, [&](int face) { faces.push_back(face); });
+}
+
+template <class OnCrossing>
+void RayCaster::for_each_crossing(const Eigen::Vector3d& origin, const Eigen::Vector3d& direction, OnCrossing&& on_crossing) const {
+  int count = 0;
   double near = 0;
   // Step past each hit; the step also skips the twin hit on a neighbouring triangle
   // when the ray passes through a shared edge. Stepping at least one float ulp (in the
@@ -208,9 +208,9 @@ int RayCaster::crossings(const Eigen::Vector3d& origin, const Eigen::Vector3d& d
   for (RayHit h = first_hit(origin, direction, near); h.hit && count < face_count_;
        h = first_hit(origin, direction, near)) {
     ++count;
+    on_crossing(h.face);
     near = std::nextafter(static_cast<float>(h.distance * scale_ + step_), std::numeric_limits<float>::infinity()) / scale_;
   }
-  return count;
 }
 
 namespace {

@@ -8,6 +8,7 @@
 #include <Eigen/Core>
 
 #include <cstddef>
+#include <array>
 #include <vector>
 
 // Opaque Embree handles, so that users of this header need not include rtcore.h.
@@ -47,22 +48,23 @@ class RayCaster {
 
   /// Number of surface crossings along the whole ray (for inside/outside parity tests).
   int crossings(const Eigen::Vector3d& origin, const Eigen::Vector3d& direction) const;
+  /// The faces of those crossings, in order along the ray (`faces` is overwritten).
+  void crossed_faces(const Eigen::Vector3d& origin, const Eigen::Vector3d& direction, std::vector<int>& faces) const;
+  /// The three skew directions of contains()' vote.
+  static const std::array<Eigen::Vector3d, 3>& probe_directions();
 
   /// Whether p is inside the (closed) surface: ray parity along three skew
   /// directions, majority vote (a ray through an edge or tangent to the surface can
   /// miscount; two such rays at once are unlikely).
   bool contains(const Eigen::Vector3d& p) const;
 
-  /// Whether p is inside the solid that several closed surfaces bound together: the
-  /// parity of their crossings summed, along the three directions of contains() (a
-  /// cavity's surface inside a shell's cancels the shell's).
-  static bool inside_all(const std::vector<const RayCaster*>& surfaces, const Eigen::Vector3d& p);
-
   /// Whether p lies on the surface, within 1e-6 of the mesh's size (the parity of
   /// contains() is a toss-up there: a joint placed on a vertex read as inside).
   bool touches(const Eigen::Vector3d& p) const;
 
  private:
+  template <class OnCrossing>
+  void for_each_crossing(const Eigen::Vector3d& origin, const Eigen::Vector3d& direction, OnCrossing&& on_crossing) const;
   RTCDeviceTy* device_ = nullptr;
   RTCSceneTy* scene_ = nullptr;
   Eigen::Vector3d centre_ = Eigen::Vector3d::Zero();  ///< subtracted from what Embree gets,

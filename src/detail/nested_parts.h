@@ -1,0 +1,40 @@
+#pragma once
+/// \file nested_parts.h
+/// The connected parts of a mesh as solids: which are closed, which face inward (the
+/// cavities of a hollow solid), and which lie inside the solid of the others (an eye in a
+/// head, teeth), judged by rays through one caster of the whole mesh whose hits are
+/// counted per part. The skeleton's correlation leaves inner parts out of its rays, and the
+/// extraction gives them no bones.
+
+#include "detail/ray_caster.h"
+
+#include <skelarap/mesh.h>
+
+#include <vector>
+
+namespace skelarap::detail {
+
+struct NestedParts {
+  std::vector<Eigen::MatrixX3i> faces;  ///< per part, its faces (faces_by_component's order)
+  std::vector<int> face_part;           ///< per face of the mesh, its part
+  std::vector<char> closed;             ///< every edge of the part in two of its faces
+  std::vector<char> inward;             ///< closed, and facing the other way from the whole (a cavity)
+  std::vector<char> inner;              ///< inside the solid of the other parts
+  std::vector<int> lowest_vertex, vertex_count;
+  int inner_count() const;
+};
+
+/// The parts of `mesh` (whose whole surface `caster` holds). A part is inner when at
+/// least 95% of its vertices (at most 256 of them, spread over its numbering) are inside
+/// the solid of the other parts (inside_solid without the part itself): so a part that
+/// pokes out, touches another along a face or overlaps it is not; a part in a cavity
+/// is not inside the solid. Only parts whose bounding box lies in a closed outward
+/// part's are tested.
+NestedParts nested_parts(const Mesh& mesh, const RayCaster& caster);
+
+/// Whether p is inside the solid: inside a closed part that faces outward (odd crossings
+/// of that part in two of the three probe directions) and inside no cavity; `skip`'s
+/// faces are not counted (-1: none). On one closed part it is RayCaster::contains.
+bool inside_solid(const NestedParts& parts, const RayCaster& caster, const Eigen::Vector3d& p, int skip = -1);
+
+}  // namespace skelarap::detail
