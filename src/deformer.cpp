@@ -401,7 +401,8 @@ void Deformer::Impl::warn_of_the_surface(const Mesh& mesh, const std::vector<Wei
     s << cut << (cut == 1 ? " vertex is" : " vertices are") << " at the position of another that no edge joins it to "
       << "(vertex " << std::max(example[0], example[1]) << " at vertex " << std::min(example[0], example[1])
       << "'s): the surface is cut there, an unwelded seam or two copies of one shell, and the deformation can open "
-         "it; weld the mesh (skelarap info lists such vertices)";
+         "it; weld the mesh (skelarap info lists such vertices), unless these are two parts that only touch there "
+         "(welded, they would share a non-manifold seam)";
     mesh_warnings.push_back(s.str());
   }
 }
@@ -462,6 +463,20 @@ void Deformer::Impl::find_free_components() {
     passenger_of[c] = static_cast<int>(passengers.size());
     passengers.emplace_back();
   }
+  // Per bone, a constrained part that no skeleton point is joined to (a prop held in a
+  // hand) has its faces in the region of the nearest point's bone (volume_regions.h): the
+  // constraint may move volume between it and that bone's part (a prop beside the
+  // capsule's top, with its own handle, swelled by 9% at the protocol's bend).
+  if (options.volume == VolumeConstraint::PerBone && P == N && P > n)
+    for (int c = 0; c < comp.count; ++c)
+      if (has_constraint[c] && points[c] == 0 && size[c] > 0) {
+        std::ostringstream s;
+        s << "per-bone volume: connected component " << c << " of the mesh (" << size[c] << " vertices, including vertex "
+          << named[c] << ") has constraints but no skeleton point of its own: its faces share the region of the nearest "
+             "point's bone, and the constraint can move volume between it and that bone's part; give it a bone, or use "
+             "--volume global or off";
+        warnings.push_back(s.str());
+      }
   if (passengers.size() > kListedFreeComponents) {
     std::ostringstream s;  // an unwelded mesh has one per triangle: a warning each would bury the rest
     s << "and " << passengers.size() - kListedFreeComponents << " more connected components (" << unlisted_vertices

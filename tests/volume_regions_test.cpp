@@ -771,3 +771,29 @@ TEST(VolumeRegions, ABoneWithRegionsInTwoPartsIsNamedWithEachRegionsNumber) {
     named = named || w.find("region 0 (bone 0)'s") != std::string::npos && w.find("region 1 (bone 0)'s") != std::string::npos;
   EXPECT_TRUE(named) << ::testing::PrintToString(held.warnings);
 }
+
+TEST(VolumeRegions, AConstrainedPartWithoutASkeletonPointIsWarnedAbout) {
+  // A prop beside the capsule's top with a handle of its own: per bone its faces share the
+  // nearest bone's region, and the constraint moved volume into it (9% at the protocol's
+  // bend, with region errors of 1e-16), unsaid.
+  const Mesh capsule = make_capsule(1, 8, 16, 32);
+  Mesh prop = make_icosphere(0.5, 2);
+  prop.V.rowwise() += Eigen::RowVector3d(2, 0, 8);
+  const Mesh m = test::concatenate(capsule, prop);
+  const ResolvedConstraints c = resolve_constraints(parse_constraints(R"({"groups":[
+      {"name":"base","select":{"box":{"min":[-2,-2,-2],"max":[2,2,0]}}},
+      {"name":"top","select":{"box":{"min":[-2,-2,8],"max":[1.2,2,10]}},"translate":[5,0,-3]},
+      {"name":"prop","select":{"box":{"min":[1.9,-1,7.4],"max":[3,1,8.6]}},"translate":[5,0,-3]}]})"),
+                                                 m.V);
+  const Skeleton skeleton = two_bone_capsule_skeleton();
+  SolveOptions so;
+  so.iterations = 3;
+  auto warned = [](const DeformResult& r) {
+    return std::any_of(r.warnings.begin(), r.warnings.end(), [](const std::string& w) {
+      return w.find("has constraints but no skeleton point of its own") != std::string::npos;
+    });
+  };
+  EXPECT_TRUE(warned(deform(m, c, skeleton_volume_options(VolumeConstraint::PerBone), so, &skeleton)));
+  EXPECT_FALSE(warned(deform(m, c, skeleton_volume_options(VolumeConstraint::Global), so, &skeleton)));
+  EXPECT_FALSE(warned(deform(capsule, test::capsule_bend(capsule), skeleton_volume_options(VolumeConstraint::PerBone), so, &skeleton)));
+}
