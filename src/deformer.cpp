@@ -467,16 +467,20 @@ void Deformer::Impl::find_free_components() {
   // hand) has its faces in the region of the nearest point's bone (volume_regions.h): the
   // constraint may move volume between it and that bone's part (a prop beside the
   // capsule's top, with its own handle, swelled by 9% at the protocol's bend).
-  if (options.volume == VolumeConstraint::PerBone && P == N && P > n)
+  // (Not a node without edges, nor a part held whole: no volume can move into it.)
+  if (options.volume == VolumeConstraint::PerBone && P == N && P > n) {
+    std::vector<int> held(comp.count, 0);
+    for (int v : constrained) ++held[comp.of_vertex[v]];
     for (int c = 0; c < comp.count; ++c)
-      if (has_constraint[c] && points[c] == 0 && size[c] > 0) {
+      if (has_constraint[c] && points[c] == 0 && size[c] > held[c] && offset[example[c] + 1] > offset[example[c]]) {
         std::ostringstream s;
         s << "per-bone volume: connected component " << c << " of the mesh (" << size[c] << " vertices, including vertex "
           << named[c] << ") has constraints but no skeleton point of its own: its faces share the region of the nearest "
-             "point's bone, and the constraint can move volume between it and that bone's part; give it a bone, or use "
-             "--volume global or off";
+             "point's bone, and the constraint can move volume between it and that bone's part; give it a bone (unless "
+             "it lies inside another part, whose rays it is left out of), hold all of it, or use --volume global or off";
         warnings.push_back(s.str());
       }
+  }
   if (passengers.size() > kListedFreeComponents) {
     std::ostringstream s;  // an unwelded mesh has one per triangle: a warning each would bury the rest
     s << "and " << passengers.size() - kListedFreeComponents << " more connected components (" << unlisted_vertices

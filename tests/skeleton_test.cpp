@@ -501,6 +501,25 @@ TEST(SkeletonCorrelate, PartsThatTouchOverlapOrSitInACavityAreNotInsideEachOther
   const Mesh rattle = test::concatenate(test::concatenate(hollow, cavity), make_icosphere(0.5, 3));
   const SkeletonEdges ball = correlate_skeleton(rattle, test::z_axis_chain({-0.3, 0.3}));
   no_inner_part(ball);
+  for (const std::string& w : ball.warnings) EXPECT_THAT(w, ::testing::Not(::testing::HasSubstr("outside"))) << w;
+  // An open part (a ground quad) whose "volume" outweighs the closed parts' does not turn
+  // them into cavities: the eye is still found.
+  Mesh ground;
+  ground.V.resize(4, 3);
+  ground.V << -10, -10, -1.5, 10, -10, -1.5, 10, 10, -1.5, -10, 10, -1.5;
+  ground.F.resize(2, 3);
+  ground.F << 0, 1, 2, 0, 2, 3;
+  Mesh eye = make_icosphere(0.3, 2);
+  eye.V.rowwise() += Eigen::RowVector3d(0.55, 0, 4);
+  const Mesh capsule = make_capsule(1, 8, 32, 64);
+  for (const bool up : {true, false}) {
+    Mesh quad = ground;
+    if (!up) quad.F = quad.F.rowwise().reverse().eval();
+    const SkeletonEdges r = correlate_skeleton(test::concatenate(test::concatenate(capsule, eye), quad), capsule_skeleton(8));
+    EXPECT_TRUE(std::any_of(r.warnings.begin(), r.warnings.end(),
+                            [](const std::string& w) { return w.find("1 part of the mesh lies inside") != std::string::npos; }))
+        << (up ? "quad facing up" : "quad facing down");
+  }
   for (const SkeletonEdge& e : ball.edges) EXPECT_GE(e.vertex, hollow.vertex_count() + cavity.vertex_count());
 }
 

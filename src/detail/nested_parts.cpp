@@ -41,17 +41,21 @@ bool inside_solid(const NestedParts& parts, const RayCaster& caster, const Eigen
       if ((j - i) % 2 == 1) odd[k].push_back(crossed[i]);
     }
   }
-  // A part is around p when two of the three directions say so.
-  bool in_outward = false;
+  // A part is around p when two of the three directions say so. p is in the solid when
+  // more outward parts than cavities are around it (a ball in a hollow shell's cavity:
+  // shell, cavity and ball, 1 − 1 + 1).
+  std::vector<int> around;
   for (int k = 0; k < 3; ++k)
     for (int part : odd[k]) {
       int votes = 0;
       for (int l = 0; l < 3; ++l) votes += std::binary_search(odd[l].begin(), odd[l].end(), part);
-      if (votes < 2) continue;
-      if (parts.inward[part]) return false;  // in a cavity
-      in_outward = true;
+      if (votes >= 2) around.push_back(part);
     }
-  return in_outward;
+  std::sort(around.begin(), around.end());
+  around.erase(std::unique(around.begin(), around.end()), around.end());
+  int depth = 0;
+  for (int part : around) depth += parts.inward[part] ? -1 : 1;
+  return depth > 0;
 }
 
 NestedParts nested_parts(const Mesh& mesh, const RayCaster& caster) {
@@ -64,7 +68,6 @@ NestedParts nested_parts(const Mesh& mesh, const RayCaster& caster) {
   out.face_part.resize(static_cast<size_t>(mesh.F.rows()));
   for (Eigen::Index f = 0; f < mesh.F.rows(); ++f) out.face_part[f] = part_of_component[components.of_vertex[mesh.F(f, 0)]];
 
-  const double whole = signed_volume(mesh.V, mesh.F);
   std::vector<std::vector<int>> vertices(count);
   std::vector<Eigen::AlignedBox3d> box(count);
   out.closed.assign(count, 0), out.inward.assign(count, 0), out.inner.assign(count, 0);
@@ -77,15 +80,23 @@ NestedParts nested_parts(const Mesh& mesh, const RayCaster& caster) {
     out.lowest_vertex.push_back(used.front());
     out.vertex_count.push_back(static_cast<int>(used.size()));
     out.closed[c] = is_closed(out.faces[c]);
-    out.inward[c] = out.closed[c] && signed_volume(mesh.V, out.faces[c]) * whole < 0;
   }
+  // Inward is against the closed parts' total (an open part's "volume" means nothing: a
+  // ground quad under the capsule turned every closed part into a cavity).
+  std::vector<double> volume(count, 0);
+  double whole = 0;
+  for (size_t c = 0; c < count; ++c)
+    if (out.closed[c]) volume[c] = signed_volume(mesh.V, out.faces[c]), whole += volume[c];
+  for (size_t c = 0; c < count; ++c) out.inward[c] = out.closed[c] && volume[c] * whole < 0;
   if (count < 2) return out;
+  std::vector<size_t> containers;  // closed outward parts
+  for (size_t c = 0; c < count; ++c)
+    if (out.closed[c] && !out.inward[c]) containers.push_back(c);
+  if (containers.empty()) return out;  // (an unwelded soup: a part per triangle, none closed)
   for (size_t c = 0; c < count; ++c) {
     if (out.inward[c]) continue;  // a cavity is the solid's own surface
-    const bool boxed = std::any_of(box.begin(), box.end(), [&](const Eigen::AlignedBox3d& b) {
-      const size_t d = static_cast<size_t>(&b - box.data());
-      return d != c && out.closed[d] && !out.inward[d] && b.contains(box[c]);
-    });
+    const bool boxed = std::any_of(containers.begin(), containers.end(),
+                                   [&](size_t d) { return d != c && box[d].contains(box[c]); });
     if (!boxed) continue;
     const std::vector<int>& used = vertices[c];
     const size_t samples = std::min(used.size(), kMaxSamples);

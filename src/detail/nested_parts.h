@@ -29,12 +29,13 @@ struct NestedParts {
 /// the solid of the other parts (inside_solid without the part itself): so a part that
 /// pokes out, touches another along a face or overlaps it is not; a part in a cavity
 /// is not inside the solid. Only parts whose bounding box lies in a closed outward
-/// part's are tested.
+/// part's are tested. Inward is against the closed parts' total volume.
 NestedParts nested_parts(const Mesh& mesh, const RayCaster& caster);
 
-/// Whether p is inside the solid: inside a closed part that faces outward (odd crossings
-/// of that part in two of the three probe directions) and inside no cavity; `skip`'s
-/// faces are not counted (-1: none). On one closed part it is RayCaster::contains.
+/// Whether p is inside the solid: inside more closed parts that face outward than
+/// cavities (a part is around p when its crossings are odd in two of the three probe
+/// directions; a ball in a hollow shell's cavity is inside); `skip`'s faces are not
+/// counted (-1: none). On one closed part it is RayCaster::contains.
 bool inside_solid(const NestedParts& parts, const RayCaster& caster, const Eigen::Vector3d& p, int skip = -1);
 
 }  // namespace skelarap::detail
