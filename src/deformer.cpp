@@ -739,7 +739,8 @@ void Deformer::Impl::factor() {
   direction_F.setZero(nf, 3);
   direction_all.setZero(N, 3);
   gradient_all.setZero(N, 3);
-  if (options.volume != VolumeConstraint::Off && options.volume_lag) {  // (sized here: no allocation inside an iteration)
+  // (Sized here: no allocation inside an iteration. The classical step's only.)
+  if (options.volume != VolumeConstraint::Off && options.volume_lag && options.global_step == GlobalStep::Classical) {
     lagged_gradient.setZero(N, 3);
     lagged_rows.resize(static_cast<size_t>(n));
     lagged_gradient_rows.resize(static_cast<size_t>(n));
@@ -835,15 +836,15 @@ void Deformer::Impl::global_step(bool least_squares_form) {
       rhs_P.noalias() = b.topRows(P) - fixed_P;
       // (No lagged volume term here (volume_lag): with Anderson this form then stalled
       // below its fixed point's energy, 47.1 against 62.8 after 3,000 iterations on a
-      // two-bone capsule at volume scale 1.2.)
-      const Eigen::MatrixX3d* soft_F = &least_squares_soft_F;
+      // two-bone capsule at volume scale 1.2.) None is left from the last classical step
+      // either: the LSE initial guess takes this form.
       volume_term_lagged = false;
       lagged_multiplier = 0;
       rhs_F.noalias() = B_Ft * rhs_P;
-      rhs_F += *soft_F;
+      rhs_F += least_squares_soft_F;
       const auto solve_start = Clock::now();
       least_squares.solve(rhs_F, x_F);
-      for (int k = 0; k < least_squares_refinements; ++k) refine_least_squares(rhs_P, *soft_F, x_F);
+      for (int k = 0; k < least_squares_refinements; ++k) refine_least_squares(rhs_P, least_squares_soft_F, x_F);
       phase.solve += seconds_since(solve_start);
       for (int k = 0; k < nf; ++k) X.row(free_nodes[k]) = x_F.row(k) + shift_of_node(free_nodes[k]);
     } else {

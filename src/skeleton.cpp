@@ -19,7 +19,6 @@
 #include <cstdint>
 #include <limits>
 #include <map>
-#include <memory>
 #include <numbers>
 #include <optional>
 #include <set>
@@ -287,8 +286,8 @@ class Surface {
   // `parts` (with the whole mesh's caster): a mesh of several parts, whose inside is the
   // solid they bound together (detail::inside_solid); `mesh` is then the faces the rays
   // see, without the inner parts.
-  Surface(const Mesh& mesh, bool closed, const detail::NestedParts* parts = nullptr, const detail::RayCaster* whole = nullptr)
-      : mesh_(mesh), caster_(mesh), closed_(closed), parts_(parts), whole_(whole) {
+  Surface(const Mesh& mesh, bool closed, const detail::NestedParts* parts = nullptr)
+      : mesh_(mesh), caster_(mesh), closed_(closed), parts_(parts && parts->caster ? parts : nullptr) {
     // Inside/outside tests need the outward side; accept inward-oriented meshes too.
     orientation_ = closed_ && signed_volume(mesh.V, mesh.F) < 0 ? -1.0 : 1.0;
   }
@@ -315,7 +314,7 @@ class Surface {
     return best;
   }
 
-  bool contains(const Eigen::Vector3d& p) const { return parts_ ? detail::inside_solid(*parts_, *whole_, p) : caster_.contains(p); }
+  bool contains(const Eigen::Vector3d& p) const { return parts_ ? detail::inside_solid(*parts_, p) : caster_.contains(p); }
   bool touches(const Eigen::Vector3d& p) const { return caster_.touches(p); }
 
   const Mesh& mesh() const { return mesh_; }
@@ -325,7 +324,6 @@ class Surface {
   detail::RayCaster caster_;
   bool closed_ = false;
   const detail::NestedParts* parts_ = nullptr;
-  const detail::RayCaster* whole_ = nullptr;
   double orientation_ = 1.0;
 };
 
@@ -959,13 +957,8 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
   // others' solid (an eye in a head: detail/nested_parts.h), which also leave the
   // spacing's mean edge length; a point is inside when inside the solid the parts bound
   // together (two overlapping parts: parity alone called their overlap outside).
-  std::unique_ptr<detail::RayCaster> whole_caster;
-  detail::NestedParts parts;
+  const detail::NestedParts parts = detail::nested_parts(mesh);
   Mesh outer;
-  if (faces_by_component(mesh).size() > 1) {
-    whole_caster = std::make_unique<detail::RayCaster>(mesh);
-    parts = detail::nested_parts(mesh, *whole_caster);
-  }
   if (parts.inner_count() > 0) {
     outer.V = mesh.V;
     std::vector<int> seen;
@@ -993,7 +986,7 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
   const EdgeStats stats = parts.inner_count() > 0 ? edge_stats(outer) : whole_stats;
   out.spacing = options.spacing > 0 ? options.spacing : options.spacing_factor * stats.lengths.mean;
   out.rays = options.rays;
-  const Surface surface(rays_mesh, whole_stats.closed, whole_caster ? &parts : nullptr, whole_caster.get());
+  const Surface surface(rays_mesh, whole_stats.closed, &parts);
   std::vector<Bone> bones = bone_geometry(joined);
   // A spacing beyond the longest bone gives every bone one point, as the longest bone's
   // length does; but the fan normalization scales the spokes by the spacing, and --spacing

@@ -278,10 +278,9 @@ CurveSkeleton curve_skeleton(const Mesh& mesh, const FlowProgress& progress) {
   // correlation leaves out of its rays (each eye had a stub bone, its point fanned to the
   // head's surface around it).
   {
-    std::vector<Eigen::MatrixX3i> solids = faces_by_component(mesh);
-    if (solids.size() > 1) {
-      const detail::RayCaster whole(mesh);
-      const detail::NestedParts nesting = detail::nested_parts(mesh, whole);
+    const detail::NestedParts nesting = detail::nested_parts(mesh);
+    const std::vector<Eigen::MatrixX3i>& solids = nesting.faces;
+    if (nesting.several()) {
       std::vector<double> volumes;
       for (const Eigen::MatrixX3i& F : solids) volumes.push_back(std::abs(signed_volume(mesh.V, F)));
       const double largest = *std::max_element(volumes.begin(), volumes.end());

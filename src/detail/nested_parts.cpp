@@ -26,12 +26,12 @@ bool is_closed(const Eigen::MatrixX3i& F) {
 
 int NestedParts::inner_count() const { return static_cast<int>(std::count(inner.begin(), inner.end(), 1)); }
 
-bool inside_solid(const NestedParts& parts, const RayCaster& caster, const Eigen::Vector3d& p, int skip) {
+bool inside_solid(const NestedParts& parts, const Eigen::Vector3d& p, int skip) {
   // The parts crossed an odd number of times, per probe direction.
   std::array<std::vector<int>, 3> odd;
   std::vector<int> faces, crossed;
   for (int k = 0; k < 3; ++k) {
-    caster.crossed_faces(p, RayCaster::probe_directions()[k], faces);
+    parts.caster->crossed_faces(p, RayCaster::probe_directions()[k], faces);
     crossed.clear();
     for (int f : faces)
       if (const int part = parts.face_part[f]; part != skip && parts.closed[part]) crossed.push_back(part);
@@ -58,19 +58,33 @@ bool inside_solid(const NestedParts& parts, const RayCaster& caster, const Eigen
   return depth > 0;
 }
 
-NestedParts nested_parts(const Mesh& mesh, const RayCaster& caster) {
+NestedParts nested_parts(const Mesh& mesh) {
   NestedParts out;
-  out.faces = faces_by_component(mesh);
-  const size_t count = out.faces.size();
+  // The parts with faces in component order, as faces_by_component gives them, with
+  // each face's part from the same pass over the components.
   const Components components = connected_components(mesh.vertex_count(), mesh.F);
-  std::vector<int> part_of_component(static_cast<size_t>(components.count), -1);
-  for (size_t c = 0; c < count; ++c) part_of_component[components.of_vertex[out.faces[c](0, 0)]] = static_cast<int>(c);
+  std::vector<int> part_of_component(static_cast<size_t>(components.count), 0);
+  for (Eigen::Index f = 0; f < mesh.F.rows(); ++f) part_of_component[components.of_vertex[mesh.F(f, 0)]] = 1;
+  int parts = 0;
+  for (int& part : part_of_component) part = part ? parts++ : -1;
+  const size_t count = static_cast<size_t>(parts);
+  std::vector<Eigen::Index> faces_of(count, 0);
   out.face_part.resize(static_cast<size_t>(mesh.F.rows()));
-  for (Eigen::Index f = 0; f < mesh.F.rows(); ++f) out.face_part[f] = part_of_component[components.of_vertex[mesh.F(f, 0)]];
+  for (Eigen::Index f = 0; f < mesh.F.rows(); ++f) {
+    out.face_part[f] = part_of_component[components.of_vertex[mesh.F(f, 0)]];
+    ++faces_of[out.face_part[f]];
+  }
+  out.faces.resize(count);
+  for (size_t c = 0; c < count; ++c) out.faces[c].resize(faces_of[c], 3), faces_of[c] = 0;
+  for (Eigen::Index f = 0; f < mesh.F.rows(); ++f) {
+    const int part = out.face_part[f];
+    out.faces[part].row(faces_of[part]++) = mesh.F.row(f);
+  }
+  out.closed.assign(count, 0), out.inward.assign(count, 0), out.inner.assign(count, 0);
+  if (count < 2) return out;  // (no part to nest: the correlation's start-up skips the rest)
 
   std::vector<std::vector<int>> vertices(count);
   std::vector<Eigen::AlignedBox3d> box(count);
-  out.closed.assign(count, 0), out.inward.assign(count, 0), out.inner.assign(count, 0);
   for (size_t c = 0; c < count; ++c) {
     std::vector<int>& used = vertices[c];
     used.assign(out.faces[c].data(), out.faces[c].data() + out.faces[c].size());
@@ -88,11 +102,11 @@ NestedParts nested_parts(const Mesh& mesh, const RayCaster& caster) {
   for (size_t c = 0; c < count; ++c)
     if (out.closed[c]) volume[c] = signed_volume(mesh.V, out.faces[c]), whole += volume[c];
   for (size_t c = 0; c < count; ++c) out.inward[c] = out.closed[c] && volume[c] * whole < 0;
-  if (count < 2) return out;
   std::vector<size_t> containers;  // closed outward parts
   for (size_t c = 0; c < count; ++c)
     if (out.closed[c] && !out.inward[c]) containers.push_back(c);
   if (containers.empty()) return out;  // (an unwelded soup: a part per triangle, none closed)
+  out.caster = std::make_unique<RayCaster>(mesh);
   for (size_t c = 0; c < count; ++c) {
     if (out.inward[c]) continue;  // a cavity is the solid's own surface
     const bool boxed = std::any_of(containers.begin(), containers.end(),
@@ -104,7 +118,7 @@ NestedParts nested_parts(const Mesh& mesh, const RayCaster& caster) {
     size_t outside = 0;
     for (size_t k = 0; k < samples && outside <= allowed_outside; ++k) {
       const int v = used[samples == used.size() ? k : k * (used.size() - 1) / (samples - 1)];
-      outside += !inside_solid(out, caster, mesh.V.row(v).transpose(), static_cast<int>(c));
+      outside += !inside_solid(out, mesh.V.row(v).transpose(), static_cast<int>(c));
     }
     out.inner[c] = outside <= allowed_outside;
   }
