@@ -4,6 +4,7 @@
 #include <skelarap/threads.h>
 
 #include "detail/argument_checks.h"
+#include "detail/nested_parts.h"
 
 #include <nlohmann/json.hpp>
 
@@ -116,6 +117,11 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
   Deformer deformer(mesh, options, with_skeleton ? &result.skeleton : nullptr);
   deformer.set_constraints(constraints.vertices);
   result.warnings = deformer.warnings();
+  // A part exported inside-out counts negative in every volume figure (with a skeleton,
+  // the correlation's warnings say so).
+  if (!with_skeleton && detail::closed_parts_of_both_signs(mesh))
+    if (const std::string text = detail::inside_out_text(detail::nested_parts(mesh)); !text.empty())
+      result.warnings.push_back(text + (options.volume != VolumeConstraint::Off ? " (the volume constraint holds the sum)" : ""));
   result.setup_seconds = std::chrono::duration<double>(Clock::now() - start).count();
   result.least_squares_refinements = deformer.least_squares_refinements();
   result.steps = steps.count;

@@ -22,6 +22,7 @@
 #include "detail/coincident_vertices.h"
 #include "detail/duplicate_faces.h"
 #include "detail/edge_lengths.h"
+#include "detail/nested_parts.h"
 
 #include <algorithm>
 #include <array>
@@ -111,6 +112,14 @@ int count_fans(int v, const Eigen::MatrixX3i& F, const VertexFaces& incidence) {
   return fans;
 }
 
+// The inside-out parts of a mesh of consistently oriented parts, said (empty without
+// them). The rays run only where closed parts enclose volumes of both signs.
+std::string inside_out_parts(const Mesh& mesh, const MeshDiagnostics& d) {
+  if (d.components < 2 || d.inconsistently_oriented_edges > 0 || !std::isfinite(d.volume) || !mesh.V.allFinite() ||
+      !detail::closed_parts_of_both_signs(mesh))
+    return {};
+  return detail::inside_out_text(detail::nested_parts(mesh));
+}
 }  // namespace
 
 MeshDiagnostics diagnose_mesh(const Mesh& mesh) {
@@ -293,6 +302,8 @@ MeshDiagnostics diagnose_mesh(const Mesh& mesh) {
     std::ostringstream s;
     s << "the surface is closed but encloses no volume (" << d.volume << "): " << why_no_volume(Mesh{V, valid_F});
     d.problems.push_back(s.str());
+  } else if (const std::string inside_out = inside_out_parts(Mesh{V, valid_F}, d); !inside_out.empty()) {
+    d.problems.push_back(inside_out);  // (the sign of the whole's volume says nothing then)
   } else if (d.closed && d.inconsistently_oriented_edges == 0 && d.volume < 0) {
     std::ostringstream s;
     s << "the surface is oriented inward (signed volume " << d.volume << " < 0)";

@@ -285,9 +285,11 @@ class Surface {
  public:
   // `parts` (with the whole mesh's caster): a mesh of several parts, whose inside is the
   // solid they bound together (detail::inside_solid); `mesh` is then the faces the rays
-  // see, without the inner parts.
-  Surface(const Mesh& mesh, bool closed, const detail::NestedParts* parts = nullptr)
-      : mesh_(mesh), caster_(mesh), closed_(closed), parts_(parts && parts->caster ? parts : nullptr) {
+  // see, without the inner parts, and `face_orientation` their parts' orientations
+  // (NestedParts::orientation), one per face of `mesh`.
+  Surface(const Mesh& mesh, bool closed, const detail::NestedParts* parts = nullptr, std::vector<signed char> face_orientation = {})
+      : mesh_(mesh), caster_(mesh), closed_(closed), parts_(parts && parts->caster ? parts : nullptr),
+        face_orientation_(std::move(face_orientation)) {
     // Inside/outside tests need the outward side; accept inward-oriented meshes too.
     orientation_ = closed_ && signed_volume(mesh.V, mesh.F) < 0 ? -1.0 : 1.0;
   }
@@ -300,7 +302,8 @@ class Surface {
     if (!closed_) return false;
     const Eigen::Vector3d a = mesh_.V.row(mesh_.F(face, 0)), b = mesh_.V.row(mesh_.F(face, 1)),
                           c = mesh_.V.row(mesh_.F(face, 2));
-    return orientation_ * direction.dot((b - a).cross(c - a)) < 0;
+    const double outward = face_orientation_.empty() ? orientation_ : face_orientation_[static_cast<size_t>(face)];
+    return outward * direction.dot((b - a).cross(c - a)) < 0;
   }
 
   int nearest_corner(int face, const Eigen::Vector3d& point) const {
@@ -324,6 +327,7 @@ class Surface {
   detail::RayCaster caster_;
   bool closed_ = false;
   const detail::NestedParts* parts_ = nullptr;
+  std::vector<signed char> face_orientation_;  // per face, where the parts differ (else orientation_)
   double orientation_ = 1.0;
 };
 
@@ -971,12 +975,8 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
     for (int c : seen) outer.F.middleRows(rows, parts.faces[c].rows()) = parts.faces[c], rows += parts.faces[c].rows();
     const int inner = parts.inner_count();
     std::ostringstream s;
-    s << inner << (inner == 1 ? " part of the mesh lies" : " parts of the mesh lie") << " inside another part (";
-    int named = 0;
-    for (size_t c = 0; c < parts.faces.size(); ++c)
-      if (parts.inner[c] && named++ < 5)
-        s << (named > 1 ? "; " : "") << "the part of vertex " << parts.lowest_vertex[c] << ", " << parts.vertex_count[c] << " vertices";
-    s << (inner > 5 ? "; ..." : "") << "), as an eye in a head: the skeleton's rays and inside tests see only the surface "
+    s << inner << (inner == 1 ? " part of the mesh lies" : " parts of the mesh lie") << " inside another part ("
+      << detail::part_names(parts, parts.inner) << "), as an eye in a head: the skeleton's rays and inside tests see only the surface "
       << "around " << (inner == 1 ? "it" : "them") << ", and no skeleton point is joined to " << (inner == 1 ? "it" : "them")
       << " (without constraints of its own a part follows the nearest constrained part rigidly, and --free-components "
          "error refuses it)";
@@ -986,7 +986,19 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
   const EdgeStats stats = parts.inner_count() > 0 ? edge_stats(outer) : whole_stats;
   out.spacing = options.spacing > 0 ? options.spacing : options.spacing_factor * stats.lengths.mean;
   out.rays = options.rays;
-  const Surface surface(rays_mesh, whole_stats.closed, &parts);
+  // Each face faces out as its solid does (a part exported inside-out beside outward ones).
+  std::vector<signed char> face_orientation;
+  if (parts.inside_out_count() > 0) {
+    if (parts.inner_count() > 0) {  // (rays_mesh is `outer`: the parts that are not inner, in order)
+      for (size_t c = 0; c < parts.faces.size(); ++c)
+        if (!parts.inner[c]) face_orientation.insert(face_orientation.end(), static_cast<size_t>(parts.faces[c].rows()), parts.orientation[c]);
+    } else {
+      for (int part : parts.face_part) face_orientation.push_back(parts.orientation[static_cast<size_t>(part)]);
+    }
+    out.warnings.push_back(detail::inside_out_text(parts) + " (the skeleton's rays take " +
+                           (parts.inside_out_count() == 1 ? "it" : "each") + " as the solid meant)");
+  }
+  const Surface surface(rays_mesh, whole_stats.closed, &parts, std::move(face_orientation));
   std::vector<Bone> bones = bone_geometry(joined);
   // A spacing beyond the longest bone gives every bone one point, as the longest bone's
   // length does; but the fan normalization scales the spokes by the spacing, and --spacing

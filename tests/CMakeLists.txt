@@ -15,6 +15,13 @@ if(assimp_FOUND)
   target_link_libraries(skelarap_tests PRIVATE assimp)
   set_source_files_properties(io_scene_test.cpp viewer_test.cpp PROPERTIES COMPILE_DEFINITIONS SKELARAP_HAVE_ASSIMP=1)
 endif()
+# Sanitized build: the tests' own code under AddressSanitizer only. UndefinedBehaviorSanitizer
+# stays on the library, the CLI and the Python module it tests; on the tests' code (GoogleTest's
+# and Eigen's templates for the most part) it doubled their compile time, half of the sanitized
+# build: robustness_test.cpp 87 s of one core with it, 45 s without.
+if(SKELARAP_SANITIZE)
+  target_compile_options(skelarap_tests PRIVATE -fno-sanitize=undefined)
+endif()
 gtest_discover_tests(skelarap_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 
 # The installed package works for another project (find_package + link + run), also one

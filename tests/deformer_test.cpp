@@ -209,6 +209,31 @@ TEST(Deformer, SliversSeamsAndAnInsideOutResultAreWarnedAbout) {
   EXPECT_THAT(::testing::PrintToString(r.warnings), HasSubstr("the result encloses a volume of the other sign"));
 }
 
+TEST(Deformer, APartExportedInsideOutIsWarnedAboutByEveryMethod) {
+  // Its volume counts negative in the report's figures and in the volume constraint,
+  // whatever the method (the skeleton's correlation says so for skeleton-ARAP).
+  const Mesh capsule = make_capsule(1, 8, 16, 32);
+  Mesh sphere = test::translated(make_icosphere(1, 2), Eigen::RowVector3d(5, 0, 4));
+  sphere.F = sphere.F.rowwise().reverse().eval();
+  const Mesh m = test::concatenate(capsule, sphere);
+  SolveOptions so;
+  so.iterations = 2;
+  for (const Method method : {Method::Lse, Method::Arap, Method::SkeletonArap}) {
+    DeformOptions o = with_method(method);
+    if (method == Method::Arap) o.volume = VolumeConstraint::Global;
+    const Skeleton s = capsule_skeleton(8);
+    const DeformResult r = deform(m, test::capsule_bend(m), o, so, &s);
+    const std::string said = ::testing::PrintToString(r.all_warnings());
+    EXPECT_THAT(said, HasSubstr("1 part of the mesh is inside-out (the part of vertex " + std::to_string(capsule.vertex_count())))
+        << to_string(method);
+    EXPECT_EQ(method == Method::Arap, said.find("the volume constraint holds the sum") != std::string::npos) << said;
+  }
+  SolveOptions one;
+  one.iterations = 1;
+  EXPECT_THAT(::testing::PrintToString(deform(capsule, test::capsule_bend(capsule), with_method(Method::Arap), one).all_warnings()),
+              ::testing::Not(HasSubstr("inside-out")));
+}
+
 TEST(Deformer, LseTranslatesUnderATranslationButDoesNotRotate) {
   for (const auto& [name, m] : test_meshes()) {
     const auto c = end_vertices(m);

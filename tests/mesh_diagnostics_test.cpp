@@ -307,6 +307,35 @@ TEST(MeshDiagnostics, TwoPartsThatCancelEachOthersVolumeAreNamed) {
   EXPECT_THAT(volume_problem(two), ::testing::HasSubstr("one is inside out; reorient its faces"));
 }
 
+TEST(MeshDiagnostics, APartExportedInsideOutIsNamedButNotACavity) {
+  // A ball beside a sphere whose faces wind inward: "the surface is oriented inward" when
+  // the sphere was the larger, nothing when the ball was. The part is now named.
+  const Mesh ball = make_icosphere(1, 2);  // 162 vertices
+  for (const double radius : {0.5, 1.5}) {
+    SCOPED_TRACE(testing::Message() << "sphere of radius " << radius);
+    Mesh sphere = test::translated(make_icosphere(radius, 2), Eigen::RowVector3d(5, 0, 0));
+    sphere.F = sphere.F.rowwise().reverse().eval();
+    const MeshDiagnostics d = diagnose_mesh(test::concatenate(ball, sphere));
+    EXPECT_TRUE(has_problem(d, "1 part of the mesh is inside-out (the part of vertex 162, 162 vertices): its faces wind inward"))
+        << all_problems(d);
+    EXPECT_FALSE(has_problem(d, "oriented inward")) << all_problems(d);
+  }
+  // A cavity (the inner sphere of a hollow shell, facing inward) is no defect; a ball in
+  // it faces out again.
+  Mesh cavity = make_icosphere(0.5, 2);
+  cavity.F = cavity.F.rowwise().reverse().eval();
+  const Mesh hollow = test::concatenate(ball, cavity);
+  EXPECT_TRUE(diagnose_mesh(hollow).problems.empty()) << all_problems(diagnose_mesh(hollow));
+  const Mesh rattle = test::concatenate(hollow, make_icosphere(0.2, 1));
+  EXPECT_TRUE(diagnose_mesh(rattle).problems.empty()) << all_problems(diagnose_mesh(rattle));
+  // All of it turned: the orientation, said as before.
+  Mesh inverted = rattle;
+  inverted.F = inverted.F.rowwise().reverse().eval();
+  const MeshDiagnostics d = diagnose_mesh(inverted);
+  EXPECT_TRUE(has_problem(d, "oriented inward")) << all_problems(d);
+  EXPECT_FALSE(has_problem(d, "inside-out")) << all_problems(d);
+}
+
 TEST(MeshDiagnostics, FlippedFace) {
   Mesh m = make_icosphere(1, 1);
   m.F.row(3) = m.F.row(3).reverse().eval();

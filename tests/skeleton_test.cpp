@@ -523,6 +523,44 @@ TEST(SkeletonCorrelate, PartsThatTouchOverlapOrSitInACavityAreNotInsideEachOther
   for (const SkeletonEdge& e : ball.edges) EXPECT_GE(e.vertex, hollow.vertex_count() + cavity.vertex_count());
 }
 
+TEST(SkeletonCorrelate, APartExportedInsideOutKeepsItsPointsAndTheOthers) {
+  // The capsule beside a sphere whose faces wind inward. The orientation was the whole
+  // mesh's: with the larger sphere the capsule read as a cavity and all points were
+  // dropped ("lies outside the mesh"); with the smaller, the sphere's bone lost its
+  // points. Each solid now faces out as its outermost part does.
+  const Mesh capsule = make_capsule(1, 8, 32, 64);
+  const int capsule_vertices = capsule.vertex_count();
+  Skeleton s;
+  s.joints.resize(4, 3);
+  s.joints << 0, 0, 0, 0, 0, 8, 10, 0, 3.5, 10, 0, 4.5;
+  s.bones = {{0, 1}, {2, 3}};
+  for (const double radius : {1.5, 3.0}) {
+    SCOPED_TRACE(testing::Message() << "sphere of radius " << radius);
+    Mesh sphere = test::translated(make_icosphere(radius, 3), Eigen::RowVector3d(10, 0, 4));
+    const Mesh outward = test::concatenate(capsule, sphere);
+    sphere.F = sphere.F.rowwise().reverse().eval();
+    const Mesh m = test::concatenate(capsule, sphere);
+    SkeletonOptions o;
+    o.spacing = 0.25;
+    const SkeletonEdges r = correlate_skeleton(m, s, o), right = correlate_skeleton(outward, s, o);
+    EXPECT_EQ(r.dropped_points, 0);
+    EXPECT_EQ(r.points.rows(), right.points.rows());
+    EXPECT_EQ(r.edges.size(), right.edges.size());
+    int sphere_points = 0;
+    for (int bone : r.point_bone) sphere_points += bone == 1;
+    EXPECT_GT(sphere_points, 0);
+    EXPECT_TRUE(mentions(r.warnings, "1 part of the mesh is inside-out (the part of vertex " + std::to_string(capsule_vertices) +
+                                         ", 642 vertices)")) << ::testing::PrintToString(r.warnings);
+    EXPECT_FALSE(mentions(right.warnings, "inside-out"));
+  }
+  // Faces that all wind inward are the mesh's orientation, not a part inside out.
+  Mesh inverted = test::concatenate(capsule, test::translated(make_icosphere(3, 3), Eigen::RowVector3d(10, 0, 4)));
+  inverted.F = inverted.F.rowwise().reverse().eval();
+  const SkeletonEdges r = correlate_skeleton(inverted, s);
+  EXPECT_EQ(r.dropped_by_reason.outside, 0);
+  EXPECT_FALSE(mentions(r.warnings, "inside-out"));
+}
+
 TEST(SkeletonCorrelate, InnerPartsAreFoundAmongManyPartsOpenOnesAndNestedOnes) {
   // Found by an audit: the inner-part test was off above 64 parts and on any mesh with an
   // open part (a hat), and a part inside two surfaces (a pupil in an eye in the head)

@@ -2,12 +2,14 @@
 
 #include <algorithm>
 #include <array>
+#include <sstream>
 
 namespace skelarap::detail {
 
 namespace {
-constexpr size_t kMaxSamples = 256;    // vertices tested per part
-constexpr double kInsideShare = 0.95;  // of them inside, for an inner part
+constexpr size_t kMaxSamples = 256;        // vertices tested per part, for the inner test
+constexpr size_t kContainerSamples = 16;   // of them, for the parts around it
+constexpr double kInsideShare = 0.95;      // of them inside, for an inner part
 
 // Each edge of F in exactly two of its faces.
 bool is_closed(const Eigen::MatrixX3i& F) {
@@ -22,12 +24,10 @@ bool is_closed(const Eigen::MatrixX3i& F) {
   }
   return !halves.empty();
 }
-}  // namespace
 
-int NestedParts::inner_count() const { return static_cast<int>(std::count(inner.begin(), inner.end(), 1)); }
-
-bool inside_solid(const NestedParts& parts, const Eigen::Vector3d& p, int skip) {
-  // The parts crossed an odd number of times, per probe direction.
+// The closed parts other than `skip` around p, sorted: crossed an odd number of times in
+// two of the three probe directions (parity: whatever their orientation).
+std::vector<int> closed_parts_around(const NestedParts& parts, const Eigen::Vector3d& p, int skip) {
   std::array<std::vector<int>, 3> odd;
   std::vector<int> faces, crossed;
   for (int k = 0; k < 3; ++k) {
@@ -41,9 +41,6 @@ bool inside_solid(const NestedParts& parts, const Eigen::Vector3d& p, int skip) 
       if ((j - i) % 2 == 1) odd[k].push_back(crossed[i]);
     }
   }
-  // A part is around p when two of the three directions say so. p is in the solid when
-  // more outward parts than cavities are around it (a ball in a hollow shell's cavity:
-  // shell, cavity and ball, 1 − 1 + 1).
   std::vector<int> around;
   for (int k = 0; k < 3; ++k)
     for (int part : odd[k]) {
@@ -53,9 +50,55 @@ bool inside_solid(const NestedParts& parts, const Eigen::Vector3d& p, int skip) 
     }
   std::sort(around.begin(), around.end());
   around.erase(std::unique(around.begin(), around.end()), around.end());
+  return around;
+}
+
+// p is in the solid when more parts that are not cavities than cavities are around it (a
+// ball in a hollow shell's cavity: shell, cavity and ball, 1 − 1 + 1).
+bool inside_solid(const NestedParts& parts, const std::vector<int>& around) {
   int depth = 0;
   for (int part : around) depth += parts.inward[part] ? -1 : 1;
   return depth > 0;
+}
+}  // namespace
+
+int NestedParts::inner_count() const { return static_cast<int>(std::count(inner.begin(), inner.end(), 1)); }
+int NestedParts::inside_out_count() const { return static_cast<int>(std::count(inside_out.begin(), inside_out.end(), 1)); }
+
+std::string part_names(const NestedParts& parts, const std::vector<char>& which) {
+  constexpr int kNamed = 5;
+  std::ostringstream s;
+  int named = 0;
+  for (size_t c = 0; c < which.size(); ++c)
+    if (which[c] && named++ < kNamed)
+      s << (named > 1 ? "; " : "") << "the part of vertex " << parts.lowest_vertex[c] << ", " << parts.vertex_count[c] << " vertices";
+  if (named > kNamed) s << "; ...";
+  return s.str();
+}
+
+std::string inside_out_text(const NestedParts& parts) {
+  const int count = parts.inside_out_count();
+  if (count == 0) return {};
+  const bool one = count == 1;
+  return std::to_string(count) + (one ? " part of the mesh is" : " parts of the mesh are") + " inside-out (" +
+         part_names(parts, parts.inside_out) + "): " + (one ? "its" : "their") +
+         " faces wind inward where the other parts' wind outward, and no part is around " + (one ? "it" : "them") +
+         " (no cavity), so the enclosed volume counts " + (one ? "it" : "them") + " negative; flip " +
+         (one ? "its" : "their") + " faces";
+}
+
+bool closed_parts_of_both_signs(const Mesh& mesh) {
+  bool positive = false, negative = false;
+  for (const Eigen::MatrixX3i& F : faces_by_component(mesh)) {
+    if (!is_closed(F)) continue;
+    const double volume = signed_volume(mesh.V, F);
+    positive = positive || volume > 0, negative = negative || volume < 0;
+  }
+  return positive && negative;
+}
+
+bool inside_solid(const NestedParts& parts, const Eigen::Vector3d& p, int skip) {
+  return inside_solid(parts, closed_parts_around(parts, p, skip));
 }
 
 NestedParts nested_parts(const Mesh& mesh) {
@@ -80,11 +123,14 @@ NestedParts nested_parts(const Mesh& mesh) {
     const int part = out.face_part[f];
     out.faces[part].row(faces_of[part]++) = mesh.F.row(f);
   }
-  out.closed.assign(count, 0), out.inward.assign(count, 0), out.inner.assign(count, 0);
+  out.closed.assign(count, 0), out.inward.assign(count, 0), out.inside_out.assign(count, 0), out.inner.assign(count, 0);
+  out.orientation.assign(count, 1);
   if (count < 2) return out;  // (no part to nest: the correlation's start-up skips the rest)
 
   std::vector<std::vector<int>> vertices(count);
   std::vector<Eigen::AlignedBox3d> box(count);
+  std::vector<double> volume(count, 0);  // of the closed parts (an open part's "volume" means nothing)
+  std::vector<size_t> closed_parts;
   for (size_t c = 0; c < count; ++c) {
     std::vector<int>& used = vertices[c];
     used.assign(out.faces[c].data(), out.faces[c].data() + out.faces[c].size());
@@ -94,32 +140,60 @@ NestedParts nested_parts(const Mesh& mesh) {
     out.lowest_vertex.push_back(used.front());
     out.vertex_count.push_back(static_cast<int>(used.size()));
     out.closed[c] = is_closed(out.faces[c]);
+    if (out.closed[c]) volume[c] = signed_volume(mesh.V, out.faces[c]), closed_parts.push_back(c);
   }
-  // Inward is against the closed parts' total (an open part's "volume" means nothing: a
-  // ground quad under the capsule turned every closed part into a cavity).
-  std::vector<double> volume(count, 0);
-  double whole = 0;
-  for (size_t c = 0; c < count; ++c)
-    if (out.closed[c]) volume[c] = signed_volume(mesh.V, out.faces[c]), whole += volume[c];
-  for (size_t c = 0; c < count; ++c) out.inward[c] = out.closed[c] && volume[c] * whole < 0;
-  std::vector<size_t> containers;  // closed outward parts
-  for (size_t c = 0; c < count; ++c)
-    if (out.closed[c] && !out.inward[c]) containers.push_back(c);
-  if (containers.empty()) return out;  // (an unwelded soup: a part per triangle, none closed)
+  if (closed_parts.empty()) return out;  // (an unwelded soup: a part per triangle, none closed)
   out.caster = std::make_unique<RayCaster>(mesh);
+
+  // Up to `most` of part c's vertices, spread over its numbering: the k-th of them.
+  const auto sample_count = [&](size_t c, size_t most) { return std::min(vertices[c].size(), most); };
+  const auto sample = [&](size_t c, size_t k, size_t samples) -> Eigen::Vector3d {
+    const std::vector<int>& used = vertices[c];
+    return mesh.V.row(used[samples == used.size() ? k : k * (used.size() - 1) / (samples - 1)]).transpose();
+  };
+  const auto boxed_by = [&](size_t c, auto&& may_contain) {
+    return std::any_of(closed_parts.begin(), closed_parts.end(),
+                       [&](size_t d) { return d != c && may_contain(d) && box[d].contains(box[c]); });
+  };
+
+  // Orientation: a closed part takes the sign of the outermost closed part around it (the
+  // largest around half of its samples), whatever the whole's: the old rule, inward
+  // against the closed parts' total, made a ball a cavity beside a larger sphere exported
+  // inside-out, and dropped its every point. Only a part that a part of the other sign
+  // could contain can differ from its own sign (none on a mesh of outward parts).
+  for (size_t c : closed_parts) {
+    out.orientation[c] = volume[c] < 0 ? -1 : 1;
+    if (!boxed_by(c, [&](size_t d) { return volume[d] * volume[c] < 0; })) continue;
+    const size_t samples = sample_count(c, kContainerSamples);
+    std::vector<int> votes(count, 0);
+    size_t alone = 0;  // samples around which no part is: past half, no part is around c
+    for (size_t k = 0; k < samples && 2 * alone <= samples; ++k) {
+      const std::vector<int> around = closed_parts_around(out, sample(c, k, samples), static_cast<int>(c));
+      alone += around.empty();
+      for (int d : around) ++votes[d];
+    }
+    int outermost = -1;
+    for (size_t d : closed_parts)
+      if (2 * static_cast<size_t>(votes[d]) >= samples && (outermost < 0 || std::abs(volume[d]) > std::abs(volume[outermost])))
+        outermost = static_cast<int>(d);
+    if (outermost >= 0) out.orientation[c] = volume[outermost] < 0 ? -1 : 1;
+  }
+  bool some_outward = false;
+  for (size_t c : closed_parts) {
+    out.inward[c] = volume[c] * out.orientation[c] < 0;
+    some_outward = some_outward || (volume[c] > 0 && !out.inward[c]);
+  }
+  for (size_t c : closed_parts) out.inside_out[c] = some_outward && volume[c] < 0 && !out.inward[c];
+
+  // Inner parts: inside the solid at 95% of their samples.
   for (size_t c = 0; c < count; ++c) {
     if (out.inward[c]) continue;  // a cavity is the solid's own surface
-    const bool boxed = std::any_of(containers.begin(), containers.end(),
-                                   [&](size_t d) { return d != c && box[d].contains(box[c]); });
-    if (!boxed) continue;
-    const std::vector<int>& used = vertices[c];
-    const size_t samples = std::min(used.size(), kMaxSamples);
+    if (!boxed_by(c, [&](size_t d) { return !out.inward[d]; })) continue;
+    const size_t samples = sample_count(c, kMaxSamples);
     const size_t allowed_outside = static_cast<size_t>((1 - kInsideShare) * static_cast<double>(samples));
     size_t outside = 0;
-    for (size_t k = 0; k < samples && outside <= allowed_outside; ++k) {
-      const int v = used[samples == used.size() ? k : k * (used.size() - 1) / (samples - 1)];
-      outside += !inside_solid(out, mesh.V.row(v).transpose(), static_cast<int>(c));
-    }
+    for (size_t k = 0; k < samples && outside <= allowed_outside; ++k)
+      outside += !inside_solid(out, sample(c, k, samples), static_cast<int>(c));
     out.inner[c] = outside <= allowed_outside;
   }
   return out;

@@ -5,12 +5,18 @@
 /// head, teeth), judged by rays through one caster of the whole mesh whose hits are
 /// counted per part. The skeleton's correlation leaves inner parts out of its rays, and the
 /// extraction gives them no bones.
+///
+/// Orientation is per solid: a closed part takes the orientation of the outermost closed
+/// part around it (its own when none is), so that one part exported inside-out (a ball
+/// beside a larger sphere whose faces wind inward) is read as the solid it is meant to be,
+/// not as a cavity that turned the ball, the whole mesh's orientation, inside out.
 
 #include "detail/ray_caster.h"
 
 #include <skelarap/mesh.h>
 
 #include <memory>
+#include <string>
 #include <vector>
 
 namespace skelarap::detail {
@@ -20,10 +26,13 @@ struct NestedParts {
   std::unique_ptr<RayCaster> caster;    ///< of the whole mesh, where a part is tested (several parts)
   std::vector<int> face_part;           ///< per face of the mesh, its part
   std::vector<char> closed;             ///< every edge of the part in two of its faces
-  std::vector<char> inward;             ///< closed, and facing the other way from the whole (a cavity)
+  std::vector<signed char> orientation; ///< +1 outward, -1 inward: the sign of the outermost closed part around it (its own volume's without one)
+  std::vector<char> inward;             ///< closed, and facing the other way from the outermost part around it (a cavity)
+  std::vector<char> inside_out;         ///< closed, inside no other closed part, enclosing a negative volume where another such part encloses a positive one
   std::vector<char> inner;              ///< inside the solid of the other parts
   std::vector<int> lowest_vertex, vertex_count;
   int inner_count() const;
+  int inside_out_count() const;
   bool several() const { return faces.size() > 1; }
 };
 
@@ -32,10 +41,23 @@ struct NestedParts {
 /// the solid of the other parts (inside_solid without the part itself): so a part that
 /// pokes out, touches another along a face or overlaps it is not; a part in a cavity
 /// is not inside the solid. Only parts whose bounding box lies in a closed outward
-/// part's are tested. Inward is against the closed parts' total volume.
+/// part's are tested. A closed part is around another when it is around at least half of
+/// up to 16 of its vertices (ray parity, whatever the orientations).
 NestedParts nested_parts(const Mesh& mesh);
 
-/// Whether p is inside the solid: inside more closed parts that face outward than
+/// "the part of vertex 482, 482 vertices; ...": the parts flagged in `which` (one per
+/// part), the first five of them by their lowest vertex.
+std::string part_names(const NestedParts& parts, const std::vector<char>& which);
+
+/// The inside-out parts said in a sentence (empty without them): their faces wind
+/// inward, the enclosed volume counts them negative, flip them.
+std::string inside_out_text(const NestedParts& parts);
+
+/// Whether the mesh's closed parts enclose volumes of both signs: the one case where a
+/// part can be inside-out, tested in O(faces) before nested_parts' rays.
+bool closed_parts_of_both_signs(const Mesh& mesh);
+
+/// Whether p is inside the solid: inside more closed parts that are not cavities than
 /// cavities (a part is around p when its crossings are odd in two of the three probe
 /// directions; a ball in a hollow shell's cavity is inside); `skip`'s faces are not
 /// counted (-1: none). On one closed part it is RayCaster::contains. Needs the parts'
