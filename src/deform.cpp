@@ -349,6 +349,7 @@ std::string deform_report_json(const Mesh& mesh, const DeformOptions& o, const S
     json regions = json::array();
     for (int k = 0; k < r.volume_regions.count; ++k)
       regions.push_back({{"bone", r.volume_regions.region_bone[k]},
+                         {"part_vertex", r.volume_regions.region_part_vertex[k]},
                          {"volume_error", r.region_volume_errors[k]},
                          {"volume_target_error", r.region_volume_target_errors[k]}});
     j["volume_regions"] = regions;

@@ -276,7 +276,8 @@ CurveSkeleton curve_skeleton(const Mesh& mesh, const FlowProgress& progress) {
   // than 1e-3 of the largest's volume (specks, an exporter's stray shell) get no bones, nor
   // do parts inside the others' solid (an eye in a head: detail/nested_parts.h), which the
   // correlation leaves out of its rays (each eye had a stub bone, its point fanned to the
-  // head's surface around it).
+  // head's surface around it), nor cavities, which are the solid's own wall (a hollow
+  // capsule's inner wall flowed as a solid and gave a second bone along the first).
   {
     const detail::NestedParts nesting = detail::nested_parts(mesh);
     const std::vector<Eigen::MatrixX3i>& solids = nesting.faces;
@@ -303,7 +304,7 @@ CurveSkeleton curve_skeleton(const Mesh& mesh, const FlowProgress& progress) {
       CurveSkeleton all;
       all.points.resize(0, 3), all.centroid.resize(0, 3);
       for (size_t k = 0; k < solids.size(); ++k) {
-        if (!(volumes[k] >= 1e-3 * largest) || nesting.inner[k]) continue;
+        if (!(volumes[k] >= 1e-3 * largest) || nesting.inner[k] || nesting.inward[k]) continue;
         const CurveSkeleton part = curve_skeleton(solid(solids[k]), progress);  // (one solid: the path below)
         const Eigen::Index at = all.points.rows();
         all.points.conservativeResize(at + part.points.rows(), 3);

@@ -103,7 +103,12 @@ VolumeRegions bone_volume_regions(const Mesh& mesh, const SkeletonEdges& skeleto
   std::sort(keys.begin(), keys.end());
   keys.erase(std::unique(keys.begin(), keys.end()), keys.end());
   r.count = static_cast<int>(keys.size());
-  for (const auto& key : keys) r.region_bone.push_back(key.first);
+  std::vector<int> lowest_vertex(static_cast<size_t>(parts.count), -1);
+  for (int v = mesh.vertex_count() - 1; v >= 0; --v) lowest_vertex[parts.of_vertex[v]] = v;
+  for (const auto& [bone, part] : keys) {
+    r.region_bone.push_back(bone);
+    r.region_part_vertex.push_back(part >= 0 ? lowest_vertex[part] : -1);
+  }
   r.face_region.resize(static_cast<size_t>(nf));
   for (Eigen::Index f = 0; f < nf; ++f)
     r.face_region[f] = static_cast<int>(std::lower_bound(keys.begin(), keys.end(), face_key[f]) - keys.begin());

@@ -152,16 +152,24 @@ TEST(SkeletonExtraction, CapsuleGivesOneChainAlongItsAxis) {
   EXPECT_GT(s.joints.col(2).maxCoeff(), 7.0);
 }
 
-TEST(SkeletonExtraction, APartInsideAnotherGetsNoBones) {
+TEST(SkeletonExtraction, APartInsideAnotherOrACavityGetsNoBones) {
   // An eye in the capsule: extracted as a solid of its own it had a stub bone, whose point
   // the correlation (which leaves the eye out of its rays) fanned to the capsule's surface.
+  // A cavity (a hollow capsule's inner wall, facing inward) flowed as a solid too, and
+  // gave a second bone along the first.
   REQUIRE_EXTRACTION();
   const Mesh capsule = make_capsule(1, 8, 24, 48);
+  const Eigen::Index joints = extract_skeleton(capsule).joints.rows();
   Mesh eye = make_icosphere(0.3, 2);
   eye.V.rowwise() += Eigen::RowVector3d(0.55, 0, 4);
   const Skeleton s = extract_skeleton(test::concatenate(capsule, eye));
   for (Eigen::Index j = 0; j < s.joints.rows(); ++j) EXPECT_LT(s.joints.row(j).head<2>().norm(), 0.1) << j;
-  EXPECT_EQ(s.joints.rows(), extract_skeleton(capsule).joints.rows());
+  EXPECT_EQ(s.joints.rows(), joints);
+  Mesh cavity = test::translated(make_capsule(0.6, 6, 24, 48), Eigen::RowVector3d(0, 0, 1));
+  cavity.F = cavity.F.rowwise().reverse().eval();
+  const Skeleton hollow = extract_skeleton(test::concatenate(capsule, cavity));
+  EXPECT_EQ(hollow.joints.rows(), joints);
+  EXPECT_EQ(hollow.bones.size(), static_cast<size_t>(joints - 1));
 }
 
 // A surface finer than the flow's edge length (0.002 × the diagonal): a thin rod of

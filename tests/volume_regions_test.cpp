@@ -757,6 +757,7 @@ TEST(VolumeRegions, ABoneWithRegionsInTwoPartsIsNamedWithEachRegionsNumber) {
   const VolumeRegions r = bone_volume_regions(m, s);
   ASSERT_EQ(r.count, 2);
   EXPECT_EQ(r.region_bone, (std::vector<int>{0, 0}));
+  EXPECT_EQ(r.region_part_vertex, (std::vector<int>{0, lower.vertex_count()}));  // which part is which
   for (int f = 0; f < static_cast<int>(m.F.rows()); ++f) EXPECT_EQ(r.face_region[f], f < lower.F.rows() ? 0 : 1);
   // Every vertex held: neither region can reach a volume scale of 1.05.
   std::vector<int> all(static_cast<size_t>(m.vertex_count()));
@@ -770,6 +771,9 @@ TEST(VolumeRegions, ABoneWithRegionsInTwoPartsIsNamedWithEachRegionsNumber) {
   for (const std::string& w : held.warnings)
     named = named || w.find("region 0 (bone 0)'s") != std::string::npos && w.find("region 1 (bone 0)'s") != std::string::npos;
   EXPECT_TRUE(named) << ::testing::PrintToString(held.warnings);
+  const nlohmann::json report = nlohmann::json::parse(deform_report_json(m, o, so, held));
+  ASSERT_EQ(report["volume_regions"].size(), 2u);
+  EXPECT_EQ(report["volume_regions"][1]["part_vertex"], lower.vertex_count());
 }
 
 TEST(VolumeRegions, AConstrainedPartWithoutASkeletonPointIsWarnedAbout) {

@@ -27,6 +27,9 @@ namespace skelarap {
 struct VolumeRegions {
   int count = 0;                  ///< regions: (bone, part) pairs that own at least one face
   std::vector<int> region_bone;   ///< #regions, the bone of each region (in bone order, then part order)
+  /// #regions, the lowest vertex of each region's connected part (the part of its points'
+  /// fans): which part a region is, where one bone has points in two (-1: a point without edges).
+  std::vector<int> region_part_vertex;
   std::vector<int> face_region;   ///< #F, the region of each face
   /// Cut loops, as vertex lists: loop l has vertices loop_vertex[loop_begin[l] .. loop_begin[l+1]).
   std::vector<int> loop_begin;
