@@ -787,6 +787,23 @@ PYBIND11_MODULE(skelarap, m) {
         "(only when closed), problems: the keys of `skelarap info --json` that describe the surface (not its\n"
         "file, polygons, warnings, bones, bbox_min or bbox_max).");
 
+  m.def("orient_faces", [](const Mesh& mesh) {
+    const Mesh copy = checked(mesh);  // oriented without the GIL
+    OrientedFaces o;
+    {
+      py::gil_scoped_release release;
+      o = orient_faces(copy);
+    }
+    py::dict j;
+    j["F"] = o.F;
+    j["reversed"] = std::vector<bool>(o.reversed.begin(), o.reversed.end());
+    j["reversed_count"] = o.reversed_count, j["turned_parts"] = o.turned_parts, j["notes"] = o.notes;
+    return j;
+  }, py::arg("mesh"),
+        "The faces wound one way and facing out, as `skelarap convert --orient` writes them: a dict of F (the\n"
+        "faces, some turned as (a, b, c) -> (a, c, b)), reversed (per face), reversed_count, turned_parts (closed\n"
+        "parts turned whole: inside-out ones) and notes (what was left as it was: one-sided patches, open parts).");
+
   // The generators check their parameters (shapes.h): InvalidInput naming the one at fault.
   m.def("make_capsule", &make_capsule, py::arg("radius") = 1.0, py::arg("length") = 8.0, py::arg("segments") = 32, py::arg("rings") = 64,
         "A closed capsule along +z: a cylinder of radius from z = 0 to length, capped by hemispheres; segments\n"

@@ -226,6 +226,49 @@ int create_temporary_beside(const fs::path& path, fs::path& temporary) {
 
 }  // namespace
 
+OrientedFaces orient_mesh_file(MeshFile& file) {
+  if (file.scene)
+    throw InvalidInput(file.source.string() + ": a scene's meshes are written with their faces as read, so they cannot be " +
+                       "reoriented; convert it to OBJ, PLY or OFF first, and orient that");
+  OrientedFaces oriented = orient_faces(file.mesh);
+  const size_t polygons = file.polygons.size();
+  std::vector<int> turned(polygons, 0), triangles(polygons, 0);
+  for (size_t f = 0; f < file.triangle_polygon.size(); ++f) {
+    ++triangles[static_cast<size_t>(file.triangle_polygon[f])];
+    turned[static_cast<size_t>(file.triangle_polygon[f])] += oriented.reversed[f];
+  }
+  // (first corner kept: the fan from it is the same triangles, each turned)
+  const auto turn = [](std::vector<int>& corners) {
+    if (corners.size() > 2) std::reverse(corners.begin() + 1, corners.end());
+  };
+  bool turned_normals = false;
+  std::vector<char> polygon_turned(polygons, 0);
+  for (size_t p = 0; p < polygons; ++p) {
+    if (!(2 * turned[p] > triangles[p])) continue;
+    polygon_turned[p] = 1;
+    turn(file.polygons[p]);
+    if (p < file.polygon_texcoords.size()) turn(file.polygon_texcoords[p]);
+    if (p < file.polygon_normals.size() && !file.polygon_normals[p].empty()) {
+      turn(file.polygon_normals[p]);
+      turned_normals = turned_normals || std::any_of(file.polygon_normals[p].begin(), file.polygon_normals[p].end(), [](int n) { return n >= 0; });
+    }
+  }
+  // The triangles follow their polygon (a polygon folded over itself could have split).
+  oriented.reversed_count = 0;
+  for (size_t f = 0; f < file.triangle_polygon.size(); ++f) {
+    const bool reversed = polygon_turned[static_cast<size_t>(file.triangle_polygon[f])];
+    Eigen::Index row = static_cast<Eigen::Index>(f);
+    oriented.F.row(row) = file.mesh.F.row(row);
+    if (reversed) std::swap(oriented.F(row, 1), oriented.F(row, 2));
+    oriented.reversed[f] = reversed;
+    oriented.reversed_count += reversed;
+  }
+  file.mesh.F = oriented.F;
+  if (turned_normals)
+    oriented.notes.push_back("the file's normals (vn) are kept as read: those of the turned faces may point inward");
+  return oriented;
+}
+
 void write_mesh(const fs::path& path, const MeshFile& file, const Eigen::MatrixX3d& V) {
   if (V.rows() != file.mesh.V.rows())
     throw InvalidInput("cannot write " + path.string() + ": " + std::to_string(V.rows()) +

@@ -277,7 +277,7 @@ ClosedSurfaceCheck check_closed(const Mesh& mesh) {
     if (same_direction == 0) return check;
     std::ostringstream s;
     s << same_direction << " edges are traversed in the same direction by both their faces (e.g. edge ("
-      << same_example[0] << ", " << same_example[1] << ")): the enclosed volume is not defined; reorient the faces";
+      << same_example[0] << ", " << same_example[1] << ")): the enclosed volume is not defined; reorient the faces (skelarap convert --orient)";
     check.requirement = "a consistently oriented closed mesh";
     check.problem = s.str();
     return check;
@@ -342,7 +342,7 @@ std::string why_no_volume(const Mesh& mesh) {
   if (outward < 0 || inward < 0) return "it is flat or collapsed";
   std::ostringstream s;
   s << "its parts enclose volumes of opposite signs that cancel (the part of vertex " << outward << ": " << most_out
-    << ", the part of vertex " << inward << ": " << most_in << "): one is inside out; reorient its faces";
+    << ", the part of vertex " << inward << ": " << most_in << "): one is inside out; reorient its faces (skelarap convert --orient)";
   return s.str();
 }
 

@@ -118,7 +118,7 @@ std::string inside_out_parts(const Mesh& mesh, const MeshDiagnostics& d) {
   if (d.components < 2 || d.inconsistently_oriented_edges > 0 || !std::isfinite(d.volume) || !mesh.V.allFinite() ||
       !detail::closed_parts_of_both_signs(mesh))
     return {};
-  return detail::inside_out_text(detail::nested_parts(mesh));
+  return detail::inside_out_text(detail::nested_parts(mesh, /*find_inner=*/false));
 }
 }  // namespace
 

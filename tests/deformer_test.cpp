@@ -209,25 +209,36 @@ TEST(Deformer, SliversSeamsAndAnInsideOutResultAreWarnedAbout) {
   EXPECT_THAT(::testing::PrintToString(r.warnings), HasSubstr("the result encloses a volume of the other sign"));
 }
 
-TEST(Deformer, APartExportedInsideOutIsWarnedAboutByEveryMethod) {
-  // Its volume counts negative in the report's figures and in the volume constraint,
-  // whatever the method (the skeleton's correlation says so for skeleton-ARAP).
+TEST(Deformer, APartExportedInsideOutIsWarnedAboutByEveryMethodAndTheVolumeConstraintRefusesIt) {
+  // Its volume counts negative in the report's figures, whatever the method (the
+  // skeleton's correlation says so for skeleton-ARAP). The volume constraint held the
+  // sum: two capsules bent, one inside-out, lost 16% and 26% of their volumes with the
+  // sum held to 3e-14; a mirrored pair, whose volumes cancel, was held to round-off.
   const Mesh capsule = make_capsule(1, 8, 16, 32);
   Mesh sphere = test::translated(make_icosphere(1, 2), Eigen::RowVector3d(5, 0, 4));
   sphere.F = sphere.F.rowwise().reverse().eval();
   const Mesh m = test::concatenate(capsule, sphere);
+  const std::string named = "1 part of the mesh is inside-out (the part of vertex " + std::to_string(capsule.vertex_count());
   SolveOptions so;
   so.iterations = 2;
+  const Skeleton s = capsule_skeleton(8);
   for (const Method method : {Method::Lse, Method::Arap, Method::SkeletonArap}) {
-    DeformOptions o = with_method(method);
-    if (method == Method::Arap) o.volume = VolumeConstraint::Global;
-    const Skeleton s = capsule_skeleton(8);
-    const DeformResult r = deform(m, test::capsule_bend(m), o, so, &s);
-    const std::string said = ::testing::PrintToString(r.all_warnings());
-    EXPECT_THAT(said, HasSubstr("1 part of the mesh is inside-out (the part of vertex " + std::to_string(capsule.vertex_count())))
-        << to_string(method);
-    EXPECT_EQ(method == Method::Arap, said.find("the volume constraint holds the sum") != std::string::npos) << said;
+    const DeformResult r = deform(m, test::capsule_bend(m), with_method(method), so, &s);
+    EXPECT_THAT(::testing::PrintToString(r.all_warnings()), HasSubstr(named)) << to_string(method);
   }
+  Mesh mirrored = test::translated(capsule, Eigen::RowVector3d(5, 0, 0));
+  mirrored.F = mirrored.F.rowwise().reverse().eval();
+  for (const Mesh& two : {m, test::concatenate(capsule, mirrored)})
+    for (const VolumeConstraint volume : {VolumeConstraint::Global, VolumeConstraint::PerBone}) {
+      DeformOptions o = with_method(Method::SkeletonArap);
+      o.volume = volume;
+      try {
+        deform(two, test::capsule_bend(two), o, so, &s);
+        ADD_FAILURE() << "no MeshError for " << to_string(volume);
+      } catch (const MeshError& e) {
+        EXPECT_THAT(e.what(), HasSubstr("the volume constraint needs the mesh's parts to wind one way: " + named));
+      }
+    }
   SolveOptions one;
   one.iterations = 1;
   EXPECT_THAT(::testing::PrintToString(deform(capsule, test::capsule_bend(capsule), with_method(Method::Arap), one).all_warnings()),

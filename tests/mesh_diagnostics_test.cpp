@@ -336,6 +336,71 @@ TEST(MeshDiagnostics, APartExportedInsideOutIsNamedButNotACavity) {
   EXPECT_FALSE(has_problem(d, "inside-out")) << all_problems(d);
 }
 
+TEST(OrientFaces, TurnsStrayFacesAndInsideOutPartsAndKeepsCavities) {
+  // A hollow ball (its cavity facing inward) with 7 faces turned against their
+  // neighbours, beside a sphere exported inside-out, beside a capsule.
+  Mesh shell = make_icosphere(2, 2), cavity = make_icosphere(1, 2);
+  cavity.F = cavity.F.rowwise().reverse().eval();
+  Mesh sphere = test::translated(make_icosphere(1, 2), Eigen::RowVector3d(6, 0, 0));
+  sphere.F = sphere.F.rowwise().reverse().eval();
+  const Mesh clean = test::concatenate(test::concatenate(test::concatenate(shell, cavity), sphere),
+                                       test::translated(make_capsule(1, 4, 12, 16), Eigen::RowVector3d(-6, 0, 0)));
+  Mesh m = clean;
+  for (int f : {0, 3, 17, 100, 330, 500, 1000}) std::swap(m.F(f, 1), m.F(f, 2));  // (none in the sphere)
+  EXPECT_FALSE(diagnose_mesh(m).problems.empty());
+  const OrientedFaces o = orient_faces(m);
+  const Mesh oriented{m.V, o.F};
+  EXPECT_TRUE(diagnose_mesh(oriented).problems.empty()) << all_problems(diagnose_mesh(oriented));
+  EXPECT_EQ(o.reversed_count, 7 + sphere.F.rows());
+  EXPECT_EQ(o.turned_parts, 1);
+  EXPECT_TRUE(o.notes.empty()) << ::testing::PrintToString(o.notes);
+  // The cavity still faces inward, the rest outward: the solid's volume, the sphere's added.
+  const double expected = signed_volume(shell.V, shell.F) + signed_volume(cavity.V, cavity.F) - signed_volume(sphere.V, sphere.F) +
+                          signed_volume(clean.V, clean.F.bottomRows(clean.F.rows() - shell.F.rows() - cavity.F.rows() - sphere.F.rows()));
+  EXPECT_NEAR(signed_volume(oriented.V, oriented.F), expected, 1e-9);
+  // Every face turned: all of it turns back; a clean mesh stays as it is.
+  Mesh inverted = oriented;
+  inverted.F = inverted.F.rowwise().reverse().eval();
+  const OrientedFaces back = orient_faces(inverted);
+  EXPECT_EQ(back.reversed_count, inverted.F.rows());
+  EXPECT_EQ(orient_faces(clean).reversed_count, sphere.F.rows());
+  EXPECT_EQ(orient_faces(oriented).reversed_count, 0);
+  EXPECT_EQ(orient_faces(make_capsule(1, 4, 12, 16)).reversed_count, 0);
+}
+
+TEST(OrientFaces, AOneSidedOrOpenSurfaceIsLeftAsItWasWithANote) {
+  // A Moebius strip: 12 quads around, the last joined to the first with a half turn.
+  Mesh strip;
+  const int n = 12;
+  strip.V.resize(2 * n, 3);
+  for (int k = 0; k < n; ++k) {
+    const double t = 2 * std::numbers::pi * k / n, h = 0.5 * std::numbers::pi * k / n;  // the half turn, spread
+    for (int side = 0; side < 2; ++side) {
+      const double w = side ? 0.3 : -0.3;
+      strip.V.row(2 * k + side) << (2 + w * std::cos(h)) * std::cos(t), (2 + w * std::cos(h)) * std::sin(t), w * std::sin(h);
+    }
+  }
+  strip.F.resize(2 * n, 3);
+  for (int k = 0; k < n; ++k) {
+    const int a = 2 * k, b = 2 * k + 1;
+    const int c = k + 1 < n ? 2 * k + 2 : 1, d = k + 1 < n ? 2 * k + 3 : 0;  // (the last quad joins side 0 to side 1)
+    strip.F.row(2 * k) << a, c, b;
+    strip.F.row(2 * k + 1) << b, c, d;
+  }
+  const OrientedFaces o = orient_faces(strip);
+  EXPECT_EQ(o.reversed_count, 0);
+  ASSERT_FALSE(o.notes.empty());
+  EXPECT_THAT(o.notes.front(), ::testing::HasSubstr("cannot all wind one way"));
+  // An open grid with a face turned: turned back, with the note that it has no inside.
+  Mesh grid = make_grid(6);
+  std::swap(grid.F(5, 1), grid.F(5, 2));
+  const OrientedFaces g = orient_faces(grid);
+  EXPECT_EQ(g.reversed_count, 1);
+  EXPECT_TRUE(g.reversed[5]);
+  ASSERT_EQ(g.notes.size(), 1u);
+  EXPECT_THAT(g.notes.front(), ::testing::HasSubstr("not closed"));
+}
+
 TEST(MeshDiagnostics, FlippedFace) {
   Mesh m = make_icosphere(1, 1);
   m.F.row(3) = m.F.row(3).reverse().eval();

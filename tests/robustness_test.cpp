@@ -1268,6 +1268,47 @@ TEST(RobustCli, ReportCountsTheAxisEdges) {
   EXPECT_THAT(r.output, HasSubstr("--axis-weight: must be 0 (no axis edges) or a number from 1e-6 to 1e6, got -1"));
 }
 
+TEST(RobustCli, ConvertOrientTurnsInsideOutPartsAndKeepsPolygonsAndAttributes) {
+  REQUIRE_CLI();
+  const CliInputs in;
+  // A cube of quads with texture and normal indices, beside a tetrahedron exported
+  // inside-out.
+  const fs::path obj = in.dir / "parts.obj", fixed = in.dir / "fixed.obj";
+  write_bytes(obj, "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n"
+                   "v 3 0 0\nv 4 0 0\nv 3 1 0\nv 3 0 1\nvt 0 0\nvn 0 0 1\n"
+                   "f 1/1/1 4/1/1 3/1/1 2/1/1\nf 5 6 7 8\nf 1 2 6 5\nf 2 3 7 6\nf 3 4 8 7\nf 4 1 5 8\n"
+                   "f 9 10 11\nf 9 12 10\nf 9 11 12\nf 10 12 11\n");
+  CliRun r = cli("info " + quote(obj));
+  EXPECT_THAT(r.output, HasSubstr("1 part of the mesh is inside-out (the part of vertex 8, 4 vertices)"));
+  EXPECT_THAT(r.output, HasSubstr("skelarap convert --orient"));
+  r = cli("convert " + quote(obj) + " --orient -o " + quote(fixed));
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("oriented: 4 of 16 triangles turned (1 part turned whole)"));
+  EXPECT_THAT(r.output, Not(HasSubstr("normals (vn)")));  // (the tetrahedron has none)
+  r = cli("info " + quote(fixed));
+  EXPECT_THAT(r.output, HasSubstr("problems:    none")) << r.output;
+  const MeshFile back = read_mesh(fixed);
+  ASSERT_EQ(back.polygons.size(), 10u);
+  EXPECT_EQ(back.polygons[0], (std::vector<int>{0, 3, 2, 1}));  // the cube's quads as they were
+  EXPECT_EQ(back.polygons[6], (std::vector<int>{8, 10, 9}));    // the tetrahedron's first, first corner kept
+  EXPECT_EQ(back.polygon_normals[0], (std::vector<int>{0, 0, 0, 0}));
+  // A turned face with normals is said to keep them as read; a scene is refused.
+  const fs::path inverted = in.dir / "inverted.obj";
+  write_bytes(inverted, "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nvn 0 0 1\nf 1//1 2//1 3//1\nf 1 4 2\nf 1 3 4\nf 2 4 3\n");
+  r = cli("convert " + quote(inverted) + " --orient -o " + quote(in.dir / "out.obj"));
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("oriented: 4 of 4 triangles turned"));
+  EXPECT_THAT(r.output, HasSubstr("the file's normals (vn) are kept as read"));
+  if (have_scene_formats()) {
+    const fs::path glb = in.dir / "capsule.glb";
+    ASSERT_EQ(cli("convert " + quote(in.mesh) + " -o " + quote(glb)).status, 0);
+    r = cli("convert " + quote(glb) + " --orient -o " + quote(in.dir / "oriented.glb"));
+    EXPECT_EQ(r.status, 1);
+    EXPECT_THAT(r.output, HasSubstr("convert it to OBJ, PLY or OFF first"));
+    EXPECT_FALSE(fs::exists(in.dir / "oriented.glb"));
+  }
+}
+
 TEST(RobustCli, ConvertAndDeformAScene) {
   REQUIRE_CLI();
   if (!have_scene_formats()) GTEST_SKIP() << "built without assimp";

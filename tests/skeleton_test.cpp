@@ -553,6 +553,21 @@ TEST(SkeletonCorrelate, APartExportedInsideOutKeepsItsPointsAndTheOthers) {
                                          ", 642 vertices)")) << ::testing::PrintToString(r.warnings);
     EXPECT_FALSE(mentions(right.warnings, "inside-out"));
   }
+  // An eye in a head, both exported inside-out (a mirror takes the parts inside along),
+  // is an eye; a nub half out of the capsule winding inward is no cavity (around half its
+  // vertices, it was one, without a word).
+  Mesh head = test::translated(make_icosphere(3, 3), Eigen::RowVector3d(10, 0, 4));
+  Mesh eye = test::translated(make_icosphere(0.5, 2), Eigen::RowVector3d(11, 0, 4));
+  head.F = head.F.rowwise().reverse().eval(), eye.F = eye.F.rowwise().reverse().eval();
+  const SkeletonEdges with_eye = correlate_skeleton(test::concatenate(test::concatenate(capsule, head), eye), s);
+  EXPECT_TRUE(mentions(with_eye.warnings, "1 part of the mesh lies inside another part (the part of vertex " +
+                                              std::to_string(capsule_vertices + 642))) << ::testing::PrintToString(with_eye.warnings);
+  EXPECT_TRUE(mentions(with_eye.warnings, "1 part of the mesh is inside-out (the part of vertex " + std::to_string(capsule_vertices) + ","));
+  Mesh nub = test::translated(make_icosphere(0.4, 2), Eigen::RowVector3d(1, 0, 4));
+  nub.F = nub.F.rowwise().reverse().eval();
+  const SkeletonEdges with_nub = correlate_skeleton(test::concatenate(capsule, nub), capsule_skeleton(8));
+  EXPECT_TRUE(mentions(with_nub.warnings, "1 part of the mesh is inside-out (the part of vertex " + std::to_string(capsule_vertices)))
+      << ::testing::PrintToString(with_nub.warnings);
   // Faces that all wind inward are the mesh's orientation, not a part inside out.
   Mesh inverted = test::concatenate(capsule, test::translated(make_icosphere(3, 3), Eigen::RowVector3d(10, 0, 4)));
   inverted.F = inverted.F.rowwise().reverse().eval();

@@ -470,7 +470,9 @@ TEST(VolumeRegions, EveryRegionIsAClosedSurface) {
 // (its faces nearest the bone above z = 6) also owns an inward-facing sphere beyond the
 // top, larger than the rest of it. That region is held as computed, and the result says
 // so.
-TEST(VolumeRegions, RegionWithoutPositiveRestVolumeIsWarnedAbout) {
+TEST(VolumeRegions, ARegionWithoutPositiveRestVolumeFromAnInsideOutPartIsRefused) {
+  // An inverted sphere beside the capsule made a region of negative rest volume, warned
+  // about and held; since session 52 the volume constraint refuses parts of both windings.
   const Mesh capsule = make_capsule(1, 8, 24, 48), cavity = make_icosphere(1.4, 3);
   Mesh mesh = capsule;
   mesh.V.conservativeResize(capsule.V.rows() + cavity.V.rows(), 3);
@@ -481,22 +483,16 @@ TEST(VolumeRegions, RegionWithoutPositiveRestVolumeIsWarnedAbout) {
   const Skeleton two = parse_skeleton(R"({"joints":[[0,0,0],[0,0,6],[0,0,8]],"bones":[[0,1],[1,2]]})");
   SolveOptions so;
   so.iterations = 3;
-  const auto region_warnings = [](const DeformResult& r) {
-    std::vector<std::string> found;
-    for (const std::string& w : r.warnings)
-      if (w.find("per-bone volume: region") != std::string::npos) found.push_back(w);
-    return found;
-  };
-  const DeformResult r = deform(mesh, test::capsule_bend(capsule), skeleton_volume_options(VolumeConstraint::PerBone), so, &two);
-  const Eigen::VectorXd rest = region_volumes(r.volume_regions, mesh.V, mesh.F);
+  EXPECT_THAT([&] { deform(mesh, test::capsule_bend(capsule), skeleton_volume_options(VolumeConstraint::PerBone), so, &two); },
+              ::testing::ThrowsMessage<MeshError>(HasSubstr("1 part of the mesh is inside-out (the part of vertex " +
+                                                            std::to_string(capsule.vertex_count()))));
+  // The regions themselves still say it: the sphere's region encloses a negative volume.
+  const VolumeRegions regions = bone_volume_regions(mesh, correlate_skeleton(mesh, two));
+  const Eigen::VectorXd rest = region_volumes(regions, mesh.V, mesh.F);
   ASSERT_EQ(rest.size(), 2);
   EXPECT_GT(rest[0], 0);
   EXPECT_LT(rest[1], 0);
-  const auto warned = region_warnings(r);
-  ASSERT_EQ(warned.size(), 1u);
-  EXPECT_THAT(warned[0], HasSubstr("of the volume at rest"));
-  EXPECT_LT(r.region_volume_errors.maxCoeff(), 1e-10);  // held all the same
-  // Without the cavity both regions are positive: no warning.
+  // Without the sphere both regions are positive: no warning.
   EXPECT_TRUE(deform(capsule, test::capsule_bend(capsule), skeleton_volume_options(VolumeConstraint::PerBone), so, &two)
                   .warnings.empty());
 }

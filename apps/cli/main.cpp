@@ -474,13 +474,21 @@ int run_info(const std::string& mesh_path, bool as_json) {
   return 0;
 }
 
-int run_convert(const std::string& mesh_path, const std::string& out_path) {
+int run_convert(const std::string& mesh_path, const std::string& out_path, bool orient) {
   check_mesh_output_name(out_path);
   const std::vector<RunFile> inputs = mesh_input_files(mesh_path);
   check_run_files(inputs, mesh_output_files(out_path, "output"));
-  const MeshFile file = read_mesh(mesh_path);
+  MeshFile file = read_mesh(mesh_path);
   check_run_files(inputs, mesh_output_files(out_path, "output", file));
   print_warnings(file.warnings);
+  if (orient) {
+    const OrientedFaces oriented = orient_mesh_file(file);
+    print_warnings(oriented.notes);
+    std::cout << "oriented: " << oriented.reversed_count << " of " << file.mesh.F.rows() << " triangles turned";
+    if (oriented.turned_parts > 0)
+      std::cout << " (" << oriented.turned_parts << (oriented.turned_parts == 1 ? " part" : " parts") << " turned whole)";
+    std::cout << "\n";
+  }
   print_warnings(write_mesh_notes(out_path, file));
   write_mesh(out_path, file, file.mesh.V);
   std::cout << "wrote " << out_path << ": " << file.mesh.V.rows() << " vertices, " << file.polygons.size() << " faces\n";
@@ -670,6 +678,10 @@ int run(int argc, char** argv) {
   CLI::App* convert_cmd = app.add_subcommand("convert", "write a mesh or scene in another format (by extension), as deform writes its result");
   convert_cmd->add_option("mesh", mesh_path, "input mesh")->required()->check(non_empty_path());
   convert_cmd->add_option("-o,--output", out_path, "output mesh")->required()->check(non_empty_path());
+  bool orient = false;
+  convert_cmd->add_flag("--orient", orient,
+                        "wind the faces one way and facing out: turn inside-out parts and faces against their neighbours "
+                        "(cavities stay cavities)");
 
   CLI::App* skel_cmd = app.add_subcommand("skeleton-edges", "write the skeleton points and skeleton edges as a line set");
   skel_cmd->add_option("mesh", mesh_path, "input mesh")->required()->check(non_empty_path());
@@ -726,7 +738,7 @@ int run(int argc, char** argv) {
     if (*deform_cmd) return run_deform(mesh_path, constraints_path, args, stepping, {out_path, report_path, skeleton_out, regions_out},
                                        progress);
     if (*info_cmd) return run_info(mesh_path, info_json);
-    if (*convert_cmd) return run_convert(mesh_path, out_path);
+    if (*convert_cmd) return run_convert(mesh_path, out_path, orient);
     if (*skel_cmd) return run_skeleton_edges(mesh_path, args.skeleton_path, args, out_path);
     if (*extract_cmd) return run_extract_skeleton(mesh_path, extraction, out_path, curve_out, from_rig, progress);
     if (*demo_cmd) return run_demo(demo_dir);

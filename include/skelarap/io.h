@@ -73,6 +73,14 @@ struct MeshFile {
 /// the file) and refuse a mesh shown by two nodes (an instance).
 MeshFile read_mesh(const std::filesystem::path& path);
 
+/// Winds `file`'s faces one way and facing out (orient_faces, mesh.h): a polygon turns
+/// when most of its triangles do, keeping its first corner (the triangles read_mesh makes
+/// of it are then the same, turned), with its OBJ texture and normal indices. The normals
+/// themselves (`vn`) are kept as read: a note says so where a turned face has them.
+/// \throw InvalidInput for a scene (its meshes keep the faces as read: convert it to OBJ,
+/// PLY or OFF first).
+OrientedFaces orient_mesh_file(MeshFile& file);
+
 /// Writes `file` with the positions replaced by `V` (#V x 3, same vertex count),
 /// keeping faces and OBJ attributes. The format follows the extension of `path`
 /// (OBJ attributes are written only to OBJ; a scene only to a scene format, where

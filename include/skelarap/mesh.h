@@ -95,6 +95,23 @@ double bounding_box_diagonal(const Eigen::MatrixX3d& V);
 /// (SkeletonEdges::mesh_fingerprint).
 std::uint64_t mesh_fingerprint(const Mesh& mesh);
 
+/// The faces of a mesh wound one way and facing out, as `skelarap convert --orient` writes
+/// them. First, across every edge of exactly two faces, the faces of each patch so joined
+/// take one winding: that of most of them (a patch that cannot, a one-sided surface as a
+/// Möbius strip, is left as it was, with a note). Then every closed part faces out as its
+/// solid does (NestedParts' rule, detail/nested_parts.h: as the outermost closed part around
+/// it, its own volume's sign without one), so that a part exported inside-out turns and a
+/// cavity stays one. An open part has no outside: it keeps the winding of most of its
+/// faces. A face is reversed as (a, b, c) → (a, c, b).
+struct OrientedFaces {
+  Eigen::MatrixX3i F;                ///< the mesh's faces, those in `reversed` reversed
+  std::vector<char> reversed;        ///< #F, whether each face was reversed
+  int reversed_count = 0;            ///< faces reversed
+  int turned_parts = 0;              ///< closed parts turned whole (inside-out ones)
+  std::vector<std::string> notes;    ///< what was left as it was, and why
+};
+OrientedFaces orient_faces(const Mesh& mesh);
+
 /// Topology and quality report of a mesh, as printed by `skelarap info`.
 struct MeshDiagnostics {
   int vertices = 0, faces = 0, edges = 0;

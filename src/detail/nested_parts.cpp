@@ -83,8 +83,8 @@ std::string inside_out_text(const NestedParts& parts) {
   return std::to_string(count) + (one ? " part of the mesh is" : " parts of the mesh are") + " inside-out (" +
          part_names(parts, parts.inside_out) + "): " + (one ? "its" : "their") +
          " faces wind inward where the other parts' wind outward, and no part is around " + (one ? "it" : "them") +
-         " (no cavity), so the enclosed volume counts " + (one ? "it" : "them") + " negative; flip " +
-         (one ? "its" : "their") + " faces";
+         " (so no cavity): a volume summed over the faces counts " + (one ? "it" : "them") + " negative; turn " +
+         (one ? "its" : "their") + " faces (skelarap convert --orient)";
 }
 
 bool closed_parts_of_both_signs(const Mesh& mesh) {
@@ -101,7 +101,7 @@ bool inside_solid(const NestedParts& parts, const Eigen::Vector3d& p, int skip) 
   return inside_solid(parts, closed_parts_around(parts, p, skip));
 }
 
-NestedParts nested_parts(const Mesh& mesh) {
+NestedParts nested_parts(const Mesh& mesh, bool find_inner) {
   NestedParts out;
   // The parts with faces in component order, as faces_by_component gives them, with
   // each face's part from the same pass over the components.
@@ -156,34 +156,66 @@ NestedParts nested_parts(const Mesh& mesh) {
                        [&](size_t d) { return d != c && may_contain(d) && box[d].contains(box[c]); });
   };
 
-  // Orientation: a closed part takes the sign of the outermost closed part around it (the
-  // largest around half of its samples), whatever the whole's: the old rule, inward
-  // against the closed parts' total, made a ball a cavity beside a larger sphere exported
-  // inside-out, and dropped its every point. Only a part that a part of the other sign
-  // could contain can differ from its own sign (none on a mesh of outward parts).
-  for (size_t c : closed_parts) {
-    out.orientation[c] = volume[c] < 0 ? -1 : 1;
-    if (!boxed_by(c, [&](size_t d) { return volume[d] * volume[c] < 0; })) continue;
+  // Orientation. A part inside another faces as the outermost closed part around it does,
+  // keeping its winding relative to that part: winding the other way, it is a cavity. (A
+  // part exported inside-out, by a mirror's negative scale, takes the parts inside it
+  // along; an eye exported outward inside a head exported inside-out is then read as a
+  // cavity: the windings cannot tell the two apart.) A top-level part, one no closed part
+  // is around, faces as its own volume's sign says, and winding against the convention
+  // (outward, or inward where every top-level part winds inward: the whole mesh turned)
+  // it was exported inside-out: it is read as the solid meant, not as a cavity that turned
+  // the others, the whole mesh's orientation, inside out.
+  std::vector<int> sign(count, 0);  // (0: a part enclosing no volume, flat or doubled: no side to say)
+  for (size_t c : closed_parts)
+    if (!encloses_no_volume(volume[c], box[c].diagonal().norm())) sign[c] = volume[c] < 0 ? -1 : 1;
+  // The outermost closed part around c (the largest around all but 5% of up to 16 of its
+  // vertices; around half of them, a nub poking out of the body was a cavity), -1: none.
+  std::vector<int> outermost(count, -2);  // -2: not yet known
+  const auto outermost_around = [&](size_t c) {
+    if (outermost[c] != -2) return outermost[c];
+    outermost[c] = -1;
+    if (!boxed_by(c, [](size_t) { return true; })) return -1;
     const size_t samples = sample_count(c, kContainerSamples);
+    const size_t allowed_outside = static_cast<size_t>((1 - kInsideShare) * static_cast<double>(samples));
     std::vector<int> votes(count, 0);
-    size_t alone = 0;  // samples around which no part is: past half, no part is around c
-    for (size_t k = 0; k < samples && 2 * alone <= samples; ++k) {
+    size_t alone = 0;  // samples around which no part is
+    for (size_t k = 0; k < samples && alone <= allowed_outside; ++k) {
       const std::vector<int> around = closed_parts_around(out, sample(c, k, samples), static_cast<int>(c));
       alone += around.empty();
       for (int d : around) ++votes[d];
     }
-    int outermost = -1;
     for (size_t d : closed_parts)
-      if (2 * static_cast<size_t>(votes[d]) >= samples && (outermost < 0 || std::abs(volume[d]) > std::abs(volume[outermost])))
-        outermost = static_cast<int>(d);
-    if (outermost >= 0) out.orientation[c] = volume[outermost] < 0 ? -1 : 1;
+      if (static_cast<size_t>(votes[d]) + allowed_outside >= samples &&
+          (outermost[c] < 0 || std::abs(volume[d]) > std::abs(volume[static_cast<size_t>(outermost[c])])))
+        outermost[c] = static_cast<int>(d);
+    return outermost[c];
+  };
+  const bool mixed = std::any_of(closed_parts.begin(), closed_parts.end(), [&](size_t c) { return sign[c] > 0; }) &&
+                     std::any_of(closed_parts.begin(), closed_parts.end(), [&](size_t c) { return sign[c] < 0; });
+  int convention = 1;
+  if (mixed) {  // outward, unless no top-level part winds outward (by volume: the largest is, as a rule)
+    std::vector<size_t> positive;
+    for (size_t c : closed_parts)
+      if (sign[c] > 0) positive.push_back(c);
+    std::sort(positive.begin(), positive.end(), [&](size_t a, size_t b) { return volume[a] > volume[b]; });
+    convention = std::any_of(positive.begin(), positive.end(), [&](size_t c) { return outermost_around(c) < 0; }) ? 1 : -1;
+  } else {
+    for (size_t c : closed_parts) convention = sign[c] < 0 ? -1 : convention;
   }
-  bool some_outward = false;
   for (size_t c : closed_parts) {
-    out.inward[c] = volume[c] * out.orientation[c] < 0;
-    some_outward = some_outward || (volume[c] > 0 && !out.inward[c]);
+    out.orientation[c] = static_cast<signed char>(sign[c] != 0 ? sign[c] : convention);
+    if (!mixed || sign[c] == 0) continue;  // (one winding throughout: no cavity, nothing inside-out)
+    // Only a part against the convention can be inside-out, only one inside a part of the
+    // other sign a cavity.
+    if (sign[c] == convention && !boxed_by(c, [&](size_t d) { return sign[d] == -sign[c]; })) continue;
+    if (const int o = outermost_around(c); o >= 0) {
+      out.orientation[c] = static_cast<signed char>(sign[static_cast<size_t>(o)] != 0 ? sign[static_cast<size_t>(o)] : convention);
+      out.inward[c] = sign[c] != out.orientation[c];
+    } else {
+      out.inside_out[c] = sign[c] != convention;
+    }
   }
-  for (size_t c : closed_parts) out.inside_out[c] = some_outward && volume[c] < 0 && !out.inward[c];
+  if (!find_inner) return out;
 
   // Inner parts: inside the solid at 95% of their samples.
   for (size_t c = 0; c < count; ++c) {

@@ -6,10 +6,14 @@
 /// counted per part. The skeleton's correlation leaves inner parts out of its rays, and the
 /// extraction gives them no bones.
 ///
-/// Orientation is per solid: a closed part takes the orientation of the outermost closed
-/// part around it (its own when none is), so that one part exported inside-out (a ball
-/// beside a larger sphere whose faces wind inward) is read as the solid it is meant to be,
-/// not as a cavity that turned the ball, the whole mesh's orientation, inside out.
+/// Orientation is per solid: a top-level closed part (one no other closed part is around)
+/// faces as its own volume's sign says, and winding against the convention (outward, or
+/// inward where every top-level part does: the whole mesh turned) it was exported
+/// inside-out (a ball beside a larger sphere whose faces wind inward): it is read as the
+/// solid it is meant to be, not as a cavity that turned the ball, the whole mesh's
+/// orientation, inside out. A part inside others faces as the outermost of them does,
+/// keeping its winding relative to it: the other way, it is a cavity (of a part exported
+/// inside-out too, whose mirror took the parts inside it along).
 
 #include "detail/ray_caster.h"
 
@@ -26,9 +30,9 @@ struct NestedParts {
   std::unique_ptr<RayCaster> caster;    ///< of the whole mesh, where a part is tested (several parts)
   std::vector<int> face_part;           ///< per face of the mesh, its part
   std::vector<char> closed;             ///< every edge of the part in two of its faces
-  std::vector<signed char> orientation; ///< +1 outward, -1 inward: the sign of the outermost closed part around it (its own volume's without one)
-  std::vector<char> inward;             ///< closed, and facing the other way from the outermost part around it (a cavity)
-  std::vector<char> inside_out;         ///< closed, inside no other closed part, enclosing a negative volume where another such part encloses a positive one
+  std::vector<signed char> orientation; ///< the sign of its faces' normals where they point out of the solid (its outermost part's volume's)
+  std::vector<char> inward;             ///< closed, inside others, winding the other way from the outermost of them (a cavity)
+  std::vector<char> inside_out;         ///< closed, inside no other closed part, winding against the convention
   std::vector<char> inner;              ///< inside the solid of the other parts
   std::vector<int> lowest_vertex, vertex_count;
   int inner_count() const;
@@ -41,9 +45,11 @@ struct NestedParts {
 /// the solid of the other parts (inside_solid without the part itself): so a part that
 /// pokes out, touches another along a face or overlaps it is not; a part in a cavity
 /// is not inside the solid. Only parts whose bounding box lies in a closed outward
-/// part's are tested. A closed part is around another when it is around at least half of
-/// up to 16 of its vertices (ray parity, whatever the orientations).
-NestedParts nested_parts(const Mesh& mesh);
+/// part's are tested (without `find_inner`, none: `inner` stays 0, for the callers that
+/// need only the orientations). A closed part is around another when it is around all but
+/// 5% of up to 16 of its vertices (ray parity, whatever the orientations); only where the
+/// closed parts wind both ways, and only the parts that could be a cavity or inside-out.
+NestedParts nested_parts(const Mesh& mesh, bool find_inner = true);
 
 /// "the part of vertex 482, 482 vertices; ...": the parts flagged in `which` (one per
 /// part), the first five of them by their lowest vertex.
