@@ -119,6 +119,20 @@ class Capsule(TestCase):
         self.assertAlmostEqual(np.linalg.norm(self.mesh.V[a] - self.mesh.V[b]), lengths.max(), delta=1e-15)
         self.assertAlmostEqual(sk.correlate_skeleton(self.mesh, sk.capsule_skeleton()).spacing, got["mean"], delta=1e-12)
 
+    def test_orient_faces_turns_an_inside_out_part(self):
+        # The capsule beside a sphere whose faces wind inward: info names it, and
+        # orient_faces turns it (as `skelarap convert --orient` does).
+        sphere = sk.make_icosphere(1.0, 2)
+        V = np.vstack([self.mesh.V, np.asarray(sphere.V) + [5.0, 0.0, 4.0]])
+        F = np.vstack([self.mesh.F, np.asarray(sphere.F)[:, ::-1] + len(self.mesh.V)])
+        mixed = sk.Mesh(V, F)
+        self.assertTrue(any("inside-out" in p for p in sk.diagnose_mesh(mixed)["problems"]))
+        o = sk.orient_faces(mixed)
+        self.assertEqual(o["reversed_count"], len(sphere.F))
+        self.assertEqual(o["turned_parts"], 1)
+        self.assertEqual(list(o["reversed"]), [False] * len(self.mesh.F) + [True] * len(sphere.F))
+        self.assertEqual(sk.diagnose_mesh(sk.Mesh(V, o["F"]))["problems"], [])
+
     def test_warm_start_continues_the_plain_iteration(self):
         d = sk.Deformer(self.mesh)
         d.set_constraints(self.constraints.vertices)
