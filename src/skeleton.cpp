@@ -1122,10 +1122,17 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
   const std::vector<std::string>&outside = not_inside.outside, &on_surface = not_inside.on_surface;
   const std::vector<std::string> crossing = crossing_bones(joined, bones);
 
-  if (out.points.rows() == 0)
+  if (out.points.rows() == 0) {
+    // A hollow shell's skeleton (an extracted one, of its outer wall) lies in the cavity,
+    // which is outside the solid: said, or the cavity goes unnamed.
+    std::string cavities;
+    if (std::count(parts.inward.begin(), parts.inward.end(), 1) > 0)
+      cavities = "; the mesh is hollow: inside the cavity (" + detail::part_names(parts, parts.inward) +
+                 ") is outside the solid, and a skeleton there (as one extracted from a hollow shell) fits no cross section";
     throw InvalidInput(skeleton.source + " (" + list(empty_bones) + ") lies outside the mesh or does not fit it: no " +
                        "skeleton point could be kept of " + std::to_string(candidates.size()) + " (" +
-                       list(drops, "; ") + ")" + (outside.empty() ? "" : "; outside the surface: " + list(outside)));
+                       list(drops, "; ") + ")" + (outside.empty() ? "" : "; outside the surface: " + list(outside)) + cavities);
+  }
   // Most joints outside: the skeleton of another model, or of this one at another scale
   // or place (an extracted skeleton does not follow a scaled copy of its mesh). Said
   // first, before the drops that follow from it.

@@ -167,9 +167,18 @@ TEST(SkeletonExtraction, APartInsideAnotherOrACavityGetsNoBones) {
   EXPECT_EQ(s.joints.rows(), joints);
   Mesh cavity = test::translated(make_capsule(0.6, 6, 24, 48), Eigen::RowVector3d(0, 0, 1));
   cavity.F = cavity.F.rowwise().reverse().eval();
-  const Skeleton hollow = extract_skeleton(test::concatenate(capsule, cavity));
+  const Mesh shell = test::concatenate(capsule, cavity);
+  const Skeleton hollow = extract_skeleton(shell);
   EXPECT_EQ(hollow.joints.rows(), joints);
   EXPECT_EQ(hollow.bones.size(), static_cast<size_t>(joints - 1));
+  // In a shell of thin walls that skeleton lies in the cavity, outside the solid: the
+  // correlation's refusal says so.
+  Mesh thin_cavity = make_capsule(0.8, 8, 24, 48);
+  thin_cavity.F = thin_cavity.F.rowwise().reverse().eval();
+  const Mesh thin_shell = test::concatenate(capsule, thin_cavity);
+  EXPECT_THAT([&] { correlate_skeleton(thin_shell, hollow); },
+              ::testing::ThrowsMessage<InvalidInput>(::testing::HasSubstr(
+                  "the mesh is hollow: inside the cavity (the part of vertex " + std::to_string(capsule.vertex_count()))));
 }
 
 // A surface finer than the flow's edge length (0.002 × the diagonal): a thin rod of
