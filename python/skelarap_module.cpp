@@ -707,6 +707,16 @@ PYBIND11_MODULE(skelarap, m) {
         }
         return bones;
       }, "A rigged scene's bones: name -> (bind-pose origin, vertices, weights); empty without a rig.")
+      .def("orient", [](MeshFile& f) {
+        const OrientedFaces o = orient_mesh_file(f);
+        py::dict j;
+        j["reversed_count"] = o.reversed_count, j["turned_parts"] = o.turned_parts, j["notes"] = o.notes;
+        return j;
+      },
+           "Winds the file's faces one way and facing out, in place, as `skelarap convert --orient` does: its\n"
+           "polygons turn with their triangles (first corner kept) and their OBJ texture and normal indices, so\n"
+           "that write() keeps quads, attributes and groups. Returns a dict of reversed_count, turned_parts and\n"
+           "notes. InvalidInput for a scene (convert it to OBJ, PLY or OFF first).")
       .def("write", [](const MeshFile& f, const std::filesystem::path& path, const py::object& V) {
         const Eigen::MatrixX3d X = positions(V, "V");
         // As the CLI checks its outputs: neither the file nor those written with it (a
@@ -800,9 +810,11 @@ PYBIND11_MODULE(skelarap, m) {
     j["reversed_count"] = o.reversed_count, j["turned_parts"] = o.turned_parts, j["notes"] = o.notes;
     return j;
   }, py::arg("mesh"),
-        "The faces wound one way and facing out, as `skelarap convert --orient` writes them: a dict of F (the\n"
-        "faces, some turned as (a, b, c) -> (a, c, b)), reversed (per face), reversed_count, turned_parts (closed\n"
-        "parts turned whole: inside-out ones) and notes (what was left as it was: one-sided patches, open parts).");
+        "The faces wound one way and facing out: a dict of F (the mesh's faces in their order, some turned as\n"
+        "(a, b, c) -> (a, c, b); the triangles `skelarap convert --orient` writes, whose polygons read back may\n"
+        "come in another order), reversed (per face), reversed_count, turned_parts (closed parts turned whole:\n"
+        "inside-out ones) and notes (what was left as it was: one-sided patches, open parts). MeshFile.orient()\n"
+        "turns a file's polygons, to write them.");
 
   // The generators check their parameters (shapes.h): InvalidInput naming the one at fault.
   m.def("make_capsule", &make_capsule, py::arg("radius") = 1.0, py::arg("length") = 8.0, py::arg("segments") = 32, py::arg("rings") = 64,

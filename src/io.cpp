@@ -648,6 +648,12 @@ std::vector<std::string> valid_utf8(const std::vector<std::string>& texts) {
 std::vector<std::string> write_mesh_notes(const fs::path& path, const MeshFile& file) {
   std::vector<std::string> notes;
   const std::string extension = lowercase_extension(path);
+  if (!file.unkept.empty()) {
+    std::string what;
+    for (size_t k = 0; k < file.unkept.size(); ++k) what += (k ? "; " : "") + file.unkept[k];
+    notes.push_back(path.string() + ": the " + what + " of " + file.source.string() +
+                    " are not written (the writers keep positions and faces, and an OBJ file's own attributes)");
+  }
   if (extension == ".dae" || extension == ".fbx") {
     // (Measured: the capsule of 434 vertices written to either and read back had 54 of
     // them under other numbers, each where the faces first use it.)

@@ -48,6 +48,7 @@ MeshFile read_off(std::string_view data, const std::filesystem::path& path) {
     for (const char* axis : {"vertex x coordinate", "vertex y coordinate", "vertex z coordinate"})
       xyz.push_back(in.read_finite_double(axis));
     // (Text there was taken silently: a line of another format, or a merged line.)
+    if (in.line_has_token() && file.unkept.empty()) file.unkept.push_back("vertex data after x y z (normals, colours or texture coordinates)");
     while (in.line_has_token()) in.read_double("vertex data after x y z (a normal, colour or texture coordinates: numbers)");
   }
 
@@ -70,6 +71,7 @@ MeshFile read_off(std::string_view data, const std::filesystem::path& path) {
     }
     // After the indices OFF has room for a colour only: a colormap index, RGB or RGBA.
     constexpr int kMaxColourNumbers = 4;
+    if (in.line_has_token() && (file.unkept.empty() || file.unkept.back() != "face colours")) file.unkept.push_back("face colours");
     for (int k = 0; in.line_has_token(); ++k) {
       if (k == kMaxColourNumbers)
         in.fail("more than " + std::to_string(kMaxColourNumbers) + " numbers after the face's " + std::to_string(size) +

@@ -307,6 +307,22 @@ MeshFile read_ply(std::string_view data, const std::filesystem::path& path) {
   TextReader in(data, path);
   const PlyHeader header = read_header(in, path);
   MeshFile file;
+  for (std::size_t e = 0; e < header.elements.size(); ++e) {  // what is read past
+    const PlyElement& element = header.elements[e];
+    const bool vertex = static_cast<int>(e) == header.vertex_element, face = static_cast<int>(e) == header.face_element;
+    if (!vertex && !face) {
+      file.unkept.push_back("element " + element.name);
+      continue;
+    }
+    std::string names;
+    for (std::size_t p = 0; p < element.properties.size(); ++p) {
+      const bool kept = vertex ? (static_cast<int>(p) == header.xyz_property[0] || static_cast<int>(p) == header.xyz_property[1] ||
+                                  static_cast<int>(p) == header.xyz_property[2])
+                               : static_cast<int>(p) == header.indices_property;
+      if (!kept) names += (names.empty() ? "" : ", ") + element.properties[p].name;
+    }
+    if (!names.empty()) file.unkept.push_back(element.name + " properties " + names);
+  }
   std::vector<double> xyz;
   DroppedFaces dropped;
   // Each vertex and face takes at least 3 bytes of data, so the file size bounds the reserve.

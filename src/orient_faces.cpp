@@ -54,9 +54,11 @@ OrientedFaces orient_faces(const Mesh& mesh) {
   // the first; the patch then takes the one most of its faces have.
   const std::vector<std::vector<FaceLink>> links = face_links(F);
   std::vector<signed char> relative(static_cast<size_t>(face_count), -1);  // 0: as the first, 1: turned
-  std::vector<int> patch, stack;
+  std::vector<int> patch, stack, patch_of(static_cast<size_t>(face_count), -1);
+  int patches = 0;
   for (int seed = 0; seed < face_count; ++seed) {
     if (relative[seed] >= 0) continue;
+    ++patches;
     patch.clear();
     relative[seed] = 0;
     stack.push_back(seed);
@@ -65,6 +67,7 @@ OrientedFaces orient_faces(const Mesh& mesh) {
       const int f = stack.back();
       stack.pop_back();
       patch.push_back(f);
+      patch_of[f] = patches - 1;
       for (const FaceLink& l : links[f]) {
         const signed char want = static_cast<signed char>(relative[f] ^ static_cast<signed char>(l.same_way));
         if (relative[l.face] < 0) {
@@ -94,9 +97,31 @@ OrientedFaces orient_faces(const Mesh& mesh) {
   };
   out.F = reversed_faces();
 
-  // Every closed part facing out as its solid does.
-  const Mesh wound{mesh.V, out.F};
-  const detail::NestedParts parts = detail::nested_parts(wound, /*find_inner=*/false);
+  // Every closed part facing out as its solid does. The parts are the patches, each on
+  // its own copies of its vertices: solids that touch at a vertex, or at an edge of a
+  // third face (a fin), are parts of their own (as one part, the sum of their volumes
+  // decided for both: two tetrahedra sharing a vertex, the small one inside-out, stayed so).
+  Mesh wound{Eigen::MatrixX3d(0, 3), Eigen::MatrixX3i(face_count, 3)};
+  std::vector<int> original;  // per vertex of `wound`, the mesh's
+  {
+    std::vector<std::pair<int, int>> corners;  // (patch, vertex) of each corner
+    corners.reserve(static_cast<size_t>(face_count) * 3);
+    for (int f = 0; f < face_count; ++f)
+      for (int k = 0; k < 3; ++k) corners.push_back({patch_of[f], out.F(f, k)});
+    std::vector<std::pair<int, int>> copies = corners;
+    std::sort(copies.begin(), copies.end());
+    copies.erase(std::unique(copies.begin(), copies.end()), copies.end());
+    wound.V.resize(static_cast<Eigen::Index>(copies.size()), 3);
+    for (size_t v = 0; v < copies.size(); ++v) {
+      original.push_back(copies[v].second);
+      wound.V.row(static_cast<Eigen::Index>(v)) = mesh.V.row(copies[v].second);
+    }
+    for (int f = 0; f < face_count; ++f)
+      for (int k = 0; k < 3; ++k)
+        wound.F(f, k) = static_cast<int>(std::lower_bound(copies.begin(), copies.end(), corners[3 * static_cast<size_t>(f) + k]) - copies.begin());
+  }
+  detail::NestedParts parts = detail::nested_parts(wound, /*find_inner=*/false);
+  for (int& v : parts.lowest_vertex) v = original[static_cast<size_t>(v)];  // (named in the mesh's numbering)
   std::vector<char> turn(parts.faces.size(), 0);
   const bool one_closed = parts.faces.size() == 1 && check_closed(wound).closed();
   if (parts.several()) {
@@ -116,7 +141,8 @@ OrientedFaces orient_faces(const Mesh& mesh) {
     for (size_t c = 0; c < parts.faces.size(); ++c) open[c] = !parts.closed[c];
     if (const long count = std::count(open.begin(), open.end(), 1); count > 0)
       out.notes.push_back(std::to_string(count) + (count == 1 ? " part is" : " parts are") + " not closed (" + detail::part_names(parts, open) +
-                          "), with no inside to face away from: wound as most of " + (count == 1 ? "its" : "their") + " faces were");
+                          "; a part ends at a boundary, or at an edge of more than two faces: a fin, a face repeated), with no "
+                          "inside to face away from: wound as most of " + (count == 1 ? "its" : "their") + " faces were");
   } else if (parts.faces.size() == 1 && !one_closed) {
     out.notes.push_back("the mesh is not closed, with no inside to face away from: wound as most of its faces were");
   }

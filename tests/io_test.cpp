@@ -291,6 +291,30 @@ TEST_F(IoTest, WriteMeshFileReplacesPositionsAndKeepsPolygons) {
   EXPECT_THROW(write_mesh(dir_ / "short.obj", cylinder, moved.topRows(10)), InvalidInput);
 }
 
+TEST_F(IoTest, WhatAReaderReadsPastIsNamedBeforeAWrite) {
+  // A PLY file's vertex colours and an OFF file's face colours were dropped by every
+  // write (convert, deform -o) without a word.
+  const fs::path ply = write_file("colours.ply",
+                                  "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\n"
+                                  "property uchar red\nproperty uchar green\nproperty uchar blue\nelement face 4\n"
+                                  "property list uchar int vertex_indices\nproperty uchar flags\nelement edge 0\n"
+                                  "property int vertex1\nend_header\n0 0 0 255 0 0\n1 0 0 0 255 0\n0 1 0 0 0 255\n0 0 1 9 9 9\n"
+                                  "3 0 2 1 0\n3 0 1 3 0\n3 1 2 3 0\n3 0 3 2 0\n");
+  const std::vector<std::string> ply_notes = write_mesh_notes(dir_ / "out.ply", read_mesh(ply));
+  ASSERT_EQ(ply_notes.size(), 1u);
+  EXPECT_THAT(ply_notes[0], ::testing::HasSubstr("the vertex properties red, green, blue; face properties flags; element edge of " +
+                                                 ply.string() + " are not written"));
+  const fs::path off = write_file("colours.off", "COFF\n4 4 0\n0 0 0 1 0 0 1\n1 0 0 1 0 0 1\n0 1 0 1 0 0 1\n0 0 1 1 0 0 1\n"
+                                                 "3 0 2 1 1 0 0\n3 0 1 3\n3 1 2 3\n3 0 3 2\n");
+  const std::vector<std::string> off_notes = write_mesh_notes(dir_ / "out.obj", read_mesh(off));
+  ASSERT_EQ(off_notes.size(), 1u);
+  EXPECT_THAT(off_notes[0], ::testing::HasSubstr("the vertex data after x y z (normals, colours or texture coordinates); face colours of"));
+  // A file with nothing read past: no note.
+  EXPECT_TRUE(write_mesh_notes(dir_ / "out.ply", read_mesh(write_file("plain.off", "OFF\n4 4 0\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n"
+                                                                                       "3 0 2 1\n3 0 1 3\n3 1 2 3\n3 0 3 2\n")))
+                  .empty());
+}
+
 TEST_F(IoTest, ObjCarriesTextureCoordinatesNormalsGroupsAndMaterials) {
   const fs::path path = write_file("attributes.obj",
                                    "# a quad and a triangle\n"

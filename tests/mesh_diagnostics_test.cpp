@@ -316,7 +316,7 @@ TEST(MeshDiagnostics, APartExportedInsideOutIsNamedButNotACavity) {
     Mesh sphere = test::translated(make_icosphere(radius, 2), Eigen::RowVector3d(5, 0, 0));
     sphere.F = sphere.F.rowwise().reverse().eval();
     const MeshDiagnostics d = diagnose_mesh(test::concatenate(ball, sphere));
-    EXPECT_TRUE(has_problem(d, "1 part of the mesh is inside-out (the part of vertex 162, 162 vertices): its faces wind inward"))
+    EXPECT_TRUE(has_problem(d, "1 part of the mesh is inside-out (the part of vertex 162, 162 vertices): its faces wind against the solid's"))
         << all_problems(d);
     EXPECT_FALSE(has_problem(d, "oriented inward")) << all_problems(d);
   }
@@ -328,6 +328,12 @@ TEST(MeshDiagnostics, APartExportedInsideOutIsNamedButNotACavity) {
   EXPECT_TRUE(diagnose_mesh(hollow).problems.empty()) << all_problems(diagnose_mesh(hollow));
   const Mesh rattle = test::concatenate(hollow, make_icosphere(0.2, 1));
   EXPECT_TRUE(diagnose_mesh(rattle).problems.empty()) << all_problems(diagnose_mesh(rattle));
+  // The ball wound as the cavity is: inside-out, no cavity in a cavity (it was kept as one).
+  Mesh inward_ball = make_icosphere(0.2, 1);
+  inward_ball.F = inward_ball.F.rowwise().reverse().eval();
+  const MeshDiagnostics turned_ball = diagnose_mesh(test::concatenate(hollow, inward_ball));
+  EXPECT_TRUE(has_problem(turned_ball, "1 part of the mesh is inside-out (the part of vertex 324, 42 vertices)"))
+      << all_problems(turned_ball);
   // All of it turned: the orientation, said as before.
   Mesh inverted = rattle;
   inverted.F = inverted.F.rowwise().reverse().eval();
@@ -366,6 +372,32 @@ TEST(OrientFaces, TurnsStrayFacesAndInsideOutPartsAndKeepsCavities) {
   EXPECT_EQ(orient_faces(clean).reversed_count, sphere.F.rows());
   EXPECT_EQ(orient_faces(oriented).reversed_count, 0);
   EXPECT_EQ(orient_faces(make_capsule(1, 4, 12, 16)).reversed_count, 0);
+}
+
+TEST(OrientFaces, SolidsTouchingAtAVertexOrCarryingAFinAreTurnedOnTheirOwn) {
+  // Two tetrahedra sharing vertex 0, the small one inside-out: as one part, the sum of
+  // their volumes decided, and nothing turned; an inside-out tetrahedron with a fin (a
+  // third face on one of its edges) was "not closed", and stayed inside-out.
+  Mesh bowtie = tetrahedron();
+  Mesh small{tetrahedron().V * -0.5, tetrahedron().F};  // mirrored through vertex 0 (at the origin): inside-out
+  bowtie = test::concatenate(bowtie, small);
+  const int n = tetrahedron().vertex_count();
+  for (Eigen::Index f = 4; f < 8; ++f)
+    for (int k = 0; k < 3; ++k)
+      if (bowtie.F(f, k) == n) bowtie.F(f, k) = 0;  // the shared vertex
+  const OrientedFaces o = orient_faces(bowtie);
+  EXPECT_EQ(o.reversed_count, 4);
+  EXPECT_EQ(o.turned_parts, 1);
+  for (Eigen::Index f = 4; f < 8; ++f) EXPECT_TRUE(o.reversed[f]) << f;
+  EXPECT_NEAR(signed_volume(bowtie.V, o.F), 1.0 / 6 + 1.0 / 48, 1e-12);
+  Mesh fin{tetrahedron().V, tetrahedron().F.rowwise().reverse()};
+  fin.V.conservativeResize(5, 3);
+  fin.V.row(4) << 2, 2, -1;
+  fin = with_face(fin, fin.F(0, 0), fin.F(0, 1), 4);
+  const OrientedFaces f = orient_faces(fin);
+  EXPECT_NEAR(signed_volume(fin.V, f.F.topRows(4)), 1.0 / 6, 1e-12);
+  ASSERT_EQ(f.notes.size(), 1u);
+  EXPECT_THAT(f.notes.front(), ::testing::HasSubstr("at an edge of more than two faces"));
 }
 
 TEST(OrientFaces, AOneSidedOrOpenSurfaceIsLeftAsItWasWithANote) {

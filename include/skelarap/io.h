@@ -53,6 +53,9 @@ struct MeshFile {
   };
   std::vector<ObjStatement> obj_statements;
   std::vector<std::string> warnings;         ///< non-fatal notes (welded vertices, skipped lines)
+  /// What the reader read past and no writer writes (a PLY file's vertex colours, an OFF
+  /// file's face colours), named by write_mesh_notes before a write.
+  std::vector<std::string> unkept;
   std::filesystem::path source;              ///< the file it came from
   /// Scene formats: the whole imported scene (node hierarchy, every mesh with its
   /// attributes, materials, skins). `mesh` is its meshes in world coordinates (node

@@ -82,8 +82,9 @@ std::string inside_out_text(const NestedParts& parts) {
   const bool one = count == 1;
   return std::to_string(count) + (one ? " part of the mesh is" : " parts of the mesh are") + " inside-out (" +
          part_names(parts, parts.inside_out) + "): " + (one ? "its" : "their") +
-         " faces wind inward where the other parts' wind outward, and no part is around " + (one ? "it" : "them") +
-         " (so no cavity): a volume summed over the faces counts " + (one ? "it" : "them") + " negative; turn " +
+         " faces wind against the solid's, and " + (one ? "it is" : "they are") +
+         " no cavity (no part is around " + (one ? "it" : "them") + ", or " + (one ? "it lies" : "they lie") +
+         " in a cavity): a volume summed over the faces counts " + (one ? "it" : "them") + " negative; turn " +
          (one ? "its" : "their") + " faces (skelarap convert --orient)";
 }
 
@@ -171,13 +172,14 @@ NestedParts nested_parts(const Mesh& mesh, bool find_inner) {
   std::vector<int> sign(count, 0);  // (0: a part enclosing no volume, flat or doubled: no side to say)
   for (size_t c : closed_parts)
     if (!encloses_no_volume(volume[c], box[c].diagonal().norm())) sign[c] = volume[c] < 0 ? -1 : 1;
-  // The outermost closed part around c (the largest around all but 5% of up to 16 of its
-  // vertices; around half of them, a nub poking out of the body was a cavity), -1: none.
-  std::vector<int> outermost(count, -2);  // -2: not yet known
-  const auto outermost_around = [&](size_t c) {
-    if (outermost[c] != -2) return outermost[c];
-    outermost[c] = -1;
-    if (!boxed_by(c, [](size_t) { return true; })) return -1;
+  // The closed parts around c: each around all but 5% of up to 16 of its vertices (around
+  // half of them, a nub poking out of the body was a cavity).
+  std::vector<std::vector<int>> containers(count);
+  std::vector<char> known(count, 0);
+  const auto parts_around = [&](size_t c) -> const std::vector<int>& {
+    if (known[c]) return containers[c];
+    known[c] = 1;
+    if (!boxed_by(c, [](size_t) { return true; })) return containers[c];
     const size_t samples = sample_count(c, kContainerSamples);
     const size_t allowed_outside = static_cast<size_t>((1 - kInsideShare) * static_cast<double>(samples));
     std::vector<int> votes(count, 0);
@@ -188,10 +190,14 @@ NestedParts nested_parts(const Mesh& mesh, bool find_inner) {
       for (int d : around) ++votes[d];
     }
     for (size_t d : closed_parts)
-      if (static_cast<size_t>(votes[d]) + allowed_outside >= samples &&
-          (outermost[c] < 0 || std::abs(volume[d]) > std::abs(volume[static_cast<size_t>(outermost[c])])))
-        outermost[c] = static_cast<int>(d);
-    return outermost[c];
+      if (static_cast<size_t>(votes[d]) + allowed_outside >= samples) containers[c].push_back(static_cast<int>(d));
+    return containers[c];
+  };
+  const auto outermost_of = [&](const std::vector<int>& around) {
+    int o = -1;
+    for (int d : around)
+      if (o < 0 || std::abs(volume[static_cast<size_t>(d)]) > std::abs(volume[static_cast<size_t>(o)])) o = d;
+    return o;
   };
   const bool mixed = std::any_of(closed_parts.begin(), closed_parts.end(), [&](size_t c) { return sign[c] > 0; }) &&
                      std::any_of(closed_parts.begin(), closed_parts.end(), [&](size_t c) { return sign[c] < 0; });
@@ -201,21 +207,36 @@ NestedParts nested_parts(const Mesh& mesh, bool find_inner) {
     for (size_t c : closed_parts)
       if (sign[c] > 0) positive.push_back(c);
     std::sort(positive.begin(), positive.end(), [&](size_t a, size_t b) { return volume[a] > volume[b]; });
-    convention = std::any_of(positive.begin(), positive.end(), [&](size_t c) { return outermost_around(c) < 0; }) ? 1 : -1;
+    convention = std::any_of(positive.begin(), positive.end(), [&](size_t c) { return parts_around(c).empty(); }) ? 1 : -1;
   } else {
     for (size_t c : closed_parts) convention = sign[c] < 0 ? -1 : convention;
   }
-  for (size_t c : closed_parts) {
+  // The containers before what they contain: by decreasing volume.
+  std::vector<size_t> by_volume = closed_parts;
+  std::sort(by_volume.begin(), by_volume.end(), [&](size_t a, size_t b) { return std::abs(volume[a]) > std::abs(volume[b]); });
+  for (size_t c : by_volume) {
     out.orientation[c] = static_cast<signed char>(sign[c] != 0 ? sign[c] : convention);
     if (!mixed || sign[c] == 0) continue;  // (one winding throughout: no cavity, nothing inside-out)
     // Only a part against the convention can be inside-out, only one inside a part of the
     // other sign a cavity.
     if (sign[c] == convention && !boxed_by(c, [&](size_t d) { return sign[d] == -sign[c]; })) continue;
-    if (const int o = outermost_around(c); o >= 0) {
-      out.orientation[c] = static_cast<signed char>(sign[static_cast<size_t>(o)] != 0 ? sign[static_cast<size_t>(o)] : convention);
-      out.inward[c] = sign[c] != out.orientation[c];
-    } else {
+    const std::vector<int>& around = parts_around(c);
+    const int o = outermost_of(around);
+    if (o < 0) {
       out.inside_out[c] = sign[c] != convention;
+      continue;
+    }
+    const int reference = sign[static_cast<size_t>(o)] != 0 ? sign[static_cast<size_t>(o)] : convention;
+    // In the material (more solids than cavities around it), winding against the outermost
+    // part it is a cavity; in a cavity it is a solid, and winding against that part it is
+    // inside-out (a ball in a hollow shell's cavity wound as the cavity was kept as one).
+    int depth = 0;
+    for (int d : around) depth += out.inward[static_cast<size_t>(d)] ? -1 : 1;
+    if (depth > 0) {
+      out.orientation[c] = static_cast<signed char>(reference);
+      out.inward[c] = sign[c] != reference;
+    } else {
+      out.inside_out[c] = sign[c] != reference;
     }
   }
   if (!find_inner) return out;

@@ -13,7 +13,8 @@
 /// solid it is meant to be, not as a cavity that turned the ball, the whole mesh's
 /// orientation, inside out. A part inside others faces as the outermost of them does,
 /// keeping its winding relative to it: the other way, it is a cavity (of a part exported
-/// inside-out too, whose mirror took the parts inside it along).
+/// inside-out too, whose mirror took the parts inside it along), unless it lies in a
+/// cavity, where it can only be a solid (a ball in a hollow shell), inside-out if so wound.
 
 #include "detail/ray_caster.h"
 
@@ -32,7 +33,7 @@ struct NestedParts {
   std::vector<char> closed;             ///< every edge of the part in two of its faces
   std::vector<signed char> orientation; ///< the sign of its faces' normals where they point out of the solid (its outermost part's volume's)
   std::vector<char> inward;             ///< closed, inside others, winding the other way from the outermost of them (a cavity)
-  std::vector<char> inside_out;         ///< closed, inside no other closed part, winding against the convention
+  std::vector<char> inside_out;         ///< closed, no cavity (inside no closed part, or in a cavity), winding against the solid's
   std::vector<char> inner;              ///< inside the solid of the other parts
   std::vector<int> lowest_vertex, vertex_count;
   int inner_count() const;

@@ -132,6 +132,14 @@ class Capsule(TestCase):
         self.assertEqual(o["turned_parts"], 1)
         self.assertEqual(list(o["reversed"]), [False] * len(self.mesh.F) + [True] * len(sphere.F))
         self.assertEqual(sk.diagnose_mesh(sk.Mesh(V, o["F"]))["problems"], [])
+        # A file's polygons turn in place, to be written.
+        with tempfile.TemporaryDirectory() as folder:
+            path = Path(folder) / "mixed.obj"
+            sk.write_mesh(path, mixed)
+            f = sk.read_mesh(path)
+            self.assertEqual(f.orient()["turned_parts"], 1)
+            f.write(Path(folder) / "oriented.obj", f.V)
+            self.assertEqual(sk.diagnose_mesh(sk.read_mesh(Path(folder) / "oriented.obj").mesh)["problems"], [])
 
     def test_warm_start_continues_the_plain_iteration(self):
         d = sk.Deformer(self.mesh)
