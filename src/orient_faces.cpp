@@ -5,7 +5,6 @@
 #include "detail/nested_parts.h"
 
 #include <algorithm>
-#include <array>
 #include <sstream>
 #include <vector>
 

@@ -98,10 +98,10 @@ std::uint64_t mesh_fingerprint(const Mesh& mesh);
 /// The faces of a mesh wound one way and facing out, as `skelarap convert --orient` writes
 /// them. First, across every edge of exactly two faces, the faces of each patch so joined
 /// take one winding: that of most of them (a patch that cannot, a one-sided surface as a
-/// Möbius strip, is left as it was, with a note). Then every closed part faces out as its
-/// solid does (NestedParts' rule, detail/nested_parts.h: as the outermost closed part around
-/// it, its own volume's sign without one), so that a part exported inside-out turns and a
-/// cavity stays one. An open part has no outside: it keeps the winding of most of its
+/// Möbius strip, is left as it was, with a note). Then every closed patch faces out as its
+/// solid does (the rule of detail/nested_parts.h, the patches taken as parts: solids that
+/// touch at a vertex are two), so that a part exported inside-out turns, with the parts
+/// inside it, and a cavity stays one. An open part has no outside: it keeps the winding of most of its
 /// faces. A face is reversed as (a, b, c) → (a, c, b).
 struct OrientedFaces {
   Eigen::MatrixX3i F;                ///< the mesh's faces, those in `reversed` reversed

@@ -56,8 +56,8 @@ NestedParts nested_parts(const Mesh& mesh, bool find_inner = true);
 /// part), the first five of them by their lowest vertex.
 std::string part_names(const NestedParts& parts, const std::vector<char>& which);
 
-/// The inside-out parts said in a sentence (empty without them): their faces wind
-/// inward, the enclosed volume counts them negative, flip them.
+/// The inside-out parts said in a sentence (empty without them): their faces wind against
+/// the solid's, a volume counts them negative, `skelarap convert --orient` turns them.
 std::string inside_out_text(const NestedParts& parts);
 
 /// Whether the mesh's closed parts enclose volumes of both signs: the one case where a
@@ -68,7 +68,7 @@ bool closed_parts_of_both_signs(const Mesh& mesh);
 /// cavities (a part is around p when its crossings are odd in two of the three probe
 /// directions; a ball in a hollow shell's cavity is inside); `skip`'s faces are not
 /// counted (-1: none). On one closed part it is RayCaster::contains. Needs the parts'
-/// caster (parts.caster: set where a closed outward part could contain another).
+/// caster (parts.caster: set on a mesh of several parts, some of them closed).
 bool inside_solid(const NestedParts& parts, const Eigen::Vector3d& p, int skip = -1);
 
 }  // namespace skelarap::detail
