@@ -272,7 +272,7 @@ DeformOptions method_options(const std::string& method, const std::string& weigh
   "      thread within about 50 ms and an iteration, with or without it. Calling the Deformer that is\n"         \
   "      solving from it raises InvalidInput (other deformers are free).\n"
 #define SKELARAP_SKELETON_ARGS_DOC                                                                                \
-  "  spacing: skeleton point spacing (0: spacing_factor x the mean surface edge length)\n"                        \
+  "  spacing: skeleton point spacing (0: spacing_factor x the mean surface edge length, of the parts the skeleton reaches)\n"                        \
   "  spacing_factor: skeleton point spacing as F x the mean surface edge length (1 keeps the most volume;\n"      \
   "      4: less time per iteration and less volume kept, see the sweep of docs/results.md)\n"               \
   "  rays: rays per skeleton point, 3 to 4096\n"                                                                  \

@@ -280,6 +280,21 @@ EdgeStats edge_stats(const Mesh& mesh) {
   return stats;
 }
 
+// The mesh of the parts flagged in `keep` (one per part), on all of mesh's vertices,
+// their faces in the parts' order.
+Mesh parts_mesh(const Mesh& mesh, const detail::NestedParts& parts, const std::vector<char>& keep) {
+  Mesh out;
+  out.V = mesh.V;
+  Eigen::Index rows = 0;
+  for (size_t c = 0; c < parts.faces.size(); ++c)
+    if (keep[c]) rows += parts.faces[c].rows();
+  out.F.resize(rows, 3);
+  rows = 0;
+  for (size_t c = 0; c < parts.faces.size(); ++c)
+    if (keep[c]) out.F.middleRows(rows, parts.faces[c].rows()) = parts.faces[c], rows += parts.faces[c].rows();
+  return out;
+}
+
 // The surface as the rays see it.
 class Surface {
  public:
@@ -964,15 +979,9 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
   const detail::NestedParts parts = detail::nested_parts(mesh);
   Mesh outer;
   if (parts.inner_count() > 0) {
-    outer.V = mesh.V;
-    std::vector<int> seen;
-    for (size_t c = 0; c < parts.faces.size(); ++c)
-      if (!parts.inner[c]) seen.push_back(static_cast<int>(c));
-    Eigen::Index rows = 0;
-    for (int c : seen) rows += parts.faces[c].rows();
-    outer.F.resize(rows, 3);
-    rows = 0;
-    for (int c : seen) outer.F.middleRows(rows, parts.faces[c].rows()) = parts.faces[c], rows += parts.faces[c].rows();
+    std::vector<char> not_inner(parts.faces.size());
+    for (size_t c = 0; c < parts.faces.size(); ++c) not_inner[c] = !parts.inner[c];
+    outer = parts_mesh(mesh, parts, not_inner);
     const int inner = parts.inner_count();
     std::ostringstream s;
     s << inner << (inner == 1 ? " part of the mesh lies" : " parts of the mesh lie") << " inside another part ("
@@ -983,8 +992,7 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
     out.warnings.push_back(s.str());
   }
   const Mesh& rays_mesh = parts.inner_count() > 0 ? outer : mesh;
-  const EdgeStats stats = parts.inner_count() > 0 ? edge_stats(outer) : whole_stats;
-  out.spacing = options.spacing > 0 ? options.spacing : options.spacing_factor * stats.lengths.mean;
+  EdgeStats stats = parts.inner_count() > 0 ? edge_stats(outer) : whole_stats;
   out.rays = options.rays;
   // Each face faces out as its solid does (a part exported inside-out beside outward ones).
   std::vector<signed char> face_orientation;
@@ -1005,7 +1013,74 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
   // 1e15 gave an energy that rose between iterations (1e17: a factorization that failed).
   double longest = 0;
   for (const Bone& b : bones) longest = std::max(longest, b.length);
-  std::string inflated_note, spacing_note;
+  std::string spacing_note;
+  const auto spacing_of = [&](const EdgeStats& edges) {
+    double spacing = options.spacing > 0 ? options.spacing : options.spacing_factor * edges.lengths.mean;
+    spacing_note.clear();
+    if (spacing > longest) {
+      std::ostringstream s;
+      s << "spacing " << spacing << " is longer than the longest bone (" << longest << "): taken as " << longest
+        << " (one skeleton point a bone)";
+      // Many bones far shorter than the spacing (a curve skeleton's polyline given as it
+      // is): one point each is far denser than the spacing, every point its own unknown
+      // (the axis knots are per bone). A chain of 10,000 bones in the 1,794-vertex capsule:
+      // 10.1% of the volume lost after 30 iterations instead of 3.6% with its one bone, 34 ms an
+      // iteration on one thread, 722 MB.
+      double total = 0;
+      for (const Bone& b : bones) total += b.length;
+      constexpr double kDenser = 4;
+      if (static_cast<double>(bones.size()) > kDenser * std::max(1.0, total / spacing))
+        s << "; its " << bones.size() << " bones, " << total << " long in all, take " << bones.size()
+          << " points where the spacing asked for would place about " << std::max(1L, std::lround(total / spacing))
+          << ": the more points, the more time per iteration, and each point short of its neighbours is its own "
+             "unknown (the axis knots are per bone), which keeps less volume; join chains of short bones into longer ones";
+      spacing_note = s.str();
+      spacing = longest;
+    }
+    return spacing;
+  };
+  out.spacing = spacing_of(stats);
+  std::vector<Candidate> candidates;
+  std::vector<Rays> rays;
+  // Rays cost ~0.1-0.2 µs each; below ~2^15 of them, waking threads costs more than it saves.
+  // Points are independent and the caster is thread safe; results land in fixed
+  // slots, so the output does not depend on the thread count.
+  // TBB, whose parallel_for hands an exception (bad_alloc) to the caller; OpenMP
+  // terminated the process on one.
+  const int serial_below = (1 << 15) / options.rays;
+  constexpr int kPointsPerTask = 16;
+  const auto cast_all_rays = [&] {
+    candidates = sample_points(bones, out.spacing, options.rays, skeleton.source);
+    rays.assign(candidates.size(), Rays{});
+    detail::parallel_for_blocks(static_cast<int>(candidates.size()), [&](int lo, int hi) {
+      for (int i = lo; i < hi; ++i)
+        rays[i] = cast_rays(surface, bones[candidates[i].bone], candidates[i].position, options.rays);
+    }, serial_below, kPointsPerTask);
+  };
+  cast_all_rays();
+  // The default spacing is the mean edge of the parts the skeleton's rays reach: a prop
+  // beside the body (a sword, buttons, finer than the body) made the body's points 1.5x
+  // denser, and changed its deformation, before (SkeletonCorrelate.APropBesideTheBody...).
+  if (!(options.spacing > 0) && parts.several()) {
+    std::vector<int> ray_face_part;  // of rays_mesh's faces
+    if (parts.inner_count() > 0) {
+      for (size_t c = 0; c < parts.faces.size(); ++c)
+        if (!parts.inner[c]) ray_face_part.insert(ray_face_part.end(), static_cast<size_t>(parts.faces[c].rows()), static_cast<int>(c));
+    } else {
+      ray_face_part = parts.face_part;
+    }
+    std::vector<char> reached(parts.faces.size(), 0);
+    for (const Rays& r : rays)
+      if (!r.outside)
+        for (const detail::RayHit& hit : r.hits) reached[static_cast<size_t>(ray_face_part[static_cast<size_t>(hit.face)])] = 1;
+    bool some_unreached = false;
+    for (size_t c = 0; c < parts.faces.size(); ++c) some_unreached = some_unreached || (!parts.inner[c] && !reached[c]);
+    if (some_unreached && std::count(reached.begin(), reached.end(), 1) > 0) {
+      stats = edge_stats(parts_mesh(mesh, parts, reached));
+      if (const double spacing = spacing_of(stats); spacing != out.spacing) out.spacing = spacing, cast_all_rays();
+    }
+  }
+  std::string inflated_note;
   // The mean is the default's unit, and a few far-out vertices (a spike) can make it
   // many times the typical edge: every regular mesh tried has a mean within 1.7x the
   // median. Said, not changed: the mean is the documented default.
@@ -1018,42 +1093,8 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
       << ", is " << l.longest << " long; give the spacing (--spacing)";
     inflated_note = s.str();
   }
-  if (out.spacing > longest) {
-    std::ostringstream s;
-    s << "spacing " << out.spacing << " is longer than the longest bone (" << longest << "): taken as " << longest
-      << " (one skeleton point a bone)";
-    // Many bones far shorter than the spacing (a curve skeleton's polyline given as it
-    // is): one point each is far denser than the spacing, every point its own unknown
-    // (the axis knots are per bone). A chain of 10,000 bones in the 1,794-vertex capsule:
-    // 10.1% of the volume lost after 30 iterations instead of 3.6% with its one bone, 34 ms an
-    // iteration on one thread, 722 MB.
-    double total = 0;
-    for (const Bone& b : bones) total += b.length;
-    constexpr double kDenser = 4;
-    if (static_cast<double>(bones.size()) > kDenser * std::max(1.0, total / out.spacing))
-      s << "; its " << bones.size() << " bones, " << total << " long in all, take " << bones.size()
-        << " points where the spacing asked for would place about " << std::max(1L, std::lround(total / out.spacing))
-        << ": the more points, the more time per iteration, and each point short of its neighbours is its own "
-           "unknown (the axis knots are per bone), which keeps less volume; join chains of short bones into longer ones";
-    spacing_note = s.str();
-    out.spacing = longest;
-  }
-  const std::vector<Candidate> candidates = sample_points(bones, out.spacing, options.rays, skeleton.source);
-
   // Two passes: the joint rule needs every bone's radius, measured by the rays.
-  // Points are independent and the caster is thread safe; results land in fixed
-  // slots, so the output does not depend on the thread count.
-  // TBB, whose parallel_for hands an exception (bad_alloc) to the caller; OpenMP
-  // terminated the process on one.
   const int count = static_cast<int>(candidates.size());
-  // Rays cost ~0.1-0.2 µs each; below ~2^15 of them, waking threads costs more than it saves.
-  const int serial_below = (1 << 15) / options.rays;
-  constexpr int kPointsPerTask = 16;
-  std::vector<Rays> rays(candidates.size());
-  detail::parallel_for_blocks(count, [&](int lo, int hi) {
-    for (int i = lo; i < hi; ++i)
-      rays[i] = cast_rays(surface, bones[candidates[i].bone], candidates[i].position, options.rays);
-  }, serial_below, kPointsPerTask);
   measure_radii(bones, candidates, rays);
   std::vector<Fan> fans(candidates.size());
   detail::parallel_for_blocks(count, [&](int lo, int hi) {

@@ -523,6 +523,34 @@ TEST(SkeletonCorrelate, PartsThatTouchOverlapOrSitInACavityAreNotInsideEachOther
   for (const SkeletonEdge& e : ball.edges) EXPECT_GE(e.vertex, hollow.vertex_count() + cavity.vertex_count());
 }
 
+TEST(SkeletonCorrelate, APropBesideTheBodyLeavesTheDefaultSpacingAndTheBodysDeformation) {
+  // A finely tessellated ball beside the capsule, that no ray reaches: the default
+  // spacing was the mean edge of the whole mesh, 0.104 instead of the capsule's 0.185, so
+  // the prop gave the capsule 77 points instead of 43 and another deformation (0.25 apart
+  // after the bend's 10 iterations; on the 4,034-vertex capsule the volume lost was 1.3%
+  // instead of 3.9%). It is now the mean edge of the parts the rays reach.
+  const Mesh capsule = make_capsule(1, 8, 32, 64);
+  const Mesh with_prop = test::concatenate(capsule, test::translated(make_icosphere(0.3, 4), Eigen::RowVector3d(5, 0, 4)));
+  const Skeleton skeleton = capsule_skeleton(8);
+  const SkeletonEdges alone = correlate_skeleton(capsule, skeleton), beside = correlate_skeleton(with_prop, skeleton);
+  EXPECT_EQ(beside.spacing, alone.spacing);
+  EXPECT_EQ(beside.points.rows(), alone.points.rows());
+  EXPECT_EQ(beside.edges.size(), alone.edges.size());
+  EXPECT_LT(diagnose_mesh(with_prop).mean_edge_length, 0.8 * alone.spacing);  // (what the whole mesh's mean gave)
+  EXPECT_FALSE(mentions(beside.warnings, "inflated")) << ::testing::PrintToString(beside.warnings);  // (the prop's short edges made the mean 4x the median)
+  // A part that the rays reach counts: the same ball around the capsule's middle, cut
+  // by the capsule (a collar), is joined and makes the spacing finer.
+  const Mesh collar = test::concatenate(capsule, test::translated(make_icosphere(1.2, 4), Eigen::RowVector3d(0, 0, 4)));
+  EXPECT_LT(correlate_skeleton(collar, skeleton).spacing, alone.spacing);
+
+  const ResolvedConstraints bend = test::capsule_bend(capsule);  // (the prop's vertices come after, free)
+  DeformOptions o;
+  o.method = Method::SkeletonArap;  // (10 iterations)
+  const Eigen::MatrixX3d U = deform(capsule, bend, o, {}, &skeleton).U;
+  const Eigen::MatrixX3d U_beside = deform(with_prop, bend, o, {}, &skeleton).U;
+  EXPECT_LT((U_beside.topRows(capsule.vertex_count()) - U).cwiseAbs().maxCoeff(), 1e-6);  // (before: 0.25; now the round-off of another order)
+}
+
 TEST(SkeletonCorrelate, APartExportedInsideOutKeepsItsPointsAndTheOthers) {
   // The capsule beside a sphere whose faces wind inward. The orientation was the whole
   // mesh's: with the larger sphere the capsule read as a cavity and all points were

@@ -114,7 +114,7 @@ struct SkeletonCorrelationFlags {
 
   void add_to(CLI::App* app) {
     CLI::Option* absolute =
-        app->add_option("--spacing", spacing, "skeleton point spacing (0: --spacing-factor x the mean surface edge length, which `skelarap info` prints)")
+        app->add_option("--spacing", spacing, "skeleton point spacing (0: --spacing-factor x the mean surface edge length, which `skelarap info` prints; on a mesh of several parts, of those the skeleton reaches)")
             ->capture_default_str()
             ->check(non_negative_number());
     app->add_option("--spacing-factor", spacing_factor,

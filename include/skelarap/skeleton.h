@@ -45,7 +45,8 @@ void validate_skeleton(const Skeleton& skeleton, const std::string& what = "skel
 /// Options of the skeleton correlation.
 struct SkeletonOptions {
   /// Spacing of skeleton points along a bone; 0 means spacing_factor x the mean
-  /// surface edge length. (A few very long edges, a spike, inflate the mean: when it is
+  /// surface edge length (of the parts the skeleton's rays reach, on a mesh of several:
+  /// a prop beside the body does not make the body's points denser). (A few very long edges, a spike, inflate the mean: when it is
   /// over 3x the median edge length, SkeletonEdges::warnings says so, naming the longest
   /// edge. Regular meshes have it within 1.7x: the shared meshes, the procedural shapes.)
   double spacing = 0;
@@ -128,7 +129,7 @@ struct SkeletonEdges {
 ///
 /// Rules (all scale-free):
 /// - Spacing h = options.spacing, or options.spacing_factor x the mean surface edge
-///   length. A bone of length L gets n = max(1, round(L / h)) candidate points at
+///   length (of the parts the rays reach). A bone of length L gets n = max(1, round(L / h)) candidate points at
 ///   t = (k + ½) / n, k = 0..n-1: mid-intervals, so no point sits on a joint and free
 ///   bone ends keep a margin h/2.
 /// - Rays: options.rays directions cos θ_k u + sin θ_k w, θ_k = 2πk/K, where (u, w)
