@@ -304,12 +304,10 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
   round_off_energy = 1e-15 * std::accumulate(rest_stretch.begin(), rest_stretch.begin() + P, 0.0);
   warn_of_the_surface(mesh, ew);  // (with the adjacency built)
   if (with_skeleton && two_way) warn_of_a_stiff_skeleton();
-  fans = {};
-  if (with_skeleton && two_way) set_up_spokes();
-  if (with_skeleton && two_way && options.poisson_ratio > 0) set_up_fan_scaling(*skeleton);
-  if (with_skeleton) set_up_knots(*skeleton);
   // The primary nodes' connected components for the free-component check: once here,
-  // not at every constraint set (the editor's changes of handles).
+  // not at every constraint set (the editor's changes of handles). The fan scales and
+  // the knots do not reach across them (a free part is held at rest while the rest
+  // moves, then moved with it).
   {
     std::vector<Edge> primary_edges;
     detail::reserve_on_huge_pages(primary_edges, static_cast<size_t>(offset[P] / 2));
@@ -318,6 +316,10 @@ void Deformer::Impl::build_graph(const Mesh& mesh, const SkeletonEdges* skeleton
         if (i < neighbour[k]) primary_edges.push_back({i, neighbour[k]});
     primary_components = connected_components(P, primary_edges);
   }
+  fans = {};
+  if (with_skeleton && two_way) set_up_spokes();
+  if (with_skeleton && two_way && options.poisson_ratio > 0) set_up_fan_scaling(*skeleton);
+  if (with_skeleton) set_up_knots(*skeleton);
   R.clear();
   R.reserve(N);
   detail::advise_huge_pages(R.data(), sizeof(Eigen::Matrix3d) * R.capacity());

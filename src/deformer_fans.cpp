@@ -149,7 +149,13 @@ void Deformer::Impl::set_up_spokes() {
 }
 
 void Deformer::Impl::set_up_fan_scaling(const SkeletonEdges& skeleton) {
-  fans.axis = skeleton.axis_edges;  // checked by build_graph
+  // The pairs within a connected part of the graph (checked by build_graph): one bone
+  // through two parts, one of them free (held at rest until the other has moved), measured
+  // its stretch across them, and a translation of the other bent both (by 1.5% and 2.7%
+  // of their size; test SkeletonArap.ABoneThroughAFreePartLeavesATranslationRigid).
+  fans.axis.clear();
+  for (const Edge& a : skeleton.axis_edges)
+    if (primary_components.of_vertex[n + a[0]] == primary_components.of_vertex[n + a[1]]) fans.axis.push_back(a);
   for (const Edge& a : fans.axis) fans.axis_rest.push_back((rest.row(n + a[0]) - rest.row(n + a[1])).norm());
   if (fans.axis.empty() || fans.spokes.empty()) return;  // one point: no length to measure
   fans.scaling = true;

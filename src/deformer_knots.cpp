@@ -12,6 +12,8 @@
 // every point keeps its fan, its rotation and its row of b.
 #include "deformer_impl.h"
 
+#include <map>
+
 namespace skelarap {
 
 void Deformer::Impl::set_up_knots(const SkeletonEdges& skeleton) {
@@ -19,22 +21,23 @@ void Deformer::Impl::set_up_knots(const SkeletonEdges& skeleton) {
   const bool applies = options.method == Method::SkeletonArap && options.coupling == Coupling::TwoWay &&
                        options.global_step == GlobalStep::Classical && options.initial_guess == InitialGuess::Laplace;
   if (!applies || !(options.knot_spacing > 0) || S == 0) return;
-  // Points by bone; a joint point (or a point without a bone) is its own knot.
-  const int bones = static_cast<int>(skeleton.bone_radius.size());
-  std::vector<std::vector<int>> by_bone(static_cast<size_t>(bones));
+  // Points by bone and connected part of the graph (a bone through two parts, one of them
+  // free, would tie the free part's points to the other's knots); a joint point (or a
+  // point without a bone) is its own knot.
+  const int bone_count = static_cast<int>(skeleton.bone_radius.size());
+  std::map<std::pair<int, int>, std::vector<int>> by_bone_part;  // (bone, part) -> points
   std::vector<int> alone;
   for (int s = 0; s < S; ++s) {
     const int b = s < static_cast<int>(skeleton.point_bone.size()) ? skeleton.point_bone[s] : -1;
     const bool joint = s < static_cast<int>(skeleton.point_joint.size()) && skeleton.point_joint[s] >= 0;
-    if (joint || b < 0 || b >= bones) alone.push_back(s);
-    else by_bone[b].push_back(s);
+    if (joint || b < 0 || b >= bone_count) alone.push_back(s);
+    else by_bone_part[{b, primary_components.of_vertex[n + s]}].push_back(s);
   }
   std::vector<std::vector<std::pair<int, double>>> entries(static_cast<size_t>(S));
   int count = 0;
   for (int s : alone) entries[s] = {{count++, 1.0}};
-  for (int b = 0; b < bones; ++b) {
-    std::vector<int>& points = by_bone[b];
-    if (points.empty()) continue;
+  for (auto& [bone_part, points] : by_bone_part) {
+    const int b = bone_part.first;
     // The bone's points lie on its segment: order them by their position along it.
     const Eigen::RowVector3d first = skeleton.points.row(points.front());
     Eigen::RowVector3d axis = skeleton.points.row(points.back()) - first;

@@ -672,6 +672,40 @@ TEST(SkeletonArap, FanNormalizationKeepsTheFineCapsuleFromStiffening) {
   EXPECT_LT(skel.errors.edge_error, stiff.errors.edge_error);
 }
 
+TEST(SkeletonArap, ABoneThroughAFreePartLeavesATranslationRigid) {
+  // Two capsules end to end, one bone through both, the lower one's base translated and
+  // the upper one free: the rest shape translated is the answer (the free part follows
+  // the held one). The upper part is held at rest until the other has moved; the fan
+  // scales measured the bone's stretch across the two, and the result was 0.15 and 0.27
+  // off (of a size of 10; with --volume global 0.42), the energy 6.65 from the first
+  // iteration. The knots keep to a part too: 4 radii apart, a line between a knot in each
+  // part tied the free part's points to the other's, and the result was 5.4-7.0 off.
+  const Mesh lower = make_capsule(1, 8, 12, 16);
+  for (const double gap : {0.0, 1.0}) {
+    const Mesh m = test::concatenate(lower, test::translated(lower, Eigen::RowVector3d(0, 0, 10 + gap)));
+    Skeleton bone;
+    bone.joints.resize(2, 3);
+    bone.joints << 0, 0, 0, 0, 0, 18 + gap;
+    bone.bones = {{0, 1}};
+    ResolvedConstraints c;
+    const Eigen::RowVector3d motion(3, 0, 0);
+    for (int v = 0; v < lower.vertex_count(); ++v)
+      if (lower.V(v, 2) < 3) c.vertices.push_back(v);
+    c.targets.resize(static_cast<Eigen::Index>(c.vertices.size()), 3);
+    for (size_t k = 0; k < c.vertices.size(); ++k) c.targets.row(static_cast<Eigen::Index>(k)) = m.V.row(c.vertices[k]) + motion;
+    const Eigen::MatrixX3d moved = m.V.rowwise() + motion;
+    for (const VolumeConstraint volume : {VolumeConstraint::Off, VolumeConstraint::Global}) {
+      for (const double knot_spacing : {0.5, 4.0}) {
+        SCOPED_TRACE(testing::Message() << "gap " << gap << ", volume " << static_cast<int>(volume) << ", knot spacing " << knot_spacing);
+        DeformOptions o = skeleton_options();
+        o.volume = volume, o.knot_spacing = knot_spacing;
+        const DeformResult r = deform(m, c, o, iterations(10), &bone);
+        EXPECT_LT(test::max_distance(r.U, moved), 1e-9);
+      }
+    }
+  }
+}
+
 TEST(SkeletonArap, StepsFollowATwistThatOneSolveCannotSee) {
   // The top turned 360 degrees about the axis: its targets are its rest positions, so one
   // solve gives the rest shape back. In 36 warm-started steps of 10 degrees (deform's
