@@ -1058,10 +1058,11 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
     }, serial_below, kPointsPerTask);
   };
   cast_all_rays();
-  // The default spacing is the mean edge of the parts the skeleton's rays reach: a prop
-  // beside the body (a sword, buttons, finer than the body) made the body's points 1.5x
-  // denser, and changed its deformation, before (SkeletonCorrelate.APropBesideTheBody...).
-  if (!(options.spacing > 0) && parts.several()) {
+  // The parts the skeleton's rays reach, on a mesh of several (empty: every part). The
+  // default spacing is the mean edge of these, and the skeleton's size is judged against
+  // theirs.
+  std::vector<char> reached;
+  if (parts.several()) {
     std::vector<int> ray_face_part;  // of rays_mesh's faces
     if (parts.inner_count() > 0) {
       for (size_t c = 0; c < parts.faces.size(); ++c)
@@ -1069,16 +1070,20 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
     } else {
       ray_face_part = parts.face_part;
     }
-    std::vector<char> reached(parts.faces.size(), 0);
+    reached.assign(parts.faces.size(), 0);
     for (const Rays& r : rays)
       if (!r.outside)
         for (const detail::RayHit& hit : r.hits) reached[static_cast<size_t>(ray_face_part[static_cast<size_t>(hit.face)])] = 1;
     bool some_unreached = false;
     for (size_t c = 0; c < parts.faces.size(); ++c) some_unreached = some_unreached || (!parts.inner[c] && !reached[c]);
-    if (some_unreached && std::count(reached.begin(), reached.end(), 1) > 0) {
-      stats = edge_stats(parts_mesh(mesh, parts, reached));
-      if (const double spacing = spacing_of(stats); spacing != out.spacing) out.spacing = spacing, cast_all_rays();
-    }
+    if (!some_unreached || std::count(reached.begin(), reached.end(), 1) == 0) reached.clear();
+  }
+  // The default spacing is the mean edge of the parts the skeleton's rays reach: a prop
+  // beside the body (a sword, buttons, finer than the body) made the body's points 1.5x
+  // denser, and changed its deformation, before (SkeletonCorrelate.APropBesideTheBody...).
+  if (!(options.spacing > 0) && !reached.empty()) {
+    stats = edge_stats(parts_mesh(mesh, parts, reached));
+    if (const double spacing = spacing_of(stats); spacing != out.spacing) out.spacing = spacing, cast_all_rays();
   }
   std::string inflated_note;
   // The mean is the default's unit, and a few far-out vertices (a spike) can make it
@@ -1186,13 +1191,27 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
   // horse_6k, not one joint outside it), or one in other units. Its few points then hold
   // little of the surface, without another word.
   constexpr double kSmallSkeleton = 0.1;
-  if (const double extent = JointBox(joined).diagonal(), size = typical_extent(mesh.V); extent < kSmallSkeleton * size) {
-    std::vector<char> reached(static_cast<size_t>(mesh.vertex_count()), 0);
-    for (const SkeletonEdge& e : out.edges) reached[static_cast<size_t>(e.vertex)] = 1;
+  // (Of the parts the rays reach: a prop far away is no part of the skeleton's shape.)
+  Eigen::MatrixX3d reached_vertices;
+  if (!reached.empty()) {
+    std::vector<char> in(static_cast<size_t>(mesh.vertex_count()), 0);
+    for (size_t c = 0; c < parts.faces.size(); ++c)
+      if (reached[c])
+        for (Eigen::Index k = 0; k < parts.faces[c].size(); ++k) in[static_cast<size_t>(parts.faces[c].data()[k])] = 1;
+    reached_vertices.resize(std::count(in.begin(), in.end(), 1), 3);
+    Eigen::Index row = 0;
+    for (int v = 0; v < mesh.vertex_count(); ++v)
+      if (in[static_cast<size_t>(v)]) reached_vertices.row(row++) = mesh.V.row(v);
+  }
+  if (const double extent = JointBox(joined).diagonal(), size = typical_extent(reached.empty() ? mesh.V : reached_vertices);
+      extent < kSmallSkeleton * size) {
+    std::vector<char> joined_vertex(static_cast<size_t>(mesh.vertex_count()), 0);
+    for (const SkeletonEdge& e : out.edges) joined_vertex[static_cast<size_t>(e.vertex)] = 1;
     std::ostringstream s;
-    s << skeleton.source << ": its joints span " << extent << ", " << std::lround(100 * extent / size)
-      << "% of the mesh's size (" << size << ", the box of its middle 96% on each axis), and its skeleton edges reach "
-      << std::count(reached.begin(), reached.end(), 1) << " of the " << mesh.vertex_count()
+    s << skeleton.source << ": its joints span " << extent << ", " << std::lround(100 * extent / size) << "% of the "
+      << (reached.empty() ? "mesh's size (" : "size of the parts its rays reach (") << size
+      << ", the box of the middle 96% on each axis), and its skeleton edges reach "
+      << std::count(joined_vertex.begin(), joined_vertex.end(), 1) << " of the " << mesh.vertex_count()
       << " vertices: "
       << (skeleton.source == "extracted skeleton"
               ? "the mean curvature flow collapsed the shape (a cone or a wedge flows to its apex, a finely "

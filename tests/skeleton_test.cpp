@@ -543,6 +543,14 @@ TEST(SkeletonCorrelate, APropBesideTheBodyLeavesTheDefaultSpacingAndTheBodysDefo
   const Mesh collar = test::concatenate(capsule, test::translated(make_icosphere(1.2, 4), Eigen::RowVector3d(0, 0, 4)));
   EXPECT_LT(correlate_skeleton(collar, skeleton).spacing, alone.spacing);
 
+  // Nor does a prop far away make the skeleton small for the mesh: it was 8% of the
+  // size of the capsule with a ball 100 away ("is it this mesh's skeleton?").
+  const Mesh far_prop = test::concatenate(capsule, test::translated(make_icosphere(0.3, 2), Eigen::RowVector3d(100, 0, 0)));
+  EXPECT_FALSE(mentions(correlate_skeleton(far_prop, skeleton).warnings, "this mesh's skeleton"));
+  Skeleton tiny = skeleton;
+  tiny.joints.row(1) << 0, 0, 0.5;  // (a skeleton much smaller than the parts it is in still is)
+  EXPECT_TRUE(mentions(correlate_skeleton(far_prop, tiny).warnings, "of the size of the parts its rays reach"));
+
   const ResolvedConstraints bend = test::capsule_bend(capsule);  // (the prop's vertices come after, free)
   DeformOptions o;
   o.method = Method::SkeletonArap;  // (10 iterations)
