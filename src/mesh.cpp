@@ -333,11 +333,27 @@ std::string why_no_volume(const Mesh& mesh) {
   const double diagonal = bounding_box_diagonal(mesh.V);
   int outward = -1, inward = -1;  // the largest part of each sign, by a vertex of it
   double most_out = 0, most_in = 0;
+  int own_size = -1;  // a part that encloses a volume for its own size, not the mesh's
+  double own_volume = 0;
   for (const Eigen::MatrixX3i& F : faces_by_component(mesh)) {
-    const double volume = signed_volume(mesh.V, F);
-    if (encloses_no_volume(volume, diagonal)) continue;
+    const double volume = signed_volume(mesh.V, F);  // (in the part's own frame: all its digits)
+    if (encloses_no_volume(volume, diagonal)) {
+      Eigen::MatrixX3d corners(3 * F.rows(), 3);
+      for (Eigen::Index k = 0; k < F.size(); ++k) corners.row(k) = mesh.V.row(F.data()[k]);
+      if (own_size < 0 && !encloses_no_volume(volume, bounding_box_diagonal(corners))) own_size = F(0, 0), own_volume = volume;
+      continue;
+    }
     if (volume > most_out) most_out = volume, outward = F(0, 0);
     if (volume < most_in) most_in = volume, inward = F(0, 0);
+  }
+  // Parts far apart for their size (a small body and a prop 1e5 sizes away): the sum
+  // over the whole mesh has lost the volume's digits, which is no flat surface.
+  if (own_size >= 0 && (outward < 0 || inward < 0)) {
+    std::ostringstream s;
+    s << "its parts lie too far apart for their size: the mesh's box is " << diagonal << " across, and a volume below "
+      << "1e-12 of that cubed is round-off for one sum over the whole mesh (the part of vertex " << own_size
+      << " encloses " << own_volume << " on its own); move the parts closer, or deform them as separate meshes";
+    return s.str();
   }
   if (outward < 0 || inward < 0) return "it is flat or collapsed";
   std::ostringstream s;

@@ -307,6 +307,22 @@ TEST(MeshDiagnostics, TwoPartsThatCancelEachOthersVolumeAreNamed) {
   EXPECT_THAT(volume_problem(two), ::testing::HasSubstr("one is inside out; reorient its faces"));
 }
 
+TEST(MeshDiagnostics, PartsTooFarApartForTheirVolumeAreSaidSoNotFlat) {
+  // A capsule and a small ball 1e5 away along (1, 0.7, 0.3): the sum over the whole mesh
+  // holds the capsule's 29.1 to 5e-4, under 1e-12 of the box's diagonal cubed, so no
+  // volume is measured; the reason given was "it is flat or collapsed".
+  const Mesh capsule = make_capsule(1, 8, 32, 64);
+  const Mesh m = test::concatenate(capsule, test::translated(make_icosphere(0.1, 2), Eigen::RowVector3d(1e5, 7e4, 3e4)));
+  const MeshDiagnostics d = diagnose_mesh(m);
+  EXPECT_TRUE(has_problem(d, "its parts lie too far apart for their size")) << all_problems(d);
+  EXPECT_TRUE(has_problem(d, "(the part of vertex 0 encloses 29.09")) << all_problems(d);
+  EXPECT_FALSE(has_problem(d, "flat or collapsed")) << all_problems(d);
+  EXPECT_THAT(volume_problem(m), ::testing::HasSubstr("move the parts closer"));
+  // Nearer, the volume is measured and nothing is said.
+  const Mesh near = test::concatenate(capsule, test::translated(make_icosphere(0.1, 2), Eigen::RowVector3d(100, 70, 30)));
+  EXPECT_TRUE(diagnose_mesh(near).problems.empty()) << all_problems(diagnose_mesh(near));
+}
+
 TEST(MeshDiagnostics, APartExportedInsideOutIsNamedButNotACavity) {
   // A ball beside a sphere whose faces wind inward: "the surface is oriented inward" when
   // the sphere was the larger, nothing when the ball was. The part is now named.

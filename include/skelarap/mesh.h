@@ -159,7 +159,9 @@ bool encloses_no_volume(double volume, double bounding_box_diagonal);
 
 /// Why a closed surface that encloses no volume (encloses_no_volume) does not: "it is flat
 /// or collapsed", or, when its connected parts enclose volumes of opposite signs that
-/// cancel, which parts do (one is inside out), naming a vertex of each.
+/// cancel, which parts do (one is inside out), naming a vertex of each, or, when a part
+/// encloses a volume for its own size but not for the whole mesh's box, that the parts
+/// lie too far apart for their size (a small body and a prop 1e5 of its sizes away).
 std::string why_no_volume(const Mesh& mesh);
 
 /// Checks that every coordinate is finite, every index in range, every face has
