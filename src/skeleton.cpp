@@ -1079,7 +1079,7 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
     if (!some_unreached || std::count(reached.begin(), reached.end(), 1) == 0) reached.clear();
   }
   // The default spacing is the mean edge of the parts the skeleton's rays reach: a prop
-  // beside the body (a sword, buttons, finer than the body) made the body's points 1.5x
+  // beside the body (a sword, buttons, finer than the body) made the body's points 1.5-1.8x
   // denser, and changed its deformation, before (SkeletonCorrelate.APropBesideTheBody...).
   if (!(options.spacing > 0) && !reached.empty()) {
     stats = edge_stats(parts_mesh(mesh, parts, reached));
