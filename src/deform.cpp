@@ -119,8 +119,8 @@ DeformResult deform(const Mesh& mesh, const ResolvedConstraints& constraints, co
   result.warnings = deformer.warnings();
   // A part exported inside-out counts negative in every volume figure (with a skeleton,
   // the correlation's warnings say so; the volume constraint refused it in the Deformer).
-  if (!with_skeleton && options.volume == VolumeConstraint::Off && detail::closed_parts_of_both_signs(mesh))
-    if (const std::string text = detail::inside_out_text(detail::nested_parts(mesh, /*find_inner=*/false)); !text.empty())
+  if (!with_skeleton && options.volume == VolumeConstraint::Off)
+    if (const std::string text = detail::inside_out_parts_text(mesh); !text.empty())
       result.warnings.push_back(text + " (the report's volume figures take the sum)");
   result.setup_seconds = std::chrono::duration<double>(Clock::now() - start).count();
   result.least_squares_refinements = deformer.least_squares_refinements();

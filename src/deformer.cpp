@@ -985,9 +985,8 @@ Deformer::Deformer(const Mesh& rest, const DeformOptions& options, const Skeleto
     // negative, so one part could swell as the other shrinks (two capsules bent, one
     // inside-out: 16% and 26% of their volumes lost, the sum held to 3e-14), and a
     // mirrored pair cancels to a volume of round-off, which was held as a target.
-    if (detail::closed_parts_of_both_signs(rest))
-      if (const std::string text = detail::inside_out_text(detail::nested_parts(rest, /*find_inner=*/false)); !text.empty())
-        throw MeshError("the volume constraint needs the mesh's parts to wind one way: " + text);
+    if (const std::string text = detail::inside_out_parts_text(rest); !text.empty())
+      throw MeshError("the volume constraint needs the mesh's parts to wind one way: " + text);
     if (!takes_volume_constraint(options.method, options.volume))
       throw InvalidInput("the per-bone volume constraint needs the skeleton-arap method (its regions come from the skeleton)");
   }

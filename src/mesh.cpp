@@ -338,9 +338,8 @@ std::string why_no_volume(const Mesh& mesh) {
   for (const Eigen::MatrixX3i& F : faces_by_component(mesh)) {
     const double volume = signed_volume(mesh.V, F);  // (in the part's own frame: all its digits)
     if (encloses_no_volume(volume, diagonal)) {
-      Eigen::MatrixX3d corners(3 * F.rows(), 3);
-      for (Eigen::Index k = 0; k < F.size(); ++k) corners.row(k) = mesh.V.row(F.data()[k]);
-      if (own_size < 0 && !encloses_no_volume(volume, bounding_box_diagonal(corners))) own_size = F(0, 0), own_volume = volume;
+      const auto [lo, hi] = corner_box(mesh.V, F);
+      if (own_size < 0 && !encloses_no_volume(volume, (hi - lo).norm())) own_size = F(0, 0), own_volume = volume;
       continue;
     }
     if (volume > most_out) most_out = volume, outward = F(0, 0);

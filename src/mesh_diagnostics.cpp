@@ -115,10 +115,8 @@ int count_fans(int v, const Eigen::MatrixX3i& F, const VertexFaces& incidence) {
 // The inside-out parts of a mesh of consistently oriented parts, said (empty without
 // them). The rays run only where closed parts enclose volumes of both signs.
 std::string inside_out_parts(const Mesh& mesh, const MeshDiagnostics& d) {
-  if (d.components < 2 || d.inconsistently_oriented_edges > 0 || !std::isfinite(d.volume) || !mesh.V.allFinite() ||
-      !detail::closed_parts_of_both_signs(mesh))
-    return {};
-  return detail::inside_out_text(detail::nested_parts(mesh, /*find_inner=*/false));
+  if (d.components < 2 || d.inconsistently_oriented_edges > 0 || !std::isfinite(d.volume) || !mesh.V.allFinite()) return {};
+  return detail::inside_out_parts_text(mesh);
 }
 }  // namespace
 

@@ -994,15 +994,20 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
   const Mesh& rays_mesh = parts.inner_count() > 0 ? outer : mesh;
   EdgeStats stats = parts.inner_count() > 0 ? edge_stats(outer) : whole_stats;
   out.rays = options.rays;
+  // The part of each face of rays_mesh (`outer` holds the parts that are not inner, in order).
+  std::vector<int> ray_face_part;
+  if (parts.several()) {
+    if (parts.inner_count() > 0) {
+      for (size_t c = 0; c < parts.faces.size(); ++c)
+        if (!parts.inner[c]) ray_face_part.insert(ray_face_part.end(), static_cast<size_t>(parts.faces[c].rows()), static_cast<int>(c));
+    } else {
+      ray_face_part = parts.face_part;
+    }
+  }
   // Each face faces out as its solid does (a part exported inside-out beside outward ones).
   std::vector<signed char> face_orientation;
   if (parts.inside_out_count() > 0) {
-    if (parts.inner_count() > 0) {  // (rays_mesh is `outer`: the parts that are not inner, in order)
-      for (size_t c = 0; c < parts.faces.size(); ++c)
-        if (!parts.inner[c]) face_orientation.insert(face_orientation.end(), static_cast<size_t>(parts.faces[c].rows()), parts.orientation[c]);
-    } else {
-      for (int part : parts.face_part) face_orientation.push_back(parts.orientation[static_cast<size_t>(part)]);
-    }
+    for (int part : ray_face_part) face_orientation.push_back(parts.orientation[static_cast<size_t>(part)]);
     out.warnings.push_back(detail::inside_out_text(parts) + " (the skeleton's rays take " +
                            (parts.inside_out_count() == 1 ? "it" : "each") + " as the solid meant)");
   }
@@ -1063,13 +1068,6 @@ SkeletonEdges correlate_skeleton(const Mesh& mesh, const Skeleton& skeleton, con
   // theirs.
   std::vector<char> reached;
   if (parts.several()) {
-    std::vector<int> ray_face_part;  // of rays_mesh's faces
-    if (parts.inner_count() > 0) {
-      for (size_t c = 0; c < parts.faces.size(); ++c)
-        if (!parts.inner[c]) ray_face_part.insert(ray_face_part.end(), static_cast<size_t>(parts.faces[c].rows()), static_cast<int>(c));
-    } else {
-      ray_face_part = parts.face_part;
-    }
     reached.assign(parts.faces.size(), 0);
     for (const Rays& r : rays)
       if (!r.outside)

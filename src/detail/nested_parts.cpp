@@ -101,6 +101,10 @@ bool closed_parts_of_both_signs(const Mesh& mesh) {
   return positive && negative;
 }
 
+std::string inside_out_parts_text(const Mesh& mesh) {
+  return closed_parts_of_both_signs(mesh) ? inside_out_text(nested_parts(mesh, /*find_inner=*/false)) : std::string();
+}
+
 bool inside_solid(const NestedParts& parts, const Eigen::Vector3d& p, int skip) {
   return inside_solid(parts, closed_parts_around(parts, p, skip));
 }

@@ -64,6 +64,10 @@ std::string inside_out_text(const NestedParts& parts);
 /// part can be inside-out, tested in O(faces) before nested_parts' rays.
 bool closed_parts_of_both_signs(const Mesh& mesh);
 
+/// inside_out_text of the mesh's parts, found only where closed_parts_of_both_signs
+/// (empty otherwise: no rays on a mesh of one winding).
+std::string inside_out_parts_text(const Mesh& mesh);
+
 /// Whether p is inside the solid: inside more closed parts that are not cavities than
 /// cavities (a part is around p when its crossings are odd in two of the three probe
 /// directions; a ball in a hollow shell's cavity is inside); `skip`'s faces are not
